@@ -1,0 +1,3 @@
+"""evo0-eval: declarative, blinded, durable evaluation of robot policies."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,220 @@
+"""Typed protocol model: every key is declared, unknown keys are errors.
+
+The model is the single source of truth for the YAML format and its JSON Schema.
+`sim:` blocks are carried as opaque mappings here; the sim backend validates them.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+SCHEMA_VERSION = 1
+ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
+Ident = Annotated[str, Field(pattern=ID_PATTERN, max_length=64)]
+
+
+class Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class BinaryScore(Model):
+    kind: Literal["binary"] = "binary"
+
+
+class RingsScore(Model):
+    """Target-ring score: `max` for the innermost ring down to 1; 0 = failed (not grasped)."""
+
+    kind: Literal["rings"]
+    max: int = Field(5, ge=1, le=10)
+    labels: dict[int, str] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _labels_in_range(self) -> "RingsScore":
+        bad = sorted(k for k in self.labels if not 0 <= k <= self.max)
+        if bad:
+            raise ValueError(f"ring label {bad[0]} is outside 0..{self.max}")
+        return self
+
+
+class StagesScore(Model):
+    """Ordered stages; overall success is the last stage; a stage cannot pass after a failure."""
+
+    kind: Literal["stages"]
+    stages: list[Ident] = Field(min_length=1)
+
+    @field_validator("stages")
+    @classmethod
+    def _unique(cls, v: list[str]) -> list[str]:
+        dup = _first_duplicate(v)
+        if dup:
+            raise ValueError(f"duplicate stage {dup!r}")
+        return v
+
+
+Score = Annotated[Union[BinaryScore, RingsScore, StagesScore], Field(discriminator="kind")]
+
+
+class Task(Model):
+    id: Ident
+    title: str
+    instruction: str
+    trials: int = Field(ge=1, le=10_000, description="Trials per policy in every cell of this task")
+    score: Score = Field(default_factory=BinaryScore)
+    setup: str = ""
+    initial_conditions: list[str] | None = Field(
+        None, description="Labels of the initial conditions (e.g. sticker numbers); one per trial"
+    )
+    sim: dict[str, Any] | None = None
+
+    @model_validator(mode="after")
+    def _initials_match_trials(self) -> "Task":
+        ic = self.initial_conditions
+        if ic is not None:
+            if len(ic) != self.trials:
+                raise ValueError(
+                    f"initial_conditions has {len(ic)} labels but trials is {self.trials}"
+                )
+            dup = _first_duplicate(ic)
+            if dup:
+                raise ValueError(f"duplicate initial condition {dup!r}")
+        return self
+
+    def initial_labels(self) -> list[str]:
+        return list(self.initial_conditions) if self.initial_conditions else [
+            str(i + 1) for i in range(self.trials)
+        ]
+
+
+class Level(Model):
+    id: Ident
+    title: str
+    setup: str = ""
+    magnitude: float | None = None
+    unit: str | None = None
+    sim: dict[str, Any] | None = None
+
+
+class Condition(Model):
+    id: Ident
+    title: str
+    score: Score | None = Field(None, description="Overrides the task's score under this condition")
+    setup: str = ""
+    tasks: list[Ident] | None = Field(None, description="Tasks run under this condition (default all)")
+    levels: list[Level] = Field(default_factory=list)
+    sim: dict[str, Any] | None = None
+
+    @field_validator("levels")
+    @classmethod
+    def _unique_levels(cls, v: list[Level]) -> list[Level]:
+        dup = _first_duplicate([lv.id for lv in v])
+        if dup:
+            raise ValueError(f"duplicate level id {dup!r}")
+        return v
+
+    def effective_levels(self) -> list[Level]:
+        """A condition without levels has one implicit level named after it."""
+        if self.levels:
+            return list(self.levels)
+        return [Level(id=self.id, title=self.title, setup=self.setup, sim=self.sim)]
+
+
+class Policies(Model):
+    baseline: Ident
+    compare: list[Ident] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _distinct(self) -> "Policies":
+        dup = _first_duplicate([self.baseline, *self.compare])
+        if dup:
+            raise ValueError(f"policy {dup!r} is listed twice (baseline and compare must differ)")
+        return self
+
+    @property
+    def all(self) -> list[str]:
+        return [self.baseline, *self.compare]
+
+
+class Protocol(Model):
+    schema_version: Literal[1] = Field(SCHEMA_VERSION, description="Protocol format version")
+    name: Ident
+    version: str = Field(min_length=1, description="Protocol revision; bump it when you edit")
+    description: str = ""
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    policies: Policies
+    blinding: bool = True
+    failure_tags: list[Ident] = Field(default_factory=list)
+    tasks: list[Task] = Field(min_length=1)
+    conditions: list[Condition] = Field(default_factory=list)
+    sim: dict[str, Any] | None = None
+
+    @field_validator("version", mode="before")
+    @classmethod
+    def _version_as_text(cls, v: Any) -> Any:
+        return str(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> "Protocol":
+        for label, ids in (
+            ("task id", [t.id for t in self.tasks]),
+            ("condition id", [c.id for c in self.conditions]),
+            ("failure tag", list(self.failure_tags)),
+        ):
+            dup = _first_duplicate(ids)
+            if dup:
+                raise ValueError(f"duplicate {label} {dup!r}")
+        known = {t.id for t in self.tasks}
+        for c in self.conditions:
+            for t in c.tasks or []:
+                if t not in known:
+                    raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
+        return self
+
+    def task(self, task_id: str) -> Task:
+        return next(t for t in self.tasks if t.id == task_id)
+
+    def condition(self, condition_id: str) -> Condition:
+        return next(c for c in self.conditions if c.id == condition_id)
+
+    def cells(self) -> list["Cell"]:
+        """Task × condition level, in declaration order."""
+        if not self.conditions:
+            return [Cell(task=t, condition=None, level=None) for t in self.tasks]
+        out = []
+        for c in self.conditions:
+            for lv in c.effective_levels():
+                for t in self.tasks:
+                    if c.tasks is None or t.id in c.tasks:
+                        out.append(Cell(task=t, condition=c, level=lv))
+        return out
+
+
+class Cell(BaseModel):
+    """One task under one condition level; the unit of every comparison."""
+
+    model_config = ConfigDict(frozen=True)
+    task: Task
+    condition: Condition | None
+    level: Level | None
+
+    @property
+    def key(self) -> tuple[str, str | None, str | None]:
+        return (self.task.id, self.condition.id if self.condition else None,
+                self.level.id if self.level else None)
+
+    @property
+    def score(self) -> BinaryScore | RingsScore | StagesScore:
+        if self.condition is not None and self.condition.score is not None:
+            return self.condition.score
+        return self.task.score
+
+
+def _first_duplicate(items: list[str]) -> str | None:
+    seen: set[str] = set()
+    for item in items:
+        if item in seen:
+            return item
+        seen.add(item)
+    return None

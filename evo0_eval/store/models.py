@@ -1,0 +1,123 @@
+"""SQLAlchemy 2 models. Outcomes and events are append-only; a trial row only caches
+which outcome is current, so every report can be rebuilt from the audit."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import JSON, Boolean, DateTime, ForeignKey, Index, Integer, String, Text
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+PENDING, DONE, INVALID = "pending", "done", "invalid"
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class Campaign(Base):
+    __tablename__ = "campaigns"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    protocol_name: Mapped[str] = mapped_column(String(64), index=True)
+    protocol_version: Mapped[str] = mapped_column(String(64))
+    protocol_sha256: Mapped[str] = mapped_column(String(64))
+    protocol_json: Mapped[str] = mapped_column(Text, doc="resolved protocol, canonical JSON")
+    protocol_source: Mapped[str] = mapped_column(Text, doc="the YAML file's text as loaded")
+    protocol_path: Mapped[str] = mapped_column(Text, default="")
+    seed: Mapped[int] = mapped_column(Integer)
+    app_version: Mapped[str] = mapped_column(String(32))
+    backend: Mapped[str] = mapped_column(String(16), default="operator")
+    created_at: Mapped[datetime] = mapped_column(DateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+
+    trials: Mapped[list["Trial"]] = relationship(back_populates="campaign", order_by="Trial.seq")
+
+
+class Trial(Base):
+    __tablename__ = "trials"
+    __table_args__ = (
+        Index("ix_trials_campaign_seq", "campaign_id", "seq", unique=True),
+        Index("ix_trials_campaign_status", "campaign_id", "status"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
+    seq: Mapped[int] = mapped_column(Integer, doc="position in the execution order")
+    task: Mapped[str] = mapped_column(String(64))
+    condition: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    level: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    initial: Mapped[str] = mapped_column(String(128))
+    initial_index: Mapped[int] = mapped_column(Integer)
+    policy: Mapped[str] = mapped_column(String(64))
+    code: Mapped[str] = mapped_column(String(16))
+    pair: Mapped[int] = mapped_column(Integer)
+    status: Mapped[str] = mapped_column(String(16), default=PENDING)
+    replaces_id: Mapped[int | None] = mapped_column(ForeignKey("trials.id"), nullable=True)
+    outcome_id: Mapped[int | None] = mapped_column(
+        ForeignKey("outcomes.id", use_alter=True, name="fk_trial_outcome"), nullable=True
+    )
+    binding: Mapped[str | None] = mapped_column(Text, nullable=True, doc="policy URI (sim)")
+    artifact: Mapped[str | None] = mapped_column(Text, nullable=True, doc="video or log path")
+    invalid_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+
+    campaign: Mapped[Campaign] = relationship(back_populates="trials")
+    outcome: Mapped["Outcome | None"] = relationship(foreign_keys=[outcome_id])
+
+
+class Outcome(Base):
+    """One version of a trial's score. Never updated; an amend writes a new version."""
+
+    __tablename__ = "outcomes"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id"), index=True)
+    version: Mapped[int] = mapped_column(Integer)
+    success: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    score: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    tags: Mapped[list] = mapped_column(JSON, default=list)
+    notes: Mapped[str] = mapped_column(Text, default="")
+    operator: Mapped[str] = mapped_column(String(64))
+    started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    recorded_at: Mapped[datetime] = mapped_column(DateTime)
+    reason: Mapped[str | None] = mapped_column(Text, nullable=True, doc="why it was amended")
+    extra: Mapped[dict] = mapped_column(JSON, default=dict, doc="backend details, e.g. latency")
+
+    stages: Mapped[list["OutcomeStage"]] = relationship(order_by="OutcomeStage.position")
+
+
+class OutcomeStage(Base):
+    __tablename__ = "outcome_stages"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    outcome_id: Mapped[int] = mapped_column(ForeignKey("outcomes.id"), index=True)
+    position: Mapped[int] = mapped_column(Integer)
+    stage: Mapped[str] = mapped_column(String(64))
+    passed: Mapped[bool] = mapped_column(Boolean)
+
+
+class Event(Base):
+    """Append-only audit: created, score, undo, amend, invalidate, replace."""
+
+    __tablename__ = "events"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"), index=True)
+    trial_id: Mapped[int | None] = mapped_column(ForeignKey("trials.id"), nullable=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    operator: Mapped[str] = mapped_column(String(64))
+    at: Mapped[datetime] = mapped_column(DateTime)
+    payload: Mapped[dict] = mapped_column(JSON, default=dict)
+
+
+class Lock(Base):
+    """Who is running a campaign now; a lock whose process is gone is taken over."""
+
+    __tablename__ = "locks"
+
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"), primary_key=True)
+    holder: Mapped[str] = mapped_column(String(128))
+    host: Mapped[str] = mapped_column(String(128))
+    pid: Mapped[int] = mapped_column(Integer)
+    heartbeat: Mapped[datetime] = mapped_column(DateTime)
