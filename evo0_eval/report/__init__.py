@@ -1,0 +1,1 @@
+"""Reports: statistics, the paper's reference data, table layouts and renderers."""

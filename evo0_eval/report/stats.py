@@ -1,0 +1,279 @@
+"""Statistics for binary cells: pure functions over counts, every number from scipy/statsmodels.
+
+Conventions: policy "1" is the compared policy, "0" the baseline; ``diff = p1 - p0``.
+Exact tests run when both arms together hold at most ``EXACT_MAX_N`` trials; above that an
+asymptotic test runs instead, and every result names the test it used in ``test``.
+
+Boschloo's test treats the two arms as independent binomials with fixed trial numbers, so the
+2x2 table handed to scipy has one *column* per arm (scipy's convention); a row-per-arm table
+would condition on the success total instead and give a different (wrong) p-value.
+
+Ring-score statistics live in :mod:`evo0_eval.report.stats_rings` and are re-exported here.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+MIN_N = 5
+"""Arms with fewer trials than this get no p-value: the test could not reach significance."""
+
+EXACT_MAX_N = 160
+"""Largest ``n1 + n0`` for which Boschloo's exact test runs.
+
+Boschloo enumerates all (n1+1)(n0+1) tables for each nuisance value, so its cost grows
+quadratically. Measured with scipy 1.17 on the 2-core dev machine (balanced arms, two-sided):
+n1+n0 = 120 -> 16 ms, 160 -> 28 ms, 200 -> 75 ms, 400 -> 430 ms. 160 keeps one call well
+under 50 ms, so a report with dozens of cells stays interactive.
+"""
+
+EXACT_TEST = "boschloo-exact two-sided"
+ASYMPTOTIC_TEST = "score z-test two-sided (asymptotic)"
+
+
+def insufficient(min_n: int = MIN_N) -> str:
+    """The ``test`` label of a cell that gets no p-value."""
+    return f"insufficient trials (n<{min_n})"
+
+
+@dataclass(frozen=True)
+class BinaryComparison:
+    diff: float
+    diff_ci_low: float
+    diff_ci_high: float
+    p_value: float | None
+    test: str
+
+
+@dataclass(frozen=True)
+class PooledResult:
+    p_value: float | None
+    test: str
+    odds_ratio: float | None  # Mantel-Haenszel pooled odds ratio; None when not finite
+
+
+def _check_counts(k: int, n: int) -> None:
+    if not (0 <= k <= n):
+        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
+
+
+def wilson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
+    """Wilson score interval; honest coverage even at k = 0 or k = n, unlike the Wald interval."""
+    _check_counts(k, n)
+    if n == 0:
+        return (math.nan, math.nan)
+    from statsmodels.stats.proportion import proportion_confint
+
+    low, high = proportion_confint(k, n, alpha=alpha, method="wilson")
+    return (float(max(low, 0.0)), float(min(high, 1.0)))
+
+
+def _table(k1: int, n1: int, k0: int, n0: int) -> list[list[int]]:
+    """Column per arm (compared first), rows success/failure: scipy's Boschloo layout."""
+    return [[k1, k0], [n1 - k1, n0 - k0]]
+
+
+def _no_variation(k1: int, n1: int, k0: int, n0: int) -> bool:
+    """All trials succeeded or all failed: every test statistic is 0/0, the data say nothing."""
+    return k1 + k0 in (0, n1 + n0)
+
+
+def newcombe_diff_ci(k1: int, n1: int, k0: int, n0: int, alpha: float = 0.05) -> tuple[float, float]:
+    """Newcombe hybrid-score interval for p1 - p0 (nan when an arm is empty)."""
+    if n1 == 0 or n0 == 0:
+        return (math.nan, math.nan)
+    from statsmodels.stats.proportion import confint_proportions_2indep
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # statsmodels' unused odds ratio at k=n
+        low, high = confint_proportions_2indep(
+            k1, n1, k0, n0, method="newcomb", compare="diff", alpha=alpha
+        )
+    return (float(low), float(high))
+
+
+def _score_test(k1: int, n1: int, k0: int, n0: int, alternative: str) -> float:
+    from statsmodels.stats.proportion import test_proportions_2indep
+
+    if _no_variation(k1, n1, k0, n0):
+        return 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # unused ratio/odds side results at k=0
+        res = test_proportions_2indep(
+            k1, n1, k0, n0, method="score", compare="diff", alternative=alternative
+        )
+    return float(res.pvalue)
+
+
+def _boschloo(k1: int, n1: int, k0: int, n0: int, alternative: str) -> float:
+    from scipy.stats import boschloo_exact
+
+    if _no_variation(k1, n1, k0, n0):
+        return 1.0  # the only table with these margins: scipy agrees, skip the search
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = boschloo_exact(_table(k1, n1, k0, n0), alternative=alternative)
+    return float(min(max(res.pvalue, 0.0), 1.0))
+
+
+def _two_sided_p(k1: int, n1: int, k0: int, n0: int) -> tuple[float, str]:
+    if n1 + n0 <= EXACT_MAX_N:
+        return _boschloo(k1, n1, k0, n0, "two-sided"), EXACT_TEST
+    return _score_test(k1, n1, k0, n0, "two-sided"), ASYMPTOTIC_TEST
+
+
+def compare_binary(k1: int, n1: int, k0: int, n0: int, *, alpha: float = 0.05) -> BinaryComparison:
+    """Compared policy (k1/n1) vs baseline (k0/n0): difference, Newcombe CI, two-sided p."""
+    _check_counts(k1, n1)
+    _check_counts(k0, n0)
+    diff = k1 / n1 - k0 / n0 if n1 and n0 else math.nan
+    low, high = newcombe_diff_ci(k1, n1, k0, n0, alpha)
+    if min(n1, n0) < MIN_N:
+        return BinaryComparison(diff, low, high, None, insufficient())
+    p, test = _two_sided_p(k1, n1, k0, n0)
+    return BinaryComparison(diff, low, high, p, test)
+
+
+def holm(p_values: list[float | None]) -> list[float | None]:
+    """Holm step-down adjustment over the non-None p-values; None (and nan) pass through.
+
+    The family is exactly the non-None entries, so callers decide (and report) what it covers.
+    """
+    idx = [i for i, p in enumerate(p_values) if p is not None and not math.isnan(p)]
+    out: list[float | None] = [None] * len(p_values)
+    if not idx:
+        return out
+    for i in idx:
+        if not 0.0 <= p_values[i] <= 1.0:  # type: ignore[operator]
+            raise ValueError(f"p-value out of [0, 1]: {p_values[i]}")
+    from statsmodels.stats.multitest import multipletests
+
+    adjusted = multipletests([p_values[i] for i in idx], method="holm")[1]
+    for i, p in zip(idx, adjusted):
+        out[i] = float(p)
+    return out
+
+
+def posterior_prob_better(k1: int, n1: int, k0: int, n0: int) -> float:
+    """P(theta1 > theta0) under independent Beta(1+k, 1+n-k) posteriors (uniform priors).
+
+    Integrates pdf1(x) * cdf0(x) with adaptive quadrature over the range that holds all but
+    ~1e-14 of posterior 1's mass, with break points at both posterior means so narrow peaks
+    (large n) are not stepped over. Deterministic, accurate to ~1e-9.
+    """
+    _check_counts(k1, n1)
+    _check_counts(k0, n0)
+    from scipy import integrate
+    from scipy.stats import beta
+
+    a1, b1, a0, b0 = 1 + k1, 1 + n1 - k1, 1 + k0, 1 + n0 - k0
+    if (a1, b1) == (a0, b0):
+        return 0.5
+    lo, hi = float(beta.ppf(1e-15, a1, b1)), float(beta.isf(1e-15, a1, b1))
+    points = sorted({min(max(m, lo), hi) for m in (a1 / (a1 + b1), a0 / (a0 + b0))})
+
+    def integrand(x: float) -> float:
+        return float(beta.pdf(x, a1, b1) * beta.cdf(x, a0, b0))
+
+    value, _ = integrate.quad(
+        integrand, lo, hi, points=points, epsabs=1e-12, epsrel=1e-10, limit=400
+    )
+    return float(min(max(value, 0.0), 1.0))
+
+
+def mcnemar_exact(pairs: Sequence[tuple[bool, bool]]) -> float | None:
+    """Exact McNemar p over (policy, baseline) outcomes from the same initial condition.
+
+    None with fewer than MIN_N pairs. No discordant pair gives p = 1.
+    """
+    if len(pairs) < MIN_N:
+        return None
+    from statsmodels.stats.contingency_tables import mcnemar
+
+    both = sum(1 for a, b in pairs if a and b)
+    only1 = sum(1 for a, b in pairs if a and not b)
+    only0 = sum(1 for a, b in pairs if b and not a)
+    neither = len(pairs) - both - only1 - only0
+    return float(mcnemar([[both, only1], [only0, neither]], exact=True).pvalue)
+
+
+def pooled_stratified(strata: Sequence[tuple[int, int, int, int]]) -> PooledResult:
+    """Cochran-Mantel-Haenszel test (continuity-corrected) across a table's binary cells.
+
+    Each stratum is (k1, n1, k0, n0). Strata with an empty arm (zero row) or without variation
+    (all successes or all failures: zero column) carry no information under the CMH null and
+    would make statsmodels divide by zero, so they are dropped and the count is named in
+    ``test``. Nothing informative left gives p=None with the reason.
+    """
+    for k1, n1, k0, n0 in strata:
+        _check_counts(k1, n1)
+        _check_counts(k0, n0)
+    used = [s for s in strata if s[1] > 0 and s[3] > 0 and not _no_variation(*s)]
+    name = f"cochran-mantel-haenszel (continuity-corrected; {len(used)} of {len(strata)} strata informative)"
+    if not used:
+        why = "no strata" if not strata else "no informative strata (empty arm or no variation)"
+        return PooledResult(None, f"cochran-mantel-haenszel: {why}", None)
+    from statsmodels.stats.contingency_tables import StratifiedTable
+
+    tables = [[[k1, n1 - k1], [k0, n0 - k0]] for k1, n1, k0, n0 in used]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        st = StratifiedTable([_as_array(t) for t in tables])
+        p = float(st.test_null_odds(correction=True).pvalue)
+        odds = float(st.oddsratio_pooled)
+    return PooledResult(min(max(p, 0.0), 1.0), name, odds if math.isfinite(odds) else None)
+
+
+def _as_array(table: list[list[int]]) -> Any:
+    import numpy as np
+
+    return np.asarray(table, dtype=float)
+
+
+def one_sided_drop(k_base: int, n_base: int, k_cand: int, n_cand: int) -> tuple[float | None, str]:
+    """p-value for "the candidate's success rate is LOWER than the baseline campaign's".
+
+    Boschloo with the candidate in the first column and ``alternative="less"`` (H1: p_cand <
+    p_base); score test (``alternative="smaller"``) above EXACT_MAX_N.
+    """
+    _check_counts(k_base, n_base)
+    _check_counts(k_cand, n_cand)
+    if min(n_base, n_cand) < MIN_N:
+        return None, insufficient()
+    if n_base + n_cand <= EXACT_MAX_N:
+        return _boschloo(k_cand, n_cand, k_base, n_base, "less"), "boschloo-exact one-sided (lower)"
+    return (_score_test(k_cand, n_cand, k_base, n_base, "smaller"),
+            "score z-test one-sided (lower, asymptotic)")
+
+
+def consistency(k: int, n: int, k_ref: int, n_ref: int) -> tuple[float | None, str]:
+    """Two-sided exact test that a reproduction's k/n is consistent with a published k_ref/n_ref.
+
+    Boschloo up to EXACT_MAX_N trials in total, Fisher's exact test (cheap at any size) above.
+    A small p says the reproduction differs from the paper.
+    """
+    _check_counts(k, n)
+    _check_counts(k_ref, n_ref)
+    if min(n, n_ref) < MIN_N:
+        return None, insufficient()
+    if n + n_ref <= EXACT_MAX_N:
+        return _boschloo(k, n, k_ref, n_ref, "two-sided"), EXACT_TEST
+    from scipy.stats import fisher_exact
+
+    p = fisher_exact(_table(k, n, k_ref, n_ref), alternative="two-sided").pvalue
+    return float(min(p, 1.0)), "fisher-exact two-sided"
+
+
+_RING_NAMES = {"RingComparison", "compare_rings", "ring_mean_ci"}
+
+
+def __getattr__(name: str) -> Any:
+    """Re-export the ring statistics lazily (avoids a circular import with stats_rings)."""
+    if name in _RING_NAMES:
+        from evo0_eval.report import stats_rings
+
+        return getattr(stats_rings, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

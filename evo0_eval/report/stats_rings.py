@@ -1,0 +1,154 @@
+"""Statistics for ordinal ring scores (0..max): bootstrap means, Brunner-Munzel comparisons.
+
+Ring scores are ordinal with many ties, so the comparison test is Brunner-Munzel (no equal
+variance or continuity assumption); means get bootstrap intervals because a 0-5 score's mean
+is far from normal at n = 15. Scores are never pooled with success rates.
+All resampling uses the caller's ``numpy.random.Generator``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from evo0_eval.report.stats import MIN_N, insufficient
+
+BM_TEST = "brunner-munzel two-sided (t approximation)"
+PERMUTATION_TEST = (
+    "permutation test on mean ranks two-sided "
+    "(brunner-munzel undefined: no within-group spread)"
+)
+ALL_EQUAL_TEST = "no test: all scores equal (p = 1)"
+
+
+@dataclass(frozen=True)
+class RingComparison:
+    diff: float
+    diff_ci_low: float
+    diff_ci_high: float
+    p_value: float | None
+    test: str
+
+
+def _bootstrap_ci(
+    data: tuple[Any, ...], statistic: Callable[..., Any], rng: Any, n_resamples: int, alpha: float
+) -> tuple[float, float]:
+    """BCa interval; percentile where BCa is undefined (e.g. a near-degenerate sample)."""
+    from scipy.stats import bootstrap
+
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = bootstrap(
+                data, statistic, n_resamples=n_resamples, confidence_level=1 - alpha,
+                method=method, vectorized=True, rng=rng,
+            )
+        low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+        if math.isfinite(low) and math.isfinite(high):
+            return (low, high)
+    return (math.nan, math.nan)
+
+
+def _mean(x: Any, axis: int = -1) -> Any:
+    import numpy as np
+
+    return np.mean(x, axis=axis)
+
+
+def _mean_diff(x: Any, y: Any, axis: int = -1) -> Any:
+    import numpy as np
+
+    return np.mean(x, axis=axis) - np.mean(y, axis=axis)
+
+
+def ring_mean_ci(
+    scores: Sequence[int], *, rng: Any, n_resamples: int = 2000, alpha: float = 0.05
+) -> tuple[float, float, float]:
+    """(mean, low, high) with a BCa bootstrap interval.
+
+    Empty -> all nan; one score -> (score, nan, nan); a constant sample -> the zero-width
+    interval (mean, mean, mean), which is what resampling it gives.
+    """
+    import numpy as np
+
+    x = np.asarray(scores, dtype=float)
+    if x.size == 0:
+        return (math.nan, math.nan, math.nan)
+    mean = float(x.mean())
+    if x.size == 1:
+        return (mean, math.nan, math.nan)
+    if np.all(x == x[0]):
+        return (mean, mean, mean)
+    low, high = _bootstrap_ci((x,), _mean, rng, n_resamples, alpha)
+    return (mean, low, high)
+
+
+def _diff_ci(x: Any, y: Any, rng: Any, n_resamples: int, alpha: float) -> tuple[float, float]:
+    import numpy as np
+
+    if x.size < 2 or y.size < 2:
+        return (math.nan, math.nan)
+    if np.all(x == x[0]) and np.all(y == y[0]):
+        d = float(x[0] - y[0])
+        return (d, d)
+    return _bootstrap_ci((x, y), _mean_diff, rng, n_resamples, alpha)
+
+
+def _rank_permutation_p(x: Any, y: Any, rng: Any, n_resamples: int) -> float:
+    """Two-sided permutation p on the difference of mean ranks (exact when few partitions)."""
+    import numpy as np
+    from scipy.stats import permutation_test, rankdata
+
+    def statistic(a: Any, b: Any, axis: int = -1) -> Any:
+        ranks = rankdata(np.concatenate([a, b], axis=axis), axis=axis)
+        na = a.shape[axis]
+        return ranks[..., :na].mean(axis=-1) - ranks[..., na:].mean(axis=-1)
+
+    res = permutation_test(
+        (x, y), statistic, permutation_type="independent", vectorized=True,
+        n_resamples=max(n_resamples, 9999), alternative="two-sided", rng=rng,
+    )
+    return float(min(res.pvalue, 1.0))
+
+
+def _ring_p(x: Any, y: Any, rng: Any, n_resamples: int) -> tuple[float, str]:
+    import numpy as np
+    from scipy.stats import brunnermunzel
+
+    pooled = np.concatenate([x, y])
+    if np.all(pooled == pooled[0]):
+        return 1.0, ALL_EQUAL_TEST
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = brunnermunzel(x, y, alternative="two-sided", distribution="t")
+    if math.isfinite(res.pvalue):
+        return float(res.pvalue), BM_TEST
+    return _rank_permutation_p(x, y, rng, n_resamples), PERMUTATION_TEST
+
+
+def compare_rings(
+    scores1: Sequence[int],
+    scores0: Sequence[int],
+    *,
+    rng: Any,
+    n_resamples: int = 2000,
+    alpha: float = 0.05,
+) -> RingComparison:
+    """Compared policy's ring scores (1) vs the baseline's (0).
+
+    diff = mean1 - mean0 with a bootstrap interval; two-sided Brunner-Munzel p. When the
+    Brunner-Munzel variance estimate is zero (e.g. 5,5,5 vs 0,0,0) its statistic is infinite
+    and scipy returns nan, so a permutation test on mean ranks answers instead (named in test).
+    """
+    import numpy as np
+
+    x = np.asarray(scores1, dtype=float)
+    y = np.asarray(scores0, dtype=float)
+    diff = float(x.mean() - y.mean()) if x.size and y.size else math.nan
+    low, high = _diff_ci(x, y, rng, n_resamples, alpha)
+    if min(x.size, y.size) < MIN_N:
+        return RingComparison(diff, low, high, None, insufficient())
+    p, test = _ring_p(x, y, rng, n_resamples)
+    return RingComparison(diff, low, high, p, test)
