@@ -16,8 +16,9 @@ from typing import Any, Callable, Sequence
 from evo0_eval.report.stats import MIN_N, insufficient
 
 BM_TEST = "brunner-munzel two-sided (t approximation)"
+PERMUTATION_RESAMPLES = 9999
 PERMUTATION_TEST = (
-    "permutation test on mean ranks two-sided "
+    "permutation test on mean ranks two-sided, {how} "
     "(brunner-munzel undefined: no within-group spread)"
 )
 ALL_EQUAL_TEST = "no test: all scores equal (p = 1)"
@@ -96,8 +97,12 @@ def _diff_ci(x: Any, y: Any, rng: Any, n_resamples: int, alpha: float) -> tuple[
     return _bootstrap_ci((x, y), _mean_diff, rng, n_resamples, alpha)
 
 
-def _rank_permutation_p(x: Any, y: Any, rng: Any, n_resamples: int) -> float:
-    """Two-sided permutation p on the difference of mean ranks (exact when few partitions)."""
+def _rank_permutation_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
+    """Two-sided permutation p on the difference of mean ranks.
+
+    Exact when the partitions number at most PERMUTATION_RESAMPLES (scipy enumerates them),
+    else Monte Carlo, whose p is never below 1/(resamples+1): conservative, never zero.
+    """
     import numpy as np
     from scipy.stats import permutation_test, rankdata
 
@@ -108,12 +113,14 @@ def _rank_permutation_p(x: Any, y: Any, rng: Any, n_resamples: int) -> float:
 
     res = permutation_test(
         (x, y), statistic, permutation_type="independent", vectorized=True,
-        n_resamples=max(n_resamples, 9999), alternative="two-sided", rng=rng,
+        n_resamples=PERMUTATION_RESAMPLES, alternative="two-sided", rng=rng,
     )
-    return float(min(res.pvalue, 1.0))
+    exact = math.comb(x.size + y.size, x.size) <= PERMUTATION_RESAMPLES
+    how = "exact" if exact else f"monte carlo {PERMUTATION_RESAMPLES} resamples"
+    return float(min(res.pvalue, 1.0)), PERMUTATION_TEST.format(how=how)
 
 
-def _ring_p(x: Any, y: Any, rng: Any, n_resamples: int) -> tuple[float, str]:
+def _ring_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
     import numpy as np
     from scipy.stats import brunnermunzel
 
@@ -125,7 +132,7 @@ def _ring_p(x: Any, y: Any, rng: Any, n_resamples: int) -> tuple[float, str]:
         res = brunnermunzel(x, y, alternative="two-sided", distribution="t")
     if math.isfinite(res.pvalue):
         return float(res.pvalue), BM_TEST
-    return _rank_permutation_p(x, y, rng, n_resamples), PERMUTATION_TEST
+    return _rank_permutation_p(x, y, rng)
 
 
 def compare_rings(
@@ -150,5 +157,5 @@ def compare_rings(
     low, high = _diff_ci(x, y, rng, n_resamples, alpha)
     if min(x.size, y.size) < MIN_N:
         return RingComparison(diff, low, high, None, insufficient())
-    p, test = _ring_p(x, y, rng, n_resamples)
+    p, test = _ring_p(x, y, rng)
     return RingComparison(diff, low, high, p, test)
