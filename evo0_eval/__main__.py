@@ -1,0 +1,3 @@
+from evo0_eval.cli.main import main
+
+main()

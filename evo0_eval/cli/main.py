@@ -1,0 +1,46 @@
+"""The `evo0-eval` entry point: registers command groups and turns UserError into one line."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+app = typer.Typer(
+    name="evo0-eval",
+    help="Rigorous, repeatable evaluation of robot policies: declarative protocols, a blinded "
+         "operator CLI, a durable trial store, honest statistics and a MuJoCo sim backend.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+def _register_commands() -> None:
+    from evo0_eval.cli import campaign_cmds, protocol_cmds, run_cmds
+
+    protocol_cmds.register(app)
+    run_cmds.register(app)
+    campaign_cmds.register(app)
+    # Other command groups register here, one line each.
+
+
+_register_commands()
+
+
+def main() -> None:
+    from evo0_eval.errors import UserError
+
+    try:
+        app()
+    except UserError as exc:
+        sys.stderr.write(f"evo0-eval: error: {exc}\n")
+        sys.exit(1)
+    except KeyboardInterrupt:
+        sys.stderr.write("evo0-eval: interrupted; nothing partial was saved\n")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""validate, schema, plan: commands that read a protocol and write nothing."""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]
+
+
+class PlanFormat(str, Enum):
+    table = "table"
+    json = "json"
+
+
+def load_checked(path: Path):
+    """Load a protocol and run the sim-block checks when it has sim blocks."""
+    from evo0_eval.errors import ProtocolErrors
+    from evo0_eval.protocol import load_protocol
+
+    loaded = load_protocol(path)
+    if _has_sim_blocks(loaded.protocol):
+        from evo0_eval.backends.sim.validate import validate_sim
+
+        errors = validate_sim(loaded)
+        if errors:
+            raise ProtocolErrors(errors)
+    return loaded
+
+
+def _has_sim_blocks(p) -> bool:
+    return p.sim is not None or any(t.sim for t in p.tasks) or any(
+        c.sim or any(lv.sim for lv in c.levels) for c in p.conditions)
+
+
+def validate(protocol: ProtocolArg) -> None:
+    """Check a protocol; print every error as FILE:LINE:COL: message (exit 1), or a summary."""
+    from evo0_eval.errors import ProtocolErrors
+
+    try:
+        loaded = load_checked(protocol)
+    except ProtocolErrors as exc:
+        for line in exc.lines:
+            sys.stderr.write(line + "\n")
+        raise typer.Exit(1) from None
+    p = loaded.protocol
+    per_policy = sum(c.task.trials for c in p.cells())
+    typer.echo(f"{protocol}: ok: {p.name} version {p.version}, {len(p.tasks)} tasks, "
+               f"{len(p.cells())} cells, {per_policy * len(p.policies.all)} trials "
+               f"({len(p.policies.all)} policies), sha256 {loaded.sha256[:12]}")
+
+
+def schema() -> None:
+    """Print the protocol JSON Schema (point your editor's YAML support at it)."""
+    from evo0_eval.protocol.schema import Protocol
+
+    doc = Protocol.model_json_schema()
+    doc = {"$schema": "https://json-schema.org/draft/2020-12/schema",
+           "$id": "https://evo0-eval.dev/protocol.schema.json",
+           "title": "evo0-eval protocol", **doc}
+    doc["properties"]["include"] = {
+        "description": "Protocol file(s) this one extends; local keys win",
+        "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}}]}
+    typer.echo(json.dumps(doc, indent=2))
+
+
+def plan(
+    protocol: ProtocolArg,
+    seed: Annotated[int | None, typer.Option(help="Override the protocol's seed.")] = None,
+    format: Annotated[PlanFormat, typer.Option("--format", help="table or json.")] = PlanFormat.table,
+    reveal: Annotated[bool, typer.Option(help="Show which policy runs (coordinators only).")] = False,
+) -> None:
+    """Print the seeded, counterbalanced, blinded schedule in execution order."""
+    from evo0_eval.schedule.planner import plan as make_plan
+
+    loaded = load_checked(protocol)
+    trials = make_plan(loaded.protocol, seed)
+    if format is PlanFormat.json:
+        keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
+        typer.echo(json.dumps([{k: getattr(t, k) for k in keys} for t in trials], indent=1))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table("#", "task", "condition", "level", "initial", "code",
+                  *(["policy"] if reveal else []), title=f"{loaded.protocol.name} plan")
+    for t in trials:
+        row = [str(t.seq + 1), t.task, t.condition or "", t.level or "", t.initial, t.code]
+        table.add_row(*row, *([t.policy] if reveal else []))
+    Console().print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(validate)
+    app.command()(schema)
+    app.command()(plan)

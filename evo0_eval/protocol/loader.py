@@ -1,0 +1,173 @@
+"""Load a protocol file: resolve `include:`, validate, and report every error with its location.
+
+Merge rule (as lm-evaluation-harness, but typed): local keys win; mappings merge key by key;
+lists of items with an `id` (tasks, conditions, levels) merge item by item on `id`, new ids
+appended; any other list is replaced whole. Include cycles are errors.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from evo0_eval.errors import ProtocolErrors
+from evo0_eval.protocol.schema import Protocol
+from evo0_eval.protocol.validation import (
+    duplicate_id_errors,
+    extra_checks,
+    format_validation_error,
+)
+from evo0_eval.protocol.yamlnodes import Located, Path_, read_yaml_file
+
+
+@dataclass
+class LoadedProtocol:
+    protocol: Protocol
+    path: Path
+    source_text: str
+    canonical_json: str
+    sha256: str
+    where: dict[Path_, str] = field(default_factory=dict, repr=False)
+
+    def locate(self, path: tuple[str | int, ...]) -> str:
+        """FILE:LINE:COL of the deepest known prefix of `path` (for later validators)."""
+        for cut in range(len(path), -1, -1):
+            if path[:cut] in self.where:
+                return self.where[path[:cut]]
+        return f"{self.path}:1:1"
+
+
+def load_protocol(path: str | os.PathLike) -> LoadedProtocol:
+    """Load and validate; raise ProtocolErrors listing every problem found."""
+    file = Path(path)
+    merged = _resolve(file, stack=())
+    if merged.errors:
+        raise ProtocolErrors(merged.errors)
+    if not isinstance(merged.data, dict):
+        raise ProtocolErrors([f"{merged.where.get((), str(file) + ':1:1')}: a protocol must be a mapping"])
+    errors = duplicate_id_errors(merged)
+    try:
+        protocol = Protocol.model_validate(merged.data)
+    except ValidationError as exc:
+        errors.extend(format_validation_error(exc, merged))
+        raise ProtocolErrors(_dedupe(errors)) from None
+    errors.extend(extra_checks(protocol, merged))
+    if errors:
+        raise ProtocolErrors(_dedupe(errors))
+    canonical = canonical_json(protocol)
+    return LoadedProtocol(
+        protocol=protocol,
+        path=file,
+        source_text=file.read_text(encoding="utf-8"),
+        canonical_json=canonical,
+        sha256=hashlib.sha256(canonical.encode()).hexdigest(),
+        where=merged.where,
+    )
+
+
+def canonical_json(protocol: Protocol) -> str:
+    return json.dumps(protocol.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+
+def protocol_from_json(text: str) -> Protocol:
+    return Protocol.model_validate(json.loads(text))
+
+
+def _resolve(file: Path, stack: tuple[Path, ...]) -> Located:
+    shown = str(file)
+    located = read_yaml_file(file, shown)
+    if located.errors or not isinstance(located.data, dict) or "include" not in located.data:
+        return located
+    includes = located.data.pop("include")
+    inc_where = located.where.get(("include",), f"{shown}:1:1")
+    names = includes if isinstance(includes, list) else [includes]
+    base = Located(data={})
+    for name in names:
+        if not isinstance(name, str):
+            located.errors.append(f"{inc_where}: include must be a file name or a list of them")
+            continue
+        target = (file.parent / name).resolve()
+        if target in stack or target == file.resolve():
+            chain = " -> ".join(str(p) for p in (*stack, file.resolve(), target))
+            located.errors.append(f"{inc_where}: include cycle: {chain}")
+            continue
+        if not target.exists():
+            located.errors.append(f"{inc_where}: included file not found: {name}")
+            continue
+        included = _resolve(target, stack + (file.resolve(),))
+        located.errors.extend(included.errors)
+        if isinstance(included.data, dict):
+            base = _merge_located(base, included)
+    if located.errors:
+        return Located(data=None, errors=located.errors)
+    return _merge_located(base, located)
+
+
+def _merge_located(base: Located, top: Located) -> Located:
+    where = dict(base.where)
+    key_where = dict(base.key_where)
+    data = _merge(base.data, top.data, (), where, top.where, key_where, top.key_where)
+    return Located(data=data, where=where, key_where=key_where, errors=base.errors + top.errors)
+
+
+def _merge(low: Any, high: Any, path: Path_, where, high_where, key_where, high_key_where) -> Any:
+    def take(p: Path_, src_p: Path_) -> None:
+        for table, src in ((where, high_where), (key_where, high_key_where)):
+            for k, v in src.items():
+                if k[: len(src_p)] == src_p:
+                    table[p + k[len(src_p):]] = v
+
+    if isinstance(low, dict) and isinstance(high, dict):
+        out = dict(low)
+        for key, value in high.items():
+            if key in low:
+                out[key] = _merge(low[key], value, path + (key,), where, high_where,
+                                  key_where, high_key_where)
+            else:
+                out[key] = value
+                take(path + (key,), path + (key,))
+        return out
+    if _is_id_list(low) and _is_id_list(high):
+        return _merge_id_lists(low, high, path, where, high_where, key_where, high_key_where, take)
+    for table in (where, key_where):
+        for k in [k for k in table if k[: len(path)] == path and len(k) > len(path)]:
+            del table[k]
+    take(path, path)
+    return high
+
+
+def _merge_id_lists(low, high, path, where, high_where, key_where, high_key_where, take):
+    index = {item["id"]: i for i, item in enumerate(low)}
+    out = list(low)
+    for j, item in enumerate(high):
+        if item["id"] in index:
+            i = index[item["id"]]
+            remapped = {path + (i,) + k[len(path) + 1:]: v for k, v in high_where.items()
+                        if k[: len(path) + 1] == path + (j,)}
+            remapped_keys = {path + (i,) + k[len(path) + 1:]: v for k, v in high_key_where.items()
+                             if k[: len(path) + 1] == path + (j,)}
+            out[i] = _merge(low[i], item, path + (i,), where, remapped, key_where, remapped_keys)
+        else:
+            new_i = len(out)
+            out.append(item)
+            for table, src in ((where, high_where), (key_where, high_key_where)):
+                for k, v in src.items():
+                    if k[: len(path) + 1] == path + (j,):
+                        table[path + (new_i,) + k[len(path) + 1:]] = v
+    return out
+
+
+def _is_id_list(value: Any) -> bool:
+    return isinstance(value, list) and bool(value) and all(
+        isinstance(v, dict) and isinstance(v.get("id"), str) for v in value
+    )
+
+
+def _dedupe(lines: list[str]) -> list[str]:
+    return list(dict.fromkeys(lines))

@@ -1,0 +1,142 @@
+"""Turn pydantic errors and cross-field checks into `FILE:LINE:COL: message` lines."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from evo0_eval.protocol import schema
+from evo0_eval.protocol.suggest import did_you_mean
+from evo0_eval.protocol.yamlnodes import Located, Path_
+
+_SCORE_MODELS = {"binary": schema.BinaryScore, "rings": schema.RingsScore,
+                 "stages": schema.StagesScore}
+_LIST_ITEM_MODELS = {"tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level}
+_DICT_MODELS = {"policies": schema.Policies}
+
+
+def format_validation_error(exc: ValidationError, located: Located) -> list[str]:
+    lines = []
+    for err in exc.errors():
+        path = _data_path(err["loc"], located.data)
+        if err["type"] == "extra_forbidden":
+            lines.append(_unknown_key(path, located))
+            continue
+        where = _where(path, located)
+        dotted = _dotted(path)
+        msg = _message(err)
+        lines.append(f"{where}: {dotted + ': ' if dotted else ''}{msg}")
+    return lines
+
+
+def _message(err: dict) -> str:
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if err["type"] == "missing":
+        return "required key is missing"
+    if err["type"] == "union_tag_invalid":
+        return f"unknown score kind; expected one of {', '.join(_SCORE_MODELS)}"
+    if err["type"] == "union_tag_not_found":
+        return "score needs a 'kind' (binary, rings or stages)"
+    if err["type"] in ("greater_than_equal", "less_than_equal", "too_short", "string_pattern_mismatch"):
+        return f"{msg} (got {err.get('input')!r})"
+    return msg
+
+
+def _data_path(loc: tuple, data: Any) -> Path_:
+    """pydantic adds union tags (e.g. 'rings') to locations; keep only real data keys."""
+    path: list[str | int] = []
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            path.append(part)
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and part < len(node):
+            path.append(part)
+            node = node[part]
+        elif isinstance(node, dict) and isinstance(part, str) and part not in _SCORE_MODELS:
+            path.append(part)  # a missing key: point at its parent, name the key
+            node = None
+    return tuple(path)
+
+
+def _where(path: Path_, located: Located) -> str:
+    for cut in range(len(path), -1, -1):
+        if path[:cut] in located.where:
+            return located.where[path[:cut]]
+    return "<protocol>:1:1"
+
+
+def _dotted(path: Path_) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _unknown_key(path: Path_, located: Located) -> str:
+    key = path[-1]
+    where = located.key_where.get(path) or _where(path, located)
+    model = model_at(path[:-1], located.data)
+    hint = did_you_mean(str(key), model.model_fields) if model else ""
+    parent = _dotted(path[:-1])
+    return f"{where}: unknown key {key!r}{' in ' + parent if parent else ''}{hint}"
+
+
+def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
+    """The schema model that governs the mapping at `path` in the raw data."""
+    model: type[BaseModel] | None = schema.Protocol
+    node = data
+    for i, part in enumerate(path):
+        node = node[part] if isinstance(node, (dict, list)) else None
+        if isinstance(part, int):
+            continue
+        if part in _LIST_ITEM_MODELS and i + 1 < len(path):
+            model = _LIST_ITEM_MODELS[part]
+        elif part in _DICT_MODELS:
+            model = _DICT_MODELS[part]
+        elif part == "score":
+            kind = node.get("kind") if isinstance(node, dict) else None
+            model = _SCORE_MODELS.get(kind)
+        elif part == "sim" or part == "labels":
+            model = None
+        elif model is not None and part in model.model_fields and i == len(path) - 1:
+            model = None
+    return model
+
+
+def duplicate_id_errors(located: Located) -> list[str]:
+    """Point at the second occurrence of each duplicated id (pydantic only sees the first)."""
+    data = located.data if isinstance(located.data, dict) else {}
+    lines: list[str] = []
+    groups: list[tuple[Path_, Any, str]] = [(("tasks",), data.get("tasks"), "task id"),
+                                            (("conditions",), data.get("conditions"), "condition id")]
+    for i, cond in enumerate(data.get("conditions") or []):
+        if isinstance(cond, dict):
+            groups.append((("conditions", i, "levels"), cond.get("levels"), "level id"))
+    for base, items, label in groups:
+        seen: set[str] = set()
+        for j, item in enumerate(items if isinstance(items, list) else []):
+            ident = item.get("id") if isinstance(item, dict) else None
+            if not isinstance(ident, str):
+                continue
+            if ident in seen:
+                lines.append(f"{_where(base + (j, 'id'), located)}: duplicate {label} {ident!r}")
+            seen.add(ident)
+    return lines
+
+
+def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
+    """Checks that need the whole validated protocol (with locations)."""
+    lines = []
+    for i, task in enumerate(protocol.tasks):
+        if "{initial}" in task.setup and task.initial_conditions is None:
+            continue  # numbered initial conditions are fine
+        try:
+            task.setup.format(initial="x")
+        except (KeyError, IndexError, ValueError):
+            where = _where(("tasks", i, "setup"), located)
+            lines.append(f"{where}: tasks[{i}].setup: only {{initial}} may be used in braces")
+    return lines

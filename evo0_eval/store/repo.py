@@ -1,0 +1,227 @@
+"""Repository functions: the only code that writes trials, outcomes and events.
+
+Every function that changes state commits before it returns, in one transaction, so a
+crash leaves either the whole change or none of it.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from functools import lru_cache
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from evo0_eval import __version__
+from evo0_eval.errors import UserError
+from evo0_eval.protocol.loader import LoadedProtocol, protocol_from_json
+from evo0_eval.protocol.schema import Protocol
+from evo0_eval.schedule.planner import plan, replacement_code
+from evo0_eval.scoring import Outcome
+from evo0_eval.store import models as m
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None = None,
+                    backend: str = "operator", operator: str = "coordinator") -> m.Campaign:
+    """Pin the protocol and write the whole plan up front as pending trials."""
+    protocol = loaded.protocol
+    seed = protocol.seed if seed is None else seed
+    camp = m.Campaign(
+        protocol_name=protocol.name, protocol_version=protocol.version,
+        protocol_sha256=loaded.sha256, protocol_json=loaded.canonical_json,
+        protocol_source=loaded.source_text, protocol_path=str(loaded.path), seed=seed,
+        app_version=__version__, backend=backend, created_at=utcnow(),
+    )
+    session.add(camp)
+    session.flush()
+    rows = [dict(campaign_id=camp.id, seq=t.seq, task=t.task, condition=t.condition,
+                 level=t.level, initial=t.initial, initial_index=t.initial_index,
+                 policy=t.policy, code=t.code, pair=t.pair, status=m.PENDING)
+            for t in plan(protocol, seed)]
+    session.execute(m.Trial.__table__.insert(), rows)
+    _event(session, camp.id, None, "created", operator,
+           {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
+    session.commit()
+    return camp
+
+
+def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | None,
+                     new: bool) -> tuple[m.Campaign | None, bool]:
+    """(campaign to resume, or None to create one). Refuses a changed protocol under
+    the same name and version, since that would mix two protocols in one table."""
+    p = loaded.protocol
+    same = session.scalars(select(m.Campaign).where(
+        m.Campaign.protocol_name == p.name, m.Campaign.protocol_version == p.version)
+        .order_by(m.Campaign.id.desc())).all()
+    changed = [c for c in same if c.protocol_sha256 != loaded.sha256]
+    if changed and not new:
+        raise UserError(
+            f"protocol {p.name!r} version {p.version!r} changed since campaign {changed[0].id} "
+            f"recorded trials with it; bump 'version' in the protocol or pass --new",
+            location=str(loaded.path))
+    if new:
+        return None, True
+    for camp in same:
+        if camp.protocol_sha256 == loaded.sha256 and count_status(session, camp.id, m.PENDING):
+            if seed is not None and seed != camp.seed:
+                raise UserError(f"campaign {camp.id} runs with seed {camp.seed}, not {seed}; "
+                                f"pass --new to start another campaign", location="--seed")
+            return camp, False
+    return None, True
+
+
+def count_status(session: Session, campaign_id: int, status: str) -> int:
+    return session.scalar(select(func.count()).select_from(m.Trial).where(
+        m.Trial.campaign_id == campaign_id, m.Trial.status == status)) or 0
+
+
+def pending_trials(session: Session, campaign_id: int) -> list[m.Trial]:
+    return list(session.scalars(select(m.Trial).where(
+        m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING).order_by(m.Trial.seq)))
+
+
+def next_pending(session: Session, campaign_id: int) -> m.Trial | None:
+    return session.scalars(select(m.Trial).where(
+        m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
+        .order_by(m.Trial.seq).limit(1)).first()
+
+
+def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator: str,
+                   started_at: datetime | None = None, ended_at: datetime | None = None,
+                   binding: str | None = None, artifact: str | None = None,
+                   *, reason: str | None = None, kind: str = "score") -> m.Outcome:
+    """Append a new outcome version and make it current, durably, in one commit."""
+    version = (session.scalar(select(func.max(m.Outcome.version)).where(
+        m.Outcome.trial_id == trial.id)) or 0) + 1
+    row = m.Outcome(
+        trial_id=trial.id, version=version, success=outcome.success, score=outcome.score,
+        tags=list(outcome.tags), notes=outcome.notes, operator=operator,
+        started_at=started_at, ended_at=ended_at, recorded_at=utcnow(), reason=reason,
+        extra=dict(outcome.extra),
+    )
+    session.add(row)
+    session.flush()
+    if outcome.stages is not None:
+        spec = campaign_protocol(trial.campaign)
+        names = _stage_names(spec, trial)
+        session.add_all(m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
+                        for i, p in enumerate(outcome.stages))
+    trial.status = m.DONE
+    trial.outcome_id = row.id
+    if binding is not None:
+        trial.binding = binding
+    if artifact is not None:
+        trial.artifact = artifact
+    _event(session, trial.campaign_id, trial.id, kind, operator,
+           {"outcome_id": row.id, "version": version, "success": outcome.success,
+            "score": outcome.score, "stages": list(outcome.stages or []), "reason": reason})
+    session.commit()
+    return row
+
+
+def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
+          operator: str) -> m.Outcome:
+    if trial.status != m.DONE:
+        raise UserError(f"trial {trial.id} is {trial.status}; only scored trials can be amended")
+    old = trial.outcome
+    keep = Outcome(success=outcome.success, score=outcome.score, stages=outcome.stages,
+                   tags=outcome.tags or tuple(old.tags if old else ()),
+                   notes=outcome.notes or (old.notes if old else ""))
+    return record_outcome(session, trial, keep, operator,
+                          old.started_at if old else None, old.ended_at if old else None,
+                          reason=reason, kind="amend")
+
+
+def undo_last(session: Session, campaign_id: int, operator: str) -> m.Trial | None:
+    """Send the most recently scored trial back to pending (its outcome stays in the audit)."""
+    last = session.scalars(select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
+                           .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
+                           .order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
+                           .limit(1)).first()
+    if last is None:
+        return None
+    _event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
+    last.status = m.PENDING
+    last.outcome_id = None
+    session.commit()
+    return last
+
+
+def invalidate(session: Session, trial: m.Trial, reason: str, operator: str) -> m.Trial:
+    """Mark a trial invalid (hardware fault, reset error, dead server: not a policy failure)
+    and append a replacement with the same cell, initial condition and policy."""
+    camp = trial.campaign
+    used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
+    seq = (session.scalar(select(func.max(m.Trial.seq)).where(
+        m.Trial.campaign_id == camp.id)) or 0) + 1
+    repl = m.Trial(campaign_id=camp.id, seq=seq, task=trial.task, condition=trial.condition,
+                   level=trial.level, initial=trial.initial, initial_index=trial.initial_index,
+                   policy=trial.policy, code=replacement_code(camp.seed, used, seq),
+                   pair=trial.pair, status=m.PENDING, replaces_id=trial.id)
+    trial.status = m.INVALID
+    trial.invalid_reason = reason
+    session.add(repl)
+    session.flush()
+    _event(session, camp.id, trial.id, "invalidate", operator,
+           {"reason": reason, "replacement": repl.id})
+    session.commit()
+    return repl
+
+
+def get_trial(session: Session, trial_id: int) -> m.Trial:
+    trial = session.get(m.Trial, trial_id)
+    if trial is None:
+        raise UserError(f"no trial {trial_id} in this database", location="TRIAL")
+    return trial
+
+
+def get_campaign(session: Session, campaign_id: int) -> m.Campaign:
+    camp = session.get(m.Campaign, campaign_id)
+    if camp is None:
+        ids = ", ".join(str(i) for i in session.scalars(select(m.Campaign.id))) or "none"
+        raise UserError(f"no campaign {campaign_id}; campaigns here: {ids}", location="--campaign")
+    return camp
+
+
+def latest_campaigns(session: Session) -> list[m.Campaign]:
+    """The newest campaign of each protocol name."""
+    newest = (select(func.max(m.Campaign.id)).group_by(m.Campaign.protocol_name)).scalar_subquery()
+    return list(session.scalars(select(m.Campaign).where(m.Campaign.id.in_(newest))
+                                .order_by(m.Campaign.id)))
+
+
+def all_campaigns(session: Session) -> list[m.Campaign]:
+    return list(session.scalars(select(m.Campaign).order_by(m.Campaign.id)))
+
+
+def campaign_protocol(campaign: m.Campaign) -> Protocol:
+    return _parse_protocol(campaign.protocol_json)
+
+
+@lru_cache(maxsize=16)
+def _parse_protocol(text: str) -> Protocol:
+    return protocol_from_json(text)
+
+
+def mark_finished(session: Session, campaign: m.Campaign, operator: str) -> None:
+    if campaign.finished_at is None and not count_status(session, campaign.id, m.PENDING):
+        campaign.finished_at = utcnow()
+        _event(session, campaign.id, None, "finished", operator, {})
+        session.commit()
+
+
+def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
+    for cell in protocol.cells():
+        if cell.key == (trial.task, trial.condition, trial.level):
+            return list(getattr(cell.score, "stages", []))
+    raise UserError(f"trial {trial.id} names a cell the protocol does not have")
+
+
+def _event(session: Session, campaign_id: int, trial_id: int | None, kind: str,
+           operator: str, payload: dict) -> None:
+    session.add(m.Event(campaign_id=campaign_id, trial_id=trial_id, kind=kind,
+                        operator=operator, at=utcnow(), payload=payload))

@@ -1,0 +1,49 @@
+"""Read-only summaries of campaigns, aggregated in SQL."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from evo0_eval.errors import UserError
+from evo0_eval.store import models as m
+from evo0_eval.store import repo
+
+STATUSES = (m.DONE, m.PENDING, m.INVALID)
+
+
+def _status_counts(session: Session, campaign_ids: list[int] | None = None):
+    q = select(m.Trial.campaign_id, m.Trial.task, m.Trial.condition, m.Trial.level,
+               m.Trial.status, func.count()).group_by(
+        m.Trial.campaign_id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.status)
+    if campaign_ids is not None:
+        q = q.where(m.Trial.campaign_id.in_(campaign_ids))
+    return session.execute(q).all()
+
+
+def campaign_status(session: Session, campaign_id: int | None) -> dict:
+    if campaign_id is None:
+        camps = repo.all_campaigns(session)
+        if not camps:
+            raise UserError("no campaigns in this database yet; start one with `evo0-eval run`")
+        camp = camps[-1]
+    else:
+        camp = repo.get_campaign(session, campaign_id)
+    protocol = repo.campaign_protocol(camp)
+    cells = {c.key: {"task": c.key[0], "condition": c.key[1], "level": c.key[2],
+                     **{st: 0 for st in STATUSES}} for c in protocol.cells()}
+    for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
+        cells[(task, cond, level)][st] += n
+    totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
+    return {"campaign": camp.id, "protocol": camp.protocol_name, "version": camp.protocol_version,
+            **totals, "finished": camp.finished_at is not None, "cells": list(cells.values())}
+
+
+def campaign_list(session: Session) -> list[dict]:
+    counts: dict[int, dict[str, int]] = {}
+    for cid, _, _, _, st, n in _status_counts(session):
+        counts.setdefault(cid, {s: 0 for s in STATUSES})[st] += n
+    return [{"id": c.id, "protocol": c.protocol_name, "version": c.protocol_version,
+             "seed": c.seed, "backend": c.backend, "created_at": c.created_at.isoformat(),
+             "sha256": c.protocol_sha256,
+             **counts.get(c.id, {s: 0 for s in STATUSES})} for c in repo.all_campaigns(session)]
