@@ -19,15 +19,17 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 MIN_N = 5
-"""Arms with fewer trials than this get no p-value: the test could not reach significance."""
+"""Arms with fewer trials than this get no p-value: too little data for a meaningful test."""
 
-EXACT_MAX_N = 160
-"""Largest ``n1 + n0`` for which Boschloo's exact test runs.
+EXACT_MAX_N = 120
+"""Largest ``n1 + n0`` for which Boschloo's exact test runs; above it the score test runs.
 
 Boschloo enumerates all (n1+1)(n0+1) tables for each nuisance value, so its cost grows
-quadratically. Measured with scipy 1.17 on the 2-core dev machine (balanced arms, two-sided):
-n1+n0 = 120 -> 16 ms, 160 -> 28 ms, 200 -> 75 ms, 400 -> 430 ms. 160 keeps one call well
-under 50 ms, so a report with dozens of cells stays interactive.
+quadratically. Measured with scipy 1.17 on the 2-core dev machine under load (~2.3, other
+test runs), balanced arms, two-sided, a 7x7 grid of counts per size, best of 2 per table:
+n1+n0 = 40 -> median 14 ms (max 22), 80 -> 18 (26), 120 -> 24 (40), 160 -> 28 (50),
+200 -> 90 (109). 120 keeps every call under ~40 ms even on a busy machine and covers 60
+trials per arm (the paper uses 10-20).
 """
 
 EXACT_TEST = "boschloo-exact two-sided"
@@ -81,7 +83,9 @@ def _no_variation(k1: int, n1: int, k0: int, n0: int) -> bool:
     return k1 + k0 in (0, n1 + n0)
 
 
-def newcombe_diff_ci(k1: int, n1: int, k0: int, n0: int, alpha: float = 0.05) -> tuple[float, float]:
+def newcombe_diff_ci(
+    k1: int, n1: int, k0: int, n0: int, alpha: float = 0.05
+) -> tuple[float, float]:
     """Newcombe hybrid-score interval for p1 - p0 (nan when an arm is empty)."""
     if n1 == 0 or n0 == 0:
         return (math.nan, math.nan)
@@ -212,7 +216,8 @@ def pooled_stratified(strata: Sequence[tuple[int, int, int, int]]) -> PooledResu
         _check_counts(k1, n1)
         _check_counts(k0, n0)
     used = [s for s in strata if s[1] > 0 and s[3] > 0 and not _no_variation(*s)]
-    name = f"cochran-mantel-haenszel (continuity-corrected; {len(used)} of {len(strata)} strata informative)"
+    name = (f"cochran-mantel-haenszel (continuity-corrected; "
+            f"{len(used)} of {len(strata)} strata informative)")
     if not used:
         why = "no strata" if not strata else "no informative strata (empty arm or no variation)"
         return PooledResult(None, f"cochran-mantel-haenszel: {why}", None)
