@@ -62,7 +62,7 @@ def schema() -> None:
     doc = Protocol.model_json_schema()
     doc = {"$schema": "https://json-schema.org/draft/2020-12/schema",
            "$id": "https://evo0-eval.dev/protocol.schema.json",
-           "title": "evo0-eval protocol", **doc}
+           **doc, "title": "evo0-eval protocol"}
     doc["properties"]["include"] = {
         "description": "Protocol file(s) this one extends; local keys win",
         "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}}]}

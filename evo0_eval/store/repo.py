@@ -111,7 +111,7 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
         session.add_all(m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
                         for i, p in enumerate(outcome.stages))
     trial.status = m.DONE
-    trial.outcome_id = row.id
+    trial.outcome = row
     if binding is not None:
         trial.binding = binding
     if artifact is not None:
@@ -146,7 +146,7 @@ def undo_last(session: Session, campaign_id: int, operator: str) -> m.Trial | No
         return None
     _event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
     last.status = m.PENDING
-    last.outcome_id = None
+    last.outcome = None
     session.commit()
     return last
 

@@ -1,0 +1,144 @@
+"""`evo0-eval run` driven through stdin exactly as the README's scripted-input contract says."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from sqlalchemy import create_engine, text
+
+from tests.conftest import cli, write
+
+BINARY = """\
+name: bin
+version: 1
+seed: 3
+policies: {baseline: pi0, compare: [evo0]}
+failure_tags: [no_grasp, dropped]
+tasks:
+  - {id: pick, title: Pick, instruction: pick it, trials: 4, setup: "sticker {initial}"}
+"""
+
+
+def db_rows(db, sql):
+    with create_engine(f"sqlite:///{db}").connect() as c:
+        return c.execute(text(sql)).all()
+
+
+def test_full_small_protocol_through_stdin(tmp_path, small_protocol):
+    db = tmp_path / "t.db"
+    plan = json.loads(cli("plan", str(small_protocol), "--format", "json", "--reveal").stdout)
+    lines = []
+    for i, item in enumerate(plan):
+        lines.append("")  # rollout finished
+        if item["task"] == "ring":
+            lines += ["6", "maybe", str(i % 6)]  # two rejected answers, then a ring
+        elif item["condition"] == "distractor":
+            lines += ["y", "n"] if i % 2 else ["n"]  # placed is not asked after a failed pick
+        else:
+            lines += ["", "y" if i % 3 else "n"]  # an empty answer is rejected
+        lines += ["bogus, no_grasp", "no_grasp", f"note <b>{i}</b>"]
+    r = cli("run", str(small_protocol), "--db", str(db), "--operator", "ann",
+            input="\n".join(lines) + "\n")
+    assert r.returncode == 0, r.stderr
+    assert "complete" in r.stdout
+    assert "ring score 6 is outside 0..5" in r.stderr and "unknown failure tag 'bogus'" in r.stderr
+    assert "evo0" not in r.stdout and "pi0" not in r.stdout  # blinded
+    rows = db_rows(db, "SELECT t.task, t.condition, t.policy, o.success, o.score, o.tags, o.notes, o.operator "
+                       "FROM trials t JOIN outcomes o ON o.id = t.outcome_id ORDER BY t.seq")
+    assert len(rows) == len(plan) == 12
+    for i, (row, item) in enumerate(zip(rows, plan)):
+        assert (row[0], row[1], row[2]) == (item["task"], item["condition"], item["policy"])
+        assert json.loads(row[5]) == ["no_grasp"] and row[6] == f"note <b>{i}</b>" and row[7] == "ann"
+        if item["task"] == "ring":
+            assert row[4] == i % 6 and row[3] is None
+        elif item["condition"] == "distractor":
+            assert row[3] == 0
+        else:
+            assert row[3] == (1 if i % 3 else 0)
+    stages = db_rows(db, "SELECT stage, passed FROM outcome_stages ORDER BY id")
+    assert ("placed", 0) in stages and len(stages) == 2 * sum(
+        1 for p in plan if p["condition"] == "distractor")
+    status = json.loads(cli("status", "--db", str(db), "--format", "json").stdout)
+    assert (status["done"], status["pending"], status["invalid"]) == (12, 0, 0)
+
+
+def test_invalid_undo_quit_resume_and_amend(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY)
+    db = str(tmp_path / "t.db")
+    script = ["", "y", "", "",           # trial 1 scored success
+              "invalid", "invalid camera unplugged",  # trial 2: reason required, then invalid
+              "undo",                    # trial 1 back to pending
+              "", "n", "dropped", "re-scored", "quit"]
+    r = cli("run", str(proto), "--db", db, input="\n".join(script) + "\n")
+    assert r.returncode == 0, r.stderr
+    assert "say why" in r.stderr
+    st = json.loads(cli("status", "--db", db, "--format", "json").stdout)
+    assert (st["done"], st["pending"], st["invalid"]) == (1, 7, 1)
+    first = db_rows(db, "SELECT id FROM trials WHERE seq = 0")[0][0]
+    assert db_rows(db, f"SELECT version, success FROM outcomes WHERE trial_id={first} ORDER BY version") == [(1, 1), (2, 0)]
+    repl = db_rows(db, "SELECT seq, replaces_id FROM trials WHERE replaces_id IS NOT NULL")
+    assert repl[0][0] == 8
+    r = cli("amend", str(first), "--score", "y", "--reason", "video shows success", "--db", db)
+    assert r.returncode == 0, r.stderr
+    assert db_rows(db, f"SELECT max(version) FROM outcomes WHERE trial_id={first}")[0][0] == 3
+    bad = cli("amend", str(first), "--score", "maybe", "--reason", "x", "--db", db)
+    assert bad.returncode == 1 and "--score" in bad.stderr
+    events = [k for (k,) in db_rows(db, "SELECT kind FROM events ORDER BY id")]
+    assert events == ["created", "score", "invalidate", "undo", "score", "amend"]
+    r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", ""] * 9) + "\n")
+    assert "Resuming campaign 1" in r.stdout and "complete" in r.stdout
+
+
+def test_changed_protocol_is_refused_until_version_bump(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY)
+    db = str(tmp_path / "t.db")
+    cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", ""]) + "\nquit\n")
+    proto.write_text(BINARY.replace("pick it", "pick the can"))
+    r = cli("run", str(proto), "--db", db, input="quit\n")
+    assert r.returncode == 1 and "bump 'version'" in r.stderr
+    proto.write_text(BINARY.replace("pick it", "pick the can").replace("version: 1", "version: 2"))
+    r = cli("run", str(proto), "--db", db, input="quit\n")
+    assert r.returncode == 0 and "Campaign 2 created" in r.stdout
+
+
+def _start(proto, db):
+    return subprocess.Popen([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", db],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def _wait_for(proc, needle, count=1, timeout=30):
+    seen, deadline = 0, time.time() + timeout
+    while time.time() < deadline:
+        line = proc.stdout.readline()
+        if needle in line:
+            seen += 1
+            if seen == count:
+                return
+    raise AssertionError(f"never saw {needle!r}")
+
+
+def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY)
+    db = str(tmp_path / "t.db")
+    p = _start(proto, db)
+    _wait_for(p, "Policy code")
+    for i in range(3):
+        p.stdin.write(f"\n{'y' if i % 2 else 'n'}\n\nnote {i}\n")
+    _wait_for(p, "Saved.", count=3)
+    busy = cli("run", str(proto), "--db", db, input="quit\n")
+    assert busy.returncode == 1 and "being run by" in busy.stderr
+    p.stdin.write("\ny\n")  # half of trial 4's answers
+    p.stdin.flush()
+    time.sleep(0.3)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    saved = db_rows(db, "SELECT t.seq, o.notes FROM trials t JOIN outcomes o ON o.trial_id = t.id ORDER BY t.seq")
+    assert saved == [(0, "note 0"), (1, "note 1"), (2, "note 2")]
+    r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", "later"] * 5) + "\n")
+    assert r.returncode == 0 and "Resuming" in r.stdout and "complete" in r.stdout, r.stderr
+    rows = db_rows(db, "SELECT t.seq, count(o.id) FROM trials t JOIN outcomes o ON o.trial_id = t.id GROUP BY t.seq")
+    assert [n for _, n in rows] == [1] * 8

@@ -1,0 +1,59 @@
+"""Shared fixtures: small protocols written to tmp dirs and a CLI runner in a subprocess."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PROTOCOLS = REPO / "protocols"
+
+SMALL = """\
+name: small
+version: 1
+seed: 7
+policies: {baseline: pi0, compare: [evo0]}
+failure_tags: [no_grasp, dropped]
+tasks:
+  - id: ring
+    title: Ring task
+    instruction: center it
+    trials: 2
+    score: {kind: rings, max: 5, labels: {5: bullseye, 0: no grasp}}
+    setup: "Cylinder on sticker {initial}."
+  - id: pick
+    title: Pick task
+    instruction: pick it
+    trials: 2
+    setup: "Can on sticker {initial}."
+conditions:
+  - {id: base, title: Base}
+  - id: distractor
+    title: Distractor
+    tasks: [pick]
+    score: {kind: stages, stages: [picked_correct, placed]}
+"""
+
+
+def write(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture
+def small_protocol(tmp_path: Path) -> Path:
+    return write(tmp_path / "small.yaml", SMALL)
+
+
+def cli(*args: str, input: str | None = None, cwd: Path | None = None,
+        env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
+    """Run the real CLI in a subprocess (no TTY: the scripted-input contract applies)."""
+    full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    return subprocess.run([sys.executable, "-m", "evo0_eval", *args], input=input,
+                          capture_output=True, text=True, cwd=cwd, env=full_env, timeout=timeout)

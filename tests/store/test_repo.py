@@ -1,0 +1,121 @@
+import pytest
+from sqlalchemy import func, select, text
+
+from evo0_eval.errors import UserError
+from evo0_eval.protocol import load_protocol
+from evo0_eval.scoring import Outcome
+from evo0_eval.store import locks, models as m, repo
+from evo0_eval.store.db import open_store
+
+
+@pytest.fixture
+def store(tmp_path):
+    return open_store(str(tmp_path / "t.db"))
+
+
+def test_sqlite_is_durable(store):
+    with store.engine.connect() as c:
+        assert c.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+        assert c.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL
+        assert c.execute(text("PRAGMA foreign_keys")).scalar() == 1
+
+
+def test_campaign_pins_protocol_and_writes_plan(store, small_protocol):
+    loaded = load_protocol(small_protocol)
+    with store.session() as s:
+        camp = repo.create_campaign(s, loaded)
+        assert camp.protocol_sha256 == loaded.sha256 and camp.seed == 7
+        assert "Ring task" in camp.protocol_json and camp.protocol_source.startswith("name: small")
+        assert repo.count_status(s, camp.id, m.PENDING) == 12
+        assert repo.campaign_protocol(camp) == loaded.protocol
+
+
+def test_outcomes_are_versioned_never_overwritten(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        trial = repo.next_pending(s, camp.id)
+        repo.record_outcome(s, trial, Outcome(score=3), "ann")
+        repo.amend(s, trial, Outcome(score=4), "misread ring", "bob")
+        versions = s.execute(select(m.Outcome.version, m.Outcome.score, m.Outcome.reason)
+                             .where(m.Outcome.trial_id == trial.id)).all()
+        assert versions == [(1, 3, None), (2, 4, "misread ring")]
+        assert trial.outcome.score == 4
+        kinds = list(s.scalars(select(m.Event.kind).order_by(m.Event.id)))
+        assert kinds == ["created", "score", "amend"]
+
+
+def test_undo_and_invalidate_keep_the_audit(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        first = repo.next_pending(s, camp.id)
+        repo.record_outcome(s, first, Outcome(score=2), "ann")
+        assert repo.undo_last(s, camp.id, "ann").id == first.id
+        assert repo.next_pending(s, camp.id).id == first.id
+        repl = repo.invalidate(s, first, "gripper fault", "ann")
+        assert (repl.task, repl.initial, repl.policy, repl.replaces_id) == (
+            first.task, first.initial, first.policy, first.id)
+        assert repl.seq == 12 and repl.code != first.code
+        assert s.scalar(select(func.count()).select_from(m.Outcome)) == 1
+        assert first.status == m.INVALID and first.invalid_reason == "gripper fault"
+
+
+def test_stage_outcomes_are_tidy_rows(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        t = next(t for t in repo.pending_trials(s, camp.id) if t.condition == "distractor")
+        row = repo.record_outcome(s, t, Outcome(success=False, stages=(True, False)), "ann")
+        assert [(st.stage, st.passed) for st in row.stages] == [("picked_correct", True), ("placed", False)]
+
+
+def test_changed_protocol_under_recorded_trials_is_refused(store, small_protocol, tmp_path):
+    with store.session() as s:
+        repo.create_campaign(s, load_protocol(small_protocol))
+        small_protocol.write_text(small_protocol.read_text().replace("center it", "centre it"))
+        with pytest.raises(UserError, match="bump 'version'.*--new"):
+            repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=False)
+        assert repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=True) == (None, True)
+
+
+def test_missing_folder_and_newer_schema(tmp_path):
+    with pytest.raises(UserError, match="does not exist"):
+        open_store(str(tmp_path / "nowhere" / "t.db"))
+    st = open_store(str(tmp_path / "t.db"))
+    with st.engine.begin() as c:
+        c.execute(text("UPDATE alembic_version SET version_num='9999'"))
+    st.close()
+    with pytest.raises(UserError, match="newer than this evo0-eval"):
+        open_store(str(tmp_path / "t.db"))
+
+
+def test_schema_head_matches_alembic_scripts():
+    from alembic.config import Config
+    from alembic.script import ScriptDirectory
+
+    from evo0_eval.store.db import MIGRATIONS_DIR, SCHEMA_HEAD
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
+    assert ScriptDirectory.from_config(cfg).get_current_head() == SCHEMA_HEAD
+
+
+def test_migrated_schema_matches_models(store):
+    from alembic.autogenerate import compare_metadata
+    from alembic.migration import MigrationContext
+
+    with store.engine.connect() as c:
+        assert compare_metadata(MigrationContext.configure(c), m.Base.metadata) == []
+
+
+def test_lock_names_holder_and_stale_lock_is_taken_over(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        s.add(m.Lock(campaign_id=camp.id, holder="ann", host=__import__("socket").gethostname(),
+                     pid=1, heartbeat=repo.utcnow()))  # pid 1 is alive: held
+        s.commit()
+        with pytest.raises(UserError, match="being run by ann"):
+            locks.acquire(s, camp.id, "bob")
+        lock = locks.holder(s, camp.id)
+        lock.pid = 2**22 + 12345  # a pid that does not exist: left by a killed process
+        s.commit()
+        locks.acquire(s, camp.id, "bob")
+        assert locks.holder(s, camp.id).holder == "bob"
