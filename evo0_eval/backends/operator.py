@@ -7,13 +7,14 @@ process at any prompt leaves the trial pending and `run` resumes exactly there.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from evo0_eval.backends.executor import ExecutorResult, run_executor
 from evo0_eval.backends.terminal import Terminal
-from evo0_eval.protocol.schema import BinaryScore, Cell, Protocol, RingsScore
+from evo0_eval.protocol.schema import BinaryScore, Cell, Executor, Protocol, RingsScore
 from evo0_eval.scoring import (
     Outcome, ScoreError, ScoreSpec, outcome_from_stages, parse_ring, parse_tags, parse_yes_no,
 )
@@ -21,12 +22,21 @@ from evo0_eval.store import models as m
 from evo0_eval.store import repo
 
 ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit >"
+START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit >"
+AFTER_EXEC_PROMPT = "Enter = score it | invalid REASON >"
 
 
 @dataclass
 class Verdict:
     action: str  # "score", "invalid", "undo", "quit"
     reason: str = ""
+
+
+def parse_after_exec(text: str) -> Verdict:
+    verdict = parse_verdict(text)
+    if verdict.action not in ("score", "invalid"):
+        raise ScoreError("press Enter to score this trial, or type invalid REASON")
+    return verdict
 
 
 def parse_verdict(text: str) -> Verdict:
@@ -44,13 +54,15 @@ def parse_verdict(text: str) -> Verdict:
 
 
 class OperatorSession:
-    def __init__(self, session: Session, campaign: m.Campaign, term: Terminal, operator: str):
+    def __init__(self, session: Session, campaign: m.Campaign, term: Terminal, operator: str,
+                 executor: Executor | None = None):
         self.s = session
         self.campaign = campaign
         self.term = term
         self.operator = operator
         self.protocol: Protocol = repo.campaign_protocol(campaign)
         self.cells = {c.key: c for c in self.protocol.cells()}
+        self.executor = executor or self.protocol.executor
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
@@ -62,7 +74,12 @@ class OperatorSession:
                 return "finished"
             started = repo.utcnow()
             self.show(trial)
-            verdict = self.term.ask_until(ROLLOUT_PROMPT, parse_verdict)
+            verdict = self.term.ask_until(START_PROMPT if self.executor else ROLLOUT_PROMPT,
+                                          parse_verdict)
+            executed = None
+            if verdict.action == "score" and self.executor is not None:
+                executed = self._execute(trial)
+                verdict = self.term.ask_until(AFTER_EXEC_PROMPT, parse_after_exec)
             if verdict.action == "quit":
                 return "quit"
             if verdict.action == "undo":
@@ -74,8 +91,21 @@ class OperatorSession:
                 continue
             ended = repo.utcnow()
             outcome = self.ask_outcome(self.cells[(trial.task, trial.condition, trial.level)])
-            repo.record_outcome(self.s, trial, outcome, self.operator, started, ended)
+            if executed is not None:
+                outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
+            repo.record_outcome(self.s, trial, outcome, self.operator, started, ended,
+                                artifact=executed.artifact if executed else None)
             self.term.say("Saved.", style="green")
+
+    def _execute(self, trial: m.Trial) -> ExecutorResult:
+        self.term.say("Running the executor...")
+        result = run_executor(self.executor, trial)
+        if result.error:
+            self.term.error(result.error)
+        else:
+            # The output tail is stored, not shown: it may name the policy.
+            self.term.say(f"Executor finished: exit code {result.exit_code} in {result.duration_s:.1f} s")
+        return result
 
     def _undo(self) -> None:
         undone = repo.undo_last(self.s, self.campaign.id, self.operator)

@@ -35,12 +35,15 @@ def run(
     workers: Annotated[int, typer.Option(min=1, help="Sim worker processes.")] = 1,
     video: Annotated[Video, typer.Option(help="Sim videos: none, failures or all.")] = Video.none,
     video_dir: Annotated[Path, typer.Option(help="Where sim videos go.")] = Path("reports/videos"),
+    executor: Annotated[str | None, typer.Option(help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one).")] = None,
+    executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
     from evo0_eval.store import locks, repo
     from evo0_eval.store.db import open_store
 
     loaded = load_checked(protocol)
+    exec_spec = _executor(executor, executor_artifact)
     bindings = _parse_bindings(policy or [], loaded.protocol) if backend is Backend.sim else {}
     who = "sim" if backend is Backend.sim else (operator or _login())
     store = open_store(db)
@@ -57,19 +60,36 @@ def run(
             if backend is Backend.sim:
                 _run_sim(store, camp.id, loaded.protocol, bindings, workers, video, video_dir)
             else:
-                _run_operator(s, camp, who)
+                _run_operator(s, camp, who, exec_spec)
         finally:
             s.rollback()
             locks.release(s, camp.id)
 
 
-def _run_operator(session, camp, who: str) -> None:
+def _executor(template: str | None, artifact: str | None):
+    if template is None:
+        return None
+    import shlex
+
+    from pydantic import ValidationError
+
+    from evo0_eval.errors import UserError
+    from evo0_eval.protocol.schema import Executor
+
+    try:
+        return Executor(command=shlex.split(template), artifact=artifact)
+    except (ValueError, ValidationError) as exc:
+        msg = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
+        raise UserError(msg.removeprefix("Value error, "), location="--executor") from None
+
+
+def _run_operator(session, camp, who: str, exec_spec=None) -> None:
     from evo0_eval.backends.operator import OperatorSession
     from evo0_eval.backends.terminal import Terminal
 
     term = Terminal()
     try:
-        OperatorSession(session, camp, term, who).run()
+        OperatorSession(session, camp, term, who, exec_spec).run()
     except EOFError:
         term.say("Input ended; every saved trial is stored. Run again to resume.")
 

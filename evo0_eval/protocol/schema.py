@@ -137,6 +137,30 @@ class Policies(Model):
         return [self.baseline, *self.compare]
 
 
+EXECUTOR_FIELDS = ("policy", "task", "condition", "level", "initial", "trial")
+
+
+class Executor(Model):
+    """A command run for each operator trial (e.g. the robot-side policy launcher).
+    Arguments are a list, never a shell line; `{policy}`, `{task}`, `{condition}`, `{level}`,
+    `{initial}` and `{trial}` are substituted in each argument and in `artifact`."""
+
+    command: list[str] = Field(min_length=1)
+    artifact: str | None = Field(None, description="Path template of a file the command writes")
+    timeout_s: float = Field(900, gt=0)
+
+    @model_validator(mode="after")
+    def _known_placeholders(self) -> "Executor":
+        import string
+
+        for text in [*self.command, self.artifact or ""]:
+            for _, name, _, _ in string.Formatter().parse(text):
+                if name is not None and name not in EXECUTOR_FIELDS:
+                    raise ValueError(f"unknown placeholder {{{name}}} in executor; "
+                                     f"use {', '.join('{' + f + '}' for f in EXECUTOR_FIELDS)}")
+        return self
+
+
 class Protocol(Model):
     schema_version: Literal[1] = Field(SCHEMA_VERSION, description="Protocol format version")
     name: Ident
@@ -148,6 +172,7 @@ class Protocol(Model):
     failure_tags: list[Ident] = Field(default_factory=list)
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
+    executor: Executor | None = None
     sim: dict[str, Any] | None = None
 
     @field_validator("version", mode="before")

@@ -142,3 +142,28 @@ def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path):
     assert r.returncode == 0 and "Resuming" in r.stdout and "complete" in r.stdout, r.stderr
     rows = db_rows(db, "SELECT t.seq, count(o.id) FROM trials t JOIN outcomes o ON o.trial_id = t.id GROUP BY t.seq")
     assert [n for _, n in rows] == [1] * 8
+
+
+def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
+    db = str(tmp_path / "t.db")
+    script = tmp_path / "robot.py"
+    script.write_text("import sys, pathlib\nprint('running', sys.argv[1:])\n"
+                      "pathlib.Path(sys.argv[2]).write_text(sys.argv[1])\nsys.exit(3)\n")
+    template = f"{sys.executable} {script} {{policy}} {tmp_path}/art-{{trial}}-{{initial}}.txt"
+    answers = ["", "", "y", "", ""] * 2  # start, score it, success, tags, notes
+    r = cli("run", str(proto), "--db", db, "--executor", template,
+            "--executor-artifact", f"{tmp_path}/art-{{trial}}-{{initial}}.txt",
+            input="\n".join(answers) + "\n")
+    assert r.returncode == 0, r.stderr
+    assert "exit code 3" in r.stdout and "running" not in r.stdout
+    assert "pi0" not in r.stdout and "evo0" not in r.stdout
+    rows = db_rows(db, "SELECT t.id, t.policy, t.artifact, o.extra FROM trials t JOIN outcomes o ON o.id = t.outcome_id")
+    assert len(rows) == 2
+    for tid, policy, artifact, extra in rows:
+        assert artifact == f"{tmp_path}/art-{tid}-1.txt"
+        assert open(artifact).read() == policy
+        info = json.loads(extra)["executor"]
+        assert info["exit_code"] == 3 and policy in info["output_tail"]
+    bad = cli("run", str(proto), "--db", db, "--new", "--executor", "x {robot}", input="quit\n")
+    assert bad.returncode == 1 and "unknown placeholder {robot}" in bad.stderr
