@@ -15,7 +15,7 @@ import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from urllib.parse import urlsplit
+from urllib.parse import parse_qsl, urlsplit
 
 import numpy as np
 
@@ -43,6 +43,7 @@ class RemoteOptions:
     prompt_key: str = "prompt"
     image_size: int | None = 224  # square side images are resized (with padding) to
     joint_dim: int | None = None  # if set, the state's arm part must have this length
+    test_double: bool = False  # the server is a scripted double: send true poses, label it as one
 
     @classmethod
     def parse(cls, options: Mapping, where: str) -> RemoteOptions:
@@ -71,6 +72,7 @@ class RemoteOptions:
             raise UserError("timeouts must be > 0 and backoff_s >= 0", where)
 
 
+_BOOLS = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False}
 _NULLABLE = {"replan_steps", "action_dim", "image_size", "joint_dim"}
 
 
@@ -85,6 +87,10 @@ def _convert(name: str, value, default, where: str):
         return dict(value)
     if not isinstance(value, str) or isinstance(default, str):
         return value
+    if isinstance(default, bool):
+        if value.strip().lower() not in _BOOLS:
+            raise UserError(f"option {name} must be true or false, got {value!r}", where)
+        return _BOOLS[value.strip().lower()]
     if value.lower() in ("none", "") and name in _NULLABLE:
         return None
     kind = float if isinstance(default, float) else int
@@ -132,6 +138,8 @@ def encode_observation(obs: Observation, opts: RemoteOptions, where: str) -> dic
     if opts.gripper_key:
         request[opts.gripper_key] = state[-1:]
     request[opts.prompt_key] = obs.instruction
+    if opts.test_double:
+        request["privileged"] = obs.privileged
     return request
 
 
@@ -160,9 +168,11 @@ class RemotePolicy(Policy):
     """A policy served over websockets; one connection kept across trials, reopened if lost."""
 
     def __init__(self, uri: str, options: RemoteOptions | None = None):
-        self.uri = uri
+        self.uri = uri  # the binding stored with trials: client options in its #fragment, never a key
+        self.endpoint = uri.partition("#")[0]
         self.options = options or RemoteOptions()
         self.needs_images = bool(self.options.image_keys)
+        self.is_test_double = self.options.test_double
         self.metadata: dict | None = None
         self.latencies_ms: list[float] = []  # this trial's queries; cleared by reset()
         self.all_latencies_ms: list[float] = []  # every query since construction
@@ -173,6 +183,8 @@ class RemotePolicy(Policy):
 
     @classmethod
     def from_uri(cls, uri: str, **options) -> RemotePolicy:
+        """`ws://HOST:PORT[/path][#option=value&...]`: options may ride in the fragment (which
+        is never sent to the server), so a command-line binding records how it was driven."""
         parts = urlsplit(uri)
         if parts.scheme not in ("ws", "wss") or not parts.hostname:
             raise UserError(f"remote policy {uri!r} must look like ws://HOST:PORT or wss://HOST:PORT")
@@ -183,7 +195,13 @@ class RemotePolicy(Policy):
             parts.port  # noqa: B018 - raises ValueError on a bad port
         except ValueError:
             raise UserError(f"remote policy {uri!r} has an invalid port") from None
-        return cls(uri, RemoteOptions.parse(options, uri))
+        in_uri = dict(parse_qsl(parts.fragment, keep_blank_values=True))
+        items = [item for item in parts.fragment.split("&") if item]
+        if (not all("=" in item for item in items) or not all(in_uri) or len(in_uri) != len(items)
+                or set(in_uri) & set(options)):
+            raise UserError(f"remote policy {uri!r}: the fragment must be #option=value&... and may not "
+                            "repeat an option given elsewhere")
+        return cls(uri, RemoteOptions.parse({**in_uri, **options}, uri))
 
     # -- connection ---------------------------------------------------------------
 
@@ -200,8 +218,8 @@ class RemotePolicy(Policy):
     def _auth_error(self, status: int) -> UserError:
         env = self.options.api_key_env
         if os.environ.get(env):
-            return UserError(f"{self.uri} rejected the API key in ${env} (HTTP {status})")
-        return UserError(f"{self.uri} demands an API key (HTTP {status}); set ${env} "
+            return UserError(f"{self.endpoint} rejected the API key in ${env} (HTTP {status})")
+        return UserError(f"{self.endpoint} demands an API key (HTTP {status}); set ${env} "
                          "(or name another variable with the api_key_env option)")
 
     def _connect_once(self):
@@ -210,7 +228,7 @@ class RemotePolicy(Policy):
         opts = self.options
         # A long-lived connection, closed by _drop(); entering it is what websockets >= 17.1
         # asks of connections not used in a `with` block (and a no-op before).
-        ws = connect(self.uri, additional_headers=self._headers(), open_timeout=opts.connect_timeout_s,
+        ws = connect(self.endpoint, additional_headers=self._headers(), open_timeout=opts.connect_timeout_s,
                      close_timeout=1.0, max_size=None, compression=None).__enter__()
         try:
             first = ws.recv(timeout=opts.timeout_s)
@@ -219,11 +237,11 @@ class RemotePolicy(Policy):
             raise
         if isinstance(first, str):
             ws.close()
-            raise PolicyError(f"{self.uri} sent an error instead of its metadata: {_error_line(first)}")
+            raise PolicyError(f"{self.endpoint} sent an error instead of its metadata: {_error_line(first)}")
         metadata = self._decode(first, "metadata")
         if not isinstance(metadata, dict):
             ws.close()
-            raise PolicyError(f"{self.uri} sent metadata of type {type(metadata).__name__}, expected a map")
+            raise PolicyError(f"{self.endpoint} sent metadata of type {type(metadata).__name__}, expected a map")
         return ws, metadata
 
     def _ensure_connected(self) -> None:
@@ -249,7 +267,7 @@ class RemotePolicy(Policy):
             except (OSError, TimeoutError, InvalidHandshake, ConnectionClosed) as exc:
                 last = _reason(exc)
         tries = f"{opts.retries} tr{'y' if opts.retries == 1 else 'ies'}"
-        raise PolicyError(f"cannot reach {self.uri}: {last} ({tries})")
+        raise PolicyError(f"cannot reach {self.endpoint}: {last} ({tries})")
 
     def _drop(self) -> None:
         """Forget the connection (after an error its next frame cannot be trusted)."""
@@ -265,7 +283,7 @@ class RemotePolicy(Policy):
             return wire.unpackb(frame)
         except wire.WireError as exc:
             self._drop()
-            raise PolicyError(f"{self.uri} sent malformed {what}: {exc}") from None
+            raise PolicyError(f"{self.endpoint} sent malformed {what}: {exc}") from None
 
     # -- queries ------------------------------------------------------------------
 
@@ -273,7 +291,7 @@ class RemotePolicy(Policy):
         """One round trip: observation out, validated (horizon, dim) chunk back."""
         from websockets.exceptions import ConnectionClosed
 
-        request = wire.packb(encode_observation(obs, self.options, self.uri))
+        request = wire.packb(encode_observation(obs, self.options, self.endpoint))
         self._ensure_connected()
         start = time.perf_counter()
         try:
@@ -281,13 +299,13 @@ class RemotePolicy(Policy):
             reply = self._ws.recv(timeout=self.options.timeout_s)
         except TimeoutError:
             self._drop()
-            raise PolicyError(f"{self.uri} did not answer within {self.options.timeout_s:g} s") from None
+            raise PolicyError(f"{self.endpoint} did not answer within {self.options.timeout_s:g} s") from None
         except (ConnectionClosed, OSError) as exc:
             self._drop()
-            raise PolicyError(f"{self.uri} dropped the connection mid-session ({_reason(exc)})") from None
+            raise PolicyError(f"{self.endpoint} dropped the connection mid-session ({_reason(exc)})") from None
         if isinstance(reply, str):
             self._drop()
-            raise PolicyError(f"{self.uri} reported an error: {_error_line(reply)}")
+            raise PolicyError(f"{self.endpoint} reported an error: {_error_line(reply)}")
         message = self._decode(reply, "a reply")
         elapsed = (time.perf_counter() - start) * 1000.0
         self.latencies_ms.append(elapsed)
@@ -297,16 +315,16 @@ class RemotePolicy(Policy):
     def _actions(self, message) -> np.ndarray:
         if not isinstance(message, dict) or "actions" not in message:
             keys = sorted(map(str, message)) if isinstance(message, dict) else type(message).__name__
-            raise PolicyError(f"{self.uri} reply has no 'actions' (got {keys})")
+            raise PolicyError(f"{self.endpoint} reply has no 'actions' (got {keys})")
         actions = message["actions"]
         if not isinstance(actions, np.ndarray) or actions.dtype.kind not in "fiu":
-            raise PolicyError(f"{self.uri} reply 'actions' is not a numeric array")
+            raise PolicyError(f"{self.endpoint} reply 'actions' is not a numeric array")
         if actions.ndim != 2 or 0 in actions.shape:
-            raise PolicyError(f"{self.uri} reply 'actions' has shape {actions.shape}, expected (horizon, dim)")
+            raise PolicyError(f"{self.endpoint} reply 'actions' has shape {actions.shape}, expected (horizon, dim)")
         if self._dim is not None and actions.shape[1] != self._dim:
-            raise PolicyError(f"{self.uri} reply 'actions' has {actions.shape[1]} columns, expected {self._dim}")
+            raise PolicyError(f"{self.endpoint} reply 'actions' has {actions.shape[1]} columns, expected {self._dim}")
         if not np.all(np.isfinite(actions)):
-            raise PolicyError(f"{self.uri} reply 'actions' contains NaN or inf")
+            raise PolicyError(f"{self.endpoint} reply 'actions' contains NaN or inf")
         self._dim = actions.shape[1]
         timing = {k: message[k] for k in ("server_timing", "policy_timing") if isinstance(message.get(k), dict)}
         if timing:

@@ -260,3 +260,36 @@ def test_wire_is_what_the_server_reads(server, observation):
     assert row.dtype == np.float64
     assert isinstance(wire.unpackb(wire.packb(server.requests[0]))["prompt"], str)
     policy.close()
+
+
+def test_options_in_the_fragment_are_recorded_but_never_sent(server, observation):
+    uri = f"{server.uri}#replan_steps=2&image_keys=base=observation/image"
+    policy = RemotePolicy.from_uri(uri, **FAST)
+    assert policy.uri == uri and policy.endpoint == server.uri
+    assert policy.options.replan_steps == 2 and policy.options.image_keys == {"base": "observation/image"}
+    for _ in range(4):
+        policy.act(observation)
+    assert len(server.requests) == 2 and "observation/image" in server.requests[0]
+    policy.close()
+
+
+@pytest.mark.parametrize("fragment", ["#replan_steps", "#replan_steps=1&replan_steps=2", "#timeout_s=1"])
+def test_bad_fragments_are_user_errors(fragment):
+    with pytest.raises(UserError, match="fragment"):
+        RemotePolicy.from_uri("ws://127.0.0.1:8000" + fragment, timeout_s=2)
+
+
+def test_a_served_test_double_gets_true_poses_and_is_labelled(server, observation):
+    privileged = {"pick": {"pos": np.array([0.1, 0.2, 0.3]), "grasp_z": 0.05}, "place": None, "episode_seed": 7}
+    obs = Observation(images=observation.images, state=observation.state, instruction="x", privileged=privileged)
+    plain = RemotePolicy.from_uri(server.uri, **FAST)
+    double = RemotePolicy.from_uri(server.uri + "#test_double=true", **FAST)
+    assert not plain.is_test_double and double.is_test_double
+    plain.act(obs)
+    double.act(obs)
+    assert "privileged" not in server.requests[0]
+    sent = server.requests[1]["privileged"]
+    np.testing.assert_array_equal(sent["pick"]["pos"], privileged["pick"]["pos"])
+    assert sent["place"] is None and sent["episode_seed"] == 7
+    plain.close()
+    double.close()
