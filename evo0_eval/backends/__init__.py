@@ -1,0 +1,1 @@
+"""Trial backends: the operator at the robot, or `sim` (MuJoCo twins driven by policies)."""

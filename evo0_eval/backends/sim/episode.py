@@ -1,0 +1,195 @@
+"""Play one trial: build (or reuse) the twin, reset it from the trial's identity, loop
+policy → env until the policy rests or time runs out, then score with the protocol's rules.
+
+`SimWorker` holds everything a process needs and nothing about the database, so the same
+code runs in the parent (`--workers 1`) and in pool processes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from evo0_eval.backends.sim import seeding
+from evo0_eval.backends.sim.validate import resolve_sim
+from evo0_eval.backends.sim.variations import make_variation
+from evo0_eval.policies.base import Policy, PolicyError, check_action
+from evo0_eval.protocol.schema import BinaryScore, RingsScore
+from evo0_eval.scoring import Outcome, outcome_from_stages, validate_outcome
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """The identity of a pending trial, detached from the ORM so it can cross processes."""
+
+    trial_id: int
+    seq: int
+    code: str
+    task: str
+    condition: str | None
+    level: str | None
+    initial_index: int
+    policy: str
+
+
+@dataclass
+class TrialResult:
+    trial_id: int
+    seq: int
+    binding: str
+    outcome: Outcome | None
+    invalid: str | None
+    started_at: datetime
+    ended_at: datetime
+    artifact: str | None = None
+
+
+class PolicyCrash(Exception):
+    """A policy's own exception (a bug in it, not in the sim): the trial becomes invalid."""
+
+
+def _now() -> datetime:
+    return datetime.now(UTC).replace(tzinfo=None)
+
+
+class SimWorker:
+    def __init__(self, protocol, campaign_seed: int, bindings: dict[str, str],
+                 video: str = "none", video_dir: Path | str = "reports/videos",
+                 campaign_id: int = 0):
+        self.protocol, self.seed, self.bindings = protocol, campaign_seed, dict(bindings)
+        self.sim = resolve_sim(protocol)
+        self.cells = {cell.key: cell for cell in protocol.cells()}
+        self.video, self.video_dir, self.campaign_id = video, Path(video_dir), campaign_id
+        self._envs: dict = {}
+        self._policies: dict[str, Policy] = {}
+
+    def env(self, task_id: str, flags: frozenset[str]):
+        from evo0_eval.backends.sim.env import SimEnv
+        from evo0_eval.backends.sim.render import Cameras
+
+        key = (task_id, flags)
+        if key not in self._envs:
+            env = SimEnv(self.sim.tasks[task_id], self.sim.protocol, flags)
+            env.cameras = Cameras(env.model)
+            self._envs[key] = env
+        return self._envs[key]
+
+    def policy(self, policy_id: str) -> Policy:
+        if policy_id not in self._policies:
+            from evo0_eval.policies.registry import make_policy
+
+            self._policies[policy_id] = make_policy(self.bindings[policy_id])
+        return self._policies[policy_id]
+
+    def run(self, t: TrialSpec) -> TrialResult:
+        started = _now()
+        binding = self.bindings[t.policy]
+        cell = self.cells[(t.task, t.condition, t.level)]
+        variation = make_variation(self.sim.disturbance(t.condition, t.level))
+        env = self.env(t.task, variation.flags)
+        layout = env.task.sample(seeding.initial_rng(self.seed, t.task, t.initial_index))
+        variation.apply_layout(layout, seeding.variation_rng(
+            self.seed, t.task, t.condition, t.level, t.initial_index), env.task.view)
+        env.reset(layout, [variation], cell.task.instruction)
+        policy = self.policy(t.policy)
+        recorder = self._recorder(env)
+        try:
+            policy.reset(t.task, env.instruction)
+            info = play(env, policy, seeding.episode_seed(self.seed, t.task, t.initial_index),
+                        env.task.params.time_limit_s, recorder)
+        except (PolicyError, PolicyCrash) as exc:  # the trial is void; the campaign goes on
+            reason = str(exc) if isinstance(exc, PolicyCrash) else f"policy error: {exc}"
+            return TrialResult(t.trial_id, t.seq, binding, None, reason, started, _now())
+        checks, metrics = env.task.checks(env, info.pop("memo"))
+        outcome = to_outcome(cell, checks, {**metrics, **info, "policy_uri": binding,
+                                            "test_double": policy.is_test_double},
+                             self.protocol.failure_tags)
+        artifact = self._write_video(recorder, t, outcome, cell)
+        return TrialResult(t.trial_id, t.seq, binding, outcome, None, started, _now(), artifact)
+
+    def _recorder(self, env):
+        from evo0_eval.backends.sim.render import VideoRecorder
+
+        if self.video == "none":
+            return None
+        every = round(self.sim.protocol.control_hz / self.sim.protocol.video_fps)
+        return VideoRecorder(env.cameras, tuple(self.sim.protocol.video_size), every)
+
+    def _write_video(self, recorder, t: TrialSpec, outcome: Outcome, cell) -> str | None:
+        if recorder is None or (self.video == "failures" and full_marks(cell, outcome)):
+            return None
+        name = f"c{self.campaign_id}_t{t.seq:04d}_{t.code}.mp4"
+        return recorder.write(self.video_dir / name, self.sim.protocol.video_fps)
+
+    def close(self) -> None:
+        for p in self._policies.values():
+            p.close()
+        for env in self._envs.values():
+            env.cameras.close()
+        self._policies.clear()
+        self._envs.clear()
+
+
+def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) -> dict:
+    """Run the control loop; the returned dict holds the task's tracking memo and timings."""
+    settings = env.settings
+    max_steps = max(1, math.ceil(time_limit / env.control_dt))
+    idle_needed = max(1, math.ceil(settings.idle_stop_s / env.control_dt))
+    size = tuple(settings.image_size)
+    memo = env.task.start_tracking(env)
+    prev, idle, step, t0 = None, 0, 0, time.perf_counter()
+    for step in range(max_steps):
+        images = env.cameras.render(env.data, size) if policy.needs_images else {}
+        obs = env.observation(images, episode_seed, privileged=policy.is_test_double)
+        try:
+            raw = policy.act(obs)
+        except PolicyError:
+            raise
+        except Exception as exc:
+            raise PolicyCrash(f"policy raised {type(exc).__name__}: {exc}") from exc
+        action = check_action(raw, env.action_dim)
+        env.step(action)
+        env.task.track(env, memo)
+        if recorder is not None:
+            recorder.maybe_add(step, env.data)
+        idle = idle + 1 if prev is not None and np.array_equal(action, prev) and env.still() else 0
+        if idle >= idle_needed:
+            break
+        prev = action
+    return {"memo": memo, "steps": step + 1, "sim_time_s": round(env.data.time, 3),
+            "timed_out": idle < idle_needed, "wall_s": round(time.perf_counter() - t0, 3)}
+
+
+def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str]) -> Outcome:
+    """Map the scene's checks onto the cell's score kind; tag obvious failure modes."""
+    spec = cell.score
+    tags = []
+    if not checks.get("grasped", True) and "no_grasp" in allowed_tags:
+        tags.append("no_grasp")
+    detail = {"checks": {k: (bool(v) if not isinstance(v, int) or isinstance(v, bool) else v)
+                         for k, v in checks.items()}, **extra}
+    if isinstance(spec, BinaryScore):
+        out = Outcome(success=bool(checks["success"]), tags=tuple(tags), extra=detail)
+    elif isinstance(spec, RingsScore):
+        out = Outcome(score=int(checks["ring"]), tags=tuple(tags), extra=detail)
+    else:
+        passed, ok = [], True
+        for stage in spec.stages:  # a stage cannot pass after an earlier one failed
+            ok = ok and bool(checks[stage])
+            passed.append(ok)
+        out = outcome_from_stages(spec, passed, tags=tuple(tags), extra=detail)
+    if extra.get("timed_out") and not full_marks(cell, out) and "timeout" in allowed_tags:
+        out = Outcome(out.success, out.score, out.stages, (*out.tags, "timeout"), extra=detail)
+    validate_outcome(spec, out, allowed_tags)
+    return out
+
+
+def full_marks(cell, outcome: Outcome) -> bool:
+    if isinstance(cell.score, RingsScore):
+        return outcome.score == cell.score.max
+    return bool(outcome.success)

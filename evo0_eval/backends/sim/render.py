@@ -1,0 +1,78 @@
+"""Headless rendering (EGL by default) and per-trial MP4s of the base and wrist views.
+
+Renderers are created only when a policy needs images or a video is recorded, so runs of
+image-free policies work on machines without any OpenGL at all.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from evo0_eval.errors import UserError
+
+CAMERAS = ("base", "wrist")
+GL_PACKAGES = "libegl1 libgl1 libegl-mesa0"
+
+
+def open_renderer(model, height: int, width: int):
+    """A `mujoco.Renderer`, or a one-line UserError naming what to install."""
+    import mujoco
+
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as exc:  # GL load failures surface as FatalError, RuntimeError, OSError...
+        backend = os.environ.get("MUJOCO_GL", "(unset)")
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UserError(
+            f"cannot render headless with MUJOCO_GL={backend} ({first}); on Debian/Ubuntu: "
+            f"apt-get install {GL_PACKAGES}; policies that need no images run without it",
+            location="sim rendering") from None
+
+
+class Cameras:
+    """One renderer per image size, reused for every trial of a compiled model."""
+
+    def __init__(self, model):
+        self.model = model
+        self._renderers: dict[tuple[int, int], object] = {}
+
+    def render(self, data, size: tuple[int, int], cameras=CAMERAS) -> dict[str, np.ndarray]:
+        renderer = self._renderers.get(size)
+        if renderer is None:
+            renderer = self._renderers[size] = open_renderer(self.model, *size)
+        out = {}
+        for cam in cameras:
+            renderer.update_scene(data, camera=cam)
+            out[cam] = renderer.render()
+        return out
+
+    def close(self) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+
+class VideoRecorder:
+    """Frames of base | wrist side by side, kept in memory until the outcome is known."""
+
+    def __init__(self, cameras: Cameras, size: tuple[int, int], every: int):
+        self.cameras, self.size, self.every = cameras, size, max(1, every)
+        self.frames: list[np.ndarray] = []
+
+    def maybe_add(self, step: int, data) -> None:
+        if step % self.every == 0:
+            views = self.cameras.render(data, self.size)
+            self.frames.append(np.concatenate([views[c] for c in CAMERAS], axis=1))
+
+    def write(self, path: Path, fps: float) -> str:
+        import imageio.v2 as imageio
+
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=1,
+                                ffmpeg_log_level="error") as writer:
+            for frame in self.frames:
+                writer.append_data(frame)
+        return str(path)

@@ -1,0 +1,100 @@
+"""What a task twin provides: objects, a sampled layout, privileged poses, and its checks.
+
+A layout is plain numbers sampled from one explicit generator (pure, testable without
+MuJoCo); `apply` writes it into model and data at reset. Static fixtures (targets, shelves,
+hole blocks) are bodies without joints whose `body_pos` is set per trial, so one compiled
+model serves every trial of a task.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import mujoco
+import numpy as np
+
+from evo0_eval.backends.sim import config as C
+from evo0_eval.backends.sim.scene import tilt_deg
+
+LIFTED_M = 0.015  # an object this far above its start height has been picked up
+UPRIGHT_DEG = 20.0
+
+
+def uniform_m(rng: np.random.Generator, range_mm) -> float:
+    lo, hi = range_mm
+    return float(rng.uniform(lo, hi)) / 1000.0
+
+
+class SceneTask(ABC):
+    """One task twin. Subclasses name their free objects; `pick` is the one to grasp."""
+
+    view = "side"
+    objects: tuple[str, ...] = ()
+    pick = ""
+
+    def __init__(self, params: C.TaskSimBase, flags: frozenset[str] = frozenset()):
+        self.params, self.flags = params, flags
+
+    @abstractmethod
+    def build(self, spec: mujoco.MjSpec) -> None:
+        """Add this task's bodies to the shared scene."""
+
+    @abstractmethod
+    def sample(self, rng: np.random.Generator) -> dict:
+        """The initial layout: object xy positions, target pose, task choices."""
+
+    def apply(self, env, layout: dict) -> None:
+        """Place free objects upright at their layout xy; subclasses add fixtures."""
+        for name in self.objects:
+            if name in layout:
+                x, y = layout[name]
+                env.set_free(name, (x, y, self.rest_z(name)))
+
+    def rest_z(self, name: str) -> float:
+        return float(self._half_height[name])
+
+    @abstractmethod
+    def grasp_z(self, env) -> float:
+        """TCP height for grasping the pick object where it stands now."""
+
+    def place(self, env) -> dict | None:
+        """Where the pick object's centre should end up; None for lift-only tasks."""
+        return None
+
+    def instruction(self, text: str, layout: dict) -> str:
+        return text
+
+    def privileged(self, env) -> dict:
+        pos = env.body_pos(self.pick)
+        return {"pick": {"name": self.pick, "pos": pos.tolist(), "grasp_z": self.grasp_z(env)},
+                "place": self.place(env),
+                "objects": {n: {"pos": env.body_pos(n).tolist(), "quat": env.body_quat(n).tolist()}
+                            for n in self.objects if n in env.layout}}
+
+    def start_tracking(self, env) -> dict:
+        return {"start": {n: env.body_pos(n).copy() for n in self.objects if n in env.layout},
+                "first_lifted": None, "lifted": set()}
+
+    def track(self, env, memo: dict) -> None:
+        """Called after every control step: remember which objects were ever lifted, first one first."""
+        for name, start in memo["start"].items():
+            if name not in memo["lifted"] and env.body_pos(name)[2] > start[2] + LIFTED_M:
+                memo["lifted"].add(name)
+                memo["first_lifted"] = memo["first_lifted"] or name
+
+    @abstractmethod
+    def checks(self, env, memo: dict) -> tuple[dict, dict]:
+        """(named results usable as score stages, metrics stored with the outcome)."""
+
+    # Helpers shared by the task families ------------------------------------------------
+
+    def upright(self, env, name: str, limit: float = UPRIGHT_DEG) -> bool:
+        return tilt_deg(env.body_quat(name)) < limit
+
+    def resting_on(self, env, name: str, spot_xy, top_z: float, radius: float) -> tuple[bool, float]:
+        """Object centred within `radius` of `spot_xy`, standing on a surface at `top_z`, let go."""
+        pos = env.body_pos(name)
+        dist = float(np.linalg.norm(pos[:2] - np.asarray(spot_xy)))
+        seated = abs(pos[2] - self.rest_z(name) - top_z) < 0.01
+        ok = dist <= radius and seated and self.upright(env, name) and not env.held(name)
+        return ok, dist

@@ -1,0 +1,190 @@
+"""Check and resolve a protocol's `sim:` blocks; every problem comes back with its location.
+
+`validate_sim(loaded)` is what `evo0-eval validate` calls; `resolve_sim(protocol)` is what the
+runner calls (it raises `ProtocolErrors`). Both share `_resolve`, so they can never disagree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from evo0_eval.backends.sim import config as C
+from evo0_eval.errors import ProtocolErrors
+from evo0_eval.protocol.schema import Protocol, RingsScore, StagesScore
+from evo0_eval.protocol.suggest import did_you_mean
+
+Path = tuple[Any, ...]
+Where = Callable[[Path], str]
+
+
+@dataclass
+class ResolvedSim:
+    """The typed sim settings of a protocol: one per task, one disturbance per condition level."""
+
+    protocol: C.ProtocolSim
+    tasks: dict[str, C.TaskSimBase] = field(default_factory=dict)
+    disturbances: dict[tuple[str | None, str | None], BaseModel] = field(default_factory=dict)
+
+    def disturbance(self, condition: str | None, level: str | None) -> BaseModel:
+        return self.disturbances.get((condition, level), C.NoDisturbance())
+
+
+def validate_sim(loaded) -> list[str]:
+    """`FILE:LINE:COL: message` for every problem in the sim blocks of a loaded protocol."""
+    locate = getattr(loaded, "locate", None)
+    fallback = str(getattr(loaded, "path", "protocol"))
+
+    def where(path: Path) -> str:
+        for n in range(len(path), -1, -1):  # an absent key is reported at its parent
+            try:
+                return locate(tuple(path[:n])) if locate else fallback
+            except (KeyError, IndexError, TypeError, ValueError):
+                continue
+        return fallback
+
+    return _resolve(loaded.protocol, where)[1]
+
+
+def resolve_sim(protocol: Protocol) -> ResolvedSim:
+    resolved, errors = _resolve(protocol, _dotted)
+    if errors:
+        raise ProtocolErrors(errors)
+    return resolved
+
+
+def _dotted(path: Path) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "protocol"
+
+
+def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
+    errors: list[str] = []
+    top = _parse(C.ProtocolSim, protocol.sim or {}, ("sim",), where, errors) or C.ProtocolSim()
+    resolved = ResolvedSim(protocol=top)
+    _check_policies(protocol, top, where, errors)
+    for i, task in enumerate(protocol.tasks):
+        path = ("tasks", i, "sim")
+        if not task.sim:
+            errors.append(f"{where(('tasks', i))}: task {task.id!r} has no sim block "
+                          f"(add sim: {{scene: ...}}; scenes: {', '.join(C.SCENES)})")
+            continue
+        scene = task.sim.get("scene")
+        if scene not in C.SCENES:
+            hint = did_you_mean(str(scene), C.SCENES)
+            errors.append(f"{where(path + ('scene',))}: unknown scene {scene!r}{hint}; "
+                          f"known: {', '.join(C.SCENES)}")
+            continue
+        parsed = _parse(C.SCENES[scene], task.sim, path, where, errors)
+        if parsed is not None:
+            resolved.tasks[task.id] = parsed
+    for ci, cond in enumerate(protocol.conditions):
+        for li, level in enumerate(cond.effective_levels()):
+            _resolve_level(protocol, ci, li, level, resolved, where, errors)
+    _check_scores(protocol, resolved, where, errors)
+    return resolved, errors
+
+
+def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
+    cond = protocol.conditions[ci]
+    own = cond.levels and level.sim
+    path = ("conditions", ci, "levels", li, "sim") if own else ("conditions", ci, "sim")
+    merged = {**(cond.sim or {}), **(level.sim or {})}
+    kind = merged.get("disturbance")
+    if kind is None:
+        at = path if (own or cond.sim) else ("conditions", ci)
+        errors.append(f"{where(at)}: condition {cond.id!r} level {level.id!r} has no sim "
+                      f"disturbance (known: {', '.join(C.DISTURBANCES)})")
+        return
+    if kind not in C.DISTURBANCES:
+        errors.append(f"{where(path + ('disturbance',))}: unknown disturbance {kind!r}"
+                      f"{did_you_mean(str(kind), C.DISTURBANCES)}; known: {', '.join(C.DISTURBANCES)}")
+        return
+    parsed = _parse(C.DISTURBANCES[kind], merged, path, where, errors)
+    if parsed is None:
+        return
+    if kind in C.AMOUNT_FIELD and getattr(parsed, C.AMOUNT_FIELD[kind][0]) is None:
+        name, unit = C.AMOUNT_FIELD[kind]
+        if level.magnitude is None or (level.unit or "").strip().lower() != unit:
+            errors.append(f"{where(path)}: {kind} needs {name} or a level magnitude in {unit} "
+                          f"(level {level.id!r} has {level.magnitude} {level.unit or ''})".rstrip())
+            return
+        parsed = parsed.model_copy(update={name: float(level.magnitude)})
+    resolved.disturbances[(cond.id, level.id)] = parsed
+
+
+def _parse(model: type[BaseModel], data: dict, path: Path, where: Where, errors: list[str]):
+    if not isinstance(data, dict):
+        errors.append(f"{where(path)}: sim block must be a mapping")
+        return None
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        for err in exc.errors():
+            loc = tuple(err["loc"])
+            if err["type"] == "extra_forbidden":
+                name = str(loc[-1])
+                known = [k for k in model.model_fields if k not in data]
+                msg = f"unknown parameter {name!r}{did_you_mean(name, known)}"
+                scene = data.get("scene") or data.get("disturbance")
+                msg += f" for {scene!r}" if scene else ""
+            else:
+                msg = f"{'.'.join(map(str, loc)) + ': ' if loc else ''}{err['msg']}"
+            errors.append(f"{where(path + loc)}: {msg}")
+        return None
+
+
+def _check_policies(protocol: Protocol, top: C.ProtocolSim, where: Where, errors: list[str]):
+    from evo0_eval.policies.registry import schemes
+    from evo0_eval.policies.scripted import parse_uri
+
+    ids = protocol.policies.all
+    for pid, uri in top.policies.items():
+        at = where(("sim", "policies", pid))
+        if pid not in ids:
+            errors.append(f"{at}: unknown policy {pid!r}{did_you_mean(pid, ids)}; "
+                          f"protocol policies: {', '.join(ids)}")
+        scheme = uri.partition(":")[0].lower()
+        if scheme not in schemes():
+            errors.append(f"{at}: unknown policy scheme {scheme!r}{did_you_mean(scheme, schemes())}")
+        elif scheme == "scripted":
+            try:
+                parse_uri(uri)
+            except ValueError as exc:
+                errors.append(f"{at}: {exc}")
+
+
+def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, errors: list[str]):
+    """Each cell's score must be one the scene can compute; each disturbance must fit its scene."""
+    seen: set = set()
+    for cell in protocol.cells():
+        sim = resolved.tasks.get(cell.task.id)
+        if sim is None:
+            continue
+        ti = next(i for i, t in enumerate(protocol.tasks) if t.id == cell.task.id)
+        at = where(("tasks", ti, "score"))
+        checks, spec = C.SCENE_CHECKS[sim.scene], cell.score
+        if isinstance(spec, RingsScore):
+            problem = None if "ring" in checks else f"scene {sim.scene!r} cannot score rings"
+            if problem is None and len(sim.rings_mm) != spec.max:
+                problem = f"rings_mm has {len(sim.rings_mm)} rings but the score max is {spec.max}"
+        elif isinstance(spec, StagesScore):
+            bad = [s for s in spec.stages if s not in checks]
+            problem = (f"scene {sim.scene!r} cannot score stage {bad[0]!r} (it can: "
+                       f"{', '.join(sorted(checks - {'ring'}))})") if bad else None
+        else:
+            problem = None if "success" in checks else f"scene {sim.scene!r} needs a rings score"
+        if problem and (cell.task.id, problem) not in seen:
+            seen.add((cell.task.id, problem))
+            errors.append(f"{at}: {problem}")
+        dist = resolved.disturbances.get(cell.key[1:]) if cell.condition else None
+        kind = getattr(dist, "disturbance", "none")
+        if kind in C.DISTURBANCE_SCENES and sim.scene not in C.DISTURBANCE_SCENES[kind]:
+            ci = next(i for i, c in enumerate(protocol.conditions) if c.id == cell.condition.id)
+            errors.append(f"{where(('conditions', ci, 'sim'))}: disturbance {kind!r} does not "
+                          f"apply to scene {sim.scene!r} (task {cell.task.id!r})")
