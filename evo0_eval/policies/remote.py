@@ -43,7 +43,7 @@ class RemoteOptions:
     prompt_key: str = "prompt"
     image_size: int | None = 224  # square side images are resized (with padding) to
     joint_dim: int | None = None  # if set, the state's arm part must have this length
-    test_double: bool = False  # the server is a scripted double: send true poses, label it as one
+    test_double: bool = False  # the server is a scripted double: send true poses + episode no.
 
     @classmethod
     def parse(cls, options: Mapping, where: str) -> RemoteOptions:
@@ -177,6 +177,7 @@ class RemotePolicy(Policy):
         self.latencies_ms: list[float] = []  # this trial's queries; cleared by reset()
         self.all_latencies_ms: list[float] = []  # every query since construction
         self.server_timings: list[dict] = []  # this trial's server_timing/policy_timing
+        self.episodes = 0  # reset() calls so far
         self._chunks = ActionChunks(self.options.replan_steps)
         self._dim = self.options.action_dim
         self._ws = None
@@ -291,7 +292,10 @@ class RemotePolicy(Policy):
         """One round trip: observation out, validated (horizon, dim) chunk back."""
         from websockets.exceptions import ConnectionClosed
 
-        request = wire.packb(encode_observation(obs, self.options, self.endpoint))
+        request = encode_observation(obs, self.options, self.endpoint)
+        if self.options.test_double:  # a served double keeps a plan per episode
+            request["episode"] = self.episodes
+        request = wire.packb(request)
         self._ensure_connected()
         start = time.perf_counter()
         try:
@@ -335,6 +339,7 @@ class RemotePolicy(Policy):
         self._chunks.clear()
         self.latencies_ms = []
         self.server_timings = []
+        self.episodes += 1
 
     def act(self, observation: Observation) -> np.ndarray:
         """Next row of the current chunk; a new query when the open-loop steps are used up."""

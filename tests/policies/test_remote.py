@@ -286,8 +286,10 @@ def test_a_served_test_double_gets_true_poses_and_is_labelled(server, observatio
     double = RemotePolicy.from_uri(server.uri + "#test_double=true", **FAST)
     assert not plain.is_test_double and double.is_test_double
     plain.act(obs)
+    double.reset("t", "x")
     double.act(obs)
-    assert "privileged" not in server.requests[0]
+    assert "privileged" not in server.requests[0] and "episode" not in server.requests[0]
+    assert server.requests[1]["episode"] == 1
     sent = server.requests[1]["privileged"]
     np.testing.assert_array_equal(sent["pick"]["pos"], privileged["pick"]["pos"])
     assert sent["place"] is None and sent["episode_seed"] == 7
