@@ -23,6 +23,8 @@ def _register_commands() -> None:
     protocol_cmds.register(app)
     run_cmds.register(app)
     campaign_cmds.register(app)
+    from evo0_eval.cli import report_cmds
+    report_cmds.register(app)
     # Other command groups register here, one line each.
 
 

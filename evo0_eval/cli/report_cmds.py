@@ -1,0 +1,205 @@
+"""report, reference show, export, import, regress: thin commands over `evo0_eval.report`."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from evo0_eval.cli.options import DbOption
+
+CampaignsOption = Annotated[
+    list[int] | None,
+    typer.Option("--campaign", help="Campaign id; repeat for several (default: the latest "
+                                    "campaign of each protocol)."),
+]
+OutDirOption = Annotated[
+    str | None,
+    typer.Option("--out", help="Folder for report files (default: reports/); '-' prints "
+                               "md, latex, html or json to stdout."),
+]
+SeedOption = Annotated[int, typer.Option("--seed", help="Seed of the bootstrap resampling.")]
+
+
+class ReportFormat(str, Enum):
+    table = "table"
+    md = "md"
+    latex = "latex"
+    html = "html"
+    csv = "csv"
+    json = "json"
+
+
+class ExportFormat(str, Enum):
+    csv = "csv"
+    jsonl = "jsonl"
+
+
+FormatOption = Annotated[ReportFormat, typer.Option("--format", help="Output format.")]
+
+
+def _emit(report, fmt: ReportFormat, folder: Path | None) -> None:
+    from evo0_eval.report.output import write_report
+
+    for path in write_report(report, fmt.value, folder, sys.stdout):
+        if path.suffix not in (".png", ".svg"):
+            typer.echo(f"wrote {path}", err=folder is None)
+
+
+def report(
+    db: DbOption = None,
+    campaign: CampaignsOption = None,
+    baseline: Annotated[str | None, typer.Option(help="Policy to compare against (default: "
+                                                      "the protocol's baseline).")] = None,
+    format: FormatOption = ReportFormat.table,
+    out: OutDirOption = None,
+    reference: Annotated[str | None, typer.Option(help="Published results to check against, "
+                                                       "e.g. evo0-paper.")] = None,
+    seed: SeedOption = 0,
+) -> None:
+    """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
+    import numpy as np
+
+    from evo0_eval.report.collect import collect_report, resolve_campaigns
+    from evo0_eval.report.output import prepare_out
+    from evo0_eval.store.db import open_store
+
+    folder = prepare_out(out, format.value)
+    ref = _reference(reference) if reference else None
+    store = open_store(db, create=False)
+    with store.session() as s:
+        camps = resolve_campaigns(s, campaign)
+        result = collect_report(s, camps, baseline=baseline, rng=np.random.default_rng(seed),
+                                with_artifacts=format is ReportFormat.html)
+    if ref is not None:
+        from evo0_eval.report.reference_report import attach_reference
+
+        result = attach_reference(result, ref)
+    _emit(result, format, folder)
+
+
+def _reference(name: str):
+    from evo0_eval.report.reference import load_reference
+
+    return load_reference(name)
+
+
+def reference_show(
+    name: Annotated[str, typer.Argument(help="Reference name (e.g. evo0-paper) or a .yaml file.")],
+    format: FormatOption = ReportFormat.table,
+    out: OutDirOption = None,
+    seed: SeedOption = 0,
+) -> None:
+    """Published results with this tool's statistics (Wilson, Boschloo, Holm, pooled CMH)."""
+    import numpy as np
+
+    from evo0_eval.report.output import prepare_out
+    from evo0_eval.report.reference_report import reference_report
+
+    folder = prepare_out(out, format.value)
+    _emit(reference_report(_reference(name), rng=np.random.default_rng(seed)), format, folder)
+
+
+def export(
+    db: DbOption = None,
+    campaign: CampaignsOption = None,
+    format: Annotated[ExportFormat, typer.Option("--format", help="csv or jsonl.")] = ExportFormat.csv,
+    out: Annotated[Path | None, typer.Option("--out", help="File to write (default: stdout).")] = None,
+) -> None:
+    """One row per trial: cell, initial condition, policy, code, status, score, tags, notes,
+    operator and times (what `import` reads back)."""
+    from evo0_eval.report import exporter
+    from evo0_eval.report.collect import resolve_campaigns
+    from evo0_eval.store.db import open_store
+
+    target = _open_target(out)
+    write = exporter.write_csv if format is ExportFormat.csv else exporter.write_jsonl
+    try:
+        store = open_store(db, create=False)
+        with store.session() as s:
+            ids = [c.id for c in resolve_campaigns(s, campaign)]
+            count = write(exporter.trial_rows(s, ids), target[0] if target else sys.stdout)
+    except BaseException:
+        if target:
+            target[0].close()
+            os.unlink(target[1])
+        raise
+    if target:
+        target[0].close()
+        os.replace(target[1], out)
+        typer.echo(f"wrote {count} trials to {out}", err=True)
+
+
+def _open_target(out: Path | None):
+    """(file, temp path) next to `out`, renamed into place at the end; checked up front."""
+    if out is None:
+        return None
+    from evo0_eval.errors import UserError
+
+    try:
+        fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".",
+                                   prefix=f".{out.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise UserError(f"cannot write there: {exc.strerror or exc}", f"--out {out}") from None
+    return os.fdopen(fd, "w", encoding="utf-8", newline=""), tmp
+
+
+def import_(
+    file: Annotated[Path, typer.Argument(help="CSV or JSON Lines file of trials (columns as "
+                                              "`export` writes them).", show_default=False)],
+    protocol: Annotated[Path, typer.Option("--protocol", help="Protocol YAML the trials were "
+                                                              "run under.", show_default=False)],
+    db: DbOption = None,
+) -> None:
+    """Load trials recorded elsewhere into a NEW campaign; all rows are checked first and any
+    bad row (FILE:LINE: message) means nothing is imported."""
+    from evo0_eval.cli.protocol_cmds import load_checked
+    from evo0_eval.report.bulk import insert_campaign
+    from evo0_eval.report.importer import validate_file
+    from evo0_eval.store.db import open_store
+
+    loaded = load_checked(protocol)
+    trials = validate_file(file, loaded.protocol)
+    store = open_store(db)
+    with store.session() as s:
+        camp = insert_campaign(s, loaded, trials, source=str(file))
+        typer.echo(f"imported {len(trials)} trials into campaign {camp.id} "
+                   f"({camp.protocol_name} v{camp.protocol_version})")
+
+
+def regress(
+    baseline: Annotated[int, typer.Option("--baseline", help="Campaign id of the known-good run.",
+                                          show_default=False)],
+    candidate: Annotated[int, typer.Option("--candidate", help="Campaign id to check.",
+                                           show_default=False)],
+    alpha: Annotated[float, typer.Option(help="Family-wise error rate (Holm).")] = 0.05,
+    db: DbOption = None,
+) -> None:
+    """Exit 1 if any cell's success rate dropped significantly from BASELINE to CANDIDATE
+    (one-sided exact test per cell and policy, Holm-adjusted)."""
+    from evo0_eval.report.regress import regress as run_regress
+    from evo0_eval.report.render_regress import print_regress
+    from evo0_eval.store.db import open_store
+
+    store = open_store(db, create=False)
+    with store.session() as s:
+        result = run_regress(s, baseline, candidate, alpha)
+    print_regress(result, sys.stdout)
+    if result.dropped:
+        raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("report")(report)
+    ref = typer.Typer(help="Published reference results, such as the Evo-0 paper's tables.",
+                      no_args_is_help=True)
+    ref.command("show")(reference_show)
+    app.add_typer(ref, name="reference")
+    app.command("export")(export)
+    app.command("import")(import_)
+    app.command("regress")(regress)

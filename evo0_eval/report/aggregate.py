@@ -1,0 +1,197 @@
+"""Counts for reports, aggregated in SQL.
+
+One GROUP BY over trials joined with their *current* outcome gives, per campaign, cell and
+policy: scored trials, successes, invalid and pending trials, the ring-score histogram,
+operators and the time span. Stage passes come from a second GROUP BY that starts at
+`outcome_stages` (so protocols without stages cost nothing). Python only folds the grouped
+rows (tens to hundreds), never one row per trial, so a million-trial campaign reports in
+about the time SQLite needs to scan it.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from datetime import datetime
+
+from sqlalchemy import Integer, and_, case, cast, func, select
+from sqlalchemy.orm import Session
+
+from evo0_eval.store import models as m
+
+Key = tuple[int, str, str | None, str | None, str]  # campaign, task, condition, level, policy
+
+PAIRED_MAX_TRIALS = 20_000
+"""Paired (McNemar) counts need a self-join of the trials table; above this many trials in a
+campaign it is skipped, and the report says the paired test was not computed."""
+
+
+@dataclass
+class CellCounts:
+    campaign_id: int
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+    n: int = 0  # done trials with a current outcome
+    successes: int = 0
+    invalid: int = 0
+    pending: int = 0
+    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)  # position -> (stage, passes)
+    ring_hist: dict[int, int] = field(default_factory=dict)  # score -> trials
+    bindings: set[str] = field(default_factory=set)
+    published_mean: float | None = None  # reference data: a ring mean without the scores
+
+    @property
+    def key(self) -> Key:
+        return (self.campaign_id, self.task, self.condition, self.level, self.policy)
+
+
+@dataclass
+class CampaignSpan:
+    operators: set[str] = field(default_factory=set)
+    first: datetime | None = None
+    last: datetime | None = None
+    done: int = 0
+    invalid: int = 0
+    pending: int = 0
+
+
+@dataclass
+class Aggregates:
+    cells: dict[Key, CellCounts] = field(default_factory=dict)
+    spans: dict[int, CampaignSpan] = field(default_factory=dict)
+    # (campaign, task, condition, level, policy, baseline) -> (both, only_policy, only_base, neither)
+    pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
+    paired_skipped: set[int] = field(default_factory=set)
+
+    def cell(self, key: Key) -> CellCounts:
+        if key not in self.cells:
+            self.cells[key] = CellCounts(*key)
+        return self.cells[key]
+
+
+def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
+              paired: dict[int, str] | None = None) -> Aggregates:
+    """Counts for the campaigns; `paired` maps campaign id -> baseline policy for McNemar."""
+    agg = Aggregates()
+    for cid in campaign_ids:
+        agg.spans[cid] = CampaignSpan()
+    if not campaign_ids:
+        return agg
+    _fold_main(session, campaign_ids, agg)
+    if stages:
+        _fold_stages(session, campaign_ids, agg)
+    for cid, baseline in (paired or {}).items():
+        if agg.spans[cid].done <= PAIRED_MAX_TRIALS:
+            _fold_pairs(session, cid, baseline, agg)
+        else:
+            agg.paired_skipped.add(cid)
+    return agg
+
+
+def main_query(campaign_ids: list[int]):
+    t, o = m.Trial, m.Outcome
+    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.binding, t.status,
+            o.success, o.score, o.operator)
+    return (select(*keys, func.count(), func.min(o.started_at), func.max(o.ended_at))
+            .select_from(t).outerjoin(o, o.id == t.outcome_id)
+            .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
+
+
+def _fold_main(session: Session, campaign_ids: list[int], agg: Aggregates) -> None:
+    for (cid, task, cond, level, policy, binding, status, success, score, operator,
+         count, first, last) in session.execute(main_query(campaign_ids)):
+        cell = agg.cell((cid, task, cond, level, policy))
+        span = agg.spans[cid]
+        if binding:
+            cell.bindings.add(binding)
+        if status == m.PENDING:
+            cell.pending += count
+            span.pending += count
+            continue
+        if status == m.INVALID:
+            cell.invalid += count
+            span.invalid += count
+            continue
+        cell.n += count
+        span.done += count
+        cell.successes += count if success else 0
+        if score is not None:
+            cell.ring_hist[score] = cell.ring_hist.get(score, 0) + count
+        if operator:
+            span.operators.add(operator)
+        span.first = _min(span.first, first)
+        span.last = _max(span.last, last)
+
+
+def stages_query(campaign_ids: list[int]):
+    t, o, s = m.Trial, m.Outcome, m.OutcomeStage
+    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, s.position, s.stage)
+    return (select(*keys, func.sum(cast(s.passed, Integer)))
+            .select_from(s).join(o, o.id == s.outcome_id)
+            .join(t, and_(t.id == o.trial_id, t.outcome_id == o.id))
+            .where(t.campaign_id.in_(campaign_ids), t.status == m.DONE).group_by(*keys))
+
+
+def _fold_stages(session: Session, campaign_ids: list[int], agg: Aggregates) -> None:
+    for cid, task, cond, level, policy, position, stage, passes in session.execute(
+            stages_query(campaign_ids)):
+        agg.cell((cid, task, cond, level, policy)).stage_passes[position] = (stage, int(passes or 0))
+
+
+def _fold_pairs(session: Session, campaign_id: int, baseline: str, agg: Aggregates) -> None:
+    """Concordance counts of each policy vs the baseline over shared initial conditions.
+
+    Only cells where every (policy, initial condition) has one scored trial are kept: with
+    repeats the pairing would be ambiguous."""
+    t, o = m.Trial, m.Outcome
+    b, c = t.__table__.alias("b"), t.__table__.alias("c")
+    ob, oc = o.__table__.alias("ob"), o.__table__.alias("oc")
+    keys = (b.c.task, b.c.condition, b.c.level, c.c.policy)
+    both = func.sum(case((and_(oc.c.success, ob.c.success), 1), else_=0))
+    only_p = func.sum(case((and_(oc.c.success, ~ob.c.success), 1), else_=0))
+    only_b = func.sum(case((and_(~oc.c.success, ob.c.success), 1), else_=0))
+    q = (select(*keys, both, only_p, only_b, func.count(),
+                func.count(func.distinct(b.c.id)), func.count(func.distinct(c.c.id)))
+         .select_from(b).join(ob, ob.c.id == b.c.outcome_id)
+         .join(c, and_(c.c.campaign_id == b.c.campaign_id, c.c.task == b.c.task,
+                       c.c.condition.is_not_distinct_from(b.c.condition),
+                       c.c.level.is_not_distinct_from(b.c.level),
+                       c.c.initial_index == b.c.initial_index, c.c.policy != b.c.policy))
+         .join(oc, oc.c.id == c.c.outcome_id)
+         .where(b.c.campaign_id == campaign_id, b.c.policy == baseline,
+                b.c.status == m.DONE, c.c.status == m.DONE,
+                ob.c.success.is_not(None), oc.c.success.is_not(None))
+         .group_by(*keys))
+    for task, cond, level, policy, n11, n10, n01, total, nb, nc in session.execute(q):
+        if total == nb == nc:  # one-to-one pairing
+            agg.pairs[(campaign_id, task, cond, level, policy, baseline)] = (
+                int(n11), int(n10), int(n01), int(total - n11 - n10 - n01))
+
+
+def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[dict]:
+    """Trials with a stored video or log, for the HTML report's links."""
+    t = m.Trial
+    q = (select(t.campaign_id, t.id, t.task, t.condition, t.level, t.policy, t.status,
+                t.artifact)
+         .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
+         .order_by(t.campaign_id, t.seq).limit(limit))
+    cols = ("campaign", "trial", "task", "condition", "level", "policy", "status", "artifact")
+    return [dict(zip(cols, row)) for row in session.execute(q)]
+
+
+def _min(a: datetime | None, b: datetime | None) -> datetime | None:
+    return b if a is None else a if b is None else min(a, b)
+
+
+def _max(a: datetime | None, b: datetime | None) -> datetime | None:
+    return b if a is None else a if b is None else max(a, b)
+
+
+def by_campaign(agg: Aggregates) -> dict[int, dict[tuple, CellCounts]]:
+    """Cell counts of each campaign keyed by (task, condition, level, policy)."""
+    out: dict[int, dict[tuple, CellCounts]] = defaultdict(dict)
+    for (cid, task, cond, level, policy), cell in agg.cells.items():
+        out[cid][(task, cond, level, policy)] = cell
+    return out

@@ -1,0 +1,125 @@
+"""One-transaction bulk insert of an imported campaign (campaign, trials, outcomes, stages,
+one audit event): all of it commits, or none of it.
+
+Rows go in through Core `executemany` with ids assigned up front (the transaction holds
+SQLite's write lock, so no one else can take them); a million trials take seconds, not the
+hours that one ORM commit per trial would.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Iterator
+
+from sqlalchemy import func, select, text
+from sqlalchemy.orm import Session
+
+from evo0_eval import __version__
+from evo0_eval.protocol.loader import LoadedProtocol
+from evo0_eval.protocol.schema import StagesScore
+from evo0_eval.report.importer import ImportedTrial
+from evo0_eval.schedule.planner import CodeDrawer
+from evo0_eval.store import models as m
+from evo0_eval.store.repo import utcnow
+
+CHUNK = 50_000
+DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
+
+
+def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
+    drawer = CodeDrawer(random.Random(f"{seed}:import"), {t.code for t in trials if t.code})
+    for seq, t in enumerate(trials):
+        if t.code:
+            yield t.code
+        else:
+            yield drawer.draw() if len(trials) <= DRAWN_CODES_MAX else f"I{seq:x}"
+
+
+def _chunks(rows: Iterator[dict], size: int = CHUNK) -> Iterator[list[dict]]:
+    chunk: list[dict] = []
+    for row in rows:
+        chunk.append(row)
+        if len(chunk) >= size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
+def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[ImportedTrial],
+                    source: str, operator: str = "import") -> m.Campaign:
+    protocol = loaded.protocol
+    now = utcnow()
+    camp = m.Campaign(
+        protocol_name=protocol.name, protocol_version=protocol.version,
+        protocol_sha256=loaded.sha256, protocol_json=loaded.canonical_json,
+        protocol_source=loaded.source_text, protocol_path=str(loaded.path), seed=protocol.seed,
+        app_version=__version__, backend="import", created_at=now,
+        finished_at=now if all(t.status != m.PENDING for t in trials) else None)
+    session.add(camp)
+    session.flush()
+    if session.get_bind().dialect.name == "sqlite":
+        session.execute(text("PRAGMA defer_foreign_keys = ON"))
+    trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
+    outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
+    stage_names = {c.key: list(c.score.stages) for c in protocol.cells()
+                   if isinstance(c.score, StagesScore)}
+    trial_rows, outcome_rows, stage_rows = _rows(camp.id, trials, trial_id, outcome_id, now,
+                                                protocol.seed, stage_names)
+    for table, rows in ((m.Trial.__table__, trial_rows), (m.Outcome.__table__, outcome_rows),
+                        (m.OutcomeStage.__table__, stage_rows)):
+        for chunk in _chunks(rows):
+            session.execute(table.insert(), chunk)
+    session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import", operator=operator,
+                        at=now, payload={"source": source, "trials": len(trials),
+                                         "sha256": loaded.sha256}))
+    session.commit()
+    return camp
+
+
+def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_id: int,
+          now, seed: int, stage_names: dict[tuple, list[str]]):
+    """Three generators (trials, outcomes, stages) over the same ids; pairs number the
+    (cell, initial condition) blocks in order of first appearance."""
+    pairs: dict[tuple, int] = {}
+    ids = []
+    next_outcome = outcome_id
+    for seq, t in enumerate(trials):
+        oid = None
+        if t.outcome is not None:
+            oid, next_outcome = next_outcome, next_outcome + 1
+        ids.append((trial_id + seq, oid))
+    codes = list(_codes(trials, seed))
+
+    def trial_gen():
+        for seq, t in enumerate(trials):
+            pair = pairs.setdefault((t.task, t.condition, t.level, t.initial_index), len(pairs))
+            tid, oid = ids[seq]
+            yield dict(id=tid, campaign_id=campaign_id, seq=seq, task=t.task,
+                       condition=t.condition, level=t.level, initial=t.initial,
+                       initial_index=t.initial_index, policy=t.policy, code=codes[seq],
+                       pair=pair, status=t.status, replaces_id=None, outcome_id=oid,
+                       binding=t.binding, artifact=t.artifact,
+                       invalid_reason=t.invalid_reason if t.status == m.INVALID else None)
+
+    def outcome_gen():
+        for seq, t in enumerate(trials):
+            tid, oid = ids[seq]
+            if oid is None:
+                continue
+            o = t.outcome
+            yield dict(id=oid, trial_id=tid, version=1, success=o.success, score=o.score,
+                       tags=list(o.tags), notes=o.notes, operator=t.operator,
+                       started_at=t.started_at, ended_at=t.ended_at, recorded_at=now,
+                       reason=None, extra=dict(o.extra))
+
+    def stage_gen():
+        for seq, t in enumerate(trials):
+            oid = ids[seq][1]
+            if oid is None or t.outcome.stages is None:
+                continue
+            names = stage_names[(t.task, t.condition, t.level)]
+            for pos, passed in enumerate(t.outcome.stages):
+                yield dict(outcome_id=oid, position=pos, stage=names[pos], passed=passed)
+
+    return trial_gen(), outcome_gen(), stage_gen()

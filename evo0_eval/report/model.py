@@ -1,0 +1,239 @@
+"""Report data: the tidy rows every renderer reads, and the JSON contract built from them.
+
+A `Report` is plain data (no DB, no terminal), so JSON, CSV, Markdown, LaTeX, HTML and the
+terminal all show the same numbers. Contract keys (other tools read them) are listed in the
+`*_KEYS` tuples; extra keys (`k`, `label`, `note`, ...) follow them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+CELL_KEYS = ("table", "task", "condition", "level", "metric", "policy", "n", "value",
+             "ci_low", "ci_high")
+COMPARISON_KEYS = ("table", "task", "condition", "level", "metric", "policy", "baseline",
+                   "diff", "diff_ci_low", "diff_ci_high", "p_value", "p_adjusted", "test")
+POOLED_KEYS = ("table", "policy", "baseline", "p_value", "test")
+
+
+@dataclass(frozen=True)
+class ReferenceCheck:
+    """A published value next to this campaign's, with an exact consistency test."""
+
+    source: str
+    value: float | None
+    k: int | None
+    n: int | None
+    p_value: float | None
+    test: str
+
+
+@dataclass(frozen=True)
+class CellRow:
+    table: str
+    task: str
+    condition: str | None
+    level: str | None
+    metric: str  # "success", "score" (rings) or a stage name
+    policy: str
+    label: str  # the policy as shown; test doubles say so ("pi0 ← scripted:noisy")
+    n: int  # valid, scored trials
+    k: int | None  # successes; None for ring scores
+    invalid: int
+    pending: int
+    value: float | None  # rate in 0..1, or mean ring score
+    ci_low: float | None
+    ci_high: float | None
+    percent_of_max: float | None = None
+    max_score: int | None = None
+    note: str = ""
+    reference: ReferenceCheck | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in CELL_KEYS}
+        d.update(label=self.label, k=self.k, invalid=self.invalid, pending=self.pending,
+                 note=self.note)
+        if self.metric == "score":
+            d.update(percent_of_max=self.percent_of_max, max_score=self.max_score)
+        if self.reference is not None:
+            r = self.reference
+            d.update(ref_source=r.source, ref_value=r.value, ref_k=r.k, ref_n=r.n,
+                     ref_p_value=r.p_value, ref_test=r.test)
+        return clean(d)
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    table: str
+    task: str
+    condition: str | None
+    level: str | None
+    metric: str
+    policy: str
+    baseline: str
+    diff: float | None
+    diff_ci_low: float | None
+    diff_ci_high: float | None
+    p_value: float | None
+    p_adjusted: float | None
+    test: str
+    prob_better: float | None = None  # Beta(1,1) posterior P(policy beats baseline)
+    paired_p: float | None = None  # exact McNemar over pairs from the same initial condition
+    paired_n: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in COMPARISON_KEYS}
+        d.update(prob_better=self.prob_better, paired_p=self.paired_p, paired_n=self.paired_n,
+                 paired_test="mcnemar-exact" if self.paired_p is not None else None)
+        return clean(d)
+
+
+@dataclass(frozen=True)
+class PooledRow:
+    table: str
+    policy: str
+    baseline: str
+    p_value: float | None
+    test: str
+    odds_ratio: float | None
+    strata: int
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in POOLED_KEYS}
+        d.update(odds_ratio=self.odds_ratio, strata=self.strata)
+        return clean(d)
+
+
+@dataclass(frozen=True)
+class AverageRow:
+    """The paper-style Average: a mean of per-task rates (rings as a fraction of max).
+    Descriptive only: it mixes scales, so it is never tested."""
+
+    table: str
+    policy: str
+    value: float | None
+    tasks: int
+    trials: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return clean({**asdict(self), "descriptive": True})
+
+
+@dataclass(frozen=True)
+class Column:
+    """One cell of the protocol as a table shows it (a task column or a condition row)."""
+
+    task: str
+    condition: str | None
+    level: str | None
+    kind: str  # binary | rings | stages
+    metrics: tuple[str, ...]
+    trials: int  # declared per policy
+    task_title: str
+    condition_title: str = ""
+    level_title: str = ""
+    magnitude: float | None = None
+    unit: str | None = None
+    max_score: int | None = None
+
+    @property
+    def key(self) -> tuple[str, str | None, str | None]:
+        return (self.task, self.condition, self.level)
+
+    @property
+    def primary_metric(self) -> str:
+        """The metric compared across policies: success, score, or the last (overall) stage."""
+        return self.metrics[-1]
+
+
+@dataclass(frozen=True)
+class TableInfo:
+    name: str
+    kind: str  # "tasks" (Table I layout) or "conditions" (Table II layout)
+    title: str
+    protocol: str
+    campaign_id: int | None
+    baseline: str
+    policies: tuple[str, ...]
+    labels: dict[str, str]
+    columns: tuple[Column, ...]
+    base_condition: str | None = None
+    holm_family: tuple[str, ...] = ()
+    invalid: int = 0
+    pending: int = 0
+    done: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": self.kind, "title": self.title,
+                "protocol": self.protocol, "campaign_id": self.campaign_id,
+                "baseline": self.baseline, "policies": list(self.policies),
+                "labels": dict(self.labels), "base_condition": self.base_condition,
+                "adjustment": {"method": "holm", "family": list(self.holm_family)},
+                "trials": {"done": self.done, "invalid": self.invalid, "pending": self.pending}}
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """Ring-score histogram of one cell and policy (for plots)."""
+
+    table: str
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+    counts: tuple[tuple[int, int], ...]  # (score, trials)
+    max_score: int
+
+
+@dataclass
+class Report:
+    tables: list[TableInfo] = field(default_factory=list)
+    cells: list[CellRow] = field(default_factory=list)
+    comparisons: list[ComparisonRow] = field(default_factory=list)
+    pooled: list[PooledRow] = field(default_factory=list)
+    averages: list[AverageRow] = field(default_factory=list)
+    distributions: list[Distribution] = field(default_factory=list)
+    provenance: dict[str, Any] = field(default_factory=dict)
+    protocols: list[dict[str, Any]] = field(default_factory=list)  # summaries for HTML
+    artifacts: list[dict[str, Any]] = field(default_factory=list)  # trial videos
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def empty(self) -> bool:
+        return not any(c.n for c in self.cells)
+
+    def cells_of(self, table: str) -> list[CellRow]:
+        return [c for c in self.cells if c.table == table]
+
+    def comparisons_of(self, table: str) -> list[ComparisonRow]:
+        return [c for c in self.comparisons if c.table == table]
+
+    def index(self) -> dict[tuple, CellRow]:
+        """Cells by (table, (task, condition, level), policy, metric)."""
+        return {(c.table, (c.task, c.condition, c.level), c.policy, c.metric): c
+                for c in self.cells}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "cells": [c.to_dict() for c in self.cells],
+            "comparisons": [c.to_dict() for c in self.comparisons],
+            "pooled": [p.to_dict() for p in self.pooled],
+            "provenance": clean(self.provenance),
+            "descriptive": [a.to_dict() for a in self.averages],
+            "tables": [t.to_dict() for t in self.tables],
+            "empty": self.empty,
+            "notes": list(self.notes),
+        }
+
+
+def clean(value: Any) -> Any:
+    """NaN/inf -> None recursively, so the JSON is standard (no NaN tokens)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [clean(v) for v in value]
+    return value

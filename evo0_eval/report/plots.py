@@ -1,0 +1,185 @@
+"""Report plots (matplotlib, no pyplot, so no GUI backend or global figure state).
+
+Per table: success rates with Wilson error bars; degradation curves per disturbance family
+(x = magnitude, base at 0, Wilson bands); ring-score distributions; Beta posterior densities.
+matplotlib is imported only here, inside the functions.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import re
+from pathlib import Path
+from typing import Any
+
+from evo0_eval.report.layout import cell_name
+from evo0_eval.report.model import Column, Report, TableInfo
+
+FORMATS = ("png", "svg")
+
+
+def _figure(width: float = 7.0, height: float = 3.6) -> Any:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), dpi=100, layout="constrained")
+
+
+def slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "table"
+
+
+def _binary_columns(info: TableInfo) -> list[Column]:
+    return [c for c in info.columns if c.kind != "rings"]
+
+
+def success_plot(report: Report, info: TableInfo) -> Any | None:
+    cols = _binary_columns(info)
+    if not cols:
+        return None
+    idx = report.index()
+    fig = _figure(max(5.0, 1.1 * len(cols) + 2), 3.8)
+    ax = fig.add_subplot()
+    width = 0.8 / len(info.policies)
+    for i, policy in enumerate(info.policies):
+        xs, ys, lo, hi = [], [], [], []
+        for j, col in enumerate(cols):
+            c = idx.get((info.name, col.key, policy, col.primary_metric))
+            if c is None or c.value is None:
+                continue
+            xs.append(j + (i - (len(info.policies) - 1) / 2) * width)
+            ys.append(100 * c.value)
+            lo.append(100 * (c.value - (c.ci_low or 0)))
+            hi.append(100 * ((c.ci_high or 0) - c.value))
+        ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=info.labels.get(policy, policy))
+    ax.set_xticks(range(len(cols)),
+                  [cell_name(info, *c.key) for c in cols], rotation=30, ha="right")
+    ax.set_ylim(0, 105)
+    ax.set_ylabel("success rate (%), Wilson 95% CI")
+    ax.set_title(f"{info.name}: success per cell")
+    ax.legend(fontsize="small")
+    return fig
+
+
+def degradation_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
+    """One figure per condition whose levels have magnitudes; the base condition at x = 0."""
+    idx = report.index()
+    base = {c.task: c for c in info.columns if c.condition == info.base_condition}
+    out = []
+    families = dict.fromkeys(c.condition for c in info.columns
+                             if c.magnitude is not None and c.kind != "rings")
+    for family in families:
+        cols = sorted((c for c in info.columns if c.condition == family and c.magnitude is not None),
+                      key=lambda c: c.magnitude)
+        fig = _figure(5.5, 3.6)
+        ax = fig.add_subplot()
+        for policy in info.policies:
+            pts = [(0.0, base[cols[0].task])] if cols[0].task in base else []
+            pts += [(float(c.magnitude), c) for c in cols]
+            rows = [(x, idx.get((info.name, col.key, policy, col.primary_metric))) for x, col in pts]
+            rows = sorted((x, r) for x, r in rows if r is not None and r.value is not None)
+            if not rows:
+                continue
+            xs = [x for x, _ in rows]
+            line = ax.plot(xs, [100 * r.value for _, r in rows], marker="o",
+                           label=info.labels.get(policy, policy))[0]
+            ax.fill_between(xs, [100 * (r.ci_low or 0) for _, r in rows],
+                            [100 * (r.ci_high or 0) for _, r in rows],
+                            color=line.get_color(), alpha=0.15)
+        unit = cols[0].unit or ""
+        ax.set_xlabel(f"{cols[0].condition_title or family} magnitude ({unit}); 0 = base")
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(0, 105)
+        ax.set_title(f"{info.name}: degradation, {family}")
+        ax.legend(fontsize="small")
+        out.append((f"degradation-{family}", fig))
+    return out
+
+
+def ring_plot(report: Report, info: TableInfo) -> Any | None:
+    dists = [d for d in report.distributions if d.table == info.name]
+    if not dists:
+        return None
+    keys = list(dict.fromkeys((d.task, d.condition, d.level) for d in dists))
+    fig = _figure(5.5 * len(keys), 3.4)
+    for j, key in enumerate(keys):
+        ax = fig.add_subplot(1, len(keys), j + 1)
+        mine = [d for d in dists if (d.task, d.condition, d.level) == key]
+        width = 0.8 / len(mine)
+        for i, d in enumerate(mine):
+            total = sum(n for _, n in d.counts) or 1
+            freq = dict(d.counts)
+            xs = [s + (i - (len(mine) - 1) / 2) * width for s in range(d.max_score + 1)]
+            ax.bar(xs, [100 * freq.get(s, 0) / total for s in range(d.max_score + 1)], width,
+                   label=f"{info.labels.get(d.policy, d.policy)} (n={sum(freq.values())})")
+        ax.set_xticks(range(mine[0].max_score + 1))
+        ax.set_xlabel("ring score")
+        ax.set_ylabel("trials (%)")
+        ax.set_title(f"{info.name}: {cell_name(info, *key)} ring scores")
+        ax.legend(fontsize="small")
+    return fig
+
+
+def posterior_plot(report: Report, info: TableInfo) -> Any | None:
+    import numpy as np
+    from scipy.stats import beta
+
+    cols = _binary_columns(info)
+    if not cols:
+        return None
+    idx = report.index()
+    ncols = min(4, len(cols))
+    nrows = -(-len(cols) // ncols)
+    fig = _figure(3.2 * ncols, 2.4 * nrows + 0.4)
+    x = np.linspace(0, 1, 401)
+    for j, col in enumerate(cols):
+        ax = fig.add_subplot(nrows, ncols, j + 1)
+        for policy in info.policies:
+            c = idx.get((info.name, col.key, policy, col.primary_metric))
+            if c is None or c.k is None:
+                continue
+            ax.plot(x, beta.pdf(x, 1 + c.k, 1 + c.n - c.k),
+                    label=f"{info.labels.get(policy, policy)} {c.k}/{c.n}")
+        ax.set_title(cell_name(info, *col.key), fontsize="small")
+        ax.set_yticks([])
+        ax.legend(fontsize="x-small")
+    fig.suptitle(f"{info.name}: Beta(1+k, 1+n-k) posterior of the success rate")
+    return fig
+
+
+def figures(report: Report) -> list[tuple[str, str, Any]]:
+    """(table name, plot name, figure) for every plot the report has data for."""
+    out = []
+    for info in report.tables:
+        if not any(c.n for c in report.cells_of(info.name)):
+            continue
+        named = [("success", success_plot(report, info)), *degradation_plots(report, info),
+                 ("rings", ring_plot(report, info)), ("posterior", posterior_plot(report, info))]
+        out.extend((info.name, name, fig) for name, fig in named if fig is not None)
+    return out
+
+
+def save_figures(figs: list[tuple[str, str, Any]], out: Path,
+                 formats: tuple[str, ...] = FORMATS) -> dict[str, list[Path]]:
+    """Write each figure as PNG and SVG; returns the paths per table name."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, list[Path]] = {}
+    for table, name, fig in figs:
+        for fmt in formats:
+            path = out / f"{slug(table)}-{name}.{fmt}"
+            fig.savefig(path, format=fmt, metadata=_metadata(fmt))
+            paths.setdefault(table, []).append(path)
+    return paths
+
+
+def _metadata(fmt: str) -> dict:
+    return {"Date": None} if fmt == "svg" else {"Software": None} if fmt == "png" else {}
+
+
+def data_uri(fig: Any, fmt: str = "svg") -> str:
+    """The figure as a base64 data URI: an <img> source needing no request (and an SVG
+    loaded as an image runs no script)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, metadata=_metadata(fmt))
+    mime = "image/svg+xml" if fmt == "svg" else "image/png"
+    return f"data:{mime};base64,{base64.b64encode(buf.getvalue()).decode('ascii')}"

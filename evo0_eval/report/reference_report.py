@@ -1,0 +1,99 @@
+"""Published results as a report (`reference show`) and next to a campaign's cells
+(`report --reference`): a lab's reproduction check, one exact test per cell."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from evo0_eval.report import stats
+from evo0_eval.report.aggregate import CellCounts
+from evo0_eval.report.build import MEAN_ONLY, Part, build_report
+from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
+from evo0_eval.report.reference import Reference, Table, reference_rows
+
+
+def _columns(table: Table) -> list[Column]:
+    groups: dict[tuple, list] = {}
+    for e in table.entries:
+        groups.setdefault((e.task, e.condition, e.level), []).append(e)
+    cols = []
+    for (task, cond, level), entries in groups.items():
+        metrics = tuple(e.metric for e in entries)
+        kind = "rings" if metrics == ("score",) else "stages" if len(metrics) > 1 else "binary"
+        n = max(r.n for e in entries for r in e.results.values())
+        cols.append(Column(task=task, condition=cond, level=level, kind=kind, metrics=metrics,
+                           trials=n, task_title=task, condition_title=cond or "",
+                           level_title=level if level and level != cond else "",
+                           max_score=entries[0].score_max))
+    return cols
+
+
+def _counts(table: Table) -> dict[tuple, CellCounts]:
+    out: dict[tuple, CellCounts] = {}
+    for col in _columns(table):
+        for i, e in enumerate(x for x in table.entries if (x.task, x.condition, x.level) == col.key):
+            for policy, res in e.results.items():
+                cc = out.setdefault((*col.key, policy), CellCounts(0, *col.key, policy, n=res.n))
+                if e.metric == "score":
+                    cc.published_mean = res.mean
+                    continue
+                cc.stage_passes[i] = (e.metric, res.k)
+                cc.successes = res.k  # the last metric of a cell is its overall success
+    return out
+
+
+def reference_report(ref: Reference, *, rng: Any) -> Report:
+    """The reference's tables with this tool's statistics (Wilson, Boschloo, Holm, CMH)."""
+    parts = []
+    for table in ref.tables:
+        policies = list(dict.fromkeys(
+            [table.baseline, *(p for e in table.entries for p in e.results)]))
+        info = TableInfo(
+            name=table.id, kind="conditions" if any(e.condition for e in table.entries) else "tasks",
+            title=f"{table.title} ({table.source.locator})", protocol=table.protocol or table.id,
+            campaign_id=None, baseline=table.baseline, policies=tuple(policies),
+            labels={p: ref.policies.get(p, p) for p in policies}, columns=tuple(_columns(table)),
+            base_condition="base" if any(e.condition == "base" for e in table.entries) else None)
+        parts.append(Part(info=info, counts=_counts(table)))
+    report = build_report(parts, rng=rng)
+    report.tables = [replace(t, labels={p: ref.policies.get(p, p) for p in t.policies})
+                     for t in report.tables]
+    report.provenance = {"reference": ref.name, "title": ref.title,
+                         "citation": ref.source.citation, "url": ref.source.url,
+                         "locator": ref.source.locator}
+    for table in ref.tables:
+        if table.published_average:
+            pub = ", ".join(f"{ref.policies.get(p, p)} {v}%"
+                            for p, v in table.published_average.percent.items())
+            report.notes.append(f"{table.id}: published Average {pub} "
+                                f"({table.published_average.note.strip()})")
+    return report
+
+
+def attach_reference(report: Report, ref: Reference) -> Report:
+    """Each cell gets the published value for the same protocol, task, condition, level,
+    metric and policy, and a two-sided exact test of consistency (`stats.consistency`)."""
+    by_protocol = {t.protocol: t.id for t in ref.tables if t.protocol}
+    rows = {(r.table, r.task, r.condition, r.level, r.metric, r.policy): r
+            for r in reference_rows(ref)}
+    cells = []
+    for c in report.cells:
+        info = next(t for t in report.tables if t.name == c.table)
+        r = rows.get((by_protocol.get(info.protocol), c.task, c.condition, c.level, c.metric,
+                      c.policy))
+        if r is None:
+            cells.append(c)
+            continue
+        if r.k is None or c.k is None:
+            p, test = None, "no test: " + MEAN_ONLY
+        else:
+            p, test = stats.consistency(c.k, c.n, r.k, r.n)
+        check = ReferenceCheck(source=f"{ref.name} {r.source}", value=r.value, k=r.k, n=r.n,
+                               p_value=p, test=test)
+        cells.append(replace(c, reference=check))
+    report.cells = cells
+    missing = [t.protocol for t in report.tables if t.protocol not in by_protocol]
+    for name in missing:
+        report.notes.append(f"reference {ref.name!r} has no table for protocol {name!r}")
+    return report

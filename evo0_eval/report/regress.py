@@ -1,0 +1,94 @@
+"""`regress`: did the candidate campaign get worse than the baseline campaign?
+
+Per cell and policy present in both campaigns, a one-sided exact test of a drop in success
+rate (`stats.one_sided_drop`), Holm-adjusted over every tested cell; a cell "dropped" when its
+adjusted p is below alpha. For a lab's CI of its own policies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from sqlalchemy.orm import Session
+
+from evo0_eval.errors import UserError
+from evo0_eval.report import stats
+from evo0_eval.report.aggregate import aggregate, by_campaign
+from evo0_eval.report.spec import column
+from evo0_eval.store import models as m
+from evo0_eval.store import repo
+
+
+@dataclass(frozen=True)
+class RegressRow:
+    task: str
+    condition: str | None
+    level: str | None
+    metric: str
+    policy: str
+    k_base: int
+    n_base: int
+    k_cand: int
+    n_cand: int
+    p_value: float | None
+    p_adjusted: float | None
+    test: str
+    dropped: bool
+
+
+@dataclass
+class RegressResult:
+    baseline: int
+    candidate: int
+    alpha: float
+    rows: list[RegressRow] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+
+    @property
+    def dropped(self) -> list[RegressRow]:
+        return [r for r in self.rows if r.dropped]
+
+
+def _cells(camp: m.Campaign) -> dict[tuple, object]:
+    return {c.key: column(c) for c in repo.campaign_protocol(camp).cells()}
+
+
+def regress(session: Session, baseline_id: int, candidate_id: int,
+            alpha: float = 0.05) -> RegressResult:
+    if not 0 < alpha < 1:
+        raise UserError(f"alpha must be between 0 and 1, not {alpha}", location="--alpha")
+    if baseline_id == candidate_id:
+        raise UserError("baseline and candidate are the same campaign", location="--candidate")
+    base = repo.get_campaign(session, baseline_id)
+    cand = repo.get_campaign(session, candidate_id)
+    base_cols, cand_cols = _cells(base), _cells(cand)
+    agg = aggregate(session, [base.id, cand.id], stages=False)
+    counts = by_campaign(agg)
+    result = RegressResult(base.id, cand.id, alpha)
+    policies = list(dict.fromkeys(
+        [*repo.campaign_protocol(base).policies.all, *repo.campaign_protocol(cand).policies.all]))
+    raw: list[tuple] = []
+    for key, col in base_cols.items():
+        if key not in cand_cols:
+            result.skipped.append(f"{'/'.join(x for x in key if x)}: not in campaign {cand.id}")
+            continue
+        if col.kind == "rings" or cand_cols[key].kind == "rings":
+            result.skipped.append(f"{'/'.join(x for x in key if x)}: ring score (the drop test "
+                                  "is for success rates)")
+            continue
+        for policy in policies:
+            b = counts.get(base.id, {}).get((*key, policy))
+            c = counts.get(cand.id, {}).get((*key, policy))
+            if b is None or c is None or not (b.n and c.n):
+                continue
+            p, test = stats.one_sided_drop(b.successes, b.n, c.successes, c.n)
+            raw.append((key, col.primary_metric, policy, b, c, p, test))
+    for key in cand_cols.keys() - base_cols.keys():
+        result.skipped.append(f"{'/'.join(x for x in key if x)}: not in campaign {base.id}")
+    adjusted = stats.holm([r[5] for r in raw])
+    for (key, metric, policy, b, c, p, test), p_adj in zip(raw, adjusted):
+        result.rows.append(RegressRow(
+            task=key[0], condition=key[1], level=key[2], metric=metric, policy=policy,
+            k_base=b.successes, n_base=b.n, k_cand=c.successes, n_cand=c.n, p_value=p,
+            p_adjusted=p_adj, test=test, dropped=p_adj is not None and p_adj < alpha))
+    return result

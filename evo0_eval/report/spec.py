@@ -1,0 +1,77 @@
+"""Which table a protocol becomes: a task table (paper's Table I) when it has no conditions,
+else a condition table (Table II) with the base condition first."""
+
+from __future__ import annotations
+
+from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import Cell, Protocol, RingsScore, StagesScore
+from evo0_eval.report.model import Column, TableInfo
+
+BASE_CONDITION = "base"
+
+
+def base_condition(protocol: Protocol) -> str | None:
+    """The undisturbed reference condition: the one named `base`, if declared."""
+    return BASE_CONDITION if any(c.id == BASE_CONDITION for c in protocol.conditions) else None
+
+
+def column(cell: Cell) -> Column:
+    score = cell.score
+    if isinstance(score, RingsScore):
+        kind, metrics, max_score = "rings", ("score",), score.max
+    elif isinstance(score, StagesScore):
+        kind, metrics, max_score = "stages", tuple(score.stages), None
+    else:
+        kind, metrics, max_score = "binary", ("success",), None
+    cond, lv = cell.condition, cell.level
+    return Column(
+        task=cell.task.id, condition=cond.id if cond else None, level=lv.id if lv else None,
+        kind=kind, metrics=metrics, trials=cell.task.trials, task_title=cell.task.title,
+        condition_title=cond.title if cond else "",
+        level_title=lv.title if lv and cond and cond.levels else "",
+        magnitude=lv.magnitude if lv else None, unit=lv.unit if lv else None,
+        max_score=max_score,
+    )
+
+
+def choose_baseline(protocol: Protocol, baseline: str | None) -> tuple[str, tuple[str, ...]]:
+    """(baseline, policies in display order); an unknown --baseline lists what exists."""
+    policies = protocol.policies.all
+    if baseline is None:
+        return protocol.policies.baseline, tuple(policies)
+    if baseline not in policies:
+        raise UserError(f"no policy {baseline!r} in protocol {protocol.name!r}; policies: "
+                        f"{', '.join(policies)}", location="--baseline")
+    return baseline, (baseline, *[p for p in policies if p != baseline])
+
+
+def table_info(protocol: Protocol, name: str, campaign_id: int | None,
+               baseline: str | None = None) -> TableInfo:
+    base, policies = choose_baseline(protocol, baseline)
+    cols = [column(c) for c in protocol.cells()]
+    base_id = base_condition(protocol)
+    if base_id is not None:  # base first, then declaration order
+        cols = [c for c in cols if c.condition == base_id] + [
+            c for c in cols if c.condition != base_id]
+    kind = "conditions" if protocol.conditions else "tasks"
+    title = protocol.description.strip() or protocol.name
+    return TableInfo(
+        name=name, kind=kind, title=title, protocol=protocol.name, campaign_id=campaign_id,
+        baseline=base, policies=policies, labels={p: p for p in policies},
+        columns=tuple(cols), base_condition=base_id,
+    )
+
+
+def protocol_summary(protocol: Protocol, sha256: str = "") -> dict:
+    """What the HTML report prints about the protocol (all of it is user text)."""
+    return {
+        "name": protocol.name, "version": protocol.version, "sha256": sha256,
+        "description": protocol.description,
+        "policies": {"baseline": protocol.policies.baseline,
+                     "compare": list(protocol.policies.compare)},
+        "blinding": protocol.blinding,
+        "tasks": [{"id": t.id, "title": t.title, "instruction": t.instruction,
+                   "trials": t.trials, "score": t.score.kind} for t in protocol.tasks],
+        "conditions": [{"id": c.id, "title": c.title,
+                        "levels": [lv.title for lv in c.levels]} for c in protocol.conditions],
+    }
