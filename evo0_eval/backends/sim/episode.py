@@ -20,7 +20,7 @@ from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.backends.sim.variations import make_variation
 from evo0_eval.policies.base import Policy, PolicyError, check_action
 from evo0_eval.protocol.schema import BinaryScore, RingsScore
-from evo0_eval.scoring import Outcome, outcome_from_stages, validate_outcome
+from evo0_eval.scoring import Outcome, describe_score, outcome_from_stages, validate_outcome
 
 
 @dataclass(frozen=True)
@@ -47,6 +47,7 @@ class TrialResult:
     started_at: datetime
     ended_at: datetime
     artifact: str | None = None
+    label: str = ""  # what the progress line shows, e.g. "centering/-/- pi0: 4/5"
 
 
 class PolicyCrash(Exception):
@@ -110,7 +111,8 @@ class SimWorker:
                                             "test_double": policy.is_test_double},
                              self.protocol.failure_tags)
         artifact = self._write_video(recorder, t, outcome, cell)
-        return TrialResult(t.trial_id, t.seq, binding, outcome, None, started, _now(), artifact)
+        return TrialResult(t.trial_id, t.seq, binding, outcome, None, started, _now(), artifact,
+                           describe_score(cell.score, outcome))
 
     def _recorder(self, env):
         from evo0_eval.backends.sim.render import VideoRecorder

@@ -67,7 +67,7 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
     errors: list[str] = []
     top = _parse(C.ProtocolSim, protocol.sim or {}, ("sim",), where, errors) or C.ProtocolSim()
     resolved = ResolvedSim(protocol=top)
-    _check_policies(protocol, top, where, errors)
+    _check_policies(protocol, (protocol.sim or {}).get("policies"), where, errors)
     for i, task in enumerate(protocol.tasks):
         path = ("tasks", i, "sim")
         if not task.sim:
@@ -87,7 +87,7 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
         for li, level in enumerate(cond.effective_levels()):
             _resolve_level(protocol, ci, li, level, resolved, where, errors)
     _check_scores(protocol, resolved, where, errors)
-    return resolved, errors
+    return resolved, list(dict.fromkeys(errors))  # one line per problem, even if shared
 
 
 def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
@@ -139,12 +139,16 @@ def _parse(model: type[BaseModel], data: dict, path: Path, where: Where, errors:
         return None
 
 
-def _check_policies(protocol: Protocol, top: C.ProtocolSim, where: Where, errors: list[str]):
+def _check_policies(protocol: Protocol, policies, where: Where, errors: list[str]):
     from evo0_eval.policies.registry import schemes
     from evo0_eval.policies.scripted import parse_uri
 
     ids = protocol.policies.all
-    for pid, uri in top.policies.items():
+    if not isinstance(policies, dict):
+        return  # absent, or already reported by the schema
+    for pid, uri in policies.items():
+        if not isinstance(uri, str):
+            continue
         at = where(("sim", "policies", pid))
         if pid not in ids:
             errors.append(f"{at}: unknown policy {pid!r}{did_you_mean(pid, ids)}; "

@@ -1,0 +1,66 @@
+"""Progress for unattended runs: a rich bar on a terminal, one plain line per trial otherwise
+(CI logs). Every policy is shown with its binding, and test doubles are labelled as such."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+
+def binding_label(policy: str, uri: str, test_double: bool) -> str:
+    return f"{policy} ← {uri}" + (" (test double)" if test_double else "")
+
+
+class Reporter:
+    def __init__(self, console, total: int, summary):
+        self.console, self.total, self.summary = console, total, summary
+        self.count, self.progress, self.task = 0, None, None
+
+    def start(self) -> None:
+        s = self.summary
+        self.console.print(f"Sim campaign {s.campaign_id}: {self.total} pending trials", highlight=False)
+        for pid, uri in s.bindings.items():
+            self.console.print("  " + binding_label(pid, uri, s.test_doubles.get(pid, False)),
+                               highlight=False, markup=False, soft_wrap=True)
+
+    def trial(self, result, specs: dict) -> None:
+        self.count += 1
+        spec = specs.get(result.trial_id)
+        where = f"{spec.task}/{spec.condition or '-'}/{spec.level or '-'} {spec.policy}" if spec else ""
+        what = f"invalid: {result.invalid}" if result.invalid else result.label
+        if self.progress is not None:
+            self.progress.update(self.task, advance=1, description=f"{where}: {what}"[:60])
+        else:
+            self.console.print(f"[{self.count}/{self.total}] trial {result.seq} {where}: {what}",
+                               highlight=False, markup=False, soft_wrap=True)
+
+    def stopping(self) -> None:
+        self.console.print("Stopping after the current trial (Ctrl-C again aborts it; "
+                           "nothing partial is stored).", highlight=False)
+
+    def finish(self, summary) -> None:
+        line = (f"Sim campaign {summary.campaign_id}: {summary.done} scored, {summary.invalid} "
+                f"invalid, {summary.remaining} pending, {summary.wall_s:.1f} s")
+        if summary.interrupted:
+            line += " (interrupted; run again to resume)"
+        self.console.print(line, highlight=False)
+        for seq, reason in summary.invalid_reasons[:10]:
+            self.console.print(f"  invalid trial {seq}: {reason}", highlight=False, markup=False)
+
+
+@contextmanager
+def progress_reporter(console, total: int, summary):
+    from rich.console import Console
+
+    console = console or Console()
+    rep = Reporter(console, total, summary)
+    rep.start()
+    if not console.is_terminal or total == 0:
+        yield rep
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), console=console, transient=False) as progress:
+        rep.progress, rep.task = progress, progress.add_task("sim", total=total)
+        yield rep
+        rep.progress = None
