@@ -87,9 +87,8 @@ class SimWorker:
             self._policies[policy_id] = make_policy(self.bindings[policy_id])
         return self._policies[policy_id]
 
-    def run(self, t: TrialSpec) -> TrialResult:
-        started = _now()
-        binding = self.bindings[t.policy]
+    def prepare(self, t: TrialSpec):
+        """Reset the trial's twin from its identity alone: (env, cell), ready to play."""
         cell = self.cells[(t.task, t.condition, t.level)]
         variation = make_variation(self.sim.disturbance(t.condition, t.level))
         env = self.env(t.task, variation.flags)
@@ -97,36 +96,47 @@ class SimWorker:
         variation.apply_layout(layout, seeding.variation_rng(
             self.seed, t.task, t.condition, t.level, t.initial_index), env.task.view)
         env.reset(layout, [variation], cell.task.instruction)
+        return env, cell
+
+    def run(self, t: TrialSpec) -> TrialResult:
+        started = _now()
+        binding = self.bindings[t.policy]
+        env, cell = self.prepare(t)
         policy = self.policy(t.policy)
-        recorder = self._recorder(env)
+        recorder = self._recorder(env, t)
         try:
             policy.reset(t.task, env.instruction)
             info = play(env, policy, seeding.episode_seed(self.seed, t.task, t.initial_index),
                         env.task.params.time_limit_s, recorder)
         except (PolicyError, PolicyCrash) as exc:  # the trial is void; the campaign goes on
             reason = str(exc) if isinstance(exc, PolicyCrash) else f"policy error: {exc}"
+            self._finish_video(recorder, None, cell)
             return TrialResult(t.trial_id, t.seq, binding, None, reason, started, _now())
         checks, metrics = env.task.checks(env, info.pop("memo"))
         outcome = to_outcome(cell, checks, {**metrics, **info, "policy_uri": binding,
                                             "test_double": policy.is_test_double},
                              self.protocol.failure_tags)
-        artifact = self._write_video(recorder, t, outcome, cell)
+        artifact = self._finish_video(recorder, outcome, cell)
         return TrialResult(t.trial_id, t.seq, binding, outcome, None, started, _now(), artifact,
                            describe_score(cell.score, outcome))
 
-    def _recorder(self, env):
+    def _recorder(self, env, t: TrialSpec):
         from evo0_eval.backends.sim.render import VideoRecorder
 
         if self.video == "none":
             return None
-        every = round(self.sim.protocol.control_hz / self.sim.protocol.video_fps)
-        return VideoRecorder(env.cameras, tuple(self.sim.protocol.video_size), every)
+        s = self.sim.protocol
+        path = self.video_dir / f"c{self.campaign_id}_t{t.seq:04d}_{t.code}.mp4"
+        return VideoRecorder(env.cameras, tuple(s.video_size), round(s.control_hz / s.video_fps),
+                             path, s.video_fps)
 
-    def _write_video(self, recorder, t: TrialSpec, outcome: Outcome, cell) -> str | None:
-        if recorder is None or (self.video == "failures" and full_marks(cell, outcome)):
+    def _finish_video(self, recorder, outcome: Outcome | None, cell) -> str | None:
+        if recorder is None:
             return None
-        name = f"c{self.campaign_id}_t{t.seq:04d}_{t.code}.mp4"
-        return recorder.write(self.video_dir / name, self.sim.protocol.video_fps)
+        if outcome is None or (self.video == "failures" and full_marks(cell, outcome)):
+            recorder.discard()
+            return None
+        return recorder.keep()
 
     def close(self) -> None:
         for p in self._policies.values():

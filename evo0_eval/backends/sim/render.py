@@ -56,23 +56,42 @@ class Cameras:
 
 
 class VideoRecorder:
-    """Frames of base | wrist side by side, kept in memory until the outcome is known."""
+    """Streams base | wrist frames to a temporary MP4 while the trial runs (memory stays flat);
+    `keep` moves it to its final name, `discard` deletes it."""
 
-    def __init__(self, cameras: Cameras, size: tuple[int, int], every: int):
+    def __init__(self, cameras: Cameras, size: tuple[int, int], every: int, path: Path,
+                 fps: float):
         self.cameras, self.size, self.every = cameras, size, max(1, every)
-        self.frames: list[np.ndarray] = []
+        self.path, self.fps = Path(path), fps
+        self._tmp = self.path.with_suffix(".part.mp4")
+        self._writer = None
+        self.frames = 0
 
     def maybe_add(self, step: int, data) -> None:
-        if step % self.every == 0:
-            views = self.cameras.render(data, self.size)
-            self.frames.append(np.concatenate([views[c] for c in CAMERAS], axis=1))
+        if step % self.every:
+            return
+        if self._writer is None:
+            import imageio.v2 as imageio
 
-    def write(self, path: Path, fps: float) -> str:
-        import imageio.v2 as imageio
+            self._tmp.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = imageio.get_writer(self._tmp, fps=self.fps, codec="libx264",
+                                              macro_block_size=1, ffmpeg_log_level="error")
+        views = self.cameras.render(data, self.size)
+        self._writer.append_data(np.concatenate([views[c] for c in CAMERAS], axis=1))
+        self.frames += 1
 
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=1,
-                                ffmpeg_log_level="error") as writer:
-            for frame in self.frames:
-                writer.append_data(frame)
-        return str(path)
+    def _close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def keep(self) -> str | None:
+        self._close()
+        if not self._tmp.exists():
+            return None
+        os.replace(self._tmp, self.path)
+        return str(self.path)
+
+    def discard(self) -> None:
+        self._close()
+        self._tmp.unlink(missing_ok=True)
