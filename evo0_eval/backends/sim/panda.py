@@ -1,0 +1,164 @@
+"""The Franka Panda embodiment: the same task scenes, played by a Panda + Robotiq 2F-85 with
+absolute joint-angle actions, as the paper's policies command it.
+
+Action `[q1..q7, gripper]`: arm joint angles in radians (clipped to the joint limits, the
+set-point moved at most at Franka's rated joint speeds) and the gripper in [0, 1], 0 open and
+1 closed (DROID's convention, so openpi-style servers read state and action unchanged).
+State: the measured `[q1..q7, gripper]`, float32.
+
+The scene is the shared one from `scene.base_spec` with its mocap gripper removed and the
+Panda attached (MjSpec attach), so tables, lights, base cameras, task objects and
+disturbances are exactly those of the gripper embodiment. Cartesian policies (the scripted
+doubles) drive it through `panda_ik.CartesianToJoint`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from evo0_eval.backends.sim import config as C
+from evo0_eval.backends.sim import panda_assets as A
+from evo0_eval.backends.sim.env import _MUTABLE, MOCAP_UPDATES, SimEnv
+from evo0_eval.backends.sim.scene import base_spec
+from evo0_eval.backends.sim.tasks import task_class
+from evo0_eval.policies.base import Policy, check_action
+
+ACTION_DIM = 8
+GRIPPER_ELEMENTS = {"equality": ("hand_weld", "finger_mirror"), "actuator": ("grip",),
+                    "tendon": ("grip",), "body": ("hand", "hand_target")}
+
+
+def panda_scene(view: str) -> mujoco.MjSpec:
+    """The shared scene for `view` with the floating gripper swapped for a mounted Panda."""
+    spec = base_spec(view)
+    for kind, names in GRIPPER_ELEMENTS.items():
+        for name in names:
+            spec.delete(getattr(spec, kind)(name))
+    x, y, _ = A.BASE_POS  # a pedestal from the floor to the table top under the robot
+    spec.worldbody.add_geom(name="pedestal", type=mujoco.mjtGeom.mjGEOM_BOX,
+                            size=[0.11, 0.11, 0.375], pos=[x, y, -0.375],
+                            rgba=[0.3, 0.3, 0.32, 1])
+    A.attach_panda(spec)
+    return spec
+
+
+@dataclass(frozen=True)
+class PandaHandles:
+    """Ids looked up once per compiled model; field names shared with `scene.Handles` where
+    tasks and disturbances read them (`cloth_geom`, `base_cam`, `wrist_cam`, `pad_geoms`)."""
+
+    arm_qpos: np.ndarray
+    arm_act: np.ndarray
+    grip_act: int
+    grip_tendon: int
+    tcp_site: int
+    base_cam: int
+    wrist_cam: int
+    cloth_geom: int
+    pad_geoms: tuple[int, ...]
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> "PandaHandles":
+        joints = [model.joint(A.PREFIX + j).id for j in A.ARM_JOINTS]
+        return cls(
+            arm_qpos=np.array([model.jnt_qposadr[j] for j in joints]),
+            arm_act=np.array([model.actuator(f"{A.PREFIX}actuator{i}").id for i in range(1, 8)]),
+            grip_act=model.actuator(A.PREFIX + "fingers_actuator").id,
+            grip_tendon=model.tendon(A.PREFIX + "split").id,
+            tcp_site=model.site("tcp").id,
+            base_cam=model.camera("base").id,
+            wrist_cam=model.camera("wrist").id,
+            cloth_geom=model.geom("cloth").id,
+            pad_geoms=tuple(model.geom(A.PREFIX + g).id for g in A.PAD_GEOMS),
+        )
+
+
+class PandaEnv(SimEnv):
+    """A task twin played by the Panda. Scene queries (`body_pos`, `set_free`, `held`,
+    `privileged`, `still`, ...) are inherited from `SimEnv`; building, reset, state and step
+    are the Panda's own."""
+
+    action_dim = ACTION_DIM
+
+    def __init__(self, task_sim: C.TaskSimBase, settings: C.ProtocolSim,
+                 flags: frozenset[str] = frozenset()):
+        from evo0_eval.backends.sim.panda_ik import PandaKinematics
+
+        self.task = task_class(task_sim.scene)(task_sim, flags)
+        self.settings = settings
+        spec = panda_scene(self.task.view)
+        self.task.build(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.h = PandaHandles.of(self.model)
+        self._pristine = {k: getattr(self.model, k).copy() for k in _MUTABLE}
+        n_sub = max(1, round(1.0 / (settings.control_hz * self.model.opt.timestep)))
+        self.control_dt = n_sub * self.model.opt.timestep
+        parts = min(MOCAP_UPDATES, n_sub)
+        self._chunks = [n_sub // parts + (1 if i < n_sub % parts else 0) for i in range(parts)]
+        self._fractions = np.cumsum(self._chunks)[:, None] / n_sub
+        self.lo, self.hi = self.model.actuator_ctrlrange[self.h.arm_act].T
+        self.home = PandaKinematics().home
+        self._geoms_of = {}
+        self.layout: dict = {}
+        self.instruction = ""
+
+    def reset(self, layout: dict, variations, instruction: str) -> None:
+        """Pristine model, layout, variations; the arm at home (TCP where the gripper starts)."""
+        for k, v in self._pristine.items():
+            getattr(self.model, k)[:] = v
+        mujoco.mj_resetData(self.model, self.data)
+        self.layout = layout
+        self.instruction = self.task.instruction(instruction, layout)
+        self.task.apply(self, layout)
+        for var in variations:
+            var.apply_model(self)
+        self.data.qpos[self.h.arm_qpos] = self.home
+        self.data.ctrl[self.h.arm_act] = self.home
+        self.data.ctrl[self.h.grip_act] = A.grip_ctrl(0.0)
+        mujoco.mj_forward(self.model, self.data)
+
+    def state(self) -> np.ndarray:
+        grip = A.grip_state(self.data.ten_length[self.h.grip_tendon])
+        return np.array([*self.data.qpos[self.h.arm_qpos], grip], dtype=np.float32)
+
+    def tcp(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation matrix of the tool centre point (between the pads)."""
+        d = self.data
+        return d.site_xpos[self.h.tcp_site].copy(), d.site_xmat[self.h.tcp_site].reshape(3, 3).copy()
+
+    def step(self, action) -> None:
+        """One control step toward absolute joint angles; the set-point is interpolated over
+        the physics sub-steps and never moves faster than the rated joint speeds."""
+        a = check_action(action, ACTION_DIM)
+        d, h = self.data, self.h
+        start = d.ctrl[h.arm_act].copy()
+        limit = A.MAX_JOINT_SPEED * self.control_dt
+        delta = np.clip(np.clip(a[:7], self.lo, self.hi) - start, -limit, limit)
+        d.ctrl[h.grip_act] = A.grip_ctrl(a[7])
+        for q, n in zip(start + self._fractions * delta, self._chunks):
+            d.ctrl[h.arm_act] = q
+            mujoco.mj_step(self.model, d, nstep=n)
+
+
+def make_env(task_sim: C.TaskSimBase, settings: C.ProtocolSim,
+             flags: frozenset[str] = frozenset()) -> SimEnv:
+    """The env for the protocol's `sim.embodiment` (gripper, the default, or panda)."""
+    if getattr(settings, "embodiment", "gripper") == "panda":
+        A.asset_dir()  # the one-line install hint before any MuJoCo work
+        return PandaEnv(task_sim, settings, flags)
+    return SimEnv(task_sim, settings, flags)
+
+
+def embodied_policy(policy: Policy, env: SimEnv) -> Policy:
+    """Scripted doubles plan in Cartesian space; on the Panda they go through the IK adapter.
+    Real policies (remote, torch) already speak the Panda's joint-angle actions."""
+    from evo0_eval.backends.sim.panda_ik import CartesianToJoint
+
+    if isinstance(env, PandaEnv) and policy.is_test_double and not isinstance(policy,
+                                                                             CartesianToJoint):
+        return CartesianToJoint(policy, env.control_dt, env.settings.max_speed_mps)
+    return policy
