@@ -27,6 +27,7 @@ from evo0_eval.backends.sim.tasks import task_class
 from evo0_eval.policies.base import Policy, check_action
 
 ACTION_DIM = 8
+PALM_MARGIN = 0.006  # clearance kept between the palm and the top of the object
 GRIPPER_ELEMENTS = {"equality": ("hand_weld", "finger_mirror"), "actuator": ("grip",),
                     "tendon": ("grip",), "body": ("hand", "hand_target")}
 
@@ -124,6 +125,22 @@ class PandaEnv(SimEnv):
     def state(self) -> np.ndarray:
         grip = A.grip_state(self.data.ten_length[self.h.grip_tendon])
         return np.array([*self.data.qpos[self.h.arm_qpos], grip], dtype=np.float32)
+
+    def privileged(self, episode_seed: int) -> dict:
+        """As the gripper embodiment's, with the grasp height raised where the 2F-85's palm
+        (only PALM_CLEARANCE above its fingertips, against 88 mm on the deep-jawed gripper)
+        would land on the object's top, e.g. a bottle's neck."""
+        priv = super().privileged(episode_seed)
+        pick = priv["pick"]
+        top = max(self._geom_top(g) for g in self.geoms_of(pick["name"]))
+        pick["grasp_z"] = max(pick["grasp_z"], top - A.PALM_CLEARANCE + PALM_MARGIN)
+        return priv
+
+    def _geom_top(self, geom: int) -> float:
+        """Highest point of an upright cylinder or box geom (the layout stands objects upright)."""
+        size = self.model.geom_size[geom]
+        half = size[1] if self.model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_CYLINDER else size[2]
+        return float(self.data.geom_xpos[geom][2] + half)
 
     def tcp(self) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation matrix of the tool centre point (between the pads)."""

@@ -32,6 +32,7 @@ MAX_JOINT_SPEED = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 DRIVER_TRAVEL, GRIP_CTRL_MAX = 0.8, 255.0
 MAX_OPENING = 0.085  # pad-to-pad distance when fully open, metres
 PINCH = (0.0, 0.0, 0.145)  # Menagerie's pinch site in the 2F-85 base frame: the tool centre
+PALM_CLEARANCE = 0.055  # palm collision hull to the fingertips (the TCP), metres
 PAD_GEOMS = ("right_pad1", "right_pad2", "left_pad1", "left_pad2")
 # Mounted just off the table's -x edge, facing +x (so the frontal camera looks at it).
 BASE_POS = (-0.5, 0.0, 0.0)
