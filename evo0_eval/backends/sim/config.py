@@ -13,7 +13,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Range = tuple[float, float]
-KNOWN_EMBODIMENTS = ("gripper",)
+KNOWN_EMBODIMENTS = ("gripper", "panda")  # panda: see panda.py (gym-hil assets)
 
 
 class SimModel(BaseModel):

@@ -75,7 +75,10 @@ class SimWorker:
 
         key = (task_id, flags)
         if key not in self._envs:
-            env = SimEnv(self.sim.tasks[task_id], self.sim.protocol, flags)
+            make = SimEnv
+            if self.sim.protocol.embodiment == "panda":  # imported only when asked for
+                from evo0_eval.backends.sim.panda import make_env as make
+            env = make(self.sim.tasks[task_id], self.sim.protocol, flags)
             env.cameras = Cameras(env.model)
             self._envs[key] = env
         return self._envs[key]
@@ -103,6 +106,10 @@ class SimWorker:
         binding = self.bindings[t.policy]
         env, cell = self.prepare(t)
         policy = self.policy(t.policy)
+        if self.sim.protocol.embodiment == "panda":
+            from evo0_eval.backends.sim.panda import embodied_policy
+
+            policy = embodied_policy(policy, env)  # Cartesian doubles go through the IK
         recorder = self._recorder(env, t)
         try:
             policy.reset(t.task, env.instruction)

@@ -17,7 +17,8 @@ class Reporter:
 
     def start(self) -> None:
         s = self.summary
-        self.console.print(f"Sim campaign {s.campaign_id}: {self.total} pending trials", highlight=False)
+        self.console.print(f"Sim campaign {s.campaign_id}: {self.total} pending trials", highlight=False,
+                           soft_wrap=True)
         for pid, uri in s.bindings.items():
             self.console.print("  " + binding_label(pid, uri, s.test_doubles.get(pid, False)),
                                highlight=False, markup=False, soft_wrap=True)
@@ -35,16 +36,17 @@ class Reporter:
 
     def stopping(self) -> None:
         self.console.print("Stopping after the current trial (Ctrl-C again aborts it; "
-                           "nothing partial is stored).", highlight=False)
+                           "nothing partial is stored).", highlight=False, soft_wrap=True)
 
     def finish(self, summary) -> None:
         line = (f"Sim campaign {summary.campaign_id}: {summary.done} scored, {summary.invalid} "
                 f"invalid, {summary.remaining} pending, {summary.wall_s:.1f} s")
         if summary.interrupted:
             line += " (interrupted; run again to resume)"
-        self.console.print(line, highlight=False)
+        self.console.print(line, highlight=False, soft_wrap=True)
         for seq, reason in summary.invalid_reasons[:10]:
-            self.console.print(f"  invalid trial {seq}: {reason}", highlight=False, markup=False)
+            self.console.print(f"  invalid trial {seq}: {reason}", highlight=False, markup=False,
+                               soft_wrap=True)
 
 
 @contextmanager

@@ -1,0 +1,61 @@
+"""Sim campaign throughput, same run: trials per minute with --workers 2 vs --workers 1 on the
+smoke campaign (goal >= 1.8x on 2 free cores), then the wall time of each shipped sim
+campaign (protocols/sim/realworld.yaml and robustness.yaml) with BENCH_WORKERS workers.
+Each run goes through `run_sim_campaign` into a fresh SQLite file. Prints; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rich.console import Console
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import evo0_eval.backends.sim  # noqa: E402,F401  (MUJOCO_GL before mujoco)
+from evo0_eval.backends.sim.runner import run_sim_campaign  # noqa: E402
+from evo0_eval.protocol.loader import load_protocol  # noqa: E402
+from evo0_eval.store import repo  # noqa: E402
+from evo0_eval.store.db import open_store  # noqa: E402
+
+WORKERS = int(os.environ.get("BENCH_WORKERS", "2"))
+
+
+def campaign(path: Path, workers: int, tmp: Path) -> tuple[int, float]:
+    loaded = load_protocol(path)
+    store = open_store(str(tmp / f"{path.stem}-{workers}-{time.monotonic_ns()}.db"))
+    with store.session() as s:
+        cid = repo.create_campaign(s, loaded, backend="sim", operator="sim").id
+    t = time.perf_counter()
+    summary = run_sim_campaign(store, cid, loaded.protocol, bindings={}, workers=workers,
+                               video_dir=tmp / "videos", console=Console(file=io.StringIO()))
+    wall = time.perf_counter() - t
+    store.close()
+    return summary.done + summary.invalid, wall
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        smoke = REPO / "protocols" / "sim" / "smoke.yaml"
+        rates = {}
+        for workers in (1, 2, 1, 2):  # interleaved; keep the better of two runs each
+            n, wall = campaign(smoke, workers, tmp)
+            rates[workers] = max(rates.get(workers, 0.0), n / wall * 60)
+        print(f"smoke ({n} trials): workers 1 {rates[1]:.0f} trials/min, workers 2 "
+              f"{rates[2]:.0f} trials/min, ratio {rates[2] / rates[1]:.2f}x (goal >= 1.8x; "
+              f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+        for name in ("realworld", "robustness"):
+            n, wall = campaign(REPO / "protocols" / "sim" / f"{name}.yaml", WORKERS, tmp)
+            print(f"protocols/sim/{name}.yaml: {n} trials in {wall:.1f} s with {WORKERS} workers "
+                  f"({n / wall * 60:.0f} trials/min)")
+
+
+if __name__ == "__main__":
+    main()
