@@ -30,9 +30,9 @@ STEPS = int(os.environ.get("BENCH_STEPS", "400"))
 EPISODES = int(os.environ.get("BENCH_EPISODES", "4"))
 
 
-def measure(env_cls) -> dict:
+def measure(env_cls, settings: C.ProtocolSim) -> dict:
     t0 = time.perf_counter()
-    env = env_cls(C.SCENES[SCENE](), C.ProtocolSim())
+    env = env_cls(C.SCENES[SCENE](), settings)
     build = time.perf_counter() - t0
     env.reset(env.task.sample(np.random.default_rng(0)), [], "bench")
     hold = env.state().astype(float)
@@ -55,7 +55,8 @@ def measure(env_cls) -> dict:
 
 
 def main() -> None:
-    rows = {"gripper": measure(SimEnv), "panda": measure(PandaEnv)}
+    panda = C.ProtocolSim(embodiment="panda")
+    rows = {"gripper": measure(SimEnv, C.ProtocolSim()), "panda": measure(PandaEnv, panda)}
     print(f"scene {SCENE}: {STEPS} held steps, {EPISODES} oracle episodes per embodiment "
           f"(control steps/s at 20 Hz control, 2 ms physics)")
     print(f"{'embodiment':<10} {'build s':>8} {'physics st/s':>13} {'episode st/s':>13} "

@@ -17,13 +17,14 @@ from tests.sim.conftest import needs_gl
 pytestmark = pytest.mark.sim
 needs_gym_hil = pytest.mark.skipif(not A.available(),
                                    reason=f"gym-hil assets not installed ({A.INSTALL})")
+PANDA = C.ProtocolSim(embodiment="panda")
 
 
 @pytest.fixture(scope="module")
 def shelf_env():
     from evo0_eval.backends.sim.panda import PandaEnv
 
-    return PandaEnv(C.ShelfSim(), C.ProtocolSim())
+    return PandaEnv(C.ShelfSim(), PANDA)
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +162,7 @@ def test_adapter_turns_a_bad_cartesian_action_into_a_policy_error(shelf_env):
 
 
 @needs_gym_hil
-def test_embodiment_dispatch(shelf_env):
+def test_embodiment_dispatch():
     from evo0_eval.backends.sim.env import SimEnv
     from evo0_eval.backends.sim.panda import PandaEnv, embodied_policy, make_env
     from evo0_eval.backends.sim.panda_ik import CartesianToJoint
@@ -169,13 +170,14 @@ def test_embodiment_dispatch(shelf_env):
 
     gripper = make_env(C.ShelfSim(), C.ProtocolSim())
     assert type(gripper) is SimEnv and gripper.action_dim == 5
-    panda = make_env(C.ShelfSim(), C.ProtocolSim.model_construct(embodiment="panda"))
-    assert isinstance(panda, PandaEnv)
+    panda = make_env(C.ShelfSim(), PANDA)
+    assert isinstance(panda, PandaEnv) and panda.action_dim == 8
     oracle = make_policy("scripted:oracle")
     assert embodied_policy(oracle, gripper) is oracle
-    wrapped = embodied_policy(oracle, shelf_env)
+    wrapped = embodied_policy(oracle, panda)
     assert isinstance(wrapped, CartesianToJoint) and wrapped.uri == "scripted:oracle"
-    assert embodied_policy(wrapped, shelf_env) is wrapped
+    assert wrapped.dt == pytest.approx(panda.control_dt) and wrapped.kin is panda.kinematics
+    assert embodied_policy(wrapped, panda) is wrapped
 
 
 @needs_gym_hil
@@ -193,3 +195,36 @@ def test_base_and_wrist_cameras_render(shelf_env):
     assert set(views) == {"base", "wrist"}
     for img in views.values():
         assert img.shape == (64, 64, 3) and img.dtype == np.uint8 and img.std() > 5
+
+
+PANDA_YAML = """\
+name: pandatest
+version: "1"
+seed: 5
+policies: {baseline: pi0, compare: [evo0]}
+sim:
+  embodiment: panda
+  policies: {pi0: "scripted:oracle", evo0: "scripted:oracle"}
+tasks:
+  - {id: can_frontal, title: can, instruction: put the can on the coaster, trials: 2,
+     score: {kind: binary}, sim: {scene: can_frontal}}
+"""
+
+
+@needs_gym_hil
+def test_protocol_with_panda_embodiment_runs_through_the_worker(tmp_path):
+    from evo0_eval.backends.sim.episode import SimWorker, TrialSpec
+    from evo0_eval.backends.sim.panda import PandaEnv
+    from evo0_eval.protocol.loader import load_protocol
+
+    path = tmp_path / "panda.yaml"
+    path.write_text(PANDA_YAML)
+    protocol = load_protocol(path).protocol
+    worker = SimWorker(protocol, 5, {"pi0": "scripted:oracle", "evo0": "scripted:oracle"})
+    try:
+        results = [worker.run(TrialSpec(i, i, "X", "can_frontal", None, None, i, "pi0"))
+                   for i in range(2)]
+        assert all(isinstance(env, PandaEnv) for env in worker._envs.values())
+    finally:
+        worker.close()
+    assert all(r.invalid is None and r.outcome.success for r in results), results

@@ -102,7 +102,8 @@ class PandaEnv(SimEnv):
         self._chunks = [n_sub // parts + (1 if i < n_sub % parts else 0) for i in range(parts)]
         self._fractions = np.cumsum(self._chunks)[:, None] / n_sub
         self.lo, self.hi = self.model.actuator_ctrlrange[self.h.arm_act].T
-        self.home = PandaKinematics().home
+        self.kinematics = PandaKinematics()  # for the IK adapter; home = TCP at the start pose
+        self.home = self.kinematics.home
         self._geoms_of = {}
         self.layout: dict = {}
         self.instruction = ""
@@ -171,11 +172,13 @@ def make_env(task_sim: C.TaskSimBase, settings: C.ProtocolSim,
 
 
 def embodied_policy(policy: Policy, env: SimEnv) -> Policy:
-    """Scripted doubles plan in Cartesian space; on the Panda they go through the IK adapter.
-    Real policies (remote, torch) already speak the Panda's joint-angle actions."""
+    """On the Panda, scripted doubles (which plan in Cartesian space) go through the IK
+    adapter; real policies (remote, torch) already speak its joint-angle actions, and on the
+    gripper embodiment nothing changes. Cheap enough to call per trial: the adapter borrows
+    the env's kinematics model (a private copy, never the simulated one)."""
     from evo0_eval.backends.sim.panda_ik import CartesianToJoint
 
-    if isinstance(env, PandaEnv) and policy.is_test_double and not isinstance(policy,
-                                                                             CartesianToJoint):
-        return CartesianToJoint(policy, env.control_dt, env.settings.max_speed_mps)
-    return policy
+    if not isinstance(env, PandaEnv) or not policy.is_test_double or isinstance(
+            policy, CartesianToJoint):
+        return policy
+    return CartesianToJoint(policy, env.control_dt, env.settings.max_speed_mps, env.kinematics)
