@@ -148,9 +148,10 @@ class PandaEnv(SimEnv):
         d = self.data
         return d.site_xpos[self.h.tcp_site].copy(), d.site_xmat[self.h.tcp_site].reshape(3, 3).copy()
 
-    def step(self, action) -> None:
+    def step(self, action) -> np.ndarray:
         """One control step toward absolute joint angles; the set-point is interpolated over
-        the physics sub-steps and never moves faster than the rated joint speeds."""
+        the physics sub-steps and never moves faster than the rated joint speeds. Returns the
+        checked action (PolicyError if it is malformed), as `SimEnv.step` does."""
         a = check_action(action, ACTION_DIM)
         d, h = self.data, self.h
         start = d.ctrl[h.arm_act].copy()
@@ -160,6 +161,7 @@ class PandaEnv(SimEnv):
         for q, n in zip(start + self._fractions * delta, self._chunks):
             d.ctrl[h.arm_act] = q
             mujoco.mj_step(self.model, d, nstep=n)
+        return a
 
 
 def make_env(task_sim: C.TaskSimBase, settings: C.ProtocolSim,
