@@ -146,7 +146,8 @@ class PandaEnv(SimEnv):
     def tcp(self) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation matrix of the tool centre point (between the pads)."""
         d = self.data
-        return d.site_xpos[self.h.tcp_site].copy(), d.site_xmat[self.h.tcp_site].reshape(3, 3).copy()
+        site = self.h.tcp_site
+        return d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy()
 
     def step(self, action) -> np.ndarray:
         """One control step toward absolute joint angles; the set-point is interpolated over

@@ -66,7 +66,8 @@ class PandaKinematics:
 
         self.data.qpos[self.qadr] = q
         mujoco.mj_kinematics(self.model, self.data)
-        return self.data.site_xpos[self.site].copy(), self.data.site_xmat[self.site].reshape(3, 3).copy()
+        d = self.data
+        return d.site_xpos[self.site].copy(), d.site_xmat[self.site].reshape(3, 3).copy()
 
     def _errors(self, pos, quat) -> np.ndarray:
         import mujoco
@@ -106,7 +107,8 @@ class PandaKinematics:
             if it:
                 self.fk(q)
             err = self._errors(target, quat)
-            if (np.linalg.norm(err[:3]) < tol_pos and np.linalg.norm(err[3:]) < tol_rot) or it == iters:
+            done = np.linalg.norm(err[:3]) < tol_pos and np.linalg.norm(err[3:]) < tol_rot
+            if done or it == iters:
                 break
             mujoco.mj_comPos(self.model, self.data)
             mujoco.mj_jac(self.model, self.data, jacp, jacr, self.data.site_xpos[self.site],
