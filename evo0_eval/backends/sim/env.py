@@ -7,6 +7,8 @@ weld, cheap in Python), and physics advances with `mj_step(..., nstep)` in betwe
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -43,6 +45,7 @@ class SimEnv:
         parts = min(MOCAP_UPDATES, n_sub)
         self._chunks = [n_sub // parts + (1 if i < n_sub % parts else 0) for i in range(parts)]
         self._fractions = np.cumsum(self._chunks)[:, None] / n_sub
+        self._fracs = self._fractions[:, 0].tolist()
         self._geoms_of = {}
         self.layout: dict = {}
         self.instruction = ""
@@ -123,27 +126,31 @@ class SimEnv:
                           "xmat": self.data.cam_xmat[self.h.base_cam].tolist()}
         return priv
 
-    def step(self, action) -> None:
-        """Advance one control step toward the absolute target in `action`."""
-        a = check_action(action, ACTION_DIM)
+    def step(self, action) -> np.ndarray:
+        """Advance one control step toward the absolute target in `action` (PolicyError if it
+        is malformed); returns the checked action. Scalar maths is plain Python: numpy's
+        per-call overhead would otherwise rival the physics of these small scenes."""
+        checked = check_action(action, ACTION_DIM)
+        a = checked.tolist()
         d, h = self.data, self.h
-        target = np.array([np.clip(a[0], -TABLE_HALF[0], TABLE_HALF[0]),
-                           np.clip(a[1], -TABLE_HALF[1], TABLE_HALF[1]),
-                           np.clip(a[2], *TCP_Z_RANGE) - TCP_OFFSET])
-        start = d.mocap_pos[h.mocap].copy()
-        delta = target - start
+        target = (_clamp(a[0], TABLE_HALF[0]), _clamp(a[1], TABLE_HALF[1]),
+                  min(max(a[2], TCP_Z_RANGE[0]), TCP_Z_RANGE[1]) - TCP_OFFSET)
+        start = d.mocap_pos[h.mocap].tolist()
+        delta = [t - s for t, s in zip(target, start)]
+        dist = math.sqrt(sum(x * x for x in delta))
         limit = self.settings.max_speed_mps * self.control_dt
-        dist = float(np.linalg.norm(delta))
         if dist > limit:
-            delta *= limit / dist
-        yaw0 = quat_yaw(d.mocap_quat[h.mocap])
-        dyaw = np.clip((a[3] - yaw0 + np.pi) % (2 * np.pi) - np.pi, -MAX_YAW_RATE * self.control_dt,
-                       MAX_YAW_RATE * self.control_dt)
-        d.mocap_quat[h.mocap] = yaw_quat(yaw0 + dyaw)
-        d.ctrl[h.grip_act] = np.clip(a[4], 0.0, MAX_OPENING) / 2
-        for pos, n in zip(start + self._fractions * delta, self._chunks):
-            d.mocap_pos[h.mocap] = pos
+            delta = [x * limit / dist for x in delta]
+        yaw_limit = MAX_YAW_RATE * self.control_dt
+        yaw0 = quat_yaw(d.mocap_quat[h.mocap].tolist())
+        dyaw = _clamp((a[3] - yaw0 + math.pi) % (2 * math.pi) - math.pi, yaw_limit)
+        d.mocap_quat[h.mocap] = (math.cos((yaw0 + dyaw) / 2), 0.0, 0.0, math.sin((yaw0 + dyaw) / 2))
+        d.ctrl[h.grip_act] = min(max(a[4], 0.0), MAX_OPENING) / 2
+        for f, n in zip(self._fracs, self._chunks):
+            d.mocap_pos[h.mocap] = (start[0] + f * delta[0], start[1] + f * delta[1],
+                                    start[2] + f * delta[2])
             mujoco.mj_step(self.model, d, nstep=n)
+        return checked
 
     def observation(self, images: dict, episode_seed: int, privileged: bool) -> Observation:
         return Observation(images=images, state=self.state(), instruction=self.instruction,
@@ -151,3 +158,7 @@ class SimEnv:
 
     def still(self, tol: float = 0.02) -> bool:
         return bool(np.max(np.abs(self.data.qvel), initial=0.0) < tol)
+
+
+def _clamp(x: float, bound: float) -> float:
+    return min(max(x, -bound), bound)

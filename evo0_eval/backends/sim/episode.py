@@ -18,7 +18,7 @@ import numpy as np
 from evo0_eval.backends.sim import seeding
 from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.backends.sim.variations import make_variation
-from evo0_eval.policies.base import Policy, PolicyError, check_action
+from evo0_eval.policies.base import Policy, PolicyError
 from evo0_eval.protocol.schema import BinaryScore, RingsScore
 from evo0_eval.scoring import Outcome, describe_score, outcome_from_stages, validate_outcome
 
@@ -171,8 +171,7 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
             raise
         except Exception as exc:
             raise PolicyCrash(f"policy raised {type(exc).__name__}: {exc}") from exc
-        action = check_action(raw, env.action_dim)
-        env.step(action)
+        action = env.step(raw)  # checks the action: PolicyError if malformed
         env.task.track(env, memo)
         if recorder is not None:
             recorder.maybe_add(step, env.data)

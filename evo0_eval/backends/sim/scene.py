@@ -7,6 +7,7 @@ the `MjSpec` this module returns; nothing here knows about any particular task.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -169,8 +170,8 @@ def yaw_quat(yaw: float) -> np.ndarray:
 
 
 def quat_yaw(quat) -> float:
-    w, x, y, z = quat
-    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    w, x, y, z = (float(v) for v in quat)
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def tilt_deg(quat) -> float:
