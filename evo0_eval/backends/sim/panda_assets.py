@@ -37,8 +37,9 @@ PAD_GEOMS = ("right_pad1", "right_pad2", "left_pad1", "left_pad2")
 # Mounted just off the table's -x edge, facing +x (so the frontal camera looks at it).
 BASE_POS = (-0.5, 0.0, 0.0)
 HOME_Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785])  # elbow up, hand down (IK seed)
-# Wrist camera in the 2F-85 base frame: behind the fingers and looking past them.
-WRIST_EYE, WRIST_AT, WRIST_UP = (0.075, 0.0, 0.035), (0.0, 0.0, 0.195), (-1.0, 0.0, 0.0)
+# Wrist camera in the 2F-85 base frame: on the side facing the robot at home (as the gripper
+# embodiment's), looking past the fingers.
+WRIST_EYE, WRIST_AT, WRIST_UP = (-0.075, 0.0, 0.035), (0.0, 0.0, 0.195), (1.0, 0.0, 0.0)
 
 
 def asset_dir() -> Path:
