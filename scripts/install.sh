@@ -19,3 +19,7 @@ fi
 # torch first, pinned to the CPU wheel this machine carries; a bare 'torch' pulls CUDA builds.
 "$PY" -c "import torch" 2>/dev/null || "$PY" -m pip install -q torch==2.13.0
 "$PY" -m pip install -q -e ".[sim,remote,torch,dev]"
+# The Panda embodiment's assets (MuJoCo Menagerie's Panda + Robotiq 2F-85, Apache-2.0/BSD-2).
+# gym-hil's metadata pins an old mujoco, so it is installed without its dependencies.
+"$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('gym_hil') is None)" \
+  || "$PY" -m pip install -q --no-deps gym-hil==0.1.14

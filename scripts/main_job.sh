@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The main job: a short sim campaign of both shipped sim protocols (scripted TEST DOUBLES bound
+# to pi0 and evo0: their numbers are not Evo-0 or pi0 results) on the default SQLite DB
+# (trials.db), then the report in HTML, Markdown and JSON with plots, under reports/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install.sh
+export MUJOCO_GL=${MUJOCO_GL:-egl}
+WORKERS=${WORKERS:-2}
+for proto in protocols/sim/realworld.yaml protocols/sim/robustness.yaml; do
+  evo0-eval run "$proto" --backend sim --workers "$WORKERS" --video failures --new
+done
+for fmt in html md json; do
+  evo0-eval report --format "$fmt" --out reports/ --reference evo0-paper
+done
+evo0-eval report --reference evo0-paper
+echo "Report written to reports/ (open the .html file in a browser)."
