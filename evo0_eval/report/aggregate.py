@@ -14,16 +14,16 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from datetime import datetime
 
-from sqlalchemy import Integer, and_, case, cast, func, select
+from sqlalchemy import Integer, and_, case, cast, func, or_, select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
 
 Key = tuple[int, str, str | None, str | None, str]  # campaign, task, condition, level, policy
 
-PAIRED_MAX_TRIALS = 20_000
-"""Paired (McNemar) counts need a self-join of the trials table; above this many trials in a
-campaign it is skipped, and the report says the paired test was not computed."""
+PAIRED_MAX_TRIALS = 100_000
+"""Paired (McNemar) counts cost one more GROUP BY per compared policy; above this many trials
+in a campaign they are skipped (the report says so), keeping big reports near one scan."""
 
 
 @dataclass
@@ -72,8 +72,9 @@ class Aggregates:
 
 
 def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
-              paired: dict[int, str] | None = None) -> Aggregates:
-    """Counts for the campaigns; `paired` maps campaign id -> baseline policy for McNemar."""
+              paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
+    """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies)
+    for the McNemar counts."""
     agg = Aggregates()
     for cid in campaign_ids:
         agg.spans[cid] = CampaignSpan()
@@ -82,9 +83,9 @@ def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
     _fold_main(session, campaign_ids, agg)
     if stages:
         _fold_stages(session, campaign_ids, agg)
-    for cid, baseline in (paired or {}).items():
+    for cid, (baseline, policies) in (paired or {}).items():
         if agg.spans[cid].done <= PAIRED_MAX_TRIALS:
-            _fold_pairs(session, cid, baseline, agg)
+            _fold_pairs(session, cid, baseline, policies, agg)
         else:
             agg.paired_skipped.add(cid)
     return agg
@@ -140,34 +141,43 @@ def _fold_stages(session: Session, campaign_ids: list[int], agg: Aggregates) -> 
         agg.cell((cid, task, cond, level, policy)).stage_passes[position] = (stage, int(passes or 0))
 
 
-def _fold_pairs(session: Session, campaign_id: int, baseline: str, agg: Aggregates) -> None:
-    """Concordance counts of each policy vs the baseline over shared initial conditions.
+def pairs_query(campaign_id: int, baseline: str, policy: str):
+    """Per cell: concordance counts over initial conditions that both policies ran once.
 
-    Only cells where every (policy, initial condition) has one scored trial are kept: with
-    repeats the pairing would be ambiguous."""
+    A GROUP BY per (cell, initial condition) then per cell, not a self-join (which SQLite
+    would run as a nested loop without an index on the pairing columns)."""
     t, o = m.Trial, m.Outcome
-    b, c = t.__table__.alias("b"), t.__table__.alias("c")
-    ob, oc = o.__table__.alias("ob"), o.__table__.alias("oc")
-    keys = (b.c.task, b.c.condition, b.c.level, c.c.policy)
-    both = func.sum(case((and_(oc.c.success, ob.c.success), 1), else_=0))
-    only_p = func.sum(case((and_(oc.c.success, ~ob.c.success), 1), else_=0))
-    only_b = func.sum(case((and_(~oc.c.success, ob.c.success), 1), else_=0))
-    q = (select(*keys, both, only_p, only_b, func.count(),
-                func.count(func.distinct(b.c.id)), func.count(func.distinct(c.c.id)))
-         .select_from(b).join(ob, ob.c.id == b.c.outcome_id)
-         .join(c, and_(c.c.campaign_id == b.c.campaign_id, c.c.task == b.c.task,
-                       c.c.condition.is_not_distinct_from(b.c.condition),
-                       c.c.level.is_not_distinct_from(b.c.level),
-                       c.c.initial_index == b.c.initial_index, c.c.policy != b.c.policy))
-         .join(oc, oc.c.id == c.c.outcome_id)
-         .where(b.c.campaign_id == campaign_id, b.c.policy == baseline,
-                b.c.status == m.DONE, c.c.status == m.DONE,
-                ob.c.success.is_not(None), oc.c.success.is_not(None))
-         .group_by(*keys))
-    for task, cond, level, policy, n11, n10, n01, total, nb, nc in session.execute(q):
-        if total == nb == nc:  # one-to-one pairing
-            agg.pairs[(campaign_id, task, cond, level, policy, baseline)] = (
-                int(n11), int(n10), int(n01), int(total - n11 - n10 - n01))
+    is_b, is_p = t.policy == baseline, t.policy == policy
+    inner = (select(t.task, t.condition, t.level,
+                    func.max(case((is_b, cast(o.success, Integer)))).label("b"),
+                    func.max(case((is_p, cast(o.success, Integer)))).label("p"),
+                    func.sum(case((is_b, 1), else_=0)).label("nb"),
+                    func.sum(case((is_p, 1), else_=0)).label("np"))
+             .select_from(t).join(o, o.id == t.outcome_id)
+             .where(t.campaign_id == campaign_id, t.status == m.DONE, t.policy.in_([baseline, policy]),
+                    o.success.is_not(None))
+             .group_by(t.task, t.condition, t.level, t.initial_index).subquery())
+    one = and_(inner.c.nb == 1, inner.c.np == 1)
+
+    def count(p: int, b: int):
+        return func.sum(case((and_(one, inner.c.p == p, inner.c.b == b), 1), else_=0))
+
+    ambiguous = func.sum(case((or_(inner.c.nb > 1, inner.c.np > 1), 1), else_=0))
+    return (select(inner.c.task, inner.c.condition, inner.c.level, count(1, 1), count(1, 0),
+                   count(0, 1), count(0, 0), ambiguous)
+            .group_by(inner.c.task, inner.c.condition, inner.c.level))
+
+
+def _fold_pairs(session: Session, campaign_id: int, baseline: str, policies: list[str],
+                agg: Aggregates) -> None:
+    """Only cells where every initial condition ran at most once per policy are paired:
+    with repeats the pairing would be ambiguous."""
+    for policy in policies:
+        for task, cond, level, n11, n10, n01, n00, ambiguous in session.execute(
+                pairs_query(campaign_id, baseline, policy)):
+            if not ambiguous:
+                agg.pairs[(campaign_id, task, cond, level, policy, baseline)] = (
+                    int(n11), int(n10), int(n01), int(n00))
 
 
 def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[dict]:

@@ -2,8 +2,8 @@
 one audit event): all of it commits, or none of it.
 
 Rows go in through Core `executemany` with ids assigned up front (the transaction holds
-SQLite's write lock, so no one else can take them); a million trials take seconds, not the
-hours that one ORM commit per trial would.
+SQLite's write lock, so no one else can take them); a million trials take tens of seconds,
+not the hours that one ORM commit per trial would.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import random
 from collections.abc import Iterator
 
-from sqlalchemy import func, select, text
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
@@ -58,8 +58,6 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
         finished_at=now if all(t.status != m.PENDING for t in trials) else None)
     session.add(camp)
     session.flush()
-    if session.get_bind().dialect.name == "sqlite":
-        session.execute(text("PRAGMA defer_foreign_keys = ON"))
     trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
     outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
     stage_names = {c.key: list(c.score.stages) for c in protocol.cells()
@@ -70,11 +68,21 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
                         (m.OutcomeStage.__table__, stage_rows)):
         for chunk in _chunks(rows):
             session.execute(table.insert(), chunk)
+    _link_outcomes(session, camp.id)
     session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import", operator=operator,
                         at=now, payload={"source": source, "trials": len(trials),
                                          "sha256": loaded.sha256}))
     session.commit()
     return camp
+
+
+def _link_outcomes(session: Session, campaign_id: int) -> None:
+    """Point each trial at its outcome in one statement. Trials go in first without it:
+    with foreign keys enforced, a deferred trial -> outcome reference would make SQLite scan
+    the (unindexed) trials.outcome_id for every inserted outcome."""
+    t, o = m.Trial.__table__, m.Outcome.__table__
+    current = select(o.c.id).where(o.c.trial_id == t.c.id).scalar_subquery()
+    session.execute(update(t).where(t.c.campaign_id == campaign_id).values(outcome_id=current))
 
 
 def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_id: int,
@@ -94,11 +102,11 @@ def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_
     def trial_gen():
         for seq, t in enumerate(trials):
             pair = pairs.setdefault((t.task, t.condition, t.level, t.initial_index), len(pairs))
-            tid, oid = ids[seq]
+            tid = ids[seq][0]
             yield dict(id=tid, campaign_id=campaign_id, seq=seq, task=t.task,
                        condition=t.condition, level=t.level, initial=t.initial,
                        initial_index=t.initial_index, policy=t.policy, code=codes[seq],
-                       pair=pair, status=t.status, replaces_id=None, outcome_id=oid,
+                       pair=pair, status=t.status, replaces_id=None, outcome_id=None,
                        binding=t.binding, artifact=t.artifact,
                        invalid_reason=t.invalid_reason if t.status == m.INVALID else None)
 

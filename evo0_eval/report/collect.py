@@ -38,7 +38,7 @@ def collect_report(session: Session, campaigns: list[m.Campaign], *, baseline: s
     infos = {c.id: table_info(protocols[c.id], names[c.id], c.id, baseline) for c in campaigns}
     has_stages = any(col.kind == "stages" for i in infos.values() for col in i.columns)
     agg = aggregate(session, [c.id for c in campaigns], stages=has_stages,
-                    paired={cid: i.baseline for cid, i in infos.items()})
+                    paired={cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()})
     counts = by_campaign(agg)
     parts = [Part(info=infos[c.id], counts=counts.get(c.id, {}),
                   pairs={k[1:]: v for k, v in agg.pairs.items() if k[0] == c.id},

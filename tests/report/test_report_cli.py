@@ -1,0 +1,143 @@
+"""`evo0-eval report` and `reference show` through the real CLI: JSON contract keys and
+values on a known campaign, files under --out, and the bad-input errors."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from evo0_eval.protocol.loader import load_protocol
+from evo0_eval.report import stats
+from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS
+from evo0_eval.store import repo
+from evo0_eval.store.db import open_store
+from tests.conftest import PROTOCOLS, cli
+from tests.report.conftest import PAPER
+
+
+def _json(db: str, *extra: str) -> dict:
+    res = cli("report", "--db", db, "--format", "json", "--out", "-", *extra)
+    assert res.returncode == 0, res.stderr
+    return json.loads(res.stdout)
+
+
+def test_json_contract_on_the_paper_campaign(paper_db):
+    data = _json(paper_db)
+    assert {"cells", "comparisons", "pooled", "provenance"} <= data.keys()
+    assert all(set(CELL_KEYS) <= c.keys() for c in data["cells"])
+    assert all(set(COMPARISON_KEYS) <= c.keys() for c in data["comparisons"])
+    assert all(set(POOLED_KEYS) <= p.keys() for p in data["pooled"])
+    peg = {c["policy"]: c for c in data["cells"] if c["task"] == "peg_in_hole"}
+    assert (peg["pi0"]["n"], peg["pi0"]["value"], peg["evo0"]["value"]) == (15, 0.2, 10 / 15)
+    assert [peg["pi0"]["ci_low"], peg["pi0"]["ci_high"]] == pytest.approx(list(stats.wilson(3, 15)))
+    ring = next(c for c in data["cells"] if c["task"] == "centering" and c["policy"] == "pi0")
+    assert ring["metric"] == "score" and ring["percent_of_max"] == pytest.approx(ring["value"] * 20)
+    comps = {c["task"]: c for c in data["comparisons"]}
+    expect = stats.compare_binary(10, 15, 3, 15)
+    assert comps["peg_in_hole"]["p_value"] == pytest.approx(expect.p_value)
+    assert comps["peg_in_hole"]["test"] == expect.test
+    assert comps["peg_in_hole"]["diff_ci_low"] == pytest.approx(expect.diff_ci_low)
+    holm = stats.holm([comps[t]["p_value"] for t in comps])
+    assert [comps[t]["p_adjusted"] for t in comps] == pytest.approx(holm)
+    assert comps["centering"]["test"].startswith("brunner-munzel")
+    pooled = data["pooled"]
+    strata = [(PAPER[t]["evo0"], n, PAPER[t]["pi0"], n) for t, n in
+              (("peg_in_hole", 15), ("middle_bottle", 15), ("can_shelf", 10), ("transparent", 20))]
+    assert len(pooled) == 1 and pooled[0]["p_value"] == pytest.approx(
+        stats.pooled_stratified(strata).p_value)
+    prov = data["provenance"]
+    assert prov["campaign_ids"] == [1] and prov["operators"] == ["alice"]
+    p = prov["protocols"][0]
+    assert (p["name"], p["version"], len(p["sha256"])) == ("evo0-realworld", "1", 64)
+    assert p["trials"] == {"done": 150, "invalid": 0, "pending": 0}
+    assert data["descriptive"][0]["descriptive"] is True
+    family = data["tables"][0]["adjustment"]["family"]
+    assert len(family) == 5 and any(f.startswith("centering:score") for f in family)
+
+
+def test_default_terminal_table_and_files(paper_db, tmp_path):
+    res = cli("report", "--db", paper_db)
+    assert res.returncode == 0, res.stderr
+    assert "peg_in_hole (15)" in res.stdout and "10/15" in res.stdout and "Average (75)*" in res.stdout
+    out = tmp_path / "rep"
+    for fmt in ("md", "latex", "html", "csv"):
+        res = cli("report", "--db", paper_db, "--format", fmt, "--out", str(out))
+        assert res.returncode == 0, res.stderr
+    names = {p.name for p in out.iterdir()}
+    assert {"report.md", "report.tex", "report.html", "report-cells.csv",
+            "report-comparisons.csv", "report-pooled.csv"} <= names
+    plots = {p.name for p in (out / "plots").iterdir()}
+    assert "evo0-realworld-success.png" in plots and "evo0-realworld-rings.svg" in plots
+    assert "](plots/evo0-realworld-success.png)" in (out / "report.md").read_text()
+
+
+def test_default_out_is_reports_folder(paper_db, tmp_path):
+    res = cli("report", "--db", paper_db, "--format", "json", cwd=tmp_path)
+    assert res.returncode == 0 and (tmp_path / "reports" / "report.json").is_file()
+
+
+def test_bad_input_errors(paper_db, tmp_path):
+    res = cli("report", "--db", paper_db, "--campaign", "7")
+    assert res.returncode == 1 and "no campaign 7; campaigns here: 1" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    res = cli("report", "--db", paper_db, "--baseline", "pi1")
+    assert res.returncode == 1 and "policies: pi0, evo0" in res.stderr
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    # --out unwritable is reported before any work: even the missing database is not opened
+    res = cli("report", "--db", str(tmp_path / "missing.db"), "--format", "md",
+              "--out", str(blocker / "sub"))
+    assert res.returncode == 1 and "--out" in res.stderr and "database" not in res.stderr
+    assert not (tmp_path / "missing.db").exists()
+    res = cli("report", "--db", paper_db, "--reference", "no-such-paper")
+    assert res.returncode == 1 and "unknown reference" in res.stderr
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
+def test_out_permission_denied(paper_db, tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    res = cli("report", "--db", paper_db, "--format", "json", "--out", str(locked))
+    assert res.returncode == 1 and "cannot write there" in res.stderr
+
+
+def test_empty_campaign_says_so(tmp_path):
+    db = str(tmp_path / "e.db")
+    store = open_store(db)
+    with store.session() as s:
+        repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
+    store.close()
+    res = cli("report", "--db", db)
+    assert res.returncode == 0, res.stderr
+    assert "No scored trials" in res.stdout and "has no scored trials yet" in res.stdout
+    data = _json(db)
+    assert data["empty"] is True and all(c["n"] == 0 for c in data["cells"])
+    assert all(c["p_value"] is None for c in data["comparisons"])
+
+
+def test_reference_show_and_report_reference(paper_db):
+    res = cli("reference", "show", "evo0-paper")
+    assert res.returncode == 0, res.stderr
+    assert "10/15" in res.stdout and "rlbench" in res.stdout and "0.013" in res.stdout
+    data = _json(paper_db, "--reference", "evo0-paper")
+    peg = next(c for c in data["cells"] if c["task"] == "peg_in_hole" and c["policy"] == "evo0")
+    assert (peg["ref_k"], peg["ref_n"]) == (10, 15)
+    assert peg["ref_p_value"] == pytest.approx(stats.consistency(10, 15, 10, 15)[0])
+    ring = next(c for c in data["cells"] if c["task"] == "centering" and c["policy"] == "evo0")
+    assert ring["ref_value"] == pytest.approx(3.4335) and ring["ref_p_value"] is None
+    res = cli("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "md",
+              "--out", "-")
+    assert "reproduction check" in res.stdout.lower()
+
+
+def test_reference_show_json_statistics():
+    res = cli("reference", "show", "evo0-paper", "--format", "json", "--out", "-")
+    data = json.loads(res.stdout)
+    peg = next(c for c in data["comparisons"] if c["task"] == "peg_in_hole")
+    # Holm over the four binary Table I tasks (the ring task has no published scores)
+    family = next(t for t in data["tables"] if t["name"] == "realworld")["adjustment"]["family"]
+    assert len(family) == 4
+    ps = [c["p_value"] for c in data["comparisons"] if c["table"] == "realworld" and c["p_value"]]
+    assert peg["p_adjusted"] == pytest.approx(stats.holm(ps)[0])
