@@ -23,8 +23,9 @@ import numpy as np
 from evo0_eval.policies.base import Observation, Policy, PolicyError
 
 OPEN, CLOSED = 0.09, 0.0
-HOVER, CARRY, TOL = 0.08, 0.10, 0.004
+HOVER, CARRY, TOL, SAFE_Z = 0.08, 0.10, 0.004, 0.25
 PHASE_TIMEOUT = 80  # control steps before a stuck move gives up and goes on
+LIFT = 4  # index of the lift waypoint: the grasp offset is measured when it is reached
 _PARAMS = {"oracle": {}, "noisy": {"lateral_mm": float, "depth_mm": float, "seed": int},
            "faulty": {"mode": str, "after": int}}
 _FAULTS = ("raise", "nan", "shape")
@@ -114,7 +115,9 @@ class PickPlaceDouble(Policy):
     def _waypoints(self, priv: dict) -> list[tuple]:
         p = self._plan
         x, y, gz = p["pick"][0], p["pick"][1], p["grasp_z"]
-        ways = [((x, y, gz + HOVER), OPEN), ((x, y, gz), OPEN), ((x, y, gz), CLOSED)]
+        travel = max(gz + HOVER, SAFE_Z)  # cross the table above every object, then descend
+        ways = [((x, y, travel), OPEN), ((x, y, gz + HOVER), OPEN), ((x, y, gz), OPEN),
+                ((x, y, gz), CLOSED)]
         if p["place"] is None:
             return ways + [((x, y, gz + p["lift"] + 0.02), CLOSED)]
         off = p.get("offset", np.array([0.0, 0.0, p["pick"][2] - gz]))
@@ -135,7 +138,7 @@ class PickPlaceDouble(Policy):
         gripper_phase = self._phase > 0 and ways[self._phase - 1][1] != opening
         done = (settled and self._steps >= 4) if gripper_phase else reached
         if (done or self._steps > PHASE_TIMEOUT) and self._phase < len(ways) - 1:
-            if self._phase == 3 and self._plan["place"] is not None:
+            if self._phase == LIFT and self._plan["place"] is not None:
                 self._measure_offset(state, priv)
             self._phase, self._steps = self._phase + 1, 0
         self._last_open = state[4]

@@ -10,8 +10,8 @@ description: >-
 sim:
   embodiment: gripper
   policies:
-    pi0: "scripted:noisy?lateral_mm=3&depth_mm=12&seed=1"
-    evo0: "scripted:noisy?lateral_mm=2&depth_mm=3&seed=1"
+    pi0: "scripted:noisy?lateral_mm=1&depth_mm=10&seed=1"
+    evo0: "scripted:noisy?lateral_mm=1&depth_mm=1.5&seed=1"
 tasks:
   - id: can_frontal
     sim: {scene: can_frontal}

@@ -18,7 +18,7 @@ def test_smoke_campaign_runs_every_task_and_disturbance(tmp_path):
               "--workers", "2", timeout=240)
     assert res.returncode == 0, res.stderr
     assert "64 scored, 0 invalid, 0 pending" in res.stdout + res.stderr
-    assert "pi0 ← scripted:noisy?lateral_mm=3&depth_mm=12&seed=1 (test double)" in res.stdout
+    assert "pi0 ← scripted:noisy?lateral_mm=1&depth_mm=10&seed=1 (test double)" in res.stdout
     con = sqlite3.connect(db)
     cells = con.execute("select count(distinct task || coalesce(condition,'') || "
                         "coalesce(level,'')) from trials where status='done'").fetchone()[0]

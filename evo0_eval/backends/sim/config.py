@@ -107,7 +107,7 @@ class FrontalSim(TaskSimBase):
     object_y_mm: Range = (-130.0, -70.0)
     target_x_mm: Range = (-30.0, 30.0)
     target_y_mm: Range = (60.0, 120.0)
-    spot_radius_mm: float = Field(35.0, gt=0, le=100)
+    spot_radius_mm: float = Field(20.0, gt=0, le=100)
 
 
 SCENES: dict[str, type[TaskSimBase]] = {
