@@ -10,6 +10,9 @@ from pathlib import Path
 
 import pytest
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # must precede any mujoco import
+os.environ.setdefault("HF_HUB_OFFLINE", "1")  # no test may reach a model hub
+
 REPO = Path(__file__).resolve().parents[1]
 PROTOCOLS = REPO / "protocols"
 

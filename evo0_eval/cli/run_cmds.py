@@ -35,6 +35,9 @@ def run(
     workers: Annotated[int, typer.Option(min=1, help="Sim worker processes.")] = 1,
     video: Annotated[Video, typer.Option(help="Sim videos: none, failures or all.")] = Video.none,
     video_dir: Annotated[Path, typer.Option(help="Where sim videos go.")] = Path("reports/videos"),
+    factory: Annotated[str | None, typer.Option(help="Sim: module factory 'pkg.mod:make' for torch: policies.")] = None,
+    device: Annotated[str, typer.Option(help="Sim: torch device for torch: policies (cpu or cuda).")] = "cpu",
+    replan_steps: Annotated[int | None, typer.Option(min=1, help="Sim: action-chunk steps run open-loop before re-querying a torch: policy.")] = None,
     executor: Annotated[str | None, typer.Option(help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one).")] = None,
     executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
 ) -> None:
@@ -58,7 +61,8 @@ def run(
         locks.acquire(s, camp.id, holder=who)
         try:
             if backend is Backend.sim:
-                _run_sim(store, camp.id, loaded.protocol, bindings, workers, video, video_dir)
+                opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
+                _run_sim(store, camp.id, loaded.protocol, bindings, workers, video, video_dir, opts)
             else:
                 _run_operator(s, camp, who, exec_spec)
         finally:
@@ -94,11 +98,14 @@ def _run_operator(session, camp, who: str, exec_spec=None) -> None:
         term.say("Input ended; every saved trial is stored. Run again to resume.")
 
 
-def _run_sim(store, campaign_id, protocol, bindings, workers, video, video_dir) -> None:
+def _run_sim(store, campaign_id, protocol, bindings, workers, video, video_dir, opts) -> None:
     from evo0_eval.backends.sim.runner import run_sim_campaign
 
-    run_sim_campaign(store, campaign_id, protocol, bindings=bindings, workers=workers,
-                     video=video.value, video_dir=video_dir, console=None)
+    summary = run_sim_campaign(store, campaign_id, protocol, bindings=bindings, workers=workers,
+                               video=video.value, video_dir=video_dir, console=None,
+                               policy_options=opts)
+    if summary.interrupted:
+        raise typer.Exit(130)
 
 
 def _parse_bindings(items: list[str], protocol) -> dict[str, str]:

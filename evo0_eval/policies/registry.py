@@ -75,3 +75,14 @@ def _resolve(scheme: str) -> Callable[..., Policy]:
     for part in attr.split("."):
         obj = getattr(obj, part)
     return obj
+
+
+TORCH_OPTIONS = ("factory", "device", "replan_steps")
+
+
+def options_for(uri: str, options: dict) -> dict:
+    """The command-line policy options that apply to this URI's scheme: only `torch:` takes
+    a factory, device and re-plan horizon (remote clients carry theirs in the URI fragment)."""
+    if scheme_of(uri) != "torch":
+        return {}
+    return {k: v for k, v in options.items() if k in TORCH_OPTIONS and v is not None}

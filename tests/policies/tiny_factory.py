@@ -43,3 +43,9 @@ def not_a_module(**kwargs):
 
 
 NOT_CALLABLE = 3
+
+
+def make_blind(**kwargs) -> Tiny:
+    """A camera-free module, so a CLI sim test needs no rendering."""
+    torch.manual_seed(0)
+    return Tiny(cameras=(), **kwargs)

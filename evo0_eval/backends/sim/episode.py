@@ -18,6 +18,7 @@ import numpy as np
 from evo0_eval.backends.sim import seeding
 from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.backends.sim.variations import make_variation
+from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Policy, PolicyError
 from evo0_eval.protocol.schema import BinaryScore, RingsScore
 from evo0_eval.scoring import Outcome, describe_score, outcome_from_stages, validate_outcome
@@ -61,13 +62,14 @@ def _now() -> datetime:
 class SimWorker:
     def __init__(self, protocol, campaign_seed: int, bindings: dict[str, str],
                  video: str = "none", video_dir: Path | str = "reports/videos",
-                 campaign_id: int = 0):
+                 campaign_id: int = 0, policy_options: dict | None = None):
         self.protocol, self.seed, self.bindings = protocol, campaign_seed, dict(bindings)
         self.sim = resolve_sim(protocol)
         self.cells = {cell.key: cell for cell in protocol.cells()}
         self.video, self.video_dir, self.campaign_id = video, Path(video_dir), campaign_id
         self._envs: dict = {}
         self._policies: dict[str, Policy] = {}
+        self.policy_options = dict(policy_options or {})
 
     def env(self, task_id: str, flags: frozenset[str]):
         from evo0_eval.backends.sim.env import SimEnv
@@ -85,9 +87,10 @@ class SimWorker:
 
     def policy(self, policy_id: str) -> Policy:
         if policy_id not in self._policies:
-            from evo0_eval.policies.registry import make_policy
+            from evo0_eval.policies.registry import make_policy, options_for
 
-            self._policies[policy_id] = make_policy(self.bindings[policy_id])
+            uri = self.bindings[policy_id]
+            self._policies[policy_id] = make_policy(uri, **options_for(uri, self.policy_options))
         return self._policies[policy_id]
 
     def prepare(self, t: TrialSpec):
@@ -120,7 +123,8 @@ class SimWorker:
             self._finish_video(recorder, None, cell)
             return TrialResult(t.trial_id, t.seq, binding, None, reason, started, _now())
         checks, metrics = env.task.checks(env, info.pop("memo"))
-        outcome = to_outcome(cell, checks, {**metrics, **info, "policy_uri": binding,
+        latency = policy.latency_summary() if hasattr(policy, "latency_summary") else {}
+        outcome = to_outcome(cell, checks, {**metrics, **info, **latency, "policy_uri": binding,
                                             "test_double": policy.is_test_double},
                              self.protocol.failure_tags)
         artifact = self._finish_video(recorder, outcome, cell)
@@ -167,8 +171,8 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
         obs = env.observation(images, episode_seed, privileged=policy.is_test_double)
         try:
             raw = policy.act(obs)
-        except PolicyError:
-            raise
+        except (PolicyError, UserError):
+            raise  # UserError: a set-up mistake (e.g. a missing camera) stops the campaign
         except Exception as exc:
             raise PolicyCrash(f"policy raised {type(exc).__name__}: {exc}") from exc
         action = env.step(raw)  # checks the action: PolicyError if malformed

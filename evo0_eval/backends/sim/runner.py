@@ -8,6 +8,7 @@ identity (see `seeding`), which is why `--workers 2` reproduces `--workers 1` ex
 from __future__ import annotations
 
 import json
+import sys
 import multiprocessing as mp
 import signal
 import threading
@@ -41,9 +42,12 @@ class SimSummary:
 
 def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, str],
                      workers: int = 1, video: str = "none",
-                     video_dir: Path = Path("reports/videos"), console=None) -> SimSummary:
+                     video_dir: Path = Path("reports/videos"), console=None,
+                     policy_options: dict | None = None) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
-    protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial."""
+    protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
+    `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
+    command line only: a protocol file never decides which code is imported."""
     from evo0_eval.store import repo
 
     if video not in VIDEO_MODES:
@@ -57,9 +61,10 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         specs = [TrialSpec(t.id, t.seq, t.code, t.task, t.condition, t.level, t.initial_index,
                            t.policy) for t in repo.pending_trials(s, campaign_id)]
     summary = SimSummary(campaign_id, binds)
-    summary.test_doubles = _probe_policies(binds)
+    opts = dict(policy_options or {})
+    summary.test_doubles = _probe_policies(binds, opts, console)
     args = (json.dumps(protocol.model_dump(mode="json")), seed, binds, video, str(video_dir),
-            campaign_id)
+            campaign_id, opts)
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
@@ -96,15 +101,24 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     return {p: merged[p] for p in ids}
 
 
-def _probe_policies(binds: dict[str, str]) -> dict[str, bool]:
-    """Build each policy once up front, so a bad URI or missing key fails before trial 1."""
-    from evo0_eval.policies.registry import make_policy
+def _probe_policies(binds: dict[str, str], options: dict, console) -> dict[str, bool]:
+    """Build (and, for servers, connect to) each policy once up front, so a bad URI, a bad
+    checkpoint or a missing API key fails before trial 1; an unreachable server only warns,
+    since its trials are marked invalid one by one."""
+    from evo0_eval.policies.base import PolicyError
+    from evo0_eval.policies.registry import make_policy, options_for
 
     out = {}
     for pid, uri in binds.items():
-        policy = make_policy(uri)
+        policy = make_policy(uri, **options_for(uri, options))
+        try:
+            if hasattr(policy, "check"):
+                policy.check()
+        except PolicyError as exc:
+            sys.stderr.write(f"warning: policy {pid} ({uri}): {exc}\n")
+        finally:
+            policy.close()
         out[pid] = policy.is_test_double
-        policy.close()
     return out
 
 
@@ -125,8 +139,9 @@ _WORKER: SimWorker | None = None
 def _worker_args(args):
     from evo0_eval.protocol.schema import Protocol
 
-    text, seed, binds, video, video_dir, campaign_id = args
-    return Protocol.model_validate(json.loads(text)), seed, binds, video, video_dir, campaign_id
+    text, seed, binds, video, video_dir, campaign_id, opts = args
+    return (Protocol.model_validate(json.loads(text)), seed, binds, video, video_dir,
+            campaign_id, opts)
 
 
 def _init_worker(args) -> None:
