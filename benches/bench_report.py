@@ -31,9 +31,9 @@ WHERE t.campaign_id = ? GROUP BY 1, 2, 3, 4, 5, 6, 7
 """
 RAW_STAGES = """
 SELECT t.task, t.condition, t.level, t.policy, s.position, SUM(s.passed)
-FROM outcome_stages s JOIN outcomes o ON o.id = s.outcome_id
-JOIN trials t ON t.id = o.trial_id AND t.outcome_id = o.id
-WHERE t.campaign_id = ? AND t.status = 'done' GROUP BY 1, 2, 3, 4, 5
+FROM outcome_stages s CROSS JOIN outcomes o CROSS JOIN trials t
+WHERE o.id = s.outcome_id AND t.id = o.trial_id AND t.outcome_id = o.id
+AND t.campaign_id = ? AND t.status = 'done' GROUP BY 1, 2, 3, 4, 5
 """
 
 

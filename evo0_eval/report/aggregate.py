@@ -132,7 +132,10 @@ def stages_query(campaign_ids: list[int]):
     return (select(*keys, func.sum(cast(s.passed, Integer)))
             .select_from(s).join(o, o.id == s.outcome_id)
             .join(t, and_(t.id == o.trial_id, t.outcome_id == o.id))
-            .where(t.campaign_id.in_(campaign_ids), t.status == m.DONE).group_by(*keys))
+            # `+ 0` and `|| ''` keep SQLite from driving the join from the trials index
+            # (every trial) instead of from outcome_stages (only staged outcomes)
+            .where((t.campaign_id + 0).in_(campaign_ids), t.status.concat("") == m.DONE)
+            .group_by(*keys))
 
 
 def _fold_stages(session: Session, campaign_ids: list[int], agg: Aggregates) -> None:

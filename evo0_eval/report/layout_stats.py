@@ -37,6 +37,11 @@ def _diff_text(c: ComparisonRow) -> str:
     return f"{sign}{fmt(c.diff)} [{fmt(c.diff_ci_low)}, {fmt(c.diff_ci_high)}]"
 
 
+def _p_is(p: float | None) -> str:
+    text = pval(p)
+    return text.replace("<", "< ") if text.startswith("<") else f"= {text}"
+
+
 def comparison_grid(report: Report, info: TableInfo) -> Grid:
     header = ("Cell", "Metric", "Compared", "Difference [95% CI]", "Test", "p", "p (Holm)",
               "P(better)", "McNemar p")
@@ -64,7 +69,7 @@ def comparison_grid(report: Report, info: TableInfo) -> Grid:
         grid.notes.append(
             f"Pooled primary endpoint, {info.labels.get(p.policy, p.policy)} vs "
             f"{info.labels.get(p.baseline, p.baseline)} over {p.strata} binary cell(s): "
-            f"p = {pval(p.p_value)} ({p.test}){odds}.")
+            f"p {_p_is(p.p_value)} ({p.test}){odds}.")
     return grid
 
 

@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 from evo0_eval.errors import UserError
 from evo0_eval.report import stats
 from evo0_eval.report.aggregate import aggregate, by_campaign
+from evo0_eval.report.build import policy_labels
 from evo0_eval.report.spec import column
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
@@ -34,6 +35,7 @@ class RegressRow:
     p_adjusted: float | None
     test: str
     dropped: bool
+    label: str = ""  # the policy as shown; test doubles say so
 
 
 @dataclass
@@ -85,10 +87,16 @@ def regress(session: Session, baseline_id: int, candidate_id: int,
             raw.append((key, col.primary_metric, policy, b, c, p, test))
     for key in cand_cols.keys() - base_cols.keys():
         result.skipped.append(f"{'/'.join(x for x in key if x)}: not in campaign {base.id}")
+    labels = [policy_labels(tuple(policies), counts.get(cid, {})) for cid in (base.id, cand.id)]
     adjusted = stats.holm([r[5] for r in raw])
     for (key, metric, policy, b, c, p, test), p_adj in zip(raw, adjusted):
         result.rows.append(RegressRow(
             task=key[0], condition=key[1], level=key[2], metric=metric, policy=policy,
             k_base=b.successes, n_base=b.n, k_cand=c.successes, n_cand=c.n, p_value=p,
-            p_adjusted=p_adj, test=test, dropped=p_adj is not None and p_adj < alpha))
+            p_adjusted=p_adj, test=test, dropped=p_adj is not None and p_adj < alpha,
+            label=_label(labels[0][policy], labels[1][policy])))
     return result
+
+
+def _label(base: str, cand: str) -> str:
+    return cand if base == cand else f"{cand} (baseline run: {base})"

@@ -111,7 +111,7 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
                     "compare yet.</p>")
     body.extend(f'<p class="note">{esc(n)}</p>' for n in report.notes)
     for sec in sections(report):
-        body.append(f'<section><h2>{esc(sec.info.name)}</h2><p>{esc(sec.info.title)}</p>')
+        body.append(f"<section><h2>{esc(sec.info.name)}</h2>")
         body.append(grid_html(sec.main))
         body.append("<h3>Comparisons</h3>" + grid_html(sec.comparisons))
         if sec.reference is not None:

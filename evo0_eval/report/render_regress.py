@@ -26,7 +26,7 @@ def print_regress(result: RegressResult, out: IO[str]) -> None:
         cell = " / ".join(x for x in (r.task, r.condition, r.level if r.level != r.condition
                                                            else None) if x)
         verdict = Text("DROPPED", style="bold red") if r.dropped else Text("ok")
-        table.add_row(Text(cell), Text(r.metric), Text(r.policy),
+        table.add_row(Text(cell), Text(r.metric), Text(r.label or r.policy),
                       f"{pct(r.k_base / r.n_base)} ({r.k_base}/{r.n_base})",
                       f"{pct(r.k_cand / r.n_cand)} ({r.k_cand}/{r.n_cand})", Text(r.test),
                       pval(r.p_value), pval(r.p_adjusted), verdict)
