@@ -7,9 +7,12 @@ cd "$(dirname "$0")/.."
 bash scripts/install.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 WORKERS=${WORKERS:-2}
+# The paper's two protocols in full (150 + 220 trials), image-free doubles: under a minute.
 for proto in protocols/sim/realworld.yaml protocols/sim/robustness.yaml; do
-  evo0-eval run "$proto" --backend sim --workers "$WORKERS" --video failures --new
+  evo0-eval run "$proto" --backend sim --workers "$WORKERS" --new
 done
+# Two trials of every task and disturbance, with a video of every failure linked from the report.
+evo0-eval run protocols/sim/smoke.yaml --backend sim --workers "$WORKERS" --video failures --new
 for fmt in html md json; do
   evo0-eval report --format "$fmt" --out reports/ --reference evo0-paper
 done
