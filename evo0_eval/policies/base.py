@@ -100,3 +100,14 @@ class ActionChunks:
 
     def pop(self) -> np.ndarray:
         return self._rows.pop(0)
+
+
+def latency_summary(latencies_ms: list[float]) -> dict:
+    """Query count and latency p50/p95 in ms, for an outcome's `extra` (report shows them)."""
+    if not latencies_ms:
+        return {"policy_calls": 0}
+    import numpy as np
+
+    p50, p95 = np.percentile(latencies_ms, [50, 95])
+    return {"policy_calls": len(latencies_ms), "latency_p50_ms": round(float(p50), 3),
+            "latency_p95_ms": round(float(p95), 3)}

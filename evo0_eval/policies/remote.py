@@ -21,7 +21,9 @@ import numpy as np
 
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
-from evo0_eval.policies.base import ActionChunks, Observation, Policy, PolicyError, check_action
+from evo0_eval.policies.base import (
+    ActionChunks, Observation, Policy, PolicyError, check_action, latency_summary,
+)
 
 DROID_IMAGE_KEYS = {"base": "observation/exterior_image_1_left", "wrist": "observation/wrist_image_left"}
 
@@ -348,12 +350,8 @@ class RemotePolicy(Policy):
         return check_action(self._chunks.pop(), self._dim)
 
     def latency_summary(self) -> dict:
-        """This trial's query count and latency p50/p95 in ms, for the outcome's `extra`."""
-        if not self.latencies_ms:
-            return {"policy_calls": 0}
-        p50, p95 = np.percentile(self.latencies_ms, [50, 95])
-        return {"policy_calls": len(self.latencies_ms), "latency_p50_ms": round(float(p50), 3),
-                "latency_p95_ms": round(float(p95), 3)}
+        """This trial's call count and latency p50/p95, for the outcome's `extra`."""
+        return latency_summary(self.latencies_ms)
 
     def close(self) -> None:
         self._drop()

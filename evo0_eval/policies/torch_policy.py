@@ -22,7 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from evo0_eval.errors import UserError
-from evo0_eval.policies.base import ActionChunks, Observation, Policy, PolicyError, check_action
+from evo0_eval.policies.base import (
+    ActionChunks, Observation, Policy, PolicyError, check_action, latency_summary,
+)
 
 DEFAULT_CAMERAS = ("base", "wrist")
 STATE_DICT_SUFFIXES = (".pt", ".pth", ".bin")
@@ -234,12 +236,8 @@ class TorchPolicy(Policy):
         self.latencies_ms = []
 
     def latency_summary(self) -> dict:
-        """This trial's forward-pass count and latency p50/p95 in ms, for the outcome's `extra`."""
-        if not self.latencies_ms:
-            return {"policy_calls": 0}
-        p50, p95 = np.percentile(self.latencies_ms, [50, 95])
-        return {"policy_calls": len(self.latencies_ms), "latency_p50_ms": round(float(p50), 3),
-                "latency_p95_ms": round(float(p95), 3)}
+        """This trial's call count and latency p50/p95, for the outcome's `extra`."""
+        return latency_summary(self.latencies_ms)
 
     def act(self, observation: Observation) -> np.ndarray:
         if not self._chunks:

@@ -34,20 +34,24 @@ class SimEnv:
                  flags: frozenset[str] = frozenset()):
         self.task = task_class(task_sim.scene)(task_sim, flags)
         self.settings = settings
-        spec = base_spec(self.task.view)
+        self._compile(base_spec(self.task.view), Handles)
+        self._fracs = self._fractions[:, 0].tolist()
+        self._geoms_of = {}
+        self.layout: dict = {}
+
+    def _compile(self, spec, handles) -> None:
+        """Build the task into `spec`, compile it, and split control steps into substeps
+        (shared by every embodiment)."""
         self.task.build(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
-        self.h = Handles.of(self.model)
+        self.h = handles.of(self.model)
         self._pristine = {k: getattr(self.model, k).copy() for k in _MUTABLE}
-        n_sub = max(1, round(1.0 / (settings.control_hz * self.model.opt.timestep)))
+        n_sub = max(1, round(1.0 / (self.settings.control_hz * self.model.opt.timestep)))
         self.control_dt = n_sub * self.model.opt.timestep
         parts = min(MOCAP_UPDATES, n_sub)
         self._chunks = [n_sub // parts + (1 if i < n_sub % parts else 0) for i in range(parts)]
         self._fractions = np.cumsum(self._chunks)[:, None] / n_sub
-        self._fracs = self._fractions[:, 0].tolist()
-        self._geoms_of = {}
-        self.layout: dict = {}
         self.instruction = ""
 
     # Scene access used by tasks ----------------------------------------------------------

@@ -21,7 +21,7 @@ import numpy as np
 
 from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim import panda_assets as A
-from evo0_eval.backends.sim.env import _MUTABLE, MOCAP_UPDATES, SimEnv
+from evo0_eval.backends.sim.env import SimEnv
 from evo0_eval.backends.sim.scene import base_spec
 from evo0_eval.backends.sim.tasks import task_class
 from evo0_eval.policies.base import Policy, check_action
@@ -90,17 +90,7 @@ class PandaEnv(SimEnv):
 
         self.task = task_class(task_sim.scene)(task_sim, flags)
         self.settings = settings
-        spec = panda_scene(self.task.view)
-        self.task.build(spec)
-        self.model = spec.compile()
-        self.data = mujoco.MjData(self.model)
-        self.h = PandaHandles.of(self.model)
-        self._pristine = {k: getattr(self.model, k).copy() for k in _MUTABLE}
-        n_sub = max(1, round(1.0 / (settings.control_hz * self.model.opt.timestep)))
-        self.control_dt = n_sub * self.model.opt.timestep
-        parts = min(MOCAP_UPDATES, n_sub)
-        self._chunks = [n_sub // parts + (1 if i < n_sub % parts else 0) for i in range(parts)]
-        self._fractions = np.cumsum(self._chunks)[:, None] / n_sub
+        self._compile(panda_scene(self.task.view), PandaHandles)
         self.lo, self.hi = self.model.actuator_ctrlrange[self.h.arm_act].T
         self.kinematics = PandaKinematics()  # for the IK adapter; home = TCP at the start pose
         self.home = self.kinematics.home
