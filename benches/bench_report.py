@@ -6,7 +6,8 @@ one staged, 2 policies x 10,000 trials per cell), then times `report` as json, c
 the whole CLI process (interpreter start and imports included) and the report alone
 in-process (aggregate + statistics + rendering). The raw query is plain sqlite3 over the same
 tables giving n, successes, invalid trials, ring histograms and stage passes.
-Goals: report <= 3 s and <= 2x the raw GROUP BY.   Usage: python benches/bench_report.py [N]
+Goals: report <= 3 s and <= 2x the raw GROUP BY. Finally the same with the index the report's
+GROUP BY is shaped for (not in the schema yet).   Usage: python benches/bench_report.py [N]
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from pathlib import Path
 TASKS = ("ring", "t1", "t2", "t3", "t4")
 LEVELS = 9  # shift levels; with base and the staged distractor: 54 cells
 
+SUGGESTED_INDEX = ("CREATE INDEX ix_trials_cell ON trials "
+                   "(campaign_id, task, condition, level, policy, status, outcome_id)")
 RAW = """
 SELECT t.task, t.condition, t.level, t.policy, t.status, o.success, o.score, COUNT(*)
 FROM trials t LEFT JOIN outcomes o ON o.id = t.outcome_id
@@ -138,12 +141,23 @@ def main() -> None:
         print(f"import: {s:.1f} s ({rows / s:,.0f} trials/s)")
         raw = [raw_seconds(db) for _ in range(3)]
         print(f"raw SQL GROUP BY (sqlite3): best {min(raw):.3f} s of {len(raw)}")
-        for fmt in ("json", "csv", "table"):
-            wall = min(timed([*cli, "report", "--db", str(db), "--campaign", "1", "--format", fmt,
-                              "--out", str(tmp / "out")]) for _ in range(2))
-            inproc = min(in_process(db, fmt, tmp / "out") for _ in range(2))
-            print(f"report --format {fmt:5}: CLI {wall:.2f} s, in-process {inproc:.2f} s, "
-                  f"ratio to raw {inproc / min(raw):.2f}x (CLI {wall / min(raw):.2f}x)")
+        formats(cli, db, tmp, min(raw), ("json", "csv", "table"))
+        con = sqlite3.connect(db)
+        con.execute(SUGGESTED_INDEX)
+        con.commit()
+        con.close()
+        raw = [raw_seconds(db) for _ in range(3)]
+        print(f"with the suggested index ix_trials_cell: raw SQL best {min(raw):.3f} s")
+        formats(cli, db, tmp, min(raw), ("json",))
+
+
+def formats(cli: list[str], db: Path, tmp: Path, raw: float, names: tuple[str, ...]) -> None:
+    for fmt in names:
+        wall = min(timed([*cli, "report", "--db", str(db), "--campaign", "1", "--format", fmt,
+                          "--out", str(tmp / "out")]) for _ in range(2))
+        inproc = min(in_process(db, fmt, tmp / "out") for _ in range(2))
+        print(f"report --format {fmt:5}: CLI {wall:.2f} s, in-process {inproc:.2f} s, "
+              f"ratio to raw {inproc / raw:.2f}x (CLI {wall / raw:.2f}x)")
 
 
 if __name__ == "__main__":

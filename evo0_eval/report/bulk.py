@@ -88,7 +88,8 @@ def _link_outcomes(session: Session, campaign_id: int) -> None:
 def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_id: int,
           now, seed: int, stage_names: dict[tuple, list[str]]):
     """Three generators (trials, outcomes, stages) over the same ids; pairs number the
-    (cell, initial condition) blocks in order of first appearance."""
+    (cell, initial condition) blocks in order of first appearance; a trial after an invalid
+    one of the same cell, policy and initial condition is its replacement."""
     pairs: dict[tuple, int] = {}
     ids = []
     next_outcome = outcome_id
@@ -100,13 +101,18 @@ def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_
     codes = list(_codes(trials, seed))
 
     def trial_gen():
+        invalid: dict[tuple, int] = {}  # the latest invalid trial per (cell, policy, initial)
         for seq, t in enumerate(trials):
             pair = pairs.setdefault((t.task, t.condition, t.level, t.initial_index), len(pairs))
             tid = ids[seq][0]
+            key = (t.task, t.condition, t.level, t.policy, t.initial_index)
+            replaces = invalid.pop(key, None)
+            if t.status == m.INVALID:
+                invalid[key] = tid
             yield dict(id=tid, campaign_id=campaign_id, seq=seq, task=t.task,
                        condition=t.condition, level=t.level, initial=t.initial,
                        initial_index=t.initial_index, policy=t.policy, code=codes[seq],
-                       pair=pair, status=t.status, replaces_id=None, outcome_id=None,
+                       pair=pair, status=t.status, replaces_id=replaces, outcome_id=None,
                        binding=t.binding, artifact=t.artifact,
                        invalid_reason=t.invalid_reason if t.status == m.INVALID else None)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections import Counter
 from datetime import datetime
 from typing import Any
@@ -15,6 +16,9 @@ from evo0_eval.report.model import Report
 from evo0_eval.report.spec import protocol_summary, table_info
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
+
+
+ARTIFACT_LINKS = 500
 
 
 def resolve_campaigns(session: Session, ids: list[int] | None) -> list[m.Campaign]:
@@ -37,8 +41,10 @@ def collect_report(session: Session, campaigns: list[m.Campaign], *, baseline: s
     protocols = {c.id: repo.campaign_protocol(c) for c in campaigns}
     infos = {c.id: table_info(protocols[c.id], names[c.id], c.id, baseline) for c in campaigns}
     has_stages = any(col.kind == "stages" for i in infos.values() for col in i.columns)
+    preload = _preload_statistics()
     agg = aggregate(session, [c.id for c in campaigns], stages=has_stages,
                     paired={cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()})
+    preload.join()
     counts = by_campaign(agg)
     parts = [Part(info=infos[c.id], counts=counts.get(c.id, {}),
                   pairs={k[1:]: v for k, v in agg.pairs.items() if k[0] == c.id},
@@ -47,13 +53,30 @@ def collect_report(session: Session, campaigns: list[m.Campaign], *, baseline: s
     report.provenance = provenance(campaigns, agg)
     report.protocols = [protocol_summary(protocols[c.id], c.protocol_sha256) for c in campaigns]
     if with_artifacts and campaigns:
-        report.artifacts = artifacts(session, [c.id for c in campaigns])
+        report.artifacts = artifacts(session, [c.id for c in campaigns], limit=ARTIFACT_LINKS)
+        if len(report.artifacts) == ARTIFACT_LINKS:
+            report.notes.append(f"only the first {ARTIFACT_LINKS} trial videos are linked")
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:
         if info.done == 0:
             report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
     return report
+
+
+def _preload_statistics() -> threading.Thread:
+    """Import scipy and statsmodels (a second or more) while SQLite scans the trials: the
+    sqlite3 module releases the GIL during a query, so the two overlap."""
+    def load() -> None:
+        import scipy.integrate  # noqa: F401
+        import scipy.stats  # noqa: F401
+        import statsmodels.stats.contingency_tables  # noqa: F401
+        import statsmodels.stats.multitest  # noqa: F401
+        import statsmodels.stats.proportion  # noqa: F401
+
+    thread = threading.Thread(target=load, name="preload-statistics", daemon=True)
+    thread.start()
+    return thread
 
 
 def provenance(campaigns: list[m.Campaign], agg: Aggregates) -> dict[str, Any]:

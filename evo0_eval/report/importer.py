@@ -63,7 +63,7 @@ def read_records(path: Path) -> Iterator[tuple[int, dict[str, Any]]]:
     """(line number, row) from a .csv or .jsonl/.ndjson file."""
     suffix = path.suffix.lower()
     try:
-        f = path.open(encoding="utf-8", newline="")
+        f = path.open(encoding="utf-8-sig", newline="")  # spreadsheets often write a BOM
     except OSError as exc:
         raise UserError(f"cannot read: {exc.strerror}", location=str(path)) from None
     with f:

@@ -101,6 +101,8 @@ def _with_plots(report: Report, fmt: str, folder: Path | None, stdout: IO[str], 
     else:
         from evo0_eval.report.render_html import render_html
 
+        if folder is not None:
+            relink_artifacts(report, folder)
         text = render_html(report, figs)
     if folder is None:
         stdout.write(text)
@@ -108,6 +110,15 @@ def _with_plots(report: Report, fmt: str, folder: Path | None, stdout: IO[str], 
     path = folder / f"{stem}.{SINGLE_FILE[fmt]}"
     _atomic_write(path, text)
     return [path, *written]
+
+
+def relink_artifacts(report: Report, folder: Path) -> None:
+    """Stored artifact paths are relative to where the run happened (the working directory);
+    links in a report written to `folder` must be relative to that folder."""
+    for a in report.artifacts:
+        target = str(a["artifact"])
+        if "://" not in target and not Path(target).is_absolute():
+            a["href"] = os.path.relpath(Path(target).resolve(), folder.resolve())
 
 
 def _atomic_write(path: Path, text: str) -> None:

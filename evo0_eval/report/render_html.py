@@ -90,7 +90,7 @@ def _artifacts(report: Report) -> str:
         return ""
     rows = []
     for a in report.artifacts:
-        href = safe_href(str(a["artifact"]))
+        href = safe_href(str(a.get("href") or a["artifact"]))
         link = (f'<a href="{esc(href)}">{esc(a["artifact"])}</a>' if href
                 else esc(a["artifact"]))
         where = " / ".join(str(x) for x in (a["task"], a["condition"], a["level"]) if x)

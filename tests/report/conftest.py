@@ -3,7 +3,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 from collections.abc import Callable
+from contextlib import chdir
 from pathlib import Path
 
 import pytest
@@ -34,6 +37,25 @@ tasks:
     trials: 6
 """
 HOSTILE_BINDING = "scripted:<img src=x onerror=alert(1)>&$#_%{}|"
+
+
+def invoke(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """The CLI in this process (scipy imported once, not per call); errors are reported as
+    `main()` reports them. Tests of the real process boundary use `tests.conftest.cli`."""
+    from typer.testing import CliRunner
+
+    from evo0_eval.cli.main import app
+    from evo0_eval.errors import UserError
+
+    with chdir(cwd or os.getcwd()):
+        res = CliRunner().invoke(app, list(args))
+    stderr = res.stderr
+    code = res.exit_code
+    if isinstance(res.exception, UserError):
+        stderr, code = stderr + f"evo0-eval: error: {res.exception}\n", 1
+    elif res.exception is not None and not isinstance(res.exception, SystemExit):
+        raise res.exception
+    return subprocess.CompletedProcess(list(args), code, res.stdout, stderr)
 
 
 def paper_outcome(trial) -> Outcome:

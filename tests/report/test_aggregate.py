@@ -82,16 +82,23 @@ def test_counts_equal_orm_recount(messy_db):
     assert cells[("can_frontal", "base", "base", "pi0")].bindings == {"scripted:noisy?depth_mm=20"}
 
 
-def test_aggregate_is_a_fixed_number_of_queries(messy_db):
-    """No per-trial work in Python: main + stages + one pairing query per compared policy."""
-    store = open_store(messy_db)
-    statements = []
+def _selects(db: str) -> list[str]:
+    store = open_store(db)
+    statements: list[str] = []
     event.listen(store.engine, "before_cursor_execute",
                  lambda *a: statements.append(a[2]) if a[2].lstrip().upper().startswith("SELECT") else None)
     with store.session() as s:
         aggregate(s, [1], stages=True, paired={1: ("pi0", ["evo0"])})
-    assert len(statements) == 3
-    assert all("GROUP BY" in q for q in statements)
+    return statements
+
+
+def test_aggregate_is_a_fixed_number_of_queries(paper_db, messy_db):
+    """No per-trial work in Python: main + stages + one pairing query per compared policy,
+    plus one DISTINCT when a cell had several operators (the messy campaign was amended)."""
+    plain = _selects(paper_db)
+    assert len(plain) == 3 and all("GROUP BY" in q for q in plain)
+    messy = _selects(messy_db)
+    assert len(messy) == 4 and sum("DISTINCT" in q for q in messy) == 1
 
 
 def test_paired_counts_and_mcnemar(paper_db):

@@ -19,6 +19,7 @@ from evo0_eval.store import models as m
 from evo0_eval.store import repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, cli, write
+from tests.report.conftest import invoke
 
 NOTE = "=cmd|' /C calc'!A0 <b>\"quoted\", comma\nsecond line"
 T0 = datetime(2025, 7, 1, 9, 0, 0)
@@ -60,27 +61,37 @@ def _rows(path, fmt):
     return [{k: r[k] for k in KEEP} for r in map(json.loads, open(path))]
 
 
+def _replaces(path, fmt) -> list[tuple]:
+    """(seq of the replacement, seq of the invalid trial it replaces), from trial ids."""
+    rows = (list(csv.DictReader(open(path, newline=""))) if fmt == "csv"
+            else [json.loads(x) for x in open(path)])
+    seq = {str(r["trial"]): r["seq"] for r in rows}
+    return [(r["seq"], seq[str(r["replaces"])]) for r in rows if r["replaces"] not in ("", None)]
+
+
 @pytest.mark.parametrize("fmt", ["csv", "jsonl"])
 def test_round_trip(tmp_path, fmt):
     db = str(tmp_path / "t.db")
     _robustness_campaign(db)
     first, second = tmp_path / f"a.{fmt}", tmp_path / f"b.{fmt}"
-    res = cli("export", "--db", db, "--format", fmt, "--out", str(first))
+    res = invoke("export", "--db", db, "--format", fmt, "--out", str(first))
     assert res.returncode == 0, res.stderr
-    res = cli("import", str(first), "--protocol", str(PROTOCOLS / "robustness.yaml"), "--db", db)
+    res = invoke("import", str(first), "--protocol", str(PROTOCOLS / "robustness.yaml"), "--db", db)
     assert res.returncode == 0, res.stderr
     assert "into campaign 2" in res.stdout
-    res = cli("export", "--db", db, "--campaign", "2", "--format", fmt, "--out", str(second))
+    res = invoke("export", "--db", db, "--campaign", "2", "--format", fmt, "--out", str(second))
     assert res.returncode == 0, res.stderr
     a, b = _rows(first, fmt), _rows(second, fmt)
     assert len(a) == 222 and a == b
+    replaced = [_replaces(p, fmt) for p in (first, second)]
+    assert replaced[0] == replaced[1] and len(replaced[0]) == 2  # tilt_up: 2 policies
     statuses = {r["status"] for r in a}
     assert statuses == {"done", "pending", "invalid"}
     if fmt == "csv":
         noted = next(r for r in a if r["notes"])
         assert noted["notes"] == "'" + NOTE and noted["operator"] == "'=alice"
         assert next(r for r in a if r["stages"])["stages"].startswith("picked_correct=")
-    reports = [json.loads(cli("report", "--db", db, "--campaign", c, "--format", "json",
+    reports = [json.loads(invoke("report", "--db", db, "--campaign", c, "--format", "json",
                               "--out", "-").stdout)["cells"] for c in ("1", "2")]
     assert reports[0] == reports[1]
 
@@ -88,7 +99,7 @@ def test_round_trip(tmp_path, fmt):
 def test_export_to_stdout_is_one_row_per_trial(tmp_path):
     db = str(tmp_path / "t.db")
     _robustness_campaign(db)
-    res = cli("export", "--db", db, "--format", "jsonl")
+    res = invoke("export", "--db", db, "--format", "jsonl")
     rows = [json.loads(line) for line in res.stdout.splitlines()]
     assert len(rows) == 222 and list(rows[0]) == list(COLUMNS)
     staged = next(r for r in rows if r["stages"])

@@ -12,6 +12,7 @@ from evo0_eval.report.importer import validate_file
 from evo0_eval.report.regress import regress
 from evo0_eval.store.db import open_store
 from tests.conftest import cli, write
+from tests.report.conftest import invoke
 
 PROTOCOL = """\
 name: ci
@@ -53,7 +54,7 @@ def ci_db(tmp_path):
 
 
 def test_equal_campaign_passes(ci_db):
-    res = cli("regress", "--db", ci_db, "--baseline", "1", "--candidate", "2")
+    res = invoke("regress", "--db", ci_db, "--baseline", "1", "--candidate", "2")
     assert res.returncode == 0, res.stdout + res.stderr
     assert "No significant drop in 4 tested cell(s)" in res.stdout
     assert "not tested: r: ring score" in res.stdout
@@ -75,14 +76,14 @@ def test_degraded_campaign_fails(ci_db):
 
 def test_improvement_is_not_a_drop(ci_db):
     """One-sided: the baseline campaign 'dropping' relative to the candidate is fine."""
-    res = cli("regress", "--db", ci_db, "--baseline", "3", "--candidate", "1")
+    res = invoke("regress", "--db", ci_db, "--baseline", "3", "--candidate", "1")
     assert res.returncode == 0, res.stdout + res.stderr
 
 
 def test_bad_arguments(ci_db):
-    res = cli("regress", "--db", ci_db, "--baseline", "1", "--candidate", "9")
+    res = invoke("regress", "--db", ci_db, "--baseline", "1", "--candidate", "9")
     assert res.returncode == 1 and "no campaign 9; campaigns here: 1, 2, 3" in res.stderr
-    res = cli("regress", "--db", ci_db, "--baseline", "1", "--candidate", "1")
+    res = invoke("regress", "--db", ci_db, "--baseline", "1", "--candidate", "1")
     assert res.returncode == 1 and "same campaign" in res.stderr
-    res = cli("regress", "--db", ci_db, "--baseline", "1", "--candidate", "2", "--alpha", "2")
+    res = invoke("regress", "--db", ci_db, "--baseline", "1", "--candidate", "2", "--alpha", "2")
     assert res.returncode == 1 and "--alpha" in res.stderr

@@ -14,11 +14,12 @@ from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS
 from evo0_eval.store import repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, cli
+from tests.report.conftest import invoke
 from tests.report.conftest import PAPER
 
 
 def _json(db: str, *extra: str) -> dict:
-    res = cli("report", "--db", db, "--format", "json", "--out", "-", *extra)
+    res = invoke("report", "--db", db, "--format", "json", "--out", "-", *extra)
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout)
 
@@ -58,12 +59,12 @@ def test_json_contract_on_the_paper_campaign(paper_db):
 
 
 def test_default_terminal_table_and_files(paper_db, tmp_path):
-    res = cli("report", "--db", paper_db)
+    res = invoke("report", "--db", paper_db)
     assert res.returncode == 0, res.stderr
     assert "peg_in_hole (15)" in res.stdout and "10/15" in res.stdout and "Average (75)*" in res.stdout
     out = tmp_path / "rep"
     for fmt in ("md", "latex", "html", "csv"):
-        res = cli("report", "--db", paper_db, "--format", fmt, "--out", str(out))
+        res = invoke("report", "--db", paper_db, "--format", fmt, "--out", str(out))
         assert res.returncode == 0, res.stderr
     names = {p.name for p in out.iterdir()}
     assert {"report.md", "report.tex", "report.html", "report-cells.csv",
@@ -74,7 +75,7 @@ def test_default_terminal_table_and_files(paper_db, tmp_path):
 
 
 def test_default_out_is_reports_folder(paper_db, tmp_path):
-    res = cli("report", "--db", paper_db, "--format", "json", cwd=tmp_path)
+    res = invoke("report", "--db", paper_db, "--format", "json", cwd=tmp_path)
     assert res.returncode == 0 and (tmp_path / "reports" / "report.json").is_file()
 
 
@@ -109,7 +110,7 @@ def test_empty_campaign_says_so(tmp_path):
     with store.session() as s:
         repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
     store.close()
-    res = cli("report", "--db", db)
+    res = invoke("report", "--db", db)
     assert res.returncode == 0, res.stderr
     assert "No scored trials" in res.stdout and "has no scored trials yet" in res.stdout
     data = _json(db)
@@ -118,7 +119,7 @@ def test_empty_campaign_says_so(tmp_path):
 
 
 def test_reference_show_and_report_reference(paper_db):
-    res = cli("reference", "show", "evo0-paper")
+    res = invoke("reference", "show", "evo0-paper")
     assert res.returncode == 0, res.stderr
     assert "10/15" in res.stdout and "rlbench" in res.stdout and "0.013" in res.stdout
     data = _json(paper_db, "--reference", "evo0-paper")
@@ -127,13 +128,13 @@ def test_reference_show_and_report_reference(paper_db):
     assert peg["ref_p_value"] == pytest.approx(stats.consistency(10, 15, 10, 15)[0])
     ring = next(c for c in data["cells"] if c["task"] == "centering" and c["policy"] == "evo0")
     assert ring["ref_value"] == pytest.approx(3.4335) and ring["ref_p_value"] is None
-    res = cli("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "md",
+    res = invoke("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "md",
               "--out", "-")
     assert "reproduction check" in res.stdout.lower()
 
 
 def test_reference_show_json_statistics():
-    res = cli("reference", "show", "evo0-paper", "--format", "json", "--out", "-")
+    res = invoke("reference", "show", "evo0-paper", "--format", "json", "--out", "-")
     data = json.loads(res.stdout)
     peg = next(c for c in data["comparisons"] if c["task"] == "peg_in_hole")
     # Holm over the four binary Table I tasks (the ring task has no published scores)
@@ -141,3 +142,18 @@ def test_reference_show_json_statistics():
     assert len(family) == 4
     ps = [c["p_value"] for c in data["comparisons"] if c["table"] == "realworld" and c["p_value"]]
     assert peg["p_adjusted"] == pytest.approx(stats.holm(ps)[0])
+
+
+def test_html_links_trial_videos_relative_to_the_report(tmp_path):
+    from tests.report.conftest import paper_outcome, record_all
+
+    db = str(tmp_path / "v.db")
+    record_all(db, PROTOCOLS / "realworld.yaml", paper_outcome,
+               artifact=lambda t: f"videos/trial {t.id}.mp4" if t.task == "can_shelf" else None,
+               binding=lambda t: "scripted:noisy" if t.policy == "pi0" else "scripted:oracle")
+    res = invoke("report", "--db", db, "--format", "html", "--out", "reports", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    html = (tmp_path / "reports" / "report.html").read_text()
+    assert html.count('href="../videos/trial%20') == 20
+    assert "pi0 ← scripted:noisy" in html and "evo0 ← scripted:oracle" in html
+    assert html.count('<img class="plot"') == 3
