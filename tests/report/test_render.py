@@ -121,7 +121,14 @@ def _pdflatex(tex: str, tmp_path: Path) -> subprocess.CompletedProcess:
                           cwd=tmp_path, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
+def _have_latex() -> bool:
+    if shutil.which("pdflatex") is None or shutil.which("kpsewhich") is None:
+        return False
+    found = subprocess.run(["kpsewhich", "booktabs.sty"], capture_output=True, text=True)
+    return bool(found.stdout.strip())
+
+
+@pytest.mark.skipif(not _have_latex(), reason="pdflatex with booktabs not installed")
 def test_latex_compiles_with_hostile_text(tmp_path):
     report = fixed_report({"evo0": "scripted:noisy?x=<b>&$#_%{}~^\\|", "pi0": "scripted:π0 ← ü"})
     res = _pdflatex(render_latex(report), tmp_path)
