@@ -157,3 +157,37 @@ def test_html_links_trial_videos_relative_to_the_report(tmp_path):
     assert html.count('href="../videos/trial%20') == 20
     assert "pi0 ← scripted:noisy" in html and "evo0 ← scripted:oracle" in html
     assert html.count('<img class="plot"') == 3
+
+
+def test_hostile_campaign_in_every_format(tmp_path, hostile_protocol):
+    """Titles, bindings, operators and artifact paths from the store are escaped or
+    neutralised in every format (the LaTeX compiles: see test_render)."""
+    import csv as csvmod
+    import re
+
+    from evo0_eval.scoring import Outcome
+    from tests.report.conftest import HOSTILE_BINDING, record_all
+
+    db = str(tmp_path / "h.db")
+    record_all(db, hostile_protocol, lambda t: Outcome(success=t.initial_index % 2 == 0,
+                                                       notes="=cmd|' /C calc'!A0"),
+               operator="=HYPERLINK(\"http://evil.example\")", binding=lambda t: HOSTILE_BINDING,
+               artifact=lambda t: "javascript:alert(1)")
+    out = tmp_path / "rep"
+    for fmt in ("md", "html", "latex", "csv", "json"):
+        assert invoke("report", "--db", db, "--format", fmt, "--out", str(out)).returncode == 0
+    html = (out / "report.html").read_text()
+    assert "<script" not in html.lower() and "<img src=x" not in html and "<b>bold" not in html
+    assert 'href="javascript' not in html and "&lt;img src=x onerror=alert(1)&gt;" in html
+    assert not re.search(r"""(src|href)=["']?(https?:|//)""", html)
+    md_text = (out / "report.md").read_text()
+    assert "<img" not in md_text and "<script" not in md_text
+    assert "&lt;img src=x onerror=alert(1)&gt;" in md_text and "&lt;script&gt;" in md_text
+    tex = (out / "report.tex").read_text()
+    assert "onerror=alert(1)\\textgreater{}\\&\\$\\#\\_\\%\\{\\}\\textbar{}" in tex
+    for path in out.glob("*.csv"):
+        for row in csvmod.reader(path.open()):
+            assert not any(c.startswith(("=", "+", "@")) for c in row)
+    res = invoke("export", "--db", db, "--format", "csv")
+    rows = list(csvmod.DictReader(res.stdout.splitlines()))
+    assert rows[0]["operator"].startswith("'=HYPERLINK") and rows[0]["notes"].startswith("'=cmd")
