@@ -10,6 +10,8 @@ ldconfig -p | grep -q 'libEGL.so.1' || apt_missing+=(libegl1)
 ldconfig -p | grep -q 'libGL.so.1' || apt_missing+=(libgl1)
 ls /usr/share/glvnd/egl_vendor.d/*mesa* >/dev/null 2>&1 || apt_missing+=(libegl-mesa0)
 command -v chromium >/dev/null 2>&1 || apt_missing+=(chromium)
+# LaTeX for the report's compile test (booktabs is in texlive-latex-recommended).
+kpsewhich booktabs.sty >/dev/null 2>&1 || apt_missing+=(texlive-latex-base texlive-latex-recommended)
 if [ ${#apt_missing[@]} -gt 0 ] && command -v apt-get >/dev/null 2>&1; then
   echo "install: apt packages ${apt_missing[*]}"
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${apt_missing[@]}") \

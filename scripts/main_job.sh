@@ -14,7 +14,7 @@ done
 # Two trials of every task and disturbance, with a video of every failure linked from the report.
 evo0-eval run protocols/sim/smoke.yaml --backend sim --workers "$WORKERS" --video failures --new
 for fmt in html md json; do
-  evo0-eval report --format "$fmt" --out reports/ --reference evo0-paper
+  evo0-eval report --format "$fmt" --out reports/
 done
-evo0-eval report --reference evo0-paper
+evo0-eval report
 echo "Report written to reports/ (open the .html file in a browser)."

@@ -16,8 +16,8 @@ from evo0_eval.errors import UserError
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
-SCHEMA_HEAD = "0001"
-KNOWN_REVISIONS = ("0001",)
+SCHEMA_HEAD = "0002"
+KNOWN_REVISIONS = ("0001", "0002")
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 
 
@@ -51,6 +51,9 @@ def resolve_url(db: str | None) -> tuple[str, str]:
 
 def open_store(db: str | None = None, *, create: bool = True) -> Store:
     url, label = resolve_url(db)
+    if not create and url.startswith("sqlite:///") and not Path(url[len("sqlite:///"):]).exists():
+        raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
+                        location=label)
     engine = create_engine(url)
     if engine.dialect.name == "sqlite":
         event.listen(engine, "connect", _sqlite_pragmas)

@@ -39,6 +39,9 @@ class Trial(Base):
     __table_args__ = (
         Index("ix_trials_campaign_seq", "campaign_id", "seq", unique=True),
         Index("ix_trials_campaign_status", "campaign_id", "status"),
+        # Shaped for the report's GROUP BY: SQLite aggregates during the scan, no sort.
+        Index("ix_trials_cell", "campaign_id", "task", "condition", "level", "policy",
+              "status", "outcome_id"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)

@@ -210,3 +210,18 @@ def test_plots_png_and_svg(tmp_path):
         assert head.startswith(b"\x89PNG") if p.suffix == ".png" else b"<?xml" in head
     svg = (tmp_path / "golden-conditions-degradation-shift.svg").read_text()
     assert "<script" not in svg and not re.search(r"""href=["']https?:""", svg)
+
+
+def test_plots_survive_all_or_nothing_cells(tmp_path):
+    """k = 0 and k = n cells: Wilson bounds can cross the rate by 1e-17; bars must still draw."""
+    from evo0_eval.scoring import Outcome
+    from tests.conftest import PROTOCOLS
+    from tests.report.conftest import invoke, record_all
+
+    db = str(tmp_path / "t.db")
+    record_all(db, PROTOCOLS / "realworld.yaml",  # 20/20 gives a Wilson upper bound 1 - 1e-16
+               lambda t: Outcome(score=5) if t.task == "centering"
+               else Outcome(success=t.policy == "evo0"))
+    r = invoke("report", "--db", db, "--format", "html", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert list(tmp_path.glob("*.html"))

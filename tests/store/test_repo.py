@@ -119,3 +119,30 @@ def test_lock_names_holder_and_stale_lock_is_taken_over(store, small_protocol):
         s.commit()
         locks.acquire(s, camp.id, "bob")
         assert locks.holder(s, camp.id).holder == "bob"
+
+
+def test_old_database_is_migrated_on_open(tmp_path, small_protocol):
+    """A trials.db written at revision 0001 opens at head with its trials intact."""
+    from alembic import command
+    from alembic.config import Config
+    from sqlalchemy import create_engine, inspect
+
+    from evo0_eval.store.db import MIGRATIONS_DIR, SCHEMA_HEAD, current_revision
+
+    engine = create_engine(f"sqlite:///{tmp_path / 'old.db'}")
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
+    with engine.begin() as conn:
+        cfg.attributes["connection"] = conn
+        command.upgrade(cfg, "0001")
+    assert current_revision(engine) == "0001"
+    store = open_store(str(tmp_path / "old.db"))
+    assert current_revision(store.engine) == SCHEMA_HEAD
+    with store.engine.connect() as c:
+        assert "ix_trials_cell" in {i["name"] for i in inspect(c).get_indexes("trials")}
+
+
+def test_reading_commands_do_not_create_a_database(tmp_path):
+    with pytest.raises(UserError, match="no evo0-eval database"):
+        open_store(str(tmp_path / "absent.db"), create=False)
+    assert not (tmp_path / "absent.db").exists()
