@@ -7,12 +7,13 @@ from collections import Counter
 from datetime import datetime
 from typing import Any
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
 from evo0_eval.report.aggregate import Aggregates, aggregate, artifacts, by_campaign
 from evo0_eval.report.build import Part, build_report
-from evo0_eval.report.model import Report
+from evo0_eval.report.model import LatencyRow, Report
 from evo0_eval.report.spec import protocol_summary, table_info
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
@@ -56,6 +57,10 @@ def collect_report(session: Session, campaigns: list[m.Campaign], *, baseline: s
         report.artifacts = artifacts(session, [c.id for c in campaigns], limit=ARTIFACT_LINKS)
         if len(report.artifacts) == ARTIFACT_LINKS:
             report.notes.append(f"only the first {ARTIFACT_LINKS} trial videos are linked")
+    report.latency = latency_rows(session, _model_bound(agg), names,
+                                  {cid: i.labels for cid, i in infos.items()})
+    report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: p50 {r.p50_ms:.1f} ms, "
+                     f"p95 {r.p95_ms:.1f} ms" for r in report.latency]
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:
@@ -77,6 +82,37 @@ def _preload_statistics() -> threading.Thread:
     thread = threading.Thread(target=load, name="preload-statistics", daemon=True)
     thread.start()
     return thread
+
+
+def _model_bound(agg: Aggregates) -> list[int]:
+    """Campaigns with a trial bound to a real policy (remote or torch), from the aggregate."""
+    return sorted({cid for (cid, *_rest), cell in agg.cells.items()
+                   if any(not b.startswith("scripted:") for b in cell.bindings)})
+
+
+def latency_rows(session: Session, campaign_ids: list[int], names: dict[int, str],
+                 labels: dict[int, dict[str, str]]) -> list[LatencyRow]:
+    """p50/p95 over every recorded policy call; only remote and torch policies record them,
+    so scripted, operator and imported campaigns never reach the query."""
+    if not campaign_ids:
+        return []
+    import numpy as np
+
+    rows = session.execute(
+        select(m.Trial.campaign_id, m.Trial.policy, m.Outcome.extra)
+        .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
+        .where(m.Trial.campaign_id.in_(campaign_ids),
+               m.Trial.binding.is_not(None), ~m.Trial.binding.like("scripted:%"))).all()
+    calls: dict[tuple[int, str], list[float]] = {}
+    for cid, policy, extra in rows:
+        calls.setdefault((cid, policy), []).extend((extra or {}).get("latency_ms", []))
+    out = []
+    for (cid, policy), values in sorted(calls.items()):
+        if values:
+            p50, p95 = np.percentile(values, [50, 95])
+            out.append(LatencyRow(names[cid], policy, labels[cid].get(policy, policy),
+                                  len(values), float(p50), float(p95)))
+    return out
 
 
 def provenance(campaigns: list[m.Campaign], agg: Aggregates) -> dict[str, Any]:

@@ -187,6 +187,21 @@ class Distribution:
     max_score: int
 
 
+@dataclass(frozen=True)
+class LatencyRow:
+    """Per-call policy latency over a campaign (remote and torch policies record it)."""
+
+    table: str
+    policy: str
+    label: str
+    calls: int
+    p50_ms: float
+    p95_ms: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return clean(asdict(self))
+
+
 @dataclass
 class Report:
     tables: list[TableInfo] = field(default_factory=list)
@@ -198,6 +213,7 @@ class Report:
     provenance: dict[str, Any] = field(default_factory=dict)
     protocols: list[dict[str, Any]] = field(default_factory=list)  # summaries for HTML
     artifacts: list[dict[str, Any]] = field(default_factory=list)  # trial videos
+    latency: list[LatencyRow] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 
     @property
@@ -223,6 +239,7 @@ class Report:
             "provenance": clean(self.provenance),
             "descriptive": [a.to_dict() for a in self.averages],
             "tables": [t.to_dict() for t in self.tables],
+            "latency": [r.to_dict() for r in self.latency],
             "empty": self.empty,
             "notes": list(self.notes),
         }

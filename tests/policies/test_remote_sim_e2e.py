@@ -82,6 +82,16 @@ def test_campaign_through_the_websocket_server(tmp_path):
         assert first[key].shape == (224, 224, 3) and first[key].dtype == np.uint8 and first[key].std() > 0
     assert first["prompt"] == "put the can on the shelf"
     assert {r["episode"] for r in server.requests} == {1, 2}  # one reset per trial, one connection
+    calls = sum(t.outcome.extra["policy_calls"] for t in remote)
+    assert calls == len(server.requests) and all(len(t.outcome.extra["latency_ms"]) ==
+                                                 t.outcome.extra["policy_calls"] for t in remote)
+    import json
+
+    report = json.loads(cli("report", "--db", str(tmp_path / "t.db"), "--format", "json",
+                            "--out", "-").stdout)
+    (lat,) = report["latency"]
+    assert (lat["policy"], lat["calls"]) == ("pi0", calls) and 0 < lat["p50_ms"] <= lat["p95_ms"]
+    assert any("latency over" in n for n in report["notes"])
 
 
 def test_server_dying_mid_campaign_invalidates_its_trials_and_the_campaign_goes_on(tmp_path):
