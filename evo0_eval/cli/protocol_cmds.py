@@ -18,13 +18,14 @@ class PlanFormat(str, Enum):
     json = "json"
 
 
-def load_checked(path: Path):
-    """Load a protocol and run the sim-block checks when it has sim blocks."""
+def load_checked(path: Path, *, for_sim: bool = False):
+    """Load a protocol and run the sim-block checks when it has sim blocks (always when it is
+    about to run in sim), so every problem is reported with its location before any write."""
     from evo0_eval.errors import ProtocolErrors
     from evo0_eval.protocol import load_protocol
 
     loaded = load_protocol(path)
-    if _has_sim_blocks(loaded.protocol):
+    if for_sim or _has_sim_blocks(loaded.protocol):
         from evo0_eval.backends.sim.validate import validate_sim
 
         errors = validate_sim(loaded)

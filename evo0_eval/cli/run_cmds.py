@@ -45,9 +45,9 @@ def run(
     from evo0_eval.store import locks, repo
     from evo0_eval.store.db import open_store
 
-    loaded = load_checked(protocol)
+    loaded = load_checked(protocol, for_sim=backend is Backend.sim)
     exec_spec = _executor(executor, executor_artifact)
-    bindings = _parse_bindings(policy or [], loaded.protocol) if backend is Backend.sim else {}
+    bindings = _sim_bindings(policy or [], loaded.protocol) if backend is Backend.sim else {}
     who = "sim" if backend is Backend.sim else (operator or _login())
     store = open_store(db)
     with store.session() as s:
@@ -106,6 +106,17 @@ def _run_sim(store, campaign_id, protocol, bindings, workers, video, video_dir, 
                                policy_options=opts)
     if summary.interrupted:
         raise typer.Exit(130)
+
+
+def _sim_bindings(items: list[str], protocol) -> dict[str, str]:
+    """Command-line bindings, checked with the protocol's before any campaign is written."""
+    from evo0_eval.backends.sim.runner import resolve_bindings
+    from evo0_eval.policies.registry import check_scheme
+
+    bindings = _parse_bindings(items, protocol)
+    for uri in resolve_bindings(protocol, bindings).values():
+        check_scheme(uri)
+    return bindings
 
 
 def _parse_bindings(items: list[str], protocol) -> dict[str, str]:

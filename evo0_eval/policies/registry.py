@@ -44,15 +44,20 @@ def scheme_of(uri: str) -> str:
     return scheme.lower()
 
 
-def make_policy(uri: str, **options) -> Policy:
-    """Build the policy a URI names; unknown scheme → UserError with a did-you-mean hint."""
+def check_scheme(uri: str) -> str:
+    """The URI's scheme, or a UserError with a did-you-mean hint (cheap: builds nothing)."""
     scheme = scheme_of(uri)
     if scheme not in _SCHEMES:
         from evo0_eval.protocol.suggest import did_you_mean
 
         raise UserError(f"unknown policy scheme {scheme!r} in {uri!r}"
                         f"{did_you_mean(scheme, _SCHEMES)}; known: {', '.join(schemes())}")
-    factory = _resolve(scheme)
+    return scheme
+
+
+def make_policy(uri: str, **options) -> Policy:
+    """Build the policy a URI names; unknown scheme → UserError with a did-you-mean hint."""
+    factory = _resolve(check_scheme(uri))
     policy = factory(uri, **options)
     if not isinstance(policy, Policy):
         raise TypeError(f"factory for {scheme!r} returned {type(policy).__name__}, not a Policy")

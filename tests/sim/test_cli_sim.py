@@ -39,3 +39,13 @@ def test_command_line_binding_wins_and_bad_ids_are_one_line(tmp_path):
               "--policy", "pio=scripted:oracle")
     assert bad.returncode == 1 and "did you mean 'pi0'" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_protocol_without_sim_blocks_is_refused_before_any_write(tmp_path):
+    from tests.conftest import PROTOCOLS
+
+    db = tmp_path / "t.db"
+    r = cli("run", str(PROTOCOLS / "realworld.yaml"), "--backend", "sim", "--db", str(db))
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert f"{PROTOCOLS / 'realworld.yaml'}:" in r.stderr and "has no sim block" in r.stderr
+    assert not db.exists()
