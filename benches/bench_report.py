@@ -6,8 +6,8 @@ one staged, 2 policies x 10,000 trials per cell), then times `report` as json, c
 the whole CLI process (interpreter start and imports included) and the report alone
 in-process (aggregate + statistics + rendering). The raw query is plain sqlite3 over the same
 tables giving n, successes, invalid trials, ring histograms and stage passes.
-Goals: report <= 3 s and <= 2x the raw GROUP BY. Finally the same with the index the report's
-GROUP BY is shaped for (not in the schema yet).   Usage: python benches/bench_report.py [N]
+Goals: report <= 3 s and <= 2x the raw GROUP BY. The schema's `ix_trials_cell` index (migration
+0002) is the one the report's GROUP BY is shaped for.   Usage: python benches/bench_report.py [N]
 """
 
 from __future__ import annotations
@@ -25,8 +25,6 @@ from pathlib import Path
 TASKS = ("ring", "t1", "t2", "t3", "t4")
 LEVELS = 9  # shift levels; with base and the staged distractor: 54 cells
 
-SUGGESTED_INDEX = ("CREATE INDEX ix_trials_cell ON trials "
-                   "(campaign_id, task, condition, level, policy, status, outcome_id)")
 RAW = """
 SELECT t.task, t.condition, t.level, t.policy, t.status, o.success, o.score, COUNT(*)
 FROM trials t LEFT JOIN outcomes o ON o.id = t.outcome_id
@@ -142,13 +140,6 @@ def main() -> None:
         raw = [raw_seconds(db) for _ in range(3)]
         print(f"raw SQL GROUP BY (sqlite3): best {min(raw):.3f} s of {len(raw)}")
         formats(cli, db, tmp, min(raw), ("json", "csv", "table"))
-        con = sqlite3.connect(db)
-        con.execute(SUGGESTED_INDEX)
-        con.commit()
-        con.close()
-        raw = [raw_seconds(db) for _ in range(3)]
-        print(f"with the suggested index ix_trials_cell: raw SQL best {min(raw):.3f} s")
-        formats(cli, db, tmp, min(raw), ("json",))
 
 
 def formats(cli: list[str], db: Path, tmp: Path, raw: float, names: tuple[str, ...]) -> None:
