@@ -100,6 +100,17 @@ class SimEnv:
 
     def reset(self, layout: dict, variations, instruction: str) -> None:
         """Restore the pristine model, apply the layout then each variation, settle."""
+        self._reset_scene(layout, variations, instruction)
+        start = np.array([-0.2, 0.0, 0.25])
+        self.data.mocap_pos[self.h.mocap] = start - (0.0, 0.0, TCP_OFFSET)
+        self.data.mocap_quat[self.h.mocap] = yaw_quat(0.0)
+        self.set_free("hand", self.data.mocap_pos[self.h.mocap])
+        self.data.ctrl[self.h.grip_act] = MAX_OPENING / 2
+        self.data.qpos[list(self.h.finger_qpos)] = MAX_OPENING / 2
+        mujoco.mj_forward(self.model, self.data)
+
+    def _reset_scene(self, layout: dict, variations, instruction: str) -> None:
+        """The embodiment-independent part of reset: pristine model, layout, variations."""
         for k, v in self._pristine.items():
             getattr(self.model, k)[:] = v
         mujoco.mj_resetData(self.model, self.data)
@@ -108,13 +119,6 @@ class SimEnv:
         self.task.apply(self, layout)
         for var in variations:
             var.apply_model(self)
-        start = np.array([-0.2, 0.0, 0.25])
-        self.data.mocap_pos[self.h.mocap] = start - (0.0, 0.0, TCP_OFFSET)
-        self.data.mocap_quat[self.h.mocap] = yaw_quat(0.0)
-        self.set_free("hand", self.data.mocap_pos[self.h.mocap])
-        self.data.ctrl[self.h.grip_act] = MAX_OPENING / 2
-        self.data.qpos[list(self.h.finger_qpos)] = MAX_OPENING / 2
-        mujoco.mj_forward(self.model, self.data)
 
     def state(self) -> np.ndarray:
         d, h = self.data, self.h

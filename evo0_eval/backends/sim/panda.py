@@ -100,14 +100,7 @@ class PandaEnv(SimEnv):
 
     def reset(self, layout: dict, variations, instruction: str) -> None:
         """Pristine model, layout, variations; the arm at home (TCP where the gripper starts)."""
-        for k, v in self._pristine.items():
-            getattr(self.model, k)[:] = v
-        mujoco.mj_resetData(self.model, self.data)
-        self.layout = layout
-        self.instruction = self.task.instruction(instruction, layout)
-        self.task.apply(self, layout)
-        for var in variations:
-            var.apply_model(self)
+        self._reset_scene(layout, variations, instruction)
         self.data.qpos[self.h.arm_qpos] = self.home
         self.data.ctrl[self.h.arm_act] = self.home
         self.data.ctrl[self.h.grip_act] = A.grip_ctrl(0.0)
