@@ -47,7 +47,9 @@ def run(
 
     loaded = load_checked(protocol, for_sim=backend is Backend.sim)
     exec_spec = _executor(executor, executor_artifact)
-    bindings = _sim_bindings(policy or [], loaded.protocol) if backend is Backend.sim else {}
+    opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
+    bindings, probed = (_sim_bindings(policy or [], loaded.protocol, opts)
+                        if backend is Backend.sim else ({}, None))
     who = "sim" if backend is Backend.sim else (operator or _login())
     store = open_store(db)
     with store.session() as s:
@@ -61,8 +63,8 @@ def run(
         locks.acquire(s, camp.id, holder=who)
         try:
             if backend is Backend.sim:
-                opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
-                _run_sim(store, camp.id, loaded.protocol, bindings, workers, video, video_dir, opts)
+                _run_sim(store, camp.id, loaded.protocol, bindings, workers, video, video_dir,
+                         opts, probed)
             else:
                 _run_operator(s, camp, who, exec_spec)
         finally:
@@ -98,25 +100,24 @@ def _run_operator(session, camp, who: str, exec_spec=None) -> None:
         term.say("Input ended; every saved trial is stored. Run again to resume.")
 
 
-def _run_sim(store, campaign_id, protocol, bindings, workers, video, video_dir, opts) -> None:
+def _run_sim(store, campaign_id, protocol, bindings, workers, video, video_dir, opts,
+             probed) -> None:
     from evo0_eval.backends.sim.runner import run_sim_campaign
 
     summary = run_sim_campaign(store, campaign_id, protocol, bindings=bindings, workers=workers,
                                video=video.value, video_dir=video_dir, console=None,
-                               policy_options=opts)
+                               policy_options=opts, probed=probed)
     if summary.interrupted:
         raise typer.Exit(130)
 
 
-def _sim_bindings(items: list[str], protocol) -> dict[str, str]:
-    """Command-line bindings, checked with the protocol's before any campaign is written."""
-    from evo0_eval.backends.sim.runner import resolve_bindings
-    from evo0_eval.policies.registry import check_scheme
+def _sim_bindings(items: list[str], protocol, opts: dict) -> tuple[dict[str, str], dict]:
+    """Command-line bindings, with every policy built once (a bad URI, checkpoint or API key
+    is one line) before any campaign is written."""
+    from evo0_eval.backends.sim.runner import probe_policies, resolve_bindings
 
     bindings = _parse_bindings(items, protocol)
-    for uri in resolve_bindings(protocol, bindings).values():
-        check_scheme(uri)
-    return bindings
+    return bindings, probe_policies(resolve_bindings(protocol, bindings), opts)
 
 
 def _parse_bindings(items: list[str], protocol) -> dict[str, str]:

@@ -44,3 +44,5 @@ def test_torch_checkpoint_runs_in_sim_and_mismatch_is_one_line(tmp_path):
             f"evo0=torch:{bad}", "--factory", FACTORY, cwd=REPO, timeout=300)
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "linear.weight" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    listed = json.loads(cli("campaigns", "--db", db, "--format", "json", cwd=REPO).stdout)
+    assert len(listed) == 1  # the bad checkpoint was refused before a campaign was written

@@ -43,11 +43,13 @@ class SimSummary:
 def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, str],
                      workers: int = 1, video: str = "none",
                      video_dir: Path = Path("reports/videos"), console=None,
-                     policy_options: dict | None = None) -> SimSummary:
+                     policy_options: dict | None = None,
+                     probed: dict[str, bool] | None = None) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
     `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
-    command line only: a protocol file never decides which code is imported."""
+    command line only: a protocol file never decides which code is imported. `probed` is
+    `probe_policies`' answer when the caller already built each policy once."""
     from evo0_eval.store import repo
 
     if video not in VIDEO_MODES:
@@ -62,7 +64,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                            t.policy) for t in repo.pending_trials(s, campaign_id)]
     summary = SimSummary(campaign_id, binds)
     opts = dict(policy_options or {})
-    summary.test_doubles = _probe_policies(binds, opts, console)
+    summary.test_doubles = probed if probed is not None else probe_policies(binds, opts)
     args = (json.dumps(protocol.model_dump(mode="json")), seed, binds, video, str(video_dir),
             campaign_id, opts)
     t0 = time.perf_counter()
@@ -101,7 +103,7 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     return {p: merged[p] for p in ids}
 
 
-def _probe_policies(binds: dict[str, str], options: dict, console) -> dict[str, bool]:
+def probe_policies(binds: dict[str, str], options: dict) -> dict[str, bool]:
     """Build (and, for servers, connect to) each policy once up front, so a bad URI, a bad
     checkpoint or a missing API key fails before trial 1; an unreachable server only warns,
     since its trials are marked invalid one by one."""
