@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import CampaignOption, DbOption
+from evo0_eval.cli.options import CampaignOption, DbOption, console
 
 
 class Format(str, Enum):
@@ -28,7 +28,6 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
     if format is Format.json:
         typer.echo(json.dumps(data, indent=1))
         return
-    from rich.console import Console
     from rich.table import Table
 
     table = Table("task", "condition", "level", "done", "pending", "invalid",
@@ -38,7 +37,7 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
                       str(c["done"]), str(c["pending"]), str(c["invalid"]))
     table.add_row("all", "", "", str(data["done"]), str(data["pending"]), str(data["invalid"]),
                   style="bold")
-    Console().print(table)
+    console().print(table)
 
 
 def campaigns(db: DbOption = None,
@@ -53,7 +52,6 @@ def campaigns(db: DbOption = None,
     if format is Format.json:
         typer.echo(json.dumps(rows, indent=1))
         return
-    from rich.console import Console
     from rich.table import Table
 
     table = Table("id", "protocol", "version", "seed", "backend", "created (UTC)", "done",
@@ -62,7 +60,7 @@ def campaigns(db: DbOption = None,
         table.add_row(str(r["id"]), r["protocol"], r["version"], str(r["seed"]), r["backend"],
                       r["created_at"][:19], str(r["done"]), str(r["pending"]), str(r["invalid"]),
                       r["sha256"][:12])
-    Console().print(table)
+    console().print(table)
 
 
 def amend(

@@ -13,3 +13,12 @@ DbOption = Annotated[
 CampaignOption = Annotated[
     int | None, typer.Option("--campaign", help="Campaign id (default: the latest).")
 ]
+
+
+def console():
+    """A rich console; when piped, wide enough that tables are not truncated to 80 columns."""
+    import sys
+
+    from rich.console import Console
+
+    return Console() if sys.stdout.isatty() else Console(width=200)

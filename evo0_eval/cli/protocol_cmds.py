@@ -10,6 +10,8 @@ from typing import Annotated
 
 import typer
 
+from evo0_eval.cli.options import console
+
 ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]
 
 
@@ -85,7 +87,6 @@ def plan(
         keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
         typer.echo(json.dumps([{k: getattr(t, k) for k in keys} for t in trials], indent=1))
         return
-    from rich.console import Console
     from rich.table import Table
 
     table = Table("#", "task", "condition", "level", "initial", "code",
@@ -93,7 +94,7 @@ def plan(
     for t in trials:
         row = [str(t.seq + 1), t.task, t.condition or "", t.level or "", t.initial, t.code]
         table.add_row(*row, *([t.policy] if reveal else []))
-    Console().print(table)
+    console().print(table)
 
 
 def register(app: typer.Typer) -> None:
