@@ -146,3 +146,15 @@ def test_reading_commands_do_not_create_a_database(tmp_path):
     with pytest.raises(UserError, match="no evo0-eval database"):
         open_store(str(tmp_path / "absent.db"), create=False)
     assert not (tmp_path / "absent.db").exists()
+
+
+def test_db_location_from_flag_env_or_default(tmp_path, monkeypatch):
+    from evo0_eval.store.db import resolve_url
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("EVO0_EVAL_DB", raising=False)
+    assert resolve_url(None) == ("sqlite:///trials.db", "trials.db")
+    monkeypatch.setenv("EVO0_EVAL_DB", str(tmp_path / "env.db"))
+    assert resolve_url(None)[1] == str(tmp_path / "env.db")
+    assert resolve_url("sqlite:////x/y.db") == ("sqlite:////x/y.db", "sqlite:////x/y.db")
+    assert resolve_url(str(tmp_path / "flag.db"))[1] == str(tmp_path / "flag.db")
