@@ -40,7 +40,28 @@ def campaign(path: Path, workers: int, tmp: Path) -> tuple[int, float]:
     return summary.done + summary.invalid, wall
 
 
+def _burn(_=None) -> float:
+    t, s = time.perf_counter(), 0
+    for i in range(40_000_000):  # seconds, like the campaigns: short bursts overstate it
+        s += i
+    return time.perf_counter() - t
+
+
+def machine_parallelism() -> float:
+    """What this machine gives two CPU-bound processes right now (a shared VM may give < 2x):
+    the ceiling for the workers ratio, measured in the same run."""
+    import multiprocessing as mp
+
+    one = _burn()
+    t = time.perf_counter()
+    with mp.get_context("fork").Pool(2) as pool:
+        pool.map(_burn, [0, 1])
+    return 2 * one / (time.perf_counter() - t)
+
+
 def main() -> None:
+    ceiling = machine_parallelism()
+    print(f"machine: two CPU-bound processes run {ceiling:.2f}x one (pure-Python loop)")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         smoke = REPO / "protocols" / "sim" / "smoke.yaml"
@@ -50,7 +71,8 @@ def main() -> None:
             rates[workers] = max(rates.get(workers, 0.0), n / wall * 60)
         print(f"smoke ({n} trials): workers 1 {rates[1]:.0f} trials/min, workers 2 "
               f"{rates[2]:.0f} trials/min, ratio {rates[2] / rates[1]:.2f}x (goal >= 1.8x; "
-              f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+              f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}); "
+              f"{rates[2] / rates[1] / ceiling:.2f} of the machine's {ceiling:.2f}x")
         for name in ("realworld", "robustness"):
             n, wall = campaign(REPO / "protocols" / "sim" / f"{name}.yaml", WORKERS, tmp)
             print(f"protocols/sim/{name}.yaml: {n} trials in {wall:.1f} s with {WORKERS} workers "
