@@ -14,13 +14,12 @@ from collections.abc import Iterator
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from evo0_eval import __version__
 from evo0_eval.protocol.loader import LoadedProtocol
 from evo0_eval.protocol.schema import StagesScore
 from evo0_eval.report.importer import ImportedTrial
 from evo0_eval.schedule.planner import CodeDrawer
 from evo0_eval.store import models as m
-from evo0_eval.store.repo import utcnow
+from evo0_eval.store.repo import pinned_campaign, utcnow
 
 CHUNK = 50_000
 DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
@@ -50,12 +49,8 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
                     source: str, operator: str = "import") -> m.Campaign:
     protocol = loaded.protocol
     now = utcnow()
-    camp = m.Campaign(
-        protocol_name=protocol.name, protocol_version=protocol.version,
-        protocol_sha256=loaded.sha256, protocol_json=loaded.canonical_json,
-        protocol_source=loaded.source_text, protocol_path=str(loaded.path), seed=protocol.seed,
-        app_version=__version__, backend="import", created_at=now,
-        finished_at=now if all(t.status != m.PENDING for t in trials) else None)
+    camp = pinned_campaign(loaded, seed=protocol.seed, backend="import", created_at=now)
+    camp.finished_at = now if all(t.status != m.PENDING for t in trials) else None
     session.add(camp)
     session.flush()
     trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1

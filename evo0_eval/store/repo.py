@@ -30,12 +30,7 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
     """Pin the protocol and write the whole plan up front as pending trials."""
     protocol = loaded.protocol
     seed = protocol.seed if seed is None else seed
-    camp = m.Campaign(
-        protocol_name=protocol.name, protocol_version=protocol.version,
-        protocol_sha256=loaded.sha256, protocol_json=loaded.canonical_json,
-        protocol_source=loaded.source_text, protocol_path=str(loaded.path), seed=seed,
-        app_version=__version__, backend=backend, created_at=utcnow(),
-    )
+    camp = pinned_campaign(loaded, seed=seed, backend=backend, created_at=utcnow())
     session.add(camp)
     session.flush()
     rows = [dict(campaign_id=camp.id, seq=t.seq, task=t.task, condition=t.condition,
@@ -47,6 +42,17 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
            {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
     session.commit()
     return camp
+
+
+def pinned_campaign(loaded: LoadedProtocol, *, seed: int, backend: str,
+                    created_at: datetime) -> m.Campaign:
+    """A campaign row pinning the protocol (name, version, sha256, full text) and the app."""
+    p = loaded.protocol
+    return m.Campaign(
+        protocol_name=p.name, protocol_version=p.version, protocol_sha256=loaded.sha256,
+        protocol_json=loaded.canonical_json, protocol_source=loaded.source_text,
+        protocol_path=str(loaded.path), seed=seed, app_version=__version__, backend=backend,
+        created_at=created_at)
 
 
 def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | None,
