@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
 from evo0_eval.report.aggregate import Aggregates, aggregate, artifacts, by_campaign
-from evo0_eval.report.build import Part, build_report
+from evo0_eval.report.build import DOUBLE_PREFIX, Part, build_report
 from evo0_eval.report.model import LatencyRow, Report
 from evo0_eval.report.spec import protocol_summary, table_info
 from evo0_eval.store import models as m
@@ -87,7 +87,7 @@ def _preload_statistics() -> threading.Thread:
 def _model_bound(agg: Aggregates) -> list[int]:
     """Campaigns with a trial bound to a real policy (remote or torch), from the aggregate."""
     return sorted({cid for (cid, *_rest), cell in agg.cells.items()
-                   if any(not b.startswith("scripted:") for b in cell.bindings)})
+                   if any(not b.startswith(DOUBLE_PREFIX) for b in cell.bindings)})
 
 
 def latency_rows(session: Session, campaign_ids: list[int], names: dict[int, str],
@@ -102,7 +102,7 @@ def latency_rows(session: Session, campaign_ids: list[int], names: dict[int, str
         select(m.Trial.campaign_id, m.Trial.policy, m.Outcome.extra)
         .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
         .where(m.Trial.campaign_id.in_(campaign_ids),
-               m.Trial.binding.is_not(None), ~m.Trial.binding.like("scripted:%"))).all()
+               m.Trial.binding.is_not(None), ~m.Trial.binding.startswith(DOUBLE_PREFIX))).all()
     calls: dict[tuple[int, str], list[float]] = {}
     for cid, policy, extra in rows:
         calls.setdefault((cid, policy), []).extend((extra or {}).get("latency_ms", []))
