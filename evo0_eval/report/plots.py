@@ -49,9 +49,8 @@ def success_plot(report: Report, info: TableInfo) -> Any | None:
                 continue
             xs.append(j + (i - (len(info.policies) - 1) / 2) * width)
             ys.append(100 * c.value)
-            # Clamped: a Wilson bound can sit 1e-17 past the rate at k = 0 or k = n.
-            lo.append(max(0.0, 100 * (c.value - (c.ci_low or 0))))
-            hi.append(max(0.0, 100 * ((c.ci_high or 0) - c.value)))
+            lo.append(100 * (c.value - (c.ci_low or 0)))
+            hi.append(100 * ((c.ci_high or 0) - c.value))
         ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=info.labels.get(policy, policy))
     ax.set_xticks(range(len(cols)),
                   [cell_name(info, *c.key) for c in cols], rotation=30, ha="right")

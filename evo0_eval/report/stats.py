@@ -70,7 +70,9 @@ def wilson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
     from statsmodels.stats.proportion import proportion_confint
 
     low, high = proportion_confint(k, n, alpha=alpha, method="wilson")
-    return (float(max(low, 0.0)), float(min(high, 1.0)))
+    # The interval always holds k/n; rounding can leave the bound 1e-16 short at k = 0 or n.
+    rate = k / n
+    return (float(min(max(low, 0.0), rate)), float(max(min(high, 1.0), rate)))
 
 
 def _table(k1: int, n1: int, k0: int, n0: int) -> list[list[int]]:

@@ -268,3 +268,10 @@ def test_ring_names_reexported_from_stats():
     assert cr is compare_rings and RingComparison.__name__ == "RingComparison"
     with pytest.raises(AttributeError):
         stats.no_such_function  # noqa: B018
+
+
+def test_wilson_interval_always_holds_the_rate():
+    for n in range(1, 61):
+        for k in range(n + 1):
+            low, high = stats.wilson(k, n)
+            assert 0.0 <= low <= k / n <= high <= 1.0, (k, n, low, high)
