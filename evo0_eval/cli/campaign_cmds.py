@@ -74,7 +74,7 @@ def amend(
 ) -> None:
     """Record a corrected outcome for a scored trial; the old version stays in the audit."""
     from evo0_eval.errors import UserError
-    from evo0_eval.scoring import Outcome, ScoreError, parse_score_text, parse_tags
+    from evo0_eval.scoring import Outcome, parse_score_text, parse_tags
     from evo0_eval.store import repo
     from evo0_eval.store.db import open_store
 
@@ -85,15 +85,23 @@ def amend(
         t = repo.get_trial(s, trial)
         protocol = repo.campaign_protocol(t.campaign)
         cell = next(c for c in protocol.cells() if c.key == (t.task, t.condition, t.level))
-        try:
-            fields = parse_score_text(cell.score, score)
-            tag_tuple = parse_tags(list(protocol.failure_tags), tags) if tags else ()
-        except ScoreError as exc:
-            raise UserError(str(exc), location="--score" if "tag" not in str(exc) else "--tags") from None
+        fields = _parsed(lambda: parse_score_text(cell.score, score), "--score")
+        tag_tuple = _parsed(lambda: parse_tags(list(protocol.failure_tags), tags), "--tags") if tags else ()
         new = Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                       tags=tag_tuple, notes=notes or "")
         row = repo.amend(s, t, new, reason.strip(), operator)
         typer.echo(f"Trial {t.id}: outcome version {row.version} recorded ({reason.strip()}).")
+
+
+def _parsed(parse, option: str):
+    """Run a scoring parser; its ScoreError becomes a one-line error naming the option."""
+    from evo0_eval.errors import UserError
+    from evo0_eval.scoring import ScoreError
+
+    try:
+        return parse()
+    except ScoreError as exc:
+        raise UserError(str(exc), location=option) from None
 
 
 def register(app: typer.Typer) -> None:
