@@ -132,8 +132,6 @@ def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
     """Checks that need the whole validated protocol (with locations)."""
     lines = []
     for i, task in enumerate(protocol.tasks):
-        if "{initial}" in task.setup and task.initial_conditions is None:
-            continue  # numbered initial conditions are fine
         try:
             task.setup.format(initial="x")
         except (KeyError, IndexError, ValueError):
