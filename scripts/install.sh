@@ -1,23 +1,47 @@
 #!/usr/bin/env bash
-# Installs everything evo0-eval, its tests and its main job need, on a fresh Debian machine.
-# Idempotent: each step is skipped when already satisfied.
+# Installs everything evo0-eval, its tests and its main job need, on a fresh Debian machine,
+# into the project's virtual environment .venv/ (a stock Debian python3 is externally managed,
+# PEP 668, so nothing is installed into it). Idempotent: each step is skipped when satisfied.
+# In CI (CI=true) a failed system-package install is an error, never a silent skip.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PY=${PYTHON:-python3}
+BASE_PY=${PYTHON:-python3}
+VENV=.venv
+
+apt_install() {
+  command -v apt-get >/dev/null 2>&1 || { echo "install: no apt-get; missing: $*" >&2; return 1; }
+  echo "install: apt packages $*"
+  if ! (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+        --no-install-recommends "$@") >/tmp/evo0-eval-apt.log 2>&1; then
+    echo "install: apt-get failed (see /tmp/evo0-eval-apt.log)" >&2
+    return 1
+  fi
+}
 
 apt_missing=()
+"$BASE_PY" -c "import venv, ensurepip" 2>/dev/null || apt_missing+=(python3-venv)
 ldconfig -p | grep -q 'libEGL.so.1' || apt_missing+=(libegl1)
 ldconfig -p | grep -q 'libGL.so.1' || apt_missing+=(libgl1)
 ls /usr/share/glvnd/egl_vendor.d/*mesa* >/dev/null 2>&1 || apt_missing+=(libegl-mesa0)
 command -v chromium >/dev/null 2>&1 || apt_missing+=(chromium)
+command -v chromedriver >/dev/null 2>&1 || apt_missing+=(chromium-driver)
 # LaTeX for the report's compile test (booktabs is in texlive-latex-recommended).
 kpsewhich booktabs.sty >/dev/null 2>&1 || apt_missing+=(texlive-latex-base texlive-latex-recommended)
-if [ ${#apt_missing[@]} -gt 0 ] && command -v apt-get >/dev/null 2>&1; then
-  echo "install: apt packages ${apt_missing[*]}"
-  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${apt_missing[@]}") \
-    >/tmp/evo0-eval-apt.log 2>&1 || echo "install: apt-get failed (see /tmp/evo0-eval-apt.log); tests needing it will skip"
+# PostgreSQL server binaries for the store's tests against a real server.
+ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || apt_missing+=(postgresql)
+if [ ${#apt_missing[@]} -gt 0 ]; then
+  if ! apt_install "${apt_missing[@]}"; then
+    if [ "${CI:-}" = "true" ]; then exit 1; fi
+    echo "install: continuing without ${apt_missing[*]}; tests needing them will skip" >&2
+  fi
 fi
 
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "install: creating $VENV with $("$BASE_PY" --version 2>&1)"
+  "$BASE_PY" -m venv "$VENV"
+fi
+PY="$VENV/bin/python"
+"$PY" -m pip install -q --upgrade "pip>=23.1" >/dev/null 2>&1 || true
 # torch first, pinned to the CPU wheel this machine carries; a bare 'torch' pulls CUDA builds.
 "$PY" -c "import torch" 2>/dev/null || "$PY" -m pip install -q torch==2.13.0
 "$PY" -m pip install -q -e ".[sim,remote,torch,dev]"
