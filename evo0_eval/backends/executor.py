@@ -42,6 +42,10 @@ def run_executor(spec: Executor, trial: m.Trial) -> ExecutorResult:
     except FileNotFoundError:
         return ExecutorResult(None, time.monotonic() - start, "", artifact,
                               error=f"executor not found: {argv[0]}")
+    except (OSError, ValueError) as exc:  # not executable, a folder, E2BIG, a NUL byte
+        why = getattr(exc, "strerror", None) or str(exc)
+        return ExecutorResult(None, time.monotonic() - start, "", artifact,
+                              error=f"executor cannot be run: {argv[0]}: {why}")
     except subprocess.TimeoutExpired as exc:
         out = (exc.stdout or b"").decode(errors="replace") if isinstance(exc.stdout, bytes) else (exc.stdout or "")
         return ExecutorResult(None, time.monotonic() - start, _tail(out), artifact,

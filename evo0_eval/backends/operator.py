@@ -2,24 +2,41 @@
 and commits each outcome durably before the next trial is shown.
 
 Nothing is written until the last answer of a trial is in, so Ctrl-C, EOF or a killed
-process at any prompt leaves the trial pending and `run` resumes exactly there.
+process at any prompt leaves the trial pending and `run` resumes exactly there. A commit
+that meets a database locked past its busy timeout is tried again with the answers kept in
+memory; if it never goes through, the answers are printed in the error, not dropped.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, TypeVar
 
-from sqlalchemy import func, select
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from evo0_eval.backends.executor import ExecutorResult, run_executor
-from evo0_eval.backends.terminal import Terminal
+from evo0_eval.backends.terminal import Terminal, clip
+from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import BinaryScore, Cell, Executor, Protocol, RingsScore
 from evo0_eval.scoring import (
-    Outcome, ScoreError, ScoreSpec, outcome_from_stages, parse_ring, parse_tags, parse_yes_no,
+    Outcome, ScoreError, ScoreSpec, describe_score, outcome_from_stages, parse_ring, parse_tags,
+    parse_yes_no,
 )
 from evo0_eval.store import models as m
-from evo0_eval.store import repo
+from evo0_eval.store import repo, summary
+
+if TYPE_CHECKING:
+    from evo0_eval.campaign import Campaign, RunResult
+    from evo0_eval.store.db import Store
+    from evo0_eval.store.locks import Lease
+
+T = TypeVar("T")
+SAVE_TRIES = 5  # each one already waits out the DB's busy timeout
+ENDED = "Input ended; every saved trial is stored. Run again to resume."
+INTERRUPTED = "Interrupted; every saved trial is stored. Run again to resume."
 
 ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit >"
 START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit >"
@@ -50,26 +67,37 @@ def parse_verdict(text: str) -> Verdict:
         return Verdict("invalid", rest.strip())
     if t.lower() in ("undo", "quit"):
         return Verdict(t.lower())
-    raise ScoreError(f"unknown answer {t!r}: press Enter, or type invalid REASON, undo or quit")
+    raise ScoreError(f"unknown answer {clip(t)!r}: press Enter, or type invalid REASON, "
+                     "undo or quit")
 
 
 class OperatorSession:
+    """One operator at one terminal on one campaign. Holds the parsed protocol for its
+    lifetime; every write goes through `lease` when one is given (see store/locks.py)."""
+
     def __init__(self, session: Session, campaign: m.Campaign, term: Terminal, operator: str,
-                 executor: Executor | None = None):
+                 executor: Executor | None = None, *, lease: Lease | None = None,
+                 protocol: Protocol | None = None,
+                 sleep: Callable[[float], None] = time.sleep):
         self.s = session
         self.campaign = campaign
         self.term = term
         self.operator = operator
-        self.protocol: Protocol = repo.campaign_protocol(campaign)
+        self.lease = lease
+        self.protocol: Protocol = protocol or repo.campaign_protocol(campaign)
         self.cells = {c.key: c for c in self.protocol.cells()}
         self.executor = executor or self.protocol.executor
+        self.sleep = sleep
+        self.done = 0
+        self.invalid = 0
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
         while True:
             trial = repo.next_pending(self.s, self.campaign.id)
             if trial is None:
-                repo.mark_finished(self.s, self.campaign, self.operator)
+                self._save("the campaign's finish", lambda: repo.mark_finished(
+                    self.s, self.campaign, self.operator, lease=self.lease))
                 self.term.say(f"Campaign {self.campaign.id} is complete.", style="bold green")
                 return "finished"
             started = repo.utcnow()
@@ -86,16 +114,43 @@ class OperatorSession:
                 self._undo()
                 continue
             if verdict.action == "invalid":
-                repl = repo.invalidate(self.s, trial, verdict.reason, self.operator)
+                repl = self._save(f"trial {trial.id} (invalid: {verdict.reason})",
+                                  lambda: repo.invalidate(self.s, trial, verdict.reason,
+                                                          self.operator, lease=self.lease))
+                self.invalid += 1
                 self.term.say(f"Trial marked invalid; a replacement (trial {repl.id}) runs at the end.")
                 continue
             ended = repo.utcnow()
             outcome = self.ask_outcome(self.cells[(trial.task, trial.condition, trial.level)])
             if executed is not None:
                 outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
-            repo.record_outcome(self.s, trial, outcome, self.operator, started, ended,
-                                artifact=executed.artifact if executed else None)
+            cell = self.cells[(trial.task, trial.condition, trial.level)]
+            self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
+                       lambda: repo.record_outcome(
+                           self.s, trial, outcome, self.operator, started, ended,
+                           artifact=executed.artifact if executed else None,
+                           lease=self.lease, protocol=self.protocol))
+            self.done += 1
             self.term.say("Saved.", style="green")
+
+    def _save(self, what: str, write: Callable[[], T]) -> T:
+        """Run one repo write; a DB locked past its busy timeout is retried (the answers are
+        in `write`'s closure, so nothing typed is lost), with a one-line warning each time."""
+        for attempt in range(1, SAVE_TRIES + 1):
+            try:
+                return write()
+            except OperationalError as exc:
+                self.s.rollback()
+                if not _is_busy(exc):
+                    raise UserError(f"could not save {what}: "
+                                    f"{str(exc.orig or exc).splitlines()[0]}") from None
+                if attempt == SAVE_TRIES:
+                    raise UserError(f"could not save {what}: the database stayed locked by "
+                                    f"another writer; run again to resume") from None
+                self.term.warn(f"the database is locked by another writer; saving again "
+                               f"(try {attempt + 1} of {SAVE_TRIES})")
+                self.sleep(min(2.0 ** attempt, 10.0))
+        raise AssertionError("unreachable")
 
     def _execute(self, trial: m.Trial) -> ExecutorResult:
         self.term.say("Running the executor...")
@@ -108,7 +163,8 @@ class OperatorSession:
         return result
 
     def _undo(self) -> None:
-        undone = repo.undo_last(self.s, self.campaign.id, self.operator)
+        undone = self._save("the undo", lambda: repo.undo_last(
+            self.s, self.campaign.id, self.operator, lease=self.lease))
         if undone is None:
             self.term.error("nothing to undo yet")
         else:
@@ -132,16 +188,8 @@ class OperatorSession:
             self.term.say(f"Policy: {trial.policy}", style="bold magenta")
 
     def _progress(self, trial: m.Trial) -> tuple[str, str]:
-        rows = self.s.execute(
-            select(m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.status, func.count())
-            .where(m.Trial.campaign_id == self.campaign.id)
-            .group_by(m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.status)).all()
-        tot = {m.DONE: 0, m.PENDING: 0, m.INVALID: 0}
-        cell = dict(tot)
-        for task, cond, level, status, n in rows:
-            tot[status] += n
-            if (task, cond, level) == (trial.task, trial.condition, trial.level):
-                cell[status] += n
+        tot, cell = summary.progress(self.s, self.campaign.id,
+                                     (trial.task, trial.condition, trial.level))
         valid = tot[m.DONE] + tot[m.PENDING]
         overall = f"Progress: {tot[m.DONE]}/{valid} scored, {tot[m.INVALID]} invalid"
         in_cell = f"This cell: {cell[m.DONE]}/{cell[m.DONE] + cell[m.PENDING]} scored"
@@ -157,6 +205,49 @@ class OperatorSession:
         notes = self.term.ask("notes (empty = none) >").strip()
         return Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                        tags=tags, notes=notes)
+
+
+def _is_busy(exc: OperationalError) -> bool:
+    text = str(exc.orig or exc).lower()
+    return "locked" in text or "busy" in text
+
+
+def _answers(cell: Cell, outcome: Outcome) -> str:
+    """What was typed for a trial, short, for an error that must not lose it."""
+    tags = ",".join(outcome.tags) or "no tags"
+    notes = f", notes {clip(outcome.notes)!r}" if outcome.notes else ""
+    return f"answers: {describe_score(cell.score, outcome)}, {tags}{notes}"
+
+
+@dataclass
+class OperatorBackend:
+    """The operator session as a campaign Backend: prompts on `term` (the process's
+    terminal when None), runs `executor` per trial when given."""
+
+    operator: str
+    term: Terminal | None = None
+    executor: Executor | None = None
+    name: str = field(default="operator", init=False)
+
+    def run(self, store: Store, campaign: Campaign, lease: Lease) -> RunResult:
+        from evo0_eval.campaign import RunResult
+
+        term = self.term or Terminal()
+        with store.session() as s:
+            sess = OperatorSession(s, repo.get_campaign(s, campaign.id), term, self.operator,
+                                   self.executor, lease=lease, protocol=campaign.protocol)
+            try:
+                status = sess.run()
+            except EOFError:
+                term.say(ENDED)
+                status = "ended"
+            except KeyboardInterrupt:
+                term.say("")
+                term.say(INTERRUPTED)
+                status = "interrupted"
+            s.rollback()
+            remaining = repo.count_status(s, campaign.id, m.PENDING)
+        return RunResult(campaign.id, status, sess.done, sess.invalid, remaining)
 
 
 def ask_score(term: Terminal, spec: ScoreSpec) -> Outcome:

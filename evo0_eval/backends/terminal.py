@@ -1,13 +1,38 @@
 """The operator's terminal. With a TTY: rich colours. Without one (the scripted-input
-contract): plain text, one line read per prompt, errors as one line on stderr."""
+contract): plain text, one line read per prompt, errors as one line on stderr.
+
+Everything printed may carry protocol text (titles, set-up, labels) or what was typed, so
+it goes out as plain text (never Rich markup) with control characters made visible: an
+ESC or OSC sequence in a protocol cannot drive the operator's terminal. Input is bounded
+and decoded leniently: an over-long or non-UTF-8 line is refused and asked again.
+"""
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Callable
 from typing import IO, TypeVar
 
 T = TypeVar("T")
+
+MAX_ANSWER = 10_000  # characters in one typed line (notes included)
+ERROR_CHARS = 240  # an error line echoing an answer is cut to this
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def printable(text: str) -> str:
+    """Control characters other than newline and tab, shown as \\xNN instead of obeyed."""
+    return _CONTROL.sub(lambda c: f"\\x{ord(c.group()):02x}", text)
+
+
+def clip(text: str, limit: int = 80) -> str:
+    """At most `limit` characters of `text`, for echoing what someone typed."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+class BadInput(ValueError):
+    """A line that cannot be an answer at all (too long, not UTF-8)."""
 
 
 class Terminal:
@@ -16,6 +41,7 @@ class Terminal:
         self.stdin = stdin or sys.stdin
         self.stdout = stdout or sys.stdout
         self.stderr = stderr or sys.stderr
+        _lenient(self.stdin)
         self.interactive = self.stdin.isatty() if interactive is None else interactive
         self._console = None
         if self.interactive:
@@ -24,38 +50,82 @@ class Terminal:
             self._console = Console(file=self.stdout, highlight=False)
 
     def say(self, text: str = "", style: str | None = None) -> None:
+        text = printable(text)
         if self._console is not None:
-            self._console.print(text, style=style, markup=False)
+            self._console.print(text, style=style, markup=False, emoji=False)
         else:
             self.stdout.write(text + "\n")
             self.stdout.flush()
 
     def rule(self, title: str) -> None:
         if self._console is not None:
-            self._console.rule(title)
+            from rich.text import Text
+
+            self._console.rule(Text(printable(title)))
         else:
             self.say(f"--- {title} ---")
 
     def error(self, message: str) -> None:
+        message = clip(printable(message), ERROR_CHARS)
         if self._console is not None:
-            self._console.print(f"error: {message}", style="bold red", markup=False)
+            self._console.print(f"error: {message}", style="bold red", markup=False, emoji=False)
         else:
             self.stderr.write(f"error: {message}\n")
             self.stderr.flush()
 
-    def ask(self, prompt: str) -> str:
-        """One line of input; EOFError when input ends, KeyboardInterrupt on Ctrl-C."""
+    def warn(self, message: str) -> None:
+        message = clip(printable(message), ERROR_CHARS)
         if self._console is not None:
-            self._console.print(f"{prompt} ", style="bold cyan", end="", markup=False)
+            self._console.print(f"warning: {message}", style="yellow", markup=False, emoji=False)
         else:
-            self.stdout.write(f"{prompt} ")
+            self.stderr.write(f"warning: {message}\n")
+            self.stderr.flush()
+
+    def ask(self, prompt: str) -> str:
+        """One line of input; EOFError when input ends, KeyboardInterrupt on Ctrl-C. A line
+        that cannot be an answer prints one error and the same prompt reads the next line."""
+        while True:
+            try:
+                return self._ask_once(prompt)
+            except BadInput as exc:
+                self.error(str(exc))
+
+    def _ask_once(self, prompt: str) -> str:
+        if self._console is not None:
+            self._console.print(f"{printable(prompt)} ", style="bold cyan", end="",
+                                markup=False, emoji=False)
+        else:
+            self.stdout.write(f"{printable(prompt)} ")
         self.stdout.flush()
-        line = self.stdin.readline()
-        if not line:
-            raise EOFError
+        line = self._read_line()
         if not self.interactive:
             self.stdout.write("\n")
+        return line
+
+    def _read_line(self) -> str:
+        try:
+            line = self.stdin.readline(MAX_ANSWER + 2)
+        except UnicodeDecodeError:
+            raise BadInput("that line is not valid UTF-8 (check the terminal's encoding); "
+                           "type it again") from None
+        if not line:
+            raise EOFError
+        if len(line.rstrip("\r\n")) > MAX_ANSWER:
+            n = len(line) + self._drain_line(line)
+            raise BadInput(f"answer too long ({n} characters, at most {MAX_ANSWER}); "
+                           "type it again")
+        if "\ufffd" in line:
+            raise BadInput("that line is not valid UTF-8 (check the terminal's encoding); "
+                           "type it again")
         return line.rstrip("\r\n")
+
+    def _drain_line(self, head: str) -> int:
+        """Skip the rest of an over-long line without holding it; returns its length."""
+        n, chunk = 0, head
+        while chunk and not chunk.endswith("\n"):
+            chunk = self.stdin.readline(1 << 16)
+            n += len(chunk)
+        return n
 
     def ask_until(self, prompt: str, parse: Callable[[str], T]) -> T:
         """Ask until `parse` accepts; a rejected answer prints one line and asks again."""
@@ -65,3 +135,14 @@ class Terminal:
                 return parse(text)
             except ValueError as exc:
                 self.error(str(exc))
+
+
+def _lenient(stream) -> None:
+    """Undecodable bytes become U+FFFD (then refused by `_read_line`), never an exception
+    that would end the session with the trial's answers in it."""
+    reconfigure = getattr(stream, "reconfigure", None)
+    if reconfigure is not None and getattr(stream, "errors", "strict") == "strict":
+        try:
+            reconfigure(errors="replace")
+        except (ValueError, OSError):
+            pass

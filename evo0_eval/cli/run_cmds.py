@@ -1,4 +1,5 @@
-"""run: create or resume a campaign and drive it with the operator or the sim backend."""
+"""run: parse the arguments, build the operator or sim backend, and hand both to the campaign
+API (evo0_eval/campaign.py), which creates or resumes the campaign and holds its lease."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from evo0_eval.cli.options import DbOption
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 
 
-class Backend(str, Enum):
+class Backend(str, Enum):  # the --backend choice; the library's protocol is campaign.Backend
     operator = "operator"
     sim = "sim"
 
@@ -42,34 +43,33 @@ def run(
     executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
-    from evo0_eval.store import locks, repo
+    from evo0_eval.campaign import open_campaign, run_campaign
     from evo0_eval.store.db import open_store
 
     loaded = load_checked(protocol, for_sim=backend is Backend.sim)
     exec_spec = _executor(executor, executor_artifact)
-    opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
-    bindings, probed = (_sim_bindings(policy or [], loaded.protocol, opts)
-                        if backend is Backend.sim else ({}, None))
-    who = "sim" if backend is Backend.sim else (operator or _login())
+    if backend is Backend.sim:
+        from evo0_eval.backends.sim.backend import SimBackend
+
+        opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
+        bindings, probed = _sim_bindings(policy or [], loaded.protocol, opts)
+        runner = SimBackend(bindings=bindings, workers=workers, video=video.value,
+                            video_dir=video_dir, policy_options=opts, probed=probed)
+    else:
+        from evo0_eval.backends.operator import OperatorBackend
+
+        runner = OperatorBackend(operator or _login(), executor=exec_spec)
     store = open_store(db)
-    with store.session() as s:
-        camp, _ = repo.campaign_for_run(s, loaded, seed=seed, new=new)
-        if camp is None:
-            camp = repo.create_campaign(s, loaded, seed=seed, backend=backend.value, operator=who)
-            typer.echo(f"Campaign {camp.id} created: {loaded.protocol.name} v{camp.protocol_version}, "
-                       f"seed {camp.seed}, {repo.count_status(s, camp.id, 'pending')} trials.")
-        else:
-            typer.echo(f"Resuming campaign {camp.id} ({repo.count_status(s, camp.id, 'pending')} pending).")
-        locks.acquire(s, camp.id, holder=who)
-        try:
-            if backend is Backend.sim:
-                _run_sim(store, camp.id, loaded.protocol, bindings, workers, video, video_dir,
-                         opts, probed)
-            else:
-                _run_operator(s, camp, who, exec_spec)
-        finally:
-            s.rollback()
-            locks.release(s, camp.id)
+    camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
+                         operator=runner.operator)
+    if camp.created:
+        typer.echo(f"Campaign {camp.id} created: {loaded.protocol.name} "
+                   f"v{camp.row.protocol_version}, seed {camp.seed}, {camp.pending} trials.")
+    else:
+        typer.echo(f"Resuming campaign {camp.id} ({camp.pending} pending).")
+    result = run_campaign(store, camp, runner)
+    if result.interrupted:
+        raise typer.Exit(130)
 
 
 def _executor(template: str | None, artifact: str | None):
@@ -87,28 +87,6 @@ def _executor(template: str | None, artifact: str | None):
     except (ValueError, ValidationError) as exc:
         msg = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
         raise UserError(msg.removeprefix("Value error, "), location="--executor") from None
-
-
-def _run_operator(session, camp, who: str, exec_spec=None) -> None:
-    from evo0_eval.backends.operator import OperatorSession
-    from evo0_eval.backends.terminal import Terminal
-
-    term = Terminal()
-    try:
-        OperatorSession(session, camp, term, who, exec_spec).run()
-    except EOFError:
-        term.say("Input ended; every saved trial is stored. Run again to resume.")
-
-
-def _run_sim(store, campaign_id, protocol, bindings, workers, video, video_dir, opts,
-             probed) -> None:
-    from evo0_eval.backends.sim.runner import run_sim_campaign
-
-    summary = run_sim_campaign(store, campaign_id, protocol, bindings=bindings, workers=workers,
-                               video=video.value, video_dir=video_dir, console=None,
-                               policy_options=opts, probed=probed)
-    if summary.interrupted:
-        raise typer.Exit(130)
 
 
 def _sim_bindings(items: list[str], protocol, opts: dict) -> tuple[dict[str, str], dict]:

@@ -16,8 +16,8 @@ from evo0_eval.errors import UserError
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
-SCHEMA_HEAD = "0002"
-KNOWN_REVISIONS = ("0001", "0002")
+SCHEMA_HEAD = "0003"
+KNOWN_REVISIONS = ("0001", "0002", "0003")
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 
 

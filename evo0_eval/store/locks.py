@@ -1,21 +1,40 @@
-"""One runner per campaign. A lock row names its holder; a lock left by a process that is
-gone (same host, dead pid, or a stale heartbeat from elsewhere) is taken over."""
+"""One runner per campaign, as a lease.
+
+A lock row names its holder and carries a random `token`. Taking the lock is one atomic
+step: an INSERT that the primary key lets only one run win, or, for a lock left behind, an
+UPDATE guarded by the token that was seen (compare-and-set), so two runs that saw the same
+stale lock cannot both take it. The holder keeps the lease alive with a heartbeat thread
+and with every outcome write (`Lease.check`, run first in the write's own transaction), so a
+live holder is never taken over and a holder that lost its lease writes nothing.
+
+Takeover rules: a lease that has expired (nobody refreshed it for `LEASE`) is free; a lock
+whose process is gone (same host, dead pid) is free at once.
+"""
 
 from __future__ import annotations
 
 import os
+import secrets
 import socket
-from datetime import timedelta
+import threading
+from datetime import datetime, timedelta
 
-from sqlalchemy import delete, select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy import delete, insert, select, update
+from sqlalchemy.engine import Engine
+from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
 from evo0_eval.store.repo import utcnow
 
-STALE_AFTER = timedelta(minutes=30)
+LEASE = timedelta(seconds=60)
+HEARTBEAT_S = 15.0
+_LOCKS = m.Lock.__table__
+
+
+class LockLost(UserError):
+    """The lease was taken over (or released) under a running holder."""
 
 
 def _alive(pid: int) -> bool:
@@ -28,37 +47,126 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _is_stale(lock: m.Lock) -> bool:
-    if lock.host == socket.gethostname():
-        return not _alive(lock.pid) or lock.pid == os.getpid()
-    return utcnow() - lock.heartbeat > STALE_AFTER
+def takeover_allowed(lock, now: datetime) -> bool:
+    """Expired anywhere, or left by a dead process on this host."""
+    if lock.expires_at <= now:
+        return True
+    return lock.host == socket.gethostname() and not _alive(lock.pid)
 
 
-def acquire(session: Session, campaign_id: int, holder: str) -> None:
-    """Take the campaign's lock or raise a UserError naming who holds it."""
-    existing = session.get(m.Lock, campaign_id)
-    if existing is not None:
-        if not _is_stale(existing):
-            raise UserError(
-                f"campaign {campaign_id} is being run by {existing.holder} "
-                f"(pid {existing.pid} on {existing.host}, since {existing.heartbeat:%Y-%m-%d %H:%M} UTC)")
-        session.delete(existing)
-        session.flush()
-    session.add(m.Lock(campaign_id=campaign_id, holder=holder, host=socket.gethostname(),
-                       pid=os.getpid(), heartbeat=utcnow()))
-    try:
-        session.commit()
-    except IntegrityError:
+class Lease:
+    """A held campaign lock. `check` (inside a write's transaction) and `refresh` extend it;
+    use it as a context manager to run the heartbeat thread and release it at the end."""
+
+    def __init__(self, engine: Engine, campaign_id: int, token: str, holder: str,
+                 length: timedelta = LEASE, heartbeat_s: float = HEARTBEAT_S):
+        self.engine = engine
+        self.campaign_id = campaign_id
+        self.token = token
+        self.holder = holder
+        self.length = length
+        self.heartbeat_s = heartbeat_s
+        self.lost: str | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def check(self, session: Session, what: str) -> None:
+        """Prove ownership as the first statement of the caller's write transaction (and
+        extend the lease); on a lost lease roll back and raise, so nothing is written."""
+        now = utcnow()
+        res = session.execute(update(_LOCKS).where(
+            _LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token)
+            .values(heartbeat=now, expires_at=now + self.length))
+        if res.rowcount == 1:
+            return
         session.rollback()
-        raise UserError(f"campaign {campaign_id} was just taken by another run") from None
+        other = holder(session, self.campaign_id)
+        who = (f"{other.holder} (pid {other.pid} on {other.host})" if other is not None
+               else "nobody (it was released)")
+        self.lost = f"lost the lock on campaign {self.campaign_id} to {who}"
+        raise LockLost(f"{self.lost}; nothing was written for {what}")
+
+    def refresh(self) -> None:
+        with Session(self.engine) as s:
+            self.check(s, "the heartbeat")
+            s.commit()
+
+    def release(self) -> None:
+        with Session(self.engine) as s:
+            s.execute(delete(_LOCKS).where(_LOCKS.c.campaign_id == self.campaign_id,
+                                           _LOCKS.c.token == self.token))
+            s.commit()
+
+    def start_heartbeat(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._beat, name=f"lease-{self.campaign_id}",
+                                        daemon=True)
+        self._thread.start()
+
+    def stop_heartbeat(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.heartbeat_s):
+            try:
+                self.refresh()
+            except LockLost:
+                return  # the next write says so, with the trial it refused
+            except OperationalError:
+                continue  # the DB is busy: the next beat (well inside the lease) tries again
+
+    def __enter__(self) -> Lease:
+        self.start_heartbeat()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_heartbeat()
+        self.release()
 
 
-def release(session: Session, campaign_id: int) -> None:
-    session.execute(delete(m.Lock).where(m.Lock.campaign_id == campaign_id,
-                                         m.Lock.pid == os.getpid(),
-                                         m.Lock.host == socket.gethostname()))
-    session.commit()
+def acquire(session: Session, campaign_id: int, holder: str, *,
+            length: timedelta = LEASE) -> Lease:
+    """Take the campaign's lease in one atomic step, or raise a UserError naming who holds it."""
+    session.commit()  # start from a fresh transaction: the row read below must be current
+    now = utcnow()
+    token = secrets.token_hex(16)
+    values = dict(holder=holder, host=socket.gethostname(), pid=os.getpid(), heartbeat=now,
+                  token=token, expires_at=now + length)
+    seen = _row(session, campaign_id)
+    if seen is None:
+        try:
+            session.execute(insert(_LOCKS).values(campaign_id=campaign_id, **values))
+            session.commit()
+        except IntegrityError:
+            session.rollback()
+            _taken(session, campaign_id)
+    else:
+        if not takeover_allowed(seen, now):
+            raise UserError(
+                f"campaign {campaign_id} is being run by {seen.holder} (pid {seen.pid} on "
+                f"{seen.host}, lease renewed {seen.heartbeat:%Y-%m-%d %H:%M:%S} UTC); "
+                f"a lease nobody renews is free after {int(length.total_seconds())} s")
+        res = session.execute(update(_LOCKS).where(
+            _LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token).values(**values))
+        session.commit()
+        if res.rowcount != 1:
+            _taken(session, campaign_id)
+    return Lease(session.get_bind(), campaign_id, token, holder, length)
 
 
-def holder(session: Session, campaign_id: int) -> m.Lock | None:
-    return session.scalars(select(m.Lock).where(m.Lock.campaign_id == campaign_id)).first()
+def _taken(session: Session, campaign_id: int):
+    other = holder(session, campaign_id)
+    who = f" ({other.holder}, pid {other.pid} on {other.host})" if other is not None else ""
+    raise UserError(f"campaign {campaign_id} was just taken by another run{who}")
+
+
+def _row(session: Session, campaign_id: int):
+    return session.execute(select(_LOCKS).where(_LOCKS.c.campaign_id == campaign_id)).first()
+
+
+def holder(session: Session, campaign_id: int):
+    """The current lock row (holder, host, pid, heartbeat, token, expires_at) or None."""
+    return _row(session, campaign_id)

@@ -115,7 +115,9 @@ class Event(Base):
 
 
 class Lock(Base):
-    """Who is running a campaign now; a lock whose process is gone is taken over."""
+    """Who is running a campaign now, as a lease: `token` names the holder's run and is the
+    compare-and-set key of every takeover; `expires_at` is pushed forward by the holder's
+    heartbeat and by each outcome write, so only a lease nobody refreshes expires."""
 
     __tablename__ = "locks"
 
@@ -123,4 +125,6 @@ class Lock(Base):
     holder: Mapped[str] = mapped_column(String(128))
     host: Mapped[str] = mapped_column(String(128))
     pid: Mapped[int] = mapped_column(Integer)
-    heartbeat: Mapped[datetime] = mapped_column(DateTime)
+    heartbeat: Mapped[datetime] = mapped_column(DateTime, doc="last refresh")
+    token: Mapped[str] = mapped_column(String(32), doc="random id of the holding run")
+    expires_at: Mapped[datetime] = mapped_column(DateTime)

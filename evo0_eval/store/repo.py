@@ -1,15 +1,19 @@
 """Repository functions: the only code that writes trials, outcomes and events.
 
 Every function that changes state commits before it returns, in one transaction, so a
-crash leaves either the whole change or none of it.
+crash leaves either the whole change or none of it. A write given `lease=` (a
+`store.locks.Lease`) proves, as the first statement of that same transaction, that its run
+still holds the campaign; otherwise it rolls back and raises, so two runs never both write.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime
-from functools import lru_cache
 
-from sqlalchemy import func, select
+from pydantic import ValidationError
+from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
@@ -26,7 +30,8 @@ def utcnow() -> datetime:
 
 
 def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None = None,
-                    backend: str = "operator", operator: str = "coordinator") -> m.Campaign:
+                    backend: str = "operator", operator: str = "coordinator",
+                    commit: bool = True) -> m.Campaign:
     """Pin the protocol and write the whole plan up front as pending trials."""
     protocol = loaded.protocol
     seed = protocol.seed if seed is None else seed
@@ -40,8 +45,41 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
     session.execute(m.Trial.__table__.insert(), rows)
     _event(session, camp.id, None, "created", operator,
            {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
-    session.commit()
+    if commit:
+        session.commit()
     return camp
+
+
+@contextmanager
+def serialized_write(session: Session) -> Iterator[None]:
+    """One write transaction that no other writer interleaves with, from its first read:
+    SQLite `BEGIN IMMEDIATE` takes the write lock up front (waiting out the busy timeout);
+    on PostgreSQL a transaction-level advisory lock does the same. Commits at the end."""
+    session.commit()  # the DBAPI connection must not be inside a transaction already
+    conn = session.connection()
+    dialect = conn.dialect.name
+    if dialect == "sqlite":
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+    elif dialect == "postgresql":
+        conn.execute(text("SELECT pg_advisory_xact_lock(hashtext('evo0-eval:campaigns'))"))
+    try:
+        yield
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+
+
+def open_or_create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None,
+                            new: bool, backend: str, operator: str) -> tuple[m.Campaign, bool]:
+    """(campaign, created): the lookup and the creation run in one serialized transaction,
+    so simultaneous first runs of a protocol make exactly one campaign."""
+    with serialized_write(session):
+        camp, _ = campaign_for_run(session, loaded, seed=seed, new=new)
+        if camp is not None:
+            return camp, False
+        return create_campaign(session, loaded, seed=seed, backend=backend, operator=operator,
+                               commit=False), True
 
 
 def pinned_campaign(loaded: LoadedProtocol, *, seed: int, backend: str,
@@ -58,7 +96,8 @@ def pinned_campaign(loaded: LoadedProtocol, *, seed: int, backend: str,
 def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | None,
                      new: bool) -> tuple[m.Campaign | None, bool]:
     """(campaign to resume, or None to create one). Refuses a changed protocol under
-    the same name and version, since that would mix two protocols in one table."""
+    the same name and version, since that would mix two protocols in one table, and a
+    finished campaign, which `--new` would start again."""
     p = loaded.protocol
     same = session.scalars(select(m.Campaign).where(
         m.Campaign.protocol_name == p.name, m.Campaign.protocol_version == p.version)
@@ -77,6 +116,15 @@ def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | No
                 raise UserError(f"campaign {camp.id} runs with seed {camp.seed}, not {seed}; "
                                 f"pass --new to start another campaign", location="--seed")
             return camp, False
+    done = [c for c in same if c.protocol_sha256 == loaded.sha256]
+    if done and done[0].finished_at is not None:
+        c = done[0]
+        raise UserError(
+            f"campaign {c.id} ({p.name} v{p.version}, seed {c.seed}) is finished; "
+            f"`evo0-eval report --campaign {c.id}` reports it, `run --new` starts another",
+            location=str(loaded.path))
+    if done:
+        return done[0], False  # every trial scored, not yet marked finished: finish it
     return None, True
 
 
@@ -99,8 +147,12 @@ def next_pending(session: Session, campaign_id: int) -> m.Trial | None:
 def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator: str,
                    started_at: datetime | None = None, ended_at: datetime | None = None,
                    binding: str | None = None, artifact: str | None = None,
-                   *, reason: str | None = None, kind: str = "score") -> m.Outcome:
-    """Append a new outcome version and make it current, durably, in one commit."""
+                   *, reason: str | None = None, kind: str = "score", lease=None,
+                   protocol: Protocol | None = None) -> m.Outcome:
+    """Append a new outcome version and make it current, durably, in one commit.
+    `protocol` is the campaign's parsed protocol when the caller holds it (stage names)."""
+    if lease is not None:
+        lease.check(session, f"trial {trial.id}")
     version = (session.scalar(select(func.max(m.Outcome.version)).where(
         m.Outcome.trial_id == trial.id)) or 0) + 1
     row = m.Outcome(
@@ -112,7 +164,7 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
     session.add(row)
     session.flush()
     if outcome.stages is not None:
-        spec = campaign_protocol(trial.campaign)
+        spec = protocol or campaign_protocol(trial.campaign)
         names = _stage_names(spec, trial)
         session.add_all(m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
                         for i, p in enumerate(outcome.stages))
@@ -130,7 +182,7 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
 
 
 def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
-          operator: str) -> m.Outcome:
+          operator: str, lease=None) -> m.Outcome:
     if trial.status != m.DONE:
         raise UserError(f"trial {trial.id} is {trial.status}; only scored trials can be amended")
     old = trial.outcome
@@ -139,16 +191,20 @@ def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
                    notes=outcome.notes or (old.notes if old else ""))
     return record_outcome(session, trial, keep, operator,
                           old.started_at if old else None, old.ended_at if old else None,
-                          reason=reason, kind="amend")
+                          reason=reason, kind="amend", lease=lease)
 
 
-def undo_last(session: Session, campaign_id: int, operator: str) -> m.Trial | None:
+def undo_last(session: Session, campaign_id: int, operator: str,
+              lease=None) -> m.Trial | None:
     """Send the most recently scored trial back to pending (its outcome stays in the audit)."""
+    if lease is not None:
+        lease.check(session, "the undo")
     last = session.scalars(select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
                            .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
                            .order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
                            .limit(1)).first()
     if last is None:
+        session.commit()
         return None
     _event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
     last.status = m.PENDING
@@ -157,9 +213,12 @@ def undo_last(session: Session, campaign_id: int, operator: str) -> m.Trial | No
     return last
 
 
-def invalidate(session: Session, trial: m.Trial, reason: str, operator: str) -> m.Trial:
+def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
+               lease=None) -> m.Trial:
     """Mark a trial invalid (hardware fault, reset error, dead server: not a policy failure)
     and append a replacement with the same cell, initial condition and policy."""
+    if lease is not None:
+        lease.check(session, f"trial {trial.id}")
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
     seq = (session.scalar(select(func.max(m.Trial.seq)).where(
@@ -205,16 +264,21 @@ def all_campaigns(session: Session) -> list[m.Campaign]:
 
 
 def campaign_protocol(campaign: m.Campaign) -> Protocol:
-    return _parse_protocol(campaign.protocol_json)
+    """Parse the pinned protocol. Not cached here: a caller that needs it per trial keeps
+    the result (the operator session, the campaign handle). A pinned text that no longer
+    parses (edited in the DB) is one line, not a traceback."""
+    try:
+        return protocol_from_json(campaign.protocol_json)
+    except (ValueError, TypeError, ValidationError, UserError) as exc:
+        first = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
+        raise UserError(f"campaign {campaign.id}: the protocol pinned in the database does not "
+                        f"parse (was protocol_json edited?): {first}") from None
 
 
-@lru_cache(maxsize=16)
-def _parse_protocol(text: str) -> Protocol:
-    return protocol_from_json(text)
-
-
-def mark_finished(session: Session, campaign: m.Campaign, operator: str) -> None:
+def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=None) -> None:
     if campaign.finished_at is None and not count_status(session, campaign.id, m.PENDING):
+        if lease is not None:
+            lease.check(session, "the campaign's finish")
         campaign.finished_at = utcnow()
         _event(session, campaign.id, None, "finished", operator, {})
         session.commit()

@@ -21,6 +21,18 @@ def _status_counts(session: Session, campaign_ids: list[int] | None = None):
     return session.execute(q).all()
 
 
+def progress(session: Session, campaign_id: int,
+             cell: tuple[str, str | None, str | None]) -> tuple[dict[str, int], dict[str, int]]:
+    """(whole campaign, one cell) trial counts per status, for the operator's progress line."""
+    total = {st: 0 for st in STATUSES}
+    in_cell = dict(total)
+    for _, task, cond, level, st, n in _status_counts(session, [campaign_id]):
+        total[st] += n
+        if (task, cond, level) == tuple(cell):
+            in_cell[st] += n
+    return total, in_cell
+
+
 def campaign_status(session: Session, campaign_id: int | None) -> dict:
     if campaign_id is None:
         camps = repo.all_campaigns(session)

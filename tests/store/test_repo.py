@@ -106,19 +106,112 @@ def test_migrated_schema_matches_models(store):
         assert compare_metadata(MigrationContext.configure(c), m.Base.metadata) == []
 
 
+def _foreign_lock(s, camp_id, *, pid=1, host=None, expires_in=60):
+    from datetime import timedelta
+
+    now = repo.utcnow()
+    s.add(m.Lock(campaign_id=camp_id, holder="ann", host=host or __import__("socket").gethostname(),
+                 pid=pid, heartbeat=now, token="t" * 32,
+                 expires_at=now + timedelta(seconds=expires_in)))
+    s.commit()
+
+
 def test_lock_names_holder_and_stale_lock_is_taken_over(store, small_protocol):
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(small_protocol))
-        s.add(m.Lock(campaign_id=camp.id, holder="ann", host=__import__("socket").gethostname(),
-                     pid=1, heartbeat=repo.utcnow()))  # pid 1 is alive: held
-        s.commit()
+        _foreign_lock(s, camp.id)  # pid 1 is alive: held
         with pytest.raises(UserError, match="being run by ann"):
             locks.acquire(s, camp.id, "bob")
-        lock = locks.holder(s, camp.id)
-        lock.pid = 2**22 + 12345  # a pid that does not exist: left by a killed process
+        s.execute(text("UPDATE locks SET pid = :p"), {"p": 2**22 + 12345})  # a killed process
         s.commit()
-        locks.acquire(s, camp.id, "bob")
+        lease = locks.acquire(s, camp.id, "bob")
         assert locks.holder(s, camp.id).holder == "bob"
+        assert locks.holder(s, camp.id).token == lease.token != "t" * 32
+
+
+def test_live_holder_elsewhere_is_not_taken_over_until_its_lease_expires(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        _foreign_lock(s, camp.id, pid=2**22 + 12345, host="other-host")  # pid means nothing here
+        with pytest.raises(UserError, match="being run by ann .*other-host"):
+            locks.acquire(s, camp.id, "bob")
+        s.execute(text("DELETE FROM locks"))
+        s.commit()
+        _foreign_lock(s, camp.id, host="other-host", expires_in=-1)  # nobody renewed it
+        assert locks.acquire(s, camp.id, "bob").holder == "bob"
+
+
+def test_a_holder_that_lost_its_lease_writes_nothing(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        first = locks.acquire(s, camp.id, "ann")
+        s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))  # ann stalled
+        s.commit()
+        second = locks.acquire(s, camp.id, "bob")
+        trial = repo.next_pending(s, camp.id)
+        with pytest.raises(UserError, match=f"lost the lock on campaign {camp.id} to bob.*"
+                                            f"nothing was written for trial {trial.id}"):
+            repo.record_outcome(s, trial, Outcome(score=3), "ann", lease=first)
+        with pytest.raises(locks.LockLost):
+            repo.invalidate(s, trial, "fault", "ann", lease=first)
+        with pytest.raises(locks.LockLost):
+            first.refresh()
+        assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
+        assert repo.next_pending(s, camp.id).status == m.PENDING
+        repo.record_outcome(s, repo.next_pending(s, camp.id), Outcome(score=3), "bob",
+                            lease=second)
+        first.release()  # releasing a lost lease leaves the new holder's lock alone
+        assert locks.holder(s, camp.id).holder == "bob"
+        second.release()
+        assert locks.holder(s, camp.id) is None
+
+
+def test_writes_and_heartbeat_extend_the_lease(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        lease = locks.acquire(s, camp.id, "ann")
+        s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))
+        s.commit()
+        repo.record_outcome(s, repo.next_pending(s, camp.id), Outcome(score=3), "ann", lease=lease)
+        assert locks.holder(s, camp.id).expires_at > repo.utcnow()
+        s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))
+        s.commit()
+        lease.refresh()
+        assert locks.holder(s, camp.id).expires_at > repo.utcnow()
+        with lease:  # the heartbeat thread starts and stops explicitly; exit releases
+            assert lease._thread is not None and lease._thread.is_alive()
+        assert lease._thread is None and locks.holder(s, camp.id) is None
+
+
+def test_finished_campaign_is_not_silently_repeated(store, small_protocol):
+    loaded = load_protocol(small_protocol)
+    with store.session() as s:
+        camp, created = repo.open_or_create_campaign(s, loaded, seed=None, new=False,
+                                                     backend="operator", operator="ann")
+        assert created
+        for t in repo.pending_trials(s, camp.id):
+            repo.record_outcome(s, t, Outcome(success=True, score=1,
+                                              stages=(True, True) if t.condition == "distractor"
+                                              else None), "ann")
+        assert repo.open_or_create_campaign(s, loaded, seed=None, new=False, backend="operator",
+                                            operator="ann") == (camp, False)  # not yet marked
+        repo.mark_finished(s, camp, "ann")
+        with pytest.raises(UserError, match=f"campaign {camp.id} .* is finished.*--new"):
+            repo.open_or_create_campaign(s, loaded, seed=None, new=False, backend="operator",
+                                         operator="ann")
+        again, created = repo.open_or_create_campaign(s, loaded, seed=None, new=True,
+                                                      backend="operator", operator="ann")
+        assert created and again.id != camp.id
+
+
+def test_tampered_protocol_json_is_one_line(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        for bad in ("{not json", '{"name": 3}', "[]"):
+            camp.protocol_json = bad
+            with pytest.raises(UserError, match="pinned in the database does not parse") as e:
+                repo.campaign_protocol(camp)
+            assert "\n" not in str(e.value)
 
 
 def test_old_database_is_migrated_on_open(tmp_path, small_protocol):

@@ -44,12 +44,13 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                      workers: int = 1, video: str = "none",
                      video_dir: Path = Path("reports/videos"), console=None,
                      policy_options: dict | None = None,
-                     probed: dict[str, bool] | None = None) -> SimSummary:
+                     probed: dict[str, bool] | None = None, lease=None) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
     `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
     command line only: a protocol file never decides which code is imported. `probed` is
-    `probe_policies`' answer when the caller already built each policy once."""
+    `probe_policies`' answer when the caller already built each policy once. `lease` (the
+    campaign's, from `campaign.run_campaign`) guards every write."""
     from evo0_eval.store import repo
 
     if video not in VIDEO_MODES:
@@ -74,13 +75,13 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                    else _pooled(specs, args, min(workers, len(specs)), stop))
         by_id = {t.trial_id: t for t in specs}
         for result in results:
-            _store(store, result, summary)
+            _store(store, result, summary, lease)
             report.trial(result, by_id)
         summary.interrupted = stop.requested
     summary.wall_s = round(time.perf_counter() - t0, 2)
     with store.session() as s:
         summary.remaining = repo.count_status(s, campaign_id, "pending")
-        repo.mark_finished(s, repo.get_campaign(s, campaign_id), OPERATOR)
+        repo.mark_finished(s, repo.get_campaign(s, campaign_id), OPERATOR, lease=lease)
     report.finish(summary)
     return summary
 
@@ -175,18 +176,20 @@ def _pooled(specs, args, workers: int, stop):
                 yield fut.result()
 
 
-def _store(store, result: TrialResult, summary: SimSummary) -> None:
+def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
     from evo0_eval.store import repo
 
     with store.session() as s:
         trial = repo.get_trial(s, result.trial_id)
         if result.invalid is not None:
-            repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR)
+            repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR,
+                            lease=lease)
             summary.invalid += 1
             summary.invalid_reasons.append((result.seq, result.invalid))
             return
         repo.record_outcome(s, trial, result.outcome, OPERATOR, result.started_at,
-                            result.ended_at, binding=result.binding, artifact=result.artifact)
+                            result.ended_at, binding=result.binding, artifact=result.artifact,
+                            lease=lease)
         summary.done += 1
         if result.artifact:
             summary.videos.append(result.artifact)

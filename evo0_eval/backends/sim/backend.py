@@ -1,0 +1,43 @@
+"""The sim runner as a campaign Backend (see evo0_eval/campaign.py): plays the pending trials
+in MuJoCo with the campaign's pinned protocol, every write under the campaign's lease."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from evo0_eval.campaign import Campaign, RunResult
+    from evo0_eval.store.db import Store
+    from evo0_eval.store.locks import Lease
+
+
+@dataclass
+class SimBackend:
+    """`bindings` (policy id -> URI) win over the protocol's `sim: policies:`;
+    `policy_options` go to `torch:` policies; `probed` is `probe_policies`' answer when the
+    caller already built each policy once (the CLI does, before writing a campaign)."""
+
+    bindings: dict[str, str] = field(default_factory=dict)
+    workers: int = 1
+    video: str = "none"
+    video_dir: Path = Path("reports/videos")
+    console: object | None = None
+    policy_options: dict | None = None
+    probed: dict[str, bool] | None = None
+    name: str = field(default="sim", init=False)
+    operator: str = field(default="sim", init=False)
+
+    def run(self, store: Store, campaign: Campaign, lease: Lease) -> RunResult:
+        from evo0_eval.backends.sim.runner import run_sim_campaign
+        from evo0_eval.campaign import RunResult
+
+        summary = run_sim_campaign(
+            store, campaign.id, campaign.protocol, bindings=self.bindings, workers=self.workers,
+            video=self.video, video_dir=self.video_dir, console=self.console,
+            policy_options=self.policy_options, probed=self.probed, lease=lease)
+        status = ("interrupted" if summary.interrupted
+                  else "finished" if not summary.remaining else "stopped")
+        return RunResult(campaign.id, status, summary.done, summary.invalid, summary.remaining,
+                         detail=summary)

@@ -1,0 +1,95 @@
+"""The campaign API: open (create or resume) a campaign and run it with a backend.
+
+This is what `evo0-eval run` does, as a library, so a Python user runs a campaign without
+copying the CLI:
+
+    store = open_store("trials.db")
+    camp = open_campaign(store, load_protocol("protocols/sim/realworld.yaml"))
+    result = run_campaign(store, camp, SimBackend(bindings={"evo0": "scripted:oracle"}))
+
+`run_campaign` holds the campaign's lease (store/locks.py) for the whole run, with its
+heartbeat thread, and hands it to the backend, which passes it to every write.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+from evo0_eval.protocol.loader import LoadedProtocol
+
+if TYPE_CHECKING:
+    from evo0_eval.protocol.schema import Protocol as ProtocolSpec
+    from evo0_eval.store import models as m
+    from evo0_eval.store.db import Store
+    from evo0_eval.store.locks import Lease
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A handle on one campaign: its id, pinned row and its protocol, parsed once."""
+
+    id: int
+    row: m.Campaign
+    protocol: ProtocolSpec
+    created: bool
+    pending: int
+
+    @property
+    def seed(self) -> int:
+        return self.row.seed
+
+
+@dataclass
+class RunResult:
+    """How a run ended: 'finished' (nothing pending), 'quit', 'ended' (input ended),
+    'interrupted' (Ctrl-C), or 'stopped' (sim: stopped early); counts are this run's."""
+
+    campaign_id: int
+    status: str
+    done: int = 0
+    invalid: int = 0
+    remaining: int = 0
+    detail: Any = field(default=None, repr=False)
+
+    @property
+    def interrupted(self) -> bool:
+        return self.status == "interrupted"
+
+
+class Backend(Protocol):
+    """Anything that plays a campaign's pending trials: the operator session, the sim
+    runner. `run` writes every outcome through store/repo.py with `lease=lease`."""
+
+    name: str
+    operator: str
+
+    def run(self, store: Store, campaign: Campaign, lease: Lease) -> RunResult: ...
+
+
+def open_campaign(store: Store, loaded: LoadedProtocol, *, seed: int | None = None,
+                  new: bool = False, backend_name: str = "operator",
+                  operator: str = "coordinator") -> Campaign:
+    """Resume the unfinished campaign of this protocol, or create one (exactly one, even
+    when several runs start at once). Refuses a changed protocol under the same version,
+    and a finished campaign unless `new` (it would silently repeat the same seed)."""
+    from evo0_eval.store import models as m
+    from evo0_eval.store import repo
+
+    with store.session() as s:
+        row, created = repo.open_or_create_campaign(s, loaded, seed=seed, new=new,
+                                                    backend=backend_name, operator=operator)
+        pending = repo.count_status(s, row.id, m.PENDING)
+        protocol = repo.campaign_protocol(row)
+    return Campaign(row.id, row, protocol, created, pending)
+
+
+def run_campaign(store: Store, campaign: Campaign, backend: Backend) -> RunResult:
+    """Take the lease (a UserError names the holder if another run has it), keep it alive
+    while `backend` runs, and release it however the run ends."""
+    from evo0_eval.store import locks
+
+    with store.session() as s:
+        lease = locks.acquire(s, campaign.id, holder=backend.operator)
+    with lease:
+        return backend.run(store, campaign, lease)
