@@ -19,6 +19,9 @@ T = TypeVar("T")
 MAX_ANSWER = 10_000  # characters in one typed line (notes included)
 ERROR_CHARS = 240  # an error line echoing an answer is cut to this
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+# What undecodable bytes become: U+FFFD (errors="replace") or lone surrogates
+# (surrogateescape, Python's choice for stdin under a C/POSIX locale), which no DB can store.
+_UNDECODED = re.compile("[\ufffd\ud800-\udfff]")
 
 
 def printable(text: str) -> str:
@@ -114,7 +117,7 @@ class Terminal:
             n = len(line) + self._drain_line(line)
             raise BadInput(f"answer too long ({n} characters, at most {MAX_ANSWER}); "
                            "type it again")
-        if "\ufffd" in line:
+        if _UNDECODED.search(line):
             raise BadInput("that line is not valid UTF-8 (check the terminal's encoding); "
                            "type it again")
         return line.rstrip("\r\n")

@@ -167,3 +167,46 @@ def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path):
         assert info["exit_code"] == 3 and policy in info["output_tail"]
     bad = cli("run", str(proto), "--db", db, "--new", "--executor", "x {robot}", input="quit\n")
     assert bad.returncode == 1 and "unknown placeholder {robot}" in bad.stderr
+
+
+def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_partial(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY)
+    db = str(tmp_path / "t.db")
+    p = _start(proto, db)
+    _wait_for(p, "Policy code")
+    p.stdin.write("\nn\n\nfirst\n\ny\n")  # trial 1 whole, half of trial 2
+    p.stdin.flush()
+    _wait_for(p, "Saved.")
+    _wait_for(p, "Policy code")
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err
+    assert "Interrupted; every saved trial is stored. Run again to resume." in out
+    assert "Traceback" not in err
+    assert db_rows(db, "SELECT count(*) FROM outcomes") == [(1,)]
+    assert db_rows(db, "SELECT count(*) FROM locks") == [(0,)]
+
+
+def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
+    db = str(tmp_path / "t.db")
+    r = cli("run", str(proto), "--db", db, input="\ny\n\n\n" * 2)
+    assert r.returncode == 0 and "complete" in r.stdout, r.stderr
+    again = cli("run", str(proto), "--db", db, input="quit\n")
+    assert again.returncode == 1 and "campaign 1" in again.stderr and "is finished" in again.stderr
+    assert "--new" in again.stderr and len(again.stderr.splitlines()) == 1
+    fresh = cli("run", str(proto), "--db", db, "--new", input="quit\n")
+    assert fresh.returncode == 0 and "Campaign 2 created" in fresh.stdout
+
+
+def test_invalid_utf8_and_a_huge_answer_at_the_prompt_do_not_crash(tmp_path):
+    proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
+    db = str(tmp_path / "t.db")
+    script = b"\xff\n" + b"z" * 3_000_000 + b"\n" + b"\ny\n\n\n" * 2
+    r = subprocess.run([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", db],
+                       input=script, capture_output=True, timeout=60)
+    assert r.returncode == 0 and b"Traceback" not in r.stderr, r.stderr[-2000:]
+    assert b"not valid UTF-8" in r.stderr and b"answer too long" in r.stderr
+    assert len(r.stderr) < 2000
+    assert db_rows(db, "SELECT count(*) FROM outcomes") == [(2,)]
