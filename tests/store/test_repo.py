@@ -251,3 +251,24 @@ def test_db_location_from_flag_env_or_default(tmp_path, monkeypatch):
     assert resolve_url(None)[1] == str(tmp_path / "env.db")
     assert resolve_url("sqlite:////x/y.db") == ("sqlite:////x/y.db", "sqlite:////x/y.db")
     assert resolve_url(str(tmp_path / "flag.db"))[1] == str(tmp_path / "flag.db")
+
+
+def test_the_heartbeat_thread_renews_the_lease(store, small_protocol):
+    import time
+
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        lease = locks.acquire(s, camp.id, "ann")
+        lease.heartbeat_s = 0.01
+        s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))
+        s.commit()
+        with lease:
+            deadline = time.monotonic() + 30  # a bound on waiting, not a timing assertion
+            while locks.holder(s, camp.id).expires_at < repo.utcnow() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert locks.holder(s, camp.id).expires_at > repo.utcnow()
+            s.execute(text("UPDATE locks SET token = 'stolen'"))
+            s.commit()
+            while lease.lost is None and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert lease.lost and "lost the lock" in lease.lost
