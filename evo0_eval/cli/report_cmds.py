@@ -113,9 +113,9 @@ def export(
 ) -> None:
     """One row per trial: cell, initial condition, policy, code, status, score, tags, notes,
     operator and times (what `import` reads back)."""
-    from evo0_eval.report import exporter
     from evo0_eval.report.collect import resolve_campaigns
     from evo0_eval.store.db import open_store
+    from evo0_eval.transfer import exporter
 
     target = _open_target(out)
     write = exporter.write_csv if format is ExportFormat.csv else exporter.write_jsonl
@@ -159,17 +159,18 @@ def import_(
     """Load trials recorded elsewhere into a NEW campaign; all rows are checked first and any
     bad row (FILE:LINE: message) means nothing is imported."""
     from evo0_eval.cli.protocol_cmds import load_checked
-    from evo0_eval.report.bulk import insert_campaign
-    from evo0_eval.report.importer import validate_file
+    from evo0_eval.store.bulk import insert_campaign
     from evo0_eval.store.db import open_store
+    from evo0_eval.transfer.importer import check_file
 
     loaded = load_checked(protocol)
-    trials = validate_file(file, loaded.protocol)
+    trials, source = check_file(file, loaded.protocol)
     store = open_store(db)
     with store.session() as s:
         camp = insert_campaign(s, loaded, trials, source=str(file))
         typer.echo(f"imported {len(trials)} trials into campaign {camp.id} "
-                   f"({camp.protocol_name} v{camp.protocol_version})")
+                   f"({camp.protocol_name} v{camp.protocol_version}); {file}: "
+                   f"{source.summary()}")
 
 
 def regress(

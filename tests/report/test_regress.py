@@ -7,8 +7,8 @@ import pytest
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report import stats
-from evo0_eval.report.bulk import insert_campaign
-from evo0_eval.report.importer import validate_file
+from evo0_eval.store.bulk import insert_campaign
+from evo0_eval.transfer.importer import validate_file
 from evo0_eval.report.regress import regress
 from evo0_eval.store.db import open_store
 from tests.conftest import cli, write

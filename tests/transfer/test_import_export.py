@@ -11,13 +11,12 @@ import pytest
 from sqlalchemy import func, select
 
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.report import bulk
-from evo0_eval.report.exporter import COLUMNS
-from evo0_eval.report.importer import ImportErrors, validate_file
 from evo0_eval.scoring import Outcome
+from evo0_eval.store import bulk, repo
 from evo0_eval.store import models as m
-from evo0_eval.store import repo
 from evo0_eval.store.db import open_store
+from evo0_eval.transfer.exporter import COLUMNS
+from evo0_eval.transfer.importer import ImportErrors, validate_file
 from tests.conftest import PROTOCOLS, cli, write
 from tests.report.conftest import invoke
 

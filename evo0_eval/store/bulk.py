@@ -1,5 +1,7 @@
 """One-transaction bulk insert of an imported campaign (campaign, trials, outcomes, stages,
-one audit event): all of it commits, or none of it.
+one audit event): all of it commits, or none of it. Beside `repo.py`, this is the store's only
+other writer of trials; `transfer.importer` checks the rows and hands them here as
+`ImportedTrial`s.
 
 Rows go in through Core `executemany` with ids assigned up front (the transaction holds
 SQLite's write lock, so no one else can take them); a million trials take tens of seconds,
@@ -10,19 +12,43 @@ from __future__ import annotations
 
 import random
 from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import datetime
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
 from evo0_eval.protocol.schema import StagesScore
-from evo0_eval.report.importer import ImportedTrial
 from evo0_eval.schedule.planner import CodeDrawer
+from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 from evo0_eval.store.repo import pinned_campaign, utcnow
 
 CHUNK = 50_000
 DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
+
+
+@dataclass(frozen=True)
+class ImportedTrial:
+    """One checked row of an import file: what a trial, its outcome and stages are made of."""
+
+    line: int
+    task: str
+    condition: str | None
+    level: str | None
+    initial: str
+    initial_index: int
+    policy: str
+    code: str | None
+    status: str
+    outcome: Outcome | None
+    operator: str
+    started_at: datetime | None
+    ended_at: datetime | None
+    binding: str | None
+    artifact: str | None
+    invalid_reason: str | None
 
 
 def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:

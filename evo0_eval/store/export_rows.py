@@ -1,22 +1,17 @@
-"""`export`: one row per trial (CSV or JSON Lines), streamed from the store.
+"""The rows `export` writes: one dict per trial, streamed in chunks from the store.
 
-The columns are exactly what `import` reads back, so export -> import reproduces a campaign.
-CSV cells that could run as spreadsheet formulas get a leading apostrophe (undone by import).
+The query lives here (all SQL is in `store/`); `transfer.exporter` only formats the dicts.
 """
 
 from __future__ import annotations
 
-import csv
 import itertools
-import json
 from collections.abc import Iterator
-from datetime import datetime
-from typing import IO, Any
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from evo0_eval.report.escape import csv_cell
 from evo0_eval.store import models as m
 
 COLUMNS = ("campaign", "trial", "seq", "task", "condition", "level", "initial", "policy",
@@ -39,7 +34,8 @@ def _query(campaign_ids: list[int]):
 
 
 def trial_rows(session: Session, campaign_ids: list[int]) -> Iterator[dict[str, Any]]:
-    """Dicts in COLUMNS order; `stages` is {stage: passed} (None without stages)."""
+    """Dicts in COLUMNS order; `stages` is {stage: passed} (None without stages). Streamed
+    (`yield_per`) so a million-trial export never holds the campaign in memory."""
     result = session.execute(_query(campaign_ids).execution_options(yield_per=CHUNK))
     for _trial, group in itertools.groupby(result, key=lambda r: r[1]):
         rows = list(group)
@@ -50,46 +46,3 @@ def trial_rows(session: Session, campaign_ids: list[int]) -> Iterator[dict[str, 
         d["tags"] = list(d["tags"] or [])
         d["notes"] = d["notes"] or ""
         yield d
-
-
-def _iso(t: datetime | None) -> str | None:
-    return t.isoformat() if t else None
-
-
-def write_jsonl(rows: Iterator[dict], out: IO[str]) -> int:
-    count = 0
-    for d in rows:
-        for key in ("started_at", "ended_at", "recorded_at"):
-            d[key] = _iso(d[key])
-        if d["success"] is not None:
-            d["success"] = bool(d["success"])
-        out.write(json.dumps(d, ensure_ascii=False) + "\n")
-        count += 1
-    return count
-
-
-def csv_values(d: dict) -> list[Any]:
-    """Spreadsheet-friendly: y/n for booleans, stage=y|n lists, comma-separated tags."""
-    out = []
-    for key in COLUMNS:
-        v = d[key]
-        if key == "success":
-            v = "" if v is None else ("y" if v else "n")
-        elif key == "stages":
-            v = "" if v is None else ",".join(f"{k}={'y' if p else 'n'}" for k, p in v.items())
-        elif key == "tags":
-            v = ",".join(v)
-        elif isinstance(v, datetime):
-            v = v.isoformat()
-        out.append("" if v is None else csv_cell(v))
-    return out
-
-
-def write_csv(rows: Iterator[dict], out: IO[str]) -> int:
-    w = csv.writer(out)
-    w.writerow(COLUMNS)
-    count = 0
-    for d in rows:
-        w.writerow(csv_values(d))
-        count += 1
-    return count
