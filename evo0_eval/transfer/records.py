@@ -29,6 +29,7 @@ FIELD_LIMIT = 131_072  # the csv module's default field limit, applied to JSON v
 MULTILINE = frozenset({"notes", "invalid_reason"})  # the free-text columns export may break
 MAX_SHOWN = 20
 _NEWLINE = re.compile(r"\r\n|\r|\n")
+_ROW_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 
 class ImportErrors(UserError):
@@ -138,11 +139,11 @@ class Source:
         seen: set[str] = set()
         for name in names:
             if name and name in seen:
-                raise _fatal(self.path, line, f"column {name!r} appears twice in the header")
+                raise _fatal(self.path, line, f"column {name[:40]!r} appears twice in the header")
             seen.add(name)
         unknown = [n for n in names if n and n not in COLUMNS]
         if unknown:
-            raise _fatal(self.path, line, f"unknown column {unknown[0]!r} (columns: "
+            raise _fatal(self.path, line, f"unknown column {unknown[0][:40]!r} (columns: "
                                           f"{', '.join(COLUMNS)})")
         return names
 
@@ -157,9 +158,13 @@ class Source:
             if not breaks:
                 continue
             name = names[i] if names is not None and i < len(names) else None
-            if name not in MULTILINE:
-                raise _fatal(self.path, line, f"unterminated quote starting here (the quoted "
-                                              f"value runs on to line {end})")
+            swallowed = next((no for no, text in enumerate(_NEWLINE.split(value)[1:], line + 1)
+                              if _looks_like_row(text, names)), None)
+            if name not in MULTILINE or swallowed is not None:
+                why = (f"line {swallowed}, inside the quoted {name}, is a row of its own"
+                       if swallowed is not None and name in MULTILINE
+                       else f"the quoted value runs on to line {end}")
+                raise _fatal(self.path, line, f"unterminated quote starting here ({why})")
             self.breaks += breaks
 
     def _jsonl(self) -> Iterator[tuple[int, dict[str, Any] | RowError]]:
@@ -172,6 +177,16 @@ class Source:
                 yield no, _json_row(text)
             except RowError as exc:
                 yield no, exc
+
+
+def _looks_like_row(text: str, names: list[str] | None) -> bool:
+    """A line inside a quoted note that has the header's width and an id-like task and
+    policy is a row the quote swallowed, not prose (which has spaces after its commas)."""
+    if names is None or "task" not in names or "policy" not in names:
+        return False
+    fields = next(csv.reader([text]), [])
+    return len(fields) == len(names) and all(
+        _ROW_ID.fullmatch(fields[names.index(key)]) for key in ("task", "policy"))
 
 
 def _csv_problem(message: str, spanned: int) -> str:

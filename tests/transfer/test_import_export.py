@@ -78,6 +78,9 @@ def test_round_trip(tmp_path, fmt):
     res = invoke("import", str(first), "--protocol", str(PROTOCOLS / "robustness.yaml"), "--db", db)
     assert res.returncode == 0, res.stderr
     assert "into campaign 2" in res.stdout
+    assert f"{first}: 222 rows read from " in res.stdout
+    if fmt == "csv":  # 20 hostile notes and 2 invalid reasons hold one line break each
+        assert "222 rows read from 245 lines (1 header, 22 line breaks inside" in res.stdout
     res = invoke("export", "--db", db, "--campaign", "2", "--format", fmt, "--out", str(second))
     assert res.returncode == 0, res.stderr
     a, b = _rows(first, fmt), _rows(second, fmt)
