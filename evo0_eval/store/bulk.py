@@ -29,7 +29,7 @@ CHUNK = 50_000
 DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ImportedTrial:
     """One checked row of an import file: what a trial, its outcome and stages are made of."""
 

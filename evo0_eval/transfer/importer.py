@@ -18,7 +18,7 @@ from evo0_eval.protocol.schema import BinaryScore, Protocol, RingsScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
 from evo0_eval.store.bulk import ImportedTrial
 from evo0_eval.store.models import DONE, INVALID, PENDING
-from evo0_eval.transfer.records import ImportErrors, RowError, Source
+from evo0_eval.transfer.records import MAX_SHOWN, ImportErrors, RowError, Source
 
 __all__ = ["ImportErrors", "ImportedTrial", "check_file", "validate_file"]
 
@@ -55,9 +55,11 @@ def _time(row: dict, key: str) -> datetime | None:
         return None
     try:
         value = datetime.fromisoformat(t)
+        return value.astimezone(UTC).replace(tzinfo=None) if value.tzinfo else value
     except ValueError:
         raise RowError(f"{key} is not an ISO date-time: {_q(t)}") from None
-    return value.astimezone(UTC).replace(tzinfo=None) if value.tzinfo else value
+    except OverflowError:  # a time zone that moves year 1 or 9999 out of range
+        raise RowError(f"{key} is out of range in UTC: {_q(t)}") from None
 
 
 class _CellIndex:
@@ -89,7 +91,8 @@ class _CellIndex:
             known = sorted({k[0] for k in self.cells})
             if task not in known:
                 raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})")
-            raise RowError(f"no cell {task}/{cond}/{_q(level)[1:-1] if level else level} in the protocol (levels of {cond}: "
+            shown = _q(level)[1:-1] if level else level
+            raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
                            f"{', '.join(self.levels.get(cond, []))})")
         return cell
 
@@ -173,33 +176,39 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
         if i in seen:
             raise RowError(f"initial condition {_q(initial)} of {policy} already on line {seen[i]}")
         seen[i] = line
-    code = _text(row, "code") or None
+    code, operator = _text(row, "code") or None, _text(row, "operator") or "import"
     if code and len(code) > 16:
         raise RowError("code is longer than 16 characters")
+    if len(operator) > 64:
+        raise RowError("operator is longer than 64 characters")
     started, ended = _time(row, "started_at"), _time(row, "ended_at")
     return ImportedTrial(
         line=line, task=cell.task.id, condition=cell.key[1], level=cell.key[2], initial=initial,
         initial_index=i, policy=policy, code=code, status=status, outcome=outcome,
-        operator=_text(row, "operator") or "import", started_at=started, ended_at=ended,
+        operator=operator, started_at=started, ended_at=ended,
         binding=_text(row, "binding") or None, artifact=_text(row, "artifact") or None,
         invalid_reason=_text(row, "invalid_reason") or ("imported as invalid" if status == INVALID else None))
 
 
 def check_file(path: Path, protocol: Protocol) -> tuple[list[ImportedTrial], Source]:
     """All rows as trials and the file they came from (for its row and line counts), or
-    ImportErrors naming every bad line."""
+    ImportErrors naming every bad line (the first MAX_SHOWN kept, the rest counted, so a
+    file of bad rows costs no memory per row)."""
     source = Source(path)
     index, used = _CellIndex(protocol), {}
-    trials, errors = [], []
+    trials, errors, more = [], [], 0
     for line, row in source.records():
         try:
             if isinstance(row, RowError):
                 raise row
             trials.append(_trial(line, row, index, used))
         except RowError as exc:
-            errors.append(f"{path}:{line}: {exc}")
+            if len(errors) < MAX_SHOWN:
+                errors.append(f"{path}:{line}: {exc}")
+            else:
+                more += 1
     if errors:
-        raise ImportErrors(errors)
+        raise ImportErrors(errors, more)
     if not trials:
         raise ImportErrors([f"{path}:1: no trials in the file"])
     return trials, source

@@ -25,6 +25,7 @@ from evo0_eval.report.escape import csv_uncell
 from evo0_eval.store.export_rows import COLUMNS
 
 MAX_BYTES = 512 * 1024 * 1024  # a million exported trials are ~150 MB
+MAX_ROWS = 2_000_000  # each row is held as a trial until the one bulk write
 FIELD_LIMIT = 131_072  # the csv module's default field limit, applied to JSON values too
 MULTILINE = frozenset({"notes", "invalid_reason"})  # the free-text columns export may break
 MAX_SHOWN = 20
@@ -35,9 +36,9 @@ _ROW_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 class ImportErrors(UserError):
     """Every bad row, each as FILE:LINE: message."""
 
-    def __init__(self, lines: list[str]):
-        shown = lines[:MAX_SHOWN] + ([f"... and {len(lines) - MAX_SHOWN} more"]
-                                     if len(lines) > MAX_SHOWN else [])
+    def __init__(self, lines: list[str], more: int = 0):
+        more += max(0, len(lines) - MAX_SHOWN)
+        shown = lines[:MAX_SHOWN] + ([f"... and {more} more"] if more else [])
         super().__init__("\n".join(shown) + "\nnothing was imported")
         self.lines = lines
 
@@ -111,6 +112,12 @@ class Source:
         detail = f" ({', '.join(parts)})" if parts else ""
         return f"{self.rows} rows read from {self.lines} lines{detail}"
 
+    def _count(self, line: int) -> None:
+        self.rows += 1
+        if self.rows > MAX_ROWS:
+            raise _fatal(self.path, line, f"more than {MAX_ROWS:,} rows; split the file into "
+                                          "several imports")
+
     def _csv(self) -> Iterator[tuple[int, dict[str, Any] | RowError]]:
         reader = csv.reader(io.StringIO(self.text, newline=""), strict=True)
         names: list[str] | None = None
@@ -130,7 +137,7 @@ class Source:
             if names is None:
                 names = self._header(fields, line)
                 continue
-            self.rows += 1
+            self._count(line)
             yield line, _csv_row(names, fields)
 
     def _header(self, fields: list[str], line: int) -> list[str]:
@@ -172,7 +179,7 @@ class Source:
             if not text.strip():
                 self.blank += no <= self.lines  # not the empty text after a final newline
                 continue
-            self.rows += 1
+            self._count(no)
             try:
                 yield no, _json_row(text)
             except RowError as exc:
@@ -222,13 +229,24 @@ def _csv_row(names: list[str], fields: list[str]) -> dict[str, Any] | RowError:
     return row
 
 
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """json.loads keeps the last of two equal keys; a row that says `success` twice is
+    ambiguous, as a duplicated CSV header is."""
+    row = dict(pairs)
+    if len(row) != len(pairs):
+        seen: set[str] = set()
+        twice = next(k for k, _ in pairs if k in seen or seen.add(k))
+        raise RowError(f"key {twice[:40]!r} appears twice")
+    return row
+
+
 def _no_constant(name: str) -> Any:
     raise RowError(f"{name} is not a value import accepts")
 
 
 def _json_row(text: str) -> dict[str, Any]:
     try:
-        row = json.loads(text, parse_constant=_no_constant)
+        row = json.loads(text, parse_constant=_no_constant, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise RowError(f"not JSON: {exc.msg} (column {exc.colno})") from None
     except RecursionError:

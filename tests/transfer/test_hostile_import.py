@@ -11,6 +11,7 @@ from sqlalchemy import func, select
 
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
+from evo0_eval.transfer import records
 from tests.conftest import PROTOCOLS, cli
 from tests.report.conftest import invoke
 
@@ -74,6 +75,15 @@ CASES = [
     ("JSON tags of objects", "jsonl",
      '{"task": "peg_in_hole", "policy": "pi0", "success": "n", "tags": [{}]}\n', 1,
      "each of tags must be short text"),
+    ("JSON duplicate key", "jsonl",
+     '{"task": "peg_in_hole", "policy": "pi0", "success": "y", "success": "n"}\n', 1,
+     "key 'success' appears twice"),
+    ("time zone out of range", "csv",
+     "task,policy,success,started_at\npeg_in_hole,pi0,y,9999-12-31T23:59:59-23:59\n", 2,
+     "started_at is out of range in UTC"),
+    ("operator past the column", "csv",
+     "task,policy,success,operator\npeg_in_hole,pi0,y," + "o" * 65 + "\n", 2,
+     "operator is longer than 64 characters"),
     ("not JSON", "jsonl", '\n{"task": "peg_in_hole",\n', 2, "not JSON"),
     ("JSON latin-1", "jsonl", '{"task": "peg_in_hole", "notes": "é"}\n'.encode("latin-1"), 1,
      "not UTF-8"),
@@ -158,7 +168,8 @@ def test_every_bad_row_is_reported_not_only_the_first(tmp_path, db):
 
 
 def test_legitimate_multiline_notes_and_blank_lines_are_counted(tmp_path, db):
-    f = _write(tmp_path, "csv", HEAD + 'peg_in_hole,pi0,y,"two, or\nlines, a, b"\n\n' + ROW + ",,,\n")
+    f = _write(tmp_path, "csv",
+               HEAD + 'peg_in_hole,pi0,y,"two, or\nlines, a, b"\n\n' + ROW + ",,,\n")
     res = invoke("import", str(f), "--protocol", PROTOCOL, "--db", str(db))
     assert res.returncode == 0, res.stderr
     assert ("2 rows read from 6 lines (1 header, 1 line breaks inside quoted values, 2 blank)"
@@ -166,3 +177,19 @@ def test_legitimate_multiline_notes_and_blank_lines_are_counted(tmp_path, db):
     rows = [json.loads(x) for x in invoke("export", "--db", str(db), "--campaign", "2",
                                           "--format", "jsonl").stdout.splitlines()]
     assert [r["notes"] for r in rows] == ["two, or\nlines, a, b", ""]
+
+
+def test_a_file_of_bad_rows_reports_the_first_and_counts_the_rest(tmp_path, db):
+    f = _write(tmp_path, "csv", HEAD + "drawer,pi0,y,\n" * 5000)
+    res = invoke("import", str(f), "--protocol", PROTOCOL, "--db", str(db))
+    assert res.returncode == 1 and len(_located(res.stderr, f)) == 20
+    assert "... and 4980 more" in res.stderr
+    assert _store_counts(db) == (1, 2)
+
+
+def test_row_count_is_bounded(tmp_path, db, monkeypatch):
+    monkeypatch.setattr(records, "MAX_ROWS", 3)
+    f = _write(tmp_path, "jsonl", '{"task": "peg_in_hole", "policy": "pi0", "success": "y"}\n' * 5)
+    res = invoke("import", str(f), "--protocol", PROTOCOL, "--db", str(db))
+    assert res.returncode == 1 and f"{f}:4: more than 3 rows" in res.stderr
+    assert _store_counts(db) == (1, 2)
