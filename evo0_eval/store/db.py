@@ -1,5 +1,5 @@
-"""Engine set-up: durable SQLite defaults, migrations to head, and a clear error for a DB
-written by a newer evo0-eval."""
+"""Engine set-up: durable SQLite defaults, migrations to head (each revision atomic), a clear
+error for a DB written by a newer evo0-eval, and one-line errors for every DB failure."""
 
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from sqlalchemy import create_engine, event, inspect, text
-from sqlalchemy.engine import Engine
+from sqlalchemy import create_engine, event
+from sqlalchemy.engine import Connection, Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from evo0_eval.errors import UserError
+from evo0_eval.store.db_errors import db_failure, engine_failure, is_db_failure
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
@@ -29,8 +30,16 @@ class Store:
 
     @contextmanager
     def session(self) -> Iterator[Session]:
-        with self._sessions() as s:
-            yield s
+        """A session whose DB failures (read-only file, full disk, busy past the timeout) leave
+        the block as one-line UserErrors; the session's own rollback has already run, so
+        nothing half-written stays."""
+        try:
+            with self._sessions() as s:
+                yield s
+        except Exception as exc:
+            if is_db_failure(exc):
+                raise db_failure(exc, self.label) from None
+            raise
 
     def close(self) -> None:
         self.engine.dispose()
@@ -40,7 +49,7 @@ def resolve_url(db: str | None) -> tuple[str, str]:
     """(SQLAlchemy URL, label shown to users) from --db, $EVO0_EVAL_DB or the default."""
     raw = db or os.environ.get(ENV_DB) or DEFAULT_DB
     if "://" in raw:
-        return raw, raw
+        return raw, _url_label(raw)
     path = Path(raw).expanduser()
     if not path.parent.exists():
         raise UserError(f"folder {str(path.parent)!r} does not exist", location=f"--db {raw}")
@@ -49,23 +58,60 @@ def resolve_url(db: str | None) -> tuple[str, str]:
     return f"sqlite:///{path}", str(path)
 
 
+def _url_label(raw: str) -> str:
+    """The URL as shown in messages: a password in it is masked."""
+    from sqlalchemy.engine import make_url
+
+    try:
+        url = make_url(raw)
+    except Exception:  # noqa: BLE001 - unparsable: open_store reports it
+        return raw
+    return url.render_as_string(hide_password=True) if url.password else raw
+
+
+def _sqlite_file(url: str) -> Path | None:
+    """The file a sqlite URL names (also `sqlite:///file:PATH?mode=ro&uri=true`), else None."""
+    if not url.startswith("sqlite:///"):
+        return None
+    from sqlalchemy.engine import make_url
+
+    database = make_url(url).database or ""
+    if make_url(url).query.get("uri") == "true" and database.startswith("file:"):
+        database = database[len("file:"):]
+    return Path(database) if database and database != ":memory:" else None
+
+
 def open_store(db: str | None = None, *, create: bool = True) -> Store:
     url, label = resolve_url(db)
-    if not create and url.startswith("sqlite:///") and not Path(url[len("sqlite:///"):]).exists():
+    path = _sqlite_file(url)
+    if not create and path is not None and not path.exists():
         raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
                         location=label)
-    engine = create_engine(url)
-    if engine.dialect.name == "sqlite":
-        event.listen(engine, "connect", _sqlite_pragmas)
+    engine = _engine(url, label)
     try:
         _ensure_schema(engine, label, create)
     except UserError:
         engine.dispose()
         raise
-    except Exception as exc:  # e.g. not a database, permission denied
+    except Exception as exc:  # e.g. not a database, permission denied, server down
         engine.dispose()
-        raise UserError(f"cannot open database: {str(exc).splitlines()[0]}", location=label) from None
+        if is_db_failure(exc):
+            raise db_failure(exc, label) from None
+        raise UserError(f"cannot open database: {str(exc).splitlines()[0][:200]}",
+                        location=label) from None
     return Store(engine, label)
+
+
+def _engine(url: str, label: str, *, migrating: bool = False) -> Engine:
+    try:
+        engine = create_engine(url)
+    except Exception as exc:  # unknown dialect, bad URL, driver not installed
+        raise engine_failure(exc, url, label) from None
+    if engine.dialect.name == "sqlite":
+        event.listen(engine, "connect", _sqlite_migration_connect if migrating else _sqlite_pragmas)
+        if migrating:
+            event.listen(engine, "begin", _sqlite_begin_immediate)
+    return engine
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
@@ -77,33 +123,126 @@ def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur.close()
 
 
+def _sqlite_migration_connect(dbapi_conn, record) -> None:
+    """SQLAlchemy's pysqlite recipe: turn off the driver's own transaction handling, which
+    runs DDL in autocommit (a kill then left tables without their version row); the `begin`
+    listener below opens real transactions instead. Only the migration engine does this: on
+    ordinary sessions a deferred BEGIN would pin a read snapshot across operator prompts."""
+    dbapi_conn.isolation_level = None
+    _sqlite_pragmas(dbapi_conn, record)
+
+
+def _sqlite_begin_immediate(conn: Connection) -> None:
+    """BEGIN IMMEDIATE takes the write lock before the revision is read, so two processes
+    opening a new file migrate one after the other instead of both creating the tables."""
+    conn.exec_driver_sql("BEGIN IMMEDIATE")
+
+
 def current_revision(engine: Engine) -> str | None:
+    from evo0_eval.store.schema_state import read_revision
+
     with engine.connect() as conn:
-        if not inspect(conn).has_table("alembic_version"):
-            return None
-        return conn.execute(text("SELECT version_num FROM alembic_version")).scalar()
+        return read_revision(conn)
 
 
-def _ensure_schema(engine: Engine, label: str, create: bool) -> None:
-    rev = current_revision(engine)
-    if rev == SCHEMA_HEAD:
-        return
-    if rev is not None and rev not in KNOWN_REVISIONS:
-        raise UserError(
-            f"database schema revision {rev} is newer than this evo0-eval knows "
-            f"(up to {SCHEMA_HEAD}); upgrade evo0-eval", location=label)
-    if rev is None and not create:
-        raise UserError("no evo0-eval database here", location=label)
-    upgrade(engine)
-
-
-def upgrade(engine: Engine) -> None:
-    """Run Alembic migrations to head inside one connection (each revision transactional)."""
-    from alembic import command
+def alembic_config(conn: Connection):
     from alembic.config import Config
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
-    with engine.begin() as conn:
-        cfg.attributes["connection"] = conn
-        command.upgrade(cfg, "head")
+    cfg.attributes["connection"] = conn
+    return cfg
+
+
+def _ensure_schema(engine: Engine, label: str, create: bool) -> None:
+    """Bring the file to SCHEMA_HEAD one revision per transaction: a kill at any point leaves
+    it at the last committed revision, which the next command carries on from."""
+    if current_revision(engine) == SCHEMA_HEAD:
+        return
+    migrator = _engine(str(engine.url.render_as_string(hide_password=False)), label,
+                       migrating=True)
+    try:
+        while True:
+            with migrator.begin() as conn:
+                if not _migrate_one_step(conn, label, create):
+                    return
+    finally:
+        migrator.dispose()
+
+
+def _migrate_one_step(conn: Connection, label: str, create: bool) -> bool:
+    """Inside one write transaction: read what the file holds, then apply one revision or
+    stamp the one it already matches. False once at head."""
+    from evo0_eval.store import schema_state as st
+
+    state = st.read_state(conn)
+    rev = state.revision
+    if rev == SCHEMA_HEAD:
+        return False
+    if rev is not None and rev not in KNOWN_REVISIONS:
+        if not state.tables & st.our_tables():
+            raise _not_ours(label, sorted(state.tables))
+        raise UserError(
+            f"database schema revision {rev} is newer than this evo0-eval knows "
+            f"(up to {SCHEMA_HEAD}); upgrade evo0-eval", location=label)
+    if rev is None:
+        return _first_step(conn, state, label, create)
+    match = st.matching_revision(state)
+    if match is not None and KNOWN_REVISIONS.index(match) > KNOWN_REVISIONS.index(rev):
+        _stamp(conn, match)  # an older build applied this DDL but lost its version row
+    else:
+        _upgrade_to(conn, KNOWN_REVISIONS[KNOWN_REVISIONS.index(rev) + 1])
+    return True
+
+
+def _first_step(conn: Connection, state, label: str, create: bool) -> bool:
+    from evo0_eval.store import schema_state as st
+
+    foreign = st.foreign_tables(state)
+    if foreign:
+        raise _not_ours(label, foreign)
+    if not state.tables:
+        if not create:
+            raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
+                            location=label)
+        _upgrade_to(conn, KNOWN_REVISIONS[0])
+        return True
+    match = st.matching_revision(state)
+    if match is None:
+        raise _half_migrated(conn, state, label)
+    _stamp(conn, match)  # tables of a complete revision, its version row lost: record it
+    return True
+
+
+def _upgrade_to(conn: Connection, revision: str) -> None:
+    from alembic import command
+
+    command.upgrade(alembic_config(conn), revision)
+
+
+def _stamp(conn: Connection, revision: str) -> None:
+    from alembic import command
+
+    command.stamp(alembic_config(conn), revision)
+
+
+def _not_ours(label: str, tables: list[str]) -> UserError:
+    from evo0_eval.store.schema_state import short_list
+
+    return UserError(
+        f"not an evo0-eval database: it holds another application's tables "
+        f"({short_list(tables)}); evo0-eval adds no tables to it: pass --db with a new file",
+        location=label)
+
+
+def _half_migrated(conn: Connection, state, label: str) -> UserError:
+    from evo0_eval.store.schema_state import has_rows, short_list
+
+    if has_rows(conn, state.tables):
+        fix = "it holds data: restore it from a backup, or pass --db with a new file"
+    else:
+        fix = f"it holds no trials: delete {label} (with its -wal and -shm files) and run again"
+    return UserError(
+        f"half-migrated evo0-eval database: tables {short_list(sorted(state.tables))} exist "
+        f"but match no schema revision and none is recorded (a first run interrupted under an "
+        f"older evo0-eval); {fix}", location=label)
