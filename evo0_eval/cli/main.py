@@ -42,6 +42,22 @@ def main() -> None:
     except KeyboardInterrupt:
         sys.stderr.write("evo0-eval: interrupted; nothing partial was saved\n")
         sys.exit(130)
+    except Exception as exc:
+        line = _db_failure_line(exc)
+        if line is None:
+            raise
+        sys.stderr.write(f"evo0-eval: error: {line}\n")
+        sys.exit(1)
+
+
+def _db_failure_line(exc: Exception) -> str | None:
+    """Last resort for a DB failure raised outside a store session (open_store and
+    Store.session already convert theirs, with the database's name): one line, no SQL."""
+    if "sqlalchemy" not in sys.modules:
+        return None
+    from evo0_eval.store.db_errors import describe, is_db_failure
+
+    return f"database: {describe(exc)}" if is_db_failure(exc) else None
 
 
 if __name__ == "__main__":
