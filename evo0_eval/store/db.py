@@ -117,7 +117,6 @@ def _engine(url: str, label: str, *, migrating: bool = False) -> Engine:
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA busy_timeout=10000")
-    cur.execute("PRAGMA journal_mode=WAL")
     cur.execute("PRAGMA synchronous=FULL")
     cur.execute("PRAGMA foreign_keys=ON")
     cur.close()
@@ -157,8 +156,26 @@ def alembic_config(conn: Connection):
 def _ensure_schema(engine: Engine, label: str, create: bool) -> None:
     """Bring the file to SCHEMA_HEAD one revision per transaction: a kill at any point leaves
     it at the last committed revision, which the next command carries on from."""
-    if current_revision(engine) == SCHEMA_HEAD:
-        return
+    if current_revision(engine) != SCHEMA_HEAD:
+        _migrate(engine, label, create)
+    if engine.dialect.name == "sqlite":
+        _use_wal(engine)
+
+
+def _use_wal(engine: Engine) -> None:
+    """WAL (set once, kept by the file) lets reports read while a run writes. Set only once the
+    file is known to be ours: another application's database is left exactly as it was."""
+    with engine.connect() as conn:
+        if conn.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal":
+            return
+        try:
+            conn.exec_driver_sql("PRAGMA journal_mode=WAL")
+        except Exception as exc:
+            if "readonly" not in str(exc):  # a read-only file keeps its mode: reads still work
+                raise
+
+
+def _migrate(engine: Engine, label: str, create: bool) -> None:
     migrator = _engine(str(engine.url.render_as_string(hide_password=False)), label,
                        migrating=True)
     try:
