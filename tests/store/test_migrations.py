@@ -99,22 +99,32 @@ def test_kill_during_first_migration_never_bricks(tmp_path, small_protocol):
         store.close()
 
 
-def _db_at_first_revision_with_a_campaign(path, protocol):
+CAMPAIGN_ROW = ("INSERT INTO campaigns (id, protocol_name, protocol_version, protocol_sha256, "
+                "protocol_json, protocol_source, protocol_path, seed, app_version, backend, "
+                "created_at) VALUES (1, 'p', '1', 'x', '{}', '', '', 1, '0', 'operator', "
+                "'2024-01-01')")
+TRIAL_ROW = ("INSERT INTO trials (campaign_id, seq, task, initial, initial_index, policy, code, "
+             "pair, status) VALUES (1, :seq, 'ring', 'a', 0, 'pi0', :code, 0, 'pending')")
+
+
+def _db_at_first_revision_with_a_campaign(path, trials: int = 5) -> int:
+    """Rows written in SQL at revision 0001, so later model changes do not break the seed."""
+    from alembic import command
+
     engine = create_engine(f"sqlite:///{path}")
     with engine.begin() as conn:
-        from alembic import command
-
         command.upgrade(alembic_config(conn), KNOWN_REVISIONS[0])
-    with Session(engine) as s:
-        camp = repo.create_campaign(s, load_protocol(protocol))
-        trials = repo.count_status(s, camp.id, "pending")
+    with engine.begin() as conn:
+        conn.execute(text(CAMPAIGN_ROW))
+        for seq in range(trials):
+            conn.execute(text(TRIAL_ROW), {"seq": seq, "code": f"C{seq}"})
     engine.dispose()
     return trials
 
 
-def test_kill_during_a_later_migration_keeps_the_data(tmp_path, small_protocol):
+def test_kill_during_a_later_migration_keeps_the_data(tmp_path):
     seed_db = tmp_path / "seed.db"
-    trials = _db_at_first_revision_with_a_campaign(seed_db, small_protocol)
+    trials = _db_at_first_revision_with_a_campaign(seed_db)
     probe = tmp_path / "probe.db"
     shutil.copy(seed_db, probe)
     statements, rc = migrate_in_child(probe)
@@ -190,10 +200,7 @@ def test_partial_first_revision_is_refused_with_the_fix(tmp_path):
     with pytest.raises(UserError, match=r"half-migrated .*holds no trials: delete .*half\.db"):
         open_store(str(db))
     with create_engine(f"sqlite:///{db}").begin() as conn:
-        conn.execute(text("INSERT INTO campaigns (id, protocol_name, protocol_version, "
-                          "protocol_sha256, protocol_json, protocol_source, protocol_path, seed, "
-                          "app_version, backend, created_at) VALUES (1, 'p', '1', 'x', '{}', '', "
-                          "'', 1, '0', 'operator', '2024-01-01')"))
+        conn.execute(text(CAMPAIGN_ROW))
     with pytest.raises(UserError, match="holds data: restore it from a backup"):
         open_store(str(db))
     with create_engine(f"sqlite:///{db}").connect() as conn:
@@ -208,3 +215,17 @@ def test_another_applications_alembic_db_is_not_ours(tmp_path):
         conn.execute(text("INSERT INTO alembic_version VALUES ('ae1027a6acf')"))
     with pytest.raises(UserError, match=r"not an evo0-eval database.*\(users\)"):
         open_store(str(db))
+
+
+def test_known_revisions_are_alembics_chain_in_order():
+    """db.py steps through KNOWN_REVISIONS one by one: it must be the scripts' chain, oldest
+    first, ending at SCHEMA_HEAD."""
+    from alembic.config import Config
+    from alembic.script import ScriptDirectory
+
+    from evo0_eval.store.db import MIGRATIONS_DIR
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
+    chain = [s.revision for s in ScriptDirectory.from_config(cfg).walk_revisions()][::-1]
+    assert tuple(chain) == KNOWN_REVISIONS and chain[-1] == SCHEMA_HEAD
