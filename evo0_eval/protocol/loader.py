@@ -24,6 +24,7 @@ from evo0_eval.protocol.validation import (
     format_validation_error,
 )
 from evo0_eval.protocol.yamlnodes import Located, Path_, read_yaml_file
+from evo0_eval.textsafe import excerpt, visible
 
 
 @dataclass
@@ -43,12 +44,17 @@ class LoadedProtocol:
         return f"{self.path}:1:1"
 
 
-def load_protocol(path: str | os.PathLike) -> LoadedProtocol:
-    """Load and validate; raise ProtocolErrors listing every problem found."""
+def load_protocol(path: str | os.PathLike, *, allow_include_outside: bool = False) -> LoadedProtocol:
+    """Load and validate; raise ProtocolErrors listing every problem found.
+
+    Includes must stay inside the protocol's tree (see `include_root`) unless
+    `allow_include_outside`: a protocol from elsewhere cannot make us read, and then quote in
+    error messages, arbitrary files such as /etc/shadow."""
     file = Path(path)
-    merged = _resolve(file, stack=())
+    root = None if allow_include_outside else include_root(file)
+    merged = _resolve(file, stack=(), ctx=_Context(root))
     if merged.errors:
-        raise ProtocolErrors(merged.errors)
+        raise ProtocolErrors(_dedupe(merged.errors))
     if not isinstance(merged.data, dict):
         raise ProtocolErrors([f"{merged.where.get((), str(file) + ':1:1')}: a protocol must be a mapping"])
     errors = duplicate_id_errors(merged)
@@ -64,11 +70,25 @@ def load_protocol(path: str | os.PathLike) -> LoadedProtocol:
     return LoadedProtocol(
         protocol=protocol,
         path=file,
-        source_text=file.read_text(encoding="utf-8"),
+        source_text=merged.text or "",
         canonical_json=canonical,
         sha256=hashlib.sha256(canonical.encode()).hexdigest(),
         where=merged.where,
     )
+
+
+ROOT_MARKER = ".evo0-protocols"
+
+
+def include_root(file: Path) -> Path:
+    """The directory tree includes may read from: the top-level file's directory, widened to the
+    nearest enclosing directory that holds a `.evo0-protocols` marker file (so that
+    protocols/sim/x.yaml may include ../x.yaml when protocols/ is marked)."""
+    start = file.absolute().parent.resolve()
+    for directory in (start, *start.parents):
+        if (directory / ROOT_MARKER).is_file():
+            return directory
+    return start
 
 
 def canonical_json(protocol: Protocol) -> str:
@@ -79,8 +99,23 @@ def protocol_from_json(text: str) -> Protocol:
     return Protocol.model_validate(json.loads(text))
 
 
-def _resolve(file: Path, stack: tuple[Path, ...]) -> Located:
+MAX_FILES = 64
+
+
+@dataclass
+class _Context:
+    """Shared by one load: the include root (None = anywhere) and the files read so far, so a
+    diamond of includes repeated many times cannot multiply the work."""
+
+    root: Path | None
+    files: int = 0
+
+
+def _resolve(file: Path, stack: tuple[Path, ...], ctx: _Context) -> Located:
     shown = str(file)
+    ctx.files += 1
+    if ctx.files > MAX_FILES:
+        return Located(data=None, errors=[f"{shown}:1:1: more than {MAX_FILES} files included"])
     located = read_yaml_file(file, shown)
     if located.errors or not isinstance(located.data, dict) or "include" not in located.data:
         return located
@@ -89,31 +124,55 @@ def _resolve(file: Path, stack: tuple[Path, ...]) -> Located:
     names = includes if isinstance(includes, list) else [includes]
     base = Located(data={})
     for name in names:
-        if not isinstance(name, str):
-            located.errors.append(f"{inc_where}: include must be a file name or a list of them")
+        target, error = _include_target(file, name, stack, ctx.root)
+        if error:
+            located.errors.append(f"{inc_where}: {error}")
             continue
-        target = (file.parent / name).resolve()
-        if target in stack or target == file.resolve():
-            chain = " -> ".join(str(p) for p in (*stack, file.resolve(), target))
-            located.errors.append(f"{inc_where}: include cycle: {chain}")
-            continue
-        if not target.exists():
-            located.errors.append(f"{inc_where}: included file not found: {name}")
-            continue
-        included = _resolve(target, stack + (file.resolve(),))
-        located.errors.extend(included.errors)
-        if isinstance(included.data, dict):
+        included = _resolve(target, stack + (file.resolve(),), ctx)
+        if ctx.files > MAX_FILES:
+            located.errors.extend(included.errors)
+            break
+        if included.errors:
+            located.errors.extend(included.errors)
+        elif not isinstance(included.data, dict):
+            located.errors.append(f"{inc_where}: included file {excerpt(name)} is not a mapping")
+        else:
             base = _merge_located(base, included)
     if located.errors:
         return Located(data=None, errors=located.errors)
-    return _merge_located(base, located)
+    merged = _merge_located(base, located)
+    merged.text = located.text
+    return merged
+
+
+def _include_target(file: Path, name: Any, stack: tuple[Path, ...],
+                    root: Path | None) -> tuple[Path | None, str | None]:
+    """The resolved file an include names, or the one-line reason it may not be read."""
+    if not isinstance(name, str) or not name:
+        return None, "include must be a file name or a list of them"
+    if "\x00" in name:
+        return None, f"include name {excerpt(name)} contains a NUL byte"
+    try:
+        target = (file.parent / name).resolve()
+    except (OSError, RuntimeError, ValueError):
+        return None, f"cannot resolve include {excerpt(name)}"
+    if root is not None and not target.is_relative_to(root):
+        return None, (f"include {excerpt(name)} is outside the protocol's directory {excerpt(str(root), 60)} "
+                      "(use --allow-include-outside to permit it)")
+    if target in stack or target == file.resolve():
+        chain = " -> ".join(str(p) for p in (*stack, file.resolve(), target))
+        return None, f"include cycle: {chain}"
+    if not target.exists():
+        return None, f"included file not found: {visible(name) if len(name) <= 40 else excerpt(name)}"
+    return target, None
 
 
 def _merge_located(base: Located, top: Located) -> Located:
     where = dict(base.where)
     key_where = dict(base.key_where)
     data = _merge(base.data, top.data, (), where, top.where, key_where, top.key_where)
-    return Located(data=data, where=where, key_where=key_where, errors=base.errors + top.errors)
+    return Located(data=data, where=where, key_where=key_where, errors=base.errors + top.errors,
+                   text=top.text)
 
 
 def _merge(low: Any, high: Any, path: Path_, where, high_where, key_where, high_key_where) -> Any:

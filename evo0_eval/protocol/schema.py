@@ -28,7 +28,7 @@ class RingsScore(Model):
     """Target-ring score: `max` for the innermost ring down to 1; 0 = failed (not grasped)."""
 
     kind: Literal["rings"]
-    max: int = Field(5, ge=1, le=10)
+    max: int = Field(5, strict=True, ge=1, le=10)
     labels: dict[int, str] = Field(default_factory=dict)
 
     @model_validator(mode="after")
@@ -61,7 +61,7 @@ class Task(Model):
     id: Ident
     title: str
     instruction: str
-    trials: int = Field(ge=1, le=10_000, description="Trials per policy in every cell of this task")
+    trials: int = Field(strict=True, ge=1, le=10_000, description="Trials per policy in every cell of this task")
     score: Score = Field(default_factory=BinaryScore)
     setup: str = ""
     initial_conditions: list[str] | None = Field(
@@ -92,7 +92,7 @@ class Level(Model):
     id: Ident
     title: str
     setup: str = ""
-    magnitude: float | None = None
+    magnitude: float | None = Field(None, strict=True, allow_inf_nan=False)
     unit: str | None = None
     sim: dict[str, Any] | None = None
 
@@ -147,17 +147,16 @@ class Executor(Model):
 
     command: list[str] = Field(min_length=1)
     artifact: str | None = Field(None, description="Path template of a file the command writes")
-    timeout_s: float = Field(900, gt=0)
+    timeout_s: float = Field(900, strict=True, gt=0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _known_placeholders(self) -> "Executor":
-        import string
+        from evo0_eval.protocol.templates import template_problem
 
         for text in [*self.command, self.artifact or ""]:
-            for _, name, _, _ in string.Formatter().parse(text):
-                if name is not None and name not in EXECUTOR_FIELDS:
-                    raise ValueError(f"unknown placeholder {{{name}}} in executor; "
-                                     f"use {', '.join('{' + f + '}' for f in EXECUTOR_FIELDS)}")
+            problem = template_problem(text, EXECUTOR_FIELDS)
+            if problem:
+                raise ValueError(f"{problem} (in executor)")
         return self
 
 
@@ -166,14 +165,21 @@ class Protocol(Model):
     name: Ident
     version: str = Field(min_length=1, description="Protocol revision; bump it when you edit")
     description: str = ""
-    seed: int = Field(0, ge=0, le=2**63 - 1)
+    seed: int = Field(0, strict=True, ge=0, le=2**63 - 1)
     policies: Policies
-    blinding: bool = True
+    blinding: bool = Field(True, strict=True)
     failure_tags: list[Ident] = Field(default_factory=list)
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None
     sim: dict[str, Any] | None = None
+
+    @field_validator("schema_version", mode="before")
+    @classmethod
+    def _version_is_int(cls, v: Any) -> Any:
+        if type(v) is not int:  # Literal[1] alone would take True and 1.0
+            raise ValueError("schema_version must be the integer 1")
+        return v
 
     @field_validator("version", mode="before")
     @classmethod

@@ -8,7 +8,11 @@ from pydantic import BaseModel, ValidationError
 
 from evo0_eval.protocol import schema
 from evo0_eval.protocol.suggest import did_you_mean
+from evo0_eval.protocol.templates import template_problem
 from evo0_eval.protocol.yamlnodes import Located, Path_
+from evo0_eval.textsafe import excerpt
+
+SETUP_FIELDS = ("initial",)
 
 _SCORE_MODELS = {"binary": schema.BinaryScore, "rings": schema.RingsScore,
                  "stages": schema.StagesScore}
@@ -41,7 +45,7 @@ def _message(err: dict) -> str:
     if err["type"] == "union_tag_not_found":
         return "score needs a 'kind' (binary, rings or stages)"
     if err["type"] in ("greater_than_equal", "less_than_equal", "too_short", "string_pattern_mismatch"):
-        return f"{msg} (got {err.get('input')!r})"
+        return f"{msg} (got {excerpt(err.get('input'))})"
     return msg
 
 
@@ -80,9 +84,9 @@ def _unknown_key(path: Path_, located: Located) -> str:
     key = path[-1]
     where = located.key_where.get(path) or _where(path, located)
     model = model_at(path[:-1], located.data)
-    hint = did_you_mean(str(key), model.model_fields) if model else ""
+    hint = did_you_mean(key, model.model_fields) if model and isinstance(key, str) and len(key) <= 64 else ""
     parent = _dotted(path[:-1])
-    return f"{where}: unknown key {key!r}{' in ' + parent if parent else ''}{hint}"
+    return f"{where}: unknown key {excerpt(key)}{' in ' + parent if parent else ''}{hint}"
 
 
 def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
@@ -113,7 +117,8 @@ def duplicate_id_errors(located: Located) -> list[str]:
     lines: list[str] = []
     groups: list[tuple[Path_, Any, str]] = [(("tasks",), data.get("tasks"), "task id"),
                                             (("conditions",), data.get("conditions"), "condition id")]
-    for i, cond in enumerate(data.get("conditions") or []):
+    conditions = data.get("conditions")
+    for i, cond in enumerate(conditions if isinstance(conditions, list) else []):
         if isinstance(cond, dict):
             groups.append((("conditions", i, "levels"), cond.get("levels"), "level id"))
     for base, items, label in groups:
@@ -123,18 +128,22 @@ def duplicate_id_errors(located: Located) -> list[str]:
             if not isinstance(ident, str):
                 continue
             if ident in seen:
-                lines.append(f"{_where(base + (j, 'id'), located)}: duplicate {label} {ident!r}")
+                lines.append(f"{_where(base + (j, 'id'), located)}: duplicate {label} {excerpt(ident)}")
             seen.add(ident)
     return lines
 
 
 def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
     """Checks that need the whole validated protocol (with locations)."""
+    setups: list[tuple[Path_, str]] = [(("tasks", i, "setup"), t.setup)
+                                       for i, t in enumerate(protocol.tasks)]
+    for i, cond in enumerate(protocol.conditions):
+        setups.append((("conditions", i, "setup"), cond.setup))
+        setups += [(("conditions", i, "levels", j, "setup"), lv.setup)
+                   for j, lv in enumerate(cond.levels)]
     lines = []
-    for i, task in enumerate(protocol.tasks):
-        try:
-            task.setup.format(initial="x")
-        except (KeyError, IndexError, ValueError):
-            where = _where(("tasks", i, "setup"), located)
-            lines.append(f"{where}: tasks[{i}].setup: only {{initial}} may be used in braces")
+    for path, text in setups:
+        problem = template_problem(text, SETUP_FIELDS)
+        if problem:
+            lines.append(f"{_where(path, located)}: {_dotted(path)}: {problem}")
     return lines
