@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from evo0_eval.protocol.schema import BinaryScore, RingsScore, StagesScore
+from evo0_eval.textsafe import excerpt
 
 ScoreSpec = BinaryScore | RingsScore | StagesScore
 
@@ -35,17 +36,17 @@ def parse_yes_no(text: str) -> bool:
         return True
     if t in NO:
         return False
-    raise ScoreError(f"answer y or n, not {text.strip()!r}" if text.strip() else "answer y or n")
+    raise ScoreError(f"answer y or n, not {excerpt(text.strip())}" if text.strip() else "answer y or n")
 
 
 def parse_ring(spec: RingsScore, text: str) -> int:
     t = text.strip()
     if not t:
         raise ScoreError(f"enter a ring score 0..{spec.max}")
-    try:
-        value = int(t)
-    except ValueError:
-        raise ScoreError(f"ring score must be an integer 0..{spec.max}, not {t!r}") from None
+    # ASCII digits only: int() would also take '５', Arabic-Indic digits, '+3' and '1_0'.
+    if not (t.isascii() and t.isdigit() and len(t) <= 3):
+        raise ScoreError(f"ring score must be an integer 0..{spec.max}, not {excerpt(t)}")
+    value = int(t)
     if not 0 <= value <= spec.max:
         raise ScoreError(f"ring score {value} is outside 0..{spec.max}")
     return value
@@ -57,9 +58,9 @@ def parse_tags(allowed: list[str], text: str) -> tuple[str, ...]:
     if unknown:
         from evo0_eval.protocol.suggest import did_you_mean
 
-        hint = did_you_mean(unknown[0], allowed)
+        hint = did_you_mean(unknown[0], allowed) if len(unknown[0]) <= 64 else ""
         known = ", ".join(allowed) or "(none defined)"
-        raise ScoreError(f"unknown failure tag {unknown[0]!r}{hint}; known: {known}")
+        raise ScoreError(f"unknown failure tag {excerpt(unknown[0])}{hint}; known: {known}")
     return tags
 
 

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import CampaignOption, DbOption, console
+from evo0_eval.cli.options import CampaignOption, DbOption, console, safe_cell
 
 
 class Format(str, Enum):
@@ -31,11 +31,11 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
     from rich.table import Table
 
     table = Table("task", "condition", "level", "done", "pending", "invalid",
-                  title=f"campaign {data['campaign']} · {data['protocol']} v{data['version']}")
+                  title=safe_cell(f"campaign {data['campaign']} · {data['protocol']} v{data['version']}"))
     for c in data["cells"]:
-        table.add_row(c["task"], c["condition"] or "", c["level"] or "",
-                      str(c["done"]), str(c["pending"]), str(c["invalid"]))
-    table.add_row("all", "", "", str(data["done"]), str(data["pending"]), str(data["invalid"]),
+        table.add_row(*map(safe_cell, (c["task"], c["condition"], c["level"],
+                                       c["done"], c["pending"], c["invalid"])))
+    table.add_row(*map(safe_cell, ("all", "", "", data["done"], data["pending"], data["invalid"])),
                   style="bold")
     console().print(table)
 
@@ -57,9 +57,9 @@ def campaigns(db: DbOption = None,
     table = Table("id", "protocol", "version", "seed", "backend", "created (UTC)", "done",
                   "pending", "invalid", "sha256")
     for r in rows:
-        table.add_row(str(r["id"]), r["protocol"], r["version"], str(r["seed"]), r["backend"],
-                      r["created_at"][:19], str(r["done"]), str(r["pending"]), str(r["invalid"]),
-                      r["sha256"][:12])
+        table.add_row(*map(safe_cell, (r["id"], r["protocol"], r["version"], r["seed"], r["backend"],
+                                       r["created_at"][:19], r["done"], r["pending"], r["invalid"],
+                                       r["sha256"][:12])))
     console().print(table)
 
 

@@ -14,6 +14,12 @@ CampaignOption = Annotated[
     int | None, typer.Option("--campaign", help="Campaign id (default: the latest).")
 ]
 
+AllowIncludeOutsideOption = Annotated[
+    bool,
+    typer.Option("--allow-include-outside",
+                 help="Let include: read files outside the protocol's directory tree."),
+]
+
 
 def console():
     """A rich console; when piped, wide enough that tables are not truncated to 80 columns."""
@@ -22,3 +28,13 @@ def console():
     from rich.console import Console
 
     return Console() if sys.stdout.isatty() else Console(width=200)
+
+
+def safe_cell(text: object):
+    """Protocol or database text as a Rich cell: never parsed as markup (`[/]`, `[link=...]`),
+    control characters shown as escapes instead of reaching the terminal."""
+    from rich.text import Text
+
+    from evo0_eval.textsafe import visible
+
+    return Text(visible("" if text is None else text))

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import console
+from evo0_eval.cli.options import AllowIncludeOutsideOption, console, safe_cell
 
 ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]
 
@@ -20,13 +20,13 @@ class PlanFormat(str, Enum):
     json = "json"
 
 
-def load_checked(path: Path, *, for_sim: bool = False):
+def load_checked(path: Path, *, for_sim: bool = False, allow_include_outside: bool = False):
     """Load a protocol and run the sim-block checks when it has sim blocks (always when it is
     about to run in sim), so every problem is reported with its location before any write."""
     from evo0_eval.errors import ProtocolErrors
     from evo0_eval.protocol import load_protocol
 
-    loaded = load_protocol(path)
+    loaded = load_protocol(path, allow_include_outside=allow_include_outside)
     if for_sim or _has_sim_blocks(loaded.protocol):
         from evo0_eval.backends.sim.validate import validate_sim
 
@@ -41,19 +41,20 @@ def _has_sim_blocks(p) -> bool:
         c.sim or any(lv.sim for lv in c.levels) for c in p.conditions)
 
 
-def validate(protocol: ProtocolArg) -> None:
+def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOption = False) -> None:
     """Check a protocol; print every error as FILE:LINE:COL: message (exit 1), or a summary."""
     from evo0_eval.errors import ProtocolErrors
+    from evo0_eval.textsafe import visible
 
     try:
-        loaded = load_checked(protocol)
+        loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
     except ProtocolErrors as exc:
         for line in exc.lines:
             sys.stderr.write(line + "\n")
         raise typer.Exit(1) from None
     p = loaded.protocol
     per_policy = sum(c.task.trials for c in p.cells())
-    typer.echo(f"{protocol}: ok: {p.name} version {p.version}, {len(p.tasks)} tasks, "
+    typer.echo(f"{visible(protocol)}: ok: {p.name} version {visible(p.version)}, {len(p.tasks)} tasks, "
                f"{len(p.cells())} cells, {per_policy * len(p.policies.all)} trials "
                f"({len(p.policies.all)} policies), sha256 {loaded.sha256[:12]}")
 
@@ -77,11 +78,12 @@ def plan(
     seed: Annotated[int | None, typer.Option(help="Override the protocol's seed.")] = None,
     format: Annotated[PlanFormat, typer.Option("--format", help="table or json.")] = PlanFormat.table,
     reveal: Annotated[bool, typer.Option(help="Show which policy runs (coordinators only).")] = False,
+    allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Print the seeded, counterbalanced, blinded schedule in execution order."""
     from evo0_eval.schedule.planner import plan as make_plan
 
-    loaded = load_checked(protocol)
+    loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
     trials = make_plan(loaded.protocol, seed)
     if format is PlanFormat.json:
         keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
@@ -90,10 +92,10 @@ def plan(
     from rich.table import Table
 
     table = Table("#", "task", "condition", "level", "initial", "code",
-                  *(["policy"] if reveal else []), title=f"{loaded.protocol.name} plan")
+                  *(["policy"] if reveal else []), title=safe_cell(f"{loaded.protocol.name} plan"))
     for t in trials:
-        row = [str(t.seq + 1), t.task, t.condition or "", t.level or "", t.initial, t.code]
-        table.add_row(*row, *([t.policy] if reveal else []))
+        row = [str(t.seq + 1), t.task, t.condition, t.level, t.initial, t.code]
+        table.add_row(*map(safe_cell, row), *([safe_cell(t.policy)] if reveal else []))
     console().print(table)
 
 
