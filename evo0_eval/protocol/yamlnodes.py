@@ -28,6 +28,7 @@ MAX_BYTES = 1 << 20  # 1 MiB per file: the shipped protocols are ~3 kB
 MAX_DEPTH = 64
 MAX_NODES = 50_000  # nodes built per file, every alias expansion counted again
 MAX_INT_DIGITS = 30
+MAX_CHARS = 4 * MAX_BYTES  # text built per file: an alias to a long string counts each use
 
 _SCALAR_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool", "null")}
 _IMPLICIT_TAGS = _SCALAR_TAGS | {"tag:yaml.org,2002:timestamp"}
@@ -74,7 +75,8 @@ def parse_yaml(text: str, file: str) -> Located:
     except yaml.reader.ReaderError as exc:
         line = text.count("\n", 0, exc.position) + 1
         col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
-        out.errors.append(f"{file}:{line}:{col}: character {exc.character!r} is not allowed in YAML "
+        char = chr(exc.character) if isinstance(exc.character, int) else exc.character
+        out.errors.append(f"{file}:{line}:{col}: character {char!r} is not allowed in YAML "
                           "(write it as an escape in a double-quoted string)")
     except yaml.YAMLError as exc:
         out.errors.append(f"{file}:1:1: YAML error: {_short(str(exc))}")
@@ -111,6 +113,7 @@ class _Builder:
         self.file = file
         self.out = out
         self.count = 0
+        self.chars = 0
         self.active: set[int] = set()
 
     def build(self, node: yaml.Node, path: Path_) -> Any:
@@ -155,6 +158,10 @@ class _Builder:
     def scalar(self, node: yaml.ScalarNode) -> Any:
         if node.tag not in _IMPLICIT_TAGS:
             raise self.refuse_tag(node)
+        self.chars += len(node.value)
+        if self.chars > MAX_CHARS:
+            raise _Refused(f"{_mark(self.file, node)}: more than {MAX_CHARS // MAX_BYTES} MiB of text "
+                           "(aliases are expanded where they are used)")
         if node.tag == "tag:yaml.org,2002:int" and len(node.value.lstrip("+-")) > MAX_INT_DIGITS:
             raise _Refused(f"{_mark(self.file, node)}: integer with more than {MAX_INT_DIGITS} digits")
         loader = yaml.SafeLoader("")
@@ -168,7 +175,8 @@ class _Builder:
             loader.dispose()
 
     def refuse_tag(self, node: yaml.Node) -> _Refused:
-        return _Refused(f"{_mark(self.file, node)}: YAML tag {excerpt(node.tag)} is not allowed "
+        tag = node.tag.replace("tag:yaml.org,2002:", "!!", 1)
+        return _Refused(f"{_mark(self.file, node)}: YAML tag {excerpt(tag)} is not allowed "
                         "(only plain values, lists and mappings)")
 
 
