@@ -34,6 +34,8 @@ _SCALAR_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool"
 _IMPLICIT_TAGS = _SCALAR_TAGS | {"tag:yaml.org,2002:timestamp"}
 _COLLECTION_TAGS = {"tag:yaml.org,2002:seq", "tag:yaml.org,2002:map"}
 _MERGE = "tag:yaml.org,2002:merge"
+# libyaml when present: the pure-Python scanner is ~10x slower, and hostile input is big.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 @dataclass
@@ -59,7 +61,7 @@ def parse_yaml(text: str, file: str) -> Located:
     out = Located(data=None, text=text)
     try:
         _check_events(text, file)
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
+        root = yaml.compose(text, Loader=_LOADER)
         if root is None:
             out.errors.append(f"{file}:1:1: the file is empty")
             return out
@@ -73,8 +75,11 @@ def parse_yaml(text: str, file: str) -> Located:
         problem = str(exc.problem or exc.context)
         out.errors.append(f"{loc}: YAML syntax error: {_short(problem)}")
     except yaml.reader.ReaderError as exc:
-        line = text.count("\n", 0, exc.position) + 1
-        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        # libyaml counts UTF-8 bytes, the Python reader characters
+        seq = text.encode("utf-8", "surrogatepass") if _LOADER is not yaml.SafeLoader else text
+        nl = b"\n" if isinstance(seq, bytes) else "\n"
+        line = seq.count(nl, 0, exc.position) + 1
+        col = exc.position - (seq.rfind(nl, 0, exc.position) + 1) + 1
         char = chr(exc.character) if isinstance(exc.character, int) else exc.character
         out.errors.append(f"{file}:{line}:{col}: character {char!r} is not allowed in YAML "
                           "(write it as an escape in a double-quoted string)")
@@ -94,7 +99,7 @@ def _check_events(text: str, file: str) -> None:
     the recursive composer could overflow the stack or build a huge node graph."""
     depth = 0
     count = 0
-    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+    for event in yaml.parse(text, Loader=_LOADER):
         if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
             depth += 1
             if depth > MAX_DEPTH:

@@ -50,7 +50,7 @@ HOSTILE: list[tuple[str, dict[str, str], str]] = [
     ("alias_bomb", {"p.yaml": _bomb()}, "YAML nodes"),
     ("self_anchor", {"p.yaml": MINI + "sim: &s {loop: *s}\n"}, "refers to itself"),
     ("self_anchor_seq", {"p.yaml": MINI + "sim: {a: &s [*s]}\n"}, "refers to itself"),
-    ("deep_flow", {"p.yaml": MINI + "sim: " + "[" * 5000 + "]" * 5000 + "\n"}, "nesting deeper"),
+    ("deep_flow", {"p.yaml": MINI + "sim: " + "[" * 5000 + "]" * 5000 + "\n"}, "nesting"),
     ("deep_block", {"p.yaml": MINI + "sim:\n" + "".join("  " * (i + 1) + f"k{i}:\n" for i in range(100)) + "  " * 101 + "x\n"}, "nesting deeper"),
     ("custom_tag", {"p.yaml": MINI + "sim: !evil {a: 1}\n"}, "YAML tag '!evil'"),
     ("custom_scalar_tag", {"p.yaml": MINI.replace("version: 1", "version: !evil 1")}, "YAML tag '!evil'"),
@@ -151,7 +151,7 @@ def tree(files: dict[str, str], base: Path) -> Path:
         target = root / name
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_bytes(text.encode("utf-8", "surrogateescape"))
-    return root / next(iter(files))
+    return root / next(iter(files), "")
 
 
 def check(path: Path, seconds: int = CASE_SECONDS) -> Result:

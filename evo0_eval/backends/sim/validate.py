@@ -75,7 +75,7 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
                           f"(add sim: {{scene: ...}}; scenes: {', '.join(C.SCENES)})")
             continue
         scene = task.sim.get("scene")
-        if scene not in C.SCENES:
+        if not isinstance(scene, str) or scene not in C.SCENES:
             hint = did_you_mean(str(scene), C.SCENES)
             errors.append(f"{where(path + ('scene',))}: unknown scene {scene!r}{hint}; "
                           f"known: {', '.join(C.SCENES)}")
@@ -101,7 +101,7 @@ def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
         errors.append(f"{where(at)}: condition {cond.id!r} level {level.id!r} has no sim "
                       f"disturbance (known: {', '.join(C.DISTURBANCES)})")
         return
-    if kind not in C.DISTURBANCES:
+    if not isinstance(kind, str) or kind not in C.DISTURBANCES:
         errors.append(f"{where(path + ('disturbance',))}: unknown disturbance {kind!r}"
                       f"{did_you_mean(str(kind), C.DISTURBANCES)}; known: {', '.join(C.DISTURBANCES)}")
         return
