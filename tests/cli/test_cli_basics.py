@@ -74,3 +74,58 @@ def test_help_does_not_import_heavy_modules():
     import subprocess, sys
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout
     assert out.strip() == "[]"
+
+
+HOSTILE_TEXT = ["[/]", "[link=http://x]y[/link]", "[red on red]hidden[/red on red]"]
+OSC = "\x1b]8;;http://x\x07"
+
+
+def _hostile_protocol(tmp_path):
+    version = " ".join(HOSTILE_TEXT) + " \\e]8;;http://x\\a"
+    labels = ", ".join(f'"{t}"' for t in [*HOSTILE_TEXT, "\\e]8;;http://x\\a"])
+    return write(tmp_path / "hostile.yaml", f"""\
+        name: hostile
+        version: "{version}"
+        policies: {{baseline: a, compare: [b]}}
+        tasks:
+          - id: t
+            title: "[/] [link=http://x]y[/link] \\e]8;;http://x\\a"
+            instruction: "[red on red]hidden[/]"
+            trials: 4
+            initial_conditions: [{labels}]
+        """)
+
+
+def _flat(text: str) -> str:
+    return "".join(text.split())  # Rich may wrap long cells and titles
+
+
+@pytest.mark.parametrize("force_color", ["", "1"])
+def test_protocol_text_is_never_markup_nor_escape_codes(tmp_path, force_color):
+    proto = _hostile_protocol(tmp_path)
+    env = {"FORCE_COLOR": force_color} if force_color else {"NO_COLOR": "1"}
+    db = str(tmp_path / "t.db")
+    assert cli("run", str(proto), "--db", db, input="quit\n", env=env).returncode == 0
+    outputs = {"plan": cli("plan", str(proto), env=env),
+               "status": cli("status", "--db", db, env=env),
+               "campaigns": cli("campaigns", "--db", db, env=env)}
+    for name, r in outputs.items():
+        assert r.returncode == 0 and "Traceback" not in r.stderr, (name, r.stderr)
+        assert "\x1b]" not in r.stdout and "\x07" not in r.stdout, name  # no OSC reaches the terminal
+        shown = _flat(r.stdout)
+        for text in HOSTILE_TEXT:
+            assert _flat(text) in shown, (name, text, r.stdout)
+        assert "\\x1b]8;;http://x\\x07" in shown, (name, r.stdout)
+    # JSON keeps the raw text (JSON escapes it)
+    raw = json.loads(cli("plan", str(proto), "--format", "json").stdout)
+    assert {i["initial"] for i in raw} == {*HOSTILE_TEXT, OSC}
+    st = json.loads(cli("status", "--db", db, "--format", "json").stdout)
+    assert st["version"] == " ".join(HOSTILE_TEXT) + " " + OSC
+
+
+def test_visible_and_excerpt():
+    from evo0_eval.textsafe import excerpt, visible
+
+    assert visible("a\x1b[31mb\x07\x9b\u202ec\td\n") == "a\\x1b[31mb\\x07\\x9b\\u202ec\td\n"
+    assert excerpt("x" * 1000) == repr("x" * 40) + "... (1000 characters)"
+    assert excerpt("a\nb") == "'a\\nb'" and excerpt(5) == "5"
