@@ -16,6 +16,7 @@ from evo0_eval.backends.sim import config as C
 from evo0_eval.errors import ProtocolErrors
 from evo0_eval.protocol.schema import Protocol, RingsScore, StagesScore
 from evo0_eval.protocol.suggest import did_you_mean
+from evo0_eval.textsafe import excerpt
 
 Path = tuple[Any, ...]
 Where = Callable[[Path], str]
@@ -77,7 +78,7 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
         scene = task.sim.get("scene")
         if not isinstance(scene, str) or scene not in C.SCENES:
             hint = did_you_mean(str(scene), C.SCENES)
-            errors.append(f"{where(path + ('scene',))}: unknown scene {scene!r}{hint}; "
+            errors.append(f"{where(path + ('scene',))}: unknown scene {excerpt(scene)}{hint}; "
                           f"known: {', '.join(C.SCENES)}")
             continue
         parsed = _parse(C.SCENES[scene], task.sim, path, where, errors)
@@ -102,7 +103,7 @@ def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
                       f"disturbance (known: {', '.join(C.DISTURBANCES)})")
         return
     if not isinstance(kind, str) or kind not in C.DISTURBANCES:
-        errors.append(f"{where(path + ('disturbance',))}: unknown disturbance {kind!r}"
+        errors.append(f"{where(path + ('disturbance',))}: unknown disturbance {excerpt(kind)}"
                       f"{did_you_mean(str(kind), C.DISTURBANCES)}; known: {', '.join(C.DISTURBANCES)}")
         return
     parsed = _parse(C.DISTURBANCES[kind], merged, path, where, errors)
@@ -130,7 +131,7 @@ def _parse(model: type[BaseModel], data: dict, path: Path, where: Where, errors:
             if err["type"] == "extra_forbidden":
                 name = str(loc[-1])
                 known = [k for k in model.model_fields if k not in data]
-                msg = f"unknown parameter {name!r}{did_you_mean(name, known)}"
+                msg = f"unknown parameter {excerpt(name)}{did_you_mean(name, known)}"
                 scene = data.get("scene") or data.get("disturbance")
                 msg += f" for {scene!r}" if scene else ""
             else:
