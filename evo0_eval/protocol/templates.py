@@ -10,7 +10,7 @@ from __future__ import annotations
 import string
 from collections.abc import Iterable
 
-from evo0_eval.textsafe import excerpt
+from evo0_eval.textsafe import excerpt, visible
 
 
 def template_problem(text: str, allowed: Iterable[str]) -> str | None:
@@ -24,8 +24,8 @@ def template_problem(text: str, allowed: Iterable[str]) -> str | None:
     for _, name, spec, conversion in fields:
         if name is None:
             continue
-        shown = excerpt("{" + name + (f"!{conversion}" if conversion else "")
-                        + (f":{spec}" if spec else "") + "}")
+        field = "{" + name + (f"!{conversion}" if conversion else "") + (f":{spec}" if spec else "") + "}"
+        shown = visible(field) if len(field) <= 40 else excerpt(field)
         if name not in names:
             return f"unknown placeholder {shown}; use {use}"
         if spec or conversion:
