@@ -129,17 +129,23 @@ class _Hang(Exception):
 
 @contextmanager
 def deadline(seconds: int):
-    """SIGALRM-based bound on one case (main thread only), so a hang is counted, not waited on."""
+    """SIGALRM-based bound on one case (main thread only), so a hang is counted, not waited on.
+    Any timer already armed (pytest-timeout's) is re-armed with what was left of it."""
+    import time
+
     def fire(signum, frame):
         raise _Hang()
 
     old = signal.signal(signal.SIGALRM, fire)
-    signal.alarm(seconds)
+    start = time.monotonic()
+    previous, _ = signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield
     finally:
-        signal.alarm(0)
+        signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+        if previous:
+            signal.setitimer(signal.ITIMER_REAL, max(previous - (time.monotonic() - start), 0.01))
 
 
 def tree(files: dict[str, str], base: Path) -> Path:
