@@ -90,12 +90,39 @@ def _threshold(x1: int, lo: int, n: int, alpha: float) -> int:
 
 
 def compute_thresholds(n: int, alpha: float) -> tuple[int, ...]:
-    """``t[x1]``: the two-sided test rejects (x1, x2) iff ``x2 >= t[x1]`` or ``x1 >= t[x2]``."""
-    out: list[int] = []
+    """``t[x1]``: the two-sided test rejects (x1, x2) iff ``x2 >= t[x1]`` or ``x1 >= t[x2]``.
+
+    scipy's calls are spent on x1 <= n/2 only: swapping both rows and columns gives
+    ``less(x1, x2) == less(n - x2, n - x1)``, so the upper half of the thresholds follows from
+    the lower (see :func:`_mirror`), provided every threshold lies above its x1, which
+    is checked; otherwise all x1 are searched.
+    """
+    half = n // 2
+    low: list[int] = []
     lo = 0
-    for x1 in range(n + 1):
+    for x1 in range(half + 1):
+        lo = _threshold(x1, lo, n, alpha)
+        low.append(lo)
+    if all(t > x1 for x1, t in enumerate(low)):
+        return tuple(low) + _mirror(low, n)
+    out = list(low)
+    for x1 in range(half + 1, n + 1):
         lo = _threshold(x1, lo, n, alpha)
         out.append(lo)
+    return tuple(out)
+
+
+def _mirror(low: list[int], n: int) -> tuple[int, ...]:
+    """Thresholds for x1 > n/2 from those for x1 <= n/2.
+
+    (x1, x2) rejects iff (n - x2, n - x1) does, i.e. iff ``t[n - x2] <= n - x1``. As t rises
+    with x1, that holds for n - x2 = y up to the largest y with ``t[y] <= n - x1``, so the
+    threshold is ``n - y``; such y lie below ``n - x1 < n/2`` because ``t[y] > y``.
+    """
+    out = []
+    for x1 in range(len(low), n + 1):
+        ys = [y for y, t in enumerate(low) if t <= n - x1]
+        out.append(n - max(ys) if ys else n + 1)
     return tuple(out)
 
 

@@ -93,3 +93,19 @@ def test_unwritable_cache_is_not_an_error(tmp_path, monkeypatch):
 def test_cache_key_separates_alpha(cache_home):
     assert region.thresholds(10, 0.05) != region.thresholds(10, 0.2)
     assert len(list(cache_home.glob("*-n10-*.json"))) == 2
+
+
+@pytest.mark.parametrize("n", [13, 20])
+def test_mirrored_half_equals_searching_every_x1(n):
+    full, lo = [], 0
+    for x1 in range(n + 1):
+        lo = region._threshold(x1, lo, n, 0.05)
+        full.append(lo)
+    assert region.compute_thresholds(n, 0.05) == tuple(full)
+
+
+def test_anti_diagonal_mirror_holds_in_scipy():
+    """less(x1, x2) == less(n - x2, n - x1): swapping rows and columns, which _mirror uses."""
+    for n in SMALL_N:
+        less, _ = one_sided(n)
+        assert np.allclose(less, less[::-1, ::-1].T, rtol=1e-12, atol=1e-15)
