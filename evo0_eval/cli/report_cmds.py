@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import DbOption
+from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
 
 CampaignsOption = Annotated[
     list[int] | None,
@@ -155,6 +155,7 @@ def import_(
     protocol: Annotated[Path, typer.Option("--protocol", help="Protocol YAML the trials were "
                                                               "run under.", show_default=False)],
     db: DbOption = None,
+    allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Load trials recorded elsewhere into a NEW campaign; all rows are checked first and any
     bad row (FILE:LINE: message) means nothing is imported."""
@@ -163,7 +164,7 @@ def import_(
     from evo0_eval.store.db import open_store
     from evo0_eval.transfer.importer import check_file
 
-    loaded = load_checked(protocol)
+    loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
     trials, source = check_file(file, loaded.protocol)
     store = open_store(db)
     with store.session() as s:

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import DbOption
+from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 
 
@@ -41,12 +41,14 @@ def run(
     replan_steps: Annotated[int | None, typer.Option(min=1, help="Sim: action-chunk steps run open-loop before re-querying a torch: policy.")] = None,
     executor: Annotated[str | None, typer.Option(help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one).")] = None,
     executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
+    allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
     from evo0_eval.campaign import open_campaign, run_campaign
     from evo0_eval.store.db import open_store
 
-    loaded = load_checked(protocol, for_sim=backend is Backend.sim)
+    loaded = load_checked(protocol, for_sim=backend is Backend.sim,
+                          allow_include_outside=allow_include_outside)
     exec_spec = _executor(executor, executor_artifact)
     if backend is Backend.sim:
         from evo0_eval.backends.sim.backend import SimBackend
