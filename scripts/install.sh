@@ -5,6 +5,8 @@
 # In CI (CI=true) a failed system-package install is an error, never a silent skip.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# ldconfig and friends live in /usr/sbin, which a plain user PATH (or env -i) lacks.
+export PATH="$PATH:/usr/sbin:/sbin"
 BASE_PY=${PYTHON:-python3}
 VENV=.venv
 
@@ -18,10 +20,16 @@ apt_install() {
   fi
 }
 
+need_venv_pkg=0
+if [ ! -x "$VENV/bin/python" ] && ! "$BASE_PY" -c "import venv, ensurepip" 2>/dev/null; then
+  need_venv_pkg=1   # Debian splits ensurepip (so `python3 -m venv`) into python3-venv
+fi
 apt_missing=()
-"$BASE_PY" -c "import venv, ensurepip" 2>/dev/null || apt_missing+=(python3-venv)
-ldconfig -p | grep -q 'libEGL.so.1' || apt_missing+=(libegl1)
-ldconfig -p | grep -q 'libGL.so.1' || apt_missing+=(libgl1)
+[ "$need_venv_pkg" = 1 ] && apt_missing+=(python3-venv)
+# One read of the linker cache: `ldconfig -p | grep -q` can die of SIGPIPE under pipefail.
+libs=$(ldconfig -p 2>/dev/null || true)
+grep -q 'libEGL.so.1' <<<"$libs" || apt_missing+=(libegl1)
+grep -q 'libGL.so.1' <<<"$libs" || apt_missing+=(libgl1)
 ls /usr/share/glvnd/egl_vendor.d/*mesa* >/dev/null 2>&1 || apt_missing+=(libegl-mesa0)
 command -v chromium >/dev/null 2>&1 || apt_missing+=(chromium)
 command -v chromedriver >/dev/null 2>&1 || apt_missing+=(chromium-driver)
@@ -31,7 +39,15 @@ kpsewhich booktabs.sty >/dev/null 2>&1 || apt_missing+=(texlive-latex-base texli
 ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || apt_missing+=(postgresql)
 if [ ${#apt_missing[@]} -gt 0 ]; then
   if ! apt_install "${apt_missing[@]}"; then
-    if [ "${CI:-}" = "true" ]; then exit 1; fi
+    if [ "${CI:-}" = "true" ]; then
+      echo "install: CI=true and system packages are missing: ${apt_missing[*]}" >&2
+      exit 1
+    fi
+    if [ "$need_venv_pkg" = 1 ]; then
+      echo "install: $BASE_PY cannot create a virtual environment; run as root:" \
+           "apt-get install python3-venv" >&2
+      exit 1
+    fi
     echo "install: continuing without ${apt_missing[*]}; tests needing them will skip" >&2
   fi
 fi

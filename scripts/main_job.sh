@@ -5,16 +5,19 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install.sh
+export VIRTUAL_ENV="$PWD/.venv" PATH="$PWD/.venv/bin:$PATH"
+EVO=.venv/bin/evo0-eval   # the project environment's entry point, whatever python3 is on PATH
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 WORKERS=${WORKERS:-2}
 # The paper's two protocols in full (150 + 220 trials), image-free doubles: under a minute.
 for proto in protocols/sim/realworld.yaml protocols/sim/robustness.yaml; do
-  evo0-eval run "$proto" --backend sim --workers "$WORKERS" --new
+  "$EVO" run "$proto" --backend sim --workers "$WORKERS" --new
 done
 # Two trials of every task and disturbance, with a video of every failure linked from the report.
-evo0-eval run protocols/sim/smoke.yaml --backend sim --workers "$WORKERS" --video failures --new
+"$EVO" run protocols/sim/smoke.yaml --backend sim --workers "$WORKERS" --video failures --new
 for fmt in html md json; do
-  evo0-eval report --format "$fmt" --out reports/
+  "$EVO" report --format "$fmt" --out reports/
 done
-evo0-eval report
+"$EVO" report
 echo "Report written to reports/ (open the .html file in a browser)."
+echo "To use evo0-eval yourself: source .venv/bin/activate (or run .venv/bin/evo0-eval)."

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
-# The test command: installs what it needs, then runs the whole suite.
+# The test command: installs what it needs into .venv/, then runs the whole suite with .venv's
+# interpreter (never whatever python3 is first on PATH). In CI (CI=true) a missing tool fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install.sh
+export VIRTUAL_ENV="$PWD/.venv" PATH="$PWD/.venv/bin:$PATH"
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1
 set +e
-python3 -m pytest -rs --timeout 600 "$@"
+.venv/bin/python -m pytest -rs --timeout 600 "$@"
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi
