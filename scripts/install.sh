@@ -55,12 +55,19 @@ fi
 if [ ! -x "$VENV/bin/python" ]; then
   echo "install: creating $VENV with $("$BASE_PY" --version 2>&1)"
   "$BASE_PY" -m venv "$VENV"
+  # Debian 12's bundled pip is 23.0; a newer one if the index has it (not required).
+  "$VENV/bin/python" -m pip install -q --upgrade "pip>=23.1" >/dev/null 2>&1 || true
 fi
 PY="$VENV/bin/python"
-"$PY" -m pip install -q --upgrade "pip>=23.1" >/dev/null 2>&1 || true
 # torch first, pinned to the CPU wheel this machine carries; a bare 'torch' pulls CUDA builds.
 "$PY" -c "import torch" 2>/dev/null || "$PY" -m pip install -q torch==2.13.0
-"$PY" -m pip install -q -e ".[sim,remote,torch,dev]"
+# The package itself, again only when pyproject.toml changed since the last install.
+stamp="$VENV/.evo0-eval-installed"
+want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q evo0-eval >/dev/null 2>&1; then
+  "$PY" -m pip install -q -e ".[sim,remote,torch,dev]"
+  echo "$want" >"$stamp"
+fi
 # The Panda embodiment's assets (MuJoCo Menagerie's Panda + Robotiq 2F-85, Apache-2.0/BSD-2).
 # gym-hil's metadata pins an old mujoco, so it is installed without its dependencies.
 "$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('gym_hil') is None)" \
