@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import NoReturn
 
 import pytest
 
@@ -14,6 +16,38 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # must precede any mujoco import
 os.environ.setdefault("HF_HUB_OFFLINE", "1")  # no test may reach a model hub
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def needs(tool: str, reason: str) -> NoReturn:
+    """A missing tool: skip on a developer's machine, but fail under CI=true, so CI can never
+    pass green with images, videos, Panda, HTML or LaTeX untested."""
+    message = f"{tool} unavailable: {reason}"
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true and {message}", pytrace=False)
+    pytest.skip(message, allow_module_level=True)
+
+
+def requires(available: bool, tool: str, reason: str) -> pytest.MarkDecorator:
+    """Decorator form of `needs`: checked at each test's setup (see pytest_runtest_setup)."""
+    return pytest.mark.needs_tool(available=bool(available), tool=tool, reason=reason)
+
+
+def import_or_need(module: str, reason: str = ""):
+    """`pytest.importorskip` with the CI rule: a missing Python extra fails in CI."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        needs(module, reason or f"cannot import {module} ({exc})")
+
+
+def pytest_configure(config) -> None:
+    config.addinivalue_line("markers", "needs_tool(available, tool, reason): see tests.conftest.needs")
+
+
+def pytest_runtest_setup(item) -> None:
+    for mark in item.iter_markers("needs_tool"):
+        if not mark.kwargs["available"]:
+            needs(mark.kwargs["tool"], mark.kwargs["reason"])
 PROTOCOLS = REPO / "protocols"
 
 SMALL = """\

@@ -13,9 +13,9 @@ from evo0_eval.policies.base import Observation
 from evo0_eval.policies.scripted import make_scripted
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
-from tests.conftest import cli
+from tests.conftest import cli, import_or_need, needs
 
-pytest.importorskip("mujoco")
+import_or_need("mujoco")
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 PROTOCOL = """\
@@ -66,10 +66,10 @@ def run_campaign(tmp_path, server_uri: str):
 
 
 def test_campaign_through_the_websocket_server(tmp_path):
-    from tests.sim.conftest import rendering_available
+    from tests.sim.conftest import rendering_problem
 
-    if not rendering_available():
-        pytest.skip("no headless OpenGL: the remote policy needs camera images")
+    if rendering_problem():
+        needs("headless OpenGL (EGL)", f"the remote policy needs camera images: {rendering_problem()}")
     with PolicyServer(ServedOracle()) as server:
         uri = f"{server.uri}#test_double=true"
         result, rows = run_campaign(tmp_path, uri)

@@ -4,11 +4,12 @@ import json
 
 import pytest
 
-torch = pytest.importorskip("torch")
-pytest.importorskip("mujoco")
+from tests.conftest import REPO, cli, import_or_need, write
+
+torch = import_or_need("torch")
+import_or_need("mujoco")
 from safetensors.torch import save_file  # noqa: E402
 
-from tests.conftest import REPO, cli, write  # noqa: E402
 from tests.policies.tiny_factory import make_blind  # noqa: E402
 
 PROTO = """\

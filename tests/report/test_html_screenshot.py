@@ -1,7 +1,7 @@
 """The self-contained HTML report, rendered by headless Chromium: the screenshot shows the
 tables (header shading, text) and the inlined plots (matplotlib's line colours).
 
-Needs `chromium` (Debian: `apt-get install -y chromium`); skipped cleanly without it."""
+Needs `chromium` (Debian: `apt-get install -y chromium`); skipped without it, failed in CI."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import pytest
 
 from evo0_eval.report.plots import figures
 from evo0_eval.report.render_html import render_html
+from tests.conftest import requires
 from tests.report.test_render import fixed_report
 
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
@@ -26,7 +27,7 @@ def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
     return int((np.abs(img[..., :3].astype(int) - rgb) <= tol).all(axis=-1).sum())
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
+@requires(CHROMIUM is not None, "chromium", "apt-get install chromium")
 def test_screenshot_shows_tables_and_plots(tmp_path):
     from matplotlib.image import imread
 

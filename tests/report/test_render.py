@@ -24,6 +24,7 @@ from evo0_eval.report.render_html import render_html, safe_href
 from evo0_eval.report.render_latex import render_latex
 from evo0_eval.report.render_md import render_markdown
 from evo0_eval.report.spec import table_info
+from tests.conftest import requires
 
 GOLDEN = Path(__file__).with_name("golden")
 TASKS = Protocol.model_validate({
@@ -128,7 +129,8 @@ def _have_latex() -> bool:
     return bool(found.stdout.strip())
 
 
-@pytest.mark.skipif(not _have_latex(), reason="pdflatex with booktabs not installed")
+@requires(_have_latex(), "pdflatex with booktabs",
+          "apt-get install texlive-latex-base texlive-latex-recommended")
 def test_latex_compiles_with_hostile_text(tmp_path):
     report = fixed_report({"evo0": "scripted:noisy?x=<b>&$#_%{}~^\\|", "pi0": "scripted:π0 ← ü"})
     res = _pdflatex(render_latex(report), tmp_path)

@@ -96,12 +96,19 @@ def test_bad_input_errors(paper_db, tmp_path):
     assert res.returncode == 1 and "unknown reference" in res.stderr
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
-def test_out_permission_denied(paper_db, tmp_path):
-    locked = tmp_path / "locked"
-    locked.mkdir(mode=0o500)
-    res = cli("report", "--db", paper_db, "--format", "json", "--out", str(locked))
-    assert res.returncode == 1 and "cannot write there" in res.stderr
+@pytest.mark.parametrize("where", ["under_a_file", "is_a_file"])
+def test_out_permission_denied(paper_db, tmp_path, where):
+    """An unwritable --out on a real campaign: one line, exit 1, nothing written. A path under
+    a regular file, or a regular file itself, is unwritable for root too (how CI runs), where a
+    read-only folder is not."""
+    blocker = tmp_path / "out-blocker"
+    blocker.write_text("x")
+    out = blocker / "sub" if where == "under_a_file" else blocker
+    before = sorted(tmp_path.rglob("*"))
+    res = cli("report", "--db", paper_db, "--format", "json", "--out", str(out))
+    assert res.returncode == 1 and "cannot write there" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr
+    assert blocker.read_text() == "x" and sorted(tmp_path.rglob("*")) == before
 
 
 def test_empty_campaign_says_so(tmp_path):

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import textwrap
 from pathlib import Path
 
-import pytest
-
 import evo0_eval.backends.sim  # noqa: F401  (sets MUJOCO_GL=egl before mujoco first loads)
+from tests.conftest import import_or_need, requires
 
-pytest.importorskip("mujoco")
+import_or_need("mujoco", "the sim extra is not installed (pip install -e '.[sim]')")
 
 SCENES = ("centering", "peg_in_hole", "middle_bottle", "can_shelf", "transparent", "can_frontal")
 
@@ -65,16 +65,27 @@ def outcomes(store, campaign_id: int) -> list[tuple]:
                        tuple(st.passed for st in t.outcome.stages)) for t in rows)
 
 
-def rendering_available() -> bool:
+@functools.cache
+def rendering_problem() -> str | None:
+    """None when headless OpenGL works, else the product's own one-line reason (the UserError
+    `open_renderer` raises for every GL load failure); any other error is a real bug and
+    propagates instead of turning into a skip."""
     import mujoco
 
+    from evo0_eval.backends.sim.render import open_renderer
+    from evo0_eval.errors import UserError
+
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
     try:
-        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
-        mujoco.Renderer(m, 16, 16).close()
-        return True
-    except Exception:
-        return False
+        open_renderer(model, 16, 16).close()
+    except UserError as exc:
+        return str(exc)
+    return None
 
 
-needs_gl = pytest.mark.skipif(not rendering_available(),
-                              reason="no headless OpenGL (apt-get install libegl1 libgl1 libegl-mesa0)")
+def rendering_available() -> bool:
+    return rendering_problem() is None
+
+
+needs_gl = requires(rendering_available(), "headless OpenGL (EGL)",
+                    rendering_problem() or "")

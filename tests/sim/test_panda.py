@@ -12,11 +12,11 @@ from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim import panda_assets as A
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import PolicyError
+from tests.conftest import requires
 from tests.sim.conftest import needs_gl
 
 pytestmark = pytest.mark.sim
-needs_gym_hil = pytest.mark.skipif(not A.available(),
-                                   reason=f"gym-hil assets not installed ({A.INSTALL})")
+needs_gym_hil = requires(A.available(), "gym-hil assets", A.INSTALL)
 PANDA = C.ProtocolSim(embodiment="panda")
 
 
