@@ -16,6 +16,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # must precede any mujoco import
 os.environ.setdefault("HF_HUB_OFFLINE", "1")  # no test may reach a model hub
 
 REPO = Path(__file__).resolve().parents[1]
+PROTOCOLS = REPO / "protocols"
 
 
 def needs(tool: str, reason: str) -> NoReturn:
@@ -48,7 +49,7 @@ def pytest_runtest_setup(item) -> None:
     for mark in item.iter_markers("needs_tool"):
         if not mark.kwargs["available"]:
             needs(mark.kwargs["tool"], mark.kwargs["reason"])
-PROTOCOLS = REPO / "protocols"
+
 
 SMALL = """\
 name: small

@@ -148,7 +148,8 @@ def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path):
 
 @pytest.mark.parametrize("blinding", [True, False])
 def test_blinding_controls_what_the_operator_sees(tmp_path, blinding):
-    proto = write(tmp_path / "p.yaml", BINARY.replace("failure_tags", f"blinding: {str(blinding).lower()}\nfailure_tags"))
+    flag = f"blinding: {str(blinding).lower()}\n"
+    proto = write(tmp_path / "p.yaml", BINARY.replace("failure_tags", flag + "failure_tags"))
     db = tmp_path / "t.db"
     res = cli("run", str(proto), "--db", str(db), input="\ny\n\n\n" * 2)
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr

@@ -10,7 +10,6 @@ import shutil
 import subprocess
 
 import numpy as np
-import pytest
 
 from evo0_eval.report.plots import figures
 from evo0_eval.report.render_html import render_html

@@ -13,7 +13,6 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.report.aggregate import CellCounts

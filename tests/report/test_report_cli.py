@@ -4,7 +4,6 @@ values on a known campaign, files under --out, and the bad-input errors."""
 from __future__ import annotations
 
 import json
-import os
 
 import pytest
 
