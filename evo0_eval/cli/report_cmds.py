@@ -1,4 +1,5 @@
-"""report, reference show, export, import, regress: thin commands over `evo0_eval.report`."""
+"""report, reference show, export, import, regress: thin commands over `evo0_eval.report`,
+`evo0_eval.regress` and the store's report queries (`store.queries`)."""
 
 from __future__ import annotations
 
@@ -44,7 +45,7 @@ FormatOption = Annotated[ReportFormat, typer.Option("--format", help="Output for
 
 
 def _emit(report, fmt: ReportFormat, folder: Path | None) -> None:
-    from evo0_eval.report.output import write_report
+    from evo0_eval.report.render.output import write_report
 
     for path in write_report(report, fmt.value, folder, sys.stdout):
         if path.suffix not in (".png", ".svg"):
@@ -65,26 +66,28 @@ def report(
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
 
-    from evo0_eval.report.collect import collect_report, resolve_campaigns
-    from evo0_eval.report.output import prepare_out
+    from evo0_eval.report.collect import collect_report
+    from evo0_eval.report.render.output import prepare_out
     from evo0_eval.store.db import open_store
+    from evo0_eval.store.queries import ReportQueries
 
     folder = prepare_out(out, format.value)
     ref = _reference(reference) if reference else None
     store = open_store(db, create=False)
     with store.session() as s:
-        camps = resolve_campaigns(s, campaign)
-        result = collect_report(s, camps, baseline=baseline, rng=np.random.default_rng(seed),
+        source = ReportQueries(s)
+        result = collect_report(source, source.campaigns(campaign), baseline=baseline,
+                                rng=np.random.default_rng(seed),
                                 with_artifacts=format is ReportFormat.html)
     if ref is not None:
-        from evo0_eval.report.reference_report import attach_reference
+        from evo0_eval.report.tables.reference_report import attach_reference
 
         result = attach_reference(result, ref)
     _emit(result, format, folder)
 
 
 def _reference(name: str):
-    from evo0_eval.report.reference import load_reference
+    from evo0_eval.report.tables.reference import load_reference
 
     return load_reference(name)
 
@@ -98,8 +101,8 @@ def reference_show(
     """Published results with this tool's statistics (Wilson, Boschloo, Holm, pooled CMH)."""
     import numpy as np
 
-    from evo0_eval.report.output import prepare_out
-    from evo0_eval.report.reference_report import reference_report
+    from evo0_eval.report.render.output import prepare_out
+    from evo0_eval.report.tables.reference_report import reference_report
 
     folder = prepare_out(out, format.value)
     _emit(reference_report(_reference(name), rng=np.random.default_rng(seed)), format, folder)
@@ -114,15 +117,15 @@ def export(
     """One row per trial: cell, initial condition, policy, code, status, score, tags, notes,
     operator and times (what `import` reads back)."""
     from evo0_eval.report import exporter
-    from evo0_eval.report.collect import resolve_campaigns
     from evo0_eval.store.db import open_store
+    from evo0_eval.store.queries import campaigns
 
     target = _open_target(out)
     write = exporter.write_csv if format is ExportFormat.csv else exporter.write_jsonl
     try:
         store = open_store(db, create=False)
         with store.session() as s:
-            ids = [c.id for c in resolve_campaigns(s, campaign)]
+            ids = [c.id for c in campaigns(s, campaign)]
             count = write(exporter.trial_rows(s, ids), target[0] if target else sys.stdout)
     except BaseException:
         if target:
@@ -182,13 +185,14 @@ def regress(
 ) -> None:
     """Exit 1 if any cell's success rate dropped significantly from BASELINE to CANDIDATE
     (one-sided exact test per cell and policy, Holm-adjusted)."""
-    from evo0_eval.report.regress import regress as run_regress
-    from evo0_eval.report.render_regress import print_regress
+    from evo0_eval.regress.check import regress as run_regress
+    from evo0_eval.regress.render import print_regress
     from evo0_eval.store.db import open_store
+    from evo0_eval.store.queries import ReportQueries
 
     store = open_store(db, create=False)
     with store.session() as s:
-        result = run_regress(s, baseline, candidate, alpha)
+        result = run_regress(ReportQueries(s), baseline, candidate, alpha)
     print_regress(result, sys.stdout)
     if result.dropped:
         raise typer.Exit(1)

@@ -11,6 +11,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from evo0_eval.store.counts import Artifact
+
 CELL_KEYS = ("table", "task", "condition", "level", "metric", "policy", "n", "value",
              "ci_low", "ci_high")
 COMPARISON_KEYS = ("table", "task", "condition", "level", "metric", "policy", "baseline",
@@ -212,7 +214,7 @@ class Report:
     distributions: list[Distribution] = field(default_factory=list)
     provenance: dict[str, Any] = field(default_factory=dict)
     protocols: list[dict[str, Any]] = field(default_factory=list)  # summaries for HTML
-    artifacts: list[dict[str, Any]] = field(default_factory=list)  # trial videos
+    artifacts: list[Artifact] = field(default_factory=list)  # trial videos
     latency: list[LatencyRow] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
 

@@ -184,7 +184,7 @@ class ReferenceRow:
 
 def reference_dirs() -> list[Path]:
     """Where reference files live: the repo's protocols/reference, then packaged data."""
-    pkg = Path(__file__).resolve().parents[1]
+    pkg = Path(__file__).resolve().parents[2]  # evo0_eval/
     return [pkg.parent / "protocols" / "reference", pkg / "data" / "protocols" / "reference"]
 
 

@@ -1,17 +1,17 @@
-"""Counts for reports, aggregated in SQL.
+"""Every read the reports make, in SQL; the answers are plain frozen counts (`store.counts`).
 
 One GROUP BY over trials joined with their *current* outcome gives, per campaign, cell and
 policy: scored trials, successes, invalid and pending trials, the ring-score histogram,
 operators and the time span. Stage passes come from a second GROUP BY that starts at
 `outcome_stages` (so protocols without stages cost nothing). Python only folds the grouped
 rows (tens to hundreds), never one row per trial, so a million-trial campaign reports in
-about the time SQLite needs to scan it.
+about the time SQLite needs to scan it. Also here: the campaigns a report covers, artifact
+links, recorded policy latencies and the paired (McNemar) counts that `regress` and the
+report share. `ReportQueries` binds them to one session; `report/` sees only its answers.
 """
 
 from __future__ import annotations
 
-from collections import defaultdict
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import datetime
 
@@ -19,8 +19,10 @@ from sqlalchemy import Integer, and_, case, cast, func, or_, select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
-
-Key = tuple[int, str, str | None, str | None, str]  # campaign, task, condition, level, policy
+from evo0_eval.store import repo
+from evo0_eval.store.counts import (
+    Aggregates, Artifact, CampaignRecord, CampaignSpan, CellCounts, Key, PolicyCalls, frozen_map,
+)
 
 PAIRED_MAX_TRIALS = 100_000
 """Paired (McNemar) counts cost one more GROUP BY per compared policy; above this many trials
@@ -28,28 +30,20 @@ in a campaign they are skipped (the report says so), keeping big reports near on
 
 
 @dataclass
-class CellCounts:
-    campaign_id: int
-    task: str
-    condition: str | None
-    level: str | None
-    policy: str
-    n: int = 0  # done trials with a current outcome
+class _Cell:
+    """Mutable while the grouped rows are folded; frozen into `CellCounts` at the end."""
+
+    n: int = 0
     successes: int = 0
     invalid: int = 0
     pending: int = 0
-    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)  # position -> (stage, passes)
-    ring_hist: dict[int, int] = field(default_factory=dict)  # score -> trials
+    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)
+    ring_hist: dict[int, int] = field(default_factory=dict)
     bindings: set[str] = field(default_factory=set)
-    published_mean: float | None = None  # reference data: a ring mean without the scores
-
-    @property
-    def key(self) -> Key:
-        return (self.campaign_id, self.task, self.condition, self.level, self.policy)
 
 
 @dataclass
-class CampaignSpan:
+class _Span:
     operators: set[str] = field(default_factory=set)
     first: datetime | None = None
     last: datetime | None = None
@@ -59,36 +53,40 @@ class CampaignSpan:
 
 
 @dataclass
-class Aggregates:
-    cells: dict[Key, CellCounts] = field(default_factory=dict)
-    spans: dict[int, CampaignSpan] = field(default_factory=dict)
-    # (campaign, task, condition, level, policy, baseline) -> (both, only_policy, only_base, neither)
+class _Fold:
+    cells: dict[Key, _Cell] = field(default_factory=dict)
+    spans: dict[int, _Span] = field(default_factory=dict)
     pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
     paired_skipped: set[int] = field(default_factory=set)
 
-    def cell(self, key: Key) -> CellCounts:
+    def cell(self, key: Key) -> _Cell:
         if key not in self.cells:
-            self.cells[key] = CellCounts(*key)
+            self.cells[key] = _Cell()
         return self.cells[key]
+
+    def freeze(self) -> Aggregates:
+        cells = {k: CellCounts(*k, n=c.n, successes=c.successes, invalid=c.invalid,
+                               pending=c.pending, stage_passes=frozen_map(c.stage_passes),
+                               ring_hist=frozen_map(c.ring_hist),
+                               bindings=frozenset(c.bindings))
+                 for k, c in self.cells.items()}
+        spans = {cid: CampaignSpan(frozenset(s.operators), s.first, s.last, s.done, s.invalid,
+                                   s.pending) for cid, s in self.spans.items()}
+        return Aggregates(frozen_map(cells), frozen_map(spans), frozen_map(self.pairs),
+                          frozenset(self.paired_skipped))
 
 
 def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
     """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies)
     for the McNemar counts."""
-    agg = Aggregates()
-    for cid in campaign_ids:
-        agg.spans[cid] = CampaignSpan()
+    agg = _Fold(spans={cid: _Span() for cid in campaign_ids})
     if not campaign_ids:
-        return agg
-    engine = session.get_bind()
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        staged = (pool.submit(_stage_rows, engine, campaign_ids)
-                  if stages and _separate_connections(engine) else None)
-        _fold_main(session, campaign_ids, agg)
-        rows = (staged.result() if staged else
-                session.execute(stages_query(campaign_ids)) if stages else ())
-        for cid, task, cond, level, policy, position, stage, passes in rows:
+        return agg.freeze()
+    _fold_main(session, campaign_ids, agg)
+    if stages:
+        for cid, task, cond, level, policy, position, stage, passes in session.execute(
+                stages_query(campaign_ids)):
             agg.cell((cid, task, cond, level, policy)).stage_passes[position] = (
                 stage, int(passes or 0))
     for cid, (baseline, policies) in (paired or {}).items():
@@ -96,7 +94,7 @@ def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
             _fold_pairs(session, cid, baseline, policies, agg)
         else:
             agg.paired_skipped.add(cid)
-    return agg
+    return agg.freeze()
 
 
 MAX_RING = 10  # RingsScore.max is at most 10: the histogram is one SUM per possible score
@@ -120,7 +118,7 @@ def main_query(campaign_ids: list[int]):
             .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
 
 
-def _fold_main(session: Session, campaign_ids: list[int], agg: Aggregates) -> None:
+def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
     mixed_bindings, mixed_operators = False, False
     for row in session.execute(main_query(campaign_ids)):
         cid, task, cond, level, policy, status, count, successes = row[:8]
@@ -151,7 +149,7 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: Aggregates) -> No
         _fold_distinct(session, campaign_ids, agg, mixed_bindings, mixed_operators)
 
 
-def _fold_distinct(session: Session, campaign_ids: list[int], agg: Aggregates,
+def _fold_distinct(session: Session, campaign_ids: list[int], agg: _Fold,
                    bindings: bool, operators: bool) -> None:
     """All distinct bindings / operators, needed only when a group held more than two."""
     t, o = m.Trial, m.Outcome
@@ -178,20 +176,6 @@ def stages_query(campaign_ids: list[int]):
             # (every trial) instead of from outcome_stages (only staged outcomes)
             .where((t.campaign_id + 0).in_(campaign_ids), t.status.concat("") == m.DONE)
             .group_by(*keys))
-
-
-def _separate_connections(engine) -> bool:
-    """An in-memory SQLite database exists once per connection: it cannot be shared."""
-    url = engine.url
-    return not (url.get_backend_name() == "sqlite" and url.database in (None, "", ":memory:"))
-
-
-def _stage_rows(engine, campaign_ids: list[int]) -> list[tuple]:
-    """The stage GROUP BY on its own connection, run while the main query scans (sqlite3
-    releases the GIL; WAL lets readers share the file). Each SELECT sees its own snapshot
-    either way: the pysqlite driver opens no transaction for reads."""
-    with engine.connect() as conn:
-        return list(conn.execute(stages_query(campaign_ids)))
 
 
 def pairs_query(campaign_id: int, baseline: str, policy: str):
@@ -222,7 +206,7 @@ def pairs_query(campaign_id: int, baseline: str, policy: str):
 
 
 def _fold_pairs(session: Session, campaign_id: int, baseline: str, policies: list[str],
-                agg: Aggregates) -> None:
+                agg: _Fold) -> None:
     """Only cells where every initial condition ran at most once per policy are paired:
     with repeats the pairing would be ambiguous."""
     for policy in policies:
@@ -233,17 +217,6 @@ def _fold_pairs(session: Session, campaign_id: int, baseline: str, policies: lis
                     int(n11), int(n10), int(n01), int(n00))
 
 
-def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[dict]:
-    """Trials with a stored video or log, for the HTML report's links."""
-    t = m.Trial
-    q = (select(t.campaign_id, t.id, t.task, t.condition, t.level, t.policy, t.status,
-                t.artifact)
-         .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
-         .order_by(t.campaign_id, t.seq).limit(limit))
-    cols = ("campaign", "trial", "task", "condition", "level", "policy", "status", "artifact")
-    return [dict(zip(cols, row)) for row in session.execute(q)]
-
-
 def _min(a: datetime | None, b: datetime | None) -> datetime | None:
     return b if a is None else a if b is None else min(a, b)
 
@@ -252,9 +225,65 @@ def _max(a: datetime | None, b: datetime | None) -> datetime | None:
     return b if a is None else a if b is None else max(a, b)
 
 
-def by_campaign(agg: Aggregates) -> dict[int, dict[tuple, CellCounts]]:
-    """Cell counts of each campaign keyed by (task, condition, level, policy)."""
-    out: dict[int, dict[tuple, CellCounts]] = defaultdict(dict)
-    for (cid, task, cond, level, policy), cell in agg.cells.items():
-        out[cid][(task, cond, level, policy)] = cell
-    return out
+def campaign_record(camp: m.Campaign) -> CampaignRecord:
+    return CampaignRecord(
+        id=camp.id, protocol=repo.campaign_protocol(camp), protocol_name=camp.protocol_name,
+        protocol_version=camp.protocol_version, protocol_sha256=camp.protocol_sha256,
+        protocol_path=camp.protocol_path, app_version=camp.app_version, backend=camp.backend,
+        seed=camp.seed, created_at=camp.created_at, finished_at=camp.finished_at)
+
+
+def campaigns(session: Session, ids: list[int] | None) -> list[CampaignRecord]:
+    """The named campaigns (an unknown id is a UserError), or the latest of each protocol."""
+    if ids:
+        return [campaign_record(repo.get_campaign(session, i)) for i in dict.fromkeys(ids)]
+    return [campaign_record(c) for c in repo.latest_campaigns(session)]
+
+
+def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[Artifact]:
+    """Trials with a stored video or log, for the HTML report's links."""
+    t = m.Trial
+    q = (select(t.campaign_id, t.id, t.task, t.condition, t.level, t.policy, t.status,
+                t.artifact)
+         .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
+         .order_by(t.campaign_id, t.seq).limit(limit))
+    return [Artifact(*row) for row in session.execute(q)]
+
+
+def latency_calls(session: Session, campaign_ids: list[int],
+                  double_prefix: str) -> list[PolicyCalls]:
+    """Recorded per-call latencies of every policy not bound to a test double (bindings
+    starting with `double_prefix`), per campaign and policy, in (campaign, policy) order."""
+    if not campaign_ids:
+        return []
+    t, o = m.Trial, m.Outcome
+    rows = session.execute(
+        select(t.campaign_id, t.policy, o.extra).join(o, t.outcome_id == o.id)
+        .where(t.campaign_id.in_(campaign_ids), t.binding.is_not(None),
+               ~t.binding.startswith(double_prefix))).all()
+    calls: dict[tuple[int, str], list[float]] = {}
+    for cid, policy, extra in rows:
+        calls.setdefault((cid, policy), []).extend((extra or {}).get("latency_ms", []))
+    return [PolicyCalls(cid, policy, tuple(values))
+            for (cid, policy), values in sorted(calls.items())]
+
+
+class ReportQueries:
+    """The store side of a report, bound to one open session: what `report.collect` and
+    `regress` call (they see these answers, never the session)."""
+
+    def __init__(self, session: Session) -> None:
+        self._session = session
+
+    def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]:
+        return campaigns(self._session, ids)
+
+    def counts(self, campaign_ids: list[int], *, stages: bool = True,
+               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
+        return aggregate(self._session, campaign_ids, stages=stages, paired=paired)
+
+    def artifacts(self, campaign_ids: list[int], limit: int) -> list[Artifact]:
+        return artifacts(self._session, campaign_ids, limit)
+
+    def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
+        return latency_calls(self._session, campaign_ids, double_prefix)

@@ -12,9 +12,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from evo0_eval.report.plots import figures
-from evo0_eval.report.render_html import render_html
-from tests.report.test_render import fixed_report
+from evo0_eval.report.render.html import render_html
+from evo0_eval.report.render.plots import figures
+from tests.report.render.test_render import fixed_report
 
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
                  if shutil.which(n)), None)

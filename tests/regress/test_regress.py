@@ -9,8 +9,9 @@ from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report import stats
 from evo0_eval.report.bulk import insert_campaign
 from evo0_eval.report.importer import validate_file
-from evo0_eval.report.regress import regress
+from evo0_eval.regress.check import regress
 from evo0_eval.store.db import open_store
+from evo0_eval.store.queries import ReportQueries
 from tests.conftest import cli, write
 from tests.report.conftest import invoke
 
@@ -66,7 +67,7 @@ def test_degraded_campaign_fails(ci_db):
     assert "DROPPED" in res.stdout and "1 cell(s) dropped significantly" in res.stdout
     store = open_store(ci_db)
     with store.session() as s:
-        result = regress(s, 1, 3)
+        result = regress(ReportQueries(s), 1, 3)
     assert [(r.task, r.policy) for r in result.dropped] == [("a", "evo0")]
     raw = [stats.one_sided_drop(GOOD[(r.task, r.policy)], 30, r.k_cand, 30) for r in result.rows]
     assert [r.p_value for r in result.rows] == pytest.approx([p for p, _ in raw])

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import IO
 
-from evo0_eval.report.layout import pct, pval
-from evo0_eval.report.regress import RegressResult
+from evo0_eval.report.render.layout import pct, pval
+from evo0_eval.regress.check import RegressResult
 
 
 def print_regress(result: RegressResult, out: IO[str]) -> None:

@@ -8,7 +8,8 @@ Boschloo's test treats the two arms as independent binomials with fixed trial nu
 2x2 table handed to scipy has one *column* per arm (scipy's convention); a row-per-arm table
 would condition on the success total instead and give a different (wrong) p-value.
 
-Ring-score statistics live in :mod:`evo0_eval.report.stats_rings` and are re-exported here.
+Ring-score statistics live in :mod:`evo0_eval.report.stats.rings`; what both share (the
+`Comparison` type, `MIN_N`, Holm) in :mod:`evo0_eval.report.stats.common`.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ import warnings
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-MIN_N = 5
-"""Arms with fewer trials than this get no p-value: too little data for a meaningful test."""
+from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
+from evo0_eval.report.stats.common import check_counts as _check_counts
 
 EXACT_MAX_N = 120
 """Largest ``n1 + n0`` for which Boschloo's exact test runs; above it the score test runs.
@@ -36,30 +37,11 @@ EXACT_TEST = "boschloo-exact two-sided"
 ASYMPTOTIC_TEST = "score z-test two-sided (asymptotic)"
 
 
-def insufficient(min_n: int = MIN_N) -> str:
-    """The ``test`` label of a cell that gets no p-value."""
-    return f"insufficient trials (n<{min_n})"
-
-
-@dataclass(frozen=True)
-class BinaryComparison:
-    diff: float
-    diff_ci_low: float
-    diff_ci_high: float
-    p_value: float | None
-    test: str
-
-
 @dataclass(frozen=True)
 class PooledResult:
     p_value: float | None
     test: str
     odds_ratio: float | None  # Mantel-Haenszel pooled odds ratio; None when not finite
-
-
-def _check_counts(k: int, n: int) -> None:
-    if not (0 <= k <= n):
-        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
 
 
 def wilson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
@@ -131,36 +113,16 @@ def _two_sided_p(k1: int, n1: int, k0: int, n0: int) -> tuple[float, str]:
     return _score_test(k1, n1, k0, n0, "two-sided"), ASYMPTOTIC_TEST
 
 
-def compare_binary(k1: int, n1: int, k0: int, n0: int, *, alpha: float = 0.05) -> BinaryComparison:
+def compare_binary(k1: int, n1: int, k0: int, n0: int, *, alpha: float = 0.05) -> Comparison:
     """Compared policy (k1/n1) vs baseline (k0/n0): difference, Newcombe CI, two-sided p."""
     _check_counts(k1, n1)
     _check_counts(k0, n0)
     diff = k1 / n1 - k0 / n0 if n1 and n0 else math.nan
     low, high = newcombe_diff_ci(k1, n1, k0, n0, alpha)
     if min(n1, n0) < MIN_N:
-        return BinaryComparison(diff, low, high, None, insufficient())
+        return Comparison(diff, low, high, None, insufficient())
     p, test = _two_sided_p(k1, n1, k0, n0)
-    return BinaryComparison(diff, low, high, p, test)
-
-
-def holm(p_values: list[float | None]) -> list[float | None]:
-    """Holm step-down adjustment over the non-None p-values; None (and nan) pass through.
-
-    The family is exactly the non-None entries, so callers decide (and report) what it covers.
-    """
-    idx = [i for i, p in enumerate(p_values) if p is not None and not math.isnan(p)]
-    out: list[float | None] = [None] * len(p_values)
-    if not idx:
-        return out
-    for i in idx:
-        if not 0.0 <= p_values[i] <= 1.0:  # type: ignore[operator]
-            raise ValueError(f"p-value out of [0, 1]: {p_values[i]}")
-    from statsmodels.stats.multitest import multipletests
-
-    adjusted = multipletests([p_values[i] for i in idx], method="holm")[1]
-    for i, p in zip(idx, adjusted):
-        out[i] = float(p)
-    return out
+    return Comparison(diff, low, high, p, test)
 
 
 def posterior_prob_better(k1: int, n1: int, k0: int, n0: int) -> float:
@@ -272,15 +234,3 @@ def consistency(k: int, n: int, k_ref: int, n_ref: int) -> tuple[float | None, s
 
     p = fisher_exact(_table(k, n, k_ref, n_ref), alternative="two-sided").pvalue
     return float(min(p, 1.0)), "fisher-exact two-sided"
-
-
-_RING_NAMES = {"RingComparison", "compare_rings", "ring_mean_ci"}
-
-
-def __getattr__(name: str) -> Any:
-    """Re-export the ring statistics lazily (avoids a circular import with stats_rings)."""
-    if name in _RING_NAMES:
-        from evo0_eval.report import stats_rings
-
-        return getattr(stats_rings, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

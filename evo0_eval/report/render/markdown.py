@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from evo0_eval.report.escape import md
-from evo0_eval.report.layout import Grid, GridCell
-from evo0_eval.report.layout_stats import provenance_grid, sections
+from evo0_eval.report.render.escape import md
+from evo0_eval.report.render.layout import Grid, GridCell
+from evo0_eval.report.render.sections import provenance_grid, sections
 from evo0_eval.report.model import Report
 
 

@@ -4,6 +4,7 @@ bold, counts visible, hostile text escaped in every format, plots written as PNG
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -16,14 +17,14 @@ import numpy as np
 import pytest
 
 from evo0_eval.protocol.schema import Protocol
-from evo0_eval.report.aggregate import CellCounts
-from evo0_eval.report.build import Part, build_report
-from evo0_eval.report.escape import csv_cell, csv_uncell, latex, md
-from evo0_eval.report.render_data import render_json, write_csv
-from evo0_eval.report.render_html import render_html, safe_href
-from evo0_eval.report.render_latex import render_latex
-from evo0_eval.report.render_md import render_markdown
-from evo0_eval.report.spec import table_info
+from evo0_eval.report.render.data import render_json, write_csv
+from evo0_eval.report.render.escape import csv_cell, csv_uncell, latex, md
+from evo0_eval.report.render.html import render_html, safe_href
+from evo0_eval.report.render.latex import render_latex
+from evo0_eval.report.render.markdown import render_markdown
+from evo0_eval.report.tables.build import Part, build_report
+from evo0_eval.report.tables.spec import table_info
+from evo0_eval.store.counts import Artifact, CellCounts
 
 GOLDEN = Path(__file__).with_name("golden")
 TASKS = Protocol.model_validate({
@@ -54,10 +55,8 @@ PROVENANCE = {"app_version": "test", "campaign_ids": [1, 2], "time_span": {"star
 
 
 def _cc(key, policy, n, k=0, invalid=0, hist=None, stages=None):
-    c = CellCounts(1, *key, policy, n=n, successes=k, invalid=invalid)
-    c.ring_hist = dict(hist or {})
-    c.stage_passes = dict(stages or {})
-    return c
+    return CellCounts(1, *key, policy, n=n, successes=k, invalid=invalid,
+                      ring_hist=dict(hist or {}), stage_passes=dict(stages or {}))
 
 
 def fixed_report(bindings: dict[str, str] | None = None):
@@ -80,19 +79,40 @@ def fixed_report(bindings: dict[str, str] | None = None):
         for counts in (a, b):
             for key, c in counts.items():
                 if key[-1] == policy:
-                    c.bindings.add(uri)
+                    counts[key] = dataclasses.replace(c, bindings=c.bindings | {uri})
     parts = [Part(table_info(TASKS, TASKS.name, 1), a), Part(table_info(CONDS, CONDS.name, 2), b)]
     report = build_report(parts, rng=np.random.default_rng(0))
     report.provenance = PROVENANCE
     return report
 
 
+UPDATE_GOLDEN = "EVO0_UPDATE_GOLDEN"
+
+
+def golden_update_requested(env: dict[str, str]) -> bool:
+    """Rewrite the golden files only when a person asks (EVO0_UPDATE_GOLDEN=1), never in CI:
+    a CI run that rewrote them would pass whatever the renderers now print."""
+    if env.get(UPDATE_GOLDEN) != "1":
+        return False
+    if env.get("CI", "").lower() in ("true", "1"):
+        raise RuntimeError(f"{UPDATE_GOLDEN}=1 is refused in CI (CI={env['CI']})")
+    return True
+
+
 def _golden(name: str, text: str) -> None:
     path = GOLDEN / name
-    if os.environ.get("UPDATE_GOLDEN"):
+    if golden_update_requested(dict(os.environ)):
         path.parent.mkdir(exist_ok=True)
         path.write_text(text)
-    assert text == path.read_text(), f"{name} changed; rerun with UPDATE_GOLDEN=1 if intended"
+    assert text == path.read_text(), f"{name} changed; rerun with {UPDATE_GOLDEN}=1 if intended"
+
+
+def test_golden_update_needs_the_flag_and_is_refused_in_ci():
+    assert not golden_update_requested({})
+    assert not golden_update_requested({"UPDATE_GOLDEN": "1"})  # the old name no longer writes
+    assert golden_update_requested({UPDATE_GOLDEN: "1"})
+    with pytest.raises(RuntimeError, match="refused in CI"):
+        golden_update_requested({UPDATE_GOLDEN: "1", "CI": "true"})
 
 
 def test_golden_markdown():
@@ -162,10 +182,8 @@ def test_hostile_text_in_every_format(tmp_path):
                          "policies": {"baseline": "pi0", "compare": ["evo0"]}, "blinding": True,
                          "tasks": [{"id": "t", "title": HOSTILE, "instruction": HOSTILE,
                                     "trials": 1, "score": "binary"}], "conditions": []}]
-    report.artifacts = [{"campaign": 1, "trial": 2, "task": "t", "condition": None, "level": None,
-                         "policy": "evo0", "status": "done", "artifact": "javascript:alert(1)"},
-                        {"campaign": 1, "trial": 3, "task": "t", "condition": None, "level": None,
-                         "policy": "evo0", "status": "done", "artifact": "videos/<x>.mp4"}]
+    report.artifacts = [Artifact(1, 2, "t", None, None, "evo0", "done", "javascript:alert(1)"),
+                        Artifact(1, 3, "t", None, None, "evo0", "done", "videos/<x>.mp4")]
     html = render_html(report)
     assert "<script" not in html.lower() and 'href="javascript' not in html
     assert "&lt;script&gt;" in html and 'href="videos/%3Cx%3E.mp4"' in html
@@ -186,7 +204,7 @@ def test_hostile_text_in_every_format(tmp_path):
 def test_terminal_shows_markup_literally():
     from rich.console import Console
 
-    from evo0_eval.report.render_rich import render_terminal
+    from evo0_eval.report.render.terminal import render_terminal
 
     report = fixed_report({"evo0": "scripted:[bold red]x[/]"})
     console = Console(file=io.StringIO(), width=200, record=True)
@@ -195,7 +213,7 @@ def test_terminal_shows_markup_literally():
 
 
 def test_plots_png_and_svg(tmp_path):
-    from evo0_eval.report.plots import figures, save_figures
+    from evo0_eval.report.render.plots import figures, save_figures
 
     figs = figures(fixed_report())
     names = {(t, n) for t, n, _ in figs}
@@ -225,3 +243,17 @@ def test_plots_survive_all_or_nothing_cells(tmp_path):
     r = invoke("report", "--db", db, "--format", "html", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert list(tmp_path.glob("*.html"))
+
+
+def test_artifact_links_are_computed_without_changing_the_report(tmp_path):
+    """Links relative to the output folder are made while rendering; the report's artifact
+    rows stay as stored (a second render to another folder gets its own links)."""
+    report = fixed_report()
+    report.artifacts = [Artifact(1, 2, "t", None, None, "evo0", "done", "videos/a.mp4")]
+    before = list(report.artifacts)
+    out = tmp_path / "reports" / "html"
+    out.mkdir(parents=True)
+    html = render_html(report, out_dir=out)
+    rel = os.path.relpath(Path("videos/a.mp4").resolve(), out.resolve())
+    assert f'href="{rel}"' in html and report.artifacts == before
+    assert 'href="videos/a.mp4"' in render_html(report)  # no folder: the stored path

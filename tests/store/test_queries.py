@@ -1,5 +1,6 @@
-"""SQL aggregation: counts equal a recount of the ORM rows, only current outcomes count,
-invalid and pending trials are apart, and the work is a fixed number of GROUP BY queries."""
+"""The report's reads (`store.queries`): counts equal a recount of the ORM rows, only current
+outcomes count, invalid and pending trials are apart, the work is a fixed number of GROUP BY
+queries on the caller's session (no second connection, no thread), and the answers are frozen."""
 
 from __future__ import annotations
 
@@ -10,14 +11,14 @@ import pytest
 from sqlalchemy import event, select
 
 from evo0_eval.report import stats
-from evo0_eval.report.aggregate import aggregate, by_campaign
-from evo0_eval.report.collect import collect_report, resolve_campaigns
+from evo0_eval.report.collect import collect_report
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
 from evo0_eval.store.db import open_store
+from evo0_eval.store.queries import ReportQueries, aggregate
 from tests.conftest import PROTOCOLS
-from tests.report.conftest import PAPER, RINGS, record_all
+from tests.report.conftest import PAPER, RINGS, paper_db, record_all  # noqa: F401
 
 
 def _messy_outcome(t):
@@ -69,7 +70,7 @@ def test_counts_equal_orm_recount(messy_db):
     with store.session() as s:
         agg = aggregate(s, [1], stages=True, paired={1: ("pi0", ["evo0"])})
         n, k, inv, pend, stages = _orm_recount(s, 1)
-    cells = by_campaign(agg)[1]
+    cells = agg.of_campaign(1)
     assert {key: c.n for key, c in cells.items() if c.n} == dict(n)
     assert {key: c.successes for key, c in cells.items() if c.successes} == {x: v for x, v in k.items() if v}
     assert {key: c.invalid for key, c in cells.items() if c.invalid} == dict(inv)
@@ -105,7 +106,7 @@ def test_paired_counts_and_mcnemar(paper_db):
     store = open_store(paper_db)
     with store.session() as s:
         agg = aggregate(s, [1], stages=False, paired={1: ("pi0", ["evo0"])})
-        report = collect_report(s, resolve_campaigns(s, [1]), baseline=None,
+        report = collect_report(ReportQueries(s), ReportQueries(s).campaigns([1]), baseline=None,
                                 rng=np.random.default_rng(0))
     # successes at the first k initial conditions: pairs are nested, discordant = k1 - k0
     assert agg.pairs[(1, "peg_in_hole", None, None, "evo0", "pi0")] == (3, 7, 0, 5)
@@ -119,7 +120,7 @@ def test_paired_counts_and_mcnemar(paper_db):
 def test_report_values_from_sql(paper_db):
     store = open_store(paper_db)
     with store.session() as s:
-        report = collect_report(s, resolve_campaigns(s, None), baseline=None,
+        report = collect_report(ReportQueries(s), ReportQueries(s).campaigns(None), baseline=None,
                                 rng=np.random.default_rng(0))
     idx = report.index()
     for task, counts in PAPER.items():
@@ -138,7 +139,7 @@ def test_report_values_from_sql(paper_db):
 def test_labels_mark_test_doubles(messy_db):
     store = open_store(messy_db)
     with store.session() as s:
-        report = collect_report(s, resolve_campaigns(s, None), baseline=None,
+        report = collect_report(ReportQueries(s), ReportQueries(s).campaigns(None), baseline=None,
                                 rng=np.random.default_rng(0))
     info = report.tables[0]
     assert info.labels == {"pi0": "pi0 ← scripted:noisy", "evo0": "evo0"}
@@ -148,7 +149,7 @@ def test_labels_mark_test_doubles(messy_db):
 
 def test_large_ring_cells_use_the_histogram_path():
     """Above the bootstrap size the ring statistics come from the histogram (no O(n^2))."""
-    from evo0_eval.report import ring_large
+    from evo0_eval.report.stats import rings_large as ring_large
 
     hist1, hist0 = {5: 900, 3: 700, 0: 400}, {5: 600, 3: 800, 0: 600}
     mean, low, high = ring_large.mean_ci(hist1)
@@ -162,3 +163,30 @@ def test_large_ring_cells_use_the_histogram_path():
     y = np.repeat([5, 3, 0], [600, 800, 600])
     assert res.p_value == pytest.approx(brunnermunzel(x, y).pvalue)
     assert res.diff == pytest.approx(x.mean() - y.mean()) and res.diff_ci_low < res.diff < res.diff_ci_high
+
+
+def test_answers_are_frozen_and_hold_no_session(messy_db):
+    import dataclasses
+
+    store = open_store(messy_db)
+    with store.session() as s:
+        agg = ReportQueries(s).counts([1], stages=True)
+        camp = ReportQueries(s).campaigns([1])[0]
+    store.close()
+    cell = next(iter(agg.cells.values()))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cell.n = 0  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        cell.ring_hist[0] = 1  # type: ignore[index]
+    assert camp.protocol.name == "evo0-robustness" and camp.id == 1  # usable after the session
+
+
+def test_one_connection_for_the_whole_aggregate(paper_db):
+    """The stage GROUP BY runs on the caller's connection: no pool checkout beside it."""
+    store = open_store(paper_db)
+    checkouts: list[object] = []
+    event.listen(store.engine, "checkout", lambda *a: checkouts.append(a[0]))
+    with store.session() as s:
+        aggregate(s, [1], stages=True, paired={1: ("pi0", ["evo0"])})
+    store.close()
+    assert len(checkouts) == 1

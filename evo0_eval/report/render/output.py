@@ -37,11 +37,11 @@ def prepare_out(out: str | None, fmt: str) -> Path | None:
 
 def render_text(report: Report, fmt: str) -> str:
     if fmt == "json":
-        from evo0_eval.report.render_data import render_json
+        from evo0_eval.report.render.data import render_json
 
         return render_json(report)
     if fmt == "latex":
-        from evo0_eval.report.render_latex import render_latex
+        from evo0_eval.report.render.latex import render_latex
 
         return render_latex(report)
     raise ValueError(fmt)
@@ -53,7 +53,7 @@ def write_report(report: Report, fmt: str, folder: Path | None, stdout: IO[str],
     if fmt == "table":
         return _table(report, folder, stdout, stem)
     if fmt == "csv":
-        from evo0_eval.report.render_data import write_csv
+        from evo0_eval.report.render.data import write_csv
 
         return write_csv(report, folder, stem)  # prepare_out refused stdout
     if fmt in ("md", "html"):
@@ -70,7 +70,7 @@ def write_report(report: Report, fmt: str, folder: Path | None, stdout: IO[str],
 def _table(report: Report, folder: Path | None, stdout: IO[str], stem: str) -> list[Path]:
     from rich.console import Console
 
-    from evo0_eval.report.render_rich import render_terminal
+    from evo0_eval.report.render.terminal import render_terminal
 
     tty = getattr(stdout, "isatty", lambda: False)()
     console = Console(file=stdout, record=folder is not None, width=None if tty else 160)
@@ -84,7 +84,7 @@ def _table(report: Report, folder: Path | None, stdout: IO[str], stem: str) -> l
 
 def _with_plots(report: Report, fmt: str, folder: Path | None, stdout: IO[str], stem: str,
                 plots: bool) -> list[Path]:
-    from evo0_eval.report import plots as plotting
+    from evo0_eval.report.render import plots as plotting
 
     figs = plotting.figures(report) if plots else []
     written: list[Path] = []
@@ -95,30 +95,19 @@ def _with_plots(report: Report, fmt: str, folder: Path | None, stdout: IO[str], 
             written.extend(paths)
             rel[table] = [f"{PLOT_DIR}/{p.name}" for p in paths if p.suffix == ".png"]
     if fmt == "md":
-        from evo0_eval.report.render_md import render_markdown
+        from evo0_eval.report.render.markdown import render_markdown
 
         text = render_markdown(report, rel)
     else:
-        from evo0_eval.report.render_html import render_html
+        from evo0_eval.report.render.html import render_html
 
-        if folder is not None:
-            relink_artifacts(report, folder)
-        text = render_html(report, figs)
+        text = render_html(report, figs, out_dir=folder)
     if folder is None:
         stdout.write(text)
         return written
     path = folder / f"{stem}.{SINGLE_FILE[fmt]}"
     _atomic_write(path, text)
     return [path, *written]
-
-
-def relink_artifacts(report: Report, folder: Path) -> None:
-    """Stored artifact paths are relative to where the run happened (the working directory);
-    links in a report written to `folder` must be relative to that folder."""
-    for a in report.artifacts:
-        target = str(a["artifact"])
-        if "://" not in target and not Path(target).is_absolute():
-            a["href"] = os.path.relpath(Path(target).resolve(), folder.resolve())
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from evo0_eval.report.layout import cell_name
+from evo0_eval.report.render.layout import cell_name
 from evo0_eval.report.model import Column, Report, TableInfo
 
 FORMATS = ("png", "svg")

@@ -1,6 +1,6 @@
 """Ring-score statistics straight from a histogram, for cells too large to bootstrap.
 
-The bootstrap in `stats_rings` (BCa needs a jackknife, O(n^2)) is right for the paper's
+The bootstrap in `stats.rings` (BCa needs a jackknife, O(n^2)) is right for the paper's
 15-trial cells but takes seconds above ~1,000 trials per arm. There the mean is close to
 normal, so t intervals (scipy: one-sample t for the mean, Welch for the difference) are
 honest; the comparison keeps Brunner-Munzel (scipy, O(n log n)) and says when it falls back.
@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 import warnings
 
-from evo0_eval.report.stats import MIN_N, insufficient
-from evo0_eval.report.stats_rings import ALL_EQUAL_TEST, BM_TEST, RingComparison
+from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
+from evo0_eval.report.stats.rings import ALL_EQUAL_TEST, BM_TEST
 
 BOOTSTRAP_MAX_N = 1000
 """Per-arm trials up to which ring intervals are bootstrapped (measured: ~50 ms per
@@ -38,7 +38,7 @@ def mean_ci(hist: dict[int, int], alpha: float = 0.05) -> tuple[float, float, fl
     return float(x.mean()), float(ci.low), float(ci.high)
 
 
-def compare(hist1: dict[int, int], hist0: dict[int, int], alpha: float = 0.05) -> RingComparison:
+def compare(hist1: dict[int, int], hist0: dict[int, int], alpha: float = 0.05) -> Comparison:
     """Compared (1) vs baseline (0): mean difference with a Welch interval, Brunner-Munzel p."""
     from scipy.stats import brunnermunzel, ttest_ind
 
@@ -50,12 +50,12 @@ def compare(hist1: dict[int, int], hist0: dict[int, int], alpha: float = 0.05) -
         ci = welch.confidence_interval(1 - alpha)
     low, high = float(ci.low), float(ci.high)
     if min(x.size, y.size) < MIN_N:
-        return RingComparison(diff, low, high, None, insufficient())
+        return Comparison(diff, low, high, None, insufficient())
     if len(set(hist1) | set(hist0)) == 1:
-        return RingComparison(diff, diff, diff, 1.0, ALL_EQUAL_TEST)
+        return Comparison(diff, diff, diff, 1.0, ALL_EQUAL_TEST)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = brunnermunzel(x, y, alternative="two-sided", distribution="t").pvalue
     if math.isfinite(p):
-        return RingComparison(diff, low, high, float(p), BM_TEST)
-    return RingComparison(diff, low, high, float(welch.pvalue), WELCH_TEST)
+        return Comparison(diff, low, high, float(p), BM_TEST)
+    return Comparison(diff, low, high, float(welch.pvalue), WELCH_TEST)

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from evo0_eval.report.stats import MIN_N, insufficient
+from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
 
 BM_TEST = "brunner-munzel two-sided (t approximation)"
 PERMUTATION_RESAMPLES = 9999
@@ -22,15 +21,6 @@ PERMUTATION_TEST = (
     "(brunner-munzel undefined: no within-group spread)"
 )
 ALL_EQUAL_TEST = "no test: all scores equal (p = 1)"
-
-
-@dataclass(frozen=True)
-class RingComparison:
-    diff: float
-    diff_ci_low: float
-    diff_ci_high: float
-    p_value: float | None
-    test: str
 
 
 def _bootstrap_ci(
@@ -142,7 +132,7 @@ def compare_rings(
     rng: Any,
     n_resamples: int = 2000,
     alpha: float = 0.05,
-) -> RingComparison:
+) -> Comparison:
     """Compared policy's ring scores (1) vs the baseline's (0).
 
     diff = mean1 - mean0 with a bootstrap interval; two-sided Brunner-Munzel p. When the
@@ -156,6 +146,6 @@ def compare_rings(
     diff = float(x.mean() - y.mean()) if x.size and y.size else math.nan
     low, high = _diff_ci(x, y, rng, n_resamples, alpha)
     if min(x.size, y.size) < MIN_N:
-        return RingComparison(diff, low, high, None, insufficient())
+        return Comparison(diff, low, high, None, insufficient())
     p, test = _ring_p(x, y, rng)
-    return RingComparison(diff, low, high, p, test)
+    return Comparison(diff, low, high, p, test)

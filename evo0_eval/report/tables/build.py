@@ -1,7 +1,7 @@
 """Counts + table layout -> a `Report`: intervals per cell, comparisons vs the baseline with
 Holm within each table, one pooled stratified test per table, the descriptive Average.
 
-Every number comes from `stats` / `stats_rings` (scipy, statsmodels). The Holm family of a
+Every number comes from `report.stats` (scipy, statsmodels). The Holm family of a
 table is every comparison in it that has a p-value (binary, staged and ring cells alike);
 `TableInfo.holm_family` names them, because whether a claim survives depends on the family.
 """
@@ -12,11 +12,12 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from evo0_eval.report import ring_large, stats
-from evo0_eval.report.aggregate import CellCounts
+from evo0_eval.report import stats
+from evo0_eval.report.stats import rings_large
 from evo0_eval.report.model import (
     AverageRow, CellRow, Column, ComparisonRow, Distribution, PooledRow, Report, TableInfo,
 )
+from evo0_eval.store.counts import CellCounts
 
 DOUBLE_PREFIX = "scripted:"
 MEAN_ONLY = "published mean only (no per-trial scores)"
@@ -116,8 +117,8 @@ def _binary_row(base: dict, metric: str, k: int, n: int, note: str) -> CellRow:
 
 def _ring_mean(hist: dict[int, int], rng: Any) -> tuple[float, float, float]:
     n = sum(hist.values())
-    if n > ring_large.BOOTSTRAP_MAX_N:
-        return ring_large.mean_ci(hist)
+    if n > rings_large.BOOTSTRAP_MAX_N:
+        return rings_large.mean_ci(hist)
     return stats.ring_mean_ci(_expand(hist), rng=rng)
 
 
@@ -167,10 +168,10 @@ def _ring_comparison(info: TableInfo, col: Column, policy: str, counts: dict,
     c0 = counts.get((*col.key, info.baseline)) or CellCounts(0, *col.key, info.baseline)
     h1, h0 = c1.ring_hist, c0.ring_hist
     if not (h1 or h0) and c1.published_mean is not None and c0.published_mean is not None:
-        res = stats.RingComparison(c1.published_mean - c0.published_mean, math.nan, math.nan,
+        res = stats.Comparison(c1.published_mean - c0.published_mean, math.nan, math.nan,
                                    None, "no test: " + MEAN_ONLY)
-    elif h1 and h0 and max(c1.n, c0.n) > ring_large.BOOTSTRAP_MAX_N:
-        res = ring_large.compare(h1, h0)
+    elif h1 and h0 and max(c1.n, c0.n) > rings_large.BOOTSTRAP_MAX_N:
+        res = rings_large.compare(h1, h0)
     else:
         res = stats.compare_rings(_expand(h1), _expand(h0), rng=rng)
     return ComparisonRow(

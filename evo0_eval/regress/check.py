@@ -1,23 +1,20 @@
 """`regress`: did the candidate campaign get worse than the baseline campaign?
 
 Per cell and policy present in both campaigns, a one-sided exact test of a drop in success
-rate (`stats.one_sided_drop`), Holm-adjusted over every tested cell; a cell "dropped" when its
+rate (`report.stats.one_sided_drop`), Holm-adjusted over every tested cell; a cell "dropped" when its
 adjusted p is below alpha. For a lab's CI of its own policies.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-
-from sqlalchemy.orm import Session
+from typing import Protocol
 
 from evo0_eval.errors import UserError
 from evo0_eval.report import stats
-from evo0_eval.report.aggregate import aggregate, by_campaign
-from evo0_eval.report.build import policy_labels
-from evo0_eval.report.spec import column
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
+from evo0_eval.report.tables.build import policy_labels
+from evo0_eval.report.tables.spec import column
+from evo0_eval.store.counts import Aggregates, CampaignRecord
 
 
 @dataclass(frozen=True)
@@ -51,24 +48,31 @@ class RegressResult:
         return [r for r in self.rows if r.dropped]
 
 
-def _cells(camp: m.Campaign) -> dict[tuple, object]:
-    return {c.key: column(c) for c in repo.campaign_protocol(camp).cells()}
+class RegressSource(Protocol):
+    """The reads `regress` makes (see `store.queries.ReportQueries`)."""
+
+    def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]: ...
+
+    def counts(self, campaign_ids: list[int], *, stages: bool = True,
+               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates: ...
 
 
-def regress(session: Session, baseline_id: int, candidate_id: int,
+def _cells(camp: CampaignRecord) -> dict[tuple, object]:
+    return {c.key: column(c) for c in camp.protocol.cells()}
+
+
+def regress(source: RegressSource, baseline_id: int, candidate_id: int,
             alpha: float = 0.05) -> RegressResult:
     if not 0 < alpha < 1:
         raise UserError(f"alpha must be between 0 and 1, not {alpha}", location="--alpha")
     if baseline_id == candidate_id:
         raise UserError("baseline and candidate are the same campaign", location="--candidate")
-    base = repo.get_campaign(session, baseline_id)
-    cand = repo.get_campaign(session, candidate_id)
+    base, cand = source.campaigns([baseline_id, candidate_id])
     base_cols, cand_cols = _cells(base), _cells(cand)
-    agg = aggregate(session, [base.id, cand.id], stages=False)
-    counts = by_campaign(agg)
+    agg = source.counts([base.id, cand.id], stages=False)
+    counts = {cid: agg.of_campaign(cid) for cid in (base.id, cand.id)}
     result = RegressResult(base.id, cand.id, alpha)
-    policies = list(dict.fromkeys(
-        [*repo.campaign_protocol(base).policies.all, *repo.campaign_protocol(cand).policies.all]))
+    policies = list(dict.fromkeys([*base.protocol.policies.all, *cand.protocol.policies.all]))
     raw: list[tuple] = []
     for key, col in base_cols.items():
         if key not in cand_cols:

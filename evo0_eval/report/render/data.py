@@ -7,7 +7,7 @@ import csv
 import json
 from pathlib import Path
 
-from evo0_eval.report.escape import csv_cell
+from evo0_eval.report.render.escape import csv_cell
 from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, Report
 
 CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max", "max_score",

@@ -7,10 +7,10 @@ from dataclasses import replace
 from typing import Any
 
 from evo0_eval.report import stats
-from evo0_eval.report.aggregate import CellCounts
-from evo0_eval.report.build import MEAN_ONLY, Part, build_report
 from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
-from evo0_eval.report.reference import Reference, Table, reference_rows
+from evo0_eval.report.tables.build import MEAN_ONLY, Part, build_report
+from evo0_eval.report.tables.reference import Reference, Table, reference_rows
+from evo0_eval.store.counts import CellCounts, frozen_map
 
 
 def _columns(table: Table) -> list[Column]:
@@ -30,16 +30,26 @@ def _columns(table: Table) -> list[Column]:
 
 
 def _counts(table: Table) -> dict[tuple, CellCounts]:
+    """Published counts as the store's count type (campaign 0), so they run the same code."""
     out: dict[tuple, CellCounts] = {}
     for col in _columns(table):
-        for i, e in enumerate(x for x in table.entries if (x.task, x.condition, x.level) == col.key):
-            for policy, res in e.results.items():
-                cc = out.setdefault((*col.key, policy), CellCounts(0, *col.key, policy, n=res.n))
-                if e.metric == "score":
-                    cc.published_mean = res.mean
+        entries = [x for x in table.entries if (x.task, x.condition, x.level) == col.key]
+        for policy in dict.fromkeys(p for e in entries for p in e.results):
+            n, mean, passes = 0, None, {}
+            for i, e in enumerate(entries):
+                res = e.results.get(policy)
+                if res is None:
                     continue
-                cc.stage_passes[i] = (e.metric, res.k)
-                cc.successes = res.k  # the last metric of a cell is its overall success
+                n = n or res.n
+                if e.metric == "score":
+                    mean = res.mean
+                else:
+                    passes[i] = (e.metric, res.k)
+            # the last metric of a cell is its overall success
+            successes = passes[max(passes)][1] if passes else 0
+            out[(*col.key, policy)] = CellCounts(
+                0, *col.key, policy, n=n, successes=successes,
+                stage_passes=frozen_map(passes), published_mean=mean)
     return out
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from evo0_eval.report.layout import Grid
-from evo0_eval.report.layout_stats import provenance_grid, sections
+from evo0_eval.report.render.layout import Grid
+from evo0_eval.report.render.sections import provenance_grid, sections
 from evo0_eval.report.model import Report
 
 

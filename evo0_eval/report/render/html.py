@@ -4,12 +4,14 @@ script; all user text goes through `html.escape`."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 from urllib.parse import quote, urlsplit
 
-from evo0_eval.report.escape import html_text as esc
-from evo0_eval.report.layout import Grid, GridCell
-from evo0_eval.report.layout_stats import provenance_grid, sections
+from evo0_eval.report.render.escape import html_text as esc
+from evo0_eval.report.render.layout import Grid, GridCell
+from evo0_eval.report.render.sections import provenance_grid, sections
 from evo0_eval.report.model import Report
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
@@ -85,25 +87,35 @@ def _protocols(report: Report) -> str:
     return "\n".join(out)
 
 
-def _artifacts(report: Report) -> str:
+def artifact_target(artifact: str, out_dir: Path | None) -> str:
+    """Stored artifact paths are relative to where the run happened (the working directory);
+    a link in a report written to `out_dir` must be relative to that folder. Computed here,
+    per render: the report's artifact rows are never changed."""
+    if out_dir is None or "://" in artifact or Path(artifact).is_absolute():
+        return artifact
+    return os.path.relpath(Path(artifact).resolve(), out_dir.resolve())
+
+
+def _artifacts(report: Report, out_dir: Path | None) -> str:
     if not report.artifacts:
         return ""
     rows = []
     for a in report.artifacts:
-        href = safe_href(str(a.get("href") or a["artifact"]))
-        link = (f'<a href="{esc(href)}">{esc(a["artifact"])}</a>' if href
-                else esc(a["artifact"]))
-        where = " / ".join(str(x) for x in (a["task"], a["condition"], a["level"]) if x)
-        rows.append(f"<tr><td>{esc(a['campaign'])}</td><td>{esc(a['trial'])}</td>"
-                    f"<td>{esc(where)}</td><td>{esc(a['policy'])}</td>"
-                    f"<td>{esc(a['status'])}</td><td>{link}</td></tr>")
+        href = safe_href(artifact_target(str(a.artifact), out_dir))
+        link = f'<a href="{esc(href)}">{esc(a.artifact)}</a>' if href else esc(a.artifact)
+        where = " / ".join(str(x) for x in (a.task, a.condition, a.level) if x)
+        rows.append(f"<tr><td>{esc(a.campaign)}</td><td>{esc(a.trial)}</td>"
+                    f"<td>{esc(where)}</td><td>{esc(a.policy)}</td>"
+                    f"<td>{esc(a.status)}</td><td>{link}</td></tr>")
     return ("<h2>Trial videos</h2><table><tr><th>Campaign</th><th>Trial</th><th>Cell</th>"
             "<th>Policy</th><th>Status</th><th>Video</th></tr>" + "".join(rows) + "</table>")
 
 
-def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = None) -> str:
-    """`figures`: (table, plot name, matplotlib figure), inlined as SVG data URIs."""
-    from evo0_eval.report.plots import data_uri
+def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = None,
+                out_dir: Path | None = None) -> str:
+    """`figures`: (table, plot name, matplotlib figure), inlined as SVG data URIs; `out_dir`:
+    the folder the file goes to (artifact links are made relative to it)."""
+    from evo0_eval.report.render.plots import data_uri
 
     body = ["<h1>evo0-eval report</h1>"]
     if report.empty:
@@ -123,7 +135,7 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
         body.append("</section>")
     body.append("<h2>Protocols</h2>" + _protocols(report))
     body.append("<h2>Provenance</h2>" + grid_html(provenance_grid(report)))
-    body.append(_artifacts(report))
+    body.append(_artifacts(report, out_dir))
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
             f"<title>evo0-eval report</title><style>{STYLE}</style></head><body>\n"

@@ -1,0 +1,118 @@
+"""What the store's report queries return: plain, frozen counts (no Session, no ORM row, no
+SQLAlchemy import), so `report/` builds statistics from data it cannot write back through.
+
+`queries.py` fills these; `report/` and `regress/` only read them. Reference data (published
+counts) is expressed in the same types, so a paper's table and a campaign run the same code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import datetime
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+if TYPE_CHECKING:
+    from evo0_eval.protocol.schema import Protocol
+
+Key = tuple[int, str, str | None, str | None, str]  # campaign, task, condition, level, policy
+CellKeyPolicy = tuple[str, str | None, str | None, str]  # task, condition, level, policy
+
+_EMPTY: Mapping = MappingProxyType({})
+
+
+@dataclass(frozen=True)
+class CellCounts:
+    """One cell and policy of one campaign."""
+
+    campaign_id: int
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+    n: int = 0  # done trials with a current outcome
+    successes: int = 0
+    invalid: int = 0
+    pending: int = 0
+    stage_passes: Mapping[int, tuple[str, int]] = field(default_factory=lambda: _EMPTY)  # position -> (stage, passes)
+    ring_hist: Mapping[int, int] = field(default_factory=lambda: _EMPTY)  # score -> trials
+    bindings: frozenset[str] = frozenset()
+    published_mean: float | None = None  # reference data: a ring mean without the scores
+
+    @property
+    def key(self) -> Key:
+        return (self.campaign_id, self.task, self.condition, self.level, self.policy)
+
+
+@dataclass(frozen=True)
+class CampaignSpan:
+    """Per campaign: who scored, when, and how many trials are in each state."""
+
+    operators: frozenset[str] = frozenset()
+    first: datetime | None = None
+    last: datetime | None = None
+    done: int = 0
+    invalid: int = 0
+    pending: int = 0
+
+
+Pairs = tuple[int, int, int, int]  # (both, only policy, only baseline, neither)
+
+
+@dataclass(frozen=True)
+class Aggregates:
+    cells: Mapping[Key, CellCounts] = field(default_factory=dict)
+    spans: Mapping[int, CampaignSpan] = field(default_factory=dict)
+    # (campaign, task, condition, level, policy, baseline) -> Pairs
+    pairs: Mapping[tuple, Pairs] = field(default_factory=dict)
+    paired_skipped: frozenset[int] = frozenset()
+
+    def of_campaign(self, campaign_id: int) -> dict[CellKeyPolicy, CellCounts]:
+        """The campaign's cell counts keyed by (task, condition, level, policy)."""
+        return {k[1:]: c for k, c in self.cells.items() if k[0] == campaign_id}
+
+    def pairs_of(self, campaign_id: int) -> dict[tuple, Pairs]:
+        return {k[1:]: v for k, v in self.pairs.items() if k[0] == campaign_id}
+
+
+@dataclass(frozen=True)
+class CampaignRecord:
+    """A campaign as reports need it: its pinned protocol and provenance fields."""
+
+    id: int
+    protocol: "Protocol"
+    protocol_name: str
+    protocol_version: str
+    protocol_sha256: str
+    protocol_path: str | None
+    app_version: str
+    backend: str
+    seed: int
+    created_at: datetime | None
+    finished_at: datetime | None
+
+
+class Artifact(NamedTuple):
+    """A trial with a stored video or log (the HTML report links them)."""
+
+    campaign: int
+    trial: int
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+    status: str
+    artifact: str
+
+
+class PolicyCalls(NamedTuple):
+    """Every recorded per-call latency of one policy in one campaign, in milliseconds."""
+
+    campaign_id: int
+    policy: str
+    latency_ms: tuple[float, ...]
+
+
+def frozen_map(d: dict[Any, Any]) -> Mapping[Any, Any]:
+    return MappingProxyType(dict(d))
