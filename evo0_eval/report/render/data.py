@@ -7,7 +7,7 @@ import csv
 import json
 from pathlib import Path
 
-from evo0_eval.report.render.escape import csv_cell
+from evo0_eval.report.render.escape import csv_text
 from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, Report
 
 CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max", "max_score",
@@ -44,7 +44,7 @@ def _value(v: object) -> object:
         return ""
     if isinstance(v, bool):
         return "true" if v else "false"
-    return csv_cell(v)
+    return csv_text(v)
 
 
 def write_csv(report: Report, out: Path, stem: str = "report") -> list[Path]:

@@ -1,5 +1,7 @@
 """Escaping for every output format. Notes, tags, names and bindings are user text: they
-must show literally, never run as markup, LaTeX or a spreadsheet formula."""
+must show literally, never run as markup, LaTeX, a spreadsheet formula or a terminal control
+sequence. Every format first makes control characters visible (`controls`): a raw ESC would
+let an OSC/CSI sequence retitle, hide or rewrite a terminal, and U+001B stops pdflatex."""
 
 from __future__ import annotations
 
@@ -20,11 +22,22 @@ _LATEX = {
 
 CSV_TRIGGERS = ("=", "+", "-", "@", "\t", "\r")
 
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+"""C0 controls except tab and newline, DEL and the C1 controls (U+0080-U+009F, which some
+terminals read as CSI/OSC introducers like ESC [ and ESC ])."""
+
+
+def controls(text: object) -> str:
+    """`text` with each control character shown as `\\xNN` (ESC -> `\\x1b`); a CR LF pair
+    or a lone CR becomes a newline, which each format then handles as its own line break."""
+    s = str(text).replace("\r\n", "\n").replace("\r", "\n")
+    return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", s)
+
 
 def md(text: object) -> str:
     """Literal text inside a Markdown table cell: HTML entities, the inline-markup characters
     escaped (with `[` escaped no link can form), no line breaks (a newline ends the row)."""
-    s = html.escape(str(text), quote=False)
+    s = html.escape(controls(text), quote=False)
     s = _MD_SPECIAL.sub(r"\\\1", s)
     return s.replace("\r", " ").replace("\n", " ")
 
@@ -33,7 +46,7 @@ def latex(text: object) -> str:
     """Literal text for pdflatex: specials escaped, a few symbols mapped, accents stripped
     and any other non-ASCII character shown as '?' (pdflatex cannot typeset it reliably)."""
     out = []
-    for ch in str(text).replace("\r", " ").replace("\n", " "):
+    for ch in controls(text).replace("\n", " "):
         if ch in _LATEX:
             out.append(_LATEX[ch])
         elif ord(ch) < 128:
@@ -45,7 +58,13 @@ def latex(text: object) -> str:
 
 
 def html_text(text: object) -> str:
-    return html.escape(str(text), quote=True)
+    return html.escape(controls(text), quote=True)
+
+
+def csv_text(value: object) -> object:
+    """A report CSV cell: control characters visible, then formula-neutralised. (The trial
+    export keeps text as stored and uses `csv_cell` alone, so `import` reads it back.)"""
+    return csv_cell(controls(value)) if isinstance(value, str) else value
 
 
 def csv_cell(value: object) -> object:
