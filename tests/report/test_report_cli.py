@@ -5,17 +5,50 @@ from __future__ import annotations
 
 import json
 import os
+import re
+from pathlib import Path
 
 import pytest
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report import stats
-from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS
 from evo0_eval.store import repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, cli
 from tests.report.conftest import invoke
 from tests.report.conftest import PAPER
+
+
+README = Path(__file__).resolve().parents[2] / "README.md"
+ROW_KINDS = {"ring": ("metric", "score")}  # "... on ring rows": the rows whose metric is score
+
+
+def documented_contract() -> dict[str, tuple[set[str], dict[str, tuple[str, str]]]]:
+    """The JSON contract as the README states it (not as the serialisers define it): per
+    top-level key, the keys every row has and the keys only some rows have (`x` on ring rows).
+    Asides between em dashes list values, not keys, and are dropped."""
+    text = README.read_text(encoding="utf-8")
+    start = text.index("The JSON contract (`--format json`)")
+    para = " ".join(text[start:text.index("\n\n", start)].split())
+    out = {}
+    for name, inner in re.findall(r"`(\w+)` \(([^()]*)\)", para):
+        inner = re.sub(r"—[^—]*—", "", inner)
+        if "`" not in inner:  # prose (provenance): only the key itself is contract
+            out[name] = (set(), {})
+            continue
+        only = {k: ROW_KINDS[kind] for k, kind in re.findall(r"`(\w+)` on (\w+) rows", inner)}
+        keys = set(re.findall(r"`(\w+)`", inner)) - only.keys()
+        out[name] = (keys, only)
+    return out
+
+
+def test_readme_contract_parses():
+    contract = documented_contract()
+    assert set(contract) == {"cells", "comparisons", "pooled", "provenance"}
+    assert {"table", "metric", "value", "ci_low", "ci_high"} <= contract["cells"][0]
+    assert "success" not in contract["cells"][0]  # a value in an aside, not a key
+    assert contract["cells"][1] == {"percent_of_max": ("metric", "score")}
+    assert {"p_adjusted", "diff_ci_high", "test"} <= contract["comparisons"][0]
 
 
 def _json(db: str, *extra: str) -> dict:
@@ -26,10 +59,15 @@ def _json(db: str, *extra: str) -> dict:
 
 def test_json_contract_on_the_paper_campaign(paper_db):
     data = _json(paper_db)
-    assert {"cells", "comparisons", "pooled", "provenance"} <= data.keys()
-    assert all(set(CELL_KEYS) <= c.keys() for c in data["cells"])
-    assert all(set(COMPARISON_KEYS) <= c.keys() for c in data["comparisons"])
-    assert all(set(POOLED_KEYS) <= p.keys() for p in data["pooled"])
+    contract = documented_contract()
+    assert set(contract) <= data.keys()
+    for name, (keys, only) in contract.items():
+        rows = data[name] if isinstance(data[name], list) else []
+        assert rows or name == "provenance", name
+        for row in rows:
+            assert keys <= row.keys(), (name, keys - row.keys())
+            for key, (field, value) in only.items():
+                assert (key in row) == (row[field] == value), (name, key, row)
     peg = {c["policy"]: c for c in data["cells"] if c["task"] == "peg_in_hole"}
     assert (peg["pi0"]["n"], peg["pi0"]["value"], peg["evo0"]["value"]) == (15, 0.2, 10 / 15)
     assert [peg["pi0"]["ci_low"], peg["pi0"]["ci_high"]] == pytest.approx(list(stats.wilson(3, 15)))

@@ -1,0 +1,53 @@
+"""report/ (and regress/) hold no SQL and no hidden concurrency: no module imports
+SQLAlchemy, the ORM models or a Session, none starts threads, and importing all of them leaves
+SQLAlchemy unloaded (the counts they read come from `store.queries` as plain frozen data)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import evo0_eval
+
+PKG = Path(evo0_eval.__file__).parent
+# Moving to transfer/ in a parallel change; they read and write the store by design.
+TRANSFER = {"importer.py", "exporter.py", "bulk.py"}
+FORBIDDEN = ("sqlalchemy", "evo0_eval.store.models", "evo0_eval.store.repo",
+             "evo0_eval.store.db", "evo0_eval.store.queries", "threading", "concurrent")
+
+
+def _modules() -> list[Path]:
+    paths = [*(PKG / "report").rglob("*.py"), *(PKG / "regress").rglob("*.py"),
+             PKG / "store" / "counts.py"]
+    return [p for p in paths if not (p.parent.name == "report" and p.name in TRANSFER)]
+
+
+def _imports(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return names
+
+
+def test_no_report_module_imports_the_database_or_threads():
+    assert len(_modules()) > 20
+    for path in _modules():
+        bad = {n for n in _imports(path) if n.startswith(FORBIDDEN)}
+        assert not bad, f"{path.relative_to(PKG)} imports {sorted(bad)}"
+
+
+def test_importing_every_report_module_leaves_sqlalchemy_unloaded():
+    names = [".".join(p.relative_to(PKG.parent).with_suffix("").parts) for p in _modules()]
+    names = [n.removesuffix(".__init__") for n in names]
+    code = ("import importlib, sys\n"
+            f"for n in {names!r}: importlib.import_module(n)\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'sqlalchemy')[:3])")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]", res.stdout
