@@ -1,8 +1,8 @@
 """`regress`: did the candidate campaign get worse than the baseline campaign?
 
 Per cell and policy present in both campaigns, a one-sided exact test of a drop in success
-rate (`report.stats.one_sided_drop`), Holm-adjusted over every tested cell; a cell "dropped" when its
-adjusted p is below alpha. For a lab's CI of its own policies.
+rate (`report.stats.one_sided_drop`), Holm-adjusted over every tested cell; a cell "dropped"
+when its adjusted p is below alpha. For a lab's CI of its own policies.
 """
 
 from __future__ import annotations

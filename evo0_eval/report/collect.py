@@ -46,8 +46,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     ids = [c.id for c in campaigns]
     infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}
     has_stages = any(col.kind == "stages" for i in infos.values() for col in i.columns)
-    agg = source.counts(ids, stages=has_stages,
-                        paired={cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()})
+    paired = {cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()}
+    agg = source.counts(ids, stages=has_stages, paired=paired)
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
                   paired_skipped=c.id in agg.paired_skipped) for c in campaigns]
     report = build_report(parts, rng=rng)
@@ -59,8 +59,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
             report.notes.append(f"only the first {ARTIFACT_LINKS} trial videos are linked")
     calls = source.latency_calls(_model_bound(agg), DOUBLE_PREFIX) if ids else []
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
-    report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: p50 {r.p50_ms:.1f} ms, "
-                     f"p95 {r.p95_ms:.1f} ms" for r in report.latency]
+    report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
+                     f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:

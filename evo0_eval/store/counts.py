@@ -35,7 +35,8 @@ class CellCounts:
     successes: int = 0
     invalid: int = 0
     pending: int = 0
-    stage_passes: Mapping[int, tuple[str, int]] = field(default_factory=lambda: _EMPTY)  # position -> (stage, passes)
+    # position -> (stage, passes)
+    stage_passes: Mapping[int, tuple[str, int]] = field(default_factory=lambda: _EMPTY)
     ring_hist: Mapping[int, int] = field(default_factory=lambda: _EMPTY)  # score -> trials
     bindings: frozenset[str] = frozenset()
     published_mean: float | None = None  # reference data: a ring mean without the scores

@@ -7,8 +7,8 @@ import csv
 import json
 from pathlib import Path
 
-from evo0_eval.report.render.escape import csv_text
 from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, Report
+from evo0_eval.report.render.escape import csv_text
 
 CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max", "max_score",
                 "note", "ref_source", "ref_value", "ref_k", "ref_n", "ref_p_value", "ref_test")

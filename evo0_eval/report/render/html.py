@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote, urlsplit
 
+from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import html_text as esc
 from evo0_eval.report.render.layout import Grid, GridCell
 from evo0_eval.report.render.sections import provenance_grid, sections
-from evo0_eval.report.model import Report
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 STYLE = """

@@ -6,10 +6,10 @@ condition as a bold heading row and levels indented, base on its own `\\multicol
 
 from __future__ import annotations
 
+from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import latex
 from evo0_eval.report.render.layout import Grid, GridCell
 from evo0_eval.report.render.sections import provenance_grid, sections
-from evo0_eval.report.model import Report
 
 PREAMBLE = r"""\documentclass{article}
 \usepackage[T1]{fontenc}

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import md
 from evo0_eval.report.render.layout import Grid, GridCell
 from evo0_eval.report.render.sections import provenance_grid, sections
-from evo0_eval.report.model import Report
 
 
 def _cell(c: GridCell) -> str:

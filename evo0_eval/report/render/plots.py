@@ -13,8 +13,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from evo0_eval.report.render.layout import cell_name
 from evo0_eval.report.model import Column, Report, TableInfo
+from evo0_eval.report.render.layout import cell_name
 
 FORMATS = ("png", "svg")
 

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from evo0_eval.report.render.layout import Grid, GridCell, GridRow, cell_name, main_grid, num, pct, pval
 from evo0_eval.report.model import ComparisonRow, Report, TableInfo
+from evo0_eval.report.render.layout import (
+    Grid, GridCell, GridRow, cell_name, main_grid, num, pct, pval,
+)
 
 
 @dataclass

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from evo0_eval.report import stats
-from evo0_eval.report.stats import rings_large
 from evo0_eval.report.model import (
     AverageRow, CellRow, Column, ComparisonRow, Distribution, PooledRow, Report, TableInfo,
 )
+from evo0_eval.report.stats import rings_large
 from evo0_eval.store.counts import CellCounts
 
 DOUBLE_PREFIX = "scripted:"
