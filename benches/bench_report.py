@@ -108,14 +108,16 @@ def raw_seconds(db: Path) -> float:
 def in_process(db: Path, fmt: str, out: Path) -> float:
     import numpy as np
 
-    from evo0_eval.report.collect import collect_report, resolve_campaigns
-    from evo0_eval.report.output import write_report
+    from evo0_eval.report.collect import collect_report
+    from evo0_eval.report.render.output import write_report
     from evo0_eval.store.db import open_store
+    from evo0_eval.store.queries import ReportQueries
 
     t = time.perf_counter()
     store = open_store(str(db), create=False)
     with store.session() as s:
-        report = collect_report(s, resolve_campaigns(s, [1]), baseline=None,
+        source = ReportQueries(s)
+        report = collect_report(source, source.campaigns([1]), baseline=None,
                                 rng=np.random.default_rng(0))
     write_report(report, fmt, out if fmt != "table" else None, io.StringIO())
     elapsed = time.perf_counter() - t
