@@ -44,6 +44,31 @@ class ExportFormat(str, Enum):
 FormatOption = Annotated[ReportFormat, typer.Option("--format", help="Output format.")]
 
 
+class StatisticsPreload:
+    """Imports scipy and statsmodels (a second or more) on a thread while SQLite scans the
+    trials: the sqlite3 module releases the GIL during a query, so the two overlap. Owned by
+    the command (the edge), started and joined here; the report code itself starts nothing."""
+
+    def __enter__(self) -> "StatisticsPreload":
+        import threading
+
+        self._thread = threading.Thread(target=self._load, name="preload-statistics",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._thread.join()
+
+    @staticmethod
+    def _load() -> None:
+        import scipy.integrate  # noqa: F401
+        import scipy.stats  # noqa: F401
+        import statsmodels.stats.contingency_tables  # noqa: F401
+        import statsmodels.stats.multitest  # noqa: F401
+        import statsmodels.stats.proportion  # noqa: F401
+
+
 def _emit(report, fmt: ReportFormat, folder: Path | None) -> None:
     from evo0_eval.report.render.output import write_report
 
@@ -74,7 +99,7 @@ def report(
     folder = prepare_out(out, format.value)
     ref = _reference(reference) if reference else None
     store = open_store(db, create=False)
-    with store.session() as s:
+    with store.session() as s, StatisticsPreload():
         source = ReportQueries(s)
         result = collect_report(source, source.campaigns(campaign), baseline=baseline,
                                 rng=np.random.default_rng(seed),
