@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from datetime import datetime
 from typing import IO, Any
 
-from evo0_eval.report.escape import csv_cell
+from evo0_eval.report.render.escape import csv_cell
 from evo0_eval.store.export_rows import COLUMNS, trial_rows
 
 __all__ = ["COLUMNS", "csv_values", "trial_rows", "write_csv", "write_jsonl"]

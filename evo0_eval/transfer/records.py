@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from evo0_eval.errors import UserError
-from evo0_eval.report.escape import csv_uncell
+from evo0_eval.report.render.escape import csv_uncell
 from evo0_eval.store.export_rows import COLUMNS
 
 MAX_BYTES = 512 * 1024 * 1024  # a million exported trials are ~150 MB

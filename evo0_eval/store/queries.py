@@ -1,0 +1,289 @@
+"""Every read the reports make, in SQL; the answers are plain frozen counts (`store.counts`).
+
+One GROUP BY over trials joined with their *current* outcome gives, per campaign, cell and
+policy: scored trials, successes, invalid and pending trials, the ring-score histogram,
+operators and the time span. Stage passes come from a second GROUP BY that starts at
+`outcome_stages` (so protocols without stages cost nothing). Python only folds the grouped
+rows (tens to hundreds), never one row per trial, so a million-trial campaign reports in
+about the time SQLite needs to scan it. Also here: the campaigns a report covers, artifact
+links, recorded policy latencies and the paired (McNemar) counts that `regress` and the
+report share. `ReportQueries` binds them to one session; `report/` sees only its answers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime
+
+from sqlalchemy import Integer, and_, case, cast, func, or_, select
+from sqlalchemy.orm import Session
+
+from evo0_eval.store import models as m
+from evo0_eval.store import repo
+from evo0_eval.store.counts import (
+    Aggregates, Artifact, CampaignRecord, CampaignSpan, CellCounts, Key, PolicyCalls, frozen_map,
+)
+
+PAIRED_MAX_TRIALS = 100_000
+"""Paired (McNemar) counts cost one more GROUP BY per compared policy; above this many trials
+in a campaign they are skipped (the report says so), keeping big reports near one scan."""
+
+
+@dataclass
+class _Cell:
+    """Mutable while the grouped rows are folded; frozen into `CellCounts` at the end."""
+
+    n: int = 0
+    successes: int = 0
+    invalid: int = 0
+    pending: int = 0
+    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)
+    ring_hist: dict[int, int] = field(default_factory=dict)
+    bindings: set[str] = field(default_factory=set)
+
+
+@dataclass
+class _Span:
+    operators: set[str] = field(default_factory=set)
+    first: datetime | None = None
+    last: datetime | None = None
+    done: int = 0
+    invalid: int = 0
+    pending: int = 0
+
+
+@dataclass
+class _Fold:
+    cells: dict[Key, _Cell] = field(default_factory=dict)
+    spans: dict[int, _Span] = field(default_factory=dict)
+    pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
+    paired_skipped: set[int] = field(default_factory=set)
+
+    def cell(self, key: Key) -> _Cell:
+        if key not in self.cells:
+            self.cells[key] = _Cell()
+        return self.cells[key]
+
+    def freeze(self) -> Aggregates:
+        cells = {k: CellCounts(*k, n=c.n, successes=c.successes, invalid=c.invalid,
+                               pending=c.pending, stage_passes=frozen_map(c.stage_passes),
+                               ring_hist=frozen_map(c.ring_hist),
+                               bindings=frozenset(c.bindings))
+                 for k, c in self.cells.items()}
+        spans = {cid: CampaignSpan(frozenset(s.operators), s.first, s.last, s.done, s.invalid,
+                                   s.pending) for cid, s in self.spans.items()}
+        return Aggregates(frozen_map(cells), frozen_map(spans), frozen_map(self.pairs),
+                          frozenset(self.paired_skipped))
+
+
+def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
+              paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
+    """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies)
+    for the McNemar counts."""
+    agg = _Fold(spans={cid: _Span() for cid in campaign_ids})
+    if not campaign_ids:
+        return agg.freeze()
+    _fold_main(session, campaign_ids, agg)
+    if stages:
+        for cid, task, cond, level, policy, position, stage, passes in session.execute(
+                stages_query(campaign_ids)):
+            agg.cell((cid, task, cond, level, policy)).stage_passes[position] = (
+                stage, int(passes or 0))
+    for cid, (baseline, policies) in (paired or {}).items():
+        if agg.spans[cid].done <= PAIRED_MAX_TRIALS:
+            _fold_pairs(session, cid, baseline, policies, agg)
+        else:
+            agg.paired_skipped.add(cid)
+    return agg.freeze()
+
+
+MAX_RING = 10  # RingsScore.max is at most 10: the histogram is one SUM per possible score
+
+
+def main_query(campaign_ids: list[int]):
+    """One row per (campaign, cell, policy, status), by conditional aggregation.
+
+    The GROUP BY columns are a prefix that an index on trials (campaign_id, task, condition,
+    level, policy, status, outcome_id) serves in order: with it SQLite aggregates while it
+    scans instead of sorting every trial (measured 1.6 s vs 3.9 s at 1M trials). Bindings
+    and operators come as min/max per group; `_fold_distinct` asks when a group mixes more.
+    """
+    t, o = m.Trial, m.Outcome
+    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.status)
+    hist = [func.sum(case((o.score == v, 1), else_=0)) for v in range(MAX_RING + 1)]
+    return (select(*keys, func.count(), func.sum(case((o.success, 1), else_=0)), *hist,
+                   func.min(t.binding), func.max(t.binding), func.min(o.operator),
+                   func.max(o.operator), func.min(o.started_at), func.max(o.ended_at))
+            .select_from(t).outerjoin(o, o.id == t.outcome_id)
+            .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
+
+
+def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
+    mixed_bindings, mixed_operators = False, False
+    for row in session.execute(main_query(campaign_ids)):
+        cid, task, cond, level, policy, status, count, successes = row[:8]
+        b_min, b_max, op_min, op_max, first, last = row[9 + MAX_RING:]
+        cell = agg.cell((cid, task, cond, level, policy))
+        span = agg.spans[cid]
+        cell.bindings.update(b for b in (b_min, b_max) if b)
+        mixed_bindings |= b_min != b_max
+        if status == m.PENDING:
+            cell.pending += count
+            span.pending += count
+            continue
+        if status == m.INVALID:
+            cell.invalid += count
+            span.invalid += count
+            continue
+        cell.n += count
+        span.done += count
+        cell.successes += int(successes or 0)
+        for score, k in enumerate(row[8:9 + MAX_RING]):
+            if k:
+                cell.ring_hist[score] = cell.ring_hist.get(score, 0) + int(k)
+        span.operators.update(x for x in (op_min, op_max) if x)
+        mixed_operators |= op_min != op_max
+        span.first = _min(span.first, first)
+        span.last = _max(span.last, last)
+    if mixed_bindings or mixed_operators:
+        _fold_distinct(session, campaign_ids, agg, mixed_bindings, mixed_operators)
+
+
+def _fold_distinct(session: Session, campaign_ids: list[int], agg: _Fold,
+                   bindings: bool, operators: bool) -> None:
+    """All distinct bindings / operators, needed only when a group held more than two."""
+    t, o = m.Trial, m.Outcome
+    if bindings:
+        q = (select(t.campaign_id, t.task, t.condition, t.level, t.policy, t.binding).distinct()
+             .where(t.campaign_id.in_(campaign_ids), t.binding.is_not(None)))
+        for cid, task, cond, level, policy, binding in session.execute(q):
+            agg.cell((cid, task, cond, level, policy)).bindings.add(binding)
+    if operators:
+        q = (select(t.campaign_id, o.operator).distinct().select_from(t)
+             .join(o, o.id == t.outcome_id)
+             .where(t.campaign_id.in_(campaign_ids), t.status == m.DONE))
+        for cid, operator in session.execute(q):
+            agg.spans[cid].operators.add(operator)
+
+
+def stages_query(campaign_ids: list[int]):
+    t, o, s = m.Trial, m.Outcome, m.OutcomeStage
+    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, s.position, s.stage)
+    return (select(*keys, func.sum(cast(s.passed, Integer)))
+            .select_from(s).join(o, o.id == s.outcome_id)
+            .join(t, and_(t.id == o.trial_id, t.outcome_id == o.id))
+            # `+ 0` and `|| ''` keep SQLite from driving the join from the trials index
+            # (every trial) instead of from outcome_stages (only staged outcomes)
+            .where((t.campaign_id + 0).in_(campaign_ids), t.status.concat("") == m.DONE)
+            .group_by(*keys))
+
+
+def pairs_query(campaign_id: int, baseline: str, policy: str):
+    """Per cell: concordance counts over initial conditions that both policies ran once.
+
+    A GROUP BY per (cell, initial condition) then per cell, not a self-join (which SQLite
+    would run as a nested loop without an index on the pairing columns)."""
+    t, o = m.Trial, m.Outcome
+    is_b, is_p = t.policy == baseline, t.policy == policy
+    inner = (select(t.task, t.condition, t.level,
+                    func.max(case((is_b, cast(o.success, Integer)))).label("b"),
+                    func.max(case((is_p, cast(o.success, Integer)))).label("p"),
+                    func.sum(case((is_b, 1), else_=0)).label("nb"),
+                    func.sum(case((is_p, 1), else_=0)).label("np"))
+             .select_from(t).join(o, o.id == t.outcome_id)
+             .where(t.campaign_id == campaign_id, t.status == m.DONE, t.policy.in_([baseline, policy]),
+                    o.success.is_not(None))
+             .group_by(t.task, t.condition, t.level, t.initial_index).subquery())
+    one = and_(inner.c.nb == 1, inner.c.np == 1)
+
+    def count(p: int, b: int):
+        return func.sum(case((and_(one, inner.c.p == p, inner.c.b == b), 1), else_=0))
+
+    ambiguous = func.sum(case((or_(inner.c.nb > 1, inner.c.np > 1), 1), else_=0))
+    return (select(inner.c.task, inner.c.condition, inner.c.level, count(1, 1), count(1, 0),
+                   count(0, 1), count(0, 0), ambiguous)
+            .group_by(inner.c.task, inner.c.condition, inner.c.level))
+
+
+def _fold_pairs(session: Session, campaign_id: int, baseline: str, policies: list[str],
+                agg: _Fold) -> None:
+    """Only cells where every initial condition ran at most once per policy are paired:
+    with repeats the pairing would be ambiguous."""
+    for policy in policies:
+        for task, cond, level, n11, n10, n01, n00, ambiguous in session.execute(
+                pairs_query(campaign_id, baseline, policy)):
+            if not ambiguous:
+                agg.pairs[(campaign_id, task, cond, level, policy, baseline)] = (
+                    int(n11), int(n10), int(n01), int(n00))
+
+
+def _min(a: datetime | None, b: datetime | None) -> datetime | None:
+    return b if a is None else a if b is None else min(a, b)
+
+
+def _max(a: datetime | None, b: datetime | None) -> datetime | None:
+    return b if a is None else a if b is None else max(a, b)
+
+
+def campaign_record(camp: m.Campaign) -> CampaignRecord:
+    return CampaignRecord(
+        id=camp.id, protocol=repo.campaign_protocol(camp), protocol_name=camp.protocol_name,
+        protocol_version=camp.protocol_version, protocol_sha256=camp.protocol_sha256,
+        protocol_path=camp.protocol_path, app_version=camp.app_version, backend=camp.backend,
+        seed=camp.seed, created_at=camp.created_at, finished_at=camp.finished_at)
+
+
+def campaigns(session: Session, ids: list[int] | None) -> list[CampaignRecord]:
+    """The named campaigns (an unknown id is a UserError), or the latest of each protocol."""
+    if ids:
+        return [campaign_record(repo.get_campaign(session, i)) for i in dict.fromkeys(ids)]
+    return [campaign_record(c) for c in repo.latest_campaigns(session)]
+
+
+def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[Artifact]:
+    """Trials with a stored video or log, for the HTML report's links."""
+    t = m.Trial
+    q = (select(t.campaign_id, t.id, t.task, t.condition, t.level, t.policy, t.status,
+                t.artifact)
+         .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
+         .order_by(t.campaign_id, t.seq).limit(limit))
+    return [Artifact(*row) for row in session.execute(q)]
+
+
+def latency_calls(session: Session, campaign_ids: list[int],
+                  double_prefix: str) -> list[PolicyCalls]:
+    """Recorded per-call latencies of every policy not bound to a test double (bindings
+    starting with `double_prefix`), per campaign and policy, in (campaign, policy) order."""
+    if not campaign_ids:
+        return []
+    t, o = m.Trial, m.Outcome
+    rows = session.execute(
+        select(t.campaign_id, t.policy, o.extra).join(o, t.outcome_id == o.id)
+        .where(t.campaign_id.in_(campaign_ids), t.binding.is_not(None),
+               ~t.binding.startswith(double_prefix))).all()
+    calls: dict[tuple[int, str], list[float]] = {}
+    for cid, policy, extra in rows:
+        calls.setdefault((cid, policy), []).extend((extra or {}).get("latency_ms", []))
+    return [PolicyCalls(cid, policy, tuple(values))
+            for (cid, policy), values in sorted(calls.items())]
+
+
+class ReportQueries:
+    """The store side of a report, bound to one open session: what `report.collect` and
+    `regress` call (they see these answers, never the session)."""
+
+    def __init__(self, session: Session) -> None:
+        self._session = session
+
+    def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]:
+        return campaigns(self._session, ids)
+
+    def counts(self, campaign_ids: list[int], *, stages: bool = True,
+               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
+        return aggregate(self._session, campaign_ids, stages=stages, paired=paired)
+
+    def artifacts(self, campaign_ids: list[int], limit: int) -> list[Artifact]:
+        return artifacts(self._session, campaign_ids, limit)
+
+    def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
+        return latency_calls(self._session, campaign_ids, double_prefix)
