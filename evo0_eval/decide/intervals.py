@@ -13,13 +13,13 @@ from evo0_eval.report.stats import (  # the one import of the report's statistic
     EXACT_MAX_N,
     EXACT_TEST,
     MIN_N,
-    BinaryComparison,
+    Comparison,
     compare_binary,
     insufficient,
     wilson,
 )
 
-__all__ = ["ASYMPTOTIC_TEST", "EXACT_MAX_N", "EXACT_TEST", "MIN_N", "BinaryComparison",
+__all__ = ["ASYMPTOTIC_TEST", "EXACT_MAX_N", "EXACT_TEST", "MIN_N", "Comparison",
            "RateInterval", "compare_binary", "insufficient", "rate_interval", "wilson"]
 
 WILSON = "wilson score interval"

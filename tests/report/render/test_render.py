@@ -14,6 +14,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.report.render.data import render_json, write_csv
