@@ -237,6 +237,35 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
     return repl
 
 
+def start_trial(session: Session, trial: m.Trial, operator: str, lease=None) -> None:
+    """Record that the rollout of `trial` has started (a `start` event). The policy router
+    and the web console read the current trial from these events, so every face of the
+    operator backend calls this when the person at the robot starts a rollout."""
+    if lease is not None:
+        lease.check(session, f"trial {trial.id}")
+    if trial.status != m.PENDING:
+        raise UserError(f"trial {trial.id} is {trial.status}; only a pending trial can start")
+    _event(session, trial.campaign_id, trial.id, "start", operator, {"seq": trial.seq})
+    session.commit()
+
+
+def current_trial(session: Session, campaign_id: int) -> m.Trial | None:
+    """The trial whose rollout was started last, while it is still pending (None once it
+    is scored, invalidated or undone-and-not-restarted)."""
+    last = session.scalars(select(m.Event).where(
+        m.Event.campaign_id == campaign_id, m.Event.kind == "start")
+        .order_by(m.Event.id.desc()).limit(1)).first()
+    if last is None or last.trial_id is None:
+        return None
+    trial = session.get(m.Trial, last.trial_id)
+    if trial is None or trial.status != m.PENDING:
+        return None
+    later = session.scalar(select(func.count()).select_from(m.Event).where(
+        m.Event.campaign_id == campaign_id, m.Event.id > last.id,
+        m.Event.kind.in_(("score", "invalidate", "undo"))))
+    return None if later else trial
+
+
 def get_trial(session: Session, trial_id: int) -> m.Trial:
     trial = session.get(m.Trial, trial_id)
     if trial is None:

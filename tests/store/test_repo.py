@@ -272,3 +272,21 @@ def test_the_heartbeat_thread_renews_the_lease(store, small_protocol):
             while lease.lost is None and time.monotonic() < deadline:
                 time.sleep(0.01)
             assert lease.lost and "lost the lock" in lease.lost
+
+
+def test_current_trial_follows_start_events(store, small_protocol):
+    """The router and the console read the running trial from `start` events."""
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        first, second = repo.pending_trials(s, camp.id)[:2]
+        assert repo.current_trial(s, camp.id) is None
+        repo.start_trial(s, first, "ann")
+        assert repo.current_trial(s, camp.id).id == first.id
+        repo.record_outcome(s, first, Outcome(score=2), "ann")
+        assert repo.current_trial(s, camp.id) is None  # scored: nothing runs now
+        with pytest.raises(UserError, match="only a pending trial"):
+            repo.start_trial(s, first, "ann")
+        repo.start_trial(s, second, "ann")
+        assert repo.current_trial(s, camp.id).id == second.id
+        repo.invalidate(s, second, "gripper fault", "ann")
+        assert repo.current_trial(s, camp.id) is None
