@@ -57,8 +57,8 @@ def check_scheme(uri: str) -> str:
 
 def make_policy(uri: str, **options) -> Policy:
     """Build the policy a URI names; unknown scheme → UserError with a did-you-mean hint."""
-    factory = _resolve(check_scheme(uri))
-    policy = factory(uri, **options)
+    scheme = check_scheme(uri)
+    policy = _resolve(scheme)(uri, **options)
     if not isinstance(policy, Policy):
         raise TypeError(f"factory for {scheme!r} returned {type(policy).__name__}, not a Policy")
     if not policy.uri:

@@ -36,6 +36,11 @@ class RemoteOptions:
     action_dim: int | None = None  # the env's action width; replies must match it
     timeout_s: float = 30.0  # per reply (metadata frame included)
     connect_timeout_s: float = 10.0  # per handshake
+    # Largest frame accepted: a reply carries an action chunk (kB) and a request two 224x224x3
+    # images (~300 kB), so 16 MB is ample; websockets refuses a bigger frame from its header,
+    # before buffering it, which is what keeps a hostile server from exhausting memory.
+    max_frame_mb: float = 16.0
+    recv_timeout_s: float = 600.0  # total time one trial may spend waiting for replies
     retries: int = 3  # connection attempts before the trial is given up as invalid
     backoff_s: float = 0.5  # pause before the 2nd attempt, doubled for each later one
     api_key_env: str = "EVO0_EVAL_API_KEY"  # env var holding the key; the key is never stored
@@ -70,8 +75,15 @@ class RemoteOptions:
                 raise UserError(f"option {name} must be >= 1, got {value}", where)
         if self.retries < 1:
             raise UserError(f"option retries must be >= 1, got {self.retries}", where)
-        if min(self.timeout_s, self.connect_timeout_s) <= 0 or self.backoff_s < 0:
+        if min(self.timeout_s, self.connect_timeout_s, self.recv_timeout_s) <= 0 or self.backoff_s < 0:
             raise UserError("timeouts must be > 0 and backoff_s >= 0", where)
+        if not 0.001 <= self.max_frame_mb <= 4096:
+            raise UserError(f"option max_frame_mb must be between 0.001 and 4096, got {self.max_frame_mb:g}",
+                            where)
+
+    @property
+    def max_frame_bytes(self) -> int:
+        return int(self.max_frame_mb * 2**20)
 
 
 _BOOLS = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False}
@@ -159,6 +171,12 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
+def _too_big(exc: BaseException) -> bool:
+    """Did we close the connection because a frame exceeded `max_frame_mb` (close code 1009)?"""
+    sent = getattr(exc, "sent", None)
+    return getattr(sent, "code", None) == 1009
+
+
 def _error_line(text: str, limit: int = 200) -> str:
     """A server's error text (often a traceback) cut to its most telling line."""
     lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
@@ -180,6 +198,7 @@ class RemotePolicy(Policy):
         self.all_latencies_ms: list[float] = []  # every query since construction
         self.server_timings: list[dict] = []  # this trial's server_timing/policy_timing
         self.episodes = 0  # reset() calls so far
+        self._recv_left_s = self.options.recv_timeout_s  # this trial's receive budget
         self._chunks = ActionChunks(self.options.replan_steps)
         self._dim = self.options.action_dim
         self._ws = None
@@ -232,7 +251,7 @@ class RemotePolicy(Policy):
         # A long-lived connection, closed by _drop(); entering it is what websockets >= 17.1
         # asks of connections not used in a `with` block (and a no-op before).
         ws = connect(self.endpoint, additional_headers=self._headers(), open_timeout=opts.connect_timeout_s,
-                     close_timeout=1.0, max_size=None, compression=None).__enter__()
+                     close_timeout=1.0, max_size=opts.max_frame_bytes, compression=None).__enter__()
         try:
             first = ws.recv(timeout=opts.timeout_s)
         except BaseException:
@@ -268,9 +287,15 @@ class RemotePolicy(Policy):
                     raise self._auth_error(status) from None
                 last = f"handshake refused with HTTP {status}"
             except (OSError, TimeoutError, InvalidHandshake, ConnectionClosed) as exc:
+                if _too_big(exc):
+                    raise self._oversize("its metadata") from None
                 last = _reason(exc)
         tries = f"{opts.retries} tr{'y' if opts.retries == 1 else 'ies'}"
         raise PolicyError(f"cannot reach {self.endpoint}: {last} ({tries})")
+
+    def _oversize(self, what: str) -> PolicyError:
+        return PolicyError(f"{self.endpoint} sent {what} in a frame over max_frame_mb="
+                           f"{self.options.max_frame_mb:g} (raise it in the URI: #max_frame_mb=...)")
 
     def _drop(self) -> None:
         """Forget the connection (after an error its next frame cannot be trusted)."""
@@ -298,17 +323,26 @@ class RemotePolicy(Policy):
         if self.options.test_double:  # a served double keeps a plan per episode
             request["episode"] = self.episodes
         request = wire.packb(request)
+        if self._recv_left_s <= 0:
+            raise self._budget_spent()
         self._ensure_connected()
+        wait_s = min(self.options.timeout_s, self._recv_left_s)
         start = time.perf_counter()
         try:
             self._ws.send(request)
-            reply = self._ws.recv(timeout=self.options.timeout_s)
+            reply = self._ws.recv(timeout=wait_s)
         except TimeoutError:
             self._drop()
+            if wait_s < self.options.timeout_s:
+                raise self._budget_spent() from None
             raise PolicyError(f"{self.endpoint} did not answer within {self.options.timeout_s:g} s") from None
         except (ConnectionClosed, OSError) as exc:
             self._drop()
+            if _too_big(exc):
+                raise self._oversize("a reply") from None
             raise PolicyError(f"{self.endpoint} dropped the connection mid-session ({_reason(exc)})") from None
+        finally:
+            self._recv_left_s -= time.perf_counter() - start
         if isinstance(reply, str):
             self._drop()
             raise PolicyError(f"{self.endpoint} reported an error: {_error_line(reply)}")
@@ -317,6 +351,10 @@ class RemotePolicy(Policy):
         self.latencies_ms.append(elapsed)
         self.all_latencies_ms.append(elapsed)
         return self._actions(message)
+
+    def _budget_spent(self) -> PolicyError:
+        return PolicyError(f"{self.endpoint}: this trial spent its recv_timeout_s="
+                           f"{self.options.recv_timeout_s:g} s waiting for replies")
 
     def _actions(self, message) -> np.ndarray:
         if not isinstance(message, dict) or "actions" not in message:
@@ -342,6 +380,7 @@ class RemotePolicy(Policy):
         self.latencies_ms = []
         self.server_timings = []
         self.episodes += 1
+        self._recv_left_s = self.options.recv_timeout_s
 
     def act(self, observation: Observation) -> np.ndarray:
         """Next row of the current chunk; a new query when the open-loop steps are used up."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import time
+import threading
 
 import numpy as np
 import pytest
@@ -89,16 +89,19 @@ def test_reset_drops_the_buffered_chunk_and_the_trial_latencies(server, observat
     policy.close()
 
 
-def test_server_dying_mid_session_invalidates_then_retries_are_bounded(observation):
+def test_server_dying_mid_session_invalidates_then_retries_are_bounded(observation, monkeypatch):
+    from evo0_eval.policies import remote
+
+    pauses = []
+    monkeypatch.setattr(remote.time, "sleep", pauses.append)  # count the backoff, don't time it
     with PolicyServer(lambda req, n: DIE if n == 1 else chunk_responder()(req, n)) as srv:
         policy = RemotePolicy.from_uri(srv.uri, replan_steps=1, retries=3, backoff_s=0.05)
         policy.act(observation)
         with pytest.raises(PolicyError, match="dropped the connection"):
             policy.act(observation)
-        start = time.perf_counter()
         with pytest.raises(PolicyError, match=r"cannot reach .*connection refused \(3 tries\)"):
             policy.act(observation)
-        assert 0.15 <= time.perf_counter() - start < 2.0  # backoff 0.05 + 0.1, then gives up
+        assert pauses == [0.05, 0.1]  # backoff doubles, and there is no pause after the last try
         policy.close()
 
 
@@ -116,18 +119,74 @@ def test_unreachable_server_is_a_policy_error(observation):
 
 
 def test_slow_server_times_out(observation):
+    release = threading.Event()
+
     def slow(request, n):
-        time.sleep(1.0)
+        release.wait(10)  # answers only after the client has given up
         return chunk_responder()(request, n)
 
     with PolicyServer(slow) as srv:
         policy = RemotePolicy.from_uri(srv.uri, timeout_s=0.2)
-        start = time.perf_counter()
         with pytest.raises(PolicyError, match=r"did not answer within 0.2 s"):
             policy.act(observation)
-        assert time.perf_counter() - start < 0.9
+        release.set()
         assert policy.latencies_ms == []  # a timeout is not a latency sample
         policy.close()
+
+
+def test_a_trial_may_spend_only_recv_timeout_s_receiving(observation):
+    release = threading.Event()
+
+    def slow_second(request, n):
+        if n >= 1:
+            release.wait(10)
+        return chunk_responder()(request, n)
+
+    with PolicyServer(slow_second) as srv:
+        policy = RemotePolicy.from_uri(srv.uri + "#recv_timeout_s=0.3", replan_steps=1, timeout_s=5)
+        policy.reset("t", "i")
+        policy.act(observation)  # the first reply is prompt
+        with pytest.raises(PolicyError, match=r"spent its recv_timeout_s=0.3 s"):
+            policy.act(observation)  # the budget, not the 5 s per-reply timeout, ends it
+        release.set()
+        with pytest.raises(PolicyError, match="recv_timeout_s"):
+            policy.act(observation)  # still spent within this trial
+        policy.close()
+
+
+def oversize(mb: float):
+    return {"actions": np.zeros((int(mb * 2**20) // 8 // 5 + 1, 5))}
+
+
+def test_an_oversize_reply_is_an_invalid_trial_not_a_memory_blow_up(observation):
+    with PolicyServer(lambda req, n: oversize(1.0)) as srv:
+        policy = RemotePolicy.from_uri(srv.uri + "#max_frame_mb=0.5", **FAST)
+        with pytest.raises(PolicyError, match=r"a reply in a frame over max_frame_mb=0.5 "
+                                               r"\(raise it in the URI: #max_frame_mb=...\)"):
+            policy.act(observation)
+        policy.close()
+    with PolicyServer(lambda req, n: oversize(1.0)) as srv:  # the same reply fits a larger limit
+        policy = RemotePolicy.from_uri(srv.uri + "#max_frame_mb=2", **FAST)
+        assert policy.act(observation).shape == (5,)
+        policy.close()
+
+
+def test_the_default_frame_limit_takes_two_images_and_a_chunk_but_not_a_flood(observation):
+    opts = RemotePolicy.from_uri("ws://h:1").options
+    two_images = 2 * 224 * 224 * 3
+    assert two_images * 4 < opts.max_frame_bytes < 64 * 2**20
+    with PolicyServer(lambda req, n: oversize(opts.max_frame_mb + 1)) as srv:
+        policy = RemotePolicy.from_uri(srv.uri, **FAST)
+        with pytest.raises(PolicyError, match="max_frame_mb=16"):
+            policy.act(observation)
+        policy.close()
+
+
+def test_oversize_metadata_is_reported_as_such():
+    with PolicyServer(chunk_responder(), metadata={"blob": b"x" * (2**20)}) as srv:
+        policy = RemotePolicy.from_uri(srv.uri + "#max_frame_mb=0.5", **FAST)
+        with pytest.raises(PolicyError, match="its metadata in a frame over max_frame_mb=0.5"):
+            policy.check()
 
 
 def test_text_frame_is_a_server_error(observation):
@@ -220,7 +279,8 @@ def test_bad_uris_are_user_errors(uri, reason):
 @pytest.mark.parametrize("options, reason", [
     ({"replan_step": 3}, "did you mean 'replan_steps'"), ({"replan_steps": 0}, ">= 1"),
     ({"timeout_s": "soon"}, "must be a number"), ({"retries": 0}, "retries"),
-    ({"image_keys": "base"}, "base=KEY"),
+    ({"image_keys": "base"}, "base=KEY"), ({"max_frame_mb": "0"}, "max_frame_mb"),
+    ({"recv_timeout_s": "0"}, "timeouts must be > 0"),
 ])
 def test_bad_options_are_user_errors(options, reason):
     with pytest.raises(UserError, match=reason):
