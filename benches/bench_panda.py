@@ -18,12 +18,15 @@ import time
 
 import numpy as np
 
-import evo0_eval.backends.sim  # noqa: F401  (MUJOCO_GL before mujoco loads)
-from evo0_eval.backends.sim import config as C
-from evo0_eval.backends.sim.env import SimEnv
-from evo0_eval.backends.sim.episode import play
-from evo0_eval.backends.sim.panda import PandaEnv, embodied_policy
-from evo0_eval.policies.registry import make_policy
+from evo0_eval.backends.sim.gl import ensure_gl_backend
+
+ensure_gl_backend()  # MUJOCO_GL before mujoco loads
+from evo0_eval.backends.sim import config as C  # noqa: E402
+from evo0_eval.backends.sim.env import SimEnv  # noqa: E402
+from evo0_eval.backends.sim.episode import play  # noqa: E402
+from evo0_eval.backends.sim.panda import PandaEnv, embodied_policy  # noqa: E402
+from evo0_eval.backends.sim.scenes import SCENES  # noqa: E402
+from evo0_eval.policies.registry import make_policy  # noqa: E402
 
 SCENE = os.environ.get("BENCH_SCENE", "can_shelf")
 STEPS = int(os.environ.get("BENCH_STEPS", "400"))
@@ -32,7 +35,7 @@ EPISODES = int(os.environ.get("BENCH_EPISODES", "4"))
 
 def measure(env_cls, settings: C.ProtocolSim) -> dict:
     t0 = time.perf_counter()
-    env = env_cls(C.SCENES[SCENE](), settings)
+    env = env_cls(SCENES.get(SCENE).config_model(), settings)
     build = time.perf_counter() - t0
     env.reset(env.task.sample(np.random.default_rng(0)), [], "bench")
     hold = env.state().astype(float)

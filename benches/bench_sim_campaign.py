@@ -18,7 +18,6 @@ from rich.console import Console
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-import evo0_eval.backends.sim  # noqa: E402,F401  (MUJOCO_GL before mujoco)
 from evo0_eval.backends.sim.runner import run_sim_campaign  # noqa: E402
 from evo0_eval.protocol.loader import load_protocol  # noqa: E402
 from evo0_eval.store import repo  # noqa: E402

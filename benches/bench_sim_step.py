@@ -20,7 +20,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from evo0_eval.backends.sim import seeding  # noqa: E402
-from evo0_eval.backends.sim.config import FrontalSim, ProtocolSim  # noqa: E402
+from evo0_eval.backends.sim.config import ProtocolSim  # noqa: E402
+from evo0_eval.backends.sim.scenes.can_frontal import FrontalSim  # noqa: E402
 from evo0_eval.backends.sim.env import SimEnv  # noqa: E402
 from evo0_eval.backends.sim.render import Cameras  # noqa: E402
 from evo0_eval.policies.scripted import PickPlaceDouble  # noqa: E402

@@ -8,7 +8,6 @@ import pytest
 from sqlalchemy import select
 from wsserver import DIE, PolicyServer
 
-import evo0_eval.backends.sim  # noqa: F401  (sets MUJOCO_GL before mujoco first loads)
 from evo0_eval.policies.base import Observation
 from evo0_eval.policies.scripted import make_scripted
 from evo0_eval.store import models as m

@@ -10,6 +10,7 @@ import pytest
 
 from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim import panda_assets as A
+from evo0_eval.backends.sim.scenes.can_shelf import ShelfSim
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import PolicyError
 from tests.sim.conftest import needs_gl
@@ -24,7 +25,7 @@ PANDA = C.ProtocolSim(embodiment="panda")
 def shelf_env():
     from evo0_eval.backends.sim.panda import PandaEnv
 
-    return PandaEnv(C.ShelfSim(), PANDA)
+    return PandaEnv(ShelfSim(), PANDA)
 
 
 @pytest.fixture(scope="module")
@@ -168,9 +169,9 @@ def test_embodiment_dispatch():
     from evo0_eval.backends.sim.panda_ik import CartesianToJoint
     from evo0_eval.policies.registry import make_policy
 
-    gripper = make_env(C.ShelfSim(), C.ProtocolSim())
+    gripper = make_env(ShelfSim(), C.ProtocolSim())
     assert type(gripper) is SimEnv and gripper.action_dim == 5
-    panda = make_env(C.ShelfSim(), PANDA)
+    panda = make_env(ShelfSim(), PANDA)
     assert isinstance(panda, PandaEnv) and panda.action_dim == 8
     oracle = make_policy("scripted:oracle")
     assert embodied_policy(oracle, gripper) is oracle

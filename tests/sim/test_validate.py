@@ -51,7 +51,7 @@ def test_task_without_sim_block(tmp_path):
                     "tasks:\n  - {id: t, title: T, instruction: go, trials: 1}\n")
     errs = validate_sim(load_protocol(path))
     assert errs == [f"{path}:5:5: task 't' has no sim block (add sim: {{scene: ...}}; scenes: "
-                    "centering, peg_in_hole, middle_bottle, can_shelf, transparent, can_frontal)"]
+                    "can_frontal, can_shelf, centering, middle_bottle, peg_in_hole, transparent)"]
 
 
 def test_ring_count_must_match_the_score(tmp_path):

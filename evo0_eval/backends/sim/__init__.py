@@ -1,9 +1,5 @@
 """MuJoCo twins of the protocol tasks, scored by the same schema as the operator backend.
 
-Headless rendering uses EGL unless the user chose otherwise; the variable must be set before
-`mujoco` is first imported, which is why it is set here, on importing the package.
+Scenes live one per file in `scenes/`, disturbances one per file in `disturbances/`; both
+register themselves by name (see `registry`). Headless rendering: `gl.ensure_gl_backend()`.
 """
-
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")

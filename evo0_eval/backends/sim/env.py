@@ -15,7 +15,7 @@ import numpy as np
 from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim.scene import (
     MAX_OPENING, TABLE_HALF, TCP_OFFSET, Handles, base_spec, quat_yaw, yaw_quat)
-from evo0_eval.backends.sim.tasks import task_class
+from evo0_eval.backends.sim.scenes import SCENES
 from evo0_eval.policies.base import Observation, check_action
 
 ACTION_DIM = 5
@@ -32,7 +32,7 @@ class SimEnv:
 
     def __init__(self, task_sim: C.TaskSimBase, settings: C.ProtocolSim,
                  flags: frozenset[str] = frozenset()):
-        self.task = task_class(task_sim.scene)(task_sim, flags)
+        self.task = SCENES.get(task_sim.scene)(task_sim, flags)
         self.settings = settings
         self._compile(base_spec(self.task.view), Handles)
         self._fracs = self._fractions[:, 0].tolist()
@@ -98,9 +98,9 @@ class SimEnv:
 
     # Episode -----------------------------------------------------------------------------
 
-    def reset(self, layout: dict, variations, instruction: str) -> None:
-        """Restore the pristine model, apply the layout then each variation, settle."""
-        self._reset_scene(layout, variations, instruction)
+    def reset(self, layout: dict, disturbances, instruction: str) -> None:
+        """Restore the pristine model, apply the layout then each disturbance, settle."""
+        self._reset_scene(layout, disturbances, instruction)
         start = np.array([-0.2, 0.0, 0.25])
         self.data.mocap_pos[self.h.mocap] = start - (0.0, 0.0, TCP_OFFSET)
         self.data.mocap_quat[self.h.mocap] = yaw_quat(0.0)
@@ -109,15 +109,15 @@ class SimEnv:
         self.data.qpos[list(self.h.finger_qpos)] = MAX_OPENING / 2
         mujoco.mj_forward(self.model, self.data)
 
-    def _reset_scene(self, layout: dict, variations, instruction: str) -> None:
-        """The embodiment-independent part of reset: pristine model, layout, variations."""
+    def _reset_scene(self, layout: dict, disturbances, instruction: str) -> None:
+        """The embodiment-independent part of reset: pristine model, layout, disturbances."""
         for k, v in self._pristine.items():
             getattr(self.model, k)[:] = v
         mujoco.mj_resetData(self.model, self.data)
         self.layout = layout
         self.instruction = self.task.instruction(instruction, layout)
         self.task.apply(self, layout)
-        for var in variations:
+        for var in disturbances:
             var.apply_model(self)
 
     def state(self) -> np.ndarray:

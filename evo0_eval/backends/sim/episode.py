@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from evo0_eval.backends.sim import seeding
+from evo0_eval.backends.sim.gl import ensure_gl_backend
+from evo0_eval.backends.sim.job import PolicyOptions, SimJob
 from evo0_eval.backends.sim.validate import resolve_sim
-from evo0_eval.backends.sim.variations import make_variation
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Policy, PolicyError
 from evo0_eval.protocol.schema import BinaryScore, RingsScore
@@ -60,16 +61,30 @@ def _now() -> datetime:
 
 
 class SimWorker:
+    """One per process. `sim` (the resolved sim blocks) and `policies` (already built, e.g. by
+    the parent's probe) may be handed in so that nothing is resolved or built twice; each
+    policy is otherwise built on first use and kept until `close()`."""
+
     def __init__(self, protocol, campaign_seed: int, bindings: dict[str, str],
                  video: str = "none", video_dir: Path | str = "reports/videos",
-                 campaign_id: int = 0, policy_options: dict | None = None):
+                 campaign_id: int = 0, policy_options: dict | PolicyOptions | None = None, *,
+                 sim=None, policies: dict[str, Policy] | None = None):
+        ensure_gl_backend()  # before env/render first import mujoco in this process
         self.protocol, self.seed, self.bindings = protocol, campaign_seed, dict(bindings)
-        self.sim = resolve_sim(protocol)
+        self.sim = sim if sim is not None else resolve_sim(protocol)
         self.cells = {cell.key: cell for cell in protocol.cells()}
         self.video, self.video_dir, self.campaign_id = video, Path(video_dir), campaign_id
         self._envs: dict = {}
-        self._policies: dict[str, Policy] = {}
-        self.policy_options = dict(policy_options or {})
+        self._policies: dict[str, Policy] = dict(policies or {})
+        self.policy_options = PolicyOptions.of(policy_options)
+
+    @classmethod
+    def from_job(cls, job: SimJob, *, protocol=None, sim=None,
+                 policies: dict[str, Policy] | None = None) -> SimWorker:
+        """A worker for `job`; the parent passes what it already parsed, resolved and built."""
+        return cls(protocol if protocol is not None else job.protocol(), job.seed,
+                   job.binding_map, job.video.mode, job.video.directory, job.campaign_id,
+                   job.policy_options, sim=sim, policies=policies)
 
     def env(self, task_id: str, flags: frozenset[str]):
         from evo0_eval.backends.sim.env import SimEnv
@@ -87,21 +102,21 @@ class SimWorker:
 
     def policy(self, policy_id: str) -> Policy:
         if policy_id not in self._policies:
-            from evo0_eval.policies.registry import make_policy, options_for
+            from evo0_eval.policies.registry import make_policy
 
             uri = self.bindings[policy_id]
-            self._policies[policy_id] = make_policy(uri, **options_for(uri, self.policy_options))
+            self._policies[policy_id] = make_policy(uri, **self.policy_options.for_uri(uri))
         return self._policies[policy_id]
 
     def prepare(self, t: TrialSpec):
         """Reset the trial's twin from its identity alone: (env, cell), ready to play."""
         cell = self.cells[(t.task, t.condition, t.level)]
-        variation = make_variation(self.sim.disturbance(t.condition, t.level))
-        env = self.env(t.task, variation.flags)
+        disturbance = self.sim.disturbance(t.condition, t.level)
+        env = self.env(t.task, disturbance.flags)
         layout = env.task.sample(seeding.initial_rng(self.seed, t.task, t.initial_index))
-        variation.apply_layout(layout, seeding.variation_rng(
+        disturbance.apply_layout(layout, seeding.variation_rng(
             self.seed, t.task, t.condition, t.level, t.initial_index), env.task.view)
-        env.reset(layout, [variation], cell.task.instruction)
+        env.reset(layout, [disturbance], cell.task.instruction)
         return env, cell
 
     def run(self, t: TrialSpec) -> TrialResult:

@@ -23,7 +23,7 @@ from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim import panda_assets as A
 from evo0_eval.backends.sim.env import SimEnv
 from evo0_eval.backends.sim.scene import base_spec
-from evo0_eval.backends.sim.tasks import task_class
+from evo0_eval.backends.sim.scenes import SCENES
 from evo0_eval.policies.base import Policy, check_action
 
 ACTION_DIM = 8
@@ -88,7 +88,7 @@ class PandaEnv(SimEnv):
                  flags: frozenset[str] = frozenset()):
         from evo0_eval.backends.sim.panda_ik import PandaKinematics
 
-        self.task = task_class(task_sim.scene)(task_sim, flags)
+        self.task = SCENES.get(task_sim.scene)(task_sim, flags)
         self.settings = settings
         self._compile(panda_scene(self.task.view), PandaHandles)
         self.lo, self.hi = self.model.actuator_ctrlrange[self.h.arm_act].T
@@ -98,9 +98,9 @@ class PandaEnv(SimEnv):
         self.layout: dict = {}
         self.instruction = ""
 
-    def reset(self, layout: dict, variations, instruction: str) -> None:
-        """Pristine model, layout, variations; the arm at home (TCP where the gripper starts)."""
-        self._reset_scene(layout, variations, instruction)
+    def reset(self, layout: dict, disturbances, instruction: str) -> None:
+        """Pristine model, layout, disturbances; the arm at home (TCP where the gripper starts)."""
+        self._reset_scene(layout, disturbances, instruction)
         self.data.qpos[self.h.arm_qpos] = self.home
         self.data.ctrl[self.h.arm_act] = self.home
         self.data.ctrl[self.h.grip_act] = A.grip_ctrl(0.0)

@@ -7,10 +7,9 @@ identity (see `seeding`), which is why `--workers 2` reproduces `--workers 1` ex
 
 from __future__ import annotations
 
-import json
-import sys
 import multiprocessing as mp
 import signal
+import sys
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -18,12 +17,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from evo0_eval.backends.sim.episode import SimWorker, TrialResult, TrialSpec
+from evo0_eval.backends.sim.job import VIDEO_MODES, PolicyOptions, SimJob  # noqa: F401 (re-export)
 from evo0_eval.backends.sim.progress import progress_reporter
-from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.errors import UserError
 
-VIDEO_MODES = ("none", "failures", "all")
 OPERATOR = "sim"
+START_METHODS = ("fork", "spawn", "forkserver")
 
 
 @dataclass
@@ -40,38 +39,64 @@ class SimSummary:
     videos: list[str] = field(default_factory=list)
 
 
+class ProbedPolicies(dict):
+    """`probe_policies`' answer: policy id -> is a test double, plus the live `instances` it
+    built, so a serial run plays with them instead of building each policy a second time.
+    Whoever runs the campaign closes them (`close()`); a run that never starts may too."""
+
+    def __init__(self, instances: dict):
+        super().__init__({pid: p.is_test_double for pid, p in instances.items()})
+        self.instances = instances
+
+    def take(self) -> dict:
+        """Hand the instances over (once): the caller now owns and closes them."""
+        taken, self.instances = self.instances, {}
+        return taken
+
+    def close(self) -> None:
+        for policy in self.take().values():
+            policy.close()
+
+
 def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, str],
                      workers: int = 1, video: str = "none",
                      video_dir: Path = Path("reports/videos"), console=None,
                      policy_options: dict | None = None,
-                     probed: dict[str, bool] | None = None) -> SimSummary:
+                     probed: dict[str, bool] | None = None,
+                     start_method: str | None = None) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
     `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
     command line only: a protocol file never decides which code is imported. `probed` is
-    `probe_policies`' answer when the caller already built each policy once."""
+    `probe_policies`' answer when the caller already built each policy once (its instances
+    are reused by a serial run). The campaign's pinned protocol is what runs: `protocol` is
+    only checked to be it. `start_method` picks the pool's (default fork where available)."""
+    from evo0_eval.backends.sim.gl import ensure_gl_backend
     from evo0_eval.store import repo
 
-    if video not in VIDEO_MODES:
-        raise UserError(f"--video must be one of {', '.join(VIDEO_MODES)}, not {video!r}")
     if workers < 1:
         raise UserError("--workers must be at least 1", location="--workers")
-    resolve_sim(protocol)  # ProtocolErrors before anything runs
-    binds = resolve_bindings(protocol, bindings)
+    method = _start_method(start_method)
+    ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
     with store.session() as s:
-        seed = repo.get_campaign(s, campaign_id).seed
+        job, pinned, sim = _job(repo.get_campaign(s, campaign_id), protocol, bindings,
+                                policy_options, video, video_dir)
         specs = [TrialSpec(t.id, t.seq, t.code, t.task, t.condition, t.level, t.initial_index,
                            t.policy) for t in repo.pending_trials(s, campaign_id)]
-    summary = SimSummary(campaign_id, binds)
-    opts = dict(policy_options or {})
-    summary.test_doubles = probed if probed is not None else probe_policies(binds, opts)
-    args = (json.dumps(protocol.model_dump(mode="json")), seed, binds, video, str(video_dir),
-            campaign_id, opts)
+    summary = SimSummary(campaign_id, job.binding_map)
+    if not isinstance(probed, ProbedPolicies):
+        probed = _probe(job.binding_map, job.policy_options) if probed is None else probed
+    summary.test_doubles = dict(probed)
+    live = probed.take() if isinstance(probed, ProbedPolicies) else {}
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
-        results = (_serial(specs, args, stop) if workers == 1 or len(specs) <= 1
-                   else _pooled(specs, args, min(workers, len(specs)), stop))
+        if workers == 1 or len(specs) <= 1:
+            results = _serial(specs, SimWorker.from_job(job, protocol=pinned, sim=sim,
+                                                        policies=live), stop)
+        else:
+            _close_all(live)  # a pool builds its own, once per process
+            results = _pooled(specs, job, min(workers, len(specs)), stop, method)
         by_id = {t.trial_id: t for t in specs}
         for result in results:
             _store(store, result, summary)
@@ -85,8 +110,34 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     return summary
 
 
+def _job(campaign, protocol, bindings, policy_options, video, video_dir):
+    """(job, pinned protocol, resolved sim): the one place the sim path resolves anything."""
+    from evo0_eval.backends.sim.validate import resolve_sim
+    from evo0_eval.protocol.loader import canonical_json, protocol_from_json
+
+    if protocol is not None and canonical_json(protocol) != campaign.protocol_json:
+        raise UserError(f"campaign {campaign.id} was created from another version of this "
+                        "protocol; run it with the protocol it pinned (or start one with --new)")
+    pinned = protocol_from_json(campaign.protocol_json)
+    sim = resolve_sim(pinned)  # ProtocolErrors before anything runs
+    job = SimJob.for_campaign(campaign, resolve_bindings(pinned, bindings), policy_options,
+                              video, video_dir)
+    return job, pinned, sim
+
+
+def _start_method(name: str | None) -> str:
+    available = mp.get_all_start_methods()
+    if name is None:
+        return "fork" if "fork" in available else "spawn"
+    if name not in available:
+        raise UserError(f"start method {name!r} is not available here; available: "
+                        f"{', '.join(available)}")
+    return name
+
+
 def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
-    """policy id -> URI for every protocol policy: command line first, then the sim block."""
+    """policy id -> URI for every protocol policy: command line first, then the sim block.
+    The one check of unknown policy ids on the command line (`validate` checks the file's)."""
     from evo0_eval.protocol.suggest import did_you_mean
 
     ids = protocol.policies.all
@@ -106,26 +157,36 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
 def probe_policies(binds: dict[str, str], options: dict) -> dict[str, bool]:
     """Build (and, for servers, connect to) each policy once up front, so a bad URI, a bad
     checkpoint or a missing API key fails before trial 1; an unreachable server only warns,
-    since its trials are marked invalid one by one."""
+    since its trials are marked invalid one by one. The answer (policy id -> test double)
+    keeps the built policies for `run_sim_campaign` to play with."""
+    return _probe(binds, PolicyOptions.of(options))
+
+
+def _probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:
     from evo0_eval.policies.base import PolicyError
-    from evo0_eval.policies.registry import make_policy, options_for
+    from evo0_eval.policies.registry import make_policy
 
-    out = {}
-    for pid, uri in binds.items():
-        policy = make_policy(uri, **options_for(uri, options))
-        try:
-            if hasattr(policy, "check"):
-                policy.check()
-        except PolicyError as exc:
-            sys.stderr.write(f"warning: policy {pid} ({uri}): {exc}\n")
-        finally:
-            policy.close()
-        out[pid] = policy.is_test_double
-    return out
+    built: dict = {}
+    try:
+        for pid, uri in binds.items():
+            built[pid] = policy = make_policy(uri, **options.for_uri(uri))
+            try:
+                if hasattr(policy, "check"):
+                    policy.check()
+            except PolicyError as exc:
+                sys.stderr.write(f"warning: policy {pid} ({uri}): {exc}\n")
+    except BaseException:
+        _close_all(built)
+        raise
+    return ProbedPolicies(built)
 
 
-def _serial(specs, args, stop):
-    worker = SimWorker(*_worker_args(args))
+def _close_all(policies: dict) -> None:
+    for policy in policies.values():
+        policy.close()
+
+
+def _serial(specs, worker: SimWorker, stop):
     try:
         for spec in specs:
             if stop.requested:
@@ -138,29 +199,21 @@ def _serial(specs, args, stop):
 _WORKER: SimWorker | None = None
 
 
-def _worker_args(args):
-    from evo0_eval.protocol.schema import Protocol
-
-    text, seed, binds, video, video_dir, campaign_id, opts = args
-    return (Protocol.model_validate(json.loads(text)), seed, binds, video, video_dir,
-            campaign_id, opts)
-
-
-def _init_worker(args) -> None:
+def _init_worker(job: SimJob) -> None:
+    """Pool initializer: the job arrives as it was built in the parent; one worker per process."""
     global _WORKER
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
-    _WORKER = SimWorker(*_worker_args(args))
+    _WORKER = SimWorker.from_job(job)
 
 
 def _work(spec: TrialSpec) -> TrialResult:
     return _WORKER.run(spec)
 
 
-def _pooled(specs, args, workers: int, stop):
+def _pooled(specs, job: SimJob, workers: int, stop, method: str):
     """At most two trials per worker in flight, so a stop request waits for little."""
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     with ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
-                             initializer=_init_worker, initargs=(args,)) as pool:
+                             initializer=_init_worker, initargs=(job,)) as pool:
         queue, inflight = iter(specs), set()
         while True:
             while not stop.requested and len(inflight) < 2 * workers:

@@ -2,7 +2,9 @@
 
 The gripper follows MuJoCo's "Preventing slip" guidance (stiff weld, elliptic cones, high
 impratio, soft-finger pads) so that grasps hold without a full arm. Tasks add their objects to
-the `MjSpec` this module returns; nothing here knows about any particular task.
+the `MjSpec` this module returns; nothing here knows about any particular task. MuJoCo is
+imported on first use (`load_mujoco`), after the GL backend is chosen, so that scene modules can be
+imported by `validate` without it.
 """
 
 from __future__ import annotations
@@ -10,8 +12,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
+
+from evo0_eval.backends.sim.gl import ensure_gl_backend
+
+
+def load_mujoco():
+    ensure_gl_backend()
+    import mujoco
+
+    return mujoco
+
 
 # Tool centre point (between the pads) relative to the hand body origin, metres.
 TCP_OFFSET = -0.08
@@ -86,6 +97,7 @@ WRIST_EYE, WRIST_AT = (-0.075, 0.0, 0.03), (0.0, 0.0, -0.13)
 
 def look_at_quat(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """Quaternion (w, x, y, z) of a MuJoCo camera at `eye` looking at `target` (it looks along -z)."""
+    mujoco = load_mujoco()
     eye, target, up = (np.asarray(v, dtype=float) for v in (eye, target, up))
     back = eye - target
     back /= np.linalg.norm(back)
@@ -101,6 +113,7 @@ def look_at_quat(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
 
 def base_spec(view: str) -> mujoco.MjSpec:
     """A fresh spec of the shared scene with the base camera for `view` ("side" or "frontal")."""
+    mujoco = load_mujoco()
     spec = mujoco.MjSpec.from_string(_BASE_XML)
     eye, at = BASE_VIEWS[view]
     spec.worldbody.add_camera(name="base", pos=eye, quat=look_at_quat(eye, at), fovy=50)
@@ -113,6 +126,7 @@ def base_spec(view: str) -> mujoco.MjSpec:
 def add_free_body(spec: mujoco.MjSpec, name: str, shape: str, size, rgba, mass: float,
                   pos=(0.0, 0.0, 0.0)) -> mujoco.MjsBody:
     """A free object (cylinder or box) with a single collision geom named like its body."""
+    mujoco = load_mujoco()
     body = spec.worldbody.add_body(name=name, pos=pos)
     body.add_freejoint(name=f"{name}_free")
     geom_type = {"cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX}
@@ -122,6 +136,7 @@ def add_free_body(spec: mujoco.MjSpec, name: str, shape: str, size, rgba, mass: 
 
 
 def add_static_box(spec: mujoco.MjSpec, name: str, half, pos, rgba, body=None) -> None:
+    mujoco = load_mujoco()
     parent = body if body is not None else spec.worldbody
     parent.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), pos=list(pos),
                     rgba=list(rgba))
@@ -129,6 +144,7 @@ def add_static_box(spec: mujoco.MjSpec, name: str, half, pos, rgba, body=None) -
 
 def add_visual_disc(parent, name: str, radius: float, z: float, rgba) -> None:
     """A flat marker (target ring, shelf spot) that is seen but never collides."""
+    mujoco = load_mujoco()
     parent.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[radius, 0.0005, 0],
                     pos=[0, 0, z], rgba=list(rgba), contype=0, conaffinity=0, group=2)
 
@@ -148,7 +164,7 @@ class Handles:
     pad_geoms: tuple[int, int]
 
     @classmethod
-    def of(cls, model: mujoco.MjModel) -> "Handles":
+    def of(cls, model) -> "Handles":
         def jnt(name):
             return int(model.jnt_qposadr[model.joint(name).id])
 
@@ -176,6 +192,7 @@ def quat_yaw(quat) -> float:
 
 def tilt_deg(quat) -> float:
     """Angle between a body's z axis and the world vertical (knocked-over test)."""
+    mujoco = load_mujoco()
     mat = np.zeros(9)
     mujoco.mju_quat2Mat(mat, np.asarray(quat, dtype=float))
     return float(np.degrees(np.arccos(np.clip(mat[8], -1.0, 1.0))))

@@ -13,6 +13,8 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from evo0_eval.backends.sim import config as C
+from evo0_eval.backends.sim.disturbances import DISTURBANCES, Disturbance
+from evo0_eval.backends.sim.scenes import SCENES
 from evo0_eval.errors import ProtocolErrors
 from evo0_eval.protocol.schema import Protocol, RingsScore, StagesScore
 from evo0_eval.protocol.suggest import did_you_mean
@@ -27,10 +29,10 @@ class ResolvedSim:
 
     protocol: C.ProtocolSim
     tasks: dict[str, C.TaskSimBase] = field(default_factory=dict)
-    disturbances: dict[tuple[str | None, str | None], BaseModel] = field(default_factory=dict)
+    disturbances: dict[tuple[str | None, str | None], Disturbance] = field(default_factory=dict)
 
-    def disturbance(self, condition: str | None, level: str | None) -> BaseModel:
-        return self.disturbances.get((condition, level), C.NoDisturbance())
+    def disturbance(self, condition: str | None, level: str | None) -> Disturbance:
+        return self.disturbances.get((condition, level)) or DISTURBANCES.get("none")()
 
 
 def validate_sim(loaded) -> list[str]:
@@ -72,15 +74,13 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
         path = ("tasks", i, "sim")
         if not task.sim:
             errors.append(f"{where(('tasks', i))}: task {task.id!r} has no sim block "
-                          f"(add sim: {{scene: ...}}; scenes: {', '.join(C.SCENES)})")
+                          f"(add sim: {{scene: ...}}; scenes: {', '.join(SCENES.names())})")
             continue
         scene = task.sim.get("scene")
-        if scene not in C.SCENES:
-            hint = did_you_mean(str(scene), C.SCENES)
-            errors.append(f"{where(path + ('scene',))}: unknown scene {scene!r}{hint}; "
-                          f"known: {', '.join(C.SCENES)}")
+        if scene not in SCENES:
+            errors.append(f"{where(path + ('scene',))}: {SCENES.unknown(scene)}")
             continue
-        parsed = _parse(C.SCENES[scene], task.sim, path, where, errors)
+        parsed = _parse(SCENES.get(scene).config_model, task.sim, path, where, errors)
         if parsed is not None:
             resolved.tasks[task.id] = parsed
     for ci, cond in enumerate(protocol.conditions):
@@ -99,22 +99,21 @@ def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
     if kind is None:
         at = path if (own or cond.sim) else ("conditions", ci)
         errors.append(f"{where(at)}: condition {cond.id!r} level {level.id!r} has no sim "
-                      f"disturbance (known: {', '.join(C.DISTURBANCES)})")
+                      f"disturbance (known: {', '.join(DISTURBANCES.names())})")
         return
-    if kind not in C.DISTURBANCES:
-        errors.append(f"{where(path + ('disturbance',))}: unknown disturbance {kind!r}"
-                      f"{did_you_mean(str(kind), C.DISTURBANCES)}; known: {', '.join(C.DISTURBANCES)}")
+    if kind not in DISTURBANCES:
+        errors.append(f"{where(path + ('disturbance',))}: {DISTURBANCES.unknown(kind)}")
         return
-    parsed = _parse(C.DISTURBANCES[kind], merged, path, where, errors)
+    parsed = _parse(DISTURBANCES.get(kind), merged, path, where, errors)
     if parsed is None:
         return
-    if kind in C.AMOUNT_FIELD and getattr(parsed, C.AMOUNT_FIELD[kind][0]) is None:
-        name, unit = C.AMOUNT_FIELD[kind]
+    if parsed.amount and getattr(parsed, parsed.amount[0]) is None:
+        name, unit = parsed.amount
         if level.magnitude is None or (level.unit or "").strip().lower() != unit:
             errors.append(f"{where(path)}: {kind} needs {name} or a level magnitude in {unit} "
                           f"(level {level.id!r} has {level.magnitude} {level.unit or ''})".rstrip())
             return
-        parsed = parsed.model_copy(update={name: float(level.magnitude)})
+        parsed = parsed.with_amount(level.magnitude)
     resolved.disturbances[(cond.id, level.id)] = parsed
 
 
@@ -172,7 +171,8 @@ def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, error
             continue
         ti = next(i for i, t in enumerate(protocol.tasks) if t.id == cell.task.id)
         at = where(("tasks", ti, "score"))
-        checks, spec = C.SCENE_CHECKS[sim.scene], cell.score
+        scene = SCENES.get(sim.scene)
+        checks, spec = scene.check_names, cell.score
         if isinstance(spec, RingsScore):
             problem = None if "ring" in checks else f"scene {sim.scene!r} cannot score rings"
             if problem is None and len(sim.rings_mm) != spec.max:
@@ -187,8 +187,8 @@ def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, error
             seen.add((cell.task.id, problem))
             errors.append(f"{at}: {problem}")
         dist = resolved.disturbances.get(cell.key[1:]) if cell.condition else None
-        kind = getattr(dist, "disturbance", "none")
-        if kind in C.DISTURBANCE_SCENES and sim.scene not in C.DISTURBANCE_SCENES[kind]:
+        if dist is not None and dist.needs and dist.needs not in scene.features:
             ci = next(i for i, c in enumerate(protocol.conditions) if c.id == cell.condition.id)
-            errors.append(f"{where(('conditions', ci, 'sim'))}: disturbance {kind!r} does not "
-                          f"apply to scene {sim.scene!r} (task {cell.task.id!r})")
+            errors.append(f"{where(('conditions', ci, 'sim'))}: disturbance {dist.disturbance!r} "
+                          f"does not apply to scene {sim.scene!r} (task {cell.task.id!r}: it has "
+                          f"no {dist.needs})")

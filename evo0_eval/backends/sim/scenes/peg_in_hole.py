@@ -6,10 +6,14 @@ boxes (two walls across, two along), with filler boxes joining neighbouring hole
 
 from __future__ import annotations
 
-import numpy as np
+from typing import Literal
 
+import numpy as np
+from pydantic import Field
+
+from evo0_eval.backends.sim.config import Range, TaskSimBase
 from evo0_eval.backends.sim.scene import add_free_body, add_static_box
-from evo0_eval.backends.sim.tasks.base import SceneTask, uniform_m
+from evo0_eval.backends.sim.scenes.base import SceneTask, register_scene, uniform_m
 
 PEG_R, PEG_HH = 0.011, 0.05
 BLOCK_H, WALL = 0.04, 0.012
@@ -17,7 +21,20 @@ HOLES = ("left", "middle", "right")  # as seen from the side camera: left is -x
 BLOCK_RGBA = (0.55, 0.55, 0.6, 1)
 
 
+class PegSim(TaskSimBase):
+    scene: Literal["peg_in_hole"] = "peg_in_hole"
+    holes_x_mm: Range = (70.0, 120.0)
+    holes_y_mm: Range = (-30.0, 30.0)
+    clearance_mm: float = Field(2.0, ge=0.5, le=10)
+    depth_mm: float = Field(20.0, gt=0, le=35, description="insertion counted as success")
+    hole_spacing_mm: float = Field(60.0, ge=45, le=120)
+
+
+@register_scene
 class PegInHole(SceneTask):
+    name = "peg_in_hole"
+    config_model = PegSim
+    check_names = frozenset({"grasped", "success"})
     objects = ("peg",)
     pick = "peg"
     _half_height = {"peg": PEG_HH}

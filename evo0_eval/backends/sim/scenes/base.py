@@ -1,4 +1,5 @@
-"""What a task twin provides: objects, a sampled layout, privileged poses, and its checks.
+"""What a scene (task twin) provides: its config model, the checks it can score and the
+features disturbances may need, objects, a sampled layout, privileged poses, and its checks.
 
 A layout is plain numbers sampled from one explicit generator (pure, testable without
 MuJoCo); `apply` writes it into model and data at reset. Static fixtures (targets, shelves,
@@ -9,15 +10,27 @@ model serves every trial of a task.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import ClassVar
 
-import mujoco
 import numpy as np
 
 from evo0_eval.backends.sim import config as C
+from evo0_eval.backends.sim.registry import Registry
 from evo0_eval.backends.sim.scene import tilt_deg
 
 LIFTED_M = 0.015  # an object this far above its start height has been picked up
 UPRIGHT_DEG = 20.0
+
+
+def _scene_name(cls) -> str:
+    name = cls.name
+    if cls.config_model.model_fields["scene"].default != name:
+        raise ValueError(f"scene {name!r}: its config_model's scene literal must be {name!r}")
+    return name
+
+
+SCENES: Registry[SceneTask] = Registry("scene", "evo0_eval.backends.sim.scenes", _scene_name)
+register_scene = SCENES.register
 
 
 def uniform_m(rng: np.random.Generator, range_mm) -> float:
@@ -26,8 +39,19 @@ def uniform_m(rng: np.random.Generator, range_mm) -> float:
 
 
 class SceneTask(ABC):
-    """One task twin. Subclasses name their free objects; `pick` is the one to grasp."""
+    """One task twin. Subclasses name their free objects; `pick` is the one to grasp.
 
+    Declared per scene, and nowhere else: `name` (the `scene:` key), `config_model` (its
+    typed sim block, whose `scene` literal is `name`), `check_names` (what it can score:
+    "ring" for a rings score, the rest usable as stages; "success" for a binary score) and
+    `features` (what disturbances may need: "target" a movable target, "platform" a raisable
+    one, "distractor" a slot for a distractor bottle; see `Disturbance.needs`).
+    """
+
+    name: ClassVar[str]
+    config_model: ClassVar[type[C.TaskSimBase]]
+    check_names: ClassVar[frozenset[str]]
+    features: ClassVar[frozenset[str]] = frozenset()
     view = "side"
     objects: tuple[str, ...] = ()
     pick = ""
@@ -36,7 +60,7 @@ class SceneTask(ABC):
         self.params, self.flags = params, flags
 
     @abstractmethod
-    def build(self, spec: mujoco.MjSpec) -> None:
+    def build(self, spec) -> None:
         """Add this task's bodies to the shared scene."""
 
     @abstractmethod
