@@ -18,6 +18,7 @@ from evo0_eval.policies import registry
 from evo0_eval.policies.base import Policy
 from evo0_eval.store import models as m
 from tests.sim.conftest import new_campaign, outcomes, write_protocol
+from tests.sim.records import trial_records
 
 pytestmark = pytest.mark.sim
 SCENES = ("centering", "peg_in_hole", "can_frontal")
@@ -112,9 +113,16 @@ def test_ctrl_c_stops_after_the_current_trial_and_stores_it_whole(tmp_path):
     assert summary.interrupted and summary.done == 2 and summary.remaining == 4
     assert "Stopping after the current trial" in text
     with store.session() as s:
-        assert s.scalar(select(m.Outcome).where(m.Outcome.id.is_(None))) is None
+        # Nothing partial: exactly one outcome (and one score event) per done trial, none for
+        # the trial that was being played when Ctrl-C came, nor for any pending one.
         done = s.scalars(select(m.Trial).where(m.Trial.status == m.DONE)).all()
         assert len(done) == 2 and all(t.outcome.extra["steps"] > 10 for t in done)
+        stored = s.scalars(select(m.Outcome)).all()
+        assert sorted(o.trial_id for o in stored) == sorted(t.id for t in done)
+        scored = s.scalars(select(m.Event).where(m.Event.kind == "score")).all()
+        assert sorted(e.trial_id for e in scored) == sorted(t.id for t in done)
+        pending = s.scalars(select(m.Trial).where(m.Trial.status == m.PENDING)).all()
+        assert len(pending) == 4 and all(t.outcome_id is None for t in pending)
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
@@ -137,3 +145,42 @@ def test_ring_scores_use_the_full_scale(tmp_path):
     scores = [o[6] for o in outcomes(store, cid)]
     assert set(scores) <= set(range(6)) and max(scores) == 5
     assert np.mean([s for s, o in zip(scores, outcomes(store, cid)) if o[4] == "pi0"]) < 5
+
+
+NOISY_AND_FAULTY = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
+                    "evo0": "scripted:faulty?mode=nan&after=5"}
+
+
+@pytest.mark.parametrize("method", ["fork", "spawn"])
+def test_two_workers_store_every_field_exactly_as_one(tmp_path, method):
+    """Not only success/score: every stored field of every trial (binding, status, invalid
+    reason, seq, code, tags, stages, extra minus timings) with a noisy double whose outcomes
+    vary, and a faulty one that leaves invalid trials and their replacements."""
+    import multiprocessing as mp
+
+    if method not in mp.get_all_start_methods():
+        pytest.skip(f"no {method} start method on this platform")
+    path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
+    one = run(tmp_path, path, "one.db", bindings=NOISY_AND_FAULTY)
+    two = run(tmp_path, path, f"two_{method}.db", workers=2, bindings=NOISY_AND_FAULTY,
+              start_method=method)
+    a, b = trial_records(one[0], one[1]), trial_records(two[0], two[1])
+    assert a == b
+    statuses = {r["status"] for r in a}
+    assert statuses == {"done", "invalid", "pending"}, statuses  # every path was exercised
+    noisy = [r["outcome"] for r in a if r["policy"] == "pi0"]
+    assert len({repr(o["extra"]) for o in noisy}) == len(noisy)  # the double really varies
+
+
+def test_an_unknown_start_method_is_one_line(tmp_path):
+    path = write_protocol(tmp_path, ("centering",))
+    with pytest.raises(UserError, match="start method 'thread' is not available"):
+        run(tmp_path, path, "m.db", workers=2, start_method="thread")
+
+
+def test_a_campaign_runs_the_protocol_it_pinned(tmp_path):
+    path = write_protocol(tmp_path, ("centering",))
+    store, cid, protocol = new_campaign(tmp_path, path, db="pin.db")
+    other = protocol.model_copy(update={"name": "edited"})
+    with pytest.raises(UserError, match="created from another version of this protocol"):
+        run_sim_campaign(store, cid, other, bindings={}, console=Console(file=io.StringIO()))
