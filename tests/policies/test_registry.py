@@ -39,14 +39,33 @@ def test_an_unknown_scheme_suggests_the_nearest():
         registry.make_policy("scriptd:oracle")
 
 
-def test_naming_a_torch_uri_imports_nothing_until_it_is_built():
-    """Checking a protocol that binds `torch:` (validate, resolve_bindings) never imports the
-    torch module or a factory: only make_policy does, and only when the CLI asked for it."""
-    from evo0_eval.backends.sim.validate import validate_sim  # noqa: F401
+def test_a_factory_is_never_imported_because_a_protocol_names_it(tmp_path, monkeypatch):
+    """A protocol may bind `torch:CHECKPOINT`, but only the command line's --factory picks the
+    code that builds the model: naming a factory in the protocol (sim block or the URI) is an
+    error, and no attempt imports it."""
+    from evo0_eval.backends.sim.runner import probe_policies
+    from evo0_eval.backends.sim.validate import validate_sim
+    from evo0_eval.protocol.loader import load_protocol
 
-    before = set(sys.modules)
-    registry.check_scheme("torch:ckpt.safetensors")
-    assert registry.options_for("torch:x", {"factory": "tiny_factory:make"}) == {
-        "factory": "tiny_factory:make"}
-    assert "evo0_eval.policies.torch_policy" not in set(sys.modules) - before
-    assert "tiny_factory" not in set(sys.modules) - before
+    marker = tmp_path / "imported"
+    (tmp_path / "planted_factory.py").write_text(
+        f"open({str(marker)!r}, 'w').close()\n\ndef make(**kw):\n    raise SystemExit(3)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    proto = tmp_path / "p.yaml"
+    proto.write_text("""\
+name: p
+version: "1"
+policies: {baseline: pi0, compare: [evo0]}
+sim:
+  policies: {pi0: "torch:ckpt.safetensors", evo0: "torch:ckpt.safetensors?factory=planted_factory:make"}
+  factory: planted_factory:make
+tasks:
+  - {id: t, title: T, instruction: go, trials: 1, score: {kind: binary}, sim: {scene: can_shelf}}
+""")
+    errors = validate_sim(load_protocol(proto))
+    assert any("unknown parameter 'factory'" in e for e in errors), errors
+    for uri in ("torch:ckpt.safetensors", "torch:ckpt.safetensors?factory=planted_factory:make",
+                "torch:ckpt.safetensors#factory=planted_factory:make"):
+        with pytest.raises(UserError):
+            probe_policies({"pi0": uri}, {})
+    assert not marker.exists() and "planted_factory" not in sys.modules
