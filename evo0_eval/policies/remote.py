@@ -25,6 +25,7 @@ from evo0_eval.policies.base import (
     ActionChunks, Observation, Policy, PolicyError, check_action, latency_summary,
 )
 
+_pause = time.sleep  # the retry backoff (tests count the pauses instead of timing them)
 DROID_IMAGE_KEYS = {"base": "observation/exterior_image_1_left", "wrist": "observation/wrist_image_left"}
 
 
@@ -277,7 +278,7 @@ class RemotePolicy(Policy):
         opts, last = self.options, None
         for attempt in range(opts.retries):
             if attempt:
-                time.sleep(opts.backoff_s * 2 ** (attempt - 1))
+                _pause(opts.backoff_s * 2 ** (attempt - 1))
             try:
                 self._ws, self.metadata = self._connect_once()
                 return

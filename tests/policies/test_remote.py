@@ -93,7 +93,7 @@ def test_server_dying_mid_session_invalidates_then_retries_are_bounded(observati
     from evo0_eval.policies import remote
 
     pauses = []
-    monkeypatch.setattr(remote.time, "sleep", pauses.append)  # count the backoff, don't time it
+    monkeypatch.setattr(remote, "_pause", pauses.append)  # count the backoff, don't time it
     with PolicyServer(lambda req, n: DIE if n == 1 else chunk_responder()(req, n)) as srv:
         policy = RemotePolicy.from_uri(srv.uri, replan_steps=1, retries=3, backoff_s=0.05)
         policy.act(observation)

@@ -184,3 +184,29 @@ def test_a_campaign_runs_the_protocol_it_pinned(tmp_path):
     other = protocol.model_copy(update={"name": "edited"})
     with pytest.raises(UserError, match="created from another version of this protocol"):
         run_sim_campaign(store, cid, other, bindings={}, console=Console(file=io.StringIO()))
+
+
+def test_each_policy_is_built_once_and_the_probe_instance_is_the_one_that_plays(tmp_path):
+    from evo0_eval.backends.sim.runner import probe_policies
+    from evo0_eval.policies.scripted import make_scripted
+
+    built = []
+
+    def counting(uri, **options):
+        built.append(uri)
+        return make_scripted("scripted:oracle")
+
+    if "counted" not in registry.schemes():
+        registry.register_scheme("counted", lambda uri, **kw: counting_factory[0](uri, **kw))
+    counting_factory[:] = [counting]
+    path = write_protocol(tmp_path, ("centering",), trials=2)
+    store, cid, protocol = new_campaign(tmp_path, path, db="once.db")
+    binds = {"pi0": "counted:a", "evo0": "counted:b"}
+    probed = probe_policies(binds, {})
+    assert dict(probed) == {"pi0": True, "evo0": True} and built == ["counted:a", "counted:b"]
+    summary = run_sim_campaign(store, cid, protocol, bindings=binds, probed=probed,
+                               console=Console(file=io.StringIO()))
+    assert summary.done == 4 and built == ["counted:a", "counted:b"]  # not rebuilt to play
+
+
+counting_factory: list = []
