@@ -148,7 +148,7 @@ def test_ring_scores_use_the_full_scale(tmp_path):
 
 
 NOISY_AND_FAULTY = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
-                    "evo0": "scripted:faulty?mode=nan&after=5"}
+                    "evo0": "scripted:faulty?mode=nan&after=1"}
 
 
 @pytest.mark.parametrize("method", ["fork", "spawn"])

@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,13 +45,17 @@ class ProbedPolicies(dict):
     built, so a serial run plays with them instead of building each policy a second time.
     Whoever runs the campaign closes them (`close()`); a run that never starts may too."""
 
-    def __init__(self, instances: dict):
+    def __init__(self, instances: dict, bindings: dict[str, str]):
         super().__init__({pid: p.is_test_double for pid, p in instances.items()})
-        self.instances = instances
+        self.instances, self.bindings = instances, dict(bindings)
 
-    def take(self) -> dict:
-        """Hand the instances over (once): the caller now owns and closes them."""
+    def take(self, bindings: dict[str, str] | None = None) -> dict:
+        """Hand the instances over (once): the caller now owns and closes them. Instances
+        probed for other bindings than `bindings` are closed instead of handed over."""
         taken, self.instances = self.instances, {}
+        if bindings is not None and bindings != self.bindings:
+            _close_all(taken)
+            return {}
         return taken
 
     def close(self) -> None:
@@ -87,7 +92,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     if not isinstance(probed, ProbedPolicies):
         probed = _probe(job.binding_map, job.policy_options) if probed is None else probed
     summary.test_doubles = dict(probed)
-    live = probed.take() if isinstance(probed, ProbedPolicies) else {}
+    live = probed.take(job.binding_map) if isinstance(probed, ProbedPolicies) else {}
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
@@ -178,7 +183,7 @@ def _probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:
     except BaseException:
         _close_all(built)
         raise
-    return ProbedPolicies(built)
+    return ProbedPolicies(built, binds)
 
 
 def _close_all(policies: dict) -> None:
@@ -211,21 +216,28 @@ def _work(spec: TrialSpec) -> TrialResult:
 
 
 def _pooled(specs, job: SimJob, workers: int, stop, method: str):
-    """At most two trials per worker in flight, so a stop request waits for little."""
+    """Results in submission order, exactly as a serial run stores them (a replacement trial's
+    seq and code depend on the order invalid trials are stored). At most two trials per
+    worker are outstanding, so a stop request waits for little and a slow trial holds back
+    only a few finished ones."""
     with ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
                              initializer=_init_worker, initargs=(job,)) as pool:
-        queue, inflight = iter(specs), set()
+        queue, inflight, ready, order = iter(specs), set(), {}, deque()
         while True:
-            while not stop.requested and len(inflight) < 2 * workers:
+            while not stop.requested and len(order) < 2 * workers:
                 spec = next(queue, None)
                 if spec is None:
                     break
                 inflight.add(pool.submit(_work, spec))
+                order.append(spec.trial_id)
             if not inflight:
                 return
             done, inflight = wait(inflight, return_when=FIRST_COMPLETED)
-            for fut in sorted(done, key=lambda f: f.result().seq):
-                yield fut.result()
+            for fut in done:
+                result = fut.result()
+                ready[result.trial_id] = result
+            while order and order[0] in ready:
+                yield ready.pop(order.popleft())
 
 
 def _store(store, result: TrialResult, summary: SimSummary) -> None:
