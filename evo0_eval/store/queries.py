@@ -268,6 +268,35 @@ def latency_calls(session: Session, campaign_ids: list[int],
             for (cid, policy), values in sorted(calls.items())]
 
 
+def last_event_id(session: Session, campaign_id: int) -> int:
+    """The newest event id of a campaign (0 if none): every change of its running trial
+    (start, score, invalidate, undo) appends an event, so the router re-reads the current
+    trial only when this moved, keeping its per-call cost to one indexed lookup."""
+    return session.scalar(select(func.max(m.Event.id)).where(
+        m.Event.campaign_id == campaign_id)) or 0
+
+
+def route_stats(session: Session, campaign_id: int) -> dict[int, dict]:
+    """The policy router's latest (cumulative) `route` record per trial: calls, p50_ms,
+    p95_ms, faults and, after a server fault, its `fault` reason."""
+    rows = session.execute(select(m.Event.trial_id, m.Event.payload).where(
+        m.Event.campaign_id == campaign_id, m.Event.kind == "route")
+        .order_by(m.Event.id)).all()
+    return {trial_id: dict(payload or {}) for trial_id, payload in rows if trial_id is not None}
+
+
+def route_fault(session: Session, campaign_id: int, trial_id: int) -> str | None:
+    """The reason the policy server failed during `trial_id`, as the router recorded it,
+    or None: the operator session invalidates such a trial at its next prompt."""
+    payloads = session.scalars(select(m.Event.payload).where(
+        m.Event.campaign_id == campaign_id, m.Event.trial_id == trial_id,
+        m.Event.kind == "route").order_by(m.Event.id)).all()
+    for payload in payloads:
+        if (payload or {}).get("fault"):
+            return str(payload["fault"])
+    return None
+
+
 class ReportQueries:
     """The store side of a report, bound to one open session: what `report.collect` and
     `regress` call (they see these answers, never the session)."""

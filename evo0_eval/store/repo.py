@@ -249,6 +249,17 @@ def start_trial(session: Session, trial: m.Trial, operator: str, lease=None) -> 
     session.commit()
 
 
+def record_route(session: Session, campaign_id: int, trial_id: int, payload: dict,
+                 operator: str = "router") -> None:
+    """Append a `route` event: the policy router's per-trial call count, latency p50/p95 and
+    any server fault. No lease: the router runs beside the process that holds the campaign
+    (the operator session or console) and must not take it over; the event is append-only
+    and changes no trial or outcome, which is all the lease protects. The lease holder acts
+    on a recorded fault (invalidates the trial) with its own leased write."""
+    _event(session, campaign_id, trial_id, "route", operator, dict(payload))
+    session.commit()
+
+
 def current_trial(session: Session, campaign_id: int) -> m.Trial | None:
     """The trial whose rollout was started last, while it is still pending (None once it
     is scored, invalidated or undone-and-not-restarted)."""

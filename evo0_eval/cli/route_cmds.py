@@ -1,0 +1,89 @@
+"""route: serve the policy router for one campaign (see evo0_eval/router/), or with
+`--stats` print the per-trial latency and faults it recorded."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from evo0_eval.cli.options import DbOption
+from evo0_eval.errors import UserError
+
+
+def route(
+    campaign: Annotated[int, typer.Option("--campaign", help="Campaign whose running trial picks the policy.")],
+    listen: Annotated[str, typer.Option(help="HOST:PORT the robot's openpi client connects to.")] = "127.0.0.1:8000",
+    policy: Annotated[list[str] | None, typer.Option("--policy", help="Policy server ID=ws://HOST:PORT[#option=value&...] (one per policy of the campaign).")] = None,
+    db: DbOption = None,
+    max_frame_mb: Annotated[float, typer.Option(min=0.001, max=4096, help="Largest request frame accepted from the robot.")] = 16.0,
+    flush_every: Annotated[int, typer.Option(min=1, help="Store a trial's latency record every N calls (also on each trial change).")] = 50,
+    stats: Annotated[bool, typer.Option("--stats", help="Print the recorded per-trial calls, latency and faults, then exit.")] = False,
+) -> None:
+    """Route a robot's openpi client to the server of the running trial's policy, blinded."""
+    from evo0_eval.store.db import open_store
+
+    store = open_store(db, create=False)
+    if stats:
+        _print_stats(store, campaign)
+        return
+    from evo0_eval.router.server import Router
+
+    host, port = parse_listen(listen)
+    router = Router(store, campaign, parse_bindings(policy or []), max_frame_mb=max_frame_mb,
+                    flush_every=flush_every, log=lambda text: typer.echo(f"route: {text}"))
+    try:
+        bound = router.listen(host, port)
+    except OSError as exc:
+        raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}",
+                        location="--listen") from None
+    typer.echo(f"Routing campaign {campaign} ({len(router.bindings)} policy servers, blinded) "
+               f"on ws://{host}:{bound}; Ctrl-C stops.")
+    try:
+        router.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        router.shutdown()
+    typer.echo("Router stopped; every trial's latency record is stored "
+               f"(`evo0-eval route --campaign {campaign} --stats`).")
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise UserError(f"{text!r} must look like HOST:PORT, e.g. 127.0.0.1:8000", location="--listen")
+    return host.strip("[]"), int(port)
+
+
+def parse_bindings(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        pid, sep, uri = item.partition("=")
+        if not sep or not pid.strip() or not uri.strip():
+            raise UserError(f"{item!r} must look like ID=ws://HOST:PORT", location="--policy")
+        if pid.strip() in out:
+            raise UserError(f"policy {pid.strip()!r} is given twice", location="--policy")
+        out[pid.strip()] = uri.strip()
+    return out
+
+
+def _print_stats(store, campaign_id: int) -> None:
+    from evo0_eval.store import queries, repo
+
+    with store.session() as s:
+        repo.get_campaign(s, campaign_id)
+        records = queries.route_stats(s, campaign_id)
+    if not records:
+        typer.echo(f"campaign {campaign_id}: no routed calls recorded")
+        return
+    typer.echo(f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'faults':>6}  fault")
+    for trial_id, rec in sorted(records.items()):
+        p50, p95 = rec.get("p50_ms"), rec.get("p95_ms")
+        typer.echo(f"{trial_id:>7} {rec.get('calls', 0):>6} "
+                   f"{'-' if p50 is None else f'{p50:.2f}':>8} {'-' if p95 is None else f'{p95:.2f}':>8} "
+                   f"{rec.get('faults', 0):>6}  {rec.get('fault', '')}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(route)

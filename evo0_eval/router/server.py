@@ -1,0 +1,181 @@
+"""The router's websocket server: openpi's protocol on the robot side, one upstream per
+policy behind it.
+
+A robot connection gets the router's own metadata frame (never a server's, which may name
+its model), then each binary request frame is forwarded to the server of the policy the
+campaign's running trial is scheduled for (`repo.current_trial`, from the `start` events
+the operator session or console writes) and the reply frame is relayed as it came. With no
+running trial, or for a trial whose server already failed, the robot gets a text frame —
+openpi's way of sending an error, which its client raises — and the connection stays open,
+so the robot loop can try again once the operator has started the next trial.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from evo0_eval.errors import UserError
+from evo0_eval.policies import wire
+from evo0_eval.router.stats import RouteLog
+from evo0_eval.router.upstream import RouteFault, Upstream
+from evo0_eval.store import queries, repo
+
+METADATA_NAME = "evo0-eval-router"
+
+
+@dataclass(frozen=True)
+class Running:
+    """What the router needs of the running trial (the policy stays on this side)."""
+
+    id: int
+    policy: str
+
+
+class TrialWatch:
+    """The campaign's running trial for one connection, re-read only when the campaign got a
+    new event (one indexed lookup per call otherwise)."""
+
+    def __init__(self, session, campaign_id: int):
+        self.s = session
+        self.campaign_id = campaign_id
+        self._top = -1
+        self._running: Running | None = None
+
+    def current(self) -> Running | None:
+        top = queries.last_event_id(self.s, self.campaign_id)
+        if top != self._top:
+            self.s.rollback()  # drop cached rows: a trial's status may have changed
+            trial = repo.current_trial(self.s, self.campaign_id)
+            self._running = Running(trial.id, trial.policy) if trial is not None else None
+            self._top = top
+        self.s.rollback()  # hold no transaction between calls
+        return self._running
+
+
+def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str, str]:
+    """Every policy of the campaign bound to a valid server URI, and nothing else: a trial
+    of an unbound policy could not be routed, and would only fail at the robot."""
+    from evo0_eval.protocol.suggest import did_you_mean
+
+    for pid in bindings:
+        if pid not in policies:
+            raise UserError(f"the campaign has no policy {pid!r}{did_you_mean(pid, policies)}; "
+                            f"its policies: {', '.join(policies)}", location="--policy")
+    missing = [pid for pid in policies if pid not in bindings]
+    if missing:
+        raise UserError(f"no server for {', '.join(missing)}: every policy of the campaign needs "
+                        f"--policy ID=ws://HOST:PORT", location="--policy")
+    for uri in bindings.values():
+        Upstream.from_uri(uri)  # a bad URI or option is a UserError now, not at the robot
+    return dict(bindings)
+
+
+class Router:
+    """Routes robot connections for one campaign. `bindings` maps each policy id of the
+    campaign to its server URI (`ws://HOST:PORT[#option=value&...]`, as for `run`)."""
+
+    def __init__(self, store, campaign_id: int, bindings: Mapping[str, str], *,
+                 max_frame_mb: float = 16.0, flush_every: int = 50,
+                 log: Callable[[str], None] | None = None):
+        self.store = store
+        self.campaign_id = campaign_id
+        with store.session() as s:
+            policies = repo.campaign_protocol(repo.get_campaign(s, campaign_id)).policies.all
+        self.bindings = check_bindings(policies, bindings)
+        self.max_frame_bytes = int(max_frame_mb * 2**20)
+        self.say = log or (lambda text: None)
+        self.routes = RouteLog(store, campaign_id, every=flush_every)
+        self.metadata = {"server": METADATA_NAME, "campaign": campaign_id}
+        self._server = None
+        self._metadata_frame = wire.packb(self.metadata)
+
+    # -- lifecycle ------------------------------------------------------------------
+
+    def listen(self, host: str, port: int) -> int:
+        """Bind (port 0: any free one) and return the port; `serve_forever` then serves."""
+        from websockets.sync.server import serve
+
+        self._server = serve(self._handle, host, port, max_size=self.max_frame_bytes,
+                             compression=None)
+        return self._server.socket.getsockname()[1]
+
+    def serve_forever(self) -> None:
+        self._server.serve_forever()
+
+    def start(self, host: str = "127.0.0.1", port: int = 0) -> int:
+        """Listen and serve in a background thread (tests, benches); returns the port."""
+        bound = self.listen(host, port)
+        threading.Thread(target=self.serve_forever, daemon=True, name="evo0-router").start()
+        return bound
+
+    def shutdown(self) -> None:
+        if self._server is not None:
+            self._server.shutdown()
+        self.routes.flush_all()
+
+    # -- one robot connection -------------------------------------------------------
+
+    def _handle(self, ws) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        conn = _Connection(self)
+        try:
+            ws.send(self._metadata_frame)
+            for frame in ws:
+                ws.send(conn.route(frame))
+        except ConnectionClosed:
+            pass
+        finally:
+            conn.close()
+
+
+class _Connection:
+    """Per robot connection: its DB session, trial watch and one upstream per policy."""
+
+    def __init__(self, router: Router):
+        self.r = router
+        self._session_cm = router.store.session()
+        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id)
+        self.upstreams: dict[str, Upstream] = {}
+        self.last: int | None = None
+
+    def route(self, frame: bytes | str) -> bytes | str:
+        """The reply frame for one request frame: the server's reply or an error text."""
+        if isinstance(frame, str):
+            return "the router expects binary msgpack request frames (openpi's client sends them)"
+        running = self.watch.current()
+        if running is None:
+            return (f"no trial is running in campaign {self.r.campaign_id}: start the next "
+                    "trial in the operator session, then call again")
+        if running.id != self.last:
+            self.r.routes.flush(self.last)
+            self.last = running.id
+            self.r.say(f"trial {running.id}: routing")
+        failed = self.r.routes.failed(running.id)
+        if failed:
+            return (f"trial {running.id} already failed ({failed}); the operator session "
+                    "marks it invalid, then start the next trial")
+        start = time.perf_counter()
+        try:
+            reply = self._upstream(running.policy).forward(frame)
+        except RouteFault as fault:
+            self.r.routes.fault(running.id, fault.reason, fault.detail)
+            self.r.say(f"trial {running.id}: {fault.reason}")
+            return (f"the policy server failed during trial {running.id}: {fault.reason}; "
+                    "the operator session marks it invalid")
+        self.r.routes.call(running.id, (time.perf_counter() - start) * 1000.0)
+        return reply
+
+    def _upstream(self, policy: str) -> Upstream:
+        if policy not in self.upstreams:
+            self.upstreams[policy] = Upstream.from_uri(self.r.bindings[policy])
+        return self.upstreams[policy]
+
+    def close(self) -> None:
+        self.r.routes.flush(self.last)
+        for up in self.upstreams.values():
+            up.close()
+        self._session_cm.__exit__(None, None, None)

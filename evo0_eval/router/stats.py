@@ -1,0 +1,95 @@
+"""Per-trial call latency and faults, stored as append-only `route` events.
+
+The router holds no campaign lease, so it never touches a trial: it appends a `route` event
+(`repo.record_route`) with the trial's cumulative record — calls, p50/p95 of the upstream
+round trip in ms, the fault count and the first fault's reason — when a server fault
+happens (at once: the operator session acts on it at its next prompt), every `every` calls,
+when a connection moves on to another trial, and when a connection or the router closes.
+The latest record of a trial is its whole record (`queries.route_stats`).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from dataclasses import dataclass, field
+
+from evo0_eval.store import repo
+
+
+@dataclass
+class _Trial:
+    latencies_ms: list[float] = field(default_factory=list)
+    faults: int = 0
+    fault: str = ""
+    detail: str = ""
+    flushed: tuple[int, int] = (0, 0)  # (calls, faults) in the last stored record
+
+    def payload(self, trial_id: int) -> dict:
+        import numpy as np
+
+        out: dict = {"trial": trial_id, "calls": len(self.latencies_ms), "faults": self.faults}
+        if self.latencies_ms:
+            p50, p95 = np.percentile(self.latencies_ms, [50, 95])
+            out.update(p50_ms=round(float(p50), 3), p95_ms=round(float(p95), 3))
+        if self.fault:
+            out["fault"] = self.fault
+        if self.detail:
+            out["detail"] = self.detail
+        return out
+
+
+class RouteLog:
+    """Thread-safe: every robot connection of one router records into one log, which
+    writes through its own session (`store.session()`) under a lock."""
+
+    def __init__(self, store, campaign_id: int, every: int = 50, warn=None):
+        self.store = store
+        self.campaign_id = campaign_id
+        self.every = every
+        self.trials: dict[int, _Trial] = {}
+        self._lock = threading.Lock()
+        self._warn = warn or (lambda text: print(f"evo0-eval route: {text}", file=sys.stderr))
+
+    def call(self, trial_id: int, latency_ms: float) -> None:
+        with self._lock:
+            rec = self.trials.setdefault(trial_id, _Trial())
+            rec.latencies_ms.append(latency_ms)
+            due = len(rec.latencies_ms) - rec.flushed[0] >= self.every
+        if due:
+            self.flush(trial_id)
+
+    def fault(self, trial_id: int, reason: str, detail: str = "") -> None:
+        with self._lock:
+            rec = self.trials.setdefault(trial_id, _Trial())
+            rec.faults += 1
+            if not rec.fault:
+                rec.fault, rec.detail = reason, detail
+        self.flush(trial_id)
+
+    def failed(self, trial_id: int) -> str:
+        """The reason this trial's server failed, '' if it did not."""
+        with self._lock:
+            rec = self.trials.get(trial_id)
+            return rec.fault if rec else ""
+
+    def flush(self, trial_id: int | None) -> None:
+        """Store the trial's record if it changed since the last one. A database that stays
+        busy is warned about and retried at the next flush; routing goes on."""
+        with self._lock:
+            rec = self.trials.get(trial_id) if trial_id is not None else None
+            if rec is None or rec.flushed == (len(rec.latencies_ms), rec.faults):
+                return
+            payload, state = rec.payload(trial_id), (len(rec.latencies_ms), rec.faults)
+            try:
+                with self.store.session() as s:
+                    repo.record_route(s, self.campaign_id, trial_id, payload)
+            except Exception as exc:  # noqa: BLE001 - a DB hiccup must not stop the robot
+                self._warn(f"could not store trial {trial_id}'s latency record yet: "
+                           f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+                return
+            rec.flushed = state
+
+    def flush_all(self) -> None:
+        for trial_id in list(self.trials):
+            self.flush(trial_id)
