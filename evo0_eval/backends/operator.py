@@ -26,7 +26,7 @@ from evo0_eval.scoring import (
     parse_yes_no,
 )
 from evo0_eval.store import models as m
-from evo0_eval.store import repo, summary
+from evo0_eval.store import queries, repo, summary
 
 if TYPE_CHECKING:
     from evo0_eval.campaign import Campaign, RunResult
@@ -102,12 +102,18 @@ class OperatorSession:
                 return "finished"
             started = repo.utcnow()
             self.show(trial)
+            self._save(f"trial {trial.id}'s start", lambda: repo.start_trial(  # for the router
+                self.s, trial, self.operator, lease=self.lease))
             verdict = self.term.ask_until(START_PROMPT if self.executor else ROLLOUT_PROMPT,
                                           parse_verdict)
             executed = None
             if verdict.action == "score" and self.executor is not None:
                 executed = self._execute(trial)
                 verdict = self.term.ask_until(AFTER_EXEC_PROMPT, parse_after_exec)
+            fault = queries.route_fault(self.s, self.campaign.id, trial.id)
+            if verdict.action == "score" and fault:
+                verdict = Verdict("invalid", f"the policy server failed during this trial: {fault}")
+                self.term.say(verdict.reason)  # recorded by `evo0-eval route`
             if verdict.action == "quit":
                 return "quit"
             if verdict.action == "undo":
