@@ -72,3 +72,10 @@ fi
 # gym-hil's metadata pins an old mujoco, so it is installed without its dependencies.
 "$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('gym_hil') is None)" \
   || "$PY" -m pip install -q --no-deps gym-hil==0.1.14
+# openpi's robot-side client, for the policy router's tests and bench (a real openpi robot
+# loop and openpi-packed peers). Its metadata pins numpy<2, which would downgrade numpy under
+# mujoco, so it goes in without dependencies: the parts used (msgpack_numpy and
+# websocket_client_policy) need only msgpack and websockets, already here, and run on numpy 2;
+# dm-tree is needed only by its action_chunk_broker, which nothing here imports.
+"$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('openpi_client') is None)" \
+  || "$PY" -m pip install -q --no-deps openpi-client==0.1.2
