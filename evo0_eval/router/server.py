@@ -51,7 +51,7 @@ class TrialWatch:
             trial = repo.current_trial(self.s, self.campaign_id)
             self._running = Running(trial.id, trial.policy) if trial is not None else None
             self._top = top
-        self.s.rollback()  # hold no transaction between calls
+            self.s.rollback()  # release the read; the lookup above reuses one connection
         return self._running
 
 

@@ -272,8 +272,11 @@ def last_event_id(session: Session, campaign_id: int) -> int:
     """The newest event id of a campaign (0 if none): every change of its running trial
     (start, score, invalidate, undo) appends an event, so the router re-reads the current
     trial only when this moved, keeping its per-call cost to one indexed lookup."""
-    return session.scalar(select(func.max(m.Event.id)).where(
-        m.Event.campaign_id == campaign_id)) or 0
+    # Core on the session's connection: the router asks on every call, and the ORM path
+    # costs several times the ~0.1 ms of the indexed lookup itself.
+    events = m.Event.__table__
+    return session.connection().execute(select(func.max(events.c.id)).where(
+        events.c.campaign_id == campaign_id)).scalar() or 0
 
 
 def route_stats(session: Session, campaign_id: int) -> dict[int, dict]:
