@@ -146,7 +146,12 @@ class _Connection:
         """The reply frame for one request frame: the server's reply or an error text."""
         if isinstance(frame, str):
             return "the router expects binary msgpack request frames (openpi's client sends them)"
-        running = self.watch.current()
+        try:
+            running = self.watch.current()
+        except Exception as exc:  # noqa: BLE001 - e.g. the DB busy past its timeout: say so, keep serving
+            self.watch.s.rollback()
+            line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            return f"the router cannot read campaign {self.r.campaign_id}'s database now: {line[:200]}"
         if running is None:
             return (f"no trial is running in campaign {self.r.campaign_id}: start the next "
                     "trial in the operator session, then call again")

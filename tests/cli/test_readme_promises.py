@@ -72,7 +72,7 @@ def assert_nothing_partial(db) -> None:
     assert trials[0][1] == "done" and trials[1][1:] == ("pending", None)
     assert rows(db, "SELECT count(*) FROM outcomes")[0][0] == 1
     assert rows(db, "SELECT count(*) FROM outcome_stages")[0][0] == 2  # trial 1's two stages
-    assert [k for (k,) in rows(db, "SELECT kind FROM events ORDER BY id")] == ["created", "score"]
+    assert [k for (k,) in rows(db, "SELECT kind FROM events WHERE kind != 'start' ORDER BY id")] == ["created", "score"]
     assert rows(db, "SELECT count(*) FROM locks")[0][0] == 0
 
 

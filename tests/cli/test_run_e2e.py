@@ -86,7 +86,7 @@ def test_invalid_undo_quit_resume_and_amend(tmp_path):
     assert db_rows(db, f"SELECT max(version) FROM outcomes WHERE trial_id={first}")[0][0] == 3
     bad = cli("amend", str(first), "--score", "maybe", "--reason", "x", "--db", db)
     assert bad.returncode == 1 and "--score" in bad.stderr
-    events = [k for (k,) in db_rows(db, "SELECT kind FROM events ORDER BY id")]
+    events = [k for (k,) in db_rows(db, "SELECT kind FROM events WHERE kind != 'start' ORDER BY id")]
     assert events == ["created", "score", "invalidate", "undo", "score", "amend"]
     r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", ""] * 9) + "\n")
     assert "Resuming campaign 1" in r.stdout and "complete" in r.stdout
