@@ -90,3 +90,42 @@ def test_route_cli_mistakes_are_one_line_and_stats_print(campaign, tmp_path):
     res = run_cli("route", "--campaign", str(camp.id), "--db", db, "--stats")
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[1].split() == [str(trial.id), "4", "1.50", "2.25", "0"]
+
+
+def test_the_route_command_serves_until_ctrl_c(campaign, peers, tmp_path):
+    import os
+    import re
+    import signal
+    import subprocess
+    import sys
+
+    from openpi_client.websocket_client_policy import WebsocketClientPolicy
+
+    store, camp = campaign
+    args = [sys.executable, "-m", "evo0_eval", "route", "--campaign", str(camp.id), "--db",
+            str(tmp_path / "t.db"), "--listen", "127.0.0.1:0",
+            *(f"--policy={pid}={p.uri}" for pid, p in peers.items())]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        first = proc.stdout.readline()
+        port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", first).group(1))
+        assert "pi0" not in first and "evo0" not in first
+        robot = WebsocketClientPolicy(host="127.0.0.1", port=port)
+        assert robot.get_server_metadata()["server"] == "evo0-eval-router"
+        with store.session() as s:
+            trial = repo.next_pending(s, camp.id)
+            repo.start_trial(s, trial, "ann")
+        actions = robot.infer(droid_observation())["actions"]
+        assert float(np.unique(actions).item()) == {"pi0": 1.0, "evo0": 2.0}[trial.policy]
+        robot._ws.close()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert "Router stopped" in out
+    with store.session() as s:
+        assert queries.route_stats(s, camp.id)[trial.id]["calls"] == 1
