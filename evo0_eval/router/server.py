@@ -126,6 +126,7 @@ class Router:
             ws.send(self._metadata_frame)
             for frame in ws:
                 ws.send(conn.route(frame))
+                conn.settle()
         except ConnectionClosed:
             pass
         finally:
@@ -141,6 +142,7 @@ class _Connection:
         self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id)
         self.upstreams: dict[str, Upstream] = {}
         self.last: int | None = None
+        self.due: int | None = None  # trial whose record is stored after this reply
 
     def route(self, frame: bytes | str) -> bytes | str:
         """The reply frame for one request frame: the server's reply or an error text."""
@@ -171,8 +173,15 @@ class _Connection:
             self.r.say(f"trial {running.id}: {fault.reason}")
             return (f"the policy server failed during trial {running.id}: {fault.reason}; "
                     "the operator session marks it invalid")
-        self.r.routes.call(running.id, (time.perf_counter() - start) * 1000.0)
+        if self.r.routes.call(running.id, (time.perf_counter() - start) * 1000.0):
+            self.due = running.id
         return reply
+
+    def settle(self) -> None:
+        """After a reply went out: store the trial's record if it is due."""
+        if self.due is not None:
+            self.due, trial_id = None, self.due
+            self.r.routes.flush(trial_id)
 
     def _upstream(self, policy: str) -> Upstream:
         if policy not in self.upstreams:

@@ -51,13 +51,13 @@ class RouteLog:
         self._lock = threading.Lock()
         self._warn = warn or (lambda text: print(f"evo0-eval route: {text}", file=sys.stderr))
 
-    def call(self, trial_id: int, latency_ms: float) -> None:
+    def call(self, trial_id: int, latency_ms: float) -> bool:
+        """Count one call; True when the trial's record is due to be stored. The caller
+        flushes after relaying the reply, so the robot never waits on a DB commit."""
         with self._lock:
             rec = self.trials.setdefault(trial_id, _Trial())
             rec.latencies_ms.append(latency_ms)
-            due = len(rec.latencies_ms) - rec.flushed[0] >= self.every
-        if due:
-            self.flush(trial_id)
+            return len(rec.latencies_ms) - rec.flushed[0] >= self.every
 
     def fault(self, trial_id: int, reason: str, detail: str = "") -> None:
         with self._lock:
