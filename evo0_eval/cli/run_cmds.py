@@ -34,6 +34,7 @@ def run(
     backend: Annotated[Backend, typer.Option(help="operator (prompts) or sim (MuJoCo, unattended).")] = Backend.operator,
     policy: Annotated[list[str] | None, typer.Option("--policy", help="Sim policy binding ID=URI (repeatable).")] = None,
     workers: Annotated[int, typer.Option(min=1, help="Sim worker processes.")] = 1,
+    cluster: Annotated[str | None, typer.Option(help="Sim on Dask: local, local:N (worker processes) or tcp://HOST:8786 (a running dask scheduler).")] = None,
     video: Annotated[Video, typer.Option(help="Sim videos: none, failures or all.")] = Video.none,
     video_dir: Annotated[Path, typer.Option(help="Where sim videos go.")] = Path("reports/videos"),
     factory: Annotated[str | None, typer.Option(help="Sim: module factory 'pkg.mod:make' for torch: policies.")] = None,
@@ -54,12 +55,18 @@ def run(
         from evo0_eval.backends.sim.backend import SimBackend
 
         opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
+        _check_cluster(cluster, workers)
         bindings, probed = _sim_bindings(policy or [], loaded.protocol, opts)
-        runner = SimBackend(bindings=bindings, workers=workers, video=video.value,
-                            video_dir=video_dir, policy_options=opts, probed=probed)
+        runner = SimBackend(bindings=bindings, workers=workers, cluster=cluster,
+                            video=video.value, video_dir=video_dir, policy_options=opts,
+                            probed=probed)
     else:
         from evo0_eval.backends.operator import OperatorBackend
 
+        if cluster is not None:
+            from evo0_eval.errors import UserError
+
+            raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
         runner = OperatorBackend(operator or _login(), executor=exec_spec)
     store = open_store(db)
     camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
@@ -72,6 +79,14 @@ def run(
     result = run_campaign(store, camp, runner)
     if result.interrupted:
         raise typer.Exit(130)
+
+
+def _check_cluster(cluster: str | None, workers: int) -> None:
+    """A bad --cluster is one line before any campaign is written (Dask is not imported)."""
+    if cluster is not None:
+        from evo0_eval.backends.sim.runner import cluster_spec
+
+        cluster_spec(cluster, workers)
 
 
 def _executor(template: str | None, artifact: str | None):

@@ -21,6 +21,7 @@ class SimBackend:
 
     bindings: dict[str, str] = field(default_factory=dict)
     workers: int = 1
+    cluster: str | None = None  # Dask: local, local:N or tcp://HOST:PORT
     video: str = "none"
     video_dir: Path = Path("reports/videos")
     console: object | None = None
@@ -36,7 +37,8 @@ class SimBackend:
         summary = run_sim_campaign(
             store, campaign.id, campaign.protocol, bindings=self.bindings, workers=self.workers,
             video=self.video, video_dir=self.video_dir, console=self.console,
-            policy_options=self.policy_options, probed=self.probed, lease=lease)
+            policy_options=self.policy_options, probed=self.probed, lease=lease,
+            cluster=self.cluster)
         status = ("interrupted" if summary.interrupted
                   else "finished" if not summary.remaining else "stopped")
         return RunResult(campaign.id, status, summary.done, summary.invalid, summary.remaining,

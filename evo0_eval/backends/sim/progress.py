@@ -10,6 +10,14 @@ def binding_label(policy: str, uri: str, test_double: bool) -> str:
     return f"{policy} ← {uri}" + (" (test double)" if test_double else "")
 
 
+def throughput(per_worker: dict[str, int], wall_s: float) -> str:
+    """Trials/min of each worker address over the run's wall time (a worker that joined late
+    or died shows less: that is the point of showing it)."""
+    minutes = max(wall_s, 1e-6) / 60
+    return ", ".join(f"{addr} {n} trials {n / minutes:.1f}/min"
+                     for addr, n in sorted(per_worker.items()))
+
+
 class Reporter:
     def __init__(self, console, total: int, summary):
         self.console, self.total, self.summary = console, total, summary
@@ -41,6 +49,8 @@ class Reporter:
     def finish(self, summary) -> None:
         line = (f"Sim campaign {summary.campaign_id}: {summary.done} scored, {summary.invalid} "
                 f"invalid, {summary.remaining} pending, {summary.wall_s:.1f} s")
+        if summary.per_worker:
+            line += "; per worker: " + throughput(summary.per_worker, summary.wall_s)
         if summary.interrupted:
             line += " (interrupted; run again to resume)"
         self.console.print(line, highlight=False, soft_wrap=True)

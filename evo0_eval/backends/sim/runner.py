@@ -38,6 +38,7 @@ class SimSummary:
     wall_s: float = 0.0
     invalid_reasons: list[tuple[int, str]] = field(default_factory=list)
     videos: list[str] = field(default_factory=list)
+    per_worker: dict[str, int] = field(default_factory=dict)  # --cluster: address -> trials
 
 
 class ProbedPolicies(dict):
@@ -68,7 +69,8 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                      video_dir: Path = Path("reports/videos"), console=None,
                      policy_options: dict | None = None,
                      probed: dict[str, bool] | None = None,
-                     start_method: str | None = None, lease=None) -> SimSummary:
+                     start_method: str | None = None, lease=None,
+                     cluster: str | None = None) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
     `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
@@ -76,13 +78,15 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     `probe_policies`' answer when the caller already built each policy once (its instances
     are reused by a serial run). The campaign's pinned protocol is what runs: `protocol` is
     only checked to be it. `start_method` picks the pool's (default fork where available).
-    `lease` (the campaign's, from `campaign.run_campaign`) guards every write."""
+    `lease` (the campaign's, from `campaign.run_campaign`) guards every write. `cluster`
+    (`local`, `local:N` or `tcp://HOST:PORT`) plays the trials as Dask tasks instead."""
     from evo0_eval.backends.sim.gl import ensure_gl_backend
     from evo0_eval.store import repo
 
     if workers < 1:
         raise UserError("--workers must be at least 1", location="--workers")
     method = _start_method(start_method)
+    where = cluster_spec(cluster, workers)
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
     with store.session() as s:
         job, pinned, sim = _job(repo.get_campaign(s, campaign_id), protocol, bindings,
@@ -97,14 +101,22 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
-        if workers == 1 or len(specs) <= 1:
+        if where is not None:
+            from evo0_eval.backends.sim.cluster import clustered
+
+            _close_all(live)  # each Dask worker builds its own, once per process
+            results = clustered(specs, job, where, stop, summary.per_worker)
+        elif workers == 1 or len(specs) <= 1:
             results = _serial(specs, SimWorker.from_job(job, protocol=pinned, sim=sim,
                                                         policies=live), stop)
         else:
             _close_all(live)  # a pool builds its own, once per process
             results = _pooled(specs, job, min(workers, len(specs)), stop, method)
-        by_id = {t.trial_id: t for t in specs}
+        by_id, stored = {t.trial_id: t for t in specs}, set()
         for result in results:
+            if result.trial_id in stored:  # a retried task answers once; guard anyway
+                continue
+            stored.add(result.trial_id)
             _store(store, result, summary, lease)
             report.trial(result, by_id)
         summary.interrupted = stop.requested
@@ -129,6 +141,17 @@ def _job(campaign, protocol, bindings, policy_options, video, video_dir):
     job = SimJob.for_campaign(campaign, resolve_bindings(pinned, bindings), policy_options,
                               video, video_dir)
     return job, pinned, sim
+
+
+def cluster_spec(cluster: str | None, workers: int):
+    if cluster is None:
+        return None
+    from evo0_eval.backends.sim.cluster import ClusterSpec
+
+    if workers != 1:
+        raise UserError("give --cluster or --workers, not both (a cluster sizes itself)",
+                        location="--workers")
+    return ClusterSpec.parse(cluster)
 
 
 def _start_method(name: str | None) -> str:

@@ -1,0 +1,147 @@
+"""Sim on Dask: a real LocalCluster and a real scheduler + workers on loopback (one of them
+SIGKILLed mid-campaign) store every field exactly as `--workers 1` does, each trial once."""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from evo0_eval.backends.sim.cluster import ClusterSpec
+from evo0_eval.backends.sim.runner import run_sim_campaign
+from evo0_eval.errors import UserError
+from tests.conftest import import_or_need
+from tests.sim.conftest import new_campaign, write_protocol
+from tests.sim.records import trial_records
+
+import_or_need("distributed", "the dask extra is not installed (pip install -e '.[dask]')")
+
+pytestmark = [pytest.mark.sim, pytest.mark.timeout(300)]
+ROOT = Path(__file__).resolve().parents[2]
+BINDINGS = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
+            "evo0": "scripted:faulty?mode=nan&after=1"}
+
+
+def run(tmp_path, path, db, **kw):
+    store, cid, protocol = new_campaign(tmp_path, path, db=db)
+    out = io.StringIO()
+    summary = run_sim_campaign(store, cid, protocol, bindings=BINDINGS,
+                               video_dir=tmp_path / "videos", console=Console(file=out), **kw)
+    return store, cid, summary, out.getvalue()
+
+
+def assert_same_as_serial(tmp_path, path, clustered):
+    one = run(tmp_path, path, "one.db")
+    a, b = trial_records(one[0], one[1]), trial_records(clustered[0], clustered[1])
+    assert a == b
+    assert {r["status"] for r in a} == {"done", "invalid", "pending"}  # every path exercised
+    summary = clustered[2]
+    assert sum(summary.per_worker.values()) == summary.done + summary.invalid
+    assert "per worker: tcp://127.0.0.1:" in clustered[3] and "/min" in clustered[3]
+
+
+def test_a_local_cluster_of_two_stores_every_field_as_one_worker(tmp_path):
+    path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
+    two = run(tmp_path, path, "two.db", cluster="local:2")
+    assert_same_as_serial(tmp_path, path, two)
+    assert 1 <= len(two[2].per_worker) <= 2
+
+
+@pytest.mark.parametrize("text", ["locale", "local:0", "local:x", "tcp://nohost", "8786"])
+def test_a_bad_cluster_is_one_line(text):
+    with pytest.raises(UserError) as info:
+        ClusterSpec.parse(text)
+    assert info.value.location == f"--cluster {text}"
+
+
+def test_cluster_and_workers_together_are_refused(tmp_path):
+    path = write_protocol(tmp_path, ("centering",), trials=1)
+    with pytest.raises(UserError, match="not both"):
+        run(tmp_path, path, "x.db", cluster="local:2", workers=2)
+
+
+def test_an_unreachable_scheduler_is_one_line(tmp_path, monkeypatch):
+    from evo0_eval.backends.sim import cluster
+
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 2)
+    path = write_protocol(tmp_path, ("centering",), trials=1)
+    with pytest.raises(UserError, match="cannot reach the Dask scheduler"):
+        run(tmp_path, path, "x.db", cluster=f"tcp://127.0.0.1:{free_port()}")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def loopback_cluster():
+    """`dask scheduler` + 2 `dask worker`s (no nanny, so a killed worker stays dead), always
+    torn down. Yields the scheduler address."""
+    from distributed import Client
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    dask = [sys.executable, "-m", "dask"]
+    procs = [subprocess.Popen(dask + ["scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                      "--no-dashboard"], env=env, stderr=subprocess.DEVNULL)]
+    try:
+        procs += [subprocess.Popen(dask + ["worker", address, "--nthreads", "1", "--no-dashboard",
+                                           "--no-nanny", "--host", "127.0.0.1"], env=env,
+                                   stderr=subprocess.DEVNULL) for _ in range(2)]
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address
+    finally:
+        for proc in reversed(procs):
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def kill_a_busy_worker(address: str, killed: list, stop: threading.Event) -> None:
+    """SIGKILL the first worker seen running a sim trial (so that trial is lost mid-run)."""
+    from distributed import Client
+
+    with Client(address, timeout=30) as client:
+        while not stop.is_set():
+            busy = {w: keys for w, keys in client.processing().items()
+                    if any(str(k).startswith("sim-trial-") for k in keys)}
+            if busy:
+                victim = sorted(busy)[0]
+                pid = client.run(os.getpid, workers=[victim])[victim]
+                os.kill(pid, signal.SIGKILL)
+                killed.append(victim)
+                return
+            stop.wait(0.05)
+
+
+def test_scheduler_and_workers_on_loopback_survive_a_killed_worker(tmp_path, loopback_cluster):
+    path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
+    killed, stop = [], threading.Event()
+    killer = threading.Thread(target=kill_a_busy_worker, args=(loopback_cluster, killed, stop))
+    killer.start()
+    try:
+        clustered = run(tmp_path, path, "dist.db", cluster=loopback_cluster)
+    finally:
+        stop.set()
+        killer.join(timeout=60)
+    assert len(killed) == 1
+    assert_same_as_serial(tmp_path, path, clustered)
+    records = trial_records(clustered[0], clustered[1])
+    assert len({r["seq"] for r in records}) == len(records)  # each trial stored once
