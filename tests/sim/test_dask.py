@@ -145,3 +145,21 @@ def test_scheduler_and_workers_on_loopback_survive_a_killed_worker(tmp_path, loo
     assert_same_as_serial(tmp_path, path, clustered)
     records = trial_records(clustered[0], clustered[1])
     assert len({r["seq"] for r in records}) == len(records)  # each trial stored once
+
+
+def test_cli_cluster_run_and_a_bad_cluster_before_any_write(tmp_path):
+    import sqlite3
+
+    from tests.conftest import cli
+
+    path = write_protocol(tmp_path, ("centering",), trials=2)
+    db = tmp_path / "c.db"
+    bad = cli("run", str(path), "--backend", "sim", "--db", str(db), "--cluster", "local:none")
+    assert bad.returncode == 1 and "Traceback" not in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and "--cluster local:none" in bad.stderr
+    assert not db.exists()
+    res = cli("run", str(path), "--backend", "sim", "--db", str(db), "--cluster", "local:2",
+              timeout=240)
+    assert res.returncode == 0, res.stderr
+    assert "4 scored, 0 invalid, 0 pending" in res.stdout and "per worker: tcp://" in res.stdout
+    assert sqlite3.connect(db).execute("select count(*) from outcomes").fetchone()[0] == 4
