@@ -95,3 +95,48 @@ def cli(*args: str, input: str | None = None, cwd: Path | None = None,
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     return subprocess.run([sys.executable, "-m", "evo0_eval", *args], input=input,
                           capture_output=True, text=True, cwd=cwd, env=full_env, timeout=timeout)
+
+
+# --- databases: every store, CLI and report test runs on SQLite and on a real PostgreSQL ---
+
+@pytest.fixture(scope="session")
+def pg_server():
+    """A throw-away PostgreSQL server for the whole session (tests/pg.py), started on first
+    use; a missing server or driver skips locally and fails under CI=true."""
+    from tests.pg import start_server
+
+    try:
+        server = start_server()
+    except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+        needs("PostgreSQL", str(exc))
+    yield server
+    server.stop()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db_kind(request) -> str:
+    return request.param
+
+
+@pytest.fixture
+def make_db_url(request, db_kind: str, tmp_path: Path):
+    """A factory of fresh databases of this test's kind: `make_db_url("other")` is a second
+    SQLite file beside the first, or a second PostgreSQL database."""
+    def make(name: str = "t") -> str:
+        if db_kind == "sqlite":
+            return str(tmp_path / f"{name}.db")
+        return request.getfixturevalue("pg_server").fresh_url()
+    return make
+
+
+@pytest.fixture
+def db_url(make_db_url) -> str:
+    """What a test passes as --db: a fresh SQLite file, or a fresh PostgreSQL database
+    copied from the pre-migrated template (the test runs once on each)."""
+    return make_db_url()
+
+
+@pytest.fixture
+def pg_url(pg_server) -> str:
+    """A fresh PostgreSQL database, for tests that are about PostgreSQL alone."""
+    return pg_server.fresh_url()

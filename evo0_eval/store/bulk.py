@@ -4,8 +4,9 @@ other writer of trials; `transfer.importer` checks the rows and hands them here 
 `ImportedTrial`s.
 
 Rows go in through Core `executemany` with ids assigned up front (the transaction holds
-SQLite's write lock, so no one else can take them); a million trials take tens of seconds,
-not the hours that one ORM commit per trial would.
+SQLite's write lock, and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one
+else can take them; the id sequences are moved past them before commit); a million trials
+take tens of seconds, not the hours that one ORM commit per trial would.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select, text, update
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
@@ -79,6 +80,7 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
     camp.finished_at = now if all(t.status != m.PENDING for t in trials) else None
     session.add(camp)
     session.flush()
+    _lock_id_ranges(session)
     trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
     outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
     stage_names = {c.key: list(c.score.stages) for c in protocol.cells()
@@ -90,11 +92,33 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
         for chunk in _chunks(rows):
             session.execute(table.insert(), chunk)
     _link_outcomes(session, camp.id)
+    _advance_sequences(session)
     session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import", operator=operator,
                         at=now, payload={"source": source, "trials": len(trials),
                                          "sha256": loaded.sha256}))
     session.commit()
     return camp
+
+
+_PRESET_IDS = ("trials", "outcomes")  # tables whose ids this module assigns itself
+
+
+def _lock_id_ranges(session: Session) -> None:
+    """PostgreSQL: until commit, nobody else inserts trials or outcomes (readers go on), so
+    the max(id) read next stays the max. SQLite's write lock already guarantees that."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text(f"LOCK TABLE {', '.join(_PRESET_IDS)} IN EXCLUSIVE MODE"))
+
+
+def _advance_sequences(session: Session) -> None:
+    """PostgreSQL ids come from sequences, which explicit ids do not move: set each past the
+    ids just inserted, or the next ordinary insert would collide with them."""
+    if session.get_bind().dialect.name != "postgresql":
+        return
+    for table in _PRESET_IDS:  # names are ours, not user input
+        session.execute(text(
+            f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
+            f"(SELECT COALESCE(MAX(id), 0) + 1 FROM {table}), false)"))
 
 
 def _link_outcomes(session: Session, campaign_id: int) -> None:

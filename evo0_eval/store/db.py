@@ -1,5 +1,9 @@
 """Engine set-up: durable SQLite defaults, migrations to head (each revision atomic), a clear
-error for a DB written by a newer evo0-eval, and one-line errors for every DB failure."""
+error for a DB written by a newer evo0-eval, and one-line errors for every DB failure.
+
+Two dialects are supported and tested: SQLite (a file) and PostgreSQL (a
+`postgresql+psycopg://` URL). SQLite gets its pragmas, WAL and `BEGIN IMMEDIATE`; PostgreSQL
+has transactional DDL of its own and serialises first migrations with an advisory lock."""
 
 from __future__ import annotations
 
@@ -8,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from sqlalchemy import create_engine, event
+from sqlalchemy import create_engine, event, text
 from sqlalchemy.engine import Connection, Engine
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -20,6 +24,8 @@ ENV_DB = "EVO0_EVAL_DB"
 SCHEMA_HEAD = "0003"
 KNOWN_REVISIONS = ("0001", "0002", "0003")
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
+PG_CONNECT_TIMEOUT_S = 10  # an unreachable server is one line after this, not a long hang
+MIGRATION_LOCK = "evo0-eval:migrations"
 
 
 class Store:
@@ -104,7 +110,7 @@ def open_store(db: str | None = None, *, create: bool = True) -> Store:
 
 def _engine(url: str, label: str, *, migrating: bool = False) -> Engine:
     try:
-        engine = create_engine(url)
+        engine = create_engine(url, **_engine_options(url))
     except Exception as exc:  # unknown dialect, bad URL, driver not installed
         raise engine_failure(exc, url, label) from None
     if engine.dialect.name == "sqlite":
@@ -112,6 +118,17 @@ def _engine(url: str, label: str, *, migrating: bool = False) -> Engine:
         if migrating:
             event.listen(engine, "begin", _sqlite_begin_immediate)
     return engine
+
+
+def _engine_options(url: str) -> dict:
+    """libpq drivers: a bounded connect wait (an unreachable host is one line, not a long
+    hang), and a pre-ping so a connection the server dropped during a long operator session
+    (restart, idle timeout) is replaced instead of failing the next write."""
+    scheme = url.split("://", 1)[0]
+    if scheme in ("postgresql", "postgres", "postgresql+psycopg", "postgresql+psycopg2"):
+        return {"connect_args": {"connect_timeout": PG_CONNECT_TIMEOUT_S},
+                "pool_pre_ping": True}
+    return {}
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
@@ -181,10 +198,19 @@ def _migrate(engine: Engine, label: str, create: bool) -> None:
     try:
         while True:
             with migrator.begin() as conn:
+                _lock_for_migration(conn)
                 if not _migrate_one_step(conn, label, create):
                     return
     finally:
         migrator.dispose()
+
+
+def _lock_for_migration(conn: Connection) -> None:
+    """PostgreSQL: a transaction-level advisory lock plays SQLite's BEGIN IMMEDIATE, so two
+    processes opening a new database migrate one after the other; released at commit."""
+    if conn.dialect.name == "postgresql":
+        conn.execute(text("SELECT pg_advisory_xact_lock(hashtext(:key))"),
+                     {"key": MIGRATION_LOCK})
 
 
 def _migrate_one_step(conn: Connection, label: str, create: bool) -> bool:

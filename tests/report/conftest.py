@@ -89,8 +89,8 @@ def record_all(db: str, protocol: Path, outcome: Callable, *, operator: str = "a
 
 
 @pytest.fixture
-def paper_db(tmp_path: Path) -> str:
-    db = str(tmp_path / "paper.db")
+def paper_db(db_url: str) -> str:
+    db = db_url
     record_all(db, PROTOCOLS / "realworld.yaml", paper_outcome)
     return db
 

@@ -65,8 +65,8 @@ def _race(target, args_for) -> list[tuple]:
 
 
 @pytest.fixture
-def campaign_db(tmp_path, small_protocol):
-    db = str(tmp_path / "race.db")
+def campaign_db(db_url, small_protocol):
+    db = db_url
     store = open_store(db)
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(small_protocol))
@@ -99,8 +99,9 @@ def test_many_takers_of_a_stale_lock_exactly_one_wins(campaign_db):
         store.close()
 
 
-def test_simultaneous_first_runs_make_exactly_one_campaign(tmp_path, small_protocol):
-    db = str(tmp_path / "first.db")
+def test_simultaneous_first_runs_make_exactly_one_campaign(db_url, small_protocol):
+    """On PostgreSQL the serialised creation is repo.serialized_write's advisory lock."""
+    db = db_url
     open_store(db).close()  # the schema exists; the race is about the campaign
     results = _race(_open_first_run, lambda i: (db, str(small_protocol), f"p{i}"))
     ids = {r[1] for r in results}

@@ -35,8 +35,8 @@ def _messy_outcome(t):
 
 
 @pytest.fixture
-def messy_db(tmp_path):
-    db = str(tmp_path / "messy.db")
+def messy_db(make_db_url):
+    db = make_db_url("messy")
     record_all(db, PROTOCOLS / "robustness.yaml", _messy_outcome, operator="bob",
                binding=lambda t: "scripted:noisy?depth_mm=20" if t.policy == "pi0" else None)
     store = open_store(db)

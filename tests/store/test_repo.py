@@ -9,11 +9,16 @@ from evo0_eval.store.db import open_store
 
 
 @pytest.fixture
-def store(tmp_path):
-    return open_store(str(tmp_path / "t.db"))
+def store(db_url):
+    st = open_store(db_url)
+    yield st
+    st.close()
 
 
-def test_sqlite_is_durable(store):
+def test_sqlite_is_durable(tmp_path):
+    """SQLite-only: WAL and synchronous=FULL are SQLite pragmas (PostgreSQL is durable by
+    its own configuration)."""
+    store = open_store(str(tmp_path / "t.db"))
     with store.engine.connect() as c:
         assert c.execute(text("PRAGMA journal_mode")).scalar() == "wal"
         assert c.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL

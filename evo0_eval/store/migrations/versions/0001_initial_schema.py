@@ -115,6 +115,10 @@ def upgrade() -> None:
     with op.batch_alter_table('outcome_stages', schema=None) as batch_op:
         batch_op.create_index(batch_op.f('ix_outcome_stages_outcome_id'), ['outcome_id'], unique=False)
 
+    if op.get_context().dialect.supports_alter:
+        # create_table leaves a use_alter foreign key out where ALTER works (PostgreSQL):
+        # trials and outcomes reference each other, so this one is added once both exist.
+        op.create_foreign_key('fk_trial_outcome', 'trials', 'outcomes', ['outcome_id'], ['id'])
 
 
 def downgrade() -> None:
