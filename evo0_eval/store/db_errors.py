@@ -36,6 +36,21 @@ _SQLITE_HINTS = (
     ("disk i/o error", "disk I/O error while using the database (check the disk and its mount)"),
 )
 
+# A database server's messages (lower case, substring match) -> what to do; the driver's own
+# first line follows, since it names the host, port, database or role concerned.
+_SERVER_HINTS = (
+    ("connection refused", "cannot reach the database server: is it running there and "
+                           "accepting TCP connections?"),
+    ("timeout expired", "the database server did not answer in time (check host and port)"),
+    ("could not translate host name", "unknown database host"),
+    ("password authentication failed", "the database server refused the login"),
+    ("no password supplied", "the database server wants a password: put it in the URL "
+                             "(USER:PASSWORD@HOST) or in ~/.pgpass"),
+    ("does not exist", "the database or role does not exist on the server: create it first"),
+    ("terminating connection", "the database server closed the connection; run again"),
+    ("server closed the connection", "the database server closed the connection; run again"),
+)
+
 _MAX_DETAIL = 200
 
 
@@ -63,7 +78,15 @@ def describe(exc: BaseException) -> str:
     for prefix, advice in _SQLITE_HINTS:
         if low.startswith(prefix):
             return advice
+    for fragment, advice in _SERVER_HINTS:
+        if fragment in low:
+            return f"{advice} ({_server_detail(detail)})"
     return f"database error: {detail}"
+
+
+def _server_detail(detail: str) -> str:
+    """psycopg prefixes `connection failed: `; the rest names the server and what it said."""
+    return detail.removeprefix("connection failed: ")
 
 
 def db_failure(exc: BaseException, label: str) -> UserError:
