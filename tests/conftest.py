@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from contextlib import contextmanager
 from pathlib import Path
 from typing import NoReturn
 
@@ -140,3 +141,26 @@ def db_url(make_db_url) -> str:
 def pg_url(pg_server) -> str:
     """A fresh PostgreSQL database, for tests that are about PostgreSQL alone."""
     return pg_server.fresh_url()
+
+
+@contextmanager
+def db_connect(db):
+    """A raw connection to what `--db db` names (file path or URL), closed afterwards: for
+    tests that check rows with SQL of their own."""
+    from sqlalchemy import create_engine
+
+    from evo0_eval.store.db import resolve_url
+
+    engine = create_engine(resolve_url(str(db))[0])
+    try:
+        with engine.connect() as conn:
+            yield conn
+    finally:
+        engine.dispose()
+
+
+def json_value(raw):
+    """A JSON column as read with raw SQL: SQLite hands back its text, psycopg the value."""
+    import json
+
+    return json.loads(raw) if isinstance(raw, str | bytes) else raw

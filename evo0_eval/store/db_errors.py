@@ -49,6 +49,9 @@ _SERVER_HINTS = (
     ("does not exist", "the database or role does not exist on the server: create it first"),
     ("terminating connection", "the database server closed the connection; run again"),
     ("server closed the connection", "the database server closed the connection; run again"),
+    ("value too long for type", "a text (a protocol name, version, id, label or operator) is "
+                                "longer than its database column; PostgreSQL enforces the "
+                                "length, SQLite does not: shorten it"),
 )
 
 _MAX_DETAIL = 200
@@ -65,6 +68,8 @@ def is_db_failure(exc: BaseException) -> bool:
     from sqlalchemy import exc as sa_exc
 
     if isinstance(exc, sa_exc.OperationalError):
+        return True
+    if isinstance(exc, sa_exc.DataError):  # a server refusing a value SQLite would store
         return True
     return type(exc) is sa_exc.DatabaseError  # e.g. "file is not a database"
 

@@ -102,6 +102,8 @@ def _flat(text: str) -> str:
 
 @pytest.mark.parametrize("force_color", ["", "1"])
 def test_protocol_text_is_never_markup_nor_escape_codes(tmp_path, force_color):
+    """SQLite only: the version is 75 characters, past its VARCHAR(64), which PostgreSQL
+    enforces (tests/store/test_postgres.py checks that refusal is one line)."""
     proto = _hostile_protocol(tmp_path)
     env = {"FORCE_COLOR": force_color} if force_color else {"NO_COLOR": "1"}
     db = str(tmp_path / "t.db")

@@ -16,9 +16,9 @@ import sys
 import time
 
 import pytest
-from sqlalchemy import create_engine, text
+from sqlalchemy import text
 
-from tests.conftest import cli, write
+from tests.conftest import cli, db_connect, json_value, write
 
 IDS = ("alphapol", "betapol")
 HEAD = """\
@@ -52,7 +52,7 @@ tasks:
 
 
 def rows(db, sql: str) -> list[tuple]:
-    with create_engine(f"sqlite:///{db}").connect() as c:
+    with db_connect(db) as c:
         return [tuple(r) for r in c.execute(text(sql)).all()]
 
 
@@ -88,10 +88,10 @@ def read_until(proc: subprocess.Popen, needle: bytes, seen: bytearray, count: in
         seen += chunk
 
 
-def interrupt_at_second_stage(tmp_path) -> tuple[int, bytes, object, object]:
+def interrupt_at_second_stage(tmp_path, db_url) -> tuple[int, bytes, object, object]:
     """Score trial 1, answer trial 2's first stage, then Ctrl-C (SIGINT) at its second."""
     proto = write(tmp_path / "p.yaml", STAGED)
-    db = tmp_path / "t.db"
+    db = db_url
     proc = subprocess.Popen([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", str(db)],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -109,8 +109,8 @@ def interrupt_at_second_stage(tmp_path) -> tuple[int, bytes, object, object]:
     return proc.returncode, err, proto, db
 
 
-def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path):
-    code, err, proto, db = interrupt_at_second_stage(tmp_path)
+def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path, db_url):
+    code, err, proto, db = interrupt_at_second_stage(tmp_path, db_url)
     assert code == 130 and b"Traceback" not in err, err
     assert_nothing_partial(db)
     again = cli("run", str(proto), "--db", str(db), input="quit\n")
@@ -119,23 +119,23 @@ def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path):
 
 @pytest.mark.xfail(strict=True, reason="product bug: typer turns KeyboardInterrupt into a silent "
                    "Exit(130), so cli.main's 'interrupted; nothing partial was saved' never prints")
-def test_ctrl_c_says_nothing_partial_was_saved(tmp_path):
-    code, err, _, _ = interrupt_at_second_stage(tmp_path)
+def test_ctrl_c_says_nothing_partial_was_saved(tmp_path, db_url):
+    code, err, _, _ = interrupt_at_second_stage(tmp_path, db_url)
     assert code == 130 and b"nothing partial was saved" in err, err
 
 
-def test_end_of_input_mid_trial_stores_nothing_partial(tmp_path):
+def test_end_of_input_mid_trial_stores_nothing_partial(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", STAGED)
-    db = tmp_path / "t.db"
+    db = db_url
     res = cli("run", str(proto), "--db", str(db), input="\ny\ny\n\n\n" + "\ny\n")
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("Saved.") == 1 and "Input ended" in res.stdout
     assert_nothing_partial(db)
 
 
-def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path):
+def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", STAGED)
-    db = str(tmp_path / "t.db")
+    db = db_url
     colour = {"FORCE_COLOR": "1", "CLICOLOR_FORCE": "1", "TERM": "xterm-256color"}
     res = cli("run", str(proto), "--db", db, input="\ny\nn\n\n\n" + "bogus\nquit\n", env=colour)
     assert res.returncode == 0 and "Saved." in res.stdout and "error: " in res.stderr
@@ -147,10 +147,10 @@ def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path):
 
 
 @pytest.mark.parametrize("blinding", [True, False])
-def test_blinding_controls_what_the_operator_sees(tmp_path, blinding):
+def test_blinding_controls_what_the_operator_sees(tmp_path, blinding, db_url):
     flag = f"blinding: {str(blinding).lower()}\n"
     proto = write(tmp_path / "p.yaml", BINARY.replace("failure_tags", flag + "failure_tags"))
-    db = tmp_path / "t.db"
+    db = db_url
     res = cli("run", str(proto), "--db", str(db), input="\ny\n\n\n" * 2)
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     policies = [p for (p,) in rows(db, "SELECT policy FROM trials ORDER BY seq")]
@@ -179,7 +179,7 @@ def test_plan_table_is_blinded_and_json_reveal_shows_policies(tmp_path):
     assert all(item["code"] in table.stdout for item in revealed)
 
 
-def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path):
+def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", CELLS)
     plan = plan_json(proto)
     order = [cell(item) for item in plan]
@@ -188,7 +188,7 @@ def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path):
     # An invalid trial in the middle of the first cell: the rest of that cell still runs
     # back to back, and its replacement (same cell, initial, policy) runs at the very end.
     first = [i for i, c in enumerate(order) if c == order[0]]
-    db = tmp_path / "t.db"
+    db = db_url
     answers = []
     for i, item in enumerate(plan):
         if i == first[1]:
@@ -209,11 +209,11 @@ def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path):
     assert bad[6] == "invalid" and repl[6] == "done" and repl[1:6] == bad[1:6] and repl[7]
 
 
-def test_run_seed_follows_the_plan_of_that_seed(tmp_path):
+def test_run_seed_follows_the_plan_of_that_seed(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", CELLS)
     default, seeded = plan_json(proto), plan_json(proto, "--seed", "4242")
     assert [cell(p) + (p["policy"],) for p in default] != [cell(p) + (p["policy"],) for p in seeded]
-    db = tmp_path / "t.db"
+    db = db_url
     res = cli("run", str(proto), "--db", str(db), "--seed", "4242", input="quit\n")
     assert res.returncode == 0 and "seed 4242" in res.stdout, res.stderr
     stored = rows(db, "SELECT task, condition, level, initial, code, policy FROM trials ORDER BY seq")
@@ -222,7 +222,7 @@ def test_run_seed_follows_the_plan_of_that_seed(tmp_path):
     assert f"code {seeded[0]['code']}" in res.stdout  # the first trial shown is the plan's first
 
 
-def test_amend_rings_and_stages(tmp_path):
+def test_amend_rings_and_stages(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", CELLS.replace("trials: 3}", "trials: 1,\n"
                   "     score: {kind: stages, stages: [picked, placed]}}").replace("trials: 2,", "trials: 1,"))
     plan = plan_json(proto)
@@ -230,7 +230,7 @@ def test_amend_rings_and_stages(tmp_path):
     for item in plan:
         answers += ["", "1"] if item["task"] == "ring" else ["", "n"]
         answers += ["", ""]
-    db = str(tmp_path / "t.db")
+    db = db_url
     res = cli("run", str(proto), "--db", db, input="\n".join(answers) + "\n")
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     ring = rows(db, "SELECT id FROM trials WHERE task = 'ring' ORDER BY seq")[0][0]
@@ -264,10 +264,10 @@ sys.exit(4)
 """
 
 
-def test_executor_substitutes_without_a_shell_and_keeps_output_off_screen(tmp_path):
+def test_executor_substitutes_without_a_shell_and_keeps_output_off_screen(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", BINARY)
     robot = write(tmp_path / "robot.py", ROBOT)
-    db = tmp_path / "t.db"
+    db = db_url
     template = (f"{sys.executable} {robot} {tmp_path}/args-{{trial}}.json {{policy}} {{task}} "
                 f"{{initial}} {{trial}} '; touch {tmp_path}/X' '$(touch {tmp_path}/Y)' "
                 f"'| touch {tmp_path}/Z' '*'")
@@ -283,7 +283,7 @@ def test_executor_substitutes_without_a_shell_and_keeps_output_off_screen(tmp_pa
         argv = json.loads((tmp_path / f"args-{tid}.json").read_text())
         assert argv == [policy, "pick", "1", str(tid), f"; touch {tmp_path}/X",
                         f"$(touch {tmp_path}/Y)", f"| touch {tmp_path}/Z", "*"]
-        info = json.loads(extra)["executor"]
+        info = json_value(extra)["executor"]
         assert info["exit_code"] == 4 and f"ROBOT-OUTPUT policy {policy}" in info["output_tail"]
         assert f"ROBOT-ERR policy {policy}" in info["output_tail"]
 
@@ -295,13 +295,13 @@ time.sleep(600)
 """
 
 
-def test_executor_timeout_kills_the_command_and_the_trial_can_be_invalid(tmp_path):
+def test_executor_timeout_kills_the_command_and_the_trial_can_be_invalid(tmp_path, db_url):
     hang = write(tmp_path / "hang.py", HANG)
     pidfile = tmp_path / "pid"
     proto = write(tmp_path / "p.yaml", BINARY + (
         f"executor:\n  command: [{json.dumps(sys.executable)}, {json.dumps(str(hang))}, "
         f"{json.dumps(str(pidfile))}]\n  timeout_s: 5\n"))
-    db = tmp_path / "t.db"
+    db = db_url
     res = cli("run", str(proto), "--db", str(db), input="\ninvalid robot hung\nquit\n")
     assert res.returncode == 0, res.stderr
     assert "timed out after 5 s" in res.stderr and "Trial marked invalid" in res.stdout

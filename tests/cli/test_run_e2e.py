@@ -7,9 +7,9 @@ import subprocess
 import sys
 import time
 
-from sqlalchemy import create_engine, text
+from sqlalchemy import text
 
-from tests.conftest import cli, write
+from tests.conftest import cli, db_connect, json_value, write
 
 BINARY = """\
 name: bin
@@ -23,12 +23,12 @@ tasks:
 
 
 def db_rows(db, sql):
-    with create_engine(f"sqlite:///{db}").connect() as c:
+    with db_connect(db) as c:
         return c.execute(text(sql)).all()
 
 
-def test_full_small_protocol_through_stdin(tmp_path, small_protocol):
-    db = tmp_path / "t.db"
+def test_full_small_protocol_through_stdin(tmp_path, small_protocol, db_url):
+    db = db_url
     plan = json.loads(cli("plan", str(small_protocol), "--format", "json", "--reveal").stdout)
     lines = []
     for i, item in enumerate(plan):
@@ -51,7 +51,7 @@ def test_full_small_protocol_through_stdin(tmp_path, small_protocol):
     assert len(rows) == len(plan) == 12
     for i, (row, item) in enumerate(zip(rows, plan)):
         assert (row[0], row[1], row[2]) == (item["task"], item["condition"], item["policy"])
-        assert json.loads(row[5]) == ["no_grasp"] and row[6] == f"note <b>{i}</b>" and row[7] == "ann"
+        assert json_value(row[5]) == ["no_grasp"] and row[6] == f"note <b>{i}</b>" and row[7] == "ann"
         if item["task"] == "ring":
             assert row[4] == i % 6 and row[3] is None
         elif item["condition"] == "distractor":
@@ -65,9 +65,9 @@ def test_full_small_protocol_through_stdin(tmp_path, small_protocol):
     assert (status["done"], status["pending"], status["invalid"]) == (12, 0, 0)
 
 
-def test_invalid_undo_quit_resume_and_amend(tmp_path):
+def test_invalid_undo_quit_resume_and_amend(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
-    db = str(tmp_path / "t.db")
+    db = db_url
     script = ["", "y", "", "",           # trial 1 scored success
               "invalid", "invalid camera unplugged",  # trial 2: reason required, then invalid
               "undo",                    # trial 1 back to pending
@@ -92,9 +92,9 @@ def test_invalid_undo_quit_resume_and_amend(tmp_path):
     assert "Resuming campaign 1" in r.stdout and "complete" in r.stdout
 
 
-def test_changed_protocol_is_refused_until_version_bump(tmp_path):
+def test_changed_protocol_is_refused_until_version_bump(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
-    db = str(tmp_path / "t.db")
+    db = db_url
     cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", ""]) + "\nquit\n")
     proto.write_text(BINARY.replace("pick it", "pick the can"))
     r = cli("run", str(proto), "--db", db, input="quit\n")
@@ -121,9 +121,9 @@ def _wait_for(proc, needle, count=1, timeout=30):
     raise AssertionError(f"never saw {needle!r}")
 
 
-def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path):
+def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
-    db = str(tmp_path / "t.db")
+    db = db_url
     p = _start(proto, db)
     _wait_for(p, "Policy code")
     for i in range(3):
@@ -144,9 +144,9 @@ def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path):
     assert [n for _, n in rows] == [1] * 8
 
 
-def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path):
+def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
-    db = str(tmp_path / "t.db")
+    db = db_url
     script = tmp_path / "robot.py"
     script.write_text("import sys, pathlib\nprint('running', sys.argv[1:])\n"
                       "pathlib.Path(sys.argv[2]).write_text(sys.argv[1])\nsys.exit(3)\n")
@@ -163,15 +163,15 @@ def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path):
     for tid, policy, artifact, extra in rows:
         assert artifact == f"{tmp_path}/art-{tid}-1.txt"
         assert open(artifact).read() == policy
-        info = json.loads(extra)["executor"]
+        info = json_value(extra)["executor"]
         assert info["exit_code"] == 3 and policy in info["output_tail"]
     bad = cli("run", str(proto), "--db", db, "--new", "--executor", "x {robot}", input="quit\n")
     assert bad.returncode == 1 and "unknown placeholder {robot}" in bad.stderr
 
 
-def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_partial(tmp_path):
+def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_partial(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
-    db = str(tmp_path / "t.db")
+    db = db_url
     p = _start(proto, db)
     _wait_for(p, "Policy code")
     p.stdin.write("\nn\n\nfirst\n\ny\n")  # trial 1 whole, half of trial 2
@@ -188,9 +188,9 @@ def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_part
     assert db_rows(db, "SELECT count(*) FROM locks") == [(0,)]
 
 
-def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path):
+def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
-    db = str(tmp_path / "t.db")
+    db = db_url
     r = cli("run", str(proto), "--db", db, input="\ny\n\n\n" * 2)
     assert r.returncode == 0 and "complete" in r.stdout, r.stderr
     again = cli("run", str(proto), "--db", db, input="quit\n")
@@ -200,9 +200,9 @@ def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path):
     assert fresh.returncode == 0 and "Campaign 2 created" in fresh.stdout
 
 
-def test_invalid_utf8_and_a_huge_answer_at_the_prompt_do_not_crash(tmp_path):
+def test_invalid_utf8_and_a_huge_answer_at_the_prompt_do_not_crash(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
-    db = str(tmp_path / "t.db")
+    db = db_url
     script = b"\xff\n" + b"z" * 3_000_000 + b"\n" + b"\ny\n\n\n" * 2
     r = subprocess.run([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", db],
                        input=script, capture_output=True, timeout=60)

@@ -45,9 +45,9 @@ def _campaign(tmp_path, db: str, name: str, counts: dict) -> None:
 
 
 @pytest.fixture
-def ci_db(tmp_path):
+def ci_db(tmp_path, db_url):
     write(tmp_path / "ci.yaml", PROTOCOL)
-    db = str(tmp_path / "ci.db")
+    db = db_url
     _campaign(tmp_path, db, "good", GOOD)
     _campaign(tmp_path, db, "same", GOOD)
     _campaign(tmp_path, db, "worse", {**GOOD, ("a", "evo0"): 8})

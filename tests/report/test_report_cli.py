@@ -148,8 +148,8 @@ def test_out_permission_denied(paper_db, tmp_path, where):
     assert blocker.read_text() == "x" and sorted(tmp_path.rglob("*")) == before
 
 
-def test_empty_campaign_says_so(tmp_path):
-    db = str(tmp_path / "e.db")
+def test_empty_campaign_says_so(tmp_path, db_url):
+    db = db_url
     store = open_store(db)
     with store.session() as s:
         repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
@@ -188,10 +188,10 @@ def test_reference_show_json_statistics():
     assert peg["p_adjusted"] == pytest.approx(stats.holm(ps)[0])
 
 
-def test_html_links_trial_videos_relative_to_the_report(tmp_path):
+def test_html_links_trial_videos_relative_to_the_report(tmp_path, db_url):
     from tests.report.conftest import paper_outcome, record_all
 
-    db = str(tmp_path / "v.db")
+    db = db_url
     record_all(db, PROTOCOLS / "realworld.yaml", paper_outcome,
                artifact=lambda t: f"videos/trial {t.id}.mp4" if t.task == "can_shelf" else None,
                binding=lambda t: "scripted:noisy" if t.policy == "pi0" else "scripted:oracle")
@@ -203,7 +203,7 @@ def test_html_links_trial_videos_relative_to_the_report(tmp_path):
     assert html.count('<img class="plot"') == 3
 
 
-def test_hostile_campaign_in_every_format(tmp_path, hostile_protocol):
+def test_hostile_campaign_in_every_format(tmp_path, hostile_protocol, db_url):
     """Titles, bindings, operators and artifact paths from the store are escaped or
     neutralised in every format (the LaTeX compiles: see test_render)."""
     import csv as csvmod
@@ -212,7 +212,7 @@ def test_hostile_campaign_in_every_format(tmp_path, hostile_protocol):
     from evo0_eval.scoring import Outcome
     from tests.report.conftest import HOSTILE_BINDING, record_all
 
-    db = str(tmp_path / "h.db")
+    db = db_url
     record_all(db, hostile_protocol, lambda t: Outcome(success=t.initial_index % 2 == 0,
                                                        notes="=cmd|' /C calc'!A0"),
                operator="=HYPERLINK(\"http://evil.example\")", binding=lambda t: HOSTILE_BINDING,

@@ -126,6 +126,14 @@ def test_closed_port_is_one_line_for_every_command(small_protocol):
         assert "s3cret" not in err
 
 
+def test_over_long_protocol_text_is_one_line(pg_url, small_protocol, tmp_path):
+    long = tmp_path / "long.yaml"
+    long.write_text(small_protocol.read_text().replace("version: 1", "version: " + "v" * 80))
+    err = assert_one_line(cli("run", str(long), "--db", pg_url, input="quit\n"),
+                          "longer than its database column", "character varying(64)")
+    assert "INSERT" not in err
+
+
 def test_env_variable_names_the_server(pg_url, small_protocol):
     r = cli("run", str(small_protocol), input="", env={"EVO0_EVAL_DB": pg_url})
     assert "Traceback" not in r.stderr, r.stderr

@@ -102,11 +102,11 @@ def _store_counts(db) -> tuple[int, int]:
 
 
 @pytest.fixture
-def db(tmp_path):
+def db(tmp_path, db_url):
     """A store that already holds one imported campaign of two trials."""
     good = tmp_path / "good.csv"
     good.write_text(HEAD + ROW + "peg_in_hole,pi0,y,fine\n")
-    path = tmp_path / "s.db"
+    path = db_url
     res = invoke("import", str(good), "--protocol", PROTOCOL, "--db", str(path))
     assert res.returncode == 0, res.stderr
     assert "2 rows read from 3 lines (1 header)" in res.stdout

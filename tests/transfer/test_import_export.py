@@ -69,8 +69,8 @@ def _replaces(path, fmt) -> list[tuple]:
 
 
 @pytest.mark.parametrize("fmt", ["csv", "jsonl"])
-def test_round_trip(tmp_path, fmt):
-    db = str(tmp_path / "t.db")
+def test_round_trip(tmp_path, fmt, db_url):
+    db = db_url
     _robustness_campaign(db)
     first, second = tmp_path / f"a.{fmt}", tmp_path / f"b.{fmt}"
     res = invoke("export", "--db", db, "--format", fmt, "--out", str(first))
@@ -98,8 +98,8 @@ def test_round_trip(tmp_path, fmt):
     assert reports[0] == reports[1]
 
 
-def test_export_to_stdout_is_one_row_per_trial(tmp_path):
-    db = str(tmp_path / "t.db")
+def test_export_to_stdout_is_one_row_per_trial(tmp_path, db_url):
+    db = db_url
     _robustness_campaign(db)
     res = invoke("export", "--db", db, "--format", "jsonl")
     rows = [json.loads(line) for line in res.stdout.splitlines()]
