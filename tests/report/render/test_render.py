@@ -232,13 +232,13 @@ def test_plots_png_and_svg(tmp_path):
     assert "<script" not in svg and not re.search(r"""href=["']https?:""", svg)
 
 
-def test_plots_survive_all_or_nothing_cells(tmp_path):
+def test_plots_survive_all_or_nothing_cells(tmp_path, db_url):
     """k = 0 and k = n cells: Wilson bounds can cross the rate by 1e-17; bars must still draw."""
     from evo0_eval.scoring import Outcome
     from tests.conftest import PROTOCOLS
     from tests.report.conftest import invoke, record_all
 
-    db = str(tmp_path / "t.db")
+    db = db_url
     record_all(db, PROTOCOLS / "realworld.yaml",  # 20/20 gives a Wilson upper bound 1 - 1e-16
                lambda t: Outcome(score=5) if t.task == "centering"
                else Outcome(success=t.policy == "evo0"))
