@@ -37,6 +37,8 @@ command -v chromedriver >/dev/null 2>&1 || apt_missing+=(chromium-driver)
 kpsewhich booktabs.sty >/dev/null 2>&1 || apt_missing+=(texlive-latex-base texlive-latex-recommended)
 # PostgreSQL server binaries for the store's tests against a real server.
 ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || apt_missing+=(postgresql)
+# tests/pg.py starts that server as the postgres user when run as root (initdb refuses root).
+[ "$(id -u)" = 0 ] && ! command -v runuser >/dev/null 2>&1 && apt_missing+=(util-linux)
 if [ ${#apt_missing[@]} -gt 0 ]; then
   if ! apt_install "${apt_missing[@]}"; then
     if [ "${CI:-}" = "true" ]; then
@@ -65,7 +67,7 @@ PY="$VENV/bin/python"
 stamp="$VENV/.evo0-eval-installed"
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q evo0-eval >/dev/null 2>&1; then
-  "$PY" -m pip install -q -e ".[sim,remote,torch,dev]"
+  "$PY" -m pip install -q -e ".[sim,remote,torch,postgres,dev]"
   echo "$want" >"$stamp"
 fi
 # The Panda embodiment's assets (MuJoCo Menagerie's Panda + Robotiq 2F-85, Apache-2.0/BSD-2).
