@@ -9,6 +9,7 @@ copied from it (`CREATE DATABASE ... TEMPLATE`), which takes milliseconds."""
 
 from __future__ import annotations
 
+import atexit
 import itertools
 import os
 import shutil
@@ -106,6 +107,7 @@ class PgServer:
         return self.url(name)
 
     def stop(self) -> None:
+        """Idempotent: called by the fixture's teardown and again at exit."""
         if self.data.exists():
             self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop",
                       timeout=60)
@@ -130,6 +132,7 @@ def start_server() -> PgServer:
     if os.geteuid() == 0 and not shutil.which("runuser"):
         raise RuntimeError("running as root without runuser: cannot start initdb as postgres")
     server = PgServer(bindir)
+    atexit.register(server.stop)  # also when the session ends without fixture teardown
     try:
         server.start()
         server.make_template()

@@ -8,7 +8,9 @@ and with every outcome write (`Lease.check`, run first in the write's own transa
 live holder is never taken over and a holder that lost its lease writes nothing.
 
 Takeover rules: a lease that has expired (nobody refreshed it for `LEASE`) is free; a lock
-whose process is gone (same host, dead pid) is free at once.
+whose process is gone (same host, dead pid) is free at once. The PID is only a shortcut on the
+holder's own host: stations on other hosts (a shared PostgreSQL store) rely on the lease, which
+is why it is a row with a heartbeat and not an advisory lock or a PID file.
 """
 
 from __future__ import annotations

@@ -4,7 +4,12 @@ Before migrations ran in a transaction, a kill could leave tables without their 
 version row ("half-migrated"): every later run then failed with `table campaigns already
 exists`. This module tells such a file apart from a fresh one, from an evo0-eval database at
 some revision, and from another application's database, so db.py can stamp the revision whose
-schema the file matches exactly, or refuse with one line saying what to do."""
+schema the file matches exactly, or refuse with one line saying what to do.
+
+The fingerprints are table, column and index names, which PostgreSQL's inspector reports as
+SQLite's does, so the same checks serve both. On PostgreSQL a half-migrated database cannot
+arise from a kill (its DDL is transactional), but one restored without its version row is
+recognised and stamped all the same (tests/store/test_postgres.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Every DB failure a user can meet is one line `evo0-eval: error: LOCATION: message`, exit 1,
+"""The databases here are SQLite files on purpose: these tests are about the file (read-only,
+full disk, not a database, another application's file); PostgreSQL's are in test_postgres.py.
+
+Every DB failure a user can meet is one line `evo0-eval: error: LOCATION: message`, exit 1,
 no SQL and no traceback, and nothing half-written: bad URLs, missing drivers, read-only files
 and folders, a full disk, files that are not ours."""
 

@@ -1,4 +1,7 @@
-"""Migrations are atomic: kill -9 at any statement of a migration leaves a usable DB; a file
+"""SQLite-only where a test builds or kills a SQLite file: PostgreSQL's migrations are one
+transaction per revision on the server, covered by tests/store/test_postgres.py.
+
+Migrations are atomic: kill -9 at any statement of a migration leaves a usable DB; a file
 half-migrated by an older build is stamped when it matches a revision, refused otherwise."""
 
 from __future__ import annotations
