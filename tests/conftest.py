@@ -108,8 +108,8 @@ def pg_server():
 
     try:
         server = start_server()
-    except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
-        needs("PostgreSQL", str(exc))
+    except Exception as exc:  # noqa: BLE001 - no binaries, no driver, initdb refused...
+        needs("PostgreSQL", f"{type(exc).__name__}: {str(exc)[:300]}")
     yield server
     server.stop()
 
