@@ -6,55 +6,41 @@ The model is the single source of truth for the YAML format and its JSON Schema.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from functools import cached_property
+from typing import Annotated, Any, Literal, NamedTuple, Union
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-SCHEMA_VERSION = 1
-ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+from evo0_eval.ids import ID_PATTERN, Ident, first_duplicate as _first_duplicate
+from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
 
-Ident = Annotated[str, Field(pattern=ID_PATTERN, max_length=64)]
+__all__ = ["ID_PATTERN", "SCHEMA_VERSION", "BinaryScore", "Cell", "CellKey", "Condition",
+           "Executor", "Ident", "Level", "Policies", "Protocol", "RingsScore", "Score",
+           "ScoreSpec", "StagesScore", "Task"]
+
+SCHEMA_VERSION = 1
+
+
+class CellKey(NamedTuple):
+    """A cell's identity: (task, condition, level) ids; condition and level are None for a
+    protocol without conditions. A tuple, so it compares and hashes like the rows it keys."""
+
+    task: str
+    condition: str | None
+    level: str | None
+
+    @classmethod
+    def of(cls, obj: Any) -> "CellKey":
+        """The key of anything with task, condition and level attributes (a trial, a row)."""
+        return cls(obj.task, obj.condition, obj.level)
 
 
 class Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class BinaryScore(Model):
-    kind: Literal["binary"] = "binary"
-
-
-class RingsScore(Model):
-    """Target-ring score: `max` for the innermost ring down to 1; 0 = failed (not grasped)."""
-
-    kind: Literal["rings"]
-    max: int = Field(5, strict=True, ge=1, le=10)
-    labels: dict[int, str] = Field(default_factory=dict)
-
-    @model_validator(mode="after")
-    def _labels_in_range(self) -> "RingsScore":
-        bad = sorted(k for k in self.labels if not 0 <= k <= self.max)
-        if bad:
-            raise ValueError(f"ring label {bad[0]} is outside 0..{self.max}")
-        return self
-
-
-class StagesScore(Model):
-    """Ordered stages; overall success is the last stage; a stage cannot pass after a failure."""
-
-    kind: Literal["stages"]
-    stages: list[Ident] = Field(min_length=1)
-
-    @field_validator("stages")
-    @classmethod
-    def _unique(cls, v: list[str]) -> list[str]:
-        dup = _first_duplicate(v)
-        if dup:
-            raise ValueError(f"duplicate stage {dup!r}")
-        return v
-
-
-Score = Annotated[Union[BinaryScore, RingsScore, StagesScore], Field(discriminator="kind")]
+# The union is built from the registry: a new kind in evo0_eval/scores/ joins it unedited.
+Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]
 
 
 class Task(Model):
@@ -211,6 +197,23 @@ class Protocol(Model):
 
     def cells(self) -> list["Cell"]:
         """Task × condition level, in declaration order."""
+        return list(self._cell_index.values())
+
+    def cell(self, key: tuple[str, str | None, str | None]) -> "Cell":
+        """The cell named by `key` (a CellKey or an equal plain tuple); KeyError if none."""
+        try:
+            return self._cell_index[key]
+        except KeyError:
+            raise KeyError(f"no cell {'/'.join(str(x) for x in key if x)} in protocol "
+                           f"{self.name!r}") from None
+
+    @cached_property
+    def _cell_index(self) -> dict["CellKey", "Cell"]:
+        # Built once per instance (the model is frozen, so it cannot go stale); pydantic keeps
+        # a cached_property out of the fields, the JSON and equality.
+        return {c.key: c for c in self._build_cells()}
+
+    def _build_cells(self) -> list["Cell"]:
         if not self.conditions:
             return [Cell(task=t, condition=None, level=None) for t in self.tasks]
         out = []
@@ -231,21 +234,13 @@ class Cell(BaseModel):
     level: Level | None
 
     @property
-    def key(self) -> tuple[str, str | None, str | None]:
-        return (self.task.id, self.condition.id if self.condition else None,
-                self.level.id if self.level else None)
+    def key(self) -> CellKey:
+        return CellKey(self.task.id, self.condition.id if self.condition else None,
+                       self.level.id if self.level else None)
 
     @property
-    def score(self) -> BinaryScore | RingsScore | StagesScore:
+    def score(self) -> ScoreSpec:
         if self.condition is not None and self.condition.score is not None:
             return self.condition.score
         return self.task.score
 
-
-def _first_duplicate(items: list[str]) -> str | None:
-    seen: set[str] = set()
-    for item in items:
-        if item in seen:
-            return item
-        seen.add(item)
-    return None

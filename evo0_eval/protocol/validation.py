@@ -6,6 +6,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
+from evo0_eval import scores
 from evo0_eval.protocol import schema
 from evo0_eval.protocol.suggest import did_you_mean
 from evo0_eval.protocol.templates import template_problem
@@ -14,8 +15,7 @@ from evo0_eval.textsafe import excerpt
 
 SETUP_FIELDS = ("initial",)
 
-_SCORE_MODELS = {"binary": schema.BinaryScore, "rings": schema.RingsScore,
-                 "stages": schema.StagesScore}
+_SCORE_MODELS = {name: scores.kind_class(name) for name in scores.kinds()}
 _LIST_ITEM_MODELS = {"tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level}
 _DICT_MODELS = {"policies": schema.Policies}
 
@@ -43,7 +43,8 @@ def _message(err: dict) -> str:
     if err["type"] == "union_tag_invalid":
         return f"unknown score kind; expected one of {', '.join(_SCORE_MODELS)}"
     if err["type"] == "union_tag_not_found":
-        return "score needs a 'kind' (binary, rings or stages)"
+        *first, last = _SCORE_MODELS
+        return f"score needs a 'kind' ({', '.join(first)} or {last})"
     if err["type"] in ("greater_than_equal", "less_than_equal", "too_short", "string_pattern_mismatch"):
         return f"{msg} (got {excerpt(err.get('input'))})"
     return msg

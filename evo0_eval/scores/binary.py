@@ -1,0 +1,40 @@
+"""`kind: binary` (the default): one success / failure per trial."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from evo0_eval.scores.base import Asker, Outcome, RowScore, ScoreError, ScoreSpec, parse_yes_no, register
+
+
+@register
+class BinaryScore(ScoreSpec):
+    kind: Literal["binary"] = "binary"
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return ("success",)
+
+    def parse_text(self, text: str) -> Outcome:
+        return Outcome(success=parse_yes_no(text))
+
+    def ask(self, term: Asker) -> Outcome:
+        return Outcome(success=term.ask_until("success? [y/n] >", parse_yes_no))
+
+    def check(self, outcome: Outcome) -> None:
+        if outcome.success is None or outcome.score is not None or outcome.stages is not None:
+            raise ScoreError("a binary score needs success and nothing else")
+
+    def describe(self, outcome: Outcome) -> str:
+        return "success" if outcome.success else "failure"
+
+    def from_checks(self, checks: dict, **kw: Any) -> Outcome:
+        return Outcome(success=bool(checks["success"]), **kw)
+
+    def scene_problem(self, scene: str, checks: set[str], rings_mm) -> str | None:
+        return None if "success" in checks else f"scene {scene!r} needs a rings score"
+
+    def from_row(self, row: RowScore) -> dict[str, Any]:
+        if row.score or row.stages not in (None, "", {}):
+            raise ScoreError("a binary score takes only success (y/n)")
+        return {"success": row.flag(row.success, "success")}

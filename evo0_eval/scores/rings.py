@@ -1,0 +1,92 @@
+"""`kind: rings`: the target-ring score, `max` for the innermost ring down to 1, 0 = failed
+(not grasped). Reported as a mean (an ordinal score), never as a success rate."""
+
+from __future__ import annotations
+
+import re
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+
+from evo0_eval.scores.base import Asker, Outcome, RowScore, ScoreError, ScoreSpec, register
+from evo0_eval.textsafe import excerpt
+
+_INTEGER = re.compile(r"-?[0-9]{1,9}")  # ASCII only: int() also takes '٣' and '1_0'
+
+
+@register
+class RingsScore(ScoreSpec):
+    """Target-ring score: `max` for the innermost ring down to 1; 0 = failed (not grasped)."""
+
+    ordinal = True
+
+    kind: Literal["rings"]
+    max: int = Field(5, strict=True, ge=1, le=10)
+    labels: dict[int, str] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _labels_in_range(self) -> "RingsScore":
+        bad = sorted(k for k in self.labels if not 0 <= k <= self.max)
+        if bad:
+            raise ValueError(f"ring label {bad[0]} is outside 0..{self.max}")
+        return self
+
+    @property
+    def metrics(self) -> tuple[str, ...]:
+        return ("score",)
+
+    @property
+    def max_score(self) -> int | None:
+        return self.max
+
+    def parse_ring(self, text: str) -> int:
+        t = text.strip()
+        if not t:
+            raise ScoreError(f"enter a ring score 0..{self.max}")
+        # ASCII digits only: int() would also take '５', Arabic-Indic digits, '+3' and '1_0'.
+        if not (t.isascii() and t.isdigit() and len(t) <= 3):
+            raise ScoreError(f"ring score must be an integer 0..{self.max}, not {excerpt(t)}")
+        value = int(t)
+        if not 0 <= value <= self.max:
+            raise ScoreError(f"ring score {value} is outside 0..{self.max}")
+        return value
+
+    def parse_text(self, text: str) -> Outcome:
+        return Outcome(score=self.parse_ring(text))
+
+    def ask(self, term: Asker) -> Outcome:
+        for ring in range(self.max, -1, -1):
+            if ring in self.labels:
+                term.say(f"  {ring} = {self.labels[ring]}")
+        return Outcome(score=term.ask_until(f"ring score [0-{self.max}] >", self.parse_ring))
+
+    def check(self, outcome: Outcome) -> None:
+        if outcome.score is None or not 0 <= outcome.score <= self.max:
+            raise ScoreError(f"ring score must be in 0..{self.max}, got {outcome.score}")
+        if outcome.stages is not None:
+            raise ScoreError("a ring score has no stages")
+
+    def describe(self, outcome: Outcome) -> str:
+        return f"{outcome.score}/{self.max}"
+
+    def full_marks(self, outcome: Outcome) -> bool:
+        return outcome.score == self.max
+
+    def from_checks(self, checks: dict, **kw: Any) -> Outcome:
+        return Outcome(score=int(checks["ring"]), **kw)
+
+    def scene_problem(self, scene: str, checks: set[str], rings_mm) -> str | None:
+        if "ring" not in checks:
+            return f"scene {scene!r} cannot score rings"
+        if len(rings_mm) != self.max:
+            return f"rings_mm has {len(rings_mm)} rings but the score max is {self.max}"
+        return None
+
+    def from_row(self, row: RowScore) -> dict[str, Any]:
+        if not _INTEGER.fullmatch(row.score):
+            shown = repr(row.score)
+            shown = shown if len(shown) <= 40 else shown[:39] + "…"
+            raise ScoreError(f"ring score must be an integer 0..{self.max}, not {shown}")
+        if row.success:
+            raise ScoreError("a ring score has no success column")
+        return {"score": int(row.score)}
