@@ -20,11 +20,8 @@ from sqlalchemy.orm import Session
 from evo0_eval.backends.executor import ExecutorResult, run_executor
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.schema import BinaryScore, Cell, Executor, Protocol, RingsScore
-from evo0_eval.scoring import (
-    Outcome, ScoreError, ScoreSpec, describe_score, outcome_from_stages, parse_ring, parse_tags,
-    parse_yes_no,
-)
+from evo0_eval.protocol.schema import Cell, CellKey, Executor, Protocol
+from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
 from evo0_eval.store import models as m
 from evo0_eval.store import repo, summary
 
@@ -85,7 +82,6 @@ class OperatorSession:
         self.operator = operator
         self.lease = lease
         self.protocol: Protocol = protocol or repo.campaign_protocol(campaign)
-        self.cells = {c.key: c for c in self.protocol.cells()}
         self.executor = executor or self.protocol.executor
         self.sleep = sleep
         self.done = 0
@@ -121,10 +117,10 @@ class OperatorSession:
                 self.term.say(f"Trial marked invalid; a replacement (trial {repl.id}) runs at the end.")
                 continue
             ended = repo.utcnow()
-            outcome = self.ask_outcome(self.cells[(trial.task, trial.condition, trial.level)])
+            outcome = self.ask_outcome(self.protocol.cell(CellKey.of(trial)))
             if executed is not None:
                 outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
-            cell = self.cells[(trial.task, trial.condition, trial.level)]
+            cell = self.protocol.cell(CellKey.of(trial))
             self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
                        lambda: repo.record_outcome(
                            self.s, trial, outcome, self.operator, started, ended,
@@ -171,7 +167,7 @@ class OperatorSession:
             self.term.say(f"Undone: trial {undone.id} ({undone.code}) is pending again.")
 
     def show(self, trial: m.Trial) -> None:
-        cell = self.cells[(trial.task, trial.condition, trial.level)]
+        cell = self.protocol.cell(CellKey.of(trial))
         overall, in_cell = self._progress(trial)
         self.term.rule(f"Trial {trial.id} · code {trial.code}")
         self.term.say(overall)
@@ -188,8 +184,7 @@ class OperatorSession:
             self.term.say(f"Policy: {trial.policy}", style="bold magenta")
 
     def _progress(self, trial: m.Trial) -> tuple[str, str]:
-        tot, cell = summary.progress(self.s, self.campaign.id,
-                                     (trial.task, trial.condition, trial.level))
+        tot, cell = summary.progress(self.s, self.campaign.id, CellKey.of(trial))
         valid = tot[m.DONE] + tot[m.PENDING]
         overall = f"Progress: {tot[m.DONE]}/{valid} scored, {tot[m.INVALID]} invalid"
         in_cell = f"This cell: {cell[m.DONE]}/{cell[m.DONE] + cell[m.PENDING]} scored"
@@ -251,22 +246,8 @@ class OperatorBackend:
 
 
 def ask_score(term: Terminal, spec: ScoreSpec) -> Outcome:
-    if isinstance(spec, BinaryScore):
-        return Outcome(success=term.ask_until("success? [y/n] >", parse_yes_no))
-    if isinstance(spec, RingsScore):
-        for ring in range(spec.max, -1, -1):
-            if ring in spec.labels:
-                term.say(f"  {ring} = {spec.labels[ring]}")
-        return Outcome(score=term.ask_until(f"ring score [0-{spec.max}] >",
-                                            lambda t: parse_ring(spec, t)))
-    passed: list[bool] = []
-    for stage in spec.stages:
-        if passed and not passed[-1]:
-            passed.append(False)  # a later stage cannot succeed after a failed one
-            term.say(f"{stage}: n (an earlier stage failed)")
-            continue
-        passed.append(term.ask_until(f"{stage}? [y/n] >", parse_yes_no))
-    return outcome_from_stages(spec, passed)
+    """The kind's own prompts (a stage after a failed one is answered n for the operator)."""
+    return spec.ask(term)
 
 
 def setup_text(cell: Cell, initial: str) -> str:

@@ -74,6 +74,7 @@ def amend(
 ) -> None:
     """Record a corrected outcome for a scored trial; the old version stays in the audit."""
     from evo0_eval.errors import UserError
+    from evo0_eval.protocol.schema import CellKey
     from evo0_eval.scoring import Outcome, parse_score_text, parse_tags
     from evo0_eval.store import repo
     from evo0_eval.store.db import open_store
@@ -84,7 +85,7 @@ def amend(
     with store.session() as s:
         t = repo.get_trial(s, trial)
         protocol = repo.campaign_protocol(t.campaign)
-        cell = next(c for c in protocol.cells() if c.key == (t.task, t.condition, t.level))
+        cell = protocol.cell(CellKey.of(t))
         fields = _parsed(lambda: parse_score_text(cell.score, score), "--score")
         tag_tuple = _parsed(lambda: parse_tags(list(protocol.failure_tags), tags), "--tags") if tags else ()
         new = Outcome(success=fields.success, score=fields.score, stages=fields.stages,

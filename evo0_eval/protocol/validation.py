@@ -44,7 +44,7 @@ def _message(err: dict) -> str:
         return f"unknown score kind; expected one of {', '.join(_SCORE_MODELS)}"
     if err["type"] == "union_tag_not_found":
         *first, last = _SCORE_MODELS
-        return f"score needs a 'kind' ({', '.join(first)} or {last})"
+        return f"score needs a 'kind' ({' or '.join(filter(None, [', '.join(first), last]))})"
     if err["type"] in ("greater_than_equal", "less_than_equal", "too_short", "string_pattern_mismatch"):
         return f"{msg} (got {excerpt(err.get('input'))})"
     return msg

@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session
 from evo0_eval import __version__
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.loader import LoadedProtocol, protocol_from_json
-from evo0_eval.protocol.schema import Protocol
+from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.schedule.planner import plan, replacement_code
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
@@ -314,10 +314,10 @@ def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=N
 
 
 def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
-    for cell in protocol.cells():
-        if cell.key == (trial.task, trial.condition, trial.level):
-            return list(getattr(cell.score, "stages", []))
-    raise UserError(f"trial {trial.id} names a cell the protocol does not have")
+    try:
+        return list(protocol.cell(CellKey.of(trial)).score.stage_names())
+    except KeyError:
+        raise UserError(f"trial {trial.id} names a cell the protocol does not have") from None
 
 
 def _event(session: Session, campaign_id: int, trial_id: int | None, kind: str,

@@ -6,6 +6,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
 
@@ -22,13 +23,13 @@ def _status_counts(session: Session, campaign_ids: list[int] | None = None):
 
 
 def progress(session: Session, campaign_id: int,
-             cell: tuple[str, str | None, str | None]) -> tuple[dict[str, int], dict[str, int]]:
+             cell: CellKey) -> tuple[dict[str, int], dict[str, int]]:
     """(whole campaign, one cell) trial counts per status, for the operator's progress line."""
     total = {st: 0 for st in STATUSES}
     in_cell = dict(total)
     for _, task, cond, level, st, n in _status_counts(session, [campaign_id]):
         total[st] += n
-        if (task, cond, level) == tuple(cell):
+        if CellKey(task, cond, level) == cell:
             in_cell[st] += n
     return total, in_cell
 
@@ -42,10 +43,9 @@ def campaign_status(session: Session, campaign_id: int | None) -> dict:
     else:
         camp = repo.get_campaign(session, campaign_id)
     protocol = repo.campaign_protocol(camp)
-    cells = {c.key: {"task": c.key[0], "condition": c.key[1], "level": c.key[2],
-                     **{st: 0 for st in STATUSES}} for c in protocol.cells()}
+    cells = {c.key: {**c.key._asdict(), **{st: 0 for st in STATUSES}} for c in protocol.cells()}
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
-        cells[(task, cond, level)][st] += n
+        cells[CellKey(task, cond, level)][st] += n
     totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
     return {"campaign": camp.id, "protocol": camp.protocol_name, "version": camp.protocol_version,
             **totals, "finished": camp.finished_at is not None, "cells": list(cells.values())}

@@ -9,12 +9,12 @@ Columns are those `export` writes; only `task`, `policy` and the score are requi
 
 from __future__ import annotations
 
-import re
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from evo0_eval.protocol.schema import BinaryScore, Protocol, RingsScore
+from evo0_eval.protocol.schema import CellKey, Protocol
+from evo0_eval.scores import RowScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
 from evo0_eval.store.bulk import ImportedTrial
 from evo0_eval.store.models import DONE, INVALID, PENDING
@@ -23,7 +23,6 @@ from evo0_eval.transfer.records import MAX_SHOWN, ImportErrors, RowError, Source
 __all__ = ["ImportErrors", "ImportedTrial", "check_file", "validate_file"]
 
 
-_INTEGER = re.compile(r"-?[0-9]{1,9}")
 SHOWN_CHARS = 40  # of a bad value echoed in an error: a 30 MB cell is not printed back
 
 
@@ -69,7 +68,6 @@ class _CellIndex:
 
     def __init__(self, protocol: Protocol):
         self.protocol = protocol
-        self.cells = {c.key: c for c in protocol.cells()}
         self.labels = {t.id: t.initial_labels() for t in protocol.tasks}
         self.initials = {tid: {lab: i for i, lab in enumerate(labels)}
                          for tid, labels in self.labels.items()}
@@ -86,15 +84,15 @@ class _CellIndex:
             raise RowError(f"unknown condition {_q(cond)} (conditions: {', '.join(self.levels) or 'none'})")
         if cond is not None and level is None and self.levels[cond] == [cond]:
             level = cond
-        cell = self.cells.get((task, cond, level))
-        if cell is None:
-            known = sorted({k[0] for k in self.cells})
+        try:
+            return self.protocol.cell(CellKey(task, cond, level))
+        except KeyError:
+            known = sorted({c.task.id for c in self.protocol.cells()})
             if task not in known:
                 raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})")
             shown = _q(level)[1:-1] if level else level
             raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
-                           f"{', '.join(self.levels.get(cond, []))})")
-        return cell
+                           f"{', '.join(self.levels.get(cond, []))})") from None
 
 
 def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
@@ -105,20 +103,11 @@ def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
     tags = row.get("tags") or []
     tags = tuple(tags) if isinstance(tags, list) else tuple(
         t.strip() for t in str(tags).split(",") if t.strip())
-    kw: dict[str, Any] = dict(tags=tags, notes=_text(row, "notes"))
-    if isinstance(spec, RingsScore):
-        if not _INTEGER.fullmatch(score):  # ASCII digits only: int() also takes '٣' and '1_0'
-            raise RowError(f"ring score must be an integer 0..{spec.max}, not {_q(score)}")
-        kw["score"] = int(score)
-        if success:
-            raise RowError("a ring score has no success column")
-    elif isinstance(spec, BinaryScore):
-        if score or stages not in (None, "", {}):
-            raise RowError("a binary score takes only success (y/n)")
-        kw["success"] = _bool(success, "success")
-    else:
-        kw["stages"] = _stages(stages, spec.stages)
-        kw["success"] = _bool(success, "success") if success else kw["stages"][-1]
+    try:
+        fields = spec.from_row(RowScore(success, score, stages, _bool, _stages))
+    except ScoreError as exc:
+        raise RowError(str(exc)) from None
+    kw: dict[str, Any] = dict(tags=tags, notes=_text(row, "notes"), **fields)
     unknown = [t for t in tags if t not in tags_allowed]
     if unknown:
         raise RowError(f"unknown failure tag {_q(unknown[0])}")
@@ -183,7 +172,7 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
         raise RowError("operator is longer than 64 characters")
     started, ended = _time(row, "started_at"), _time(row, "ended_at")
     return ImportedTrial(
-        line=line, task=cell.task.id, condition=cell.key[1], level=cell.key[2], initial=initial,
+        line=line, task=cell.task.id, condition=cell.key.condition, level=cell.key.level, initial=initial,
         initial_index=i, policy=policy, code=code, status=status, outcome=outcome,
         operator=operator, started_at=started, ended_at=ended,
         binding=_text(row, "binding") or None, artifact=_text(row, "artifact") or None,
