@@ -110,8 +110,9 @@ class ScoreSpec(BaseModel):
         """A scene's check results (success, ring, stage names) as this kind's outcome."""
         raise NotImplementedError
 
-    def scene_problem(self, scene: str, checks: set[str], rings_mm: tuple | list) -> str | None:
-        """Why a scene that computes `checks` cannot score this kind, or None."""
+    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
+        """Why a scene that computes `checks` (with its task `config`) cannot score this
+        kind, or None."""
         raise NotImplementedError
 
     def from_row(self, row: RowScore) -> dict[str, Any]:

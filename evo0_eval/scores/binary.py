@@ -31,7 +31,7 @@ class BinaryScore(ScoreSpec):
     def from_checks(self, checks: dict, **kw: Any) -> Outcome:
         return Outcome(success=bool(checks["success"]), **kw)
 
-    def scene_problem(self, scene: str, checks: set[str], rings_mm) -> str | None:
+    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
         return None if "success" in checks else f"scene {scene!r} needs a rings score"
 
     def from_row(self, row: RowScore) -> dict[str, Any]:

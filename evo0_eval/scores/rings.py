@@ -75,11 +75,11 @@ class RingsScore(ScoreSpec):
     def from_checks(self, checks: dict, **kw: Any) -> Outcome:
         return Outcome(score=int(checks["ring"]), **kw)
 
-    def scene_problem(self, scene: str, checks: set[str], rings_mm) -> str | None:
+    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
         if "ring" not in checks:
             return f"scene {scene!r} cannot score rings"
-        if len(rings_mm) != self.max:
-            return f"rings_mm has {len(rings_mm)} rings but the score max is {self.max}"
+        if len(config.rings_mm) != self.max:  # a scene with a ring check has rings_mm
+            return f"rings_mm has {len(config.rings_mm)} rings but the score max is {self.max}"
         return None
 
     def from_row(self, row: RowScore) -> dict[str, Any]:

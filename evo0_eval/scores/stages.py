@@ -81,7 +81,7 @@ class StagesScore(ScoreSpec):
             passed.append(ok)
         return self.outcome(passed, **kw)
 
-    def scene_problem(self, scene: str, checks: set[str], rings_mm) -> str | None:
+    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
         bad = [s for s in self.stages if s not in checks]
         return (f"scene {scene!r} cannot score stage {bad[0]!r} (it can: "
                 f"{', '.join(sorted(checks - {'ring'}))})") if bad else None

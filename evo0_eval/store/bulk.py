@@ -19,7 +19,7 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
-from evo0_eval.protocol.schema import StagesScore
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.schedule.planner import CodeDrawer
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
@@ -81,8 +81,8 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
     session.flush()
     trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
     outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
-    stage_names = {c.key: list(c.score.stages) for c in protocol.cells()
-                   if isinstance(c.score, StagesScore)}
+    stage_names = {c.key: list(c.score.stage_names()) for c in protocol.cells()
+                   if c.score.stage_names()}
     trial_rows, outcome_rows, stage_rows = _rows(camp.id, trials, trial_id, outcome_id, now,
                                                 protocol.seed, stage_names)
     for table, rows in ((m.Trial.__table__, trial_rows), (m.Outcome.__table__, outcome_rows),
@@ -153,7 +153,7 @@ def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_
             oid = ids[seq][1]
             if oid is None or t.outcome.stages is None:
                 continue
-            names = stage_names[(t.task, t.condition, t.level)]
+            names = stage_names[CellKey.of(t)]
             for pos, passed in enumerate(t.outcome.stages):
                 yield dict(outcome_id=oid, position=pos, stage=names[pos], passed=passed)
 

@@ -27,7 +27,7 @@ def success_rates(tmp_path, uri: str, scenes=SCENES, per_task=PER_TASK, seeds=SE
             for i in range(per_task):
                 r = worker.run(TrialSpec(i, i, "X", task, None, None, i, "pi0"))
                 assert r.invalid is None, r.invalid
-                ok = full_marks(worker.cells[(task, None, None)], r.outcome)
+                ok = full_marks(worker.protocol.cell((task, None, None)), r.outcome)
                 rates.setdefault(task, []).append(ok)
         worker.close()
     return {t: float(np.mean(v)) for t, v in rates.items()}

@@ -20,9 +20,9 @@ from evo0_eval.backends.sim.gl import ensure_gl_backend
 from evo0_eval.backends.sim.job import PolicyOptions, SimJob
 from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.policies.base import Policy, PolicyError
-from evo0_eval.protocol.schema import BinaryScore, RingsScore
-from evo0_eval.scoring import Outcome, describe_score, outcome_from_stages, validate_outcome
+from evo0_eval.scoring import Outcome, describe_score, validate_outcome
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,6 @@ class SimWorker:
         ensure_gl_backend()  # before env/render first import mujoco in this process
         self.protocol, self.seed, self.bindings = protocol, campaign_seed, dict(bindings)
         self.sim = sim if sim is not None else resolve_sim(protocol)
-        self.cells = {cell.key: cell for cell in protocol.cells()}
         self.video, self.video_dir, self.campaign_id = video, Path(video_dir), campaign_id
         self._envs: dict = {}
         self._policies: dict[str, Policy] = dict(policies or {})
@@ -110,7 +109,7 @@ class SimWorker:
 
     def prepare(self, t: TrialSpec):
         """Reset the trial's twin from its identity alone: (env, cell), ready to play."""
-        cell = self.cells[(t.task, t.condition, t.level)]
+        cell = self.protocol.cell(CellKey.of(t))
         disturbance = self.sim.disturbance(t.condition, t.level)
         env = self.env(t.task, disturbance.flags)
         layout = env.task.sample(seeding.initial_rng(self.seed, t.task, t.initial_index))
@@ -210,16 +209,7 @@ def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str]) -> Outc
         tags.append("no_grasp")
     detail = {"checks": {k: (bool(v) if not isinstance(v, int) or isinstance(v, bool) else v)
                          for k, v in checks.items()}, **extra}
-    if isinstance(spec, BinaryScore):
-        out = Outcome(success=bool(checks["success"]), tags=tuple(tags), extra=detail)
-    elif isinstance(spec, RingsScore):
-        out = Outcome(score=int(checks["ring"]), tags=tuple(tags), extra=detail)
-    else:
-        passed, ok = [], True
-        for stage in spec.stages:  # a stage cannot pass after an earlier one failed
-            ok = ok and bool(checks[stage])
-            passed.append(ok)
-        out = outcome_from_stages(spec, passed, tags=tuple(tags), extra=detail)
+    out = spec.from_checks(checks, tags=tuple(tags), extra=detail)
     if extra.get("timed_out") and not full_marks(cell, out) and "timeout" in allowed_tags:
         out = Outcome(out.success, out.score, out.stages, (*out.tags, "timeout"), extra=detail)
     validate_outcome(spec, out, allowed_tags)
@@ -227,6 +217,4 @@ def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str]) -> Outc
 
 
 def full_marks(cell, outcome: Outcome) -> bool:
-    if isinstance(cell.score, RingsScore):
-        return outcome.score == cell.score.max
-    return bool(outcome.success)
+    return cell.score.full_marks(outcome)

@@ -16,7 +16,7 @@ from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim.disturbances import DISTURBANCES, Disturbance
 from evo0_eval.backends.sim.scenes import SCENES
 from evo0_eval.errors import ProtocolErrors
-from evo0_eval.protocol.schema import Protocol, RingsScore, StagesScore
+from evo0_eval.protocol.schema import Protocol
 from evo0_eval.protocol.suggest import did_you_mean
 from evo0_eval.textsafe import excerpt
 
@@ -173,21 +173,11 @@ def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, error
         ti = next(i for i, t in enumerate(protocol.tasks) if t.id == cell.task.id)
         at = where(("tasks", ti, "score"))
         scene = SCENES.get(sim.scene)
-        checks, spec = scene.check_names, cell.score
-        if isinstance(spec, RingsScore):
-            problem = None if "ring" in checks else f"scene {sim.scene!r} cannot score rings"
-            if problem is None and len(sim.rings_mm) != spec.max:
-                problem = f"rings_mm has {len(sim.rings_mm)} rings but the score max is {spec.max}"
-        elif isinstance(spec, StagesScore):
-            bad = [s for s in spec.stages if s not in checks]
-            problem = (f"scene {sim.scene!r} cannot score stage {bad[0]!r} (it can: "
-                       f"{', '.join(sorted(checks - {'ring'}))})") if bad else None
-        else:
-            problem = None if "success" in checks else f"scene {sim.scene!r} needs a rings score"
+        problem = cell.score.scene_problem(sim.scene, scene.check_names, sim)
         if problem and (cell.task.id, problem) not in seen:
             seen.add((cell.task.id, problem))
             errors.append(f"{at}: {problem}")
-        dist = resolved.disturbances.get(cell.key[1:]) if cell.condition else None
+        dist = resolved.disturbances.get((cell.key.condition, cell.key.level)) if cell.condition else None
         if dist is not None and dist.needs and dist.needs not in scene.features:
             ci = next(i for i, c in enumerate(protocol.conditions) if c.id == cell.condition.id)
             errors.append(f"{where(('conditions', ci, 'sim'))}: disturbance {dist.disturbance!r} "
