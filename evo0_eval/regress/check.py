@@ -78,7 +78,7 @@ def regress(source: RegressSource, baseline_id: int, candidate_id: int,
         if key not in cand_cols:
             result.skipped.append(f"{'/'.join(x for x in key if x)}: not in campaign {cand.id}")
             continue
-        if col.kind == "rings" or cand_cols[key].kind == "rings":
+        if col.ordinal or cand_cols[key].ordinal:
             result.skipped.append(f"{'/'.join(x for x in key if x)}: ring score (the drop test "
                                   "is for success rates)")
             continue

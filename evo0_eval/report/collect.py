@@ -45,7 +45,7 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     names = table_names(campaigns)
     ids = [c.id for c in campaigns]
     infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}
-    has_stages = any(col.kind == "stages" for i in infos.values() for col in i.columns)
+    has_stages = any(col.per_stage for i in infos.values() for col in i.columns)
     paired = {cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()}
     agg = source.counts(ids, stages=has_stages, paired=paired)
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),

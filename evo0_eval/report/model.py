@@ -11,6 +11,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from evo0_eval.protocol.schema import CellKey
+from evo0_eval.scores import kind_class
 from evo0_eval.store.counts import Artifact
 
 CELL_KEYS = ("table", "task", "condition", "level", "metric", "policy", "n", "value",
@@ -141,8 +143,18 @@ class Column:
     max_score: int | None = None
 
     @property
-    def key(self) -> tuple[str, str | None, str | None]:
-        return (self.task, self.condition, self.level)
+    def key(self) -> CellKey:
+        return CellKey(self.task, self.condition, self.level)
+
+    @property
+    def ordinal(self) -> bool:
+        """A mean score (rings), not a success rate: no pooled test, rate plot or drop test."""
+        return kind_class(self.kind).ordinal
+
+    @property
+    def per_stage(self) -> bool:
+        """One success metric per stage (stage counts are needed, the table shows overall)."""
+        return kind_class(self.kind).per_stage
 
     @property
     def primary_metric(self) -> str:
@@ -230,7 +242,7 @@ class Report:
 
     def index(self) -> dict[tuple, CellRow]:
         """Cells by (table, (task, condition, level), policy, metric)."""
-        return {(c.table, (c.task, c.condition, c.level), c.policy, c.metric): c
+        return {(c.table, CellKey.of(c), c.policy, c.metric): c
                 for c in self.cells}
 
     def to_dict(self) -> dict[str, Any]:

@@ -121,8 +121,8 @@ def main_query(campaign_ids: list[int]):
 def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
     mixed_bindings, mixed_operators = False, False
     for row in session.execute(main_query(campaign_ids)):
-        cid, task, cond, level, policy, status, count, successes = row[:8]
-        b_min, b_max, op_min, op_max, first, last = row[9 + MAX_RING:]
+        (cid, task, cond, level, policy, status, count, successes, *hist,
+         b_min, b_max, op_min, op_max, first, last) = row
         cell = agg.cell((cid, task, cond, level, policy))
         span = agg.spans[cid]
         cell.bindings.update(b for b in (b_min, b_max) if b)
@@ -138,7 +138,7 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
         cell.n += count
         span.done += count
         cell.successes += int(successes or 0)
-        for score, k in enumerate(row[8:9 + MAX_RING]):
+        for score, k in enumerate(hist):
             if k:
                 cell.ring_hist[score] = cell.ring_hist.get(score, 0) + int(k)
         span.operators.update(x for x in (op_min, op_max) if x)

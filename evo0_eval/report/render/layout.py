@@ -118,7 +118,7 @@ def task_grid(report: Report, info: TableInfo) -> Grid:
         rows.append(GridRow(tuple(cells)))
     grid = Grid(info.name, info.title, header, rows)
     grid.notes.append(AVERAGE_NOTE)
-    if any(c.kind == "stages" for c in info.columns):
+    if any(c.per_stage for c in info.columns):
         grid.notes.append("Staged tasks show overall success (the last stage); stages are in "
                           "the JSON and CSV output.")
     grid.notes.extend(_common_notes(report, info))
@@ -162,7 +162,7 @@ def condition_grid(report: Report, info: TableInfo) -> Grid:
 
 def _row_label(col: Column, metric: str) -> str:
     parts = [col.level_title] if col.level_title else []
-    if col.kind == "stages":
+    if col.per_stage:
         parts.append(f"{metric} (overall)" if metric == col.primary_metric else metric)
     return ": ".join(parts)
 

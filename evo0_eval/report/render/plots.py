@@ -13,6 +13,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.model import Column, Report, TableInfo
 from evo0_eval.report.render.layout import cell_name
 
@@ -30,7 +31,7 @@ def slug(text: str) -> str:
 
 
 def _binary_columns(info: TableInfo) -> list[Column]:
-    return [c for c in info.columns if c.kind != "rings"]
+    return [c for c in info.columns if not c.ordinal]
 
 
 def success_plot(report: Report, info: TableInfo) -> Any | None:
@@ -67,7 +68,7 @@ def degradation_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
     base = {c.task: c for c in info.columns if c.condition == info.base_condition}
     out = []
     families = dict.fromkeys(c.condition for c in info.columns
-                             if c.magnitude is not None and c.kind != "rings")
+                             if c.magnitude is not None and not c.ordinal)
     for family in families:
         cols = sorted((c for c in info.columns if c.condition == family and c.magnitude is not None),
                       key=lambda c: c.magnitude)
@@ -100,11 +101,11 @@ def ring_plot(report: Report, info: TableInfo) -> Any | None:
     dists = [d for d in report.distributions if d.table == info.name]
     if not dists:
         return None
-    keys = list(dict.fromkeys((d.task, d.condition, d.level) for d in dists))
+    keys = list(dict.fromkeys(CellKey.of(d) for d in dists))
     fig = _figure(5.5 * len(keys), 3.4)
     for j, key in enumerate(keys):
         ax = fig.add_subplot(1, len(keys), j + 1)
-        mine = [d for d in dists if (d.task, d.condition, d.level) == key]
+        mine = [d for d in dists if CellKey.of(d) == key]
         width = 0.8 / len(mine)
         for i, d in enumerate(mine):
             total = sum(n for _, n in d.counts) or 1

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report import stats
 from evo0_eval.report.model import (
     AverageRow, CellRow, Column, ComparisonRow, Distribution, PooledRow, Report, TableInfo,
@@ -92,17 +93,17 @@ def _cell_rows(info: TableInfo, col: Column, policy: str, cc: CellCounts,
     note = "no scored trials" if cc.n == 0 else ""
     if note == "" and cc.n < stats.MIN_N:
         note = f"too few trials for a test (n<{stats.MIN_N})"
-    if col.kind == "rings" and cc.published_mean is not None and not cc.ring_hist:
+    if col.ordinal and cc.published_mean is not None and not cc.ring_hist:
         return [CellRow(**base, metric="score", k=None, value=cc.published_mean, ci_low=None,
                         ci_high=None, percent_of_max=100 * cc.published_mean / (col.max_score or 1),
                         max_score=col.max_score, note=MEAN_ONLY)]
-    if col.kind == "rings":
+    if col.ordinal:
         mean, low, high = _ring_mean(cc.ring_hist, rng)
         pct = 100 * mean / col.max_score if col.max_score and math.isfinite(mean) else None
         return [CellRow(**base, metric="score", k=None, value=_f(mean), ci_low=_f(low),
                         ci_high=_f(high), percent_of_max=pct, max_score=col.max_score,
                         note=note)]
-    if col.kind == "stages":
+    if col.per_stage:
         passes = [cc.stage_passes.get(i, (name, 0))[1] for i, name in enumerate(col.metrics)]
         passes[-1] = cc.successes  # overall success is the last stage, by definition
         return [_binary_row(base, name, k, cc.n, note) for name, k in zip(col.metrics, passes)]
@@ -128,14 +129,14 @@ def _expand(hist: dict[int, int]) -> list[int]:
 
 def _comparisons(info: TableInfo, part: Part, cells: list[CellRow],
                  rng: Any) -> list[ComparisonRow]:
-    index = {((c.task, c.condition, c.level), c.policy, c.metric): c for c in cells}
+    index = {(CellKey.of(c), c.policy, c.metric): c for c in cells}
     out = []
     for col in info.columns:
         metric = col.primary_metric
         base_cell = index[(col.key, info.baseline, metric)]
         for policy in info.policies[1:]:
             cell = index[(col.key, policy, metric)]
-            if col.kind == "rings":
+            if col.ordinal:
                 out.append(_ring_comparison(info, col, policy, part.counts, rng))
             else:
                 pair = part.pairs.get((*col.key, policy, info.baseline))
@@ -184,12 +185,12 @@ def _ring_comparison(info: TableInfo, col: Column, policy: str, counts: dict,
 def _pooled(info: TableInfo, cells: list[CellRow]) -> list[PooledRow]:
     """The primary endpoint: one stratified test per compared policy over the table's binary
     cells (staged cells by overall success); ring scores never join it."""
-    index = {((c.task, c.condition, c.level), c.policy, c.metric): c for c in cells}
+    index = {(CellKey.of(c), c.policy, c.metric): c for c in cells}
     out = []
     for policy in info.policies[1:]:
         strata = []
         for col in info.columns:
-            if col.kind == "rings":
+            if col.ordinal:
                 continue
             a = index[(col.key, policy, col.primary_metric)]
             b = index[(col.key, info.baseline, col.primary_metric)]
@@ -209,11 +210,11 @@ def _averages(info: TableInfo, cells: list[CellRow]) -> list[AverageRow]:
     for policy in info.policies:
         values, trials = [], 0
         for col in info.columns:
-            row = next(c for c in cells if (c.task, c.condition, c.level) == col.key
+            row = next(c for c in cells if CellKey.of(c) == col.key
                        and c.policy == policy and c.metric == col.primary_metric)
             trials += row.n
             if row.value is not None:
-                values.append(row.percent_of_max / 100 if col.kind == "rings" else row.value)
+                values.append(row.percent_of_max / 100 if col.ordinal else row.value)
         value = sum(values) / len(values) if values and len(values) == len(info.columns) else None
         out.append(AverageRow(table=info.name, policy=policy, value=value,
                               tasks=len(info.columns), trials=trials))
@@ -223,7 +224,7 @@ def _averages(info: TableInfo, cells: list[CellRow]) -> list[AverageRow]:
 def _distributions(info: TableInfo, counts: dict[tuple, CellCounts]) -> list[Distribution]:
     out = []
     for col in info.columns:
-        if col.kind != "rings":
+        if not col.ordinal:
             continue
         for policy in info.policies:
             cc = counts.get((*col.key, policy))

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report import stats
 from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
 from evo0_eval.report.tables.build import MEAN_ONLY, Part, build_report
@@ -16,7 +17,7 @@ from evo0_eval.store.counts import CellCounts, frozen_map
 def _columns(table: Table) -> list[Column]:
     groups: dict[tuple, list] = {}
     for e in table.entries:
-        groups.setdefault((e.task, e.condition, e.level), []).append(e)
+        groups.setdefault(CellKey.of(e), []).append(e)
     cols = []
     for (task, cond, level), entries in groups.items():
         metrics = tuple(e.metric for e in entries)
@@ -33,7 +34,7 @@ def _counts(table: Table) -> dict[tuple, CellCounts]:
     """Published counts as the store's count type (campaign 0), so they run the same code."""
     out: dict[tuple, CellCounts] = {}
     for col in _columns(table):
-        entries = [x for x in table.entries if (x.task, x.condition, x.level) == col.key]
+        entries = [x for x in table.entries if CellKey.of(x) == col.key]
         for policy in dict.fromkeys(p for e in entries for p in e.results):
             n, mean, passes = 0, None, {}
             for i, e in enumerate(entries):

@@ -4,7 +4,7 @@ else a condition table (Table II) with the base condition first."""
 from __future__ import annotations
 
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.schema import Cell, Protocol, RingsScore, StagesScore
+from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.report.model import Column, TableInfo
 
 BASE_CONDITION = "base"
@@ -17,12 +17,7 @@ def base_condition(protocol: Protocol) -> str | None:
 
 def column(cell: Cell) -> Column:
     score = cell.score
-    if isinstance(score, RingsScore):
-        kind, metrics, max_score = "rings", ("score",), score.max
-    elif isinstance(score, StagesScore):
-        kind, metrics, max_score = "stages", tuple(score.stages), None
-    else:
-        kind, metrics, max_score = "binary", ("success",), None
+    kind, metrics, max_score = score.kind, score.metrics, score.max_score
     cond, lv = cell.condition, cell.level
     return Column(
         task=cell.task.id, condition=cond.id if cond else None, level=lv.id if lv else None,
