@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report import stats
+from evo0_eval.report.model import Column
 from evo0_eval.report.tables.build import policy_labels
 from evo0_eval.report.tables.spec import column
 from evo0_eval.store.counts import Aggregates, CampaignRecord
@@ -57,7 +59,7 @@ class RegressSource(Protocol):
                paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates: ...
 
 
-def _cells(camp: CampaignRecord) -> dict[tuple, object]:
+def _cells(camp: CampaignRecord) -> dict[CellKey, Column]:
     return {c.key: column(c) for c in camp.protocol.cells()}
 
 
@@ -92,10 +94,10 @@ def regress(source: RegressSource, baseline_id: int, candidate_id: int,
     for key in cand_cols.keys() - base_cols.keys():
         result.skipped.append(f"{'/'.join(x for x in key if x)}: not in campaign {base.id}")
     labels = [policy_labels(tuple(policies), counts.get(cid, {})) for cid in (base.id, cand.id)]
-    adjusted = stats.holm([r[5] for r in raw])
+    adjusted = stats.holm([p for *_, p, _test in raw])
     for (key, metric, policy, b, c, p, test), p_adj in zip(raw, adjusted):
         result.rows.append(RegressRow(
-            task=key[0], condition=key[1], level=key[2], metric=metric, policy=policy,
+            task=key.task, condition=key.condition, level=key.level, metric=metric, policy=policy,
             k_base=b.successes, n_base=b.n, k_cand=c.successes, n_cand=c.n, p_value=p,
             p_adjusted=p_adj, test=test, dropped=p_adj is not None and p_adj < alpha,
             label=_label(labels[0][policy], labels[1][policy])))
