@@ -72,7 +72,7 @@ def test_operator_run_that_ends_early_resumes_and_a_held_campaign_is_refused(tmp
 def test_sim_campaign_from_python(tmp_path):
     pytest.importorskip("mujoco")
     from evo0_eval.backends.sim.backend import SimBackend
-    from tests.sim.conftest import write_protocol
+    from tests.backends.sim.conftest import write_protocol
 
     store = open_store(str(tmp_path / "t.db"))
     loaded = load_protocol(write_protocol(tmp_path, ("centering",), trials=1))

@@ -65,7 +65,7 @@ def run_campaign(tmp_path, server_uri: str):
 
 
 def test_campaign_through_the_websocket_server(tmp_path):
-    from tests.sim.conftest import rendering_problem
+    from tests.backends.sim.conftest import rendering_problem
 
     if rendering_problem():
         needs("headless OpenGL (EGL)", f"the remote policy needs camera images: {rendering_problem()}")

@@ -83,5 +83,5 @@ def test_validating_sim_blocks_loads_no_mujoco_and_sets_no_environment():
             "print('mujoco' in sys.modules, os.environ.get('MUJOCO_GL'))")
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         cwd=Path(__file__).parents[2], check=True)
+                         cwd=Path(__file__).parents[3], check=True)
     assert out.stdout.split() == ["False", "None"]

@@ -12,8 +12,8 @@ import pytest
 
 from evo0_eval.store.db import open_store
 from tests.conftest import cli
-from tests.sim.conftest import SCENES, write_protocol
-from tests.sim.records import trial_records
+from tests.backends.sim.conftest import SCENES, write_protocol
+from tests.backends.sim.records import trial_records
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from tests.conftest import cli
-from tests.sim.conftest import write_protocol
+from tests.backends.sim.conftest import write_protocol
 
 pytestmark = pytest.mark.sim
 

@@ -17,8 +17,8 @@ from evo0_eval.errors import UserError
 from evo0_eval.policies import registry
 from evo0_eval.policies.base import Policy
 from evo0_eval.store import models as m
-from tests.sim.conftest import new_campaign, outcomes, write_protocol
-from tests.sim.records import trial_records
+from tests.backends.sim.conftest import new_campaign, outcomes, write_protocol
+from tests.backends.sim.records import trial_records
 
 pytestmark = pytest.mark.sim
 SCENES = ("centering", "peg_in_hole", "can_frontal")

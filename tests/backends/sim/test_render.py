@@ -14,7 +14,7 @@ from evo0_eval.backends.sim.runner import run_sim_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.policies import registry
 from evo0_eval.policies.base import Policy
-from tests.sim.conftest import needs_gl, new_campaign, write_protocol
+from tests.backends.sim.conftest import needs_gl, new_campaign, write_protocol
 
 pytestmark = pytest.mark.sim
 

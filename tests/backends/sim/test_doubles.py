@@ -11,7 +11,7 @@ from evo0_eval.policies.base import Observation, PolicyError
 from evo0_eval.policies.registry import make_policy
 from evo0_eval.policies.scripted import parse_uri, perception_bias
 from evo0_eval.protocol.loader import load_protocol
-from tests.sim.conftest import SCENES, write_protocol
+from tests.backends.sim.conftest import SCENES, write_protocol
 
 pytestmark = pytest.mark.sim
 PER_TASK = 6
