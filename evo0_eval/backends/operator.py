@@ -93,6 +93,7 @@ class OperatorSession:
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
+        self._stopping(None)  # a decision a crash left unwritten is written before trial 1
         while True:
             trial = repo.next_pending(self.s, self.campaign.id)
             if trial is None:
@@ -132,6 +133,17 @@ class OperatorSession:
                            lease=self.lease, protocol=self.protocol))
             self.done += 1
             self.term.say("Saved.", style="green")
+            self._stopping(((trial.task, trial.condition, trial.level), trial.pair))
+
+    def _stopping(self, touched) -> None:
+        """Evaluate the protocol's stopping rule after a stored outcome (evo0_eval.stopping):
+        one line per completed pair; a stopped cell's remaining trials become skipped."""
+        from evo0_eval import stopping
+
+        for line in self._save("the stopping decision", lambda: stopping.settle(
+                self.s, self.campaign.id, self.protocol, operator=self.operator,
+                lease=self.lease, touched=touched)):
+            self.term.say(line, style="bold cyan")
 
     def _save(self, what: str, write: Callable[[], T]) -> T:
         """Run one repo write; a DB locked past its busy timeout is retried (the answers are

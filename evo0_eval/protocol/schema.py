@@ -57,6 +57,35 @@ class StagesScore(Model):
 Score = Annotated[Union[BinaryScore, RingsScore, StagesScore], Field(discriminator="kind")]
 
 
+class Stopping(Model):
+    """Sequential stopping of a cell, declared before trial 1 (see decide/sequential.py):
+    `anytime` (calibrated mixture e-value) or `group-sequential` (Lan-DeMets spending)."""
+
+    rule: Literal["anytime", "group-sequential", "none"] = "none"
+    alpha: float = Field(0.05, strict=False, gt=0, lt=0.5, allow_inf_nan=False,
+                         description="Two-sided, per cell (Bonferroni over the family)")
+    n_max: int | None = Field(None, strict=True, ge=2, le=10_000,
+                              description="Pairs per cell; defaults to the task's trials")
+    futility: bool = Field(True, strict=True)
+    looks: list[Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]] | None = Field(
+        None, description="group-sequential only: information fractions of the looks")
+    spending: Literal["obrien-fleming", "pocock"] = "obrien-fleming"
+    scope: Literal["cell", "primary"] = "cell"
+
+    @model_validator(mode="after")
+    def _looks(self) -> "Stopping":
+        if self.looks is not None:
+            if self.rule != "group-sequential":
+                raise ValueError("looks are for rule: group-sequential only")
+            if list(self.looks) != sorted(set(self.looks)):
+                raise ValueError("looks must be increasing information fractions, e.g. [0.5, 1.0]")
+        return self
+
+    def look_fractions(self) -> tuple[float, ...]:
+        fr = tuple(self.looks) if self.looks else (0.5, 1.0)
+        return fr if fr[-1] == 1.0 else (*fr, 1.0)
+
+
 class Task(Model):
     id: Ident
     title: str
@@ -67,6 +96,7 @@ class Task(Model):
     initial_conditions: list[str] | None = Field(
         None, description="Labels of the initial conditions (e.g. sticker numbers); one per trial"
     )
+    stopping: Stopping | None = Field(None, description="Overrides the protocol's stopping")
     sim: dict[str, Any] | None = None
 
     @model_validator(mode="after")
@@ -172,6 +202,7 @@ class Protocol(Model):
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None
+    stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
 
     @field_validator("schema_version", mode="before")
@@ -201,7 +232,12 @@ class Protocol(Model):
             for t in c.tasks or []:
                 if t not in known:
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
+        _check_stopping(self)
         return self
+
+    def stopping_for(self, task: Task) -> Stopping:
+        """The task's stopping block wins over the protocol's; none means rule none."""
+        return task.stopping or self.stopping or Stopping()
 
     def task(self, task_id: str) -> Task:
         return next(t for t in self.tasks if t.id == task_id)
@@ -240,6 +276,27 @@ class Cell(BaseModel):
         if self.condition is not None and self.condition.score is not None:
             return self.condition.score
         return self.task.score
+
+
+def _check_stopping(p: Protocol) -> None:
+    """Cross-field stopping checks: n_max fits the task, the scope is declared once, and a
+    ring-scored cell is not put on the two-proportion group-sequential statistic."""
+    if any(t.stopping and t.stopping.scope == "primary" for t in p.tasks):
+        raise ValueError("stopping scope: primary is declared at the top level only")
+    if p.stopping and p.stopping.scope == "primary" and any(t.stopping for t in p.tasks):
+        raise ValueError("with stopping scope: primary, tasks cannot declare their own stopping")
+    for cell in p.cells():
+        rule = p.stopping_for(cell.task)
+        if rule.rule == "none":
+            continue
+        if rule.n_max is not None and rule.n_max > cell.task.trials:
+            raise ValueError(f"stopping n_max {rule.n_max} exceeds task {cell.task.id!r}'s "
+                             f"{cell.task.trials} trials (pairs per cell)")
+        if rule.rule == "group-sequential" and isinstance(cell.score, RingsScore):
+            raise ValueError(
+                f"task {cell.task.id!r} is ring-scored: group-sequential stopping uses the "
+                "two-proportion score statistic and cannot stop it; use rule: anytime (a "
+                "paired sign rule on the ring difference) or rule: none")
 
 
 def _first_duplicate(items: list[str]) -> str | None:

@@ -9,6 +9,7 @@ from sqlalchemy import JSON, Boolean, DateTime, ForeignKey, Index, Integer, Stri
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 PENDING, DONE, INVALID = "pending", "done", "invalid"
+SKIPPED = "skipped"  # a stopped cell's remaining trials (sequential stopping), never deleted
 
 
 class Base(DeclarativeBase):

@@ -313,6 +313,34 @@ def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=N
         session.commit()
 
 
+def stop_unit(session: Session, campaign_id: int, decision: dict, skip: list[int],
+              operator: str, lease=None) -> int | None:
+    """Write a sequential-stopping decision and skip the stopped unit's remaining trials, in
+    one transaction with the lease check: a `decision` event (its payload names the unit and
+    the compared policy) and, per trial, status `skipped` plus a `skip` event with the rule
+    and its statistic. Idempotent: a unit already decided (a crash after the decision, a
+    second run) writes nothing and returns None; else the number of trials skipped."""
+    if lease is not None:
+        lease.check(session, f"the stopping decision of {decision.get('unit')}")
+    for ev in session.scalars(select(m.Event).where(
+            m.Event.campaign_id == campaign_id, m.Event.kind == "decision")):
+        if (ev.payload.get("unit"), ev.payload.get("policy")) == (decision.get("unit"),
+                                                                   decision.get("policy")):
+            session.commit()
+            return None
+    _event(session, campaign_id, None, "decision", operator, decision)
+    trials = session.scalars(select(m.Trial).where(
+        m.Trial.campaign_id == campaign_id, m.Trial.id.in_(skip),
+        m.Trial.status == m.PENDING)).all() if skip else []
+    note = {k: decision.get(k) for k in ("unit", "policy", "rule", "statistic", "pairs",
+                                         "decision")}
+    for trial in trials:
+        trial.status = m.SKIPPED
+        _event(session, campaign_id, trial.id, "skip", operator, note)
+    session.commit()
+    return len(trials)
+
+
 def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
     for cell in protocol.cells():
         if cell.key == (trial.task, trial.condition, trial.level):

@@ -9,7 +9,7 @@ from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
 
-STATUSES = (m.DONE, m.PENDING, m.INVALID)
+STATUSES = (m.DONE, m.PENDING, m.INVALID, m.SKIPPED)
 
 
 def _status_counts(session: Session, campaign_ids: list[int] | None = None):
@@ -46,9 +46,19 @@ def campaign_status(session: Session, campaign_id: int | None) -> dict:
                      **{st: 0 for st in STATUSES}} for c in protocol.cells()}
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
         cells[(task, cond, level)][st] += n
+    _add_decisions(session, camp.id, protocol, cells)
     totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
     return {"campaign": camp.id, "protocol": camp.protocol_name, "version": camp.protocol_version,
             **totals, "finished": camp.finished_at is not None, "cells": list(cells.values())}
+
+
+def _add_decisions(session: Session, campaign_id: int, protocol, cells: dict) -> None:
+    """Each cell's sequential-stopping state (`decision`) beside its `skipped` count."""
+    from evo0_eval.stopping import cell_decisions
+
+    pending = {key: c[m.PENDING] for key, c in cells.items()}
+    for key, decision in cell_decisions(session, campaign_id, protocol, pending).items():
+        cells[key]["decision"] = decision
 
 
 def campaign_list(session: Session) -> list[dict]:

@@ -1,0 +1,227 @@
+"""Sequential stopping in a running campaign: the one place both backends call after each
+stored outcome (and once when a run starts, to settle a decision a crash left unwritten).
+
+A *unit* is what one decision covers: a cell (`scope: cell`) or every cell together
+(`scope: primary`). Within a unit each compared policy is one comparison against the
+baseline; its pairs are the cell's pair blocks where both trials are scored (an invalid
+trial never counts; its replacement keeps the pair number, so the pair completes when the
+replacement is scored), ordered by when they completed. The decision is a pure function of
+those stored pairs — `decide.sequential` replays the rule over them — so a run killed
+between the deciding outcome and the skip writes reaches the same decision on resume, and
+`store.repo.stop_unit` writes it once (idempotent). Remaining trials become `skipped`.
+Family-wise error: with `scope: cell` every comparison is tested at alpha / m (Bonferroni
+over the m comparisons under a stopping rule), with `scope: primary` at alpha / (compared
+policies).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy.orm import Session
+
+from evo0_eval.protocol.schema import Protocol, RingsScore, Stopping
+
+Key = tuple[str, "str | None", "str | None"]
+LABELS = {"decided": None, "futile": "futile", "n_max": "not_resolved"}
+
+
+@dataclass(frozen=True)
+class Unit:
+    name: str
+    cells: tuple[Key, ...]
+    rule: Stopping
+    n_max: int
+    alpha: float  # per comparison, after the family adjustment
+    rings: frozenset  # cells scored by rings: the sign of the ring difference counts
+
+    @property
+    def active(self) -> bool:
+        return self.rule.rule != "none"
+
+    @property
+    def method(self) -> str:
+        from evo0_eval.decide import sequential as sq
+
+        if self.rule.rule == "anytime":
+            return sq.ANYTIME_METHOD
+        return sq.GS_METHOD.format(spending=self.rule.spending)
+
+
+def units(protocol: Protocol) -> list[Unit]:
+    """The protocol's decision units, each with its rule, n_max and adjusted alpha."""
+    cells = protocol.cells()
+    rings = frozenset(c.key for c in cells if isinstance(c.score, RingsScore))
+    compares = len(protocol.policies.compare)
+    top = protocol.stopping
+    if top is not None and top.scope == "primary" and top.rule != "none":
+        n_max = sum(min(top.n_max or c.task.trials, c.task.trials) for c in cells)
+        return [Unit("primary", tuple(c.key for c in cells), top, n_max,
+                     top.alpha / compares, rings)]
+    rules = [(c, protocol.stopping_for(c.task)) for c in cells]
+    family = compares * sum(r.rule != "none" for _, r in rules) or 1
+    return [Unit(cell_name(c.key), (c.key,), r, r.n_max or c.task.trials, r.alpha / family,
+                 rings) for c, r in rules]
+
+
+def cell_name(key: Key) -> str:
+    return "/".join(k for k in key if k)
+
+
+@dataclass(frozen=True)
+class State:
+    """One comparison of one unit: the rule's look over its stored pairs."""
+
+    unit: Unit
+    policy: str
+    look: object  # decide.sequential.Look
+    pairs: tuple  # ((cell, pair), sign, baseline 0/1, compared 0/1) in completion order
+
+    def payload(self, baseline: str) -> dict:
+        lk = self.look
+        label = LABELS[lk.state] or ("better" if lk.direction > 0 else "worse")
+        ville = None
+        if self.unit.rule.rule == "anytime":
+            ville = min(1.0, 1.0 / lk.statistic) if lk.statistic > 0 else 1.0
+        return {"unit": self.unit.name, "cells": [list(c) for c in self.unit.cells],
+                "policy": self.policy, "baseline": baseline, "rule": self.unit.rule.rule,
+                "method": self.unit.method, "state": lk.state, "decision": label,
+                "direction": lk.direction, "pairs": lk.pairs, "n_max": self.unit.n_max,
+                "alpha": self.unit.alpha, "statistic": lk.statistic, "boundary": lk.boundary,
+                "p_value": lk.p_value, "ville_p": ville,
+                "ci": list(lk.ci) if lk.ci else None,
+                "wins": sum(1 for p in self.pairs[:lk.pairs] if p[1] > 0),
+                "losses": sum(1 for p in self.pairs[:lk.pairs] if p[1] < 0)}
+
+
+def replay(unit: Unit, pairs: list) -> object:
+    from evo0_eval.decide import sequential as sq
+
+    rule = unit.rule
+    if rule.rule == "anytime":
+        look = sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha)
+    else:
+        look = sq.run_group_sequential([(p[2], p[3]) for p in pairs], unit.n_max, unit.alpha,
+                                       rule.look_fractions(), rule.spending)
+    if look.state == "futile" and not rule.futility:
+        return look.__class__("continue", look.pairs, 0, look.statistic, look.boundary)
+    return look
+
+
+def comparison_pairs(rows, unit: Unit, baseline: str, policy: str) -> list:
+    """The unit's complete pairs for `policy` vs `baseline`, in completion order."""
+    cells = set(unit.cells)
+    by_pair: dict[tuple, dict[str, object]] = {}
+    for r in rows:
+        if r.cell in cells and r.policy in (baseline, policy):
+            by_pair.setdefault((r.cell, r.pair), {})[r.policy] = r
+    out = []
+    for key, both in by_pair.items():
+        if len(both) < 2:
+            continue
+        b, c = both[baseline], both[policy]
+        if key[0] in unit.rings:
+            sb, sc = b.score or 0, c.score or 0
+        else:
+            sb, sc = int(bool(b.success)), int(bool(c.success))
+        out.append((max(b.order, c.order), key, (sc > sb) - (sc < sb), min(sb, 1), min(sc, 1)))
+    out.sort()
+    return [p[1:] for p in out]
+
+
+def states(session: Session, campaign_id: int, protocol: Protocol,
+           only: Unit | None = None) -> list[State]:
+    from evo0_eval.store import stopping_rows
+
+    wanted = [u for u in units(protocol) if u.active and (only is None or u.name == only.name)]
+    if not wanted:
+        return []
+    rows = stopping_rows.scored_trials(session, campaign_id)
+    base = protocol.policies.baseline
+    out = []
+    for unit in wanted:
+        for policy in protocol.policies.compare:
+            pairs = comparison_pairs(rows, unit, base, policy)
+            out.append(State(unit, policy, replay(unit, pairs), tuple(pairs)))
+    return out
+
+
+def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: str,
+           lease=None, touched: tuple[Key, int] | None = None) -> list[str]:
+    """Evaluate every active unit (or only the one holding `touched` = (cell, pair), the
+    pair just scored), write new decisions with their skips, and return the lines to show:
+    one per comparison whose pair `touched` completed, plus one per decision newly written."""
+    from evo0_eval.store import repo, stopping_rows
+
+    only = None
+    if touched is not None:
+        only = next((u for u in units(protocol) if touched[0] in u.cells), None)
+        if only is None or not only.active:
+            return []
+    taken = {(d.get("unit"), d.get("policy")) for d in stopping_rows.decisions(session,
+                                                                                campaign_id)}
+    current = states(session, campaign_id, protocol, only)
+    lines = []
+    for st in current:
+        key = (st.unit.name, st.policy)
+        completed = touched is not None and any(p[0] == touched for p in st.pairs)
+        if key in taken:
+            continue  # decided before: pairs in flight at the stop are stored, not re-judged
+        if st.look.stopped:
+            stopped = {st.policy} | {p for (u, p) in taken if u == st.unit.name}
+            skip = _to_skip(stopping_rows.open_trials(session, campaign_id), st.unit,
+                            protocol, stopped)
+            wrote = repo.stop_unit(session, campaign_id, st.payload(protocol.policies.baseline),
+                                   skip, operator, lease=lease)
+            if wrote is None:
+                continue
+            taken.add(key)
+            lines.append(_line(st, protocol))
+        elif completed:
+            lines.append(_line(st, protocol))
+    return lines
+
+
+def _to_skip(pending, unit: Unit, protocol: Protocol, stopped: set[str]) -> list[int]:
+    """Pending trials of the unit no open comparison needs: the stopped policies' trials,
+    and the baseline's once every compared policy of the unit has stopped."""
+    all_stopped = stopped >= set(protocol.policies.compare)
+    cells = set(unit.cells)
+    return [tid for tid, cell, policy in pending if cell in cells and (
+        policy in stopped or (policy == protocol.policies.baseline and all_stopped))]
+
+
+def _line(st: State, protocol: Protocol) -> str:
+    lk, unit = st.look, st.unit
+    prefix = "" if len(protocol.policies.compare) == 1 else (
+        f"comparison {protocol.policies.compare.index(st.policy) + 1}: ")
+    what = "the campaign stops" if unit.name == "primary" else "the cell stops"
+    if lk.state == "continue":
+        return f"{prefix}continue (pair {lk.pairs}/{unit.n_max})"
+    if lk.state == "futile":
+        return f"{prefix}FUTILE: cannot be decided by {unit.n_max} pairs, {what}"
+    if lk.state == "n_max":
+        return f"{prefix}n_max reached: not resolved"
+    if protocol.blinding:
+        return f"{prefix}DECIDED after {lk.pairs} pairs: {what}"
+    better = st.policy if lk.direction > 0 else protocol.policies.baseline
+    return f"{prefix}DECIDED after {lk.pairs} pairs: {better} is better; {what}"
+
+
+def cell_decisions(session: Session, campaign_id: int, protocol: Protocol,
+                   pending: dict[Key, int]) -> dict[Key, str]:
+    """Per cell: continue|better|worse|futile|not_resolved|complete, for `status`."""
+    from evo0_eval.store import stopping_rows
+
+    taken: dict[tuple[str, str], str] = {}
+    for d in stopping_rows.decisions(session, campaign_id):
+        taken[(d.get("unit"), d.get("policy"))] = d.get("decision")
+    out: dict[Key, str] = {}
+    for unit in units(protocol):
+        for cell in unit.cells:
+            per = [taken.get((unit.name, p)) for p in protocol.policies.compare]
+            if all(v is not None for v in per):
+                out[cell] = per[0] if len(set(per)) == 1 else "complete"
+            else:
+                out[cell] = "complete" if not pending.get(cell) else "continue"
+    return out

@@ -1,0 +1,61 @@
+"""The reads sequential stopping makes: scored trials of a campaign in the order their
+pairs completed, the pending trials, and the decisions already taken (`decision` events).
+
+Kept apart from `queries.py` (the report's reads) because the rule is evaluated after every
+stored outcome: one indexed scan of the campaign's trials, no per-trial round trips.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from evo0_eval.store import models as m
+
+
+@dataclass(frozen=True)
+class ScoredTrial:
+    cell: tuple[str, str | None, str | None]
+    pair: int
+    policy: str
+    success: bool | None
+    score: int | None
+    order: int  # the current outcome's id: later writes have larger ids
+
+
+def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
+    """Every done trial with its current outcome (invalid trials never count)."""
+    rows = session.execute(
+        select(m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.pair, m.Trial.policy,
+               m.Outcome.success, m.Outcome.score, m.Outcome.id)
+        .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)).all()
+    return [ScoredTrial((t, c, lv), pair, pol, succ, score, oid)
+            for t, c, lv, pair, pol, succ, score, oid in rows]
+
+
+def open_trials(session: Session, campaign_id: int) -> list[tuple[int, tuple, str]]:
+    """(trial id, cell key, policy) of every pending trial, in execution order."""
+    rows = session.execute(
+        select(m.Trial.id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.policy)
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
+        .order_by(m.Trial.seq)).all()
+    return [(tid, (t, c, lv), pol) for tid, t, c, lv, pol in rows]
+
+
+def decisions(session: Session, campaign_id: int) -> list[dict]:
+    """The payloads of the campaign's `decision` events, oldest first."""
+    return [ev.payload for ev in session.scalars(select(m.Event).where(
+        m.Event.campaign_id == campaign_id, m.Event.kind == "decision").order_by(m.Event.id))]
+
+
+def skipped_trials(session: Session, campaign_id: int) -> list[tuple[int, int, tuple, str]]:
+    """(trial id, seq, cell key, policy) of every skipped trial."""
+    rows = session.execute(
+        select(m.Trial.id, m.Trial.seq, m.Trial.task, m.Trial.condition, m.Trial.level,
+               m.Trial.policy)
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.SKIPPED)
+        .order_by(m.Trial.seq)).all()
+    return [(tid, seq, (t, c, lv), pol) for tid, seq, t, c, lv, pol in rows]
