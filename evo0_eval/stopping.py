@@ -187,7 +187,7 @@ def _to_skip(pending, unit: Unit, protocol: Protocol, stopped: set[str]) -> list
     and the baseline's once every compared policy of the unit has stopped."""
     all_stopped = stopped >= set(protocol.policies.compare)
     cells = set(unit.cells)
-    return [tid for tid, cell, policy in pending if cell in cells and (
+    return [tid for tid, cell, policy, _ in pending if cell in cells and (
         policy in stopped or (policy == protocol.policies.baseline and all_stopped))]
 
 
@@ -225,3 +225,49 @@ def cell_decisions(session: Session, campaign_id: int, protocol: Protocol,
             else:
                 out[cell] = "complete" if not pending.get(cell) else "continue"
     return out
+
+
+class Watcher:
+    """The after-outcome hook of a batch backend (the sim runner): settles decisions after
+    each stored outcome, shows their lines, and filters trials a decision has skipped out of
+    the work not yet handed to a worker (trials already in flight are stored: overshoot)."""
+
+    def __init__(self, store, campaign_id: int, protocol: Protocol, operator: str, lease, say):
+        from evo0_eval.store import stopping_rows
+
+        self.store, self.campaign_id, self.protocol = store, campaign_id, protocol
+        self.operator, self.lease, self.say = operator, lease, say
+        self.active = any(u.active for u in units(protocol))
+        self.lines: list[str] = []
+        self.overshoot = 0
+        with store.session() as s:
+            rows = stopping_rows.open_trials(s, campaign_id)
+        self.open = {r[0] for r in rows}
+        self.pair_of = {r[0]: (r[1], r[3]) for r in rows}
+        if self.active:
+            self._settle(None)
+
+    def wanted(self, specs):
+        """The specs still pending when each is about to be handed out (lazy)."""
+        return (spec for spec in specs if spec.trial_id in self.open)
+
+    def stored(self, spec) -> None:
+        """Call after `spec`'s outcome is stored (valid or not)."""
+        if spec.trial_id not in self.open:
+            self.overshoot += 1
+        self.open.discard(spec.trial_id)
+        if self.active:
+            self._settle(self.pair_of.get(spec.trial_id))
+
+    def _settle(self, touched) -> None:
+        from evo0_eval.store import stopping_rows
+
+        with self.store.session() as s:
+            lines = settle(s, self.campaign_id, self.protocol, operator=self.operator,
+                           lease=self.lease, touched=touched)
+            if any(not ln.split(": ", 1)[-1].startswith("continue") for ln in lines):
+                self.open = {r[0] for r in stopping_rows.open_trials(s, self.campaign_id)}
+        for line in lines:
+            self.say(line)
+            if "continue (" not in line:
+                self.lines.append(line)

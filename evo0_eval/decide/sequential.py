@@ -29,7 +29,7 @@ Ring-scored cells use the same rule on the sign of the paired ring difference.
 2 − 2Φ(z_{α/2}/√t) or Pocock-type α·ln(1 + (e − 1)t)) over the planned looks; the
 two-sided boundaries are solved for the information fractions actually observed, with the
 joint law of the score statistics (corr √(t_j/t_k)) from scipy's multivariate normal. The
-statistic is the two-proportion score z. At a stop the p-value uses the stage-wise ordering
+statistic is the two-proportion score z (half-count continuity correction). At a stop the p-value uses the stage-wise ordering
 and the interval is the repeated confidence interval (Jennison & Turnbull 2000, ch. 9).
 
 Both rules stop for futility when even every remaining pair going one way cannot reach the
@@ -47,6 +47,7 @@ ANYTIME_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold cali
                   "for n_max (mixture martingale, Ville's inequality; Ramdas et al. 2023)")
 GS_METHOD = "Lan-DeMets {spending} alpha spending, two-proportion score statistic"
 EPS = 1e-9  # log-space ties: a state exactly at the threshold rejects
+CONTINUITY = 0.5  # counts subtracted from |x_comp - x_base| in the score z
 MAX_DISCORDANCE = 0.5  # P(discordant pair) under H0 when outcomes within a pair are independent
 
 
@@ -138,6 +139,7 @@ def anytime_look(wins: int, losses: int, pairs: int, n_max: int, alpha: float,
                  e_max: float = 1.0) -> Look:
     """Evaluate the anytime rule after `pairs` pairs holding `wins`/`losses` discordant ones.
     `e_max` is the largest E seen before (for the p-value of a path that ends unresolved)."""
+    wins, losses = int(wins), int(losses)
     c = anytime_threshold(n_max, alpha)
     log_e = float(log_e_value(wins, losses))
     e = math.exp(log_e)
@@ -160,8 +162,8 @@ def run_anytime(signs: list[int], n_max: int, alpha: float) -> Look:
     e_max = 1.0
     look = Look("continue", 0, 0, 1.0, anytime_threshold(n_max, alpha))
     for i, s in enumerate(signs[:n_max], start=1):
-        w += s > 0
-        l += s < 0
+        w += int(s > 0)
+        l += int(s < 0)
         look = anytime_look(w, l, i, n_max, alpha, e_max)
         e_max = max(e_max, look.statistic)
         if look.stopped:
@@ -225,12 +227,15 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
 
 
 def score_z(x_base: int, x_comp: int, n: int) -> float:
-    """Two-proportion score z (pooled variance) of compared − baseline at n per arm."""
+    """Two-proportion score z (pooled variance) of compared − baseline at n per arm, with a
+    half-count continuity correction: without it the rule's size reaches 6-7 % at n_max
+    20-50 (measured, Pocock and O'Brien-Fleming alike); with it it stays below α."""
     if n <= 0:
         return 0.0
     p = (x_base + x_comp) / (2 * n)
     var = p * (1 - p) * 2 / n
-    return 0.0 if var <= 0 else (x_comp - x_base) / n / math.sqrt(var)
+    diff = max(abs(x_comp - x_base) - CONTINUITY, 0.0) * ((x_comp > x_base) - (x_comp < x_base))
+    return 0.0 if var <= 0 else diff / n / math.sqrt(var)
 
 
 def look_pairs(looks: tuple[float, ...], n_max: int) -> tuple[int, ...]:
@@ -261,7 +266,7 @@ def run_group_sequential(pairs: list[tuple[int, int]], n_max: int, alpha: float,
     xb = xc = 0
     look = Look("continue", 0, 0, 0.0, bounds[0])
     for i, (b, c) in enumerate(pairs[:n_max], start=1):
-        xb, xc = xb + b, xc + c
+        xb, xc = xb + int(b), xc + int(c)
         if i not in at:
             continue
         k = at.index(i)

@@ -36,13 +36,14 @@ def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
             for t, c, lv, pair, pol, succ, score, oid in rows]
 
 
-def open_trials(session: Session, campaign_id: int) -> list[tuple[int, tuple, str]]:
-    """(trial id, cell key, policy) of every pending trial, in execution order."""
+def open_trials(session: Session, campaign_id: int) -> list[tuple[int, tuple, str, int]]:
+    """(trial id, cell key, policy, pair) of every pending trial, in execution order."""
     rows = session.execute(
-        select(m.Trial.id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.policy)
+        select(m.Trial.id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.policy,
+               m.Trial.pair)
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
         .order_by(m.Trial.seq)).all()
-    return [(tid, (t, c, lv), pol) for tid, t, c, lv, pol in rows]
+    return [(tid, (t, c, lv), pol, pair) for tid, t, c, lv, pol, pair in rows]
 
 
 def decisions(session: Session, campaign_id: int) -> list[dict]:

@@ -34,6 +34,10 @@ class Reporter:
             self.console.print(f"[{self.count}/{self.total}] trial {result.seq} {where}: {what}",
                                highlight=False, markup=False, soft_wrap=True)
 
+    def say(self, line: str) -> None:
+        """A sequential-stopping line (evo0_eval.stopping), printed as it is."""
+        self.console.print(line, highlight=False, markup=False, soft_wrap=True)
+
     def stopping(self) -> None:
         self.console.print("Stopping after the current trial (Ctrl-C again aborts it; "
                            "nothing partial is stored).", highlight=False, soft_wrap=True)

@@ -38,6 +38,8 @@ class SimSummary:
     wall_s: float = 0.0
     invalid_reasons: list[tuple[int, str]] = field(default_factory=list)
     videos: list[str] = field(default_factory=list)
+    stopping: list[str] = field(default_factory=list)  # sequential-stopping decisions made
+    overshoot: int = 0  # trials stored after their cell stopped (they were in flight)
 
 
 class ProbedPolicies(dict):
@@ -97,17 +99,22 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
+        from evo0_eval.stopping import Watcher
+
+        watch = Watcher(store, campaign_id, pinned, OPERATOR, lease, report.say)
         if workers == 1 or len(specs) <= 1:
-            results = _serial(specs, SimWorker.from_job(job, protocol=pinned, sim=sim,
+            results = _serial(watch.wanted(specs), SimWorker.from_job(job, protocol=pinned, sim=sim,
                                                         policies=live), stop)
         else:
             _close_all(live)  # a pool builds its own, once per process
-            results = _pooled(specs, job, min(workers, len(specs)), stop, method)
+            results = _pooled(watch.wanted(specs), job, min(workers, len(specs)), stop, method)
         by_id = {t.trial_id: t for t in specs}
         for result in results:
             _store(store, result, summary, lease)
             report.trial(result, by_id)
+            watch.stored(by_id[result.trial_id])
         summary.interrupted = stop.requested
+        summary.stopping, summary.overshoot = watch.lines, watch.overshoot
     summary.wall_s = round(time.perf_counter() - t0, 2)
     with store.session() as s:
         summary.remaining = repo.count_status(s, campaign_id, "pending")

@@ -1,0 +1,128 @@
+"""Monte Carlo of the stopping rules (`stats stopping`, the bench, `plan --power`): how often
+a rule rejects and how many pairs it takes, for two policies with true success rates p1
+(baseline) and p2 (compared) and independent outcomes within a pair.
+
+Vectorised over repetitions (numpy): the anytime rule looks up E on the (W, L) grid at
+every pair; the group-sequential rule evaluates its z at the planned looks only. Both stop
+at the first decision or futility exactly as `decide.sequential` does in a campaign.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from evo0_eval.decide import sequential as sq
+
+
+@dataclass(frozen=True)
+class StoppingSim:
+    rule: str
+    n_max: int
+    alpha: float
+    p1: float
+    p2: float
+    reps: int
+    seed: int
+    reject_rate: float
+    mean_pairs: float
+    median_pairs: float
+    futility: bool
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def simulate(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME, alpha: float = 0.05,
+             reps: int = 20_000, seed: int = 1, futility: bool = True,
+             looks: tuple[float, ...] = (0.5, 1.0),
+             spending: str = "obrien-fleming") -> StoppingSim:
+    """Reject rate, mean and median pairs of `rule` over `reps` simulated cells."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    base = rng.random((reps, n_max)) < p1
+    comp = rng.random((reps, n_max)) < p2
+    if rule == sq.ANYTIME:
+        reject, stop = _anytime(base, comp, n_max, alpha, futility)
+    elif rule == sq.GROUP_SEQUENTIAL:
+        reject, stop = _group_sequential(base, comp, n_max, alpha, futility, looks, spending)
+    else:
+        raise ValueError(f"unknown rule {rule!r}; expected anytime or group-sequential")
+    return StoppingSim(rule, n_max, alpha, p1, p2, reps, seed, float(reject.mean()),
+                       float(stop.mean()), float(np.median(stop)), futility)
+
+
+def _first(mask):
+    """Index of the first True per row (n columns when none) and whether any was True."""
+    import numpy as np
+
+    hit = mask.any(axis=1)
+    return np.where(hit, mask.argmax(axis=1), mask.shape[1]), hit
+
+
+def _anytime(base, comp, n_max: int, alpha: float, futility: bool):
+    import numpy as np
+
+    log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
+    grid = np.where(np.isfinite(sq._log_e_grid(n_max)), sq._log_e_grid(n_max), -np.inf)
+    w = np.cumsum(comp & ~base, axis=1)
+    l = np.cumsum(base & ~comp, axis=1)
+    decided = grid[w, l] >= log_c
+    stopped = decided.copy()
+    if futility:
+        r = n_max - np.arange(1, n_max + 1)[None, :]
+        best = np.maximum(grid[w + r, l], grid[w, l + r])
+        stopped |= best < log_c
+    idx, _ = _first(stopped)
+    rows = np.arange(len(idx))
+    at = np.minimum(idx, n_max - 1)
+    reject = (idx < n_max) & decided[rows, at]
+    return reject, np.minimum(idx + 1, n_max)
+
+
+def _group_sequential(base, comp, n_max, alpha, futility, looks, spending):
+    import numpy as np
+
+    at = sq.look_pairs(tuple(looks), n_max)
+    bounds = sq.gs_boundaries(tuple(n / n_max for n in at), alpha, spending)
+    xb, xc = np.cumsum(base, axis=1), np.cumsum(comp, axis=1)
+    reps = base.shape[0]
+    stop = np.full(reps, n_max)
+    reject = np.zeros(reps, bool)
+    live = np.ones(reps, bool)
+    for k, n in enumerate(at):
+        b, c = xb[:, n - 1], xc[:, n - 1]
+        z = _z(b, c, n)
+        cross = live & (np.abs(z) >= bounds[k])
+        reject |= cross
+        stop[cross] = n
+        live &= ~cross
+        if futility and k + 1 < len(at):
+            reachable = np.zeros(reps, bool)
+            for m, cm in zip(at[k + 1:], bounds[k + 1:]):
+                r = m - n
+                reachable |= (np.abs(_z(b, c + r, m)) >= cm) | (np.abs(_z(b + r, c, m)) >= cm)
+            fut = live & ~reachable
+            stop[fut] = n
+            live &= ~fut
+    return reject, stop
+
+
+def _z(b, c, n):
+    import numpy as np
+
+    p = (b + c) / (2 * n)
+    var = p * (1 - p) * 2 / n
+    diff = np.sign(c - b) * np.maximum(np.abs(c - b) - sq.CONTINUITY, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = diff / n / np.sqrt(var)
+    return np.where(var > 0, z, 0.0)
+
+
+def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
+                   alpha: float = 0.05, reps: int = 4000, seed: int = 1) -> dict:
+    """For `plan --power`: the mean pairs a cell takes under the stated effect, and the
+    pairs saved against running all n_max, with the rule's power."""
+    sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed)
+    return {"rule": rule, "n_max": n_max, "mean_pairs": sim.mean_pairs,
+            "pairs_saved": n_max - sim.mean_pairs, "power": sim.reject_rate}
