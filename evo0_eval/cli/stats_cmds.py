@@ -1,4 +1,4 @@
-"""`stats ci|compare|paired|power|mde`: one-line answers to everyday statistical questions.
+"""`stats ci|compare|paired|power|mde|stopping`: one-line answers to everyday statistical questions.
 
 Numbers are parsed here (as text, so a bad value is one `error: --flag: ...` line and exit 1
 rather than click's usage block); the statistics live in :mod:`evo0_eval.decide`, imported
@@ -230,9 +230,47 @@ def mde(
            "p2_down": r.p2_down, "method": r.method})
 
 
+class RuleChoice(str, Enum):
+    anytime = "anytime"
+    group_sequential = "group-sequential"
+
+
+def stopping(
+    p1: Annotated[str, typer.Option("--p1", metavar="P", help="Baseline success rate.")],
+    p2: Annotated[str, typer.Option("--p2", metavar="P", help="Compared policy's rate.")],
+    n_max: Annotated[str, typer.Option("--n-max", metavar="N", help="Pairs per cell.")],
+    rule: Annotated[RuleChoice, typer.Option("--rule", help="The stopping rule.")] =
+    RuleChoice.anytime,
+    reps: Annotated[str, typer.Option("--reps", metavar="R", help="Simulated cells.")] = "20000",
+    seed: Annotated[str, typer.Option("--seed", metavar="S", help="Random seed.")] = "1",
+    alpha: AlphaOpt = "0.05",
+    format: FormatOpt = StatsFormat.table,
+) -> None:
+    """Simulate a sequential stopping rule: how often it rejects, how many pairs it takes."""
+    a = _unit("--alpha", alpha, open_ends=True)
+    r1, r2 = _unit("--p1", p1), _unit("--p2", p2)
+    n = _count("--n-max", n_max, minimum=2)
+    if n > 2000:
+        _fail("--n-max", "at most 2000 pairs per cell")
+    r = _count("--reps", reps, minimum=1)
+    if r * n > 50_000_000:
+        _fail("--reps", f"{r} reps of {n} pairs is too many to simulate (limit 5e7 pairs)")
+    from evo0_eval.decide.sequential_sim import anytime_exact, simulate
+
+    res = simulate(r1, r2, n, rule=rule.value, alpha=a, reps=r, seed=_count("--seed", seed))
+    exact = anytime_exact(r1, r2, n, a) if rule is RuleChoice.anytime else (None, None)
+    _emit(format, f"{rule.value} rule, {_pct(r1)} vs {_pct(r2)}, n_max {n}: rejects "
+                  f"{_pct(res.reject_rate)}, mean {res.mean_pairs:.1f} pairs, median "
+                  f"{res.median_pairs:g} ({r} simulated cells)",
+          {"rule": res.rule, "n_max": n, "alpha": a, "p1": r1, "p2": r2,
+           "reject_rate": res.reject_rate, "mean_pairs": res.mean_pairs,
+           "median_pairs": res.median_pairs, "reps": r, "seed": res.seed,
+           "exact_reject_rate": exact[0], "exact_mean_pairs": exact[1]})
+
+
 def register(app: typer.Typer) -> None:
     stats = typer.Typer(help="Quick statistics: intervals, comparisons, power, detectable "
                              "effects.", no_args_is_help=True)
-    for command in (ci, compare, paired, power, mde):
+    for command in (ci, compare, paired, power, mde, stopping):
         stats.command(command.__name__)(command)
     app.add_typer(stats, name="stats")

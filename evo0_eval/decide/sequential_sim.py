@@ -52,6 +52,40 @@ def simulate(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME, alpha:
                        float(stop.mean()), float(np.median(stop)), futility)
 
 
+def anytime_exact(p1: float, p2: float, n_max: int, alpha: float = 0.05,
+                  futility: bool = True) -> tuple[float, float]:
+    """(reject rate, mean pairs) of the anytime rule computed exactly, by pushing the
+    probability of each (W, L) state one pair at a time (independent outcomes in a pair):
+    the Monte Carlo's answer without its noise."""
+    import numpy as np
+
+    grid = sq._log_e_grid(n_max)
+    log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
+    pw, pl = p2 * (1 - p1), p1 * (1 - p2)
+    w, l = np.meshgrid(np.arange(n_max + 1), np.arange(n_max + 1), indexing="ij")
+    decided = grid >= log_c
+    alive = np.zeros((n_max + 1, n_max + 1))
+    alive[0, 0] = 1.0
+    reject = pairs = 0.0
+    for n in range(1, n_max + 1):
+        nxt = alive * (1 - pw - pl)
+        nxt[1:, :] += alive[:-1, :] * pw
+        nxt[:, 1:] += alive[:, :-1] * pl
+        stop = decided & (nxt > 0)
+        reject += float(nxt[stop].sum())
+        if futility and n < n_max:
+            r = n_max - n
+            ok = (w + l <= n)
+            best = np.full(grid.shape, np.inf)
+            best[ok] = np.maximum(grid[np.minimum(w + r, n_max), l],
+                                  grid[w, np.minimum(l + r, n_max)])[ok]
+            stop |= ok & (best < log_c)
+        pairs += n * float(nxt[stop].sum())
+        nxt[stop] = 0.0
+        alive = nxt
+    return reject, pairs + n_max * float(alive.sum())
+
+
 def _first(mask):
     """Index of the first True per row (n columns when none) and whether any was True."""
     import numpy as np
