@@ -99,13 +99,9 @@ def replay(unit: Unit, pairs: list) -> object:
 
     rule = unit.rule
     if rule.rule == "anytime":
-        look = sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha)
-    else:
-        look = sq.run_group_sequential([(p[2], p[3]) for p in pairs], unit.n_max, unit.alpha,
-                                       rule.look_fractions(), rule.spending)
-    if look.state == "futile" and not rule.futility:
-        return look.__class__("continue", look.pairs, 0, look.statistic, look.boundary)
-    return look
+        return sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha, rule.futility)
+    return sq.run_group_sequential([(p[2], p[3]) for p in pairs], unit.n_max, unit.alpha,
+                                   rule.look_fractions(), rule.spending, rule.futility)
 
 
 def comparison_pairs(rows, unit: Unit, baseline: str, policy: str) -> list:

@@ -39,7 +39,7 @@ boundary by `n_max` (this only removes non-rejecting paths, so α still holds).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
@@ -136,7 +136,7 @@ class Look:
 
 
 def anytime_look(wins: int, losses: int, pairs: int, n_max: int, alpha: float,
-                 e_max: float = 1.0) -> Look:
+                 e_max: float = 1.0, futility: bool = True) -> Look:
     """Evaluate the anytime rule after `pairs` pairs holding `wins`/`losses` discordant ones.
     `e_max` is the largest E seen before (for the p-value of a path that ends unresolved)."""
     wins, losses = int(wins), int(losses)
@@ -149,13 +149,15 @@ def anytime_look(wins: int, losses: int, pairs: int, n_max: int, alpha: float,
     if pairs >= n_max:
         return Look("n_max", pairs, 0, e, c, anytime_p_value(max(e, e_max), n_max))
     r = n_max - pairs
+    if not futility:
+        return Look("continue", pairs, 0, e, c)
     best = max(float(log_e_value(wins + r, losses)), float(log_e_value(wins, losses + r)))
     if best < math.log(c) - EPS:
         return Look("futile", pairs, 0, e, c, anytime_p_value(max(e, e_max), n_max))
     return Look("continue", pairs, 0, e, c)
 
 
-def run_anytime(signs: list[int], n_max: int, alpha: float) -> Look:
+def run_anytime(signs: list[int], n_max: int, alpha: float, futility: bool = True) -> Look:
     """Replay the rule over the pair sequence (+1 win, -1 loss, 0 tie) and return the first
     stopping look, or the last `continue`: the decision is a function of the stored pairs."""
     w = l = 0
@@ -164,7 +166,7 @@ def run_anytime(signs: list[int], n_max: int, alpha: float) -> Look:
     for i, s in enumerate(signs[:n_max], start=1):
         w += int(s > 0)
         l += int(s < 0)
-        look = anytime_look(w, l, i, n_max, alpha, e_max)
+        look = anytime_look(w, l, i, n_max, alpha, e_max, futility)
         e_max = max(e_max, look.statistic)
         if look.stopped:
             return look
@@ -257,7 +259,8 @@ def _gs_p_value(z: float, k: int, fracs: tuple[float, ...], bounds: tuple[float,
 
 
 def run_group_sequential(pairs: list[tuple[int, int]], n_max: int, alpha: float,
-                         looks: tuple[float, ...], spending: str) -> Look:
+                         looks: tuple[float, ...], spending: str,
+                         futility: bool = True) -> Look:
     """Replay the group-sequential rule over the pair sequence ((baseline, compared)
     successes, 0/1 each): looks at `look_pairs`, stop at the first crossing or futility."""
     at = look_pairs(looks, n_max)
@@ -277,10 +280,10 @@ def run_group_sequential(pairs: list[tuple[int, int]], n_max: int, alpha: float,
             return Look("decided", i, 1 if z > 0 else -1, z, bounds[k], p, ci)
         if i >= n_max:
             return Look("n_max", i, 0, z, bounds[k], p, ci)
-        if _gs_futile(xb, xc, i, at[k + 1:], bounds[k + 1:]):
+        if futility and _gs_futile(xb, xc, i, at[k + 1:], bounds[k + 1:]):
             return Look("futile", i, 0, z, bounds[k], p, ci)
         look = Look("continue", i, 0, z, bounds[k + 1])
-    return look
+    return replace(look, pairs=min(len(pairs), n_max))
 
 
 def _gs_futile(xb: int, xc: int, n: int, later: tuple[int, ...],
