@@ -202,3 +202,23 @@ def test_ring_cells_use_the_sign_rule_and_refuse_group_sequential(tmp_path):
             repo.record_outcome(s, t, Outcome(score=4 if t.policy == "evo0" else 2), "ann")
         (st,) = stopping.states(s, camp.id, camp.protocol)
         assert st.look.state == "decided" and st.look.direction == 1
+
+
+def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
+    import numpy as np
+
+    from evo0_eval.report.collect import collect_report
+    from evo0_eval.store.queries import ReportQueries
+
+    store, camp = _campaign(tmp_path)
+    _score_pairs(store, camp, 6, settle=True)
+    (d,), _ = _decisions(store, camp)
+    with store.session() as s:
+        source = ReportQueries(s)
+        rep = collect_report(source, source.campaigns(None), baseline=None,
+                             rng=np.random.default_rng(0))
+    (row,) = [c for c in rep.comparisons if c.metric == "success"]
+    assert row.p_value == d["p_value"] and row.test.startswith("sequential anytime")
+    (note,) = [n for n in rep.notes if "pairs" in n and "sequential p" in n]
+    assert "after 6 of 16 pairs" in note and "not the primary result" in note
+    assert "Ville p" in note

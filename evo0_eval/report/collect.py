@@ -15,6 +15,7 @@ from typing import Any, Protocol
 from evo0_eval import __version__
 from evo0_eval.report.model import LatencyRow, Report
 from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report
+from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.report.tables.spec import protocol_summary, table_info
 from evo0_eval.store.counts import Aggregates, Artifact, CampaignRecord, PolicyCalls
 
@@ -51,6 +52,7 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
                   paired_skipped=c.id in agg.paired_skipped) for c in campaigns]
     report = build_report(parts, rng=rng)
+    apply_sequential(report, source, campaigns, names)  # stopped cells: sequential inference
     report.provenance = provenance(campaigns, agg)
     report.protocols = [protocol_summary(c.protocol, c.protocol_sha256) for c in campaigns]
     if with_artifacts and campaigns:

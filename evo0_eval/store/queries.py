@@ -287,3 +287,9 @@ class ReportQueries:
 
     def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
         return latency_calls(self._session, campaign_ids, double_prefix)
+
+    def decisions(self, campaign_ids: list[int]) -> dict[int, list[dict]]:
+        """Sequential-stopping decisions per campaign (plain payloads; see store.stopping_rows)."""
+        from evo0_eval.store.stopping_rows import decisions_by_campaign
+
+        return decisions_by_campaign(self._session, campaign_ids)

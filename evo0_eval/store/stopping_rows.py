@@ -52,6 +52,16 @@ def decisions(session: Session, campaign_id: int) -> list[dict]:
         m.Event.campaign_id == campaign_id, m.Event.kind == "decision").order_by(m.Event.id))]
 
 
+def decisions_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int, list[dict]]:
+    """campaign id -> its decision payloads (copies: the report holds plain data)."""
+    out: dict[int, list[dict]] = {}
+    for ev in session.scalars(select(m.Event).where(
+            m.Event.campaign_id.in_(campaign_ids), m.Event.kind == "decision")
+            .order_by(m.Event.id)):
+        out.setdefault(ev.campaign_id, []).append(dict(ev.payload))
+    return out
+
+
 def skipped_trials(session: Session, campaign_id: int) -> list[tuple[int, int, tuple, str]]:
     """(trial id, seq, cell key, policy) of every skipped trial."""
     rows = session.execute(

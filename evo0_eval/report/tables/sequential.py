@@ -1,0 +1,70 @@
+"""Sequential inference for cells a stopping rule stopped (see evo0_eval.stopping).
+
+A fixed-n p-value computed on a cell that stopped because the data looked decisive is not
+valid (optional stopping inflates its error rate), so for every stopped comparison the
+report's primary p-value becomes the rule's own: the anytime rule's sequential p (the
+null probability, exact for n_max, of an e-value as large as the one that stopped it; Ville's
+min(1, 1/E) is quoted beside it), or the group-sequential stage-wise p with its repeated
+confidence interval. `p_adjusted` multiplies by the Bonferroni family the rule was run
+under. The fixed-n p is kept only in a note, marked not primary. Skipped trials are listed
+in the deviations section from the store's trial statuses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+
+def apply_sequential(report, source: Any, campaigns: list, names: dict[int, str]) -> None:
+    """Replace stopped comparisons' inference in `report` and add one note per decision.
+    A source without `decisions` (an older or imported store view) leaves the report as is."""
+    read = getattr(source, "decisions", None)
+    if read is None or not campaigns:
+        return
+    by_campaign = read([c.id for c in campaigns])
+    for camp in campaigns:
+        for d in by_campaign.get(camp.id, []):
+            _apply(report, names[camp.id], d)
+
+
+def _apply(report, table: str, d: dict) -> None:
+    cells = {tuple(c) for c in d.get("cells", [])}
+    family = max(1, round(d.get("alpha_nominal", d["alpha"]) / d["alpha"])) if d["alpha"] else 1
+    p = d.get("p_value")
+    test = (f"sequential {d['rule']} (mixture e-value, exact for n_max)" if d["rule"] == "anytime"
+            else f"sequential {d['rule']} (Lan-DeMets, stage-wise p)")
+    old: list[str] = []
+    out = []
+    for row in report.comparisons:
+        hit = (row.table == table and (row.task, row.condition, row.level) in cells
+               and row.policy == d["policy"] and row.baseline == d["baseline"]
+               and d.get("unit") != "primary")
+        if hit:
+            if row.p_value is not None:
+                old.append(f"{row.metric} {row.p_value:.3g}")
+            ci = d.get("ci") or (None, None)
+            row = replace(row, p_value=p, p_adjusted=None if p is None else min(1.0, p * family),
+                          test=test, diff_ci_low=ci[0], diff_ci_high=ci[1])
+        out.append(row)
+    report.comparisons[:] = out
+    report.notes.append(_note(table, d, old, family))
+
+
+def _note(table: str, d: dict, old: list[str], family: int) -> str:
+    what = {"better": f"{d['policy']} better than {d['baseline']}",
+            "worse": f"{d['policy']} worse than {d['baseline']}",
+            "futile": "futile (could not be decided by n_max)",
+            "not_resolved": "not resolved at n_max"}.get(d.get("decision"), d.get("decision"))
+    p = d.get("p_value")
+    stat = (f"e-value {d['statistic']:.3g} vs threshold {d['boundary']:.3g}, Ville p "
+            f"{d.get('ville_p') or 1:.3g}" if d["rule"] == "anytime"
+            else f"z {d['statistic']:.3g} vs boundary {d['boundary']:.3g}")
+    ci = d.get("ci")
+    interval = f", repeated CI {ci[0]:+.3f} to {ci[1]:+.3f}" if ci else ""
+    fixed = (f"; the fixed-n p ({', '.join(old)}) is not valid after sequential stopping and is "
+             "not the primary result") if old else ""
+    return (f"{table} {d['unit']} ({d['policy']} vs {d['baseline']}): {d.get('method', '')}: "
+            f"after {d['pairs']} of {d['n_max']} pairs, {what}; sequential p "
+            f"{'-' if p is None else f'{p:.3g}'} at alpha {d['alpha']:.3g} per comparison "
+            f"(Bonferroni over {family}){interval}; {stat}{fixed}")
