@@ -46,6 +46,7 @@ ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
 ANYTIME_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly "
                   "for n_max (mixture martingale, Ville's inequality; Ramdas et al. 2023)")
 GS_METHOD = "Lan-DeMets {spending} alpha spending, two-proportion score statistic"
+LOG2 = math.log(2)
 EPS = 1e-9  # log-space ties: a state exactly at the threshold rejects
 CONTINUITY = 0.5  # counts subtracted from |x_comp - x_base| in the score z
 MAX_DISCORDANCE = 0.5  # P(discordant pair) under H0 when outcomes within a pair are independent
@@ -58,6 +59,11 @@ def log_e_value(w, l):
 
     w, l = np.asarray(w, float), np.asarray(l, float)
     return (w + l) * math.log(2) + gammaln(w + 1) + gammaln(l + 1) - gammaln(w + l + 2)
+
+
+def _log_e(w: int, l: int) -> float:
+    """Scalar log E (math.lgamma): the replay evaluates it at every pair, numpy is too slow."""
+    return (w + l) * LOG2 + math.lgamma(w + 1) + math.lgamma(l + 1) - math.lgamma(w + l + 2)
 
 
 def _crossing_probability(log_c: float, n_max: int, discordance: float = 0.5) -> float:
@@ -115,7 +121,14 @@ def anytime_p_value(e_max: float, n_max: int) -> float:
     exactly when the calibrated rule decided. min(1, 1/E) (Ville) is reported beside it."""
     if e_max <= 1:
         return 1.0
-    return min(1.0, _crossing_probability(math.log(e_max), n_max, MAX_DISCORDANCE))
+    return _p_cached(round(math.log(e_max), 10), n_max)
+
+
+@lru_cache(maxsize=4096)
+def _p_cached(log_e: float, n_max: int) -> float:
+    """E takes few distinct values for a given n_max, and every replay of a stopped cell
+    asks again: one dynamic programme per value."""
+    return min(1.0, _crossing_probability(log_e, n_max, MAX_DISCORDANCE))
 
 
 @dataclass(frozen=True)
@@ -141,7 +154,7 @@ def anytime_look(wins: int, losses: int, pairs: int, n_max: int, alpha: float,
     `e_max` is the largest E seen before (for the p-value of a path that ends unresolved)."""
     wins, losses = int(wins), int(losses)
     c = anytime_threshold(n_max, alpha)
-    log_e = float(log_e_value(wins, losses))
+    log_e = _log_e(wins, losses)
     e = math.exp(log_e)
     direction = (wins > losses) - (wins < losses)
     if log_e >= math.log(c) - EPS:
@@ -151,7 +164,7 @@ def anytime_look(wins: int, losses: int, pairs: int, n_max: int, alpha: float,
     r = n_max - pairs
     if not futility:
         return Look("continue", pairs, 0, e, c)
-    best = max(float(log_e_value(wins + r, losses)), float(log_e_value(wins, losses + r)))
+    best = max(_log_e(wins + r, losses), _log_e(wins, losses + r))
     if best < math.log(c) - EPS:
         return Look("futile", pairs, 0, e, c, anytime_p_value(max(e, e_max), n_max))
     return Look("continue", pairs, 0, e, c)
@@ -274,15 +287,19 @@ def run_group_sequential(pairs: list[tuple[int, int]], n_max: int, alpha: float,
             continue
         k = at.index(i)
         z = score_z(xb, xc, i)
-        p = _gs_p_value(z, k, fracs, bounds, alpha, spending)
-        ci = _repeated_ci(xb, xc, i, bounds[k])
         if abs(z) >= bounds[k]:
-            return Look("decided", i, 1 if z > 0 else -1, z, bounds[k], p, ci)
-        if i >= n_max:
-            return Look("n_max", i, 0, z, bounds[k], p, ci)
-        if futility and _gs_futile(xb, xc, i, at[k + 1:], bounds[k + 1:]):
-            return Look("futile", i, 0, z, bounds[k], p, ci)
-        look = Look("continue", i, 0, z, bounds[k + 1])
+            state = "decided"
+        elif i >= n_max:
+            state = "n_max"
+        elif futility and _gs_futile(xb, xc, i, at[k + 1:], bounds[k + 1:]):
+            state = "futile"
+        else:
+            look = Look("continue", i, 0, z, bounds[k + 1])
+            continue
+        direction = (1 if z > 0 else -1) if state == "decided" else 0
+        return Look(state, i, direction, z, bounds[k],
+                    _gs_p_value(z, k, fracs, bounds, alpha, spending),
+                    _repeated_ci(xb, xc, i, bounds[k]))
     return replace(look, pairs=min(len(pairs), n_max))
 
 
