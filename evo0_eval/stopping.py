@@ -60,7 +60,8 @@ def units(protocol: Protocol) -> list[Unit]:
                      top.alpha / compares, rings)]
     rules = [(c, protocol.stopping_for(c.task)) for c in cells]
     family = compares * sum(r.rule != "none" for _, r in rules) or 1
-    return [Unit(cell_name(c.key), (c.key,), r, r.n_max or c.task.trials, r.alpha / family,
+    return [Unit(cell_name(c.key), (c.key,), r, min(r.n_max or c.task.trials, c.task.trials),
+                 r.alpha / family,
                  rings) for c, r in rules]
 
 

@@ -177,7 +177,6 @@ def test_group_sequential_in_a_campaign_looks_at_the_planned_pairs(tmp_path):
 
 
 @pytest.mark.parametrize("block, message", [
-    ("stopping: {rule: anytime, n_max: 40}", "exceeds task 'pick'"),
     ("stopping: {rule: anytime, looks: [0.5, 1.0]}", "group-sequential only"),
     ("stopping: {rule: group-sequential, looks: [0.8, 0.5]}", "increasing"),
     ("stopping: {rule: sometimes}", "stopping.rule"),
@@ -187,6 +186,14 @@ def test_protocol_mistakes_are_one_line(tmp_path, block, message):
                                                            block)
     r = cli("validate", str(write(tmp_path / "p.yaml", text)))
     assert r.returncode == 1 and message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_tasks_own_n_max_must_fit_its_trials(tmp_path):
+    text = PROTO.format(rule="anytime", blind="true") + (
+        "  - {id: b, title: B, instruction: b, trials: 4, stopping: {rule: anytime, n_max: 9}}\n")
+    r = cli("validate", str(write(tmp_path / "p.yaml", text)))
+    assert r.returncode == 1 and "n_max 9 exceeds task 'b'" in r.stderr
+    assert "Traceback" not in r.stderr
 
 
 def test_ring_cells_use_the_sign_rule_and_refuse_group_sequential(tmp_path):
@@ -222,3 +229,23 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
     (note,) = [n for n in rep.notes if "pairs" in n and "sequential p" in n]
     assert "after 6 of 16 pairs" in note and "not the primary result" in note
     assert "Ville p" in note
+
+
+def test_units_scope_and_family(tmp_path):
+    two = PROTO.format(rule="anytime", blind="true") + \
+        "  - {id: place, title: Place, instruction: place it, trials: 10,\n" \
+        "     stopping: {rule: none}}\n"
+    p = load_protocol(write(tmp_path / "u.yaml", two)).protocol
+    units = {u.name: u for u in stopping.units(p)}
+    assert units["pick"].active and not units["place"].active
+    assert units["pick"].alpha == 0.05 and units["pick"].n_max == 16  # family of one
+    assert units["place"].n_max == 10
+    both = two.replace("     stopping: {rule: none}}", "     }")
+    p2 = load_protocol(write(tmp_path / "v.yaml", both)).protocol
+    assert [u.alpha for u in stopping.units(p2)] == [0.025, 0.025]  # Bonferroni over 2
+    assert [u.n_max for u in stopping.units(p2)] == [16, 10]  # capped at the task's trials
+    primary = both.replace("n_max: 16}", "n_max: 10, scope: primary}")
+    p3 = load_protocol(write(tmp_path / "w.yaml", primary)).protocol
+    (unit,) = stopping.units(p3)
+    assert unit.name == "primary" and len(unit.cells) == 2 and unit.n_max == 20
+

@@ -65,7 +65,7 @@ class Stopping(Model):
     alpha: float = Field(0.05, strict=False, gt=0, lt=0.5, allow_inf_nan=False,
                          description="Two-sided, per cell (Bonferroni over the family)")
     n_max: int | None = Field(None, strict=True, ge=2, le=10_000,
-                              description="Pairs per cell; defaults to the task's trials")
+                              description="Pairs per cell (at most the task's trials)")
     futility: bool = Field(True, strict=True)
     looks: list[Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]] | None = Field(
         None, description="group-sequential only: information fractions of the looks")
@@ -279,7 +279,8 @@ class Cell(BaseModel):
 
 
 def _check_stopping(p: Protocol) -> None:
-    """Cross-field stopping checks: n_max fits the task, the scope is declared once, and a
+    """Cross-field stopping checks: a task's own n_max fits its trials (a top-level n_max is
+    capped at each task's trials), the scope is declared once, and a
     ring-scored cell is not put on the two-proportion group-sequential statistic."""
     if any(t.stopping and t.stopping.scope == "primary" for t in p.tasks):
         raise ValueError("stopping scope: primary is declared at the top level only")
@@ -289,7 +290,7 @@ def _check_stopping(p: Protocol) -> None:
         rule = p.stopping_for(cell.task)
         if rule.rule == "none":
             continue
-        if rule.n_max is not None and rule.n_max > cell.task.trials:
+        if cell.task.stopping and rule.n_max is not None and rule.n_max > cell.task.trials:
             raise ValueError(f"stopping n_max {rule.n_max} exceeds task {cell.task.id!r}'s "
                              f"{cell.task.trials} trials (pairs per cell)")
         if rule.rule == "group-sequential" and isinstance(cell.score, RingsScore):

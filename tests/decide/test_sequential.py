@@ -115,3 +115,13 @@ def test_simulation_replays_the_campaign_rule(rule):
             rej, stop = _group_sequential(b[None].astype(bool), c[None].astype(bool), n, 0.05,
                                           True, (0.5, 1.0), "pocock")
         assert (look.state == "decided") == bool(rej[0]) and look.pairs == stop[0]
+
+
+def test_expected_pairs_for_plan_power():
+    from evo0_eval.decide.sequential_sim import expected_pairs
+
+    big = expected_pairs(0.3, 0.9, 20)
+    none = expected_pairs(0.5, 0.5, 20, rule="group-sequential")
+    assert big["pairs_saved"] > 5 and big["power"] > 0.9 and big["mean_pairs"] < 15
+    assert none["power"] < 0.08 and none["pairs_saved"] < 1
+    assert math.isclose(big["mean_pairs"] + big["pairs_saved"], 20)
