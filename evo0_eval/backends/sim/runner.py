@@ -38,6 +38,8 @@ class SimSummary:
     wall_s: float = 0.0
     invalid_reasons: list[tuple[int, str]] = field(default_factory=list)
     videos: list[str] = field(default_factory=list)
+    stopping: list[str] = field(default_factory=list)  # sequential-stopping decisions made
+    overshoot: int = 0  # trials stored after their cell stopped (they were in flight)
     per_worker: dict[str, int] = field(default_factory=dict)  # --cluster: address -> trials
 
 
@@ -101,17 +103,21 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
+        from evo0_eval.stopping import Watcher
+
+        watch = Watcher(store, campaign_id, pinned, OPERATOR, lease, report.say)
+        todo = watch.wanted(specs)  # lazily drops trials a stopping decision skipped
         if where is not None:
             from evo0_eval.backends.sim.cluster import clustered
 
             _close_all(live)  # each Dask worker builds its own, once per process
-            results = clustered(specs, job, where, stop, summary.per_worker)
+            results = clustered(todo, job, where, stop, summary.per_worker)
         elif workers == 1 or len(specs) <= 1:
-            results = _serial(specs, SimWorker.from_job(job, protocol=pinned, sim=sim,
-                                                        policies=live), stop)
+            results = _serial(todo, SimWorker.from_job(job, protocol=pinned, sim=sim,
+                                                       policies=live), stop)
         else:
             _close_all(live)  # a pool builds its own, once per process
-            results = _pooled(specs, job, min(workers, len(specs)), stop, method)
+            results = _pooled(todo, job, min(workers, len(specs)), stop, method)
         by_id, stored = {t.trial_id: t for t in specs}, set()
         for result in results:
             if result.trial_id in stored:  # a retried task answers once; guard anyway
@@ -119,7 +125,9 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
             stored.add(result.trial_id)
             _store(store, result, summary, lease)
             report.trial(result, by_id)
+            watch.stored(by_id[result.trial_id])
         summary.interrupted = stop.requested
+        summary.stopping, summary.overshoot = watch.lines, watch.overshoot
     summary.wall_s = round(time.perf_counter() - t0, 2)
     with store.session() as s:
         summary.remaining = repo.count_status(s, campaign_id, "pending")
