@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from sqlalchemy.orm import Session
 
-from evo0_eval.protocol.schema import Protocol, RingsScore, Stopping
+from evo0_eval.protocol.schema import Protocol, Stopping
 
 Key = tuple[str, "str | None", "str | None"]
 LABELS = {"decided": None, "futile": "futile", "n_max": "not_resolved"}
@@ -51,7 +51,7 @@ class Unit:
 def units(protocol: Protocol) -> list[Unit]:
     """The protocol's decision units, each with its rule, n_max and adjusted alpha."""
     cells = protocol.cells()
-    rings = frozenset(c.key for c in cells if isinstance(c.score, RingsScore))
+    rings = frozenset(c.key for c in cells if c.score.ordinal)
     compares = len(protocol.policies.compare)
     top = protocol.stopping
     if top is not None and top.scope == "primary" and top.rule != "none":
