@@ -14,7 +14,7 @@ from tests.conftest import import_or_need
 import_or_need("mujoco", "the sim extra is not installed (pip install -e '.[sim]')")
 
 from evo0_eval.backends.sim.runner import run_sim_campaign  # noqa: E402
-from tests.sim.conftest import new_campaign, write_protocol  # noqa: E402
+from tests.backends.sim.conftest import new_campaign, write_protocol  # noqa: E402
 
 pytestmark = pytest.mark.sim
 BAD = "scripted:noisy?lateral_mm=30&depth_mm=60&seed=1"
