@@ -41,6 +41,7 @@ def run(
     replan_steps: Annotated[int | None, typer.Option(min=1, help="Sim: action-chunk steps run open-loop before re-querying a torch: policy.")] = None,
     executor: Annotated[str | None, typer.Option(help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one).")] = None,
     executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
+    max_consecutive_invalid: Annotated[int, typer.Option(min=1, help="Sim: stop (exit 1) after this many invalid trials in a row with the same reason.")] = 3,
     allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
@@ -54,9 +55,10 @@ def run(
         from evo0_eval.backends.sim.backend import SimBackend
 
         opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
-        bindings, probed = _sim_bindings(policy or [], loaded.protocol, opts)
+        bindings, probed = _sim_bindings(policy or [], loaded.protocol, opts, seed)
         runner = SimBackend(bindings=bindings, workers=workers, video=video.value,
-                            video_dir=video_dir, policy_options=opts, probed=probed)
+                            video_dir=video_dir, policy_options=opts, probed=probed,
+                            max_consecutive_invalid=max_consecutive_invalid)
     else:
         from evo0_eval.backends.operator import OperatorBackend
 
@@ -91,13 +93,15 @@ def _executor(template: str | None, artifact: str | None):
         raise UserError(msg.removeprefix("Value error, "), location="--executor") from None
 
 
-def _sim_bindings(items: list[str], protocol, opts: dict) -> tuple[dict[str, str], dict]:
-    """Command-line bindings, with every policy built once (a bad URI, checkpoint or API key
-    is one line) before any campaign is written."""
+def _sim_bindings(items: list[str], protocol, opts: dict,
+                  seed: int | None = None) -> tuple[dict[str, str], dict]:
+    """Command-line bindings, with every policy built once and asked for one action on a real
+    observation (a bad URI, checkpoint, API key, dead server or NaN is one line) before any
+    campaign is written."""
     from evo0_eval.backends.sim.runner import probe_policies, resolve_bindings
 
     bindings = _parse_bindings(items, protocol)
-    return bindings, probe_policies(resolve_bindings(protocol, bindings), opts)
+    return bindings, probe_policies(resolve_bindings(protocol, bindings), opts, protocol, seed)
 
 
 def _parse_bindings(items: list[str], protocol) -> dict[str, str]:

@@ -18,9 +18,10 @@ _SCHEMES: dict[str, str | Callable[..., Policy]] = {
     "ws": "evo0_eval.policies.remote:RemotePolicy.from_uri",
     "wss": "evo0_eval.policies.remote:RemotePolicy.from_uri",
     "torch": "evo0_eval.policies.torch_policy:TorchPolicy.from_uri",
+    "learned": "evo0_eval.policies.learned.policy:make_learned",
 }
 
-_EXTRAS = {"ws": "remote", "wss": "remote", "torch": "torch"}
+_EXTRAS = {"ws": "remote", "wss": "remote", "torch": "torch", "learned": "torch"}
 
 
 def register_scheme(scheme: str, factory: str | Callable[..., Policy]) -> None:

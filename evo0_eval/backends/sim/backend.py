@@ -26,6 +26,7 @@ class SimBackend:
     console: object | None = None
     policy_options: dict | None = None
     probed: dict[str, bool] | None = None
+    max_consecutive_invalid: int = 3
     name: str = field(default="sim", init=False)
     operator: str = field(default="sim", init=False)
 
@@ -36,7 +37,8 @@ class SimBackend:
         summary = run_sim_campaign(
             store, campaign.id, campaign.protocol, bindings=self.bindings, workers=self.workers,
             video=self.video, video_dir=self.video_dir, console=self.console,
-            policy_options=self.policy_options, probed=self.probed, lease=lease)
+            policy_options=self.policy_options, probed=self.probed, lease=lease,
+            max_consecutive_invalid=self.max_consecutive_invalid)
         status = ("interrupted" if summary.interrupted
                   else "finished" if not summary.remaining else "stopped")
         return RunResult(campaign.id, status, summary.done, summary.invalid, summary.remaining,

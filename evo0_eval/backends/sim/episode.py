@@ -137,14 +137,34 @@ class SimWorker:
             reason = str(exc) if isinstance(exc, PolicyCrash) else f"policy error: {exc}"
             self._finish_video(recorder, None, cell)
             return TrialResult(t.trial_id, t.seq, binding, None, reason, started, _now())
-        checks, metrics = env.task.checks(env, info.pop("memo"))
+        memo = info.pop("memo")
+        checks, metrics = env.task.checks(env, memo)
         latency = policy.latency_summary() if hasattr(policy, "latency_summary") else {}
         outcome = to_outcome(cell, checks, {**metrics, **info, **latency, "policy_uri": binding,
                                             "test_double": policy.is_test_double},
-                             self.protocol.failure_tags)
+                             self.protocol.failure_tags, env.task.failure_tags(env, memo, checks))
         artifact = self._finish_video(recorder, outcome, cell)
         return TrialResult(t.trial_id, t.seq, binding, outcome, None, started, _now(), artifact,
                            describe_score(cell.score, outcome))
+
+    def first_action(self, t: TrialSpec) -> None:
+        """One `act()` of `t.policy` on the real first observation of `t` (the run's
+        preflight); raises PolicyError / PolicyCrash as a trial would."""
+        env, _cell = self.prepare(t)
+        policy = self.policy(t.policy)
+        if self.sim.protocol.embodiment == "panda":
+            from evo0_eval.backends.sim.panda import embodied_policy
+
+            policy = embodied_policy(policy, env)
+        policy.reset(t.task, env.instruction)
+        act_once(env, policy, seeding.episode_seed(self.seed, t.task, t.initial_index),
+                 tuple(self.sim.protocol.image_size))
+
+    def release_envs(self) -> None:
+        """Close the twins and renderers but keep the policies (they were lent)."""
+        for env in self._envs.values():
+            env.cameras.close()
+        self._envs.clear()
 
     def _recorder(self, env, t: TrialSpec):
         from evo0_eval.backends.sim.render import VideoRecorder
@@ -182,15 +202,7 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
     memo = env.task.start_tracking(env)
     prev, idle, step, t0 = None, 0, 0, time.perf_counter()
     for step in range(max_steps):
-        images = env.cameras.render(env.data, size) if policy.needs_images else {}
-        obs = env.observation(images, episode_seed, privileged=policy.is_test_double)
-        try:
-            raw = policy.act(obs)
-        except (PolicyError, UserError):
-            raise  # UserError: a set-up mistake (e.g. a missing camera) stops the campaign
-        except Exception as exc:
-            raise PolicyCrash(f"policy raised {type(exc).__name__}: {exc}") from exc
-        action = env.step(raw)  # checks the action: PolicyError if malformed
+        action = act_once(env, policy, episode_seed, size)
         env.task.track(env, memo)
         if recorder is not None:
             recorder.maybe_add(step, env.data)
@@ -202,11 +214,43 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
             "timed_out": idle < idle_needed, "wall_s": round(time.perf_counter() - t0, 3)}
 
 
-def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str]) -> Outcome:
-    """Map the scene's checks onto the cell's score kind; tag obvious failure modes."""
+def observe(env, policy: Policy, episode_seed: int, size: tuple[int, int]):
+    """What `policy` is shown now: images only if it wants them (plus depth for the cameras
+    in its `depth_cameras`, as `images["<cam>_depth"]`), true poses only for test doubles."""
+    images = env.cameras.render(env.data, size) if policy.needs_images else {}
+    if images and getattr(policy, "depth_cameras", ()):  # e.g. learned:vision-fused
+        depth = env.cameras.depth(env.data, size, policy.depth_cameras)
+        images.update({f"{cam}_depth": d for cam, d in depth.items()})
+    return env.observation(images, episode_seed, privileged=policy.is_test_double)
+
+
+def act_once(env, policy: Policy, episode_seed: int, size: tuple[int, int]) -> np.ndarray:
+    """One observe → act → step; the checked action (PolicyError / PolicyCrash otherwise)."""
+    obs = observe(env, policy, episode_seed, size)
+    try:
+        raw = policy.act(obs)
+    except (PolicyError, UserError):
+        raise  # UserError: a set-up mistake (e.g. a missing camera) stops the campaign
+    except Exception as exc:
+        raise PolicyCrash(f"policy raised {type(exc).__name__}: {exc}") from exc
+    return env.step(raw)  # checks the action: PolicyError if malformed
+
+
+# A protocol's own word for a sim tag wins (robustness.yaml says no_grasp, missed_target).
+TAG_SYNONYMS = {"not_grasped": "no_grasp", "off_target": "missed_target"}
+
+
+def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str],
+               scene_tags: list[str] = ()) -> Outcome:
+    """Map the scene's checks onto the cell's score kind; tag the failure from the scene's
+    own checks (`SceneTask.failure_tags`). Sim tags are accepted even when the protocol's
+    `failure_tags` does not list them: the sim, not a person, names them."""
+    from evo0_eval.backends.sim.scenes.base import SIM_TAGS
+
     spec = cell.score
-    tags = []
-    if not checks.get("grasped", True) and "no_grasp" in allowed_tags:
+    allowed_tags = [*allowed_tags, *SIM_TAGS]
+    tags = [TAG_SYNONYMS[t] if TAG_SYNONYMS.get(t) in allowed_tags else t for t in scene_tags]
+    if not checks.get("grasped", True) and "no_grasp" in allowed_tags and "no_grasp" not in tags:
         tags.append("no_grasp")
     detail = {"checks": {k: (bool(v) if not isinstance(v, int) or isinstance(v, bool) else v)
                          for k, v in checks.items()}, **extra}

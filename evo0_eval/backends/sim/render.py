@@ -49,6 +49,19 @@ class Cameras:
             out[cam] = renderer.render()
         return out
 
+    def depth(self, data, size: tuple[int, int], cameras=CAMERAS) -> dict[str, np.ndarray]:
+        """Metric depth (m, float32 HxW) per camera; its own renderer, so RGB state is untouched."""
+        key = ("depth", *size)
+        renderer = self._renderers.get(key)
+        if renderer is None:
+            renderer = self._renderers[key] = open_renderer(self.model, *size)
+            renderer.enable_depth_rendering()
+        out = {}
+        for cam in cameras:
+            renderer.update_scene(data, camera=cam)
+            out[cam] = renderer.render().astype(np.float32)
+        return out
+
     def close(self) -> None:
         for r in self._renderers.values():
             r.close()

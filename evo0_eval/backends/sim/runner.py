@@ -24,6 +24,7 @@ from evo0_eval.errors import UserError
 
 OPERATOR = "sim"
 START_METHODS = ("fork", "spawn", "forkserver")
+MAX_CONSECUTIVE_INVALID = 3  # this many invalid trials in a row, same reason: stop the run
 
 
 @dataclass
@@ -38,6 +39,7 @@ class SimSummary:
     wall_s: float = 0.0
     invalid_reasons: list[tuple[int, str]] = field(default_factory=list)
     videos: list[str] = field(default_factory=list)
+    stopped_reason: str = ""
 
 
 class ProbedPolicies(dict):
@@ -68,7 +70,8 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                      video_dir: Path = Path("reports/videos"), console=None,
                      policy_options: dict | None = None,
                      probed: dict[str, bool] | None = None,
-                     start_method: str | None = None, lease=None) -> SimSummary:
+                     start_method: str | None = None, lease=None,
+                     max_consecutive_invalid: int = MAX_CONSECUTIVE_INVALID) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
     `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
@@ -76,12 +79,18 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     `probe_policies`' answer when the caller already built each policy once (its instances
     are reused by a serial run). The campaign's pinned protocol is what runs: `protocol` is
     only checked to be it. `start_method` picks the pool's (default fork where available).
-    `lease` (the campaign's, from `campaign.run_campaign`) guards every write."""
+    `lease` (the campaign's, from `campaign.run_campaign`) guards every write.
+    `max_consecutive_invalid` invalid trials in a row with the same reason stop the run
+    (UserError, after storing them): a dead server or a broken policy does not burn the
+    whole campaign into invalid trials and replacements."""
     from evo0_eval.backends.sim.gl import ensure_gl_backend
     from evo0_eval.store import repo
 
     if workers < 1:
         raise UserError("--workers must be at least 1", location="--workers")
+    if max_consecutive_invalid < 1:
+        raise UserError("--max-consecutive-invalid must be at least 1",
+                        location="--max-consecutive-invalid")
     method = _start_method(start_method)
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
     with store.session() as s:
@@ -103,17 +112,47 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         else:
             _close_all(live)  # a pool builds its own, once per process
             results = _pooled(specs, job, min(workers, len(specs)), stop, method)
-        by_id = {t.trial_id: t for t in specs}
+        by_id, streak = {t.trial_id: t for t in specs}, _InvalidStreak(max_consecutive_invalid)
         for result in results:
             _store(store, result, summary, lease)
             report.trial(result, by_id)
+            if streak.add(result.invalid):
+                summary.stopped_reason = streak.message()
+                break
+        if hasattr(results, "close"):
+            results.close()  # a pool waits for its in-flight trials and drops them (pending)
         summary.interrupted = stop.requested
     summary.wall_s = round(time.perf_counter() - t0, 2)
     with store.session() as s:
         summary.remaining = repo.count_status(s, campaign_id, "pending")
         repo.mark_finished(s, repo.get_campaign(s, campaign_id), OPERATOR, lease=lease)
     report.finish(summary)
+    if summary.stopped_reason:
+        raise UserError(summary.stopped_reason, location=f"campaign {campaign_id}")
     return summary
+
+
+class _InvalidStreak:
+    """Counts invalid trials in a row whose reasons agree once numbers are masked (a NaN
+    action's values differ from trial to trial; the reason does not)."""
+
+    def __init__(self, limit: int):
+        self.limit, self.key, self.count, self.last = limit, None, 0, ""
+
+    def add(self, reason: str | None) -> bool:
+        import re
+
+        if reason is None:
+            self.key, self.count = None, 0
+            return False
+        key = re.sub(r"[-+]?\d[\d.e+-]*|\[[^\]]*\]", "#", reason)
+        self.count = self.count + 1 if key == self.key else 1
+        self.key, self.last = key, reason
+        return self.count >= self.limit
+
+    def message(self) -> str:
+        return (f"stopped after {self.count} consecutive invalid trials ({self.last}); "
+                "fix the policy or server, then run again to resume")
 
 
 def _job(campaign, protocol, bindings, policy_options, video, video_dir):
@@ -160,12 +199,41 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     return {p: merged[p] for p in ids}
 
 
-def probe_policies(binds: dict[str, str], options: dict) -> dict[str, bool]:
+def probe_policies(binds: dict[str, str], options: dict, protocol=None,
+                   seed: int | None = None) -> dict[str, bool]:
     """Build (and, for servers, connect to) each policy once up front, so a bad URI, a bad
-    checkpoint or a missing API key fails before trial 1; an unreachable server only warns,
-    since its trials are marked invalid one by one. The answer (policy id -> test double)
-    keeps the built policies for `run_sim_campaign` to play with."""
-    return _probe(binds, PolicyOptions.of(options))
+    checkpoint or a missing API key fails before trial 1. Given the `protocol`, each policy
+    must also answer one `act()` on a real first observation (`preflight`): a refused
+    connection, a wrong action size or NaN is one UserError before anything is written.
+    The answer (policy id -> test double) keeps the built policies for `run_sim_campaign`."""
+    probed = _probe(binds, PolicyOptions.of(options))
+    if protocol is not None:
+        try:
+            preflight(protocol, probed, seed)
+        except BaseException:
+            probed.close()
+            raise
+    return probed
+
+
+def preflight(protocol, probed: ProbedPolicies, seed: int | None = None) -> None:
+    """One `act()` per policy on the first cell's first layout, with the instances probed."""
+    from evo0_eval.backends.sim.episode import PolicyCrash
+    from evo0_eval.policies.base import PolicyError
+
+    cell = protocol.cells()[0]
+    worker = SimWorker(protocol, protocol.seed if seed is None else seed, probed.bindings,
+                       policies=probed.instances)
+    try:
+        for pid, uri in probed.bindings.items():
+            spec = TrialSpec(0, 0, "", *cell.key, 0, pid)
+            try:
+                worker.first_action(spec)
+            except (PolicyError, PolicyCrash) as exc:
+                raise UserError(f"policy {pid} ({uri}) failed its first act() before trial 1: "
+                                f"{exc}", location=f"policy {pid}") from None
+    finally:
+        worker.release_envs()
 
 
 def _probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:

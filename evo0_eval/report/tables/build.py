@@ -33,13 +33,23 @@ class Part:
     paired_skipped: bool = False
 
 
+LEARNED_PREFIX = "learned:"
+
+
+def _shown_binding(uri: str) -> str:
+    """A binding as a header shows it: no query or fragment (left to provenance); small
+    sim-trained models say so, so none passes for Evo-0 or pi0."""
+    shown = uri.split("?")[0].split("#")[0]
+    return f"{shown} (sim-trained, not Evo-0)" if shown.startswith(LEARNED_PREFIX) else shown
+
+
 def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) -> dict[str, str]:
-    """`pi0 ← scripted:noisy` for policies bound to a test double, so no table passes a
-    double off as the real model (the query string of the URI is left to provenance)."""
+    """`pi0 ← scripted:noisy`, `evo0 ← ws://host:8000`: every policy that was bound to a URI
+    is labelled with it, so no table passes a test double or a stand-in off as the model."""
     bound: dict[str, set[str]] = {p: set() for p in policies}
     for (_t, _c, _l, policy), cell in counts.items():
-        bound.setdefault(policy, set()).update(b for b in cell.bindings if b.startswith(DOUBLE_PREFIX))
-    return {p: (f"{p} ← {', '.join(sorted({b.split('?')[0] for b in bound[p]}))}"
+        bound.setdefault(policy, set()).update(b for b in cell.bindings if b)
+    return {p: (f"{p} ← {', '.join(sorted({_shown_binding(b) for b in bound[p]}))}"
                 if bound.get(p) else p) for p in policies}
 
 

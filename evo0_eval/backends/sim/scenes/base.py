@@ -18,6 +18,9 @@ from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim.registry import Registry
 from evo0_eval.backends.sim.scene import tilt_deg
 
+# Failure tags a sim trial may carry (scene checks, plus `timeout`); a sim run accepts them
+# whether or not the protocol's `failure_tags` lists them.
+SIM_TAGS = ("not_grasped", "wrong_object", "dropped", "off_target", "timeout")
 LIFTED_M = 0.015  # an object this far above its start height has been picked up
 UPRIGHT_DEG = 20.0
 
@@ -109,6 +112,19 @@ class SceneTask(ABC):
     @abstractmethod
     def checks(self, env, memo: dict) -> tuple[dict, dict]:
         """(named results usable as score stages, metrics stored with the outcome)."""
+
+    def failure_tags(self, env, memo: dict, checks: dict) -> list[str]:
+        """Why a trial failed, from the scene's own state (see `SIM_TAGS`); [] on success.
+        Scenes with more specific failure modes override this."""
+        if checks.get("success"):
+            return []
+        first = memo.get("first_lifted")
+        tags = ["wrong_object"] if first is not None and first != self.pick else []
+        if self.pick not in memo["lifted"]:
+            return [*tags, "not_grasped"]
+        if self.upright(env, self.pick):
+            return [*tags, "off_target"]
+        return [*tags, "dropped"]
 
     # Helpers shared by the task families ------------------------------------------------
 

@@ -1,0 +1,130 @@
+"""`learned:NAME` policies: a small sim-trained perception model plus a scripted controller.
+
+`learned:vision-2d` and `learned:vision-fused` are the checkpoints shipped under
+`evo0_eval/data/checkpoints/`; `learned:/path/to/model.safetensors` loads one you trained
+(`evo0-eval sim train`). The sidecar JSON next to the weights must carry their sha256: a
+mismatch is refused, so a report never names a checkpoint it did not run.
+
+Perceive once, then act: at the first step of an episode the model regresses the pick
+object's position, its grasp height and the place target from the base camera (and, for the
+fused model, its depth); the pick-and-place controller of the scripted doubles then drives
+the gripper to those *predicted* poses. No true pose is ever read (`is_test_double` is False,
+so the env gives it no privileged data). After perceiving it asks for no more images, so the
+rest of the episode costs what the oracle's does.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from evo0_eval.errors import UserError
+from evo0_eval.policies.base import Observation, Policy, PolicyError
+
+CHECKPOINTS = Path(__file__).resolve().parents[2] / "data" / "checkpoints"
+BUILTIN = ("vision-2d", "vision-fused")
+
+
+def checkpoint_path(uri: str) -> Path:
+    name = uri.partition(":")[2]
+    if name in BUILTIN:
+        return CHECKPOINTS / f"{name}.safetensors"
+    if name.endswith(".safetensors"):
+        return Path(name).expanduser()
+    from evo0_eval.protocol.suggest import did_you_mean
+
+    raise UserError(f"unknown learned policy {name!r}{did_you_mean(name, BUILTIN)}; builtin: "
+                    f"{', '.join(BUILTIN)}, or learned:PATH.safetensors", location=uri)
+
+
+def load_model(path: Path):
+    """(model, sidecar info); refuses a missing file or a sha256 other than the sidecar's."""
+    import torch
+    from safetensors.torch import load_file
+
+    from evo0_eval.policies.learned.model import PoseNet
+    from evo0_eval.policies.learned.train import sha256
+
+    side = path.with_suffix(".json")
+    if not path.is_file() or not side.is_file():
+        raise UserError(f"checkpoint {path} or its sidecar {side.name} is missing",
+                        location=str(path))
+    info = json.loads(side.read_text())
+    if info.get("sha256") != sha256(path):
+        raise UserError(f"checkpoint {path.name} does not match the sha256 in {side.name}",
+                        location=str(path))
+    torch.set_num_threads(min(torch.get_num_threads(), 2))
+    cfg = info["config"]
+    model = PoseNet(cfg["kind"], cfg["channels"], cfg["d"], info["fovy_deg"])
+    model.load_state_dict(load_file(str(path)))
+    model.eval()
+    return model, info
+
+
+def make_learned(uri: str, **_options) -> Policy:
+    return LearnedPolicy(uri)
+
+
+def resize(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Nearest-pixel resize (what a policy given another `image_size` must do first)."""
+    h, w = img.shape[:2]
+    if (h, w) == tuple(size):
+        return img
+    rows = (np.arange(size[0]) * h / size[0] + h / size[0] / 2).astype(int)
+    cols = (np.arange(size[1]) * w / size[1] + w / size[1] / 2).astype(int)
+    return img[rows][:, cols]
+
+
+class LearnedPolicy(Policy):
+    needs_images = True
+    is_test_double = False
+    label_note = "sim-trained, not Evo-0"
+
+    def __init__(self, uri: str):
+        from evo0_eval.policies.scripted import PickPlaceDouble
+
+        self.uri = uri
+        self.model, self.info = load_model(checkpoint_path(uri))
+        self.kind = self.info["kind"]
+        self.depth_cameras = ("base",) if self.kind == "vision-fused" else ()
+        self.size = tuple(self.info["image_size"])
+        self._controller = PickPlaceDouble(uri)
+        self.reset("", "")
+
+    def reset(self, task: str, instruction: str) -> None:
+        self._controller.reset(task, instruction)
+        self._poses: dict | None = None
+        self.needs_images = True  # one look per episode
+
+    def perceive(self, observation: Observation) -> np.ndarray:
+        """The model's 7 numbers (metres) for this observation."""
+        import torch
+
+        from evo0_eval.policies.learned.model import to_tensors
+
+        if "base" not in observation.images:
+            raise PolicyError("learned policies need the base camera image")
+        rgb = resize(np.asarray(observation.images["base"]), self.size)[None]
+        depth = None
+        if self.kind == "vision-fused":
+            if "base_depth" not in observation.images:
+                raise PolicyError("vision-fused needs the base depth image (images['base_depth'])")
+            depth = resize(np.asarray(observation.images["base_depth"]), self.size)[None]
+        x, d = to_tensors(rgb, depth)
+        with torch.no_grad():
+            out = self.model.predict(x, d)[0].numpy().astype(float)
+        if not np.all(np.isfinite(out)):
+            raise PolicyError("the model predicted a non-finite pose")
+        return out
+
+    def act(self, observation: Observation) -> np.ndarray:
+        if self._poses is None:
+            p = self.perceive(observation)
+            self._poses = {"episode_seed": 0, "camera": {"pos": [0.0, -1.0, 1.0]},
+                           "pick": {"pos": p[:3].tolist(), "grasp_z": float(p[3])},
+                           "place": {"pos": p[4:7].tolist()}}
+            self.needs_images = False
+        return self._controller.act(Observation({}, observation.state, observation.instruction,
+                                                privileged=self._poses))
