@@ -116,7 +116,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         for result in results:
             _store(store, result, summary, lease)
             report.trial(result, by_id)
-            if streak.add(result.invalid):
+            if streak.add(result):
                 summary.stopped_reason = streak.message()
                 break
         if hasattr(results, "close"):
@@ -133,25 +133,30 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
 
 
 class _InvalidStreak:
-    """Counts invalid trials in a row whose reasons agree once numbers are masked (a NaN
-    action's values differ from trial to trial; the reason does not)."""
+    """Per binding, counts its invalid trials in a row whose reasons agree once numbers are
+    masked (a NaN action's values differ from trial to trial; the reason does not). Per
+    binding, because trials of the policies interleave: a dead server's streak must not be
+    broken by the other policy's valid trials."""
 
     def __init__(self, limit: int):
-        self.limit, self.key, self.count, self.last = limit, None, 0, ""
+        self.limit, self.streaks, self.last = limit, {}, ("", "", 0)
 
-    def add(self, reason: str | None) -> bool:
+    def add(self, result: TrialResult) -> bool:
         import re
 
-        if reason is None:
-            self.key, self.count = None, 0
+        if result.invalid is None:
+            self.streaks.pop(result.binding, None)
             return False
-        key = re.sub(r"[-+]?\d[\d.e+-]*|\[[^\]]*\]", "#", reason)
-        self.count = self.count + 1 if key == self.key else 1
-        self.key, self.last = key, reason
-        return self.count >= self.limit
+        key = re.sub(r"[-+]?\d[\d.e+-]*|\[[^\]]*\]", "#", result.invalid)
+        old_key, count = self.streaks.get(result.binding, (None, 0))
+        count = count + 1 if key == old_key else 1
+        self.streaks[result.binding] = (key, count)
+        self.last = (result.binding, result.invalid, count)
+        return count >= self.limit
 
     def message(self) -> str:
-        return (f"stopped after {self.count} consecutive invalid trials ({self.last}); "
+        binding, reason, count = self.last
+        return (f"stopped after {count} consecutive invalid trials of {binding} ({reason}); "
                 "fix the policy or server, then run again to resume")
 
 

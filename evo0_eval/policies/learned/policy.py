@@ -55,7 +55,7 @@ def load_model(path: Path):
     if info.get("sha256") != sha256(path):
         raise UserError(f"checkpoint {path.name} does not match the sha256 in {side.name}",
                         location=str(path))
-    torch.set_num_threads(min(torch.get_num_threads(), 2))
+    torch.set_num_threads(1)  # one small forward per episode
     cfg = info["config"]
     model = PoseNet(cfg["kind"], cfg["channels"], cfg["d"], info["fovy_deg"])
     model.load_state_dict(load_file(str(path)))

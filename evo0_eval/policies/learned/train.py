@@ -34,7 +34,7 @@ class TrainConfig:
     channels: int = 32
     d: int = 32
     holdout: float = 0.15
-    threads: int = 2
+    threads: int = 1  # 2 spin-wait badly on a loaded 2-core machine
 
 
 def sha256(path: Path) -> str:
