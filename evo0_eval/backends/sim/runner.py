@@ -103,6 +103,10 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         probed = _probe(job.binding_map, job.policy_options) if probed is None else probed
     summary.test_doubles = dict(probed)
     live = probed.take(job.binding_map) if isinstance(probed, ProbedPolicies) else {}
+    if start_method is None and any(type(p).needs_images for p in live.values()):
+        # The preflight rendered (EGL) and may have run torch here: neither survives a fork
+        # (children hang on their first render or parallel op), so start workers fresh.
+        method = "spawn"
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
