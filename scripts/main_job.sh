@@ -13,6 +13,9 @@ WORKERS=${WORKERS:-2}
 for proto in protocols/sim/realworld.yaml protocols/sim/robustness.yaml; do
   "$EVO" run "$proto" --backend sim --workers "$WORKERS" --new
 done
+# The robustness twin played by the two small SIM-TRAINED models (learned:vision-2d in pi0's
+# slot, learned:vision-fused in evo0's; stand-ins, not pi0 or Evo-0): 220 trials, ~1.5 min.
+"$EVO" run protocols/sim/robustness-learned.yaml --backend sim --workers "$WORKERS" --new
 # Two trials of every task and disturbance, with a video of every failure linked from the report.
 "$EVO" run protocols/sim/smoke.yaml --backend sim --workers "$WORKERS" --video failures --new
 for fmt in html md json; do
