@@ -80,9 +80,11 @@ def test_campaign_through_the_websocket_server(tmp_path):
     for key in ("observation/exterior_image_1_left", "observation/wrist_image_left"):
         assert first[key].shape == (224, 224, 3) and first[key].dtype == np.uint8 and first[key].std() > 0
     assert first["prompt"] == "put the can on the shelf"
-    assert {r["episode"] for r in server.requests} == {1, 2}  # one reset per trial, one connection
+    # episode 1 is the preflight's single act() before trial 1; then one reset per trial
+    assert {r["episode"] for r in server.requests} == {1, 2, 3}
+    assert sum(r["episode"] == 1 for r in server.requests) == 1
     calls = sum(t.outcome.extra["policy_calls"] for t in remote)
-    assert calls == len(server.requests) and all(len(t.outcome.extra["latency_ms"]) ==
+    assert calls == len(server.requests) - 1 and all(len(t.outcome.extra["latency_ms"]) ==
                                                  t.outcome.extra["policy_calls"] for t in remote)
     import json
 

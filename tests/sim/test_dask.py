@@ -31,6 +31,7 @@ BINDINGS = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
 
 
 def run(tmp_path, path, db, **kw):
+    kw.setdefault("max_consecutive_invalid", 10_000)  # invalid trials are part of the test
     store, cid, protocol = new_campaign(tmp_path, path, db=db)
     out = io.StringIO()
     summary = run_sim_campaign(store, cid, protocol, bindings=BINDINGS,

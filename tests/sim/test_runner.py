@@ -25,6 +25,7 @@ SCENES = ("centering", "peg_in_hole", "can_frontal")
 
 
 def run(tmp_path, protocol_path, db, workers=1, bindings=None, **kw):
+    kw.setdefault("max_consecutive_invalid", 10_000)  # these tests keep invalid trials coming
     store, cid, protocol = new_campaign(tmp_path, protocol_path, db=db)
     out = io.StringIO()
     summary = run_sim_campaign(store, cid, protocol, bindings=bindings or {}, workers=workers,
