@@ -19,8 +19,8 @@ from evo0_eval.backends.sim.cluster import ClusterSpec
 from evo0_eval.backends.sim.runner import run_sim_campaign
 from evo0_eval.errors import UserError
 from tests.conftest import import_or_need
-from tests.sim.conftest import new_campaign, write_protocol
-from tests.sim.records import trial_records
+from tests.backends.sim.conftest import new_campaign, write_protocol
+from tests.backends.sim.records import trial_records
 
 import_or_need("distributed", "the dask extra is not installed (pip install -e '.[dask]')")
 
