@@ -7,7 +7,7 @@ import sqlite3
 import pytest
 
 from tests.conftest import cli
-from tests.sim.conftest import write_protocol
+from tests.backends.sim.conftest import write_protocol
 
 pytestmark = [pytest.mark.sim]
 
