@@ -58,7 +58,7 @@ def train(
     steps: Annotated[int, typer.Option(min=1, help="Optimiser steps.")] = 1500,
     seed: Annotated[int, typer.Option(help="Torch and split seed.")] = 0,
 ) -> None:
-    """Train a small sim-trained perception policy on CPU (2 threads)."""
+    """Train a small sim-trained perception policy on CPU (one torch thread)."""
     from evo0_eval.errors import UserError
     from evo0_eval.policies.learned.model import KINDS
     from evo0_eval.policies.learned.train import TrainConfig
