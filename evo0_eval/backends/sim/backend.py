@@ -27,6 +27,7 @@ class SimBackend:
     console: object | None = None
     policy_options: dict | None = None
     probed: dict[str, bool] | None = None
+    max_consecutive_invalid: int = 3
     name: str = field(default="sim", init=False)
     operator: str = field(default="sim", init=False)
 
@@ -38,7 +39,7 @@ class SimBackend:
             store, campaign.id, campaign.protocol, bindings=self.bindings, workers=self.workers,
             video=self.video, video_dir=self.video_dir, console=self.console,
             policy_options=self.policy_options, probed=self.probed, lease=lease,
-            cluster=self.cluster)
+            max_consecutive_invalid=self.max_consecutive_invalid, cluster=self.cluster)
         status = ("interrupted" if summary.interrupted
                   else "finished" if not summary.remaining else "stopped")
         return RunResult(campaign.id, status, summary.done, summary.invalid, summary.remaining,

@@ -24,6 +24,7 @@ from evo0_eval.errors import UserError
 
 OPERATOR = "sim"
 START_METHODS = ("fork", "spawn", "forkserver")
+MAX_CONSECUTIVE_INVALID = 3  # this many invalid trials in a row, same reason: stop the run
 
 
 @dataclass
@@ -40,6 +41,7 @@ class SimSummary:
     videos: list[str] = field(default_factory=list)
     stopping: list[str] = field(default_factory=list)  # sequential-stopping decisions made
     overshoot: int = 0  # trials stored after their cell stopped (they were in flight)
+    stopped_reason: str = ""
     per_worker: dict[str, int] = field(default_factory=dict)  # --cluster: address -> trials
 
 
@@ -72,6 +74,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                      policy_options: dict | None = None,
                      probed: dict[str, bool] | None = None,
                      start_method: str | None = None, lease=None,
+                     max_consecutive_invalid: int = MAX_CONSECUTIVE_INVALID,
                      cluster: str | None = None) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
@@ -81,12 +84,18 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     are reused by a serial run). The campaign's pinned protocol is what runs: `protocol` is
     only checked to be it. `start_method` picks the pool's (default fork where available).
     `lease` (the campaign's, from `campaign.run_campaign`) guards every write. `cluster`
-    (`local`, `local:N` or `tcp://HOST:PORT`) plays the trials as Dask tasks instead."""
+    (`local`, `local:N` or `tcp://HOST:PORT`) plays the trials as Dask tasks instead.
+    `max_consecutive_invalid` invalid trials in a row with the same reason stop the run
+    (UserError, after storing them): a dead server or a broken policy does not burn the
+    whole campaign into invalid trials and replacements."""
     from evo0_eval.backends.sim.gl import ensure_gl_backend
     from evo0_eval.store import repo
 
     if workers < 1:
         raise UserError("--workers must be at least 1", location="--workers")
+    if max_consecutive_invalid < 1:
+        raise UserError("--max-consecutive-invalid must be at least 1",
+                        location="--max-consecutive-invalid")
     method = _start_method(start_method)
     where = cluster_spec(cluster, workers)
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
@@ -100,6 +109,10 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         probed = _probe(job.binding_map, job.policy_options) if probed is None else probed
     summary.test_doubles = dict(probed)
     live = probed.take(job.binding_map) if isinstance(probed, ProbedPolicies) else {}
+    if start_method is None and any(type(p).needs_images for p in live.values()):
+        # The preflight rendered (EGL) and may have run torch here: neither survives a fork
+        # (children hang on their first render or parallel op), so start workers fresh.
+        method = "spawn"
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
@@ -119,6 +132,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
             _close_all(live)  # a pool builds its own, once per process
             results = _pooled(todo, job, min(workers, len(specs)), stop, method)
         by_id, stored = {t.trial_id: t for t in specs}, set()
+        streak = _InvalidStreak(max_consecutive_invalid)
         for result in results:
             if result.trial_id in stored:  # a retried task answers once; guard anyway
                 continue
@@ -126,6 +140,11 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
             _store(store, result, summary, lease)
             report.trial(result, by_id)
             watch.stored(by_id[result.trial_id])
+            if streak.add(result):
+                summary.stopped_reason = streak.message()
+                break
+        if hasattr(results, "close"):
+            results.close()  # a pool waits for its in-flight trials and drops them (pending)
         summary.interrupted = stop.requested
         summary.stopping, summary.overshoot = watch.lines, watch.overshoot
     summary.wall_s = round(time.perf_counter() - t0, 2)
@@ -133,7 +152,37 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         summary.remaining = repo.count_status(s, campaign_id, "pending")
         repo.mark_finished(s, repo.get_campaign(s, campaign_id), OPERATOR, lease=lease)
     report.finish(summary)
+    if summary.stopped_reason:
+        raise UserError(summary.stopped_reason, location=f"campaign {campaign_id}")
     return summary
+
+
+class _InvalidStreak:
+    """Per binding, counts its invalid trials in a row whose reasons agree once numbers are
+    masked (a NaN action's values differ from trial to trial; the reason does not). Per
+    binding, because trials of the policies interleave: a dead server's streak must not be
+    broken by the other policy's valid trials."""
+
+    def __init__(self, limit: int):
+        self.limit, self.streaks, self.last = limit, {}, ("", "", 0)
+
+    def add(self, result: TrialResult) -> bool:
+        import re
+
+        if result.invalid is None:
+            self.streaks.pop(result.binding, None)
+            return False
+        key = re.sub(r"[-+]?\d[\d.e+-]*|\[[^\]]*\]", "#", result.invalid)
+        old_key, count = self.streaks.get(result.binding, (None, 0))
+        count = count + 1 if key == old_key else 1
+        self.streaks[result.binding] = (key, count)
+        self.last = (result.binding, result.invalid, count)
+        return count >= self.limit
+
+    def message(self) -> str:
+        binding, reason, count = self.last
+        return (f"stopped after {count} consecutive invalid trials of {binding} ({reason}); "
+                "fix the policy or server, then run again to resume")
 
 
 def _job(campaign, protocol, bindings, policy_options, video, video_dir):
@@ -191,12 +240,41 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     return {p: merged[p] for p in ids}
 
 
-def probe_policies(binds: dict[str, str], options: dict) -> dict[str, bool]:
+def probe_policies(binds: dict[str, str], options: dict, protocol=None,
+                   seed: int | None = None) -> dict[str, bool]:
     """Build (and, for servers, connect to) each policy once up front, so a bad URI, a bad
-    checkpoint or a missing API key fails before trial 1; an unreachable server only warns,
-    since its trials are marked invalid one by one. The answer (policy id -> test double)
-    keeps the built policies for `run_sim_campaign` to play with."""
-    return _probe(binds, PolicyOptions.of(options))
+    checkpoint or a missing API key fails before trial 1. Given the `protocol`, each policy
+    must also answer one `act()` on a real first observation (`preflight`): a refused
+    connection, a wrong action size or NaN is one UserError before anything is written.
+    The answer (policy id -> test double) keeps the built policies for `run_sim_campaign`."""
+    probed = _probe(binds, PolicyOptions.of(options))
+    if protocol is not None:
+        try:
+            preflight(protocol, probed, seed)
+        except BaseException:
+            probed.close()
+            raise
+    return probed
+
+
+def preflight(protocol, probed: ProbedPolicies, seed: int | None = None) -> None:
+    """One `act()` per policy on the first cell's first layout, with the instances probed."""
+    from evo0_eval.backends.sim.episode import PolicyCrash
+    from evo0_eval.policies.base import PolicyError
+
+    cell = protocol.cells()[0]
+    worker = SimWorker(protocol, protocol.seed if seed is None else seed, probed.bindings,
+                       policies=probed.instances)
+    try:
+        for pid, uri in probed.bindings.items():
+            spec = TrialSpec(0, 0, "", *cell.key, 0, pid)
+            try:
+                worker.first_action(spec)
+            except (PolicyError, PolicyCrash) as exc:
+                raise UserError(f"policy {pid} ({uri}) failed its first act() before trial 1: "
+                                f"{exc}", location=f"policy {pid}") from None
+    finally:
+        worker.release_envs()
 
 
 def _probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:
