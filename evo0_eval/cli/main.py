@@ -27,6 +27,7 @@ def _register_commands() -> None:
     report_cmds.register(app)
     from evo0_eval.cli import stats_cmds; stats_cmds.register(app)  # noqa: E702
     from evo0_eval.cli import route_cmds; route_cmds.register(app)  # noqa: E702
+    from evo0_eval.cli import agree_cmds; agree_cmds.register(app)  # noqa: E702
     # Other command groups register here, one line each.
 
 

@@ -1,0 +1,85 @@
+"""`agree --sim CAMPAIGN --real CAMPAIGN|REFERENCE`: how well a sim campaign ranks the
+policies as a real campaign (or a paper's published table) does. Reads go through
+`store.queries`; the computation is `evo0_eval.agree` (no SQL there)."""
+
+from __future__ import annotations
+
+import json
+from enum import Enum
+from typing import Annotated
+
+import typer
+
+from evo0_eval.cli.options import DbOption
+
+
+class AgreeFormat(str, Enum):
+    table = "table"
+    json = "json"
+
+
+def agree(
+    sim: Annotated[str, typer.Option("--sim", metavar="CAMPAIGN",
+                                     help="Campaign id of the sim side.")],
+    real: Annotated[str, typer.Option("--real", metavar="CAMPAIGN",
+                                      help="Campaign id of the real side, or a shipped "
+                                           "reference name such as evo0-paper.")],
+    format: Annotated[AgreeFormat, typer.Option("--format", help="Output format.")]
+    = AgreeFormat.table,
+    db: DbOption = None,
+) -> None:
+    """Sim ↔ real agreement: Pearson, MMRV, Spearman, Kendall per task; sim − real per cell."""
+    from evo0_eval.agree.match import agree as compute
+    from evo0_eval.agree.match import campaign_counts, reference_counts
+    from evo0_eval.agree.render import render_table
+
+    sim_id = _campaign_id("--sim", sim)
+    real_id = None if _is_reference(real) else _campaign_id("--real", real)
+    sides = _read_campaigns(db, [sim_id] + ([real_id] if real_id is not None else []))
+    notes: list[str] = []
+    if real_id is None:
+        from evo0_eval.report.tables.reference import load_reference, reference_rows
+
+        ref = load_reference(real)
+        real_counts, notes = reference_counts(reference_rows(ref))
+        real_label = f"reference {ref.name}"
+    else:
+        real_counts, real_label = sides[real_id]
+    sim_counts, sim_label = sides[sim_id]
+    result = compute(campaign_counts(sim_counts), campaign_counts(real_counts)
+                     if real_id is not None else real_counts,
+                     sim_label=sim_label, real_label=real_label)
+    result.notes = notes + result.notes
+    if format is AgreeFormat.json:
+        typer.echo(json.dumps(result.to_dict(), indent=2, ensure_ascii=False))
+    else:
+        typer.echo(render_table(result))
+
+
+def _is_reference(text: str) -> bool:
+    return not text.strip().isdigit()
+
+
+def _campaign_id(flag: str, text: str) -> int:
+    from evo0_eval.errors import UserError
+
+    if not text.strip().isdigit():
+        raise UserError(f"expected a campaign id, got {text!r}", flag)
+    return int(text)
+
+
+def _read_campaigns(db: str | None, ids: list[int]) -> dict[int, tuple[dict, str]]:
+    """Each campaign's cell counts and a label `#id name` (an unknown id is one line)."""
+    from evo0_eval.store.db import open_store
+    from evo0_eval.store.queries import ReportQueries
+
+    store = open_store(db, create=False)
+    with store.session() as s:
+        source = ReportQueries(s)
+        records = source.campaigns(ids)
+        agg = source.counts([r.id for r in records], stages=False)
+    return {r.id: (agg.of_campaign(r.id), f"#{r.id} {r.protocol_name}") for r in records}
+
+
+def register(app: typer.Typer) -> None:
+    app.command("agree")(agree)
