@@ -32,6 +32,8 @@ class ReportSource(Protocol):
     def latency_calls(self, campaign_ids: list[int],
                       double_prefix: str) -> list[PolicyCalls]: ...
 
+    def unchanged_cells(self, campaign_id: int, base_condition: str) -> list[tuple]: ...
+
 
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
     """A table is named after its protocol; two campaigns of one protocol get `name#id`."""
@@ -61,12 +63,29 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
     report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
                      f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
+    report.notes += unchanged_notes(source, infos.values())
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:
         if info.done == 0:
             report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
     return report
+
+
+def unchanged_notes(source: ReportSource, infos) -> list[str]:
+    """'This disturbance changed nothing for policy X': a disturbance cell whose outcomes
+    equal its base cell's trial for trial (often a twin's disturbance too weak to matter)."""
+    notes = []
+    for info in infos:
+        if info.base_condition is None or len(info.columns) < 2:
+            continue
+        for task, cond, level, policy, n in source.unchanged_cells(info.campaign_id,
+                                                                    info.base_condition):
+            where = "/".join([task, cond or ""] + ([level] if level and level != cond else []))
+            notes.append(f"{info.name}: {where}: this disturbance changed nothing for policy "
+                         f"{info.labels.get(policy, policy)} (its {n} outcomes equal the "
+                         f"{info.base_condition} cell's trial for trial)")
+    return notes
 
 
 def _model_bound(agg: Aggregates) -> list[int]:

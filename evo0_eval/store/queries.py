@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 
 from sqlalchemy import Integer, and_, case, cast, func, or_, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
@@ -300,6 +300,39 @@ def route_fault(session: Session, campaign_id: int, trial_id: int) -> str | None
     return None
 
 
+def unchanged_cells(session: Session, campaign_id: int,
+                    base_condition: str) -> list[tuple[str, str | None, str | None, str, int]]:
+    """Disturbance cells whose scored outcomes equal the base cell's trial for trial, as
+    (task, condition, level, policy, trials): the same initial conditions, each scored once
+    on both sides, with the same success. A disturbance that changes nothing for a policy
+    says the twin's disturbance may be too weak (or the policy blind to it); the report says
+    so. Two GROUP BYs (per-cell counts, and a join on the base cell's initial conditions),
+    never one row per trial."""
+    t, o = m.Trial, m.Outcome
+    bt, bo = aliased(m.Trial), aliased(m.Outcome)
+    keys = (t.task, t.condition, t.level, t.policy)
+    scored = and_(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
+    counts = {tuple(row[:4]): (int(row[4]), int(row[5])) for row in session.execute(
+        select(*keys, func.count(), func.count(t.initial_index.distinct()))
+        .select_from(t).join(o, o.id == t.outcome_id).where(scored).group_by(*keys))}
+    same = session.execute(
+        select(*keys, func.count(), func.sum(case((o.success == bo.success, 1), else_=0)))
+        .select_from(t).join(o, o.id == t.outcome_id)
+        .join(bt, and_(bt.campaign_id == t.campaign_id, bt.task == t.task,
+                       bt.policy == t.policy, bt.initial_index == t.initial_index,
+                       bt.condition == base_condition, bt.status == m.DONE))
+        .join(bo, and_(bo.id == bt.outcome_id, bo.success.is_not(None)))
+        .where(scored, t.condition != base_condition).group_by(*keys))
+    out = []
+    for task, cond, level, policy, joined, equal in same:
+        n, distinct = counts.get((task, cond, level, policy), (0, 0))
+        base = next((v for k, v in counts.items()
+                     if (k[0], k[1], k[3]) == (task, base_condition, policy)), (0, 0))
+        if 0 < n == distinct == joined == int(equal or 0) == base[0] == base[1]:
+            out.append((task, cond, level, policy, n))
+    return sorted(out, key=lambda r: (r[0], r[1] or "", r[2] or "", r[3]))
+
+
 class ReportQueries:
     """The store side of a report, bound to one open session: what `report.collect` and
     `regress` call (they see these answers, never the session)."""
@@ -319,3 +352,6 @@ class ReportQueries:
 
     def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
         return latency_calls(self._session, campaign_ids, double_prefix)
+
+    def unchanged_cells(self, campaign_id: int, base_condition: str) -> list[tuple]:
+        return unchanged_cells(self._session, campaign_id, base_condition)
