@@ -42,10 +42,25 @@ def render_table(a: Agreement) -> str:
                      f"sim {c.sim_k}/{c.sim_n} ({c.sim:.0%})  real {c.real_k}/{c.real_n} "
                      f"({c.real:.0%})  diff {c.sim - c.real:+.2f} "
                      f"[{c.diff_ci[0]:+.2f}, {c.diff_ci[1]:+.2f}]")
-    if a.unmatched:
-        lines += ["", "unmatched (on one side only)"]
-    for u in a.unmatched:
-        lines.append(f"  {u.side:<5} {_where(u.task, u.condition, u.level):<32} "
-                     f"{visible(u.policy)}")
+    lines += _unmatched_lines(a)
     lines += [f"note: {visible(n)}" for n in a.notes]
     return "\n".join(lines)
+
+
+def _unmatched_lines(a: Agreement) -> list[str]:
+    """Cells on one side only; a task the other side lacks altogether is one line, not one
+    per cell (a campaign of one table against a whole paper would otherwise list them all)."""
+    if not a.unmatched:
+        return []
+    compared = {c.task for c in a.cells}
+    whole: dict[tuple[str, str], int] = {}
+    lines = ["", "unmatched (on one side only)"]
+    for u in a.unmatched:
+        if u.task not in compared:
+            whole[(u.side, u.task)] = whole.get((u.side, u.task), 0) + 1
+            continue
+        lines.append(f"  {u.side:<5} {_where(u.task, u.condition, u.level):<32} "
+                     f"{visible(u.policy)}")
+    lines += [f"  {side:<5} {visible(task):<32} the whole task ({n} cell-policy pairs)"
+              for (side, task), n in whole.items()]
+    return lines

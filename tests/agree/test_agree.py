@@ -136,7 +136,8 @@ def test_cli_table_against_the_paper(two_campaigns):
     assert "reference evo0-paper" in res.stdout
     # Jenga published 11/20, 13/20, 11/20: sim's 9/10 vs real 55% is listed as a cell
     assert "sim 9/10 (90%)  real 11/20 (55%)" in res.stdout
-    assert "unmatched" in res.stdout and "real  peg_in_hole" in res.stdout
+    assert "unmatched" in res.stdout
+    assert "real  peg_in_hole" in res.stdout and "the whole task (2 cell-policy pairs)" in res.stdout
 
 
 def test_cli_bad_campaign_is_one_line(two_campaigns):
