@@ -18,6 +18,8 @@ from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report
 from evo0_eval.report.tables.spec import protocol_summary, table_info
 from evo0_eval.store.counts import Aggregates, Artifact, CampaignRecord, PolicyCalls
 
+UNCHANGED_MAX_TRIALS = 100_000  # as store.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
+
 ARTIFACT_LINKS = 500
 
 
@@ -63,7 +65,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
     report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
                      f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
-    report.notes += unchanged_notes(source, infos.values())
+    report.notes += unchanged_notes(source, [i for cid, i in infos.items()
+                                             if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS])
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:

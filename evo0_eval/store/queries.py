@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 
 from sqlalchemy import Integer, and_, case, cast, func, or_, select
-from sqlalchemy.orm import Session, aliased
+from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
@@ -309,19 +309,25 @@ def unchanged_cells(session: Session, campaign_id: int,
     so. Two GROUP BYs (per-cell counts, and a join on the base cell's initial conditions),
     never one row per trial."""
     t, o = m.Trial, m.Outcome
-    bt, bo = aliased(m.Trial), aliased(m.Outcome)
     keys = (t.task, t.condition, t.level, t.policy)
     scored = and_(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
     counts = {tuple(row[:4]): (int(row[4]), int(row[5])) for row in session.execute(
         select(*keys, func.count(), func.count(t.initial_index.distinct()))
         .select_from(t).join(o, o.id == t.outcome_id).where(scored).group_by(*keys))}
+    # the base cell's outcomes as a derived table: the join below is then a hash (PostgreSQL)
+    # or automatic-index (SQLite) lookup per trial, not a scan of the base cell per trial
+    # (grouped, so SQLite materialises it instead of flattening it into a nested loop)
+    base = (select(t.task, t.policy, t.initial_index,
+                   func.max(cast(o.success, Integer)).label("s"))
+            .select_from(t).join(o, o.id == t.outcome_id)
+            .where(scored, t.condition == base_condition)
+            .group_by(t.task, t.policy, t.initial_index).subquery())
     same = session.execute(
-        select(*keys, func.count(), func.sum(case((o.success == bo.success, 1), else_=0)))
+        select(*keys, func.count(), func.sum(case((cast(o.success, Integer) == base.c.s, 1),
+                                                  else_=0)))
         .select_from(t).join(o, o.id == t.outcome_id)
-        .join(bt, and_(bt.campaign_id == t.campaign_id, bt.task == t.task,
-                       bt.policy == t.policy, bt.initial_index == t.initial_index,
-                       bt.condition == base_condition, bt.status == m.DONE))
-        .join(bo, and_(bo.id == bt.outcome_id, bo.success.is_not(None)))
+        .join(base, and_(base.c.task == t.task, base.c.policy == t.policy,
+                         base.c.initial_index == t.initial_index))
         .where(scored, t.condition != base_condition).group_by(*keys))
     out = []
     for task, cond, level, policy, joined, equal in same:
