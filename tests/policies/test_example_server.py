@@ -4,6 +4,7 @@ documented contract (keys, dtypes, shapes of the gripper embodiment)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -33,7 +34,7 @@ def server():
     proc = subprocess.Popen([sys.executable, str(REPO / "examples" / "policy_server.py"),
                              "--port", "0", "--show", "--horizon", "4"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
     try:
         first = proc.stdout.readline().strip()
         assert first.startswith("listening on ws://127.0.0.1:"), first + proc.stderr.read()
@@ -44,7 +45,7 @@ def server():
 
 
 def test_sim_campaign_against_the_example_server(tmp_path, server):
-    from tests.sim.conftest import rendering_problem
+    from tests.backends.sim.conftest import rendering_problem
 
     proc, uri = server
     # without headless GL the client sends no images (image_keys=), the rest is the same
