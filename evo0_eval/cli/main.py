@@ -26,6 +26,7 @@ def _register_commands() -> None:
     from evo0_eval.cli import report_cmds
     report_cmds.register(app)
     from evo0_eval.cli import stats_cmds; stats_cmds.register(app)  # noqa: E702
+    from evo0_eval.cli import serve_cmds; serve_cmds.register(app)  # noqa: E702
     # Other command groups register here, one line each.
 
 

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 from datetime import UTC, datetime
 
 from pydantic import ValidationError
-from sqlalchemy import func, select, text
+from sqlalchemy import func, select, text, update
 from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
@@ -153,6 +153,8 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
     `protocol` is the campaign's parsed protocol when the caller holds it (stage names)."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
+    if kind == "score":
+        _claim_pending(session, trial)
     version = (session.scalar(select(func.max(m.Outcome.version)).where(
         m.Outcome.trial_id == trial.id)) or 0) + 1
     row = m.Outcome(
@@ -179,6 +181,21 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
             "score": outcome.score, "stages": list(outcome.stages or []), "reason": reason})
     session.commit()
     return row
+
+
+def _claim_pending(session: Session, trial: m.Trial) -> None:
+    """Inside the write's transaction: a first score needs a trial that is still pending
+    in the database (a double tap, a replayed POST or a second face of the campaign may
+    have scored or invalidated it meanwhile); the guarded UPDATE makes that atomic."""
+    res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
+                                                 m.Trial.status == m.PENDING)
+                          .values(status=m.DONE).execution_options(synchronize_session=False))
+    if res.rowcount == 1:
+        return
+    session.rollback()
+    now = session.scalar(select(m.Trial.status).where(m.Trial.id == trial.id))
+    raise UserError(f"trial {trial.id} is {now}, not pending: it was scored or invalidated "
+                    f"meanwhile; nothing was written")
 
 
 def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,

@@ -1,0 +1,61 @@
+"""serve: the web console and REST API for a campaign (FastAPI is imported only here)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
+
+
+def serve(
+    protocol: Annotated[str | None, typer.Argument(help="Protocol YAML (its campaign is created or resumed).", show_default=False)] = None,
+    campaign: Annotated[int | None, typer.Option("--campaign", help="Serve this campaign id instead of a protocol's.")] = None,
+    db: DbOption = None,
+    host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(min=1, max=65535, help="Port to listen on.")] = 8765,
+    lan: Annotated[bool, typer.Option("--lan", help="Bind 0.0.0.0 behind a random token; prints the URL and a QR code.")] = False,
+    operator: Annotated[str | None, typer.Option(help="Who is scoring (default: login name).")] = None,
+    allow_include_outside: AllowIncludeOutsideOption = False,
+) -> None:
+    """Score a campaign from a phone, tablet or script: web console, dashboard, REST API."""
+    from evo0_eval.errors import UserError
+
+    if (protocol is None) == (campaign is None):
+        raise UserError("give a PROTOCOL or --campaign ID (one of them)", location="serve")
+    try:
+        import fastapi  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as exc:
+        raise UserError(f"the web console needs the 'web' extra ({exc.name} is missing): "
+                        f"pip install 'evo0-eval[web]'") from None
+    from evo0_eval.cli.run_cmds import _login
+    from evo0_eval.store.db import open_store
+    from evo0_eval.web.serve import serve as run_server
+
+    who = operator or _login()
+    store = open_store(db, create=protocol is not None)
+    if protocol is not None:
+        from pathlib import Path
+
+        from evo0_eval.campaign import open_campaign
+        from evo0_eval.cli.protocol_cmds import load_checked
+
+        loaded = load_checked(Path(protocol), allow_include_outside=allow_include_outside)
+        camp = open_campaign(store, loaded, backend_name="operator", operator=who)
+        if camp.created:
+            typer.echo(f"Campaign {camp.id} created: {loaded.protocol.name} "
+                       f"v{camp.row.protocol_version}, seed {camp.seed}, {camp.pending} trials.")
+        campaign_id = camp.id
+    else:
+        from evo0_eval.store import repo
+
+        with store.session() as s:
+            campaign_id = repo.get_campaign(s, campaign).id
+    run_server(store, campaign_id, who, host="0.0.0.0" if lan else host, port=port, lan=lan,
+               echo=typer.echo)
+
+
+def register(app: typer.Typer) -> None:
+    app.command()(serve)

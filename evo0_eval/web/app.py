@@ -1,0 +1,53 @@
+"""The FastAPI application: pages, REST API, static files (vendored htmx, our CSS and JS;
+nothing is fetched from elsewhere), and the error handlers that keep every error one line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from evo0_eval import __version__
+from evo0_eval.errors import UserError
+from evo0_eval.web import api, pages, security
+from evo0_eval.web.service import ConsoleService, NotFound
+
+STATIC = Path(__file__).with_name("static")
+
+
+def create_app(service: ConsoleService, *, token: str | None = None) -> FastAPI:
+    """The console for `service`'s campaign; with `token`, every request must carry it."""
+    app = FastAPI(title="evo0-eval console", version=__version__,
+                  openapi_url="/api/v1/openapi.json", docs_url=None, redoc_url=None,
+                  description="Score a campaign's trials from a script or a robot runtime. "
+                              "Blinded: no response names a policy.")
+    guard = security.Guard(token)
+    app.state.service = service
+    app.state.guard = guard
+    app.mount("/static", StaticFiles(directory=str(STATIC)), name="static")
+    app.include_router(api.router(service))
+    app.include_router(pages.router(service, guard))
+    _handlers(app)
+    security.install(app, guard)
+    return app
+
+
+def _handlers(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError):
+        err = exc.errors()[0] if exc.errors() else {"loc": (), "msg": "invalid request"}
+        where = ".".join(str(p) for p in err.get("loc", ())[1:]) or "body"
+        return JSONResponse({"detail": f"{where}: {err.get('msg', 'invalid')}"}, status_code=422)
+
+    @app.exception_handler(UserError)
+    async def _user(request: Request, exc: UserError):
+        status = 404 if isinstance(exc, NotFound) else 409
+        if request.url.path.startswith("/api/"):
+            return JSONResponse({"detail": str(exc).splitlines()[0]}, status_code=status)
+        from html import escape
+
+        return HTMLResponse(f"<!doctype html><title>{status}</title><p>{escape(str(exc))}</p>"
+                            f"<p><a href=\"/\">Back to the console</a></p>", status_code=status)

@@ -1,0 +1,98 @@
+"""Access token (--lan), per-session CSRF tokens and the response headers.
+
+- With a token, every request must carry it: `?token=` once (it is moved into an HttpOnly
+  SameSite=Strict cookie and the URL is redirected without it), the cookie after that, or
+  `Authorization: Bearer TOKEN` for scripts. Anything else is 401.
+- Every browser gets a random session id cookie; a form's CSRF token is an HMAC of it under
+  the server's secret, so a page from elsewhere cannot forge one. The JSON API accepts only
+  `application/json` bodies, which a cross-site form cannot send without a CORS preflight,
+  and this server answers no preflight.
+- Every response carries a strict Content-Security-Policy (`default-src 'self'`, no inline
+  script or style), so the page makes no request outside this server.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+from urllib.parse import urlencode
+
+SESSION_COOKIE = "evo0_sid"
+TOKEN_COOKIE = "evo0_token"
+CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+       "connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
+       "frame-ancestors 'none'")
+HEADERS = {
+    "content-security-policy": CSP,
+    "x-content-type-options": "nosniff",
+    "referrer-policy": "no-referrer",  # the token must never leave in a Referer
+    "x-frame-options": "DENY",
+    "cache-control": "no-store",
+}
+
+
+class Guard:
+    """The server's secrets: the optional access token and the CSRF key."""
+
+    def __init__(self, token: str | None = None):
+        self.token = token
+        self._key = secrets.token_bytes(32)
+
+    def csrf_for(self, sid: str) -> str:
+        return hmac.new(self._key, sid.encode(), hashlib.sha256).hexdigest()
+
+    def csrf_ok(self, sid: str | None, supplied: str | None) -> bool:
+        return bool(sid and supplied) and hmac.compare_digest(self.csrf_for(sid), supplied)
+
+    def token_ok(self, supplied: str | None) -> bool:
+        return self.token is None or (bool(supplied) and
+                                      hmac.compare_digest(self.token, supplied))
+
+
+def bearer(header: str | None) -> str | None:
+    if header and header.lower().startswith("bearer "):
+        return header[7:].strip()
+    return None
+
+
+def install(app, guard: Guard) -> None:
+    """Add the token check, session cookie and headers to every response of `app`."""
+    from starlette.responses import PlainTextResponse, RedirectResponse
+
+    @app.middleware("http")
+    async def _guard(request, call_next):
+        query_token = request.query_params.get("token")
+        supplied = (bearer(request.headers.get("authorization")) or query_token
+                    or request.cookies.get(TOKEN_COOKIE))
+        if not guard.token_ok(supplied):
+            resp = PlainTextResponse("401: this console needs its access token; open the URL "
+                                     "that `evo0-eval serve --lan` printed", status_code=401)
+            return _headers(resp)
+        if query_token is not None and request.method == "GET":
+            rest = [(k, v) for k, v in request.query_params.multi_items() if k != "token"]
+            resp = RedirectResponse(request.url.path + ("?" + urlencode(rest) if rest else ""),
+                                    status_code=303)
+            _set_token(resp, guard)
+            return _headers(resp)
+        sid = request.cookies.get(SESSION_COOKIE)
+        new_sid = None if sid else secrets.token_urlsafe(24)
+        request.state.sid = sid or new_sid
+        request.state.csrf = guard.csrf_for(request.state.sid)
+        resp = await call_next(request)
+        if new_sid:
+            resp.set_cookie(SESSION_COOKIE, new_sid, httponly=True, samesite="strict")
+        if query_token is not None:
+            _set_token(resp, guard)
+        return _headers(resp)
+
+
+def _set_token(resp, guard: Guard) -> None:
+    if guard.token is not None:
+        resp.set_cookie(TOKEN_COOKIE, guard.token, httponly=True, samesite="strict")
+
+
+def _headers(resp):
+    for k, v in HEADERS.items():
+        resp.headers.setdefault(k, v)
+    return resp

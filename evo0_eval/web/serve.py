@@ -1,0 +1,85 @@
+"""Run the console: take the campaign's lease (the same one `run` takes, so a terminal
+session and a console never hold one campaign at once), build the app and serve it until
+Ctrl-C; with `lan`, bind every interface behind a random token, printed as a URL and a QR."""
+
+from __future__ import annotations
+
+import secrets
+import socket
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from evo0_eval.store.db import Store
+
+
+@dataclass
+class Console:
+    app: object
+    service: object
+    lease: object
+    token: str | None
+
+
+def holder_name(operator: str) -> str:
+    return f"web console ({operator})"
+
+
+def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = False) -> Console:
+    """Take the lease (a UserError names the holder) and build the app; the caller enters
+    `console.lease` (heartbeat) for as long as it serves."""
+    from evo0_eval.store import locks
+    from evo0_eval.web.app import create_app
+    from evo0_eval.web.service import ConsoleService
+
+    with store.session() as s:
+        lease = locks.acquire(s, campaign_id, holder=holder_name(operator))
+    try:
+        service = ConsoleService(store, campaign_id, operator, lease)
+        token = secrets.token_urlsafe(24) if lan else None
+        return Console(create_app(service, token=token), service, lease, token)
+    except BaseException:
+        lease.release()
+        raise
+
+
+def lan_address() -> str:
+    """This machine's address on its LAN (a UDP socket's route choice; nothing is sent)."""
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.connect(("10.255.255.255", 1))
+            return s.getsockname()[0]
+    except OSError:
+        return socket.gethostname()
+
+
+def console_url(host: str, port: int, token: str | None) -> str:
+    shown = lan_address() if host in ("0.0.0.0", "::") else host
+    return f"http://{shown}:{port}/" + (f"?token={token}" if token else "")
+
+
+def print_qr(url: str, out=None) -> None:
+    import qrcode
+
+    qr = qrcode.QRCode(border=1)
+    qr.add_data(url)
+    qr.make(fit=True)
+    qr.print_ascii(out=out or sys.stdout, invert=True)
+
+
+def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int, lan: bool,
+          echo: Callable[[str], None] = print) -> None:
+    import uvicorn
+
+    console = open_console(store, campaign_id, operator, lan=lan)
+    with console.lease:
+        url = console_url(host, port, console.token)
+        status = console.service.status()
+        state = "finished" if status["finished"] else f"{status['pending']} pending"
+        echo(f"Console for campaign {campaign_id} ({console.service.name}, {state}) at {url}")
+        if console.token:
+            echo("Open it on the phone or tablet on this network (scan the code):")
+            print_qr(url)
+        echo("Ctrl-C stops the console; every saved trial is stored.")
+        uvicorn.run(console.app, host=host, port=port, log_level="warning",
+                    server_header=False, date_header=False)

@@ -1,0 +1,174 @@
+"""The console's backend: one campaign, one lease, one operator, shared by the pages and the
+REST API. Every write goes through store/repo.py with the lease, under a process-wide lock,
+so a double tap or a replayed POST (same submission key) stores one outcome and returns it."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import Protocol
+from evo0_eval.scoring import Outcome
+from evo0_eval.store import console as cq
+from evo0_eval.store import models as m
+from evo0_eval.store import repo, summary
+from evo0_eval.store.db import Store
+from evo0_eval.web import model
+
+
+class NotFound(UserError):
+    """No such trial in this campaign (404)."""
+
+
+class Conflict(UserError):
+    """The trial is not pending, the lease was lost, nothing to undo (409)."""
+
+
+@dataclass
+class Saved:
+    outcome: dict
+    replay: bool
+
+
+class ConsoleService:
+    def __init__(self, store: Store, campaign_id: int, operator: str, lease=None):
+        self.store = store
+        self.campaign_id = campaign_id
+        self.operator = operator
+        self.lease = lease
+        self._write = threading.Lock()
+        with store.session() as s:
+            camp = repo.get_campaign(s, campaign_id)
+            self.protocol: Protocol = repo.campaign_protocol(camp)
+            self.name = f"{camp.protocol_name} v{camp.protocol_version}"
+
+    @property
+    def blinded(self) -> bool:
+        return bool(self.protocol.blinding)
+
+    # -- reads ---------------------------------------------------------------------------
+    def status(self) -> dict:
+        with self.store.session() as s:
+            return summary.campaign_status(s, self.campaign_id)
+
+    def next_view(self, *, page: bool = False) -> dict | None:
+        """The trial to run now (the started one, else the first pending), as the API shows
+        it; with `page`, also progress, start time, the unblinded policy and a pre-fill."""
+        with self.store.session() as s:
+            trial = repo.current_trial(s, self.campaign_id) or repo.next_pending(s, self.campaign_id)
+            if trial is None:
+                return None
+            view = model.trial_view(self.protocol, trial)
+            if page:
+                view.update(self._page_extras(s, trial))
+            return view
+
+    def _page_extras(self, s, trial: m.Trial) -> dict:
+        total, cell = summary.progress(s, self.campaign_id, (trial.task, trial.condition, trial.level))
+        running = repo.current_trial(s, self.campaign_id)
+        started = cq.started_at(s, trial.id) if running is not None and running.id == trial.id else None
+        prev = cq.latest_outcome(s, trial.id)
+        spec = model.cell_of(self.protocol, trial).score
+        return {
+            "progress": {"done": total[m.DONE], "valid": total[m.DONE] + total[m.PENDING],
+                         "invalid": total[m.INVALID], "cell_done": cell[m.DONE],
+                         "cell_valid": cell[m.DONE] + cell[m.PENDING]},
+            "started_at": started.isoformat() + "Z" if started else None,
+            "policy": None if self.blinded else trial.policy,
+            "previous": (model.outcome_json(self.protocol, trial, prev) if prev else None),
+            "prefill": model.prefill(spec, model.as_outcome(prev) if prev else None),
+            "spec": spec,
+        }
+
+    def stored(self, trial_id: int) -> dict | None:
+        """The trial's current outcome as JSON (the page's "saved" echo)."""
+        with self.store.session() as s:
+            trial = self._trial(s, trial_id)
+            return model.outcome_json(self.protocol, trial, trial.outcome) if trial.outcome else None
+
+    def trial_brief(self, trial_id: int) -> dict:
+        with self.store.session() as s:
+            t = self._trial(s, trial_id)
+            return {"trial": t.id, "code": t.code, "status": t.status,
+                    "reason": t.invalid_reason}
+
+    def spec_for(self, trial_id: int):
+        with self.store.session() as s:
+            return model.cell_of(self.protocol, self._trial(s, trial_id)).score
+
+    # -- writes --------------------------------------------------------------------------
+    def start(self, trial_id: int) -> None:
+        with self._write, self.store.session() as s:
+            trial = self._trial(s, trial_id)
+            self._call(lambda: repo.start_trial(s, trial, self.operator, lease=self.lease))
+
+    def record(self, trial_id: int, fields: Outcome, key: str | None,
+               duration_s: float | None) -> Saved:
+        """Store the first outcome of a pending trial; the same `key` again returns what the
+        first submission stored (200, one outcome), a different one on a scored trial is 409."""
+        with self._write, self.store.session() as s:
+            trial = self._trial(s, trial_id)
+            if key and (prior := cq.outcome_with_key(s, trial.id, key)) is not None:
+                return Saved(model.outcome_json(self.protocol, trial, prior), True)
+            if trial.status != m.PENDING:
+                raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
+                               f"nothing was stored")
+            running = repo.current_trial(s, self.campaign_id)
+            started = cq.started_at(s, trial.id) if running is not None and running.id == trial.id else None
+            ended = repo.utcnow()
+            if duration_s is None and started is not None:
+                duration_s = round((ended - started).total_seconds(), 3)
+            extra = {k: v for k, v in (("key", key), ("duration_s", duration_s)) if v is not None}
+            outcome = Outcome(success=fields.success, score=fields.score, stages=fields.stages,
+                              tags=fields.tags, notes=fields.notes, extra=extra)
+            row = self._call(lambda: repo.record_outcome(
+                s, trial, outcome, self.operator, started, ended, lease=self.lease,
+                protocol=self.protocol))
+            self._finish(s)
+            return Saved(model.outcome_json(self.protocol, trial, row), False)
+
+    def invalidate(self, trial_id: int, reason: str) -> dict:
+        reason = reason.strip()
+        if not reason:
+            raise model.ScoreError("say why the trial is invalid (e.g. gripper fault)")
+        with self._write, self.store.session() as s:
+            trial = self._trial(s, trial_id)
+            if trial.status != m.PENDING:
+                raise Conflict(f"trial {trial.id} is {trial.status}; only a pending trial "
+                               f"can be marked invalid")
+            repl = self._call(lambda: repo.invalidate(s, trial, reason[:500], self.operator,
+                                                      lease=self.lease))
+            return {"trial": trial.id, "code": trial.code, "status": m.INVALID,
+                    "reason": reason[:500], "replacement": repl.id}
+
+    def undo(self) -> dict:
+        """Send the last scored trial back to pending; returns it with its previous answers."""
+        with self._write, self.store.session() as s:
+            trial = self._call(lambda: repo.undo_last(s, self.campaign_id, self.operator,
+                                                      lease=self.lease))
+            if trial is None:
+                raise Conflict("nothing to undo yet")
+            prev = cq.latest_outcome(s, trial.id)
+            return {"trial": trial.id, "code": trial.code, "status": trial.status,
+                    "previous": model.outcome_json(self.protocol, trial, prev) if prev else None}
+
+    def _finish(self, s) -> None:
+        camp = repo.get_campaign(s, self.campaign_id)
+        self._call(lambda: repo.mark_finished(s, camp, self.operator, lease=self.lease))
+
+    def _trial(self, s, trial_id: int) -> m.Trial:
+        trial = s.get(m.Trial, trial_id)
+        if trial is None or trial.campaign_id != self.campaign_id:
+            raise NotFound(f"no trial {trial_id} in campaign {self.campaign_id}")
+        return trial
+
+    @staticmethod
+    def _call(write):
+        """A repo write; its refusal (lost lease, trial no longer pending) is a Conflict."""
+        try:
+            return write()
+        except UserError as exc:
+            if isinstance(exc, Conflict | NotFound):
+                raise
+            raise Conflict(str(exc)) from None

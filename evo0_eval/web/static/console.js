@@ -1,0 +1,82 @@
+// The console's only script (no inline script: the CSP forbids it). Timer, stage order,
+// keyboard shortcuts and double-submit protection; every page works without it too.
+(function () {
+  "use strict";
+  var clock = document.getElementById("clock");
+  var stop = document.getElementById("stop");
+  var duration = document.getElementById("duration_s");
+  var timer = null;
+
+  function elapsed() {
+    return Math.max(0, (Date.now() - Date.parse(clock.dataset.started)) / 1000);
+  }
+  function show(s) {
+    var m = Math.floor(s / 60), r = Math.floor(s % 60);
+    clock.textContent = m + ":" + (r < 10 ? "0" : "") + r;
+  }
+  if (clock) {
+    show(elapsed());
+    timer = setInterval(function () { show(elapsed()); }, 250);
+  }
+  function stopTimer() {
+    if (!clock || timer === null) return;
+    clearInterval(timer);
+    timer = null;
+    var s = elapsed();
+    show(s);
+    if (duration) duration.value = s.toFixed(3);
+    if (stop) { stop.textContent = "Stopped"; stop.disabled = true; }
+  }
+  if (stop) stop.addEventListener("click", stopTimer);
+
+  // Stages in order: after a failed stage the later ones are recorded n without asking.
+  var stages = Array.prototype.slice.call(document.querySelectorAll("fieldset.stage"));
+  function applyStages() {
+    var failed = false;
+    stages.forEach(function (fs) {
+      fs.classList.toggle("off", failed);
+      fs.querySelectorAll("input").forEach(function (i) { i.disabled = failed; });
+      var no = fs.querySelector("input[value=n]");
+      if (!failed && no && no.checked) failed = true;
+    });
+  }
+  stages.forEach(function (fs) { fs.addEventListener("change", applyStages); });
+  applyStages();
+
+  var score = document.getElementById("score-form");
+  if (score) score.addEventListener("submit", function () {
+    if (timer !== null) stopTimer();
+    var b = document.getElementById("save");
+    setTimeout(function () { if (b) b.disabled = true; }, 0);  // a double tap posts once
+  });
+
+  function pick(name, value) {
+    var el = document.querySelector("input[name='" + name + "'][value='" + value + "']");
+    if (el && !el.disabled) { el.checked = true; el.dispatchEvent(new Event("change", {bubbles: true})); }
+    return !!el;
+  }
+  function firstOpenStage() {
+    for (var i = 0; i < stages.length; i++) {
+      if (!stages[i].classList.contains("off") && !stages[i].querySelector("input:checked")) return stages[i];
+    }
+    return null;
+  }
+  document.addEventListener("keydown", function (e) {
+    var t = e.target;
+    if (e.ctrlKey || e.metaKey || e.altKey) return;
+    if (t && (t.tagName === "TEXTAREA" || (t.tagName === "INPUT" && t.type === "text"))) return;
+    var k = e.key.toLowerCase();
+    var startForm = document.getElementById("start-form");
+    if (k === "s") { if (startForm) startForm.requestSubmit(); else stopTimer(); e.preventDefault(); return; }
+    if (k === "u") { var u = document.getElementById("undo-form"); if (u) u.requestSubmit(); e.preventDefault(); return; }
+    if (k === "i") { var r = document.getElementById("reason"); if (r) { r.focus(); e.preventDefault(); } return; }
+    if (k === "y" || k === "n") {
+      if (!pick("success", k)) { var fs = firstOpenStage(); if (fs) pick(fs.querySelector("input").name, k); }
+      e.preventDefault(); return;
+    }
+    if (/^[0-9]$/.test(k)) { pick("score", k); e.preventDefault(); return; }
+    if (k === "enter" && score && (t === document.body || (t.form === score && t.tagName === "INPUT"))) {
+      score.requestSubmit(); e.preventDefault();
+    }
+  });
+})();
