@@ -65,7 +65,7 @@ PY="$VENV/bin/python"
 stamp="$VENV/.evo0-eval-installed"
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q evo0-eval >/dev/null 2>&1; then
-  "$PY" -m pip install -q -e ".[sim,remote,torch,dev]"
+  "$PY" -m pip install -q -e ".[sim,remote,torch,web,dev]"
   echo "$want" >"$stamp"
 fi
 # The Panda embodiment's assets (MuJoCo Menagerie's Panda + Robotiq 2F-85, Apache-2.0/BSD-2).
