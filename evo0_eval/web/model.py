@@ -62,8 +62,9 @@ def api_score(spec: ScoreSpec, outcome: Outcome | m.Outcome) -> Any:
     return bool(outcome.success)
 
 
-def as_outcome(row: m.Outcome) -> Outcome:
-    stages = tuple(s.passed for s in row.stages) if row.stages else None
+def as_outcome(row: m.Outcome, kind: str = "stages") -> Outcome:
+    """The stored row as an Outcome; its stage rows are read only for a staged score."""
+    stages = tuple(s.passed for s in row.stages) if kind == "stages" and row.stages else None
     return Outcome(success=row.success, score=row.score, stages=stages,
                    tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
 
@@ -71,7 +72,7 @@ def as_outcome(row: m.Outcome) -> Outcome:
 def outcome_json(protocol: Protocol, trial: m.Trial, row: m.Outcome) -> dict:
     """A stored outcome as the API returns it (and the page's "saved" echo shows it)."""
     spec = cell_of(protocol, trial).score
-    out = as_outcome(row)
+    out = as_outcome(row, spec.kind)
     extra = out.extra
     return {"trial": trial.id, "code": trial.code, "version": row.version, "kind": spec.kind,
             "score": api_score(spec, out), "summary": describe_score(spec, out),

@@ -81,23 +81,26 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
         form = await checked_form(request)
         if form is None:
             return forbidden(request)
+        return await run_in_threadpool(score_by_form, request, trial, form)
+
+    def score_by_form(request: Request, trial: int, form):
+        """Parse and store in one worker-thread hop; a bad answer re-renders the page with
+        the answers kept (422), a trial scored meanwhile shows the current one (409)."""
         try:
-            spec = await run_in_threadpool(service.spec_for, trial)
+            spec = service.spec_for(trial)
             fields = model.parse_form_score(spec, form)
             tags = model.parse_tag_list(list(service.protocol.failure_tags), form.getlist("tags"))
             notes = model.parse_notes(str(form.get("notes") or ""))
             duration = model.parse_duration(form.get("duration_s"))
         except ScoreError as exc:
             values = {k: form.get(k) for k in form.keys()} | {"tags": form.getlist("tags")}
-            return await run_in_threadpool(lambda: trial_page(request, 422, error=str(exc),
-                                                              values=values))
+            return trial_page(request, 422, error=str(exc), values=values)
         fields = model.Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                                tags=tags, notes=notes)
         try:
-            await run_in_threadpool(service.record, trial, fields,
-                                    str(form.get("key") or "") or None, duration)
+            service.record(trial, fields, str(form.get("key") or "") or None, duration)
         except Conflict as exc:
-            return await run_in_threadpool(lambda: trial_page(request, 409, error=str(exc)))
+            return trial_page(request, 409, error=str(exc))
         return _home(saved=trial)
 
     @pages.post("/trials/{trial}/invalid")

@@ -57,39 +57,73 @@ def bearer(header: str | None) -> str | None:
 
 
 def install(app, guard: Guard) -> None:
-    """Add the token check, session cookie and headers to every response of `app`."""
-    from starlette.responses import PlainTextResponse, RedirectResponse
+    """Add the token check, session cookie and headers to every response of `app` (a plain
+    ASGI middleware: no per-request task or body buffering)."""
+    app.add_middleware(GuardMiddleware, guard=guard)
 
-    @app.middleware("http")
-    async def _guard(request, call_next):
+
+class GuardMiddleware:
+    def __init__(self, app, guard: Guard):
+        self.app = app
+        self.guard = guard
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        from starlette.datastructures import MutableHeaders
+        from starlette.requests import Request
+
+        request = Request(scope)
         query_token = request.query_params.get("token")
         supplied = (bearer(request.headers.get("authorization")) or query_token
                     or request.cookies.get(TOKEN_COOKIE))
-        if not guard.token_ok(supplied):
-            resp = PlainTextResponse("401: this console needs its access token; open the URL "
-                                     "that `evo0-eval serve --lan` printed", status_code=401)
-            return _headers(resp)
+        if not self.guard.token_ok(supplied):
+            return await _denied()(scope, receive, send)
         if query_token is not None and request.method == "GET":
-            rest = [(k, v) for k, v in request.query_params.multi_items() if k != "token"]
-            resp = RedirectResponse(request.url.path + ("?" + urlencode(rest) if rest else ""),
-                                    status_code=303)
-            _set_token(resp, guard)
-            return _headers(resp)
+            return await _strip_token(request, self.guard)(scope, receive, send)
         sid = request.cookies.get(SESSION_COOKIE)
-        new_sid = None if sid else secrets.token_urlsafe(24)
-        request.state.sid = sid or new_sid
-        request.state.csrf = guard.csrf_for(request.state.sid)
-        resp = await call_next(request)
-        if new_sid:
-            resp.set_cookie(SESSION_COOKIE, new_sid, httponly=True, samesite="strict")
-        if query_token is not None:
-            _set_token(resp, guard)
-        return _headers(resp)
+        cookies = []
+        if not sid:
+            sid = secrets.token_urlsafe(24)
+            cookies.append(_cookie(SESSION_COOKIE, sid))
+        if query_token is not None and self.guard.token is not None:
+            cookies.append(_cookie(TOKEN_COOKIE, self.guard.token))
+        state = scope.setdefault("state", {})
+        state["sid"], state["csrf"] = sid, self.guard.csrf_for(sid)
+
+        async def send_with_headers(message):
+            if message["type"] == "http.response.start":
+                headers = MutableHeaders(scope=message)
+                for k, v in HEADERS.items():
+                    if k not in headers:
+                        headers[k] = v
+                for c in cookies:
+                    headers.append("set-cookie", c)
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)
 
 
-def _set_token(resp, guard: Guard) -> None:
-    if guard.token is not None:
-        resp.set_cookie(TOKEN_COOKIE, guard.token, httponly=True, samesite="strict")
+def _cookie(name: str, value: str) -> str:
+    return f"{name}={value}; HttpOnly; Path=/; SameSite=strict"
+
+
+def _denied():
+    from starlette.responses import PlainTextResponse
+
+    return _headers(PlainTextResponse("401: this console needs its access token; open the URL "
+                                      "that `evo0-eval serve --lan` printed", status_code=401))
+
+
+def _strip_token(request, guard: Guard):
+    """`?token=` once: answer with the cookie and the same URL without the token."""
+    from starlette.responses import RedirectResponse
+
+    rest = [(k, v) for k, v in request.query_params.multi_items() if k != "token"]
+    resp = RedirectResponse(request.url.path + ("?" + urlencode(rest) if rest else ""),
+                            status_code=303)
+    resp.headers.append("set-cookie", _cookie(TOKEN_COOKIE, guard.token))
+    return _headers(resp)
 
 
 def _headers(resp):

@@ -56,18 +56,18 @@ class ConsoleService:
         """The trial to run now (the started one, else the first pending), as the API shows
         it; with `page`, also progress, start time, the unblinded policy and a pre-fill."""
         with self.store.session() as s:
-            trial = repo.current_trial(s, self.campaign_id) or repo.next_pending(s, self.campaign_id)
+            running = cq.running_trial(s, self.campaign_id)
+            trial = running or repo.next_pending(s, self.campaign_id)
             if trial is None:
                 return None
             view = model.trial_view(self.protocol, trial)
             if page:
-                view.update(self._page_extras(s, trial))
+                view.update(self._page_extras(s, trial, running is not None))
             return view
 
-    def _page_extras(self, s, trial: m.Trial) -> dict:
+    def _page_extras(self, s, trial: m.Trial, running: bool) -> dict:
         total, cell = summary.progress(s, self.campaign_id, (trial.task, trial.condition, trial.level))
-        running = repo.current_trial(s, self.campaign_id)
-        started = cq.started_at(s, trial.id) if running is not None and running.id == trial.id else None
+        started = cq.running_since(s, self.campaign_id, trial.id) if running else None
         prev = cq.latest_outcome(s, trial.id)
         spec = model.cell_of(self.protocol, trial).score
         return {
@@ -77,7 +77,7 @@ class ConsoleService:
             "started_at": started.isoformat() + "Z" if started else None,
             "policy": None if self.blinded else trial.policy,
             "previous": (model.outcome_json(self.protocol, trial, prev) if prev else None),
-            "prefill": model.prefill(spec, model.as_outcome(prev) if prev else None),
+            "prefill": model.prefill(spec, model.as_outcome(prev, spec.kind) if prev else None),
             "spec": spec,
         }
 
@@ -114,8 +114,7 @@ class ConsoleService:
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
                                f"nothing was stored")
-            running = repo.current_trial(s, self.campaign_id)
-            started = cq.started_at(s, trial.id) if running is not None and running.id == trial.id else None
+            started = cq.running_since(s, self.campaign_id, trial.id)
             ended = repo.utcnow()
             if duration_s is None and started is not None:
                 duration_s = round((ended - started).total_seconds(), 3)

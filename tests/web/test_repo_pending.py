@@ -34,3 +34,28 @@ def test_a_stale_session_cannot_score_a_trial_twice(tmp_path):
         # an amendment of a scored trial is still a new version
         repo.amend(a, a.get(m.Trial, stale.id), spec_ok, "typo", "a")
         assert a.get(m.Trial, stale.id).outcome.version == 2
+
+
+def test_running_trial_agrees_with_repo_current_trial(tmp_path):
+    from evo0_eval.store import console as cq
+
+    store = open_store(str(tmp_path / "t.db"))
+    camp = open_campaign(store, load_protocol(write(tmp_path / "s.yaml", SMALL)))
+    with store.session() as s:
+        def same():
+            a, b = cq.running_trial(s, camp.id), repo.current_trial(s, camp.id)
+            assert (a and a.id) == (b and b.id)
+            return a
+        assert same() is None
+        first, second = repo.pending_trials(s, camp.id)[:2]
+        repo.start_trial(s, first, "op")
+        assert same().id == first.id
+        repo.start_trial(s, second, "op")
+        assert same().id == second.id
+        repo.invalidate(s, second, "fault", "op")
+        assert same() is None
+        repo.start_trial(s, first, "op")
+        assert same().id == first.id
+        assert cq.running_since(s, camp.id, first.id) is not None
+        repo.undo_last(s, camp.id, "op")  # nothing scored yet: an undo of nothing is no event
+        assert same().id == first.id
