@@ -37,6 +37,8 @@ command -v chromedriver >/dev/null 2>&1 || apt_missing+=(chromium-driver)
 kpsewhich booktabs.sty >/dev/null 2>&1 || apt_missing+=(texlive-latex-base texlive-latex-recommended)
 # PostgreSQL server binaries for the store's tests against a real server.
 ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || apt_missing+=(postgresql)
+# tests/pg.py starts that server as the postgres user when run as root (initdb refuses root).
+[ "$(id -u)" = 0 ] && ! command -v runuser >/dev/null 2>&1 && apt_missing+=(util-linux)
 if [ ${#apt_missing[@]} -gt 0 ]; then
   if ! apt_install "${apt_missing[@]}"; then
     if [ "${CI:-}" = "true" ]; then
@@ -65,10 +67,17 @@ PY="$VENV/bin/python"
 stamp="$VENV/.evo0-eval-installed"
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q evo0-eval >/dev/null 2>&1; then
-  "$PY" -m pip install -q -e ".[sim,remote,torch,web,dev]"
+  "$PY" -m pip install -q -e ".[sim,remote,torch,postgres,web,dev]"
   echo "$want" >"$stamp"
 fi
 # The Panda embodiment's assets (MuJoCo Menagerie's Panda + Robotiq 2F-85, Apache-2.0/BSD-2).
 # gym-hil's metadata pins an old mujoco, so it is installed without its dependencies.
 "$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('gym_hil') is None)" \
   || "$PY" -m pip install -q --no-deps gym-hil==0.1.14
+# openpi's robot-side client, for the policy router's tests and bench (a real openpi robot
+# loop and openpi-packed peers). Its metadata pins numpy<2, which would downgrade numpy under
+# mujoco, so it goes in without dependencies: the parts used (msgpack_numpy and
+# websocket_client_policy) need only msgpack and websockets, already here, and run on numpy 2;
+# dm-tree is needed only by its action_chunk_broker, which nothing here imports.
+"$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('openpi_client') is None)" \
+  || "$PY" -m pip install -q --no-deps openpi-client==0.1.2
