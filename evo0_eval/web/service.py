@@ -12,7 +12,7 @@ from evo0_eval.protocol.schema import Protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import console as cq
 from evo0_eval.store import models as m
-from evo0_eval.store import repo, summary
+from evo0_eval.store import queries, repo, summary
 from evo0_eval.store.db import Store
 from evo0_eval.web import model
 
@@ -76,6 +76,7 @@ class ConsoleService:
                          "cell_valid": cell[m.DONE] + cell[m.PENDING]},
             "started_at": started.isoformat() + "Z" if started else None,
             "policy": None if self.blinded else trial.policy,
+            "fault": queries.route_fault(s, self.campaign_id, trial.id),
             "previous": (model.outcome_json(self.protocol, trial, prev) if prev else None),
             "prefill": model.prefill(spec, model.as_outcome(prev, spec.kind) if prev else None),
             "spec": spec,
@@ -114,6 +115,7 @@ class ConsoleService:
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
                                f"nothing was stored")
+            self._refuse_faulted(s, trial)
             started = cq.running_since(s, self.campaign_id, trial.id)
             ended = repo.utcnow()
             if duration_s is None and started is not None:
@@ -151,6 +153,18 @@ class ConsoleService:
             prev = cq.latest_outcome(s, trial.id)
             return {"trial": trial.id, "code": trial.code, "status": trial.status,
                     "previous": model.outcome_json(self.protocol, trial, prev) if prev else None}
+
+    def _refuse_faulted(self, s, trial: m.Trial) -> None:
+        """As the terminal session does: a trial whose policy server failed during it (as
+        `evo0-eval route` recorded) is not a policy failure; it is invalidated, not scored."""
+        fault = queries.route_fault(s, self.campaign_id, trial.id)
+        if not fault:
+            return
+        reason = f"the policy server failed during this trial: {fault}"
+        repl = self._call(lambda: repo.invalidate(s, trial, reason[:500], self.operator,
+                                                  lease=self.lease))
+        raise Conflict(f"trial {trial.id}: {reason}; it was marked invalid and a replacement "
+                       f"(trial {repl.id}) runs at the end")
 
     def _finish(self, s) -> None:
         camp = repo.get_campaign(s, self.campaign_id)
