@@ -50,3 +50,13 @@ def test_serve_lan_token_qr_and_lease_release(tmp_path):
         p.wait(timeout=30)
     resumed = cli("run", str(proto), "--db", db, input="quit\n")
     assert "Resuming campaign 1" in resumed.stdout, resumed.stderr
+
+
+def test_help_does_not_import_the_web_stack():
+    code = ("import sys; from evo0_eval.cli.main import app; "
+            "print([m for m in ('fastapi', 'starlette', 'uvicorn', 'jinja2', 'qrcode', 'multipart') "
+            "if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "[]", out.stderr
+    r = cli("serve", "--help")
+    assert r.returncode == 0 and "--lan" in r.stdout and "--campaign" in r.stdout
