@@ -18,8 +18,11 @@ from evo0_eval.web.service import ConsoleService, NotFound
 STATIC = Path(__file__).with_name("static")
 
 
-def create_app(service: ConsoleService, *, token: str | None = None) -> FastAPI:
-    """The console for `service`'s campaign; with `token`, every request must carry it."""
+def create_app(service: ConsoleService, *, token: str | None = None,
+               allowed_hosts: list[str] | None = None) -> FastAPI:
+    """The console for `service`'s campaign; with `token`, every request must carry it; with
+    `allowed_hosts`, a request naming another Host is refused (a loopback console is not
+    reachable from a web page through DNS rebinding)."""
     app = FastAPI(title="evo0-eval console", version=__version__,
                   openapi_url="/api/v1/openapi.json", docs_url=None, redoc_url=None,
                   description="Score a campaign's trials from a script or a robot runtime. "
@@ -32,6 +35,10 @@ def create_app(service: ConsoleService, *, token: str | None = None) -> FastAPI:
     app.include_router(pages.router(service, guard))
     _handlers(app)
     security.install(app, guard)
+    if allowed_hosts is not None:
+        from starlette.middleware.trustedhost import TrustedHostMiddleware
+
+        app.add_middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)
     return app
 
 

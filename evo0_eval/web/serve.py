@@ -25,7 +25,8 @@ def holder_name(operator: str) -> str:
     return f"web console ({operator})"
 
 
-def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = False) -> Console:
+def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = False,
+                 allowed_hosts: list[str] | None = None) -> Console:
     """Take the lease (a UserError names the holder) and build the app; the caller enters
     `console.lease` (heartbeat) for as long as it serves."""
     from evo0_eval.store import locks
@@ -37,7 +38,8 @@ def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = F
     try:
         service = ConsoleService(store, campaign_id, operator, lease)
         token = secrets.token_urlsafe(24) if lan else None
-        return Console(create_app(service, token=token), service, lease, token)
+        app = create_app(service, token=token, allowed_hosts=allowed_hosts)
+        return Console(app, service, lease, token)
     except BaseException:
         lease.release()
         raise
@@ -71,7 +73,10 @@ def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int
           echo: Callable[[str], None] = print) -> None:
     import uvicorn
 
-    console = open_console(store, campaign_id, operator, lan=lan)
+    # Loopback: only requests addressed to this machine's loopback names (DNS rebinding);
+    # on the LAN the token guards every request whatever Host it names.
+    hosts = None if lan else sorted({"127.0.0.1", "localhost", host})
+    console = open_console(store, campaign_id, operator, lan=lan, allowed_hosts=hosts)
     with console.lease:
         url = console_url(host, port, console.token)
         status = console.service.status()

@@ -153,3 +153,17 @@ def test_serve_needs_a_protocol_or_a_campaign(tmp_path):
     out = cli("serve", "--db", str(tmp_path / "x.db"))
     assert out.returncode == 1 and "PROTOCOL or --campaign" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_a_loopback_console_refuses_other_host_names(console):
+    from fastapi.testclient import TestClient
+
+    from evo0_eval.web.app import create_app
+
+    con, _ = console
+    app = create_app(con.service, allowed_hosts=["127.0.0.1", "localhost"])
+    with TestClient(app, base_url="http://rebound.example") as evil:
+        assert evil.get("/api/v1/next").status_code == 400
+        assert evil.post("/api/v1/undo", json={}).status_code == 400
+    with TestClient(app, base_url="http://127.0.0.1:8765") as ok:
+        assert ok.get("/api/v1/next").status_code == 200
