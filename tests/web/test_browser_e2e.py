@@ -54,6 +54,10 @@ def page(server):
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         ctx = browser.new_context(viewport=PHONE, device_scale_factor=2, has_touch=True)
+        ctx.set_default_timeout(120_000)  # a loaded CI box is slow; nothing here is timed
+        from playwright.sync_api import expect
+
+        expect.set_options(timeout=120_000)
         pg = ctx.new_page()
         pg.seen = {"requests": [], "errors": [], "html": []}
         pg.on("request", lambda r: pg.seen["requests"].append(r.url))
@@ -62,6 +66,13 @@ def page(server):
         pg.on("pageerror", lambda exc: pg.seen["errors"].append(str(exc)))
         yield pg
         browser.close()
+
+
+def submit(pg, action) -> None:
+    """Run `action` (a tap or key that submits a form) and wait for the page it leads to,
+    so no later read sees the page before it."""
+    with pg.expect_navigation():
+        action()
 
 
 def snapshot(pg) -> str:
@@ -84,7 +95,7 @@ def score_current(pg, answer: str = "good") -> str:
         else:
             for fs in pg.locator("fieldset.stage").all():
                 fs.locator("label.opt.yes").click()
-    pg.locator("#save").click()
+    submit(pg, pg.locator("#save").click)
     pg.wait_for_selector("#flash")
     return code
 
@@ -103,7 +114,7 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
     assert shot.stat().st_size > 10_000
 
     # Start, reload mid-trial: the trial and its running timer survive.
-    pg.locator("#start").click()
+    submit(pg, pg.locator("#start").click)
     pg.wait_for_selector("#clock")
     pg.reload()
     assert pg.locator("#code").inner_text() == code and pg.locator("#clock").count() == 1
@@ -116,7 +127,7 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
         assert t.outcome.extra["duration_s"] >= 0 and t.outcome.extra["key"]
 
     # Undo: the undone trial comes back with its previous answers selected.
-    pg.locator("#undo").click()
+    submit(pg, pg.locator("#undo").click)
     pg.wait_for_selector(".flash-undone")
     assert pg.locator("#code").inner_text() == code
     assert pg.locator("#score-form input:checked").count() >= 1
@@ -126,18 +137,18 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
     # Invalid with a reason; a replacement is appended.
     bad = pg.locator("#code").inner_text()
     pg.fill("#reason", "gripper fault")
-    pg.locator("#invalid").click()
+    submit(pg, pg.locator("#invalid").click)
     pg.wait_for_selector(".flash-invalid")
     assert bad in pg.locator("#flash").inner_text()
 
     # The rest: keyboard on a laptop for one trial, taps for the others.
-    pg.keyboard.press("s")
+    submit(pg, lambda: pg.keyboard.press("s"))
     pg.wait_for_selector("#clock")
     kind_keys = {"#score-rings": ["3"], "#score-binary": ["n"]}
     keys = next((k for sel, k in kind_keys.items() if pg.locator(sel).count()), ["y", "y"])
     for k in keys:
         pg.keyboard.press(k)
-    pg.keyboard.press("Enter")
+    submit(pg, lambda: pg.keyboard.press("Enter"))
     pg.wait_for_selector("#flash")
     fail_first = True
     while pg.locator("#complete").count() == 0:
@@ -146,7 +157,7 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
             pg.locator("fieldset.stage").first.locator("label.opt.no").click()
             assert "off" in pg.locator("fieldset.stage").nth(1).get_attribute("class")
             fail_first = False
-            pg.locator("#save").click()
+            submit(pg, pg.locator("#save").click)
             pg.wait_for_selector("#flash")
             assert "placed=n" in pg.locator("#flash").inner_text()
             continue
