@@ -8,7 +8,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, field_validator,
+    model_serializer, model_validator,
+)
 
 SCHEMA_VERSION = 1
 ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -160,6 +163,31 @@ class Executor(Model):
         return self
 
 
+class PrimaryCell(Model):
+    """One cell named as a primary endpoint (condition and level left out on a task table)."""
+
+    task: Ident
+    condition: Ident | None = None
+    level: Ident | None = None
+
+
+class Analysis(Model):
+    """The pre-registered analysis: what the report tests and how it adjusts, fixed before
+    trial 1 so no choice depends on the data. Absent, the defaults give today's report."""
+
+    alpha: float = Field(0.05, strict=False, gt=0, lt=1, allow_inf_nan=False)
+    primary: Literal["pooled", "cells"] | list[PrimaryCell] = Field(
+        "pooled", description="pooled (stratified test over binary cells) | cells | a list of cells")
+    family: Literal["table", "protocol"] = Field(
+        "table", description="Holm family: every planned comparison of the table | of the protocol")
+    paired: Literal["auto", "off"] = Field(
+        "auto", description="exact McNemar when both arms of a pair have recorded initial conditions")
+    comparisons: Literal["baseline", "all-pairs"] = "baseline"
+    common_random_numbers: bool = Field(
+        False, strict=True,
+        description="sim: cells share episode noise (then strata are not independent)")
+
+
 class Protocol(Model):
     schema_version: Literal[1] = Field(SCHEMA_VERSION, description="Protocol format version")
     name: Ident
@@ -173,6 +201,16 @@ class Protocol(Model):
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None
     sim: dict[str, Any] | None = None
+    analysis: Analysis = Field(default_factory=Analysis)
+
+    @model_serializer(mode="wrap")
+    def _omit_default_analysis(self, handler: SerializerFunctionWrapHandler) -> Any:
+        """A protocol without an `analysis:` block dumps (and so hashes) as before the block
+        existed, so campaigns pinned earlier keep their sha256."""
+        data = handler(self)
+        if isinstance(data, dict) and self.analysis == Analysis():
+            data.pop("analysis", None)
+        return data
 
     @field_validator("schema_version", mode="before")
     @classmethod
@@ -201,6 +239,12 @@ class Protocol(Model):
             for t in c.tasks or []:
                 if t not in known:
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
+        if isinstance(self.analysis.primary, list):
+            keys = {c.key for c in self.cells()}
+            for pc in self.analysis.primary:
+                if (pc.task, pc.condition, pc.level) not in keys:
+                    raise ValueError(f"analysis.primary names no cell of this protocol: "
+                                     f"{pc.task}/{pc.condition}/{pc.level}")
         return self
 
     def task(self, task_id: str) -> Task:

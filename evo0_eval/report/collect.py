@@ -14,9 +14,15 @@ from typing import Any, Protocol
 
 from evo0_eval import __version__
 from evo0_eval.report.model import LatencyRow, Report
-from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report
+from evo0_eval.report.tables.build import (
+    DOUBLE_PREFIX, Part, bootstrap_seed, build_report, policy_pairs,
+)
 from evo0_eval.report.tables.spec import protocol_summary, table_info
-from evo0_eval.store.counts import Aggregates, Artifact, CampaignRecord, PolicyCalls
+from evo0_eval.store.counts import (
+    Aggregates, Artifact, CampaignRecord, DeviationFacts, PolicyCalls,
+)
+
+BOOTSTRAP_RESAMPLES = 2000
 
 ARTIFACT_LINKS = 500
 
@@ -32,6 +38,8 @@ class ReportSource(Protocol):
     def latency_calls(self, campaign_ids: list[int],
                       double_prefix: str) -> list[PolicyCalls]: ...
 
+    def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]: ...
+
 
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
     """A table is named after its protocol; two campaigns of one protocol get `name#id`."""
@@ -46,12 +54,19 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     ids = [c.id for c in campaigns]
     infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}
     has_stages = any(col.kind == "stages" for i in infos.values() for col in i.columns)
-    paired = {cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()}
+    facts = source.deviations(ids) if ids else {}
+    unpaired = {c.id: _unpaired_reason(c, facts.get(c.id)) for c in campaigns}
+    paired = {cid: policy_pairs(i) for cid, i in infos.items() if not unpaired[cid]}
     agg = source.counts(ids, stages=has_stages, paired=paired)
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
-                  paired_skipped=c.id in agg.paired_skipped) for c in campaigns]
+                  paired_skipped=c.id in agg.paired_skipped, seed=c.seed,
+                  unpaired_reason=unpaired[c.id], correlated=_correlated(c),
+                  facts=facts.get(c.id))
+             for c in campaigns]
     report = build_report(parts, rng=rng)
     report.provenance = provenance(campaigns, agg)
+    report.provenance["statistics"] = statistics_provenance(rng)
+
     report.protocols = [protocol_summary(c.protocol, c.protocol_sha256) for c in campaigns]
     if with_artifacts and campaigns:
         report.artifacts = source.artifacts(ids, limit=ARTIFACT_LINKS)
@@ -67,6 +82,42 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
         if info.done == 0:
             report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
     return report
+
+
+def _unpaired_reason(camp: CampaignRecord, facts: DeviationFacts | None) -> str:
+    """Pairs exist only where initial conditions were recorded: an import whose rows named
+    none had them filled in by row order, which would invent pairs."""
+    if camp.protocol.analysis.paired == "off":
+        return "the protocol turns paired tests off (analysis.paired: off)"
+    if facts is not None and facts.imported and not facts.initials_recorded:
+        return ("the imported trials name no initial conditions (filled in by row order), so "
+                "pairs cannot be formed; independent-arm tests only")
+    return ""
+
+
+def _correlated(camp: CampaignRecord) -> str:
+    """Sim strata replay the same random draws when the protocol asks for common random
+    numbers: pooling them as independent would count one failure once per stratum."""
+    if camp.backend == "sim" and camp.protocol.analysis.common_random_numbers:
+        return ("strata share random draws (analysis.common_random_numbers), so they are not "
+                "independent; compare per cell")
+    return ""
+
+
+def statistics_provenance(rng: Any) -> dict[str, Any]:
+    """What a reader needs to recompute the intervals: the bootstrap seed and resamples, and
+    the versions of the libraries that computed every number."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def v(name: str) -> str | None:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
+
+    return {"bootstrap_seed": bootstrap_seed(rng), "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
+            "bootstrap_streams": "per (bootstrap seed, campaign seed, cell, policy)",
+            "scipy": v("scipy"), "statsmodels": v("statsmodels"), "numpy": v("numpy")}
 
 
 def _model_bound(agg: Aggregates) -> list[int]:

@@ -81,14 +81,22 @@ class ComparisonRow:
     p_value: float | None
     p_adjusted: float | None
     test: str
-    prob_better: float | None = None  # Beta(1,1) posterior P(policy beats baseline)
+    prob_better: float | None = None  # Beta(1,1) posterior P(policy beats baseline), unadjusted
     paired_p: float | None = None  # exact McNemar over pairs from the same initial condition
     paired_n: int | None = None
+    role: str = "secondary"  # primary | secondary (from the protocol's analysis block)
+    in_family: bool = False  # planned: in the Holm family (p = 1 when untestable)
+    k1: int | None = None  # counts behind the comparison (binary), for wording and MDE
+    n1: int = 0
+    k0: int | None = None
+    n0: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in COMPARISON_KEYS}
-        d.update(prob_better=self.prob_better, paired_p=self.paired_p, paired_n=self.paired_n,
-                 paired_test="mcnemar-exact" if self.paired_p is not None else None)
+        d.update(prob_better=self.prob_better, prob_better_adjusted=False,
+                 paired_p=self.paired_p, paired_n=self.paired_n,
+                 paired_test="mcnemar-exact" if self.paired_p is not None else None,
+                 role=self.role, in_family=self.in_family)
         return clean(d)
 
 
@@ -101,11 +109,43 @@ class PooledRow:
     test: str
     odds_ratio: float | None
     strata: int
+    role: str = "primary"
+    p_adjusted: float | None = None  # Holm across the table's pooled rows (several policies)
+    diff: float | None = None  # pooled rate difference (descriptive: total k/n per arm)
+    warning: str = ""  # why the pooled test may not be valid for the design
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in POOLED_KEYS}
-        d.update(odds_ratio=self.odds_ratio, strata=self.strata)
+        d.update(odds_ratio=self.odds_ratio, strata=self.strata, role=self.role,
+                 p_adjusted=self.p_adjusted, warning=self.warning or None)
         return clean(d)
+
+
+@dataclass(frozen=True)
+class SummaryLine:
+    """One sentence of the report's summary (`report.wording` writes them)."""
+
+    table: str
+    scope: str  # "primary", "secondary: <cell>", "omnibus" or "across tables"
+    verdict: str  # better | worse | not_resolved | insufficient
+    text: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """One departure from the plan (invalid trial, amendment, incomplete cell, ...)."""
+
+    table: str
+    kind: str
+    text: str
+    count: int = 1
+    trial: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return clean(asdict(self))
 
 
 @dataclass(frozen=True)
@@ -163,6 +203,8 @@ class TableInfo:
     columns: tuple[Column, ...]
     base_condition: str | None = None
     holm_family: tuple[str, ...] = ()
+    family_why: str = ""
+    analysis: dict[str, Any] = field(default_factory=dict)
     invalid: int = 0
     pending: int = 0
     done: int = 0
@@ -172,7 +214,9 @@ class TableInfo:
                 "protocol": self.protocol, "campaign_id": self.campaign_id,
                 "baseline": self.baseline, "policies": list(self.policies),
                 "labels": dict(self.labels), "base_condition": self.base_condition,
-                "adjustment": {"method": "holm", "family": list(self.holm_family)},
+                "adjustment": {"method": "holm", "family": list(self.holm_family),
+                               "why": self.family_why},
+                "analysis": dict(self.analysis),
                 "trials": {"done": self.done, "invalid": self.invalid, "pending": self.pending}}
 
 
@@ -217,6 +261,9 @@ class Report:
     artifacts: list[Artifact] = field(default_factory=list)  # trial videos
     latency: list[LatencyRow] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    summary: list[SummaryLine] = field(default_factory=list)
+    deviations: list[Deviation] = field(default_factory=list)
+    omnibus: list[dict[str, Any]] = field(default_factory=list)  # Cochran's Q per cell
 
     @property
     def empty(self) -> bool:
@@ -235,6 +282,7 @@ class Report:
 
     def to_dict(self) -> dict[str, Any]:
         return {
+            "summary": [s.to_dict() for s in self.summary],
             "cells": [c.to_dict() for c in self.cells],
             "comparisons": [c.to_dict() for c in self.comparisons],
             "pooled": [p.to_dict() for p in self.pooled],
@@ -242,6 +290,8 @@ class Report:
             "descriptive": [a.to_dict() for a in self.averages],
             "tables": [t.to_dict() for t in self.tables],
             "latency": [r.to_dict() for r in self.latency],
+            "deviations": [d.to_dict() for d in self.deviations],
+            "omnibus": clean(self.omnibus),
             "empty": self.empty,
             "notes": list(self.notes),
         }

@@ -49,6 +49,7 @@ class ImportedTrial:
     binding: str | None
     artifact: str | None
     invalid_reason: str | None
+    initial_given: bool = True  # False: the row named no initial condition (row order chose)
 
 
 def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
@@ -92,7 +93,9 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
     _link_outcomes(session, camp.id)
     session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import", operator=operator,
                         at=now, payload={"source": source, "trials": len(trials),
-                                         "sha256": loaded.sha256}))
+                                         "sha256": loaded.sha256,
+                                         "initials_recorded": all(t.initial_given
+                                                                  for t in trials)}))
     session.commit()
     return camp
 

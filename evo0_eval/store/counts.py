@@ -117,3 +117,51 @@ class PolicyCalls(NamedTuple):
 
 def frozen_map(d: dict[Any, Any]) -> Mapping[Any, Any]:
     return MappingProxyType(dict(d))
+
+
+class InvalidTrial(NamedTuple):
+    """An invalidated trial, why, and whether a replacement of it was scored."""
+
+    trial: int
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+    reason: str | None
+    replaced: bool
+
+
+class AuditEvent(NamedTuple):
+    """An amendment, undo, unblinding or protocol change from the append-only event log."""
+
+    kind: str
+    trial: int | None
+    at: datetime | None
+    reason: str | None
+
+
+class SkippedTrial(NamedTuple):
+    trial: int
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+
+
+@dataclass(frozen=True)
+class DeviationFacts:
+    """What a campaign did differently from its plan, as the deviations section needs it.
+    Lists are capped (`*_total` counts all); `initials_recorded` is False for an import
+    whose rows named no initial condition (row order filled them in)."""
+
+    campaign_id: int
+    invalid: tuple[InvalidTrial, ...] = ()
+    invalid_total: int = 0
+    events: tuple[AuditEvent, ...] = ()
+    event_counts: Mapping[str, int] = field(default_factory=lambda: _EMPTY)
+    last_scored: datetime | None = None
+    skipped: tuple[SkippedTrial, ...] = ()
+    skipped_total: int = 0
+    protocol_changes: tuple[AuditEvent, ...] = ()
+    initials_recorded: bool = True
+    imported: bool = False

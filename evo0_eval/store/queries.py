@@ -16,13 +16,16 @@ from dataclasses import dataclass, field
 from datetime import datetime
 
 from sqlalchemy import Integer, and_, case, cast, func, or_, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
 from evo0_eval.store.counts import (
-    Aggregates, Artifact, CampaignRecord, CampaignSpan, CellCounts, Key, PolicyCalls, frozen_map,
+    Aggregates, Artifact, AuditEvent, CampaignRecord, CampaignSpan, CellCounts, DeviationFacts,
+    InvalidTrial, Key, PolicyCalls, SkippedTrial, frozen_map,
 )
+
+SKIPPED = "skipped"  # trial status of sequential stopping (another module writes it)
 
 PAIRED_MAX_TRIALS = 100_000
 """Paired (McNemar) counts cost one more GROUP BY per compared policy; above this many trials
@@ -78,8 +81,8 @@ class _Fold:
 
 def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
-    """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies)
-    for the McNemar counts."""
+    """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies),
+    or a list of (policy, reference) pairs, for the McNemar counts."""
     agg = _Fold(spans={cid: _Span() for cid in campaign_ids})
     if not campaign_ids:
         return agg.freeze()
@@ -89,9 +92,10 @@ def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
                 stages_query(campaign_ids)):
             agg.cell((cid, task, cond, level, policy)).stage_passes[position] = (
                 stage, int(passes or 0))
-    for cid, (baseline, policies) in (paired or {}).items():
+    for cid, spec in (paired or {}).items():
+        pairs = spec if isinstance(spec, list) else [(p, spec[0]) for p in spec[1]]
         if agg.spans[cid].done <= PAIRED_MAX_TRIALS:
-            _fold_pairs(session, cid, baseline, policies, agg)
+            _fold_pairs(session, cid, pairs, agg)
         else:
             agg.paired_skipped.add(cid)
     return agg.freeze()
@@ -134,6 +138,8 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
         if status == m.INVALID:
             cell.invalid += count
             span.invalid += count
+            continue
+        if status != m.DONE:  # e.g. skipped by sequential stopping: neither scored nor owed
             continue
         cell.n += count
         span.done += count
@@ -205,11 +211,11 @@ def pairs_query(campaign_id: int, baseline: str, policy: str):
             .group_by(inner.c.task, inner.c.condition, inner.c.level))
 
 
-def _fold_pairs(session: Session, campaign_id: int, baseline: str, policies: list[str],
+def _fold_pairs(session: Session, campaign_id: int, pairs: list[tuple[str, str]],
                 agg: _Fold) -> None:
     """Only cells where every initial condition ran at most once per policy are paired:
     with repeats the pairing would be ambiguous."""
-    for policy in policies:
+    for policy, baseline in pairs:
         for task, cond, level, n11, n10, n01, n00, ambiguous in session.execute(
                 pairs_query(campaign_id, baseline, policy)):
             if not ambiguous:
@@ -287,3 +293,58 @@ class ReportQueries:
 
     def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
         return latency_calls(self._session, campaign_ids, double_prefix)
+
+    def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]:
+        return deviation_facts(self._session, campaign_ids)
+
+
+DEVIATION_LIST_MAX = 50
+"""Invalid, skipped trials and audit events listed one by one per campaign; the rest counted."""
+AUDITED_KINDS = ("amend", "undo", "unblind")
+
+
+def deviation_facts(session: Session, campaign_ids: list[int]) -> dict[int, DeviationFacts]:
+    """Per campaign: invalid trials (reason, replaced?), amend/undo/unblind events, skipped
+    trials, events recorded under another protocol hash, and whether an import recorded its
+    initial conditions. A few indexed reads per campaign, never one row per valid trial."""
+    return {cid: _facts(session, cid) for cid in campaign_ids}
+
+
+def _facts(session: Session, cid: int) -> DeviationFacts:
+    t, e, o = m.Trial, m.Event, m.Outcome
+    repl = aliased(m.Trial)
+    replaced = (select(func.count()).select_from(repl)
+                .where(repl.replaces_id == t.id, repl.status == m.DONE).scalar_subquery())
+    invalid_q = (select(t.id, t.task, t.condition, t.level, t.policy, t.invalid_reason, replaced)
+                 .where(t.campaign_id == cid, t.status == m.INVALID).order_by(t.seq))
+    invalid = [InvalidTrial(*r[:6], bool(r[6]))
+               for r in session.execute(invalid_q.limit(DEVIATION_LIST_MAX))]
+    invalid_total = repo.count_status(session, cid, m.INVALID)
+    skipped_q = (select(t.id, t.task, t.condition, t.level, t.policy)
+                 .where(t.campaign_id == cid, t.status == SKIPPED).order_by(t.seq))
+    skipped = [SkippedTrial(*r) for r in session.execute(skipped_q.limit(DEVIATION_LIST_MAX))]
+    events = [AuditEvent(k, tid, at, (p or {}).get("reason"))
+              for k, tid, at, p in session.execute(
+                  select(e.kind, e.trial_id, e.at, e.payload)
+                  .where(e.campaign_id == cid, e.kind.in_(AUDITED_KINDS))
+                  .order_by(e.id).limit(DEVIATION_LIST_MAX))]
+    counts = dict(session.execute(select(e.kind, func.count()).where(
+        e.campaign_id == cid, e.kind.in_(AUDITED_KINDS)).group_by(e.kind)).all())
+    camp = session.get(m.Campaign, cid)
+    changes, initials, imported = [], True, False
+    for kind, tid, at, payload in session.execute(
+            select(e.kind, e.trial_id, e.at, e.payload)
+            .where(e.campaign_id == cid, e.kind.in_(("created", "import")))):
+        sha = (payload or {}).get("sha256")
+        if sha and camp is not None and sha != camp.protocol_sha256:
+            changes.append(AuditEvent(kind, tid, at, f"recorded under protocol {sha[:12]}"))
+        if kind == "import":
+            imported = True
+            initials = bool((payload or {}).get("initials_recorded", False))
+    last = session.scalar(select(func.max(o.recorded_at)).select_from(t)
+                          .join(o, o.id == t.outcome_id).where(t.campaign_id == cid))
+    return DeviationFacts(
+        campaign_id=cid, invalid=tuple(invalid), invalid_total=invalid_total,
+        events=tuple(events), event_counts=frozen_map(counts), last_scored=last,
+        skipped=tuple(skipped), skipped_total=repo.count_status(session, cid, SKIPPED),
+        protocol_changes=tuple(changes), initials_recorded=initials, imported=imported)

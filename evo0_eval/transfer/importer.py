@@ -187,7 +187,8 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
         initial_index=i, policy=policy, code=code, status=status, outcome=outcome,
         operator=operator, started_at=started, ended_at=ended,
         binding=_text(row, "binding") or None, artifact=_text(row, "artifact") or None,
-        invalid_reason=_text(row, "invalid_reason") or ("imported as invalid" if status == INVALID else None))
+        invalid_reason=_text(row, "invalid_reason") or ("imported as invalid" if status == INVALID else None),
+        initial_given=bool(_text(row, "initial")))
 
 
 def check_file(path: Path, protocol: Protocol) -> tuple[list[ImportedTrial], Source]:

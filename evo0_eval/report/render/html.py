@@ -12,7 +12,7 @@ from urllib.parse import quote, urlsplit
 from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import html_text as esc
 from evo0_eval.report.render.layout import Grid, GridCell
-from evo0_eval.report.render.sections import provenance_grid, sections
+from evo0_eval.report.render.sections import provenance_grid, sections, summary_lines
 
 CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
 STYLE = """
@@ -121,6 +121,9 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
     if report.empty:
         body.append('<p class="empty"><b>No scored trials</b>: this report has nothing to '
                     "compare yet.</p>")
+    if report.summary:
+        body.append('<section class="summary"><h2>Summary</h2><ul>' + "".join(
+            f"<li>{esc(line)}</li>" for line in summary_lines(report)) + "</ul></section>")
     body.extend(f'<p class="note">{esc(n)}</p>' for n in report.notes)
     for sec in sections(report):
         body.append(f"<section><h2>{esc(sec.info.name)}</h2>")
@@ -128,6 +131,8 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
         body.append("<h3>Comparisons</h3>" + grid_html(sec.comparisons))
         if sec.reference is not None:
             body.append("<h3>Reproduction check</h3>" + grid_html(sec.reference))
+        if sec.deviations is not None:
+            body.append("<h3>Deviations from the plan</h3>" + grid_html(sec.deviations))
         for table, name, fig in figures or []:
             if table == sec.info.name:
                 body.append(f'<img class="plot" alt="{esc(table)} {esc(name)}" '

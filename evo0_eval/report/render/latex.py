@@ -9,7 +9,7 @@ from __future__ import annotations
 from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import latex
 from evo0_eval.report.render.layout import Grid, GridCell
-from evo0_eval.report.render.sections import provenance_grid, sections
+from evo0_eval.report.render.sections import provenance_grid, sections, summary_lines
 
 PREAMBLE = r"""\documentclass{article}
 \usepackage[T1]{fontenc}
@@ -67,8 +67,17 @@ def _label(text: str) -> str:
     return "".join(ch if ch.isalnum() else "-" for ch in text)
 
 
+def _comment(line: str) -> str:
+    """One LaTeX comment line: no newline can end the comment early."""
+    from evo0_eval.report.render.escape import controls
+
+    return "% " + " ".join(controls(line).split())
+
+
 def render_latex(report: Report, standalone: bool = True) -> str:
-    parts = [PREAMBLE] if standalone else []
+    summary = ["% Summary (evo0-eval):", *(_comment(x) for x in summary_lines(report))]
+    parts = ["\n".join(summary) + "\n"] if report.summary else []
+    parts += [PREAMBLE] if standalone else []
     if report.empty:
         parts.append(r"\noindent\textbf{No scored trials:} this report has nothing to compare yet."
                      "\n\n")
@@ -82,6 +91,9 @@ def render_latex(report: Report, standalone: bool = True) -> str:
         if sec.reference is not None:
             parts.append(table_latex(sec.reference, sec.reference.title,
                                      f"{info.name}-reference"))
+        if sec.deviations is not None:
+            parts.append(table_latex(sec.deviations, sec.deviations.title,
+                                     f"{info.name}-deviations", "ll"))
     prov = provenance_grid(report)
     parts.append(table_latex(prov, prov.title, "provenance"))
     if standalone:

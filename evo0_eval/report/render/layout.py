@@ -94,6 +94,31 @@ def _bold_best(cells: list[CellRow | None]) -> list[bool]:
     return [v == best for v in values]
 
 
+def _resolved(report: Report, info: TableInfo, key: tuple, metric: str,
+              bold: list[bool]) -> list[bool]:
+    """Keep a bold "best" only where the comparison resolved: a compared policy whose
+    Holm-adjusted p vs the baseline is below alpha with a positive difference, or the
+    baseline when every compared policy is resolved worse than it."""
+    alpha = float(info.analysis.get("alpha", 0.05))
+    comps = {c.policy: c for c in report.comparisons_of(info.name)
+             if (c.task, c.condition, c.level) == key and c.metric == metric
+             and c.baseline == info.baseline}
+
+    def ok(policy: str, sign: int) -> bool:
+        c = comps.get(policy)
+        return (c is not None and c.p_adjusted is not None and c.p_adjusted < alpha
+                and c.diff is not None and c.diff * sign > 0)
+
+    out = []
+    for policy, b in zip(info.policies, bold):
+        if policy == info.baseline:
+            b = b and bool(comps) and all(ok(p, -1) for p in comps)
+        else:
+            b = b and ok(policy, +1)
+        out.append(b)
+    return out
+
+
 def main_grid(report: Report, info: TableInfo) -> Grid:
     return task_grid(report, info) if info.kind == "tasks" else condition_grid(report, info)
 
@@ -105,9 +130,10 @@ def task_grid(report: Report, info: TableInfo) -> Grid:
               f"Average ({sum(c.trials for c in info.columns)})*")
     per_col = [[idx.get((info.name, col.key, p, col.primary_metric)) for p in info.policies]
                for col in info.columns]
-    bold = [_bold_best(cells) for cells in per_col]
+    bold = [_resolved(report, info, col.key, col.primary_metric, _bold_best(cells))
+            for col, cells in zip(info.columns, per_col)]
     avg_vals = [averages[p].value if p in averages else None for p in info.policies]
-    avg_bold = _bold_best_values(avg_vals)
+    avg_bold = [False] * len(avg_vals)  # the Average is descriptive, never tested
     rows = []
     for i, policy in enumerate(info.policies):
         cells = [GridCell(info.labels.get(policy, policy))]
@@ -123,13 +149,6 @@ def task_grid(report: Report, info: TableInfo) -> Grid:
                           "the JSON and CSV output.")
     grid.notes.extend(_common_notes(report, info))
     return grid
-
-
-def _bold_best_values(values: list[float | None]) -> list[bool]:
-    known = [v for v in values if v is not None]
-    if len(known) < 2 or known.count(max(known)) > 1:
-        return [False] * len(values)
-    return [v == max(known) for v in values]
 
 
 def condition_grid(report: Report, info: TableInfo) -> Grid:
@@ -151,7 +170,7 @@ def condition_grid(report: Report, info: TableInfo) -> Grid:
             label = _row_label(col, metric)
             first = GridCell(title if simple else "")
             out = [first, GridCell(label)]
-            for c, b in zip(cells, _bold_best(cells)):
+            for c, b in zip(cells, _resolved(report, info, col.key, metric, _bold_best(cells))):
                 g = cell_text(c)
                 out.append(GridCell(g.text, g.counts, g.ci, b))
             grid.rows.append(GridRow(tuple(out), rule_above=simple and group != last_group))
@@ -169,7 +188,8 @@ def _row_label(col: Column, metric: str) -> str:
 
 def _common_notes(report: Report, info: TableInfo) -> list[str]:
     notes = ["Cells: rate (successes/valid trials) [Wilson 95% interval]; ring scores: mean/max "
-             "(percent of max) [bootstrap 95% interval]. Bold: best policy in the cell."]
+             "(percent of max) [bootstrap 95% interval]. Bold: best policy in the cell, only where "
+             "its comparison resolved (Holm-adjusted p below alpha)."]
     if any(c.note.startswith("too few") for c in report.cells_of(info.name)):
         notes.append(f"{FEW_MARK} too few trials for a test.")
     if info.invalid or info.pending:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import md
 from evo0_eval.report.render.layout import Grid, GridCell
-from evo0_eval.report.render.sections import provenance_grid, sections
+from evo0_eval.report.render.sections import provenance_grid, sections, summary_lines
 
 
 def _cell(c: GridCell) -> str:
@@ -34,6 +34,8 @@ def render_markdown(report: Report, plots: dict[str, list[str]] | None = None) -
     out = ["# evo0-eval report", ""]
     if report.empty:
         out += ["> **No scored trials**: this report has nothing to compare yet.", ""]
+    if report.summary:
+        out += ["## Summary", ""] + [f"- {md(line)}" for line in summary_lines(report)] + [""]
     out.extend(f"> {md(n)}" for n in report.notes)
     if report.notes:
         out.append("")
@@ -45,6 +47,8 @@ def render_markdown(report: Report, plots: dict[str, list[str]] | None = None) -
         out += grid_md(sec.comparisons) + [""]
         if sec.reference is not None:
             out += [f"### {md(sec.reference.title)}", ""] + grid_md(sec.reference) + [""]
+        if sec.deviations is not None:
+            out += ["### Deviations from the plan", ""] + grid_md(sec.deviations) + [""]
         for path in (plots or {}).get(info.name, []):
             out += [f"![{md(path)}]({path})", ""]
     out += ["## Provenance", ""] + grid_md(provenance_grid(report))

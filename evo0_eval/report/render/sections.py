@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from evo0_eval.report.deviations import NONE_TEXT
 from evo0_eval.report.model import ComparisonRow, Report, TableInfo
 from evo0_eval.report.render.layout import (
     Grid, GridCell, GridRow, cell_name, main_grid, num, pct, pval,
@@ -21,14 +22,45 @@ class Section:
     comparisons: Grid
     reference: Grid | None = None
     extra: list[Grid] = field(default_factory=list)
+    deviations: Grid | None = None
 
 
 def sections(report: Report) -> list[Section]:
     out = []
     for info in report.tables:
         ref = reference_grid(report, info)
-        out.append(Section(info, main_grid(report, info), comparison_grid(report, info), ref))
+        out.append(Section(info, main_grid(report, info), comparison_grid(report, info), ref,
+                           deviations=deviations_grid(report, info)))
     return out
+
+
+VERDICT_MARK = {"better": "BETTER", "worse": "WORSE", "not_resolved": "not resolved",
+                "insufficient": "insufficient"}
+
+
+def summary_lines(report: Report) -> list[str]:
+    """The report's conclusions, primary first, as `report.wording` worded them."""
+    def role(scope: str) -> str:
+        head = scope.split(":")[0]
+        return "PRIMARY" if head == "primary" else head
+
+    return [f"[{s.table}] {role(s.scope)}: {s.text}" if s.table != "*" else
+            f"{role(s.scope)}: {s.text}" for s in report.summary]
+
+
+def deviations_grid(report: Report, info: TableInfo) -> Grid | None:
+    """Deviations from the plan; None for reference data (no campaign behind it). An empty
+    list is one row saying "None", so a clean campaign is visibly clean."""
+    if info.campaign_id is None:
+        return None
+    grid = Grid(f"{info.name}-deviations", f"{info.name}: deviations from the plan",
+                ("Kind", "What"), label_columns=2, text_columns=(0, 1))
+    rows = [d for d in report.deviations if d.table == info.name]
+    for d in rows:
+        grid.rows.append(GridRow((GridCell(d.kind.replace("_", " ")), GridCell(d.text))))
+    if not rows:
+        grid.rows.append(GridRow((GridCell("None"), GridCell(NONE_TEXT))))
+    return grid
 
 
 def _diff_text(c: ComparisonRow) -> str:
@@ -45,33 +77,42 @@ def _p_is(p: float | None) -> str:
 
 
 def comparison_grid(report: Report, info: TableInfo) -> Grid:
-    header = ("Cell", "Metric", "Compared", "Difference [95% CI]", "Test", "p", "p (Holm)",
-              "P(better)", "McNemar p")
+    header = ("Cell", "Metric", "Compared", "Role", "Difference [95% CI]", "Test", "p",
+              "p (Holm)", "P(better), unadj.", "McNemar p")
     grid = Grid(f"{info.name}-comparisons", f"{info.name}: comparisons vs {info.baseline}",
-                header, label_columns=3, text_columns=(4,))
+                header, label_columns=4, text_columns=(5,))
+    alpha = float(info.analysis.get("alpha", 0.05))
     comps = report.comparisons_of(info.name)
     for c in comps:
         vs = f"{info.labels.get(c.policy, c.policy)} vs {info.labels.get(c.baseline, c.baseline)}"
         paired = pval(c.paired_p) + (f" (n={c.paired_n})" if c.paired_n else "")
         grid.rows.append(GridRow((
             GridCell(cell_name(info, c.task, c.condition, c.level)), GridCell(c.metric),
-            GridCell(vs), GridCell(_diff_text(c)), GridCell(c.test), GridCell(pval(c.p_value)),
-            GridCell(pval(c.p_adjusted), bold=c.p_adjusted is not None and c.p_adjusted < 0.05),
+            GridCell(vs), GridCell(c.role), GridCell(_diff_text(c)), GridCell(c.test),
+            GridCell(pval(c.p_value)),
+            GridCell(pval(c.p_adjusted), bold=c.p_adjusted is not None and c.p_adjusted < alpha),
             GridCell(pct(c.prob_better) if c.prob_better is not None else "–"),
             GridCell(paired if c.paired_p is not None else "–"))))
     fam = info.holm_family
     grid.notes.append(
-        f"Holm adjustment within this table over its {len(fam)} comparison(s) with a p-value"
-        + (": " + "; ".join(fam) if fam else "") + ".")
-    grid.notes.append("P(better): posterior probability that the policy beats the baseline "
-                      "under independent Beta(1,1) priors. McNemar: exact test over pairs that "
-                      "share an initial condition. Ring scores are never pooled with rates.")
+        (info.family_why or f"Holm adjustment over {len(fam)} comparison(s).")
+        + (" Family: " + "; ".join(fam) + "." if fam else ""))
+    grid.notes.append("Role: primary = the pre-registered endpoint (analysis.primary); every "
+                      "other p-value is secondary. P(better): posterior probability that the "
+                      "policy beats the reference under independent Beta(1,1) priors, "
+                      "unadjusted, shown only from 5 trials per arm. McNemar: exact test over "
+                      "pairs that share a recorded initial condition. Ring scores are never "
+                      "pooled with rates.")
     for p in (p for p in report.pooled if p.table == info.name):
         odds = f", pooled odds ratio {num(p.odds_ratio)}" if p.odds_ratio is not None else ""
+        mark = "PRIMARY" if p.role == "primary" else "Secondary"
+        adj = (f", Holm over compared policies p {_p_is(p.p_adjusted)}"
+               if p.p_adjusted is not None and p.p_adjusted != p.p_value else "")
         grid.notes.append(
-            f"Pooled primary endpoint, {info.labels.get(p.policy, p.policy)} vs "
+            f"{mark}: pooled endpoint, {info.labels.get(p.policy, p.policy)} vs "
             f"{info.labels.get(p.baseline, p.baseline)} over {p.strata} binary cell(s): "
-            f"p {_p_is(p.p_value)} ({p.test}){odds}.")
+            f"p {_p_is(p.p_value)} ({p.test}){odds}{adj}."
+            + (f" Warning: {p.warning}." if p.warning else ""))
     return grid
 
 

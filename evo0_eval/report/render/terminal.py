@@ -10,7 +10,7 @@ from typing import Any
 from evo0_eval.report.model import Report
 from evo0_eval.report.render.escape import controls
 from evo0_eval.report.render.layout import Grid
-from evo0_eval.report.render.sections import provenance_grid, sections
+from evo0_eval.report.render.sections import provenance_grid, sections, summary_lines
 
 
 def text(value: object, style: str = "") -> Any:
@@ -48,11 +48,16 @@ def render_terminal(report: Report, console: Any) -> None:
     if report.empty:
         console.print(text("No scored trials: this report has nothing to compare yet.",
                            style="bold yellow"))
+    if report.summary:
+        console.rule(text("Summary", style="bold"))
+        for line in summary_lines(report):
+            console.print(text(line, style="bold" if "primary" in line.split(":")[0] else ""))
+        console.print()
     for n in report.notes:
         console.print(text(n, style="yellow"))
     for sec in sections(report):
         console.rule(text(sec.info.name, style="bold"))
-        for grid in (sec.main, sec.comparisons, sec.reference):
+        for grid in (sec.main, sec.comparisons, sec.reference, sec.deviations):
             if grid is None:
                 continue
             console.print(grid_table(grid))

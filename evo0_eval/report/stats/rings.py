@@ -59,8 +59,9 @@ def ring_mean_ci(
 ) -> tuple[float, float, float]:
     """(mean, low, high) with a BCa bootstrap interval.
 
-    Empty -> all nan; one score -> (score, nan, nan); a constant sample -> the zero-width
-    interval (mean, mean, mean), which is what resampling it gives.
+    Empty -> all nan; one score -> (score, nan, nan); a constant sample -> (mean, nan, nan):
+    resampling it gives a zero-width interval, which would claim a certainty 15 trials do not
+    have (the report says "all trials scored X" instead).
     """
     import numpy as np
 
@@ -71,7 +72,7 @@ def ring_mean_ci(
     if x.size == 1:
         return (mean, math.nan, math.nan)
     if np.all(x == x[0]):
-        return (mean, mean, mean)
+        return (mean, math.nan, math.nan)
     low, high = _bootstrap_ci((x,), _mean, rng, n_resamples, alpha)
     return (mean, low, high)
 
@@ -82,8 +83,7 @@ def _diff_ci(x: Any, y: Any, rng: Any, n_resamples: int, alpha: float) -> tuple[
     if x.size < 2 or y.size < 2:
         return (math.nan, math.nan)
     if np.all(x == x[0]) and np.all(y == y[0]):
-        d = float(x[0] - y[0])
-        return (d, d)
+        return (math.nan, math.nan)  # no zero-width interval from two constant samples
     return _bootstrap_ci((x, y), _mean_diff, rng, n_resamples, alpha)
 
 

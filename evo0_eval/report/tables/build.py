@@ -13,11 +13,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from evo0_eval.report import stats
+from evo0_eval.report.deviations import table_deviations
 from evo0_eval.report.model import (
     AverageRow, CellRow, Column, ComparisonRow, Distribution, PooledRow, Report, TableInfo,
 )
 from evo0_eval.report.stats import rings_large
-from evo0_eval.store.counts import CellCounts
+from evo0_eval.report.tables import family
+from evo0_eval.store.counts import CellCounts, DeviationFacts
 
 DOUBLE_PREFIX = "scripted:"
 MEAN_ONLY = "published mean only (no per-trial scores)"
@@ -31,6 +33,10 @@ class Part:
     counts: dict[tuple, CellCounts]
     pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
     paired_skipped: bool = False
+    seed: int = 0  # the campaign's seed: bootstrap streams derive from it
+    unpaired_reason: str = ""  # why no paired test runs (e.g. initial conditions not recorded)
+    correlated: str = ""  # why the table's strata are not independent (pooled test invalid)
+    facts: DeviationFacts | None = None  # invalid trials, audit events (None: from counts)
 
 
 def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) -> dict[str, str]:
@@ -44,48 +50,97 @@ def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) ->
 
 
 def build_report(parts: list[Part], *, rng: Any) -> Report:
+    """`rng` only gives the report's bootstrap seed: every cell resamples from its own stream,
+    derived from (that seed, campaign seed, cell, policy), so adding a campaign to the report
+    leaves every other cell's interval unchanged."""
     report = Report()
+    base = bootstrap_seed(rng)
+    built = []
     for part in parts:
         info = replace(part.info, labels=policy_labels(part.info.policies, part.counts))
-        cells = _cells(info, part.counts, rng)
-        comps = _comparisons(info, part, cells, rng)
-        adjusted = stats.holm([c.p_value for c in comps])
-        comps = [replace(c, p_adjusted=p) for c, p in zip(comps, adjusted)]
-        family = tuple(_cid(c) for c in comps if c.p_value is not None)
+        streams = Streams(base, part.seed)
+        cells = _cells(info, part.counts, streams)
+        comps = family.with_roles(info, _comparisons(info, part, cells, streams))
+        built.append([part, info, cells, comps])
+    _adjust(built)
+    for part, info, cells, comps in built:
+        fam = tuple(family.comparison_id(c) for c in comps if c.in_family)
+        tables = sum(1 for b in built if b[1].protocol == info.protocol)
         totals = [sum(getattr(c, a) for c in part.counts.values())
                   for a in ("n", "invalid", "pending")]
-        info = replace(info, holm_family=family, done=totals[0], invalid=totals[1],
-                       pending=totals[2])
+        info = replace(info, holm_family=fam, family_why=family.family_why(info, comps, tables),
+                       done=totals[0], invalid=totals[1], pending=totals[2])
         report.tables.append(info)
         report.cells.extend(cells)
         report.comparisons.extend(comps)
-        report.pooled.extend(_pooled(info, cells))
+        report.pooled.extend(family.pooled_roles(info, _pooled(info, cells, part)))
         if info.kind == "tasks":
             report.averages.extend(_averages(info, cells))
         report.distributions.extend(_distributions(info, part.counts))
         if part.paired_skipped:
             report.notes.append(f"{info.name}: paired McNemar tests skipped (campaign too large "
                                 "for the pairing join)")
+        if part.unpaired_reason:
+            report.notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
+        if info.campaign_id is not None:
+            report.deviations += table_deviations(report, info, part.facts,
+                                                  paired=bool(part.pairs))
+    from evo0_eval.report.wording import summarize
+
+    report.summary = summarize(report)
     return report
 
 
-def _cid(c: ComparisonRow) -> str:
-    level = c.level if c.level != c.condition else None
-    where = "/".join(x for x in (c.task, c.condition, level) if x)
-    return f"{where}:{c.metric}:{c.policy} vs {c.baseline}"
+def _adjust(built: list[list]) -> None:
+    """Holm per family: the table, or every table of the same protocol (`family: protocol`)."""
+    groups: dict[str, list[int]] = {}
+    for i, (_part, info, _cells, _comps) in enumerate(built):
+        key = info.name if info.analysis.get("family", "table") == "table" else \
+            f"protocol:{info.protocol}"
+        groups.setdefault(key, []).append(i)
+    for key, members in groups.items():
+        joined = [c for i in members for c in built[i][3]]
+        adjusted = family.adjust({key: joined})[key]
+        for i in members:
+            n = len(built[i][3])
+            built[i][3], adjusted = adjusted[:n], adjusted[n:]
 
 
-def _cells(info: TableInfo, counts: dict[tuple, CellCounts], rng: Any) -> list[CellRow]:
+def bootstrap_seed(rng: Any) -> int:
+    """The integer a `numpy.random.default_rng(seed)` was made from (0 if unknown)."""
+    entropy = getattr(getattr(getattr(rng, "bit_generator", None), "seed_seq", None),
+                      "entropy", None)
+    return int(entropy) if isinstance(entropy, int) else 0
+
+
+class Streams:
+    """Independent bootstrap streams per (report seed, campaign seed, cell, policy, use)."""
+
+    def __init__(self, base: int, campaign_seed: int) -> None:
+        self.base, self.campaign_seed = base, campaign_seed
+
+    def rng(self, *identity: Any) -> Any:
+        import hashlib
+        import json
+
+        import numpy as np
+
+        blob = json.dumps([self.base, self.campaign_seed, *identity], separators=(",", ":"))
+        digest = hashlib.sha256(blob.encode()).digest()[:16]
+        return np.random.default_rng(np.random.SeedSequence(int.from_bytes(digest, "little")))
+
+
+def _cells(info: TableInfo, counts: dict[tuple, CellCounts], streams: Streams) -> list[CellRow]:
     rows = []
     for col in info.columns:
         for policy in info.policies:
             cc = counts.get((*col.key, policy)) or CellCounts(0, *col.key, policy)
-            rows.extend(_cell_rows(info, col, policy, cc, rng))
+            rows.extend(_cell_rows(info, col, policy, cc, streams))
     return rows
 
 
 def _cell_rows(info: TableInfo, col: Column, policy: str, cc: CellCounts,
-               rng: Any) -> list[CellRow]:
+               streams: Streams) -> list[CellRow]:
     base = dict(table=info.name, task=col.task, condition=col.condition, level=col.level,
                 policy=policy, label=info.labels.get(policy, policy), n=cc.n,
                 invalid=cc.invalid, pending=cc.pending)
@@ -97,7 +152,9 @@ def _cell_rows(info: TableInfo, col: Column, policy: str, cc: CellCounts,
                         ci_high=None, percent_of_max=100 * cc.published_mean / (col.max_score or 1),
                         max_score=col.max_score, note=MEAN_ONLY)]
     if col.kind == "rings":
-        mean, low, high = _ring_mean(cc.ring_hist, rng)
+        mean, low, high = _ring_mean(cc.ring_hist, streams.rng("mean", *col.key, policy))
+        if len(cc.ring_hist) == 1 and cc.n > 1:
+            note = (note + "; " if note else "") + f"all trials scored {next(iter(cc.ring_hist))}"
         pct = 100 * mean / col.max_score if col.max_score and math.isfinite(mean) else None
         return [CellRow(**base, metric="score", k=None, value=_f(mean), ci_low=_f(low),
                         ci_high=_f(high), percent_of_max=pct, max_score=col.max_score,
@@ -126,20 +183,33 @@ def _expand(hist: dict[int, int]) -> list[int]:
     return [s for s in sorted(hist) for _ in range(hist[s])]
 
 
+def policy_pairs(info: TableInfo) -> list[tuple[str, str]]:
+    """(compared, reference) pairs: each compared policy vs the baseline, and with
+    `comparisons: all-pairs` every pair of compared policies too (earlier listed as reference)."""
+    pairs = [(p, info.baseline) for p in info.policies[1:]]
+    if info.analysis.get("comparisons") == "all-pairs":
+        rest = info.policies[1:]
+        pairs += [(b, a) for i, a in enumerate(rest) for b in rest[i + 1:]]
+    return pairs
+
+
 def _comparisons(info: TableInfo, part: Part, cells: list[CellRow],
-                 rng: Any) -> list[ComparisonRow]:
+                 streams: Streams) -> list[ComparisonRow]:
+    """Every planned comparison: each stage of a staged cell (not only the last), ring
+    cells by their score, binary cells by success."""
     index = {((c.task, c.condition, c.level), c.policy, c.metric): c for c in cells}
     out = []
     for col in info.columns:
-        metric = col.primary_metric
-        base_cell = index[(col.key, info.baseline, metric)]
-        for policy in info.policies[1:]:
-            cell = index[(col.key, policy, metric)]
+        for policy, ref in policy_pairs(info):
             if col.kind == "rings":
-                out.append(_ring_comparison(info, col, policy, part.counts, rng))
-            else:
-                pair = part.pairs.get((*col.key, policy, info.baseline))
-                out.append(_binary_comparison(info, col, metric, cell, base_cell, pair))
+                rng = streams.rng("compare", *col.key, policy, ref)
+                out.append(_ring_comparison(info, col, policy, ref, part.counts, rng))
+                continue
+            for metric in col.metrics:
+                pair = part.pairs.get((*col.key, policy, ref)) \
+                    if metric == col.primary_metric else None
+                out.append(_binary_comparison(info, col, metric, index[(col.key, policy, metric)],
+                                              index[(col.key, ref, metric)], pair))
     return out
 
 
@@ -147,7 +217,8 @@ def _binary_comparison(info: TableInfo, col: Column, metric: str, cell: CellRow,
                        base: CellRow, pair: tuple | None) -> ComparisonRow:
     k1, n1, k0, n0 = cell.k or 0, cell.n, base.k or 0, base.n
     res = stats.compare_binary(k1, n1, k0, n0)
-    prob = stats.posterior_prob_better(k1, n1, k0, n0) if n1 and n0 else None
+    # P(better) is unadjusted: shown only where the cell could be tested at all
+    prob = stats.posterior_prob_better(k1, n1, k0, n0) if min(n1, n0) >= stats.MIN_N else None
     paired_p = paired_n = None
     if pair is not None:
         n11, n10, n01, n00 = pair
@@ -156,16 +227,17 @@ def _binary_comparison(info: TableInfo, col: Column, metric: str, cell: CellRow,
         paired_p, paired_n = stats.mcnemar_exact(pairs), len(pairs)
     return ComparisonRow(
         table=info.name, task=col.task, condition=col.condition, level=col.level,
-        metric=metric, policy=cell.policy, baseline=info.baseline, diff=_f(res.diff),
+        metric=metric, policy=cell.policy, baseline=base.policy, diff=_f(res.diff),
         diff_ci_low=_f(res.diff_ci_low), diff_ci_high=_f(res.diff_ci_high),
         p_value=res.p_value, p_adjusted=None, test=res.test, prob_better=prob,
-        paired_p=paired_p, paired_n=paired_n if paired_p is not None else None)
+        paired_p=paired_p, paired_n=paired_n if paired_p is not None else None,
+        k1=k1, n1=n1, k0=k0, n0=n0)
 
 
-def _ring_comparison(info: TableInfo, col: Column, policy: str, counts: dict,
+def _ring_comparison(info: TableInfo, col: Column, policy: str, ref: str, counts: dict,
                      rng: Any) -> ComparisonRow:
     c1 = counts.get((*col.key, policy)) or CellCounts(0, *col.key, policy)
-    c0 = counts.get((*col.key, info.baseline)) or CellCounts(0, *col.key, info.baseline)
+    c0 = counts.get((*col.key, ref)) or CellCounts(0, *col.key, ref)
     h1, h0 = c1.ring_hist, c0.ring_hist
     if not (h1 or h0) and c1.published_mean is not None and c0.published_mean is not None:
         res = stats.Comparison(c1.published_mean - c0.published_mean, math.nan, math.nan,
@@ -176,14 +248,15 @@ def _ring_comparison(info: TableInfo, col: Column, policy: str, counts: dict,
         res = stats.compare_rings(_expand(h1), _expand(h0), rng=rng)
     return ComparisonRow(
         table=info.name, task=col.task, condition=col.condition, level=col.level,
-        metric="score", policy=policy, baseline=info.baseline, diff=_f(res.diff),
+        metric="score", policy=policy, baseline=ref, diff=_f(res.diff),
         diff_ci_low=_f(res.diff_ci_low), diff_ci_high=_f(res.diff_ci_high),
-        p_value=res.p_value, p_adjusted=None, test=res.test)
+        p_value=res.p_value, p_adjusted=None, test=res.test, n1=c1.n, n0=c0.n)
 
 
-def _pooled(info: TableInfo, cells: list[CellRow]) -> list[PooledRow]:
-    """The primary endpoint: one stratified test per compared policy over the table's binary
-    cells (staged cells by overall success); ring scores never join it."""
+def _pooled(info: TableInfo, cells: list[CellRow], part: Part) -> list[PooledRow]:
+    """One stratified test per compared policy over the table's binary cells (staged cells by
+    overall success); ring scores never join it. Strata that share random draws (common
+    random numbers) are not independent: no pooled p then, and the row says why."""
     index = {((c.task, c.condition, c.level), c.policy, c.metric): c for c in cells}
     out = []
     for policy in info.policies[1:]:
@@ -197,10 +270,26 @@ def _pooled(info: TableInfo, cells: list[CellRow]) -> list[PooledRow]:
         if not strata:
             continue
         res = stats.pooled_stratified(strata)
+        p, test = res.p_value, res.test
+        if part.correlated and len(strata) > 1:
+            p, test = None, f"no pooled test: {part.correlated}"
+        k1, n1 = sum(s[0] for s in strata), sum(s[1] for s in strata)
+        k0, n0 = sum(s[2] for s in strata), sum(s[3] for s in strata)
         out.append(PooledRow(table=info.name, policy=policy, baseline=info.baseline,
-                             p_value=res.p_value, test=res.test, odds_ratio=res.odds_ratio,
-                             strata=len(strata)))
+                             p_value=p, test=test, odds_ratio=res.odds_ratio,
+                             strata=len(strata), diff=k1 / n1 - k0 / n0 if n1 and n0 else None,
+                             warning=_shared_strata(info, len(strata))))
     return out
+
+
+def _shared_strata(info: TableInfo, strata: int) -> str:
+    """Cells of one task under several conditions reuse its initial conditions (same labels,
+    and in sim the same layouts): the pooled test assumes the strata are independent."""
+    tasks = [col.task for col in info.columns if col.kind != "rings"]
+    if strata > 1 and len(set(tasks)) < len(tasks):
+        return ("strata of the same task share initial conditions; the pooled test treats "
+                "them as independent")
+    return ""
 
 
 def _averages(info: TableInfo, cells: list[CellRow]) -> list[AverageRow]:

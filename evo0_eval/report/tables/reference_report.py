@@ -78,6 +78,9 @@ def reference_report(ref: Reference, *, rng: Any) -> Report:
                             for p, v in table.published_average.percent.items())
             report.notes.append(f"{table.id}: published Average {pub} "
                                 f"({table.published_average.note.strip()})")
+    from evo0_eval.report.wording import summarize
+
+    report.summary = summarize(report)
     return report
 
 

@@ -59,6 +59,7 @@ def table_info(protocol: Protocol, name: str, campaign_id: int | None,
         name=name, kind=kind, title=title, protocol=protocol.name, campaign_id=campaign_id,
         baseline=base, policies=policies, labels={p: p for p in policies},
         columns=tuple(cols), base_condition=base_id,
+        analysis=protocol.analysis.model_dump(mode="json"),
     )
 
 

@@ -133,7 +133,10 @@ def test_layouts_bold_best_and_show_counts():
     base = next(r for r in rows if r.startswith("| Base |"))
     assert base.index("Base") < text.index("Target shift")  # base first
     assert "picked" in text and "placed (overall)" in text
-    assert "**100.0%** (10/10)" in text  # staged: pick-correct row
+    # staged pick row: 10/10 vs 6/10 does not survive Holm over the table's 5 comparisons
+    # (every stage is tested now), so it is not bold: bold only where the comparison resolved
+    assert "100.0% (10/10)" in text and "**100.0%** (10/10)" not in text
+    assert "**72.7%" not in text  # the Average is descriptive, never tested: never bold
 
 
 def _pdflatex(tex: str, tmp_path: Path) -> subprocess.CompletedProcess:

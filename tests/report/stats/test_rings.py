@@ -22,7 +22,8 @@ def test_ring_mean_ci():
     assert 0 <= low and high <= 5
     again = ring_mean_ci(RINGS_1, rng=np.random.default_rng(1))
     assert again == (mean, low, high)  # the seeded generator makes it reproducible
-    assert ring_mean_ci([3] * 15, rng=np.random.default_rng(1)) == (3.0, 3.0, 3.0)
+    const = ring_mean_ci([3] * 15, rng=np.random.default_rng(1))  # no zero-width interval
+    assert const[0] == 3.0 and math.isnan(const[1]) and math.isnan(const[2])
     assert all(math.isnan(v) for v in ring_mean_ci([], rng=np.random.default_rng(1)))
     single = ring_mean_ci([4], rng=np.random.default_rng(1))
     assert single[0] == 4.0 and math.isnan(single[1])
@@ -41,7 +42,8 @@ def test_compare_rings_degenerate():
     rng = np.random.default_rng(3)
     equal = compare_rings([3] * 15, [3] * 15, rng=rng)
     assert equal.p_value == 1.0 and "all scores equal" in equal.test
-    assert (equal.diff, equal.diff_ci_low, equal.diff_ci_high) == (0.0, 0.0, 0.0)
+    assert equal.diff == 0.0  # two constant samples: no zero-width interval
+    assert math.isnan(equal.diff_ci_low) and math.isnan(equal.diff_ci_high)
     small = compare_rings([5] * 5, [0] * 5, rng=rng)  # 252 partitions: exact
     assert small.p_value == pytest.approx(2 / math.comb(10, 5))
     assert "permutation" in small.test and "exact" in small.test
