@@ -208,21 +208,30 @@ def regress(
     candidate: Annotated[int, typer.Option("--candidate", help="Campaign id to check.",
                                            show_default=False)],
     alpha: Annotated[float, typer.Option(help="Family-wise error rate (Holm).")] = 0.05,
+    strict: Annotated[bool, typer.Option("--strict", help="Also exit 1 when a planned cell "
+                                                          "could not be tested.")] = False,
     db: DbOption = None,
 ) -> None:
-    """Exit 1 if any cell's success rate dropped significantly from BASELINE to CANDIDATE
-    (one-sided exact test per cell and policy, Holm-adjusted)."""
+    """Exit 1 if any cell dropped significantly from BASELINE to CANDIDATE (one-sided exact
+    test on success rates, one-sided Brunner-Munzel on ring scores, Holm-adjusted), 0 if not,
+    2 on a usage error (same campaign twice, unknown campaign, no cells in common)."""
+    from evo0_eval.regress.check import RegressUsage
     from evo0_eval.regress.check import regress as run_regress
     from evo0_eval.regress.render import print_regress
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import ReportQueries
 
     store = open_store(db, create=False)
-    with store.session() as s:
-        result = run_regress(ReportQueries(s), baseline, candidate, alpha)
-    print_regress(result, sys.stdout)
-    if result.dropped:
-        raise typer.Exit(1)
+    try:
+        with store.session() as s:
+            result = run_regress(ReportQueries(s), baseline, candidate, alpha)
+    except RegressUsage as exc:
+        sys.stderr.write(f"evo0-eval: error: {exc}\n")
+        raise typer.Exit(2) from None
+    print_regress(result, sys.stdout, strict=strict)
+    code = result.exit_code(strict)
+    if code:
+        raise typer.Exit(code)
 
 
 def register(app: typer.Typer) -> None:

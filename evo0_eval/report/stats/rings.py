@@ -149,3 +149,35 @@ def compare_rings(
         return Comparison(diff, low, high, None, insufficient())
     p, test = _ring_p(x, y, rng)
     return Comparison(diff, low, high, p, test)
+
+
+def one_sided_ring_drop(scores_base: Sequence[int], scores_cand: Sequence[int], *,
+                        rng: Any) -> tuple[float | None, str]:
+    """p for "the candidate's ring scores are stochastically LOWER than the baseline's":
+    Brunner-Munzel with ``alternative="less"`` (candidate first); a one-sided permutation
+    test on mean ranks when its variance estimate is zero."""
+    import numpy as np
+    from scipy.stats import brunnermunzel, permutation_test, rankdata
+
+    x = np.asarray(scores_cand, dtype=float)
+    y = np.asarray(scores_base, dtype=float)
+    if min(x.size, y.size) < MIN_N:
+        return None, insufficient()
+    pooled = np.concatenate([x, y])
+    if np.all(pooled == pooled[0]):
+        return 1.0, ALL_EQUAL_TEST
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = brunnermunzel(x, y, alternative="less", distribution="t").pvalue
+    if math.isfinite(p):
+        return float(p), "brunner-munzel one-sided (lower, t approximation)"
+
+    def statistic(a: Any, b: Any, axis: int = -1) -> Any:
+        ranks = rankdata(np.concatenate([a, b], axis=axis), axis=axis)
+        na = a.shape[axis]
+        return ranks[..., :na].mean(axis=-1) - ranks[..., na:].mean(axis=-1)
+
+    res = permutation_test((x, y), statistic, permutation_type="independent", vectorized=True,
+                           n_resamples=PERMUTATION_RESAMPLES, alternative="less", rng=rng)
+    return float(min(res.pvalue, 1.0)), ("permutation test on mean ranks one-sided (lower; "
+                                         "brunner-munzel undefined)")
