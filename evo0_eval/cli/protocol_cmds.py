@@ -79,11 +79,21 @@ def plan(
     format: Annotated[PlanFormat, typer.Option("--format", help="table or json.")] = PlanFormat.table,
     reveal: Annotated[bool, typer.Option(help="Show which policy runs (coordinators only).")] = False,
     allow_include_outside: AllowIncludeOutsideOption = False,
+    power: Annotated[bool, typer.Option("--power", help="Print what the protocol can detect "
+                                                        "instead of the schedule.")] = False,
+    baseline_rate: Annotated[float, typer.Option(help="Assumed baseline success rate "
+                                                      "(with --power).")] = 0.3,
+    effect: Annotated[float | None, typer.Option(help="A rate difference to power for "
+                                                      "(with --power), e.g. 0.3.")] = None,
 ) -> None:
-    """Print the seeded, counterbalanced, blinded schedule in execution order."""
+    """Print the seeded, counterbalanced, blinded schedule in execution order (or, with
+    --power, the minimum detectable effect per cell and for the primary endpoint)."""
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
+    if power:
+        _print_power(loaded.protocol, baseline_rate, effect, format)
+        return
     trials = make_plan(loaded.protocol, seed)
     if format is PlanFormat.json:
         keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
@@ -96,6 +106,37 @@ def plan(
     for t in trials:
         row = [str(t.seq + 1), t.task, t.condition, t.level, t.initial, t.code]
         table.add_row(*map(safe_cell, row), *([safe_cell(t.policy)] if reveal else []))
+    console().print(table)
+
+
+def _print_power(protocol, baseline_rate: float, effect: float | None,
+                 format: PlanFormat) -> None:
+    from evo0_eval.decide.planning import plan_power
+    from evo0_eval.errors import UserError
+
+    try:
+        rows = plan_power(protocol, baseline_rate, effect)
+    except ValueError as exc:
+        raise UserError(str(exc), location="--power") from None
+    if format is PlanFormat.json:
+        typer.echo(json.dumps([r.to_dict() for r in rows], indent=1))
+        return
+    from rich.table import Table
+
+    def rate(x: float | None) -> str:
+        return "–" if x is None else f"{x:.0%}"
+
+    table = Table("scope", "cell", "n/arm", "alpha", "detects (80% power)",
+                  *(["power at effect", "n/arm for effect"] if effect is not None else []),
+                  "method", title=safe_cell(f"{protocol.name}: minimum detectable "
+                                            f"effect from a {baseline_rate:.0%} baseline"))
+    for r in rows:
+        det = "–" if r.p2_up is None and r.p2_down is None else (
+            f"{rate(baseline_rate)} → {rate(r.p2_up)} / {rate(r.p2_down)}")
+        extra = [f"{r.power_at_effect:.2f}" if r.power_at_effect is not None else "–",
+                 str(r.n_for_effect or "–")] if effect is not None else []
+        table.add_row(*map(safe_cell, [r.scope, r.where, str(r.n), f"{r.alpha:.3g}", det,
+                                       *extra, (r.note + "; " if r.note else "") + r.method]))
     console().print(table)
 
 

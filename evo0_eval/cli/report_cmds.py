@@ -87,6 +87,8 @@ def report(
     reference: Annotated[str | None, typer.Option(help="Published results to check against, "
                                                        "e.g. evo0-paper.")] = None,
     seed: SeedOption = 0,
+    margin: Annotated[float, typer.Option(help="Equivalence margin of the reproduction check "
+                                               "(--reference), in rate points.")] = 0.15,
 ) -> None:
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
@@ -96,6 +98,11 @@ def report(
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import ReportQueries
 
+    if not 0 < margin < 1:
+        from evo0_eval.errors import UserError
+
+        raise UserError(f"the margin is a rate difference between 0 and 1, not {margin}",
+                        location="--margin")
     folder = prepare_out(out, format.value)
     ref = _reference(reference) if reference else None
     store = open_store(db, create=False)
@@ -107,7 +114,7 @@ def report(
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
 
-        result = attach_reference(result, ref)
+        result = attach_reference(result, ref, margin=margin)
     _emit(result, format, folder)
 
 

@@ -30,6 +30,14 @@ class ReferenceCheck:
     n: int | None
     p_value: float | None
     test: str
+    diff: float | None = None  # campaign minus published
+    diff_ci_low: float | None = None  # Newcombe 95 %
+    diff_ci_high: float | None = None
+    margin: float | None = None  # equivalence margin (rate points)
+    tost_p: float | None = None
+    tost_p_adjusted: float | None = None  # Holm across the table's checked cells
+    verdict: str = ""  # equivalent | not shown equivalent | different | no test
+    assumed_n: bool = False  # the published trial count is an assumption
 
 
 @dataclass(frozen=True)
@@ -62,7 +70,11 @@ class CellRow:
         if self.reference is not None:
             r = self.reference
             d.update(ref_source=r.source, ref_value=r.value, ref_k=r.k, ref_n=r.n,
-                     ref_p_value=r.p_value, ref_test=r.test)
+                     ref_p_value=r.p_value, ref_test=r.test, ref_diff=r.diff,
+                     ref_diff_ci_low=r.diff_ci_low, ref_diff_ci_high=r.diff_ci_high,
+                     ref_margin=r.margin, ref_tost_p=r.tost_p,
+                     ref_tost_p_adjusted=r.tost_p_adjusted, ref_verdict=r.verdict,
+                     ref_assumed_n=r.assumed_n)
         return clean(d)
 
 

@@ -67,6 +67,10 @@ tables:
     title: Success rates for robustness experiments
     protocol: evo0-robustness
     baseline: pi0
+    # Table II prints percents only: its trial counts are NOT published. Every cell is
+    # read as k of an assumed n = 10 (all percents are multiples of 10); reports print
+    # "assumed n" next to these values, and their tests rest on that assumption.
+    assumed_n: true
     source:
       locator: "Table II (tab:disturbance_results), Sec. IV-D Robustness Experiments"
     entries:

@@ -120,21 +120,36 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
     rows = [c for c in report.cells_of(info.name) if c.reference is not None]
     if not rows:
         return None
-    header = ("Cell", "Metric", "Policy", "This campaign", "Published", "p (consistency)", "Test")
+    header = ("Cell", "Metric", "Policy", "This campaign", "Published", "Difference [95% CI]",
+              "TOST p (Holm)", "Verdict", "p (consistency)", "Test")
     grid = Grid(f"{info.name}-reference", f"{info.name}: reproduction check against "
-                f"{rows[0].reference.source}", header, label_columns=3, text_columns=(6,))
+                f"{rows[0].reference.source}", header, label_columns=3, text_columns=(7, 9))
     for c in rows:
         r = c.reference
+        assumed = ", assumed n" if r.assumed_n else ""
         if c.metric == "score":
-            ours, theirs = f"{num(c.value)} (n={c.n})", f"{num(r.value)} (n={r.n})"
+            ours, theirs = f"{num(c.value)} (n={c.n})", f"{num(r.value)} (n={r.n}{assumed})"
+            diff = f"{num(r.diff)}" if r.diff is not None else "–"
         else:
             ours = f"{pct(c.value)} ({c.k}/{c.n})"
-            theirs = f"{pct(r.value)} ({r.k}/{r.n})"
+            theirs = f"{pct(r.value)} ({r.k}/{r.n}{assumed})"
+            diff = ("–" if r.diff is None else f"{'+' if r.diff > 0 else ''}{pct(r.diff)} "
+                    f"[{pct(r.diff_ci_low)}, {pct(r.diff_ci_high)}]")
         grid.rows.append(GridRow(tuple(GridCell(x) for x in (
             cell_name(info, c.task, c.condition, c.level), c.metric, c.label, ours, theirs,
-            pval(r.p_value), r.test))))
-    grid.notes.append("A small p says this campaign's rate differs from the published one "
-                      "(two-sided exact test per cell, not adjusted).")
+            diff, pval(r.tost_p_adjusted), r.verdict or "no test", pval(r.p_value), r.test))))
+    margin = next((c.reference.margin for c in rows if c.reference.margin), None)
+    grid.notes.append(
+        "Difference: this campaign minus the published rate, Newcombe 95% interval. "
+        + (f"Equivalent: TOST (two one-sided score tests) shows the difference within "
+           f"±{margin * 100:.0f} points, Holm-adjusted across this table's checked cells. "
+           if margin else "")
+        + "A non-significant consistency p (two-sided exact test, unadjusted) is not evidence "
+        "of reproduction: 'not shown equivalent' means the data cannot tell.")
+    if any(c.reference.assumed_n for c in rows):
+        grid.notes.append("assumed n: the source does not publish these trial counts; the "
+                          "reference file assumes them, so the published side's intervals "
+                          "and tests rest on that assumption.")
     return grid
 
 

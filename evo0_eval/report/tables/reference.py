@@ -121,6 +121,8 @@ class Table(Model):
     source: Source
     entries: list[Entry] = Field(min_length=1)
     published_average: PublishedAverage | None = None
+    assumed_n: bool = Field(False, description="The trial counts are not published; n is an "
+                                               "assumption (reports print 'assumed n')")
 
     @model_validator(mode="after")
     def _checks(self) -> "Table":

@@ -3,11 +3,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Any
 
 from evo0_eval.report import stats
 from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
+from evo0_eval.report.stats.equivalence import DEFAULT_MARGIN, tost_p
 from evo0_eval.report.tables.build import MEAN_ONLY, Part, build_report
 from evo0_eval.report.tables.reference import Reference, Table, reference_rows
 from evo0_eval.store.counts import CellCounts, frozen_map
@@ -73,6 +75,10 @@ def reference_report(ref: Reference, *, rng: Any) -> Report:
                          "citation": ref.source.citation, "url": ref.source.url,
                          "locator": ref.source.locator}
     for table in ref.tables:
+        if table.assumed_n:
+            ns = sorted({r.n for e in table.entries for r in e.results.values()})
+            report.notes.append(f"{table.id}: trial counts are not published; assumed n = "
+                                f"{', '.join(map(str, ns))} per cell and policy")
         if table.published_average:
             pub = ", ".join(f"{ref.policies.get(p, p)} {v}%"
                             for p, v in table.published_average.percent.items())
@@ -84,29 +90,61 @@ def reference_report(ref: Reference, *, rng: Any) -> Report:
     return report
 
 
-def attach_reference(report: Report, ref: Reference) -> Report:
+def attach_reference(report: Report, ref: Reference,
+                     margin: float = DEFAULT_MARGIN) -> Report:
     """Each cell gets the published value for the same protocol, task, condition, level,
-    metric and policy, and a two-sided exact test of consistency (`stats.consistency`)."""
+    metric and policy: the campaign-minus-paper difference with its Newcombe interval, an
+    equivalence test (TOST) at +/- `margin`, Holm-adjusted across the table's checked cells,
+    and the two-sided exact consistency test (`stats.consistency`)."""
     by_protocol = {t.protocol: t.id for t in ref.tables if t.protocol}
+    assumed = {t.id: t.assumed_n for t in ref.tables}
     rows = {(r.table, r.task, r.condition, r.level, r.metric, r.policy): r
             for r in reference_rows(ref)}
-    cells = []
-    for c in report.cells:
+    checks: list[tuple[int, ReferenceCheck]] = []
+    cells = list(report.cells)
+    for i, c in enumerate(cells):
         info = next(t for t in report.tables if t.name == c.table)
-        r = rows.get((by_protocol.get(info.protocol), c.task, c.condition, c.level, c.metric,
-                      c.policy))
-        if r is None:
-            cells.append(c)
-            continue
-        if r.k is None or c.k is None:
-            p, test = None, "no test: " + MEAN_ONLY
-        else:
-            p, test = stats.consistency(c.k, c.n, r.k, r.n)
-        check = ReferenceCheck(source=f"{ref.name} {r.source}", value=r.value, k=r.k, n=r.n,
-                               p_value=p, test=test)
-        cells.append(replace(c, reference=check))
+        table_id = by_protocol.get(info.protocol)
+        r = rows.get((table_id, c.task, c.condition, c.level, c.metric, c.policy))
+        if r is not None:
+            checks.append((i, _check(ref, r, c, margin, assumed.get(table_id, False))))
+    for table in {report.cells[i].table for i, _ in checks}:
+        mine = [(i, chk) for i, chk in checks if report.cells[i].table == table]
+        adjusted = stats.holm([chk.tost_p for _, chk in mine])
+        for (i, chk), p in zip(mine, adjusted):
+            cells[i] = replace(cells[i], reference=replace(chk, tost_p_adjusted=p,
+                                                           verdict=_verdict(chk, p)))
     report.cells = cells
     missing = [t.protocol for t in report.tables if t.protocol not in by_protocol]
     for name in missing:
         report.notes.append(f"reference {ref.name!r} has no table for protocol {name!r}")
     return report
+
+
+def _check(ref: Reference, r, c, margin: float, assumed_n: bool) -> ReferenceCheck:
+    source = f"{ref.name} {r.source}"
+    if r.k is None or c.k is None:
+        return ReferenceCheck(source=source, value=r.value, k=r.k, n=r.n, p_value=None,
+                              test="no test: " + MEAN_ONLY + " (a ring mean without scores "
+                              "cannot be tested)", margin=margin, assumed_n=assumed_n,
+                              diff=(c.value - r.value) if c.value is not None else None)
+    p, test = stats.consistency(c.k, c.n, r.k, r.n)
+    low, high = stats.newcombe_diff_ci(c.k, c.n, r.k, r.n)
+    return ReferenceCheck(source=source, value=r.value, k=r.k, n=r.n, p_value=p, test=test,
+                          diff=c.k / c.n - r.k / r.n if c.n else None,
+                          diff_ci_low=_finite(low), diff_ci_high=_finite(high), margin=margin,
+                          tost_p=tost_p(c.k, c.n, r.k, r.n, margin), assumed_n=assumed_n)
+
+
+def _verdict(chk: ReferenceCheck, tost_adjusted: float | None, alpha: float = 0.05) -> str:
+    if tost_adjusted is None:
+        return "no test"
+    if tost_adjusted < alpha:
+        return "equivalent"
+    if chk.p_value is not None and chk.p_value < alpha:
+        return "different"
+    return "not shown equivalent"
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None

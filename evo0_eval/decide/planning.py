@@ -1,0 +1,88 @@
+"""Can this protocol answer its question? `plan --power`: per cell and for the primary
+endpoint, the minimum detectable effect at the protocol's trial counts, and the trials a
+stated effect would need, for the tests the report will run (exact Boschloo up to 60 per arm).
+
+Multiplicity is planned too: with several primary cells the report Holm-adjusts them, so
+each is powered here at alpha / m (Holm's first step, the hardest one to pass). A pooled
+primary endpoint is powered as one comparison of all its binary cells' trials together
+(what the stratified test approaches when the cells share a rate): a rough, optimistic guide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from evo0_eval.decide import power as pw
+
+
+@dataclass(frozen=True)
+class CellPower:
+    scope: str  # "cell" or "primary"
+    where: str
+    n: int  # trials per arm
+    alpha: float
+    p2_up: float | None  # MDE: smallest rate above the baseline rate detected at 80 %
+    p2_down: float | None
+    power_at_effect: float | None
+    n_for_effect: int | None
+    method: str
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _binary(cell) -> bool:
+    return getattr(cell.score, "kind", "binary") in ("binary", "stages")
+
+
+def _where(key: tuple) -> str:
+    return "/".join(x for x in (key[0], key[1], key[2] if key[2] != key[1] else None) if x)
+
+
+def _row(scope: str, where: str, n: int, p1: float, effect: float | None, alpha: float,
+         target: float, note: str = "") -> CellPower:
+    m = pw.mde(p1, n, target, alpha)
+    at = need = None
+    if effect is not None:
+        p2 = min(max(p1 + effect, 0.0), 1.0)
+        if p2 != p1:
+            at = pw.power(p1, p2, n, alpha).power_achieved
+            need = pw.trials_needed(p1, p2, target, alpha).n
+    return CellPower(scope, where, n, alpha, m.p2_up, m.p2_down, at, need, m.method, note)
+
+
+def plan_power(protocol, baseline_rate: float = 0.3, effect: float | None = None,
+               target: float = 0.8) -> list[CellPower]:
+    """Rows per binary cell (at the protocol's alpha) and for the primary endpoint."""
+    if not 0 < baseline_rate < 1:
+        raise ValueError("--baseline-rate must be between 0 and 1")
+    if effect is not None and not -1 < effect < 1:
+        raise ValueError("--effect must be between -1 and 1 (a rate difference)")
+    a = protocol.analysis
+    cells = protocol.cells()
+    compared = len(protocol.policies.compare) * (
+        (len(protocol.policies.compare) + 1) / 2 if a.comparisons == "all-pairs" else 1)
+    rows = []
+    for c in cells:
+        if not _binary(c):
+            rows.append(CellPower("cell", _where(c.key), c.task.trials, a.alpha, None, None,
+                                  None, None, "none", "ring score: no power model"))
+            continue
+        rows.append(_row("cell", _where(c.key), c.task.trials, baseline_rate, effect, a.alpha,
+                         target))
+    if a.primary == "pooled":
+        n = sum(c.task.trials for c in cells if _binary(c))
+        if n:
+            rows.append(_row("primary", "pooled over binary cells", n, baseline_rate, effect,
+                             a.alpha / max(1, int(compared)), target,
+                             "pooled cells treated as one pair of arms (optimistic)"))
+        return rows
+    chosen = [c for c in cells if _binary(c)] if a.primary == "cells" else [
+        c for c in cells if any((p.task, p.condition, p.level) == c.key for p in a.primary)]
+    m = max(1, len(chosen) * int(compared))
+    for c in chosen:
+        rows.append(_row("primary", _where(c.key), c.task.trials, baseline_rate, effect,
+                         a.alpha / m, target, f"Holm's first step: alpha/{m}"))
+    return rows
