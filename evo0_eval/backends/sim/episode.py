@@ -113,7 +113,8 @@ class SimWorker:
         cell = self.cells[(t.task, t.condition, t.level)]
         disturbance = self.sim.disturbance(t.condition, t.level)
         env = self.env(t.task, disturbance.flags)
-        layout = env.task.sample(seeding.initial_rng(self.seed, t.task, t.initial_index))
+        stratum = seeding.stratum(self.protocol, t.condition, t.level)
+        layout = env.task.sample(seeding.initial_rng(self.seed, t.task, t.initial_index, stratum))
         disturbance.apply_layout(layout, seeding.variation_rng(
             self.seed, t.task, t.condition, t.level, t.initial_index), env.task.view)
         env.reset(layout, [disturbance], cell.task.instruction)
@@ -131,7 +132,9 @@ class SimWorker:
         recorder = self._recorder(env, t)
         try:
             policy.reset(t.task, env.instruction)
-            info = play(env, policy, seeding.episode_seed(self.seed, t.task, t.initial_index),
+            info = play(env, policy, seeding.episode_seed(
+                self.seed, t.task, t.initial_index,
+                seeding.stratum(self.protocol, t.condition, t.level)),
                         env.task.params.time_limit_s, recorder)
         except (PolicyError, PolicyCrash) as exc:  # the trial is void; the campaign goes on
             reason = str(exc) if isinstance(exc, PolicyCrash) else f"policy error: {exc}"
