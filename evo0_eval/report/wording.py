@@ -106,7 +106,7 @@ def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
     if quiet:
         out.append(SummaryLine(info.name, "secondary", NOT_RESOLVED,
                                f"{quiet} secondary comparison(s) not resolved after Holm "
-                               "(not evidence of no difference)."))
+                               "(not evidence that the policies are equal)."))
     if not any(s.scope.startswith("primary") for s in out):
         out.insert(0, SummaryLine(info.name, "primary", INSUFFICIENT,
                                   "No primary test could run (no binary cells or no trials)."))
