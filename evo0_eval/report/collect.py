@@ -61,7 +61,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
                   paired_skipped=c.id in agg.paired_skipped, seed=c.seed,
                   unpaired_reason=unpaired[c.id], correlated=_correlated(c),
-                  facts=facts.get(c.id))
+                  facts=facts.get(c.id), patterns=_patterns(source, c.id, infos[c.id],
+                                                          paired, agg))
              for c in campaigns]
     report = build_report(parts, rng=rng)
     report.provenance = provenance(campaigns, agg)
@@ -82,6 +83,15 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
         if info.done == 0:
             report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
     return report
+
+
+def _patterns(source: Any, cid: int, info: Any, paired: dict, agg: Aggregates) -> dict:
+    """Blocked outcome patterns for Cochran's Q: only with 3+ policies on paired data (and
+    not where the pairing join was skipped for size)."""
+    if (len(info.policies) < 3 or cid not in paired or cid in agg.paired_skipped
+            or not hasattr(source, "patterns")):
+        return {}
+    return source.patterns(cid, list(info.policies))
 
 
 def _unpaired_reason(camp: CampaignRecord, facts: DeviationFacts | None) -> str:

@@ -96,6 +96,7 @@ class ComparisonRow:
     prob_better: float | None = None  # Beta(1,1) posterior P(policy beats baseline), unadjusted
     paired_p: float | None = None  # exact McNemar over pairs from the same initial condition
     paired_n: int | None = None
+    paired_p_adjusted: float | None = None  # Holm over the family's McNemar p-values
     role: str = "secondary"  # primary | secondary (from the protocol's analysis block)
     in_family: bool = False  # planned: in the Holm family (p = 1 when untestable)
     k1: int | None = None  # counts behind the comparison (binary), for wording and MDE
@@ -107,6 +108,7 @@ class ComparisonRow:
         d = {k: getattr(self, k) for k in COMPARISON_KEYS}
         d.update(prob_better=self.prob_better, prob_better_adjusted=False,
                  paired_p=self.paired_p, paired_n=self.paired_n,
+                 paired_p_adjusted=self.paired_p_adjusted,
                  paired_test="mcnemar-exact" if self.paired_p is not None else None,
                  role=self.role, in_family=self.in_family)
         return clean(d)

@@ -329,6 +329,10 @@ class ReportQueries:
     def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]:
         return deviation_facts(self._session, campaign_ids)
 
+    def patterns(self, campaign_id: int,
+                 policies: list[str]) -> dict[tuple, dict[tuple[int, ...], int]]:
+        return outcome_patterns(self._session, campaign_id, policies)
+
 
 DEVIATION_LIST_MAX = 50
 """Invalid, skipped trials and audit events listed one by one per campaign; the rest counted."""
@@ -380,3 +384,29 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         events=tuple(events), event_counts=frozen_map(counts), last_scored=last,
         skipped=tuple(skipped), skipped_total=repo.count_status(session, cid, SKIPPED),
         protocol_changes=tuple(changes), initials_recorded=initials, imported=imported)
+
+
+def outcome_patterns(session: Session, campaign_id: int,
+                     policies: list[str]) -> dict[tuple, dict[tuple[int, ...], int]]:
+    """Per cell: how many initial conditions (blocks) gave each success pattern across
+    `policies` (1/0 per policy, in order), over blocks every policy ran exactly once: the
+    data of Cochran's Q. Two GROUP BYs, like `pairs_query`; never one row per trial."""
+    t, o = m.Trial, m.Outcome
+    cols = []
+    for i, p in enumerate(policies):
+        cols.append(func.max(case((t.policy == p, cast(o.success, Integer)))).label(f"s{i}"))
+        cols.append(func.sum(case((t.policy == p, 1), else_=0)).label(f"n{i}"))
+    inner = (select(t.task, t.condition, t.level, *cols).select_from(t)
+             .join(o, o.id == t.outcome_id)
+             .where(t.campaign_id == campaign_id, t.status == m.DONE, t.policy.in_(policies),
+                    o.success.is_not(None))
+             .group_by(t.task, t.condition, t.level, t.initial_index).subquery())
+    once = and_(*[inner.c[f"n{i}"] == 1 for i in range(len(policies))])
+    pattern = [inner.c[f"s{i}"] for i in range(len(policies))]
+    q = (select(inner.c.task, inner.c.condition, inner.c.level, *pattern, func.count())
+         .where(once).group_by(inner.c.task, inner.c.condition, inner.c.level, *pattern))
+    out: dict[tuple, dict[tuple[int, ...], int]] = {}
+    for row in session.execute(q):
+        key, pat, count = tuple(row[:3]), tuple(int(x) for x in row[3:-1]), int(row[-1])
+        out.setdefault(key, {})[pat] = count
+    return out

@@ -249,3 +249,35 @@ def test_plan_power_states_what_15_trials_detect():
     assert any(r["scope"] == "primary" for r in rows)
     bad = invoke("plan", str(PROTOCOLS / "realworld.yaml"), "--power", "--baseline-rate", "1.5")
     assert bad.returncode == 1 and "baseline-rate" in bad.stderr
+
+
+THREE = """\
+name: three
+version: "1"
+policies: {baseline: pi0, compare: [evo0, evo1]}
+analysis: {comparisons: all-pairs}
+tasks:
+  - {id: t, title: T, instruction: do t, trials: 12}
+"""
+
+
+def test_three_policies_get_cochran_q_and_holm_mcnemar(tmp_path):
+    from statsmodels.stats.contingency_tables import cochrans_q
+
+    proto = write(tmp_path / "three.yaml", THREE)
+    db = str(tmp_path / "q.db")
+    wins = {"pi0": 3, "evo0": 9, "evo1": 6}
+    rows = ["task,policy,initial,success"] + [
+        f"t,{p},{i + 1},{'y' if i < k else 'n'}" for p, k in wins.items() for i in range(12)]
+    _import(db, proto, rows, tmp_path)
+    r = _report(db)
+    (omni,) = r.omnibus
+    x = np.array([[i < k for k in wins.values()] for i in range(12)], dtype=float)
+    assert omni["blocks"] == 12
+    assert omni["p_value"] == pytest.approx(float(cochrans_q(x).pvalue))
+    paired = [c for c in r.comparisons if c.paired_p is not None]
+    assert {(c.policy, c.baseline) for c in paired} == {("evo0", "pi0"), ("evo1", "pi0"),
+                                                         ("evo1", "evo0")}
+    from evo0_eval.report import stats
+    assert [c.paired_p_adjusted for c in paired] == pytest.approx(
+        stats.holm([c.paired_p for c in paired]))

@@ -132,7 +132,9 @@ def test_wording_never_says_better_unless_the_deciding_test_rejected(ks, primary
     for row in r.pooled:
         v = next(s.verdict for s in r.summary if s.scope.endswith(f"pooled {row.policy}"))
         if v == "better":
-            assert row.p_adjusted < alpha and row.odds_ratio > 1
+            # direction: the pooled odds ratio, or the rate difference where it is infinite
+            up = row.odds_ratio > 1 if row.odds_ratio is not None else row.diff > 0
+            assert row.p_adjusted < alpha and up
 
 
 def test_verdict_rule():

@@ -103,6 +103,12 @@ def comparison_grid(report: Report, info: TableInfo) -> Grid:
                       "unadjusted, shown only from 5 trials per arm. McNemar: exact test over "
                       "pairs that share a recorded initial condition. Ring scores are never "
                       "pooled with rates.")
+    for o in (o for o in report.omnibus if o["table"] == info.name):
+        grid.notes.append(
+            f"Secondary omnibus, {cell_name(info, o['task'], o['condition'], o['level'])}: "
+            f"Cochran's Q over {o['blocks']} block(s) of {len(o['policies'])} policies: "
+            f"p {_p_is(o['p_value'])} ({o['test']}); pairwise exact McNemar p-values are "
+            "Holm-adjusted in the JSON (paired_p_adjusted).")
     for p in (p for p in report.pooled if p.table == info.name):
         odds = f", pooled odds ratio {num(p.odds_ratio)}" if p.odds_ratio is not None else ""
         mark = "PRIMARY" if p.role == "primary" else "Secondary"

@@ -37,6 +37,8 @@ class Part:
     unpaired_reason: str = ""  # why no paired test runs (e.g. initial conditions not recorded)
     correlated: str = ""  # why the table's strata are not independent (pooled test invalid)
     facts: DeviationFacts | None = None  # invalid trials, audit events (None: from counts)
+    # cell -> success pattern across all policies -> blocks (Cochran's Q, 3+ policies)
+    patterns: dict[tuple, dict[tuple[int, ...], int]] = field(default_factory=dict)
 
 
 def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) -> dict[str, str]:
@@ -74,6 +76,7 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
         report.cells.extend(cells)
         report.comparisons.extend(comps)
         report.pooled.extend(family.pooled_roles(info, _pooled(info, cells, part)))
+        report.omnibus.extend(_omnibus(info, part))
         if info.kind == "tasks":
             report.averages.extend(_averages(info, cells))
         report.distributions.extend(_distributions(info, part.counts))
@@ -279,6 +282,25 @@ def _pooled(info: TableInfo, cells: list[CellRow], part: Part) -> list[PooledRow
                              p_value=p, test=test, odds_ratio=res.odds_ratio,
                              strata=len(strata), diff=k1 / n1 - k0 / n0 if n1 and n0 else None,
                              warning=_shared_strata(info, len(strata))))
+    return out
+
+
+def _omnibus(info: TableInfo, part: Part) -> list[dict]:
+    """Cochran's Q per binary cell when 3+ policies ran the same initial conditions; the
+    pairwise McNemar p-values are then Holm-adjusted (`paired_p_adjusted`)."""
+    from evo0_eval.report.stats.omnibus import cochran_q
+
+    if len(info.policies) < 3:
+        return []
+    out = []
+    for col in info.columns:
+        pats = part.patterns.get(col.key)
+        if col.kind == "rings" or not pats:
+            continue
+        res = cochran_q(pats)
+        out.append({"table": info.name, "task": col.task, "condition": col.condition,
+                    "level": col.level, "policies": list(info.policies), "blocks": res.blocks,
+                    "q": res.q, "p_value": res.p_value, "test": res.test, "role": "secondary"})
     return out
 
 

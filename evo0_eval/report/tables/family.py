@@ -58,9 +58,11 @@ def adjust(groups: dict[str, list[ComparisonRow]]) -> dict[str, list[ComparisonR
         ps = [(c.p_value if c.p_value is not None else 1.0) if c.in_family else None
               for c in comps]
         adjusted = stats.holm(ps)
-        out[key] = [replace(c, p_adjusted=p if c.p_value is not None else None)
-                    if c.in_family else replace(c, p_adjusted=None)
-                    for c, p in zip(comps, adjusted)]
+        paired = stats.holm([c.paired_p for c in comps])  # pairwise exact McNemar, Holm
+        out[key] = [replace(c, p_adjusted=p if c.p_value is not None else None,
+                            paired_p_adjusted=q)
+                    if c.in_family else replace(c, p_adjusted=None, paired_p_adjusted=q)
+                    for c, p, q in zip(comps, adjusted, paired)]
     return out
 
 
