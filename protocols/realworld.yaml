@@ -1,6 +1,11 @@
 # Evo-0 paper, Real-World Experiments (Table I): five tasks, pi0 baseline vs Evo-0.
 # Object positions are marked by numbered stickers; each sticker is one initial condition,
 # run once by every policy (paired design).
+#
+# What these trial counts can detect (`evo0-eval plan protocols/realworld.yaml --power`):
+# with 15 trials per arm the report's two-sided Boschloo test at alpha 0.05 detects, at 80 %
+# power, only a rise from 30 % to about 80 % (+50 points, exact enumeration); a 30 % -> 70 %
+# difference has power 0.59. A "not resolved" cell here is not evidence of no difference.
 schema_version: 1
 name: evo0-realworld
 version: "1"

@@ -30,14 +30,18 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
         return
     from rich.table import Table
 
-    table = Table("task", "condition", "level", "done", "pending", "invalid",
+    table = Table("task", "condition", "level", "done", "planned", "pending", "invalid",
                   title=safe_cell(f"campaign {data['campaign']} · {data['protocol']} v{data['version']}"))
     for c in data["cells"]:
         table.add_row(*map(safe_cell, (c["task"], c["condition"], c["level"],
-                                       c["done"], c["pending"], c["invalid"])))
-    table.add_row(*map(safe_cell, ("all", "", "", data["done"], data["pending"], data["invalid"])),
-                  style="bold")
+                                       c["done"], c["planned"], c["pending"], c["invalid"])),
+                      style="yellow" if c["incomplete"] and data["finished"] else "")
+    table.add_row(*map(safe_cell, ("all", "", "", data["done"], data["planned"], data["pending"],
+                                   data["invalid"])), style="bold")
     console().print(table)
+    if data["finished"] and data["incomplete_cells"]:
+        typer.echo(f"incomplete: {data['incomplete_cells']} cell(s) have fewer scored trials "
+                   "than planned (e.g. a partial import)")
 
 
 def campaigns(db: DbOption = None,

@@ -377,8 +377,10 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         if kind == "import":
             imported = True
             initials = bool((payload or {}).get("initials_recorded", False))
-    last = session.scalar(select(func.max(o.recorded_at)).select_from(t)
-                          .join(o, o.id == t.outcome_id).where(t.campaign_id == cid))
+    last = None  # a scan of the campaign's outcomes: only when there is an unblinding to date
+    if counts.get("unblind"):
+        last = session.scalar(select(func.max(o.recorded_at)).select_from(t)
+                              .join(o, o.id == t.outcome_id).where(t.campaign_id == cid))
     return DeviationFacts(
         campaign_id=cid, invalid=tuple(invalid), invalid_total=invalid_total,
         events=tuple(events), event_counts=frozen_map(counts), last_scored=last,

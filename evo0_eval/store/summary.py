@@ -42,13 +42,20 @@ def campaign_status(session: Session, campaign_id: int | None) -> dict:
     else:
         camp = repo.get_campaign(session, campaign_id)
     protocol = repo.campaign_protocol(camp)
+    npol = len(protocol.policies.all)
     cells = {c.key: {"task": c.key[0], "condition": c.key[1], "level": c.key[2],
-                     **{st: 0 for st in STATUSES}} for c in protocol.cells()}
+                     **{st: 0 for st in STATUSES}, "planned": c.task.trials * npol}
+             for c in protocol.cells()}
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
-        cells[(task, cond, level)][st] += n
+        if st in STATUSES:  # e.g. skipped (sequential stopping) is neither
+            cells[(task, cond, level)][st] += n
+    for c in cells.values():  # a partial import has fewer rows than planned, none pending
+        c["incomplete"] = c["done"] < c["planned"]
     totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
     return {"campaign": camp.id, "protocol": camp.protocol_name, "version": camp.protocol_version,
-            **totals, "finished": camp.finished_at is not None, "cells": list(cells.values())}
+            **totals, "planned": sum(c["planned"] for c in cells.values()),
+            "incomplete_cells": sum(c["incomplete"] for c in cells.values()),
+            "finished": camp.finished_at is not None, "cells": list(cells.values())}
 
 
 def campaign_list(session: Session) -> list[dict]:

@@ -112,6 +112,10 @@ def test_partial_import_is_incomplete(tmp_path):
     r = _report(db)
     inc = [d for d in r.deviations if d.kind == "incomplete"]
     assert len(inc) == 2 and "3 of 8 planned trials imported" in inc[0].text
+    status = json.loads(invoke("status", "--db", db, "--format", "json").stdout)
+    assert status["planned"] == 16 and status["done"] == 6 and status["incomplete_cells"] == 1
+    shown = invoke("status", "--db", db)
+    assert "incomplete: 1 cell(s)" in shown.stdout
 
 
 def _paired_rows(order):
