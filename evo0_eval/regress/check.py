@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report import stats
+from evo0_eval.report.model import Column
 from evo0_eval.report.tables.build import policy_labels
 from evo0_eval.report.tables.spec import column
 from evo0_eval.store.counts import Aggregates, CampaignRecord, CellCounts
@@ -71,7 +73,7 @@ class RegressSource(Protocol):
                paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates: ...
 
 
-def _cells(camp: CampaignRecord) -> dict[tuple, object]:
+def _cells(camp: CampaignRecord) -> dict[CellKey, Column]:
     return {c.key: column(c) for c in camp.protocol.cells()}
 
 

@@ -11,7 +11,7 @@ from evo0_eval.policies.base import Observation, PolicyError
 from evo0_eval.policies.registry import make_policy
 from evo0_eval.policies.scripted import parse_uri, perception_bias
 from evo0_eval.protocol.loader import load_protocol
-from tests.sim.conftest import SCENES, write_protocol
+from tests.backends.sim.conftest import SCENES, write_protocol
 
 pytestmark = pytest.mark.sim
 PER_TASK = 6
@@ -27,7 +27,7 @@ def success_rates(tmp_path, uri: str, scenes=SCENES, per_task=PER_TASK, seeds=SE
             for i in range(per_task):
                 r = worker.run(TrialSpec(i, i, "X", task, None, None, i, "pi0"))
                 assert r.invalid is None, r.invalid
-                ok = full_marks(worker.cells[(task, None, None)], r.outcome)
+                ok = full_marks(worker.protocol.cell((task, None, None)), r.outcome)
                 rates.setdefault(task, []).append(ok)
         worker.close()
     return {t: float(np.mean(v)) for t, v in rates.items()}
