@@ -9,7 +9,10 @@ from __future__ import annotations
 from functools import cached_property
 from typing import Annotated, Any, Literal, NamedTuple, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, field_validator,
+    model_serializer, model_validator,
+)
 
 from evo0_eval.ids import ID_PATTERN, Ident, first_duplicate as _first_duplicate
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
@@ -176,6 +179,31 @@ class Executor(Model):
         return self
 
 
+class PrimaryCell(Model):
+    """One cell named as a primary endpoint (condition and level left out on a task table)."""
+
+    task: Ident
+    condition: Ident | None = None
+    level: Ident | None = None
+
+
+class Analysis(Model):
+    """The pre-registered analysis: what the report tests and how it adjusts, fixed before
+    trial 1 so no choice depends on the data. Absent, the defaults give today's report."""
+
+    alpha: float = Field(0.05, strict=False, gt=0, lt=1, allow_inf_nan=False)
+    primary: Literal["pooled", "cells"] | list[PrimaryCell] = Field(
+        "pooled", description="pooled (stratified test over binary cells) | cells | a list of cells")
+    family: Literal["table", "protocol"] = Field(
+        "table", description="Holm family: every planned comparison of the table | of the protocol")
+    paired: Literal["auto", "off"] = Field(
+        "auto", description="exact McNemar when both arms of a pair have recorded initial conditions")
+    comparisons: Literal["baseline", "all-pairs"] = "baseline"
+    common_random_numbers: bool = Field(
+        False, strict=True,
+        description="sim: cells share episode noise (then strata are not independent)")
+
+
 class Protocol(Model):
     schema_version: Literal[1] = Field(SCHEMA_VERSION, description="Protocol format version")
     name: Ident
@@ -190,6 +218,16 @@ class Protocol(Model):
     executor: Executor | None = None
     stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
+    analysis: Analysis = Field(default_factory=Analysis)
+
+    @model_serializer(mode="wrap")
+    def _omit_default_analysis(self, handler: SerializerFunctionWrapHandler) -> Any:
+        """A protocol without an `analysis:` block dumps (and so hashes) as before the block
+        existed, so campaigns pinned earlier keep their sha256."""
+        data = handler(self)
+        if isinstance(data, dict) and self.analysis == Analysis():
+            data.pop("analysis", None)
+        return data
 
     @field_validator("schema_version", mode="before")
     @classmethod
@@ -219,6 +257,12 @@ class Protocol(Model):
                 if t not in known:
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
         _check_stopping(self)
+        if isinstance(self.analysis.primary, list):
+            keys = {c.key for c in self.cells()}
+            for pc in self.analysis.primary:
+                if (pc.task, pc.condition, pc.level) not in keys:
+                    raise ValueError(f"analysis.primary names no cell of this protocol: "
+                                     f"{pc.task}/{pc.condition}/{pc.level}")
         return self
 
     def stopping_for(self, task: Task) -> Stopping:
