@@ -91,8 +91,24 @@ def include_root(file: Path) -> Path:
     return start
 
 
+# Keys added to the schema after campaigns were first pinned: omitted from the canonical JSON
+# while unset, so a protocol that does not use them hashes exactly as before they existed
+# (a changed sha256 would refuse to resume every campaign recorded earlier).
+LATER_KEYS = {"protocol": ("stopping",), "task": ("stopping",)}
+
+
 def canonical_json(protocol: Protocol) -> str:
-    return json.dumps(protocol.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    data = protocol.model_dump(mode="json")
+    _drop_unset(data, LATER_KEYS["protocol"])
+    for task in data.get("tasks", []):
+        _drop_unset(task, LATER_KEYS["task"])
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def _drop_unset(data: dict, keys: tuple[str, ...]) -> None:
+    for key in keys:
+        if data.get(key, 0) is None:
+            del data[key]
 
 
 def protocol_from_json(text: str) -> Protocol:
