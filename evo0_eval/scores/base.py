@@ -3,15 +3,22 @@
 A score kind is one pydantic spec model (the protocol's `score:` block) that also carries its
 behaviour: parsing the operator's text, the interactive prompts, validating and describing an
 outcome, the metrics a report shows, full marks, how a scene's checks and an import row map
-onto it. Everything else (operator, sim, import, store, report) asks the spec, so adding a
-kind is one new module in this package.
+onto it, and its web-console forms (`web_spec`, `api_value`, `parse_api`, `parse_form`,
+`prefill`, `needs_stage_rows`). Everything else (operator, sim, import, store, report, web)
+asks the spec, never the kind's name.
+
+Adding a kind is one new module in this package, plus at most one template: the console
+renders a kind's score inputs from `evo0_eval/web/templates/score/<kind>.html`, and a kind
+without one gets `score/_text.html` (one text box, read by `parse_form` -> `parse_text`
+here by default). Only a kind that wants its own input widget (radio buttons, per-stage
+rows) adds a partial, and then overrides `parse_form`/`prefill` to match its input names.
 """
 
 from __future__ import annotations
 
 import typing
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar
+from typing import Any, Callable, ClassVar, Mapping
 
 from pydantic import BaseModel, ConfigDict
 
@@ -118,6 +125,37 @@ class ScoreSpec(BaseModel):
     def from_row(self, row: RowScore) -> dict[str, Any]:
         """Outcome fields from an import row's score columns; ScoreError when they do not fit."""
         raise NotImplementedError
+
+    # The web console (evo0_eval/web): the JSON and form shapes of this kind's score.
+
+    @property
+    def needs_stage_rows(self) -> bool:
+        """Whether a stored outcome's per-stage rows belong to its score (read them back)."""
+        return bool(self.stage_names())
+
+    def web_spec(self) -> dict[str, Any]:
+        """How to score, for a script or the page: `kind` plus what its inputs need."""
+        return {"kind": self.kind}  # type: ignore[attr-defined]  (every kind has the field)
+
+    def api_value(self, outcome: Outcome) -> Any:
+        """The API's JSON form of a score (the default: overall success as a bool)."""
+        return bool(outcome.success)
+
+    def parse_api(self, value: Any) -> Outcome:
+        """A JSON score from the API body; by default the kind's one-string text form."""
+        if not isinstance(value, str):
+            kind = self.web_spec()["kind"]
+            raise ScoreError(f"a {kind} score is a string, as `amend --score` takes it")
+        return self.parse_text(value)
+
+    def parse_form(self, form: Mapping[str, Any]) -> Outcome:
+        """The page's inputs; by default the one `score` text box of score/_text.html."""
+        return self.parse_text(str(form.get("score") or ""))
+
+    def prefill(self, outcome: Outcome) -> dict[str, str]:
+        """Form values re-selecting a previous (undone) outcome; none by default (the text
+        box starts empty, as a kind's text form need not be derivable from its outcome)."""
+        return {}
 
 
 _KINDS: dict[str, type[ScoreSpec]] = {}

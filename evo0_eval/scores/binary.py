@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
 from evo0_eval.scores.base import Asker, Outcome, RowScore, ScoreError, ScoreSpec, parse_yes_no, register
 
@@ -38,3 +38,19 @@ class BinaryScore(ScoreSpec):
         if row.score or row.stages not in (None, "", {}):
             raise ScoreError("a binary score takes only success (y/n)")
         return {"success": row.flag(row.success, "success")}
+
+    def parse_api(self, value: Any) -> Outcome:
+        if isinstance(value, bool):
+            return Outcome(success=value)
+        if isinstance(value, str):
+            return Outcome(success=parse_yes_no(value))
+        raise ScoreError("a binary score is true or false")
+
+    def parse_form(self, form: Mapping[str, Any]) -> Outcome:
+        raw = form.get("success") or ""
+        if not raw:
+            raise ScoreError("choose success or failure")
+        return Outcome(success=parse_yes_no(raw))
+
+    def prefill(self, outcome: Outcome) -> dict[str, str]:
+        return {"success": "y" if outcome.success else "n"}

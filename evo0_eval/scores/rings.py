@@ -90,3 +90,20 @@ class RingsScore(ScoreSpec):
         if row.success:
             raise ScoreError("a ring score has no success column")
         return {"score": int(row.score)}
+
+    def web_spec(self) -> dict[str, Any]:
+        return {**super().web_spec(), "max": self.max,
+                "labels": {str(k): v for k, v in sorted(self.labels.items())}}
+
+    def api_value(self, outcome: Outcome) -> Any:
+        return outcome.score
+
+    def parse_api(self, value: Any) -> Outcome:
+        if isinstance(value, bool) or not isinstance(value, int | str):
+            raise ScoreError(f"a ring score is an integer 0..{self.max}")
+        return Outcome(score=self.parse_ring(str(value)))
+
+    # parse_form: the base's (the `score` input through parse_text) is this kind's radio group.
+
+    def prefill(self, outcome: Outcome) -> dict[str, str]:
+        return {"score": str(outcome.score)}

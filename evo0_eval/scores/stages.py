@@ -3,7 +3,7 @@ and a stage cannot pass after an earlier one failed. Reported as one rate per st
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
 from pydantic import Field, field_validator
 
@@ -90,3 +90,34 @@ class StagesScore(ScoreSpec):
         stages = row.stage_results(row.stages, list(self.stages))
         return {"stages": stages,
                 "success": row.flag(row.success, "success") if row.success else stages[-1]}
+
+    def web_spec(self) -> dict[str, Any]:
+        return {**super().web_spec(), "stages": list(self.stages)}
+
+    def api_value(self, outcome: Outcome) -> Any:
+        return [bool(s) for s in outcome.stages or ()]
+
+    def parse_api(self, value: Any) -> Outcome:
+        if not isinstance(value, list):
+            raise ScoreError(f"a staged score is a list of {len(self.stages)} booleans "
+                             f"({', '.join(self.stages)})")
+        return self.outcome([v if isinstance(v, bool) else parse_yes_no(str(v)) for v in value])
+
+    def parse_form(self, form: Mapping[str, Any]) -> Outcome:
+        """stage_<name>=y|n in order; a stage after a failed one is recorded n whatever the
+        form says (the page does not ask it)."""
+        passed: list[bool] = []
+        for stage in self.stages:
+            if passed and not passed[-1]:
+                passed.append(False)
+                continue
+            raw = form.get(f"stage_{stage}") or ""
+            if not raw:
+                raise ScoreError(f"answer stage {stage!r} (y or n)")
+            passed.append(parse_yes_no(raw))
+        return self.outcome(passed)
+
+    def prefill(self, outcome: Outcome) -> dict[str, str]:
+        if outcome.stages is None:
+            return {}
+        return {f"stage_{name}": "y" if p else "n" for name, p in zip(self.stages, outcome.stages)}

@@ -9,10 +9,7 @@ from typing import Any
 
 from evo0_eval.backends.operator import setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
-from evo0_eval.scoring import (
-    Outcome, ScoreError, ScoreSpec, describe_score, outcome_from_stages, parse_ring, parse_tags,
-    parse_yes_no,
-)
+from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
 from evo0_eval.store import models as m
 
 NOTES_MAX = 4000
@@ -27,14 +24,8 @@ def cell_of(protocol: Protocol, trial: m.Trial) -> Cell:
 
 
 def score_spec(spec: ScoreSpec) -> dict:
-    """{kind, max?, labels?, stages?}: how to score, for a script or the page."""
-    out: dict[str, Any] = {"kind": spec.kind}
-    if spec.kind == "rings":
-        out["max"] = spec.max
-        out["labels"] = {str(k): v for k, v in sorted(spec.labels.items())}
-    if spec.kind == "stages":
-        out["stages"] = list(spec.stages)
-    return out
+    """{kind, ...what its inputs need}: how to score, for a script or the page."""
+    return spec.web_spec()
 
 
 def trial_view(protocol: Protocol, trial: m.Trial) -> dict:
@@ -53,18 +44,17 @@ def trial_view(protocol: Protocol, trial: m.Trial) -> dict:
 
 
 def api_score(spec: ScoreSpec, outcome: Outcome | m.Outcome) -> Any:
-    """The API's form of a score: a bool (binary), an int (rings), a list of bools (stages)."""
-    if spec.kind == "rings":
-        return outcome.score
-    if spec.kind == "stages":
-        stages = outcome.stages
-        return [bool(s.passed) if isinstance(s, m.OutcomeStage) else bool(s) for s in stages]
-    return bool(outcome.success)
+    """The API's form of a score, as the kind defines it (a bool, an int, a list of bools)."""
+    if isinstance(outcome, m.Outcome):
+        outcome = as_outcome(outcome, spec)
+    return spec.api_value(outcome)
 
 
-def as_outcome(row: m.Outcome, kind: str = "stages") -> Outcome:
-    """The stored row as an Outcome; its stage rows are read only for a staged score."""
-    stages = tuple(s.passed for s in row.stages) if kind == "stages" and row.stages else None
+def as_outcome(row: m.Outcome, spec: ScoreSpec | None = None) -> Outcome:
+    """The stored row as an Outcome; its stage rows are read only when the kind has stages
+    (or, with no spec, whenever there are any)."""
+    wanted = spec is None or spec.needs_stage_rows
+    stages = tuple(s.passed for s in row.stages) if wanted and row.stages else None
     return Outcome(success=row.success, score=row.score, stages=stages,
                    tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
 
@@ -72,7 +62,7 @@ def as_outcome(row: m.Outcome, kind: str = "stages") -> Outcome:
 def outcome_json(protocol: Protocol, trial: m.Trial, row: m.Outcome) -> dict:
     """A stored outcome as the API returns it (and the page's "saved" echo shows it)."""
     spec = cell_of(protocol, trial).score
-    out = as_outcome(row, spec.kind)
+    out = as_outcome(row, spec)
     extra = out.extra
     return {"trial": trial.id, "code": trial.code, "version": row.version, "kind": spec.kind,
             "score": api_score(spec, out), "summary": describe_score(spec, out),
@@ -83,21 +73,7 @@ def outcome_json(protocol: Protocol, trial: m.Trial, row: m.Outcome) -> dict:
 
 def parse_api_score(spec: ScoreSpec, score: Any) -> Outcome:
     """A JSON score for `spec`; a ScoreError (one line) for anything else."""
-    if spec.kind == "binary":
-        if isinstance(score, bool):
-            return Outcome(success=score)
-        if isinstance(score, str):
-            return Outcome(success=parse_yes_no(score))
-        raise ScoreError("a binary score is true or false")
-    if spec.kind == "rings":
-        if isinstance(score, bool) or not isinstance(score, int | str):
-            raise ScoreError(f"a ring score is an integer 0..{spec.max}")
-        return Outcome(score=parse_ring(spec, str(score)))
-    if not isinstance(score, list):
-        raise ScoreError(f"a staged score is a list of {len(spec.stages)} booleans "
-                         f"({', '.join(spec.stages)})")
-    values = [v if isinstance(v, bool) else parse_yes_no(str(v)) for v in score]
-    return outcome_from_stages(spec, values)
+    return spec.parse_api(score)
 
 
 def parse_tag_list(allowed: list[str], tags: list[str]) -> tuple[str, ...]:
@@ -126,37 +102,12 @@ def parse_duration(value: Any) -> float | None:
 
 
 def parse_form_score(spec: ScoreSpec, form) -> Outcome:
-    """The page's inputs: success=y|n, score=N, stage_<name>=y|n in order; a stage after a
-    failed one is recorded n whatever the form says (the page does not ask it)."""
-    if spec.kind == "binary":
-        raw = form.get("success") or ""
-        if not raw:
-            raise ScoreError("choose success or failure")
-        return Outcome(success=parse_yes_no(raw))
-    if spec.kind == "rings":
-        return Outcome(score=parse_ring(spec, form.get("score") or ""))
-    passed: list[bool] = []
-    for stage in spec.stages:
-        if passed and not passed[-1]:
-            passed.append(False)
-            continue
-        raw = form.get(f"stage_{stage}") or ""
-        if not raw:
-            raise ScoreError(f"answer stage {stage!r} (y or n)")
-        passed.append(parse_yes_no(raw))
-    return outcome_from_stages(spec, passed)
+    """The page's score inputs (the kind's partial under templates/score/) as an Outcome."""
+    return spec.parse_form(form)
 
 
 def prefill(spec: ScoreSpec, outcome: Outcome | None) -> dict:
     """Form values from a previous (undone) outcome: what the page pre-selects."""
     if outcome is None:
         return {"tags": [], "notes": ""}
-    vals: dict[str, Any] = {"tags": list(outcome.tags), "notes": outcome.notes}
-    if spec.kind == "binary":
-        vals["success"] = "y" if outcome.success else "n"
-    elif spec.kind == "rings":
-        vals["score"] = str(outcome.score)
-    elif outcome.stages is not None:
-        for name, p in zip(spec.stages, outcome.stages):
-            vals[f"stage_{name}"] = "y" if p else "n"
-    return vals
+    return {"tags": list(outcome.tags), "notes": outcome.notes, **spec.prefill(outcome)}

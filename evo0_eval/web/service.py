@@ -78,7 +78,7 @@ class ConsoleService:
             "policy": None if self.blinded else trial.policy,
             "fault": queries.route_fault(s, self.campaign_id, trial.id),
             "previous": (model.outcome_json(self.protocol, trial, prev) if prev else None),
-            "prefill": model.prefill(spec, model.as_outcome(prev, spec.kind) if prev else None),
+            "prefill": model.prefill(spec, model.as_outcome(prev, spec) if prev else None),
             "spec": spec,
         }
 
