@@ -38,7 +38,7 @@ def test_operator_campaign_from_python(tmp_path):
     loaded = load_protocol(write(tmp_path / "tiny.yaml", TINY))
     camp = open_campaign(store, loaded, operator="ann")
     assert camp.created and camp.pending == 2 and camp.protocol == loaded.protocol
-    term, out, _ = _term("\ny\n\n\n" "\nn\nno_grasp\nslipped\n")
+    term, out, _ = _term("\ny\n\n" "\nn\nno_grasp\nslipped\n")
     result = run_campaign(store, camp, OperatorBackend("ann", term=term))
     assert (result.status, result.done, result.invalid, result.remaining) == ("finished", 2, 0, 0)
     assert out.getvalue().count("Saved.") == 2 and "is complete" in out.getvalue()
@@ -56,7 +56,7 @@ def test_operator_run_that_ends_early_resumes_and_a_held_campaign_is_refused(tmp
     store = open_store(str(tmp_path / "t.db"))
     loaded = load_protocol(write(tmp_path / "tiny.yaml", TINY))
     camp = open_campaign(store, loaded, operator="ann")
-    term, out, _ = _term("\ny\n\n\n\n")  # input ends inside trial 2
+    term, out, _ = _term("\ny\n\n\n")  # input ends inside trial 2
     result = run_campaign(store, camp, OperatorBackend("ann", term=term))
     assert (result.status, result.done, result.remaining) == ("ended", 1, 1)
     assert "Input ended" in out.getvalue()

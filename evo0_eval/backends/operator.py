@@ -38,42 +38,60 @@ SAVE_TRIES = 5  # each one already waits out the DB's busy timeout
 ENDED = "Input ended; every saved trial is stored. Run again to resume."
 INTERRUPTED = "Interrupted; every saved trial is stored. Run again to resume."
 
-ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit >"
-START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit >"
-AFTER_EXEC_PROMPT = "Enter = score it | invalid REASON >"
+ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit | help >"
+START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit | help >"
+AFTER_EXEC_PROMPT = "Enter = score it | invalid REASON | undo | quit | help >"
+HELP = ("At every prompt: invalid REASON = this trial is invalid (a replacement runs at the "
+        "end of its cell) | undo = reopen the last saved trial with its answers offered | "
+        "quit = stop here (nothing of this trial is saved; run again to resume) | help = this. "
+        "Start a note with ' to write a note that begins with one of these words.")
 
 
 @dataclass
 class Verdict:
-    action: str  # "score", "invalid", "undo", "quit"
+    action: str  # "score", "invalid", "undo", "quit", "help"
     reason: str = ""
 
 
+class _Command(Exception):
+    """A command typed at a scoring prompt: abandons the trial's unsaved answers."""
+
+    def __init__(self, verdict: Verdict):
+        super().__init__(verdict.action)
+        self.verdict = verdict
+
+
 def parse_after_exec(text: str) -> Verdict:
-    verdict = parse_verdict(text)
-    if verdict.action not in ("score", "invalid"):
-        raise ScoreError("press Enter to score this trial, or type invalid REASON")
-    return verdict
+    return parse_verdict(text)
 
 
-def parse_verdict(text: str) -> Verdict:
+def command_of(text: str) -> Verdict | None:
+    """The command a line is (invalid REASON, undo, quit, help), or None for an answer."""
     t = text.strip()
     word, _, rest = t.partition(" ")
-    if t == "":
-        return Verdict("score")
     if word.lower() == "invalid":
         if not rest.strip():
             raise ScoreError("say why: invalid REASON (e.g. invalid gripper fault)")
         return Verdict("invalid", rest.strip())
-    if t.lower() in ("undo", "quit"):
+    if t.lower() in ("undo", "quit", "help"):
         return Verdict(t.lower())
-    raise ScoreError(f"unknown answer {clip(t)!r}: press Enter, or type invalid REASON, "
-                     "undo or quit")
+    return None
+
+
+def parse_verdict(text: str) -> Verdict:
+    if text.strip() == "":
+        return Verdict("score")
+    verdict = command_of(text)
+    if verdict is None:
+        raise ScoreError(f"unknown answer {clip(text.strip())!r}: press Enter, or type "
+                         "invalid REASON, undo, quit or help")
+    return verdict
 
 
 class OperatorSession:
     """One operator at one terminal on one campaign. Holds the parsed protocol for its
-    lifetime; every write goes through `lease` when one is given (see store/locks.py)."""
+    lifetime; every write goes through `lease` when one is given (see store/locks.py).
+    Trial numbers shown are trial ids (what `amend` and `status --trials` use)."""
 
     def __init__(self, session: Session, campaign: m.Campaign, term: Terminal, operator: str,
                  executor: Executor | None = None, *, lease: Lease | None = None,
@@ -90,9 +108,11 @@ class OperatorSession:
         self.sleep = sleep
         self.done = 0
         self.invalid = 0
+        self._previous: dict[int, Outcome] = {}  # undone trial id -> its answers, offered again
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
+        self._say_last_saved()
         while True:
             trial = repo.next_pending(self.s, self.campaign.id)
             if trial is None:
@@ -100,39 +120,74 @@ class OperatorSession:
                     self.s, self.campaign, self.operator, lease=self.lease))
                 self.term.say(f"Campaign {self.campaign.id} is complete.", style="bold green")
                 return "finished"
-            started = repo.utcnow()
-            self.show(trial)
-            verdict = self.term.ask_until(START_PROMPT if self.executor else ROLLOUT_PROMPT,
-                                          parse_verdict)
-            executed = None
-            if verdict.action == "score" and self.executor is not None:
-                executed = self._execute(trial)
-                verdict = self.term.ask_until(AFTER_EXEC_PROMPT, parse_after_exec)
-            if verdict.action == "quit":
-                return "quit"
-            if verdict.action == "undo":
-                self._undo()
-                continue
-            if verdict.action == "invalid":
-                repl = self._save(f"trial {trial.id} (invalid: {verdict.reason})",
-                                  lambda: repo.invalidate(self.s, trial, verdict.reason,
-                                                          self.operator, lease=self.lease))
-                self.invalid += 1
-                self.term.say(f"Trial marked invalid; a replacement (trial {repl.id}) runs at the end.")
-                continue
-            ended = repo.utcnow()
-            outcome = self.ask_outcome(self.cells[(trial.task, trial.condition, trial.level)])
-            if executed is not None:
-                outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
-            cell = self.cells[(trial.task, trial.condition, trial.level)]
-            self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
-                       lambda: repo.record_outcome(
-                           self.s, trial, outcome, self.operator, started, ended,
-                           artifact=executed.artifact if executed else None,
-                           lease=self.lease, protocol=self.protocol))
-            self.done += 1
-            self.term.say("Saved.", style="green")
+            try:
+                self._trial(trial)
+            except _Command as cmd:
+                if self._command(trial, cmd.verdict) == "quit":
+                    return "quit"
 
+    def _trial(self, trial: m.Trial) -> None:
+        """Show, run and score one trial; a command at any prompt raises _Command."""
+        started = repo.utcnow()
+        self.show(trial)
+        verdict = self.ask(START_PROMPT if self.executor else ROLLOUT_PROMPT, parse_verdict)
+        executed = None
+        if self.executor is not None:
+            executed = self._execute(trial)
+            self.ask(AFTER_EXEC_PROMPT, parse_after_exec)
+        del verdict  # Enter: nothing else to do; commands were raised by ask()
+        ended = repo.utcnow()
+        cell = self.cells[(trial.task, trial.condition, trial.level)]
+        outcome = self.ask_outcome(cell, self._previous.get(trial.id))
+        if executed is not None:
+            outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
+        self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
+                   lambda: repo.record_outcome(
+                       self.s, trial, outcome, self.operator, started, ended,
+                       artifact=executed.artifact if executed else None,
+                       lease=self.lease, protocol=self.protocol))
+        self._previous.pop(trial.id, None)
+        self.done += 1
+        self.term.say(f"Saved. Trial {trial.id}: {describe_outcome(cell, outcome)}",
+                      style="green")
+
+    def ask(self, prompt: str, parse: Callable[[str], T]) -> T:
+        """One answer; `help` prints the commands and asks again, any other command
+        (invalid REASON, undo, quit) raises _Command, at every prompt."""
+        def answer(text: str):
+            if text.startswith("'"):
+                return parse(text[1:])
+            verdict = command_of(text)
+            return verdict if verdict is not None else parse(text)
+
+        while True:
+            got = self.term.ask_until(prompt, answer)
+            if not isinstance(got, Verdict) or got.action == "score":
+                return got
+            if got.action != "help":
+                raise _Command(got)
+            self.term.say(HELP)
+
+    def _command(self, trial: m.Trial, verdict: Verdict) -> str | None:
+        if verdict.action == "quit":
+            return "quit"
+        if verdict.action == "undo":
+            self._undo()
+        elif verdict.action == "invalid":
+            repl = self._save(f"trial {trial.id} (invalid: {verdict.reason})",
+                              lambda: repo.invalidate(self.s, trial, verdict.reason,
+                                                      self.operator, lease=self.lease))
+            self.invalid += 1
+            self.term.say(f"Trial {trial.id} marked invalid; a replacement (trial {repl.id}) "
+                          "runs at the end of this cell.")
+        return None
+
+    def _say_last_saved(self) -> None:
+        last = repo.last_scored(self.s, self.campaign.id)
+        if last is not None and last.outcome is not None:
+            cell = self.cells[(last.task, last.condition, last.level)]
+            self.term.say(f"last saved: trial {last.id}, "
+                          f"{describe_outcome(cell, stored_outcome(last.outcome))}")
     def _save(self, what: str, write: Callable[[], T]) -> T:
         """Run one repo write; a DB locked past its busy timeout is retried (the answers are
         in `write`'s closure, so nothing typed is lost), with a one-line warning each time."""
@@ -163,12 +218,20 @@ class OperatorSession:
         return result
 
     def _undo(self) -> None:
+        """Reopen the last saved trial; its answers are offered again (Enter keeps each)."""
+        last = repo.last_scored(self.s, self.campaign.id)
+        before = stored_outcome(last.outcome) if last is not None and last.outcome else None
         undone = self._save("the undo", lambda: repo.undo_last(
             self.s, self.campaign.id, self.operator, lease=self.lease))
         if undone is None:
             self.term.error("nothing to undo yet")
-        else:
-            self.term.say(f"Undone: trial {undone.id} ({undone.code}) is pending again.")
+            return
+        what = ""
+        if before is not None and last.id == undone.id:
+            self._previous[undone.id] = before
+            cell = self.cells[(undone.task, undone.condition, undone.level)]
+            what = f" (was: {describe_outcome(cell, before)}; Enter keeps each answer)"
+        self.term.say(f"Undone: trial {undone.id} ({undone.code}) is pending again{what}.")
 
     def show(self, trial: m.Trial) -> None:
         cell = self.cells[(trial.task, trial.condition, trial.level)]
@@ -195,16 +258,31 @@ class OperatorSession:
         in_cell = f"This cell: {cell[m.DONE]}/{cell[m.DONE] + cell[m.PENDING]} scored"
         return overall, in_cell
 
-    def ask_outcome(self, cell: Cell) -> Outcome:
-        spec = cell.score
-        fields = ask_score(self.term, spec)
-        allowed = list(self.protocol.failure_tags)
-        tags = self.term.ask_until(
-            f"failure tags (comma separated; {', '.join(allowed) or 'none defined'}; empty = none) >",
-            lambda t: parse_tags(allowed, t))
-        notes = self.term.ask("notes (empty = none) >").strip()
+    def ask_outcome(self, cell: Cell, previous: Outcome | None = None) -> Outcome:
+        """Score, then failure tags (only after a trial that was not a full success, unless
+        the protocol says `ask_tags: always`), then notes; `previous` answers are defaults."""
+        fields = ask_score(self.term, cell.score, previous, ask=self.ask)
+        tags: tuple[str, ...] = ()
+        if getattr(self.protocol, "ask_tags", "on_failure") == "always" or not full_success(
+                cell.score, fields):
+            tags = self._ask_tags(previous)
+        keep = f" (Enter keeps {clip(previous.notes, 40)!r}; - = none)" if previous and previous.notes else ""
+        notes = self.ask(f"notes{keep or ' (empty = none)'} >", str).strip()
+        if keep:
+            notes = previous.notes if notes == "" else ("" if notes == "-" else notes)
         return Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                        tags=tags, notes=notes)
+
+    def _ask_tags(self, previous: Outcome | None) -> tuple[str, ...]:
+        allowed = list(self.protocol.failure_tags)
+        if previous is not None and previous.tags:
+            prompt = (f"failure tags ({', '.join(allowed)}; Enter keeps "
+                      f"{','.join(previous.tags)}; none = no tags) >")
+            return self.ask(prompt, lambda t: previous.tags if t.strip() == "" else (
+                () if t.strip().lower() == "none" else parse_tags(allowed, t)))
+        return self.ask(
+            f"failure tags (comma separated; {', '.join(allowed) or 'none defined'}; empty = none) >",
+            lambda t: parse_tags(allowed, t))
 
 
 def _is_busy(exc: OperationalError) -> bool:
@@ -236,37 +314,90 @@ class OperatorBackend:
         with store.session() as s:
             sess = OperatorSession(s, repo.get_campaign(s, campaign.id), term, self.operator,
                                    self.executor, lease=lease, protocol=campaign.protocol)
+            closing = None
             try:
                 status = sess.run()
             except EOFError:
-                term.say(ENDED)
-                status = "ended"
+                status, closing = "ended", ENDED
             except KeyboardInterrupt:
                 term.say("")
-                term.say(INTERRUPTED)
-                status = "interrupted"
+                status, closing = "interrupted", INTERRUPTED
             s.rollback()
             remaining = repo.count_status(s, campaign.id, m.PENDING)
+            if status != "finished":
+                term.say(stop_summary(sess, remaining, campaign.row.protocol_path, store.label))
+            if closing:
+                term.say(closing)
         return RunResult(campaign.id, status, sess.done, sess.invalid, remaining)
 
 
-def ask_score(term: Terminal, spec: ScoreSpec) -> Outcome:
+def stop_summary(sess: OperatorSession, remaining: int, protocol_path: str, db_label: str) -> str:
+    """The one line printed when a session stops early: what it did and how to resume."""
+    import shlex
+
+    db = "" if db_label == "trials.db" else f" --db {shlex.quote(db_label)}"
+    return (f"Stopped: {sess.done} scored and {sess.invalid} invalid this session, "
+            f"{remaining} pending. Resume: evo0-eval run {shlex.quote(protocol_path)}{db}")
+
+
+def ask_score(term: Terminal, spec: ScoreSpec, previous: Outcome | None = None,
+              ask: Callable[[str, Callable[[str], T]], T] | None = None) -> Outcome:
+    """The score prompts of one kind; with `previous` (an undone trial's answers) Enter keeps
+    each. `ask` is the session's prompt (commands work there); plain `term.ask_until` else."""
+    ask = ask or term.ask_until
     if isinstance(spec, BinaryScore):
-        return Outcome(success=term.ask_until("success? [y/n] >", parse_yes_no))
+        old = None if previous is None or previous.success is None else previous.success
+        return Outcome(success=ask(f"success? [y/n]{_keeps(old)} >",
+                                   _or_keep(parse_yes_no, old)))
     if isinstance(spec, RingsScore):
         for ring in range(spec.max, -1, -1):
             if ring in spec.labels:
                 term.say(f"  {ring} = {spec.labels[ring]}")
-        return Outcome(score=term.ask_until(f"ring score [0-{spec.max}] >",
-                                            lambda t: parse_ring(spec, t)))
+        old = None if previous is None else previous.score
+        return Outcome(score=ask(f"ring score [0-{spec.max}]{_keeps(old)} >",
+                                 _or_keep(lambda t: parse_ring(spec, t), old)))
+    olds = list(previous.stages) if previous is not None and previous.stages else []
     passed: list[bool] = []
-    for stage in spec.stages:
+    for i, stage in enumerate(spec.stages):
         if passed and not passed[-1]:
             passed.append(False)  # a later stage cannot succeed after a failed one
             term.say(f"{stage}: n (an earlier stage failed)")
             continue
-        passed.append(term.ask_until(f"{stage}? [y/n] >", parse_yes_no))
+        old = olds[i] if i < len(olds) else None
+        passed.append(ask(f"{stage}? [y/n]{_keeps(old)} >", _or_keep(parse_yes_no, old)))
     return outcome_from_stages(spec, passed)
+
+
+def _keeps(old) -> str:
+    if old is None:
+        return ""
+    return f" (Enter keeps {'y' if old is True else 'n' if old is False else old})"
+
+
+def _or_keep(parse: Callable[[str], T], old: T | None) -> Callable[[str], T]:
+    return parse if old is None else (lambda t: old if t.strip() == "" else parse(t))
+
+
+def full_success(spec: ScoreSpec, outcome: Outcome) -> bool:
+    """A top ring, a y, or every stage passed: no failure tags to ask for."""
+    if isinstance(spec, RingsScore):
+        return outcome.score == spec.max
+    return outcome.success is True
+
+
+def stored_outcome(row: m.Outcome) -> Outcome:
+    """A stored outcome version as the scoring value it was recorded from."""
+    stages = tuple(st.passed for st in row.stages) if row.stages else None
+    return Outcome(success=row.success, score=row.score, stages=stages,
+                   tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
+
+
+def describe_outcome(cell: Cell, outcome: Outcome) -> str:
+    """One line of what is stored: 'ring 4/5, tags no_grasp, notes ...'."""
+    kind = "ring " if isinstance(cell.score, RingsScore) else ""
+    tags = ",".join(outcome.tags) or "none"
+    notes = f", notes {clip(outcome.notes, 60)!r}" if outcome.notes else ""
+    return f"{kind}{describe_score(cell.score, outcome)}, tags {tags}{notes}"
 
 
 def setup_text(cell: Cell, initial: str) -> str:

@@ -17,27 +17,58 @@ class Format(str, Enum):
 
 
 def status(db: DbOption = None, campaign: CampaignOption = None,
-           format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table) -> None:
+           format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table,
+           trials: Annotated[bool, typer.Option("--trials", help="List every trial with its id (the number `amend` takes).")] = False,
+           next_n: Annotated[int | None, typer.Option("--next", min=1, help="Show the next N pending trials (codes only while blinded).")] = None) -> None:
     """Done, pending and invalid trials of a campaign, overall and per cell."""
+    from evo0_eval.blinding import is_revealed
+    from evo0_eval.store import repo
     from evo0_eval.store.db import open_store
-    from evo0_eval.store.summary import campaign_status
+    from evo0_eval.store.summary import campaign_status, trial_list
 
     store = open_store(db, create=False)
     with store.session() as s:
         data = campaign_status(s, campaign)
+        shown = is_revealed(s, repo.get_campaign(s, data["campaign"]))
+        data["blinded"] = not shown
+        if trials:
+            data["trials"] = trial_list(s, data["campaign"], with_policy=shown)
+        if next_n is not None:
+            data["next"] = trial_list(s, data["campaign"], pending_only=True, limit=next_n,
+                                      with_policy=shown)
     if format is Format.json:
         typer.echo(json.dumps(data, indent=1))
         return
+    _print_status(data)
+
+
+def _print_status(data: dict) -> None:
     from rich.table import Table
 
+    out = console()
     table = Table("task", "condition", "level", "done", "pending", "invalid",
-                  title=safe_cell(f"campaign {data['campaign']} · {data['protocol']} v{data['version']}"))
+                  title=safe_cell(f"campaign {data['campaign']} · {data['protocol']} v{data['version']}"
+                                  + (" · blinded" if data["blinded"] else "")))
     for c in data["cells"]:
         table.add_row(*map(safe_cell, (c["task"], c["condition"], c["level"],
                                        c["done"], c["pending"], c["invalid"])))
     table.add_row(*map(safe_cell, ("all", "", "", data["done"], data["pending"], data["invalid"])),
                   style="bold")
-    console().print(table)
+    out.print(table)
+    for key, title in (("trials", "trials (trial = the id `amend` takes)"), ("next", "next trials")):
+        if key in data:
+            out.print(_trial_table(data[key], title) if data[key] else f"{title}: none")
+
+
+def _trial_table(rows: list[dict], title: str):
+    from rich.table import Table
+
+    cols = ["trial", "task", "condition", "level", "initial", "code", "status"]
+    cols += ["policy"] if "policy" in rows[0] else []
+    table = Table(*cols, title=title)
+    for r in rows:
+        table.add_row(*(safe_cell(r[c]) for c in cols))
+    return table
 
 
 def campaigns(db: DbOption = None,
@@ -64,33 +95,58 @@ def campaigns(db: DbOption = None,
 
 
 def amend(
-    trial: Annotated[int, typer.Argument(help="Trial id (see `export` or `status`).", show_default=False)],
-    score: Annotated[str, typer.Option(help="New score: y|n, a ring 0..max, or stages y,n,...")],
-    reason: Annotated[str, typer.Option(help="Why the score changes (kept in the audit).")],
-    tags: Annotated[str | None, typer.Option(help="New failure tags, comma separated.")] = None,
+    trial: Annotated[int, typer.Argument(help="Trial id (see `status --trials`).", show_default=False)],
+    reason: Annotated[str, typer.Option(help="Why the outcome changes (kept in the audit).")],
+    score: Annotated[str | None, typer.Option(help="New score: y|n, a ring 0..max, or stages y,n,... (default: keep it).")] = None,
+    tags: Annotated[str | None, typer.Option(help="New failure tags, comma separated ('none' clears them).")] = None,
     notes: Annotated[str | None, typer.Option(help="New notes.")] = None,
     operator: Annotated[str, typer.Option(help="Who amends.")] = "coordinator",
     db: DbOption = None,
 ) -> None:
-    """Record a corrected outcome for a scored trial; the old version stays in the audit."""
+    """Record a corrected outcome (score, tags and/or notes) for a scored trial; the old
+    version stays in the audit. Prints the outcome before and after."""
+    from evo0_eval.backends.operator import describe_outcome, stored_outcome
     from evo0_eval.errors import UserError
-    from evo0_eval.scoring import Outcome, parse_score_text, parse_tags
     from evo0_eval.store import repo
     from evo0_eval.store.db import open_store
 
     if not reason.strip():
         raise UserError("a reason is required", location="--reason")
+    if score is None and tags is None and notes is None:
+        raise UserError("nothing to change: give --score, --tags and/or --notes", location="amend")
     store = open_store(db, create=False)
     with store.session() as s:
         t = repo.get_trial(s, trial)
+        if t.status != "done" or t.outcome is None:
+            raise UserError(f"trial {t.id} is {t.status}; only scored trials can be amended",
+                            location="TRIAL")
         protocol = repo.campaign_protocol(t.campaign)
         cell = next(c for c in protocol.cells() if c.key == (t.task, t.condition, t.level))
-        fields = _parsed(lambda: parse_score_text(cell.score, score), "--score")
-        tag_tuple = _parsed(lambda: parse_tags(list(protocol.failure_tags), tags), "--tags") if tags else ()
-        new = Outcome(success=fields.success, score=fields.score, stages=fields.stages,
-                      tags=tag_tuple, notes=notes or "")
+        before = stored_outcome(t.outcome)
+        new = _amended(before, cell, list(protocol.failure_tags), score, tags, notes)
         row = repo.amend(s, t, new, reason.strip(), operator)
-        typer.echo(f"Trial {t.id}: outcome version {row.version} recorded ({reason.strip()}).")
+        after = stored_outcome(row)
+        typer.echo(f"Trial {t.id}: {describe_outcome(cell, before)} -> "
+                   f"{describe_outcome(cell, after)}")
+        typer.echo(f"outcome version {row.version} recorded ({reason.strip()}).")
+
+
+def _amended(before, cell, allowed: list[str], score, tags, notes):
+    """The old outcome with each given option replaced, each parsed with its own error."""
+    from dataclasses import replace
+
+    from evo0_eval.scoring import parse_score_text, parse_tags
+
+    new = replace(before, extra={})
+    if score is not None:
+        f = _parsed(lambda: parse_score_text(cell.score, score), "--score")
+        new = replace(new, success=f.success, score=f.score, stages=f.stages)
+    if tags is not None:
+        new = replace(new, tags=() if tags.strip().lower() == "none"
+                      else _parsed(lambda: parse_tags(allowed, tags), "--tags"))
+    if notes is not None:
+        new = replace(new, notes=notes)
+    return new
 
 
 def _parsed(parse, option: str):

@@ -91,8 +91,17 @@ def include_root(file: Path) -> Path:
     return start
 
 
+# Keys added after the canonical form froze: left out at their default, so an unchanged
+# protocol keeps its sha256 (and an unfinished campaign keeps resuming) across upgrades.
+_LATER_DEFAULTS = {"ask_tags": "on_failure"}
+
+
 def canonical_json(protocol: Protocol) -> str:
-    return json.dumps(protocol.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    data = protocol.model_dump(mode="json")
+    for key, default in _LATER_DEFAULTS.items():
+        if data.get(key) == default:
+            del data[key]
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
 def protocol_from_json(text: str) -> Protocol:

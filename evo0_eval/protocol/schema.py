@@ -169,6 +169,9 @@ class Protocol(Model):
     policies: Policies
     blinding: bool = Field(True, strict=True)
     failure_tags: list[Ident] = Field(default_factory=list)
+    ask_tags: Literal["on_failure", "always"] = Field(
+        "on_failure", description="When the operator is asked for failure tags: after a "
+                                  "trial that was not a full success (default), or always")
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None

@@ -6,19 +6,41 @@ back, so the operator sets the scene up once. Policy order within pairs is a bal
 rotation, assigned to pairs at random; cells and the pairs inside them are shuffled. Cells stay
 contiguous because re-staging a disturbance between every trial costs an operator minutes.
 
-Only `random.Random(seed)` is used: its integer seeding, `shuffle` and `getrandbits` are
-stable across platforms and Python versions, so the same seed gives the same plan anywhere.
+Only `random.Random(seed)` is used for the ORDER: its integer seeding, `shuffle` and
+`choice` are stable across platforms and Python versions, so the same seed gives the same
+order anywhere. Display CODES are separate (structural blinding): each campaign draws a
+secret at creation and a trial's code is HMAC-SHA256(secret, seq), so the protocol file and
+its seed no longer tell anyone which code runs which policy in a live campaign. The seeded
+stream still makes its old per-trial code draws (discarded), so a seed gives exactly the
+order it gave before codes moved to the secret: every past campaign's order reproduces.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import random
+import secrets
 from dataclasses import asdict, dataclass
 
 from evo0_eval.protocol.schema import Cell, Protocol
 
 CODE_ALPHABET = "ACDEFHJKLMNPRTUVWXY34679"  # no look-alikes (0/O, 1/I/L, 5/S, 8/B, 2/Z)
 CODE_LENGTH = 4
+SECRET_BYTES = 32
+PREVIEW_NOTE = ("codes are drawn per campaign from a secret stored with it: these preview "
+                "codes are not any campaign's")
+
+
+def new_secret() -> str:
+    """A campaign's code secret (hex), drawn once at creation and stored with the campaign."""
+    return secrets.token_bytes(SECRET_BYTES).hex()
+
+
+def preview_secret(seed: int) -> str:
+    """The key of `plan PROTOCOL`'s preview codes: fixed per seed so a preview is repeatable,
+    distinct from every campaign's random secret."""
+    return hashlib.sha256(f"evo0-eval:preview:{seed}".encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -40,10 +62,14 @@ class PlannedTrial:
         return d
 
 
-def plan(protocol: Protocol, seed: int | None = None) -> list[PlannedTrial]:
-    """The whole schedule in execution order; `seed` defaults to the protocol's."""
-    rng = random.Random(protocol.seed if seed is None else seed)
-    codes = CodeDrawer(rng)
+def plan(protocol: Protocol, seed: int | None = None,
+         secret: str | None = None) -> list[PlannedTrial]:
+    """The whole schedule in execution order; `seed` (default: the protocol's) decides the
+    order, `secret` (hex; default: the seed's preview key) the display codes."""
+    seed = protocol.seed if seed is None else seed
+    rng = random.Random(seed)
+    stream = CodeDrawer(rng)  # keeps the seeded stream as it always was (see module doc)
+    codes = SecretCodes(secret or preview_secret(seed))
     cells = protocol.cells()
     order = list(range(len(cells)))
     rng.shuffle(order)
@@ -57,8 +83,10 @@ def plan(protocol: Protocol, seed: int | None = None) -> list[PlannedTrial]:
                     condition=cells[ci].condition.id if cells[ci].condition else None,
                     level=cells[ci].level.id if cells[ci].level else None,
                     initial=cells[ci].task.initial_labels()[initial_index],
-                    initial_index=initial_index, policy=policy, code=codes.draw(), pair=pair_no,
+                    initial_index=initial_index, policy=policy, code=codes.code(len(trials)),
+                    pair=pair_no,
                 ))
+                stream.draw()
             pair_no += 1
     return trials
 
@@ -92,6 +120,28 @@ class CodeDrawer:
                 return code
 
 
-def replacement_code(seed: int, used: set[str], salt: int) -> str:
-    """A fresh code for a replacement trial, reproducible from the campaign seed."""
+class SecretCodes:
+    """Codes keyed by a campaign secret: HMAC(secret, label) mapped onto CODE_ALPHABET, with a
+    counter appended on a collision so every code in a campaign stays unique."""
+
+    def __init__(self, secret: str, used: set[str] | None = None):
+        self._key = bytes.fromhex(secret)
+        self._used = set(used or ())
+
+    def code(self, label: object) -> str:
+        for attempt in range(10_000):
+            msg = f"{label}" if attempt == 0 else f"{label}:{attempt}"
+            digest = hmac.new(self._key, msg.encode(), hashlib.sha256).digest()
+            code = "".join(CODE_ALPHABET[b % len(CODE_ALPHABET)] for b in digest[:CODE_LENGTH])
+            if code not in self._used:
+                self._used.add(code)
+                return code
+        raise RuntimeError("no free display code left")  # 24**4 codes: unreachable in practice
+
+
+def replacement_code(seed: int, used: set[str], salt: int, secret: str | None = None) -> str:
+    """A fresh code for a replacement trial: keyed by the campaign's secret, or for a
+    campaign created before secrets existed, reproducible from its seed as it always was."""
+    if secret:
+        return SecretCodes(secret, used).code(f"replacement:{salt}")
     return CodeDrawer(random.Random(f"{seed}:replacement:{salt}"), used).draw()

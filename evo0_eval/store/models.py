@@ -30,6 +30,8 @@ class Campaign(Base):
     backend: Mapped[str] = mapped_column(String(16), default="operator")
     created_at: Mapped[datetime] = mapped_column(DateTime)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    code_secret: Mapped[str | None] = mapped_column(
+        String(64), nullable=True, doc="hex key of the display codes; NULL before 0004")
 
     trials: Mapped[list["Trial"]] = relationship(back_populates="campaign", order_by="Trial.seq")
 

@@ -20,7 +20,7 @@ from evo0_eval import __version__
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.loader import LoadedProtocol, protocol_from_json
 from evo0_eval.protocol.schema import Protocol
-from evo0_eval.schedule.planner import plan, replacement_code
+from evo0_eval.schedule.planner import new_secret, plan, replacement_code
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 
@@ -41,7 +41,7 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
     rows = [dict(campaign_id=camp.id, seq=t.seq, task=t.task, condition=t.condition,
                  level=t.level, initial=t.initial, initial_index=t.initial_index,
                  policy=t.policy, code=t.code, pair=t.pair, status=m.PENDING)
-            for t in plan(protocol, seed)]
+            for t in plan(protocol, seed, camp.code_secret)]
     session.execute(m.Trial.__table__.insert(), rows)
     _event(session, camp.id, None, "created", operator,
            {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
@@ -90,7 +90,7 @@ def pinned_campaign(loaded: LoadedProtocol, *, seed: int, backend: str,
         protocol_name=p.name, protocol_version=p.version, protocol_sha256=loaded.sha256,
         protocol_json=loaded.canonical_json, protocol_source=loaded.source_text,
         protocol_path=str(loaded.path), seed=seed, app_version=__version__, backend=backend,
-        created_at=created_at)
+        created_at=created_at, code_secret=new_secret())
 
 
 def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | None,
@@ -186,10 +186,7 @@ def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
     if trial.status != m.DONE:
         raise UserError(f"trial {trial.id} is {trial.status}; only scored trials can be amended")
     old = trial.outcome
-    keep = Outcome(success=outcome.success, score=outcome.score, stages=outcome.stages,
-                   tags=outcome.tags or tuple(old.tags if old else ()),
-                   notes=outcome.notes or (old.notes if old else ""))
-    return record_outcome(session, trial, keep, operator,
+    return record_outcome(session, trial, outcome, operator,
                           old.started_at if old else None, old.ended_at if old else None,
                           reason=reason, kind="amend", lease=lease)
 
@@ -199,10 +196,7 @@ def undo_last(session: Session, campaign_id: int, operator: str,
     """Send the most recently scored trial back to pending (its outcome stays in the audit)."""
     if lease is not None:
         lease.check(session, "the undo")
-    last = session.scalars(select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
-                           .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
-                           .order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
-                           .limit(1)).first()
+    last = last_scored(session, campaign_id)
     if last is None:
         session.commit()
         return None
@@ -213,28 +207,57 @@ def undo_last(session: Session, campaign_id: int, operator: str,
     return last
 
 
+def last_scored(session: Session, campaign_id: int) -> m.Trial | None:
+    """The trial whose current outcome was recorded last (what `undo` reopens)."""
+    return session.scalars(select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
+                           .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
+                           .order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
+                           .limit(1)).first()
+
+
 def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
                lease=None) -> m.Trial:
     """Mark a trial invalid (hardware fault, reset error, dead server: not a policy failure)
-    and append a replacement with the same cell, initial condition and policy."""
+    and insert a replacement with the same cell, initial condition and policy at the END OF
+    ITS OWN CELL: later trials move down one seq in the same transaction, so cells stay
+    together (re-staging a disturbance costs the operator minutes)."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
-    seq = (session.scalar(select(func.max(m.Trial.seq)).where(
-        m.Trial.campaign_id == camp.id)) or 0) + 1
+    last = session.scalar(select(func.max(m.Trial.seq)).where(
+        m.Trial.campaign_id == camp.id, m.Trial.task == trial.task,
+        _same(m.Trial.condition, trial.condition), _same(m.Trial.level, trial.level)))
+    seq = (trial.seq if last is None else last) + 1
+    _shift_after(session, camp.id, seq - 1)
     repl = m.Trial(campaign_id=camp.id, seq=seq, task=trial.task, condition=trial.condition,
                    level=trial.level, initial=trial.initial, initial_index=trial.initial_index,
-                   policy=trial.policy, code=replacement_code(camp.seed, used, seq),
+                   policy=trial.policy,
+                   code=replacement_code(camp.seed, used, seq, camp.code_secret),
                    pair=trial.pair, status=m.PENDING, replaces_id=trial.id)
     trial.status = m.INVALID
     trial.invalid_reason = reason
     session.add(repl)
     session.flush()
     _event(session, camp.id, trial.id, "invalidate", operator,
-           {"reason": reason, "replacement": repl.id})
+           {"reason": reason, "replacement": repl.id, "seq": seq})
     session.commit()
     return repl
+
+
+def _same(column, value):
+    return column.is_(None) if value is None else column == value
+
+
+def _shift_after(session: Session, campaign_id: int, seq: int) -> None:
+    """seq += 1 for every trial after `seq`, in two steps through negative values: the unique
+    (campaign_id, seq) index is checked per row, so a one-step shift could collide."""
+    t = m.Trial.__table__
+    after = (t.c.campaign_id == campaign_id) & (t.c.seq > seq)
+    session.execute(t.update().where(after).values(seq=-t.c.seq - 2))
+    session.execute(t.update().where((t.c.campaign_id == campaign_id) & (t.c.seq < 0))
+                    .values(seq=-t.c.seq - 1))
+    session.expire_all()  # loaded Trial objects must not keep their old seq
 
 
 def start_trial(session: Session, trial: m.Trial, operator: str, lease=None) -> None:
@@ -311,6 +334,30 @@ def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=N
         campaign.finished_at = utcnow()
         _event(session, campaign.id, None, "finished", operator, {})
         session.commit()
+
+
+def record_unblind(session: Session, campaign: m.Campaign, operator: str,
+                   reason: str) -> m.Event:
+    """Reveal a campaign's policies before it finishes: an `unblind` event (who, when, why)."""
+    pending = count_status(session, campaign.id, m.PENDING)
+    event = m.Event(campaign_id=campaign.id, trial_id=None, kind="unblind", operator=operator,
+                    at=utcnow(), payload={"reason": reason, "pending": pending})
+    session.add(event)
+    session.commit()
+    return event
+
+
+def campaign_bindings(session: Session, campaign_id: int) -> set[str]:
+    """Every policy URI stored on a campaign's trials (sim runs record theirs)."""
+    return set(session.scalars(select(m.Trial.binding).distinct().where(
+        m.Trial.campaign_id == campaign_id, m.Trial.binding.is_not(None))))
+
+
+def unblind_event(session: Session, campaign_id: int) -> m.Event | None:
+    """The first `unblind` event of a campaign, if any."""
+    return session.scalars(select(m.Event).where(
+        m.Event.campaign_id == campaign_id, m.Event.kind == "unblind")
+        .order_by(m.Event.id).limit(1)).first()
 
 
 def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:

@@ -59,3 +59,23 @@ def campaign_list(session: Session) -> list[dict]:
              "seed": c.seed, "backend": c.backend, "created_at": c.created_at.isoformat(),
              "sha256": c.protocol_sha256,
              **counts.get(c.id, {s: 0 for s in STATUSES})} for c in repo.all_campaigns(session)]
+
+
+def trial_list(session: Session, campaign_id: int, *, pending_only: bool = False,
+               limit: int | None = None, with_policy: bool = False) -> list[dict]:
+    """Trials in execution order (`status --trials`, `status --next N`). The policy is only
+    included when the caller has checked the campaign is revealed (evo0_eval.blinding)."""
+    q = select(m.Trial).where(m.Trial.campaign_id == campaign_id)
+    if pending_only:
+        q = q.where(m.Trial.status == m.PENDING)
+    q = q.order_by(m.Trial.seq)
+    if limit is not None:
+        q = q.limit(limit)
+    rows = []
+    for t in session.scalars(q):
+        row = {"trial": t.id, "seq": t.seq, "task": t.task, "condition": t.condition,
+               "level": t.level, "initial": t.initial, "code": t.code, "status": t.status}
+        if with_policy:
+            row["policy"] = t.policy
+        rows.append(row)
+    return rows

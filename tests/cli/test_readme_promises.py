@@ -127,7 +127,7 @@ def test_ctrl_c_says_nothing_partial_was_saved(tmp_path):
 def test_end_of_input_mid_trial_stores_nothing_partial(tmp_path):
     proto = write(tmp_path / "p.yaml", STAGED)
     db = tmp_path / "t.db"
-    res = cli("run", str(proto), "--db", str(db), input="\ny\ny\n\n\n" + "\ny\n")
+    res = cli("run", str(proto), "--db", str(db), input="\ny\ny\n\n" + "\ny\n")
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("Saved.") == 1 and "Input ended" in res.stdout
     assert_nothing_partial(db)
@@ -151,7 +151,7 @@ def test_blinding_controls_what_the_operator_sees(tmp_path, blinding):
     flag = f"blinding: {str(blinding).lower()}\n"
     proto = write(tmp_path / "p.yaml", BINARY.replace("failure_tags", flag + "failure_tags"))
     db = tmp_path / "t.db"
-    res = cli("run", str(proto), "--db", str(db), input="\ny\n\n\n" * 2)
+    res = cli("run", str(proto), "--db", str(db), input="\ny\n\n" * 2)
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     policies = [p for (p,) in rows(db, "SELECT policy FROM trials ORDER BY seq")]
     shown = [line for line in res.stdout.splitlines() if line.startswith("Policy")]
@@ -194,8 +194,8 @@ def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path):
         if i == first[1]:
             answers.append("invalid gripper fault")
             continue
-        answers += ["", "3" if item["task"] == "ring" else "y", "", ""]
-    answers += ["", "y" if plan[first[1]]["task"] == "pick" else "2", "", ""]
+        answers += ["", "3", "", ""] if item["task"] == "ring" else ["", "y", ""]
+    answers += ["", "y", ""] if plan[first[1]]["task"] == "pick" else ["", "2", "", ""]
     res = cli("run", str(proto), "--db", str(db), input="\n".join(answers) + "\n")
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     shown = [line.split("code ")[1].strip(" -") for line in res.stdout.splitlines()
@@ -272,7 +272,7 @@ def test_executor_substitutes_without_a_shell_and_keeps_output_off_screen(tmp_pa
                 f"{{initial}} {{trial}} '; touch {tmp_path}/X' '$(touch {tmp_path}/Y)' "
                 f"'| touch {tmp_path}/Z' '*'")
     res = cli("run", str(proto), "--db", str(db), "--executor", template, cwd=tmp_path,
-              input="\n\ny\n\n\n" * 2)  # start, score it, success, tags, notes
+              input="\n\ny\n\n" * 2)  # start, score it, success, notes
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     assert res.stdout.count("exit code 4") == 2
     assert "ROBOT" not in res.stdout + res.stderr

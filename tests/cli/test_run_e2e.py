@@ -28,6 +28,8 @@ def db_rows(db, sql):
 
 
 def test_full_small_protocol_through_stdin(tmp_path, small_protocol):
+    small_protocol.write_text(small_protocol.read_text().replace(
+        "failure_tags:", "ask_tags: always\nfailure_tags:"))  # tags asked after successes too
     db = tmp_path / "t.db"
     plan = json.loads(cli("plan", str(small_protocol), "--format", "json", "--reveal").stdout)
     lines = []
@@ -68,7 +70,7 @@ def test_full_small_protocol_through_stdin(tmp_path, small_protocol):
 def test_invalid_undo_quit_resume_and_amend(tmp_path):
     proto = write(tmp_path / "bin.yaml", BINARY)
     db = str(tmp_path / "t.db")
-    script = ["", "y", "", "",           # trial 1 scored success
+    script = ["", "y", "",               # trial 1 scored success (no tags asked)
               "invalid", "invalid camera unplugged",  # trial 2: reason required, then invalid
               "undo",                    # trial 1 back to pending
               "", "n", "dropped", "re-scored", "quit"]
@@ -88,14 +90,14 @@ def test_invalid_undo_quit_resume_and_amend(tmp_path):
     assert bad.returncode == 1 and "--score" in bad.stderr
     events = [k for (k,) in db_rows(db, "SELECT kind FROM events ORDER BY id")]
     assert events == ["created", "score", "invalidate", "undo", "score", "amend"]
-    r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", ""] * 9) + "\n")
+    r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", ""] * 9) + "\n")
     assert "Resuming campaign 1" in r.stdout and "complete" in r.stdout
 
 
 def test_changed_protocol_is_refused_until_version_bump(tmp_path):
     proto = write(tmp_path / "bin.yaml", BINARY)
     db = str(tmp_path / "t.db")
-    cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", ""]) + "\nquit\n")
+    cli("run", str(proto), "--db", db, input="\n".join(["", "y", ""]) + "\nquit\n")
     proto.write_text(BINARY.replace("pick it", "pick the can"))
     r = cli("run", str(proto), "--db", db, input="quit\n")
     assert r.returncode == 1 and "bump 'version'" in r.stderr
@@ -127,7 +129,7 @@ def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path):
     p = _start(proto, db)
     _wait_for(p, "Policy code")
     for i in range(3):
-        p.stdin.write(f"\n{'y' if i % 2 else 'n'}\n\nnote {i}\n")
+        p.stdin.write(f"\n{'y' if i % 2 else 'n'}\n{'' if i % 2 else chr(10)}note {i}\n")
     _wait_for(p, "Saved.", count=3)
     busy = cli("run", str(proto), "--db", db, input="quit\n")
     assert busy.returncode == 1 and "being run by" in busy.stderr
@@ -138,7 +140,7 @@ def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path):
     p.wait()
     saved = db_rows(db, "SELECT t.seq, o.notes FROM trials t JOIN outcomes o ON o.trial_id = t.id ORDER BY t.seq")
     assert saved == [(0, "note 0"), (1, "note 1"), (2, "note 2")]
-    r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "", "later"] * 5) + "\n")
+    r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "later"] * 5) + "\n")
     assert r.returncode == 0 and "Resuming" in r.stdout and "complete" in r.stdout, r.stderr
     rows = db_rows(db, "SELECT t.seq, count(o.id) FROM trials t JOIN outcomes o ON o.trial_id = t.id GROUP BY t.seq")
     assert [n for _, n in rows] == [1] * 8
@@ -151,7 +153,7 @@ def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path):
     script.write_text("import sys, pathlib\nprint('running', sys.argv[1:])\n"
                       "pathlib.Path(sys.argv[2]).write_text(sys.argv[1])\nsys.exit(3)\n")
     template = f"{sys.executable} {script} {{policy}} {tmp_path}/art-{{trial}}-{{initial}}.txt"
-    answers = ["", "", "y", "", ""] * 2  # start, score it, success, tags, notes
+    answers = ["", "", "y", ""] * 2  # start, score it, success, notes
     r = cli("run", str(proto), "--db", db, "--executor", template,
             "--executor-artifact", f"{tmp_path}/art-{{trial}}-{{initial}}.txt",
             input="\n".join(answers) + "\n")
@@ -191,7 +193,7 @@ def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_part
 def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
     db = str(tmp_path / "t.db")
-    r = cli("run", str(proto), "--db", db, input="\ny\n\n\n" * 2)
+    r = cli("run", str(proto), "--db", db, input="\ny\n\n" * 2)
     assert r.returncode == 0 and "complete" in r.stdout, r.stderr
     again = cli("run", str(proto), "--db", db, input="quit\n")
     assert again.returncode == 1 and "campaign 1" in again.stderr and "is finished" in again.stderr
@@ -203,7 +205,7 @@ def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path):
 def test_invalid_utf8_and_a_huge_answer_at_the_prompt_do_not_crash(tmp_path):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
     db = str(tmp_path / "t.db")
-    script = b"\xff\n" + b"z" * 3_000_000 + b"\n" + b"\ny\n\n\n" * 2
+    script = b"\xff\n" + b"z" * 3_000_000 + b"\n" + b"\ny\n\n" * 2
     r = subprocess.run([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", db],
                        input=script, capture_output=True, timeout=60)
     assert r.returncode == 0 and b"Traceback" not in r.stderr, r.stderr[-2000:]

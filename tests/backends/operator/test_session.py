@@ -34,7 +34,7 @@ tasks:
     trials: 1
     setup: "Can on {initial}."
 """
-SCORE_ONE = "\ny\n\n\n"
+SCORE_ONE = "\ny\n\n"  # rollout, success (no tags asked after one), notes
 
 
 @pytest.fixture
@@ -63,7 +63,7 @@ def _outcomes(store) -> int:
 
 def test_invalid_utf8_is_asked_again_and_nothing_is_lost(camp):
     store, c = camp
-    stdin, out, err = _streams(b"\xff\xfe\n" + b"\n\xc3(\ny\n\n\n" + SCORE_ONE.encode())
+    stdin, out, err = _streams(b"\xff\xfe\n" + b"\n\xc3(\ny\n\n" + SCORE_ONE.encode())
     _, sess = _session(store, c, stdin, out, err)
     assert sess.run() == "finished"
     assert err.getvalue().count("not valid UTF-8") == 2
@@ -73,7 +73,7 @@ def test_invalid_utf8_is_asked_again_and_nothing_is_lost(camp):
 def test_a_huge_answer_is_refused_without_being_echoed(camp):
     store, c = camp
     huge = "x" * 30_000_000
-    stdin, out, err = _streams(f"{huge}\n\n{huge[:5000]}\ny\n\n\n{SCORE_ONE}")
+    stdin, out, err = _streams(f"{huge}\n\n{huge[:5000]}\ny\n\n{SCORE_ONE}")
     _, sess = _session(store, c, stdin, out, err)
     assert sess.run() == "finished"
     lines = err.getvalue().splitlines()
@@ -125,14 +125,14 @@ def test_a_busy_database_is_retried_with_the_answers_kept(camp, monkeypatch):
         return real(*a, **kw)
 
     monkeypatch.setattr(repo, "record_outcome", flaky)
-    stdin, out, err = _streams("\ny\nno_grasp\nmy note\n")
+    stdin, out, err = _streams("\nn\nno_grasp\nmy note\n")
     _, sess = _session(store, c, stdin, out, err)
     with pytest.raises(EOFError):
         sess.run()
     assert err.getvalue().count("warning: the database is locked") == 2
     with store.session() as s:
         assert s.execute(select(m.Outcome.success, m.Outcome.tags, m.Outcome.notes)).all() == [
-            (True, ["no_grasp"], "my note")]
+            (False, ["no_grasp"], "my note")]
 
 
 def test_a_database_locked_for_good_names_the_answers(camp, monkeypatch):

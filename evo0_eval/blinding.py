@@ -1,0 +1,68 @@
+"""Structural blinding: the one rule for when a campaign's policies may be shown.
+
+A campaign whose protocol says `blinding: true` is *hidden* while it is unfinished, unless
+someone recorded an `unblind` event (`evo0-eval unblind`). Hidden means: codes and arms
+only; no policy id, no policy URI, no per-policy results. A finished campaign, or one run
+without blinding, is revealed. Every command that can show policies (plan --campaign,
+status, report, export) asks `is_revealed` at its entry point, so the rule lives here once.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable
+
+from sqlalchemy.orm import Session
+
+from evo0_eval.errors import UserError
+from evo0_eval.store import models as m
+from evo0_eval.store import repo
+
+HIDDEN = "[blinded]"
+
+
+def is_revealed(session: Session, campaign: m.Campaign) -> bool:
+    """True when the campaign's policies may be shown (see the module doc)."""
+    if campaign.finished_at is not None:
+        return True
+    if not repo.campaign_protocol(campaign).blinding:
+        return True
+    return repo.unblind_event(session, campaign.id) is not None
+
+
+def hidden_message(campaign_id: int) -> str:
+    return (f"campaign {campaign_id} is blinded and unfinished: per-policy results are hidden "
+            f"until it finishes or `evo0-eval unblind {campaign_id}`")
+
+
+def require_revealed(session: Session, campaign_ids: Iterable[int], location: str | None = None) -> None:
+    """Refuse, in one line, to show per-policy results of any hidden campaign."""
+    for cid in campaign_ids:
+        if not is_revealed(session, repo.get_campaign(session, cid)):
+            raise UserError(hidden_message(cid), location=location)
+
+
+class Redactor:
+    """Removes a hidden campaign's policy ids and URIs from free text (notes, reasons, paths),
+    whole words only, so `pi0` goes but `pi0x` and ordinary words stay."""
+
+    def __init__(self, names: Iterable[str]):
+        words = sorted({n for n in names if n}, key=len, reverse=True)
+        self._re = (re.compile("|".join(rf"(?<![\w.:/-]){re.escape(w)}(?![\w-])" for w in words))
+                    if words else None)
+
+    def __call__(self, text: str | None) -> str | None:
+        if not text or self._re is None:
+            return text
+        return self._re.sub(HIDDEN, text)
+
+
+def redactor_for(session: Session, campaign: m.Campaign) -> Redactor:
+    """Every name that could identify an arm of `campaign`: its policy ids and the URIs bound
+    to them (sim bindings are stored per trial)."""
+    protocol = repo.campaign_protocol(campaign)
+    names = set(protocol.policies.all) | repo.campaign_bindings(session, campaign.id)
+    policies = (protocol.sim or {}).get("policies") or {}
+    if isinstance(policies, dict):
+        names.update(str(uri) for uri in policies.values())
+    return Redactor(names)
