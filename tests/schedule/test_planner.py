@@ -63,13 +63,27 @@ def test_same_seed_same_plan_and_codes_unique(p, seed):
 
 
 def test_plan_is_pinned_across_machines():
-    """Guards against a platform- or version-dependent RNG: these values must never change."""
-    trials = plan(make_protocol([3], 1, 1), 42)
-    assert [(t.task, t.level, t.initial, t.policy, t.code) for t in trials[:4]] == PINNED
+    """Guards against a platform- or version-dependent RNG: these values must never change.
+    The order is the one every campaign with this seed ever got (codes moved to a secret)."""
+    trials = plan(make_protocol([3], 1, 1), 42, secret="00" * 32)
+    assert [(t.task, t.level, t.initial, t.policy) for t in trials[:4]] == [p[:4] for p in PINNED]
+    assert [t.code for t in trials[:4]] == SECRET_CODES
 
 
 PINNED = [('t0', 'l0', '2', 'base', 'F9E6'), ('t0', 'l0', '2', 'c0', '9XDY'),
           ('t0', 'l0', '3', 'c0', 'TCAD'), ('t0', 'l0', '3', 'base', 'JKW3')]
+SECRET_CODES = ['MCRE', 'XLC4', 'M6LA', '99RT']
+
+
+def test_codes_follow_the_secret_and_the_order_follows_the_seed():
+    p = make_protocol([4], 2, 1)
+    a, b = plan(p, 9, secret="11" * 32), plan(p, 9, secret="22" * 32)
+    assert [t.as_dict(reveal=True) | {"code": ""} for t in a] == [
+        t.as_dict(reveal=True) | {"code": ""} for t in b]
+    assert [t.code for t in a] != [t.code for t in b]
+    preview = plan(p, 9)  # no secret: the seed's preview codes, neither campaign's
+    assert {t.code for t in preview}.isdisjoint({t.code for t in a}) or [
+        t.code for t in preview] != [t.code for t in a]
 
 
 def test_codes_carry_no_policy_information():

@@ -54,7 +54,13 @@ def test_undo_and_invalidate_keep_the_audit(store, small_protocol):
         repl = repo.invalidate(s, first, "gripper fault", "ann")
         assert (repl.task, repl.initial, repl.policy, repl.replaces_id) == (
             first.task, first.initial, first.policy, first.id)
-        assert repl.seq == 12 and repl.code != first.code
+        # At the end of its own cell (2 initials x 2 policies), later trials moved down one.
+        assert repl.seq == 4 and repl.code != first.code
+        seqs = list(s.scalars(select(m.Trial.seq).where(m.Trial.campaign_id == camp.id)
+                              .order_by(m.Trial.seq)))
+        assert seqs == list(range(13))
+        cells = [(t.task, t.condition, t.level) for t in repo.pending_trials(s, camp.id)]
+        assert len([c for i, c in enumerate(cells) if i == 0 or cells[i - 1] != c]) == len(set(cells))
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 1
         assert first.status == m.INVALID and first.invalid_reason == "gripper fault"
 
