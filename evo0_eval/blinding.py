@@ -66,3 +66,23 @@ def redactor_for(session: Session, campaign: m.Campaign) -> Redactor:
     if isinstance(policies, dict):
         names.update(str(uri) for uri in policies.values())
     return Redactor(names)
+
+
+def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]):
+    """(rows, hidden campaign ids): export rows with a hidden campaign's policy and binding
+    emptied and policy names masked in its free text; revealed campaigns pass unchanged."""
+    masks = {}
+    for cid in campaign_ids:
+        camp = repo.get_campaign(session, cid)
+        if not is_revealed(session, camp):
+            masks[cid] = redactor_for(session, camp)
+
+    def rows_out():
+        for row in rows:
+            mask = masks.get(row["campaign"])
+            if mask is not None:
+                row = {**row, "policy": "", "binding": None,
+                       **{k: mask(row[k]) for k in ("notes", "artifact", "invalid_reason")}}
+            yield row
+
+    return rows_out(), sorted(masks)

@@ -149,6 +149,44 @@ def _amended(before, cell, allowed: list[str], score, tags, notes):
     return new
 
 
+def unblind(
+    campaign: Annotated[int, typer.Argument(help="Campaign id.", show_default=False)],
+    reason: Annotated[str, typer.Option(help="Why the policies are revealed before the end "
+                                             "(kept in the audit, flagged in the report).")] = "",
+    operator: Annotated[str | None, typer.Option(help="Who unblinds (default: login name).")] = None,
+    db: DbOption = None,
+) -> None:
+    """Reveal a blinded campaign's policies before it finishes: records an `unblind` event
+    (who, when, why); `plan --campaign --reveal`, `status`, `report` and `export` then show
+    them."""
+    from evo0_eval.blinding import is_revealed
+    from evo0_eval.store import repo
+    from evo0_eval.store.db import open_store
+
+    store = open_store(db, create=False)
+    with store.session() as s:
+        camp = repo.get_campaign(s, campaign)
+        if is_revealed(s, camp):
+            why = ("is finished" if camp.finished_at is not None else
+                   "was already unblinded" if repo.unblind_event(s, camp.id) else "is not blinded")
+            typer.echo(f"Campaign {camp.id} {why}: its policies are already shown.")
+            return
+        who = operator or _login()
+        event = repo.record_unblind(s, camp, who, reason.strip())
+        pending = event.payload["pending"]
+        typer.echo(f"Campaign {camp.id} unblinded by {who} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
+                   f"with {pending} trials pending" + (f" ({reason.strip()})." if reason.strip() else "."))
+
+
+def _login() -> str:
+    import getpass
+
+    try:
+        return getpass.getuser()
+    except Exception:  # noqa: BLE001 - no login name: a neutral one
+        return "coordinator"
+
+
 def _parsed(parse, option: str):
     """Run a scoring parser; its ScoreError becomes a one-line error naming the option."""
     from evo0_eval.errors import UserError
@@ -164,3 +202,4 @@ def register(app: typer.Typer) -> None:
     app.command()(status)
     app.command()(campaigns)
     app.command()(amend)
+    app.command()(unblind)

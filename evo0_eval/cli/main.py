@@ -11,7 +11,7 @@ app = typer.Typer(
     help="Rigorous, repeatable evaluation of robot policies: declarative protocols, a blinded "
          "operator CLI, a durable trial store, honest statistics and a MuJoCo sim backend.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,  # --install-completion / --show-completion (bash, zsh, fish)
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
@@ -30,6 +30,21 @@ def _register_commands() -> None:
 
 
 _register_commands()
+
+
+def _version(value: bool) -> None:
+    if value:
+        from evo0_eval import __version__
+
+        typer.echo(f"evo0-eval {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """Rigorous, repeatable evaluation of robot policies: declarative protocols, a blinded
+    operator CLI, a durable trial store, honest statistics and a MuJoCo sim backend."""
 
 
 def main() -> None:

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import AllowIncludeOutsideOption, console, safe_cell
+from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption, console, safe_cell
 
 ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]
 
@@ -74,28 +74,78 @@ def schema() -> None:
 
 
 def plan(
-    protocol: ProtocolArg,
+    protocol: Annotated[Path | None, typer.Argument(help="Protocol YAML file (or --campaign).", show_default=False)] = None,
     seed: Annotated[int | None, typer.Option(help="Override the protocol's seed.")] = None,
     format: Annotated[PlanFormat, typer.Option("--format", help="table or json.")] = PlanFormat.table,
     reveal: Annotated[bool, typer.Option(help="Show which policy runs (coordinators only).")] = False,
+    campaign: Annotated[int | None, typer.Option("--campaign", help="Show a campaign's stored schedule (its real codes) instead.")] = None,
+    db: DbOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
-    """Print the seeded, counterbalanced, blinded schedule in execution order."""
+    """Print the seeded, counterbalanced, blinded schedule in execution order. From a
+    protocol the order is exactly a campaign's with that seed, but the display codes are
+    previews: each campaign draws its own from a secret (see `--campaign`)."""
+    if campaign is not None:
+        if protocol is not None or seed is not None:
+            from evo0_eval.errors import UserError
+
+            raise UserError("give a PROTOCOL (and --seed) or --campaign, not both", location="plan")
+        return _campaign_plan(campaign, db, format, reveal)
+    if protocol is None:
+        from evo0_eval.errors import UserError
+
+        raise UserError("give a protocol file, or --campaign ID for a campaign's schedule",
+                        location="plan")
+    from evo0_eval.schedule.planner import PREVIEW_NOTE
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
-    trials = make_plan(loaded.protocol, seed)
+    trials = [t.as_dict(reveal=True) for t in make_plan(loaded.protocol, seed)]
+    for t in trials:
+        t["seq"] += 1
+    _print_plan(trials, format, reveal, f"{loaded.protocol.name} plan", PREVIEW_NOTE)
+
+
+def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
+    """A campaign's stored trials in order; policies only when reveal is asked for and the
+    campaign is revealed (evo0_eval.blinding), else a one-line refusal."""
+    from evo0_eval.blinding import hidden_message, is_revealed
+    from evo0_eval.errors import UserError
+    from evo0_eval.store import repo
+    from evo0_eval.store.db import open_store
+    from evo0_eval.store.summary import trial_list
+
+    store = open_store(db, create=False)
+    with store.session() as s:
+        camp = repo.get_campaign(s, campaign)
+        if reveal and not is_revealed(s, camp):
+            raise UserError(hidden_message(camp.id), location="--reveal")
+        trials = trial_list(s, camp.id, with_policy=reveal)
+        title = f"campaign {camp.id} plan ({camp.protocol_name} v{camp.protocol_version})"
+    for t in trials:
+        t["seq"] += 1
+    _print_plan(trials, format, reveal, title, None)
+
+
+def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str,
+                note: str | None) -> None:
     if format is PlanFormat.json:
         keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
-        typer.echo(json.dumps([{k: getattr(t, k) for k in keys} for t in trials], indent=1))
+        keys += [k for k in ("trial", "status") if trials and k in trials[0]]
+        typer.echo(json.dumps([{k: t[k] for k in keys} for t in trials], indent=1))
+        if note:
+            typer.echo(f"note: {note}", err=True)
         return
     from rich.table import Table
 
-    table = Table("#", "task", "condition", "level", "initial", "code",
-                  *(["policy"] if reveal else []), title=safe_cell(f"{loaded.protocol.name} plan"))
+    has_trial = bool(trials) and "trial" in trials[0]
+    table = Table("#", *(["trial"] if has_trial else []), "task", "condition", "level",
+                  "initial", "code", *(["policy"] if reveal else []), title=safe_cell(title),
+                  caption=note)
     for t in trials:
-        row = [str(t.seq + 1), t.task, t.condition, t.level, t.initial, t.code]
-        table.add_row(*map(safe_cell, row), *([safe_cell(t.policy)] if reveal else []))
+        row = [t["seq"], *([t["trial"]] if has_trial else []), t["task"], t["condition"],
+               t["level"], t["initial"], t["code"], *([t["policy"]] if reveal else [])]
+        table.add_row(*map(safe_cell, row))
     console().print(table)
 
 

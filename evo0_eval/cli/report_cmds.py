@@ -91,6 +91,7 @@ def report(
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
 
+    from evo0_eval.blinding import require_revealed
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.output import prepare_out
     from evo0_eval.store.db import open_store
@@ -101,7 +102,9 @@ def report(
     store = open_store(db, create=False)
     with store.session() as s, StatisticsPreload():
         source = ReportQueries(s)
-        result = collect_report(source, source.campaigns(campaign), baseline=baseline,
+        chosen = source.campaigns(campaign)
+        require_revealed(s, [c.id for c in chosen], location="report")  # evo0_eval.blinding
+        result = collect_report(source, chosen, baseline=baseline,
                                 rng=np.random.default_rng(seed),
                                 with_artifacts=format is ReportFormat.html)
     if ref is not None:
@@ -137,21 +140,30 @@ def export(
     db: DbOption = None,
     campaign: CampaignsOption = None,
     format: Annotated[ExportFormat, typer.Option("--format", help="csv or jsonl.")] = ExportFormat.csv,
-    out: Annotated[Path | None, typer.Option("--out", help="File to write (default: stdout).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="File to write (default or '-': stdout).")] = None,
 ) -> None:
     """One row per trial: cell, initial condition, policy, code, status, score, tags, notes,
-    operator and times (what `import` reads back)."""
+    operator and times (what `import` reads back). A blinded, unfinished campaign is exported
+    by code only: its policy and binding columns are empty and policy names in free text are
+    masked, until it finishes or is unblinded (`evo0-eval unblind`)."""
+    from evo0_eval.blinding import blinded_rows
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import campaigns
     from evo0_eval.transfer import exporter
 
+    if out is not None and str(out) == "-":
+        out = None
     target = _open_target(out)
     write = exporter.write_csv if format is ExportFormat.csv else exporter.write_jsonl
     try:
         store = open_store(db, create=False)
         with store.session() as s:
             ids = [c.id for c in campaigns(s, campaign)]
-            count = write(exporter.trial_rows(s, ids), target[0] if target else sys.stdout)
+            rows, hidden = blinded_rows(s, ids, exporter.trial_rows(s, ids))
+            for cid in hidden:
+                typer.echo(f"campaign {cid} is blinded and unfinished: exported by code only "
+                           f"(no policy) until it finishes or `evo0-eval unblind {cid}`", err=True)
+            count = write(rows, target[0] if target else sys.stdout)
     except BaseException:
         if target:
             target[0].close()

@@ -31,7 +31,7 @@ class Reporter:
         if self.progress is not None:
             self.progress.update(self.task, advance=1, description=f"{where}: {what}"[:60])
         else:
-            self.console.print(f"[{self.count}/{self.total}] trial {result.seq} {where}: {what}",
+            self.console.print(f"[{self.count}/{self.total}] trial {result.trial_id} {where}: {what}",
                                highlight=False, markup=False, soft_wrap=True)
 
     def stopping(self) -> None:
@@ -44,8 +44,8 @@ class Reporter:
         if summary.interrupted:
             line += " (interrupted; run again to resume)"
         self.console.print(line, highlight=False, soft_wrap=True)
-        for seq, reason in summary.invalid_reasons[:10]:
-            self.console.print(f"  invalid trial {seq}: {reason}", highlight=False, markup=False,
+        for trial_id, reason in summary.invalid_reasons[:10]:
+            self.console.print(f"  invalid trial {trial_id}: {reason}", highlight=False, markup=False,
                                soft_wrap=True)
 
 

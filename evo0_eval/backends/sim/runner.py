@@ -36,7 +36,7 @@ class SimSummary:
     remaining: int = 0
     interrupted: bool = False
     wall_s: float = 0.0
-    invalid_reasons: list[tuple[int, str]] = field(default_factory=list)
+    invalid_reasons: list[tuple[int, str]] = field(default_factory=list)  # (trial id, why)
     videos: list[str] = field(default_factory=list)
 
 
@@ -250,7 +250,7 @@ def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
             repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR,
                             lease=lease)
             summary.invalid += 1
-            summary.invalid_reasons.append((result.seq, result.invalid))
+            summary.invalid_reasons.append((result.trial_id, result.invalid))
             return
         repo.record_outcome(s, trial, result.outcome, OPERATOR, result.started_at,
                             result.ended_at, binding=result.binding, artifact=result.artifact,
