@@ -26,7 +26,7 @@ from evo0_eval.scoring import (
     parse_yes_no,
 )
 from evo0_eval.store import models as m
-from evo0_eval.store import repo, summary
+from evo0_eval.store import queries, repo, summary
 
 if TYPE_CHECKING:
     from evo0_eval.campaign import Campaign, RunResult
@@ -130,12 +130,18 @@ class OperatorSession:
         """Show, run and score one trial; a command at any prompt raises _Command."""
         started = repo.utcnow()
         self.show(trial)
-        verdict = self.ask(START_PROMPT if self.executor else ROLLOUT_PROMPT, parse_verdict)
+        self._save(f"trial {trial.id}'s start", lambda: repo.start_trial(  # for the router
+            self.s, trial, self.operator, lease=self.lease))
+        self.ask(START_PROMPT if self.executor else ROLLOUT_PROMPT, parse_verdict)
         executed = None
         if self.executor is not None:
             executed = self._execute(trial)
             self.ask(AFTER_EXEC_PROMPT, parse_after_exec)
-        del verdict  # Enter: nothing else to do; commands were raised by ask()
+        fault = queries.route_fault(self.s, self.campaign.id, trial.id)
+        if fault:  # recorded by `evo0-eval route`
+            verdict = Verdict("invalid", f"the policy server failed during this trial: {fault}")
+            self.term.say(verdict.reason)
+            raise _Command(verdict)
         ended = repo.utcnow()
         cell = self.cells[(trial.task, trial.condition, trial.level)]
         outcome = self.ask_outcome(cell, self._previous.get(trial.id))
