@@ -179,23 +179,25 @@ def test_plan_table_is_blinded_and_json_reveal_shows_policies(tmp_path):
     assert all(item["code"] in table.stdout for item in revealed)
 
 
-def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path):
+def test_cells_are_contiguous_and_a_replacement_ends_its_own_cell(tmp_path):
     proto = write(tmp_path / "p.yaml", CELLS)
     plan = plan_json(proto)
     order = [cell(item) for item in plan]
     runs = [c for i, c in enumerate(order) if i == 0 or order[i - 1] != c]
     assert len(runs) == len(set(order)) == 6  # 2 tasks x (base + 2 height levels)
     # An invalid trial in the middle of the first cell: the rest of that cell still runs
-    # back to back, and its replacement (same cell, initial, policy) runs at the very end.
+    # back to back, then its replacement (same cell, initial, policy), then the next cell.
     first = [i for i, c in enumerate(order) if c == order[0]]
     db = tmp_path / "t.db"
+
+    def lines(item):
+        return ["", "3", "", ""] if item["task"] == "ring" else ["", "y", ""]
+
     answers = []
     for i, item in enumerate(plan):
-        if i == first[1]:
-            answers.append("invalid gripper fault")
-            continue
-        answers += ["", "3", "", ""] if item["task"] == "ring" else ["", "y", ""]
-    answers += ["", "y", ""] if plan[first[1]]["task"] == "pick" else ["", "2", "", ""]
+        answers += ["invalid gripper fault"] if i == first[1] else lines(item)
+        if i == first[-1]:
+            answers += lines(plan[first[1]])  # the replacement, right after its cell
     res = cli("run", str(proto), "--db", str(db), input="\n".join(answers) + "\n")
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     shown = [line.split("code ")[1].strip(" -") for line in res.stdout.splitlines()
@@ -203,9 +205,10 @@ def test_cells_are_contiguous_and_a_replacement_goes_last(tmp_path):
     stored = rows(db, "SELECT code, task, condition, level, initial, policy, status, replaces_id "
                       "FROM trials ORDER BY seq")
     assert shown == [r[0] for r in stored]  # asked in the stored order
-    assert [r[1:6] for r in stored[:-1]] == [
-        (p["task"], p["condition"], p["level"], p["initial"], p["policy"]) for p in plan]
-    bad, repl = stored[first[1]], stored[-1]
+    end = first[-1] + 1
+    expected = [(p["task"], p["condition"], p["level"], p["initial"], p["policy"]) for p in plan]
+    assert [r[1:6] for r in stored[:end] + stored[end + 1:]] == expected
+    bad, repl = stored[first[1]], stored[end]
     assert bad[6] == "invalid" and repl[6] == "done" and repl[1:6] == bad[1:6] and repl[7]
 
 
@@ -216,10 +219,12 @@ def test_run_seed_follows_the_plan_of_that_seed(tmp_path):
     db = tmp_path / "t.db"
     res = cli("run", str(proto), "--db", str(db), "--seed", "4242", input="quit\n")
     assert res.returncode == 0 and "seed 4242" in res.stdout, res.stderr
-    stored = rows(db, "SELECT task, condition, level, initial, code, policy FROM trials ORDER BY seq")
-    assert stored == [(p["task"], p["condition"], p["level"], p["initial"], p["code"], p["policy"])
-                      for p in seeded]
-    assert f"code {seeded[0]['code']}" in res.stdout  # the first trial shown is the plan's first
+    stored = rows(db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq")
+    assert [r[:5] for r in stored] == [(p["task"], p["condition"], p["level"], p["initial"],
+                                        p["policy"]) for p in seeded]
+    assert f"code {stored[0][5]}" in res.stdout  # the first trial shown is the plan's first
+    # ... but its codes are the campaign's own, drawn from its secret, not the plan's previews.
+    assert [r[5] for r in stored] != [p["code"] for p in seeded]
 
 
 def test_amend_rings_and_stages(tmp_path):
@@ -304,7 +309,7 @@ def test_executor_timeout_kills_the_command_and_the_trial_can_be_invalid(tmp_pat
     db = tmp_path / "t.db"
     res = cli("run", str(proto), "--db", str(db), input="\ninvalid robot hung\nquit\n")
     assert res.returncode == 0, res.stderr
-    assert "timed out after 5 s" in res.stderr and "Trial marked invalid" in res.stdout
+    assert "timed out after 5 s" in res.stderr and "marked invalid" in res.stdout
     pid = int(pidfile.read_text())
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)  # killed (and reaped), not left running behind the session
