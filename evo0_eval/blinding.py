@@ -2,8 +2,8 @@
 
 A campaign whose protocol says `blinding: true` is *hidden* while it is unfinished, unless
 someone recorded an `unblind` event (`evo0-eval unblind`). Hidden means: codes and arms
-only; no policy id, no policy URI, no per-policy results. A finished campaign, or one run
-without blinding, is revealed. Every command that can show policies (plan --campaign,
+only; no policy id, no policy URI, no per-policy results. A finished campaign, one run
+without blinding, or one imported from a file (its rows came with their policies) is revealed. Every command that can show policies (plan --campaign,
 status, report, export) asks `is_revealed` at its entry point, so the rule lives here once.
 """
 
@@ -23,8 +23,8 @@ HIDDEN = "[blinded]"
 
 def is_revealed(session: Session, campaign: m.Campaign) -> bool:
     """True when the campaign's policies may be shown (see the module doc)."""
-    if campaign.finished_at is not None:
-        return True
+    if campaign.finished_at is not None or campaign.backend == "import":
+        return True  # an imported campaign arrived with its policy column: nothing to hide
     if not repo.campaign_protocol(campaign).blinding:
         return True
     return repo.unblind_event(session, campaign.id) is not None

@@ -38,7 +38,8 @@ def populated(tmp_path, small_protocol):
     db = tmp_path / "t.db"
     store = open_store(str(db))
     with store.session() as s:
-        repo.create_campaign(s, load_protocol(small_protocol))
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        repo.record_unblind(s, camp, "coordinator", "reports read it")  # report shows it
     store.close()
     return db
 

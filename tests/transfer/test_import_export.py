@@ -47,6 +47,7 @@ def _robustness_campaign(db: str) -> None:
                                 T0 + timedelta(minutes=i, seconds=40),
                                 binding="scripted:noisy?depth_mm=20" if t.policy == "pi0" else None,
                                 artifact=f"videos/{t.id}.mp4" if i % 7 == 0 else None)
+        repo.record_unblind(s, camp, "coordinator", "exported for analysis")  # policies shown
     store.close()
 
 
