@@ -18,6 +18,7 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from evo0_eval.backends.executor import ExecutorResult, run_executor
+from evo0_eval.backends.outcomes import describe_outcome, full_success, stored_outcome
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import BinaryScore, Cell, Executor, Protocol, RingsScore
@@ -382,28 +383,6 @@ def _keeps(old) -> str:
 
 def _or_keep(parse: Callable[[str], T], old: T | None) -> Callable[[str], T]:
     return parse if old is None else (lambda t: old if t.strip() == "" else parse(t))
-
-
-def full_success(spec: ScoreSpec, outcome: Outcome) -> bool:
-    """A top ring, a y, or every stage passed: no failure tags to ask for."""
-    if isinstance(spec, RingsScore):
-        return outcome.score == spec.max
-    return outcome.success is True
-
-
-def stored_outcome(row: m.Outcome) -> Outcome:
-    """A stored outcome version as the scoring value it was recorded from."""
-    stages = tuple(st.passed for st in row.stages) if row.stages else None
-    return Outcome(success=row.success, score=row.score, stages=stages,
-                   tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
-
-
-def describe_outcome(cell: Cell, outcome: Outcome) -> str:
-    """One line of what is stored: 'ring 4/5, tags no_grasp, notes ...'."""
-    kind = "ring " if isinstance(cell.score, RingsScore) else ""
-    tags = ",".join(outcome.tags) or "none"
-    notes = f", notes {clip(outcome.notes, 60)!r}" if outcome.notes else ""
-    return f"{kind}{describe_score(cell.score, outcome)}, tags {tags}{notes}"
 
 
 def setup_text(cell: Cell, initial: str) -> str:

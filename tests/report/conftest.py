@@ -83,6 +83,9 @@ def record_all(db: str, protocol: Path, outcome: Callable, *, operator: str = "a
                 repo.record_outcome(s, t, o, operator,
                                     binding=binding(t) if binding else None,
                                     artifact=artifact(t) if artifact else None)
+        # Reports of a blinded, unfinished campaign are refused (evo0_eval.blinding): the
+        # coordinator unblinds these test campaigns, so every report shows their policies.
+        repo.record_unblind(s, camp, "coordinator", "report tests")
         cid = camp.id
     store.close()
     return cid

@@ -152,7 +152,8 @@ def test_empty_campaign_says_so(tmp_path, db_url):
     db = db_url
     store = open_store(db)
     with store.session() as s:
-        repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
+        camp = repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
+        repo.record_unblind(s, camp, "coordinator", "report test")  # blinded: see blinding.py
     store.close()
     res = invoke("report", "--db", db)
     assert res.returncode == 0, res.stderr

@@ -1,0 +1,34 @@
+"""Outcomes as the operator sees them: whether a trial was a full success (so failure tags
+are asked), a stored outcome row as the value it was recorded from, and the one-line echo
+used after `Saved.`, on resume, by `undo` and by `amend`'s before -> after."""
+
+from __future__ import annotations
+
+from evo0_eval.protocol.schema import Cell, RingsScore
+from evo0_eval.backends.terminal import clip
+from evo0_eval.scoring import Outcome, ScoreSpec, describe_score
+from evo0_eval.store import models as m
+
+__all__ = ["describe_outcome", "full_success", "stored_outcome"]
+
+
+def full_success(spec: ScoreSpec, outcome: Outcome) -> bool:
+    """A top ring, a y, or every stage passed: no failure tags to ask for."""
+    if isinstance(spec, RingsScore):
+        return outcome.score == spec.max
+    return outcome.success is True
+
+
+def stored_outcome(row: m.Outcome) -> Outcome:
+    """A stored outcome version as the scoring value it was recorded from."""
+    stages = tuple(st.passed for st in row.stages) if row.stages else None
+    return Outcome(success=row.success, score=row.score, stages=stages,
+                   tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
+
+
+def describe_outcome(cell: Cell, outcome: Outcome) -> str:
+    """One line of what is stored: 'ring 4/5, tags no_grasp, notes ...'."""
+    kind = "ring " if isinstance(cell.score, RingsScore) else ""
+    tags = ",".join(outcome.tags) or "none"
+    notes = f", notes {clip(outcome.notes, 60)!r}" if outcome.notes else ""
+    return f"{kind}{describe_score(cell.score, outcome)}, tags {tags}{notes}"
