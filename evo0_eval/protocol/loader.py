@@ -95,6 +95,9 @@ def include_root(file: Path) -> Path:
 # while unset, so a protocol that does not use them hashes exactly as before they existed
 # (a changed sha256 would refuse to resume every campaign recorded earlier).
 LATER_KEYS = {"protocol": ("stopping",), "task": ("stopping",)}
+# Keys added after the canonical form froze: left out at their default, so an unchanged
+# protocol keeps its sha256 (and an unfinished campaign keeps resuming) across upgrades.
+_LATER_DEFAULTS = {"ask_tags": "on_failure"}
 
 
 def canonical_json(protocol: Protocol) -> str:
@@ -102,6 +105,9 @@ def canonical_json(protocol: Protocol) -> str:
     _drop_unset(data, LATER_KEYS["protocol"])
     for task in data.get("tasks", []):
         _drop_unset(task, LATER_KEYS["task"])
+    for key, default in _LATER_DEFAULTS.items():
+        if data.get(key) == default:
+            del data[key]
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 

@@ -92,8 +92,9 @@ class ScoreSpec(BaseModel):
         """The one-string form of `amend --score` and imports."""
         raise NotImplementedError
 
-    def ask(self, term: Asker) -> Outcome:
-        """The operator's interactive prompts."""
+    def ask(self, term: Asker, previous: Outcome | None = None) -> Outcome:
+        """The operator's interactive prompts; with `previous` (an undone trial's answers)
+        each prompt says what Enter keeps (see `keeps`/`or_keep`)."""
         raise NotImplementedError
 
     def check(self, outcome: Outcome) -> None:
@@ -150,3 +151,15 @@ def kind_class(name: str) -> type[ScoreSpec]:
         hint = did_you_mean(name, list(_KINDS))
         raise ScoreError(f"unknown score kind {excerpt(str(name))}{hint}; known: "
                          f"{', '.join(_KINDS)}") from None
+
+
+def keeps(old: Any) -> str:
+    """The prompt suffix that says what an empty answer keeps."""
+    if old is None:
+        return ""
+    return f" (Enter keeps {'y' if old is True else 'n' if old is False else old})"
+
+
+def or_keep(parse: Callable[[str], Any], old: Any) -> Callable[[str], Any]:
+    """`parse`, except that an empty answer keeps `old` (when there is one)."""
+    return parse if old is None else (lambda t: old if t.strip() == "" else parse(t))

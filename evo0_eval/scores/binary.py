@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from evo0_eval.scores.base import Asker, Outcome, RowScore, ScoreError, ScoreSpec, parse_yes_no, register
+from evo0_eval.scores.base import (
+    Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
+)
 
 
 @register
@@ -18,8 +20,10 @@ class BinaryScore(ScoreSpec):
     def parse_text(self, text: str) -> Outcome:
         return Outcome(success=parse_yes_no(text))
 
-    def ask(self, term: Asker) -> Outcome:
-        return Outcome(success=term.ask_until("success? [y/n] >", parse_yes_no))
+    def ask(self, term: Asker, previous: Outcome | None = None) -> Outcome:
+        old = None if previous is None else previous.success
+        return Outcome(success=term.ask_until(f"success? [y/n]{keeps(old)} >",
+                                              or_keep(parse_yes_no, old)))
 
     def check(self, outcome: Outcome) -> None:
         if outcome.success is None or outcome.score is not None or outcome.stages is not None:
