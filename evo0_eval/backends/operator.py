@@ -18,6 +18,7 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from evo0_eval.backends.executor import ExecutorResult, run_executor
+from evo0_eval.backends.outcomes import describe_outcome, full_success, stored_outcome
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import Cell, CellKey, Executor, Protocol
@@ -35,42 +36,60 @@ SAVE_TRIES = 5  # each one already waits out the DB's busy timeout
 ENDED = "Input ended; every saved trial is stored. Run again to resume."
 INTERRUPTED = "Interrupted; every saved trial is stored. Run again to resume."
 
-ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit >"
-START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit >"
-AFTER_EXEC_PROMPT = "Enter = score it | invalid REASON >"
+ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit | help >"
+START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit | help >"
+AFTER_EXEC_PROMPT = "Enter = score it | invalid REASON | undo | quit | help >"
+HELP = ("At every prompt: invalid REASON = this trial is invalid (a replacement runs at the "
+        "end of its cell) | undo = reopen the last saved trial with its answers offered | "
+        "quit = stop here (nothing of this trial is saved; run again to resume) | help = this. "
+        "Start a note with ' to write a note that begins with one of these words.")
 
 
 @dataclass
 class Verdict:
-    action: str  # "score", "invalid", "undo", "quit"
+    action: str  # "score", "invalid", "undo", "quit", "help"
     reason: str = ""
 
 
+class _Command(Exception):
+    """A command typed at a scoring prompt: abandons the trial's unsaved answers."""
+
+    def __init__(self, verdict: Verdict):
+        super().__init__(verdict.action)
+        self.verdict = verdict
+
+
 def parse_after_exec(text: str) -> Verdict:
-    verdict = parse_verdict(text)
-    if verdict.action not in ("score", "invalid"):
-        raise ScoreError("press Enter to score this trial, or type invalid REASON")
-    return verdict
+    return parse_verdict(text)
 
 
-def parse_verdict(text: str) -> Verdict:
+def command_of(text: str) -> Verdict | None:
+    """The command a line is (invalid REASON, undo, quit, help), or None for an answer."""
     t = text.strip()
     word, _, rest = t.partition(" ")
-    if t == "":
-        return Verdict("score")
     if word.lower() == "invalid":
         if not rest.strip():
             raise ScoreError("say why: invalid REASON (e.g. invalid gripper fault)")
         return Verdict("invalid", rest.strip())
-    if t.lower() in ("undo", "quit"):
+    if t.lower() in ("undo", "quit", "help"):
         return Verdict(t.lower())
-    raise ScoreError(f"unknown answer {clip(t)!r}: press Enter, or type invalid REASON, "
-                     "undo or quit")
+    return None
+
+
+def parse_verdict(text: str) -> Verdict:
+    if text.strip() == "":
+        return Verdict("score")
+    verdict = command_of(text)
+    if verdict is None:
+        raise ScoreError(f"unknown answer {clip(text.strip())!r}: press Enter, or type "
+                         "invalid REASON, undo, quit or help")
+    return verdict
 
 
 class OperatorSession:
     """One operator at one terminal on one campaign. Holds the parsed protocol for its
-    lifetime; every write goes through `lease` when one is given (see store/locks.py)."""
+    lifetime; every write goes through `lease` when one is given (see store/locks.py).
+    Trial numbers shown are trial ids (what `amend` and `status --trials` use)."""
 
     def __init__(self, session: Session, campaign: m.Campaign, term: Terminal, operator: str,
                  executor: Executor | None = None, *, lease: Lease | None = None,
@@ -86,10 +105,12 @@ class OperatorSession:
         self.sleep = sleep
         self.done = 0
         self.invalid = 0
+        self._previous: dict[int, Outcome] = {}  # undone trial id -> its answers, offered again
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
         self._stopping(None)  # a decision a crash left unwritten is written before trial 1
+        self._say_last_saved()
         while True:
             trial = repo.next_pending(self.s, self.campaign.id)
             if trial is None:
@@ -97,45 +118,11 @@ class OperatorSession:
                     self.s, self.campaign, self.operator, lease=self.lease))
                 self.term.say(f"Campaign {self.campaign.id} is complete.", style="bold green")
                 return "finished"
-            started = repo.utcnow()
-            self.show(trial)
-            self._save(f"trial {trial.id}'s start", lambda: repo.start_trial(  # for the router
-                self.s, trial, self.operator, lease=self.lease))
-            verdict = self.term.ask_until(START_PROMPT if self.executor else ROLLOUT_PROMPT,
-                                          parse_verdict)
-            executed = None
-            if verdict.action == "score" and self.executor is not None:
-                executed = self._execute(trial)
-                verdict = self.term.ask_until(AFTER_EXEC_PROMPT, parse_after_exec)
-            fault = queries.route_fault(self.s, self.campaign.id, trial.id)
-            if verdict.action == "score" and fault:
-                verdict = Verdict("invalid", f"the policy server failed during this trial: {fault}")
-                self.term.say(verdict.reason)  # recorded by `evo0-eval route`
-            if verdict.action == "quit":
-                return "quit"
-            if verdict.action == "undo":
-                self._undo()
-                continue
-            if verdict.action == "invalid":
-                repl = self._save(f"trial {trial.id} (invalid: {verdict.reason})",
-                                  lambda: repo.invalidate(self.s, trial, verdict.reason,
-                                                          self.operator, lease=self.lease))
-                self.invalid += 1
-                self.term.say(f"Trial marked invalid; a replacement (trial {repl.id}) runs at the end.")
-                continue
-            ended = repo.utcnow()
-            outcome = self.ask_outcome(self.protocol.cell(CellKey.of(trial)))
-            if executed is not None:
-                outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
-            cell = self.protocol.cell(CellKey.of(trial))
-            self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
-                       lambda: repo.record_outcome(
-                           self.s, trial, outcome, self.operator, started, ended,
-                           artifact=executed.artifact if executed else None,
-                           lease=self.lease, protocol=self.protocol))
-            self.done += 1
-            self.term.say("Saved.", style="green")
-            self._stopping(((trial.task, trial.condition, trial.level), trial.pair))
+            try:
+                self._trial(trial)
+            except _Command as cmd:
+                if self._command(trial, cmd.verdict) == "quit":
+                    return "quit"
 
     def _stopping(self, touched) -> None:
         """Evaluate the protocol's stopping rule after a stored outcome (evo0_eval.stopping):
@@ -147,6 +134,75 @@ class OperatorSession:
                 lease=self.lease, touched=touched)):
             self.term.say(line, style="bold cyan")
 
+    def _trial(self, trial: m.Trial) -> None:
+        """Show, run and score one trial; a command at any prompt raises _Command."""
+        started = repo.utcnow()
+        self.show(trial)
+        self._save(f"trial {trial.id}'s start", lambda: repo.start_trial(  # for the router
+            self.s, trial, self.operator, lease=self.lease))
+        self.ask(START_PROMPT if self.executor else ROLLOUT_PROMPT, parse_verdict)
+        executed = None
+        if self.executor is not None:
+            executed = self._execute(trial)
+            self.ask(AFTER_EXEC_PROMPT, parse_after_exec)
+        fault = queries.route_fault(self.s, self.campaign.id, trial.id)
+        if fault:  # recorded by `evo0-eval route`
+            verdict = Verdict("invalid", f"the policy server failed during this trial: {fault}")
+            self.term.say(verdict.reason)
+            raise _Command(verdict)
+        ended = repo.utcnow()
+        cell = self.protocol.cell(CellKey.of(trial))
+        outcome = self.ask_outcome(cell, self._previous.get(trial.id))
+        if executed is not None:
+            outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
+        self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
+                   lambda: repo.record_outcome(
+                       self.s, trial, outcome, self.operator, started, ended,
+                       artifact=executed.artifact if executed else None,
+                       lease=self.lease, protocol=self.protocol))
+        self._previous.pop(trial.id, None)
+        self.done += 1
+        self.term.say(f"Saved. Trial {trial.id}: {describe_outcome(cell, outcome)}",
+                      style="green")
+        self._stopping((CellKey.of(trial), trial.pair))
+
+    def ask(self, prompt: str, parse: Callable[[str], T]) -> T:
+        """One answer; `help` prints the commands and asks again, any other command
+        (invalid REASON, undo, quit) raises _Command, at every prompt."""
+        def answer(text: str):
+            if text.startswith("'"):
+                return parse(text[1:])
+            verdict = command_of(text)
+            return verdict if verdict is not None else parse(text)
+
+        while True:
+            got = self.term.ask_until(prompt, answer)
+            if not isinstance(got, Verdict) or got.action == "score":
+                return got
+            if got.action != "help":
+                raise _Command(got)
+            self.term.say(HELP)
+
+    def _command(self, trial: m.Trial, verdict: Verdict) -> str | None:
+        if verdict.action == "quit":
+            return "quit"
+        if verdict.action == "undo":
+            self._undo()
+        elif verdict.action == "invalid":
+            repl = self._save(f"trial {trial.id} (invalid: {verdict.reason})",
+                              lambda: repo.invalidate(self.s, trial, verdict.reason,
+                                                      self.operator, lease=self.lease))
+            self.invalid += 1
+            self.term.say(f"Trial {trial.id} marked invalid; a replacement (trial {repl.id}) "
+                          "runs at the end of this cell.")
+        return None
+
+    def _say_last_saved(self) -> None:
+        last = repo.last_scored(self.s, self.campaign.id)
+        if last is not None and last.outcome is not None:
+            cell = self.protocol.cell(CellKey.of(last))
+            self.term.say(f"last saved: trial {last.id}, "
+                          f"{describe_outcome(cell, stored_outcome(last.outcome))}")
     def _save(self, what: str, write: Callable[[], T]) -> T:
         """Run one repo write; a DB locked past its busy timeout is retried (the answers are
         in `write`'s closure, so nothing typed is lost), with a one-line warning each time."""
@@ -177,12 +233,20 @@ class OperatorSession:
         return result
 
     def _undo(self) -> None:
+        """Reopen the last saved trial; its answers are offered again (Enter keeps each)."""
+        last = repo.last_scored(self.s, self.campaign.id)
+        before = stored_outcome(last.outcome) if last is not None and last.outcome else None
         undone = self._save("the undo", lambda: repo.undo_last(
             self.s, self.campaign.id, self.operator, lease=self.lease))
         if undone is None:
             self.term.error("nothing to undo yet")
-        else:
-            self.term.say(f"Undone: trial {undone.id} ({undone.code}) is pending again.")
+            return
+        what = ""
+        if before is not None and last.id == undone.id:
+            self._previous[undone.id] = before
+            cell = self.protocol.cell(CellKey.of(undone))
+            what = f" (was: {describe_outcome(cell, before)}; Enter keeps each answer)"
+        self.term.say(f"Undone: trial {undone.id} ({undone.code}) is pending again{what}.")
 
     def show(self, trial: m.Trial) -> None:
         cell = self.protocol.cell(CellKey.of(trial))
@@ -208,16 +272,31 @@ class OperatorSession:
         in_cell = f"This cell: {cell[m.DONE]}/{cell[m.DONE] + cell[m.PENDING]} scored"
         return overall, in_cell
 
-    def ask_outcome(self, cell: Cell) -> Outcome:
-        spec = cell.score
-        fields = ask_score(self.term, spec)
-        allowed = list(self.protocol.failure_tags)
-        tags = self.term.ask_until(
-            f"failure tags (comma separated; {', '.join(allowed) or 'none defined'}; empty = none) >",
-            lambda t: parse_tags(allowed, t))
-        notes = self.term.ask("notes (empty = none) >").strip()
+    def ask_outcome(self, cell: Cell, previous: Outcome | None = None) -> Outcome:
+        """Score, then failure tags (only after a trial that was not a full success, unless
+        the protocol says `ask_tags: always`), then notes; `previous` answers are defaults."""
+        fields = ask_score(self.term, cell.score, previous, ask=self.ask)
+        tags: tuple[str, ...] = ()
+        if getattr(self.protocol, "ask_tags", "on_failure") == "always" or not full_success(
+                cell.score, fields):
+            tags = self._ask_tags(previous)
+        keep = f" (Enter keeps {clip(previous.notes, 40)!r}; - = none)" if previous and previous.notes else ""
+        notes = self.ask(f"notes{keep or ' (empty = none)'} >", str).strip()
+        if keep:
+            notes = previous.notes if notes == "" else ("" if notes == "-" else notes)
         return Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                        tags=tags, notes=notes)
+
+    def _ask_tags(self, previous: Outcome | None) -> tuple[str, ...]:
+        allowed = list(self.protocol.failure_tags)
+        if previous is not None and previous.tags:
+            prompt = (f"failure tags ({', '.join(allowed)}; Enter keeps "
+                      f"{','.join(previous.tags)}; none = no tags) >")
+            return self.ask(prompt, lambda t: previous.tags if t.strip() == "" else (
+                () if t.strip().lower() == "none" else parse_tags(allowed, t)))
+        return self.ask(
+            f"failure tags (comma separated; {', '.join(allowed) or 'none defined'}; empty = none) >",
+            lambda t: parse_tags(allowed, t))
 
 
 def _is_busy(exc: OperationalError) -> bool:
@@ -249,23 +328,45 @@ class OperatorBackend:
         with store.session() as s:
             sess = OperatorSession(s, repo.get_campaign(s, campaign.id), term, self.operator,
                                    self.executor, lease=lease, protocol=campaign.protocol)
+            closing = None
             try:
                 status = sess.run()
             except EOFError:
-                term.say(ENDED)
-                status = "ended"
+                status, closing = "ended", ENDED
             except KeyboardInterrupt:
                 term.say("")
-                term.say(INTERRUPTED)
-                status = "interrupted"
+                status, closing = "interrupted", INTERRUPTED
             s.rollback()
             remaining = repo.count_status(s, campaign.id, m.PENDING)
+            if status != "finished":
+                term.say(stop_summary(sess, remaining, campaign.row.protocol_path, store.label))
+            if closing:
+                term.say(closing)
         return RunResult(campaign.id, status, sess.done, sess.invalid, remaining)
 
 
-def ask_score(term: Terminal, spec: ScoreSpec) -> Outcome:
-    """The kind's own prompts (a stage after a failed one is answered n for the operator)."""
-    return spec.ask(term)
+def stop_summary(sess: OperatorSession, remaining: int, protocol_path: str, db_label: str) -> str:
+    """The one line printed when a session stops early: what it did and how to resume."""
+    import shlex
+
+    db = "" if db_label == "trials.db" else f" --db {shlex.quote(db_label)}"
+    return (f"Stopped: {sess.done} scored and {sess.invalid} invalid this session, "
+            f"{remaining} pending. Resume: evo0-eval run {shlex.quote(protocol_path)}{db}")
+
+
+def ask_score(term: Terminal, spec: ScoreSpec, previous: Outcome | None = None,
+              ask: Callable[[str, Callable[[str], T]], T] | None = None) -> Outcome:
+    """The kind's own prompts (spec.ask); with `previous` (an undone trial's answers) Enter
+    keeps each. `ask` is the session's prompt (commands work there); plain `term.ask_until`
+    else."""
+    return spec.ask(_Prompter(term, ask or term.ask_until), previous)
+
+
+class _Prompter:
+    """The Asker a score kind talks to: the terminal's `say`, the session's prompt."""
+
+    def __init__(self, term: Terminal, ask):
+        self.say, self.ask_until = term.say, ask
 
 
 def setup_text(cell: Cell, initial: str) -> str:

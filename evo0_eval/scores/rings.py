@@ -8,7 +8,9 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
-from evo0_eval.scores.base import Asker, Outcome, RowScore, ScoreError, ScoreSpec, register
+from evo0_eval.scores.base import (
+    Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
+)
 from evo0_eval.textsafe import excerpt
 
 _INTEGER = re.compile(r"-?[0-9]{1,9}")  # ASCII only: int() also takes '٣' and '1_0'
@@ -54,11 +56,13 @@ class RingsScore(ScoreSpec):
     def parse_text(self, text: str) -> Outcome:
         return Outcome(score=self.parse_ring(text))
 
-    def ask(self, term: Asker) -> Outcome:
+    def ask(self, term: Asker, previous: Outcome | None = None) -> Outcome:
         for ring in range(self.max, -1, -1):
             if ring in self.labels:
                 term.say(f"  {ring} = {self.labels[ring]}")
-        return Outcome(score=term.ask_until(f"ring score [0-{self.max}] >", self.parse_ring))
+        old = None if previous is None else previous.score
+        return Outcome(score=term.ask_until(f"ring score [0-{self.max}]{keeps(old)} >",
+                                            or_keep(self.parse_ring, old)))
 
     def check(self, outcome: Outcome) -> None:
         if outcome.score is None or not 0 <= outcome.score <= self.max:

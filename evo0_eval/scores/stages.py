@@ -8,7 +8,9 @@ from typing import Any, Literal, Mapping
 from pydantic import Field, field_validator
 
 from evo0_eval.ids import Ident, first_duplicate
-from evo0_eval.scores.base import Asker, Outcome, RowScore, ScoreError, ScoreSpec, parse_yes_no, register
+from evo0_eval.scores.base import (
+    Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
+)
 
 
 @register
@@ -52,14 +54,17 @@ class StagesScore(ScoreSpec):
         return self.outcome([parse_yes_no(p.rpartition("=")[2])
                              for p in text.replace(";", ",").split(",")])
 
-    def ask(self, term: Asker) -> Outcome:
+    def ask(self, term: Asker, previous: Outcome | None = None) -> Outcome:
+        olds = list(previous.stages) if previous is not None and previous.stages else []
         passed: list[bool] = []
-        for stage in self.stages:
+        for i, stage in enumerate(self.stages):
             if passed and not passed[-1]:
                 passed.append(False)  # a later stage cannot succeed after a failed one
                 term.say(f"{stage}: n (an earlier stage failed)")
                 continue
-            passed.append(term.ask_until(f"{stage}? [y/n] >", parse_yes_no))
+            old = olds[i] if i < len(olds) else None
+            passed.append(term.ask_until(f"{stage}? [y/n]{keeps(old)} >",
+                                         or_keep(parse_yes_no, old)))
         return self.outcome(passed)
 
     def check(self, outcome: Outcome) -> None:
