@@ -86,3 +86,13 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
             yield row
 
     return rows_out(), sorted(masks)
+
+
+def status(session: Session, campaign_id: int | None) -> dict:
+    """`status --format json` and the console's `/api/v1/status`: the campaign's progress
+    plus whether its policies are hidden (one function, so both faces say the same)."""
+    from evo0_eval.store.summary import campaign_status
+
+    data = campaign_status(session, campaign_id)
+    data["blinded"] = not is_revealed(session, repo.get_campaign(session, data["campaign"]))
+    return data

@@ -21,16 +21,14 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
            trials: Annotated[bool, typer.Option("--trials", help="List every trial with its id (the number `amend` takes).")] = False,
            next_n: Annotated[int | None, typer.Option("--next", min=1, help="Show the next N pending trials (codes only while blinded).")] = None) -> None:
     """Done, pending and invalid trials of a campaign, overall and per cell."""
-    from evo0_eval.blinding import is_revealed
-    from evo0_eval.store import repo
+    from evo0_eval import blinding
     from evo0_eval.store.db import open_store
-    from evo0_eval.store.summary import campaign_status, trial_list
+    from evo0_eval.store.summary import trial_list
 
     store = open_store(db, create=False)
     with store.session() as s:
-        data = campaign_status(s, campaign)
-        shown = is_revealed(s, repo.get_campaign(s, data["campaign"]))
-        data["blinded"] = not shown
+        data = blinding.status(s, campaign)
+        shown = not data["blinded"]
         if trials:
             data["trials"] = trial_list(s, data["campaign"], with_policy=shown)
         if next_n is not None:

@@ -49,8 +49,10 @@ class ConsoleService:
 
     # -- reads ---------------------------------------------------------------------------
     def status(self) -> dict:
+        from evo0_eval import blinding
+
         with self.store.session() as s:
-            return summary.campaign_status(s, self.campaign_id)
+            return blinding.status(s, self.campaign_id)
 
     def next_view(self, *, page: bool = False) -> dict | None:
         """The trial to run now (the started one, else the first pending), as the API shows
