@@ -148,13 +148,15 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
                    started_at: datetime | None = None, ended_at: datetime | None = None,
                    binding: str | None = None, artifact: str | None = None,
                    *, reason: str | None = None, kind: str = "score", lease=None,
-                   protocol: Protocol | None = None) -> m.Outcome:
+                   protocol: Protocol | None = None, overshoot: bool = False) -> m.Outcome:
     """Append a new outcome version and make it current, durably, in one commit.
-    `protocol` is the campaign's parsed protocol when the caller holds it (stage names)."""
+    `protocol` is the campaign's parsed protocol when the caller holds it (stage names).
+    `overshoot`: the sim stores a trial that was already in flight when sequential stopping
+    skipped its cell (stored and reported, never hidden), so `skipped` may become done."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
     if kind == "score":
-        _claim_pending(session, trial)
+        _claim_pending(session, trial, (m.PENDING, m.SKIPPED) if overshoot else (m.PENDING,))
     version = (session.scalar(select(func.max(m.Outcome.version)).where(
         m.Outcome.trial_id == trial.id)) or 0) + 1
     row = m.Outcome(
@@ -183,12 +185,13 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
     return row
 
 
-def _claim_pending(session: Session, trial: m.Trial) -> None:
+def _claim_pending(session: Session, trial: m.Trial,
+                   open_statuses: tuple[str, ...] = (m.PENDING,)) -> None:
     """Inside the write's transaction: a first score needs a trial that is still pending
     in the database (a double tap, a replayed POST or a second face of the campaign may
     have scored or invalidated it meanwhile); the guarded UPDATE makes that atomic."""
     res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
-                                                 m.Trial.status == m.PENDING)
+                                                 m.Trial.status.in_(open_statuses))
                           .values(status=m.DONE).execution_options(synchronize_session=False))
     if res.rowcount == 1:
         return

@@ -351,10 +351,14 @@ def _pooled(specs, job: SimJob, workers: int, stop, method: str):
 
 
 def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
+    from evo0_eval.store import models as m
     from evo0_eval.store import repo
 
     with store.session() as s:
         trial = repo.get_trial(s, result.trial_id)
+        overshoot = trial.status == m.SKIPPED  # in flight when its cell stopped
+        if result.invalid is not None and overshoot:
+            return  # a skipped trial gets no replacement: its cell is decided
         if result.invalid is not None:
             repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR,
                             lease=lease)
@@ -363,7 +367,7 @@ def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
             return
         repo.record_outcome(s, trial, result.outcome, OPERATOR, result.started_at,
                             result.ended_at, binding=result.binding, artifact=result.artifact,
-                            lease=lease)
+                            lease=lease, overshoot=overshoot)
         summary.done += 1
         if result.artifact:
             summary.videos.append(result.artifact)
