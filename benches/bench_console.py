@@ -58,7 +58,7 @@ class CliSteps:
         bench_operator.read_until(self.p, "Policy code")
 
     def step(self, last: bool) -> float:
-        self.p.stdin.write("\ny\n\n")  # rollout done, success, no tags
+        self.p.stdin.write("\ny\n")  # rollout done, success (no tags are asked after a success)
         self.p.stdin.flush()
         t = time.perf_counter()
         self.p.stdin.write("\n")       # notes: the last answer

@@ -55,7 +55,7 @@ def cli_latencies(workdir: Path) -> list[float]:
     read_until(p, "Policy code")
     out = []
     for i in range(N_TRIALS):
-        p.stdin.write("\ny\n\n")  # rollout done, success, no tags
+        p.stdin.write("\ny\n")  # rollout done, success (no tags are asked after a success)
         p.stdin.flush()
         t = time.perf_counter()
         p.stdin.write("\n")       # notes: the last answer
