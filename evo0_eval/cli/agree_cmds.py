@@ -77,6 +77,9 @@ def _read_campaigns(db: str | None, ids: list[int]) -> dict[int, tuple[dict, str
     with store.session() as s:
         source = ReportQueries(s)
         records = source.campaigns(ids)
+        from evo0_eval.blinding import require_revealed
+
+        require_revealed(s, [r.id for r in records], location="agree")
         agg = source.counts([r.id for r in records], stages=False)
     return {r.id: (agg.of_campaign(r.id), f"#{r.id} {r.protocol_name}") for r in records}
 

@@ -244,6 +244,9 @@ def regress(
     try:
         with store.session() as s:
             result = run_regress(ReportQueries(s), baseline, candidate, alpha)
+            from evo0_eval.blinding import require_revealed
+
+            require_revealed(s, [baseline, candidate], location="regress")
     except RegressUsage as exc:
         sys.stderr.write(f"evo0-eval: error: {exc}\n")
         raise typer.Exit(2) from None

@@ -47,6 +47,8 @@ def outputs(proto, db, tmp_path) -> dict[str, object]:
         "status --next": cli("status", "--next", "5", "--trials", "--db", db),
         "export csv": cli("export", "--db", db),
         "export jsonl": cli("export", "--db", db, "--format", "jsonl"),
+        "regress": cli("regress", "--baseline", "1", "--candidate", "1", "--db", db),
+        "agree": cli("agree", "--sim", "1", "--real", "evo0-paper", "--db", db),
     }
     for fmt in ("table", "md", "latex", "html", "csv", "json"):
         out = tmp_path / f"rep-{fmt}"
