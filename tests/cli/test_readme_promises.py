@@ -97,16 +97,16 @@ def interrupt_at_second_stage(tmp_path, db_url) -> tuple[int, bytes, object, obj
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     seen = bytearray()
     try:
-        proc.stdin.write(b"\ny\ny\n\n\n")  # trial 1: rollout, both stages, tags, notes
+        proc.stdin.write(b"\ny\ny\n\n")  # trial 1: rollout, both stages, notes (no tags after a success)
         proc.stdin.write(b"\ny\n")  # trial 2: rollout, first stage only
         proc.stdin.flush()
         read_until(proc, b"placed? [y/n] >", seen, count=2)  # at trial 2's second stage
         assert seen.count(b"Saved.") == 1
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
-    return proc.returncode, err, proto, db
+    return proc.returncode, err + out, proto, db
 
 
 def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path, db_url):
@@ -117,11 +117,11 @@ def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path, db_url):
     assert again.returncode == 0 and "Resuming campaign 1 (3 pending)" in again.stdout, again.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="product bug: typer turns KeyboardInterrupt into a silent "
-                   "Exit(130), so cli.main's 'interrupted; nothing partial was saved' never prints")
-def test_ctrl_c_says_nothing_partial_was_saved(tmp_path, db_url):
+def test_ctrl_c_says_every_saved_trial_is_stored(tmp_path, db_url):
+    """The README: after Ctrl-C, `Interrupted; every saved trial is stored. Run again to
+    resume.` (and exit 130)."""
     code, err, _, _ = interrupt_at_second_stage(tmp_path, db_url)
-    assert code == 130 and b"nothing partial was saved" in err, err
+    assert code == 130 and b"every saved trial is stored" in err, err
 
 
 def test_end_of_input_mid_trial_stores_nothing_partial(tmp_path, db_url):
