@@ -5,7 +5,8 @@ are labelled `is_test_double` so no report passes one off as a real model.
 - `scripted:noisy?lateral_mm=2&depth_mm=12&seed=0` — the same plan on *perceived* poses: each
   perceived position carries a per-episode bias, `lateral_mm` (std, across the base camera's
   ray) and `depth_mm` (std, along it). A large depth error mimics a 2D-only policy, a small one
-  a geometry-aware policy (the paper's hypothesis).
+  a geometry-aware policy (the paper's hypothesis). `replan_steps=N` executes open-loop for N
+  control steps (the state is read once per chunk, as a chunked policy's executed horizon).
 - `scripted:faulty?mode=raise|nan|shape&after=3` — misbehaves after N steps; exercises the
   runner's invalid-trial path.
 
@@ -26,7 +27,8 @@ OPEN, CLOSED = 0.09, 0.0
 HOVER, CARRY, TOL, SAFE_Z = 0.08, 0.10, 0.004, 0.25
 PHASE_TIMEOUT = 80  # control steps before a stuck move gives up and goes on
 LIFT = 4  # index of the lift waypoint: the grasp offset is measured when it is reached
-_PARAMS = {"oracle": {}, "noisy": {"lateral_mm": float, "depth_mm": float, "seed": int},
+_PARAMS = {"oracle": {}, "noisy": {"lateral_mm": float, "depth_mm": float, "seed": int,
+                                   "replan_steps": int},
            "faulty": {"mode": str, "after": int}}
 _FAULTS = ("raise", "nan", "shape")
 
@@ -53,6 +55,8 @@ def parse_uri(uri: str) -> tuple[str, dict]:
     for key in ("lateral_mm", "depth_mm"):
         if params.get(key, 0.0) < 0 or not np.isfinite(params.get(key, 0.0)):
             raise ValueError(f"scripted:{name} {key} must be a finite number >= 0")
+    if params.get("replan_steps", 1) < 1:
+        raise ValueError(f"scripted:{name} replan_steps must be >= 1")
     if name == "faulty" and params.get("mode", "raise") not in _FAULTS:
         raise ValueError(f"scripted:faulty mode must be one of {', '.join(_FAULTS)}")
     return name, params
@@ -82,14 +86,16 @@ class PickPlaceDouble(Policy):
     needs_images = False
     is_test_double = True
 
-    def __init__(self, uri: str, lateral_mm: float = 0.0, depth_mm: float = 0.0, seed: int = 0):
-        self.uri = uri
+    def __init__(self, uri: str, lateral_mm: float = 0.0, depth_mm: float = 0.0, seed: int = 0,
+                 replan_steps: int = 1):
+        self.uri, self.replan_steps = uri, max(1, replan_steps)
         self.lateral_m, self.depth_m, self.seed = lateral_mm / 1000, depth_mm / 1000, seed
         self.reset("", "")
 
     def reset(self, task: str, instruction: str) -> None:
         self._plan: dict | None = None
         self._phase, self._steps, self._last_open = 0, 0, None
+        self._tick, self._held = 0, None
 
     def act(self, observation: Observation) -> np.ndarray:
         priv = observation.privileged
@@ -98,7 +104,11 @@ class PickPlaceDouble(Policy):
         state = np.asarray(observation.state, float)
         if self._plan is None:
             self._plan = self._perceive(priv)
-        return self._step(state, priv)
+        self._tick += 1
+        if self._held is not None and (self._tick - 1) % self.replan_steps:
+            return self._held.copy()  # inside an open-loop chunk: the state is not read
+        self._held = self._step(state, priv)
+        return self._held.copy()
 
     def _perceive(self, priv: dict) -> dict:
         rng = np.random.default_rng([self.seed, int(priv.get("episode_seed", 0))])

@@ -8,7 +8,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_serializer, model_validator,
+)
+
+from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 
 SCHEMA_VERSION = 1
 ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -124,6 +128,8 @@ class Condition(Model):
 class Policies(Model):
     baseline: Ident
     compare: list[Ident] = Field(min_length=1)
+    # compare with `sweeps:` expanded (set by Protocol; the fields stay as written)
+    _expanded: tuple[str, ...] | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _distinct(self) -> "Policies":
@@ -133,8 +139,20 @@ class Policies(Model):
         return self
 
     @property
+    def compared(self) -> list[str]:
+        """The compared policies, sweep variants in place of their swept policy."""
+        return list(self._expanded) if self._expanded is not None else list(self.compare)
+
+    @property
     def all(self) -> list[str]:
-        return [self.baseline, *self.compare]
+        return [self.baseline, *self.compared]
+
+
+class Analysis(Model):
+    """How the report compares the policies: each against the baseline (the default), or
+    every pair, with a compact letter display and a Bradley-Terry-Davidson ranking."""
+
+    comparisons: Literal["baseline", "all-pairs"] = "baseline"
 
 
 EXECUTOR_FIELDS = ("policy", "task", "condition", "level", "initial", "trial")
@@ -167,12 +185,25 @@ class Protocol(Model):
     description: str = ""
     seed: int = Field(0, strict=True, ge=0, le=2**63 - 1)
     policies: Policies
+    sweeps: list[Sweep] = Field(default_factory=list, description="Policy parameter sweeps")
+    analysis: Analysis = Field(default_factory=Analysis)
     blinding: bool = Field(True, strict=True)
     failure_tags: list[Ident] = Field(default_factory=list)
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None
     sim: dict[str, Any] | None = None
+
+    @model_serializer(mode="wrap")
+    def _drop_new_defaults(self, handler):
+        """`sweeps` and `analysis` are left out while at their defaults, so protocols written
+        before they existed keep their canonical JSON and sha256."""
+        data = handler(self)
+        if not self.sweeps:
+            data.pop("sweeps", None)
+        if self.analysis == Analysis():
+            data.pop("analysis", None)
+        return data
 
     @field_validator("schema_version", mode="before")
     @classmethod
@@ -201,6 +232,10 @@ class Protocol(Model):
             for t in c.tasks or []:
                 if t not in known:
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
+        if self.sweeps:  # unknown/duplicate sweeps: `sweep_errors` via the loader, with lines
+            ok = [s for i, s in enumerate(self.sweeps) if i not in dict(
+                sweep_errors(self.policies.baseline, list(self.policies.compare), self.sweeps))]
+            self.policies._expanded = tuple(expand(list(self.policies.compare), ok))
         return self
 
     def task(self, task_id: str) -> Task:

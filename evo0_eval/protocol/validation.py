@@ -8,6 +8,7 @@ from pydantic import BaseModel, ValidationError
 
 from evo0_eval.protocol import schema
 from evo0_eval.protocol.suggest import did_you_mean
+from evo0_eval.protocol.sweeps import sweep_errors
 from evo0_eval.protocol.templates import template_problem
 from evo0_eval.protocol.yamlnodes import Located, Path_
 from evo0_eval.textsafe import excerpt
@@ -16,8 +17,9 @@ SETUP_FIELDS = ("initial",)
 
 _SCORE_MODELS = {"binary": schema.BinaryScore, "rings": schema.RingsScore,
                  "stages": schema.StagesScore}
-_LIST_ITEM_MODELS = {"tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level}
-_DICT_MODELS = {"policies": schema.Policies}
+_LIST_ITEM_MODELS = {"tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level,
+                     "sweeps": schema.Sweep}
+_DICT_MODELS = {"policies": schema.Policies, "analysis": schema.Analysis}
 
 
 def format_validation_error(exc: ValidationError, located: Located) -> list[str]:
@@ -141,7 +143,9 @@ def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
         setups.append((("conditions", i, "setup"), cond.setup))
         setups += [(("conditions", i, "levels", j, "setup"), lv.setup)
                    for j, lv in enumerate(cond.levels)]
-    lines = []
+    lines = [f"{_where(('sweeps', i, 'policy'), located)}: sweeps[{i}].policy: {msg}"
+             for i, msg in sweep_errors(protocol.policies.baseline,
+                                        list(protocol.policies.compare), list(protocol.sweeps))]
     for path, text in setups:
         problem = template_problem(text, SETUP_FIELDS)
         if problem:

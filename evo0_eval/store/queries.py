@@ -319,3 +319,9 @@ class ReportQueries:
 
     def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
         return latency_calls(self._session, campaign_ids, double_prefix)
+
+    def block_outcomes(self, campaign_id: int) -> list[tuple]:
+        """Per (cell, initial condition, policy): scored trials and successes (all-pairs)."""
+        from evo0_eval.store.blocks import block_outcomes
+
+        return block_outcomes(self._session, campaign_id)

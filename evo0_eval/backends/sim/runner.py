@@ -146,12 +146,19 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     The one check of unknown policy ids on the command line (`validate` checks the file's)."""
     from evo0_eval.protocol.suggest import did_you_mean
 
+    from evo0_eval.protocol.sweeps import bind_variants
+
     ids = protocol.policies.all
+    swept = [s.policy for s in protocol.sweeps]
     for pid in cli:
-        if pid not in ids:
+        if pid not in ids and pid not in swept:
             raise UserError(f"unknown policy {pid!r}{did_you_mean(pid, ids)}; protocol policies: "
                             f"{', '.join(ids)}", location=f"--policy {pid}")
     merged = {**((protocol.sim or {}).get("policies") or {}), **cli}
+    try:  # a sweep's variants derive their URIs from the swept policy's binding
+        merged = bind_variants(protocol, merged)
+    except ValueError as exc:
+        raise UserError(str(exc), location="--policy") from None
     missing = [p for p in ids if not merged.get(p)]
     if missing:
         raise UserError(f"no sim binding for policy {missing[0]!r}: pass --policy "

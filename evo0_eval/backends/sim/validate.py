@@ -143,9 +143,10 @@ def _check_policies(protocol: Protocol, policies, where: Where, errors: list[str
     from evo0_eval.policies.registry import schemes
     from evo0_eval.policies.scripted import parse_uri
 
-    ids = protocol.policies.all
+    ids = [*protocol.policies.all, *(s.policy for s in protocol.sweeps)]
     if not isinstance(policies, dict):
         return  # absent, or already reported by the schema
+    _check_sweep_bindings(protocol, policies, where, errors)
     for pid, uri in policies.items():
         if not isinstance(uri, str):
             continue
@@ -161,6 +162,24 @@ def _check_policies(protocol: Protocol, policies, where: Where, errors: list[str
                 parse_uri(uri)
             except ValueError as exc:
                 errors.append(f"{at}: {exc}")
+
+
+def _check_sweep_bindings(protocol: Protocol, policies: dict, where: Where, errors: list[str]):
+    """Each variant's URI must be derivable from its swept policy's binding (and valid)."""
+    from evo0_eval.policies.scripted import parse_uri
+    from evo0_eval.protocol.sweeps import variant_uri, variants
+
+    for vid, (sweep, value) in variants(list(protocol.sweeps)).items():
+        base = policies.get(sweep.policy)
+        if vid in policies or (sweep.checkpoint is None and not isinstance(base, str)):
+            continue
+        i = list(protocol.sweeps).index(sweep)
+        try:
+            uri = variant_uri(base, sweep, value)
+            if uri.startswith("scripted:"):
+                parse_uri(uri)
+        except ValueError as exc:
+            errors.append(f"{where(('sweeps', i))}: {vid}: {exc}")
 
 
 def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, errors: list[str]):
