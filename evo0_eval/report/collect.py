@@ -32,6 +32,8 @@ class ReportSource(Protocol):
     def latency_calls(self, campaign_ids: list[int],
                       double_prefix: str) -> list[PolicyCalls]: ...
 
+    def block_outcomes(self, campaign_id: int) -> list[tuple]: ...
+
 
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
     """A table is named after its protocol; two campaigns of one protocol get `name#id`."""
@@ -49,7 +51,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     paired = {cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()}
     agg = source.counts(ids, stages=has_stages, paired=paired)
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
-                  paired_skipped=c.id in agg.paired_skipped) for c in campaigns]
+                  paired_skipped=c.id in agg.paired_skipped, blocks=_blocks(source, c, agg),
+                  sweeps=tuple(c.protocol.sweeps)) for c in campaigns]
     report = build_report(parts, rng=rng)
     report.provenance = provenance(campaigns, agg)
     report.protocols = [protocol_summary(c.protocol, c.protocol_sha256) for c in campaigns]
@@ -67,6 +70,14 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
         if info.done == 0:
             report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
     return report
+
+
+def _blocks(source: ReportSource, c: CampaignRecord, agg: Aggregates) -> list[tuple] | None:
+    """Per-initial-condition outcomes when the protocol asks for all-pairs comparisons (and
+    the campaign is small enough for the paired reads)."""
+    if c.protocol.analysis.comparisons != "all-pairs" or c.id in agg.paired_skipped:
+        return None
+    return source.block_outcomes(c.id)
 
 
 def _model_bound(agg: Aggregates) -> list[int]:

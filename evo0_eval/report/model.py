@@ -11,6 +11,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from evo0_eval.report.model_multi import PairRow, RankingRow, SweepRow
 from evo0_eval.store.counts import Artifact
 
 CELL_KEYS = ("table", "task", "condition", "level", "metric", "policy", "n", "value",
@@ -217,6 +218,9 @@ class Report:
     artifacts: list[Artifact] = field(default_factory=list)  # trial videos
     latency: list[LatencyRow] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    ranking: list[RankingRow] = field(default_factory=list)  # all-pairs protocols only
+    pairwise: list[PairRow] = field(default_factory=list)
+    sweeps: list[SweepRow] = field(default_factory=list)  # protocols with `sweeps:`
 
     @property
     def empty(self) -> bool:
@@ -244,6 +248,9 @@ class Report:
             "latency": [r.to_dict() for r in self.latency],
             "empty": self.empty,
             "notes": list(self.notes),
+            "ranking": [r.to_dict() for r in self.ranking],
+            "pairwise": [r.to_dict() for r in self.pairwise],
+            "sweeps": [r.to_dict() for r in self.sweeps],
         }
 
 

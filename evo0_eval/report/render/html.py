@@ -128,6 +128,8 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
         body.append("<h3>Comparisons</h3>" + grid_html(sec.comparisons))
         if sec.reference is not None:
             body.append("<h3>Reproduction check</h3>" + grid_html(sec.reference))
+        for grid in sec.extra:
+            body.append(f"<h3>{esc(grid.title)}</h3>" + grid_html(grid))
         for table, name, fig in figures or []:
             if table == sec.info.name:
                 body.append(f'<img class="plot" alt="{esc(table)} {esc(name)}" '

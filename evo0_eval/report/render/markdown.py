@@ -45,6 +45,8 @@ def render_markdown(report: Report, plots: dict[str, list[str]] | None = None) -
         out += grid_md(sec.comparisons) + [""]
         if sec.reference is not None:
             out += [f"### {md(sec.reference.title)}", ""] + grid_md(sec.reference) + [""]
+        for grid in sec.extra:
+            out += [f"### {md(grid.title)}", ""] + grid_md(grid) + [""]
         for path in (plots or {}).get(info.name, []):
             out += [f"![{md(path)}]({path})", ""]
     out += ["## Provenance", ""] + grid_md(provenance_grid(report))

@@ -96,6 +96,38 @@ def degradation_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
     return out
 
 
+def sweep_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
+    """One figure per swept policy and task: success against the parameter, Wilson bands,
+    the trend test's p in the legend (x = the values, or positions for checkpoints)."""
+    from evo0_eval.report.tables.sweep import scores
+
+    rows = [r for r in report.sweeps if r.table == info.name]
+    out = []
+    for key in dict.fromkeys((r.policy, r.parameter, r.task) for r in rows):
+        fig = _figure(5.5, 3.6)
+        ax = fig.add_subplot()
+        for r in (r for r in rows if (r.policy, r.parameter, r.task) == key):
+            xs = scores(r.points)
+            pts = [(x, p) for x, p in zip(xs, r.points) if p.rate is not None]
+            if not pts:
+                continue
+            label = f"{cell_name(info, r.task, r.condition, r.level)} (trend p " + (
+                f"{r.trend_p:.3g})" if r.trend_p is not None else "–)")
+            line = ax.plot([x for x, _ in pts], [100 * p.rate for _, p in pts], marker="o",
+                           label=label)[0]
+            ax.fill_between([x for x, _ in pts], [100 * (p.ci_low or 0) for _, p in pts],
+                            [100 * (p.ci_high or 0) for _, p in pts], color=line.get_color(),
+                            alpha=0.15)
+            ax.set_xticks(xs, [p.label for p in r.points])
+        ax.set_xlabel(f"{key[0]}: {key[1]}")
+        ax.set_ylabel("success rate (%), Wilson 95% band")
+        ax.set_ylim(0, 105)
+        ax.set_title(f"{info.name}: {key[2]} vs {key[1]}")
+        ax.legend(fontsize="small")
+        out.append((f"sweep-{slug(key[0])}-{slug(key[1])}-{slug(key[2])}", fig))
+    return out
+
+
 def ring_plot(report: Report, info: TableInfo) -> Any | None:
     dists = [d for d in report.distributions if d.table == info.name]
     if not dists:
@@ -154,6 +186,7 @@ def figures(report: Report) -> list[tuple[str, str, Any]]:
         if not any(c.n for c in report.cells_of(info.name)):
             continue
         named = [("success", success_plot(report, info)), *degradation_plots(report, info),
+                 *sweep_plots(report, info),
                  ("rings", ring_plot(report, info)), ("posterior", posterior_plot(report, info))]
         out.extend((info.name, name, fig) for name, fig in named if fig is not None)
     return out

@@ -27,7 +27,10 @@ def sections(report: Report) -> list[Section]:
     out = []
     for info in report.tables:
         ref = reference_grid(report, info)
-        out.append(Section(info, main_grid(report, info), comparison_grid(report, info), ref))
+        from evo0_eval.report.render.multi import multi_grids
+
+        out.append(Section(info, main_grid(report, info), comparison_grid(report, info), ref,
+                           multi_grids(report, info)))
     return out
 
 

@@ -31,6 +31,8 @@ class Part:
     counts: dict[tuple, CellCounts]
     pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
     paired_skipped: bool = False
+    blocks: list[tuple] | None = None  # per-initial-condition outcomes: all-pairs asked for
+    sweeps: tuple = ()  # the protocol's `sweeps:` (protocol.sweeps.Sweep)
 
 
 def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) -> dict[str, str]:
@@ -63,10 +65,25 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
         if info.kind == "tasks":
             report.averages.extend(_averages(info, cells))
         report.distributions.extend(_distributions(info, part.counts))
+        _multi(report, info, part, cells, rng)
         if part.paired_skipped:
             report.notes.append(f"{info.name}: paired McNemar tests skipped (campaign too large "
                                 "for the pairing join)")
     return report
+
+
+def _multi(report: Report, info: TableInfo, part: Part, cells: list[CellRow], rng: Any) -> None:
+    """All-pairs comparisons and ranking, and sweep trends, when the protocol asks."""
+    from evo0_eval.report.tables.allpairs import all_pairs
+    from evo0_eval.report.tables.sweep import sweep_rows
+
+    if part.blocks is not None:
+        ranking, pairwise, notes = all_pairs(info, part.blocks, rng=rng)
+        report.ranking.extend(ranking)
+        report.pairwise.extend(pairwise)
+        report.notes.extend(notes)
+    if part.sweeps:
+        report.sweeps.extend(sweep_rows(info, cells, list(part.sweeps)))
 
 
 def _cid(c: ComparisonRow) -> str:

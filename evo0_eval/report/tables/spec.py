@@ -68,7 +68,7 @@ def protocol_summary(protocol: Protocol, sha256: str = "") -> dict:
         "name": protocol.name, "version": protocol.version, "sha256": sha256,
         "description": protocol.description,
         "policies": {"baseline": protocol.policies.baseline,
-                     "compare": list(protocol.policies.compare)},
+                     "compare": protocol.policies.compared},
         "blinding": protocol.blinding,
         "tasks": [{"id": t.id, "title": t.title, "instruction": t.instruction,
                    "trials": t.trials, "score": t.score.kind} for t in protocol.tasks],
