@@ -77,17 +77,13 @@ def btd_loglik(theta: Any, log_nu: float, wins: Any, ties: Any) -> float:
     import numpy as np
 
     theta = np.asarray(theta, dtype=float)
-    k = len(theta)
-    total = 0.0
-    for i in range(k):
-        for j in range(i + 1, k):
-            w_ij, w_ji, t = wins[i][j], wins[j][i], ties[i][j]
-            if w_ij + w_ji + t == 0:
-                continue
-            tie_term = log_nu + 0.5 * (theta[i] + theta[j])
-            log_d = np.logaddexp(np.logaddexp(theta[i], theta[j]), tie_term)
-            total += w_ij * theta[i] + w_ji * theta[j] + t * tie_term - (w_ij + w_ji + t) * log_d
-    return float(total)
+    wins, ties = np.asarray(wins, dtype=float), np.asarray(ties, dtype=float)
+    i, j = np.triu_indices(len(theta), 1)
+    w_ij, w_ji, t = wins[i, j], wins[j, i], ties[i, j]
+    tie_term = log_nu + 0.5 * (theta[i] + theta[j])
+    log_d = np.logaddexp(np.logaddexp(theta[i], theta[j]), tie_term)
+    return float(np.sum(w_ij * theta[i] + w_ji * theta[j] + t * tie_term
+                        - (w_ij + w_ji + t) * log_d))
 
 
 @dataclass(frozen=True)
@@ -112,7 +108,7 @@ def btd_fit(wins: Any, ties: Any) -> BTDFit:
 
     bounds = [(-STRENGTH_BOUND, STRENGTH_BOUND)] * (k - 1) + [LOG_NU_BOUNDS]
     res = minimize(negll, np.zeros(k), method="L-BFGS-B", bounds=bounds,
-                   options={"ftol": 1e-13, "gtol": 1e-9, "maxiter": 2000})
+                   options={"ftol": 1e-11, "gtol": 1e-7, "maxiter": 500})
     theta = np.concatenate([[0.0], res.x[:-1]])
     # a policy that never wins or never loses has no finite MLE (it runs to the bound)
     at_bound = bool(np.any(wins.sum(1) == 0) or np.any(wins.sum(0) == 0))

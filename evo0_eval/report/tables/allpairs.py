@@ -15,7 +15,7 @@ from evo0_eval.report.model import TableInfo
 from evo0_eval.report.model_multi import PairRow, RankingRow
 
 ALPHA = 0.05
-RESAMPLES = 400
+RESAMPLES = 200
 MIN_BLOCKS = 5
 
 

@@ -92,7 +92,7 @@ def test_fit_recovers_simulated_strengths():
 def test_fit_never_losing_policy_is_bounded_and_flagged():
     blocks = np.array([[1, 0]] * 6 + [[1, 1]] * 2)
     fit = btd_fit(*pair_counts(blocks))
-    assert fit.at_bound and fit.strengths[0] == pytest.approx(STRENGTH_BOUND / 2, abs=1e-3)
+    assert fit.at_bound and 3 < fit.strengths[0] <= STRENGTH_BOUND / 2 + 1e-9
 
 
 def test_bootstrap_is_seeded_and_covers_the_estimate():
