@@ -6,7 +6,8 @@ The model is the single source of truth for the YAML format and its JSON Schema.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Union
+from functools import cached_property
+from typing import Annotated, Any, Literal, NamedTuple, Union
 
 from pydantic import (
     BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_serializer, model_validator,
@@ -14,51 +15,65 @@ from pydantic import (
 
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 
-SCHEMA_VERSION = 1
-ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+from evo0_eval.ids import ID_PATTERN, Ident, first_duplicate as _first_duplicate
+from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
 
-Ident = Annotated[str, Field(pattern=ID_PATTERN, max_length=64)]
+__all__ = ["ID_PATTERN", "SCHEMA_VERSION", "BinaryScore", "Cell", "CellKey", "Condition",
+           "Executor", "Ident", "Level", "Policies", "Protocol", "RingsScore", "Score",
+           "ScoreSpec", "StagesScore", "Task"]
+
+SCHEMA_VERSION = 1
+
+
+class CellKey(NamedTuple):
+    """A cell's identity: (task, condition, level) ids; condition and level are None for a
+    protocol without conditions. A tuple, so it compares and hashes like the rows it keys."""
+
+    task: str
+    condition: str | None
+    level: str | None
+
+    @classmethod
+    def of(cls, obj: Any) -> "CellKey":
+        """The key of anything with task, condition and level attributes (a trial, a row)."""
+        return cls(obj.task, obj.condition, obj.level)
 
 
 class Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class BinaryScore(Model):
-    kind: Literal["binary"] = "binary"
+# The union is built from the registry: a new kind in evo0_eval/scores/ joins it unedited.
+Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]
 
 
-class RingsScore(Model):
-    """Target-ring score: `max` for the innermost ring down to 1; 0 = failed (not grasped)."""
+class Stopping(Model):
+    """Sequential stopping of a cell, declared before trial 1 (see decide/sequential.py):
+    `anytime` (calibrated mixture e-value) or `group-sequential` (Lan-DeMets spending)."""
 
-    kind: Literal["rings"]
-    max: int = Field(5, strict=True, ge=1, le=10)
-    labels: dict[int, str] = Field(default_factory=dict)
+    rule: Literal["anytime", "group-sequential", "none"] = "none"
+    alpha: float = Field(0.05, strict=False, gt=0, lt=0.5, allow_inf_nan=False,
+                         description="Two-sided, per cell (Bonferroni over the family)")
+    n_max: int | None = Field(None, strict=True, ge=2, le=10_000,
+                              description="Pairs per cell (at most the task's trials)")
+    futility: bool = Field(True, strict=True)
+    looks: list[Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]] | None = Field(
+        None, description="group-sequential only: information fractions of the looks")
+    spending: Literal["obrien-fleming", "pocock"] = "obrien-fleming"
+    scope: Literal["cell", "primary"] = "cell"
 
     @model_validator(mode="after")
-    def _labels_in_range(self) -> "RingsScore":
-        bad = sorted(k for k in self.labels if not 0 <= k <= self.max)
-        if bad:
-            raise ValueError(f"ring label {bad[0]} is outside 0..{self.max}")
+    def _looks(self) -> "Stopping":
+        if self.looks is not None:
+            if self.rule != "group-sequential":
+                raise ValueError("looks are for rule: group-sequential only")
+            if list(self.looks) != sorted(set(self.looks)):
+                raise ValueError("looks must be increasing information fractions, e.g. [0.5, 1.0]")
         return self
 
-
-class StagesScore(Model):
-    """Ordered stages; overall success is the last stage; a stage cannot pass after a failure."""
-
-    kind: Literal["stages"]
-    stages: list[Ident] = Field(min_length=1)
-
-    @field_validator("stages")
-    @classmethod
-    def _unique(cls, v: list[str]) -> list[str]:
-        dup = _first_duplicate(v)
-        if dup:
-            raise ValueError(f"duplicate stage {dup!r}")
-        return v
-
-
-Score = Annotated[Union[BinaryScore, RingsScore, StagesScore], Field(discriminator="kind")]
+    def look_fractions(self) -> tuple[float, ...]:
+        fr = tuple(self.looks) if self.looks else (0.5, 1.0)
+        return fr if fr[-1] == 1.0 else (*fr, 1.0)
 
 
 class Task(Model):
@@ -71,6 +86,7 @@ class Task(Model):
     initial_conditions: list[str] | None = Field(
         None, description="Labels of the initial conditions (e.g. sticker numbers); one per trial"
     )
+    stopping: Stopping | None = Field(None, description="Overrides the protocol's stopping")
     sim: dict[str, Any] | None = None
 
     @model_validator(mode="after")
@@ -192,6 +208,7 @@ class Protocol(Model):
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None
+    stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
 
     @model_serializer(mode="wrap")
@@ -232,11 +249,16 @@ class Protocol(Model):
             for t in c.tasks or []:
                 if t not in known:
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
+        _check_stopping(self)
         if self.sweeps:  # unknown/duplicate sweeps: `sweep_errors` via the loader, with lines
             ok = [s for i, s in enumerate(self.sweeps) if i not in dict(
                 sweep_errors(self.policies.baseline, list(self.policies.compare), self.sweeps))]
             self.policies._expanded = tuple(expand(list(self.policies.compare), ok))
         return self
+
+    def stopping_for(self, task: Task) -> Stopping:
+        """The task's stopping block wins over the protocol's; none means rule none."""
+        return task.stopping or self.stopping or Stopping()
 
     def task(self, task_id: str) -> Task:
         return next(t for t in self.tasks if t.id == task_id)
@@ -246,6 +268,23 @@ class Protocol(Model):
 
     def cells(self) -> list["Cell"]:
         """Task × condition level, in declaration order."""
+        return list(self._cell_index.values())
+
+    def cell(self, key: tuple[str, str | None, str | None]) -> "Cell":
+        """The cell named by `key` (a CellKey or an equal plain tuple); KeyError if none."""
+        try:
+            return self._cell_index[key]
+        except KeyError:
+            raise KeyError(f"no cell {'/'.join(str(x) for x in key if x)} in protocol "
+                           f"{self.name!r}") from None
+
+    @cached_property
+    def _cell_index(self) -> dict["CellKey", "Cell"]:
+        # Built once per instance (the model is frozen, so it cannot go stale); pydantic keeps
+        # a cached_property out of the fields, the JSON and equality.
+        return {c.key: c for c in self._build_cells()}
+
+    def _build_cells(self) -> list["Cell"]:
         if not self.conditions:
             return [Cell(task=t, condition=None, level=None) for t in self.tasks]
         out = []
@@ -266,21 +305,35 @@ class Cell(BaseModel):
     level: Level | None
 
     @property
-    def key(self) -> tuple[str, str | None, str | None]:
-        return (self.task.id, self.condition.id if self.condition else None,
-                self.level.id if self.level else None)
+    def key(self) -> CellKey:
+        return CellKey(self.task.id, self.condition.id if self.condition else None,
+                       self.level.id if self.level else None)
 
     @property
-    def score(self) -> BinaryScore | RingsScore | StagesScore:
+    def score(self) -> ScoreSpec:
         if self.condition is not None and self.condition.score is not None:
             return self.condition.score
         return self.task.score
 
 
-def _first_duplicate(items: list[str]) -> str | None:
-    seen: set[str] = set()
-    for item in items:
-        if item in seen:
-            return item
-        seen.add(item)
-    return None
+def _check_stopping(p: Protocol) -> None:
+    """Cross-field stopping checks: a task's own n_max fits its trials (a top-level n_max is
+    capped at each task's trials), the scope is declared once, and a
+    ring-scored cell is not put on the two-proportion group-sequential statistic."""
+    if any(t.stopping and t.stopping.scope == "primary" for t in p.tasks):
+        raise ValueError("stopping scope: primary is declared at the top level only")
+    if p.stopping and p.stopping.scope == "primary" and any(t.stopping for t in p.tasks):
+        raise ValueError("with stopping scope: primary, tasks cannot declare their own stopping")
+    for cell in p.cells():
+        rule = p.stopping_for(cell.task)
+        if rule.rule == "none":
+            continue
+        if cell.task.stopping and rule.n_max is not None and rule.n_max > cell.task.trials:
+            raise ValueError(f"stopping n_max {rule.n_max} exceeds task {cell.task.id!r}'s "
+                             f"{cell.task.trials} trials (pairs per cell)")
+        if rule.rule == "group-sequential" and cell.score.ordinal:
+            raise ValueError(
+                f"task {cell.task.id!r} is ring-scored: group-sequential stopping uses the "
+                "two-proportion score statistic and cannot stop it; use rule: anytime (a "
+                "paired sign rule on the ring difference) or rule: none")
+

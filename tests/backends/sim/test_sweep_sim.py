@@ -8,7 +8,7 @@ import sqlite3
 import pytest
 
 from tests.conftest import cli
-from tests.sim.conftest import TASKS_YAML
+from tests.backends.sim.conftest import TASKS_YAML
 
 pytestmark = [pytest.mark.sim]
 
