@@ -87,6 +87,8 @@ def report(
     reference: Annotated[str | None, typer.Option(help="Published results to check against, "
                                                        "e.g. evo0-paper.")] = None,
     seed: SeedOption = 0,
+    margin: Annotated[float, typer.Option(help="Equivalence margin of the reproduction check "
+                                               "(--reference), in rate points.")] = 0.15,
 ) -> None:
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
@@ -96,6 +98,11 @@ def report(
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import ReportQueries
 
+    if not 0 < margin < 1:
+        from evo0_eval.errors import UserError
+
+        raise UserError(f"the margin is a rate difference between 0 and 1, not {margin}",
+                        location="--margin")
     folder = prepare_out(out, format.value)
     ref = _reference(reference) if reference else None
     store = open_store(db, create=False)
@@ -107,7 +114,7 @@ def report(
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
 
-        result = attach_reference(result, ref)
+        result = attach_reference(result, ref, margin=margin)
     _emit(result, format, folder)
 
 
@@ -208,21 +215,30 @@ def regress(
     candidate: Annotated[int, typer.Option("--candidate", help="Campaign id to check.",
                                            show_default=False)],
     alpha: Annotated[float, typer.Option(help="Family-wise error rate (Holm).")] = 0.05,
+    strict: Annotated[bool, typer.Option("--strict", help="Also exit 1 when a planned cell "
+                                                          "could not be tested.")] = False,
     db: DbOption = None,
 ) -> None:
-    """Exit 1 if any cell's success rate dropped significantly from BASELINE to CANDIDATE
-    (one-sided exact test per cell and policy, Holm-adjusted)."""
+    """Exit 1 if any cell dropped significantly from BASELINE to CANDIDATE (one-sided exact
+    test on success rates, one-sided Brunner-Munzel on ring scores, Holm-adjusted), 0 if not,
+    2 on a usage error (same campaign twice, unknown campaign, no cells in common)."""
+    from evo0_eval.regress.check import RegressUsage
     from evo0_eval.regress.check import regress as run_regress
     from evo0_eval.regress.render import print_regress
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import ReportQueries
 
     store = open_store(db, create=False)
-    with store.session() as s:
-        result = run_regress(ReportQueries(s), baseline, candidate, alpha)
-    print_regress(result, sys.stdout)
-    if result.dropped:
-        raise typer.Exit(1)
+    try:
+        with store.session() as s:
+            result = run_regress(ReportQueries(s), baseline, candidate, alpha)
+    except RegressUsage as exc:
+        sys.stderr.write(f"evo0-eval: error: {exc}\n")
+        raise typer.Exit(2) from None
+    print_regress(result, sys.stdout, strict=strict)
+    code = result.exit_code(strict)
+    if code:
+        raise typer.Exit(code)
 
 
 def register(app: typer.Typer) -> None:

@@ -10,7 +10,8 @@ from functools import cached_property
 from typing import Annotated, Any, Literal, NamedTuple, Union
 
 from pydantic import (
-    BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_serializer, model_validator,
+    BaseModel, ConfigDict, Field, PrivateAttr, SerializerFunctionWrapHandler, field_validator,
+    model_serializer, model_validator,
 )
 
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
@@ -164,13 +165,6 @@ class Policies(Model):
         return [self.baseline, *self.compared]
 
 
-class Analysis(Model):
-    """How the report compares the policies: each against the baseline (the default), or
-    every pair, with a compact letter display and a Bradley-Terry-Davidson ranking."""
-
-    comparisons: Literal["baseline", "all-pairs"] = "baseline"
-
-
 EXECUTOR_FIELDS = ("policy", "task", "condition", "level", "initial", "trial")
 
 
@@ -194,6 +188,31 @@ class Executor(Model):
         return self
 
 
+class PrimaryCell(Model):
+    """One cell named as a primary endpoint (condition and level left out on a task table)."""
+
+    task: Ident
+    condition: Ident | None = None
+    level: Ident | None = None
+
+
+class Analysis(Model):
+    """The pre-registered analysis: what the report tests and how it adjusts, fixed before
+    trial 1 so no choice depends on the data. Absent, the defaults give today's report."""
+
+    alpha: float = Field(0.05, strict=False, gt=0, lt=1, allow_inf_nan=False)
+    primary: Literal["pooled", "cells"] | list[PrimaryCell] = Field(
+        "pooled", description="pooled (stratified test over binary cells) | cells | a list of cells")
+    family: Literal["table", "protocol"] = Field(
+        "table", description="Holm family: every planned comparison of the table | of the protocol")
+    paired: Literal["auto", "off"] = Field(
+        "auto", description="exact McNemar when both arms of a pair have recorded initial conditions")
+    comparisons: Literal["baseline", "all-pairs"] = "baseline"
+    common_random_numbers: bool = Field(
+        False, strict=True,
+        description="sim: cells share episode noise (then strata are not independent)")
+
+
 class Protocol(Model):
     schema_version: Literal[1] = Field(SCHEMA_VERSION, description="Protocol format version")
     name: Ident
@@ -202,7 +221,6 @@ class Protocol(Model):
     seed: int = Field(0, strict=True, ge=0, le=2**63 - 1)
     policies: Policies
     sweeps: list[Sweep] = Field(default_factory=list, description="Policy parameter sweeps")
-    analysis: Analysis = Field(default_factory=Analysis)
     blinding: bool = Field(True, strict=True)
     failure_tags: list[Ident] = Field(default_factory=list)
     tasks: list[Task] = Field(min_length=1)
@@ -210,16 +228,18 @@ class Protocol(Model):
     executor: Executor | None = None
     stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
+    analysis: Analysis = Field(default_factory=Analysis)
 
     @model_serializer(mode="wrap")
-    def _drop_new_defaults(self, handler):
+    def _drop_new_defaults(self, handler: SerializerFunctionWrapHandler) -> Any:
         """`sweeps` and `analysis` are left out while at their defaults, so protocols written
-        before they existed keep their canonical JSON and sha256."""
+        before they existed dump (and so hash) as before: campaigns keep their sha256."""
         data = handler(self)
-        if not self.sweeps:
-            data.pop("sweeps", None)
-        if self.analysis == Analysis():
-            data.pop("analysis", None)
+        if isinstance(data, dict):
+            if not self.sweeps:
+                data.pop("sweeps", None)
+            if self.analysis == Analysis():
+                data.pop("analysis", None)
         return data
 
     @field_validator("schema_version", mode="before")
@@ -254,6 +274,12 @@ class Protocol(Model):
             ok = [s for i, s in enumerate(self.sweeps) if i not in dict(
                 sweep_errors(self.policies.baseline, list(self.policies.compare), self.sweeps))]
             self.policies._expanded = tuple(expand(list(self.policies.compare), ok))
+        if isinstance(self.analysis.primary, list):
+            keys = {c.key for c in self.cells()}
+            for pc in self.analysis.primary:
+                if (pc.task, pc.condition, pc.level) not in keys:
+                    raise ValueError(f"analysis.primary names no cell of this protocol: "
+                                     f"{pc.task}/{pc.condition}/{pc.level}")
         return self
 
     def stopping_for(self, task: Task) -> Stopping:

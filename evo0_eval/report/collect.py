@@ -16,8 +16,17 @@ from evo0_eval import __version__
 from evo0_eval.report.model import LatencyRow, Report
 from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report
 from evo0_eval.report.tables.sequential import apply_sequential
+from evo0_eval.report.tables.build import (
+    DOUBLE_PREFIX, Part, bootstrap_seed, build_report, policy_pairs,
+)
 from evo0_eval.report.tables.spec import protocol_summary, table_info
-from evo0_eval.store.counts import Aggregates, Artifact, CampaignRecord, PolicyCalls
+from evo0_eval.store.counts import (
+    Aggregates, Artifact, CampaignRecord, DeviationFacts, PolicyCalls,
+)
+
+BOOTSTRAP_RESAMPLES = 2000
+
+UNCHANGED_MAX_TRIALS = 100_000  # as store.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
 
 ARTIFACT_LINKS = 500
 
@@ -35,6 +44,10 @@ class ReportSource(Protocol):
 
     def block_outcomes(self, campaign_id: int) -> list[tuple]: ...
 
+    def unchanged_cells(self, campaign_id: int, base_condition: str) -> list[tuple]: ...
+
+    def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]: ...
+
 
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
     """A table is named after its protocol; two campaigns of one protocol get `name#id`."""
@@ -49,14 +62,23 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     ids = [c.id for c in campaigns]
     infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}
     has_stages = any(col.per_stage for i in infos.values() for col in i.columns)
-    paired = {cid: (i.baseline, list(i.policies[1:])) for cid, i in infos.items()}
+    facts = source.deviations(ids) if ids else {}
+    unpaired = {c.id: _unpaired_reason(c, facts.get(c.id)) for c in campaigns}
+    paired = {cid: policy_pairs(i) for cid, i in infos.items() if not unpaired[cid]}
     agg = source.counts(ids, stages=has_stages, paired=paired)
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
-                  paired_skipped=c.id in agg.paired_skipped, blocks=_blocks(source, c, agg),
-                  sweeps=tuple(c.protocol.sweeps)) for c in campaigns]
+                  paired_skipped=c.id in agg.paired_skipped, seed=c.seed,
+                  blocks=_blocks(source, c, agg, unpaired[c.id]),
+                  sweeps=tuple(c.protocol.sweeps),
+                  unpaired_reason=unpaired[c.id], correlated=_correlated(c),
+                  facts=facts.get(c.id), patterns=_patterns(source, c.id, infos[c.id],
+                                                          paired, agg))
+             for c in campaigns]
     report = build_report(parts, rng=rng)
     apply_sequential(report, source, campaigns, names)  # stopped cells: sequential inference
     report.provenance = provenance(campaigns, agg)
+    report.provenance["statistics"] = statistics_provenance(rng)
+
     report.protocols = [protocol_summary(c.protocol, c.protocol_sha256) for c in campaigns]
     if with_artifacts and campaigns:
         report.artifacts = source.artifacts(ids, limit=ARTIFACT_LINKS)
@@ -66,6 +88,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
     report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
                      f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
+    report.notes += unchanged_notes(source, [i for cid, i in infos.items()
+                                             if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS])
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:
@@ -74,12 +98,74 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     return report
 
 
-def _blocks(source: ReportSource, c: CampaignRecord, agg: Aggregates) -> list[tuple] | None:
+def _blocks(source: ReportSource, c: CampaignRecord, agg: Aggregates,
+            unpaired: str) -> list[tuple] | None:
     """Per-initial-condition outcomes when the protocol asks for all-pairs comparisons (and
-    the campaign is small enough for the paired reads)."""
-    if c.protocol.analysis.comparisons != "all-pairs" or c.id in agg.paired_skipped:
+    the campaign is small enough for the paired reads, and its pairs are real)."""
+    if (c.protocol.analysis.comparisons != "all-pairs" or c.id in agg.paired_skipped
+            or unpaired):
         return None
     return source.block_outcomes(c.id)
+
+
+def unchanged_notes(source: ReportSource, infos) -> list[str]:
+    """'This disturbance changed nothing for policy X': a disturbance cell whose outcomes
+    equal its base cell's trial for trial (often a twin's disturbance too weak to matter)."""
+    notes = []
+    for info in infos:
+        if info.base_condition is None or len(info.columns) < 2:
+            continue
+        for task, cond, level, policy, n in source.unchanged_cells(info.campaign_id,
+                                                                    info.base_condition):
+            where = "/".join([task, cond or ""] + ([level] if level and level != cond else []))
+            notes.append(f"{info.name}: {where}: this disturbance changed nothing for policy "
+                         f"{info.labels.get(policy, policy)} (its {n} outcomes equal the "
+                         f"{info.base_condition} cell's trial for trial)")
+    return notes
+
+def _patterns(source: Any, cid: int, info: Any, paired: dict, agg: Aggregates) -> dict:
+    """Blocked outcome patterns for Cochran's Q: only with 3+ policies on paired data (and
+    not where the pairing join was skipped for size)."""
+    if (len(info.policies) < 3 or cid not in paired or cid in agg.paired_skipped
+            or not hasattr(source, "patterns")):
+        return {}
+    return source.patterns(cid, list(info.policies))
+
+
+def _unpaired_reason(camp: CampaignRecord, facts: DeviationFacts | None) -> str:
+    """Pairs exist only where initial conditions were recorded: an import whose rows named
+    none had them filled in by row order, which would invent pairs."""
+    if camp.protocol.analysis.paired == "off":
+        return "the protocol turns paired tests off (analysis.paired: off)"
+    if facts is not None and facts.imported and not facts.initials_recorded:
+        return ("the imported trials name no initial conditions (filled in by row order), so "
+                "pairs cannot be formed; independent-arm tests only")
+    return ""
+
+
+def _correlated(camp: CampaignRecord) -> str:
+    """Sim strata replay the same random draws when the protocol asks for common random
+    numbers: pooling them as independent would count one failure once per stratum."""
+    if camp.backend == "sim" and camp.protocol.analysis.common_random_numbers:
+        return ("strata share random draws (analysis.common_random_numbers), so they are not "
+                "independent; compare per cell")
+    return ""
+
+
+def statistics_provenance(rng: Any) -> dict[str, Any]:
+    """What a reader needs to recompute the intervals: the bootstrap seed and resamples, and
+    the versions of the libraries that computed every number."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def v(name: str) -> str | None:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return None
+
+    return {"bootstrap_seed": bootstrap_seed(rng), "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
+            "bootstrap_streams": "per (bootstrap seed, campaign seed, cell, policy)",
+            "scipy": v("scipy"), "statsmodels": v("statsmodels"), "numpy": v("numpy")}
 
 
 def _model_bound(agg: Aggregates) -> list[int]:

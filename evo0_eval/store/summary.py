@@ -43,13 +43,19 @@ def campaign_status(session: Session, campaign_id: int | None) -> dict:
     else:
         camp = repo.get_campaign(session, campaign_id)
     protocol = repo.campaign_protocol(camp)
-    cells = {c.key: {**c.key._asdict(), **{st: 0 for st in STATUSES}} for c in protocol.cells()}
+    npol = len(protocol.policies.all)
+    cells = {c.key: {**c.key._asdict(), **{st: 0 for st in STATUSES},
+                     "planned": c.task.trials * npol} for c in protocol.cells()}
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
         cells[CellKey(task, cond, level)][st] += n
     _add_decisions(session, camp.id, protocol, cells)
+    for c in cells.values():  # a partial import has fewer rows than planned, none pending
+        c["incomplete"] = c["done"] + c[m.SKIPPED] < c["planned"]
     totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
     return {"campaign": camp.id, "protocol": camp.protocol_name, "version": camp.protocol_version,
-            **totals, "finished": camp.finished_at is not None, "cells": list(cells.values())}
+            **totals, "planned": sum(c["planned"] for c in cells.values()),
+            "incomplete_cells": sum(c["incomplete"] for c in cells.values()),
+            "finished": camp.finished_at is not None, "cells": list(cells.values())}
 
 
 def _add_decisions(session: Session, campaign_id: int, protocol, cells: dict) -> None:

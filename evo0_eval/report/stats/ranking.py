@@ -146,15 +146,3 @@ def pairwise_mcnemar(blocks: Any, names: Sequence[str]) -> list[tuple[str, str, 
                         float(binomtest(b, b + c, 0.5).pvalue) if b + c else 1.0))
     return out
 
-
-def cochran_q(blocks: Any) -> tuple[float | None, float | None]:
-    """Cochran's Q over the blocks (statsmodels): do the policies' success rates differ at
-    all? None when every block is all-success or all-failure (nothing to test)."""
-    import numpy as np
-    from statsmodels.stats.contingency_tables import cochrans_q
-
-    x = np.asarray(blocks, dtype=int)
-    if len(x) == 0 or not np.any((x.sum(1) > 0) & (x.sum(1) < x.shape[1])):
-        return None, None
-    res = cochrans_q(x)
-    return float(res.statistic), float(res.pvalue)

@@ -58,10 +58,7 @@ def all_pairs(info: TableInfo, rows: list[tuple], *, rng: Any
                           letters[names[i]], info.labels.get(names[i], names[i]), rank + 1,
                           len(blocks), fit.at_bound)
                for rank, i in enumerate(order)]
-    q, qp = rk.cochran_q(blocks)
-    notes = [f"{info.name}: Cochran's Q over {len(blocks)} initial conditions "
-             + (f"Q = {q:.2f}, p = {qp:.3g}" if q is not None else "not testable (no block "
-                "mixes successes and failures)")]
+    notes = []  # the omnibus Cochran's Q is the report's per-cell one (tables.build._omnibus)
     if fit.at_bound:
         notes.append(f"{info.name}: a policy never won or never lost a pair, so its "
                      f"Bradley-Terry strength has no finite estimate (bounded at "

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from evo0_eval.report.stats.ranking import (
-    STRENGTH_BOUND, btd_bootstrap, btd_fit, btd_loglik, cochran_q, compact_letters, pair_counts,
+    STRENGTH_BOUND, btd_bootstrap, btd_fit, btd_loglik, compact_letters, pair_counts,
     pairwise_mcnemar,
 )
 
@@ -107,12 +107,9 @@ def test_bootstrap_is_seeded_and_covers_the_estimate():
     assert a[0][1] < a[2][0]  # 30% vs 80%: intervals apart
 
 
-def test_pairwise_and_cochran():
+def test_pairwise_mcnemar():
     blocks = np.array([[1, 0, 1]] * 8 + [[0, 0, 1]] * 4 + [[1, 1, 1]] * 3)
     rows = pairwise_mcnemar(blocks, ["a", "b", "c"])
     assert [(r[0], r[1], r[2], r[3], r[4]) for r in rows] == [
         ("a", "b", 8, 0, 7), ("a", "c", 0, 4, 11), ("b", "c", 0, 12, 3)]
     assert rows[0][5] == pytest.approx(2 * 0.5 ** 8)
-    q, p = cochran_q(blocks)
-    assert q > 0 and p < 0.001
-    assert cochran_q(np.array([[1, 1, 1], [0, 0, 0]])) == (None, None)

@@ -34,13 +34,18 @@ def _report(tmp_path):
     protocol = load_protocol(path).protocol
     info = table_info(protocol, "ap", 1)
     rng = np.random.default_rng(5)
-    blocks, counts = [], {}
+    blocks, counts, per_policy = [], {}, []
     for policy, rate in RATES.items():
         outcomes = [int(x) for x in rng.random(20) < rate]
+        per_policy.append(outcomes)
         blocks += [("t", None, None, i, policy, 1, k) for i, k in enumerate(outcomes)]
         counts[("t", None, None, policy)] = CellCounts(1, "t", None, None, policy, n=20,
                                                        successes=sum(outcomes))
-    part = Part(info=info, counts=counts, blocks=blocks, sweeps=tuple(protocol.sweeps))
+    patterns: dict[tuple[int, ...], int] = {}
+    for pattern in zip(*per_policy):  # one block per initial condition, policies in order
+        patterns[pattern] = patterns.get(pattern, 0) + 1
+    part = Part(info=info, counts=counts, blocks=blocks, sweeps=tuple(protocol.sweeps),
+                patterns={("t", None, None): patterns})
     return build_report([part], rng=np.random.default_rng(0))
 
 
@@ -55,7 +60,8 @@ def test_ranking_letters_and_pairs_in_json(tmp_path):
     assert not set(letters["evo0[replan_steps=5]"]) & set(letters["evo0[replan_steps=20]"])
     assert len(d["pairwise"]) == 6
     assert all(p["p_adjusted"] >= p["p_value"] for p in d["pairwise"])
-    assert any("Cochran's Q" in n for n in d["notes"])
+    (omni,) = d["omnibus"]  # one Cochran's Q, the report's per-cell one
+    assert omni["blocks"] == 20 and omni["p_value"] < 0.05
 
 
 def test_sweep_trend_and_largest_drop(tmp_path):
