@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
+from evo0_eval.report.model_multi import PairRow, RankingRow, SweepRow
 from evo0_eval.scores import kind_class
 from evo0_eval.store.counts import Artifact
 
@@ -287,6 +288,9 @@ class Report:
     artifacts: list[Artifact] = field(default_factory=list)  # trial videos
     latency: list[LatencyRow] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    ranking: list[RankingRow] = field(default_factory=list)  # all-pairs protocols only
+    pairwise: list[PairRow] = field(default_factory=list)
+    sweeps: list[SweepRow] = field(default_factory=list)  # protocols with `sweeps:`
     summary: list[SummaryLine] = field(default_factory=list)
     deviations: list[Deviation] = field(default_factory=list)
     omnibus: list[dict[str, Any]] = field(default_factory=list)  # Cochran's Q per cell
@@ -320,6 +324,9 @@ class Report:
             "omnibus": clean(self.omnibus),
             "empty": self.empty,
             "notes": list(self.notes),
+            "ranking": [r.to_dict() for r in self.ranking],
+            "pairwise": [r.to_dict() for r in self.pairwise],
+            "sweeps": [r.to_dict() for r in self.sweeps],
         }
 
 

@@ -29,8 +29,10 @@ def sections(report: Report) -> list[Section]:
     out = []
     for info in report.tables:
         ref = reference_grid(report, info)
+        from evo0_eval.report.render.multi import multi_grids
+
         out.append(Section(info, main_grid(report, info), comparison_grid(report, info), ref,
-                           deviations=deviations_grid(report, info)))
+                           multi_grids(report, info), deviations=deviations_grid(report, info)))
     return out
 
 
