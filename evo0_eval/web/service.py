@@ -8,7 +8,7 @@ import threading
 from dataclasses import dataclass
 
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.schema import Protocol
+from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import console as cq
 from evo0_eval.store import models as m
@@ -27,7 +27,7 @@ class Conflict(UserError):
 
 @dataclass
 class Saved:
-    outcome: dict
+    outcome: dict  # the stored outcome's JSON plus `stopping`: the rule's lines (may be [])
     replay: bool
 
 
@@ -38,10 +38,13 @@ class ConsoleService:
         self.operator = operator
         self.lease = lease
         self._write = threading.Lock()
+        self._lines: dict[int, list[str]] = {}  # trial id -> its stopping lines (the flash)
         with store.session() as s:
             camp = repo.get_campaign(s, campaign_id)
             self.protocol: Protocol = repo.campaign_protocol(camp)
             self.name = f"{camp.protocol_name} v{camp.protocol_version}"
+            # As the terminal does on start: a decision a crash left unwritten is written now.
+            self._settle(s, None)
 
     @property
     def blinded(self) -> bool:
@@ -85,10 +88,14 @@ class ConsoleService:
         }
 
     def stored(self, trial_id: int) -> dict | None:
-        """The trial's current outcome as JSON (the page's "saved" echo)."""
+        """The trial's current outcome as JSON (the page's "saved" echo), with the stopping
+        lines its save produced."""
         with self.store.session() as s:
             trial = self._trial(s, trial_id)
-            return model.outcome_json(self.protocol, trial, trial.outcome) if trial.outcome else None
+            if not trial.outcome:
+                return None
+            return {**model.outcome_json(self.protocol, trial, trial.outcome),
+                    "stopping": self._lines.get(trial.id, [])}
 
     def trial_brief(self, trial_id: int) -> dict:
         with self.store.session() as s:
@@ -113,7 +120,8 @@ class ConsoleService:
         with self._write, self.store.session() as s:
             trial = self._trial(s, trial_id)
             if key and (prior := cq.outcome_with_key(s, trial.id, key)) is not None:
-                return Saved(model.outcome_json(self.protocol, trial, prior), True)
+                return Saved({**model.outcome_json(self.protocol, trial, prior),
+                              "stopping": self._lines.get(trial.id, [])}, True)
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
                                f"nothing was stored")
@@ -128,8 +136,11 @@ class ConsoleService:
             row = self._call(lambda: repo.record_outcome(
                 s, trial, outcome, self.operator, started, ended, lease=self.lease,
                 protocol=self.protocol))
+            lines = self._settle(s, (CellKey.of(trial), trial.pair))
+            self._lines = {trial.id: lines}  # only the latest save's flash is shown
             self._finish(s)
-            return Saved(model.outcome_json(self.protocol, trial, row), False)
+            return Saved({**model.outcome_json(self.protocol, trial, row), "stopping": lines},
+                         False)
 
     def invalidate(self, trial_id: int, reason: str) -> dict:
         reason = reason.strip()
@@ -167,6 +178,16 @@ class ConsoleService:
                                                   lease=self.lease))
         raise Conflict(f"trial {trial.id}: {reason}; it was marked invalid and a replacement "
                        f"(trial {repl.id}) runs at the end")
+
+    def _settle(self, s, touched) -> list[str]:
+        """The protocol's stopping rule after a stored outcome, as the terminal session runs
+        it (evo0_eval.stopping): the lines to show (blinded ones never name the better
+        policy); a stopped cell's remaining trials become skipped, so `next` moves on."""
+        from evo0_eval import stopping
+
+        return self._call(lambda: stopping.settle(s, self.campaign_id, self.protocol,
+                                                  operator=self.operator, lease=self.lease,
+                                                  touched=touched))
 
     def _finish(self, s) -> None:
         camp = repo.get_campaign(s, self.campaign_id)
