@@ -161,15 +161,18 @@ def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str
 
 def _print_power(protocol, baseline_rate: float, effect: float | None,
                  format: PlanFormat) -> None:
-    from evo0_eval.decide.planning import plan_power
+    from evo0_eval.decide.planning import expected_savings, plan_power
     from evo0_eval.errors import UserError
 
     try:
         rows = plan_power(protocol, baseline_rate, effect)
+        saved = expected_savings(protocol, baseline_rate, effect)
     except ValueError as exc:
         raise UserError(str(exc), location="--power") from None
     if format is PlanFormat.json:
-        typer.echo(json.dumps([r.to_dict() for r in rows], indent=1))
+        by_cell = {w: e for e in saved for w in e["cells"]}
+        typer.echo(json.dumps([{**r.to_dict(), "expected_pairs": by_cell.get(r.where)
+                                if r.scope == "cell" else None} for r in rows], indent=1))
         return
     from rich.table import Table
 
@@ -188,6 +191,18 @@ def _print_power(protocol, baseline_rate: float, effect: float | None,
         table.add_row(*map(safe_cell, [r.scope, r.where, str(r.n), f"{r.alpha:.3g}", det,
                                        *extra, (r.note + "; " if r.note else "") + r.method]))
     console().print(table)
+    for e in saved:
+        typer.echo(safe_cell(_saving_line(e)))
+
+
+def _saving_line(e: dict) -> str:
+    """One line per stopping unit: what the rule is expected to save under the effect."""
+    head = (f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} "
+            f"({e['p1']:.0%} -> {e['p2']:.0%})")
+    if e["mean_pairs"] is None:
+        return f"{head}: {e['note']}"
+    return (f"{head} expect {e['mean_pairs']:.1f} of {e['n_max']} pairs, saving "
+            f"{e['pairs_saved']:.1f} (power {e['power']:.2f} at alpha {e['alpha']:.3g})")
 
 
 def register(app: typer.Typer) -> None:

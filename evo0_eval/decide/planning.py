@@ -86,3 +86,38 @@ def plan_power(protocol, baseline_rate: float = 0.3, effect: float | None = None
         rows.append(_row("primary", _where(c.key), c.task.trials, baseline_rate, effect,
                          a.alpha / m, target, f"Holm's first step: alpha/{m}"))
     return rows
+
+
+DEFAULT_STOP_EFFECT = 0.3  # the effect `plan --power` states for stopping when none is given
+
+
+def expected_savings(protocol, baseline_rate: float = 0.3,
+                     effect: float | None = None) -> list[dict[str, Any]]:
+    """Per decision unit under a `stopping:` rule (evo0_eval.stopping.units, with the run's
+    adjusted alpha): the mean pairs the rule takes if the compared policy is `effect` better
+    than `baseline_rate`, simulated, so a lab sees what stopping early is worth before trial
+    1. Ring-scored units have no binary model and are left out (a note says so)."""
+    from evo0_eval import stopping
+    from evo0_eval.decide.sequential_sim import expected_pairs
+
+    effect = DEFAULT_STOP_EFFECT if effect is None else effect
+    p2 = round(min(max(baseline_rate + effect, 0.0), 1.0), 12)  # 0.3 + 0.6 is 0.9, shown
+    out = []
+    for unit in stopping.units(protocol):
+        if not unit.active:
+            continue
+        row: dict[str, Any] = {"unit": unit.name, "cells": [_where(c) for c in unit.cells],
+                               "p1": baseline_rate, "p2": p2, "effect": effect}
+        if unit.rings & set(unit.cells):
+            out.append({**row, "rule": unit.rule.rule, "n_max": unit.n_max, "mean_pairs": None,
+                        "pairs_saved": None, "power": None,
+                        "note": "ring score: no binary model for the expected pairs"})
+            continue
+        options = {"futility": unit.rule.futility}
+        if unit.rule.rule != "anytime":
+            options.update(looks=tuple(unit.rule.look_fractions()),
+                           spending=unit.rule.spending)
+        sim = expected_pairs(baseline_rate, p2, unit.n_max, rule=unit.rule.rule,
+                             alpha=unit.alpha, **options)
+        out.append({**row, **sim, "alpha": unit.alpha, "note": ""})
+    return out

@@ -154,9 +154,10 @@ def _z(b, c, n):
 
 
 def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
-                   alpha: float = 0.05, reps: int = 4000, seed: int = 1) -> dict:
+                   alpha: float = 0.05, reps: int = 4000, seed: int = 1, **options) -> dict:
     """For `plan --power`: the mean pairs a cell takes under the stated effect, and the
-    pairs saved against running all n_max, with the rule's power."""
-    sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed)
+    pairs saved against running all n_max, with the rule's power. `options`: the protocol's
+    futility, looks and spending, passed to `simulate`."""
+    sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed, **options)
     return {"rule": rule, "n_max": n_max, "mean_pairs": sim.mean_pairs,
             "pairs_saved": n_max - sim.mean_pairs, "power": sim.reject_rate}
