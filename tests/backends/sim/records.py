@@ -1,6 +1,7 @@
 """Every stored field of every trial of a campaign, minus what depends on the clock, so two
 runs that should be identical can be compared field by field (worker counts, start methods,
-resume)."""
+resume). Display codes are left out: each campaign draws its own from a secret (structural
+blinding), so two campaigns never share them."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def trial_records(store, campaign_id: int) -> list[dict]:
         for t in trials:
             o = t.outcome
             out.append({
-                "seq": t.seq, "code": t.code, "task": t.task, "condition": t.condition,
+                "seq": t.seq, "task": t.task, "condition": t.condition,
                 "level": t.level, "initial": t.initial, "initial_index": t.initial_index,
                 "policy": t.policy, "pair": t.pair, "status": t.status, "binding": t.binding,
                 "artifact": t.artifact, "invalid_reason": t.invalid_reason,

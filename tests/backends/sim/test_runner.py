@@ -155,7 +155,7 @@ NOISY_AND_FAULTY = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
 @pytest.mark.parametrize("method", ["fork", "spawn"])
 def test_two_workers_store_every_field_exactly_as_one(tmp_path, method):
     """Not only success/score: every stored field of every trial (binding, status, invalid
-    reason, seq, code, tags, stages, extra minus timings) with a noisy double whose outcomes
+    reason, seq, tags, stages, extra minus timings; codes are per campaign) with a noisy double whose outcomes
     vary, and a faulty one that leaves invalid trials and their replacements."""
     import multiprocessing as mp
 
