@@ -13,7 +13,7 @@ from datetime import datetime
 from typing import Any, Protocol
 
 from evo0_eval import __version__
-from evo0_eval.report.model import LatencyRow, Report
+from evo0_eval.report.model import LatencyRow, Report, TagRow
 from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report
 from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.report.tables.build import (
@@ -45,6 +45,8 @@ class ReportSource(Protocol):
     def unchanged_cells(self, campaign_id: int, base_condition: str) -> list[tuple]: ...
 
     def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]: ...
+
+    def failure_tags(self, campaign_ids: list[int]) -> list[tuple]: ...
 
 
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
@@ -84,6 +86,7 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
     report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
                      f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
+    report.tags = tag_rows(source, ids, infos)
     report.notes += unchanged_notes(source, [i for cid, i in infos.items()
                                              if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS])
     if not campaigns:
@@ -92,6 +95,23 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
         if info.done == 0:
             report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
     return report
+
+
+def tag_rows(source: Any, ids: list[int], infos: dict) -> list[TagRow]:
+    """The failure-tag breakdown per table and policy, in table order and the table's
+    policy order (baseline first); within a policy, the store's order (most frequent first)."""
+    if not ids or not hasattr(source, "failure_tags"):
+        return []
+    order = {cid: i for i, cid in enumerate(ids)}
+
+    def rank(row: tuple) -> tuple:
+        policies = list(infos[row[0]].policies)
+        return (order[row[0]], policies.index(row[1]) if row[1] in policies else len(policies),
+                row[1])
+
+    return [TagRow(infos[cid].name, policy, infos[cid].labels.get(policy, policy), tag, count,
+                   failed, n)
+            for cid, policy, tag, count, failed, n in sorted(source.failure_tags(ids), key=rank)]
 
 
 def unchanged_notes(source: ReportSource, infos) -> list[str]:

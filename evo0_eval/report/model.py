@@ -20,6 +20,7 @@ CELL_KEYS = ("table", "task", "condition", "level", "metric", "policy", "n", "va
 COMPARISON_KEYS = ("table", "task", "condition", "level", "metric", "policy", "baseline",
                    "diff", "diff_ci_low", "diff_ci_high", "p_value", "p_adjusted", "test")
 POOLED_KEYS = ("table", "policy", "baseline", "p_value", "test")
+TAG_KEYS = ("table", "policy", "tag", "count", "failed", "n")
 
 
 @dataclass(frozen=True)
@@ -260,6 +261,31 @@ class Distribution:
 
 
 @dataclass(frozen=True)
+class TagRow:
+    """How many of a policy's failed trials carry one failure tag: what went wrong, not
+    only how often (the sim scene's checks or the operator name it)."""
+
+    table: str
+    policy: str
+    label: str
+    tag: str
+    count: int  # failed trials with the tag
+    failed: int  # failed trials of the policy in the table
+    n: int  # scored trials of the policy in the table
+
+    @property
+    def share(self) -> float | None:
+        """The share of failed trials the tag explains (tags may overlap, shares may sum
+        above 1)."""
+        return self.count / self.failed if self.failed else None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: getattr(self, k) for k in TAG_KEYS}
+        d.update(label=self.label, share=self.share)
+        return clean(d)
+
+
+@dataclass(frozen=True)
 class LatencyRow:
     """Per-call policy latency over a campaign (remote and torch policies record it)."""
 
@@ -286,6 +312,7 @@ class Report:
     protocols: list[dict[str, Any]] = field(default_factory=list)  # summaries for HTML
     artifacts: list[Artifact] = field(default_factory=list)  # trial videos
     latency: list[LatencyRow] = field(default_factory=list)
+    tags: list[TagRow] = field(default_factory=list)  # failure-tag breakdown
     notes: list[str] = field(default_factory=list)
     summary: list[SummaryLine] = field(default_factory=list)
     deviations: list[Deviation] = field(default_factory=list)
@@ -316,6 +343,7 @@ class Report:
             "descriptive": [a.to_dict() for a in self.averages],
             "tables": [t.to_dict() for t in self.tables],
             "latency": [r.to_dict() for r in self.latency],
+            "tags": [r.to_dict() for r in self.tags],
             "deviations": [d.to_dict() for d in self.deviations],
             "omnibus": clean(self.omnibus),
             "empty": self.empty,

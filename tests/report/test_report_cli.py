@@ -43,7 +43,8 @@ def documented_contract() -> dict[str, tuple[set[str], dict[str, tuple[str, str]
 
 def test_readme_contract_parses():
     contract = documented_contract()
-    assert set(contract) == {"cells", "comparisons", "pooled", "provenance"}
+    assert set(contract) == {"cells", "comparisons", "pooled", "tags", "provenance"}
+    assert contract["tags"][0] == {"table", "policy", "tag", "count", "failed", "n"}
     assert {"table", "metric", "value", "ci_low", "ci_high"} <= contract["cells"][0]
     assert "success" not in contract["cells"][0]  # a value in an aside, not a key
     assert contract["cells"][1] == {"percent_of_max": ("metric", "score")}
@@ -62,7 +63,7 @@ def test_json_contract_on_the_paper_campaign(paper_db):
     assert set(contract) <= data.keys()
     for name, (keys, only) in contract.items():
         rows = data[name] if isinstance(data[name], list) else []
-        assert rows or name == "provenance", name
+        assert rows or name in ("provenance", "tags"), name  # no tagged failures here
         for row in rows:
             assert keys <= row.keys(), (name, keys - row.keys())
             for key, (field, value) in only.items():

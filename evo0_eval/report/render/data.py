@@ -7,7 +7,7 @@ import csv
 import json
 from pathlib import Path
 
-from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, Report
+from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, TAG_KEYS, Report
 from evo0_eval.report.render.escape import csv_text
 
 CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max", "max_score",
@@ -15,6 +15,7 @@ CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max"
 COMPARISON_COLUMNS = (*COMPARISON_KEYS, "prob_better", "paired_p", "paired_n", "paired_test")
 POOLED_COLUMNS = (*POOLED_KEYS, "odds_ratio", "strata")
 AVERAGE_COLUMNS = ("table", "policy", "value", "tasks", "trials", "descriptive")
+TAG_COLUMNS = (*TAG_KEYS, "label", "share")
 
 
 def render_json(report: Report) -> str:
@@ -28,6 +29,7 @@ def csv_tables(report: Report) -> dict[str, tuple[tuple[str, ...], list[dict]]]:
         "comparisons": (COMPARISON_COLUMNS, d["comparisons"]),
         "pooled": (POOLED_COLUMNS, d["pooled"]),
         "descriptive": (AVERAGE_COLUMNS, d["descriptive"]),
+        "tags": (TAG_COLUMNS, d["tags"]),
     }
 
 
@@ -48,7 +50,8 @@ def _value(v: object) -> object:
 
 
 def write_csv(report: Report, out: Path, stem: str = "report") -> list[Path]:
-    """`STEM-cells.csv`, `STEM-comparisons.csv`, `STEM-pooled.csv`, `STEM-descriptive.csv`."""
+    """`STEM-cells.csv`, `STEM-comparisons.csv`, `STEM-pooled.csv`, `STEM-descriptive.csv`,
+    `STEM-tags.csv`."""
     paths = []
     for name, (columns, rows) in csv_tables(report).items():
         path = out / f"{stem}-{name}.csv"

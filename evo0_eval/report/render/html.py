@@ -133,6 +133,8 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
             body.append("<h3>Reproduction check</h3>" + grid_html(sec.reference))
         if sec.deviations is not None:
             body.append("<h3>Deviations from the plan</h3>" + grid_html(sec.deviations))
+        if sec.tags is not None:
+            body.append("<h3>Failure tags</h3>" + grid_html(sec.tags))
         for table, name, fig in figures or []:
             if table == sec.info.name:
                 body.append(f'<img class="plot" alt="{esc(table)} {esc(name)}" '

@@ -94,6 +94,8 @@ def render_latex(report: Report, standalone: bool = True) -> str:
         if sec.deviations is not None:
             parts.append(table_latex(sec.deviations, sec.deviations.title,
                                      f"{info.name}-deviations", "ll"))
+        if sec.tags is not None:
+            parts.append(table_latex(sec.tags, sec.tags.title, f"{info.name}-tags"))
     prov = provenance_grid(report)
     parts.append(table_latex(prov, prov.title, "provenance"))
     if standalone:

@@ -49,6 +49,8 @@ def render_markdown(report: Report, plots: dict[str, list[str]] | None = None) -
             out += [f"### {md(sec.reference.title)}", ""] + grid_md(sec.reference) + [""]
         if sec.deviations is not None:
             out += ["### Deviations from the plan", ""] + grid_md(sec.deviations) + [""]
+        if sec.tags is not None:
+            out += ["### Failure tags", ""] + grid_md(sec.tags) + [""]
         for path in (plots or {}).get(info.name, []):
             out += [f"![{md(path)}]({path})", ""]
     out += ["## Provenance", ""] + grid_md(provenance_grid(report))

@@ -23,6 +23,7 @@ class Section:
     reference: Grid | None = None
     extra: list[Grid] = field(default_factory=list)
     deviations: Grid | None = None
+    tags: Grid | None = None
 
 
 def sections(report: Report) -> list[Section]:
@@ -30,7 +31,8 @@ def sections(report: Report) -> list[Section]:
     for info in report.tables:
         ref = reference_grid(report, info)
         out.append(Section(info, main_grid(report, info), comparison_grid(report, info), ref,
-                           deviations=deviations_grid(report, info)))
+                           deviations=deviations_grid(report, info),
+                           tags=tags_grid(report, info)))
     return out
 
 
@@ -60,6 +62,23 @@ def deviations_grid(report: Report, info: TableInfo) -> Grid | None:
         grid.rows.append(GridRow((GridCell(d.kind.replace("_", " ")), GridCell(d.text))))
     if not rows:
         grid.rows.append(GridRow((GridCell("None"), GridCell(NONE_TEXT))))
+    return grid
+
+
+def tags_grid(report: Report, info: TableInfo) -> Grid | None:
+    """The failure-tag breakdown of a table: per policy, each tag's count over the failed
+    trials (and its share of them); None when no failed trial of the table is tagged."""
+    rows = [r for r in report.tags if r.table == info.name]
+    if not rows:
+        return None
+    grid = Grid(f"{info.name}-tags", f"{info.name}: failure tags",
+                ("Policy", "Tag", "Failed trials with tag", "Share of failures", "Scored"),
+                label_columns=2)
+    for r in rows:
+        grid.rows.append(GridRow((GridCell(r.label), GridCell(r.tag),
+                                  GridCell(f"{r.count}/{r.failed}"), GridCell(pct(r.share)),
+                                  GridCell(str(r.n)))))
+    grid.notes.append("A trial may carry several tags, so shares may sum above 100%.")
     return grid
 
 

@@ -57,7 +57,7 @@ def render_terminal(report: Report, console: Any) -> None:
         console.print(text(n, style="yellow"))
     for sec in sections(report):
         console.rule(text(sec.info.name, style="bold"))
-        for grid in (sec.main, sec.comparisons, sec.reference, sec.deviations):
+        for grid in (sec.main, sec.comparisons, sec.reference, sec.deviations, sec.tags):
             if grid is None:
                 continue
             console.print(grid_table(grid))
