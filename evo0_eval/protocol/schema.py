@@ -10,9 +10,11 @@ from functools import cached_property
 from typing import Annotated, Any, Literal, NamedTuple, Union
 
 from pydantic import (
-    BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, field_validator,
+    BaseModel, ConfigDict, Field, PrivateAttr, SerializerFunctionWrapHandler, field_validator,
     model_serializer, model_validator,
 )
+
+from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 
 from evo0_eval.ids import ID_PATTERN, Ident, first_duplicate as _first_duplicate
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
@@ -143,6 +145,8 @@ class Condition(Model):
 class Policies(Model):
     baseline: Ident
     compare: list[Ident] = Field(min_length=1)
+    # compare with `sweeps:` expanded (set by Protocol; the fields stay as written)
+    _expanded: tuple[str, ...] | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _distinct(self) -> "Policies":
@@ -152,8 +156,13 @@ class Policies(Model):
         return self
 
     @property
+    def compared(self) -> list[str]:
+        """The compared policies, sweep variants in place of their swept policy."""
+        return list(self._expanded) if self._expanded is not None else list(self.compare)
+
+    @property
     def all(self) -> list[str]:
-        return [self.baseline, *self.compare]
+        return [self.baseline, *self.compared]
 
 
 EXECUTOR_FIELDS = ("policy", "task", "condition", "level", "initial", "trial")
@@ -211,6 +220,7 @@ class Protocol(Model):
     description: str = ""
     seed: int = Field(0, strict=True, ge=0, le=2**63 - 1)
     policies: Policies
+    sweeps: list[Sweep] = Field(default_factory=list, description="Policy parameter sweeps")
     blinding: bool = Field(True, strict=True)
     failure_tags: list[Ident] = Field(default_factory=list)
     ask_tags: Literal["on_failure", "always"] = Field(
@@ -224,12 +234,15 @@ class Protocol(Model):
     analysis: Analysis = Field(default_factory=Analysis)
 
     @model_serializer(mode="wrap")
-    def _omit_default_analysis(self, handler: SerializerFunctionWrapHandler) -> Any:
-        """A protocol without an `analysis:` block dumps (and so hashes) as before the block
-        existed, so campaigns pinned earlier keep their sha256."""
+    def _drop_new_defaults(self, handler: SerializerFunctionWrapHandler) -> Any:
+        """`sweeps` and `analysis` are left out while at their defaults, so protocols written
+        before they existed dump (and so hash) as before: campaigns keep their sha256."""
         data = handler(self)
-        if isinstance(data, dict) and self.analysis == Analysis():
-            data.pop("analysis", None)
+        if isinstance(data, dict):
+            if not self.sweeps:
+                data.pop("sweeps", None)
+            if self.analysis == Analysis():
+                data.pop("analysis", None)
         return data
 
     @field_validator("schema_version", mode="before")
@@ -260,6 +273,10 @@ class Protocol(Model):
                 if t not in known:
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
         _check_stopping(self)
+        if self.sweeps:  # unknown/duplicate sweeps: `sweep_errors` via the loader, with lines
+            ok = [s for i, s in enumerate(self.sweeps) if i not in dict(
+                sweep_errors(self.policies.baseline, list(self.policies.compare), self.sweeps))]
+            self.policies._expanded = tuple(expand(list(self.policies.compare), ok))
         if isinstance(self.analysis.primary, list):
             keys = {c.key for c in self.cells()}
             for pc in self.analysis.primary:

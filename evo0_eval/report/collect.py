@@ -42,6 +42,8 @@ class ReportSource(Protocol):
     def latency_calls(self, campaign_ids: list[int],
                       double_prefix: str) -> list[PolicyCalls]: ...
 
+    def block_outcomes(self, campaign_id: int) -> list[tuple]: ...
+
     def unchanged_cells(self, campaign_id: int, base_condition: str) -> list[tuple]: ...
 
     def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]: ...
@@ -68,6 +70,8 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     agg = source.counts(ids, stages=has_stages, paired=paired)
     parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
                   paired_skipped=c.id in agg.paired_skipped, seed=c.seed,
+                  blocks=_blocks(source, c, agg, unpaired[c.id]),
+                  sweeps=tuple(c.protocol.sweeps),
                   unpaired_reason=unpaired[c.id], correlated=_correlated(c),
                   facts=facts.get(c.id), patterns=_patterns(source, c.id, infos[c.id],
                                                           paired, agg))
@@ -112,6 +116,16 @@ def tag_rows(source: Any, ids: list[int], infos: dict) -> list[TagRow]:
     return [TagRow(infos[cid].name, policy, infos[cid].labels.get(policy, policy), tag, count,
                    failed, n)
             for cid, policy, tag, count, failed, n in sorted(source.failure_tags(ids), key=rank)]
+
+
+def _blocks(source: ReportSource, c: CampaignRecord, agg: Aggregates,
+            unpaired: str) -> list[tuple] | None:
+    """Per-initial-condition outcomes when the protocol asks for all-pairs comparisons (and
+    the campaign is small enough for the paired reads, and its pairs are real)."""
+    if (c.protocol.analysis.comparisons != "all-pairs" or c.id in agg.paired_skipped
+            or unpaired):
+        return None
+    return source.block_outcomes(c.id)
 
 
 def unchanged_notes(source: ReportSource, infos) -> list[str]:

@@ -131,6 +131,8 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
         body.append("<h3>Comparisons</h3>" + grid_html(sec.comparisons))
         if sec.reference is not None:
             body.append("<h3>Reproduction check</h3>" + grid_html(sec.reference))
+        for grid in sec.extra:
+            body.append(f"<h3>{esc(grid.title)}</h3>" + grid_html(grid))
         if sec.deviations is not None:
             body.append("<h3>Deviations from the plan</h3>" + grid_html(sec.deviations))
         if sec.tags is not None:

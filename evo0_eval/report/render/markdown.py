@@ -47,6 +47,8 @@ def render_markdown(report: Report, plots: dict[str, list[str]] | None = None) -
         out += grid_md(sec.comparisons) + [""]
         if sec.reference is not None:
             out += [f"### {md(sec.reference.title)}", ""] + grid_md(sec.reference) + [""]
+        for grid in sec.extra:
+            out += [f"### {md(grid.title)}", ""] + grid_md(grid) + [""]
         if sec.deviations is not None:
             out += ["### Deviations from the plan", ""] + grid_md(sec.deviations) + [""]
         if sec.tags is not None:
