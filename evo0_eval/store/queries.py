@@ -384,6 +384,11 @@ class ReportQueries:
 
         return deviation_facts(self._session, campaign_ids)
 
+    def failure_tags(self, campaign_ids: list[int]) -> list[tuple]:
+        from evo0_eval.store.tags import failure_tags
+
+        return failure_tags(self._session, campaign_ids)
+
     def patterns(self, campaign_id: int,
                  policies: list[str]) -> dict[tuple, dict[tuple[int, ...], int]]:
         from evo0_eval.store.deviations import outcome_patterns
