@@ -1,4 +1,6 @@
-"""Every disturbance really changes the scene (pose or pixels); initial conditions are paired."""
+"""Every disturbance really changes the scene (pose or pixels); initial conditions are paired
+across policies within a cell, and across cells only under common random numbers (by default
+each cell draws its own, so pooled strata are independent)."""
 
 from __future__ import annotations
 
@@ -13,12 +15,32 @@ from tests.backends.sim.conftest import needs_gl
 pytestmark = pytest.mark.sim
 
 
+def _worker(common_random_numbers: bool) -> SimWorker:
+    protocol = load_protocol(PROTOCOLS / "sim" / "robustness.yaml").protocol
+    analysis = protocol.analysis.model_copy(update={"common_random_numbers": common_random_numbers})
+    protocol = protocol.model_copy(update={"analysis": analysis})
+    return SimWorker(protocol, 5, {"pi0": "scripted:oracle", "evo0": "scripted:oracle"})
+
+
 @pytest.fixture(scope="module")
 def worker():
-    protocol = load_protocol(PROTOCOLS / "sim" / "robustness.yaml").protocol
-    w = SimWorker(protocol, 5, {"pi0": "scripted:oracle", "evo0": "scripted:oracle"})
+    """Common random numbers: a disturbed cell differs from base by its disturbance only."""
+    w = _worker(True)
     yield w
     w.close()
+
+
+def test_cells_draw_independently_by_default_but_policies_stay_paired():
+    w = _worker(False)
+    try:
+        base = scene(w, "base", "base", 3)
+        np.testing.assert_allclose(scene(w, "base", "base", 3, policy="evo0")["can"], base["can"])
+        moved = scene(w, "position", "back_20mm", 3)
+        np.testing.assert_allclose(scene(w, "position", "back_20mm", 3, policy="evo0")["can"],
+                                   moved["can"])
+        assert not np.allclose(moved["can"], base["can"])
+    finally:
+        w.close()
 
 
 def scene(worker, condition, level, index=0, policy="pi0"):
