@@ -40,10 +40,14 @@ def mde_text(p0: float | None, n: int, alpha: float) -> str:
     from evo0_eval.decide.power import mde
 
     res = mde(p0, n, POWER, alpha)
-    ups = f"a rise to {res.p2_up:.0%}" if res.p2_up is not None else "no rise at all"
-    downs = f" or a fall to {res.p2_down:.0%}" if res.p2_down is not None else ""
-    return (f"with {n} trials per arm it could detect only {ups}{downs} from the baseline's "
-            f"{p0:.0%} at {POWER:.0%} power")
+    if res.p2_up is None and res.p2_down is None:
+        return (f"with {n} trials per arm no change from the baseline's {p0:.0%} is "
+                f"detectable at {POWER:.0%} power")
+    found = [f"a {word} to {p:.0%}" for word, p in (("rise", res.p2_up), ("fall", res.p2_down))
+             if p is not None]
+    none_up = " (no rise above it is detectable)" if res.p2_up is None else ""
+    return (f"with {n} trials per arm it could detect only {' or '.join(found)} from the "
+            f"baseline's {p0:.0%}{none_up} at {POWER:.0%} power")
 
 
 def _names(info: TableInfo, policy: str, ref: str) -> str:

@@ -180,3 +180,11 @@ def test_summary_is_at_the_top_of_every_format():
     html = render_html(r)
     assert html.index("<h2>Summary</h2>") < html.index("<section><h2>t</h2>")
     assert list(json.loads(render_json(r)))[0] == "summary"
+
+
+def test_mde_wording_at_a_ceiling_baseline_says_no_rise_is_detectable():
+    from evo0_eval.report.wording import mde_text
+
+    text = mde_text(1.0, 30, 0.05)
+    assert "no rise above it is detectable" in text and "a fall to" in text, text
+    assert "no rise at all" not in text
