@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
-from evo0_eval.store import repo
+from evo0_eval.store import blinding_rows, repo
 
 HIDDEN = "[blinded]"
 
@@ -27,7 +27,7 @@ def is_revealed(session: Session, campaign: m.Campaign) -> bool:
         return True  # an imported campaign arrived with its policy column: nothing to hide
     if not repo.campaign_protocol(campaign).blinding:
         return True
-    return repo.unblind_event(session, campaign.id) is not None
+    return blinding_rows.unblind_event(session, campaign.id) is not None
 
 
 def hidden_message(campaign_id: int) -> str:
@@ -61,7 +61,7 @@ def redactor_for(session: Session, campaign: m.Campaign) -> Redactor:
     """Every name that could identify an arm of `campaign`: its policy ids and the URIs bound
     to them (sim bindings are stored per trial)."""
     protocol = repo.campaign_protocol(campaign)
-    names = set(protocol.policies.all) | repo.campaign_bindings(session, campaign.id)
+    names = set(protocol.policies.all) | blinding_rows.campaign_bindings(session, campaign.id)
     policies = (protocol.sim or {}).get("policies") or {}
     if isinstance(policies, dict):
         names.update(str(uri) for uri in policies.values())

@@ -8,7 +8,7 @@ trial never counts; its replacement keeps the pair number, so the pair completes
 replacement is scored), ordered by when they completed. The decision is a pure function of
 those stored pairs — `decide.sequential` replays the rule over them — so a run killed
 between the deciding outcome and the skip writes reaches the same decision on resume, and
-`store.repo.stop_unit` writes it once (idempotent). Remaining trials become `skipped`.
+`store.stopping_rows.stop_unit` writes it once (idempotent). Remaining trials become `skipped`.
 Family-wise error: with `scope: cell` every comparison is tested at alpha / m (Bonferroni
 over the m comparisons under a stopping rule), with `scope: primary` at alpha / (compared
 policies).
@@ -149,7 +149,7 @@ def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: 
     """Evaluate every active unit (or only the one holding `touched` = (cell, pair), the
     pair just scored), write new decisions with their skips, and return the lines to show:
     one per comparison whose pair `touched` completed, plus one per decision newly written."""
-    from evo0_eval.store import repo, stopping_rows
+    from evo0_eval.store import stopping_rows
 
     only = None
     if touched is not None:
@@ -169,8 +169,9 @@ def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: 
             stopped = {st.policy} | {p for (u, p) in taken if u == st.unit.name}
             skip = _to_skip(stopping_rows.open_trials(session, campaign_id), st.unit,
                             protocol, stopped)
-            wrote = repo.stop_unit(session, campaign_id, st.payload(protocol.policies.baseline),
-                                   skip, operator, lease=lease)
+            wrote = stopping_rows.stop_unit(session, campaign_id,
+                                            st.payload(protocol.policies.baseline), skip,
+                                            operator, lease=lease)
             if wrote is None:
                 continue
             taken.add(key)

@@ -163,7 +163,7 @@ def unblind(
     (who, when, why); `plan --campaign --reveal`, `status`, `report` and `export` then show
     them."""
     from evo0_eval.blinding import is_revealed
-    from evo0_eval.store import repo
+    from evo0_eval.store import blinding_rows, repo
     from evo0_eval.store.db import open_store
 
     store = open_store(db, create=False)
@@ -171,11 +171,12 @@ def unblind(
         camp = repo.get_campaign(s, campaign)
         if is_revealed(s, camp):
             why = ("is finished" if camp.finished_at is not None else
-                   "was already unblinded" if repo.unblind_event(s, camp.id) else "is not blinded")
+                   "was already unblinded" if blinding_rows.unblind_event(s, camp.id)
+                   else "is not blinded")
             typer.echo(f"Campaign {camp.id} {why}: its policies are already shown.")
             return
         who = operator or _login()
-        event = repo.record_unblind(s, camp, who, reason.strip())
+        event = blinding_rows.record_unblind(s, camp, who, reason.strip())
         pending = event.payload["pending"]
         typer.echo(f"Campaign {camp.id} unblinded by {who} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
                    f"with {pending} trials pending" + (f" ({reason.strip()})." if reason.strip() else "."))

@@ -112,7 +112,7 @@ def _sim_bindings(items: list[str], protocol, opts: dict,
     """Command-line bindings, with every policy built once and asked for one action on a real
     observation (a bad URI, checkpoint, API key, dead server or NaN is one line) before any
     campaign is written."""
-    from evo0_eval.backends.sim.runner import probe_policies, resolve_bindings
+    from evo0_eval.backends.sim.bindings import probe_policies, resolve_bindings
 
     bindings = _parse_bindings(items, protocol)
     return bindings, probe_policies(resolve_bindings(protocol, bindings), opts, protocol, seed)

@@ -367,58 +367,6 @@ def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=N
         session.commit()
 
 
-def stop_unit(session: Session, campaign_id: int, decision: dict, skip: list[int],
-              operator: str, lease=None) -> int | None:
-    """Write a sequential-stopping decision and skip the stopped unit's remaining trials, in
-    one transaction with the lease check: a `decision` event (its payload names the unit and
-    the compared policy) and, per trial, status `skipped` plus a `skip` event with the rule
-    and its statistic. Idempotent: a unit already decided (a crash after the decision, a
-    second run) writes nothing and returns None; else the number of trials skipped."""
-    if lease is not None:
-        lease.check(session, f"the stopping decision of {decision.get('unit')}")
-    for ev in session.scalars(select(m.Event).where(
-            m.Event.campaign_id == campaign_id, m.Event.kind == "decision")):
-        if (ev.payload.get("unit"), ev.payload.get("policy")) == (decision.get("unit"),
-                                                                   decision.get("policy")):
-            session.commit()
-            return None
-    _event(session, campaign_id, None, "decision", operator, decision)
-    trials = session.scalars(select(m.Trial).where(
-        m.Trial.campaign_id == campaign_id, m.Trial.id.in_(skip),
-        m.Trial.status == m.PENDING)).all() if skip else []
-    note = {k: decision.get(k) for k in ("unit", "policy", "rule", "statistic", "pairs",
-                                         "decision")}
-    for trial in trials:
-        trial.status = m.SKIPPED
-        _event(session, campaign_id, trial.id, "skip", operator, note)
-    session.commit()
-    return len(trials)
-
-
-def record_unblind(session: Session, campaign: m.Campaign, operator: str,
-                   reason: str) -> m.Event:
-    """Reveal a campaign's policies before it finishes: an `unblind` event (who, when, why)."""
-    pending = count_status(session, campaign.id, m.PENDING)
-    event = m.Event(campaign_id=campaign.id, trial_id=None, kind="unblind", operator=operator,
-                    at=utcnow(), payload={"reason": reason, "pending": pending})
-    session.add(event)
-    session.commit()
-    return event
-
-
-def campaign_bindings(session: Session, campaign_id: int) -> set[str]:
-    """Every policy URI stored on a campaign's trials (sim runs record theirs)."""
-    return set(session.scalars(select(m.Trial.binding).distinct().where(
-        m.Trial.campaign_id == campaign_id, m.Trial.binding.is_not(None))))
-
-
-def unblind_event(session: Session, campaign_id: int) -> m.Event | None:
-    """The first `unblind` event of a campaign, if any."""
-    return session.scalars(select(m.Event).where(
-        m.Event.campaign_id == campaign_id, m.Event.kind == "unblind")
-        .order_by(m.Event.id).limit(1)).first()
-
-
 def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
     try:
         return list(protocol.cell(CellKey.of(trial)).score.stage_names())
@@ -427,6 +375,8 @@ def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
 
 
 def _event(session: Session, campaign_id: int, trial_id: int | None, kind: str,
-           operator: str, payload: dict) -> None:
-    session.add(m.Event(campaign_id=campaign_id, trial_id=trial_id, kind=kind,
-                        operator=operator, at=utcnow(), payload=payload))
+           operator: str, payload: dict) -> m.Event:
+    event = m.Event(campaign_id=campaign_id, trial_id=trial_id, kind=kind, operator=operator,
+                    at=utcnow(), payload=payload)
+    session.add(event)
+    return event

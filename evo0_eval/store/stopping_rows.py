@@ -1,8 +1,9 @@
-"""The reads sequential stopping makes: scored trials of a campaign in the order their
+"""The reads and the one write sequential stopping makes: scored trials of a campaign in the order their
 pairs completed, the pending trials, and the decisions already taken (`decision` events).
 
 Kept apart from `queries.py` (the report's reads) because the rule is evaluated after every
 stored outcome: one indexed scan of the campaign's trials, no per-trial round trips.
+The write (`stop_unit`) goes through repo's event helper like every other audited change.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
+from evo0_eval.store.repo import _event
 
 
 @dataclass(frozen=True)
@@ -70,3 +72,31 @@ def skipped_trials(session: Session, campaign_id: int) -> list[tuple[int, int, t
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.SKIPPED)
         .order_by(m.Trial.seq)).all()
     return [(tid, seq, (t, c, lv), pol) for tid, seq, t, c, lv, pol in rows]
+
+
+def stop_unit(session: Session, campaign_id: int, decision: dict, skip: list[int],
+              operator: str, lease=None) -> int | None:
+    """Write a sequential-stopping decision and skip the stopped unit's remaining trials, in
+    one transaction with the lease check: a `decision` event (its payload names the unit and
+    the compared policy) and, per trial, status `skipped` plus a `skip` event with the rule
+    and its statistic. Idempotent: a unit already decided (a crash after the decision, a
+    second run) writes nothing and returns None; else the number of trials skipped."""
+    if lease is not None:
+        lease.check(session, f"the stopping decision of {decision.get('unit')}")
+    for ev in session.scalars(select(m.Event).where(
+            m.Event.campaign_id == campaign_id, m.Event.kind == "decision")):
+        if (ev.payload.get("unit"), ev.payload.get("policy")) == (decision.get("unit"),
+                                                                   decision.get("policy")):
+            session.commit()
+            return None
+    _event(session, campaign_id, None, "decision", operator, decision)
+    trials = session.scalars(select(m.Trial).where(
+        m.Trial.campaign_id == campaign_id, m.Trial.id.in_(skip),
+        m.Trial.status == m.PENDING)).all() if skip else []
+    note = {k: decision.get(k) for k in ("unit", "policy", "rule", "statistic", "pairs",
+                                         "decision")}
+    for trial in trials:
+        trial.status = m.SKIPPED
+        _event(session, campaign_id, trial.id, "skip", operator, note)
+    session.commit()
+    return len(trials)

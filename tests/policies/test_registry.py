@@ -43,7 +43,7 @@ def test_a_factory_is_never_imported_because_a_protocol_names_it(tmp_path, monke
     """A protocol may bind `torch:CHECKPOINT`, but only the command line's --factory picks the
     code that builds the model: naming a factory in the protocol (sim block or the URI) is an
     error, and no attempt imports it."""
-    from evo0_eval.backends.sim.runner import probe_policies
+    from evo0_eval.backends.sim.bindings import probe_policies
     from evo0_eval.backends.sim.validate import validate_sim
     from evo0_eval.protocol.loader import load_protocol
 

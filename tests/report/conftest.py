@@ -13,7 +13,7 @@ import pytest
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import repo
+from evo0_eval.store import blinding_rows, repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, write
 
@@ -85,7 +85,7 @@ def record_all(db: str, protocol: Path, outcome: Callable, *, operator: str = "a
                                     artifact=artifact(t) if artifact else None)
         # Reports of a blinded, unfinished campaign are refused (evo0_eval.blinding): the
         # coordinator unblinds these test campaigns, so every report shows their policies.
-        repo.record_unblind(s, camp, "coordinator", "report tests")
+        blinding_rows.record_unblind(s, camp, "coordinator", "report tests")
         cid = camp.id
     store.close()
     return cid

@@ -11,7 +11,7 @@ import pytest
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report import stats
-from evo0_eval.store import repo
+from evo0_eval.store import blinding_rows, repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, cli
 from tests.report.conftest import invoke
@@ -154,7 +154,7 @@ def test_empty_campaign_says_so(tmp_path, db_url):
     store = open_store(db)
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
-        repo.record_unblind(s, camp, "coordinator", "report test")  # blinded: see blinding.py
+        blinding_rows.record_unblind(s, camp, "coordinator", "report test")  # blinded: see blinding.py
     store.close()
     res = invoke("report", "--db", db)
     assert res.returncode == 0, res.stderr

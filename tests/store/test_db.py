@@ -18,7 +18,7 @@ from sqlalchemy import event, func, select
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
-from evo0_eval.store import models as m, repo
+from evo0_eval.store import blinding_rows, models as m, repo
 from evo0_eval.store.db import open_store
 from tests.conftest import REPO, SMALL, cli, write
 
@@ -42,7 +42,7 @@ def populated(tmp_path, small_protocol):
     store = open_store(str(db))
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(small_protocol))
-        repo.record_unblind(s, camp, "coordinator", "reports read it")  # report shows it
+        blinding_rows.record_unblind(s, camp, "coordinator", "reports read it")  # report shows it
     store.close()
     return db
 

@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import bulk, repo
+from evo0_eval.store import blinding_rows, bulk, repo
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 from evo0_eval.transfer.exporter import COLUMNS
@@ -47,7 +47,7 @@ def _robustness_campaign(db: str) -> None:
                                 T0 + timedelta(minutes=i, seconds=40),
                                 binding="scripted:noisy?depth_mm=20" if t.policy == "pi0" else None,
                                 artifact=f"videos/{t.id}.mp4" if i % 7 == 0 else None)
-        repo.record_unblind(s, camp, "coordinator", "exported for analysis")  # policies shown
+        blinding_rows.record_unblind(s, camp, "coordinator", "exported for analysis")  # policies shown
     store.close()
 
 

@@ -12,7 +12,8 @@ import pytest
 from rich.console import Console
 from sqlalchemy import select
 
-from evo0_eval.backends.sim.runner import resolve_bindings, run_sim_campaign
+from evo0_eval.backends.sim.bindings import resolve_bindings
+from evo0_eval.backends.sim.runner import run_sim_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.policies import registry
 from evo0_eval.policies.base import Policy
@@ -188,7 +189,7 @@ def test_a_campaign_runs_the_protocol_it_pinned(tmp_path):
 
 
 def test_each_policy_is_built_once_and_the_probe_instance_is_the_one_that_plays(tmp_path):
-    from evo0_eval.backends.sim.runner import probe_policies
+    from evo0_eval.backends.sim.bindings import probe_policies
     from evo0_eval.policies.scripted import make_scripted
 
     built = []

@@ -1,0 +1,32 @@
+"""The store side of structural blinding: the `unblind` event and what a redactor needs
+(every policy URI a campaign stored). The rule itself lives in `evo0_eval.blinding`."""
+
+from __future__ import annotations
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from evo0_eval.store import models as m
+from evo0_eval.store.repo import _event, count_status
+
+
+def record_unblind(session: Session, campaign: m.Campaign, operator: str,
+                   reason: str) -> m.Event:
+    """Reveal a campaign's policies before it finishes: an `unblind` event (who, when, why)."""
+    event = _event(session, campaign.id, None, "unblind", operator,
+                   {"reason": reason, "pending": count_status(session, campaign.id, m.PENDING)})
+    session.commit()
+    return event
+
+
+def campaign_bindings(session: Session, campaign_id: int) -> set[str]:
+    """Every policy URI stored on a campaign's trials (sim runs record theirs)."""
+    return set(session.scalars(select(m.Trial.binding).distinct().where(
+        m.Trial.campaign_id == campaign_id, m.Trial.binding.is_not(None))))
+
+
+def unblind_event(session: Session, campaign_id: int) -> m.Event | None:
+    """The first `unblind` event of a campaign, if any."""
+    return session.scalars(select(m.Event).where(
+        m.Event.campaign_id == campaign_id, m.Event.kind == "unblind")
+        .order_by(m.Event.id).limit(1)).first()
