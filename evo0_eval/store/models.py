@@ -89,6 +89,8 @@ class Outcome(Base):
     recorded_at: Mapped[datetime] = mapped_column(DateTime)
     reason: Mapped[str | None] = mapped_column(Text, nullable=True, doc="why it was amended")
     extra: Mapped[dict] = mapped_column(JSON, default=dict, doc="backend details, e.g. latency")
+    station: Mapped[str | None] = mapped_column(
+        String(64), nullable=True, doc="the station that wrote it (several-station runs)")
 
     stages: Mapped[list["OutcomeStage"]] = relationship(order_by="OutcomeStage.position")
 
@@ -131,3 +133,25 @@ class Lock(Base):
     heartbeat: Mapped[datetime] = mapped_column(DateTime, doc="last refresh")
     token: Mapped[str] = mapped_column(String(32), doc="random id of the holding run")
     expires_at: Mapped[datetime] = mapped_column(DateTime)
+
+
+class CellClaim(Base):
+    """Which station holds a cell of a several-station campaign, as a lease like `Lock`'s:
+    `station IS NULL` or a past `expires_at` means free; `token` is the compare-and-set key.
+    One row per cell, ordered by the seq of the cell's first trial (cells stay contiguous)."""
+
+    __tablename__ = "cell_claims"
+    __table_args__ = (Index("ix_cell_claims_order", "campaign_id", "first_seq", unique=True),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
+    task: Mapped[str] = mapped_column(String(64))
+    condition: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    level: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    first_seq: Mapped[int] = mapped_column(Integer)
+    station: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    token: Mapped[str | None] = mapped_column(String(32), nullable=True)
+    host: Mapped[str | None] = mapped_column(String(128), nullable=True)
+    pid: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    claimed_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    expires_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
