@@ -3,20 +3,28 @@ one audit event): all of it commits, or none of it. Beside `repo.py`, this is th
 other writer of trials; `transfer.importer` checks the rows and hands them here as
 `ImportedTrial`s.
 
-Rows go in through Core `executemany` with ids assigned up front (the transaction holds
-SQLite's write lock, and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one
-else can take them; the id sequences are moved past them before commit); a million trials
-take tens of seconds, not the hours that one ORM commit per trial would.
+Rows go in as plain tuples through the driver itself, inside the session's transaction:
+SQLite's `executemany`, PostgreSQL's `COPY` (SQLAlchemy's per-row parameter processing cost
+more than the inserts). Ids are assigned up front (the transaction holds SQLite's write lock,
+and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one else can take them; the
+id sequences are moved past them before commit), so each trial goes in already pointing at
+its outcome, with the outcome cache of migration 0006 filled: no second pass over the trials.
+The trial -> outcome reference is a cycle: PostgreSQL checks it at commit (the constraint is
+deferrable since 0006); SQLite would re-scan the unindexed referencing columns for every row
+while any reference is pending, so its foreign-key checks are off for the one transaction
+(the ids are consistent by construction; tests run `PRAGMA foreign_key_check`).
 """
 
 from __future__ import annotations
 
+import json
 import random
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import func, select, text, update
+from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
@@ -26,7 +34,6 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 from evo0_eval.store.repo import pinned_campaign, utcnow
 
-CHUNK = 50_000
 DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
 
 
@@ -62,45 +69,111 @@ def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
             yield drawer.draw() if len(trials) <= DRAWN_CODES_MAX else f"I{seq:x}"
 
 
-def _chunks(rows: Iterator[dict], size: int = CHUNK) -> Iterator[list[dict]]:
-    chunk: list[dict] = []
-    for row in rows:
-        chunk.append(row)
-        if len(chunk) >= size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk
+TRIAL_COLUMNS = ("id", "campaign_id", "seq", "task", "condition", "level", "initial",
+                 "initial_index", "policy", "code", "pair", "status", "replaces_id",
+                 "outcome_id", "binding", "artifact", "invalid_reason", "success", "score",
+                 "operator", "started_at", "ended_at")
+OUTCOME_COLUMNS = ("id", "trial_id", "version", "success", "score", "tags", "notes",
+                   "operator", "started_at", "ended_at", "recorded_at", "reason", "extra")
+STAGE_COLUMNS = ("outcome_id", "position", "stage", "passed")
 
 
 def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[ImportedTrial],
                     source: str, operator: str = "import") -> m.Campaign:
     protocol = loaded.protocol
+    dialect = session.get_bind().dialect.name
     now = utcnow()
-    camp = pinned_campaign(loaded, seed=protocol.seed, backend="import", created_at=now)
-    camp.finished_at = now if all(t.status != m.PENDING for t in trials) else None
-    session.add(camp)
-    session.flush()
-    _lock_id_ranges(session)
-    trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
-    outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
-    stage_names = {c.key: list(c.score.stage_names()) for c in protocol.cells()
-                   if c.score.stage_names()}
-    trial_rows, outcome_rows, stage_rows = _rows(camp.id, trials, trial_id, outcome_id, now,
-                                                protocol.seed, stage_names)
-    for table, rows in ((m.Trial.__table__, trial_rows), (m.Outcome.__table__, outcome_rows),
-                        (m.OutcomeStage.__table__, stage_rows)):
-        for chunk in _chunks(rows):
-            session.execute(table.insert(), chunk)
-    _link_outcomes(session, camp.id)
-    _advance_sequences(session)
-    session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import", operator=operator,
-                        at=now, payload={"source": source, "trials": len(trials),
-                                         "sha256": loaded.sha256,
-                                         "initials_recorded": all(t.initial_given
-                                                                  for t in trials)}))
-    session.commit()
+    with _sqlite_foreign_keys_off(session, dialect == "sqlite"):
+        camp = pinned_campaign(loaded, seed=protocol.seed, backend="import", created_at=now)
+        camp.finished_at = now if all(t.status != m.PENDING for t in trials) else None
+        session.add(camp)
+        session.flush()
+        _lock_id_ranges(session)
+        trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
+        outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
+        stage_names = {c.key: list(c.score.stage_names()) for c in protocol.cells()
+                       if c.score.stage_names()}
+        time = _sqlite_time if dialect == "sqlite" else _same_time
+        tables = (("trials", TRIAL_COLUMNS,
+                   _trial_rows(camp.id, trials, trial_id, outcome_id, protocol.seed, time)),
+                  ("outcomes", OUTCOME_COLUMNS, _outcome_rows(trials, trial_id, outcome_id,
+                                                              time(now), time)),
+                  ("outcome_stages", STAGE_COLUMNS, _stage_rows(trials, outcome_id,
+                                                                stage_names)))
+        dbapi = session.connection().connection.driver_connection
+        if dialect == "postgresql":
+            session.execute(text("SET CONSTRAINTS fk_trial_outcome DEFERRED"))
+        for table, columns, rows in tables:
+            (_copy if dialect == "postgresql" else _executemany)(dbapi, table, columns, rows)
+        _advance_sequences(session)
+        session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",
+                            operator=operator, at=now,
+                            payload={"source": source, "trials": len(trials),
+                                     "sha256": loaded.sha256,
+                                     "initials_recorded": all(t.initial_given
+                                                              for t in trials)}))
+        session.commit()
     return camp
+
+
+@contextmanager
+def _sqlite_foreign_keys_off(session: Session, sqlite: bool) -> Iterator[None]:
+    """SQLite: foreign-key checks off for this session's next transaction, on again after
+    it, committed or not. The pragma is ignored inside an open transaction: read back, and
+    where it did not take the checks are deferred to the commit instead (slower, as right)."""
+    if not sqlite:
+        yield
+        return
+    conn = session.connection()
+    conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
+    if conn.exec_driver_sql("PRAGMA foreign_keys").scalar():
+        conn.exec_driver_sql("PRAGMA defer_foreign_keys=ON")
+    try:
+        yield
+    except BaseException:
+        session.rollback()  # the pragma below needs no transaction open
+        raise
+    finally:
+        _foreign_keys_on(session)
+
+
+def _foreign_keys_on(session: Session) -> None:
+    """Checks back on; a connection where that fails is discarded, never pooled without."""
+    conn = session.connection()
+    try:
+        conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+    except Exception:  # noqa: BLE001 - the error that brought us here is the one to report
+        conn.invalidate()
+
+
+def _executemany(dbapi, table: str, columns: tuple[str, ...], rows: Iterator[tuple]) -> None:
+    cur = dbapi.cursor()
+    try:
+        cur.executemany(f"INSERT INTO {table} ({', '.join(columns)}) "  # names are ours
+                        f"VALUES ({', '.join('?' * len(columns))})", rows)
+    finally:
+        cur.close()
+
+
+def _copy(dbapi, table: str, columns: tuple[str, ...], rows: Iterator[tuple]) -> None:
+    with dbapi.cursor() as cur, cur.copy(
+            f"COPY {table} ({', '.join(columns)}) FROM STDIN") as copy:  # names are ours
+        for row in rows:
+            copy.write_row(row)
+
+
+def _sqlite_time(value: datetime | None) -> str | None:
+    """A datetime as SQLAlchemy stores it in SQLite (microseconds always written), so the
+    rows read back exactly as ORM-written ones do."""
+    if value is None:
+        return None
+    return "%04d-%02d-%02d %02d:%02d:%02d.%06d" % (
+        value.year, value.month, value.day, value.hour, value.minute, value.second,
+        value.microsecond)
+
+
+def _same_time(value: datetime | None) -> datetime | None:
+    return value
 
 
 _PRESET_IDS = ("trials", "outcomes")  # tables whose ids this module assigns itself
@@ -124,64 +197,62 @@ def _advance_sequences(session: Session) -> None:
             f"(SELECT COALESCE(MAX(id), 0) + 1 FROM {table}), false)"))
 
 
-def _link_outcomes(session: Session, campaign_id: int) -> None:
-    """Point each trial at its outcome in one statement. Trials go in first without it:
-    with foreign keys enforced, a deferred trial -> outcome reference would make SQLite scan
-    the (unindexed) trials.outcome_id for every inserted outcome."""
-    t, o = m.Trial.__table__, m.Outcome.__table__
-    current = select(o.c.id).where(o.c.trial_id == t.c.id).scalar_subquery()
-    session.execute(update(t).where(t.c.campaign_id == campaign_id).values(outcome_id=current))
-
-
-def _rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int, outcome_id: int,
-          now, seed: int, stage_names: dict[tuple, list[str]]):
-    """Three generators (trials, outcomes, stages) over the same ids; pairs number the
-    (cell, initial condition) blocks in order of first appearance; a trial after an invalid
-    one of the same cell, policy and initial condition is its replacement."""
+def _trial_rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int,
+                outcome_id: int, seed: int, time) -> Iterator[tuple]:
+    """Trial tuples in TRIAL_COLUMNS order. Outcome ids go, in order, to the trials that
+    have one (as `_outcome_rows` numbers them); pairs number the (cell, initial condition)
+    blocks in order of first appearance; a trial after an invalid one of the same cell,
+    policy and initial condition is its replacement."""
     pairs: dict[tuple, int] = {}
-    ids = []
-    next_outcome = outcome_id
+    invalid: dict[tuple, int] = {}  # the latest invalid trial per (cell, policy, initial)
+    oid = outcome_id
+    for seq, (t, code) in enumerate(zip(trials, _codes(trials, seed))):
+        pair = pairs.setdefault((t.task, t.condition, t.level, t.initial_index), len(pairs))
+        tid = trial_id + seq
+        key = (t.task, t.condition, t.level, t.policy, t.initial_index)
+        replaces = invalid.pop(key, None)
+        if t.status == m.INVALID:
+            invalid[key] = tid
+        reason = t.invalid_reason if t.status == m.INVALID else None
+        o = t.outcome
+        if o is None:
+            yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
+                   t.initial_index, t.policy, code, pair, t.status, replaces, None, t.binding,
+                   t.artifact, reason, None, None, None, None, None)
+            continue
+        yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
+               t.initial_index, t.policy, code, pair, t.status, replaces, oid, t.binding,
+               t.artifact, reason, o.success, o.score, t.operator, time(t.started_at),
+               time(t.ended_at))
+        oid += 1
+
+
+_EMPTY_LIST, _EMPTY_DICT = json.dumps([]), json.dumps({})  # as SQLAlchemy's JSON writes them
+
+
+def _outcome_rows(trials: list[ImportedTrial], trial_id: int, outcome_id: int, now,
+                  time) -> Iterator[tuple]:
+    oid = outcome_id
     for seq, t in enumerate(trials):
-        oid = None
-        if t.outcome is not None:
-            oid, next_outcome = next_outcome, next_outcome + 1
-        ids.append((trial_id + seq, oid))
-    codes = list(_codes(trials, seed))
+        o = t.outcome
+        if o is None:
+            continue
+        yield (oid, trial_id + seq, 1, o.success, o.score,
+               json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes, t.operator,
+               time(t.started_at), time(t.ended_at), now, None,
+               json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT)
+        oid += 1
 
-    def trial_gen():
-        invalid: dict[tuple, int] = {}  # the latest invalid trial per (cell, policy, initial)
-        for seq, t in enumerate(trials):
-            pair = pairs.setdefault((t.task, t.condition, t.level, t.initial_index), len(pairs))
-            tid = ids[seq][0]
-            key = (t.task, t.condition, t.level, t.policy, t.initial_index)
-            replaces = invalid.pop(key, None)
-            if t.status == m.INVALID:
-                invalid[key] = tid
-            yield dict(id=tid, campaign_id=campaign_id, seq=seq, task=t.task,
-                       condition=t.condition, level=t.level, initial=t.initial,
-                       initial_index=t.initial_index, policy=t.policy, code=codes[seq],
-                       pair=pair, status=t.status, replaces_id=replaces, outcome_id=None,
-                       binding=t.binding, artifact=t.artifact,
-                       invalid_reason=t.invalid_reason if t.status == m.INVALID else None)
 
-    def outcome_gen():
-        for seq, t in enumerate(trials):
-            tid, oid = ids[seq]
-            if oid is None:
-                continue
-            o = t.outcome
-            yield dict(id=oid, trial_id=tid, version=1, success=o.success, score=o.score,
-                       tags=list(o.tags), notes=o.notes, operator=t.operator,
-                       started_at=t.started_at, ended_at=t.ended_at, recorded_at=now,
-                       reason=None, extra=dict(o.extra))
-
-    def stage_gen():
-        for seq, t in enumerate(trials):
-            oid = ids[seq][1]
-            if oid is None or t.outcome.stages is None:
-                continue
+def _stage_rows(trials: list[ImportedTrial], outcome_id: int,
+                stage_names: dict[tuple, list[str]]) -> Iterator[tuple]:
+    oid = outcome_id
+    for t in trials:
+        o = t.outcome
+        if o is None:
+            continue
+        if o.stages is not None:
             names = stage_names[CellKey.of(t)]
-            for pos, passed in enumerate(t.outcome.stages):
-                yield dict(outcome_id=oid, position=pos, stage=names[pos], passed=passed)
-
-    return trial_gen(), outcome_gen(), stage_gen()
+            for pos, passed in enumerate(o.stages):
+                yield (oid, pos, names[pos], passed)
+        oid += 1

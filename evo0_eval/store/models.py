@@ -42,9 +42,11 @@ class Trial(Base):
     __table_args__ = (
         Index("ix_trials_campaign_seq", "campaign_id", "seq", unique=True),
         Index("ix_trials_campaign_status", "campaign_id", "status"),
-        # Shaped for the report's GROUP BY: SQLite aggregates during the scan, no sort.
+        # Shaped for the report's GROUP BY (migration 0006): the group keys first, so SQLite
+        # aggregates during the scan with no sort, then what the aggregates read, so the
+        # scan never visits the table rows.
         Index("ix_trials_cell", "campaign_id", "task", "condition", "level", "policy",
-              "status", "outcome_id"),
+              "status", "success", "score", "binding"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -61,14 +63,32 @@ class Trial(Base):
     status: Mapped[str] = mapped_column(String(16), default=PENDING)
     replaces_id: Mapped[int | None] = mapped_column(ForeignKey("trials.id"), nullable=True)
     outcome_id: Mapped[int | None] = mapped_column(
-        ForeignKey("outcomes.id", use_alter=True, name="fk_trial_outcome"), nullable=True
+        ForeignKey("outcomes.id", use_alter=True, name="fk_trial_outcome", deferrable=True,
+                   initially="IMMEDIATE"), nullable=True
     )
     binding: Mapped[str | None] = mapped_column(Text, nullable=True, doc="policy URI (sim)")
     artifact: Mapped[str | None] = mapped_column(Text, nullable=True, doc="video or log path")
     invalid_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+    # A cache of the current outcome (the one `outcome_id` names; all NULL without one), so
+    # that reports read trials alone. Whoever sets `outcome_id` sets these with it:
+    # `set_current` below, and store/bulk.py.
+    success: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    score: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    operator: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
 
     campaign: Mapped[Campaign] = relationship(back_populates="trials")
     outcome: Mapped["Outcome | None"] = relationship(foreign_keys=[outcome_id])
+
+    def set_current(self, outcome: "Outcome | None") -> None:
+        """Make `outcome` current (None: none is), keeping the cached columns exact."""
+        self.outcome = outcome
+        self.success = None if outcome is None else outcome.success
+        self.score = None if outcome is None else outcome.score
+        self.operator = None if outcome is None else outcome.operator
+        self.started_at = None if outcome is None else outcome.started_at
+        self.ended_at = None if outcome is None else outcome.ended_at
 
 
 class Outcome(Base):

@@ -173,7 +173,7 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
         session.add_all(m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
                         for i, p in enumerate(outcome.stages))
     trial.status = m.DONE
-    trial.outcome = row
+    trial.set_current(row)
     if binding is not None:
         trial.binding = binding
     if artifact is not None:
@@ -222,7 +222,7 @@ def undo_last(session: Session, campaign_id: int, operator: str,
         return None
     _event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
     last.status = m.PENDING
-    last.outcome = None
+    last.set_current(None)
     session.commit()
     return last
 

@@ -34,7 +34,17 @@ def _q(value: Any) -> str:
 
 def _text(row: dict, key: str) -> str:
     v = row.get(key)
+    if v.__class__ is str:  # every CSV value: no str() call
+        return v.strip()
     return "" if v is None else str(v).strip()
+
+
+_BLANK = (None, "")  # `in` compares by ==: JSON's 0 and false are not blank
+
+
+def _optional(row: dict, key: str) -> str | None:
+    """A column that may be absent or blank (most files leave these out): None then."""
+    return None if row.get(key) in _BLANK else (_text(row, key) or None)
 
 
 def _bool(v: Any, what: str) -> bool:
@@ -73,8 +83,23 @@ class _CellIndex:
                          for tid, labels in self.labels.items()}
         self.levels = {c.id: [lv.id for lv in c.effective_levels()] for c in protocol.conditions}
         self.policies = frozenset(protocol.policies.all)
+        self._cells: dict[tuple, Any] = {}
+        self._outcomes: dict[tuple, Any] = {}
 
-    def cell(self, row: dict):
+    def cell(self, row: dict) -> tuple[Any, CellKey]:
+        """The row's cell and its key, from a memo of the raw (task, condition, level) values: a million
+        rows name a few dozen cells. A RowError is remembered too (and raised afresh)."""
+        return _memo(self._cells, _typed(row, ("task", "condition", "level")),
+                     self._find_cell, row)
+
+    def outcome(self, row: dict, cell, cell_key: CellKey) -> Outcome | None:
+        """The row's outcome (None: no score), memoised on the cell and the raw score, tag and
+        note values, which repeat from row to row; Outcome is frozen, so rows share one."""
+        key = (cell_key, *_typed(row, ("success", "score", "stages", "tags", "notes")))
+        return _memo(self._outcomes, key,
+                     lambda r: _outcome(r, cell, self.protocol.failure_tags), row)
+
+    def _find_cell(self, row: dict):
         task, cond, level = _text(row, "task"), _text(row, "condition") or None, _text(row, "level") or None
         if not task:
             raise RowError("task is missing")
@@ -85,7 +110,8 @@ class _CellIndex:
         if cond is not None and level is None and self.levels[cond] == [cond]:
             level = cond
         try:
-            return self.protocol.cell(CellKey(task, cond, level))
+            cell = self.protocol.cell(CellKey(task, cond, level))
+            return cell, cell.key
         except KeyError:
             known = sorted({c.task.id for c in self.protocol.cells()})
             if task not in known:
@@ -93,6 +119,33 @@ class _CellIndex:
             shown = _q(level)[1:-1] if level else level
             raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
                            f"{', '.join(self.levels.get(cond, []))})") from None
+
+
+MEMO_MAX = 10_000  # answers kept per memo: bounded however varied the file
+
+
+def _typed(row: dict, keys: tuple[str, ...]) -> tuple:
+    """The raw values with their types: JSON's true, 1 and 1.0 are equal dict keys but not
+    the same value to validation."""
+    values = tuple(map(row.get, keys))
+    return values + tuple(map(type, values))
+
+
+def _memo(memo: dict, key: tuple, compute, row: dict):
+    try:
+        hit = memo[key]
+    except KeyError:
+        try:
+            hit = compute(row)
+        except RowError as exc:
+            hit = exc
+        if len(memo) < MEMO_MAX:
+            memo[key] = hit
+    except TypeError:  # an unhashable value (a JSON list where text belongs): no memo
+        return compute(row)
+    if isinstance(hit, RowError):
+        raise RowError(*hit.args)
+    return hit
 
 
 def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
@@ -137,24 +190,45 @@ def _stages(value: Any, names: list[str]) -> tuple[bool, ...]:
 
 
 def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial:
-    cell = index.cell(row)
+    cell, cell_key = index.cell(row)
     policy = _text(row, "policy")
     if policy not in index.policies:
         raise RowError(f"unknown policy {_q(policy)} (policies: {', '.join(index.protocol.policies.all)})")
     status = _text(row, "status").lower() or DONE
     if status not in (DONE, PENDING, INVALID):
         raise RowError(f"status must be done, pending or invalid, not {_q(status)}")
-    outcome = _outcome(row, cell, index.protocol.failure_tags)
+    outcome = index.outcome(row, cell, cell_key)
     if status == DONE and outcome is None:
         raise RowError("no score (success, score or stages) for a done trial")
     if status == PENDING and outcome is not None:
         raise RowError("a pending trial has no score")
-    key = (cell.key, policy)
-    initial, labels = _text(row, "initial"), index.initials[cell.task.id]
-    if initial:
-        if initial not in labels:
-            raise RowError(f"unknown initial condition {_q(initial)} for task {cell.task.id!r}")
-        i = labels[initial]
+    given = _text(row, "initial")
+    i, initial = _initial(given, cell, (cell_key, policy), status, index, used, line)
+    code, operator = _optional(row, "code"), _text(row, "operator") or "import"
+    if code and len(code) > 16:
+        raise RowError("code is longer than 16 characters")
+    if len(operator) > 64:
+        raise RowError("operator is longer than 64 characters")
+    started = _time(row, "started_at") if row.get("started_at") not in _BLANK else None
+    ended = _time(row, "ended_at") if row.get("ended_at") not in _BLANK else None
+    reason = _optional(row, "invalid_reason") or (
+        "imported as invalid" if status == INVALID else None)
+    return ImportedTrial(line, cell_key.task, cell_key.condition, cell_key.level, initial, i,
+                         policy, code, status, outcome, operator, started, ended,
+                         _optional(row, "binding"), _optional(row, "artifact"), reason,
+                         bool(given))
+
+
+def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used: dict,
+             line: int) -> tuple[int, str]:
+    """(index, label) of the row's initial condition: the one it names, else the next
+    unused one of its cell and policy; each is used once per cell and policy, invalid
+    trials aside (their replacement runs the same one)."""
+    policy, labels = key[1], index.initials[cell.task.id]
+    if given:
+        if given not in labels:
+            raise RowError(f"unknown initial condition {_q(given)} for task {cell.task.id!r}")
+        i, initial = labels[given], given
     else:
         i = len(used.get(key, ()))
         if i >= cell.task.trials:
@@ -165,19 +239,7 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
         if i in seen:
             raise RowError(f"initial condition {_q(initial)} of {policy} already on line {seen[i]}")
         seen[i] = line
-    code, operator = _text(row, "code") or None, _text(row, "operator") or "import"
-    if code and len(code) > 16:
-        raise RowError("code is longer than 16 characters")
-    if len(operator) > 64:
-        raise RowError("operator is longer than 64 characters")
-    started, ended = _time(row, "started_at"), _time(row, "ended_at")
-    return ImportedTrial(
-        line=line, task=cell.task.id, condition=cell.key.condition, level=cell.key.level, initial=initial,
-        initial_index=i, policy=policy, code=code, status=status, outcome=outcome,
-        operator=operator, started_at=started, ended_at=ended,
-        binding=_text(row, "binding") or None, artifact=_text(row, "artifact") or None,
-        invalid_reason=_text(row, "invalid_reason") or ("imported as invalid" if status == INVALID else None),
-        initial_given=bool(_text(row, "initial")))
+    return i, initial
 
 
 def check_file(path: Path, protocol: Protocol) -> tuple[list[ImportedTrial], Source]:

@@ -92,7 +92,7 @@ class Source:
             raise UserError("import reads .csv or .jsonl files", location=str(path))
         self.kind = "csv" if suffix == ".csv" else "jsonl"
         self.text = read_text(path)
-        self.lines = len(_NEWLINE.findall(self.text)) + (
+        self.lines = _line_breaks(self.text) + (
             0 if not self.text or self.text[-1] in "\r\n" else 1)
         self.rows = 0
         self.header = 0
@@ -130,10 +130,11 @@ class Source:
             except csv.Error as exc:
                 raise _fatal(self.path, start, _csv_problem(str(exc), reader.line_num - start))
             end, line, start = reader.line_num, start, reader.line_num + 1
-            if not any(v.strip() for v in fields):
+            if not "".join(fields).strip():
                 self.blank += end - line + 1
                 continue
-            self._check_breaks(fields, names, line, end)
+            if end != line:
+                self._check_breaks(fields, names, line, end)
             if names is None:
                 names = self._header(fields, line)
                 continue
@@ -186,6 +187,11 @@ class Source:
                 yield no, exc
 
 
+def _line_breaks(text: str) -> int:
+    """How many line breaks (CRLF, CR or LF, as _NEWLINE counts them) `text` holds, in C."""
+    return text.count("\n") + text.count("\r") - text.count("\r\n")
+
+
 def _looks_like_row(text: str, names: list[str] | None) -> bool:
     """A line inside a quoted note that has the header's width and an id-like task and
     policy is a row the quote swallowed, not prose (which has spaces after its commas)."""
@@ -213,6 +219,11 @@ def _csv_problem(message: str, spanned: int) -> str:
 
 
 def _csv_row(names: list[str], fields: list[str]) -> dict[str, Any] | RowError:
+    """The row as a dict; the common row (every column named, no value quoted with a
+    leading ' by export, within the limit) is built without a per-value Python step."""
+    if len(fields) == len(names) and "" not in names and "'" not in "".join(fields) and (
+            max(map(len, fields), default=0) <= FIELD_LIMIT):
+        return dict(zip(names, fields))
     if len(fields) != len(names):
         few = "few" if len(fields) < len(names) else "many"
         return RowError(f"too {few} values: {len(fields)} where the header has {len(names)} "

@@ -147,10 +147,12 @@ def test_failed_insert_leaves_no_trace(tmp_path, monkeypatch):
     def boom(*_a):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(bulk, "_link_outcomes", boom)
+    monkeypatch.setattr(bulk, "_advance_sequences", boom)  # after every row, before commit
     with store.session() as s, pytest.raises(RuntimeError):
         bulk.insert_campaign(s, loaded, trials, source=str(f))
     with store.session() as s:
+        # the import turned SQLite's foreign-key checks off for its transaction only
+        assert s.connection().exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
         assert s.scalar(select(func.count()).select_from(m.Campaign)) == 0
         assert s.scalar(select(func.count()).select_from(m.Trial)) == 0
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
