@@ -9,8 +9,8 @@ more than the inserts). Ids are assigned up front (the transaction holds SQLite'
 and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one else can take them; the
 id sequences are moved past them before commit), so each trial goes in already pointing at
 its outcome, with the outcome cache of migration 0006 filled: no second pass over the trials.
-The trial -> outcome reference is a cycle: PostgreSQL checks it at commit (the constraint is
-deferrable since 0006); SQLite would re-scan the unindexed referencing columns for every row
+The trial -> outcome reference is a cycle: PostgreSQL checks both sides at the end of one
+statement that inserts both (`_pg_insert`); SQLite would re-scan the unindexed referencing columns for every row
 while any reference is pending, so its foreign-key checks are off for the one transaction
 (the ids are consistent by construction; tests run `PRAGMA foreign_key_check`).
 """
@@ -101,10 +101,7 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
                   ("outcome_stages", STAGE_COLUMNS, _stage_rows(trials, outcome_id,
                                                                 stage_names)))
         dbapi = session.connection().connection.driver_connection
-        if dialect == "postgresql":
-            session.execute(text("SET CONSTRAINTS fk_trial_outcome DEFERRED"))
-        for table, columns, rows in tables:
-            (_copy if dialect == "postgresql" else _executemany)(dbapi, table, columns, rows)
+        (_pg_insert if dialect == "postgresql" else _sqlite_insert)(dbapi, tables)
         _advance_sequences(session)
         session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",
                             operator=operator, at=now,
@@ -146,18 +143,34 @@ def _foreign_keys_on(session: Session) -> None:
         conn.invalidate()
 
 
-def _executemany(dbapi, table: str, columns: tuple[str, ...], rows: Iterator[tuple]) -> None:
-    cur = dbapi.cursor()
-    try:
-        cur.executemany(f"INSERT INTO {table} ({', '.join(columns)}) "  # names are ours
-                        f"VALUES ({', '.join('?' * len(columns))})", rows)
-    finally:
-        cur.close()
+def _sqlite_insert(dbapi, tables) -> None:
+    for table, columns, rows in tables:  # table and column names are ours
+        cur = dbapi.cursor()
+        try:
+            cur.executemany(f"INSERT INTO {table} ({', '.join(columns)}) "
+                            f"VALUES ({', '.join('?' * len(columns))})", rows)
+        finally:
+            cur.close()
 
 
-def _copy(dbapi, table: str, columns: tuple[str, ...], rows: Iterator[tuple]) -> None:
-    with dbapi.cursor() as cur, cur.copy(
-            f"COPY {table} ({', '.join(columns)}) FROM STDIN") as copy:  # names are ours
+def _pg_insert(dbapi, tables) -> None:
+    """COPY, PostgreSQL's fast path. Trials and outcomes reference each other and the
+    constraints are checked at the end of each statement, so both are copied into
+    temporary tables and moved by ONE statement (a data-modifying WITH); stages follow."""
+    (trials, trial_cols, trial_rows), (outcomes, outcome_cols, outcome_rows), stages = tables
+    with dbapi.cursor() as cur:
+        for table, columns, rows in ((trials, trial_cols, trial_rows),
+                                     (outcomes, outcome_cols, outcome_rows)):
+            cur.execute(f"CREATE TEMPORARY TABLE import_{table} (LIKE {table}) ON COMMIT DROP")
+            _copy(cur, f"import_{table}", columns, rows)
+        t, o = ", ".join(trial_cols), ", ".join(outcome_cols)
+        cur.execute(f"WITH moved AS (INSERT INTO {trials} ({t}) SELECT {t} FROM import_{trials}) "
+                    f"INSERT INTO {outcomes} ({o}) SELECT {o} FROM import_{outcomes}")
+        _copy(cur, *stages)
+
+
+def _copy(cur, table: str, columns: tuple[str, ...], rows: Iterator[tuple]) -> None:
+    with cur.copy(f"COPY {table} ({', '.join(columns)}) FROM STDIN") as copy:
         for row in rows:
             copy.write_row(row)
 

@@ -1,5 +1,6 @@
 """SQLAlchemy 2 models. Outcomes and events are append-only; a trial row only caches
-which outcome is current, so every report can be rebuilt from the audit."""
+which outcome is current (and, since migration 0006, that outcome's success, score, operator
+and times, for the reports), so every report can be rebuilt from the audit."""
 
 from __future__ import annotations
 
@@ -42,11 +43,11 @@ class Trial(Base):
     __table_args__ = (
         Index("ix_trials_campaign_seq", "campaign_id", "seq", unique=True),
         Index("ix_trials_campaign_status", "campaign_id", "status"),
-        # Shaped for the report's GROUP BY (migration 0006): the group keys first, so SQLite
-        # aggregates during the scan with no sort, then what the aggregates read, so the
-        # scan never visits the table rows.
+        # Shaped for the report's GROUP BY (migration 0006): the grouped columns in this
+        # order, so SQLite aggregates during the scan with no sort, then the span's times,
+        # so the scan never visits the table rows.
         Index("ix_trials_cell", "campaign_id", "task", "condition", "level", "policy",
-              "status", "success", "score", "binding"),
+              "status", "success", "score", "binding", "operator", "started_at", "ended_at"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -63,8 +64,7 @@ class Trial(Base):
     status: Mapped[str] = mapped_column(String(16), default=PENDING)
     replaces_id: Mapped[int | None] = mapped_column(ForeignKey("trials.id"), nullable=True)
     outcome_id: Mapped[int | None] = mapped_column(
-        ForeignKey("outcomes.id", use_alter=True, name="fk_trial_outcome", deferrable=True,
-                   initially="IMMEDIATE"), nullable=True
+        ForeignKey("outcomes.id", use_alter=True, name="fk_trial_outcome"), nullable=True
     )
     binding: Mapped[str | None] = mapped_column(Text, nullable=True, doc="policy URI (sim)")
     artifact: Mapped[str | None] = mapped_column(Text, nullable=True, doc="video or log path")

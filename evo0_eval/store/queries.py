@@ -1,8 +1,8 @@
 """Every read the reports make, in SQL; the answers are plain frozen counts (`store.counts`).
 
-One GROUP BY over trials joined with their *current* outcome gives, per campaign, cell and
-policy: scored trials, successes, invalid and pending trials, the ring-score histogram,
-operators and the time span. Stage passes come from a second GROUP BY that starts at
+One GROUP BY over trials alone (each caches its *current* outcome, migration 0006) gives,
+per campaign, cell and policy: scored trials, successes, invalid and pending trials, the
+ring-score histogram, bindings, operators and the time span. Stage passes come from a second GROUP BY that starts at
 `outcome_stages` (so protocols without stages cost nothing). Python only folds the grouped
 rows (tens to hundreds), never one row per trial, so a million-trial campaign reports in
 about the time SQLite needs to scan it. Also here: the campaigns a report covers, artifact
@@ -100,36 +100,32 @@ def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
     return agg.freeze()
 
 
-MAX_RING = 10  # RingsScore.max is at most 10: the histogram is one SUM per possible score
+MAX_RING = 10  # RingsScore.max is at most 10: scores outside 0..MAX_RING are no ring score
 
 
 def main_query(campaign_ids: list[int]):
-    """One row per (campaign, cell, policy, status), by conditional aggregation.
-
-    The GROUP BY columns are a prefix that an index on trials (campaign_id, task, condition,
-    level, policy, status, outcome_id) serves in order: with it SQLite aggregates while it
-    scans instead of sorting every trial (measured 1.6 s vs 3.9 s at 1M trials). Bindings
-    and operators come as min/max per group; `_fold_distinct` asks when a group mixes more.
-    """
-    t, o = m.Trial, m.Outcome
-    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.status)
-    hist = [func.sum(case((o.score == v, 1), else_=0)) for v in range(MAX_RING + 1)]
-    return (select(*keys, func.count(), func.sum(case((o.success, 1), else_=0)), *hist,
-                   func.min(t.binding), func.max(t.binding), func.min(o.operator),
-                   func.max(o.operator), func.min(o.started_at), func.max(o.ended_at))
-            .select_from(t).outerjoin(o, o.id == t.outcome_id)
+    """One row per (campaign, cell, policy, status, success, score, binding, operator) with
+    its count and time span, from `trials` alone: migration 0006 caches the current
+    outcome's success, score, operator and times on each trial, and `ix_trials_cell` holds
+    these columns in this order, so SQLite answers from the index while it scans it (no
+    sort, no table rows, no join to outcomes; at a million trials the join cost as much
+    again as the scan). The few hundred grouped rows are folded in Python; grouping (not
+    CASE sums per score) keeps the per-trial work to one counter."""
+    t = m.Trial
+    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.status, t.success,
+            t.score, t.binding, t.operator)
+    return (select(*keys, func.count(), func.min(t.started_at), func.max(t.ended_at))
             .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
 
 
 def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
-    mixed_bindings, mixed_operators = False, False
     for row in session.execute(main_query(campaign_ids)):
-        (cid, task, cond, level, policy, status, count, successes, *hist,
-         b_min, b_max, op_min, op_max, first, last) = row
+        (cid, task, cond, level, policy, status, success, score, binding, operator, count,
+         first, last) = row
         cell = agg.cell((cid, task, cond, level, policy))
         span = agg.spans[cid]
-        cell.bindings.update(b for b in (b_min, b_max) if b)
-        mixed_bindings |= b_min != b_max
+        if binding:
+            cell.bindings.add(binding)
         if status == m.PENDING:
             cell.pending += count
             span.pending += count
@@ -142,33 +138,14 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
             continue
         cell.n += count
         span.done += count
-        cell.successes += int(successes or 0)
-        for score, k in enumerate(hist):
-            if k:
-                cell.ring_hist[score] = cell.ring_hist.get(score, 0) + int(k)
-        span.operators.update(x for x in (op_min, op_max) if x)
-        mixed_operators |= op_min != op_max
+        if success:
+            cell.successes += count
+        if score is not None and 0 <= score <= MAX_RING:
+            cell.ring_hist[score] = cell.ring_hist.get(score, 0) + count
+        if operator:
+            span.operators.add(operator)
         span.first = _min(span.first, first)
         span.last = _max(span.last, last)
-    if mixed_bindings or mixed_operators:
-        _fold_distinct(session, campaign_ids, agg, mixed_bindings, mixed_operators)
-
-
-def _fold_distinct(session: Session, campaign_ids: list[int], agg: _Fold,
-                   bindings: bool, operators: bool) -> None:
-    """All distinct bindings / operators, needed only when a group held more than two."""
-    t, o = m.Trial, m.Outcome
-    if bindings:
-        q = (select(t.campaign_id, t.task, t.condition, t.level, t.policy, t.binding).distinct()
-             .where(t.campaign_id.in_(campaign_ids), t.binding.is_not(None)))
-        for cid, task, cond, level, policy, binding in session.execute(q):
-            agg.cell((cid, task, cond, level, policy)).bindings.add(binding)
-    if operators:
-        q = (select(t.campaign_id, o.operator).distinct().select_from(t)
-             .join(o, o.id == t.outcome_id)
-             .where(t.campaign_id.in_(campaign_ids), t.status == m.DONE))
-        for cid, operator in session.execute(q):
-            agg.spans[cid].operators.add(operator)
 
 
 def stages_query(campaign_ids: list[int]):

@@ -95,11 +95,13 @@ def _selects(db: str) -> list[str]:
 
 def test_aggregate_is_a_fixed_number_of_queries(paper_db, messy_db):
     """No per-trial work in Python: main + stages + one pairing query per compared policy,
-    plus one DISTINCT when a cell had several operators (the messy campaign was amended)."""
+    also when cells mix operators (the messy campaign was amended); the main GROUP BY reads
+    trials alone (their cached current outcome), never outcomes."""
     plain = _selects(paper_db)
     assert len(plain) == 3 and all("GROUP BY" in q for q in plain)
     messy = _selects(messy_db)
-    assert len(messy) == 4 and sum("DISTINCT" in q for q in messy) == 1
+    assert len(messy) == 3 and all("GROUP BY" in q for q in messy)
+    assert "outcomes" not in messy[0] and "trials.success" in messy[0]
 
 
 def test_paired_counts_and_mcnemar(paper_db):

@@ -8,10 +8,10 @@ million trials, joining every trial to its outcome cost as much again as the sca
 The cached columns mirror the outcome `trials.outcome_id` points at (NULL when there is
 none); every writer of `outcome_id` sets them in the same statement or flush (store/repo.py,
 store/bulk.py). Existing rows are filled in by one UPDATE here. `ix_trials_cell` is rebuilt
-so that the report's GROUP BY is answered from the index alone (a covering scan, no lookup of
-the table row per trial). On PostgreSQL `fk_trial_outcome` becomes DEFERRABLE (initially
-immediate, as before) so that an import can insert trials that already point at outcomes
-it inserts next, instead of a second pass that rewrites every trial.
+so that the report's one GROUP BY is answered from the index alone: the grouped columns in
+index order (SQLite aggregates during the scan, no sort), then the span's times (a covering
+scan: no lookup of the table row per trial; at 200k trials 0.13 s against 0.19 s for the
+cell counts plus a second, table-visiting query for the span).
 """
 from alembic import op
 import sqlalchemy as sa
@@ -24,7 +24,7 @@ depends_on = None
 
 CELL_OLD = ['campaign_id', 'task', 'condition', 'level', 'policy', 'status', 'outcome_id']
 CELL_NEW = ['campaign_id', 'task', 'condition', 'level', 'policy', 'status', 'success',
-            'score', 'binding']
+            'score', 'binding', 'operator', 'started_at', 'ended_at']
 CACHED = ('success', 'score', 'operator', 'started_at', 'ended_at')
 
 
@@ -41,14 +41,9 @@ def upgrade() -> None:
                "WHERE outcomes.id = trials.outcome_id) WHERE outcome_id IS NOT NULL")
     with op.batch_alter_table('trials', schema=None) as batch_op:
         batch_op.create_index('ix_trials_cell', CELL_NEW, unique=False)
-    if op.get_bind().dialect.name == 'postgresql':
-        op.execute("ALTER TABLE trials ALTER CONSTRAINT fk_trial_outcome "
-                   "DEFERRABLE INITIALLY IMMEDIATE")
 
 
 def downgrade() -> None:
-    if op.get_bind().dialect.name == 'postgresql':
-        op.execute("ALTER TABLE trials ALTER CONSTRAINT fk_trial_outcome NOT DEFERRABLE")
     with op.batch_alter_table('trials', schema=None) as batch_op:
         batch_op.drop_index('ix_trials_cell')
         for name in reversed(CACHED):
