@@ -1,0 +1,95 @@
+"""Migration 0006: each trial caches its current outcome's success, score, operator and times
+(the report reads trials alone). Every writer must keep the cache exact: score, amend, undo,
+invalidate, import, and the migration's own backfill of an older database."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import select, text
+
+from evo0_eval.protocol import load_protocol
+from evo0_eval.scoring import Outcome
+from evo0_eval.store import models as m
+from evo0_eval.store import repo
+from evo0_eval.store.bulk import insert_campaign
+from evo0_eval.store.db import alembic_config, open_store
+from evo0_eval.transfer.importer import validate_file
+from tests.conftest import PROTOCOLS, db_connect, write
+
+CACHED = ("success", "score", "operator", "started_at", "ended_at")
+
+
+def _mismatches(store) -> tuple[int, list]:
+    """(trials checked, trials whose cache differs from their current outcome)."""
+    with store.session() as s:
+        t, o = m.Trial, m.Outcome
+        rows = s.execute(select(t.id, t.outcome_id, *(getattr(t, c) for c in CACHED),
+                                *(getattr(o, c) for c in CACHED))
+                         .outerjoin(o, o.id == t.outcome_id)).all()
+    bad = [r for r in rows if tuple(r[2:7]) != tuple(r[7:12])]
+    return len(rows), bad
+
+
+def _write_everything(store, small_protocol, tmp_path) -> None:
+    at = datetime(2026, 1, 2, 3, 4, 5, 678)
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        a, b, c, d = repo.pending_trials(s, camp.id)[:4]
+        repo.record_outcome(s, a, Outcome(score=3), "ann", at, at)
+        repo.amend(s, a, Outcome(score=1), "misread ring", "bob")
+        repo.record_outcome(s, b, Outcome(score=2), "ann")
+        repo.record_outcome(s, c, Outcome(score=5), "carl", started_at=at)
+        assert repo.undo_last(s, camp.id, "carl").id == c.id
+        repo.invalidate(s, b, "gripper fault", "ann")
+        repo.record_outcome(s, d, Outcome(score=0), "dora", ended_at=at)
+    f = write(tmp_path / "in.csv", "task,policy,success,operator,started_at,ended_at,status\n"
+              "peg_in_hole,pi0,y,eve,2026-01-01T10:00:00+02:00,2026-01-01T10:01:00.5,\n"
+              "peg_in_hole,evo0,n,,,,\n"
+              "peg_in_hole,pi0,,,,,pending\n"
+              "peg_in_hole,evo0,y,fay,,,invalid\n")
+    loaded = load_protocol(PROTOCOLS / "realworld.yaml")
+    with store.session() as s:
+        insert_campaign(s, loaded, validate_file(f, loaded.protocol), source=str(f))
+
+
+def test_every_writer_keeps_the_cache_exact(db_url, small_protocol, tmp_path):
+    store = open_store(db_url)
+    try:
+        _write_everything(store, small_protocol, tmp_path)
+        checked, bad = _mismatches(store)
+        assert checked > 8 and bad == []
+        with store.session() as s:  # the undone trial has no current outcome: all NULL
+            t = m.Trial
+            undone = s.execute(select(*(getattr(t, c) for c in CACHED)).where(
+                t.operator.is_(None), t.outcome_id.is_(None), t.status == m.PENDING)).all()
+            assert undone and all(v is None for row in undone for v in row)
+            amended = s.scalar(select(t).where(t.operator == "bob"))
+            assert (amended.score, amended.started_at) == (1, datetime(2026, 1, 2, 3, 4, 5, 678))
+            imported = s.scalar(select(t).where(t.operator == "eve"))
+            assert imported.success is True and imported.started_at == datetime(2026, 1, 1, 8)
+            if db_url.startswith("postgresql"):
+                return
+            assert s.connection().exec_driver_sql("PRAGMA foreign_key_check").all() == []
+    finally:
+        store.close()
+
+
+def test_migration_backfills_an_older_database(db_url, small_protocol, tmp_path):
+    store = open_store(db_url)
+    _write_everything(store, small_protocol, tmp_path)
+    store.close()
+    from alembic import command
+
+    with db_connect(db_url) as conn, conn.begin():
+        command.downgrade(alembic_config(conn), "0005")
+    with db_connect(db_url) as conn:
+        assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == "0005"
+    store = open_store(db_url)  # migrates to 0006, filling the cache in
+    try:
+        checked, bad = _mismatches(store)
+        assert checked > 8 and bad == []
+        with store.session() as s:
+            assert s.scalar(select(m.Trial.score).where(m.Trial.operator == "bob")) == 1
+    finally:
+        store.close()
