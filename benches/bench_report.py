@@ -1,21 +1,23 @@
-"""Report on a 1,000,000-trial campaign vs a raw SQL GROUP BY of the same counts, same DB,
-same run.
+"""Import and report at a million trials (issue 11 section 4), on SQLite or PostgreSQL.
 
-Builds the campaign with `evo0-eval import` (5 tasks, one ring-scored, x 10 condition levels,
-one staged, 2 policies x 10,000 trials per cell), then times `report` as json, csv and table:
-the whole CLI process (interpreter start and imports included) and the report alone
-in-process (aggregate + statistics + rendering). The raw query is plain sqlite3 over the same
-tables giving n, successes, invalid trials, ring histograms and stage passes.
-Goals: report <= 3 s and <= 2x the raw GROUP BY. The schema's `ix_trials_cell` index (migration
-0002) is the one the report's GROUP BY is shaped for.   Usage: python benches/bench_report.py [N]
+Builds a 1,000,000-row CSV (5 tasks, one ring-scored, x 10 condition levels, one staged,
+2 policies x ~9,260 trials per cell) and, each through the real CLI in its own process:
+  * `evo0-eval import` of it into a fresh database (goal <= 15 s end to end);
+  * a raw `GROUP BY` over the trial table ALONE (task, condition, level, policy, status
+    counts), best of 3, in the same run: sqlite3, or psycopg for PostgreSQL;
+  * the report's store side in-process (`store.queries.aggregate`), best of 3;
+  * `report --format json` (interpreter start and imports included), best of 2, and its
+    peak RSS (the report process's own, read by a wrapper with RUSAGE_CHILDREN).
+Goals: report <= 2x the raw GROUP BY, peak RSS <= 500 MB. Point PYTHONPATH at another
+checkout to time that one (the CLI children inherit it).
+Usage: python benches/bench_report.py [N] [--backend sqlite|postgresql]
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
-import io
 import random
-import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -25,17 +27,10 @@ from pathlib import Path
 TASKS = ("ring", "t1", "t2", "t3", "t4")
 LEVELS = 9  # shift levels; with base and the staged distractor: 54 cells
 
-RAW = """
-SELECT t.task, t.condition, t.level, t.policy, t.status, o.success, o.score, COUNT(*)
-FROM trials t LEFT JOIN outcomes o ON o.id = t.outcome_id
-WHERE t.campaign_id = ? GROUP BY 1, 2, 3, 4, 5, 6, 7
-"""
-RAW_STAGES = """
-SELECT t.task, t.condition, t.level, t.policy, s.position, SUM(s.passed)
-FROM outcome_stages s CROSS JOIN outcomes o CROSS JOIN trials t
-WHERE o.id = s.outcome_id AND t.id = o.trial_id AND t.outcome_id = o.id
-AND t.campaign_id = ? AND t.status = 'done' GROUP BY 1, 2, 3, 4, 5
-"""
+RAW = ("SELECT task, condition, level, policy, status, COUNT(*) FROM trials "
+       "WHERE campaign_id = 1 GROUP BY task, condition, level, policy, status")
+RSS = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
+       "stdout=subprocess.DEVNULL); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
 
 
 def protocol(per_cell: int) -> str:
@@ -95,62 +90,89 @@ def timed(cmd: list[str]) -> float:
     return time.perf_counter() - t
 
 
-def raw_seconds(db: Path) -> float:
-    con = sqlite3.connect(db)
+def raw_seconds(db: str) -> float:
+    """The raw GROUP BY, timed around the query alone (connection open before)."""
+    if db.startswith("postgresql"):
+        import psycopg
+
+        con = psycopg.connect(db.replace("postgresql+psycopg://", "postgresql://"))
+    else:
+        import sqlite3
+
+        con = sqlite3.connect(db)
     t = time.perf_counter()
-    con.execute(RAW, (1,)).fetchall()
-    con.execute(RAW_STAGES, (1,)).fetchall()
+    con.execute(RAW).fetchall()
     elapsed = time.perf_counter() - t
     con.close()
     return elapsed
 
 
-def in_process(db: Path, fmt: str, out: Path) -> float:
-    import numpy as np
-
-    from evo0_eval.report.collect import collect_report
-    from evo0_eval.report.render.output import write_report
+def counts_seconds(db: str) -> float:
+    """The report's store side alone, in this process: what `report` asks the database for
+    (store.queries.aggregate: the cell GROUP BY and the stage passes)."""
     from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.queries import aggregate
 
-    t = time.perf_counter()
-    store = open_store(str(db), create=False)
-    with store.session() as s:
-        source = ReportQueries(s)
-        report = collect_report(source, source.campaigns([1]), baseline=None,
-                                rng=np.random.default_rng(0))
-    write_report(report, fmt, out if fmt != "table" else None, io.StringIO())
-    elapsed = time.perf_counter() - t
-    store.close()
-    return elapsed
+    store = open_store(db, create=False)
+    try:
+        with store.session() as s:
+            t = time.perf_counter()
+            aggregate(s, [1], stages=True)
+            return time.perf_counter() - t
+    finally:
+        store.close()
+
+
+def peak_rss_mb(cmd: list[str]) -> float:
+    """Peak resident memory of `cmd` alone: a fresh wrapper process waits for it only."""
+    out = subprocess.run([sys.executable, "-c", RSS, *cmd], check=True, capture_output=True,
+                         text=True).stdout
+    return int(out.split()[-1]) / 1024  # Linux reports KiB
 
 
 def main() -> None:
-    total = int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000
-    per_cell = max(1, total // (2 * (len(TASKS) * (LEVELS + 2) - 1)))
-    cli = [sys.executable, "-m", "evo0_eval"]
+    ap = argparse.ArgumentParser()
+    ap.add_argument("total", nargs="?", type=int, default=1_000_000)
+    ap.add_argument("--backend", choices=("sqlite", "postgresql"), default="sqlite")
+    args = ap.parse_args()
+    per_cell = max(1, args.total // (2 * (len(TASKS) * (LEVELS + 2) - 1)))
+    server = None
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        (tmp / "bench.yaml").write_text(protocol(per_cell))
-        t = time.perf_counter()
-        rows = write_trials(tmp / "trials.csv", per_cell)
-        print(f"wrote {rows} trials to CSV in {time.perf_counter() - t:.1f} s")
-        db = tmp / "bench.db"
-        s = timed([*cli, "import", str(tmp / "trials.csv"), "--protocol", str(tmp / "bench.yaml"),
-                   "--db", str(db)])
-        print(f"import: {s:.1f} s ({rows / s:,.0f} trials/s)")
-        raw = [raw_seconds(db) for _ in range(3)]
-        print(f"raw SQL GROUP BY (sqlite3): best {min(raw):.3f} s of {len(raw)}")
-        formats(cli, db, tmp, min(raw), ("json", "csv", "table"))
+        if args.backend == "postgresql":
+            from tests.pg import start_server  # the tests' throw-away server
+
+            server = start_server()
+            db = server.fresh_url(migrated=False)
+        else:
+            db = str(tmp / "bench.db")
+        try:
+            run(tmp, db, per_cell, args.backend)
+        finally:
+            if server is not None:
+                server.stop()
 
 
-def formats(cli: list[str], db: Path, tmp: Path, raw: float, names: tuple[str, ...]) -> None:
-    for fmt in names:
-        wall = min(timed([*cli, "report", "--db", str(db), "--campaign", "1", "--format", fmt,
-                          "--out", str(tmp / "out")]) for _ in range(2))
-        inproc = min(in_process(db, fmt, tmp / "out") for _ in range(2))
-        print(f"report --format {fmt:5}: CLI {wall:.2f} s, in-process {inproc:.2f} s, "
-              f"ratio to raw {inproc / raw:.2f}x (CLI {wall / raw:.2f}x)")
+def run(tmp: Path, db: str, per_cell: int, backend: str) -> None:
+    cli = [sys.executable, "-m", "evo0_eval"]
+    (tmp / "bench.yaml").write_text(protocol(per_cell))
+    t = time.perf_counter()
+    rows = write_trials(tmp / "trials.csv", per_cell)
+    print(f"{backend}: wrote {rows} trials to CSV in {time.perf_counter() - t:.1f} s")
+    s = timed([*cli, "import", str(tmp / "trials.csv"), "--protocol", str(tmp / "bench.yaml"),
+               "--db", db])
+    print(f"import (CLI): {s:.1f} s ({rows / s:,.0f} trials/s; goal 15 s at 1M)")
+    raw = min(raw_seconds(db) for _ in range(3))
+    print(f"raw GROUP BY over trials alone: best {raw:.3f} s of 3")
+    counts = min(counts_seconds(db) for _ in range(3))
+    print(f"report counts (store.queries.aggregate, in-process): best {counts:.3f} s = "
+          f"{counts / raw:.1f}x the raw GROUP BY")
+    report = [*cli, "report", "--db", db, "--campaign", "1", "--format", "json",
+              "--out", str(tmp / "out.json")]
+    wall = min(timed(report) for _ in range(2))
+    rss = peak_rss_mb(report)
+    print(f"report --format json (CLI): {wall:.2f} s = {wall / raw:.1f}x the raw GROUP BY "
+          f"(goal 2x); peak RSS {rss:.0f} MB (goal 500 MB)")
 
 
 if __name__ == "__main__":
