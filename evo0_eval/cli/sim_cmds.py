@@ -57,18 +57,21 @@ def train(
     kind: Annotated[str, typer.Option(help="vision-2d (RGB only) or vision-fused (RGB + depth via the Evo-0 fuser).")] = "vision-2d",
     steps: Annotated[int, typer.Option(min=1, help="Optimiser steps.")] = 1500,
     seed: Annotated[int, typer.Option(help="Torch and split seed.")] = 0,
+    frame_stride: Annotated[int, typer.Option(min=0, help="Train on every Nth step of each episode (0: step 0 only).")] = 5,
+    save_at: Annotated[str, typer.Option(help="Also save snapshots at these optimiser steps, e.g. 900,1200,1380 (NAME@STEP.safetensors).")] = "",
 ) -> None:
     """Train a small sim-trained perception policy on CPU (one torch thread)."""
     from evo0_eval.errors import UserError
     from evo0_eval.policies.learned.model import KINDS
-    from evo0_eval.policies.learned.train import TrainConfig
+    from evo0_eval.policies.learned.train import TrainConfig, parse_steps
     from evo0_eval.policies.learned.train import train as fit
 
     if kind not in KINDS:
         raise UserError(f"unknown kind {kind!r}; known: {', '.join(KINDS)}", location="--kind")
     if out.suffix != ".safetensors":
         raise UserError("the checkpoint must end in .safetensors", location="--out")
-    info = fit(demos_dir, out, TrainConfig(kind=kind, steps=steps, seed=seed))
+    info = fit(demos_dir, out, TrainConfig(kind=kind, steps=steps, seed=seed,
+                                           frame_stride=frame_stride, save_at=parse_steps(save_at)))
     t = info["train"]
     typer.echo(f"{kind}: {t['wall_s']:.1f} s, {info['size_bytes'] / 1024:.0f} KiB, held-out "
                f"error mm {t['error_mm']} vs mean predictor {t['mean_predictor_error_mm']} "

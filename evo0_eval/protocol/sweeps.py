@@ -14,7 +14,8 @@ recomputed on every validation, so a stored protocol reloads to the same policie
 
 Binding (`variant_uri`): a variant's URI is its base policy's URI with the parameter set —
 a query parameter for `scripted:` doubles, a fragment option for `ws://`/`wss://` servers
-(never sent to the server) — or, for checkpoint sweeps, the listed URI itself.
+(never sent to the server) and `learned:` models (`learned:vision-fused#replan_steps=15`)
+— or, for checkpoint sweeps, the listed URI itself.
 """
 
 from __future__ import annotations
@@ -143,7 +144,7 @@ def variant_uri(base_uri: str | None, sweep: Sweep, value: Value) -> str:
     if scheme == "scripted":
         query = [q for q in parse_qsl(parts.query, keep_blank_values=True) if q[0] != pair[0]]
         return urlunsplit(parts._replace(query=urlencode([*query, pair])))
-    if scheme in ("ws", "wss"):
+    if scheme in ("ws", "wss", "learned"):
         frag = [q for q in parse_qsl(parts.fragment, keep_blank_values=True) if q[0] != pair[0]]
         return urlunsplit(parts._replace(fragment=urlencode([*frag, pair])))
     raise ValueError(f"cannot set {sweep.parameter}= in a {scheme}: URI ({base_uri}); "

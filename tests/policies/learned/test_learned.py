@@ -89,38 +89,137 @@ def test_learned_uri_refuses_a_tampered_checkpoint(tiny_demos, tmp_path):
         make_policy("learned:vision-2")
 
 
-@pytest.mark.parametrize("name", ["vision-2d", "vision-fused"])
+SNAPSHOTS = {"vision-fused@900": 0.6, "vision-fused@1200": 0.8, "vision-fused@1380": 0.92}
+
+
+@pytest.mark.parametrize("name", ["vision-2d", "vision-fused", *SNAPSHOTS])
 def test_shipped_checkpoints(name):
-    from evo0_eval.policies.learned.policy import CHECKPOINTS
+    from evo0_eval.policies.learned.policy import CHECKPOINTS, checkpoint_path
     from evo0_eval.policies.learned.train import sha256
 
-    path = CHECKPOINTS / f"{name}.safetensors"
+    path = checkpoint_path(f"learned:{name}#replan_steps=15")
+    assert path == CHECKPOINTS / f"{name}.safetensors"
     info = json.loads(path.with_suffix(".json").read_text())
-    assert info["sha256"] == sha256(path) and path.stat().st_size < 10_000_000
-    assert info["kind"] == name and "not Evo-0" in info["label"]
+    assert info["sha256"] == sha256(path) and path.stat().st_size < 1_000_000
+    assert info["kind"] == name.split("@")[0] and "not Evo-0" in info["label"]
+    step = info["checkpoint"]
+    assert step["fraction"] == SNAPSHOTS.get(name, 1.0) and step["of_steps"] == 1500
+    assert info["trained_with"].startswith("evo0-eval sim train ")
     assert info["data"]["condition"] == "base" and info["data"]["seed"] is not None
     err, base = info["train"]["error_mm"], info["train"]["mean_predictor_error_mm"]
-    assert err[0] < base[0] and err[4] < base[4]
+    assert err[0] < base[0] and err[1] < base[1] and err[4] < base[4]
 
 
-def test_learned_policy_perceives_once_and_acts(tiny_demos, tmp_path):
-    from evo0_eval.policies.base import Observation
-    from evo0_eval.policies.learned.train import TrainConfig, train
+def test_a_tampered_builtin_snapshot_is_refused(tmp_path, monkeypatch):
+    from evo0_eval.errors import UserError
+    from evo0_eval.policies.learned import policy as mod
     from evo0_eval.policies.registry import make_policy
 
-    path = tmp_path / "f.safetensors"
+    for suffix in (".safetensors", ".json"):
+        shutil.copy(mod.CHECKPOINTS / f"vision-fused@900{suffix}", tmp_path)
+    monkeypatch.setattr(mod, "CHECKPOINTS", tmp_path)
+    assert make_policy("learned:vision-fused@900").info["checkpoint"]["step"] == 900
+    weights = tmp_path / "vision-fused@900.safetensors"
+    weights.write_bytes(weights.read_bytes()[:-1] + b"x")
+    with pytest.raises(UserError, match="does not match the sha256"):
+        make_policy("learned:vision-fused@900")
+    with pytest.raises(UserError, match="did you mean 'vision-fused@900'"):
+        make_policy("learned:vision-fused@90")
+
+
+def test_save_at_snapshots_say_how_they_were_made(tiny_demos, tmp_path):
+    from evo0_eval.errors import UserError
+    from evo0_eval.policies.learned.train import TrainConfig, parse_steps, train
+
+    out = tmp_path / "m.safetensors"
+    train(tiny_demos[0], out, TrainConfig(steps=5, channels=8, d=8, save_at=parse_steps("2,4")))
+    snap = json.loads((tmp_path / "m@2.json").read_text())
+    final = json.loads((tmp_path / "m.json").read_text())
+    assert snap["checkpoint"] == {"step": 2, "of_steps": 5, "fraction": 0.4}
+    assert final["checkpoint"]["step"] == 5 and snap["sha256"] != final["sha256"]
+    assert snap["trained_with"] == final["trained_with"] and "--save-at 2,4" in snap["trained_with"]
+    with pytest.raises(UserError, match="--save-at step 5 is not between"):
+        TrainConfig(steps=5, save_at=(5,))
+    with pytest.raises(UserError, match="--save-at takes optimiser steps"):
+        parse_steps("2,x")
+
+
+def _obs(z, step: int, with_images: bool):
+    from evo0_eval.policies.base import Observation
+
+    images = ({"base": z["base_rgb"][step], "base_depth": z["base_depth"][step]}
+              if with_images else {})
+    return Observation(images, z["state"][step], "put the can on the coaster")
+
+
+@pytest.fixture(scope="module")
+def tiny_fused(tiny_demos, tmp_path_factory):
+    from evo0_eval.policies.learned.train import TrainConfig, train
+
+    path = tmp_path_factory.mktemp("fused") / "f.safetensors"
     train(tiny_demos[0], path, TrainConfig(kind="vision-fused", steps=2, channels=8, d=8))
-    shutil.copy(path.with_suffix(".json"), tmp_path / "copy.json")
-    policy = make_policy(f"learned:{path}")
-    assert policy.depth_cameras == ("base",)
+    return path
+
+
+def test_learned_policy_acts_and_resets(tiny_demos, tiny_fused):
+    from evo0_eval.policies.learned.policy import DEFAULT_REPLAN_STEPS
+    from evo0_eval.policies.registry import make_policy
+
+    policy = make_policy(f"learned:{tiny_fused}")
+    assert policy.depth_cameras == ("base",) and policy.replan_steps == DEFAULT_REPLAN_STEPS
     with np.load(tiny_demos[0] / "episode_00000.npz") as z:
-        obs = Observation({"base": z["base_rgb"][0], "base_depth": z["base_depth"][0]},
-                          z["state"][0], "put the can on the coaster")
+        obs = _obs(z, 0, True)
     policy.reset("can_frontal", obs.instruction)
     action = policy.act(obs)
     assert action.shape == (5,) and np.all(np.isfinite(action)) and not policy.needs_images
     policy.reset("can_frontal", obs.instruction)
     assert policy.needs_images
+
+
+@pytest.mark.parametrize("k", [1, 3, 7])
+def test_replan_steps_k_asks_for_images_exactly_every_k_steps(tiny_demos, tiny_fused, k):
+    """A fake observation stream that, like the env, renders only when asked: the policy
+    looks at steps 0, k, 2k, ... and at no other, and each look re-plans."""
+    from evo0_eval.policies.registry import make_policy
+
+    policy = make_policy(f"learned:{tiny_fused}#replan_steps={k}")
+    assert policy.replan_steps == k
+    asked, plans = [], []
+    with np.load(tiny_demos[0] / "episode_00000.npz") as z:
+        t = len(z["state"])
+        policy.reset("can_frontal", "x")
+        for step in range(20):
+            wants = policy.needs_images
+            if wants:
+                asked.append(step)
+            policy.act(_obs(z, min(step, t - 1), wants))
+            plans.append(dict(policy._poses["pick"]))
+    assert asked == list(range(0, 20, k)) and policy.looks == len(asked)
+    with np.load(tiny_demos[0] / "episode_00000.npz") as z:
+        policy.reset("can_frontal", "x")
+        policy.act(_obs(z, 0, True))
+        if k > 1:  # a step between looks needs no image ...
+            policy.act(_obs(z, 0, False))
+        with pytest.raises(Exception, match="base camera image at each look"):
+            for _ in range(k):  # ... but a look without one is refused
+                policy.act(_obs(z, 0, False))
+
+
+def test_learned_uri_options_are_checked(tiny_fused):
+    from evo0_eval.errors import UserError
+    from evo0_eval.policies.registry import make_policy
+
+    with pytest.raises(UserError, match="no option 'horizon'"):
+        make_policy(f"learned:{tiny_fused}#horizon=3")
+    with pytest.raises(UserError, match="replan_steps must be a whole number >= 1"):
+        make_policy(f"learned:{tiny_fused}#replan_steps=0")
+
+
+def test_a_learned_sweep_binds_replan_steps_in_the_fragment():
+    from evo0_eval.protocol.sweeps import Sweep, variant_uri
+
+    s = Sweep(policy="evo0", parameter="replan_steps", values=[15])
+    assert variant_uri("learned:vision-fused", s, 15) == "learned:vision-fused#replan_steps=15"
 
 
 def test_labels_name_every_binding():
