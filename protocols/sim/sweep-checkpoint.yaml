@@ -1,14 +1,19 @@
-# The paper's checkpoint sweep (hyperparameter figure: 15k/20k/23k/25k training steps) as a
-# protocol axis. No learned checkpoints are on main yet, so each "checkpoint" is a scripted
-# TEST DOUBLE whose along-the-ray depth error shrinks with the label (a stand-in for training
-# progress, not a measurement of one); reports label them. With real checkpoints, list their
-# URIs instead (e.g. torch:ckpt/evo0-15k.safetensors; the file stem then labels the variant).
+# The paper's checkpoint sweep (hyperparameter figure: 15k/20k/23k/25k of 25k training steps)
+# as a protocol axis, played by SMALL SIM-TRAINED MODELS — labelled stand-ins, not pi0 or
+# Evo-0 (see robustness-learned.yaml). The swept checkpoints are snapshots of ONE training
+# run of `learned:vision-fused` (1500 optimiser steps) at the paper's proportions, 60/80/92/100 %
+# (900/1200/1380/1500 steps; `evo0-eval sim train ... --save-at 900,1200,1380`, each sidecar
+# says how); `learned:vision-2d` (RGB only) plays pi0. All re-perceive every 20 control steps
+# (the learned policies' default replan_steps). Only the can task: the models were trained
+# on oracle demos of its base condition (evo0_eval/data/checkpoints/*.json).
 schema_version: 1
 name: evo0-sweep-checkpoint-sim
-version: "1"
+version: "2"
 description: >-
-  Checkpoint sweep of evo0 (15k..25k stand-ins) against the pi0 double on the frontal-view
-  can task and the peg-in-hole task; all pairwise comparisons and a ranking.
+  Checkpoint sweep (900..1500 of 1500 training steps) of the small sim-trained fused model
+  (learned:vision-fused, evo0's stand-in) against the sim-trained RGB-only model
+  (learned:vision-2d, pi0's stand-in) on the frontal-view can task; all pairwise
+  comparisons and a ranking.
 seed: 20250708
 policies:
   baseline: pi0
@@ -16,11 +21,11 @@ policies:
 sweeps:
   - policy: evo0
     checkpoint:
-      - "scripted:noisy?lateral_mm=1&depth_mm=12&seed=1"
-      - "scripted:noisy?lateral_mm=1&depth_mm=6&seed=1"
-      - "scripted:noisy?lateral_mm=1&depth_mm=3&seed=1"
-      - "scripted:noisy?lateral_mm=1&depth_mm=1.5&seed=1"
-    labels: [15k, 20k, 23k, 25k]
+      - "learned:vision-fused@900"
+      - "learned:vision-fused@1200"
+      - "learned:vision-fused@1380"
+      - "learned:vision-fused"
+    labels: ["900", "1200", "1380", "1500"]
 analysis: {comparisons: all-pairs}
 blinding: true
 failure_tags: [no_grasp, dropped, collision, misaligned, wrong_object, timeout]
@@ -28,14 +33,10 @@ tasks:
   - id: can_frontal
     title: Can pick-and-place (frontal view)
     instruction: put the can on the shelf
-    trials: 20
+    trials: 30
     sim: {scene: can_frontal}
-  - id: peg_in_hole
-    title: Peg in hole
-    instruction: insert the peg into the hole
-    trials: 20
-    sim: {scene: peg_in_hole, clearance_mm: 2, depth_mm: 20}
 sim:
   embodiment: gripper
+  image_size: [96, 96]
   policies:
-    pi0: "scripted:noisy?lateral_mm=1&depth_mm=10&seed=1"
+    pi0: "learned:vision-2d"

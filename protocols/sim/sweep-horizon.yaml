@@ -1,14 +1,19 @@
 # The paper's executed-horizon sweep (hyperparameter figure: 15/17/20/22/25 steps executed per
-# action chunk) as a protocol axis. No learned policy is on main yet, so the swept policy is a
-# scripted TEST DOUBLE (`scripted:noisy`, which executes `replan_steps` steps open-loop, reading
-# the state once per chunk); reports label it. Rebind with --policy evo0=ws://HOST:PORT: each
-# variant then gets `#replan_steps=N` in its URI fragment.
+# action chunk) as a protocol axis, played by SMALL SIM-TRAINED MODELS — labelled stand-ins,
+# not pi0 or Evo-0 (see robustness-learned.yaml): `learned:vision-2d` (RGB only) in pi0's
+# slot, `learned:vision-fused` (RGB + depth through the Evo-0 fuser) swept in evo0's. Each
+# variant re-perceives every `replan_steps` control steps (bound as the URI fragment,
+# `learned:vision-fused#replan_steps=15`) and servos toward its latest predicted poses in
+# between; pi0 keeps the default of 20. Only the can task: both models were trained on
+# oracle demos of its base condition (evo0_eval/data/checkpoints/*.json).
 schema_version: 1
 name: evo0-sweep-horizon-sim
-version: "1"
+version: "2"
 description: >-
-  Executed-horizon sweep of evo0 (replan_steps 15..25) against the pi0 double, on the
-  frontal-view can task and the peg-in-hole task; all pairwise comparisons and a ranking.
+  Executed-horizon sweep (replan_steps 15..25) of the small sim-trained fused model
+  (learned:vision-fused, evo0's stand-in) against the sim-trained RGB-only model
+  (learned:vision-2d, pi0's stand-in) on the frontal-view can task; all pairwise
+  comparisons and a ranking.
 seed: 20250707
 policies:
   baseline: pi0
@@ -24,15 +29,11 @@ tasks:
   - id: can_frontal
     title: Can pick-and-place (frontal view)
     instruction: put the can on the shelf
-    trials: 20
+    trials: 30
     sim: {scene: can_frontal}
-  - id: peg_in_hole
-    title: Peg in hole
-    instruction: insert the peg into the hole
-    trials: 20
-    sim: {scene: peg_in_hole, clearance_mm: 2, depth_mm: 20}
 sim:
   embodiment: gripper
+  image_size: [96, 96]
   policies:
-    pi0: "scripted:noisy?lateral_mm=1&depth_mm=10&seed=1"
-    evo0: "scripted:noisy?lateral_mm=1&depth_mm=1.5&seed=1"
+    pi0: "learned:vision-2d"
+    evo0: "learned:vision-fused"
