@@ -33,7 +33,7 @@ tasks:
   - id: can_frontal
     title: Can pick-and-place (frontal view)
     instruction: put the can on the shelf
-    trials: 30
+    trials: 50
     sim: {scene: can_frontal}
 sim:
   embodiment: gripper
