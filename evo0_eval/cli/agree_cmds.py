@@ -51,7 +51,9 @@ def agree(
                      sim_label=sim_label, real_label=real_label)
     result.notes = notes + result.notes
     if format is AgreeFormat.json:
-        typer.echo(json.dumps(result.to_dict(), indent=2, ensure_ascii=False))
+        from evo0_eval.report.render.escape import json_text
+
+        typer.echo(json_text(json.dumps(result.to_dict(), indent=2, ensure_ascii=False)))
     else:
         typer.echo(render_table(result))
 

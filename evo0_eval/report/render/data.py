@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, TAG_KEYS, Report
-from evo0_eval.report.render.escape import csv_text
+from evo0_eval.report.render.escape import csv_text, json_text
 
 CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max", "max_score",
                 "note", "ref_source", "ref_value", "ref_k", "ref_n", "ref_p_value", "ref_test")
@@ -19,7 +19,8 @@ TAG_COLUMNS = (*TAG_KEYS, "label", "share")
 
 
 def render_json(report: Report) -> str:
-    return json.dumps(report.to_dict(), indent=1, ensure_ascii=False, allow_nan=False) + "\n"
+    return json_text(json.dumps(report.to_dict(), indent=1, ensure_ascii=False,
+                                allow_nan=False)) + "\n"
 
 
 def csv_tables(report: Report) -> dict[str, tuple[tuple[str, ...], list[dict]]]:

@@ -15,6 +15,7 @@ from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.model import Column, Report, TableInfo
+from evo0_eval.report.render.escape import controls
 from evo0_eval.report.render.layout import cell_name
 
 FORMATS = ("png", "svg")
@@ -181,7 +182,28 @@ def posterior_plot(report: Report, info: TableInfo) -> Any | None:
 
 
 def figures(report: Report) -> list[tuple[str, str, Any]]:
-    """(table name, plot name, figure) for every plot the report has data for."""
+    """(table name, plot name, figure) for every plot the report has data for. User text
+    (names, labels, bindings) is plain text in a plot: no mathtext (a `$` in a task title
+    would otherwise be parsed, and an odd one fails the whole report) and no raw controls."""
+    from matplotlib import rc_context
+
+    with rc_context({"text.parse_math": False}):
+        out = _figures(report)
+    for _, _, fig in out:
+        _plain_texts(fig)
+    return out
+
+
+def _plain_texts(fig: Any) -> None:
+    from matplotlib.text import Text
+
+    for text in fig.findobj(Text):
+        shown = controls(text.get_text())
+        if shown != text.get_text():
+            text.set_text(shown)
+
+
+def _figures(report: Report) -> list[tuple[str, str, Any]]:
     out = []
     for info in report.tables:
         if not any(c.n for c in report.cells_of(info.name)):

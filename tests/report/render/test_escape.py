@@ -10,8 +10,10 @@ import re
 
 import pytest
 
-from evo0_eval.report.render.data import write_csv
-from evo0_eval.report.render.escape import controls, csv_text, html_text, latex, md
+import json
+
+from evo0_eval.report.render.data import render_json, write_csv
+from evo0_eval.report.render.escape import controls, csv_text, html_text, json_text, latex, md
 from evo0_eval.report.render.html import render_html
 from evo0_eval.report.render.latex import render_latex
 from evo0_eval.report.render.markdown import render_markdown
@@ -77,3 +79,28 @@ def test_terminal_shows_controls_and_markup_literally():
 def test_latex_with_escape_characters_compiles(tmp_path):
     res = _pdflatex(render_latex(_hostile_report()), tmp_path)
     assert res.returncode == 0, res.stdout[-2000:]
+
+
+def test_json_escapes_c1_and_keeps_the_data():
+    report = _hostile_report()
+    text = render_json(report)
+    assert not RAW.search(text.replace("\n", "").replace("\t", "")), text[:200]
+    assert "\\u009b31m" in text
+    assert HOSTILE in json.loads(text)["notes"]  # parsed back, the exact user text
+    assert json_text('"\u2028é"') == '"\\u2028é"'
+
+
+@pytest.mark.filterwarnings("ignore:constrained_layout not applied")  # a very long label
+def test_plot_text_is_plain_and_shows_controls(tmp_path):
+    """A `$` in a binding would be mathtext (an odd count fails the figure at save time);
+    controls show as `\\xNN` in every title, tick and legend entry."""
+    from matplotlib.text import Text
+
+    from evo0_eval.report.render.plots import figures, save_figures
+
+    report = fixed_report({"evo0": "scripted:$x^" + HOSTILE})
+    figs = figures(report)
+    texts = [t.get_text() for _, _, fig in figs for t in fig.findobj(Text)]
+    assert any("$x^" in t for t in texts)
+    assert not any(RAW.search(t.replace("\n", "").replace("\t", "")) for t in texts)
+    save_figures(figs, tmp_path, formats=("png",))
