@@ -7,9 +7,11 @@ the latest prediction; only vision is open-loop. At a look (`replan`):
 
 - before the gripper closes (phases 0-2: travel, hover, descend) the pick position and
   grasp height are replaced by the new prediction — the closed-loop correction;
-- from the lift on (the object should be in the gripper) the object's predicted position
-  relative to the TCP becomes the carry offset used to place it; without such a look the
-  nominal grasp offset is kept (the scripted double measures it from true poses instead);
+- while the object should be in the gripper (from the lift until the release) the object's
+  predicted position relative to the TCP becomes the carry offset used to place it; without
+  such a look the nominal grasp offset is kept (the scripted double measures it from true
+  poses instead). After the release the object is no longer carried: a look then must not
+  move the retreat (it would chase the placed object's offset upward);
 - the place target is always replaced.
 """
 
@@ -20,6 +22,7 @@ import numpy as np
 from evo0_eval.policies.scripted import LIFT, PickPlaceDouble
 
 CLOSE = 3  # the waypoint index at which the gripper closes
+RELEASE = 7  # ... and at which it opens over the place target
 
 
 class ReplanningController(PickPlaceDouble):
@@ -35,7 +38,7 @@ class ReplanningController(PickPlaceDouble):
         new = self._perceive(priv)
         if self._phase < CLOSE:
             self._plan.update(pick=new["pick"], grasp_z=new["grasp_z"])
-        elif self._phase >= LIFT and self._plan["place"] is not None:
+        elif LIFT <= self._phase < RELEASE and self._plan["place"] is not None:
             self._plan["offset"] = new["pick"] - np.asarray(state, float)[:3]
         if new["place"] is not None:
             self._plan["place"] = new["place"]
