@@ -15,6 +15,11 @@ PINNED = {
     "sim/realworld.yaml": "0b25914aa99f6cc6684aa19c296cbd51637329df287fed847262891108e90260",
     "sim/robustness.yaml": "49787676f109461810e82d772180cad4793d01612328582d3062078c7e106110",
     "sim/smoke.yaml": "a510f63c5a413f53e5b3d2761cc5a19cf02db414998f4dfa4b13e28a78348430",
+    # version "2" of the two sweeps: rebound from scripted test doubles to the learned
+    # stand-ins (one task, 50 trials), so campaigns of version 1 rightly refuse to resume
+    # under them; pinned from here on.
+    "sim/sweep-horizon.yaml": "fc96aee85bf09a2875e640c77215241b8be429ff69951a619265d24c077fc750",
+    "sim/sweep-checkpoint.yaml": "cafa7dc29e03162abf5a6bd5a66986e65a58ae9a42913d06a5fd6939943b45ec",
 }
 
 
