@@ -7,19 +7,21 @@ the latest prediction; only vision is open-loop. At a look (`replan`):
 
 - before the gripper closes (phases 0-2: travel, hover, descend) the pick position and
   grasp height are replaced by the new prediction — the closed-loop correction;
-- while the object should be in the gripper (from the lift until the release) the object's
-  predicted position relative to the TCP becomes the carry offset used to place it; without
-  such a look the nominal grasp offset is kept (the scripted double measures it from true
-  poses instead). After the release the object is no longer carried: a look then must not
-  move the retreat (it would chase the placed object's offset upward);
-- the place target is always replaced.
+- once the object is grasped its offset in the gripper is the nominal one of a centred grasp
+  (grasp height below the object's centre), not re-measured from a look: the base camera
+  sees the can half hidden by the fingers, and on 40 layouts of an unused seed (777) the
+  measured offset placed worse than the nominal one (153/160 vs 157/160 successes over both
+  models at replan_steps 15 and 25);
+- the place target is replaced until the release; after it a look changes nothing (the
+  retreat must not chase the placed object, nor jitter with each look so that the
+  episode's idle stop never comes).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from evo0_eval.policies.scripted import LIFT, PickPlaceDouble
+from evo0_eval.policies.scripted import PickPlaceDouble
 
 CLOSE = 3  # the waypoint index at which the gripper closes
 RELEASE = 7  # ... and at which it opens over the place target
@@ -30,18 +32,18 @@ class ReplanningController(PickPlaceDouble):
 
     is_test_double = False
 
-    def replan(self, priv: dict, state) -> None:
+    def replan(self, priv: dict) -> None:
         """Fold one look's predicted poses (`priv`, the privileged-pose layout) into the plan."""
         if self._plan is None:
             self._plan = self._perceive(priv)
             return
+        if self._phase >= RELEASE:
+            return  # placed: nothing is left to plan, and a moving target defeats idle stop
         new = self._perceive(priv)
         if self._phase < CLOSE:
             self._plan.update(pick=new["pick"], grasp_z=new["grasp_z"])
-        elif LIFT <= self._phase < RELEASE and self._plan["place"] is not None:
-            self._plan["offset"] = new["pick"] - np.asarray(state, float)[:3]
         if new["place"] is not None:
             self._plan["place"] = new["place"]
 
     def _measure_offset(self, state: np.ndarray, priv: dict) -> None:
-        """No true pose to measure from: the offset comes from looks (see `replan`)."""
+        """No true pose to measure from: the nominal grasp offset stands (see the module)."""

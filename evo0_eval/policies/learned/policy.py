@@ -160,7 +160,7 @@ class LearnedPolicy(Policy):
             self._poses = {"episode_seed": 0, "camera": {"pos": [0.0, -1.0, 1.0]},
                            "pick": {"pos": p[:3].tolist(), "grasp_z": float(p[3])},
                            "place": {"pos": p[4:7].tolist()}}
-            self._controller.replan(self._poses, observation.state)
+            self._controller.replan(self._poses)
             self.looks += 1
         self._tick += 1
         self.needs_images = self._tick % self.replan_steps == 0

@@ -235,3 +235,24 @@ def test_labels_name_every_binding():
     labels = policy_labels(("evo0", "pi0", "x"), counts)
     assert labels == {"evo0": "evo0 ← learned:vision-fused (sim-trained, not Evo-0)",
                       "pi0": "pi0 ← ws://h:8000", "x": "x"}
+
+
+def test_the_controller_replans_pick_before_the_grasp_and_nothing_after_the_release():
+    from evo0_eval.policies.learned.controller import CLOSE, RELEASE, ReplanningController
+
+    def priv(pick, place):
+        return {"episode_seed": 0, "camera": {"pos": [0.0, -1.0, 1.0]},
+                "pick": {"pos": pick, "grasp_z": pick[2] + 0.01}, "place": {"pos": place}}
+
+    c = ReplanningController("learned:x")
+    c.replan(priv([0.0, 0.0, 0.06], [0.0, 0.1, 0.06]))
+    c.replan(priv([0.01, 0.0, 0.06], [0.0, 0.11, 0.06]))  # phase 0: pick and place move
+    assert np.allclose(c._plan["pick"], [0.01, 0.0, 0.06])
+    assert np.allclose(c._plan["place"], [0.0, 0.11, 0.06])
+    c._phase = CLOSE + 1  # carrying: the pick stays, the place target is refreshed
+    c.replan(priv([0.05, 0.05, 0.15], [0.0, 0.12, 0.06]))
+    assert np.allclose(c._plan["pick"], [0.01, 0.0, 0.06]) and "offset" not in c._plan
+    assert np.allclose(c._plan["place"], [0.0, 0.12, 0.06])
+    c._phase = RELEASE + 1  # released: a look changes nothing
+    c.replan(priv([0.0, 0.12, 0.06], [0.0, 0.13, 0.06]))
+    assert np.allclose(c._plan["place"], [0.0, 0.12, 0.06])
