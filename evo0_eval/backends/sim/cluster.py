@@ -13,13 +13,20 @@ from __future__ import annotations
 
 import hashlib
 import os
+import signal
+import threading
 import time
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from evo0_eval.errors import UserError
 
 CONNECT_TIMEOUT_S = 20
+NO_WORKERS_TIMEOUT_S = float(os.environ.get("EVO0_EVAL_NO_WORKERS_TIMEOUT_S", 120))
+"""How long trials may wait on a cluster with no worker attached before the run stops
+(their trials stay pending, so a rerun resumes them)."""
+POLL_S = 2.0
 _WORKERS: dict[str, object] = {}  # job digest -> SimWorker, per worker process
 
 
@@ -69,6 +76,22 @@ def run_trial(job, digest: str, spec):
     return worker.run(spec), get_worker().address
 
 
+@contextmanager
+def _workers_ignore_ctrl_c():
+    """A terminal's Ctrl-C goes to the whole process group: the local worker processes would
+    die with it and leave their trials' futures waiting forever. Processes spawned while
+    SIGINT is ignored inherit that (Python keeps an inherited SIG_IGN), so only this process
+    hears the key and stops after the trials in flight, as `--workers N` does."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 class Cluster:
     """A client on `spec`'s cluster (started here for `local`), closed on exit."""
 
@@ -82,8 +105,9 @@ class Cluster:
             raise UserError("--cluster needs Dask: pip install 'evo0-eval[dask]'",
                             location="--cluster") from None
         if self.spec.address is None:
-            self._local = LocalCluster(n_workers=self.spec.n, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+            with _workers_ignore_ctrl_c():
+                self._local = LocalCluster(n_workers=self.spec.n, threads_per_worker=1,
+                                           processes=True, dashboard_address=None)
             self.client = Client(self._local)
             return self
         try:
@@ -110,7 +134,6 @@ def clustered(specs, job, spec: ClusterSpec, stop, per_worker: dict[str, int]):
     invalid trials are stored). About two trials per worker thread are outstanding, so a stop
     request waits for little. One future per trial: a retried task still yields once.
     `per_worker` counts the trials each worker address finished (the summary's throughput)."""
-    from distributed import wait
 
     digest = job_digest(job)
     with Cluster(spec) as cluster:
@@ -128,15 +151,36 @@ def clustered(specs, job, spec: ClusterSpec, stop, per_worker: dict[str, int]):
                 order.append(trial.trial_id)
             if not inflight:
                 return
-            done = wait([f for f, _ in inflight.values()], timeout=None,
-                        return_when="FIRST_COMPLETED").done
-            for fut in done:
+            for fut in _first_done(cluster, [f for f, _ in inflight.values()], spec):
                 _, trial = inflight.pop(fut.key)
                 result, address = _result(fut, trial)
                 per_worker[address] = per_worker.get(address, 0) + 1
                 ready[result.trial_id] = result
             while order and order[0] in ready:
                 yield ready.pop(order.popleft())
+
+
+def _first_done(cluster: Cluster, futures: list, spec: ClusterSpec):
+    """The futures done next; a cluster that keeps no worker for NO_WORKERS_TIMEOUT_S stops
+    the run with one line instead of waiting forever."""
+    from distributed import wait
+
+    since = None
+    while True:
+        try:
+            return wait(futures, timeout=POLL_S, return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            pass
+        if cluster.client.scheduler_info().get("workers"):
+            since = None
+            continue
+        since = since or time.monotonic()
+        if time.monotonic() - since >= NO_WORKERS_TIMEOUT_S:
+            where = spec.address or "the local cluster"
+            raise UserError(f"no Dask worker attached to {where} for "
+                            f"{NO_WORKERS_TIMEOUT_S:.0f} s; {len(futures)} trials in flight "
+                            "stay pending: start workers and run again to resume",
+                            location="--cluster")
 
 
 def _result(fut, trial):

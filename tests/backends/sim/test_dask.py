@@ -164,3 +164,64 @@ def test_cli_cluster_run_and_a_bad_cluster_before_any_write(tmp_path):
     assert res.returncode == 0, res.stderr
     assert "4 scored, 0 invalid, 0 pending" in res.stdout and "per worker: tcp://" in res.stdout
     assert sqlite3.connect(db).execute("select count(*) from outcomes").fetchone()[0] == 4
+
+
+def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path):
+    """A terminal sends Ctrl-C to every process of the group, the local workers included:
+    they must not die with it (the run hung on their lost futures), the run stops after the
+    trials in flight with exit 130, and the rerun ends exactly as an unbroken campaign."""
+    from tests.conftest import cli
+
+    path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
+    cmd = [sys.executable, "-m", "evo0_eval", "run", str(path), "--backend", "sim",
+           "--db", str(tmp_path / "cut.db"), "--cluster", "local:2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"}, start_new_session=True)
+    try:
+        seen = []
+        for line in proc.stdout:
+            seen.append(line)
+            if line.startswith("[1/"):
+                os.killpg(proc.pid, signal.SIGINT)
+                break
+        seen.extend(proc.stdout)
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    out = "".join(seen)
+    assert code == 130 and "interrupted; run again" in out, out
+    resumed = cli("run", str(path), "--backend", "sim", "--db", str(tmp_path / "cut.db"),
+                  timeout=300)
+    assert resumed.returncode == 0 and "Resuming campaign 1" in resumed.stdout, resumed.stderr
+    whole = cli("run", str(path), "--backend", "sim", "--db", str(tmp_path / "whole.db"),
+                timeout=300)
+    assert whole.returncode == 0, whole.stderr
+    from evo0_eval.store.db import open_store
+
+    assert (trial_records(open_store(str(tmp_path / "cut.db")), 1)
+            == trial_records(open_store(str(tmp_path / "whole.db")), 1))
+
+
+def test_a_cluster_without_workers_stops_with_one_line(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    from evo0_eval.backends.sim import cluster
+
+    monkeypatch.setattr(cluster, "NO_WORKERS_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(cluster, "POLL_S", 0.2)
+    path = write_protocol(tmp_path, ("centering",), trials=1)
+    with LocalCluster(n_workers=0, processes=False, protocol="tcp://",
+                      host="127.0.0.1", dashboard_address=None) as empty:
+        with pytest.raises(UserError, match="no Dask worker attached") as info:
+            run(tmp_path, path, "x.db", cluster=empty.scheduler_address)
+    assert "stay pending" in str(info.value)
+    store = open_store_of(tmp_path / "x.db")
+    assert {r["status"] for r in trial_records(store, 1)} == {"pending"}
+
+
+def open_store_of(path):
+    from evo0_eval.store.db import open_store
+
+    return open_store(str(path))
