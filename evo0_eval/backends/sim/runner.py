@@ -68,11 +68,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     from evo0_eval.backends.sim.gl import ensure_gl_backend
     from evo0_eval.store import repo
 
-    if workers < 1:
-        raise UserError("--workers must be at least 1", location="--workers")
-    if max_consecutive_invalid < 1:
-        raise UserError("--max-consecutive-invalid must be at least 1",
-                        location="--max-consecutive-invalid")
+    _check_counts(workers, max_consecutive_invalid)
     method = _start_method(start_method)
     where = cluster_spec(cluster, workers)
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
@@ -97,31 +93,15 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
 
         watch = Watcher(store, campaign_id, pinned, OPERATOR, lease, report.say)
         todo = watch.wanted(specs)  # lazily drops trials a stopping decision skipped
-        if where is not None:
-            from evo0_eval.backends.sim.cluster import clustered
-
-            _close_all(live)  # each Dask worker builds its own, once per process
-            results = clustered(todo, job, where, stop, summary.per_worker)
-        elif workers == 1 or len(specs) <= 1:
+        if where is None and (workers == 1 or len(specs) <= 1):
             results = _serial(todo, SimWorker.from_job(job, protocol=pinned, sim=sim,
                                                        policies=live), stop)
         else:
-            _close_all(live)  # a pool builds its own, once per process
-            results = _pooled(todo, job, min(workers, len(specs)), stop, method)
-        by_id, stored = {t.trial_id: t for t in specs}, set()
-        streak = _InvalidStreak(max_consecutive_invalid)
-        for result in results:
-            if result.trial_id in stored:  # a retried task answers once; guard anyway
-                continue
-            stored.add(result.trial_id)
-            _store(store, result, summary, lease)
-            report.trial(result, by_id)
-            watch.stored(by_id[result.trial_id])
-            if streak.add(result):
-                summary.stopped_reason = streak.message()
-                break
-        if hasattr(results, "close"):
-            results.close()  # a pool waits for its in-flight trials and drops them (pending)
+            _close_all(live)  # a pool or each Dask worker builds its own, once per process
+            results = _parallel(todo, job, where, min(workers, len(specs)), stop, method,
+                                summary)
+        _store_all(results, store, specs, summary, lease, report, watch,
+                   max_consecutive_invalid)
         summary.interrupted = stop.requested
         summary.stopping, summary.overshoot = watch.lines, watch.overshoot
     summary.wall_s = round(time.perf_counter() - t0, 2)
@@ -132,6 +112,44 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     if summary.stopped_reason:
         raise UserError(summary.stopped_reason, location=f"campaign {campaign_id}")
     return summary
+
+
+def _parallel(todo, job: SimJob, where, workers: int, stop, method: str, summary: SimSummary):
+    if where is not None:
+        from evo0_eval.backends.sim.cluster import clustered
+
+        return clustered(todo, job, where, stop, summary.per_worker)
+    return _pooled(todo, job, workers, stop, method)
+
+
+def _check_counts(workers: int, max_consecutive_invalid: int) -> None:
+    if workers < 1:
+        raise UserError("--workers must be at least 1", location="--workers")
+    if max_consecutive_invalid < 1:
+        raise UserError("--max-consecutive-invalid must be at least 1",
+                        location="--max-consecutive-invalid")
+
+
+def _store_all(results, store, specs: list[TrialSpec], summary: SimSummary, lease, report,
+               watch, max_consecutive_invalid: int) -> None:
+    """Store each result once, in the order it comes; a streak of like invalid trials ends
+    the run (`summary.stopped_reason`), and closing the generator drops what is in flight."""
+    by_id, stored = {t.trial_id: t for t in specs}, set()
+    streak = _InvalidStreak(max_consecutive_invalid)
+    try:
+        for result in results:
+            if result.trial_id in stored:  # a retried task answers once; guard anyway
+                continue
+            stored.add(result.trial_id)
+            _store(store, result, summary, lease)
+            report.trial(result, by_id)
+            watch.stored(by_id[result.trial_id])
+            if streak.add(result):
+                summary.stopped_reason = streak.message()
+                break
+    finally:
+        if hasattr(results, "close"):
+            results.close()  # a pool waits for its in-flight trials and drops them (pending)
 
 
 class _InvalidStreak:
