@@ -5,14 +5,18 @@
 # (900/1200/1380/1500 steps; `evo0-eval sim train ... --save-at 900,1200,1380`, each sidecar
 # says how); `learned:vision-2d` (RGB only) plays pi0. All re-perceive every 20 control steps
 # (the learned policies' default replan_steps). Only the can task: the models were trained
-# on oracle demos of its base condition (evo0_eval/data/checkpoints/*.json).
+# on oracle demos of its base condition (evo0_eval/data/checkpoints/*.json). Two cells: the
+# base condition (where both models are near 100 %, so a sweep there can only read flat) and
+# the robustness twin's 20 mm target shift as a cell with headroom, added after the base-only
+# sweeps read 100 % at every value; the level was picked from a robustness-learned.yaml run
+# (about 70 % for both models there), not from any sweep result.
 schema_version: 1
 name: evo0-sweep-checkpoint-sim
 version: "2"
 description: >-
   Checkpoint sweep (900..1500 of 1500 training steps) of the small sim-trained fused model
   (learned:vision-fused, evo0's stand-in) against the sim-trained RGB-only model
-  (learned:vision-2d, pi0's stand-in) on the frontal-view can task; all pairwise
+  (learned:vision-2d, pi0's stand-in) on the frontal-view can task (base and a 20 mm target shift); all pairwise
   comparisons and a ranking.
 seed: 20250708
 policies:
@@ -34,7 +38,17 @@ tasks:
     title: Can pick-and-place (frontal view)
     instruction: put the can on the shelf
     trials: 50
+    score: {kind: binary}
     sim: {scene: can_frontal}
+conditions:
+  - id: base
+    title: Base
+    sim: {disturbance: none}
+  - id: position
+    title: Target position variation (headroom cell)
+    sim: {disturbance: target_shift}
+    levels:
+      - {id: back_20mm, title: 20 mm backward, magnitude: 20, unit: mm}
 sim:
   embodiment: gripper
   image_size: [96, 96]

@@ -16,10 +16,10 @@ PINNED = {
     "sim/robustness.yaml": "49787676f109461810e82d772180cad4793d01612328582d3062078c7e106110",
     "sim/smoke.yaml": "a510f63c5a413f53e5b3d2761cc5a19cf02db414998f4dfa4b13e28a78348430",
     # version "2" of the two sweeps: rebound from scripted test doubles to the learned
-    # stand-ins (one task, 50 trials), so campaigns of version 1 rightly refuse to resume
-    # under them; pinned from here on.
-    "sim/sweep-horizon.yaml": "fc96aee85bf09a2875e640c77215241b8be429ff69951a619265d24c077fc750",
-    "sim/sweep-checkpoint.yaml": "cafa7dc29e03162abf5a6bd5a66986e65a58ae9a42913d06a5fd6939943b45ec",
+    # stand-ins (the can task, base + a 20 mm target shift, 50 trials), so campaigns of
+    # version 1 rightly refuse to resume under them; pinned from here on.
+    "sim/sweep-horizon.yaml": "bbaa8409a754b48bd2dcc29d6d63efc343d30aa9b6a61fc1886cdccf443f8be8",
+    "sim/sweep-checkpoint.yaml": "d5a64034c372f6b2100a67d802a51d4fad5c2fc445ef3335619933b572bce21e",
 }
 
 

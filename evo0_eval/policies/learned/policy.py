@@ -29,7 +29,6 @@ from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Observation, Policy, PolicyError
 
 CHECKPOINTS = Path(__file__).resolve().parents[2] / "data" / "checkpoints"
-BUILTIN = ("vision-2d", "vision-fused")
 DEFAULT_REPLAN_STEPS = 20  # the middle of the paper's executed-horizon sweep (15..25)
 OPTIONS = ("replan_steps",)
 
