@@ -72,3 +72,16 @@ def test_learned_sweeps_bind_their_variants_and_run_end_to_end(tmp_path):
         probed.close()
     assert steps == {"pi0": 1500, "evo0[checkpoint=900]": 900, "evo0[checkpoint=1200]": 1200,
                      "evo0[checkpoint=1380]": 1380, "evo0[checkpoint=1500]": 1500}
+
+
+def test_binding_the_swept_policy_on_the_command_line_binds_every_variant():
+    """`--policy evo0=URI` on a sweep of evo0 rebinds all its variants (README promise)."""
+    from evo0_eval.backends.sim.bindings import resolve_bindings
+    from evo0_eval.cli.run_cmds import _parse_bindings
+    from evo0_eval.protocol.loader import load_protocol
+    from tests.conftest import PROTOCOLS
+
+    p = load_protocol(PROTOCOLS / "sim" / "sweep-horizon.yaml").protocol
+    binds = resolve_bindings(p, _parse_bindings(["evo0=learned:vision-2d"], p))
+    assert binds["evo0[replan_steps=22]"] == "learned:vision-2d#replan_steps=22"
+    assert binds["pi0"] == "learned:vision-2d"
