@@ -175,9 +175,16 @@ def _save(model, out: Path, config: TrainConfig) -> None:
     from safetensors.torch import save_file
 
     tensors = {k: v.detach().contiguous() for k, v in model.state_dict().items()}
-    meta = {"kind": config.kind, "channels": str(config.channels), "d": str(config.d),
-            "fovy_deg": repr(model.fovy_deg), "label": LABEL}
-    save_file(tensors, str(out), metadata=meta)
+    save_file(tensors, str(out), metadata=file_metadata(config.kind, config.channels, config.d,
+                                                        model.fovy_deg))
+
+
+def file_metadata(kind: str, channels: int, d: int, fovy_deg: float) -> dict[str, str]:
+    """One metadata key holding sorted JSON: safetensors writes several keys in hash-map
+    order, which changes the file's bytes (and sha256) from run to run for equal weights."""
+    return {"evo0_eval": json.dumps({"kind": kind, "channels": channels, "d": d,
+                                     "fovy_deg": float(fovy_deg), "label": LABEL},
+                                    sort_keys=True)}
 
 
 def parse_steps(text: str | None) -> tuple[int, ...]:

@@ -256,3 +256,14 @@ def test_the_controller_replans_pick_before_the_grasp_and_nothing_after_the_rele
     c._phase = RELEASE + 1  # released: a look changes nothing
     c.replan(priv([0.0, 0.12, 0.06], [0.0, 0.13, 0.06]))
     assert np.allclose(c._plan["place"], [0.0, 0.12, 0.06])
+
+
+def test_retraining_with_the_same_command_gives_the_same_sha256(tiny_demos, tmp_path):
+    """Equal weights must give equal files (safetensors would write several metadata keys
+    in hash-map order), so a sidecar's sha256 is reproducible from its `trained_with`."""
+    from evo0_eval.policies.learned.train import TrainConfig, train
+
+    config = TrainConfig(steps=3, channels=8, d=8)
+    a = train(tiny_demos[0], tmp_path / "a" / "m.safetensors", config)
+    b = train(tiny_demos[0], tmp_path / "b" / "m.safetensors", config)
+    assert a["sha256"] == b["sha256"]
