@@ -85,8 +85,10 @@ def write_trials(path: Path, per_cell: int) -> int:
 
 
 def timed(cmd: list[str]) -> float:
+    """Wall time of a CLI child, run in a temp folder so that PYTHONPATH, not the current
+    folder (`python -m` puts it first), says which checkout it runs."""
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=tempfile.gettempdir())
     return time.perf_counter() - t
 
 
@@ -126,7 +128,7 @@ def counts_seconds(db: str) -> float:
 def peak_rss_mb(cmd: list[str]) -> float:
     """Peak resident memory of `cmd` alone: a fresh wrapper process waits for it only."""
     out = subprocess.run([sys.executable, "-c", RSS, *cmd], check=True, capture_output=True,
-                         text=True).stdout
+                         text=True, cwd=tempfile.gettempdir()).stdout
     return int(out.split()[-1]) / 1024  # Linux reports KiB
 
 

@@ -101,7 +101,8 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
                   ("outcome_stages", STAGE_COLUMNS, _stage_rows(trials, outcome_id,
                                                                 stage_names)))
         dbapi = session.connection().connection.driver_connection
-        (_pg_insert if dialect == "postgresql" else _sqlite_insert)(dbapi, tables)
+        with _as_sqlalchemy_errors(session):
+            (_pg_insert if dialect == "postgresql" else _sqlite_insert)(dbapi, tables)
         _advance_sequences(session)
         session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",
                             operator=operator, at=now,
@@ -111,6 +112,19 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
                                                               for t in trials)}))
         session.commit()
     return camp
+
+
+@contextmanager
+def _as_sqlalchemy_errors(session: Session) -> Iterator[None]:
+    """The driver's own errors (a full disk, a value the server refuses) as SQLAlchemy
+    raises them, so that the store turns them into one line as for any other write."""
+    from sqlalchemy.exc import DBAPIError
+
+    base = session.get_bind().dialect.loaded_dbapi.Error
+    try:
+        yield
+    except base as exc:
+        raise DBAPIError.instance(None, None, exc, base) from None
 
 
 @contextmanager

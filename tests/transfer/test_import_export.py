@@ -158,6 +158,29 @@ def test_failed_insert_leaves_no_trace(tmp_path, monkeypatch):
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
 
 
+def test_a_driver_error_during_the_bulk_write_is_one_line(tmp_path, monkeypatch):
+    """The rows go in through the driver itself: its errors (here a full disk) still leave
+    the store as one-line UserErrors, and nothing is written."""
+    import sqlite3
+
+    from evo0_eval.errors import UserError
+
+    f = write(tmp_path / "ok.csv", "task,policy,success\npeg_in_hole,pi0,y\n")
+    loaded = load_protocol(PROTOCOLS / "realworld.yaml")
+    trials = validate_file(f, loaded.protocol)
+    store = open_store(str(tmp_path / "x.db"))
+
+    def full(*_a):
+        raise sqlite3.OperationalError("database or disk is full")
+
+    monkeypatch.setattr(bulk, "_sqlite_insert", full)
+    with pytest.raises(UserError) as exc, store.session() as s:
+        bulk.insert_campaign(s, loaded, trials, source=str(f))
+    assert "full" in str(exc.value) and "\n" not in str(exc.value)
+    with store.session() as s:
+        assert s.scalar(select(func.count()).select_from(m.Campaign)) == 0
+
+
 def test_jsonl_and_staged_rows_are_validated(tmp_path):
     rows = [{"task": "can_frontal", "condition": "distractor", "policy": "pi0",
              "stages": {"picked_correct": False, "placed": True}},
