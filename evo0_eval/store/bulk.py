@@ -104,6 +104,7 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
         with _as_sqlalchemy_errors(session):
             (_pg_insert if dialect == "postgresql" else _sqlite_insert)(dbapi, tables)
         _advance_sequences(session)
+        _analyze(session)
         session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",
                             operator=operator, at=now,
                             payload={"source": source, "trials": len(trials),
@@ -222,6 +223,14 @@ def _advance_sequences(session: Session) -> None:
         session.execute(text(
             f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
             f"(SELECT COALESCE(MAX(id), 0) + 1 FROM {table}), false)"))
+
+
+def _analyze(session: Session) -> None:
+    """PostgreSQL: fresh planner statistics for the tables just filled. Until autovacuum
+    gets to them the planner guesses a few rows and sorts the whole campaign for the
+    report's GROUP BY (measured at 200k trials: 0.42 s, 0.13 s after ANALYZE)."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text("ANALYZE trials, outcomes, outcome_stages"))
 
 
 def _trial_rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int,
