@@ -155,9 +155,11 @@ def stages_query(campaign_ids: list[int]):
             .select_from(s).join(o, o.id == s.outcome_id)
             .join(t, and_(t.id == o.trial_id, t.outcome_id == o.id))
             # `+ 0` and `|| ''` keep SQLite from driving the join from the trials index
-            # (every trial) instead of from outcome_stages (only staged outcomes)
+            # (every trial) instead of from outcome_stages (only staged outcomes), and so does
+            # grouping by the stage first: grouped by the cell first, the index's order looked
+            # worth a scan of every trial (200k trials: 0.25 s, 0.06 s this way)
             .where((t.campaign_id + 0).in_(campaign_ids), t.status.concat("") == m.DONE)
-            .group_by(*keys))
+            .group_by(s.position, s.stage, *keys[:5]))
 
 
 def pairs_query(campaign_id: int, baseline: str, policy: str):
