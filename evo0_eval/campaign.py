@@ -14,6 +14,7 @@ heartbeat thread, and hands it to the backend, which passes it to every write.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from datetime import timedelta
 from typing import TYPE_CHECKING, Any, Protocol
 
 from evo0_eval.protocol.loader import LoadedProtocol
@@ -43,7 +44,8 @@ class Campaign:
 @dataclass
 class RunResult:
     """How a run ended: 'finished' (nothing pending), 'quit', 'ended' (input ended),
-    'interrupted' (Ctrl-C), or 'stopped' (sim: stopped early); counts are this run's."""
+    'interrupted' (Ctrl-C), 'stopped' (sim: stopped early) or 'drained' (a station: no
+    free cell left for it, others still pending); counts are this run's."""
 
     campaign_id: int
     status: str
@@ -84,12 +86,19 @@ def open_campaign(store: Store, loaded: LoadedProtocol, *, seed: int | None = No
     return Campaign(row.id, row, protocol, created, pending)
 
 
-def run_campaign(store: Store, campaign: Campaign, backend: Backend) -> RunResult:
+def run_campaign(store: Store, campaign: Campaign, backend: Backend, *,
+                 station: str | None = None, tasks: tuple[str, ...] = (),
+                 claim_length: timedelta | None = None) -> RunResult:
     """Take the lease (a UserError names the holder if another run has it), keep it alive
-    while `backend` runs, and release it however the run ends."""
-    from evo0_eval.store import locks
+    while `backend` runs, and release it however the run ends. With `station`, the lease
+    is that station's claim on one cell at a time (store/claims.py; only cells of `tasks`
+    when given), and stations run the campaign together."""
+    from evo0_eval.store import claims, locks
 
     with store.session() as s:
-        lease = locks.acquire(s, campaign.id, holder=backend.operator)
+        if station is None:
+            lease = locks.acquire(s, campaign.id, holder=backend.operator)
+        else:
+            lease = claims.join(s, campaign.id, station, tasks, claim_length)
     with lease:
         return backend.run(store, campaign, lease)

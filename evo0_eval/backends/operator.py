@@ -100,6 +100,7 @@ class OperatorSession:
         self.term = term
         self.operator = operator
         self.lease = lease
+        self.station = lease if getattr(lease, "station", None) else None  # claims.StationLease
         self.protocol: Protocol = protocol or repo.campaign_protocol(campaign)
         self.executor = executor or self.protocol.executor
         self.sleep = sleep
@@ -112,17 +113,49 @@ class OperatorSession:
         self._stopping(None)  # a decision a crash left unwritten is written before trial 1
         self._say_last_saved()
         while True:
-            trial = repo.next_pending(self.s, self.campaign.id)
+            trial = self._next_trial()
             if trial is None:
-                self._save("the campaign's finish", lambda: repo.mark_finished(
-                    self.s, self.campaign, self.operator, lease=self.lease))
-                self.term.say(f"Campaign {self.campaign.id} is complete.", style="bold green")
-                return "finished"
+                return self._end()
             try:
                 self._trial(trial)
             except _Command as cmd:
                 if self._command(trial, cmd.verdict) == "quit":
                     return "quit"
+
+    def _next_trial(self) -> m.Trial | None:
+        """The next pending trial; a station's comes from the cell it holds or claims next
+        (store/claims.py), announced with one line when it claims a new cell."""
+        if self.station is None:
+            return repo.next_pending(self.s, self.campaign.id)
+        held = self.station.claim
+        trial = self._save("the next cell's claim", lambda: self.station.next_trial(self.s))
+        if trial is not None and self.station.claim is not held:
+            self.term.say(f"Station {self.station.station}: cell {self.station.cell}",
+                          style="bold")
+        return trial
+
+    def _end(self) -> str:
+        """Nothing left to this session: the campaign is complete, or (a station) every
+        cell it may run is scored or held by another station."""
+        from evo0_eval.store import claims
+
+        if self.station is None:
+            self._save("the campaign's finish", lambda: repo.mark_finished(
+                self.s, self.campaign, self.operator, lease=self.lease))
+        else:
+            self._save("the campaign's finish", lambda: claims.finish(
+                self.s, self.campaign, self.operator))
+            left = repo.count_status(self.s, self.campaign.id, m.PENDING)
+            if left:
+                self.term.say(f"Station {self.station.station}: no free cell left for it; "
+                              f"{left} trial(s) pending at other stations.", style="bold")
+                return "drained"
+        self.term.say(f"Campaign {self.campaign.id} is complete.", style="bold green")
+        return "finished"
+
+    def _own(self) -> dict:
+        """A station's undo scope (its own scores in its cell); nothing without a station."""
+        return self.station.cell_filter() if self.station is not None else {}
 
     def _stopping(self, touched) -> None:
         """Evaluate the protocol's stopping rule after a stored outcome (evo0_eval.stopping):
@@ -198,7 +231,8 @@ class OperatorSession:
         return None
 
     def _say_last_saved(self) -> None:
-        last = repo.last_scored(self.s, self.campaign.id)
+        last = repo.last_scored(self.s, self.campaign.id,
+                                station=self.station.station if self.station else None)
         if last is not None and last.outcome is not None:
             cell = self.protocol.cell(CellKey.of(last))
             self.term.say(f"last saved: trial {last.id}, "
@@ -234,10 +268,10 @@ class OperatorSession:
 
     def _undo(self) -> None:
         """Reopen the last saved trial; its answers are offered again (Enter keeps each)."""
-        last = repo.last_scored(self.s, self.campaign.id)
+        last = repo.last_scored(self.s, self.campaign.id, **self._own())
         before = stored_outcome(last.outcome) if last is not None and last.outcome else None
         undone = self._save("the undo", lambda: repo.undo_last(
-            self.s, self.campaign.id, self.operator, lease=self.lease))
+            self.s, self.campaign.id, self.operator, lease=self.lease, **self._own()))
         if undone is None:
             self.term.error("nothing to undo yet")
             return
@@ -338,7 +372,7 @@ class OperatorBackend:
                 status, closing = "interrupted", INTERRUPTED
             s.rollback()
             remaining = repo.count_status(s, campaign.id, m.PENDING)
-            if status != "finished":
+            if status not in ("finished", "drained"):
                 term.say(stop_summary(sess, remaining, campaign.row.protocol_path, store.label))
             if closing:
                 term.say(closing)
@@ -350,6 +384,8 @@ def stop_summary(sess: OperatorSession, remaining: int, protocol_path: str, db_l
     import shlex
 
     db = "" if db_label == "trials.db" else f" --db {shlex.quote(db_label)}"
+    if sess.station is not None:
+        db += f" --station {shlex.quote(sess.station.station)}"
     return (f"Stopped: {sess.done} scored and {sess.invalid} invalid this session, "
             f"{remaining} pending. Resume: evo0-eval run {shlex.quote(protocol_path)}{db}")
 

@@ -22,12 +22,14 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
            next_n: Annotated[int | None, typer.Option("--next", min=1, help="Show the next N pending trials (codes only while blinded).")] = None) -> None:
     """Done, pending and invalid trials of a campaign, overall and per cell."""
     from evo0_eval import blinding
+    from evo0_eval.store.claims import station_rows
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import trial_list
 
     store = open_store(db, create=False)
     with store.session() as s:
         data = blinding.status(s, campaign)
+        data["stations"] = station_rows(s, data["campaign"])  # cells only, never policies
         shown = not data["blinded"]
         if trials:
             data["trials"] = trial_list(s, data["campaign"], with_policy=shown)
@@ -57,9 +59,23 @@ def _print_status(data: dict) -> None:
     if data["finished"] and data["incomplete_cells"]:
         typer.echo(f"incomplete: {data['incomplete_cells']} cell(s) have fewer scored trials "
                    "than planned (e.g. a partial import)")
+    if data["stations"]:
+        out.print(_station_table(data["stations"]))
     for key, title in (("trials", "trials (trial = the id `amend` takes)"), ("next", "next trials")):
         if key in data:
             out.print(_trial_table(data[key], title) if data[key] else f"{title}: none")
+
+
+def _station_table(rows: list[dict]):
+    from rich.table import Table
+
+    table = Table("station", "host", "task", "condition", "level", "pending",
+                  "claim expires (UTC)", title="stations")
+    for r in rows:
+        c = r["cell"]
+        table.add_row(*map(safe_cell, (r["station"], r["host"], c["task"], c["condition"],
+                                       c["level"], r["pending"], r["expires_at"])))
+    return table
 
 
 def _trial_table(rows: list[dict], title: str):

@@ -19,6 +19,33 @@ AllowIncludeOutsideOption = Annotated[
     typer.Option("--allow-include-outside",
                  help="Let include: read files outside the protocol's directory tree."),
 ]
+StationOption = Annotated[
+    str | None,
+    typer.Option("--station", help="Run as station NAME beside other stations: claim one cell at a time (README: Several stations)."),
+]
+TasksOption = Annotated[
+    str | None,
+    typer.Option("--tasks", help="With --station: claim only cells of these tasks (comma separated)."),
+]
+
+
+def station_tasks(station: str | None, tasks: str | None, protocol) -> tuple[str, ...]:
+    """--tasks as a tuple of the protocol's task ids (one line for an unknown one)."""
+    from evo0_eval.errors import UserError
+
+    if tasks is None:
+        return ()
+    if station is None:
+        raise UserError("--tasks restricts a station; add --station NAME", location="--tasks")
+    names = tuple(t.strip() for t in tasks.split(",") if t.strip())
+    known = [t.id for t in protocol.tasks]
+    for name in names:
+        if name not in known:
+            raise UserError(f"unknown task {name!r}; protocol tasks: {', '.join(known)}",
+                            location="--tasks")
+    if not names:
+        raise UserError("name at least one task", location="--tasks")
+    return names
 
 
 def console():

@@ -10,7 +10,8 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
+from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
+                                   TasksOption, station_tasks)
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 
 
@@ -43,6 +44,8 @@ def run(
     executor: Annotated[str | None, typer.Option(help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one).")] = None,
     executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
     max_consecutive_invalid: Annotated[int, typer.Option(min=1, help="Sim: stop (exit 1) after this many invalid trials in a row with the same reason.")] = 3,
+    station: StationOption = None,
+    tasks: TasksOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
@@ -52,6 +55,12 @@ def run(
     loaded = load_checked(protocol, for_sim=backend is Backend.sim,
                           allow_include_outside=allow_include_outside)
     exec_spec = _executor(executor, executor_artifact)
+    only = station_tasks(station, tasks, loaded.protocol)
+    if station is not None and backend is Backend.sim:
+        from evo0_eval.errors import UserError
+
+        raise UserError("--station is for operator runs (sim runs unattended)",
+                        location="--station")
     if backend is Backend.sim:
         from evo0_eval.backends.sim.backend import SimBackend
 
@@ -77,7 +86,7 @@ def run(
                    f"v{camp.row.protocol_version}, seed {camp.seed}, {camp.pending} trials.")
     else:
         typer.echo(f"Resuming campaign {camp.id} ({camp.pending} pending).")
-    result = run_campaign(store, camp, runner)
+    result = run_campaign(store, camp, runner, station=station, tasks=only)
     if result.interrupted:
         raise typer.Exit(130)
 

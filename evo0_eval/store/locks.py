@@ -60,6 +60,8 @@ class Lease:
     """A held campaign lock. `check` (inside a write's transaction) and `refresh` extend it;
     use it as a context manager to run the heartbeat thread and release it at the end."""
 
+    station: str | None = None  # outcomes.station: set by claims.StationLease only
+
     def __init__(self, engine: Engine, campaign_id: int, token: str, holder: str,
                  length: timedelta = LEASE, heartbeat_s: float = HEARTBEAT_S):
         self.engine = engine
@@ -131,31 +133,35 @@ class Lease:
 
 def acquire(session: Session, campaign_id: int, holder: str, *,
             length: timedelta = LEASE) -> Lease:
-    """Take the campaign's lease in one atomic step, or raise a UserError naming who holds it."""
-    session.commit()  # start from a fresh transaction: the row read below must be current
+    """Take the campaign's lease in one atomic step, or raise a UserError naming who holds it
+    (another run, or the stations of a several-station run: store/claims.py). The step is a
+    serialized write, so a station's claim (which takes the shared form of the same lock on
+    PostgreSQL) and this lock can never both be taken."""
+    from evo0_eval.store.claims import refuse_if_stations
+    from evo0_eval.store.repo import serialized_write
+
     now = utcnow()
     token = secrets.token_hex(16)
     values = dict(holder=holder, host=socket.gethostname(), pid=os.getpid(), heartbeat=now,
                   token=token, expires_at=now + length)
-    seen = _row(session, campaign_id)
-    if seen is None:
-        try:
-            session.execute(insert(_LOCKS).values(campaign_id=campaign_id, **values))
-            session.commit()
-        except IntegrityError:
-            session.rollback()
-            _taken(session, campaign_id)
-    else:
-        if not takeover_allowed(seen, now):
-            raise UserError(
-                f"campaign {campaign_id} is being run by {seen.holder} (pid {seen.pid} on "
-                f"{seen.host}, lease renewed {seen.heartbeat:%Y-%m-%d %H:%M:%S} UTC); "
-                f"a lease nobody renews is free after {int(length.total_seconds())} s")
-        res = session.execute(update(_LOCKS).where(
-            _LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token).values(**values))
-        session.commit()
-        if res.rowcount != 1:
-            _taken(session, campaign_id)
+    try:
+        with serialized_write(session):
+            refuse_if_stations(session, campaign_id, now)
+            seen = _row(session, campaign_id)
+            if seen is None:
+                session.execute(insert(_LOCKS).values(campaign_id=campaign_id, **values))
+            elif not takeover_allowed(seen, now):
+                raise UserError(
+                    f"campaign {campaign_id} is being run by {seen.holder} (pid {seen.pid} on "
+                    f"{seen.host}, lease renewed {seen.heartbeat:%Y-%m-%d %H:%M:%S} UTC); "
+                    f"a lease nobody renews is free after {int(length.total_seconds())} s")
+            elif session.execute(update(_LOCKS).where(
+                    _LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token)
+                    .values(**values)).rowcount != 1:
+                raise IntegrityError("lock taken meanwhile", None, Exception())
+    except IntegrityError:
+        session.rollback()
+        _taken(session, campaign_id)
     return Lease(session.get_bind(), campaign_id, token, holder, length)
 
 

@@ -148,11 +148,13 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
                    started_at: datetime | None = None, ended_at: datetime | None = None,
                    binding: str | None = None, artifact: str | None = None,
                    *, reason: str | None = None, kind: str = "score", lease=None,
-                   protocol: Protocol | None = None, overshoot: bool = False) -> m.Outcome:
+                   protocol: Protocol | None = None, overshoot: bool = False,
+                   station: str | None = None) -> m.Outcome:
     """Append a new outcome version and make it current, durably, in one commit.
     `protocol` is the campaign's parsed protocol when the caller holds it (stage names).
     `overshoot`: the sim stores a trial that was already in flight when sequential stopping
-    skipped its cell (stored and reported, never hidden), so `skipped` may become done."""
+    skipped its cell (stored and reported, never hidden), so `skipped` may become done.
+    The outcome's `station` is the station lease's (several-station runs) or `station`."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
     if kind == "score":
@@ -163,7 +165,7 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
         trial_id=trial.id, version=version, success=outcome.success, score=outcome.score,
         tags=list(outcome.tags), notes=outcome.notes, operator=operator,
         started_at=started_at, ended_at=ended_at, recorded_at=utcnow(), reason=reason,
-        extra=dict(outcome.extra),
+        extra=dict(outcome.extra), station=getattr(lease, "station", None) or station,
     )
     session.add(row)
     session.flush()
@@ -208,15 +210,18 @@ def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
     old = trial.outcome
     return record_outcome(session, trial, outcome, operator,
                           old.started_at if old else None, old.ended_at if old else None,
-                          reason=reason, kind="amend", lease=lease)
+                          reason=reason, kind="amend", lease=lease,
+                          station=old.station if old else None)
 
 
 def undo_last(session: Session, campaign_id: int, operator: str,
-              lease=None) -> m.Trial | None:
-    """Send the most recently scored trial back to pending (its outcome stays in the audit)."""
+              lease=None, *, station: str | None = None,
+              cell: tuple | None = None) -> m.Trial | None:
+    """Send the most recently scored trial back to pending (its outcome stays in the audit).
+    A station (`station`, `cell`: see last_scored) reopens only its own, in its own cell."""
     if lease is not None:
         lease.check(session, "the undo")
-    last = last_scored(session, campaign_id)
+    last = last_scored(session, campaign_id, station=station, cell=cell)
     if last is None:
         session.commit()
         return None
@@ -227,11 +232,19 @@ def undo_last(session: Session, campaign_id: int, operator: str,
     return last
 
 
-def last_scored(session: Session, campaign_id: int) -> m.Trial | None:
-    """The trial whose current outcome was recorded last (what `undo` reopens)."""
-    return session.scalars(select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
-                           .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
-                           .order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
+def last_scored(session: Session, campaign_id: int, *, station: str | None = None,
+                cell: tuple | None = None) -> m.Trial | None:
+    """The trial whose current outcome was recorded last (what `undo` reopens); with
+    `station`, the last one that station wrote, and with `cell` (task, condition, level)
+    only in that cell: a station never reopens another station's trial."""
+    q = (select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
+         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE))
+    if station is not None:
+        q = q.where(m.Outcome.station == station)
+    if cell is not None:
+        q = q.where(m.Trial.task == cell[0], m.Trial.condition.is_not_distinct_from(cell[1]),
+                    m.Trial.level.is_not_distinct_from(cell[2]))
+    return session.scalars(q.order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
                            .limit(1)).first()
 
 
