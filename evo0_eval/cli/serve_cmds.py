@@ -6,7 +6,8 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
+from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
+                                   TasksOption, station_tasks)
 
 
 def serve(
@@ -17,6 +18,8 @@ def serve(
     port: Annotated[int, typer.Option(min=1, max=65535, help="Port to listen on.")] = 8765,
     lan: Annotated[bool, typer.Option("--lan", help="Bind 0.0.0.0 behind a random token; prints the URL and a QR code.")] = False,
     operator: Annotated[str | None, typer.Option(help="Who is scoring (default: login name).")] = None,
+    station: StationOption = None,
+    tasks: TasksOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Score a campaign from a phone, tablet or script: web console, dashboard, REST API."""
@@ -47,14 +50,15 @@ def serve(
         if camp.created:
             typer.echo(f"Campaign {camp.id} created: {loaded.protocol.name} "
                        f"v{camp.row.protocol_version}, seed {camp.seed}, {camp.pending} trials.")
-        campaign_id = camp.id
+        campaign_id, spec = camp.id, camp.protocol
     else:
         from evo0_eval.store import repo
 
         with store.session() as s:
-            campaign_id = repo.get_campaign(s, campaign).id
+            row = repo.get_campaign(s, campaign)
+            campaign_id, spec = row.id, repo.campaign_protocol(row)
     run_server(store, campaign_id, who, host="0.0.0.0" if lan else host, port=port, lan=lan,
-               echo=typer.echo)
+               echo=typer.echo, station=station, tasks=station_tasks(station, tasks, spec))
 
 
 def register(app: typer.Typer) -> None:

@@ -281,6 +281,12 @@ class StationLease(Lease):
                 return trial
         return None
 
+    def holds(self, trial: m.Trial) -> bool:
+        """Whether `trial` is in the cell this station holds now."""
+        cl = self.claim
+        return cl is not None and (trial.task, trial.condition, trial.level) == (
+            cl.task, cl.condition, cl.level)
+
     def cell_filter(self) -> dict:
         """What `undo` may reopen: this station's own scores in the cell it holds."""
         cl = self.claim

@@ -26,15 +26,18 @@ def holder_name(operator: str) -> str:
 
 
 def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = False,
-                 allowed_hosts: list[str] | None = None) -> Console:
+                 allowed_hosts: list[str] | None = None, station: str | None = None,
+                 tasks: tuple[str, ...] = ()) -> Console:
     """Take the lease (a UserError names the holder) and build the app; the caller enters
-    `console.lease` (heartbeat) for as long as it serves."""
-    from evo0_eval.store import locks
+    `console.lease` (heartbeat) for as long as it serves. With `station`, the lease is that
+    station's claim on one cell at a time (store/claims.py), beside other stations."""
+    from evo0_eval.store import claims, locks
     from evo0_eval.web.app import create_app
     from evo0_eval.web.service import ConsoleService
 
     with store.session() as s:
-        lease = locks.acquire(s, campaign_id, holder=holder_name(operator))
+        lease = (locks.acquire(s, campaign_id, holder=holder_name(operator)) if station is None
+                 else claims.join(s, campaign_id, station, tasks))
     try:
         service = ConsoleService(store, campaign_id, operator, lease)
         token = secrets.token_urlsafe(24) if lan else None
@@ -70,13 +73,15 @@ def print_qr(url: str, out=None) -> None:
 
 
 def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int, lan: bool,
-          echo: Callable[[str], None] = print) -> None:
+          echo: Callable[[str], None] = print, station: str | None = None,
+          tasks: tuple[str, ...] = ()) -> None:
     import uvicorn
 
     # Loopback: only requests addressed to this machine's loopback names (DNS rebinding);
     # on the LAN the token guards every request whatever Host it names.
     hosts = None if lan else sorted({"127.0.0.1", "localhost", host})
-    console = open_console(store, campaign_id, operator, lan=lan, allowed_hosts=hosts)
+    console = open_console(store, campaign_id, operator, lan=lan, allowed_hosts=hosts,
+                           station=station, tasks=tasks)
     with console.lease:
         url = console_url(host, port, console.token)
         status = console.service.status()

@@ -37,6 +37,7 @@ class ConsoleService:
         self.campaign_id = campaign_id
         self.operator = operator
         self.lease = lease
+        self.station = lease if getattr(lease, "station", None) else None  # claims.StationLease
         self._write = threading.Lock()
         self._lines: dict[int, list[str]] = {}  # trial id -> its stopping lines (the flash)
         with store.session() as s:
@@ -62,7 +63,12 @@ class ConsoleService:
         it; with `page`, also progress, start time, the unblinded policy and a pre-fill."""
         with self.store.session() as s:
             running = cq.running_trial(s, self.campaign_id)
-            trial = running or repo.next_pending(s, self.campaign_id)
+            if self.station is not None:
+                running = running if running is not None and self.station.holds(running) else None
+                with self._write:
+                    trial = running or self._call(lambda: self.station.next_trial(s))
+            else:
+                trial = running or repo.next_pending(s, self.campaign_id)
             if trial is None:
                 return None
             view = model.trial_view(self.protocol, trial)
@@ -110,7 +116,7 @@ class ConsoleService:
     # -- writes --------------------------------------------------------------------------
     def start(self, trial_id: int) -> None:
         with self._write, self.store.session() as s:
-            trial = self._trial(s, trial_id)
+            trial = self._own(s, trial_id)
             self._call(lambda: repo.start_trial(s, trial, self.operator, lease=self.lease))
 
     def record(self, trial_id: int, fields: Outcome, key: str | None,
@@ -122,6 +128,7 @@ class ConsoleService:
             if key and (prior := cq.outcome_with_key(s, trial.id, key)) is not None:
                 return Saved({**model.outcome_json(self.protocol, trial, prior),
                               "stopping": self._lines.get(trial.id, [])}, True)
+            trial = self._own(s, trial_id)
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
                                f"nothing was stored")
@@ -147,7 +154,7 @@ class ConsoleService:
         if not reason:
             raise model.ScoreError("say why the trial is invalid (e.g. gripper fault)")
         with self._write, self.store.session() as s:
-            trial = self._trial(s, trial_id)
+            trial = self._own(s, trial_id)
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}; only a pending trial "
                                f"can be marked invalid")
@@ -159,8 +166,9 @@ class ConsoleService:
     def undo(self) -> dict:
         """Send the last scored trial back to pending; returns it with its previous answers."""
         with self._write, self.store.session() as s:
+            own = self.station.cell_filter() if self.station is not None else {}
             trial = self._call(lambda: repo.undo_last(s, self.campaign_id, self.operator,
-                                                      lease=self.lease))
+                                                      lease=self.lease, **own))
             if trial is None:
                 raise Conflict("nothing to undo yet")
             prev = cq.latest_outcome(s, trial.id)
@@ -191,7 +199,20 @@ class ConsoleService:
 
     def _finish(self, s) -> None:
         camp = repo.get_campaign(s, self.campaign_id)
+        if self.station is not None:
+            from evo0_eval.store import claims
+
+            self._call(lambda: claims.finish(s, camp, self.operator))
+            return
         self._call(lambda: repo.mark_finished(s, camp, self.operator, lease=self.lease))
+
+    def _own(self, s, trial_id: int) -> m.Trial:
+        """A trial this console may write: a station's only in the cell it holds."""
+        trial = self._trial(s, trial_id)
+        if self.station is not None and not self.station.holds(trial):
+            raise Conflict(f"trial {trial.id} is not in the cell station "
+                           f"{self.station.station} holds ({self.station.cell})")
+        return trial
 
     def _trial(self, s, trial_id: int) -> m.Trial:
         trial = s.get(m.Trial, trial_id)
