@@ -211,6 +211,17 @@ class Analysis(Model):
     common_random_numbers: bool = Field(
         False, strict=True,
         description="sim: cells share episode noise (then strata are not independent)")
+    stratify: Literal["station"] | None = Field(
+        None, description="station: also a station-stratified CMH per compared policy")
+
+    @model_serializer(mode="wrap")
+    def _drop_unset_stratify(self, handler: SerializerFunctionWrapHandler) -> Any:
+        """Left out while unset, so a protocol with an `analysis:` block written before
+        `stratify` existed keeps its canonical JSON (and its campaigns' sha256)."""
+        data = handler(self)
+        if isinstance(data, dict) and data.get("stratify", 0) is None:
+            data.pop("stratify")
+        return data
 
 
 class Protocol(Model):

@@ -91,6 +91,10 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
                      f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
     report.tags = tag_rows(source, ids, infos)
+    if hasattr(source, "station_outcomes"):
+        from evo0_eval.report.stations import station_notes
+
+        report.notes += station_notes(source, campaigns, infos)
     report.notes += unchanged_notes(source, [i for cid, i in infos.items()
                                              if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS])
     if not campaigns:

@@ -17,7 +17,7 @@ from evo0_eval.store import models as m
 COLUMNS = ("campaign", "trial", "seq", "task", "condition", "level", "initial", "policy",
            "code", "status", "success", "score", "stages", "tags", "notes", "operator",
            "started_at", "ended_at", "recorded_at", "binding", "artifact", "invalid_reason",
-           "replaces")
+           "replaces", "station")
 CHUNK = 10_000
 
 
@@ -26,7 +26,7 @@ def _query(campaign_ids: list[int]):
     return (select(t.campaign_id, t.id, t.seq, t.task, t.condition, t.level, t.initial,
                    t.policy, t.code, t.status, o.success, o.score, o.tags, o.notes,
                    o.operator, o.started_at, o.ended_at, o.recorded_at, t.binding, t.artifact,
-                   t.invalid_reason, t.replaces_id, s.stage, s.passed)
+                   t.invalid_reason, t.replaces_id, o.station, s.stage, s.passed)
             .select_from(t).outerjoin(o, o.id == t.outcome_id)
             .outerjoin(s, s.outcome_id == o.id)
             .where(t.campaign_id.in_(campaign_ids))
@@ -41,7 +41,7 @@ def trial_rows(session: Session, campaign_ids: list[int]) -> Iterator[dict[str, 
         rows = list(group)
         first = rows[0]
         stages = {r[-2]: bool(r[-1]) for r in rows if r[-2] is not None} or None
-        values = list(first[:12]) + [stages] + list(first[12:22])
+        values = list(first[:12]) + [stages] + list(first[12:23])
         d = dict(zip(COLUMNS, values))
         d["tags"] = list(d["tags"] or [])
         d["notes"] = d["notes"] or ""

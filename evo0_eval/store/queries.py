@@ -384,6 +384,11 @@ class ReportQueries:
 
         return deviation_facts(self._session, campaign_ids)
 
+    def station_outcomes(self, campaign_id: int) -> list[tuple]:
+        from evo0_eval.store.station_counts import binary_by_station
+
+        return binary_by_station(self._session, campaign_id)
+
     def failure_tags(self, campaign_ids: list[int]) -> list[tuple]:
         from evo0_eval.store.tags import failure_tags
 
