@@ -22,14 +22,12 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
            next_n: Annotated[int | None, typer.Option("--next", min=1, help="Show the next N pending trials (codes only while blinded).")] = None) -> None:
     """Done, pending and invalid trials of a campaign, overall and per cell."""
     from evo0_eval import blinding
-    from evo0_eval.store.claims import station_rows
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import trial_list
 
     store = open_store(db, create=False)
     with store.session() as s:
         data = blinding.status(s, campaign)
-        data["stations"] = station_rows(s, data["campaign"])  # cells only, never policies
         shown = not data["blinded"]
         if trials:
             data["trials"] = trial_list(s, data["campaign"], with_policy=shown)
