@@ -110,7 +110,8 @@ class OperatorSession:
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
-        self._stopping(None)  # a decision a crash left unwritten is written before trial 1
+        if self.station is None:  # a station writes only in its cell: after its own scores
+            self._stopping(None)  # a decision a crash left unwritten is written before trial 1
         self._say_last_saved()
         while True:
             trial = self._next_trial()

@@ -44,8 +44,10 @@ class ConsoleService:
             camp = repo.get_campaign(s, campaign_id)
             self.protocol: Protocol = repo.campaign_protocol(camp)
             self.name = f"{camp.protocol_name} v{camp.protocol_version}"
-            # As the terminal does on start: a decision a crash left unwritten is written now.
-            self._settle(s, None)
+            # As the terminal does on start: a decision a crash left unwritten is written now
+            # (a station writes only in the cell it holds: after its own scores).
+            if self.station is None:
+                self._settle(s, None)
 
     @property
     def blinded(self) -> bool:
