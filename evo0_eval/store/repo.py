@@ -256,6 +256,9 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
     together (re-staging a disturbance costs the operator minutes)."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
+    if session.get_bind().dialect.name == "postgresql":  # SQLite: writes are serialized
+        # Stations invalidate side by side: one seq shift at a time, from a fresh max(seq).
+        session.execute(text("SELECT pg_advisory_xact_lock(hashtext('evo0-eval:campaigns'))"))
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
     last = session.scalar(select(func.max(m.Trial.seq)).where(

@@ -214,3 +214,42 @@ def test_undo_reopens_only_the_station_s_own_trial(campaign):
         undone = repo.undo_last(s, cid, "a", lease=a, **a.cell_filter())
         assert undone.id == ta.id and repo.get_trial(s, tb.id).status == m.DONE
     store.close()
+
+
+def _invalidating_station(db: str, cid: int, name: str, barrier, out) -> None:
+    try:
+        store = open_store(db)
+        with store.session() as s:
+            lease = claims.join(s, cid, name)
+            trial = lease.next_trial(s)
+            barrier.wait(timeout=60)
+            for _ in range(3):  # each invalidation shifts every later cell's seqs
+                repo.invalidate(s, trial, "gripper fault", name, lease=lease)
+                trial = lease.next_trial(s)
+        lease.release()
+        out.put(("ok", name, ""))
+    except Exception:
+        out.put(("crash", name, traceback.format_exc()))
+
+
+def test_stations_invalidating_at_once_keep_cells_contiguous(campaign):
+    db, cid = campaign
+    barrier, out = CTX.Barrier(STATIONS), CTX.Queue()
+    procs = [CTX.Process(target=_invalidating_station, args=(db, cid, f"st{i}", barrier, out))
+             for i in range(STATIONS)]
+    for p in procs:
+        p.start()
+    results = [out.get(timeout=180) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    crashes = [r for r in results if r[0] == "crash"]
+    assert not crashes, crashes[0][2]
+    store = open_store(db)
+    with store.session() as s:
+        rows = s.execute(select(m.Trial.seq, m.Trial.task).order_by(m.Trial.seq)).all()
+        assert [seq for seq, _ in rows] == list(range(rows[0][0], rows[0][0] + 32 + 12))
+        order = [task for _, task in rows]
+        runs = [t for i, t in enumerate(order) if i == 0 or order[i - 1] != t]
+        assert len(runs) == len(set(runs)) == 8  # every cell still one contiguous run
+        assert repo.count_status(s, cid, m.INVALID) == 12
+    store.close()
