@@ -141,12 +141,13 @@ def _free_dead_here(session: Session, campaign_id: int, now: datetime) -> None:
     """Claims of stations whose process is gone on this host are free at once (the pid is
     only a shortcut on its own host; elsewhere the lease expiry frees them)."""
     c = _CLAIMS.c
-    here = session.execute(select(c.id, c.pid).where(
+    here = session.execute(select(c.id, c.pid, c.token).where(
         c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now,
         c.host == socket.gethostname())).all()
-    dead = [cid for cid, pid in here if pid is not None and not _alive(pid)]
-    if dead:
-        session.execute(update(_CLAIMS).where(c.id.in_(dead)).values(expires_at=now))
+    for cid, pid, token in here:
+        if pid is not None and not _alive(pid):  # guarded by the token seen: a station
+            session.execute(update(_CLAIMS).where(  # that just took the row keeps it
+                c.id == cid, c.token == token).values(expires_at=now))
 
 
 def claim_next(session: Session, lease: StationLease) -> object | None:
