@@ -25,6 +25,7 @@ from __future__ import annotations
 import os
 import secrets
 import socket
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import datetime, timedelta
@@ -224,6 +225,8 @@ class StationLease(Lease):
         self.station = station
         self.tasks = tuple(tasks)
         self.claim = None
+        # The heartbeat never refreshes a claim the main thread is swapping for the next.
+        self._mutex = threading.Lock()
 
     @property
     def cell(self) -> str:
@@ -254,8 +257,9 @@ class StationLease(Lease):
         raise LockLost(f"{self.lost}; nothing was written for {what}; this station stops")
 
     def refresh(self) -> None:
-        if self.claim is not None:
-            super().refresh()
+        with self._mutex:
+            if self.claim is not None:
+                super().refresh()
 
     def release(self) -> None:
         """Free the held cell (its pending trials go back to the pool)."""
@@ -276,10 +280,11 @@ class StationLease(Lease):
             trial = next_in_cell(session, self.claim)
             if trial is not None:
                 return trial
-        while claim_next(session, self) is not None:
-            trial = next_in_cell(session, self.claim)
-            if trial is not None:
-                return trial
+        with self._mutex:
+            while claim_next(session, self) is not None:
+                trial = next_in_cell(session, self.claim)
+                if trial is not None:
+                    return trial
         return None
 
     def holds(self, trial: m.Trial) -> bool:

@@ -253,3 +253,19 @@ def test_stations_invalidating_at_once_keep_cells_contiguous(campaign):
         assert len(runs) == len(set(runs)) == 8  # every cell still one contiguous run
         assert repo.count_status(s, cid, m.INVALID) == 12
     store.close()
+
+
+def test_the_heartbeat_renews_the_held_claim_and_is_idle_between_cells(campaign):
+    db, cid = campaign
+    store = open_store(db)
+    with store.session() as s:
+        a = claims.join(s, cid, "a", length=timedelta(seconds=600))
+        a.refresh()  # no cell yet: nothing to renew, nothing raised
+        a.next_trial(s)
+        soon = repo.utcnow() + timedelta(seconds=5)
+        s.execute(update(m.CellClaim).where(m.CellClaim.id == a.claim.id).values(expires_at=soon))
+        s.commit()
+        a.refresh()
+        later = s.scalar(select(m.CellClaim.expires_at).where(m.CellClaim.id == a.claim.id))
+        assert later > soon + timedelta(seconds=500)
+    store.close()
