@@ -117,3 +117,14 @@ def _check_stratified_cmh(db_url: str) -> None:
     assert "evo0 vs pi0 (stations: north, south)" in line
     expected = StratifiedTable(informative).test_null_odds(correction=True).pvalue
     assert f"p = {expected:.4g}" in line
+
+
+def test_station_flag_mistakes_are_one_line(tmp_path):
+    proto = write(tmp_path / "two.yaml", PROTOCOL)
+    db = str(tmp_path / "t.db")
+    for args, needle in ((["--station", "n", "--tasks", "pick,wipe"], "unknown task 'wipe'"),
+                         (["--tasks", "pick"], "--tasks restricts a station; add --station"),
+                         (["--station", "x" * 65], "a station name is 1 to 64 printable")):
+        r = cli("run", str(proto), "--db", db, *args, input="")
+        assert r.returncode != 0 and needle in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
