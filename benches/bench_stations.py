@@ -8,9 +8,10 @@ answer -> "Saved." (the durable commit included): p50/p99 per backend. Then: tri
 duplicated 0, `PRAGMA integrity_check` / the consistency queries below clean.
 
 Kill: the same stations on a BENCH_KILL_TRIALS (1000) campaign while a killer sends
-`kill -9` to a random station BENCH_KILLS (100) times, half of them right after the answers
-were written (mid-commit), and restarts it under the same name. Every trial a killed station
-printed as "Saved." must be stored exactly once, and the campaign completes after restarts.
+`kill -9` to a random station BENCH_KILLS (100) times, some 0-50 ms after a trial's answers
+were written (mid-commit), the others between trials, and restarts it under the same name.
+Every trial a killed station printed as "Saved." must be stored exactly once (a trial stored
+whose "Saved." was never read is counted too), and the campaign completes after restarts.
 A dead station's claim is freed at once on its own host (dead pid); the bench also sets
 $EVO0_EVAL_CLAIM_LEASE_S=5 (a bench-only knob, see store/claims.py) so nothing waits 60 s.
 
@@ -165,6 +166,8 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
             st.feed(data)
             if killed < kills and len(st.saved) >= next_kill and (
                     st.asked_at is not None or rng.random() < 0.5):
+                if st.asked_at is not None:  # answers written: kill somewhere in the commit
+                    time.sleep(rng.uniform(0, 0.05))
                 stop(st, kill=True)  # half mid-commit (answers written), half between trials
                 killed += 1
                 restarts += 1
@@ -196,6 +199,7 @@ def check(db: str, shown_saved: list[int], planned: int) -> dict:
         "shown saved": len(shown_saved),
         "shown saved twice": len(shown_saved) - len(set(shown_saved)),
         "shown saved not stored exactly once": sum(1 for t in set(shown_saved) if per.get(t) != 1),
+        "stored but Saved. never read (killed mid-commit)": len(set(per) - set(shown_saved)),
         "consistency": queries,
     }
 
