@@ -144,8 +144,8 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
             os.kill(st.proc.pid, signal.SIGKILL)
         rc = st.proc.wait()
         err = st.proc.stderr.read().decode(errors="replace").strip()
-        if not kill and rc != 0:
-            errors.append(f"{st.name} rc={rc}: {err[-300:]}")
+        if not kill and rc != 0 and "is finished" not in err:  # a restart that came after
+            errors.append(f"{st.name} rc={rc}: {err[-300:]}")  # the others finished: refused
         shown_saved.extend(st.saved)
         latencies.extend(st.latencies)
         del live[st.name]
