@@ -145,7 +145,9 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
         rc = st.proc.wait()
         err = st.proc.stderr.read().decode(errors="replace").strip()
         if not kill and rc != 0 and "is finished" not in err:  # a restart that came after
-            errors.append(f"{st.name} rc={rc}: {err[-300:]}")  # the others finished: refused
+            last = st.out[-1][:120] if st.out else "(no output)"  # the others finished: refused
+            errors.append(f"{st.name} rc={rc} after {len(st.saved)} saved, last line {last!r}: "
+                          f"{err[-300:]}")
         shown_saved.extend(st.saved)
         latencies.extend(st.latencies)
         del live[st.name]
