@@ -159,6 +159,8 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
         lease.check(session, f"trial {trial.id}")
     if kind == "score":
         _claim_pending(session, trial, (m.PENDING, m.SKIPPED) if overshoot else (m.PENDING,))
+    else:
+        _hold_scored(session, trial)
     version = (session.scalar(select(func.max(m.Outcome.version)).where(
         m.Outcome.trial_id == trial.id)) or 0) + 1
     row = m.Outcome(
@@ -200,6 +202,21 @@ def _claim_pending(session: Session, trial: m.Trial,
     session.rollback()
     now = session.scalar(select(m.Trial.status).where(m.Trial.id == trial.id))
     raise UserError(f"trial {trial.id} is {now}, not pending: it was scored or invalidated "
+                    f"meanwhile; nothing was written")
+
+
+def _hold_scored(session: Session, trial: m.Trial) -> None:
+    """An amend's guard, in its transaction: the trial is still scored (an undo elsewhere may
+    have reopened it), and its row stays locked until commit, so two amends at once number
+    their versions one after the other (PostgreSQL would otherwise read the same max)."""
+    res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
+                                                 m.Trial.status == m.DONE)
+                          .values(status=m.DONE).execution_options(synchronize_session=False))
+    if res.rowcount == 1:
+        return
+    session.rollback()
+    now = session.scalar(select(m.Trial.status).where(m.Trial.id == trial.id))
+    raise UserError(f"trial {trial.id} is {now}, not scored: it was undone or invalidated "
                     f"meanwhile; nothing was written")
 
 

@@ -301,3 +301,53 @@ def test_current_trial_follows_start_events(store, small_protocol):
         assert repo.current_trial(s, camp.id).id == second.id
         repo.invalidate(s, second, "gripper fault", "ann")
         assert repo.current_trial(s, camp.id) is None
+
+
+def test_concurrent_amends_number_their_versions_in_turn(store, small_protocol):
+    """While one amend's transaction holds the trial, a second waits and then writes the
+    next version (PostgreSQL's READ COMMITTED would otherwise let both read max = 1)."""
+    import threading
+
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        trial = repo.next_pending(s, camp.id)
+        repo.record_outcome(s, trial, Outcome(score=3), "ann")
+        tid = trial.id
+    done = threading.Event()
+
+    def second_amend():
+        with store.session() as s2:
+            repo.amend(s2, repo.get_trial(s2, tid), Outcome(score=5), "second", "bob")
+        done.set()
+
+    with store.session() as first:
+        repo._hold_scored(first, first.get(m.Trial, tid))  # the first amend, mid-transaction
+        worker = threading.Thread(target=second_amend)
+        worker.start()
+        assert not done.wait(0.5)  # blocked behind the first
+        first.add(m.Outcome(trial_id=tid, version=2, success=None, score=4, tags=[], notes="",
+                            operator="ann", recorded_at=repo.utcnow(), extra={}))
+        first.commit()
+    worker.join(timeout=30)
+    assert done.is_set()
+    with store.session() as s:
+        versions = s.execute(select(m.Outcome.version, m.Outcome.score)
+                             .where(m.Outcome.trial_id == tid).order_by(m.Outcome.id)).all()
+    assert [tuple(v) for v in versions] == [(1, 3), (2, 4), (3, 5)]
+
+
+def test_an_amend_of_a_trial_undone_meanwhile_writes_nothing(store, small_protocol):
+    with store.session() as s:
+        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        trial = repo.next_pending(s, camp.id)
+        repo.record_outcome(s, trial, Outcome(score=3), "ann")
+        tid, cid = trial.id, camp.id
+    with store.session() as stale, store.session() as other:
+        seen = repo.get_trial(stale, tid)
+        assert seen.status == m.DONE  # what an amend from another face last read
+        repo.undo_last(other, cid, "ann")
+        with pytest.raises(UserError, match="not scored: it was undone"):
+            repo.amend(stale, seen, Outcome(score=4), "late", "bob")
+    with store.session() as s:
+        assert s.scalar(select(func.count()).select_from(m.Outcome)
+                        .where(m.Outcome.trial_id == tid)) == 1
