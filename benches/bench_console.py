@@ -4,7 +4,8 @@ scripted session) in the same run, the two interleaved step by step so both see 
 machine load. Goal: console p50 and p99 <= 2x the CLI's.
 
 Two console paths are timed per trial:
-- api:  POST /api/v1/trials/{id}/outcome, then GET /api/v1/next (what a robot runtime does)
+- api:  POST /api/v1/trials/{id}/outcome, whose answer carries the next trial (`next`), as a
+        robot runtime steps (one round trip; it was POST then GET /api/v1/next)
 - page: POST the page's form (CSRF token, submission key), follow the 303 to the rendered
         HTML of the next trial (what the phone does)
 """
@@ -78,15 +79,14 @@ class ConsoleSteps:
         self.i = 0
 
     def api(self) -> float:
-        """POST /api/v1/trials/{id}/outcome, then GET /api/v1/next (a robot runtime)."""
+        """POST /api/v1/trials/{id}/outcome; its `next` is the following trial."""
         self.i += 1
         t = time.perf_counter()
         r = self.c.post(f"{self.base}/api/v1/trials/{self.nxt['trial']}/outcome",
                         json={"score": True, "tags": [], "notes": "", "key": f"a{self.i}"})
         r.raise_for_status()
-        r = self.c.get(self.base + "/api/v1/next")
         took = (time.perf_counter() - t) * 1000
-        self.nxt = r.json() if r.status_code == 200 else None
+        self.nxt = r.json()["next"]  # the saved outcome carries the next trial
         self.html = None
         return took
 
@@ -140,7 +140,7 @@ def main() -> None:
     print(f"trials: {N_TRIALS} per face (console: alternately via the API and the page), "
           f"steps interleaved CLI/console")
     c50, c99 = line("CLI: score entered -> next trial shown", cli)
-    for label, v in (("console API: POST outcome -> GET next", api),
+    for label, v in (("console API: POST outcome (answer carries next)", api),
                      ("console page: POST form -> next page HTML", page)):
         p50, p99 = line(label, v)
         print(f"{'':<44} vs CLI: p50 {p50 / c50:.1f}x  p99 {p99 / c99:.1f}x  goal <= 2x: "

@@ -63,7 +63,8 @@ def router(service: ConsoleService) -> APIRouter:
         service.start(trial)
         return {"trial": trial, "started": True}
 
-    @api.post("/trials/{trial}/outcome", summary="Score a pending trial (idempotent by key)",
+    @api.post("/trials/{trial}/outcome", summary="Score a pending trial (idempotent by key); "
+                                                  "`next` is what GET /next now answers",
               responses={422: {"description": "bad score or tag; nothing stored"},
                          409: {"description": "trial not pending; nothing stored"}})
     def outcome(trial: int, body: OutcomeIn, request: Request) -> Any:
@@ -79,7 +80,9 @@ def router(service: ConsoleService) -> APIRouter:
             return _err(422, str(exc))
         fields = model.Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                                tags=tags, notes=notes)
-        return service.record(trial, fields, body.key, duration).outcome
+        saved = service.record(trial, fields, body.key, duration).outcome
+        # The next trial rides along: a runtime's step is one round trip, not POST then GET.
+        return {**saved, "next": service.next_view()}
 
     @api.post("/trials/{trial}/invalid", summary="Mark a pending trial invalid; a replacement "
                                                   "runs at the end")

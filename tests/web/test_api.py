@@ -81,6 +81,17 @@ def test_outcome_is_stored_and_echoed_and_the_same_key_stores_one(client, consol
     assert n_outcomes(store) == count
 
 
+def test_a_saved_outcome_carries_the_next_trial_until_none_is_left(client):
+    nxt = client.get("/api/v1/next").json()
+    while nxt is not None:
+        r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": valid_answer(nxt)})
+        assert r.status_code == 200
+        now = client.get("/api/v1/next")
+        assert r.json()["next"] == (now.json() if now.status_code == 200 else None)
+        nxt = r.json()["next"]
+    assert client.get("/api/v1/next").status_code == 204
+
+
 def test_stages_and_binary_scores(client):
     st = next_of_kind(client, "stages", valid_answer)
     r = client.post(f"/api/v1/trials/{st['trial']}/outcome", json={"score": [True, False]})
