@@ -128,28 +128,36 @@ def compare_binary(k1: int, n1: int, k0: int, n0: int, *, alpha: float = 0.05) -
 def posterior_prob_better(k1: int, n1: int, k0: int, n0: int) -> float:
     """P(theta1 > theta0) under independent Beta(1+k, 1+n-k) posteriors (uniform priors).
 
-    Integrates pdf1(x) * cdf0(x) with adaptive quadrature over the range that holds all but
-    ~1e-14 of posterior 1's mass, with break points at both posterior means so narrow peaks
-    (large n) are not stepped over. Deterministic, accurate to ~1e-9.
+    Exact for integer parameters: Evan Miller's finite sum ("Formulas for Bayesian A/B
+    testing", 2015; Cook 2005, "Exact calculation of beta inequalities"), in log space. Four
+    equivalent sums exist (swap the arms and take the complement, or mirror theta -> 1 -
+    theta); the shortest is used, so a 10,000-trial cell costs at most a few thousand terms
+    where adaptive quadrature took ~40 ms. Checked against quadrature and simulation in
+    tests/report/stats/test_binary.py.
     """
     _check_counts(k1, n1)
     _check_counts(k0, n0)
-    from scipy import integrate
-    from scipy.stats import beta
-
     a1, b1, a0, b0 = 1 + k1, 1 + n1 - k1, 1 + k0, 1 + n0 - k0
     if (a1, b1) == (a0, b0):
         return 0.5
-    lo, hi = float(beta.ppf(1e-15, a1, b1)), float(beta.isf(1e-15, a1, b1))
-    points = sorted({min(max(m, lo), hi) for m in (a1 / (a1 + b1), a0 / (a0 + b0))})
-
-    def integrand(x: float) -> float:
-        return float(beta.pdf(x, a1, b1) * beta.cdf(x, a0, b0))
-
-    value, _ = integrate.quad(
-        integrand, lo, hi, points=points, epsabs=1e-12, epsrel=1e-10, limit=400
-    )
+    sums = ((a1, (a1, b1, a0, b0), False), (b0, (b0, a0, b1, a1), False),
+            (a0, (a0, b0, a1, b1), True), (b1, (b1, a1, b0, a0), True))
+    _, args, complement = min(sums, key=lambda s: s[0])
+    value = _beta_greater(*args)
+    value = 1.0 - value if complement else value
     return float(min(max(value, 0.0), 1.0))
+
+
+def _beta_greater(a_b: int, b_b: int, a_a: int, b_a: int) -> float:
+    """P(X_B > X_A) for X_B ~ Beta(a_b, b_b), X_A ~ Beta(a_a, b_a): a_b positive terms."""
+    import numpy as np
+    from scipy.special import betaln
+
+    i = np.arange(a_b, dtype=float)
+    terms = (betaln(a_a + i, b_a + b_b) - np.log(b_b + i) - betaln(1 + i, b_b)
+             - betaln(a_a, b_a))
+    top = terms.max()
+    return float(np.exp(top) * np.exp(terms - top).sum())
 
 
 def mcnemar_exact(pairs: Sequence[tuple[bool, bool]]) -> float | None:

@@ -136,10 +136,30 @@ def _closed_form_better(k1: int, n1: int, k0: int, n0: int) -> float:
     return float(np.exp(terms).sum())  # Evan Miller's formula for P(theta1 > theta0)
 
 
+def _quadrature_better(k1: int, n1: int, k0: int, n0: int) -> float:
+    """P(theta1 > theta0) as the integral of pdf1 * cdf0 (adaptive quadrature): the
+    reference the library's finite sums are checked against."""
+    from scipy import integrate
+    from scipy.stats import beta
+
+    a1, b1, a0, b0 = 1 + k1, 1 + n1 - k1, 1 + k0, 1 + n0 - k0
+    lo, hi = float(beta.ppf(1e-15, a1, b1)), float(beta.isf(1e-15, a1, b1))
+    points = sorted({min(max(m, lo), hi) for m in (a1 / (a1 + b1), a0 / (a0 + b0))})
+    value, _ = integrate.quad(lambda x: float(beta.pdf(x, a1, b1) * beta.cdf(x, a0, b0)),
+                              lo, hi, points=points, epsabs=1e-12, epsrel=1e-10, limit=400)
+    return value
+
+
 @pytest.mark.parametrize("counts", [(10, 15, 3, 15), (2, 15, 4, 15), (0, 5, 5, 5),
-                                    (500, 1000, 520, 1000), (33, 60, 13, 60)])
+                                    (500, 1000, 520, 1000), (33, 60, 13, 60),
+                                    (9990, 10000, 9975, 10000), (3, 10000, 9, 10000),
+                                    (5000, 10000, 4900, 10000), (14, 15, 0, 15),
+                                    (0, 15, 15, 15), (7, 8, 4000, 9000)])
 def test_posterior_exact(counts):
-    assert posterior_prob_better(*counts) == pytest.approx(_closed_form_better(*counts), abs=1e-6)
+    got = posterior_prob_better(*counts)
+    assert got == pytest.approx(_quadrature_better(*counts), abs=1e-8)
+    if counts[0] < 2000:  # the one-sum closed form, in its own (longest) orientation
+        assert got == pytest.approx(_closed_form_better(*counts), abs=1e-9)
 
 
 def test_posterior_monte_carlo_and_symmetry():
