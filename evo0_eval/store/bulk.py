@@ -58,6 +58,7 @@ class ImportedTrial:
     artifact: str | None
     invalid_reason: str | None
     initial_given: bool = True  # False: the row named no initial condition (row order chose)
+    station: str | None = None  # the station that scored it (several-station campaigns)
 
 
 def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
@@ -74,7 +75,8 @@ TRIAL_COLUMNS = ("id", "campaign_id", "seq", "task", "condition", "level", "init
                  "outcome_id", "binding", "artifact", "invalid_reason", "success", "score",
                  "operator", "started_at", "ended_at")
 OUTCOME_COLUMNS = ("id", "trial_id", "version", "success", "score", "tags", "notes",
-                   "operator", "started_at", "ended_at", "recorded_at", "reason", "extra")
+                   "operator", "started_at", "ended_at", "recorded_at", "reason", "extra",
+                   "station")
 STAGE_COLUMNS = ("outcome_id", "position", "stage", "passed")
 
 
@@ -276,7 +278,7 @@ def _outcome_rows(trials: list[ImportedTrial], trial_id: int, outcome_id: int, n
         yield (oid, trial_id + seq, 1, o.success, o.score,
                json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes, t.operator,
                time(t.started_at), time(t.ended_at), now, None,
-               json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT)
+               json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT, t.station)
         oid += 1
 
 

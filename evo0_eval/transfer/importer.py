@@ -209,6 +209,9 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
         raise RowError("code is longer than 16 characters")
     if len(operator) > 64:
         raise RowError("operator is longer than 64 characters")
+    station = _optional(row, "station") if outcome is not None else None
+    if station and len(station) > 64:
+        raise RowError("station is longer than 64 characters")
     started = _time(row, "started_at") if row.get("started_at") not in _BLANK else None
     ended = _time(row, "ended_at") if row.get("ended_at") not in _BLANK else None
     reason = _optional(row, "invalid_reason") or (
@@ -216,7 +219,7 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
     return ImportedTrial(line, cell_key.task, cell_key.condition, cell_key.level, initial, i,
                          policy, code, status, outcome, operator, started, ended,
                          _optional(row, "binding"), _optional(row, "artifact"), reason,
-                         bool(given))
+                         bool(given), station)
 
 
 def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used: dict,

@@ -95,6 +95,14 @@ def test_two_stations_complete_a_campaign_together(tmp_path, db_url):
     assert {(r["task"], r["station"]) for r in rows} == {(held, "north"), (other, "south")}
     _check_stratified_cmh(db_url)
 
+    (tmp_path / "export.csv").write_text(export.stdout)  # stations survive an import
+    moved = str(tmp_path / "moved.db")
+    r = cli("import", str(tmp_path / "export.csv"), "--protocol", str(proto), "--db", moved)
+    assert r.returncode == 0, r.stderr
+    again = cli("export", "--db", moved, "--format", "csv", "--out", "-")
+    assert ({(r["task"], r["station"]) for r in csv.DictReader(io.StringIO(again.stdout))}
+            == {(held, "north"), (other, "south")})
+
 
 def _check_stratified_cmh(db_url: str) -> None:
     import numpy as np
