@@ -109,7 +109,7 @@ def resize(img: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 class LearnedPolicy(Policy):
     needs_images = True  # class level: the runner renders for this policy; per step see act()
     is_test_double = False
-    label_note = "sim-trained, not Evo-0"
+    label_note = "sim-trained, not Evo-0 or pi0"
 
     def __init__(self, uri: str):
         from evo0_eval.policies.learned.controller import ReplanningController

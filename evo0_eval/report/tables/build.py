@@ -51,7 +51,7 @@ def _shown_binding(uri: str) -> str:
     """A binding as a header shows it: no query or fragment (left to provenance); small
     sim-trained models say so, so none passes for Evo-0 or pi0."""
     shown = uri.split("?")[0].split("#")[0]
-    return f"{shown} (sim-trained, not Evo-0)" if shown.startswith(LEARNED_PREFIX) else shown
+    return f"{shown} (sim-trained, not Evo-0 or pi0)" if shown.startswith(LEARNED_PREFIX) else shown
 
 
 def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) -> dict[str, str]:

@@ -233,7 +233,7 @@ def test_labels_name_every_binding():
               ("t", None, None, "pi0"): cell("pi0", "ws://h:8000#key=x"),
               ("t", None, None, "x"): cell("x")}
     labels = policy_labels(("evo0", "pi0", "x"), counts)
-    assert labels == {"evo0": "evo0 ← learned:vision-fused (sim-trained, not Evo-0)",
+    assert labels == {"evo0": "evo0 ← learned:vision-fused (sim-trained, not Evo-0 or pi0)",
                       "pi0": "pi0 ← ws://h:8000", "x": "x"}
 
 
