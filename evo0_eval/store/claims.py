@@ -26,11 +26,9 @@ import os
 import secrets
 import socket
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import datetime, timedelta
 
-from sqlalchemy import exists, func, insert, or_, select, text, update
+from sqlalchemy import exists, func, insert, or_, select, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
@@ -60,25 +58,6 @@ def cell_name(task: str, condition: str | None, level: str | None) -> str:
     if level is not None and level == condition:
         parts.pop()
     return "/".join(parts)
-
-
-@contextmanager
-def _claim_txn(session: Session) -> Iterator[None]:
-    """A claim's transaction. SQLite: BEGIN IMMEDIATE (the one writer). PostgreSQL: the
-    shared form of the serialized writes' advisory lock, so stations run side by side but
-    never beside a plain run taking the campaign lock (which holds it exclusively)."""
-    session.commit()
-    conn = session.connection()
-    if conn.dialect.name == "sqlite":
-        conn.exec_driver_sql("BEGIN IMMEDIATE")
-    elif conn.dialect.name == "postgresql":
-        conn.execute(text("SELECT pg_advisory_xact_lock_shared(hashtext('evo0-eval:campaigns'))"))
-    try:
-        yield
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
 
 
 def ensure_cells(session: Session, campaign_id: int) -> int:
@@ -155,7 +134,7 @@ def claim_next(session: Session, lease: StationLease) -> object | None:
     """Release the cell `lease` holds and claim the next free one it may run, in one
     transaction; the claimed row, or None when no free cell with pending trials is left."""
     c = _CLAIMS.c
-    with _claim_txn(session):
+    with serialized_write(session, shared=True):
         now = utcnow()
         _refuse_plain_run(session, lease.campaign_id, now)
         if lease.claim is not None:

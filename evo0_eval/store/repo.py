@@ -51,17 +51,21 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
 
 
 @contextmanager
-def serialized_write(session: Session) -> Iterator[None]:
+def serialized_write(session: Session, *, shared: bool = False) -> Iterator[None]:
     """One write transaction that no other writer interleaves with, from its first read:
     SQLite `BEGIN IMMEDIATE` takes the write lock up front (waiting out the busy timeout);
-    on PostgreSQL a transaction-level advisory lock does the same. Commits at the end."""
+    on PostgreSQL a transaction-level advisory lock does the same. `shared` (station
+    claims): PostgreSQL takes the lock's shared form, so stations run side by side but never
+    beside a writer holding it exclusively (a plain run taking the campaign lock); SQLite
+    has only the one writer. Commits at the end."""
     session.commit()  # the DBAPI connection must not be inside a transaction already
     conn = session.connection()
     dialect = conn.dialect.name
     if dialect == "sqlite":
         conn.exec_driver_sql("BEGIN IMMEDIATE")
     elif dialect == "postgresql":
-        conn.execute(text("SELECT pg_advisory_xact_lock(hashtext('evo0-eval:campaigns'))"))
+        lock = "pg_advisory_xact_lock_shared" if shared else "pg_advisory_xact_lock"
+        conn.execute(text(f"SELECT {lock}(hashtext('evo0-eval:campaigns'))"))
     try:
         yield
         session.commit()
@@ -194,30 +198,28 @@ def _claim_pending(session: Session, trial: m.Trial,
     """Inside the write's transaction: a first score needs a trial that is still pending
     in the database (a double tap, a replayed POST or a second face of the campaign may
     have scored or invalidated it meanwhile); the guarded UPDATE makes that atomic."""
-    res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
-                                                 m.Trial.status.in_(open_statuses))
-                          .values(status=m.DONE).execution_options(synchronize_session=False))
-    if res.rowcount == 1:
-        return
-    session.rollback()
-    now = session.scalar(select(m.Trial.status).where(m.Trial.id == trial.id))
-    raise UserError(f"trial {trial.id} is {now}, not pending: it was scored or invalidated "
-                    f"meanwhile; nothing was written")
+    _guard_status(session, trial, open_statuses, "not pending: it was scored or invalidated")
 
 
 def _hold_scored(session: Session, trial: m.Trial) -> None:
     """An amend's guard, in its transaction: the trial is still scored (an undo elsewhere may
     have reopened it), and its row stays locked until commit, so two amends at once number
     their versions one after the other (PostgreSQL would otherwise read the same max)."""
+    _guard_status(session, trial, (m.DONE,), "not scored: it was undone or invalidated")
+
+
+def _guard_status(session: Session, trial: m.Trial, statuses: tuple[str, ...],
+                  refusal: str) -> None:
+    """Set the trial done only while its stored status is one of `statuses` (this takes its
+    row lock until commit); otherwise roll back and refuse in one line."""
     res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
-                                                 m.Trial.status == m.DONE)
+                                                 m.Trial.status.in_(statuses))
                           .values(status=m.DONE).execution_options(synchronize_session=False))
     if res.rowcount == 1:
         return
     session.rollback()
     now = session.scalar(select(m.Trial.status).where(m.Trial.id == trial.id))
-    raise UserError(f"trial {trial.id} is {now}, not scored: it was undone or invalidated "
-                    f"meanwhile; nothing was written")
+    raise UserError(f"trial {trial.id} is {now}, {refusal} meanwhile; nothing was written")
 
 
 def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
