@@ -35,7 +35,8 @@ from sqlalchemy.orm import Session
 from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
 from evo0_eval.store.locks import HEARTBEAT_S, LEASE, Lease, LockLost, _alive, takeover_allowed
-from evo0_eval.store.repo import serialized_write, utcnow
+from evo0_eval.store.repo import utcnow
+from evo0_eval.store.txn import serialized_write
 
 _CLAIMS = m.CellClaim.__table__
 _TRIALS = m.Trial.__table__

@@ -138,7 +138,7 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
     serialized write, so a station's claim (which takes the shared form of the same lock on
     PostgreSQL) and this lock can never both be taken."""
     from evo0_eval.store.claims import refuse_if_stations
-    from evo0_eval.store.repo import serialized_write
+    from evo0_eval.store.txn import serialized_write
 
     now = utcnow()
     token = secrets.token_hex(16)

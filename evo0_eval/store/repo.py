@@ -8,12 +8,10 @@ still holds the campaign; otherwise it rolls back and raises, so two runs never 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import UTC, datetime
 
 from pydantic import ValidationError
-from sqlalchemy import func, select, text, update
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
@@ -23,6 +21,7 @@ from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.schedule.planner import new_secret, plan, replacement_code
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
+from evo0_eval.store.txn import lock_writers, serialized_write
 
 
 def utcnow() -> datetime:
@@ -48,30 +47,6 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
     if commit:
         session.commit()
     return camp
-
-
-@contextmanager
-def serialized_write(session: Session, *, shared: bool = False) -> Iterator[None]:
-    """One write transaction that no other writer interleaves with, from its first read:
-    SQLite `BEGIN IMMEDIATE` takes the write lock up front (waiting out the busy timeout);
-    on PostgreSQL a transaction-level advisory lock does the same. `shared` (station
-    claims): PostgreSQL takes the lock's shared form, so stations run side by side but never
-    beside a writer holding it exclusively (a plain run taking the campaign lock); SQLite
-    has only the one writer. Commits at the end."""
-    session.commit()  # the DBAPI connection must not be inside a transaction already
-    conn = session.connection()
-    dialect = conn.dialect.name
-    if dialect == "sqlite":
-        conn.exec_driver_sql("BEGIN IMMEDIATE")
-    elif dialect == "postgresql":
-        lock = "pg_advisory_xact_lock_shared" if shared else "pg_advisory_xact_lock"
-        conn.execute(text(f"SELECT {lock}(hashtext('evo0-eval:campaigns'))"))
-    try:
-        yield
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
 
 
 def open_or_create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None,
@@ -275,9 +250,8 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
     together (re-staging a disturbance costs the operator minutes)."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
-    if session.get_bind().dialect.name == "postgresql":  # SQLite: writes are serialized
-        # Stations invalidate side by side: one seq shift at a time, from a fresh max(seq).
-        session.execute(text("SELECT pg_advisory_xact_lock(hashtext('evo0-eval:campaigns'))"))
+    # Stations invalidate side by side: one seq shift at a time, from a fresh max(seq).
+    lock_writers(session)
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
     last = session.scalar(select(func.max(m.Trial.seq)).where(

@@ -42,7 +42,7 @@ def failure_tags(session: Session, campaign_ids: list[int]) -> list[TagCount]:
             continue
         tot = totals.setdefault((cid, policy), [0, 0])
         tot[0] += int(n)
-        tot[1] += int(n) if success is False or success == 0 else 0
+        tot[1] += int(n) if success is False else 0
     tags: dict[tuple[int, str], dict[str, int]] = {}
     tagged = (select(t.campaign_id, t.policy, cast(o.tags, Text), func.count())
               .select_from(t).join(o, o.id == t.outcome_id)

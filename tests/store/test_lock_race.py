@@ -100,7 +100,7 @@ def test_many_takers_of_a_stale_lock_exactly_one_wins(campaign_db):
 
 
 def test_simultaneous_first_runs_make_exactly_one_campaign(db_url, small_protocol):
-    """On PostgreSQL the serialised creation is repo.serialized_write's advisory lock."""
+    """On PostgreSQL the serialised creation is txn.serialized_write's advisory lock."""
     db = db_url
     open_store(db).close()  # the schema exists; the race is about the campaign
     results = _race(_open_first_run, lambda i: (db, str(small_protocol), f"p{i}"))

@@ -1,0 +1,39 @@
+"""Write transactions that no other writer interleaves with. SQLite has one writer at a
+time, taken up front by `BEGIN IMMEDIATE`; PostgreSQL plays that with a transaction-level
+advisory lock, held in its exclusive form by campaign creation, the campaign lock and seq
+shifts, and in its shared form by station claims (which may run side by side)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from sqlalchemy import text
+from sqlalchemy.orm import Session
+
+
+def lock_writers(session: Session, *, shared: bool = False) -> None:
+    """PostgreSQL: take the writers' advisory lock until this transaction ends. SQLite: a
+    write already excludes every other writer, so nothing to do."""
+    if session.get_bind().dialect.name == "postgresql":
+        lock = "pg_advisory_xact_lock_shared" if shared else "pg_advisory_xact_lock"
+        session.execute(text(f"SELECT {lock}(hashtext('evo0-eval:campaigns'))"))
+
+
+@contextmanager
+def serialized_write(session: Session, *, shared: bool = False) -> Iterator[None]:
+    """One write transaction that no other writer interleaves with, from its first read:
+    SQLite `BEGIN IMMEDIATE` takes the write lock up front (waiting out the busy timeout);
+    on PostgreSQL the advisory lock does the same (`shared`: see the module docstring).
+    Commits at the end."""
+    session.commit()  # the DBAPI connection must not be inside a transaction already
+    conn = session.connection()
+    if conn.dialect.name == "sqlite":
+        conn.exec_driver_sql("BEGIN IMMEDIATE")
+    lock_writers(session, shared=shared)
+    try:
+        yield
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
