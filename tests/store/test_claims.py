@@ -67,10 +67,11 @@ def _station_proc(db: str, cid: int, name: str, barrier, out) -> None:
         out.put(("crash", name, traceback.format_exc()))
 
 
-def test_concurrent_stations_claim_each_cell_once_and_score_each_trial_once(campaign):
-    db, cid = campaign
+def _run_stations(target, db: str, cid: int) -> list[tuple]:
+    """STATIONS processes of `target` started together (a barrier); their ("ok", name,
+    result) answers, after asserting that none crashed."""
     barrier, out = CTX.Barrier(STATIONS), CTX.Queue()
-    procs = [CTX.Process(target=_station_proc, args=(db, cid, f"st{i}", barrier, out))
+    procs = [CTX.Process(target=target, args=(db, cid, f"st{i}", barrier, out))
              for i in range(STATIONS)]
     for p in procs:
         p.start()
@@ -79,6 +80,12 @@ def test_concurrent_stations_claim_each_cell_once_and_score_each_trial_once(camp
         p.join(timeout=60)
     crashes = [r for r in results if r[0] == "crash"]
     assert not crashes, crashes[0][2]
+    return results
+
+
+def test_concurrent_stations_claim_each_cell_once_and_score_each_trial_once(campaign):
+    db, cid = campaign
+    results = _run_stations(_station_proc, db, cid)
     cells_of = {name: {task for task, _ in done} for _, name, done in results}
     everyone = [t for cells in cells_of.values() for t in cells]
     assert sorted(everyone) == sorted(f"t{i}" for i in range(8))  # each cell one station
@@ -234,16 +241,7 @@ def _invalidating_station(db: str, cid: int, name: str, barrier, out) -> None:
 
 def test_stations_invalidating_at_once_keep_cells_contiguous(campaign):
     db, cid = campaign
-    barrier, out = CTX.Barrier(STATIONS), CTX.Queue()
-    procs = [CTX.Process(target=_invalidating_station, args=(db, cid, f"st{i}", barrier, out))
-             for i in range(STATIONS)]
-    for p in procs:
-        p.start()
-    results = [out.get(timeout=180) for _ in procs]
-    for p in procs:
-        p.join(timeout=60)
-    crashes = [r for r in results if r[0] == "crash"]
-    assert not crashes, crashes[0][2]
+    results = _run_stations(_invalidating_station, db, cid)
     store = open_store(db)
     with store.session() as s:
         rows = s.execute(select(m.Trial.seq, m.Trial.task).order_by(m.Trial.seq)).all()
