@@ -50,8 +50,7 @@ def open_trials(session: Session, campaign_id: int) -> list[tuple[int, tuple, st
 
 def decisions(session: Session, campaign_id: int) -> list[dict]:
     """The payloads of the campaign's `decision` events, oldest first."""
-    return [ev.payload for ev in session.scalars(select(m.Event).where(
-        m.Event.campaign_id == campaign_id, m.Event.kind == "decision").order_by(m.Event.id))]
+    return decisions_by_campaign(session, [campaign_id]).get(campaign_id, [])
 
 
 def decisions_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int, list[dict]]:
