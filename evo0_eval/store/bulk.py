@@ -1,17 +1,19 @@
 """One-transaction bulk insert of an imported campaign (campaign, trials, outcomes, stages,
 one audit event): all of it commits, or none of it. Beside `repo.py`, this is the store's only
-other writer of trials; `transfer.importer` checks the rows and hands them here as
-`ImportedTrial`s.
+other writer of trials; `transfer.importer` checks the rows and hands them here as one
+`ImportBatch` (the trials' few shapes, and per trial its shape, initial condition, code and
+times as columns).
 
-Rows go in as plain tuples through the driver itself, inside the session's transaction:
-SQLite's `executemany`, PostgreSQL's `COPY` (SQLAlchemy's per-row parameter processing cost
-more than the inserts). Ids are assigned up front (the transaction holds SQLite's write lock,
+The rows go in without a per-trial Python object or bound parameter (`store.bulk_sql`):
+the columns are staged in temporary tables and moved by INSERT ... SELECT, inside the
+session's transaction. Ids are assigned up front (the transaction holds SQLite's write lock,
 and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one else can take them; the
-id sequences are moved past them before commit), so each trial goes in already pointing at
-its outcome, with the outcome cache of migration 0006 filled: no second pass over the trials.
+id sequences are moved past them before commit): trial seq i gets id trial0 + i and, when it
+is scored, outcome id outcome0 + i (so outcome ids skip the unscored trials), and each trial
+goes in already pointing at its outcome, with the outcome cache of migration 0006 filled.
 The trial -> outcome reference is a cycle: PostgreSQL checks both sides at the end of one
-statement that inserts both (`_pg_insert`); SQLite would re-scan the unindexed referencing columns for every row
-while any reference is pending, so its foreign-key checks are off for the one transaction
+statement that inserts both; SQLite would re-scan the unindexed referencing columns for every
+row while any reference is pending, so its foreign-key checks are off for the one transaction
 (the ids are consistent by construction; tests run `PRAGMA foreign_key_check`).
 """
 
@@ -20,101 +22,142 @@ from __future__ import annotations
 import json
 import random
 from collections.abc import Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass
+from contextlib import contextmanager, nullcontext
 from datetime import datetime
 
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
-from evo0_eval.protocol.schema import CellKey
+from evo0_eval.protocol.schema import Protocol
 from evo0_eval.schedule.planner import CodeDrawer
-from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
+from evo0_eval.store.bulk_sql import (
+    INDEX_BITS, LABEL_STRIDE, PAIR_BITS, SHAPE_COLUMNS, SHAPE_SHIFT, Transport, moves,
+)
+from evo0_eval.store.imported import ImportBatch, TrialShape
 from evo0_eval.store.repo import pinned_campaign, utcnow
 
 DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
+IMPORTED_TABLES = ("trials", "outcomes", "outcome_stages")
+_EMPTY_LIST, _EMPTY_DICT = json.dumps([]), json.dumps({})  # as SQLAlchemy's JSON writes them
 
 
-@dataclass(frozen=True, slots=True)
-class ImportedTrial:
-    """One checked row of an import file: what a trial, its outcome and stages are made of."""
-
-    line: int
-    task: str
-    condition: str | None
-    level: str | None
-    initial: str
-    initial_index: int
-    policy: str
-    code: str | None
-    status: str
-    outcome: Outcome | None
-    operator: str
-    started_at: datetime | None
-    ended_at: datetime | None
-    binding: str | None
-    artifact: str | None
-    invalid_reason: str | None
-    initial_given: bool = True  # False: the row named no initial condition (row order chose)
-    station: str | None = None  # the station that scored it (several-station campaigns)
-
-
-def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
-    drawer = CodeDrawer(random.Random(f"{seed}:import"), {t.code for t in trials if t.code})
-    for seq, t in enumerate(trials):
-        if t.code:
-            yield t.code
-        else:
-            yield drawer.draw() if len(trials) <= DRAWN_CODES_MAX else f"I{seq:x}"
-
-
-TRIAL_COLUMNS = ("id", "campaign_id", "seq", "task", "condition", "level", "initial",
-                 "initial_index", "policy", "code", "pair", "status", "replaces_id",
-                 "outcome_id", "binding", "artifact", "invalid_reason", "success", "score",
-                 "operator", "started_at", "ended_at")
-OUTCOME_COLUMNS = ("id", "trial_id", "version", "success", "score", "tags", "notes",
-                   "operator", "started_at", "ended_at", "recorded_at", "reason", "extra",
-                   "station")
-STAGE_COLUMNS = ("outcome_id", "position", "stage", "passed")
-
-
-def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[ImportedTrial],
+def insert_campaign(session: Session, loaded: LoadedProtocol, batch: ImportBatch,
                     source: str, operator: str = "import") -> m.Campaign:
     protocol = loaded.protocol
     dialect = session.get_bind().dialect.name
     now = utcnow()
     with _sqlite_foreign_keys_off(session, dialect == "sqlite"):
         camp = pinned_campaign(loaded, seed=protocol.seed, backend="import", created_at=now)
-        camp.finished_at = now if all(t.status != m.PENDING for t in trials) else None
+        pending = any(batch.shapes[i].status == m.PENDING for i in set(batch.shape))
+        camp.finished_at = None if pending else now
         session.add(camp)
         session.flush()
         _lock_id_ranges(session)
-        trial_id = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
-        outcome_id = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
-        stage_names = {c.key: list(c.score.stage_names()) for c in protocol.cells()
-                       if c.score.stage_names()}
-        time = _sqlite_time if dialect == "sqlite" else _same_time
-        tables = (("trials", TRIAL_COLUMNS,
-                   _trial_rows(camp.id, trials, trial_id, outcome_id, protocol.seed, time)),
-                  ("outcomes", OUTCOME_COLUMNS, _outcome_rows(trials, trial_id, outcome_id,
-                                                              time(now), time)),
-                  ("outcome_stages", STAGE_COLUMNS, _stage_rows(trials, outcome_id,
-                                                                stage_names)))
+        trial0 = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
+        outcome0 = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
         dbapi = session.connection().connection.driver_connection
         with _as_sqlalchemy_errors(session):
-            (_pg_insert if dialect == "postgresql" else _sqlite_insert)(dbapi, tables)
+            t = Transport(dbapi, dialect)
+            staged = _stage(t, protocol, batch)
+            recorded = now if t.pg else _sqlite_time(now)
+            rebuild = t.pg and len(batch) >= trial0 - 1  # at least as many as are there
+            with t.checks_rebuilt(IMPORTED_TABLES) if rebuild else nullcontext():
+                for sql in moves(t, camp.id, trial0, outcome0, staged):
+                    t.execute(sql, (recorded,) if "?" in sql else ())
         _advance_sequences(session)
         _analyze(session)
         session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",
                             operator=operator, at=now,
-                            payload={"source": source, "trials": len(trials),
+                            payload={"source": source, "trials": len(batch),
                                      "sha256": loaded.sha256,
-                                     "initials_recorded": all(t.initial_given
-                                                              for t in trials)}))
+                                     "initials_recorded": batch.initials_recorded}))
         session.commit()
     return camp
+
+
+def _stage(t: Transport, protocol: Protocol, batch: ImportBatch) -> set[str]:
+    """The temporary tables, filled: shapes, labels and stages as rows (a few), the
+    per-trial columns whole. Returns the optional columns that have values."""
+    t.create()
+    tasks = {task.id: no for no, task in enumerate(protocol.tasks)}
+    t.rows("import_shapes", [c[0] for c in SHAPE_COLUMNS],
+           [_shape_row(i, tasks[sh.task], sh) for i, sh in enumerate(batch.shapes)])
+    t.rows("import_labels", ("id", "label"),
+           [(tasks[task.id] * LABEL_STRIDE + i, label) for task in protocol.tasks
+            for i, label in enumerate(task.initial_labels())])
+    t.rows("import_stages", ("shape", "position", "stage", "passed"),
+           [(i, pos, sh.stage_names[pos], passed) for i, sh in enumerate(batch.shapes)
+            if sh.outcome is not None and sh.outcome.stages is not None
+            for pos, passed in enumerate(sh.outcome.stages)])
+    t.column("import_rows", _packed(batch))
+    optional = {"code": _codes(batch, protocol.seed), "replaces": _replaces(batch),
+                "started_at": batch.started_at and list(map(_sqlite_time, batch.started_at)),
+                "ended_at": batch.ended_at and list(map(_sqlite_time, batch.ended_at))}
+    for name, values in optional.items():
+        if values is not None:
+            t.column(f"import_{name}", values)
+    return {name for name, values in optional.items() if values is not None}
+
+
+def _shape_row(i: int, task_no: int, sh: TrialShape) -> tuple:
+    """A shape in SHAPE_COLUMNS order; the cache columns (cached_operator, the times) are
+    NULL for a trial without an outcome, as `Trial.set_current(None)` leaves them."""
+    o = sh.outcome
+    if o is None:
+        return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 0, None,
+                None, None, None, sh.operator, None, None, sh.binding, sh.artifact,
+                sh.invalid_reason, None)
+    return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 1, o.success,
+            o.score, json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes,
+            sh.operator, sh.operator, sh.station, sh.binding, sh.artifact, sh.invalid_reason,
+            json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT)
+
+
+def _packed(batch: ImportBatch) -> list[int]:
+    """Per trial: shape, pair and initial index as one integer (see `store.bulk_sql`).
+    Pairs number the (cell, initial condition) blocks in order of first appearance."""
+    cells: dict[tuple, int] = {}
+    cell_of = [cells.setdefault((sh.task, sh.condition, sh.level), len(cells))
+               for sh in batch.shapes]
+    if len(batch.shapes) >= 1 << PAIR_BITS or max(batch.initial_index) >= LABEL_STRIDE:
+        raise ValueError("an import past the bulk insert's limits")  # the importer's are lower
+    pairs: dict[int, int] = {}
+    return [(s << SHAPE_SHIFT) | (pairs.setdefault(cell_of[s] * LABEL_STRIDE + i, len(pairs))
+                                  << INDEX_BITS) | i
+            for s, i in zip(batch.shape, batch.initial_index)]
+
+
+def _codes(batch: ImportBatch, seed: int) -> list[str | None] | None:
+    """Display codes: the file's, else drawn (small imports), else None: the database
+    writes I + hex(seq) (a big import would run out of 4-character codes)."""
+    given = batch.code
+    if len(batch) > DRAWN_CODES_MAX:
+        return None if given is None else [c or f"I{seq:x}" for seq, c in enumerate(given)]
+    drawer = CodeDrawer(random.Random(f"{seed}:import"), {c for c in given or () if c})
+    if given is None:
+        return [drawer.draw() for _ in range(len(batch))]
+    return [c or drawer.draw() for c in given]
+
+
+def _replaces(batch: ImportBatch) -> list[int | None] | None:
+    """A trial after an invalid one of the same cell, policy and initial condition is its
+    replacement: per trial, the seq it replaces (None: none); None when none was invalid."""
+    invalid = {i for i, sh in enumerate(batch.shapes) if sh.status == m.INVALID}
+    if not invalid.intersection(batch.shape):
+        return None
+    latest: dict[tuple, int] = {}  # the latest invalid trial per (cell, policy, initial)
+    out: list[int | None] = []
+    for seq, (s, i) in enumerate(zip(batch.shape, batch.initial_index)):
+        sh = batch.shapes[s]
+        key = (sh.task, sh.condition, sh.level, sh.policy, i)
+        out.append(latest.pop(key, None))
+        if s in invalid:
+            latest[key] = seq
+    return out
+
+
 
 
 @contextmanager
@@ -160,38 +203,6 @@ def _foreign_keys_on(session: Session) -> None:
         conn.invalidate()
 
 
-def _sqlite_insert(dbapi, tables) -> None:
-    for table, columns, rows in tables:  # table and column names are ours
-        cur = dbapi.cursor()
-        try:
-            cur.executemany(f"INSERT INTO {table} ({', '.join(columns)}) "
-                            f"VALUES ({', '.join('?' * len(columns))})", rows)
-        finally:
-            cur.close()
-
-
-def _pg_insert(dbapi, tables) -> None:
-    """COPY, PostgreSQL's fast path. Trials and outcomes reference each other and the
-    constraints are checked at the end of each statement, so both are copied into
-    temporary tables and moved by ONE statement (a data-modifying WITH); stages follow."""
-    (trials, trial_cols, trial_rows), (outcomes, outcome_cols, outcome_rows), stages = tables
-    with dbapi.cursor() as cur:
-        for table, columns, rows in ((trials, trial_cols, trial_rows),
-                                     (outcomes, outcome_cols, outcome_rows)):
-            cur.execute(f"CREATE TEMPORARY TABLE import_{table} (LIKE {table}) ON COMMIT DROP")
-            _copy(cur, f"import_{table}", columns, rows)
-        t, o = ", ".join(trial_cols), ", ".join(outcome_cols)
-        cur.execute(f"WITH moved AS (INSERT INTO {trials} ({t}) SELECT {t} FROM import_{trials}) "
-                    f"INSERT INTO {outcomes} ({o}) SELECT {o} FROM import_{outcomes}")
-        _copy(cur, *stages)
-
-
-def _copy(cur, table: str, columns: tuple[str, ...], rows: Iterator[tuple]) -> None:
-    with cur.copy(f"COPY {table} ({', '.join(columns)}) FROM STDIN") as copy:
-        for row in rows:
-            copy.write_row(row)
-
-
 def _sqlite_time(value: datetime | None) -> str | None:
     """A datetime as SQLAlchemy stores it in SQLite (microseconds always written), so the
     rows read back exactly as ORM-written ones do."""
@@ -200,10 +211,6 @@ def _sqlite_time(value: datetime | None) -> str | None:
     return "%04d-%02d-%02d %02d:%02d:%02d.%06d" % (
         value.year, value.month, value.day, value.hour, value.minute, value.second,
         value.microsecond)
-
-
-def _same_time(value: datetime | None) -> datetime | None:
-    return value
 
 
 _PRESET_IDS = ("trials", "outcomes")  # tables whose ids this module assigns itself
@@ -233,64 +240,3 @@ def _analyze(session: Session) -> None:
     report's GROUP BY (measured at 200k trials: 0.42 s, 0.13 s after ANALYZE)."""
     if session.get_bind().dialect.name == "postgresql":
         session.execute(text("ANALYZE trials, outcomes, outcome_stages"))
-
-
-def _trial_rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int,
-                outcome_id: int, seed: int, time) -> Iterator[tuple]:
-    """Trial tuples in TRIAL_COLUMNS order. Outcome ids go, in order, to the trials that
-    have one (as `_outcome_rows` numbers them); pairs number the (cell, initial condition)
-    blocks in order of first appearance; a trial after an invalid one of the same cell,
-    policy and initial condition is its replacement."""
-    pairs: dict[tuple, int] = {}
-    invalid: dict[tuple, int] = {}  # the latest invalid trial per (cell, policy, initial)
-    oid = outcome_id
-    for seq, (t, code) in enumerate(zip(trials, _codes(trials, seed))):
-        pair = pairs.setdefault((t.task, t.condition, t.level, t.initial_index), len(pairs))
-        tid = trial_id + seq
-        key = (t.task, t.condition, t.level, t.policy, t.initial_index)
-        replaces = invalid.pop(key, None)
-        if t.status == m.INVALID:
-            invalid[key] = tid
-        reason = t.invalid_reason if t.status == m.INVALID else None
-        o = t.outcome
-        if o is None:
-            yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
-                   t.initial_index, t.policy, code, pair, t.status, replaces, None, t.binding,
-                   t.artifact, reason, None, None, None, None, None)
-            continue
-        yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
-               t.initial_index, t.policy, code, pair, t.status, replaces, oid, t.binding,
-               t.artifact, reason, o.success, o.score, t.operator, time(t.started_at),
-               time(t.ended_at))
-        oid += 1
-
-
-_EMPTY_LIST, _EMPTY_DICT = json.dumps([]), json.dumps({})  # as SQLAlchemy's JSON writes them
-
-
-def _outcome_rows(trials: list[ImportedTrial], trial_id: int, outcome_id: int, now,
-                  time) -> Iterator[tuple]:
-    oid = outcome_id
-    for seq, t in enumerate(trials):
-        o = t.outcome
-        if o is None:
-            continue
-        yield (oid, trial_id + seq, 1, o.success, o.score,
-               json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes, t.operator,
-               time(t.started_at), time(t.ended_at), now, None,
-               json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT, t.station)
-        oid += 1
-
-
-def _stage_rows(trials: list[ImportedTrial], outcome_id: int,
-                stage_names: dict[tuple, list[str]]) -> Iterator[tuple]:
-    oid = outcome_id
-    for t in trials:
-        o = t.outcome
-        if o is None:
-            continue
-        if o.stages is not None:
-            names = stage_names[CellKey.of(t)]
-            for pos, passed in enumerate(o.stages):
-                yield (oid, pos, names[pos], passed)
-        oid += 1

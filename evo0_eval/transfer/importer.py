@@ -9,6 +9,9 @@ Columns are those `export` writes; only `task`, `policy` and the score are requi
 
 from __future__ import annotations
 
+import gc
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -16,11 +19,11 @@ from typing import Any
 from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.scores import RowScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
-from evo0_eval.store.bulk import ImportedTrial
+from evo0_eval.store.imported import ImportBatch, TrialShape
 from evo0_eval.store.models import DONE, INVALID, PENDING
-from evo0_eval.transfer.records import MAX_SHOWN, ImportErrors, RowError, Source
+from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
 
-__all__ = ["ImportErrors", "ImportedTrial", "check_file", "validate_file"]
+__all__ = ["ImportBatch", "ImportErrors", "check_file", "validate_file"]
 
 
 SHOWN_CHARS = 40  # of a bad value echoed in an error: a 30 MB cell is not printed back
@@ -85,6 +88,20 @@ class _CellIndex:
         self.policies = frozenset(protocol.policies.all)
         self._cells: dict[tuple, Any] = {}
         self._outcomes: dict[tuple, Any] = {}
+        self.shapes: list[TrialShape] = []
+        self._shapes: dict[tuple, Any] = {}
+
+    def shape(self, row: dict, raw: tuple | None = None) -> tuple[int, TrialShape, Any, tuple]:
+        """(shape id, shape, cell, (cell key, policy)) of the row, memoised on its raw
+        SHAPE_KEYS values (`raw` when the caller has them already; typed, so JSON's 1 and
+        true stay apart): a million rows have a few dozen shapes, each checked once."""
+        key = _typed(row, SHAPE_KEYS) if raw is None else raw
+        return _memo(self._shapes, key, self._new_shape, row)
+
+    def _new_shape(self, row: dict) -> tuple[int, TrialShape, Any, tuple]:
+        shape, cell = _shape(row, self)
+        self.shapes.append(shape)
+        return len(self.shapes) - 1, shape, cell, (cell.key, shape.policy)
 
     def cell(self, row: dict) -> tuple[Any, CellKey]:
         """The row's cell and its key, from a memo of the raw (task, condition, level) values: a million
@@ -189,7 +206,9 @@ def _stages(value: Any, names: list[str]) -> tuple[bool, ...]:
     return tuple(_bool(v, f"stage {n}") for (_, v), n in zip(items, names))
 
 
-def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial:
+def _shape(row: dict, index: _CellIndex) -> tuple[TrialShape, Any]:
+    """The row's shape and cell: everything about it but its initial condition, code and
+    times. Pure in the SHAPE_KEYS values, so `_CellIndex.shape` memoises it."""
     cell, cell_key = index.cell(row)
     policy = _text(row, "policy")
     if policy not in index.policies:
@@ -202,24 +221,53 @@ def _trial(line: int, row: dict, index: _CellIndex, used: dict) -> ImportedTrial
         raise RowError("no score (success, score or stages) for a done trial")
     if status == PENDING and outcome is not None:
         raise RowError("a pending trial has no score")
-    given = _text(row, "initial")
-    i, initial = _initial(given, cell, (cell_key, policy), status, index, used, line)
-    code, operator = _optional(row, "code"), _text(row, "operator") or "import"
-    if code and len(code) > 16:
-        raise RowError("code is longer than 16 characters")
+    operator = _text(row, "operator") or "import"
     if len(operator) > 64:
         raise RowError("operator is longer than 64 characters")
     station = _optional(row, "station") if outcome is not None else None
     if station and len(station) > 64:
         raise RowError("station is longer than 64 characters")
-    started = _time(row, "started_at") if row.get("started_at") not in _BLANK else None
-    ended = _time(row, "ended_at") if row.get("ended_at") not in _BLANK else None
     reason = _optional(row, "invalid_reason") or (
         "imported as invalid" if status == INVALID else None)
-    return ImportedTrial(line, cell_key.task, cell_key.condition, cell_key.level, initial, i,
-                         policy, code, status, outcome, operator, started, ended,
-                         _optional(row, "binding"), _optional(row, "artifact"), reason,
-                         bool(given), station)
+    shape = TrialShape(cell_key.task, cell_key.condition, cell_key.level, policy, status,
+                       outcome, operator, station, _optional(row, "binding"),
+                       _optional(row, "artifact"), reason if status == INVALID else None,
+                       tuple(cell.score.stage_names()))
+    return shape, cell
+
+
+class _Columns:
+    """The batch being filled row by row (the reading path for files the column path
+    does not take)."""
+
+    def __init__(self):
+        self.shape, self.initial_index = [], []
+        self.code, self.started_at, self.ended_at = [], [], []
+        self.initials_recorded = True
+
+    def add(self, line: int, row: dict, index: _CellIndex, used: dict) -> None:
+        shape_id, shape, cell, used_key = index.shape(row)
+        given = _text(row, "initial")
+        i, _ = _initial(given, cell, used_key, shape.status, index, used, line)
+        code = _optional(row, "code")
+        if code and len(code) > 16:
+            raise RowError("code is longer than 16 characters")
+        started = _time(row, "started_at") if row.get("started_at") not in _BLANK else None
+        ended = _time(row, "ended_at") if row.get("ended_at") not in _BLANK else None
+        self.shape.append(shape_id)
+        self.initial_index.append(i)
+        self.code.append(code)
+        self.started_at.append(started)
+        self.ended_at.append(ended)
+        self.initials_recorded &= bool(given)
+
+    def batch(self, shapes: list[TrialShape]) -> ImportBatch:
+        def given(column: list) -> list | None:
+            return column if any(v is not None for v in column) else None
+
+        return ImportBatch(shapes, self.shape, self.initial_index,
+                           given(self.code), given(self.started_at), given(self.ended_at),
+                           self.initials_recorded)
 
 
 def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used: dict,
@@ -245,18 +293,44 @@ def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used:
     return i, initial
 
 
-def check_file(path: Path, protocol: Protocol) -> tuple[list[ImportedTrial], Source]:
-    """All rows as trials and the file they came from (for its row and line counts), or
+def check_file(path: Path, protocol: Protocol) -> tuple[ImportBatch, Source]:
+    """All rows as one batch and the file they came from (for its row and line counts), or
     ImportErrors naming every bad line (the first MAX_SHOWN kept, the rest counted, so a
-    file of bad rows costs no memory per row)."""
+    file of bad rows costs no memory per row). A clean CSV file is checked column by
+    column (`transfer.columns`); anything that path does not take, a bad row included, is
+    read again row by row, which reports it."""
+    with _no_cycle_collection():
+        return _check_file(path, protocol)
+
+
+@contextmanager
+def _no_cycle_collection() -> Iterator[None]:
+    """A million rows are millions of short-lived lists and tuples, none in a cycle: the
+    cycle collector would traverse them again and again (measured: 2.6x the whole check)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _check_file(path: Path, protocol: Protocol) -> tuple[ImportBatch, Source]:
+    from evo0_eval.transfer.columns import check_columns
+
+    index = _CellIndex(protocol)
     source = Source(path)
-    index, used = _CellIndex(protocol), {}
-    trials, errors, more = [], [], 0
+    batch = check_columns(source, index) if source.kind == "csv" else None
+    if batch is not None:
+        return batch, source
+    source, index, used = Source(path, text=source.text), _CellIndex(protocol), {}
+    columns, errors, more = _Columns(), [], 0
     for line, row in source.records():
         try:
             if isinstance(row, RowError):
                 raise row
-            trials.append(_trial(line, row, index, used))
+            columns.add(line, row, index, used)
         except RowError as exc:
             if len(errors) < MAX_SHOWN:
                 errors.append(f"{path}:{line}: {exc}")
@@ -264,11 +338,11 @@ def check_file(path: Path, protocol: Protocol) -> tuple[list[ImportedTrial], Sou
                 more += 1
     if errors:
         raise ImportErrors(errors, more)
-    if not trials:
+    if not columns.shape:
         raise ImportErrors([f"{path}:1: no trials in the file"])
-    return trials, source
+    return columns.batch(index.shapes), source
 
 
-def validate_file(path: Path, protocol: Protocol) -> list[ImportedTrial]:
-    """All rows as trials, or ImportErrors naming every bad line."""
+def validate_file(path: Path, protocol: Protocol) -> ImportBatch:
+    """All rows as one batch, or ImportErrors naming every bad line."""
     return check_file(path, protocol)[0]

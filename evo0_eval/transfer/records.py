@@ -29,6 +29,10 @@ MAX_ROWS = 2_000_000  # each row is held as a trial until the one bulk write
 FIELD_LIMIT = 131_072  # the csv module's default field limit, applied to JSON values too
 MULTILINE = frozenset({"notes", "invalid_reason"})  # the free-text columns export may break
 MAX_SHOWN = 20
+SHAPE_KEYS = ("task", "condition", "level", "policy", "status", "success", "score", "stages",
+              "tags", "notes", "operator", "station", "binding", "artifact", "invalid_reason")
+"""The columns a trial's shape (`store.imported.TrialShape`) is made of; the others
+(initial, code, times) vary from trial to trial."""
 _NEWLINE = re.compile(r"\r\n|\r|\n")
 _ROW_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
@@ -85,13 +89,14 @@ class Source:
     """A decoded import file and, once `records()` has been consumed, what was in it: the
     counts let the success message show the rows read against the lines of the file."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, text: str | None = None):
+        """`text`: the file's text as an earlier Source read it (a second reading)."""
         self.path = path
         suffix = path.suffix.lower()
         if suffix not in (".csv", ".jsonl", ".ndjson"):
             raise UserError("import reads .csv or .jsonl files", location=str(path))
         self.kind = "csv" if suffix == ".csv" else "jsonl"
-        self.text = read_text(path)
+        self.text = read_text(path) if text is None else text
         self.lines = _line_breaks(self.text) + (
             0 if not self.text or self.text[-1] in "\r\n" else 1)
         self.rows = 0

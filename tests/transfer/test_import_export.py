@@ -141,7 +141,7 @@ def test_failed_insert_leaves_no_trace(tmp_path, monkeypatch):
     f = write(tmp_path / "ok.csv", "task,policy,success\npeg_in_hole,pi0,y\npeg_in_hole,evo0,n\n")
     loaded = load_protocol(PROTOCOLS / "realworld.yaml")
     trials = validate_file(f, loaded.protocol)
-    assert [t.initial for t in trials] == ["1", "1"]  # initials assigned in file order
+    assert list(trials.initial_index) == [0, 0]  # initials assigned in file order
     store = open_store(str(tmp_path / "x.db"))
 
     def boom(*_a):
@@ -173,7 +173,7 @@ def test_a_driver_error_during_the_bulk_write_is_one_line(tmp_path, monkeypatch)
     def full(*_a):
         raise sqlite3.OperationalError("database or disk is full")
 
-    monkeypatch.setattr(bulk, "_sqlite_insert", full)
+    monkeypatch.setattr(bulk.Transport, "column", full)
     with pytest.raises(UserError) as exc, store.session() as s:
         bulk.insert_campaign(s, loaded, trials, source=str(f))
     assert "full" in str(exc.value) and "\n" not in str(exc.value)

@@ -1,0 +1,157 @@
+"""Checking a clean CSV import column by column, so a million rows cost a few seconds.
+
+Row by row, a trial costs a dozen Python calls (14 µs on a 2-core VM; 14 s at a million).
+Here the file is read in chunks of rows, turned into columns, and each check runs over a
+column in C (`zip`, `map`, `dict` look-ups): the shape columns are checked once per
+distinct combination (`_CellIndex.shape`, shared with the row path), the initial condition
+with one dictionary look-up per row, the rest only where the file has those columns.
+
+This path takes only what it can check exactly as the row path would: a one-line-per-row
+CSV file whose rows are all valid, each naming its initial condition. Anything else (a bad
+row, a blank line, a quoted line break, a row without an initial, a time zone) returns None
+and the caller reads the file again row by row, which handles or reports it with its line.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import re
+from itertools import compress, repeat
+from operator import add, mul
+from datetime import datetime
+from typing import Any
+
+from evo0_eval.report.render.escape import CSV_TRIGGERS, csv_uncell
+from evo0_eval.store.imported import ImportBatch
+from evo0_eval.store.models import INVALID
+from evo0_eval.transfer.records import MAX_ROWS, SHAPE_KEYS, RowError, Source
+
+_QUOTED = re.compile("(?:^|[,\"])'[" + re.escape("".join(CSV_TRIGGERS)) + "]", re.M)
+"""Where a value may start with the ' that export puts before =, +, -, @ (`csv_uncell`)."""
+CHUNK = 65_536  # rows turned into columns at once: bounded memory, C-speed checks
+CODE_MAX = 16
+INDEX_STRIDE = 16_384  # > the most trials a task may have (10,000)
+
+
+def check_columns(source: Source, index: Any) -> ImportBatch | None:
+    """The file as a batch, or None where the row path must read it (see the module doc).
+    `index` is the importer's `_CellIndex`; its shapes become the batch's."""
+    reader = csv.reader(io.StringIO(source.text, newline=""), strict=True)
+    try:
+        header = next(reader, None)
+        if header is None or not "".join(header).strip():
+            return None
+        names = source._header(header, 1)
+        if "" in names or "initial" not in names:
+            return None
+        checker = _Checker(names, index, source.text)
+        records = 1
+        for chunk in iter(lambda: list(itertools.islice(reader, CHUNK)), []):
+            records += len(chunk)
+            if records - 1 > MAX_ROWS or not checker.add(chunk):
+                return None
+    except csv.Error:
+        return None
+    if records != source.lines or records == 1 or not checker.unique():
+        return None  # a blank line or a record over several lines; no rows; a repeat
+    source.header, source.rows = 1, records - 1
+    return checker.batch()
+
+
+class _Checker:
+    """The columns of the rows seen so far; `add` answers False at the first thing this
+    path does not take."""
+
+    def __init__(self, names: list[str], index: Any, text: str):
+        self.names, self.index = names, index
+        self.quoted = _QUOTED.search(text) is not None  # a value export had to quote
+        self.ids: dict[tuple, int] = {}  # raw shape values -> shape id
+        self.labels = {(task, label): i for task, by_label in index.initials.items()
+                       for label, i in by_label.items()}
+        self.shape: list[int] = []
+        self.initial_index: list[int] = []
+        self.used: list[int] = []  # (cell and policy) * INDEX_STRIDE + initial, not invalid
+        self.code: list | None = [] if "code" in names else None
+        self.times: dict[str, list] = {k: [] for k in ("started_at", "ended_at") if k in names}
+        self.cell_policy: dict[tuple, int] = {}
+        self.shape_task: list[str] = []
+        self.shape_used: list[int] = []  # per shape: its cell-and-policy number, -1: invalid
+
+    def add(self, rows: list[list[str]]) -> bool:
+        width = len(self.names)
+        if [] in rows or set(map(len, rows)) != {width}:
+            return False
+        columns = dict(zip(self.names, zip(*rows)))
+        if self.quoted:
+            columns = {k: tuple(map(csv_uncell, col)) for k, col in columns.items()}
+        ids = self._shape_ids(columns, len(rows))
+        if ids is None:
+            return False
+        given = list(map(str.strip, columns["initial"]))
+        found = list(map(self.labels.get, zip(map(self.shape_task.__getitem__, ids), given)))
+        if None in found:
+            return False
+        self.shape.extend(ids)
+        self.initial_index.extend(found)
+        used = list(map(self.shape_used.__getitem__, ids))
+        keys = map(add, map(mul, used, repeat(INDEX_STRIDE)), found)
+        self.used.extend(compress(keys, map((-1).__ne__, used)) if -1 in used else keys)
+        return self._codes(columns) and self._times(columns)
+
+    def _shape_ids(self, columns: dict, n: int) -> list[int] | None:
+        present = [k for k in SHAPE_KEYS if k in columns]
+        raw = list(zip(*(columns[k] for k in present)))
+        for key in dict.fromkeys(raw):
+            if key not in self.ids:
+                try:
+                    sid, shape, cell, used_key = self.index.shape(dict(zip(present, key)))
+                except RowError:
+                    return None
+                self.ids[key] = sid
+                self._describe(sid, shape, used_key)
+        return list(map(self.ids.__getitem__, raw))
+
+    def _describe(self, sid: int, shape, used_key: tuple) -> None:
+        """Per shape id: its task (for the initial's label) and its cell-and-policy number
+        (each initial condition is used once per cell and policy; invalid trials aside)."""
+        while len(self.shape_task) <= sid:
+            self.shape_task.append("")
+            self.shape_used.append(-1)
+        self.shape_task[sid] = shape.task
+        if shape.status != INVALID:
+            self.shape_used[sid] = self.cell_policy.setdefault(used_key, len(self.cell_policy))
+
+    def _codes(self, columns: dict) -> bool:
+        if self.code is None:
+            return True
+        codes = [c or None for c in map(str.strip, columns["code"])]
+        if max(map(len, filter(None, codes)), default=0) > CODE_MAX:
+            return False
+        self.code.extend(codes)
+        return True
+
+    def _times(self, columns: dict) -> bool:
+        for key, out in self.times.items():
+            values = list(map(str.strip, columns[key]))
+            try:
+                parsed = [datetime.fromisoformat(v) if v else None for v in values]
+            except ValueError:
+                return False
+            if any(t is not None and t.tzinfo is not None for t in parsed):
+                return False  # the row path converts time zones to UTC
+            out.extend(parsed)
+        return True
+
+    def unique(self) -> bool:
+        """Each initial condition used once per cell and policy (invalid trials aside)."""
+        return len(set(self.used)) == len(self.used)
+
+    def batch(self) -> ImportBatch:
+        def given(column: list | None) -> list | None:
+            return column if column and any(v is not None for v in column) else None
+
+        return ImportBatch(self.index.shapes, self.shape, self.initial_index,
+                           code=given(self.code), started_at=given(self.times.get("started_at")),
+                           ended_at=given(self.times.get("ended_at")))

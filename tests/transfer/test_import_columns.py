@@ -1,0 +1,169 @@
+"""The column path of `import` (transfer/columns.py) must give exactly the row path's batch,
+and decline every file it cannot check exactly as the row path would."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import random
+from datetime import datetime, timedelta
+
+import pytest
+from sqlalchemy import select
+
+from evo0_eval.protocol.loader import load_protocol
+from evo0_eval.store import bulk
+from evo0_eval.store import models as m
+from evo0_eval.store.db import open_store
+from evo0_eval.transfer import columns, importer
+from evo0_eval.transfer.importer import ImportErrors, check_file
+from evo0_eval.transfer.records import Source
+from tests.conftest import PROTOCOLS
+from tests.report.conftest import invoke
+
+ROBUSTNESS = PROTOCOLS / "robustness.yaml"
+HEADER = ("task", "condition", "level", "initial", "policy", "code", "status", "success",
+          "score", "stages", "tags", "notes", "operator", "started_at", "ended_at", "binding",
+          "artifact", "invalid_reason", "station")
+T0 = datetime(2025, 7, 1, 9, 0, 0)
+
+
+def _random_file(path, rng: random.Random, *, header=HEADER) -> None:
+    """Valid rows of every kind the protocol has (binary, staged; done, pending, invalid
+    with replacements), with quoted commas, export's leading ', codes, times, spaces."""
+    protocol = load_protocol(ROBUSTNESS).protocol
+    rows = []
+    for cell in protocol.cells():
+        labels = cell.task.initial_labels()
+        stages = list(cell.score.stage_names())
+        for policy in protocol.policies.all:
+            for i in rng.sample(range(len(labels)), rng.randint(1, len(labels))):
+                status = rng.choice(["done"] * 6 + ["pending", "invalid"])
+                row = dict.fromkeys(HEADER, "")
+                row.update(task=cell.task.id, condition=cell.key.condition or "",
+                           level=cell.key.level or "", initial=f" {labels[i]}",
+                           policy=policy, status=status if rng.random() < .7 else "")
+                if row["status"] == "":
+                    status = "done"
+                if status != "pending" and (status == "done" or rng.random() < .5):
+                    ok = [rng.random() < .6 for _ in stages] or [rng.random() < .5]
+                    if stages:
+                        ok = [all(ok[:k + 1]) for k in range(len(ok))]
+                        row["stages"] = ",".join(f"{n}={'y' if v else 'n'}"
+                                                 for n, v in zip(stages, ok))
+                    else:
+                        row["success"] = rng.choice(["y", "n", "yes", " N"])
+                    row["tags"] = rng.choice(["", "no_grasp", "no_grasp,collision"])
+                    row["notes"] = rng.choice(["", "slipped, then held", "'=1+1", 'a "q"'])
+                    row["operator"] = rng.choice(["", "ann", "'@bob"])
+                    row["station"] = rng.choice(["", "left"])
+                    if rng.random() < .5:
+                        start = T0 + timedelta(seconds=rng.randint(0, 10**6))
+                        row["started_at"] = f" {start.isoformat()}"
+                        row["ended_at"] = (start + timedelta(seconds=41.5)).isoformat()
+                row["code"] = rng.choice(["", " ", f"C{rng.randint(0, 99999)} "])
+                row["binding"] = rng.choice(["", "scripted:noisy?depth_mm=20"])
+                row["invalid_reason"] = "e-stop" if status == "invalid" else ""
+                rows.append(row)
+                if status == "invalid":  # its replacement, same initial condition
+                    rows.append({**row, "status": "done", "success": "y", "stages": "",
+                                 "invalid_reason": ""} if not stages else
+                                {**row, "status": "done", "invalid_reason": "",
+                                 "stages": ",".join(f"{n}=y" for n in stages)})
+    rng.shuffle(rows)
+    out = io.StringIO()
+    w = csv.writer(out)
+    w.writerow(header)
+    w.writerows([[r[k] for k in header] for r in rows])
+    path.write_text(out.getvalue())
+
+
+def _by_rows(path, protocol, monkeypatch):
+    with monkeypatch.context() as mp:
+        mp.setattr(columns, "check_columns", lambda *a: None)
+        return check_file(path, protocol)[0]
+
+
+def _trials(batch) -> list[tuple]:
+    return list(zip(batch.trial_shapes(), batch.initial_index, batch.code or [None] * len(batch),
+                    batch.started_at or [None] * len(batch), batch.ended_at or [None] * len(batch)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_column_path_gives_the_row_paths_batch(tmp_path, seed, monkeypatch):
+    f = tmp_path / "t.csv"
+    _random_file(f, random.Random(seed))
+    protocol = load_protocol(ROBUSTNESS).protocol
+    fast = columns.check_columns(Source(f), importer._CellIndex(protocol))
+    assert fast is not None  # a clean file takes the column path
+    slow = _by_rows(f, protocol, monkeypatch)
+    assert _trials(fast) == _trials(slow)
+    assert fast.initials_recorded and slow.initials_recorded
+
+
+DECLINED = {
+    "blank line": "task,policy,initial,success\npeg_in_hole,pi0,1,y\n\npeg_in_hole,evo0,1,n\n",
+    "line break in a note": 'task,policy,initial,success,notes\npeg_in_hole,pi0,1,y,"a\nb"\n',
+    "no initial column": "task,policy,success\npeg_in_hole,pi0,y\n",
+    "a blank initial": "task,policy,initial,success\npeg_in_hole,pi0,1,y\npeg_in_hole,pi0,,n\n",
+    "a time zone": "task,policy,initial,success,started_at\npeg_in_hole,pi0,1,y,"
+                   "2025-07-01T09:00:00+02:00\n",
+    "a bad row": "task,policy,initial,success\npeg_in_hole,pi9,1,y\n",
+    "a repeated initial": "task,policy,initial,success\npeg_in_hole,pi0,1,y\npeg_in_hole,pi0,1,n\n",
+    "a short row": "task,policy,initial,success\npeg_in_hole,pi0,1\n",
+    "a long code": "task,policy,initial,success,code\npeg_in_hole,pi0,1,y,C2345678901234567\n",
+    "an unknown initial": "task,policy,initial,success\npeg_in_hole,pi0,99,y\n",
+}
+
+
+@pytest.mark.parametrize("name", DECLINED)
+def test_the_column_path_declines_what_only_the_row_path_checks(tmp_path, name, monkeypatch):
+    f = tmp_path / "t.csv"
+    f.write_text(DECLINED[name])
+    protocol = load_protocol(PROTOCOLS / "realworld.yaml").protocol
+    assert columns.check_columns(Source(f), importer._CellIndex(protocol)) is None
+    try:
+        got = _trials(check_file(f, protocol)[0])
+    except ImportErrors as exc:
+        got = str(exc)
+    try:
+        want = _trials(_by_rows(f, protocol, monkeypatch))
+    except ImportErrors as exc:
+        want = str(exc)
+    assert got == want
+
+
+def _db_rows(db: str, campaign: int) -> list[tuple]:
+    store = open_store(db, create=False)
+    t, o = m.Trial, m.Outcome
+    with store.session() as s:
+        return [tuple(r) for r in s.execute(
+            select(t.seq, t.task, t.condition, t.level, t.initial, t.initial_index, t.policy,
+                   t.code, t.pair, t.status, t.invalid_reason, t.success, t.score, t.operator,
+                   t.started_at, t.ended_at, t.binding, o.success, o.score, o.tags, o.notes,
+                   o.operator, o.started_at, o.ended_at, o.station,
+                   t.replaces_id.is_not(None))
+            .outerjoin(o, o.id == t.outcome_id).where(t.campaign_id == campaign)
+            .order_by(t.seq))]
+
+
+def test_both_paths_store_the_same_trials(tmp_path, db_url, monkeypatch):
+    """Through the bulk insert too (both backends), with the database writing the codes
+    of a big import (I + hex seq) beside the file's own."""
+    f = tmp_path / "t.csv"
+    _random_file(f, random.Random(7))
+    monkeypatch.setattr(bulk, "DRAWN_CODES_MAX", 5)
+    assert invoke("import", str(f), "--protocol", str(ROBUSTNESS), "--db", db_url).returncode == 0
+    with monkeypatch.context() as mp:
+        mp.setattr(columns, "check_columns", lambda *a: None)
+        res = invoke("import", str(f), "--protocol", str(ROBUSTNESS), "--db", db_url)
+        assert res.returncode == 0, res.stderr
+    first, second = _db_rows(db_url, 1), _db_rows(db_url, 2)
+    assert first == second and len(first) > 100
+    given = [r["code"].strip() for r in csv.DictReader(open(f, newline=""))]
+    assert [row[7] for row in first] == [c or f"I{seq:x}" for seq, c in enumerate(given)]
+    assert any(row[-1] for row in first)  # replacements were linked
+    report = [json.loads(invoke("report", "--db", db_url, "--campaign", c, "--format", "json",
+                                "--out", "-").stdout)["cells"] for c in ("1", "2")]
+    assert report[0] == report[1]
