@@ -48,8 +48,6 @@ class ReportSource(Protocol):
 
     def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]: ...
 
-    def failure_tags(self, campaign_ids: list[int]) -> list[tuple]: ...
-
 
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
     """A table is named after its protocol; two campaigns of one protocol get `name#id`."""
@@ -90,7 +88,7 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
     report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
                      f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
-    report.tags = tag_rows(source, ids, infos)
+    report.tags = tag_rows(agg, ids, infos)
     if hasattr(source, "station_outcomes"):
         from evo0_eval.report.stations import station_notes
 
@@ -105,10 +103,11 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     return report
 
 
-def tag_rows(source: Any, ids: list[int], infos: dict) -> list[TagRow]:
+def tag_rows(agg: Aggregates, ids: list[int], infos: dict) -> list[TagRow]:
     """The failure-tag breakdown per table and policy, in table order and the table's
-    policy order (baseline first); within a policy, the store's order (most frequent first)."""
-    if not ids or not hasattr(source, "failure_tags"):
+    policy order (baseline first); within a policy, the store's order (most frequent first).
+    The counts come with the cell counts (one scan of the trials)."""
+    if not ids:
         return []
     order = {cid: i for i, cid in enumerate(ids)}
 
@@ -119,7 +118,7 @@ def tag_rows(source: Any, ids: list[int], infos: dict) -> list[TagRow]:
 
     return [TagRow(infos[cid].name, policy, infos[cid].labels.get(policy, policy), tag, count,
                    failed, n)
-            for cid, policy, tag, count, failed, n in sorted(source.failure_tags(ids), key=rank)]
+            for cid, policy, tag, count, failed, n in sorted(agg.failure_tags, key=rank)]
 
 
 def _blocks(source: ReportSource, c: CampaignRecord, agg: Aggregates,

@@ -8,7 +8,7 @@ SQLite's `executemany`, PostgreSQL's `COPY` (SQLAlchemy's per-row parameter proc
 more than the inserts). Ids are assigned up front (the transaction holds SQLite's write lock,
 and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one else can take them; the
 id sequences are moved past them before commit), so each trial goes in already pointing at
-its outcome, with the outcome cache of migration 0006 filled: no second pass over the trials.
+its outcome, with the outcome cache of migrations 0006/0007 filled: no second pass over the trials.
 The trial -> outcome reference is a cycle: PostgreSQL checks both sides at the end of one
 statement that inserts both (`_pg_insert`); SQLite would re-scan the unindexed referencing columns for every row
 while any reference is pending, so its foreign-key checks are off for the one transaction
@@ -73,7 +73,7 @@ def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
 TRIAL_COLUMNS = ("id", "campaign_id", "seq", "task", "condition", "level", "initial",
                  "initial_index", "policy", "code", "pair", "status", "replaces_id",
                  "outcome_id", "binding", "artifact", "invalid_reason", "success", "score",
-                 "operator", "started_at", "ended_at")
+                 "operator", "started_at", "ended_at", "tags")
 OUTCOME_COLUMNS = ("id", "trial_id", "version", "success", "score", "tags", "notes",
                    "operator", "started_at", "ended_at", "recorded_at", "reason", "extra",
                    "station")
@@ -256,12 +256,12 @@ def _trial_rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int,
         if o is None:
             yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
                    t.initial_index, t.policy, code, pair, t.status, replaces, None, t.binding,
-                   t.artifact, reason, None, None, None, None, None)
+                   t.artifact, reason, None, None, None, None, None, None)
             continue
         yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
                t.initial_index, t.policy, code, pair, t.status, replaces, oid, t.binding,
                t.artifact, reason, o.success, o.score, t.operator, time(t.started_at),
-               time(t.ended_at))
+               time(t.ended_at), m.tags_text(o.tags))
         oid += 1
 
 

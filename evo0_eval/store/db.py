@@ -21,8 +21,8 @@ from evo0_eval.store.db_errors import db_failure, engine_failure, is_db_failure
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
-SCHEMA_HEAD = "0006"
-KNOWN_REVISIONS = ("0001", "0002", "0003", "0004", "0005", "0006")
+SCHEMA_HEAD = "0007"
+KNOWN_REVISIONS = ("0001", "0002", "0003", "0004", "0005", "0006", "0007")
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 PG_CONNECT_TIMEOUT_S = 10  # an unreachable server is one line after this, not a long hang
 MIGRATION_LOCK = "evo0-eval:migrations"

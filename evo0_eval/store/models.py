@@ -1,12 +1,13 @@
 """SQLAlchemy 2 models. Outcomes and events are append-only; a trial row only caches
-which outcome is current (and, since migration 0006, that outcome's success, score, operator
-and times, for the reports), so every report can be rebuilt from the audit."""
+which outcome is current (and, since migrations 0006 and 0007, that outcome's success, score,
+operator, times and tags, for the reports), so every report can be rebuilt from the audit."""
 
 from __future__ import annotations
 
+import json
 from datetime import datetime
 
-from sqlalchemy import JSON, Boolean, DateTime, ForeignKey, Index, Integer, String, Text
+from sqlalchemy import JSON, Boolean, DateTime, ForeignKey, Index, Integer, String, Text, text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 PENDING, DONE, INVALID = "pending", "done", "invalid"
@@ -43,11 +44,15 @@ class Trial(Base):
     __table_args__ = (
         Index("ix_trials_campaign_seq", "campaign_id", "seq", unique=True),
         Index("ix_trials_campaign_status", "campaign_id", "status"),
-        # Shaped for the report's GROUP BY (migration 0006): the grouped columns in this
-        # order, so SQLite aggregates during the scan with no sort, then the span's times,
-        # so the scan never visits the table rows.
+        # Shaped for the report's GROUP BY (migration 0007): exactly the grouped columns, in
+        # this order, so SQLite aggregates while it scans the index alone, with no sort.
         Index("ix_trials_cell", "campaign_id", "task", "condition", "level", "policy",
-              "status", "success", "score", "binding", "operator", "started_at", "ended_at"),
+              "status", "success", "score", "binding", "operator", "tags"),
+        # The campaign's span: min/max are one index seek each (0007).
+        *(Index(f"ix_trials_{name}", "campaign_id", "status", name,
+                sqlite_where=text(f"{name} IS NOT NULL"),
+                postgresql_where=text(f"{name} IS NOT NULL"))
+          for name in ("started_at", "ended_at")),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -77,6 +82,7 @@ class Trial(Base):
     operator: Mapped[str | None] = mapped_column(String(64), nullable=True)
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    tags: Mapped[str | None] = mapped_column(Text, nullable=True, doc="see `tags_text`")
 
     campaign: Mapped[Campaign] = relationship(back_populates="trials")
     outcome: Mapped["Outcome | None"] = relationship(foreign_keys=[outcome_id])
@@ -89,6 +95,15 @@ class Trial(Base):
         self.operator = None if outcome is None else outcome.operator
         self.started_at = None if outcome is None else outcome.started_at
         self.ended_at = None if outcome is None else outcome.ended_at
+        self.tags = None if outcome is None else tags_text(outcome.tags)
+
+
+def tags_text(tags: list | None) -> str | None:
+    """The trial's cached tags: the JSON text SQLAlchemy writes for the outcome's list (what
+    migration 0007 copies from it), or NULL when there are none, so an untagged trial adds
+    nothing to the cell index. The report groups by this text (a JSON value has no
+    equality on PostgreSQL)."""
+    return json.dumps(list(tags)) if tags else None
 
 
 class Outcome(Base):

@@ -1,8 +1,9 @@
 """Every read the reports make, in SQL; the answers are plain frozen counts (`store.counts`).
 
-One GROUP BY over trials alone (each caches its *current* outcome, migration 0006) gives,
-per campaign, cell and policy: scored trials, successes, invalid and pending trials, the
-ring-score histogram, bindings, operators and the time span. Stage passes come from a second GROUP BY that starts at
+One GROUP BY over trials alone (each caches its *current* outcome, migrations 0006 and 0007)
+gives, per campaign, cell and policy: scored trials, successes, invalid and pending trials,
+the ring-score histogram, bindings, operators and the failure-tag counts; the campaign's time
+span is two index seeks. Stage passes come from a second GROUP BY that starts at
 `outcome_stages` (so protocols without stages cost nothing). Python only folds the grouped
 rows (tens to hundreds), never one row per trial, so a million-trial campaign reports in
 about the time SQLite needs to scan it. Also here: the campaigns a report covers, artifact
@@ -24,6 +25,7 @@ from evo0_eval.store.counts import (
     Aggregates, Artifact, CampaignRecord, CampaignSpan, CellCounts, DeviationFacts, Key,
     PolicyCalls, frozen_map,
 )
+from evo0_eval.store.tags import TagFold
 
 
 PAIRED_MAX_TRIALS = 100_000
@@ -60,6 +62,7 @@ class _Fold:
     spans: dict[int, _Span] = field(default_factory=dict)
     pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
     paired_skipped: set[int] = field(default_factory=set)
+    tags: TagFold = field(default_factory=TagFold)
 
     def cell(self, key: Key) -> _Cell:
         if key not in self.cells:
@@ -75,7 +78,7 @@ class _Fold:
         spans = {cid: CampaignSpan(frozenset(s.operators), s.first, s.last, s.done, s.invalid,
                                    s.pending) for cid, s in self.spans.items()}
         return Aggregates(frozen_map(cells), frozen_map(spans), frozen_map(self.pairs),
-                          frozenset(self.paired_skipped))
+                          frozenset(self.paired_skipped), self.tags.rows())
 
 
 def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
@@ -86,6 +89,7 @@ def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
     if not campaign_ids:
         return agg.freeze()
     _fold_main(session, campaign_ids, agg)
+    _fold_spans(session, campaign_ids, agg)
     if stages:
         for cid, task, cond, level, policy, position, stage, passes in session.execute(
                 stages_query(campaign_ids)):
@@ -104,24 +108,24 @@ MAX_RING = 10  # RingsScore.max is at most 10: scores outside 0..MAX_RING are no
 
 
 def main_query(campaign_ids: list[int]):
-    """One row per (campaign, cell, policy, status, success, score, binding, operator) with
-    its count and time span, from `trials` alone: migration 0006 caches the current
-    outcome's success, score, operator and times on each trial, and `ix_trials_cell` holds
-    these columns in this order, so SQLite answers from the index while it scans it (no
-    sort, no table rows, no join to outcomes; at a million trials the join cost as much
-    again as the scan). The few hundred grouped rows are folded in Python; grouping (not
-    CASE sums per score) keeps the per-trial work to one counter."""
+    """One row per (campaign, cell, policy, status, success, score, binding, operator, tags)
+    with its count, from `trials` alone: migrations 0006 and 0007 cache the current
+    outcome's success, score, operator and tags on each trial, and `ix_trials_cell` is
+    exactly these columns in this order, so SQLite aggregates while it scans the index
+    alone (no sort, no table rows, no join to outcomes; at a million trials the join cost as
+    much again as the scan). The few hundred grouped rows are folded in Python; grouping
+    (not CASE sums per score) keeps the per-trial work to one counter."""
     t = m.Trial
     keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.status, t.success,
-            t.score, t.binding, t.operator)
-    return (select(*keys, func.count(), func.min(t.started_at), func.max(t.ended_at))
+            t.score, t.binding, t.operator, t.tags)
+    return (select(*keys, func.count())
             .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
 
 
 def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
     for row in session.execute(main_query(campaign_ids)):
-        (cid, task, cond, level, policy, status, success, score, binding, operator, count,
-         first, last) = row
+        (cid, task, cond, level, policy, status, success, score, binding, operator, tags,
+         count) = row
         cell = agg.cell((cid, task, cond, level, policy))
         span = agg.spans[cid]
         if binding:
@@ -144,8 +148,27 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
             cell.ring_hist[score] = cell.ring_hist.get(score, 0) + count
         if operator:
             span.operators.add(operator)
-        span.first = _min(span.first, first)
-        span.last = _max(span.last, last)
+        agg.tags.add(cid, policy, success, tags, count)
+
+
+def span_query(campaign_ids: list[int]):
+    """Per campaign: the first start and the last end of its done trials. Each is a
+    correlated min/max over one partial index (`ix_trials_started_at`, `ix_trials_ended_at`,
+    migration 0007), which SQLite and PostgreSQL both answer with one index seek, not a scan
+    (at a million trials the times in the main GROUP BY cost 0.5 s of its 1.1 s)."""
+    t, c = m.Trial, m.Campaign
+
+    def edge(agg, column):
+        return (select(agg(column)).where(t.campaign_id == c.id, t.status == m.DONE,
+                                          column.is_not(None)).scalar_subquery())
+
+    return select(c.id, edge(func.min, t.started_at), edge(func.max, t.ended_at)).where(
+        c.id.in_(campaign_ids))
+
+
+def _fold_spans(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
+    for cid, first, last in session.execute(span_query(campaign_ids)):
+        agg.spans[cid].first, agg.spans[cid].last = first, last
 
 
 def stages_query(campaign_ids: list[int]):
@@ -199,14 +222,6 @@ def _fold_pairs(session: Session, campaign_id: int, pairs: list[tuple[str, str]]
             if not ambiguous:
                 agg.pairs[(campaign_id, task, cond, level, policy, baseline)] = (
                     int(n11), int(n10), int(n01), int(n00))
-
-
-def _min(a: datetime | None, b: datetime | None) -> datetime | None:
-    return b if a is None else a if b is None else min(a, b)
-
-
-def _max(a: datetime | None, b: datetime | None) -> datetime | None:
-    return b if a is None else a if b is None else max(a, b)
 
 
 def campaign_record(camp: m.Campaign) -> CampaignRecord:
@@ -367,11 +382,6 @@ class ReportQueries:
         from evo0_eval.store.station_counts import binary_by_station
 
         return binary_by_station(self._session, campaign_id)
-
-    def failure_tags(self, campaign_ids: list[int]) -> list[tuple]:
-        from evo0_eval.store.tags import failure_tags
-
-        return failure_tags(self._session, campaign_ids)
 
     def patterns(self, campaign_id: int,
                  policies: list[str]) -> dict[tuple, dict[tuple[int, ...], int]]:

@@ -1,12 +1,14 @@
-"""Migration 0006: each trial caches its current outcome's success, score, operator and times
-(the report reads trials alone). Every writer must keep the cache exact: score, amend, undo,
-invalidate, import, and the migration's own backfill of an older database."""
+"""Migrations 0006 and 0007: each trial caches its current outcome's success, score, operator,
+times and tags (the report reads trials alone). Every writer must keep the cache exact: score,
+amend, undo, invalidate, import, and the migrations' own backfill of an older database."""
 
 from __future__ import annotations
 
+import json
 from datetime import datetime
 
-from sqlalchemy import select, text
+import pytest
+from sqlalchemy import Text, cast, func, select, text
 
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
@@ -21,13 +23,17 @@ CACHED = ("success", "score", "operator", "started_at", "ended_at")
 
 
 def _mismatches(store) -> tuple[int, list]:
-    """(trials checked, trials whose cache differs from their current outcome)."""
+    """(trials checked, trials whose cache differs from their current outcome). The tags
+    cache is the JSON text of the outcome's tags as stored, NULL when it has none."""
     with store.session() as s:
         t, o = m.Trial, m.Outcome
         rows = s.execute(select(t.id, t.outcome_id, *(getattr(t, c) for c in CACHED),
-                                *(getattr(o, c) for c in CACHED))
+                                *(getattr(o, c) for c in CACHED), t.tags.label("cached"),
+                                cast(o.tags, Text).label("text"), o.tags.label("listed"))
                          .outerjoin(o, o.id == t.outcome_id)).all()
-    bad = [r for r in rows if tuple(r[2:7]) != tuple(r[7:12])]
+    bad = [r for r in rows if tuple(r[2:7]) != tuple(r[7:12])
+           or r[12] != (r[13] if r[14] else None)
+           or (r[12] is not None and json.loads(r[12]) != r[14])]
     return len(rows), bad
 
 
@@ -36,18 +42,21 @@ def _write_everything(store, small_protocol, tmp_path) -> None:
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(small_protocol))
         a, b, c, d = repo.pending_trials(s, camp.id)[:4]
-        repo.record_outcome(s, a, Outcome(score=3), "ann", at, at)
-        repo.amend(s, a, Outcome(score=1), "misread ring", "bob")
-        repo.record_outcome(s, b, Outcome(score=2), "ann")
-        repo.record_outcome(s, c, Outcome(score=5), "carl", started_at=at)
+        repo.record_outcome(s, a, Outcome(score=3, tags=("no_grasp",)), "ann", at, at)
+        repo.amend(s, a, Outcome(score=1), "misread ring", "bob")  # the amend drops the tag
+        repo.record_outcome(s, b, Outcome(score=2, tags=("dropped", "no_grasp")), "ann")
+        repo.record_outcome(s, c, Outcome(score=5, tags=("dropped",)), "carl", started_at=at)
         assert repo.undo_last(s, camp.id, "carl").id == c.id
         repo.invalidate(s, b, "gripper fault", "ann")
-        repo.record_outcome(s, d, Outcome(score=0), "dora", ended_at=at)
-    f = write(tmp_path / "in.csv", "task,policy,success,operator,started_at,ended_at,status\n"
-              "peg_in_hole,pi0,y,eve,2026-01-01T10:00:00+02:00,2026-01-01T10:01:00.5,\n"
-              "peg_in_hole,evo0,n,,,,\n"
-              "peg_in_hole,pi0,,,,,pending\n"
-              "peg_in_hole,evo0,y,fay,,,invalid\n")
+        repo.record_outcome(s, d, Outcome(score=0, tags=("no_grasp",)), "dora", ended_at=at)
+        e = repo.pending_trials(s, camp.id)[4]
+        repo.record_outcome(s, e, Outcome(score=0), "dora")
+        repo.amend(s, e, Outcome(score=0, tags=("dropped",)), "forgot the tag", "dora")
+    f = write(tmp_path / "in.csv", "task,policy,success,operator,started_at,ended_at,status,tags\n"
+              "peg_in_hole,pi0,y,eve,2026-01-01T10:00:00+02:00,2026-01-01T10:01:00.5,,\n"
+              "peg_in_hole,evo0,n,,,,,\"dropped,no_grasp\"\n"
+              "peg_in_hole,pi0,,,,,pending,\n"
+              "peg_in_hole,evo0,y,fay,,,invalid,collision\n")
     loaded = load_protocol(PROTOCOLS / "realworld.yaml")
     with store.session() as s:
         insert_campaign(s, loaded, validate_file(f, loaded.protocol), source=str(f))
@@ -68,6 +77,11 @@ def test_every_writer_keeps_the_cache_exact(db_url, small_protocol, tmp_path):
             assert (amended.score, amended.started_at) == (1, datetime(2026, 1, 2, 3, 4, 5, 678))
             imported = s.scalar(select(t).where(t.operator == "eve"))
             assert imported.success is True and imported.started_at == datetime(2026, 1, 1, 8)
+            tagged = sorted(json.loads(x) for x in s.scalars(select(t.tags).where(
+                t.tags.is_not(None))))  # the undone trial's tag went with its outcome
+            assert tagged == [["collision"], ["dropped"], ["dropped", "no_grasp"],
+                              ["dropped", "no_grasp"], ["no_grasp"]]
+            assert s.scalar(select(t.tags).where(t.operator == "bob")) is None
             if db_url.startswith("postgresql"):
                 return
             assert s.connection().exec_driver_sql("PRAGMA foreign_key_check").all() == []
@@ -75,21 +89,23 @@ def test_every_writer_keeps_the_cache_exact(db_url, small_protocol, tmp_path):
         store.close()
 
 
-def test_migration_backfills_an_older_database(db_url, small_protocol, tmp_path):
+@pytest.mark.parametrize("older", ["0005", "0006"])
+def test_migration_backfills_an_older_database(db_url, small_protocol, tmp_path, older):
     store = open_store(db_url)
     _write_everything(store, small_protocol, tmp_path)
     store.close()
     from alembic import command
 
     with db_connect(db_url) as conn, conn.begin():
-        command.downgrade(alembic_config(conn), "0005")
+        command.downgrade(alembic_config(conn), older)
     with db_connect(db_url) as conn:
-        assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == "0005"
-    store = open_store(db_url)  # migrates to 0006, filling the cache in
+        assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == older
+    store = open_store(db_url)  # migrates to the head, filling the caches in
     try:
         checked, bad = _mismatches(store)
         assert checked > 8 and bad == []
         with store.session() as s:
             assert s.scalar(select(m.Trial.score).where(m.Trial.operator == "bob")) == 1
+            assert s.scalar(select(func.count()).where(m.Trial.tags.is_not(None))) == 5
     finally:
         store.close()

@@ -94,14 +94,15 @@ def _selects(db: str) -> list[str]:
 
 
 def test_aggregate_is_a_fixed_number_of_queries(paper_db, messy_db):
-    """No per-trial work in Python: main + stages + one pairing query per compared policy,
-    also when cells mix operators (the messy campaign was amended); the main GROUP BY reads
-    trials alone (their cached current outcome), never outcomes."""
-    plain = _selects(paper_db)
-    assert len(plain) == 3 and all("GROUP BY" in q for q in plain)
-    messy = _selects(messy_db)
-    assert len(messy) == 3 and all("GROUP BY" in q for q in messy)
-    assert "outcomes" not in messy[0] and "trials.success" in messy[0]
+    """No per-trial work in Python: main + span + stages + one pairing query per compared
+    policy, also when cells mix operators (the messy campaign was amended); the main GROUP BY
+    reads trials alone (their cached current outcome and tags), never outcomes; the span is
+    min/max alone (index seeks), no GROUP BY."""
+    for db in (paper_db, messy_db):
+        main, span, *rest = _selects(db)
+        assert len(rest) == 2 and all("GROUP BY" in q for q in [main, *rest])
+        assert "outcomes" not in main and "trials.success" in main and "trials.tags" in main
+        assert "GROUP BY" not in span and "min(" in span and "max(" in span
 
 
 def test_paired_counts_and_mcnemar(paper_db):
