@@ -73,7 +73,7 @@ def _codes(trials: list[ImportedTrial], seed: int) -> Iterator[str]:
 TRIAL_COLUMNS = ("id", "campaign_id", "seq", "task", "condition", "level", "initial",
                  "initial_index", "policy", "code", "pair", "status", "replaces_id",
                  "outcome_id", "binding", "artifact", "invalid_reason", "success", "score",
-                 "operator", "started_at", "ended_at", "tags")
+                 "operator", "started_at", "ended_at", "tags", "stages")
 OUTCOME_COLUMNS = ("id", "trial_id", "version", "success", "score", "tags", "notes",
                    "operator", "started_at", "ended_at", "recorded_at", "reason", "extra",
                    "station")
@@ -97,7 +97,8 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, trials: list[Impor
                        if c.score.stage_names()}
         time = _sqlite_time if dialect == "sqlite" else _same_time
         tables = (("trials", TRIAL_COLUMNS,
-                   _trial_rows(camp.id, trials, trial_id, outcome_id, protocol.seed, time)),
+                   _trial_rows(camp.id, trials, trial_id, outcome_id, protocol.seed, time,
+                               stage_names)),
                   ("outcomes", OUTCOME_COLUMNS, _outcome_rows(trials, trial_id, outcome_id,
                                                               time(now), time)),
                   ("outcome_stages", STAGE_COLUMNS, _stage_rows(trials, outcome_id,
@@ -236,7 +237,8 @@ def _analyze(session: Session) -> None:
 
 
 def _trial_rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int,
-                outcome_id: int, seed: int, time) -> Iterator[tuple]:
+                outcome_id: int, seed: int, time,
+                stage_names: dict[tuple, list[str]]) -> Iterator[tuple]:
     """Trial tuples in TRIAL_COLUMNS order. Outcome ids go, in order, to the trials that
     have one (as `_outcome_rows` numbers them); pairs number the (cell, initial condition)
     blocks in order of first appearance; a trial after an invalid one of the same cell,
@@ -256,12 +258,14 @@ def _trial_rows(campaign_id: int, trials: list[ImportedTrial], trial_id: int,
         if o is None:
             yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
                    t.initial_index, t.policy, code, pair, t.status, replaces, None, t.binding,
-                   t.artifact, reason, None, None, None, None, None, None)
+                   t.artifact, reason, None, None, None, None, None, None, None)
             continue
         yield (tid, campaign_id, seq, t.task, t.condition, t.level, t.initial,
                t.initial_index, t.policy, code, pair, t.status, replaces, oid, t.binding,
                t.artifact, reason, o.success, o.score, t.operator, time(t.started_at),
-               time(t.ended_at), m.tags_text(o.tags))
+               time(t.ended_at), m.tags_text(o.tags),
+               None if o.stages is None else m.stages_text(
+                   list(zip(stage_names[CellKey.of(t)], o.stages))))
         oid += 1
 
 

@@ -47,7 +47,7 @@ class Trial(Base):
         # Shaped for the report's GROUP BY (migration 0007): exactly the grouped columns, in
         # this order, so SQLite aggregates while it scans the index alone, with no sort.
         Index("ix_trials_cell", "campaign_id", "task", "condition", "level", "policy",
-              "status", "success", "score", "binding", "operator", "tags"),
+              "status", "success", "score", "binding", "operator", "tags", "stages"),
         # The campaign's span: min/max are one index seek each (0007).
         *(Index(f"ix_trials_{name}", "campaign_id", "status", name,
                 sqlite_where=text(f"{name} IS NOT NULL"),
@@ -83,6 +83,7 @@ class Trial(Base):
     started_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     ended_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     tags: Mapped[str | None] = mapped_column(Text, nullable=True, doc="see `tags_text`")
+    stages: Mapped[str | None] = mapped_column(Text, nullable=True, doc="see `stages_text`")
 
     campaign: Mapped[Campaign] = relationship(back_populates="trials")
     outcome: Mapped["Outcome | None"] = relationship(foreign_keys=[outcome_id])
@@ -96,6 +97,8 @@ class Trial(Base):
         self.started_at = None if outcome is None else outcome.started_at
         self.ended_at = None if outcome is None else outcome.ended_at
         self.tags = None if outcome is None else tags_text(outcome.tags)
+        self.stages = None if outcome is None else stages_text(
+            [(s.stage, s.passed) for s in outcome.stages])
 
 
 def tags_text(tags: list | None) -> str | None:
@@ -104,6 +107,16 @@ def tags_text(tags: list | None) -> str | None:
     nothing to the cell index. The report groups by this text (a JSON value has no
     equality on PostgreSQL)."""
     return json.dumps(list(tags)) if tags else None
+
+
+def stages_text(stages: list[tuple[str, bool]] | None) -> str | None:
+    """The trial's cached stage results, (stage, passed) in position order, as compact JSON
+    (`[["picked",true],["placed",false]]`, which migration 0007 builds in SQL for older
+    rows), or NULL without stages. The report groups by it and folds the stage passes from
+    the grouped rows: no join of outcome_stages."""
+    if not stages:
+        return None
+    return json.dumps([[name, bool(passed)] for name, passed in stages], separators=(",", ":"))
 
 
 class Outcome(Base):

@@ -2,9 +2,8 @@
 
 One GROUP BY over trials alone (each caches its *current* outcome, migrations 0006 and 0007)
 gives, per campaign, cell and policy: scored trials, successes, invalid and pending trials,
-the ring-score histogram, bindings, operators and the failure-tag counts; the campaign's time
-span is two index seeks. Stage passes come from a second GROUP BY that starts at
-`outcome_stages` (so protocols without stages cost nothing). Python only folds the grouped
+the ring-score histogram, stage passes, bindings, operators and the failure-tag counts; the
+campaign's time span is two index seeks. Python only folds the grouped
 rows (tens to hundreds), never one row per trial, so a million-trial campaign reports in
 about the time SQLite needs to scan it. Also here: the campaigns a report covers, artifact
 links, recorded policy latencies and the paired (McNemar) counts that `regress` and the
@@ -13,6 +12,7 @@ report share. `ReportQueries` binds them to one session; `report/` sees only its
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from datetime import datetime
 
@@ -88,13 +88,8 @@ def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
     agg = _Fold(spans={cid: _Span() for cid in campaign_ids})
     if not campaign_ids:
         return agg.freeze()
-    _fold_main(session, campaign_ids, agg)
+    _fold_main(session, campaign_ids, agg, stages)
     _fold_spans(session, campaign_ids, agg)
-    if stages:
-        for cid, task, cond, level, policy, position, stage, passes in session.execute(
-                stages_query(campaign_ids)):
-            agg.cell((cid, task, cond, level, policy)).stage_passes[position] = (
-                stage, int(passes or 0))
     for cid, spec in (paired or {}).items():
         pairs = spec if isinstance(spec, list) else [(p, spec[0]) for p in spec[1]]
         if agg.spans[cid].done <= PAIRED_MAX_TRIALS:
@@ -108,24 +103,25 @@ MAX_RING = 10  # RingsScore.max is at most 10: scores outside 0..MAX_RING are no
 
 
 def main_query(campaign_ids: list[int]):
-    """One row per (campaign, cell, policy, status, success, score, binding, operator, tags)
-    with its count, from `trials` alone: migrations 0006 and 0007 cache the current
-    outcome's success, score, operator and tags on each trial, and `ix_trials_cell` is
+    """One row per (campaign, cell, policy, status, success, score, binding, operator, tags,
+    stages) with its count, from `trials` alone: migrations 0006 and 0007 cache the current
+    outcome's success, score, operator, tags and stages on each trial, and `ix_trials_cell` is
     exactly these columns in this order, so SQLite aggregates while it scans the index
     alone (no sort, no table rows, no join to outcomes; at a million trials the join cost as
     much again as the scan). The few hundred grouped rows are folded in Python; grouping
     (not CASE sums per score) keeps the per-trial work to one counter."""
     t = m.Trial
     keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.status, t.success,
-            t.score, t.binding, t.operator, t.tags)
+            t.score, t.binding, t.operator, t.tags, t.stages)
     return (select(*keys, func.count())
             .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
 
 
-def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
+def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold, stages: bool) -> None:
+    parsed: dict[str, list] = {}  # each distinct stages text is parsed once
     for row in session.execute(main_query(campaign_ids)):
         (cid, task, cond, level, policy, status, success, score, binding, operator, tags,
-         count) = row
+         staged, count) = row
         cell = agg.cell((cid, task, cond, level, policy))
         span = agg.spans[cid]
         if binding:
@@ -149,6 +145,12 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
         if operator:
             span.operators.add(operator)
         agg.tags.add(cid, policy, success, tags, count)
+        if stages and staged:
+            if staged not in parsed:
+                parsed[staged] = json.loads(staged)
+            for position, (stage, passed) in enumerate(parsed[staged]):
+                _, passes = cell.stage_passes.get(position, (stage, 0))
+                cell.stage_passes[position] = (stage, passes + (count if passed else 0))
 
 
 def span_query(campaign_ids: list[int]):
@@ -169,20 +171,6 @@ def span_query(campaign_ids: list[int]):
 def _fold_spans(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
     for cid, first, last in session.execute(span_query(campaign_ids)):
         agg.spans[cid].first, agg.spans[cid].last = first, last
-
-
-def stages_query(campaign_ids: list[int]):
-    t, o, s = m.Trial, m.Outcome, m.OutcomeStage
-    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, s.position, s.stage)
-    return (select(*keys, func.sum(cast(s.passed, Integer)))
-            .select_from(s).join(o, o.id == s.outcome_id)
-            .join(t, and_(t.id == o.trial_id, t.outcome_id == o.id))
-            # `+ 0` and `|| ''` keep SQLite from driving the join from the trials index
-            # (every trial) instead of from outcome_stages (only staged outcomes), and so does
-            # grouping by the stage first: grouped by the cell first, the index's order looked
-            # worth a scan of every trial (200k trials: 0.25 s, 0.06 s this way)
-            .where((t.campaign_id + 0).in_(campaign_ids), t.status.concat("") == m.DONE)
-            .group_by(s.position, s.stage, *keys[:5]))
 
 
 def pairs_query(campaign_id: int, baseline: str, policy: str):

@@ -150,11 +150,13 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
     )
     session.add(row)
     session.flush()
+    # through the relationship, so set_current reads the stages it caches without a query
+    row.stages = []
     if outcome.stages is not None:
         spec = protocol or campaign_protocol(trial.campaign)
         names = _stage_names(spec, trial)
-        session.add_all(m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
-                        for i, p in enumerate(outcome.stages))
+        row.stages = [m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
+                      for i, p in enumerate(outcome.stages)]
     trial.status = m.DONE
     trial.set_current(row)
     if binding is not None:

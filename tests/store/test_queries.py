@@ -94,14 +94,15 @@ def _selects(db: str) -> list[str]:
 
 
 def test_aggregate_is_a_fixed_number_of_queries(paper_db, messy_db):
-    """No per-trial work in Python: main + span + stages + one pairing query per compared
-    policy, also when cells mix operators (the messy campaign was amended); the main GROUP BY
-    reads trials alone (their cached current outcome and tags), never outcomes; the span is
-    min/max alone (index seeks), no GROUP BY."""
+    """No per-trial work in Python: main + span + one pairing query per compared policy,
+    also when cells mix operators (the messy campaign was amended); the main GROUP BY reads
+    trials alone (their cached current outcome, tags and stages), never outcomes or stages;
+    the span is min/max alone (index seeks), no GROUP BY."""
     for db in (paper_db, messy_db):
         main, span, *rest = _selects(db)
-        assert len(rest) == 2 and all("GROUP BY" in q for q in [main, *rest])
-        assert "outcomes" not in main and "trials.success" in main and "trials.tags" in main
+        assert len(rest) == 1 and all("GROUP BY" in q for q in [main, *rest])
+        assert "outcome" not in main.replace("trials.", "")
+        assert all(f"trials.{c}" in main for c in ("success", "tags", "stages"))
         assert "GROUP BY" not in span and "min(" in span and "max(" in span
 
 
