@@ -6,11 +6,15 @@ Builds a 1,000,000-row CSV (5 tasks, one ring-scored, x 10 condition levels, one
   * a raw `GROUP BY` over the trial table ALONE (task, condition, level, policy, status
     counts), best of 3, in the same run: sqlite3, or psycopg for PostgreSQL;
   * the report's store side in-process (`store.queries.aggregate`), best of 3;
+  * every SQL statement one in-process `report --format json` issues, replayed one by one
+    (benches/report_statements.py), largest first, and their sum as a ratio to the raw
+    GROUP BY: the data-dependent part of the report, goal <= 2x;
   * `report --format json` (interpreter start and imports included), best of 2, and its
     peak RSS (the report process's own, read by a wrapper with RUSAGE_CHILDREN).
-Goals: report <= 2x the raw GROUP BY, peak RSS <= 500 MB. Point PYTHONPATH at another
-checkout to time that one (the CLI children inherit it).
-Usage: python benches/bench_report.py [N] [--backend sqlite|postgresql]
+Goals: report SQL <= 2x the raw GROUP BY, peak RSS <= 500 MB. Point PYTHONPATH at another
+checkout to time that one (the CLI children inherit it; the in-process parts import it).
+Usage: python benches/bench_report.py [N] [--backend sqlite|postgresql] [--db URL_OR_FILE]
+(--db: time an existing database, campaign 1, instead of importing a fresh one)
 """
 
 from __future__ import annotations
@@ -136,7 +140,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("total", nargs="?", type=int, default=1_000_000)
     ap.add_argument("--backend", choices=("sqlite", "postgresql"), default="sqlite")
+    ap.add_argument("--db", help="an existing database to time (no import)")
     args = ap.parse_args()
+    if args.db:
+        with tempfile.TemporaryDirectory() as d:
+            measure(Path(d), args.db)
+        return
     per_cell = max(1, args.total // (2 * (len(TASKS) * (LEVELS + 2) - 1)))
     server = None
     with tempfile.TemporaryDirectory() as d:
@@ -164,11 +173,19 @@ def run(tmp: Path, db: str, per_cell: int, backend: str) -> None:
     s = timed([*cli, "import", str(tmp / "trials.csv"), "--protocol", str(tmp / "bench.yaml"),
                "--db", db])
     print(f"import (CLI): {s:.1f} s ({rows / s:,.0f} trials/s; goal 15 s at 1M)")
+    measure(tmp, db)
+
+
+def measure(tmp: Path, db: str) -> None:
+    from benches.report_statements import breakdown
+
+    cli = [sys.executable, "-m", "evo0_eval"]
     raw = min(raw_seconds(db) for _ in range(3))
     print(f"raw GROUP BY over trials alone: best {raw:.3f} s of 3")
     counts = min(counts_seconds(db) for _ in range(3))
     print(f"report counts (store.queries.aggregate, in-process): best {counts:.3f} s = "
           f"{counts / raw:.1f}x the raw GROUP BY")
+    breakdown(db, raw)
     report = [*cli, "report", "--db", db, "--campaign", "1", "--format", "json",
               "--out", str(tmp / "out.json")]
     wall = min(timed(report) for _ in range(2))

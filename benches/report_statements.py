@@ -8,9 +8,10 @@ alone would undercount), best of 3, as the raw GROUP BY is. Used by bench_report
 
 from __future__ import annotations
 
+import contextlib
+import io
 import tempfile
 import time
-from pathlib import Path
 
 
 def driver_connection(db: str):
@@ -48,7 +49,7 @@ def report_statements(db: str) -> tuple[float, list[tuple[str, object]]]:
     def record(conn, cursor, statement, params, context, executemany):
         seen.append((statement, params))
 
-    with tempfile.TemporaryDirectory() as out:
+    with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()):
         report(db=db, campaign=[1], format=ReportFormat.json, out=out)
         event.listen(Engine, "before_cursor_execute", record)
         try:
@@ -58,6 +59,14 @@ def report_statements(db: str) -> tuple[float, list[tuple[str, object]]]:
         finally:
             event.remove(Engine, "before_cursor_execute", record)
     return wall, seen
+
+
+def plan(con, statement: str, params) -> list[str]:
+    """The database's plan of `statement`: SQLite's EXPLAIN QUERY PLAN, PostgreSQL's
+    EXPLAIN (ANALYZE, BUFFERS) (heap fetches show whether the scan is index-only)."""
+    if hasattr(con, "pgconn"):
+        return [r[0] for r in con.execute("EXPLAIN (ANALYZE, BUFFERS) " + statement, params)]
+    return [r[-1] for r in con.execute("EXPLAIN QUERY PLAN " + statement, params)]
 
 
 def breakdown(db: str, raw: float, top: int = 12) -> float:
@@ -71,17 +80,21 @@ def breakdown(db: str, raw: float, top: int = 12) -> float:
             head = statement.lstrip().split(None, 1)[0].upper()
             if head not in ("SELECT", "WITH"):
                 continue  # PRAGMA, BEGIN, SET ...: no data read
-            timed.append((best_of(con, statement, params), " ".join(statement.split())))
+            timed.append((best_of(con, statement, params), " ".join(statement.split()),
+                          statement, params))
+        biggest = max(timed, default=None)
+        shown = plan(con, biggest[2], biggest[3]) if biggest else []
     finally:
         con.close()
-    total = sum(s for s, _ in timed)
+    total = sum(t[0] for t in timed)
     print(f"report statements: {len(seen)} issued, {len(timed)} SELECTs replayed "
           f"(execute + fetch, best of 3):")
-    for seconds, sql in sorted(timed, reverse=True)[:top]:
+    ranked = sorted(timed, key=lambda t: -t[0])
+    for seconds, sql, *_ in ranked[:top]:
         print(f"  {seconds:7.3f} s  {sql[:150]}")
-    rest = sorted(timed, reverse=True)[top:]
-    if rest:
-        print(f"  {sum(s for s, _ in rest):7.3f} s  ({len(rest)} more)")
+    if ranked[top:]:
+        print(f"  {sum(t[0] for t in ranked[top:]):7.3f} s  ({len(ranked) - top} more)")
+    print("plan of the largest:\n    " + "\n    ".join(shown))
     print(f"report SQL summed: {total:.3f} s = {total / raw:.2f}x the raw GROUP BY "
           f"(goal 2x); in-process report command {wall:.2f} s, of which "
           f"{max(wall - total, 0):.2f} s is not SQL")
