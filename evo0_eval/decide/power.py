@@ -52,17 +52,20 @@ def exact_power(p1: float, p2: float, n: int, alpha: float = 0.05) -> float:
 
 def normal_power(p1: float, p2: float, n: int, alpha: float = 0.05) -> float:
     """Normal approximation of the score test's power, n per arm: the statistic's null sd
-    uses the pooled rate, its alternative sd the two rates (both tails counted)."""
-    from scipy.stats import norm
+    uses the pooled rate, its alternative sd the two rates (both tails counted). The normal
+    cdf and its inverse are scipy.special's ufuncs, which `scipy.stats.norm` itself calls:
+    the same values, without the distribution machinery's ~0.3 ms per scalar call (the
+    report's minimum-detectable-effect bisections make hundreds of these calls)."""
+    from scipy.special import ndtr, ndtri
 
-    z = float(norm.isf(alpha / 2))
+    z = -float(ndtri(alpha / 2))
     pbar = (p1 + p2) / 2
     sd0 = math.sqrt(2 * pbar * (1 - pbar))
     sd1 = math.sqrt(p1 * (1 - p1) + p2 * (1 - p2))
     shift = abs(p1 - p2) * math.sqrt(n)
     if sd1 == 0:
         return 1.0 if shift > z * sd0 else 0.0
-    return float(norm.cdf((shift - z * sd0) / sd1) + norm.cdf((-shift - z * sd0) / sd1))
+    return float(ndtr((shift - z * sd0) / sd1) + ndtr((-shift - z * sd0) / sd1))
 
 
 def power(p1: float, p2: float, n: int, alpha: float = 0.05) -> PowerResult:
