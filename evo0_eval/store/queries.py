@@ -148,9 +148,14 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold, stages: bo
         if stages and staged:
             if staged not in parsed:
                 parsed[staged] = json.loads(staged)
-            for position, (stage, passed) in enumerate(parsed[staged]):
-                _, passes = cell.stage_passes.get(position, (stage, 0))
-                cell.stage_passes[position] = (stage, passes + (count if passed else 0))
+            _add_stages(cell, parsed[staged], count)
+
+
+def _add_stages(cell: _Cell, results: list, count: int) -> None:
+    """`count` done trials whose current outcome had these [stage, passed] results."""
+    for position, (stage, passed) in enumerate(results):
+        _, passes = cell.stage_passes.get(position, (stage, 0))
+        cell.stage_passes[position] = (stage, passes + (count if passed else 0))
 
 
 def span_query(campaign_ids: list[int]):
