@@ -10,7 +10,8 @@ session's transaction. Ids are assigned up front (the transaction holds SQLite's
 and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one else can take them; the
 id sequences are moved past them before commit): trial seq i gets id trial0 + i and, when it
 is scored, outcome id outcome0 + i (so outcome ids skip the unscored trials), and each trial
-goes in already pointing at its outcome, with the outcome cache of migration 0006 filled.
+goes in already pointing at its outcome, with the outcome caches (migrations 0006, 0007)
+filled.
 The trial -> outcome reference is a cycle: PostgreSQL checks both sides at the end of one
 statement that inserts both; SQLite would re-scan the unindexed referencing columns for every
 row while any reference is pending, so its foreign-key checks are off for the one transaction
@@ -102,17 +103,19 @@ def _stage(t: Transport, protocol: Protocol, batch: ImportBatch) -> set[str]:
 
 
 def _shape_row(i: int, task_no: int, sh: TrialShape) -> tuple:
-    """A shape in SHAPE_COLUMNS order; the cache columns (cached_operator, the times) are
-    NULL for a trial without an outcome, as `Trial.set_current(None)` leaves them."""
+    """A shape in SHAPE_COLUMNS order; the trial cache columns (cached_*, the times) hold
+    what `Trial.set_current` would write: NULL for a trial without an outcome."""
     o = sh.outcome
     if o is None:
         return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 0, None,
                 None, None, None, sh.operator, None, None, sh.binding, sh.artifact,
-                sh.invalid_reason, None)
+                sh.invalid_reason, None, None, None)
+    stages = None if o.stages is None else list(zip(sh.stage_names, o.stages))
     return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 1, o.success,
             o.score, json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes,
             sh.operator, sh.operator, sh.station, sh.binding, sh.artifact, sh.invalid_reason,
-            json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT)
+            json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT, m.tags_text(o.tags),
+            m.stages_text(stages))
 
 
 def _packed(batch: ImportBatch) -> list[int]:

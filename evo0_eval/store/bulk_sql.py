@@ -30,7 +30,8 @@ SHAPE_COLUMNS = (("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"), ("task_no"
                  ("operator", "TEXT", "text"), ("cached_operator", "TEXT", "text"),
                  ("station", "TEXT", "text"), ("binding", "TEXT", "text"),
                  ("artifact", "TEXT", "text"), ("invalid_reason", "TEXT", "text"),
-                 ("extra", "TEXT", "json"))
+                 ("extra", "TEXT", "json"), ("cached_tags", "TEXT", "text"),
+                 ("cached_stages", "TEXT", "text"))
 # per-trial columns beside the packed one: (table, value type on SQLite, on PostgreSQL)
 OPTIONAL = {"code": ("TEXT", "text"), "started_at": ("TEXT", "timestamp"),
             "ended_at": ("TEXT", "timestamp"), "replaces": ("INTEGER", "bigint")}
@@ -157,11 +158,13 @@ def moves(t: Transport, campaign_id: int, trial0: int, outcome0: int,
     trials = (
         "INSERT INTO trials (id, campaign_id, seq, task, condition, level, initial, "
         "initial_index, policy, code, pair, status, replaces_id, outcome_id, binding, "
-        "artifact, invalid_reason, success, score, operator, started_at, ended_at) "
+        "artifact, invalid_reason, success, score, operator, tags, stages, started_at, "
+        "ended_at) "
         f"SELECT {trial0} + r.seq, {campaign_id}, r.seq, s.task, s.condition, s.level, "
         f"l.label, {index}, s.policy, {code}, {pair}, s.status, {trial0} + {value['replaces']}, "
         f"CASE WHEN {scored} THEN {outcome0} + r.seq END, s.binding, s.artifact, "
-        "s.invalid_reason, s.success, s.score, s.cached_operator, "
+        "s.invalid_reason, s.success, s.score, s.cached_operator, s.cached_tags, "
+        "s.cached_stages, "
         f"CASE WHEN {scored} THEN {value['started_at']} END, "
         f"CASE WHEN {scored} THEN {value['ended_at']} END "
         f"{rows}JOIN import_labels l ON l.id = s.task_no * {LABEL_STRIDE} + {index} "

@@ -167,3 +167,31 @@ def test_both_paths_store_the_same_trials(tmp_path, db_url, monkeypatch):
     report = [json.loads(invoke("report", "--db", db_url, "--campaign", c, "--format", "json",
                                 "--out", "-").stdout)["cells"] for c in ("1", "2")]
     assert report[0] == report[1]
+
+
+def _catalog(url: str) -> tuple:
+    import psycopg
+
+    with psycopg.connect(url.replace("postgresql+psycopg://", "postgresql://")) as con:
+        indexes = con.execute("SELECT indexname, indexdef FROM pg_indexes WHERE schemaname = "
+                              "'public' ORDER BY 1").fetchall()
+        keys = con.execute("SELECT conrelid::regclass::text, conname, pg_get_constraintdef(oid) "
+                           "FROM pg_constraint WHERE contype IN ('f', 'u', 'p') "
+                           "ORDER BY 1, 2").fetchall()
+    return indexes, keys
+
+
+def test_postgresql_rebuilds_every_index_and_key_it_dropped(tmp_path, pg_url):
+    """A big import (at least what the tables hold) drops and rebuilds the indexes and
+    foreign keys; a smaller one after it inserts with them in place. Either way the
+    catalog is as the migrations left it."""
+    before = _catalog(pg_url)
+    big, small = tmp_path / "big.csv", tmp_path / "small.csv"
+    _random_file(big, random.Random(1))
+    lines = big.read_text().splitlines(keepends=True)
+    small.write_text("".join(lines[:11]))
+    for f in (big, small):
+        res = invoke("import", str(f), "--protocol", str(ROBUSTNESS), "--db", pg_url)
+        assert res.returncode == 0, res.stderr
+        assert _catalog(pg_url) == before
+    assert [len(_db_rows(pg_url, c)) for c in (1, 2)] == [len(lines) - 1, 10]
