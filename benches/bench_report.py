@@ -28,6 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.append(str(Path(__file__).resolve().parents[1]))  # benches/, tests/ as packages
+
 TASKS = ("ring", "t1", "t2", "t3", "t4")
 LEVELS = 9  # shift levels; with base and the staged distractor: 54 cells
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
@@ -212,13 +214,30 @@ def import_(
     from evo0_eval.transfer.importer import check_file
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
-    trials, source = check_file(file, loaded.protocol)
-    store = open_store(db)
-    with store.session() as s:
-        camp = insert_campaign(s, loaded, trials, source=str(file))
+    with _no_cycle_collection():
+        trials, source = check_file(file, loaded.protocol)
+        store = open_store(db)
+        with store.session() as s:
+            camp = insert_campaign(s, loaded, trials, source=str(file))
         typer.echo(f"imported {len(trials)} trials into campaign {camp.id} "
                    f"({camp.protocol_name} v{camp.protocol_version}); {file}: "
                    f"{source.summary()}")
+
+
+@contextmanager
+def _no_cycle_collection() -> Iterator[None]:
+    """A million imported rows are millions of short-lived lists, tuples and ints, none in
+    a cycle: the cycle collector would walk them again and again (measured on a 2-core VM:
+    2.6x the whole check, 3x the id packing)."""
+    import gc
+
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def regress(

@@ -67,6 +67,7 @@ def insert_campaign(session: Session, loaded: LoadedProtocol, batch: ImportBatch
             with t.checks_rebuilt(IMPORTED_TABLES) if rebuild else nullcontext():
                 for sql in moves(t, camp.id, trial0, outcome0, staged):
                     t.execute(sql, (recorded,) if "?" in sql else ())
+            t.drop()
         _advance_sequences(session)
         _analyze(session)
         session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",

@@ -22,11 +22,13 @@ LABEL_STRIDE = 1 << INDEX_BITS
 
 # (column, SQLite type, PostgreSQL type) of the shapes table: JSON columns as JSON on
 # PostgreSQL so that they move into `outcomes` without a cast
-SHAPE_COLUMNS = (("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"), ("task_no", "INTEGER", "bigint"),
-                 ("task", "TEXT", "text"), ("condition", "TEXT", "text"), ("level", "TEXT", "text"),
+SHAPE_COLUMNS = (("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"),
+                 ("task_no", "INTEGER", "bigint"), ("task", "TEXT", "text"),
+                 ("condition", "TEXT", "text"), ("level", "TEXT", "text"),
                  ("policy", "TEXT", "text"), ("status", "TEXT", "text"),
                  ("scored", "INTEGER", "integer"), ("success", "BOOLEAN", "boolean"),
-                 ("score", "INTEGER", "integer"), ("tags", "TEXT", "json"), ("notes", "TEXT", "text"),
+                 ("score", "INTEGER", "integer"), ("tags", "TEXT", "json"),
+                 ("notes", "TEXT", "text"),
                  ("operator", "TEXT", "text"), ("cached_operator", "TEXT", "text"),
                  ("station", "TEXT", "text"), ("binding", "TEXT", "text"),
                  ("artifact", "TEXT", "text"), ("invalid_reason", "TEXT", "text"),
@@ -46,7 +48,7 @@ class Transport:
         self.mark = "%s" if self.pg else "?"
 
     def create(self) -> None:
-        kind = 1 if not self.pg else 2
+        kind = 2 if self.pg else 1  # the column of SHAPE_COLUMNS with this dialect's type
         temp = "CREATE TEMPORARY TABLE {} ({})" + (" ON COMMIT DROP" if self.pg else "")
         big = "bigint" if self.pg else "INTEGER"
         key = "PRIMARY KEY"
@@ -57,10 +59,19 @@ class Transport:
                                    f"passed boolean, {key} (shape, position)"}
         for name, (lite, pg) in OPTIONAL.items():
             tables[f"import_{name}"] = f"seq {big} {key}, value {pg if self.pg else lite}"
+        self.tables = list(tables)
         with self._cursor() as cur:
             for name, columns in tables.items():
                 cur.execute(f"DROP TABLE IF EXISTS {'' if self.pg else 'temp.'}{name}")
                 cur.execute(temp.format(name, columns))
+
+    def drop(self) -> None:
+        """SQLite keeps temporary tables for the life of the (pooled) connection: drop them
+        in the import's transaction. PostgreSQL's go at commit by themselves."""
+        if not self.pg:
+            with self._cursor() as cur:
+                for name in self.tables:
+                    cur.execute(f"DROP TABLE temp.{name}")
 
     def rows(self, table: str, columns: Sequence[str], rows: list[tuple]) -> None:
         """A few rows (shapes, labels, stages): an ordinary executemany."""

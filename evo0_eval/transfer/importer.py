@@ -9,9 +9,6 @@ Columns are those `export` writes; only `task`, `policy` and the score are requi
 
 from __future__ import annotations
 
-import gc
-from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -299,24 +296,6 @@ def check_file(path: Path, protocol: Protocol) -> tuple[ImportBatch, Source]:
     file of bad rows costs no memory per row). A clean CSV file is checked column by
     column (`transfer.columns`); anything that path does not take, a bad row included, is
     read again row by row, which reports it."""
-    with _no_cycle_collection():
-        return _check_file(path, protocol)
-
-
-@contextmanager
-def _no_cycle_collection() -> Iterator[None]:
-    """A million rows are millions of short-lived lists and tuples, none in a cycle: the
-    cycle collector would traverse them again and again (measured: 2.6x the whole check)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
-
-
-def _check_file(path: Path, protocol: Protocol) -> tuple[ImportBatch, Source]:
     from evo0_eval.transfer.columns import check_columns
 
     index = _CellIndex(protocol)
