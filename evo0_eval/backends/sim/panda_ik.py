@@ -141,6 +141,7 @@ class CartesianToJoint(Policy):
         self.inner = inner
         self.uri = inner.uri
         self.needs_images, self.is_test_double = inner.needs_images, inner.is_test_double
+        self.depth_cameras = tuple(getattr(inner, "depth_cameras", ()))  # e.g. vision-fused
         self.kin = kinematics or PandaKinematics()
         self.dt, self.speed = float(control_dt), float(max_speed_mps)
         self.last_ik: IKResult | None = None
@@ -149,6 +150,7 @@ class CartesianToJoint(Policy):
 
     def reset(self, task: str, instruction: str) -> None:
         self.inner.reset(task, instruction)
+        self.needs_images = self.inner.needs_images  # a learned policy says it step by step
         self._set, self._q, self.last_ik = None, None, None
 
     def cartesian_state(self, state) -> np.ndarray:
@@ -162,6 +164,7 @@ class CartesianToJoint(Policy):
         inner_obs = Observation(observation.images, cstate, observation.instruction,
                                 observation.privileged)
         a = check_action(self.inner.act(inner_obs), CARTESIAN_DIM)
+        self.needs_images = self.inner.needs_images  # whether the NEXT step renders
         if self._set is None:
             self._set, self._q = cstate[:4].astype(float), q
         self._set = self._advance(self._set, a)

@@ -182,6 +182,37 @@ def test_embodiment_dispatch():
 
 
 @needs_gym_hil
+def test_the_panda_wrapper_passes_on_when_its_policy_looks():
+    """A learned policy asks for images only every k-th step and for depth from its own
+    cameras: the Panda wrapper must say the same to the env, step by step (test double)."""
+    from evo0_eval.backends.sim.panda import embodied_policy, make_env
+    from evo0_eval.policies.base import Observation, Policy
+
+    class LooksEveryOther(Policy):  # a test double, not a learned model
+        uri, needs_images = "test:looks-every-other", True
+        depth_cameras = ("base",)
+
+        def reset(self, task, instruction):
+            self.steps, self.needs_images = 0, True
+
+        def act(self, observation):
+            self.steps += 1
+            self.needs_images = self.steps % 2 == 0
+            return np.array(observation.state, dtype=float)
+
+    panda = make_env(ShelfSim(), PANDA)
+    wrapped = embodied_policy(LooksEveryOther(), panda)
+    assert wrapped.depth_cameras == ("base",)
+    wrapped.reset("t", "do it")
+    state = np.array([0.0, 0.0, 0.0, -2.3, 0.0, 2.3, 0.8, 0.0])
+    looks = [wrapped.needs_images]
+    for _ in range(4):
+        wrapped.act(Observation({}, state, "do it"))
+        looks.append(wrapped.needs_images)
+    assert looks == [True, False, True, False, True]
+
+
+@needs_gym_hil
 @needs_gl
 def test_base_and_wrist_cameras_render(shelf_env):
     from evo0_eval.backends.sim.render import Cameras
