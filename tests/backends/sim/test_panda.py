@@ -183,13 +183,13 @@ def test_embodiment_dispatch():
 
 @needs_gym_hil
 def test_the_panda_wrapper_passes_on_when_its_policy_looks():
-    """A learned policy asks for images only every k-th step and for depth from its own
-    cameras: the Panda wrapper must say the same to the env, step by step (test double)."""
+    """A policy may ask for images only every k-th step (as learned ones do) and for depth
+    from its own cameras: the IK wrapper must say the same to the env, step by step."""
     from evo0_eval.backends.sim.panda import embodied_policy, make_env
     from evo0_eval.policies.base import Observation, Policy
 
     class LooksEveryOther(Policy):  # a test double, not a learned model
-        uri, needs_images = "test:looks-every-other", True
+        uri, needs_images, is_test_double = "test:looks-every-other", True, True
         depth_cameras = ("base",)
 
         def reset(self, task, instruction):
@@ -202,7 +202,7 @@ def test_the_panda_wrapper_passes_on_when_its_policy_looks():
 
     panda = make_env(ShelfSim(), PANDA)
     wrapped = embodied_policy(LooksEveryOther(), panda)
-    assert wrapped.depth_cameras == ("base",)
+    assert type(wrapped).__name__ == "CartesianToJoint" and wrapped.depth_cameras == ("base",)
     wrapped.reset("t", "do it")
     state = np.array([0.0, 0.0, 0.0, -2.3, 0.0, 2.3, 0.8, 0.0])
     looks = [wrapped.needs_images]
