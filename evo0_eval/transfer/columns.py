@@ -43,7 +43,7 @@ def check_columns(source: Source, index: Any) -> ImportBatch | None:
         header = next(reader, None)
         if header is None or not "".join(header).strip():
             return None
-        names = source._header(header, 1)
+        names = source.check_header(header, 1)
         if "" in names or "initial" not in names:
             return None
         checker = _Checker(names, index, source.text)

@@ -141,12 +141,13 @@ class Source:
             if end != line:
                 self._check_breaks(fields, names, line, end)
             if names is None:
-                names = self._header(fields, line)
+                names = self.check_header(fields, line)
                 continue
             self._count(line)
             yield line, _csv_row(names, fields)
 
-    def _header(self, fields: list[str], line: int) -> list[str]:
+    def check_header(self, fields: list[str], line: int) -> list[str]:
+        """The column names, stripped; a repeated or unknown one is fatal (ImportErrors)."""
         self.header = 1
         names = [v.strip() for v in fields]
         seen: set[str] = set()
