@@ -1,7 +1,7 @@
 """Checking a clean CSV import column by column, so a million rows cost a few seconds.
 
-Row by row, a trial costs a dozen Python calls (14 µs on a 2-core VM; 14 s at a million).
-Here the file is read in chunks of rows, turned into columns, and each check runs over a
+Row by row, a trial costs dozens of Python calls (the row path: ~19 µs a row on a 2-core
+VM, 19 s at a million; this path: ~5.5 µs). Here the file is read in chunks of rows, turned into columns, and each check runs over a
 column in C (`zip`, `map`, `dict` look-ups): the shape columns are checked once per
 distinct combination (`_CellIndex.shape`, shared with the row path), the initial condition
 with one dictionary look-up per row, the rest only where the file has those columns.
