@@ -162,8 +162,6 @@ def _replaces(batch: ImportBatch) -> list[int | None] | None:
     return out
 
 
-
-
 @contextmanager
 def _as_sqlalchemy_errors(session: Session) -> Iterator[None]:
     """The driver's own errors (a full disk, a value the server refuses) as SQLAlchemy

@@ -50,6 +50,13 @@ class ImportBatch:
     ended_at: Sequence[datetime | None] | None = None
     initials_recorded: bool = True  # False: some row named no initial (row order chose it)
 
+    def __post_init__(self) -> None:
+        """An optional column with no value in it is stored as None (not shipped at all)."""
+        for name in ("code", "started_at", "ended_at"):
+            column = getattr(self, name)
+            if column is not None and all(v is None for v in column):
+                object.__setattr__(self, name, None)
+
     def __len__(self) -> int:
         return len(self.shape)
 

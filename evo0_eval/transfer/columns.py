@@ -149,9 +149,6 @@ class _Checker:
         return len(set(self.used)) == len(self.used)
 
     def batch(self) -> ImportBatch:
-        def given(column: list | None) -> list | None:
-            return column if column and any(v is not None for v in column) else None
-
-        return ImportBatch(self.index.shapes, self.shape, self.initial_index,
-                           code=given(self.code), started_at=given(self.times.get("started_at")),
-                           ended_at=given(self.times.get("ended_at")))
+        return ImportBatch(self.index.shapes, self.shape, self.initial_index, code=self.code,
+                           started_at=self.times.get("started_at"),
+                           ended_at=self.times.get("ended_at"))

@@ -88,12 +88,11 @@ class _CellIndex:
         self.shapes: list[TrialShape] = []
         self._shapes: dict[tuple, Any] = {}
 
-    def shape(self, row: dict, raw: tuple | None = None) -> tuple[int, TrialShape, Any, tuple]:
+    def shape(self, row: dict) -> tuple[int, TrialShape, Any, tuple]:
         """(shape id, shape, cell, (cell key, policy)) of the row, memoised on its raw
-        SHAPE_KEYS values (`raw` when the caller has them already; typed, so JSON's 1 and
-        true stay apart): a million rows have a few dozen shapes, each checked once."""
-        key = _typed(row, SHAPE_KEYS) if raw is None else raw
-        return _memo(self._shapes, key, self._new_shape, row)
+        SHAPE_KEYS values (typed, so JSON's 1 and true stay apart): a million rows have a
+        few dozen shapes, each checked once."""
+        return _memo(self._shapes, _typed(row, SHAPE_KEYS), self._new_shape, row)
 
     def _new_shape(self, row: dict) -> tuple[int, TrialShape, Any, tuple]:
         shape, cell = _shape(row, self)
@@ -259,12 +258,8 @@ class _Columns:
         self.initials_recorded &= bool(given)
 
     def batch(self, shapes: list[TrialShape]) -> ImportBatch:
-        def given(column: list) -> list | None:
-            return column if any(v is not None for v in column) else None
-
-        return ImportBatch(shapes, self.shape, self.initial_index,
-                           given(self.code), given(self.started_at), given(self.ended_at),
-                           self.initials_recorded)
+        return ImportBatch(shapes, self.shape, self.initial_index, self.code, self.started_at,
+                           self.ended_at, self.initials_recorded)
 
 
 def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used: dict,
