@@ -195,3 +195,17 @@ def test_postgresql_rebuilds_every_index_and_key_it_dropped(tmp_path, pg_url):
         assert res.returncode == 0, res.stderr
         assert _catalog(pg_url) == before
     assert [len(_db_rows(pg_url, c)) for c in (1, 2)] == [len(lines) - 1, 10]
+
+
+@pytest.mark.parametrize("text", [
+    "'=a", "x\n'-1", "a,'+b", 'a,"\'@b"', "a'=b", "it's", "'x", "a,''=b", "a\r\n'\tb",
+    "", "''", "a\n,'\rb", "'", "a,'"])
+def test_export_quoted_is_the_line_start_or_separator_rule(text):
+    """The literal-led scan finds exactly what the anchored pattern did: a ' before a
+    formula trigger at a line start, after a comma or after a quote."""
+    import re
+
+    from evo0_eval.report.render.escape import CSV_TRIGGERS
+
+    anchored = re.compile("(?:^|[,\"])'[" + re.escape("".join(CSV_TRIGGERS)) + "]", re.M)
+    assert columns.export_quoted(text) == (anchored.search(text) is not None)
