@@ -209,19 +209,15 @@ def import_(
     """Load trials recorded elsewhere into a NEW campaign; all rows are checked first and any
     bad row (FILE:LINE: message) means nothing is imported."""
     from evo0_eval.cli.protocol_cmds import load_checked
-    from evo0_eval.store.bulk import insert_campaign
-    from evo0_eval.store.db import open_store
-    from evo0_eval.transfer.importer import check_file
+    from evo0_eval.transfer.loading import import_file
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
     with _no_cycle_collection():
-        trials, source = check_file(file, loaded.protocol)
-        store = open_store(db)
-        with store.session() as s:
-            camp = insert_campaign(s, loaded, trials, source=str(file))
-        typer.echo(f"imported {len(trials)} trials into campaign {camp.id} "
+        done = import_file(db, loaded, file)
+        camp = done.campaign
+        typer.echo(f"imported {done.trials} trials into campaign {camp.id} "
                    f"({camp.protocol_name} v{camp.protocol_version}); {file}: "
-                   f"{source.summary()}")
+                   f"{done.source.summary()}")
 
 
 @contextmanager

@@ -1,8 +1,9 @@
 """One-transaction bulk insert of an imported campaign (campaign, trials, outcomes, stages,
 one audit event): all of it commits, or none of it. Beside `repo.py`, this is the store's only
-other writer of trials; `transfer.importer` checks the rows and hands them here as one
-`ImportBatch` (the trials' few shapes, and per trial its shape, initial condition, code and
-times as columns).
+other writer of trials; `transfer.importer` checks the rows as `ImportBatch` pieces (the
+trials' few shapes, and per trial its shape, initial condition, code and times as columns),
+`store.bulk_pieces` turns each into JSON columns, and each piece is moved here as it comes
+(a streamed import checks the next piece meanwhile, `transfer.loading`).
 
 The rows go in without a per-trial Python object or bound parameter (`store.bulk_sql`):
 the columns are staged in temporary tables and moved by INSERT ... SELECT, inside the
@@ -21,145 +22,98 @@ row while any reference is pending, so its foreign-key checks are off for the on
 from __future__ import annotations
 
 import json
-import random
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, nullcontext
-from datetime import datetime
 
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
-from evo0_eval.protocol.schema import Protocol
-from evo0_eval.schedule.planner import CodeDrawer
 from evo0_eval.store import models as m
+from evo0_eval.store.bulk_pieces import StagedPiece, sqlite_time, staged_pieces
 from evo0_eval.store.bulk_sql import (
-    INDEX_BITS, LABEL_STRIDE, PAIR_BITS, SHAPE_COLUMNS, SHAPE_SHIFT, Transport, moves,
+    LABEL_STRIDE, SHAPE_COLUMNS, STAGE_COLUMNS, Transport, moves,
 )
-from evo0_eval.store.imported import ImportBatch, TrialShape
+from evo0_eval.store.imported import ImportBatch
 from evo0_eval.store.repo import pinned_campaign, utcnow
 
-DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
 IMPORTED_TABLES = ("trials", "outcomes", "outcome_stages")
-_EMPTY_LIST, _EMPTY_DICT = json.dumps([]), json.dumps({})  # as SQLAlchemy's JSON writes them
 
 
 def insert_campaign(session: Session, loaded: LoadedProtocol, batch: ImportBatch,
                     source: str, operator: str = "import") -> m.Campaign:
-    protocol = loaded.protocol
+    pieces = staged_pieces(loaded.protocol, [batch], len(batch))
+    return insert_pieces(session, loaded, pieces, len(batch), source, operator)
+
+
+def insert_pieces(session: Session, loaded: LoadedProtocol, pieces: Iterable[StagedPiece],
+                  expected: int, source: str, operator: str = "import") -> m.Campaign:
+    """One campaign from the staged pieces of one file (`store.bulk_pieces`), each moved
+    as it comes, so the caller may still be checking the next. `expected` (the file's
+    rows) decides whether PostgreSQL rebuilds the indexes. An exception from `pieces`
+    rolls everything back."""
     dialect = session.get_bind().dialect.name
-    now = utcnow()
     with _sqlite_foreign_keys_off(session, dialect == "sqlite"):
-        camp = pinned_campaign(loaded, seed=protocol.seed, backend="import", created_at=now)
-        pending = any(batch.shapes[i].status == m.PENDING for i in set(batch.shape))
-        camp.finished_at = None if pending else now
-        session.add(camp)
+        writer = _Writer(session, loaded, expected)
+        with _as_sqlalchemy_errors(session):
+            writer.create()
+            with writer.t.checks_rebuilt(IMPORTED_TABLES) if writer.rebuild else nullcontext():
+                for piece in pieces:
+                    writer.add(piece)
+            writer.t.drop()
+        return writer.finish(source, operator)
+
+
+class _Writer:
+    """The open import: its campaign, id ranges and staging tables."""
+
+    def __init__(self, session: Session, loaded: LoadedProtocol, expected: int):
+        self.session, self.loaded = session, loaded
+        self.now = utcnow()
+        self.camp = pinned_campaign(loaded, seed=loaded.protocol.seed, backend="import",
+                                    created_at=self.now)
+        session.add(self.camp)
         session.flush()
         _lock_id_ranges(session)
-        trial0 = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
-        outcome0 = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
-        dbapi = session.connection().connection.driver_connection
-        with _as_sqlalchemy_errors(session):
-            t = Transport(dbapi, dialect)
-            staged = _stage(t, protocol, batch)
-            recorded = now if t.pg else _sqlite_time(now)
-            rebuild = t.pg and len(batch) >= trial0 - 1  # at least as many as are there
-            with t.checks_rebuilt(IMPORTED_TABLES) if rebuild else nullcontext():
-                for sql in moves(t, camp.id, trial0, outcome0, staged):
-                    t.execute(sql, (recorded,) if "?" in sql else ())
-            t.drop()
-        _advance_sequences(session)
-        _analyze(session)
-        session.add(m.Event(campaign_id=camp.id, trial_id=None, kind="import",
-                            operator=operator, at=now,
-                            payload={"source": source, "trials": len(batch),
-                                     "sha256": loaded.sha256,
-                                     "initials_recorded": batch.initials_recorded}))
-        session.commit()
-    return camp
+        self.trial0 = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
+        self.outcome0 = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
+        self.t = Transport(session.connection().connection.driver_connection,
+                           session.get_bind().dialect.name)
+        self.rebuild = self.t.pg and expected >= self.trial0 - 1  # as many as are there
+        self.trials, self.pending, self.initials_recorded = 0, False, True
 
+    def create(self) -> None:
+        """The staging tables, and the initial-condition labels every piece joins with."""
+        self.t.create()
+        for no, task in enumerate(self.loaded.protocol.tasks):  # label i: no * STRIDE + i
+            self.t.column("import_labels", json.dumps(list(task.initial_labels())),
+                          no * LABEL_STRIDE)
 
-def _stage(t: Transport, protocol: Protocol, batch: ImportBatch) -> set[str]:
-    """The temporary tables, filled: shapes, labels and stages as rows (a few), the
-    per-trial columns whole. Returns the optional columns that have values."""
-    t.create()
-    tasks = {task.id: no for no, task in enumerate(protocol.tasks)}
-    t.rows("import_shapes", [c[0] for c in SHAPE_COLUMNS],
-           [_shape_row(i, tasks[sh.task], sh) for i, sh in enumerate(batch.shapes)])
-    t.rows("import_labels", ("id", "label"),
-           [(tasks[task.id] * LABEL_STRIDE + i, label) for task in protocol.tasks
-            for i, label in enumerate(task.initial_labels())])
-    t.rows("import_stages", ("shape", "position", "stage", "passed"),
-           [(i, pos, sh.stage_names[pos], passed) for i, sh in enumerate(batch.shapes)
-            if sh.outcome is not None and sh.outcome.stages is not None
-            for pos, passed in enumerate(sh.outcome.stages)])
-    t.column("import_rows", _packed(batch))
-    optional = {"code": _codes(batch, protocol.seed), "replaces": _replaces(batch),
-                "started_at": batch.started_at and list(map(_sqlite_time, batch.started_at)),
-                "ended_at": batch.ended_at and list(map(_sqlite_time, batch.ended_at))}
-    for name, values in optional.items():
-        if values is not None:
-            t.column(f"import_{name}", values)
-    return {name for name, values in optional.items() if values is not None}
+    def add(self, piece: StagedPiece) -> None:
+        self.t.rows("import_shapes", SHAPE_COLUMNS, piece.shape_rows)
+        self.t.rows("import_stages", STAGE_COLUMNS, piece.stage_rows)
+        self.t.clear()
+        for name, values in piece.columns.items():
+            self.t.column(f"import_{name}", values, piece.seq0)
+        recorded = self.now if self.t.pg else sqlite_time(self.now)
+        staged = set(piece.columns) - {"rows"}
+        for sql in moves(self.t, self.camp.id, self.trial0, self.outcome0, staged):
+            self.t.execute(sql, (recorded,) if "?" in sql else ())
+        self.trials += piece.size
+        self.pending = self.pending or piece.pending
+        self.initials_recorded = self.initials_recorded and piece.initials_recorded
 
-
-def _shape_row(i: int, task_no: int, sh: TrialShape) -> tuple:
-    """A shape in SHAPE_COLUMNS order; the trial cache columns (cached_*, the times) hold
-    what `Trial.set_current` would write: NULL for a trial without an outcome."""
-    o = sh.outcome
-    if o is None:
-        return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 0, None,
-                None, None, None, sh.operator, None, None, sh.binding, sh.artifact,
-                sh.invalid_reason, None, None, None)
-    stages = None if o.stages is None else list(zip(sh.stage_names, o.stages))
-    return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 1, o.success,
-            o.score, json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes,
-            sh.operator, sh.operator, sh.station, sh.binding, sh.artifact, sh.invalid_reason,
-            json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT, m.tags_text(o.tags),
-            m.stages_text(stages))
-
-
-def _packed(batch: ImportBatch) -> list[int]:
-    """Per trial: shape, pair and initial index as one integer (see `store.bulk_sql`).
-    Pairs number the (cell, initial condition) blocks in order of first appearance."""
-    cells: dict[tuple, int] = {}
-    cell_of = [cells.setdefault((sh.task, sh.condition, sh.level), len(cells))
-               for sh in batch.shapes]
-    if len(batch.shapes) >= 1 << PAIR_BITS or max(batch.initial_index) >= LABEL_STRIDE:
-        raise ValueError("an import past the bulk insert's limits")  # the importer's are lower
-    pairs: dict[int, int] = {}
-    return [(s << SHAPE_SHIFT) | (pairs.setdefault(cell_of[s] * LABEL_STRIDE + i, len(pairs))
-                                  << INDEX_BITS) | i
-            for s, i in zip(batch.shape, batch.initial_index)]
-
-
-def _codes(batch: ImportBatch, seed: int) -> list[str | None] | None:
-    """Display codes: the file's, else drawn (small imports), else None: the database
-    writes I + hex(seq) (a big import would run out of 4-character codes)."""
-    given = batch.code
-    if len(batch) > DRAWN_CODES_MAX:
-        return None if given is None else [c or f"I{seq:x}" for seq, c in enumerate(given)]
-    drawer = CodeDrawer(random.Random(f"{seed}:import"), {c for c in given or () if c})
-    if given is None:
-        return [drawer.draw() for _ in range(len(batch))]
-    return [c or drawer.draw() for c in given]
-
-
-def _replaces(batch: ImportBatch) -> list[int | None] | None:
-    """A trial after an invalid one of the same cell, policy and initial condition is its
-    replacement: per trial, the seq it replaces (None: none); None when none was invalid."""
-    invalid = {i for i, sh in enumerate(batch.shapes) if sh.status == m.INVALID}
-    if not invalid.intersection(batch.shape):
-        return None
-    latest: dict[tuple, int] = {}  # the latest invalid trial per (cell, policy, initial)
-    out: list[int | None] = []
-    for seq, (s, i) in enumerate(zip(batch.shape, batch.initial_index)):
-        sh = batch.shapes[s]
-        key = (sh.task, sh.condition, sh.level, sh.policy, i)
-        out.append(latest.pop(key, None))
-        if s in invalid:
-            latest[key] = seq
-    return out
+    def finish(self, source: str, operator: str) -> m.Campaign:
+        self.camp.finished_at = None if self.pending else self.now
+        _advance_sequences(self.session)
+        _analyze(self.session)
+        self.session.add(m.Event(
+            campaign_id=self.camp.id, trial_id=None, kind="import", operator=operator,
+            at=self.now, payload={"source": source, "trials": self.trials,
+                                  "sha256": self.loaded.sha256,
+                                  "initials_recorded": self.initials_recorded}))
+        self.session.commit()
+        return self.camp
 
 
 @contextmanager
@@ -203,16 +157,6 @@ def _foreign_keys_on(session: Session) -> None:
         conn.exec_driver_sql("PRAGMA foreign_keys=ON")
     except Exception:  # noqa: BLE001 - the error that brought us here is the one to report
         conn.invalidate()
-
-
-def _sqlite_time(value: datetime | None) -> str | None:
-    """A datetime as SQLAlchemy stores it in SQLite (microseconds always written), so the
-    rows read back exactly as ORM-written ones do."""
-    if value is None:
-        return None
-    return "%04d-%02d-%02d %02d:%02d:%02d.%06d" % (
-        value.year, value.month, value.day, value.hour, value.minute, value.second,
-        value.microsecond)
 
 
 _PRESET_IDS = ("trials", "outcomes")  # tables whose ids this module assigns itself

@@ -34,6 +34,8 @@ SHAPE_COLUMNS = (("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"),
                  ("artifact", "TEXT", "text"), ("invalid_reason", "TEXT", "text"),
                  ("extra", "TEXT", "json"), ("cached_tags", "TEXT", "text"),
                  ("cached_stages", "TEXT", "text"))
+STAGE_COLUMNS = (("shape", "INTEGER", "bigint"), ("position", "INTEGER", "integer"),
+                 ("stage", "TEXT", "text"), ("passed", "BOOLEAN", "boolean"))
 # per-trial columns beside the packed one: (table, value type on SQLite, on PostgreSQL)
 OPTIONAL = {"code": ("TEXT", "text"), "started_at": ("TEXT", "timestamp"),
             "ended_at": ("TEXT", "timestamp"), "replaces": ("INTEGER", "bigint")}
@@ -46,6 +48,7 @@ class Transport:
         self.pg = dialect == "postgresql"
         self.dbapi = dbapi
         self.mark = "%s" if self.pg else "?"
+        self.filled: set[str] = set()  # per-trial tables with rows in them
 
     def create(self) -> None:
         kind = 2 if self.pg else 1  # the column of SHAPE_COLUMNS with this dialect's type
@@ -73,25 +76,48 @@ class Transport:
                 for name in self.tables:
                     cur.execute(f"DROP TABLE temp.{name}")
 
-    def rows(self, table: str, columns: Sequence[str], rows: list[tuple]) -> None:
-        """A few rows (shapes, labels, stages): an ordinary executemany."""
-        marks = ", ".join([self.mark] * len(columns))
-        with self._cursor() as cur:
-            cur.executemany(f"INSERT INTO {table} ({', '.join(columns)}) VALUES ({marks})", rows)
-
-    def column(self, table: str, values: Sequence) -> None:
-        """A per-trial column, as one JSON array: row i is trial seq i; nulls are left out
-        (the insert's LEFT JOIN reads them back as NULL)."""
-        text = json.dumps(values if isinstance(values, list) else list(values),
-                          separators=(",", ":"), default=str)
+    def rows(self, table: str, columns: Sequence[tuple[str, str, str]], rows: list[tuple]) -> None:
+        """A few rows (shapes, stages), as ONE JSON array of arrays: an executemany would
+        take the GIL back after every row, and while the checking thread holds it each
+        hand-over waits out Python's switch interval (5 ms: 3.5 s for 700 shapes)."""
+        if not rows:
+            return
+        names = ", ".join(c[0] for c in columns)
         if self.pg:
-            sql = (f"INSERT INTO {table} SELECT n - 1, CAST(v AS {_pg_type(table)}) FROM "
+            values = ", ".join(f"CAST(v->>{k} AS {c[2].split()[0]})" for k, c in enumerate(columns))
+            source = "json_array_elements(CAST(%s AS json)) AS e(v)"
+        else:
+            values = ", ".join(f"json_extract(value, '$[{k}]')" for k in range(len(columns)))
+            source = "json_each(?)"
+        with self._cursor() as cur:
+            cur.execute(f"INSERT INTO {table} ({names}) SELECT {values} FROM {source}",
+                        (json.dumps(rows, ensure_ascii=False, separators=(",", ":")),))
+
+    def column(self, table: str, text: str, seq0: int) -> None:
+        """A per-trial column of one piece, as one JSON array (`store.bulk_pieces`): item
+        i is trial seq0 + i; nulls are left out (the LEFT JOIN reads them back as NULL)."""
+        if self.pg:
+            sql = (f"INSERT INTO {table} SELECT %s + n - 1, CAST(v AS {_pg_type(table)}) FROM "
                    f"json_array_elements_text(CAST(%s AS json)) WITH ORDINALITY AS e(v, n) "
                    f"WHERE v IS NOT NULL")
         else:
-            sql = f"INSERT INTO {table} SELECT key, value FROM json_each(?) WHERE value IS NOT NULL"
+            sql = (f"INSERT INTO {table} SELECT ? + key, value FROM json_each(?) "
+                   f"WHERE value IS NOT NULL")
         with self._cursor() as cur:
-            cur.execute(sql, (text,))
+            cur.execute(sql, (seq0, text))
+        if table != "import_labels":  # the labels stay for every piece
+            self.filled.add(table)
+
+    def clear(self) -> None:
+        """Empty the per-trial tables the last piece filled (the shapes, labels and stages
+        stay: later pieces use them too)."""
+        with self._cursor() as cur:
+            if self.pg and self.filled:
+                cur.execute(f"TRUNCATE {', '.join(sorted(self.filled))}")
+            else:
+                for name in sorted(self.filled):
+                    cur.execute(f"DELETE FROM temp.{name}")
+        self.filled = set()
 
     @contextmanager
     def _cursor(self) -> Iterator:
@@ -141,8 +167,8 @@ class Transport:
 
 
 def _pg_type(table: str) -> str:
-    if table == "import_rows":
-        return "bigint"
+    if table in ("import_rows", "import_labels"):
+        return "bigint" if table == "import_rows" else "text"
     return OPTIONAL[table.removeprefix("import_")][1]
 
 

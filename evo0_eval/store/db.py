@@ -7,6 +7,7 @@ has transactional DDL of its own and serialises first migrations with an advisor
 
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -93,6 +94,59 @@ def open_store(db: str | None = None, *, create: bool = True) -> Store:
     if not create and path is not None and not path.exists():
         raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
                         location=label)
+    return _open(url, label, create)
+
+
+@contextmanager
+def store_kept_on_success(db: str | None = None) -> Iterator[Store]:
+    """A store for one all-or-nothing write that may begin before its input is all checked
+    (a streamed import). An existing database is used as is: the write's transaction rolls
+    back on failure. A new SQLite file is built under a temporary name beside it and linked
+    into place only if the block succeeds, so a failed write leaves no file behind and a
+    reader never sees a half-made one."""
+    url, label = resolve_url(db)
+    path = _sqlite_file(url)
+    if path is None or path.exists():
+        store = open_store(db)
+        try:
+            yield store
+        finally:
+            store.close()
+        return
+    staging = path.with_name(f".{path.name}.{os.getpid()}.new")
+    try:
+        store = _open(f"sqlite:///{staging}", label, True)
+        try:
+            yield store
+        finally:
+            store.close()  # the last connection: SQLite checkpoints and removes the WAL
+        _link_into_place(staging, path, label)
+    finally:
+        for leftover in (staging, Path(f"{staging}-wal"), Path(f"{staging}-shm")):
+            leftover.unlink(missing_ok=True)
+
+
+def _link_into_place(staging: Path, path: Path, label: str) -> None:
+    """link(2) refuses an existing target: a database created there meanwhile is kept.
+    Where the file system has no hard links, the name is claimed with O_EXCL and the file
+    renamed over the (empty) claim."""
+    try:
+        try:
+            os.link(staging, path)
+        except OSError as exc:
+            if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP):
+                raise
+            os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+            os.replace(staging, path)
+    except FileExistsError:
+        raise UserError("a database was created here while the import ran; nothing was "
+                        "imported (run it again)", location=label) from None
+    except OSError as exc:
+        raise UserError(f"cannot create the database: {exc.strerror or exc}",
+                        location=label) from None
+
+
+def _open(url: str, label: str, create: bool) -> Store:
     engine = _engine(url, label)
     try:
         _ensure_schema(engine, label, create)

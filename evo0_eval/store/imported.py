@@ -60,6 +60,23 @@ class ImportBatch:
     def __len__(self) -> int:
         return len(self.shape)
 
+    @classmethod
+    def joined(cls, pieces: Sequence[ImportBatch]) -> ImportBatch:
+        """Consecutive pieces of one file (`transfer.columns` checks a file in chunks) as
+        one batch: each piece's shapes are a prefix of the next one's."""
+        if len(pieces) == 1:
+            return pieces[0]
+
+        def column(name: str) -> list | None:
+            if all(getattr(p, name) is None for p in pieces):
+                return None
+            return [v for p in pieces for v in (getattr(p, name) or [None] * len(p))]
+
+        return cls(list(pieces[-1].shapes), [s for p in pieces for s in p.shape],
+                   [i for p in pieces for i in p.initial_index], code=column("code"),
+                   started_at=column("started_at"), ended_at=column("ended_at"),
+                   initials_recorded=all(p.initials_recorded for p in pieces))
+
     def trial_shapes(self) -> list[TrialShape]:
         """Each trial's shape, in file order (for tests and small imports)."""
         return [self.shapes[i] for i in self.shape]

@@ -18,9 +18,10 @@ import csv
 import io
 import itertools
 import re
+from collections.abc import Iterator
+from datetime import datetime
 from itertools import compress, repeat
 from operator import add, mul
-from datetime import datetime
 from typing import Any
 
 from evo0_eval.report.render.escape import CSV_TRIGGERS, csv_uncell
@@ -36,29 +37,47 @@ CODE_MAX = 16
 INDEX_STRIDE = 16_384  # > the most trials a task may have (10,000)
 
 
+class Declined(Exception):
+    """This path does not take the file: the row path must read it (see the module doc)."""
+
+
 def check_columns(source: Source, index: Any) -> ImportBatch | None:
-    """The file as a batch, or None where the row path must read it (see the module doc).
-    `index` is the importer's `_CellIndex`; its shapes become the batch's."""
+    """The file as one batch, or None where the row path must read it."""
+    try:
+        return ImportBatch.joined(list(column_chunks(source, index)))
+    except Declined:
+        return None
+
+
+def column_chunks(source: Source, index: Any) -> Iterator[ImportBatch]:
+    """The file's trials, checked, in pieces of CHUNK rows (`ImportBatch.joined` makes them
+    one), so that the bulk insert can store a piece while the next is checked. Raises
+    Declined at the first thing this path does not take, before or after some pieces.
+    `index` is the importer's `_CellIndex`; its shapes become the pieces'. After the last
+    piece `source` holds the file's row and line counts."""
     reader = csv.reader(io.StringIO(source.text, newline=""), strict=True)
     try:
         header = next(reader, None)
         if header is None or not "".join(header).strip():
-            return None
+            raise Declined
         names = source.check_header(header, 1)
         if "" in names or "initial" not in names:
-            return None
+            raise Declined
         checker = _Checker(names, index, source.text)
         records = 1
         for chunk in iter(lambda: list(itertools.islice(reader, CHUNK)), []):
             records += len(chunk)
-            if records - 1 > MAX_ROWS or not checker.add(chunk):
-                return None
+            if records - 1 > MAX_ROWS or reader.line_num != records:
+                raise Declined  # too many rows; a record over several lines
+            piece = checker.add(chunk)
+            if piece is None:
+                raise Declined
+            yield piece
     except csv.Error:
-        return None
-    if records != source.lines or records == 1 or not checker.unique():
-        return None  # a blank line or a record over several lines; no rows; a repeat
+        raise Declined from None
+    if records != source.lines or records == 1:
+        raise Declined  # a blank line at the end; no rows
     source.header, source.rows = 1, records - 1
-    return checker.batch()
 
 
 def export_quoted(text: str) -> bool:
@@ -77,35 +96,46 @@ class _Checker:
         self.ids: dict[tuple, int] = {}  # raw shape values -> shape id
         self.labels = {(task, label): i for task, by_label in index.initials.items()
                        for label, i in by_label.items()}
-        self.shape: list[int] = []
-        self.initial_index: list[int] = []
-        self.used: list[int] = []  # (cell and policy) * INDEX_STRIDE + initial, not invalid
-        self.code: list | None = [] if "code" in names else None
-        self.times: dict[str, list] = {k: [] for k in ("started_at", "ended_at") if k in names}
+        self.used: set[int] = set()  # (cell and policy) * INDEX_STRIDE + initial, not invalid
+        self.has_code = "code" in names
+        self.times = [k for k in ("started_at", "ended_at") if k in names]
         self.cell_policy: dict[tuple, int] = {}
         self.shape_task: list[str] = []
         self.shape_used: list[int] = []  # per shape: its cell-and-policy number, -1: invalid
 
-    def add(self, rows: list[list[str]]) -> bool:
+    def add(self, rows: list[list[str]]) -> ImportBatch | None:
+        """The rows as a piece of the batch; None at the first thing this path does not
+        take (a repeated initial condition included)."""
         width = len(self.names)
         if [] in rows or set(map(len, rows)) != {width}:
-            return False
+            return None
         columns = dict(zip(self.names, zip(*rows)))
         if self.quoted:
             columns = {k: tuple(map(csv_uncell, col)) for k, col in columns.items()}
         ids = self._shape_ids(columns, len(rows))
         if ids is None:
-            return False
+            return None
         given = list(map(str.strip, columns["initial"]))
         found = list(map(self.labels.get, zip(map(self.shape_task.__getitem__, ids), given)))
-        if None in found:
-            return False
-        self.shape.extend(ids)
-        self.initial_index.extend(found)
+        if None in found or not self._unique(ids, found):
+            return None
+        code = self._codes(columns) if self.has_code else None
+        times = {key: self._times(columns[key]) for key in self.times}
+        if code is False or False in times.values():
+            return None
+        return ImportBatch(tuple(self.index.shapes), ids, found, code=code,
+                           started_at=times.get("started_at"), ended_at=times.get("ended_at"))
+
+    def _unique(self, ids: list[int], found: list[int]) -> bool:
+        """Each initial condition used once per cell and policy (invalid trials aside), in
+        this piece and the ones before it."""
         used = list(map(self.shape_used.__getitem__, ids))
-        keys = map(add, map(mul, used, repeat(INDEX_STRIDE)), found)
-        self.used.extend(compress(keys, map((-1).__ne__, used)) if -1 in used else keys)
-        return self._codes(columns) and self._times(columns)
+        keys = list(map(add, map(mul, used, repeat(INDEX_STRIDE)), found))
+        if -1 in used:
+            keys = list(compress(keys, map((-1).__ne__, used)))
+        before = len(self.used)
+        self.used.update(keys)
+        return len(self.used) - before == len(keys)
 
     def _shape_ids(self, columns: dict, n: int) -> list[int] | None:
         present = [k for k in SHAPE_KEYS if k in columns]
@@ -130,32 +160,18 @@ class _Checker:
         if shape.status != INVALID:
             self.shape_used[sid] = self.cell_policy.setdefault(used_key, len(self.cell_policy))
 
-    def _codes(self, columns: dict) -> bool:
-        if self.code is None:
-            return True
+    def _codes(self, columns: dict) -> list | bool:
         codes = [c or None for c in map(str.strip, columns["code"])]
         if max(map(len, filter(None, codes)), default=0) > CODE_MAX:
             return False
-        self.code.extend(codes)
-        return True
+        return codes
 
-    def _times(self, columns: dict) -> bool:
-        for key, out in self.times.items():
-            values = list(map(str.strip, columns[key]))
-            try:
-                parsed = [datetime.fromisoformat(v) if v else None for v in values]
-            except ValueError:
-                return False
-            if any(t is not None and t.tzinfo is not None for t in parsed):
-                return False  # the row path converts time zones to UTC
-            out.extend(parsed)
-        return True
-
-    def unique(self) -> bool:
-        """Each initial condition used once per cell and policy (invalid trials aside)."""
-        return len(set(self.used)) == len(self.used)
-
-    def batch(self) -> ImportBatch:
-        return ImportBatch(self.index.shapes, self.shape, self.initial_index, code=self.code,
-                           started_at=self.times.get("started_at"),
-                           ended_at=self.times.get("ended_at"))
+    def _times(self, column: tuple[str, ...]) -> list | bool:
+        values = list(map(str.strip, column))
+        try:
+            parsed = [datetime.fromisoformat(v) if v else None for v in values]
+        except ValueError:
+            return False
+        if any(t is not None and t.tzinfo is not None for t in parsed):
+            return False  # the row path converts time zones to UTC
+        return parsed

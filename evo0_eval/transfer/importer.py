@@ -9,6 +9,7 @@ Columns are those `export` writes; only `task`, `policy` and the score are requi
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,8 @@ from evo0_eval.store.imported import ImportBatch, TrialShape
 from evo0_eval.store.models import DONE, INVALID, PENDING
 from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
 
-__all__ = ["ImportBatch", "ImportErrors", "check_file", "validate_file"]
+__all__ = ["ImportBatch", "ImportErrors", "check_file", "check_rows", "column_chunks",
+           "validate_file"]
 
 
 SHOWN_CHARS = 40  # of a bad value echoed in an error: a 30 MB cell is not printed back
@@ -287,18 +289,32 @@ def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used:
 
 def check_file(path: Path, protocol: Protocol) -> tuple[ImportBatch, Source]:
     """All rows as one batch and the file they came from (for its row and line counts), or
-    ImportErrors naming every bad line (the first MAX_SHOWN kept, the rest counted, so a
-    file of bad rows costs no memory per row). A clean CSV file is checked column by
-    column (`transfer.columns`); anything that path does not take, a bad row included, is
-    read again row by row, which reports it."""
+    ImportErrors naming every bad line. A clean CSV file is checked column by column
+    (`transfer.columns`); anything that path does not take, a bad row included, is read
+    again row by row, which reports it."""
     from evo0_eval.transfer.columns import check_columns
 
-    index = _CellIndex(protocol)
     source = Source(path)
-    batch = check_columns(source, index) if source.kind == "csv" else None
+    batch = check_columns(source, _CellIndex(protocol)) if source.kind == "csv" else None
     if batch is not None:
         return batch, source
-    source, index, used = Source(path, text=source.text), _CellIndex(protocol), {}
+    again = Source(path, text=source.text)
+    return check_rows(again, protocol), again
+
+
+def column_chunks(source: Source, protocol: Protocol) -> Iterator[ImportBatch]:
+    """The column path's pieces (`transfer.columns.column_chunks`), which raises Declined
+    where the row path must read the file."""
+    from evo0_eval.transfer.columns import column_chunks as chunks
+
+    return chunks(source, _CellIndex(protocol))
+
+
+def check_rows(source: Source, protocol: Protocol) -> ImportBatch:
+    """The row path: every row checked on its own, or ImportErrors naming every bad line
+    (the first MAX_SHOWN kept, the rest counted, so a file of bad rows costs no memory
+    per row). `source` is read from the start and holds the counts after."""
+    index, used = _CellIndex(protocol), {}
     columns, errors, more = _Columns(), [], 0
     for line, row in source.records():
         try:
@@ -307,14 +323,14 @@ def check_file(path: Path, protocol: Protocol) -> tuple[ImportBatch, Source]:
             columns.add(line, row, index, used)
         except RowError as exc:
             if len(errors) < MAX_SHOWN:
-                errors.append(f"{path}:{line}: {exc}")
+                errors.append(f"{source.path}:{line}: {exc}")
             else:
                 more += 1
     if errors:
         raise ImportErrors(errors, more)
     if not columns.shape:
-        raise ImportErrors([f"{path}:1: no trials in the file"])
-    return columns.batch(index.shapes), source
+        raise ImportErrors([f"{source.path}:1: no trials in the file"])
+    return columns.batch(index.shapes)
 
 
 def validate_file(path: Path, protocol: Protocol) -> ImportBatch:

@@ -13,7 +13,7 @@ import pytest
 from sqlalchemy import select
 
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.store import bulk
+from evo0_eval.store import bulk, bulk_pieces
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 from evo0_eval.transfer import columns, importer
@@ -79,9 +79,18 @@ def _random_file(path, rng: random.Random, *, header=HEADER) -> None:
     path.write_text(out.getvalue())
 
 
+def rows_only(mp) -> None:
+    """Every reading of a file goes the row path (the column path declines at once)."""
+    def declined(*_a):
+        raise columns.Declined
+
+    mp.setattr(columns, "check_columns", lambda *a: None)
+    mp.setattr(columns, "column_chunks", declined)
+
+
 def _by_rows(path, protocol, monkeypatch):
     with monkeypatch.context() as mp:
-        mp.setattr(columns, "check_columns", lambda *a: None)
+        rows_only(mp)
         return check_file(path, protocol)[0]
 
 
@@ -149,14 +158,18 @@ def _db_rows(db: str, campaign: int) -> list[tuple]:
 
 
 def test_both_paths_store_the_same_trials(tmp_path, db_url, monkeypatch):
-    """Through the bulk insert too (both backends), with the database writing the codes
-    of a big import (I + hex seq) beside the file's own."""
+    """Through the bulk insert too (both backends): the column path streamed in pieces of
+    16 rows (replacements and pairs across pieces), the row path in one; the database
+    writes the codes of a big import (I + hex seq) beside the file's own."""
     f = tmp_path / "t.csv"
     _random_file(f, random.Random(7))
-    monkeypatch.setattr(bulk, "DRAWN_CODES_MAX", 5)
-    assert invoke("import", str(f), "--protocol", str(ROBUSTNESS), "--db", db_url).returncode == 0
+    monkeypatch.setattr(bulk_pieces, "DRAWN_CODES_MAX", 5)
     with monkeypatch.context() as mp:
-        mp.setattr(columns, "check_columns", lambda *a: None)
+        mp.setattr(columns, "CHUNK", 16)
+        res = invoke("import", str(f), "--protocol", str(ROBUSTNESS), "--db", db_url)
+        assert res.returncode == 0, res.stderr
+    with monkeypatch.context() as mp:
+        rows_only(mp)
         res = invoke("import", str(f), "--protocol", str(ROBUSTNESS), "--db", db_url)
         assert res.returncode == 0, res.stderr
     first, second = _db_rows(db_url, 1), _db_rows(db_url, 2)
