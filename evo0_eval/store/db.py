@@ -116,14 +116,49 @@ def store_kept_on_success(db: str | None = None) -> Iterator[Store]:
     staging = path.with_name(f".{path.name}.{os.getpid()}.new")
     try:
         store = _open(f"sqlite:///{staging}", label, True)
+        _unshared(store.engine)
         try:
             yield store
         finally:
-            store.close()  # the last connection: SQLite checkpoints and removes the WAL
+            store.close()
+        _made_durable(staging)
         _link_into_place(staging, path, label)
     finally:
         for leftover in (staging, Path(f"{staging}-wal"), Path(f"{staging}-shm")):
             leftover.unlink(missing_ok=True)
+
+
+def _unshared(engine: Engine) -> None:
+    """A file nobody else can see yet needs neither WAL nor a sync per commit: its pages go
+    straight into the file, once, instead of into the WAL and then again at the checkpoint
+    (a crash leaves only the temporary name behind). `_made_durable` syncs it before it
+    gets its real name."""
+    engine.dispose()  # connections made from here on get the pragmas
+    event.listen(engine, "connect", _unshared_pragmas)
+
+
+def _unshared_pragmas(dbapi_conn, _record) -> None:
+    cur = dbapi_conn.cursor()
+    cur.execute("PRAGMA journal_mode=MEMORY")
+    cur.execute("PRAGMA synchronous=OFF")
+    cur.close()
+
+
+def _made_durable(staging: Path) -> None:
+    """WAL back on (it is kept in the file, as `_use_wal` leaves every store), then the
+    file synced to disk, before anyone can open it under its real name."""
+    import sqlite3
+
+    conn = sqlite3.connect(staging)
+    try:
+        conn.execute("PRAGMA journal_mode=WAL")
+    finally:
+        conn.close()
+    fd = os.open(staging, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _link_into_place(staging: Path, path: Path, label: str) -> None:
@@ -138,12 +173,27 @@ def _link_into_place(staging: Path, path: Path, label: str) -> None:
                 raise
             os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
             os.replace(staging, path)
+        _sync_folder(path.parent)
     except FileExistsError:
         raise UserError("a database was created here while the import ran; nothing was "
                         "imported (run it again)", location=label) from None
     except OSError as exc:
         raise UserError(f"cannot create the database: {exc.strerror or exc}",
                         location=label) from None
+
+
+def _sync_folder(folder: Path) -> None:
+    """The new name survives a power cut too (a folder's entries are synced separately)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some file systems refuse to sync a folder; the file itself is synced
+    finally:
+        os.close(fd)
 
 
 def _open(url: str, label: str, create: bool) -> Store:

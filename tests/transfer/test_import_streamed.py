@@ -3,6 +3,7 @@ all or nothing, and a new database file appears only when the import succeeded."
 
 from __future__ import annotations
 
+import sqlite3
 import threading
 import time
 
@@ -68,6 +69,9 @@ def test_a_streamed_import_into_a_new_file(tmp_path, small_pieces):
     assert res.returncode == 0 and "imported 20 trials into campaign 1" in res.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == ["new.db", "ok.csv"]
     assert _campaigns(str(db)) == 1
+    with sqlite3.connect(db) as conn:  # built without WAL, handed over with it, whole
+        assert conn.execute("PRAGMA journal_mode").fetchone() == ("wal",)
+        assert conn.execute("PRAGMA integrity_check").fetchone() == ("ok",)
 
 
 def test_a_database_created_meanwhile_is_kept(tmp_path):
