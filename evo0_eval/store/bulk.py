@@ -21,7 +21,6 @@ row while any reference is pending, so its foreign-key checks are off for the on
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, nullcontext
 
@@ -32,7 +31,7 @@ from evo0_eval.protocol.loader import LoadedProtocol
 from evo0_eval.store import models as m
 from evo0_eval.store.bulk_pieces import StagedPiece, sqlite_time, staged_pieces
 from evo0_eval.store.bulk_sql import (
-    LABEL_STRIDE, SHAPE_COLUMNS, STAGE_COLUMNS, Transport, moves,
+    LABEL_COLUMNS, LABEL_STRIDE, SHAPE_COLUMNS, STAGE_COLUMNS, Transport, moves,
 )
 from evo0_eval.store.imported import ImportBatch
 from evo0_eval.store.repo import pinned_campaign, utcnow
@@ -80,14 +79,16 @@ class _Writer:
         self.t = Transport(session.connection().connection.driver_connection,
                            session.get_bind().dialect.name)
         self.rebuild = self.t.pg and expected >= self.trial0 - 1  # as many as are there
+        self.recorded = self.now if self.t.pg else sqlite_time(self.now)
         self.trials, self.pending, self.initials_recorded = 0, False, True
 
     def create(self) -> None:
         """The staging tables, and the initial-condition labels every piece joins with."""
         self.t.create()
-        for no, task in enumerate(self.loaded.protocol.tasks):  # label i: no * STRIDE + i
-            self.t.column("import_labels", json.dumps(list(task.initial_labels())),
-                          no * LABEL_STRIDE)
+        self.t.rows("import_labels", LABEL_COLUMNS,
+                    [(no * LABEL_STRIDE + i, label)
+                     for no, task in enumerate(self.loaded.protocol.tasks)
+                     for i, label in enumerate(task.initial_labels())])
 
     def add(self, piece: StagedPiece) -> None:
         self.t.rows("import_shapes", SHAPE_COLUMNS, piece.shape_rows)
@@ -95,10 +96,9 @@ class _Writer:
         self.t.clear()
         for name, values in piece.columns.items():
             self.t.column(f"import_{name}", values, piece.seq0)
-        recorded = self.now if self.t.pg else sqlite_time(self.now)
         staged = set(piece.columns) - {"rows"}
         for sql in moves(self.t, self.camp.id, self.trial0, self.outcome0, staged):
-            self.t.execute(sql, (recorded,) if "?" in sql else ())
+            self.t.execute(sql, (self.recorded,) if "?" in sql else ())
         self.trials += piece.size
         self.pending = self.pending or piece.pending
         self.initials_recorded = self.initials_recorded and piece.initials_recorded

@@ -34,6 +34,7 @@ SHAPE_COLUMNS = (("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"),
                  ("artifact", "TEXT", "text"), ("invalid_reason", "TEXT", "text"),
                  ("extra", "TEXT", "json"), ("cached_tags", "TEXT", "text"),
                  ("cached_stages", "TEXT", "text"))
+LABEL_COLUMNS = (("id", "INTEGER", "bigint"), ("label", "TEXT", "text"))
 STAGE_COLUMNS = (("shape", "INTEGER", "bigint"), ("position", "INTEGER", "integer"),
                  ("stage", "TEXT", "text"), ("passed", "BOOLEAN", "boolean"))
 # per-trial columns beside the packed one: (table, value type on SQLite, on PostgreSQL)
@@ -77,7 +78,7 @@ class Transport:
                     cur.execute(f"DROP TABLE temp.{name}")
 
     def rows(self, table: str, columns: Sequence[tuple[str, str, str]], rows: list[tuple]) -> None:
-        """A few rows (shapes, stages), as ONE JSON array of arrays: an executemany would
+        """A few rows (shapes, labels, stages), as ONE JSON array of arrays: an executemany would
         take the GIL back after every row, and while the checking thread holds it each
         hand-over waits out Python's switch interval (5 ms: 3.5 s for 700 shapes)."""
         if not rows:
@@ -105,8 +106,7 @@ class Transport:
                    f"WHERE value IS NOT NULL")
         with self._cursor() as cur:
             cur.execute(sql, (seq0, text))
-        if table != "import_labels":  # the labels stay for every piece
-            self.filled.add(table)
+        self.filled.add(table)
 
     def clear(self) -> None:
         """Empty the per-trial tables the last piece filled (the shapes, labels and stages
@@ -167,8 +167,8 @@ class Transport:
 
 
 def _pg_type(table: str) -> str:
-    if table in ("import_rows", "import_labels"):
-        return "bigint" if table == "import_rows" else "text"
+    if table == "import_rows":
+        return "bigint"
     return OPTIONAL[table.removeprefix("import_")][1]
 
 
