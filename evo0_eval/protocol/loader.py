@@ -184,7 +184,11 @@ def _include_target(file: Path, name: Any, stack: tuple[Path, ...],
     if target in stack or target == file.resolve():
         chain = " -> ".join(str(p) for p in (*stack, file.resolve(), target))
         return None, f"include cycle: {chain}"
-    if not target.exists():
+    try:
+        found = target.exists()
+    except OSError as exc:  # a name too long for the file system (ENAMETOOLONG), a loop...
+        return None, f"cannot read include {excerpt(name)}: {visible(exc.strerror or exc)}"
+    if not found:
         return None, f"included file not found: {visible(name) if len(name) <= 40 else excerpt(name)}"
     return target, None
 
@@ -193,6 +197,8 @@ def _merge_located(base: Located, top: Located) -> Located:
     where = dict(base.where)
     key_where = dict(base.key_where)
     data = _merge(base.data, top.data, (), where, top.where, key_where, top.key_where)
+    if () in top.where:  # the including file's top: where protocol-wide errors point
+        where[()] = top.where[()]
     return Located(data=data, where=where, key_where=key_where, errors=base.errors + top.errors,
                    text=top.text)
 

@@ -172,10 +172,12 @@ class _Builder:
         loader = yaml.SafeLoader("")
         try:
             return loader.construct_object(node, deep=True)
-        except (yaml.YAMLError, ValueError, TypeError, OverflowError) as exc:
+        except Exception as exc:  # noqa: BLE001 - PyYAML's constructors raise anything for a bad
+            # explicitly tagged value (`!!timestamp abc`: AttributeError, `!!bool abc`: KeyError)
             kind = node.tag.rsplit(":", 1)[-1]
-            raise _Refused(f"{_mark(self.file, node)}: invalid {kind} {excerpt(node.value)}: "
-                           f"{_short(str(exc).splitlines()[-1] if str(exc) else type(exc).__name__)}") from None
+            said = str(exc) if isinstance(exc, (yaml.YAMLError, ValueError, OverflowError)) else ""
+            why = _short(said.splitlines()[-1]) if said.strip() else f"not a {kind}"
+            raise _Refused(f"{_mark(self.file, node)}: invalid {kind} {excerpt(node.value)}: {why}") from None
         finally:
             loader.dispose()
 

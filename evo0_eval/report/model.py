@@ -7,11 +7,11 @@ terminal all show the same numbers. Contract keys (other tools read them) are li
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
+from evo0_eval.report.jsonable import clean
 from evo0_eval.report.model_multi import PairRow, RankingRow, SweepRow
 from evo0_eval.scores import kind_class
 from evo0_eval.store.counts import Artifact
@@ -356,14 +356,3 @@ class Report:
             "pairwise": [r.to_dict() for r in self.pairwise],
             "sweeps": [r.to_dict() for r in self.sweeps],
         }
-
-
-def clean(value: Any) -> Any:
-    """NaN/inf -> None recursively, so the JSON is standard (no NaN tokens)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [clean(v) for v in value]
-    return value

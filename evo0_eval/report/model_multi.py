@@ -6,13 +6,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from evo0_eval.report.jsonable import clean
+
 RANKING_KEYS = ("table", "policy", "strength", "ci_low", "ci_high", "letters")
-
-
-def _clean(d: dict) -> dict:
-    from evo0_eval.report.model import clean
-
-    return clean(d)
 
 
 @dataclass(frozen=True)
@@ -32,7 +28,7 @@ class RankingRow:
     at_bound: bool
 
     def to_dict(self) -> dict[str, Any]:
-        return _clean(asdict(self))
+        return clean(asdict(self))
 
 
 @dataclass(frozen=True)
@@ -51,7 +47,7 @@ class PairRow:
     test: str = "mcnemar-exact two-sided over shared initial conditions"
 
     def to_dict(self) -> dict[str, Any]:
-        return _clean(asdict(self))
+        return clean(asdict(self))
 
 
 @dataclass(frozen=True)
@@ -88,4 +84,4 @@ class SweepRow:
     drop_test: str
 
     def to_dict(self) -> dict[str, Any]:
-        return _clean(asdict(self))
+        return clean(asdict(self))

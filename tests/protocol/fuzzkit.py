@@ -241,3 +241,38 @@ def dump(data) -> str:
 
 def shipped_data(name: str):
     return yaml.safe_load((PROTOCOLS / name).read_text())
+
+
+# ---- round two (issue 26): constructor errors, long names, errors of merged protocols ----
+
+_LONG = "a" * 5000
+HOSTILE_ROUND2: list[tuple[str, dict[str, str], str]] = [
+    ("timestamp_tag_text", {"p.yaml": MINI + "sim: {when: !!timestamp abc}\n"}, "invalid timestamp"),
+    ("timestamp_tag_hour", {"p.yaml": MINI + "sim: {when: !!timestamp 2024-01-01T25:00:00}\n"}, "invalid timestamp"),
+    ("bool_tag_text", {"p.yaml": MINI + "sim: {on: !!bool abc}\n"}, "invalid bool"),
+    ("bool_tag_version", {"p.yaml": MINI.replace("version: 1", "version: !!bool maybe")}, "invalid bool"),
+    ("int_tag_empty", {"p.yaml": MINI + "sim: {n: !!int ''}\n"}, "invalid int"),
+    ("float_tag_empty", {"p.yaml": MINI + "sim: {n: !!float ''}\n"}, "invalid float"),
+    ("include_name_too_long", {"p.yaml": f"include: {_LONG}.yaml\n" + MINI}, "cannot read include"),
+    ("include_part_too_long", {"p.yaml": f"include: sim/{_LONG[:300]}/x.yaml\n" + MINI}, "include"),
+    ("include_list_too_long", {"p.yaml": f"include: [{_LONG}.yaml]\n" + MINI}, "cannot read include"),
+    # errors of the whole protocol (pydantic's model checks) in a file that includes another
+    ("merged_duplicate_tag", {"p.yaml": "include: base.yaml\n" + MINI + "failure_tags: [x, x]\n",
+                              "base.yaml": "description: shared\n"}, "duplicate failure tag"),
+    ("merged_unknown_task", {"p.yaml": "include: base.yaml\n" + MINI
+                             + "conditions: [{id: c, title: C, tasks: [nope]}]\n",
+                             "base.yaml": "description: shared\n"}, "unknown task"),
+]
+
+
+def located_in(line: str, root: Path) -> bool:
+    """Stricter than LOCATED: the line names a real file of the case's tree (not a placeholder
+    such as `<protocol>`), and a line of that file that exists."""
+    match = re.match(r"^(.+?):(\d+):(\d+): \S", line)
+    if not match or not match.group(1).startswith(str(root)):
+        return False
+    file = Path(match.group(1))
+    if not file.is_file():
+        return False
+    lines = file.read_bytes().count(b"\n") + 1
+    return 1 <= int(match.group(2)) <= lines
