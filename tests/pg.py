@@ -20,15 +20,26 @@ from pathlib import Path
 
 PG_BIN_DIRS = sorted(Path("/usr/lib/postgresql").glob("*/bin"), reverse=True)
 TEMPLATE = "evo0_template"
+# Searched after $PATH: a root shell reached by `su` without `-` (or `env -i PATH=/usr/bin:/bin`)
+# has no /usr/sbin on PATH, yet that is where Debian keeps runuser.
+SYSTEM_DIRS = ("/usr/local/sbin", "/usr/local/bin", "/usr/sbin", "/usr/bin", "/sbin", "/bin")
 
 
-def pg_bin() -> Path | None:
-    """The folder holding initdb and pg_ctl (newest Debian version first, then $PATH)."""
+def find_tool(name: str, path: str | None = None) -> str | None:
+    """`shutil.which` on $PATH (or `path`), then in the system folders $PATH may lack."""
+    search = os.pathsep.join([path if path is not None else os.environ.get("PATH", ""),
+                              *SYSTEM_DIRS])
+    return shutil.which(name, path=search)
+
+
+def pg_bin(path: str | None = None) -> Path | None:
+    """The folder holding initdb and pg_ctl (newest Debian version first, then $PATH and the
+    system folders)."""
     for folder in PG_BIN_DIRS:
         if (folder / "initdb").exists() and (folder / "pg_ctl").exists():
             return folder
-    found = shutil.which("initdb")
-    return Path(found).parent if found and shutil.which("pg_ctl") else None
+    found = find_tool("initdb", path)
+    return Path(found).parent if found and (Path(found).parent / "pg_ctl").exists() else None
 
 
 def driver_missing() -> str | None:
@@ -54,13 +65,14 @@ class PgServer:
         self.data = self.root / "data"
         self.port = _free_port()
         self.as_root = os.geteuid() == 0
+        self.runuser = find_tool("runuser") if self.as_root else None
         self.user = "postgres" if self.as_root else _current_user()
         self._names = itertools.count()
 
     def _run(self, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
         cmd = [str(self.bindir / args[0]), *args[1:]]
         if self.as_root:  # initdb refuses to run as root
-            cmd = ["runuser", "-u", "postgres", "--", *cmd]
+            cmd = [self.runuser or "runuser", "-u", "postgres", "--", *cmd]
         return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
                               cwd=self.root)
 
@@ -129,7 +141,7 @@ def start_server() -> PgServer:
     bindir = pg_bin()
     if bindir is None:
         raise RuntimeError("no initdb/pg_ctl found (apt-get install postgresql)")
-    if os.geteuid() == 0 and not shutil.which("runuser"):
+    if os.geteuid() == 0 and not find_tool("runuser"):
         raise RuntimeError("running as root without runuser: cannot start initdb as postgres")
     server = PgServer(bindir)
     atexit.register(server.stop)  # also when the session ends without fixture teardown
