@@ -24,7 +24,7 @@ def parse_tags(allowed: list[str], text: str) -> tuple[str, ...]:
     tags = tuple(dict.fromkeys(t.strip() for t in text.split(",") if t.strip()))
     unknown = [t for t in tags if t not in allowed]
     if unknown:
-        from evo0_eval.protocol.suggest import did_you_mean
+        from evo0_eval.suggest import did_you_mean
 
         hint = did_you_mean(unknown[0], allowed) if len(unknown[0]) <= 64 else ""
         known = ", ".join(allowed) or "(none defined)"

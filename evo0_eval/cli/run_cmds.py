@@ -136,7 +136,7 @@ def _parse_bindings(items: list[str], protocol) -> dict[str, str]:
         if not sep or not uri:
             raise UserError("expected ID=URI, e.g. evo0=scripted:oracle", location=f"--policy {item}")
         if pid not in protocol.policies.all and pid not in {sw.policy for sw in protocol.sweeps}:
-            from evo0_eval.protocol.suggest import did_you_mean
+            from evo0_eval.suggest import did_you_mean
 
             raise UserError(f"unknown policy {pid!r}{did_you_mean(pid, protocol.policies.all)}; "
                             f"protocol policies: {', '.join(protocol.policies.all)}",

@@ -49,7 +49,7 @@ def check_scheme(uri: str) -> str:
     """The URI's scheme, or a UserError with a did-you-mean hint (cheap: builds nothing)."""
     scheme = scheme_of(uri)
     if scheme not in _SCHEMES:
-        from evo0_eval.protocol.suggest import did_you_mean
+        from evo0_eval.suggest import did_you_mean
 
         raise UserError(f"unknown policy scheme {scheme!r} in {uri!r}"
                         f"{did_you_mean(scheme, _SCHEMES)}; known: {', '.join(schemes())}")

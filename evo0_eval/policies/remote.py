@@ -56,7 +56,7 @@ class RemoteOptions:
     @classmethod
     def parse(cls, options: Mapping, where: str) -> RemoteOptions:
         """Options from Python or the command line (strings are converted); unknown → UserError."""
-        from evo0_eval.protocol.suggest import did_you_mean
+        from evo0_eval.suggest import did_you_mean
 
         known = {f.name: f for f in fields(cls)}
         values = {}

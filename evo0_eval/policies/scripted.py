@@ -38,7 +38,7 @@ def parse_uri(uri: str) -> tuple[str, dict]:
     parts = urlsplit(uri)
     name = parts.path
     if parts.scheme != "scripted" or name not in _PARAMS:
-        from evo0_eval.protocol.suggest import did_you_mean
+        from evo0_eval.suggest import did_you_mean
 
         raise ValueError(f"unknown scripted policy {name!r}{did_you_mean(name, _PARAMS)}; "
                          f"known: {', '.join(_PARAMS)}")

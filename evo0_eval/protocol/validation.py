@@ -8,7 +8,7 @@ from pydantic import BaseModel, ValidationError
 
 from evo0_eval import scores
 from evo0_eval.protocol import schema
-from evo0_eval.protocol.suggest import did_you_mean
+from evo0_eval.suggest import did_you_mean
 from evo0_eval.protocol.sweeps import sweep_errors
 from evo0_eval.protocol.templates import template_problem
 from evo0_eval.protocol.yamlnodes import Located, Path_

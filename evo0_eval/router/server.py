@@ -58,7 +58,7 @@ class TrialWatch:
 def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str, str]:
     """Every policy of the campaign bound to a valid server URI, and nothing else: a trial
     of an unbound policy could not be routed, and would only fail at the robot."""
-    from evo0_eval.protocol.suggest import did_you_mean
+    from evo0_eval.suggest import did_you_mean
 
     for pid in bindings:
         if pid not in policies:

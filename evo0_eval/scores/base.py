@@ -184,7 +184,7 @@ def kind_class(name: str) -> type[ScoreSpec]:
     try:
         return _KINDS[name]
     except (KeyError, TypeError):
-        from evo0_eval.protocol.suggest import did_you_mean
+        from evo0_eval.suggest import did_you_mean
 
         hint = did_you_mean(name, list(_KINDS))
         raise ScoreError(f"unknown score kind {excerpt(str(name))}{hint}; known: "

@@ -51,7 +51,7 @@ class Registry(Generic[T]):
 
     def unknown(self, name: object) -> str:
         """`unknown scene 'centring' (did you mean 'centering'?); known: ...`"""
-        from evo0_eval.protocol.suggest import did_you_mean
+        from evo0_eval.suggest import did_you_mean
 
         from evo0_eval.textsafe import excerpt
 

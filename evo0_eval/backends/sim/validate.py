@@ -17,7 +17,7 @@ from evo0_eval.backends.sim.disturbances import DISTURBANCES, Disturbance
 from evo0_eval.backends.sim.scenes import SCENES
 from evo0_eval.errors import ProtocolErrors
 from evo0_eval.protocol.schema import Protocol
-from evo0_eval.protocol.suggest import did_you_mean
+from evo0_eval.suggest import did_you_mean
 from evo0_eval.textsafe import excerpt
 
 Path = tuple[Any, ...]

@@ -62,7 +62,7 @@ def checkpoint_path(uri: str) -> Path:
         return CHECKPOINTS / f"{name}.safetensors"
     if name.endswith(".safetensors"):
         return Path(name).expanduser()
-    from evo0_eval.protocol.suggest import did_you_mean
+    from evo0_eval.suggest import did_you_mean
 
     raise UserError(f"unknown learned policy {name!r}{did_you_mean(name, names)}; builtin: "
                     f"{', '.join(names)}, or learned:PATH.safetensors", location=uri)

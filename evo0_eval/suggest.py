@@ -1,4 +1,7 @@
-"""'Did you mean' hints for mistyped names (stdlib difflib: no extra dependency needed)."""
+"""'Did you mean' hints for mistyped names (stdlib difflib: no extra dependency needed).
+
+Ground floor, like `errors` and `textsafe`: protocols, score kinds, policies and the sim
+registries all suggest names, so it belongs to none of them."""
 
 from __future__ import annotations
 
