@@ -14,9 +14,9 @@ def serve(
     protocol: Annotated[str | None, typer.Argument(help="Protocol YAML (its campaign is created or resumed).", show_default=False)] = None,
     campaign: Annotated[int | None, typer.Option("--campaign", help="Serve this campaign id instead of a protocol's.")] = None,
     db: DbOption = None,
-    host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
+    host: Annotated[str | None, typer.Option(help="Address to bind (default 127.0.0.1; 0.0.0.0 with --lan). Any address that is not loopback is served behind the token.", show_default=False)] = None,
     port: Annotated[int, typer.Option(min=1, max=65535, help="Port to listen on.")] = 8765,
-    lan: Annotated[bool, typer.Option("--lan", help="Bind 0.0.0.0 behind a random token; prints the URL and a QR code.")] = False,
+    lan: Annotated[bool, typer.Option("--lan", help="Serve behind a random token (on 0.0.0.0 unless --host says otherwise); prints the URL and a QR code.")] = False,
     operator: Annotated[str | None, typer.Option(help="Who is scoring (default: login name).")] = None,
     station: StationOption = None,
     tasks: TasksOption = None,
@@ -35,6 +35,7 @@ def serve(
                         f"pip install 'evo0-eval[web]'") from None
     from evo0_eval.cli.run_cmds import _login
     from evo0_eval.store.db import open_store
+    from evo0_eval.web.serve import listen_host
     from evo0_eval.web.serve import serve as run_server
 
     who = operator or _login()
@@ -57,7 +58,7 @@ def serve(
         with store.session() as s:
             row = repo.get_campaign(s, campaign)
             campaign_id, spec = row.id, repo.campaign_protocol(row)
-    run_server(store, campaign_id, who, host="0.0.0.0" if lan else host, port=port, lan=lan,
+    run_server(store, campaign_id, who, host=listen_host(host, lan), port=port, lan=lan,
                echo=typer.echo, station=station, tasks=station_tasks(station, tasks, spec))
 
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import FastAPI, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from evo0_eval import __version__
 from evo0_eval.errors import UserError
-from evo0_eval.web import api, pages, security
+from evo0_eval.web import api, limits, pages, security
 from evo0_eval.web.service import ConsoleService, NotFound
 
 STATIC = Path(__file__).with_name("static")
@@ -26,7 +26,8 @@ def create_app(service: ConsoleService, *, token: str | None = None,
     app = FastAPI(title="evo0-eval console", version=__version__,
                   openapi_url="/api/v1/openapi.json", docs_url=None, redoc_url=None,
                   description="Score a campaign's trials from a script or a robot runtime. "
-                              "Blinded: no response names a policy.")
+                              "Blinded: no response names a policy.",
+                  dependencies=[Depends(_ids_in_range)])
     guard = security.Guard(token)
     app.state.service = service
     app.state.guard = guard
@@ -34,12 +35,28 @@ def create_app(service: ConsoleService, *, token: str | None = None,
     app.include_router(api.router(service))
     app.include_router(pages.router(service, guard))
     _handlers(app)
+    app.add_middleware(limits.RequestLimits)  # inside the guard: no body is read before the token
     security.install(app, guard)
     if allowed_hosts is not None:
         from starlette.middleware.trustedhost import TrustedHostMiddleware
 
         app.add_middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)
     return app
+
+
+_ID_MAX = 2**63 - 1  # a database integer (SQLite and PostgreSQL BIGINT)
+
+
+def _ids_in_range(request: Request) -> None:
+    """A trial id (path or query) past the database's integer range is a client's mistake
+    (422), not an OverflowError from the driver (500): checked once for every route."""
+    for where, params in (("path", request.path_params), ("query", request.query_params)):
+        for name, value in params.items():
+            digits = str(value).strip().lstrip("+-").lstrip("0")
+            if digits.isascii() and digits.isdigit() and (len(digits) > 19
+                                                         or int(digits) > _ID_MAX):
+                raise RequestValidationError([{"loc": (where, name),
+                                               "msg": "is out of range", "type": "value_error"}])
 
 
 def _handlers(app: FastAPI) -> None:

@@ -40,14 +40,21 @@ class Guard:
         self._key = secrets.token_bytes(32)
 
     def csrf_for(self, sid: str) -> str:
-        return hmac.new(self._key, sid.encode(), hashlib.sha256).hexdigest()
+        return hmac.new(self._key, sid.encode("utf-8", "replace"), hashlib.sha256).hexdigest()
 
     def csrf_ok(self, sid: str | None, supplied: str | None) -> bool:
-        return bool(sid and supplied) and hmac.compare_digest(self.csrf_for(sid), supplied)
+        return bool(sid and isinstance(supplied, str) and supplied) and same(
+            self.csrf_for(sid), supplied)
 
     def token_ok(self, supplied: str | None) -> bool:
-        return self.token is None or (bool(supplied) and
-                                      hmac.compare_digest(self.token, supplied))
+        return self.token is None or (bool(supplied) and same(self.token, supplied))
+
+
+def same(expected: str, supplied: str) -> bool:
+    """Constant-time equality of a secret and what a client sent. Compared as UTF-8 bytes:
+    `hmac.compare_digest` raises on a non-ASCII str, and a client's bytes must get a 401 or
+    403, never a 500 (lone surrogates from a bad %-escape are replaced, not raised)."""
+    return hmac.compare_digest(expected.encode(), supplied.encode("utf-8", "replace"))
 
 
 def bearer(header: str | None) -> str | None:

@@ -1,6 +1,8 @@
 """Run the console: take the campaign's lease (the same one `run` takes, so a terminal
 session and a console never hold one campaign at once), build the app and serve it until
-Ctrl-C; with `lan`, bind every interface behind a random token, printed as a URL and a QR."""
+Ctrl-C. A bind that is not loopback-only (`--lan`, or any `--host` but 127.0.0.1/::1/
+localhost) is served behind a random token, printed as a URL (and, with `--lan`, a QR code):
+the network must never reach a console that only checks the Host header."""
 
 from __future__ import annotations
 
@@ -72,24 +74,34 @@ def print_qr(url: str, out=None) -> None:
     qr.print_ascii(out=out or sys.stdout, invert=True)
 
 
+def listen_host(host: str | None, lan: bool) -> str:
+    """The address to bind: `--host` when given (with or without `--lan`), else every
+    interface with `--lan` and loopback without."""
+    return host if host else ("0.0.0.0" if lan else "127.0.0.1")
+
+
 def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int, lan: bool,
           echo: Callable[[str], None] = print, station: str | None = None,
           tasks: tuple[str, ...] = ()) -> None:
     import uvicorn
 
-    # Loopback: only requests addressed to this machine's loopback names (DNS rebinding);
-    # on the LAN the token guards every request whatever Host it names.
-    hosts = None if lan else sorted({"127.0.0.1", "localhost", host})
-    console = open_console(store, campaign_id, operator, lan=lan, allowed_hosts=hosts,
+    from evo0_eval.web.limits import is_loopback, uvicorn_options
+
+    tokened = lan or not is_loopback(host)
+    # Loopback without a token: only requests addressed to this machine's loopback names
+    # (DNS rebinding); with the token, it guards every request whatever Host it names.
+    hosts = None if tokened else sorted({"127.0.0.1", "localhost", host})
+    console = open_console(store, campaign_id, operator, lan=tokened, allowed_hosts=hosts,
                            station=station, tasks=tasks)
     with console.lease:
         url = console_url(host, port, console.token)
         status = console.service.status()
         state = "finished" if status["finished"] else f"{status['pending']} pending"
         echo(f"Console for campaign {campaign_id} ({console.service.name}, {state}) at {url}")
-        if console.token:
+        if lan:
             echo("Open it on the phone or tablet on this network (scan the code):")
             print_qr(url)
+        elif console.token:
+            echo(f"{host} is not loopback-only: every request needs the token in this URL.")
         echo("Ctrl-C stops the console; every saved trial is stored.")
-        uvicorn.run(console.app, host=host, port=port, log_level="warning",
-                    server_header=False, date_header=False)
+        uvicorn.run(console.app, **uvicorn_options(host, port))
