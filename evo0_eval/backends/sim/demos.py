@@ -33,9 +33,9 @@ import numpy as np
 
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Observation, Policy
+from evo0_eval.policies.learned.labels import LABELS
 
 FORMAT = "evo0-demos/1"
-LABELS = ("pick_x", "pick_y", "pick_z", "grasp_z", "place_x", "place_y", "place_z")
 
 
 def labels_of(priv: dict) -> np.ndarray:

@@ -14,7 +14,7 @@ location, the standard way to regress positions from few images.
   cross-attends 2D tokens (queries) to 3D tokens (keys/values); the fused tokens are read
   out at every keypoint with the same spatial-softmax weights.
 
-Outputs are the 7 labels of `backends/sim/demos.LABELS`, normalised by the training set's mean
+Outputs are the 7 labels of `policies/learned/labels.LABELS`, normalised by the training set's mean
 and std (kept as buffers, so a checkpoint is self-contained).
 """
 

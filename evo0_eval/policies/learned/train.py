@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from evo0_eval.errors import UserError
+from evo0_eval.policies.learned.labels import LABELS
 
 LABEL = "small sim-trained model, not Evo-0 or pi0"
 
@@ -119,7 +120,7 @@ def _write(model, path: Path, step: int, loss: float, ctx: dict) -> dict:
     _save(model, path, config)
     meta_file = Path(ctx["demos"]) / "meta.json"
     meta = json.loads(meta_file.read_text()) if meta_file.exists() else {}
-    info = {"name": path.stem, "kind": config.kind, "label": LABEL, "labels": _labels(),
+    info = {"name": path.stem, "kind": config.kind, "label": LABEL, "labels": list(LABELS),
             "config": {**asdict(config), "save_at": list(config.save_at)},
             "checkpoint": {"step": step, "of_steps": config.steps,
                            "fraction": round(step / config.steps, 3)},
@@ -134,12 +135,6 @@ def _write(model, path: Path, step: int, loss: float, ctx: dict) -> dict:
             "trained_with": command(ctx["demos"], path, config)}
     path.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
     return info
-
-
-def _labels() -> list[str]:
-    from evo0_eval.backends.sim.demos import LABELS
-
-    return list(LABELS)
 
 
 def command(demos, out: Path, config: TrainConfig) -> str:
