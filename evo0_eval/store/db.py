@@ -19,6 +19,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from evo0_eval.errors import UserError
 from evo0_eval.store.db_errors import db_failure, engine_failure, is_db_failure
+from evo0_eval.store.staging import remove_stale, staging_path
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
@@ -91,6 +92,8 @@ def _sqlite_file(url: str) -> Path | None:
 def open_store(db: str | None = None, *, create: bool = True) -> Store:
     url, label = resolve_url(db)
     path = _sqlite_file(url)
+    if path is not None:
+        remove_stale(path)  # what a killed import left beside it
     if not create and path is not None and not path.exists():
         raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
                         location=label)
@@ -103,7 +106,8 @@ def store_kept_on_success(db: str | None = None) -> Iterator[Store]:
     (a streamed import). An existing database is used as is: the write's transaction rolls
     back on failure. A new SQLite file is built under a temporary name beside it and linked
     into place only if the block succeeds, so a failed write leaves no file behind and a
-    reader never sees a half-made one."""
+    reader never sees a half-made one; a killed one leaves it, and the next open of the
+    store removes it (store/staging.py)."""
     url, label = resolve_url(db)
     path = _sqlite_file(url)
     if path is None or path.exists():
@@ -113,7 +117,8 @@ def store_kept_on_success(db: str | None = None) -> Iterator[Store]:
         finally:
             store.close()
         return
-    staging = path.with_name(f".{path.name}.{os.getpid()}.new")
+    remove_stale(path)
+    staging = staging_path(path)
     try:
         store = _open(f"sqlite:///{staging}", label, True)
         _unshared(store.engine)
