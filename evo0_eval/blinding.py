@@ -91,10 +91,11 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
 def status(session: Session, campaign_id: int | None) -> dict:
     """`status --format json` and the console's `/api/v1/status`: the campaign's progress
     plus whether its policies are hidden (one function, so both faces say the same)."""
+    from evo0_eval.stopping import cell_decisions
     from evo0_eval.store.claims import station_rows
     from evo0_eval.store.summary import campaign_status
 
-    data = campaign_status(session, campaign_id)
+    data = campaign_status(session, campaign_id, cell_decisions)
     data["blinded"] = not is_revealed(session, repo.get_campaign(session, data["campaign"]))
     data["stations"] = station_rows(session, data["campaign"])  # cells only, never policies
     return data

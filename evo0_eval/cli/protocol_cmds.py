@@ -161,12 +161,13 @@ def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str
 
 def _print_power(protocol, baseline_rate: float, effect: float | None,
                  format: PlanFormat) -> None:
+    from evo0_eval import stopping
     from evo0_eval.decide.planning import expected_savings, plan_power
     from evo0_eval.errors import UserError
 
     try:
         rows = plan_power(protocol, baseline_rate, effect)
-        saved = expected_savings(protocol, baseline_rate, effect)
+        saved = expected_savings(stopping.units(protocol), baseline_rate, effect)
     except ValueError as exc:
         raise UserError(str(exc), location="--power") from None
     if format is PlanFormat.json:

@@ -91,19 +91,19 @@ def plan_power(protocol, baseline_rate: float = 0.3, effect: float | None = None
 DEFAULT_STOP_EFFECT = 0.3  # the effect `plan --power` states for stopping when none is given
 
 
-def expected_savings(protocol, baseline_rate: float = 0.3,
+def expected_savings(units, baseline_rate: float = 0.3,
                      effect: float | None = None) -> list[dict[str, Any]]:
-    """Per decision unit under a `stopping:` rule (evo0_eval.stopping.units, with the run's
-    adjusted alpha): the mean pairs the rule takes if the compared policy is `effect` better
+    """Per decision unit under a `stopping:` rule (the caller's `evo0_eval.stopping.units`,
+    with the run's adjusted alpha; passed in, so the statistics import nothing of the
+    campaign layer): the mean pairs the rule takes if the compared policy is `effect` better
     than `baseline_rate`, simulated, so a lab sees what stopping early is worth before trial
     1. Ring-scored units have no binary model and are left out (a note says so)."""
-    from evo0_eval import stopping
     from evo0_eval.decide.sequential_sim import expected_pairs
 
     effect = DEFAULT_STOP_EFFECT if effect is None else effect
     p2 = round(min(max(baseline_rate + effect, 0.0), 1.0), 12)  # 0.3 + 0.6 is 0.9, shown
     out = []
-    for unit in stopping.units(protocol):
+    for unit in units:
         if not unit.active:
             continue
         row: dict[str, Any] = {"unit": unit.name, "cells": [_where(c) for c in unit.cells],

@@ -34,7 +34,10 @@ def progress(session: Session, campaign_id: int,
     return total, in_cell
 
 
-def campaign_status(session: Session, campaign_id: int | None) -> dict:
+def campaign_status(session: Session, campaign_id: int | None, decisions=None) -> dict:
+    """Counts per cell and overall. `decisions(session, campaign_id, protocol, pending)`, when
+    given, returns each cell's sequential-stopping state (`stopping.cell_decisions`): handed
+    in by the service layer, because the store does not import the stopping rules above it."""
     if campaign_id is None:
         camps = repo.all_campaigns(session)
         if not camps:
@@ -48,7 +51,10 @@ def campaign_status(session: Session, campaign_id: int | None) -> dict:
                      "planned": c.task.trials * npol} for c in protocol.cells()}
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
         cells[CellKey(task, cond, level)][st] += n
-    _add_decisions(session, camp.id, protocol, cells)
+    if decisions is not None:
+        pending = {key: c[m.PENDING] for key, c in cells.items()}
+        for key, decision in decisions(session, camp.id, protocol, pending).items():
+            cells[key]["decision"] = decision  # beside its `skipped` count
     for c in cells.values():  # a partial import has fewer rows than planned, none pending
         c["incomplete"] = c["done"] + c[m.SKIPPED] < c["planned"]
     totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
@@ -56,15 +62,6 @@ def campaign_status(session: Session, campaign_id: int | None) -> dict:
             **totals, "planned": sum(c["planned"] for c in cells.values()),
             "incomplete_cells": sum(c["incomplete"] for c in cells.values()),
             "finished": camp.finished_at is not None, "cells": list(cells.values())}
-
-
-def _add_decisions(session: Session, campaign_id: int, protocol, cells: dict) -> None:
-    """Each cell's sequential-stopping state (`decision`) beside its `skipped` count."""
-    from evo0_eval.stopping import cell_decisions
-
-    pending = {key: c[m.PENDING] for key, c in cells.items()}
-    for key, decision in cell_decisions(session, campaign_id, protocol, pending).items():
-        cells[key]["decision"] = decision
 
 
 def campaign_list(session: Session) -> list[dict]:
