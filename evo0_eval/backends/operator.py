@@ -21,7 +21,7 @@ from evo0_eval.backends.executor import ExecutorResult, run_executor
 from evo0_eval.backends.outcomes import describe_outcome, full_success, stored_outcome
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.backends.verdicts import (
-    AFTER_EXEC_PROMPT, HELP, ROLLOUT_PROMPT, START_PROMPT, Verdict, _Command, command_of,
+    AFTER_EXEC_PROMPT, HELP, ROLLOUT_PROMPT, START_PROMPT, Verdict, Command, command_of,
     parse_after_exec, parse_verdict,
 )
 from evo0_eval.errors import UserError
@@ -73,7 +73,7 @@ class OperatorSession:
                 return self._end()
             try:
                 self._trial(trial)
-            except _Command as cmd:
+            except Command as cmd:
                 if self._command(trial, cmd.verdict) == "quit":
                     return "quit"
 
@@ -123,7 +123,7 @@ class OperatorSession:
             self.term.say(line, style="bold cyan")
 
     def _trial(self, trial: m.Trial) -> None:
-        """Show, run and score one trial; a command at any prompt raises _Command."""
+        """Show, run and score one trial; a command at any prompt raises Command."""
         started = repo.utcnow()
         self.show(trial)
         self._save(f"trial {trial.id}'s start", lambda: repo.start_trial(  # for the router
@@ -137,7 +137,7 @@ class OperatorSession:
         if fault:  # recorded by `evo0-eval route`
             verdict = Verdict("invalid", f"the policy server failed during this trial: {fault}")
             self.term.say(verdict.reason)
-            raise _Command(verdict)
+            raise Command(verdict)
         ended = repo.utcnow()
         cell = self.protocol.cell(CellKey.of(trial))
         outcome = self.ask_outcome(cell, self._previous.get(trial.id))
@@ -156,7 +156,7 @@ class OperatorSession:
 
     def ask(self, prompt: str, parse: Callable[[str], T]) -> T:
         """One answer; `help` prints the commands and asks again, any other command
-        (invalid REASON, undo, quit) raises _Command, at every prompt."""
+        (invalid REASON, undo, quit) raises Command, at every prompt."""
         def answer(text: str):
             if text.startswith("'"):
                 return parse(text[1:])
@@ -168,7 +168,7 @@ class OperatorSession:
             if not isinstance(got, Verdict) or got.action == "score":
                 return got
             if got.action != "help":
-                raise _Command(got)
+                raise Command(got)
             self.term.say(HELP)
 
     def _command(self, trial: m.Trial, verdict: Verdict) -> str | None:

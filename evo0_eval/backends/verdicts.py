@@ -1,6 +1,6 @@
 """What an operator may type at the session's prompts: Enter, `invalid REASON`, `undo`,
 `quit`, `help`, parsed into a `Verdict` (a word in the middle of a scoring question is a
-`_Command` that abandons the trial's unsaved answers). Pure: the session owns the I/O."""
+`Command` that abandons the trial's unsaved answers). Pure: the session owns the I/O."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ class Verdict:
     reason: str = ""
 
 
-class _Command(Exception):
+class Command(Exception):
     """A command typed at a scoring prompt: abandons the trial's unsaved answers."""
 
     def __init__(self, verdict: Verdict):

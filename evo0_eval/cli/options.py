@@ -29,6 +29,17 @@ TasksOption = Annotated[
 ]
 
 
+def login_name(default: str = "operator") -> str:
+    """Who runs the command, for the records: the login name, or `default` where the
+    environment has none (a container without a passwd entry)."""
+    import getpass
+
+    try:
+        return getpass.getuser()
+    except Exception:  # noqa: BLE001  getuser raises whatever its last look-up raised
+        return default
+
+
 def station_tasks(station: str | None, tasks: str | None, protocol) -> tuple[str, ...]:
     """--tasks as a tuple of the protocol's task ids (one line for an unknown one)."""
     from evo0_eval.errors import UserError

@@ -3,7 +3,6 @@ API (evo0_eval/campaign.py), which creates or resumes the campaign and holds its
 
 from __future__ import annotations
 
-import getpass
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
@@ -11,7 +10,7 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
-                                   TasksOption, station_tasks)
+                                   TasksOption, login_name, station_tasks)
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 
 
@@ -77,7 +76,7 @@ def run(
             from evo0_eval.errors import UserError
 
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
-        runner = OperatorBackend(operator or _login(), executor=exec_spec)
+        runner = OperatorBackend(operator or login_name(), executor=exec_spec)
     store = open_store(db)
     camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
                          operator=runner.operator)
@@ -143,13 +142,6 @@ def _parse_bindings(items: list[str], protocol) -> dict[str, str]:
                             location=f"--policy {item}")
         out[pid] = uri
     return out
-
-
-def _login() -> str:
-    try:
-        return getpass.getuser()
-    except Exception:
-        return "operator"
 
 
 def register(app: typer.Typer) -> None:

@@ -72,7 +72,7 @@ def _crossing_probability(log_c: float, n_max: int, discordance: float = 0.5) ->
     at a time over the (W, L) grid; crossed mass is absorbed."""
     import numpy as np
 
-    grid = _log_e_grid(n_max)
+    grid = log_e_grid(n_max)
     crossed = grid >= log_c - EPS
     alive = np.zeros((n_max + 1, n_max + 1))
     alive[0, 0] = 1.0
@@ -88,7 +88,7 @@ def _crossing_probability(log_c: float, n_max: int, discordance: float = 0.5) ->
 
 
 @lru_cache(maxsize=64)
-def _log_e_grid(n_max: int):
+def log_e_grid(n_max: int):
     import numpy as np
 
     w, l = np.meshgrid(np.arange(n_max + 1), np.arange(n_max + 1), indexing="ij")
@@ -104,7 +104,7 @@ def anytime_threshold(n_max: int, alpha: float, discordance: float = MAX_DISCORD
     most alpha (inf when no state of n_max pairs can reach it)."""
     import numpy as np
 
-    values = np.unique(np.round(_log_e_grid(n_max), 12))
+    values = np.unique(np.round(log_e_grid(n_max), 12))
     values = values[np.isfinite(values) & (values > 0)]
     lo, hi = 0, len(values)  # first index whose crossing probability is <= alpha
     while lo < hi:

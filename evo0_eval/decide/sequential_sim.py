@@ -59,7 +59,7 @@ def anytime_exact(p1: float, p2: float, n_max: int, alpha: float = 0.05,
     the Monte Carlo's answer without its noise."""
     import numpy as np
 
-    grid = sq._log_e_grid(n_max)
+    grid = sq.log_e_grid(n_max)
     log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
     pw, pl = p2 * (1 - p1), p1 * (1 - p2)
     w, l = np.meshgrid(np.arange(n_max + 1), np.arange(n_max + 1), indexing="ij")
@@ -98,7 +98,7 @@ def _anytime(base, comp, n_max: int, alpha: float, futility: bool):
     import numpy as np
 
     log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
-    grid = np.where(np.isfinite(sq._log_e_grid(n_max)), sq._log_e_grid(n_max), -np.inf)
+    grid = np.where(np.isfinite(sq.log_e_grid(n_max)), sq.log_e_grid(n_max), -np.inf)
     w = np.cumsum(comp & ~base, axis=1)
     l = np.cumsum(base & ~comp, axis=1)
     decided = grid[w, l] >= log_c

@@ -26,7 +26,7 @@ def test_calibrated_threshold_reproduces_the_published_values(n_max, approx):
     assert abs(c - approx) < 0.1
     assert sq._crossing_probability(math.log(c), n_max) <= 0.05
     # tight: the next attainable value below c would exceed alpha
-    grid = sq._log_e_grid(n_max)
+    grid = sq.log_e_grid(n_max)
     below = grid[np.isfinite(grid) & (grid < math.log(c) - 1e-9)].max()
     assert sq._crossing_probability(float(below), n_max) > 0.05
 

@@ -26,7 +26,7 @@ class ProbedPolicies(dict):
         probed for other bindings than `bindings` are closed instead of handed over."""
         taken, self.instances = self.instances, {}
         if bindings is not None and bindings != self.bindings:
-            _close_all(taken)
+            close_all(taken)
             return {}
         return taken
 
@@ -68,7 +68,7 @@ def probe_policies(binds: dict[str, str], options: dict, protocol=None,
     must also answer one `act()` on a real first observation (`preflight`): a refused
     connection, a wrong action size or NaN is one UserError before anything is written.
     The answer (policy id -> test double) keeps the built policies for `run_sim_campaign`."""
-    probed = _probe(binds, PolicyOptions.of(options))
+    probed = probe(binds, PolicyOptions.of(options))
     if protocol is not None:
         try:
             preflight(protocol, probed, seed)
@@ -98,7 +98,7 @@ def preflight(protocol, probed: ProbedPolicies, seed: int | None = None) -> None
         worker.release_envs()
 
 
-def _probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:
+def probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:
     from evo0_eval.policies.base import PolicyError
     from evo0_eval.policies.registry import make_policy
 
@@ -112,11 +112,11 @@ def _probe(binds: dict[str, str], options: PolicyOptions) -> ProbedPolicies:
             except PolicyError as exc:
                 sys.stderr.write(f"warning: policy {pid} ({uri}): {exc}\n")
     except BaseException:
-        _close_all(built)
+        close_all(built)
         raise
     return ProbedPolicies(built, binds)
 
 
-def _close_all(policies: dict) -> None:
+def close_all(policies: dict) -> None:
     for policy in policies.values():
         policy.close()

@@ -16,7 +16,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from evo0_eval.backends.sim.bindings import ProbedPolicies, _close_all, _probe, resolve_bindings
+from evo0_eval.backends.sim.bindings import ProbedPolicies, close_all, probe, resolve_bindings
 from evo0_eval.backends.sim.episode import SimWorker, TrialResult, TrialSpec
 from evo0_eval.backends.sim.job import VIDEO_MODES, PolicyOptions, SimJob  # noqa: F401 (re-export)
 from evo0_eval.backends.sim.progress import progress_reporter
@@ -79,7 +79,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
                            t.policy) for t in repo.pending_trials(s, campaign_id)]
     summary = SimSummary(campaign_id, job.binding_map)
     if not isinstance(probed, ProbedPolicies):
-        probed = _probe(job.binding_map, job.policy_options) if probed is None else probed
+        probed = probe(job.binding_map, job.policy_options) if probed is None else probed
     summary.test_doubles = dict(probed)
     live = probed.take(job.binding_map) if isinstance(probed, ProbedPolicies) else {}
     if start_method is None and any(type(p).needs_images for p in live.values()):
@@ -97,7 +97,7 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
             results = _serial(todo, SimWorker.from_job(job, protocol=pinned, sim=sim,
                                                        policies=live), stop)
         else:
-            _close_all(live)  # a pool or each Dask worker builds its own, once per process
+            close_all(live)  # a pool or each Dask worker builds its own, once per process
             results = _parallel(todo, job, where, min(workers, len(specs)), stop, method,
                                 summary)
         _store_all(results, store, specs, summary, lease, report, watch,
