@@ -1,5 +1,5 @@
 """route: serve the policy router for one campaign (see evo0_eval/router/), or with
-`--stats` print the per-trial latency and faults it recorded."""
+`--stats` print the latency and faults it recorded (totals while the campaign is blinded)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def route(
     db: DbOption = None,
     max_frame_mb: Annotated[float, typer.Option(min=0.001, max=4096, help="Largest request frame accepted from the robot.")] = 16.0,
     flush_every: Annotated[int, typer.Option(min=1, help="Store a trial's latency record every N calls (also on each trial change).")] = 50,
-    stats: Annotated[bool, typer.Option("--stats", help="Print the recorded per-trial calls, latency and faults, then exit.")] = False,
+    stats: Annotated[bool, typer.Option("--stats", help="Print the recorded calls, latency and faults (totals while blinded, per trial once revealed), then exit.")] = False,
 ) -> None:
     """Route a robot's openpi client to the server of the running trial's policy, blinded."""
     from evo0_eval.store.db import open_store
@@ -69,20 +69,32 @@ def parse_bindings(items: list[str]) -> dict[str, str]:
 
 
 def _print_stats(store, campaign_id: int) -> None:
-    from evo0_eval.store import queries, repo
+    """Totals while the campaign is blinded (per-trial latency would split trials by
+    policy); per trial, with the policy and each fault's full text, once it is revealed."""
+    from evo0_eval.router.stats import route_view
+    from evo0_eval.textsafe import visible
 
     with store.session() as s:
-        repo.get_campaign(s, campaign_id)
-        records = queries.route_stats(s, campaign_id)
-    if not records:
+        view = route_view(s, campaign_id)
+    tot = view["totals"]
+    if not tot["trials"]:
         typer.echo(f"campaign {campaign_id}: no routed calls recorded")
         return
-    typer.echo(f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'faults':>6}  fault")
-    for trial_id, rec in sorted(records.items()):
+    if not view["revealed"]:
+        mean = "-" if tot["mean_ms"] is None else f"{tot['mean_ms']:.2f}"
+        typer.echo(f"campaign {campaign_id} is blinded and unfinished: totals only (per trial "
+                   f"once it finishes or after `evo0-eval unblind {campaign_id}`)")
+        typer.echo(f"{'trials':>7} {'calls':>6} {'mean ms':>8} {'faults':>6}")
+        typer.echo(f"{tot['trials']:>7} {tot['calls']:>6} {mean:>8} {tot['faults']:>6}")
+        return
+    typer.echo(f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'faults':>6}  policy  fault")
+    for rec in view["trials"]:
         p50, p95 = rec.get("p50_ms"), rec.get("p95_ms")
-        typer.echo(f"{trial_id:>7} {rec.get('calls', 0):>6} "
+        typer.echo(f"{rec['trial']:>7} {rec.get('calls', 0):>6} "
                    f"{'-' if p50 is None else f'{p50:.2f}':>8} {'-' if p95 is None else f'{p95:.2f}':>8} "
-                   f"{rec.get('faults', 0):>6}  {rec.get('fault', '')}")
+                   f"{rec.get('faults', 0):>6}  {visible(rec['policy'])}  {rec.get('fault', '')}")
+        for line in str(rec.get("detail") or "").splitlines():
+            typer.echo(f"{'':>9}| {visible(line)}")
 
 
 def register(app: typer.Typer) -> None:

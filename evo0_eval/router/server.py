@@ -4,7 +4,8 @@ policy behind it.
 A robot connection gets the router's own metadata frame (never a server's, which may name
 its model), then each binary request frame is forwarded to the server of the policy the
 campaign's running trial is scheduled for (`repo.current_trial`, from the `start` events
-the operator session or console writes) and the reply frame is relayed as it came. With no
+the operator session or console writes); the robot gets back only the reply's `actions`
+(`upstream.py`: no server's keys or timings, faults in neutral words). With no
 running trial, or for a trial whose server already failed, the robot gets a text frame —
 openpi's way of sending an error, which its client raises — and the connection stays open,
 so the robot loop can try again once the operator has started the next trial.

@@ -6,6 +6,11 @@ round trip in ms, the fault count and the first fault's reason — when a server
 happens (at once: the operator session acts on it at its next prompt), every `every` calls,
 when a connection moves on to another trial, and when a connection or the router closes.
 The latest record of a trial is its whole record (`queries.route_stats`).
+
+Per-trial latency is an arm's fingerprint (two servers' p50s split the trials cleanly by
+policy), so `route_view` shows a blinded, unfinished campaign's records only as totals over
+all its trials; per trial, with the policy and each fault's full detail, once the campaign
+is revealed (`evo0_eval.blinding`).
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import sys
 import threading
 from dataclasses import dataclass, field
 
-from evo0_eval.store import repo
+from evo0_eval.store import queries, repo
 
 
 @dataclass
@@ -31,7 +36,8 @@ class _Trial:
         out: dict = {"trial": trial_id, "calls": len(self.latencies_ms), "faults": self.faults}
         if self.latencies_ms:
             p50, p95 = np.percentile(self.latencies_ms, [50, 95])
-            out.update(p50_ms=round(float(p50), 3), p95_ms=round(float(p95), 3))
+            out.update(p50_ms=round(float(p50), 3), p95_ms=round(float(p95), 3),
+                       mean_ms=round(float(np.mean(self.latencies_ms)), 3))
         if self.fault:
             out["fault"] = self.fault
         if self.detail:
@@ -93,3 +99,31 @@ class RouteLog:
     def flush_all(self) -> None:
         for trial_id in list(self.trials):
             self.flush(trial_id)
+
+
+def totals(records: dict[int, dict]) -> dict:
+    """What a blinded reader may see: counts and the call-weighted mean latency over every
+    trial (exact: each record carries its mean; older records fall back to their p50)."""
+    calls = sum(int(rec.get("calls", 0)) for rec in records.values())
+    weighted = sum(float(rec.get("mean_ms", rec.get("p50_ms", 0.0)) or 0.0) * int(rec.get("calls", 0))
+                   for rec in records.values())
+    return {"trials": len(records), "calls": calls,
+            "mean_ms": round(weighted / calls, 3) if calls else None,
+            "faults": sum(int(rec.get("faults", 0)) for rec in records.values()),
+            "faulted_trials": sum(1 for rec in records.values() if rec.get("fault"))}
+
+
+def route_view(session, campaign_id: int) -> dict:
+    """`route --stats`: {"revealed", "totals", "trials"}; `trials` (each record with its
+    trial's policy) is empty while the campaign is hidden."""
+    from evo0_eval import blinding
+
+    camp = repo.get_campaign(session, campaign_id)
+    records = queries.route_stats(session, campaign_id)
+    revealed = blinding.is_revealed(session, camp)
+    rows = []
+    if revealed:
+        for trial_id, rec in sorted(records.items()):
+            rows.append({**rec, "trial": trial_id,
+                         "policy": repo.get_trial(session, trial_id).policy})
+    return {"revealed": revealed, "totals": totals(records), "trials": rows}

@@ -55,11 +55,13 @@ def test_a_faulty_reply_is_a_blinded_fault_of_that_trial(campaign, mode):
     with store.session() as s:
         fault = queries.route_fault(s, camp.id, trial.id)
         rec = queries.route_stats(s, camp.id)[trial.id]
-    assert expected in fault
+    assert fault == ("the policy server reported an error" if mode == "error"
+                     else "the policy server sent an invalid reply")  # the same for every arm
+    assert expected in rec["detail"] or mode == "error"  # the full text, for after unblinding
     assert rec["faults"] == 1 and rec["calls"] == 0
     assert "127.0.0.1" not in fault and str(bad.port) not in fault and "pi0" not in fault
     if mode == "error":
-        assert rec["detail"] == "ValueError: pi0_fast_droid checkpoint missing"
+        assert rec["detail"].endswith("ValueError: pi0_fast_droid checkpoint missing")
 
 
 def test_bindings_must_cover_exactly_the_campaigns_policies(campaign):
@@ -89,7 +91,7 @@ def test_route_cli_mistakes_are_one_line_and_stats_print(campaign, tmp_path):
                                                  "p50_ms": 1.5, "p95_ms": 2.25})
     res = run_cli("route", "--campaign", str(camp.id), "--db", db, "--stats")
     assert res.returncode == 0, res.stderr
-    assert res.stdout.splitlines()[1].split() == [str(trial.id), "4", "1.50", "2.25", "0"]
+    assert res.stdout.splitlines()[-1].split() == ["1", "4", "1.50", "0"]  # blinded: totals
 
 
 def test_the_route_command_serves_until_ctrl_c(campaign, peers, tmp_path):
