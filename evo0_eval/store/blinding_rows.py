@@ -7,14 +7,14 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
-from evo0_eval.store.repo import _event, count_status
+from evo0_eval.store.repo import add_event, count_status
 
 
 def record_unblind(session: Session, campaign: m.Campaign, operator: str,
                    reason: str) -> m.Event:
     """Reveal a campaign's policies before it finishes: an `unblind` event (who, when, why)."""
-    event = _event(session, campaign.id, None, "unblind", operator,
-                   {"reason": reason, "pending": count_status(session, campaign.id, m.PENDING)})
+    event = add_event(session, campaign.id, None, "unblind", operator,
+                      {"reason": reason, "pending": count_status(session, campaign.id, m.PENDING)})
     session.commit()
     return event
 

@@ -42,8 +42,8 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
                  policy=t.policy, code=t.code, pair=t.pair, status=m.PENDING)
             for t in plan(protocol, seed, camp.code_secret)]
     session.execute(m.Trial.__table__.insert(), rows)
-    _event(session, camp.id, None, "created", operator,
-           {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
+    add_event(session, camp.id, None, "created", operator,
+              {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
     if commit:
         session.commit()
     return camp
@@ -163,8 +163,8 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
         trial.binding = binding
     if artifact is not None:
         trial.artifact = artifact
-    _event(session, trial.campaign_id, trial.id, kind, operator,
-           {"outcome_id": row.id, "version": version, "success": outcome.success,
+    add_event(session, trial.campaign_id, trial.id, kind, operator,
+              {"outcome_id": row.id, "version": version, "success": outcome.success,
             "score": outcome.score, "stages": list(outcome.stages or []), "reason": reason})
     session.commit()
     return row
@@ -221,7 +221,7 @@ def undo_last(session: Session, campaign_id: int, operator: str,
     if last is None:
         session.commit()
         return None
-    _event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
+    add_event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
     last.status = m.PENDING
     last.set_current(None)
     session.commit()
@@ -270,8 +270,8 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
     trial.invalid_reason = reason
     session.add(repl)
     session.flush()
-    _event(session, camp.id, trial.id, "invalidate", operator,
-           {"reason": reason, "replacement": repl.id, "seq": seq})
+    add_event(session, camp.id, trial.id, "invalidate", operator,
+              {"reason": reason, "replacement": repl.id, "seq": seq})
     session.commit()
     return repl
 
@@ -299,7 +299,7 @@ def start_trial(session: Session, trial: m.Trial, operator: str, lease=None) -> 
         lease.check(session, f"trial {trial.id}")
     if trial.status != m.PENDING:
         raise UserError(f"trial {trial.id} is {trial.status}; only a pending trial can start")
-    _event(session, trial.campaign_id, trial.id, "start", operator, {"seq": trial.seq})
+    add_event(session, trial.campaign_id, trial.id, "start", operator, {"seq": trial.seq})
     session.commit()
 
 
@@ -310,7 +310,7 @@ def record_route(session: Session, campaign_id: int, trial_id: int, payload: dic
     (the operator session or console) and must not take it over; the event is append-only
     and changes no trial or outcome, which is all the lease protects. The lease holder acts
     on a recorded fault (invalidates the trial) with its own leased write."""
-    _event(session, campaign_id, trial_id, "route", operator, dict(payload))
+    add_event(session, campaign_id, trial_id, "route", operator, dict(payload))
     session.commit()
 
 
@@ -374,7 +374,7 @@ def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=N
         if lease is not None:
             lease.check(session, "the campaign's finish")
         campaign.finished_at = utcnow()
-        _event(session, campaign.id, None, "finished", operator, {})
+        add_event(session, campaign.id, None, "finished", operator, {})
         session.commit()
 
 
@@ -385,8 +385,8 @@ def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
         raise UserError(f"trial {trial.id} names a cell the protocol does not have") from None
 
 
-def _event(session: Session, campaign_id: int, trial_id: int | None, kind: str,
-           operator: str, payload: dict) -> m.Event:
+def add_event(session: Session, campaign_id: int, trial_id: int | None, kind: str,
+              operator: str, payload: dict) -> m.Event:
     event = m.Event(campaign_id=campaign_id, trial_id=trial_id, kind=kind, operator=operator,
                     at=utcnow(), payload=payload)
     session.add(event)

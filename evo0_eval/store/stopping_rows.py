@@ -14,7 +14,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
-from evo0_eval.store.repo import _event
+from evo0_eval.store.repo import add_event
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,7 @@ def stop_unit(session: Session, campaign_id: int, decision: dict, skip: list[int
                                                                    decision.get("policy")):
             session.commit()
             return None
-    _event(session, campaign_id, None, "decision", operator, decision)
+    add_event(session, campaign_id, None, "decision", operator, decision)
     trials = session.scalars(select(m.Trial).where(
         m.Trial.campaign_id == campaign_id, m.Trial.id.in_(skip),
         m.Trial.status == m.PENDING)).all() if skip else []
@@ -96,6 +96,6 @@ def stop_unit(session: Session, campaign_id: int, decision: dict, skip: list[int
                                          "decision")}
     for trial in trials:
         trial.status = m.SKIPPED
-        _event(session, campaign_id, trial.id, "skip", operator, note)
+        add_event(session, campaign_id, trial.id, "skip", operator, note)
     session.commit()
     return len(trials)
