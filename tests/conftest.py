@@ -1,4 +1,5 @@
-"""Shared fixtures: small protocols written to tmp dirs and a CLI runner in a subprocess."""
+"""Shared fixtures: small protocols written to tmp dirs, the CLI run in process (`cli`) or in
+a subprocess (`cli_process`), and the databases every store test runs on."""
 
 from __future__ import annotations
 
@@ -90,12 +91,85 @@ def small_protocol(tmp_path: Path) -> Path:
     return write(tmp_path / "small.yaml", SMALL)
 
 
-def cli(*args: str, input: str | None = None, cwd: Path | None = None,
-        env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
-    """Run the real CLI in a subprocess (no TTY: the scripted-input contract applies)."""
+def cli_process(*args: str, input: str | None = None, cwd: Path | None = None,
+                env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
+    """Run the real CLI in a subprocess (no TTY: the scripted-input contract applies): for
+    tests about the process itself (signals, the entry point, stdin/stdout as file
+    descriptors, what a fresh interpreter imports)."""
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     return subprocess.run([sys.executable, "-m", "evo0_eval", *args], input=input,
                           capture_output=True, text=True, cwd=cwd, env=full_env, timeout=timeout)
+
+
+def cli(*args: str, input: str | None = None, cwd: Path | None = None,
+        env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
+    """Run the CLI in this process, the way `python -m evo0_eval` runs it: through
+    `evo0_eval.cli.main.main` (so a UserError is its one line and exit 1), with `input` as a
+    non-TTY stdin, `env` laid over os.environ and `cwd` as the working folder. A subprocess
+    costs a fresh interpreter and its imports per call; this costs the command. Everything
+    the call may change in the process (environment, cwd, argv, the standard streams,
+    signal handlers, GC, logging and warning state) is put back afterwards. An uncaught
+    exception is printed to stderr with exit 1, as a real process would. `timeout` is
+    accepted for the subprocess form's sake; pytest-timeout bounds the test."""
+    del timeout
+    return _in_process(args, input=input, cwd=cwd, env=env)
+
+
+def _in_process(args, *, input, cwd, env) -> subprocess.CompletedProcess:
+    import gc
+    import logging
+    import signal
+    import traceback
+    import warnings
+
+    from typer.testing import CliRunner
+
+    from evo0_eval.cli import main as entry
+
+    saved_env, saved_cwd, saved_argv = dict(os.environ), os.getcwd(), sys.argv
+    saved_signals = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    gc_was_on = gc.isenabled()
+    root = logging.getLogger()
+    saved_logging = (list(root.handlers), root.level, logging.root.manager.disable)
+    code = 0
+    runner = CliRunner()
+    with runner.isolation(input=input, env={"PYTHONUNBUFFERED": "1", **(env or {})}) as (
+            out, err, _):
+        try:
+            if cwd is not None:
+                os.chdir(cwd)
+            sys.argv = ["evo0-eval", *args]
+            with warnings.catch_warnings():
+                entry.main()
+        except SystemExit as exc:
+            code = _exit_code(exc.code)
+        except BaseException:  # noqa: BLE001 - a real process prints it and exits 1
+            traceback.print_exc(file=sys.stderr)
+            code = 1
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.chdir(saved_cwd)
+            sys.argv = saved_argv
+            os.environ.clear()
+            os.environ.update(saved_env)
+            for sig, handler in saved_signals.items():
+                signal.signal(sig, handler)
+            (gc.enable if gc_was_on else gc.disable)()
+            root.handlers[:], root.level = saved_logging[0], saved_logging[1]
+            logging.disable(saved_logging[2])
+        stdout = out.getvalue().decode("utf-8", "replace")
+        stderr = err.getvalue().decode("utf-8", "replace")
+    return subprocess.CompletedProcess(["evo0-eval", *args], code, stdout, stderr)
+
+
+def _exit_code(code) -> int:
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    sys.stderr.write(f"{code}\n")  # sys.exit("message"): printed, exit status 1
+    return 1
 
 
 # --- databases: every store, CLI and report test runs on SQLite and on a real PostgreSQL ---

@@ -174,8 +174,8 @@ def unblind(
     db: DbOption = None,
 ) -> None:
     """Reveal a blinded campaign's policies before it finishes: records an `unblind` event
-    (who, when, why); `plan --campaign --reveal`, `status`, `report` and `export` then show
-    them."""
+    (who, when, why) and prints the campaign's secret; `plan --campaign --reveal`, `status`,
+    `report` and `export` then show them."""
     from evo0_eval.blinding import is_revealed
     from evo0_eval.store import blinding_rows, repo
     from evo0_eval.store.db import open_store
@@ -194,6 +194,10 @@ def unblind(
         pending = event.payload["pending"]
         typer.echo(f"Campaign {camp.id} unblinded by {who} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
                    f"with {pending} trials pending" + (f" ({reason.strip()})." if reason.strip() else "."))
+        if camp.code_secret:
+            typer.echo(f"Its secret (codes and policy order): {camp.code_secret}; "
+                       f"`evo0-eval plan --campaign {camp.id} --reveal` shows the order and "
+                       f"checks that the secret rebuilds it.")
 
 
 def _login() -> str:

@@ -18,7 +18,7 @@ from evo0_eval import __version__
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.loader import LoadedProtocol, protocol_from_json
 from evo0_eval.protocol.schema import CellKey, Protocol
-from evo0_eval.schedule.planner import new_secret, plan, replacement_code
+from evo0_eval.schedule.planner import arm_order, new_secret, plan, replacement_code
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 from evo0_eval.store.txn import lock_writers, serialized_write
@@ -31,19 +31,23 @@ def utcnow() -> datetime:
 def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None = None,
                     backend: str = "operator", operator: str = "coordinator",
                     commit: bool = True) -> m.Campaign:
-    """Pin the protocol and write the whole plan up front as pending trials."""
+    """Pin the protocol and write the whole plan up front as pending trials. The `created`
+    event records how the arms were ordered (`order`, see schedule/planner.py), so the stored
+    secret, seed and protocol rebuild the schedule exactly (`blinding.rebuilt_schedule`)."""
     protocol = loaded.protocol
     seed = protocol.seed if seed is None else seed
     camp = pinned_campaign(loaded, seed=seed, backend=backend, created_at=utcnow())
     session.add(camp)
     session.flush()
+    order = arm_order(protocol, backend)
     rows = [dict(campaign_id=camp.id, seq=t.seq, task=t.task, condition=t.condition,
                  level=t.level, initial=t.initial, initial_index=t.initial_index,
                  policy=t.policy, code=t.code, pair=t.pair, status=m.PENDING)
-            for t in plan(protocol, seed, camp.code_secret)]
+            for t in plan(protocol, seed, camp.code_secret, order=order)]
     session.execute(m.Trial.__table__.insert(), rows)
     add_event(session, camp.id, None, "created", operator,
-              {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend})
+              {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend,
+               "order": order})
     if commit:
         session.commit()
     return camp

@@ -4,7 +4,7 @@ import pytest
 import typer
 
 from evo0_eval.cli.main import app
-from tests.conftest import PROTOCOLS, cli, write
+from tests.conftest import PROTOCOLS, cli, cli_process, write
 
 
 def all_commands():
@@ -32,10 +32,10 @@ def test_every_command_is_in_the_readme():
 
 
 def test_validate_ok_and_errors(tmp_path):
-    ok = cli("validate", str(PROTOCOLS / "realworld.yaml"))
+    ok = cli_process("validate", str(PROTOCOLS / "realworld.yaml"))  # the real entry point
     assert ok.returncode == 0 and "5 cells, 150 trials" in ok.stdout
     bad = write(tmp_path / "bad.yaml", "name: x\nversion: 1\npolicy: {}\n")
-    r = cli("validate", str(bad))
+    r = cli_process("validate", str(bad))
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert f"{bad}:3:1: unknown key 'policy' (did you mean 'policies'?)" in r.stderr
 

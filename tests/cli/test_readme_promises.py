@@ -18,7 +18,7 @@ import time
 import pytest
 from sqlalchemy import text
 
-from tests.conftest import cli, db_connect, json_value, write
+from tests.conftest import cli, cli_process, db_connect, json_value, write
 
 IDS = ("alphapol", "betapol")
 HEAD = """\
@@ -137,7 +137,9 @@ def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path, db_url)
     proto = write(tmp_path / "p.yaml", STAGED)
     db = db_url
     colour = {"FORCE_COLOR": "1", "CLICOLOR_FORCE": "1", "TERM": "xterm-256color"}
-    res = cli("run", str(proto), "--db", db, input="\ny\nn\n\n\n" + "bogus\nquit\n", env=colour)
+    # A real process with pipes for stdin/stdout: the no-TTY contract of the entry point.
+    res = cli_process("run", str(proto), "--db", db, input="\ny\nn\n\n\n" + "bogus\nquit\n",
+                      env=colour)
     assert res.returncode == 0 and "Saved." in res.stdout and "error: " in res.stderr
     assert "\x1b" not in res.stdout + res.stderr
     # The other commands print plain text when piped (no colour was asked for).
@@ -206,22 +208,23 @@ def test_cells_are_contiguous_and_a_replacement_ends_its_own_cell(tmp_path, db_u
                       "FROM trials ORDER BY seq")
     assert shown == [r[0] for r in stored]  # asked in the stored order
     end = first[-1] + 1
-    expected = [(p["task"], p["condition"], p["level"], p["initial"], p["policy"]) for p in plan]
-    assert [r[1:6] for r in stored[:end] + stored[end + 1:]] == expected
+    expected = [(p["task"], p["condition"], p["level"], p["initial"]) for p in plan]
+    assert [r[1:5] for r in stored[:end] + stored[end + 1:]] == expected  # arms: the secret's
     bad, repl = stored[first[1]], stored[end]
     assert bad[6] == "invalid" and repl[6] == "done" and repl[1:6] == bad[1:6] and repl[7]
 
 
 def test_run_seed_follows_the_plan_of_that_seed(tmp_path, db_url):
+    """The seed orders the cells and scenes; a blinded campaign's arms are its secret's."""
     proto = write(tmp_path / "p.yaml", CELLS)
     default, seeded = plan_json(proto), plan_json(proto, "--seed", "4242")
-    assert [cell(p) + (p["policy"],) for p in default] != [cell(p) + (p["policy"],) for p in seeded]
+    assert [cell(p) + (p["initial"],) for p in default] != [cell(p) + (p["initial"],) for p in seeded]
     db = db_url
     res = cli("run", str(proto), "--db", str(db), "--seed", "4242", input="quit\n")
     assert res.returncode == 0 and "seed 4242" in res.stdout, res.stderr
     stored = rows(db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq")
-    assert [r[:5] for r in stored] == [(p["task"], p["condition"], p["level"], p["initial"],
-                                        p["policy"]) for p in seeded]
+    assert [r[:4] for r in stored] == [(p["task"], p["condition"], p["level"], p["initial"])
+                                       for p in seeded]
     assert f"code {stored[0][5]}" in res.stdout  # the first trial shown is the plan's first
     # ... but its codes are the campaign's own, drawn from its secret, not the plan's previews.
     assert [r[5] for r in stored] != [p["code"] for p in seeded]

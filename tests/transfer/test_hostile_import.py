@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 from evo0_eval.transfer import records
-from tests.conftest import PROTOCOLS, cli
+from tests.conftest import PROTOCOLS, cli_process
 from tests.report.conftest import invoke
 
 PROTOCOL = str(PROTOCOLS / "realworld.yaml")
@@ -145,7 +145,7 @@ def test_hostile_file_in_the_real_process_has_no_traceback(tmp_path, name):
     _name, suffix, content, line, text = next(c for c in CASES if c[0] == name)
     f = _write(tmp_path, suffix, content)
     db = tmp_path / "fresh.db"
-    res = cli("import", str(f), "--protocol", PROTOCOL, "--db", str(db))
+    res = cli_process("import", str(f), "--protocol", PROTOCOL, "--db", str(db))
     assert res.returncode == 1 and "Traceback" not in res.stderr, res.stderr
     assert res.stderr.startswith(f"evo0-eval: error: {f}:{line}: ") and text in res.stderr
     assert not db.exists()
