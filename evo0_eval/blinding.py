@@ -30,6 +30,26 @@ def is_revealed(session: Session, campaign: m.Campaign) -> bool:
     return blinding_rows.unblind_event(session, campaign.id) is not None
 
 
+def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:
+    """The campaign's schedule rebuilt from what the database keeps: its protocol, seed,
+    secret and arm order. The secret orders a blinded campaign's arms, so this is for
+    revealed campaigns only (callers check `is_revealed`)."""
+    from evo0_eval.schedule.planner import plan
+
+    return plan(repo.campaign_protocol(campaign), campaign.seed, campaign.code_secret,
+                order=blinding_rows.arm_order(session, campaign.id), seed_codes=True)
+
+
+def reproduction(session: Session, campaign: m.Campaign) -> tuple[int, int]:
+    """(planned trials the rebuild gives back exactly, planned trials stored): equal when the
+    stored secret reproduces the campaign."""
+    fields = blinding_rows.PLANNED_FIELDS
+    rebuilt = [tuple(getattr(t, f) for f in fields) for t in rebuilt_schedule(session, campaign)]
+    stored = blinding_rows.planned_rows(session, campaign.id)
+    same = sum(a == b for a, b in zip(rebuilt, stored)) if len(rebuilt) == len(stored) else 0
+    return same, len(stored)
+
+
 def hidden_message(campaign_id: int) -> str:
     return (f"campaign {campaign_id} is blinded and unfinished: per-policy results are hidden "
             f"until it finishes or `evo0-eval unblind {campaign_id}`")

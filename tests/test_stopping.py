@@ -13,7 +13,6 @@ from evo0_eval import stopping
 from evo0_eval.campaign import open_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
-from evo0_eval.schedule.planner import plan
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 from evo0_eval.store import repo, stopping_rows
@@ -36,9 +35,14 @@ def _proto(tmp_path, rule="anytime", blind="true", extra=""):
     return write(tmp_path / "seq.yaml", PROTO.format(rule=rule, blind=blind) + extra)
 
 
-def _answers(path, wins: dict[str, bool]) -> str:
-    """stdin for every planned trial: Enter, y/n by policy, no tags, no notes."""
-    order = plan(load_protocol(path).protocol)
+def _answers(path, wins: dict[str, bool], db: str) -> str:
+    """stdin for every planned trial: Enter, y/n by policy, no tags, no notes. The campaign is
+    created here, so its order is known (a blinded one's arms come from its secret, not from
+    the seed); `run` resumes it."""
+    store = open_store(db)
+    camp = open_campaign(store, load_protocol(path))
+    with store.session() as s:
+        order = repo.pending_trials(s, camp.id)
     return "".join(f"\n{'y' if wins[t.policy] else 'n'}\n\n\n" for t in order)
 
 
@@ -52,7 +56,7 @@ def _status(db):
 def test_a_dominated_cell_stops_early_and_the_rest_is_skipped(tmp_path, blind):
     path = _proto(tmp_path, blind=blind)
     db = str(tmp_path / "t.db")
-    r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": False}))
+    r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": False}, db))
     assert r.returncode == 0, r.stderr
     assert "continue (pair 1/16)" in r.stdout
     decided = [ln for ln in r.stdout.splitlines() if "DECIDED after" in ln]
@@ -76,7 +80,7 @@ def test_a_dominated_cell_stops_early_and_the_rest_is_skipped(tmp_path, blind):
 def test_a_tied_cell_never_decides(tmp_path):
     path = _proto(tmp_path)
     db = str(tmp_path / "t.db")
-    r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": True}))
+    r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": True}, db))
     assert r.returncode == 0, r.stderr
     assert "DECIDED" not in r.stdout and "FUTILE: cannot be decided by 16 pairs" in r.stdout
     assert _status(db)["cells"][0]["decision"] == "futile"
@@ -86,7 +90,7 @@ def test_without_futility_a_tie_runs_to_n_max(tmp_path):
     path = write(tmp_path / "seq.yaml", PROTO.format(rule="anytime", blind="true").replace(
         "n_max: 16}", "n_max: 16, futility: false}"))
     db = str(tmp_path / "t.db")
-    r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": True}))
+    r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": True}, db))
     assert "n_max reached: not resolved" in r.stdout and "continue (pair 15/16)" in r.stdout
     assert _status(db)["cells"][0]["decision"] == "not_resolved"
 

@@ -89,9 +89,10 @@ def plan(
                                                       "(with --power), e.g. 0.3.")] = None,
 ) -> None:
     """Print the seeded, counterbalanced, blinded schedule in execution order. From a
-    protocol the order is exactly a campaign's with that seed, but the display codes are
-    previews: each campaign draws its own from a secret (see `--campaign`). With
-    --power: the minimum detectable effect per cell and for the primary endpoint."""
+    protocol it is a preview: each campaign draws its display codes, and a blinded one its
+    policy order within pairs, from its own secret (see `--campaign`), so a preview matches
+    no blinded campaign. With --power: the minimum detectable effect per cell and for the
+    primary endpoint."""
     if campaign is not None:
         if protocol is not None or seed is not None:
             from evo0_eval.errors import UserError
@@ -103,7 +104,7 @@ def plan(
 
         raise UserError("give a protocol file, or --campaign ID for a campaign's schedule",
                         location="plan")
-    from evo0_eval.schedule.planner import PREVIEW_NOTE
+    from evo0_eval.schedule.planner import BLINDED_PREVIEW_NOTE, PREVIEW_NOTE
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
@@ -113,7 +114,8 @@ def plan(
     trials = [t.as_dict(reveal=True) for t in make_plan(loaded.protocol, seed)]
     for t in trials:
         t["seq"] += 1
-    _print_plan(trials, format, reveal, f"{loaded.protocol.name} plan", PREVIEW_NOTE)
+    note = BLINDED_PREVIEW_NOTE if loaded.protocol.blinding else PREVIEW_NOTE
+    _print_plan(trials, format, reveal, f"{loaded.protocol.name} plan (preview)", note)
 
 
 def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
@@ -132,9 +134,23 @@ def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
             raise UserError(hidden_message(camp.id), location="--reveal")
         trials = trial_list(s, camp.id, with_policy=reveal)
         title = f"campaign {camp.id} plan ({camp.protocol_name} v{camp.protocol_version})"
+        note = _secret_note(s, camp) if reveal else None
     for t in trials:
         t["seq"] += 1
-    _print_plan(trials, format, reveal, title, None)
+    _print_plan(trials, format, reveal, title, note)
+
+
+def _secret_note(session, camp) -> str:
+    """A revealed campaign's secret, and whether it (with the stored protocol and seed)
+    rebuilds the stored schedule: what a reviewer needs to reproduce the campaign."""
+    from evo0_eval.blinding import reproduction
+
+    if camp.backend == "import":
+        return "imported: its order and codes came with the file"
+    same, total = reproduction(session, camp)
+    key = f"secret {camp.code_secret}" if camp.code_secret else "no secret (an older campaign)"
+    return (f"seed {camp.seed}, {key}: rebuilt from them, {same} of {total} planned trials "
+            f"match the stored ones")
 
 
 def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str,

@@ -6,13 +6,20 @@ back, so the operator sets the scene up once. Policy order within pairs is a bal
 rotation, assigned to pairs at random; cells and the pairs inside them are shuffled. Cells stay
 contiguous because re-staging a disturbance between every trial costs an operator minutes.
 
-Only `random.Random(seed)` is used for the ORDER: its integer seeding, `shuffle` and
-`choice` are stable across platforms and Python versions, so the same seed gives the same
-order anywhere. Display CODES are separate (structural blinding): each campaign draws a
-secret at creation and a trial's code is HMAC-SHA256(secret, seq), so the protocol file and
-its seed no longer tell anyone which code runs which policy in a live campaign. The seeded
-stream still makes its old per-trial code draws (discarded), so a seed gives exactly the
-order it gave before codes moved to the secret: every past campaign's order reproduces.
+Only `random.Random` is used for the ORDER: its integer seeding, `shuffle` and `choice` are
+stable across platforms and Python versions, so the same inputs give the same order anywhere.
+Display CODES are separate (structural blinding): each campaign draws a secret at creation and
+a trial's code is HMAC-SHA256(secret, seq). The seeded stream still makes its old per-trial
+code draws (discarded), so a seed gives exactly the order it gave before codes moved to the
+secret: every past campaign's order reproduces.
+
+The ARMS (which policy runs at which position of a pair) are the secret of a blinded campaign
+run by people (`ORDER_SECRET`): the seed still shuffles the cells, the initial conditions and
+the rotations exactly as before, then a second generator keyed by HMAC(secret, seed) shuffles
+each cell's rotations again. The seed, printed to operators, fixes only what they see anyway
+(cells, scenes); the policy at each position is uniform given the seed, and known only to
+whoever holds the secret (docs/threat-model.md). Campaigns from before this rule, unblinded
+ones and sim ones keep `ORDER_SEED`: the seed alone, as always.
 """
 
 from __future__ import annotations
@@ -30,6 +37,10 @@ CODE_LENGTH = 4
 SECRET_BYTES = 32
 PREVIEW_NOTE = ("codes are drawn per campaign from a secret stored with it: these preview "
                 "codes are not any campaign's")
+BLINDED_PREVIEW_NOTE = ("a preview that matches no campaign: codes and the order of the arms in "
+                        "each pair are drawn per campaign from its secret, not from the seed")
+ORDER_SEED = "seed"  # the seed alone orders everything (older, unblinded and sim campaigns)
+ORDER_SECRET = "secret"  # the policy order within pairs comes from the campaign's secret
 
 
 def new_secret() -> str:
@@ -62,40 +73,64 @@ class PlannedTrial:
         return d
 
 
-def plan(protocol: Protocol, seed: int | None = None,
-         secret: str | None = None) -> list[PlannedTrial]:
+def arm_order(protocol: Protocol, backend: str) -> str:
+    """How a new campaign's arms are ordered: by its secret when people run a blinded protocol
+    (they must not be able to work out the policy from the seed they are shown); a sim
+    campaign is scored by the simulator, so it keeps the seed's order and reproduces from the
+    protocol file alone."""
+    return ORDER_SECRET if protocol.blinding and backend != "sim" else ORDER_SEED
+
+
+def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None, *,
+         order: str = ORDER_SEED, seed_codes: bool = False) -> list[PlannedTrial]:
     """The whole schedule in execution order; `seed` (default: the protocol's) decides the
-    order, `secret` (hex; default: the seed's preview key) the display codes."""
+    cells and scenes, `order` whether the seed (ORDER_SEED) or `secret` (ORDER_SECRET) decides
+    the policy within each pair, `secret` (hex; default: the seed's preview key) the display
+    codes; `seed_codes`: the codes of a campaign created before secrets (no secret)."""
     seed = protocol.seed if seed is None else seed
+    if order not in (ORDER_SEED, ORDER_SECRET) or (order == ORDER_SECRET and not secret):
+        raise ValueError(f"arm order {order!r} without a secret")
     rng = random.Random(seed)
+    arms = arm_rng(secret, seed) if order == ORDER_SECRET else None
     stream = CodeDrawer(rng)  # keeps the seeded stream as it always was (see module doc)
     codes = SecretCodes(secret or preview_secret(seed))
+    old_codes = seed_codes and not secret
     cells = protocol.cells()
-    order = list(range(len(cells)))
-    rng.shuffle(order)
+    cell_order = list(range(len(cells)))
+    rng.shuffle(cell_order)
     trials: list[PlannedTrial] = []
     pair_no = 0
-    for ci in order:
-        for block in _cell_blocks(cells[ci], protocol.policies.all, rng):
+    for ci in cell_order:
+        for block in _cell_blocks(cells[ci], protocol.policies.all, rng, arms):
             for initial_index, policy in block:
+                drawn = stream.draw()
                 trials.append(PlannedTrial(
                     seq=len(trials), task=cells[ci].task.id,
                     condition=cells[ci].condition.id if cells[ci].condition else None,
                     level=cells[ci].level.id if cells[ci].level else None,
                     initial=cells[ci].task.initial_labels()[initial_index],
-                    initial_index=initial_index, policy=policy, code=codes.code(len(trials)),
-                    pair=pair_no,
+                    initial_index=initial_index, policy=policy,
+                    code=drawn if old_codes else codes.code(len(trials)), pair=pair_no,
                 ))
-                stream.draw()
             pair_no += 1
     return trials
 
 
-def _cell_blocks(cell: Cell, policies: list[str], rng: random.Random) -> list[list[tuple[int, str]]]:
+def arm_rng(secret: str, seed: int) -> random.Random:
+    """The generator of a secret-ordered campaign's arms: keyed by HMAC(secret, seed), so
+    nothing short of the secret predicts it."""
+    digest = hmac.new(bytes.fromhex(secret), f"arm-order:{seed}".encode(), hashlib.sha256)
+    return random.Random(int.from_bytes(digest.digest(), "big"))
+
+
+def _cell_blocks(cell: Cell, policies: list[str], rng: random.Random,
+                 arms: random.Random | None = None) -> list[list[tuple[int, str]]]:
     n = cell.task.trials
     k = len(policies)
     rotations = [i % k for i in range(n)]  # each policy leads equally often (±1)
-    rng.shuffle(rotations)
+    rng.shuffle(rotations)  # the seeded stream as it always was (see module doc)
+    if arms is not None:
+        arms.shuffle(rotations)  # uniform whatever the seed did: the arms are the secret's
     initials = list(range(n))
     rng.shuffle(initials)
     blocks = []

@@ -96,18 +96,20 @@ def test_a_finished_campaign_is_revealed_as_before(blinded):
     assert "orca" in cli("plan", "--campaign", "1", "--reveal", "--db", db).stdout
 
 
-def test_the_protocol_and_seed_give_the_order_but_not_the_codes(blinded):
+def test_the_protocol_and_seed_give_the_scenes_but_not_the_codes(blinded):
+    """The seed orders cells and scenes (the operator sees those anyway); codes and arms are
+    the campaign's secret (tests/cli/test_secret_order.py checks the arms at scale)."""
     proto, db, _ = blinded
     plan = json.loads(cli("plan", str(proto), "--format", "json", "--reveal").stdout)
     stored = rows(db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq")
-    assert [r[:5] for r in stored] == [
-        (p["task"], p["condition"], p["level"], p["initial"], p["policy"]) for p in plan]
+    assert [r[:4] for r in stored] == [
+        (p["task"], p["condition"], p["level"], p["initial"]) for p in plan]
     assert [r[5] for r in stored] != [p["code"] for p in plan]
     assert "drawn per campaign" in cli("plan", str(proto), "--format", "json").stderr
-    assert "drawn per campaign" in cli("plan", str(proto)).stdout
-    # A second campaign from the same protocol and seed: same order, other codes.
+    assert "matches no campaign" in cli("plan", str(proto)).stdout
+    # A second campaign from the same protocol and seed: same scenes, other codes.
     r = cli("run", str(proto), "--db", db, "--new", input="quit\n")
     assert r.returncode == 0, r.stderr
-    a = rows(db, "SELECT policy, code FROM trials WHERE campaign_id = 1 ORDER BY seq")
-    b = rows(db, "SELECT policy, code FROM trials WHERE campaign_id = 2 ORDER BY seq")
+    a = rows(db, "SELECT initial, code FROM trials WHERE campaign_id = 1 ORDER BY seq")
+    b = rows(db, "SELECT initial, code FROM trials WHERE campaign_id = 2 ORDER BY seq")
     assert [x[0] for x in a] == [x[0] for x in b] and [x[1] for x in a] != [x[1] for x in b]

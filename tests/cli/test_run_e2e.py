@@ -52,7 +52,7 @@ def test_full_small_protocol_through_stdin(tmp_path, small_protocol, db_url):
                        "FROM trials t JOIN outcomes o ON o.id = t.outcome_id ORDER BY t.seq")
     assert len(rows) == len(plan) == 12
     for i, (row, item) in enumerate(zip(rows, plan)):
-        assert (row[0], row[1], row[2]) == (item["task"], item["condition"], item["policy"])
+        assert (row[0], row[1]) == (item["task"], item["condition"])  # arms: the secret's
         assert json_value(row[5]) == ["no_grasp"] and row[6] == f"note <b>{i}</b>" and row[7] == "ann"
         if item["task"] == "ring":
             assert row[4] == i % 6 and row[3] is None
