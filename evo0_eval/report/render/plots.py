@@ -64,38 +64,58 @@ def success_plot(report: Report, info: TableInfo) -> Any | None:
 
 
 def degradation_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
-    """One figure per condition whose levels have magnitudes; the base condition at x = 0."""
-    idx = report.index()
-    base = {c.task: c for c in info.columns if c.condition == info.base_condition}
+    """One figure per condition whose levels have magnitudes and per task in it, the base
+    condition at x = 0: a curve never mixes tasks, and a ring task's curve is its mean score
+    (a rate and a 0-5 mean on one axis would read as one quantity)."""
     out = []
-    families = dict.fromkeys(c.condition for c in info.columns
-                             if c.magnitude is not None and not c.ordinal)
+    families = dict.fromkeys(c.condition for c in info.columns if c.magnitude is not None)
     for family in families:
-        cols = sorted((c for c in info.columns if c.condition == family and c.magnitude is not None),
-                      key=lambda c: c.magnitude)
-        fig = _figure(5.5, 3.6)
-        ax = fig.add_subplot()
-        for policy in info.policies:
-            pts = [(0.0, base[cols[0].task])] if cols[0].task in base else []
-            pts += [(float(c.magnitude), c) for c in cols]
-            rows = [(x, idx.get((info.name, col.key, policy, col.primary_metric))) for x, col in pts]
-            rows = sorted((x, r) for x, r in rows if r is not None and r.value is not None)
-            if not rows:
-                continue
-            xs = [x for x, _ in rows]
-            line = ax.plot(xs, [100 * r.value for _, r in rows], marker="o",
-                           label=info.labels.get(policy, policy))[0]
-            ax.fill_between(xs, [100 * (r.ci_low or 0) for _, r in rows],
-                            [100 * (r.ci_high or 0) for _, r in rows],
-                            color=line.get_color(), alpha=0.15)
-        unit = cols[0].unit or ""
-        ax.set_xlabel(f"{cols[0].condition_title or family} magnitude ({unit}); 0 = base")
+        tasks = dict.fromkeys(c.task for c in info.columns
+                              if c.condition == family and c.magnitude is not None)
+        for task in tasks:
+            cols = sorted((c for c in info.columns if c.condition == family
+                           and c.task == task and c.magnitude is not None),
+                          key=lambda c: float(c.magnitude or 0.0))
+            name = f"degradation-{family}" if len(tasks) == 1 else \
+                f"degradation-{family}-{slug(task)}"
+            out.append((name, _degradation_figure(report, info, cols)))
+    return out
+
+
+def _degradation_figure(report: Report, info: TableInfo, cols: list[Column]) -> Any:
+    """One task's curve per policy over one family's magnitudes, with its interval band."""
+    idx = report.index()
+    first = cols[0]
+    base = next((c for c in info.columns if c.condition == info.base_condition
+                 and c.task == first.task), None)
+    scale = 1.0 if first.ordinal else 100.0
+    fig = _figure(5.5, 3.6)
+    ax = fig.add_subplot()
+    for policy in info.policies:
+        pts = [(0.0, base)] if base is not None else []
+        pts += [(float(c.magnitude or 0.0), c) for c in cols]
+        rows = [(x, idx.get((info.name, col.key, policy, col.primary_metric))) for x, col in pts]
+        shown = sorted(((x, r) for x, r in rows if r is not None and r.value is not None),
+                       key=lambda xr: xr[0])
+        if not shown:
+            continue
+        xs = [x for x, _ in shown]
+        line = ax.plot(xs, [scale * (r.value or 0.0) for _, r in shown], marker="o",
+                       label=info.labels.get(policy, policy))[0]
+        ax.fill_between(xs, [scale * (r.ci_low or 0) for _, r in shown],
+                        [scale * (r.ci_high or 0) for _, r in shown],
+                        color=line.get_color(), alpha=0.15)
+    family = first.condition or ""
+    ax.set_xlabel(f"{first.condition_title or family} magnitude ({first.unit or ''}); 0 = base")
+    if first.ordinal:
+        ax.set_ylabel(f"mean score (0-{first.max_score})")
+        ax.set_ylim(0, (first.max_score or 5) * 1.05)
+    else:
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(0, 105)
-        ax.set_title(f"{info.name}: degradation, {family}")
-        ax.legend(fontsize="small")
-        out.append((f"degradation-{family}", fig))
-    return out
+    ax.set_title(f"{info.name}: degradation, {family}, {first.task_title or first.task}")
+    ax.legend(fontsize="small")
+    return fig
 
 
 def sweep_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:

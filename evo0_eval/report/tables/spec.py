@@ -45,9 +45,11 @@ def table_info(protocol: Protocol, name: str, campaign_id: int | None,
     base, policies = choose_baseline(protocol, baseline)
     cols = [column(c) for c in protocol.cells()]
     base_id = base_condition(protocol)
-    if base_id is not None:  # base first, then declaration order
-        cols = [c for c in cols if c.condition == base_id] + [
-            c for c in cols if c.condition != base_id]
+    # Grouped by task (declaration order), then the base condition first, then conditions and
+    # levels in declaration order: two tasks under one condition are two blocks, not interleaved
+    # rows. The sort is stable, so within a task the protocol's order is kept.
+    task_order = {t.id: i for i, t in enumerate(protocol.tasks)}
+    cols.sort(key=lambda c: (task_order[c.task], c.condition != base_id))
     kind = "conditions" if protocol.conditions else "tasks"
     title = protocol.description.strip() or protocol.name
     return TableInfo(
