@@ -158,7 +158,7 @@ def encode_observation(obs: Observation, opts: RemoteOptions, where: str) -> dic
     return request
 
 
-def _reason(exc: BaseException) -> str:
+def failure_reason(exc: BaseException) -> str:
     """One short line for a connection failure."""
     import socket
 
@@ -172,13 +172,13 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
-def _too_big(exc: BaseException) -> bool:
+def frame_too_big(exc: BaseException) -> bool:
     """Did we close the connection because a frame exceeded `max_frame_mb` (close code 1009)?"""
     sent = getattr(exc, "sent", None)
     return getattr(sent, "code", None) == 1009
 
 
-def _error_line(text: str, limit: int = 200) -> str:
+def error_line(text: str, limit: int = 200) -> str:
     """A server's error text (often a traceback) cut to its most telling line."""
     lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
     line = lines[-1] if lines else "(empty error)"
@@ -260,7 +260,7 @@ class RemotePolicy(Policy):
             raise
         if isinstance(first, str):
             ws.close()
-            raise PolicyError(f"{self.endpoint} sent an error instead of its metadata: {_error_line(first)}")
+            raise PolicyError(f"{self.endpoint} sent an error instead of its metadata: {error_line(first)}")
         metadata = self._decode(first, "metadata")
         if not isinstance(metadata, dict):
             ws.close()
@@ -288,9 +288,9 @@ class RemotePolicy(Policy):
                     raise self._auth_error(status) from None
                 last = f"handshake refused with HTTP {status}"
             except (OSError, TimeoutError, InvalidHandshake, ConnectionClosed) as exc:
-                if _too_big(exc):
+                if frame_too_big(exc):
                     raise self._oversize("its metadata") from None
-                last = _reason(exc)
+                last = failure_reason(exc)
         tries = f"{opts.retries} tr{'y' if opts.retries == 1 else 'ies'}"
         raise PolicyError(f"cannot reach {self.endpoint}: {last} ({tries})")
 
@@ -339,14 +339,14 @@ class RemotePolicy(Policy):
             raise PolicyError(f"{self.endpoint} did not answer within {self.options.timeout_s:g} s") from None
         except (ConnectionClosed, OSError) as exc:
             self._drop()
-            if _too_big(exc):
+            if frame_too_big(exc):
                 raise self._oversize("a reply") from None
-            raise PolicyError(f"{self.endpoint} dropped the connection mid-session ({_reason(exc)})") from None
+            raise PolicyError(f"{self.endpoint} dropped the connection mid-session ({failure_reason(exc)})") from None
         finally:
             self._recv_left_s -= time.perf_counter() - start
         if isinstance(reply, str):
             self._drop()
-            raise PolicyError(f"{self.endpoint} reported an error: {_error_line(reply)}")
+            raise PolicyError(f"{self.endpoint} reported an error: {error_line(reply)}")
         message = self._decode(reply, "a reply")
         elapsed = (time.perf_counter() - start) * 1000.0
         self.latencies_ms.append(elapsed)

@@ -20,7 +20,7 @@ import numpy as np
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.policies.base import PolicyError
-from evo0_eval.policies.remote import RemotePolicy, _reason, _too_big
+from evo0_eval.policies.remote import RemotePolicy, failure_reason, frame_too_big
 
 SERVER = "the policy server"
 # The only fault reasons a blinded reader sees (the same words whichever policy failed).
@@ -64,9 +64,9 @@ class Upstream(RemotePolicy):
             raise RouteFault(NO_ANSWER, detail=f"no reply within timeout_s={wait_s:g} s") from None
         except (ConnectionClosed, OSError) as exc:
             self._drop()
-            if _too_big(exc):
+            if frame_too_big(exc):
                 raise RouteFault(BAD_REPLY, detail=str(self._oversize("a reply"))) from None
-            raise RouteFault(DROPPED, detail=_reason(exc)) from None
+            raise RouteFault(DROPPED, detail=failure_reason(exc)) from None
         if isinstance(reply, str):
             self._drop()
             raise RouteFault(REPORTED, detail=reply.strip()[-DETAIL_MAX:])
