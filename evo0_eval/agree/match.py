@@ -142,9 +142,22 @@ def _rates(task: str | None, cells: list[CellDiff]) -> TaskAgreement:
                          rank_agreement(sim_rates, real_rates))
 
 
-def campaign_counts(cells: Mapping[CellPolicy, object]) -> dict[CellPolicy, tuple[int, int]]:
-    """A campaign's `CellCounts` (from `Aggregates.of_campaign`) as (successes, scored trials)."""
-    return {key: (c.successes, c.n) for key, c in cells.items()}  # type: ignore[attr-defined]
+def campaign_counts(cells: Mapping[CellPolicy, object], side: str
+                    ) -> tuple[dict[CellPolicy, tuple[int, int]], list[str]]:
+    """A campaign's `CellCounts` (from `Aggregates.of_campaign`) as (successes, scored
+    trials), and notes on what was left out. A ring-scored cell stores no success (NULL, not
+    a failure): counting it as 0 successes would rank every policy 0 % and agree perfectly,
+    so it is left out with a note, as a reference's published ring mean is."""
+    out: dict[CellPolicy, tuple[int, int]] = {}
+    skipped: set[str] = set()
+    for key, c in cells.items():
+        if c.ring_hist:  # type: ignore[attr-defined]
+            skipped.add(key[0])
+            continue
+        out[key] = (c.successes, c.n)  # type: ignore[attr-defined]
+    notes = [f"{side}: {task} is ring-scored (a score, not a success count): left out"
+             for task in sorted(skipped)]
+    return out, notes
 
 
 def reference_counts(rows: list) -> tuple[dict[CellPolicy, tuple[int, int]], list[str]]:

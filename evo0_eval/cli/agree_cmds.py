@@ -36,7 +36,6 @@ def agree(
     sim_id = _campaign_id("--sim", sim)
     real_id = None if _is_reference(real) else _campaign_id("--real", real)
     sides = _read_campaigns(db, [sim_id] + ([real_id] if real_id is not None else []))
-    notes: list[str] = []
     if real_id is None:
         from evo0_eval.report.tables.reference import load_reference, reference_rows
 
@@ -44,11 +43,11 @@ def agree(
         real_counts, notes = reference_counts(reference_rows(ref))
         real_label = f"reference {ref.name}"
     else:
-        real_counts, real_label = sides[real_id]
-    sim_counts, sim_label = sides[sim_id]
-    result = compute(campaign_counts(sim_counts), campaign_counts(real_counts)
-                     if real_id is not None else real_counts,
-                     sim_label=sim_label, real_label=real_label)
+        real_counts, notes = campaign_counts(sides[real_id][0], "real")
+        real_label = sides[real_id][1]
+    sim_counts, sim_notes = campaign_counts(sides[sim_id][0], "sim")
+    result = compute(sim_counts, real_counts, sim_label=sides[sim_id][1], real_label=real_label)
+    notes = sim_notes + notes
     result.notes = notes + result.notes
     if format is AgreeFormat.json:
         from evo0_eval.report.render.escape import json_text
