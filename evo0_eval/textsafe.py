@@ -2,8 +2,10 @@
 
 Protocol text (titles, versions, initial-condition labels) comes from files someone else may
 have written. Shown raw, an ESC or OSC sequence can retitle the terminal, plant a hyperlink or
-hide text, and a 30 MB value echoed in an error buries the message. Every renderer calls these
-two pure functions; nothing here imports more than the standard library.
+hide text, and a 30 MB value echoed in an error buries the message. Every line printed to a
+terminal passes protocol and database text through these pure functions (Rich output also
+through `cli.options.safe_cell`, which never parses markup); nothing here imports more than
+the standard library.
 """
 
 from __future__ import annotations
@@ -24,6 +26,13 @@ def visible(text: object) -> str:
     """`text` with every control character shown as a backslash escape (`\\x1b`), so an escape
     sequence is displayed instead of executed; newlines and tabs are kept."""
     return _UNSAFE.sub(_visible, str(text))
+
+
+def one_line(text: object) -> str:
+    """`visible`, with newlines and tabs escaped too (`\\n`, `\\t`): for protocol or database
+    text inside a line of our own (`Campaign 3 created: NAME vVERSION ...`), where a newline
+    in the text could forge a line that seems to come from evo0-eval."""
+    return visible(text).replace("\n", "\\n").replace("\t", "\\t")
 
 
 def excerpt(value: object, limit: int = 40) -> str:

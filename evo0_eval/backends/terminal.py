@@ -18,15 +18,17 @@ T = TypeVar("T")
 
 MAX_ANSWER = 10_000  # characters in one typed line (notes included)
 ERROR_CHARS = 240  # an error line echoing an answer is cut to this
-_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
 # What undecodable bytes become: U+FFFD (errors="replace") or lone surrogates
 # (surrogateescape, Python's choice for stdin under a C/POSIX locale), which no DB can store.
 _UNDECODED = re.compile("[\ufffd\ud800-\udfff]")
 
 
 def printable(text: str) -> str:
-    """Control characters other than newline and tab, shown as \\xNN instead of obeyed."""
-    return _CONTROL.sub(lambda c: f"\\x{ord(c.group()):02x}", text)
+    """Control characters other than newline and tab, shown as \\xNN instead of obeyed (and
+    the bidi overrides as \\uNNNN): `textsafe.visible`, the one sanitizer of terminal text."""
+    from evo0_eval.textsafe import visible
+
+    return visible(text)
 
 
 def clip(text: str, limit: int = 80) -> str:

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import CampaignOption, DbOption, console, safe_cell
+from evo0_eval.textsafe import one_line
 
 
 class Format(str, Enum):
@@ -61,7 +62,7 @@ def _print_status(data: dict) -> None:
         out.print(_station_table(data["stations"]))
     for key, title in (("trials", "trials (trial = the id `amend` takes)"), ("next", "next trials")):
         if key in data:
-            out.print(_trial_table(data[key], title) if data[key] else f"{title}: none")
+            out.print(_trial_table(data[key], title) if data[key] else safe_cell(f"{title}: none"))
 
 
 def _station_table(rows: list[dict]):
@@ -143,9 +144,9 @@ def amend(
         new = _amended(before, cell, list(protocol.failure_tags), score, tags, notes)
         row = repo.amend(s, t, new, reason.strip(), operator)
         after = stored_outcome(row)
-        typer.echo(f"Trial {t.id}: {describe_outcome(cell, before)} -> "
-                   f"{describe_outcome(cell, after)}")
-        typer.echo(f"outcome version {row.version} recorded ({reason.strip()}).")
+        typer.echo(f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
+                   f"{one_line(describe_outcome(cell, after))}")
+        typer.echo(f"outcome version {row.version} recorded ({one_line(reason.strip())}).")
 
 
 def _amended(before, cell, allowed: list[str], score, tags, notes):
@@ -192,10 +193,11 @@ def unblind(
         who = operator or _login()
         event = blinding_rows.record_unblind(s, camp, who, reason.strip())
         pending = event.payload["pending"]
-        typer.echo(f"Campaign {camp.id} unblinded by {who} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
-                   f"with {pending} trials pending" + (f" ({reason.strip()})." if reason.strip() else "."))
+        typer.echo(f"Campaign {camp.id} unblinded by {one_line(who)} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
+                   f"with {pending} trials pending"
+                   + (f" ({one_line(reason.strip())})." if reason.strip() else "."))
         if camp.code_secret:
-            typer.echo(f"Its secret (codes and policy order): {camp.code_secret}; "
+            typer.echo(f"Its secret (codes and policy order): {one_line(camp.code_secret)}; "
                        f"`evo0-eval plan --campaign {camp.id} --reveal` shows the order and "
                        f"checks that the secret rebuilds it.")
 

@@ -57,7 +57,10 @@ def main() -> None:
     try:
         app()
     except UserError as exc:
-        sys.stderr.write(f"evo0-eval: error: {exc}\n")
+        from evo0_eval.textsafe import visible
+
+        # Messages quote protocol and database text: never raw control sequences.
+        sys.stderr.write(f"evo0-eval: error: {visible(exc)}\n")
         sys.exit(1)
     except KeyboardInterrupt:
         sys.stderr.write("evo0-eval: interrupted; nothing partial was saved\n")

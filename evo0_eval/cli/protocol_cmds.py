@@ -50,7 +50,7 @@ def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOp
         loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
     except ProtocolErrors as exc:
         for line in exc.lines:
-            sys.stderr.write(line + "\n")
+            sys.stderr.write(visible(line) + "\n")
         raise typer.Exit(1) from None
     p = loaded.protocol
     per_policy = sum(c.task.trials for c in p.cells())
@@ -167,7 +167,7 @@ def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str
     has_trial = bool(trials) and "trial" in trials[0]
     table = Table("#", *(["trial"] if has_trial else []), "task", "condition", "level",
                   "initial", "code", *(["policy"] if reveal else []), title=safe_cell(title),
-                  caption=note)
+                  caption=safe_cell(note) if note else None)
     for t in trials:
         row = [t["seq"], *([t["trial"]] if has_trial else []), t["task"], t["condition"],
                t["level"], t["initial"], t["code"], *([t["policy"]] if reveal else [])]

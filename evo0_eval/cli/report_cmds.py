@@ -209,6 +209,7 @@ def import_(
     """Load trials recorded elsewhere into a NEW campaign; all rows are checked first and any
     bad row (FILE:LINE: message) means nothing is imported."""
     from evo0_eval.cli.protocol_cmds import load_checked
+    from evo0_eval.textsafe import one_line
     from evo0_eval.transfer.loading import import_file
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
@@ -216,8 +217,8 @@ def import_(
         done = import_file(db, loaded, file)
         camp = done.campaign
         typer.echo(f"imported {done.trials} trials into campaign {camp.id} "
-                   f"({camp.protocol_name} v{camp.protocol_version}); {file}: "
-                   f"{done.source.summary()}")
+                   f"({one_line(camp.protocol_name)} v{one_line(camp.protocol_version)}); "
+                   f"{one_line(file)}: {done.source.summary()}")
 
 
 @contextmanager

@@ -81,8 +81,10 @@ def run(
     camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
                          operator=runner.operator)
     if camp.created:
-        typer.echo(f"Campaign {camp.id} created: {loaded.protocol.name} "
-                   f"v{camp.row.protocol_version}, seed {camp.seed}, {camp.pending} trials.")
+        from evo0_eval.textsafe import one_line
+
+        typer.echo(f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
+                   f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, {camp.pending} trials.")
     else:
         typer.echo(f"Resuming campaign {camp.id} ({camp.pending} pending).")
     result = run_campaign(store, camp, runner, station=station, tasks=only)

@@ -49,8 +49,11 @@ def serve(
         loaded = load_checked(Path(protocol), allow_include_outside=allow_include_outside)
         camp = open_campaign(store, loaded, backend_name="operator", operator=who)
         if camp.created:
-            typer.echo(f"Campaign {camp.id} created: {loaded.protocol.name} "
-                       f"v{camp.row.protocol_version}, seed {camp.seed}, {camp.pending} trials.")
+            from evo0_eval.textsafe import one_line
+
+            typer.echo(f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
+                       f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, "
+                       f"{camp.pending} trials.")
         campaign_id, spec = camp.id, camp.protocol
     else:
         from evo0_eval.store import repo

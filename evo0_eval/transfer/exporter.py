@@ -2,6 +2,12 @@
 
 The columns are exactly what `import` reads back, so export -> import reproduces a campaign.
 CSV cells that could run as spreadsheet formulas get a leading apostrophe (undone by import).
+
+Control characters never reach a terminal raw: JSON Lines always write DEL, the C1 controls
+and U+2028/9 as `\\u00NN` escapes (json.dumps already escapes C0; the parsed data is
+unchanged), and CSV written to a terminal shows each control character other than tab and
+newline as `\\xNN` (`textsafe.visible`). CSV written to a file or a pipe is the stored text,
+byte for byte, so export -> import round-trips it.
 """
 
 from __future__ import annotations
@@ -12,10 +18,18 @@ from collections.abc import Iterator
 from datetime import datetime
 from typing import IO, Any
 
-from evo0_eval.report.render.escape import csv_cell
+from evo0_eval.report.render.escape import csv_cell, json_text
 from evo0_eval.store.export_rows import COLUMNS, trial_rows
 
-__all__ = ["COLUMNS", "csv_values", "trial_rows", "write_csv", "write_jsonl"]
+__all__ = ["COLUMNS", "csv_values", "is_terminal", "trial_rows", "write_csv", "write_jsonl"]
+
+
+def is_terminal(out: IO[str]) -> bool:
+    isatty = getattr(out, "isatty", None)
+    try:
+        return bool(isatty and isatty())
+    except (OSError, ValueError):
+        return False
 
 
 def _iso(t: datetime | None) -> str | None:
@@ -29,7 +43,7 @@ def write_jsonl(rows: Iterator[dict], out: IO[str]) -> int:
             d[key] = _iso(d[key])
         if d["success"] is not None:
             d["success"] = bool(d["success"])
-        out.write(json.dumps(d, ensure_ascii=False) + "\n")
+        out.write(json_text(json.dumps(d, ensure_ascii=False)) + "\n")
         count += 1
     return count
 
@@ -52,10 +66,14 @@ def csv_values(d: dict) -> list[Any]:
 
 
 def write_csv(rows: Iterator[dict], out: IO[str]) -> int:
+    shown = is_terminal(out)
+    if shown:
+        from evo0_eval.textsafe import visible
     w = csv.writer(out)
     w.writerow(COLUMNS)
     count = 0
     for d in rows:
-        w.writerow(csv_values(d))
+        values = csv_values(d)
+        w.writerow([visible(v) for v in values] if shown else values)
         count += 1
     return count

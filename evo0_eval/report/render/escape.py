@@ -27,14 +27,14 @@ _CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f]")
 terminals read as CSI/OSC introducers like ESC [ and ESC ])."""
 
 
-_JSON_RAW = re.compile("[\x7f-\x9f\u2028\u2029]")
+_JSON_RAW = re.compile("[\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
 
 
 def json_text(dumped: str) -> str:
     """A `json.dumps(..., ensure_ascii=False)` document with DEL, the C1 controls and the
     line/paragraph separators written as `\\u00NN` escapes: the parsed data is unchanged
     (json.dumps already escapes C0), but `cat report.json` cannot feed a terminal a raw
-    8-bit CSI, and JavaScript readers of the file see no literal U+2028."""
+    8-bit CSI or a bidi override, and JavaScript readers of the file see no literal U+2028."""
     return _JSON_RAW.sub(lambda m: f"\\u{ord(m.group()):04x}", dumped)
 
 
