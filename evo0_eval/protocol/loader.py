@@ -12,6 +12,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from pydantic import ValidationError
@@ -44,7 +45,7 @@ class LoadedProtocol:
         return f"{self.path}:1:1"
 
 
-def load_protocol(path: str | os.PathLike, *, allow_include_outside: bool = False) -> LoadedProtocol:
+def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool = False) -> LoadedProtocol:
     """Load and validate; raise ProtocolErrors listing every problem found.
 
     Includes must stay inside the protocol's tree (see `include_root`) unless
@@ -111,7 +112,7 @@ def canonical_json(protocol: Protocol) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
-def _drop_unset(data: dict, keys: tuple[str, ...]) -> None:
+def _drop_unset(data: dict[str, Any], keys: tuple[str, ...]) -> None:
     for key in keys:
         if data.get(key, 0) is None:
             del data[key]
@@ -150,6 +151,7 @@ def _resolve(file: Path, stack: tuple[Path, ...], ctx: _Context) -> Located:
         if error:
             located.errors.append(f"{inc_where}: {error}")
             continue
+        assert target is not None  # _include_target gives a target or an error
         included = _resolve(target, stack + (file.resolve(),), ctx)
         if ctx.files > MAX_FILES:
             located.errors.extend(included.errors)
@@ -203,7 +205,11 @@ def _merge_located(base: Located, top: Located) -> Located:
                    text=top.text)
 
 
-def _merge(low: Any, high: Any, path: Path_, where, high_where, key_where, high_key_where) -> Any:
+_Where = dict[Path_, str]  # a Located's `where` or `key_where`
+
+
+def _merge(low: Any, high: Any, path: Path_, where: _Where, high_where: _Where,
+           key_where: _Where, high_key_where: _Where) -> Any:
     def take(p: Path_, src_p: Path_) -> None:
         for table, src in ((where, high_where), (key_where, high_key_where)):
             for k, v in src.items():
@@ -229,7 +235,10 @@ def _merge(low: Any, high: Any, path: Path_, where, high_where, key_where, high_
     return high
 
 
-def _merge_id_lists(low, high, path, where, high_where, key_where, high_key_where, take):
+def _merge_id_lists(low: list[Any], high: list[Any], path: Path_, where: _Where,
+                    high_where: _Where, key_where: _Where, high_key_where: _Where,
+                    take: Callable[[Path_, Path_], None]) -> list[Any]:
+
     index = {item["id"]: i for i, item in enumerate(low)}
     out = list(low)
     for j, item in enumerate(high):

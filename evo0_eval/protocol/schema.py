@@ -7,7 +7,7 @@ The model is the single source of truth for the YAML format and its JSON Schema.
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Annotated, Any, Literal, NamedTuple, Union
+from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, NamedTuple, Union
 
 from pydantic import (
     BaseModel, ConfigDict, Field, PrivateAttr, SerializerFunctionWrapHandler, field_validator,
@@ -23,7 +23,7 @@ __all__ = ["ID_PATTERN", "SCHEMA_VERSION", "BinaryScore", "Cell", "CellKey", "Co
            "Executor", "Ident", "Level", "Policies", "Protocol", "RingsScore", "Score",
            "ScoreSpec", "StagesScore", "Task"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION: Final = 1
 
 
 class CellKey(NamedTuple):
@@ -45,7 +45,10 @@ class Model(BaseModel):
 
 
 # The union is built from the registry: a new kind in evo0_eval/scores/ joins it unedited.
-Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]
+if TYPE_CHECKING:  # a union built at run time is no static type; every kind is a ScoreSpec
+    Score = ScoreSpec
+else:
+    Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]
 
 
 class Stopping(Model):
@@ -319,7 +322,8 @@ class Protocol(Model):
                            f"{self.name!r}") from None
 
     @cached_property
-    def _cell_index(self) -> dict["CellKey", "Cell"]:
+    def _cell_index(self) -> dict[tuple[str, str | None, str | None], "Cell"]:
+
         # Built once per instance (the model is frozen, so it cannot go stale); pydantic keeps
         # a cached_property out of the fields, the JSON and equality.
         return {c.key: c for c in self._build_cells()}

@@ -5,11 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 
 from evo0_eval import scores
 from evo0_eval.protocol import schema
 from evo0_eval.suggest import did_you_mean
-from evo0_eval.protocol.sweeps import sweep_errors
+from evo0_eval.protocol.sweeps import Sweep, sweep_errors
 from evo0_eval.protocol.templates import template_problem
 from evo0_eval.protocol.yamlnodes import Located, Path_
 from evo0_eval.textsafe import excerpt
@@ -17,9 +18,9 @@ from evo0_eval.textsafe import excerpt
 SETUP_FIELDS = ("initial",)
 
 _SCORE_MODELS = {name: scores.kind_class(name) for name in scores.kinds()}
-_LIST_ITEM_MODELS = {"tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level,
-                     "sweeps": schema.Sweep}
-_DICT_MODELS = {"policies": schema.Policies, "analysis": schema.Analysis}
+_LIST_ITEM_MODELS: dict[str, type[BaseModel]] = {
+    "tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level, "sweeps": Sweep}
+_DICT_MODELS: dict[str, type[BaseModel]] = {"policies": schema.Policies, "analysis": schema.Analysis}
 
 
 def format_validation_error(exc: ValidationError, located: Located) -> list[str]:
@@ -36,7 +37,7 @@ def format_validation_error(exc: ValidationError, located: Located) -> list[str]
     return lines
 
 
-def _message(err: dict) -> str:
+def _message(err: ErrorDetails) -> str:
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
@@ -52,7 +53,7 @@ def _message(err: dict) -> str:
     return msg
 
 
-def _data_path(loc: tuple, data: Any) -> Path_:
+def _data_path(loc: tuple[str | int, ...], data: Any) -> Path_:
     """pydantic adds union tags (e.g. 'rings') to locations; keep only real data keys."""
     path: list[str | int] = []
     node = data
@@ -97,7 +98,8 @@ def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
     model: type[BaseModel] | None = schema.Protocol
     node = data
     for i, part in enumerate(path):
-        node = node[part] if isinstance(node, (dict, list)) else None
+        # `path` is a path into `data`: its str parts index mappings, its int parts lists
+        node = node[part] if isinstance(node, (dict, list)) else None  # type: ignore[index]
         if isinstance(part, int):
             continue
         if part in _LIST_ITEM_MODELS and i + 1 < len(path):
@@ -105,7 +107,8 @@ def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
         elif part in _DICT_MODELS:
             model = _DICT_MODELS[part]
         elif part == "score":
-            kind = node.get("kind") if isinstance(node, dict) else None
+            kind: Any = node.get("kind") if isinstance(node, dict) else None
+
             model = _SCORE_MODELS.get(kind)
         elif part == "sim" or part == "labels":
             model = None

@@ -16,7 +16,7 @@ import os
 import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 
@@ -54,7 +54,8 @@ class _Refused(Exception):
 
 
 def _mark(file: str, node: yaml.Node | yaml.Event) -> str:
-    return f"{file}:{node.start_mark.line + 1}:{node.start_mark.column + 1}"
+    mark = cast(yaml.Mark, node.start_mark)  # composed nodes and events always carry one
+    return f"{file}:{mark.line + 1}:{mark.column + 1}"
 
 
 def parse_yaml(text: str, file: str) -> Located:
@@ -78,8 +79,9 @@ def parse_yaml(text: str, file: str) -> Located:
         # libyaml counts UTF-8 bytes, the Python reader characters
         seq = text.encode("utf-8", "surrogatepass") if _LOADER is not yaml.SafeLoader else text
         nl = b"\n" if isinstance(seq, bytes) else "\n"
-        line = seq.count(nl, 0, exc.position) + 1
-        col = exc.position - (seq.rfind(nl, 0, exc.position) + 1) + 1
+        # nl is bytes exactly when seq is: the pair is never mixed
+        line = seq.count(nl, 0, exc.position) + 1  # type: ignore[arg-type]
+        col = exc.position - (seq.rfind(nl, 0, exc.position) + 1) + 1  # type: ignore[arg-type]
         char = chr(exc.character) if isinstance(exc.character, int) else exc.character
         out.errors.append(f"{file}:{line}:{col}: character {char!r} is not allowed in YAML "
                           "(write it as an escape in a double-quoted string)")
@@ -143,7 +145,7 @@ class _Builder:
         finally:
             self.active.discard(id(node))
 
-    def mapping(self, node: yaml.MappingNode, path: Path_) -> dict:
+    def mapping(self, node: yaml.MappingNode, path: Path_) -> dict[Any, Any]:
         result: dict[Any, Any] = {}
         for key_node, value_node in node.value:
             if key_node.tag == _MERGE:
@@ -217,6 +219,8 @@ def read_yaml_file(path: Path, shown: str) -> Located:
     text, error = read_text_capped(path, shown)
     if error:
         return Located(data=None, errors=[error])
+    assert text is not None  # read_text_capped gives text or an error, never neither
     located = parse_yaml(text, shown)
+
     located.where.setdefault((), f"{shown}:1:1")
     return located

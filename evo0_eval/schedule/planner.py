@@ -29,6 +29,7 @@ import hmac
 import random
 import secrets
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from evo0_eval.protocol.schema import Cell, Protocol
 
@@ -66,7 +67,7 @@ class PlannedTrial:
     code: str
     pair: int
 
-    def as_dict(self, reveal: bool) -> dict:
+    def as_dict(self, reveal: bool) -> dict[str, Any]:
         d = asdict(self)
         if not reveal:
             del d["policy"]
@@ -91,7 +92,8 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
     if order not in (ORDER_SEED, ORDER_SECRET) or (order == ORDER_SECRET and not secret):
         raise ValueError(f"arm order {order!r} without a secret")
     rng = random.Random(seed)
-    arms = arm_rng(secret, seed) if order == ORDER_SECRET else None
+    arms = arm_rng(secret, seed) if order == ORDER_SECRET and secret else None  # (checked above)
+
     stream = CodeDrawer(rng)  # keeps the seeded stream as it always was (see module doc)
     codes = SecretCodes(secret or preview_secret(seed))
     old_codes = seed_codes and not secret
@@ -101,14 +103,16 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
     trials: list[PlannedTrial] = []
     pair_no = 0
     for ci in cell_order:
-        for block in _cell_blocks(cells[ci], protocol.policies.all, rng, arms):
+        cell = cells[ci]
+        for block in _cell_blocks(cell, protocol.policies.all, rng, arms):
             for initial_index, policy in block:
                 drawn = stream.draw()
                 trials.append(PlannedTrial(
-                    seq=len(trials), task=cells[ci].task.id,
-                    condition=cells[ci].condition.id if cells[ci].condition else None,
-                    level=cells[ci].level.id if cells[ci].level else None,
-                    initial=cells[ci].task.initial_labels()[initial_index],
+                    seq=len(trials), task=cell.task.id,
+                    condition=cell.condition.id if cell.condition else None,
+                    level=cell.level.id if cell.level else None,
+                    initial=cell.task.initial_labels()[initial_index],
+
                     initial_index=initial_index, policy=policy,
                     code=drawn if old_codes else codes.code(len(trials)), pair=pair_no,
                 ))

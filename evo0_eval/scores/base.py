@@ -42,7 +42,7 @@ class Outcome:
     stages: tuple[bool, ...] | None = None
     tags: tuple[str, ...] = ()
     notes: str = ""
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def parse_yes_no(text: str) -> bool:
@@ -114,7 +114,7 @@ class ScoreSpec(BaseModel):
     def full_marks(self, outcome: Outcome) -> bool:
         return bool(outcome.success)
 
-    def from_checks(self, checks: dict, **kw: Any) -> Outcome:
+    def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
         """A scene's check results (success, ring, stage names) as this kind's outcome."""
         raise NotImplementedError
 
@@ -136,7 +136,8 @@ class ScoreSpec(BaseModel):
 
     def web_spec(self) -> dict[str, Any]:
         """How to score, for a script or the page: `kind` plus what its inputs need."""
-        return {"kind": self.kind}  # type: ignore[attr-defined]  (every kind has the field)
+        return {"kind": self.kind}  # type: ignore[attr-defined]  # every kind has the field
+
 
     def api_value(self, outcome: Outcome) -> Any:
         """The API's JSON form of a score (the default: overall success as a bool)."""

@@ -76,7 +76,8 @@ class RingsScore(ScoreSpec):
     def full_marks(self, outcome: Outcome) -> bool:
         return outcome.score == self.max
 
-    def from_checks(self, checks: dict, **kw: Any) -> Outcome:
+    def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
+
         return Outcome(score=int(checks["ring"]), **kw)
 
     def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:

@@ -79,7 +79,8 @@ class StagesScore(ScoreSpec):
             return "success" if outcome.success else "failure"
         return ", ".join(f"{s}={'y' if p else 'n'}" for s, p in zip(self.stages, outcome.stages))
 
-    def from_checks(self, checks: dict, **kw: Any) -> Outcome:
+    def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
+
         passed, ok = [], True
         for stage in self.stages:  # a stage cannot pass after an earlier one failed
             ok = ok and bool(checks[stage])
