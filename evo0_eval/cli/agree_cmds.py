@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import DbOption
+from evo0_eval.errors import UserError
 
 
 class AgreeFormat(str, Enum):
@@ -62,8 +63,6 @@ def _is_reference(text: str) -> bool:
 
 
 def _campaign_id(flag: str, text: str) -> int:
-    from evo0_eval.errors import UserError
-
     if not text.strip().isdigit():
         raise UserError(f"expected a campaign id, got {text!r}", flag)
     return int(text)

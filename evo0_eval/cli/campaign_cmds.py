@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import CampaignOption, DbOption, console, safe_cell
+from evo0_eval.errors import UserError
 from evo0_eval.textsafe import one_line
 
 
@@ -123,7 +124,6 @@ def amend(
     """Record a corrected outcome (score, tags and/or notes) for a scored trial; the old
     version stays in the audit. Prints the outcome before and after."""
     from evo0_eval.backends.operator import describe_outcome, stored_outcome
-    from evo0_eval.errors import UserError
     from evo0_eval.protocol.schema import CellKey
     from evo0_eval.store import repo
     from evo0_eval.store.db import open_store
@@ -213,7 +213,6 @@ def _login() -> str:
 
 def _parsed(parse, option: str):
     """Run a scoring parser; its ScoreError becomes a one-line error naming the option."""
-    from evo0_eval.errors import UserError
     from evo0_eval.scoring import ScoreError
 
     try:

@@ -6,6 +6,8 @@ import sys
 
 import typer
 
+from evo0_eval.errors import UserError
+
 app = typer.Typer(
     name="evo0-eval",
     help="Rigorous, repeatable evaluation of robot policies: declarative protocols, a blinded "
@@ -52,8 +54,6 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
 
 
 def main() -> None:
-    from evo0_eval.errors import UserError
-
     try:
         app()
     except UserError as exc:

@@ -6,6 +6,8 @@ from typing import Annotated
 
 import typer
 
+from evo0_eval.errors import UserError
+
 DbOption = Annotated[
     str | None,
     typer.Option("--db", help="Database path or SQLAlchemy URL (default: trials.db, or $EVO0_EVAL_DB)."),
@@ -42,8 +44,6 @@ def login_name(default: str = "operator") -> str:
 
 def station_tasks(station: str | None, tasks: str | None, protocol) -> tuple[str, ...]:
     """--tasks as a tuple of the protocol's task ids (one line for an unknown one)."""
-    from evo0_eval.errors import UserError
-
     if tasks is None:
         return ()
     if station is None:

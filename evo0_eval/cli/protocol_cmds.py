@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption, console, safe_cell
+from evo0_eval.errors import ProtocolErrors, UserError
 
 ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]
 
@@ -23,7 +24,6 @@ class PlanFormat(str, Enum):
 def load_checked(path: Path, *, for_sim: bool = False, allow_include_outside: bool = False):
     """Load a protocol and run the sim-block checks when it has sim blocks (always when it is
     about to run in sim), so every problem is reported with its location before any write."""
-    from evo0_eval.errors import ProtocolErrors
     from evo0_eval.protocol import load_protocol
 
     loaded = load_protocol(path, allow_include_outside=allow_include_outside)
@@ -43,7 +43,6 @@ def _has_sim_blocks(p) -> bool:
 
 def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOption = False) -> None:
     """Check a protocol; print every error as FILE:LINE:COL: message (exit 1), or a summary."""
-    from evo0_eval.errors import ProtocolErrors
     from evo0_eval.textsafe import visible
 
     try:
@@ -95,13 +94,9 @@ def plan(
     primary endpoint."""
     if campaign is not None:
         if protocol is not None or seed is not None:
-            from evo0_eval.errors import UserError
-
             raise UserError("give a PROTOCOL (and --seed) or --campaign, not both", location="plan")
         return _campaign_plan(campaign, db, format, reveal)
     if protocol is None:
-        from evo0_eval.errors import UserError
-
         raise UserError("give a protocol file, or --campaign ID for a campaign's schedule",
                         location="plan")
     from evo0_eval.schedule.planner import BLINDED_PREVIEW_NOTE, PREVIEW_NOTE
@@ -122,7 +117,6 @@ def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
     """A campaign's stored trials in order; policies only when reveal is asked for and the
     campaign is revealed (evo0_eval.blinding), else a one-line refusal."""
     from evo0_eval.blinding import hidden_message, is_revealed
-    from evo0_eval.errors import UserError
     from evo0_eval.store import repo
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import trial_list
@@ -179,7 +173,6 @@ def _print_power(protocol, baseline_rate: float, effect: float | None,
                  format: PlanFormat) -> None:
     from evo0_eval import stopping
     from evo0_eval.decide.planning import expected_savings, plan_power
-    from evo0_eval.errors import UserError
 
     try:
         rows = plan_power(protocol, baseline_rate, effect)

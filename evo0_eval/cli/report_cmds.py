@@ -15,6 +15,7 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
+from evo0_eval.errors import UserError
 
 CampaignsOption = Annotated[
     list[int] | None,
@@ -102,8 +103,6 @@ def report(
     from evo0_eval.store.queries import ReportQueries
 
     if not 0 < margin < 1:
-        from evo0_eval.errors import UserError
-
         raise UserError(f"the margin is a rate difference between 0 and 1, not {margin}",
                         location="--margin")
     folder = prepare_out(out, format.value)
@@ -188,7 +187,6 @@ def _open_target(out: Path | None):
     """(file, temp path) next to `out`, renamed into place at the end; checked up front."""
     if out is None:
         return None
-    from evo0_eval.errors import UserError
 
     try:
         fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".",

@@ -12,6 +12,7 @@ import typer
 from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
                                    TasksOption, login_name, station_tasks)
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
+from evo0_eval.errors import UserError
 
 
 class Backend(str, Enum):  # the --backend choice; the library's protocol is campaign.Backend
@@ -56,8 +57,6 @@ def run(
     exec_spec = _executor(executor, executor_artifact)
     only = station_tasks(station, tasks, loaded.protocol)
     if station is not None and backend is Backend.sim:
-        from evo0_eval.errors import UserError
-
         raise UserError("--station is for operator runs (sim runs unattended)",
                         location="--station")
     if backend is Backend.sim:
@@ -73,8 +72,6 @@ def run(
         from evo0_eval.backends.operator import OperatorBackend
 
         if cluster is not None:
-            from evo0_eval.errors import UserError
-
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
         runner = OperatorBackend(operator or login_name(), executor=exec_spec)
     store = open_store(db)
@@ -107,7 +104,6 @@ def _executor(template: str | None, artifact: str | None):
 
     from pydantic import ValidationError
 
-    from evo0_eval.errors import UserError
     from evo0_eval.protocol.schema import Executor
 
     try:
@@ -129,8 +125,6 @@ def _sim_bindings(items: list[str], protocol, opts: dict,
 
 
 def _parse_bindings(items: list[str], protocol) -> dict[str, str]:
-    from evo0_eval.errors import UserError
-
     out: dict[str, str] = {}
     for item in items:
         pid, sep, uri = item.partition("=")

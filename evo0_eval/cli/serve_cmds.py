@@ -8,6 +8,7 @@ import typer
 
 from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
                                    TasksOption, station_tasks)
+from evo0_eval.errors import UserError
 
 
 def serve(
@@ -23,8 +24,6 @@ def serve(
     allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
     """Score a campaign from a phone, tablet or script: web console, dashboard, REST API."""
-    from evo0_eval.errors import UserError
-
     if (protocol is None) == (campaign is None):
         raise UserError("give a PROTOCOL or --campaign ID (one of them)", location="serve")
     try:

@@ -9,13 +9,13 @@ from typing import Annotated
 
 import typer
 
+from evo0_eval.errors import UserError
+
 sim_app = typer.Typer(help="Sim tools: record demonstrations, train small sim-trained policies.",
                       no_args_is_help=True, add_completion=False)
 
 
 def _size(text: str) -> tuple[int, int]:
-    from evo0_eval.errors import UserError
-
     try:
         h, _, w = text.lower().partition("x")
         size = (int(h), int(w or h))
@@ -61,7 +61,6 @@ def train(
     save_at: Annotated[str, typer.Option(help="Also save snapshots at these optimiser steps, e.g. 900,1200,1380 (NAME@STEP.safetensors).")] = "",
 ) -> None:
     """Train a small sim-trained perception policy on CPU (one torch thread)."""
-    from evo0_eval.errors import UserError
     from evo0_eval.policies.learned.model import KINDS
     from evo0_eval.policies.learned.train import TrainConfig, parse_steps
     from evo0_eval.policies.learned.train import train as fit

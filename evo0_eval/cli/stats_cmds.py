@@ -14,6 +14,8 @@ from typing import Annotated, Any
 
 import typer
 
+from evo0_eval.errors import UserError
+
 
 class StatsFormat(str, Enum):
     table = "table"
@@ -27,8 +29,6 @@ PowerOpt = Annotated[str, typer.Option("--power", metavar="P", help="Target powe
 
 
 def _fail(location: str, message: str):
-    from evo0_eval.errors import UserError
-
     raise UserError(message, location)
 
 
