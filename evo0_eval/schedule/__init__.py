@@ -1,0 +1,1 @@
+"""The schedule: `planner` turns a protocol and a seed into the ordered trials (pure)."""

@@ -1,0 +1,1 @@
+"""The store: every SQL statement, the sessions, the migrations (SQLite and PostgreSQL)."""
