@@ -18,6 +18,8 @@ def route(
     db: DbOption = None,
     max_frame_mb: Annotated[float, typer.Option(min=0.001, max=4096, help="Largest request frame accepted from the robot.")] = 16.0,
     flush_every: Annotated[int, typer.Option(min=1, help="Store a trial's latency record every N calls (also on each trial change).")] = 50,
+    api_key_env: Annotated[str, typer.Option(help="Env var with the API key robots must present (openpi: WebsocketClientPolicy(..., api_key=KEY)). Unset: a random key when --listen is not loopback, none on loopback.")] = "EVO0_EVAL_ROUTER_KEY",
+    max_connections: Annotated[int, typer.Option(min=1, max=1024, help="Robot connections (handshakes included) at once; more are answered 503.")] = 8,
     stats: Annotated[bool, typer.Option("--stats", help="Print the recorded calls, latency and faults (totals while blinded, per trial once revealed), then exit.")] = False,
 ) -> None:
     """Route a robot's openpi client to the server of the running trial's policy, blinded."""
@@ -27,11 +29,16 @@ def route(
     if stats:
         _print_stats(store, campaign)
         return
+    from dataclasses import replace
+
+    from evo0_eval.router.gate import LIMITS
     from evo0_eval.router.server import Router
 
     host, port = parse_listen(listen)
+    key, key_line = robot_key(host, api_key_env)
     router = Router(store, campaign, parse_bindings(policy or []), max_frame_mb=max_frame_mb,
-                    flush_every=flush_every, log=lambda text: typer.echo(f"route: {text}"))
+                    flush_every=flush_every, log=lambda text: typer.echo(f"route: {text}"),
+                    api_key=key, limits=replace(LIMITS, max_connections=max_connections))
     try:
         bound = router.listen(host, port)
     except OSError as exc:
@@ -39,6 +46,8 @@ def route(
                         location="--listen") from None
     typer.echo(f"Routing campaign {campaign} ({len(router.bindings)} policy servers, blinded) "
                f"on ws://{host}:{bound}; Ctrl-C stops.")
+    if key_line:
+        typer.echo(key_line)
     try:
         router.serve_forever()
     except KeyboardInterrupt:
@@ -47,6 +56,23 @@ def route(
         router.shutdown()
     typer.echo("Router stopped; every trial's latency record is stored "
                f"(`evo0-eval route --campaign {campaign} --stats`).")
+
+
+def robot_key(host: str, env: str) -> tuple[str | None, str]:
+    """(the key robots must present, the line that tells the operator so): the env var's
+    value if set; else a random key unless the router listens on loopback only."""
+    import os
+
+    from evo0_eval.listening import is_loopback, new_token
+
+    if os.environ.get(env):
+        return os.environ[env], f"Robots must present the API key in ${env}."
+    if is_loopback(host):
+        return None, ""
+    key = new_token()
+    return key, (f"{host} is not loopback-only: robots must present this API key: {key}\n"
+                 f"  (openpi: WebsocketClientPolicy(host=..., port=..., api_key=\"{key}\"); "
+                 f"set ${env} to keep one key across restarts)")
 
 
 def parse_listen(text: str) -> tuple[str, int]:

@@ -8,7 +8,11 @@ the operator session or console writes); the robot gets back only the reply's `a
 (`upstream.py`: no server's keys or timings, faults in neutral words). With no
 running trial, or for a trial whose server already failed, the robot gets a text frame —
 openpi's way of sending an error, which its client raises — and the connection stays open,
-so the robot loop can try again once the operator has started the next trial.
+so the robot loop can try again once the operator has started the next trial. The same
+holds for a frame the router cannot read (not msgpack, not a map): it is answered with an
+error frame and never forwarded, so a robot's garbage cannot fail the running trial.
+`gate.py` decides who may connect (the API key), how many at once, and which connection
+drives a trial.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from dataclasses import dataclass
 
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
+from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
 from evo0_eval.store import queries, repo
@@ -76,11 +81,13 @@ def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str
 
 class Router:
     """Routes robot connections for one campaign. `bindings` maps each policy id of the
-    campaign to its server URI (`ws://HOST:PORT[#option=value&...]`, as for `run`)."""
+    campaign to its server URI (`ws://HOST:PORT[#option=value&...]`, as for `run`); with
+    `api_key`, a robot's handshake must carry it (openpi's `Authorization: Api-Key KEY`)."""
 
     def __init__(self, store, campaign_id: int, bindings: Mapping[str, str], *,
                  max_frame_mb: float = 16.0, flush_every: int = 50,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None, api_key: str | None = None,
+                 limits: RouterLimits = LIMITS):
         self.store = store
         self.campaign_id = campaign_id
         with store.session() as s:
@@ -90,6 +97,9 @@ class Router:
         self.say = log or (lambda text: None)
         self.routes = RouteLog(store, campaign_id, every=flush_every)
         self.metadata = {"server": METADATA_NAME, "campaign": campaign_id}
+        self.limits = limits
+        self.gate = Gate(api_key, limits.max_connections)
+        self.owners = TrialOwners()
         self._server = None
         self._metadata_frame = wire.packb(self.metadata)
 
@@ -100,7 +110,9 @@ class Router:
         from websockets.sync.server import serve
 
         self._server = serve(self._handle, host, port, max_size=self.max_frame_bytes,
-                             compression=None)
+                             compression=None, process_request=self.gate.check,
+                             **serve_options(self.limits))
+        self.gate.cap(self._server)
         return self._server.socket.getsockname()[1]
 
     def serve_forever(self) -> None:
@@ -149,6 +161,10 @@ class _Connection:
         """The reply frame for one request frame: the server's reply or an error text."""
         if isinstance(frame, str):
             return "the router expects binary msgpack request frames (openpi's client sends them)"
+        unreadable = _unreadable(frame)
+        if unreadable:
+            return (f"the router cannot read this request frame ({unreadable}); it was not "
+                    "forwarded, and the running trial goes on")
         try:
             running = self.watch.current()
         except Exception as exc:  # noqa: BLE001 - e.g. the DB busy past its timeout: say so, keep serving
@@ -158,8 +174,13 @@ class _Connection:
         if running is None:
             return (f"no trial is running in campaign {self.r.campaign_id}: start the next "
                     "trial in the operator session, then call again")
+        if not self.r.owners.claim(running.id, self):
+            return (f"trial {running.id} is driven by another robot connection: the router "
+                    "serves one connection per trial; close the other, then call again")
         if running.id != self.last:
             self.r.routes.flush(self.last)
+            if self.last is not None:
+                self.r.owners.release(self, self.last)
             self.last = running.id
             self.r.say(f"trial {running.id}: routing")
         failed = self.r.routes.failed(running.id)
@@ -190,7 +211,21 @@ class _Connection:
         return self.upstreams[policy]
 
     def close(self) -> None:
+        self.r.owners.release(self)
         self.r.routes.flush(self.last)
         for up in self.upstreams.values():
             up.close()
         self._session_cm.__exit__(None, None, None)
+
+
+def _unreadable(frame: bytes) -> str:
+    """Why a robot's request frame cannot be an openpi observation ('' when it can): it must
+    decode as openpi's msgpack and be a map. Checked before forwarding, since a server that
+    chokes on it would fail the running trial for the robot's mistake."""
+    try:
+        obs = wire.unpackb(frame)
+    except wire.WireError as exc:
+        return str(exc).splitlines()[0][:200] if str(exc) else "malformed msgpack"
+    if not isinstance(obs, dict):
+        return f"a {type(obs).__name__}, not a map of observation keys"
+    return ""

@@ -9,7 +9,6 @@ never buffered without bound and never a 500. The values are documented in READM
 from __future__ import annotations
 
 import asyncio
-import ipaddress
 from dataclasses import dataclass
 
 
@@ -25,17 +24,6 @@ class Limits:
 
 
 LIMITS = Limits()
-
-
-def is_loopback(host: str) -> bool:
-    """Only a loopback address (or `localhost`) is reachable from this machine alone; any
-    other bind (a LAN address, 0.0.0.0, ::, a host name) is served to the network."""
-    if host.strip().lower() == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
 
 
 def uvicorn_options(host: str, port: int, limits: Limits = LIMITS) -> dict:

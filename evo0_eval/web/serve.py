@@ -85,7 +85,8 @@ def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int
           tasks: tuple[str, ...] = ()) -> None:
     import uvicorn
 
-    from evo0_eval.web.limits import is_loopback, uvicorn_options
+    from evo0_eval.listening import is_loopback
+    from evo0_eval.web.limits import uvicorn_options
 
     tokened = lan or not is_loopback(host)
     # Loopback without a token: only requests addressed to this machine's loopback names
