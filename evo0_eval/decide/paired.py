@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
+
 
 from evo0_eval.decide.intervals import MIN_N, insufficient
 
@@ -98,7 +100,7 @@ def compare_paired(b: int, c: int, n: int, alpha: float = 0.05) -> PairedCompari
     return PairedComparison((b - c) / n, low, high, mcnemar_p(b, c), MCNEMAR_TEST)
 
 
-def mcnemar_critical(m_max: int, alpha: float):
+def mcnemar_critical(m_max: int, alpha: float) -> Any:
     """``crit[m]``: with m discordant pairs, the test rejects iff b >= crit[m] or
     b <= m - crit[m] (crit = m + 1: never). Vectorised over m with binomial tails at 0.5,
     which is what ``binomtest`` computes for a symmetric null (checked in the tests)."""

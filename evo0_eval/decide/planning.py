@@ -33,11 +33,12 @@ class CellPower:
         return asdict(self)
 
 
-def _binary(cell) -> bool:
+# Protocols and cells come in as Any: the statistics import nothing of the rest of the package.
+def _binary(cell: Any) -> bool:
     return getattr(cell.score, "kind", "binary") in ("binary", "stages")
 
 
-def _where(key: tuple) -> str:
+def _where(key: tuple[str, str | None, str | None]) -> str:
     return "/".join(x for x in (key[0], key[1], key[2] if key[2] != key[1] else None) if x)
 
 
@@ -53,7 +54,7 @@ def _row(scope: str, where: str, n: int, p1: float, effect: float | None, alpha:
     return CellPower(scope, where, n, alpha, m.p2_up, m.p2_down, at, need, m.method, note)
 
 
-def plan_power(protocol, baseline_rate: float = 0.3, effect: float | None = None,
+def plan_power(protocol: Any, baseline_rate: float = 0.3, effect: float | None = None,
                target: float = 0.8) -> list[CellPower]:
     """Rows per binary cell (at the protocol's alpha) and for the primary endpoint."""
     if not 0 < baseline_rate < 1:
@@ -91,7 +92,8 @@ def plan_power(protocol, baseline_rate: float = 0.3, effect: float | None = None
 DEFAULT_STOP_EFFECT = 0.3  # the effect `plan --power` states for stopping when none is given
 
 
-def expected_savings(units, baseline_rate: float = 0.3,
+def expected_savings(units: Any, baseline_rate: float = 0.3,
+
                      effect: float | None = None) -> list[dict[str, Any]]:
     """Per decision unit under a `stopping:` rule (the caller's `evo0_eval.stopping.units`,
     with the run's adjusted alpha; passed in, so the statistics import nothing of the

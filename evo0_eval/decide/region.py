@@ -27,6 +27,7 @@ import os
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Any, Literal
 
 _MEMORY: dict[tuple[int, float, str], tuple[int, ...]] = {}
 CACHE_VERSION = 1
@@ -44,7 +45,8 @@ def cache_dir() -> Path:
     return Path(base) / "evo0-eval"
 
 
-def one_sided_p(x1: int, x2: int, n: int, alternative: str) -> float:
+def one_sided_p(x1: int, x2: int, n: int,
+                alternative: Literal["two-sided", "less", "greater"]) -> float:
     """scipy's one-sided Boschloo p-value, with the report's shortcut for tables without
     variation (all successes or all failures: p = 1, the only table with those margins)."""
     if x1 + x2 in (0, 2 * n):
@@ -171,7 +173,8 @@ def thresholds(n: int, alpha: float) -> tuple[int, ...]:
     return t
 
 
-def region_matrix(t: tuple[int, ...]):
+def region_matrix(t: tuple[int, ...]) -> Any:
+
     """Boolean (n+1) x (n+1) array: ``R[x1, x2]`` is True where the two-sided test rejects."""
     import numpy as np
 

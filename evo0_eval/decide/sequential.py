@@ -41,6 +41,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import Any
+
 
 ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
 ANYTIME_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly "
@@ -52,7 +54,7 @@ CONTINUITY = 0.5  # counts subtracted from |x_comp - x_base| in the score z
 MAX_DISCORDANCE = 0.5  # P(discordant pair) under H0 when outcomes within a pair are independent
 
 
-def log_e_value(w, l):
+def log_e_value(w: Any, l: Any) -> Any:
     """log E for W wins and L losses among the discordant pairs (numpy arrays or ints)."""
     import numpy as np
     from scipy.special import gammaln
@@ -88,7 +90,7 @@ def _crossing_probability(log_c: float, n_max: int, discordance: float = 0.5) ->
 
 
 @lru_cache(maxsize=64)
-def log_e_grid(n_max: int):
+def log_e_grid(n_max: int) -> Any:
     import numpy as np
 
     w, l = np.meshgrid(np.arange(n_max + 1), np.arange(n_max + 1), indexing="ij")
@@ -231,7 +233,8 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
             continue
         sub = fracs[: k + 1]
 
-        def excess(c, sub=sub):
+        def excess(c: float, sub: tuple[float, ...] = sub) -> float:
+
             return prev_inside - _inside((*bounds, c), sub) - target
 
         hi = 12.0

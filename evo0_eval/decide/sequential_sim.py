@@ -10,6 +10,8 @@ at the first decision or futility exactly as `decide.sequential` does in a campa
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
+
 
 from evo0_eval.decide import sequential as sq
 
@@ -28,7 +30,7 @@ class StoppingSim:
     median_pairs: float
     futility: bool
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
@@ -86,7 +88,7 @@ def anytime_exact(p1: float, p2: float, n_max: int, alpha: float = 0.05,
     return reject, pairs + n_max * float(alive.sum())
 
 
-def _first(mask):
+def _first(mask: Any) -> tuple[Any, Any]:
     """Index of the first True per row (n columns when none) and whether any was True."""
     import numpy as np
 
@@ -94,7 +96,8 @@ def _first(mask):
     return np.where(hit, mask.argmax(axis=1), mask.shape[1]), hit
 
 
-def _anytime(base, comp, n_max: int, alpha: float, futility: bool):
+def _anytime(base: Any, comp: Any, n_max: int, alpha: float,
+             futility: bool) -> tuple[Any, Any]:
     import numpy as np
 
     log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
@@ -114,7 +117,8 @@ def _anytime(base, comp, n_max: int, alpha: float, futility: bool):
     return reject, np.minimum(idx + 1, n_max)
 
 
-def _group_sequential(base, comp, n_max, alpha, futility, looks, spending):
+def _group_sequential(base: Any, comp: Any, n_max: int, alpha: float, futility: bool,
+                      looks: tuple[float, ...], spending: str) -> tuple[Any, Any]:
     import numpy as np
 
     at = sq.look_pairs(tuple(looks), n_max)
@@ -142,7 +146,7 @@ def _group_sequential(base, comp, n_max, alpha, futility, looks, spending):
     return reject, stop
 
 
-def _z(b, c, n):
+def _z(b: Any, c: Any, n: int) -> Any:
     import numpy as np
 
     p = (b + c) / (2 * n)
@@ -154,7 +158,9 @@ def _z(b, c, n):
 
 
 def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
-                   alpha: float = 0.05, reps: int = 4000, seed: int = 1, **options) -> dict:
+                   alpha: float = 0.05, reps: int = 4000, seed: int = 1,
+                   **options: Any) -> dict[str, Any]:
+
     """For `plan --power`: the mean pairs a cell takes under the stated effect, and the
     pairs saved against running all n_max, with the rule's power. `options`: the protocol's
     futility, looks and spending, passed to `simulate`."""

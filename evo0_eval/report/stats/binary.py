@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
 from evo0_eval.report.stats.common import check_counts as _check_counts
@@ -96,7 +96,8 @@ def _score_test(k1: int, n1: int, k0: int, n0: int, alternative: str) -> float:
     return float(res.pvalue)
 
 
-def _boschloo(k1: int, n1: int, k0: int, n0: int, alternative: str) -> float:
+def _boschloo(k1: int, n1: int, k0: int, n0: int,
+              alternative: Literal["two-sided", "less", "greater"]) -> float:
     from scipy.stats import boschloo_exact
 
     if _no_variation(k1, n1, k0, n0):
@@ -240,5 +241,7 @@ def consistency(k: int, n: int, k_ref: int, n_ref: int) -> tuple[float | None, s
         return _boschloo(k, n, k_ref, n_ref, "two-sided"), EXACT_TEST
     from scipy.stats import fisher_exact
 
-    p = fisher_exact(_table(k, n, k_ref, n_ref), alternative="two-sided").pvalue
+    # scipy takes any array_like table; its stubs name only ndarrays
+    p = fisher_exact(_table(k, n, k_ref, n_ref), alternative="two-sided").pvalue  # type: ignore[arg-type]
+
     return float(min(p, 1.0)), "fisher-exact two-sided"

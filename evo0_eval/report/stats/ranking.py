@@ -103,7 +103,7 @@ def btd_fit(wins: Any, ties: Any) -> BTDFit:
     if k < 2:
         raise ValueError("a ranking needs at least two policies")
 
-    def negll(z):
+    def negll(z: Any) -> float:
         return -btd_loglik(np.concatenate([[0.0], z[:-1]]), z[-1], wins, ties)
 
     bounds = [(-STRENGTH_BOUND, STRENGTH_BOUND)] * (k - 1) + [LOG_NU_BOUNDS]
@@ -138,7 +138,8 @@ def pairwise_mcnemar(blocks: Any, names: Sequence[str]) -> list[tuple[str, str, 
     from scipy.stats import binomtest
 
     wins, ties = pair_counts(blocks)
-    out = []
+    out: list[tuple[str, str, int, int, int, float | None]] = []
+
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             b, c = int(wins[i][j]), int(wins[j][i])

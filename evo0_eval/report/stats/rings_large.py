@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
 from evo0_eval.report.stats.rings import ALL_EQUAL_TEST, BM_TEST
@@ -21,7 +22,8 @@ comparison at 1,000 vs 1,000 on the 2-core dev machine, 120 ms at 2,000)."""
 WELCH_TEST = "welch t-test two-sided (asymptotic; brunner-munzel undefined)"
 
 
-def _expand(hist: dict[int, int]):
+def _expand(hist: dict[int, int]) -> Any:
+
     import numpy as np
 
     scores = sorted(hist)
