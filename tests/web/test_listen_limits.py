@@ -50,6 +50,10 @@ def test_a_non_ascii_token_or_csrf_value_is_refused_never_a_500(lan_console):
                                                 "application/x-www-form-urlencoded"},
                    content=f"csrf={value}")
         assert r.status_code == 403, (value, r.status_code, r.text[:200])
+    form = {**auth, "content-type": "application/x-www-form-urlencoded"}
+    assert c.post("/trials/1/start", headers=form, content=b"csrf=\xff\xfe").status_code == 403
+    r = c.post("/trials/1/start", headers=auth, files={"csrf": ("x.txt", b"abc")})
+    assert r.status_code == 403  # a file where the CSRF value belongs
 
 
 def test_an_id_past_the_database_range_is_422_not_a_500(lan_console):
