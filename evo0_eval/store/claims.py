@@ -15,9 +15,12 @@ expires (or is freed at once when its pid is gone on this host) and its unscored
 back to the pool. `first_seq` only orders the rows: an invalidation shifts later seqs but
 never their order.
 
-A plain run (no --station) and station runs exclude each other: on PostgreSQL the campaign
-lock is taken under the exclusive advisory lock every serialized write uses and a claim under
-its shared form, so neither can miss the other's committed row.
+A plain run (no --station) and station runs exclude each other, when joining and at every
+write: on PostgreSQL the campaign lock and a plain run's write checks are taken under the
+exclusive advisory lock every serialized write uses, a claim and a station's write checks
+under its shared form, so neither can miss the other's committed row. Claims expire by the
+database's clock (`txn.db_now`), never a station's own, and a station's PID is trusted only
+on its host in its PID namespace (`locks.dead_here`).
 """
 
 from __future__ import annotations
@@ -34,11 +37,20 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
-from evo0_eval.store.locks import HEARTBEAT_S, LEASE, Lease, LockLost, _alive, takeover_allowed
-from evo0_eval.store.repo import utcnow
-from evo0_eval.store.txn import serialized_write
+from evo0_eval.store.locks import (
+    HEARTBEAT_S,
+    LEASE,
+    Lease,
+    LockLost,
+    dead_here,
+    holder_here,
+    takeover_allowed,
+)
+from evo0_eval.store.txn import db_now, lock_writers, serialized_write
 
 _CLAIMS = m.CellClaim.__table__
+_FREE = {"station": None, "token": None, "host": None, "pid": None, "pid_ns": None,
+         "claimed_at": None, "expires_at": None}  # a released claim
 _TRIALS = m.Trial.__table__
 # Benches and tests only: a shorter claim lease (seconds), so a kill loop's restarts do not
 # wait out the 60 s a real station gets. Not for production use.
@@ -81,8 +93,9 @@ def ensure_cells(session: Session, campaign_id: int) -> int:
 
 
 def live_claims(session: Session, campaign_id: int, now: datetime | None = None) -> list:
-    """Claims held now (station set, lease not expired), in execution order."""
-    now = now or utcnow()
+    """Claims held now (station set, lease not expired by the database's clock), in
+    execution order."""
+    now = now or db_now(session)
     c = _CLAIMS.c
     return list(session.execute(select(_CLAIMS).where(
         c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now)
@@ -92,23 +105,37 @@ def live_claims(session: Session, campaign_id: int, now: datetime | None = None)
 def refuse_if_stations(session: Session, campaign_id: int, now: datetime) -> None:
     """For a plain run taking the campaign lock (inside its transaction): one line while any
     station holds a live claim (a dead station's on this host does not count)."""
-    held = [r for r in live_claims(session, campaign_id, now)
-            if not (r.host == socket.gethostname() and not _alive(r.pid))]
-    if held:
-        names = ", ".join(sorted({r.station for r in held}))
+    names = live_station_names(session, campaign_id, now)
+    if names:
         raise UserError(
-            f"campaign {campaign_id} is being run by station(s) {names}; join them with "
-            f"--station NAME, or wait until they stop (a claim nobody renews is free after "
+            f"campaign {campaign_id} is being run by station(s) {', '.join(names)}; join them "
+            f"with --station NAME, or wait until they stop (a claim nobody renews is free after "
             f"{int(claim_length().total_seconds())} s)")
 
 
-def _refuse_plain_run(session: Session, campaign_id: int, now: datetime) -> None:
+def live_station_names(session: Session, campaign_id: int, now: datetime) -> list[str]:
+    """The stations holding a live claim on the campaign, sorted (a dead station's claim
+    here does not count): what a plain run may neither start nor write beside."""
+    return sorted({r.station for r in live_claims(session, campaign_id, now)
+                   if not dead_here(r)})
+
+
+def live_plain_run(session: Session, campaign_id: int, now: datetime):
+    """The campaign lock row while its lease is live (a plain run holds it), else None."""
     lock = session.execute(select(m.Lock.__table__).where(
         m.Lock.__table__.c.campaign_id == campaign_id)).first()
-    if lock is not None and not takeover_allowed(lock, now):
-        raise UserError(
-            f"campaign {campaign_id} is being run without --station by {lock.holder} (pid "
-            f"{lock.pid} on {lock.host}); stations can join once that run stops")
+    return lock if lock is not None and not takeover_allowed(lock, now) else None
+
+
+def _plain_run_line(lock, campaign_id: int) -> str:
+    return (f"campaign {campaign_id} is being run without --station by {lock.holder} (pid "
+            f"{lock.pid} on {lock.host})")
+
+
+def _refuse_plain_run(session: Session, campaign_id: int, now: datetime) -> None:
+    if (lock := live_plain_run(session, campaign_id, now)) is not None:
+        raise UserError(f"{_plain_run_line(lock, campaign_id)}; stations can join once that "
+                        f"run stops")
 
 
 def _pending_in_cell():
@@ -120,15 +147,16 @@ def _pending_in_cell():
 
 def _free_dead_here(session: Session, campaign_id: int, now: datetime) -> None:
     """Claims of stations whose process is gone on this host are free at once (the pid is
-    only a shortcut on its own host; elsewhere the lease expiry frees them)."""
+    only a shortcut on its own host, in its own PID namespace; elsewhere the lease expiry
+    frees them)."""
     c = _CLAIMS.c
-    here = session.execute(select(c.id, c.pid, c.token).where(
+    here = session.execute(select(c.id, c.pid, c.pid_ns, c.host, c.token).where(
         c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now,
         c.host == socket.gethostname())).all()
-    for cid, pid, token in here:
-        if pid is not None and not _alive(pid):  # guarded by the token seen: a station
-            session.execute(update(_CLAIMS).where(  # that just took the row keeps it
-                c.id == cid, c.token == token).values(expires_at=now))
+    for row in here:
+        if dead_here(row):  # guarded by the token seen: a station that just took the
+            session.execute(update(_CLAIMS).where(  # row keeps it
+                c.id == row.id, c.token == row.token).values(expires_at=now))
 
 
 def claim_next(session: Session, lease: StationLease) -> object | None:
@@ -136,12 +164,11 @@ def claim_next(session: Session, lease: StationLease) -> object | None:
     transaction; the claimed row, or None when no free cell with pending trials is left."""
     c = _CLAIMS.c
     with serialized_write(session, shared=True):
-        now = utcnow()
+        now = db_now(session)
         _refuse_plain_run(session, lease.campaign_id, now)
         if lease.claim is not None:
             session.execute(update(_CLAIMS).where(c.id == lease.claim.id, c.token == lease.token)
-                            .values(station=None, token=None, host=None, pid=None,
-                                    claimed_at=None, expires_at=None))
+                            .values(**_FREE))
         _free_dead_here(session, lease.campaign_id, now)
         q = (select(_CLAIMS).where(c.campaign_id == lease.campaign_id,
                                    or_(c.station.is_(None), c.expires_at <= now),
@@ -156,8 +183,8 @@ def claim_next(session: Session, lease: StationLease) -> object | None:
         if row is None:
             return None
         session.execute(update(_CLAIMS).where(c.id == row.id).values(
-            station=lease.station, token=lease.token, host=socket.gethostname(),
-            pid=os.getpid(), claimed_at=now, expires_at=now + lease.length))
+            station=lease.station, token=lease.token, **holder_here(), claimed_at=now,
+            expires_at=now + lease.length))
         lease.claim = row
         return row
 
@@ -183,7 +210,7 @@ def station_rows(session: Session, campaign_id: int) -> list[dict]:
     rows = session.execute(select(c.station, c.host, c.task, c.condition, c.level, pending,
                                   c.expires_at)
                            .where(c.campaign_id == campaign_id, c.station.is_not(None),
-                                  c.expires_at > utcnow())
+                                  c.expires_at > db_now(session))
                            .order_by(c.station, c.first_seq)).all()
     return [{"station": st, "host": host, "cell": {"task": task, "condition": cond,
                                                    "level": level},
@@ -205,6 +232,7 @@ class StationLease(Lease):
         self.station = station
         self.tasks = tuple(tasks)
         self.claim = None
+
         # The heartbeat never refreshes a claim the main thread is swapping for the next.
         self._mutex = threading.Lock()
 
@@ -215,17 +243,25 @@ class StationLease(Lease):
 
     def check(self, session: Session, what: str) -> None:
         """Prove, first in the write's transaction, that this station still holds its cell
-        (token match, not expired) and extend the claim; else roll back and raise."""
+        (token match, not expired by the database's clock) and that no plain run's lease is
+        live, and extend the claim; else roll back and raise (the writers' lock, shared,
+        keeps a plain run's check from interleaving)."""
         if self.claim is None:
             raise LockLost(f"station {self.station} holds no cell of campaign "
                            f"{self.campaign_id}; nothing was written for {what}")
-        now = utcnow()
+        lock_writers(session, shared=True)
+        now = db_now(session)
         c = _CLAIMS.c
         res = session.execute(update(_CLAIMS).where(
             c.id == self.claim.id, c.token == self.token, c.expires_at > now)
             .values(expires_at=now + self.length))
         if res.rowcount == 1:
-            return
+
+            if (lock := live_plain_run(session, self.campaign_id, now)) is None:
+                return
+            session.rollback()
+            self.lost = _plain_run_line(lock, self.campaign_id)
+            raise LockLost(f"{self.lost}; nothing was written for {what}; this station stops")
         session.rollback()
         row = session.execute(select(_CLAIMS).where(c.id == self.claim.id)).first()
         if row is not None and row.station is not None and row.token != self.token:
@@ -248,8 +284,7 @@ class StationLease(Lease):
         c = _CLAIMS.c
         with Session(self.engine) as s:
             s.execute(update(_CLAIMS).where(c.id == self.claim.id, c.token == self.token)
-                      .values(station=None, token=None, host=None, pid=None,
-                              claimed_at=None, expires_at=None))
+                      .values(**_FREE))
             s.commit()
         self.claim = None
 
@@ -287,7 +322,7 @@ def join(session: Session, campaign_id: int, station: str, tasks: tuple[str, ...
     if not station or len(station) > 64 or not station.isprintable():
         raise UserError("a station name is 1 to 64 printable characters", location="--station")
     ensure_cells(session, campaign_id)
-    _refuse_plain_run(session, campaign_id, utcnow())
+    _refuse_plain_run(session, campaign_id, db_now(session))
     return StationLease(session.get_bind(), campaign_id, station, tasks, length)
 
 

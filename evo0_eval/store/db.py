@@ -23,8 +23,8 @@ from evo0_eval.store.staging import remove_stale, staging_path
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
-SCHEMA_HEAD = "0007"
-KNOWN_REVISIONS = ("0001", "0002", "0003", "0004", "0005", "0006", "0007")
+SCHEMA_HEAD = "0008"
+KNOWN_REVISIONS = ("0001", "0002", "0003", "0004", "0005", "0006", "0007", "0008")
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 PG_CONNECT_TIMEOUT_S = 10  # an unreachable server is one line after this, not a long hang
 MIGRATION_LOCK = "evo0-eval:migrations"

@@ -8,18 +8,28 @@ and with every outcome write (`Lease.check`, run first in the write's own transa
 live holder is never taken over and a holder that lost its lease writes nothing.
 
 Takeover rules: a lease that has expired (nobody refreshed it for `LEASE`) is free; a lock
-whose process is gone (same host, dead pid) is free at once. The PID is only a shortcut on the
-holder's own host: stations on other hosts (a shared PostgreSQL store) rely on the lease, which
-is why it is a row with a heartbeat and not an advisory lock or a PID file.
+whose process is gone (same host, same PID namespace, dead pid) is free at once. The PID is
+only a shortcut where it means the holder's process: a container sharing the hostname, or
+stations on other hosts (a shared PostgreSQL store), rely on the lease, which is why it is a
+row with a heartbeat and not an advisory lock or a PID file. Every lease time is the
+database's clock (`txn.db_now`), so hosts whose clocks disagree still agree on expiry.
+
+One writer per cell, at every write: a plain run's `check` also proves that no station holds
+a live claim on the campaign, and a station's (store/claims.py) that no plain run's lease is
+live, in the write's own transaction under the writers' lock (store/txn.py). A run that
+slept past its lease (a suspended laptop) while a station joined therefore writes nothing.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import secrets
 import socket
+import sys
 import threading
 from datetime import datetime, timedelta
+from pathlib import Path
 
 from sqlalchemy import delete, insert, select, update
 from sqlalchemy.engine import Engine
@@ -28,7 +38,7 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
-from evo0_eval.store.repo import utcnow
+from evo0_eval.store.txn import db_now, lock_writers
 
 LEASE = timedelta(seconds=60)
 HEARTBEAT_S = 15.0
@@ -49,11 +59,39 @@ def _alive(pid: int) -> bool:
     return True
 
 
+@functools.cache
+def pid_namespace() -> str | None:
+    """Where this process's PID means this process: its PID namespace and the boot (a PID of
+    another namespace, or of the last boot, names someone else). None where Linux cannot
+    say (PIDs then prove nothing); elsewhere one value, as such systems have no PID
+    namespaces."""
+    try:
+        ns = os.readlink("/proc/self/ns/pid")
+    except OSError:
+        return None if sys.platform.startswith("linux") else "no-pid-namespaces"
+    try:
+        boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+    except OSError:
+        boot = ""
+    return f"{ns} {boot}"[:64]
+
+
+def holder_here() -> dict:
+    """The columns that say where a holder runs (host, pid, pid_ns), for this process."""
+    return {"host": socket.gethostname(), "pid": os.getpid(), "pid_ns": pid_namespace()}
+
+
+def dead_here(row) -> bool:
+    """Whether a lock or claim row's holder is known to be gone: its PID is checked only on
+    this host and in this PID namespace; any other holder is judged by its lease alone."""
+    ns = getattr(row, "pid_ns", None)
+    return (row.pid is not None and ns is not None and ns == pid_namespace()
+            and row.host == socket.gethostname() and not _alive(row.pid))
+
+
 def takeover_allowed(lock, now: datetime) -> bool:
-    """Expired anywhere, or left by a dead process on this host."""
-    if lock.expires_at <= now:
-        return True
-    return lock.host == socket.gethostname() and not _alive(lock.pid)
+    """Expired (by the database's clock `now`) anywhere, or left by a dead process here."""
+    return lock.expires_at <= now or dead_here(lock)
 
 
 class Lease:
@@ -76,13 +114,24 @@ class Lease:
 
     def check(self, session: Session, what: str) -> None:
         """Prove ownership as the first statement of the caller's write transaction (and
-        extend the lease); on a lost lease roll back and raise, so nothing is written."""
-        now = utcnow()
+        extend the lease), and that no station holds a live claim on the campaign (one took
+        cells while this run's lease had lapsed); else roll back and raise, so nothing is
+        written. Under the writers' lock, so a station's check cannot interleave."""
+        lock_writers(session)
+        now = db_now(session)
         res = session.execute(update(_LOCKS).where(
             _LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token)
             .values(heartbeat=now, expires_at=now + self.length))
         if res.rowcount == 1:
-            return
+            from evo0_eval.store.claims import live_station_names
+
+            names = live_station_names(session, self.campaign_id, now)
+            if not names:
+                return
+            session.rollback()
+            self.lost = (f"station(s) {', '.join(names)} hold cells of campaign "
+                         f"{self.campaign_id} (they joined while this run's lease had lapsed)")
+            raise LockLost(f"{self.lost}; nothing was written for {what}; this run stops")
         session.rollback()
         other = holder(session, self.campaign_id)
         who = (f"{other.holder} (pid {other.pid} on {other.host})" if other is not None
@@ -140,12 +189,12 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
     from evo0_eval.store.claims import refuse_if_stations
     from evo0_eval.store.txn import serialized_write
 
-    now = utcnow()
     token = secrets.token_hex(16)
-    values = dict(holder=holder, host=socket.gethostname(), pid=os.getpid(), heartbeat=now,
-                  token=token, expires_at=now + length)
     try:
         with serialized_write(session):
+            now = db_now(session)
+            values = dict(holder=holder, **holder_here(), heartbeat=now, token=token,
+                          expires_at=now + length)
             refuse_if_stations(session, campaign_id, now)
             seen = _row(session, campaign_id)
             if seen is None:
@@ -158,6 +207,7 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
             elif session.execute(update(_LOCKS).where(
                     _LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token)
                     .values(**values)).rowcount != 1:
+
                 raise IntegrityError("lock taken meanwhile", None, Exception())
     except IntegrityError:
         session.rollback()

@@ -181,6 +181,8 @@ class Lock(Base):
     heartbeat: Mapped[datetime] = mapped_column(DateTime, doc="last refresh")
     token: Mapped[str] = mapped_column(String(32), doc="random id of the holding run")
     expires_at: Mapped[datetime] = mapped_column(DateTime)
+    pid_ns: Mapped[str | None] = mapped_column(
+        String(64), nullable=True, doc="the holder's PID namespace and boot (0008)")
 
 
 class CellClaim(Base):
@@ -203,3 +205,5 @@ class CellClaim(Base):
     pid: Mapped[int | None] = mapped_column(Integer, nullable=True)
     claimed_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     expires_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
+    pid_ns: Mapped[str | None] = mapped_column(
+        String(64), nullable=True, doc="the station's PID namespace and boot (0008)")

@@ -254,10 +254,12 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
     and insert a replacement with the same cell, initial condition and policy at the END OF
     ITS OWN CELL: later trials move down one seq in the same transaction, so cells stay
     together (re-staging a disturbance costs the operator minutes)."""
+    # Stations invalidate side by side: one seq shift at a time, from a fresh max(seq). The
+    # exclusive lock comes before the lease check, which takes the shared form: taken the
+    # other way round, two stations would each wait for the other's shared hold.
+    lock_writers(session)
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
-    # Stations invalidate side by side: one seq shift at a time, from a fresh max(seq).
-    lock_writers(session)
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
     last = session.scalar(select(func.max(m.Trial.seq)).where(

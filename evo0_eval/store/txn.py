@@ -7,9 +7,23 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+from datetime import datetime
 
 from sqlalchemy import text
 from sqlalchemy.orm import Session
+
+
+def db_now(session: Session) -> datetime:
+    """The database's clock, UTC and naive like every stored time. Leases and claims are
+    judged and extended by it, never by the host's: stations on hosts whose clocks disagree
+    (one 2 minutes fast) then still agree on which lease is live. PostgreSQL's
+    `clock_timestamp()`, not `now()`, which stops at the start of a transaction that may
+    have waited for a lock."""
+    if session.get_bind().dialect.name == "postgresql":
+        return session.scalar(text("SELECT CAST(clock_timestamp() AT TIME ZONE 'UTC' "
+                                   "AS timestamp)"))
+    raw = session.scalar(text("SELECT strftime('%Y-%m-%d %H:%M:%f', 'now')"))
+    return datetime.fromisoformat(raw)
 
 
 def lock_writers(session: Session, *, shared: bool = False) -> None:

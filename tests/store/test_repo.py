@@ -122,7 +122,7 @@ def _foreign_lock(s, camp_id, *, pid=1, host=None, expires_in=60):
 
     now = repo.utcnow()
     s.add(m.Lock(campaign_id=camp_id, holder="ann", host=host or __import__("socket").gethostname(),
-                 pid=pid, heartbeat=now, token="t" * 32,
+                 pid=pid, heartbeat=now, token="t" * 32, pid_ns=locks.pid_namespace(),
                  expires_at=now + timedelta(seconds=expires_in)))
     s.commit()
 
