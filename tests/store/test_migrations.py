@@ -71,6 +71,25 @@ def kill_points(statements: list[str], extra: int = 5) -> list[int]:
     return sorted(writes + random.Random(14).sample(reads, min(extra, len(reads))))
 
 
+SAMPLE = 4  # kill points in the fast lane; the rest run under the `slow` marker
+
+
+def share(statements: list[str], points: list[int], part: str) -> list[int]:
+    """The fast lane's sample of `points` (each version-row write, where a revision becomes
+    recorded, plus a few spread evenly) or, for part "rest", every other point: the two parts
+    together are the full set, and each point is killed once per run of the whole suite."""
+    version = {k for k in points
+               if statements[k].startswith(("UPDATE alembic_version", "INSERT INTO"))}
+    step = max(1, len(points) // SAMPLE)
+    sampled = version | set(points[::step]) | {points[-1]}
+    chosen = sampled if part == "sample" else set(points) - sampled
+    return sorted(chosen)
+
+
+PARTS = [pytest.param("sample", id="sampled"),
+         pytest.param("rest", id="every-other-point", marks=pytest.mark.slow)]
+
+
 def assert_consistent(db) -> None:
     """The recorded revision's schema is exactly what the file holds (or it is empty)."""
     engine = create_engine(f"sqlite:///{db}")
@@ -85,12 +104,13 @@ def assert_consistent(db) -> None:
         assert matching_revision(state) == state.revision
 
 
-def test_kill_during_first_migration_never_bricks(tmp_path, small_protocol):
+@pytest.mark.parametrize("part", PARTS)
+def test_kill_during_first_migration_never_bricks(tmp_path, small_protocol, part):
     statements, rc = migrate_in_child(tmp_path / "probe.db")
     assert rc == 0 and any(s.startswith("CREATE TABLE") for s in statements)
     points = kill_points(statements)
     assert len(points) >= 15
-    for k in points:
+    for k in share(statements, points, part):
         db = tmp_path / f"kill{k}.db"
         _, rc = migrate_in_child(db, kill_at=k)
         assert rc == -signal.SIGKILL, f"child finished before statement {k}"
@@ -125,14 +145,15 @@ def _db_at_first_revision_with_a_campaign(path, trials: int = 5) -> int:
     return trials
 
 
-def test_kill_during_a_later_migration_keeps_the_data(tmp_path):
+@pytest.mark.parametrize("part", PARTS)
+def test_kill_during_a_later_migration_keeps_the_data(tmp_path, part):
     seed_db = tmp_path / "seed.db"
     trials = _db_at_first_revision_with_a_campaign(seed_db)
     probe = tmp_path / "probe.db"
     shutil.copy(seed_db, probe)
     statements, rc = migrate_in_child(probe)
     assert rc == 0 and any(s.startswith("CREATE INDEX") for s in statements)
-    for k in kill_points(statements, extra=3):
+    for k in share(statements, kill_points(statements, extra=3), part):
         db = tmp_path / f"kill{k}.db"
         shutil.copy(seed_db, db)
         _, rc = migrate_in_child(db, kill_at=k)
