@@ -17,10 +17,14 @@ policies).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.schema import Protocol, Stopping
+
+if TYPE_CHECKING:  # imported in the functions at run time (decide is loaded lazily)
+    from evo0_eval.decide.sequential import Look
 
 Key = tuple[str, "str | None", "str | None"]
 LABELS = {"decided": None, "futile": "futile", "n_max": "not_resolved"}
@@ -75,10 +79,10 @@ class State:
 
     unit: Unit
     policy: str
-    look: object  # decide.sequential.Look
-    pairs: tuple  # ((cell, pair), sign, baseline 0/1, compared 0/1) in completion order
+    look: Look
+    pairs: tuple[Any, ...]  # ((cell, pair), sign, baseline 0/1, compared 0/1) in completion order
 
-    def payload(self, baseline: str) -> dict:
+    def payload(self, baseline: str) -> dict[str, Any]:
         lk = self.look
         label = LABELS[lk.state] or ("better" if lk.direction > 0 else "worse")
         ville = None
@@ -96,7 +100,7 @@ class State:
                 "losses": sum(1 for p in self.pairs[:lk.pairs] if p[1] < 0)}
 
 
-def replay(unit: Unit, pairs: list) -> object:
+def replay(unit: Unit, pairs: list[Any]) -> Look:
     from evo0_eval.decide import sequential as sq
 
     rule = unit.rule
@@ -109,7 +113,7 @@ def replay(unit: Unit, pairs: list) -> object:
 def comparison_pairs(rows, unit: Unit, baseline: str, policy: str) -> list:
     """The unit's complete pairs for `policy` vs `baseline`, in completion order."""
     cells = set(unit.cells)
-    by_pair: dict[tuple, dict[str, object]] = {}
+    by_pair: dict[tuple[Any, ...], dict[str, Any]] = {}
     for r in rows:
         if r.cell in cells and r.policy in (baseline, policy):
             by_pair.setdefault((r.cell, r.pair), {})[r.policy] = r
@@ -156,8 +160,9 @@ def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: 
         only = next((u for u in units(protocol) if touched[0] in u.cells), None)
         if only is None or not only.active:
             return []
-    taken = {(d.get("unit"), d.get("policy")) for d in stopping_rows.decisions(session,
-                                                                                campaign_id)}
+    # (unit, policy) of each stored decision payload (plain JSON)
+    taken: set[tuple[Any, Any]] = {(d.get("unit"), d.get("policy"))
+                                   for d in stopping_rows.decisions(session, campaign_id)}
     current = states(session, campaign_id, protocol, only)
     lines = []
     for st in current:
@@ -212,13 +217,13 @@ def cell_decisions(session: Session, campaign_id: int, protocol: Protocol,
     """Per cell: continue|better|worse|futile|not_resolved|complete, for `status`."""
     from evo0_eval.store import stopping_rows
 
-    taken: dict[tuple[str, str], str] = {}
+    taken: dict[tuple[Any, Any], Any] = {}  # from the stored decision payloads (plain JSON)
     for d in stopping_rows.decisions(session, campaign_id):
         taken[(d.get("unit"), d.get("policy"))] = d.get("decision")
     out: dict[Key, str] = {}
     for unit in units(protocol):
         for cell in unit.cells:
-            per = [taken.get((unit.name, p)) for p in protocol.policies.compare]
+            per: list[Any] = [taken.get((unit.name, p)) for p in protocol.policies.compare]
             if all(v is not None for v in per):
                 out[cell] = per[0] if len(set(per)) == 1 else "complete"
             else:

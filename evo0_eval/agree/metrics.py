@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 MIN_POLICIES_MMRV = 2
 MIN_POLICIES_CORRELATION = 3
@@ -64,8 +65,10 @@ def _correlation(name: str, sim: Sequence[float], real: Sequence[float]
         return None, f"{name}: every policy has the same {side} success rate"
     from scipy import stats
 
-    fn = {"pearson": stats.pearsonr, "spearman": stats.spearmanr,
-          "kendall": stats.kendalltau}[name]
+    fns: dict[str, Callable[..., Any]] = {"pearson": stats.pearsonr,
+                                          "spearman": stats.spearmanr,
+                                          "kendall": stats.kendalltau}
+    fn = fns[name]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         value = float(fn(list(sim), list(real))[0])

@@ -177,9 +177,9 @@ def export(
             target[0].close()
             os.unlink(target[1])
         raise
-    if target:
+    if target:  # a target exists only for an `out`
         target[0].close()
-        os.replace(target[1], out)
+        os.replace(target[1], out)  # type: ignore[arg-type]
         typer.echo(f"wrote {count} trials to {out}", err=True)
 
 

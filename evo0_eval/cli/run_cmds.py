@@ -5,14 +5,18 @@ from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
-                                   TasksOption, login_name, station_tasks)
+                                   TasksOption, operator_name, station_tasks)
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 from evo0_eval.errors import UserError
+
+if TYPE_CHECKING:  # the backends are imported where chosen (sim pulls in MuJoCo)
+    from evo0_eval.backends.operator import OperatorBackend
+    from evo0_eval.backends.sim.backend import SimBackend
 
 
 class Backend(str, Enum):  # the --backend choice; the library's protocol is campaign.Backend
@@ -59,6 +63,7 @@ def run(
     if station is not None and backend is Backend.sim:
         raise UserError("--station is for operator runs (sim runs unattended)",
                         location="--station")
+    runner: SimBackend | OperatorBackend
     if backend is Backend.sim:
         from evo0_eval.backends.sim.backend import SimBackend
 
@@ -73,7 +78,7 @@ def run(
 
         if cluster is not None:
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
-        runner = OperatorBackend(operator or login_name(), executor=exec_spec)
+        runner = OperatorBackend(operator_name(operator), executor=exec_spec)
     store = open_store(db)
     camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
                          operator=runner.operator)

@@ -58,7 +58,7 @@ def serve(
         from evo0_eval.store import repo
 
         with store.session() as s:
-            row = repo.get_campaign(s, campaign)
+            row = repo.get_campaign(s, campaign)  # type: ignore[arg-type]  # given: checked above
             campaign_id, spec = row.id, repo.campaign_protocol(row)
     run_server(store, campaign_id, who, host=listen_host(host, lan), port=port, lan=lan,
                echo=typer.echo, station=station, tasks=station_tasks(station, tasks, spec))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 from enum import Enum
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import typer
 
@@ -28,7 +28,7 @@ AlphaOpt = Annotated[str, typer.Option("--alpha", metavar="A",
 PowerOpt = Annotated[str, typer.Option("--power", metavar="P", help="Target power.")]
 
 
-def _fail(location: str, message: str):
+def _fail(location: str, message: str) -> NoReturn:
     raise UserError(message, location)
 
 

@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-
 from evo0_eval.decide.intervals import MIN_N, insufficient
 
 MCNEMAR_TEST = "mcnemar-exact two-sided (binomial test of b among b + c at 0.5)"

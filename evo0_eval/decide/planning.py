@@ -93,7 +93,6 @@ DEFAULT_STOP_EFFECT = 0.3  # the effect `plan --power` states for stopping when 
 
 
 def expected_savings(units: Any, baseline_rate: float = 0.3,
-
                      effect: float | None = None) -> list[dict[str, Any]]:
     """Per decision unit under a `stopping:` rule (the caller's `evo0_eval.stopping.units`,
     with the run's adjusted alpha; passed in, so the statistics import nothing of the

@@ -174,7 +174,6 @@ def thresholds(n: int, alpha: float) -> tuple[int, ...]:
 
 
 def region_matrix(t: tuple[int, ...]) -> Any:
-
     """Boolean (n+1) x (n+1) array: ``R[x1, x2]`` is True where the two-sided test rejects."""
     import numpy as np
 

@@ -43,7 +43,6 @@ from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any
 
-
 ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
 ANYTIME_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly "
                   "for n_max (mixture martingale, Ville's inequality; Ramdas et al. 2023)")
@@ -234,7 +233,6 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
         sub = fracs[: k + 1]
 
         def excess(c: float, sub: tuple[float, ...] = sub) -> float:
-
             return prev_inside - _inside((*bounds, c), sub) - target
 
         hi = 12.0

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-
 from evo0_eval.decide import sequential as sq
 
 
@@ -160,7 +159,6 @@ def _z(b: Any, c: Any, n: int) -> Any:
 def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
                    alpha: float = 0.05, reps: int = 4000, seed: int = 1,
                    **options: Any) -> dict[str, Any]:
-
     """For `plan --power`: the mean pairs a cell takes under the stated effect, and the
     pairs saved against running all n_max, with the rule's power. `options`: the protocol's
     futility, looks and spending, passed to `simulate`."""

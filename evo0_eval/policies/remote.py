@@ -15,6 +15,7 @@ import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any, Self
 from urllib.parse import parse_qsl, urlsplit
 
 import numpy as np
@@ -24,6 +25,10 @@ from evo0_eval.policies import wire
 from evo0_eval.policies.base import (
     ActionChunks, Observation, Policy, PolicyError, check_action, latency_summary,
 )
+
+if TYPE_CHECKING:  # websockets is imported where a connection is made
+    from websockets.sync.client import ClientConnection
+
 
 _pause = time.sleep  # the retry backoff (tests count the pauses instead of timing them)
 DROID_IMAGE_KEYS = {"base": "observation/exterior_image_1_left", "wrist": "observation/wrist_image_left"}
@@ -127,7 +132,8 @@ def fit_image(image: np.ndarray, size: int | None) -> np.ndarray:
 
     scale = min(size / h, size / w)
     nh, nw = max(1, round(h * scale)), max(1, round(w * scale))
-    resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))
+    # Image.BILINEAR: the name every Pillow has (the stubs know only Resampling.BILINEAR)
+    resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))  # type: ignore[attr-defined]
     out = np.zeros((size, size, 3), np.uint8)
     top, left = (size - nh) // 2, (size - nw) // 2
     out[top:top + nh, left:left + nw] = resized
@@ -202,10 +208,10 @@ class RemotePolicy(Policy):
         self._recv_left_s = self.options.recv_timeout_s  # this trial's receive budget
         self._chunks = ActionChunks(self.options.replan_steps)
         self._dim = self.options.action_dim
-        self._ws = None
+        self._ws: ClientConnection | None = None
 
     @classmethod
-    def from_uri(cls, uri: str, **options) -> RemotePolicy:
+    def from_uri(cls, uri: str, **options: Any) -> Self:
         """`ws://HOST:PORT[/path][#option=value&...]`: options may ride in the fragment (which
         is never sent to the server), so a command-line binding records how it was driven."""
         parts = urlsplit(uri)
@@ -323,14 +329,15 @@ class RemotePolicy(Policy):
         request = encode_observation(obs, self.options, self.endpoint)
         if self.options.test_double:  # a served double keeps a plan per episode
             request["episode"] = self.episodes
-        request = wire.packb(request)
+        frame = wire.packb(request)
         if self._recv_left_s <= 0:
             raise self._budget_spent()
         self._ensure_connected()
+        assert self._ws is not None  # _ensure_connected connects or raises
         wait_s = min(self.options.timeout_s, self._recv_left_s)
         start = time.perf_counter()
         try:
-            self._ws.send(request)
+            self._ws.send(frame)
             reply = self._ws.recv(timeout=wait_s)
         except TimeoutError:
             self._drop()
@@ -387,7 +394,8 @@ class RemotePolicy(Policy):
         """Next row of the current chunk; a new query when the open-loop steps are used up."""
         if not self._chunks:
             self._chunks.push(self._query(observation))
-        return check_action(self._chunks.pop(), self._dim)
+        # _dim is set by the first reply (_query ran above), if not by the options
+        return check_action(self._chunks.pop(), self._dim)  # type: ignore[arg-type]
 
     def latency_summary(self) -> dict:
         """This trial's call count and latency p50/p95, for the outcome's `extra`."""

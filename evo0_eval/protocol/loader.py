@@ -238,7 +238,6 @@ def _merge(low: Any, high: Any, path: Path_, where: _Where, high_where: _Where,
 def _merge_id_lists(low: list[Any], high: list[Any], path: Path_, where: _Where,
                     high_where: _Where, key_where: _Where, high_key_where: _Where,
                     take: Callable[[Path_, Path_], None]) -> list[Any]:
-
     index = {item["id"]: i for i, item in enumerate(low)}
     out = list(low)
     for j, item in enumerate(high):

@@ -323,7 +323,6 @@ class Protocol(Model):
 
     @cached_property
     def _cell_index(self) -> dict[tuple[str, str | None, str | None], "Cell"]:
-
         # Built once per instance (the model is frozen, so it cannot go stale); pydantic keeps
         # a cached_property out of the fields, the JSON and equality.
         return {c.key: c for c in self._build_cells()}

@@ -42,7 +42,6 @@ class Sweep(BaseModel):
     @field_validator("values", "checkpoint", "labels")
     @classmethod
     def _non_empty_distinct(cls, v: list[Any] | None) -> list[Any] | None:
-
         if v is None:
             return v
         if not v:

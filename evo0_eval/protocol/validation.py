@@ -108,7 +108,6 @@ def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
             model = _DICT_MODELS[part]
         elif part == "score":
             kind: Any = node.get("kind") if isinstance(node, dict) else None
-
             model = _SCORE_MODELS.get(kind)
         elif part == "sim" or part == "labels":
             model = None

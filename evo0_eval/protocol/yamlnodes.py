@@ -221,6 +221,5 @@ def read_yaml_file(path: Path, shown: str) -> Located:
         return Located(data=None, errors=[error])
     assert text is not None  # read_text_capped gives text or an error, never neither
     located = parse_yaml(text, shown)
-
     located.where.setdefault((), f"{shown}:1:1")
     return located

@@ -9,6 +9,7 @@ runs SQL or starts a thread.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from datetime import datetime
 from typing import Any, Protocol
 
@@ -34,7 +35,8 @@ class ReportSource(Protocol):
     """The reads a report makes (see `store.queries.ReportQueries`)."""
 
     def counts(self, campaign_ids: list[int], *, stages: bool = True,
-               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates: ...
+               paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+               ) -> Aggregates: ...
 
     def artifacts(self, campaign_ids: list[int], limit: int) -> list[Artifact]: ...
 
@@ -230,8 +232,8 @@ def provenance(campaigns: list[CampaignRecord], agg: Aggregates) -> dict[str, An
             "bindings": {p: sorted(b) for p, b in sorted(bindings.items())},
             "trials": {"done": span.done, "invalid": span.invalid, "pending": span.pending},
         })
-    firsts = [agg.spans[c.id].first for c in campaigns if agg.spans[c.id].first]
-    lasts = [agg.spans[c.id].last for c in campaigns if agg.spans[c.id].last]
+    firsts = [first for c in campaigns if (first := agg.spans[c.id].first)]
+    lasts = [last for c in campaigns if (last := agg.spans[c.id].last)]
     return {
         "app_version": __version__,
         "campaign_ids": [c.id for c in campaigns],

@@ -8,7 +8,7 @@ by the renderers, never left out, so a clean campaign is visibly clean.
 from __future__ import annotations
 
 from evo0_eval.report.model import Deviation, Report, TableInfo
-from evo0_eval.store.counts import DeviationFacts
+from evo0_eval.store.counts import AuditEvent, DeviationFacts
 
 NONE_TEXT = "None: every planned trial was scored once, valid, under the pinned protocol."
 
@@ -76,14 +76,23 @@ def _audit(name: str, facts: DeviationFacts) -> list[Deviation]:
         word = "amendment(s)" if kind == "amend" else "undo(s)"
         out.append(Deviation(name, kind, f"{total} {word}: {detail}", total))
     for e in facts.events:
-        if e.kind == "unblind" and (facts.last_scored is None or e.at is None
-                                    or e.at < facts.last_scored):
-            out.append(Deviation(name, "unblind", f"unblinded at {_iso(e.at)}, before the "
-                                 f"campaign's last trial ({_iso(facts.last_scored)})"
+        if e.kind == "unblind" and (early := _early_unblinding(e, facts)):
+            out.append(Deviation(name, "unblind", f"unblinded at {_iso(e.at)}, {early}"
                                  + (f": {e.reason}" if e.reason else "")))
     for e in facts.protocol_changes:
         out.append(Deviation(name, "protocol_changed", f"{e.kind} event {e.reason}"))
     return out
+
+
+def _early_unblinding(event: AuditEvent, facts: DeviationFacts) -> str:
+    """Why an unblinding came before the campaign's end ("" if it did not): trials still
+    pending now (the unblinding itself is the deviation, whether or not one was scored since),
+    or a trial scored after it."""
+    if facts.last_scored is None or event.at is None or event.at < facts.last_scored:
+        return f"before the campaign's last trial ({_iso(facts.last_scored)})"
+    if facts.pending_total:
+        return f"with {facts.pending_total} trial(s) still pending"
+    return ""
 
 
 def _incomplete(report: Report, info: TableInfo, facts: DeviationFacts | None) -> list[Deviation]:

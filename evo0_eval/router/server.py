@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
@@ -28,6 +29,9 @@ from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
 from evo0_eval.store import queries, repo
+
+if TYPE_CHECKING:  # websockets is imported where the server is made
+    from websockets.sync.server import Server
 
 METADATA_NAME = "evo0-eval-router"
 
@@ -100,7 +104,7 @@ class Router:
         self.limits = limits
         self.gate = Gate(api_key, limits.max_connections)
         self.owners = TrialOwners()
-        self._server = None
+        self._server: Server | None = None
         self._metadata_frame = wire.packb(self.metadata)
 
     # -- lifecycle ------------------------------------------------------------------
@@ -116,7 +120,7 @@ class Router:
         return self._server.socket.getsockname()[1]
 
     def serve_forever(self) -> None:
-        self._server.serve_forever()
+        self._server.serve_forever()  # type: ignore[union-attr]  # after listen(), as documented
 
     def start(self, host: str = "127.0.0.1", port: int = 0) -> int:
         """Listen and serve in a background thread (tests, benches); returns the port."""

@@ -84,7 +84,8 @@ class RouteLog:
         busy is warned about and retried at the next flush; routing goes on."""
         with self._lock:
             rec = self.trials.get(trial_id) if trial_id is not None else None
-            if rec is None or rec.flushed == (len(rec.latencies_ms), rec.faults):
+            if (trial_id is None or rec is None
+                    or rec.flushed == (len(rec.latencies_ms), rec.faults)):
                 return
             payload, state = rec.payload(trial_id), (len(rec.latencies_ms), rec.faults)
             try:

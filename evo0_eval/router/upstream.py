@@ -55,6 +55,7 @@ class Upstream(RemotePolicy):
             self._ensure_connected()
         except (PolicyError, UserError) as exc:
             raise RouteFault(UNREACHABLE, detail=str(exc)) from None
+        assert self._ws is not None  # _ensure_connected connects or raises
         wait_s = self.options.timeout_s
         try:
             self._ws.send(frame)

@@ -93,7 +93,6 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
         raise ValueError(f"arm order {order!r} without a secret")
     rng = random.Random(seed)
     arms = arm_rng(secret, seed) if order == ORDER_SECRET and secret else None  # (checked above)
-
     stream = CodeDrawer(rng)  # keeps the seeded stream as it always was (see module doc)
     codes = SecretCodes(secret or preview_secret(seed))
     old_codes = seed_codes and not secret
@@ -112,7 +111,6 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
                     condition=cell.condition.id if cell.condition else None,
                     level=cell.level.id if cell.level else None,
                     initial=cell.task.initial_labels()[initial_index],
-
                     initial_index=initial_index, policy=policy,
                     code=drawn if old_codes else codes.code(len(trials)), pair=pair_no,
                 ))

@@ -78,6 +78,8 @@ class ScoreSpec(BaseModel):
     """Base of every score kind's spec. Class flags are what the report branches on."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    if typing.TYPE_CHECKING:
+        kind: str  # every kind declares its own Literal field (a field here would be shared)
 
     ordinal: ClassVar[bool] = False  # reports a mean score, not a success rate
     per_stage: ClassVar[bool] = False  # one success metric per stage (needs stage counts)
@@ -136,8 +138,7 @@ class ScoreSpec(BaseModel):
 
     def web_spec(self) -> dict[str, Any]:
         """How to score, for a script or the page: `kind` plus what its inputs need."""
-        return {"kind": self.kind}  # type: ignore[attr-defined]  # every kind has the field
-
+        return {"kind": self.kind}
 
     def api_value(self, outcome: Outcome) -> Any:
         """The API's JSON form of a score (the default: overall success as a bool)."""

@@ -33,7 +33,6 @@ class BinaryScore(ScoreSpec):
         return "success" if outcome.success else "failure"
 
     def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
-
         return Outcome(success=bool(checks["success"]), **kw)
 
     def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:

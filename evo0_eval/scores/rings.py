@@ -77,7 +77,6 @@ class RingsScore(ScoreSpec):
         return outcome.score == self.max
 
     def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
-
         return Outcome(score=int(checks["ring"]), **kw)
 
     def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:

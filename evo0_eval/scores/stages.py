@@ -80,7 +80,6 @@ class StagesScore(ScoreSpec):
         return ", ".join(f"{s}={'y' if p else 'n'}" for s, p in zip(self.stages, outcome.stages))
 
     def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
-
         passed, ok = [], True
         for stage in self.stages:  # a stage cannot pass after an earlier one failed
             ok = ok and bool(checks[stage])

@@ -19,7 +19,8 @@ BlockRow = tuple[str, str | None, str | None, int, str, int, int]
 def block_query(campaign_id: int):
     t, o = m.Trial, m.Outcome
     keys = (t.task, t.condition, t.level, t.initial_index, t.policy)
-    return (select(*keys, func.count(), func.sum(case((o.success, 1), else_=0)))
+    # a nullable boolean column as the WHEN condition (the stubs want a bool expression)
+    return (select(*keys, func.count(), func.sum(case((o.success, 1), else_=0)))  # type: ignore[arg-type]
             .select_from(t).join(o, o.id == t.outcome_id)
             .where(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
             .group_by(*keys))

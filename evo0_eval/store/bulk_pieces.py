@@ -14,6 +14,7 @@ import random
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from datetime import datetime
+from typing import Any
 
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.schedule.planner import CodeDrawer
@@ -75,7 +76,7 @@ class _Preparer:
             initials_recorded=batch.initials_recorded)
         codes = (_drawn_codes(batch, self.seed) if self.draw_codes
                  else _given_codes(batch, self.seq))
-        values = {"rows": self.packer.packed(batch), "code": codes,
+        values: dict[str, Any] = {"rows": self.packer.packed(batch), "code": codes,
                   "replaces": self.replacer.replaces(batch, self.seq),
                   "started_at": batch.started_at and list(map(sqlite_time, batch.started_at)),
                   "ended_at": batch.ended_at and list(map(sqlite_time, batch.ended_at))}

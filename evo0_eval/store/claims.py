@@ -30,9 +30,10 @@ import secrets
 import socket
 import threading
 from datetime import datetime, timedelta
+from typing import Any
 
 from sqlalchemy import exists, func, insert, or_, select, update
-from sqlalchemy.engine import Engine
+from sqlalchemy.engine import Connection, Engine, Row
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
@@ -223,7 +224,7 @@ class StationLease(Lease):
     write's transaction, `refresh` from the heartbeat, a context manager), over a claim row.
     `claim` is the row held now (None between cells); the token names this station run."""
 
-    def __init__(self, engine: Engine, campaign_id: int, station: str,
+    def __init__(self, engine: Engine | Connection, campaign_id: int, station: str,
                  tasks: tuple[str, ...] = (), length: timedelta | None = None,
                  heartbeat_s: float = HEARTBEAT_S):
         length = length or claim_length()
@@ -231,8 +232,7 @@ class StationLease(Lease):
                          length, min(heartbeat_s, length.total_seconds() / 4))
         self.station = station
         self.tasks = tuple(tasks)
-        self.claim = None
-
+        self.claim: Row[Any] | None = None
         # The heartbeat never refreshes a claim the main thread is swapping for the next.
         self._mutex = threading.Lock()
 
@@ -255,8 +255,7 @@ class StationLease(Lease):
         res = session.execute(update(_CLAIMS).where(
             c.id == self.claim.id, c.token == self.token, c.expires_at > now)
             .values(expires_at=now + self.length))
-        if res.rowcount == 1:
-
+        if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
             if (lock := live_plain_run(session, self.campaign_id, now)) is None:
                 return
             session.rollback()

@@ -164,6 +164,7 @@ class DeviationFacts:
     last_scored: datetime | None = None
     skipped: tuple[SkippedTrial, ...] = ()
     skipped_total: int = 0
+    pending_total: int = 0  # trials still to score now: an unblinding with any is early
     protocol_changes: tuple[AuditEvent, ...] = ()
     initials_recorded: bool = True
     imported: bool = False

@@ -68,6 +68,7 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         campaign_id=cid, invalid=tuple(invalid), invalid_total=invalid_total,
         events=tuple(events), event_counts=frozen_map(counts), last_scored=last,
         skipped=tuple(skipped), skipped_total=repo.count_status(session, cid, SKIPPED),
+        pending_total=repo.count_status(session, cid, m.PENDING) if counts.get("unblind") else 0,
         protocol_changes=tuple(changes), initials_recorded=initials, imported=imported)
 
 

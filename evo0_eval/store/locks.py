@@ -32,7 +32,7 @@ from datetime import datetime, timedelta
 from pathlib import Path
 
 from sqlalchemy import delete, insert, select, update
-from sqlalchemy.engine import Engine
+from sqlalchemy.engine import Connection, Engine
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
@@ -100,7 +100,7 @@ class Lease:
 
     station: str | None = None  # outcomes.station: set by claims.StationLease only
 
-    def __init__(self, engine: Engine, campaign_id: int, token: str, holder: str,
+    def __init__(self, engine: Engine | Connection, campaign_id: int, token: str, holder: str,
                  length: timedelta = LEASE, heartbeat_s: float = HEARTBEAT_S):
         self.engine = engine
         self.campaign_id = campaign_id
@@ -122,7 +122,7 @@ class Lease:
         res = session.execute(update(_LOCKS).where(
             _LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token)
             .values(heartbeat=now, expires_at=now + self.length))
-        if res.rowcount == 1:
+        if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
             from evo0_eval.store.claims import live_station_names
 
             names = live_station_names(session, self.campaign_id, now)
@@ -206,8 +206,7 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
                     f"a lease nobody renews is free after {int(length.total_seconds())} s")
             elif session.execute(update(_LOCKS).where(
                     _LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token)
-                    .values(**values)).rowcount != 1:
-
+                    .values(**values)).rowcount != 1:  # type: ignore[attr-defined]  # (an UPDATE)
                 raise IntegrityError("lock taken meanwhile", None, Exception())
     except IntegrityError:
         session.rollback()

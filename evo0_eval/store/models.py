@@ -5,9 +5,13 @@ operator, times and tags, for the reports), so every report can be rebuilt from 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from datetime import datetime
+from typing import TYPE_CHECKING, Any, ClassVar
 
-from sqlalchemy import JSON, Boolean, DateTime, ForeignKey, Index, Integer, String, Text, text
+from sqlalchemy import (
+    JSON, Boolean, DateTime, ForeignKey, Index, Integer, String, Table, Text, text,
+)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 PENDING, DONE, INVALID = "pending", "done", "invalid"
@@ -15,7 +19,8 @@ SKIPPED = "skipped"  # a stopped cell's remaining trials (sequential stopping), 
 
 
 class Base(DeclarativeBase):
-    pass
+    if TYPE_CHECKING:  # every model here maps one Table (DeclarativeBase says FromClause)
+        __table__: ClassVar[Table]
 
 
 class Campaign(Base):
@@ -101,7 +106,7 @@ class Trial(Base):
             [(s.stage, s.passed) for s in outcome.stages])
 
 
-def tags_text(tags: list | None) -> str | None:
+def tags_text(tags: Sequence[Any] | None) -> str | None:
     """The trial's cached tags: the JSON text SQLAlchemy writes for the outcome's list (what
     migration 0007 copies from it), or NULL when there are none, so an untagged trial adds
     nothing to the cell index. The report groups by this text (a JSON value has no

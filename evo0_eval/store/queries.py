@@ -13,6 +13,7 @@ report share. `ReportQueries` binds them to one session; `report/` sees only its
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import datetime
 
@@ -82,7 +83,8 @@ class _Fold:
 
 
 def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
-              paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
+              paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+              ) -> Aggregates:
     """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies),
     or a list of (policy, reference) pairs, for the McNemar counts."""
     agg = _Fold(spans={cid: _Span() for cid in campaign_ids})
@@ -239,7 +241,7 @@ def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> li
                 t.artifact)
          .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
          .order_by(t.campaign_id, t.seq).limit(limit))
-    return [Artifact(*row) for row in session.execute(q)]
+    return [Artifact._make(row) for row in session.execute(q)]
 
 
 def latency_calls(session: Session, campaign_ids: list[int],
@@ -324,9 +326,9 @@ def unchanged_cells(session: Session, campaign_id: int,
     out = []
     for task, cond, level, policy, joined, equal in same:
         n, distinct = counts.get((task, cond, level, policy), (0, 0))
-        base = next((v for k, v in counts.items()
-                     if (k[0], k[1], k[3]) == (task, base_condition, policy)), (0, 0))
-        if 0 < n == distinct == joined == int(equal or 0) == base[0] == base[1]:
+        at_base = next((v for k, v in counts.items()
+                        if (k[0], k[1], k[3]) == (task, base_condition, policy)), (0, 0))
+        if 0 < n == distinct == joined == int(equal or 0) == at_base[0] == at_base[1]:
             out.append((task, cond, level, policy, n))
     return sorted(out, key=lambda r: (r[0], r[1] or "", r[2] or "", r[3]))
 
@@ -342,7 +344,8 @@ class ReportQueries:
         return campaigns(self._session, ids)
 
     def counts(self, campaign_ids: list[int], *, stages: bool = True,
-               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates:
+               paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+               ) -> Aggregates:
         return aggregate(self._session, campaign_ids, stages=stages, paired=paired)
 
     def artifacts(self, campaign_ids: list[int], limit: int) -> list[Artifact]:

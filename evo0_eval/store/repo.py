@@ -196,7 +196,7 @@ def _guard_status(session: Session, trial: m.Trial, statuses: tuple[str, ...],
     res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
                                                  m.Trial.status.in_(statuses))
                           .values(status=m.DONE).execution_options(synchronize_session=False))
-    if res.rowcount == 1:
+    if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
         return
     session.rollback()
     now = session.scalar(select(m.Trial.status).where(m.Trial.id == trial.id))

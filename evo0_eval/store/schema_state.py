@@ -45,7 +45,7 @@ def fingerprint(conn: Connection) -> Fingerprint:
         if table == VERSION_TABLE or table.startswith("sqlite_"):
             continue
         cols = frozenset(c["name"] for c in insp.get_columns(table))
-        idx = frozenset(i["name"] for i in insp.get_indexes(table) if i.get("name"))
+        idx = frozenset(name for i in insp.get_indexes(table) if (name := i.get("name")))
         out[table] = (cols, idx)
     return out
 

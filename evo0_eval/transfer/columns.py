@@ -22,7 +22,7 @@ from collections.abc import Iterator
 from datetime import datetime
 from itertools import compress, repeat
 from operator import add, mul
-from typing import Any
+from typing import Any, Literal, cast
 
 from evo0_eval.report.render.escape import CSV_TRIGGERS, csv_uncell
 from evo0_eval.store.imported import ImportBatch
@@ -117,14 +117,18 @@ class _Checker:
             return None
         given = list(map(str.strip, columns["initial"]))
         found = list(map(self.labels.get, zip(map(self.shape_task.__getitem__, ids), given)))
-        if None in found or not self._unique(ids, found):
+        if None in found:
+            return None
+        labels = cast("list[int]", found)  # every label was found
+        if not self._unique(ids, labels):
             return None
         code = self._codes(columns) if self.has_code else None
         times = {key: self._times(columns[key]) for key in self.times}
         if code is False or False in times.values():
             return None
-        return ImportBatch(tuple(self.index.shapes), ids, found, code=code,
-                           started_at=times.get("started_at"), ended_at=times.get("ended_at"))
+        return ImportBatch(tuple(self.index.shapes), ids, labels, code=code,  # no False left:
+                           started_at=times.get("started_at"),  # type: ignore[arg-type]
+                           ended_at=times.get("ended_at"))  # type: ignore[arg-type]
 
     def _unique(self, ids: list[int], found: list[int]) -> bool:
         """Each initial condition used once per cell and policy (invalid trials aside), in
@@ -160,13 +164,13 @@ class _Checker:
         if shape.status != INVALID:
             self.shape_used[sid] = self.cell_policy.setdefault(used_key, len(self.cell_policy))
 
-    def _codes(self, columns: dict) -> list | bool:
+    def _codes(self, columns: dict[str, Any]) -> list[str | None] | Literal[False]:
         codes = [c or None for c in map(str.strip, columns["code"])]
         if max(map(len, filter(None, codes)), default=0) > CODE_MAX:
             return False
         return codes
 
-    def _times(self, column: tuple[str, ...]) -> list | bool:
+    def _times(self, column: tuple[str, ...]) -> list[datetime | None] | Literal[False]:
         values = list(map(str.strip, column))
         try:
             parsed = [datetime.fromisoformat(v) if v else None for v in values]

@@ -132,8 +132,9 @@ class _CellIndex:
             if task not in known:
                 raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})")
             shown = _q(level)[1:-1] if level else level
+            # .get(None) finds no levels (the condition left out)
             raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
-                           f"{', '.join(self.levels.get(cond, []))})") from None
+                           f"{', '.join(self.levels.get(cond, []))})") from None  # type: ignore[arg-type]
 
 
 MEMO_MAX = 10_000  # answers kept per memo: bounded however varied the file
@@ -314,8 +315,9 @@ def check_rows(source: Source, protocol: Protocol) -> ImportBatch:
     """The row path: every row checked on its own, or ImportErrors naming every bad line
     (the first MAX_SHOWN kept, the rest counted, so a file of bad rows costs no memory
     per row). `source` is read from the start and holds the counts after."""
-    index, used = _CellIndex(protocol), {}
-    columns, errors, more = _Columns(), [], 0
+    index, columns, more = _CellIndex(protocol), _Columns(), 0
+    used: dict[Any, Any] = {}
+    errors: list[str] = []
     for line, row in source.records():
         try:
             if isinstance(row, RowError):

@@ -252,7 +252,8 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     row = dict(pairs)
     if len(row) != len(pairs):
         seen: set[str] = set()
-        twice = next(k for k, _ in pairs if k in seen or seen.add(k))
+        # set.add gives None, so the `or` marks each key seen in the same pass
+        twice = next(k for k, _ in pairs if k in seen or seen.add(k))  # type: ignore[func-returns-value]
         raise RowError(f"key {twice[:40]!r} appears twice")
     return row
 
@@ -304,4 +305,5 @@ def _check_json_value(key: str, value: Any) -> None:
 
 
 def _json_type(value: Any) -> str:
-    return {dict: "object", list: "array", str: "string"}.get(type(value), "number")
+    names: dict[type, str] = {dict: "object", list: "array", str: "string"}
+    return names.get(type(value), "number")

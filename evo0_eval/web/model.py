@@ -36,8 +36,9 @@ def trial_view(protocol: Protocol, trial: m.Trial) -> dict:
         "condition": trial.condition, "level": trial.level, "initial": trial.initial,
         "task_title": cell.task.title,
         "condition_title": cell.condition.title if cell.condition is not None else None,
-        "level_title": (cell.level.title if cell.condition is not None
-                        and cell.level.id != cell.condition.id else None),
+        # a cell has a level exactly when it has a condition
+        "level_title": (cell.level.title if cell.condition is not None  # type: ignore[union-attr]
+                        and cell.level.id != cell.condition.id else None),  # type: ignore[union-attr]
         "instruction": cell.task.instruction, "setup": setup_text(cell, trial.initial),
         "score": score_spec(cell.score), "failure_tags": list(protocol.failure_tags),
     }

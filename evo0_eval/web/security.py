@@ -42,12 +42,12 @@ class Guard:
     def csrf_for(self, sid: str) -> str:
         return hmac.new(self._key, sid.encode("utf-8", "replace"), hashlib.sha256).hexdigest()
 
-    def csrf_ok(self, sid: str | None, supplied: str | None) -> bool:
-        return bool(sid and isinstance(supplied, str) and supplied) and same(
-            self.csrf_for(sid), supplied)
+    def csrf_ok(self, sid: str | None, supplied: object) -> bool:
+        return bool(sid and isinstance(supplied, str) and supplied
+                    and same(self.csrf_for(sid), supplied))
 
     def token_ok(self, supplied: str | None) -> bool:
-        return self.token is None or (bool(supplied) and same(self.token, supplied))
+        return self.token is None or bool(supplied and same(self.token, supplied))
 
 
 def same(expected: str, supplied: str) -> bool:
@@ -129,7 +129,8 @@ def _strip_token(request, guard: Guard):
     rest = [(k, v) for k, v in request.query_params.multi_items() if k != "token"]
     resp = RedirectResponse(request.url.path + ("?" + urlencode(rest) if rest else ""),
                             status_code=303)
-    resp.headers.append("set-cookie", _cookie(TOKEN_COOKIE, guard.token))
+    # only a tokened console has a ?token= to strip
+    resp.headers.append("set-cookie", _cookie(TOKEN_COOKIE, guard.token))  # type: ignore[arg-type]
     return _headers(resp)
 
 

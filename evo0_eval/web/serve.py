@@ -11,15 +11,22 @@ import socket
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from evo0_eval.store.db import Store
+
+if TYPE_CHECKING:  # imported where used: fastapi and the service are heavy
+    from fastapi import FastAPI
+
+    from evo0_eval.store.locks import Lease
+    from evo0_eval.web.service import ConsoleService
 
 
 @dataclass
 class Console:
-    app: object
-    service: object
-    lease: object
+    app: FastAPI
+    service: ConsoleService
+    lease: Lease
     token: str | None
 
 

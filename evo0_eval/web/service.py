@@ -79,7 +79,7 @@ class ConsoleService:
             return view
 
     def _page_extras(self, s, trial: m.Trial, running: bool) -> dict:
-        total, cell = summary.progress(s, self.campaign_id, (trial.task, trial.condition, trial.level))
+        total, cell = summary.progress(s, self.campaign_id, CellKey.of(trial))
         started = cq.running_since(s, self.campaign_id, trial.id) if running else None
         prev = cq.latest_outcome(s, trial.id)
         spec = model.cell_of(self.protocol, trial).score

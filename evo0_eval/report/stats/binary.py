@@ -243,5 +243,4 @@ def consistency(k: int, n: int, k_ref: int, n_ref: int) -> tuple[float | None, s
 
     # scipy takes any array_like table; its stubs name only ndarrays
     p = fisher_exact(_table(k, n, k_ref, n_ref), alternative="two-sided").pvalue  # type: ignore[arg-type]
-
     return float(min(p, 1.0)), "fisher-exact two-sided"

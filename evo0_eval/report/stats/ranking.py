@@ -139,7 +139,6 @@ def pairwise_mcnemar(blocks: Any, names: Sequence[str]) -> list[tuple[str, str, 
 
     wins, ties = pair_counts(blocks)
     out: list[tuple[str, str, int, int, int, float | None]] = []
-
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             b, c = int(wins[i][j]), int(wins[j][i])

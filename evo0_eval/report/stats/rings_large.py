@@ -23,7 +23,6 @@ WELCH_TEST = "welch t-test two-sided (asymptotic; brunner-munzel undefined)"
 
 
 def _expand(hist: dict[int, int]) -> Any:
-
     import numpy as np
 
     scores = sorted(hist)
