@@ -11,7 +11,7 @@ from pydantic import BaseModel, Field, StrictBool, StrictInt
 
 from evo0_eval.scoring import ScoreError
 from evo0_eval.web import model
-from evo0_eval.web.service import ConsoleService
+from evo0_eval.web.service import ConsoleService, KeyReused
 
 
 class OutcomeIn(BaseModel):
@@ -56,17 +56,21 @@ def router(service: ConsoleService) -> APIRouter:
         view = service.next_view()
         return Response(status_code=204) if view is None else view
 
-    @api.post("/trials/{trial}/start", summary="Mark the trial's rollout as started")
+    @api.post("/trials/{trial}/start", summary="Mark the rollout of the trial to run now as "
+                                                "started (409 for any other trial)")
     def start(trial: int, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad
         service.start(trial)
         return {"trial": trial, "started": True}
 
-    @api.post("/trials/{trial}/outcome", summary="Score a pending trial (idempotent by key); "
-                                                  "`next` is what GET /next now answers",
-              responses={422: {"description": "bad score or tag; nothing stored"},
-                         409: {"description": "trial not pending; nothing stored"}})
+    @api.post("/trials/{trial}/outcome", summary="Score the trial to run now (idempotent by "
+                                                  "key); `next` is what GET /next now answers",
+              responses={422: {"description": "bad score or tag, or a key sent again with "
+                                               "another body; nothing stored"},
+                         409: {"description": "trial not pending, not the trial to run now, "
+                                              "or its keyed outcome was undone; nothing "
+                                              "stored"}})
     def outcome(trial: int, body: OutcomeIn, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad
@@ -80,12 +84,15 @@ def router(service: ConsoleService) -> APIRouter:
             return _err(422, str(exc))
         fields = model.Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                                tags=tags, notes=notes)
-        saved = service.record(trial, fields, body.key, duration).outcome
+        try:
+            saved = service.record(trial, fields, body.key, duration).outcome
+        except KeyReused as exc:
+            return _err(422, str(exc))
         # The next trial rides along: a runtime's step is one round trip, not POST then GET.
         return {**saved, "next": service.next_view()}
 
-    @api.post("/trials/{trial}/invalid", summary="Mark a pending trial invalid; a replacement "
-                                                  "runs at the end")
+    @api.post("/trials/{trial}/invalid", summary="Mark the trial to run now invalid; a "
+                                                  "replacement runs at the end of its cell")
     def invalid(trial: int, body: InvalidIn, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad

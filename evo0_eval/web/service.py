@@ -1,9 +1,18 @@
 """The console's backend: one campaign, one lease, one operator, shared by the pages and the
 REST API. Every write goes through store/repo.py with the lease, under a process-wide lock,
-so a double tap or a replayed POST (same submission key) stores one outcome and returns it."""
+so a double tap or a replayed POST (same submission key) stores one outcome and returns it.
+
+It acts on the trial to run now only (the started one, else the first pending; a station's
+in the cell it holds): scoring, starting or invalidating any other is refused (409), since a
+rollout of one policy would be stored as another's and the counterbalanced, cell-contiguous
+order would break. There is no out-of-order path (no skip). A submission key binds to its
+request (the same key with another body is 422) and to the outcome it stored (a replay once
+that outcome was undone or amended is 409)."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import threading
 from dataclasses import dataclass
 
@@ -22,7 +31,13 @@ class NotFound(UserError):
 
 
 class Conflict(UserError):
-    """The trial is not pending, the lease was lost, nothing to undo (409)."""
+    """The trial is not pending or not the one to run now, the lease was lost, nothing to
+    undo (409)."""
+
+
+class KeyReused(Conflict):
+    """A submission key sent again with a different body: the API answers 422 (the pages,
+    which mint a key per form, show it as a conflict)."""
 
 
 @dataclass
@@ -119,27 +134,31 @@ class ConsoleService:
     def start(self, trial_id: int) -> None:
         with self._write, self.store.session() as s:
             trial = self._own(s, trial_id)
+            if trial.status == m.PENDING:  # else start_trial says what it is
+                self._current(s, trial, "started")
             self._call(lambda: repo.start_trial(s, trial, self.operator, lease=self.lease))
 
     def record(self, trial_id: int, fields: Outcome, key: str | None,
                duration_s: float | None) -> Saved:
         """Store the first outcome of a pending trial; the same `key` again returns what the
         first submission stored (200, one outcome), a different one on a scored trial is 409."""
+        body = _body_digest(fields, duration_s)
         with self._write, self.store.session() as s:
             trial = self._trial(s, trial_id)
             if key and (prior := cq.outcome_with_key(s, trial.id, key)) is not None:
-                return Saved({**model.outcome_json(self.protocol, trial, prior),
-                              "stopping": self._lines.get(trial.id, [])}, True)
+                return self._replay(trial, prior, key, body)
             trial = self._own(s, trial_id)
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
                                f"nothing was stored")
+            self._current(s, trial, "stored")
             self._refuse_faulted(s, trial)
             started = cq.running_since(s, self.campaign_id, trial.id)
             ended = repo.utcnow()
             if duration_s is None and started is not None:
                 duration_s = round((ended - started).total_seconds(), 3)
-            extra = {k: v for k, v in (("key", key), ("duration_s", duration_s)) if v is not None}
+            extra = {k: v for k, v in (("key", key), ("duration_s", duration_s),
+                                       ("body", body if key else None)) if v is not None}
             outcome = Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                               tags=fields.tags, notes=fields.notes, extra=extra)
             row = self._call(lambda: repo.record_outcome(
@@ -160,6 +179,7 @@ class ConsoleService:
             if trial.status != m.PENDING:
                 raise Conflict(f"trial {trial.id} is {trial.status}; only a pending trial "
                                f"can be marked invalid")
+            self._current(s, trial, "marked invalid")
             repl = self._call(lambda: repo.invalidate(s, trial, reason[:500], self.operator,
                                                       lease=self.lease))
             return {"trial": trial.id, "code": trial.code, "status": m.INVALID,
@@ -176,6 +196,44 @@ class ConsoleService:
             prev = cq.latest_outcome(s, trial.id)
             return {"trial": trial.id, "code": trial.code, "status": trial.status,
                     "previous": model.outcome_json(self.protocol, trial, prev) if prev else None}
+
+    def _replay(self, trial: m.Trial, prior: m.Outcome, key: str, body: str) -> Saved:
+        """What the first submission under `key` stored, when this is that submission again;
+        else one line: another body (422), or that outcome is no longer the current one."""
+        sent = (prior.extra or {}).get("body")
+        if sent is not None and sent != body:
+            raise KeyReused(f"submission key {key!r} was used for another answer to trial "
+                            f"{trial.id}; nothing was stored (send a new key)")
+        if trial.outcome_id != prior.id:
+            what = {m.PENDING: "undone since", m.DONE: "amended since"}.get(
+                trial.status, f"marked {trial.status} since")
+            raise Conflict(f"submission key {key!r} stored version {prior.version} of trial "
+                           f"{trial.id}, which was {what}; nothing was stored (send a new key "
+                           f"to score it again)")
+        return Saved({**model.outcome_json(self.protocol, trial, prior),
+                      "stopping": self._lines.get(trial.id, [])}, True)
+
+    def _current(self, s, trial: m.Trial, done: str) -> None:
+        """Refuse (409, nothing `done`) any trial but the one to run now: see the module
+        docstring."""
+        now = self._now_trial(s)
+        if now is not None and now.id == trial.id:
+            return
+        which = f"trial {now.id} ({now.code}) is" if now is not None else "no trial is"
+        raise Conflict(f"trial {trial.id} is not the trial to run now ({which}; the console "
+                       f"acts on the running trial only); nothing was {done}")
+
+    def _now_trial(self, s) -> m.Trial | None:
+        """The started trial while it is pending, else the first pending one in execution
+        order; a station's within the cell it holds (None before it has claimed one)."""
+        running = cq.running_trial(s, self.campaign_id)
+        if self.station is None:
+            return running or repo.next_pending(s, self.campaign_id)
+        if running is not None and self.station.holds(running):
+            return running
+        from evo0_eval.store import claims
+
+        return None if self.station.claim is None else claims.next_in_cell(s, self.station.claim)
 
     def _refuse_faulted(self, s, trial: m.Trial) -> None:
         """As the terminal session does: a trial whose policy server failed during it (as
@@ -231,3 +289,11 @@ class ConsoleService:
             if isinstance(exc, Conflict | NotFound):
                 raise
             raise Conflict(str(exc)) from None
+
+
+def _body_digest(fields: Outcome, duration_s: float | None) -> str:
+    """A short digest of what a submission asks to store (the parsed score, tags, notes and
+    the duration as sent), kept with a keyed outcome so a replay can prove it is the same."""
+    sent = [fields.success, fields.score, list(fields.stages) if fields.stages is not None
+            else None, list(fields.tags), fields.notes, duration_s]
+    return hashlib.sha256(json.dumps(sent, separators=(",", ":")).encode()).hexdigest()[:16]
