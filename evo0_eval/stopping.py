@@ -48,8 +48,9 @@ class Unit:
         from evo0_eval.decide import sequential as sq
 
         if self.rule.rule == "anytime":
-            return sq.ANYTIME_METHOD
-        return sq.GS_METHOD.format(spending=self.rule.spending)
+            return sq.anytime_method(self.n_max)
+        looks = len(sq.look_pairs(self.rule.look_fractions(), self.n_max))
+        return sq.gs_method(self.rule.spending, looks)
 
 
 def units(protocol: Protocol) -> list[Unit]:

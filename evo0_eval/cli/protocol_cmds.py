@@ -21,12 +21,14 @@ class PlanFormat(str, Enum):
     json = "json"
 
 
-def load_checked(path: Path, *, for_sim: bool = False, allow_include_outside: bool = False):
+def load_checked(path: Path, *, for_sim: bool = False, allow_include_outside: bool = False,
+                 planned: bool = True):
     """Load a protocol and run the sim-block checks when it has sim blocks (always when it is
-    about to run in sim), so every problem is reported with its location before any write."""
+    about to run in sim), so every problem is reported with its location before any write.
+    `planned=False`: an import (no planned-trials cap, protocol/limits.py)."""
     from evo0_eval.protocol import load_protocol
 
-    loaded = load_protocol(path, allow_include_outside=allow_include_outside)
+    loaded = load_protocol(path, allow_include_outside=allow_include_outside, planned=planned)
     if for_sim or _has_sim_blocks(loaded.protocol):
         from evo0_eval.backends.sim.validate import validate_sim
 

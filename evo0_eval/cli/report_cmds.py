@@ -210,7 +210,7 @@ def import_(
     from evo0_eval.textsafe import one_line
     from evo0_eval.transfer.loading import import_file
 
-    loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
+    loaded = load_checked(protocol, allow_include_outside=allow_include_outside, planned=False)
     with _no_cycle_collection():
         done = import_file(db, loaded, file)
         camp = done.campaign

@@ -258,7 +258,10 @@ def stopping(
     from evo0_eval.decide.sequential_sim import anytime_exact, simulate
 
     res = simulate(r1, r2, n, rule=rule.value, alpha=a, reps=r, seed=_count("--seed", seed))
-    exact = anytime_exact(r1, r2, n, a) if rule is RuleChoice.anytime else (None, None)
+    from evo0_eval.decide.sequential import ANYTIME_EXACT_MAX
+
+    exact = (anytime_exact(r1, r2, n, a) if rule is RuleChoice.anytime
+             and n <= ANYTIME_EXACT_MAX else (None, None))
     _emit(format, f"{rule.value} rule, {_pct(r1)} vs {_pct(r2)}, n_max {n}: rejects "
                   f"{_pct(res.reject_rate)}, mean {res.mean_pairs:.1f} pairs, median "
                   f"{res.median_pairs:g} ({r} simulated cells)",

@@ -11,6 +11,7 @@ primary endpoint is powered as one comparison of all its binary cells' trials to
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from typing import Any
 
 from evo0_eval.decide import power as pw
@@ -44,6 +45,14 @@ def _where(key: tuple[str, str | None, str | None]) -> str:
 
 def _row(scope: str, where: str, n: int, p1: float, effect: float | None, alpha: float,
          target: float, note: str = "") -> CellPower:
+    up, down, at, need, method = _numbers(n, p1, effect, alpha, target)
+    return CellPower(scope, where, n, alpha, up, down, at, need, method, note)
+
+
+@lru_cache(maxsize=1024)
+def _numbers(n: int, p1: float, effect: float | None, alpha: float, target: float) -> tuple:
+    """One cell's figures, computed once per (n, rates, alpha): a protocol of thousands of
+    cells has only a few distinct trial counts."""
     m = pw.mde(p1, n, target, alpha)
     at = need = None
     if effect is not None:
@@ -51,7 +60,7 @@ def _row(scope: str, where: str, n: int, p1: float, effect: float | None, alpha:
         if p2 != p1:
             at = pw.power(p1, p2, n, alpha).power_achieved
             need = pw.trials_needed(p1, p2, target, alpha).n
-    return CellPower(scope, where, n, alpha, m.p2_up, m.p2_down, at, need, m.method, note)
+    return m.p2_up, m.p2_down, at, need, m.method
 
 
 def plan_power(protocol: Any, baseline_rate: float = 0.3, effect: float | None = None,

@@ -34,6 +34,15 @@ and the interval is the repeated confidence interval (Jennison & Turnbull 2000, 
 
 Both rules stop for futility when even every remaining pair going one way cannot reach the
 boundary by `n_max` (this only removes non-rejecting paths, so α still holds).
+
+**Exact range.** The anytime calibration is a dynamic programme over the (W, L) grid, O(n_max²)
+memory and O(n_max³) time per candidate threshold, so it runs for n_max up to
+`ANYTIME_EXACT_MAX` (200) pairs; above, the threshold is Ville's 1/α and the p-value
+min(1, 1/E) — valid at every n, conservative, no grid. The group-sequential boundaries
+integrate the joint normal of the looks (scipy's quasi-Monte-Carlo, whose cost grows fast with
+the number of looks) for up to `GS_EXACT_LOOKS` (5) looks; with more, each look's boundary is
+the normal quantile of its own spending increment (Bonferroni over the looks: the rule's size
+stays at most α, a little conservative) and the stage-wise p-value is bounded the same way.
 """
 
 from __future__ import annotations
@@ -51,6 +60,22 @@ LOG2 = math.log(2)
 EPS = 1e-9  # log-space ties: a state exactly at the threshold rejects
 CONTINUITY = 0.5  # counts subtracted from |x_comp - x_base| in the score z
 MAX_DISCORDANCE = 0.5  # P(discordant pair) under H0 when outcomes within a pair are independent
+ANYTIME_EXACT_MAX = 200  # pairs: beyond, Ville's threshold (see the module doc)
+GS_EXACT_LOOKS = 5  # looks: beyond, Bonferroni boundaries on the spending increments
+VILLE_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold Ville's 1/alpha "
+                f"(n_max above {ANYTIME_EXACT_MAX}: valid at any n, conservative)")
+GS_BONFERRONI = "; more than {looks} looks: Bonferroni boundaries on the spending increments"
+
+
+def anytime_method(n_max: int) -> str:
+    """How the anytime rule of a unit with `n_max` pairs is calibrated (the report says it)."""
+    return ANYTIME_METHOD if n_max <= ANYTIME_EXACT_MAX else VILLE_METHOD
+
+
+def gs_method(spending: str, looks: int) -> str:
+    """How the group-sequential boundaries of `looks` looks are computed."""
+    return GS_METHOD.format(spending=spending) + (
+        GS_BONFERRONI.format(looks=GS_EXACT_LOOKS) if looks > GS_EXACT_LOOKS else "")
 
 
 def log_e_value(w: Any, l: Any) -> Any:
@@ -102,8 +127,12 @@ def log_e_grid(n_max: int) -> Any:
 @lru_cache(maxsize=256)
 def anytime_threshold(n_max: int, alpha: float, discordance: float = MAX_DISCORDANCE) -> float:
     """The smallest attainable e-value c whose crossing probability within n_max pairs is at
-    most alpha (inf when no state of n_max pairs can reach it)."""
+    most alpha (inf when no state of n_max pairs can reach it); Ville's 1/alpha above the
+    exact range."""
     import numpy as np
+
+    if n_max > ANYTIME_EXACT_MAX:
+        return 1.0 / alpha
 
     values = np.unique(np.round(log_e_grid(n_max), 12))
     values = values[np.isfinite(values) & (values > 0)]
@@ -122,6 +151,8 @@ def anytime_p_value(e_max: float, n_max: int) -> float:
     exactly when the calibrated rule decided. min(1, 1/E) (Ville) is reported beside it."""
     if e_max <= 1:
         return 1.0
+    if n_max > ANYTIME_EXACT_MAX:
+        return min(1.0, 1.0 / e_max)  # Ville's bound (see the module doc)
     return _p_cached(round(math.log(e_max), 10), n_max)
 
 
@@ -223,6 +254,8 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
     spends everything up to t = 1 when it is the final look)."""
     from scipy.optimize import brentq
 
+    if len(fracs) > GS_EXACT_LOOKS:
+        return _bonferroni_boundaries(fracs, alpha, spending)
     bounds: list[float] = []
     prev_inside = 1.0
     for k, t in enumerate(fracs):
@@ -240,6 +273,21 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
         bounds.append(float(c))
         prev_inside = _inside(tuple(bounds), sub)
     return tuple(bounds)
+
+
+def _bonferroni_boundaries(fracs: tuple[float, ...], alpha: float,
+                           spending: str) -> tuple[float, ...]:
+    """Beyond the exact range: |Z_k| ≥ z at the look's own spending increment. P(any crossing)
+    ≤ the sum of the increments = alpha, whatever the looks' correlation."""
+    from scipy.stats import norm
+
+    out, before = [], 0.0
+    for t in fracs:
+        now = spent(t, alpha, spending)
+        step = now - before
+        out.append(math.inf if step <= 1e-12 else float(norm.isf(step / 2)))
+        before = now
+    return tuple(out)
 
 
 def score_z(x_base: int, x_comp: int, n: int) -> float:
@@ -262,8 +310,13 @@ def look_pairs(looks: tuple[float, ...], n_max: int) -> tuple[int, ...]:
 
 def _gs_p_value(z: float, k: int, fracs: tuple[float, ...], bounds: tuple[float, ...],
                 alpha: float, spending: str) -> float:
-    """Stage-wise ordering p-value at look k (0-based) with observed |z|."""
+    """Stage-wise ordering p-value at look k (0-based) with observed |z| (beyond the exact
+    range the Bonferroni bound: alpha spent before, plus this look's two-sided tail)."""
     before = spent(fracs[k - 1], alpha, spending) if k else 0.0
+    if len(fracs) > GS_EXACT_LOOKS:
+        from scipy.stats import norm
+
+        return min(1.0, max(0.0, before + 2 * float(norm.sf(abs(z)))))
     if k == 0:
         inside_prev = 1.0
     else:

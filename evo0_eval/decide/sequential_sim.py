@@ -10,6 +10,7 @@ at the first decision or futility exactly as `decide.sequential` does in a campa
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from typing import Any
 
 from evo0_eval.decide import sequential as sq
@@ -37,28 +38,44 @@ def simulate(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME, alpha:
              reps: int = 20_000, seed: int = 1, futility: bool = True,
              looks: tuple[float, ...] = (0.5, 1.0),
              spending: str = "obrien-fleming") -> StoppingSim:
-    """Reject rate, mean and median pairs of `rule` over `reps` simulated cells."""
+    """Reject rate, mean and median pairs of `rule` over `reps` simulated cells. The cells are
+    simulated CHUNK_PAIRS pairs at a time (reps × n_max arrays would not fit for a large
+    n_max); below that one chunk draws exactly what it always drew."""
     import numpy as np
 
-    rng = np.random.default_rng(seed)
-    base = rng.random((reps, n_max)) < p1
-    comp = rng.random((reps, n_max)) < p2
-    if rule == sq.ANYTIME:
-        reject, stop = _anytime(base, comp, n_max, alpha, futility)
-    elif rule == sq.GROUP_SEQUENTIAL:
-        reject, stop = _group_sequential(base, comp, n_max, alpha, futility, looks, spending)
-    else:
+    if rule not in (sq.ANYTIME, sq.GROUP_SEQUENTIAL):
         raise ValueError(f"unknown rule {rule!r}; expected anytime or group-sequential")
+    rng = np.random.default_rng(seed)
+    rejects, stops = [], []
+    step = max(1, CHUNK_PAIRS // n_max)
+    for start in range(0, reps, step):
+        rows = min(step, reps - start)
+        base = rng.random((rows, n_max)) < p1
+        comp = rng.random((rows, n_max)) < p2
+        if rule == sq.ANYTIME:
+            reject, stop = _anytime(base, comp, n_max, alpha, futility)
+        else:
+            reject, stop = _group_sequential(base, comp, n_max, alpha, futility, looks, spending)
+        rejects.append(reject)
+        stops.append(stop)
+    reject, stop = np.concatenate(rejects), np.concatenate(stops)
     return StoppingSim(rule, n_max, alpha, p1, p2, reps, seed, float(reject.mean()),
                        float(stop.mean()), float(np.median(stop)), futility)
+
+
+CHUNK_PAIRS = 1_000_000  # simulated pairs held at once (a few arrays of this many elements)
 
 
 def anytime_exact(p1: float, p2: float, n_max: int, alpha: float = 0.05,
                   futility: bool = True) -> tuple[float, float]:
     """(reject rate, mean pairs) of the anytime rule computed exactly, by pushing the
     probability of each (W, L) state one pair at a time (independent outcomes in a pair):
-    the Monte Carlo's answer without its noise."""
+    the Monte Carlo's answer without its noise. Within the exact range only (n_max up to
+    `sequential.ANYTIME_EXACT_MAX`): the programme is O(n_max³)."""
     import numpy as np
+
+    if n_max > sq.ANYTIME_EXACT_MAX:
+        raise ValueError(f"exact only up to {sq.ANYTIME_EXACT_MAX} pairs; simulate above")
 
     grid = sq.log_e_grid(n_max)
     log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
@@ -100,14 +117,25 @@ def _anytime(base: Any, comp: Any, n_max: int, alpha: float,
     import numpy as np
 
     log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
-    grid = np.where(np.isfinite(sq.log_e_grid(n_max)), sq.log_e_grid(n_max), -np.inf)
+    if n_max <= sq.ANYTIME_EXACT_MAX:  # the cached grid: a lookup per pair
+        grid = np.where(np.isfinite(sq.log_e_grid(n_max)), sq.log_e_grid(n_max), -np.inf)
+
+        def log_e(w, l):
+            return grid[w, l]
+    else:  # no (n_max + 1)² grid: E from a table of log-factorials (w + l <= n_max here)
+        from scipy.special import gammaln
+
+        lg = gammaln(np.arange(n_max + 2) + 1.0)  # lg[k] = log k!
+
+        def log_e(w, l):
+            return (w + l) * sq.LOG2 + lg[w] + lg[l] - lg[w + l + 1]
     w = np.cumsum(comp & ~base, axis=1)
     l = np.cumsum(base & ~comp, axis=1)
-    decided = grid[w, l] >= log_c
+    decided = log_e(w, l) >= log_c
     stopped = decided.copy()
     if futility:
         r = n_max - np.arange(1, n_max + 1)[None, :]
-        best = np.maximum(grid[w + r, l], grid[w, l + r])
+        best = np.maximum(log_e(w + r, l), log_e(w, l + r))
         stopped |= best < log_c
     idx, _ = _first(stopped)
     rows = np.arange(len(idx))
@@ -161,7 +189,14 @@ def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
                    **options: Any) -> dict[str, Any]:
     """For `plan --power`: the mean pairs a cell takes under the stated effect, and the
     pairs saved against running all n_max, with the rule's power. `options`: the protocol's
-    futility, looks and spending, passed to `simulate`."""
-    sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed, **options)
-    return {"rule": rule, "n_max": n_max, "mean_pairs": sim.mean_pairs,
-            "pairs_saved": n_max - sim.mean_pairs, "power": sim.reject_rate}
+    futility, looks and spending, passed to `simulate`. Memoised: the cells of a protocol
+    share a few (n_max, alpha, rule) and each simulation is the same."""
+    return dict(_expected(p1, p2, n_max, rule, alpha, reps, seed, tuple(sorted(options.items()))))
+
+
+@lru_cache(maxsize=256)
+def _expected(p1: float, p2: float, n_max: int, rule: str, alpha: float, reps: int, seed: int,
+              options: tuple) -> tuple:
+    sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed, **dict(options))
+    return (("rule", rule), ("n_max", n_max), ("mean_pairs", sim.mean_pairs),
+            ("pairs_saved", n_max - sim.mean_pairs), ("power", sim.reject_rate))

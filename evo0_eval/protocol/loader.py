@@ -18,6 +18,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from evo0_eval.errors import ProtocolErrors
+from evo0_eval.protocol import limits
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.protocol.validation import (
     duplicate_id_errors,
@@ -45,12 +46,15 @@ class LoadedProtocol:
         return f"{self.path}:1:1"
 
 
-def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool = False) -> LoadedProtocol:
+def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool = False,
+                  planned: bool = True) -> LoadedProtocol:
     """Load and validate; raise ProtocolErrors listing every problem found.
 
     Includes must stay inside the protocol's tree (see `include_root`) unless
     `allow_include_outside`: a protocol from elsewhere cannot make us read, and then quote in
-    error messages, arbitrary files such as /etc/shadow."""
+    error messages, arbitrary files such as /etc/shadow. The size caps (protocol/limits.py)
+    are checked on the merged mapping before the model builds anything; `planned=False`
+    (an import, whose trials come from its file) leaves the planned-trials cap out."""
     file = Path(path)
     root = None if allow_include_outside else include_root(file)
     merged = _resolve(file, stack=(), ctx=_Context(root))
@@ -58,6 +62,10 @@ def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool =
         raise ProtocolErrors(_dedupe(merged.errors))
     if not isinstance(merged.data, dict):
         raise ProtocolErrors([f"{merged.where.get((), str(file) + ':1:1')}: a protocol must be a mapping"])
+    too_big = limits.problems(merged.data, _locator(merged, file), limits.current(),
+                              planned=planned)
+    if too_big:
+        raise ProtocolErrors(too_big)
     errors = duplicate_id_errors(merged)
     try:
         protocol = Protocol.model_validate(merged.data)
@@ -76,6 +84,16 @@ def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool =
         sha256=hashlib.sha256(canonical.encode()).hexdigest(),
         where=merged.where,
     )
+
+
+def _locator(merged: Located, file: Path) -> limits.Where:
+    """FILE:LINE:COL of the deepest located prefix of a data path."""
+    def where(path: tuple[str | int, ...]) -> str:
+        for cut in range(len(path), -1, -1):
+            if path[:cut] in merged.where:
+                return merged.where[path[:cut]]
+        return f"{file}:1:1"
+    return where
 
 
 ROOT_MARKER = ".evo0-protocols"

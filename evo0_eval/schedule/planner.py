@@ -103,6 +103,7 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
     pair_no = 0
     for ci in cell_order:
         cell = cells[ci]
+        labels = cell.task.initial_labels()  # once per cell: per trial it was quadratic
         for block in _cell_blocks(cell, protocol.policies.all, rng, arms):
             for initial_index, policy in block:
                 drawn = stream.draw()
@@ -110,7 +111,7 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
                     seq=len(trials), task=cell.task.id,
                     condition=cell.condition.id if cell.condition else None,
                     level=cell.level.id if cell.level else None,
-                    initial=cell.task.initial_labels()[initial_index],
+                    initial=labels[initial_index],
                     initial_index=initial_index, policy=policy,
                     code=drawn if old_codes else codes.code(len(trials)), pair=pair_no,
                 ))
