@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import CampaignOption, DbOption, console, safe_cell
+from evo0_eval.cli.options import CampaignOption, DbOption, console, operator_name, safe_cell
 from evo0_eval.errors import UserError
 from evo0_eval.textsafe import one_line
 
@@ -142,7 +142,7 @@ def amend(
         cell = protocol.cell(CellKey.of(t))
         before = stored_outcome(t.outcome)
         new = _amended(before, cell, list(protocol.failure_tags), score, tags, notes)
-        row = repo.amend(s, t, new, reason.strip(), operator)
+        row = repo.amend(s, t, new, reason.strip(), operator_name(operator))
         after = stored_outcome(row)
         typer.echo(f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
                    f"{one_line(describe_outcome(cell, after))}")
@@ -181,6 +181,7 @@ def unblind(
     from evo0_eval.store import blinding_rows, repo
     from evo0_eval.store.db import open_store
 
+    who = operator_name(operator, default=_login())  # checked before anything is read
     store = open_store(db, create=False)
     with store.session() as s:
         camp = repo.get_campaign(s, campaign)
@@ -190,7 +191,6 @@ def unblind(
                    else "is not blinded")
             typer.echo(f"Campaign {camp.id} {why}: its policies are already shown.")
             return
-        who = operator or _login()
         event = blinding_rows.record_unblind(s, camp, who, reason.strip())
         pending = event.payload["pending"]
         typer.echo(f"Campaign {camp.id} unblinded by {one_line(who)} at {event.at:%Y-%m-%d %H:%M:%S} UTC "

@@ -42,6 +42,24 @@ def login_name(default: str = "operator") -> str:
         return default
 
 
+MAX_NAME = 64  # the width of every name column (operator, station)
+
+
+def operator_name(given: str | None, option: str = "--operator", default: str = "operator") -> str:
+    """Who records, checked where the name enters: one line of 1 to MAX_NAME printable
+    characters (the column's width). A newline or an escape sequence in a name would forge
+    lines in exports, logs and terminals, so it is refused here rather than stored; the
+    login name (the default) is held to the same rule."""
+    from evo0_eval.textsafe import excerpt
+
+    name = (login_name(default) if given is None else given).strip()
+    if not name or len(name) > MAX_NAME or not name.isprintable():
+        source = "the login name" if given is None else "an operator name"
+        raise UserError(f"{source} must be 1 to {MAX_NAME} printable characters on one line, "
+                        f"without control characters (got {excerpt(name)})", location=option)
+    return name
+
+
 def station_tasks(station: str | None, tasks: str | None, protocol) -> tuple[str, ...]:
     """--tasks as a tuple of the protocol's task ids (one line for an unknown one)."""
     if tasks is None:

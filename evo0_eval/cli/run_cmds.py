@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
-                                   TasksOption, login_name, station_tasks)
+                                   TasksOption, operator_name, station_tasks)
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 from evo0_eval.errors import UserError
 
@@ -78,7 +78,7 @@ def run(
 
         if cluster is not None:
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
-        runner = OperatorBackend(operator or login_name(), executor=exec_spec)
+        runner = OperatorBackend(operator_name(operator), executor=exec_spec)
     store = open_store(db)
     camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
                          operator=runner.operator)

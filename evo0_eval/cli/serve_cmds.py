@@ -32,12 +32,12 @@ def serve(
     except ImportError as exc:
         raise UserError(f"the web console needs the 'web' extra ({exc.name} is missing): "
                         f"pip install 'evo0-eval[web]'") from None
-    from evo0_eval.cli.options import login_name
+    from evo0_eval.cli.options import operator_name
     from evo0_eval.store.db import open_store
     from evo0_eval.web.serve import listen_host
     from evo0_eval.web.serve import serve as run_server
 
-    who = operator or login_name()
+    who = operator_name(operator)
     store = open_store(db, create=protocol is not None)
     if protocol is not None:
         from pathlib import Path

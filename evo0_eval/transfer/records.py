@@ -27,7 +27,11 @@ from evo0_eval.store.export_rows import COLUMNS
 MAX_BYTES = 512 * 1024 * 1024  # a million exported trials are ~150 MB
 MAX_ROWS = 2_000_000  # each row is held as a trial until the one bulk write
 FIELD_LIMIT = 131_072  # the csv module's default field limit, applied to JSON values too
-MULTILINE = frozenset({"notes", "invalid_reason"})  # the free-text columns export may break
+# The free-text columns, which export may break over lines (a CSV quoted value): what the
+# store holds there is read back as it was written, line breaks included (an operator name
+# recorded before names were checked at entry, say). A break in any other column is an
+# unterminated quote.
+MULTILINE = frozenset({"notes", "invalid_reason", "operator", "binding", "artifact", "station"})
 MAX_SHOWN = 20
 SHAPE_KEYS = ("task", "condition", "level", "policy", "status", "success", "score", "stages",
               "tags", "notes", "operator", "station", "binding", "artifact", "invalid_reason")
