@@ -50,7 +50,8 @@ def _row(scope: str, where: str, n: int, p1: float, effect: float | None, alpha:
 
 
 @lru_cache(maxsize=1024)
-def _numbers(n: int, p1: float, effect: float | None, alpha: float, target: float) -> tuple:
+def _numbers(n: int, p1: float, effect: float | None, alpha: float,
+             target: float) -> tuple[Any, ...]:
     """One cell's figures, computed once per (n, rates, alpha): a protocol of thousands of
     cells has only a few distinct trial counts."""
     m = pw.mde(p1, n, target, alpha)

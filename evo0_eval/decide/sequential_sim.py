@@ -120,14 +120,14 @@ def _anytime(base: Any, comp: Any, n_max: int, alpha: float,
     if n_max <= sq.ANYTIME_EXACT_MAX:  # the cached grid: a lookup per pair
         grid = np.where(np.isfinite(sq.log_e_grid(n_max)), sq.log_e_grid(n_max), -np.inf)
 
-        def log_e(w, l):
+        def log_e(w: Any, l: Any) -> Any:
             return grid[w, l]
     else:  # no (n_max + 1)² grid: E from a table of log-factorials (w + l <= n_max here)
         from scipy.special import gammaln
 
         lg = gammaln(np.arange(n_max + 2) + 1.0)  # lg[k] = log k!
 
-        def log_e(w, l):
+        def log_e(w: Any, l: Any) -> Any:
             return (w + l) * sq.LOG2 + lg[w] + lg[l] - lg[w + l + 1]
     w = np.cumsum(comp & ~base, axis=1)
     l = np.cumsum(base & ~comp, axis=1)
@@ -196,7 +196,7 @@ def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
 
 @lru_cache(maxsize=256)
 def _expected(p1: float, p2: float, n_max: int, rule: str, alpha: float, reps: int, seed: int,
-              options: tuple) -> tuple:
+              options: tuple[Any, ...]) -> tuple[Any, ...]:
     sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed, **dict(options))
     return (("rule", rule), ("n_max", n_max), ("mean_pairs", sim.mean_pairs),
             ("pairs_saved", n_max - sim.mean_pairs), ("power", sim.reject_rate))

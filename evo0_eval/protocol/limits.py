@@ -55,7 +55,7 @@ def current() -> Limits:
     return Limits(**values)
 
 
-Where = Callable[[tuple], str]
+Where = Callable[[tuple[Any, ...]], str]
 
 
 def problems(data: Any, where: Where, limits: Limits, *, planned: bool = True) -> list[str]:
@@ -80,7 +80,7 @@ def problems(data: Any, where: Where, limits: Limits, *, planned: bool = True) -
     return _stopping(data, tasks, conditions, where, limits)
 
 
-def _cells(tasks: list[dict], conditions: list, cap: int = 0) -> tuple[int, int]:
+def _cells(tasks: list[dict[str, Any]], conditions: list[Any], cap: int = 0) -> tuple[int, int]:
     """(cells, trials per policy), counted without building a cell; with `cap`, each task's
     trials counted as at most `cap` (a primary stopping unit's pairs)."""
     counts: dict[Any, int] = {}
@@ -106,9 +106,9 @@ def _cells(tasks: list[dict], conditions: list, cap: int = 0) -> tuple[int, int]
     return cells, pairs
 
 
-def _policies(data: dict) -> int:
+def _policies(data: dict[str, Any]) -> int:
     """Baseline + compared policies, each swept one counted as its variants."""
-    pol = data.get("policies") if isinstance(data.get("policies"), dict) else {}
+    pol: Any = data.get("policies") if isinstance(data.get("policies"), dict) else {}
     compare = [c for c in _list(pol.get("compare")) if isinstance(c, str)]
     variants = {}
     for sw in _list(data.get("sweeps")):
@@ -118,8 +118,8 @@ def _policies(data: dict) -> int:
     return 1 + sum(variants.get(c, 1) for c in compare)
 
 
-def _stopping(data: dict, tasks: list[dict], conditions: list, where: Where,
-              limits: Limits) -> list[str]:
+def _stopping(data: dict[str, Any], tasks: list[dict[str, Any]], conditions: list[Any],
+              where: Where, limits: Limits) -> list[str]:
     """n_max and looks of every stopping block; a primary unit's n_max is the sum over its
     cells of min(n_max, the task's trials), as `stopping.units` counts it."""
     out = []
@@ -141,7 +141,7 @@ def _stopping(data: dict, tasks: list[dict], conditions: list, where: Where,
     return out
 
 
-def _list(value: Any) -> list:
+def _list(value: Any) -> list[Any]:
     return value if isinstance(value, list) else []
 
 
