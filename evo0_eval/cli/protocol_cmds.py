@@ -58,6 +58,11 @@ def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOp
     typer.echo(f"{visible(protocol)}: ok: {p.name} version {visible(p.version)}, {len(p.tasks)} tasks, "
                f"{len(p.cells())} cells, {per_policy * len(p.policies.all)} trials "
                f"({len(p.policies.all)} policies), sha256 {loaded.sha256[:12]}")
+    from evo0_eval.cli.executor_notice import announcement
+
+    line = announcement(loaded)
+    if line is not None:
+        typer.echo(line)
 
 
 def schema() -> None:

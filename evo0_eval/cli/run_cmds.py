@@ -51,6 +51,7 @@ def run(
     station: StationOption = None,
     tasks: TasksOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
+    yes: Annotated[bool, typer.Option("--yes", help="Confirm the protocol's executor command without a prompt (asked once per campaign).")] = False,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
     from evo0_eval.campaign import open_campaign, run_campaign
@@ -79,9 +80,12 @@ def run(
         if cluster is not None:
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
         runner = OperatorBackend(operator_name(operator), executor=exec_spec)
+    record = _announce_executor(db, loaded, exec_spec, runner, new=new, seed=seed, yes=yes)
     store = open_store(db)
     camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
                          operator=runner.operator)
+    if record is not None:
+        record(store, camp.id)
     if camp.created:
         from evo0_eval.textsafe import one_line
 
@@ -92,6 +96,22 @@ def run(
     result = run_campaign(store, camp, runner, station=station, tasks=only)
     if result.interrupted:
         raise typer.Exit(130)
+
+
+def _announce_executor(db, loaded, typed, runner, *, new: bool, seed: int | None, yes: bool):
+    """An operator run's executor, printed in full before anything is written; a protocol's
+    is confirmed once per campaign (cli/executor_notice.py). Returns what records it."""
+    from evo0_eval.cli import executor_notice
+
+    if runner.name != "operator":
+        return None
+    if typed is not None:
+        typer.echo(f"Executor (from --executor): {executor_notice.command_line(typed.command)}")
+        return None
+    if loaded.protocol.executor is None:
+        return None
+    return executor_notice.gate(db, loaded, new=new, seed=seed, yes=yes,
+                                operator=runner.operator)
 
 
 def _check_cluster(cluster: str | None, workers: int) -> None:

@@ -310,7 +310,7 @@ def test_executor_timeout_kills_the_command_and_the_trial_can_be_invalid(tmp_pat
         f"executor:\n  command: [{json.dumps(sys.executable)}, {json.dumps(str(hang))}, "
         f"{json.dumps(str(pidfile))}]\n  timeout_s: 5\n"))
     db = db_url
-    res = cli("run", str(proto), "--db", str(db), input="\ninvalid robot hung\nquit\n")
+    res = cli("run", str(proto), "--db", str(db), "--yes", input="\ninvalid robot hung\nquit\n")
     assert res.returncode == 0, res.stderr
     assert "timed out after 5 s" in res.stderr and "marked invalid" in res.stdout
     pid = int(pidfile.read_text())

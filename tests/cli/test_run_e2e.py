@@ -164,7 +164,8 @@ def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path, db_
     assert len(rows) == 2
     for tid, policy, artifact, extra in rows:
         assert artifact == f"{tmp_path}/art-{tid}-1.txt"
-        assert open(artifact).read() == policy
+        with open(artifact) as fh:
+            assert fh.read() == policy
         info = json_value(extra)["executor"]
         assert info["exit_code"] == 3 and policy in info["output_tail"]
     bad = cli("run", str(proto), "--db", db, "--new", "--executor", "x {robot}", input="quit\n")
