@@ -84,9 +84,10 @@ def _cells(tasks: list[dict[str, Any]], conditions: list[Any], cap: int = 0) -> 
     """(cells, trials per policy), counted without building a cell; with `cap`, each task's
     trials counted as at most `cap` (a primary stopping unit's pairs)."""
     counts: dict[Any, int] = {}
-    for t in tasks:
+    for i, t in enumerate(tasks):
         n = _int(t.get("trials"))
-        counts[t.get("id")] = min(n, cap) if cap else n
+        ident = t.get("id")  # any YAML value: a list or mapping id is the schema's to report
+        counts[ident if isinstance(ident, str) else i] = min(n, cap) if cap else n
     if not conditions:
         return len(tasks), sum(counts.values())
     every = sum(counts.values())

@@ -256,6 +256,8 @@ HOSTILE_ROUND2: list[tuple[str, dict[str, str], str]] = [
     ("include_name_too_long", {"p.yaml": f"include: {_LONG}.yaml\n" + MINI}, "cannot read include"),
     ("include_part_too_long", {"p.yaml": f"include: sim/{_LONG[:300]}/x.yaml\n" + MINI}, "include"),
     ("include_list_too_long", {"p.yaml": f"include: [{_LONG}.yaml]\n" + MINI}, "cannot read include"),
+    ("task_id_list", {"p.yaml": MINI.replace("{id: t,", "{id: [t],")}, "tasks[0].id"),
+    ("task_id_mapping", {"p.yaml": MINI.replace("{id: t,", "{id: {a: 1},")}, "tasks[0].id"),
     # errors of the whole protocol (pydantic's model checks) in a file that includes another
     ("merged_duplicate_tag", {"p.yaml": "include: base.yaml\n" + MINI + "failure_tags: [x, x]\n",
                               "base.yaml": "description: shared\n"}, "duplicate failure tag"),
