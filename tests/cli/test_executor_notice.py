@@ -60,7 +60,7 @@ def test_yes_confirms_once_per_campaign_and_is_remembered(tmp_path):
     proto, db, marker = setup(tmp_path)
     r = cli("run", str(proto), "--db", db, "--yes", "--operator", "ann", input=ONE_TRIAL)
     assert r.returncode == 0 and marker.read_text() == "x", r.stderr
-    ((kind, who, payload),) = events(db)
+    ((_, who, payload),) = events(db)
     assert who == "ann" and payload["how"] == "--yes" and payload["command"][0] == sys.executable
     assert "base.yaml:1:" in payload["source"]
     again = cli("run", str(proto), "--db", db, input=ONE_TRIAL)  # scripted, no --yes: resumes

@@ -2,6 +2,8 @@
 bounded before anything is expanded, and the stopping computations degrade to documented
 approximations beyond their exact range instead of allocating."""
 
+import itertools
+
 import pytest
 
 from evo0_eval.decide import sequential as sq
@@ -123,7 +125,7 @@ def test_many_looks_use_bonferroni_boundaries_without_the_joint_normal(monkeypat
     fracs = tuple((i + 1) / 20 for i in range(20))
     bounds = sq.gs_boundaries(fracs, 0.05, "pocock")
     spent = [sq.spent(t, 0.05, "pocock") for t in fracs]
-    steps = [spent[0]] + [b - a for a, b in zip(spent, spent[1:])]
+    steps = [spent[0]] + [b - a for a, b in itertools.pairwise(spent)]
     assert bounds == pytest.approx([norm.isf(s / 2) for s in steps])
     look = sq.run_group_sequential([(0, 1)] * 200, 200, 0.05, fracs, "pocock")
     assert look.state == "decided" and 0 < look.p_value <= 0.05
