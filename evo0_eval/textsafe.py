@@ -17,6 +17,15 @@ import re
 _UNSAFE = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
 
 
+NUL_REFUSAL = "contains a NUL character (Ctrl-@ types one), which cannot be stored"
+
+
+def has_nul(text: object) -> bool:
+    """Whether `text` holds a NUL, which PostgreSQL's text columns refuse (SQLite would store
+    it): every face refuses it where the text enters, so both stores hold the same rule."""
+    return isinstance(text, str) and "\x00" in text
+
+
 def _visible(match: re.Match) -> str:
     code = ord(match.group())
     return f"\\x{code:02x}" if code <= 0xFF else f"\\u{code:04x}"

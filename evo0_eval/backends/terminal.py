@@ -14,6 +14,8 @@ import sys
 from collections.abc import Callable
 from typing import IO, TypeVar
 
+from evo0_eval.textsafe import NUL_REFUSAL, has_nul
+
 T = TypeVar("T")
 
 MAX_ANSWER = 10_000  # characters in one typed line (notes included)
@@ -37,7 +39,7 @@ def clip(text: str, limit: int = 80) -> str:
 
 
 class BadInput(ValueError):
-    """A line that cannot be an answer at all (too long, not UTF-8)."""
+    """A line that cannot be an answer at all (too long, not UTF-8, holding a NUL)."""
 
 
 class Terminal:
@@ -122,6 +124,8 @@ class Terminal:
         if _UNDECODED.search(line):
             raise BadInput("that line is not valid UTF-8 (check the terminal's encoding); "
                            "type it again")
+        if has_nul(line):  # Ctrl-@: PostgreSQL cannot store it, so no answer may hold one
+            raise BadInput(f"that line {NUL_REFUSAL}; type it again")
         return line.rstrip("\r\n")
 
     def _drain_line(self, head: str) -> int:

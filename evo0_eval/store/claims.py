@@ -20,12 +20,11 @@ write: on PostgreSQL the campaign lock and a plain run's write checks are taken 
 exclusive advisory lock every serialized write uses, a claim and a station's write checks
 under its shared form, so neither can miss the other's committed row. Claims expire by the
 database's clock (`txn.db_now`), never a station's own, and a station's PID is trusted only
-on its host in its PID namespace (`locks.dead_here`).
+on its host in its PID namespace (`holders.dead_here`).
 """
 
 from __future__ import annotations
 
-import os
 import secrets
 import socket
 import threading
@@ -37,36 +36,24 @@ from sqlalchemy.engine import Connection, Engine, Row
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
+from evo0_eval.store import holders
 from evo0_eval.store import models as m
-from evo0_eval.store.locks import (
+from evo0_eval.store.holders import (
     HEARTBEAT_S,
-    LEASE,
-    Lease,
-    LockLost,
+    claim_length,
     dead_here,
     holder_here,
-    takeover_allowed,
+    live_plain_run,
+    plain_run_line,
 )
+from evo0_eval.store.locks import Lease, LockLost
 from evo0_eval.store.txn import db_now, lock_writers, serialized_write
 
 _CLAIMS = m.CellClaim.__table__
+live_claims = holders.live_claims  # status and tests read the live claims here
 _FREE = {"station": None, "token": None, "host": None, "pid": None, "pid_ns": None,
          "claimed_at": None, "expires_at": None}  # a released claim
 _TRIALS = m.Trial.__table__
-# Benches and tests only: a shorter claim lease (seconds), so a kill loop's restarts do not
-# wait out the 60 s a real station gets. Not for production use.
-LEASE_ENV = "EVO0_EVAL_CLAIM_LEASE_S"
-
-
-def claim_length() -> timedelta:
-    """The claim lease: LEASE (60 s), or $EVO0_EVAL_CLAIM_LEASE_S where a bench sets it."""
-    raw = os.environ.get(LEASE_ENV, "")
-    try:
-        return timedelta(seconds=float(raw)) if raw else LEASE
-    except ValueError:
-        raise UserError(f"${LEASE_ENV} must be a number of seconds, not {raw!r}") from None
-
-
 def cell_name(task: str, condition: str | None, level: str | None) -> str:
     parts = [task] + [p for p in (condition, level) if p is not None]
     if level is not None and level == condition:
@@ -93,49 +80,9 @@ def ensure_cells(session: Session, campaign_id: int) -> int:
         return len(rows)
 
 
-def live_claims(session: Session, campaign_id: int, now: datetime | None = None) -> list:
-    """Claims held now (station set, lease not expired by the database's clock), in
-    execution order."""
-    now = now or db_now(session)
-    c = _CLAIMS.c
-    return list(session.execute(select(_CLAIMS).where(
-        c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now)
-        .order_by(c.first_seq)))
-
-
-def refuse_if_stations(session: Session, campaign_id: int, now: datetime) -> None:
-    """For a plain run taking the campaign lock (inside its transaction): one line while any
-    station holds a live claim (a dead station's on this host does not count)."""
-    names = live_station_names(session, campaign_id, now)
-    if names:
-        raise UserError(
-            f"campaign {campaign_id} is being run by station(s) {', '.join(names)}; join them "
-            f"with --station NAME, or wait until they stop (a claim nobody renews is free after "
-            f"{int(claim_length().total_seconds())} s)")
-
-
-def live_station_names(session: Session, campaign_id: int, now: datetime) -> list[str]:
-    """The stations holding a live claim on the campaign, sorted (a dead station's claim
-    here does not count): what a plain run may neither start nor write beside."""
-    return sorted({r.station for r in live_claims(session, campaign_id, now)
-                   if not dead_here(r)})
-
-
-def live_plain_run(session: Session, campaign_id: int, now: datetime):
-    """The campaign lock row while its lease is live (a plain run holds it), else None."""
-    lock = session.execute(select(m.Lock.__table__).where(
-        m.Lock.__table__.c.campaign_id == campaign_id)).first()
-    return lock if lock is not None and not takeover_allowed(lock, now) else None
-
-
-def _plain_run_line(lock, campaign_id: int) -> str:
-    return (f"campaign {campaign_id} is being run without --station by {lock.holder} (pid "
-            f"{lock.pid} on {lock.host})")
-
-
 def _refuse_plain_run(session: Session, campaign_id: int, now: datetime) -> None:
     if (lock := live_plain_run(session, campaign_id, now)) is not None:
-        raise UserError(f"{_plain_run_line(lock, campaign_id)}; stations can join once that "
+        raise UserError(f"{plain_run_line(lock, campaign_id)}; stations can join once that "
                         f"run stops")
 
 
@@ -259,7 +206,7 @@ class StationLease(Lease):
             if (lock := live_plain_run(session, self.campaign_id, now)) is None:
                 return
             session.rollback()
-            self.lost = _plain_run_line(lock, self.campaign_id)
+            self.lost = plain_run_line(lock, self.campaign_id)
             raise LockLost(f"{self.lost}; nothing was written for {what}; this station stops")
         session.rollback()
         row = session.execute(select(_CLAIMS).where(c.id == self.claim.id)).first()

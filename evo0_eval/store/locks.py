@@ -22,14 +22,9 @@ slept past its lease (a suspended laptop) while a station joined therefore write
 
 from __future__ import annotations
 
-import functools
-import os
 import secrets
-import socket
-import sys
 import threading
-from datetime import datetime, timedelta
-from pathlib import Path
+from datetime import timedelta
 
 from sqlalchemy import delete, insert, select, update
 from sqlalchemy.engine import Connection, Engine
@@ -38,60 +33,21 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.store import models as m
+from evo0_eval.store.holders import (
+    HEARTBEAT_S,
+    LEASE,
+    holder_here,
+    live_station_names,
+    refuse_if_stations,
+    takeover_allowed,
+)
 from evo0_eval.store.txn import db_now, lock_writers
 
-LEASE = timedelta(seconds=60)
-HEARTBEAT_S = 15.0
 _LOCKS = m.Lock.__table__
 
 
 class LockLost(UserError):
     """The lease was taken over (or released) under a running holder."""
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-@functools.cache
-def pid_namespace() -> str | None:
-    """Where this process's PID means this process: its PID namespace and the boot (a PID of
-    another namespace, or of the last boot, names someone else). None where Linux cannot
-    say (PIDs then prove nothing); elsewhere one value, as such systems have no PID
-    namespaces."""
-    try:
-        ns = os.readlink("/proc/self/ns/pid")
-    except OSError:
-        return None if sys.platform.startswith("linux") else "no-pid-namespaces"
-    try:
-        boot = Path("/proc/sys/kernel/random/boot_id").read_text().strip()
-    except OSError:
-        boot = ""
-    return f"{ns} {boot}"[:64]
-
-
-def holder_here() -> dict:
-    """The columns that say where a holder runs (host, pid, pid_ns), for this process."""
-    return {"host": socket.gethostname(), "pid": os.getpid(), "pid_ns": pid_namespace()}
-
-
-def dead_here(row) -> bool:
-    """Whether a lock or claim row's holder is known to be gone: its PID is checked only on
-    this host and in this PID namespace; any other holder is judged by its lease alone."""
-    ns = getattr(row, "pid_ns", None)
-    return (row.pid is not None and ns is not None and ns == pid_namespace()
-            and row.host == socket.gethostname() and not _alive(row.pid))
-
-
-def takeover_allowed(lock, now: datetime) -> bool:
-    """Expired (by the database's clock `now`) anywhere, or left by a dead process here."""
-    return lock.expires_at <= now or dead_here(lock)
 
 
 class Lease:
@@ -123,8 +79,6 @@ class Lease:
             _LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token)
             .values(heartbeat=now, expires_at=now + self.length))
         if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
-            from evo0_eval.store.claims import live_station_names
-
             names = live_station_names(session, self.campaign_id, now)
             if not names:
                 return
@@ -186,7 +140,6 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
     (another run, or the stations of a several-station run: store/claims.py). The step is a
     serialized write, so a station's claim (which takes the shared form of the same lock on
     PostgreSQL) and this lock can never both be taken."""
-    from evo0_eval.store.claims import refuse_if_stations
     from evo0_eval.store.txn import serialized_write
 
     token = secrets.token_hex(16)

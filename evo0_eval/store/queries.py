@@ -27,6 +27,7 @@ from evo0_eval.store.counts import (
     PolicyCalls, frozen_map,
 )
 from evo0_eval.store.tags import TagFold
+from evo0_eval.textsafe import visible
 
 
 PAIRED_MAX_TRIALS = 100_000
@@ -289,8 +290,8 @@ def route_fault(session: Session, campaign_id: int, trial_id: int) -> str | None
         m.Event.campaign_id == campaign_id, m.Event.trial_id == trial_id,
         m.Event.kind == "route").order_by(m.Event.id)).all()
     for payload in payloads:
-        if (payload or {}).get("fault"):
-            return str(payload["fault"])
+        if (payload or {}).get("fault"):  # the server's words: no control character (a NUL
+            return visible(str(payload["fault"]))  # could not be stored as a reason)
     return None
 
 

@@ -22,6 +22,7 @@ from evo0_eval.schedule.planner import arm_order, new_secret, plan, replacement_
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
 from evo0_eval.store.txn import lock_writers, serialized_write
+from evo0_eval.textsafe import NUL_REFUSAL, has_nul
 
 
 def utcnow() -> datetime:
@@ -138,6 +139,7 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
     `overshoot`: the sim stores a trial that was already in flight when sequential stopping
     skipped its cell (stored and reported, never hidden), so `skipped` may become done.
     The outcome's `station` is the station lease's (several-station runs) or `station`."""
+    storable(f"trial {trial.id}", notes=outcome.notes, operator=operator, reason=reason)
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
     if kind == "score":
@@ -254,6 +256,7 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
     and insert a replacement with the same cell, initial condition and policy at the END OF
     ITS OWN CELL: later trials move down one seq in the same transaction, so cells stay
     together (re-staging a disturbance costs the operator minutes)."""
+    storable(f"trial {trial.id}", reason=reason, operator=operator)
     # Stations invalidate side by side: one seq shift at a time, from a fresh max(seq). The
     # exclusive lock comes before the lease check, which takes the shared form: taken the
     # other way round, two stations would each wait for the other's shared hold.
@@ -280,6 +283,15 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
               {"reason": reason, "replacement": repl.id, "seq": seq})
     session.commit()
     return repl
+
+
+def storable(what: str, **texts: str | None) -> None:
+    """Text a write would store, held to one rule on every database: PostgreSQL's text
+    columns refuse a NUL that SQLite would keep, so it is refused on both, in one line and
+    before anything is written (each face refuses it earlier, where it is typed)."""
+    for name, value in texts.items():
+        if has_nul(value):
+            raise UserError(f"{what}: the {name} {NUL_REFUSAL}; nothing was written")
 
 
 def _same(column, value):

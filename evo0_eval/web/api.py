@@ -96,7 +96,10 @@ def router(service: ConsoleService) -> APIRouter:
     def invalid(trial: int, body: InvalidIn, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad
-        return service.invalidate(trial, body.reason)
+        try:
+            return service.invalidate(trial, body.reason)
+        except ScoreError as exc:  # no reason, or one that cannot be stored
+            return _err(422, str(exc))
 
     @api.post("/undo", summary="Send the last scored trial back to pending")
     def undo(request: Request) -> Any:

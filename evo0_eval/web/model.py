@@ -11,6 +11,7 @@ from evo0_eval.backends.operator import setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
 from evo0_eval.store import models as m
+from evo0_eval.textsafe import NUL_REFUSAL, has_nul
 
 NOTES_MAX = 4000
 KEY_MAX = 128
@@ -87,7 +88,19 @@ def parse_tag_list(allowed: list[str], tags: list[str]) -> tuple[str, ...]:
 def parse_notes(notes: str) -> str:
     if len(notes) > NOTES_MAX:
         raise ScoreError(f"notes are {len(notes)} characters; at most {NOTES_MAX}")
+    if has_nul(notes):
+        raise ScoreError(f"notes: the text {NUL_REFUSAL}")
     return notes.strip()
+
+
+def parse_reason(reason: str) -> str:
+    """An invalidation's reason: said, and storable (one line, the same on every store)."""
+    reason = reason.strip()
+    if not reason:
+        raise ScoreError("say why the trial is invalid (e.g. gripper fault)")
+    if has_nul(reason):
+        raise ScoreError(f"reason: the text {NUL_REFUSAL}")
+    return reason[:500]
 
 
 def parse_duration(value: Any) -> float | None:

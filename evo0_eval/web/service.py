@@ -171,9 +171,7 @@ class ConsoleService:
                          False)
 
     def invalidate(self, trial_id: int, reason: str) -> dict:
-        reason = reason.strip()
-        if not reason:
-            raise model.ScoreError("say why the trial is invalid (e.g. gripper fault)")
+        reason = model.parse_reason(reason)
         with self._write, self.store.session() as s:
             trial = self._own(s, trial_id)
             if trial.status != m.PENDING:

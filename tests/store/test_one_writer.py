@@ -15,7 +15,7 @@ from sqlalchemy import func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import claims, locks, repo
+from evo0_eval.store import claims, holders, locks, repo
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 from evo0_eval.store.txn import db_now
@@ -146,8 +146,8 @@ def test_leases_are_stamped_with_the_database_clock(store, fast_clock):
 def test_the_holder_records_its_pid_namespace(store):
     with store.session() as s:
         locks.acquire(s, 1, "ann")
-        assert locks.holder(s, 1).pid_ns == locks.pid_namespace()
-    assert locks.pid_namespace() is not None  # Linux (the CI) can tell
+        assert locks.holder(s, 1).pid_ns == holders.pid_namespace()
+    assert holders.pid_namespace() is not None  # Linux (the CI) can tell
 
 
 def test_a_dead_pid_in_another_pid_namespace_does_not_free_a_live_lock(store):
@@ -165,7 +165,7 @@ def test_a_dead_pid_in_another_pid_namespace_does_not_free_a_live_lock(store):
         s.commit()
         with pytest.raises(UserError, match="being run by ann"):
             locks.acquire(s, 1, "bob")
-        s.execute(text("UPDATE locks SET pid_ns = :ns"), {"ns": locks.pid_namespace()})
+        s.execute(text("UPDATE locks SET pid_ns = :ns"), {"ns": holders.pid_namespace()})
         s.commit()
         assert locks.acquire(s, 1, "bob").holder == "bob"  # this namespace: dead, free
 

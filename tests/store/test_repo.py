@@ -4,7 +4,7 @@ from sqlalchemy import func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import locks, models as m, repo
+from evo0_eval.store import holders, locks, models as m, repo
 from evo0_eval.store.db import open_store
 
 
@@ -122,7 +122,7 @@ def _foreign_lock(s, camp_id, *, pid=1, host=None, expires_in=60):
 
     now = repo.utcnow()
     s.add(m.Lock(campaign_id=camp_id, holder="ann", host=host or __import__("socket").gethostname(),
-                 pid=pid, heartbeat=now, token="t" * 32, pid_ns=locks.pid_namespace(),
+                 pid=pid, heartbeat=now, token="t" * 32, pid_ns=holders.pid_namespace(),
                  expires_at=now + timedelta(seconds=expires_in)))
     s.commit()
 
