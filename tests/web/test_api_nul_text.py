@@ -55,3 +55,11 @@ def test_a_nul_in_an_invalid_reason_is_422(api):
     assert _stored(store) == (0, 0)
     ok = client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": "grip"})
     assert ok.status_code == 200 and _stored(store) == (0, 1)
+
+
+def test_a_blank_invalid_reason_is_422_not_a_server_error(api):
+    store, client = api
+    nxt = client.get("/api/v1/next").json()
+    r = client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": "   "})
+    assert r.status_code == 422 and "say why" in r.json()["detail"]
+    assert _stored(store) == (0, 0)
