@@ -97,7 +97,9 @@ def _early_unblinding(event: AuditEvent, facts: DeviationFacts) -> str:
 
 def _incomplete(report: Report, info: TableInfo, facts: DeviationFacts | None) -> list[Deviation]:
     out = []
-    imported = facts is not None and facts.imported
+    # "imported": the file left planned trials out; an export's file holds them all, so
+    # its import reads as the campaign it came from (issue 21, item 4)
+    imported = facts is not None and facts.imported and not facts.import_complete
     for col in info.columns:
         for policy in info.policies:
             cell = next((c for c in report.cells_of(info.name)

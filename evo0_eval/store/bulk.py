@@ -81,6 +81,7 @@ class _Writer:
         self.rebuild = self.t.pg and expected >= self.trial0 - 1  # as many as are there
         self.recorded = self.now if self.t.pg else sqlite_time(self.now)
         self.trials, self.pending, self.initials_recorded = 0, False, True
+        self.kept = 0  # trials that are not invalid: each a planned (cell, policy, initial)
 
     def create(self) -> None:
         """The staging tables, and the initial-condition labels every piece joins with."""
@@ -100,6 +101,7 @@ class _Writer:
         for sql in moves(self.t, self.camp.id, self.trial0, self.outcome0, staged):
             self.t.execute(sql, (self.recorded,) if "?" in sql else ())
         self.trials += piece.size
+        self.kept += piece.size - piece.invalid
         self.pending = self.pending or piece.pending
         self.initials_recorded = self.initials_recorded and piece.initials_recorded
 
@@ -111,9 +113,17 @@ class _Writer:
             campaign_id=self.camp.id, trial_id=None, kind="import", operator=operator,
             at=self.now, payload={"source": source, "trials": self.trials,
                                   "sha256": self.loaded.sha256,
-                                  "initials_recorded": self.initials_recorded}))
+                                  "initials_recorded": self.initials_recorded,
+                                  "plan_complete": self.kept >= self._planned()}))
         self.session.commit()
         return self.camp
+
+    def _planned(self) -> int:
+        """Trials the plan has. Each planned (cell, policy, initial) is one valid or
+        skipped or pending row at most (the importer's check), so a file with this many
+        rows besides its invalid ones holds the whole plan: an exported campaign's does."""
+        protocol = self.loaded.protocol
+        return sum(c.task.trials for c in protocol.cells()) * len(protocol.policies.all)
 
 
 @contextmanager

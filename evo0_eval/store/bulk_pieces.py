@@ -39,6 +39,7 @@ class StagedPiece:
     columns: dict[str, str] = field(default_factory=dict)
     pending: bool = False
     initials_recorded: bool = True
+    invalid: int = 0  # trials of the piece with status invalid
 
 
 def staged_pieces(protocol: Protocol, chunks: Iterable[ImportBatch],
@@ -73,6 +74,7 @@ class _Preparer:
                         if sh.outcome is not None and sh.outcome.stages is not None
                         for pos, passed in enumerate(sh.outcome.stages)],
             pending=any(batch.shapes[i].status == m.PENDING for i in set(batch.shape)),
+            invalid=sum(batch.shapes[i].status == m.INVALID for i in batch.shape),
             initials_recorded=batch.initials_recorded)
         codes = (_drawn_codes(batch, self.seed) if self.draw_codes
                  else _given_codes(batch, self.seq))

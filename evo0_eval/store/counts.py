@@ -168,3 +168,4 @@ class DeviationFacts:
     protocol_changes: tuple[AuditEvent, ...] = ()
     initials_recorded: bool = True
     imported: bool = False
+    import_complete: bool = False  # an import whose file held every planned trial

@@ -50,7 +50,7 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
     counts = dict(session.execute(select(e.kind, func.count()).where(
         e.campaign_id == cid, e.kind.in_(AUDITED_KINDS)).group_by(e.kind)).all())
     camp = session.get(m.Campaign, cid)
-    changes, initials, imported = [], True, False
+    changes, initials, imported, complete = [], True, False, False
     for kind, tid, at, payload in session.execute(
             select(e.kind, e.trial_id, e.at, e.payload)
             .where(e.campaign_id == cid, e.kind.in_(("created", "import")))):
@@ -60,6 +60,7 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         if kind == "import":
             imported = True
             initials = bool((payload or {}).get("initials_recorded", False))
+            complete = bool((payload or {}).get("plan_complete", False))
     last = None  # a scan of the campaign's outcomes: only when there is an unblinding to date
     if counts.get("unblind"):
         last = session.scalar(select(func.max(o.recorded_at)).select_from(t)
@@ -69,7 +70,8 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         events=tuple(events), event_counts=frozen_map(counts), last_scored=last,
         skipped=tuple(skipped), skipped_total=repo.count_status(session, cid, SKIPPED),
         pending_total=repo.count_status(session, cid, m.PENDING) if counts.get("unblind") else 0,
-        protocol_changes=tuple(changes), initials_recorded=initials, imported=imported)
+        protocol_changes=tuple(changes), initials_recorded=initials, imported=imported,
+        import_complete=complete)
 
 
 def outcome_patterns(session: Session, campaign_id: int,

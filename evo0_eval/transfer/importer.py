@@ -18,7 +18,7 @@ from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.scores import RowScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
 from evo0_eval.store.imported import ImportBatch, TrialShape
-from evo0_eval.store.models import DONE, INVALID, PENDING
+from evo0_eval.store.models import DONE, INVALID, PENDING, SKIPPED
 from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
 
 __all__ = ["ImportBatch", "ImportErrors", "check_file", "check_rows", "column_chunks",
@@ -85,6 +85,7 @@ class _CellIndex:
                          for tid, labels in self.labels.items()}
         self.levels = {c.id: [lv.id for lv in c.effective_levels()] for c in protocol.conditions}
         self.policies = frozenset(protocol.policies.all)
+        self.tags = recordable_tags(protocol)
         self._cells: dict[tuple, Any] = {}
         self._outcomes: dict[tuple, Any] = {}
         self.shapes: list[TrialShape] = []
@@ -112,7 +113,7 @@ class _CellIndex:
         note values, which repeat from row to row; Outcome is frozen, so rows share one."""
         key = (cell_key, *_typed(row, ("success", "score", "stages", "tags", "notes")))
         return _memo(self._outcomes, key,
-                     lambda r: _outcome(r, cell, self.protocol.failure_tags), row)
+                     lambda r: _outcome(r, cell, self.tags), row)
 
     def _find_cell(self, row: dict):
         task, cond, level = _text(row, "task"), _text(row, "condition") or None, _text(row, "level") or None
@@ -164,6 +165,17 @@ def _memo(memo: dict, key: tuple, compute, row: dict):
     return hit
 
 
+def recordable_tags(protocol: Protocol) -> list[str]:
+    """The protocol's failure tags, and for a sim protocol (one with a `sim:` block) the
+    tags the sim backend records on its own (`SIM_TAGS`, e.g. `off_target`): a sim campaign
+    stores them whether or not `failure_tags` lists them, so its export imports back."""
+    if protocol.sim is None and not any(t.sim for t in protocol.tasks):
+        return list(protocol.failure_tags)
+    from evo0_eval.backends.sim.scenes.base import SIM_TAGS
+
+    return [*protocol.failure_tags, *(t for t in SIM_TAGS if t not in protocol.failure_tags)]
+
+
 def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
     spec = cell.score
     success, score, stages = _text(row, "success"), _text(row, "score"), row.get("stages")
@@ -213,13 +225,13 @@ def _shape(row: dict, index: _CellIndex) -> tuple[TrialShape, Any]:
     if policy not in index.policies:
         raise RowError(f"unknown policy {_q(policy)} (policies: {', '.join(index.protocol.policies.all)})")
     status = _text(row, "status").lower() or DONE
-    if status not in (DONE, PENDING, INVALID):
-        raise RowError(f"status must be done, pending or invalid, not {_q(status)}")
+    if status not in (DONE, PENDING, INVALID, SKIPPED):
+        raise RowError(f"status must be done, pending, invalid or skipped, not {_q(status)}")
     outcome = index.outcome(row, cell, cell_key)
     if status == DONE and outcome is None:
         raise RowError("no score (success, score or stages) for a done trial")
-    if status == PENDING and outcome is not None:
-        raise RowError("a pending trial has no score")
+    if status in (PENDING, SKIPPED) and outcome is not None:
+        raise RowError(f"a {status} trial has no score")
     operator = _text(row, "operator") or "import"
     if len(operator) > 64:
         raise RowError("operator is longer than 64 characters")

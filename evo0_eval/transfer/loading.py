@@ -55,9 +55,20 @@ def import_file(db: str | None, loaded: LoadedProtocol, path: Path,
     try:
         with store.session() as s:
             camp = insert_campaign(s, loaded, batch, str(path), operator)
+            settle_imported(s, camp, loaded, operator)
     finally:
         store.close()
     return Imported(camp, len(batch), again)
+
+
+def settle_imported(session, camp: Campaign, loaded: LoadedProtocol, operator: str) -> None:
+    """The stopping rule's decisions of the imported campaign, replayed from its imported
+    outcomes (in file order, the order `export` writes: execution order) and written as a
+    run writes them, so its report shows the decisions behind its `skipped` trials."""
+    from evo0_eval import stopping
+
+    if any(u.active for u in stopping.units(loaded.protocol)):
+        stopping.settle(session, camp.id, loaded.protocol, operator=operator)
 
 
 def _streamed(db: str | None, loaded: LoadedProtocol, source: Source,
@@ -80,6 +91,7 @@ def _streamed(db: str | None, loaded: LoadedProtocol, source: Source,
         with store_kept_on_success(db) as store, store.session() as s:
             camp = insert_pieces(s, loaded, itertools.chain([first], pieces), expected,
                                  str(source.path), operator)
+            settle_imported(s, camp, loaded, operator)
     return Imported(camp, source.rows, source)
 
 
