@@ -60,9 +60,9 @@ def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOp
                f"({len(p.policies.all)} policies), sha256 {loaded.sha256[:12]}")
     from evo0_eval.cli.executor_notice import announcement
 
-    line = announcement(loaded)
-    if line is not None:
-        typer.echo(line)
+    notice = announcement(loaded)
+    if notice is not None:
+        typer.echo(notice)
 
 
 def schema() -> None:

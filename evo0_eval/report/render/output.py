@@ -55,7 +55,7 @@ def write_report(report: Report, fmt: str, folder: Path | None, stdout: IO[str],
     if fmt == "csv":
         from evo0_eval.report.render.data import write_csv
 
-        return write_csv(report, folder, stem)  # prepare_out refused stdout
+        return write_csv(report, folder, stem)  # type: ignore[arg-type]  # prepare_out refused stdout
     if fmt in ("md", "html"):
         return _with_plots(report, fmt, folder, stdout, stem, plots)
     text = render_text(report, fmt)

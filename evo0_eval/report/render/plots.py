@@ -135,7 +135,8 @@ def sweep_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
                 continue
             label = f"{cell_name(info, r.task, r.condition, r.level)} (trend p " + (
                 f"{r.trend_p:.3g})" if r.trend_p is not None else "–)")
-            line = ax.plot([x for x, _ in pts], [100 * p.rate for _, p in pts], marker="o",
+            # pts keeps the points with a rate
+            line = ax.plot([x for x, _ in pts], [100 * p.rate for _, p in pts], marker="o",  # type: ignore[operator]
                            label=label)[0]
             ax.fill_between([x for x, _ in pts], [100 * (p.ci_low or 0) for _, p in pts],
                             [100 * (p.ci_high or 0) for _, p in pts], color=line.get_color(),
@@ -224,7 +225,7 @@ def _plain_texts(fig: Any) -> None:
 
 
 def _figures(report: Report) -> list[tuple[str, str, Any]]:
-    out = []
+    out: list[tuple[str, str, Any]] = []
     for info in report.tables:
         if not any(c.n for c in report.cells_of(info.name)):
             continue

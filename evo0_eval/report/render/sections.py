@@ -5,9 +5,10 @@ provenance. Every renderer draws the same grids."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import cast
 
 from evo0_eval.report.deviations import NONE_TEXT
-from evo0_eval.report.model import ComparisonRow, Report, TableInfo
+from evo0_eval.report.model import ComparisonRow, ReferenceCheck, Report, TableInfo
 from evo0_eval.report.render.layout import (
     Grid, GridCell, GridRow, cell_name, main_grid, num, pct, pval,
 )
@@ -144,15 +145,17 @@ def comparison_grid(report: Report, info: TableInfo) -> Grid:
 
 
 def reference_grid(report: Report, info: TableInfo) -> Grid | None:
+    # every row has a reference (the filter): the ignores and the cast below say so
     rows = [c for c in report.cells_of(info.name) if c.reference is not None]
     if not rows:
         return None
     header = ("Cell", "Metric", "Policy", "This campaign", "Published", "Difference [95% CI]",
               "TOST p (Holm)", "Verdict", "p (consistency)", "Test")
     grid = Grid(f"{info.name}-reference", f"{info.name}: reproduction check against "
-                f"{rows[0].reference.source}", header, label_columns=3, text_columns=(7, 9))
+                f"{rows[0].reference.source}",  # type: ignore[union-attr]
+                header, label_columns=3, text_columns=(7, 9))
     for c in rows:
-        r = c.reference
+        r = cast(ReferenceCheck, c.reference)
         assumed = ", assumed n" if r.assumed_n else ""
         if c.metric == "score":
             ours, theirs = f"{num(c.value)} (n={c.n})", f"{num(r.value)} (n={r.n}{assumed})"
@@ -165,7 +168,7 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
         grid.rows.append(GridRow(tuple(GridCell(x) for x in (
             cell_name(info, c.task, c.condition, c.level), c.metric, c.label, ours, theirs,
             diff, pval(r.tost_p_adjusted), r.verdict or "no test", pval(r.p_value), r.test))))
-    margin = next((c.reference.margin for c in rows if c.reference.margin), None)
+    margin = next((c.reference.margin for c in rows if c.reference.margin), None)  # type: ignore[union-attr]
     grid.notes.append(
         "Difference: this campaign minus the published rate, Newcombe 95% interval. "
         + (f"Equivalent: TOST (two one-sided score tests) shows the difference within "
@@ -173,7 +176,7 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
            if margin else "")
         + "A non-significant consistency p (two-sided exact test, unadjusted) is not evidence "
         "of reproduction: 'not shown equivalent' means the data cannot tell.")
-    if any(c.reference.assumed_n for c in rows):
+    if any(c.reference.assumed_n for c in rows):  # type: ignore[union-attr]
         grid.notes.append("assumed n: the source does not publish these trial counts; the "
                           "reference file assumes them, so the published side's intervals "
                           "and tests rest on that assumption.")

@@ -133,12 +133,12 @@ def btd_bootstrap(blocks: Any, *, rng: Any, resamples: int = 400,
 
 
 def pairwise_mcnemar(blocks: Any, names: Sequence[str]) -> list[tuple[str, str, int, int, int,
-                                                                      float | None]]:
+                                                                      float]]:
     """Every pair (a, b) in `names` order: (a, b, a-only wins, b-only wins, ties, exact p)."""
     from scipy.stats import binomtest
 
     wins, ties = pair_counts(blocks)
-    out: list[tuple[str, str, int, int, int, float | None]] = []
+    out: list[tuple[str, str, int, int, int, float]] = []
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             b, c = int(wins[i][j]), int(wins[j][i])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
@@ -22,14 +23,14 @@ comparison at 1,000 vs 1,000 on the 2-core dev machine, 120 ms at 2,000)."""
 WELCH_TEST = "welch t-test two-sided (asymptotic; brunner-munzel undefined)"
 
 
-def _expand(hist: dict[int, int]) -> Any:
+def _expand(hist: Mapping[int, int]) -> Any:
     import numpy as np
 
     scores = sorted(hist)
     return np.repeat(np.array(scores, dtype=float), [hist[v] for v in scores])
 
 
-def mean_ci(hist: dict[int, int], alpha: float = 0.05) -> tuple[float, float, float]:
+def mean_ci(hist: Mapping[int, int], alpha: float = 0.05) -> tuple[float, float, float]:
     from scipy.stats import ttest_1samp
 
     x = _expand(hist)
@@ -39,7 +40,7 @@ def mean_ci(hist: dict[int, int], alpha: float = 0.05) -> tuple[float, float, fl
     return float(x.mean()), float(ci.low), float(ci.high)
 
 
-def compare(hist1: dict[int, int], hist0: dict[int, int], alpha: float = 0.05) -> Comparison:
+def compare(hist1: Mapping[int, int], hist0: Mapping[int, int], alpha: float = 0.05) -> Comparison:
     """Compared (1) vs baseline (0): mean difference with a Welch interval, Brunner-Munzel p."""
     from scipy.stats import brunnermunzel, ttest_ind
 

@@ -47,7 +47,8 @@ def all_pairs(info: TableInfo, rows: list[tuple], *, rng: Any
                         f"conditions scored once for every policy (have {len(blocks)})"]
     raw = rk.pairwise_mcnemar(blocks, names)
     adjusted = holm([r[5] for r in raw])
-    pairs = [PairRow(info.name, a, b, wa, wb, t, p, pa)
+    # every raw p is a float, so is every Holm-adjusted one (holm passes only None through)
+    pairs = [PairRow(info.name, a, b, wa, wb, t, p, pa)  # type: ignore[arg-type]
              for (a, b, wa, wb, t, p), pa in zip(raw, adjusted)]
     fit = rk.btd_fit(*rk.pair_counts(blocks))
     ci = rk.btd_bootstrap(blocks, rng=rng, resamples=RESAMPLES)

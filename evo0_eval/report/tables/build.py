@@ -9,6 +9,7 @@ table is every comparison in it that has a p-value (binary, staged and ring cell
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -70,7 +71,7 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
     leaves every other cell's interval unchanged."""
     report = Report()
     base = bootstrap_seed(rng)
-    built = []
+    built: list[list[Any]] = []  # [part, info, cells, comparisons], adjusted in place
     for part in parts:
         info = replace(part.info, labels=policy_labels(part.info.policies, part.counts))
         streams = Streams(base, part.seed)
@@ -123,7 +124,7 @@ def _multi(report: Report, info: TableInfo, part: Part, cells: list[CellRow],
         report.sweeps.extend(sweep_rows(info, cells, list(part.sweeps)))
 
 
-def _adjust(built: list[list]) -> None:
+def _adjust(built: list[list[Any]]) -> None:
     """Holm per family: the table, or every table of the same protocol (`family: protocol`)."""
     groups: dict[str, list[int]] = {}
     for i, (_part, info, _cells, _comps) in enumerate(built):
@@ -173,9 +174,10 @@ def _cells(info: TableInfo, counts: dict[tuple, CellCounts], streams: Streams) -
 
 def _cell_rows(info: TableInfo, col: Column, policy: str, cc: CellCounts,
                streams: Streams) -> list[CellRow]:
-    base = dict(table=info.name, task=col.task, condition=col.condition, level=col.level,
-                policy=policy, label=info.labels.get(policy, policy), n=cc.n,
-                invalid=cc.invalid, pending=cc.pending)
+    base: dict[str, Any] = dict(
+        table=info.name, task=col.task, condition=col.condition, level=col.level,
+        policy=policy, label=info.labels.get(policy, policy), n=cc.n,
+        invalid=cc.invalid, pending=cc.pending)
     note = "no scored trials" if cc.n == 0 else ""
     if note == "" and cc.n < stats.MIN_N:
         note = f"too few trials for a test (n<{stats.MIN_N})"
@@ -204,14 +206,14 @@ def _binary_row(base: dict, metric: str, k: int, n: int, note: str) -> CellRow:
                    ci_high=_f(high), note=note)
 
 
-def _ring_mean(hist: dict[int, int], rng: Any) -> tuple[float, float, float]:
+def _ring_mean(hist: Mapping[int, int], rng: Any) -> tuple[float, float, float]:
     n = sum(hist.values())
     if n > rings_large.BOOTSTRAP_MAX_N:
         return rings_large.mean_ci(hist)
     return stats.ring_mean_ci(_expand(hist), rng=rng)
 
 
-def _expand(hist: dict[int, int]) -> list[int]:
+def _expand(hist: Mapping[int, int]) -> list[int]:
     return [s for s in sorted(hist) for _ in range(hist[s])]
 
 
@@ -353,7 +355,8 @@ def _averages(info: TableInfo, cells: list[CellRow]) -> list[AverageRow]:
                        and c.policy == policy and c.metric == col.primary_metric)
             trials += row.n
             if row.value is not None:
-                values.append(row.percent_of_max / 100 if col.ordinal else row.value)
+                # an ordinal row with a value has its percent of the maximum
+                values.append(row.percent_of_max / 100 if col.ordinal else row.value)  # type: ignore[operator]
         value = sum(values) / len(values) if values and len(values) == len(info.columns) else None
         out.append(AverageRow(table=info.name, policy=policy, value=value,
                               tasks=len(info.columns), trials=trials))

@@ -42,7 +42,8 @@ def is_primary(info: TableInfo, c: ComparisonRow, primary_metric: str) -> bool:
 
 
 def with_roles(info: TableInfo, comps: list[ComparisonRow]) -> list[ComparisonRow]:
-    metrics = {col.key: col.primary_metric for col in info.columns}
+    metrics: dict[tuple[str, str | None, str | None], str] = {
+        col.key: col.primary_metric for col in info.columns}
     out = []
     for c in comps:
         role = "primary" if is_primary(info, c, metrics[(c.task, c.condition, c.level)]) \

@@ -44,10 +44,11 @@ def _counts(table: Table) -> dict[tuple, CellCounts]:
                 if res is None:
                     continue
                 n = n or res.n
+                # a score entry holds ScoreResults, the others BinaryResults
                 if e.metric == "score":
-                    mean = res.mean
+                    mean = res.mean  # type: ignore[union-attr]
                 else:
-                    passes[i] = (e.metric, res.k)
+                    passes[i] = (e.metric, res.k)  # type: ignore[union-attr]
             # the last metric of a cell is its overall success
             successes = passes[max(passes)][1] if passes else 0
             out[(*col.key, policy)] = CellCounts(
@@ -106,9 +107,10 @@ def attach_reference(report: Report, ref: Reference,
     for i, c in enumerate(cells):
         info = next(t for t in report.tables if t.name == c.table)
         table_id = by_protocol.get(info.protocol)
-        r = rows.get((table_id, c.task, c.condition, c.level, c.metric, c.policy))
+        # a protocol the reference does not name (table_id None) finds no row
+        r = rows.get((table_id, c.task, c.condition, c.level, c.metric, c.policy))  # type: ignore[arg-type]
         if r is not None:
-            checks.append((i, _check(ref, r, c, margin, assumed.get(table_id, False))))
+            checks.append((i, _check(ref, r, c, margin, assumed.get(table_id, False))))  # type: ignore[arg-type]
     for table in {report.cells[i].table for i, _ in checks}:
         mine = [(i, chk) for i, chk in checks if report.cells[i].table == table]
         adjusted = stats.holm([chk.tost_p for _, chk in mine])

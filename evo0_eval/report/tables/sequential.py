@@ -55,7 +55,8 @@ def _note(table: str, d: dict, old: list[str], family: int) -> str:
     what = {"better": f"{d['policy']} better than {d['baseline']}",
             "worse": f"{d['policy']} worse than {d['baseline']}",
             "futile": "futile (could not be decided by n_max)",
-            "not_resolved": "not resolved at n_max"}.get(d.get("decision"), d.get("decision"))
+            # a payload's decision is text (the dict's keys), its value shown as is otherwise
+            "not_resolved": "not resolved at n_max"}.get(d.get("decision"), d.get("decision"))  # type: ignore[arg-type]
     p = d.get("p_value")
     stat = (f"e-value {d['statistic']:.3g} vs threshold {d['boundary']:.3g}, Ville p "
             f"{d.get('ville_p') or 1:.3g}" if d["rule"] == "anytime"

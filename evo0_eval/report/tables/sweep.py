@@ -67,12 +67,13 @@ def largest_drop(points: tuple[SweepPoint, ...]) -> tuple[str | None, float | No
     scored = [p for p in points if p.n > 0 and p.rate is not None]
     if len(scored) < 2:
         return None, None, None, None, "no test: fewer than two scored values"
-    best = max(scored, key=lambda p: p.rate)
+    # every point in `scored` has a rate (the filter above)
+    best = max(scored, key=lambda p: p.rate)  # type: ignore[arg-type, return-value]
     others = [p for p in scored if p is not best]
     tested = [stats.one_sided_drop(best.k, best.n, p.k, p.n) for p in others]
     adjusted = stats.holm([p for p, _ in tested])
-    worst = max(range(len(others)), key=lambda i: best.rate - others[i].rate)
-    return (best.label, best.rate - others[worst].rate, others[worst].label, adjusted[worst],
+    worst = max(range(len(others)), key=lambda i: best.rate - others[i].rate)  # type: ignore[operator]
+    return (best.label, best.rate - others[worst].rate, others[worst].label, adjusted[worst],  # type: ignore[operator]
             f"{tested[worst][1]}, Holm over {len(others)} value(s)")
 
 
