@@ -149,6 +149,9 @@ def _in_process(args, *, input, cwd, env) -> subprocess.CompletedProcess:
         finally:
             sys.stdout.flush()
             sys.stderr.flush()
+            with warnings.catch_warnings():  # what a real process's exit would close quietly
+                warnings.simplefilter("ignore", ResourceWarning)
+                gc.collect()
             os.chdir(saved_cwd)
             sys.argv = saved_argv
             os.environ.clear()

@@ -143,12 +143,18 @@ def start_server() -> PgServer:
         raise RuntimeError("no initdb/pg_ctl found (apt-get install postgresql)")
     if os.geteuid() == 0 and not find_tool("runuser"):
         raise RuntimeError("running as root without runuser: cannot start initdb as postgres")
-    server = PgServer(bindir)
-    atexit.register(server.stop)  # also when the session ends without fixture teardown
-    try:
-        server.start()
-        server.make_template()
-    except BaseException:
-        server.stop()
-        raise
-    return server
+    for attempt in range(3):  # pytest-xdist workers each start one; a port may be taken between
+        server = PgServer(bindir)  # _free_port() and the server's bind
+        atexit.register(server.stop)  # also when the session ends without fixture teardown
+        try:
+            server.start()
+            server.make_template()
+            return server
+        except RuntimeError:
+            server.stop()
+            if attempt == 2:
+                raise
+        except BaseException:
+            server.stop()
+            raise
+    raise AssertionError("unreachable")
