@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, TypeVar, cast
 
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
@@ -32,6 +32,7 @@ from evo0_eval.store import queries, repo, summary
 
 if TYPE_CHECKING:
     from evo0_eval.campaign import Campaign, RunResult
+    from evo0_eval.store.claims import StationLease
     from evo0_eval.store.db import Store
     from evo0_eval.store.locks import Lease
 
@@ -54,7 +55,8 @@ class OperatorSession:
         self.term = term
         self.operator = operator
         self.lease = lease
-        self.station = lease if getattr(lease, "station", None) else None  # claims.StationLease
+        self.station = cast("StationLease | None",  # a lease with a station is a StationLease
+                            lease if getattr(lease, "station", None) else None)
         self.protocol: Protocol = protocol or repo.campaign_protocol(campaign)
         self.executor = executor or self.protocol.executor
         self.sleep = sleep
@@ -82,10 +84,11 @@ class OperatorSession:
         (store/claims.py), announced with one line when it claims a new cell."""
         if self.station is None:
             return repo.next_pending(self.s, self.campaign.id)
-        held = self.station.claim
-        trial = self._save("the next cell's claim", lambda: self.station.next_trial(self.s))
-        if trial is not None and self.station.claim is not held:
-            self.term.say(f"Station {self.station.station}: cell {self.station.cell}",
+        station = self.station
+        held = station.claim
+        trial = self._save("the next cell's claim", lambda: station.next_trial(self.s))
+        if trial is not None and station.claim is not held:
+            self.term.say(f"Station {station.station}: cell {station.cell}",
                           style="bold")
         return trial
 
@@ -213,7 +216,7 @@ class OperatorSession:
 
     def _execute(self, trial: m.Trial) -> ExecutorResult:
         self.term.say("Running the executor...")
-        result = run_executor(self.executor, trial)
+        result = run_executor(self.executor, trial)  # type: ignore[arg-type]  # only with one
         if result.error:
             self.term.error(result.error)
         else:
@@ -231,7 +234,7 @@ class OperatorSession:
             self.term.error("nothing to undo yet")
             return
         what = ""
-        if before is not None and last.id == undone.id:
+        if before is not None and last.id == undone.id:  # type: ignore[union-attr]  # before: last
             self._previous[undone.id] = before
             cell = self.protocol.cell(CellKey.of(undone))
             what = f" (was: {describe_outcome(cell, before)}; Enter keeps each answer)"
@@ -245,7 +248,8 @@ class OperatorSession:
         self.term.say(in_cell)
         self.term.say(f"Task: {cell.task.title}", style="bold")
         if cell.condition is not None:
-            level = "" if cell.level.id == cell.condition.id else f" / {cell.level.title}"
+            # a cell has a level exactly when it has a condition
+            level = "" if cell.level.id == cell.condition.id else f" / {cell.level.title}"  # type: ignore[union-attr]
             self.term.say(f"Condition: {cell.condition.title}{level}")
         self.term.say(f"Instruction: {cell.task.instruction}")
         self.term.say(f"Setup: {setup_text(cell, trial.initial)}")
@@ -272,7 +276,7 @@ class OperatorSession:
         keep = f" (Enter keeps {clip(previous.notes, 40)!r}; - = none)" if previous and previous.notes else ""
         notes = self.ask(f"notes{keep or ' (empty = none)'} >", str).strip()
         if keep:
-            notes = previous.notes if notes == "" else ("" if notes == "-" else notes)
+            notes = previous.notes if notes == "" else ("" if notes == "-" else notes)  # type: ignore[union-attr]  # keep: previous
         return Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                        tags=tags, notes=notes)
 
@@ -340,7 +344,7 @@ def stop_summary(sess: OperatorSession, remaining: int, protocol_path: str, db_l
 
     db = "" if db_label == "trials.db" else f" --db {shlex.quote(db_label)}"
     if sess.station is not None:
-        db += f" --station {shlex.quote(sess.station.station)}"
+        db += f" --station {shlex.quote(sess.station.station)}"  # type: ignore[arg-type]  # (named)
     return (f"Stopped: {sess.done} scored and {sess.invalid} invalid this session, "
             f"{remaining} pending. Resume: evo0-eval run {shlex.quote(protocol_path)}{db}")
 
@@ -363,6 +367,7 @@ class _Prompter:
 def setup_text(cell: Cell, initial: str) -> str:
     parts = [cell.task.setup]
     if cell.condition is not None:
-        parts.append(cell.condition.setup if cell.level.id == cell.condition.id else cell.level.setup)
+        # a cell has a level exactly when it has a condition
+        parts.append(cell.condition.setup if cell.level.id == cell.condition.id else cell.level.setup)  # type: ignore[union-attr]
     text = " ".join(p for p in parts if p)
     return text.replace("{initial}", initial) if text else f"initial condition {initial}"

@@ -14,6 +14,7 @@ instruction's bytes and the state, emitting a (horizon, action_dim) chunk.
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import torch
 from torch import nn
@@ -29,7 +30,8 @@ class GeometryStandIn(nn.Module):
         self.patchify = nn.Conv2d(3, d_3d, kernel_size=patch_size, stride=patch_size)
         self.position = nn.Parameter(torch.zeros(1, (image_size // patch_size) ** 2, d_3d))
         nn.init.normal_(self.position, std=0.02)
-        layer = dict(d_model=d_3d, nhead=heads, dim_feedforward=2 * d_3d, dropout=0.0, batch_first=True)
+        layer: dict[str, Any] = dict(d_model=d_3d, nhead=heads, dim_feedforward=2 * d_3d,
+                                     dropout=0.0, batch_first=True)
         self.frame_attention = nn.TransformerEncoderLayer(**layer)
         self.global_attention = nn.TransformerEncoderLayer(**layer)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
+from typing import Any
 
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Policy
@@ -73,7 +74,7 @@ def _resolve(scheme: str) -> Callable[..., Policy]:
         return entry
     module_name, _, attr = entry.partition(":")
     try:
-        obj = importlib.import_module(module_name)
+        obj: Any = importlib.import_module(module_name)  # then the attribute path below it
     except ModuleNotFoundError as exc:
         extra = _EXTRAS.get(scheme)
         hint = f"; install it with: pip install 'evo0-eval[{extra}]'" if extra else ""

@@ -17,6 +17,7 @@ Actions are absolute: [tcp_x, tcp_y, tcp_z, yaw, opening_m].
 
 from __future__ import annotations
 
+from typing import Any, cast
 from urllib.parse import parse_qsl, urlsplit
 
 import numpy as np
@@ -93,9 +94,10 @@ class PickPlaceDouble(Policy):
         self.reset("", "")
 
     def reset(self, task: str, instruction: str) -> None:
-        self._plan: dict | None = None
+        self._plan: dict[str, Any] | None = None
         self._phase, self._steps, self._last_open = 0, 0, None
-        self._tick, self._held = 0, None
+        self._tick = 0
+        self._held: np.ndarray | None = None
 
     def act(self, observation: Observation) -> np.ndarray:
         priv = observation.privileged
@@ -123,7 +125,7 @@ class PickPlaceDouble(Policy):
         return plan
 
     def _waypoints(self, priv: dict) -> list[tuple]:
-        p = self._plan
+        p = cast("dict[str, Any]", self._plan)  # act() perceives before any step
         x, y, gz = p["pick"][0], p["pick"][1], p["grasp_z"]
         travel = max(gz + HOVER, SAFE_Z)  # cross the table above every object, then descend
         ways = [((x, y, travel), OPEN), ((x, y, gz + HOVER), OPEN), ((x, y, gz), OPEN),
@@ -148,7 +150,7 @@ class PickPlaceDouble(Policy):
         gripper_phase = self._phase > 0 and ways[self._phase - 1][1] != opening
         done = (settled and self._steps >= 4) if gripper_phase else reached
         if (done or self._steps > PHASE_TIMEOUT) and self._phase < len(ways) - 1:
-            if self._phase == LIFT and self._plan["place"] is not None:
+            if self._phase == LIFT and self._plan["place"] is not None:  # type: ignore[index]
                 self._measure_offset(state, priv)
             self._phase, self._steps = self._phase + 1, 0
         self._last_open = state[4]
@@ -157,7 +159,7 @@ class PickPlaceDouble(Policy):
     def _measure_offset(self, state: np.ndarray, priv: dict) -> None:
         """Object centre relative to the TCP once lifted, as this double perceives it."""
         true_obj = np.asarray(priv["pick"]["pos"], float)
-        self._plan["offset"] = true_obj + self._plan["bias_pick"] - state[:3]
+        self._plan["offset"] = true_obj + self._plan["bias_pick"] - state[:3]  # type: ignore[index]
 
 
 class FaultyDouble(Policy):

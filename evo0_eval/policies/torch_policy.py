@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -103,6 +104,7 @@ def read_checkpoint(path: Path) -> dict:
 
     if not path.is_file():
         raise UserError(f"checkpoint {str(path)!r} does not exist")
+    state: Any  # whatever the file holds, checked below
     try:
         if path.suffix == ".safetensors":
             from safetensors.torch import load_file

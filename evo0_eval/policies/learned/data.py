@@ -16,6 +16,7 @@ each labelled with what the controller needs *then*:
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ def frame_labels(z, steps: np.ndarray) -> np.ndarray:
     return np.concatenate([pos, grasp, place], 1).astype(np.float32)
 
 
-def load_frames(directory: Path, stride: int = 5) -> dict[str, np.ndarray]:
+def load_frames(directory: Path, stride: int = 5) -> dict[str, Any]:
     """Base RGB, depth and labels of the sampled frames of every episode in a demo
     directory, with each frame's episode number and step, and the camera's vertical fov."""
     directory = Path(directory)

@@ -54,6 +54,9 @@ def backproject(depth: torch.Tensor, fovy_deg: float) -> torch.Tensor:
 class PoseNet(nn.Module):
     """RGB (and, for vision-fused, depth) -> normalised task poses."""
 
+    label_mean: torch.Tensor  # buffers (register_buffer in __init__)
+    label_std: torch.Tensor
+
     def __init__(self, kind: str = "vision-2d", channels: int = 32, d: int = 32,
                  fovy_deg: float = 50.0):
         super().__init__()
