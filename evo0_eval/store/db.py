@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from evo0_eval.errors import UserError
 from evo0_eval.store.db_errors import db_failure, engine_failure, is_db_failure
 from evo0_eval.store.staging import remove_stale, staging_path
-from evo0_eval.store.tampered import READER_ERRORS, explain
+from evo0_eval.store.tampered import changed_outside
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
@@ -45,12 +45,14 @@ class Store:
         try:
             with self._sessions() as s:
                 yield s
+            return
         except Exception as exc:
             if is_db_failure(exc):
                 raise db_failure(exc, self.label) from None
-            if isinstance(exc, READER_ERRORS) and not isinstance(exc, UserError):
-                raise explain(self.engine, self.label) or exc  # a value changed outside us?
-            raise
+            tampered = changed_outside(exc, self.engine, self.label)  # store/tampered.py
+            if tampered is None:
+                raise
+        raise tampered  # outside the handler: the reader's traceback is not kept with it
 
     def close(self) -> None:
         self.engine.dispose()

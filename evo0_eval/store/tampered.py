@@ -4,10 +4,10 @@ the row and the column, never the traceback of whichever reader met it first.
 evo0-eval writes every JSON and date-time column itself, so a reader trusts them; a tampered
 one (`tags` that is not JSON, a truncated stage cache, a lock time that is not ISO) surfaces
 deep inside SQLAlchemy's result processing or a parser as a ValueError, TypeError, KeyError...
-`Store.session` then asks `explain` whether the database holds such a value: it reads every
-checked column as text, with SQL of its own (no type processing), and names the first value
-that is not what evo0-eval writes. The scan runs only on that error path; a failure it cannot
-trace to a stored value is re-raised unchanged.
+`Store.session` then asks `changed_outside` whether the database holds such a value: it
+reads every checked column as text, with SQL of its own (no type processing), and names the
+first value that is not what evo0-eval writes. The scan runs only on that error path; a
+failure it cannot trace to a stored value is re-raised unchanged.
 """
 
 from __future__ import annotations
@@ -98,6 +98,18 @@ def _checks(table: Table) -> Iterator[tuple[str, Callable[[str], str | None]]]:
             yield column.name, _iso
 
 
+def changed_outside(exc: Exception, engine: Engine, label: str) -> UserError | None:
+    """For a failure inside a store session: the one-line error when a stored value explains
+    it, else None (re-raise `exc`). The command ends with it, so the engine's pooled
+    connections are closed here rather than whenever the store is collected."""
+    if not isinstance(exc, READER_ERRORS) or isinstance(exc, UserError):
+        return None
+    found = explain(engine, label)
+    if found is not None:
+        engine.dispose()
+    return found
+
+
 def explain(engine: Engine, label: str) -> UserError | None:
     """The UserError naming the first stored value evo0-eval would not have written, or None
     when every checked column holds what it should (the failure was not tampering)."""
@@ -124,18 +136,19 @@ def _first_bad(conn, table: Table, name: str,
     column = table.c[name]
     query = (select(*keys, cast(column, SqlText)).where(column.isnot(None)).order_by(*keys)
              .execution_options(stream_results=True, yield_per=10_000))
-    for row in conn.execute(query):
-        text = row[-1]
-        problem = check(text) if isinstance(text, str) else "is not text"
-        if problem:
-            return tuple(row[:-1]), problem, text
+    with conn.execute(query) as result:  # a server-side cursor on PostgreSQL: closed early
+        for row in result:
+            text = row[-1]
+            problem = check(text) if isinstance(text, str) else "is not text"
+            if problem:
+                return tuple(row[:-1]), problem, text
     return None
 
 
 def _line(label: str, table: Table, column: str, key: tuple[Any, ...], problem: str,
           value: Any) -> UserError:
     """`trials.db: trial 17: tags is not JSON ('x'); ...`."""
-    noun = (table.name[:-1] if table.name.endswith("s") else table.name).replace("_", " ")
+    noun = table.name.removesuffix("s").replace("_", " ")
     names = [c.name for c in table.primary_key.columns]
     row = (f"{noun} {key[0]}" if names == ["id"] else
            f"{noun} of " + ", ".join(f"{n.removesuffix('_id')} {v}" for n, v in zip(names, key)))

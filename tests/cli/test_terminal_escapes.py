@@ -87,7 +87,7 @@ def _imported(tmp_path, proto, notes: str = "", operator: str = "ann") -> str:
 
 def test_run_start_line_and_session_show_escapes(tmp_path, proto):
     db = str(tmp_path / "t.db")
-    code, out, err = run_cli("run", str(proto), "--db", db, "--operator", "ann", input="quit\n")
+    _, out, err = run_cli("run", str(proto), "--db", db, "--operator", "ann", input="quit\n")
     assert "Campaign 1 created: esc v1\\x1b]0;pwned\\x07\\x1b[31m\\x9b2J\\u202e" in out, out
     assert_clean(out, err)
 
@@ -159,7 +159,7 @@ def test_export_to_a_file_is_faithful_and_imports_back(tmp_path, proto):
     assert {json.loads(line)["notes"] for line in raw.splitlines()} == {notes}
     for data in (out_csv, out_jsonl):
         again = str(tmp_path / f"again-{data.suffix[1:]}.db")
-        code, out, err = run_cli("import", str(data), "--protocol", str(proto), "--db", again)
+        code, _, err = run_cli("import", str(data), "--protocol", str(proto), "--db", again)
         assert code == 0, err
         with db_connect(again) as conn:
             assert set(conn.execute(text("SELECT notes FROM outcomes")).scalars()) == {notes}

@@ -30,8 +30,11 @@ PROTOCOL = SMALL.replace("seed: 7", "seed: 7\nblinding: false")
 @pytest.fixture
 def scored(tmp_path):
     """(protocol path, db path, id of a scored staged trial, id of a scored tagged trial)."""
+    return _scored(tmp_path, str(tmp_path / "t.db"))
+
+
+def _scored(tmp_path, db: str):
     proto = write(tmp_path / "small.yaml", PROTOCOL)
-    db = str(tmp_path / "t.db")
     store = open_store(db)
     staged = tagged = None
     with store.session() as s:
@@ -93,13 +96,13 @@ CASES = [
      r"t\.db: outcome \d+: started_at is not an ISO date and time", ("export", "run")),
     ("trial_time", "UPDATE trials SET ended_at = 'later' WHERE id = :tagged",
      r"t\.db: trial {tagged}: ended_at is not an ISO date and time", ("report", "status", "run")),
-    ("lock_time", "INSERT INTO locks (campaign_id, holder, host, pid, heartbeat, token, expires_at)"
-                  " VALUES (1, 'bob', 'elsewhere', 1, 'noon', 'tok', 'soon')",
+    ("lock_time", ("INSERT INTO locks (campaign_id, holder, host, pid, heartbeat, token, expires_at)"
+                   " VALUES (1, 'bob', 'elsewhere', 1, 'noon', 'tok', 'soon')"),
      r"t\.db: lock of campaign 1: (heartbeat|expires_at) is not an ISO date and time",
      ("run",)),
-    ("claim_time", "INSERT INTO cell_claims (campaign_id, task, first_seq, station, token, host,"
-                   " pid, claimed_at, expires_at) VALUES (1, 'ring', 0, 's1', 'tok', 'elsewhere',"
-                   " 1, 'noon', 'soon')",
+    ("claim_time", ("INSERT INTO cell_claims (campaign_id, task, first_seq, station, token, host,"
+                    " pid, claimed_at, expires_at) VALUES (1, 'ring', 0, 's1', 'tok', 'elsewhere',"
+                    " 1, 'noon', 'soon')"),
      r"t\.db: cell claim \d+: (claimed_at|expires_at) is not an ISO date and time",
      ("run", "status")),
 ]
@@ -129,7 +132,7 @@ def test_a_failure_that_is_not_tampering_is_raised_unchanged(scored, monkeypatch
     """A bug of ours stays a traceback (the scan finds every value as evo0-eval wrote it)."""
     from evo0_eval.transfer import exporter
 
-    proto, db, _, _ = scored
+    _, db, _, _ = scored
 
     def broken(rows, out):
         raise KeyError("a bug")
@@ -137,3 +140,14 @@ def test_a_failure_that_is_not_tampering_is_raised_unchanged(scored, monkeypatch
     monkeypatch.setattr(exporter, "write_csv", broken)
     res = invoke("export", "--db", db)
     assert isinstance(res.exception, KeyError), res.exception
+
+
+@pytest.mark.parametrize("column, value", [("tags", "no_grasp"), ("stages", '[["picked_correct",tr')])
+def test_tampered_caches_on_either_database(tmp_path, db_url, column, value):
+    """The trial caches are text on PostgreSQL too (its JSON and timestamp columns refuse
+    such values themselves): the same line, from the same scan, on both dialects."""
+    _, db, staged, tagged = _scored(tmp_path, db_url)
+    trial = staged if column == "stages" else tagged
+    tamper(db, f"UPDATE trials SET {column} = :v WHERE id = :t", v=value, t=trial)
+    res = invoke("report", "--db", db)
+    assert_one_line(res, rf": trial {trial}: {column} is not JSON")

@@ -51,7 +51,7 @@ HOLDER = textwrap.dedent("""
 
 def _killed_import(db: Path) -> int:
     r = subprocess.run([sys.executable, "-c", KILLED_IMPORT, str(db)], capture_output=True,
-                       text=True, timeout=120)
+                       text=True, timeout=120, check=False)
     assert r.returncode == -9, r.stderr[-2000:]
     return int(r.stdout.split()[0])
 
@@ -100,7 +100,7 @@ def test_only_dead_imports_files_of_the_exact_name_are_removed(tmp_path):
     kept = [f".t.db.{os.getpid()}.new",         # this process's own, being built
             f".t.db.{os.getppid()}.new",        # a live process's
             f".t.db.{dead}.new.bak", f".t.db.{dead}.newer", f"t.db.{dead}.new",
-            f".t.db.x{dead}.new", f".t.db.0.new", f"..t.db.{dead}.new", f".T.db.{dead}.new",
+            f".t.db.x{dead}.new", ".t.db.0.new", f"..t.db.{dead}.new", f".T.db.{dead}.new",
             f".t.db.{dead}.new-wal2", f".t.db.{dead}.{dead}.new"]
     for name in kept:
         (tmp_path / name).write_bytes(b"keep")
