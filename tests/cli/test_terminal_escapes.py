@@ -171,3 +171,26 @@ def test_export_jsonl_to_stdout_has_no_raw_c1(tmp_path, proto):
     assert code == 0, err
     assert_clean(out, err)
     assert {json.loads(line)["notes"] for line in io.StringIO(out)} == {"n" + EVIL_TEXT}
+
+
+def test_sim_progress_shows_bindings_and_invalid_reasons_literally():
+    """A progress bar's description is Rich markup, and an invalid reason may quote a policy
+    server: shown escaped and literal, in the bar and in the plain per-trial lines."""
+    from types import SimpleNamespace
+
+    from rich.console import Console
+
+    from evo0_eval.backends.sim.progress import progress_reporter
+
+    summary = SimpleNamespace(campaign_id=1, bindings={"a": "scripted:x" + EVIL_TEXT},
+                              test_doubles={})
+    result = SimpleNamespace(trial_id=3, invalid="said [red]x[/red]" + EVIL_TEXT, label="")
+    for terminal in (True, False):
+        buf = io.StringIO()
+        console = Console(file=buf, force_terminal=terminal, width=200)
+        with progress_reporter(console, 2, summary) as rep:
+            rep.trial(result, {})
+        out = buf.getvalue()
+        assert "said [red]x[/red]\\x1b]0;pwned" in out, out
+        assert "scripted:x\\x1b]0;pwned" in out, out
+        assert "\x1b]0;pwned" not in out and "\x9b" not in out and "\u202e" not in out

@@ -7,7 +7,9 @@ from contextlib import contextmanager
 
 
 def binding_label(policy: str, uri: str, test_double: bool) -> str:
-    return f"{policy} ← {uri}" + (" (test double)" if test_double else "")
+    from evo0_eval.textsafe import visible
+
+    return f"{policy} ← {visible(uri)}" + (" (test double)" if test_double else "")
 
 
 def throughput(per_worker: dict[str, int], wall_s: float) -> str:
@@ -35,9 +37,13 @@ class Reporter:
         self.count += 1
         spec = specs.get(result.trial_id)
         where = f"{spec.task}/{spec.condition or '-'}/{spec.level or '-'} {spec.policy}" if spec else ""
-        what = f"invalid: {result.invalid}" if result.invalid else result.label
-        if self.progress is not None:
-            self.progress.update(self.task, advance=1, description=f"{where}: {what}"[:60])
+        from evo0_eval.textsafe import one_line
+
+        what = one_line(f"invalid: {result.invalid}" if result.invalid else result.label)
+        if self.progress is not None:  # a bar's description is Rich markup: escaped
+            from rich.markup import escape
+
+            self.progress.update(self.task, advance=1, description=escape(f"{where}: {what}"[:60]))
         else:
             self.console.print(f"[{self.count}/{self.total}] trial {result.trial_id} {where}: {what}",
                                highlight=False, markup=False, soft_wrap=True)
@@ -58,9 +64,11 @@ class Reporter:
         if summary.interrupted:
             line += " (interrupted; run again to resume)"
         self.console.print(line, highlight=False, soft_wrap=True)
+        from evo0_eval.textsafe import one_line
+
         for trial_id, reason in summary.invalid_reasons[:10]:
-            self.console.print(f"  invalid trial {trial_id}: {reason}", highlight=False, markup=False,
-                               soft_wrap=True)
+            self.console.print(f"  invalid trial {trial_id}: {one_line(reason)}", highlight=False,
+                               markup=False, soft_wrap=True)
 
 
 @contextmanager
