@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping
+from typing import AbstractSet, Any, Callable, ClassVar, Mapping
 
 from pydantic import BaseModel, ConfigDict
 
@@ -120,7 +120,7 @@ class ScoreSpec(BaseModel):
         """A scene's check results (success, ring, stage names) as this kind's outcome."""
         raise NotImplementedError
 
-    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
+    def scene_problem(self, scene: str, checks: AbstractSet[str], config: Any) -> str | None:
         """Why a scene that computes `checks` (with its task `config`) cannot score this
         kind, or None."""
         raise NotImplementedError

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal, Mapping
+from typing import AbstractSet, Any, Literal, Mapping
 
 from evo0_eval.scores.base import (
     Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
@@ -35,7 +35,7 @@ class BinaryScore(ScoreSpec):
     def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
         return Outcome(success=bool(checks["success"]), **kw)
 
-    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
+    def scene_problem(self, scene: str, checks: AbstractSet[str], config: Any) -> str | None:
         return None if "success" in checks else f"scene {scene!r} needs a rings score"
 
     def from_row(self, row: RowScore) -> dict[str, Any]:

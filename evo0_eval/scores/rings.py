@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import re
-from typing import Any, Literal
+from typing import AbstractSet, Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -79,7 +79,7 @@ class RingsScore(ScoreSpec):
     def from_checks(self, checks: dict[str, Any], **kw: Any) -> Outcome:
         return Outcome(score=int(checks["ring"]), **kw)
 
-    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
+    def scene_problem(self, scene: str, checks: AbstractSet[str], config: Any) -> str | None:
         if "ring" not in checks:
             return f"scene {scene!r} cannot score rings"
         if len(config.rings_mm) != self.max:  # a scene with a ring check has rings_mm

@@ -3,7 +3,7 @@ and a stage cannot pass after an earlier one failed. Reported as one rate per st
 
 from __future__ import annotations
 
-from typing import Any, Literal, Mapping
+from typing import AbstractSet, Any, Literal, Mapping
 
 from pydantic import Field, field_validator
 
@@ -86,7 +86,7 @@ class StagesScore(ScoreSpec):
             passed.append(ok)
         return self.outcome(passed, **kw)
 
-    def scene_problem(self, scene: str, checks: set[str], config: Any) -> str | None:
+    def scene_problem(self, scene: str, checks: AbstractSet[str], config: Any) -> str | None:
         bad = [s for s in self.stages if s not in checks]
         return (f"scene {scene!r} cannot score stage {bad[0]!r} (it can: "
                 f"{', '.join(sorted(checks - {'ring'}))})") if bad else None

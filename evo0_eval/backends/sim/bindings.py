@@ -88,7 +88,7 @@ def preflight(protocol, probed: ProbedPolicies, seed: int | None = None) -> None
                        policies=probed.instances)
     try:
         for pid, uri in probed.bindings.items():
-            spec = TrialSpec(0, 0, "", *cell.key, 0, pid)
+            spec = TrialSpec(0, 0, "", *cell.key, 0, pid)  # type: ignore[call-arg]  # key: 3 fields
             try:
                 worker.first_action(spec)
             except (PolicyError, PolicyCrash) as exc:

@@ -19,15 +19,19 @@ import time
 from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
 
 from evo0_eval.errors import UserError
+
+if TYPE_CHECKING:  # imported in the worker (it pulls in MuJoCo)
+    from evo0_eval.backends.sim.episode import SimWorker
 
 CONNECT_TIMEOUT_S = 20
 NO_WORKERS_TIMEOUT_S = float(os.environ.get("EVO0_EVAL_NO_WORKERS_TIMEOUT_S", 120))
 """How long trials may wait on a cluster with no worker attached before the run stops
 (their trials stay pending, so a rerun resumes them)."""
 POLL_S = 2.0
-_WORKERS: dict[str, object] = {}  # job digest -> SimWorker, per worker process
+_WORKERS: dict[str, SimWorker] = {}  # job digest -> SimWorker, per worker process
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,10 @@ class Cluster:
     """A client on `spec`'s cluster (started here for `local`), closed on exit."""
 
     def __init__(self, spec: ClusterSpec):
-        self.spec, self.client, self._local = spec, None, None
+        self.spec = spec
+        # distributed's Client and LocalCluster (imported in __enter__), set there
+        self.client: Any = None
+        self._local: Any = None
 
     def __enter__(self) -> Cluster:
         try:
@@ -117,7 +124,7 @@ class Cluster:
                             location=f"--cluster {self.spec.address}") from None
         return self
 
-    def __exit__(self, *exc) -> bool:
+    def __exit__(self, *exc: object) -> Literal[False]:
         for closer in (self.client, self._local):
             if closer is not None:
                 closer.close()
@@ -138,7 +145,8 @@ def clustered(specs, job, spec: ClusterSpec, stop, per_worker: dict[str, int]):
     digest = job_digest(job)
     with Cluster(spec) as cluster:
         client = cluster.client
-        queue, inflight, ready, order = iter(specs), {}, {}, deque()
+        queue, inflight, ready = iter(specs), {}, {}
+        order: deque[Any] = deque()
         while True:
             limit = 2 * cluster.slots()
             while not stop.requested and len(order) < limit:

@@ -28,6 +28,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -126,7 +127,7 @@ def record_demos(protocol, out: Path, *, episodes: int, seed: int, task: str | N
         for i in range(episodes):
             spec = TrialSpec(0, 0, "", task, condition, level, i, protocol.policies.all[0])
             env, _cell = worker.prepare(spec)
-            rec = _Recorder(make_policy(policy_uri), env, tuple(image_size))
+            rec = _Recorder(make_policy(policy_uri), env, tuple(image_size))  # type: ignore[arg-type]  # (w, h)
             rec.reset(task, env.instruction)
             ep_seed = seeding.episode_seed(seed, task, i)
             info = play(env, rec, ep_seed, env.task.params.time_limit_s, None)
@@ -157,17 +158,19 @@ def _with_settings(sim, settings):
 
 def _save(path: Path, rec: _Recorder, env, ident: dict) -> None:
     cam = env.h.base_cam
-    arrays = {k: np.stack(v) for k, v in rec.rows.items()}
+    arrays: dict[str, Any] = {k: np.stack(v) for k, v in rec.rows.items()}
+    first = cast("dict[str, Any]", rec.first_priv)  # a recorded episode has its first frame
+    ids: dict[str, Any] = {k: np.array(v) for k, v in ident.items()}
     np.savez_compressed(
         path, **arrays, objects=np.array([n for n in env.task.objects if n in env.layout]),
-        labels=labels_of(rec.first_priv), instruction=np.array(env.instruction),
+        labels=labels_of(first), instruction=np.array(env.instruction),
         base_fovy_deg=np.float32(env.model.cam_fovy[cam]),
-        base_cam_pos=np.asarray(rec.first_priv["camera"]["pos"], np.float32),
-        base_cam_xmat=np.asarray(rec.first_priv["camera"]["xmat"], np.float32),
-        **{k: np.array(v) for k, v in ident.items()})
+        base_cam_pos=np.asarray(first["camera"]["pos"], np.float32),
+        base_cam_xmat=np.asarray(first["camera"]["xmat"], np.float32),
+        **ids)
 
 
-def load_first_frames(directory: Path) -> dict[str, np.ndarray]:
+def load_first_frames(directory: Path) -> dict[str, Any]:
     """Step-0 base RGB, depth and labels of every episode in a demo directory (what a
     perceive-then-act policy learns from), plus the camera's vertical field of view."""
     directory = Path(directory)

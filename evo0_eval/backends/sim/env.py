@@ -8,6 +8,7 @@ weld, cheap in Python), and physics advances with `mj_step(..., nstep)` in betwe
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -36,7 +37,7 @@ class SimEnv:
         self.settings = settings
         self._compile(base_spec(self.task.view), Handles)
         self._fracs = self._fractions[:, 0].tolist()
-        self._geoms_of = {}
+        self._geoms_of: dict[Any, Any] = {}
         self.layout: dict = {}
 
     def _compile(self, spec, handles) -> None:

@@ -11,7 +11,9 @@ import math
 import time
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -91,7 +93,7 @@ class SimWorker:
 
         key = (task_id, flags)
         if key not in self._envs:
-            make = SimEnv
+            make: Callable[..., Any] = SimEnv
             if self.sim.protocol.embodiment == "panda":  # imported only when asked for
                 from evo0_eval.backends.sim.panda import make_env as make
             env = make(self.sim.tasks[task_id], self.sim.protocol, flags)
@@ -160,7 +162,7 @@ class SimWorker:
             policy = embodied_policy(policy, env)
         policy.reset(t.task, env.instruction)
         act_once(env, policy, seeding.episode_seed(self.seed, t.task, t.initial_index),
-                 tuple(self.sim.protocol.image_size))
+                 tuple(self.sim.protocol.image_size))  # type: ignore[arg-type]  # (w, h)
 
     def release_envs(self) -> None:
         """Close the twins and renderers but keep the policies (they were lent)."""
@@ -175,7 +177,8 @@ class SimWorker:
             return None
         s = self.sim.protocol
         path = self.video_dir / f"c{self.campaign_id}_t{t.seq:04d}_{t.code}.mp4"
-        return VideoRecorder(env.cameras, tuple(s.video_size), round(s.control_hz / s.video_fps),
+        return VideoRecorder(env.cameras, tuple(s.video_size),  # type: ignore[arg-type]  # (w, h)
+                             round(s.control_hz / s.video_fps),
                              path, s.video_fps)
 
     def _finish_video(self, recorder, outcome: Outcome | None, cell) -> str | None:
@@ -221,7 +224,7 @@ def observe(env, policy: Policy, episode_seed: int, size: tuple[int, int]):
     in its `depth_cameras`, as `images["<cam>_depth"]`), true poses only for test doubles."""
     images = env.cameras.render(env.data, size) if policy.needs_images else {}
     if images and getattr(policy, "depth_cameras", ()):  # e.g. learned:vision-fused
-        depth = env.cameras.depth(env.data, size, policy.depth_cameras)
+        depth = env.cameras.depth(env.data, size, policy.depth_cameras)  # type: ignore[attr-defined]
         images.update({f"{cam}_depth": d for cam, d in depth.items()})
     return env.observation(images, episode_seed, privileged=policy.is_test_double)
 
@@ -243,7 +246,7 @@ TAG_SYNONYMS = {"not_grasped": "no_grasp", "off_target": "missed_target"}
 
 
 def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str],
-               scene_tags: list[str] = ()) -> Outcome:
+               scene_tags: Sequence[str] = ()) -> Outcome:
     """Map the scene's checks onto the cell's score kind; tag the failure from the scene's
     own checks (`SceneTask.failure_tags`). Sim tags are accepted even when the protocol's
     `failure_tags` does not list them: the sim, not a person, names them."""

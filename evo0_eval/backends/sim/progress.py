@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from contextlib import contextmanager
+from typing import Any
 
 
 def binding_label(policy: str, uri: str, test_double: bool) -> str:
@@ -23,7 +24,9 @@ def throughput(per_worker: dict[str, int], wall_s: float) -> str:
 class Reporter:
     def __init__(self, console, total: int, summary):
         self.console, self.total, self.summary = console, total, summary
-        self.count, self.progress, self.task = 0, None, None
+        self.count = 0
+        self.progress: Any = None  # rich's Progress and its TaskID while a bar is shown
+        self.task: Any = None
 
     def start(self) -> None:
         s = self.summary

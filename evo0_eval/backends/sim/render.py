@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,7 @@ class Cameras:
 
     def __init__(self, model):
         self.model = model
-        self._renderers: dict[tuple[int, int], object] = {}
+        self._renderers: dict[tuple[Any, ...], Any] = {}  # mujoco.Renderer per (kind,) size
 
     def render(self, data, size: tuple[int, int], cameras=CAMERAS) -> dict[str, np.ndarray]:
         renderer = self._renderers.get(size)
@@ -77,7 +78,7 @@ class VideoRecorder:
         self.cameras, self.size, self.every = cameras, size, max(1, every)
         self.path, self.fps = Path(path), fps
         self._tmp = self.path.with_suffix(".part.mp4")
-        self._writer = None
+        self._writer: Any = None  # imageio's writer, opened at the first frame
         self.frames = 0
 
     def maybe_add(self, step: int, data) -> None:

@@ -15,6 +15,7 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from evo0_eval.backends.sim.bindings import ProbedPolicies, close_all, probe, resolve_bindings
 from evo0_eval.backends.sim.episode import SimWorker, TrialResult, TrialSpec
@@ -159,7 +160,8 @@ class _InvalidStreak:
     broken by the other policy's valid trials."""
 
     def __init__(self, limit: int):
-        self.limit, self.streaks, self.last = limit, {}, ("", "", 0)
+        self.limit, self.last = limit, ("", "", 0)
+        self.streaks: dict[Any, Any] = {}
 
     def add(self, result: TrialResult) -> bool:
         import re
@@ -237,7 +239,7 @@ def _init_worker(job: SimJob) -> None:
 
 
 def _work(spec: TrialSpec) -> TrialResult:
-    return _WORKER.run(spec)
+    return _WORKER.run(spec)  # type: ignore[union-attr]  # set by the pool's initializer
 
 
 def _pooled(specs, job: SimJob, workers: int, stop, method: str):
@@ -247,7 +249,8 @@ def _pooled(specs, job: SimJob, workers: int, stop, method: str):
     only a few finished ones."""
     with ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
                              initializer=_init_worker, initargs=(job,)) as pool:
-        queue, inflight, ready, order = iter(specs), set(), {}, deque()
+        queue, inflight, ready = iter(specs), set(), {}
+        order: deque[Any] = deque()
         while True:
             while not stop.requested and len(order) < 2 * workers:
                 spec = next(queue, None)
@@ -280,7 +283,8 @@ def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
             summary.invalid += 1
             summary.invalid_reasons.append((result.trial_id, result.invalid))
             return
-        repo.record_outcome(s, trial, result.outcome, OPERATOR, result.started_at,
+        # a result that is not invalid carries its outcome
+        repo.record_outcome(s, trial, result.outcome, OPERATOR, result.started_at,  # type: ignore[arg-type]
                             result.ended_at, binding=result.binding, artifact=result.artifact,
                             lease=lease, overshoot=overshoot)
         summary.done += 1

@@ -11,10 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from evo0_eval.backends.sim.gl import ensure_gl_backend
+
+if TYPE_CHECKING:  # imported by load_mujoco, after the GL backend is chosen
+    import mujoco
 
 
 def load_mujoco():

@@ -33,7 +33,8 @@ class ResolvedSim:
     disturbances: dict[tuple[str | None, str | None], Disturbance] = field(default_factory=dict)
 
     def disturbance(self, condition: str | None, level: str | None) -> Disturbance:
-        return self.disturbances.get((condition, level)) or DISTURBANCES.get("none")()
+        # the "none" kind needs no field (its `disturbance` has a default)
+        return self.disturbances.get((condition, level)) or DISTURBANCES.get("none")()  # type: ignore[call-arg]
 
 
 def validate_sim(loaded) -> list[str]:
@@ -81,7 +82,8 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
         if scene not in SCENES:
             errors.append(f"{where(path + ('scene',))}: {SCENES.unknown(scene)}")
             continue
-        parsed = _parse(SCENES.get(scene).config_model, task.sim, path, where, errors)
+        parsed = _parse(SCENES.get(scene).config_model,  # type: ignore[arg-type]  # known (above)
+                        task.sim, path, where, errors)
         if parsed is not None:
             resolved.tasks[task.id] = parsed
     for ci, cond in enumerate(protocol.conditions):
@@ -198,7 +200,8 @@ def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, error
             errors.append(f"{at}: {problem}")
         dist = resolved.disturbances.get((cell.key.condition, cell.key.level)) if cell.condition else None
         if dist is not None and dist.needs and dist.needs not in scene.features:
-            ci = next(i for i, c in enumerate(protocol.conditions) if c.id == cell.condition.id)
+            ci = next(i for i, c in enumerate(protocol.conditions)
+                      if c.id == cell.condition.id)  # type: ignore[union-attr]  # (dist: a condition)
             errors.append(f"{where(('conditions', ci, 'sim'))}: disturbance {dist.disturbance!r} "
                           f"does not apply to scene {sim.scene!r} (task {cell.task.id!r}: it has "
                           f"no {dist.needs})")

@@ -33,7 +33,8 @@ class Disturbance(SimModel):
 
     def with_amount(self, magnitude: float) -> Disturbance:
         """This disturbance with its `amount` field filled from a level's magnitude."""
-        return self.model_copy(update={self.amount[0]: float(magnitude)})
+        # only called for a kind with an amount (validate checks it)
+        return self.model_copy(update={self.amount[0]: float(magnitude)})  # type: ignore[index]
 
 
 def _disturbance_name(cls) -> str:

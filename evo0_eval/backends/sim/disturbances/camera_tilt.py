@@ -20,7 +20,7 @@ class CameraTilt(Disturbance):
 
     def apply_model(self, env) -> None:
         mujoco = load_mujoco()
-        half = np.radians(self.deg) / 2
+        half = np.radians(self.deg) / 2  # type: ignore[arg-type]  # set (written or the level's)
         rot = np.array([np.cos(half), np.sin(half), 0.0, 0.0])
         out = np.zeros(4)
         mujoco.mju_mulQuat(out, env.model.cam_quat[env.h.base_cam].copy(), rot)

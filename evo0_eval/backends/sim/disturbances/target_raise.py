@@ -19,4 +19,4 @@ class TargetRaise(Disturbance):
 
     def apply_layout(self, layout, rng, view) -> None:
         x, y, z = layout["target"]
-        layout["target"] = (x, y, z + self.up_mm / 1000)
+        layout["target"] = (x, y, z + self.up_mm / 1000)  # type: ignore[operator]  # set by then

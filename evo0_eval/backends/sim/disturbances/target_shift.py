@@ -20,7 +20,7 @@ class TargetShift(Disturbance):
     amount = ("back_mm", "mm")
 
     def apply_layout(self, layout, rng, view) -> None:
-        back_m = self.back_mm / 1000
+        back_m = self.back_mm / 1000  # type: ignore[operator]  # set (validate: written or the level's)
         eye, at = (np.asarray(v, float) for v in BASE_VIEWS[view])
         away = (at - eye)[:2] / np.linalg.norm((at - eye)[:2])
         x, y, z = layout["target"]

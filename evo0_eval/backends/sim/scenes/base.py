@@ -58,6 +58,7 @@ class SceneTask(ABC):
     view = "side"
     objects: tuple[str, ...] = ()
     pick = ""
+    _half_height: ClassVar[dict[str, float]]  # per free object, for `rest_z`
 
     def __init__(self, params: C.TaskSimBase, flags: frozenset[str] = frozenset()):
         self.params, self.flags = params, flags

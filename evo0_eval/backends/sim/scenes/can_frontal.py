@@ -28,13 +28,15 @@ class FrontalSim(TaskSimBase):
 class CanFrontal(CanShelf):
     """Can onto a coaster, seen from the front; staged under the distractor condition."""
 
+    # Its own scene on CanShelf's code: its config and objects are not CanShelf's (the ignores)
     name = "can_frontal"
-    config_model = FrontalSim
+    config_model = FrontalSim  # type: ignore[assignment]
+    params: FrontalSim  # type: ignore[assignment]
     check_names = frozenset({"grasped", "picked_correct", "placed", "success"})
     features = frozenset({"target", "platform", "distractor"})
 
     view = "frontal"
-    objects = ("can", "distractor")
+    objects = ("can", "distractor")  # type: ignore[assignment]
     _half_height = {"can": CAN_HH, "distractor": 0.075}
 
     def build(self, spec) -> None:

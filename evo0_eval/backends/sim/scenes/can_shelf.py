@@ -24,6 +24,7 @@ class ShelfSim(TaskSimBase):
 class CanShelf(SceneTask):
     name = "can_shelf"
     config_model = ShelfSim
+    params: ShelfSim  # the validated sim block (SceneTask types it as the base)
     check_names = frozenset({"grasped", "success"})
     features = frozenset({"target", "platform"})
     objects = ("can",)

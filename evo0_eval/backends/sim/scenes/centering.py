@@ -32,6 +32,7 @@ class CenteringSim(TaskSimBase):
 class Centering(SceneTask):
     name = "centering"
     config_model = CenteringSim
+    params: CenteringSim  # the validated sim block (SceneTask types it as the base)
     check_names = frozenset({"ring", "grasped"})
     features = frozenset({"target"})
     objects = ("cylinder",)

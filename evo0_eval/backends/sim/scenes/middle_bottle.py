@@ -28,6 +28,7 @@ class MiddleBottleSim(TaskSimBase):
 class MiddleBottle(SceneTask):
     name = "middle_bottle"
     config_model = MiddleBottleSim
+    params: MiddleBottleSim  # the validated sim block (SceneTask types it as the base)
     check_names = frozenset({"grasped", "success"})
     objects = ("bottle_near", "bottle_middle", "bottle_far")
     pick = "bottle_middle"

@@ -34,6 +34,7 @@ class PegSim(TaskSimBase):
 class PegInHole(SceneTask):
     name = "peg_in_hole"
     config_model = PegSim
+    params: PegSim  # the validated sim block (SceneTask types it as the base)
     check_names = frozenset({"grasped", "success"})
     objects = ("peg",)
     pick = "peg"

@@ -27,6 +27,7 @@ class TransparentSim(ShelfSim):
 class Transparent(CanShelf):
     name = "transparent"
     config_model = TransparentSim
+    params: TransparentSim  # the validated sim block (SceneTask types it as the base)
     check_names = frozenset({"grasped", "success"})
     objects = ("bottle",)
     pick = "bottle"
