@@ -20,6 +20,7 @@ from evo0_eval.report.tables.build import (
 )
 from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.report.tables.spec import protocol_summary, table_info
+from evo0_eval.report.wording import summarize
 from evo0_eval.store.counts import (
     Aggregates, Artifact, CampaignRecord, DeviationFacts, PolicyCalls,
 )
@@ -77,6 +78,9 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
              for c in campaigns]
     report = build_report(parts, rng=rng)
     apply_sequential(report, source, campaigns, names)  # stopped cells: sequential inference
+    # The summary is words about the comparisons: written again from the rows as they are now,
+    # so a stopped cell's sentence cites the sequential p its row shows, never the fixed-n one.
+    report.summary = summarize(report)
     report.provenance = provenance(campaigns, agg)
     report.provenance["statistics"] = statistics_provenance(rng)
 

@@ -62,10 +62,14 @@ def comparison_sentence(info: TableInfo, c: ComparisonRow, alpha: float) -> tupl
     p = c.p_adjusted
     if v == INSUFFICIENT:
         return v, f"{who}, {where} {c.metric}: insufficient: {c.test}."
+    # A stopped cell's row carries its sequential p, adjusted by its share of alpha: the
+    # sentence names that test, so it cites exactly what the comparisons table shows.
+    which = "Holm p" if not c.test.startswith("sequential") else \
+        f"{c.test.split(' (')[0]} p {c.p_value:.3g}, adjusted p"
     if v in (BETTER, WORSE):
         return v, (f"{who}, {where} {c.metric}: {info.labels.get(c.policy, c.policy)} is "
-                   f"{v} (diff {c.diff:+.3g}, Holm p = {p:.3g} < {alpha}).")
-    text = f"{who}, {where} {c.metric}: not resolved (Holm p = {p:.3g})"
+                   f"{v} (diff {c.diff:+.3g}, {which} = {p:.3g} < {alpha}).")
+    text = f"{who}, {where} {c.metric}: not resolved ({which} = {p:.3g})"
     if c.k0 is not None and c.n0:
         extra = mde_text(c.k0 / c.n0, min(c.n1, c.n0), alpha)
         text += f"; {extra}" if extra else ""

@@ -1,0 +1,64 @@
+"""The summary sentence of a sequentially stopped cell comes from the sequential result the
+comparisons table shows, never from the fixed-n p (issues: joints item 6, valid decisions item 1).
+The audit's repro: one binary cell, anytime, n_max 20, 5/20 vs 0/20 — the run says "not
+resolved at n_max", the row says sequential p 0.0777; the summary said "evo0 is better"."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evo0_eval import stopping
+from evo0_eval.campaign import open_campaign
+from evo0_eval.protocol import load_protocol
+from evo0_eval.report.collect import collect_report
+from evo0_eval.scoring import Outcome
+from evo0_eval.store import repo, stopping_rows
+from evo0_eval.store.db import open_store
+from evo0_eval.store.queries import ReportQueries
+from tests.conftest import write
+
+PROTO = """\
+name: seq
+version: 1
+seed: 5
+blinding: false
+policies: {baseline: pi0, compare: [evo0]}
+stopping: {rule: anytime, n_max: 20}
+tasks:
+  - {id: pick, title: Pick, instruction: pick it, trials: 20}
+"""
+
+
+def _report(tmp_path):
+    store = open_store(str(tmp_path / "s.db"))
+    camp = open_campaign(store, load_protocol(write(tmp_path / "seq.yaml", PROTO)))
+    with store.session() as s:
+        for t in repo.pending_trials(s, camp.id):
+            if t.status != "pending":
+                continue
+            win = t.policy == "evo0" and t.initial_index < 5  # 5/20 vs 0/20
+            repo.record_outcome(s, t, Outcome(success=win), "ann")
+            stopping.settle(s, camp.id, camp.protocol, operator="ann",
+                            touched=((t.task, t.condition, t.level), t.pair))
+        (decision,) = stopping_rows.decisions(s, camp.id)
+        source = ReportQueries(s)
+        rep = collect_report(source, source.campaigns(None), baseline=None,
+                             rng=np.random.default_rng(0))
+    store.close()
+    return decision, rep
+
+
+def test_the_summary_uses_the_stopped_cells_sequential_p(tmp_path):
+    decision, rep = _report(tmp_path)
+    assert decision["decision"] == "not_resolved"
+    (row,) = [c for c in rep.comparisons if c.metric == "success"]
+    assert row.test.startswith("sequential anytime") and row.p_value == decision["p_value"]
+    texts = [s.text for s in rep.summary]
+    assert not any(s.verdict in ("better", "worse") for s in rep.summary), texts
+    # The cell's sentence cites the row's test and adjusted p, not a Holm p of the fixed-n test.
+    from evo0_eval.report.wording import comparison_sentence
+
+    verdict, text = comparison_sentence(rep.tables[0], row, 0.05)
+    assert verdict == "not_resolved"
+    assert f"sequential anytime p {row.p_value:.3g}, adjusted p = {row.p_adjusted:.3g}" in text
+    assert "Holm" not in text
