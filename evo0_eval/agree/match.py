@@ -151,10 +151,10 @@ def campaign_counts(cells: Mapping[CellPolicy, object], side: str
     out: dict[CellPolicy, tuple[int, int]] = {}
     skipped: set[str] = set()
     for key, c in cells.items():
-        if c.ring_hist:  # type: ignore[attr-defined]
+        if c.ring_hist:  # type: ignore[attr-defined]  # a CellCounts (typed object here)
             skipped.add(key[0])
             continue
-        out[key] = (c.successes, c.n)  # type: ignore[attr-defined]
+        out[key] = (c.successes, c.n)  # type: ignore[attr-defined]  # (a CellCounts)
     notes = [f"{side}: {task} is ring-scored (a score, not a success count): left out"
              for task in sorted(skipped)]
     return out, notes

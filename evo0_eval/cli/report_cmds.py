@@ -179,7 +179,7 @@ def export(
         raise
     if target:  # a target exists only for an `out`
         target[0].close()
-        os.replace(target[1], out)  # type: ignore[arg-type]
+        os.replace(target[1], out)  # type: ignore[arg-type]  # out: given
         typer.echo(f"wrote {count} trials to {out}", err=True)
 
 

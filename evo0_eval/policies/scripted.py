@@ -150,7 +150,7 @@ class PickPlaceDouble(Policy):
         gripper_phase = self._phase > 0 and ways[self._phase - 1][1] != opening
         done = (settled and self._steps >= 4) if gripper_phase else reached
         if (done or self._steps > PHASE_TIMEOUT) and self._phase < len(ways) - 1:
-            if self._phase == LIFT and self._plan["place"] is not None:  # type: ignore[index]
+            if self._phase == LIFT and self._plan["place"] is not None:  # type: ignore[index]  # perceived
                 self._measure_offset(state, priv)
             self._phase, self._steps = self._phase + 1, 0
         self._last_open = state[4]
@@ -159,7 +159,7 @@ class PickPlaceDouble(Policy):
     def _measure_offset(self, state: np.ndarray, priv: dict) -> None:
         """Object centre relative to the TCP once lifted, as this double perceives it."""
         true_obj = np.asarray(priv["pick"]["pos"], float)
-        self._plan["offset"] = true_obj + self._plan["bias_pick"] - state[:3]  # type: ignore[index]
+        self._plan["offset"] = true_obj + self._plan["bias_pick"] - state[:3]  # type: ignore[index]  # perceived
 
 
 class FaultyDouble(Policy):

@@ -127,8 +127,8 @@ class _Checker:
         if code is False or False in times.values():
             return None
         return ImportBatch(tuple(self.index.shapes), ids, labels, code=code,  # no False left:
-                           started_at=times.get("started_at"),  # type: ignore[arg-type]
-                           ended_at=times.get("ended_at"))  # type: ignore[arg-type]
+                           started_at=times.get("started_at"),  # type: ignore[arg-type]  # not False
+                           ended_at=times.get("ended_at"))  # type: ignore[arg-type]  # not False
 
     def _unique(self, ids: list[int], found: list[int]) -> bool:
         """Each initial condition used once per cell and policy (invalid trials aside), in

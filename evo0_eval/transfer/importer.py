@@ -135,7 +135,7 @@ class _CellIndex:
             shown = _q(level)[1:-1] if level else level
             # .get(None) finds no levels (the condition left out)
             raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
-                           f"{', '.join(self.levels.get(cond, []))})") from None  # type: ignore[arg-type]
+                           f"{', '.join(self.levels.get(cond, []))})") from None  # type: ignore[arg-type]  # get(None)
 
 
 MEMO_MAX = 10_000  # answers kept per memo: bounded however varied the file

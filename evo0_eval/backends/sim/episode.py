@@ -224,7 +224,7 @@ def observe(env, policy: Policy, episode_seed: int, size: tuple[int, int]):
     in its `depth_cameras`, as `images["<cam>_depth"]`), true poses only for test doubles."""
     images = env.cameras.render(env.data, size) if policy.needs_images else {}
     if images and getattr(policy, "depth_cameras", ()):  # e.g. learned:vision-fused
-        depth = env.cameras.depth(env.data, size, policy.depth_cameras)  # type: ignore[attr-defined]
+        depth = env.cameras.depth(env.data, size, policy.depth_cameras)  # type: ignore[attr-defined]  # checked above
         images.update({f"{cam}_depth": d for cam, d in depth.items()})
     return env.observation(images, episode_seed, privileged=policy.is_test_double)
 

@@ -152,7 +152,7 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
     header = ("Cell", "Metric", "Policy", "This campaign", "Published", "Difference [95% CI]",
               "TOST p (Holm)", "Verdict", "p (consistency)", "Test")
     grid = Grid(f"{info.name}-reference", f"{info.name}: reproduction check against "
-                f"{rows[0].reference.source}",  # type: ignore[union-attr]
+                f"{rows[0].reference.source}",  # type: ignore[union-attr]  # (filtered)
                 header, label_columns=3, text_columns=(7, 9))
     for c in rows:
         r = cast(ReferenceCheck, c.reference)
@@ -168,7 +168,7 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
         grid.rows.append(GridRow(tuple(GridCell(x) for x in (
             cell_name(info, c.task, c.condition, c.level), c.metric, c.label, ours, theirs,
             diff, pval(r.tost_p_adjusted), r.verdict or "no test", pval(r.p_value), r.test))))
-    margin = next((c.reference.margin for c in rows if c.reference.margin), None)  # type: ignore[union-attr]
+    margin = next((c.reference.margin for c in rows if c.reference.margin), None)  # type: ignore[union-attr]  # (filtered)
     grid.notes.append(
         "Difference: this campaign minus the published rate, Newcombe 95% interval. "
         + (f"Equivalent: TOST (two one-sided score tests) shows the difference within "
@@ -176,7 +176,7 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
            if margin else "")
         + "A non-significant consistency p (two-sided exact test, unadjusted) is not evidence "
         "of reproduction: 'not shown equivalent' means the data cannot tell.")
-    if any(c.reference.assumed_n for c in rows):  # type: ignore[union-attr]
+    if any(c.reference.assumed_n for c in rows):  # type: ignore[union-attr]  # (filtered)
         grid.notes.append("assumed n: the source does not publish these trial counts; the "
                           "reference file assumes them, so the published side's intervals "
                           "and tests rest on that assumption.")

@@ -45,11 +45,16 @@ def holm(p_values: list[float | None]) -> list[float | None]:
     if not idx:
         return out
     for i in idx:
-        if not 0.0 <= p_values[i] <= 1.0:  # type: ignore[operator]
+        if not 0.0 <= p_values[i] <= 1.0:  # type: ignore[operator]  # idx: the non-None ones
             raise ValueError(f"p-value out of [0, 1]: {p_values[i]}")
-    from statsmodels.stats.multitest import multipletests
-
-    adjusted = multipletests([p_values[i] for i in idx], method="holm")[1]
-    for i, p in zip(idx, adjusted):
-        out[i] = float(p)
+    # Holm (1979), "A simple sequentially rejective multiple test procedure": the j-th
+    # smallest of m p-values is multiplied by m - j + 1, made monotone by a running maximum and
+    # capped at 1. statsmodels' `multipletests(method="holm")` computes the same numbers (the
+    # tests compare the two) but calls gc.collect() on every call, a full collection of every
+    # object the report holds; this is the same arithmetic without that side effect.
+    order = sorted(idx, key=lambda i: p_values[i])  # type: ignore[arg-type, return-value]
+    m, running = len(order), 0.0
+    for j, i in enumerate(order):
+        running = max(running, (m - j) * p_values[i])  # type: ignore[operator]  # idx: non-None
+        out[i] = min(1.0, running)
     return out

@@ -90,7 +90,7 @@ class Entry(Model):
                 want = "mean/percent/n" if is_score else "k/n/percent"
                 raise ValueError(f"policy {policy!r}: metric {self.metric!r} needs {want}")
             if is_score:
-                _check_mean(policy, res, self.score_max)  # type: ignore[arg-type]
+                _check_mean(policy, res, self.score_max)  # type: ignore[arg-type]  # ScoreResult, max set
         return self
 
     @property

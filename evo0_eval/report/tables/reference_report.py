@@ -46,9 +46,9 @@ def _counts(table: Table) -> dict[tuple, CellCounts]:
                 n = n or res.n
                 # a score entry holds ScoreResults, the others BinaryResults
                 if e.metric == "score":
-                    mean = res.mean  # type: ignore[union-attr]
+                    mean = res.mean  # type: ignore[union-attr]  # a ScoreResult
                 else:
-                    passes[i] = (e.metric, res.k)  # type: ignore[union-attr]
+                    passes[i] = (e.metric, res.k)  # type: ignore[union-attr]  # a BinaryResult
             # the last metric of a cell is its overall success
             successes = passes[max(passes)][1] if passes else 0
             out[(*col.key, policy)] = CellCounts(

@@ -72,8 +72,8 @@ def largest_drop(points: tuple[SweepPoint, ...]) -> tuple[str | None, float | No
     others = [p for p in scored if p is not best]
     tested = [stats.one_sided_drop(best.k, best.n, p.k, p.n) for p in others]
     adjusted = stats.holm([p for p, _ in tested])
-    worst = max(range(len(others)), key=lambda i: best.rate - others[i].rate)  # type: ignore[operator]
-    return (best.label, best.rate - others[worst].rate, others[worst].label, adjusted[worst],  # type: ignore[operator]
+    worst = max(range(len(others)), key=lambda i: best.rate - others[i].rate)  # type: ignore[operator]  # rated
+    return (best.label, best.rate - others[worst].rate, others[worst].label, adjusted[worst],  # type: ignore[operator]  # rated
             f"{tested[worst][1]}, Holm over {len(others)} value(s)")
 
 

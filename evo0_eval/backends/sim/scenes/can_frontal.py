@@ -30,13 +30,13 @@ class CanFrontal(CanShelf):
 
     # Its own scene on CanShelf's code: its config and objects are not CanShelf's (the ignores)
     name = "can_frontal"
-    config_model = FrontalSim  # type: ignore[assignment]
-    params: FrontalSim  # type: ignore[assignment]
+    config_model = FrontalSim  # type: ignore[assignment]  # not a ShelfSim
+    params: FrontalSim  # type: ignore[assignment]  # (so neither are its params)
     check_names = frozenset({"grasped", "picked_correct", "placed", "success"})
     features = frozenset({"target", "platform", "distractor"})
 
     view = "frontal"
-    objects = ("can", "distractor")  # type: ignore[assignment]
+    objects = ("can", "distractor")  # type: ignore[assignment]  # two, not one
     _half_height = {"can": CAN_HH, "distractor": 0.075}
 
     def build(self, spec) -> None:

@@ -19,7 +19,7 @@ GLASS_R, GLASS_HH = 0.03, 0.08
 
 
 class TransparentSim(ShelfSim):
-    scene: Literal["transparent"] = "transparent"  # type: ignore[assignment]
+    scene: Literal["transparent"] = "transparent"  # type: ignore[assignment]  # its own scene name
     alpha: float = Field(0.25, gt=0, lt=1)
 
 
