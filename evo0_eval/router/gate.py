@@ -108,7 +108,7 @@ class TrialOwners:
     """Which robot connection drives each running trial: the first one to call during it,
     until that connection moves on to another trial or closes."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._owner: dict[int, object] = {}
         self._lock = threading.Lock()
 

@@ -36,7 +36,7 @@ def open_renderer(model, height: int, width: int):
 class Cameras:
     """One renderer per image size, reused for every trial of a compiled model."""
 
-    def __init__(self, model):
+    def __init__(self, model: Any) -> None:  # a compiled mujoco.MjModel
         self.model = model
         self._renderers: dict[tuple[Any, ...], Any] = {}  # mujoco.Renderer per (kind,) size
 
