@@ -43,6 +43,20 @@ def import_or_need(module: str, reason: str = ""):
         needs(module, reason or f"cannot import {module} ({exc})")
 
 
+def installed_or_need(module: str, reason: str = "") -> None:
+    """`import_or_need` for a module-level check that need not import: finding the module
+    is enough there, and importing torch or distributed only to check costs every run its
+    collection time (the tests import what they use)."""
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError) as exc:
+        needs(module, reason or f"cannot find {module} ({exc})")
+    if not found:
+        needs(module, reason or f"{module} is not installed")
+
+
 def pytest_configure(config) -> None:
     config.addinivalue_line("markers", "needs_tool(available, tool, reason): see tests.conftest.needs")
 

@@ -4,13 +4,10 @@ import json
 
 import pytest
 
-from tests.conftest import REPO, cli, import_or_need, write
+from tests.conftest import REPO, cli, installed_or_need, write
 
-torch = import_or_need("torch")
-import_or_need("mujoco")
-from safetensors.torch import save_file  # noqa: E402
-
-from tests.policies.tiny_factory import make_blind  # noqa: E402
+installed_or_need("torch")
+installed_or_need("mujoco")
 
 PROTO = """\
 name: torch-e2e
@@ -27,6 +24,11 @@ FACTORY = "tests.policies.tiny_factory:make_blind"
 
 @pytest.mark.sim
 def test_torch_checkpoint_runs_in_sim_and_mismatch_is_one_line(tmp_path):
+    import torch  # here, not at collection: torch's import is the costliest of the suite
+    from safetensors.torch import save_file
+
+    from tests.policies.tiny_factory import make_blind
+
     proto = write(tmp_path / "p.yaml", PROTO)
     ckpt = tmp_path / "ok.safetensors"
     save_file({k: v.contiguous() for k, v in make_blind().state_dict().items()}, str(ckpt))

@@ -48,6 +48,7 @@ def test_serve_lan_token_qr_and_lease_release(tmp_path):
     finally:
         p.send_signal(signal.SIGINT)
         p.wait(timeout=30)
+        p.stdout.close()
     resumed = cli("run", str(proto), "--db", db, input="quit\n")
     assert "Resuming campaign 1" in resumed.stdout, resumed.stderr
 

@@ -18,11 +18,11 @@ from rich.console import Console
 from evo0_eval.backends.sim.cluster import ClusterSpec
 from evo0_eval.backends.sim.runner import run_sim_campaign
 from evo0_eval.errors import UserError
-from tests.conftest import import_or_need
+from tests.conftest import installed_or_need
 from tests.backends.sim.conftest import new_campaign, write_protocol
 from tests.backends.sim.records import trial_records
 
-import_or_need("distributed", "the dask extra is not installed (pip install -e '.[dask]')")
+installed_or_need("distributed", "the dask extra is not installed (pip install -e '.[dask]')")
 
 pytestmark = [pytest.mark.sim, pytest.mark.timeout(300)]
 ROOT = Path(__file__).resolve().parents[2]
@@ -190,6 +190,7 @@ def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        proc.stdout.close()
     out = "".join(seen)
     assert code == 130 and "interrupted; run again" in out, out
     resumed = cli("run", str(path), "--backend", "sim", "--db", str(tmp_path / "cut.db"),

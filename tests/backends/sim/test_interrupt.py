@@ -40,6 +40,7 @@ def interrupt_after_first_trial(cmd) -> tuple[int, str]:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        proc.stdout.close()
 
 
 def test_ctrl_c_with_workers_exits_130_and_a_rerun_equals_an_unbroken_campaign(tmp_path):

@@ -9,10 +9,10 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.conftest import import_or_need
+from tests.conftest import installed_or_need
 
-import_or_need("torch", "the torch extra is not installed")
-import_or_need("mujoco", "the sim extra is not installed")
+installed_or_need("torch", "the torch extra is not installed")
+installed_or_need("mujoco", "the sim extra is not installed")
 
 pytestmark = [pytest.mark.sim]
 
