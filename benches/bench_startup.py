@@ -1,10 +1,18 @@
-"""`evo0-eval --help` cold start as a ratio to a bare typer app with one command, same run.
+"""Cold starts of the CLI as ratios to floors measured in the same run, alternating.
 
-Goal <= 1.5x. Each command is a fresh interpreter; runs alternate to share the machine's noise.
+- `evo0-eval --help` against a bare typer app with one command (goal <= 1.5x);
+- `report --campaign 1 --format json` on a 150-trial real-world campaign against a bare
+  `python -c "import sqlalchemy.orm, numpy, scipy.stats"` (goal <= 1.2x);
+- `status` on the same database against `python -c "import sqlalchemy.orm"` (goal <= 1.2x).
+
+Each command is a fresh interpreter; runs alternate so that they share the machine's noise.
+`--runs N` sets the repetitions (median reported).
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -12,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-RUNS = 15
+REPO = Path(__file__).resolve().parents[1]
 BARE = """\
 import typer
 app = typer.Typer()
@@ -24,24 +32,50 @@ app()
 """
 
 
-def timed(cmd: list[str]) -> float:
+def timed(cmd: list[str], cwd: Path) -> float:
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
+    subprocess.run(cmd, check=True, capture_output=True, cwd=cwd)
     return time.perf_counter() - t
 
 
+def paper_campaign(db: Path) -> None:
+    """The real-world protocol (150 trials) scored with the paper's counts, then unblinded."""
+    sys.path.insert(0, str(REPO))
+    from tests.report.conftest import paper_outcome, record_all
+
+    record_all(f"sqlite:///{db}", REPO / "protocols" / "realworld.yaml", paper_outcome)
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--runs", type=int, default=9)
+    runs = parser.parse_args().runs
+    py = sys.executable
     with tempfile.TemporaryDirectory() as d:
-        bare = Path(d) / "bare.py"
-        bare.write_text(BARE)
-        ours, base = [], []
-        for _ in range(RUNS):
-            base.append(timed([sys.executable, str(bare), "--help"]))
-            ours.append(timed([sys.executable, "-m", "evo0_eval", "--help"]))
-    b, o = statistics.median(base), statistics.median(ours)
-    print(f"bare typer app --help: median {b * 1000:.0f} ms over {RUNS} runs")
-    print(f"evo0-eval --help:      median {o * 1000:.0f} ms over {RUNS} runs")
-    print(f"ratio: {o / b:.2f}x   goal <= 1.5x: {'met' if o / b <= 1.5 else 'NOT met'}")
+        folder = Path(d)
+        (folder / "bare.py").write_text(BARE)
+        db = folder / "trials.db"
+        paper_campaign(db)
+        pairs = {
+            "--help": ([py, "bare.py", "--help"], [py, "-m", "evo0_eval", "--help"], 1.5),
+            "report": ([py, "-c", "import sqlalchemy.orm, numpy, scipy.stats"],
+                       [py, "-m", "evo0_eval", "report", "--db", f"sqlite:///{db}",
+                        "--campaign", "1", "--format", "json"], 1.2),
+            "status": ([py, "-c", "import sqlalchemy.orm"],
+                       [py, "-m", "evo0_eval", "status", "--db", f"sqlite:///{db}"], 1.2),
+        }
+        times: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in pairs}
+        for _ in range(runs):
+            for name, (floor, ours, _goal) in pairs.items():
+                times[name][0].append(timed(floor, folder))
+                times[name][1].append(timed(ours, folder))
+    load = os.getloadavg()[0]
+    print(f"{runs} alternated runs each, load average {load:.1f} on {os.cpu_count()} cores")
+    for name, (floor, ours, goal) in pairs.items():
+        f, o = statistics.median(times[name][0]), statistics.median(times[name][1])
+        verdict = "met" if o / f <= goal else "NOT met"
+        print(f"{name:8s} floor {f * 1000:6.0f} ms  ours {o * 1000:6.0f} ms  "
+              f"ratio {o / f:.2f}x  goal <= {goal}x: {verdict}")
 
 
 if __name__ == "__main__":
