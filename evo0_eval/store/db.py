@@ -245,6 +245,9 @@ def _engine_options(url: str) -> dict:
     return {}
 
 
+MIGRATION_BUSY_TIMEOUT_MS = 120_000
+
+
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA busy_timeout=10000")
@@ -260,6 +263,10 @@ def _sqlite_migration_connect(dbapi_conn, record) -> None:
     ordinary sessions a deferred BEGIN would pin a read snapshot across operator prompts."""
     dbapi_conn.isolation_level = None
     _sqlite_pragmas(dbapi_conn, record)
+    # A process opening a new file behind another one's migration waits for that migration
+    # (all revisions, in one write transaction), not just for one ordinary write: a busy
+    # machine can take longer than the sessions' timeout to run them all.
+    dbapi_conn.execute(f"PRAGMA busy_timeout={MIGRATION_BUSY_TIMEOUT_MS}")
 
 
 def _sqlite_begin_immediate(conn: Connection) -> None:
