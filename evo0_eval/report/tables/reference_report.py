@@ -110,7 +110,7 @@ def attach_reference(report: Report, ref: Reference,
         # a protocol the reference does not name (table_id None) finds no row
         r = rows.get((table_id, c.task, c.condition, c.level, c.metric, c.policy))  # type: ignore[arg-type]
         if r is not None:
-            checks.append((i, _check(ref, r, c, margin, assumed.get(table_id, False))))  # type: ignore[arg-type]
+            checks.append((i, _check(ref, r, c, margin, assumed.get(table_id, False))))  # type: ignore[arg-type]  # (row: an id)
     for table in {report.cells[i].table for i, _ in checks}:
         mine = [(i, chk) for i, chk in checks if report.cells[i].table == table]
         adjusted = stats.holm([chk.tost_p for _, chk in mine])
