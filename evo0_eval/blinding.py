@@ -55,6 +55,31 @@ def hidden_message(campaign_id: int) -> str:
             f"until it finishes or `evo0-eval unblind {campaign_id}`")
 
 
+def latest_revealed(session: Session) -> tuple[list[int], list[int]]:
+    """What `report` shows by default: (the newest revealed campaign of each protocol, the
+    hidden campaigns newer than it that were left out). A blinded campaign that is still
+    running (the walkthrough's `run` + `quit`) must not stop every finished one from being
+    reported, nor be reported; the caller names the left-out ones (`left_out_message`)."""
+    chosen: dict[str, int] = {}
+    left: list[int] = []
+    for camp in reversed(repo.all_campaigns(session)):
+        if camp.protocol_name in chosen:
+            continue
+        if is_revealed(session, camp):
+            chosen[camp.protocol_name] = camp.id
+        else:
+            left.append(camp.id)
+    return sorted(chosen.values()), sorted(left)
+
+
+def left_out_message(campaign_ids: list[int]) -> str:
+    """One line naming the hidden campaigns a default report left out."""
+    ids = ", ".join(map(str, campaign_ids))
+    which = "campaign" if len(campaign_ids) == 1 else "campaigns"
+    return (f"note: left out blinded, unfinished {which} {ids}: reported once finished or "
+            f"after `evo0-eval unblind ID`")
+
+
 def require_revealed(session: Session, campaign_ids: Iterable[int], location: str | None = None) -> None:
     """Refuse, in one line, to show per-policy results of any hidden campaign."""
     for cid in campaign_ids:

@@ -141,7 +141,8 @@ def amend(
         protocol = repo.campaign_protocol(t.campaign)
         cell = protocol.cell(CellKey.of(t))
         before = stored_outcome(t.outcome)
-        new = _amended(before, cell, list(protocol.failure_tags), score, tags, notes)
+        new = _amended(before, cell, list(protocol.failure_tags), score, tags, notes,
+                       trial=f"trial {t.id} ({'/'.join(k for k in CellKey.of(t) if k)})")
         row = repo.amend(s, t, new, reason.strip(), operator_name(operator))
         after = stored_outcome(row)
         typer.echo(f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
@@ -149,15 +150,22 @@ def amend(
         typer.echo(f"outcome version {row.version} recorded ({one_line(reason.strip())}).")
 
 
-def _amended(before, cell, allowed: list[str], score, tags, notes):
-    """The old outcome with each given option replaced, each parsed with its own error."""
+def _amended(before, cell, allowed: list[str], score, tags, notes, trial: str):
+    """The old outcome with each given option replaced, each parsed with its own error. A
+    score of the wrong kind is told in terms of the trial (`trial`: its id and cell), since
+    the user chose the trial, not the kind: `trial 17 (peg_in_hole) is scored binary: ...`."""
     from dataclasses import replace
 
-    from evo0_eval.scoring import parse_score_text, parse_tags
+    from evo0_eval.scoring import ScoreError, parse_score_text, parse_tags
 
     new = replace(before, extra={})
     if score is not None:
-        f = _parsed(lambda: parse_score_text(cell.score, score), "--score")
+        try:
+            f = parse_score_text(cell.score, score)
+        except ScoreError as exc:
+            kind, usage = _score_kind(cell.score)
+            raise UserError(f"{trial} is scored {kind}: use {usage} ({exc})",
+                            location="--score") from None
         new = replace(new, success=f.success, score=f.score, stages=f.stages)
     if tags is not None:
         new = replace(new, tags=() if tags.strip().lower() == "none"
@@ -209,6 +217,19 @@ def _login() -> str:
         return getpass.getuser()
     except Exception:  # noqa: BLE001 - no login name: a neutral one
         return "coordinator"
+
+
+def _score_kind(spec) -> tuple[str, str]:
+    """(the kind, how `amend --score` takes it): ("binary", "--score y or --score n"), ..."""
+    shape = spec.web_spec()
+    if "stages" in shape:
+        return (f"in stages ({', '.join(shape['stages'])})",
+                "--score with y or n per stage, in order (e.g. --score y,n)")
+    if "max" in shape:
+        return f"{shape['kind']} 0..{shape['max']}", f"--score 0..{shape['max']}"
+    if shape["kind"] == "binary":
+        return "binary", "--score y or --score n"
+    return shape["kind"], "--score in its text form"
 
 
 def _parsed(parse, option: str):

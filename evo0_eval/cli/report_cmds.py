@@ -96,7 +96,9 @@ def report(
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
 
-    from evo0_eval.blinding import require_revealed
+    from evo0_eval.blinding import (
+        hidden_message, latest_revealed, left_out_message, require_revealed,
+    )
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.output import prepare_out
     from evo0_eval.store.db import open_store
@@ -110,7 +112,12 @@ def report(
     store = open_store(db, create=False)
     with store.session() as s, StatisticsPreload():
         source = ReportQueries(s)
-        chosen = source.campaigns(campaign)
+        shown, left = ([], []) if campaign else latest_revealed(s)
+        if left and not shown:  # nothing else to report: the one-line refusal
+            raise UserError(hidden_message(left[-1]), location="report")
+        if left:  # by default the hidden campaigns are left out and named, never reported
+            typer.echo(left_out_message(left), err=True)
+        chosen = source.campaigns(campaign or shown or None)
         require_revealed(s, [c.id for c in chosen], location="report")  # evo0_eval.blinding
         result = collect_report(source, chosen, baseline=baseline,
                                 rng=np.random.default_rng(seed),

@@ -97,20 +97,36 @@ def attach_reference(report: Report, ref: Reference,
     """Each cell gets the published value for the same protocol, task, condition, level,
     metric and policy: the campaign-minus-paper difference with its Newcombe interval, an
     equivalence test (TOST) at +/- `margin`, Holm-adjusted across the table's checked cells,
-    and the two-sided exact consistency test (`stats.consistency`)."""
+    and the two-sided exact consistency test (`stats.consistency`).
+
+    A protocol the reference does not name (a sim twin such as `protocols/sim/*`, which
+    includes the real protocols cell for cell) is matched cell by cell: each of its cells
+    gets the row of the same task, condition, level, metric and policy in the reference's
+    protocol tables, when exactly one table has it; the notes say so."""
     by_protocol = {t.protocol: t.id for t in ref.tables if t.protocol}
     assumed = {t.id: t.assumed_n for t in ref.tables}
     rows = {(r.table, r.task, r.condition, r.level, r.metric, r.policy): r
             for r in reference_rows(ref)}
+    by_cell: dict[tuple, list] = {}
+    for row_key, row in rows.items():
+        if row.table in by_protocol.values():
+            by_cell.setdefault(row_key[1:], []).append(row)
     checks: list[tuple[int, ReferenceCheck]] = []
+    matched: dict[str, set[str]] = {}  # protocol not named -> reference tables its cells met
     cells = list(report.cells)
     for i, c in enumerate(cells):
         info = next(t for t in report.tables if t.name == c.table)
         table_id = by_protocol.get(info.protocol)
-        # a protocol the reference does not name (table_id None) finds no row
-        r = rows.get((table_id, c.task, c.condition, c.level, c.metric, c.policy))  # type: ignore[arg-type]
+        key = (c.task, c.condition, c.level, c.metric, c.policy)
+        if table_id is None:
+            found = by_cell.get(key, [])
+            r = found[0] if len(found) == 1 else None
+            if r is not None:
+                matched.setdefault(info.protocol, set()).add(r.table)
+        else:
+            r = rows.get((table_id, *key))
         if r is not None:
-            checks.append((i, _check(ref, r, c, margin, assumed.get(table_id, False))))  # type: ignore[arg-type]  # (row: an id)
+            checks.append((i, _check(ref, r, c, margin, assumed.get(r.table, False))))
     for table in {report.cells[i].table for i, _ in checks}:
         mine = [(i, chk) for i, chk in checks if report.cells[i].table == table]
         adjusted = stats.holm([chk.tost_p for _, chk in mine])
@@ -119,8 +135,13 @@ def attach_reference(report: Report, ref: Reference,
                                                            verdict=_verdict(chk, p)))
     report.cells = cells
     missing = [t.protocol for t in report.tables if t.protocol not in by_protocol]
-    for name in missing:
-        report.notes.append(f"reference {ref.name!r} has no table for protocol {name!r}")
+    for name in dict.fromkeys(missing):
+        if name in matched:
+            report.notes.append(
+                f"reference {ref.name!r}: protocol {name!r} matched cell by cell (same task, "
+                f"condition and level) to {', '.join(sorted(matched[name]))}")
+        else:
+            report.notes.append(f"reference {ref.name!r} has no table for protocol {name!r}")
     return report
 
 
