@@ -137,7 +137,7 @@ def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path, db_url):
     p.stdin.flush()
     time.sleep(0.3)
     os.kill(p.pid, signal.SIGKILL)
-    p.wait()
+    p.communicate()  # reaps it and closes its pipes
     saved = db_rows(db, "SELECT t.seq, o.notes FROM trials t JOIN outcomes o ON o.trial_id = t.id ORDER BY t.seq")
     assert saved == [(0, "note 0"), (1, "note 1"), (2, "note 2")]
     r = cli("run", str(proto), "--db", db, input="\n".join(["", "y", "later"] * 5) + "\n")

@@ -5,6 +5,7 @@ station-stratified CMH equals statsmodels' on the stored counts."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -88,6 +89,10 @@ def test_two_stations_complete_a_campaign_together(tmp_path, db_url):
     finally:
         if s1.poll() is None:
             s1.kill()
+        s1.wait()
+        for pipe in (s1.stdin, s1.stdout, s1.stderr):
+            with contextlib.suppress(OSError):  # a killed station's stdin may be broken
+                pipe.close()
     assert json.loads(cli("status", "--db", db_url, "--format", "json").stdout)["stations"] == []
 
     export = cli("export", "--db", db_url, "--format", "csv", "--out", "-")

@@ -41,7 +41,7 @@ def server():
         yield proc, first.removeprefix("listening on ")
     finally:
         proc.kill()
-        proc.wait(timeout=30)
+        proc.communicate(timeout=30)  # reaps it and closes its pipes
 
 
 def test_sim_campaign_against_the_example_server(tmp_path, server):
