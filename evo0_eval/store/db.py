@@ -18,15 +18,14 @@ from sqlalchemy.engine import Connection, Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from evo0_eval.errors import UserError
+from evo0_eval.store import schema_state as st
 from evo0_eval.store.db_errors import db_failure, engine_failure, is_db_failure
+from evo0_eval.store.schema_state import KNOWN_REVISIONS, SCHEMA_HEAD, alembic_config
 from evo0_eval.store.staging import remove_stale, staging_path
 from evo0_eval.store.tampered import changed_outside
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
-SCHEMA_HEAD = "0008"
-KNOWN_REVISIONS = ("0001", "0002", "0003", "0004", "0005", "0006", "0007", "0008")
-MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 PG_CONNECT_TIMEOUT_S = 10  # an unreachable server is one line after this, not a long hang
 MIGRATION_LOCK = "evo0-eval:migrations"
 
@@ -276,19 +275,8 @@ def _sqlite_begin_immediate(conn: Connection) -> None:
 
 
 def current_revision(engine: Engine) -> str | None:
-    from evo0_eval.store.schema_state import read_revision
-
     with engine.connect() as conn:
-        return read_revision(conn)
-
-
-def alembic_config(conn: Connection):
-    from alembic.config import Config
-
-    cfg = Config()
-    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
-    cfg.attributes["connection"] = conn
-    return cfg
+        return st.read_revision(conn)
 
 
 def _ensure_schema(engine: Engine, label: str, create: bool) -> None:
@@ -337,8 +325,6 @@ def _lock_for_migration(conn: Connection) -> None:
 def _migrate_one_step(conn: Connection, label: str, create: bool) -> bool:
     """Inside one write transaction: read what the file holds, then apply one revision or
     stamp the one it already matches. False once at head."""
-    from evo0_eval.store import schema_state as st
-
     state = st.read_state(conn)
     rev = state.revision
     if rev == SCHEMA_HEAD:
@@ -360,8 +346,6 @@ def _migrate_one_step(conn: Connection, label: str, create: bool) -> bool:
 
 
 def _first_step(conn: Connection, state, label: str, create: bool) -> bool:
-    from evo0_eval.store import schema_state as st
-
     foreign = st.foreign_tables(state)
     if foreign:
         raise _not_ours(label, foreign)
@@ -391,22 +375,18 @@ def _stamp(conn: Connection, revision: str) -> None:
 
 
 def _not_ours(label: str, tables: list[str]) -> UserError:
-    from evo0_eval.store.schema_state import short_list
-
     return UserError(
         f"not an evo0-eval database: it holds another application's tables "
-        f"({short_list(tables)}); evo0-eval adds no tables to it: pass --db with a new file",
+        f"({st.short_list(tables)}); evo0-eval adds no tables to it: pass --db with a new file",
         location=label)
 
 
 def _half_migrated(conn: Connection, state, label: str) -> UserError:
-    from evo0_eval.store.schema_state import has_rows, short_list
-
-    if has_rows(conn, state.tables):
+    if st.has_rows(conn, state.tables):
         fix = "it holds data: restore it from a backup, or pass --db with a new file"
     else:
         fix = f"it holds no trials: delete {label} (with its -wal and -shm files) and run again"
     return UserError(
-        f"half-migrated evo0-eval database: tables {short_list(sorted(state.tables))} exist "
+        f"half-migrated evo0-eval database: tables {st.short_list(sorted(state.tables))} exist "
         f"but match no schema revision and none is recorded (a first run interrupted under an "
         f"older evo0-eval); {fix}", location=label)

@@ -15,10 +15,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 from sqlalchemy import inspect, text
 from sqlalchemy.engine import Connection
 
+# The migration chain, oldest first (tests/store/test_migrations.py checks it against the
+# scripts): db.py steps through it one revision per transaction.
+SCHEMA_HEAD = "0008"
+KNOWN_REVISIONS = ("0001", "0002", "0003", "0004", "0005", "0006", "0007", "0008")
+MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 VERSION_TABLE = "alembic_version"
 
 # table -> (column names, index names): enough to recognise a revision, ignores types.
@@ -62,8 +68,6 @@ def revision_fingerprints() -> tuple[tuple[str, Fingerprint], ...]:
     from alembic import command
     from sqlalchemy import create_engine
 
-    from evo0_eval.store.db import KNOWN_REVISIONS, alembic_config
-
     engine = create_engine("sqlite://")
     out = []
     try:
@@ -75,6 +79,15 @@ def revision_fingerprints() -> tuple[tuple[str, Fingerprint], ...]:
     finally:
         engine.dispose()
     return tuple(out)
+
+
+def alembic_config(conn: Connection):
+    from alembic.config import Config
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
+    cfg.attributes["connection"] = conn
+    return cfg
 
 
 def our_tables() -> frozenset[str]:

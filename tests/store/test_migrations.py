@@ -247,7 +247,7 @@ def test_known_revisions_are_alembics_chain_in_order():
     from alembic.config import Config
     from alembic.script import ScriptDirectory
 
-    from evo0_eval.store.db import MIGRATIONS_DIR
+    from evo0_eval.store.schema_state import MIGRATIONS_DIR
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))

@@ -102,7 +102,7 @@ def test_schema_head_matches_alembic_scripts():
     from alembic.config import Config
     from alembic.script import ScriptDirectory
 
-    from evo0_eval.store.db import MIGRATIONS_DIR, SCHEMA_HEAD
+    from evo0_eval.store.schema_state import MIGRATIONS_DIR, SCHEMA_HEAD
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
@@ -231,7 +231,8 @@ def test_old_database_is_migrated_on_open(tmp_path, small_protocol):
     from alembic.config import Config
     from sqlalchemy import create_engine, inspect
 
-    from evo0_eval.store.db import MIGRATIONS_DIR, SCHEMA_HEAD, current_revision
+    from evo0_eval.store.db import current_revision
+    from evo0_eval.store.schema_state import MIGRATIONS_DIR, SCHEMA_HEAD
 
     engine = create_engine(f"sqlite:///{tmp_path / 'old.db'}")
     cfg = Config()
