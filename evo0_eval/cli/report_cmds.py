@@ -97,7 +97,10 @@ def report(
     import numpy as np
 
     from evo0_eval.blinding import (
-        hidden_message, latest_revealed, left_out_message, require_revealed,
+        hidden_message,
+        latest_revealed,
+        left_out_message,
+        require_revealed,
     )
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.output import prepare_out

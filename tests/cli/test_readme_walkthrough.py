@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import PROTOCOLS, cli
+from tests.conftest import PROTOCOLS, cli, import_or_need
 
 pytestmark = [pytest.mark.sim]
 
@@ -43,7 +43,7 @@ def section_commands(title: str) -> list[list[str]]:
     """The `evo0-eval` command lines of the first bash block after README heading `title`."""
     text = README.read_text(encoding="utf-8")
     start = text.index(f"## {title}")
-    block = re.search(r"```bash\n(.*?)```", text[start:], re.S)
+    block = re.search(r"```bash\n(.*?)```", text[start:], re.DOTALL)
     assert block is not None, title
     lines = [ln.split("  #")[0].strip() for ln in block.group(1).splitlines()]
     return [shlex.split(ln)[1:] for ln in lines if ln.startswith("evo0-eval ")]
@@ -53,6 +53,7 @@ def section_commands(title: str) -> list[list[str]]:
 def _lab(tmp_path_factory) -> Path:
     """A working folder with protocols/ (the shipped files, the sim twins cut down) and a
     trials.db holding four finished sim campaigns, as the main job leaves it."""
+    import_or_need("mujoco", "the sim extra is not installed (pip install -e '.[sim]')")
     work = tmp_path_factory.mktemp("main-job") / "lab"
     shutil.copytree(PROTOCOLS, work / "protocols")
     sim = work / "protocols" / "sim"
