@@ -3,6 +3,7 @@
 - no import cycle between modules, nor between sibling packages at any level (a cycle hidden
   behind a function-level import is still a cycle: those imports count too);
 - no module imports another module's private (`_name`) names;
+- the statistics (`decide`, `report.stats`) import nothing else of the package;
 - the ground-floor `errors` module is imported at the top, never inside a function.
 
 The checkers are tested on a small made-up package first, so each test can fail.
@@ -259,6 +260,19 @@ def test_no_private_name_imported_across_modules():
     found = private_imports(ROOT, PACKAGE)
     assert found == [], ("another module's _private name is used; make it public or move "
                          "the code: " + "; ".join(found))
+
+
+STATISTICS = ("evo0_eval.decide", "evo0_eval.report.stats")
+
+
+def test_statistics_import_nothing_else_of_the_package():
+    def inside(module: str) -> bool:
+        return any(module == s or module.startswith(s + ".") for s in STATISTICS)
+
+    graph = import_graph(ROOT, PACKAGE)
+    found = sorted(f"{a} -> {b}" for a, targets in graph.items() if inside(a)
+                   for b in targets if not inside(b))
+    assert found == [], "the statistics import the rest of the package: " + ", ".join(found)
 
 
 def test_errors_is_imported_at_the_top():
