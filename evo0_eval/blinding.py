@@ -30,6 +30,20 @@ def is_revealed(session: Session, campaign: m.Campaign) -> bool:
     return blinding_rows.unblind_event(session, campaign.id) is not None
 
 
+DIRECTIONS = frozenset({"better", "worse"})
+
+
+def shown_decision(decision, revealed: bool):
+    """A stopping decision as a view may show it: while the campaign is hidden its direction
+    (better/worse: which policy is winning) is `decided`, so every operator, dashboard and
+    export sees only decided / futile / continue / not_resolved until the campaign finishes
+    or is unblinded. Every view (status, API, dashboard, terminal line, events export) calls
+    this, so the rule lives here once."""
+    if revealed or decision not in DIRECTIONS:
+        return decision
+    return "decided"
+
+
 def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:
     """The campaign's schedule rebuilt from what the database keeps: its protocol, seed,
     secret and arm order. The secret orders a blinded campaign's arms, so this is for

@@ -7,8 +7,10 @@ baseline; its pairs are the cell's pair blocks where both trials are scored (an 
 trial never counts; its replacement keeps the pair number, so the pair completes when the
 replacement is scored), ordered by when they completed. The decision is a pure function of
 those stored pairs — `decide.sequential` replays the rule over them — so a run killed
-between the deciding outcome and the skip writes reaches the same decision on resume, and
-`store.stopping_rows.stop_unit` writes it once (idempotent). Remaining trials become `skipped`.
+between the deciding outcome and the skip writes reaches the same decision on resume.
+`settle` recomputes it after every write that changes an outcome and makes the stored
+decisions equal it (`store.stopping_rows.rewrite_decisions`): remaining trials of a decided
+unit become `skipped`, and a decision an undo or amend took away is withdrawn.
 Family-wise error: with `scope: cell` every comparison is tested at alpha / m (Bonferroni
 over the m comparisons under a stopping rule), with `scope: primary` at alpha / (compared
 policies).
@@ -150,41 +152,99 @@ def states(session: Session, campaign_id: int, protocol: Protocol,
 
 
 def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: str,
-           lease=None, touched: tuple[Key, int] | None = None) -> list[str]:
-    """Evaluate every active unit (or only the one holding `touched` = (cell, pair), the
-    pair just scored), write new decisions with their skips, and return the lines to show:
-    one per comparison whose pair `touched` completed, plus one per decision newly written."""
+           lease=None, touched: tuple[Key, int] | None = None,
+           cell: Key | None = None) -> list[str]:
+    """Recompute the stopping state of every active unit (or only the one holding `cell`, or
+    `touched` = (cell, pair), the pair just scored) from the stored current outcomes, and make
+    the stored decisions equal it. Every write that changes an outcome (record, undo, amend,
+    invalid, import) calls this, so a decision is a pure function of what is stored: one that
+    no longer holds (its deciding trial undone or amended) is withdrawn and its skipped trials
+    are pending again in their planned order; one that still holds stays; a new one is taken.
+    Returns the lines to show: one per comparison whose pair `touched` completed, plus one
+    per decision newly written or withdrawn."""
     from evo0_eval.store import stopping_rows
 
-    only = None
-    if touched is not None:
-        only = next((u for u in units(protocol) if touched[0] in u.cells), None)
-        if only is None or not only.active:
-            return []
-    # (unit, policy) of each stored decision payload (plain JSON)
-    taken: set[tuple[Any, Any]] = {(d.get("unit"), d.get("policy"))
-                                   for d in stopping_rows.decisions(session, campaign_id)}
-    current = states(session, campaign_id, protocol, only)
-    lines = []
-    for st in current:
-        key = (st.unit.name, st.policy)
-        completed = touched is not None and any(p[0] == touched for p in st.pairs)
-        if key in taken:
-            continue  # decided before: pairs in flight at the stop are stored, not re-judged
-        if st.look.stopped:
-            stopped = {st.policy} | {p for (u, p) in taken if u == st.unit.name}
-            skip = _to_skip(stopping_rows.open_trials(session, campaign_id), st.unit,
-                            protocol, stopped)
-            wrote = stopping_rows.stop_unit(session, campaign_id,
-                                            st.payload(protocol.policies.baseline), skip,
-                                            operator, lease=lease)
-            if wrote is None:
-                continue
-            taken.add(key)
-            lines.append(_line(st, protocol))
-        elif completed:
-            lines.append(_line(st, protocol))
+    focus = touched[0] if touched is not None else cell
+    scope = [u for u in units(protocol) if u.active and (focus is None or focus in u.cells)]
+    if not scope:
+        return []
+    standing = {(d.get("unit"), d.get("policy")): d
+                for d in stopping_rows.decisions(session, campaign_id)}
+    rows = stopping_rows.scored_trials(session, campaign_id)
+    base = protocol.policies.baseline
+    lines: list[str] = []
+    withdraw: list[dict] = []
+    decide: list[dict] = []
+    stopped: dict[str, dict[str, dict]] = {}  # unit -> policy -> its (recomputed) payload
+    for unit in scope:
+        for policy in protocol.policies.compare:
+            pairs = comparison_pairs(rows, unit, base, policy)
+            st = State(unit, policy, replay(unit, pairs), tuple(pairs))
+            old = standing.get((unit.name, policy))
+            now = st.payload(base) if st.look.stopped else None
+            if old is not None and (now is None or not _same_decision(old, now)):
+                withdraw.append(old)
+                lines.append(_withdrawn_line(old, policy, protocol))
+            if now is not None:
+                stopped.setdefault(unit.name, {})[policy] = now
+                if old is None or not _same_decision(old, now):
+                    decide.append(now)
+                    lines.append(_line(st, protocol))
+            elif touched is not None and any(p[0] == touched for p in pairs):
+                lines.append(_line(st, protocol))
+    skip, reopen = _skips(session, campaign_id, scope, protocol, stopped)
+    if withdraw or decide or skip or reopen:
+        stopping_rows.rewrite_decisions(session, campaign_id, withdraw=withdraw, decide=decide,
+                                        skip=skip, reopen=reopen, operator=operator,
+                                        lease=lease)
     return lines
+
+
+SAME = ("state", "decision", "direction", "pairs", "wins", "losses", "n_max", "rule")
+
+
+def _same_decision(old: dict, new: dict) -> bool:
+    """The stored decision is the recomputed one (its statistic to 9 digits: JSON floats)."""
+    def stat(d):
+        v = d.get("statistic")
+        return None if v is None else float(f"{v:.9g}")
+
+    return all(old.get(k) == new.get(k) for k in SAME) and stat(old) == stat(new)
+
+
+def _skips(session: Session, campaign_id: int, scope: list[Unit], protocol: Protocol,
+           stopped: dict[str, dict[str, dict]]) -> tuple[dict[int, dict], dict[int, dict]]:
+    """(pending trials to skip -> note, skipped trials to reopen -> note) in the units of
+    `scope`, so the skipped trials are exactly those the standing decisions stop."""
+    from evo0_eval.store import stopping_rows
+
+    pending = stopping_rows.open_trials(session, campaign_id)
+    held = [(tid, cell, pol, None) for tid, _, cell, pol in
+            stopping_rows.skipped_trials(session, campaign_id)]
+    skip: dict[int, dict] = {}
+    reopen: dict[int, dict] = {}
+    for unit in scope:
+        by_policy = stopped.get(unit.name, {})
+        want = set(_to_skip(pending + held, unit, protocol, set(by_policy)))
+        for tid, _, policy, _ in pending:
+            if tid in want:
+                d = by_policy.get(policy) or next(iter(by_policy.values()))
+                skip[tid] = {k: d.get(k) for k in ("unit", "policy", "rule", "statistic",
+                                                   "pairs", "decision")}
+        for tid, cell, _, _ in held:
+            if cell in unit.cells and tid not in want:
+                reopen[tid] = {"unit": unit.name, "reason": "its decision was withdrawn"}
+    return skip, reopen
+
+
+def _withdrawn_line(old: dict, policy: str, protocol: Protocol) -> str:
+    from evo0_eval.blinding import shown_decision
+
+    prefix = "" if len(protocol.policies.compare) == 1 else (
+        f"comparison {protocol.policies.compare.index(policy) + 1}: ")
+    was = shown_decision(old.get("decision"), revealed=not protocol.blinding)
+    return (f"{prefix}decision withdrawn (was {was or 'decided'} after {old.get('pairs')} "
+            f"pairs): the stored outcomes no longer reach it; its skipped trials are pending")
 
 
 def _to_skip(pending, unit: Unit, protocol: Protocol, stopped: set[str]) -> list[int]:

@@ -115,14 +115,15 @@ class OperatorSession:
         """A station's undo scope (its own scores in its cell); nothing without a station."""
         return self.station.cell_filter() if self.station is not None else {}
 
-    def _stopping(self, touched) -> None:
-        """Evaluate the protocol's stopping rule after a stored outcome (evo0_eval.stopping):
-        one line per completed pair; a stopped cell's remaining trials become skipped."""
+    def _stopping(self, touched, cell=None) -> None:
+        """Recompute the protocol's stopping rule after a write that changed an outcome
+        (evo0_eval.stopping.settle): one line per completed pair; a stopped cell's remaining
+        trials become skipped, and a decision an undo took away is withdrawn."""
         from evo0_eval import stopping
 
         for line in self._save("the stopping decision", lambda: stopping.settle(
                 self.s, self.campaign.id, self.protocol, operator=self.operator,
-                lease=self.lease, touched=touched)):
+                lease=self.lease, touched=touched, cell=cell)):
             self.term.say(line, style="bold cyan")
 
     def _trial(self, trial: m.Trial) -> None:
@@ -186,6 +187,7 @@ class OperatorSession:
             self.invalid += 1
             self.term.say(f"Trial {trial.id} marked invalid; a replacement (trial {repl.id}) "
                           "runs at the end of this cell.")
+            self._stopping(None, cell=CellKey.of(trial))
         return None
 
     def _say_last_saved(self) -> None:
@@ -239,6 +241,7 @@ class OperatorSession:
             cell = self.protocol.cell(CellKey.of(undone))
             what = f" (was: {describe_outcome(cell, before)}; Enter keeps each answer)"
         self.term.say(f"Undone: trial {undone.id} ({undone.code}) is pending again{what}.")
+        self._stopping(None, cell=CellKey.of(undone))
 
     def show(self, trial: m.Trial) -> None:
         cell = self.protocol.cell(CellKey.of(trial))

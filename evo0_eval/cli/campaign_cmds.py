@@ -123,6 +123,7 @@ def amend(
 ) -> None:
     """Record a corrected outcome (score, tags and/or notes) for a scored trial; the old
     version stays in the audit. Prints the outcome before and after."""
+    from evo0_eval import stopping
     from evo0_eval.backends.operator import describe_outcome, stored_outcome
     from evo0_eval.protocol.schema import CellKey
     from evo0_eval.store import repo
@@ -148,6 +149,10 @@ def amend(
         typer.echo(f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
                    f"{one_line(describe_outcome(cell, after))}")
         typer.echo(f"outcome version {row.version} recorded ({one_line(reason.strip())}).")
+        # the cell's decision follows the amended outcomes: withdrawn if they no longer reach it
+        for line in stopping.settle(s, t.campaign_id, protocol, operator=operator_name(operator),
+                                    cell=CellKey.of(t)):
+            typer.echo(line)
 
 
 def _amended(before, cell, allowed: list[str], score, tags, notes, trial: str):

@@ -367,6 +367,12 @@ class ReportQueries:
 
         return decisions_by_campaign(self._session, campaign_ids)
 
+    def withdrawals(self, campaign_ids: list[int]) -> dict[int, list[dict]]:
+        """Decisions withdrawn per campaign (an undo or amend took their outcomes away)."""
+        from evo0_eval.store.stopping_rows import withdrawals_by_campaign
+
+        return withdrawals_by_campaign(self._session, campaign_ids)
+
     def unchanged_cells(self, campaign_id: int, base_condition: str) -> list[tuple]:
         return unchanged_cells(self._session, campaign_id, base_condition)
 

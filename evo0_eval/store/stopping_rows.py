@@ -3,18 +3,20 @@ pairs completed, the pending trials, and the decisions already taken (`decision`
 
 Kept apart from `queries.py` (the report's reads) because the rule is evaluated after every
 stored outcome: one indexed scan of the campaign's trials, no per-trial round trips.
-The write (`stop_unit`) goes through repo's event helper like every other audited change.
+The write (`rewrite_decisions`) goes through repo's event helper like every other audited change.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store import models as m
 from evo0_eval.store.repo import add_event
+
+WITHDRAWN = "withdrawn"  # the event that takes back a decision (event kinds are <= 16 chars)
 
 
 @dataclass(frozen=True)
@@ -28,10 +30,17 @@ class ScoredTrial:
 
 
 def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
-    """Every done trial with its current outcome (invalid trials never count)."""
+    """Every done trial with its current outcome (invalid trials never count). Its `order`
+    is the id of the trial's latest *scoring* (an outcome without an amend reason): an amend
+    corrects a pair in place, it does not make the pair complete later, while an undo and a
+    new score do (the decision is replayed in completion order)."""
+    scored = aliased(m.Outcome)
+    scored_at = (select(func.max(scored.id)).where(
+        scored.trial_id == m.Trial.id, scored.reason.is_(None), scored.id <= m.Outcome.id)
+        .correlate(m.Trial, m.Outcome).scalar_subquery())
     rows = session.execute(
         select(m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.pair, m.Trial.policy,
-               m.Outcome.success, m.Outcome.score, m.Outcome.id)
+               m.Outcome.success, m.Outcome.score, func.coalesce(scored_at, m.Outcome.id))
         .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)).all()
     return [ScoredTrial((t, c, lv), pair, pol, succ, score, oid)
@@ -54,12 +63,31 @@ def decisions(session: Session, campaign_id: int) -> list[dict]:
 
 
 def decisions_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int, list[dict]]:
-    """campaign id -> its decision payloads (copies: the report holds plain data)."""
+    """campaign id -> its standing decision payloads (copies: the report holds plain data):
+    every `decision` event not followed by a `withdrawn` event for its (unit, policy)."""
+    standing: dict[int, dict[tuple, dict]] = {}
+    for ev in session.scalars(select(m.Event).where(
+            m.Event.campaign_id.in_(campaign_ids), m.Event.kind.in_(("decision", WITHDRAWN)))
+            .order_by(m.Event.id)):
+        p = ev.payload or {}
+        key = (p.get("unit"), p.get("policy"))
+        held = standing.setdefault(ev.campaign_id, {})
+        if ev.kind == WITHDRAWN:
+            held.pop(key, None)
+        else:
+            held[key] = dict(p)
+    return {cid: list(held.values()) for cid, held in standing.items() if held}
+
+
+def withdrawals_by_campaign(session: Session,
+                            campaign_ids: list[int]) -> dict[int, list[dict]]:
+    """campaign id -> its `withdrawn` event payloads (with `at`), oldest first."""
     out: dict[int, list[dict]] = {}
     for ev in session.scalars(select(m.Event).where(
-            m.Event.campaign_id.in_(campaign_ids), m.Event.kind == "decision")
+            m.Event.campaign_id.in_(campaign_ids), m.Event.kind == WITHDRAWN)
             .order_by(m.Event.id)):
-        out.setdefault(ev.campaign_id, []).append(dict(ev.payload))
+        out.setdefault(ev.campaign_id, []).append(
+            {**dict(ev.payload or {}), "at": ev.at.isoformat() if ev.at else None})
     return out
 
 
@@ -73,29 +101,36 @@ def skipped_trials(session: Session, campaign_id: int) -> list[tuple[int, int, t
     return [(tid, seq, (t, c, lv), pol) for tid, seq, t, c, lv, pol in rows]
 
 
-def stop_unit(session: Session, campaign_id: int, decision: dict, skip: list[int],
-              operator: str, lease=None) -> int | None:
-    """Write a sequential-stopping decision and skip the stopped unit's remaining trials, in
-    one transaction with the lease check: a `decision` event (its payload names the unit and
-    the compared policy) and, per trial, status `skipped` plus a `skip` event with the rule
-    and its statistic. Idempotent: a unit already decided (a crash after the decision, a
-    second run) writes nothing and returns None; else the number of trials skipped."""
+def rewrite_decisions(session: Session, campaign_id: int, *, withdraw: list[dict],
+                      decide: list[dict], skip: dict[int, dict], reopen: dict[int, dict],
+                      operator: str, lease=None) -> None:
+    """Make the stored stopping state equal a recomputation, in one transaction with the
+    lease check: a `withdrawn` event per decision that no longer holds (its payload keeps the
+    old decision), a `decision` event per new one, `skipped` + a `skip` event per trial a
+    decision stops (`skip`: trial id -> note), and `pending` + an `unskip` event per trial a
+    withdrawn decision had stopped (`reopen`). Each write checks the state it changes inside
+    this transaction (a second writer that got there first makes it a no-op)."""
     if lease is not None:
-        lease.check(session, f"the stopping decision of {decision.get('unit')}")
-    for ev in session.scalars(select(m.Event).where(
-            m.Event.campaign_id == campaign_id, m.Event.kind == "decision")):
-        if (ev.payload.get("unit"), ev.payload.get("policy")) == (decision.get("unit"),
-                                                                   decision.get("policy")):
-            session.commit()
-            return None
-    add_event(session, campaign_id, None, "decision", operator, decision)
-    trials = session.scalars(select(m.Trial).where(
-        m.Trial.campaign_id == campaign_id, m.Trial.id.in_(skip),
-        m.Trial.status == m.PENDING)).all() if skip else []
-    note = {k: decision.get(k) for k in ("unit", "policy", "rule", "statistic", "pairs",
-                                         "decision")}
-    for trial in trials:
-        trial.status = m.SKIPPED
-        add_event(session, campaign_id, trial.id, "skip", operator, note)
+        lease.check(session, "the stopping decision")
+    standing = {(d.get("unit"), d.get("policy")): d for d in decisions(session, campaign_id)}
+    for old in withdraw:
+        key = (old.get("unit"), old.get("policy"))
+        if standing.get(key) == old:
+            add_event(session, campaign_id, None, WITHDRAWN, operator,
+                      {"unit": key[0], "policy": key[1], "withdrawn": old})
+            standing.pop(key)
+    for new in decide:
+        key = (new.get("unit"), new.get("policy"))
+        if key not in standing:
+            add_event(session, campaign_id, None, "decision", operator, new)
+            standing[key] = new
+    for status, after, kind, notes in ((m.PENDING, m.SKIPPED, "skip", skip),
+                                       (m.SKIPPED, m.PENDING, "unskip", reopen)):
+        if not notes:
+            continue
+        for trial in session.scalars(select(m.Trial).where(
+                m.Trial.campaign_id == campaign_id, m.Trial.id.in_(list(notes)),
+                m.Trial.status == status)):
+            trial.status = after
+            add_event(session, campaign_id, trial.id, kind, operator, notes[trial.id])
     session.commit()
-    return len(trials)

@@ -180,6 +180,7 @@ class ConsoleService:
             self._current(s, trial, "marked invalid")
             repl = self._call(lambda: repo.invalidate(s, trial, reason[:500], self.operator,
                                                       lease=self.lease))
+            self._settle(s, None, cell=CellKey.of(trial))
             return {"trial": trial.id, "code": trial.code, "status": m.INVALID,
                     "reason": reason[:500], "replacement": repl.id}
 
@@ -191,6 +192,7 @@ class ConsoleService:
                                                       lease=self.lease, **own))
             if trial is None:
                 raise Conflict("nothing to undo yet")
+            self._settle(s, None, cell=CellKey.of(trial))
             prev = cq.latest_outcome(s, trial.id)
             return {"trial": trial.id, "code": trial.code, "status": trial.status,
                     "previous": model.outcome_json(self.protocol, trial, prev) if prev else None}
@@ -245,15 +247,16 @@ class ConsoleService:
         raise Conflict(f"trial {trial.id}: {reason}; it was marked invalid and a replacement "
                        f"(trial {repl.id}) runs at the end")
 
-    def _settle(self, s, touched) -> list[str]:
-        """The protocol's stopping rule after a stored outcome, as the terminal session runs
-        it (evo0_eval.stopping): the lines to show (blinded ones never name the better
-        policy); a stopped cell's remaining trials become skipped, so `next` moves on."""
+    def _settle(self, s, touched, cell=None) -> list[str]:
+        """The protocol's stopping rule recomputed after a write that changed an outcome
+        (evo0_eval.stopping.settle, as every face calls it): the lines to show (blinded ones
+        never name the better policy); a stopped cell's remaining trials become skipped, so
+        `next` moves on, and a decision an undo took away is withdrawn."""
         from evo0_eval import stopping
 
         return self._call(lambda: stopping.settle(s, self.campaign_id, self.protocol,
                                                   operator=self.operator, lease=self.lease,
-                                                  touched=touched))
+                                                  touched=touched, cell=cell))
 
     def _finish(self, s) -> None:
         camp = repo.get_campaign(s, self.campaign_id)

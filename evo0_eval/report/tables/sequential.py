@@ -23,9 +23,24 @@ def apply_sequential(report, source: Any, campaigns: list, names: dict[int, str]
     if read is None or not campaigns:
         return
     by_campaign = read([c.id for c in campaigns])
+    withdrawn: dict[int, Any] = getattr(source, "withdrawals", lambda ids: {})(
+        [c.id for c in campaigns])
     for camp in campaigns:
         for d in by_campaign.get(camp.id, []):
             _apply(report, names[camp.id], d)
+        for w in withdrawn.get(camp.id, []):
+            report.notes.append(_withdrawn_note(names[camp.id], w))
+
+
+def _withdrawn_note(table: str, w: dict) -> str:
+    """A decision taken and later withdrawn (the outcomes it rested on were undone or
+    amended): said, since trials were skipped and reopened, but it gives no inference."""
+    old = w.get("withdrawn") or {}
+    return (f"{table} {w.get('unit')} ({w.get('policy')} vs {old.get('baseline')}): the "
+            f"sequential decision {old.get('decision')!s} after {old.get('pairs')} pairs was "
+            f"withdrawn{' at ' + w['at'][:19] + ' UTC' if w.get('at') else ''} when the outcomes "
+            "it rested on were undone or amended; its skipped trials were reopened, and only "
+            "the decisions above (if any) stand")
 
 
 def _apply(report, table: str, d: dict) -> None:
