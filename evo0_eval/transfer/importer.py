@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from evo0_eval.protocol.schema import CellKey, Protocol
+from evo0_eval.protocol.sim_tags import recordable_tags
 from evo0_eval.scores import RowScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
 from evo0_eval.store.imported import ImportBatch, TrialShape
@@ -163,17 +164,6 @@ def _memo(memo: dict, key: tuple, compute, row: dict):
     if isinstance(hit, RowError):
         raise RowError(*hit.args)
     return hit
-
-
-def recordable_tags(protocol: Protocol) -> list[str]:
-    """The protocol's failure tags, and for a sim protocol (one with a `sim:` block) the
-    tags the sim backend records on its own (`SIM_TAGS`, e.g. `off_target`): a sim campaign
-    stores them whether or not `failure_tags` lists them, so its export imports back."""
-    if protocol.sim is None and not any(t.sim for t in protocol.tasks):
-        return list(protocol.failure_tags)
-    from evo0_eval.backends.sim.scenes.base import SIM_TAGS
-
-    return [*protocol.failure_tags, *(t for t in SIM_TAGS if t not in protocol.failure_tags)]
 
 
 def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:

@@ -250,7 +250,7 @@ def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str],
     """Map the scene's checks onto the cell's score kind; tag the failure from the scene's
     own checks (`SceneTask.failure_tags`). Sim tags are accepted even when the protocol's
     `failure_tags` does not list them: the sim, not a person, names them."""
-    from evo0_eval.backends.sim.scenes.base import SIM_TAGS
+    from evo0_eval.protocol.sim_tags import SIM_TAGS
 
     spec = cell.score
     allowed_tags = [*allowed_tags, *SIM_TAGS]

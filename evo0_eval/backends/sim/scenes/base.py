@@ -18,9 +18,9 @@ from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim.registry import Registry
 from evo0_eval.backends.sim.scene import tilt_deg
 
-# Failure tags a sim trial may carry (scene checks, plus `timeout`); a sim run accepts them
-# whether or not the protocol's `failure_tags` lists them.
-SIM_TAGS = ("not_grasped", "wrong_object", "dropped", "off_target", "timeout")
+# Failure tags a sim trial may carry (scene checks, plus `timeout`): `SIM_TAGS` in
+# evo0_eval/protocol/sim_tags.py; a sim run accepts them whether or not the protocol's
+# `failure_tags` lists them, and so does `import`.
 LIFTED_M = 0.015  # an object this far above its start height has been picked up
 UPRIGHT_DEG = 20.0
 
@@ -115,7 +115,7 @@ class SceneTask(ABC):
         """(named results usable as score stages, metrics stored with the outcome)."""
 
     def failure_tags(self, env, memo: dict, checks: dict) -> list[str]:
-        """Why a trial failed, from the scene's own state (see `SIM_TAGS`); [] on success.
+        """Why a trial failed, from the scene's own state (see `protocol.sim_tags`); [] on success.
         Scenes with more specific failure modes override this."""
         if checks.get("success"):
             return []
