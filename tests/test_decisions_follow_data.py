@@ -42,19 +42,22 @@ def _campaign(tmp_path, db: str, score: str = "", blind: str = "true"):
     return store, open_campaign(store, load_protocol(path)), path
 
 
-def _answer(trial, score: str, tie: bool):
+def _answer(trial, score: str, tie: bool, lose_pair: int | None = None):
+    if trial.pair == lose_pair:
+        return Outcome(success=trial.policy != "evo0")
     if score:
         return Outcome(score=3 if tie else (4 if trial.policy == "evo0" else 2))
     return Outcome(success=tie or trial.policy == "evo0")
 
 
-def _score_until_stopped(store, camp, score="", tie=False) -> tuple[int, list[str]]:
+def _score_until_stopped(store, camp, score="", tie=False,
+                         lose_pair: int | None = None) -> tuple[int, list[str]]:
     """Score the pick cell in plan order until the rule stops it; (deciding trial, lines)."""
     with store.session() as s:
         for t in repo.pending_trials(s, camp.id):
             if t.task != "pick" or t.status != m.PENDING:
                 continue
-            repo.record_outcome(s, t, _answer(t, score, tie), "ann")
+            repo.record_outcome(s, t, _answer(t, score, tie, lose_pair), "ann")
             lines = stopping.settle(s, camp.id, camp.protocol, operator="ann",
                                     touched=(CELL, t.pair))
             if any("DECIDED" in ln or "FUTILE" in ln for ln in lines):
@@ -133,17 +136,22 @@ def test_amend_that_flips_the_outcomes_withdraws_the_decision(tmp_path):
     assert cell["decision"] == "continue" and cell["skipped"] == 0
 
 
-def test_an_amend_that_keeps_the_decision_keeps_it(tmp_path):
+def test_an_amend_that_keeps_the_outcomes_keeps_the_decision(tmp_path):
+    """An amend corrects a pair in place: the pair does not complete later, so the replay
+    (in completion order) and the decision stay, even where the order matters (a first pair
+    that evo0 loses, then wins: moved last, the rule would fire a pair sooner)."""
     db = str(tmp_path / "t.db")
     store, camp, _ = _campaign(tmp_path, db)
-    _score_until_stopped(store, camp)
+    with store.session() as s:
+        first = [t for t in repo.pending_trials(s, camp.id) if t.task == "pick"][0].pair
+    _score_until_stopped(store, camp, lose_pair=first)
     (decision,), skipped, _, _ = _state(store, camp)
     with store.session() as s:
-        first = s.query(m.Trial).filter_by(campaign_id=camp.id, task="pick",
-                                           status=m.DONE).order_by(m.Trial.seq).first()
-        first_id = first.id
-    r = cli("amend", str(first_id), "--notes", "camera glare", "--reason", "note", "--db", db)
-    assert r.returncode == 0, r.stderr
+        ids = [t.id for t in s.query(m.Trial).filter_by(campaign_id=camp.id, task="pick",
+                                                          pair=first)]
+    for tid in ids:
+        r = cli("amend", str(tid), "--notes", "camera glare", "--reason", "note", "--db", db)
+        assert r.returncode == 0, r.stderr
     decisions, now_skipped, withdrawn, _ = _state(store, camp)
     assert decisions == [decision] and now_skipped == skipped and withdrawn == []
 
