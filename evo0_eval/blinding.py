@@ -156,5 +156,8 @@ def status(session: Session, campaign_id: int | None) -> dict:
 
     data = campaign_status(session, campaign_id, cell_decisions)
     data["blinded"] = not is_revealed(session, repo.get_campaign(session, data["campaign"]))
+    for cell in data["cells"]:
+        if "decision" in cell:
+            cell["decision"] = shown_decision(cell["decision"], not data["blinded"])
     data["stations"] = station_rows(session, data["campaign"])  # cells only, never policies
     return data
