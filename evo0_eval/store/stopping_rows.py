@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import func, select
+from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store import models as m
@@ -40,7 +40,10 @@ def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
         .correlate(m.Trial, m.Outcome).scalar_subquery())
     rows = session.execute(
         select(m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.pair, m.Trial.policy,
-               m.Outcome.success, m.Outcome.score, func.coalesce(scored_at, m.Outcome.id))
+               m.Outcome.success, m.Outcome.score,
+               # only an amended current outcome needs the look-up (nearly none do)
+               case((m.Outcome.reason.is_(None), m.Outcome.id),
+                    else_=func.coalesce(scored_at, m.Outcome.id)))
         .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)).all()
     return [ScoredTrial((t, c, lv), pair, pol, succ, score, oid)
