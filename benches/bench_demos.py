@@ -18,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evo0_eval.backends.sim.gl import ensure_gl_backend  # noqa: E402
+from evo0_eval.backends.sim.gl import ensure_gl_backend
 
 ensure_gl_backend()
 

@@ -23,8 +23,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.protocol import fuzzkit  # noqa: E402
-from tests.protocol.fuzzkit import HOSTILE, LOCATED, check, tree  # noqa: E402
+from tests.protocol import fuzzkit
+from tests.protocol.fuzzkit import HOSTILE, LOCATED, check, tree
 
 OPS = ["drop", "duplicate", "retype", "swap", "hostile"]
 JUNK = ["[", "]", "{", "}", ":", "- ", "&a ", "*a", "!!", "<<: ", "\n", "  ", "'", '"', "#",

@@ -21,10 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "policies"))
 
-from wsserver import PolicyServer  # noqa: E402
+from wsserver import PolicyServer
 
-from evo0_eval.policies.base import ActionChunks, Observation, Policy  # noqa: E402
-from evo0_eval.policies.remote import RemoteOptions, RemotePolicy, encode_observation  # noqa: E402
+from evo0_eval.policies.base import ActionChunks, Observation, Policy
+from evo0_eval.policies.remote import RemoteOptions, RemotePolicy, encode_observation
 
 N_CALLS = int(os.environ.get("BENCH_CALLS", "500"))
 WARMUP = 20

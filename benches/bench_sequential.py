@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evo0_eval.decide import sequential as sq  # noqa: E402
-from evo0_eval.decide.power import exact_power  # noqa: E402
-from evo0_eval.decide.sequential_sim import anytime_exact, simulate  # noqa: E402
+from evo0_eval.decide import sequential as sq
+from evo0_eval.decide.power import exact_power
+from evo0_eval.decide.sequential_sim import anytime_exact, simulate
 
 SETTINGS = [(0.3, 0.3), (0.3, 0.6), (0.3, 0.8), (0.6, 0.9)]
 PROTO = """\

@@ -16,15 +16,15 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import mujoco
+import numpy as np
 
-from evo0_eval.backends.sim import seeding  # noqa: E402
-from evo0_eval.backends.sim.config import ProtocolSim  # noqa: E402
-from evo0_eval.backends.sim.scenes.can_frontal import FrontalSim  # noqa: E402
-from evo0_eval.backends.sim.env import SimEnv  # noqa: E402
-from evo0_eval.backends.sim.render import Cameras  # noqa: E402
-from evo0_eval.policies.scripted import PickPlaceDouble  # noqa: E402
+from evo0_eval.backends.sim import seeding
+from evo0_eval.backends.sim.config import ProtocolSim
+from evo0_eval.backends.sim.env import SimEnv
+from evo0_eval.backends.sim.render import Cameras
+from evo0_eval.backends.sim.scenes.can_frontal import FrontalSim
+from evo0_eval.policies.scripted import PickPlaceDouble
 
 REPEATS = int(os.environ.get("BENCH_REPEATS", "15"))
 FRAMES = int(os.environ.get("BENCH_FRAMES", "400"))

@@ -15,8 +15,9 @@ from collections.abc import Iterable
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import models as m
+from evo0_eval.stopping import shown_decision  # the views' rule; stopping's lines use it too
 from evo0_eval.store import blinding_rows, repo
+from evo0_eval.store import models as m
 
 HIDDEN = "[blinded]"
 
@@ -28,20 +29,6 @@ def is_revealed(session: Session, campaign: m.Campaign) -> bool:
     if not repo.campaign_protocol(campaign).blinding:
         return True
     return blinding_rows.unblind_event(session, campaign.id) is not None
-
-
-DIRECTIONS = frozenset({"better", "worse"})
-
-
-def shown_decision(decision, revealed: bool):
-    """A stopping decision as a view may show it: while the campaign is hidden its direction
-    (better/worse: which policy is winning) is `decided`, so every operator, dashboard and
-    export sees only decided / futile / continue / not_resolved until the campaign finishes
-    or is unblinded. Every view (status, API, dashboard, terminal line, events export) calls
-    this, so the rule lives here once."""
-    if revealed or decision not in DIRECTIONS:
-        return decision
-    return "decided"
 
 
 def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:

@@ -25,6 +25,20 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.schema import Protocol, Stopping
 
+DIRECTIONS = frozenset({"better", "worse"})
+
+
+def shown_decision(decision, revealed: bool):
+    """A stopping decision as a view may show it: while the campaign is hidden its direction
+    (better/worse: which policy is winning) is `decided`, so every operator, dashboard and
+    export sees only decided / futile / continue / not_resolved until the campaign finishes
+    or is unblinded. Every view (status, API, dashboard, terminal line, events export) calls
+    this (`blinding` re-exports it), so the rule lives here once, below the views."""
+    if revealed or decision not in DIRECTIONS:
+        return decision
+    return "decided"
+
+
 if TYPE_CHECKING:  # imported in the functions at run time (decide is loaded lazily)
     from evo0_eval.decide.sequential import Look
 
@@ -238,8 +252,6 @@ def _skips(session: Session, campaign_id: int, scope: list[Unit], protocol: Prot
 
 
 def _withdrawn_line(old: dict, policy: str, protocol: Protocol) -> str:
-    from evo0_eval.blinding import shown_decision
-
     prefix = "" if len(protocol.policies.compare) == 1 else (
         f"comparison {protocol.policies.compare.index(policy) + 1}: ")
     was = shown_decision(old.get("decision"), revealed=not protocol.blinding)

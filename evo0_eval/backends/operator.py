@@ -21,8 +21,15 @@ from evo0_eval.backends.executor import ExecutorResult, run_executor
 from evo0_eval.backends.outcomes import describe_outcome, full_success, stored_outcome
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.backends.verdicts import (
-    AFTER_EXEC_PROMPT, HELP, ROLLOUT_PROMPT, START_PROMPT, Verdict, Command, command_of,
-    parse_after_exec, parse_verdict,
+    AFTER_EXEC_PROMPT,
+    HELP,
+    ROLLOUT_PROMPT,
+    START_PROMPT,
+    Command,
+    Verdict,
+    command_of,
+    parse_after_exec,
+    parse_verdict,
 )
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import Cell, CellKey, Executor, Protocol

@@ -4,8 +4,8 @@ used after `Saved.`, on resume, by `undo` and by `amend`'s before -> after."""
 
 from __future__ import annotations
 
-from evo0_eval.protocol.schema import Cell
 from evo0_eval.backends.terminal import clip
+from evo0_eval.protocol.schema import Cell
 from evo0_eval.scoring import Outcome, ScoreSpec, describe_score
 from evo0_eval.store import models as m
 

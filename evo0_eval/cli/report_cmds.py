@@ -52,7 +52,7 @@ class StatisticsPreload:
     trials: the sqlite3 module releases the GIL during a query, so the two overlap. Owned by
     the command (the edge), started and joined here; the report code itself starts nothing."""
 
-    def __enter__(self) -> "StatisticsPreload":
+    def __enter__(self) -> StatisticsPreload:
         import threading
 
         self._thread = threading.Thread(target=self._load, name="preload-statistics",
@@ -65,10 +65,10 @@ class StatisticsPreload:
 
     @staticmethod
     def _load() -> None:
-        import scipy.integrate  # noqa: F401
+        import scipy.integrate
         import scipy.stats  # noqa: F401
-        import statsmodels.stats.contingency_tables  # noqa: F401
-        import statsmodels.stats.multitest  # noqa: F401
+        import statsmodels.stats.contingency_tables
+        import statsmodels.stats.multitest
         import statsmodels.stats.proportion  # noqa: F401
 
 

@@ -9,8 +9,14 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
-                                   TasksOption, operator_name, station_tasks)
+from evo0_eval.cli.options import (
+    AllowIncludeOutsideOption,
+    DbOption,
+    StationOption,
+    TasksOption,
+    operator_name,
+    station_tasks,
+)
 from evo0_eval.cli.protocol_cmds import ProtocolArg, load_checked
 from evo0_eval.errors import UserError
 

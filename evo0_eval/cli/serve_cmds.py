@@ -6,8 +6,13 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import (AllowIncludeOutsideOption, DbOption, StationOption,
-                                   TasksOption, station_tasks)
+from evo0_eval.cli.options import (
+    AllowIncludeOutsideOption,
+    DbOption,
+    StationOption,
+    TasksOption,
+    station_tasks,
+)
 from evo0_eval.errors import UserError
 
 

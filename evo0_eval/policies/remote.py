@@ -23,7 +23,12 @@ import numpy as np
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.policies.base import (
-    ActionChunks, Observation, Policy, PolicyError, check_action, latency_summary,
+    ActionChunks,
+    Observation,
+    Policy,
+    PolicyError,
+    check_action,
+    latency_summary,
 )
 
 if TYPE_CHECKING:  # websockets is imported where a connection is made

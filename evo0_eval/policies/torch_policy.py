@@ -24,7 +24,12 @@ import numpy as np
 
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import (
-    ActionChunks, Observation, Policy, PolicyError, check_action, latency_summary,
+    ActionChunks,
+    Observation,
+    Policy,
+    PolicyError,
+    check_action,
+    latency_summary,
 )
 
 DEFAULT_CAMERAS = ("base", "wrist")

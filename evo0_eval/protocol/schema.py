@@ -10,13 +10,19 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, NamedTuple, Union
 
 from pydantic import (
-    BaseModel, ConfigDict, Field, PrivateAttr, SerializerFunctionWrapHandler, field_validator,
-    model_serializer, model_validator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+    model_validator,
 )
 
+from evo0_eval.ids import ID_PATTERN, Ident
+from evo0_eval.ids import first_duplicate as _first_duplicate
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
-
-from evo0_eval.ids import ID_PATTERN, Ident, first_duplicate as _first_duplicate
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
 
 __all__ = ["ID_PATTERN", "SCHEMA_VERSION", "BinaryScore", "Cell", "CellKey", "Condition",
@@ -35,7 +41,7 @@ class CellKey(NamedTuple):
     level: str | None
 
     @classmethod
-    def of(cls, obj: Any) -> "CellKey":
+    def of(cls, obj: Any) -> CellKey:
         """The key of anything with task, condition and level attributes (a trial, a row)."""
         return cls(obj.task, obj.condition, obj.level)
 
@@ -48,7 +54,7 @@ class Model(BaseModel):
 if TYPE_CHECKING:  # a union built at run time is no static type; every kind is a ScoreSpec
     Score = ScoreSpec
 else:
-    Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]
+    Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]  # noqa: UP007  a tuple of classes: only Union[] takes it
 
 
 class Stopping(Model):
@@ -67,7 +73,7 @@ class Stopping(Model):
     scope: Literal["cell", "primary"] = "cell"
 
     @model_validator(mode="after")
-    def _looks(self) -> "Stopping":
+    def _looks(self) -> Stopping:
         if self.looks is not None:
             if self.rule != "group-sequential":
                 raise ValueError("looks are for rule: group-sequential only")
@@ -94,7 +100,7 @@ class Task(Model):
     sim: dict[str, Any] | None = None
 
     @model_validator(mode="after")
-    def _initials_match_trials(self) -> "Task":
+    def _initials_match_trials(self) -> Task:
         ic = self.initial_conditions
         if ic is not None:
             if len(ic) != self.trials:
@@ -152,7 +158,7 @@ class Policies(Model):
     _expanded: tuple[str, ...] | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
-    def _distinct(self) -> "Policies":
+    def _distinct(self) -> Policies:
         dup = _first_duplicate([self.baseline, *self.compare])
         if dup:
             raise ValueError(f"policy {dup!r} is listed twice (baseline and compare must differ)")
@@ -181,7 +187,7 @@ class Executor(Model):
     timeout_s: float = Field(900, strict=True, gt=0, allow_inf_nan=False)
 
     @model_validator(mode="after")
-    def _known_placeholders(self) -> "Executor":
+    def _known_placeholders(self) -> Executor:
         from evo0_eval.protocol.templates import template_problem
 
         for text in [*self.command, self.artifact or ""]:
@@ -272,7 +278,7 @@ class Protocol(Model):
         return str(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
 
     @model_validator(mode="after")
-    def _cross_checks(self) -> "Protocol":
+    def _cross_checks(self) -> Protocol:
         for label, ids in (
             ("task id", [t.id for t in self.tasks]),
             ("condition id", [c.id for c in self.conditions]),
@@ -309,11 +315,11 @@ class Protocol(Model):
     def condition(self, condition_id: str) -> Condition:
         return next(c for c in self.conditions if c.id == condition_id)
 
-    def cells(self) -> list["Cell"]:
+    def cells(self) -> list[Cell]:
         """Task × condition level, in declaration order."""
         return list(self._cell_index.values())
 
-    def cell(self, key: tuple[str, str | None, str | None]) -> "Cell":
+    def cell(self, key: tuple[str, str | None, str | None]) -> Cell:
         """The cell named by `key` (a CellKey or an equal plain tuple); KeyError if none."""
         try:
             return self._cell_index[key]
@@ -322,12 +328,12 @@ class Protocol(Model):
                            f"{self.name!r}") from None
 
     @cached_property
-    def _cell_index(self) -> dict[tuple[str, str | None, str | None], "Cell"]:
+    def _cell_index(self) -> dict[tuple[str, str | None, str | None], Cell]:
         # Built once per instance (the model is frozen, so it cannot go stale); pydantic keeps
         # a cached_property out of the fields, the JSON and equality.
         return {c.key: c for c in self._build_cells()}
 
-    def _build_cells(self) -> list["Cell"]:
+    def _build_cells(self) -> list[Cell]:
         if not self.conditions:
             return [Cell(task=t, condition=None, level=None) for t in self.tasks]
         out = []

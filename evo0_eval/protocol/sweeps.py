@@ -56,7 +56,7 @@ class Sweep(BaseModel):
         return v
 
     @model_validator(mode="after")
-    def _one_axis(self) -> "Sweep":
+    def _one_axis(self) -> Sweep:
         if self.checkpoint is not None:
             if self.parameter is not None or self.values is not None:
                 raise ValueError("a sweep takes either checkpoint: [URIs] or parameter: + values:")

@@ -9,10 +9,10 @@ from pydantic_core import ErrorDetails
 
 from evo0_eval import scores
 from evo0_eval.protocol import schema
-from evo0_eval.suggest import did_you_mean
 from evo0_eval.protocol.sweeps import Sweep, sweep_errors
 from evo0_eval.protocol.templates import template_problem
 from evo0_eval.protocol.yamlnodes import Located, Path_
+from evo0_eval.suggest import did_you_mean
 from evo0_eval.textsafe import excerpt
 
 SETUP_FIELDS = ("initial",)
@@ -58,10 +58,7 @@ def _data_path(loc: tuple[str | int, ...], data: Any) -> Path_:
     path: list[str | int] = []
     node = data
     for part in loc:
-        if isinstance(node, dict) and part in node:
-            path.append(part)
-            node = node[part]
-        elif isinstance(node, list) and isinstance(part, int) and part < len(node):
+        if (isinstance(node, dict) and part in node) or (isinstance(node, list) and isinstance(part, int) and part < len(node)):
             path.append(part)
             node = node[part]
         elif isinstance(node, dict) and isinstance(part, str) and part not in _SCORE_MODELS:
@@ -109,9 +106,7 @@ def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
         elif part == "score":
             kind: Any = node.get("kind") if isinstance(node, dict) else None
             model = _SCORE_MODELS.get(kind)
-        elif part == "sim" or part == "labels":
-            model = None
-        elif model is not None and part in model.model_fields and i == len(path) - 1:
+        elif part == "sim" or part == "labels" or (model is not None and part in model.model_fields and i == len(path) - 1):
             model = None
     return model
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import IO
 
+from evo0_eval.regress.check import RegressResult
 from evo0_eval.report.render.layout import num, pct, pval
 from evo0_eval.report.render.terminal import text
-from evo0_eval.regress.check import RegressResult
 
 
 def _arm(k: int | None, n: int, mean: float | None) -> str:

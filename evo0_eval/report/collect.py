@@ -16,13 +16,21 @@ from typing import Any, Protocol
 from evo0_eval import __version__
 from evo0_eval.report.model import LatencyRow, Report, TagRow
 from evo0_eval.report.tables.build import (
-    DOUBLE_PREFIX, Part, bootstrap_seed, build_report, policy_pairs,
+    DOUBLE_PREFIX,
+    Part,
+    bootstrap_seed,
+    build_report,
+    policy_pairs,
 )
 from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.report.tables.spec import protocol_summary, table_info
 from evo0_eval.report.wording import summarize
 from evo0_eval.store.counts import (
-    Aggregates, Artifact, CampaignRecord, DeviationFacts, PolicyCalls,
+    Aggregates,
+    Artifact,
+    CampaignRecord,
+    DeviationFacts,
+    PolicyCalls,
 )
 
 BOOTSTRAP_RESAMPLES = 2000

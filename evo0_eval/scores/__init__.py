@@ -6,7 +6,14 @@ import importlib
 import pkgutil
 
 from evo0_eval.scores.base import (
-    Outcome, RowScore, ScoreError, ScoreSpec, kind_class, kinds, parse_yes_no, spec_classes,
+    Outcome,
+    RowScore,
+    ScoreError,
+    ScoreSpec,
+    kind_class,
+    kinds,
+    parse_yes_no,
+    spec_classes,
 )
 
 for _mod in sorted(m.name for m in pkgutil.iter_modules(__path__)):

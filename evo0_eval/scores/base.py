@@ -17,8 +17,9 @@ rows) adds a partial, and then overrides `parse_form`/`prefill` to match its inp
 from __future__ import annotations
 
 import typing
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import AbstractSet, Any, Callable, ClassVar, Mapping
+from typing import AbstractSet, Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict
 

@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
-from typing import AbstractSet, Any, Literal, Mapping
+from collections.abc import Mapping
+from typing import AbstractSet, Any, Literal
 
 from evo0_eval.scores.base import (
-    Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
+    Asker,
+    Outcome,
+    RowScore,
+    ScoreError,
+    ScoreSpec,
+    keeps,
+    or_keep,
+    parse_yes_no,
+    register,
 )
 
 

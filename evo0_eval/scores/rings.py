@@ -9,7 +9,14 @@ from typing import AbstractSet, Any, Literal
 from pydantic import Field, model_validator
 
 from evo0_eval.scores.base import (
-    Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
+    Asker,
+    Outcome,
+    RowScore,
+    ScoreError,
+    ScoreSpec,
+    keeps,
+    or_keep,
+    register,
 )
 from evo0_eval.textsafe import excerpt
 
@@ -27,7 +34,7 @@ class RingsScore(ScoreSpec):
     labels: dict[int, str] = Field(default_factory=dict)
 
     @model_validator(mode="after")
-    def _labels_in_range(self) -> "RingsScore":
+    def _labels_in_range(self) -> RingsScore:
         bad = sorted(k for k in self.labels if not 0 <= k <= self.max)
         if bad:
             raise ValueError(f"ring label {bad[0]} is outside 0..{self.max}")

@@ -3,13 +3,22 @@ and a stage cannot pass after an earlier one failed. Reported as one rate per st
 
 from __future__ import annotations
 
-from typing import AbstractSet, Any, Literal, Mapping
+from collections.abc import Mapping
+from typing import AbstractSet, Any, Literal
 
 from pydantic import Field, field_validator
 
 from evo0_eval.ids import Ident, first_duplicate
 from evo0_eval.scores.base import (
-    Asker, Outcome, RowScore, ScoreError, ScoreSpec, keeps, or_keep, parse_yes_no, register,
+    Asker,
+    Outcome,
+    RowScore,
+    ScoreError,
+    ScoreSpec,
+    keeps,
+    or_keep,
+    parse_yes_no,
+    register,
 )
 
 

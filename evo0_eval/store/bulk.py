@@ -31,7 +31,12 @@ from evo0_eval.protocol.loader import LoadedProtocol
 from evo0_eval.store import models as m
 from evo0_eval.store.bulk_pieces import StagedPiece, sqlite_time, staged_pieces
 from evo0_eval.store.bulk_sql import (
-    LABEL_COLUMNS, LABEL_STRIDE, SHAPE_COLUMNS, STAGE_COLUMNS, Transport, moves,
+    LABEL_COLUMNS,
+    LABEL_STRIDE,
+    SHAPE_COLUMNS,
+    STAGE_COLUMNS,
+    Transport,
+    moves,
 )
 from evo0_eval.store.imported import ImportBatch
 from evo0_eval.store.repo import pinned_campaign, utcnow

@@ -84,7 +84,7 @@ class CampaignRecord:
     """A campaign as reports need it: its pinned protocol and provenance fields."""
 
     id: int
-    protocol: "Protocol"
+    protocol: Protocol
     protocol_name: str
     protocol_version: str
     protocol_sha256: str

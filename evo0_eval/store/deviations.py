@@ -10,7 +10,11 @@ from sqlalchemy.orm import Session, aliased
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
 from evo0_eval.store.counts import (
-    AuditEvent, DeviationFacts, InvalidTrial, SkippedTrial, frozen_map,
+    AuditEvent,
+    DeviationFacts,
+    InvalidTrial,
+    SkippedTrial,
+    frozen_map,
 )
 
 SKIPPED = m.SKIPPED

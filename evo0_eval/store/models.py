@@ -10,7 +10,16 @@ from datetime import datetime
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from sqlalchemy import (
-    JSON, Boolean, DateTime, ForeignKey, Index, Integer, String, Table, Text, text,
+    JSON,
+    Boolean,
+    DateTime,
+    ForeignKey,
+    Index,
+    Integer,
+    String,
+    Table,
+    Text,
+    text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -41,7 +50,7 @@ class Campaign(Base):
     code_secret: Mapped[str | None] = mapped_column(
         String(64), nullable=True, doc="hex key of the display codes; NULL before 0004")
 
-    trials: Mapped[list["Trial"]] = relationship(back_populates="campaign", order_by="Trial.seq")
+    trials: Mapped[list[Trial]] = relationship(back_populates="campaign", order_by="Trial.seq")
 
 
 class Trial(Base):
@@ -91,9 +100,9 @@ class Trial(Base):
     stages: Mapped[str | None] = mapped_column(Text, nullable=True, doc="see `stages_text`")
 
     campaign: Mapped[Campaign] = relationship(back_populates="trials")
-    outcome: Mapped["Outcome | None"] = relationship(foreign_keys=[outcome_id])
+    outcome: Mapped[Outcome | None] = relationship(foreign_keys=[outcome_id])
 
-    def set_current(self, outcome: "Outcome | None") -> None:
+    def set_current(self, outcome: Outcome | None) -> None:
         """Make `outcome` current (None: none is), keeping the cached columns exact."""
         self.outcome = outcome
         self.success = None if outcome is None else outcome.success
@@ -145,7 +154,7 @@ class Outcome(Base):
     station: Mapped[str | None] = mapped_column(
         String(64), nullable=True, doc="the station that wrote it (several-station runs)")
 
-    stages: Mapped[list["OutcomeStage"]] = relationship(order_by="OutcomeStage.position")
+    stages: Mapped[list[OutcomeStage]] = relationship(order_by="OutcomeStage.position")
 
 
 class OutcomeStage(Base):

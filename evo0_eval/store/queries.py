@@ -23,12 +23,18 @@ from sqlalchemy.orm import Session
 from evo0_eval.store import models as m
 from evo0_eval.store import repo
 from evo0_eval.store.counts import (
-    Aggregates, Artifact, CampaignRecord, CampaignSpan, CellCounts, DeviationFacts, Key,
-    PolicyCalls, frozen_map,
+    Aggregates,
+    Artifact,
+    CampaignRecord,
+    CampaignSpan,
+    CellCounts,
+    DeviationFacts,
+    Key,
+    PolicyCalls,
+    frozen_map,
 )
 from evo0_eval.store.tags import TagFold
 from evo0_eval.textsafe import visible
-
 
 PAIRED_MAX_TRIALS = 100_000
 """Paired (McNemar) counts cost one more GROUP BY per compared policy; above this many trials

@@ -110,7 +110,7 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
             return forbidden(request)
         try:
             await run_in_threadpool(service.invalidate, trial, str(form.get("reason") or ""))
-        except (ScoreError, Conflict) as exc:
+        except (ScoreError, Conflict):
             return await run_in_threadpool(lambda: trial_page(request, 422, error=str(exc)))
         return _home(invalid=trial)
 

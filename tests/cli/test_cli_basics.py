@@ -71,7 +71,8 @@ def test_help_does_not_import_heavy_modules():
     code = ("import sys; from evo0_eval.cli.main import app; "
             "heavy = [m for m in ('scipy', 'mujoco', 'torch', 'matplotlib', 'statsmodels', 'numpy', 'sqlalchemy') if m in sys.modules]; "
             "print(heavy)")
-    import subprocess, sys
+    import subprocess
+    import sys
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout
     assert out.strip() == "[]"
 

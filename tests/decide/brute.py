@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import warnings
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
 
-@lru_cache(maxsize=None)
+@cache
 def one_sided(n: int) -> tuple[np.ndarray, np.ndarray]:
     """(p_less, p_greater)[x1, x2] for the table [[x1, x2], [n-x1, n-x2]], straight from scipy."""
     from scipy.stats import boschloo_exact

@@ -8,7 +8,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))  # wsserver.py, shared with benches/
 os.environ.setdefault("HF_HUB_OFFLINE", "1")  # the reference policy must never reach the hub
 
-from evo0_eval.policies.base import Observation  # noqa: E402
+from evo0_eval.policies.base import Observation
 
 
 @pytest.fixture

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import tiny_factory
 import torch
 from safetensors.torch import save_file
 
-import tiny_factory
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Observation, PolicyError
 from evo0_eval.policies.registry import make_policy

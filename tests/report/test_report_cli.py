@@ -14,9 +14,7 @@ from evo0_eval.report import stats
 from evo0_eval.store import blinding_rows, repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, cli
-from tests.report.conftest import invoke
-from tests.report.conftest import PAPER
-
+from tests.report.conftest import PAPER, invoke
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 ROW_KINDS = {"ring": ("metric", "score")}  # "... on ring rows": the rows whose metric is score

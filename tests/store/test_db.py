@@ -18,7 +18,8 @@ from sqlalchemy import event, func, select
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
-from evo0_eval.store import blinding_rows, models as m, repo
+from evo0_eval.store import blinding_rows, repo
+from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 from tests.conftest import REPO, SMALL, cli, write
 

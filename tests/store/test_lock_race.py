@@ -13,7 +13,8 @@ from sqlalchemy import func, select
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import locks, models as m, repo
+from evo0_eval.store import locks, repo
+from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 
 RACERS = 12

@@ -15,13 +15,17 @@ import sys
 
 import pytest
 from sqlalchemy import create_engine, inspect, text
-from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.store import repo
-from evo0_eval.store.db import (KNOWN_REVISIONS, SCHEMA_HEAD, alembic_config, current_revision,
-                                open_store)
+from evo0_eval.store.db import (
+    KNOWN_REVISIONS,
+    SCHEMA_HEAD,
+    alembic_config,
+    current_revision,
+    open_store,
+)
 from evo0_eval.store.schema_state import matching_revision, read_state
 from tests.conftest import REPO
 

@@ -16,9 +16,15 @@ from sqlalchemy import create_engine, func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m, repo
-from evo0_eval.store.db import KNOWN_REVISIONS, SCHEMA_HEAD, alembic_config, current_revision
-from evo0_eval.store.db import open_store
+from evo0_eval.store import models as m
+from evo0_eval.store import repo
+from evo0_eval.store.db import (
+    KNOWN_REVISIONS,
+    SCHEMA_HEAD,
+    alembic_config,
+    current_revision,
+    open_store,
+)
 from tests.conftest import PROTOCOLS, REPO, cli
 from tests.report.conftest import invoke, paper_outcome, record_all
 from tests.store.test_db import READERS, assert_one_line

@@ -4,7 +4,8 @@ from sqlalchemy import func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import holders, locks, models as m, repo
+from evo0_eval.store import holders, locks, repo
+from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 
 

@@ -13,7 +13,7 @@ import pytest
 from sqlalchemy import select
 
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.store import bulk, bulk_pieces
+from evo0_eval.store import bulk_pieces
 from evo0_eval.store import models as m
 from evo0_eval.store.db import open_store
 from evo0_eval.transfer import columns, importer

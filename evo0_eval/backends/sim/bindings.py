@@ -38,9 +38,8 @@ class ProbedPolicies(dict):
 def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     """policy id -> URI for every protocol policy: command line first, then the sim block.
     The one check of unknown policy ids on the command line (`validate` checks the file's)."""
-    from evo0_eval.suggest import did_you_mean
-
     from evo0_eval.protocol.sweeps import bind_variants
+    from evo0_eval.suggest import did_you_mean
 
     ids = protocol.policies.all
     swept = [s.policy for s in protocol.sweeps]

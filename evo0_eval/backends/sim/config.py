@@ -37,7 +37,7 @@ class ProtocolSim(SimModel):
     idle_stop_s: float = Field(1.0, ge=0.1, le=10, description="end early once all is still")
 
     @model_validator(mode="after")
-    def _check(self) -> "ProtocolSim":
+    def _check(self) -> ProtocolSim:
         if self.embodiment not in KNOWN_EMBODIMENTS:
             raise ValueError(f"unknown embodiment {self.embodiment!r}; known: "
                              f"{', '.join(KNOWN_EMBODIMENTS)}")

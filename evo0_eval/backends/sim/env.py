@@ -15,7 +15,14 @@ import numpy as np
 
 from evo0_eval.backends.sim import config as C
 from evo0_eval.backends.sim.scene import (
-    MAX_OPENING, TABLE_HALF, TCP_OFFSET, Handles, base_spec, quat_yaw, yaw_quat)
+    MAX_OPENING,
+    TABLE_HALF,
+    TCP_OFFSET,
+    Handles,
+    base_spec,
+    quat_yaw,
+    yaw_quat,
+)
 from evo0_eval.backends.sim.scenes import SCENES
 from evo0_eval.policies.base import Observation, check_action
 

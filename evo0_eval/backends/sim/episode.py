@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +22,8 @@ from evo0_eval.backends.sim.gl import ensure_gl_backend
 from evo0_eval.backends.sim.job import PolicyOptions, SimJob
 from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.schema import CellKey
 from evo0_eval.policies.base import Policy, PolicyError
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.scoring import Outcome, describe_score, validate_outcome
 
 

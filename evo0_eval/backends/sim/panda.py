@@ -62,7 +62,7 @@ class PandaHandles:
     pad_geoms: tuple[int, ...]
 
     @classmethod
-    def of(cls, model: mujoco.MjModel) -> "PandaHandles":
+    def of(cls, model: mujoco.MjModel) -> PandaHandles:
         joints = [model.joint(A.PREFIX + j).id for j in A.ARM_JOINTS]
         return cls(
             arm_qpos=np.array([model.jnt_qposadr[j] for j in joints]),

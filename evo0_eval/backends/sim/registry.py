@@ -52,7 +52,6 @@ class Registry(Generic[T]):
     def unknown(self, name: object) -> str:
         """`unknown scene 'centring' (did you mean 'centering'?); known: ...`"""
         from evo0_eval.suggest import did_you_mean
-
         from evo0_eval.textsafe import excerpt
 
         return (f"unknown {self.kind} {excerpt(name)}{did_you_mean(str(name), self.names())}; "

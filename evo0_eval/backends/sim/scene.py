@@ -168,7 +168,7 @@ class Handles:
     pad_geoms: tuple[int, int]
 
     @classmethod
-    def of(cls, model) -> "Handles":
+    def of(cls, model) -> Handles:
         def jnt(name):
             return int(model.jnt_qposadr[model.joint(name).id])
 

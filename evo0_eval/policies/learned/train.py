@@ -126,7 +126,7 @@ def _write(model, path: Path, step: int, loss: float, ctx: dict) -> dict:
                            "fraction": round(step / config.steps, 3)},
             "fovy_deg": data["fovy_deg"], "image_size": list(data["rgb"].shape[1:3]),
             "data": {"directory": str(ctx["demos"]), "episodes": int(data["episodes"]),
-                     "frames": int(len(y)), "seed": meta.get("seed"),
+                     "frames": len(y), "seed": meta.get("seed"),
                      "protocol": meta.get("protocol"), "task": meta.get("task"),
                      "condition": meta.get("condition"), "policy": meta.get("policy")},
             "train": {"wall_s": round(wall, 2), "final_loss": round(loss, 5),
@@ -161,7 +161,7 @@ def _evaluate(model, rgb, depth, y, fit, held, steps) -> dict:
     def mm(t):
         return [round(float(e), 2) for e in t.mean(0)]
 
-    return {"eval_on": "holdout" if len(held) else "train", "eval_frames": int(len(rows)),
+    return {"eval_on": "holdout" if len(held) else "train", "eval_frames": len(rows),
             "error_mm": mm(err), "mean_predictor_error_mm": mm(base),
             "step0_error_mm": mm(err[first]), "step0_mean_predictor_error_mm": mm(base[first])}
 

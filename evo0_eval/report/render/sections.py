@@ -10,7 +10,14 @@ from typing import cast
 from evo0_eval.report.deviations import NONE_TEXT
 from evo0_eval.report.model import ComparisonRow, ReferenceCheck, Report, TableInfo
 from evo0_eval.report.render.layout import (
-    Grid, GridCell, GridRow, cell_name, main_grid, num, pct, pval,
+    Grid,
+    GridCell,
+    GridRow,
+    cell_name,
+    main_grid,
+    num,
+    pct,
+    pval,
 )
 
 

@@ -7,8 +7,17 @@ The names below are re-exported explicitly (no lazy module attribute), so `stats
 """
 
 from evo0_eval.report.stats.binary import (
-    ASYMPTOTIC_TEST, EXACT_MAX_N, EXACT_TEST, PooledResult, compare_binary, consistency,
-    mcnemar_exact, newcombe_diff_ci, one_sided_drop, pooled_stratified, posterior_prob_better,
+    ASYMPTOTIC_TEST,
+    EXACT_MAX_N,
+    EXACT_TEST,
+    PooledResult,
+    compare_binary,
+    consistency,
+    mcnemar_exact,
+    newcombe_diff_ci,
+    one_sided_drop,
+    pooled_stratified,
+    posterior_prob_better,
     wilson,
 )
 from evo0_eval.report.stats.common import MIN_N, Comparison, holm, insufficient

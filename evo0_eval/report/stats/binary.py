@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, Sequence
+from typing import Any, Literal
 
 from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
 from evo0_eval.report.stats.common import check_counts as _check_counts

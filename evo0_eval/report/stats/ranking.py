@@ -20,8 +20,9 @@ succeeded or both failed), which is exactly what Davidson's model takes.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 STRENGTH_BOUND = 8.0
 LOG_NU_BOUNDS = (-12.0, 6.0)

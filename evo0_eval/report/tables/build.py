@@ -17,7 +17,14 @@ from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report import stats
 from evo0_eval.report.deviations import table_deviations
 from evo0_eval.report.model import (
-    AverageRow, CellRow, Column, ComparisonRow, Distribution, PooledRow, Report, TableInfo,
+    AverageRow,
+    CellRow,
+    Column,
+    ComparisonRow,
+    Distribution,
+    PooledRow,
+    Report,
+    TableInfo,
 )
 from evo0_eval.report.stats import rings_large
 from evo0_eval.report.tables import family
@@ -110,7 +117,7 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
 
 
 def _multi(report: Report, info: TableInfo, part: Part, cells: list[CellRow],
-           streams: "Streams") -> None:
+           streams: Streams) -> None:
     """All-pairs comparisons and ranking, and sweep trends, when the protocol asks."""
     from evo0_eval.report.tables.allpairs import all_pairs
     from evo0_eval.report.tables.sweep import sweep_rows

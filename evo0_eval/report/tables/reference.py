@@ -40,7 +40,7 @@ class BinaryResult(Model):
     percent: float = Field(ge=0, le=100, description="The percent as printed in the source")
 
     @model_validator(mode="after")
-    def _consistent(self) -> "BinaryResult":
+    def _consistent(self) -> BinaryResult:
         if self.k > self.n:
             raise ValueError(f"k={self.k} exceeds n={self.n}")
         exact = 100 * self.k / self.n
@@ -79,7 +79,7 @@ class Entry(Model):
         return data
 
     @model_validator(mode="after")
-    def _kinds_match(self) -> "Entry":
+    def _kinds_match(self) -> Entry:
         if self.level is not None and self.condition is None:
             raise ValueError("level given without condition")
         is_score = self.metric == "score"
@@ -125,7 +125,7 @@ class Table(Model):
                                                "assumption (reports print 'assumed n')")
 
     @model_validator(mode="after")
-    def _checks(self) -> "Table":
+    def _checks(self) -> Table:
         seen: set[tuple[str, str | None, str | None, str]] = set()
         for e in self.entries:
             if e.key in seen:
@@ -145,7 +145,7 @@ class Reference(Model):
     tables: list[Table] = Field(min_length=1)
 
     @model_validator(mode="after")
-    def _known_policies(self) -> "Reference":
+    def _known_policies(self) -> Reference:
         ids = [t.id for t in self.tables]
         if len(set(ids)) != len(ids):
             raise ValueError(f"duplicate table id in {ids}")

@@ -6,8 +6,8 @@ import sqlite3
 
 import pytest
 
-from tests.conftest import PROTOCOLS, cli
 from tests.backends.sim.conftest import write_protocol
+from tests.conftest import PROTOCOLS, cli
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 

@@ -18,9 +18,9 @@ from rich.console import Console
 from evo0_eval.backends.sim.cluster import ClusterSpec
 from evo0_eval.backends.sim.runner import run_sim_campaign
 from evo0_eval.errors import UserError
-from tests.conftest import installed_or_need
 from tests.backends.sim.conftest import new_campaign, write_protocol
 from tests.backends.sim.records import trial_records
+from tests.conftest import installed_or_need
 
 installed_or_need("distributed", "the dask extra is not installed (pip install -e '.[dask]')")
 

@@ -9,8 +9,8 @@ import pytest
 
 from evo0_eval.backends.sim.episode import SimWorker, TrialSpec
 from evo0_eval.protocol.loader import load_protocol
-from tests.conftest import PROTOCOLS
 from tests.backends.sim.conftest import needs_gl
+from tests.conftest import PROTOCOLS
 
 pytestmark = pytest.mark.sim
 

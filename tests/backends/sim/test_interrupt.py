@@ -11,9 +11,9 @@ import sys
 import pytest
 
 from evo0_eval.store.db import open_store
-from tests.conftest import cli
 from tests.backends.sim.conftest import SCENES, write_protocol
 from tests.backends.sim.records import trial_records
+from tests.conftest import cli
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 

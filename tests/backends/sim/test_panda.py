@@ -13,8 +13,8 @@ from evo0_eval.backends.sim import panda_assets as A
 from evo0_eval.backends.sim.scenes.can_shelf import ShelfSim
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import PolicyError
-from tests.conftest import requires
 from tests.backends.sim.conftest import needs_gl
+from tests.conftest import requires
 
 pytestmark = pytest.mark.sim
 needs_gym_hil = requires(A.available(), "gym-hil assets", A.INSTALL)

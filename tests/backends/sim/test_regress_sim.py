@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import cli
 from tests.backends.sim.conftest import write_protocol
+from tests.conftest import cli
 
 pytestmark = pytest.mark.sim
 

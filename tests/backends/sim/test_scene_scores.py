@@ -8,12 +8,12 @@ import pytest
 
 from evo0_eval.backends.sim import seeding
 from evo0_eval.backends.sim.config import ProtocolSim
+from evo0_eval.backends.sim.env import SimEnv
 from evo0_eval.backends.sim.scenes.can_frontal import FrontalSim
 from evo0_eval.backends.sim.scenes.can_shelf import ShelfSim
 from evo0_eval.backends.sim.scenes.centering import CenteringSim
 from evo0_eval.backends.sim.scenes.middle_bottle import MiddleBottleSim
 from evo0_eval.backends.sim.scenes.peg_in_hole import PegSim
-from evo0_eval.backends.sim.env import SimEnv
 
 pytestmark = pytest.mark.sim
 

@@ -7,8 +7,8 @@ import sqlite3
 
 import pytest
 
-from tests.conftest import cli, import_or_need
 from tests.backends.sim.conftest import TASKS_YAML
+from tests.conftest import cli, import_or_need
 
 pytestmark = [pytest.mark.sim]
 

@@ -9,8 +9,8 @@ import pytest
 from evo0_eval.backends.sim.validate import resolve_sim, validate_sim
 from evo0_eval.errors import ProtocolErrors
 from evo0_eval.protocol.loader import load_protocol
-from tests.conftest import PROTOCOLS
 from tests.backends.sim.conftest import write_protocol
+from tests.conftest import PROTOCOLS
 
 LOC = r"^.+\.yaml:\d+:\d+: "
 

@@ -6,11 +6,10 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import re
 
 import pytest
-
-import json
 
 from evo0_eval.report.render.data import render_json, write_csv
 from evo0_eval.report.render.escape import controls, csv_text, html_text, json_text, latex, md

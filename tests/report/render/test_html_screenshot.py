@@ -13,8 +13,8 @@ import numpy as np
 
 from evo0_eval.report.render.html import render_html
 from evo0_eval.report.render.plots import figures
-from tests.report.render.test_render import fixed_report
 from tests.conftest import requires
+from tests.report.render.test_render import fixed_report
 
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
                  if shutil.which(n)), None)

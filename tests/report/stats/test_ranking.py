@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from evo0_eval.report.stats.ranking import (
-    STRENGTH_BOUND, btd_bootstrap, btd_fit, btd_loglik, compact_letters, pair_counts,
+    STRENGTH_BOUND,
+    btd_bootstrap,
+    btd_fit,
+    btd_loglik,
+    compact_letters,
+    pair_counts,
     pairwise_mcnemar,
 )
 
@@ -54,8 +59,8 @@ def test_letters_are_a_valid_display(seed):
 def _brute_force(wins, ties):
     grid = np.linspace(-3, 3, 61)
     nus = np.linspace(-3, 2, 51)
-    best = max(((btd_loglik([0, t1, t2], ln, wins, ties), t1, t2, ln)
-                for t1 in grid for t2 in grid for ln in nus))
+    best = max((btd_loglik([0, t1, t2], ln, wins, ties), t1, t2, ln)
+                for t1 in grid for t2 in grid for ln in nus)
     return best
 
 

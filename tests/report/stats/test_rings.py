@@ -11,7 +11,6 @@ from scipy import stats as sps
 
 from evo0_eval.report.stats.rings import compare_rings, ring_mean_ci
 
-
 RINGS_1 = [5, 4, 3, 5, 5, 4, 3, 2, 5, 4, 0, 1, 3, 3, 4]
 RINGS_0 = [3, 2, 3, 5, 4, 0, 0, 1, 3, 4, 4, 5, 2, 3, 0]
 
@@ -19,7 +18,7 @@ RINGS_0 = [3, 2, 3, 5, 4, 0, 0, 1, 3, 4, 4, 5, 2, 3, 0]
 def test_ring_mean_ci():
     mean, low, high = ring_mean_ci(RINGS_1, rng=np.random.default_rng(1))
     assert mean == pytest.approx(np.mean(RINGS_1)) and low < mean < high
-    assert 0 <= low and high <= 5
+    assert low >= 0 and high <= 5
     again = ring_mean_ci(RINGS_1, rng=np.random.default_rng(1))
     assert again == (mean, low, high)  # the seeded generator makes it reproducible
     const = ring_mean_ci([3] * 15, rng=np.random.default_rng(1))  # no zero-width interval

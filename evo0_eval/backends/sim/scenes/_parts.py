@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from evo0_eval.backends.sim.scene import load_mujoco, add_free_body, add_visual_disc
+from evo0_eval.backends.sim.scene import add_free_body, add_visual_disc, load_mujoco
 
 BOTTLE_R, BOTTLE_HH = 0.03, 0.075
 CAN_R, CAN_HH = 0.033, 0.06

@@ -10,7 +10,13 @@ from pydantic import Field
 from evo0_eval.backends.sim.config import Range, TaskSimBase
 from evo0_eval.backends.sim.scene import add_free_body
 from evo0_eval.backends.sim.scenes._parts import (
-    CAN_HH, CAN_R, COASTER_HALF, COASTER_TOP, add_bottle, add_platform)
+    CAN_HH,
+    CAN_R,
+    COASTER_HALF,
+    COASTER_TOP,
+    add_bottle,
+    add_platform,
+)
 from evo0_eval.backends.sim.scenes.base import register_scene, uniform_m
 from evo0_eval.backends.sim.scenes.can_shelf import CanShelf
 

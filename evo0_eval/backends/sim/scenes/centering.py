@@ -22,7 +22,7 @@ class CenteringSim(TaskSimBase):
     rings_mm: list[float] = Field([12.0, 24.0, 36.0, 48.0, 60.0], min_length=1)
 
     @model_validator(mode="after")
-    def _rings_increase(self) -> "CenteringSim":
+    def _rings_increase(self) -> CenteringSim:
         if any(b <= a for a, b in zip(self.rings_mm, self.rings_mm[1:])) or self.rings_mm[0] <= 0:
             raise ValueError("rings_mm must be positive and increasing (innermost first)")
         return self

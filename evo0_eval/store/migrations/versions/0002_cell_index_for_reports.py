@@ -4,8 +4,6 @@ Revision ID: 0002
 Revises: 0001
 """
 from alembic import op
-import sqlalchemy as sa
-
 
 revision = '0002'
 down_revision = '0001'

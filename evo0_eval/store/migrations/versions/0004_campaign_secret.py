@@ -6,9 +6,8 @@ Revises: 0003
 Campaigns created before this revision keep NULL: their trials already carry codes drawn
 from the seed, and their replacement codes keep being drawn that way.
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0004'
 down_revision = '0003'

@@ -10,9 +10,8 @@ without anyone reading a PID from another host. `outcomes.station` names the sta
 wrote a score (NULL for single-station runs, imports and the sim), which the export and a
 station-stratified analysis read.
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0005'
 down_revision = '0004'

@@ -13,9 +13,8 @@ index order (SQLite aggregates during the scan, no sort), then the span's times 
 scan: no lookup of the table row per trial; at 200k trials 0.13 s against 0.19 s for the
 cell counts plus a second, table-visiting query for the span).
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0006'
 down_revision = '0005'

@@ -19,9 +19,8 @@ it) and gains the tags; the campaign's first start and last end come from two pa
 indexes instead, (campaign_id, status, started_at / ended_at) over trials that have the time,
 so the span is an index seek (min/max) on SQLite and PostgreSQL alike, not a scan.
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0007'
 down_revision = '0006'

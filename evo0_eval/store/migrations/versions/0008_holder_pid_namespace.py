@@ -8,9 +8,8 @@ host and the same PID namespace (containers share hostnames). `pid_ns` names the
 namespace and boot (`store.holders.pid_namespace`); a row without it (written before 0008, or
 by a host that cannot tell) is judged by its lease time alone.
 """
-from alembic import op
 import sqlalchemy as sa
-
+from alembic import op
 
 revision = '0008'
 down_revision = '0007'
