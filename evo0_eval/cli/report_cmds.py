@@ -232,8 +232,8 @@ def import_(
 @contextmanager
 def _no_cycle_collection() -> Iterator[None]:
     """A million imported rows are millions of short-lived lists, tuples and ints, none in
-    a cycle: the cycle collector would walk them again and again (measured on a 2-core VM:
-    2.6x the whole check, 3x the id packing)."""
+    a cycle: the cycle collector would walk them again and again, for a multiple of the
+    check's own time (docs/performance.md)."""
     import gc
 
     was = gc.isenabled()

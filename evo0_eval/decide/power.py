@@ -54,7 +54,7 @@ def normal_power(p1: float, p2: float, n: int, alpha: float = 0.05) -> float:
     """Normal approximation of the score test's power, n per arm: the statistic's null sd
     uses the pooled rate, its alternative sd the two rates (both tails counted). The normal
     cdf and its inverse are scipy.special's ufuncs, which `scipy.stats.norm` itself calls:
-    the same values, without the distribution machinery's ~0.3 ms per scalar call (the
+    the same values, without the distribution machinery's cost per scalar call (the
     report's minimum-detectable-effect bisections make hundreds of these calls)."""
     from scipy.special import ndtr, ndtri
 

@@ -4,7 +4,7 @@ The report compares two arms with ``scipy.stats.boschloo_exact`` on the table
 ``[[x1, x2], [n - x1, n - x2]]`` (arms as columns). scipy defines the two-sided p-value as
 ``2 * min(p_less, p_greater)``, so the test at level alpha rejects exactly when one of the
 one-sided p-values satisfies ``2 * p <= alpha``. Exact power needs that region for every
-table, but one scipy call costs ~10 ms at n = 60, and there are 3,721 tables.
+table, and one scipy call per table at n = 60 (3,721 tables) is far too slow.
 
 Two properties make it cheap (both verified against brute-force scipy calls on every table in
 ``tests/decide/test_region.py``):

@@ -198,6 +198,6 @@ def _advance_sequences(session: Session) -> None:
 def _analyze(session: Session) -> None:
     """PostgreSQL: fresh planner statistics for the tables just filled. Until autovacuum
     gets to them the planner guesses a few rows and sorts the whole campaign for the
-    report's GROUP BY (measured at 200k trials: 0.42 s, 0.13 s after ANALYZE)."""
+    report's GROUP BY (several times slower than after ANALYZE; docs/performance.md)."""
     if session.get_bind().dialect.name == "postgresql":
         session.execute(text("ANALYZE trials, outcomes, outcome_stages"))

@@ -1,9 +1,9 @@
 """The SQL of the bulk import: per-trial columns shipped whole, then three INSERT ... SELECT.
 
-Binding a 22-value row costs the Python driver ~13 µs on a 2-core VM, four times what
-SQLite then needs to store it; so nothing is bound per trial. Each per-trial column goes
+Binding a 22-value row costs the Python driver several times what SQLite then needs to
+store it (docs/performance.md); so nothing is bound per trial. Each per-trial column goes
 to a temporary table as ONE JSON array (`json_each` on SQLite, `json_array_elements_text`
-on PostgreSQL: parsed in C, ~1 µs a trial), and the database joins the columns with the
+on PostgreSQL: parsed in C), and the database joins the columns with the
 few shapes (`store.imported.TrialShape`) and the initial-condition labels itself.
 The three numbers every trial has travel as one integer, `shape << 36 | pair << 14 |
 initial index`: an initial index is < 16,384 (a task has at most 10,000 trials), a pair and
@@ -80,7 +80,7 @@ class Transport:
     def rows(self, table: str, columns: Sequence[tuple[str, str, str]], rows: list[tuple]) -> None:
         """A few rows (shapes, labels, stages), as ONE JSON array of arrays: an executemany would
         take the GIL back after every row, and while the checking thread holds it each
-        hand-over waits out Python's switch interval (5 ms: 3.5 s for 700 shapes)."""
+        hand-over waits out Python's switch interval."""
         if not rows:
             return
         names = ", ".join(c[0] for c in columns)
@@ -136,8 +136,8 @@ class Transport:
         """PostgreSQL: the secondary indexes and foreign keys of `tables` dropped for the
         insert and rebuilt after it, in this transaction (definitions read back from the
         catalog, so they come back exactly). Row by row, PostgreSQL's foreign-key triggers
-        and index updates cost ~55 µs a trial on a 2-core VM; sorting each index once and
-        checking each key in one join costs a third of that. Until commit the tables are
+        and index updates cost far more per trial than sorting each index once and checking
+        each key in one join. Until commit the tables are
         locked even against readers, so the caller does this only for an import at least
         as big as what the tables hold (the rebuild covers their old rows too)."""
         with self._cursor() as cur:

@@ -37,7 +37,7 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
     replaced = (select(func.count()).select_from(repl)
                 .where(repl.replaces_id == t.id, repl.status == m.DONE).scalar_subquery())
     # `seq + 0`: ordered by the bare seq, SQLite walks ix_trials_campaign_seq over every
-    # trial to skip the sort (0.2 s at 1M) instead of the status index's few rows
+    # trial to skip the sort instead of the status index's few rows
     invalid_q = (select(t.id, t.task, t.condition, t.level, t.policy, t.invalid_reason, replaced)
                  .where(t.campaign_id == cid, t.status == m.INVALID).order_by(t.seq + 0))
     invalid = [InvalidTrial(*r[:6], bool(r[6]))

@@ -171,7 +171,7 @@ def span_query(campaign_ids: list[int]):
     """Per campaign: the first start and the last end of its done trials. Each is a
     correlated min/max over one partial index (`ix_trials_started_at`, `ix_trials_ended_at`,
     migration 0007), which SQLite and PostgreSQL both answer with one index seek, not a scan
-    (at a million trials the times in the main GROUP BY cost 0.5 s of its 1.1 s)."""
+    (the times in the main GROUP BY were about half its cost)."""
     t, c = m.Trial, m.Campaign
 
     def edge(agg, column):
@@ -274,7 +274,7 @@ def last_event_id(session: Session, campaign_id: int) -> int:
     (start, score, invalidate, undo) appends an event, so the router re-reads the current
     trial only when this moved, keeping its per-call cost to one indexed lookup."""
     # Core on the session's connection: the router asks on every call, and the ORM path
-    # costs several times the ~0.1 ms of the indexed lookup itself.
+    # costs several times the indexed lookup itself.
     events = m.Event.__table__
     return session.connection().execute(select(func.max(events.c.id)).where(
         events.c.campaign_id == campaign_id)).scalar() or 0

@@ -2,7 +2,7 @@
 
 No SQL of its own: `queries.main_query` groups trials by their cached current tags too
 (migration 0007), and its grouped rows are fed here one by one, so the tag counts cost no
-second scan of trials and no join to outcomes (at a million trials that was ~1 s)."""
+second scan of trials and no join to outcomes."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Checking a clean CSV import column by column, so a million rows cost a few seconds.
 
-Row by row, a trial costs dozens of Python calls (the row path: ~19 µs a row on a 2-core
-VM, 19 s at a million; this path: ~5.5 µs). Here the file is read in chunks of rows, turned into columns, and each check runs over a
+Row by row, a trial costs dozens of Python calls (the row path; this one is several times
+cheaper, docs/performance.md). Here the file is read in chunks of rows, turned into columns, and each check runs over a
 column in C (`zip`, `map`, `dict` look-ups): the shape columns are checked once per
 distinct combination (`_CellIndex.shape`, shared with the row path), the initial condition
 with one dictionary look-up per row, the rest only where the file has those columns.
@@ -31,7 +31,7 @@ from evo0_eval.transfer.records import MAX_ROWS, SHAPE_KEYS, RowError, Source
 
 _TRIGGERED = re.compile("'[" + re.escape("".join(CSV_TRIGGERS)) + "]")
 """A ' before =, +, -, @, tab or CR: led by a literal, so `re` scans for the ' at memchr
-speed (a pattern led by a class or ^ scanned 1M rows in 1.4 s, this one in 0.01 s)."""
+speed (a pattern led by a class or ^ is a hundred times slower)."""
 CHUNK = 65_536  # rows turned into columns at once: bounded memory, C-speed checks
 CODE_MAX = 16
 INDEX_STRIDE = 16_384  # > the most trials a task may have (10,000)

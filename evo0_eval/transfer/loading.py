@@ -3,8 +3,7 @@
 A clean CSV file (what `export` writes) is checked in pieces in a thread of its own while
 the bulk insert stores the pieces before it: the check is Python and holds the GIL, the
 inserts run in the database's C code (or its server) and release it, so on two cores they
-overlap. Measured on a 2-core VM at a million rows: the check (~3.6 s) disappears behind
-SQLite's ~12 s of B-tree work. Where the column path declines a file part way (a bad row,
+overlap: the check disappears behind SQLite's longer B-tree work (docs/performance.md). Where the column path declines a file part way (a bad row,
 a quoted line break), the transaction rolls back, so nothing is written, and the row path
 reads the file again: it stores a clean file, or names every bad line before any write.
 """

@@ -39,7 +39,7 @@ class TrainConfig:
     channels: int = 32
     d: int = 32
     holdout: float = 0.15
-    threads: int = 1  # 2 spin-wait badly on a loaded 2-core machine
+    threads: int = 1  # more threads spin-wait on a loaded machine
     frame_stride: int = 5  # train on every 5th step of each episode (0: step 0 only)
     save_at: tuple[int, ...] = ()  # also snapshot the run at these optimiser steps
 

@@ -27,11 +27,9 @@ EXACT_MAX_N = 120
 """Largest ``n1 + n0`` for which Boschloo's exact test runs; above it the score test runs.
 
 Boschloo enumerates all (n1+1)(n0+1) tables for each nuisance value, so its cost grows
-quadratically. Measured with scipy 1.17 on the 2-core dev machine under load (~2.3, other
-test runs), balanced arms, two-sided, a 7x7 grid of counts per size, best of 2 per table:
-n1+n0 = 40 -> median 14 ms (max 22), 80 -> 18 (26), 120 -> 24 (40), 160 -> 28 (50),
-200 -> 90 (109). 120 keeps every call under ~40 ms even on a busy machine and covers 60
-trials per arm (the paper uses 10-20).
+quadratically, and steeply past 160. 120 keeps every call short even on a busy machine and
+covers 60 trials per arm (the paper uses 10-20); the timings per size are in
+docs/performance.md.
 """
 
 EXACT_TEST = "boschloo-exact two-sided"
@@ -134,7 +132,7 @@ def posterior_prob_better(k1: int, n1: int, k0: int, n0: int) -> float:
     testing", 2015; Cook 2005, "Exact calculation of beta inequalities"), in log space. Four
     equivalent sums exist (swap the arms and take the complement, or mirror theta -> 1 -
     theta); the shortest is used, so a 10,000-trial cell costs at most a few thousand terms
-    where adaptive quadrature took ~40 ms. Checked against quadrature and simulation in
+    instead of an adaptive quadrature (docs/performance.md). Checked against quadrature and simulation in
     tests/report/stats/test_binary.py.
     """
     _check_counts(k1, n1)

@@ -17,8 +17,8 @@ from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
 from evo0_eval.report.stats.rings import ALL_EQUAL_TEST, BM_TEST
 
 BOOTSTRAP_MAX_N = 1000
-"""Per-arm trials up to which ring intervals are bootstrapped (measured: ~50 ms per
-comparison at 1,000 vs 1,000 on the 2-core dev machine, 120 ms at 2,000)."""
+"""Per-arm trials up to which ring intervals are bootstrapped: the bootstrap's cost grows
+with n, and above this a histogram serves as well (timings in docs/performance.md)."""
 
 WELCH_TEST = "welch t-test two-sided (asymptotic; brunner-munzel undefined)"
 

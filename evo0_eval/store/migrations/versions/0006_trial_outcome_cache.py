@@ -10,8 +10,8 @@ none); every writer of `outcome_id` sets them in the same statement or flush (st
 store/bulk.py). Existing rows are filled in by one UPDATE here. `ix_trials_cell` is rebuilt
 so that the report's one GROUP BY is answered from the index alone: the grouped columns in
 index order (SQLite aggregates during the scan, no sort), then the span's times (a covering
-scan: no lookup of the table row per trial; at 200k trials 0.13 s against 0.19 s for the
-cell counts plus a second, table-visiting query for the span).
+scan: no lookup of the table row per trial, where the cell counts plus a second,
+table-visiting query for the span took longer).
 """
 import sqlalchemy as sa
 from alembic import op

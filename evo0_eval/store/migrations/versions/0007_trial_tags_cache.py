@@ -5,9 +5,8 @@ Revises: 0006
 
 The report's failure-tag counts now fold from the same grouped rows as the cell counts (one
 scan of `ix_trials_cell`), instead of a second scan of trials plus a join of every failed
-trial to its outcome (at a million trials the tag breakdown cost about 1 s beside the main
-aggregate's 1.1 s), and so do the stage passes (a GROUP BY driven from outcome_stages,
-joined to outcomes and trials: 0.58 s for 74k staged trials of a million). `trials.tags`
+trial to its outcome (which cost about as much as the main aggregate itself), and so do the
+stage passes (a GROUP BY driven from outcome_stages, joined to outcomes and trials). `trials.tags`
 holds the current outcome's tags as the JSON text the outcome holds, `trials.stages` its
 stage results as compact JSON, `[["picked",true],["placed",false]]` in position order (see
 `models.stages_text`); both are NULL when there are none (or no outcome is current), so the
