@@ -34,7 +34,7 @@ _SCALAR_TAGS = {f"tag:yaml.org,2002:{t}" for t in ("str", "int", "float", "bool"
 _IMPLICIT_TAGS = _SCALAR_TAGS | {"tag:yaml.org,2002:timestamp"}
 _COLLECTION_TAGS = {"tag:yaml.org,2002:seq", "tag:yaml.org,2002:map"}
 _MERGE = "tag:yaml.org,2002:merge"
-# libyaml when present: the pure-Python scanner is ~10x slower, and hostile input is big.
+# libyaml when present: the pure-Python scanner is far slower, and hostile input is big.
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
