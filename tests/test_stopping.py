@@ -52,6 +52,7 @@ def _status(db):
     return json.loads(r.stdout)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("blind", ["true", "false"])
 def test_a_dominated_cell_stops_early_and_the_rest_is_skipped(tmp_path, blind):
     path = _proto(tmp_path, blind=blind)
@@ -77,6 +78,7 @@ def test_a_dominated_cell_stops_early_and_the_rest_is_skipped(tmp_path, blind):
         assert s.query(m.Trial).count() == 32  # never deleted
 
 
+@pytest.mark.slow
 def test_a_tied_cell_never_decides(tmp_path):
     path = _proto(tmp_path)
     db = str(tmp_path / "t.db")
@@ -86,6 +88,7 @@ def test_a_tied_cell_never_decides(tmp_path):
     assert _status(db)["cells"][0]["decision"] == "futile"
 
 
+@pytest.mark.slow
 def test_without_futility_a_tie_runs_to_n_max(tmp_path):
     path = write(tmp_path / "seq.yaml", PROTO.format(rule="anytime", blind="true").replace(
         "n_max: 16}", "n_max: 16, futility: false}"))

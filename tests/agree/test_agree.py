@@ -116,6 +116,7 @@ def two_campaigns(tmp_path):
     return db
 
 
+@pytest.mark.slow
 def test_cli_json_between_two_campaigns(two_campaigns):
     res = invoke("agree", "--db", two_campaigns, "--sim", "1", "--real", "2", "--format", "json")
     assert res.returncode == 0, res.stdout + res.stderr
@@ -130,6 +131,7 @@ def test_cli_json_between_two_campaigns(two_campaigns):
     assert data["pooled"]["n_policies"] == 3
 
 
+@pytest.mark.slow
 def test_cli_table_against_the_paper(two_campaigns):
     res = invoke("agree", "--db", two_campaigns, "--sim", "1", "--real", "evo0-paper")
     assert res.returncode == 0, res.stdout + res.stderr

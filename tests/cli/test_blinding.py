@@ -65,6 +65,7 @@ def leaked(result, tmp_path) -> list[str]:
     return [n for n in POLICY_NAMES if n in text_]
 
 
+@pytest.mark.slow
 def test_no_view_of_a_blinded_unfinished_campaign_names_a_policy_until_unblind(blinded):
     proto, db, tmp_path = blinded
     for name, res in outputs(proto, db, tmp_path).items():
@@ -88,6 +89,7 @@ def test_no_view_of_a_blinded_unfinished_campaign_names_a_policy_until_unblind(b
     assert rep.returncode == 0 and "heron" in rep.stdout, rep.stderr
 
 
+@pytest.mark.slow
 def test_a_finished_campaign_is_revealed_as_before(blinded):
     proto, db, _ = blinded
     r = cli("run", str(proto), "--db", db, input="\ny\n\n" * 4)
@@ -96,6 +98,7 @@ def test_a_finished_campaign_is_revealed_as_before(blinded):
     assert "orca" in cli("plan", "--campaign", "1", "--reveal", "--db", db).stdout
 
 
+@pytest.mark.slow
 def test_the_protocol_and_seed_give_the_scenes_but_not_the_codes(blinded):
     """The seed orders cells and scenes (the operator sees those anyway); codes and arms are
     the campaign's secret (tests/cli/test_secret_order.py checks the arms at scale)."""

@@ -31,6 +31,7 @@ def test_every_command_is_in_the_readme():
     assert not missing, f"commands not documented in README: {missing}"
 
 
+@pytest.mark.slow
 def test_validate_ok_and_errors(tmp_path):
     ok = cli_process("validate", str(PROTOCOLS / "realworld.yaml"))  # the real entry point
     assert ok.returncode == 0 and "5 cells, 150 trials" in ok.stdout
@@ -47,6 +48,7 @@ def test_schema_is_json_schema():
     assert doc["additionalProperties"] is False
 
 
+@pytest.mark.slow
 def test_plan_json_contract(tmp_path):
     r = cli("plan", str(PROTOCOLS / "robustness.yaml"), "--format", "json")
     items = json.loads(r.stdout)
@@ -59,6 +61,7 @@ def test_plan_json_contract(tmp_path):
     assert no_cond[0]["condition"] is None and no_cond[0]["level"] is None
 
 
+@pytest.mark.slow
 def test_user_errors_are_one_line(tmp_path):
     r = cli("status", "--db", str(tmp_path / "missing" / "x.db"))
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
@@ -101,6 +104,7 @@ def _flat(text: str) -> str:
     return "".join(text.split())  # Rich may wrap long cells and titles
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("force_color", ["", "1"])
 def test_protocol_text_is_never_markup_nor_escape_codes(tmp_path, force_color):
     """SQLite only: the version is 75 characters, past its VARCHAR(64), which PostgreSQL

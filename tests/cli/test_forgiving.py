@@ -3,6 +3,7 @@ CLI (scripted-input contract: no TTY, one line per prompt)."""
 
 import json
 
+import pytest
 from sqlalchemy import create_engine, text
 
 from evo0_eval.backends.operator import HELP
@@ -47,6 +48,7 @@ def first_id(db):
     return rows(db, "SELECT id FROM trials ORDER BY seq LIMIT 1")[0][0]
 
 
+@pytest.mark.slow
 def test_1_saved_echoes_the_stored_outcome_and_resume_says_the_last_one(tmp_path):
     proto, db, plan = setup(tmp_path)
     r = run(proto, db, score_lines(plan[0]) + ["quit"])
@@ -59,6 +61,7 @@ def test_1_saved_echoes_the_stored_outcome_and_resume_says_the_last_one(tmp_path
     assert f"last saved: trial {tid}, {expected}" in again.stdout
 
 
+@pytest.mark.slow
 def test_2_undo_shows_what_it_undid_and_enter_keeps_each_previous_answer(tmp_path):
     proto, db, plan = setup(tmp_path)
     lines = ["", "2", "dropped", "wobbly"] if plan[0]["task"] == "ring" else ["", "n", "dropped", "wobbly"]
@@ -73,6 +76,7 @@ def test_2_undo_shows_what_it_undid_and_enter_keeps_each_previous_answer(tmp_pat
     assert rows(db, f"SELECT status FROM trials WHERE id = {tid}") == [("done",)]
 
 
+@pytest.mark.slow
 def test_3_invalid_undo_quit_and_help_work_at_every_prompt(tmp_path):
     proto, db, plan = setup(tmp_path)
     a, b = plan[0], plan[1]
@@ -91,6 +95,7 @@ def test_3_invalid_undo_quit_and_help_work_at_every_prompt(tmp_path):
     assert rows(db, "SELECT notes FROM outcomes") == [("undo the knot first",)]
 
 
+@pytest.mark.slow
 def test_4_quit_prints_a_one_line_summary_and_how_to_resume(tmp_path):
     proto, db, plan = setup(tmp_path)
     r = run(proto, db, score_lines(plan[0]) + ["invalid reset error", "quit"])
@@ -99,6 +104,7 @@ def test_4_quit_prints_a_one_line_summary_and_how_to_resume(tmp_path):
                     f"Resume: evo0-eval run {proto} --db {db}"]
 
 
+@pytest.mark.slow
 def test_5_a_replacement_runs_at_the_end_of_its_own_cell(tmp_path):
     proto, db, plan = setup(tmp_path)
     cell = (plan[0]["task"], plan[0]["condition"], plan[0]["level"])
@@ -116,6 +122,7 @@ def test_5_a_replacement_runs_at_the_end_of_its_own_cell(tmp_path):
     assert all(s[1] != cell[0] for s in stored[in_cell + 1:])
 
 
+@pytest.mark.slow
 def test_6_amend_notes_or_tags_without_a_score_prints_before_and_after(tmp_path):
     proto, db, plan = setup(tmp_path)
     run(proto, db, score_lines(plan[0]) + ["quit"])
@@ -135,6 +142,7 @@ def test_6_amend_notes_or_tags_without_a_score_prints_before_and_after(tmp_path)
     assert str(tid) in cli("status", "--trials", "--db", db).stdout
 
 
+@pytest.mark.slow
 def test_7_failure_tags_only_after_a_failure_unless_always(tmp_path):
     proto, db, plan = setup(tmp_path)
     top = ["", "5", "clean"] if plan[0]["task"] == "ring" else ["", "y", "clean"]
@@ -147,6 +155,7 @@ def test_7_failure_tags_only_after_a_failure_unless_always(tmp_path):
         ('["dropped"]', "tagged")]
 
 
+@pytest.mark.slow
 def test_8_status_next_shows_the_coming_trials_blinded(tmp_path):
     proto, db, plan = setup(tmp_path)
     run(proto, db, score_lines(plan[0]) + ["quit"])
@@ -158,6 +167,7 @@ def test_8_status_next_shows_the_coming_trials_blinded(tmp_path):
     assert data["next"][0]["code"] in table and "pi0" not in table and "evo0" not in table
 
 
+@pytest.mark.slow
 def test_9_one_trial_number_everywhere(tmp_path):
     proto, db, plan = setup(tmp_path)
     r = run(proto, db, score_lines(plan[0]) + ["quit"])
@@ -169,6 +179,7 @@ def test_9_one_trial_number_everywhere(tmp_path):
     assert json.loads(exported[0])["trial"] == tid
 
 
+@pytest.mark.slow
 def test_10_export_to_stdout_version_and_completion(tmp_path):
     proto, db, plan = setup(tmp_path)
     run(proto, db, score_lines(plan[0]) + ["quit"])

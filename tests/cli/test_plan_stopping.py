@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import re
 
+import pytest
+
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -37,6 +39,7 @@ def test_power_shows_the_pairs_a_stopping_rule_saves(tmp_path):
         assert abs(float(mean) + float(saved) - 20) < 0.11
 
 
+@pytest.mark.slow
 def test_power_json_carries_expected_pairs_and_a_bigger_effect_saves_more(tmp_path):
     path = write(tmp_path / "seq.yaml", PROTO)
 

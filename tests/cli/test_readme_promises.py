@@ -109,6 +109,7 @@ def interrupt_at_second_stage(tmp_path, db_url) -> tuple[int, bytes, object, obj
     return proc.returncode, err + out, proto, db
 
 
+@pytest.mark.slow
 def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path, db_url):
     code, err, proto, db = interrupt_at_second_stage(tmp_path, db_url)
     assert code == 130 and b"Traceback" not in err, err
@@ -117,6 +118,7 @@ def test_ctrl_c_at_a_score_prompt_stores_nothing_partial(tmp_path, db_url):
     assert again.returncode == 0 and "Resuming campaign 1 (3 pending)" in again.stdout, again.stderr
 
 
+@pytest.mark.slow
 def test_ctrl_c_says_every_saved_trial_is_stored(tmp_path, db_url):
     """The README: after Ctrl-C, `Interrupted; every saved trial is stored. Run again to
     resume.` (and exit 130)."""
@@ -124,6 +126,7 @@ def test_ctrl_c_says_every_saved_trial_is_stored(tmp_path, db_url):
     assert code == 130 and b"every saved trial is stored" in err, err
 
 
+@pytest.mark.slow
 def test_end_of_input_mid_trial_stores_nothing_partial(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", STAGED)
     db = db_url
@@ -133,6 +136,7 @@ def test_end_of_input_mid_trial_stores_nothing_partial(tmp_path, db_url):
     assert_nothing_partial(db)
 
 
+@pytest.mark.slow
 def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", STAGED)
     db = db_url
@@ -148,6 +152,7 @@ def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path, db_url)
         assert out.returncode == 0 and "\x1b" not in out.stdout + out.stderr, (args, out.stdout)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("blinding", [True, False])
 def test_blinding_controls_what_the_operator_sees(tmp_path, blinding, db_url):
     flag = f"blinding: {str(blinding).lower()}\n"
@@ -167,6 +172,7 @@ def test_blinding_controls_what_the_operator_sees(tmp_path, blinding, db_url):
     assert table.returncode == 0 and not any(pid in table.stdout for pid in IDS)
 
 
+@pytest.mark.slow
 def test_plan_table_is_blinded_and_json_reveal_shows_policies(tmp_path):
     proto = write(tmp_path / "p.yaml", CELLS)
     table = cli("plan", str(proto))
@@ -181,6 +187,7 @@ def test_plan_table_is_blinded_and_json_reveal_shows_policies(tmp_path):
     assert all(item["code"] in table.stdout for item in revealed)
 
 
+@pytest.mark.slow
 def test_cells_are_contiguous_and_a_replacement_ends_its_own_cell(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", CELLS)
     plan = plan_json(proto)
@@ -214,6 +221,7 @@ def test_cells_are_contiguous_and_a_replacement_ends_its_own_cell(tmp_path, db_u
     assert bad[6] == "invalid" and repl[6] == "done" and repl[1:6] == bad[1:6] and repl[7]
 
 
+@pytest.mark.slow
 def test_run_seed_follows_the_plan_of_that_seed(tmp_path, db_url):
     """The seed orders the cells and scenes; a blinded campaign's arms are its secret's."""
     proto = write(tmp_path / "p.yaml", CELLS)
@@ -230,6 +238,7 @@ def test_run_seed_follows_the_plan_of_that_seed(tmp_path, db_url):
     assert [r[5] for r in stored] != [p["code"] for p in seeded]
 
 
+@pytest.mark.slow
 def test_amend_rings_and_stages(tmp_path, db_url):
     proto = write(tmp_path / "p.yaml", CELLS.replace("trials: 3}", "trials: 1,\n"
                   "     score: {kind: stages, stages: [picked, placed]}}").replace("trials: 2,", "trials: 1,"))
@@ -303,6 +312,7 @@ time.sleep(600)
 """
 
 
+@pytest.mark.slow
 def test_executor_timeout_kills_the_command_and_the_trial_can_be_invalid(tmp_path, db_url):
     hang = write(tmp_path / "hang.py", HANG)
     pidfile = tmp_path / "pid"

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from sqlalchemy import text
 
 from tests.conftest import cli, db_connect, json_value, write
@@ -27,6 +28,7 @@ def db_rows(db, sql):
         return c.execute(text(sql)).all()
 
 
+@pytest.mark.slow
 def test_full_small_protocol_through_stdin(tmp_path, small_protocol, db_url):
     small_protocol.write_text(small_protocol.read_text().replace(
         "failure_tags:", "ask_tags: always\nfailure_tags:"))  # tags asked after successes too
@@ -67,6 +69,7 @@ def test_full_small_protocol_through_stdin(tmp_path, small_protocol, db_url):
     assert (status["done"], status["pending"], status["invalid"]) == (12, 0, 0)
 
 
+@pytest.mark.slow
 def test_invalid_undo_quit_resume_and_amend(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
     db = db_url
@@ -94,6 +97,7 @@ def test_invalid_undo_quit_resume_and_amend(tmp_path, db_url):
     assert "Resuming campaign 1" in r.stdout and "complete" in r.stdout
 
 
+@pytest.mark.slow
 def test_changed_protocol_is_refused_until_version_bump(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
     db = db_url
@@ -112,7 +116,7 @@ def _start(proto, db):
                             text=True, bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
-def _wait_for(proc, needle, count=1, timeout=30):
+def _wait_for(proc, needle, count=1, timeout=120):  # a deadline, not a timing: loaded CI
     seen, deadline = 0, time.time() + timeout
     while time.time() < deadline:
         line = proc.stdout.readline()
@@ -123,6 +127,7 @@ def _wait_for(proc, needle, count=1, timeout=30):
     raise AssertionError(f"never saw {needle!r}")
 
 
+@pytest.mark.slow
 def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
     db = db_url
@@ -146,6 +151,7 @@ def test_kill_9_loses_nothing_saved_and_duplicates_nothing(tmp_path, db_url):
     assert [n for _, n in rows] == [1] * 8
 
 
+@pytest.mark.slow
 def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
     db = db_url
@@ -172,6 +178,7 @@ def test_executor_runs_per_trial_with_substitution_and_stays_blind(tmp_path, db_
     assert bad.returncode == 1 and "unknown placeholder {robot}" in bad.stderr
 
 
+@pytest.mark.slow
 def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_partial(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY)
     db = db_url
@@ -191,6 +198,7 @@ def test_sigint_at_a_prompt_prints_the_message_exits_130_and_stores_nothing_part
     assert db_rows(db, "SELECT count(*) FROM locks") == [(0,)]
 
 
+@pytest.mark.slow
 def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
     db = db_url
@@ -203,6 +211,7 @@ def test_run_on_a_finished_campaign_says_so_and_new_starts_another(tmp_path, db_
     assert fresh.returncode == 0 and "Campaign 2 created" in fresh.stdout
 
 
+@pytest.mark.slow
 def test_invalid_utf8_and_a_huge_answer_at_the_prompt_do_not_crash(tmp_path, db_url):
     proto = write(tmp_path / "bin.yaml", BINARY.replace("trials: 4", "trials: 1"))
     db = db_url

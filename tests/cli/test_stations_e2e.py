@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from sqlalchemy import text
 
 from tests.conftest import cli, db_connect, write
@@ -55,6 +56,7 @@ def _read_until(proc, needle: str, limit_s: float = 60) -> list[str]:
     raise AssertionError(f"never saw {needle!r}; got {''.join(lines)[-800:]}")
 
 
+@pytest.mark.slow
 def test_two_stations_complete_a_campaign_together(tmp_path, db_url):
     proto = write(tmp_path / "two.yaml", PROTOCOL)
     s1 = _station(proto, db_url, "north")

@@ -24,6 +24,7 @@ def test_issue_anchor_15_per_arm():
     assert pw.trials_needed(0.3, 0.8, 0.8).n == 15
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [5, 8, 11])
 @pytest.mark.parametrize("p1,p2", [(0.3, 0.7), (0.1, 0.5), (0.5, 0.55), (0.0, 0.6), (0.9, 1.0)])
 def test_exact_power_equals_brute_force(n, p1, p2):
@@ -33,6 +34,7 @@ def test_exact_power_equals_brute_force(n, p1, p2):
     assert pw.exact_power(p1, p2, n) == pytest.approx(float(joint[rej].sum()), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_exact_power_matches_simulation():
     """20,000 simulated pairs of arms, each decided by scipy's own two-sided test."""
     n, p1, p2 = 10, 0.2, 0.7
@@ -48,6 +50,7 @@ def test_power_is_zero_without_a_test():
     assert pw.exact_power(0.1, 0.9, 4) == 0.0  # the report gives no p-value below 5 per arm
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [5, 10, 20, 30])
 @pytest.mark.parametrize("p1,p2", [(0.3, 0.7), (0.1, 0.4), (0.5, 0.65), (0.0, 0.3), (0.7, 1.0),
                                    (0.8, 0.2)])
@@ -65,6 +68,7 @@ def test_normal_power_vs_statsmodels(p1, p2, n):
     assert pw.normal_power(p1, p2, n) == pytest.approx(float(ref), abs=0.01)
 
 
+@pytest.mark.slow
 def test_trials_needed_reports_the_first_n_reaching_the_target():
     res = pw.trials_needed(0.2, 0.7, 0.8)
     assert res.method == pw.EXACT_METHOD and res.power_achieved >= 0.8

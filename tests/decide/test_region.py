@@ -18,6 +18,7 @@ def cache_home(tmp_path, monkeypatch):
     region.clear_memory()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", SMALL_N)
 def test_one_sided_regions_are_monotone_and_mirror(n):
     """The properties the threshold search relies on, on every table of scipy's test."""
@@ -104,6 +105,7 @@ def test_mirrored_half_equals_searching_every_x1(n):
     assert region.compute_thresholds(n, 0.05) == tuple(full)
 
 
+@pytest.mark.slow
 def test_anti_diagonal_mirror_holds_in_scipy():
     """less(x1, x2) == less(n - x2, n - x1): swapping rows and columns, which _mirror uses."""
     for n in SMALL_N:

@@ -44,6 +44,7 @@ def test_paired_json(env):
     assert doc["diff_ci_low"] < doc["diff"] < doc["diff_ci_high"]
 
 
+@pytest.mark.slow
 def test_power_json(env):
     doc = _json(env, "power", "--p1", "0.3", "--p2", "0.8")
     assert doc["n"] == 15 and doc["power_achieved"] >= 0.8 and "exact" in doc["method"]
@@ -52,6 +53,7 @@ def test_power_json(env):
     assert paired["n"] > 5 and paired["paired"] is True and "McNemar" in paired["method"]
 
 
+@pytest.mark.slow
 def test_mde_json_and_table(env):
     doc = _json(env, "mde", "--p1", "0.3", "--n", "15")
     assert doc["p2_up"] == pytest.approx(0.8, abs=0.01) and doc["p2_down"] is None

@@ -48,6 +48,7 @@ def test_a_refused_key_stops_the_run_before_trial_1_and_is_never_stored(tmp_path
     assert KEY.encode() not in db_bytes(tmp_path / "refused.db")
 
 
+@pytest.mark.slow
 def test_the_cli_refuses_before_writing_anything_and_an_accepted_key_is_not_stored(tmp_path):
     proto = tmp_path / "p.yaml"
     proto.write_text(PROTOCOL)

@@ -21,6 +21,7 @@ def checkpoint(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_built_from_a_config_with_the_fuser_inside():
     from transformers import SiglipVisionModel
 

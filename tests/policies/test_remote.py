@@ -89,6 +89,7 @@ def test_reset_drops_the_buffered_chunk_and_the_trial_latencies(server, observat
     policy.close()
 
 
+@pytest.mark.slow
 def test_server_dying_mid_session_invalidates_then_retries_are_bounded(observation, monkeypatch):
     from evo0_eval.policies import remote
 

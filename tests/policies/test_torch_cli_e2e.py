@@ -22,6 +22,7 @@ tasks:
 FACTORY = "tests.policies.tiny_factory:make_blind"
 
 
+@pytest.mark.slow
 @pytest.mark.sim
 def test_torch_checkpoint_runs_in_sim_and_mismatch_is_one_line(tmp_path):
     import torch  # here, not at collection: torch's import is the costliest of the suite

@@ -64,6 +64,7 @@ def mutated(draw):
     return name, fuzzkit.dump(data)
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(case=mutated())
@@ -106,6 +107,7 @@ BOMBS = ["alias_bomb", "alias_long_text", "deep_flow", "format_width", "executor
          "huge_int", "include_urandom"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", BOMBS)
 def test_cli_bombs_are_bounded(tmp_path, name):
     files = next(f for n, f, _ in HOSTILE if n == name)

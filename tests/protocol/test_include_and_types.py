@@ -19,6 +19,7 @@ def errors_of(path, **kw) -> list[str]:
     return info.value.lines
 
 
+@pytest.mark.slow
 def test_include_outside_the_tree_is_refused_unless_allowed(tmp_path):
     write(tmp_path / "shared" / "base.yaml", SMALL)
     proto = write(tmp_path / "proj" / "p.yaml", "include: ../shared/base.yaml\nversion: 2\n")

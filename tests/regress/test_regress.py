@@ -62,6 +62,7 @@ def test_equal_campaign_passes(ci_db):
     assert "brunner-munzel one-sided" in res.stdout
 
 
+@pytest.mark.slow
 def test_degraded_campaign_fails(ci_db):
     res = cli("regress", "--db", ci_db, "--baseline", "1", "--candidate", "3")
     assert res.returncode == 1, res.stdout + res.stderr

@@ -91,6 +91,7 @@ def test_deviations_list_invalid_amend_undo_unblind_skipped(tmp_path):
     assert {x["kind"] for x in d["deviations"]} >= {"invalid", "unblind", "skipped"}
 
 
+@pytest.mark.slow
 def test_clean_campaign_says_none(tmp_path):
     proto = write(tmp_path / "one.yaml", ONE)
     db = str(tmp_path / "c.db")
@@ -220,6 +221,7 @@ def test_sim_seeds_are_independent_across_cells_unless_crn():
     assert seeding.episode_seed(1, "t", 0, None) == seeding.episode_seed(1, "t", 0)
 
 
+@pytest.mark.slow
 def test_reproduction_check_reports_difference_tost_and_assumed_n(paper_db):
     """Defect 4: a non-significant consistency p was read as reproduction."""
     res = invoke("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "json",
@@ -265,6 +267,7 @@ tasks:
 """
 
 
+@pytest.mark.slow
 def test_three_policies_get_cochran_q_and_holm_mcnemar(tmp_path):
     from statsmodels.stats.contingency_tables import cochrans_q
 

@@ -55,6 +55,7 @@ def _json(db: str, *extra: str) -> dict:
     return json.loads(res.stdout)
 
 
+@pytest.mark.slow
 def test_json_contract_on_the_paper_campaign(paper_db):
     data = _json(paper_db)
     contract = documented_contract()
@@ -94,6 +95,7 @@ def test_json_contract_on_the_paper_campaign(paper_db):
     assert len(family) == 5 and any(f.startswith("centering:score") for f in family)
 
 
+@pytest.mark.slow
 def test_default_terminal_table_and_files(paper_db, tmp_path):
     res = invoke("report", "--db", paper_db)
     assert res.returncode == 0, res.stderr
@@ -110,11 +112,13 @@ def test_default_terminal_table_and_files(paper_db, tmp_path):
     assert "](plots/evo0-realworld-success.png)" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_default_out_is_reports_folder(paper_db, tmp_path):
     res = invoke("report", "--db", paper_db, "--format", "json", cwd=tmp_path)
     assert res.returncode == 0 and (tmp_path / "reports" / "report.json").is_file()
 
 
+@pytest.mark.slow
 def test_bad_input_errors(paper_db, tmp_path):
     res = cli("report", "--db", paper_db, "--campaign", "7")
     assert res.returncode == 1 and "no campaign 7; campaigns here: 1" in res.stderr
@@ -132,6 +136,7 @@ def test_bad_input_errors(paper_db, tmp_path):
     assert res.returncode == 1 and "unknown reference" in res.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["under_a_file", "is_a_file"])
 def test_out_permission_denied(paper_db, tmp_path, where):
     """An unwritable --out on a real campaign: one line, exit 1, nothing written. A path under
@@ -162,6 +167,7 @@ def test_empty_campaign_says_so(tmp_path, db_url):
     assert all(c["p_value"] is None for c in data["comparisons"])
 
 
+@pytest.mark.slow
 def test_reference_show_and_report_reference(paper_db):
     res = invoke("reference", "show", "evo0-paper")
     assert res.returncode == 0, res.stderr
@@ -188,6 +194,7 @@ def test_reference_show_json_statistics():
     assert peg["p_adjusted"] == pytest.approx(stats.holm(ps)[0])
 
 
+@pytest.mark.slow
 def test_html_links_trial_videos_relative_to_the_report(tmp_path, db_url):
     from tests.report.conftest import paper_outcome, record_all
 
@@ -203,6 +210,7 @@ def test_html_links_trial_videos_relative_to_the_report(tmp_path, db_url):
     assert html.count('<img class="plot"') == 3
 
 
+@pytest.mark.slow
 def test_hostile_campaign_in_every_format(tmp_path, hostile_protocol, db_url):
     """Titles, bindings, operators and artifact paths from the store are escaped or
     neutralised in every format (the LaTeX compiles: see test_render)."""

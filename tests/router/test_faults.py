@@ -76,6 +76,7 @@ def test_bindings_must_cover_exactly_the_campaigns_policies(campaign):
         Router(store, camp.id, {"pi0": "http://h:1", "evo0": "ws://h:2"})
 
 
+@pytest.mark.slow
 def test_route_cli_mistakes_are_one_line_and_stats_print(campaign, tmp_path):
     store, camp = campaign
     db = str(tmp_path / "t.db")
@@ -94,6 +95,7 @@ def test_route_cli_mistakes_are_one_line_and_stats_print(campaign, tmp_path):
     assert res.stdout.splitlines()[-1].split() == ["1", "4", "1.50", "0"]  # blinded: totals
 
 
+@pytest.mark.slow
 def test_the_route_command_serves_until_ctrl_c(campaign, peers, tmp_path):
     import os
     import re

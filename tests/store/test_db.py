@@ -59,6 +59,7 @@ def trial_count(db) -> int:
     ("postgresql+psycopg2://ann:s3cret@localhost/evals",
      ("driver 'psycopg2' is not installed", "install the driver: pip install psycopg2-binary")),
 ])
+@pytest.mark.slow
 def test_bad_urls_and_missing_drivers(url, fragments):
     if "psycopg2" in url and importlib.util.find_spec("psycopg2") is not None:
         pytest.skip("psycopg2 is installed here: no missing driver to report")
@@ -67,6 +68,7 @@ def test_bad_urls_and_missing_drivers(url, fragments):
         assert "s3cret" not in err  # a password in the URL is never echoed
 
 
+@pytest.mark.slow
 def test_not_a_database_file(tmp_path):
     junk = tmp_path / "notes.txt"
     junk.write_text("not sqlite at all\n" * 100)
@@ -74,6 +76,7 @@ def test_not_a_database_file(tmp_path):
         assert_one_line(cli(*cmd, "--db", str(junk)), "notes.txt: not a SQLite database file")
 
 
+@pytest.mark.slow
 def test_read_only_database_reads_but_refuses_writes(populated, small_protocol):
     url = f"sqlite:///file:{populated}?mode=ro&uri=true"
     for cmd in READERS:
@@ -96,6 +99,7 @@ def _ro_bind(src, dst) -> bool:
     return ok
 
 
+@pytest.mark.slow
 def test_database_in_a_read_only_folder(populated, small_protocol, tmp_path):
     """Permissions do not bind root, so the folder is made read-only by a read-only bind
     mount (or chmod when not root)."""
@@ -141,6 +145,7 @@ def big_protocol(tmp_path):
     return write(tmp_path / "big.yaml", SMALL.replace("trials: 2", "trials: 40"))
 
 
+@pytest.mark.slow
 def test_full_disk_on_run_is_one_line_and_nothing_half_written(tmp_path, big_protocol):
     db = tmp_path / "t.db"
     open_store(str(db)).close()  # schema in place; the first campaign needs new pages
@@ -169,6 +174,7 @@ def test_full_disk_in_a_session_rolls_back(tmp_path, big_protocol):
     store.close()
 
 
+@pytest.mark.slow
 def test_another_applications_sqlite_file_gets_no_tables(tmp_path, small_protocol):
     db = tmp_path / "shop.db"
     with sqlite3.connect(db) as conn:

@@ -62,6 +62,7 @@ def test_reading_commands_do_not_create_tables(empty_pg):
     assert _tables(empty_pg) == set()
 
 
+@pytest.mark.slow
 def test_simultaneous_first_opens_migrate_once(empty_pg):
     """pg_advisory_xact_lock serialises the first migrations, as BEGIN IMMEDIATE does on
     SQLite: without it two creators collide on `relation already exists`."""
@@ -124,6 +125,7 @@ def test_another_applications_database_gets_no_tables(empty_pg):
     assert _tables(empty_pg) == {"customers"}
 
 
+@pytest.mark.slow
 def test_closed_port_is_one_line_for_every_command(small_protocol):
     url = "postgresql+psycopg://ann:s3cret@127.0.0.1:1/evals"
     for cmd in (*READERS, ("run", str(small_protocol))):
@@ -140,6 +142,7 @@ def test_over_long_protocol_text_is_one_line(pg_url, small_protocol, tmp_path):
     assert "INSERT" not in err
 
 
+@pytest.mark.slow
 def test_env_variable_names_the_server(pg_url, small_protocol):
     r = cli("run", str(small_protocol), input="", env={"EVO0_EVAL_DB": pg_url})
     assert "Traceback" not in r.stderr, r.stderr
@@ -189,6 +192,7 @@ def _record_both(db: str) -> None:
                binding=lambda t: "scripted:noisy?depth_mm=20" if t.policy == "pi0" else None)
 
 
+@pytest.mark.slow
 def test_report_json_is_the_same_on_sqlite_and_postgresql(pg_url, tmp_path):
     sqlite_db = str(tmp_path / "same.db")
     _record_both(sqlite_db)

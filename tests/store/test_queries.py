@@ -65,6 +65,7 @@ def _orm_recount(session, cid):
     return n, k, inv, pend, stages
 
 
+@pytest.mark.slow
 def test_counts_equal_orm_recount(messy_db):
     store = open_store(messy_db)
     with store.session() as s:
@@ -93,6 +94,7 @@ def _selects(db: str) -> list[str]:
     return statements
 
 
+@pytest.mark.slow
 def test_aggregate_is_a_fixed_number_of_queries(paper_db, messy_db):
     """No per-trial work in Python: main + span + one pairing query per compared policy,
     also when cells mix operators (the messy campaign was amended); the main GROUP BY reads
@@ -106,6 +108,7 @@ def test_aggregate_is_a_fixed_number_of_queries(paper_db, messy_db):
         assert "GROUP BY" not in span and "min(" in span and "max(" in span
 
 
+@pytest.mark.slow
 def test_paired_counts_and_mcnemar(paper_db):
     store = open_store(paper_db)
     with store.session() as s:
@@ -140,6 +143,7 @@ def test_report_values_from_sql(paper_db):
     assert dict(dist.counts) == dict(Counter(RINGS["pi0"]))
 
 
+@pytest.mark.slow
 def test_labels_mark_test_doubles(messy_db):
     store = open_store(messy_db)
     with store.session() as s:
@@ -169,6 +173,7 @@ def test_large_ring_cells_use_the_histogram_path():
     assert res.diff == pytest.approx(x.mean() - y.mean()) and res.diff_ci_low < res.diff < res.diff_ci_high
 
 
+@pytest.mark.slow
 def test_answers_are_frozen_and_hold_no_session(messy_db):
     import dataclasses
 

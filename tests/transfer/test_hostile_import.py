@@ -140,6 +140,7 @@ def test_hostile_file_is_one_located_line_and_imports_nothing(tmp_path, db, suff
     assert _store_counts(db) == (1, 2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["JSON nested deeply", "binary", "quote runs to end of file"])
 def test_hostile_file_in_the_real_process_has_no_traceback(tmp_path, name):
     _name, suffix, content, line, text = next(c for c in CASES if c[0] == name)

@@ -69,6 +69,7 @@ def _replaces(path, fmt) -> list[tuple]:
     return [(r["seq"], seq[str(r["replaces"])]) for r in rows if r["replaces"] not in ("", None)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["csv", "jsonl"])
 def test_round_trip(tmp_path, fmt, db_url):
     db = db_url
@@ -99,6 +100,7 @@ def test_round_trip(tmp_path, fmt, db_url):
     assert reports[0] == reports[1]
 
 
+@pytest.mark.slow
 def test_export_to_stdout_is_one_row_per_trial(tmp_path, db_url):
     db = db_url
     _robustness_campaign(db)

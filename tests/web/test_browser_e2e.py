@@ -50,7 +50,7 @@ def server(console):
 def page(server):
     from playwright.sync_api import sync_playwright
 
-    base, _, _ = server
+    _base, _, _ = server
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         ctx = browser.new_context(viewport=PHONE, device_scale_factor=2, has_touch=True)
@@ -100,6 +100,7 @@ def score_current(pg, answer: str = "good") -> str:
     return code
 
 
+@pytest.mark.slow
 def test_score_a_campaign_through_the_page(page, server, tmp_path):
     base, con, store = server
     pg = page
@@ -173,6 +174,7 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
     assert pg.seen["errors"] == []  # no CSP violation, no script error
 
 
+@pytest.mark.slow
 def test_dashboard_updates_without_a_reload(page, server):
     base, con, _ = server
     pg = page

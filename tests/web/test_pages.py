@@ -139,6 +139,7 @@ def test_the_token_guards_every_request(console):
         assert script.get("/api/v1/next", headers={"authorization": "Bearer s3cret"}).status_code == 200
 
 
+@pytest.mark.slow
 def test_console_and_run_share_the_campaign_lease(console, tmp_path):
     con, store = console
     out = cli("run", str(tmp_path / "small.yaml"), "--db", str(tmp_path / "t.db"), input="")

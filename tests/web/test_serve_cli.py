@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import httpx
+import pytest
 
 from tests.conftest import cli, write
 from tests.web.conftest import PROTOCOL
@@ -22,6 +23,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_serve_lan_token_qr_and_lease_release(tmp_path):
     proto = write(tmp_path / "small.yaml", PROTOCOL)
     db = str(tmp_path / "t.db")
@@ -53,6 +55,7 @@ def test_serve_lan_token_qr_and_lease_release(tmp_path):
     assert "Resuming campaign 1" in resumed.stdout, resumed.stderr
 
 
+@pytest.mark.slow
 def test_help_does_not_import_the_web_stack():
     code = ("import sys; from evo0_eval.cli.main import app; "
             "print([m for m in ('fastapi', 'starlette', 'uvicorn', 'jinja2', 'qrcode', 'multipart') "

@@ -29,11 +29,12 @@ def stations(tmp_path, db_url):
     store.close()
 
 
+@pytest.mark.slow
 def test_two_console_stations_hold_different_cells(stations):
     from evo0_eval.errors import UserError
     from evo0_eval.web.serve import open_console
 
-    store, cid, consoles, (north, south) = stations
+    store, cid, _consoles, (north, south) = stations
     a, b = north.get("/api/v1/next").json(), south.get("/api/v1/next").json()
     assert (a["task"], a["condition"], a["level"]) != (b["task"], b["condition"], b["level"])
     r = north.post(f"/api/v1/trials/{b['trial']}/outcome", json={"score": valid_answer(b)})

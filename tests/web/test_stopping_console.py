@@ -83,8 +83,9 @@ def test_a_dominated_cell_stops_early_through_the_api(seq):
     assert seen.count("place") == 4  # the stopping rule never touches the other cell
 
 
+@pytest.mark.slow
 def test_the_page_flash_shows_the_stopping_line(seq):
-    client, store, blind = seq
+    client, _store, _blind = seq
     page = client.get("/")
     csrf = re.search(r'name="csrf" value="([^"]+)"', page.text).group(1)
     for _ in range(40):

@@ -49,6 +49,7 @@ def assert_same_as_serial(tmp_path, path, clustered):
     assert "per worker: tcp://127.0.0.1:" in clustered[3] and "/min" in clustered[3]
 
 
+@pytest.mark.slow
 def test_a_local_cluster_of_two_stores_every_field_as_one_worker(tmp_path):
     path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
     two = run(tmp_path, path, "two.db", cluster="local:2")
@@ -69,6 +70,7 @@ def test_cluster_and_workers_together_are_refused(tmp_path):
         run(tmp_path, path, "x.db", cluster="local:2", workers=2)
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_one_line(tmp_path, monkeypatch):
     from evo0_eval.backends.sim import cluster
 
@@ -132,6 +134,7 @@ def kill_a_busy_worker(address: str, killed: list, stop: threading.Event) -> Non
             stop.wait(0.05)
 
 
+@pytest.mark.slow
 def test_scheduler_and_workers_on_loopback_survive_a_killed_worker(tmp_path, loopback_cluster):
     path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
     killed, stop = [], threading.Event()
@@ -148,6 +151,7 @@ def test_scheduler_and_workers_on_loopback_survive_a_killed_worker(tmp_path, loo
     assert len({r["seq"] for r in records}) == len(records)  # each trial stored once
 
 
+@pytest.mark.slow
 def test_cli_cluster_run_and_a_bad_cluster_before_any_write(tmp_path):
     import sqlite3
 
@@ -166,6 +170,7 @@ def test_cli_cluster_run_and_a_bad_cluster_before_any_write(tmp_path):
     assert sqlite3.connect(db).execute("select count(*) from outcomes").fetchone()[0] == 4
 
 
+@pytest.mark.slow
 def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path):
     """A terminal sends Ctrl-C to every process of the group, the local workers included:
     they must not die with it (the run hung on their lost futures), the run stops after the
@@ -205,6 +210,7 @@ def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path)
             == trial_records(open_store(str(tmp_path / "whole.db")), 1))
 
 
+@pytest.mark.slow
 def test_a_cluster_without_workers_stops_with_one_line(tmp_path, monkeypatch):
     from distributed import LocalCluster
 

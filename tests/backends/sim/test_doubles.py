@@ -33,11 +33,13 @@ def success_rates(tmp_path, uri: str, scenes=SCENES, per_task=PER_TASK, seeds=SE
     return {t: float(np.mean(v)) for t, v in rates.items()}
 
 
+@pytest.mark.slow
 def test_oracle_succeeds_on_every_task(tmp_path):
     rates = success_rates(tmp_path, "scripted:oracle")
     assert all(rate >= 0.95 for rate in rates.values()), rates
 
 
+@pytest.mark.slow
 def test_depth_error_hurts_more_than_lateral_only_error(tmp_path):
     """A 2D-only-like double (12 mm along the ray) does worse than a geometry-aware-like one."""
     scenes = ("centering", "peg_in_hole", "middle_bottle")

@@ -20,6 +20,7 @@ def _run(proto, db, evo0_uri):
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
 def test_regress_catches_a_degraded_double(tmp_path):
     proto = write_protocol(tmp_path, scenes=("can_shelf",), trials=8)
     db = str(tmp_path / "t.db")

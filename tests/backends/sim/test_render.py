@@ -58,6 +58,7 @@ def test_image_policies_get_both_cameras_and_no_privileged_poses(tmp_path):
     assert images == {"base": ((224, 224, 3), np.uint8), "wrist": ((224, 224, 3), np.uint8)}
 
 
+@pytest.mark.slow
 @needs_gl
 def test_failure_videos_are_written_and_stored_as_artifacts(tmp_path):
     import imageio.v2 as imageio

@@ -18,6 +18,7 @@ analysis: {comparisons: all-pairs}
 """
 
 
+@pytest.mark.slow
 def test_sweep_campaign_binds_variants_and_reports_a_ranking(tmp_path):
     text = TASKS_YAML.replace('evo0: "scripted:oracle"',
                               'evo0: "scripted:noisy?lateral_mm=1&depth_mm=1.5&seed=1"')
@@ -39,6 +40,7 @@ def test_sweep_campaign_binds_variants_and_reports_a_ranking(tmp_path):
     assert len(d["pairwise"]) == 3 and d["sweeps"][0]["parameter"] == "replan_steps"
 
 
+@pytest.mark.slow
 def test_learned_sweeps_bind_their_variants_and_run_end_to_end(tmp_path):
     """The shipped horizon sweep on the learned stand-ins at 2 trials: each variant is bound
     with its replan_steps fragment, and the report carries the sweep with its trend test;

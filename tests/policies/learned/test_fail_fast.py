@@ -26,6 +26,7 @@ def test_a_broken_policy_stops_before_anything_is_written(tmp_path, mode):
         sqlite3.connect(db).execute("select count(*) from campaigns").fetchone()[0] == 0
 
 
+@pytest.mark.slow
 def test_consecutive_invalid_trials_stop_the_run(tmp_path):
     path = write_protocol(tmp_path, ("centering",), trials=6)
     db = tmp_path / "c.db"

@@ -61,6 +61,7 @@ def test_demo_format(tiny_demos):
         assert np.allclose(z["labels"][:2], z["object_pos"][0, 0, :2], atol=1e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["vision-2d", "vision-fused"])
 def test_tiny_retrain_beats_the_mean_predictor(tiny_demos, tmp_path, kind):
     from evo0_eval.policies.learned.train import TrainConfig, train

@@ -89,6 +89,7 @@ def test_json_escapes_c1_and_keeps_the_data():
     assert json_text('"\u2028é"') == '"\\u2028é"'
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:constrained_layout not applied")  # a very long label
 def test_plot_text_is_plain_and_shows_controls(tmp_path):
     """A `$` in a binding would be mathtext (an odd count fails the figure at save time);

@@ -10,6 +10,7 @@ import shutil
 import subprocess
 
 import numpy as np
+import pytest
 
 from evo0_eval.report.render.html import render_html
 from evo0_eval.report.render.plots import figures
@@ -26,6 +27,7 @@ def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
     return int((np.abs(img[..., :3].astype(int) - rgb) <= tol).all(axis=-1).sum())
 
 
+@pytest.mark.slow
 @requires(CHROMIUM is not None, "chromium", "apt-get install chromium")
 def test_screenshot_shows_tables_and_plots(tmp_path):
     from matplotlib.image import imread

@@ -63,6 +63,7 @@ def test_boschloo_orientation_is_arms_as_columns():
     assert compare_binary(3, 15, 10, 15).p_value == pytest.approx(PEG_P, abs=1e-6)  # symmetric
 
 
+@pytest.mark.slow
 def test_holm_over_the_paper_families():
     ps = [compare_binary(*c).p_value for c in PAPER_BINARY]
     assert ps == pytest.approx([PEG_P, 0.421339, 0.089409, 0.038483], abs=1e-5)

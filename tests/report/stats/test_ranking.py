@@ -64,6 +64,7 @@ def _brute_force(wins, ties):
     return best
 
 
+@pytest.mark.slow
 def test_fit_matches_brute_force_likelihood():
     blocks = np.array([[1, 0, 0]] * 5 + [[1, 1, 0]] * 4 + [[0, 1, 0]] * 2 + [[1, 1, 1]] * 3
                       + [[0, 0, 1]] * 2 + [[0, 0, 0]] * 4)
@@ -100,6 +101,7 @@ def test_fit_never_losing_policy_is_bounded_and_flagged():
     assert fit.at_bound and 3 < fit.strengths[0] <= STRENGTH_BOUND / 2 + 1e-9
 
 
+@pytest.mark.slow
 def test_bootstrap_is_seeded_and_covers_the_estimate():
     rng_blocks = np.random.default_rng(0)
     blocks = (rng_blocks.random((60, 3)) < [0.3, 0.5, 0.8]).astype(int)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report.render.data import render_json
@@ -49,6 +50,7 @@ def _report(tmp_path):
     return build_report([part], rng=np.random.default_rng(0))
 
 
+@pytest.mark.slow
 def test_ranking_letters_and_pairs_in_json(tmp_path):
     d = json.loads(render_json(_report(tmp_path)))
     ranking = d["ranking"]
@@ -64,6 +66,7 @@ def test_ranking_letters_and_pairs_in_json(tmp_path):
     assert omni["blocks"] == 20 and omni["p_value"] < 0.05
 
 
+@pytest.mark.slow
 def test_sweep_trend_and_largest_drop(tmp_path):
     (row,) = _report(tmp_path).sweeps
     assert row.parameter == "replan_steps" and [p.value for p in row.points] == [5, 10, 20]
@@ -71,6 +74,7 @@ def test_sweep_trend_and_largest_drop(tmp_path):
     assert row.drop_at == "20" and row.largest_drop > 0.5 and row.drop_p_holm < 0.01
 
 
+@pytest.mark.slow
 def test_markdown_and_html_show_ranking_and_sweep(tmp_path):
     report = _report(tmp_path)
     md = render_markdown(report)
