@@ -100,7 +100,7 @@ def main() -> None:
                 examples.append(f"{label}: {result.kind} {result.detail[-300:] or result.lines[:2]}")
             for n, raw in originals.items():
                 (root / n).unlink() if raw is None else (root / n).write_bytes(raw)
-        for label, files in cli_sample:
+        for _label, files in cli_sample:
             with tempfile.TemporaryDirectory() as one:
                 kind, lines = run_cli(tree(files, Path(one)))
             counts["cli cases"] += 1

@@ -125,5 +125,5 @@ if __name__ == "__main__":
     bench_step()
     try:
         bench_render()
-    except Exception as exc:  # no OpenGL here: say so, the step figures still stand
+    except Exception as exc:  # noqa: BLE001  no OpenGL here: say so, the step figures still stand
         print(f"render bench skipped: {exc}")

@@ -71,7 +71,7 @@ def main() -> None:
                 times[name][1].append(timed(ours, folder))
     load = os.getloadavg()[0]
     print(f"{runs} alternated runs each, load average {load:.1f} on {os.cpu_count()} cores")
-    for name, (floor, ours, goal) in pairs.items():
+    for name, (_floor, _ours, goal) in pairs.items():
         f, o = statistics.median(times[name][0]), statistics.median(times[name][1])
         verdict = "met" if o / f <= goal else "NOT met"
         print(f"{name:8s} floor {f * 1000:6.0f} ms  ours {o * 1000:6.0f} ms  "

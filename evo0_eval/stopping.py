@@ -279,8 +279,6 @@ def _line(st: State, protocol: Protocol) -> str:
         return f"{prefix}FUTILE: cannot be decided by {unit.n_max} pairs, {what}"
     if lk.state == "n_max":
         return f"{prefix}n_max reached: not resolved"
-    from evo0_eval.blinding import shown_decision
-
     label = "better" if lk.direction > 0 else "worse"
     if shown_decision(label, revealed=not protocol.blinding) != label:  # blinded: no direction
         return f"{prefix}DECIDED after {lk.pairs} pairs: {what}"

@@ -143,7 +143,7 @@ def test_an_amend_that_keeps_the_outcomes_keeps_the_decision(tmp_path):
     db = str(tmp_path / "t.db")
     store, camp, _ = _campaign(tmp_path, db)
     with store.session() as s:
-        first = [t for t in repo.pending_trials(s, camp.id) if t.task == "pick"][0].pair
+        first = next(t for t in repo.pending_trials(s, camp.id) if t.task == "pick").pair
     _score_until_stopped(store, camp, lose_pair=first)
     (decision,), skipped, _, _ = _state(store, camp)
     with store.session() as s:
@@ -197,7 +197,7 @@ def test_the_terminal_undo_withdraws_the_decision(tmp_path):
     picks = [t for t in order if t.task == "pick"]
     assert order[0].task == "pick"
     seen: dict[int, int] = {}  # pair -> trials scored; all evo0 wins decide at 6 pairs
-    for scored, t in enumerate(picks, start=1):
+    for scored, t in enumerate(picks, start=1):  # noqa: B007  read after the loop
         seen[t.pair] = seen.get(t.pair, 0) + 1
         if sum(v == 2 for v in seen.values()) == 6:
             break

@@ -151,7 +151,7 @@ def pairs_needed(p1: float, p2: float, discordant: float, target: float, alpha: 
     import numpy as np
     from scipy.stats import binom
 
-    pb, pc = _pair_rates(p1, p2, discordant)
+    pb, _pc = _pair_rates(p1, p2, discordant)
     if discordant <= 0:
         return PairedPower(None, None, PAIRED_METHOD)
     q = pb / discordant

@@ -22,6 +22,7 @@ written is ignored: the region is recomputed, never trusted half-read.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import tempfile
@@ -139,7 +140,7 @@ def _read(path: Path, n: int, alpha: float, version: str) -> tuple[int, ...] | N
         ok = (doc["n"] == n and doc["alpha"] == alpha and doc["scipy"] == version
               and isinstance(t, list) and len(t) == n + 1
               and all(isinstance(v, int) and 0 <= v <= n + 1 for v in t)
-              and all(a <= b for a, b in zip(t, t[1:])))
+              and all(a <= b for a, b in itertools.pairwise(t)))
         return tuple(t) if ok else None
     except (OSError, ValueError, KeyError, TypeError):
         return None

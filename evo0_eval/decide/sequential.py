@@ -266,7 +266,7 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
         sub = fracs[: k + 1]
 
         def excess(c: float, sub: tuple[float, ...] = sub) -> float:
-            return prev_inside - _inside((*bounds, c), sub) - target
+            return prev_inside - _inside((*bounds, c), sub) - target  # noqa: B023  solved within this iteration
 
         hi = 12.0
         c = hi if excess(hi) > 0 else brentq(excess, 0.0, hi, xtol=1e-6)

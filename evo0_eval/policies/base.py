@@ -41,14 +41,14 @@ class Policy(ABC):
             if not isinstance(getattr(cls, name), bool):
                 raise TypeError(f"{cls.__name__}.{name} must be a bool")
 
-    def reset(self, task: str, instruction: str) -> None:
+    def reset(self, task: str, instruction: str) -> None:  # noqa: B027  optional hook, a no-op by default
         """Start an episode; drop any buffered action chunk."""
 
     @abstractmethod
     def act(self, observation: Observation) -> np.ndarray:
         """One action row: a 1-D float array of the env's action_dim."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027  optional hook, a no-op by default
         """Release connections or devices; called once when the runner is done."""
 
     def __repr__(self) -> str:

@@ -27,7 +27,7 @@ from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 ID_MAX = 64  # trials.policy is String(64)
-Value = Union[int, float, str]
+Value = int | float | str
 
 
 class Sweep(BaseModel):

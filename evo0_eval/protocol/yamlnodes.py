@@ -108,7 +108,7 @@ def _check_events(text: str, file: str) -> None:
                 raise _Refused(f"{_mark(file, event)}: nesting deeper than {MAX_DEPTH} levels")
         elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
             depth -= 1
-        count += 1
+        count += 1  # noqa: SIM113  events, not loop items: the loop also breaks off early
         if count > MAX_NODES:
             raise _Refused(f"{_mark(file, event)}: more than {MAX_NODES} YAML nodes")
 

@@ -170,6 +170,6 @@ def sqlite_time(value: datetime | None) -> str | None:
     rows read back exactly as ORM-written ones do; PostgreSQL casts the same text."""
     if value is None:
         return None
-    return "%04d-%02d-%02d %02d:%02d:%02d.%06d" % (
+    return "%04d-%02d-%02d %02d:%02d:%02d.%06d" % (  # noqa: UP031  one C call per value, per trial
         value.year, value.month, value.day, value.hour, value.minute, value.second,
         value.microsecond)

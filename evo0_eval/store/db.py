@@ -212,7 +212,7 @@ def _open(url: str, label: str, create: bool) -> Store:
     except UserError:
         engine.dispose()
         raise
-    except Exception as exc:  # e.g. not a database, permission denied, server down
+    except Exception as exc:  # noqa: BLE001  e.g. not a database, permission denied, server down
         engine.dispose()
         if is_db_failure(exc):
             raise db_failure(exc, label) from None
@@ -224,7 +224,7 @@ def _open(url: str, label: str, create: bool) -> Store:
 def _engine(url: str, label: str, *, migrating: bool = False) -> Engine:
     try:
         engine = create_engine(url, **_engine_options(url))
-    except Exception as exc:  # unknown dialect, bad URL, driver not installed
+    except Exception as exc:  # noqa: BLE001  unknown dialect, bad URL, driver not installed
         raise engine_failure(exc, url, label) from None
     if engine.dialect.name == "sqlite":
         event.listen(engine, "connect", _sqlite_migration_connect if migrating else _sqlite_pragmas)

@@ -147,7 +147,7 @@ class _Checker:
         for key in dict.fromkeys(raw):
             if key not in self.ids:
                 try:
-                    sid, shape, cell, used_key = self.index.shape(dict(zip(present, key)))
+                    sid, shape, _cell, used_key = self.index.shape(dict(zip(present, key)))
                 except RowError:
                     return None
                 self.ids[key] = sid

@@ -132,7 +132,7 @@ class _CellIndex:
         except KeyError:
             known = sorted({c.task.id for c in self.protocol.cells()})
             if task not in known:
-                raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})")
+                raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})") from None
             shown = _q(level)[1:-1] if level else level
             # .get(None) finds no levels (the condition left out)
             raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "

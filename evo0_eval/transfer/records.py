@@ -137,7 +137,7 @@ class Source:
             except StopIteration:
                 return
             except csv.Error as exc:
-                raise _fatal(self.path, start, _csv_problem(str(exc), reader.line_num - start))
+                raise _fatal(self.path, start, _csv_problem(str(exc), reader.line_num - start)) from None
             end, line, start = reader.line_num, start, reader.line_num + 1
             if not "".join(fields).strip():
                 self.blank += end - line + 1

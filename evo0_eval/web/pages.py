@@ -110,8 +110,9 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
             return forbidden(request)
         try:
             await run_in_threadpool(service.invalidate, trial, str(form.get("reason") or ""))
-        except (ScoreError, Conflict):
-            return await run_in_threadpool(lambda: trial_page(request, 422, error=str(exc)))
+        except (ScoreError, Conflict) as exc:
+            error = str(exc)  # the lambda runs in a thread, after `except` has unbound exc
+            return await run_in_threadpool(lambda: trial_page(request, 422, error=error))
         return _home(invalid=trial)
 
     @pages.post("/undo")

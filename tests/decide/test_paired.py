@@ -32,8 +32,8 @@ def _brute_tango(b, c, n, step=1e-4):
         lo, hi = max(0.0, -d), (1 - d) / 2
 
         def nll(q):
-            return -(b * math.log(max(q + d, 1e-300)) + c * math.log(max(q, 1e-300))
-                     + (n - b - c) * math.log(max(1 - 2 * q - d, 1e-300)))
+            return -(b * math.log(max(q + d, 1e-300)) + c * math.log(max(q, 1e-300))  # noqa: B023  used in this iteration
+                     + (n - b - c) * math.log(max(1 - 2 * q - d, 1e-300)))  # noqa: B023  used in this iteration
 
         q = minimize_scalar(nll, bounds=(lo, hi), method="bounded",
                             options={"xatol": 1e-12}).x if hi > lo else lo

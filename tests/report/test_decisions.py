@@ -179,7 +179,7 @@ def test_summary_is_at_the_top_of_every_format():
     assert tex.startswith("% Summary (evo0-eval):") and "PRIMARY" in tex.split("\\documentclass")[0]
     html = render_html(r)
     assert html.index("<h2>Summary</h2>") < html.index("<section><h2>t</h2>")
-    assert list(json.loads(render_json(r)))[0] == "summary"
+    assert next(iter(json.loads(render_json(r)))) == "summary"
 
 
 def test_mde_wording_at_a_ceiling_baseline_says_no_rise_is_detectable():

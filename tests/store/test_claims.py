@@ -242,7 +242,7 @@ def _invalidating_station(db: str, cid: int, name: str, barrier, out) -> None:
 
 def test_stations_invalidating_at_once_keep_cells_contiguous(campaign):
     db, cid = campaign
-    results = _run_stations(_invalidating_station, db, cid)
+    _run_stations(_invalidating_station, db, cid)
     store = open_store(db)
     with store.session() as s:
         rows = s.execute(select(m.Trial.seq, m.Trial.task).order_by(m.Trial.seq)).all()

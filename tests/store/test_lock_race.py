@@ -84,7 +84,7 @@ def campaign_db(db_url, small_protocol):
 def test_many_takers_of_a_stale_lock_exactly_one_wins(campaign_db):
     db, cid, trials = campaign_db
     for rnd in range(3):  # round 0: an expired lease; then: the dead winner's lock
-        results = _race(_take_and_score, lambda i: (db, cid, trials[rnd], f"r{rnd}p{i}"))
+        results = _race(_take_and_score, lambda i: (db, cid, trials[rnd], f"r{rnd}p{i}"))  # noqa: B023  run in this iteration
         winners = [r[1] for r in results if r[0] == "won"]
         assert len(winners) == 1, results
         assert all(("being run by" in r[2] or "just taken" in r[2])

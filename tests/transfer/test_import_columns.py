@@ -174,7 +174,8 @@ def test_both_paths_store_the_same_trials(tmp_path, db_url, monkeypatch):
         assert res.returncode == 0, res.stderr
     first, second = _db_rows(db_url, 1), _db_rows(db_url, 2)
     assert first == second and len(first) > 100
-    given = [r["code"].strip() for r in csv.DictReader(open(f, newline=""))]
+    with open(f, newline="") as fh:
+        given = [r["code"].strip() for r in csv.DictReader(fh)]
     assert [row[7] for row in first] == [c or f"I{seq:x}" for seq, c in enumerate(given)]
     assert any(row[-1] for row in first)  # replacements were linked
     report = [json.loads(invoke("report", "--db", db_url, "--campaign", c, "--format", "json",

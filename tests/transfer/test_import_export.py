@@ -63,8 +63,8 @@ def _rows(path, fmt):
 
 def _replaces(path, fmt) -> list[tuple]:
     """(seq of the replacement, seq of the invalid trial it replaces), from trial ids."""
-    rows = (list(csv.DictReader(open(path, newline=""))) if fmt == "csv"
-            else [json.loads(x) for x in open(path)])
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh)) if fmt == "csv" else [json.loads(x) for x in fh]
     seq = {str(r["trial"]): r["seq"] for r in rows}
     return [(r["seq"], seq[str(r["replaces"])]) for r in rows if r["replaces"] not in ("", None)]
 

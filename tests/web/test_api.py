@@ -110,7 +110,7 @@ def test_start_then_outcome_stores_the_duration_since_start(client):
 
 
 def test_invalid_appends_a_replacement_and_refuses_bad_requests(client, console):
-    _, store = console
+    _, _store = console
     nxt = client.get("/api/v1/next").json()
     assert client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": ""}).status_code == 422
     r = client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": "gripper fault"})

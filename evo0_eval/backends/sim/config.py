@@ -20,9 +20,9 @@ class SimModel(BaseModel):
     @model_validator(mode="after")
     def _ranges_ordered(self):
         for name, value in self:
-            if name.endswith("_mm") and isinstance(value, tuple) and len(value) == 2:
-                if value[0] > value[1]:
-                    raise ValueError(f"{name}: range [{value[0]}, {value[1]}] has low > high")
+            if (name.endswith("_mm") and isinstance(value, tuple) and len(value) == 2
+                    and value[0] > value[1]):
+                raise ValueError(f"{name}: range [{value[0]}, {value[1]}] has low > high")
         return self
 
 

@@ -24,7 +24,7 @@ def open_renderer(model, height: int, width: int):
 
     try:
         return mujoco.Renderer(model, height, width)
-    except Exception as exc:  # GL load failures surface as FatalError, RuntimeError, OSError...
+    except Exception as exc:  # noqa: BLE001  GL load failures surface as FatalError, RuntimeError, OSError...
         backend = os.environ.get("MUJOCO_GL", "(unset)")
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserError(

@@ -41,7 +41,7 @@ def coords(n: int, h: int, w: int, device=None) -> torch.Tensor:
 def backproject(depth: torch.Tensor, fovy_deg: float) -> torch.Tensor:
     """(N,H,W) depth along the camera axis -> (N,3,H,W) camera-frame points (MuJoCo camera:
     x right, y up, looking along -z), square pixels, principal point at the image centre."""
-    n, h, w = depth.shape
+    _n, h, w = depth.shape
     f = (h / 2) / math.tan(math.radians(fovy_deg) / 2)
     u = torch.arange(w, dtype=depth.dtype, device=depth.device) + 0.5 - w / 2
     v = torch.arange(h, dtype=depth.dtype, device=depth.device) + 0.5 - h / 2
@@ -81,7 +81,7 @@ class PoseNet(nn.Module):
         """rgb (N,3,H,W) in [0,1]; depth (N,H,W) metres (vision-fused only)."""
         n, _, h, w = rgb.shape
         feat = self.backbone(torch.cat([rgb - 0.5, coords(n, h, w, rgb.device)], 1))
-        _, c, fh, fw = feat.shape
+        _, _c, fh, fw = feat.shape
         attn = torch.softmax(feat.flatten(2) / self.temperature, dim=-1)  # (N,C,fh*fw)
         grid = coords(1, fh, fw, rgb.device).flatten(2)[0]  # (2, fh*fw)
         keypoints = torch.einsum("ncp,kp->nck", attn, grid).flatten(1)

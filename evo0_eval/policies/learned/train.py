@@ -58,7 +58,7 @@ def _split(n: int, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray
     """Episode numbers to fit on and to hold out (whole episodes, so no frame of a held-out
     layout is ever seen in training)."""
     order = rng.permutation(n)
-    k = int(round(n * holdout)) if n >= 8 else 0
+    k = round(n * holdout) if n >= 8 else 0
     return order[k:], order[:k]
 
 

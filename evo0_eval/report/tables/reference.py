@@ -59,7 +59,7 @@ class ScoreResult(Model):
     n: int = Field(ge=1)
 
 
-Result = Union[BinaryResult, ScoreResult]
+Result = BinaryResult | ScoreResult
 
 
 class Entry(Model):

@@ -101,7 +101,7 @@ def test_ctrl_c_stores_nothing_partial_and_says_how_to_resume(camp):
     class Interrupting(io.StringIO):
         def readline(self, *a):
             line = super().readline(*a)
-            if not line.strip() == "y":
+            if line.strip() != "y":
                 return line
             raise KeyboardInterrupt
 

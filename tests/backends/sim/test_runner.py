@@ -69,7 +69,7 @@ def test_a_different_seed_gives_different_layouts(tmp_path):
                                          ("nan", "NaN"), ("shape", "shape (4,)")])
 def test_faulty_policy_makes_trials_invalid_and_the_campaign_goes_on(tmp_path, mode, reason):
     path = write_protocol(tmp_path, ("can_frontal",), trials=2)
-    store, cid, summary, text = run(tmp_path, path, "f.db",
+    store, _cid, summary, text = run(tmp_path, path, "f.db",
                                     bindings={"pi0": f"scripted:faulty?mode={mode}&after=2"})
     assert summary.invalid == 2 and summary.done == 2 and summary.remaining == 2
     with store.session() as s:
@@ -110,7 +110,7 @@ def test_ctrl_c_stops_after_the_current_trial_and_stores_it_whole(tmp_path):
         registry.register_scheme("ctrlc", _CtrlC)
     _CtrlC.episodes = 0
     path = write_protocol(tmp_path, ("can_frontal",), trials=3)
-    store, cid, summary, text = run(tmp_path, path, "c.db",
+    store, _cid, summary, text = run(tmp_path, path, "c.db",
                                     bindings={"pi0": "ctrlc:x", "evo0": "ctrlc:x"})
     assert summary.interrupted and summary.done == 2 and summary.remaining == 4
     assert "Stopping after the current trial" in text

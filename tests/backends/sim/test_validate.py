@@ -16,7 +16,7 @@ LOC = r"^.+\.yaml:\d+:\d+: "
 
 
 def errors_for(tmp_path, text: str) -> list[str]:
-    base = write_protocol(tmp_path, ("centering", "can_frontal"), name="base.yaml")
+    write_protocol(tmp_path, ("centering", "can_frontal"), name="base.yaml")
     path = tmp_path / "top.yaml"
     path.write_text(f"include: base.yaml\nname: top\n{text}")
     return validate_sim(load_protocol(path))

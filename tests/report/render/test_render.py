@@ -49,8 +49,8 @@ PROVENANCE = {"app_version": "test", "campaign_ids": [1, 2], "time_span": {"star
               "operators": ["alice"], "protocols": [
                   {"campaign_id": i, "name": p.name, "version": "1", "sha256": "ab" * 32,
                    "app_version": "test", "backend": "operator", "seed": 0,
-                   "first_trial_at": "2025-01-0%dT10:00:00" % i,
-                   "last_trial_at": "2025-01-0%dT12:00:00" % i, "operators": ["alice"],
+                   "first_trial_at": f"2025-01-0{i}T10:00:00",
+                   "last_trial_at": f"2025-01-0{i}T12:00:00", "operators": ["alice"],
                    "bindings": {}, "trials": {"done": 20, "invalid": 1, "pending": 0}}
                   for i, p in ((1, TASKS), (2, CONDS))]}
 
