@@ -27,11 +27,16 @@ def _register_commands() -> None:
     campaign_cmds.register(app)
     from evo0_eval.cli import report_cmds
     report_cmds.register(app)
-    from evo0_eval.cli import stats_cmds; stats_cmds.register(app)  # noqa: E702
-    from evo0_eval.cli import sim_cmds; sim_cmds.register(app)  # noqa: E702
-    from evo0_eval.cli import serve_cmds; serve_cmds.register(app)  # noqa: E702
-    from evo0_eval.cli import route_cmds; route_cmds.register(app)  # noqa: E702
-    from evo0_eval.cli import agree_cmds; agree_cmds.register(app)  # noqa: E702
+    from evo0_eval.cli import stats_cmds
+    stats_cmds.register(app)
+    from evo0_eval.cli import sim_cmds
+    sim_cmds.register(app)
+    from evo0_eval.cli import serve_cmds
+    serve_cmds.register(app)
+    from evo0_eval.cli import route_cmds
+    route_cmds.register(app)
+    from evo0_eval.cli import agree_cmds
+    agree_cmds.register(app)
     # Other command groups register here, one line each.
 
 

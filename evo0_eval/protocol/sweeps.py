@@ -21,7 +21,7 @@ a query parameter for `scripted:` doubles, a fragment option for `ws://`/`wss://
 from __future__ import annotations
 
 from pathlib import PurePosixPath
-from typing import Any, Union
+from typing import Any
 from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import AbstractSet, Any, Literal
+from collections.abc import Set as AbstractSet
+from typing import Any, Literal
 
 from evo0_eval.scores.base import (
     Asker,

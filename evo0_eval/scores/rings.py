@@ -4,7 +4,8 @@
 from __future__ import annotations
 
 import re
-from typing import AbstractSet, Any, Literal
+from collections.abc import Set as AbstractSet
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 

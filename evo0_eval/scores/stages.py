@@ -4,7 +4,8 @@ and a stage cannot pass after an earlier one failed. Reported as one rate per st
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import AbstractSet, Any, Literal
+from collections.abc import Set as AbstractSet
+from typing import Any, Literal
 
 from pydantic import Field, field_validator
 

@@ -93,7 +93,7 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
             notes = model.parse_notes(str(form.get("notes") or ""))
             duration = model.parse_duration(form.get("duration_s"))
         except ScoreError as exc:
-            values = {k: form.get(k) for k in form.keys()} | {"tags": form.getlist("tags")}
+            values = {k: form.get(k) for k in form} | {"tags": form.getlist("tags")}
             return trial_page(request, 422, error=str(exc), values=values)
         fields = model.Outcome(success=fields.success, score=fields.score, stages=fields.stages,
                                tags=tags, notes=notes)

@@ -64,7 +64,7 @@ def _station_proc(db: str, cid: int, name: str, barrier, out) -> None:
             lease = claims.join(s, cid, name)
         barrier.wait(timeout=60)
         out.put(("ok", name, _score_all(store, lease, name)))
-    except Exception:
+    except Exception:  # noqa: BLE001  any failure goes to the parent as data
         out.put(("crash", name, traceback.format_exc()))
 
 
@@ -236,7 +236,7 @@ def _invalidating_station(db: str, cid: int, name: str, barrier, out) -> None:
                 trial = lease.next_trial(s)
         lease.release()
         out.put(("ok", name, ""))
-    except Exception:
+    except Exception:  # noqa: BLE001  any failure goes to the parent as data
         out.put(("crash", name, traceback.format_exc()))
 
 

@@ -34,7 +34,7 @@ def _take_and_score(db: str, campaign_id: int, trial_id: int, me: str, barrier, 
             repo.record_outcome(s, repo.get_trial(s, trial_id), Outcome(score=1), me,
                                 lease=lease)
             out.put(("won", me, ""))  # the lease is kept: this process dies holding it
-    except Exception:
+    except Exception:  # noqa: BLE001  any failure goes to the parent as data
         out.put(("crash", me, traceback.format_exc()))
 
 
@@ -47,7 +47,7 @@ def _open_first_run(db: str, path: str, me: str, barrier, out) -> None:
         barrier.wait(timeout=60)
         camp = open_campaign(store, loaded, operator=me)
         out.put(("ok", camp.id, camp.created))
-    except Exception:
+    except Exception:  # noqa: BLE001  any failure goes to the parent as data
         out.put(("crash", me, traceback.format_exc()))
 
 

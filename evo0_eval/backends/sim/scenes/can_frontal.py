@@ -43,7 +43,7 @@ class CanFrontal(CanShelf):
 
     view = "frontal"
     objects = ("can", "distractor")  # type: ignore[assignment]  # two, not one
-    _half_height = {"can": CAN_HH, "distractor": 0.075}
+    _half_height = {"can": CAN_HH, "distractor": 0.075}  # noqa: RUF012  read-only, per scene class
 
     def build(self, spec) -> None:
         add_free_body(spec, "can", "cylinder", (CAN_R, CAN_HH), [0.8, 0.1, 0.1, 1], 0.25)

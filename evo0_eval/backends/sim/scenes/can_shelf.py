@@ -29,7 +29,7 @@ class CanShelf(SceneTask):
     features = frozenset({"target", "platform"})
     objects = ("can",)
     pick = "can"
-    _half_height = {"can": CAN_HH}
+    _half_height = {"can": CAN_HH}  # noqa: RUF012  read-only, per scene class
 
     def build(self, spec) -> None:
         add_free_body(spec, "can", "cylinder", (CAN_R, CAN_HH), [0.8, 0.1, 0.1, 1], 0.25)

@@ -37,7 +37,7 @@ class Centering(SceneTask):
     features = frozenset({"target"})
     objects = ("cylinder",)
     pick = "cylinder"
-    _half_height = {"cylinder": CYL_HH}
+    _half_height = {"cylinder": CYL_HH}  # noqa: RUF012  read-only, per scene class
 
     def build(self, spec) -> None:
         add_free_body(spec, "cylinder", "cylinder", (CYL_R, CYL_HH), [0.85, 0.2, 0.15, 1], 0.1)

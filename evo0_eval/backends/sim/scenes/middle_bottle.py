@@ -32,7 +32,7 @@ class MiddleBottle(SceneTask):
     check_names = frozenset({"grasped", "success"})
     objects = ("bottle_near", "bottle_middle", "bottle_far")
     pick = "bottle_middle"
-    _half_height = {n: BOTTLE_HH for n in objects}
+    _half_height = {n: BOTTLE_HH for n in objects}  # noqa: RUF012  read-only, per scene class
 
     def build(self, spec) -> None:
         for name, rgba in zip(self.objects, ([0.2, 0.6, 0.3, 1], [0.9, 0.6, 0.1, 1],

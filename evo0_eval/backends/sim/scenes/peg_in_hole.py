@@ -38,7 +38,7 @@ class PegInHole(SceneTask):
     check_names = frozenset({"grasped", "success"})
     objects = ("peg",)
     pick = "peg"
-    _half_height = {"peg": PEG_HH}
+    _half_height = {"peg": PEG_HH}  # noqa: RUF012  read-only, per scene class
 
     @property
     def half_gap(self) -> float:

@@ -31,7 +31,7 @@ class Transparent(CanShelf):
     check_names = frozenset({"grasped", "success"})
     objects = ("bottle",)
     pick = "bottle"
-    _half_height = {"bottle": GLASS_HH}
+    _half_height = {"bottle": GLASS_HH}  # noqa: RUF012  read-only, per scene class
 
     def build(self, spec) -> None:
         add_bottle(spec, "bottle", [0.75, 0.9, 0.95, self.params.alpha], GLASS_R, GLASS_HH, 0.2)
