@@ -13,13 +13,31 @@ from statsmodels.stats.multitest import multipletests
 from evo0_eval.report.stats.common import holm
 
 
-@pytest.mark.parametrize("seed", range(40))
-def test_matches_statsmodels_on_random_families(seed):
+def _families(count: int, seed: int = 0):
     rng = random.Random(seed)
-    m = rng.randint(1, 12)
     pool = [0.0, 1.0, 0.05, 0.01]  # ties and the edges
-    ps = [rng.choice(pool) if rng.random() < 0.3 else rng.random() ** 3 for _ in range(m)]
-    assert holm(list(ps)) == pytest.approx(list(multipletests(ps, method="holm")[1]), abs=1e-15)
+    for _ in range(count):
+        m = rng.randint(1, 12)
+        yield [rng.choice(pool) if rng.random() < 0.3 else rng.random() ** 3 for _ in range(m)]
+
+
+def test_matches_statsmodels_on_random_families():
+    # A few only: multipletests runs a full gc.collect() per call (why ours is written small).
+    for ps in _families(12):
+        ref = list(multipletests(ps, method="holm")[1])
+        assert holm(list(ps)) == pytest.approx(ref, abs=1e-15), ps
+
+
+def test_matches_the_definition_on_many_families():
+    """Holm's adjusted p of the i-th hypothesis is the largest (m - j + 1) p_(j), capped at 1,
+    over the ranks j up to its own: enumerated here, per hypothesis, from that definition."""
+    for ps in _families(500, seed=1):
+        m = len(ps)
+        ranked = sorted(range(m), key=lambda i: ps[i])
+        want = [0.0] * m
+        for r, i in enumerate(ranked):
+            want[i] = min(1.0, max((m - j) * ps[ranked[j]] for j in range(r + 1)))
+        assert holm(list(ps)) == pytest.approx(want, abs=1e-15), ps
 
 
 def test_none_and_nan_pass_through_and_do_not_join_the_family():
