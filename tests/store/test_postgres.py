@@ -6,6 +6,7 @@ to SQLite's, for the same campaigns."""
 from __future__ import annotations
 
 import json
+import re
 import os
 import subprocess
 import sys
@@ -177,6 +178,8 @@ def _without_times(value):
                 if not (k.endswith("_at") or k in ("generated", "database", "db"))}
     if isinstance(value, list):
         return [_without_times(v) for v in value]
+    if isinstance(value, str):  # a clock time inside a sentence (a deviation's "unblinded at")
+        return re.sub(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?", "<time>", value)
     return value
 
 
@@ -193,7 +196,10 @@ def _record_both(db: str) -> None:
 
 
 @pytest.mark.slow
-def test_report_json_is_the_same_on_sqlite_and_postgresql(pg_url, tmp_path):
+def test_report_json_is_the_same_on_sqlite_and_postgresql(pg_url, tmp_path, monkeypatch):
+    # One campaign secret for both recordings: a blinded campaign's arm order is drawn from
+    # it, so the same secret gives the same trials on both backends (the point of the test).
+    monkeypatch.setattr("evo0_eval.store.repo.new_secret", lambda: "5e" * 16)
     sqlite_db = str(tmp_path / "same.db")
     _record_both(sqlite_db)
     _record_both(pg_url)
