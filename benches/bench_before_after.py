@@ -23,14 +23,23 @@ def _env(tree: Path) -> dict:
 
 def help_time(tree: Path) -> float:
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "evo0_eval", "--help"], check=True,
-                   capture_output=True, env=_env(tree))
+    subprocess.run(
+        [sys.executable, "-m", "evo0_eval", "--help"],
+        check=True,
+        capture_output=True,
+        env=_env(tree),
+    )
     return time.perf_counter() - t
 
 
 def operator_p50_p99(tree: Path, bench: Path) -> tuple[float, float]:
-    out = subprocess.run([sys.executable, str(bench)], check=True, capture_output=True,
-                         text=True, env={**_env(tree), "BENCH_TRIALS": OP_TRIALS}).stdout
+    out = subprocess.run(
+        [sys.executable, str(bench)],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**_env(tree), "BENCH_TRIALS": OP_TRIALS},
+    ).stdout
     line = next(x for x in out.splitlines() if x.startswith("score entered"))
     nums = [float(w) for w in line.replace("ms", " ").split() if w.replace(".", "").isdigit()]
     return nums[0], nums[1]
@@ -48,13 +57,17 @@ def main() -> None:
         for tree in (before, after):  # each tree's own bench script drives its own CLI
             ops[tree].append(operator_p50_p99(tree, tree / "benches" / "bench_operator.py"))
     hb, ha = statistics.median(helps[before]), statistics.median(helps[after])
-    print(f"--help median: before {hb * 1000:.0f} ms, after {ha * 1000:.0f} ms, "
-          f"ratio {ha / hb:.2f}x ({ROUNDS} runs each, interleaved)")
+    print(
+        f"--help median: before {hb * 1000:.0f} ms, after {ha * 1000:.0f} ms, "
+        f"ratio {ha / hb:.2f}x ({ROUNDS} runs each, interleaved)"
+    )
     for i, name in enumerate(("p50", "p99")):
         b = statistics.median(o[i] for o in ops[before])
         a = statistics.median(o[i] for o in ops[after])
-        print(f"operator step {name}: before {b:.2f} ms, after {a:.2f} ms, ratio {a / b:.2f}x "
-              f"({OP_TRIALS} trials, 2 runs each)")
+        print(
+            f"operator step {name}: before {b:.2f} ms, after {a:.2f} ms, ratio {a / b:.2f}x "
+            f"({OP_TRIALS} trials, 2 runs each)"
+        )
 
 
 if __name__ == "__main__":

@@ -35,10 +35,23 @@ def start_server(workdir: Path) -> tuple[subprocess.Popen, str]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    p = subprocess.Popen([sys.executable, "-m", "evo0_eval", "serve", str(proto), "--db",
-                          str(workdir / "web.db"), "--port", str(port)],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "evo0_eval",
+            "serve",
+            str(proto),
+            "--db",
+            str(workdir / "web.db"),
+            "--port",
+            str(port),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     while "Ctrl-C stops" not in (line := p.stdout.readline()):
         if not line:
             raise RuntimeError("serve exited early")
@@ -52,17 +65,21 @@ class CliSteps:
     def __init__(self, workdir: Path):
         proto = workdir / "cli.yaml"
         proto.write_text(PROTOCOL)
-        self.p = subprocess.Popen([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db",
-                                   str(workdir / "cli.db")], stdin=subprocess.PIPE,
-                                  stdout=subprocess.PIPE, text=True, bufsize=1,
-                                  env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", str(workdir / "cli.db")],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
         bench_operator.read_until(self.p, "Policy code")
 
     def step(self, last: bool) -> float:
         self.p.stdin.write("\ny\n")  # rollout done, success (no tags are asked after a success)
         self.p.stdin.flush()
         t = time.perf_counter()
-        self.p.stdin.write("\n")       # notes: the last answer
+        self.p.stdin.write("\n")  # notes: the last answer
         self.p.stdin.flush()
         bench_operator.read_until(self.p, "complete" if last else "Policy code")
         return (time.perf_counter() - t) * 1000
@@ -82,8 +99,10 @@ class ConsoleSteps:
         """POST /api/v1/trials/{id}/outcome; its `next` is the following trial."""
         self.i += 1
         t = time.perf_counter()
-        r = self.c.post(f"{self.base}/api/v1/trials/{self.nxt['trial']}/outcome",
-                        json={"score": True, "tags": [], "notes": "", "key": f"a{self.i}"})
+        r = self.c.post(
+            f"{self.base}/api/v1/trials/{self.nxt['trial']}/outcome",
+            json={"score": True, "tags": [], "notes": "", "key": f"a{self.i}"},
+        )
         r.raise_for_status()
         took = (time.perf_counter() - t) * 1000
         self.nxt = r.json()["next"]  # the saved outcome carries the next trial
@@ -96,8 +115,11 @@ class ConsoleSteps:
             self.html = self.c.get(self.base + "/").text
         html = self.html
         trial = re.search(r'action="/trials/(\d+)/outcome"', html).group(1)
-        form = {"csrf": re.search(r'name="csrf" value="([^"]+)"', html).group(1),
-                "key": re.search(r'name="key" value="([^"]+)"', html).group(1), "success": "y"}
+        form = {
+            "csrf": re.search(r'name="csrf" value="([^"]+)"', html).group(1),
+            "key": re.search(r'name="key" value="([^"]+)"', html).group(1),
+            "success": "y",
+        }
         t = time.perf_counter()
         r = self.c.post(f"{self.base}/trials/{trial}/outcome", data=form, follow_redirects=True)
         r.raise_for_status()
@@ -137,14 +159,20 @@ def line(label: str, v: list[float]) -> tuple[float, float]:
 def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         cli, api, page = run_interleaved(Path(d))
-    print(f"trials: {N_TRIALS} per face (console: alternately via the API and the page), "
-          f"steps interleaved CLI/console")
+    print(
+        f"trials: {N_TRIALS} per face (console: alternately via the API and the page), "
+        f"steps interleaved CLI/console"
+    )
     c50, c99 = line("CLI: score entered -> next trial shown", cli)
-    for label, v in (("console API: POST outcome (answer carries next)", api),
-                     ("console page: POST form -> next page HTML", page)):
+    for label, v in (
+        ("console API: POST outcome (answer carries next)", api),
+        ("console page: POST form -> next page HTML", page),
+    ):
         p50, p99 = line(label, v)
-        print(f"{'':<44} vs CLI: p50 {p50 / c50:.1f}x  p99 {p99 / c99:.1f}x  goal <= 2x: "
-              f"{'met' if p50 <= 2 * c50 and p99 <= 2 * c99 else 'NOT met'}")
+        print(
+            f"{'':<44} vs CLI: p50 {p50 / c50:.1f}x  p99 {p99 / c99:.1f}x  goal <= 2x: "
+            f"{'met' if p50 <= 2 * c50 and p99 <= 2 * c99 else 'NOT met'}"
+        )
 
 
 if __name__ == "__main__":

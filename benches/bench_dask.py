@@ -25,8 +25,11 @@ from evo0_eval.protocol.loader import load_protocol  # noqa: E402
 from evo0_eval.store import repo  # noqa: E402
 from evo0_eval.store.db import open_store  # noqa: E402
 
-MODES = (("workers 1", {"workers": 1}), ("workers 2", {"workers": 2}),
-         ("cluster local:2", {"cluster": "local:2"}))
+MODES = (
+    ("workers 1", {"workers": 1}),
+    ("workers 2", {"workers": 2}),
+    ("cluster local:2", {"cluster": "local:2"}),
+)
 
 
 def campaign(path: Path, tmp: Path, **mode):
@@ -35,8 +38,15 @@ def campaign(path: Path, tmp: Path, **mode):
     with store.session() as s:
         cid = repo.create_campaign(s, loaded, backend="sim", operator="sim").id
     t = time.perf_counter()
-    summary = run_sim_campaign(store, cid, loaded.protocol, bindings={}, console=Console(
-        file=io.StringIO()), video_dir=tmp / "videos", **mode)
+    summary = run_sim_campaign(
+        store,
+        cid,
+        loaded.protocol,
+        bindings={},
+        console=Console(file=io.StringIO()),
+        video_dir=tmp / "videos",
+        **mode,
+    )
     wall = time.perf_counter() - t
     store.close()
     return summary, wall
@@ -57,8 +67,11 @@ def warm(path: Path, tmp: Path) -> dict[str, float]:
 
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as local:
         campaign(path, tmp, cluster=local.scheduler_address)
-        return {"cluster tcp, warm": measure("cluster tcp (2 running workers, warm)", path, tmp,
-                                             cluster=local.scheduler_address)}
+        return {
+            "cluster tcp, warm": measure(
+                "cluster tcp (2 running workers, warm)", path, tmp, cluster=local.scheduler_address
+            )
+        }
 
 
 def main() -> None:

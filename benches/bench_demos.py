@@ -72,9 +72,11 @@ def main() -> None:
     sim = resolve_sim(protocol)
     env = SimEnv(sim.tasks["can_frontal"], sim.protocol)
     raw = raw_render_fps(env.model, env.data, s.frames, size)
-    print(f"demos: {s.episodes} episodes, {s.frames} frames in {s.wall_s:.1f} s = "
-          f"{s.fps:.0f} frames/s ({mb:.2f} MB npz); raw rendering of the same 4 images "
-          f"per frame: {raw:.0f} frames/s ({size}x{size})")
+    print(
+        f"demos: {s.episodes} episodes, {s.frames} frames in {s.wall_s:.1f} s = "
+        f"{s.fps:.0f} frames/s ({mb:.2f} MB npz); raw rendering of the same 4 images "
+        f"per frame: {raw:.0f} frames/s ({size}x{size})"
+    )
     for uri in ("scripted:oracle", "learned:vision-2d", "learned:vision-fused"):
         ms, steps = step_ms(protocol, uri)
         print(f"{uri}: {ms:.2f} ms per control step ({steps} steps)")

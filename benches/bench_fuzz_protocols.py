@@ -27,8 +27,31 @@ from tests.protocol import fuzzkit
 from tests.protocol.fuzzkit import HOSTILE, LOCATED, check, tree
 
 OPS = ["drop", "duplicate", "retype", "swap", "hostile"]
-JUNK = ["[", "]", "{", "}", ":", "- ", "&a ", "*a", "!!", "<<: ", "\n", "  ", "'", '"', "#",
-        "{initial:>99999999}", "\\x00", "9" * 40, "include: /dev/zero\n", "|", ">", "? ", "%"]
+JUNK = [
+    "[",
+    "]",
+    "{",
+    "}",
+    ":",
+    "- ",
+    "&a ",
+    "*a",
+    "!!",
+    "<<: ",
+    "\n",
+    "  ",
+    "'",
+    '"',
+    "#",
+    "{initial:>99999999}",
+    "\\x00",
+    "9" * 40,
+    "include: /dev/zero\n",
+    "|",
+    ">",
+    "? ",
+    "%",
+]
 
 
 def structural(rng: random.Random) -> tuple[str, str]:
@@ -37,8 +60,9 @@ def structural(rng: random.Random) -> tuple[str, str]:
     for _ in range(rng.randint(1, 3)):
         path = rng.choice([p for p, _ in fuzzkit.paths_of(data)])
         try:
-            data = fuzzkit.mutate(data, path, rng.choice(OPS),
-                                  copy.deepcopy(rng.choice(fuzzkit.HOSTILE_SCALARS)))
+            data = fuzzkit.mutate(
+                data, path, rng.choice(OPS), copy.deepcopy(rng.choice(fuzzkit.HOSTILE_SCALARS))
+            )
         except (KeyError, IndexError, TypeError):
             break
     return name, fuzzkit.dump(data)
@@ -50,7 +74,7 @@ def textual(rng: random.Random) -> tuple[str, str]:
     for _ in range(rng.randint(1, 4)):
         at = rng.randrange(len(text) + 1)
         cut = rng.choice([0, 0, 1, 5, 40])
-        text = text[:at] + rng.choice(JUNK) + text[at + cut:]
+        text = text[:at] + rng.choice(JUNK) + text[at + cut :]
     return name, text
 
 
@@ -60,8 +84,13 @@ def run_cli(path: Path) -> tuple[str, list[str]]:
         resource.setrlimit(resource.RLIMIT_CPU, (60, 60))
 
     try:
-        r = subprocess.run([sys.executable, "-m", "evo0_eval", "validate", str(path)],
-                           capture_output=True, text=True, timeout=60, preexec_fn=limit)
+        r = subprocess.run(
+            [sys.executable, "-m", "evo0_eval", "validate", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            preexec_fn=limit,
+        )
     except subprocess.TimeoutExpired:
         return "hang", []
     lines = r.stderr.strip().splitlines()
@@ -96,8 +125,12 @@ def main() -> None:
             counts[result.kind] += 1
             if not result.well_formed and result.kind == "errors":
                 counts["malformed"] += 1
-            if result.kind in ("traceback", "hang") or (result.kind == "errors" and not result.well_formed):
-                examples.append(f"{label}: {result.kind} {result.detail[-300:] or result.lines[:2]}")
+            if result.kind in ("traceback", "hang") or (
+                result.kind == "errors" and not result.well_formed
+            ):
+                examples.append(
+                    f"{label}: {result.kind} {result.detail[-300:] or result.lines[:2]}"
+                )
             for n, raw in originals.items():
                 (root / n).unlink() if raw is None else (root / n).write_bytes(raw)
         for _label, files in cli_sample:
@@ -109,15 +142,27 @@ def main() -> None:
                 counts["cli malformed"] += 1
     rss_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"fuzz cases run: {counts['cases']} in-process + {counts['cli cases']} via the CLI")
-    print(f"  ok {counts['ok']}, located errors {counts['errors']}, tracebacks {counts['traceback']}, "
-          f"hangs {counts['hang']}, malformed error lines {counts['malformed']}")
-    print(f"  CLI: ok {counts['cli ok']}, errors {counts['cli errors']}, tracebacks "
-          f"{counts['cli traceback']}, hangs {counts['cli hang']}, malformed {counts['cli malformed']}")
-    print(f"  slowest case {slowest[0]:.2f} s ({slowest[1]}), peak RSS of the in-process run {rss_mib:.0f} MiB")
+    print(
+        f"  ok {counts['ok']}, located errors {counts['errors']}, tracebacks {counts['traceback']}, "
+        f"hangs {counts['hang']}, malformed error lines {counts['malformed']}"
+    )
+    print(
+        f"  CLI: ok {counts['cli ok']}, errors {counts['cli errors']}, tracebacks "
+        f"{counts['cli traceback']}, hangs {counts['cli hang']}, malformed {counts['cli malformed']}"
+    )
+    print(
+        f"  slowest case {slowest[0]:.2f} s ({slowest[1]}), peak RSS of the in-process run {rss_mib:.0f} MiB"
+    )
     for line in examples[:10]:
         print("  " + line)
-    bad = counts["traceback"] + counts["hang"] + counts["malformed"] + counts["cli traceback"] \
-        + counts["cli hang"] + counts["cli malformed"]
+    bad = (
+        counts["traceback"]
+        + counts["hang"]
+        + counts["malformed"]
+        + counts["cli traceback"]
+        + counts["cli hang"]
+        + counts["cli malformed"]
+    )
     sys.exit(1 if bad else 0)
 
 

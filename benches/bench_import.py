@@ -21,14 +21,17 @@ def main() -> None:
         tmp = Path(d)
         (tmp / "p.yaml").write_text(
             "name: one\nversion: '1'\npolicies: {baseline: pi0, compare: [evo0]}\n"
-            f"tasks:\n  - {{id: t, title: T, instruction: do, trials: {n}}}\n")
+            f"tasks:\n  - {{id: t, title: T, instruction: do, trials: {n}}}\n"
+        )
         (tmp / "t.csv").write_text("task,policy,success\n" + "t,pi0,y\nt,evo0,n\n" * n)
         protocol = load_protocol(tmp / "p.yaml").protocol
         t = time.perf_counter()
         trials = validate_file(tmp / "t.csv", protocol)
         elapsed = time.perf_counter() - t
-    print(f"validate {len(trials)} rows in one cell: {elapsed:.2f} s "
-          f"({len(trials) / elapsed:,.0f} rows/s)")
+    print(
+        f"validate {len(trials)} rows in one cell: {elapsed:.2f} s "
+        f"({len(trials) / elapsed:,.0f} rows/s)"
+    )
 
 
 if __name__ == "__main__":

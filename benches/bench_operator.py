@@ -29,7 +29,11 @@ tasks:
 
 
 def pct(values: list[float], q: float) -> float:
-    return statistics.quantiles(values, n=100, method="inclusive")[q - 1] if len(values) > 1 else values[0]
+    return (
+        statistics.quantiles(values, n=100, method="inclusive")[q - 1]
+        if len(values) > 1
+        else values[0]
+    )
 
 
 def raw_commit_baseline(db: Path, n: int) -> list[float]:
@@ -49,16 +53,21 @@ def raw_commit_baseline(db: Path, n: int) -> list[float]:
 def cli_latencies(workdir: Path) -> list[float]:
     proto = workdir / "bench.yaml"
     proto.write_text(PROTOCOL)
-    p = subprocess.Popen([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db",
-                          str(workdir / "t.db")], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                         text=True, bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    p = subprocess.Popen(
+        [sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", str(workdir / "t.db")],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        bufsize=1,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     read_until(p, "Policy code")
     out = []
     for i in range(N_TRIALS):
         p.stdin.write("\ny\n")  # rollout done, success (no tags are asked after a success)
         p.stdin.flush()
         t = time.perf_counter()
-        p.stdin.write("\n")       # notes: the last answer
+        p.stdin.write("\n")  # notes: the last answer
         p.stdin.flush()
         read_until(p, "Policy code" if i < N_TRIALS - 1 else "complete")
         out.append((time.perf_counter() - t) * 1000)
@@ -84,8 +93,10 @@ def main() -> None:
     print(f"trials: {N_TRIALS}")
     print(f"raw sqlite commit (WAL, synchronous=FULL): p50 {b50:.2f} ms  p99 {b99:.2f} ms")
     print(f"score entered -> next trial shown:        p50 {l50:.2f} ms  p99 {l99:.2f} ms")
-    print(f"ratio vs raw commit: p50 {l50 / b50:.1f}x  p99 {l99 / b99:.1f}x   goal p99 <= 20 ms: "
-          f"{'met' if l99 <= 20 else 'NOT met'}")
+    print(
+        f"ratio vs raw commit: p50 {l50 / b50:.1f}x  p99 {l99 / b99:.1f}x   goal p99 <= 20 ms: "
+        f"{'met' if l99 <= 20 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

@@ -53,23 +53,37 @@ def measure(env_cls, settings: C.ProtocolSim) -> dict:
         wall += time.perf_counter() - t0
         steps += info["steps"]
         wins += bool(env.task.checks(env, info["memo"])[0]["success"])
-    return {"build_s": build, "physics": physics, "episode": steps / wall,
-            "success": f"{wins}/{EPISODES}", "ngeom": env.model.ngeom, "nv": env.model.nv}
+    return {
+        "build_s": build,
+        "physics": physics,
+        "episode": steps / wall,
+        "success": f"{wins}/{EPISODES}",
+        "ngeom": env.model.ngeom,
+        "nv": env.model.nv,
+    }
 
 
 def main() -> None:
     panda = C.ProtocolSim(embodiment="panda")
     rows = {"gripper": measure(SimEnv, C.ProtocolSim()), "panda": measure(PandaEnv, panda)}
-    print(f"scene {SCENE}: {STEPS} held steps, {EPISODES} oracle episodes per embodiment "
-          f"(control steps/s at 20 Hz control, 2 ms physics)")
-    print(f"{'embodiment':<10} {'build s':>8} {'physics st/s':>13} {'episode st/s':>13} "
-          f"{'oracle':>7} {'ngeom':>6} {'nv':>4}")
+    print(
+        f"scene {SCENE}: {STEPS} held steps, {EPISODES} oracle episodes per embodiment "
+        f"(control steps/s at 20 Hz control, 2 ms physics)"
+    )
+    print(
+        f"{'embodiment':<10} {'build s':>8} {'physics st/s':>13} {'episode st/s':>13} "
+        f"{'oracle':>7} {'ngeom':>6} {'nv':>4}"
+    )
     for name, r in rows.items():
-        print(f"{name:<10} {r['build_s']:>8.2f} {r['physics']:>13.0f} {r['episode']:>13.0f} "
-              f"{r['success']:>7} {r['ngeom']:>6} {r['nv']:>4}")
+        print(
+            f"{name:<10} {r['build_s']:>8.2f} {r['physics']:>13.0f} {r['episode']:>13.0f} "
+            f"{r['success']:>7} {r['ngeom']:>6} {r['nv']:>4}"
+        )
     g, p = rows["gripper"], rows["panda"]
-    print(f"gripper/panda ratio: physics {g['physics'] / p['physics']:.2f}x, "
-          f"episode {g['episode'] / p['episode']:.2f}x")
+    print(
+        f"gripper/panda ratio: physics {g['physics'] / p['physics']:.2f}x, "
+        f"episode {g['episode'] / p['episode']:.2f}x"
+    )
 
 
 if __name__ == "__main__":

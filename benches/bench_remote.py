@@ -32,8 +32,13 @@ WARMUP = 20
 
 def infer(request: dict) -> dict:
     """The policy under test: touches every input so neither path can skip work."""
-    level = float(request["observation/exterior_image_1_left"].mean() + request["observation/wrist_image_left"].mean())
-    joints = np.concatenate([request["observation/joint_position"], request["observation/gripper_position"]])
+    level = float(
+        request["observation/exterior_image_1_left"].mean()
+        + request["observation/wrist_image_left"].mean()
+    )
+    joints = np.concatenate(
+        [request["observation/joint_position"], request["observation/gripper_position"]]
+    )
     return {"actions": np.tile(joints + level / 510.0, (10, 1)).astype(np.float32)}
 
 
@@ -46,7 +51,9 @@ class InProcess(Policy):
 
     def act(self, observation: Observation) -> np.ndarray:
         if not self._chunks:
-            self._chunks.push(infer(encode_observation(observation, self.options, self.uri))["actions"])
+            self._chunks.push(
+                infer(encode_observation(observation, self.options, self.uri))["actions"]
+            )
         return self._chunks.pop()
 
 
@@ -67,20 +74,27 @@ def pct(values: list[float], q: int) -> float:
 
 def main() -> None:
     rng = np.random.default_rng(0)
-    obs = Observation(images={c: rng.integers(0, 255, (224, 224, 3), dtype=np.uint8) for c in ("base", "wrist")},
-                      state=rng.standard_normal(8).astype(np.float32), instruction="put the can on the shelf")
+    obs = Observation(
+        images={c: rng.integers(0, 255, (224, 224, 3), dtype=np.uint8) for c in ("base", "wrist")},
+        state=rng.standard_normal(8).astype(np.float32),
+        instruction="put the can on the shelf",
+    )
     with PolicyServer(lambda request, n: infer(request)) as server:
         remote = RemotePolicy.from_uri(server.uri, replan_steps=1, action_dim=8)
         local = time_calls(InProcess(), obs, N_CALLS)
         wire = time_calls(remote, obs, N_CALLS)
         remote.close()
-    print(f"policy calls: {N_CALLS} per path, two 224x224x3 uint8 images + 8-d state, (10, 8) chunk reply")
+    print(
+        f"policy calls: {N_CALLS} per path, two 224x224x3 uint8 images + 8-d state, (10, 8) chunk reply"
+    )
     print(f"{'path':<12}{'p50 ms':>10}{'p95 ms':>10}")
     for name, values in (("in-process", local), ("remote", wire)):
         print(f"{name:<12}{pct(values, 50):>10.3f}{pct(values, 95):>10.3f}")
     for q in (50, 95):
-        print(f"p{q}: remote / in-process = {pct(wire, q) / pct(local, q):.1f}x, "
-              f"added {pct(wire, q) - pct(local, q):.3f} ms per call")
+        print(
+            f"p{q}: remote / in-process = {pct(wire, q) / pct(local, q):.1f}x, "
+            f"added {pct(wire, q) - pct(local, q):.3f} ms per call"
+        )
 
 
 if __name__ == "__main__":

@@ -33,18 +33,26 @@ sys.path.append(str(Path(__file__).resolve().parents[1]))  # benches/, tests/ as
 TASKS = ("ring", "t1", "t2", "t3", "t4")
 LEVELS = 9  # shift levels; with base and the staged distractor: 54 cells
 
-RAW = ("SELECT task, condition, level, policy, status, COUNT(*) FROM trials "
-       "WHERE campaign_id = 1 GROUP BY task, condition, level, policy, status")
-RSS = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
-       "stdout=subprocess.DEVNULL); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+RAW = (
+    "SELECT task, condition, level, policy, status, COUNT(*) FROM trials "
+    "WHERE campaign_id = 1 GROUP BY task, condition, level, policy, status"
+)
+RSS = (
+    "import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
+    "stdout=subprocess.DEVNULL); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)"
+)
 
 
 def protocol(per_cell: int) -> str:
-    levels = "\n".join(f"      - {{id: l{i}, title: Level {i}, magnitude: {i}, unit: mm}}"
-                       for i in range(1, LEVELS + 1))
+    levels = "\n".join(
+        f"      - {{id: l{i}, title: Level {i}, magnitude: {i}, unit: mm}}"
+        for i in range(1, LEVELS + 1)
+    )
     tasks = "\n".join(
         f"  - {{id: {t}, title: Task {t}, instruction: do {t}, trials: {per_cell}"
-        + (", score: {kind: rings, max: 5}}" if t == "ring" else "}") for t in TASKS)
+        + (", score: {kind: rings, max: 5}}" if t == "ring" else "}")
+        for t in TASKS
+    )
     return f"""name: bench
 version: "1"
 policies: {{baseline: pi0, compare: [evo0]}}
@@ -69,8 +77,19 @@ def write_trials(path: Path, per_cell: int) -> int:
     rows = 0
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(("task", "condition", "level", "initial", "policy", "success", "score",
-                    "stages", "operator"))
+        w.writerow(
+            (
+                "task",
+                "condition",
+                "level",
+                "initial",
+                "policy",
+                "success",
+                "score",
+                "stages",
+                "operator",
+            )
+        )
         for task in TASKS:
             these = cells + ([("distractor", "distractor")] if task != "ring" else [])
             for cond, level in these:
@@ -81,8 +100,11 @@ def write_trials(path: Path, per_cell: int) -> int:
                         elif cond == "distractor":
                             a = rng.random() < 0.8
                             b = a and rng.random() < p
-                            out = ("y" if b else "n", "",
-                                   f"picked={'y' if a else 'n'},placed={'y' if b else 'n'}")
+                            out = (
+                                "y" if b else "n",
+                                "",
+                                f"picked={'y' if a else 'n'},placed={'y' if b else 'n'}",
+                            )
                         else:
                             out = ("y" if rng.random() < p else "n", "", "")
                         w.writerow((task, cond, level, i + 1, policy, *out, "bench"))
@@ -133,8 +155,13 @@ def counts_seconds(db: str) -> float:
 
 def peak_rss_mb(cmd: list[str]) -> float:
     """Peak resident memory of `cmd` alone: a fresh wrapper process waits for it only."""
-    out = subprocess.run([sys.executable, "-c", RSS, *cmd], check=True, capture_output=True,
-                         text=True, cwd=tempfile.gettempdir()).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", RSS, *cmd],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=tempfile.gettempdir(),
+    ).stdout
     return int(out.split()[-1]) / 1024  # Linux reports KiB
 
 
@@ -172,8 +199,9 @@ def run(tmp: Path, db: str, per_cell: int, backend: str) -> None:
     t = time.perf_counter()
     rows = write_trials(tmp / "trials.csv", per_cell)
     print(f"{backend}: wrote {rows} trials to CSV in {time.perf_counter() - t:.1f} s")
-    s = timed([*cli, "import", str(tmp / "trials.csv"), "--protocol", str(tmp / "bench.yaml"),
-               "--db", db])
+    s = timed(
+        [*cli, "import", str(tmp / "trials.csv"), "--protocol", str(tmp / "bench.yaml"), "--db", db]
+    )
     print(f"import (CLI): {s:.1f} s ({rows / s:,.0f} trials/s; goal 15 s at 1M)")
     measure(tmp, db)
 
@@ -185,15 +213,29 @@ def measure(tmp: Path, db: str) -> None:
     raw = min(raw_seconds(db) for _ in range(3))
     print(f"raw GROUP BY over trials alone: best {raw:.3f} s of 3")
     counts = min(counts_seconds(db) for _ in range(3))
-    print(f"report counts (store.queries.aggregate, in-process): best {counts:.3f} s = "
-          f"{counts / raw:.1f}x the raw GROUP BY")
+    print(
+        f"report counts (store.queries.aggregate, in-process): best {counts:.3f} s = "
+        f"{counts / raw:.1f}x the raw GROUP BY"
+    )
     breakdown(db, raw)
-    report = [*cli, "report", "--db", db, "--campaign", "1", "--format", "json",
-              "--out", str(tmp / "out.json")]
+    report = [
+        *cli,
+        "report",
+        "--db",
+        db,
+        "--campaign",
+        "1",
+        "--format",
+        "json",
+        "--out",
+        str(tmp / "out.json"),
+    ]
     wall = min(timed(report) for _ in range(2))
     rss = peak_rss_mb(report)
-    print(f"report --format json (CLI): {wall:.2f} s = {wall / raw:.1f}x the raw GROUP BY "
-          f"(goal 2x); peak RSS {rss:.0f} MB (goal 500 MB)")
+    print(
+        f"report --format json (CLI): {wall:.2f} s = {wall / raw:.1f}x the raw GROUP BY "
+        f"(goal 2x); peak RSS {rss:.0f} MB (goal 500 MB)"
+    )
 
 
 if __name__ == "__main__":

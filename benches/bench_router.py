@@ -66,7 +66,9 @@ def main() -> None:
         store, cid = _campaign(Path(tmp))
         router = Router(store, cid, {pid: p.uri for pid, p in peers.items()})
         port = router.start()
-        direct = {pid: WebsocketClientPolicy(host="127.0.0.1", port=p.port) for pid, p in peers.items()}
+        direct = {
+            pid: WebsocketClientPolicy(host="127.0.0.1", port=p.port) for pid, p in peers.items()
+        }
         routed = WebsocketClientPolicy(host="127.0.0.1", port=port)
         from evo0_eval.store import repo
 
@@ -84,11 +86,15 @@ def main() -> None:
             p.kill()
     print(f"router bench: {N_CALLS} calls per path, two 224x224x3 images per call, loopback")
     for name, values in times.items():
-        print(f"  {name:7s} p50 {statistics.median(values):7.3f} ms   p95 {_pct(values, 95):7.3f} ms")
+        print(
+            f"  {name:7s} p50 {statistics.median(values):7.3f} ms   p95 {_pct(values, 95):7.3f} ms"
+        )
     added = statistics.median(times["routed"]) - statistics.median(times["direct"])
     paired = statistics.median(r - d for r, d in zip(times["routed"], times["direct"], strict=True))
-    print(f"  added   p50 {added:7.3f} ms (median of per-call differences {paired:.3f} ms); "
-          f"goal <= 1 ms: {'met' if added <= 1.0 else 'NOT met'}")
+    print(
+        f"  added   p50 {added:7.3f} ms (median of per-call differences {paired:.3f} ms); "
+        f"goal <= 1 ms: {'met' if added <= 1.0 else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

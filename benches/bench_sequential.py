@@ -49,8 +49,10 @@ def table(reps: int) -> None:
                 if rule == "anytime":
                     rej, pairs = anytime_exact(p1, p2, n_max)
                     exact = f" (exact {rej:.3f}, {pairs:.1f})"
-                print(f"| {p1} | {p2} | {n_max} | {rule} | {sim.reject_rate:.3f}{exact} | "
-                      f"{sim.mean_pairs:.1f} | {fixed:.3f} |")
+                print(
+                    f"| {p1} | {p2} | {n_max} | {rule} | {sim.reject_rate:.3f}{exact} | "
+                    f"{sim.mean_pairs:.1f} | {fixed:.3f} |"
+                )
 
 
 def timing(rule: str) -> tuple[float, float, float]:
@@ -77,16 +79,25 @@ def timing(rule: str) -> tuple[float, float, float]:
                     continue
                 repo.record_outcome(s, t, Outcome(success=bool(rng.random() < 0.5)), "bench")
                 t0, c0 = time.perf_counter(), time.process_time()
-                lines = stopping.settle(s, camp.id, camp.protocol, operator="bench",
-                                        touched=((t.task, t.condition, t.level), t.pair))
+                lines = stopping.settle(
+                    s,
+                    camp.id,
+                    camp.protocol,
+                    operator="bench",
+                    touched=((t.task, t.condition, t.level), t.pair),
+                )
                 ms = ((time.perf_counter() - t0) * 1000, (time.process_time() - c0) * 1000)
                 if any("continue" not in ln for ln in lines):
                     stop_ms = ms  # the one decision write per cell, reported apart
                 else:
                     times.append(ms)
     wall, cpu = np.array(times).T
-    return (float(np.percentile(wall, 50)), float(np.percentile(wall, 99)),
-            float(np.percentile(cpu, 99)), stop_ms[1])
+    return (
+        float(np.percentile(wall, 50)),
+        float(np.percentile(wall, 99)),
+        float(np.percentile(cpu, 99)),
+        stop_ms[1],
+    )
 
 
 def replay_timing() -> tuple[float, float]:
@@ -113,9 +124,11 @@ def main() -> None:
     sq.anytime_threshold(50, 0.05)  # calibrated once per process (a run does it before trial 1)
     for rule in ("anytime", "group-sequential"):
         p50, p99, cpu99, stop = timing(rule)
-        print(f"settle per stored outcome ({rule}, 50-pair SQLite campaign, incl. the store "
-              f"read): wall p50 {p50:.2f} ms, p99 {p99:.2f} ms; CPU p99 {cpu99:.2f} ms "
-              f"(goal p99 <= 5 ms); the decision write (once per cell): CPU {stop:.1f} ms")
+        print(
+            f"settle per stored outcome ({rule}, 50-pair SQLite campaign, incl. the store "
+            f"read): wall p50 {p50:.2f} ms, p99 {p99:.2f} ms; CPU p99 {cpu99:.2f} ms "
+            f"(goal p99 <= 5 ms); the decision write (once per cell): CPU {stop:.1f} ms"
+        )
     wall, cpu = replay_timing()
     print(f"pure anytime replay over <= 50 pairs: wall p99 {wall:.3f} ms, CPU p99 {cpu:.3f} ms")
 

@@ -32,8 +32,15 @@ def campaign(path: Path, workers: int, tmp: Path) -> tuple[int, float]:
     with store.session() as s:
         cid = repo.create_campaign(s, loaded, backend="sim", operator="sim").id
     t = time.perf_counter()
-    summary = run_sim_campaign(store, cid, loaded.protocol, bindings={}, workers=workers,
-                               video_dir=tmp / "videos", console=Console(file=io.StringIO()))
+    summary = run_sim_campaign(
+        store,
+        cid,
+        loaded.protocol,
+        bindings={},
+        workers=workers,
+        video_dir=tmp / "videos",
+        console=Console(file=io.StringIO()),
+    )
     wall = time.perf_counter() - t
     store.close()
     return summary.done + summary.invalid, wall
@@ -68,14 +75,18 @@ def main() -> None:
         for workers in (1, 2, 1, 2):  # interleaved; keep the better of two runs each
             n, wall = campaign(smoke, workers, tmp)
             rates[workers] = max(rates.get(workers, 0.0), n / wall * 60)
-        print(f"smoke ({n} trials): workers 1 {rates[1]:.0f} trials/min, workers 2 "
-              f"{rates[2]:.0f} trials/min, ratio {rates[2] / rates[1]:.2f}x (goal >= 1.8x; "
-              f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}); "
-              f"{rates[2] / rates[1] / ceiling:.2f} of the machine's {ceiling:.2f}x")
+        print(
+            f"smoke ({n} trials): workers 1 {rates[1]:.0f} trials/min, workers 2 "
+            f"{rates[2]:.0f} trials/min, ratio {rates[2] / rates[1]:.2f}x (goal >= 1.8x; "
+            f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}); "
+            f"{rates[2] / rates[1] / ceiling:.2f} of the machine's {ceiling:.2f}x"
+        )
         for name in ("realworld", "robustness"):
             n, wall = campaign(REPO / "protocols" / "sim" / f"{name}.yaml", WORKERS, tmp)
-            print(f"protocols/sim/{name}.yaml: {n} trials in {wall:.1f} s with {WORKERS} workers "
-                  f"({n / wall * 60:.0f} trials/min)")
+            print(
+                f"protocols/sim/{name}.yaml: {n} trials in {wall:.1f} s with {WORKERS} workers "
+                f"({n / wall * 60:.0f} trials/min)"
+            )
 
 
 if __name__ == "__main__":

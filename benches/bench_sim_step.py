@@ -82,10 +82,14 @@ def bench_step() -> None:
             env_ts.append(time_env(env, layout, actions))
     env_t, raw_t = float(np.median(env_ts)), float(np.median(raw_ts))
     n = len(actions) * round(env.control_dt / env.model.opt.timestep)
-    print(f"env step:   {env_t / len(actions) * 1e6:8.1f} us/control step "
-          f"({env_t / n * 1e6:.2f} us/physics step)")
-    print(f"raw mj_step:{raw_t / len(actions) * 1e6:8.1f} us/control step "
-          f"({raw_t / n * 1e6:.2f} us/physics step)")
+    print(
+        f"env step:   {env_t / len(actions) * 1e6:8.1f} us/control step "
+        f"({env_t / n * 1e6:.2f} us/physics step)"
+    )
+    print(
+        f"raw mj_step:{raw_t / len(actions) * 1e6:8.1f} us/control step "
+        f"({raw_t / n * 1e6:.2f} us/physics step)"
+    )
     print(f"ratio env/raw: {env_t / raw_t:.3f}x (goal <= 1.15x)")
 
 
@@ -114,9 +118,11 @@ def bench_render(size=(224, 224)) -> None:
                 fn()
             times[name].append((time.perf_counter() - t) / block)
     med = {k: float(np.median(v)) for k, v in times.items()}
-    print(f"render base+wrist {size[0]}x{size[1]}: env {med['env'] * 1e3:.2f} ms, "
-          f"raw {med['raw'] * 1e3:.2f} ms, ratio {med['env'] / med['raw']:.3f}x "
-          f"(median of {len(times['env'])} alternating blocks; goal <= 1.1x)")
+    print(
+        f"render base+wrist {size[0]}x{size[1]}: env {med['env'] * 1e3:.2f} ms, "
+        f"raw {med['raw'] * 1e3:.2f} ms, ratio {med['env'] / med['raw']:.3f}x "
+        f"(median of {len(times['env'])} alternating blocks; goal <= 1.1x)"
+    )
     cams.close()
     raw.close()
 

@@ -58,11 +58,27 @@ def main() -> None:
         paper_campaign(db)
         pairs = {
             "--help": ([py, "bare.py", "--help"], [py, "-m", "evo0_eval", "--help"], 1.5),
-            "report": ([py, "-c", "import sqlalchemy.orm, numpy, scipy.stats"],
-                       [py, "-m", "evo0_eval", "report", "--db", f"sqlite:///{db}",
-                        "--campaign", "1", "--format", "json"], 1.2),
-            "status": ([py, "-c", "import sqlalchemy.orm"],
-                       [py, "-m", "evo0_eval", "status", "--db", f"sqlite:///{db}"], 1.2),
+            "report": (
+                [py, "-c", "import sqlalchemy.orm, numpy, scipy.stats"],
+                [
+                    py,
+                    "-m",
+                    "evo0_eval",
+                    "report",
+                    "--db",
+                    f"sqlite:///{db}",
+                    "--campaign",
+                    "1",
+                    "--format",
+                    "json",
+                ],
+                1.2,
+            ),
+            "status": (
+                [py, "-c", "import sqlalchemy.orm"],
+                [py, "-m", "evo0_eval", "status", "--db", f"sqlite:///{db}"],
+                1.2,
+            ),
         }
         times: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in pairs}
         for _ in range(runs):
@@ -74,8 +90,10 @@ def main() -> None:
     for name, (_floor, _ours, goal) in pairs.items():
         f, o = statistics.median(times[name][0]), statistics.median(times[name][1])
         verdict = "met" if o / f <= goal else "NOT met"
-        print(f"{name:8s} floor {f * 1000:6.0f} ms  ours {o * 1000:6.0f} ms  "
-              f"ratio {o / f:.2f}x  goal <= {goal}x: {verdict}")
+        print(
+            f"{name:8s} floor {f * 1000:6.0f} ms  ours {o * 1000:6.0f} ms  "
+            f"ratio {o / f:.2f}x  goal <= {goal}x: {verdict}"
+        )
 
 
 if __name__ == "__main__":

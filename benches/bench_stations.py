@@ -46,35 +46,31 @@ CELL_TRIALS = 50  # per policy: 100 trials per cell
 SAVED = re.compile(r"^Saved\. Trial (\d+):")
 SHOWN = re.compile(r"^--- Trial (\d+) ")
 CONSISTENCY = {
-    "current outcome of another trial":
-        "SELECT COUNT(*) FROM trials t JOIN outcomes o ON o.id = t.outcome_id "
-        "WHERE o.trial_id <> t.id",
-    "trials with >1 outcome (no amends here)":
-        "SELECT COUNT(*) FROM (SELECT trial_id FROM outcomes GROUP BY trial_id "
-        "HAVING COUNT(*) > 1) x",
-    "non-contiguous outcome versions":
-        "SELECT COUNT(*) FROM (SELECT trial_id FROM outcomes GROUP BY trial_id "
-        "HAVING MIN(version) <> 1 OR MAX(version) <> COUNT(*)) x",
-    "orphan outcomes":
-        "SELECT COUNT(*) FROM outcomes o LEFT JOIN trials t ON t.id = o.trial_id "
-        "WHERE t.id IS NULL",
-    "done trials without an outcome":
-        "SELECT COUNT(*) FROM trials WHERE status = 'done' AND outcome_id IS NULL",
-    "score events != outcomes":
-        "SELECT ABS((SELECT COUNT(*) FROM events WHERE kind = 'score') - "
-        "(SELECT COUNT(*) FROM outcomes))",
-    "outcomes without a station":
-        "SELECT COUNT(*) FROM outcomes WHERE station IS NULL",
+    "current outcome of another trial": "SELECT COUNT(*) FROM trials t JOIN outcomes o ON o.id = t.outcome_id "
+    "WHERE o.trial_id <> t.id",
+    "trials with >1 outcome (no amends here)": "SELECT COUNT(*) FROM (SELECT trial_id FROM outcomes GROUP BY trial_id "
+    "HAVING COUNT(*) > 1) x",
+    "non-contiguous outcome versions": "SELECT COUNT(*) FROM (SELECT trial_id FROM outcomes GROUP BY trial_id "
+    "HAVING MIN(version) <> 1 OR MAX(version) <> COUNT(*)) x",
+    "orphan outcomes": "SELECT COUNT(*) FROM outcomes o LEFT JOIN trials t ON t.id = o.trial_id "
+    "WHERE t.id IS NULL",
+    "done trials without an outcome": "SELECT COUNT(*) FROM trials WHERE status = 'done' AND outcome_id IS NULL",
+    "score events != outcomes": "SELECT ABS((SELECT COUNT(*) FROM events WHERE kind = 'score') - "
+    "(SELECT COUNT(*) FROM outcomes))",
+    "outcomes without a station": "SELECT COUNT(*) FROM outcomes WHERE station IS NULL",
 }
 
 
 def protocol(path: Path, trials: int) -> Path:
     cells = max(1, trials // (2 * CELL_TRIALS))
     per = trials // (2 * cells)
-    body = "".join(f"  - {{id: t{i}, title: T{i}, instruction: go, trials: {per}}}\n"
-                   for i in range(cells))
-    path.write_text("name: stations\nversion: 1\nseed: 1\nblinding: true\n"
-                    "policies: {baseline: a, compare: [b]}\ntasks:\n" + body)
+    body = "".join(
+        f"  - {{id: t{i}, title: T{i}, instruction: go, trials: {per}}}\n" for i in range(cells)
+    )
+    path.write_text(
+        "name: stations\nversion: 1\nseed: 1\nblinding: true\n"
+        "policies: {baseline: a, compare: [b]}\ntasks:\n" + body
+    )
     return path
 
 
@@ -88,13 +84,32 @@ class Station:
     """One `run --station` process, answered through its pipes as it shows trials."""
 
     def __init__(self, proto: Path, db: str, name: str, rng: random.Random):
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO),
-               "EVO0_EVAL_CLAIM_LEASE_S": "5"}
+        env = {
+            **os.environ,
+            "PYTHONUNBUFFERED": "1",
+            "PYTHONPATH": str(REPO),
+            "EVO0_EVAL_CLAIM_LEASE_S": "5",
+        }
         self.name, self.rng = name, rng
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", db, "--station",
-             name, "--operator", name], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, env=env)
+            [
+                sys.executable,
+                "-m",
+                "evo0_eval",
+                "run",
+                str(proto),
+                "--db",
+                db,
+                "--station",
+                name,
+                "--operator",
+                name,
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=env,
+        )
         self.buf = b""
         self.asked_at: float | None = None
         self.saved: list[int] = []
@@ -146,8 +161,9 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
         err = st.proc.stderr.read().decode(errors="replace").strip()
         if not kill and rc != 0 and "is finished" not in err:  # a restart that came after
             last = st.out[-1][:120] if st.out else "(no output)"  # the others finished: refused
-            errors.append(f"{st.name} rc={rc} after {len(st.saved)} saved, last line {last!r}: "
-                          f"{err[-300:]}")
+            errors.append(
+                f"{st.name} rc={rc} after {len(st.saved)} saved, last line {last!r}: {err[-300:]}"
+            )
         shown_saved.extend(st.saved)
         latencies.extend(st.latencies)
         del live[st.name]
@@ -166,8 +182,11 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
                 stop(st, kill=False)
                 continue
             st.feed(data)
-            if killed < kills and len(st.saved) >= next_kill and (
-                    st.asked_at is not None or rng.random() < 0.5):
+            if (
+                killed < kills
+                and len(st.saved) >= next_kill
+                and (st.asked_at is not None or rng.random() < 0.5)
+            ):
                 if st.asked_at is not None:  # answers written: kill somewhere in the commit
                     time.sleep(rng.uniform(0, 0.05))
                 stop(st, kill=True)  # half mid-commit (answers written), half between trials
@@ -175,8 +194,13 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
                 restarts += 1
                 start(st.name)
                 next_kill = rng.randint(2, 12)
-    return {"shown_saved": shown_saved, "latencies": latencies, "kills": killed,
-            "restarts": restarts, "errors": errors}
+    return {
+        "shown_saved": shown_saved,
+        "latencies": latencies,
+        "kills": killed,
+        "restarts": restarts,
+        "errors": errors,
+    }
 
 
 def check(db: str, shown_saved: list[int], planned: int) -> dict:
@@ -186,16 +210,23 @@ def check(db: str, shown_saved: list[int], planned: int) -> dict:
 
     engine = create_engine(resolve_url(db)[0])
     with engine.connect() as c:
-        per = dict(c.execute(text("SELECT trial_id, COUNT(*) FROM outcomes GROUP BY trial_id")).all())
+        per = dict(
+            c.execute(text("SELECT trial_id, COUNT(*) FROM outcomes GROUP BY trial_id")).all()
+        )
         done = c.execute(text("SELECT COUNT(*) FROM trials WHERE status = 'done'")).scalar()
         pending = c.execute(text("SELECT COUNT(*) FROM trials WHERE status = 'pending'")).scalar()
-        finished = c.execute(text("SELECT COUNT(*) FROM campaigns WHERE finished_at IS NOT NULL")).scalar()
+        finished = c.execute(
+            text("SELECT COUNT(*) FROM campaigns WHERE finished_at IS NOT NULL")
+        ).scalar()
         queries = {name: int(c.execute(text(sql)).scalar()) for name, sql in CONSISTENCY.items()}
         if engine.dialect.name == "sqlite":
             queries["PRAGMA integrity_check"] = c.execute(text("PRAGMA integrity_check")).scalar()
     engine.dispose()
     return {
-        "planned": planned, "done": done, "pending": pending, "campaign finished": finished == 1,
+        "planned": planned,
+        "done": done,
+        "pending": pending,
+        "campaign finished": finished == 1,
         "lost (planned - stored once)": planned - sum(1 for n in per.values() if n == 1),
         "duplicated": sum(n - 1 for n in per.values() if n > 1),
         "shown saved": len(shown_saved),
@@ -213,10 +244,14 @@ def phase(db: str, workdir: Path, trials: int, kills: int) -> dict:
     wall = time.perf_counter() - t0
     out = check(db, ran["shown_saved"], trials)
     lat = ran["latencies"]
-    out.update(kills=ran["kills"], restarts=ran["restarts"], errors=ran["errors"],
-               wall_s=round(wall, 1), trials_per_min=round(out["done"] / wall * 60),
-               commit_ms={"p50": round(pct(lat, 50), 2), "p99": round(pct(lat, 99), 2),
-                          "n": len(lat)})
+    out.update(
+        kills=ran["kills"],
+        restarts=ran["restarts"],
+        errors=ran["errors"],
+        wall_s=round(wall, 1),
+        trials_per_min=round(out["done"] / wall * 60),
+        commit_ms={"p50": round(pct(lat, 50), 2), "p99": round(pct(lat, 99), 2), "n": len(lat)},
+    )
     return out
 
 
@@ -243,19 +278,36 @@ def main() -> int:
                     server.stop()
         results[kind] = {"load": load, "kill": kill}
         for name, r in (("load", load), ("kill", kill)):
-            clean = (r["lost (planned - stored once)"] == 0 and r["duplicated"] == 0
-                     and r["shown saved not stored exactly once"] == 0 and r["pending"] == 0
-                     and r["campaign finished"] and not r["errors"]
-                     and all(v in (0, "ok") for v in r["consistency"].values()))
+            clean = (
+                r["lost (planned - stored once)"] == 0
+                and r["duplicated"] == 0
+                and r["shown saved not stored exactly once"] == 0
+                and r["pending"] == 0
+                and r["campaign finished"]
+                and not r["errors"]
+                and all(v in (0, "ok") for v in r["consistency"].values())
+            )
             bad |= not clean
-            print(f"{kind:10s} {name}: {r['done']}/{r['planned']} done, lost "
-                  f"{r['lost (planned - stored once)']}, duplicated {r['duplicated']}, "
-                  f"kills {r['kills']}, shown-saved {r['shown saved']} (not stored once: "
-                  f"{r['shown saved not stored exactly once']}), answer->Saved. p50 "
-                  f"{r['commit_ms']['p50']} ms p99 {r['commit_ms']['p99']} ms, "
-                  f"{r['trials_per_min']} trials/min, {'clean' if clean else 'NOT CLEAN'}")
-    print(json.dumps({"stations": STATIONS, "trials": TRIALS, "kill_trials": KILL_TRIALS,
-                      "kills": KILLS, "results": results}, indent=1))
+            print(
+                f"{kind:10s} {name}: {r['done']}/{r['planned']} done, lost "
+                f"{r['lost (planned - stored once)']}, duplicated {r['duplicated']}, "
+                f"kills {r['kills']}, shown-saved {r['shown saved']} (not stored once: "
+                f"{r['shown saved not stored exactly once']}), answer->Saved. p50 "
+                f"{r['commit_ms']['p50']} ms p99 {r['commit_ms']['p99']} ms, "
+                f"{r['trials_per_min']} trials/min, {'clean' if clean else 'NOT CLEAN'}"
+            )
+    print(
+        json.dumps(
+            {
+                "stations": STATIONS,
+                "trials": TRIALS,
+                "kill_trials": KILL_TRIALS,
+                "kills": KILLS,
+                "results": results,
+            },
+            indent=1,
+        )
+    )
     return 1 if bad else 0
 
 

@@ -30,11 +30,19 @@ CASES = {
 
 
 def _run(args: list[str], cache: str) -> float:
-    env = {**os.environ, "XDG_CACHE_HOME": cache,
-           "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    env = {
+        **os.environ,
+        "XDG_CACHE_HOME": cache,
+        "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    }
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "evo0_eval", *args], check=True, env=env,
-                   capture_output=True, cwd=REPO)
+    subprocess.run(
+        [sys.executable, "-m", "evo0_eval", *args],
+        check=True,
+        env=env,
+        capture_output=True,
+        cwd=REPO,
+    )
     return time.perf_counter() - start
 
 

@@ -80,24 +80,29 @@ def breakdown(db: str, raw: float, top: int = 12) -> float:
             head = statement.lstrip().split(None, 1)[0].upper()
             if head not in ("SELECT", "WITH"):
                 continue  # PRAGMA, BEGIN, SET ...: no data read
-            timed.append((best_of(con, statement, params), " ".join(statement.split()),
-                          statement, params))
+            timed.append(
+                (best_of(con, statement, params), " ".join(statement.split()), statement, params)
+            )
         biggest = max(timed, default=None)
         shown = plan(con, biggest[2], biggest[3]) if biggest else []
     finally:
         con.close()
     total = sum(t[0] for t in timed)
-    print(f"report statements: {len(seen)} issued, {len(timed)} SELECTs replayed "
-          f"(execute + fetch, best of 3):")
+    print(
+        f"report statements: {len(seen)} issued, {len(timed)} SELECTs replayed "
+        f"(execute + fetch, best of 3):"
+    )
     ranked = sorted(timed, key=lambda t: -t[0])
     for seconds, sql, *_ in ranked[:top]:
         print(f"  {seconds:7.3f} s  {sql[:150]}")
     if ranked[top:]:
         print(f"  {sum(t[0] for t in ranked[top:]):7.3f} s  ({len(ranked) - top} more)")
     print("plan of the largest:\n    " + "\n    ".join(shown))
-    print(f"report SQL summed: {total:.3f} s = {total / raw:.2f}x the raw GROUP BY "
-          f"(goal 2x); in-process report command {wall:.2f} s, of which "
-          f"{max(wall - total, 0):.2f} s is not SQL")
+    print(
+        f"report SQL summed: {total:.3f} s = {total / raw:.2f}x the raw GROUP BY "
+        f"(goal 2x); in-process report command {wall:.2f} s, of which "
+        f"{max(wall - total, 0):.2f} s is not SQL"
+    )
     return total
 
 

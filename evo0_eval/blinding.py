@@ -37,8 +37,13 @@ def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:
     revealed campaigns only (callers check `is_revealed`)."""
     from evo0_eval.schedule.planner import plan
 
-    return plan(repo.campaign_protocol(campaign), campaign.seed, campaign.code_secret,
-                order=blinding_rows.arm_order(session, campaign.id), seed_codes=True)
+    return plan(
+        repo.campaign_protocol(campaign),
+        campaign.seed,
+        campaign.code_secret,
+        order=blinding_rows.arm_order(session, campaign.id),
+        seed_codes=True,
+    )
 
 
 def reproduction(session: Session, campaign: m.Campaign) -> tuple[int, int]:
@@ -52,8 +57,10 @@ def reproduction(session: Session, campaign: m.Campaign) -> tuple[int, int]:
 
 
 def hidden_message(campaign_id: int) -> str:
-    return (f"campaign {campaign_id} is blinded and unfinished: per-policy results are hidden "
-            f"until it finishes or `evo0-eval unblind {campaign_id}`")
+    return (
+        f"campaign {campaign_id} is blinded and unfinished: per-policy results are hidden "
+        f"until it finishes or `evo0-eval unblind {campaign_id}`"
+    )
 
 
 def latest_revealed(session: Session) -> tuple[list[int], list[int]]:
@@ -77,11 +84,15 @@ def left_out_message(campaign_ids: list[int]) -> str:
     """One line naming the hidden campaigns a default report left out."""
     ids = ", ".join(map(str, campaign_ids))
     which = "campaign" if len(campaign_ids) == 1 else "campaigns"
-    return (f"note: left out blinded, unfinished {which} {ids}: reported once finished or "
-            f"after `evo0-eval unblind ID`")
+    return (
+        f"note: left out blinded, unfinished {which} {ids}: reported once finished or "
+        f"after `evo0-eval unblind ID`"
+    )
 
 
-def require_revealed(session: Session, campaign_ids: Iterable[int], location: str | None = None) -> None:
+def require_revealed(
+    session: Session, campaign_ids: Iterable[int], location: str | None = None
+) -> None:
     """Refuse, in one line, to show per-policy results of any hidden campaign."""
     for cid in campaign_ids:
         if not is_revealed(session, repo.get_campaign(session, cid)):
@@ -94,8 +105,11 @@ class Redactor:
 
     def __init__(self, names: Iterable[str]):
         words = sorted({n for n in names if n}, key=len, reverse=True)
-        self._re = (re.compile("|".join(rf"(?<![\w.:/-]){re.escape(w)}(?![\w-])" for w in words))
-                    if words else None)
+        self._re = (
+            re.compile("|".join(rf"(?<![\w.:/-]){re.escape(w)}(?![\w-])" for w in words))
+            if words
+            else None
+        )
 
     def __call__(self, text: str | None) -> str | None:
         if not text or self._re is None:
@@ -127,8 +141,12 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
         for row in rows:
             mask = masks.get(row["campaign"])
             if mask is not None:
-                row = {**row, "policy": "", "binding": None,
-                       **{k: mask(row[k]) for k in ("notes", "artifact", "invalid_reason")}}
+                row = {
+                    **row,
+                    "policy": "",
+                    "binding": None,
+                    **{k: mask(row[k]) for k in ("notes", "artifact", "invalid_reason")},
+                }
             yield row
 
     return rows_out(), sorted(masks)

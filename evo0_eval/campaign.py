@@ -69,9 +69,15 @@ class Backend(Protocol):
     def run(self, store: Store, campaign: Campaign, lease: Lease) -> RunResult: ...
 
 
-def open_campaign(store: Store, loaded: LoadedProtocol, *, seed: int | None = None,
-                  new: bool = False, backend_name: str = "operator",
-                  operator: str = "coordinator") -> Campaign:
+def open_campaign(
+    store: Store,
+    loaded: LoadedProtocol,
+    *,
+    seed: int | None = None,
+    new: bool = False,
+    backend_name: str = "operator",
+    operator: str = "coordinator",
+) -> Campaign:
     """Resume the unfinished campaign of this protocol, or create one (exactly one, even
     when several runs start at once). Refuses a changed protocol under the same version,
     and a finished campaign unless `new` (it would silently repeat the same seed)."""
@@ -79,16 +85,23 @@ def open_campaign(store: Store, loaded: LoadedProtocol, *, seed: int | None = No
     from evo0_eval.store import repo
 
     with store.session() as s:
-        row, created = repo.open_or_create_campaign(s, loaded, seed=seed, new=new,
-                                                    backend=backend_name, operator=operator)
+        row, created = repo.open_or_create_campaign(
+            s, loaded, seed=seed, new=new, backend=backend_name, operator=operator
+        )
         pending = repo.count_status(s, row.id, m.PENDING)
         protocol = repo.campaign_protocol(row)
     return Campaign(row.id, row, protocol, created, pending)
 
 
-def run_campaign(store: Store, campaign: Campaign, backend: Backend, *,
-                 station: str | None = None, tasks: tuple[str, ...] = (),
-                 claim_length: timedelta | None = None) -> RunResult:
+def run_campaign(
+    store: Store,
+    campaign: Campaign,
+    backend: Backend,
+    *,
+    station: str | None = None,
+    tasks: tuple[str, ...] = (),
+    claim_length: timedelta | None = None,
+) -> RunResult:
     """Take the lease (a UserError names the holder if another run has it), keep it alive
     while `backend` runs, and release it however the run ends. With `station`, the lease
     is that station's claim on one cell at a time (store/claims.py; only cells of `tasks`

@@ -11,9 +11,21 @@ from evo0_eval.scores import RingsScore, ScoreSpec, StagesScore
 from evo0_eval.scores.base import NO, YES, Outcome, ScoreError, parse_yes_no
 from evo0_eval.textsafe import excerpt
 
-__all__ = ["NO", "YES", "Outcome", "ScoreError", "ScoreSpec", "check_stage_order",
-           "describe_score", "outcome_from_stages", "parse_ring", "parse_score_text",
-           "parse_tags", "parse_yes_no", "validate_outcome"]
+__all__ = [
+    "NO",
+    "YES",
+    "Outcome",
+    "ScoreError",
+    "ScoreSpec",
+    "check_stage_order",
+    "describe_score",
+    "outcome_from_stages",
+    "parse_ring",
+    "parse_score_text",
+    "parse_tags",
+    "parse_yes_no",
+    "validate_outcome",
+]
 
 
 def parse_ring(spec: RingsScore, text: str) -> int:

@@ -77,13 +77,22 @@ def units(protocol: Protocol) -> list[Unit]:
     top = protocol.stopping
     if top is not None and top.scope == "primary" and top.rule != "none":
         n_max = sum(min(top.n_max or c.task.trials, c.task.trials) for c in cells)
-        return [Unit("primary", tuple(c.key for c in cells), top, n_max,
-                     top.alpha / compares, rings)]
+        return [
+            Unit("primary", tuple(c.key for c in cells), top, n_max, top.alpha / compares, rings)
+        ]
     rules = [(c, protocol.stopping_for(c.task)) for c in cells]
     family = compares * sum(r.rule != "none" for _, r in rules) or 1
-    return [Unit(cell_name(c.key), (c.key,), r, min(r.n_max or c.task.trials, c.task.trials),
-                 r.alpha / family,
-                 rings) for c, r in rules]
+    return [
+        Unit(
+            cell_name(c.key),
+            (c.key,),
+            r,
+            min(r.n_max or c.task.trials, c.task.trials),
+            r.alpha / family,
+            rings,
+        )
+        for c, r in rules
+    ]
 
 
 def cell_name(key: Key) -> str:
@@ -105,16 +114,28 @@ class State:
         ville = None
         if self.unit.rule.rule == "anytime":
             ville = min(1.0, 1.0 / lk.statistic) if lk.statistic > 0 else 1.0
-        return {"unit": self.unit.name, "cells": [list(c) for c in self.unit.cells],
-                "policy": self.policy, "baseline": baseline, "rule": self.unit.rule.rule,
-                "method": self.unit.method, "state": lk.state, "decision": label,
-                "direction": lk.direction, "pairs": lk.pairs, "n_max": self.unit.n_max,
-                "alpha": self.unit.alpha, "alpha_nominal": self.unit.rule.alpha,
-                "statistic": lk.statistic, "boundary": lk.boundary,
-                "p_value": lk.p_value, "ville_p": ville,
-                "ci": list(lk.ci) if lk.ci else None,
-                "wins": sum(1 for p in self.pairs[:lk.pairs] if p[1] > 0),
-                "losses": sum(1 for p in self.pairs[:lk.pairs] if p[1] < 0)}
+        return {
+            "unit": self.unit.name,
+            "cells": [list(c) for c in self.unit.cells],
+            "policy": self.policy,
+            "baseline": baseline,
+            "rule": self.unit.rule.rule,
+            "method": self.unit.method,
+            "state": lk.state,
+            "decision": label,
+            "direction": lk.direction,
+            "pairs": lk.pairs,
+            "n_max": self.unit.n_max,
+            "alpha": self.unit.alpha,
+            "alpha_nominal": self.unit.rule.alpha,
+            "statistic": lk.statistic,
+            "boundary": lk.boundary,
+            "p_value": lk.p_value,
+            "ville_p": ville,
+            "ci": list(lk.ci) if lk.ci else None,
+            "wins": sum(1 for p in self.pairs[: lk.pairs] if p[1] > 0),
+            "losses": sum(1 for p in self.pairs[: lk.pairs] if p[1] < 0),
+        }
 
 
 def replay(unit: Unit, pairs: list[Any]) -> Look:
@@ -123,8 +144,14 @@ def replay(unit: Unit, pairs: list[Any]) -> Look:
     rule = unit.rule
     if rule.rule == "anytime":
         return sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha, rule.futility)
-    return sq.run_group_sequential([(p[2], p[3]) for p in pairs], unit.n_max, unit.alpha,
-                                   rule.look_fractions(), rule.spending, rule.futility)
+    return sq.run_group_sequential(
+        [(p[2], p[3]) for p in pairs],
+        unit.n_max,
+        unit.alpha,
+        rule.look_fractions(),
+        rule.spending,
+        rule.futility,
+    )
 
 
 def comparison_pairs(rows, unit: Unit, baseline: str, policy: str) -> list:
@@ -148,8 +175,9 @@ def comparison_pairs(rows, unit: Unit, baseline: str, policy: str) -> list:
     return [p[1:] for p in out]
 
 
-def states(session: Session, campaign_id: int, protocol: Protocol,
-           only: Unit | None = None) -> list[State]:
+def states(
+    session: Session, campaign_id: int, protocol: Protocol, only: Unit | None = None
+) -> list[State]:
     from evo0_eval.store import stopping_rows
 
     wanted = [u for u in units(protocol) if u.active and (only is None or u.name == only.name)]
@@ -165,9 +193,16 @@ def states(session: Session, campaign_id: int, protocol: Protocol,
     return out
 
 
-def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: str,
-           lease=None, touched: tuple[Key, int] | None = None,
-           cell: Key | None = None) -> list[str]:
+def settle(
+    session: Session,
+    campaign_id: int,
+    protocol: Protocol,
+    *,
+    operator: str,
+    lease=None,
+    touched: tuple[Key, int] | None = None,
+    cell: Key | None = None,
+) -> list[str]:
     """Recompute the stopping state of every active unit (or only the one holding `cell`, or
     `touched` = (cell, pair), the pair just scored) from the stored current outcomes, and make
     the stored decisions equal it. Every write that changes an outcome (record, undo, amend,
@@ -182,8 +217,9 @@ def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: 
     scope = [u for u in units(protocol) if u.active and (focus is None or focus in u.cells)]
     if not scope:
         return []
-    standing = {(d.get("unit"), d.get("policy")): d
-                for d in stopping_rows.decisions(session, campaign_id)}
+    standing = {
+        (d.get("unit"), d.get("policy")): d for d in stopping_rows.decisions(session, campaign_id)
+    }
     rows = stopping_rows.scored_trials(session, campaign_id)
     base = protocol.policies.baseline
     lines: list[str] = []
@@ -208,9 +244,16 @@ def settle(session: Session, campaign_id: int, protocol: Protocol, *, operator: 
                 lines.append(_line(st, protocol))
     skip, reopen = _skips(session, campaign_id, scope, protocol, stopped)
     if withdraw or decide or skip or reopen:
-        stopping_rows.rewrite_decisions(session, campaign_id, withdraw=withdraw, decide=decide,
-                                        skip=skip, reopen=reopen, operator=operator,
-                                        lease=lease)
+        stopping_rows.rewrite_decisions(
+            session,
+            campaign_id,
+            withdraw=withdraw,
+            decide=decide,
+            skip=skip,
+            reopen=reopen,
+            operator=operator,
+            lease=lease,
+        )
     return lines
 
 
@@ -219,6 +262,7 @@ SAME = ("state", "decision", "direction", "pairs", "wins", "losses", "n_max", "r
 
 def _same_decision(old: dict, new: dict) -> bool:
     """The stored decision is the recomputed one (its statistic to 9 digits: JSON floats)."""
+
     def stat(d):
         v = d.get("statistic")
         return None if v is None else float(f"{v:.9g}")
@@ -226,15 +270,22 @@ def _same_decision(old: dict, new: dict) -> bool:
     return all(old.get(k) == new.get(k) for k in SAME) and stat(old) == stat(new)
 
 
-def _skips(session: Session, campaign_id: int, scope: list[Unit], protocol: Protocol,
-           stopped: dict[str, dict[str, dict]]) -> tuple[dict[int, dict], dict[int, dict]]:
+def _skips(
+    session: Session,
+    campaign_id: int,
+    scope: list[Unit],
+    protocol: Protocol,
+    stopped: dict[str, dict[str, dict]],
+) -> tuple[dict[int, dict], dict[int, dict]]:
     """(pending trials to skip -> note, skipped trials to reopen -> note) in the units of
     `scope`, so the skipped trials are exactly those the standing decisions stop."""
     from evo0_eval.store import stopping_rows
 
     pending = stopping_rows.open_trials(session, campaign_id)
-    held = [(tid, cell, pol, None) for tid, _, cell, pol in
-            stopping_rows.skipped_trials(session, campaign_id)]
+    held = [
+        (tid, cell, pol, None)
+        for tid, _, cell, pol in stopping_rows.skipped_trials(session, campaign_id)
+    ]
     skip: dict[int, dict] = {}
     reopen: dict[int, dict] = {}
     for unit in scope:
@@ -243,8 +294,10 @@ def _skips(session: Session, campaign_id: int, scope: list[Unit], protocol: Prot
         for tid, _, policy, _ in pending:
             if tid in want:
                 d = by_policy.get(policy) or next(iter(by_policy.values()))
-                skip[tid] = {k: d.get(k) for k in ("unit", "policy", "rule", "statistic",
-                                                   "pairs", "decision")}
+                skip[tid] = {
+                    k: d.get(k)
+                    for k in ("unit", "policy", "rule", "statistic", "pairs", "decision")
+                }
         for tid, cell, _, _ in held:
             if cell in unit.cells and tid not in want:
                 reopen[tid] = {"unit": unit.name, "reason": "its decision was withdrawn"}
@@ -252,11 +305,16 @@ def _skips(session: Session, campaign_id: int, scope: list[Unit], protocol: Prot
 
 
 def _withdrawn_line(old: dict, policy: str, protocol: Protocol) -> str:
-    prefix = "" if len(protocol.policies.compare) == 1 else (
-        f"comparison {protocol.policies.compare.index(policy) + 1}: ")
+    prefix = (
+        ""
+        if len(protocol.policies.compare) == 1
+        else (f"comparison {protocol.policies.compare.index(policy) + 1}: ")
+    )
     was = shown_decision(old.get("decision"), revealed=not protocol.blinding)
-    return (f"{prefix}decision withdrawn (was {was or 'decided'} after {old.get('pairs')} "
-            f"pairs): the stored outcomes no longer reach it; its skipped trials are pending")
+    return (
+        f"{prefix}decision withdrawn (was {was or 'decided'} after {old.get('pairs')} "
+        f"pairs): the stored outcomes no longer reach it; its skipped trials are pending"
+    )
 
 
 def _to_skip(pending, unit: Unit, protocol: Protocol, stopped: set[str]) -> list[int]:
@@ -264,14 +322,21 @@ def _to_skip(pending, unit: Unit, protocol: Protocol, stopped: set[str]) -> list
     and the baseline's once every compared policy of the unit has stopped."""
     all_stopped = stopped >= set(protocol.policies.compare)
     cells = set(unit.cells)
-    return [tid for tid, cell, policy, _ in pending if cell in cells and (
-        policy in stopped or (policy == protocol.policies.baseline and all_stopped))]
+    return [
+        tid
+        for tid, cell, policy, _ in pending
+        if cell in cells
+        and (policy in stopped or (policy == protocol.policies.baseline and all_stopped))
+    ]
 
 
 def _line(st: State, protocol: Protocol) -> str:
     lk, unit = st.look, st.unit
-    prefix = "" if len(protocol.policies.compare) == 1 else (
-        f"comparison {protocol.policies.compare.index(st.policy) + 1}: ")
+    prefix = (
+        ""
+        if len(protocol.policies.compare) == 1
+        else (f"comparison {protocol.policies.compare.index(st.policy) + 1}: ")
+    )
     what = "the campaign stops" if unit.name == "primary" else "the cell stops"
     if lk.state == "continue":
         return f"{prefix}continue (pair {lk.pairs}/{unit.n_max})"
@@ -286,8 +351,9 @@ def _line(st: State, protocol: Protocol) -> str:
     return f"{prefix}DECIDED after {lk.pairs} pairs: {better} is better; {what}"
 
 
-def cell_decisions(session: Session, campaign_id: int, protocol: Protocol,
-                   pending: dict[Key, int]) -> dict[Key, str]:
+def cell_decisions(
+    session: Session, campaign_id: int, protocol: Protocol, pending: dict[Key, int]
+) -> dict[Key, str]:
     """Per cell: continue|better|worse|futile|not_resolved|complete, for `status`."""
     from evo0_eval.store import stopping_rows
 
@@ -341,8 +407,14 @@ class Watcher:
         from evo0_eval.store import stopping_rows
 
         with self.store.session() as s:
-            lines = settle(s, self.campaign_id, self.protocol, operator=self.operator,
-                           lease=self.lease, touched=touched)
+            lines = settle(
+                s,
+                self.campaign_id,
+                self.protocol,
+                operator=self.operator,
+                lease=self.lease,
+                touched=touched,
+            )
             if any(not ln.split(": ", 1)[-1].startswith("continue") for ln in lines):
                 self.open = {r[0] for r in stopping_rows.open_trials(s, self.campaign_id)}
         for line in lines:

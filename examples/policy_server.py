@@ -71,8 +71,11 @@ def handler(horizon: int, show: bool):
     shown = [not show]
 
     def handle(ws) -> None:
-        ws.send(wire.packb({"policy": "hold", "horizon": horizon,
-                            "embodiments": sorted(EMBODIMENTS.values())}))
+        ws.send(
+            wire.packb(
+                {"policy": "hold", "horizon": horizon, "embodiments": sorted(EMBODIMENTS.values())}
+            )
+        )
         while True:
             try:
                 request = wire.unpackb(ws.recv())
@@ -98,13 +101,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=8000, help="0 picks a free port")
     parser.add_argument("--horizon", type=int, default=10, help="rows per action chunk")
-    parser.add_argument("--show", action="store_true",
-                        help="print the keys, dtypes and shapes of the first observation")
+    parser.add_argument(
+        "--show",
+        action="store_true",
+        help="print the keys, dtypes and shapes of the first observation",
+    )
     args = parser.parse_args(argv)
     from websockets.sync.server import serve
 
-    with serve(handler(args.horizon, args.show), args.host, args.port, compression=None,
-               max_size=None) as server:
+    with serve(
+        handler(args.horizon, args.show), args.host, args.port, compression=None, max_size=None
+    ) as server:
         host, port = server.socket.getsockname()[:2]
         print(f"listening on ws://{host}:{port}", flush=True)
         try:

@@ -58,7 +58,9 @@ def installed_or_need(module: str, reason: str = "") -> None:
 
 
 def pytest_configure(config) -> None:
-    config.addinivalue_line("markers", "needs_tool(available, tool, reason): see tests.conftest.needs")
+    config.addinivalue_line(
+        "markers", "needs_tool(available, tool, reason): see tests.conftest.needs"
+    )
 
 
 def pytest_runtest_setup(item) -> None:
@@ -105,18 +107,35 @@ def small_protocol(tmp_path: Path) -> Path:
     return write(tmp_path / "small.yaml", SMALL)
 
 
-def cli_process(*args: str, input: str | None = None, cwd: Path | None = None,
-                env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
+def cli_process(
+    *args: str,
+    input: str | None = None,
+    cwd: Path | None = None,
+    env: dict | None = None,
+    timeout: float = 60,
+) -> subprocess.CompletedProcess:
     """Run the real CLI in a subprocess (no TTY: the scripted-input contract applies): for
     tests about the process itself (signals, the entry point, stdin/stdout as file
     descriptors, what a fresh interpreter imports)."""
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
-    return subprocess.run([sys.executable, "-m", "evo0_eval", *args], input=input,
-                          capture_output=True, text=True, cwd=cwd, env=full_env, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "evo0_eval", *args],
+        input=input,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=full_env,
+        timeout=timeout,
+    )
 
 
-def cli(*args: str, input: str | None = None, cwd: Path | None = None,
-        env: dict | None = None, timeout: float = 60) -> subprocess.CompletedProcess:
+def cli(
+    *args: str,
+    input: str | None = None,
+    cwd: Path | None = None,
+    env: dict | None = None,
+    timeout: float = 60,
+) -> subprocess.CompletedProcess:
     """Run the CLI in this process, the way `python -m evo0_eval` runs it: through
     `evo0_eval.cli.main.main` (so a UserError is its one line and exit 1), with `input` as a
     non-TTY stdin, `env` laid over os.environ and `cwd` as the working folder. A subprocess
@@ -148,7 +167,10 @@ def _in_process(args, *, input, cwd, env) -> subprocess.CompletedProcess:
     code = 0
     runner = CliRunner()
     with runner.isolation(input=input, env={"PYTHONUNBUFFERED": "1", **(env or {})}) as (
-            out, err, _):
+        out,
+        err,
+        _,
+    ):
         try:
             if cwd is not None:
                 os.chdir(cwd)
@@ -191,6 +213,7 @@ def _exit_code(code) -> int:
 
 # --- databases: every store, CLI and report test runs on SQLite and on a real PostgreSQL ---
 
+
 @pytest.fixture(scope="session")
 def pg_server():
     """A throw-away PostgreSQL server for the whole session (tests/pg.py), started on first
@@ -214,10 +237,12 @@ def db_kind(request) -> str:
 def make_db_url(request, db_kind: str, tmp_path: Path):
     """A factory of fresh databases of this test's kind: `make_db_url("other")` is a second
     SQLite file beside the first, or a second PostgreSQL database."""
+
     def make(name: str = "t") -> str:
         if db_kind == "sqlite":
             return str(tmp_path / f"{name}.db")
         return request.getfixturevalue("pg_server").fresh_url()
+
     return make
 
 

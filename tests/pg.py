@@ -27,8 +27,9 @@ SYSTEM_DIRS = ("/usr/local/sbin", "/usr/local/bin", "/usr/sbin", "/usr/bin", "/s
 
 def find_tool(name: str, path: str | None = None) -> str | None:
     """`shutil.which` on $PATH (or `path`), then in the system folders $PATH may lack."""
-    search = os.pathsep.join([path if path is not None else os.environ.get("PATH", ""),
-                              *SYSTEM_DIRS])
+    search = os.pathsep.join(
+        [path if path is not None else os.environ.get("PATH", ""), *SYSTEM_DIRS]
+    )
     return shutil.which(name, path=search)
 
 
@@ -73,25 +74,51 @@ class PgServer:
         cmd = [str(self.bindir / args[0]), *args[1:]]
         if self.as_root:  # initdb refuses to run as root
             cmd = [self.runuser or "runuser", "-u", "postgres", "--", *cmd]
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
-                              cwd=self.root)
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=self.root)
 
     def start(self) -> None:
         if self.as_root:
             shutil.chown(self.root, "postgres")
         self.root.chmod(0o700)
-        done = self._run("initdb", "-D", str(self.data), "-U", self.user, "-A", "trust",
-                         "-E", "UTF8", "--locale=C", "--no-sync")
+        done = self._run(
+            "initdb",
+            "-D",
+            str(self.data),
+            "-U",
+            self.user,
+            "-A",
+            "trust",
+            "-E",
+            "UTF8",
+            "--locale=C",
+            "--no-sync",
+        )
         if done.returncode != 0:
             raise RuntimeError(f"initdb failed: {done.stderr.strip()[-500:]}")
-        options = (f"-c listen_addresses=127.0.0.1 -c port={self.port} -c fsync=off "
-                   f"-c synchronous_commit=off -c full_page_writes=off "
-                   f"-c unix_socket_directories={self.root} -c max_connections=200")
-        done = self._run("pg_ctl", "-D", str(self.data), "-l", str(self.root / "log"),
-                         "-o", options, "-w", "-t", "60", "start")
+        options = (
+            f"-c listen_addresses=127.0.0.1 -c port={self.port} -c fsync=off "
+            f"-c synchronous_commit=off -c full_page_writes=off "
+            f"-c unix_socket_directories={self.root} -c max_connections=200"
+        )
+        done = self._run(
+            "pg_ctl",
+            "-D",
+            str(self.data),
+            "-l",
+            str(self.root / "log"),
+            "-o",
+            options,
+            "-w",
+            "-t",
+            "60",
+            "start",
+        )
         if done.returncode != 0:
-            log = (self.root / "log").read_text(errors="replace")[-800:] if (
-                self.root / "log").exists() else ""
+            log = (
+                (self.root / "log").read_text(errors="replace")[-800:]
+                if (self.root / "log").exists()
+                else ""
+            )
             raise RuntimeError(f"pg_ctl start failed: {done.stderr.strip()[-300:]} {log}")
 
     def url(self, database: str) -> str:
@@ -101,8 +128,9 @@ class PgServer:
         """Run one statement outside a transaction (CREATE/DROP DATABASE need that)."""
         import psycopg
 
-        with psycopg.connect(host="127.0.0.1", port=self.port, user=self.user,
-                             dbname="postgres", autocommit=True) as conn:
+        with psycopg.connect(
+            host="127.0.0.1", port=self.port, user=self.user, dbname="postgres", autocommit=True
+        ) as conn:
             conn.execute(sql)
 
     def make_template(self) -> None:
@@ -121,8 +149,7 @@ class PgServer:
     def stop(self) -> None:
         """Idempotent: called by the fixture's teardown and again at exit."""
         if self.data.exists():
-            self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop",
-                      timeout=60)
+            self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop", timeout=60)
         shutil.rmtree(self.root, ignore_errors=True)
 
 

@@ -24,9 +24,10 @@ ROOT = Path(evo0_eval.__file__).resolve().parent
 # Sibling-package cycles that are known and owned elsewhere, each with its reason. A fixed
 # one must leave this list (the test says so), so the list only ever shrinks.
 KNOWN_PACKAGE_CYCLES: dict[frozenset[str], str] = {
-    frozenset({"evo0_eval.decide", "evo0_eval.report"}):
-        "decide.intervals uses report.stats and report.wording uses decide.power: the two "
-        "halves of the statistics, to be one stats package (issue 20, item 4)",
+    frozenset(
+        {"evo0_eval.decide", "evo0_eval.report"}
+    ): "decide.intervals uses report.stats and report.wording uses decide.power: the two "
+    "halves of the statistics, to be one stats package (issue 20, item 4)",
 }
 
 
@@ -42,7 +43,9 @@ def _modules(root: Path, package: str) -> dict[str, tuple[Path, bool]]:
     return out
 
 
-def _imports(tree: ast.AST, module: str, is_pkg: bool) -> Iterator[tuple[ast.stmt, str, str | None]]:
+def _imports(
+    tree: ast.AST, module: str, is_pkg: bool
+) -> Iterator[tuple[ast.stmt, str, str | None]]:
     """(statement, imported module, imported name or None) for every import in the tree,
     at any depth (function bodies and `if TYPE_CHECKING:` included), relative ones resolved."""
     here = module if is_pkg else module.rpartition(".")[0]
@@ -135,7 +138,7 @@ def sibling_graphs(graph: dict[str, set[str]]) -> dict[str, dict[str, set[str]]]
     def child_of(parent: str, module: str) -> str | None:
         if not module.startswith(parent + "."):
             return None
-        return parent + "." + module[len(parent) + 1:].split(".")[0]
+        return parent + "." + module[len(parent) + 1 :].split(".")[0]
 
     parents = {m.rpartition(".")[0] for m in graph if "." in m}
     for parent in parents:
@@ -179,14 +182,19 @@ def private_imports(root: Path, package: str) -> list[str]:
             elif f"{target}.{name}" in modules:
                 bound[alias.asname or name] = f"{target}.{name}"
         for node in ast.walk(tree):
-            if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
-                    and not node.attr.startswith("__")):
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
                 dotted = ast.unparse(node.value)
                 head = dotted.split(".")[0]
-                if head in bound and _resolve(dotted.replace(head, bound[head], 1),
-                                              modules) not in (None, module):
-                    found.append(f"{path.relative_to(root.parent)}:{node.lineno}: "
-                                 f"{dotted}.{node.attr}")
+                if head in bound and _resolve(
+                    dotted.replace(head, bound[head], 1), modules
+                ) not in (None, module):
+                    found.append(
+                        f"{path.relative_to(root.parent)}:{node.lineno}: {dotted}.{node.attr}"
+                    )
     return sorted(set(found))
 
 
@@ -234,8 +242,10 @@ def test_the_checkers_find_what_they_look_for(tmp_path):
     graph = import_graph(pkg, "toy")
     assert cycles(graph) == [["toy.a", "toy.b"], ["toy.other.y", "toy.sub.x"]]
     assert ["toy.other", "toy.sub"] in package_cycles(graph)
-    assert private_imports(pkg, "toy") == ["toy/c.py:3: dd._hidden",
-                                           "toy/d.py:2: from toy.e import _secret"]
+    assert private_imports(pkg, "toy") == [
+        "toy/c.py:3: dd._hidden",
+        "toy/d.py:2: from toy.e import _secret",
+    ]
     assert lazy_imports_of(pkg, "toy", "toy.errors") == ["toy/e.py:4"]
 
 
@@ -244,8 +254,10 @@ def test_the_checkers_find_what_they_look_for(tmp_path):
 
 def test_no_module_import_cycle():
     found = cycles(import_graph(ROOT, PACKAGE))
-    assert found == [], ("modules import each other (function-level imports count): "
-                         "move the shared code to where it belongs: " + repr(found))
+    assert found == [], (
+        "modules import each other (function-level imports count): "
+        "move the shared code to where it belongs: " + repr(found)
+    )
 
 
 def test_no_package_import_cycle():
@@ -258,8 +270,10 @@ def test_no_package_import_cycle():
 
 def test_no_private_name_imported_across_modules():
     found = private_imports(ROOT, PACKAGE)
-    assert found == [], ("another module's _private name is used; make it public or move "
-                         "the code: " + "; ".join(found))
+    assert found == [], (
+        "another module's _private name is used; make it public or move "
+        "the code: " + "; ".join(found)
+    )
 
 
 STATISTICS = ("evo0_eval.decide", "evo0_eval.report.stats")
@@ -270,12 +284,15 @@ def test_statistics_import_nothing_else_of_the_package():
         return any(module == s or module.startswith(s + ".") for s in STATISTICS)
 
     graph = import_graph(ROOT, PACKAGE)
-    found = sorted(f"{a} -> {b}" for a, targets in graph.items() if inside(a)
-                   for b in targets if not inside(b))
+    found = sorted(
+        f"{a} -> {b}" for a, targets in graph.items() if inside(a) for b in targets if not inside(b)
+    )
     assert found == [], "the statistics import the rest of the package: " + ", ".join(found)
 
 
 def test_errors_is_imported_at_the_top():
     found = lazy_imports_of(ROOT, PACKAGE, "evo0_eval.errors")
-    assert found == [], ("evo0_eval.errors has no imports of its own: import it at the top, "
-                         "not in a function: " + ", ".join(found))
+    assert found == [], (
+        "evo0_eval.errors has no imports of its own: import it at the top, "
+        "not in a function: " + ", ".join(found)
+    )

@@ -45,8 +45,9 @@ def decided(tmp_path):
             if t.task != "pick" or t.status != m.PENDING:
                 continue
             repo.record_outcome(s, t, Outcome(success=t.policy == "new_policy"), "ann")
-            stopping.settle(s, camp.id, camp.protocol, operator="ann",
-                            touched=(("pick", None, None), t.pair))
+            stopping.settle(
+                s, camp.id, camp.protocol, operator="ann", touched=(("pick", None, None), t.pair)
+            )
     store.close()
     return db, camp.id
 

@@ -39,14 +39,15 @@ def test_operator_campaign_from_python(tmp_path):
     loaded = load_protocol(write(tmp_path / "tiny.yaml", TINY))
     camp = open_campaign(store, loaded, operator="ann")
     assert camp.created and camp.pending == 2 and camp.protocol == loaded.protocol
-    term, out, _ = _term("\ny\n\n" "\nn\nno_grasp\nslipped\n")
+    term, out, _ = _term("\ny\n\n\nn\nno_grasp\nslipped\n")
     result = run_campaign(store, camp, OperatorBackend("ann", term=term))
     assert (result.status, result.done, result.invalid, result.remaining) == ("finished", 2, 0, 0)
     assert out.getvalue().count("Saved.") == 2 and "is complete" in out.getvalue()
     with store.session() as s:
         assert locks.holder(s, camp.id) is None  # released at the end of the run
-        rows = s.execute(select(m.Outcome.success, m.Outcome.operator, m.Outcome.notes)
-                         .order_by(m.Outcome.id)).all()
+        rows = s.execute(
+            select(m.Outcome.success, m.Outcome.operator, m.Outcome.notes).order_by(m.Outcome.id)
+        ).all()
         assert rows == [(True, "ann", ""), (False, "ann", "slipped")]
     with pytest.raises(UserError, match="is finished.*--new"):
         open_campaign(store, loaded, operator="ann")
@@ -78,8 +79,10 @@ def test_sim_campaign_from_python(tmp_path):
     store = open_store(str(tmp_path / "t.db"))
     loaded = load_protocol(write_protocol(tmp_path, ("centering",), trials=1))
     camp = open_campaign(store, loaded, backend_name="sim", operator="sim")
-    backend = SimBackend(bindings={"pi0": "scripted:oracle", "evo0": "scripted:oracle"},
-                         video_dir=tmp_path / "videos")
+    backend = SimBackend(
+        bindings={"pi0": "scripted:oracle", "evo0": "scripted:oracle"},
+        video_dir=tmp_path / "videos",
+    )
     result = run_campaign(store, camp, backend)
     assert (result.status, result.done, result.remaining) == ("finished", 2, 0)
     assert result.detail.bindings == {"pi0": "scripted:oracle", "evo0": "scripted:oracle"}

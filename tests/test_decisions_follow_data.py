@@ -50,16 +50,18 @@ def _answer(trial, score: str, tie: bool, lose_pair: int | None = None):
     return Outcome(success=tie or trial.policy == "evo0")
 
 
-def _score_until_stopped(store, camp, score="", tie=False,
-                         lose_pair: int | None = None) -> tuple[int, list[str]]:
+def _score_until_stopped(
+    store, camp, score="", tie=False, lose_pair: int | None = None
+) -> tuple[int, list[str]]:
     """Score the pick cell in plan order until the rule stops it; (deciding trial, lines)."""
     with store.session() as s:
         for t in repo.pending_trials(s, camp.id):
             if t.task != "pick" or t.status != m.PENDING:
                 continue
             repo.record_outcome(s, t, _answer(t, score, tie, lose_pair), "ann")
-            lines = stopping.settle(s, camp.id, camp.protocol, operator="ann",
-                                    touched=(CELL, t.pair))
+            lines = stopping.settle(
+                s, camp.id, camp.protocol, operator="ann", touched=(CELL, t.pair)
+            )
             if any("DECIDED" in ln or "FUTILE" in ln for ln in lines):
                 return t.id, lines
     raise AssertionError("the rule never stopped the cell")
@@ -71,8 +73,12 @@ def _state(store, camp):
     with store.session() as s:
         decisions = stopping_rows.decisions(s, camp.id)
         skipped = [r[0] for r in stopping_rows.skipped_trials(s, camp.id)]
-        withdrawn = [e.payload for e in s.query(m.Event).filter_by(
-            campaign_id=camp.id, kind="withdrawn").order_by(m.Event.id)]
+        withdrawn = [
+            e.payload
+            for e in s.query(m.Event)
+            .filter_by(campaign_id=camp.id, kind="withdrawn")
+            .order_by(m.Event.id)
+        ]
         pending = [t.id for t in repo.pending_trials(s, camp.id) if t.task == "pick"]
     return decisions, skipped, withdrawn, pending
 
@@ -80,15 +86,19 @@ def _state(store, camp):
 def _recomputed(store, camp) -> list[dict]:
     """The decisions a from-scratch replay of the stored outcomes gives."""
     with store.session() as s:
-        return [st.payload(camp.protocol.policies.baseline)
-                for st in stopping.states(s, camp.id, camp.protocol) if st.look.stopped]
+        return [
+            st.payload(camp.protocol.policies.baseline)
+            for st in stopping.states(s, camp.id, camp.protocol)
+            if st.look.stopped
+        ]
 
 
-@pytest.mark.parametrize("score, tie, word", [("", False, "better"), (RINGS, False, "better"),
-                                              (RINGS, True, "futile")],
-                         ids=["binary-decided", "rings-decided", "rings-futile"])
-def test_undo_of_the_deciding_trial_withdraws_and_rescoring_redecides(tmp_path, score, tie,
-                                                                      word):
+@pytest.mark.parametrize(
+    "score, tie, word",
+    [("", False, "better"), (RINGS, False, "better"), (RINGS, True, "futile")],
+    ids=["binary-decided", "rings-decided", "rings-futile"],
+)
+def test_undo_of_the_deciding_trial_withdraws_and_rescoring_redecides(tmp_path, score, tie, word):
     store, camp, _ = _campaign(tmp_path, str(tmp_path / "t.db"), score)
     decider, _ = _score_until_stopped(store, camp, score, tie)
     (decision,), skipped, _, _ = _state(store, camp)
@@ -104,11 +114,13 @@ def test_undo_of_the_deciding_trial_withdraws_and_rescoring_redecides(tmp_path, 
     with store.session() as s:  # ... in their planned order: the undone one first
         seqs = [s.get(m.Trial, tid).seq for tid in pending]
         assert seqs == sorted(seqs) and pending[0] == decider
-        repo.record_outcome(s, s.get(m.Trial, decider),
-                            _answer(s.get(m.Trial, decider), score, tie), "ann")
+        repo.record_outcome(
+            s, s.get(m.Trial, decider), _answer(s.get(m.Trial, decider), score, tie), "ann"
+        )
         trial = s.get(m.Trial, decider)
-        again = stopping.settle(s, camp.id, camp.protocol, operator="ann",
-                                touched=(CELL, trial.pair))
+        again = stopping.settle(
+            s, camp.id, camp.protocol, operator="ann", touched=(CELL, trial.pair)
+        )
     assert any("DECIDED" in ln or "FUTILE" in ln for ln in again)
     (redecided,), reskipped, _, _ = _state(store, camp)
     assert redecided["decision"] == word and sorted(reskipped) == sorted(skipped)
@@ -121,9 +133,12 @@ def test_amend_that_flips_the_outcomes_withdraws_the_decision(tmp_path):
     _score_until_stopped(store, camp)
     (decision,), skipped, _, _ = _state(store, camp)
     with store.session() as s:  # an early win of evo0 was in fact a failure
-        first = next(t for t in s.query(m.Trial).filter_by(campaign_id=camp.id, task="pick",
-                                                             status=m.DONE, policy="evo0")
-                     .order_by(m.Trial.seq))
+        first = next(
+            t
+            for t in s.query(m.Trial)
+            .filter_by(campaign_id=camp.id, task="pick", status=m.DONE, policy="evo0")
+            .order_by(m.Trial.seq)
+        )
         first_id = first.id
     r = cli("amend", str(first_id), "--score", "n", "--reason", "misread", "--db", db)
     assert r.returncode == 0, r.stderr
@@ -147,8 +162,9 @@ def test_an_amend_that_keeps_the_outcomes_keeps_the_decision(tmp_path):
     _score_until_stopped(store, camp, lose_pair=first)
     (decision,), skipped, _, _ = _state(store, camp)
     with store.session() as s:
-        ids = [t.id for t in s.query(m.Trial).filter_by(campaign_id=camp.id, task="pick",
-                                                          pair=first)]
+        ids = [
+            t.id for t in s.query(m.Trial).filter_by(campaign_id=camp.id, task="pick", pair=first)
+        ]
     for tid in ids:
         r = cli("amend", str(tid), "--notes", "camera glare", "--reason", "note", "--db", db)
         assert r.returncode == 0, r.stderr
@@ -168,8 +184,7 @@ def test_the_console_undo_withdraws_the_decision(tmp_path):
                 trial = s.get(m.Trial, nxt["trial"])
                 policy, task = trial.policy, trial.task
             assert task == "pick"
-            saved = con.service.record(nxt["trial"], Outcome(success=policy == "evo0"),
-                                       None, None)
+            saved = con.service.record(nxt["trial"], Outcome(success=policy == "evo0"), None, None)
             if any("DECIDED" in ln for ln in saved.outcome["stopping"]):
                 break
         (decision,), skipped, _, _ = _state(store, camp)
@@ -224,8 +239,9 @@ def test_the_report_after_a_withdrawal_quotes_no_sequential_result(tmp_path):
         repo.undo_last(s, camp.id, "ann")
         stopping.settle(s, camp.id, camp.protocol, operator="ann", cell=CELL)
         source = ReportQueries(s)
-        rep = collect_report(source, source.campaigns(None), baseline=None,
-                             rng=np.random.default_rng(0))
+        rep = collect_report(
+            source, source.campaigns(None), baseline=None, rng=np.random.default_rng(0)
+        )
     assert not [c for c in rep.comparisons if (c.test or "").startswith("sequential")]
     assert not [n for n in rep.notes if "sequential p" in n]
     (note,) = [n for n in rep.notes if "withdrawn" in n]

@@ -15,7 +15,8 @@ def test_version_has_one_source():
     assert "version" not in project, "the version is written in pyproject.toml as well"
     assert "version" in project["dynamic"]
     assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {
-        "attr": "evo0_eval.__version__"}
+        "attr": "evo0_eval.__version__"
+    }
     assert importlib.metadata.version("evo0-eval") == evo0_eval.__version__
 
 
@@ -26,9 +27,10 @@ def test_licence_is_an_spdx_string_with_its_text():
     assert "END OF TERMS AND CONDITIONS" in text
     assert "LICENSE" in PYPROJECT["project"]["license-files"]
     # PEP 639 licence strings need setuptools >= 77 at build time.
-    assert any(r.replace(" ", "").startswith("setuptools>=") and
-               int(r.split(">=")[1].split(".")[0]) >= 77
-               for r in PYPROJECT["build-system"]["requires"])
+    assert any(
+        r.replace(" ", "").startswith("setuptools>=") and int(r.split(">=")[1].split(".")[0]) >= 77
+        for r in PYPROJECT["build-system"]["requires"]
+    )
 
 
 def test_package_ships_py_typed():

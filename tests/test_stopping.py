@@ -90,8 +90,12 @@ def test_a_tied_cell_never_decides(tmp_path):
 
 @pytest.mark.slow
 def test_without_futility_a_tie_runs_to_n_max(tmp_path):
-    path = write(tmp_path / "seq.yaml", PROTO.format(rule="anytime", blind="true").replace(
-        "n_max: 16}", "n_max: 16, futility: false}"))
+    path = write(
+        tmp_path / "seq.yaml",
+        PROTO.format(rule="anytime", blind="true").replace(
+            "n_max: 16}", "n_max: 16, futility: false}"
+        ),
+    )
     db = str(tmp_path / "t.db")
     r = cli("run", str(path), "--db", db, input=_answers(path, {"evo0": True, "pi0": True}, db))
     assert "n_max reached: not resolved" in r.stdout and "continue (pair 15/16)" in r.stdout
@@ -119,8 +123,13 @@ def _score_pairs(store, camp, pairs: int, settle: bool, wins=("evo0",)):
                 continue  # skipped by a decision
             repo.record_outcome(s, t, Outcome(success=t.policy in wins), "ann")
             if settle:
-                lines += stopping.settle(s, camp.id, camp.protocol, operator="ann",
-                                         touched=((t.task, t.condition, t.level), t.pair))
+                lines += stopping.settle(
+                    s,
+                    camp.id,
+                    camp.protocol,
+                    operator="ann",
+                    touched=((t.task, t.condition, t.level), t.pair),
+                )
     return lines
 
 
@@ -149,14 +158,16 @@ def test_invalid_trials_never_count_and_the_replacement_keeps_the_pair(tmp_path)
     with store.session() as s:
         first = repo.pending_trials(s, camp.id)[0]
         repl = repo.invalidate(s, first, "gripper fault", "ann")
-        partner = next(t for t in repo.pending_trials(s, camp.id)
-                       if t.pair == first.pair and t.id != repl.id)
+        partner = next(
+            t for t in repo.pending_trials(s, camp.id) if t.pair == first.pair and t.id != repl.id
+        )
         repo.record_outcome(s, partner, Outcome(success=partner.policy == "evo0"), "ann")
         key = ((first.task, first.condition, first.level), first.pair)
         assert stopping.settle(s, camp.id, camp.protocol, operator="ann", touched=key) == []
         repo.record_outcome(s, repl, Outcome(success=repl.policy == "evo0"), "ann")
-        assert stopping.settle(s, camp.id, camp.protocol, operator="ann",
-                               touched=key) == ["continue (pair 1/16)"]
+        assert stopping.settle(s, camp.id, camp.protocol, operator="ann", touched=key) == [
+            "continue (pair 1/16)"
+        ]
         (st,) = stopping.states(s, camp.id, camp.protocol)
         assert st.look.pairs == 1 and st.pairs[0][1] == 1
 
@@ -183,21 +194,26 @@ def test_group_sequential_in_a_campaign_looks_at_the_planned_pairs(tmp_path):
     assert d["ci"][0] > 0 and d["p_value"] <= 0.05 and skipped == 16
 
 
-@pytest.mark.parametrize("block, message", [
-    ("stopping: {rule: anytime, looks: [0.5, 1.0]}", "group-sequential only"),
-    ("stopping: {rule: group-sequential, looks: [0.8, 0.5]}", "increasing"),
-    ("stopping: {rule: sometimes}", "stopping.rule"),
-])
+@pytest.mark.parametrize(
+    "block, message",
+    [
+        ("stopping: {rule: anytime, looks: [0.5, 1.0]}", "group-sequential only"),
+        ("stopping: {rule: group-sequential, looks: [0.8, 0.5]}", "increasing"),
+        ("stopping: {rule: sometimes}", "stopping.rule"),
+    ],
+)
 def test_protocol_mistakes_are_one_line(tmp_path, block, message):
-    text = PROTO.format(rule="none", blind="true").replace("stopping: {rule: none, n_max: 16}",
-                                                           block)
+    text = PROTO.format(rule="none", blind="true").replace(
+        "stopping: {rule: none, n_max: 16}", block
+    )
     r = cli("validate", str(write(tmp_path / "p.yaml", text)))
     assert r.returncode == 1 and message in r.stderr and "Traceback" not in r.stderr
 
 
 def test_a_tasks_own_n_max_must_fit_its_trials(tmp_path):
     text = PROTO.format(rule="anytime", blind="true") + (
-        "  - {id: b, title: B, instruction: b, trials: 4, stopping: {rule: anytime, n_max: 9}}\n")
+        "  - {id: b, title: B, instruction: b, trials: 4, stopping: {rule: anytime, n_max: 9}}\n"
+    )
     r = cli("validate", str(write(tmp_path / "p.yaml", text)))
     assert r.returncode == 1 and "n_max 9 exceeds task 'b'" in r.stderr
     assert "Traceback" not in r.stderr
@@ -205,7 +221,8 @@ def test_a_tasks_own_n_max_must_fit_its_trials(tmp_path):
 
 def test_ring_cells_use_the_sign_rule_and_refuse_group_sequential(tmp_path):
     rings = PROTO.format(rule="group-sequential", blind="true").replace(
-        "trials: 16}", "trials: 16, score: {kind: rings, max: 5}}")
+        "trials: 16}", "trials: 16, score: {kind: rings, max: 5}}"
+    )
     r = cli("validate", str(write(tmp_path / "p.yaml", rings)))
     assert r.returncode == 1 and "ring-scored" in r.stderr and "rule: anytime" in r.stderr
     ok = rings.replace("rule: group-sequential", "rule: anytime")
@@ -229,8 +246,9 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
     (d,), _ = _decisions(store, camp)
     with store.session() as s:
         source = ReportQueries(s)
-        rep = collect_report(source, source.campaigns(None), baseline=None,
-                             rng=np.random.default_rng(0))
+        rep = collect_report(
+            source, source.campaigns(None), baseline=None, rng=np.random.default_rng(0)
+        )
     (row,) = [c for c in rep.comparisons if c.metric == "success"]
     assert row.p_value == d["p_value"] and row.test.startswith("sequential anytime")
     (note,) = [n for n in rep.notes if "pairs" in n and "sequential p" in n]
@@ -239,9 +257,11 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
 
 
 def test_units_scope_and_family(tmp_path):
-    two = PROTO.format(rule="anytime", blind="true") + \
-        "  - {id: place, title: Place, instruction: place it, trials: 10,\n" \
+    two = (
+        PROTO.format(rule="anytime", blind="true")
+        + "  - {id: place, title: Place, instruction: place it, trials: 10,\n"
         "     stopping: {rule: none}}\n"
+    )
     p = load_protocol(write(tmp_path / "u.yaml", two)).protocol
     units = {u.name: u for u in stopping.units(p)}
     assert units["pick"].active and not units["place"].active
@@ -255,4 +275,3 @@ def test_units_scope_and_family(tmp_path):
     p3 = load_protocol(write(tmp_path / "w.yaml", primary)).protocol
     (unit,) = stopping.units(p3)
     assert unit.name == "primary" and len(unit.cells) == 2 and unit.n_max == 20
-

@@ -22,14 +22,21 @@ BAD = "scripted:noisy?lateral_mm=30&depth_mm=60&seed=1"
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_oracle_against_a_missing_policy_stops_early(tmp_path, workers):
-    path = write_protocol(tmp_path, ("peg_in_hole",), trials=12,
-                          extra="stopping: {rule: anytime}\n")
-    path.write_text(path.read_text().replace("scripted:noisy?lateral_mm=3&depth_mm=12&seed=1",
-                                             BAD))
+    path = write_protocol(
+        tmp_path, ("peg_in_hole",), trials=12, extra="stopping: {rule: anytime}\n"
+    )
+    path.write_text(path.read_text().replace("scripted:noisy?lateral_mm=3&depth_mm=12&seed=1", BAD))
     store, cid, protocol = new_campaign(tmp_path, path, db=f"w{workers}.db")
     out = io.StringIO()
-    summary = run_sim_campaign(store, cid, protocol, bindings={}, workers=workers,
-                               video_dir=tmp_path / "v", console=Console(file=out))
+    summary = run_sim_campaign(
+        store,
+        cid,
+        protocol,
+        bindings={},
+        workers=workers,
+        video_dir=tmp_path / "v",
+        console=Console(file=out),
+    )
     text = out.getvalue()
     assert "DECIDED after 6 pairs: the cell stops" in text and "continue (pair 5/12)" in text
     assert summary.stopping == ["DECIDED after 6 pairs: the cell stops"]

@@ -11,13 +11,27 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PURE = ("evo0_eval.protocol.*", "evo0_eval.scores.*", "evo0_eval.schedule.*",
-        "evo0_eval.decide.*", "evo0_eval.report.stats.*")
+PURE = (
+    "evo0_eval.protocol.*",
+    "evo0_eval.scores.*",
+    "evo0_eval.schedule.*",
+    "evo0_eval.decide.*",
+    "evo0_eval.report.stats.*",
+)
 # What --strict turns on that can be set per module (`strict` itself is global only).
-STRICT_FLAGS = ("disallow_any_generics", "disallow_subclassing_any", "disallow_untyped_calls",
-                "disallow_untyped_defs", "disallow_incomplete_defs", "check_untyped_defs",
-                "disallow_untyped_decorators", "warn_return_any", "no_implicit_reexport",
-                "strict_equality", "extra_checks")
+STRICT_FLAGS = (
+    "disallow_any_generics",
+    "disallow_subclassing_any",
+    "disallow_untyped_calls",
+    "disallow_untyped_defs",
+    "disallow_incomplete_defs",
+    "check_untyped_defs",
+    "disallow_untyped_decorators",
+    "warn_return_any",
+    "no_implicit_reexport",
+    "strict_equality",
+    "extra_checks",
+)
 IGNORE = re.compile(r"#\s*type:\s*ignore(?P<codes>\[[a-z0-9, -]+\])?(?P<rest>.*)$")
 
 
@@ -38,8 +52,13 @@ def test_mypy_checks_the_whole_package_and_skips_no_module():
     overrides = cfg.get("overrides", [])
     skipped = [m for o in overrides if o.get("ignore_errors") for m in _modules(o)]
     assert skipped == [], f"modules mypy does not check: {skipped}"
-    untyped = [m for o in overrides if o.get("ignore_missing_imports") for m in _modules(o)
-               if m.split(".")[0] == "evo0_eval"]
+    untyped = [
+        m
+        for o in overrides
+        if o.get("ignore_missing_imports")
+        for m in _modules(o)
+        if m.split(".")[0] == "evo0_eval"
+    ]
     assert untyped == [], "ignore_missing_imports is for third-party packages only"
 
 

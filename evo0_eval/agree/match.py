@@ -41,11 +41,21 @@ class CellDiff:
         return self.real_k / self.real_n
 
     def to_dict(self) -> dict:
-        return {"task": self.task, "condition": self.condition, "level": self.level,
-                "policy": self.policy, "sim": self.sim, "real": self.real,
-                "diff": self.sim - self.real, "diff_ci_low": self.diff_ci[0],
-                "diff_ci_high": self.diff_ci[1], "sim_k": self.sim_k, "sim_n": self.sim_n,
-                "real_k": self.real_k, "real_n": self.real_n}
+        return {
+            "task": self.task,
+            "condition": self.condition,
+            "level": self.level,
+            "policy": self.policy,
+            "sim": self.sim,
+            "real": self.real,
+            "diff": self.sim - self.real,
+            "diff_ci_low": self.diff_ci[0],
+            "diff_ci_high": self.diff_ci[1],
+            "sim_k": self.sim_k,
+            "sim_n": self.sim_n,
+            "real_k": self.real_k,
+            "real_n": self.real_n,
+        }
 
 
 @dataclass(frozen=True)
@@ -57,8 +67,13 @@ class Unmatched:
     policy: str
 
     def to_dict(self) -> dict:
-        return {"side": self.side, "task": self.task, "condition": self.condition,
-                "level": self.level, "policy": self.policy}
+        return {
+            "side": self.side,
+            "task": self.task,
+            "condition": self.condition,
+            "level": self.level,
+            "policy": self.policy,
+        }
 
 
 @dataclass(frozen=True)
@@ -72,11 +87,19 @@ class TaskAgreement:
     def to_dict(self) -> dict:
         r = self.ranks
         out = {"task": self.task} if self.task is not None else {}
-        return {**out, "pearson": r.pearson, "mmrv": r.mmrv, "spearman": r.spearman,
-                "kendall": r.kendall, "n_policies": r.n_policies,
-                "policies": {p: {"sim": s, "real": x} for p, s, x in
-                             zip(self.policies, self.sim_rates, self.real_rates)},
-                "undefined": list(r.undefined)}
+        return {
+            **out,
+            "pearson": r.pearson,
+            "mmrv": r.mmrv,
+            "spearman": r.spearman,
+            "kendall": r.kendall,
+            "n_policies": r.n_policies,
+            "policies": {
+                p: {"sim": s, "real": x}
+                for p, s, x in zip(self.policies, self.sim_rates, self.real_rates)
+            },
+            "undefined": list(r.undefined),
+        }
 
 
 @dataclass
@@ -90,15 +113,20 @@ class Agreement:
     notes: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        return {"sim": self.sim_label, "real": self.real_label,
-                "tasks": [t.to_dict() for t in self.tasks],
-                "cells": [c.to_dict() for c in self.cells],
-                "pooled": self.pooled.to_dict() if self.pooled else None,
-                "unmatched": [u.to_dict() for u in self.unmatched], "notes": self.notes}
+        return {
+            "sim": self.sim_label,
+            "real": self.real_label,
+            "tasks": [t.to_dict() for t in self.tasks],
+            "cells": [c.to_dict() for c in self.cells],
+            "pooled": self.pooled.to_dict() if self.pooled else None,
+            "unmatched": [u.to_dict() for u in self.unmatched],
+            "notes": self.notes,
+        }
 
 
-def agree(sim: Counts, real: Counts, *, sim_label: str, real_label: str,
-          alpha: float = 0.05) -> Agreement:
+def agree(
+    sim: Counts, real: Counts, *, sim_label: str, real_label: str, alpha: float = 0.05
+) -> Agreement:
     """Match the two sides cell by cell and measure how well sim ranks what real ranks."""
     from evo0_eval.report.stats import newcombe_diff_ci
 
@@ -108,8 +136,9 @@ def agree(sim: Counts, real: Counts, *, sim_label: str, real_label: str,
     for key in _ordered(sim, real):
         if key in sim and key in real:
             (sk, sn), (rk, rn) = sim[key], real[key]
-            result.cells.append(CellDiff(*key, sk, sn, rk, rn,
-                                         newcombe_diff_ci(sk, sn, rk, rn, alpha=alpha)))
+            result.cells.append(
+                CellDiff(*key, sk, sn, rk, rn, newcombe_diff_ci(sk, sn, rk, rn, alpha=alpha))
+            )
         else:
             result.unmatched.append(Unmatched("sim" if key in sim else "real", *key))
     tasks = list(dict.fromkeys(c.task for c in result.cells))
@@ -138,12 +167,14 @@ def _rates(task: str | None, cells: list[CellDiff]) -> TaskAgreement:
     policies = tuple(sums)
     sim_rates = tuple(sums[p][0] / sums[p][1] for p in policies)
     real_rates = tuple(sums[p][2] / sums[p][3] for p in policies)
-    return TaskAgreement(task, policies, sim_rates, real_rates,
-                         rank_agreement(sim_rates, real_rates))
+    return TaskAgreement(
+        task, policies, sim_rates, real_rates, rank_agreement(sim_rates, real_rates)
+    )
 
 
-def campaign_counts(cells: Mapping[CellPolicy, object], side: str
-                    ) -> tuple[dict[CellPolicy, tuple[int, int]], list[str]]:
+def campaign_counts(
+    cells: Mapping[CellPolicy, object], side: str
+) -> tuple[dict[CellPolicy, tuple[int, int]], list[str]]:
     """A campaign's `CellCounts` (from `Aggregates.of_campaign`) as (successes, scored
     trials), and notes on what was left out. A ring-scored cell stores no success (NULL, not
     a failure): counting it as 0 successes would rank every policy 0 % and agree perfectly,
@@ -155,8 +186,10 @@ def campaign_counts(cells: Mapping[CellPolicy, object], side: str
             skipped.add(key[0])
             continue
         out[key] = (c.successes, c.n)  # type: ignore[attr-defined]  # (a CellCounts)
-    notes = [f"{side}: {task} is ring-scored (a score, not a success count): left out"
-             for task in sorted(skipped)]
+    notes = [
+        f"{side}: {task} is ring-scored (a score, not a success count): left out"
+        for task in sorted(skipped)
+    ]
     return out, notes
 
 
@@ -180,6 +213,8 @@ def reference_counts(rows: list) -> tuple[dict[CellPolicy, tuple[int, int]], lis
             out[key] = (r.k, r.n)
         elif key not in explicit:
             out[key] = (r.k, r.n)  # later stages overwrite earlier ones: the last one wins
-    notes = [f"real: {name} publishes a mean score, not a success count: left out"
-             for name in sorted(skipped)]
+    notes = [
+        f"real: {name} publishes a mean score, not a success count: left out"
+        for name in sorted(skipped)
+    ]
     return out, notes

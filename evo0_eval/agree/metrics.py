@@ -55,8 +55,9 @@ def _same_length(sim: Sequence[float], real: Sequence[float]) -> None:
         raise ValueError(f"sim has {len(sim)} policies, real {len(real)}")
 
 
-def _correlation(name: str, sim: Sequence[float], real: Sequence[float]
-                 ) -> tuple[float | None, str | None]:
+def _correlation(
+    name: str, sim: Sequence[float], real: Sequence[float]
+) -> tuple[float | None, str | None]:
     """One scipy correlation coefficient, or None and why (too few points, a constant side)."""
     if len(sim) < MIN_POLICIES_CORRELATION:
         return None, (f"{name}: {len(sim)} policies (needs {MIN_POLICIES_CORRELATION})")
@@ -65,9 +66,11 @@ def _correlation(name: str, sim: Sequence[float], real: Sequence[float]
         return None, f"{name}: every policy has the same {side} success rate"
     from scipy import stats
 
-    fns: dict[str, Callable[..., Any]] = {"pearson": stats.pearsonr,
-                                          "spearman": stats.spearmanr,
-                                          "kendall": stats.kendalltau}
+    fns: dict[str, Callable[..., Any]] = {
+        "pearson": stats.pearsonr,
+        "spearman": stats.spearmanr,
+        "kendall": stats.kendalltau,
+    }
     fn = fns[name]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -89,5 +92,11 @@ def rank_agreement(sim: Sequence[float], real: Sequence[float]) -> RankAgreement
     violation = mmrv(sim, real)
     if violation is None:
         reasons.append(f"mmrv: {len(sim)} policies (needs {MIN_POLICIES_MMRV})")
-    return RankAgreement(len(sim), values["pearson"], violation, values["spearman"],
-                         values["kendall"], tuple(reasons))
+    return RankAgreement(
+        len(sim),
+        values["pearson"],
+        violation,
+        values["spearman"],
+        values["kendall"],
+        tuple(reasons),
+    )

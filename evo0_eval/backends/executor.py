@@ -22,13 +22,25 @@ class ExecutorResult:
     error: str | None = None
 
     def as_extra(self) -> dict:
-        return {"executor": {"exit_code": self.exit_code, "duration_s": round(self.duration_s, 3),
-                             "output_tail": self.output_tail, "error": self.error}}
+        return {
+            "executor": {
+                "exit_code": self.exit_code,
+                "duration_s": round(self.duration_s, 3),
+                "output_tail": self.output_tail,
+                "error": self.error,
+            }
+        }
 
 
 def fields_for(trial: m.Trial) -> dict[str, str]:
-    return {"policy": trial.policy, "task": trial.task, "condition": trial.condition or "",
-            "level": trial.level or "", "initial": trial.initial, "trial": str(trial.id)}
+    return {
+        "policy": trial.policy,
+        "task": trial.task,
+        "condition": trial.condition or "",
+        "level": trial.level or "",
+        "initial": trial.initial,
+        "trial": str(trial.id),
+    }
 
 
 def run_executor(spec: Executor, trial: m.Trial) -> ExecutorResult:
@@ -37,21 +49,38 @@ def run_executor(spec: Executor, trial: m.Trial) -> ExecutorResult:
     artifact = spec.artifact.format_map(values) if spec.artifact else None
     start = time.monotonic()
     try:
-        proc = subprocess.run(argv, capture_output=True, text=True, timeout=spec.timeout_s,
-                              stdin=subprocess.DEVNULL)
+        proc = subprocess.run(
+            argv, capture_output=True, text=True, timeout=spec.timeout_s, stdin=subprocess.DEVNULL
+        )
     except FileNotFoundError:
-        return ExecutorResult(None, time.monotonic() - start, "", artifact,
-                              error=f"executor not found: {argv[0]}")
+        return ExecutorResult(
+            None, time.monotonic() - start, "", artifact, error=f"executor not found: {argv[0]}"
+        )
     except (OSError, ValueError) as exc:  # not executable, a folder, E2BIG, a NUL byte
         why = getattr(exc, "strerror", None) or str(exc)
-        return ExecutorResult(None, time.monotonic() - start, "", artifact,
-                              error=f"executor cannot be run: {argv[0]}: {why}")
+        return ExecutorResult(
+            None,
+            time.monotonic() - start,
+            "",
+            artifact,
+            error=f"executor cannot be run: {argv[0]}: {why}",
+        )
     except subprocess.TimeoutExpired as exc:
-        out = (exc.stdout or b"").decode(errors="replace") if isinstance(exc.stdout, bytes) else (exc.stdout or "")
-        return ExecutorResult(None, time.monotonic() - start, _tail(out), artifact,
-                              error=f"executor timed out after {spec.timeout_s:g} s")
-    return ExecutorResult(proc.returncode, time.monotonic() - start,
-                          _tail(proc.stdout + proc.stderr), artifact)
+        out = (
+            (exc.stdout or b"").decode(errors="replace")
+            if isinstance(exc.stdout, bytes)
+            else (exc.stdout or "")
+        )
+        return ExecutorResult(
+            None,
+            time.monotonic() - start,
+            _tail(out),
+            artifact,
+            error=f"executor timed out after {spec.timeout_s:g} s",
+        )
+    return ExecutorResult(
+        proc.returncode, time.monotonic() - start, _tail(proc.stdout + proc.stderr), artifact
+    )
 
 
 def _tail(text: str) -> str:

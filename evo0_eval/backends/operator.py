@@ -48,22 +48,33 @@ SAVE_TRIES = 5  # each one already waits out the DB's busy timeout
 ENDED = "Input ended; every saved trial is stored. Run again to resume."
 INTERRUPTED = "Interrupted; every saved trial is stored. Run again to resume."
 
+
 class OperatorSession:
     """One operator at one terminal on one campaign. Holds the parsed protocol for its
     lifetime; every write goes through `lease` when one is given (see store/locks.py).
     Trial numbers shown are trial ids (what `amend` and `status --trials` use)."""
 
-    def __init__(self, session: Session, campaign: m.Campaign, term: Terminal, operator: str,
-                 executor: Executor | None = None, *, lease: Lease | None = None,
-                 protocol: Protocol | None = None,
-                 sleep: Callable[[float], None] = time.sleep):
+    def __init__(
+        self,
+        session: Session,
+        campaign: m.Campaign,
+        term: Terminal,
+        operator: str,
+        executor: Executor | None = None,
+        *,
+        lease: Lease | None = None,
+        protocol: Protocol | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ):
         self.s = session
         self.campaign = campaign
         self.term = term
         self.operator = operator
         self.lease = lease
-        self.station = cast("StationLease | None",  # a lease with a station is a StationLease
-                            lease if getattr(lease, "station", None) else None)
+        self.station = cast(
+            "StationLease | None",  # a lease with a station is a StationLease
+            lease if getattr(lease, "station", None) else None,
+        )
         self.protocol: Protocol = protocol or repo.campaign_protocol(campaign)
         self.executor = executor or self.protocol.executor
         self.sleep = sleep
@@ -95,8 +106,7 @@ class OperatorSession:
         held = station.claim
         trial = self._save("the next cell's claim", lambda: station.next_trial(self.s))
         if trial is not None and station.claim is not held:
-            self.term.say(f"Station {station.station}: cell {station.cell}",
-                          style="bold")
+            self.term.say(f"Station {station.station}: cell {station.cell}", style="bold")
         return trial
 
     def _end(self) -> str:
@@ -105,15 +115,21 @@ class OperatorSession:
         from evo0_eval.store import claims
 
         if self.station is None:
-            self._save("the campaign's finish", lambda: repo.mark_finished(
-                self.s, self.campaign, self.operator, lease=self.lease))
+            self._save(
+                "the campaign's finish",
+                lambda: repo.mark_finished(self.s, self.campaign, self.operator, lease=self.lease),
+            )
         else:
-            self._save("the campaign's finish", lambda: claims.finish(
-                self.s, self.campaign, self.operator))
+            self._save(
+                "the campaign's finish", lambda: claims.finish(self.s, self.campaign, self.operator)
+            )
             left = repo.count_status(self.s, self.campaign.id, m.PENDING)
             if left:
-                self.term.say(f"Station {self.station.station}: no free cell left for it; "
-                              f"{left} trial(s) pending at other stations.", style="bold")
+                self.term.say(
+                    f"Station {self.station.station}: no free cell left for it; "
+                    f"{left} trial(s) pending at other stations.",
+                    style="bold",
+                )
                 return "drained"
         self.term.say(f"Campaign {self.campaign.id} is complete.", style="bold green")
         return "finished"
@@ -128,17 +144,30 @@ class OperatorSession:
         trials become skipped, and a decision an undo took away is withdrawn."""
         from evo0_eval import stopping
 
-        for line in self._save("the stopping decision", lambda: stopping.settle(
-                self.s, self.campaign.id, self.protocol, operator=self.operator,
-                lease=self.lease, touched=touched, cell=cell)):
+        for line in self._save(
+            "the stopping decision",
+            lambda: stopping.settle(
+                self.s,
+                self.campaign.id,
+                self.protocol,
+                operator=self.operator,
+                lease=self.lease,
+                touched=touched,
+                cell=cell,
+            ),
+        ):
             self.term.say(line, style="bold cyan")
 
     def _trial(self, trial: m.Trial) -> None:
         """Show, run and score one trial; a command at any prompt raises Command."""
         started = repo.utcnow()
         self.show(trial)
-        self._save(f"trial {trial.id}'s start", lambda: repo.start_trial(  # for the router
-            self.s, trial, self.operator, lease=self.lease))
+        self._save(
+            f"trial {trial.id}'s start",
+            lambda: repo.start_trial(  # for the router
+                self.s, trial, self.operator, lease=self.lease
+            ),
+        )
         self.ask(START_PROMPT if self.executor else ROLLOUT_PROMPT, parse_verdict)
         executed = None
         if self.executor is not None:
@@ -154,20 +183,29 @@ class OperatorSession:
         outcome = self.ask_outcome(cell, self._previous.get(trial.id))
         if executed is not None:
             outcome = replace(outcome, extra={**outcome.extra, **executed.as_extra()})
-        self._save(f"trial {trial.id} ({_answers(cell, outcome)})",
-                   lambda: repo.record_outcome(
-                       self.s, trial, outcome, self.operator, started, ended,
-                       artifact=executed.artifact if executed else None,
-                       lease=self.lease, protocol=self.protocol))
+        self._save(
+            f"trial {trial.id} ({_answers(cell, outcome)})",
+            lambda: repo.record_outcome(
+                self.s,
+                trial,
+                outcome,
+                self.operator,
+                started,
+                ended,
+                artifact=executed.artifact if executed else None,
+                lease=self.lease,
+                protocol=self.protocol,
+            ),
+        )
         self._previous.pop(trial.id, None)
         self.done += 1
-        self.term.say(f"Saved. Trial {trial.id}: {describe_outcome(cell, outcome)}",
-                      style="green")
+        self.term.say(f"Saved. Trial {trial.id}: {describe_outcome(cell, outcome)}", style="green")
         self._stopping((CellKey.of(trial), trial.pair))
 
     def ask(self, prompt: str, parse: Callable[[str], T]) -> T:
         """One answer; `help` prints the commands and asks again, any other command
         (invalid REASON, undo, quit) raises Command, at every prompt."""
+
         def answer(text: str):
             if text.startswith("'"):
                 return parse(text[1:])
@@ -188,22 +226,31 @@ class OperatorSession:
         if verdict.action == "undo":
             self._undo()
         elif verdict.action == "invalid":
-            repl = self._save(f"trial {trial.id} (invalid: {verdict.reason})",
-                              lambda: repo.invalidate(self.s, trial, verdict.reason,
-                                                      self.operator, lease=self.lease))
+            repl = self._save(
+                f"trial {trial.id} (invalid: {verdict.reason})",
+                lambda: repo.invalidate(
+                    self.s, trial, verdict.reason, self.operator, lease=self.lease
+                ),
+            )
             self.invalid += 1
-            self.term.say(f"Trial {trial.id} marked invalid; a replacement (trial {repl.id}) "
-                          "runs at the end of this cell.")
+            self.term.say(
+                f"Trial {trial.id} marked invalid; a replacement (trial {repl.id}) "
+                "runs at the end of this cell."
+            )
             self._stopping(None, cell=CellKey.of(trial))
         return None
 
     def _say_last_saved(self) -> None:
-        last = repo.last_scored(self.s, self.campaign.id,
-                                station=self.station.station if self.station else None)
+        last = repo.last_scored(
+            self.s, self.campaign.id, station=self.station.station if self.station else None
+        )
         if last is not None and last.outcome is not None:
             cell = self.protocol.cell(CellKey.of(last))
-            self.term.say(f"last saved: trial {last.id}, "
-                          f"{describe_outcome(cell, stored_outcome(last.outcome))}")
+            self.term.say(
+                f"last saved: trial {last.id}, "
+                f"{describe_outcome(cell, stored_outcome(last.outcome))}"
+            )
+
     def _save(self, what: str, write: Callable[[], T]) -> T:
         """Run one repo write; a DB locked past its busy timeout is retried (the answers are
         in `write`'s closure, so nothing typed is lost), with a one-line warning each time."""
@@ -213,14 +260,19 @@ class OperatorSession:
             except OperationalError as exc:
                 self.s.rollback()
                 if not _is_busy(exc):
-                    raise UserError(f"could not save {what}: "
-                                    f"{str(exc.orig or exc).splitlines()[0]}") from None
+                    raise UserError(
+                        f"could not save {what}: {str(exc.orig or exc).splitlines()[0]}"
+                    ) from None
                 if attempt == SAVE_TRIES:
-                    raise UserError(f"could not save {what}: the database stayed locked by "
-                                    f"another writer; run again to resume") from None
-                self.term.warn(f"the database is locked by another writer; saving again "
-                               f"(try {attempt + 1} of {SAVE_TRIES})")
-                self.sleep(min(2.0 ** attempt, 10.0))
+                    raise UserError(
+                        f"could not save {what}: the database stayed locked by "
+                        f"another writer; run again to resume"
+                    ) from None
+                self.term.warn(
+                    f"the database is locked by another writer; saving again "
+                    f"(try {attempt + 1} of {SAVE_TRIES})"
+                )
+                self.sleep(min(2.0**attempt, 10.0))
         raise AssertionError("unreachable")
 
     def _execute(self, trial: m.Trial) -> ExecutorResult:
@@ -230,15 +282,21 @@ class OperatorSession:
             self.term.error(result.error)
         else:
             # The output tail is stored, not shown: it may name the policy.
-            self.term.say(f"Executor finished: exit code {result.exit_code} in {result.duration_s:.1f} s")
+            self.term.say(
+                f"Executor finished: exit code {result.exit_code} in {result.duration_s:.1f} s"
+            )
         return result
 
     def _undo(self) -> None:
         """Reopen the last saved trial; its answers are offered again (Enter keeps each)."""
         last = repo.last_scored(self.s, self.campaign.id, **self._own())
         before = stored_outcome(last.outcome) if last is not None and last.outcome else None
-        undone = self._save("the undo", lambda: repo.undo_last(
-            self.s, self.campaign.id, self.operator, lease=self.lease, **self._own()))
+        undone = self._save(
+            "the undo",
+            lambda: repo.undo_last(
+                self.s, self.campaign.id, self.operator, lease=self.lease, **self._own()
+            ),
+        )
         if undone is None:
             self.term.error("nothing to undo yet")
             return
@@ -281,25 +339,40 @@ class OperatorSession:
         fields = ask_score(self.term, cell.score, previous, ask=self.ask)
         tags: tuple[str, ...] = ()
         if getattr(self.protocol, "ask_tags", "on_failure") == "always" or not full_success(
-                cell.score, fields):
+            cell.score, fields
+        ):
             tags = self._ask_tags(previous)
-        keep = f" (Enter keeps {clip(previous.notes, 40)!r}; - = none)" if previous and previous.notes else ""
+        keep = (
+            f" (Enter keeps {clip(previous.notes, 40)!r}; - = none)"
+            if previous and previous.notes
+            else ""
+        )
         notes = self.ask(f"notes{keep or ' (empty = none)'} >", str).strip()
         if keep:
             notes = previous.notes if notes == "" else ("" if notes == "-" else notes)  # type: ignore[union-attr]  # keep: previous
-        return Outcome(success=fields.success, score=fields.score, stages=fields.stages,
-                       tags=tags, notes=notes)
+        return Outcome(
+            success=fields.success, score=fields.score, stages=fields.stages, tags=tags, notes=notes
+        )
 
     def _ask_tags(self, previous: Outcome | None) -> tuple[str, ...]:
         allowed = list(self.protocol.failure_tags)
         if previous is not None and previous.tags:
-            prompt = (f"failure tags ({', '.join(allowed)}; Enter keeps "
-                      f"{','.join(previous.tags)}; none = no tags) >")
-            return self.ask(prompt, lambda t: previous.tags if t.strip() == "" else (
-                () if t.strip().lower() == "none" else parse_tags(allowed, t)))
+            prompt = (
+                f"failure tags ({', '.join(allowed)}; Enter keeps "
+                f"{','.join(previous.tags)}; none = no tags) >"
+            )
+            return self.ask(
+                prompt,
+                lambda t: (
+                    previous.tags
+                    if t.strip() == ""
+                    else (() if t.strip().lower() == "none" else parse_tags(allowed, t))
+                ),
+            )
         return self.ask(
             f"failure tags (comma separated; {', '.join(allowed) or 'none defined'}; empty = none) >",
-            lambda t: parse_tags(allowed, t))
+            lambda t: parse_tags(allowed, t),
+        )
 
 
 def _is_busy(exc: OperationalError) -> bool:
@@ -329,8 +402,15 @@ class OperatorBackend:
 
         term = self.term or Terminal()
         with store.session() as s:
-            sess = OperatorSession(s, repo.get_campaign(s, campaign.id), term, self.operator,
-                                   self.executor, lease=lease, protocol=campaign.protocol)
+            sess = OperatorSession(
+                s,
+                repo.get_campaign(s, campaign.id),
+                term,
+                self.operator,
+                self.executor,
+                lease=lease,
+                protocol=campaign.protocol,
+            )
             closing = None
             try:
                 status = sess.run()
@@ -355,12 +435,18 @@ def stop_summary(sess: OperatorSession, remaining: int, protocol_path: str, db_l
     db = "" if db_label == "trials.db" else f" --db {shlex.quote(db_label)}"
     if sess.station is not None:
         db += f" --station {shlex.quote(sess.station.station)}"  # type: ignore[arg-type]  # (named)
-    return (f"Stopped: {sess.done} scored and {sess.invalid} invalid this session, "
-            f"{remaining} pending. Resume: evo0-eval run {shlex.quote(protocol_path)}{db}")
+    return (
+        f"Stopped: {sess.done} scored and {sess.invalid} invalid this session, "
+        f"{remaining} pending. Resume: evo0-eval run {shlex.quote(protocol_path)}{db}"
+    )
 
 
-def ask_score(term: Terminal, spec: ScoreSpec, previous: Outcome | None = None,
-              ask: Callable[[str, Callable[[str], T]], T] | None = None) -> Outcome:
+def ask_score(
+    term: Terminal,
+    spec: ScoreSpec,
+    previous: Outcome | None = None,
+    ask: Callable[[str, Callable[[str], T]], T] | None = None,
+) -> Outcome:
     """The kind's own prompts (spec.ask); with `previous` (an undone trial's answers) Enter
     keeps each. `ask` is the session's prompt (commands work there); plain `term.ask_until`
     else."""
@@ -378,6 +464,8 @@ def setup_text(cell: Cell, initial: str) -> str:
     parts = [cell.task.setup]
     if cell.condition is not None:
         # a cell has a level exactly when it has a condition
-        parts.append(cell.condition.setup if cell.level.id == cell.condition.id else cell.level.setup)  # type: ignore[union-attr]
+        parts.append(
+            cell.condition.setup if cell.level.id == cell.condition.id else cell.level.setup  # type: ignore[union-attr]  # a level exactly when a condition
+        )
     text = " ".join(p for p in parts if p)
     return text.replace("{initial}", initial) if text else f"initial condition {initial}"

@@ -20,8 +20,14 @@ def full_success(spec: ScoreSpec, outcome: Outcome) -> bool:
 def stored_outcome(row: m.Outcome) -> Outcome:
     """A stored outcome version as the scoring value it was recorded from."""
     stages = tuple(st.passed for st in row.stages) if row.stages else None
-    return Outcome(success=row.success, score=row.score, stages=stages,
-                   tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
+    return Outcome(
+        success=row.success,
+        score=row.score,
+        stages=stages,
+        tags=tuple(row.tags or ()),
+        notes=row.notes or "",
+        extra=dict(row.extra or {}),
+    )
 
 
 def describe_outcome(cell: Cell, outcome: Outcome) -> str:

@@ -43,8 +43,13 @@ class BadInput(ValueError):
 
 
 class Terminal:
-    def __init__(self, stdin: IO[str] | None = None, stdout: IO[str] | None = None,
-                 stderr: IO[str] | None = None, interactive: bool | None = None):
+    def __init__(
+        self,
+        stdin: IO[str] | None = None,
+        stdout: IO[str] | None = None,
+        stderr: IO[str] | None = None,
+        interactive: bool | None = None,
+    ):
         self.stdin = stdin or sys.stdin
         self.stdout = stdout or sys.stdout
         self.stderr = stderr or sys.stderr
@@ -99,8 +104,9 @@ class Terminal:
 
     def _ask_once(self, prompt: str) -> str:
         if self._console is not None:
-            self._console.print(f"{printable(prompt)} ", style="bold cyan", end="",
-                                markup=False, emoji=False)
+            self._console.print(
+                f"{printable(prompt)} ", style="bold cyan", end="", markup=False, emoji=False
+            )
         else:
             self.stdout.write(f"{printable(prompt)} ")
         self.stdout.flush()
@@ -113,17 +119,18 @@ class Terminal:
         try:
             line = self.stdin.readline(MAX_ANSWER + 2)
         except UnicodeDecodeError:
-            raise BadInput("that line is not valid UTF-8 (check the terminal's encoding); "
-                           "type it again") from None
+            raise BadInput(
+                "that line is not valid UTF-8 (check the terminal's encoding); type it again"
+            ) from None
         if not line:
             raise EOFError
         if len(line.rstrip("\r\n")) > MAX_ANSWER:
             n = len(line) + self._drain_line(line)
-            raise BadInput(f"answer too long ({n} characters, at most {MAX_ANSWER}); "
-                           "type it again")
+            raise BadInput(f"answer too long ({n} characters, at most {MAX_ANSWER}); type it again")
         if _UNDECODED.search(line):
-            raise BadInput("that line is not valid UTF-8 (check the terminal's encoding); "
-                           "type it again")
+            raise BadInput(
+                "that line is not valid UTF-8 (check the terminal's encoding); type it again"
+            )
         if has_nul(line):  # Ctrl-@: PostgreSQL cannot store it, so no answer may hold one
             raise BadInput(f"that line {NUL_REFUSAL}; type it again")
         return line.rstrip("\r\n")

@@ -12,10 +12,12 @@ from evo0_eval.scoring import ScoreError
 ROLLOUT_PROMPT = "Enter = rollout finished | invalid REASON | undo | quit | help >"
 START_PROMPT = "Enter = start rollout (runs the executor) | invalid REASON | undo | quit | help >"
 AFTER_EXEC_PROMPT = "Enter = score it | invalid REASON | undo | quit | help >"
-HELP = ("At every prompt: invalid REASON = this trial is invalid (a replacement runs at the "
-        "end of its cell) | undo = reopen the last saved trial with its answers offered | "
-        "quit = stop here (nothing of this trial is saved; run again to resume) | help = this. "
-        "Start a note with ' to write a note that begins with one of these words.")
+HELP = (
+    "At every prompt: invalid REASON = this trial is invalid (a replacement runs at the "
+    "end of its cell) | undo = reopen the last saved trial with its answers offered | "
+    "quit = stop here (nothing of this trial is saved; run again to resume) | help = this. "
+    "Start a note with ' to write a note that begins with one of these words."
+)
 
 
 @dataclass
@@ -54,6 +56,8 @@ def parse_verdict(text: str) -> Verdict:
         return Verdict("score")
     verdict = command_of(text)
     if verdict is None:
-        raise ScoreError(f"unknown answer {clip(text.strip())!r}: press Enter, or type "
-                         "invalid REASON, undo, quit or help")
+        raise ScoreError(
+            f"unknown answer {clip(text.strip())!r}: press Enter, or type "
+            "invalid REASON, undo, quit or help"
+        )
     return verdict

@@ -20,13 +20,20 @@ class AgreeFormat(str, Enum):
 
 
 def agree(
-    sim: Annotated[str, typer.Option("--sim", metavar="CAMPAIGN",
-                                     help="Campaign id of the sim side.")],
-    real: Annotated[str, typer.Option("--real", metavar="CAMPAIGN",
-                                      help="Campaign id of the real side, or a shipped "
-                                           "reference name such as evo0-paper.")],
-    format: Annotated[AgreeFormat, typer.Option("--format", help="Output format.")]
-    = AgreeFormat.table,
+    sim: Annotated[
+        str, typer.Option("--sim", metavar="CAMPAIGN", help="Campaign id of the sim side.")
+    ],
+    real: Annotated[
+        str,
+        typer.Option(
+            "--real",
+            metavar="CAMPAIGN",
+            help="Campaign id of the real side, or a shipped reference name such as evo0-paper.",
+        ),
+    ],
+    format: Annotated[
+        AgreeFormat, typer.Option("--format", help="Output format.")
+    ] = AgreeFormat.table,
     db: DbOption = None,
 ) -> None:
     """Sim ↔ real agreement: Pearson, MMRV, Spearman, Kendall per task; sim − real per cell."""

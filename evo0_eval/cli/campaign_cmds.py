@@ -18,10 +18,21 @@ class Format(str, Enum):
     json = "json"
 
 
-def status(db: DbOption = None, campaign: CampaignOption = None,
-           format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table,
-           trials: Annotated[bool, typer.Option("--trials", help="List every trial with its id (the number `amend` takes).")] = False,
-           next_n: Annotated[int | None, typer.Option("--next", min=1, help="Show the next N pending trials (codes only while blinded).")] = None) -> None:
+def status(
+    db: DbOption = None,
+    campaign: CampaignOption = None,
+    format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table,
+    trials: Annotated[
+        bool,
+        typer.Option("--trials", help="List every trial with its id (the number `amend` takes)."),
+    ] = False,
+    next_n: Annotated[
+        int | None,
+        typer.Option(
+            "--next", min=1, help="Show the next N pending trials (codes only while blinded)."
+        ),
+    ] = None,
+) -> None:
     """Done, pending and invalid trials of a campaign, overall and per cell."""
     from evo0_eval import blinding
     from evo0_eval.store.db import open_store
@@ -34,8 +45,9 @@ def status(db: DbOption = None, campaign: CampaignOption = None,
         if trials:
             data["trials"] = trial_list(s, data["campaign"], with_policy=shown)
         if next_n is not None:
-            data["next"] = trial_list(s, data["campaign"], pending_only=True, limit=next_n,
-                                      with_policy=shown)
+            data["next"] = trial_list(
+                s, data["campaign"], pending_only=True, limit=next_n, with_policy=shown
+            )
     if format is Format.json:
         typer.echo(json.dumps(data, indent=1))
         return
@@ -46,22 +58,54 @@ def _print_status(data: dict) -> None:
     from rich.table import Table
 
     out = console()
-    table = Table("task", "condition", "level", "done", "planned", "pending", "invalid",
-                  title=safe_cell(f"campaign {data['campaign']} · {data['protocol']} v{data['version']}"
-                                  + (" · blinded" if data["blinded"] else "")))
+    table = Table(
+        "task",
+        "condition",
+        "level",
+        "done",
+        "planned",
+        "pending",
+        "invalid",
+        title=safe_cell(
+            f"campaign {data['campaign']} · {data['protocol']} v{data['version']}"
+            + (" · blinded" if data["blinded"] else "")
+        ),
+    )
     for c in data["cells"]:
-        table.add_row(*map(safe_cell, (c["task"], c["condition"], c["level"],
-                                       c["done"], c["planned"], c["pending"], c["invalid"])),
-                      style="yellow" if c["incomplete"] and data["finished"] else "")
-    table.add_row(*map(safe_cell, ("all", "", "", data["done"], data["planned"], data["pending"],
-                                   data["invalid"])), style="bold")
+        table.add_row(
+            *map(
+                safe_cell,
+                (
+                    c["task"],
+                    c["condition"],
+                    c["level"],
+                    c["done"],
+                    c["planned"],
+                    c["pending"],
+                    c["invalid"],
+                ),
+            ),
+            style="yellow" if c["incomplete"] and data["finished"] else "",
+        )
+    table.add_row(
+        *map(
+            safe_cell,
+            ("all", "", "", data["done"], data["planned"], data["pending"], data["invalid"]),
+        ),
+        style="bold",
+    )
     out.print(table)
     if data["finished"] and data["incomplete_cells"]:
-        typer.echo(f"incomplete: {data['incomplete_cells']} cell(s) have fewer scored trials "
-                   "than planned (e.g. a partial import)")
+        typer.echo(
+            f"incomplete: {data['incomplete_cells']} cell(s) have fewer scored trials "
+            "than planned (e.g. a partial import)"
+        )
     if data["stations"]:
         out.print(_station_table(data["stations"]))
-    for key, title in (("trials", "trials (trial = the id `amend` takes)"), ("next", "next trials")):
+    for key, title in (
+        ("trials", "trials (trial = the id `amend` takes)"),
+        ("next", "next trials"),
+    ):
         if key in data:
             out.print(_trial_table(data[key], title) if data[key] else safe_cell(f"{title}: none"))
 
@@ -69,12 +113,32 @@ def _print_status(data: dict) -> None:
 def _station_table(rows: list[dict]):
     from rich.table import Table
 
-    table = Table("station", "host", "task", "condition", "level", "pending",
-                  "claim expires (UTC)", title="stations")
+    table = Table(
+        "station",
+        "host",
+        "task",
+        "condition",
+        "level",
+        "pending",
+        "claim expires (UTC)",
+        title="stations",
+    )
     for r in rows:
         c = r["cell"]
-        table.add_row(*map(safe_cell, (r["station"], r["host"], c["task"], c["condition"],
-                                       c["level"], r["pending"], r["expires_at"])))
+        table.add_row(
+            *map(
+                safe_cell,
+                (
+                    r["station"],
+                    r["host"],
+                    c["task"],
+                    c["condition"],
+                    c["level"],
+                    r["pending"],
+                    r["expires_at"],
+                ),
+            )
+        )
     return table
 
 
@@ -89,8 +153,10 @@ def _trial_table(rows: list[dict], title: str):
     return table
 
 
-def campaigns(db: DbOption = None,
-              format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table) -> None:
+def campaigns(
+    db: DbOption = None,
+    format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table,
+) -> None:
     """List every campaign in the database."""
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import campaign_list
@@ -103,20 +169,51 @@ def campaigns(db: DbOption = None,
         return
     from rich.table import Table
 
-    table = Table("id", "protocol", "version", "seed", "backend", "created (UTC)", "done",
-                  "pending", "invalid", "sha256")
+    table = Table(
+        "id",
+        "protocol",
+        "version",
+        "seed",
+        "backend",
+        "created (UTC)",
+        "done",
+        "pending",
+        "invalid",
+        "sha256",
+    )
     for r in rows:
-        table.add_row(*map(safe_cell, (r["id"], r["protocol"], r["version"], r["seed"], r["backend"],
-                                       r["created_at"][:19], r["done"], r["pending"], r["invalid"],
-                                       r["sha256"][:12])))
+        table.add_row(
+            *map(
+                safe_cell,
+                (
+                    r["id"],
+                    r["protocol"],
+                    r["version"],
+                    r["seed"],
+                    r["backend"],
+                    r["created_at"][:19],
+                    r["done"],
+                    r["pending"],
+                    r["invalid"],
+                    r["sha256"][:12],
+                ),
+            )
+        )
     console().print(table)
 
 
 def amend(
-    trial: Annotated[int, typer.Argument(help="Trial id (see `status --trials`).", show_default=False)],
+    trial: Annotated[
+        int, typer.Argument(help="Trial id (see `status --trials`).", show_default=False)
+    ],
     reason: Annotated[str, typer.Option(help="Why the outcome changes (kept in the audit).")],
-    score: Annotated[str | None, typer.Option(help="New score: y|n, a ring 0..max, or stages y,n,... (default: keep it).")] = None,
-    tags: Annotated[str | None, typer.Option(help="New failure tags, comma separated ('none' clears them).")] = None,
+    score: Annotated[
+        str | None,
+        typer.Option(help="New score: y|n, a ring 0..max, or stages y,n,... (default: keep it)."),
+    ] = None,
+    tags: Annotated[
+        str | None, typer.Option(help="New failure tags, comma separated ('none' clears them).")
+    ] = None,
     notes: Annotated[str | None, typer.Option(help="New notes.")] = None,
     operator: Annotated[str, typer.Option(help="Who amends.")] = "coordinator",
     db: DbOption = None,
@@ -137,21 +234,32 @@ def amend(
     with store.session() as s:
         t = repo.get_trial(s, trial)
         if t.status != "done" or t.outcome is None:
-            raise UserError(f"trial {t.id} is {t.status}; only scored trials can be amended",
-                            location="TRIAL")
+            raise UserError(
+                f"trial {t.id} is {t.status}; only scored trials can be amended", location="TRIAL"
+            )
         protocol = repo.campaign_protocol(t.campaign)
         cell = protocol.cell(CellKey.of(t))
         before = stored_outcome(t.outcome)
-        new = _amended(before, cell, list(protocol.failure_tags), score, tags, notes,
-                       trial=f"trial {t.id} ({'/'.join(k for k in CellKey.of(t) if k)})")
+        new = _amended(
+            before,
+            cell,
+            list(protocol.failure_tags),
+            score,
+            tags,
+            notes,
+            trial=f"trial {t.id} ({'/'.join(k for k in CellKey.of(t) if k)})",
+        )
         row = repo.amend(s, t, new, reason.strip(), operator_name(operator))
         after = stored_outcome(row)
-        typer.echo(f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
-                   f"{one_line(describe_outcome(cell, after))}")
+        typer.echo(
+            f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
+            f"{one_line(describe_outcome(cell, after))}"
+        )
         typer.echo(f"outcome version {row.version} recorded ({one_line(reason.strip())}).")
         # the cell's decision follows the amended outcomes: withdrawn if they no longer reach it
-        for line in stopping.settle(s, t.campaign_id, protocol, operator=operator_name(operator),
-                                    cell=CellKey.of(t)):
+        for line in stopping.settle(
+            s, t.campaign_id, protocol, operator=operator_name(operator), cell=CellKey.of(t)
+        ):
             typer.echo(line)
 
 
@@ -169,12 +277,17 @@ def _amended(before, cell, allowed: list[str], score, tags, notes, trial: str):
             f = parse_score_text(cell.score, score)
         except ScoreError as exc:
             kind, usage = _score_kind(cell.score)
-            raise UserError(f"{trial} is scored {kind}: use {usage} ({exc})",
-                            location="--score") from None
+            raise UserError(
+                f"{trial} is scored {kind}: use {usage} ({exc})", location="--score"
+            ) from None
         new = replace(new, success=f.success, score=f.score, stages=f.stages)
     if tags is not None:
-        new = replace(new, tags=() if tags.strip().lower() == "none"
-                      else _parsed(lambda: parse_tags(allowed, tags), "--tags"))
+        new = replace(
+            new,
+            tags=()
+            if tags.strip().lower() == "none"
+            else _parsed(lambda: parse_tags(allowed, tags), "--tags"),
+        )
     if notes is not None:
         new = replace(new, notes=notes)
     return new
@@ -182,9 +295,16 @@ def _amended(before, cell, allowed: list[str], score, tags, notes, trial: str):
 
 def unblind(
     campaign: Annotated[int, typer.Argument(help="Campaign id.", show_default=False)],
-    reason: Annotated[str, typer.Option(help="Why the policies are revealed before the end "
-                                             "(kept in the audit, flagged in the report).")] = "",
-    operator: Annotated[str | None, typer.Option(help="Who unblinds (default: login name).")] = None,
+    reason: Annotated[
+        str,
+        typer.Option(
+            help="Why the policies are revealed before the end "
+            "(kept in the audit, flagged in the report)."
+        ),
+    ] = "",
+    operator: Annotated[
+        str | None, typer.Option(help="Who unblinds (default: login name).")
+    ] = None,
     db: DbOption = None,
 ) -> None:
     """Reveal a blinded campaign's policies before it finishes: records an `unblind` event
@@ -199,20 +319,28 @@ def unblind(
     with store.session() as s:
         camp = repo.get_campaign(s, campaign)
         if is_revealed(s, camp):
-            why = ("is finished" if camp.finished_at is not None else
-                   "was already unblinded" if blinding_rows.unblind_event(s, camp.id)
-                   else "is not blinded")
+            why = (
+                "is finished"
+                if camp.finished_at is not None
+                else "was already unblinded"
+                if blinding_rows.unblind_event(s, camp.id)
+                else "is not blinded"
+            )
             typer.echo(f"Campaign {camp.id} {why}: its policies are already shown.")
             return
         event = blinding_rows.record_unblind(s, camp, who, reason.strip())
         pending = event.payload["pending"]
-        typer.echo(f"Campaign {camp.id} unblinded by {one_line(who)} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
-                   f"with {pending} trials pending"
-                   + (f" ({one_line(reason.strip())})." if reason.strip() else "."))
+        typer.echo(
+            f"Campaign {camp.id} unblinded by {one_line(who)} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
+            f"with {pending} trials pending"
+            + (f" ({one_line(reason.strip())})." if reason.strip() else ".")
+        )
         if camp.code_secret:
-            typer.echo(f"Its secret (codes and policy order): {one_line(camp.code_secret)}; "
-                       f"`evo0-eval plan --campaign {camp.id} --reveal` shows the order and "
-                       f"checks that the secret rebuilds it.")
+            typer.echo(
+                f"Its secret (codes and policy order): {one_line(camp.code_secret)}; "
+                f"`evo0-eval plan --campaign {camp.id} --reveal` shows the order and "
+                f"checks that the secret rebuilds it."
+            )
 
 
 def _login() -> str:
@@ -228,8 +356,10 @@ def _score_kind(spec) -> tuple[str, str]:
     """(the kind, how `amend --score` takes it): ("binary", "--score y or --score n"), ..."""
     shape = spec.web_spec()
     if "stages" in shape:
-        return (f"in stages ({', '.join(shape['stages'])})",
-                "--score with y or n per stage, in order (e.g. --score y,n)")
+        return (
+            f"in stages ({', '.join(shape['stages'])})",
+            "--score with y or n per stage, in order (e.g. --score y,n)",
+        )
     if "max" in shape:
         return f"{shape['kind']} 0..{shape['max']}", f"--score 0..{shape['max']}"
     if shape["kind"] == "binary":

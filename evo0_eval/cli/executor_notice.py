@@ -42,12 +42,15 @@ def announcement(loaded: LoadedProtocol) -> str | None:
     spec = loaded.protocol.executor
     if spec is None:
         return None
-    return (f"executor: {command_line(spec.command)} (from {source(loaded)}); it runs for "
-            f"every trial, and `run` asks to confirm it once per campaign")
+    return (
+        f"executor: {command_line(spec.command)} (from {source(loaded)}); it runs for "
+        f"every trial, and `run` asks to confirm it once per campaign"
+    )
 
 
-def gate(db: str | None, loaded: LoadedProtocol, *, new: bool, seed: int | None, yes: bool,
-         operator: str) -> Record | None:
+def gate(
+    db: str | None, loaded: LoadedProtocol, *, new: bool, seed: int | None, yes: bool, operator: str
+) -> Record | None:
     """Before any write: print the protocol's executor and make sure someone confirmed it for
     the campaign this run will use. Returns what records the confirmation once the campaign
     exists (None when it was confirmed before)."""
@@ -56,17 +59,23 @@ def gate(db: str | None, loaded: LoadedProtocol, *, new: bool, seed: int | None,
     command, where = list(spec.command), source(loaded)
     earlier = _earlier(db, loaded, new=new, seed=seed, command=command)
     if earlier is not None:
-        typer.echo(f"Executor (confirmed by {one_line(earlier.operator)} at "
-                   f"{earlier.at:%Y-%m-%d %H:%M} UTC): {command_line(command)}")
+        typer.echo(
+            f"Executor (confirmed by {one_line(earlier.operator)} at "
+            f"{earlier.at:%Y-%m-%d %H:%M} UTC): {command_line(command)}"
+        )
         return None
-    typer.echo(f"This protocol runs an executor for every trial:\n  {command_line(command)}\n"
-               f"  from {where}")
+    typer.echo(
+        f"This protocol runs an executor for every trial:\n  {command_line(command)}\n"
+        f"  from {where}"
+    )
     if yes:
         how = "--yes"
     elif not _terminal():
-        raise UserError("the protocol's executor is not confirmed for this campaign; run at a "
-                        "terminal to confirm it, or pass --yes (nothing was run)",
-                        location=where)
+        raise UserError(
+            "the protocol's executor is not confirmed for this campaign; run at a "
+            "terminal to confirm it, or pass --yes (nothing was run)",
+            location=where,
+        )
     else:
         answer = input("Run this command for every trial of the campaign? [y/N] ")
         if answer.strip().lower() not in ("y", "yes"):
@@ -78,6 +87,7 @@ def gate(db: str | None, loaded: LoadedProtocol, *, new: bool, seed: int | None,
 
         with store.session() as s:
             record_confirmation(s, campaign_id, operator, command, where, how)
+
     return record
 
 
@@ -86,8 +96,9 @@ def _terminal() -> bool:
     return sys.stdin.isatty()
 
 
-def _earlier(db: str | None, loaded: LoadedProtocol, *, new: bool, seed: int | None,
-             command: list[str]):
+def _earlier(
+    db: str | None, loaded: LoadedProtocol, *, new: bool, seed: int | None, command: list[str]
+):
     """The confirmation event of the campaign `run` would resume, if any (no database yet,
     or a new campaign: none)."""
     from evo0_eval.store import repo

@@ -11,7 +11,7 @@ from evo0_eval.errors import UserError
 app = typer.Typer(
     name="evo0-eval",
     help="Rigorous, repeatable evaluation of robot policies: declarative protocols, a blinded "
-         "operator CLI, a durable trial store, honest statistics and a MuJoCo sim backend.",
+    "operator CLI, a durable trial store, honest statistics and a MuJoCo sim backend.",
     no_args_is_help=True,
     add_completion=True,  # --install-completion / --show-completion (bash, zsh, fish)
     pretty_exceptions_enable=False,
@@ -26,16 +26,22 @@ def _register_commands() -> None:
     run_cmds.register(app)
     campaign_cmds.register(app)
     from evo0_eval.cli import report_cmds
+
     report_cmds.register(app)
     from evo0_eval.cli import stats_cmds
+
     stats_cmds.register(app)
     from evo0_eval.cli import sim_cmds
+
     sim_cmds.register(app)
     from evo0_eval.cli import serve_cmds
+
     serve_cmds.register(app)
     from evo0_eval.cli import route_cmds
+
     route_cmds.register(app)
     from evo0_eval.cli import agree_cmds
+
     agree_cmds.register(app)
     # Other command groups register here, one line each.
 
@@ -52,8 +58,11 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                       help="Print the version and exit.")) -> None:
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
     """Rigorous, repeatable evaluation of robot policies: declarative protocols, a blinded
     operator CLI, a durable trial store, honest statistics and a MuJoCo sim backend."""
 

@@ -10,7 +10,9 @@ from evo0_eval.errors import UserError
 
 DbOption = Annotated[
     str | None,
-    typer.Option("--db", help="Database path or SQLAlchemy URL (default: trials.db, or $EVO0_EVAL_DB)."),
+    typer.Option(
+        "--db", help="Database path or SQLAlchemy URL (default: trials.db, or $EVO0_EVAL_DB)."
+    ),
 ]
 CampaignOption = Annotated[
     int | None, typer.Option("--campaign", help="Campaign id (default: the latest).")
@@ -18,16 +20,23 @@ CampaignOption = Annotated[
 
 AllowIncludeOutsideOption = Annotated[
     bool,
-    typer.Option("--allow-include-outside",
-                 help="Let include: read files outside the protocol's directory tree."),
+    typer.Option(
+        "--allow-include-outside",
+        help="Let include: read files outside the protocol's directory tree.",
+    ),
 ]
 StationOption = Annotated[
     str | None,
-    typer.Option("--station", help="Run as station NAME beside other stations: claim one cell at a time (README: Several stations)."),
+    typer.Option(
+        "--station",
+        help="Run as station NAME beside other stations: claim one cell at a time (README: Several stations).",
+    ),
 ]
 TasksOption = Annotated[
     str | None,
-    typer.Option("--tasks", help="With --station: claim only cells of these tasks (comma separated)."),
+    typer.Option(
+        "--tasks", help="With --station: claim only cells of these tasks (comma separated)."
+    ),
 ]
 
 
@@ -55,8 +64,11 @@ def operator_name(given: str | None, option: str = "--operator", default: str = 
     name = (login_name(default) if given is None else given).strip()
     if not name or len(name) > MAX_NAME or not name.isprintable():
         source = "the login name" if given is None else "an operator name"
-        raise UserError(f"{source} must be 1 to {MAX_NAME} printable characters on one line, "
-                        f"without control characters (got {excerpt(name)})", location=option)
+        raise UserError(
+            f"{source} must be 1 to {MAX_NAME} printable characters on one line, "
+            f"without control characters (got {excerpt(name)})",
+            location=option,
+        )
     return name
 
 
@@ -70,8 +82,9 @@ def station_tasks(station: str | None, tasks: str | None, protocol) -> tuple[str
     known = [t.id for t in protocol.tasks]
     for name in names:
         if name not in known:
-            raise UserError(f"unknown task {name!r}; protocol tasks: {', '.join(known)}",
-                            location="--tasks")
+            raise UserError(
+                f"unknown task {name!r}; protocol tasks: {', '.join(known)}", location="--tasks"
+            )
     if not names:
         raise UserError("name at least one task", location="--tasks")
     return names

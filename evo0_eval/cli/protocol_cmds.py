@@ -21,8 +21,9 @@ class PlanFormat(str, Enum):
     json = "json"
 
 
-def load_checked(path: Path, *, for_sim: bool = False, allow_include_outside: bool = False,
-                 planned: bool = True):
+def load_checked(
+    path: Path, *, for_sim: bool = False, allow_include_outside: bool = False, planned: bool = True
+):
     """Load a protocol and run the sim-block checks when it has sim blocks (always when it is
     about to run in sim), so every problem is reported with its location before any write.
     `planned=False`: an import (no planned-trials cap, protocol/limits.py)."""
@@ -39,11 +40,16 @@ def load_checked(path: Path, *, for_sim: bool = False, allow_include_outside: bo
 
 
 def _has_sim_blocks(p) -> bool:
-    return p.sim is not None or any(t.sim for t in p.tasks) or any(
-        c.sim or any(lv.sim for lv in c.levels) for c in p.conditions)
+    return (
+        p.sim is not None
+        or any(t.sim for t in p.tasks)
+        or any(c.sim or any(lv.sim for lv in c.levels) for c in p.conditions)
+    )
 
 
-def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOption = False) -> None:
+def validate(
+    protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOption = False
+) -> None:
     """Check a protocol; print every error as FILE:LINE:COL: message (exit 1), or a summary."""
     from evo0_eval.textsafe import visible
 
@@ -55,9 +61,11 @@ def validate(protocol: ProtocolArg, allow_include_outside: AllowIncludeOutsideOp
         raise typer.Exit(1) from None
     p = loaded.protocol
     per_policy = sum(c.task.trials for c in p.cells())
-    typer.echo(f"{visible(protocol)}: ok: {p.name} version {visible(p.version)}, {len(p.tasks)} tasks, "
-               f"{len(p.cells())} cells, {per_policy * len(p.policies.all)} trials "
-               f"({len(p.policies.all)} policies), sha256 {loaded.sha256[:12]}")
+    typer.echo(
+        f"{visible(protocol)}: ok: {p.name} version {visible(p.version)}, {len(p.tasks)} tasks, "
+        f"{len(p.cells())} cells, {per_policy * len(p.policies.all)} trials "
+        f"({len(p.policies.all)} policies), sha256 {loaded.sha256[:12]}"
+    )
     from evo0_eval.cli.executor_notice import announcement
 
     notice = announcement(loaded)
@@ -70,29 +78,48 @@ def schema() -> None:
     from evo0_eval.protocol.schema import Protocol
 
     doc = Protocol.model_json_schema()
-    doc = {"$schema": "https://json-schema.org/draft/2020-12/schema",
-           "$id": "https://evo0-eval.dev/protocol.schema.json",
-           **doc, "title": "evo0-eval protocol"}
+    doc = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": "https://evo0-eval.dev/protocol.schema.json",
+        **doc,
+        "title": "evo0-eval protocol",
+    }
     doc["properties"]["include"] = {
         "description": "Protocol file(s) this one extends; local keys win",
-        "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}}]}
+        "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}}],
+    }
     typer.echo(json.dumps(doc, indent=2))
 
 
 def plan(
-    protocol: Annotated[Path | None, typer.Argument(help="Protocol YAML file (or --campaign).", show_default=False)] = None,
+    protocol: Annotated[
+        Path | None, typer.Argument(help="Protocol YAML file (or --campaign).", show_default=False)
+    ] = None,
     seed: Annotated[int | None, typer.Option(help="Override the protocol's seed.")] = None,
-    format: Annotated[PlanFormat, typer.Option("--format", help="table or json.")] = PlanFormat.table,
-    reveal: Annotated[bool, typer.Option(help="Show which policy runs (coordinators only).")] = False,
-    campaign: Annotated[int | None, typer.Option("--campaign", help="Show a campaign's stored schedule (its real codes) instead.")] = None,
+    format: Annotated[
+        PlanFormat, typer.Option("--format", help="table or json.")
+    ] = PlanFormat.table,
+    reveal: Annotated[
+        bool, typer.Option(help="Show which policy runs (coordinators only).")
+    ] = False,
+    campaign: Annotated[
+        int | None,
+        typer.Option(
+            "--campaign", help="Show a campaign's stored schedule (its real codes) instead."
+        ),
+    ] = None,
     db: DbOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
-    power: Annotated[bool, typer.Option("--power", help="Print what the protocol can detect "
-                                                        "instead of the schedule.")] = False,
-    baseline_rate: Annotated[float, typer.Option(help="Assumed baseline success rate "
-                                                      "(with --power).")] = 0.3,
-    effect: Annotated[float | None, typer.Option(help="A rate difference to power for "
-                                                      "(with --power), e.g. 0.3.")] = None,
+    power: Annotated[
+        bool,
+        typer.Option("--power", help="Print what the protocol can detect instead of the schedule."),
+    ] = False,
+    baseline_rate: Annotated[
+        float, typer.Option(help="Assumed baseline success rate (with --power).")
+    ] = 0.3,
+    effect: Annotated[
+        float | None, typer.Option(help="A rate difference to power for (with --power), e.g. 0.3.")
+    ] = None,
 ) -> None:
     """Print the seeded, counterbalanced, blinded schedule in execution order. From a
     protocol it is a preview: each campaign draws its display codes, and a blinded one its
@@ -104,8 +131,9 @@ def plan(
             raise UserError("give a PROTOCOL (and --seed) or --campaign, not both", location="plan")
         return _campaign_plan(campaign, db, format, reveal)
     if protocol is None:
-        raise UserError("give a protocol file, or --campaign ID for a campaign's schedule",
-                        location="plan")
+        raise UserError(
+            "give a protocol file, or --campaign ID for a campaign's schedule", location="plan"
+        )
     from evo0_eval.schedule.planner import BLINDED_PREVIEW_NOTE, PREVIEW_NOTE
     from evo0_eval.schedule.planner import plan as make_plan
 
@@ -150,12 +178,15 @@ def _secret_note(session, camp) -> str:
         return "imported: its order and codes came with the file"
     same, total = reproduction(session, camp)
     key = f"secret {camp.code_secret}" if camp.code_secret else "no secret (an older campaign)"
-    return (f"seed {camp.seed}, {key}: rebuilt from them, {same} of {total} planned trials "
-            f"match the stored ones")
+    return (
+        f"seed {camp.seed}, {key}: rebuilt from them, {same} of {total} planned trials "
+        f"match the stored ones"
+    )
 
 
-def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str,
-                note: str | None) -> None:
+def _print_plan(
+    trials: list[dict], format: PlanFormat, reveal: bool, title: str, note: str | None
+) -> None:
     if format is PlanFormat.json:
         keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
         keys += [k for k in ("trial", "status") if trials and k in trials[0]]
@@ -166,18 +197,34 @@ def _print_plan(trials: list[dict], format: PlanFormat, reveal: bool, title: str
     from rich.table import Table
 
     has_trial = bool(trials) and "trial" in trials[0]
-    table = Table("#", *(["trial"] if has_trial else []), "task", "condition", "level",
-                  "initial", "code", *(["policy"] if reveal else []), title=safe_cell(title),
-                  caption=safe_cell(note) if note else None)
+    table = Table(
+        "#",
+        *(["trial"] if has_trial else []),
+        "task",
+        "condition",
+        "level",
+        "initial",
+        "code",
+        *(["policy"] if reveal else []),
+        title=safe_cell(title),
+        caption=safe_cell(note) if note else None,
+    )
     for t in trials:
-        row = [t["seq"], *([t["trial"]] if has_trial else []), t["task"], t["condition"],
-               t["level"], t["initial"], t["code"], *([t["policy"]] if reveal else [])]
+        row = [
+            t["seq"],
+            *([t["trial"]] if has_trial else []),
+            t["task"],
+            t["condition"],
+            t["level"],
+            t["initial"],
+            t["code"],
+            *([t["policy"]] if reveal else []),
+        ]
         table.add_row(*map(safe_cell, row))
     console().print(table)
 
 
-def _print_power(protocol, baseline_rate: float, effect: float | None,
-                 format: PlanFormat) -> None:
+def _print_power(protocol, baseline_rate: float, effect: float | None, format: PlanFormat) -> None:
     from evo0_eval import stopping
     from evo0_eval.decide.planning import expected_savings, plan_power
 
@@ -188,25 +235,64 @@ def _print_power(protocol, baseline_rate: float, effect: float | None,
         raise UserError(str(exc), location="--power") from None
     if format is PlanFormat.json:
         by_cell = {w: e for e in saved for w in e["cells"]}
-        typer.echo(json.dumps([{**r.to_dict(), "expected_pairs": by_cell.get(r.where)
-                                if r.scope == "cell" else None} for r in rows], indent=1))
+        typer.echo(
+            json.dumps(
+                [
+                    {
+                        **r.to_dict(),
+                        "expected_pairs": by_cell.get(r.where) if r.scope == "cell" else None,
+                    }
+                    for r in rows
+                ],
+                indent=1,
+            )
+        )
         return
     from rich.table import Table
 
     def rate(x: float | None) -> str:
         return "–" if x is None else f"{x:.0%}"
 
-    table = Table("scope", "cell", "n/arm", "alpha", "detects (80% power)",
-                  *(["power at effect", "n/arm for effect"] if effect is not None else []),
-                  "method", title=safe_cell(f"{protocol.name}: minimum detectable "
-                                            f"effect from a {baseline_rate:.0%} baseline"))
+    table = Table(
+        "scope",
+        "cell",
+        "n/arm",
+        "alpha",
+        "detects (80% power)",
+        *(["power at effect", "n/arm for effect"] if effect is not None else []),
+        "method",
+        title=safe_cell(
+            f"{protocol.name}: minimum detectable effect from a {baseline_rate:.0%} baseline"
+        ),
+    )
     for r in rows:
-        det = "–" if r.p2_up is None and r.p2_down is None else (
-            f"{rate(baseline_rate)} → {rate(r.p2_up)} / {rate(r.p2_down)}")
-        extra = [f"{r.power_at_effect:.2f}" if r.power_at_effect is not None else "–",
-                 str(r.n_for_effect or "–")] if effect is not None else []
-        table.add_row(*map(safe_cell, [r.scope, r.where, str(r.n), f"{r.alpha:.3g}", det,
-                                       *extra, (r.note + "; " if r.note else "") + r.method]))
+        det = (
+            "–"
+            if r.p2_up is None and r.p2_down is None
+            else (f"{rate(baseline_rate)} → {rate(r.p2_up)} / {rate(r.p2_down)}")
+        )
+        extra = (
+            [
+                f"{r.power_at_effect:.2f}" if r.power_at_effect is not None else "–",
+                str(r.n_for_effect or "–"),
+            ]
+            if effect is not None
+            else []
+        )
+        table.add_row(
+            *map(
+                safe_cell,
+                [
+                    r.scope,
+                    r.where,
+                    str(r.n),
+                    f"{r.alpha:.3g}",
+                    det,
+                    *extra,
+                    (r.note + "; " if r.note else "") + r.method,
+                ],
+            )
+        )
     console().print(table)
     for e in saved:
         typer.echo(safe_cell(_saving_line(e)))
@@ -214,12 +300,16 @@ def _print_power(protocol, baseline_rate: float, effect: float | None,
 
 def _saving_line(e: dict) -> str:
     """One line per stopping unit: what the rule is expected to save under the effect."""
-    head = (f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} "
-            f"({e['p1']:.0%} -> {e['p2']:.0%})")
+    head = (
+        f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} "
+        f"({e['p1']:.0%} -> {e['p2']:.0%})"
+    )
     if e["mean_pairs"] is None:
         return f"{head}: {e['note']}"
-    return (f"{head} expect {e['mean_pairs']:.1f} of {e['n_max']} pairs, saving "
-            f"{e['pairs_saved']:.1f} (power {e['power']:.2f} at alpha {e['alpha']:.3g})")
+    return (
+        f"{head} expect {e['mean_pairs']:.1f} of {e['n_max']} pairs, saving "
+        f"{e['pairs_saved']:.1f} (power {e['power']:.2f} at alpha {e['alpha']:.3g})"
+    )
 
 
 def register(app: typer.Typer) -> None:

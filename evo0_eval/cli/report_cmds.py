@@ -19,13 +19,18 @@ from evo0_eval.errors import UserError
 
 CampaignsOption = Annotated[
     list[int] | None,
-    typer.Option("--campaign", help="Campaign id; repeat for several (default: the latest "
-                                    "campaign of each protocol)."),
+    typer.Option(
+        "--campaign",
+        help="Campaign id; repeat for several (default: the latest campaign of each protocol).",
+    ),
 ]
 OutDirOption = Annotated[
     str | None,
-    typer.Option("--out", help="Folder for report files (default: reports/); '-' prints "
-                               "md, latex, html or json to stdout."),
+    typer.Option(
+        "--out",
+        help="Folder for report files (default: reports/); '-' prints "
+        "md, latex, html or json to stdout.",
+    ),
 ]
 SeedOption = Annotated[int, typer.Option("--seed", help="Seed of the bootstrap resampling.")]
 
@@ -55,8 +60,7 @@ class StatisticsPreload:
     def __enter__(self) -> StatisticsPreload:
         import threading
 
-        self._thread = threading.Thread(target=self._load, name="preload-statistics",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._load, name="preload-statistics", daemon=True)
         self._thread.start()
         return self
 
@@ -83,15 +87,22 @@ def _emit(report, fmt: ReportFormat, folder: Path | None) -> None:
 def report(
     db: DbOption = None,
     campaign: CampaignsOption = None,
-    baseline: Annotated[str | None, typer.Option(help="Policy to compare against (default: "
-                                                      "the protocol's baseline).")] = None,
+    baseline: Annotated[
+        str | None,
+        typer.Option(help="Policy to compare against (default: the protocol's baseline)."),
+    ] = None,
     format: FormatOption = ReportFormat.table,
     out: OutDirOption = None,
-    reference: Annotated[str | None, typer.Option(help="Published results to check against, "
-                                                       "e.g. evo0-paper.")] = None,
+    reference: Annotated[
+        str | None, typer.Option(help="Published results to check against, e.g. evo0-paper.")
+    ] = None,
     seed: SeedOption = 0,
-    margin: Annotated[float, typer.Option(help="Equivalence margin of the reproduction check "
-                                               "(--reference), in rate points.")] = 0.15,
+    margin: Annotated[
+        float,
+        typer.Option(
+            help="Equivalence margin of the reproduction check (--reference), in rate points."
+        ),
+    ] = 0.15,
 ) -> None:
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
@@ -108,8 +119,9 @@ def report(
     from evo0_eval.store.queries import ReportQueries
 
     if not 0 < margin < 1:
-        raise UserError(f"the margin is a rate difference between 0 and 1, not {margin}",
-                        location="--margin")
+        raise UserError(
+            f"the margin is a rate difference between 0 and 1, not {margin}", location="--margin"
+        )
     folder = prepare_out(out, format.value)
     ref = _reference(reference) if reference else None
     store = open_store(db, create=False)
@@ -122,9 +134,13 @@ def report(
             typer.echo(left_out_message(left), err=True)
         chosen = source.campaigns(campaign or shown or None)
         require_revealed(s, [c.id for c in chosen], location="report")  # evo0_eval.blinding
-        result = collect_report(source, chosen, baseline=baseline,
-                                rng=np.random.default_rng(seed),
-                                with_artifacts=format is ReportFormat.html)
+        result = collect_report(
+            source,
+            chosen,
+            baseline=baseline,
+            rng=np.random.default_rng(seed),
+            with_artifacts=format is ReportFormat.html,
+        )
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
 
@@ -157,8 +173,12 @@ def reference_show(
 def export(
     db: DbOption = None,
     campaign: CampaignsOption = None,
-    format: Annotated[ExportFormat, typer.Option("--format", help="csv or jsonl.")] = ExportFormat.csv,
-    out: Annotated[Path | None, typer.Option("--out", help="File to write (default or '-': stdout).")] = None,
+    format: Annotated[
+        ExportFormat, typer.Option("--format", help="csv or jsonl.")
+    ] = ExportFormat.csv,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="File to write (default or '-': stdout).")
+    ] = None,
 ) -> None:
     """One row per trial: cell, initial condition, policy, code, status, score, tags, notes,
     operator and times (what `import` reads back). A blinded, unfinished campaign is exported
@@ -179,8 +199,11 @@ def export(
             ids = [c.id for c in campaigns(s, campaign)]
             rows, hidden = blinded_rows(s, ids, exporter.trial_rows(s, ids))
             for cid in hidden:
-                typer.echo(f"campaign {cid} is blinded and unfinished: exported by code only "
-                           f"(no policy) until it finishes or `evo0-eval unblind {cid}`", err=True)
+                typer.echo(
+                    f"campaign {cid} is blinded and unfinished: exported by code only "
+                    f"(no policy) until it finishes or `evo0-eval unblind {cid}`",
+                    err=True,
+                )
             count = write(rows, target[0] if target else sys.stdout)
     except BaseException:
         if target:
@@ -199,18 +222,28 @@ def _open_target(out: Path | None):
         return None
 
     try:
-        fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".",
-                                   prefix=f".{out.name}.", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(
+            dir=out.parent if str(out.parent) else ".", prefix=f".{out.name}.", suffix=".tmp"
+        )
     except OSError as exc:
         raise UserError(f"cannot write there: {exc.strerror or exc}", f"--out {out}") from None
     return os.fdopen(fd, "w", encoding="utf-8", newline=""), tmp
 
 
 def import_(
-    file: Annotated[Path, typer.Argument(help="CSV or JSON Lines file of trials (columns as "
-                                              "`export` writes them).", show_default=False)],
-    protocol: Annotated[Path, typer.Option("--protocol", help="Protocol YAML the trials were "
-                                                              "run under.", show_default=False)],
+    file: Annotated[
+        Path,
+        typer.Argument(
+            help="CSV or JSON Lines file of trials (columns as `export` writes them).",
+            show_default=False,
+        ),
+    ],
+    protocol: Annotated[
+        Path,
+        typer.Option(
+            "--protocol", help="Protocol YAML the trials were run under.", show_default=False
+        ),
+    ],
     db: DbOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
 ) -> None:
@@ -224,9 +257,11 @@ def import_(
     with _no_cycle_collection():
         done = import_file(db, loaded, file)
         camp = done.campaign
-        typer.echo(f"imported {done.trials} trials into campaign {camp.id} "
-                   f"({one_line(camp.protocol_name)} v{one_line(camp.protocol_version)}); "
-                   f"{one_line(file)}: {done.source.summary()}")
+        typer.echo(
+            f"imported {done.trials} trials into campaign {camp.id} "
+            f"({one_line(camp.protocol_name)} v{one_line(camp.protocol_version)}); "
+            f"{one_line(file)}: {done.source.summary()}"
+        )
 
 
 @contextmanager
@@ -246,13 +281,17 @@ def _no_cycle_collection() -> Iterator[None]:
 
 
 def regress(
-    baseline: Annotated[int, typer.Option("--baseline", help="Campaign id of the known-good run.",
-                                          show_default=False)],
-    candidate: Annotated[int, typer.Option("--candidate", help="Campaign id to check.",
-                                           show_default=False)],
+    baseline: Annotated[
+        int,
+        typer.Option("--baseline", help="Campaign id of the known-good run.", show_default=False),
+    ],
+    candidate: Annotated[
+        int, typer.Option("--candidate", help="Campaign id to check.", show_default=False)
+    ],
     alpha: Annotated[float, typer.Option(help="Family-wise error rate (Holm).")] = 0.05,
-    strict: Annotated[bool, typer.Option("--strict", help="Also exit 1 when a planned cell "
-                                                          "could not be tested.")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Also exit 1 when a planned cell could not be tested.")
+    ] = False,
     db: DbOption = None,
 ) -> None:
     """Exit 1 if any cell dropped significantly from BASELINE to CANDIDATE (one-sided exact
@@ -282,8 +321,9 @@ def regress(
 
 def register(app: typer.Typer) -> None:
     app.command("report")(report)
-    ref = typer.Typer(help="Published reference results, such as the Evo-0 paper's tables.",
-                      no_args_is_help=True)
+    ref = typer.Typer(
+        help="Published reference results, such as the Evo-0 paper's tables.", no_args_is_help=True
+    )
     ref.command("show")(reference_show)
     app.add_typer(ref, name="reference")
     app.command("export")(export)

@@ -12,15 +12,51 @@ from evo0_eval.errors import UserError
 
 
 def route(
-    campaign: Annotated[int, typer.Option("--campaign", help="Campaign whose running trial picks the policy.")],
-    listen: Annotated[str, typer.Option(help="HOST:PORT the robot's openpi client connects to.")] = "127.0.0.1:8000",
-    policy: Annotated[list[str] | None, typer.Option("--policy", help="Policy server ID=ws://HOST:PORT[#option=value&...] (one per policy of the campaign).")] = None,
+    campaign: Annotated[
+        int, typer.Option("--campaign", help="Campaign whose running trial picks the policy.")
+    ],
+    listen: Annotated[
+        str, typer.Option(help="HOST:PORT the robot's openpi client connects to.")
+    ] = "127.0.0.1:8000",
+    policy: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--policy",
+            help="Policy server ID=ws://HOST:PORT[#option=value&...] (one per policy of the campaign).",
+        ),
+    ] = None,
     db: DbOption = None,
-    max_frame_mb: Annotated[float, typer.Option(min=0.001, max=4096, help="Largest request frame accepted from the robot.")] = 16.0,
-    flush_every: Annotated[int, typer.Option(min=1, help="Store a trial's latency record every N calls (also on each trial change).")] = 50,
-    api_key_env: Annotated[str, typer.Option(help="Env var with the API key robots must present (openpi: WebsocketClientPolicy(..., api_key=KEY)). Unset: a random key when --listen is not loopback, none on loopback.")] = "EVO0_EVAL_ROUTER_KEY",
-    max_connections: Annotated[int, typer.Option(min=1, max=1024, help="Robot connections (handshakes included) at once; more are answered 503.")] = 8,
-    stats: Annotated[bool, typer.Option("--stats", help="Print the recorded calls, latency and faults (totals while blinded, per trial once revealed), then exit.")] = False,
+    max_frame_mb: Annotated[
+        float,
+        typer.Option(min=0.001, max=4096, help="Largest request frame accepted from the robot."),
+    ] = 16.0,
+    flush_every: Annotated[
+        int,
+        typer.Option(
+            min=1, help="Store a trial's latency record every N calls (also on each trial change)."
+        ),
+    ] = 50,
+    api_key_env: Annotated[
+        str,
+        typer.Option(
+            help="Env var with the API key robots must present (openpi: WebsocketClientPolicy(..., api_key=KEY)). Unset: a random key when --listen is not loopback, none on loopback."
+        ),
+    ] = "EVO0_EVAL_ROUTER_KEY",
+    max_connections: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            max=1024,
+            help="Robot connections (handshakes included) at once; more are answered 503.",
+        ),
+    ] = 8,
+    stats: Annotated[
+        bool,
+        typer.Option(
+            "--stats",
+            help="Print the recorded calls, latency and faults (totals while blinded, per trial once revealed), then exit.",
+        ),
+    ] = False,
 ) -> None:
     """Route a robot's openpi client to the server of the running trial's policy, blinded."""
     from evo0_eval.store.db import open_store
@@ -36,16 +72,26 @@ def route(
 
     host, port = parse_listen(listen)
     key, key_line = robot_key(host, api_key_env)
-    router = Router(store, campaign, parse_bindings(policy or []), max_frame_mb=max_frame_mb,
-                    flush_every=flush_every, log=lambda text: typer.echo(f"route: {text}"),
-                    api_key=key, limits=replace(LIMITS, max_connections=max_connections))
+    router = Router(
+        store,
+        campaign,
+        parse_bindings(policy or []),
+        max_frame_mb=max_frame_mb,
+        flush_every=flush_every,
+        log=lambda text: typer.echo(f"route: {text}"),
+        api_key=key,
+        limits=replace(LIMITS, max_connections=max_connections),
+    )
     try:
         bound = router.listen(host, port)
     except OSError as exc:
-        raise UserError(f"cannot listen on {host}:{port}: {exc.strerror or exc}",
-                        location="--listen") from None
-    typer.echo(f"Routing campaign {campaign} ({len(router.bindings)} policy servers, blinded) "
-               f"on ws://{host}:{bound}; Ctrl-C stops.")
+        raise UserError(
+            f"cannot listen on {host}:{port}: {exc.strerror or exc}", location="--listen"
+        ) from None
+    typer.echo(
+        f"Routing campaign {campaign} ({len(router.bindings)} policy servers, blinded) "
+        f"on ws://{host}:{bound}; Ctrl-C stops."
+    )
     if key_line:
         typer.echo(key_line)
     try:
@@ -54,8 +100,10 @@ def route(
         pass
     finally:
         router.shutdown()
-    typer.echo("Router stopped; every trial's latency record is stored "
-               f"(`evo0-eval route --campaign {campaign} --stats`).")
+    typer.echo(
+        "Router stopped; every trial's latency record is stored "
+        f"(`evo0-eval route --campaign {campaign} --stats`)."
+    )
 
 
 def robot_key(host: str, env: str) -> tuple[str | None, str]:
@@ -70,15 +118,19 @@ def robot_key(host: str, env: str) -> tuple[str | None, str]:
     if is_loopback(host):
         return None, ""
     key = new_token()
-    return key, (f"{host} is not loopback-only: robots must present this API key: {key}\n"
-                 f"  (openpi: WebsocketClientPolicy(host=..., port=..., api_key=\"{key}\"); "
-                 f"set ${env} to keep one key across restarts)")
+    return key, (
+        f"{host} is not loopback-only: robots must present this API key: {key}\n"
+        f'  (openpi: WebsocketClientPolicy(host=..., port=..., api_key="{key}"); '
+        f"set ${env} to keep one key across restarts)"
+    )
 
 
 def parse_listen(text: str) -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise UserError(f"{text!r} must look like HOST:PORT, e.g. 127.0.0.1:8000", location="--listen")
+        raise UserError(
+            f"{text!r} must look like HOST:PORT, e.g. 127.0.0.1:8000", location="--listen"
+        )
     return host.strip("[]"), int(port)
 
 
@@ -108,17 +160,23 @@ def _print_stats(store, campaign_id: int) -> None:
         return
     if not view["revealed"]:
         mean = "-" if tot["mean_ms"] is None else f"{tot['mean_ms']:.2f}"
-        typer.echo(f"campaign {campaign_id} is blinded and unfinished: totals only (per trial "
-                   f"once it finishes or after `evo0-eval unblind {campaign_id}`)")
+        typer.echo(
+            f"campaign {campaign_id} is blinded and unfinished: totals only (per trial "
+            f"once it finishes or after `evo0-eval unblind {campaign_id}`)"
+        )
         typer.echo(f"{'trials':>7} {'calls':>6} {'mean ms':>8} {'faults':>6}")
         typer.echo(f"{tot['trials']:>7} {tot['calls']:>6} {mean:>8} {tot['faults']:>6}")
         return
-    typer.echo(f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'faults':>6}  policy  fault")
+    typer.echo(
+        f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'faults':>6}  policy  fault"
+    )
     for rec in view["trials"]:
         p50, p95 = rec.get("p50_ms"), rec.get("p95_ms")
-        typer.echo(f"{rec['trial']:>7} {rec.get('calls', 0):>6} "
-                   f"{'-' if p50 is None else f'{p50:.2f}':>8} {'-' if p95 is None else f'{p95:.2f}':>8} "
-                   f"{rec.get('faults', 0):>6}  {visible(rec['policy'])}  {rec.get('fault', '')}")
+        typer.echo(
+            f"{rec['trial']:>7} {rec.get('calls', 0):>6} "
+            f"{'-' if p50 is None else f'{p50:.2f}':>8} {'-' if p95 is None else f'{p95:.2f}':>8} "
+            f"{rec.get('faults', 0):>6}  {visible(rec['policy'])}  {rec.get('fault', '')}"
+        )
         for line in str(rec.get("detail") or "").splitlines():
             typer.echo(f"{'':>9}| {visible(line)}")
 

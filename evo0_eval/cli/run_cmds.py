@@ -39,37 +39,85 @@ class Video(str, Enum):
 def run(
     protocol: ProtocolArg,
     db: DbOption = None,
-    operator: Annotated[str | None, typer.Option(help="Who is scoring (default: login name).")] = None,
-    seed: Annotated[int | None, typer.Option(help="Override the protocol's seed (new campaigns).")] = None,
-    new: Annotated[bool, typer.Option("--new", help="Start a new campaign even if one is unfinished.")] = False,
-    backend: Annotated[Backend, typer.Option(help="operator (prompts) or sim (MuJoCo, unattended).")] = Backend.operator,
-    policy: Annotated[list[str] | None, typer.Option("--policy", help="Sim policy binding ID=URI (repeatable).")] = None,
+    operator: Annotated[
+        str | None, typer.Option(help="Who is scoring (default: login name).")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="Override the protocol's seed (new campaigns).")
+    ] = None,
+    new: Annotated[
+        bool, typer.Option("--new", help="Start a new campaign even if one is unfinished.")
+    ] = False,
+    backend: Annotated[
+        Backend, typer.Option(help="operator (prompts) or sim (MuJoCo, unattended).")
+    ] = Backend.operator,
+    policy: Annotated[
+        list[str] | None, typer.Option("--policy", help="Sim policy binding ID=URI (repeatable).")
+    ] = None,
     workers: Annotated[int, typer.Option(min=1, help="Sim worker processes.")] = 1,
-    cluster: Annotated[str | None, typer.Option(help="Sim on Dask: local, local:N (worker processes) or tcp://HOST:8786 (a running dask scheduler).")] = None,
+    cluster: Annotated[
+        str | None,
+        typer.Option(
+            help="Sim on Dask: local, local:N (worker processes) or tcp://HOST:8786 (a running dask scheduler)."
+        ),
+    ] = None,
     video: Annotated[Video, typer.Option(help="Sim videos: none, failures or all.")] = Video.none,
     video_dir: Annotated[Path, typer.Option(help="Where sim videos go.")] = Path("reports/videos"),
-    factory: Annotated[str | None, typer.Option(help="Sim: module factory 'pkg.mod:make' for torch: policies.")] = None,
-    device: Annotated[str, typer.Option(help="Sim: torch device for torch: policies (cpu or cuda).")] = "cpu",
-    replan_steps: Annotated[int | None, typer.Option(min=1, help="Sim: action-chunk steps run open-loop before re-querying a torch: policy.")] = None,
-    executor: Annotated[str | None, typer.Option(help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one).")] = None,
-    executor_artifact: Annotated[str | None, typer.Option(help="Operator: path template of the file the executor writes (e.g. a video).")] = None,
-    max_consecutive_invalid: Annotated[int, typer.Option(min=1, help="Sim: stop (exit 1) after this many invalid trials in a row with the same reason.")] = 3,
+    factory: Annotated[
+        str | None, typer.Option(help="Sim: module factory 'pkg.mod:make' for torch: policies.")
+    ] = None,
+    device: Annotated[
+        str, typer.Option(help="Sim: torch device for torch: policies (cpu or cuda).")
+    ] = "cpu",
+    replan_steps: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="Sim: action-chunk steps run open-loop before re-querying a torch: policy."
+        ),
+    ] = None,
+    executor: Annotated[
+        str | None,
+        typer.Option(
+            help="Operator: command run per trial, e.g. 'robot-run --policy {policy} --trial {trial}' (split like a shell line, run without one)."
+        ),
+    ] = None,
+    executor_artifact: Annotated[
+        str | None,
+        typer.Option(
+            help="Operator: path template of the file the executor writes (e.g. a video)."
+        ),
+    ] = None,
+    max_consecutive_invalid: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Sim: stop (exit 1) after this many invalid trials in a row with the same reason.",
+        ),
+    ] = 3,
     station: StationOption = None,
     tasks: TasksOption = None,
     allow_include_outside: AllowIncludeOutsideOption = False,
-    yes: Annotated[bool, typer.Option("--yes", help="Confirm the protocol's executor command without a prompt (asked once per campaign).")] = False,
+    yes: Annotated[
+        bool,
+        typer.Option(
+            "--yes",
+            help="Confirm the protocol's executor command without a prompt (asked once per campaign).",
+        ),
+    ] = False,
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
     from evo0_eval.campaign import open_campaign, run_campaign
     from evo0_eval.store.db import open_store
 
-    loaded = load_checked(protocol, for_sim=backend is Backend.sim,
-                          allow_include_outside=allow_include_outside)
+    loaded = load_checked(
+        protocol, for_sim=backend is Backend.sim, allow_include_outside=allow_include_outside
+    )
     exec_spec = _executor(executor, executor_artifact)
     only = station_tasks(station, tasks, loaded.protocol)
     if station is not None and backend is Backend.sim:
-        raise UserError("--station is for operator runs (sim runs unattended)",
-                        location="--station")
+        raise UserError(
+            "--station is for operator runs (sim runs unattended)", location="--station"
+        )
     runner: SimBackend | OperatorBackend
     if backend is Backend.sim:
         from evo0_eval.backends.sim.backend import SimBackend
@@ -77,9 +125,16 @@ def run(
         opts = {"factory": factory, "device": device, "replan_steps": replan_steps}
         _check_cluster(cluster, workers)
         bindings, probed = _sim_bindings(policy or [], loaded.protocol, opts, seed)
-        runner = SimBackend(bindings=bindings, workers=workers, cluster=cluster,
-                            video=video.value, video_dir=video_dir, policy_options=opts,
-                            probed=probed, max_consecutive_invalid=max_consecutive_invalid)
+        runner = SimBackend(
+            bindings=bindings,
+            workers=workers,
+            cluster=cluster,
+            video=video.value,
+            video_dir=video_dir,
+            policy_options=opts,
+            probed=probed,
+            max_consecutive_invalid=max_consecutive_invalid,
+        )
     else:
         from evo0_eval.backends.operator import OperatorBackend
 
@@ -88,15 +143,18 @@ def run(
         runner = OperatorBackend(operator_name(operator), executor=exec_spec)
     record = _announce_executor(db, loaded, exec_spec, runner, new=new, seed=seed, yes=yes)
     store = open_store(db)
-    camp = open_campaign(store, loaded, seed=seed, new=new, backend_name=runner.name,
-                         operator=runner.operator)
+    camp = open_campaign(
+        store, loaded, seed=seed, new=new, backend_name=runner.name, operator=runner.operator
+    )
     if record is not None:
         record(store, camp.id)
     if camp.created:
         from evo0_eval.textsafe import one_line
 
-        typer.echo(f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
-                   f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, {camp.pending} trials.")
+        typer.echo(
+            f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
+            f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, {camp.pending} trials."
+        )
     else:
         typer.echo(f"Resuming campaign {camp.id} ({camp.pending} pending).")
     result = run_campaign(store, camp, runner, station=station, tasks=only)
@@ -116,8 +174,7 @@ def _announce_executor(db, loaded, typed, runner, *, new: bool, seed: int | None
         return None
     if loaded.protocol.executor is None:
         return None
-    return executor_notice.gate(db, loaded, new=new, seed=seed, yes=yes,
-                                operator=runner.operator)
+    return executor_notice.gate(db, loaded, new=new, seed=seed, yes=yes, operator=runner.operator)
 
 
 def _check_cluster(cluster: str | None, workers: int) -> None:
@@ -144,8 +201,9 @@ def _executor(template: str | None, artifact: str | None):
         raise UserError(msg.removeprefix("Value error, "), location="--executor") from None
 
 
-def _sim_bindings(items: list[str], protocol, opts: dict,
-                  seed: int | None = None) -> tuple[dict[str, str], dict]:
+def _sim_bindings(
+    items: list[str], protocol, opts: dict, seed: int | None = None
+) -> tuple[dict[str, str], dict]:
     """Command-line bindings, with every policy built once and asked for one action on a real
     observation (a bad URI, checkpoint, API key, dead server or NaN is one line) before any
     campaign is written."""
@@ -160,13 +218,17 @@ def _parse_bindings(items: list[str], protocol) -> dict[str, str]:
     for item in items:
         pid, sep, uri = item.partition("=")
         if not sep or not uri:
-            raise UserError("expected ID=URI, e.g. evo0=scripted:oracle", location=f"--policy {item}")
+            raise UserError(
+                "expected ID=URI, e.g. evo0=scripted:oracle", location=f"--policy {item}"
+            )
         if pid not in protocol.policies.all and pid not in {sw.policy for sw in protocol.sweeps}:
             from evo0_eval.suggest import did_you_mean
 
-            raise UserError(f"unknown policy {pid!r}{did_you_mean(pid, protocol.policies.all)}; "
-                            f"protocol policies: {', '.join(protocol.policies.all)}",
-                            location=f"--policy {item}")
+            raise UserError(
+                f"unknown policy {pid!r}{did_you_mean(pid, protocol.policies.all)}; "
+                f"protocol policies: {', '.join(protocol.policies.all)}",
+                location=f"--policy {item}",
+            )
         out[pid] = uri
     return out
 

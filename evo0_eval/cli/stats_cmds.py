@@ -23,8 +23,9 @@ class StatsFormat(str, Enum):
 
 
 FormatOpt = Annotated[StatsFormat, typer.Option("--format", help="Output format.")]
-AlphaOpt = Annotated[str, typer.Option("--alpha", metavar="A",
-                                       help="Significance level (two-sided).")]
+AlphaOpt = Annotated[
+    str, typer.Option("--alpha", metavar="A", help="Significance level (two-sided).")
+]
 PowerOpt = Annotated[str, typer.Option("--power", metavar="P", help="Target power.")]
 
 
@@ -105,10 +106,20 @@ def ci(
 
     r = rate_interval(k, n, a)
     level = f"{100 * (1 - a):g}%"
-    _emit(format, f"{k}/{n} = {_pct(r.rate)}, {level} interval {_pct(r.ci_low)} to "
-                  f"{_pct(r.ci_high)} ({r.method})",
-          {"k": k, "n": n, "rate": r.rate, "ci_low": r.ci_low, "ci_high": r.ci_high,
-           "alpha": a, "method": r.method})
+    _emit(
+        format,
+        f"{k}/{n} = {_pct(r.rate)}, {level} interval {_pct(r.ci_low)} to "
+        f"{_pct(r.ci_high)} ({r.method})",
+        {
+            "k": k,
+            "n": n,
+            "rate": r.rate,
+            "ci_low": r.ci_low,
+            "ci_high": r.ci_high,
+            "alpha": a,
+            "method": r.method,
+        },
+    )
 
 
 def compare(
@@ -125,18 +136,33 @@ def compare(
 
     r = compare_binary(k1, n1, k2, n2, alpha=a)
     p = "no p-value" if r.p_value is None else f"p = {r.p_value:.4g}"
-    _emit(format, f"{k1}/{n1} vs {k2}/{n2}: difference {_pct(r.diff)} "
-                  f"({_pct(r.diff_ci_low)} to {_pct(r.diff_ci_high)}), {p} ({r.test})",
-          {"k1": k1, "n1": n1, "k2": k2, "n2": n2, "diff": r.diff, "diff_ci_low": r.diff_ci_low,
-           "diff_ci_high": r.diff_ci_high, "p_value": r.p_value, "alpha": a, "test": r.test,
-           "interval": "newcombe hybrid score"})
+    _emit(
+        format,
+        f"{k1}/{n1} vs {k2}/{n2}: difference {_pct(r.diff)} "
+        f"({_pct(r.diff_ci_low)} to {_pct(r.diff_ci_high)}), {p} ({r.test})",
+        {
+            "k1": k1,
+            "n1": n1,
+            "k2": k2,
+            "n2": n2,
+            "diff": r.diff,
+            "diff_ci_low": r.diff_ci_low,
+            "diff_ci_high": r.diff_ci_high,
+            "p_value": r.p_value,
+            "alpha": a,
+            "test": r.test,
+            "interval": "newcombe hybrid score",
+        },
+    )
 
 
 def paired(
-    b: Annotated[str, typer.Option("--b", metavar="B", help="Pairs where only the first arm "
-                                                           "succeeded.")],
-    c: Annotated[str, typer.Option("--c", metavar="C", help="Pairs where only the second arm "
-                                                           "succeeded.")],
+    b: Annotated[
+        str, typer.Option("--b", metavar="B", help="Pairs where only the first arm succeeded.")
+    ],
+    c: Annotated[
+        str, typer.Option("--c", metavar="C", help="Pairs where only the second arm succeeded.")
+    ],
     n: Annotated[str, typer.Option("--n", metavar="N", help="Number of pairs.")],
     alpha: AlphaOpt = "0.05",
     format: FormatOpt = StatsFormat.table,
@@ -150,11 +176,23 @@ def paired(
 
     r = compare_paired(bb, cc, nn, a)
     p = "no p-value" if r.p_value is None else f"p = {r.p_value:.4g}"
-    _emit(format, f"{nn} pairs, {bb} only first vs {cc} only second: difference {_pct(r.diff)} "
-                  f"({_pct(r.diff_ci_low)} to {_pct(r.diff_ci_high)}), {p} ({r.test})",
-          {"b": bb, "c": cc, "n": nn, "diff": r.diff, "diff_ci_low": r.diff_ci_low,
-           "diff_ci_high": r.diff_ci_high, "p_value": r.p_value, "alpha": a, "test": r.test,
-           "interval": r.interval})
+    _emit(
+        format,
+        f"{nn} pairs, {bb} only first vs {cc} only second: difference {_pct(r.diff)} "
+        f"({_pct(r.diff_ci_low)} to {_pct(r.diff_ci_high)}), {p} ({r.test})",
+        {
+            "b": bb,
+            "c": cc,
+            "n": nn,
+            "diff": r.diff,
+            "diff_ci_low": r.diff_ci_low,
+            "diff_ci_high": r.diff_ci_high,
+            "p_value": r.p_value,
+            "alpha": a,
+            "test": r.test,
+            "interval": r.interval,
+        },
+    )
 
 
 def power(
@@ -162,9 +200,14 @@ def power(
     p2: Annotated[str, typer.Option("--p2", metavar="P", help="Success rate of the other.")],
     power: PowerOpt = "0.8",
     paired: Annotated[bool, typer.Option("--paired", help="Paired arms (exact McNemar).")] = False,
-    discordant: Annotated[str | None, typer.Option(
-        "--discordant", metavar="R", help="With --paired: the share of pairs whose outcomes "
-                                          "differ.")] = None,
+    discordant: Annotated[
+        str | None,
+        typer.Option(
+            "--discordant",
+            metavar="R",
+            help="With --paired: the share of pairs whose outcomes differ.",
+        ),
+    ] = None,
     alpha: AlphaOpt = "0.05",
     format: FormatOpt = StatsFormat.table,
 ) -> None:
@@ -187,9 +230,12 @@ def power(
         res = trials_needed(r1, r2, target, a)
         what = "trials per arm"
     fields.update(n=res.n, power_achieved=res.power_achieved, method=res.method)
-    head = (f"{_pct(r1)} vs {_pct(r2)}: no n up to the search limit reaches power {target:g}"
-            if res.n is None else f"{_pct(r1)} vs {_pct(r2)}: {res.n} {what} give power "
-                                  f"{res.power_achieved:.3f} (target {target:g}, {res.method})")
+    head = (
+        f"{_pct(r1)} vs {_pct(r2)}: no n up to the search limit reaches power {target:g}"
+        if res.n is None
+        else f"{_pct(r1)} vs {_pct(r2)}: {res.n} {what} give power "
+        f"{res.power_achieved:.3f} (target {target:g}, {res.method})"
+    )
     _emit(format, head, fields)
 
 
@@ -224,10 +270,20 @@ def mde(
     r = compute(r1, nn, target, a)
     up = "no rise" if r.p2_up is None else f"a rise to {_pct(r.p2_up)}"
     down = "no drop" if r.p2_down is None else f"a drop to {_pct(r.p2_down)}"
-    _emit(format, f"{nn} trials per arm at {_pct(r1)} detect {up} and {down} with power "
-                  f"{target:g} ({r.method})",
-          {"p1": r1, "n": nn, "power": target, "alpha": a, "p2_up": r.p2_up,
-           "p2_down": r.p2_down, "method": r.method})
+    _emit(
+        format,
+        f"{nn} trials per arm at {_pct(r1)} detect {up} and {down} with power "
+        f"{target:g} ({r.method})",
+        {
+            "p1": r1,
+            "n": nn,
+            "power": target,
+            "alpha": a,
+            "p2_up": r.p2_up,
+            "p2_down": r.p2_down,
+            "method": r.method,
+        },
+    )
 
 
 class RuleChoice(str, Enum):
@@ -239,8 +295,9 @@ def stopping(
     p1: Annotated[str, typer.Option("--p1", metavar="P", help="Baseline success rate.")],
     p2: Annotated[str, typer.Option("--p2", metavar="P", help="Compared policy's rate.")],
     n_max: Annotated[str, typer.Option("--n-max", metavar="N", help="Pairs per cell.")],
-    rule: Annotated[RuleChoice, typer.Option("--rule", help="The stopping rule.")] =
-    RuleChoice.anytime,
+    rule: Annotated[
+        RuleChoice, typer.Option("--rule", help="The stopping rule.")
+    ] = RuleChoice.anytime,
     reps: Annotated[str, typer.Option("--reps", metavar="R", help="Simulated cells.")] = "20000",
     seed: Annotated[str, typer.Option("--seed", metavar="S", help="Random seed.")] = "1",
     alpha: AlphaOpt = "0.05",
@@ -260,20 +317,38 @@ def stopping(
     res = simulate(r1, r2, n, rule=rule.value, alpha=a, reps=r, seed=_count("--seed", seed))
     from evo0_eval.decide.sequential import ANYTIME_EXACT_MAX
 
-    exact = (anytime_exact(r1, r2, n, a) if rule is RuleChoice.anytime
-             and n <= ANYTIME_EXACT_MAX else (None, None))
-    _emit(format, f"{rule.value} rule, {_pct(r1)} vs {_pct(r2)}, n_max {n}: rejects "
-                  f"{_pct(res.reject_rate)}, mean {res.mean_pairs:.1f} pairs, median "
-                  f"{res.median_pairs:g} ({r} simulated cells)",
-          {"rule": res.rule, "n_max": n, "alpha": a, "p1": r1, "p2": r2,
-           "reject_rate": res.reject_rate, "mean_pairs": res.mean_pairs,
-           "median_pairs": res.median_pairs, "reps": r, "seed": res.seed,
-           "exact_reject_rate": exact[0], "exact_mean_pairs": exact[1]})
+    exact = (
+        anytime_exact(r1, r2, n, a)
+        if rule is RuleChoice.anytime and n <= ANYTIME_EXACT_MAX
+        else (None, None)
+    )
+    _emit(
+        format,
+        f"{rule.value} rule, {_pct(r1)} vs {_pct(r2)}, n_max {n}: rejects "
+        f"{_pct(res.reject_rate)}, mean {res.mean_pairs:.1f} pairs, median "
+        f"{res.median_pairs:g} ({r} simulated cells)",
+        {
+            "rule": res.rule,
+            "n_max": n,
+            "alpha": a,
+            "p1": r1,
+            "p2": r2,
+            "reject_rate": res.reject_rate,
+            "mean_pairs": res.mean_pairs,
+            "median_pairs": res.median_pairs,
+            "reps": r,
+            "seed": res.seed,
+            "exact_reject_rate": exact[0],
+            "exact_mean_pairs": exact[1],
+        },
+    )
 
 
 def register(app: typer.Typer) -> None:
-    stats = typer.Typer(help="Quick statistics: intervals, comparisons, power, detectable "
-                             "effects.", no_args_is_help=True)
+    stats = typer.Typer(
+        help="Quick statistics: intervals, comparisons, power, detectable effects.",
+        no_args_is_help=True,
+    )
     for command in (ci, compare, paired, power, mde, stopping):
         stats.command(command.__name__)(command)
     app.add_typer(stats, name="stats")

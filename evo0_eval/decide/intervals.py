@@ -19,8 +19,18 @@ from evo0_eval.report.stats import (  # the one import of the report's statistic
     wilson,
 )
 
-__all__ = ["ASYMPTOTIC_TEST", "EXACT_MAX_N", "EXACT_TEST", "MIN_N", "Comparison",
-           "RateInterval", "compare_binary", "insufficient", "rate_interval", "wilson"]
+__all__ = [
+    "ASYMPTOTIC_TEST",
+    "EXACT_MAX_N",
+    "EXACT_TEST",
+    "MIN_N",
+    "Comparison",
+    "RateInterval",
+    "compare_binary",
+    "insufficient",
+    "rate_interval",
+    "wilson",
+]
 
 WILSON = "wilson score interval"
 

@@ -110,8 +110,11 @@ def mcnemar_critical(m_max: int, alpha: float) -> Any:
     # isf gives the largest k with P(B > k) > alpha/2 ... up to rounding: search a window.
     guess = np.nan_to_num(binom.isf(alpha / 2, m, 0.5), nan=0.0).astype(int) + 1
     cand = guess[:, None] + np.arange(-3, 4)[None, :]
-    ok = ((cand > m[:, None] / 2) & (cand <= m[:, None])
-          & (2.0 * binom.sf(cand - 1, m[:, None], 0.5) <= alpha))
+    ok = (
+        (cand > m[:, None] / 2)
+        & (cand <= m[:, None])
+        & (2.0 * binom.sf(cand - 1, m[:, None], 0.5) <= alpha)
+    )
     return np.where(ok.any(axis=1), np.where(ok, cand, m_max + 2).min(axis=1), m + 1)
 
 
@@ -124,7 +127,8 @@ def _pair_rates(p1: float, p2: float, discordant: float) -> tuple[float, float]:
         raise ValueError(
             f"a discordant rate of {discordant:g} is impossible with rates {p1:g} and {p2:g} "
             f"(it must lie between |p1 - p2| = {abs(d):g} and "
-            f"{min(p1 + p2, 2 - p1 - p2):g})")
+            f"{min(p1 + p2, 2 - p1 - p2):g})"
+        )
     return pb, pc
 
 
@@ -135,12 +139,15 @@ class PairedPower:
     method: str
 
 
-PAIRED_METHOD = ("exact enumeration: discordant pairs ~ Binomial(n, R), b | discordant ~ "
-                 "Binomial(m, p_b / R), two-sided exact McNemar at alpha")
+PAIRED_METHOD = (
+    "exact enumeration: discordant pairs ~ Binomial(n, R), b | discordant ~ "
+    "Binomial(m, p_b / R), two-sided exact McNemar at alpha"
+)
 
 
-def pairs_needed(p1: float, p2: float, discordant: float, target: float, alpha: float = 0.05,
-                 n_max: int = 5000) -> PairedPower:
+def pairs_needed(
+    p1: float, p2: float, discordant: float, target: float, alpha: float = 0.05, n_max: int = 5000
+) -> PairedPower:
     """Smallest number of pairs whose exact McNemar power reaches ``target``.
 
     Exact power is not monotone in n (the discrete rejection boundary jumps), so n is
@@ -158,7 +165,8 @@ def pairs_needed(p1: float, p2: float, discordant: float, target: float, alpha: 
     m = np.arange(n_max + 1)
     crit = mcnemar_critical(n_max, alpha)
     reject_given_m = binom.sf(crit - 1, m, q) + np.where(
-        m - crit >= 0, binom.cdf(m - crit, m, q), 0.0)
+        m - crit >= 0, binom.cdf(m - crit, m, q), 0.0
+    )
     for n in range(max(2, MIN_N), n_max + 1):
         power = float(binom.pmf(m[: n + 1], n, discordant) @ reject_given_m[: n + 1])
         if power >= target:

@@ -43,15 +43,24 @@ def _where(key: tuple[str, str | None, str | None]) -> str:
     return "/".join(x for x in (key[0], key[1], key[2] if key[2] != key[1] else None) if x)
 
 
-def _row(scope: str, where: str, n: int, p1: float, effect: float | None, alpha: float,
-         target: float, note: str = "") -> CellPower:
+def _row(
+    scope: str,
+    where: str,
+    n: int,
+    p1: float,
+    effect: float | None,
+    alpha: float,
+    target: float,
+    note: str = "",
+) -> CellPower:
     up, down, at, need, method = _numbers(n, p1, effect, alpha, target)
     return CellPower(scope, where, n, alpha, up, down, at, need, method, note)
 
 
 @lru_cache(maxsize=1024)
-def _numbers(n: int, p1: float, effect: float | None, alpha: float,
-             target: float) -> tuple[Any, ...]:
+def _numbers(
+    n: int, p1: float, effect: float | None, alpha: float, target: float
+) -> tuple[Any, ...]:
     """One cell's figures, computed once per (n, rates, alpha): a protocol of thousands of
     cells has only a few distinct trial counts."""
     m = pw.mde(p1, n, target, alpha)
@@ -64,8 +73,9 @@ def _numbers(n: int, p1: float, effect: float | None, alpha: float,
     return m.p2_up, m.p2_down, at, need, m.method
 
 
-def plan_power(protocol: Any, baseline_rate: float = 0.3, effect: float | None = None,
-               target: float = 0.8) -> list[CellPower]:
+def plan_power(
+    protocol: Any, baseline_rate: float = 0.3, effect: float | None = None, target: float = 0.8
+) -> list[CellPower]:
     """Rows per binary cell (at the protocol's alpha) and for the primary endpoint."""
     if not 0 < baseline_rate < 1:
         raise ValueError("--baseline-rate must be between 0 and 1")
@@ -74,36 +84,73 @@ def plan_power(protocol: Any, baseline_rate: float = 0.3, effect: float | None =
     a = protocol.analysis
     cells = protocol.cells()
     compared = len(protocol.policies.compare) * (
-        (len(protocol.policies.compare) + 1) / 2 if a.comparisons == "all-pairs" else 1)
+        (len(protocol.policies.compare) + 1) / 2 if a.comparisons == "all-pairs" else 1
+    )
     rows = []
     for c in cells:
         if not _binary(c):
-            rows.append(CellPower("cell", _where(c.key), c.task.trials, a.alpha, None, None,
-                                  None, None, "none", "ring score: no power model"))
+            rows.append(
+                CellPower(
+                    "cell",
+                    _where(c.key),
+                    c.task.trials,
+                    a.alpha,
+                    None,
+                    None,
+                    None,
+                    None,
+                    "none",
+                    "ring score: no power model",
+                )
+            )
             continue
-        rows.append(_row("cell", _where(c.key), c.task.trials, baseline_rate, effect, a.alpha,
-                         target))
+        rows.append(
+            _row("cell", _where(c.key), c.task.trials, baseline_rate, effect, a.alpha, target)
+        )
     if a.primary == "pooled":
         n = sum(c.task.trials for c in cells if _binary(c))
         if n:
-            rows.append(_row("primary", "pooled over binary cells", n, baseline_rate, effect,
-                             a.alpha / max(1, int(compared)), target,
-                             "pooled cells treated as one pair of arms (optimistic)"))
+            rows.append(
+                _row(
+                    "primary",
+                    "pooled over binary cells",
+                    n,
+                    baseline_rate,
+                    effect,
+                    a.alpha / max(1, int(compared)),
+                    target,
+                    "pooled cells treated as one pair of arms (optimistic)",
+                )
+            )
         return rows
-    chosen = [c for c in cells if _binary(c)] if a.primary == "cells" else [
-        c for c in cells if any((p.task, p.condition, p.level) == c.key for p in a.primary)]
+    chosen = (
+        [c for c in cells if _binary(c)]
+        if a.primary == "cells"
+        else [c for c in cells if any((p.task, p.condition, p.level) == c.key for p in a.primary)]
+    )
     m = max(1, len(chosen) * int(compared))
     for c in chosen:
-        rows.append(_row("primary", _where(c.key), c.task.trials, baseline_rate, effect,
-                         a.alpha / m, target, f"Holm's first step: alpha/{m}"))
+        rows.append(
+            _row(
+                "primary",
+                _where(c.key),
+                c.task.trials,
+                baseline_rate,
+                effect,
+                a.alpha / m,
+                target,
+                f"Holm's first step: alpha/{m}",
+            )
+        )
     return rows
 
 
 DEFAULT_STOP_EFFECT = 0.3  # the effect `plan --power` states for stopping when none is given
 
 
-def expected_savings(units: Any, baseline_rate: float = 0.3,
-                     effect: float | None = None) -> list[dict[str, Any]]:
+def expected_savings(
+    units: Any, baseline_rate: float = 0.3, effect: float | None = None
+) -> list[dict[str, Any]]:
     """Per decision unit under a `stopping:` rule (the caller's `evo0_eval.stopping.units`,
     with the run's adjusted alpha; passed in, so the statistics import nothing of the
     campaign layer): the mean pairs the rule takes if the compared policy is `effect` better
@@ -117,18 +164,31 @@ def expected_savings(units: Any, baseline_rate: float = 0.3,
     for unit in units:
         if not unit.active:
             continue
-        row: dict[str, Any] = {"unit": unit.name, "cells": [_where(c) for c in unit.cells],
-                               "p1": baseline_rate, "p2": p2, "effect": effect}
+        row: dict[str, Any] = {
+            "unit": unit.name,
+            "cells": [_where(c) for c in unit.cells],
+            "p1": baseline_rate,
+            "p2": p2,
+            "effect": effect,
+        }
         if unit.rings & set(unit.cells):
-            out.append({**row, "rule": unit.rule.rule, "n_max": unit.n_max, "mean_pairs": None,
-                        "pairs_saved": None, "power": None,
-                        "note": "ring score: no binary model for the expected pairs"})
+            out.append(
+                {
+                    **row,
+                    "rule": unit.rule.rule,
+                    "n_max": unit.n_max,
+                    "mean_pairs": None,
+                    "pairs_saved": None,
+                    "power": None,
+                    "note": "ring score: no binary model for the expected pairs",
+                }
+            )
             continue
         options = {"futility": unit.rule.futility}
         if unit.rule.rule != "anytime":
-            options.update(looks=tuple(unit.rule.look_fractions()),
-                           spending=unit.rule.spending)
-        sim = expected_pairs(baseline_rate, p2, unit.n_max, rule=unit.rule.rule,
-                             alpha=unit.alpha, **options)
+            options.update(looks=tuple(unit.rule.look_fractions()), spending=unit.rule.spending)
+        sim = expected_pairs(
+            baseline_rate, p2, unit.n_max, rule=unit.rule.rule, alpha=unit.alpha, **options
+        )
         out.append({**row, **sim, "alpha": unit.alpha, "note": ""})
     return out

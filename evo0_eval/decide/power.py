@@ -19,8 +19,10 @@ from evo0_eval.decide.intervals import EXACT_MAX_N, MIN_N
 
 EXACT_PER_ARM = EXACT_MAX_N // 2
 EXACT_METHOD = "exact enumeration against the two-sided Boschloo rejection region"
-NORMAL_METHOD = "normal approximation of the two-sided score z-test (the report's test above " \
-                f"{EXACT_PER_ARM} trials per arm)"
+NORMAL_METHOD = (
+    "normal approximation of the two-sided score z-test (the report's test above "
+    f"{EXACT_PER_ARM} trials per arm)"
+)
 
 
 @dataclass(frozen=True)
@@ -145,8 +147,9 @@ def mde(p1: float, n: int, target: float = 0.8, alpha: float = 0.05) -> MdeResul
     (power rises with |p2 - p1| on each side; the opposite half-region adds at most alpha/2).
     """
     method = EXACT_METHOD if n <= EXACT_PER_ARM else NORMAL_METHOD
-    return MdeResult(_bisect(p1, 1.0, n, target, alpha), _bisect(p1, 0.0, n, target, alpha),
-                     n, method)
+    return MdeResult(
+        _bisect(p1, 1.0, n, target, alpha), _bisect(p1, 0.0, n, target, alpha), n, method
+    )
 
 
 def _bisect(p1: float, end: float, n: int, target: float, alpha: float) -> float | None:

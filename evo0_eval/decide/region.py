@@ -46,8 +46,9 @@ def cache_dir() -> Path:
     return Path(base) / "evo0-eval"
 
 
-def one_sided_p(x1: int, x2: int, n: int,
-                alternative: Literal["two-sided", "less", "greater"]) -> float:
+def one_sided_p(
+    x1: int, x2: int, n: int, alternative: Literal["two-sided", "less", "greater"]
+) -> float:
     """scipy's one-sided Boschloo p-value, with the report's shortcut for tables without
     variation (all successes or all failures: p = 1, the only table with those margins)."""
     if x1 + x2 in (0, 2 * n):
@@ -137,10 +138,15 @@ def _read(path: Path, n: int, alpha: float, version: str) -> tuple[int, ...] | N
     try:
         doc = json.loads(path.read_text())
         t = doc["less"]
-        ok = (doc["n"] == n and doc["alpha"] == alpha and doc["scipy"] == version
-              and isinstance(t, list) and len(t) == n + 1
-              and all(isinstance(v, int) and 0 <= v <= n + 1 for v in t)
-              and all(a <= b for a, b in itertools.pairwise(t)))
+        ok = (
+            doc["n"] == n
+            and doc["alpha"] == alpha
+            and doc["scipy"] == version
+            and isinstance(t, list)
+            and len(t) == n + 1
+            and all(isinstance(v, int) and 0 <= v <= n + 1 for v in t)
+            and all(a <= b for a, b in itertools.pairwise(t))
+        )
         return tuple(t) if ok else None
     except (OSError, ValueError, KeyError, TypeError):
         return None

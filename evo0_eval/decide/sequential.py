@@ -53,8 +53,10 @@ from functools import lru_cache
 from typing import Any
 
 ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
-ANYTIME_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly "
-                  "for n_max (mixture martingale, Ville's inequality; Ramdas et al. 2023)")
+ANYTIME_METHOD = (
+    "Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly "
+    "for n_max (mixture martingale, Ville's inequality; Ramdas et al. 2023)"
+)
 GS_METHOD = "Lan-DeMets {spending} alpha spending, two-proportion score statistic"
 LOG2 = math.log(2)
 EPS = 1e-9  # log-space ties: a state exactly at the threshold rejects
@@ -62,8 +64,10 @@ CONTINUITY = 0.5  # counts subtracted from |x_comp - x_base| in the score z
 MAX_DISCORDANCE = 0.5  # P(discordant pair) under H0 when outcomes within a pair are independent
 ANYTIME_EXACT_MAX = 200  # pairs: beyond, Ville's threshold (see the module doc)
 GS_EXACT_LOOKS = 5  # looks: beyond, Bonferroni boundaries on the spending increments
-VILLE_METHOD = ("Beta(1,1)-mixture e-value on discordant pairs, threshold Ville's 1/alpha "
-                f"(n_max above {ANYTIME_EXACT_MAX}: valid at any n, conservative)")
+VILLE_METHOD = (
+    "Beta(1,1)-mixture e-value on discordant pairs, threshold Ville's 1/alpha "
+    f"(n_max above {ANYTIME_EXACT_MAX}: valid at any n, conservative)"
+)
 GS_BONFERRONI = "; more than {looks} looks: Bonferroni boundaries on the spending increments"
 
 
@@ -75,7 +79,8 @@ def anytime_method(n_max: int) -> str:
 def gs_method(spending: str, looks: int) -> str:
     """How the group-sequential boundaries of `looks` looks are computed."""
     return GS_METHOD.format(spending=spending) + (
-        GS_BONFERRONI.format(looks=GS_EXACT_LOOKS) if looks > GS_EXACT_LOOKS else "")
+        GS_BONFERRONI.format(looks=GS_EXACT_LOOKS) if looks > GS_EXACT_LOOKS else ""
+    )
 
 
 def log_e_value(w: Any, l: Any) -> Any:
@@ -180,8 +185,15 @@ class Look:
         return self.state != "continue"
 
 
-def anytime_look(wins: int, losses: int, pairs: int, n_max: int, alpha: float,
-                 e_max: float = 1.0, futility: bool = True) -> Look:
+def anytime_look(
+    wins: int,
+    losses: int,
+    pairs: int,
+    n_max: int,
+    alpha: float,
+    e_max: float = 1.0,
+    futility: bool = True,
+) -> Look:
     """Evaluate the anytime rule after `pairs` pairs holding `wins`/`losses` discordant ones.
     `e_max` is the largest E seen before (for the p-value of a path that ends unresolved)."""
     wins, losses = int(wins), int(losses)
@@ -275,8 +287,9 @@ def gs_boundaries(fracs: tuple[float, ...], alpha: float, spending: str) -> tupl
     return tuple(bounds)
 
 
-def _bonferroni_boundaries(fracs: tuple[float, ...], alpha: float,
-                           spending: str) -> tuple[float, ...]:
+def _bonferroni_boundaries(
+    fracs: tuple[float, ...], alpha: float, spending: str
+) -> tuple[float, ...]:
     """Beyond the exact range: |Z_k| ≥ z at the look's own spending increment. P(any crossing)
     ≤ the sum of the increments = alpha, whatever the looks' correlation."""
     from scipy.stats import norm
@@ -308,8 +321,14 @@ def look_pairs(looks: tuple[float, ...], n_max: int) -> tuple[int, ...]:
     return tuple(out)
 
 
-def _gs_p_value(z: float, k: int, fracs: tuple[float, ...], bounds: tuple[float, ...],
-                alpha: float, spending: str) -> float:
+def _gs_p_value(
+    z: float,
+    k: int,
+    fracs: tuple[float, ...],
+    bounds: tuple[float, ...],
+    alpha: float,
+    spending: str,
+) -> float:
     """Stage-wise ordering p-value at look k (0-based) with observed |z| (beyond the exact
     range the Bonferroni bound: alpha spent before, plus this look's two-sided tail)."""
     before = spent(fracs[k - 1], alpha, spending) if k else 0.0
@@ -325,9 +344,14 @@ def _gs_p_value(z: float, k: int, fracs: tuple[float, ...], bounds: tuple[float,
     return min(1.0, max(0.0, before + tail))
 
 
-def run_group_sequential(pairs: list[tuple[int, int]], n_max: int, alpha: float,
-                         looks: tuple[float, ...], spending: str,
-                         futility: bool = True) -> Look:
+def run_group_sequential(
+    pairs: list[tuple[int, int]],
+    n_max: int,
+    alpha: float,
+    looks: tuple[float, ...],
+    spending: str,
+    futility: bool = True,
+) -> Look:
     """Replay the group-sequential rule over the pair sequence ((baseline, compared)
     successes, 0/1 each): looks at `look_pairs`, stop at the first crossing or futility."""
     at = look_pairs(looks, n_max)
@@ -345,20 +369,25 @@ def run_group_sequential(pairs: list[tuple[int, int]], n_max: int, alpha: float,
             state = "decided"
         elif i >= n_max:
             state = "n_max"
-        elif futility and _gs_futile(xb, xc, i, at[k + 1:], bounds[k + 1:]):
+        elif futility and _gs_futile(xb, xc, i, at[k + 1 :], bounds[k + 1 :]):
             state = "futile"
         else:
             look = Look("continue", i, 0, z, bounds[k + 1])
             continue
         direction = (1 if z > 0 else -1) if state == "decided" else 0
-        return Look(state, i, direction, z, bounds[k],
-                    _gs_p_value(z, k, fracs, bounds, alpha, spending),
-                    _repeated_ci(xb, xc, i, bounds[k]))
+        return Look(
+            state,
+            i,
+            direction,
+            z,
+            bounds[k],
+            _gs_p_value(z, k, fracs, bounds, alpha, spending),
+            _repeated_ci(xb, xc, i, bounds[k]),
+        )
     return replace(look, pairs=min(len(pairs), n_max))
 
 
-def _gs_futile(xb: int, xc: int, n: int, later: tuple[int, ...],
-               bounds: tuple[float, ...]) -> bool:
+def _gs_futile(xb: int, xc: int, n: int, later: tuple[int, ...], bounds: tuple[float, ...]) -> bool:
     """True when no later look can be crossed even if every remaining pair goes one way."""
     for m, c in zip(later, bounds):
         r = m - n

@@ -34,10 +34,19 @@ class StoppingSim:
         return asdict(self)
 
 
-def simulate(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME, alpha: float = 0.05,
-             reps: int = 20_000, seed: int = 1, futility: bool = True,
-             looks: tuple[float, ...] = (0.5, 1.0),
-             spending: str = "obrien-fleming") -> StoppingSim:
+def simulate(
+    p1: float,
+    p2: float,
+    n_max: int,
+    *,
+    rule: str = sq.ANYTIME,
+    alpha: float = 0.05,
+    reps: int = 20_000,
+    seed: int = 1,
+    futility: bool = True,
+    looks: tuple[float, ...] = (0.5, 1.0),
+    spending: str = "obrien-fleming",
+) -> StoppingSim:
     """Reject rate, mean and median pairs of `rule` over `reps` simulated cells. The cells are
     simulated CHUNK_PAIRS pairs at a time (reps × n_max arrays would not fit for a large
     n_max); below that one chunk draws exactly what it always drew."""
@@ -59,15 +68,27 @@ def simulate(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME, alpha:
         rejects.append(reject)
         stops.append(stop)
     reject, stop = np.concatenate(rejects), np.concatenate(stops)
-    return StoppingSim(rule, n_max, alpha, p1, p2, reps, seed, float(reject.mean()),
-                       float(stop.mean()), float(np.median(stop)), futility)
+    return StoppingSim(
+        rule,
+        n_max,
+        alpha,
+        p1,
+        p2,
+        reps,
+        seed,
+        float(reject.mean()),
+        float(stop.mean()),
+        float(np.median(stop)),
+        futility,
+    )
 
 
 CHUNK_PAIRS = 1_000_000  # simulated pairs held at once (a few arrays of this many elements)
 
 
-def anytime_exact(p1: float, p2: float, n_max: int, alpha: float = 0.05,
-                  futility: bool = True) -> tuple[float, float]:
+def anytime_exact(
+    p1: float, p2: float, n_max: int, alpha: float = 0.05, futility: bool = True
+) -> tuple[float, float]:
     """(reject rate, mean pairs) of the anytime rule computed exactly, by pushing the
     probability of each (W, L) state one pair at a time (independent outcomes in a pair):
     the Monte Carlo's answer without its noise. Within the exact range only (n_max up to
@@ -93,10 +114,11 @@ def anytime_exact(p1: float, p2: float, n_max: int, alpha: float = 0.05,
         reject += float(nxt[stop].sum())
         if futility and n < n_max:
             r = n_max - n
-            ok = (w + l <= n)
+            ok = w + l <= n
             best = np.full(grid.shape, np.inf)
-            best[ok] = np.maximum(grid[np.minimum(w + r, n_max), l],
-                                  grid[w, np.minimum(l + r, n_max)])[ok]
+            best[ok] = np.maximum(
+                grid[np.minimum(w + r, n_max), l], grid[w, np.minimum(l + r, n_max)]
+            )[ok]
             stop |= ok & (best < log_c)
         pairs += n * float(nxt[stop].sum())
         nxt[stop] = 0.0
@@ -112,8 +134,7 @@ def _first(mask: Any) -> tuple[Any, Any]:
     return np.where(hit, mask.argmax(axis=1), mask.shape[1]), hit
 
 
-def _anytime(base: Any, comp: Any, n_max: int, alpha: float,
-             futility: bool) -> tuple[Any, Any]:
+def _anytime(base: Any, comp: Any, n_max: int, alpha: float, futility: bool) -> tuple[Any, Any]:
     import numpy as np
 
     log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
@@ -129,6 +150,7 @@ def _anytime(base: Any, comp: Any, n_max: int, alpha: float,
 
         def log_e(w: Any, l: Any) -> Any:
             return (w + l) * sq.LOG2 + lg[w] + lg[l] - lg[w + l + 1]
+
     w = np.cumsum(comp & ~base, axis=1)
     l = np.cumsum(base & ~comp, axis=1)
     decided = log_e(w, l) >= log_c
@@ -144,8 +166,15 @@ def _anytime(base: Any, comp: Any, n_max: int, alpha: float,
     return reject, np.minimum(idx + 1, n_max)
 
 
-def _group_sequential(base: Any, comp: Any, n_max: int, alpha: float, futility: bool,
-                      looks: tuple[float, ...], spending: str) -> tuple[Any, Any]:
+def _group_sequential(
+    base: Any,
+    comp: Any,
+    n_max: int,
+    alpha: float,
+    futility: bool,
+    looks: tuple[float, ...],
+    spending: str,
+) -> tuple[Any, Any]:
     import numpy as np
 
     at = sq.look_pairs(tuple(looks), n_max)
@@ -164,7 +193,7 @@ def _group_sequential(base: Any, comp: Any, n_max: int, alpha: float, futility: 
         live &= ~cross
         if futility and k + 1 < len(at):
             reachable = np.zeros(reps, bool)
-            for m, cm in zip(at[k + 1:], bounds[k + 1:]):
+            for m, cm in zip(at[k + 1 :], bounds[k + 1 :]):
                 r = m - n
                 reachable |= (np.abs(_z(b, c + r, m)) >= cm) | (np.abs(_z(b + r, c, m)) >= cm)
             fut = live & ~reachable
@@ -184,9 +213,17 @@ def _z(b: Any, c: Any, n: int) -> Any:
     return np.where(var > 0, z, 0.0)
 
 
-def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
-                   alpha: float = 0.05, reps: int = 4000, seed: int = 1,
-                   **options: Any) -> dict[str, Any]:
+def expected_pairs(
+    p1: float,
+    p2: float,
+    n_max: int,
+    *,
+    rule: str = sq.ANYTIME,
+    alpha: float = 0.05,
+    reps: int = 4000,
+    seed: int = 1,
+    **options: Any,
+) -> dict[str, Any]:
     """For `plan --power`: the mean pairs a cell takes under the stated effect, and the
     pairs saved against running all n_max, with the rule's power. `options`: the protocol's
     futility, looks and spending, passed to `simulate`. Memoised: the cells of a protocol
@@ -195,8 +232,21 @@ def expected_pairs(p1: float, p2: float, n_max: int, *, rule: str = sq.ANYTIME,
 
 
 @lru_cache(maxsize=256)
-def _expected(p1: float, p2: float, n_max: int, rule: str, alpha: float, reps: int, seed: int,
-              options: tuple[Any, ...]) -> tuple[Any, ...]:
+def _expected(
+    p1: float,
+    p2: float,
+    n_max: int,
+    rule: str,
+    alpha: float,
+    reps: int,
+    seed: int,
+    options: tuple[Any, ...],
+) -> tuple[Any, ...]:
     sim = simulate(p1, p2, n_max, rule=rule, alpha=alpha, reps=reps, seed=seed, **dict(options))
-    return (("rule", rule), ("n_max", n_max), ("mean_pairs", sim.mean_pairs),
-            ("pairs_saved", n_max - sim.mean_pairs), ("power", sim.reject_rate))
+    return (
+        ("rule", rule),
+        ("n_max", n_max),
+        ("mean_pairs", sim.mean_pairs),
+        ("pairs_saved", n_max - sim.mean_pairs),
+        ("power", sim.reject_rate),
+    )

@@ -109,6 +109,9 @@ def latency_summary(latencies_ms: list[float]) -> dict:
     import numpy as np
 
     p50, p95 = np.percentile(latencies_ms, [50, 95])
-    return {"policy_calls": len(latencies_ms), "latency_p50_ms": round(float(p50), 3),
-            "latency_p95_ms": round(float(p95), 3),
-            "latency_ms": [round(float(x), 3) for x in latencies_ms]}
+    return {
+        "policy_calls": len(latencies_ms),
+        "latency_p50_ms": round(float(p50), 3),
+        "latency_p95_ms": round(float(p95), 3),
+        "latency_ms": [round(float(x), 3) for x in latencies_ms],
+    }

@@ -34,8 +34,10 @@ class EvoFuser(nn.Module):
     def per_view(self, t_2d: torch.Tensor, t_3d: torch.Tensor) -> torch.Tensor:
         """t^i for every view: (…, N, M_2D, d) from (…, N, M_2D, d_2D) and (…, N, M_3D, d_3D)."""
         if t_2d.shape[:-2] != t_3d.shape[:-2]:
-            raise ValueError(f"2D tokens {tuple(t_2d.shape)} and 3D tokens {tuple(t_3d.shape)} "
-                             "must agree on the batch and view dimensions")
+            raise ValueError(
+                f"2D tokens {tuple(t_2d.shape)} and 3D tokens {tuple(t_3d.shape)} "
+                "must agree on the batch and view dimensions"
+            )
         q = t_2d @ self.W_Q
         k = t_3d @ self.W_K
         v = t_3d @ self.W_V

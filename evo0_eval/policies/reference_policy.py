@@ -30,8 +30,9 @@ class GeometryStandIn(nn.Module):
         self.patchify = nn.Conv2d(3, d_3d, kernel_size=patch_size, stride=patch_size)
         self.position = nn.Parameter(torch.zeros(1, (image_size // patch_size) ** 2, d_3d))
         nn.init.normal_(self.position, std=0.02)
-        layer: dict[str, Any] = dict(d_model=d_3d, nhead=heads, dim_feedforward=2 * d_3d,
-                                     dropout=0.0, batch_first=True)
+        layer: dict[str, Any] = dict(
+            d_model=d_3d, nhead=heads, dim_feedforward=2 * d_3d, dropout=0.0, batch_first=True
+        )
         self.frame_attention = nn.TransformerEncoderLayer(**layer)
         self.global_attention = nn.TransformerEncoderLayer(**layer)
 
@@ -47,27 +48,53 @@ class GeometryStandIn(nn.Module):
 class ReferencePolicy(nn.Module):
     """images (B, N, 3, H, W) in [0, 1], state (B, S), instructions [str] → (B, horizon, action_dim)."""
 
-    def __init__(self, action_dim: int = 5, state_dim: int = 5, horizon: int = 8, cameras=("base", "wrist"),
-                 image_size: int = 64, patch_size: int = 16, width: int = 32, d_3d: int = 24, d: int = 32):
+    def __init__(
+        self,
+        action_dim: int = 5,
+        state_dim: int = 5,
+        horizon: int = 8,
+        cameras=("base", "wrist"),
+        image_size: int = 64,
+        patch_size: int = 16,
+        width: int = 32,
+        d_3d: int = 24,
+        d: int = 32,
+    ):
         super().__init__()
         from transformers import SiglipVisionConfig, SiglipVisionModel
 
         self.cameras = tuple(cameras)
-        self.action_dim, self.state_dim, self.horizon, self.image_size = action_dim, state_dim, horizon, image_size
-        config = SiglipVisionConfig(hidden_size=width, intermediate_size=2 * width, num_hidden_layers=1,
-                                    num_attention_heads=2, image_size=image_size, patch_size=patch_size)
+        self.action_dim, self.state_dim, self.horizon, self.image_size = (
+            action_dim,
+            state_dim,
+            horizon,
+            image_size,
+        )
+        config = SiglipVisionConfig(
+            hidden_size=width,
+            intermediate_size=2 * width,
+            num_hidden_layers=1,
+            num_attention_heads=2,
+            image_size=image_size,
+            patch_size=patch_size,
+        )
         self.vision = SiglipVisionModel(config)
         self.geometry = GeometryStandIn(image_size, patch_size, d_3d, heads=2)
         self.fuser = EvoFuser(d_2d=width, d_3d=d_3d, d=d)
-        self.text = nn.EmbeddingBag(256, d, mode="mean")  # instruction bytes: stands in for the VLM's prompt
+        self.text = nn.EmbeddingBag(
+            256, d, mode="mean"
+        )  # instruction bytes: stands in for the VLM's prompt
         self.state_proj = nn.Linear(state_dim, d)
-        self.head = nn.Sequential(nn.Linear(3 * d, 4 * d), nn.GELU(), nn.Linear(4 * d, horizon * action_dim))
+        self.head = nn.Sequential(
+            nn.Linear(3 * d, 4 * d), nn.GELU(), nn.Linear(4 * d, horizon * action_dim)
+        )
 
     def tokens(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """2D tokens (B, N, M_2D, width) and 3D tokens (B, N, M_3D, d_3D) for the fuser."""
         b, n = images.shape[:2]
-        pixels = nn.functional.interpolate(images.flatten(0, 1), size=(self.image_size,) * 2, mode="bilinear",
-                                           align_corners=False)
+        pixels = nn.functional.interpolate(
+            images.flatten(0, 1), size=(self.image_size,) * 2, mode="bilinear", align_corners=False
+        )
         pixels = (pixels - 0.5) / 0.5  # SigLIP's normalisation
         t_2d = self.vision(pixel_values=pixels).last_hidden_state
         t_3d = self.geometry(pixels.unflatten(0, (b, n)))
@@ -78,14 +105,25 @@ class ReferencePolicy(nn.Module):
         offsets = torch.tensor([0] + [len(x) for x in data[:-1]], dtype=torch.long).cumsum(0)
         return self.text(torch.cat(data).to(device), offsets.to(device))
 
-    def forward(self, images: torch.Tensor, state: torch.Tensor, instructions: list[str]) -> torch.Tensor:
+    def forward(
+        self, images: torch.Tensor, state: torch.Tensor, instructions: list[str]
+    ) -> torch.Tensor:
         if images is None or images.dim() != 5 or images.shape[1] != len(self.cameras):
             shape = None if images is None else tuple(images.shape)
             raise ValueError(f"images must be (B, {len(self.cameras)}, 3, H, W), got {shape}")
         if state.shape[-1] != self.state_dim:
-            raise ValueError(f"state has {state.shape[-1]} values, the policy was built for state_dim={self.state_dim}")
+            raise ValueError(
+                f"state has {state.shape[-1]} values, the policy was built for state_dim={self.state_dim}"
+            )
         fused = self.fuser(*self.tokens(images))  # (B, N·M_2D, d)
-        z = torch.cat([fused.mean(dim=1), self._instructions(instructions, state.device), self.state_proj(state)], -1)
+        z = torch.cat(
+            [
+                fused.mean(dim=1),
+                self._instructions(instructions, state.device),
+                self.state_proj(state),
+            ],
+            -1,
+        )
         return self.head(z).unflatten(-1, (self.horizon, self.action_dim))
 
 
@@ -112,7 +150,9 @@ def main(argv: list[str]) -> None:
     from evo0_eval.policies.torch_policy import parse_factory_kwargs
 
     if not argv or not argv[0].endswith(".safetensors"):
-        sys.exit("usage: python -m evo0_eval.policies.reference_policy OUT.safetensors [name=value ...]")
+        sys.exit(
+            "usage: python -m evo0_eval.policies.reference_policy OUT.safetensors [name=value ...]"
+        )
     save_checkpoint(argv[0], **parse_factory_kwargs(",".join(argv[1:])))
     print(f"wrote {argv[0]}")
 

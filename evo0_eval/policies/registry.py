@@ -41,8 +41,10 @@ def schemes() -> list[str]:
 def scheme_of(uri: str) -> str:
     scheme, sep, _ = uri.partition(":")
     if not sep or not scheme:
-        raise UserError(f"policy {uri!r} is not a URI (expected e.g. scripted:oracle, "
-                        "ws://host:8000, torch:checkpoint.safetensors)")
+        raise UserError(
+            f"policy {uri!r} is not a URI (expected e.g. scripted:oracle, "
+            "ws://host:8000, torch:checkpoint.safetensors)"
+        )
     return scheme.lower()
 
 
@@ -52,8 +54,10 @@ def check_scheme(uri: str) -> str:
     if scheme not in _SCHEMES:
         from evo0_eval.suggest import did_you_mean
 
-        raise UserError(f"unknown policy scheme {scheme!r} in {uri!r}"
-                        f"{did_you_mean(scheme, _SCHEMES)}; known: {', '.join(schemes())}")
+        raise UserError(
+            f"unknown policy scheme {scheme!r} in {uri!r}"
+            f"{did_you_mean(scheme, _SCHEMES)}; known: {', '.join(schemes())}"
+        )
     return scheme
 
 

@@ -36,7 +36,10 @@ if TYPE_CHECKING:  # websockets is imported where a connection is made
 
 
 _pause = time.sleep  # the retry backoff (tests count the pauses instead of timing them)
-DROID_IMAGE_KEYS = {"base": "observation/exterior_image_1_left", "wrist": "observation/wrist_image_left"}
+DROID_IMAGE_KEYS = {
+    "base": "observation/exterior_image_1_left",
+    "wrist": "observation/wrist_image_left",
+}
 
 
 @dataclass(frozen=True)
@@ -72,8 +75,11 @@ class RemoteOptions:
         values = {}
         for name, value in options.items():
             if name not in known:
-                raise UserError(f"unknown option {name!r} for a remote policy{did_you_mean(name, known)}; "
-                                f"known: {', '.join(known)}", where)
+                raise UserError(
+                    f"unknown option {name!r} for a remote policy{did_you_mean(name, known)}; "
+                    f"known: {', '.join(known)}",
+                    where,
+                )
             values[name] = _convert(name, value, cls.__dataclass_fields__[name].default, where)
         opts = cls(**values)
         opts._validate(where)
@@ -86,11 +92,16 @@ class RemoteOptions:
                 raise UserError(f"option {name} must be >= 1, got {value}", where)
         if self.retries < 1:
             raise UserError(f"option retries must be >= 1, got {self.retries}", where)
-        if min(self.timeout_s, self.connect_timeout_s, self.recv_timeout_s) <= 0 or self.backoff_s < 0:
+        if (
+            min(self.timeout_s, self.connect_timeout_s, self.recv_timeout_s) <= 0
+            or self.backoff_s < 0
+        ):
             raise UserError("timeouts must be > 0 and backoff_s >= 0", where)
         if not 0.001 <= self.max_frame_mb <= 4096:
-            raise UserError(f"option max_frame_mb must be between 0.001 and 4096, got {self.max_frame_mb:g}",
-                            where)
+            raise UserError(
+                f"option max_frame_mb must be between 0.001 and 4096, got {self.max_frame_mb:g}",
+                where,
+            )
 
     @property
     def max_frame_bytes(self) -> int:
@@ -107,7 +118,9 @@ def _convert(name: str, value, default, where: str):
         if isinstance(value, str):
             pairs = [p.partition("=") for p in value.split(",") if p.strip()]
             if any(not sep or not cam.strip() or not key.strip() for cam, sep, key in pairs):
-                raise UserError(f"image_keys must look like base=KEY,wrist=KEY, got {value!r}", where)
+                raise UserError(
+                    f"image_keys must look like base=KEY,wrist=KEY, got {value!r}", where
+                )
             return {cam.strip(): key.strip() for cam, _, key in pairs}
         return dict(value)
     if not isinstance(value, str) or isinstance(default, str):
@@ -122,8 +135,10 @@ def _convert(name: str, value, default, where: str):
     try:
         return kind(value)
     except ValueError:
-        raise UserError(f"option {name} must be {'a number' if kind is float else 'an integer'}, "
-                        f"got {value!r}", where) from None
+        raise UserError(
+            f"option {name} must be {'a number' if kind is float else 'an integer'}, got {value!r}",
+            where,
+        ) from None
 
 
 def fit_image(image: np.ndarray, size: int | None) -> np.ndarray:
@@ -141,7 +156,7 @@ def fit_image(image: np.ndarray, size: int | None) -> np.ndarray:
     resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))  # type: ignore[attr-defined]
     out = np.zeros((size, size, 3), np.uint8)
     top, left = (size - nh) // 2, (size - nw) // 2
-    out[top:top + nh, left:left + nw] = resized
+    out[top : top + nh, left : left + nw] = resized
     return out
 
 
@@ -150,15 +165,21 @@ def encode_observation(obs: Observation, opts: RemoteOptions, where: str) -> dic
     request: dict = {}
     for camera, key in opts.image_keys.items():
         if camera not in obs.images:
-            raise UserError(f"the remote policy needs camera {camera!r} but the observation has "
-                            f"{sorted(obs.images) or 'no images'}; set image_keys", where)
+            raise UserError(
+                f"the remote policy needs camera {camera!r} but the observation has "
+                f"{sorted(obs.images) or 'no images'}; set image_keys",
+                where,
+            )
         request[key] = fit_image(obs.images[camera], opts.image_size)
     state = np.asarray(obs.state, dtype=np.float32).reshape(-1)
     if state.size < 1:
         raise UserError("the observation has an empty state", where)
     if opts.joint_dim is not None and state.size - 1 != opts.joint_dim:
-        raise UserError(f"state has {state.size - 1} arm values + gripper, the server expects "
-                        f"joint_dim={opts.joint_dim}", where)
+        raise UserError(
+            f"state has {state.size - 1} arm values + gripper, the server expects "
+            f"joint_dim={opts.joint_dim}",
+            where,
+        )
     if opts.joint_key:
         request[opts.joint_key] = state[:-1]
     if opts.gripper_key:
@@ -200,7 +221,9 @@ class RemotePolicy(Policy):
     """A policy served over websockets; one connection kept across trials, reopened if lost."""
 
     def __init__(self, uri: str, options: RemoteOptions | None = None):
-        self.uri = uri  # the binding stored with trials: client options in its #fragment, never a key
+        self.uri = (
+            uri  # the binding stored with trials: client options in its #fragment, never a key
+        )
         self.endpoint = uri.partition("#")[0]
         self.options = options or RemoteOptions()
         self.needs_images = bool(self.options.image_keys)
@@ -221,20 +244,30 @@ class RemotePolicy(Policy):
         is never sent to the server), so a command-line binding records how it was driven."""
         parts = urlsplit(uri)
         if parts.scheme not in ("ws", "wss") or not parts.hostname:
-            raise UserError(f"remote policy {uri!r} must look like ws://HOST:PORT or wss://HOST:PORT")
+            raise UserError(
+                f"remote policy {uri!r} must look like ws://HOST:PORT or wss://HOST:PORT"
+            )
         if parts.username or parts.password:
-            raise UserError(f"remote policy {uri!r} carries credentials, which would be stored with every "
-                            "trial; put the key in an env var (option api_key_env) instead")
+            raise UserError(
+                f"remote policy {uri!r} carries credentials, which would be stored with every "
+                "trial; put the key in an env var (option api_key_env) instead"
+            )
         try:
             parts.port  # noqa: B018 - raises ValueError on a bad port
         except ValueError:
             raise UserError(f"remote policy {uri!r} has an invalid port") from None
         in_uri = dict(parse_qsl(parts.fragment, keep_blank_values=True))
         items = [item for item in parts.fragment.split("&") if item]
-        if (not all("=" in item for item in items) or not all(in_uri) or len(in_uri) != len(items)
-                or set(in_uri) & set(options)):
-            raise UserError(f"remote policy {uri!r}: the fragment must be #option=value&... and may not "
-                            "repeat an option given elsewhere")
+        if (
+            not all("=" in item for item in items)
+            or not all(in_uri)
+            or len(in_uri) != len(items)
+            or set(in_uri) & set(options)
+        ):
+            raise UserError(
+                f"remote policy {uri!r}: the fragment must be #option=value&... and may not "
+                "repeat an option given elsewhere"
+            )
         return cls(uri, RemoteOptions.parse({**in_uri, **options}, uri))
 
     # -- connection ---------------------------------------------------------------
@@ -253,8 +286,10 @@ class RemotePolicy(Policy):
         env = self.options.api_key_env
         if os.environ.get(env):
             return UserError(f"{self.endpoint} rejected the API key in ${env} (HTTP {status})")
-        return UserError(f"{self.endpoint} demands an API key (HTTP {status}); set ${env} "
-                         "(or name another variable with the api_key_env option)")
+        return UserError(
+            f"{self.endpoint} demands an API key (HTTP {status}); set ${env} "
+            "(or name another variable with the api_key_env option)"
+        )
 
     def _connect_once(self):
         from websockets.sync.client import connect
@@ -262,8 +297,14 @@ class RemotePolicy(Policy):
         opts = self.options
         # A long-lived connection, closed by _drop(); entering it is what websockets >= 17.1
         # asks of connections not used in a `with` block (and a no-op before).
-        ws = connect(self.endpoint, additional_headers=self._headers(), open_timeout=opts.connect_timeout_s,
-                     close_timeout=1.0, max_size=opts.max_frame_bytes, compression=None).__enter__()
+        ws = connect(
+            self.endpoint,
+            additional_headers=self._headers(),
+            open_timeout=opts.connect_timeout_s,
+            close_timeout=1.0,
+            max_size=opts.max_frame_bytes,
+            compression=None,
+        ).__enter__()
         try:
             first = ws.recv(timeout=opts.timeout_s)
         except BaseException:
@@ -271,11 +312,15 @@ class RemotePolicy(Policy):
             raise
         if isinstance(first, str):
             ws.close()
-            raise PolicyError(f"{self.endpoint} sent an error instead of its metadata: {error_line(first)}")
+            raise PolicyError(
+                f"{self.endpoint} sent an error instead of its metadata: {error_line(first)}"
+            )
         metadata = self._decode(first, "metadata")
         if not isinstance(metadata, dict):
             ws.close()
-            raise PolicyError(f"{self.endpoint} sent metadata of type {type(metadata).__name__}, expected a map")
+            raise PolicyError(
+                f"{self.endpoint} sent metadata of type {type(metadata).__name__}, expected a map"
+            )
         return ws, metadata
 
     def _ensure_connected(self) -> None:
@@ -306,8 +351,10 @@ class RemotePolicy(Policy):
         raise PolicyError(f"cannot reach {self.endpoint}: {last} ({tries})")
 
     def _oversize(self, what: str) -> PolicyError:
-        return PolicyError(f"{self.endpoint} sent {what} in a frame over max_frame_mb="
-                           f"{self.options.max_frame_mb:g} (raise it in the URI: #max_frame_mb=...)")
+        return PolicyError(
+            f"{self.endpoint} sent {what} in a frame over max_frame_mb="
+            f"{self.options.max_frame_mb:g} (raise it in the URI: #max_frame_mb=...)"
+        )
 
     def _drop(self) -> None:
         """Forget the connection (after an error its next frame cannot be trusted)."""
@@ -348,12 +395,16 @@ class RemotePolicy(Policy):
             self._drop()
             if wait_s < self.options.timeout_s:
                 raise self._budget_spent() from None
-            raise PolicyError(f"{self.endpoint} did not answer within {self.options.timeout_s:g} s") from None
+            raise PolicyError(
+                f"{self.endpoint} did not answer within {self.options.timeout_s:g} s"
+            ) from None
         except (ConnectionClosed, OSError) as exc:
             self._drop()
             if frame_too_big(exc):
                 raise self._oversize("a reply") from None
-            raise PolicyError(f"{self.endpoint} dropped the connection mid-session ({failure_reason(exc)})") from None
+            raise PolicyError(
+                f"{self.endpoint} dropped the connection mid-session ({failure_reason(exc)})"
+            ) from None
         finally:
             self._recv_left_s -= time.perf_counter() - start
         if isinstance(reply, str):
@@ -366,24 +417,36 @@ class RemotePolicy(Policy):
         return self._actions(message)
 
     def _budget_spent(self) -> PolicyError:
-        return PolicyError(f"{self.endpoint}: this trial spent its recv_timeout_s="
-                           f"{self.options.recv_timeout_s:g} s waiting for replies")
+        return PolicyError(
+            f"{self.endpoint}: this trial spent its recv_timeout_s="
+            f"{self.options.recv_timeout_s:g} s waiting for replies"
+        )
 
     def _actions(self, message) -> np.ndarray:
         if not isinstance(message, dict) or "actions" not in message:
-            keys = sorted(map(str, message)) if isinstance(message, dict) else type(message).__name__
+            keys = (
+                sorted(map(str, message)) if isinstance(message, dict) else type(message).__name__
+            )
             raise PolicyError(f"{self.endpoint} reply has no 'actions' (got {keys})")
         actions = message["actions"]
         if not isinstance(actions, np.ndarray) or actions.dtype.kind not in "fiu":
             raise PolicyError(f"{self.endpoint} reply 'actions' is not a numeric array")
         if actions.ndim != 2 or 0 in actions.shape:
-            raise PolicyError(f"{self.endpoint} reply 'actions' has shape {actions.shape}, expected (horizon, dim)")
+            raise PolicyError(
+                f"{self.endpoint} reply 'actions' has shape {actions.shape}, expected (horizon, dim)"
+            )
         if self._dim is not None and actions.shape[1] != self._dim:
-            raise PolicyError(f"{self.endpoint} reply 'actions' has {actions.shape[1]} columns, expected {self._dim}")
+            raise PolicyError(
+                f"{self.endpoint} reply 'actions' has {actions.shape[1]} columns, expected {self._dim}"
+            )
         if not np.all(np.isfinite(actions)):
             raise PolicyError(f"{self.endpoint} reply 'actions' contains NaN or inf")
         self._dim = actions.shape[1]
-        timing = {k: message[k] for k in ("server_timing", "policy_timing") if isinstance(message.get(k), dict)}
+        timing = {
+            k: message[k]
+            for k in ("server_timing", "policy_timing")
+            if isinstance(message.get(k), dict)
+        }
         if timing:
             self.server_timings.append(timing)
         return actions.astype(np.float64)

@@ -28,9 +28,11 @@ OPEN, CLOSED = 0.09, 0.0
 HOVER, CARRY, TOL, SAFE_Z = 0.08, 0.10, 0.004, 0.25
 PHASE_TIMEOUT = 80  # control steps before a stuck move gives up and goes on
 LIFT = 4  # index of the lift waypoint: the grasp offset is measured when it is reached
-_PARAMS = {"oracle": {}, "noisy": {"lateral_mm": float, "depth_mm": float, "seed": int,
-                                   "replan_steps": int},
-           "faulty": {"mode": str, "after": int}}
+_PARAMS = {
+    "oracle": {},
+    "noisy": {"lateral_mm": float, "depth_mm": float, "seed": int, "replan_steps": int},
+    "faulty": {"mode": str, "after": int},
+}
 _FAULTS = ("raise", "nan", "shape")
 
 
@@ -41,8 +43,10 @@ def parse_uri(uri: str) -> tuple[str, dict]:
     if parts.scheme != "scripted" or name not in _PARAMS:
         from evo0_eval.suggest import did_you_mean
 
-        raise ValueError(f"unknown scripted policy {name!r}{did_you_mean(name, _PARAMS)}; "
-                         f"known: {', '.join(_PARAMS)}")
+        raise ValueError(
+            f"unknown scripted policy {name!r}{did_you_mean(name, _PARAMS)}; "
+            f"known: {', '.join(_PARAMS)}"
+        )
     params = {}
     for key, value in parse_qsl(parts.query, keep_blank_values=True):
         if key not in _PARAMS[name]:
@@ -51,8 +55,9 @@ def parse_uri(uri: str) -> tuple[str, dict]:
         try:
             params[key] = _PARAMS[name][key](value)
         except ValueError:
-            raise ValueError(f"scripted:{name} parameter {key}={value!r} is not a "
-                             f"{_PARAMS[name][key].__name__}") from None
+            raise ValueError(
+                f"scripted:{name} parameter {key}={value!r} is not a {_PARAMS[name][key].__name__}"
+            ) from None
     for key in ("lateral_mm", "depth_mm"):
         if params.get(key, 0.0) < 0 or not np.isfinite(params.get(key, 0.0)):
             raise ValueError(f"scripted:{name} {key} must be a finite number >= 0")
@@ -87,8 +92,14 @@ class PickPlaceDouble(Policy):
     needs_images = False
     is_test_double = True
 
-    def __init__(self, uri: str, lateral_mm: float = 0.0, depth_mm: float = 0.0, seed: int = 0,
-                 replan_steps: int = 1):
+    def __init__(
+        self,
+        uri: str,
+        lateral_mm: float = 0.0,
+        depth_mm: float = 0.0,
+        seed: int = 0,
+        replan_steps: int = 1,
+    ):
         self.uri, self.replan_steps = uri, max(1, replan_steps)
         self.lateral_m, self.depth_m, self.seed = lateral_mm / 1000, depth_mm / 1000, seed
         self.reset("", "")
@@ -117,8 +128,13 @@ class PickPlaceDouble(Policy):
         cam = priv["camera"]["pos"]
         pick = np.asarray(priv["pick"]["pos"], float)
         b_pick = perception_bias(rng, pick, cam, self.lateral_m, self.depth_m)
-        plan = {"pick": pick + b_pick, "grasp_z": priv["pick"]["grasp_z"] + b_pick[2],
-                "bias_pick": b_pick, "place": None, "lift": float(priv.get("lift_m", 0.1))}
+        plan = {
+            "pick": pick + b_pick,
+            "grasp_z": priv["pick"]["grasp_z"] + b_pick[2],
+            "bias_pick": b_pick,
+            "place": None,
+            "lift": float(priv.get("lift_m", 0.1)),
+        }
         if priv.get("place") is not None:
             place = np.asarray(priv["place"]["pos"], float)
             plan["place"] = place + perception_bias(rng, place, cam, self.lateral_m, self.depth_m)
@@ -128,17 +144,24 @@ class PickPlaceDouble(Policy):
         p = cast("dict[str, Any]", self._plan)  # act() perceives before any step
         x, y, gz = p["pick"][0], p["pick"][1], p["grasp_z"]
         travel = max(gz + HOVER, SAFE_Z)  # cross the table above every object, then descend
-        ways = [((x, y, travel), OPEN), ((x, y, gz + HOVER), OPEN), ((x, y, gz), OPEN),
-                ((x, y, gz), CLOSED)]
+        ways = [
+            ((x, y, travel), OPEN),
+            ((x, y, gz + HOVER), OPEN),
+            ((x, y, gz), OPEN),
+            ((x, y, gz), CLOSED),
+        ]
         if p["place"] is None:
             return ways + [((x, y, gz + p["lift"] + 0.02), CLOSED)]
         off = p.get("offset", np.array([0.0, 0.0, p["pick"][2] - gz]))
         goal = p["place"] - off
         carry = max(gz, goal[2]) + CARRY
-        return ways + [((x, y, carry), CLOSED), ((goal[0], goal[1], carry), CLOSED),
-                       ((goal[0], goal[1], goal[2] + 0.01), CLOSED),
-                       ((goal[0], goal[1], goal[2] + 0.01), OPEN),
-                       ((goal[0], goal[1], goal[2] + 0.01 + CARRY), OPEN)]
+        return ways + [
+            ((x, y, carry), CLOSED),
+            ((goal[0], goal[1], carry), CLOSED),
+            ((goal[0], goal[1], goal[2] + 0.01), CLOSED),
+            ((goal[0], goal[1], goal[2] + 0.01), OPEN),
+            ((goal[0], goal[1], goal[2] + 0.01 + CARRY), OPEN),
+        ]
 
     def _step(self, state: np.ndarray, priv: dict) -> np.ndarray:
         ways = self._waypoints(priv)

@@ -70,7 +70,9 @@ def parse_factory_kwargs(text) -> dict:
         try:
             kwargs[key.strip()] = yaml.safe_load(value)
         except yaml.YAMLError:
-            raise UserError(f"factory argument {key.strip()}: cannot read value {value.strip()!r}") from None
+            raise UserError(
+                f"factory argument {key.strip()}: cannot read value {value.strip()!r}"
+            ) from None
     return kwargs
 
 
@@ -95,9 +97,13 @@ def pick_device(name: str):
         raise UserError(f"unknown torch device {name!r} (use cpu or cuda)") from None
     if device.type == "cuda":
         if not torch.cuda.is_available():
-            raise UserError(f"--device {name}: CUDA is not available here (torch {torch.__version__}); use --device cpu")
+            raise UserError(
+                f"--device {name}: CUDA is not available here (torch {torch.__version__}); use --device cpu"
+            )
         if device.index is not None and device.index >= torch.cuda.device_count():
-            raise UserError(f"--device {name}: only {torch.cuda.device_count()} CUDA device(s) here")
+            raise UserError(
+                f"--device {name}: only {torch.cuda.device_count()} CUDA device(s) here"
+            )
     elif device.type != "cpu":
         raise UserError(f"unsupported torch device {name!r} (use cpu or cuda)")
     return device
@@ -118,12 +124,16 @@ def read_checkpoint(path: Path) -> dict:
         elif path.suffix in STATE_DICT_SUFFIXES:
             state = torch.load(path, map_location="cpu", weights_only=True)
         else:
-            raise UserError(f"checkpoint {path.name!r} must be .safetensors or a state dict "
-                            f"({', '.join(STATE_DICT_SUFFIXES)})")
+            raise UserError(
+                f"checkpoint {path.name!r} must be .safetensors or a state dict "
+                f"({', '.join(STATE_DICT_SUFFIXES)})"
+            )
     except UserError:
         raise
     except Exception as exc:  # noqa: BLE001 - any unreadable file is one clear line
-        raise UserError(f"cannot read checkpoint {str(path)!r}: {type(exc).__name__}: {exc}") from None
+        raise UserError(
+            f"cannot read checkpoint {str(path)!r}: {type(exc).__name__}: {exc}"
+        ) from None
     if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
         state = state["state_dict"]
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
@@ -141,13 +151,24 @@ def load_into(module, state: dict, where: str) -> None:
     expected = module.state_dict()
     missing = sorted(set(expected) - set(state))
     unexpected = sorted(set(state) - set(expected))
-    misshaped = sorted(f"{k} {tuple(state[k].shape)} vs {tuple(expected[k].shape)}"
-                       for k in set(state) & set(expected) if state[k].shape != expected[k].shape)
-    problems = [f"{label} {len(names)}: {_listing(names)}" for label, names in
-                (("missing", missing), ("unexpected", unexpected), ("mis-shaped (checkpoint vs module)", misshaped))
-                if names]
+    misshaped = sorted(
+        f"{k} {tuple(state[k].shape)} vs {tuple(expected[k].shape)}"
+        for k in set(state) & set(expected)
+        if state[k].shape != expected[k].shape
+    )
+    problems = [
+        f"{label} {len(names)}: {_listing(names)}"
+        for label, names in (
+            ("missing", missing),
+            ("unexpected", unexpected),
+            ("mis-shaped (checkpoint vs module)", misshaped),
+        )
+        if names
+    ]
     if problems:
-        raise UserError("checkpoint does not match the factory's module: " + "; ".join(problems), where)
+        raise UserError(
+            "checkpoint does not match the factory's module: " + "; ".join(problems), where
+        )
     module.load_state_dict(state, strict=True)
 
 
@@ -167,7 +188,9 @@ def _optional_int(name: str, value) -> int | None:
 class TorchPolicy(Policy):
     """A checkpointed torch module run in-process; chunks buffered like a remote policy's."""
 
-    def __init__(self, uri: str, module, device, replan_steps: int | None = 5, action_dim: int | None = None):
+    def __init__(
+        self, uri: str, module, device, replan_steps: int | None = 5, action_dim: int | None = None
+    ):
         self.uri = uri
         self.module = module.to(device).eval()
         self.device = device
@@ -178,8 +201,15 @@ class TorchPolicy(Policy):
         self._dim = action_dim
 
     @classmethod
-    def from_uri(cls, uri: str, factory: str | None = None, device: str = "cpu", replan_steps: int | None = 5,
-                 action_dim: int | None = None, factory_kwargs=None) -> TorchPolicy:
+    def from_uri(
+        cls,
+        uri: str,
+        factory: str | None = None,
+        device: str = "cpu",
+        replan_steps: int | None = 5,
+        action_dim: int | None = None,
+        factory_kwargs=None,
+    ) -> TorchPolicy:
         scheme, _, path = uri.partition(":")
         if scheme != "torch" or not path:
             raise UserError(f"torch policy {uri!r} must look like torch:CHECKPOINT")
@@ -193,10 +223,17 @@ class TorchPolicy(Policy):
         import torch
 
         if not isinstance(module, torch.nn.Module):
-            raise UserError(f"factory {factory!r} returned {type(module).__name__}, not a torch.nn.Module")
+            raise UserError(
+                f"factory {factory!r} returned {type(module).__name__}, not a torch.nn.Module"
+            )
         load_into(module, state, path)
-        return cls(uri, module, dev, replan_steps=_optional_int("replan_steps", replan_steps),
-                   action_dim=_optional_int("action_dim", action_dim))
+        return cls(
+            uri,
+            module,
+            dev,
+            replan_steps=_optional_int("replan_steps", replan_steps),
+            action_dim=_optional_int("action_dim", action_dim),
+        )
 
     def _inputs(self, obs: Observation):
         import torch
@@ -205,13 +242,26 @@ class TorchPolicy(Policy):
         if self.cameras:
             missing = [c for c in self.cameras if c not in obs.images]
             if missing:
-                raise UserError(f"{self.uri} needs camera(s) {missing}; the observation has {sorted(obs.images)}")
-            views = [torch.from_numpy(np.ascontiguousarray(obs.images[c])).permute(2, 0, 1) for c in self.cameras]
+                raise UserError(
+                    f"{self.uri} needs camera(s) {missing}; the observation has {sorted(obs.images)}"
+                )
+            views = [
+                torch.from_numpy(np.ascontiguousarray(obs.images[c])).permute(2, 0, 1)
+                for c in self.cameras
+            ]
             size = views[0].shape[-2:]
-            views = [v if v.shape[-2:] == size else torch.nn.functional.interpolate(
-                v[None].float(), size=tuple(size), mode="bilinear", align_corners=False)[0] for v in views]
+            views = [
+                v
+                if v.shape[-2:] == size
+                else torch.nn.functional.interpolate(
+                    v[None].float(), size=tuple(size), mode="bilinear", align_corners=False
+                )[0]
+                for v in views
+            ]
             images = (torch.stack([v.float() for v in views])[None] / 255.0).to(self.device)
-        state = torch.as_tensor(np.asarray(obs.state, np.float32).reshape(1, -1), device=self.device)
+        state = torch.as_tensor(
+            np.asarray(obs.state, np.float32).reshape(1, -1), device=self.device
+        )
         return images, state, [obs.instruction]
 
     def _chunk(self, obs: Observation) -> np.ndarray:
@@ -233,7 +283,9 @@ class TorchPolicy(Policy):
         chunk = chunk[0] if chunk.ndim == 3 and chunk.shape[0] == 1 else chunk
         chunk = chunk[None] if chunk.ndim == 1 else chunk
         if chunk.ndim != 2 or 0 in chunk.shape:
-            raise PolicyError(f"{self.uri} module returned shape {tuple(out.shape)}, expected (1, horizon, dim)")
+            raise PolicyError(
+                f"{self.uri} module returned shape {tuple(out.shape)}, expected (1, horizon, dim)"
+            )
         if not np.all(np.isfinite(chunk)):
             raise PolicyError(f"{self.uri} module returned NaN or inf actions")
         return chunk

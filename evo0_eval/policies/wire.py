@@ -28,19 +28,28 @@ class WireError(ValueError):
 
 def _check_dtype(dtype: np.dtype, what: str) -> None:
     if dtype.kind in REFUSED_KINDS:
-        raise WireError(f"{what} has {REFUSED_KINDS[dtype.kind]} dtype {dtype.str!r}, which the wire format refuses")
+        raise WireError(
+            f"{what} has {REFUSED_KINDS[dtype.kind]} dtype {dtype.str!r}, which the wire format refuses"
+        )
 
 
 def _encode(obj: Any) -> Any:
     """msgpack ``default`` hook: called for anything msgpack cannot pack natively."""
     if isinstance(obj, np.ndarray):
         _check_dtype(obj.dtype, "array")
-        return {_ARRAY: True, b"data": obj.tobytes(), b"dtype": obj.dtype.str, b"shape": list(obj.shape)}
+        return {
+            _ARRAY: True,
+            b"data": obj.tobytes(),
+            b"dtype": obj.dtype.str,
+            b"shape": list(obj.shape),
+        }
     if isinstance(obj, np.generic):
         _check_dtype(obj.dtype, "scalar")
         value = obj.item()
         if not isinstance(value, bool | int | float | str | bytes):
-            raise WireError(f"numpy scalar of dtype {obj.dtype.str!r} has no msgpack value ({type(value).__name__})")
+            raise WireError(
+                f"numpy scalar of dtype {obj.dtype.str!r} has no msgpack value ({type(value).__name__})"
+            )
         return {_SCALAR: True, b"data": value, b"dtype": obj.dtype.str}
     raise WireError(f"cannot encode a {type(obj).__module__}.{type(obj).__qualname__} on the wire")
 
@@ -72,7 +81,9 @@ def _decode_array(obj: dict) -> np.ndarray:
         raise WireError(f"array shape must be a list of non-negative ints, got {shape!r}")
     expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
     if len(data) != expected:
-        raise WireError(f"array of shape {list(shape)} and dtype {dtype.str!r} needs {expected} bytes, got {len(data)}")
+        raise WireError(
+            f"array of shape {list(shape)} and dtype {dtype.str!r} needs {expected} bytes, got {len(data)}"
+        )
     # A read-only view on the frame's bytes: no copy for large images.
     return np.frombuffer(data, dtype=dtype).reshape(shape)
 
@@ -82,7 +93,9 @@ def _decode_scalar(obj: dict) -> np.generic:
     try:
         return dtype.type(_field(obj, "data"))
     except (TypeError, ValueError, OverflowError) as exc:
-        raise WireError(f"scalar of dtype {dtype.str!r} cannot hold {_field(obj, 'data')!r}") from exc
+        raise WireError(
+            f"scalar of dtype {dtype.str!r} cannot hold {_field(obj, 'data')!r}"
+        ) from exc
 
 
 def _decode(obj: dict) -> Any:

@@ -36,8 +36,12 @@ class Limits:
 
 
 CEILING = Limits(trials=200_000, cells=100_000, n_max=10_000, looks=100)
-ENV = {"trials": "EVO0_EVAL_MAX_TRIALS", "cells": "EVO0_EVAL_MAX_CELLS",
-       "n_max": "EVO0_EVAL_MAX_N_MAX", "looks": "EVO0_EVAL_MAX_LOOKS"}
+ENV = {
+    "trials": "EVO0_EVAL_MAX_TRIALS",
+    "cells": "EVO0_EVAL_MAX_CELLS",
+    "n_max": "EVO0_EVAL_MAX_N_MAX",
+    "looks": "EVO0_EVAL_MAX_LOOKS",
+}
 
 
 def current() -> Limits:
@@ -49,8 +53,9 @@ def current() -> Limits:
             continue
         top = getattr(CEILING, name)
         if not raw.isdigit() or not 1 <= int(raw) <= top:
-            raise UserError(f"expected a whole number from 1 to {top:,}, got {raw[:40]!r}",
-                            location=var)
+            raise UserError(
+                f"expected a whole number from 1 to {top:,}, got {raw[:40]!r}", location=var
+            )
         values[name] = int(raw)
     return Limits(**values)
 
@@ -69,12 +74,16 @@ def problems(data: Any, where: Where, limits: Limits, *, planned: bool = True) -
     cells, pairs = _cells(tasks, conditions)
     out = []
     if cells > limits.cells:
-        out.append(f"{where(('tasks',))}: {cells:,} cells (tasks × condition levels), more than "
-                   f"the limit of {limits.cells:,} ({ENV['cells']})")
+        out.append(
+            f"{where(('tasks',))}: {cells:,} cells (tasks × condition levels), more than "
+            f"the limit of {limits.cells:,} ({ENV['cells']})"
+        )
     total = pairs * _policies(data)
     if planned and total > limits.trials:
-        out.append(f"{where(('tasks',))}: {total:,} trials to plan, more than the limit of "
-                   f"{limits.trials:,} ({ENV['trials']})")
+        out.append(
+            f"{where(('tasks',))}: {total:,} trials to plan, more than the limit of "
+            f"{limits.trials:,} ({ENV['trials']})"
+        )
     if out:
         return out  # the stopping units are counted over the cells: not over too many
     return _stopping(data, tasks, conditions, where, limits)
@@ -119,26 +128,36 @@ def _policies(data: dict[str, Any]) -> int:
     return 1 + sum(variants.get(c, 1) for c in compare)
 
 
-def _stopping(data: dict[str, Any], tasks: list[dict[str, Any]], conditions: list[Any],
-              where: Where, limits: Limits) -> list[str]:
+def _stopping(
+    data: dict[str, Any],
+    tasks: list[dict[str, Any]],
+    conditions: list[Any],
+    where: Where,
+    limits: Limits,
+) -> list[str]:
     """n_max and looks of every stopping block; a primary unit's n_max is the sum over its
     cells of min(n_max, the task's trials), as `stopping.units` counts it."""
     out = []
     blocks = [(("stopping",), data.get("stopping"))] + [
-        (("tasks", i, "stopping"), t.get("stopping")) for i, t in enumerate(tasks)]
+        (("tasks", i, "stopping"), t.get("stopping")) for i, t in enumerate(tasks)
+    ]
     for path, block in blocks:
         if not isinstance(block, dict) or block.get("rule", "none") == "none":
             continue
         looks = _list(block.get("looks"))
         if len(looks) > limits.looks:
-            out.append(f"{where(path + ('looks',))}: {len(looks):,} looks, more than the limit "
-                       f"of {limits.looks} ({ENV['looks']})")
+            out.append(
+                f"{where(path + ('looks',))}: {len(looks):,} looks, more than the limit "
+                f"of {limits.looks} ({ENV['looks']})"
+            )
         n_max = _int(block.get("n_max"))
         if path == ("stopping",) and block.get("scope") == "primary":
             n_max = _cells(tasks, conditions, cap=n_max)[1]
         if n_max > limits.n_max:
-            out.append(f"{where(path)}: a stopping unit of {n_max:,} pairs (n_max), more than "
-                       f"the limit of {limits.n_max:,} ({ENV['n_max']})")
+            out.append(
+                f"{where(path)}: a stopping unit of {n_max:,} pairs (n_max), more than "
+                f"the limit of {limits.n_max:,} ({ENV['n_max']})"
+            )
     return out
 
 

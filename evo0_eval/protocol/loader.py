@@ -46,8 +46,9 @@ class LoadedProtocol:
         return f"{self.path}:1:1"
 
 
-def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool = False,
-                  planned: bool = True) -> LoadedProtocol:
+def load_protocol(
+    path: str | os.PathLike[str], *, allow_include_outside: bool = False, planned: bool = True
+) -> LoadedProtocol:
     """Load and validate; raise ProtocolErrors listing every problem found.
 
     Includes must stay inside the protocol's tree (see `include_root`) unless
@@ -61,9 +62,12 @@ def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool =
     if merged.errors:
         raise ProtocolErrors(_dedupe(merged.errors))
     if not isinstance(merged.data, dict):
-        raise ProtocolErrors([f"{merged.where.get((), str(file) + ':1:1')}: a protocol must be a mapping"])
-    too_big = limits.problems(merged.data, _locator(merged, file), limits.current(),
-                              planned=planned)
+        raise ProtocolErrors(
+            [f"{merged.where.get((), str(file) + ':1:1')}: a protocol must be a mapping"]
+        )
+    too_big = limits.problems(
+        merged.data, _locator(merged, file), limits.current(), planned=planned
+    )
     if too_big:
         raise ProtocolErrors(too_big)
     errors = duplicate_id_errors(merged)
@@ -88,11 +92,13 @@ def load_protocol(path: str | os.PathLike[str], *, allow_include_outside: bool =
 
 def _locator(merged: Located, file: Path) -> limits.Where:
     """FILE:LINE:COL of the deepest located prefix of a data path."""
+
     def where(path: tuple[str | int, ...]) -> str:
         for cut in range(len(path), -1, -1):
             if path[:cut] in merged.where:
                 return merged.where[path[:cut]]
         return f"{file}:1:1"
+
     return where
 
 
@@ -187,8 +193,9 @@ def _resolve(file: Path, stack: tuple[Path, ...], ctx: _Context) -> Located:
     return merged
 
 
-def _include_target(file: Path, name: Any, stack: tuple[Path, ...],
-                    root: Path | None) -> tuple[Path | None, str | None]:
+def _include_target(
+    file: Path, name: Any, stack: tuple[Path, ...], root: Path | None
+) -> tuple[Path | None, str | None]:
     """The resolved file an include names, or the one-line reason it may not be read."""
     if not isinstance(name, str) or not name:
         return None, "include must be a file name or a list of them"
@@ -199,8 +206,10 @@ def _include_target(file: Path, name: Any, stack: tuple[Path, ...],
     except (OSError, RuntimeError, ValueError):
         return None, f"cannot resolve include {excerpt(name)}"
     if root is not None and not target.is_relative_to(root):
-        return None, (f"include {excerpt(name)} is outside the protocol's directory {excerpt(str(root), 60)} "
-                      "(use --allow-include-outside to permit it)")
+        return None, (
+            f"include {excerpt(name)} is outside the protocol's directory {excerpt(str(root), 60)} "
+            "(use --allow-include-outside to permit it)"
+        )
     if target in stack or target == file.resolve():
         chain = " -> ".join(str(p) for p in (*stack, file.resolve(), target))
         return None, f"include cycle: {chain}"
@@ -209,7 +218,10 @@ def _include_target(file: Path, name: Any, stack: tuple[Path, ...],
     except OSError as exc:  # a name too long for the file system (ENAMETOOLONG), a loop...
         return None, f"cannot read include {excerpt(name)}: {visible(exc.strerror or exc)}"
     if not found:
-        return None, f"included file not found: {visible(name) if len(name) <= 40 else excerpt(name)}"
+        return (
+            None,
+            f"included file not found: {visible(name) if len(name) <= 40 else excerpt(name)}",
+        )
     return target, None
 
 
@@ -219,27 +231,36 @@ def _merge_located(base: Located, top: Located) -> Located:
     data = _merge(base.data, top.data, (), where, top.where, key_where, top.key_where)
     if () in top.where:  # the including file's top: where protocol-wide errors point
         where[()] = top.where[()]
-    return Located(data=data, where=where, key_where=key_where, errors=base.errors + top.errors,
-                   text=top.text)
+    return Located(
+        data=data, where=where, key_where=key_where, errors=base.errors + top.errors, text=top.text
+    )
 
 
 _Where = dict[Path_, str]  # a Located's `where` or `key_where`
 
 
-def _merge(low: Any, high: Any, path: Path_, where: _Where, high_where: _Where,
-           key_where: _Where, high_key_where: _Where) -> Any:
+def _merge(
+    low: Any,
+    high: Any,
+    path: Path_,
+    where: _Where,
+    high_where: _Where,
+    key_where: _Where,
+    high_key_where: _Where,
+) -> Any:
     def take(p: Path_, src_p: Path_) -> None:
         for table, src in ((where, high_where), (key_where, high_key_where)):
             for k, v in src.items():
                 if k[: len(src_p)] == src_p:
-                    table[p + k[len(src_p):]] = v
+                    table[p + k[len(src_p) :]] = v
 
     if isinstance(low, dict) and isinstance(high, dict):
         out = dict(low)
         for key, value in high.items():
             if key in low:
-                out[key] = _merge(low[key], value, path + (key,), where, high_where,
-                                  key_where, high_key_where)
+                out[key] = _merge(
+                    low[key], value, path + (key,), where, high_where, key_where, high_key_where
+                )
             else:
                 out[key] = value
                 take(path + (key,), path + (key,))
@@ -253,18 +274,31 @@ def _merge(low: Any, high: Any, path: Path_, where: _Where, high_where: _Where,
     return high
 
 
-def _merge_id_lists(low: list[Any], high: list[Any], path: Path_, where: _Where,
-                    high_where: _Where, key_where: _Where, high_key_where: _Where,
-                    take: Callable[[Path_, Path_], None]) -> list[Any]:
+def _merge_id_lists(
+    low: list[Any],
+    high: list[Any],
+    path: Path_,
+    where: _Where,
+    high_where: _Where,
+    key_where: _Where,
+    high_key_where: _Where,
+    take: Callable[[Path_, Path_], None],
+) -> list[Any]:
     index = {item["id"]: i for i, item in enumerate(low)}
     out = list(low)
     for j, item in enumerate(high):
         if item["id"] in index:
             i = index[item["id"]]
-            remapped = {path + (i,) + k[len(path) + 1:]: v for k, v in high_where.items()
-                        if k[: len(path) + 1] == path + (j,)}
-            remapped_keys = {path + (i,) + k[len(path) + 1:]: v for k, v in high_key_where.items()
-                             if k[: len(path) + 1] == path + (j,)}
+            remapped = {
+                path + (i,) + k[len(path) + 1 :]: v
+                for k, v in high_where.items()
+                if k[: len(path) + 1] == path + (j,)
+            }
+            remapped_keys = {
+                path + (i,) + k[len(path) + 1 :]: v
+                for k, v in high_key_where.items()
+                if k[: len(path) + 1] == path + (j,)
+            }
             out[i] = _merge(low[i], item, path + (i,), where, remapped, key_where, remapped_keys)
         else:
             new_i = len(out)
@@ -272,13 +306,15 @@ def _merge_id_lists(low: list[Any], high: list[Any], path: Path_, where: _Where,
             for table, src in ((where, high_where), (key_where, high_key_where)):
                 for k, v in src.items():
                     if k[: len(path) + 1] == path + (j,):
-                        table[path + (new_i,) + k[len(path) + 1:]] = v
+                        table[path + (new_i,) + k[len(path) + 1 :]] = v
     return out
 
 
 def _is_id_list(value: Any) -> bool:
-    return isinstance(value, list) and bool(value) and all(
-        isinstance(v, dict) and isinstance(v.get("id"), str) for v in value
+    return (
+        isinstance(value, list)
+        and bool(value)
+        and all(isinstance(v, dict) and isinstance(v.get("id"), str) for v in value)
     )
 
 

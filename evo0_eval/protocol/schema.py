@@ -25,9 +25,24 @@ from evo0_eval.ids import first_duplicate as _first_duplicate
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
 
-__all__ = ["ID_PATTERN", "SCHEMA_VERSION", "BinaryScore", "Cell", "CellKey", "Condition",
-           "Executor", "Ident", "Level", "Policies", "Protocol", "RingsScore", "Score",
-           "ScoreSpec", "StagesScore", "Task"]
+__all__ = [
+    "ID_PATTERN",
+    "SCHEMA_VERSION",
+    "BinaryScore",
+    "Cell",
+    "CellKey",
+    "Condition",
+    "Executor",
+    "Ident",
+    "Level",
+    "Policies",
+    "Protocol",
+    "RingsScore",
+    "Score",
+    "ScoreSpec",
+    "StagesScore",
+    "Task",
+]
 
 SCHEMA_VERSION: Final = 1
 
@@ -62,13 +77,21 @@ class Stopping(Model):
     `anytime` (calibrated mixture e-value) or `group-sequential` (Lan-DeMets spending)."""
 
     rule: Literal["anytime", "group-sequential", "none"] = "none"
-    alpha: float = Field(0.05, strict=False, gt=0, lt=0.5, allow_inf_nan=False,
-                         description="Two-sided, per cell (Bonferroni over the family)")
-    n_max: int | None = Field(None, strict=True, ge=2, le=10_000,
-                              description="Pairs per cell (at most the task's trials)")
+    alpha: float = Field(
+        0.05,
+        strict=False,
+        gt=0,
+        lt=0.5,
+        allow_inf_nan=False,
+        description="Two-sided, per cell (Bonferroni over the family)",
+    )
+    n_max: int | None = Field(
+        None, strict=True, ge=2, le=10_000, description="Pairs per cell (at most the task's trials)"
+    )
     futility: bool = Field(True, strict=True)
     looks: list[Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]] | None = Field(
-        None, description="group-sequential only: information fractions of the looks")
+        None, description="group-sequential only: information fractions of the looks"
+    )
     spending: Literal["obrien-fleming", "pocock"] = "obrien-fleming"
     scope: Literal["cell", "primary"] = "cell"
 
@@ -90,7 +113,9 @@ class Task(Model):
     id: Ident
     title: str
     instruction: str
-    trials: int = Field(strict=True, ge=1, le=10_000, description="Trials per policy in every cell of this task")
+    trials: int = Field(
+        strict=True, ge=1, le=10_000, description="Trials per policy in every cell of this task"
+    )
     score: Score = Field(default_factory=BinaryScore)
     setup: str = ""
     initial_conditions: list[str] | None = Field(
@@ -113,9 +138,11 @@ class Task(Model):
         return self
 
     def initial_labels(self) -> list[str]:
-        return list(self.initial_conditions) if self.initial_conditions else [
-            str(i + 1) for i in range(self.trials)
-        ]
+        return (
+            list(self.initial_conditions)
+            if self.initial_conditions
+            else [str(i + 1) for i in range(self.trials)]
+        )
 
 
 class Level(Model):
@@ -132,7 +159,9 @@ class Condition(Model):
     title: str
     score: Score | None = Field(None, description="Overrides the task's score under this condition")
     setup: str = ""
-    tasks: list[Ident] | None = Field(None, description="Tasks run under this condition (default all)")
+    tasks: list[Ident] | None = Field(
+        None, description="Tasks run under this condition (default all)"
+    )
     levels: list[Level] = Field(default_factory=list)
     sim: dict[str, Any] | None = None
 
@@ -211,17 +240,24 @@ class Analysis(Model):
 
     alpha: float = Field(0.05, strict=False, gt=0, lt=1, allow_inf_nan=False)
     primary: Literal["pooled", "cells"] | list[PrimaryCell] = Field(
-        "pooled", description="pooled (stratified test over binary cells) | cells | a list of cells")
+        "pooled", description="pooled (stratified test over binary cells) | cells | a list of cells"
+    )
     family: Literal["table", "protocol"] = Field(
-        "table", description="Holm family: every planned comparison of the table | of the protocol")
+        "table", description="Holm family: every planned comparison of the table | of the protocol"
+    )
     paired: Literal["auto", "off"] = Field(
-        "auto", description="exact McNemar when both arms of a pair have recorded initial conditions")
+        "auto",
+        description="exact McNemar when both arms of a pair have recorded initial conditions",
+    )
     comparisons: Literal["baseline", "all-pairs"] = "baseline"
     common_random_numbers: bool = Field(
-        False, strict=True,
-        description="sim: cells share episode noise (then strata are not independent)")
+        False,
+        strict=True,
+        description="sim: cells share episode noise (then strata are not independent)",
+    )
     stratify: Literal["station"] | None = Field(
-        None, description="station: also a station-stratified CMH per compared policy")
+        None, description="station: also a station-stratified CMH per compared policy"
+    )
 
     @model_serializer(mode="wrap")
     def _drop_unset_stratify(self, handler: SerializerFunctionWrapHandler) -> Any:
@@ -244,8 +280,10 @@ class Protocol(Model):
     blinding: bool = Field(True, strict=True)
     failure_tags: list[Ident] = Field(default_factory=list)
     ask_tags: Literal["on_failure", "always"] = Field(
-        "on_failure", description="When the operator is asked for failure tags: after a "
-                                  "trial that was not a full success (default), or always")
+        "on_failure",
+        description="When the operator is asked for failure tags: after a "
+        "trial that was not a full success (default), or always",
+    )
     tasks: list[Task] = Field(min_length=1)
     conditions: list[Condition] = Field(default_factory=list)
     executor: Executor | None = None
@@ -294,15 +332,23 @@ class Protocol(Model):
                     raise ValueError(f"condition {c.id!r} names unknown task {t!r}")
         _check_stopping(self)
         if self.sweeps:  # unknown/duplicate sweeps: `sweep_errors` via the loader, with lines
-            ok = [s for i, s in enumerate(self.sweeps) if i not in dict(
-                sweep_errors(self.policies.baseline, list(self.policies.compare), self.sweeps))]
+            ok = [
+                s
+                for i, s in enumerate(self.sweeps)
+                if i
+                not in dict(
+                    sweep_errors(self.policies.baseline, list(self.policies.compare), self.sweeps)
+                )
+            ]
             self.policies._expanded = tuple(expand(list(self.policies.compare), ok))
         if isinstance(self.analysis.primary, list):
             keys = {c.key for c in self.cells()}
             for pc in self.analysis.primary:
                 if (pc.task, pc.condition, pc.level) not in keys:
-                    raise ValueError(f"analysis.primary names no cell of this protocol: "
-                                     f"{pc.task}/{pc.condition}/{pc.level}")
+                    raise ValueError(
+                        f"analysis.primary names no cell of this protocol: "
+                        f"{pc.task}/{pc.condition}/{pc.level}"
+                    )
         return self
 
     def stopping_for(self, task: Task) -> Stopping:
@@ -324,8 +370,9 @@ class Protocol(Model):
         try:
             return self._cell_index[key]
         except KeyError:
-            raise KeyError(f"no cell {'/'.join(str(x) for x in key if x)} in protocol "
-                           f"{self.name!r}") from None
+            raise KeyError(
+                f"no cell {'/'.join(str(x) for x in key if x)} in protocol {self.name!r}"
+            ) from None
 
     @cached_property
     def _cell_index(self) -> dict[tuple[str, str | None, str | None], Cell]:
@@ -355,8 +402,11 @@ class Cell(BaseModel):
 
     @property
     def key(self) -> CellKey:
-        return CellKey(self.task.id, self.condition.id if self.condition else None,
-                       self.level.id if self.level else None)
+        return CellKey(
+            self.task.id,
+            self.condition.id if self.condition else None,
+            self.level.id if self.level else None,
+        )
 
     @property
     def score(self) -> ScoreSpec:
@@ -378,11 +428,13 @@ def _check_stopping(p: Protocol) -> None:
         if rule.rule == "none":
             continue
         if cell.task.stopping and rule.n_max is not None and rule.n_max > cell.task.trials:
-            raise ValueError(f"stopping n_max {rule.n_max} exceeds task {cell.task.id!r}'s "
-                             f"{cell.task.trials} trials (pairs per cell)")
+            raise ValueError(
+                f"stopping n_max {rule.n_max} exceeds task {cell.task.id!r}'s "
+                f"{cell.task.trials} trials (pairs per cell)"
+            )
         if rule.rule == "group-sequential" and cell.score.ordinal:
             raise ValueError(
                 f"task {cell.task.id!r} is ring-scored: group-sequential stopping uses the "
                 "two-proportion score statistic and cannot stop it; use rule: anytime (a "
-                "paired sign rule on the ring difference) or rule: none")
-
+                "paired sign rule on the ring difference) or rule: none"
+            )

@@ -36,8 +36,9 @@ class Sweep(BaseModel):
     parameter: str | None = Field(None, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
     values: list[Value] | None = None
     checkpoint: list[str] | None = Field(None, description="Policy URIs, one variant each")
-    labels: list[str] | None = Field(None, description="Variant labels (default: the values, "
-                                     "or each checkpoint's file stem)")
+    labels: list[str] | None = Field(
+        None, description="Variant labels (default: the values, or each checkpoint's file stem)"
+    )
 
     @field_validator("values", "checkpoint", "labels")
     @classmethod
@@ -63,8 +64,10 @@ class Sweep(BaseModel):
         elif self.parameter is None or self.values is None:
             raise ValueError("a sweep needs parameter: and values: (or checkpoint: [URIs])")
         if self.labels is not None and len(self.labels) != len(self.axis_values()):
-            raise ValueError(f"labels has {len(self.labels)} entries but the sweep has "
-                             f"{len(self.axis_values())} values")
+            raise ValueError(
+                f"labels has {len(self.labels)} entries but the sweep has "
+                f"{len(self.axis_values())} values"
+            )
         ids = self.variant_ids()
         if len(set(ids)) != len(ids):
             raise ValueError("two checkpoints have the same file stem; give the sweep labels:")
@@ -118,11 +121,21 @@ def sweep_errors(baseline: str, compare: list[str], sweeps: list[Sweep]) -> list
     errors, seen = [], set()
     for i, s in enumerate(sweeps):
         if s.policy == baseline:
-            errors.append((i, f"sweep of the baseline {s.policy!r}: sweep a compared policy "
-                              "(the baseline is the fixed reference every variant is tested against)"))
+            errors.append(
+                (
+                    i,
+                    f"sweep of the baseline {s.policy!r}: sweep a compared policy "
+                    "(the baseline is the fixed reference every variant is tested against)",
+                )
+            )
         elif s.policy not in compare:
-            errors.append((i, f"sweep names unknown policy {s.policy!r}; compared policies: "
-                              f"{', '.join(compare)}"))
+            errors.append(
+                (
+                    i,
+                    f"sweep names unknown policy {s.policy!r}; compared policies: "
+                    f"{', '.join(compare)}",
+                )
+            )
         elif s.policy in seen:
             errors.append((i, f"policy {s.policy!r} is swept twice"))
         seen.add(s.policy)
@@ -147,8 +160,10 @@ def variant_uri(base_uri: str | None, sweep: Sweep, value: Value) -> str:
     if scheme in ("ws", "wss", "learned"):
         frag = [q for q in parse_qsl(parts.fragment, keep_blank_values=True) if q[0] != pair[0]]
         return urlunsplit(parts._replace(fragment=urlencode([*frag, pair])))
-    raise ValueError(f"cannot set {sweep.parameter}= in a {scheme}: URI ({base_uri}); "
-                     "sweep checkpoint: [URIs] or serve the policy over ws://")
+    raise ValueError(
+        f"cannot set {sweep.parameter}= in a {scheme}: URI ({base_uri}); "
+        "sweep checkpoint: [URIs] or serve the policy over ws://"
+    )
 
 
 def bind_variants(protocol: Any, bindings: dict[str, str]) -> dict[str, str]:

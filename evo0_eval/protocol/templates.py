@@ -24,7 +24,13 @@ def template_problem(text: str, allowed: Iterable[str]) -> str | None:
     for _, name, spec, conversion in fields:
         if name is None:
             continue
-        field = "{" + name + (f"!{conversion}" if conversion else "") + (f":{spec}" if spec else "") + "}"
+        field = (
+            "{"
+            + name
+            + (f"!{conversion}" if conversion else "")
+            + (f":{spec}" if spec else "")
+            + "}"
+        )
         shown = visible(field) if len(field) <= 40 else excerpt(field)
         if name not in names:
             return f"unknown placeholder {shown}; use {use}"

@@ -19,8 +19,15 @@ SETUP_FIELDS = ("initial",)
 
 _SCORE_MODELS = {name: scores.kind_class(name) for name in scores.kinds()}
 _LIST_ITEM_MODELS: dict[str, type[BaseModel]] = {
-    "tasks": schema.Task, "conditions": schema.Condition, "levels": schema.Level, "sweeps": Sweep}
-_DICT_MODELS: dict[str, type[BaseModel]] = {"policies": schema.Policies, "analysis": schema.Analysis}
+    "tasks": schema.Task,
+    "conditions": schema.Condition,
+    "levels": schema.Level,
+    "sweeps": Sweep,
+}
+_DICT_MODELS: dict[str, type[BaseModel]] = {
+    "policies": schema.Policies,
+    "analysis": schema.Analysis,
+}
 
 
 def format_validation_error(exc: ValidationError, located: Located) -> list[str]:
@@ -40,7 +47,7 @@ def format_validation_error(exc: ValidationError, located: Located) -> list[str]
 def _message(err: ErrorDetails) -> str:
     msg = err["msg"]
     if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
+        msg = msg[len("Value error, ") :]
     if err["type"] == "missing":
         return "required key is missing"
     if err["type"] == "union_tag_invalid":
@@ -48,7 +55,12 @@ def _message(err: ErrorDetails) -> str:
     if err["type"] == "union_tag_not_found":
         *first, last = _SCORE_MODELS
         return f"score needs a 'kind' ({' or '.join(filter(None, [', '.join(first), last]))})"
-    if err["type"] in ("greater_than_equal", "less_than_equal", "too_short", "string_pattern_mismatch"):
+    if err["type"] in (
+        "greater_than_equal",
+        "less_than_equal",
+        "too_short",
+        "string_pattern_mismatch",
+    ):
         return f"{msg} (got {excerpt(err.get('input'))})"
     return msg
 
@@ -58,9 +70,11 @@ def _data_path(loc: tuple[str | int, ...], data: Any) -> Path_:
     path: list[str | int] = []
     node = data
     for part in loc:
-        if (isinstance(node, dict) and part in node) or (isinstance(node, list) and isinstance(part, int) and part < len(node)):
+        if (isinstance(node, dict) and part in node) or (
+            isinstance(node, list) and isinstance(part, int) and part < len(node)
+        ):
             path.append(part)
-            node = node[part]
+            node = node[part]  # type: ignore[index]  # an int on the list branch (mypy loses the `or`)
         elif isinstance(node, dict) and isinstance(part, str) and part not in _SCORE_MODELS:
             path.append(part)  # a missing key: point at its parent, name the key
             node = None
@@ -85,7 +99,11 @@ def _unknown_key(path: Path_, located: Located) -> str:
     key = path[-1]
     where = located.key_where.get(path) or _where(path, located)
     model = model_at(path[:-1], located.data)
-    hint = did_you_mean(key, model.model_fields) if model and isinstance(key, str) and len(key) <= 64 else ""
+    hint = (
+        did_you_mean(key, model.model_fields)
+        if model and isinstance(key, str) and len(key) <= 64
+        else ""
+    )
     parent = _dotted(path[:-1])
     return f"{where}: unknown key {excerpt(key)}{' in ' + parent if parent else ''}{hint}"
 
@@ -106,7 +124,11 @@ def model_at(path: Path_, data: Any) -> type[BaseModel] | None:
         elif part == "score":
             kind: Any = node.get("kind") if isinstance(node, dict) else None
             model = _SCORE_MODELS.get(kind)
-        elif part == "sim" or part == "labels" or (model is not None and part in model.model_fields and i == len(path) - 1):
+        elif (
+            part == "sim"
+            or part == "labels"
+            or (model is not None and part in model.model_fields and i == len(path) - 1)
+        ):
             model = None
     return model
 
@@ -115,8 +137,10 @@ def duplicate_id_errors(located: Located) -> list[str]:
     """Point at the second occurrence of each duplicated id (pydantic only sees the first)."""
     data = located.data if isinstance(located.data, dict) else {}
     lines: list[str] = []
-    groups: list[tuple[Path_, Any, str]] = [(("tasks",), data.get("tasks"), "task id"),
-                                            (("conditions",), data.get("conditions"), "condition id")]
+    groups: list[tuple[Path_, Any, str]] = [
+        (("tasks",), data.get("tasks"), "task id"),
+        (("conditions",), data.get("conditions"), "condition id"),
+    ]
     conditions = data.get("conditions")
     for i, cond in enumerate(conditions if isinstance(conditions, list) else []):
         if isinstance(cond, dict):
@@ -128,22 +152,29 @@ def duplicate_id_errors(located: Located) -> list[str]:
             if not isinstance(ident, str):
                 continue
             if ident in seen:
-                lines.append(f"{_where(base + (j, 'id'), located)}: duplicate {label} {excerpt(ident)}")
+                lines.append(
+                    f"{_where(base + (j, 'id'), located)}: duplicate {label} {excerpt(ident)}"
+                )
             seen.add(ident)
     return lines
 
 
 def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
     """Checks that need the whole validated protocol (with locations)."""
-    setups: list[tuple[Path_, str]] = [(("tasks", i, "setup"), t.setup)
-                                       for i, t in enumerate(protocol.tasks)]
+    setups: list[tuple[Path_, str]] = [
+        (("tasks", i, "setup"), t.setup) for i, t in enumerate(protocol.tasks)
+    ]
     for i, cond in enumerate(protocol.conditions):
         setups.append((("conditions", i, "setup"), cond.setup))
-        setups += [(("conditions", i, "levels", j, "setup"), lv.setup)
-                   for j, lv in enumerate(cond.levels)]
-    lines = [f"{_where(('sweeps', i, 'policy'), located)}: sweeps[{i}].policy: {msg}"
-             for i, msg in sweep_errors(protocol.policies.baseline,
-                                        list(protocol.policies.compare), list(protocol.sweeps))]
+        setups += [
+            (("conditions", i, "levels", j, "setup"), lv.setup) for j, lv in enumerate(cond.levels)
+        ]
+    lines = [
+        f"{_where(('sweeps', i, 'policy'), located)}: sweeps[{i}].policy: {msg}"
+        for i, msg in sweep_errors(
+            protocol.policies.baseline, list(protocol.policies.compare), list(protocol.sweeps)
+        )
+    ]
     for path, text in setups:
         problem = template_problem(text, SETUP_FIELDS)
         if problem:

@@ -83,8 +83,10 @@ def parse_yaml(text: str, file: str) -> Located:
         line = seq.count(nl, 0, exc.position) + 1  # type: ignore[arg-type]
         col = exc.position - (seq.rfind(nl, 0, exc.position) + 1) + 1  # type: ignore[arg-type]
         char = chr(exc.character) if isinstance(exc.character, int) else exc.character
-        out.errors.append(f"{file}:{line}:{col}: character {char!r} is not allowed in YAML "
-                          "(write it as an escape in a double-quoted string)")
+        out.errors.append(
+            f"{file}:{line}:{col}: character {char!r} is not allowed in YAML "
+            "(write it as an escape in a double-quoted string)"
+        )
     except yaml.YAMLError as exc:
         out.errors.append(f"{file}:1:1: YAML error: {_short(str(exc))}")
     return out
@@ -126,8 +128,10 @@ class _Builder:
     def build(self, node: yaml.Node, path: Path_) -> Any:
         self.count += 1
         if self.count > MAX_NODES:
-            raise _Refused(f"{_mark(self.file, node)}: more than {MAX_NODES} YAML nodes "
-                           "(aliases are expanded where they are used)")
+            raise _Refused(
+                f"{_mark(self.file, node)}: more than {MAX_NODES} YAML nodes "
+                "(aliases are expanded where they are used)"
+            )
         if len(path) > MAX_DEPTH:
             raise _Refused(f"{_mark(self.file, node)}: nesting deeper than {MAX_DEPTH} levels")
         self.out.where[path] = _mark(self.file, node)
@@ -149,14 +153,20 @@ class _Builder:
         result: dict[Any, Any] = {}
         for key_node, value_node in node.value:
             if key_node.tag == _MERGE:
-                raise _Refused(f"{_mark(self.file, key_node)}: merge keys (<<) are not supported; "
-                               "use include: to share settings")
+                raise _Refused(
+                    f"{_mark(self.file, key_node)}: merge keys (<<) are not supported; "
+                    "use include: to share settings"
+                )
             if not isinstance(key_node, yaml.ScalarNode):
-                self.out.errors.append(f"{_mark(self.file, key_node)}: mapping keys must be plain values")
+                self.out.errors.append(
+                    f"{_mark(self.file, key_node)}: mapping keys must be plain values"
+                )
                 continue
             key = self.scalar(key_node)
             if key in result:
-                self.out.errors.append(f"{_mark(self.file, key_node)}: duplicate key {excerpt(key)}")
+                self.out.errors.append(
+                    f"{_mark(self.file, key_node)}: duplicate key {excerpt(key)}"
+                )
                 continue
             self.out.key_where[path + (key,)] = _mark(self.file, key_node)
             result[key] = self.build(value_node, path + (key,))
@@ -167,10 +177,14 @@ class _Builder:
             raise self.refuse_tag(node)
         self.chars += len(node.value)
         if self.chars > MAX_CHARS:
-            raise _Refused(f"{_mark(self.file, node)}: more than {MAX_CHARS // MAX_BYTES} MiB of text "
-                           "(aliases are expanded where they are used)")
+            raise _Refused(
+                f"{_mark(self.file, node)}: more than {MAX_CHARS // MAX_BYTES} MiB of text "
+                "(aliases are expanded where they are used)"
+            )
         if node.tag == "tag:yaml.org,2002:int" and len(node.value.lstrip("+-")) > MAX_INT_DIGITS:
-            raise _Refused(f"{_mark(self.file, node)}: integer with more than {MAX_INT_DIGITS} digits")
+            raise _Refused(
+                f"{_mark(self.file, node)}: integer with more than {MAX_INT_DIGITS} digits"
+            )
         loader = yaml.SafeLoader("")
         try:
             return loader.construct_object(node, deep=True)
@@ -179,14 +193,18 @@ class _Builder:
             kind = node.tag.rsplit(":", 1)[-1]
             said = str(exc) if isinstance(exc, (yaml.YAMLError, ValueError, OverflowError)) else ""
             why = _short(said.splitlines()[-1]) if said.strip() else f"not a {kind}"
-            raise _Refused(f"{_mark(self.file, node)}: invalid {kind} {excerpt(node.value)}: {why}") from None
+            raise _Refused(
+                f"{_mark(self.file, node)}: invalid {kind} {excerpt(node.value)}: {why}"
+            ) from None
         finally:
             loader.dispose()
 
     def refuse_tag(self, node: yaml.Node) -> _Refused:
         tag = node.tag.replace("tag:yaml.org,2002:", "!!", 1)
-        return _Refused(f"{_mark(self.file, node)}: YAML tag {excerpt(tag)} is not allowed "
-                        "(only plain values, lists and mappings)")
+        return _Refused(
+            f"{_mark(self.file, node)}: YAML tag {excerpt(tag)} is not allowed "
+            "(only plain values, lists and mappings)"
+        )
 
 
 def read_text_capped(path: Path, shown: str) -> tuple[str | None, str | None]:
@@ -197,7 +215,10 @@ def read_text_capped(path: Path, shown: str) -> tuple[str | None, str | None]:
     except FileNotFoundError:
         return None, f"{shown}:1:1: file not found"
     except (OSError, ValueError) as exc:
-        return None, f"{shown}:1:1: cannot read file: {_short(getattr(exc, 'strerror', None) or str(exc))}"
+        return (
+            None,
+            f"{shown}:1:1: cannot read file: {_short(getattr(exc, 'strerror', None) or str(exc))}",
+        )
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             return None, f"{shown}:1:1: not a regular file"

@@ -69,8 +69,13 @@ class RegressSource(Protocol):
 
     def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]: ...
 
-    def counts(self, campaign_ids: list[int], *, stages: bool = True,
-               paired: dict[int, tuple[str, list[str]]] | None = None) -> Aggregates: ...
+    def counts(
+        self,
+        campaign_ids: list[int],
+        *,
+        stages: bool = True,
+        paired: dict[int, tuple[str, list[str]]] | None = None,
+    ) -> Aggregates: ...
 
 
 def _cells(camp: CampaignRecord) -> dict[CellKey, Column]:
@@ -81,8 +86,9 @@ def _name(key: tuple) -> str:
     return "/".join(x for x in key if x)
 
 
-def _campaigns(source: RegressSource, baseline_id: int,
-               candidate_id: int) -> tuple[CampaignRecord, CampaignRecord]:
+def _campaigns(
+    source: RegressSource, baseline_id: int, candidate_id: int
+) -> tuple[CampaignRecord, CampaignRecord]:
     if baseline_id == candidate_id:
         raise RegressUsage("baseline and candidate are the same campaign", location="--candidate")
     try:
@@ -94,16 +100,23 @@ def _campaigns(source: RegressSource, baseline_id: int,
     return base, cand
 
 
-def regress(source: RegressSource, baseline_id: int, candidate_id: int,
-            alpha: float = 0.05, *, rng: Any = None) -> RegressResult:
+def regress(
+    source: RegressSource,
+    baseline_id: int,
+    candidate_id: int,
+    alpha: float = 0.05,
+    *,
+    rng: Any = None,
+) -> RegressResult:
     if not 0 < alpha < 1:
         raise RegressUsage(f"alpha must be between 0 and 1, not {alpha}", location="--alpha")
     base, cand = _campaigns(source, baseline_id, candidate_id)
     base_cols, cand_cols = _cells(base), _cells(cand)
     common = [k for k in base_cols if k in cand_cols]
     if not common:
-        raise RegressUsage(f"campaigns {base.id} and {cand.id} have no cells in common",
-                           location="--candidate")
+        raise RegressUsage(
+            f"campaigns {base.id} and {cand.id} have no cells in common", location="--candidate"
+        )
     agg = source.counts([base.id, cand.id], stages=False)
     counts = {cid: agg.of_campaign(cid) for cid in (base.id, cand.id)}
     result = RegressResult(base.id, cand.id, alpha)
@@ -120,8 +133,9 @@ def regress(source: RegressSource, baseline_id: int, candidate_id: int,
             c = counts[cand.id].get((*key, policy)) or CellCounts(cand.id, *key, policy)
             p, test = _test(b, c, rings, rng)
             if p is None:
-                result.untested.append(f"{_name(key)} {policy}: {test} (baseline n={b.n}, "
-                                       f"candidate n={c.n})")
+                result.untested.append(
+                    f"{_name(key)} {policy}: {test} (baseline n={b.n}, candidate n={c.n})"
+                )
                 continue
             raw.append((key, "score" if rings else col.primary_metric, policy, b, c, p, test))
     for key in base_cols.keys() - cand_cols.keys():
@@ -132,13 +146,26 @@ def regress(source: RegressSource, baseline_id: int, candidate_id: int,
     adjusted = stats.holm([r[5] for r in raw])
     for (key, metric, policy, b, c, p, test), p_adj in zip(raw, adjusted):
         ring = metric == "score"
-        result.rows.append(RegressRow(
-            task=key[0], condition=key[1], level=key[2], metric=metric, policy=policy,
-            k_base=None if ring else b.successes, n_base=b.n,
-            k_cand=None if ring else c.successes, n_cand=c.n, p_value=p,
-            p_adjusted=p_adj, test=test, dropped=p_adj is not None and p_adj < alpha,
-            label=_label(labels[0][policy], labels[1][policy]),
-            mean_base=_mean(b) if ring else None, mean_cand=_mean(c) if ring else None))
+        result.rows.append(
+            RegressRow(
+                task=key[0],
+                condition=key[1],
+                level=key[2],
+                metric=metric,
+                policy=policy,
+                k_base=None if ring else b.successes,
+                n_base=b.n,
+                k_cand=None if ring else c.successes,
+                n_cand=c.n,
+                p_value=p,
+                p_adjusted=p_adj,
+                test=test,
+                dropped=p_adj is not None and p_adj < alpha,
+                label=_label(labels[0][policy], labels[1][policy]),
+                mean_base=_mean(b) if ring else None,
+                mean_cand=_mean(c) if ring else None,
+            )
+        )
     return result
 
 

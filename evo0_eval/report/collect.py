@@ -35,7 +35,9 @@ from evo0_eval.store.counts import (
 
 BOOTSTRAP_RESAMPLES = 2000
 
-UNCHANGED_MAX_TRIALS = 100_000  # as store.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
+UNCHANGED_MAX_TRIALS = (
+    100_000  # as store.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
+)
 
 ARTIFACT_LINKS = 500
 
@@ -43,14 +45,17 @@ ARTIFACT_LINKS = 500
 class ReportSource(Protocol):
     """The reads a report makes (see `store.queries.ReportQueries`)."""
 
-    def counts(self, campaign_ids: list[int], *, stages: bool = True,
-               paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
-               ) -> Aggregates: ...
+    def counts(
+        self,
+        campaign_ids: list[int],
+        *,
+        stages: bool = True,
+        paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+    ) -> Aggregates: ...
 
     def artifacts(self, campaign_ids: list[int], limit: int) -> list[Artifact]: ...
 
-    def latency_calls(self, campaign_ids: list[int],
-                      double_prefix: str) -> list[PolicyCalls]: ...
+    def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]: ...
 
     def block_outcomes(self, campaign_id: int) -> list[tuple]: ...
 
@@ -62,12 +67,20 @@ class ReportSource(Protocol):
 def table_names(campaigns: list[CampaignRecord]) -> dict[int, str]:
     """A table is named after its protocol; two campaigns of one protocol get `name#id`."""
     seen = Counter(c.protocol_name for c in campaigns)
-    return {c.id: c.protocol_name if seen[c.protocol_name] == 1 else f"{c.protocol_name}#{c.id}"
-            for c in campaigns}
+    return {
+        c.id: c.protocol_name if seen[c.protocol_name] == 1 else f"{c.protocol_name}#{c.id}"
+        for c in campaigns
+    }
 
 
-def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
-                   baseline: str | None, rng: Any, with_artifacts: bool = False) -> Report:
+def collect_report(
+    source: ReportSource,
+    campaigns: list[CampaignRecord],
+    *,
+    baseline: str | None,
+    rng: Any,
+    with_artifacts: bool = False,
+) -> Report:
     names = table_names(campaigns)
     ids = [c.id for c in campaigns]
     infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}
@@ -76,14 +89,22 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
     unpaired = {c.id: _unpaired_reason(c, facts.get(c.id)) for c in campaigns}
     paired = {cid: policy_pairs(i) for cid, i in infos.items() if not unpaired[cid]}
     agg = source.counts(ids, stages=has_stages, paired=paired)
-    parts = [Part(info=infos[c.id], counts=agg.of_campaign(c.id), pairs=agg.pairs_of(c.id),
-                  paired_skipped=c.id in agg.paired_skipped, seed=c.seed,
-                  blocks=_blocks(source, c, agg, unpaired[c.id]),
-                  sweeps=tuple(c.protocol.sweeps),
-                  unpaired_reason=unpaired[c.id], correlated=_correlated(c),
-                  facts=facts.get(c.id), patterns=_patterns(source, c.id, infos[c.id],
-                                                          paired, agg))
-             for c in campaigns]
+    parts = [
+        Part(
+            info=infos[c.id],
+            counts=agg.of_campaign(c.id),
+            pairs=agg.pairs_of(c.id),
+            paired_skipped=c.id in agg.paired_skipped,
+            seed=c.seed,
+            blocks=_blocks(source, c, agg, unpaired[c.id]),
+            sweeps=tuple(c.protocol.sweeps),
+            unpaired_reason=unpaired[c.id],
+            correlated=_correlated(c),
+            facts=facts.get(c.id),
+            patterns=_patterns(source, c.id, infos[c.id], paired, agg),
+        )
+        for c in campaigns
+    ]
     report = build_report(parts, rng=rng)
     apply_sequential(report, source, campaigns, names)  # stopped cells: sequential inference
     # The summary is words about the comparisons: written again from the rows as they are now,
@@ -99,20 +120,26 @@ def collect_report(source: ReportSource, campaigns: list[CampaignRecord], *,
             report.notes.append(f"only the first {ARTIFACT_LINKS} trial videos are linked")
     calls = source.latency_calls(_model_bound(agg), DOUBLE_PREFIX) if ids else []
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
-    report.notes += [f"{r.table}: {r.label} latency over {r.calls} calls: "
-                     f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms" for r in report.latency]
+    report.notes += [
+        f"{r.table}: {r.label} latency over {r.calls} calls: "
+        f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms"
+        for r in report.latency
+    ]
     report.tags = tag_rows(agg, ids, infos)
     if hasattr(source, "station_outcomes"):
         from evo0_eval.report.stations import station_notes
 
         report.notes += station_notes(source, campaigns, infos)
-    report.notes += unchanged_notes(source, [i for cid, i in infos.items()
-                                             if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS])
+    report.notes += unchanged_notes(
+        source, [i for cid, i in infos.items() if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS]
+    )
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:
         if info.done == 0:
-            report.notes.append(f"{info.name}: campaign {info.campaign_id} has no scored trials yet")
+            report.notes.append(
+                f"{info.name}: campaign {info.campaign_id} has no scored trials yet"
+            )
     return report
 
 
@@ -126,20 +153,26 @@ def tag_rows(agg: Aggregates, ids: list[int], infos: dict) -> list[TagRow]:
 
     def rank(row: tuple) -> tuple:
         policies = list(infos[row[0]].policies)
-        return (order[row[0]], policies.index(row[1]) if row[1] in policies else len(policies),
-                row[1])
+        return (
+            order[row[0]],
+            policies.index(row[1]) if row[1] in policies else len(policies),
+            row[1],
+        )
 
-    return [TagRow(infos[cid].name, policy, infos[cid].labels.get(policy, policy), tag, count,
-                   failed, n)
-            for cid, policy, tag, count, failed, n in sorted(agg.failure_tags, key=rank)]
+    return [
+        TagRow(
+            infos[cid].name, policy, infos[cid].labels.get(policy, policy), tag, count, failed, n
+        )
+        for cid, policy, tag, count, failed, n in sorted(agg.failure_tags, key=rank)
+    ]
 
 
-def _blocks(source: ReportSource, c: CampaignRecord, agg: Aggregates,
-            unpaired: str) -> list[tuple] | None:
+def _blocks(
+    source: ReportSource, c: CampaignRecord, agg: Aggregates, unpaired: str
+) -> list[tuple] | None:
     """Per-initial-condition outcomes when the protocol asks for all-pairs comparisons (and
     the campaign is small enough for the paired reads, and its pairs are real)."""
-    if (c.protocol.analysis.comparisons != "all-pairs" or c.id in agg.paired_skipped
-            or unpaired):
+    if c.protocol.analysis.comparisons != "all-pairs" or c.id in agg.paired_skipped or unpaired:
         return None
     return source.block_outcomes(c.id)
 
@@ -151,19 +184,27 @@ def unchanged_notes(source: ReportSource, infos) -> list[str]:
     for info in infos:
         if info.base_condition is None or len(info.columns) < 2:
             continue
-        for task, cond, level, policy, n in source.unchanged_cells(info.campaign_id,
-                                                                    info.base_condition):
+        for task, cond, level, policy, n in source.unchanged_cells(
+            info.campaign_id, info.base_condition
+        ):
             where = "/".join([task, cond or ""] + ([level] if level and level != cond else []))
-            notes.append(f"{info.name}: {where}: this disturbance changed nothing for policy "
-                         f"{info.labels.get(policy, policy)} (its {n} outcomes equal the "
-                         f"{info.base_condition} cell's trial for trial)")
+            notes.append(
+                f"{info.name}: {where}: this disturbance changed nothing for policy "
+                f"{info.labels.get(policy, policy)} (its {n} outcomes equal the "
+                f"{info.base_condition} cell's trial for trial)"
+            )
     return notes
+
 
 def _patterns(source: Any, cid: int, info: Any, paired: dict, agg: Aggregates) -> dict:
     """Blocked outcome patterns for Cochran's Q: only with 3+ policies on paired data (and
     not where the pairing join was skipped for size)."""
-    if (len(info.policies) < 3 or cid not in paired or cid in agg.paired_skipped
-            or not hasattr(source, "patterns")):
+    if (
+        len(info.policies) < 3
+        or cid not in paired
+        or cid in agg.paired_skipped
+        or not hasattr(source, "patterns")
+    ):
         return {}
     return source.patterns(cid, list(info.policies))
 
@@ -174,8 +215,10 @@ def _unpaired_reason(camp: CampaignRecord, facts: DeviationFacts | None) -> str:
     if camp.protocol.analysis.paired == "off":
         return "the protocol turns paired tests off (analysis.paired: off)"
     if facts is not None and facts.imported and not facts.initials_recorded:
-        return ("the imported trials name no initial conditions (filled in by row order), so "
-                "pairs cannot be formed; independent-arm tests only")
+        return (
+            "the imported trials name no initial conditions (filled in by row order), so "
+            "pairs cannot be formed; independent-arm tests only"
+        )
     return ""
 
 
@@ -183,8 +226,10 @@ def _correlated(camp: CampaignRecord) -> str:
     """Sim strata replay the same random draws when the protocol asks for common random
     numbers: pooling them as independent would count one failure once per stratum."""
     if camp.backend == "sim" and camp.protocol.analysis.common_random_numbers:
-        return ("strata share random draws (analysis.common_random_numbers), so they are not "
-                "independent; compare per cell")
+        return (
+            "strata share random draws (analysis.common_random_numbers), so they are not "
+            "independent; compare per cell"
+        )
     return ""
 
 
@@ -199,20 +244,31 @@ def statistics_provenance(rng: Any) -> dict[str, Any]:
         except PackageNotFoundError:
             return None
 
-    return {"bootstrap_seed": bootstrap_seed(rng), "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
-            "bootstrap_streams": "per (bootstrap seed, campaign seed, cell, policy)",
-            "scipy": v("scipy"), "statsmodels": v("statsmodels"), "numpy": v("numpy")}
+    return {
+        "bootstrap_seed": bootstrap_seed(rng),
+        "bootstrap_resamples": BOOTSTRAP_RESAMPLES,
+        "bootstrap_streams": "per (bootstrap seed, campaign seed, cell, policy)",
+        "scipy": v("scipy"),
+        "statsmodels": v("statsmodels"),
+        "numpy": v("numpy"),
+    }
 
 
 def _model_bound(agg: Aggregates) -> list[int]:
     """Campaigns with a trial bound to a real policy (remote or torch), from the aggregate:
     only those record latencies, so scripted, operator and imported campaigns skip the read."""
-    return sorted({cid for (cid, *_rest), cell in agg.cells.items()
-                   if any(not b.startswith(DOUBLE_PREFIX) for b in cell.bindings)})
+    return sorted(
+        {
+            cid
+            for (cid, *_rest), cell in agg.cells.items()
+            if any(not b.startswith(DOUBLE_PREFIX) for b in cell.bindings)
+        }
+    )
 
 
-def latency_rows(calls: list[PolicyCalls], names: dict[int, str],
-                 labels: dict[int, dict[str, str]]) -> list[LatencyRow]:
+def latency_rows(
+    calls: list[PolicyCalls], names: dict[int, str], labels: dict[int, dict[str, str]]
+) -> list[LatencyRow]:
     """p50/p95 over every recorded policy call of each campaign and policy."""
     if not calls:
         return []
@@ -222,8 +278,16 @@ def latency_rows(calls: list[PolicyCalls], names: dict[int, str],
     for cid, policy, values in calls:
         if values:
             p50, p95 = np.percentile(values, [50, 95])
-            out.append(LatencyRow(names[cid], policy, labels[cid].get(policy, policy),
-                                  len(values), float(p50), float(p95)))
+            out.append(
+                LatencyRow(
+                    names[cid],
+                    policy,
+                    labels[cid].get(policy, policy),
+                    len(values),
+                    float(p50),
+                    float(p95),
+                )
+            )
     return out
 
 
@@ -235,23 +299,35 @@ def provenance(campaigns: list[CampaignRecord], agg: Aggregates) -> dict[str, An
         for (cid, *_rest, policy), cell in agg.cells.items():
             if cid == c.id and cell.bindings:
                 bindings.setdefault(policy, set()).update(cell.bindings)
-        rows.append({
-            "campaign_id": c.id, "name": c.protocol_name, "version": c.protocol_version,
-            "sha256": c.protocol_sha256, "app_version": c.app_version, "backend": c.backend,
-            "seed": c.seed, "path": c.protocol_path, "created_at": _iso(c.created_at),
-            "finished_at": _iso(c.finished_at), "first_trial_at": _iso(span.first),
-            "last_trial_at": _iso(span.last), "operators": sorted(span.operators),
-            "bindings": {p: sorted(b) for p, b in sorted(bindings.items())},
-            "trials": {"done": span.done, "invalid": span.invalid, "pending": span.pending},
-        })
+        rows.append(
+            {
+                "campaign_id": c.id,
+                "name": c.protocol_name,
+                "version": c.protocol_version,
+                "sha256": c.protocol_sha256,
+                "app_version": c.app_version,
+                "backend": c.backend,
+                "seed": c.seed,
+                "path": c.protocol_path,
+                "created_at": _iso(c.created_at),
+                "finished_at": _iso(c.finished_at),
+                "first_trial_at": _iso(span.first),
+                "last_trial_at": _iso(span.last),
+                "operators": sorted(span.operators),
+                "bindings": {p: sorted(b) for p, b in sorted(bindings.items())},
+                "trials": {"done": span.done, "invalid": span.invalid, "pending": span.pending},
+            }
+        )
     firsts = [first for c in campaigns if (first := agg.spans[c.id].first)]
     lasts = [last for c in campaigns if (last := agg.spans[c.id].last)]
     return {
         "app_version": __version__,
         "campaign_ids": [c.id for c in campaigns],
         "protocols": rows,
-        "time_span": {"start": _iso(min(firsts)) if firsts else None,
-                      "end": _iso(max(lasts)) if lasts else None},
+        "time_span": {
+            "start": _iso(min(firsts)) if firsts else None,
+            "end": _iso(max(lasts)) if lasts else None,
+        },
         "operators": sorted({o for c in campaigns for o in agg.spans[c.id].operators}),
     }
 

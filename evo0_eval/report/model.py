@@ -16,10 +16,33 @@ from evo0_eval.report.model_multi import PairRow, RankingRow, SweepRow
 from evo0_eval.scores import kind_class
 from evo0_eval.store.counts import Artifact
 
-CELL_KEYS = ("table", "task", "condition", "level", "metric", "policy", "n", "value",
-             "ci_low", "ci_high")
-COMPARISON_KEYS = ("table", "task", "condition", "level", "metric", "policy", "baseline",
-                   "diff", "diff_ci_low", "diff_ci_high", "p_value", "p_adjusted", "test")
+CELL_KEYS = (
+    "table",
+    "task",
+    "condition",
+    "level",
+    "metric",
+    "policy",
+    "n",
+    "value",
+    "ci_low",
+    "ci_high",
+)
+COMPARISON_KEYS = (
+    "table",
+    "task",
+    "condition",
+    "level",
+    "metric",
+    "policy",
+    "baseline",
+    "diff",
+    "diff_ci_low",
+    "diff_ci_high",
+    "p_value",
+    "p_adjusted",
+    "test",
+)
 POOLED_KEYS = ("table", "policy", "baseline", "p_value", "test")
 TAG_KEYS = ("table", "policy", "tag", "count", "failed", "n")
 
@@ -67,18 +90,29 @@ class CellRow:
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in CELL_KEYS}
-        d.update(label=self.label, k=self.k, invalid=self.invalid, pending=self.pending,
-                 note=self.note)
+        d.update(
+            label=self.label, k=self.k, invalid=self.invalid, pending=self.pending, note=self.note
+        )
         if self.metric == "score":
             d.update(percent_of_max=self.percent_of_max, max_score=self.max_score)
         if self.reference is not None:
             r = self.reference
-            d.update(ref_source=r.source, ref_value=r.value, ref_k=r.k, ref_n=r.n,
-                     ref_p_value=r.p_value, ref_test=r.test, ref_diff=r.diff,
-                     ref_diff_ci_low=r.diff_ci_low, ref_diff_ci_high=r.diff_ci_high,
-                     ref_margin=r.margin, ref_tost_p=r.tost_p,
-                     ref_tost_p_adjusted=r.tost_p_adjusted, ref_verdict=r.verdict,
-                     ref_assumed_n=r.assumed_n)
+            d.update(
+                ref_source=r.source,
+                ref_value=r.value,
+                ref_k=r.k,
+                ref_n=r.n,
+                ref_p_value=r.p_value,
+                ref_test=r.test,
+                ref_diff=r.diff,
+                ref_diff_ci_low=r.diff_ci_low,
+                ref_diff_ci_high=r.diff_ci_high,
+                ref_margin=r.margin,
+                ref_tost_p=r.tost_p,
+                ref_tost_p_adjusted=r.tost_p_adjusted,
+                ref_verdict=r.verdict,
+                ref_assumed_n=r.assumed_n,
+            )
         return clean(d)
 
 
@@ -110,11 +144,16 @@ class ComparisonRow:
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in COMPARISON_KEYS}
-        d.update(prob_better=self.prob_better, prob_better_adjusted=False,
-                 paired_p=self.paired_p, paired_n=self.paired_n,
-                 paired_p_adjusted=self.paired_p_adjusted,
-                 paired_test="mcnemar-exact" if self.paired_p is not None else None,
-                 role=self.role, in_family=self.in_family)
+        d.update(
+            prob_better=self.prob_better,
+            prob_better_adjusted=False,
+            paired_p=self.paired_p,
+            paired_n=self.paired_n,
+            paired_p_adjusted=self.paired_p_adjusted,
+            paired_test="mcnemar-exact" if self.paired_p is not None else None,
+            role=self.role,
+            in_family=self.in_family,
+        )
         return clean(d)
 
 
@@ -134,8 +173,13 @@ class PooledRow:
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in POOLED_KEYS}
-        d.update(odds_ratio=self.odds_ratio, strata=self.strata, role=self.role,
-                 p_adjusted=self.p_adjusted, warning=self.warning or None)
+        d.update(
+            odds_ratio=self.odds_ratio,
+            strata=self.strata,
+            role=self.role,
+            p_adjusted=self.p_adjusted,
+            warning=self.warning or None,
+        )
         return clean(d)
 
 
@@ -238,14 +282,24 @@ class TableInfo:
     done: int = 0
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "kind": self.kind, "title": self.title,
-                "protocol": self.protocol, "campaign_id": self.campaign_id,
-                "baseline": self.baseline, "policies": list(self.policies),
-                "labels": dict(self.labels), "base_condition": self.base_condition,
-                "adjustment": {"method": "holm", "family": list(self.holm_family),
-                               "why": self.family_why},
-                "analysis": dict(self.analysis),
-                "trials": {"done": self.done, "invalid": self.invalid, "pending": self.pending}}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "title": self.title,
+            "protocol": self.protocol,
+            "campaign_id": self.campaign_id,
+            "baseline": self.baseline,
+            "policies": list(self.policies),
+            "labels": dict(self.labels),
+            "base_condition": self.base_condition,
+            "adjustment": {
+                "method": "holm",
+                "family": list(self.holm_family),
+                "why": self.family_why,
+            },
+            "analysis": dict(self.analysis),
+            "trials": {"done": self.done, "invalid": self.invalid, "pending": self.pending},
+        }
 
 
 @dataclass(frozen=True)
@@ -334,8 +388,7 @@ class Report:
 
     def index(self) -> dict[tuple, CellRow]:
         """Cells by (table, (task, condition, level), policy, metric)."""
-        return {(c.table, CellKey.of(c), c.policy, c.metric): c
-                for c in self.cells}
+        return {(c.table, CellKey.of(c), c.policy, c.metric): c for c in self.cells}
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -32,13 +32,17 @@ def station_notes(source: Any, campaigns: list, infos: dict) -> list[str]:
         for policy in [p for p in info.policies if p != info.baseline]:
             names, strata = station_strata(rows, info.baseline, policy)
             res = pooled_stratified(strata)
-            label, base = info.labels.get(policy, policy), info.labels.get(info.baseline,
-                                                                           info.baseline)
+            label, base = (
+                info.labels.get(policy, policy),
+                info.labels.get(info.baseline, info.baseline),
+            )
             if res.p_value is None:
                 result = res.test
             else:
                 odds = "" if res.odds_ratio is None else f", pooled odds ratio {res.odds_ratio:.3g}"
                 result = f"p = {res.p_value:.4g}{odds}; {res.test}"
-            notes.append(f"{info.name}: station-stratified CMH, {label} vs {base} "
-                         f"(stations: {', '.join(names) or 'none'}): {result}")
+            notes.append(
+                f"{info.name}: station-stratified CMH, {label} vs {base} "
+                f"(stations: {', '.join(names) or 'none'}): {result}"
+            )
     return notes

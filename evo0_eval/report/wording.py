@@ -34,20 +34,27 @@ def deciding_p(c: ComparisonRow) -> float | None:
 
 
 def mde_text(p0: float | None, n: int, alpha: float) -> str:
-    """"could detect only a rise to 80 % (from 30 %) at 80 % power", at n per arm."""
+    """ "could detect only a rise to 80 % (from 30 %) at 80 % power", at n per arm."""
     if p0 is None or n < 5:
         return ""
     from evo0_eval.decide.power import mde
 
     res = mde(p0, n, POWER, alpha)
     if res.p2_up is None and res.p2_down is None:
-        return (f"with {n} trials per arm no change from the baseline's {p0:.0%} is "
-                f"detectable at {POWER:.0%} power")
-    found = [f"a {word} to {p:.0%}" for word, p in (("rise", res.p2_up), ("fall", res.p2_down))
-             if p is not None]
+        return (
+            f"with {n} trials per arm no change from the baseline's {p0:.0%} is "
+            f"detectable at {POWER:.0%} power"
+        )
+    found = [
+        f"a {word} to {p:.0%}"
+        for word, p in (("rise", res.p2_up), ("fall", res.p2_down))
+        if p is not None
+    ]
     none_up = " (no rise above it is detectable)" if res.p2_up is None else ""
-    return (f"with {n} trials per arm it could detect only {' or '.join(found)} from the "
-            f"baseline's {p0:.0%}{none_up} at {POWER:.0%} power")
+    return (
+        f"with {n} trials per arm it could detect only {' or '.join(found)} from the "
+        f"baseline's {p0:.0%}{none_up} at {POWER:.0%} power"
+    )
 
 
 def _names(info: TableInfo, policy: str, ref: str) -> str:
@@ -56,19 +63,25 @@ def _names(info: TableInfo, policy: str, ref: str) -> str:
 
 def comparison_sentence(info: TableInfo, c: ComparisonRow, alpha: float) -> tuple[str, str]:
     v = verdict(deciding_p(c), c.diff, alpha)
-    where = "/".join(x for x in (c.task, c.condition, c.level if c.level != c.condition else None)
-                     if x)
+    where = "/".join(
+        x for x in (c.task, c.condition, c.level if c.level != c.condition else None) if x
+    )
     who = _names(info, c.policy, c.baseline)
     p = c.p_adjusted
     if v == INSUFFICIENT:
         return v, f"{who}, {where} {c.metric}: insufficient: {c.test}."
     # A stopped cell's row carries its sequential p, adjusted by its share of alpha: the
     # sentence names that test, so it cites exactly what the comparisons table shows.
-    which = "Holm p" if not c.test.startswith("sequential") else \
-        f"{c.test.split(' (')[0]} p {c.p_value:.3g}, adjusted p"
+    which = (
+        "Holm p"
+        if not c.test.startswith("sequential")
+        else f"{c.test.split(' (')[0]} p {c.p_value:.3g}, adjusted p"
+    )
     if v in (BETTER, WORSE):
-        return v, (f"{who}, {where} {c.metric}: {info.labels.get(c.policy, c.policy)} is "
-                   f"{v} (diff {c.diff:+.3g}, {which} = {p:.3g} < {alpha}).")
+        return v, (
+            f"{who}, {where} {c.metric}: {info.labels.get(c.policy, c.policy)} is "
+            f"{v} (diff {c.diff:+.3g}, {which} = {p:.3g} < {alpha})."
+        )
     text = f"{who}, {where} {c.metric}: not resolved ({which} = {p:.3g})"
     if c.k0 is not None and c.n0:
         extra = mde_text(c.k0 / c.n0, min(c.n1, c.n0), alpha)
@@ -76,8 +89,9 @@ def comparison_sentence(info: TableInfo, c: ComparisonRow, alpha: float) -> tupl
     return v, text + "."
 
 
-def pooled_sentence(info: TableInfo, r: PooledRow, alpha: float, total_n0: int,
-                    p0: float | None) -> tuple[str, str]:
+def pooled_sentence(
+    info: TableInfo, r: PooledRow, alpha: float, total_n0: int, p0: float | None
+) -> tuple[str, str]:
     p = r.p_adjusted
     # the stratified test's direction is its pooled odds ratio's
     direction = r.odds_ratio - 1 if r.odds_ratio is not None else r.diff
@@ -86,11 +100,16 @@ def pooled_sentence(info: TableInfo, r: PooledRow, alpha: float, total_n0: int,
     if v == INSUFFICIENT:
         return v, f"{who}, pooled over {r.strata} cell(s): insufficient: {r.test}."
     if v in (BETTER, WORSE):
-        return v, (f"{who}, pooled over {r.strata} cell(s): {info.labels.get(r.policy, r.policy)}"
-                   f" is {v} (p = {p:.3g} < {alpha}, {r.test}).")
+        return v, (
+            f"{who}, pooled over {r.strata} cell(s): {info.labels.get(r.policy, r.policy)}"
+            f" is {v} (p = {p:.3g} < {alpha}, {r.test})."
+        )
     extra = mde_text(p0, total_n0, alpha)
-    return v, (f"{who}, pooled over {r.strata} cell(s): not resolved (p = {p:.3g})"
-               + (f"; roughly, {extra}" if extra else "") + ".")
+    return v, (
+        f"{who}, pooled over {r.strata} cell(s): not resolved (p = {p:.3g})"
+        + (f"; roughly, {extra}" if extra else "")
+        + "."
+    )
 
 
 def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
@@ -98,8 +117,14 @@ def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
     out = []
     comps = [c for c in report.comparisons_of(info.name) if c.in_family]
     for r in (r for r in report.pooled if r.table == info.name):
-        base = [c for c in comps if c.policy == r.policy and c.baseline == r.baseline
-                and c.k0 is not None and c.metric == _metric(info, c)]
+        base = [
+            c
+            for c in comps
+            if c.policy == r.policy
+            and c.baseline == r.baseline
+            and c.k0 is not None
+            and c.metric == _metric(info, c)
+        ]
         n0 = sum(c.n0 for c in base)
         p0 = sum(c.k0 or 0 for c in base) / n0 if n0 else None
         v, text = pooled_sentence(info, r, alpha, n0, p0)
@@ -107,23 +132,47 @@ def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
     for c in comps:
         v, text = comparison_sentence(info, c, alpha)
         if c.role == "primary" or v in (BETTER, WORSE):
-            out.append(SummaryLine(info.name, f"{c.role}: {c.task}/{c.condition or '-'}/"
-                                   f"{c.level or '-'} {c.metric} {c.policy}", v, text))
-    quiet = sum(1 for c in comps if c.role == "secondary"
-                and verdict(deciding_p(c), c.diff, alpha) not in (BETTER, WORSE))
+            out.append(
+                SummaryLine(
+                    info.name,
+                    f"{c.role}: {c.task}/{c.condition or '-'}/"
+                    f"{c.level or '-'} {c.metric} {c.policy}",
+                    v,
+                    text,
+                )
+            )
+    quiet = sum(
+        1
+        for c in comps
+        if c.role == "secondary" and verdict(deciding_p(c), c.diff, alpha) not in (BETTER, WORSE)
+    )
     if quiet:
-        out.append(SummaryLine(info.name, "secondary", NOT_RESOLVED,
-                               f"{quiet} secondary comparison(s) not resolved after Holm "
-                               "(not evidence that the policies are equal)."))
+        out.append(
+            SummaryLine(
+                info.name,
+                "secondary",
+                NOT_RESOLVED,
+                f"{quiet} secondary comparison(s) not resolved after Holm "
+                "(not evidence that the policies are equal).",
+            )
+        )
     if not any(s.scope.startswith("primary") for s in out):
-        out.insert(0, SummaryLine(info.name, "primary", INSUFFICIENT,
-                                  "No primary test could run (no binary cells or no trials)."))
+        out.insert(
+            0,
+            SummaryLine(
+                info.name,
+                "primary",
+                INSUFFICIENT,
+                "No primary test could run (no binary cells or no trials).",
+            ),
+        )
     return out
 
 
 def _metric(info: TableInfo, c: ComparisonRow) -> str:
-    return next(col.primary_metric for col in info.columns
-                if col.key == (c.task, c.condition, c.level))
+    return next(
+        col.primary_metric for col in info.columns if col.key == (c.task, c.condition, c.level)
+    )
 
 
 def summarize(report: Report) -> list[SummaryLine]:
@@ -137,7 +186,13 @@ def summarize(report: Report) -> list[SummaryLine]:
         resolved = sum(1 for s in prim if s.verdict in (BETTER, WORSE))
         kinds = {s.verdict for s in prim}
         overall = kinds.pop() if len(kinds) == 1 else NOT_RESOLVED
-        out.append(SummaryLine("*", "across tables", overall,
-            f"Across {len(report.tables)} tables: {resolved} of {len(prim)} primary result(s) "
-            "resolved (each table's primary test at its own alpha)."))
+        out.append(
+            SummaryLine(
+                "*",
+                "across tables",
+                overall,
+                f"Across {len(report.tables)} tables: {resolved} of {len(prim)} primary result(s) "
+                "resolved (each table's primary test at its own alpha).",
+            )
+        )
     return out

@@ -33,15 +33,21 @@ class RouterLimits:
 
 LIMITS = RouterLimits()
 _BUSY_TEXT = b"the router has too many connections open\r\n"
-_BUSY = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\n"
-         b"Content-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(_BUSY_TEXT), _BUSY_TEXT))
+_BUSY = (
+    b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\n"
+    b"Content-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(_BUSY_TEXT), _BUSY_TEXT)
+)
 
 
 def serve_options(limits: RouterLimits = LIMITS) -> dict:
     """Keyword arguments for `websockets.sync.server.serve` (timeouts and the queue)."""
-    return {"open_timeout": limits.open_timeout_s, "ping_interval": limits.ping_interval_s,
-            "ping_timeout": limits.ping_timeout_s, "close_timeout": limits.close_timeout_s,
-            "max_queue": limits.max_queue}
+    return {
+        "open_timeout": limits.open_timeout_s,
+        "ping_interval": limits.ping_interval_s,
+        "ping_timeout": limits.ping_timeout_s,
+        "close_timeout": limits.close_timeout_s,
+        "max_queue": limits.max_queue,
+    }
 
 
 class Gate:
@@ -69,9 +75,11 @@ class Gate:
             return None
         from http import HTTPStatus
 
-        return connection.respond(HTTPStatus.UNAUTHORIZED,
-                                  "the router needs its API key: WebsocketClientPolicy(..., "
-                                  "api_key=KEY), as `evo0-eval route` printed\n")
+        return connection.respond(
+            HTTPStatus.UNAUTHORIZED,
+            "the router needs its API key: WebsocketClientPolicy(..., "
+            "api_key=KEY), as `evo0-eval route` printed\n",
+        )
 
     def cap(self, server) -> None:
         """Wrap the server's per-socket handler so at most `max_connections` run at once."""
@@ -119,6 +127,9 @@ class TrialOwners:
     def release(self, conn: object, trial_id: int | None = None) -> None:
         """Give up `trial_id` (or every trial) `conn` holds."""
         with self._lock:
-            for tid in [t for t, c in self._owner.items() if c is conn
-                        and (trial_id is None or t == trial_id)]:
+            for tid in [
+                t
+                for t, c in self._owner.items()
+                if c is conn and (trial_id is None or t == trial_id)
+            ]:
                 del self._owner[tid]

@@ -72,12 +72,18 @@ def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str
 
     for pid in bindings:
         if pid not in policies:
-            raise UserError(f"the campaign has no policy {pid!r}{did_you_mean(pid, policies)}; "
-                            f"its policies: {', '.join(policies)}", location="--policy")
+            raise UserError(
+                f"the campaign has no policy {pid!r}{did_you_mean(pid, policies)}; "
+                f"its policies: {', '.join(policies)}",
+                location="--policy",
+            )
     missing = [pid for pid in policies if pid not in bindings]
     if missing:
-        raise UserError(f"no server for {', '.join(missing)}: every policy of the campaign needs "
-                        f"--policy ID=ws://HOST:PORT", location="--policy")
+        raise UserError(
+            f"no server for {', '.join(missing)}: every policy of the campaign needs "
+            f"--policy ID=ws://HOST:PORT",
+            location="--policy",
+        )
     for uri in bindings.values():
         Upstream.from_uri(uri)  # a bad URI or option is a UserError now, not at the robot
     return dict(bindings)
@@ -88,10 +94,18 @@ class Router:
     campaign to its server URI (`ws://HOST:PORT[#option=value&...]`, as for `run`); with
     `api_key`, a robot's handshake must carry it (openpi's `Authorization: Api-Key KEY`)."""
 
-    def __init__(self, store, campaign_id: int, bindings: Mapping[str, str], *,
-                 max_frame_mb: float = 16.0, flush_every: int = 50,
-                 log: Callable[[str], None] | None = None, api_key: str | None = None,
-                 limits: RouterLimits = LIMITS):
+    def __init__(
+        self,
+        store,
+        campaign_id: int,
+        bindings: Mapping[str, str],
+        *,
+        max_frame_mb: float = 16.0,
+        flush_every: int = 50,
+        log: Callable[[str], None] | None = None,
+        api_key: str | None = None,
+        limits: RouterLimits = LIMITS,
+    ):
         self.store = store
         self.campaign_id = campaign_id
         with store.session() as s:
@@ -113,9 +127,15 @@ class Router:
         """Bind (port 0: any free one) and return the port; `serve_forever` then serves."""
         from websockets.sync.server import serve
 
-        self._server = serve(self._handle, host, port, max_size=self.max_frame_bytes,
-                             compression=None, process_request=self.gate.check,
-                             **serve_options(self.limits))
+        self._server = serve(
+            self._handle,
+            host,
+            port,
+            max_size=self.max_frame_bytes,
+            compression=None,
+            process_request=self.gate.check,
+            **serve_options(self.limits),
+        )
         self.gate.cap(self._server)
         return self._server.socket.getsockname()[1]
 
@@ -167,20 +187,28 @@ class _Connection:
             return "the router expects binary msgpack request frames (openpi's client sends them)"
         unreadable = _unreadable(frame)
         if unreadable:
-            return (f"the router cannot read this request frame ({unreadable}); it was not "
-                    "forwarded, and the running trial goes on")
+            return (
+                f"the router cannot read this request frame ({unreadable}); it was not "
+                "forwarded, and the running trial goes on"
+            )
         try:
             running = self.watch.current()
         except Exception as exc:  # noqa: BLE001 - e.g. the DB busy past its timeout: say so, keep serving
             self.watch.s.rollback()
             line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            return f"the router cannot read campaign {self.r.campaign_id}'s database now: {line[:200]}"
+            return (
+                f"the router cannot read campaign {self.r.campaign_id}'s database now: {line[:200]}"
+            )
         if running is None:
-            return (f"no trial is running in campaign {self.r.campaign_id}: start the next "
-                    "trial in the operator session, then call again")
+            return (
+                f"no trial is running in campaign {self.r.campaign_id}: start the next "
+                "trial in the operator session, then call again"
+            )
         if not self.r.owners.claim(running.id, self):
-            return (f"trial {running.id} is driven by another robot connection: the router "
-                    "serves one connection per trial; close the other, then call again")
+            return (
+                f"trial {running.id} is driven by another robot connection: the router "
+                "serves one connection per trial; close the other, then call again"
+            )
         if running.id != self.last:
             self.r.routes.flush(self.last)
             if self.last is not None:
@@ -189,16 +217,20 @@ class _Connection:
             self.r.say(f"trial {running.id}: routing")
         failed = self.r.routes.failed(running.id)
         if failed:
-            return (f"trial {running.id} already failed ({failed}); the operator session "
-                    "marks it invalid, then start the next trial")
+            return (
+                f"trial {running.id} already failed ({failed}); the operator session "
+                "marks it invalid, then start the next trial"
+            )
         start = time.perf_counter()
         try:
             reply = self._upstream(running.policy).forward(frame)
         except RouteFault as fault:
             self.r.routes.fault(running.id, fault.reason, fault.detail)
             self.r.say(f"trial {running.id}: {fault.reason}")
-            return (f"the policy server failed during trial {running.id}: {fault.reason}; "
-                    "the operator session marks it invalid")
+            return (
+                f"the policy server failed during trial {running.id}: {fault.reason}; "
+                "the operator session marks it invalid"
+            )
         if self.r.routes.call(running.id, (time.perf_counter() - start) * 1000.0):
             self.due = running.id
         return reply

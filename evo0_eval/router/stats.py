@@ -36,8 +36,11 @@ class _Trial:
         out: dict = {"trial": trial_id, "calls": len(self.latencies_ms), "faults": self.faults}
         if self.latencies_ms:
             p50, p95 = np.percentile(self.latencies_ms, [50, 95])
-            out.update(p50_ms=round(float(p50), 3), p95_ms=round(float(p95), 3),
-                       mean_ms=round(float(np.mean(self.latencies_ms)), 3))
+            out.update(
+                p50_ms=round(float(p50), 3),
+                p95_ms=round(float(p95), 3),
+                mean_ms=round(float(np.mean(self.latencies_ms)), 3),
+            )
         if self.fault:
             out["fault"] = self.fault
         if self.detail:
@@ -84,16 +87,21 @@ class RouteLog:
         busy is warned about and retried at the next flush; routing goes on."""
         with self._lock:
             rec = self.trials.get(trial_id) if trial_id is not None else None
-            if (trial_id is None or rec is None
-                    or rec.flushed == (len(rec.latencies_ms), rec.faults)):
+            if (
+                trial_id is None
+                or rec is None
+                or rec.flushed == (len(rec.latencies_ms), rec.faults)
+            ):
                 return
             payload, state = rec.payload(trial_id), (len(rec.latencies_ms), rec.faults)
             try:
                 with self.store.session() as s:
                     repo.record_route(s, self.campaign_id, trial_id, payload)
             except Exception as exc:  # noqa: BLE001 - a DB hiccup must not stop the robot
-                self._warn(f"could not store trial {trial_id}'s latency record yet: "
-                           f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+                self._warn(
+                    f"could not store trial {trial_id}'s latency record yet: "
+                    f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+                )
                 return
             rec.flushed = state
 
@@ -106,12 +114,17 @@ def totals(records: dict[int, dict]) -> dict:
     """What a blinded reader may see: counts and the call-weighted mean latency over every
     trial (exact: each record carries its mean; older records fall back to their p50)."""
     calls = sum(int(rec.get("calls", 0)) for rec in records.values())
-    weighted = sum(float(rec.get("mean_ms", rec.get("p50_ms", 0.0)) or 0.0) * int(rec.get("calls", 0))
-                   for rec in records.values())
-    return {"trials": len(records), "calls": calls,
-            "mean_ms": round(weighted / calls, 3) if calls else None,
-            "faults": sum(int(rec.get("faults", 0)) for rec in records.values()),
-            "faulted_trials": sum(1 for rec in records.values() if rec.get("fault"))}
+    weighted = sum(
+        float(rec.get("mean_ms", rec.get("p50_ms", 0.0)) or 0.0) * int(rec.get("calls", 0))
+        for rec in records.values()
+    )
+    return {
+        "trials": len(records),
+        "calls": calls,
+        "mean_ms": round(weighted / calls, 3) if calls else None,
+        "faults": sum(int(rec.get("faults", 0)) for rec in records.values()),
+        "faulted_trials": sum(1 for rec in records.values() if rec.get("fault")),
+    }
 
 
 def route_view(session, campaign_id: int) -> dict:
@@ -125,6 +138,7 @@ def route_view(session, campaign_id: int) -> dict:
     rows = []
     if revealed:
         for trial_id, rec in sorted(records.items()):
-            rows.append({**rec, "trial": trial_id,
-                         "policy": repo.get_trial(session, trial_id).policy})
+            rows.append(
+                {**rec, "trial": trial_id, "policy": repo.get_trial(session, trial_id).policy}
+            )
     return {"revealed": revealed, "totals": totals(records), "trials": rows}

@@ -36,10 +36,14 @@ from evo0_eval.protocol.schema import Cell, Protocol
 CODE_ALPHABET = "ACDEFHJKLMNPRTUVWXY34679"  # no look-alikes (0/O, 1/I/L, 5/S, 8/B, 2/Z)
 CODE_LENGTH = 4
 SECRET_BYTES = 32
-PREVIEW_NOTE = ("codes are drawn per campaign from a secret stored with it: these preview "
-                "codes are not any campaign's")
-BLINDED_PREVIEW_NOTE = ("a preview that matches no campaign: codes and the order of the arms in "
-                        "each pair are drawn per campaign from its secret, not from the seed")
+PREVIEW_NOTE = (
+    "codes are drawn per campaign from a secret stored with it: these preview "
+    "codes are not any campaign's"
+)
+BLINDED_PREVIEW_NOTE = (
+    "a preview that matches no campaign: codes and the order of the arms in "
+    "each pair are drawn per campaign from its secret, not from the seed"
+)
 ORDER_SEED = "seed"  # the seed alone orders everything (older, unblinded and sim campaigns)
 ORDER_SECRET = "secret"  # the policy order within pairs comes from the campaign's secret
 
@@ -82,8 +86,14 @@ def arm_order(protocol: Protocol, backend: str) -> str:
     return ORDER_SECRET if protocol.blinding and backend != "sim" else ORDER_SEED
 
 
-def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None, *,
-         order: str = ORDER_SEED, seed_codes: bool = False) -> list[PlannedTrial]:
+def plan(
+    protocol: Protocol,
+    seed: int | None = None,
+    secret: str | None = None,
+    *,
+    order: str = ORDER_SEED,
+    seed_codes: bool = False,
+) -> list[PlannedTrial]:
     """The whole schedule in execution order; `seed` (default: the protocol's) decides the
     cells and scenes, `order` whether the seed (ORDER_SEED) or `secret` (ORDER_SECRET) decides
     the policy within each pair, `secret` (hex; default: the seed's preview key) the display
@@ -107,14 +117,19 @@ def plan(protocol: Protocol, seed: int | None = None, secret: str | None = None,
         for block in _cell_blocks(cell, protocol.policies.all, rng, arms):
             for initial_index, policy in block:
                 drawn = stream.draw()
-                trials.append(PlannedTrial(
-                    seq=len(trials), task=cell.task.id,
-                    condition=cell.condition.id if cell.condition else None,
-                    level=cell.level.id if cell.level else None,
-                    initial=labels[initial_index],
-                    initial_index=initial_index, policy=policy,
-                    code=drawn if old_codes else codes.code(len(trials)), pair=pair_no,
-                ))
+                trials.append(
+                    PlannedTrial(
+                        seq=len(trials),
+                        task=cell.task.id,
+                        condition=cell.condition.id if cell.condition else None,
+                        level=cell.level.id if cell.level else None,
+                        initial=labels[initial_index],
+                        initial_index=initial_index,
+                        policy=policy,
+                        code=drawn if old_codes else codes.code(len(trials)),
+                        pair=pair_no,
+                    )
+                )
             pair_no += 1
     return trials
 
@@ -126,8 +141,9 @@ def arm_rng(secret: str, seed: int) -> random.Random:
     return random.Random(int.from_bytes(digest.digest(), "big"))
 
 
-def _cell_blocks(cell: Cell, policies: list[str], rng: random.Random,
-                 arms: random.Random | None = None) -> list[list[tuple[int, str]]]:
+def _cell_blocks(
+    cell: Cell, policies: list[str], rng: random.Random, arms: random.Random | None = None
+) -> list[list[tuple[int, str]]]:
     n = cell.task.trials
     k = len(policies)
     rotations = [i % k for i in range(n)]  # each policy leads equally often (±1)

@@ -24,5 +24,16 @@ from evo0_eval.scores.binary import BinaryScore  # noqa: E402  (already register
 from evo0_eval.scores.rings import RingsScore  # noqa: E402
 from evo0_eval.scores.stages import StagesScore  # noqa: E402
 
-__all__ = ["BinaryScore", "Outcome", "RingsScore", "RowScore", "ScoreError", "ScoreSpec",
-           "StagesScore", "kind_class", "kinds", "parse_yes_no", "spec_classes"]
+__all__ = [
+    "BinaryScore",
+    "Outcome",
+    "RingsScore",
+    "RowScore",
+    "ScoreError",
+    "ScoreSpec",
+    "StagesScore",
+    "kind_class",
+    "kinds",
+    "parse_yes_no",
+    "spec_classes",
+]

@@ -53,7 +53,9 @@ def parse_yes_no(text: str) -> bool:
         return True
     if t in NO:
         return False
-    raise ScoreError(f"answer y or n, not {excerpt(text.strip())}" if text.strip() else "answer y or n")
+    raise ScoreError(
+        f"answer y or n, not {excerpt(text.strip())}" if text.strip() else "answer y or n"
+    )
 
 
 @dataclass(frozen=True)
@@ -191,8 +193,9 @@ def kind_class(name: str) -> type[ScoreSpec]:
         from evo0_eval.suggest import did_you_mean
 
         hint = did_you_mean(name, list(_KINDS))
-        raise ScoreError(f"unknown score kind {excerpt(str(name))}{hint}; known: "
-                         f"{', '.join(_KINDS)}") from None
+        raise ScoreError(
+            f"unknown score kind {excerpt(str(name))}{hint}; known: {', '.join(_KINDS)}"
+        ) from None
 
 
 def keeps(old: Any) -> str:

@@ -32,8 +32,9 @@ class BinaryScore(ScoreSpec):
 
     def ask(self, term: Asker, previous: Outcome | None = None) -> Outcome:
         old = None if previous is None else previous.success
-        return Outcome(success=term.ask_until(f"success? [y/n]{keeps(old)} >",
-                                              or_keep(parse_yes_no, old)))
+        return Outcome(
+            success=term.ask_until(f"success? [y/n]{keeps(old)} >", or_keep(parse_yes_no, old))
+        )
 
     def check(self, outcome: Outcome) -> None:
         if outcome.success is None or outcome.score is not None or outcome.stages is not None:

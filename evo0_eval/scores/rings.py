@@ -69,8 +69,11 @@ class RingsScore(ScoreSpec):
             if ring in self.labels:
                 term.say(f"  {ring} = {self.labels[ring]}")
         old = None if previous is None else previous.score
-        return Outcome(score=term.ask_until(f"ring score [0-{self.max}]{keeps(old)} >",
-                                            or_keep(self.parse_ring, old)))
+        return Outcome(
+            score=term.ask_until(
+                f"ring score [0-{self.max}]{keeps(old)} >", or_keep(self.parse_ring, old)
+            )
+        )
 
     def check(self, outcome: Outcome) -> None:
         if outcome.score is None or not 0 <= outcome.score <= self.max:
@@ -104,8 +107,11 @@ class RingsScore(ScoreSpec):
         return {"score": int(row.score)}
 
     def web_spec(self) -> dict[str, Any]:
-        return {**super().web_spec(), "max": self.max,
-                "labels": {str(k): v for k, v in sorted(self.labels.items())}}
+        return {
+            **super().web_spec(),
+            "max": self.max,
+            "labels": {str(k): v for k, v in sorted(self.labels.items())},
+        }
 
     def api_value(self, outcome: Outcome) -> Any:
         return outcome.score

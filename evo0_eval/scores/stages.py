@@ -49,11 +49,14 @@ class StagesScore(ScoreSpec):
 
     def check_order(self, passed: list[bool] | tuple[bool, ...]) -> None:
         if len(passed) != len(self.stages):
-            raise ScoreError(f"expected {len(self.stages)} stage results ({', '.join(self.stages)})")
+            raise ScoreError(
+                f"expected {len(self.stages)} stage results ({', '.join(self.stages)})"
+            )
         for i in range(1, len(passed)):
             if passed[i] and not passed[i - 1]:
                 raise ScoreError(
-                    f"stage {self.stages[i]!r} cannot succeed when {self.stages[i - 1]!r} failed")
+                    f"stage {self.stages[i]!r} cannot succeed when {self.stages[i - 1]!r} failed"
+                )
 
     def outcome(self, passed: list[bool], **kw: Any) -> Outcome:
         self.check_order(passed)
@@ -61,8 +64,9 @@ class StagesScore(ScoreSpec):
 
     def parse_text(self, text: str) -> Outcome:
         """`y,n` or `picked=y;placed=n`: one answer per stage, names ignored."""
-        return self.outcome([parse_yes_no(p.rpartition("=")[2])
-                             for p in text.replace(";", ",").split(",")])
+        return self.outcome(
+            [parse_yes_no(p.rpartition("=")[2]) for p in text.replace(";", ",").split(",")]
+        )
 
     def ask(self, term: Asker, previous: Outcome | None = None) -> Outcome:
         olds = list(previous.stages) if previous is not None and previous.stages else []
@@ -73,8 +77,9 @@ class StagesScore(ScoreSpec):
                 term.say(f"{stage}: n (an earlier stage failed)")
                 continue
             old = olds[i] if i < len(olds) else None
-            passed.append(term.ask_until(f"{stage}? [y/n]{keeps(old)} >",
-                                         or_keep(parse_yes_no, old)))
+            passed.append(
+                term.ask_until(f"{stage}? [y/n]{keeps(old)} >", or_keep(parse_yes_no, old))
+            )
         return self.outcome(passed)
 
     def check(self, outcome: Outcome) -> None:
@@ -98,13 +103,21 @@ class StagesScore(ScoreSpec):
 
     def scene_problem(self, scene: str, checks: AbstractSet[str], config: Any) -> str | None:
         bad = [s for s in self.stages if s not in checks]
-        return (f"scene {scene!r} cannot score stage {bad[0]!r} (it can: "
-                f"{', '.join(sorted(checks - {'ring'}))})") if bad else None
+        return (
+            (
+                f"scene {scene!r} cannot score stage {bad[0]!r} (it can: "
+                f"{', '.join(sorted(checks - {'ring'}))})"
+            )
+            if bad
+            else None
+        )
 
     def from_row(self, row: RowScore) -> dict[str, Any]:
         stages = row.stage_results(row.stages, list(self.stages))
-        return {"stages": stages,
-                "success": row.flag(row.success, "success") if row.success else stages[-1]}
+        return {
+            "stages": stages,
+            "success": row.flag(row.success, "success") if row.success else stages[-1],
+        }
 
     def web_spec(self) -> dict[str, Any]:
         return {**super().web_spec(), "stages": list(self.stages)}
@@ -114,8 +127,10 @@ class StagesScore(ScoreSpec):
 
     def parse_api(self, value: Any) -> Outcome:
         if not isinstance(value, list):
-            raise ScoreError(f"a staged score is a list of {len(self.stages)} booleans "
-                             f"({', '.join(self.stages)})")
+            raise ScoreError(
+                f"a staged score is a list of {len(self.stages)} booleans "
+                f"({', '.join(self.stages)})"
+            )
         return self.outcome([v if isinstance(v, bool) else parse_yes_no(str(v)) for v in value])
 
     def parse_form(self, form: Mapping[str, Any]) -> Outcome:

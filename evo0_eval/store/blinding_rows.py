@@ -10,26 +10,39 @@ from evo0_eval.store import models as m
 from evo0_eval.store.repo import add_event, count_status
 
 
-def record_unblind(session: Session, campaign: m.Campaign, operator: str,
-                   reason: str) -> m.Event:
+def record_unblind(session: Session, campaign: m.Campaign, operator: str, reason: str) -> m.Event:
     """Reveal a campaign's policies before it finishes: an `unblind` event (who, when, why)."""
-    event = add_event(session, campaign.id, None, "unblind", operator,
-                      {"reason": reason, "pending": count_status(session, campaign.id, m.PENDING)})
+    event = add_event(
+        session,
+        campaign.id,
+        None,
+        "unblind",
+        operator,
+        {"reason": reason, "pending": count_status(session, campaign.id, m.PENDING)},
+    )
     session.commit()
     return event
 
 
 def campaign_bindings(session: Session, campaign_id: int) -> set[str]:
     """Every policy URI stored on a campaign's trials (sim runs record theirs)."""
-    return set(session.scalars(select(m.Trial.binding).distinct().where(
-        m.Trial.campaign_id == campaign_id, m.Trial.binding.is_not(None))))
+    return set(
+        session.scalars(
+            select(m.Trial.binding)
+            .distinct()
+            .where(m.Trial.campaign_id == campaign_id, m.Trial.binding.is_not(None))
+        )
+    )
 
 
 def unblind_event(session: Session, campaign_id: int) -> m.Event | None:
     """The first `unblind` event of a campaign, if any."""
-    return session.scalars(select(m.Event).where(
-        m.Event.campaign_id == campaign_id, m.Event.kind == "unblind")
-        .order_by(m.Event.id).limit(1)).first()
+    return session.scalars(
+        select(m.Event)
+        .where(m.Event.campaign_id == campaign_id, m.Event.kind == "unblind")
+        .order_by(m.Event.id)
+        .limit(1)
+    ).first()
 
 
 def arm_order(session: Session, campaign_id: int) -> str:
@@ -37,21 +50,37 @@ def arm_order(session: Session, campaign_id: int) -> str:
     created before the event said so were ordered by their seed."""
     from evo0_eval.schedule.planner import ORDER_SEED
 
-    payload = session.scalar(select(m.Event.payload).where(
-        m.Event.campaign_id == campaign_id, m.Event.kind == "created")
-        .order_by(m.Event.id).limit(1))
+    payload = session.scalar(
+        select(m.Event.payload)
+        .where(m.Event.campaign_id == campaign_id, m.Event.kind == "created")
+        .order_by(m.Event.id)
+        .limit(1)
+    )
     order = payload.get("order") if isinstance(payload, dict) else None
     return order if isinstance(order, str) else ORDER_SEED
 
 
-PLANNED_FIELDS = ("task", "condition", "level", "initial", "initial_index", "policy", "code",
-                  "pair")
+PLANNED_FIELDS = (
+    "task",
+    "condition",
+    "level",
+    "initial",
+    "initial_index",
+    "policy",
+    "code",
+    "pair",
+)
 
 
 def planned_rows(session: Session, campaign_id: int) -> list[tuple]:
     """The campaign's planned trials (replacements left out) in execution order, as
     PLANNED_FIELDS tuples: what a rebuild of its schedule must give back exactly."""
     cols = [getattr(m.Trial, f) for f in PLANNED_FIELDS]
-    return [tuple(r) for r in session.execute(select(*cols).where(
-        m.Trial.campaign_id == campaign_id, m.Trial.replaces_id.is_(None))
-        .order_by(m.Trial.seq))]
+    return [
+        tuple(r)
+        for r in session.execute(
+            select(*cols)
+            .where(m.Trial.campaign_id == campaign_id, m.Trial.replaces_id.is_(None))
+            .order_by(m.Trial.seq)
+        )
+    ]

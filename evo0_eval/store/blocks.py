@@ -20,12 +20,17 @@ def block_query(campaign_id: int):
     t, o = m.Trial, m.Outcome
     keys = (t.task, t.condition, t.level, t.initial_index, t.policy)
     # a nullable boolean column as the WHEN condition (the stubs want a bool expression)
-    return (select(*keys, func.count(), func.sum(case((o.success, 1), else_=0)))  # type: ignore[arg-type]
-            .select_from(t).join(o, o.id == t.outcome_id)
-            .where(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
-            .group_by(*keys))
+    return (
+        select(*keys, func.count(), func.sum(case((o.success, 1), else_=0)))  # type: ignore[arg-type]  # nullable bool as WHEN
+        .select_from(t)
+        .join(o, o.id == t.outcome_id)
+        .where(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
+        .group_by(*keys)
+    )
 
 
 def block_outcomes(session: Session, campaign_id: int) -> list[BlockRow]:
-    return [(task, cond, level, int(ic), policy, int(n), int(k or 0))
-            for task, cond, level, ic, policy, n, k in session.execute(block_query(campaign_id))]
+    return [
+        (task, cond, level, int(ic), policy, int(n), int(k or 0))
+        for task, cond, level, ic, policy, n, k in session.execute(block_query(campaign_id))
+    ]

@@ -44,14 +44,25 @@ from evo0_eval.store.repo import pinned_campaign, utcnow
 IMPORTED_TABLES = ("trials", "outcomes", "outcome_stages")
 
 
-def insert_campaign(session: Session, loaded: LoadedProtocol, batch: ImportBatch,
-                    source: str, operator: str = "import") -> m.Campaign:
+def insert_campaign(
+    session: Session,
+    loaded: LoadedProtocol,
+    batch: ImportBatch,
+    source: str,
+    operator: str = "import",
+) -> m.Campaign:
     pieces = staged_pieces(loaded.protocol, [batch], len(batch))
     return insert_pieces(session, loaded, pieces, len(batch), source, operator)
 
 
-def insert_pieces(session: Session, loaded: LoadedProtocol, pieces: Iterable[StagedPiece],
-                  expected: int, source: str, operator: str = "import") -> m.Campaign:
+def insert_pieces(
+    session: Session,
+    loaded: LoadedProtocol,
+    pieces: Iterable[StagedPiece],
+    expected: int,
+    source: str,
+    operator: str = "import",
+) -> m.Campaign:
     """One campaign from the staged pieces of one file (`store.bulk_pieces`), each moved
     as it comes, so the caller may still be checking the next. `expected` (the file's
     rows) decides whether PostgreSQL rebuilds the indexes. An exception from `pieces`
@@ -74,15 +85,17 @@ class _Writer:
     def __init__(self, session: Session, loaded: LoadedProtocol, expected: int):
         self.session, self.loaded = session, loaded
         self.now = utcnow()
-        self.camp = pinned_campaign(loaded, seed=loaded.protocol.seed, backend="import",
-                                    created_at=self.now)
+        self.camp = pinned_campaign(
+            loaded, seed=loaded.protocol.seed, backend="import", created_at=self.now
+        )
         session.add(self.camp)
         session.flush()
         _lock_id_ranges(session)
         self.trial0 = (session.scalar(select(func.max(m.Trial.id))) or 0) + 1
         self.outcome0 = (session.scalar(select(func.max(m.Outcome.id))) or 0) + 1
-        self.t = Transport(session.connection().connection.driver_connection,
-                           session.get_bind().dialect.name)
+        self.t = Transport(
+            session.connection().connection.driver_connection, session.get_bind().dialect.name
+        )
         self.rebuild = self.t.pg and expected >= self.trial0 - 1  # as many as are there
         self.recorded = self.now if self.t.pg else sqlite_time(self.now)
         self.trials, self.pending, self.initials_recorded = 0, False, True
@@ -91,10 +104,15 @@ class _Writer:
     def create(self) -> None:
         """The staging tables, and the initial-condition labels every piece joins with."""
         self.t.create()
-        self.t.rows("import_labels", LABEL_COLUMNS,
-                    [(no * LABEL_STRIDE + i, label)
-                     for no, task in enumerate(self.loaded.protocol.tasks)
-                     for i, label in enumerate(task.initial_labels())])
+        self.t.rows(
+            "import_labels",
+            LABEL_COLUMNS,
+            [
+                (no * LABEL_STRIDE + i, label)
+                for no, task in enumerate(self.loaded.protocol.tasks)
+                for i, label in enumerate(task.initial_labels())
+            ],
+        )
 
     def add(self, piece: StagedPiece) -> None:
         self.t.rows("import_shapes", SHAPE_COLUMNS, piece.shape_rows)
@@ -114,12 +132,22 @@ class _Writer:
         self.camp.finished_at = None if self.pending else self.now
         _advance_sequences(self.session)
         _analyze(self.session)
-        self.session.add(m.Event(
-            campaign_id=self.camp.id, trial_id=None, kind="import", operator=operator,
-            at=self.now, payload={"source": source, "trials": self.trials,
-                                  "sha256": self.loaded.sha256,
-                                  "initials_recorded": self.initials_recorded,
-                                  "plan_complete": self.kept >= self._planned()}))
+        self.session.add(
+            m.Event(
+                campaign_id=self.camp.id,
+                trial_id=None,
+                kind="import",
+                operator=operator,
+                at=self.now,
+                payload={
+                    "source": source,
+                    "trials": self.trials,
+                    "sha256": self.loaded.sha256,
+                    "initials_recorded": self.initials_recorded,
+                    "plan_complete": self.kept >= self._planned(),
+                },
+            )
+        )
         self.session.commit()
         return self.camp
 
@@ -190,9 +218,12 @@ def _advance_sequences(session: Session) -> None:
     if session.get_bind().dialect.name != "postgresql":
         return
     for table in _PRESET_IDS:  # names are ours, not user input
-        session.execute(text(
-            f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
-            f"(SELECT COALESCE(MAX(id), 0) + 1 FROM {table}), false)"))
+        session.execute(
+            text(
+                f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
+                f"(SELECT COALESCE(MAX(id), 0) + 1 FROM {table}), false)"
+            )
+        )
 
 
 def _analyze(session: Session) -> None:

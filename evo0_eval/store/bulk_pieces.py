@@ -42,8 +42,9 @@ class StagedPiece:
     invalid: int = 0  # trials of the piece with status invalid
 
 
-def staged_pieces(protocol: Protocol, chunks: Iterable[ImportBatch],
-                  expected: int) -> Iterator[StagedPiece]:
+def staged_pieces(
+    protocol: Protocol, chunks: Iterable[ImportBatch], expected: int
+) -> Iterator[StagedPiece]:
     """The pieces of one file, in order. `expected` (the file's rows) decides up front what
     the whole file decides: at most DRAWN_CODES_MAX rows get drawn display codes, which must
     avoid every code the file gives, so such a file is joined into one piece first."""
@@ -65,25 +66,35 @@ class _Preparer:
         self.packer, self.replacer = _Packer(), _Replacer()
 
     def piece(self, batch: ImportBatch) -> StagedPiece:
-        new = list(enumerate(batch.shapes))[self.shapes:]
+        new = list(enumerate(batch.shapes))[self.shapes :]
         self.shapes = len(batch.shapes)
         piece = StagedPiece(
-            self.seq, len(batch),
+            self.seq,
+            len(batch),
             shape_rows=[_shape_row(i, self.tasks[sh.task], sh) for i, sh in new],
-            stage_rows=[(i, pos, sh.stage_names[pos], passed) for i, sh in new
-                        if sh.outcome is not None and sh.outcome.stages is not None
-                        for pos, passed in enumerate(sh.outcome.stages)],
+            stage_rows=[
+                (i, pos, sh.stage_names[pos], passed)
+                for i, sh in new
+                if sh.outcome is not None and sh.outcome.stages is not None
+                for pos, passed in enumerate(sh.outcome.stages)
+            ],
             pending=any(batch.shapes[i].status == m.PENDING for i in set(batch.shape)),
             invalid=sum(batch.shapes[i].status == m.INVALID for i in batch.shape),
-            initials_recorded=batch.initials_recorded)
-        codes = (_drawn_codes(batch, self.seed) if self.draw_codes
-                 else _given_codes(batch, self.seq))
-        values: dict[str, Any] = {"rows": self.packer.packed(batch), "code": codes,
-                  "replaces": self.replacer.replaces(batch, self.seq),
-                  "started_at": batch.started_at and list(map(sqlite_time, batch.started_at)),
-                  "ended_at": batch.ended_at and list(map(sqlite_time, batch.ended_at))}
-        piece.columns = {name: json.dumps(v, separators=(",", ":"))
-                         for name, v in values.items() if v is not None}
+            initials_recorded=batch.initials_recorded,
+        )
+        codes = _drawn_codes(batch, self.seed) if self.draw_codes else _given_codes(batch, self.seq)
+        values: dict[str, Any] = {
+            "rows": self.packer.packed(batch),
+            "code": codes,
+            "replaces": self.replacer.replaces(batch, self.seq),
+            "started_at": batch.started_at and list(map(sqlite_time, batch.started_at)),
+            "ended_at": batch.ended_at and list(map(sqlite_time, batch.ended_at)),
+        }
+        piece.columns = {
+            name: json.dumps(v, separators=(",", ":"))
+            for name, v in values.items()
+            if v is not None
+        }
         self.seq += len(batch)
         return piece
 
@@ -93,15 +104,53 @@ def _shape_row(i: int, task_no: int, sh: TrialShape) -> tuple:
     what `Trial.set_current` would write: NULL for a trial without an outcome."""
     o = sh.outcome
     if o is None:
-        return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 0, None,
-                None, None, None, sh.operator, None, None, sh.binding, sh.artifact,
-                sh.invalid_reason, None, None, None)
+        return (
+            i,
+            task_no,
+            sh.task,
+            sh.condition,
+            sh.level,
+            sh.policy,
+            sh.status,
+            0,
+            None,
+            None,
+            None,
+            None,
+            sh.operator,
+            None,
+            None,
+            sh.binding,
+            sh.artifact,
+            sh.invalid_reason,
+            None,
+            None,
+            None,
+        )
     stages = None if o.stages is None else list(zip(sh.stage_names, o.stages))
-    return (i, task_no, sh.task, sh.condition, sh.level, sh.policy, sh.status, 1, o.success,
-            o.score, json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST, o.notes,
-            sh.operator, sh.operator, sh.station, sh.binding, sh.artifact, sh.invalid_reason,
-            json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT, m.tags_text(o.tags),
-            m.stages_text(stages))
+    return (
+        i,
+        task_no,
+        sh.task,
+        sh.condition,
+        sh.level,
+        sh.policy,
+        sh.status,
+        1,
+        o.success,
+        o.score,
+        json.dumps(list(o.tags)) if o.tags else _EMPTY_LIST,
+        o.notes,
+        sh.operator,
+        sh.operator,
+        sh.station,
+        sh.binding,
+        sh.artifact,
+        sh.invalid_reason,
+        json.dumps(dict(o.extra)) if o.extra else _EMPTY_DICT,
+        m.tags_text(o.tags),
+        m.stages_text(stages),
+    )
 
 
 class _Packer:
@@ -115,15 +164,19 @@ class _Packer:
         self.pairs: dict[int, int] = {}
 
     def packed(self, batch: ImportBatch) -> list[int]:
-        for sh in batch.shapes[len(self.cell_of):]:
-            self.cell_of.append(self.cells.setdefault((sh.task, sh.condition, sh.level),
-                                                      len(self.cells)))
+        for sh in batch.shapes[len(self.cell_of) :]:
+            self.cell_of.append(
+                self.cells.setdefault((sh.task, sh.condition, sh.level), len(self.cells))
+            )
         if len(batch.shapes) >= 1 << PAIR_BITS or max(batch.initial_index) >= LABEL_STRIDE:
             raise ValueError("an import past the bulk insert's limits")  # the importer's are lower
         cell_of, pairs = self.cell_of, self.pairs
-        return [(s << SHAPE_SHIFT) | (pairs.setdefault(cell_of[s] * LABEL_STRIDE + i, len(pairs))
-                                      << INDEX_BITS) | i
-                for s, i in zip(batch.shape, batch.initial_index)]
+        return [
+            (s << SHAPE_SHIFT)
+            | (pairs.setdefault(cell_of[s] * LABEL_STRIDE + i, len(pairs)) << INDEX_BITS)
+            | i
+            for s, i in zip(batch.shape, batch.initial_index)
+        ]
 
 
 def _drawn_codes(batch: ImportBatch, seed: int) -> list[str]:
@@ -171,5 +224,11 @@ def sqlite_time(value: datetime | None) -> str | None:
     if value is None:
         return None
     return "%04d-%02d-%02d %02d:%02d:%02d.%06d" % (  # noqa: UP031  one C call per value, per trial
-        value.year, value.month, value.day, value.hour, value.minute, value.second,
-        value.microsecond)
+        value.year,
+        value.month,
+        value.day,
+        value.hour,
+        value.minute,
+        value.second,
+        value.microsecond,
+    )

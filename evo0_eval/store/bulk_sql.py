@@ -22,24 +22,43 @@ LABEL_STRIDE = 1 << INDEX_BITS
 
 # (column, SQLite type, PostgreSQL type) of the shapes table: JSON columns as JSON on
 # PostgreSQL so that they move into `outcomes` without a cast
-SHAPE_COLUMNS = (("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"),
-                 ("task_no", "INTEGER", "bigint"), ("task", "TEXT", "text"),
-                 ("condition", "TEXT", "text"), ("level", "TEXT", "text"),
-                 ("policy", "TEXT", "text"), ("status", "TEXT", "text"),
-                 ("scored", "INTEGER", "integer"), ("success", "BOOLEAN", "boolean"),
-                 ("score", "INTEGER", "integer"), ("tags", "TEXT", "json"),
-                 ("notes", "TEXT", "text"),
-                 ("operator", "TEXT", "text"), ("cached_operator", "TEXT", "text"),
-                 ("station", "TEXT", "text"), ("binding", "TEXT", "text"),
-                 ("artifact", "TEXT", "text"), ("invalid_reason", "TEXT", "text"),
-                 ("extra", "TEXT", "json"), ("cached_tags", "TEXT", "text"),
-                 ("cached_stages", "TEXT", "text"))
+SHAPE_COLUMNS = (
+    ("id", "INTEGER PRIMARY KEY", "bigint PRIMARY KEY"),
+    ("task_no", "INTEGER", "bigint"),
+    ("task", "TEXT", "text"),
+    ("condition", "TEXT", "text"),
+    ("level", "TEXT", "text"),
+    ("policy", "TEXT", "text"),
+    ("status", "TEXT", "text"),
+    ("scored", "INTEGER", "integer"),
+    ("success", "BOOLEAN", "boolean"),
+    ("score", "INTEGER", "integer"),
+    ("tags", "TEXT", "json"),
+    ("notes", "TEXT", "text"),
+    ("operator", "TEXT", "text"),
+    ("cached_operator", "TEXT", "text"),
+    ("station", "TEXT", "text"),
+    ("binding", "TEXT", "text"),
+    ("artifact", "TEXT", "text"),
+    ("invalid_reason", "TEXT", "text"),
+    ("extra", "TEXT", "json"),
+    ("cached_tags", "TEXT", "text"),
+    ("cached_stages", "TEXT", "text"),
+)
 LABEL_COLUMNS = (("id", "INTEGER", "bigint"), ("label", "TEXT", "text"))
-STAGE_COLUMNS = (("shape", "INTEGER", "bigint"), ("position", "INTEGER", "integer"),
-                 ("stage", "TEXT", "text"), ("passed", "BOOLEAN", "boolean"))
+STAGE_COLUMNS = (
+    ("shape", "INTEGER", "bigint"),
+    ("position", "INTEGER", "integer"),
+    ("stage", "TEXT", "text"),
+    ("passed", "BOOLEAN", "boolean"),
+)
 # per-trial columns beside the packed one: (table, value type on SQLite, on PostgreSQL)
-OPTIONAL = {"code": ("TEXT", "text"), "started_at": ("TEXT", "timestamp"),
-            "ended_at": ("TEXT", "timestamp"), "replaces": ("INTEGER", "bigint")}
+OPTIONAL = {
+    "code": ("TEXT", "text"),
+    "started_at": ("TEXT", "timestamp"),
+    "ended_at": ("TEXT", "timestamp"),
+    "replaces": ("INTEGER", "bigint"),
+}
 
 
 class Transport:
@@ -56,11 +75,13 @@ class Transport:
         temp = "CREATE TEMPORARY TABLE {} ({})" + (" ON COMMIT DROP" if self.pg else "")
         big = "bigint" if self.pg else "INTEGER"
         key = "PRIMARY KEY"
-        tables = {"import_shapes": ", ".join(f"{c[0]} {c[kind]}" for c in SHAPE_COLUMNS),
-                  "import_rows": f"seq {big} {key}, packed {big}",
-                  "import_labels": f"id {big} {key}, label text",
-                  "import_stages": f"shape {big}, position integer, stage text, "
-                                   f"passed boolean, {key} (shape, position)"}
+        tables = {
+            "import_shapes": ", ".join(f"{c[0]} {c[kind]}" for c in SHAPE_COLUMNS),
+            "import_rows": f"seq {big} {key}, packed {big}",
+            "import_labels": f"id {big} {key}, label text",
+            "import_stages": f"shape {big}, position integer, stage text, "
+            f"passed boolean, {key} (shape, position)",
+        }
         for name, (lite, pg) in OPTIONAL.items():
             tables[f"import_{name}"] = f"seq {big} {key}, value {pg if self.pg else lite}"
         self.tables = list(tables)
@@ -91,19 +112,25 @@ class Transport:
             values = ", ".join(f"json_extract(value, '$[{k}]')" for k in range(len(columns)))
             source = "json_each(?)"
         with self._cursor() as cur:
-            cur.execute(f"INSERT INTO {table} ({names}) SELECT {values} FROM {source}",
-                        (json.dumps(rows, ensure_ascii=False, separators=(",", ":")),))
+            cur.execute(
+                f"INSERT INTO {table} ({names}) SELECT {values} FROM {source}",
+                (json.dumps(rows, ensure_ascii=False, separators=(",", ":")),),
+            )
 
     def column(self, table: str, text: str, seq0: int) -> None:
         """A per-trial column of one piece, as one JSON array (`store.bulk_pieces`): item
         i is trial seq0 + i; nulls are left out (the LEFT JOIN reads them back as NULL)."""
         if self.pg:
-            sql = (f"INSERT INTO {table} SELECT %s + n - 1, CAST(v AS {_pg_type(table)}) FROM "
-                   f"json_array_elements_text(CAST(%s AS json)) WITH ORDINALITY AS e(v, n) "
-                   f"WHERE v IS NOT NULL")
+            sql = (
+                f"INSERT INTO {table} SELECT %s + n - 1, CAST(v AS {_pg_type(table)}) FROM "
+                f"json_array_elements_text(CAST(%s AS json)) WITH ORDINALITY AS e(v, n) "
+                f"WHERE v IS NOT NULL"
+            )
         else:
-            sql = (f"INSERT INTO {table} SELECT ? + key, value FROM json_each(?) "
-                   f"WHERE value IS NOT NULL")
+            sql = (
+                f"INSERT INTO {table} SELECT ? + key, value FROM json_each(?) "
+                f"WHERE value IS NOT NULL"
+            )
         with self._cursor() as cur:
             cur.execute(sql, (seq0, text))
         self.filled.add(table)
@@ -141,13 +168,19 @@ class Transport:
         locked even against readers, so the caller does this only for an import at least
         as big as what the tables hold (the rebuild covers their old rows too)."""
         with self._cursor() as cur:
-            cur.execute("SELECT conrelid::regclass::text, conname, pg_get_constraintdef(oid) "
-                        "FROM pg_constraint WHERE contype = 'f' AND conrelid::regclass::text "
-                        "= ANY(%s) ORDER BY conrelid::regclass::text, conname", (list(tables),))
+            cur.execute(
+                "SELECT conrelid::regclass::text, conname, pg_get_constraintdef(oid) "
+                "FROM pg_constraint WHERE contype = 'f' AND conrelid::regclass::text "
+                "= ANY(%s) ORDER BY conrelid::regclass::text, conname",
+                (list(tables),),
+            )
             keys = cur.fetchall()
-            cur.execute("SELECT indexrelid::regclass::text, pg_get_indexdef(indexrelid) "
-                        "FROM pg_index WHERE NOT indisprimary AND indrelid::regclass::text "
-                        "= ANY(%s) ORDER BY 1", (list(tables),))
+            cur.execute(
+                "SELECT indexrelid::regclass::text, pg_get_indexdef(indexrelid) "
+                "FROM pg_index WHERE NOT indisprimary AND indrelid::regclass::text "
+                "= ANY(%s) ORDER BY 1",
+                (list(tables),),
+            )
             indexes = cur.fetchall()
             for table, name, _ in keys:
                 cur.execute(f'ALTER TABLE {table} DROP CONSTRAINT "{name}"')
@@ -172,8 +205,9 @@ def _pg_type(table: str) -> str:
     return OPTIONAL[table.removeprefix("import_")][1]
 
 
-def moves(t: Transport, campaign_id: int, trial0: int, outcome0: int,
-          staged: set[str]) -> list[str]:
+def moves(
+    t: Transport, campaign_id: int, trial0: int, outcome0: int, staged: set[str]
+) -> list[str]:
     """The statements that move the staged rows into trials, outcomes and stages (on
     PostgreSQL the first two are ONE statement: trials and outcomes reference each other,
     and the references are checked at the end of each statement). `staged` names the
@@ -187,8 +221,9 @@ def moves(t: Transport, campaign_id: int, trial0: int, outcome0: int,
     for name in OPTIONAL:
         null = f"CAST(NULL AS {OPTIONAL[name][1]})" if t.pg else "NULL"  # typed, for CASE
         value[name] = f"{name}.value" if name in staged else null
-        joins[name] = (f"LEFT JOIN import_{name} {name} ON {name}.seq = r.seq "
-                       if name in staged else "")
+        joins[name] = (
+            f"LEFT JOIN import_{name} {name} ON {name}.seq = r.seq " if name in staged else ""
+        )
     rows = f"FROM import_rows r {inner} import_shapes s ON s.id = {shape} "
     times = joins["started_at"] + joins["ended_at"]
     code = f"COALESCE({value['code']}, {t.default_code('r.seq')})"
@@ -205,17 +240,20 @@ def moves(t: Transport, campaign_id: int, trial0: int, outcome0: int,
         f"CASE WHEN {scored} THEN {value['started_at']} END, "
         f"CASE WHEN {scored} THEN {value['ended_at']} END "
         f"{rows}JOIN import_labels l ON l.id = s.task_no * {LABEL_STRIDE} + {index} "
-        f"{times}{joins['code']}{joins['replaces']}ORDER BY r.seq")
+        f"{times}{joins['code']}{joins['replaces']}ORDER BY r.seq"
+    )
     outcomes = (
         "INSERT INTO outcomes (id, trial_id, version, success, score, tags, notes, operator, "
         "started_at, ended_at, recorded_at, reason, extra, station) "
         f"SELECT {outcome0} + r.seq, {trial0} + r.seq, 1, s.success, s.score, s.tags, "
         f"s.notes, s.operator, {value['started_at']}, {value['ended_at']}, ?, NULL, s.extra, "
-        f"s.station {rows}{times}WHERE {scored} ORDER BY r.seq")
+        f"s.station {rows}{times}WHERE {scored} ORDER BY r.seq"
+    )
     stages = (
         "INSERT INTO outcome_stages (outcome_id, position, stage, passed) "
         f"SELECT {outcome0} + r.seq, g.position, g.stage, g.passed FROM import_rows r "
-        f"{inner} import_stages g ON g.shape = {shape} ORDER BY r.seq, g.position")
+        f"{inner} import_stages g ON g.shape = {shape} ORDER BY r.seq, g.position"
+    )
     if t.pg:
         return [f"WITH moved AS ({trials}) {outcomes}", stages]
     return [trials, outcomes, stages]

@@ -51,9 +51,18 @@ from evo0_eval.store.txn import db_now, lock_writers, serialized_write
 
 _CLAIMS = m.CellClaim.__table__
 live_claims = holders.live_claims  # status and tests read the live claims here
-_FREE = {"station": None, "token": None, "host": None, "pid": None, "pid_ns": None,
-         "claimed_at": None, "expires_at": None}  # a released claim
+_FREE = {
+    "station": None,
+    "token": None,
+    "host": None,
+    "pid": None,
+    "pid_ns": None,
+    "claimed_at": None,
+    "expires_at": None,
+}  # a released claim
 _TRIALS = m.Trial.__table__
+
+
 def cell_name(task: str, condition: str | None, level: str | None) -> str:
     parts = [task] + [p for p in (condition, level) if p is not None]
     if level is not None and level == condition:
@@ -66,15 +75,25 @@ def ensure_cells(session: Session, campaign_id: int) -> int:
     station runs are serialized, and the unique (campaign, first_seq) index backs that)."""
     t = _TRIALS
     with serialized_write(session):
-        have = session.scalar(select(func.count()).select_from(_CLAIMS)
-                              .where(_CLAIMS.c.campaign_id == campaign_id)) or 0
+        have = (
+            session.scalar(
+                select(func.count())
+                .select_from(_CLAIMS)
+                .where(_CLAIMS.c.campaign_id == campaign_id)
+            )
+            or 0
+        )
         if have:
             return have
-        cells = session.execute(select(t.c.task, t.c.condition, t.c.level, func.min(t.c.seq))
-                                .where(t.c.campaign_id == campaign_id)
-                                .group_by(t.c.task, t.c.condition, t.c.level)).all()
-        rows = [dict(campaign_id=campaign_id, task=task, condition=cond, level=level,
-                     first_seq=first) for task, cond, level, first in cells]
+        cells = session.execute(
+            select(t.c.task, t.c.condition, t.c.level, func.min(t.c.seq))
+            .where(t.c.campaign_id == campaign_id)
+            .group_by(t.c.task, t.c.condition, t.c.level)
+        ).all()
+        rows = [
+            dict(campaign_id=campaign_id, task=task, condition=cond, level=level, first_seq=first)
+            for task, cond, level, first in cells
+        ]
         if rows:
             session.execute(insert(_CLAIMS), rows)
         return len(rows)
@@ -82,15 +101,20 @@ def ensure_cells(session: Session, campaign_id: int) -> int:
 
 def _refuse_plain_run(session: Session, campaign_id: int, now: datetime) -> None:
     if (lock := live_plain_run(session, campaign_id, now)) is not None:
-        raise UserError(f"{plain_run_line(lock, campaign_id)}; stations can join once that "
-                        f"run stops")
+        raise UserError(
+            f"{plain_run_line(lock, campaign_id)}; stations can join once that run stops"
+        )
 
 
 def _pending_in_cell():
     t, c = _TRIALS.c, _CLAIMS.c
-    return exists().where(t.campaign_id == c.campaign_id, t.task == c.task,
-                          t.condition.is_not_distinct_from(c.condition),
-                          t.level.is_not_distinct_from(c.level), t.status == m.PENDING)
+    return exists().where(
+        t.campaign_id == c.campaign_id,
+        t.task == c.task,
+        t.condition.is_not_distinct_from(c.condition),
+        t.level.is_not_distinct_from(c.level),
+        t.status == m.PENDING,
+    )
 
 
 def _free_dead_here(session: Session, campaign_id: int, now: datetime) -> None:
@@ -98,13 +122,23 @@ def _free_dead_here(session: Session, campaign_id: int, now: datetime) -> None:
     only a shortcut on its own host, in its own PID namespace; elsewhere the lease expiry
     frees them)."""
     c = _CLAIMS.c
-    here = session.execute(select(c.id, c.pid, c.pid_ns, c.host, c.token).where(
-        c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now,
-        c.host == socket.gethostname())).all()
+    here = session.execute(
+        select(c.id, c.pid, c.pid_ns, c.host, c.token).where(
+            c.campaign_id == campaign_id,
+            c.station.is_not(None),
+            c.expires_at > now,
+            c.host == socket.gethostname(),
+        )
+    ).all()
     for row in here:
         if dead_here(row):  # guarded by the token seen: a station that just took the
-            session.execute(update(_CLAIMS).where(  # row keeps it
-                c.id == row.id, c.token == row.token).values(expires_at=now))
+            session.execute(
+                update(_CLAIMS)
+                .where(  # row keeps it
+                    c.id == row.id, c.token == row.token
+                )
+                .values(expires_at=now)
+            )
 
 
 def claim_next(session: Session, lease: StationLease) -> object | None:
@@ -115,13 +149,22 @@ def claim_next(session: Session, lease: StationLease) -> object | None:
         now = db_now(session)
         _refuse_plain_run(session, lease.campaign_id, now)
         if lease.claim is not None:
-            session.execute(update(_CLAIMS).where(c.id == lease.claim.id, c.token == lease.token)
-                            .values(**_FREE))
+            session.execute(
+                update(_CLAIMS)
+                .where(c.id == lease.claim.id, c.token == lease.token)
+                .values(**_FREE)
+            )
         _free_dead_here(session, lease.campaign_id, now)
-        q = (select(_CLAIMS).where(c.campaign_id == lease.campaign_id,
-                                   or_(c.station.is_(None), c.expires_at <= now),
-                                   _pending_in_cell())
-             .order_by(c.first_seq).limit(1))
+        q = (
+            select(_CLAIMS)
+            .where(
+                c.campaign_id == lease.campaign_id,
+                or_(c.station.is_(None), c.expires_at <= now),
+                _pending_in_cell(),
+            )
+            .order_by(c.first_seq)
+            .limit(1)
+        )
         if lease.tasks:
             q = q.where(c.task.in_(lease.tasks))
         if session.get_bind().dialect.name == "postgresql":
@@ -130,9 +173,17 @@ def claim_next(session: Session, lease: StationLease) -> object | None:
         lease.claim = None
         if row is None:
             return None
-        session.execute(update(_CLAIMS).where(c.id == row.id).values(
-            station=lease.station, token=lease.token, **holder_here(), claimed_at=now,
-            expires_at=now + lease.length))
+        session.execute(
+            update(_CLAIMS)
+            .where(c.id == row.id)
+            .values(
+                station=lease.station,
+                token=lease.token,
+                **holder_here(),
+                claimed_at=now,
+                expires_at=now + lease.length,
+            )
+        )
         lease.claim = row
         return row
 
@@ -140,30 +191,50 @@ def claim_next(session: Session, lease: StationLease) -> object | None:
 def next_in_cell(session: Session, claim) -> m.Trial | None:
     """The next pending trial of the claimed cell, in execution order."""
     t = m.Trial
-    return session.scalars(select(t).where(
-        t.campaign_id == claim.campaign_id, t.task == claim.task,
-        t.condition.is_not_distinct_from(claim.condition),
-        t.level.is_not_distinct_from(claim.level), t.status == m.PENDING)
-        .order_by(t.seq).limit(1)).first()
+    return session.scalars(
+        select(t)
+        .where(
+            t.campaign_id == claim.campaign_id,
+            t.task == claim.task,
+            t.condition.is_not_distinct_from(claim.condition),
+            t.level.is_not_distinct_from(claim.level),
+            t.status == m.PENDING,
+        )
+        .order_by(t.seq)
+        .limit(1)
+    ).first()
 
 
 def station_rows(session: Session, campaign_id: int) -> list[dict]:
     """`status`'s `stations`: who holds which cell and how many of its trials are pending.
     Cells and counts only: nothing about policies (blinded campaigns show the same)."""
     c, t = _CLAIMS.c, _TRIALS.c
-    pending = (select(func.count()).where(
-        t.campaign_id == c.campaign_id, t.task == c.task,
-        t.condition.is_not_distinct_from(c.condition), t.level.is_not_distinct_from(c.level),
-        t.status == m.PENDING).scalar_subquery())
-    rows = session.execute(select(c.station, c.host, c.task, c.condition, c.level, pending,
-                                  c.expires_at)
-                           .where(c.campaign_id == campaign_id, c.station.is_not(None),
-                                  c.expires_at > db_now(session))
-                           .order_by(c.station, c.first_seq)).all()
-    return [{"station": st, "host": host, "cell": {"task": task, "condition": cond,
-                                                   "level": level},
-             "pending": n, "expires_at": exp.isoformat(timespec="seconds")}
-            for st, host, task, cond, level, n, exp in rows]
+    pending = (
+        select(func.count())
+        .where(
+            t.campaign_id == c.campaign_id,
+            t.task == c.task,
+            t.condition.is_not_distinct_from(c.condition),
+            t.level.is_not_distinct_from(c.level),
+            t.status == m.PENDING,
+        )
+        .scalar_subquery()
+    )
+    rows = session.execute(
+        select(c.station, c.host, c.task, c.condition, c.level, pending, c.expires_at)
+        .where(c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > db_now(session))
+        .order_by(c.station, c.first_seq)
+    ).all()
+    return [
+        {
+            "station": st,
+            "host": host,
+            "cell": {"task": task, "condition": cond, "level": level},
+            "pending": n,
+            "expires_at": exp.isoformat(timespec="seconds"),
+        }
+        for st, host, task, cond, level, n, exp in rows
+    ]
 
 
 class StationLease(Lease):
@@ -171,12 +242,24 @@ class StationLease(Lease):
     write's transaction, `refresh` from the heartbeat, a context manager), over a claim row.
     `claim` is the row held now (None between cells); the token names this station run."""
 
-    def __init__(self, engine: Engine | Connection, campaign_id: int, station: str,
-                 tasks: tuple[str, ...] = (), length: timedelta | None = None,
-                 heartbeat_s: float = HEARTBEAT_S):
+    def __init__(
+        self,
+        engine: Engine | Connection,
+        campaign_id: int,
+        station: str,
+        tasks: tuple[str, ...] = (),
+        length: timedelta | None = None,
+        heartbeat_s: float = HEARTBEAT_S,
+    ):
         length = length or claim_length()
-        super().__init__(engine, campaign_id, secrets.token_hex(16), f"station {station}",
-                         length, min(heartbeat_s, length.total_seconds() / 4))
+        super().__init__(
+            engine,
+            campaign_id,
+            secrets.token_hex(16),
+            f"station {station}",
+            length,
+            min(heartbeat_s, length.total_seconds() / 4),
+        )
         self.station = station
         self.tasks = tuple(tasks)
         self.claim: Row[Any] | None = None
@@ -185,8 +268,11 @@ class StationLease(Lease):
 
     @property
     def cell(self) -> str:
-        return "-" if self.claim is None else cell_name(self.claim.task, self.claim.condition,
-                                                        self.claim.level)
+        return (
+            "-"
+            if self.claim is None
+            else cell_name(self.claim.task, self.claim.condition, self.claim.level)
+        )
 
     def check(self, session: Session, what: str) -> None:
         """Prove, first in the write's transaction, that this station still holds its cell
@@ -194,14 +280,18 @@ class StationLease(Lease):
         live, and extend the claim; else roll back and raise (the writers' lock, shared,
         keeps a plain run's check from interleaving)."""
         if self.claim is None:
-            raise LockLost(f"station {self.station} holds no cell of campaign "
-                           f"{self.campaign_id}; nothing was written for {what}")
+            raise LockLost(
+                f"station {self.station} holds no cell of campaign "
+                f"{self.campaign_id}; nothing was written for {what}"
+            )
         lock_writers(session, shared=True)
         now = db_now(session)
         c = _CLAIMS.c
-        res = session.execute(update(_CLAIMS).where(
-            c.id == self.claim.id, c.token == self.token, c.expires_at > now)
-            .values(expires_at=now + self.length))
+        res = session.execute(
+            update(_CLAIMS)
+            .where(c.id == self.claim.id, c.token == self.token, c.expires_at > now)
+            .values(expires_at=now + self.length)
+        )
         if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
             if (lock := live_plain_run(session, self.campaign_id, now)) is None:
                 return
@@ -213,8 +303,10 @@ class StationLease(Lease):
         if row is not None and row.station is not None and row.token != self.token:
             why = f"lost cell {self.cell} to station {row.station} (pid {row.pid} on {row.host})"
         else:
-            why = (f"let its claim on cell {self.cell} expire (not renewed for "
-                   f"{int(self.length.total_seconds())} s)")
+            why = (
+                f"let its claim on cell {self.cell} expire (not renewed for "
+                f"{int(self.length.total_seconds())} s)"
+            )
         self.lost = f"station {self.station} {why}"
         raise LockLost(f"{self.lost}; nothing was written for {what}; this station stops")
 
@@ -229,8 +321,9 @@ class StationLease(Lease):
             return
         c = _CLAIMS.c
         with Session(self.engine) as s:
-            s.execute(update(_CLAIMS).where(c.id == self.claim.id, c.token == self.token)
-                      .values(**_FREE))
+            s.execute(
+                update(_CLAIMS).where(c.id == self.claim.id, c.token == self.token).values(**_FREE)
+            )
             s.commit()
         self.claim = None
 
@@ -252,17 +345,27 @@ class StationLease(Lease):
         """Whether `trial` is in the cell this station holds now."""
         cl = self.claim
         return cl is not None and (trial.task, trial.condition, trial.level) == (
-            cl.task, cl.condition, cl.level)
+            cl.task,
+            cl.condition,
+            cl.level,
+        )
 
     def cell_filter(self) -> dict:
         """What `undo` may reopen: this station's own scores in the cell it holds."""
         cl = self.claim
-        return {"station": self.station,
-                "cell": None if cl is None else (cl.task, cl.condition, cl.level)}
+        return {
+            "station": self.station,
+            "cell": None if cl is None else (cl.task, cl.condition, cl.level),
+        }
 
 
-def join(session: Session, campaign_id: int, station: str, tasks: tuple[str, ...] = (),
-         length: timedelta | None = None) -> StationLease:
+def join(
+    session: Session,
+    campaign_id: int,
+    station: str,
+    tasks: tuple[str, ...] = (),
+    length: timedelta | None = None,
+) -> StationLease:
     """Start a station run: claim rows exist, no plain run holds the campaign (one line if
     one does); cells are claimed lazily by `StationLease.next_trial`."""
     if not station or len(station) > 64 or not station.isprintable():
@@ -270,7 +373,6 @@ def join(session: Session, campaign_id: int, station: str, tasks: tuple[str, ...
     ensure_cells(session, campaign_id)
     _refuse_plain_run(session, campaign_id, db_now(session))
     return StationLease(session.get_bind(), campaign_id, station, tasks, length)
-
 
 
 def finish(session: Session, campaign: m.Campaign, operator: str) -> None:

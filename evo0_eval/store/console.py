@@ -15,10 +15,15 @@ from evo0_eval.store import models as m
 def running_trial(session: Session, campaign_id: int) -> m.Trial | None:
     """repo.current_trial in one read: the trial of the campaign's latest start, score, undo
     or invalidate event when that event is a start and the trial is still pending."""
-    last = session.execute(select(m.Event.kind, m.Event.trial_id).where(
-        m.Event.campaign_id == campaign_id,
-        m.Event.kind.in_(("start", "score", "undo", "invalidate")))
-        .order_by(m.Event.id.desc()).limit(1)).first()
+    last = session.execute(
+        select(m.Event.kind, m.Event.trial_id)
+        .where(
+            m.Event.campaign_id == campaign_id,
+            m.Event.kind.in_(("start", "score", "undo", "invalidate")),
+        )
+        .order_by(m.Event.id.desc())
+        .limit(1)
+    ).first()
     if last is None or last.kind != "start" or last.trial_id is None:
         return None
     trial = session.get(m.Trial, last.trial_id)
@@ -28,22 +33,33 @@ def running_trial(session: Session, campaign_id: int) -> m.Trial | None:
 def running_since(session: Session, campaign_id: int, trial_id: int) -> datetime | None:
     """When the trial's rollout started, if its last start was not followed by a score, an
     undo or an invalidation of it (one indexed read, on the campaign's events)."""
-    last = session.execute(select(m.Event.kind, m.Event.at).where(
-        m.Event.campaign_id == campaign_id, m.Event.trial_id == trial_id,
-        m.Event.kind.in_(("start", "score", "undo", "invalidate")))
-        .order_by(m.Event.id.desc()).limit(1)).first()
+    last = session.execute(
+        select(m.Event.kind, m.Event.at)
+        .where(
+            m.Event.campaign_id == campaign_id,
+            m.Event.trial_id == trial_id,
+            m.Event.kind.in_(("start", "score", "undo", "invalidate")),
+        )
+        .order_by(m.Event.id.desc())
+        .limit(1)
+    ).first()
     return last.at if last is not None and last.kind == "start" else None
 
 
 def latest_outcome(session: Session, trial_id: int) -> m.Outcome | None:
     """The trial's newest outcome version, current or undone (the audit keeps it)."""
-    return session.scalars(select(m.Outcome).where(m.Outcome.trial_id == trial_id)
-                           .order_by(m.Outcome.version.desc()).limit(1)).first()
+    return session.scalars(
+        select(m.Outcome)
+        .where(m.Outcome.trial_id == trial_id)
+        .order_by(m.Outcome.version.desc())
+        .limit(1)
+    ).first()
 
 
 def outcome_with_key(session: Session, trial_id: int, key: str) -> m.Outcome | None:
     """The trial's outcome stored under submission `key`, if one was (a trial has a few
     versions at most, so the JSON field is compared here, the same on every dialect)."""
-    rows = session.scalars(select(m.Outcome).where(m.Outcome.trial_id == trial_id)
-                           .order_by(m.Outcome.version.desc()))
+    rows = session.scalars(
+        select(m.Outcome).where(m.Outcome.trial_id == trial_id).order_by(m.Outcome.version.desc())
+    )
     return next((o for o in rows if (o.extra or {}).get("key") == key), None)

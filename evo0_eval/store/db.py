@@ -89,7 +89,7 @@ def _sqlite_file(url: str) -> Path | None:
 
     database = make_url(url).database or ""
     if make_url(url).query.get("uri") == "true" and database.startswith("file:"):
-        database = database[len("file:"):]
+        database = database[len("file:") :]
     return Path(database) if database and database != ":memory:" else None
 
 
@@ -99,8 +99,9 @@ def open_store(db: str | None = None, *, create: bool = True) -> Store:
     if path is not None:
         remove_stale(path)  # what a killed import left beside it
     if not create and path is not None and not path.exists():
-        raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
-                        location=label)
+        raise UserError(
+            "no evo0-eval database here (run `evo0-eval run` first, or pass --db)", location=label
+        )
     return _open(url, label, create)
 
 
@@ -184,11 +185,14 @@ def _link_into_place(staging: Path, path: Path, label: str) -> None:
             os.replace(staging, path)
         _sync_folder(path.parent)
     except FileExistsError:
-        raise UserError("a database was created here while the import ran; nothing was "
-                        "imported (run it again)", location=label) from None
+        raise UserError(
+            "a database was created here while the import ran; nothing was imported (run it again)",
+            location=label,
+        ) from None
     except OSError as exc:
-        raise UserError(f"cannot create the database: {exc.strerror or exc}",
-                        location=label) from None
+        raise UserError(
+            f"cannot create the database: {exc.strerror or exc}", location=label
+        ) from None
 
 
 def _sync_folder(folder: Path) -> None:
@@ -216,8 +220,9 @@ def _open(url: str, label: str, create: bool) -> Store:
         engine.dispose()
         if is_db_failure(exc):
             raise db_failure(exc, label) from None
-        raise UserError(f"cannot open database: {str(exc).splitlines()[0][:200]}",
-                        location=label) from None
+        raise UserError(
+            f"cannot open database: {str(exc).splitlines()[0][:200]}", location=label
+        ) from None
     return Store(engine, label)
 
 
@@ -239,8 +244,7 @@ def _engine_options(url: str) -> dict:
     (restart, idle timeout) is replaced instead of failing the next write."""
     scheme = url.split("://", 1)[0]
     if scheme in ("postgresql", "postgres", "postgresql+psycopg", "postgresql+psycopg2"):
-        return {"connect_args": {"connect_timeout": PG_CONNECT_TIMEOUT_S},
-                "pool_pre_ping": True}
+        return {"connect_args": {"connect_timeout": PG_CONNECT_TIMEOUT_S}, "pool_pre_ping": True}
     return {}
 
 
@@ -302,8 +306,7 @@ def _use_wal(engine: Engine) -> None:
 
 
 def _migrate(engine: Engine, label: str, create: bool) -> None:
-    migrator = _engine(str(engine.url.render_as_string(hide_password=False)), label,
-                       migrating=True)
+    migrator = _engine(str(engine.url.render_as_string(hide_password=False)), label, migrating=True)
     try:
         while True:
             with migrator.begin() as conn:
@@ -318,8 +321,7 @@ def _lock_for_migration(conn: Connection) -> None:
     """PostgreSQL: a transaction-level advisory lock plays SQLite's BEGIN IMMEDIATE, so two
     processes opening a new database migrate one after the other; released at commit."""
     if conn.dialect.name == "postgresql":
-        conn.execute(text("SELECT pg_advisory_xact_lock(hashtext(:key))"),
-                     {"key": MIGRATION_LOCK})
+        conn.execute(text("SELECT pg_advisory_xact_lock(hashtext(:key))"), {"key": MIGRATION_LOCK})
 
 
 def _migrate_one_step(conn: Connection, label: str, create: bool) -> bool:
@@ -334,7 +336,9 @@ def _migrate_one_step(conn: Connection, label: str, create: bool) -> bool:
             raise _not_ours(label, sorted(state.tables))
         raise UserError(
             f"database schema revision {rev} is newer than this evo0-eval knows "
-            f"(up to {SCHEMA_HEAD}); upgrade evo0-eval", location=label)
+            f"(up to {SCHEMA_HEAD}); upgrade evo0-eval",
+            location=label,
+        )
     if rev is None:
         return _first_step(conn, state, label, create)
     match = st.matching_revision(state)
@@ -351,8 +355,10 @@ def _first_step(conn: Connection, state, label: str, create: bool) -> bool:
         raise _not_ours(label, foreign)
     if not state.tables:
         if not create:
-            raise UserError("no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
-                            location=label)
+            raise UserError(
+                "no evo0-eval database here (run `evo0-eval run` first, or pass --db)",
+                location=label,
+            )
         _upgrade_to(conn, KNOWN_REVISIONS[0])
         return True
     match = st.matching_revision(state)
@@ -378,7 +384,8 @@ def _not_ours(label: str, tables: list[str]) -> UserError:
     return UserError(
         f"not an evo0-eval database: it holds another application's tables "
         f"({st.short_list(tables)}); evo0-eval adds no tables to it: pass --db with a new file",
-        location=label)
+        location=label,
+    )
 
 
 def _half_migrated(conn: Connection, state, label: str) -> UserError:
@@ -389,4 +396,6 @@ def _half_migrated(conn: Connection, state, label: str) -> UserError:
     return UserError(
         f"half-migrated evo0-eval database: tables {st.short_list(sorted(state.tables))} exist "
         f"but match no schema revision and none is recorded (a first run interrupted under an "
-        f"older evo0-eval); {fix}", location=label)
+        f"older evo0-eval); {fix}",
+        location=label,
+    )

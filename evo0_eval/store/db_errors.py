@@ -20,38 +20,56 @@ DRIVER_PACKAGES = {
 
 # SQLite's own messages (lower case, prefix match) -> the advice shown instead.
 _SQLITE_HINTS = (
-    ("attempt to write a readonly database",
-     "the database is read-only (check the file's permissions and its mount)"),
-    ("unable to open database file",
-     "cannot open the database file: its folder must be writable, because SQLite keeps "
-     "-wal and -shm files beside it"),
-    ("database or disk is full",
-     "the disk is full (or the database reached its size limit): the last change was not "
-     "saved; free space and run again"),
-    ("database is locked",
-     "the database is busy: another process held it past the 10 s timeout; try again"),
+    (
+        "attempt to write a readonly database",
+        "the database is read-only (check the file's permissions and its mount)",
+    ),
+    (
+        "unable to open database file",
+        "cannot open the database file: its folder must be writable, because SQLite keeps "
+        "-wal and -shm files beside it",
+    ),
+    (
+        "database or disk is full",
+        "the disk is full (or the database reached its size limit): the last change was not "
+        "saved; free space and run again",
+    ),
+    (
+        "database is locked",
+        "the database is busy: another process held it past the 10 s timeout; try again",
+    ),
     ("file is not a database", "not a SQLite database file"),
-    ("database disk image is malformed",
-     "the database file is damaged (malformed); restore it from a backup"),
+    (
+        "database disk image is malformed",
+        "the database file is damaged (malformed); restore it from a backup",
+    ),
     ("disk i/o error", "disk I/O error while using the database (check the disk and its mount)"),
 )
 
 # A database server's messages (lower case, substring match) -> what to do; the driver's own
 # first line follows, since it names the host, port, database or role concerned.
 _SERVER_HINTS = (
-    ("connection refused", "cannot reach the database server: is it running there and "
-                           "accepting TCP connections?"),
+    (
+        "connection refused",
+        "cannot reach the database server: is it running there and accepting TCP connections?",
+    ),
     ("timeout expired", "the database server did not answer in time (check host and port)"),
     ("could not translate host name", "unknown database host"),
     ("password authentication failed", "the database server refused the login"),
-    ("no password supplied", "the database server wants a password: put it in the URL "
-                             "(USER:PASSWORD@HOST) or in ~/.pgpass"),
+    (
+        "no password supplied",
+        "the database server wants a password: put it in the URL "
+        "(USER:PASSWORD@HOST) or in ~/.pgpass",
+    ),
     ("does not exist", "the database or role does not exist on the server: create it first"),
     ("terminating connection", "the database server closed the connection; run again"),
     ("server closed the connection", "the database server closed the connection; run again"),
-    ("value too long for type", "a text (a protocol name, version, id, label or operator) is "
-                                "longer than its database column; PostgreSQL enforces the "
-                                "length, SQLite does not: shorten it"),
+    (
+        "value too long for type",
+        "a text (a protocol name, version, id, label or operator) is "
+        "longer than its database column; PostgreSQL enforces the "
+        "length, SQLite does not: shorten it",
+    ),
 )
 
 _MAX_DETAIL = 200
@@ -106,12 +124,19 @@ def engine_failure(exc: Exception, url: str, label: str) -> UserError:
     if isinstance(exc, ImportError):
         module = (exc.name or "").split(".")[0] or "its driver"
         package = DRIVER_PACKAGES.get(module, module)
-        return UserError(f"the {scheme} driver {module!r} is not installed: install the driver: "
-                         f"pip install {package}", location=label)
+        return UserError(
+            f"the {scheme} driver {module!r} is not installed: install the driver: "
+            f"pip install {package}",
+            location=label,
+        )
     if isinstance(exc, sa_exc.NoSuchModuleError):
-        return UserError(f"unknown database kind {scheme!r}: pass a file path, sqlite:///FILE or "
-                         "a server URL such as postgresql+psycopg://USER@HOST/DB", location=label)
+        return UserError(
+            f"unknown database kind {scheme!r}: pass a file path, sqlite:///FILE or "
+            "a server URL such as postgresql+psycopg://USER@HOST/DB",
+            location=label,
+        )
     if isinstance(exc, sa_exc.ArgumentError):
-        return UserError("not a database URL or file path: " + _first_line(str(exc)),
-                         location=label)
+        return UserError(
+            "not a database URL or file path: " + _first_line(str(exc)), location=label
+        )
     return UserError("cannot use this database: " + _first_line(str(exc)), location=label)

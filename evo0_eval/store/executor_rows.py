@@ -14,17 +14,27 @@ KIND = "executor_ok"  # events.kind is String(16)
 
 def confirmation(session: Session, campaign_id: int, command: list[str]) -> m.Event | None:
     """The first confirmation of exactly `command` for the campaign, if any."""
-    for event in session.scalars(select(m.Event).where(
-            m.Event.campaign_id == campaign_id, m.Event.kind == KIND).order_by(m.Event.id)):
+    for event in session.scalars(
+        select(m.Event)
+        .where(m.Event.campaign_id == campaign_id, m.Event.kind == KIND)
+        .order_by(m.Event.id)
+    ):
         if isinstance(event.payload, dict) and event.payload.get("command") == list(command):
             return event
     return None
 
 
-def record_confirmation(session: Session, campaign_id: int, operator: str, command: list[str],
-                        source: str, how: str) -> m.Event:
+def record_confirmation(
+    session: Session, campaign_id: int, operator: str, command: list[str], source: str, how: str
+) -> m.Event:
     """Record that `operator` confirmed `command` (from `source`) by `how` (prompt or --yes)."""
-    event = add_event(session, campaign_id, None, KIND, operator,
-                      {"command": list(command), "source": source, "how": how})
+    event = add_event(
+        session,
+        campaign_id,
+        None,
+        KIND,
+        operator,
+        {"command": list(command), "source": source, "how": how},
+    )
     session.commit()
     return event

@@ -14,23 +14,71 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.store import models as m
 
-COLUMNS = ("campaign", "trial", "seq", "task", "condition", "level", "initial", "policy",
-           "code", "status", "success", "score", "stages", "tags", "notes", "operator",
-           "started_at", "ended_at", "recorded_at", "binding", "artifact", "invalid_reason",
-           "replaces", "station")
+COLUMNS = (
+    "campaign",
+    "trial",
+    "seq",
+    "task",
+    "condition",
+    "level",
+    "initial",
+    "policy",
+    "code",
+    "status",
+    "success",
+    "score",
+    "stages",
+    "tags",
+    "notes",
+    "operator",
+    "started_at",
+    "ended_at",
+    "recorded_at",
+    "binding",
+    "artifact",
+    "invalid_reason",
+    "replaces",
+    "station",
+)
 CHUNK = 10_000
 
 
 def _query(campaign_ids: list[int]):
     t, o, s = m.Trial, m.Outcome, m.OutcomeStage
-    return (select(t.campaign_id, t.id, t.seq, t.task, t.condition, t.level, t.initial,
-                   t.policy, t.code, t.status, o.success, o.score, o.tags, o.notes,
-                   o.operator, o.started_at, o.ended_at, o.recorded_at, t.binding, t.artifact,
-                   t.invalid_reason, t.replaces_id, o.station, s.stage, s.passed)
-            .select_from(t).outerjoin(o, o.id == t.outcome_id)
-            .outerjoin(s, s.outcome_id == o.id)
-            .where(t.campaign_id.in_(campaign_ids))
-            .order_by(t.campaign_id, t.seq, s.position))
+    return (
+        select(
+            t.campaign_id,
+            t.id,
+            t.seq,
+            t.task,
+            t.condition,
+            t.level,
+            t.initial,
+            t.policy,
+            t.code,
+            t.status,
+            o.success,
+            o.score,
+            o.tags,
+            o.notes,
+            o.operator,
+            o.started_at,
+            o.ended_at,
+            o.recorded_at,
+            t.binding,
+            t.artifact,
+            t.invalid_reason,
+            t.replaces_id,
+            o.station,
+            s.stage,
+            s.passed,
+        )
+        .select_from(t)
+        .outerjoin(o, o.id == t.outcome_id)
+        .outerjoin(s, s.outcome_id == o.id)
+        .where(t.campaign_id.in_(campaign_ids))
+        .order_by(t.campaign_id, t.seq, s.position)
+    )
 
 
 def trial_rows(session: Session, campaign_ids: list[int]) -> Iterator[dict[str, Any]]:

@@ -78,8 +78,13 @@ def dead_here(row) -> bool:
     """Whether a lock or claim row's holder is known to be gone: its PID is checked only on
     this host and in this PID namespace; any other holder is judged by its lease alone."""
     ns = getattr(row, "pid_ns", None)
-    return (row.pid is not None and ns is not None and ns == pid_namespace()
-            and row.host == socket.gethostname() and not alive(row.pid))
+    return (
+        row.pid is not None
+        and ns is not None
+        and ns == pid_namespace()
+        and row.host == socket.gethostname()
+        and not alive(row.pid)
+    )
 
 
 def takeover_allowed(lock, now: datetime) -> bool:
@@ -92,9 +97,13 @@ def live_claims(session: Session, campaign_id: int, now: datetime | None = None)
     execution order."""
     now = now or db_now(session)
     c = _CLAIMS.c
-    return list(session.execute(select(_CLAIMS).where(
-        c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now)
-        .order_by(c.first_seq)))
+    return list(
+        session.execute(
+            select(_CLAIMS)
+            .where(c.campaign_id == campaign_id, c.station.is_not(None), c.expires_at > now)
+            .order_by(c.first_seq)
+        )
+    )
 
 
 def refuse_if_stations(session: Session, campaign_id: int, now: datetime) -> None:
@@ -105,14 +114,14 @@ def refuse_if_stations(session: Session, campaign_id: int, now: datetime) -> Non
         raise UserError(
             f"campaign {campaign_id} is being run by station(s) {', '.join(names)}; join them "
             f"with --station NAME, or wait until they stop (a claim nobody renews is free after "
-            f"{int(claim_length().total_seconds())} s)")
+            f"{int(claim_length().total_seconds())} s)"
+        )
 
 
 def live_station_names(session: Session, campaign_id: int, now: datetime) -> list[str]:
     """The stations holding a live claim on the campaign, sorted (a dead station's claim
     here does not count): what a plain run may neither start nor write beside."""
-    return sorted({r.station for r in live_claims(session, campaign_id, now)
-                   if not dead_here(r)})
+    return sorted({r.station for r in live_claims(session, campaign_id, now) if not dead_here(r)})
 
 
 def live_plain_run(session: Session, campaign_id: int, now: datetime):
@@ -123,5 +132,7 @@ def live_plain_run(session: Session, campaign_id: int, now: datetime):
 
 def plain_run_line(lock, campaign_id: int) -> str:
     """The refusal's first half when a plain run holds the campaign."""
-    return (f"campaign {campaign_id} is being run without --station by {lock.holder} (pid "
-            f"{lock.pid} on {lock.host})")
+    return (
+        f"campaign {campaign_id} is being run without --station by {lock.holder} (pid "
+        f"{lock.pid} on {lock.host})"
+    )

@@ -72,10 +72,15 @@ class ImportBatch:
                 return None
             return [v for p in pieces for v in (getattr(p, name) or [None] * len(p))]
 
-        return cls(list(pieces[-1].shapes), [s for p in pieces for s in p.shape],
-                   [i for p in pieces for i in p.initial_index], code=column("code"),
-                   started_at=column("started_at"), ended_at=column("ended_at"),
-                   initials_recorded=all(p.initials_recorded for p in pieces))
+        return cls(
+            list(pieces[-1].shapes),
+            [s for p in pieces for s in p.shape],
+            [i for p in pieces for i in p.initial_index],
+            code=column("code"),
+            started_at=column("started_at"),
+            ended_at=column("ended_at"),
+            initials_recorded=all(p.initials_recorded for p in pieces),
+        )
 
     def trial_shapes(self) -> list[TrialShape]:
         """Each trial's shape, in file order (for tests and small imports)."""

@@ -56,8 +56,15 @@ class Lease:
 
     station: str | None = None  # outcomes.station: set by claims.StationLease only
 
-    def __init__(self, engine: Engine | Connection, campaign_id: int, token: str, holder: str,
-                 length: timedelta = LEASE, heartbeat_s: float = HEARTBEAT_S):
+    def __init__(
+        self,
+        engine: Engine | Connection,
+        campaign_id: int,
+        token: str,
+        holder: str,
+        length: timedelta = LEASE,
+        heartbeat_s: float = HEARTBEAT_S,
+    ):
         self.engine = engine
         self.campaign_id = campaign_id
         self.token = token
@@ -75,21 +82,28 @@ class Lease:
         written. Under the writers' lock, so a station's check cannot interleave."""
         lock_writers(session)
         now = db_now(session)
-        res = session.execute(update(_LOCKS).where(
-            _LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token)
-            .values(heartbeat=now, expires_at=now + self.length))
+        res = session.execute(
+            update(_LOCKS)
+            .where(_LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token)
+            .values(heartbeat=now, expires_at=now + self.length)
+        )
         if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
             names = live_station_names(session, self.campaign_id, now)
             if not names:
                 return
             session.rollback()
-            self.lost = (f"station(s) {', '.join(names)} hold cells of campaign "
-                         f"{self.campaign_id} (they joined while this run's lease had lapsed)")
+            self.lost = (
+                f"station(s) {', '.join(names)} hold cells of campaign "
+                f"{self.campaign_id} (they joined while this run's lease had lapsed)"
+            )
             raise LockLost(f"{self.lost}; nothing was written for {what}; this run stops")
         session.rollback()
         other = holder(session, self.campaign_id)
-        who = (f"{other.holder} (pid {other.pid} on {other.host})" if other is not None
-               else "nobody (it was released)")
+        who = (
+            f"{other.holder} (pid {other.pid} on {other.host})"
+            if other is not None
+            else "nobody (it was released)"
+        )
         self.lost = f"lost the lock on campaign {self.campaign_id} to {who}"
         raise LockLost(f"{self.lost}; nothing was written for {what}")
 
@@ -100,14 +114,18 @@ class Lease:
 
     def release(self) -> None:
         with Session(self.engine) as s:
-            s.execute(delete(_LOCKS).where(_LOCKS.c.campaign_id == self.campaign_id,
-                                           _LOCKS.c.token == self.token))
+            s.execute(
+                delete(_LOCKS).where(
+                    _LOCKS.c.campaign_id == self.campaign_id, _LOCKS.c.token == self.token
+                )
+            )
             s.commit()
 
     def start_heartbeat(self) -> None:
         self._stop.clear()
-        self._thread = threading.Thread(target=self._beat, name=f"lease-{self.campaign_id}",
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._beat, name=f"lease-{self.campaign_id}", daemon=True
+        )
         self._thread.start()
 
     def stop_heartbeat(self) -> None:
@@ -134,8 +152,7 @@ class Lease:
         self.release()
 
 
-def acquire(session: Session, campaign_id: int, holder: str, *,
-            length: timedelta = LEASE) -> Lease:
+def acquire(session: Session, campaign_id: int, holder: str, *, length: timedelta = LEASE) -> Lease:
     """Take the campaign's lease in one atomic step, or raise a UserError naming who holds it
     (another run, or the stations of a several-station run: store/claims.py). The step is a
     serialized write, so a station's claim (which takes the shared form of the same lock on
@@ -146,8 +163,9 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
     try:
         with serialized_write(session):
             now = db_now(session)
-            values = dict(holder=holder, **holder_here(), heartbeat=now, token=token,
-                          expires_at=now + length)
+            values = dict(
+                holder=holder, **holder_here(), heartbeat=now, token=token, expires_at=now + length
+            )
             refuse_if_stations(session, campaign_id, now)
             seen = _row(session, campaign_id)
             if seen is None:
@@ -156,10 +174,16 @@ def acquire(session: Session, campaign_id: int, holder: str, *,
                 raise UserError(
                     f"campaign {campaign_id} is being run by {seen.holder} (pid {seen.pid} on "
                     f"{seen.host}, lease renewed {seen.heartbeat:%Y-%m-%d %H:%M:%S} UTC); "
-                    f"a lease nobody renews is free after {int(length.total_seconds())} s")
-            elif session.execute(update(_LOCKS).where(
-                    _LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token)
-                    .values(**values)).rowcount != 1:  # type: ignore[attr-defined]  # (an UPDATE)
+                    f"a lease nobody renews is free after {int(length.total_seconds())} s"
+                )
+            elif (
+                session.execute(
+                    update(_LOCKS)
+                    .where(_LOCKS.c.campaign_id == campaign_id, _LOCKS.c.token == seen.token)
+                    .values(**values)
+                ).rowcount  # type: ignore[attr-defined]  # (an UPDATE)
+                != 1
+            ):
                 raise IntegrityError("lock taken meanwhile", None, Exception())
     except IntegrityError:
         session.rollback()

@@ -48,7 +48,8 @@ class Campaign(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     code_secret: Mapped[str | None] = mapped_column(
-        String(64), nullable=True, doc="hex key of the display codes; NULL before 0004")
+        String(64), nullable=True, doc="hex key of the display codes; NULL before 0004"
+    )
 
     trials: Mapped[list[Trial]] = relationship(back_populates="campaign", order_by="Trial.seq")
 
@@ -60,13 +61,33 @@ class Trial(Base):
         Index("ix_trials_campaign_status", "campaign_id", "status"),
         # Shaped for the report's GROUP BY (migration 0007): exactly the grouped columns, in
         # this order, so SQLite aggregates while it scans the index alone, with no sort.
-        Index("ix_trials_cell", "campaign_id", "task", "condition", "level", "policy",
-              "status", "success", "score", "binding", "operator", "tags", "stages"),
+        Index(
+            "ix_trials_cell",
+            "campaign_id",
+            "task",
+            "condition",
+            "level",
+            "policy",
+            "status",
+            "success",
+            "score",
+            "binding",
+            "operator",
+            "tags",
+            "stages",
+        ),
         # The campaign's span: min/max are one index seek each (0007).
-        *(Index(f"ix_trials_{name}", "campaign_id", "status", name,
+        *(
+            Index(
+                f"ix_trials_{name}",
+                "campaign_id",
+                "status",
+                name,
                 sqlite_where=text(f"{name} IS NOT NULL"),
-                postgresql_where=text(f"{name} IS NOT NULL"))
-          for name in ("started_at", "ended_at")),
+                postgresql_where=text(f"{name} IS NOT NULL"),
+            )
+            for name in ("started_at", "ended_at")
+        ),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -111,8 +132,9 @@ class Trial(Base):
         self.started_at = None if outcome is None else outcome.started_at
         self.ended_at = None if outcome is None else outcome.ended_at
         self.tags = None if outcome is None else tags_text(outcome.tags)
-        self.stages = None if outcome is None else stages_text(
-            [(s.stage, s.passed) for s in outcome.stages])
+        self.stages = (
+            None if outcome is None else stages_text([(s.stage, s.passed) for s in outcome.stages])
+        )
 
 
 def tags_text(tags: Sequence[Any] | None) -> str | None:
@@ -152,7 +174,8 @@ class Outcome(Base):
     reason: Mapped[str | None] = mapped_column(Text, nullable=True, doc="why it was amended")
     extra: Mapped[dict] = mapped_column(JSON, default=dict, doc="backend details, e.g. latency")
     station: Mapped[str | None] = mapped_column(
-        String(64), nullable=True, doc="the station that wrote it (several-station runs)")
+        String(64), nullable=True, doc="the station that wrote it (several-station runs)"
+    )
 
     stages: Mapped[list[OutcomeStage]] = relationship(order_by="OutcomeStage.position")
 
@@ -196,7 +219,8 @@ class Lock(Base):
     token: Mapped[str] = mapped_column(String(32), doc="random id of the holding run")
     expires_at: Mapped[datetime] = mapped_column(DateTime)
     pid_ns: Mapped[str | None] = mapped_column(
-        String(64), nullable=True, doc="the holder's PID namespace and boot (0008)")
+        String(64), nullable=True, doc="the holder's PID namespace and boot (0008)"
+    )
 
 
 class CellClaim(Base):
@@ -220,4 +244,5 @@ class CellClaim(Base):
     claimed_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     expires_at: Mapped[datetime | None] = mapped_column(DateTime, nullable=True)
     pid_ns: Mapped[str | None] = mapped_column(
-        String(64), nullable=True, doc="the station's PID namespace and boot (0008)")
+        String(64), nullable=True, doc="the station's PID namespace and boot (0008)"
+    )

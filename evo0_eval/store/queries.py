@@ -78,20 +78,39 @@ class _Fold:
         return self.cells[key]
 
     def freeze(self) -> Aggregates:
-        cells = {k: CellCounts(*k, n=c.n, successes=c.successes, invalid=c.invalid,
-                               pending=c.pending, stage_passes=frozen_map(c.stage_passes),
-                               ring_hist=frozen_map(c.ring_hist),
-                               bindings=frozenset(c.bindings))
-                 for k, c in self.cells.items()}
-        spans = {cid: CampaignSpan(frozenset(s.operators), s.first, s.last, s.done, s.invalid,
-                                   s.pending) for cid, s in self.spans.items()}
-        return Aggregates(frozen_map(cells), frozen_map(spans), frozen_map(self.pairs),
-                          frozenset(self.paired_skipped), self.tags.rows())
+        cells = {
+            k: CellCounts(
+                *k,
+                n=c.n,
+                successes=c.successes,
+                invalid=c.invalid,
+                pending=c.pending,
+                stage_passes=frozen_map(c.stage_passes),
+                ring_hist=frozen_map(c.ring_hist),
+                bindings=frozenset(c.bindings),
+            )
+            for k, c in self.cells.items()
+        }
+        spans = {
+            cid: CampaignSpan(frozenset(s.operators), s.first, s.last, s.done, s.invalid, s.pending)
+            for cid, s in self.spans.items()
+        }
+        return Aggregates(
+            frozen_map(cells),
+            frozen_map(spans),
+            frozen_map(self.pairs),
+            frozenset(self.paired_skipped),
+            self.tags.rows(),
+        )
 
 
-def aggregate(session: Session, campaign_ids: list[int], *, stages: bool = True,
-              paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
-              ) -> Aggregates:
+def aggregate(
+    session: Session,
+    campaign_ids: list[int],
+    *,
+    stages: bool = True,
+    paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+) -> Aggregates:
     """Counts for the campaigns; `paired` maps campaign id -> (baseline, compared policies),
     or a list of (policy, reference) pairs, for the McNemar counts."""
     agg = _Fold(spans={cid: _Span() for cid in campaign_ids})
@@ -120,17 +139,41 @@ def main_query(campaign_ids: list[int]):
     much again as the scan). The few hundred grouped rows are folded in Python; grouping
     (not CASE sums per score) keeps the per-trial work to one counter."""
     t = m.Trial
-    keys = (t.campaign_id, t.task, t.condition, t.level, t.policy, t.status, t.success,
-            t.score, t.binding, t.operator, t.tags, t.stages)
-    return (select(*keys, func.count())
-            .where(t.campaign_id.in_(campaign_ids)).group_by(*keys))
+    keys = (
+        t.campaign_id,
+        t.task,
+        t.condition,
+        t.level,
+        t.policy,
+        t.status,
+        t.success,
+        t.score,
+        t.binding,
+        t.operator,
+        t.tags,
+        t.stages,
+    )
+    return select(*keys, func.count()).where(t.campaign_id.in_(campaign_ids)).group_by(*keys)
 
 
 def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold, stages: bool) -> None:
     parsed: dict[str, list] = {}  # each distinct stages text is parsed once
     for row in session.execute(main_query(campaign_ids)):
-        (cid, task, cond, level, policy, status, success, score, binding, operator, tags,
-         staged, count) = row
+        (
+            cid,
+            task,
+            cond,
+            level,
+            policy,
+            status,
+            success,
+            score,
+            binding,
+            operator,
+            tags,
+            staged,
+            count,
+        ) = row
         cell = agg.cell((cid, task, cond, level, policy))
         span = agg.spans[cid]
         if binding:
@@ -175,11 +218,15 @@ def span_query(campaign_ids: list[int]):
     t, c = m.Trial, m.Campaign
 
     def edge(agg, column):
-        return (select(agg(column)).where(t.campaign_id == c.id, t.status == m.DONE,
-                                          column.is_not(None)).scalar_subquery())
+        return (
+            select(agg(column))
+            .where(t.campaign_id == c.id, t.status == m.DONE, column.is_not(None))
+            .scalar_subquery()
+        )
 
     return select(c.id, edge(func.min, t.started_at), edge(func.max, t.ended_at)).where(
-        c.id.in_(campaign_ids))
+        c.id.in_(campaign_ids)
+    )
 
 
 def _fold_spans(session: Session, campaign_ids: list[int], agg: _Fold) -> None:
@@ -194,44 +241,77 @@ def pairs_query(campaign_id: int, baseline: str, policy: str):
     would run as a nested loop without an index on the pairing columns)."""
     t, o = m.Trial, m.Outcome
     is_b, is_p = t.policy == baseline, t.policy == policy
-    inner = (select(t.task, t.condition, t.level,
-                    func.max(case((is_b, cast(o.success, Integer)))).label("b"),
-                    func.max(case((is_p, cast(o.success, Integer)))).label("p"),
-                    func.sum(case((is_b, 1), else_=0)).label("nb"),
-                    func.sum(case((is_p, 1), else_=0)).label("np"))
-             .select_from(t).join(o, o.id == t.outcome_id)
-             .where(t.campaign_id == campaign_id, t.status == m.DONE, t.policy.in_([baseline, policy]),
-                    o.success.is_not(None))
-             .group_by(t.task, t.condition, t.level, t.initial_index).subquery())
+    inner = (
+        select(
+            t.task,
+            t.condition,
+            t.level,
+            func.max(case((is_b, cast(o.success, Integer)))).label("b"),
+            func.max(case((is_p, cast(o.success, Integer)))).label("p"),
+            func.sum(case((is_b, 1), else_=0)).label("nb"),
+            func.sum(case((is_p, 1), else_=0)).label("np"),
+        )
+        .select_from(t)
+        .join(o, o.id == t.outcome_id)
+        .where(
+            t.campaign_id == campaign_id,
+            t.status == m.DONE,
+            t.policy.in_([baseline, policy]),
+            o.success.is_not(None),
+        )
+        .group_by(t.task, t.condition, t.level, t.initial_index)
+        .subquery()
+    )
     one = and_(inner.c.nb == 1, inner.c.np == 1)
 
     def count(p: int, b: int):
         return func.sum(case((and_(one, inner.c.p == p, inner.c.b == b), 1), else_=0))
 
     ambiguous = func.sum(case((or_(inner.c.nb > 1, inner.c.np > 1), 1), else_=0))
-    return (select(inner.c.task, inner.c.condition, inner.c.level, count(1, 1), count(1, 0),
-                   count(0, 1), count(0, 0), ambiguous)
-            .group_by(inner.c.task, inner.c.condition, inner.c.level))
+    return select(
+        inner.c.task,
+        inner.c.condition,
+        inner.c.level,
+        count(1, 1),
+        count(1, 0),
+        count(0, 1),
+        count(0, 0),
+        ambiguous,
+    ).group_by(inner.c.task, inner.c.condition, inner.c.level)
 
 
-def _fold_pairs(session: Session, campaign_id: int, pairs: list[tuple[str, str]],
-                agg: _Fold) -> None:
+def _fold_pairs(
+    session: Session, campaign_id: int, pairs: list[tuple[str, str]], agg: _Fold
+) -> None:
     """Only cells where every initial condition ran at most once per policy are paired:
     with repeats the pairing would be ambiguous."""
     for policy, baseline in pairs:
         for task, cond, level, n11, n10, n01, n00, ambiguous in session.execute(
-                pairs_query(campaign_id, baseline, policy)):
+            pairs_query(campaign_id, baseline, policy)
+        ):
             if not ambiguous:
                 agg.pairs[(campaign_id, task, cond, level, policy, baseline)] = (
-                    int(n11), int(n10), int(n01), int(n00))
+                    int(n11),
+                    int(n10),
+                    int(n01),
+                    int(n00),
+                )
 
 
 def campaign_record(camp: m.Campaign) -> CampaignRecord:
     return CampaignRecord(
-        id=camp.id, protocol=repo.campaign_protocol(camp), protocol_name=camp.protocol_name,
-        protocol_version=camp.protocol_version, protocol_sha256=camp.protocol_sha256,
-        protocol_path=camp.protocol_path, app_version=camp.app_version, backend=camp.backend,
-        seed=camp.seed, created_at=camp.created_at, finished_at=camp.finished_at)
+        id=camp.id,
+        protocol=repo.campaign_protocol(camp),
+        protocol_name=camp.protocol_name,
+        protocol_version=camp.protocol_version,
+        protocol_sha256=camp.protocol_sha256,
+        protocol_path=camp.protocol_path,
+        app_version=camp.app_version,
+        backend=camp.backend,
+        seed=camp.seed,
+        created_at=camp.created_at,
+        finished_at=camp.finished_at,
+    )
 
 
 def campaigns(session: Session, ids: list[int] | None) -> list[CampaignRecord]:
@@ -244,29 +324,38 @@ def campaigns(session: Session, ids: list[int] | None) -> list[CampaignRecord]:
 def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[Artifact]:
     """Trials with a stored video or log, for the HTML report's links."""
     t = m.Trial
-    q = (select(t.campaign_id, t.id, t.task, t.condition, t.level, t.policy, t.status,
-                t.artifact)
-         .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
-         .order_by(t.campaign_id, t.seq).limit(limit))
+    q = (
+        select(t.campaign_id, t.id, t.task, t.condition, t.level, t.policy, t.status, t.artifact)
+        .where(t.campaign_id.in_(campaign_ids), t.artifact.is_not(None))
+        .order_by(t.campaign_id, t.seq)
+        .limit(limit)
+    )
     return [Artifact._make(row) for row in session.execute(q)]
 
 
-def latency_calls(session: Session, campaign_ids: list[int],
-                  double_prefix: str) -> list[PolicyCalls]:
+def latency_calls(
+    session: Session, campaign_ids: list[int], double_prefix: str
+) -> list[PolicyCalls]:
     """Recorded per-call latencies of every policy not bound to a test double (bindings
     starting with `double_prefix`), per campaign and policy, in (campaign, policy) order."""
     if not campaign_ids:
         return []
     t, o = m.Trial, m.Outcome
     rows = session.execute(
-        select(t.campaign_id, t.policy, o.extra).join(o, t.outcome_id == o.id)
-        .where(t.campaign_id.in_(campaign_ids), t.binding.is_not(None),
-               ~t.binding.startswith(double_prefix))).all()
+        select(t.campaign_id, t.policy, o.extra)
+        .join(o, t.outcome_id == o.id)
+        .where(
+            t.campaign_id.in_(campaign_ids),
+            t.binding.is_not(None),
+            ~t.binding.startswith(double_prefix),
+        )
+    ).all()
     calls: dict[tuple[int, str], list[float]] = {}
     for cid, policy, extra in rows:
         calls.setdefault((cid, policy), []).extend((extra or {}).get("latency_ms", []))
-    return [PolicyCalls(cid, policy, tuple(values))
-            for (cid, policy), values in sorted(calls.items())]
+    return [
+        PolicyCalls(cid, policy, tuple(values)) for (cid, policy), values in sorted(calls.items())
+    ]
 
 
 def last_event_id(session: Session, campaign_id: int) -> int:
@@ -276,33 +365,46 @@ def last_event_id(session: Session, campaign_id: int) -> int:
     # Core on the session's connection: the router asks on every call, and the ORM path
     # costs several times the indexed lookup itself.
     events = m.Event.__table__
-    return session.connection().execute(select(func.max(events.c.id)).where(
-        events.c.campaign_id == campaign_id)).scalar() or 0
+    return (
+        session.connection()
+        .execute(select(func.max(events.c.id)).where(events.c.campaign_id == campaign_id))
+        .scalar()
+        or 0
+    )
 
 
 def route_stats(session: Session, campaign_id: int) -> dict[int, dict]:
     """The policy router's latest (cumulative) `route` record per trial: calls, p50_ms,
     p95_ms, faults and, after a server fault, its `fault` reason."""
-    rows = session.execute(select(m.Event.trial_id, m.Event.payload).where(
-        m.Event.campaign_id == campaign_id, m.Event.kind == "route")
-        .order_by(m.Event.id)).all()
+    rows = session.execute(
+        select(m.Event.trial_id, m.Event.payload)
+        .where(m.Event.campaign_id == campaign_id, m.Event.kind == "route")
+        .order_by(m.Event.id)
+    ).all()
     return {trial_id: dict(payload or {}) for trial_id, payload in rows if trial_id is not None}
 
 
 def route_fault(session: Session, campaign_id: int, trial_id: int) -> str | None:
     """The reason the policy server failed during `trial_id`, as the router recorded it,
     or None: the operator session invalidates such a trial at its next prompt."""
-    payloads = session.scalars(select(m.Event.payload).where(
-        m.Event.campaign_id == campaign_id, m.Event.trial_id == trial_id,
-        m.Event.kind == "route").order_by(m.Event.id)).all()
+    payloads = session.scalars(
+        select(m.Event.payload)
+        .where(
+            m.Event.campaign_id == campaign_id,
+            m.Event.trial_id == trial_id,
+            m.Event.kind == "route",
+        )
+        .order_by(m.Event.id)
+    ).all()
     for payload in payloads:
         if (payload or {}).get("fault"):  # the server's words: no control character (a NUL
             return visible(str(payload["fault"]))  # could not be stored as a reason)
     return None
 
 
-def unchanged_cells(session: Session, campaign_id: int,
-                    base_condition: str) -> list[tuple[str, str | None, str | None, str, int]]:
+def unchanged_cells(
+    session: Session, campaign_id: int, base_condition: str
+) -> list[tuple[str, str | None, str | None, str, int]]:
     """Disturbance cells whose scored outcomes equal the base cell's trial for trial, as
     (task, condition, level, policy, trials): the same initial conditions, each scored once
     on both sides, with the same success. A disturbance that changes nothing for a policy
@@ -312,29 +414,51 @@ def unchanged_cells(session: Session, campaign_id: int,
     t, o = m.Trial, m.Outcome
     keys = (t.task, t.condition, t.level, t.policy)
     scored = and_(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
-    counts = {tuple(row[:4]): (int(row[4]), int(row[5])) for row in session.execute(
-        select(*keys, func.count(), func.count(t.initial_index.distinct()))
-        .select_from(t).join(o, o.id == t.outcome_id).where(scored).group_by(*keys))}
+    counts = {
+        tuple(row[:4]): (int(row[4]), int(row[5]))
+        for row in session.execute(
+            select(*keys, func.count(), func.count(t.initial_index.distinct()))
+            .select_from(t)
+            .join(o, o.id == t.outcome_id)
+            .where(scored)
+            .group_by(*keys)
+        )
+    }
     # the base cell's outcomes as a derived table: the join below is then a hash (PostgreSQL)
     # or automatic-index (SQLite) lookup per trial, not a scan of the base cell per trial
     # (grouped, so SQLite materialises it instead of flattening it into a nested loop)
-    base = (select(t.task, t.policy, t.initial_index,
-                   func.max(cast(o.success, Integer)).label("s"))
-            .select_from(t).join(o, o.id == t.outcome_id)
-            .where(scored, t.condition == base_condition)
-            .group_by(t.task, t.policy, t.initial_index).subquery())
+    base = (
+        select(t.task, t.policy, t.initial_index, func.max(cast(o.success, Integer)).label("s"))
+        .select_from(t)
+        .join(o, o.id == t.outcome_id)
+        .where(scored, t.condition == base_condition)
+        .group_by(t.task, t.policy, t.initial_index)
+        .subquery()
+    )
     same = session.execute(
-        select(*keys, func.count(), func.sum(case((cast(o.success, Integer) == base.c.s, 1),
-                                                  else_=0)))
-        .select_from(t).join(o, o.id == t.outcome_id)
-        .join(base, and_(base.c.task == t.task, base.c.policy == t.policy,
-                         base.c.initial_index == t.initial_index))
-        .where(scored, t.condition != base_condition).group_by(*keys))
+        select(
+            *keys, func.count(), func.sum(case((cast(o.success, Integer) == base.c.s, 1), else_=0))
+        )
+        .select_from(t)
+        .join(o, o.id == t.outcome_id)
+        .join(
+            base,
+            and_(
+                base.c.task == t.task,
+                base.c.policy == t.policy,
+                base.c.initial_index == t.initial_index,
+            ),
+        )
+        .where(scored, t.condition != base_condition)
+        .group_by(*keys)
+    )
     out = []
     for task, cond, level, policy, joined, equal in same:
         n, distinct = counts.get((task, cond, level, policy), (0, 0))
-        at_base = next((v for k, v in counts.items()
-                        if (k[0], k[1], k[3]) == (task, base_condition, policy)), (0, 0))
+        at_base = next(
+            (v for k, v in counts.items() if (k[0], k[1], k[3]) == (task, base_condition, policy)),
+            (0, 0),
+        )
         if 0 < n == distinct == joined == int(equal or 0) == at_base[0] == at_base[1]:
             out.append((task, cond, level, policy, n))
     return sorted(out, key=lambda r: (r[0], r[1] or "", r[2] or "", r[3]))
@@ -350,9 +474,13 @@ class ReportQueries:
     def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]:
         return campaigns(self._session, ids)
 
-    def counts(self, campaign_ids: list[int], *, stages: bool = True,
-               paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
-               ) -> Aggregates:
+    def counts(
+        self,
+        campaign_ids: list[int],
+        *,
+        stages: bool = True,
+        paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+    ) -> Aggregates:
         return aggregate(self._session, campaign_ids, stages=stages, paired=paired)
 
     def artifacts(self, campaign_ids: list[int], limit: int) -> list[Artifact]:
@@ -392,8 +520,9 @@ class ReportQueries:
 
         return binary_by_station(self._session, campaign_id)
 
-    def patterns(self, campaign_id: int,
-                 policies: list[str]) -> dict[tuple, dict[tuple[int, ...], int]]:
+    def patterns(
+        self, campaign_id: int, policies: list[str]
+    ) -> dict[tuple, dict[tuple[int, ...], int]]:
         from evo0_eval.store.deviations import outcome_patterns
 
         return outcome_patterns(self._session, campaign_id, policies)

@@ -29,9 +29,15 @@ def utcnow() -> datetime:
     return datetime.now(UTC).replace(tzinfo=None)
 
 
-def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None = None,
-                    backend: str = "operator", operator: str = "coordinator",
-                    commit: bool = True) -> m.Campaign:
+def create_campaign(
+    session: Session,
+    loaded: LoadedProtocol,
+    *,
+    seed: int | None = None,
+    backend: str = "operator",
+    operator: str = "coordinator",
+    commit: bool = True,
+) -> m.Campaign:
     """Pin the protocol and write the whole plan up front as pending trials. The `created`
     event records how the arms were ordered (`order`, see schedule/planner.py), so the stored
     secret, seed and protocol rebuild the schedule exactly (`blinding.rebuilt_schedule`)."""
@@ -41,64 +47,111 @@ def create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | Non
     session.add(camp)
     session.flush()
     order = arm_order(protocol, backend)
-    rows = [dict(campaign_id=camp.id, seq=t.seq, task=t.task, condition=t.condition,
-                 level=t.level, initial=t.initial, initial_index=t.initial_index,
-                 policy=t.policy, code=t.code, pair=t.pair, status=m.PENDING)
-            for t in plan(protocol, seed, camp.code_secret, order=order)]
+    rows = [
+        dict(
+            campaign_id=camp.id,
+            seq=t.seq,
+            task=t.task,
+            condition=t.condition,
+            level=t.level,
+            initial=t.initial,
+            initial_index=t.initial_index,
+            policy=t.policy,
+            code=t.code,
+            pair=t.pair,
+            status=m.PENDING,
+        )
+        for t in plan(protocol, seed, camp.code_secret, order=order)
+    ]
     session.execute(m.Trial.__table__.insert(), rows)
-    add_event(session, camp.id, None, "created", operator,
-              {"seed": seed, "trials": len(rows), "sha256": loaded.sha256, "backend": backend,
-               "order": order})
+    add_event(
+        session,
+        camp.id,
+        None,
+        "created",
+        operator,
+        {
+            "seed": seed,
+            "trials": len(rows),
+            "sha256": loaded.sha256,
+            "backend": backend,
+            "order": order,
+        },
+    )
     if commit:
         session.commit()
     return camp
 
 
-def open_or_create_campaign(session: Session, loaded: LoadedProtocol, *, seed: int | None,
-                            new: bool, backend: str, operator: str) -> tuple[m.Campaign, bool]:
+def open_or_create_campaign(
+    session: Session,
+    loaded: LoadedProtocol,
+    *,
+    seed: int | None,
+    new: bool,
+    backend: str,
+    operator: str,
+) -> tuple[m.Campaign, bool]:
     """(campaign, created): the lookup and the creation run in one serialized transaction,
     so simultaneous first runs of a protocol make exactly one campaign."""
     with serialized_write(session):
         camp, _ = campaign_for_run(session, loaded, seed=seed, new=new)
         if camp is not None:
             return camp, False
-        return create_campaign(session, loaded, seed=seed, backend=backend, operator=operator,
-                               commit=False), True
+        return create_campaign(
+            session, loaded, seed=seed, backend=backend, operator=operator, commit=False
+        ), True
 
 
-def pinned_campaign(loaded: LoadedProtocol, *, seed: int, backend: str,
-                    created_at: datetime) -> m.Campaign:
+def pinned_campaign(
+    loaded: LoadedProtocol, *, seed: int, backend: str, created_at: datetime
+) -> m.Campaign:
     """A campaign row pinning the protocol (name, version, sha256, full text) and the app."""
     p = loaded.protocol
     return m.Campaign(
-        protocol_name=p.name, protocol_version=p.version, protocol_sha256=loaded.sha256,
-        protocol_json=loaded.canonical_json, protocol_source=loaded.source_text,
-        protocol_path=str(loaded.path), seed=seed, app_version=__version__, backend=backend,
-        created_at=created_at, code_secret=new_secret())
+        protocol_name=p.name,
+        protocol_version=p.version,
+        protocol_sha256=loaded.sha256,
+        protocol_json=loaded.canonical_json,
+        protocol_source=loaded.source_text,
+        protocol_path=str(loaded.path),
+        seed=seed,
+        app_version=__version__,
+        backend=backend,
+        created_at=created_at,
+        code_secret=new_secret(),
+    )
 
 
-def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | None,
-                     new: bool) -> tuple[m.Campaign | None, bool]:
+def campaign_for_run(
+    session: Session, loaded: LoadedProtocol, *, seed: int | None, new: bool
+) -> tuple[m.Campaign | None, bool]:
     """(campaign to resume, or None to create one). Refuses a changed protocol under
     the same name and version, since that would mix two protocols in one table, and a
     finished campaign, which `--new` would start again."""
     p = loaded.protocol
-    same = session.scalars(select(m.Campaign).where(
-        m.Campaign.protocol_name == p.name, m.Campaign.protocol_version == p.version)
-        .order_by(m.Campaign.id.desc())).all()
+    same = session.scalars(
+        select(m.Campaign)
+        .where(m.Campaign.protocol_name == p.name, m.Campaign.protocol_version == p.version)
+        .order_by(m.Campaign.id.desc())
+    ).all()
     changed = [c for c in same if c.protocol_sha256 != loaded.sha256]
     if changed and not new:
         raise UserError(
             f"protocol {p.name!r} version {p.version!r} changed since campaign {changed[0].id} "
             f"recorded trials with it; bump 'version' in the protocol or pass --new",
-            location=str(loaded.path))
+            location=str(loaded.path),
+        )
     if new:
         return None, True
     for camp in same:
         if camp.protocol_sha256 == loaded.sha256 and count_status(session, camp.id, m.PENDING):
             if seed is not None and seed != camp.seed:
-                raise UserError(f"campaign {camp.id} runs with seed {camp.seed}, not {seed}; "
-                                f"pass --new to start another campaign", location="--seed")
+                raise UserError(
+                    f"campaign {camp.id} runs with seed {camp.seed}, not {seed}; "
+                    f"pass --new to start another campaign",
+                    location="--seed",
+                )
             return camp, False
     done = [c for c in same if c.protocol_sha256 == loaded.sha256]
     if done and done[0].finished_at is not None:
@@ -106,34 +159,60 @@ def campaign_for_run(session: Session, loaded: LoadedProtocol, *, seed: int | No
         raise UserError(
             f"campaign {c.id} ({p.name} v{p.version}, seed {c.seed}) is finished; "
             f"`evo0-eval report --campaign {c.id}` reports it, `run --new` starts another",
-            location=str(loaded.path))
+            location=str(loaded.path),
+        )
     if done:
         return done[0], False  # every trial scored, not yet marked finished: finish it
     return None, True
 
 
 def count_status(session: Session, campaign_id: int, status: str) -> int:
-    return session.scalar(select(func.count()).select_from(m.Trial).where(
-        m.Trial.campaign_id == campaign_id, m.Trial.status == status)) or 0
+    return (
+        session.scalar(
+            select(func.count())
+            .select_from(m.Trial)
+            .where(m.Trial.campaign_id == campaign_id, m.Trial.status == status)
+        )
+        or 0
+    )
 
 
 def pending_trials(session: Session, campaign_id: int) -> list[m.Trial]:
-    return list(session.scalars(select(m.Trial).where(
-        m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING).order_by(m.Trial.seq)))
+    return list(
+        session.scalars(
+            select(m.Trial)
+            .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
+            .order_by(m.Trial.seq)
+        )
+    )
 
 
 def next_pending(session: Session, campaign_id: int) -> m.Trial | None:
-    return session.scalars(select(m.Trial).where(
-        m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
-        .order_by(m.Trial.seq).limit(1)).first()
+    return session.scalars(
+        select(m.Trial)
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
+        .order_by(m.Trial.seq)
+        .limit(1)
+    ).first()
 
 
-def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator: str,
-                   started_at: datetime | None = None, ended_at: datetime | None = None,
-                   binding: str | None = None, artifact: str | None = None,
-                   *, reason: str | None = None, kind: str = "score", lease=None,
-                   protocol: Protocol | None = None, overshoot: bool = False,
-                   station: str | None = None) -> m.Outcome:
+def record_outcome(
+    session: Session,
+    trial: m.Trial,
+    outcome: Outcome,
+    operator: str,
+    started_at: datetime | None = None,
+    ended_at: datetime | None = None,
+    binding: str | None = None,
+    artifact: str | None = None,
+    *,
+    reason: str | None = None,
+    kind: str = "score",
+    lease=None,
+    protocol: Protocol | None = None,
+    overshoot: bool = False,
+    station: str | None = None,
+) -> m.Outcome:
     """Append a new outcome version and make it current, durably, in one commit.
     `protocol` is the campaign's parsed protocol when the caller holds it (stage names).
     `overshoot`: the sim stores a trial that was already in flight when sequential stopping
@@ -146,13 +225,24 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
         _claim_pending(session, trial, (m.PENDING, m.SKIPPED) if overshoot else (m.PENDING,))
     else:
         _hold_scored(session, trial)
-    version = (session.scalar(select(func.max(m.Outcome.version)).where(
-        m.Outcome.trial_id == trial.id)) or 0) + 1
+    version = (
+        session.scalar(select(func.max(m.Outcome.version)).where(m.Outcome.trial_id == trial.id))
+        or 0
+    ) + 1
     row = m.Outcome(
-        trial_id=trial.id, version=version, success=outcome.success, score=outcome.score,
-        tags=list(outcome.tags), notes=outcome.notes, operator=operator,
-        started_at=started_at, ended_at=ended_at, recorded_at=utcnow(), reason=reason,
-        extra=dict(outcome.extra), station=getattr(lease, "station", None) or station,
+        trial_id=trial.id,
+        version=version,
+        success=outcome.success,
+        score=outcome.score,
+        tags=list(outcome.tags),
+        notes=outcome.notes,
+        operator=operator,
+        started_at=started_at,
+        ended_at=ended_at,
+        recorded_at=utcnow(),
+        reason=reason,
+        extra=dict(outcome.extra),
+        station=getattr(lease, "station", None) or station,
     )
     session.add(row)
     session.flush()
@@ -161,23 +251,38 @@ def record_outcome(session: Session, trial: m.Trial, outcome: Outcome, operator:
     if outcome.stages is not None:
         spec = protocol or campaign_protocol(trial.campaign)
         names = _stage_names(spec, trial)
-        row.stages = [m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
-                      for i, p in enumerate(outcome.stages)]
+        row.stages = [
+            m.OutcomeStage(outcome_id=row.id, position=i, stage=names[i], passed=p)
+            for i, p in enumerate(outcome.stages)
+        ]
     trial.status = m.DONE
     trial.set_current(row)
     if binding is not None:
         trial.binding = binding
     if artifact is not None:
         trial.artifact = artifact
-    add_event(session, trial.campaign_id, trial.id, kind, operator,
-              {"outcome_id": row.id, "version": version, "success": outcome.success,
-            "score": outcome.score, "stages": list(outcome.stages or []), "reason": reason})
+    add_event(
+        session,
+        trial.campaign_id,
+        trial.id,
+        kind,
+        operator,
+        {
+            "outcome_id": row.id,
+            "version": version,
+            "success": outcome.success,
+            "score": outcome.score,
+            "stages": list(outcome.stages or []),
+            "reason": reason,
+        },
+    )
     session.commit()
     return row
 
 
-def _claim_pending(session: Session, trial: m.Trial,
-                   open_statuses: tuple[str, ...] = (m.PENDING,)) -> None:
+def _claim_pending(
+    session: Session, trial: m.Trial, open_statuses: tuple[str, ...] = (m.PENDING,)
+) -> None:
     """Inside the write's transaction: a first score needs a trial that is still pending
     in the database (a double tap, a replayed POST or a second face of the campaign may
     have scored or invalidated it meanwhile); the guarded UPDATE makes that atomic."""
@@ -191,13 +296,17 @@ def _hold_scored(session: Session, trial: m.Trial) -> None:
     _guard_status(session, trial, (m.DONE,), "not scored: it was undone or invalidated")
 
 
-def _guard_status(session: Session, trial: m.Trial, statuses: tuple[str, ...],
-                  refusal: str) -> None:
+def _guard_status(
+    session: Session, trial: m.Trial, statuses: tuple[str, ...], refusal: str
+) -> None:
     """Set the trial done only while its stored status is one of `statuses` (this takes its
     row lock until commit); otherwise roll back and refuse in one line."""
-    res = session.execute(update(m.Trial).where(m.Trial.id == trial.id,
-                                                 m.Trial.status.in_(statuses))
-                          .values(status=m.DONE).execution_options(synchronize_session=False))
+    res = session.execute(
+        update(m.Trial)
+        .where(m.Trial.id == trial.id, m.Trial.status.in_(statuses))
+        .values(status=m.DONE)
+        .execution_options(synchronize_session=False)
+    )
     if res.rowcount == 1:  # type: ignore[attr-defined]  # an UPDATE gives a CursorResult
         return
     session.rollback()
@@ -205,20 +314,35 @@ def _guard_status(session: Session, trial: m.Trial, statuses: tuple[str, ...],
     raise UserError(f"trial {trial.id} is {now}, {refusal} meanwhile; nothing was written")
 
 
-def amend(session: Session, trial: m.Trial, outcome: Outcome, reason: str,
-          operator: str, lease=None) -> m.Outcome:
+def amend(
+    session: Session, trial: m.Trial, outcome: Outcome, reason: str, operator: str, lease=None
+) -> m.Outcome:
     if trial.status != m.DONE:
         raise UserError(f"trial {trial.id} is {trial.status}; only scored trials can be amended")
     old = trial.outcome
-    return record_outcome(session, trial, outcome, operator,
-                          old.started_at if old else None, old.ended_at if old else None,
-                          reason=reason, kind="amend", lease=lease,
-                          station=old.station if old else None)
+    return record_outcome(
+        session,
+        trial,
+        outcome,
+        operator,
+        old.started_at if old else None,
+        old.ended_at if old else None,
+        reason=reason,
+        kind="amend",
+        lease=lease,
+        station=old.station if old else None,
+    )
 
 
-def undo_last(session: Session, campaign_id: int, operator: str,
-              lease=None, *, station: str | None = None,
-              cell: tuple | None = None) -> m.Trial | None:
+def undo_last(
+    session: Session,
+    campaign_id: int,
+    operator: str,
+    lease=None,
+    *,
+    station: str | None = None,
+    cell: tuple | None = None,
+) -> m.Trial | None:
     """Send the most recently scored trial back to pending (its outcome stays in the audit).
     A station (`station`, `cell`: see last_scored) reopens only its own, in its own cell."""
     if lease is not None:
@@ -234,24 +358,31 @@ def undo_last(session: Session, campaign_id: int, operator: str,
     return last
 
 
-def last_scored(session: Session, campaign_id: int, *, station: str | None = None,
-                cell: tuple | None = None) -> m.Trial | None:
+def last_scored(
+    session: Session, campaign_id: int, *, station: str | None = None, cell: tuple | None = None
+) -> m.Trial | None:
     """The trial whose current outcome was recorded last (what `undo` reopens); with
     `station`, the last one that station wrote, and with `cell` (task, condition, level)
     only in that cell: a station never reopens another station's trial."""
-    q = (select(m.Trial).join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
-         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE))
+    q = (
+        select(m.Trial)
+        .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
+    )
     if station is not None:
         q = q.where(m.Outcome.station == station)
     if cell is not None:
-        q = q.where(m.Trial.task == cell[0], m.Trial.condition.is_not_distinct_from(cell[1]),
-                    m.Trial.level.is_not_distinct_from(cell[2]))
-    return session.scalars(q.order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc())
-                           .limit(1)).first()
+        q = q.where(
+            m.Trial.task == cell[0],
+            m.Trial.condition.is_not_distinct_from(cell[1]),
+            m.Trial.level.is_not_distinct_from(cell[2]),
+        )
+    return session.scalars(
+        q.order_by(m.Outcome.recorded_at.desc(), m.Outcome.id.desc()).limit(1)
+    ).first()
 
 
-def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
-               lease=None) -> m.Trial:
+def invalidate(session: Session, trial: m.Trial, reason: str, operator: str, lease=None) -> m.Trial:
     """Mark a trial invalid (hardware fault, reset error, dead server: not a policy failure)
     and insert a replacement with the same cell, initial condition and policy at the END OF
     ITS OWN CELL: later trials move down one seq in the same transaction, so cells stay
@@ -265,22 +396,42 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str,
         lease.check(session, f"trial {trial.id}")
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
-    last = session.scalar(select(func.max(m.Trial.seq)).where(
-        m.Trial.campaign_id == camp.id, m.Trial.task == trial.task,
-        _same(m.Trial.condition, trial.condition), _same(m.Trial.level, trial.level)))
+    last = session.scalar(
+        select(func.max(m.Trial.seq)).where(
+            m.Trial.campaign_id == camp.id,
+            m.Trial.task == trial.task,
+            _same(m.Trial.condition, trial.condition),
+            _same(m.Trial.level, trial.level),
+        )
+    )
     seq = (trial.seq if last is None else last) + 1
     _shift_after(session, camp.id, seq - 1)
-    repl = m.Trial(campaign_id=camp.id, seq=seq, task=trial.task, condition=trial.condition,
-                   level=trial.level, initial=trial.initial, initial_index=trial.initial_index,
-                   policy=trial.policy,
-                   code=replacement_code(camp.seed, used, seq, camp.code_secret),
-                   pair=trial.pair, status=m.PENDING, replaces_id=trial.id)
+    repl = m.Trial(
+        campaign_id=camp.id,
+        seq=seq,
+        task=trial.task,
+        condition=trial.condition,
+        level=trial.level,
+        initial=trial.initial,
+        initial_index=trial.initial_index,
+        policy=trial.policy,
+        code=replacement_code(camp.seed, used, seq, camp.code_secret),
+        pair=trial.pair,
+        status=m.PENDING,
+        replaces_id=trial.id,
+    )
     trial.status = m.INVALID
     trial.invalid_reason = reason
     session.add(repl)
     session.flush()
-    add_event(session, camp.id, trial.id, "invalidate", operator,
-              {"reason": reason, "replacement": repl.id, "seq": seq})
+    add_event(
+        session,
+        camp.id,
+        trial.id,
+        "invalidate",
+        operator,
+        {"reason": reason, "replacement": repl.id, "seq": seq},
+    )
     session.commit()
     return repl
 
@@ -304,8 +455,9 @@ def _shift_after(session: Session, campaign_id: int, seq: int) -> None:
     t = m.Trial.__table__
     after = (t.c.campaign_id == campaign_id) & (t.c.seq > seq)
     session.execute(t.update().where(after).values(seq=-t.c.seq - 2))
-    session.execute(t.update().where((t.c.campaign_id == campaign_id) & (t.c.seq < 0))
-                    .values(seq=-t.c.seq - 1))
+    session.execute(
+        t.update().where((t.c.campaign_id == campaign_id) & (t.c.seq < 0)).values(seq=-t.c.seq - 1)
+    )
     session.expire_all()  # loaded Trial objects must not keep their old seq
 
 
@@ -321,8 +473,9 @@ def start_trial(session: Session, trial: m.Trial, operator: str, lease=None) -> 
     session.commit()
 
 
-def record_route(session: Session, campaign_id: int, trial_id: int, payload: dict,
-                 operator: str = "router") -> None:
+def record_route(
+    session: Session, campaign_id: int, trial_id: int, payload: dict, operator: str = "router"
+) -> None:
     """Append a `route` event: the policy router's per-trial call count, latency p50/p95 and
     any server fault. No lease: the router runs beside the process that holds the campaign
     (the operator session or console) and must not take it over; the event is append-only
@@ -335,17 +488,26 @@ def record_route(session: Session, campaign_id: int, trial_id: int, payload: dic
 def current_trial(session: Session, campaign_id: int) -> m.Trial | None:
     """The trial whose rollout was started last, while it is still pending (None once it
     is scored, invalidated or undone-and-not-restarted)."""
-    last = session.scalars(select(m.Event).where(
-        m.Event.campaign_id == campaign_id, m.Event.kind == "start")
-        .order_by(m.Event.id.desc()).limit(1)).first()
+    last = session.scalars(
+        select(m.Event)
+        .where(m.Event.campaign_id == campaign_id, m.Event.kind == "start")
+        .order_by(m.Event.id.desc())
+        .limit(1)
+    ).first()
     if last is None or last.trial_id is None:
         return None
     trial = session.get(m.Trial, last.trial_id)
     if trial is None or trial.status != m.PENDING:
         return None
-    later = session.scalar(select(func.count()).select_from(m.Event).where(
-        m.Event.campaign_id == campaign_id, m.Event.id > last.id,
-        m.Event.kind.in_(("score", "invalidate", "undo"))))
+    later = session.scalar(
+        select(func.count())
+        .select_from(m.Event)
+        .where(
+            m.Event.campaign_id == campaign_id,
+            m.Event.id > last.id,
+            m.Event.kind.in_(("score", "invalidate", "undo")),
+        )
+    )
     return None if later else trial
 
 
@@ -367,8 +529,9 @@ def get_campaign(session: Session, campaign_id: int) -> m.Campaign:
 def latest_campaigns(session: Session) -> list[m.Campaign]:
     """The newest campaign of each protocol name."""
     newest = (select(func.max(m.Campaign.id)).group_by(m.Campaign.protocol_name)).scalar_subquery()
-    return list(session.scalars(select(m.Campaign).where(m.Campaign.id.in_(newest))
-                                .order_by(m.Campaign.id)))
+    return list(
+        session.scalars(select(m.Campaign).where(m.Campaign.id.in_(newest)).order_by(m.Campaign.id))
+    )
 
 
 def all_campaigns(session: Session) -> list[m.Campaign]:
@@ -383,8 +546,10 @@ def campaign_protocol(campaign: m.Campaign) -> Protocol:
         return protocol_from_json(campaign.protocol_json)
     except (ValueError, TypeError, ValidationError, UserError) as exc:
         first = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
-        raise UserError(f"campaign {campaign.id}: the protocol pinned in the database does not "
-                        f"parse (was protocol_json edited?): {first}") from None
+        raise UserError(
+            f"campaign {campaign.id}: the protocol pinned in the database does not "
+            f"parse (was protocol_json edited?): {first}"
+        ) from None
 
 
 def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=None) -> None:
@@ -403,9 +568,21 @@ def _stage_names(protocol: Protocol, trial: m.Trial) -> list[str]:
         raise UserError(f"trial {trial.id} names a cell the protocol does not have") from None
 
 
-def add_event(session: Session, campaign_id: int, trial_id: int | None, kind: str,
-              operator: str, payload: dict) -> m.Event:
-    event = m.Event(campaign_id=campaign_id, trial_id=trial_id, kind=kind, operator=operator,
-                    at=utcnow(), payload=payload)
+def add_event(
+    session: Session,
+    campaign_id: int,
+    trial_id: int | None,
+    kind: str,
+    operator: str,
+    payload: dict,
+) -> m.Event:
+    event = m.Event(
+        campaign_id=campaign_id,
+        trial_id=trial_id,
+        kind=kind,
+        operator=operator,
+        at=utcnow(),
+        payload=payload,
+    )
     session.add(event)
     return event

@@ -33,7 +33,7 @@ Fingerprint = dict[str, tuple[frozenset[str], frozenset[str]]]
 
 @dataclass(frozen=True)
 class DbState:
-    revision: str | None   # the version row, None when the table or the row is missing
+    revision: str | None  # the version row, None when the table or the row is missing
     tables: frozenset[str]  # user tables, without alembic_version and sqlite_*
     fingerprint: Fingerprint
 

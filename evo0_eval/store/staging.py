@@ -31,8 +31,10 @@ def staging_path(path: Path) -> Path:
 def remove_stale(path: Path) -> list[Path]:
     """Remove what killed imports into `path` left beside it; returns what was removed.
     Never raises: a folder that cannot be listed, or a file that cannot be removed, is left."""
-    pattern = re.compile(rf"\.{re.escape(path.name)}\.([1-9][0-9]{{0,9}})\.new"
-                         rf"({'|'.join(map(re.escape, SUFFIXES))})?")
+    pattern = re.compile(
+        rf"\.{re.escape(path.name)}\.([1-9][0-9]{{0,9}})\.new"
+        rf"({'|'.join(map(re.escape, SUFFIXES))})?"
+    )
     try:
         names = os.listdir(path.parent)
     except OSError:
@@ -76,8 +78,10 @@ def _in_use(file: Path) -> bool:
     except ImportError:
         return True
     try:
-        fd = os.open(file, os.O_RDWR | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0)
-                     | getattr(os, "O_CLOEXEC", 0))
+        fd = os.open(
+            file,
+            os.O_RDWR | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0),
+        )
     except OSError:
         return True
     try:

@@ -15,10 +15,13 @@ def binary_by_station(session: Session, campaign_id: int) -> list[tuple]:
     (current outcomes with a success value), in station then policy order."""
     t, o = m.Trial, m.Outcome
     rows = session.execute(
-        select(o.station, t.policy, func.sum(case((o.success.is_(True), 1), else_=0)),
-               func.count())
-        .select_from(t).join(o, o.id == t.outcome_id)
+        select(o.station, t.policy, func.sum(case((o.success.is_(True), 1), else_=0)), func.count())
+        .select_from(t)
+        .join(o, o.id == t.outcome_id)
         .where(t.campaign_id == campaign_id, t.status == m.DONE, o.success.is_not(None))
-        .group_by(o.station, t.policy)).all()
-    return sorted(((st, pol, int(k), int(n)) for st, pol, k, n in rows),
-                  key=lambda r: ("" if r[0] is None else r[0], r[1]))
+        .group_by(o.station, t.policy)
+    ).all()
+    return sorted(
+        ((st, pol, int(k), int(n)) for st, pol, k, n in rows),
+        key=lambda r: ("" if r[0] is None else r[0], r[1]),
+    )

@@ -35,28 +35,45 @@ def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
     corrects a pair in place, it does not make the pair complete later, while an undo and a
     new score do (the decision is replayed in completion order)."""
     scored = aliased(m.Outcome)
-    scored_at = (select(func.max(scored.id)).where(
-        scored.trial_id == m.Trial.id, scored.reason.is_(None), scored.id <= m.Outcome.id)
-        .correlate(m.Trial, m.Outcome).scalar_subquery())
+    scored_at = (
+        select(func.max(scored.id))
+        .where(scored.trial_id == m.Trial.id, scored.reason.is_(None), scored.id <= m.Outcome.id)
+        .correlate(m.Trial, m.Outcome)
+        .scalar_subquery()
+    )
     rows = session.execute(
-        select(m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.pair, m.Trial.policy,
-               m.Outcome.success, m.Outcome.score,
-               # only an amended current outcome needs the look-up (nearly none do)
-               case((m.Outcome.reason.is_(None), m.Outcome.id),
-                    else_=func.coalesce(scored_at, m.Outcome.id)))
+        select(
+            m.Trial.task,
+            m.Trial.condition,
+            m.Trial.level,
+            m.Trial.pair,
+            m.Trial.policy,
+            m.Outcome.success,
+            m.Outcome.score,
+            # only an amended current outcome needs the look-up (nearly none do)
+            case(
+                (m.Outcome.reason.is_(None), m.Outcome.id),
+                else_=func.coalesce(scored_at, m.Outcome.id),
+            ),
+        )
         .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
-        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)).all()
-    return [ScoredTrial((t, c, lv), pair, pol, succ, score, oid)
-            for t, c, lv, pair, pol, succ, score, oid in rows]
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
+    ).all()
+    return [
+        ScoredTrial((t, c, lv), pair, pol, succ, score, oid)
+        for t, c, lv, pair, pol, succ, score, oid in rows
+    ]
 
 
 def open_trials(session: Session, campaign_id: int) -> list[tuple[int, tuple, str, int]]:
     """(trial id, cell key, policy, pair) of every pending trial, in execution order."""
     rows = session.execute(
-        select(m.Trial.id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.policy,
-               m.Trial.pair)
+        select(
+            m.Trial.id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.policy, m.Trial.pair
+        )
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
-        .order_by(m.Trial.seq)).all()
+        .order_by(m.Trial.seq)
+    ).all()
     return [(tid, (t, c, lv), pol, pair) for tid, t, c, lv, pol, pair in rows]
 
 
@@ -69,9 +86,11 @@ def decisions_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int
     """campaign id -> its standing decision payloads (copies: the report holds plain data):
     every `decision` event not followed by a `withdrawn` event for its (unit, policy)."""
     standing: dict[int, dict[tuple, dict]] = {}
-    for ev in session.scalars(select(m.Event).where(
-            m.Event.campaign_id.in_(campaign_ids), m.Event.kind.in_(("decision", WITHDRAWN)))
-            .order_by(m.Event.id)):
+    for ev in session.scalars(
+        select(m.Event)
+        .where(m.Event.campaign_id.in_(campaign_ids), m.Event.kind.in_(("decision", WITHDRAWN)))
+        .order_by(m.Event.id)
+    ):
         p = ev.payload or {}
         key = (p.get("unit"), p.get("policy"))
         held = standing.setdefault(ev.campaign_id, {})
@@ -82,31 +101,43 @@ def decisions_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int
     return {cid: list(held.values()) for cid, held in standing.items() if held}
 
 
-def withdrawals_by_campaign(session: Session,
-                            campaign_ids: list[int]) -> dict[int, list[dict]]:
+def withdrawals_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int, list[dict]]:
     """campaign id -> its `withdrawn` event payloads (with `at`), oldest first."""
     out: dict[int, list[dict]] = {}
-    for ev in session.scalars(select(m.Event).where(
-            m.Event.campaign_id.in_(campaign_ids), m.Event.kind == WITHDRAWN)
-            .order_by(m.Event.id)):
+    for ev in session.scalars(
+        select(m.Event)
+        .where(m.Event.campaign_id.in_(campaign_ids), m.Event.kind == WITHDRAWN)
+        .order_by(m.Event.id)
+    ):
         out.setdefault(ev.campaign_id, []).append(
-            {**dict(ev.payload or {}), "at": ev.at.isoformat() if ev.at else None})
+            {**dict(ev.payload or {}), "at": ev.at.isoformat() if ev.at else None}
+        )
     return out
 
 
 def skipped_trials(session: Session, campaign_id: int) -> list[tuple[int, int, tuple, str]]:
     """(trial id, seq, cell key, policy) of every skipped trial."""
     rows = session.execute(
-        select(m.Trial.id, m.Trial.seq, m.Trial.task, m.Trial.condition, m.Trial.level,
-               m.Trial.policy)
+        select(
+            m.Trial.id, m.Trial.seq, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.policy
+        )
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.SKIPPED)
-        .order_by(m.Trial.seq)).all()
+        .order_by(m.Trial.seq)
+    ).all()
     return [(tid, seq, (t, c, lv), pol) for tid, seq, t, c, lv, pol in rows]
 
 
-def rewrite_decisions(session: Session, campaign_id: int, *, withdraw: list[dict],
-                      decide: list[dict], skip: dict[int, dict], reopen: dict[int, dict],
-                      operator: str, lease=None) -> None:
+def rewrite_decisions(
+    session: Session,
+    campaign_id: int,
+    *,
+    withdraw: list[dict],
+    decide: list[dict],
+    skip: dict[int, dict],
+    reopen: dict[int, dict],
+    operator: str,
+    lease=None,
+) -> None:
     """Make the stored stopping state equal a recomputation, in one transaction with the
     lease check: a `withdrawn` event per decision that no longer holds (its payload keeps the
     old decision), a `decision` event per new one, `skipped` + a `skip` event per trial a
@@ -119,21 +150,33 @@ def rewrite_decisions(session: Session, campaign_id: int, *, withdraw: list[dict
     for old in withdraw:
         key = (old.get("unit"), old.get("policy"))
         if standing.get(key) == old:
-            add_event(session, campaign_id, None, WITHDRAWN, operator,
-                      {"unit": key[0], "policy": key[1], "withdrawn": old})
+            add_event(
+                session,
+                campaign_id,
+                None,
+                WITHDRAWN,
+                operator,
+                {"unit": key[0], "policy": key[1], "withdrawn": old},
+            )
             standing.pop(key)
     for new in decide:
         key = (new.get("unit"), new.get("policy"))
         if key not in standing:
             add_event(session, campaign_id, None, "decision", operator, new)
             standing[key] = new
-    for status, after, kind, notes in ((m.PENDING, m.SKIPPED, "skip", skip),
-                                       (m.SKIPPED, m.PENDING, "unskip", reopen)):
+    for status, after, kind, notes in (
+        (m.PENDING, m.SKIPPED, "skip", skip),
+        (m.SKIPPED, m.PENDING, "unskip", reopen),
+    ):
         if not notes:
             continue
-        for trial in session.scalars(select(m.Trial).where(
-                m.Trial.campaign_id == campaign_id, m.Trial.id.in_(list(notes)),
-                m.Trial.status == status)):
+        for trial in session.scalars(
+            select(m.Trial).where(
+                m.Trial.campaign_id == campaign_id,
+                m.Trial.id.in_(list(notes)),
+                m.Trial.status == status,
+            )
+        ):
             trial.status = after
             add_event(session, campaign_id, trial.id, kind, operator, notes[trial.id])
     session.commit()

@@ -14,16 +14,22 @@ STATUSES = (m.DONE, m.PENDING, m.INVALID, m.SKIPPED)
 
 
 def _status_counts(session: Session, campaign_ids: list[int] | None = None):
-    q = select(m.Trial.campaign_id, m.Trial.task, m.Trial.condition, m.Trial.level,
-               m.Trial.status, func.count()).group_by(
-        m.Trial.campaign_id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.status)
+    q = select(
+        m.Trial.campaign_id,
+        m.Trial.task,
+        m.Trial.condition,
+        m.Trial.level,
+        m.Trial.status,
+        func.count(),
+    ).group_by(m.Trial.campaign_id, m.Trial.task, m.Trial.condition, m.Trial.level, m.Trial.status)
     if campaign_ids is not None:
         q = q.where(m.Trial.campaign_id.in_(campaign_ids))
     return session.execute(q).all()
 
 
-def progress(session: Session, campaign_id: int,
-             cell: CellKey) -> tuple[dict[str, int], dict[str, int]]:
+def progress(
+    session: Session, campaign_id: int, cell: CellKey
+) -> tuple[dict[str, int], dict[str, int]]:
     """(whole campaign, one cell) trial counts per status, for the operator's progress line."""
     total = {st: 0 for st in STATUSES}
     in_cell = dict(total)
@@ -47,8 +53,10 @@ def campaign_status(session: Session, campaign_id: int | None, decisions=None) -
         camp = repo.get_campaign(session, campaign_id)
     protocol = repo.campaign_protocol(camp)
     npol = len(protocol.policies.all)
-    cells = {c.key: {**c.key._asdict(), **{st: 0 for st in STATUSES},
-                     "planned": c.task.trials * npol} for c in protocol.cells()}
+    cells = {
+        c.key: {**c.key._asdict(), **{st: 0 for st in STATUSES}, "planned": c.task.trials * npol}
+        for c in protocol.cells()
+    }
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
         cells[CellKey(task, cond, level)][st] += n
     if decisions is not None:
@@ -58,24 +66,45 @@ def campaign_status(session: Session, campaign_id: int | None, decisions=None) -
     for c in cells.values():  # a partial import has fewer rows than planned, none pending
         c["incomplete"] = c["done"] + c[m.SKIPPED] < c["planned"]
     totals = {st: sum(c[st] for c in cells.values()) for st in STATUSES}
-    return {"campaign": camp.id, "protocol": camp.protocol_name, "version": camp.protocol_version,
-            **totals, "planned": sum(c["planned"] for c in cells.values()),
-            "incomplete_cells": sum(c["incomplete"] for c in cells.values()),
-            "finished": camp.finished_at is not None, "cells": list(cells.values())}
+    return {
+        "campaign": camp.id,
+        "protocol": camp.protocol_name,
+        "version": camp.protocol_version,
+        **totals,
+        "planned": sum(c["planned"] for c in cells.values()),
+        "incomplete_cells": sum(c["incomplete"] for c in cells.values()),
+        "finished": camp.finished_at is not None,
+        "cells": list(cells.values()),
+    }
 
 
 def campaign_list(session: Session) -> list[dict]:
     counts: dict[int, dict[str, int]] = {}
     for cid, _, _, _, st, n in _status_counts(session):
         counts.setdefault(cid, {s: 0 for s in STATUSES})[st] += n
-    return [{"id": c.id, "protocol": c.protocol_name, "version": c.protocol_version,
-             "seed": c.seed, "backend": c.backend, "created_at": c.created_at.isoformat(),
-             "sha256": c.protocol_sha256,
-             **counts.get(c.id, {s: 0 for s in STATUSES})} for c in repo.all_campaigns(session)]
+    return [
+        {
+            "id": c.id,
+            "protocol": c.protocol_name,
+            "version": c.protocol_version,
+            "seed": c.seed,
+            "backend": c.backend,
+            "created_at": c.created_at.isoformat(),
+            "sha256": c.protocol_sha256,
+            **counts.get(c.id, {s: 0 for s in STATUSES}),
+        }
+        for c in repo.all_campaigns(session)
+    ]
 
 
-def trial_list(session: Session, campaign_id: int, *, pending_only: bool = False,
-               limit: int | None = None, with_policy: bool = False) -> list[dict]:
+def trial_list(
+    session: Session,
+    campaign_id: int,
+    *,
+    pending_only: bool = False,
+    limit: int | None = None,
+    with_policy: bool = False,
+) -> list[dict]:
     """Trials in execution order (`status --trials`, `status --next N`). The policy is only
     included when the caller has checked the campaign is revealed (evo0_eval.blinding)."""
     q = select(m.Trial).where(m.Trial.campaign_id == campaign_id)
@@ -86,8 +115,16 @@ def trial_list(session: Session, campaign_id: int, *, pending_only: bool = False
         q = q.limit(limit)
     rows = []
     for t in session.scalars(q):
-        row = {"trial": t.id, "seq": t.seq, "task": t.task, "condition": t.condition,
-               "level": t.level, "initial": t.initial, "code": t.code, "status": t.status}
+        row = {
+            "trial": t.id,
+            "seq": t.seq,
+            "task": t.task,
+            "condition": t.condition,
+            "level": t.level,
+            "initial": t.initial,
+            "code": t.code,
+            "status": t.status,
+        }
         if with_policy:
             row["policy"] = t.policy
         rows.append(row)

@@ -23,8 +23,9 @@ class TagFold:
     tags: dict[tuple[int, str], dict[str, int]] = field(default_factory=dict)
     _parsed: dict[str, list[str]] = field(default_factory=dict)
 
-    def add(self, cid: int, policy: str, success: bool | None, tags: str | None,
-            count: int) -> None:
+    def add(
+        self, cid: int, policy: str, success: bool | None, tags: str | None, count: int
+    ) -> None:
         """One grouped row of done trials."""
         tot = self.totals.setdefault((cid, policy), [0, 0])
         tot[0] += count
@@ -40,13 +41,15 @@ class TagFold:
         """The tags of one cached text, each once (parsed once per distinct text)."""
         if raw not in self._parsed:
             listed = json.loads(raw)
-            self._parsed[raw] = (list(dict.fromkeys(str(x) for x in listed))
-                                 if isinstance(listed, list) else [])
+            self._parsed[raw] = (
+                list(dict.fromkeys(str(x) for x in listed)) if isinstance(listed, list) else []
+            )
         return self._parsed[raw]
 
     def rows(self) -> tuple[TagCount, ...]:
         """In (campaign, policy) order; within a policy, most frequent tag first."""
-        return tuple((cid, policy, tag, count, self.totals[(cid, policy)][1],
-                      self.totals[(cid, policy)][0])
-                     for (cid, policy), per in sorted(self.tags.items())
-                     for tag, count in sorted(per.items(), key=lambda kv: (-kv[1], kv[0])))
+        return tuple(
+            (cid, policy, tag, count, self.totals[(cid, policy)][1], self.totals[(cid, policy)][0])
+            for (cid, policy), per in sorted(self.tags.items())
+            for tag, count in sorted(per.items(), key=lambda kv: (-kv[1], kv[0]))
+        )

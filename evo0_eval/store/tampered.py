@@ -38,6 +38,7 @@ def _json(kind: type | None) -> Callable[[str], str | None]:
         if kind is not None and not isinstance(value, kind):
             return f"is not a JSON {'list' if kind is list else 'object'}"
         return None
+
     return check
 
 
@@ -46,8 +47,10 @@ def _stage_cache(text: str) -> str | None:
     if problem:
         return problem
     pairs = json.loads(text)
-    if not all(isinstance(p, list) and len(p) == 2 and isinstance(p[0], str)
-               and isinstance(p[1], bool) for p in pairs):
+    if not all(
+        isinstance(p, list) and len(p) == 2 and isinstance(p[0], str) and isinstance(p[1], bool)
+        for p in pairs
+    ):
         return "is not a list of [stage, passed] pairs"
     return None
 
@@ -81,10 +84,16 @@ def _protocol(text: str) -> str | None:
 
 
 # Columns whose SQL type says nothing of their content: the caches and the pinned protocol.
-_TEXT_COLUMNS = {("trials", "tags"): _tag_cache, ("trials", "stages"): _stage_cache,
-                 ("campaigns", "protocol_json"): _protocol}
-_JSON_SHAPES = {("outcomes", "tags"): list, ("outcomes", "extra"): dict,
-                ("events", "payload"): dict}
+_TEXT_COLUMNS = {
+    ("trials", "tags"): _tag_cache,
+    ("trials", "stages"): _stage_cache,
+    ("campaigns", "protocol_json"): _protocol,
+}
+_JSON_SHAPES = {
+    ("outcomes", "tags"): list,
+    ("outcomes", "extra"): dict,
+    ("events", "payload"): dict,
+}
 
 
 def _checks(table: Table) -> Iterator[tuple[str, Callable[[str], str | None]]]:
@@ -130,12 +139,17 @@ def explain(engine: Engine, label: str) -> UserError | None:
     return None
 
 
-def _first_bad(conn, table: Table, name: str,
-               check: Callable[[str], str | None]) -> tuple[tuple, str, str] | None:
+def _first_bad(
+    conn, table: Table, name: str, check: Callable[[str], str | None]
+) -> tuple[tuple, str, str] | None:
     keys = list(table.primary_key.columns)
     column = table.c[name]
-    query = (select(*keys, cast(column, SqlText)).where(column.isnot(None)).order_by(*keys)
-             .execution_options(stream_results=True, yield_per=10_000))
+    query = (
+        select(*keys, cast(column, SqlText))
+        .where(column.isnot(None))
+        .order_by(*keys)
+        .execution_options(stream_results=True, yield_per=10_000)
+    )
     with conn.execute(query) as result:  # a server-side cursor on PostgreSQL: closed early
         for row in result:
             text = row[-1]
@@ -145,15 +159,21 @@ def _first_bad(conn, table: Table, name: str,
     return None
 
 
-def _line(label: str, table: Table, column: str, key: tuple[Any, ...], problem: str,
-          value: Any) -> UserError:
+def _line(
+    label: str, table: Table, column: str, key: tuple[Any, ...], problem: str, value: Any
+) -> UserError:
     """`trials.db: trial 17: tags is not JSON ('x'); ...`."""
     noun = table.name.removesuffix("s").replace("_", " ")
     names = [c.name for c in table.primary_key.columns]
-    row = (f"{noun} {key[0]}" if names == ["id"] else
-           f"{noun} of " + ", ".join(f"{n.removesuffix('_id')} {v}" for n, v in zip(names, key)))
-    err = UserError(f"{row}: {column} {problem} ({excerpt(value)}); the database was changed "
-                    f"outside evo0-eval: restore it from a backup, or correct that value",
-                    location=label)
+    row = (
+        f"{noun} {key[0]}"
+        if names == ["id"]
+        else f"{noun} of " + ", ".join(f"{n.removesuffix('_id')} {v}" for n, v in zip(names, key))
+    )
+    err = UserError(
+        f"{row}: {column} {problem} ({excerpt(value)}); the database was changed "
+        f"outside evo0-eval: restore it from a backup, or correct that value",
+        location=label,
+    )
     err.__suppress_context__ = True
     return err

@@ -20,8 +20,9 @@ def db_now(session: Session) -> datetime:
     `clock_timestamp()`, not `now()`, which stops at the start of a transaction that may
     have waited for a lock."""
     if session.get_bind().dialect.name == "postgresql":
-        return session.scalar(text("SELECT CAST(clock_timestamp() AT TIME ZONE 'UTC' "
-                                   "AS timestamp)"))
+        return session.scalar(
+            text("SELECT CAST(clock_timestamp() AT TIME ZONE 'UTC' AS timestamp)")
+        )
     raw = session.scalar(text("SELECT strftime('%Y-%m-%d %H:%M:%f', 'now')"))
     return datetime.fromisoformat(raw)
 

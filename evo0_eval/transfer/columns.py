@@ -94,8 +94,11 @@ class _Checker:
         self.names, self.index = names, index
         self.quoted = export_quoted(text)
         self.ids: dict[tuple, int] = {}  # raw shape values -> shape id
-        self.labels = {(task, label): i for task, by_label in index.initials.items()
-                       for label, i in by_label.items()}
+        self.labels = {
+            (task, label): i
+            for task, by_label in index.initials.items()
+            for label, i in by_label.items()
+        }
         self.used: set[int] = set()  # (cell and policy) * INDEX_STRIDE + initial, not invalid
         self.has_code = "code" in names
         self.times = [k for k in ("started_at", "ended_at") if k in names]
@@ -126,9 +129,14 @@ class _Checker:
         times = {key: self._times(columns[key]) for key in self.times}
         if code is False or False in times.values():
             return None
-        return ImportBatch(tuple(self.index.shapes), ids, labels, code=code,  # no False left:
-                           started_at=times.get("started_at"),  # type: ignore[arg-type]  # not False
-                           ended_at=times.get("ended_at"))  # type: ignore[arg-type]  # not False
+        return ImportBatch(
+            tuple(self.index.shapes),
+            ids,
+            labels,
+            code=code,  # no False left:
+            started_at=times.get("started_at"),  # type: ignore[arg-type]  # not False
+            ended_at=times.get("ended_at"),  # type: ignore[arg-type]  # not False
+        )
 
     def _unique(self, ids: list[int], found: list[int]) -> bool:
         """Each initial condition used once per cell and policy (invalid trials aside), in

@@ -22,8 +22,14 @@ from evo0_eval.store.imported import ImportBatch, TrialShape
 from evo0_eval.store.models import DONE, INVALID, PENDING, SKIPPED
 from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
 
-__all__ = ["ImportBatch", "ImportErrors", "check_file", "check_rows", "column_chunks",
-           "validate_file"]
+__all__ = [
+    "ImportBatch",
+    "ImportErrors",
+    "check_file",
+    "check_rows",
+    "column_chunks",
+    "validate_file",
+]
 
 
 SHOWN_CHARS = 40  # of a bad value echoed in an error: a 30 MB cell is not printed back
@@ -32,7 +38,7 @@ SHOWN_CHARS = 40  # of a bad value echoed in an error: a 30 MB cell is not print
 def _q(value: Any) -> str:
     """A bad value as an error message quotes it: repr, at most SHOWN_CHARS characters."""
     text = repr(value)
-    return text if len(text) <= SHOWN_CHARS else text[:SHOWN_CHARS - 1] + "…"
+    return text if len(text) <= SHOWN_CHARS else text[: SHOWN_CHARS - 1] + "…"
 
 
 def _text(row: dict, key: str) -> str:
@@ -82,8 +88,9 @@ class _CellIndex:
     def __init__(self, protocol: Protocol):
         self.protocol = protocol
         self.labels = {t.id: t.initial_labels() for t in protocol.tasks}
-        self.initials = {tid: {lab: i for i, lab in enumerate(labels)}
-                         for tid, labels in self.labels.items()}
+        self.initials = {
+            tid: {lab: i for i, lab in enumerate(labels)} for tid, labels in self.labels.items()
+        }
         self.levels = {c.id: [lv.id for lv in c.effective_levels()] for c in protocol.conditions}
         self.policies = frozenset(protocol.policies.all)
         self.tags = recordable_tags(protocol)
@@ -106,24 +113,28 @@ class _CellIndex:
     def cell(self, row: dict) -> tuple[Any, CellKey]:
         """The row's cell and its key, from a memo of the raw (task, condition, level) values: a million
         rows name a few dozen cells. A RowError is remembered too (and raised afresh)."""
-        return _memo(self._cells, _typed(row, ("task", "condition", "level")),
-                     self._find_cell, row)
+        return _memo(self._cells, _typed(row, ("task", "condition", "level")), self._find_cell, row)
 
     def outcome(self, row: dict, cell, cell_key: CellKey) -> Outcome | None:
         """The row's outcome (None: no score), memoised on the cell and the raw score, tag and
         note values, which repeat from row to row; Outcome is frozen, so rows share one."""
         key = (cell_key, *_typed(row, ("success", "score", "stages", "tags", "notes")))
-        return _memo(self._outcomes, key,
-                     lambda r: _outcome(r, cell, self.tags), row)
+        return _memo(self._outcomes, key, lambda r: _outcome(r, cell, self.tags), row)
 
     def _find_cell(self, row: dict):
-        task, cond, level = _text(row, "task"), _text(row, "condition") or None, _text(row, "level") or None
+        task, cond, level = (
+            _text(row, "task"),
+            _text(row, "condition") or None,
+            _text(row, "level") or None,
+        )
         if not task:
             raise RowError("task is missing")
         if cond is None and self.protocol.conditions:
             raise RowError(f"condition is missing (conditions: {', '.join(self.levels)})")
         if cond is not None and cond not in self.levels:
-            raise RowError(f"unknown condition {_q(cond)} (conditions: {', '.join(self.levels) or 'none'})")
+            raise RowError(
+                f"unknown condition {_q(cond)} (conditions: {', '.join(self.levels) or 'none'})"
+            )
         if cond is not None and level is None and self.levels[cond] == [cond]:
             level = cond
         try:
@@ -135,8 +146,10 @@ class _CellIndex:
                 raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})") from None
             shown = _q(level)[1:-1] if level else level
             # .get(None) finds no levels (the condition left out)
-            raise RowError(f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
-                           f"{', '.join(self.levels.get(cond, []))})") from None  # type: ignore[arg-type]  # get(None)
+            raise RowError(
+                f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
+                f"{', '.join(self.levels.get(cond, []))})"  # type: ignore[arg-type]  # get(None)
+            ) from None
 
 
 MEMO_MAX = 10_000  # answers kept per memo: bounded however varied the file
@@ -172,8 +185,11 @@ def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
     if not success and not score and stages in (None, "", {}):
         return None
     tags = row.get("tags") or []
-    tags = tuple(tags) if isinstance(tags, list) else tuple(
-        t.strip() for t in str(tags).split(",") if t.strip())
+    tags = (
+        tuple(tags)
+        if isinstance(tags, list)
+        else tuple(t.strip() for t in str(tags).split(",") if t.strip())
+    )
     try:
         fields = spec.from_row(RowScore(success, score, stages, _bool, _stages))
     except ScoreError as exc:
@@ -197,13 +213,18 @@ def _stages(value: Any, names: list[str]) -> tuple[bool, ...]:
     elif isinstance(value, list):
         items = [(None, v) for v in value]
     else:
-        items = [(p.partition("=")[0].strip() if "=" in p else None, p.rpartition("=")[2])
-                 for p in str(value or "").replace(";", ",").split(",") if p.strip()]
+        items = [
+            (p.partition("=")[0].strip() if "=" in p else None, p.rpartition("=")[2])
+            for p in str(value or "").replace(";", ",").split(",")
+            if p.strip()
+        ]
     if len(items) != len(names):
         raise RowError(f"expected {len(names)} stage results ({', '.join(names)})")
     for (name, _), want in zip(items, names):
         if name is not None and name != want:
-            raise RowError(f"stage {_q(name)} where {want!r} was expected (stages: {', '.join(names)})")
+            raise RowError(
+                f"stage {_q(name)} where {want!r} was expected (stages: {', '.join(names)})"
+            )
     return tuple(_bool(v, f"stage {n}") for (_, v), n in zip(items, names))
 
 
@@ -213,7 +234,9 @@ def _shape(row: dict, index: _CellIndex) -> tuple[TrialShape, Any]:
     cell, cell_key = index.cell(row)
     policy = _text(row, "policy")
     if policy not in index.policies:
-        raise RowError(f"unknown policy {_q(policy)} (policies: {', '.join(index.protocol.policies.all)})")
+        raise RowError(
+            f"unknown policy {_q(policy)} (policies: {', '.join(index.protocol.policies.all)})"
+        )
     status = _text(row, "status").lower() or DONE
     if status not in (DONE, PENDING, INVALID, SKIPPED):
         raise RowError(f"status must be done, pending, invalid or skipped, not {_q(status)}")
@@ -229,11 +252,22 @@ def _shape(row: dict, index: _CellIndex) -> tuple[TrialShape, Any]:
     if station and len(station) > 64:
         raise RowError("station is longer than 64 characters")
     reason = _optional(row, "invalid_reason") or (
-        "imported as invalid" if status == INVALID else None)
-    shape = TrialShape(cell_key.task, cell_key.condition, cell_key.level, policy, status,
-                       outcome, operator, station, _optional(row, "binding"),
-                       _optional(row, "artifact"), reason if status == INVALID else None,
-                       tuple(cell.score.stage_names()))
+        "imported as invalid" if status == INVALID else None
+    )
+    shape = TrialShape(
+        cell_key.task,
+        cell_key.condition,
+        cell_key.level,
+        policy,
+        status,
+        outcome,
+        operator,
+        station,
+        _optional(row, "binding"),
+        _optional(row, "artifact"),
+        reason if status == INVALID else None,
+        tuple(cell.score.stage_names()),
+    )
     return shape, cell
 
 
@@ -263,12 +297,20 @@ class _Columns:
         self.initials_recorded &= bool(given)
 
     def batch(self, shapes: list[TrialShape]) -> ImportBatch:
-        return ImportBatch(shapes, self.shape, self.initial_index, self.code, self.started_at,
-                           self.ended_at, self.initials_recorded)
+        return ImportBatch(
+            shapes,
+            self.shape,
+            self.initial_index,
+            self.code,
+            self.started_at,
+            self.ended_at,
+            self.initials_recorded,
+        )
 
 
-def _initial(given: str, cell, key: tuple, status: str, index: _CellIndex, used: dict,
-             line: int) -> tuple[int, str]:
+def _initial(
+    given: str, cell, key: tuple, status: str, index: _CellIndex, used: dict, line: int
+) -> tuple[int, str]:
     """(index, label) of the row's initial condition: the one it names, else the next
     unused one of its cell and policy; each is used once per cell and policy, invalid
     trials aside (their replacement runs the same one)."""

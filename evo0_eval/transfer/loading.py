@@ -33,8 +33,9 @@ class Imported:
     source: Source  # its row and line counts, for the summary line
 
 
-def import_file(db: str | None, loaded: LoadedProtocol, path: Path,
-                operator: str = "import") -> Imported:
+def import_file(
+    db: str | None, loaded: LoadedProtocol, path: Path, operator: str = "import"
+) -> Imported:
     """Raises ImportErrors for a bad file, store failures as UserErrors; either way nothing
     is written, and a database that did not exist is not created."""
     from evo0_eval.store.bulk import insert_campaign
@@ -70,8 +71,7 @@ def settle_imported(session, camp: Campaign, loaded: LoadedProtocol, operator: s
         stopping.settle(session, camp.id, loaded.protocol, operator=operator)
 
 
-def _streamed(db: str | None, loaded: LoadedProtocol, source: Source,
-              operator: str) -> Imported:
+def _streamed(db: str | None, loaded: LoadedProtocol, source: Source, operator: str) -> Imported:
     """The column path, stored piece by piece as the pieces are checked; the store is
     opened once the first piece has passed (a file declined at its header or first rows
     does not touch it)."""
@@ -88,8 +88,9 @@ def _streamed(db: str | None, loaded: LoadedProtocol, source: Source,
         if first is None:
             raise Declined  # the column path always raises before; but never a bare stop
         with store_kept_on_success(db) as store, store.session() as s:
-            camp = insert_pieces(s, loaded, itertools.chain([first], pieces), expected,
-                                 str(source.path), operator)
+            camp = insert_pieces(
+                s, loaded, itertools.chain([first], pieces), expected, str(source.path), operator
+            )
             settle_imported(s, camp, loaded, operator)
     return Imported(camp, source.rows, source)
 
@@ -102,8 +103,9 @@ class Prefetched(Generic[T]):
     def __init__(self, items: Iterator[T]):
         self._queue: queue.Queue = queue.Queue(maxsize=AHEAD)
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._produce, args=(items,), daemon=True,
-                                        name="import-check")
+        self._thread = threading.Thread(
+            target=self._produce, args=(items,), daemon=True, name="import-check"
+        )
 
     def __enter__(self) -> Iterator[T]:
         self._thread.start()

@@ -33,8 +33,23 @@ FIELD_LIMIT = 131_072  # the csv module's default field limit, applied to JSON v
 # unterminated quote.
 MULTILINE = frozenset({"notes", "invalid_reason", "operator", "binding", "artifact", "station"})
 MAX_SHOWN = 20
-SHAPE_KEYS = ("task", "condition", "level", "policy", "status", "success", "score", "stages",
-              "tags", "notes", "operator", "station", "binding", "artifact", "invalid_reason")
+SHAPE_KEYS = (
+    "task",
+    "condition",
+    "level",
+    "policy",
+    "status",
+    "success",
+    "score",
+    "stages",
+    "tags",
+    "notes",
+    "operator",
+    "station",
+    "binding",
+    "artifact",
+    "invalid_reason",
+)
 """The columns a trial's shape (`store.imported.TrialShape`) is made of; the others
 (initial, code, times) vary from trial to trial."""
 _NEWLINE = re.compile(r"\r\n|\r|\n")
@@ -66,8 +81,10 @@ def read_text(path: Path) -> str:
         if not stat.S_ISREG(st.st_mode):
             raise UserError("not a regular file", location=str(path))
         if st.st_size > MAX_BYTES:
-            raise UserError(f"larger than {MAX_BYTES >> 20} MiB; split it into several "
-                            "imports", location=str(path))
+            raise UserError(
+                f"larger than {MAX_BYTES >> 20} MiB; split it into several imports",
+                location=str(path),
+            )
         with open(path, "rb") as f:
             data = f.read(MAX_BYTES + 1)
     except OSError as exc:
@@ -76,17 +93,23 @@ def read_text(path: Path) -> str:
         raise _fatal(path, 1, "UTF-16 text; save the file as UTF-8")
     nul = data.find(b"\x00")
     if nul >= 0:
-        raise _fatal(path, data.count(b"\n", 0, nul) + 1,
-                     "a NUL byte: binary data or UTF-16/32 text, not a UTF-8 CSV or JSONL file")
+        raise _fatal(
+            path,
+            data.count(b"\n", 0, nul) + 1,
+            "a NUL byte: binary data or UTF-16/32 text, not a UTF-8 CSV or JSONL file",
+        )
     bom = 3 if data.startswith(b"\xef\xbb\xbf") else 0
     try:
         return data[bom:].decode("utf-8")
     except UnicodeDecodeError as exc:
         at = exc.start + bom
         column = at - data.rfind(b"\n", 0, at)
-        raise _fatal(path, data.count(b"\n", 0, at) + 1,
-                     f"not UTF-8 (byte 0x{data[at]:02x} at column {column}); save the file as "
-                     "UTF-8 (a spreadsheet's 'CSV UTF-8' format)") from None
+        raise _fatal(
+            path,
+            data.count(b"\n", 0, at) + 1,
+            f"not UTF-8 (byte 0x{data[at]:02x} at column {column}); save the file as "
+            "UTF-8 (a spreadsheet's 'CSV UTF-8' format)",
+        ) from None
 
 
 class Source:
@@ -102,7 +125,8 @@ class Source:
         self.kind = "csv" if suffix == ".csv" else "jsonl"
         self.text = read_text(path) if text is None else text
         self.lines = _line_breaks(self.text) + (
-            0 if not self.text or self.text[-1] in "\r\n" else 1)
+            0 if not self.text or self.text[-1] in "\r\n" else 1
+        )
         self.rows = 0
         self.header = 0
         self.blank = 0
@@ -124,8 +148,9 @@ class Source:
     def _count(self, line: int) -> None:
         self.rows += 1
         if self.rows > MAX_ROWS:
-            raise _fatal(self.path, line, f"more than {MAX_ROWS:,} rows; split the file into "
-                                          "several imports")
+            raise _fatal(
+                self.path, line, f"more than {MAX_ROWS:,} rows; split the file into several imports"
+            )
 
     def _csv(self) -> Iterator[tuple[int, dict[str, Any] | RowError]]:
         reader = csv.reader(io.StringIO(self.text, newline=""), strict=True)
@@ -137,7 +162,9 @@ class Source:
             except StopIteration:
                 return
             except csv.Error as exc:
-                raise _fatal(self.path, start, _csv_problem(str(exc), reader.line_num - start)) from None
+                raise _fatal(
+                    self.path, start, _csv_problem(str(exc), reader.line_num - start)
+                ) from None
             end, line, start = reader.line_num, start, reader.line_num + 1
             if not "".join(fields).strip():
                 self.blank += end - line + 1
@@ -161,12 +188,16 @@ class Source:
             seen.add(name)
         unknown = [n for n in names if n and n not in COLUMNS]
         if unknown:
-            raise _fatal(self.path, line, f"unknown column {unknown[0][:40]!r} (columns: "
-                                          f"{', '.join(COLUMNS)})")
+            raise _fatal(
+                self.path,
+                line,
+                f"unknown column {unknown[0][:40]!r} (columns: {', '.join(COLUMNS)})",
+            )
         return names
 
-    def _check_breaks(self, fields: list[str], names: list[str] | None, line: int,
-                      end: int) -> None:
+    def _check_breaks(
+        self, fields: list[str], names: list[str] | None, line: int, end: int
+    ) -> None:
         """A record over several lines is legitimate only as a quoted note; anywhere else
         it is an unterminated quote that swallowed the rows after it."""
         if end == line:
@@ -176,12 +207,20 @@ class Source:
             if not breaks:
                 continue
             name = names[i] if names is not None and i < len(names) else None
-            swallowed = next((no for no, text in enumerate(_NEWLINE.split(value)[1:], line + 1)
-                              if _looks_like_row(text, names)), None)
+            swallowed = next(
+                (
+                    no
+                    for no, text in enumerate(_NEWLINE.split(value)[1:], line + 1)
+                    if _looks_like_row(text, names)
+                ),
+                None,
+            )
             if name not in MULTILINE or swallowed is not None:
-                why = (f"line {swallowed}, inside the quoted {name}, is a row of its own"
-                       if swallowed is not None and name in MULTILINE
-                       else f"the quoted value runs on to line {end}")
+                why = (
+                    f"line {swallowed}, inside the quoted {name}, is a row of its own"
+                    if swallowed is not None and name in MULTILINE
+                    else f"the quoted value runs on to line {end}"
+                )
                 raise _fatal(self.path, line, f"unterminated quote starting here ({why})")
             self.breaks += breaks
 
@@ -209,7 +248,8 @@ def _looks_like_row(text: str, names: list[str] | None) -> bool:
         return False
     fields = next(csv.reader([text]), [])
     return len(fields) == len(names) and all(
-        _ROW_ID.fullmatch(fields[names.index(key)]) for key in ("task", "policy"))
+        _ROW_ID.fullmatch(fields[names.index(key)]) for key in ("task", "policy")
+    )
 
 
 def _csv_problem(message: str, spanned: int) -> str:
@@ -222,8 +262,10 @@ def _csv_problem(message: str, spanned: int) -> str:
         return f"a value longer than {FIELD_LIMIT} characters{why}"
     if "expected after" in message:
         if spanned:
-            return (f"unterminated quote starting here (a quote {spanned} lines below closes "
-                    "it and is followed by more text)")
+            return (
+                f"unterminated quote starting here (a quote {spanned} lines below closes "
+                "it and is followed by more text)"
+            )
         return 'a quoted value is followed by more text (write "" for a quote inside quotes)'
     return f"not a valid CSV row: {message}"
 
@@ -231,18 +273,24 @@ def _csv_problem(message: str, spanned: int) -> str:
 def _csv_row(names: list[str], fields: list[str]) -> dict[str, Any] | RowError:
     """The row as a dict; the common row (every column named, no value quoted with a
     leading ' by export, within the limit) is built without a per-value Python step."""
-    if len(fields) == len(names) and "" not in names and "'" not in "".join(fields) and (
-            max(map(len, fields), default=0) <= FIELD_LIMIT):
+    if (
+        len(fields) == len(names)
+        and "" not in names
+        and "'" not in "".join(fields)
+        and (max(map(len, fields), default=0) <= FIELD_LIMIT)
+    ):
         return dict(zip(names, fields))
     if len(fields) != len(names):
         few = "few" if len(fields) < len(names) else "many"
-        return RowError(f"too {few} values: {len(fields)} where the header has {len(names)} "
-                        "columns")
+        return RowError(
+            f"too {few} values: {len(fields)} where the header has {len(names)} columns"
+        )
     row: dict[str, Any] = {}
     for name, value in zip(names, fields):
         if len(value) > FIELD_LIMIT:
-            return RowError(f"the {name or 'unnamed'} value is longer than {FIELD_LIMIT} "
-                            "characters")
+            return RowError(
+                f"the {name or 'unnamed'} value is longer than {FIELD_LIMIT} characters"
+            )
         if name:
             row[name] = csv_uncell(value)
         elif value.strip():
@@ -304,8 +352,9 @@ def _check_json_value(key: str, value: Any) -> None:
         raise RowError(f"{key} must be text or a number, not a JSON {_json_type(value)}")
     for item in items:
         if not isinstance(item, (str, bool)) or (isinstance(item, str) and len(item) > 200):
-            raise RowError(f"each of {key} must be short text or true/false, not a JSON "
-                           f"{_json_type(item)}")
+            raise RowError(
+                f"each of {key} must be short text or true/false, not a JSON {_json_type(item)}"
+            )
 
 
 def _json_type(value: Any) -> str:

@@ -17,13 +17,17 @@ from evo0_eval.web.service import ConsoleService, KeyReused
 class OutcomeIn(BaseModel):
     score: StrictBool | StrictInt | list[StrictBool] | str = Field(
         description="true|false (binary), an integer 0..max (rings), or one boolean per "
-                    "stage in protocol order (stages)")
+        "stage in protocol order (stages)"
+    )
     tags: list[str] = Field(default_factory=list, description="failure tags from the taxonomy")
     notes: str = ""
     duration_s: float | None = Field(None, description="rollout duration; default: since start")
-    key: str | None = Field(None, max_length=model.KEY_MAX,
-                            description="submission key: the same key again stores nothing "
-                                        "new and returns the stored outcome")
+    key: str | None = Field(
+        None,
+        max_length=model.KEY_MAX,
+        description="submission key: the same key again stores nothing "
+        "new and returns the stored outcome",
+    )
 
 
 class InvalidIn(BaseModel):
@@ -50,27 +54,41 @@ def router(service: ConsoleService) -> APIRouter:
     def status() -> dict[str, Any]:
         return service.status()
 
-    @api.get("/next", summary="The trial to run now (no policy); 204 when nothing is pending",
-             responses={204: {"description": "nothing pending: the campaign is complete"}})
+    @api.get(
+        "/next",
+        summary="The trial to run now (no policy); 204 when nothing is pending",
+        responses={204: {"description": "nothing pending: the campaign is complete"}},
+    )
     def next_trial() -> Any:
         view = service.next_view()
         return Response(status_code=204) if view is None else view
 
-    @api.post("/trials/{trial}/start", summary="Mark the rollout of the trial to run now as "
-                                                "started (409 for any other trial)")
+    @api.post(
+        "/trials/{trial}/start",
+        summary="Mark the rollout of the trial to run now as started (409 for any other trial)",
+    )
     def start(trial: int, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad
         service.start(trial)
         return {"trial": trial, "started": True}
 
-    @api.post("/trials/{trial}/outcome", summary="Score the trial to run now (idempotent by "
-                                                  "key); `next` is what GET /next now answers",
-              responses={422: {"description": "bad score or tag, or a key sent again with "
-                                               "another body; nothing stored"},
-                         409: {"description": "trial not pending, not the trial to run now, "
-                                              "or its keyed outcome was undone; nothing "
-                                              "stored"}})
+    @api.post(
+        "/trials/{trial}/outcome",
+        summary="Score the trial to run now (idempotent by "
+        "key); `next` is what GET /next now answers",
+        responses={
+            422: {
+                "description": "bad score or tag, or a key sent again with "
+                "another body; nothing stored"
+            },
+            409: {
+                "description": "trial not pending, not the trial to run now, "
+                "or its keyed outcome was undone; nothing "
+                "stored"
+            },
+        },
+    )
     def outcome(trial: int, body: OutcomeIn, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad
@@ -82,8 +100,9 @@ def router(service: ConsoleService) -> APIRouter:
             duration = model.parse_duration(body.duration_s)
         except ScoreError as exc:
             return _err(422, str(exc))
-        fields = model.Outcome(success=fields.success, score=fields.score, stages=fields.stages,
-                               tags=tags, notes=notes)
+        fields = model.Outcome(
+            success=fields.success, score=fields.score, stages=fields.stages, tags=tags, notes=notes
+        )
         try:
             saved = service.record(trial, fields, body.key, duration).outcome
         except KeyReused as exc:
@@ -91,8 +110,10 @@ def router(service: ConsoleService) -> APIRouter:
         # The next trial rides along: a runtime's step is one round trip, not POST then GET.
         return {**saved, "next": service.next_view()}
 
-    @api.post("/trials/{trial}/invalid", summary="Mark the trial to run now invalid; a "
-                                                  "replacement runs at the end of its cell")
+    @api.post(
+        "/trials/{trial}/invalid",
+        summary="Mark the trial to run now invalid; a replacement runs at the end of its cell",
+    )
     def invalid(trial: int, body: InvalidIn, request: Request) -> Any:
         if (bad := _json_only(request)) is not None:
             return bad

@@ -18,16 +18,22 @@ from evo0_eval.web.service import ConsoleService, NotFound
 STATIC = Path(__file__).with_name("static")
 
 
-def create_app(service: ConsoleService, *, token: str | None = None,
-               allowed_hosts: list[str] | None = None) -> FastAPI:
+def create_app(
+    service: ConsoleService, *, token: str | None = None, allowed_hosts: list[str] | None = None
+) -> FastAPI:
     """The console for `service`'s campaign; with `token`, every request must carry it; with
     `allowed_hosts`, a request naming another Host is refused (a loopback console is not
     reachable from a web page through DNS rebinding)."""
-    app = FastAPI(title="evo0-eval console", version=__version__,
-                  openapi_url="/api/v1/openapi.json", docs_url=None, redoc_url=None,
-                  description="Score a campaign's trials from a script or a robot runtime. "
-                              "Blinded: no response names a policy.",
-                  dependencies=[Depends(_ids_in_range)])
+    app = FastAPI(
+        title="evo0-eval console",
+        version=__version__,
+        openapi_url="/api/v1/openapi.json",
+        docs_url=None,
+        redoc_url=None,
+        description="Score a campaign's trials from a script or a robot runtime. "
+        "Blinded: no response names a policy.",
+        dependencies=[Depends(_ids_in_range)],
+    )
     guard = security.Guard(token)
     app.state.service = service
     app.state.guard = guard
@@ -53,10 +59,14 @@ def _ids_in_range(request: Request) -> None:
     for where, params in (("path", request.path_params), ("query", request.query_params)):
         for name, value in params.items():
             digits = str(value).strip().lstrip("+-").lstrip("0")
-            if digits.isascii() and digits.isdigit() and (len(digits) > 19
-                                                         or int(digits) > _ID_MAX):
-                raise RequestValidationError([{"loc": (where, name),
-                                               "msg": "is out of range", "type": "value_error"}])
+            if (
+                digits.isascii()
+                and digits.isdigit()
+                and (len(digits) > 19 or int(digits) > _ID_MAX)
+            ):
+                raise RequestValidationError(
+                    [{"loc": (where, name), "msg": "is out of range", "type": "value_error"}]
+                )
 
 
 def _handlers(app: FastAPI) -> None:
@@ -73,5 +83,8 @@ def _handlers(app: FastAPI) -> None:
             return JSONResponse({"detail": str(exc).splitlines()[0]}, status_code=status)
         from html import escape
 
-        return HTMLResponse(f"<!doctype html><title>{status}</title><p>{escape(str(exc))}</p>"
-                            f"<p><a href=\"/\">Back to the console</a></p>", status_code=status)
+        return HTMLResponse(
+            f"<!doctype html><title>{status}</title><p>{escape(str(exc))}</p>"
+            f'<p><a href="/">Back to the console</a></p>',
+            status_code=status,
+        )

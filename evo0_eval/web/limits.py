@@ -29,11 +29,20 @@ LIMITS = Limits()
 def uvicorn_options(host: str, port: int, limits: Limits = LIMITS) -> dict:
     """Keyword arguments for `uvicorn.run` / `uvicorn.Config`: the h11 protocol (so the
     header limit applies; httptools has its own) with a header deadline, no websockets."""
-    return {"host": host, "port": port, "log_level": "warning", "server_header": False,
-            "date_header": False, "http": _protocol(limits.header_timeout_s), "ws": "none",
-            "lifespan": "off", "limit_concurrency": limits.connections,
-            "timeout_keep_alive": limits.keep_alive_s, "backlog": limits.backlog,
-            "h11_max_incomplete_event_size": limits.header_bytes}
+    return {
+        "host": host,
+        "port": port,
+        "log_level": "warning",
+        "server_header": False,
+        "date_header": False,
+        "http": _protocol(limits.header_timeout_s),
+        "ws": "none",
+        "lifespan": "off",
+        "limit_concurrency": limits.connections,
+        "timeout_keep_alive": limits.keep_alive_s,
+        "backlog": limits.backlog,
+        "h11_max_incomplete_event_size": limits.header_bytes,
+    }
 
 
 def _protocol(header_timeout_s: float):
@@ -93,8 +102,13 @@ class RequestLimits:
             return await self.app(scope, receive, send)
         size = sum(len(k) + len(v) + 4 for k, v in scope.get("headers", ()))
         if size > self.limits.header_bytes:
-            return await _refuse(scope, send, 431, f"the request headers are over the "
-                                                   f"console's limit of {self.limits.header_bytes} bytes")
+            return await _refuse(
+                scope,
+                send,
+                431,
+                f"the request headers are over the "
+                f"console's limit of {self.limits.header_bytes} bytes",
+            )
         declared = _content_length(scope)
         if declared == -1:
             return await _refuse(scope, send, 400, "Content-Length is not a byte count")
@@ -105,8 +119,9 @@ class RequestLimits:
         except _TooBig:
             return await _refuse(scope, send, 413, self._too_big())
         except TimeoutError:
-            return await _refuse(scope, send, 408, f"the request body took over "
-                                                   f"{self.timeout_s:g} s to arrive")
+            return await _refuse(
+                scope, send, 408, f"the request body took over {self.timeout_s:g} s to arrive"
+            )
         if body is None:
             return None  # the client went away mid-body: nobody to answer
         sent = False
@@ -160,7 +175,15 @@ async def _refuse(scope, send, status: int, message: str) -> None:
         body, ctype = json.dumps({"detail": message}).encode(), b"application/json"
     else:
         body, ctype = f"{status}: {message}".encode(), b"text/plain; charset=utf-8"
-    await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", ctype), (b"content-length", str(len(body)).encode()),
-                            (b"connection", b"close")]})
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", ctype),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
     await send({"type": "http.response.body", "body": body})

@@ -33,15 +33,25 @@ def trial_view(protocol: Protocol, trial: m.Trial) -> dict:
     """The fields of GET /api/v1/next; the page adds progress and (unblinded) the policy."""
     cell = cell_of(protocol, trial)
     return {
-        "trial": trial.id, "seq": trial.seq, "code": trial.code, "task": trial.task,
-        "condition": trial.condition, "level": trial.level, "initial": trial.initial,
+        "trial": trial.id,
+        "seq": trial.seq,
+        "code": trial.code,
+        "task": trial.task,
+        "condition": trial.condition,
+        "level": trial.level,
+        "initial": trial.initial,
         "task_title": cell.task.title,
         "condition_title": cell.condition.title if cell.condition is not None else None,
         # a cell has a level exactly when it has a condition
-        "level_title": (cell.level.title if cell.condition is not None  # type: ignore[union-attr]
-                        and cell.level.id != cell.condition.id else None),  # type: ignore[union-attr]
-        "instruction": cell.task.instruction, "setup": setup_text(cell, trial.initial),
-        "score": score_spec(cell.score), "failure_tags": list(protocol.failure_tags),
+        "level_title": (
+            cell.level.title  # type: ignore[union-attr]  # a level when a condition
+            if cell.condition is not None and cell.level.id != cell.condition.id  # type: ignore[union-attr]  # same
+            else None
+        ),
+        "instruction": cell.task.instruction,
+        "setup": setup_text(cell, trial.initial),
+        "score": score_spec(cell.score),
+        "failure_tags": list(protocol.failure_tags),
     }
 
 
@@ -57,8 +67,14 @@ def as_outcome(row: m.Outcome, spec: ScoreSpec | None = None) -> Outcome:
     (or, with no spec, whenever there are any)."""
     wanted = spec is None or spec.needs_stage_rows
     stages = tuple(s.passed for s in row.stages) if wanted and row.stages else None
-    return Outcome(success=row.success, score=row.score, stages=stages,
-                   tags=tuple(row.tags or ()), notes=row.notes or "", extra=dict(row.extra or {}))
+    return Outcome(
+        success=row.success,
+        score=row.score,
+        stages=stages,
+        tags=tuple(row.tags or ()),
+        notes=row.notes or "",
+        extra=dict(row.extra or {}),
+    )
 
 
 def outcome_json(protocol: Protocol, trial: m.Trial, row: m.Outcome) -> dict:
@@ -66,11 +82,20 @@ def outcome_json(protocol: Protocol, trial: m.Trial, row: m.Outcome) -> dict:
     spec = cell_of(protocol, trial).score
     out = as_outcome(row, spec)
     extra = out.extra
-    return {"trial": trial.id, "code": trial.code, "version": row.version, "kind": spec.kind,
-            "score": api_score(spec, out), "summary": describe_score(spec, out),
-            "tags": list(out.tags), "notes": out.notes, "duration_s": extra.get("duration_s"),
-            "key": extra.get("key"), "operator": row.operator,
-            "recorded_at": row.recorded_at.isoformat() + "Z"}
+    return {
+        "trial": trial.id,
+        "code": trial.code,
+        "version": row.version,
+        "kind": spec.kind,
+        "score": api_score(spec, out),
+        "summary": describe_score(spec, out),
+        "tags": list(out.tags),
+        "notes": out.notes,
+        "duration_s": extra.get("duration_s"),
+        "key": extra.get("key"),
+        "operator": row.operator,
+        "recorded_at": row.recorded_at.isoformat() + "Z",
+    }
 
 
 def parse_api_score(spec: ScoreSpec, score: Any) -> Outcome:
@@ -109,7 +134,9 @@ def parse_duration(value: Any) -> float | None:
     try:
         d = float(value)
     except (TypeError, ValueError):
-        raise ScoreError(f"duration_s must be a number of seconds, not {str(value)[:20]!r}") from None
+        raise ScoreError(
+            f"duration_s must be a number of seconds, not {str(value)[:20]!r}"
+        ) from None
     if not math.isfinite(d) or not 0 <= d <= 86400:
         raise ScoreError(f"duration_s must be 0..86400 seconds, not {value}")
     return round(d, 3)

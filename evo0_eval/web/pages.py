@@ -30,19 +30,38 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
     pages = APIRouter(include_in_schema=False)
 
     def render(request: Request, name: str, status: int = 200, **ctx) -> HTMLResponse:
-        ctx.update(request=request, csrf=request.state.csrf, campaign=service.campaign_id,
-                   name=service.name, blinded=service.blinded)
+        ctx.update(
+            request=request,
+            csrf=request.state.csrf,
+            campaign=service.campaign_id,
+            name=service.name,
+            blinded=service.blinded,
+        )
         return TEMPLATES.TemplateResponse(request, name, ctx, status_code=status)
 
-    def trial_page(request: Request, status: int = 200, *, error: str | None = None,
-                   values: dict | None = None, flash: dict | None = None) -> HTMLResponse:
+    def trial_page(
+        request: Request,
+        status: int = 200,
+        *,
+        error: str | None = None,
+        values: dict | None = None,
+        flash: dict | None = None,
+    ) -> HTMLResponse:
         view = service.next_view(page=True)
         if view is None:
-            return render(request, "done.html", status, data=service.status(), flash=flash,
-                          error=error)
-        return render(request, "trial.html", status, t=view, flash=flash, error=error,
-                      values=values if values is not None else view["prefill"],
-                      key=secrets.token_urlsafe(16))
+            return render(
+                request, "done.html", status, data=service.status(), flash=flash, error=error
+            )
+        return render(
+            request,
+            "trial.html",
+            status,
+            t=view,
+            flash=flash,
+            error=error,
+            values=values if values is not None else view["prefill"],
+            key=secrets.token_urlsafe(16),
+        )
 
     async def checked_form(request: Request):
         form = await request.form()
@@ -51,13 +70,21 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
         return form
 
     def forbidden(request: Request) -> HTMLResponse:
-        return HTMLResponse("<!doctype html><title>403</title><p>This form has expired or "
-                            "came from another page (CSRF check failed). <a href=\"/\">Reload "
-                            "the console</a> and try again.</p>", status_code=403)
+        return HTMLResponse(
+            "<!doctype html><title>403</title><p>This form has expired or "
+            'came from another page (CSRF check failed). <a href="/">Reload '
+            "the console</a> and try again.</p>",
+            status_code=403,
+        )
 
     @pages.get("/", response_class=HTMLResponse)
-    def index(request: Request, saved: int | None = None, undone: int | None = None,
-              invalid: int | None = None, note: str | None = None) -> HTMLResponse:
+    def index(
+        request: Request,
+        saved: int | None = None,
+        undone: int | None = None,
+        invalid: int | None = None,
+        note: str | None = None,
+    ) -> HTMLResponse:
         flash = None
         if saved is not None:
             flash = {"kind": "saved", "outcome": service.stored(saved)}
@@ -95,8 +122,9 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
         except ScoreError as exc:
             values = {k: form.get(k) for k in form} | {"tags": form.getlist("tags")}
             return trial_page(request, 422, error=str(exc), values=values)
-        fields = model.Outcome(success=fields.success, score=fields.score, stages=fields.stages,
-                               tags=tags, notes=notes)
+        fields = model.Outcome(
+            success=fields.success, score=fields.score, stages=fields.stages, tags=tags, notes=notes
+        )
         try:
             service.record(trial, fields, str(form.get("key") or "") or None, duration)
         except Conflict as exc:

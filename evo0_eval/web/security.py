@@ -20,9 +20,11 @@ from urllib.parse import urlencode
 
 SESSION_COOKIE = "evo0_sid"
 TOKEN_COOKIE = "evo0_token"
-CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
-       "connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
-       "frame-ancestors 'none'")
+CSP = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+    "connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'self'; "
+    "frame-ancestors 'none'"
+)
 HEADERS = {
     "content-security-policy": CSP,
     "x-content-type-options": "nosniff",
@@ -43,8 +45,9 @@ class Guard:
         return hmac.new(self._key, sid.encode("utf-8", "replace"), hashlib.sha256).hexdigest()
 
     def csrf_ok(self, sid: str | None, supplied: object) -> bool:
-        return bool(sid and isinstance(supplied, str) and supplied
-                    and same(self.csrf_for(sid), supplied))
+        return bool(
+            sid and isinstance(supplied, str) and supplied and same(self.csrf_for(sid), supplied)
+        )
 
     def token_ok(self, supplied: str | None) -> bool:
         return self.token is None or bool(supplied and same(self.token, supplied))
@@ -82,8 +85,11 @@ class GuardMiddleware:
 
         request = Request(scope)
         query_token = request.query_params.get("token")
-        supplied = (bearer(request.headers.get("authorization")) or query_token
-                    or request.cookies.get(TOKEN_COOKIE))
+        supplied = (
+            bearer(request.headers.get("authorization"))
+            or query_token
+            or request.cookies.get(TOKEN_COOKIE)
+        )
         if not self.guard.token_ok(supplied):
             return await _denied()(scope, receive, send)
         if query_token is not None and request.method == "GET":
@@ -118,8 +124,13 @@ def _cookie(name: str, value: str) -> str:
 def _denied():
     from starlette.responses import PlainTextResponse
 
-    return _headers(PlainTextResponse("401: this console needs its access token; open the URL "
-                                      "that `evo0-eval serve --lan` printed", status_code=401))
+    return _headers(
+        PlainTextResponse(
+            "401: this console needs its access token; open the URL "
+            "that `evo0-eval serve --lan` printed",
+            status_code=401,
+        )
+    )
 
 
 def _strip_token(request, guard: Guard):
@@ -127,8 +138,9 @@ def _strip_token(request, guard: Guard):
     from starlette.responses import RedirectResponse
 
     rest = [(k, v) for k, v in request.query_params.multi_items() if k != "token"]
-    resp = RedirectResponse(request.url.path + ("?" + urlencode(rest) if rest else ""),
-                            status_code=303)
+    resp = RedirectResponse(
+        request.url.path + ("?" + urlencode(rest) if rest else ""), status_code=303
+    )
     # only a tokened console has a ?token= to strip
     resp.headers.append("set-cookie", _cookie(TOKEN_COOKIE, guard.token))  # type: ignore[arg-type]
     return _headers(resp)

@@ -34,9 +34,16 @@ def holder_name(operator: str) -> str:
     return f"web console ({operator})"
 
 
-def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = False,
-                 allowed_hosts: list[str] | None = None, station: str | None = None,
-                 tasks: tuple[str, ...] = ()) -> Console:
+def open_console(
+    store: Store,
+    campaign_id: int,
+    operator: str,
+    *,
+    lan: bool = False,
+    allowed_hosts: list[str] | None = None,
+    station: str | None = None,
+    tasks: tuple[str, ...] = (),
+) -> Console:
     """Take the lease (a UserError names the holder) and build the app; the caller enters
     `console.lease` (heartbeat) for as long as it serves. With `station`, the lease is that
     station's claim on one cell at a time (store/claims.py), beside other stations."""
@@ -45,8 +52,11 @@ def open_console(store: Store, campaign_id: int, operator: str, *, lan: bool = F
     from evo0_eval.web.service import ConsoleService
 
     with store.session() as s:
-        lease = (locks.acquire(s, campaign_id, holder=holder_name(operator)) if station is None
-                 else claims.join(s, campaign_id, station, tasks))
+        lease = (
+            locks.acquire(s, campaign_id, holder=holder_name(operator))
+            if station is None
+            else claims.join(s, campaign_id, station, tasks)
+        )
     try:
         service = ConsoleService(store, campaign_id, operator, lease)
         token = secrets.token_urlsafe(24) if lan else None
@@ -87,9 +97,18 @@ def listen_host(host: str | None, lan: bool) -> str:
     return host if host else ("0.0.0.0" if lan else "127.0.0.1")
 
 
-def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int, lan: bool,
-          echo: Callable[[str], None] = print, station: str | None = None,
-          tasks: tuple[str, ...] = ()) -> None:
+def serve(
+    store: Store,
+    campaign_id: int,
+    operator: str,
+    *,
+    host: str,
+    port: int,
+    lan: bool,
+    echo: Callable[[str], None] = print,
+    station: str | None = None,
+    tasks: tuple[str, ...] = (),
+) -> None:
     import uvicorn
 
     from evo0_eval.listening import is_loopback
@@ -99,8 +118,9 @@ def serve(store: Store, campaign_id: int, operator: str, *, host: str, port: int
     # Loopback without a token: only requests addressed to this machine's loopback names
     # (DNS rebinding); with the token, it guards every request whatever Host it names.
     hosts = None if tokened else sorted({"127.0.0.1", "localhost", host})
-    console = open_console(store, campaign_id, operator, lan=tokened, allowed_hosts=hosts,
-                           station=station, tasks=tasks)
+    console = open_console(
+        store, campaign_id, operator, lan=tokened, allowed_hosts=hosts, station=station, tasks=tasks
+    )
     with console.lease:
         url = console_url(host, port, console.token)
         status = console.service.status()

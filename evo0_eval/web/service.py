@@ -99,9 +99,13 @@ class ConsoleService:
         prev = cq.latest_outcome(s, trial.id)
         spec = model.cell_of(self.protocol, trial).score
         return {
-            "progress": {"done": total[m.DONE], "valid": total[m.DONE] + total[m.PENDING],
-                         "invalid": total[m.INVALID], "cell_done": cell[m.DONE],
-                         "cell_valid": cell[m.DONE] + cell[m.PENDING]},
+            "progress": {
+                "done": total[m.DONE],
+                "valid": total[m.DONE] + total[m.PENDING],
+                "invalid": total[m.INVALID],
+                "cell_done": cell[m.DONE],
+                "cell_valid": cell[m.DONE] + cell[m.PENDING],
+            },
             "started_at": started.isoformat() + "Z" if started else None,
             "policy": None if self.blinded else trial.policy,
             "fault": queries.route_fault(s, self.campaign_id, trial.id),
@@ -117,14 +121,15 @@ class ConsoleService:
             trial = self._trial(s, trial_id)
             if not trial.outcome:
                 return None
-            return {**model.outcome_json(self.protocol, trial, trial.outcome),
-                    "stopping": self._lines.get(trial.id, [])}
+            return {
+                **model.outcome_json(self.protocol, trial, trial.outcome),
+                "stopping": self._lines.get(trial.id, []),
+            }
 
     def trial_brief(self, trial_id: int) -> dict:
         with self.store.session() as s:
             t = self._trial(s, trial_id)
-            return {"trial": t.id, "code": t.code, "status": t.status,
-                    "reason": t.invalid_reason}
+            return {"trial": t.id, "code": t.code, "status": t.status, "reason": t.invalid_reason}
 
     def spec_for(self, trial_id: int):
         with self.store.session() as s:
@@ -138,8 +143,9 @@ class ConsoleService:
                 self._current(s, trial, "started")
             self._call(lambda: repo.start_trial(s, trial, self.operator, lease=self.lease))
 
-    def record(self, trial_id: int, fields: Outcome, key: str | None,
-               duration_s: float | None) -> Saved:
+    def record(
+        self, trial_id: int, fields: Outcome, key: str | None, duration_s: float | None
+    ) -> Saved:
         """Store the first outcome of a pending trial; the same `key` again returns what the
         first submission stored (200, one outcome), a different one on a scored trial is 409."""
         body = _body_digest(fields, duration_s)
@@ -149,69 +155,116 @@ class ConsoleService:
                 return self._replay(trial, prior, key, body)
             trial = self._own(s, trial_id)
             if trial.status != m.PENDING:
-                raise Conflict(f"trial {trial.id} is {trial.status}, not pending; "
-                               f"nothing was stored")
+                raise Conflict(
+                    f"trial {trial.id} is {trial.status}, not pending; nothing was stored"
+                )
             self._current(s, trial, "stored")
             self._refuse_faulted(s, trial)
             started = cq.running_since(s, self.campaign_id, trial.id)
             ended = repo.utcnow()
             if duration_s is None and started is not None:
                 duration_s = round((ended - started).total_seconds(), 3)
-            extra = {k: v for k, v in (("key", key), ("duration_s", duration_s),
-                                       ("body", body if key else None)) if v is not None}
-            outcome = Outcome(success=fields.success, score=fields.score, stages=fields.stages,
-                              tags=fields.tags, notes=fields.notes, extra=extra)
-            row = self._call(lambda: repo.record_outcome(
-                s, trial, outcome, self.operator, started, ended, lease=self.lease,
-                protocol=self.protocol))
+            extra = {
+                k: v
+                for k, v in (
+                    ("key", key),
+                    ("duration_s", duration_s),
+                    ("body", body if key else None),
+                )
+                if v is not None
+            }
+            outcome = Outcome(
+                success=fields.success,
+                score=fields.score,
+                stages=fields.stages,
+                tags=fields.tags,
+                notes=fields.notes,
+                extra=extra,
+            )
+            row = self._call(
+                lambda: repo.record_outcome(
+                    s,
+                    trial,
+                    outcome,
+                    self.operator,
+                    started,
+                    ended,
+                    lease=self.lease,
+                    protocol=self.protocol,
+                )
+            )
             lines = self._settle(s, (CellKey.of(trial), trial.pair))
             self._lines = {trial.id: lines}  # only the latest save's flash is shown
             self._finish(s)
-            return Saved({**model.outcome_json(self.protocol, trial, row), "stopping": lines},
-                         False)
+            return Saved(
+                {**model.outcome_json(self.protocol, trial, row), "stopping": lines}, False
+            )
 
     def invalidate(self, trial_id: int, reason: str) -> dict:
         reason = model.parse_reason(reason)
         with self._write, self.store.session() as s:
             trial = self._own(s, trial_id)
             if trial.status != m.PENDING:
-                raise Conflict(f"trial {trial.id} is {trial.status}; only a pending trial "
-                               f"can be marked invalid")
+                raise Conflict(
+                    f"trial {trial.id} is {trial.status}; only a pending trial "
+                    f"can be marked invalid"
+                )
             self._current(s, trial, "marked invalid")
-            repl = self._call(lambda: repo.invalidate(s, trial, reason[:500], self.operator,
-                                                      lease=self.lease))
+            repl = self._call(
+                lambda: repo.invalidate(s, trial, reason[:500], self.operator, lease=self.lease)
+            )
             self._settle(s, None, cell=CellKey.of(trial))
-            return {"trial": trial.id, "code": trial.code, "status": m.INVALID,
-                    "reason": reason[:500], "replacement": repl.id}
+            return {
+                "trial": trial.id,
+                "code": trial.code,
+                "status": m.INVALID,
+                "reason": reason[:500],
+                "replacement": repl.id,
+            }
 
     def undo(self) -> dict:
         """Send the last scored trial back to pending; returns it with its previous answers."""
         with self._write, self.store.session() as s:
             own = self.station.cell_filter() if self.station is not None else {}
-            trial = self._call(lambda: repo.undo_last(s, self.campaign_id, self.operator,
-                                                      lease=self.lease, **own))
+            trial = self._call(
+                lambda: repo.undo_last(s, self.campaign_id, self.operator, lease=self.lease, **own)
+            )
             if trial is None:
                 raise Conflict("nothing to undo yet")
             self._settle(s, None, cell=CellKey.of(trial))
             prev = cq.latest_outcome(s, trial.id)
-            return {"trial": trial.id, "code": trial.code, "status": trial.status,
-                    "previous": model.outcome_json(self.protocol, trial, prev) if prev else None}
+            return {
+                "trial": trial.id,
+                "code": trial.code,
+                "status": trial.status,
+                "previous": model.outcome_json(self.protocol, trial, prev) if prev else None,
+            }
 
     def _replay(self, trial: m.Trial, prior: m.Outcome, key: str, body: str) -> Saved:
         """What the first submission under `key` stored, when this is that submission again;
         else one line: another body (422), or that outcome is no longer the current one."""
         sent = (prior.extra or {}).get("body")
         if sent is not None and sent != body:
-            raise KeyReused(f"submission key {key!r} was used for another answer to trial "
-                            f"{trial.id}; nothing was stored (send a new key)")
+            raise KeyReused(
+                f"submission key {key!r} was used for another answer to trial "
+                f"{trial.id}; nothing was stored (send a new key)"
+            )
         if trial.outcome_id != prior.id:
             what = {m.PENDING: "undone since", m.DONE: "amended since"}.get(
-                trial.status, f"marked {trial.status} since")
-            raise Conflict(f"submission key {key!r} stored version {prior.version} of trial "
-                           f"{trial.id}, which was {what}; nothing was stored (send a new key "
-                           f"to score it again)")
-        return Saved({**model.outcome_json(self.protocol, trial, prior),
-                      "stopping": self._lines.get(trial.id, [])}, True)
+                trial.status, f"marked {trial.status} since"
+            )
+            raise Conflict(
+                f"submission key {key!r} stored version {prior.version} of trial "
+                f"{trial.id}, which was {what}; nothing was stored (send a new key "
+                f"to score it again)"
+            )
+        return Saved(
+            {
+                **model.outcome_json(self.protocol, trial, prior),
+                "stopping": self._lines.get(trial.id, []),
+            },
+            True,
+        )
 
     def _current(self, s, trial: m.Trial, done: str) -> None:
         """Refuse (409, nothing `done`) any trial but the one to run now: see the module
@@ -220,8 +273,10 @@ class ConsoleService:
         if now is not None and now.id == trial.id:
             return
         which = f"trial {now.id} ({now.code}) is" if now is not None else "no trial is"
-        raise Conflict(f"trial {trial.id} is not the trial to run now ({which}; the console "
-                       f"acts on the running trial only); nothing was {done}")
+        raise Conflict(
+            f"trial {trial.id} is not the trial to run now ({which}; the console "
+            f"acts on the running trial only); nothing was {done}"
+        )
 
     def _now_trial(self, s) -> m.Trial | None:
         """The started trial while it is pending, else the first pending one in execution
@@ -242,10 +297,13 @@ class ConsoleService:
         if not fault:
             return
         reason = f"the policy server failed during this trial: {fault}"
-        repl = self._call(lambda: repo.invalidate(s, trial, reason[:500], self.operator,
-                                                  lease=self.lease))
-        raise Conflict(f"trial {trial.id}: {reason}; it was marked invalid and a replacement "
-                       f"(trial {repl.id}) runs at the end")
+        repl = self._call(
+            lambda: repo.invalidate(s, trial, reason[:500], self.operator, lease=self.lease)
+        )
+        raise Conflict(
+            f"trial {trial.id}: {reason}; it was marked invalid and a replacement "
+            f"(trial {repl.id}) runs at the end"
+        )
 
     def _settle(self, s, touched, cell=None) -> list[str]:
         """The protocol's stopping rule recomputed after a write that changed an outcome
@@ -254,9 +312,17 @@ class ConsoleService:
         `next` moves on, and a decision an undo took away is withdrawn."""
         from evo0_eval import stopping
 
-        return self._call(lambda: stopping.settle(s, self.campaign_id, self.protocol,
-                                                  operator=self.operator, lease=self.lease,
-                                                  touched=touched, cell=cell))
+        return self._call(
+            lambda: stopping.settle(
+                s,
+                self.campaign_id,
+                self.protocol,
+                operator=self.operator,
+                lease=self.lease,
+                touched=touched,
+                cell=cell,
+            )
+        )
 
     def _finish(self, s) -> None:
         camp = repo.get_campaign(s, self.campaign_id)
@@ -271,8 +337,10 @@ class ConsoleService:
         """A trial this console may write: a station's only in the cell it holds."""
         trial = self._trial(s, trial_id)
         if self.station is not None and not self.station.holds(trial):
-            raise Conflict(f"trial {trial.id} is not in the cell station "
-                           f"{self.station.station} holds ({self.station.cell})")
+            raise Conflict(
+                f"trial {trial.id} is not in the cell station "
+                f"{self.station.station} holds ({self.station.cell})"
+            )
         return trial
 
     def _trial(self, s, trial_id: int) -> m.Trial:
@@ -295,6 +363,12 @@ class ConsoleService:
 def _body_digest(fields: Outcome, duration_s: float | None) -> str:
     """A short digest of what a submission asks to store (the parsed score, tags, notes and
     the duration as sent), kept with a keyed outcome so a replay can prove it is the same."""
-    sent = [fields.success, fields.score, list(fields.stages) if fields.stages is not None
-            else None, list(fields.tags), fields.notes, duration_s]
+    sent = [
+        fields.success,
+        fields.score,
+        list(fields.stages) if fields.stages is not None else None,
+        list(fields.tags),
+        fields.notes,
+        duration_s,
+    ]
     return hashlib.sha256(json.dumps(sent, separators=(",", ":")).encode()).hexdigest()[:16]

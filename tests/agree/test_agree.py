@@ -54,17 +54,26 @@ def test_too_few_policies_or_constant_rates_are_undefined():
 
 
 def test_cells_matched_unmatched_listed_and_rates_pooled_per_task():
-    sim = {("a", None, None, "p"): (9, 10), ("a", None, None, "q"): (5, 10),
-           ("b", None, None, "p"): (3, 10), ("c", None, None, "p"): (1, 10)}
-    real = {("a", None, None, "p"): (6, 10), ("a", None, None, "q"): (2, 10),
-            ("b", None, None, "p"): (5, 10), ("b", None, None, "q"): (0, 0),
-            ("d", None, None, "p"): (2, 5)}
+    sim = {
+        ("a", None, None, "p"): (9, 10),
+        ("a", None, None, "q"): (5, 10),
+        ("b", None, None, "p"): (3, 10),
+        ("c", None, None, "p"): (1, 10),
+    }
+    real = {
+        ("a", None, None, "p"): (6, 10),
+        ("a", None, None, "q"): (2, 10),
+        ("b", None, None, "p"): (5, 10),
+        ("b", None, None, "q"): (0, 0),
+        ("d", None, None, "p"): (2, 5),
+    }
     res = agree(sim, real, sim_label="s", real_label="r")
     assert [(c.task, c.policy) for c in res.cells] == [("a", "p"), ("a", "q"), ("b", "p")]
     first = res.cells[0].to_dict()
     assert first["diff"] == pytest.approx(0.3)
     assert (first["diff_ci_low"], first["diff_ci_high"]) == pytest.approx(
-        newcombe_diff_ci(9, 10, 6, 10))
+        newcombe_diff_ci(9, 10, 6, 10)
+    )
     # an empty cell (0 trials) counts as absent
     assert [(u.side, u.task) for u in res.unmatched] == [("sim", "c"), ("real", "d")]
     a = res.tasks[0]
@@ -109,10 +118,23 @@ def _campaign(tmp_path, db: str, name: str, counts: dict) -> None:
 def two_campaigns(tmp_path):
     write(tmp_path / "agreeing.yaml", PROTOCOL)
     db = str(tmp_path / "t.db")
-    _campaign(tmp_path, db, "sim", {("play_jenga", "pi0"): 9, ("play_jenga", "evo0"): 5,
-                                    ("play_jenga", "openvla_oft"): 1, ("extra", "pi0"): 4})
-    _campaign(tmp_path, db, "real", {("play_jenga", "pi0"): 8, ("play_jenga", "evo0"): 2,
-                                     ("play_jenga", "openvla_oft"): 4})
+    _campaign(
+        tmp_path,
+        db,
+        "sim",
+        {
+            ("play_jenga", "pi0"): 9,
+            ("play_jenga", "evo0"): 5,
+            ("play_jenga", "openvla_oft"): 1,
+            ("extra", "pi0"): 4,
+        },
+    )
+    _campaign(
+        tmp_path,
+        db,
+        "real",
+        {("play_jenga", "pi0"): 8, ("play_jenga", "evo0"): 2, ("play_jenga", "openvla_oft"): 4},
+    )
     return db
 
 
@@ -124,10 +146,20 @@ def test_cli_json_between_two_campaigns(two_campaigns):
     task = data["tasks"][0]
     assert set(task) >= {"task", "pearson", "mmrv", "spearman", "kendall", "n_policies"}
     assert task["mmrv"] == pytest.approx(0.4 / 3) and task["spearman"] == pytest.approx(0.5)
-    assert set(data["cells"][0]) >= {"task", "condition", "level", "policy", "sim", "real",
-                                     "diff", "diff_ci_low", "diff_ci_high"}
-    assert data["unmatched"] == [{"side": "sim", "task": "extra", "condition": None,
-                                  "level": None, "policy": "pi0"}]
+    assert set(data["cells"][0]) >= {
+        "task",
+        "condition",
+        "level",
+        "policy",
+        "sim",
+        "real",
+        "diff",
+        "diff_ci_low",
+        "diff_ci_high",
+    }
+    assert data["unmatched"] == [
+        {"side": "sim", "task": "extra", "condition": None, "level": None, "policy": "pi0"}
+    ]
     assert data["pooled"]["n_policies"] == 3
 
 
@@ -139,7 +171,9 @@ def test_cli_table_against_the_paper(two_campaigns):
     # Jenga published 11/20, 13/20, 11/20: sim's 9/10 vs real 55% is listed as a cell
     assert "sim 9/10 (90%)  real 11/20 (55%)" in res.stdout
     assert "unmatched" in res.stdout
-    assert "real  peg_in_hole" in res.stdout and "the whole task (2 cell-policy pairs)" in res.stdout
+    assert (
+        "real  peg_in_hole" in res.stdout and "the whole task (2 cell-policy pairs)" in res.stdout
+    )
 
 
 def test_cli_bad_campaign_is_one_line(two_campaigns):

@@ -41,5 +41,4 @@ def test_ring_tasks_are_left_out_with_a_note_never_counted_as_failures(tmp_path:
     assert [t["task"] for t in out["tasks"]] == ["pick"]
     assert any("ring" in n and "left out" in n and n.startswith("sim:") for n in out["notes"])
     assert any("ring" in n and "left out" in n and n.startswith("real:") for n in out["notes"])
-    assert out["pooled"]["policies"] == {p: {"sim": k / 6, "real": k / 6}
-                                         for p, k in RATES.items()}
+    assert out["pooled"]["policies"] == {p: {"sim": k / 6, "real": k / 6} for p, k in RATES.items()}

@@ -73,9 +73,13 @@ def test_no_view_of_a_blinded_unfinished_campaign_names_a_policy_until_unblind(b
     refused = cli("report", "--db", db)
     assert refused.returncode == 1 and "blinded and unfinished" in refused.stderr
     assert len(refused.stderr.splitlines()) == 1
-    exported = [json.loads(x) for x in cli("export", "--db", db, "--format", "jsonl").stdout.splitlines()]
+    exported = [
+        json.loads(x) for x in cli("export", "--db", db, "--format", "jsonl").stdout.splitlines()
+    ]
     assert {r["policy"] for r in exported} == {""} and len(exported) == 4
-    assert "[blinded]" in exported[0]["notes"] or "[blinded]" in "".join(r["notes"] for r in exported)
+    assert "[blinded]" in exported[0]["notes"] or "[blinded]" in "".join(
+        r["notes"] for r in exported
+    )
 
     r = cli("unblind", "1", "--reason", "safety review", "--operator", "dana", "--db", db)
     assert r.returncode == 0 and "unblinded by dana" in r.stdout and "3 trials pending" in r.stdout
@@ -104,9 +108,12 @@ def test_the_protocol_and_seed_give_the_scenes_but_not_the_codes(blinded):
     the campaign's secret (tests/cli/test_secret_order.py checks the arms at scale)."""
     proto, db, _ = blinded
     plan = json.loads(cli("plan", str(proto), "--format", "json", "--reveal").stdout)
-    stored = rows(db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq")
+    stored = rows(
+        db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq"
+    )
     assert [r[:4] for r in stored] == [
-        (p["task"], p["condition"], p["level"], p["initial"]) for p in plan]
+        (p["task"], p["condition"], p["level"], p["initial"]) for p in plan
+    ]
     assert [r[5] for r in stored] != [p["code"] for p in plan]
     assert "drawn per campaign" in cli("plan", str(proto), "--format", "json").stderr
     assert "matches no campaign" in cli("plan", str(proto)).stdout

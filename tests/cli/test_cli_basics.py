@@ -54,8 +54,17 @@ def test_plan_json_contract(tmp_path):
     items = json.loads(r.stdout)
     assert len(items) == 11 * 10 * 2
     assert set(items[0]) == {"task", "condition", "level", "initial", "code"}
-    revealed = json.loads(cli("plan", str(PROTOCOLS / "robustness.yaml"), "--format", "json",
-                              "--reveal", "--seed", "3").stdout)
+    revealed = json.loads(
+        cli(
+            "plan",
+            str(PROTOCOLS / "robustness.yaml"),
+            "--format",
+            "json",
+            "--reveal",
+            "--seed",
+            "3",
+        ).stdout
+    )
     assert {i["policy"] for i in revealed} == {"pi0", "evo0"}
     no_cond = json.loads(cli("plan", str(PROTOCOLS / "realworld.yaml"), "--format", "json").stdout)
     assert no_cond[0]["condition"] is None and no_cond[0]["level"] is None
@@ -71,11 +80,14 @@ def test_user_errors_are_one_line(tmp_path):
 
 
 def test_help_does_not_import_heavy_modules():
-    code = ("import sys; from evo0_eval.cli.main import app; "
-            "heavy = [m for m in ('scipy', 'mujoco', 'torch', 'matplotlib', 'statsmodels', 'numpy', 'sqlalchemy') if m in sys.modules]; "
-            "print(heavy)")
+    code = (
+        "import sys; from evo0_eval.cli.main import app; "
+        "heavy = [m for m in ('scipy', 'mujoco', 'torch', 'matplotlib', 'statsmodels', 'numpy', 'sqlalchemy') if m in sys.modules]; "
+        "print(heavy)"
+    )
     import subprocess
     import sys
+
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout
     assert out.strip() == "[]"
 
@@ -87,7 +99,9 @@ OSC = "\x1b]8;;http://x\x07"
 def _hostile_protocol(tmp_path):
     version = " ".join(HOSTILE_TEXT) + " \\e]8;;http://x\\a"
     labels = ", ".join(f'"{t}"' for t in [*HOSTILE_TEXT, "\\e]8;;http://x\\a"])
-    return write(tmp_path / "hostile.yaml", f"""\
+    return write(
+        tmp_path / "hostile.yaml",
+        f"""\
         name: hostile
         version: "{version}"
         policies: {{baseline: a, compare: [b]}}
@@ -97,7 +111,8 @@ def _hostile_protocol(tmp_path):
             instruction: "[red on red]hidden[/]"
             trials: 4
             initial_conditions: [{labels}]
-        """)
+        """,
+    )
 
 
 def _flat(text: str) -> str:
@@ -113,12 +128,16 @@ def test_protocol_text_is_never_markup_nor_escape_codes(tmp_path, force_color):
     env = {"FORCE_COLOR": force_color} if force_color else {"NO_COLOR": "1"}
     db = str(tmp_path / "t.db")
     assert cli("run", str(proto), "--db", db, input="quit\n", env=env).returncode == 0
-    outputs = {"plan": cli("plan", str(proto), env=env),
-               "status": cli("status", "--db", db, env=env),
-               "campaigns": cli("campaigns", "--db", db, env=env)}
+    outputs = {
+        "plan": cli("plan", str(proto), env=env),
+        "status": cli("status", "--db", db, env=env),
+        "campaigns": cli("campaigns", "--db", db, env=env),
+    }
     for name, r in outputs.items():
         assert r.returncode == 0 and "Traceback" not in r.stderr, (name, r.stderr)
-        assert "\x1b]" not in r.stdout and "\x07" not in r.stdout, name  # no OSC reaches the terminal
+        assert "\x1b]" not in r.stdout and "\x07" not in r.stdout, (
+            name
+        )  # no OSC reaches the terminal
         shown = _flat(r.stdout)
         for text in HOSTILE_TEXT:
             assert _flat(text) in shown, (name, text, r.stdout)

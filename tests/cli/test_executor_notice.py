@@ -31,8 +31,12 @@ def setup(tmp_path):
 
 def events(db):
     with create_engine(f"sqlite:///{db}").connect() as c:
-        return [(k, o, json.loads(p)) for k, o, p in c.execute(text(
-            "SELECT kind, operator, payload FROM events WHERE kind = 'executor_ok'"))]
+        return [
+            (k, o, json.loads(p))
+            for k, o, p in c.execute(
+                text("SELECT kind, operator, payload FROM events WHERE kind = 'executor_ok'")
+            )
+        ]
 
 
 ONE_TRIAL = "\n\ny\n\nquit\n"  # start (runs the executor), score it, y, notes, quit
@@ -84,7 +88,8 @@ def test_a_typed_executor_is_printed_not_asked(tmp_path):
     proto = write(tmp_path / "p.yaml", MAIN.replace("include: base.yaml\n", ""))
     marker = tmp_path / "typed"
     template = f"{sys.executable} -c \"open('{marker}', 'w')\""
-    r = cli("run", str(proto), "--db", str(tmp_path / "t.db"), "--executor", template,
-            input=ONE_TRIAL)
+    r = cli(
+        "run", str(proto), "--db", str(tmp_path / "t.db"), "--executor", template, input=ONE_TRIAL
+    )
     assert r.returncode == 0 and marker.exists(), r.stderr
     assert f"Executor (from --executor): {sys.executable} -c" in r.stdout

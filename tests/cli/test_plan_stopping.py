@@ -33,8 +33,9 @@ def test_power_shows_the_pairs_a_stopping_rule_saves(tmp_path):
     assert lines[0].startswith("stopping (anytime) pick: under +0.30 (30% -> 60%) expect ")
     assert lines[1].startswith("stopping (group-sequential) gs: ")
     for ln in lines:
-        mean, n_max, saved = re.search(r"expect ([\d.]+) of (\d+) pairs, saving ([\d.]+)",
-                                       ln).groups()
+        mean, n_max, saved = re.search(
+            r"expect ([\d.]+) of (\d+) pairs, saving ([\d.]+)", ln
+        ).groups()
         assert n_max == "20" and 0 < float(mean) < 20
         assert abs(float(mean) + float(saved) - 20) < 0.11
 

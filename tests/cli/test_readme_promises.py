@@ -28,12 +28,17 @@ seed: 5
 policies: {baseline: alphapol, compare: [betapol]}
 failure_tags: [no_grasp]
 """
-STAGED = HEAD + """\
+STAGED = (
+    HEAD
+    + """\
 tasks:
   - {id: pick, title: Pick, instruction: pick it, trials: 2,
      score: {kind: stages, stages: [picked, placed]}}
 """
-CELLS = HEAD + """\
+)
+CELLS = (
+    HEAD
+    + """\
 tasks:
   - {id: ring, title: Ring, instruction: center it, trials: 2, score: {kind: rings, max: 5}}
   - {id: pick, title: Pick, instruction: pick it, trials: 3}
@@ -45,10 +50,14 @@ conditions:
       - {id: up_5mm, title: 5 mm up, magnitude: 5, unit: mm}
       - {id: up_10mm, title: 10 mm up, magnitude: 10, unit: mm}
 """
-BINARY = HEAD + """\
+)
+BINARY = (
+    HEAD
+    + """\
 tasks:
   - {id: pick, title: Pick, instruction: pick it, trials: 1}
 """
+)
 
 
 def rows(db, sql: str) -> list[tuple]:
@@ -72,7 +81,9 @@ def assert_nothing_partial(db) -> None:
     assert trials[0][1] == "done" and trials[1][1:] == ("pending", None)
     assert rows(db, "SELECT count(*) FROM outcomes")[0][0] == 1
     assert rows(db, "SELECT count(*) FROM outcome_stages")[0][0] == 2  # trial 1's two stages
-    assert [k for (k,) in rows(db, "SELECT kind FROM events WHERE kind != 'start' ORDER BY id")] == ["created", "score"]
+    assert [
+        k for (k,) in rows(db, "SELECT kind FROM events WHERE kind != 'start' ORDER BY id")
+    ] == ["created", "score"]
     assert rows(db, "SELECT count(*) FROM locks")[0][0] == 0
 
 
@@ -92,12 +103,18 @@ def interrupt_at_second_stage(tmp_path, db_url) -> tuple[int, bytes, object, obj
     """Score trial 1, answer trial 2's first stage, then Ctrl-C (SIGINT) at its second."""
     proto = write(tmp_path / "p.yaml", STAGED)
     db = db_url
-    proc = subprocess.Popen([sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", str(db)],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", str(db)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     seen = bytearray()
     try:
-        proc.stdin.write(b"\ny\ny\n\n")  # trial 1: rollout, both stages, notes (no tags after a success)
+        proc.stdin.write(
+            b"\ny\ny\n\n"
+        )  # trial 1: rollout, both stages, notes (no tags after a success)
         proc.stdin.write(b"\ny\n")  # trial 2: rollout, first stage only
         proc.stdin.flush()
         read_until(proc, b"placed? [y/n] >", seen, count=2)  # at trial 2's second stage
@@ -142,8 +159,9 @@ def test_plain_output_without_a_tty_even_when_colour_is_forced(tmp_path, db_url)
     db = db_url
     colour = {"FORCE_COLOR": "1", "CLICOLOR_FORCE": "1", "TERM": "xterm-256color"}
     # A real process with pipes for stdin/stdout: the no-TTY contract of the entry point.
-    res = cli_process("run", str(proto), "--db", db, input="\ny\nn\n\n\n" + "bogus\nquit\n",
-                      env=colour)
+    res = cli_process(
+        "run", str(proto), "--db", db, input="\ny\nn\n\n\n" + "bogus\nquit\n", env=colour
+    )
     assert res.returncode == 0 and "Saved." in res.stdout and "error: " in res.stderr
     assert "\x1b" not in res.stdout + res.stderr
     # The other commands print plain text when piped (no colour was asked for).
@@ -209,14 +227,20 @@ def test_cells_are_contiguous_and_a_replacement_ends_its_own_cell(tmp_path, db_u
             answers += lines(plan[first[1]])  # the replacement, right after its cell
     res = cli("run", str(proto), "--db", str(db), input="\n".join(answers) + "\n")
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
-    shown = [line.split("code ")[1].strip(" -") for line in res.stdout.splitlines()
-             if line.startswith("--- Trial")]
-    stored = rows(db, "SELECT code, task, condition, level, initial, policy, status, replaces_id "
-                      "FROM trials ORDER BY seq")
+    shown = [
+        line.split("code ")[1].strip(" -")
+        for line in res.stdout.splitlines()
+        if line.startswith("--- Trial")
+    ]
+    stored = rows(
+        db,
+        "SELECT code, task, condition, level, initial, policy, status, replaces_id "
+        "FROM trials ORDER BY seq",
+    )
     assert shown == [r[0] for r in stored]  # asked in the stored order
     end = first[-1] + 1
     expected = [(p["task"], p["condition"], p["level"], p["initial"]) for p in plan]
-    assert [r[1:5] for r in stored[:end] + stored[end + 1:]] == expected  # arms: the secret's
+    assert [r[1:5] for r in stored[:end] + stored[end + 1 :]] == expected  # arms: the secret's
     bad, repl = stored[first[1]], stored[end]
     assert bad[6] == "invalid" and repl[6] == "done" and repl[1:6] == bad[1:6] and repl[7]
 
@@ -226,13 +250,18 @@ def test_run_seed_follows_the_plan_of_that_seed(tmp_path, db_url):
     """The seed orders the cells and scenes; a blinded campaign's arms are its secret's."""
     proto = write(tmp_path / "p.yaml", CELLS)
     default, seeded = plan_json(proto), plan_json(proto, "--seed", "4242")
-    assert [cell(p) + (p["initial"],) for p in default] != [cell(p) + (p["initial"],) for p in seeded]
+    assert [cell(p) + (p["initial"],) for p in default] != [
+        cell(p) + (p["initial"],) for p in seeded
+    ]
     db = db_url
     res = cli("run", str(proto), "--db", str(db), "--seed", "4242", input="quit\n")
     assert res.returncode == 0 and "seed 4242" in res.stdout, res.stderr
-    stored = rows(db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq")
-    assert [r[:4] for r in stored] == [(p["task"], p["condition"], p["level"], p["initial"])
-                                       for p in seeded]
+    stored = rows(
+        db, "SELECT task, condition, level, initial, policy, code FROM trials ORDER BY seq"
+    )
+    assert [r[:4] for r in stored] == [
+        (p["task"], p["condition"], p["level"], p["initial"]) for p in seeded
+    ]
     assert f"code {stored[0][5]}" in res.stdout  # the first trial shown is the plan's first
     # ... but its codes are the campaign's own, drawn from its secret, not the plan's previews.
     assert [r[5] for r in stored] != [p["code"] for p in seeded]
@@ -240,8 +269,12 @@ def test_run_seed_follows_the_plan_of_that_seed(tmp_path, db_url):
 
 @pytest.mark.slow
 def test_amend_rings_and_stages(tmp_path, db_url):
-    proto = write(tmp_path / "p.yaml", CELLS.replace("trials: 3}", "trials: 1,\n"
-                  "     score: {kind: stages, stages: [picked, placed]}}").replace("trials: 2,", "trials: 1,"))
+    proto = write(
+        tmp_path / "p.yaml",
+        CELLS.replace(
+            "trials: 3}", "trials: 1,\n     score: {kind: stages, stages: [picked, placed]}}"
+        ).replace("trials: 2,", "trials: 1,"),
+    )
     plan = plan_json(proto)
     answers = []
     for item in plan:
@@ -256,11 +289,19 @@ def test_amend_rings_and_stages(tmp_path, db_url):
     assert ok.returncode == 0 and "outcome version 2" in ok.stdout, ok.stderr
     ok = cli("amend", str(staged), "--score", "y,n", "--reason", "video shows the pick", "--db", db)
     assert ok.returncode == 0 and "outcome version 2" in ok.stdout, ok.stderr
-    assert rows(db, f"SELECT o.version, o.score, o.reason FROM trials t JOIN outcomes o "
-                    f"ON o.id = t.outcome_id WHERE t.id = {ring}") == [(2, 4, "ring misread")]
-    assert rows(db, f"SELECT version, score FROM outcomes WHERE trial_id = {ring} ORDER BY version") == [(1, 1), (2, 4)]
-    current = rows(db, f"SELECT s.stage, s.passed FROM trials t JOIN outcome_stages s "
-                       f"ON s.outcome_id = t.outcome_id WHERE t.id = {staged} ORDER BY s.position")
+    assert rows(
+        db,
+        f"SELECT o.version, o.score, o.reason FROM trials t JOIN outcomes o "
+        f"ON o.id = t.outcome_id WHERE t.id = {ring}",
+    ) == [(2, 4, "ring misread")]
+    assert rows(
+        db, f"SELECT version, score FROM outcomes WHERE trial_id = {ring} ORDER BY version"
+    ) == [(1, 1), (2, 4)]
+    current = rows(
+        db,
+        f"SELECT s.stage, s.passed FROM trials t JOIN outcome_stages s "
+        f"ON s.outcome_id = t.outcome_id WHERE t.id = {staged} ORDER BY s.position",
+    )
     assert current == [("picked", 1), ("placed", 0)]
     amends = rows(db, "SELECT trial_id FROM events WHERE kind = 'amend' ORDER BY id")
     assert amends == [(ring,), (staged,)]
@@ -285,21 +326,40 @@ def test_executor_substitutes_without_a_shell_and_keeps_output_off_screen(tmp_pa
     proto = write(tmp_path / "p.yaml", BINARY)
     robot = write(tmp_path / "robot.py", ROBOT)
     db = db_url
-    template = (f"{sys.executable} {robot} {tmp_path}/args-{{trial}}.json {{policy}} {{task}} "
-                f"{{initial}} {{trial}} '; touch {tmp_path}/X' '$(touch {tmp_path}/Y)' "
-                f"'| touch {tmp_path}/Z' '*'")
-    res = cli("run", str(proto), "--db", str(db), "--executor", template, cwd=tmp_path,
-              input="\n\ny\n\n" * 2)  # start, score it, success, notes
+    template = (
+        f"{sys.executable} {robot} {tmp_path}/args-{{trial}}.json {{policy}} {{task}} "
+        f"{{initial}} {{trial}} '; touch {tmp_path}/X' '$(touch {tmp_path}/Y)' "
+        f"'| touch {tmp_path}/Z' '*'"
+    )
+    res = cli(
+        "run",
+        str(proto),
+        "--db",
+        str(db),
+        "--executor",
+        template,
+        cwd=tmp_path,
+        input="\n\ny\n\n" * 2,
+    )  # start, score it, success, notes
     assert res.returncode == 0 and "complete" in res.stdout, res.stderr
     assert res.stdout.count("exit code 4") == 2
     assert "ROBOT" not in res.stdout + res.stderr
     assert not any(pid in res.stdout + res.stderr for pid in IDS)
     assert not any((tmp_path / name).exists() for name in "XYZ")
-    for tid, policy, extra in rows(db, "SELECT t.id, t.policy, o.extra FROM trials t "
-                                       "JOIN outcomes o ON o.id = t.outcome_id"):
+    for tid, policy, extra in rows(
+        db, "SELECT t.id, t.policy, o.extra FROM trials t JOIN outcomes o ON o.id = t.outcome_id"
+    ):
         argv = json.loads((tmp_path / f"args-{tid}.json").read_text())
-        assert argv == [policy, "pick", "1", str(tid), f"; touch {tmp_path}/X",
-                        f"$(touch {tmp_path}/Y)", f"| touch {tmp_path}/Z", "*"]
+        assert argv == [
+            policy,
+            "pick",
+            "1",
+            str(tid),
+            f"; touch {tmp_path}/X",
+            f"$(touch {tmp_path}/Y)",
+            f"| touch {tmp_path}/Z",
+            "*",
+        ]
         info = json_value(extra)["executor"]
         assert info["exit_code"] == 4 and f"ROBOT-OUTPUT policy {policy}" in info["output_tail"]
         assert f"ROBOT-ERR policy {policy}" in info["output_tail"]
@@ -316,9 +376,14 @@ time.sleep(600)
 def test_executor_timeout_kills_the_command_and_the_trial_can_be_invalid(tmp_path, db_url):
     hang = write(tmp_path / "hang.py", HANG)
     pidfile = tmp_path / "pid"
-    proto = write(tmp_path / "p.yaml", BINARY + (
-        f"executor:\n  command: [{json.dumps(sys.executable)}, {json.dumps(str(hang))}, "
-        f"{json.dumps(str(pidfile))}]\n  timeout_s: 5\n"))
+    proto = write(
+        tmp_path / "p.yaml",
+        BINARY
+        + (
+            f"executor:\n  command: [{json.dumps(sys.executable)}, {json.dumps(str(hang))}, "
+            f"{json.dumps(str(pidfile))}]\n  timeout_s: 5\n"
+        ),
+    )
     db = db_url
     res = cli("run", str(proto), "--db", str(db), "--yes", input="\ninvalid robot hung\nquit\n")
     assert res.returncode == 0, res.stderr

@@ -59,11 +59,20 @@ def _lab(tmp_path_factory) -> Path:
     sim = work / "protocols" / "sim"
     for name, text in (("realworld", MINI_REALWORLD), ("robustness", MINI_ROBUSTNESS)):
         shutil.copy(sim / f"{name}.yaml", sim / f"full-{name}.yaml")
-        (sim / f"{name}.yaml").write_text(text.replace("include: ", "include: full-"),
-                                          encoding="utf-8")
+        (sim / f"{name}.yaml").write_text(
+            text.replace("include: ", "include: full-"), encoding="utf-8"
+        )
     for name in ("realworld", "robustness", "realworld", "robustness"):
-        res = cli("run", f"protocols/sim/{name}.yaml", "--backend", "sim", "--workers", "1",
-                  "--new", cwd=work)
+        res = cli(
+            "run",
+            f"protocols/sim/{name}.yaml",
+            "--backend",
+            "sim",
+            "--workers",
+            "1",
+            "--new",
+            cwd=work,
+        )
         assert res.returncode == 0, res.stderr
     return work
 
@@ -112,8 +121,11 @@ def test_the_readme_report_lines_run_on_that_database(tmp_path, _lab):
 def test_the_policy_server_example_starts_a_new_campaign():
     """The smoke campaign is finished on the main job's database: resuming it would stop."""
     text = README.read_text(encoding="utf-8")
-    line = next(ln for ln in text.splitlines()
-                if ln.startswith("evo0-eval run protocols/sim/smoke.yaml --backend sim --policy"))
+    line = next(
+        ln
+        for ln in text.splitlines()
+        if ln.startswith("evo0-eval run protocols/sim/smoke.yaml --backend sim --policy")
+    )
     assert "--new" in shlex.split(line.split("  #")[0])
 
 
@@ -128,5 +140,6 @@ def test_amend_with_the_wrong_kind_of_score_names_the_trial_task_and_kind(tmp_pa
     work = _main_job_like(tmp_path, _lab)
     res = cli("amend", "17", "--score", "4", "--reason", "ring misread", cwd=work)
     assert res.returncode == 1
-    assert re.search(r"trial 17 \(\w+\) is scored binary: use --score y or --score n",
-                     res.stderr), res.stderr
+    assert re.search(
+        r"trial 17 \(\w+\) is scored binary: use --score y or --score n", res.stderr
+    ), res.stderr

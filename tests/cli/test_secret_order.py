@@ -30,8 +30,12 @@ tasks:
 def stored(db, campaign_id=1):
     store = open_store(db, create=False)
     with store.session() as s:
-        return [(t.task, t.condition, t.level, t.initial, t.policy) for t in s.scalars(
-            select(m.Trial).where(m.Trial.campaign_id == campaign_id).order_by(m.Trial.seq))]
+        return [
+            (t.task, t.condition, t.level, t.initial, t.policy)
+            for t in s.scalars(
+                select(m.Trial).where(m.Trial.campaign_id == campaign_id).order_by(m.Trial.seq)
+            )
+        ]
 
 
 def test_plan_reveal_with_the_printed_seed_does_not_name_the_arms(tmp_path):
@@ -46,13 +50,16 @@ def test_plan_reveal_with_the_printed_seed_does_not_name_the_arms(tmp_path):
     trials = stored(db)
     assert len(preview) == len(trials) == 120
     # The scenes follow the seed (the operator sees them anyway); the arms do not.
-    assert [t[:4] for t in trials] == [(p["task"], p["condition"], p["level"], p["initial"])
-                                       for p in preview]
+    assert [t[:4] for t in trials] == [
+        (p["task"], p["condition"], p["level"], p["initial"]) for p in preview
+    ]
     agree = sum(t[4] == p["policy"] for t, p in zip(trials, preview))
     assert agree < len(trials) * 0.85  # chance is about a half; 100 % was the leak
     # Nor does any other seed's preview (the seed does not reach the arms at all).
     for other in ("0", "1", "7"):
-        alt = json.loads(cli("plan", str(proto), "--format", "json", "--reveal", "--seed", other).stdout)
+        alt = json.loads(
+            cli("plan", str(proto), "--format", "json", "--reveal", "--seed", other).stdout
+        )
         assert [p["policy"] for p in alt] != [t[4] for t in trials]
 
 
@@ -63,12 +70,15 @@ def test_the_stored_secret_rebuilds_the_campaign_exactly(tmp_path):
     with store.session() as s:
         row = repo.get_campaign(s, camp.id)
         assert blinding_rows.arm_order(s, camp.id) == ORDER_SECRET
-        rebuilt = [(t.task, t.condition, t.level, t.initial, t.initial_index, t.policy, t.code,
-                    t.pair) for t in rebuilt_schedule(s, row)]
+        rebuilt = [
+            (t.task, t.condition, t.level, t.initial, t.initial_index, t.policy, t.code, t.pair)
+            for t in rebuilt_schedule(s, row)
+        ]
         assert rebuilt == blinding_rows.planned_rows(s, camp.id)
-        assert rebuilt == [(t.task, t.condition, t.level, t.initial, t.initial_index, t.policy,
-                            t.code, t.pair) for t in plan(camp.protocol, row.seed, row.code_secret,
-                                                          order=ORDER_SECRET)]
+        assert rebuilt == [
+            (t.task, t.condition, t.level, t.initial, t.initial_index, t.policy, t.code, t.pair)
+            for t in plan(camp.protocol, row.seed, row.code_secret, order=ORDER_SECRET)
+        ]
         # A replacement moves later trials down; the planned trials still rebuild exactly.
         repo.invalidate(s, repo.next_pending(s, camp.id), "gripper fault", "ann")
         assert reproduction(s, row) == (120, 120)
@@ -83,7 +93,8 @@ def test_unblind_reveals_the_secret_and_plan_campaign_checks_it(tmp_path):
     assert cli("run", str(proto), "--db", db, input="quit\n").returncode == 0
     hidden = cli("plan", "--campaign", "1", "--reveal", "--db", db)
     assert hidden.returncode == 1 and "secret" not in hidden.stdout + hidden.stderr.replace(
-        "blinded", "")
+        "blinded", ""
+    )
     r = cli("unblind", "1", "--reason", "review", "--operator", "dana", "--db", db)
     store = open_store(db, create=False)
     with store.session() as s:
@@ -93,7 +104,8 @@ def test_unblind_reveals_the_secret_and_plan_campaign_checks_it(tmp_path):
     assert shown.returncode == 0, shown.stderr
     assert secret in shown.stderr and "120 of 120 planned trials match" in shown.stderr
     assert [(p["task"], p["initial"], p["policy"]) for p in json.loads(shown.stdout)] == [
-        (t[0], t[3], t[4]) for t in stored(db)]
+        (t[0], t[3], t[4]) for t in stored(db)
+    ]
 
 
 def test_unblinded_and_older_campaigns_keep_the_seed_order(tmp_path, monkeypatch):
@@ -108,8 +120,9 @@ def test_unblinded_and_older_campaigns_keep_the_seed_order(tmp_path, monkeypatch
     monkeypatch.setattr(repo, "arm_order", lambda protocol, backend: ORDER_SEED)
     old = open_campaign(store, load_protocol(blind))
     with store.session() as s:
-        created = s.scalars(select(m.Event).where(m.Event.campaign_id == old.id,
-                                                  m.Event.kind == "created")).one()
+        created = s.scalars(
+            select(m.Event).where(m.Event.campaign_id == old.id, m.Event.kind == "created")
+        ).one()
         created.payload = {k: v for k, v in created.payload.items() if k != "order"}
         s.commit()
         assert blinding_rows.arm_order(s, old.id) == ORDER_SEED

@@ -39,9 +39,26 @@ def answers(outcomes: str) -> str:
 
 def _station(proto, db: str, name: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "evo0_eval", "run", str(proto), "--db", db, "--station", name,
-         "--operator", name], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, bufsize=1, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        [
+            sys.executable,
+            "-m",
+            "evo0_eval",
+            "run",
+            str(proto),
+            "--db",
+            db,
+            "--station",
+            name,
+            "--operator",
+            name,
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        bufsize=1,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
 
 
 def _read_until(proc, needle: str, limit_s: float = 60) -> list[str]:
@@ -69,7 +86,8 @@ def test_two_stations_complete_a_campaign_together(tmp_path, db_url):
         r = cli("status", "--db", db_url, "--format", "json")
         stations = json.loads(r.stdout)["stations"]
         assert [(x["station"], x["cell"]["task"], x["pending"]) for x in stations] == [
-            ("north", held, 3)]
+            ("north", held, 3)
+        ]
         table = cli("status", "--db", db_url).stdout
         assert "north" in table and "pi0" not in r.stdout + table and "evo0" not in table
 
@@ -77,8 +95,17 @@ def test_two_stations_complete_a_campaign_together(tmp_path, db_url):
         assert plain.returncode == 1 and "being run by station(s) north" in plain.stderr
         assert len(plain.stderr.strip().splitlines()) == 1 and "Traceback" not in plain.stderr
 
-        s2 = cli("run", str(proto), "--db", db_url, "--station", "south", "--operator", "south",
-                 input=answers("ynyn" + "y" * 4))
+        s2 = cli(
+            "run",
+            str(proto),
+            "--db",
+            db_url,
+            "--station",
+            "south",
+            "--operator",
+            "south",
+            input=answers("ynyn" + "y" * 4),
+        )
         assert s2.returncode == 0, s2.stderr
         assert f"Station south: cell {other}" in s2.stdout
         assert "Station south: no free cell left for it; 3 trial(s) pending" in s2.stdout
@@ -107,8 +134,10 @@ def test_two_stations_complete_a_campaign_together(tmp_path, db_url):
     r = cli("import", str(tmp_path / "export.csv"), "--protocol", str(proto), "--db", moved)
     assert r.returncode == 0, r.stderr
     again = cli("export", "--db", moved, "--format", "csv", "--out", "-")
-    assert ({(r["task"], r["station"]) for r in csv.DictReader(io.StringIO(again.stdout))}
-            == {(held, "north"), (other, "south")})
+    assert {(r["task"], r["station"]) for r in csv.DictReader(io.StringIO(again.stdout))} == {
+        (held, "north"),
+        (other, "south"),
+    }
 
 
 def _check_stratified_cmh(db_url: str) -> None:
@@ -116,18 +145,19 @@ def _check_stratified_cmh(db_url: str) -> None:
     from statsmodels.stats.contingency_tables import StratifiedTable
 
     with db_connect(db_url) as c:
-        got = c.execute(text(
-            "SELECT o.station, t.policy, SUM(CASE WHEN o.success THEN 1 ELSE 0 END), COUNT(*) "
-            "FROM trials t JOIN outcomes o ON o.id = t.outcome_id GROUP BY o.station, t.policy"
-        )).all()
+        got = c.execute(
+            text(
+                "SELECT o.station, t.policy, SUM(CASE WHEN o.success THEN 1 ELSE 0 END), COUNT(*) "
+                "FROM trials t JOIN outcomes o ON o.id = t.outcome_id GROUP BY o.station, t.policy"
+            )
+        ).all()
     by = {(st, pol): (int(k), int(n)) for st, pol, k, n in got}
     tables = []
     for st in ("north", "south"):
         (k1, n1), (k0, n0) = by[(st, "evo0")], by[(st, "pi0")]
         tables.append(np.array([[k1, n1 - k1], [k0, n0 - k0]], dtype=float))
     informative = [t for t in tables if t.sum(axis=0).min() > 0]
-    report = json.loads(cli("report", "--db", db_url, "--format", "json",
-                            "--out", "-").stdout)
+    report = json.loads(cli("report", "--db", db_url, "--format", "json", "--out", "-").stdout)
     line = next(n for n in report["notes"] if "station-stratified CMH" in n)
     assert "evo0 vs pi0 (stations: north, south)" in line
     expected = StratifiedTable(informative).test_null_odds(correction=True).pvalue
@@ -137,9 +167,11 @@ def _check_stratified_cmh(db_url: str) -> None:
 def test_station_flag_mistakes_are_one_line(tmp_path):
     proto = write(tmp_path / "two.yaml", PROTOCOL)
     db = str(tmp_path / "t.db")
-    for args, needle in ((["--station", "n", "--tasks", "pick,wipe"], "unknown task 'wipe'"),
-                         (["--tasks", "pick"], "--tasks restricts a station; add --station"),
-                         (["--station", "x" * 65], "a station name is 1 to 64 printable")):
+    for args, needle in (
+        (["--station", "n", "--tasks", "pick,wipe"], "unknown task 'wipe'"),
+        (["--tasks", "pick"], "--tasks restricts a station; add --station"),
+        (["--station", "x" * 65], "a station name is 1 to 64 printable"),
+    ):
         r = cli("run", str(proto), "--db", db, *args, input="")
         assert r.returncode != 0 and needle in r.stderr, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1

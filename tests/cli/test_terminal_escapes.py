@@ -71,8 +71,11 @@ def proto(tmp_path):
 
 def _imported(tmp_path, proto, notes: str = "", operator: str = "ann") -> str:
     db = str(tmp_path / "t.db")
-    rows = [("t", p, i, "y" if p == "a" else "n", notes, operator)
-            for i in ("[bold]one[/bold]", "two" + EVIL_TEXT) for p in ("a", "b")]
+    rows = [
+        ("t", p, i, "y" if p == "a" else "n", notes, operator)
+        for i in ("[bold]one[/bold]", "two" + EVIL_TEXT)
+        for p in ("a", "b")
+    ]
     data = tmp_path / "in.csv"
     with open(data, "w", newline="") as f:
         w = csv.writer(f)
@@ -104,8 +107,16 @@ def test_serve_start_line_shows_escapes(tmp_path, proto, monkeypatch):
 
 def test_amend_and_unblind_lines_show_escapes(tmp_path, proto):
     db = _imported(tmp_path, proto)
-    code, out, err = run_cli("amend", "1", "--db", db, "--notes", "n" + EVIL_TEXT,
-                             "--reason", "why" + EVIL_TEXT + "\nforged line")
+    code, out, err = run_cli(
+        "amend",
+        "1",
+        "--db",
+        db,
+        "--notes",
+        "n" + EVIL_TEXT,
+        "--reason",
+        "why" + EVIL_TEXT + "\nforged line",
+    )
     assert code == 0, err
     assert_clean(out, err)
     assert len(out.strip().splitlines()) == 2, out  # the reason's newline forges no line
@@ -182,8 +193,9 @@ def test_sim_progress_shows_bindings_and_invalid_reasons_literally():
 
     from evo0_eval.backends.sim.progress import progress_reporter
 
-    summary = SimpleNamespace(campaign_id=1, bindings={"a": "scripted:x" + EVIL_TEXT},
-                              test_doubles={})
+    summary = SimpleNamespace(
+        campaign_id=1, bindings={"a": "scripted:x" + EVIL_TEXT}, test_doubles={}
+    )
     result = SimpleNamespace(trial_id=3, invalid="said [red]x[/red]" + EVIL_TEXT, label="")
     for terminal in (True, False):
         buf = io.StringIO()

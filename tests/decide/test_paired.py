@@ -31,12 +31,18 @@ def _brute_tango(b, c, n, step=1e-4):
     for d in np.arange(-1 + step, 1, step):
         lo, hi = max(0.0, -d), (1 - d) / 2
 
-        def nll(q):
-            return -(b * math.log(max(q + d, 1e-300)) + c * math.log(max(q, 1e-300))  # noqa: B023  used in this iteration
-                     + (n - b - c) * math.log(max(1 - 2 * q - d, 1e-300)))  # noqa: B023  used in this iteration
+        def nll(q, d=d):  # d bound now: the function is used within this iteration only
+            return -(
+                b * math.log(max(q + d, 1e-300))
+                + c * math.log(max(q, 1e-300))
+                + (n - b - c) * math.log(max(1 - 2 * q - d, 1e-300))
+            )
 
-        q = minimize_scalar(nll, bounds=(lo, hi), method="bounded",
-                            options={"xatol": 1e-12}).x if hi > lo else lo
+        q = (
+            minimize_scalar(nll, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12}).x
+            if hi > lo
+            else lo
+        )
         var = n * (2 * q + d * (1 - d))
         z = (b - c - n * d) / math.sqrt(var) if var > 0 else math.inf
         if abs(z) <= Z:
@@ -87,11 +93,13 @@ def _brute_paired_power(p1, p2, r, n):
     return total
 
 
-@pytest.mark.parametrize("p1,p2,r,n", [(0.6, 0.3, 0.4, 12), (0.5, 0.5, 0.3, 10),
-                                       (0.9, 0.3, 0.7, 8)])
+@pytest.mark.parametrize(
+    "p1,p2,r,n", [(0.6, 0.3, 0.4, 12), (0.5, 0.5, 0.3, 10), (0.9, 0.3, 0.7, 8)]
+)
 def test_paired_power_equals_enumeration(p1, p2, r, n):
-    assert pd.paired_power(p1, p2, r, n) == pytest.approx(_brute_paired_power(p1, p2, r, n),
-                                                          abs=1e-10)
+    assert pd.paired_power(p1, p2, r, n) == pytest.approx(
+        _brute_paired_power(p1, p2, r, n), abs=1e-10
+    )
 
 
 def test_paired_power_matches_simulation():

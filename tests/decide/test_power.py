@@ -52,19 +52,22 @@ def test_power_is_zero_without_a_test():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("n", [5, 10, 20, 30])
-@pytest.mark.parametrize("p1,p2", [(0.3, 0.7), (0.1, 0.4), (0.5, 0.65), (0.0, 0.3), (0.7, 1.0),
-                                   (0.8, 0.2)])
+@pytest.mark.parametrize(
+    "p1,p2", [(0.3, 0.7), (0.1, 0.4), (0.5, 0.65), (0.0, 0.3), (0.7, 1.0), (0.8, 0.2)]
+)
 def test_upper_bound_never_below_exact(n, p1, p2):
     assert pw.power_upper_bound(p1, p2, n) >= pw.exact_power(p1, p2, n)
 
 
-@pytest.mark.parametrize("p1,p2,n", [(0.3, 0.4, 100), (0.5, 0.6, 400), (0.1, 0.3, 80),
-                                     (0.7, 0.5, 200)])
+@pytest.mark.parametrize(
+    "p1,p2,n", [(0.3, 0.4, 100), (0.5, 0.6, 400), (0.1, 0.3, 80), (0.7, 0.5, 200)]
+)
 def test_normal_power_vs_statsmodels(p1, p2, n):
     from statsmodels.stats.proportion import power_proportions_2indep
 
-    ref = power_proportions_2indep(p2 - p1, p1, n, ratio=1, alpha=0.05,
-                                   alternative="two-sided", return_results=False)
+    ref = power_proportions_2indep(
+        p2 - p1, p1, n, ratio=1, alpha=0.05, alternative="two-sided", return_results=False
+    )
     assert pw.normal_power(p1, p2, n) == pytest.approx(float(ref), abs=0.01)
 
 

@@ -70,8 +70,9 @@ def test_cache_round_trip_and_reuse(cache_home, monkeypatch):
     assert region.thresholds(9, 0.05) == t  # from memory
 
 
-@pytest.mark.parametrize("garbage", ["{not json", '{"n": 9}', "[]",
-                                     '{"n": 9, "alpha": 0.05, "scipy": "0", "less": [1]}'])
+@pytest.mark.parametrize(
+    "garbage", ["{not json", '{"n": 9}', "[]", '{"n": 9, "alpha": 0.05, "scipy": "0", "less": [1]}']
+)
 def test_unreadable_cache_recomputes(cache_home, garbage):
     good = region.compute_thresholds(9, 0.05)
     region.thresholds(9, 0.05)

@@ -16,7 +16,9 @@ from evo0_eval.decide.sequential_sim import _anytime, _group_sequential, anytime
 
 def test_e_value_formula():
     assert math.isclose(math.exp(sq.log_e_value(6, 0)), 2**6 / 7)
-    assert math.isclose(math.exp(sq.log_e_value(8, 1)), 2**9 * math.factorial(8) / math.factorial(10))
+    assert math.isclose(
+        math.exp(sq.log_e_value(8, 1)), 2**9 * math.factorial(8) / math.factorial(10)
+    )
     assert math.isclose(math.exp(sq.log_e_value(0, 0)), 1.0)
 
 
@@ -112,8 +114,9 @@ def test_simulation_replays_the_campaign_rule(rule):
             rej, stop = _anytime(b[None].astype(bool), c[None].astype(bool), n, 0.05, True)
         else:
             look = sq.run_group_sequential(list(zip(b, c)), n, 0.05, (0.5, 1.0), "pocock")
-            rej, stop = _group_sequential(b[None].astype(bool), c[None].astype(bool), n, 0.05,
-                                          True, (0.5, 1.0), "pocock")
+            rej, stop = _group_sequential(
+                b[None].astype(bool), c[None].astype(bool), n, 0.05, True, (0.5, 1.0), "pocock"
+            )
         assert (look.state == "decided") == bool(rej[0]) and look.pairs == stop[0]
 
 

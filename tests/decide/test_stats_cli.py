@@ -32,7 +32,8 @@ def test_compare_json_is_the_reports_comparison(env):
     ref = compare_binary(10, 15, 3, 15)
     assert doc["p_value"] == pytest.approx(ref.p_value) and doc["test"] == ref.test
     assert (doc["diff"], doc["diff_ci_low"], doc["diff_ci_high"]) == pytest.approx(
-        (ref.diff, ref.diff_ci_low, ref.diff_ci_high))
+        (ref.diff, ref.diff_ci_low, ref.diff_ci_high)
+    )
     assert doc["p_value"] == pytest.approx(0.0127, abs=1e-4)  # README: the paper's peg-in-hole
 
 
@@ -48,8 +49,7 @@ def test_paired_json(env):
 def test_power_json(env):
     doc = _json(env, "power", "--p1", "0.3", "--p2", "0.8")
     assert doc["n"] == 15 and doc["power_achieved"] >= 0.8 and "exact" in doc["method"]
-    paired = _json(env, "power", "--p1", "0.6", "--p2", "0.3", "--paired", "--discordant",
-                   "0.4")
+    paired = _json(env, "power", "--p1", "0.6", "--p2", "0.3", "--paired", "--discordant", "0.4")
     assert paired["n"] > 5 and paired["paired"] is True and "McNemar" in paired["method"]
 
 
@@ -62,19 +62,22 @@ def test_mde_json_and_table(env):
     assert table.returncode == 0 and "a rise to 79.7%" in table.stdout
 
 
-@pytest.mark.parametrize("args,where", [
-    (("ci", "11/10"), "K/N"),
-    (("ci", "3/0"), "K/N"),
-    (("ci", "abc"), "K/N"),
-    (("compare", "10/15", "4/x"), "K2/N2"),
-    (("power", "--p1", "1.2", "--p2", "0.5"), "--p1"),
-    (("power", "--p1", "0.3", "--p2", "0.3"), "--p2"),
-    (("power", "--p1", "0.3", "--p2", "0.5", "--paired"), "--discordant"),
-    (("mde", "--p1", "0.3", "--n", "0"), "--n"),
-    (("mde", "--p1", "0.3", "--n", "abc"), "--n"),
-    (("paired", "--b", "9", "--c", "9", "--n", "15"), "--n"),
-    (("ci", "3/10", "--alpha", "1.5"), "--alpha"),
-])
+@pytest.mark.parametrize(
+    "args,where",
+    [
+        (("ci", "11/10"), "K/N"),
+        (("ci", "3/0"), "K/N"),
+        (("ci", "abc"), "K/N"),
+        (("compare", "10/15", "4/x"), "K2/N2"),
+        (("power", "--p1", "1.2", "--p2", "0.5"), "--p1"),
+        (("power", "--p1", "0.3", "--p2", "0.3"), "--p2"),
+        (("power", "--p1", "0.3", "--p2", "0.5", "--paired"), "--discordant"),
+        (("mde", "--p1", "0.3", "--n", "0"), "--n"),
+        (("mde", "--p1", "0.3", "--n", "abc"), "--n"),
+        (("paired", "--b", "9", "--c", "9", "--n", "15"), "--n"),
+        (("ci", "3/10", "--alpha", "1.5"), "--alpha"),
+    ],
+)
 def test_bad_input_is_one_line(args, where, env):
     r = cli("stats", *args, env=env)
     assert r.returncode == 1 and "Traceback" not in r.stderr
@@ -83,6 +86,9 @@ def test_bad_input_is_one_line(args, where, env):
 
 
 def test_help_does_not_import_scipy():
-    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "evo0_eval", "--help"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "evo0_eval", "--help"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0 and "scipy" not in r.stderr

@@ -16,8 +16,10 @@ def observation() -> Observation:
     """A Panda-shaped observation: two camera images (not 224×224) and 7 joints + gripper."""
     rng = np.random.default_rng(1)
     return Observation(
-        images={"base": rng.integers(0, 255, (120, 160, 3), dtype=np.uint8),
-                "wrist": rng.integers(0, 255, (224, 224, 3), dtype=np.uint8)},
+        images={
+            "base": rng.integers(0, 255, (120, 160, 3), dtype=np.uint8),
+            "wrist": rng.integers(0, 255, (224, 224, 3), dtype=np.uint8),
+        },
         state=np.arange(8, dtype=np.float32) / 10,
         instruction="put the can on the shelf",
     )

@@ -37,9 +37,13 @@ def test_a_refused_key_stops_the_run_before_trial_1_and_is_never_stored(tmp_path
         with pytest.MonkeyPatch.context() as mp:
             mp.setenv("EVO0_EVAL_API_KEY", KEY)
             with pytest.raises(UserError, match=r"rejected the API key in \$EVO0_EVAL_API_KEY"):
-                run_sim_campaign(store, cid, protocol, console=Console(file=io.StringIO()),
-                                 bindings={"pi0": server.uri + FRAGMENT,
-                                           "evo0": "scripted:oracle"})
+                run_sim_campaign(
+                    store,
+                    cid,
+                    protocol,
+                    console=Console(file=io.StringIO()),
+                    bindings={"pi0": server.uri + FRAGMENT, "evo0": "scripted:oracle"},
+                )
         assert server.requests == []  # not one observation was sent
         assert server.auth_headers == [f"Api-Key {KEY}"]  # the key did go to the server
     with store.session() as s:
@@ -54,8 +58,18 @@ def test_the_cli_refuses_before_writing_anything_and_an_accepted_key_is_not_stor
     proto.write_text(PROTOCOL)
     db = tmp_path / "t.db"
     with PolicyServer(ServedOracle(), api_key=KEY) as server:
-        args = ("run", str(proto), "--backend", "sim", "--db", str(db),
-                "--policy", f"pi0={server.uri}{FRAGMENT}", "--policy", "evo0=scripted:oracle")
+        args = (
+            "run",
+            str(proto),
+            "--backend",
+            "sim",
+            "--db",
+            str(db),
+            "--policy",
+            f"pi0={server.uri}{FRAGMENT}",
+            "--policy",
+            "evo0=scripted:oracle",
+        )
         refused = cli(*args, env={"EVO0_EVAL_API_KEY": "not-" + KEY}, timeout=240)
         assert refused.returncode == 1 and "rejected the API key" in refused.stderr
         assert "Traceback" not in refused.stderr and server.requests == []

@@ -31,10 +31,21 @@ tasks:
 
 @pytest.fixture
 def server():
-    proc = subprocess.Popen([sys.executable, str(REPO / "examples" / "policy_server.py"),
-                             "--port", "0", "--show", "--horizon", "4"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(REPO / "examples" / "policy_server.py"),
+            "--port",
+            "0",
+            "--show",
+            "--horizon",
+            "4",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     try:
         first = proc.stdout.readline().strip()
         assert first.startswith("listening on ws://127.0.0.1:"), first + proc.stderr.read()
@@ -53,8 +64,19 @@ def test_sim_campaign_against_the_example_server(tmp_path, server):
     proto = tmp_path / "p.yaml"
     proto.write_text(PROTOCOL)
     db = tmp_path / "t.db"
-    res = cli("run", str(proto), "--backend", "sim", "--db", str(db),
-              "--policy", f"pi0={uri}", "--policy", f"evo0={uri}", timeout=300)
+    res = cli(
+        "run",
+        str(proto),
+        "--backend",
+        "sim",
+        "--db",
+        str(db),
+        "--policy",
+        f"pi0={uri}",
+        "--policy",
+        f"evo0={uri}",
+        timeout=300,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     rows = trials(db)
     # played to the end (a hold-still policy fails the task), none invalid

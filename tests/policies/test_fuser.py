@@ -31,7 +31,10 @@ def test_shapes_batched_and_unbatched():
 def test_projections_are_three_shared_bias_free_matrices():
     f = fuser()
     assert {name: tuple(p.shape) for name, p in f.named_parameters()} == {
-        "W_Q": (8, 4), "W_K": (6, 4), "W_V": (6, 4)}
+        "W_Q": (8, 4),
+        "W_K": (6, 4),
+        "W_V": (6, 4),
+    }
 
 
 def test_views_must_agree():
@@ -50,8 +53,10 @@ def test_views_are_processed_independently():
     changed = f(t2b, t3b)
     m2 = t2.shape[2]
     torch.testing.assert_close(changed[:, :m2], out[:, :m2], rtol=0, atol=0)  # view 1 untouched
-    torch.testing.assert_close(changed[:, 2 * m2:], out[:, 2 * m2:], rtol=0, atol=0)  # view 3 untouched
-    assert not torch.allclose(changed[:, m2:2 * m2], out[:, m2:2 * m2])  # view 2 moved
+    torch.testing.assert_close(
+        changed[:, 2 * m2 :], out[:, 2 * m2 :], rtol=0, atol=0
+    )  # view 3 untouched
+    assert not torch.allclose(changed[:, m2 : 2 * m2], out[:, m2 : 2 * m2])  # view 2 moved
 
 
 def test_equals_a_direct_computation_of_the_equations():
@@ -69,7 +74,9 @@ def test_equals_a_direct_computation_of_the_equations():
             weights /= weights.sum(axis=1, keepdims=True)
             views.append(weights @ v)
         expected.append(np.concatenate(views, axis=0))
-    np.testing.assert_allclose(f(t2, t3).detach().numpy(), np.stack(expected), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        f(t2, t3).detach().numpy(), np.stack(expected), rtol=1e-12, atol=1e-12
+    )
 
 
 def test_every_projection_gets_gradient():

@@ -54,8 +54,12 @@ def test_wrong_state_width_is_explained():
 
 
 def test_act_on_a_fake_observation_through_the_torch_adapter(checkpoint, observation):
-    gripper = Observation(images=observation.images, state=np.zeros(5, np.float32), instruction="pick the can")
-    policy = TorchPolicy.from_uri(f"torch:{checkpoint}", factory=FACTORY, action_dim=5, factory_kwargs="seed=0")
+    gripper = Observation(
+        images=observation.images, state=np.zeros(5, np.float32), instruction="pick the can"
+    )
+    policy = TorchPolicy.from_uri(
+        f"torch:{checkpoint}", factory=FACTORY, action_dim=5, factory_kwargs="seed=0"
+    )
     rows = [policy.act(gripper) for _ in range(8)]
     assert all(r.shape == (5,) and r.dtype == np.float64 and np.isfinite(r).all() for r in rows)
     # Loaded weights are the checkpoint's (seed 3), not the factory's fresh ones (seed 0).
@@ -65,5 +69,7 @@ def test_act_on_a_fake_observation_through_the_torch_adapter(checkpoint, observa
 def test_panda_sized_policy(tmp_path, observation):
     path = tmp_path / "panda.safetensors"
     main([str(path), "action_dim=8", "state_dim=8", "horizon=10"])
-    policy = TorchPolicy.from_uri(f"torch:{path}", factory=FACTORY, factory_kwargs="action_dim=8,state_dim=8,horizon=10")
+    policy = TorchPolicy.from_uri(
+        f"torch:{path}", factory=FACTORY, factory_kwargs="action_dim=8,state_dim=8,horizon=10"
+    )
     assert policy.act(observation).shape == (8,)

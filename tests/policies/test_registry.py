@@ -49,7 +49,8 @@ def test_a_factory_is_never_imported_because_a_protocol_names_it(tmp_path, monke
 
     marker = tmp_path / "imported"
     (tmp_path / "planted_factory.py").write_text(
-        f"open({str(marker)!r}, 'w').close()\n\ndef make(**kw):\n    raise SystemExit(3)\n")
+        f"open({str(marker)!r}, 'w').close()\n\ndef make(**kw):\n    raise SystemExit(3)\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     proto = tmp_path / "p.yaml"
     proto.write_text("""\
@@ -64,8 +65,11 @@ tasks:
 """)
     errors = validate_sim(load_protocol(proto))
     assert any("unknown parameter 'factory'" in e for e in errors), errors
-    for uri in ("torch:ckpt.safetensors", "torch:ckpt.safetensors?factory=planted_factory:make",
-                "torch:ckpt.safetensors#factory=planted_factory:make"):
+    for uri in (
+        "torch:ckpt.safetensors",
+        "torch:ckpt.safetensors?factory=planted_factory:make",
+        "torch:ckpt.safetensors#factory=planted_factory:make",
+    ):
         with pytest.raises(UserError):
             probe_policies({"pi0": uri}, {})
     assert not marker.exists() and "planted_factory" not in sys.modules

@@ -19,9 +19,11 @@ FAST = {"backoff_s": 0.01, "timeout_s": 5.0, "connect_timeout_s": 2.0}
 
 def chunk_responder(horizon=10, dim=5):
     """Row r of the chunk for query n is n*100 + r in every column: easy to trace."""
+
     def respond(request, n):
         rows = n * 100 + np.arange(horizon, dtype=np.float32)[:, None]
         return {"actions": np.repeat(rows, dim, axis=1), "server_timing": {"infer_ms": 1.0}}
+
     return respond
 
 
@@ -42,11 +44,20 @@ def test_request_uses_the_droid_layout(server, observation):
     policy.reset("can_shelf", observation.instruction)
     policy.act(observation)
     (request,) = server.requests
-    assert sorted(request) == sorted(["observation/exterior_image_1_left", "observation/wrist_image_left",
-                                      "observation/joint_position", "observation/gripper_position", "prompt"])
+    assert sorted(request) == sorted(
+        [
+            "observation/exterior_image_1_left",
+            "observation/wrist_image_left",
+            "observation/joint_position",
+            "observation/gripper_position",
+            "prompt",
+        ]
+    )
     for key in ("observation/exterior_image_1_left", "observation/wrist_image_left"):
         assert request[key].shape == (224, 224, 3) and request[key].dtype == np.uint8
-    np.testing.assert_array_equal(request["observation/wrist_image_left"], observation.images["wrist"])
+    np.testing.assert_array_equal(
+        request["observation/wrist_image_left"], observation.images["wrist"]
+    )
     np.testing.assert_allclose(request["observation/joint_position"], observation.state[:7])
     np.testing.assert_allclose(request["observation/gripper_position"], observation.state[7:])
     assert request["prompt"] == "put the can on the shelf"
@@ -54,8 +65,15 @@ def test_request_uses_the_droid_layout(server, observation):
 
 
 def test_observation_keys_are_configurable(server, observation):
-    policy = RemotePolicy.from_uri(server.uri, image_keys="base=observation/image", joint_key="observation/state",
-                                   gripper_key="", prompt_key="task", image_size="64", **FAST)
+    policy = RemotePolicy.from_uri(
+        server.uri,
+        image_keys="base=observation/image",
+        joint_key="observation/state",
+        gripper_key="",
+        prompt_key="task",
+        image_size="64",
+        **FAST,
+    )
     policy.act(observation)
     request = server.requests[0]
     assert sorted(request) == ["observation/image", "observation/state", "task"]
@@ -63,7 +81,9 @@ def test_observation_keys_are_configurable(server, observation):
     policy.close()
 
 
-@pytest.mark.parametrize("replan, horizon, expected_queries", [(4, 10, 3), (None, 10, 1), (12, 10, 1), (1, 10, 10)])
+@pytest.mark.parametrize(
+    "replan, horizon, expected_queries", [(4, 10, 3), (None, 10, 1), (12, 10, 1), (1, 10, 10)]
+)
 def test_chunks_run_open_loop_then_requery(observation, replan, horizon, expected_queries):
     with PolicyServer(chunk_responder(horizon=horizon)) as srv:
         policy = RemotePolicy.from_uri(srv.uri, replan_steps=replan, **FAST)
@@ -75,7 +95,10 @@ def test_chunks_run_open_loop_then_requery(observation, replan, horizon, expecte
         assert len(policy.latencies_ms) == expected_queries
         assert len(policy.server_timings) == expected_queries
         summary = policy.latency_summary()
-        assert summary["policy_calls"] == expected_queries and summary["latency_p95_ms"] >= summary["latency_p50_ms"]
+        assert (
+            summary["policy_calls"] == expected_queries
+            and summary["latency_p95_ms"] >= summary["latency_p50_ms"]
+        )
         policy.close()
 
 
@@ -162,8 +185,11 @@ def oversize(mb: float):
 def test_an_oversize_reply_is_an_invalid_trial_not_a_memory_blow_up(observation):
     with PolicyServer(lambda req, n: oversize(1.0)) as srv:
         policy = RemotePolicy.from_uri(srv.uri + "#max_frame_mb=0.5", **FAST)
-        with pytest.raises(PolicyError, match=r"a reply in a frame over max_frame_mb=0.5 "
-                                               r"\(raise it in the URI: #max_frame_mb=...\)"):
+        with pytest.raises(
+            PolicyError,
+            match=r"a reply in a frame over max_frame_mb=0.5 "
+            r"\(raise it in the URI: #max_frame_mb=...\)",
+        ):
             policy.act(observation)
         policy.close()
     with PolicyServer(lambda req, n: oversize(1.0)) as srv:  # the same reply fits a larger limit
@@ -191,7 +217,7 @@ def test_oversize_metadata_is_reported_as_such():
 
 
 def test_text_frame_is_a_server_error(observation):
-    trace = "Traceback (most recent call last):\n  File \"serve.py\", line 3\nValueError: bad image shape\n"
+    trace = 'Traceback (most recent call last):\n  File "serve.py", line 3\nValueError: bad image shape\n'
     with PolicyServer(lambda req, n: trace) as srv:
         policy = RemotePolicy.from_uri(srv.uri, **FAST)
         with pytest.raises(PolicyError, match=r"reported an error: ValueError: bad image shape$"):
@@ -206,17 +232,20 @@ def test_text_frame_instead_of_metadata_is_a_server_error():
             policy.check()
 
 
-@pytest.mark.parametrize("reply, reason", [
-    (b"\xc1\xc1", "malformed a reply"),
-    ({"action": np.zeros((2, 5))}, r"no 'actions' \(got \['action'\]\)"),
-    ({"actions": "move"}, "not a numeric array"),
-    ({"actions": np.zeros(5)}, r"shape \(5,\), expected \(horizon, dim\)"),
-    ({"actions": np.zeros((2, 5, 1))}, "shape"),
-    ({"actions": np.zeros((0, 5))}, "shape"),
-    ({"actions": np.zeros((3, 8))}, "has 8 columns, expected 5"),
-    ({"actions": np.array([[0, 0, np.nan, 0, 0]])}, "NaN"),
-    ({"actions": np.array([[0, 0, np.inf, 0, 0]])}, "NaN or inf"),
-])
+@pytest.mark.parametrize(
+    "reply, reason",
+    [
+        (b"\xc1\xc1", "malformed a reply"),
+        ({"action": np.zeros((2, 5))}, r"no 'actions' \(got \['action'\]\)"),
+        ({"actions": "move"}, "not a numeric array"),
+        ({"actions": np.zeros(5)}, r"shape \(5,\), expected \(horizon, dim\)"),
+        ({"actions": np.zeros((2, 5, 1))}, "shape"),
+        ({"actions": np.zeros((0, 5))}, "shape"),
+        ({"actions": np.zeros((3, 8))}, "has 8 columns, expected 5"),
+        ({"actions": np.array([[0, 0, np.nan, 0, 0]])}, "NaN"),
+        ({"actions": np.array([[0, 0, np.inf, 0, 0]])}, "NaN or inf"),
+    ],
+)
 def test_bad_replies_are_policy_errors(observation, reply, reason):
     with PolicyServer(lambda req, n: reply) as srv:
         policy = RemotePolicy.from_uri(srv.uri, action_dim=5, **FAST)
@@ -238,10 +267,14 @@ def test_missing_api_key_is_a_user_error_before_the_campaign(monkeypatch):
     monkeypatch.delenv("EVO0_EVAL_API_KEY", raising=False)
     with PolicyServer(chunk_responder(), api_key="s3cret") as srv:
         policy = RemotePolicy.from_uri(srv.uri, **FAST)
-        with pytest.raises(UserError, match=r"demands an API key \(HTTP 401\); set \$EVO0_EVAL_API_KEY"):
+        with pytest.raises(
+            UserError, match=r"demands an API key \(HTTP 401\); set \$EVO0_EVAL_API_KEY"
+        ):
             policy.check()
         monkeypatch.setenv("EVO0_EVAL_API_KEY", "wrong")
-        with pytest.raises(UserError, match=r"rejected the API key in \$EVO0_EVAL_API_KEY \(HTTP 403\)"):
+        with pytest.raises(
+            UserError, match=r"rejected the API key in \$EVO0_EVAL_API_KEY \(HTTP 403\)"
+        ):
             policy.check()
 
 
@@ -264,41 +297,60 @@ def test_no_header_without_a_key(monkeypatch, server, observation):
 
 def test_registry_builds_remote_policies(server):
     policy = make_policy(server.uri, replan_steps=2)
-    assert isinstance(policy, RemotePolicy) and policy.uri == server.uri and not policy.is_test_double
+    assert (
+        isinstance(policy, RemotePolicy) and policy.uri == server.uri and not policy.is_test_double
+    )
     assert make_policy("wss://policy.example.org:443").options.replan_steps == 5
 
 
-@pytest.mark.parametrize("uri, reason", [
-    ("ws://", "must look like"), ("http://host:8000", "must look like"),
-    ("ws://user:pw@host:8000", "credentials"), ("ws://host:99999", "invalid port"),
-])
+@pytest.mark.parametrize(
+    "uri, reason",
+    [
+        ("ws://", "must look like"),
+        ("http://host:8000", "must look like"),
+        ("ws://user:pw@host:8000", "credentials"),
+        ("ws://host:99999", "invalid port"),
+    ],
+)
 def test_bad_uris_are_user_errors(uri, reason):
     with pytest.raises(UserError, match=reason):
         RemotePolicy.from_uri(uri)
 
 
-@pytest.mark.parametrize("options, reason", [
-    ({"replan_step": 3}, "did you mean 'replan_steps'"), ({"replan_steps": 0}, ">= 1"),
-    ({"timeout_s": "soon"}, "must be a number"), ({"retries": 0}, "retries"),
-    ({"image_keys": "base"}, "base=KEY"), ({"max_frame_mb": "0"}, "max_frame_mb"),
-    ({"recv_timeout_s": "0"}, "timeouts must be > 0"),
-])
+@pytest.mark.parametrize(
+    "options, reason",
+    [
+        ({"replan_step": 3}, "did you mean 'replan_steps'"),
+        ({"replan_steps": 0}, ">= 1"),
+        ({"timeout_s": "soon"}, "must be a number"),
+        ({"retries": 0}, "retries"),
+        ({"image_keys": "base"}, "base=KEY"),
+        ({"max_frame_mb": "0"}, "max_frame_mb"),
+        ({"recv_timeout_s": "0"}, "timeouts must be > 0"),
+    ],
+)
 def test_bad_options_are_user_errors(options, reason):
     with pytest.raises(UserError, match=reason):
         RemotePolicy.from_uri("ws://127.0.0.1:8000", **options)
 
 
 def test_command_line_strings_are_converted():
-    opts = RemotePolicy.from_uri("ws://h:1", replan_steps="none", timeout_s="2.5", action_dim="7").options
+    opts = RemotePolicy.from_uri(
+        "ws://h:1", replan_steps="none", timeout_s="2.5", action_dim="7"
+    ).options
     assert (opts.replan_steps, opts.timeout_s, opts.action_dim) == (None, 2.5, 7)
 
 
 def test_missing_camera_and_wrong_state_are_user_errors(server, observation):
     policy = RemotePolicy.from_uri(server.uri, **FAST)
-    no_wrist = Observation(images={"base": observation.images["base"]}, state=observation.state, instruction="x")
+    no_wrist = Observation(
+        images={"base": observation.images["base"]}, state=observation.state, instruction="x"
+    )
     with pytest.raises(UserError, match="needs camera 'wrist'"):
         policy.act(no_wrist)
-    gripper_state = Observation(images=observation.images, state=np.zeros(5, np.float32), instruction="x")
+    gripper_state = Observation(
+        images=observation.images, state=np.zeros(5, np.float32), instruction="x"
+    )
     with pytest.raises(UserError, match="joint_dim=7"):
         RemotePolicy.from_uri(server.uri, joint_dim=7, **FAST).act(gripper_state)
     assert server.requests == []  # nothing was sent for a misconfigured observation
@@ -327,22 +379,32 @@ def test_options_in_the_fragment_are_recorded_but_never_sent(server, observation
     uri = f"{server.uri}#replan_steps=2&image_keys=base=observation/image"
     policy = RemotePolicy.from_uri(uri, **FAST)
     assert policy.uri == uri and policy.endpoint == server.uri
-    assert policy.options.replan_steps == 2 and policy.options.image_keys == {"base": "observation/image"}
+    assert policy.options.replan_steps == 2 and policy.options.image_keys == {
+        "base": "observation/image"
+    }
     for _ in range(4):
         policy.act(observation)
     assert len(server.requests) == 2 and "observation/image" in server.requests[0]
     policy.close()
 
 
-@pytest.mark.parametrize("fragment", ["#replan_steps", "#replan_steps=1&replan_steps=2", "#timeout_s=1"])
+@pytest.mark.parametrize(
+    "fragment", ["#replan_steps", "#replan_steps=1&replan_steps=2", "#timeout_s=1"]
+)
 def test_bad_fragments_are_user_errors(fragment):
     with pytest.raises(UserError, match="fragment"):
         RemotePolicy.from_uri("ws://127.0.0.1:8000" + fragment, timeout_s=2)
 
 
 def test_a_served_test_double_gets_true_poses_and_is_labelled(server, observation):
-    privileged = {"pick": {"pos": np.array([0.1, 0.2, 0.3]), "grasp_z": 0.05}, "place": None, "episode_seed": 7}
-    obs = Observation(images=observation.images, state=observation.state, instruction="x", privileged=privileged)
+    privileged = {
+        "pick": {"pos": np.array([0.1, 0.2, 0.3]), "grasp_z": 0.05},
+        "place": None,
+        "episode_seed": 7,
+    }
+    obs = Observation(
+        images=observation.images, state=observation.state, instruction="x", privileged=privileged
+    )
     plain = RemotePolicy.from_uri(server.uri, **FAST)
     double = RemotePolicy.from_uri(server.uri + "#test_double=true", **FAST)
     assert not plain.is_test_double and double.is_test_double

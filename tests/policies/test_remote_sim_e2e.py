@@ -40,9 +40,16 @@ class ServedOracle:
         if request["episode"] != self.episode:  # the client's reset() count: a new trial
             self.oracle.reset("", request["prompt"])
             self.episode = request["episode"]
-        state = np.concatenate([request["observation/joint_position"], request["observation/gripper_position"]])
-        obs = Observation(images={}, state=state, instruction=request["prompt"], privileged=request["privileged"])
-        return {"actions": self.oracle.act(obs)[None].astype(np.float32), "server_timing": {"infer_ms": 0.1}}
+        state = np.concatenate(
+            [request["observation/joint_position"], request["observation/gripper_position"]]
+        )
+        obs = Observation(
+            images={}, state=state, instruction=request["prompt"], privileged=request["privileged"]
+        )
+        return {
+            "actions": self.oracle.act(obs)[None].astype(np.float32),
+            "server_timing": {"infer_ms": 0.1},
+        }
 
 
 def trials(db) -> list[m.Trial]:
@@ -59,8 +66,19 @@ def run_campaign(tmp_path, server_uri: str):
     proto = tmp_path / "p.yaml"
     proto.write_text(PROTOCOL)
     db = tmp_path / "t.db"
-    result = cli("run", str(proto), "--backend", "sim", "--db", str(db),
-                 "--policy", f"pi0={server_uri}", "--policy", "evo0=scripted:oracle", timeout=240)
+    result = cli(
+        "run",
+        str(proto),
+        "--backend",
+        "sim",
+        "--db",
+        str(db),
+        "--policy",
+        f"pi0={server_uri}",
+        "--policy",
+        "evo0=scripted:oracle",
+        timeout=240,
+    )
     return result, trials(db)
 
 
@@ -68,7 +86,9 @@ def test_campaign_through_the_websocket_server(tmp_path):
     from tests.backends.sim.conftest import rendering_problem
 
     if rendering_problem():
-        needs("headless OpenGL (EGL)", f"the remote policy needs camera images: {rendering_problem()}")
+        needs(
+            "headless OpenGL (EGL)", f"the remote policy needs camera images: {rendering_problem()}"
+        )
     with PolicyServer(ServedOracle()) as server:
         uri = f"{server.uri}#test_double=true"
         result, rows = run_campaign(tmp_path, uri)
@@ -78,18 +98,24 @@ def test_campaign_through_the_websocket_server(tmp_path):
     assert all(t.binding == uri and t.outcome.success for t in remote)
     first = server.requests[0]
     for key in ("observation/exterior_image_1_left", "observation/wrist_image_left"):
-        assert first[key].shape == (224, 224, 3) and first[key].dtype == np.uint8 and first[key].std() > 0
+        assert (
+            first[key].shape == (224, 224, 3)
+            and first[key].dtype == np.uint8
+            and first[key].std() > 0
+        )
     assert first["prompt"] == "put the can on the shelf"
     # episode 1 is the preflight's single act() before trial 1; then one reset per trial
     assert {r["episode"] for r in server.requests} == {1, 2, 3}
     assert sum(r["episode"] == 1 for r in server.requests) == 1
     calls = sum(t.outcome.extra["policy_calls"] for t in remote)
-    assert calls == len(server.requests) - 1 and all(len(t.outcome.extra["latency_ms"]) ==
-                                                 t.outcome.extra["policy_calls"] for t in remote)
+    assert calls == len(server.requests) - 1 and all(
+        len(t.outcome.extra["latency_ms"]) == t.outcome.extra["policy_calls"] for t in remote
+    )
     import json
 
-    report = json.loads(cli("report", "--db", str(tmp_path / "t.db"), "--format", "json",
-                            "--out", "-").stdout)
+    report = json.loads(
+        cli("report", "--db", str(tmp_path / "t.db"), "--format", "json", "--out", "-").stdout
+    )
     (lat,) = report["latency"]
     assert (lat["policy"], lat["calls"]) == ("pi0", calls) and 0 < lat["p50_ms"] <= lat["p95_ms"]
     assert any("latency over" in n for n in report["notes"])

@@ -34,18 +34,46 @@ def test_torch_checkpoint_runs_in_sim_and_mismatch_is_one_line(tmp_path):
     ckpt = tmp_path / "ok.safetensors"
     save_file({k: v.contiguous() for k, v in make_blind().state_dict().items()}, str(ckpt))
     db = str(tmp_path / "t.db")
-    r = cli("run", str(proto), "--db", db, "--backend", "sim", "--policy",
-            f"evo0=torch:{ckpt}", "--factory", FACTORY, cwd=REPO, timeout=300)
+    r = cli(
+        "run",
+        str(proto),
+        "--db",
+        db,
+        "--backend",
+        "sim",
+        "--policy",
+        f"evo0=torch:{ckpt}",
+        "--factory",
+        FACTORY,
+        cwd=REPO,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
-    rows = [json.loads(line) for line in cli("export", "--db", db, "--format", "jsonl",
-                                              cwd=REPO).stdout.splitlines() if line]
+    rows = [
+        json.loads(line)
+        for line in cli("export", "--db", db, "--format", "jsonl", cwd=REPO).stdout.splitlines()
+        if line
+    ]
     assert {row["binding"] for row in rows} == {"scripted:oracle", f"torch:{ckpt}"}
     assert all(row["status"] == "done" for row in rows)
 
     bad = tmp_path / "bad.safetensors"
     save_file({"linear.weight": torch.zeros(3, 3)}, str(bad))
-    r = cli("run", str(proto), "--db", db, "--new", "--backend", "sim", "--policy",
-            f"evo0=torch:{bad}", "--factory", FACTORY, cwd=REPO, timeout=300)
+    r = cli(
+        "run",
+        str(proto),
+        "--db",
+        db,
+        "--new",
+        "--backend",
+        "sim",
+        "--policy",
+        f"evo0=torch:{bad}",
+        "--factory",
+        FACTORY,
+        cwd=REPO,
+        timeout=300,
+    )
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "linear.weight" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     listed = json.loads(cli("campaigns", "--db", db, "--format", "json", cwd=REPO).stdout)

@@ -25,16 +25,24 @@ def ckpt(tmp_path):
 
 @pytest.fixture
 def gripper_obs(observation):
-    return Observation(images=observation.images, state=np.arange(5, dtype=np.float32), instruction="pick")
+    return Observation(
+        images=observation.images, state=np.arange(5, dtype=np.float32), instruction="pick"
+    )
 
 
 def direct_chunk(obs: Observation, **kwargs) -> np.ndarray:
     module = tiny_factory.make(**kwargs).eval()
     imgs = [torch.from_numpy(obs.images[c]).permute(2, 0, 1).float() for c in ("base", "wrist")]
-    imgs = [imgs[0], torch.nn.functional.interpolate(imgs[1][None], size=imgs[0].shape[-2:], mode="bilinear",
-                                                     align_corners=False)[0]]
+    imgs = [
+        imgs[0],
+        torch.nn.functional.interpolate(
+            imgs[1][None], size=imgs[0].shape[-2:], mode="bilinear", align_corners=False
+        )[0],
+    ]
     with torch.no_grad():
-        return module(torch.stack(imgs)[None] / 255, torch.from_numpy(obs.state)[None], [obs.instruction])[0].numpy()
+        return module(
+            torch.stack(imgs)[None] / 255, torch.from_numpy(obs.state)[None], [obs.instruction]
+        )[0].numpy()
 
 
 def test_safetensors_checkpoint_runs_and_matches_the_module(ckpt, gripper_obs):
@@ -84,24 +92,40 @@ def test_mismatched_checkpoint_names_missing_unexpected_and_misshaped_tensors(tm
 def test_factory_arguments_from_the_command_line(tmp_path, gripper_obs):
     path = tmp_path / "wide.safetensors"
     save_file(tiny_factory.make(action_dim=8, horizon=2).state_dict(), str(path))
-    policy = TorchPolicy.from_uri(f"torch:{path}", factory=FACTORY, factory_kwargs="action_dim=8, horizon=2")
+    policy = TorchPolicy.from_uri(
+        f"torch:{path}", factory=FACTORY, factory_kwargs="action_dim=8, horizon=2"
+    )
     assert policy.act(gripper_obs).shape == (8,)
-    assert parse_factory_kwargs("a=1,b=0.5,c=[x, y],d=true") == {"a": 1, "b": 0.5, "c": ["x", "y"], "d": True}
+    assert parse_factory_kwargs("a=1,b=0.5,c=[x, y],d=true") == {
+        "a": 1,
+        "b": 0.5,
+        "c": ["x", "y"],
+        "d": True,
+    }
     with pytest.raises(UserError, match="rejected its arguments"):
         TorchPolicy.from_uri(f"torch:{path}", factory=FACTORY, factory_kwargs="bogus=1")
 
 
-@pytest.mark.parametrize("factory, reason", [
-    (None, "need a module factory"), ("tiny_factory", "pkg.module:function"),
-    ("no_such_pkg_xyz.mod:make", "cannot import factory module"), ("tiny_factory:nothing", "no attribute"),
-    ("tiny_factory:NOT_CALLABLE", "not callable"), ("tiny_factory:not_a_module", "not a torch.nn.Module"),
-])
+@pytest.mark.parametrize(
+    "factory, reason",
+    [
+        (None, "need a module factory"),
+        ("tiny_factory", "pkg.module:function"),
+        ("no_such_pkg_xyz.mod:make", "cannot import factory module"),
+        ("tiny_factory:nothing", "no attribute"),
+        ("tiny_factory:NOT_CALLABLE", "not callable"),
+        ("tiny_factory:not_a_module", "not a torch.nn.Module"),
+    ],
+)
 def test_bad_factories_are_user_errors(ckpt, factory, reason):
     with pytest.raises(UserError, match=reason):
         TorchPolicy.from_uri(f"torch:{ckpt}", factory=factory)
 
 
-@pytest.mark.parametrize("uri, reason", [("torch:", "torch:CHECKPOINT"), ("torch:/no/such.safetensors", "does not exist")])
+@pytest.mark.parametrize(
+    "uri, reason",
+    [("torch:", "torch:CHECKPOINT"), ("torch:/no/such.safetensors", "does not exist")],
+)
 def test_bad_checkpoint_paths(uri, reason):
     with pytest.raises(UserError, match=reason):
         TorchPolicy.from_uri(uri, factory=FACTORY)
@@ -122,7 +146,9 @@ def test_unreadable_or_foreign_checkpoints(tmp_path):
         TorchPolicy.from_uri(f"torch:{listy}", factory=FACTORY)
 
 
-@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message shown where CUDA is missing")
+@pytest.mark.skipif(
+    torch.cuda.is_available(), reason="checks the message shown where CUDA is missing"
+)
 def test_cuda_unavailable_is_a_clear_error(ckpt):
     with pytest.raises(UserError, match="CUDA is not available here.*use --device cpu"):
         TorchPolicy.from_uri(f"torch:{ckpt}", factory=FACTORY, device="cuda")
@@ -134,10 +160,15 @@ def test_unknown_devices_are_user_errors(ckpt, device):
         TorchPolicy.from_uri(f"torch:{ckpt}", factory=FACTORY, device=device)
 
 
-@pytest.mark.parametrize("output, kwargs, reason", [
-    ("nan", {}, "NaN or inf"), ("crash", {}, "module raised RuntimeError: mat1 and mat2 shapes cannot be multiplied$"),
-    ("flat", {}, None), ("chunk", {"action_dim": 7}, r"shape \(5,\), expected \(7,\)"),
-])
+@pytest.mark.parametrize(
+    "output, kwargs, reason",
+    [
+        ("nan", {}, "NaN or inf"),
+        ("crash", {}, "module raised RuntimeError: mat1 and mat2 shapes cannot be multiplied$"),
+        ("flat", {}, None),
+        ("chunk", {"action_dim": 7}, r"shape \(5,\), expected \(7,\)"),
+    ],
+)
 def test_bad_outputs_are_policy_errors(ckpt, gripper_obs, output, kwargs, reason):
     policy = TorchPolicy.from_uri(f"torch:{ckpt}", factory=FACTORY, **kwargs)
     policy.module.output = output
@@ -160,4 +191,10 @@ def test_module_without_cameras_gets_no_images(tmp_path, gripper_obs):
 def test_missing_camera_is_a_user_error(ckpt, gripper_obs):
     policy = TorchPolicy.from_uri(f"torch:{ckpt}", factory=FACTORY)
     with pytest.raises(UserError, match="needs camera"):
-        policy.act(Observation(images={"base": gripper_obs.images["base"]}, state=gripper_obs.state, instruction="x"))
+        policy.act(
+            Observation(
+                images={"base": gripper_obs.images["base"]},
+                state=gripper_obs.state,
+                instruction="x",
+            )
+        )

@@ -9,7 +9,9 @@ from torch import nn
 class Tiny(nn.Module):
     """Action chunk = a linear map of the state, plus the mean pixel; counts its calls."""
 
-    def __init__(self, state_dim=5, action_dim=5, horizon=6, cameras=("base", "wrist"), output="chunk"):
+    def __init__(
+        self, state_dim=5, action_dim=5, horizon=6, cameras=("base", "wrist"), output="chunk"
+    ):
         super().__init__()
         self.cameras = tuple(cameras)
         self.horizon, self.action_dim, self.output = horizon, action_dim, output

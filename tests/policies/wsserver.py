@@ -23,15 +23,25 @@ DIE = object()
 
 
 class PolicyServer:
-    def __init__(self, responder: Callable[[dict, int], object], metadata: dict | str | None = None,
-                 api_key: str | None = None):
+    def __init__(
+        self,
+        responder: Callable[[dict, int], object],
+        metadata: dict | str | None = None,
+        api_key: str | None = None,
+    ):
         self.responder = responder
         self.metadata = metadata if metadata is not None else {"policy": "test"}
         self.api_key = api_key
         self.requests: list[dict] = []
         self.auth_headers: list[str | None] = []
-        self._server = serve(self._handle, "127.0.0.1", 0, process_request=self._check_auth,
-                             compression=None, max_size=None)
+        self._server = serve(
+            self._handle,
+            "127.0.0.1",
+            0,
+            process_request=self._check_auth,
+            compression=None,
+            max_size=None,
+        )
         self.port = self._server.socket.getsockname()[1]
         self.uri = f"ws://127.0.0.1:{self.port}"
         self._thread = threading.Thread(target=self._server.serve_forever, daemon=True)

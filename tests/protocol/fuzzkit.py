@@ -20,8 +20,10 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = REPO / "protocols"
-SHIPPED = sorted(p.relative_to(PROTOCOLS).as_posix()
-                 for p in [*PROTOCOLS.glob("*.yaml"), *PROTOCOLS.glob("sim/*.yaml")])
+SHIPPED = sorted(
+    p.relative_to(PROTOCOLS).as_posix()
+    for p in [*PROTOCOLS.glob("*.yaml"), *PROTOCOLS.glob("sim/*.yaml")]
+)
 LOCATED = re.compile(r"^[^\n]+:\d+:\d+: [^\n]+$")
 CASE_SECONDS = 10
 
@@ -51,15 +53,37 @@ HOSTILE: list[tuple[str, dict[str, str], str]] = [
     ("self_anchor", {"p.yaml": MINI + "sim: &s {loop: *s}\n"}, "refers to itself"),
     ("self_anchor_seq", {"p.yaml": MINI + "sim: {a: &s [*s]}\n"}, "refers to itself"),
     ("deep_flow", {"p.yaml": MINI + "sim: " + "[" * 5000 + "]" * 5000 + "\n"}, "nesting"),
-    ("deep_block", {"p.yaml": MINI + "sim:\n" + "".join("  " * (i + 1) + f"k{i}:\n" for i in range(100)) + "  " * 101 + "x\n"}, "nesting deeper"),
+    (
+        "deep_block",
+        {
+            "p.yaml": MINI
+            + "sim:\n"
+            + "".join("  " * (i + 1) + f"k{i}:\n" for i in range(100))
+            + "  " * 101
+            + "x\n"
+        },
+        "nesting deeper",
+    ),
     ("custom_tag", {"p.yaml": MINI + "sim: !evil {a: 1}\n"}, "YAML tag '!evil'"),
-    ("custom_scalar_tag", {"p.yaml": MINI.replace("version: 1", "version: !evil 1")}, "YAML tag '!evil'"),
-    ("python_object", {"p.yaml": MINI + "sim: !!python/object:os.system {a: 1}\n"}, "'!!python/object"),
+    (
+        "custom_scalar_tag",
+        {"p.yaml": MINI.replace("version: 1", "version: !evil 1")},
+        "YAML tag '!evil'",
+    ),
+    (
+        "python_object",
+        {"p.yaml": MINI + "sim: !!python/object:os.system {a: 1}\n"},
+        "'!!python/object",
+    ),
     ("python_name", {"p.yaml": MINI + "description: !!python/name:os.system ''\n"}, "python/name"),
     ("bad_binary", {"p.yaml": MINI + "description: !!binary '@@@not base64'\n"}, "is not allowed"),
     ("set_tag", {"p.yaml": MINI + "sim: !!set {a, b}\n"}, "is not allowed"),
     ("merge_key", {"p.yaml": MINI + "base: &b {x: 1}\nsim:\n  <<: *b\n"}, "merge keys"),
-    ("huge_int", {"p.yaml": MINI.replace("version: 1", "version: 1\nseed: " + "9" * 5000)}, "more than 30 digits"),
+    (
+        "huge_int",
+        {"p.yaml": MINI.replace("version: 1", "version: 1\nseed: " + "9" * 5000)},
+        "more than 30 digits",
+    ),
     ("huge_int_sim", {"p.yaml": MINI + "sim: {n: -" + "1" * 5000 + "}\n"}, "more than 30 digits"),
     ("bad_timestamp", {"p.yaml": MINI + "sim: {when: 2024-13-45}\n"}, "invalid timestamp"),
     ("bad_int_tag", {"p.yaml": MINI + "sim: {n: !!int abc}\n"}, "invalid int"),
@@ -69,27 +93,81 @@ HOSTILE: list[tuple[str, dict[str, str], str]] = [
     ("include_etc_shadow", {"p.yaml": "include: /etc/shadow\n" + MINI}, "outside"),
     ("include_dotdot", {"sim/p.yaml": "include: ../../../etc/passwd\n" + MINI}, "outside"),
     ("include_dir", {"p.yaml": "include: sim\n" + MINI}, "not a regular file"),
-    ("include_not_mapping", {"p.yaml": "include: list.yaml\n" + MINI, "list.yaml": "[1, 2]\n"}, "not a mapping"),
-    ("include_scalar", {"p.yaml": "include: s.yaml\n" + MINI, "s.yaml": "just text\n"}, "not a mapping"),
+    (
+        "include_not_mapping",
+        {"p.yaml": "include: list.yaml\n" + MINI, "list.yaml": "[1, 2]\n"},
+        "not a mapping",
+    ),
+    (
+        "include_scalar",
+        {"p.yaml": "include: s.yaml\n" + MINI, "s.yaml": "just text\n"},
+        "not a mapping",
+    ),
     ("include_number", {"p.yaml": "include: 5\n" + MINI}, "include must be a file name"),
-    ("include_diamond", {"p.yaml": "include: [" + ", ".join(["d.yaml"] * 70) + "]\n" + MINI, "d.yaml": "description: x\n"}, "more than 64 files"),
+    (
+        "include_diamond",
+        {
+            "p.yaml": "include: [" + ", ".join(["d.yaml"] * 70) + "]\n" + MINI,
+            "d.yaml": "description: x\n",
+        },
+        "more than 64 files",
+    ),
     ("too_big", {"p.yaml": MINI + "description: '" + "x" * (1 << 20) + "'\n"}, "larger than"),
     ("not_utf8", {"p.yaml": MINI + "description: caf\udce9\n"}, "not UTF-8"),
     ("raw_escape", {"p.yaml": MINI + "description: a\x1bb\n"}, "is not allowed in YAML"),
-    ("format_width", {"p.yaml": MINI.replace("on {initial}", "{initial:>2000000000}")}, "format spec"),
-    ("format_attr", {"p.yaml": MINI.replace("on {initial}", "{initial.__init__.__globals__}")}, "unknown placeholder"),
-    ("format_index", {"p.yaml": MINI.replace("on {initial}", "{initial[0]}")}, "unknown placeholder"),
+    (
+        "format_width",
+        {"p.yaml": MINI.replace("on {initial}", "{initial:>2000000000}")},
+        "format spec",
+    ),
+    (
+        "format_attr",
+        {"p.yaml": MINI.replace("on {initial}", "{initial.__init__.__globals__}")},
+        "unknown placeholder",
+    ),
+    (
+        "format_index",
+        {"p.yaml": MINI.replace("on {initial}", "{initial[0]}")},
+        "unknown placeholder",
+    ),
     ("format_conversion", {"p.yaml": MINI.replace("on {initial}", "{initial!r}")}, "conversion"),
-    ("format_unbalanced", {"p.yaml": MINI.replace("on {initial}", "on {initial")}, "literal braces"),
-    ("level_setup_width", {"p.yaml": MINI + "conditions:\n  - {id: c, title: C, levels: [{id: l, title: L, setup: '{initial:9999999}'}]}\n"}, "format spec"),
-    ("executor_width", {"p.yaml": MINI + "executor: {command: [run, '{initial:>2000000000}']}\n"}, "format spec"),
-    ("executor_attr", {"p.yaml": MINI + "executor: {command: [run, '{policy.__class__}']}\n"}, "unknown placeholder"),
-    ("executor_artifact", {"p.yaml": MINI + "executor: {command: [run], artifact: '{trial!s}'}\n"}, "conversion"),
+    (
+        "format_unbalanced",
+        {"p.yaml": MINI.replace("on {initial}", "on {initial")},
+        "literal braces",
+    ),
+    (
+        "level_setup_width",
+        {
+            "p.yaml": MINI
+            + "conditions:\n  - {id: c, title: C, levels: [{id: l, title: L, setup: '{initial:9999999}'}]}\n"
+        },
+        "format spec",
+    ),
+    (
+        "executor_width",
+        {"p.yaml": MINI + "executor: {command: [run, '{initial:>2000000000}']}\n"},
+        "format spec",
+    ),
+    (
+        "executor_attr",
+        {"p.yaml": MINI + "executor: {command: [run, '{policy.__class__}']}\n"},
+        "unknown placeholder",
+    ),
+    (
+        "executor_artifact",
+        {"p.yaml": MINI + "executor: {command: [run], artifact: '{trial!s}'}\n"},
+        "conversion",
+    ),
     ("sim_list", {"p.yaml": MINI + "sim: [1, 2]\n"}, "sim"),
     ("task_sim_scalar", {"p.yaml": _task(", sim: 5")}, "sim"),
     ("conditions_mapping", {"p.yaml": MINI + "conditions: {a: 1}\n"}, "conditions"),
     ("conditions_scalar", {"p.yaml": MINI + "conditions: 5\n"}, "conditions"),
-    ("condition_sim_list", {"p.yaml": MINI + "conditions:\n  - {id: c, title: C, sim: [a]}\n"}, "sim"),
+    (
+        "condition_sim_list",
+        {"p.yaml": MINI + "conditions:\n  - {id: c, title: C, sim: [a]}\n"},
+        "sim",
+    ),
     ("trials_true", {"p.yaml": MINI.replace("trials: 2", "trials: true")}, "valid integer"),
     ("trials_text", {"p.yaml": MINI.replace("trials: 2", "trials: '2'")}, "valid integer"),
     ("trials_float", {"p.yaml": MINI.replace("trials: 2", "trials: 2.0")}, "valid integer"),
@@ -98,8 +176,23 @@ HOSTILE: list[tuple[str, dict[str, str], str]] = [
     ("schema_version_true", {"p.yaml": MINI + "schema_version: true\n"}, "integer 1"),
     ("huge_key", {"p.yaml": MINI + "? " + "k" * 100_000 + "\n: 1\n"}, "unknown key"),
     ("long_implicit_key", {"p.yaml": MINI + "k" * 2000 + ": 1\n"}, "YAML syntax error"),
-    ("alias_long_text", {"p.yaml": MINI + "sim:\n  a: &a '" + "x" * 900_000 + "'\n  b: [" + ", ".join(["*a"] * 10) + "]\n"}, "MiB of text"),
-    ("huge_pattern_value", {"p.yaml": MINI.replace("name: mini", "name: '" + "x y" * 50_000 + "'")}, "name"),
+    (
+        "alias_long_text",
+        {
+            "p.yaml": MINI
+            + "sim:\n  a: &a '"
+            + "x" * 900_000
+            + "'\n  b: ["
+            + ", ".join(["*a"] * 10)
+            + "]\n"
+        },
+        "MiB of text",
+    ),
+    (
+        "huge_pattern_value",
+        {"p.yaml": MINI.replace("name: mini", "name: '" + "x y" * 50_000 + "'")},
+        "name",
+    ),
     ("multi_document", {"p.yaml": MINI + "---\n" + MINI}, "YAML syntax error"),
     ("undefined_alias", {"p.yaml": MINI + "sim: *nowhere\n"}, "undefined alias"),
     ("empty", {"p.yaml": ""}, "empty"),
@@ -119,8 +212,11 @@ class Result:
         """ok, or at least one error and every error one located line."""
         if self.kind == "ok":
             return True
-        return self.kind == "errors" and bool(self.lines) and all(
-            LOCATED.match(line) for line in self.lines)
+        return (
+            self.kind == "errors"
+            and bool(self.lines)
+            and all(LOCATED.match(line) for line in self.lines)
+        )
 
 
 class _Hang(Exception):
@@ -187,9 +283,28 @@ def check_files(files: dict[str, str], seconds: int = CASE_SECONDS) -> Result:
 # ---- structural mutations of the shipped protocols -------------------------------------
 
 HOSTILE_SCALARS = [
-    None, True, 0, -1, 2**70, 1.5, float("nan"), "", "[/]", "[link=http://x]y[/link]",
-    "\x1b]8;;http://x\x07", "{initial:>2000000000}", "{initial.__init__}", "x" * 5000,
-    "/etc/shadow", "../../etc/passwd", "\u0665", "\uff15", [], {}, [1, [2, [3]]], {"a": {"b": 1}},
+    None,
+    True,
+    0,
+    -1,
+    2**70,
+    1.5,
+    float("nan"),
+    "",
+    "[/]",
+    "[link=http://x]y[/link]",
+    "\x1b]8;;http://x\x07",
+    "{initial:>2000000000}",
+    "{initial.__init__}",
+    "x" * 5000,
+    "/etc/shadow",
+    "../../etc/passwd",
+    "\u0665",
+    "\uff15",
+    [],
+    {},
+    [1, [2, [3]]],
+    {"a": {"b": 1}},
 ]
 
 
@@ -224,12 +339,17 @@ def mutate(data, path, op: str, scalar):
     elif op == "duplicate" and isinstance(parent, dict):
         parent[f"{key}_copy"] = value
     elif op == "swap":
-        parent[key] = (list(value.values()) if isinstance(value, dict)
-                       else {str(i): v for i, v in enumerate(value)} if isinstance(value, list)
-                       else [value])
+        parent[key] = (
+            list(value.values())
+            if isinstance(value, dict)
+            else {str(i): v for i, v in enumerate(value)}
+            if isinstance(value, list)
+            else [value]
+        )
     elif op == "retype":
-        parent[key] = (str(value) if not isinstance(value, str)
-                       else int(value) if value.isdigit() else [value])
+        parent[key] = (
+            str(value) if not isinstance(value, str) else int(value) if value.isdigit() else [value]
+        )
     else:
         parent[key] = scalar
     return data
@@ -247,23 +367,52 @@ def shipped_data(name: str):
 
 _LONG = "a" * 5000
 HOSTILE_ROUND2: list[tuple[str, dict[str, str], str]] = [
-    ("timestamp_tag_text", {"p.yaml": MINI + "sim: {when: !!timestamp abc}\n"}, "invalid timestamp"),
-    ("timestamp_tag_hour", {"p.yaml": MINI + "sim: {when: !!timestamp 2024-01-01T25:00:00}\n"}, "invalid timestamp"),
+    (
+        "timestamp_tag_text",
+        {"p.yaml": MINI + "sim: {when: !!timestamp abc}\n"},
+        "invalid timestamp",
+    ),
+    (
+        "timestamp_tag_hour",
+        {"p.yaml": MINI + "sim: {when: !!timestamp 2024-01-01T25:00:00}\n"},
+        "invalid timestamp",
+    ),
     ("bool_tag_text", {"p.yaml": MINI + "sim: {on: !!bool abc}\n"}, "invalid bool"),
-    ("bool_tag_version", {"p.yaml": MINI.replace("version: 1", "version: !!bool maybe")}, "invalid bool"),
+    (
+        "bool_tag_version",
+        {"p.yaml": MINI.replace("version: 1", "version: !!bool maybe")},
+        "invalid bool",
+    ),
     ("int_tag_empty", {"p.yaml": MINI + "sim: {n: !!int ''}\n"}, "invalid int"),
     ("float_tag_empty", {"p.yaml": MINI + "sim: {n: !!float ''}\n"}, "invalid float"),
     ("include_name_too_long", {"p.yaml": f"include: {_LONG}.yaml\n" + MINI}, "cannot read include"),
     ("include_part_too_long", {"p.yaml": f"include: sim/{_LONG[:300]}/x.yaml\n" + MINI}, "include"),
-    ("include_list_too_long", {"p.yaml": f"include: [{_LONG}.yaml]\n" + MINI}, "cannot read include"),
+    (
+        "include_list_too_long",
+        {"p.yaml": f"include: [{_LONG}.yaml]\n" + MINI},
+        "cannot read include",
+    ),
     ("task_id_list", {"p.yaml": MINI.replace("{id: t,", "{id: [t],")}, "tasks[0].id"),
     ("task_id_mapping", {"p.yaml": MINI.replace("{id: t,", "{id: {a: 1},")}, "tasks[0].id"),
     # errors of the whole protocol (pydantic's model checks) in a file that includes another
-    ("merged_duplicate_tag", {"p.yaml": "include: base.yaml\n" + MINI + "failure_tags: [x, x]\n",
-                              "base.yaml": "description: shared\n"}, "duplicate failure tag"),
-    ("merged_unknown_task", {"p.yaml": "include: base.yaml\n" + MINI
-                             + "conditions: [{id: c, title: C, tasks: [nope]}]\n",
-                             "base.yaml": "description: shared\n"}, "unknown task"),
+    (
+        "merged_duplicate_tag",
+        {
+            "p.yaml": "include: base.yaml\n" + MINI + "failure_tags: [x, x]\n",
+            "base.yaml": "description: shared\n",
+        },
+        "duplicate failure tag",
+    ),
+    (
+        "merged_unknown_task",
+        {
+            "p.yaml": "include: base.yaml\n"
+            + MINI
+            + "conditions: [{id: c, title: C, tasks: [nope]}]\n",
+            "base.yaml": "description: shared\n",
+        },
+        "unknown task",
+    ),
 ]
 
 

@@ -19,8 +19,9 @@ def test_cell_lookup_by_key_and_by_plain_tuple():
     first = p.cells()[0]
     assert isinstance(first.key, CellKey) and first.key == tuple(first.key)
     assert p.cell(first.key) is first and p.cell(tuple(first.key)) is first
-    trial = SimpleNamespace(task=first.key.task, condition=first.key.condition,
-                            level=first.key.level, policy="x")
+    trial = SimpleNamespace(
+        task=first.key.task, condition=first.key.condition, level=first.key.level, policy="x"
+    )
     assert p.cell(CellKey.of(trial)) is first
     assert [c.key for c in p.cells()] == list(dict.fromkeys(c.key for c in p.cells()))
     with pytest.raises(KeyError, match="no cell nope"):

@@ -65,8 +65,12 @@ def mutated(draw):
 
 
 @pytest.mark.slow
-@settings(max_examples=200, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=200,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(case=mutated())
 def test_fuzzed_shipped_protocols_fail_cleanly(shipped_tree, case):
     name, text = case
@@ -99,12 +103,26 @@ def _limited():
 
 def cli_bounded(*args, cwd=None):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.run([sys.executable, "-m", "evo0_eval", *args], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=120, preexec_fn=_limited)
+    return subprocess.run(
+        [sys.executable, "-m", "evo0_eval", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=120,
+        preexec_fn=_limited,
+    )
 
 
-BOMBS = ["alias_bomb", "alias_long_text", "deep_flow", "format_width", "executor_width",
-         "huge_int", "include_urandom"]
+BOMBS = [
+    "alias_bomb",
+    "alias_long_text",
+    "deep_flow",
+    "format_width",
+    "executor_width",
+    "huge_int",
+    "include_urandom",
+]
 
 
 @pytest.mark.slow

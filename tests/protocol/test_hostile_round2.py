@@ -63,14 +63,20 @@ def mutated_including(draw):
         path = draw(st.sampled_from([p for p, _ in fuzzkit.paths_of(data)]))
         op = draw(st.sampled_from(["drop", "duplicate", "retype", "swap", "hostile"]))
         try:
-            data = fuzzkit.mutate(data, path, op, copy.deepcopy(draw(st.sampled_from(fuzzkit.HOSTILE_SCALARS))))
+            data = fuzzkit.mutate(
+                data, path, op, copy.deepcopy(draw(st.sampled_from(fuzzkit.HOSTILE_SCALARS)))
+            )
         except (KeyError, IndexError, TypeError):
             break
     return name, fuzzkit.dump(data)
 
 
-@settings(max_examples=80, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=80,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(case=mutated_including())
 def test_fuzzed_including_protocols_point_at_real_files(shipped_tree, case):
     name, text = case

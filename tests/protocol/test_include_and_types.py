@@ -24,8 +24,9 @@ def test_include_outside_the_tree_is_refused_unless_allowed(tmp_path):
     write(tmp_path / "shared" / "base.yaml", SMALL)
     proto = write(tmp_path / "proj" / "p.yaml", "include: ../shared/base.yaml\nversion: 2\n")
     lines = errors_of(proto)
-    assert len(lines) == 1 and lines[0].startswith(f"{proto}:1:10: include '../shared/base.yaml' "
-                                                  "is outside the protocol's directory")
+    assert len(lines) == 1 and lines[0].startswith(
+        f"{proto}:1:10: include '../shared/base.yaml' is outside the protocol's directory"
+    )
     assert "--allow-include-outside" in lines[0]
     assert load_protocol(proto, allow_include_outside=True).protocol.version == "2"
     r = cli("validate", str(proto))
@@ -56,15 +57,18 @@ def test_a_marker_file_widens_the_tree_to_its_directory(tmp_path):
 
 
 def test_an_allowed_foreign_file_is_never_echoed(tmp_path):
-    shadow = write(tmp_path / "etc" / "shadow", "".join(
-        f"user{i}_{'k' * 60}: {SECRET}\n" for i in range(5)))
+    shadow = write(
+        tmp_path / "etc" / "shadow", "".join(f"user{i}_{'k' * 60}: {SECRET}\n" for i in range(5))
+    )
     proto = write(tmp_path / "proj" / "p.yaml", f"include: {shadow}\n" + SMALL)
     lines = errors_of(proto, allow_include_outside=True)
     assert len(lines) == 5 and all("unknown key" in line for line in lines)
     assert all(SECRET not in line and "k" * 45 not in line for line in lines), lines
     # a plain file of lines is one scalar: refused as not a mapping, without its text
     write(tmp_path / "etc" / "passwd", f"root:x:0:0:{SECRET}:/root:/bin/bash\n")
-    proto2 = write(tmp_path / "proj" / "q.yaml", f"include: {tmp_path / 'etc' / 'passwd'}\n" + SMALL)
+    proto2 = write(
+        tmp_path / "proj" / "q.yaml", f"include: {tmp_path / 'etc' / 'passwd'}\n" + SMALL
+    )
     lines = errors_of(proto2, allow_include_outside=True)
     assert len(lines) == 1 and "is not a mapping" in lines[0] and SECRET not in lines[0]
 
@@ -77,16 +81,31 @@ def test_pattern_errors_quote_a_short_excerpt(tmp_path):
     assert "z" * 50 not in lines[0] and len(lines[0]) < 300, lines
 
 
-@pytest.mark.parametrize("old, new, needle", [
-    ("trials: 2\n    score", "trials: true\n    score", "tasks[0].trials: Input should be a valid integer"),
-    ("trials: 2\n    score", "trials: '2'\n    score", "tasks[0].trials: Input should be a valid integer"),
-    ("trials: 2\n    score", "trials: 2.0\n    score", "tasks[0].trials: Input should be a valid integer"),
-    ("max: 5", "max: '5'", "tasks[0].score.max: Input should be a valid integer"),
-    ("seed: 7", "seed: 7.0", "seed: Input should be a valid integer"),
-    ("seed: 7", "seed: false", "seed: Input should be a valid integer"),
-    ("seed: 7", "seed: 7\nblinding: 'yes'", "blinding: Input should be a valid boolean"),
-    ("seed: 7", "seed: 7\nblinding: 1", "blinding: Input should be a valid boolean"),
-])
+@pytest.mark.parametrize(
+    "old, new, needle",
+    [
+        (
+            "trials: 2\n    score",
+            "trials: true\n    score",
+            "tasks[0].trials: Input should be a valid integer",
+        ),
+        (
+            "trials: 2\n    score",
+            "trials: '2'\n    score",
+            "tasks[0].trials: Input should be a valid integer",
+        ),
+        (
+            "trials: 2\n    score",
+            "trials: 2.0\n    score",
+            "tasks[0].trials: Input should be a valid integer",
+        ),
+        ("max: 5", "max: '5'", "tasks[0].score.max: Input should be a valid integer"),
+        ("seed: 7", "seed: 7.0", "seed: Input should be a valid integer"),
+        ("seed: 7", "seed: false", "seed: Input should be a valid integer"),
+        ("seed: 7", "seed: 7\nblinding: 'yes'", "blinding: Input should be a valid boolean"),
+        ("seed: 7", "seed: 7\nblinding: 1", "blinding: Input should be a valid boolean"),
+    ],
+)
 def test_strict_types(tmp_path, old, new, needle):
     assert old in SMALL
     lines = errors_of(write(tmp_path / "p.yaml", SMALL.replace(old, new, 1)))
@@ -96,7 +115,10 @@ def test_strict_types(tmp_path, old, new, needle):
 def test_ints_still_count_as_floats_and_shipped_json_round_trips(tmp_path):
     from evo0_eval.protocol.loader import protocol_from_json
 
-    body = SMALL + "  - id: pos\n    title: Pos\n    levels: [{id: l1, title: L1, magnitude: 10, unit: mm}]\n"
+    body = (
+        SMALL
+        + "  - id: pos\n    title: Pos\n    levels: [{id: l1, title: L1, magnitude: 10, unit: mm}]\n"
+    )
     loaded = load_protocol(write(tmp_path / "p.yaml", body))
     assert loaded.protocol.condition("pos").levels[0].magnitude == 10.0
     assert protocol_from_json(loaded.canonical_json) == loaded.protocol  # ring label keys as text
@@ -117,8 +139,11 @@ def test_ring_scores_accept_plain_digits():
 
 def test_huge_bad_answers_are_not_echoed_whole():
     huge = "q" * 30_000_000
-    for parse in (parse_yes_no, lambda t: parse_ring(RingsScore(kind="rings", max=5), t),
-                  lambda t: parse_tags(["no_grasp"], t)):
+    for parse in (
+        parse_yes_no,
+        lambda t: parse_ring(RingsScore(kind="rings", max=5), t),
+        lambda t: parse_tags(["no_grasp"], t),
+    ):
         with pytest.raises(ScoreError) as info:
             parse(huge)
         assert len(str(info.value)) < 200

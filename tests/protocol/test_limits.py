@@ -22,7 +22,9 @@ policies: {baseline: a, compare: [b]}
 
 def grid(tasks: int, conditions: int, levels: int, trials: int = 10_000) -> str:
     lines = [HEAD, "tasks:\n"]
-    lines += [f"  - {{id: t{i}, title: T, instruction: i, trials: {trials}}}\n" for i in range(tasks)]
+    lines += [
+        f"  - {{id: t{i}, title: T, instruction: i, trials: {trials}}}\n" for i in range(tasks)
+    ]
     lines.append("conditions:\n")
     for c in range(conditions):
         lines.append(f"  - id: c{c}\n    title: C\n    levels:\n")
@@ -39,12 +41,14 @@ def refused(path) -> list[str]:
 def test_a_400m_trial_grid_is_refused_in_located_lines(tmp_path, monkeypatch):
     path = write(tmp_path / "big.yaml", grid(50, 20, 20))
     built = []
-    monkeypatch.setattr("evo0_eval.protocol.schema.Protocol._build_cells",
-                        lambda self: built.append(1) or [])
+    monkeypatch.setattr(
+        "evo0_eval.protocol.schema.Protocol._build_cells", lambda self: built.append(1) or []
+    )
     lines = refused(path)
     assert not built  # refused before the model built a single cell
-    assert any(f"{path}:" in ln and "20,000 cells" in ln and "EVO0_EVAL_MAX_CELLS" in ln
-               for ln in lines)
+    assert any(
+        f"{path}:" in ln and "20,000 cells" in ln and "EVO0_EVAL_MAX_CELLS" in ln for ln in lines
+    )
     assert any("400,000,000 trials to plan" in ln and "limit of 100,000" in ln for ln in lines)
     r = cli("validate", str(path))
     assert r.returncode == 1 and "Traceback" not in r.stderr and "cells" in r.stderr
@@ -53,7 +57,8 @@ def test_a_400m_trial_grid_is_refused_in_located_lines(tmp_path, monkeypatch):
 def test_trials_cap_counts_policies_and_sweeps_and_is_configurable(tmp_path, monkeypatch):
     text = HEAD.replace("compare: [b]", "compare: [b, c]") + (
         "sweeps:\n  - {policy: c, parameter: k, values: [1, 2, 3]}\n"
-        "tasks:\n  - {id: t, title: T, instruction: i, trials: 10}\n")
+        "tasks:\n  - {id: t, title: T, instruction: i, trials: 10}\n"
+    )
     path = write(tmp_path / "s.yaml", text)
     assert len(load_protocol(path).protocol.policies.all) == 5  # 50 trials
     monkeypatch.setenv("EVO0_EVAL_MAX_TRIALS", "49")
@@ -70,18 +75,28 @@ def test_trials_cap_counts_policies_and_sweeps_and_is_configurable(tmp_path, mon
 
 def test_looks_and_primary_n_max_are_capped_with_their_location(tmp_path):
     looks = ", ".join(str((i + 1) / 500) for i in range(500))
-    path = write(tmp_path / "g.yaml", HEAD + (
-        f"stopping: {{rule: group-sequential, n_max: 100, looks: [{looks}]}}\n"
-        "tasks:\n  - {id: t, title: T, instruction: i, trials: 100}\n"))
+    path = write(
+        tmp_path / "g.yaml",
+        HEAD
+        + (
+            f"stopping: {{rule: group-sequential, n_max: 100, looks: [{looks}]}}\n"
+            "tasks:\n  - {id: t, title: T, instruction: i, trials: 100}\n"
+        ),
+    )
     (line,) = refused(path)
     assert line.startswith(f"{path}:4:") and "500 looks" in line and "limit of 20" in line
-    tasks = "".join(f"  - {{id: t{i}, title: T, instruction: i, trials: 1000}}\n" for i in range(11))
-    path = write(tmp_path / "p.yaml", HEAD + "stopping: {rule: anytime, scope: primary}\n"
-                 "tasks:\n" + tasks)
+    tasks = "".join(
+        f"  - {{id: t{i}, title: T, instruction: i, trials: 1000}}\n" for i in range(11)
+    )
+    path = write(
+        tmp_path / "p.yaml", HEAD + "stopping: {rule: anytime, scope: primary}\ntasks:\n" + tasks
+    )
     (line,) = refused(path)
     assert "stopping unit of 11,000 pairs" in line and "EVO0_EVAL_MAX_N_MAX" in line
-    ok = write(tmp_path / "ok.yaml", HEAD + "stopping: {rule: anytime, scope: primary, n_max: 900}\n"
-               "tasks:\n" + tasks)
+    ok = write(
+        tmp_path / "ok.yaml",
+        HEAD + "stopping: {rule: anytime, scope: primary, n_max: 900}\ntasks:\n" + tasks,
+    )
     assert load_protocol(ok).protocol  # 11 cells x 900 pairs = 9,900
 
 
@@ -129,5 +144,9 @@ def test_many_looks_use_bonferroni_boundaries_without_the_joint_normal(monkeypat
     assert bounds == pytest.approx([norm.isf(s / 2) for s in steps])
     look = sq.run_group_sequential([(0, 1)] * 200, 200, 0.05, fracs, "pocock")
     assert look.state == "decided" and 0 < look.p_value <= 0.05
-    assert sim.simulate(0.4, 0.4, 200, rule=sq.GROUP_SEQUENTIAL, reps=4000, looks=fracs,
-                        spending="pocock").reject_rate <= 0.05 + 0.01
+    assert (
+        sim.simulate(
+            0.4, 0.4, 200, rule=sq.GROUP_SEQUENTIAL, reps=4000, looks=fracs, spending="pocock"
+        ).reject_rate
+        <= 0.05 + 0.01
+    )

@@ -17,7 +17,10 @@ tasks:
 def test_unset_stratify_is_not_in_the_canonical_json(tmp_path):
     plain = load_protocol(write(tmp_path / "a.yaml", BASE))
     assert "stratify" not in plain.canonical_json and '"alpha":0.01' in plain.canonical_json
-    asked = load_protocol(write(tmp_path / "b.yaml", BASE.replace(
-        "{alpha: 0.01}", "{alpha: 0.01, stratify: station}")))
+    asked = load_protocol(
+        write(
+            tmp_path / "b.yaml", BASE.replace("{alpha: 0.01}", "{alpha: 0.01, stratify: station}")
+        )
+    )
     assert '"stratify":"station"' in asked.canonical_json
     assert asked.sha256 != plain.sha256 and asked.protocol.analysis.stratify == "station"

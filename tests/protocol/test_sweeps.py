@@ -25,8 +25,11 @@ def _load(tmp_path, extra: str):
 
 
 def test_sweep_expands_in_place_and_reloads_from_its_json(tmp_path):
-    loaded = _load(tmp_path, "sweeps:\n  - {policy: evo0, parameter: replan_steps, "
-                             "values: [15, 20]}\nanalysis: {comparisons: all-pairs}\n")
+    loaded = _load(
+        tmp_path,
+        "sweeps:\n  - {policy: evo0, parameter: replan_steps, "
+        "values: [15, 20]}\nanalysis: {comparisons: all-pairs}\n",
+    )
     p = loaded.protocol
     assert p.policies.all == ["pi0", "a", "evo0[replan_steps=15]", "evo0[replan_steps=20]"]
     again = protocol_from_json(loaded.canonical_json)
@@ -38,13 +41,16 @@ def test_protocols_without_sweeps_keep_their_hash(tmp_path):
     assert "sweeps" not in plain.canonical_json and "analysis" not in plain.canonical_json
 
 
-@pytest.mark.parametrize("sweep, message, line", [
-    ("{policy: evoo, parameter: k, values: [1]}", "unknown policy 'evoo'", 7),
-    ("{policy: pi0, parameter: k, values: [1]}", "sweep of the baseline 'pi0'", 7),
-    ("{policy: evo0, parameter: k, values: []}", "at least one value", 7),
-    ("{policy: evo0, parameter: k, values: [1, 1]}", "duplicate sweep value 1", 7),
-    ("{policy: evo0, values: [1]}", "needs parameter: and values:", 7),
-])
+@pytest.mark.parametrize(
+    "sweep, message, line",
+    [
+        ("{policy: evoo, parameter: k, values: [1]}", "unknown policy 'evoo'", 7),
+        ("{policy: pi0, parameter: k, values: [1]}", "sweep of the baseline 'pi0'", 7),
+        ("{policy: evo0, parameter: k, values: []}", "at least one value", 7),
+        ("{policy: evo0, parameter: k, values: [1, 1]}", "duplicate sweep value 1", 7),
+        ("{policy: evo0, values: [1]}", "needs parameter: and values:", 7),
+    ],
+)
 def test_bad_sweeps_are_one_line_with_their_location(tmp_path, sweep, message, line):
     with pytest.raises(ProtocolErrors) as exc:
         _load(tmp_path, f"sweeps:\n  - {sweep}\n")
@@ -54,15 +60,19 @@ def test_bad_sweeps_are_one_line_with_their_location(tmp_path, sweep, message, l
 
 def test_sweeping_a_policy_twice_points_at_the_second(tmp_path):
     with pytest.raises(ProtocolErrors) as exc:
-        _load(tmp_path, "sweeps:\n  - {policy: evo0, parameter: k, values: [1]}\n"
-                        "  - {policy: evo0, parameter: j, values: [2]}\n")
+        _load(
+            tmp_path,
+            "sweeps:\n  - {policy: evo0, parameter: k, values: [1]}\n"
+            "  - {policy: evo0, parameter: j, values: [2]}\n",
+        )
     assert "p.yaml:8:" in str(exc.value) and "swept twice" in str(exc.value)
 
 
 def test_variant_uris_per_scheme():
     s = Sweep(policy="evo0", parameter="replan_steps", values=[15])
     assert variant_uri("scripted:noisy?depth_mm=1", s, 15) == (
-        "scripted:noisy?depth_mm=1&replan_steps=15")
+        "scripted:noisy?depth_mm=1&replan_steps=15"
+    )
     assert variant_uri("ws://h:8000#replan_steps=5", s, 15) == "ws://h:8000#replan_steps=15"
     with pytest.raises(ValueError, match="torch: URI"):
         variant_uri("torch:c.safetensors", s, 15)
@@ -74,8 +84,11 @@ def test_variant_uris_per_scheme():
 def test_checkpoint_stems_must_be_distinct_or_labelled():
     with pytest.raises(ValueError, match="same file stem"):
         Sweep(policy="e", checkpoint=["scripted:noisy?depth_mm=1", "scripted:noisy?depth_mm=2"])
-    s = Sweep(policy="e", checkpoint=["scripted:noisy?depth_mm=1", "scripted:noisy?depth_mm=2"],
-              labels=["15k", "25k"])
+    s = Sweep(
+        policy="e",
+        checkpoint=["scripted:noisy?depth_mm=1", "scripted:noisy?depth_mm=2"],
+        labels=["15k", "25k"],
+    )
     assert s.variant_ids() == ["e[checkpoint=15k]", "e[checkpoint=25k]"]
 
 

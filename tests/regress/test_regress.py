@@ -35,7 +35,9 @@ def _campaign(tmp_path, db: str, name: str, counts: dict) -> None:
                 if task == "r":
                     lines.append(f"r,{policy},{i + 1},,{i % 6}")
                 else:
-                    lines.append(f"{task},{policy},{i + 1},{'y' if i < counts[(task, policy)] else 'n'},")
+                    lines.append(
+                        f"{task},{policy},{i + 1},{'y' if i < counts[(task, policy)] else 'n'},"
+                    )
     f = write(tmp_path / f"{name}.csv", "\n".join(lines) + "\n")
     loaded = load_protocol(tmp_path / "ci.yaml")
     store = open_store(db)
@@ -78,7 +80,7 @@ def test_degraded_campaign_fails(ci_db):
     result.rows = rows  # the Holm check below is over the binary rows' raw p-values
     assert [r.p_value for r in result.rows] == pytest.approx([p for p, _ in raw])
     everything = stats.holm([p for p, _ in raw] + [r.p_value for r in ring])
-    assert [r.p_adjusted for r in rows] == pytest.approx(everything[:len(rows)])
+    assert [r.p_adjusted for r in rows] == pytest.approx(everything[: len(rows)])
     assert result.rows[0].test == raw[0][1]
 
 
@@ -124,8 +126,10 @@ def test_untested_cells_are_listed_not_ok_and_strict_fails(ci_db, tmp_path):
     lines = ["task,policy,initial,success,score"]
     for task, n in (("a", 3), ("b", 30)):
         for policy in ("pi0", "evo0"):
-            lines += [f"{task},{policy},{i + 1},{'y' if i < GOOD[(task, policy)] else 'n'},"
-                      for i in range(n)]
+            lines += [
+                f"{task},{policy},{i + 1},{'y' if i < GOOD[(task, policy)] else 'n'},"
+                for i in range(n)
+            ]
     lines += [f"r,{p},{i + 1},,{i % 6}" for p in ("pi0", "evo0") for i in range(30)]
     f = write(tmp_path / "partial.csv", "\n".join(lines) + "\n")
     loaded = load_protocol(tmp_path / "ci.yaml")

@@ -19,10 +19,16 @@ from tests.conftest import PROTOCOLS, write
 
 # The paper's Table I counts (successes per 15/15/10/20 trials) and ring scores whose means
 # are 2.93 and 3.40 (the published 2.97/3.43 are not sums of integer scores).
-PAPER = {"peg_in_hole": {"pi0": 3, "evo0": 10}, "middle_bottle": {"pi0": 2, "evo0": 4},
-         "can_shelf": {"pi0": 2, "evo0": 6}, "transparent": {"pi0": 6, "evo0": 13}}
-RINGS = {"pi0": [5, 5, 4, 4, 3, 3, 3, 3, 3, 2, 2, 2, 2, 2, 1],
-         "evo0": [5, 5, 5, 4, 4, 4, 4, 3, 3, 3, 3, 2, 2, 2, 2]}
+PAPER = {
+    "peg_in_hole": {"pi0": 3, "evo0": 10},
+    "middle_bottle": {"pi0": 2, "evo0": 4},
+    "can_shelf": {"pi0": 2, "evo0": 6},
+    "transparent": {"pi0": 6, "evo0": 13},
+}
+RINGS = {
+    "pi0": [5, 5, 4, 4, 3, 3, 3, 3, 3, 2, 2, 2, 2, 2, 1],
+    "evo0": [5, 5, 5, 4, 4, 4, 4, 3, 3, 3, 3, 2, 2, 2, 2],
+}
 
 HOSTILE = r"""
 name: hostile
@@ -65,8 +71,15 @@ def paper_outcome(trial) -> Outcome:
     return Outcome(success=trial.initial_index < PAPER[trial.task][trial.policy])
 
 
-def record_all(db: str, protocol: Path, outcome: Callable, *, operator: str = "alice",
-               binding: Callable | None = None, artifact: Callable | None = None) -> int:
+def record_all(
+    db: str,
+    protocol: Path,
+    outcome: Callable,
+    *,
+    operator: str = "alice",
+    binding: Callable | None = None,
+    artifact: Callable | None = None,
+) -> int:
     """Create a campaign and score every trial; `outcome(trial)` may return None to leave
     a trial pending or "invalid" to invalidate it (its replacement is scored next round)."""
     store = open_store(db)
@@ -80,9 +93,14 @@ def record_all(db: str, protocol: Path, outcome: Callable, *, operator: str = "a
                 if o == "invalid":
                     repo.invalidate(s, t, "hardware fault", operator)
                     continue
-                repo.record_outcome(s, t, o, operator,
-                                    binding=binding(t) if binding else None,
-                                    artifact=artifact(t) if artifact else None)
+                repo.record_outcome(
+                    s,
+                    t,
+                    o,
+                    operator,
+                    binding=binding(t) if binding else None,
+                    artifact=artifact(t) if artifact else None,
+                )
         # Reports of a blinded, unfinished campaign are refused (evo0_eval.blinding): the
         # coordinator unblinds these test campaigns, so every report shows their policies.
         blinding_rows.record_unblind(s, camp, "coordinator", "report tests")

@@ -71,8 +71,16 @@ def test_deviations_list_invalid_amend_undo_unblind_skipped(tmp_path):
         repo.amend(s, scored[0], Outcome(success=True), "misread the sticker", "alice")
         repo.undo_last(s, camp.id, "alice")
         first = min(o.recorded_at for o in s.query(m.Outcome).all())
-        s.add(m.Event(campaign_id=camp.id, trial_id=None, kind="unblind", operator="bob",
-                      at=first - timedelta(seconds=1), payload={"reason": "curious"}))
+        s.add(
+            m.Event(
+                campaign_id=camp.id,
+                trial_id=None,
+                kind="unblind",
+                operator="bob",
+                at=first - timedelta(seconds=1),
+                payload={"reason": "curious"},
+            )
+        )
         done[-1].status = "skipped"  # as sequential stopping marks it
         s.commit()
         cid = camp.id
@@ -85,7 +93,8 @@ def test_deviations_list_invalid_amend_undo_unblind_skipped(tmp_path):
     assert "gripper cable" in inv.text and "replaced" in inv.text
     assert "misread the sticker" in next(d.text for d in r.deviations if d.kind == "amend")
     assert "before the campaign's last trial" in next(
-        d.text for d in r.deviations if d.kind == "unblind")
+        d.text for d in r.deviations if d.kind == "unblind"
+    )
     assert all(c.n + c.pending + c.invalid <= 9 for c in r.cells)  # skipped is not counted
     d = json.loads(__import__("evo0_eval.report.render.data", fromlist=["x"]).render_json(r))
     assert {x["kind"] for x in d["deviations"]} >= {"invalid", "unblind", "skipped"}
@@ -95,8 +104,9 @@ def test_deviations_list_invalid_amend_undo_unblind_skipped(tmp_path):
 def test_clean_campaign_says_none(tmp_path):
     proto = write(tmp_path / "one.yaml", ONE)
     db = str(tmp_path / "c.db")
-    rows = ["task,policy,initial,success"] + [f"t,{p},{i + 1},{'y' if i < 4 else 'n'}"
-                                              for p in ("pi0", "evo0") for i in range(8)]
+    rows = ["task,policy,initial,success"] + [
+        f"t,{p},{i + 1},{'y' if i < 4 else 'n'}" for p in ("pi0", "evo0") for i in range(8)
+    ]
     _import(db, proto, rows, tmp_path)
     res = invoke("report", "--db", db, "--format", "md", "--out", "-")
     assert "### Deviations from the plan" in res.stdout
@@ -107,8 +117,9 @@ def test_partial_import_is_incomplete(tmp_path):
     """Defect 6: 3 of 8 planned trials imported must read as incomplete."""
     proto = write(tmp_path / "one.yaml", ONE)
     db = str(tmp_path / "p.db")
-    rows = ["task,policy,initial,success"] + [f"t,{p},{i + 1},y" for p in ("pi0", "evo0")
-                                              for i in range(3)]
+    rows = ["task,policy,initial,success"] + [
+        f"t,{p},{i + 1},y" for p in ("pi0", "evo0") for i in range(3)
+    ]
     _import(db, proto, rows, tmp_path)
     r = _report(db)
     inc = [d for d in r.deviations if d.kind == "incomplete"]
@@ -134,8 +145,9 @@ def test_import_without_initial_gets_no_invented_pairs(tmp_path):
     proto = write(tmp_path / "one.yaml", ONE)
     db = str(tmp_path / "i.db")
     with_initial = _import(db, proto, _paired_rows(range(8)), tmp_path, "a")
-    rows = [",".join(x for j, x in enumerate(r.split(",")) if j != 2)
-            for r in _paired_rows(range(8))]
+    rows = [
+        ",".join(x for j, x in enumerate(r.split(",")) if j != 2) for r in _paired_rows(range(8))
+    ]
     without = _import(db, proto, rows, tmp_path, "b")
     r = _report(db, [with_initial, without])
     by = {c.table: c for c in r.comparisons}
@@ -149,8 +161,11 @@ def test_ring_constant_sample_has_no_zero_width_interval(tmp_path):
     """Defect 5b: a constant ring sample printed a zero-width "95% CI"."""
     proto = write(tmp_path / "ring.yaml", RINGS)
     db = str(tmp_path / "r.db")
-    rows = ["task,policy,initial,score"] + [f"r,pi0,{i + 1},3" for i in range(6)] + [
-        f"r,evo0,{i + 1},{i % 5}" for i in range(6)]
+    rows = (
+        ["task,policy,initial,score"]
+        + [f"r,pi0,{i + 1},3" for i in range(6)]
+        + [f"r,evo0,{i + 1},{i % 5}" for i in range(6)]
+    )
     _import(db, proto, rows, tmp_path)
     r = _report(db)
     pi0 = next(c for c in r.cells if c.policy == "pi0")
@@ -162,8 +177,9 @@ def test_bootstrap_interval_does_not_depend_on_other_campaigns(tmp_path):
     joined the report; now each cell has its own stream, recorded in provenance."""
     proto = write(tmp_path / "ring.yaml", RINGS)
     db = str(tmp_path / "b.db")
-    rows = ["task,policy,initial,score"] + [f"r,{p},{i + 1},{(i * 7 + len(p)) % 6}"
-                                            for p in ("pi0", "evo0") for i in range(6)]
+    rows = ["task,policy,initial,score"] + [
+        f"r,{p},{i + 1},{(i * 7 + len(p)) % 6}" for p in ("pi0", "evo0") for i in range(6)
+    ]
     a = _import(db, proto, rows, tmp_path, "a")
     b = _import(db, proto, rows, tmp_path, "b")
     alone = next(c for c in _report(db, [b]).cells if c.policy == "evo0")
@@ -185,17 +201,25 @@ def test_correlated_strata_are_not_pooled_and_shared_initials_warn():
     from evo0_eval.report.tables.spec import table_info
     from evo0_eval.store.counts import CampaignRecord, CellCounts
 
-    doc = {"name": "rob", "version": "1", "policies": {"baseline": "pi0", "compare": ["evo0"]},
-           "analysis": {"common_random_numbers": True},
-           "tasks": [{"id": "can", "title": "C", "instruction": "c", "trials": 10}],
-           "conditions": [{"id": f"c{i}", "title": f"C{i}"} for i in range(11)]}
+    doc = {
+        "name": "rob",
+        "version": "1",
+        "policies": {"baseline": "pi0", "compare": ["evo0"]},
+        "analysis": {"common_random_numbers": True},
+        "tasks": [{"id": "can", "title": "C", "instruction": "c", "trials": 10}],
+        "conditions": [{"id": f"c{i}", "title": f"C{i}"} for i in range(11)],
+    }
     p = Protocol.model_validate(doc)
     camp = CampaignRecord(1, p, "rob", "1", "x", None, "t", "sim", 0, None, None)
     why = _correlated(camp)
     assert "share random draws" in why
-    counts = {("can", f"c{i}", f"c{i}", pol): CellCounts(1, "can", f"c{i}", f"c{i}", pol, n=10,
-                                                       successes=9 if pol == "pi0" else 10)
-              for i in range(11) for pol in ("pi0", "evo0")}
+    counts = {
+        ("can", f"c{i}", f"c{i}", pol): CellCounts(
+            1, "can", f"c{i}", f"c{i}", pol, n=10, successes=9 if pol == "pi0" else 10
+        )
+        for i in range(11)
+        for pol in ("pi0", "evo0")
+    }
     info = table_info(p, "rob", 1)
     independent = build_report([Part(info, counts)], rng=np.random.default_rng(0))
     assert independent.pooled[0].p_value is not None
@@ -209,9 +233,13 @@ def test_sim_seeds_are_independent_across_cells_unless_crn():
     from evo0_eval.backends.sim import seeding
     from evo0_eval.protocol.schema import Protocol
 
-    base = {"name": "s", "version": "1", "policies": {"baseline": "a", "compare": ["b"]},
-            "tasks": [{"id": "t", "title": "T", "instruction": "t", "trials": 2}],
-            "conditions": [{"id": "x", "title": "X"}, {"id": "y", "title": "Y"}]}
+    base = {
+        "name": "s",
+        "version": "1",
+        "policies": {"baseline": "a", "compare": ["b"]},
+        "tasks": [{"id": "t", "title": "T", "instruction": "t", "trials": 2}],
+        "conditions": [{"id": "x", "title": "X"}, {"id": "y", "title": "Y"}],
+    }
     indep = Protocol.model_validate(base)
     crn = Protocol.model_validate({**base, "analysis": {"common_random_numbers": True}})
     sx, sy = seeding.stratum(indep, "x", "x"), seeding.stratum(indep, "y", "y")
@@ -224,8 +252,9 @@ def test_sim_seeds_are_independent_across_cells_unless_crn():
 @pytest.mark.slow
 def test_reproduction_check_reports_difference_tost_and_assumed_n(paper_db):
     """Defect 4: a non-significant consistency p was read as reproduction."""
-    res = invoke("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "json",
-                 "--out", "-")
+    res = invoke(
+        "report", "--db", paper_db, "--reference", "evo0-paper", "--format", "json", "--out", "-"
+    )
     assert res.returncode == 0, res.stderr
     cells = [c for c in json.loads(res.stdout)["cells"] if c.get("ref_verdict")]
     peg = next(c for c in cells if c["task"] == "peg_in_hole" and c["policy"] == "evo0")
@@ -233,10 +262,24 @@ def test_reproduction_check_reports_difference_tost_and_assumed_n(paper_db):
     assert peg["ref_diff_ci_low"] < 0 < peg["ref_diff_ci_high"]
     assert peg["ref_verdict"] == "not shown equivalent"  # 15 trials cannot show +-15 points
     assert peg["ref_tost_p_adjusted"] >= peg["ref_tost_p"]
-    wide = invoke("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "json",
-                  "--out", "-", "--margin", "0.6")
-    peg2 = next(c for c in json.loads(wide.stdout)["cells"]
-                if c["task"] == "peg_in_hole" and c["policy"] == "evo0")
+    wide = invoke(
+        "report",
+        "--db",
+        paper_db,
+        "--reference",
+        "evo0-paper",
+        "--format",
+        "json",
+        "--out",
+        "-",
+        "--margin",
+        "0.6",
+    )
+    peg2 = next(
+        c
+        for c in json.loads(wide.stdout)["cells"]
+        if c["task"] == "peg_in_hole" and c["policy"] == "evo0"
+    )
     assert peg2["ref_verdict"] == "equivalent"
     bad = invoke("report", "--db", paper_db, "--margin", "2")
     assert bad.returncode == 1 and "--margin" in bad.stderr
@@ -245,8 +288,9 @@ def test_reproduction_check_reports_difference_tost_and_assumed_n(paper_db):
 
 
 def test_plan_power_states_what_15_trials_detect():
-    res = invoke("plan", str(PROTOCOLS / "realworld.yaml"), "--power", "--effect", "0.4",
-                 "--format", "json")
+    res = invoke(
+        "plan", str(PROTOCOLS / "realworld.yaml"), "--power", "--effect", "0.4", "--format", "json"
+    )
     assert res.returncode == 0, res.stderr
     rows = json.loads(res.stdout)
     peg = next(r for r in rows if r["where"] == "peg_in_hole")
@@ -275,7 +319,8 @@ def test_three_policies_get_cochran_q_and_holm_mcnemar(tmp_path):
     db = str(tmp_path / "q.db")
     wins = {"pi0": 3, "evo0": 9, "evo1": 6}
     rows = ["task,policy,initial,success"] + [
-        f"t,{p},{i + 1},{'y' if i < k else 'n'}" for p, k in wins.items() for i in range(12)]
+        f"t,{p},{i + 1},{'y' if i < k else 'n'}" for p, k in wins.items() for i in range(12)
+    ]
     _import(db, proto, rows, tmp_path)
     r = _report(db)
     (omni,) = r.omnibus
@@ -283,8 +328,13 @@ def test_three_policies_get_cochran_q_and_holm_mcnemar(tmp_path):
     assert omni["blocks"] == 12
     assert omni["p_value"] == pytest.approx(float(cochrans_q(x).pvalue))
     paired = [c for c in r.comparisons if c.paired_p is not None]
-    assert {(c.policy, c.baseline) for c in paired} == {("evo0", "pi0"), ("evo1", "pi0"),
-                                                         ("evo1", "evo0")}
+    assert {(c.policy, c.baseline) for c in paired} == {
+        ("evo0", "pi0"),
+        ("evo1", "pi0"),
+        ("evo1", "evo0"),
+    }
     from evo0_eval.report import stats
+
     assert [c.paired_p_adjusted for c in paired] == pytest.approx(
-        stats.holm([c.paired_p for c in paired]))
+        stats.holm([c.paired_p for c in paired])
+    )

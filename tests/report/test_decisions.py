@@ -23,9 +23,15 @@ from evo0_eval.store.counts import CellCounts
 
 
 def proto(analysis: dict | None = None, compare=("evo0",), trials=10, stages=False) -> Protocol:
-    doc = {"name": "p", "version": "1", "policies": {"baseline": "pi0", "compare": list(compare)},
-           "tasks": [{"id": "a", "title": "A", "instruction": "a", "trials": trials},
-                     {"id": "b", "title": "B", "instruction": "b", "trials": trials}]}
+    doc = {
+        "name": "p",
+        "version": "1",
+        "policies": {"baseline": "pi0", "compare": list(compare)},
+        "tasks": [
+            {"id": "a", "title": "A", "instruction": "a", "trials": trials},
+            {"id": "b", "title": "B", "instruction": "b", "trials": trials},
+        ],
+    }
     if stages:
         doc["tasks"][1]["score"] = {"kind": "stages", "stages": ["pick", "place"]}
     if analysis is not None:
@@ -36,10 +42,14 @@ def proto(analysis: dict | None = None, compare=("evo0",), trials=10, stages=Fal
 def report_of(p: Protocol, counts: dict, seed: int = 0):
     cc = {}
     for (task, policy), (k, n) in counts.items():
-        stages = {0: ("pick", min(n, k + 1)), 1: ("place", k)} if task == "b" and any(
-            c.kind == "stages" for c in table_info(p, "t", 1).columns) else {}
-        cc[(task, None, None, policy)] = CellCounts(1, task, None, None, policy, n=n,
-                                                    successes=k, stage_passes=stages)
+        stages = (
+            {0: ("pick", min(n, k + 1)), 1: ("place", k)}
+            if task == "b" and any(c.kind == "stages" for c in table_info(p, "t", 1).columns)
+            else {}
+        )
+        cc[(task, None, None, policy)] = CellCounts(
+            1, task, None, None, policy, n=n, successes=k, stage_passes=stages
+        )
     return build_report([Part(table_info(p, "t", 1), cc)], rng=np.random.default_rng(seed))
 
 
@@ -57,8 +67,15 @@ def test_analysis_block_is_typed_and_absent_block_keeps_the_hash():
 
 
 def test_default_primary_is_the_pooled_line_and_cells_are_secondary():
-    r = report_of(proto(), {("a", "pi0"): (2, 10), ("a", "evo0"): (9, 10),
-                            ("b", "pi0"): (3, 10), ("b", "evo0"): (8, 10)})
+    r = report_of(
+        proto(),
+        {
+            ("a", "pi0"): (2, 10),
+            ("a", "evo0"): (9, 10),
+            ("b", "pi0"): (3, 10),
+            ("b", "evo0"): (8, 10),
+        },
+    )
     assert [p.role for p in r.pooled] == ["primary"]
     assert {c.role for c in r.comparisons} == {"secondary"}
     prim = [s for s in r.summary if s.scope.startswith("primary")]
@@ -69,9 +86,15 @@ def test_default_primary_is_the_pooled_line_and_cells_are_secondary():
 
 
 def test_primary_cells_list_marks_only_those_cells():
-    r = report_of(proto({"primary": [{"task": "b"}]}),
-                  {("a", "pi0"): (2, 10), ("a", "evo0"): (9, 10),
-                   ("b", "pi0"): (3, 10), ("b", "evo0"): (8, 10)})
+    r = report_of(
+        proto({"primary": [{"task": "b"}]}),
+        {
+            ("a", "pi0"): (2, 10),
+            ("a", "evo0"): (9, 10),
+            ("b", "pi0"): (3, 10),
+            ("b", "evo0"): (8, 10),
+        },
+    )
     roles = {(c.task, c.role) for c in r.comparisons}
     assert roles == {("a", "secondary"), ("b", "primary")}
     assert r.pooled[0].role == "secondary"
@@ -80,10 +103,24 @@ def test_primary_cells_list_marks_only_those_cells():
 def test_family_comes_from_the_protocol_not_the_data():
     """A planned cell left with n < 5 after invalid trials stays in the Holm family (p = 1),
     so invalidating trials cannot make the other claims easier to pass."""
-    full = report_of(proto(), {("a", "pi0"): (1, 10), ("a", "evo0"): (8, 10),
-                               ("b", "pi0"): (3, 10), ("b", "evo0"): (4, 10)})
-    thin = report_of(proto(), {("a", "pi0"): (1, 10), ("a", "evo0"): (8, 10),
-                               ("b", "pi0"): (1, 3), ("b", "evo0"): (2, 4)})
+    full = report_of(
+        proto(),
+        {
+            ("a", "pi0"): (1, 10),
+            ("a", "evo0"): (8, 10),
+            ("b", "pi0"): (3, 10),
+            ("b", "evo0"): (4, 10),
+        },
+    )
+    thin = report_of(
+        proto(),
+        {
+            ("a", "pi0"): (1, 10),
+            ("a", "evo0"): (8, 10),
+            ("b", "pi0"): (1, 3),
+            ("b", "evo0"): (2, 4),
+        },
+    )
     assert full.tables[0].holm_family == thin.tables[0].holm_family
     a_full = next(c for c in full.comparisons if c.task == "a")
     a_thin = next(c for c in thin.comparisons if c.task == "a")
@@ -93,13 +130,16 @@ def test_family_comes_from_the_protocol_not_the_data():
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 10), st.integers(0, 10)), min_size=4, max_size=4),
-       st.lists(st.booleans(), min_size=4, max_size=4))
+@given(
+    st.lists(st.tuples(st.integers(0, 10), st.integers(0, 10)), min_size=4, max_size=4),
+    st.lists(st.booleans(), min_size=4, max_size=4),
+)
 def test_holm_family_invariant_to_invalid_trials(ks, thin):
     """Property: however many trials end invalid, the family is every planned comparison."""
     counts, sizes = {}, [3 if t else 10 for t in thin]
-    for (task, policy), (k, _), n in zip([("a", "pi0"), ("a", "evo0"), ("b", "pi0"),
-                                          ("b", "evo0")], ks, sizes):
+    for (task, policy), (k, _), n in zip(
+        [("a", "pi0"), ("a", "evo0"), ("b", "pi0"), ("b", "evo0")], ks, sizes
+    ):
         counts[(task, policy)] = (min(k, n), n)
     r = report_of(proto(), counts)
     assert len(r.tables[0].holm_family) == 2
@@ -108,14 +148,16 @@ def test_holm_family_invariant_to_invalid_trials(ks, thin):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.integers(0, 12), min_size=8, max_size=8),
-       st.sampled_from(["pooled", "cells"]), st.sampled_from(["baseline", "all-pairs"]))
+@given(
+    st.lists(st.integers(0, 12), min_size=8, max_size=8),
+    st.sampled_from(["pooled", "cells"]),
+    st.sampled_from(["baseline", "all-pairs"]),
+)
 def test_wording_never_says_better_unless_the_deciding_test_rejected(ks, primary, comps):
     """Property over random campaigns: every "better"/"worse" line is backed by a p below
     alpha (the pooled p, or a Holm-adjusted comparison p) in the stated direction."""
     p = proto({"primary": primary, "comparisons": comps}, compare=("evo0", "evo1"), trials=12)
-    names = [("a", "pi0"), ("a", "evo0"), ("a", "evo1"), ("b", "pi0"), ("b", "evo0"),
-             ("b", "evo1")]
+    names = [("a", "pi0"), ("a", "evo0"), ("a", "evo1"), ("b", "pi0"), ("b", "evo0"), ("b", "evo1")]
     r = report_of(p, {key: (k, 12) for key, k in zip(names, ks)})
     alpha = p.analysis.alpha
     for line in r.summary:
@@ -145,10 +187,22 @@ def test_verdict_rule():
 
 
 def test_not_resolved_says_what_the_cell_could_detect():
-    r = report_of(proto({"primary": "cells"}), {("a", "pi0"): (3, 15), ("a", "evo0"): (6, 15),
-                                                ("b", "pi0"): (3, 15), ("b", "evo0"): (3, 15)})
-    line = next(s for s in r.summary if s.scope.startswith("primary") and "/a" not in s.scope
-                and s.scope.split(": ")[1].startswith("a/"))
+    r = report_of(
+        proto({"primary": "cells"}),
+        {
+            ("a", "pi0"): (3, 15),
+            ("a", "evo0"): (6, 15),
+            ("b", "pi0"): (3, 15),
+            ("b", "evo0"): (3, 15),
+        },
+    )
+    line = next(
+        s
+        for s in r.summary
+        if s.scope.startswith("primary")
+        and "/a" not in s.scope
+        and s.scope.split(": ")[1].startswith("a/")
+    )
     assert line.verdict == "not_resolved"
     assert "could detect only a rise to 7" in line.text and "15 trials per arm" in line.text
 
@@ -162,8 +216,15 @@ def test_all_pairs_and_every_stage_are_compared():
 
 
 def test_prob_better_hidden_below_min_n_and_marked_unadjusted():
-    r = report_of(proto(), {("a", "pi0"): (1, 4), ("a", "evo0"): (4, 4),
-                            ("b", "pi0"): (3, 10), ("b", "evo0"): (8, 10)})
+    r = report_of(
+        proto(),
+        {
+            ("a", "pi0"): (1, 4),
+            ("a", "evo0"): (4, 4),
+            ("b", "pi0"): (3, 10),
+            ("b", "evo0"): (8, 10),
+        },
+    )
     by = {c.task: c for c in r.comparisons}
     assert by["a"].prob_better is None and by["b"].prob_better is not None
     assert by["b"].to_dict()["prob_better_adjusted"] is False
@@ -171,8 +232,15 @@ def test_prob_better_hidden_below_min_n_and_marked_unadjusted():
 
 
 def test_summary_is_at_the_top_of_every_format():
-    r = report_of(proto(), {("a", "pi0"): (2, 10), ("a", "evo0"): (9, 10),
-                            ("b", "pi0"): (3, 10), ("b", "evo0"): (8, 10)})
+    r = report_of(
+        proto(),
+        {
+            ("a", "pi0"): (2, 10),
+            ("a", "evo0"): (9, 10),
+            ("b", "pi0"): (3, 10),
+            ("b", "evo0"): (8, 10),
+        },
+    )
     md = render_markdown(r)
     assert md.index("## Summary") < md.index("## t")
     tex = render_latex(r)

@@ -21,11 +21,24 @@ tasks:
     trials: 6
 """
 # per policy, initial condition -> (success, tags); a tag on a success is not a failure tag
-PLAN = {"pi0": {0: (True, ()), 1: (True, ()), 2: (False, ("not_grasped",)),
-                3: (False, ("not_grasped",)), 4: (False, ("dropped", "not_grasped")),
-                5: (False, ("timeout",))},
-        "evo0": {0: (True, ("dropped",)), 1: (True, ()), 2: (True, ()), 3: (True, ()),
-                 4: (False, ()), 5: (False, ("dropped",))}}
+PLAN = {
+    "pi0": {
+        0: (True, ()),
+        1: (True, ()),
+        2: (False, ("not_grasped",)),
+        3: (False, ("not_grasped",)),
+        4: (False, ("dropped", "not_grasped")),
+        5: (False, ("timeout",)),
+    },
+    "evo0": {
+        0: (True, ("dropped",)),
+        1: (True, ()),
+        2: (True, ()),
+        3: (True, ()),
+        4: (False, ()),
+        5: (False, ("dropped",)),
+    },
+}
 
 
 def _outcome(trial) -> Outcome:
@@ -37,10 +50,16 @@ def test_failure_tags_in_json_and_markdown(tmp_path, db_url):
     record_all(db_url, write(tmp_path / "tagged.yaml", TAGGED), _outcome)
     res = invoke("report", "--db", db_url, "--format", "json", "--out", "-")
     assert res.returncode == 0, res.stderr
-    rows = {(r["policy"], r["tag"]): (r["count"], r["failed"], r["n"])
-            for r in json.loads(res.stdout)["tags"]}
-    assert rows == {("pi0", "not_grasped"): (3, 4, 6), ("pi0", "dropped"): (1, 4, 6),
-                    ("pi0", "timeout"): (1, 4, 6), ("evo0", "dropped"): (1, 2, 6)}
+    rows = {
+        (r["policy"], r["tag"]): (r["count"], r["failed"], r["n"])
+        for r in json.loads(res.stdout)["tags"]
+    }
+    assert rows == {
+        ("pi0", "not_grasped"): (3, 4, 6),
+        ("pi0", "dropped"): (1, 4, 6),
+        ("pi0", "timeout"): (1, 4, 6),
+        ("evo0", "dropped"): (1, 2, 6),
+    }
     assert all(r["table"] == "tagged" for r in json.loads(res.stdout)["tags"])
     res = invoke("report", "--db", db_url, "--format", "md", "--out", "-")
     assert res.returncode == 0, res.stderr
@@ -53,8 +72,11 @@ def test_failure_tags_in_json_and_markdown(tmp_path, db_url):
 
 
 def test_no_tagged_failures_no_breakdown(tmp_path, db_url):
-    record_all(db_url, write(tmp_path / "tagged.yaml", TAGGED),
-               lambda t: Outcome(success=t.initial_index < 3))
+    record_all(
+        db_url,
+        write(tmp_path / "tagged.yaml", TAGGED),
+        lambda t: Outcome(success=t.initial_index < 3),
+    )
     res = invoke("report", "--db", db_url, "--format", "json", "--out", "-")
     assert json.loads(res.stdout)["tags"] == []
     res = invoke("report", "--db", db_url, "--format", "md", "--out", "-")

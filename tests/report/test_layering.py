@@ -12,13 +12,23 @@ from pathlib import Path
 import evo0_eval
 
 PKG = Path(evo0_eval.__file__).parent
-FORBIDDEN = ("sqlalchemy", "evo0_eval.store.models", "evo0_eval.store.repo",
-             "evo0_eval.store.db", "evo0_eval.store.queries", "threading", "concurrent")
+FORBIDDEN = (
+    "sqlalchemy",
+    "evo0_eval.store.models",
+    "evo0_eval.store.repo",
+    "evo0_eval.store.db",
+    "evo0_eval.store.queries",
+    "threading",
+    "concurrent",
+)
 
 
 def _modules() -> list[Path]:
-    return [*(PKG / "report").rglob("*.py"), *(PKG / "regress").rglob("*.py"),
-            PKG / "store" / "counts.py"]
+    return [
+        *(PKG / "report").rglob("*.py"),
+        *(PKG / "regress").rglob("*.py"),
+        PKG / "store" / "counts.py",
+    ]
 
 
 def _imports(path: Path) -> set[str]:
@@ -42,9 +52,11 @@ def test_no_report_module_imports_the_database_or_threads():
 def test_importing_every_report_module_leaves_sqlalchemy_unloaded():
     names = [".".join(p.relative_to(PKG.parent).with_suffix("").parts) for p in _modules()]
     names = [n.removesuffix(".__init__") for n in names]
-    code = ("import importlib, sys\n"
-            f"for n in {names!r}: importlib.import_module(n)\n"
-            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'sqlalchemy')[:3])")
+    code = (
+        "import importlib, sys\n"
+        f"for n in {names!r}: importlib.import_module(n)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'sqlalchemy')[:3])"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]", res.stdout

@@ -26,7 +26,7 @@ def documented_contract() -> dict[str, tuple[set[str], dict[str, tuple[str, str]
     Asides between em dashes list values, not keys, and are dropped."""
     text = README.read_text(encoding="utf-8")
     start = text.index("The JSON contract (`--format json`)")
-    para = " ".join(text[start:text.index("\n\n", start)].split())
+    para = " ".join(text[start : text.index("\n\n", start)].split())
     out = {}
     for name, inner in re.findall(r"`(\w+)` \(([^()]*)\)", para):
         inner = re.sub(r"—[^—]*—", "", inner)
@@ -81,10 +81,18 @@ def test_json_contract_on_the_paper_campaign(paper_db):
     assert [comps[t]["p_adjusted"] for t in comps] == pytest.approx(holm)
     assert comps["centering"]["test"].startswith("brunner-munzel")
     pooled = data["pooled"]
-    strata = [(PAPER[t]["evo0"], n, PAPER[t]["pi0"], n) for t, n in
-              (("peg_in_hole", 15), ("middle_bottle", 15), ("can_shelf", 10), ("transparent", 20))]
+    strata = [
+        (PAPER[t]["evo0"], n, PAPER[t]["pi0"], n)
+        for t, n in (
+            ("peg_in_hole", 15),
+            ("middle_bottle", 15),
+            ("can_shelf", 10),
+            ("transparent", 20),
+        )
+    ]
     assert len(pooled) == 1 and pooled[0]["p_value"] == pytest.approx(
-        stats.pooled_stratified(strata).p_value)
+        stats.pooled_stratified(strata).p_value
+    )
     prov = data["provenance"]
     assert prov["campaign_ids"] == [1] and prov["operators"] == ["alice"]
     p = prov["protocols"][0]
@@ -99,14 +107,22 @@ def test_json_contract_on_the_paper_campaign(paper_db):
 def test_default_terminal_table_and_files(paper_db, tmp_path):
     res = invoke("report", "--db", paper_db)
     assert res.returncode == 0, res.stderr
-    assert "peg_in_hole (15)" in res.stdout and "10/15" in res.stdout and "Average (75)*" in res.stdout
+    assert (
+        "peg_in_hole (15)" in res.stdout and "10/15" in res.stdout and "Average (75)*" in res.stdout
+    )
     out = tmp_path / "rep"
     for fmt in ("md", "latex", "html", "csv"):
         res = invoke("report", "--db", paper_db, "--format", fmt, "--out", str(out))
         assert res.returncode == 0, res.stderr
     names = {p.name for p in out.iterdir()}
-    assert {"report.md", "report.tex", "report.html", "report-cells.csv",
-            "report-comparisons.csv", "report-pooled.csv"} <= names
+    assert {
+        "report.md",
+        "report.tex",
+        "report.html",
+        "report-cells.csv",
+        "report-comparisons.csv",
+        "report-pooled.csv",
+    } <= names
     plots = {p.name for p in (out / "plots").iterdir()}
     assert "evo0-realworld-success.png" in plots and "evo0-realworld-rings.svg" in plots
     assert "](plots/evo0-realworld-success.png)" in (out / "report.md").read_text()
@@ -128,8 +144,15 @@ def test_bad_input_errors(paper_db, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     # --out unwritable is reported before any work: even the missing database is not opened
-    res = cli("report", "--db", str(tmp_path / "missing.db"), "--format", "md",
-              "--out", str(blocker / "sub"))
+    res = cli(
+        "report",
+        "--db",
+        str(tmp_path / "missing.db"),
+        "--format",
+        "md",
+        "--out",
+        str(blocker / "sub"),
+    )
     assert res.returncode == 1 and "--out" in res.stderr and "database" not in res.stderr
     assert not (tmp_path / "missing.db").exists()
     res = cli("report", "--db", paper_db, "--reference", "no-such-paper")
@@ -157,7 +180,9 @@ def test_empty_campaign_says_so(tmp_path, db_url):
     store = open_store(db)
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
-        blinding_rows.record_unblind(s, camp, "coordinator", "report test")  # blinded: see blinding.py
+        blinding_rows.record_unblind(
+            s, camp, "coordinator", "report test"
+        )  # blinded: see blinding.py
     store.close()
     res = invoke("report", "--db", db)
     assert res.returncode == 0, res.stderr
@@ -178,8 +203,9 @@ def test_reference_show_and_report_reference(paper_db):
     assert peg["ref_p_value"] == pytest.approx(stats.consistency(10, 15, 10, 15)[0])
     ring = next(c for c in data["cells"] if c["task"] == "centering" and c["policy"] == "evo0")
     assert ring["ref_value"] == pytest.approx(3.4335) and ring["ref_p_value"] is None
-    res = invoke("report", "--db", paper_db, "--reference", "evo0-paper", "--format", "md",
-              "--out", "-")
+    res = invoke(
+        "report", "--db", paper_db, "--reference", "evo0-paper", "--format", "md", "--out", "-"
+    )
     assert "reproduction check" in res.stdout.lower()
 
 
@@ -199,9 +225,13 @@ def test_html_links_trial_videos_relative_to_the_report(tmp_path, db_url):
     from tests.report.conftest import paper_outcome, record_all
 
     db = db_url
-    record_all(db, PROTOCOLS / "realworld.yaml", paper_outcome,
-               artifact=lambda t: f"videos/trial {t.id}.mp4" if t.task == "can_shelf" else None,
-               binding=lambda t: "scripted:noisy" if t.policy == "pi0" else "scripted:oracle")
+    record_all(
+        db,
+        PROTOCOLS / "realworld.yaml",
+        paper_outcome,
+        artifact=lambda t: f"videos/trial {t.id}.mp4" if t.task == "can_shelf" else None,
+        binding=lambda t: "scripted:noisy" if t.policy == "pi0" else "scripted:oracle",
+    )
     res = invoke("report", "--db", db, "--format", "html", "--out", "reports", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     html = (tmp_path / "reports" / "report.html").read_text()
@@ -221,10 +251,14 @@ def test_hostile_campaign_in_every_format(tmp_path, hostile_protocol, db_url):
     from tests.report.conftest import HOSTILE_BINDING, record_all
 
     db = db_url
-    record_all(db, hostile_protocol, lambda t: Outcome(success=t.initial_index % 2 == 0,
-                                                       notes="=cmd|' /C calc'!A0"),
-               operator="=HYPERLINK(\"http://evil.example\")", binding=lambda t: HOSTILE_BINDING,
-               artifact=lambda t: "javascript:alert(1)")
+    record_all(
+        db,
+        hostile_protocol,
+        lambda t: Outcome(success=t.initial_index % 2 == 0, notes="=cmd|' /C calc'!A0"),
+        operator='=HYPERLINK("http://evil.example")',
+        binding=lambda t: HOSTILE_BINDING,
+        artifact=lambda t: "javascript:alert(1)",
+    )
     out = tmp_path / "rep"
     for fmt in ("md", "html", "latex", "csv", "json"):
         assert invoke("report", "--db", db, "--format", fmt, "--out", str(out)).returncode == 0

@@ -8,10 +8,14 @@ from evo0_eval.report.stations import station_notes, station_strata
 from evo0_eval.report.stats.binary import pooled_stratified
 
 ROWS = [  # (station, policy, successes, scored)
-    ("a", "evo0", 8, 10), ("a", "pi0", 4, 10),
-    ("b", "evo0", 6, 9), ("b", "pi0", 5, 11),
-    (None, "evo0", 3, 5), (None, "pi0", 1, 6),
-    ("c", "evo0", 4, 4), ("c", "pi0", 2, 2),  # no failures: uninformative, dropped
+    ("a", "evo0", 8, 10),
+    ("a", "pi0", 4, 10),
+    ("b", "evo0", 6, 9),
+    ("b", "pi0", 5, 11),
+    (None, "evo0", 3, 5),
+    (None, "pi0", 1, 6),
+    ("c", "evo0", 4, 4),
+    ("c", "pi0", 2, 2),  # no failures: uninformative, dropped
 ]
 
 
@@ -19,8 +23,9 @@ def test_strata_follow_stations_and_match_statsmodels():
     names, strata = station_strata(ROWS, "pi0", "evo0")
     assert names == ["-", "a", "b", "c"]
     assert strata == [(3, 5, 1, 6), (8, 10, 4, 10), (6, 9, 5, 11), (4, 4, 2, 2)]
-    tables = [np.array([[k1, n1 - k1], [k0, n0 - k0]], dtype=float)
-              for k1, n1, k0, n0 in strata[:3]]
+    tables = [
+        np.array([[k1, n1 - k1], [k0, n0 - k0]], dtype=float) for k1, n1, k0, n0 in strata[:3]
+    ]
     st = StratifiedTable(tables)
     got = pooled_stratified(strata)
     assert got.p_value == pytest.approx(st.test_null_odds(correction=True).pvalue, rel=1e-12)

@@ -38,12 +38,18 @@ def _report(tmp_path):
                 continue
             win = t.policy == "evo0" and t.initial_index < 5  # 5/20 vs 0/20
             repo.record_outcome(s, t, Outcome(success=win), "ann")
-            stopping.settle(s, camp.id, camp.protocol, operator="ann",
-                            touched=((t.task, t.condition, t.level), t.pair))
+            stopping.settle(
+                s,
+                camp.id,
+                camp.protocol,
+                operator="ann",
+                touched=((t.task, t.condition, t.level), t.pair),
+            )
         (decision,) = stopping_rows.decisions(s, camp.id)
         source = ReportQueries(s)
-        rep = collect_report(source, source.campaigns(None), baseline=None,
-                             rng=np.random.default_rng(0))
+        rep = collect_report(
+            source, source.campaigns(None), baseline=None, rng=np.random.default_rng(0)
+        )
     store.close()
     return decision, rep
 

@@ -30,7 +30,8 @@ def _unblind_deviations(tmp_path, outcome) -> list[dict]:
 
 def test_unblinding_with_pending_trials_is_a_deviation_before_any_later_score(tmp_path):
     devs = _unblind_deviations(
-        tmp_path, lambda t: Outcome(success=True) if t.initial_index < 2 else None)
+        tmp_path, lambda t: Outcome(success=True) if t.initial_index < 2 else None
+    )
     assert len(devs) == 1
     assert "4 trial(s) still pending" in devs[0]["text"]
 

@@ -27,9 +27,14 @@ conditions:
 """
 BASE = "ynyn"
 # pi0/blue: identical to base; pi0/red: same count, different trials; evo0/blue: one trial less
-OUTCOMES = {("base", "base", "pi0"): BASE, ("cloth", "blue", "pi0"): BASE,
-            ("cloth", "red", "pi0"): "nyny", ("base", "base", "evo0"): "yyyy",
-            ("cloth", "blue", "evo0"): "yyy", ("cloth", "red", "evo0"): "yyyn"}
+OUTCOMES = {
+    ("base", "base", "pi0"): BASE,
+    ("cloth", "blue", "pi0"): BASE,
+    ("cloth", "red", "pi0"): "nyny",
+    ("base", "base", "evo0"): "yyyy",
+    ("cloth", "blue", "evo0"): "yyy",
+    ("cloth", "red", "evo0"): "yyyn",
+}
 
 
 def _db(tmp_path, db_url) -> str:
@@ -59,5 +64,7 @@ def test_report_notes_say_so(tmp_path, db_url):
     res = invoke("report", "--db", db, "--format", "json", "--out", "-")
     assert res.returncode == 0, res.stdout + res.stderr
     notes = [n for n in json.loads(res.stdout)["notes"] if "changed nothing" in n]
-    assert notes == ["disturbed: can/cloth/blue: this disturbance changed nothing for policy "
-                     "pi0 (its 4 outcomes equal the base cell's trial for trial)"]
+    assert notes == [
+        "disturbed: can/cloth/blue: this disturbance changed nothing for policy "
+        "pi0 (its 4 outcomes equal the base cell's trial for trial)"
+    ]

@@ -9,8 +9,10 @@ import pytest
 
 from tests.conftest import import_or_need, write
 
-import_or_need("openpi_client.websocket_client_policy", "the router's tests need openpi-client "
-               "(scripts/install.sh installs it with --no-deps)")
+import_or_need(
+    "openpi_client.websocket_client_policy",
+    "the router's tests need openpi-client (scripts/install.sh installs it with --no-deps)",
+)
 
 ROUTED = """\
 name: routed
@@ -39,8 +41,9 @@ def campaign(tmp_path):
     from evo0_eval.store.db import open_store
 
     store = open_store(str(tmp_path / "t.db"))
-    camp = open_campaign(store, load_protocol(write(tmp_path / "routed.yaml", ROUTED)),
-                         operator="ann")
+    camp = open_campaign(
+        store, load_protocol(write(tmp_path / "routed.yaml", ROUTED)), operator="ann"
+    )
     yield store, camp
     store.close()
 
@@ -79,7 +82,7 @@ class RobotAtPrompts(io.StringIO):
         self.seen = 0
 
     def readline(self, *_args) -> str:
-        shown = self.out.getvalue()[self.seen:]
+        shown = self.out.getvalue()[self.seen :]
         self.seen = len(self.out.getvalue())
         prompt = shown.rstrip().splitlines()[-1] if shown.strip() else ""
         for key, answer in self.answers.items():

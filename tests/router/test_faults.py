@@ -20,8 +20,10 @@ def _pack(obj) -> bytes:
 
 FAULTS = {
     "garbage": (lambda obs: b"\xc1\xc1 not msgpack", "malformed a reply"),
-    "error": (lambda obs: "Traceback ...\nValueError: pi0_fast_droid checkpoint missing",
-              "the policy server reported an error"),
+    "error": (
+        lambda obs: "Traceback ...\nValueError: pi0_fast_droid checkpoint missing",
+        "the policy server reported an error",
+    ),
     "no-actions": (lambda obs: _pack({"act": np.zeros((2, 2))}), "reply has no 'actions'"),
     "nan": (lambda obs: _pack({"actions": np.full((4, 8), np.nan)}), "NaN or inf"),
     "oversize": (lambda obs: _pack({"actions": np.zeros((400, 1000))}), "over max_frame_mb=1"),
@@ -38,7 +40,9 @@ def test_a_faulty_reply_is_a_blinded_fault_of_that_trial(campaign, mode):
     reply, expected = FAULTS[mode]
     bad = OpenpiPeer("evo0", 2.0, reply=reply)
     good = OpenpiPeer("pi0", 1.0)
-    router = Router(store, camp.id, {"pi0": good.uri, "evo0": f"{bad.uri}#max_frame_mb=1&retries=1"})
+    router = Router(
+        store, camp.id, {"pi0": good.uri, "evo0": f"{bad.uri}#max_frame_mb=1&retries=1"}
+    )
     port = router.start()
     try:
         with store.session() as s:
@@ -55,8 +59,11 @@ def test_a_faulty_reply_is_a_blinded_fault_of_that_trial(campaign, mode):
     with store.session() as s:
         fault = queries.route_fault(s, camp.id, trial.id)
         rec = queries.route_stats(s, camp.id)[trial.id]
-    assert fault == ("the policy server reported an error" if mode == "error"
-                     else "the policy server sent an invalid reply")  # the same for every arm
+    assert fault == (
+        "the policy server reported an error"
+        if mode == "error"
+        else "the policy server sent an invalid reply"
+    )  # the same for every arm
     assert expected in rec["detail"] or mode == "error"  # the full text, for after unblinding
     assert rec["faults"] == 1 and rec["calls"] == 0
     assert "127.0.0.1" not in fault and str(bad.port) not in fault and "pi0" not in fault
@@ -83,13 +90,18 @@ def test_route_cli_mistakes_are_one_line_and_stats_print(campaign, tmp_path):
     res = run_cli("route", "--campaign", str(camp.id), "--db", db, "--policy", "pi0=ws://h:1")
     assert res.returncode == 1 and res.stderr.strip().splitlines() == [
         "evo0-eval: error: --policy: no server for evo0: every policy of the campaign needs "
-        "--policy ID=ws://HOST:PORT"]
+        "--policy ID=ws://HOST:PORT"
+    ]
     res = run_cli("route", "--campaign", str(camp.id), "--db", db, "--listen", "nowhere")
     assert res.returncode == 1 and "--listen: 'nowhere' must look like HOST:PORT" in res.stderr
     with store.session() as s:
         trial = repo.next_pending(s, camp.id)
-        repo.record_route(s, camp.id, trial.id, {"trial": trial.id, "calls": 4, "faults": 0,
-                                                 "p50_ms": 1.5, "p95_ms": 2.25})
+        repo.record_route(
+            s,
+            camp.id,
+            trial.id,
+            {"trial": trial.id, "calls": 4, "faults": 0, "p50_ms": 1.5, "p95_ms": 2.25},
+        )
     res = run_cli("route", "--campaign", str(camp.id), "--db", db, "--stats")
     assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1].split() == ["1", "4", "1.50", "0"]  # blinded: totals
@@ -106,11 +118,26 @@ def test_the_route_command_serves_until_ctrl_c(campaign, peers, tmp_path):
     from openpi_client.websocket_client_policy import WebsocketClientPolicy
 
     store, camp = campaign
-    args = [sys.executable, "-m", "evo0_eval", "route", "--campaign", str(camp.id), "--db",
-            str(tmp_path / "t.db"), "--listen", "127.0.0.1:0",
-            *(f"--policy={pid}={p.uri}" for pid, p in peers.items())]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    args = [
+        sys.executable,
+        "-m",
+        "evo0_eval",
+        "route",
+        "--campaign",
+        str(camp.id),
+        "--db",
+        str(tmp_path / "t.db"),
+        "--listen",
+        "127.0.0.1:0",
+        *(f"--policy={pid}={p.uri}" for pid, p in peers.items()),
+    ]
+    proc = subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     try:
         first = proc.stdout.readline()
         port = int(re.search(r"ws://127\.0\.0\.1:(\d+)", first).group(1))

@@ -32,7 +32,8 @@ def _running(store, campaign_id):
 
 
 def test_every_trial_gets_its_scheduled_policy_and_the_robot_never_learns_which(
-        campaign, peers, router):
+    campaign, peers, router
+):
     store, camp = campaign
     robot = _client(router)
     meta = robot.get_server_metadata()

@@ -43,9 +43,11 @@ def _start_next(store, camp):
 def _handshake(port: int, auth: bytes) -> bytes:
     """A raw opening handshake with these Authorization bytes; the status line back."""
     with socket.create_connection(("127.0.0.1", port), timeout=30) as s:
-        s.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
-                  b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                  b"Sec-WebSocket-Version: 13\r\nAuthorization: " + auth + b"\r\n\r\n")
+        s.sendall(
+            b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
+            b"Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+            b"Sec-WebSocket-Version: 13\r\nAuthorization: " + auth + b"\r\n\r\n"
+        )
         return s.recv(4096).split(b"\r\n", 1)[0]
 
 
@@ -97,8 +99,12 @@ def test_a_garbage_frame_is_answered_and_the_running_trial_goes_on(campaign, key
     robot = _robot(keyed.port)
     trial = _start_next(store, camp)
     calls = sum(p.calls for p in peers.values())
-    for garbage in (b"\xc1\xc1 not msgpack", msgpack_numpy.packb([1, 2, 3]), b"",
-                    b"\x85\xa1a"):  # a map cut short
+    for garbage in (
+        b"\xc1\xc1 not msgpack",
+        msgpack_numpy.packb([1, 2, 3]),
+        b"",
+        b"\x85\xa1a",
+    ):  # a map cut short
         robot._ws.send(garbage)
         answer = robot._ws.recv(timeout=30)
         assert isinstance(answer, str) and "cannot read this request frame" in answer, answer
@@ -131,8 +137,12 @@ def test_sockets_past_the_cap_are_refused_at_accept(campaign, peers):
     from evo0_eval.router.server import Router
 
     store, camp = campaign
-    router = Router(store, camp.id, {pid: p.uri for pid, p in peers.items()},
-                    limits=RouterLimits(max_connections=2))
+    router = Router(
+        store,
+        camp.id,
+        {pid: p.uri for pid, p in peers.items()},
+        limits=RouterLimits(max_connections=2),
+    )
     port = router.start()
     idle = [socket.create_connection(("127.0.0.1", port), timeout=30) for _ in range(2)]
     try:
@@ -155,8 +165,12 @@ def test_a_socket_idle_in_the_handshake_is_closed(campaign, peers):
     from evo0_eval.router.server import Router
 
     store, camp = campaign
-    router = Router(store, camp.id, {pid: p.uri for pid, p in peers.items()},
-                    limits=RouterLimits(open_timeout_s=0.3))
+    router = Router(
+        store,
+        camp.id,
+        {pid: p.uri for pid, p in peers.items()},
+        limits=RouterLimits(open_timeout_s=0.3),
+    )
     port = router.start()
     try:
         with socket.create_connection(("127.0.0.1", port), timeout=30) as s:

@@ -21,10 +21,18 @@ def _pack(obj) -> bytes:
 
 def _telling(name: str, dtype):
     """A server whose reply says who it is, as real ones do (model, host, timings)."""
+
     def reply(obs):
-        return _pack({"actions": np.full((10, 8), 1.0, dtype), "model": f"{name}-secret",
-                      "server_timing": {"infer_ms": 40.0, "host": f"gpu-{name}"},
-                      "policy_timing": {"infer_ms": 39.0}, "state": np.zeros(8)})
+        return _pack(
+            {
+                "actions": np.full((10, 8), 1.0, dtype),
+                "model": f"{name}-secret",
+                "server_timing": {"infer_ms": 40.0, "host": f"gpu-{name}"},
+                "policy_timing": {"infer_ms": 39.0},
+                "state": np.zeros(8),
+            }
+        )
+
     return reply
 
 
@@ -56,8 +64,10 @@ def _route_one(store, camp, bindings: dict[str, str], policy: str):
 
 def test_the_robot_gets_only_the_actions_in_one_dtype(campaign):
     store, camp = campaign
-    peers = {"pi0": OpenpiPeer("pi0", 1.0, reply=_telling("pi0", np.float64)),
-             "evo0": OpenpiPeer("evo0", 2.0, reply=_telling("evo0", np.float32))}
+    peers = {
+        "pi0": OpenpiPeer("pi0", 1.0, reply=_telling("pi0", np.float64)),
+        "evo0": OpenpiPeer("evo0", 2.0, reply=_telling("evo0", np.float32)),
+    }
     try:
         bindings = {pid: p.uri for pid, p in peers.items()}
         replies = {pid: _route_one(store, camp, bindings, pid)[1] for pid in peers}
@@ -83,14 +93,23 @@ def _big(obs):
 def test_fault_reasons_carry_neither_options_nor_the_servers_words(campaign):
     store, camp = campaign
     big = {"pi0": OpenpiPeer("pi0", 1.0, reply=_big), "evo0": OpenpiPeer("evo0", 2.0, reply=_big)}
-    loading = OpenpiPeer("pi0", 1.0, reply=lambda obs: "Traceback (most recent call last):\n"
-                                                      "RuntimeError: pi0-secret is loading ...")
+    loading = OpenpiPeer(
+        "pi0",
+        1.0,
+        reply=lambda obs: (
+            "Traceback (most recent call last):\nRuntimeError: pi0-secret is loading ..."
+        ),
+    )
     try:
-        over = {pid: f"{p.uri}#max_frame_mb={n}&retries=1"
-                for (pid, p), n in zip(big.items(), (1, 2), strict=True)}
+        over = {
+            pid: f"{p.uri}#max_frame_mb={n}&retries=1"
+            for (pid, p), n in zip(big.items(), (1, 2), strict=True)
+        }
         faults = {pid: _route_one(store, camp, over, pid) for pid in big}
-        gone = {pid: f"ws://127.0.0.1:{_closed_port()}#retries={i + 1}&backoff_s=0"
-                for i, pid in enumerate(big)}
+        gone = {
+            pid: f"ws://127.0.0.1:{_closed_port()}#retries={i + 1}&backoff_s=0"
+            for i, pid in enumerate(big)
+        }
         faults.update({f"{pid}-gone": _route_one(store, camp, gone, pid) for pid in big})
         said = _route_one(store, camp, {"pi0": loading.uri, "evo0": loading.uri}, "pi0")
     finally:
@@ -102,16 +121,16 @@ def test_fault_reasons_carry_neither_options_nor_the_servers_words(campaign):
     assert reason["pi0"] == reason["evo0"] == "the policy server sent an invalid reply"
     assert reason["pi0-gone"] == reason["evo0-gone"] == "cannot reach the policy server"
     for k, (trial, robot_error) in faults.items():  # the robot reads the same words
-        assert str(robot_error).endswith(f"failed during trial {trial.id}: {reason[k]}; "
-                                         "the operator session marks it invalid")
+        assert str(robot_error).endswith(
+            f"failed during trial {trial.id}: {reason[k]}; the operator session marks it invalid"
+        )
     assert said_rec["fault"] == "the policy server reported an error"
     assert "pi0-secret" not in str(said[1])
     assert said_rec["detail"].endswith("RuntimeError: pi0-secret is loading ...")
     assert said_rec["detail"].startswith("Traceback")  # the full text, for after unblinding
 
 
-def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign, tmp_path,
-                                                                         capsys):
+def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign, tmp_path, capsys):
     from evo0_eval.cli.route_cmds import route
     from evo0_eval.store.blinding_rows import record_unblind
 
@@ -120,13 +139,34 @@ def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign,
         by_policy = {t.policy: t for t in repo.pending_trials(s, camp.id)}
         for policy, (p50, mean) in {"pi0": (9.5, 10.0), "evo0": (48.5, 50.0)}.items():
             trial = by_policy[policy]
-            repo.record_route(s, camp.id, trial.id, {
-                "trial": trial.id, "calls": 10, "faults": 0, "p50_ms": p50, "p95_ms": p50 + 1,
-                "mean_ms": mean})
-        repo.record_route(s, camp.id, by_policy["pi0"].id, {
-            "trial": by_policy["pi0"].id, "calls": 10, "faults": 1, "p50_ms": 9.5,
-            "p95_ms": 10.5, "mean_ms": 10.0, "fault": "the policy server reported an error",
-            "detail": "RuntimeError: pi0-secret is loading ..."})
+            repo.record_route(
+                s,
+                camp.id,
+                trial.id,
+                {
+                    "trial": trial.id,
+                    "calls": 10,
+                    "faults": 0,
+                    "p50_ms": p50,
+                    "p95_ms": p50 + 1,
+                    "mean_ms": mean,
+                },
+            )
+        repo.record_route(
+            s,
+            camp.id,
+            by_policy["pi0"].id,
+            {
+                "trial": by_policy["pi0"].id,
+                "calls": 10,
+                "faults": 1,
+                "p50_ms": 9.5,
+                "p95_ms": 10.5,
+                "mean_ms": 10.0,
+                "fault": "the policy server reported an error",
+                "detail": "RuntimeError: pi0-secret is loading ...",
+            },
+        )
     route(campaign=camp.id, db=str(tmp_path / "t.db"), stats=True)
     out = capsys.readouterr().out
     assert "blinded and unfinished: totals only" in out
@@ -139,7 +179,13 @@ def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign,
     route(campaign=camp.id, db=str(tmp_path / "t.db"), stats=True)
     out = capsys.readouterr().out
     rows = {ln.split()[0]: ln.split() for ln in out.splitlines()[1:] if ln.split()[0].isdigit()}
-    assert rows[str(by_policy["pi0"].id)][:6] == [str(by_policy["pi0"].id), "10", "9.50",
-                                                  "10.50", "1", "pi0"]
+    assert rows[str(by_policy["pi0"].id)][:6] == [
+        str(by_policy["pi0"].id),
+        "10",
+        "9.50",
+        "10.50",
+        "1",
+        "pi0",
+    ]
     assert rows[str(by_policy["evo0"].id)][5] == "evo0"
     assert "| RuntimeError: pi0-secret is loading ..." in out

@@ -8,19 +8,37 @@ from evo0_eval.schedule.planner import CODE_ALPHABET, plan
 
 
 def make_protocol(trials: list[int], n_compare: int, levels: int) -> Protocol:
-    return Protocol.model_validate({
-        "name": "p", "version": "1",
-        "policies": {"baseline": "base", "compare": [f"c{i}" for i in range(n_compare)]},
-        "tasks": [{"id": f"t{i}", "title": "T", "instruction": "i", "trials": n}
-                  for i, n in enumerate(trials)],
-        "conditions": [{"id": "base", "title": "B"}] + (
-            [{"id": "d", "title": "D", "levels": [{"id": f"l{j}", "title": "L"}
-                                                 for j in range(levels)]}] if levels else []),
-    })
+    return Protocol.model_validate(
+        {
+            "name": "p",
+            "version": "1",
+            "policies": {"baseline": "base", "compare": [f"c{i}" for i in range(n_compare)]},
+            "tasks": [
+                {"id": f"t{i}", "title": "T", "instruction": "i", "trials": n}
+                for i, n in enumerate(trials)
+            ],
+            "conditions": [{"id": "base", "title": "B"}]
+            + (
+                [
+                    {
+                        "id": "d",
+                        "title": "D",
+                        "levels": [{"id": f"l{j}", "title": "L"} for j in range(levels)],
+                    }
+                ]
+                if levels
+                else []
+            ),
+        }
+    )
 
 
-protocols = st.builds(make_protocol, st.lists(st.integers(1, 6), min_size=1, max_size=3),
-                      st.integers(1, 3), st.integers(0, 3))
+protocols = st.builds(
+    make_protocol,
+    st.lists(st.integers(1, 6), min_size=1, max_size=3),
+    st.integers(1, 3),
+    st.integers(0, 3),
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -43,7 +61,7 @@ def test_pairs_are_contiguous_and_counterbalanced(p, seed):
     k = len(p.policies.all)
     leaders = Counter()
     for i in range(0, len(trials), k):
-        block = trials[i:i + k]
+        block = trials[i : i + k]
         assert len({(t.task, t.condition, t.level, t.initial, t.pair) for t in block}) == 1
         assert sorted(t.policy for t in block) == sorted(p.policies.all)
         leaders[(block[0].task, block[0].condition, block[0].level, block[0].policy)] += 1
@@ -70,20 +88,26 @@ def test_plan_is_pinned_across_machines():
     assert [t.code for t in trials[:4]] == SECRET_CODES
 
 
-PINNED = [('t0', 'l0', '2', 'base', 'F9E6'), ('t0', 'l0', '2', 'c0', '9XDY'),
-          ('t0', 'l0', '3', 'c0', 'TCAD'), ('t0', 'l0', '3', 'base', 'JKW3')]
-SECRET_CODES = ['MCRE', 'XLC4', 'M6LA', '99RT']
+PINNED = [
+    ("t0", "l0", "2", "base", "F9E6"),
+    ("t0", "l0", "2", "c0", "9XDY"),
+    ("t0", "l0", "3", "c0", "TCAD"),
+    ("t0", "l0", "3", "base", "JKW3"),
+]
+SECRET_CODES = ["MCRE", "XLC4", "M6LA", "99RT"]
 
 
 def test_codes_follow_the_secret_and_the_order_follows_the_seed():
     p = make_protocol([4], 2, 1)
     a, b = plan(p, 9, secret="11" * 32), plan(p, 9, secret="22" * 32)
     assert [t.as_dict(reveal=True) | {"code": ""} for t in a] == [
-        t.as_dict(reveal=True) | {"code": ""} for t in b]
+        t.as_dict(reveal=True) | {"code": ""} for t in b
+    ]
     assert [t.code for t in a] != [t.code for t in b]
     preview = plan(p, 9)  # no secret: the seed's preview codes, neither campaign's
     assert {t.code for t in preview}.isdisjoint({t.code for t in a}) or [
-        t.code for t in preview] != [t.code for t in a]
+        t.code for t in preview
+    ] != [t.code for t in a]
 
 
 def test_codes_carry_no_policy_information():

@@ -49,8 +49,14 @@ def test_registry_lists_the_kinds_in_union_order():
     assert scores.spec_classes() == (BinaryScore, RingsScore, StagesScore)
 
 
-@pytest.mark.parametrize("name,hint", [("ringz", "did you mean 'rings'?"), ("stage", "'stages'"),
-                                       ("xyz", "known: binary, rings, stages")])
+@pytest.mark.parametrize(
+    "name,hint",
+    [
+        ("ringz", "did you mean 'rings'?"),
+        ("stage", "'stages'"),
+        ("xyz", "known: binary, rings, stages"),
+    ],
+)
 def test_unknown_kind_suggests_the_nearest(name, hint):
     with pytest.raises(ScoreError, match="unknown score kind") as exc:
         scores.kind_class(name)
@@ -97,7 +103,9 @@ def test_rings():
     assert RINGS.full_marks(Outcome(score=3)) and not RINGS.full_marks(Outcome(score=2))
     term = FakeTerm(["9", "2"])
     assert RINGS.ask(term) == Outcome(score=2)
-    assert term.said == ["  3 = bullseye", "  0 = dropped"] and term.prompts == ["ring score [0-3] >"]
+    assert term.said == ["  3 = bullseye", "  0 = dropped"] and term.prompts == [
+        "ring score [0-3] >"
+    ]
     assert RINGS.from_checks({"ring": 2}) == Outcome(score=2)
     assert RINGS.scene_problem("s", {"ring"}, SimpleNamespace(rings_mm=(1, 2, 3))) is None
     assert "has 2 rings" in RINGS.scene_problem("s", {"ring"}, SimpleNamespace(rings_mm=(1, 2)))
@@ -126,14 +134,18 @@ def test_stages():
     term = FakeTerm(["n"])  # the second stage is answered for the operator
     assert STAGES.ask(term) == Outcome(success=False, stages=(False, False))
     assert term.said == ["placed: n (an earlier stage failed)"]
-    assert STAGES.from_checks({"picked": 0, "placed": 1}) == Outcome(success=False,
-                                                                      stages=(False, False))
+    assert STAGES.from_checks({"picked": 0, "placed": 1}) == Outcome(
+        success=False, stages=(False, False)
+    )
     assert "cannot score stage 'placed' (it can: picked)" in STAGES.scene_problem(
-        "s", {"picked", "ring"}, None)
+        "s", {"picked", "ring"}, None
+    )
     assert STAGES.from_row(_row(stages=["y", "n"])) == {"stages": (True, False), "success": False}
 
 
 def test_the_protocol_union_is_built_from_the_registry():
-    t = Task(id="t", title="T", instruction="i", trials=1, score={"kind": "stages", "stages": ["a"]})
+    t = Task(
+        id="t", title="T", instruction="i", trials=1, score={"kind": "stages", "stages": ["a"]}
+    )
     assert isinstance(t.score, StagesScore)
     assert isinstance(Task(id="t", title="T", instruction="i", trials=1).score, BinaryScore)

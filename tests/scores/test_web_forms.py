@@ -18,13 +18,20 @@ INCLUDE = '{% include ["score/" ~ spec.kind ~ ".html", "score/_text.html"] %}'
 
 def test_web_spec_carries_what_each_kinds_inputs_need():
     assert BINARY.web_spec() == {"kind": "binary"}
-    assert RINGS.web_spec() == {"kind": "rings", "max": 3, "labels": {"0": "dropped", "3": "bullseye"}}
+    assert RINGS.web_spec() == {
+        "kind": "rings",
+        "max": 3,
+        "labels": {"0": "dropped", "3": "bullseye"},
+    }
     assert STAGES.web_spec() == {"kind": "stages", "stages": ["picked", "placed"]}
 
 
 def test_api_value_and_parse_api_round_trip():
-    for spec, outcome in [(BINARY, Outcome(success=False)), (RINGS, Outcome(score=2)),
-                          (STAGES, Outcome(success=False, stages=(True, False)))]:
+    for spec, outcome in [
+        (BINARY, Outcome(success=False)),
+        (RINGS, Outcome(score=2)),
+        (STAGES, Outcome(success=False, stages=(True, False))),
+    ]:
         assert spec.parse_api(spec.api_value(outcome)) == outcome
     assert STAGES.parse_api(["y", "n"]) == Outcome(success=False, stages=(True, False))
     with pytest.raises(ScoreError, match="true or false"):
@@ -38,10 +45,15 @@ def test_api_value_and_parse_api_round_trip():
 
 
 def test_parse_form_reads_each_kinds_inputs_and_prefill_reselects_them():
-    cases = [(BINARY, {"success": "y"}, Outcome(success=True)),
-             (RINGS, {"score": "3"}, Outcome(score=3)),
-             (STAGES, {"stage_picked": "n", "stage_placed": "y"},  # placed is not asked
-              Outcome(success=False, stages=(False, False)))]
+    cases = [
+        (BINARY, {"success": "y"}, Outcome(success=True)),
+        (RINGS, {"score": "3"}, Outcome(score=3)),
+        (
+            STAGES,
+            {"stage_picked": "n", "stage_placed": "y"},  # placed is not asked
+            Outcome(success=False, stages=(False, False)),
+        ),
+    ]
     for spec, form, outcome in cases:
         assert spec.parse_form(form) == outcome
         assert spec.parse_form(spec.prefill(outcome)) == outcome

@@ -31,8 +31,11 @@ tasks:
 
 
 def cells_protocol(tmp_path, tasks: int = 8, trials: int = 2):
-    body = "".join(f"  - {{id: t{i}, title: T{i}, instruction: go, trials: {trials}, "
-                   f"setup: \"s {{initial}}\"}}\n" for i in range(tasks))
+    body = "".join(
+        f"  - {{id: t{i}, title: T{i}, instruction: go, trials: {trials}, "
+        f'setup: "s {{initial}}"}}\n'
+        for i in range(tasks)
+    )
     return write(tmp_path / "cells.yaml", CELLS + body)
 
 
@@ -72,8 +75,9 @@ def _run_stations(target, db: str, cid: int) -> list[tuple]:
     """STATIONS processes of `target` started together (a barrier); their ("ok", name,
     result) answers, after asserting that none crashed."""
     barrier, out = CTX.Barrier(STATIONS), CTX.Queue()
-    procs = [CTX.Process(target=target, args=(db, cid, f"st{i}", barrier, out))
-             for i in range(STATIONS)]
+    procs = [
+        CTX.Process(target=target, args=(db, cid, f"st{i}", barrier, out)) for i in range(STATIONS)
+    ]
     for p in procs:
         p.start()
     results = [out.get(timeout=180) for _ in procs]
@@ -94,8 +98,11 @@ def test_concurrent_stations_claim_each_cell_once_and_score_each_trial_once(camp
     assert len(scored) == len(set(scored)) == 32
     store = open_store(db)
     with store.session() as s:
-        per_trial = s.execute(select(m.Outcome.trial_id, func.count(), func.min(m.Outcome.station))
-                              .group_by(m.Outcome.trial_id)).all()
+        per_trial = s.execute(
+            select(m.Outcome.trial_id, func.count(), func.min(m.Outcome.station)).group_by(
+                m.Outcome.trial_id
+            )
+        ).all()
         assert len(per_trial) == 32 and all(n == 1 for _, n, _ in per_trial)
         owner = {tid: name for _, name, done in results for _, tid in done}
         assert all(owner[tid] == st for tid, _, st in per_trial)  # outcomes.station
@@ -112,8 +119,7 @@ def test_claim_rows_are_made_once(campaign):
         assert claims.ensure_cells(s, cid) == 8
         assert claims.ensure_cells(s, cid) == 8
         firsts = s.scalars(select(m.CellClaim.first_seq).order_by(m.CellClaim.first_seq)).all()
-        starts = s.execute(select(m.Trial.task, func.min(m.Trial.seq))
-                           .group_by(m.Trial.task)).all()
+        starts = s.execute(select(m.Trial.task, func.min(m.Trial.seq)).group_by(m.Trial.task)).all()
         assert firsts == sorted(first for _, first in starts)
     store.close()
 
@@ -132,8 +138,11 @@ def test_a_station_restricted_to_tasks_claims_only_those(campaign):
 
 def _expire(store, cid: int) -> None:
     with store.session() as s:
-        s.execute(update(m.CellClaim).where(m.CellClaim.campaign_id == cid)
-                  .values(expires_at=repo.utcnow() - timedelta(seconds=1)))
+        s.execute(
+            update(m.CellClaim)
+            .where(m.CellClaim.campaign_id == cid)
+            .values(expires_at=repo.utcnow() - timedelta(seconds=1))
+        )
         s.commit()
 
 
@@ -151,12 +160,11 @@ def test_an_expired_claim_returns_its_unscored_trials_to_the_pool(campaign):
         assert (taken.task, taken.condition, taken.level) == held and taken.id != first.id
         assert claims.station_rows(s, cid)[0]["station"] == "b"
         with pytest.raises(locks.LockLost, match=rf"station a lost cell {held[0]} to station b"):
-            repo.record_outcome(s, repo.get_trial(s, taken.id), Outcome(success=False), "a",
-                                lease=a)
-        repo.record_outcome(s, repo.get_trial(s, taken.id), Outcome(success=False), "b",
-                            lease=b)
-        rows = s.execute(select(m.Outcome.trial_id, m.Outcome.station)
-                         .order_by(m.Outcome.id)).all()
+            repo.record_outcome(
+                s, repo.get_trial(s, taken.id), Outcome(success=False), "a", lease=a
+            )
+        repo.record_outcome(s, repo.get_trial(s, taken.id), Outcome(success=False), "b", lease=b)
+        rows = s.execute(select(m.Outcome.trial_id, m.Outcome.station).order_by(m.Outcome.id)).all()
         assert rows == [(first.id, "a"), (taken.id, "b")]  # a wrote nothing after takeover
     store.close()
 
@@ -183,8 +191,9 @@ def test_a_dead_station_on_this_host_frees_its_cell_at_once(campaign):
     with store.session() as s:
         a = claims.join(s, cid, "a")
         held = a.next_trial(s).task
-        s.execute(update(m.CellClaim).where(m.CellClaim.id == a.claim.id)
-                  .values(pid=proc.pid))  # the holder is gone; its lease has not expired
+        s.execute(
+            update(m.CellClaim).where(m.CellClaim.id == a.claim.id).values(pid=proc.pid)
+        )  # the holder is gone; its lease has not expired
         s.commit()
         b = claims.join(s, cid, "b")
         assert b.next_trial(s).task == held

@@ -53,12 +53,20 @@ def trial_count(db) -> int:
         return conn.execute("SELECT count(*) FROM trials").fetchone()[0]
 
 
-@pytest.mark.parametrize("url, fragments", [
-    ("nosuch://x", ("nosuch://x: unknown database kind 'nosuch'",)),
-    ("://x", ("not a database URL or file path",)),
-    ("postgresql+psycopg2://ann:s3cret@localhost/evals",
-     ("driver 'psycopg2' is not installed", "install the driver: pip install psycopg2-binary")),
-])
+@pytest.mark.parametrize(
+    "url, fragments",
+    [
+        ("nosuch://x", ("nosuch://x: unknown database kind 'nosuch'",)),
+        ("://x", ("not a database URL or file path",)),
+        (
+            "postgresql+psycopg2://ann:s3cret@localhost/evals",
+            (
+                "driver 'psycopg2' is not installed",
+                "install the driver: pip install psycopg2-binary",
+            ),
+        ),
+    ],
+)
 @pytest.mark.slow
 def test_bad_urls_and_missing_drivers(url, fragments):
     if "psycopg2" in url and importlib.util.find_spec("psycopg2") is not None:
@@ -91,9 +99,16 @@ def _ro_bind(src, dst) -> bool:
     dst.mkdir()
     if os.geteuid() != 0:
         return False
-    ok = subprocess.run(["mount", "--bind", str(src), str(dst)], capture_output=True).returncode == 0
-    if ok and subprocess.run(["mount", "-o", "remount,bind,ro", str(dst)],
-                             capture_output=True).returncode != 0:
+    ok = (
+        subprocess.run(["mount", "--bind", str(src), str(dst)], capture_output=True).returncode == 0
+    )
+    if (
+        ok
+        and subprocess.run(
+            ["mount", "-o", "remount,bind,ro", str(dst)], capture_output=True
+        ).returncode
+        != 0
+    ):
         subprocess.run(["umount", str(dst)], capture_output=True)
         ok = False
     return ok
@@ -149,9 +164,24 @@ def big_protocol(tmp_path):
 def test_full_disk_on_run_is_one_line_and_nothing_half_written(tmp_path, big_protocol):
     db = tmp_path / "t.db"
     open_store(str(db)).close()  # schema in place; the first campaign needs new pages
-    r = subprocess.run([sys.executable, "-c", FULL_DISK_CLI, "run", str(big_protocol),
-                        "--db", str(db), "--operator", "ann"], input="\n", capture_output=True,
-                       text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            FULL_DISK_CLI,
+            "run",
+            str(big_protocol),
+            "--db",
+            str(db),
+            "--operator",
+            "ann",
+        ],
+        input="\n",
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert_one_line(r, "the disk is full", "the last change was not saved")
     with sqlite3.connect(db) as conn:
         assert conn.execute("SELECT count(*) FROM campaigns").fetchone() == (0,)
@@ -161,8 +191,11 @@ def test_full_disk_on_run_is_one_line_and_nothing_half_written(tmp_path, big_pro
 def test_full_disk_in_a_session_rolls_back(tmp_path, big_protocol):
     store = open_store(str(tmp_path / "t.db"))
     store.engine.dispose()
-    event.listen(store.engine, "connect",
-                 lambda dbapi_conn, _r: dbapi_conn.execute("PRAGMA max_page_count=1"))
+    event.listen(
+        store.engine,
+        "connect",
+        lambda dbapi_conn, _r: dbapi_conn.execute("PRAGMA max_page_count=1"),
+    )
     with pytest.raises(UserError, match="t.db: the disk is full"):
         with store.session() as s:
             repo.create_campaign(s, load_protocol(big_protocol))
@@ -192,12 +225,19 @@ def test_another_applications_sqlite_file_gets_no_tables(tmp_path, small_protoco
 
 def test_db_failure_outside_a_session_is_one_line_too(tmp_path):
     """The CLI's last resort: an OperationalError that escaped every store boundary."""
-    code = ("import sys; from evo0_eval.cli import main as cli_main\n"
-            "def boom(): raise __import__('sqlalchemy').exc.OperationalError("
-            "'INSERT INTO x', {}, Exception('database is locked'))\n"
-            "cli_main.app = boom; cli_main.main()")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=60, env={**os.environ, "PYTHONPATH": str(REPO)})
+    code = (
+        "import sys; from evo0_eval.cli import main as cli_main\n"
+        "def boom(): raise __import__('sqlalchemy').exc.OperationalError("
+        "'INSERT INTO x', {}, Exception('database is locked'))\n"
+        "cli_main.app = boom; cli_main.main()"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert_one_line(r, "database: the database is busy")
 
 

@@ -31,8 +31,7 @@ def _take_and_score(db: str, campaign_id: int, trial_id: int, me: str, barrier, 
             except UserError as exc:
                 out.put(("lost", me, str(exc)))
                 return
-            repo.record_outcome(s, repo.get_trial(s, trial_id), Outcome(score=1), me,
-                                lease=lease)
+            repo.record_outcome(s, repo.get_trial(s, trial_id), Outcome(score=1), me, lease=lease)
             out.put(("won", me, ""))  # the lease is kept: this process dies holding it
     except Exception:  # noqa: BLE001  any failure goes to the parent as data
         out.put(("crash", me, traceback.format_exc()))
@@ -74,8 +73,17 @@ def campaign_db(db_url, small_protocol):
         trials = [t.id for t in repo.pending_trials(s, camp.id)]
         # A lock left by a holder on another host that stopped renewing it: free to take.
         now = repo.utcnow()
-        s.add(m.Lock(campaign_id=camp.id, holder="gone", host="elsewhere", pid=1, heartbeat=now,
-                     token="x" * 32, expires_at=now - timedelta(seconds=1)))
+        s.add(
+            m.Lock(
+                campaign_id=camp.id,
+                holder="gone",
+                host="elsewhere",
+                pid=1,
+                heartbeat=now,
+                token="x" * 32,
+                expires_at=now - timedelta(seconds=1),
+            )
+        )
         s.commit()
     store.close()
     return db, camp.id, trials
@@ -87,16 +95,25 @@ def test_many_takers_of_a_stale_lock_exactly_one_wins(campaign_db):
         results = _race(_take_and_score, lambda i: (db, cid, trials[rnd], f"r{rnd}p{i}"))  # noqa: B023  run in this iteration
         winners = [r[1] for r in results if r[0] == "won"]
         assert len(winners) == 1, results
-        assert all(("being run by" in r[2] or "just taken" in r[2])
-                   for r in results if r[0] == "lost")
+        assert all(
+            ("being run by" in r[2] or "just taken" in r[2]) for r in results if r[0] == "lost"
+        )
         store = open_store(db)
         with store.session() as s:
             assert locks.holder(s, cid).holder == winners[0]
-            for trial_id in trials[:rnd + 1]:
-                who = s.execute(select(m.Outcome.operator).where(m.Outcome.trial_id == trial_id)).all()
+            for trial_id in trials[: rnd + 1]:
+                who = s.execute(
+                    select(m.Outcome.operator).where(m.Outcome.trial_id == trial_id)
+                ).all()
                 assert len(who) == 1, who
-                assert s.scalar(select(func.count()).select_from(m.Event).where(
-                    m.Event.trial_id == trial_id, m.Event.kind == "score")) == 1
+                assert (
+                    s.scalar(
+                        select(func.count())
+                        .select_from(m.Event)
+                        .where(m.Event.trial_id == trial_id, m.Event.kind == "score")
+                    )
+                    == 1
+                )
         store.close()
 
 

@@ -51,8 +51,13 @@ print("done", flush=True)
 def migrate_in_child(db, kill_at: int | None = None) -> tuple[list[str], int]:
     """Open `db` in a child process; SIGKILL it right after statement number `kill_at`."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(db)], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(db)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     seen: list[str] = []
     with proc:
         for line in proc.stdout:
@@ -82,16 +87,19 @@ def share(statements: list[str], points: list[int], part: str) -> list[int]:
     """The fast lane's sample of `points` (each version-row write, where a revision becomes
     recorded, plus a few spread evenly) or, for part "rest", every other point: the two parts
     together are the full set, and each point is killed once per run of the whole suite."""
-    version = {k for k in points
-               if statements[k].startswith(("UPDATE alembic_version", "INSERT INTO"))}
+    version = {
+        k for k in points if statements[k].startswith(("UPDATE alembic_version", "INSERT INTO"))
+    }
     step = max(1, len(points) // SAMPLE)
     sampled = version | set(points[::step]) | {points[-1]}
     chosen = sampled if part == "sample" else set(points) - sampled
     return sorted(chosen)
 
 
-PARTS = [pytest.param("sample", id="sampled"),
-         pytest.param("rest", id="every-other-point", marks=pytest.mark.slow)]
+PARTS = [
+    pytest.param("sample", id="sampled"),
+    pytest.param("rest", id="every-other-point", marks=pytest.mark.slow),
+]
 
 
 def assert_consistent(db) -> None:
@@ -126,12 +134,16 @@ def test_kill_during_first_migration_never_bricks(tmp_path, small_protocol, part
         store.close()
 
 
-CAMPAIGN_ROW = ("INSERT INTO campaigns (id, protocol_name, protocol_version, protocol_sha256, "
-                "protocol_json, protocol_source, protocol_path, seed, app_version, backend, "
-                "created_at) VALUES (1, 'p', '1', 'x', '{}', '', '', 1, '0', 'operator', "
-                "'2024-01-01')")
-TRIAL_ROW = ("INSERT INTO trials (campaign_id, seq, task, initial, initial_index, policy, code, "
-             "pair, status) VALUES (1, :seq, 'ring', 'a', 0, 'pi0', :code, 0, 'pending')")
+CAMPAIGN_ROW = (
+    "INSERT INTO campaigns (id, protocol_name, protocol_version, protocol_sha256, "
+    "protocol_json, protocol_source, protocol_path, seed, app_version, backend, "
+    "created_at) VALUES (1, 'p', '1', 'x', '{}', '', '', 1, '0', 'operator', "
+    "'2024-01-01')"
+)
+TRIAL_ROW = (
+    "INSERT INTO trials (campaign_id, seq, task, initial, initial_index, policy, code, "
+    "pair, status) VALUES (1, :seq, 'ring', 'a', 0, 'pi0', :code, 0, 'pending')"
+)
 
 
 def _db_at_first_revision_with_a_campaign(path, trials: int = 5) -> int:
@@ -175,14 +187,19 @@ def test_simultaneous_first_opens_migrate_once(tmp_path):
     db = tmp_path / "race.db"
     code = "import sys; from evo0_eval.store.db import open_store; open_store(sys.argv[1]).close()"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(db)], env=env,
-                              stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(db)], env=env, stderr=subprocess.PIPE, text=True
+        )
+        for _ in range(4)
+    ]
     errors = [p.communicate(timeout=120)[1] for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, errors
     assert_consistent(db)
 
 
 # --- files left by a build whose migrations ran in autocommit --------------------------------
+
 
 def _prefix_build(path, *, revision: str, keep_row: str | None, drop: tuple[str, ...] = ()):
     """Apply `revision` the old way, then lose its version row (or keep an older one)."""
@@ -223,8 +240,12 @@ def test_later_revision_applied_but_row_left_behind_is_stamped(tmp_path):
 
 def test_partial_first_revision_is_refused_with_the_fix(tmp_path):
     db = tmp_path / "half.db"
-    _prefix_build(db, revision=KNOWN_REVISIONS[0], keep_row=None,
-                  drop=("outcome_stages", "outcomes", "events"))
+    _prefix_build(
+        db,
+        revision=KNOWN_REVISIONS[0],
+        keep_row=None,
+        drop=("outcome_stages", "outcomes", "events"),
+    )
     with pytest.raises(UserError, match=r"half-migrated .*holds no trials: delete .*half\.db"):
         open_store(str(db))
     with create_engine(f"sqlite:///{db}").begin() as conn:

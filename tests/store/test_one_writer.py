@@ -74,8 +74,11 @@ def test_a_plain_run_that_slept_past_its_lease_writes_nothing_into_a_station_cel
         _lapse_the_lock(s)
         station = claims.join(s, 1, "north")
         trial = station.next_trial(s)  # north now holds the trial's cell
-        with pytest.raises(locks.LockLost, match=r"station\(s\) north hold cells of campaign 1"
-                           rf".*nothing was written for trial {trial.id}; this run stops"):
+        with pytest.raises(
+            locks.LockLost,
+            match=r"station\(s\) north hold cells of campaign 1"
+            rf".*nothing was written for trial {trial.id}; this run stops",
+        ):
             repo.record_outcome(s, trial, Outcome(success=True), "ann", lease=plain)
         with pytest.raises(locks.LockLost):
             repo.start_trial(s, repo.get_trial(s, trial.id), "ann", lease=plain)
@@ -83,8 +86,9 @@ def test_a_plain_run_that_slept_past_its_lease_writes_nothing_into_a_station_cel
             plain.refresh()  # the heartbeat does not revive the lapsed lease either
         assert _outcomes(s) == 0
         assert locks.holder(s, 1).expires_at < db_now(s)  # still lapsed: north keeps going
-        repo.record_outcome(s, repo.get_trial(s, trial.id), Outcome(success=False), "north",
-                            lease=station)
+        repo.record_outcome(
+            s, repo.get_trial(s, trial.id), Outcome(success=False), "north", lease=station
+        )
         assert s.scalar(select(m.Outcome.station)) == "north"
 
 
@@ -93,12 +97,24 @@ def test_a_station_writes_nothing_while_a_plain_lease_is_live(store):
         station = claims.join(s, 1, "north")
         trial = station.next_trial(s)
         now = db_now(s)  # a plain run got the lock in (say, past a clock that lied)
-        s.add(m.Lock(campaign_id=1, holder="ann", host="laptop", pid=1, heartbeat=now,
-                     token="t" * 32, expires_at=now + timedelta(seconds=60)))
+        s.add(
+            m.Lock(
+                campaign_id=1,
+                holder="ann",
+                host="laptop",
+                pid=1,
+                heartbeat=now,
+                token="t" * 32,
+                expires_at=now + timedelta(seconds=60),
+            )
+        )
         s.commit()
-        with pytest.raises(locks.LockLost, match="campaign 1 is being run without --station by "
-                           rf"ann \(pid 1 on laptop\); nothing was written for trial {trial.id}; "
-                           "this station stops"):
+        with pytest.raises(
+            locks.LockLost,
+            match="campaign 1 is being run without --station by "
+            rf"ann \(pid 1 on laptop\); nothing was written for trial {trial.id}; "
+            "this station stops",
+        ):
             repo.record_outcome(s, trial, Outcome(success=True), "north", lease=station)
         with pytest.raises(locks.LockLost):
             repo.invalidate(s, repo.get_trial(s, trial.id), "fault", "north", lease=station)
@@ -155,9 +171,18 @@ def test_a_dead_pid_in_another_pid_namespace_does_not_free_a_live_lock(store):
     free only when its lease runs out."""
     with store.session() as s:
         now = db_now(s)
-        s.add(m.Lock(campaign_id=1, holder="ann", host=socket.gethostname(), pid=DEAD_PID,
-                     heartbeat=now, token="t" * 32, expires_at=now + timedelta(seconds=60),
-                     pid_ns="pid:[4026532999] another-container"))
+        s.add(
+            m.Lock(
+                campaign_id=1,
+                holder="ann",
+                host=socket.gethostname(),
+                pid=DEAD_PID,
+                heartbeat=now,
+                token="t" * 32,
+                expires_at=now + timedelta(seconds=60),
+                pid_ns="pid:[4026532999] another-container",
+            )
+        )
         s.commit()
         with pytest.raises(UserError, match="being run by ann"):
             locks.acquire(s, 1, "bob")
@@ -174,8 +199,13 @@ def test_a_dead_station_in_another_pid_namespace_still_holds_its_cell(store):
     with store.session() as s:
         station = claims.join(s, 1, "north")
         held = station.next_trial(s).task
-        s.execute(text("UPDATE cell_claims SET pid = :p, pid_ns = 'pid:[4026532999] other' "
-                       "WHERE station IS NOT NULL"), {"p": DEAD_PID})
+        s.execute(
+            text(
+                "UPDATE cell_claims SET pid = :p, pid_ns = 'pid:[4026532999] other' "
+                "WHERE station IS NOT NULL"
+            ),
+            {"p": DEAD_PID},
+        )
         s.commit()
         with pytest.raises(UserError, match=r"being run by station\(s\) north"):
             locks.acquire(s, 1, "plain")

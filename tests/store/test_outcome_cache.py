@@ -20,10 +20,12 @@ from evo0_eval.transfer.importer import validate_file
 from tests.conftest import PROTOCOLS, db_connect, write
 
 CACHED = ("success", "score", "operator", "started_at", "ended_at")
-STAGES_CACHED = ['[["picked_correct",true],["placed",false]]',  # scored
-                 '[["picked_correct",false],["placed",false]]',  # amended
-                 '[["picked_correct",true],["placed",false]]',  # imported
-                 '[["picked_correct",true],["placed",true]]']
+STAGES_CACHED = [
+    '[["picked_correct",true],["placed",false]]',  # scored
+    '[["picked_correct",false],["placed",false]]',  # amended
+    '[["picked_correct",true],["placed",false]]',  # imported
+    '[["picked_correct",true],["placed",true]]',
+]
 
 
 def _mismatches(store) -> tuple[int, list]:
@@ -32,19 +34,31 @@ def _mismatches(store) -> tuple[int, list]:
     results as `stages_text` writes them; both NULL when there are none."""
     with store.session() as s:
         t, o, st = m.Trial, m.Outcome, m.OutcomeStage
-        rows = s.execute(select(t.id, t.outcome_id, *(getattr(t, c) for c in CACHED),
-                                *(getattr(o, c) for c in CACHED), t.tags.label("cached"),
-                                cast(o.tags, Text).label("text"), o.tags.label("listed"),
-                                t.stages)
-                         .outerjoin(o, o.id == t.outcome_id)).all()
+        rows = s.execute(
+            select(
+                t.id,
+                t.outcome_id,
+                *(getattr(t, c) for c in CACHED),
+                *(getattr(o, c) for c in CACHED),
+                t.tags.label("cached"),
+                cast(o.tags, Text).label("text"),
+                o.tags.label("listed"),
+                t.stages,
+            ).outerjoin(o, o.id == t.outcome_id)
+        ).all()
         staged: dict[int, list] = {}
-        for oid, stage, passed in s.execute(select(st.outcome_id, st.stage, st.passed)
-                                            .order_by(st.outcome_id, st.position)):
+        for oid, stage, passed in s.execute(
+            select(st.outcome_id, st.stage, st.passed).order_by(st.outcome_id, st.position)
+        ):
             staged.setdefault(oid, []).append((stage, passed))
-    bad = [r for r in rows if tuple(r[2:7]) != tuple(r[7:12])
-           or r[12] != (r[13] if r[14] else None)
-           or (r[12] is not None and json.loads(r[12]) != r[14])
-           or r[15] != m.stages_text(staged.get(r[1]))]
+    bad = [
+        r
+        for r in rows
+        if tuple(r[2:7]) != tuple(r[7:12])
+        or r[12] != (r[13] if r[14] else None)
+        or (r[12] is not None and json.loads(r[12]) != r[14])
+        or r[15] != m.stages_text(staged.get(r[1]))
+    ]
     return len(rows), bad
 
 
@@ -69,17 +83,25 @@ def _write_everything(store, small_protocol, tmp_path) -> None:
         repo.record_outcome(s, f, Outcome(success=False, stages=(True, False)), "gus")
         repo.record_outcome(s, g, Outcome(success=True, stages=(True, True)), "gus")
         repo.amend(s, g, Outcome(success=False, stages=(False, False)), "dropped it", "gus")
-    f = write(tmp_path / "in.csv", "task,policy,success,operator,started_at,ended_at,status,tags\n"
-              "peg_in_hole,pi0,y,eve,2026-01-01T10:00:00+02:00,2026-01-01T10:01:00.5,,\n"
-              "peg_in_hole,evo0,n,,,,,\"dropped,no_grasp\"\n"
-              "peg_in_hole,pi0,,,,,pending,\n"
-              "peg_in_hole,evo0,y,fay,,,invalid,collision\n")
-    staged = write(tmp_path / "staged.csv", "task,condition,level,policy,success,stages\n"
-                   "pick,distractor,distractor,pi0,n,\"picked_correct=y,placed=n\"\n"
-                   "pick,distractor,distractor,evo0,y,\"picked_correct=y,placed=y\"\n"
-                   "pick,base,base,evo0,y,\n")
-    for path, loaded in ((f, load_protocol(PROTOCOLS / "realworld.yaml")),
-                         (staged, load_protocol(small_protocol))):
+    f = write(
+        tmp_path / "in.csv",
+        "task,policy,success,operator,started_at,ended_at,status,tags\n"
+        "peg_in_hole,pi0,y,eve,2026-01-01T10:00:00+02:00,2026-01-01T10:01:00.5,,\n"
+        'peg_in_hole,evo0,n,,,,,"dropped,no_grasp"\n'
+        "peg_in_hole,pi0,,,,,pending,\n"
+        "peg_in_hole,evo0,y,fay,,,invalid,collision\n",
+    )
+    staged = write(
+        tmp_path / "staged.csv",
+        "task,condition,level,policy,success,stages\n"
+        'pick,distractor,distractor,pi0,n,"picked_correct=y,placed=n"\n'
+        'pick,distractor,distractor,evo0,y,"picked_correct=y,placed=y"\n'
+        "pick,base,base,evo0,y,\n",
+    )
+    for path, loaded in (
+        (f, load_protocol(PROTOCOLS / "realworld.yaml")),
+        (staged, load_protocol(small_protocol)),
+    ):
         with store.session() as s:
             insert_campaign(s, loaded, validate_file(path, loaded.protocol), source=str(path))
 
@@ -92,20 +114,30 @@ def test_every_writer_keeps_the_cache_exact(db_url, small_protocol, tmp_path):
         assert checked > 8 and bad == []
         with store.session() as s:  # the undone trial has no current outcome: all NULL
             t = m.Trial
-            undone = s.execute(select(*(getattr(t, c) for c in CACHED)).where(
-                t.operator.is_(None), t.outcome_id.is_(None), t.status == m.PENDING)).all()
+            undone = s.execute(
+                select(*(getattr(t, c) for c in CACHED)).where(
+                    t.operator.is_(None), t.outcome_id.is_(None), t.status == m.PENDING
+                )
+            ).all()
             assert undone and all(v is None for row in undone for v in row)
             amended = s.scalar(select(t).where(t.operator == "bob"))
             assert (amended.score, amended.started_at) == (1, datetime(2026, 1, 2, 3, 4, 5, 678))
             imported = s.scalar(select(t).where(t.operator == "eve"))
             assert imported.success is True and imported.started_at == datetime(2026, 1, 1, 8)
-            tagged = sorted(json.loads(x) for x in s.scalars(select(t.tags).where(
-                t.tags.is_not(None))))  # the undone trial's tag went with its outcome
-            assert tagged == [["collision"], ["dropped"], ["dropped", "no_grasp"],
-                              ["dropped", "no_grasp"], ["no_grasp"]]
+            tagged = sorted(
+                json.loads(x) for x in s.scalars(select(t.tags).where(t.tags.is_not(None)))
+            )  # the undone trial's tag went with its outcome
+            assert tagged == [
+                ["collision"],
+                ["dropped"],
+                ["dropped", "no_grasp"],
+                ["dropped", "no_grasp"],
+                ["no_grasp"],
+            ]
             assert s.scalar(select(t.tags).where(t.operator == "bob")) is None
             assert sorted(s.scalars(select(t.stages).where(t.stages.is_not(None)))) == sorted(
-                STAGES_CACHED)
+                STAGES_CACHED
+            )
             if db_url.startswith("postgresql"):
                 return
             assert s.connection().exec_driver_sql("PRAGMA foreign_key_check").all() == []
@@ -131,7 +163,8 @@ def test_migration_backfills_an_older_database(db_url, small_protocol, tmp_path,
         with store.session() as s:
             assert s.scalar(select(m.Trial.score).where(m.Trial.operator == "bob")) == 1
             assert s.scalar(select(func.count()).where(m.Trial.tags.is_not(None))) == 5
-            assert sorted(s.scalars(select(m.Trial.stages).where(
-                m.Trial.stages.is_not(None)))) == sorted(STAGES_CACHED)
+            assert sorted(
+                s.scalars(select(m.Trial.stages).where(m.Trial.stages.is_not(None)))
+            ) == sorted(STAGES_CACHED)
     finally:
         store.close()

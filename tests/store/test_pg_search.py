@@ -56,12 +56,13 @@ def test_the_server_runs_initdb_through_the_runuser_it_found(sbin_only, monkeypa
         server._run("initdb", "-D", "x")
     finally:
         os.rmdir(server.root)
-    assert calls == [[str(runuser), "-u", "postgres", "--", str(sbin_only / "initdb"),
-                      "-D", "x"]]
+    assert calls == [[str(runuser), "-u", "postgres", "--", str(sbin_only / "initdb"), "-D", "x"]]
 
 
-@pytest.mark.skipif(os.geteuid() != 0 or not Path("/usr/sbin/runuser").exists(),
-                    reason="only a root shell on a system with /usr/sbin/runuser")
+@pytest.mark.skipif(
+    os.geteuid() != 0 or not Path("/usr/sbin/runuser").exists(),
+    reason="only a root shell on a system with /usr/sbin/runuser",
+)
 def test_the_real_runuser_is_found_with_a_plain_path(monkeypatch):
     monkeypatch.setenv("PATH", "/usr/bin:/bin")
     assert pg.find_tool("runuser") in ("/usr/sbin/runuser", "/sbin/runuser")

@@ -6,8 +6,8 @@ to SQLite's, for the same campaigns."""
 from __future__ import annotations
 
 import json
-import re
 import os
+import re
 import subprocess
 import sys
 
@@ -41,8 +41,11 @@ def empty_pg(pg_server) -> str:
 def _tables(url: str) -> set[str]:
     engine = create_engine(url)
     with engine.connect() as conn:
-        names = set(conn.execute(text(
-            "SELECT tablename FROM pg_tables WHERE schemaname = 'public'")).scalars())
+        names = set(
+            conn.execute(
+                text("SELECT tablename FROM pg_tables WHERE schemaname = 'public'")
+            ).scalars()
+        )
     engine.dispose()
     return names
 
@@ -51,8 +54,9 @@ def test_empty_database_migrates_to_head_with_every_foreign_key(empty_pg):
     store = open_store(empty_pg)
     assert current_revision(store.engine) == SCHEMA_HEAD
     with store.engine.connect() as conn:
-        fks = set(conn.execute(text(
-            "SELECT conname FROM pg_constraint WHERE contype = 'f'")).scalars())
+        fks = set(
+            conn.execute(text("SELECT conname FROM pg_constraint WHERE contype = 'f'")).scalars()
+        )
     store.close()
     assert "fk_trial_outcome" in fks  # trials <-> outcomes: added after both tables exist
 
@@ -69,14 +73,19 @@ def test_simultaneous_first_opens_migrate_once(empty_pg):
     SQLite: without it two creators collide on `relation already exists`."""
     code = "import sys; from evo0_eval.store.db import open_store; open_store(sys.argv[1]).close()"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    procs = [subprocess.Popen([sys.executable, "-c", code, empty_pg], env=env,
-                              stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, empty_pg], env=env, stderr=subprocess.PIPE, text=True
+        )
+        for _ in range(4)
+    ]
     errors = [p.communicate(timeout=120)[1] for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, errors
     engine = create_engine(empty_pg)
     with engine.connect() as conn:
         assert conn.execute(text("SELECT version_num FROM alembic_version")).scalars().all() == [
-            SCHEMA_HEAD]
+            SCHEMA_HEAD
+        ]
     engine.dispose()
 
 
@@ -86,10 +95,14 @@ def test_old_revision_is_migrated_with_its_data(empty_pg, small_protocol):
     engine = create_engine(empty_pg)
     with engine.begin() as conn:
         command.upgrade(alembic_config(conn), KNOWN_REVISIONS[0])
-        conn.execute(text("INSERT INTO campaigns (protocol_name, protocol_version, "
-                          "protocol_sha256, protocol_json, protocol_source, protocol_path, seed, "
-                          "app_version, backend, created_at) VALUES ('x', '1', 's', '{}', '', '',"
-                          " 1, '0', 'operator', now())"))
+        conn.execute(
+            text(
+                "INSERT INTO campaigns (protocol_name, protocol_version, "
+                "protocol_sha256, protocol_json, protocol_source, protocol_path, seed, "
+                "app_version, backend, created_at) VALUES ('x', '1', 's', '{}', '', '',"
+                " 1, '0', 'operator', now())"
+            )
+        )
     engine.dispose()
     store = open_store(empty_pg)
     assert current_revision(store.engine) == SCHEMA_HEAD
@@ -130,16 +143,20 @@ def test_another_applications_database_gets_no_tables(empty_pg):
 def test_closed_port_is_one_line_for_every_command(small_protocol):
     url = "postgresql+psycopg://ann:s3cret@127.0.0.1:1/evals"
     for cmd in (*READERS, ("run", str(small_protocol))):
-        err = assert_one_line(cli(*cmd, "--db", url), "cannot reach the database server",
-                              "127.0.0.1", "port 1")
+        err = assert_one_line(
+            cli(*cmd, "--db", url), "cannot reach the database server", "127.0.0.1", "port 1"
+        )
         assert "s3cret" not in err
 
 
 def test_over_long_protocol_text_is_one_line(pg_url, small_protocol, tmp_path):
     long = tmp_path / "long.yaml"
     long.write_text(small_protocol.read_text().replace("version: 1", "version: " + "v" * 80))
-    err = assert_one_line(cli("run", str(long), "--db", pg_url, input="quit\n"),
-                          "longer than its database column", "character varying(64)")
+    err = assert_one_line(
+        cli("run", str(long), "--db", pg_url, input="quit\n"),
+        "longer than its database column",
+        "character varying(64)",
+    )
     assert "INSERT" not in err
 
 
@@ -158,8 +175,9 @@ def test_ordinary_writes_after_a_bulk_import(pg_url, tmp_path):
     record_all(sqlite_db, PROTOCOLS / "realworld.yaml", paper_outcome)
     out = tmp_path / "trials.csv"
     assert invoke("export", "--db", sqlite_db, "--out", str(out)).returncode == 0
-    res = invoke("import", str(out), "--protocol", str(PROTOCOLS / "realworld.yaml"),
-                 "--db", pg_url)
+    res = invoke(
+        "import", str(out), "--protocol", str(PROTOCOLS / "realworld.yaml"), "--db", pg_url
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     store = open_store(pg_url)
     with store.session() as s:
@@ -174,8 +192,11 @@ def _without_times(value):
     """The report minus what differs between two recordings of the same campaigns: clock
     times and the database's own location."""
     if isinstance(value, dict):
-        return {k: _without_times(v) for k, v in value.items()
-                if not (k.endswith("_at") or k in ("generated", "database", "db"))}
+        return {
+            k: _without_times(v)
+            for k, v in value.items()
+            if not (k.endswith("_at") or k in ("generated", "database", "db"))
+        }
     if isinstance(value, list):
         return [_without_times(v) for v in value]
     if isinstance(value, str):  # a clock time inside a sentence (a deviation's "unblinded at")
@@ -191,8 +212,13 @@ def _report(db: str) -> dict:
 
 def _record_both(db: str) -> None:
     record_all(db, PROTOCOLS / "realworld.yaml", paper_outcome)
-    record_all(db, PROTOCOLS / "robustness.yaml", _messy_outcome, operator="bob",
-               binding=lambda t: "scripted:noisy?depth_mm=20" if t.policy == "pi0" else None)
+    record_all(
+        db,
+        PROTOCOLS / "robustness.yaml",
+        _messy_outcome,
+        operator="bob",
+        binding=lambda t: "scripted:noisy?depth_mm=20" if t.policy == "pi0" else None,
+    )
 
 
 @pytest.mark.slow
@@ -205,4 +231,5 @@ def test_report_json_is_the_same_on_sqlite_and_postgresql(pg_url, tmp_path, monk
     _record_both(pg_url)
     on_sqlite, on_pg = _report(sqlite_db), _report(pg_url)
     assert json.dumps(_without_times(on_pg), sort_keys=False) == json.dumps(
-        _without_times(on_sqlite), sort_keys=False)
+        _without_times(on_sqlite), sort_keys=False
+    )

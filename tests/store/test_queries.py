@@ -30,19 +30,29 @@ def _messy_outcome(t):
     if t.condition == "distractor":
         picked = t.initial_index < (6 if t.policy == "pi0" else 10)
         placed = picked and t.initial_index < (2 if t.policy == "pi0" else 7)
-        return Outcome(success=placed, stages=(picked, placed), tags=("no_grasp",) if not picked else ())
+        return Outcome(
+            success=placed, stages=(picked, placed), tags=("no_grasp",) if not picked else ()
+        )
     return Outcome(success=(t.initial_index + (t.policy == "evo0")) % 3 == 0)
 
 
 @pytest.fixture
 def messy_db(make_db_url):
     db = make_db_url("messy")
-    record_all(db, PROTOCOLS / "robustness.yaml", _messy_outcome, operator="bob",
-               binding=lambda t: "scripted:noisy?depth_mm=20" if t.policy == "pi0" else None)
+    record_all(
+        db,
+        PROTOCOLS / "robustness.yaml",
+        _messy_outcome,
+        operator="bob",
+        binding=lambda t: "scripted:noisy?depth_mm=20" if t.policy == "pi0" else None,
+    )
     store = open_store(db)
     with store.session() as s:  # amend one trial: only the new version may count
-        t = s.scalars(select(m.Trial).where(m.Trial.condition == "base", m.Trial.policy == "pi0",
-                                            m.Trial.status == m.DONE).order_by(m.Trial.seq)).first()
+        t = s.scalars(
+            select(m.Trial)
+            .where(m.Trial.condition == "base", m.Trial.policy == "pi0", m.Trial.status == m.DONE)
+            .order_by(m.Trial.seq)
+        ).first()
         repo.amend(s, t, Outcome(success=not t.outcome.success), "rescored from video", "carol")
     store.close()
     return db
@@ -73,7 +83,9 @@ def test_counts_equal_orm_recount(messy_db):
         n, k, inv, pend, stages = _orm_recount(s, 1)
     cells = agg.of_campaign(1)
     assert {key: c.n for key, c in cells.items() if c.n} == dict(n)
-    assert {key: c.successes for key, c in cells.items() if c.successes} == {x: v for x, v in k.items() if v}
+    assert {key: c.successes for key, c in cells.items() if c.successes} == {
+        x: v for x, v in k.items() if v
+    }
     assert {key: c.invalid for key, c in cells.items() if c.invalid} == dict(inv)
     assert {key: c.pending for key, c in cells.items() if c.pending} == dict(pend)
     got = {(*key, pos): p for key, c in cells.items() for pos, (_, p) in c.stage_passes.items()}
@@ -87,8 +99,11 @@ def test_counts_equal_orm_recount(messy_db):
 def _selects(db: str) -> list[str]:
     store = open_store(db)
     statements: list[str] = []
-    event.listen(store.engine, "before_cursor_execute",
-                 lambda *a: statements.append(a[2]) if a[2].lstrip().upper().startswith("SELECT") else None)
+    event.listen(
+        store.engine,
+        "before_cursor_execute",
+        lambda *a: statements.append(a[2]) if a[2].lstrip().upper().startswith("SELECT") else None,
+    )
     with store.session() as s:
         aggregate(s, [1], stages=True, paired={1: ("pi0", ["evo0"])})
     return statements
@@ -113,8 +128,12 @@ def test_paired_counts_and_mcnemar(paper_db):
     store = open_store(paper_db)
     with store.session() as s:
         agg = aggregate(s, [1], stages=False, paired={1: ("pi0", ["evo0"])})
-        report = collect_report(ReportQueries(s), ReportQueries(s).campaigns([1]), baseline=None,
-                                rng=np.random.default_rng(0))
+        report = collect_report(
+            ReportQueries(s),
+            ReportQueries(s).campaigns([1]),
+            baseline=None,
+            rng=np.random.default_rng(0),
+        )
     # successes at the first k initial conditions: pairs are nested, discordant = k1 - k0
     assert agg.pairs[(1, "peg_in_hole", None, None, "evo0", "pi0")] == (3, 7, 0, 5)
     comp = next(c for c in report.comparisons if c.task == "peg_in_hole")
@@ -127,8 +146,12 @@ def test_paired_counts_and_mcnemar(paper_db):
 def test_report_values_from_sql(paper_db):
     store = open_store(paper_db)
     with store.session() as s:
-        report = collect_report(ReportQueries(s), ReportQueries(s).campaigns(None), baseline=None,
-                                rng=np.random.default_rng(0))
+        report = collect_report(
+            ReportQueries(s),
+            ReportQueries(s).campaigns(None),
+            baseline=None,
+            rng=np.random.default_rng(0),
+        )
     idx = report.index()
     for task, counts in PAPER.items():
         for policy, k in counts.items():
@@ -147,8 +170,12 @@ def test_report_values_from_sql(paper_db):
 def test_labels_mark_test_doubles(messy_db):
     store = open_store(messy_db)
     with store.session() as s:
-        report = collect_report(ReportQueries(s), ReportQueries(s).campaigns(None), baseline=None,
-                                rng=np.random.default_rng(0))
+        report = collect_report(
+            ReportQueries(s),
+            ReportQueries(s).campaigns(None),
+            baseline=None,
+            rng=np.random.default_rng(0),
+        )
     info = report.tables[0]
     assert info.labels == {"pi0": "pi0 ← scripted:noisy", "evo0": "evo0"}
     assert {c.label for c in report.cells if c.policy == "pi0"} == {"pi0 ← scripted:noisy"}
@@ -170,7 +197,10 @@ def test_large_ring_cells_use_the_histogram_path():
 
     y = np.repeat([5, 3, 0], [600, 800, 600])
     assert res.p_value == pytest.approx(brunnermunzel(x, y).pvalue)
-    assert res.diff == pytest.approx(x.mean() - y.mean()) and res.diff_ci_low < res.diff < res.diff_ci_high
+    assert (
+        res.diff == pytest.approx(x.mean() - y.mean())
+        and res.diff_ci_low < res.diff < res.diff_ci_high
+    )
 
 
 @pytest.mark.slow

@@ -42,8 +42,11 @@ def test_outcomes_are_versioned_never_overwritten(store, small_protocol):
         trial = repo.next_pending(s, camp.id)
         repo.record_outcome(s, trial, Outcome(score=3), "ann")
         repo.amend(s, trial, Outcome(score=4), "misread ring", "bob")
-        versions = s.execute(select(m.Outcome.version, m.Outcome.score, m.Outcome.reason)
-                             .where(m.Outcome.trial_id == trial.id)).all()
+        versions = s.execute(
+            select(m.Outcome.version, m.Outcome.score, m.Outcome.reason).where(
+                m.Outcome.trial_id == trial.id
+            )
+        ).all()
         assert versions == [(1, 3, None), (2, 4, "misread ring")]
         assert trial.outcome.score == 4
         kinds = list(s.scalars(select(m.Event.kind).order_by(m.Event.id)))
@@ -59,14 +62,23 @@ def test_undo_and_invalidate_keep_the_audit(store, small_protocol):
         assert repo.next_pending(s, camp.id).id == first.id
         repl = repo.invalidate(s, first, "gripper fault", "ann")
         assert (repl.task, repl.initial, repl.policy, repl.replaces_id) == (
-            first.task, first.initial, first.policy, first.id)
+            first.task,
+            first.initial,
+            first.policy,
+            first.id,
+        )
         # At the end of its own cell (2 initials x 2 policies), later trials moved down one.
         assert repl.seq == 4 and repl.code != first.code
-        seqs = list(s.scalars(select(m.Trial.seq).where(m.Trial.campaign_id == camp.id)
-                              .order_by(m.Trial.seq)))
+        seqs = list(
+            s.scalars(
+                select(m.Trial.seq).where(m.Trial.campaign_id == camp.id).order_by(m.Trial.seq)
+            )
+        )
         assert seqs == list(range(13))
         cells = [(t.task, t.condition, t.level) for t in repo.pending_trials(s, camp.id)]
-        assert len([c for i, c in enumerate(cells) if i == 0 or cells[i - 1] != c]) == len(set(cells))
+        assert len([c for i, c in enumerate(cells) if i == 0 or cells[i - 1] != c]) == len(
+            set(cells)
+        )
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 1
         assert first.status == m.INVALID and first.invalid_reason == "gripper fault"
 
@@ -76,7 +88,10 @@ def test_stage_outcomes_are_tidy_rows(store, small_protocol):
         camp = repo.create_campaign(s, load_protocol(small_protocol))
         t = next(t for t in repo.pending_trials(s, camp.id) if t.condition == "distractor")
         row = repo.record_outcome(s, t, Outcome(success=False, stages=(True, False)), "ann")
-        assert [(st.stage, st.passed) for st in row.stages] == [("picked_correct", True), ("placed", False)]
+        assert [(st.stage, st.passed) for st in row.stages] == [
+            ("picked_correct", True),
+            ("placed", False),
+        ]
 
 
 def test_changed_protocol_under_recorded_trials_is_refused(store, small_protocol, tmp_path):
@@ -85,7 +100,10 @@ def test_changed_protocol_under_recorded_trials_is_refused(store, small_protocol
         small_protocol.write_text(small_protocol.read_text().replace("center it", "centre it"))
         with pytest.raises(UserError, match="bump 'version'.*--new"):
             repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=False)
-        assert repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=True) == (None, True)
+        assert repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=True) == (
+            None,
+            True,
+        )
 
 
 def test_missing_folder_and_newer_schema(tmp_path):
@@ -122,9 +140,18 @@ def _foreign_lock(s, camp_id, *, pid=1, host=None, expires_in=60):
     from datetime import timedelta
 
     now = repo.utcnow()
-    s.add(m.Lock(campaign_id=camp_id, holder="ann", host=host or __import__("socket").gethostname(),
-                 pid=pid, heartbeat=now, token="t" * 32, pid_ns=holders.pid_namespace(),
-                 expires_at=now + timedelta(seconds=expires_in)))
+    s.add(
+        m.Lock(
+            campaign_id=camp_id,
+            holder="ann",
+            host=host or __import__("socket").gethostname(),
+            pid=pid,
+            heartbeat=now,
+            token="t" * 32,
+            pid_ns=holders.pid_namespace(),
+            expires_at=now + timedelta(seconds=expires_in),
+        )
+    )
     s.commit()
 
 
@@ -161,8 +188,11 @@ def test_a_holder_that_lost_its_lease_writes_nothing(store, small_protocol):
         s.commit()
         second = locks.acquire(s, camp.id, "bob")
         trial = repo.next_pending(s, camp.id)
-        with pytest.raises(UserError, match=f"lost the lock on campaign {camp.id} to bob.*"
-                                            f"nothing was written for trial {trial.id}"):
+        with pytest.raises(
+            UserError,
+            match=f"lost the lock on campaign {camp.id} to bob.*"
+            f"nothing was written for trial {trial.id}",
+        ):
             repo.record_outcome(s, trial, Outcome(score=3), "ann", lease=first)
         with pytest.raises(locks.LockLost):
             repo.invalidate(s, trial, "fault", "ann", lease=first)
@@ -170,8 +200,7 @@ def test_a_holder_that_lost_its_lease_writes_nothing(store, small_protocol):
             first.refresh()
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
         assert repo.next_pending(s, camp.id).status == m.PENDING
-        repo.record_outcome(s, repo.next_pending(s, camp.id), Outcome(score=3), "bob",
-                            lease=second)
+        repo.record_outcome(s, repo.next_pending(s, camp.id), Outcome(score=3), "bob", lease=second)
         first.release()  # releasing a lost lease leaves the new holder's lock alone
         assert locks.holder(s, camp.id).holder == "bob"
         second.release()
@@ -198,21 +227,32 @@ def test_writes_and_heartbeat_extend_the_lease(store, small_protocol):
 def test_finished_campaign_is_not_silently_repeated(store, small_protocol):
     loaded = load_protocol(small_protocol)
     with store.session() as s:
-        camp, created = repo.open_or_create_campaign(s, loaded, seed=None, new=False,
-                                                     backend="operator", operator="ann")
+        camp, created = repo.open_or_create_campaign(
+            s, loaded, seed=None, new=False, backend="operator", operator="ann"
+        )
         assert created
         for t in repo.pending_trials(s, camp.id):
-            repo.record_outcome(s, t, Outcome(success=True, score=1,
-                                              stages=(True, True) if t.condition == "distractor"
-                                              else None), "ann")
-        assert repo.open_or_create_campaign(s, loaded, seed=None, new=False, backend="operator",
-                                            operator="ann") == (camp, False)  # not yet marked
+            repo.record_outcome(
+                s,
+                t,
+                Outcome(
+                    success=True,
+                    score=1,
+                    stages=(True, True) if t.condition == "distractor" else None,
+                ),
+                "ann",
+            )
+        assert repo.open_or_create_campaign(
+            s, loaded, seed=None, new=False, backend="operator", operator="ann"
+        ) == (camp, False)  # not yet marked
         repo.mark_finished(s, camp, "ann")
         with pytest.raises(UserError, match=f"campaign {camp.id} .* is finished.*--new"):
-            repo.open_or_create_campaign(s, loaded, seed=None, new=False, backend="operator",
-                                         operator="ann")
-        again, created = repo.open_or_create_campaign(s, loaded, seed=None, new=True,
-                                                      backend="operator", operator="ann")
+            repo.open_or_create_campaign(
+                s, loaded, seed=None, new=False, backend="operator", operator="ann"
+            )
+        again, created = repo.open_or_create_campaign(
+            s, loaded, seed=None, new=True, backend="operator", operator="ann"
+        )
         assert created and again.id != camp.id
 
 
@@ -277,7 +317,9 @@ def test_the_heartbeat_thread_renews_the_lease(store, small_protocol):
         s.commit()
         with lease:
             deadline = time.monotonic() + 30  # a bound on waiting, not a timing assertion
-            while locks.holder(s, camp.id).expires_at < repo.utcnow() and time.monotonic() < deadline:
+            while (
+                locks.holder(s, camp.id).expires_at < repo.utcnow() and time.monotonic() < deadline
+            ):
                 time.sleep(0.01)
             assert locks.holder(s, camp.id).expires_at > repo.utcnow()
             s.execute(text("UPDATE locks SET token = 'stolen'"))
@@ -327,14 +369,28 @@ def test_concurrent_amends_number_their_versions_in_turn(store, small_protocol):
         worker = threading.Thread(target=second_amend)
         worker.start()
         assert not done.wait(0.5)  # blocked behind the first
-        first.add(m.Outcome(trial_id=tid, version=2, success=None, score=4, tags=[], notes="",
-                            operator="ann", recorded_at=repo.utcnow(), extra={}))
+        first.add(
+            m.Outcome(
+                trial_id=tid,
+                version=2,
+                success=None,
+                score=4,
+                tags=[],
+                notes="",
+                operator="ann",
+                recorded_at=repo.utcnow(),
+                extra={},
+            )
+        )
         first.commit()
     worker.join(timeout=30)
     assert done.is_set()
     with store.session() as s:
-        versions = s.execute(select(m.Outcome.version, m.Outcome.score)
-                             .where(m.Outcome.trial_id == tid).order_by(m.Outcome.id)).all()
+        versions = s.execute(
+            select(m.Outcome.version, m.Outcome.score)
+            .where(m.Outcome.trial_id == tid)
+            .order_by(m.Outcome.id)
+        ).all()
     assert [tuple(v) for v in versions] == [(1, 3), (2, 4), (3, 5)]
 
 
@@ -351,5 +407,7 @@ def test_an_amend_of_a_trial_undone_meanwhile_writes_nothing(store, small_protoc
         with pytest.raises(UserError, match="not scored: it was undone"):
             repo.amend(stale, seen, Outcome(score=4), "late", "bob")
     with store.session() as s:
-        assert s.scalar(select(func.count()).select_from(m.Outcome)
-                        .where(m.Outcome.trial_id == tid)) == 1
+        assert (
+            s.scalar(select(func.count()).select_from(m.Outcome).where(m.Outcome.trial_id == tid))
+            == 1
+        )

@@ -47,8 +47,9 @@ def _scored(tmp_path, db: str):
                 o = Outcome(score=i % 6, tags=("no_grasp",) if i % 6 < 5 else ())
             else:
                 o, tagged = Outcome(success=False, tags=("no_grasp",)), t.id
-            repo.record_outcome(s, t, o, "ann", T0 + timedelta(minutes=i),
-                                T0 + timedelta(minutes=i, seconds=30))
+            repo.record_outcome(
+                s, t, o, "ann", T0 + timedelta(minutes=i), T0 + timedelta(minutes=i, seconds=30)
+            )
     store.close()
     assert staged and tagged
     return proto, db, staged, tagged
@@ -75,36 +76,77 @@ def assert_one_line(res, pattern: str) -> None:
 
 
 def _commands(proto, db):
-    return {"export": ("export", "--db", db), "report": ("report", "--db", db),
-            "status": ("status", "--db", db, "--trials"),
-            "run": ("run", str(proto), "--db", db, "--operator", "ann")}
+    return {
+        "export": ("export", "--db", db),
+        "report": ("report", "--db", db),
+        "status": ("status", "--db", db, "--trials"),
+        "run": ("run", str(proto), "--db", db, "--operator", "ann"),
+    }
 
 
 CASES = [
     # (name, SQL, the line's pattern, commands that read the value)
-    ("outcome_tags", "UPDATE outcomes SET tags = 'not json' WHERE trial_id = :tagged",
-     r"t\.db: outcome \d+: tags is not JSON", ("export", "run")),
-    ("trial_tags", "UPDATE trials SET tags = 'no_grasp' WHERE id = :tagged",
-     r"t\.db: trial {tagged}: tags is not JSON", ("report",)),
-    ("stage_cache", "UPDATE trials SET stages = '[[\"picked_correct\",tr' WHERE id = :staged",
-     r"t\.db: trial {staged}: stages is not JSON", ("report",)),
-    ("stage_cache_shape", "UPDATE trials SET stages = '[[\"picked_correct\"]]' WHERE id = :staged",
-     r"t\.db: trial {staged}: stages is not a list of \[stage, passed\] pairs", ("report",)),
-    ("event_payload", "UPDATE events SET payload = '{bad' WHERE kind = 'created'",
-     r"t\.db: event \d+: payload is not JSON", ("report",)),
-    ("outcome_time", "UPDATE outcomes SET started_at = 'yesterday' WHERE trial_id = :tagged",
-     r"t\.db: outcome \d+: started_at is not an ISO date and time", ("export", "run")),
-    ("trial_time", "UPDATE trials SET ended_at = 'later' WHERE id = :tagged",
-     r"t\.db: trial {tagged}: ended_at is not an ISO date and time", ("report", "status", "run")),
-    ("lock_time", ("INSERT INTO locks (campaign_id, holder, host, pid, heartbeat, token, expires_at)"
-                   " VALUES (1, 'bob', 'elsewhere', 1, 'noon', 'tok', 'soon')"),
-     r"t\.db: lock of campaign 1: (heartbeat|expires_at) is not an ISO date and time",
-     ("run",)),
-    ("claim_time", ("INSERT INTO cell_claims (campaign_id, task, first_seq, station, token, host,"
-                    " pid, claimed_at, expires_at) VALUES (1, 'ring', 0, 's1', 'tok', 'elsewhere',"
-                    " 1, 'noon', 'soon')"),
-     r"t\.db: cell claim \d+: (claimed_at|expires_at) is not an ISO date and time",
-     ("run", "status")),
+    (
+        "outcome_tags",
+        "UPDATE outcomes SET tags = 'not json' WHERE trial_id = :tagged",
+        r"t\.db: outcome \d+: tags is not JSON",
+        ("export", "run"),
+    ),
+    (
+        "trial_tags",
+        "UPDATE trials SET tags = 'no_grasp' WHERE id = :tagged",
+        r"t\.db: trial {tagged}: tags is not JSON",
+        ("report",),
+    ),
+    (
+        "stage_cache",
+        "UPDATE trials SET stages = '[[\"picked_correct\",tr' WHERE id = :staged",
+        r"t\.db: trial {staged}: stages is not JSON",
+        ("report",),
+    ),
+    (
+        "stage_cache_shape",
+        "UPDATE trials SET stages = '[[\"picked_correct\"]]' WHERE id = :staged",
+        r"t\.db: trial {staged}: stages is not a list of \[stage, passed\] pairs",
+        ("report",),
+    ),
+    (
+        "event_payload",
+        "UPDATE events SET payload = '{bad' WHERE kind = 'created'",
+        r"t\.db: event \d+: payload is not JSON",
+        ("report",),
+    ),
+    (
+        "outcome_time",
+        "UPDATE outcomes SET started_at = 'yesterday' WHERE trial_id = :tagged",
+        r"t\.db: outcome \d+: started_at is not an ISO date and time",
+        ("export", "run"),
+    ),
+    (
+        "trial_time",
+        "UPDATE trials SET ended_at = 'later' WHERE id = :tagged",
+        r"t\.db: trial {tagged}: ended_at is not an ISO date and time",
+        ("report", "status", "run"),
+    ),
+    (
+        "lock_time",
+        (
+            "INSERT INTO locks (campaign_id, holder, host, pid, heartbeat, token, expires_at)"
+            " VALUES (1, 'bob', 'elsewhere', 1, 'noon', 'tok', 'soon')"
+        ),
+        r"t\.db: lock of campaign 1: (heartbeat|expires_at) is not an ISO date and time",
+        ("run",),
+    ),
+    (
+        "claim_time",
+        (
+            "INSERT INTO cell_claims (campaign_id, task, first_seq, station, token, host,"
+            " pid, claimed_at, expires_at) VALUES (1, 'ring', 0, 's1', 'tok', 'elsewhere',"
+            " 1, 'noon', 'soon')"
+        ),
+        r"t\.db: cell claim \d+: (claimed_at|expires_at) is not an ISO date and time",
+        ("run", "status"),
+    ),
 ]
 
 
@@ -142,7 +184,9 @@ def test_a_failure_that_is_not_tampering_is_raised_unchanged(scored, monkeypatch
     assert isinstance(res.exception, KeyError), res.exception
 
 
-@pytest.mark.parametrize("column, value", [("tags", "no_grasp"), ("stages", '[["picked_correct",tr')])
+@pytest.mark.parametrize(
+    "column, value", [("tags", "no_grasp"), ("stages", '[["picked_correct",tr')]
+)
 def test_tampered_caches_on_either_database(tmp_path, db_url, column, value):
     """The trial caches are text on PostgreSQL too (its JSON and timestamp columns refuse
     such values themselves): the same line, from the same scan, on both dialects."""

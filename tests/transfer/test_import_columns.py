@@ -23,9 +23,27 @@ from tests.conftest import PROTOCOLS
 from tests.report.conftest import invoke
 
 ROBUSTNESS = PROTOCOLS / "robustness.yaml"
-HEADER = ("task", "condition", "level", "initial", "policy", "code", "status", "success",
-          "score", "stages", "tags", "notes", "operator", "started_at", "ended_at", "binding",
-          "artifact", "invalid_reason", "station")
+HEADER = (
+    "task",
+    "condition",
+    "level",
+    "initial",
+    "policy",
+    "code",
+    "status",
+    "success",
+    "score",
+    "stages",
+    "tags",
+    "notes",
+    "operator",
+    "started_at",
+    "ended_at",
+    "binding",
+    "artifact",
+    "invalid_reason",
+    "station",
+)
 T0 = datetime(2025, 7, 1, 9, 0, 0)
 
 
@@ -41,24 +59,30 @@ def _random_file(path, rng: random.Random, *, header=HEADER) -> None:
             for i in rng.sample(range(len(labels)), rng.randint(1, len(labels))):
                 status = rng.choice(["done"] * 6 + ["pending", "invalid"])
                 row = dict.fromkeys(HEADER, "")
-                row.update(task=cell.task.id, condition=cell.key.condition or "",
-                           level=cell.key.level or "", initial=f" {labels[i]}",
-                           policy=policy, status=status if rng.random() < .7 else "")
+                row.update(
+                    task=cell.task.id,
+                    condition=cell.key.condition or "",
+                    level=cell.key.level or "",
+                    initial=f" {labels[i]}",
+                    policy=policy,
+                    status=status if rng.random() < 0.7 else "",
+                )
                 if row["status"] == "":
                     status = "done"
-                if status != "pending" and (status == "done" or rng.random() < .5):
-                    ok = [rng.random() < .6 for _ in stages] or [rng.random() < .5]
+                if status != "pending" and (status == "done" or rng.random() < 0.5):
+                    ok = [rng.random() < 0.6 for _ in stages] or [rng.random() < 0.5]
                     if stages:
-                        ok = [all(ok[:k + 1]) for k in range(len(ok))]
-                        row["stages"] = ",".join(f"{n}={'y' if v else 'n'}"
-                                                 for n, v in zip(stages, ok))
+                        ok = [all(ok[: k + 1]) for k in range(len(ok))]
+                        row["stages"] = ",".join(
+                            f"{n}={'y' if v else 'n'}" for n, v in zip(stages, ok)
+                        )
                     else:
                         row["success"] = rng.choice(["y", "n", "yes", " N"])
                     row["tags"] = rng.choice(["", "no_grasp", "no_grasp,collision"])
                     row["notes"] = rng.choice(["", "slipped, then held", "'=1+1", 'a "q"'])
                     row["operator"] = rng.choice(["", "ann", "'@bob"])
                     row["station"] = rng.choice(["", "left"])
-                    if rng.random() < .5:
+                    if rng.random() < 0.5:
                         start = T0 + timedelta(seconds=rng.randint(0, 10**6))
                         row["started_at"] = f" {start.isoformat()}"
                         row["ended_at"] = (start + timedelta(seconds=41.5)).isoformat()
@@ -67,10 +91,22 @@ def _random_file(path, rng: random.Random, *, header=HEADER) -> None:
                 row["invalid_reason"] = "e-stop" if status == "invalid" else ""
                 rows.append(row)
                 if status == "invalid":  # its replacement, same initial condition
-                    rows.append({**row, "status": "done", "success": "y", "stages": "",
-                                 "invalid_reason": ""} if not stages else
-                                {**row, "status": "done", "invalid_reason": "",
-                                 "stages": ",".join(f"{n}=y" for n in stages)})
+                    rows.append(
+                        {
+                            **row,
+                            "status": "done",
+                            "success": "y",
+                            "stages": "",
+                            "invalid_reason": "",
+                        }
+                        if not stages
+                        else {
+                            **row,
+                            "status": "done",
+                            "invalid_reason": "",
+                            "stages": ",".join(f"{n}=y" for n in stages),
+                        }
+                    )
     rng.shuffle(rows)
     out = io.StringIO()
     w = csv.writer(out)
@@ -81,6 +117,7 @@ def _random_file(path, rng: random.Random, *, header=HEADER) -> None:
 
 def rows_only(mp) -> None:
     """Every reading of a file goes the row path (the column path declines at once)."""
+
     def declined(*_a):
         raise columns.Declined
 
@@ -95,8 +132,15 @@ def _by_rows(path, protocol, monkeypatch):
 
 
 def _trials(batch) -> list[tuple]:
-    return list(zip(batch.trial_shapes(), batch.initial_index, batch.code or [None] * len(batch),
-                    batch.started_at or [None] * len(batch), batch.ended_at or [None] * len(batch)))
+    return list(
+        zip(
+            batch.trial_shapes(),
+            batch.initial_index,
+            batch.code or [None] * len(batch),
+            batch.started_at or [None] * len(batch),
+            batch.ended_at or [None] * len(batch),
+        )
+    )
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -117,7 +161,7 @@ DECLINED = {
     "no initial column": "task,policy,success\npeg_in_hole,pi0,y\n",
     "a blank initial": "task,policy,initial,success\npeg_in_hole,pi0,1,y\npeg_in_hole,pi0,,n\n",
     "a time zone": "task,policy,initial,success,started_at\npeg_in_hole,pi0,1,y,"
-                   "2025-07-01T09:00:00+02:00\n",
+    "2025-07-01T09:00:00+02:00\n",
     "a bad row": "task,policy,initial,success\npeg_in_hole,pi9,1,y\n",
     "a repeated initial": "task,policy,initial,success\npeg_in_hole,pi0,1,y\npeg_in_hole,pi0,1,n\n",
     "a short row": "task,policy,initial,success\npeg_in_hole,pi0,1\n",
@@ -147,14 +191,42 @@ def _db_rows(db: str, campaign: int) -> list[tuple]:
     store = open_store(db, create=False)
     t, o = m.Trial, m.Outcome
     with store.session() as s:
-        return [tuple(r) for r in s.execute(
-            select(t.seq, t.task, t.condition, t.level, t.initial, t.initial_index, t.policy,
-                   t.code, t.pair, t.status, t.invalid_reason, t.success, t.score, t.operator,
-                   t.started_at, t.ended_at, t.binding, o.success, o.score, o.tags, o.notes,
-                   o.operator, o.started_at, o.ended_at, o.station,
-                   t.replaces_id.is_not(None))
-            .outerjoin(o, o.id == t.outcome_id).where(t.campaign_id == campaign)
-            .order_by(t.seq))]
+        return [
+            tuple(r)
+            for r in s.execute(
+                select(
+                    t.seq,
+                    t.task,
+                    t.condition,
+                    t.level,
+                    t.initial,
+                    t.initial_index,
+                    t.policy,
+                    t.code,
+                    t.pair,
+                    t.status,
+                    t.invalid_reason,
+                    t.success,
+                    t.score,
+                    t.operator,
+                    t.started_at,
+                    t.ended_at,
+                    t.binding,
+                    o.success,
+                    o.score,
+                    o.tags,
+                    o.notes,
+                    o.operator,
+                    o.started_at,
+                    o.ended_at,
+                    o.station,
+                    t.replaces_id.is_not(None),
+                )
+                .outerjoin(o, o.id == t.outcome_id)
+                .where(t.campaign_id == campaign)
+                .order_by(t.seq)
+            )
+        ]
 
 
 def test_both_paths_store_the_same_trials(tmp_path, db_url, monkeypatch):
@@ -178,8 +250,14 @@ def test_both_paths_store_the_same_trials(tmp_path, db_url, monkeypatch):
         given = [r["code"].strip() for r in csv.DictReader(fh)]
     assert [row[7] for row in first] == [c or f"I{seq:x}" for seq, c in enumerate(given)]
     assert any(row[-1] for row in first)  # replacements were linked
-    report = [json.loads(invoke("report", "--db", db_url, "--campaign", c, "--format", "json",
-                                "--out", "-").stdout)["cells"] for c in ("1", "2")]
+    report = [
+        json.loads(
+            invoke(
+                "report", "--db", db_url, "--campaign", c, "--format", "json", "--out", "-"
+            ).stdout
+        )["cells"]
+        for c in ("1", "2")
+    ]
     assert report[0] == report[1]
 
 
@@ -187,11 +265,14 @@ def _catalog(url: str) -> tuple:
     import psycopg
 
     with psycopg.connect(url.replace("postgresql+psycopg://", "postgresql://")) as con:
-        indexes = con.execute("SELECT indexname, indexdef FROM pg_indexes WHERE schemaname = "
-                              "'public' ORDER BY 1").fetchall()
-        keys = con.execute("SELECT conrelid::regclass::text, conname, pg_get_constraintdef(oid) "
-                           "FROM pg_constraint WHERE contype IN ('f', 'u', 'p') "
-                           "ORDER BY 1, 2").fetchall()
+        indexes = con.execute(
+            "SELECT indexname, indexdef FROM pg_indexes WHERE schemaname = 'public' ORDER BY 1"
+        ).fetchall()
+        keys = con.execute(
+            "SELECT conrelid::regclass::text, conname, pg_get_constraintdef(oid) "
+            "FROM pg_constraint WHERE contype IN ('f', 'u', 'p') "
+            "ORDER BY 1, 2"
+        ).fetchall()
     return indexes, keys
 
 
@@ -211,9 +292,25 @@ def test_postgresql_rebuilds_every_index_and_key_it_dropped(tmp_path, pg_url):
     assert [len(_db_rows(pg_url, c)) for c in (1, 2)] == [len(lines) - 1, 10]
 
 
-@pytest.mark.parametrize("text", [
-    "'=a", "x\n'-1", "a,'+b", 'a,"\'@b"', "a'=b", "it's", "'x", "a,''=b", "a\r\n'\tb",
-    "", "''", "a\n,'\rb", "'", "a,'"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "'=a",
+        "x\n'-1",
+        "a,'+b",
+        'a,"\'@b"',
+        "a'=b",
+        "it's",
+        "'x",
+        "a,''=b",
+        "a\r\n'\tb",
+        "",
+        "''",
+        "a\n,'\rb",
+        "'",
+        "a,'",
+    ],
+)
 def test_export_quoted_is_the_line_start_or_separator_rule(text):
     """The literal-led scan finds exactly what the anchored pattern did: a ' before a
     formula trigger at a line start, after a comma or after a quote."""

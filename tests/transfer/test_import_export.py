@@ -37,17 +37,30 @@ def _robustness_campaign(db: str) -> None:
                 continue
             if t.condition == "distractor":
                 picked = t.initial_index % 2 == 0
-                o = Outcome(success=picked and t.policy == "evo0",
-                            stages=(picked, picked and t.policy == "evo0"),
-                            tags=("wrong_object",) if not picked else (), notes=NOTE)
+                o = Outcome(
+                    success=picked and t.policy == "evo0",
+                    stages=(picked, picked and t.policy == "evo0"),
+                    tags=("wrong_object",) if not picked else (),
+                    notes=NOTE,
+                )
             else:
-                o = Outcome(success=t.initial_index % 3 == 0, tags=("no_grasp", "collision")
-                            if t.initial_index % 3 else ())
-            repo.record_outcome(s, t, o, "=alice", T0 + timedelta(minutes=i),
-                                T0 + timedelta(minutes=i, seconds=40),
-                                binding="scripted:noisy?depth_mm=20" if t.policy == "pi0" else None,
-                                artifact=f"videos/{t.id}.mp4" if i % 7 == 0 else None)
-        blinding_rows.record_unblind(s, camp, "coordinator", "exported for analysis")  # policies shown
+                o = Outcome(
+                    success=t.initial_index % 3 == 0,
+                    tags=("no_grasp", "collision") if t.initial_index % 3 else (),
+                )
+            repo.record_outcome(
+                s,
+                t,
+                o,
+                "=alice",
+                T0 + timedelta(minutes=i),
+                T0 + timedelta(minutes=i, seconds=40),
+                binding="scripted:noisy?depth_mm=20" if t.policy == "pi0" else None,
+                artifact=f"videos/{t.id}.mp4" if i % 7 == 0 else None,
+            )
+        blinding_rows.record_unblind(
+            s, camp, "coordinator", "exported for analysis"
+        )  # policies shown
     store.close()
 
 
@@ -95,8 +108,12 @@ def test_round_trip(tmp_path, fmt, db_url):
         noted = next(r for r in a if r["notes"])
         assert noted["notes"] == "'" + NOTE and noted["operator"] == "'=alice"
         assert next(r for r in a if r["stages"])["stages"].startswith("picked_correct=")
-    reports = [json.loads(invoke("report", "--db", db, "--campaign", c, "--format", "json",
-                              "--out", "-").stdout)["cells"] for c in ("1", "2")]
+    reports = [
+        json.loads(
+            invoke("report", "--db", db, "--campaign", c, "--format", "json", "--out", "-").stdout
+        )["cells"]
+        for c in ("1", "2")
+    ]
     assert reports[0] == reports[1]
 
 
@@ -111,7 +128,7 @@ def test_export_to_stdout_is_one_row_per_trial(tmp_path, db_url):
     assert list(staged["stages"]) == ["picked_correct", "placed"]
 
 
-BAD = '''task,condition,level,initial,policy,success,score,notes
+BAD = """task,condition,level,initial,policy,success,score,notes
 centering,,,1,pi0,,3,ok
 peg_in_hole,,,1,pi9,y,,unknown policy
 peg_in_hole,,,2,pi0,y,,"a note
@@ -121,7 +138,7 @@ peg_in_hole,,,2,pi0,n,,duplicate of line 4
 transparent,,,1,evo0,maybe,,not y/n
 drawer,,,1,evo0,y,,unknown task
 can_shelf,,,11,evo0,y,,unknown initial
-'''
+"""
 
 
 def test_import_errors_name_every_bad_line_and_import_nothing(tmp_path):
@@ -130,9 +147,14 @@ def test_import_errors_name_every_bad_line_and_import_nothing(tmp_path):
     res = cli("import", str(f), "--protocol", str(PROTOCOLS / "realworld.yaml"), "--db", str(db))
     assert res.returncode == 1
     err = res.stderr
-    for line, text in ((3, "unknown policy 'pi9'"), (6, "ring score must be in 0..5"),
-                       (7, "already on line 4"), (8, "success must be y or n"),
-                       (9, "unknown task 'drawer'"), (10, "unknown initial condition '11'")):
+    for line, text in (
+        (3, "unknown policy 'pi9'"),
+        (6, "ring score must be in 0..5"),
+        (7, "already on line 4"),
+        (8, "success must be y or n"),
+        (9, "unknown task 'drawer'"),
+        (10, "unknown initial condition '11'"),
+    ):
         found = [ln for ln in err.splitlines() if f"{f}:{line}: " in ln]
         assert len(found) == 1 and text in found[0], err
     assert f"{f}:2:" not in err and f"{f}:4:" not in err and "nothing was imported" in err
@@ -184,13 +206,28 @@ def test_a_driver_error_during_the_bulk_write_is_one_line(tmp_path, monkeypatch)
 
 
 def test_jsonl_and_staged_rows_are_validated(tmp_path):
-    rows = [{"task": "can_frontal", "condition": "distractor", "policy": "pi0",
-             "stages": {"picked_correct": False, "placed": True}},
-            {"task": "can_frontal", "condition": "distractor", "policy": "evo0",
-             "stages": {"placed": True, "picked_correct": True}},
-            {"task": "can_frontal", "condition": "position", "policy": "pi0", "success": True},
-            {"task": "can_frontal", "condition": "base", "policy": "pi0", "success": True,
-             "tags": ["sneezed"]}]
+    rows = [
+        {
+            "task": "can_frontal",
+            "condition": "distractor",
+            "policy": "pi0",
+            "stages": {"picked_correct": False, "placed": True},
+        },
+        {
+            "task": "can_frontal",
+            "condition": "distractor",
+            "policy": "evo0",
+            "stages": {"placed": True, "picked_correct": True},
+        },
+        {"task": "can_frontal", "condition": "position", "policy": "pi0", "success": True},
+        {
+            "task": "can_frontal",
+            "condition": "base",
+            "policy": "pi0",
+            "success": True,
+            "tags": ["sneezed"],
+        },
+    ]
     f = tmp_path / "s.jsonl"
     f.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
     with pytest.raises(ImportErrors) as exc:

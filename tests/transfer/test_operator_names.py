@@ -50,17 +50,29 @@ def _campaign(db: str, proto, operator: str = "ann", **extra) -> None:
     with store.session() as s:
         camp = repo.create_campaign(s, load_protocol(proto))
         for i, t in enumerate(repo.pending_trials(s, camp.id)):
-            o = (Outcome(score=i % 6) if t.task == "ring" else
-                 Outcome(success=False, stages=(True, False)) if t.condition == "distractor"
-                 else Outcome(success=bool(i % 2)))
-            repo.record_outcome(s, t, o, operator, datetime(2025, 7, 1, 9, i),
-                                datetime(2025, 7, 1, 9, i, 30), **extra)
+            o = (
+                Outcome(score=i % 6)
+                if t.task == "ring"
+                else Outcome(success=False, stages=(True, False))
+                if t.condition == "distractor"
+                else Outcome(success=bool(i % 2))
+            )
+            repo.record_outcome(
+                s,
+                t,
+                o,
+                operator,
+                datetime(2025, 7, 1, 9, i),
+                datetime(2025, 7, 1, 9, i, 30),
+                **extra,
+            )
     store.close()
 
 
 @pytest.mark.parametrize("name", BAD_NAMES, ids=range(len(BAD_NAMES)))
-def test_run_and_serve_refuse_a_name_that_is_not_one_printable_line(tmp_path, proto, name,
-                                                                    monkeypatch):
+def test_run_and_serve_refuse_a_name_that_is_not_one_printable_line(
+    tmp_path, proto, name, monkeypatch
+):
     import evo0_eval.web.serve as web_serve
 
     monkeypatch.setattr(web_serve, "serve", lambda *a, **k: None)
@@ -75,13 +87,18 @@ def test_run_and_serve_refuse_a_name_that_is_not_one_printable_line(tmp_path, pr
 def test_amend_and_unblind_refuse_such_a_name_and_write_nothing(tmp_path, proto):
     db = str(tmp_path / "t.db")
     _campaign(db, proto)
-    refused(invoke("amend", "1", "--db", db, "--notes", "x", "--reason", "r",
-                   "--operator", "ann\nbob"))
+    refused(
+        invoke("amend", "1", "--db", db, "--notes", "x", "--reason", "r", "--operator", "ann\nbob")
+    )
     refused(invoke("unblind", "1", "--db", db, "--reason", "r", "--operator", "a\x1b[2J"))
     with db_connect(db) as conn:
         assert conn.execute(text("SELECT count(*) FROM outcomes WHERE version > 1")).scalar() == 0
-        assert conn.execute(text("SELECT count(*) FROM events WHERE kind IN "
-                                 "('amend', 'unblind')")).scalar() == 0
+        assert (
+            conn.execute(
+                text("SELECT count(*) FROM events WHERE kind IN ('amend', 'unblind')")
+            ).scalar()
+            == 0
+        )
 
 
 def test_the_login_name_is_held_to_the_same_rule(tmp_path, proto, monkeypatch):
@@ -114,8 +131,21 @@ def test_stored_free_text_with_line_breaks_round_trips(tmp_path, proto, fmt):
     second = tmp_path / f"second.{fmt}"
     assert invoke("export", "--db", again, "--format", fmt, "--out", str(second)).exit_code == 0
     if fmt == "csv":
-        keep = ["task", "condition", "level", "initial", "policy", "success", "score",
-                "stages", "operator", "binding", "artifact", "started_at", "ended_at"]
+        keep = [
+            "task",
+            "condition",
+            "level",
+            "initial",
+            "policy",
+            "success",
+            "score",
+            "stages",
+            "operator",
+            "binding",
+            "artifact",
+            "started_at",
+            "ended_at",
+        ]
         rows = []
         for f in (first, second):
             with open(f, newline="") as fh:

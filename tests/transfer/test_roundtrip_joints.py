@@ -48,12 +48,17 @@ def _outcome(t: m.Trial) -> Outcome:
     """evo0 wins `pick` every time (its cell stops early); the others vary with the initial."""
     good = t.policy == "evo0"
     if t.task == "ring":
-        return Outcome(score=5 if good else t.initial_index % 5,
-                       tags=() if good or t.initial_index % 5 == 4 else ("no_grasp",))
+        return Outcome(
+            score=5 if good else t.initial_index % 5,
+            tags=() if good or t.initial_index % 5 == 4 else ("no_grasp",),
+        )
     if t.task == "staged":
         first = good or t.initial_index % 2 == 0
-        return Outcome(stages=(first, first and good), success=first and good,
-                       tags=() if first and good else ("dropped",))
+        return Outcome(
+            stages=(first, first and good),
+            success=first and good,
+            tags=() if first and good else ("dropped",),
+        )
     return Outcome(success=good, tags=() if good else ("no_grasp",), notes=f"n{t.id}")
 
 
@@ -70,18 +75,39 @@ def _operator_campaign(tmp_path, db: str) -> int:
                 invalidated.add(t.task)
                 repo.invalidate(s, t, f"e-stop on {t.task}", "ann")
                 continue
-            repo.record_outcome(s, t, _outcome(t), "ann",
-                                station="bench-a" if t.seq % 2 else "bench-b")
-            stopping.settle(s, camp.id, loaded.protocol, operator="ann",
-                            touched=((t.task, t.condition, t.level), t.pair))
+            repo.record_outcome(
+                s, t, _outcome(t), "ann", station="bench-a" if t.seq % 2 else "bench-b"
+            )
+            stopping.settle(
+                s,
+                camp.id,
+                loaded.protocol,
+                operator="ann",
+                touched=((t.task, t.condition, t.level), t.pair),
+            )
         repo.mark_finished(s, repo.get_campaign(s, camp.id), "ann")
     store.close()
     return camp.id
 
 
-TRIAL_KEYS = ("task", "condition", "level", "initial", "policy", "status", "success", "score",
-              "stages", "tags", "notes", "operator", "binding", "artifact", "invalid_reason",
-              "station")
+TRIAL_KEYS = (
+    "task",
+    "condition",
+    "level",
+    "initial",
+    "policy",
+    "status",
+    "success",
+    "score",
+    "stages",
+    "tags",
+    "notes",
+    "operator",
+    "binding",
+    "artifact",
+    "invalid_reason",
+    "station",
+)
 
 
 def _trials(db: str, campaign: int) -> list[tuple]:
@@ -90,13 +116,29 @@ def _trials(db: str, campaign: int) -> list[tuple]:
     assert res.returncode == 0, res.stderr
     rows = [json.loads(line) for line in res.stdout.splitlines()]
     seq = {r["trial"]: r["seq"] for r in rows}
-    return [tuple(json.dumps(r[k]) for k in TRIAL_KEYS) + (seq.get(r["replaces"]),)
-            for r in rows]
+    return [tuple(json.dumps(r[k]) for k in TRIAL_KEYS) + (seq.get(r["replaces"]),) for r in rows]
 
 
-VOLATILE = {"campaign", "campaign_id", "campaigns", "id", "ids", "code", "codes", "created_at",
-            "finished_at", "generated_at", "at", "started_at", "ended_at", "recorded_at",
-            "source", "backend", "trial", "db"}
+VOLATILE = {
+    "campaign",
+    "campaign_id",
+    "campaigns",
+    "id",
+    "ids",
+    "code",
+    "codes",
+    "created_at",
+    "finished_at",
+    "generated_at",
+    "at",
+    "started_at",
+    "ended_at",
+    "recorded_at",
+    "source",
+    "backend",
+    "trial",
+    "db",
+}
 
 
 def _scrub(value):
@@ -111,16 +153,18 @@ def _scrub(value):
 
 
 def _report(db: str, campaign: int) -> dict:
-    res = invoke("report", "--db", db, "--campaign", str(campaign), "--format", "json",
-                 "--out", "-")
+    res = invoke(
+        "report", "--db", db, "--campaign", str(campaign), "--format", "json", "--out", "-"
+    )
     assert res.returncode == 0, res.stderr
     return _scrub(json.loads(res.stdout))
 
 
 def _round_trip(tmp_path, db: str, campaign: int, protocol: str, fmt: str) -> tuple[str, int]:
     out = tmp_path / f"export.{fmt}"
-    res = invoke("export", "--db", db, "--campaign", str(campaign), "--format", fmt,
-                 "--out", str(out))
+    res = invoke(
+        "export", "--db", db, "--campaign", str(campaign), "--format", fmt, "--out", str(out)
+    )
     assert res.returncode == 0, res.stderr
     fresh = str(tmp_path / f"fresh-{fmt}.db")
     res = invoke("import", str(out), "--protocol", protocol, "--db", fresh)

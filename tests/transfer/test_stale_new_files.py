@@ -20,7 +20,8 @@ from tests.report.conftest import invoke
 
 PROTOCOL = str(PROTOCOLS / "realworld.yaml")
 CSV = "task,policy,initial,success\n" + "".join(
-    f"peg_in_hole,{p},{i},y\n" for i in range(1, 11) for p in ("pi0", "evo0"))
+    f"peg_in_hole,{p},{i},y\n" for i in range(1, 11) for p in ("pi0", "evo0")
+)
 
 KILLED_IMPORT = textwrap.dedent("""
     import os, signal, sys
@@ -50,8 +51,13 @@ HOLDER = textwrap.dedent("""
 
 
 def _killed_import(db: Path) -> int:
-    r = subprocess.run([sys.executable, "-c", KILLED_IMPORT, str(db)], capture_output=True,
-                       text=True, timeout=120, check=False)
+    r = subprocess.run(
+        [sys.executable, "-c", KILLED_IMPORT, str(db)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert r.returncode == -9, r.stderr[-2000:]
     return int(r.stdout.split()[0])
 
@@ -97,16 +103,26 @@ def test_opening_an_existing_store_removes_them_too(tmp_path):
 def test_only_dead_imports_files_of_the_exact_name_are_removed(tmp_path):
     db = tmp_path / "t.db"
     dead = _dead_pid()
-    kept = [f".t.db.{os.getpid()}.new",         # this process's own, being built
-            f".t.db.{os.getppid()}.new",        # a live process's
-            f".t.db.{dead}.new.bak", f".t.db.{dead}.newer", f"t.db.{dead}.new",
-            f".t.db.x{dead}.new", ".t.db.0.new", f"..t.db.{dead}.new", f".T.db.{dead}.new",
-            f".t.db.{dead}.new-wal2", f".t.db.{dead}.{dead}.new"]
+    kept = [
+        f".t.db.{os.getpid()}.new",  # this process's own, being built
+        f".t.db.{os.getppid()}.new",  # a live process's
+        f".t.db.{dead}.new.bak",
+        f".t.db.{dead}.newer",
+        f"t.db.{dead}.new",
+        f".t.db.x{dead}.new",
+        ".t.db.0.new",
+        f"..t.db.{dead}.new",
+        f".T.db.{dead}.new",
+        f".t.db.{dead}.new-wal2",
+        f".t.db.{dead}.{dead}.new",
+    ]
     for name in kept:
         (tmp_path / name).write_bytes(b"keep")
     (tmp_path / f".t.db.{dead}.new").mkdir(parents=True)  # not a file: left alone
     open_store(str(db)).close()
-    left = sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("t.db") or p.name in kept)
+    left = sorted(
+        p.name for p in tmp_path.iterdir() if not p.name.startswith("t.db") or p.name in kept
+    )
     assert left == sorted([*kept, f".t.db.{dead}.new"])
     assert all((tmp_path / n).read_bytes() == b"keep" for n in kept)
 
@@ -116,8 +132,12 @@ def test_a_file_another_process_is_writing_is_kept_whatever_its_pid(tmp_path):
     import from another PID namespace or host): it is not removed until that ends."""
     db = tmp_path / "t.db"
     busy = tmp_path / f".t.db.{_dead_pid()}.new"
-    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(busy)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLDER, str(busy)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "ready"
         open_store(str(db)).close()

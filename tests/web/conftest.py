@@ -11,8 +11,9 @@ import_or_need("fastapi", "the web console needs the 'web' extra")
 import_or_need("httpx", "FastAPI's TestClient needs httpx")
 
 POLICIES = ("ctrl_policy", "new_policy")  # names that appear nowhere else on a page
-PROTOCOL = SMALL.replace("{baseline: pi0, compare: [evo0]}",
-                         "{baseline: ctrl_policy, compare: [new_policy]}")
+PROTOCOL = SMALL.replace(
+    "{baseline: pi0, compare: [evo0]}", "{baseline: ctrl_policy, compare: [new_policy]}"
+)
 assert PROTOCOL != SMALL
 
 

@@ -26,8 +26,18 @@ def test_next_shows_the_trial_and_never_the_policy(client):
     r = client.get("/api/v1/next")
     assert r.status_code == 200
     body = r.json()
-    assert set(body) >= {"trial", "code", "task", "condition", "level", "initial",
-                         "instruction", "setup", "score", "failure_tags"}
+    assert set(body) >= {
+        "trial",
+        "code",
+        "task",
+        "condition",
+        "level",
+        "initial",
+        "instruction",
+        "setup",
+        "score",
+        "failure_tags",
+    }
     assert "policy" not in body and body["failure_tags"] == ["no_grasp", "dropped"]
     assert body["initial"] in body["setup"]
     assert not any(p in r.text for p in POLICIES)
@@ -41,17 +51,20 @@ def test_status_is_the_cli_status_json(client, console, tmp_path):
     assert api["pending"] == 12 and len(api["cells"]) == 3
 
 
-@pytest.mark.parametrize("kind,score,tags,needle", [
-    ("rings", 7, [], "outside 0..5"),
-    ("rings", True, [], "integer 0..5"),
-    ("rings", "maybe", [], "integer 0..5"),
-    ("rings", 3, ["no_grsp"], "unknown failure tag 'no_grsp'"),
-    ("binary", "maybe", [], "answer y or n, not 'maybe'"),
-    ("binary", 1, [], "true or false"),
-    ("stages", [False, True], [], "cannot succeed"),
-    ("stages", [True], [], "expected 2 stage results"),
-    ("rings", 2.5, [], "score"),
-])
+@pytest.mark.parametrize(
+    "kind,score,tags,needle",
+    [
+        ("rings", 7, [], "outside 0..5"),
+        ("rings", True, [], "integer 0..5"),
+        ("rings", "maybe", [], "integer 0..5"),
+        ("rings", 3, ["no_grsp"], "unknown failure tag 'no_grsp'"),
+        ("binary", "maybe", [], "answer y or n, not 'maybe'"),
+        ("binary", 1, [], "true or false"),
+        ("stages", [False, True], [], "cannot succeed"),
+        ("stages", [True], [], "expected 2 stage results"),
+        ("rings", 2.5, [], "score"),
+    ],
+)
 def test_a_bad_score_is_one_line_422_and_stores_nothing(client, console, kind, score, tags, needle):
     _, store = console
     nxt = next_of_kind(client, kind, valid_answer)
@@ -112,7 +125,10 @@ def test_start_then_outcome_stores_the_duration_since_start(client):
 def test_invalid_appends_a_replacement_and_refuses_bad_requests(client, console):
     _, _store = console
     nxt = client.get("/api/v1/next").json()
-    assert client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": ""}).status_code == 422
+    assert (
+        client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": ""}).status_code
+        == 422
+    )
     r = client.post(f"/api/v1/trials/{nxt['trial']}/invalid", json={"reason": "gripper fault"})
     assert r.status_code == 200
     assert r.json()["status"] == "invalid" and r.json()["replacement"] > nxt["trial"]
@@ -125,8 +141,10 @@ def test_invalid_appends_a_replacement_and_refuses_bad_requests(client, console)
 def test_undo_returns_the_previous_answers(client):
     assert client.post("/api/v1/undo", json={}).status_code == 409
     nxt = client.get("/api/v1/next").json()
-    client.post(f"/api/v1/trials/{nxt['trial']}/outcome",
-                json={"score": valid_answer(nxt), "notes": "first try"})
+    client.post(
+        f"/api/v1/trials/{nxt['trial']}/outcome",
+        json={"score": valid_answer(nxt), "notes": "first try"},
+    )
     r = client.post("/api/v1/undo", json={})
     assert r.status_code == 200
     assert r.json()["trial"] == nxt["trial"] and r.json()["status"] == "pending"
@@ -137,17 +155,27 @@ def test_undo_returns_the_previous_answers(client):
 def test_api_posts_must_be_json(client, console):
     _, store = console
     nxt = client.get("/api/v1/next").json()
-    r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", content='{"score": 3}',
-                    headers={"content-type": "text/plain"})
+    r = client.post(
+        f"/api/v1/trials/{nxt['trial']}/outcome",
+        content='{"score": 3}',
+        headers={"content-type": "text/plain"},
+    )
     assert r.status_code in (415, 422) and n_outcomes(store) == 0
-    assert client.post("/api/v1/undo", content="", headers={"content-type": "text/plain"}).status_code == 415
+    assert (
+        client.post("/api/v1/undo", content="", headers={"content-type": "text/plain"}).status_code
+        == 415
+    )
 
 
 def test_204_when_nothing_is_pending_and_the_campaign_finishes(client):
     for _ in range(12):
         nxt = client.get("/api/v1/next").json()
-        assert client.post(f"/api/v1/trials/{nxt['trial']}/outcome",
-                           json={"score": valid_answer(nxt)}).status_code == 200
+        assert (
+            client.post(
+                f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": valid_answer(nxt)}
+            ).status_code
+            == 200
+        )
     assert client.get("/api/v1/next").status_code == 204
     assert client.get("/api/v1/status").json()["finished"] is True
     assert "is complete" in client.get("/").text
@@ -155,10 +183,14 @@ def test_204_when_nothing_is_pending_and_the_campaign_finishes(client):
 
 def test_openapi_documents_every_route(client):
     schema = client.get("/api/v1/openapi.json").json()
-    assert set(schema["paths"]) == {"/api/v1/status", "/api/v1/next", "/api/v1/undo",
-                                    "/api/v1/trials/{trial}/start",
-                                    "/api/v1/trials/{trial}/outcome",
-                                    "/api/v1/trials/{trial}/invalid"}
+    assert set(schema["paths"]) == {
+        "/api/v1/status",
+        "/api/v1/next",
+        "/api/v1/undo",
+        "/api/v1/trials/{trial}/start",
+        "/api/v1/trials/{trial}/outcome",
+        "/api/v1/trials/{trial}/invalid",
+    }
 
 
 def test_a_trial_whose_policy_server_failed_is_invalidated_not_scored(client, console):

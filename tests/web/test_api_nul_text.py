@@ -31,16 +31,19 @@ def api(tmp_path, db_url):
 
 def _stored(store) -> tuple[int, int]:
     with store.session() as s:
-        return (s.scalar(select(func.count()).select_from(m.Outcome)),
-                s.scalar(select(func.count()).select_from(m.Trial)
-                         .where(m.Trial.status == m.INVALID)))
+        return (
+            s.scalar(select(func.count()).select_from(m.Outcome)),
+            s.scalar(select(func.count()).select_from(m.Trial).where(m.Trial.status == m.INVALID)),
+        )
 
 
 def test_a_nul_in_notes_is_422(api):
     store, client = api
     nxt = client.get("/api/v1/next").json()
-    r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome",
-                    json={"score": valid_answer(nxt), "notes": "slid\u0000 off"})
+    r = client.post(
+        f"/api/v1/trials/{nxt['trial']}/outcome",
+        json={"score": valid_answer(nxt), "notes": "slid\u0000 off"},
+    )
     assert r.status_code == 422, r.text
     assert "notes: the text contains a NUL character" in r.json()["detail"]
     assert _stored(store) == (0, 0)

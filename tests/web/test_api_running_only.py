@@ -19,8 +19,9 @@ def n_outcomes(store) -> int:
 
 def pending_ids(store) -> list[int]:
     with store.session() as s:
-        return list(s.scalars(select(m.Trial.id).where(m.Trial.status == m.PENDING)
-                              .order_by(m.Trial.seq)))
+        return list(
+            s.scalars(select(m.Trial.id).where(m.Trial.status == m.PENDING).order_by(m.Trial.seq))
+        )
 
 
 def answer_for(store, trial_id: int):
@@ -40,21 +41,23 @@ def test_scoring_another_trial_while_one_runs_is_refused(client, console):
     _, store = console
     first, later = pending_ids(store)[0], pending_ids(store)[5]
     assert client.post(f"/api/v1/trials/{first}/start", json={}).status_code == 200
-    r = client.post(f"/api/v1/trials/{later}/outcome",
-                    json={"score": answer_for(store, later)})
+    r = client.post(f"/api/v1/trials/{later}/outcome", json={"score": answer_for(store, later)})
     one_line_409(r, f"trial {later} is not the trial to run now (trial {first} ")
     assert "nothing was stored" in r.json()["detail"] and n_outcomes(store) == 0
     nxt = client.get("/api/v1/next").json()
     assert nxt["trial"] == first
-    assert client.post(f"/api/v1/trials/{first}/outcome",
-                       json={"score": valid_answer(nxt)}).status_code == 200
+    assert (
+        client.post(
+            f"/api/v1/trials/{first}/outcome", json={"score": valid_answer(nxt)}
+        ).status_code
+        == 200
+    )
 
 
 def test_scoring_ahead_of_the_order_is_refused_when_nothing_runs(client, console):
     _, store = console
     first, second = pending_ids(store)[:2]
-    r = client.post(f"/api/v1/trials/{second}/outcome",
-                    json={"score": answer_for(store, second)})
+    r = client.post(f"/api/v1/trials/{second}/outcome", json={"score": answer_for(store, second)})
     one_line_409(r, f"not the trial to run now (trial {first} ")
     assert n_outcomes(store) == 0
 
@@ -62,11 +65,14 @@ def test_scoring_ahead_of_the_order_is_refused_when_nothing_runs(client, console
 def test_starting_another_trial_is_refused(client, console):
     _, store = console
     first, second, third = pending_ids(store)[:3]
-    one_line_409(client.post(f"/api/v1/trials/{third}/start", json={}),
-                 f"trial {third} is not the trial to run now")
+    one_line_409(
+        client.post(f"/api/v1/trials/{third}/start", json={}),
+        f"trial {third} is not the trial to run now",
+    )
     assert client.post(f"/api/v1/trials/{first}/start", json={}).status_code == 200
-    one_line_409(client.post(f"/api/v1/trials/{second}/start", json={}),
-                 f"(trial {first} ")  # the running one stays the one to score
+    one_line_409(
+        client.post(f"/api/v1/trials/{second}/start", json={}), f"(trial {first} "
+    )  # the running one stays the one to score
     assert client.post(f"/api/v1/trials/{first}/start", json={}).status_code == 200  # again
     with store.session() as s:
         starts = s.scalars(select(m.Event.trial_id).where(m.Event.kind == "start")).all()
@@ -89,8 +95,9 @@ def test_the_same_key_with_another_body_is_422(client, console):
     assert first.status_code == 200
     again = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json=body)
     assert again.status_code == 200 and again.json()["version"] == first.json()["version"]
-    other = client.post(f"/api/v1/trials/{nxt['trial']}/outcome",
-                        json={**body, "notes": "it did not slide"})
+    other = client.post(
+        f"/api/v1/trials/{nxt['trial']}/outcome", json={**body, "notes": "it did not slide"}
+    )
     assert other.status_code == 422, other.text
     assert "submission key 'k-1' was used for another answer" in other.json()["detail"]
     assert n_outcomes(store) == 1
@@ -103,11 +110,12 @@ def test_a_replay_after_undo_is_409_and_stores_nothing(client, console):
     assert client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json=body).status_code == 200
     assert client.post("/api/v1/undo", json={}).json()["trial"] == nxt["trial"]
     r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json=body)
-    one_line_409(r, f"submission key 'k-undo' stored version 1 of trial {nxt['trial']}, "
-                    "which was undone since")
+    one_line_409(
+        r,
+        f"submission key 'k-undo' stored version 1 of trial {nxt['trial']}, which was undone since",
+    )
     assert nxt["trial"] in pending_ids(store) and n_outcomes(store) == 1
-    fresh = client.post(f"/api/v1/trials/{nxt['trial']}/outcome",
-                        json={**body, "key": "k-new"})
+    fresh = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={**body, "key": "k-new"})
     assert fresh.status_code == 200 and fresh.json()["version"] == 2
 
 
@@ -133,14 +141,25 @@ def test_a_station_scores_its_cell_in_order(station):
     store, client = station
     nxt = client.get("/api/v1/next").json()
     with store.session() as s:
-        cell = s.scalars(select(m.Trial.id).where(
-            m.Trial.task == nxt["task"], m.Trial.condition.is_not_distinct_from(nxt["condition"]),
-            m.Trial.level.is_not_distinct_from(nxt["level"]), m.Trial.status == m.PENDING)
-            .order_by(m.Trial.seq)).all()
+        cell = s.scalars(
+            select(m.Trial.id)
+            .where(
+                m.Trial.task == nxt["task"],
+                m.Trial.condition.is_not_distinct_from(nxt["condition"]),
+                m.Trial.level.is_not_distinct_from(nxt["level"]),
+                m.Trial.status == m.PENDING,
+            )
+            .order_by(m.Trial.seq)
+        ).all()
     assert cell[0] == nxt["trial"] and len(cell) > 1
-    one_line_409(client.post(f"/api/v1/trials/{cell[1]}/outcome",
-                             json={"score": valid_answer(nxt)}),
-                 f"not the trial to run now (trial {cell[0]} ")
+    one_line_409(
+        client.post(f"/api/v1/trials/{cell[1]}/outcome", json={"score": valid_answer(nxt)}),
+        f"not the trial to run now (trial {cell[0]} ",
+    )
     assert n_outcomes(store) == 0
-    assert client.post(f"/api/v1/trials/{cell[0]}/outcome",
-                       json={"score": valid_answer(nxt)}).status_code == 200
+    assert (
+        client.post(
+            f"/api/v1/trials/{cell[0]}/outcome", json={"score": valid_answer(nxt)}
+        ).status_code
+        == 200
+    )

@@ -17,8 +17,14 @@ from tests.conftest import import_or_need, needs
 from tests.web.conftest import POLICIES
 
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
 PHONE = {"width": 390, "height": 844}
 
 import_or_need("playwright", "the browser test needs playwright (dev extra)")
@@ -61,8 +67,13 @@ def page(server):
         pg = ctx.new_page()
         pg.seen = {"requests": [], "errors": [], "html": []}
         pg.on("request", lambda r: pg.seen["requests"].append(r.url))
-        pg.on("console", lambda msg: msg.type == "error" and pg.seen["errors"].append(
-            f"{msg.text} at {msg.location.get('url')}"))
+        pg.on(
+            "console",
+            lambda msg: (
+                msg.type == "error"
+                and pg.seen["errors"].append(f"{msg.text} at {msg.location.get('url')}")
+            ),
+        )
         pg.on("pageerror", lambda exc: pg.seen["errors"].append(str(exc)))
         yield pg
         browser.close()
@@ -184,7 +195,8 @@ def test_dashboard_updates_without_a_reload(page, server):
     from evo0_eval.web.model import Outcome
 
     answer = {"binary": Outcome(success=True), "rings": Outcome(score=5)}.get(
-        nxt["score"]["kind"], Outcome(success=True, stages=(True, True)))
+        nxt["score"]["kind"], Outcome(success=True, stages=(True, True))
+    )
     con.service.record(nxt["trial"], answer, None, None)
     from playwright.sync_api import expect
 

@@ -46,9 +46,11 @@ def test_a_non_ascii_token_or_csrf_value_is_refused_never_a_500(lan_console):
     auth = {"authorization": f"Bearer {lan_console.token}"}
     assert c.get("/", headers=auth).status_code == 200  # sets the session cookie
     for value in ("é", "%ff", "%C3%A9"):
-        r = c.post("/trials/1/start", headers={**auth, "content-type":
-                                                "application/x-www-form-urlencoded"},
-                   content=f"csrf={value}")
+        r = c.post(
+            "/trials/1/start",
+            headers={**auth, "content-type": "application/x-www-form-urlencoded"},
+            content=f"csrf={value}",
+        )
         assert r.status_code == 403, (value, r.status_code, r.text[:200])
     form = {**auth, "content-type": "application/x-www-form-urlencoded"}
     assert c.post("/trials/1/start", headers=form, content=b"csrf=\xff\xfe").status_code == 403
@@ -62,8 +64,7 @@ def test_an_id_past_the_database_range_is_422_not_a_500(lan_console):
     for url in ("/?saved=99999999999999999999999", "/?undone=" + "9" * 5000):
         r = c.get(url, headers=auth)
         assert r.status_code == 422 and "out of range" in r.json()["detail"], r.text[:200]
-    r = c.post("/api/v1/trials/99999999999999999999/invalid", headers=auth,
-               json={"reason": "x"})
+    r = c.post("/api/v1/trials/99999999999999999999/invalid", headers=auth, json={"reason": "x"})
     assert r.status_code == 422 and r.json() == {"detail": "trial: is out of range"}
 
 
@@ -81,8 +82,7 @@ def test_a_body_over_the_limit_is_413_before_any_handler_reads_it(lan_console):
 
     r = c.post("/api/v1/trials/1/invalid", headers=auth, content=chunked())
     assert r.status_code == 413
-    r = c.post("/api/v1/trials/1/invalid", headers={**auth, "content-length": "12x"},
-               content=b"{}")
+    r = c.post("/api/v1/trials/1/invalid", headers={**auth, "content-length": "12x"}, content=b"{}")
     assert r.status_code == 400
     r = c.get("/api/v1/next", headers=auth)
     assert r.status_code == 200 and r.json()["trial"] == 1  # nothing was stored
@@ -107,18 +107,27 @@ def _serve_in_process(monkeypatch, capsys, tmp_path, **options):
         seen["plain"] = c.get("/api/v1/next").status_code
         token = printed.split("?token=")[1].split()[0] if "?token=" in printed else None
         if token:
-            seen["tokened"] = c.get("/api/v1/next",
-                                    headers={"authorization": f"Bearer {token}"}).status_code
+            seen["tokened"] = c.get(
+                "/api/v1/next", headers={"authorization": f"Bearer {token}"}
+            ).status_code
 
     monkeypatch.setattr(uvicorn, "run", fake_run)
     proto = write(tmp_path / "small.yaml", PROTOCOL)
-    serve(protocol=str(proto), campaign=None, db=str(tmp_path / "s.db"), port=8765,
-          operator="ana", station=None, tasks=None, allow_include_outside=False, **options)
+    serve(
+        protocol=str(proto),
+        campaign=None,
+        db=str(tmp_path / "s.db"),
+        port=8765,
+        operator="ana",
+        station=None,
+        tasks=None,
+        allow_include_outside=False,
+        **options,
+    )
     return seen
 
 
-def test_a_bind_beyond_loopback_needs_the_token_even_without_lan(monkeypatch, capsys,
-                                                                 tmp_path):
+def test_a_bind_beyond_loopback_needs_the_token_even_without_lan(monkeypatch, capsys, tmp_path):
     seen = _serve_in_process(monkeypatch, capsys, tmp_path, host="0.0.0.0", lan=False)
     assert seen["host"] == "0.0.0.0"
     assert seen["plain"] == 401, "a client naming Host: localhost wrote without a token"
@@ -181,9 +190,13 @@ def _closed_by_server(port: int, sent: bytes) -> bytes:
 def test_headers_that_never_finish_are_cut_off_and_oversized_ones_refused(live):
     assert _closed_by_server(live, b"") == b""
     assert _closed_by_server(live, b"GET /api/v1/status HTTP/1.1\r\nHost: localhost\r\n") == b""
-    huge = (b"GET / HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\nX-Big: "
-            + b"a" * (20 << 10) + b"\r\n\r\n")
+    huge = (
+        b"GET / HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\nX-Big: "
+        + b"a" * (20 << 10)
+        + b"\r\n\r\n"
+    )
     assert _closed_by_server(live, huge).startswith(b"HTTP/1.1 431 ")
-    ok = _closed_by_server(live, b"GET /api/v1/status HTTP/1.1\r\nHost: localhost\r\n"
-                                 b"Connection: close\r\n\r\n")
+    ok = _closed_by_server(
+        live, b"GET /api/v1/status HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n"
+    )
     assert ok.startswith(b"HTTP/1.1 200 ")

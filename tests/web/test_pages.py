@@ -40,8 +40,9 @@ def test_page_shows_the_trial_blinded_with_a_strict_csp(client):
     assert client.get("/static/htmx.min.js").status_code == 200
 
 
-@pytest.mark.parametrize("path", ["/trials/{t}/outcome", "/trials/{t}/invalid", "/undo",
-                                  "/trials/{t}/start"])
+@pytest.mark.parametrize(
+    "path", ["/trials/{t}/outcome", "/trials/{t}/invalid", "/undo", "/trials/{t}/start"]
+)
 def test_every_form_needs_the_session_csrf_token(client, console, path):
     _, store = console
     html = client.get("/").text
@@ -65,15 +66,22 @@ def test_score_by_form_saved_echo_and_double_tap(client, console):
     nxt = next_of_kind(client, "rings", valid_answer)
     html = client.get("/").text
     assert 'value="5"' in html and "bullseye" in html
-    form = {"csrf": csrf_of(html), "key": key_of(html), "score": "4", "tags": ["dropped"],
-            "notes": "edge"}
+    form = {
+        "csrf": csrf_of(html),
+        "key": key_of(html),
+        "score": "4",
+        "tags": ["dropped"],
+        "notes": "edge",
+    }
     count = n_outcomes(store)
     r1 = client.post(f"/trials/{nxt['trial']}/outcome", data=form, follow_redirects=False)
     r2 = client.post(f"/trials/{nxt['trial']}/outcome", data=form, follow_redirects=False)
     assert r1.status_code == r2.status_code == 303
     assert n_outcomes(store) == count + 1
     page = client.get(r1.headers["location"]).text
-    assert "Saved." in page and f"Trial {nxt['trial']}" in page and "4/5" in page and "dropped" in page
+    assert (
+        "Saved." in page and f"Trial {nxt['trial']}" in page and "4/5" in page and "dropped" in page
+    )
 
 
 def test_a_bad_form_answer_is_shown_and_nothing_stored(client, console):
@@ -81,8 +89,10 @@ def test_a_bad_form_answer_is_shown_and_nothing_stored(client, console):
     nxt = next_of_kind(client, "rings", valid_answer)
     html = client.get("/").text
     before = n_outcomes(store)
-    r = client.post(f"/trials/{nxt['trial']}/outcome",
-                    data={"csrf": csrf_of(html), "key": "k", "score": "9", "notes": "kept"})
+    r = client.post(
+        f"/trials/{nxt['trial']}/outcome",
+        data={"csrf": csrf_of(html), "key": "k", "score": "9", "notes": "kept"},
+    )
     assert r.status_code == 422 and "outside 0..5" in r.text and "kept" in r.text
     assert n_outcomes(store) == before
     assert client.get("/api/v1/next").json()["trial"] == nxt["trial"]
@@ -91,9 +101,11 @@ def test_a_bad_form_answer_is_shown_and_nothing_stored(client, console):
 def test_stage_after_a_failed_one_is_recorded_n(client):
     nxt = next_of_kind(client, "stages", valid_answer)
     html = client.get("/").text
-    r = client.post(f"/trials/{nxt['trial']}/outcome", follow_redirects=False,
-                    data={"csrf": csrf_of(html), "key": "s", "stage_picked_correct": "n",
-                          "stage_placed": "y"})
+    r = client.post(
+        f"/trials/{nxt['trial']}/outcome",
+        follow_redirects=False,
+        data={"csrf": csrf_of(html), "key": "s", "stage_picked_correct": "n", "stage_placed": "y"},
+    )
     assert r.status_code == 303
     assert "picked_correct=n, placed=n" in client.get(r.headers["location"]).text
 
@@ -101,9 +113,16 @@ def test_stage_after_a_failed_one_is_recorded_n(client):
 def test_undo_shows_what_it_undid_and_prefills(client):
     nxt = next_of_kind(client, "rings", valid_answer)
     html = client.get("/").text
-    client.post(f"/trials/{nxt['trial']}/outcome",
-                data={"csrf": csrf_of(html), "key": key_of(html), "score": "2",
-                      "tags": "no_grasp", "notes": "bumped"})
+    client.post(
+        f"/trials/{nxt['trial']}/outcome",
+        data={
+            "csrf": csrf_of(html),
+            "key": key_of(html),
+            "score": "2",
+            "tags": "no_grasp",
+            "notes": "bumped",
+        },
+    )
     r = client.post("/undo", data={"csrf": csrf_of(html)})
     assert r.status_code == 200 and "Undone:" in r.text and nxt["code"] in r.text
     assert re.search(r'value="2" checked', r.text) and "bumped</textarea>" in r.text
@@ -113,11 +132,13 @@ def test_undo_shows_what_it_undid_and_prefills(client):
 def test_invalid_by_form_and_the_dashboard(client):
     nxt = client.get("/api/v1/next").json()
     html = client.get("/").text
-    r = client.post(f"/trials/{nxt['trial']}/invalid", data={"csrf": csrf_of(html), "reason": "reset error"})
+    r = client.post(
+        f"/trials/{nxt['trial']}/invalid", data={"csrf": csrf_of(html), "reason": "reset error"}
+    )
     assert r.status_code == 200 and "marked invalid (reset error)" in r.text
     dash = client.get("/dashboard").text
     assert 'hx-get="/dashboard/cells"' in dash and "1 invalid" in dash
-    assert "<section id=\"cells\"" in client.get("/dashboard/cells").text
+    assert '<section id="cells"' in client.get("/dashboard/cells").text
 
 
 def test_the_token_guards_every_request(console):
@@ -128,7 +149,13 @@ def test_the_token_guards_every_request(console):
     con, _ = console
     app = create_app(con.service, token="s3cret")
     with TestClient(app) as c:
-        for path in ("/", "/dashboard", "/api/v1/next", "/api/v1/openapi.json", "/static/console.css"):
+        for path in (
+            "/",
+            "/dashboard",
+            "/api/v1/next",
+            "/api/v1/openapi.json",
+            "/static/console.css",
+        ):
             assert c.get(path).status_code == 401
         assert c.get("/?token=wrong").status_code == 401
         assert c.post("/api/v1/undo", json={}).status_code == 401
@@ -136,7 +163,10 @@ def test_the_token_guards_every_request(console):
         assert r.status_code == 303 and r.headers["location"] == "/"
         assert c.get("/").status_code == 200  # the cookie carries it now
     with TestClient(app) as script:
-        assert script.get("/api/v1/next", headers={"authorization": "Bearer s3cret"}).status_code == 200
+        assert (
+            script.get("/api/v1/next", headers={"authorization": "Bearer s3cret"}).status_code
+            == 200
+        )
 
 
 @pytest.mark.slow

@@ -29,7 +29,9 @@ def test_a_stale_session_cannot_score_a_trial_twice(tmp_path):
         assert stale.status == m.PENDING  # a's copy has not seen b's write
         with pytest.raises(UserError, match="not pending"):
             repo.record_outcome(a, stale, spec_ok, "a")
-        n = a.scalar(select(func.count()).select_from(m.Outcome).where(m.Outcome.trial_id == stale.id))
+        n = a.scalar(
+            select(func.count()).select_from(m.Outcome).where(m.Outcome.trial_id == stale.id)
+        )
         assert n == 1
         # an amendment of a scored trial is still a new version
         repo.amend(a, a.get(m.Trial, stale.id), spec_ok, "typo", "a")
@@ -42,10 +44,12 @@ def test_running_trial_agrees_with_repo_current_trial(tmp_path):
     store = open_store(str(tmp_path / "t.db"))
     camp = open_campaign(store, load_protocol(write(tmp_path / "s.yaml", SMALL)))
     with store.session() as s:
+
         def same():
             a, b = cq.running_trial(s, camp.id), repo.current_trial(s, camp.id)
             assert (a and a.id) == (b and b.id)
             return a
+
         assert same() is None
         first, second = repo.pending_trials(s, camp.id)[:2]
         repo.start_trial(s, first, "op")

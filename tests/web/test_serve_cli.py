@@ -28,10 +28,26 @@ def test_serve_lan_token_qr_and_lease_release(tmp_path):
     proto = write(tmp_path / "small.yaml", PROTOCOL)
     db = str(tmp_path / "t.db")
     port = free_port()
-    p = subprocess.Popen([sys.executable, "-m", "evo0_eval", "serve", str(proto), "--db", db,
-                          "--lan", "--port", str(port), "--operator", "ana"],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "evo0_eval",
+            "serve",
+            str(proto),
+            "--db",
+            db,
+            "--lan",
+            "--port",
+            str(port),
+            "--operator",
+            "ana",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     try:
         lines = []
         while "Ctrl-C stops" not in (line := p.stdout.readline()):
@@ -57,9 +73,11 @@ def test_serve_lan_token_qr_and_lease_release(tmp_path):
 
 @pytest.mark.slow
 def test_help_does_not_import_the_web_stack():
-    code = ("import sys; from evo0_eval.cli.main import app; "
-            "print([m for m in ('fastapi', 'starlette', 'uvicorn', 'jinja2', 'qrcode', 'multipart') "
-            "if m in sys.modules])")
+    code = (
+        "import sys; from evo0_eval.cli.main import app; "
+        "print([m for m in ('fastapi', 'starlette', 'uvicorn', 'jinja2', 'qrcode', 'multipart') "
+        "if m in sys.modules])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.stdout.strip() == "[]", out.stderr
     r = cli("serve", "--help")

@@ -97,7 +97,8 @@ def test_the_page_flash_shows_the_stopping_line(seq):
     client.post(f"/api/v1/trials/{first}/outcome", json={"score": True})
     nxt = client.get("/api/v1/next").json()
     assert nxt["task"] == "pick"  # the pair's other trial
-    r = client.post(f"/trials/{nxt['trial']}/outcome",
-                    data={"csrf": csrf, "success": "y", "key": "k1"})
+    r = client.post(
+        f"/trials/{nxt['trial']}/outcome", data={"csrf": csrf, "success": "y", "key": "k1"}
+    )
     assert r.status_code == 200 and "Saved." in r.text  # followed the 303
     assert "Stopping rule: continue (pair 1/16)" in r.text

@@ -36,11 +36,27 @@ class SimBackend:
         from evo0_eval.campaign import RunResult
 
         summary = run_sim_campaign(
-            store, campaign.id, campaign.protocol, bindings=self.bindings, workers=self.workers,
-            video=self.video, video_dir=self.video_dir, console=self.console,
-            policy_options=self.policy_options, probed=self.probed, lease=lease,
-            max_consecutive_invalid=self.max_consecutive_invalid, cluster=self.cluster)
-        status = ("interrupted" if summary.interrupted
-                  else "finished" if not summary.remaining else "stopped")
-        return RunResult(campaign.id, status, summary.done, summary.invalid, summary.remaining,
-                         detail=summary)
+            store,
+            campaign.id,
+            campaign.protocol,
+            bindings=self.bindings,
+            workers=self.workers,
+            video=self.video,
+            video_dir=self.video_dir,
+            console=self.console,
+            policy_options=self.policy_options,
+            probed=self.probed,
+            lease=lease,
+            max_consecutive_invalid=self.max_consecutive_invalid,
+            cluster=self.cluster,
+        )
+        status = (
+            "interrupted"
+            if summary.interrupted
+            else "finished"
+            if not summary.remaining
+            else "stopped"
+        )
+        return RunResult(
+            campaign.id, status, summary.done, summary.invalid, summary.remaining, detail=summary
+        )

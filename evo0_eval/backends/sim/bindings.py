@@ -45,8 +45,11 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
     swept = [s.policy for s in protocol.sweeps]
     for pid in cli:
         if pid not in ids and pid not in swept:
-            raise UserError(f"unknown policy {pid!r}{did_you_mean(pid, ids)}; protocol policies: "
-                            f"{', '.join(ids)}", location=f"--policy {pid}")
+            raise UserError(
+                f"unknown policy {pid!r}{did_you_mean(pid, ids)}; protocol policies: "
+                f"{', '.join(ids)}",
+                location=f"--policy {pid}",
+            )
     merged = {**((protocol.sim or {}).get("policies") or {}), **cli}
     try:  # a sweep's variants derive their URIs from the swept policy's binding
         merged = bind_variants(protocol, merged)
@@ -54,14 +57,17 @@ def resolve_bindings(protocol, cli: dict[str, str]) -> dict[str, str]:
         raise UserError(str(exc), location="--policy") from None
     missing = [p for p in ids if not merged.get(p)]
     if missing:
-        raise UserError(f"no sim binding for policy {missing[0]!r}: pass --policy "
-                        f"{missing[0]}=URI (e.g. scripted:oracle) or add it under sim: policies:",
-                        location="--policy")
+        raise UserError(
+            f"no sim binding for policy {missing[0]!r}: pass --policy "
+            f"{missing[0]}=URI (e.g. scripted:oracle) or add it under sim: policies:",
+            location="--policy",
+        )
     return {p: merged[p] for p in ids}
 
 
-def probe_policies(binds: dict[str, str], options: dict, protocol=None,
-                   seed: int | None = None) -> dict[str, bool]:
+def probe_policies(
+    binds: dict[str, str], options: dict, protocol=None, seed: int | None = None
+) -> dict[str, bool]:
     """Build (and, for servers, connect to) each policy once up front, so a bad URI, a bad
     checkpoint or a missing API key fails before trial 1. Given the `protocol`, each policy
     must also answer one `act()` on a real first observation (`preflight`): a refused
@@ -83,16 +89,22 @@ def preflight(protocol, probed: ProbedPolicies, seed: int | None = None) -> None
     from evo0_eval.policies.base import PolicyError
 
     cell = protocol.cells()[0]
-    worker = SimWorker(protocol, protocol.seed if seed is None else seed, probed.bindings,
-                       policies=probed.instances)
+    worker = SimWorker(
+        protocol,
+        protocol.seed if seed is None else seed,
+        probed.bindings,
+        policies=probed.instances,
+    )
     try:
         for pid, uri in probed.bindings.items():
             spec = TrialSpec(0, 0, "", *cell.key, 0, pid)  # type: ignore[call-arg]  # key: 3 fields
             try:
                 worker.first_action(spec)
             except (PolicyError, PolicyCrash) as exc:
-                raise UserError(f"policy {pid} ({uri}) failed its first act() before trial 1: "
-                                f"{exc}", location=f"policy {pid}") from None
+                raise UserError(
+                    f"policy {pid} ({uri}) failed its first act() before trial 1: {exc}",
+                    location=f"policy {pid}",
+                ) from None
     finally:
         worker.release_envs()
 

@@ -49,13 +49,17 @@ class ClusterSpec:
         if text.startswith("local:"):
             count = text.removeprefix("local:")
             if not count.isdigit() or int(count) < 1:
-                raise UserError(f"local:N needs a worker count of at least 1, not {count!r}",
-                                location=f"--cluster {text}")
+                raise UserError(
+                    f"local:N needs a worker count of at least 1, not {count!r}",
+                    location=f"--cluster {text}",
+                )
             return cls(n=int(count))
         if text.startswith(("tcp://", "tls://")) and ":" in text.split("://", 1)[1]:
             return cls(address=text)
-        raise UserError("expected local, local:N or tcp://HOST:PORT (a dask scheduler)",
-                        location=f"--cluster {text}")
+        raise UserError(
+            "expected local, local:N or tcp://HOST:PORT (a dask scheduler)",
+            location=f"--cluster {text}",
+        )
 
 
 def job_digest(job) -> str:
@@ -109,19 +113,25 @@ class Cluster:
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise UserError("--cluster needs Dask: pip install 'evo0-eval[dask]'",
-                            location="--cluster") from None
+            raise UserError(
+                "--cluster needs Dask: pip install 'evo0-eval[dask]'", location="--cluster"
+            ) from None
         if self.spec.address is None:
             with _workers_ignore_ctrl_c():
-                self._local = LocalCluster(n_workers=self.spec.n, threads_per_worker=1,
-                                           processes=True, dashboard_address=None)
+                self._local = LocalCluster(
+                    n_workers=self.spec.n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                )
             self.client = Client(self._local)
             return self
         try:
             self.client = Client(self.spec.address, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError) as exc:
-            raise UserError(f"cannot reach the Dask scheduler: {exc}",
-                            location=f"--cluster {self.spec.address}") from None
+            raise UserError(
+                f"cannot reach the Dask scheduler: {exc}", location=f"--cluster {self.spec.address}"
+            ) from None
         return self
 
     def __exit__(self, *exc: object) -> Literal[False]:
@@ -153,8 +163,14 @@ def clustered(specs, job, spec: ClusterSpec, stop, per_worker: dict[str, int]):
                 trial = next(queue, None)
                 if trial is None:
                     break
-                fut = client.submit(run_trial, job, digest, trial, pure=False,
-                                    key=f"sim-trial-{digest}-{trial.trial_id}-{time.time_ns()}")
+                fut = client.submit(
+                    run_trial,
+                    job,
+                    digest,
+                    trial,
+                    pure=False,
+                    key=f"sim-trial-{digest}-{trial.trial_id}-{time.time_ns()}",
+                )
                 inflight[fut.key] = (fut, trial)
                 order.append(trial.trial_id)
             if not inflight:
@@ -185,10 +201,12 @@ def _first_done(cluster: Cluster, futures: list, spec: ClusterSpec):
         since = since or time.monotonic()
         if time.monotonic() - since >= NO_WORKERS_TIMEOUT_S:
             where = spec.address or "the local cluster"
-            raise UserError(f"no Dask worker attached to {where} for "
-                            f"{NO_WORKERS_TIMEOUT_S:.0f} s; {len(futures)} trials in flight "
-                            "stay pending: start workers and run again to resume",
-                            location="--cluster")
+            raise UserError(
+                f"no Dask worker attached to {where} for "
+                f"{NO_WORKERS_TIMEOUT_S:.0f} s; {len(futures)} trials in flight "
+                "stay pending: start workers and run again to resume",
+                location="--cluster",
+            )
 
 
 def _result(fut, trial):
@@ -198,5 +216,7 @@ def _result(fut, trial):
     try:
         return fut.result()
     except KilledWorker:
-        raise UserError(f"trial {trial.seq}: its Dask worker died each time it ran "
-                        "(distributed.scheduler.allowed-failures); see the worker logs") from None
+        raise UserError(
+            f"trial {trial.seq}: its Dask worker died each time it ran "
+            "(distributed.scheduler.allowed-failures); see the worker logs"
+        ) from None

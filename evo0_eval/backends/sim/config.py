@@ -20,8 +20,12 @@ class SimModel(BaseModel):
     @model_validator(mode="after")
     def _ranges_ordered(self):
         for name, value in self:
-            if (name.endswith("_mm") and isinstance(value, tuple) and len(value) == 2
-                    and value[0] > value[1]):
+            if (
+                name.endswith("_mm")
+                and isinstance(value, tuple)
+                and len(value) == 2
+                and value[0] > value[1]
+            ):
                 raise ValueError(f"{name}: range [{value[0]}, {value[1]}] has low > high")
         return self
 
@@ -39,8 +43,9 @@ class ProtocolSim(SimModel):
     @model_validator(mode="after")
     def _check(self) -> ProtocolSim:
         if self.embodiment not in KNOWN_EMBODIMENTS:
-            raise ValueError(f"unknown embodiment {self.embodiment!r}; known: "
-                             f"{', '.join(KNOWN_EMBODIMENTS)}")
+            raise ValueError(
+                f"unknown embodiment {self.embodiment!r}; known: {', '.join(KNOWN_EMBODIMENTS)}"
+            )
         for h, w in (self.image_size, self.video_size):
             if not (16 <= h <= 480 and 16 <= w <= 640):
                 raise ValueError(f"image size {h}x{w} outside 16..480 x 16..640")

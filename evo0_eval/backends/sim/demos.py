@@ -43,8 +43,11 @@ def labels_of(priv: dict) -> np.ndarray:
     """What a perception model must predict at step 0, from the privileged poses."""
     pick = np.asarray(priv["pick"]["pos"], float)
     place = priv.get("place")
-    goal = (np.asarray(place["pos"], float) if place is not None
-            else pick + (0.0, 0.0, float(priv.get("lift_m", 0.1))))
+    goal = (
+        np.asarray(place["pos"], float)
+        if place is not None
+        else pick + (0.0, 0.0, float(priv.get("lift_m", 0.1)))
+    )
     return np.array([*pick, float(priv["pick"]["grasp_z"]), *goal], dtype=np.float32)
 
 
@@ -56,9 +59,19 @@ class _Recorder(Policy):
 
     def __init__(self, inner: Policy, env, size: tuple[int, int]):
         self.inner, self.env, self.size, self.uri = inner, env, size, inner.uri
-        self.rows: dict[str, list] = {k: [] for k in (
-            "base_rgb", "wrist_rgb", "base_depth", "wrist_depth", "state", "action",
-            "object_pos", "object_quat")}
+        self.rows: dict[str, list] = {
+            k: []
+            for k in (
+                "base_rgb",
+                "wrist_rgb",
+                "base_depth",
+                "wrist_depth",
+                "state",
+                "action",
+                "object_pos",
+                "object_quat",
+            )
+        }
         self.first_priv: dict | None = None
 
     def reset(self, task: str, instruction: str) -> None:
@@ -96,10 +109,18 @@ class DemoSummary:
         return self.frames / self.wall_s if self.wall_s else 0.0
 
 
-def record_demos(protocol, out: Path, *, episodes: int, seed: int, task: str | None = None,
-                 condition: str | None = None, level: str | None = None,
-                 image_size: tuple[int, int] = (64, 64),
-                 policy_uri: str = "scripted:oracle") -> DemoSummary:
+def record_demos(
+    protocol,
+    out: Path,
+    *,
+    episodes: int,
+    seed: int,
+    task: str | None = None,
+    condition: str | None = None,
+    level: str | None = None,
+    image_size: tuple[int, int] = (64, 64),
+    policy_uri: str = "scripted:oracle",
+) -> DemoSummary:
     """Record `episodes` demos of one cell (default: the first task's base cell) with layouts
     from `seed`; pick a seed other than the evaluation campaign's so no test layout is seen."""
     from evo0_eval.backends.sim import seeding
@@ -110,13 +131,16 @@ def record_demos(protocol, out: Path, *, episodes: int, seed: int, task: str | N
         raise UserError("--episodes must be at least 1", location="--episodes")
     task = task or protocol.tasks[0].id
     keys = [c.key for c in protocol.cells()]
-    condition = condition if condition is not None else next(
-        (c.id for c in protocol.conditions), None)
+    condition = (
+        condition if condition is not None else next((c.id for c in protocol.conditions), None)
+    )
     if level is None:  # a condition without levels has one, named like it
         level = next((k[2] for k in keys if k[:2] == (task, condition)), None)
     if (task, condition, level) not in keys:
-        raise UserError(f"no cell {task}/{condition or '-'}/{level or '-'} in this protocol",
-                        location="--task/--condition/--level")
+        raise UserError(
+            f"no cell {task}/{condition or '-'}/{level or '-'} in this protocol",
+            location="--task/--condition/--level",
+        )
     worker = SimWorker(protocol, seed, {p: policy_uri for p in protocol.policies.all})
     settings = worker.sim.protocol.model_copy(update={"image_size": list(image_size)})
     worker.sim = _with_settings(worker.sim, settings)
@@ -133,9 +157,20 @@ def record_demos(protocol, out: Path, *, episodes: int, seed: int, task: str | N
             info = play(env, rec, ep_seed, env.task.params.time_limit_s, None)
             checks, _metrics = env.task.checks(env, info["memo"])
             path = out / f"episode_{i:05d}.npz"
-            _save(path, rec, env, dict(seed=seed, initial_index=i, episode_seed=ep_seed,
-                                       success=bool(checks.get("success")), task=task,
-                                       condition=condition or "", level=level or ""))
+            _save(
+                path,
+                rec,
+                env,
+                dict(
+                    seed=seed,
+                    initial_index=i,
+                    episode_seed=ep_seed,
+                    success=bool(checks.get("success")),
+                    task=task,
+                    condition=condition or "",
+                    level=level or "",
+                ),
+            )
             summary.episodes += 1
             summary.frames += len(rec.rows["state"])
             summary.successes += bool(checks.get("success"))
@@ -143,9 +178,19 @@ def record_demos(protocol, out: Path, *, episodes: int, seed: int, task: str | N
     finally:
         worker.close()
     summary.wall_s = round(time.perf_counter() - t0, 3)
-    meta = {"format": FORMAT, "protocol": protocol.name, "task": task, "condition": condition,
-            "level": level, "seed": seed, "image_size": list(image_size), "policy": policy_uri,
-            "control_hz": settings.control_hz, "labels": list(LABELS), **asdict(summary)}
+    meta = {
+        "format": FORMAT,
+        "protocol": protocol.name,
+        "task": task,
+        "condition": condition,
+        "level": level,
+        "seed": seed,
+        "image_size": list(image_size),
+        "policy": policy_uri,
+        "control_hz": settings.control_hz,
+        "labels": list(LABELS),
+        **asdict(summary),
+    }
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     return summary
 
@@ -162,12 +207,16 @@ def _save(path: Path, rec: _Recorder, env, ident: dict) -> None:
     first = cast("dict[str, Any]", rec.first_priv)  # a recorded episode has its first frame
     ids: dict[str, Any] = {k: np.array(v) for k, v in ident.items()}
     np.savez_compressed(
-        path, **arrays, objects=np.array([n for n in env.task.objects if n in env.layout]),
-        labels=labels_of(first), instruction=np.array(env.instruction),
+        path,
+        **arrays,
+        objects=np.array([n for n in env.task.objects if n in env.layout]),
+        labels=labels_of(first),
+        instruction=np.array(env.instruction),
         base_fovy_deg=np.float32(env.model.cam_fovy[cam]),
         base_cam_pos=np.asarray(first["camera"]["pos"], np.float32),
         base_cam_xmat=np.asarray(first["camera"]["xmat"], np.float32),
-        **ids)
+        **ids,
+    )
 
 
 def load_first_frames(directory: Path) -> dict[str, Any]:
@@ -186,5 +235,9 @@ def load_first_frames(directory: Path) -> dict[str, Any]:
             fovy.add(float(z["base_fovy_deg"]))
     if len(fovy) != 1:
         raise UserError(f"demos in {directory} mix camera fields of view {sorted(fovy)}")
-    return {"rgb": np.stack(rgb), "depth": np.stack(depth), "labels": np.stack(labels),
-            "fovy_deg": fovy.pop()}
+    return {
+        "rgb": np.stack(rgb),
+        "depth": np.stack(depth),
+        "labels": np.stack(labels),
+        "fovy_deg": fovy.pop(),
+    }

@@ -31,15 +31,25 @@ MOCAP_UPDATES = 5  # mocap setpoints per control step
 TCP_Z_RANGE = (0.028, 0.45)
 MAX_YAW_RATE = 2.0  # rad/s
 # Model fields disturbances and fixtures may change; restored from a pristine copy at reset.
-_MUTABLE = ("body_pos", "body_quat", "geom_size", "geom_pos", "geom_rgba", "geom_aabb",
-            "geom_rbound", "cam_quat", "cam_pos")
+_MUTABLE = (
+    "body_pos",
+    "body_quat",
+    "geom_size",
+    "geom_pos",
+    "geom_rgba",
+    "geom_aabb",
+    "geom_rbound",
+    "cam_quat",
+    "cam_pos",
+)
 
 
 class SimEnv:
     action_dim = ACTION_DIM
 
-    def __init__(self, task_sim: C.TaskSimBase, settings: C.ProtocolSim,
-                 flags: frozenset[str] = frozenset()):
+    def __init__(
+        self, task_sim: C.TaskSimBase, settings: C.ProtocolSim, flags: frozenset[str] = frozenset()
+    ):
         self.task = SCENES.get(task_sim.scene)(task_sim, flags)
         self.settings = settings
         self._compile(base_spec(self.task.view), Handles)
@@ -72,8 +82,8 @@ class SimEnv:
 
     def set_free(self, name: str, pos, quat=(1.0, 0.0, 0.0, 0.0)) -> None:
         adr = self.model.jnt_qposadr[self.model.joint(f"{name}_free").id]
-        self.data.qpos[adr:adr + 3] = pos
-        self.data.qpos[adr + 3:adr + 7] = quat
+        self.data.qpos[adr : adr + 3] = pos
+        self.data.qpos[adr + 3 : adr + 7] = quat
 
     def set_fixture(self, body: str, pos) -> None:
         self.model.body(body).pos[:] = pos
@@ -91,7 +101,9 @@ class SimEnv:
 
     def geoms_of(self, body: str) -> np.ndarray:
         if body not in self._geoms_of:
-            self._geoms_of[body] = np.flatnonzero(self.model.geom_bodyid == self.model.body(body).id)
+            self._geoms_of[body] = np.flatnonzero(
+                self.model.geom_bodyid == self.model.body(body).id
+            )
         return self._geoms_of[body]
 
     def held(self, body: str) -> bool:
@@ -138,8 +150,10 @@ class SimEnv:
     def privileged(self, episode_seed: int) -> dict:
         priv = self.task.privileged(self)
         priv["episode_seed"] = int(episode_seed)
-        priv["camera"] = {"pos": self.data.cam_xpos[self.h.base_cam].tolist(),
-                          "xmat": self.data.cam_xmat[self.h.base_cam].tolist()}
+        priv["camera"] = {
+            "pos": self.data.cam_xpos[self.h.base_cam].tolist(),
+            "xmat": self.data.cam_xmat[self.h.base_cam].tolist(),
+        }
         return priv
 
     def step(self, action) -> np.ndarray:
@@ -149,8 +163,11 @@ class SimEnv:
         checked = check_action(action, ACTION_DIM)
         a = checked.tolist()
         d, h = self.data, self.h
-        target = (_clamp(a[0], TABLE_HALF[0]), _clamp(a[1], TABLE_HALF[1]),
-                  min(max(a[2], TCP_Z_RANGE[0]), TCP_Z_RANGE[1]) - TCP_OFFSET)
+        target = (
+            _clamp(a[0], TABLE_HALF[0]),
+            _clamp(a[1], TABLE_HALF[1]),
+            min(max(a[2], TCP_Z_RANGE[0]), TCP_Z_RANGE[1]) - TCP_OFFSET,
+        )
         start = d.mocap_pos[h.mocap].tolist()
         delta = [t - s for t, s in zip(target, start)]
         dist = math.sqrt(sum(x * x for x in delta))
@@ -163,14 +180,21 @@ class SimEnv:
         d.mocap_quat[h.mocap] = (math.cos((yaw0 + dyaw) / 2), 0.0, 0.0, math.sin((yaw0 + dyaw) / 2))
         d.ctrl[h.grip_act] = min(max(a[4], 0.0), MAX_OPENING) / 2
         for f, n in zip(self._fracs, self._chunks):
-            d.mocap_pos[h.mocap] = (start[0] + f * delta[0], start[1] + f * delta[1],
-                                    start[2] + f * delta[2])
+            d.mocap_pos[h.mocap] = (
+                start[0] + f * delta[0],
+                start[1] + f * delta[1],
+                start[2] + f * delta[2],
+            )
             mujoco.mj_step(self.model, d, nstep=n)
         return checked
 
     def observation(self, images: dict, episode_seed: int, privileged: bool) -> Observation:
-        return Observation(images=images, state=self.state(), instruction=self.instruction,
-                           privileged=self.privileged(episode_seed) if privileged else None)
+        return Observation(
+            images=images,
+            state=self.state(),
+            instruction=self.instruction,
+            privileged=self.privileged(episode_seed) if privileged else None,
+        )
 
     def still(self, tol: float = 0.02) -> bool:
         return bool(np.max(np.abs(self.data.qvel), initial=0.0) < tol)

@@ -67,10 +67,19 @@ class SimWorker:
     the parent's probe) may be handed in so that nothing is resolved or built twice; each
     policy is otherwise built on first use and kept until `close()`."""
 
-    def __init__(self, protocol, campaign_seed: int, bindings: dict[str, str],
-                 video: str = "none", video_dir: Path | str = "reports/videos",
-                 campaign_id: int = 0, policy_options: dict | PolicyOptions | None = None, *,
-                 sim=None, policies: dict[str, Policy] | None = None):
+    def __init__(
+        self,
+        protocol,
+        campaign_seed: int,
+        bindings: dict[str, str],
+        video: str = "none",
+        video_dir: Path | str = "reports/videos",
+        campaign_id: int = 0,
+        policy_options: dict | PolicyOptions | None = None,
+        *,
+        sim=None,
+        policies: dict[str, Policy] | None = None,
+    ):
         ensure_gl_backend()  # before env/render first import mujoco in this process
         self.protocol, self.seed, self.bindings = protocol, campaign_seed, dict(bindings)
         self.sim = sim if sim is not None else resolve_sim(protocol)
@@ -80,12 +89,21 @@ class SimWorker:
         self.policy_options = PolicyOptions.of(policy_options)
 
     @classmethod
-    def from_job(cls, job: SimJob, *, protocol=None, sim=None,
-                 policies: dict[str, Policy] | None = None) -> SimWorker:
+    def from_job(
+        cls, job: SimJob, *, protocol=None, sim=None, policies: dict[str, Policy] | None = None
+    ) -> SimWorker:
         """A worker for `job`; the parent passes what it already parsed, resolved and built."""
-        return cls(protocol if protocol is not None else job.protocol(), job.seed,
-                   job.binding_map, job.video.mode, job.video.directory, job.campaign_id,
-                   job.policy_options, sim=sim, policies=policies)
+        return cls(
+            protocol if protocol is not None else job.protocol(),
+            job.seed,
+            job.binding_map,
+            job.video.mode,
+            job.video.directory,
+            job.campaign_id,
+            job.policy_options,
+            sim=sim,
+            policies=policies,
+        )
 
     def env(self, task_id: str, flags: frozenset[str]):
         from evo0_eval.backends.sim.env import SimEnv
@@ -116,8 +134,11 @@ class SimWorker:
         env = self.env(t.task, disturbance.flags)
         stratum = seeding.stratum(self.protocol, t.condition, t.level)
         layout = env.task.sample(seeding.initial_rng(self.seed, t.task, t.initial_index, stratum))
-        disturbance.apply_layout(layout, seeding.variation_rng(
-            self.seed, t.task, t.condition, t.level, t.initial_index), env.task.view)
+        disturbance.apply_layout(
+            layout,
+            seeding.variation_rng(self.seed, t.task, t.condition, t.level, t.initial_index),
+            env.task.view,
+        )
         env.reset(layout, [disturbance], cell.task.instruction)
         return env, cell
 
@@ -133,10 +154,18 @@ class SimWorker:
         recorder = self._recorder(env, t)
         try:
             policy.reset(t.task, env.instruction)
-            info = play(env, policy, seeding.episode_seed(
-                self.seed, t.task, t.initial_index,
-                seeding.stratum(self.protocol, t.condition, t.level)),
-                        env.task.params.time_limit_s, recorder)
+            info = play(
+                env,
+                policy,
+                seeding.episode_seed(
+                    self.seed,
+                    t.task,
+                    t.initial_index,
+                    seeding.stratum(self.protocol, t.condition, t.level),
+                ),
+                env.task.params.time_limit_s,
+                recorder,
+            )
         except (PolicyError, PolicyCrash) as exc:  # the trial is void; the campaign goes on
             reason = str(exc) if isinstance(exc, PolicyCrash) else f"policy error: {exc}"
             self._finish_video(recorder, None, cell)
@@ -144,12 +173,31 @@ class SimWorker:
         memo = info.pop("memo")
         checks, metrics = env.task.checks(env, memo)
         latency = policy.latency_summary() if hasattr(policy, "latency_summary") else {}
-        outcome = to_outcome(cell, checks, {**metrics, **info, **latency, "policy_uri": binding,
-                                            "test_double": policy.is_test_double},
-                             self.protocol.failure_tags, env.task.failure_tags(env, memo, checks))
+        outcome = to_outcome(
+            cell,
+            checks,
+            {
+                **metrics,
+                **info,
+                **latency,
+                "policy_uri": binding,
+                "test_double": policy.is_test_double,
+            },
+            self.protocol.failure_tags,
+            env.task.failure_tags(env, memo, checks),
+        )
         artifact = self._finish_video(recorder, outcome, cell)
-        return TrialResult(t.trial_id, t.seq, binding, outcome, None, started, _now(), artifact,
-                           describe_score(cell.score, outcome))
+        return TrialResult(
+            t.trial_id,
+            t.seq,
+            binding,
+            outcome,
+            None,
+            started,
+            _now(),
+            artifact,
+            describe_score(cell.score, outcome),
+        )
 
     def first_action(self, t: TrialSpec) -> None:
         """One `act()` of `t.policy` on the real first observation of `t` (the run's
@@ -161,8 +209,12 @@ class SimWorker:
 
             policy = embodied_policy(policy, env)
         policy.reset(t.task, env.instruction)
-        act_once(env, policy, seeding.episode_seed(self.seed, t.task, t.initial_index),
-                 tuple(self.sim.protocol.image_size))  # type: ignore[arg-type]  # (w, h)
+        act_once(
+            env,
+            policy,
+            seeding.episode_seed(self.seed, t.task, t.initial_index),
+            tuple(self.sim.protocol.image_size),  # type: ignore[arg-type]  # (w, h)
+        )
 
     def release_envs(self) -> None:
         """Close the twins and renderers but keep the policies (they were lent)."""
@@ -177,9 +229,13 @@ class SimWorker:
             return None
         s = self.sim.protocol
         path = self.video_dir / f"c{self.campaign_id}_t{t.seq:04d}_{t.code}.mp4"
-        return VideoRecorder(env.cameras, tuple(s.video_size),  # type: ignore[arg-type]  # (w, h)
-                             round(s.control_hz / s.video_fps),
-                             path, s.video_fps)
+        return VideoRecorder(
+            env.cameras,
+            tuple(s.video_size),  # type: ignore[arg-type]  # (w, h)
+            round(s.control_hz / s.video_fps),
+            path,
+            s.video_fps,
+        )
 
     def _finish_video(self, recorder, outcome: Outcome | None, cell) -> str | None:
         if recorder is None:
@@ -215,8 +271,13 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
         if idle >= idle_needed:
             break
         prev = action
-    return {"memo": memo, "steps": step + 1, "sim_time_s": round(env.data.time, 3),
-            "timed_out": idle < idle_needed, "wall_s": round(time.perf_counter() - t0, 3)}
+    return {
+        "memo": memo,
+        "steps": step + 1,
+        "sim_time_s": round(env.data.time, 3),
+        "timed_out": idle < idle_needed,
+        "wall_s": round(time.perf_counter() - t0, 3),
+    }
 
 
 def observe(env, policy: Policy, episode_seed: int, size: tuple[int, int]):
@@ -245,8 +306,9 @@ def act_once(env, policy: Policy, episode_seed: int, size: tuple[int, int]) -> n
 TAG_SYNONYMS = {"not_grasped": "no_grasp", "off_target": "missed_target"}
 
 
-def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str],
-               scene_tags: Sequence[str] = ()) -> Outcome:
+def to_outcome(
+    cell, checks: dict, extra: dict, allowed_tags: list[str], scene_tags: Sequence[str] = ()
+) -> Outcome:
     """Map the scene's checks onto the cell's score kind; tag the failure from the scene's
     own checks (`SceneTask.failure_tags`). Sim tags are accepted even when the protocol's
     `failure_tags` does not list them: the sim, not a person, names them."""
@@ -257,8 +319,13 @@ def to_outcome(cell, checks: dict, extra: dict, allowed_tags: list[str],
     tags = [TAG_SYNONYMS[t] if TAG_SYNONYMS.get(t) in allowed_tags else t for t in scene_tags]
     if not checks.get("grasped", True) and "no_grasp" in allowed_tags and "no_grasp" not in tags:
         tags.append("no_grasp")
-    detail = {"checks": {k: (bool(v) if not isinstance(v, int) or isinstance(v, bool) else v)
-                         for k, v in checks.items()}, **extra}
+    detail = {
+        "checks": {
+            k: (bool(v) if not isinstance(v, int) or isinstance(v, bool) else v)
+            for k, v in checks.items()
+        },
+        **extra,
+    }
     out = spec.from_checks(checks, tags=tuple(tags), extra=detail)
     if extra.get("timed_out") and not full_marks(cell, out) and "timeout" in allowed_tags:
         out = Outcome(out.success, out.score, out.stages, (*out.tags, "timeout"), extra=detail)

@@ -32,7 +32,9 @@ class PolicyOptions:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(options or {}) - known)
         if unknown:
-            raise UserError(f"unknown policy option {unknown[0]!r}; known: {', '.join(sorted(known))}")
+            raise UserError(
+                f"unknown policy option {unknown[0]!r}; known: {', '.join(sorted(known))}"
+            )
         return cls(**(options or {}))
 
     def for_uri(self, uri: str) -> dict:
@@ -66,13 +68,23 @@ class SimJob:
         return dict(self.bindings)
 
     @classmethod
-    def for_campaign(cls, campaign, bindings: dict[str, str], policy_options=None,
-                     video: str = "none", video_dir: Path | str = "reports/videos") -> SimJob:
+    def for_campaign(
+        cls,
+        campaign,
+        bindings: dict[str, str],
+        policy_options=None,
+        video: str = "none",
+        video_dir: Path | str = "reports/videos",
+    ) -> SimJob:
         """The job of a stored campaign; `bindings` already resolved (see `resolve_bindings`)."""
-        return cls(campaign_id=campaign.id, protocol_json=campaign.protocol_json,
-                   seed=campaign.seed, bindings=tuple(bindings.items()),
-                   policy_options=PolicyOptions.of(policy_options),
-                   video=VideoSettings(video, str(video_dir)))
+        return cls(
+            campaign_id=campaign.id,
+            protocol_json=campaign.protocol_json,
+            seed=campaign.seed,
+            bindings=tuple(bindings.items()),
+            policy_options=PolicyOptions.of(policy_options),
+            video=VideoSettings(video, str(video_dir)),
+        )
 
     def protocol(self):
         """The pinned protocol, parsed (callers keep it: this parses every time)."""

@@ -28,8 +28,12 @@ from evo0_eval.policies.base import Policy, check_action
 
 ACTION_DIM = 8
 PALM_MARGIN = 0.006  # clearance kept between the palm and the top of the object
-GRIPPER_ELEMENTS = {"equality": ("hand_weld", "finger_mirror"), "actuator": ("grip",),
-                    "tendon": ("grip",), "body": ("hand", "hand_target")}
+GRIPPER_ELEMENTS = {
+    "equality": ("hand_weld", "finger_mirror"),
+    "actuator": ("grip",),
+    "tendon": ("grip",),
+    "body": ("hand", "hand_target"),
+}
 
 
 def panda_scene(view: str) -> mujoco.MjSpec:
@@ -39,9 +43,13 @@ def panda_scene(view: str) -> mujoco.MjSpec:
         for name in names:
             spec.delete(getattr(spec, kind)(name))
     x, y, _ = A.BASE_POS  # a pedestal from the floor to the table top under the robot
-    spec.worldbody.add_geom(name="pedestal", type=mujoco.mjtGeom.mjGEOM_BOX,
-                            size=[0.11, 0.11, 0.375], pos=[x, y, -0.375],
-                            rgba=[0.3, 0.3, 0.32, 1])
+    spec.worldbody.add_geom(
+        name="pedestal",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[0.11, 0.11, 0.375],
+        pos=[x, y, -0.375],
+        rgba=[0.3, 0.3, 0.32, 1],
+    )
     A.attach_panda(spec)
     return spec
 
@@ -84,8 +92,9 @@ class PandaEnv(SimEnv):
 
     action_dim = ACTION_DIM
 
-    def __init__(self, task_sim: C.TaskSimBase, settings: C.ProtocolSim,
-                 flags: frozenset[str] = frozenset()):
+    def __init__(
+        self, task_sim: C.TaskSimBase, settings: C.ProtocolSim, flags: frozenset[str] = frozenset()
+    ):
         from evo0_eval.backends.sim.panda_ik import PandaKinematics
 
         self.task = SCENES.get(task_sim.scene)(task_sim, flags)
@@ -148,8 +157,9 @@ class PandaEnv(SimEnv):
         return a
 
 
-def make_env(task_sim: C.TaskSimBase, settings: C.ProtocolSim,
-             flags: frozenset[str] = frozenset()) -> SimEnv:
+def make_env(
+    task_sim: C.TaskSimBase, settings: C.ProtocolSim, flags: frozenset[str] = frozenset()
+) -> SimEnv:
     """The env for the protocol's `sim.embodiment` (gripper, the default, or panda)."""
     if getattr(settings, "embodiment", "gripper") == "panda":
         A.asset_dir()  # the one-line install hint before any MuJoCo work
@@ -164,7 +174,10 @@ def embodied_policy(policy: Policy, env: SimEnv) -> Policy:
     the env's kinematics model (a private copy, never the simulated one)."""
     from evo0_eval.backends.sim.panda_ik import CartesianToJoint
 
-    if not isinstance(env, PandaEnv) or not policy.is_test_double or isinstance(
-            policy, CartesianToJoint):
+    if (
+        not isinstance(env, PandaEnv)
+        or not policy.is_test_double
+        or isinstance(policy, CartesianToJoint)
+    ):
         return policy
     return CartesianToJoint(policy, env.control_dt, env.settings.max_speed_mps, env.kinematics)

@@ -46,12 +46,15 @@ def asset_dir() -> Path:
     """gym-hil's assets folder, or a one-line UserError saying how to install it."""
     spec = importlib.util.find_spec(PACKAGE)
     if spec is None or not spec.submodule_search_locations:
-        raise UserError(f"the panda embodiment needs the gym-hil assets: {INSTALL}",
-                        location="sim.embodiment")
+        raise UserError(
+            f"the panda embodiment needs the gym-hil assets: {INSTALL}", location="sim.embodiment"
+        )
     root = Path(next(iter(spec.submodule_search_locations))) / "assets"
     if not (root / "panda.xml").is_file():
-        raise UserError(f"gym-hil is installed but has no assets/panda.xml ({root}); "
-                        f"reinstall it: {INSTALL}", location="sim.embodiment")
+        raise UserError(
+            f"gym-hil is installed but has no assets/panda.xml ({root}); reinstall it: {INSTALL}",
+            location="sim.embodiment",
+        )
     return root
 
 
@@ -91,8 +94,12 @@ def attach_panda(scene) -> None:
     scene.attach(panda_spec(), prefix=PREFIX, frame=frame)
     hand = scene.body(PREFIX + "base")  # the 2F-85 base body; its z axis points out of the fingers
     hand.add_site(name="tcp", pos=list(PINCH), size=[0.004, 0, 0], group=5)
-    hand.add_camera(name="wrist", pos=list(WRIST_EYE),
-                    quat=look_at_quat(WRIST_EYE, WRIST_AT, up=WRIST_UP), fovy=75)
+    hand.add_camera(
+        name="wrist",
+        pos=list(WRIST_EYE),
+        quat=look_at_quat(WRIST_EYE, WRIST_AT, up=WRIST_UP),
+        fovy=75,
+    )
 
 
 def grip_ctrl(closed_fraction: float) -> float:

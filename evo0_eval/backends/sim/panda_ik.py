@@ -55,7 +55,7 @@ class PandaKinematics:
         m = self.model
         self.qadr = np.array([m.jnt_qposadr[m.joint(A.PREFIX + j).id] for j in A.ARM_JOINTS])
         self.dadr = np.array([m.jnt_dofadr[m.joint(A.PREFIX + j).id] for j in A.ARM_JOINTS])
-        self.lo, self.hi = (m.jnt_range[[m.joint(A.PREFIX + j).id for j in A.ARM_JOINTS]].T)
+        self.lo, self.hi = m.jnt_range[[m.joint(A.PREFIX + j).id for j in A.ARM_JOINTS]].T
         self.site = m.site("tcp").id
         self.body = int(m.site_bodyid[self.site])
         self.home = self.solve(np.array([-0.2, 0.0, 0.25]), 0.0, A.HOME_Q, iters=200).q
@@ -80,8 +80,17 @@ class PandaKinematics:
         mujoco.mju_quat2Vel(rot, diff, 1.0)  # world-frame rotation that takes cur onto quat
         return np.concatenate([pos - self.data.site_xpos[self.site], rot])
 
-    def solve(self, pos, yaw: float, q0, iters: int = 30, tol_pos: float = 5e-4,
-              tol_rot: float = 5e-3, damping: float = 0.05, null_gain: float = 0.05) -> IKResult:
+    def solve(
+        self,
+        pos,
+        yaw: float,
+        q0,
+        iters: int = 30,
+        tol_pos: float = 5e-4,
+        tol_rot: float = 5e-3,
+        damping: float = 0.05,
+        null_gain: float = 0.05,
+    ) -> IKResult:
         """Joint angles putting the TCP at `pos`, pointing down at `yaw`, starting from `q0`.
 
         Damped least squares, dq = Jᵀ(JJᵀ + λ²I)⁻¹e, stays finite near singularities; the
@@ -111,8 +120,9 @@ class PandaKinematics:
             if done or it == iters:
                 break
             mujoco.mj_comPos(self.model, self.data)
-            mujoco.mj_jac(self.model, self.data, jacp, jacr, self.data.site_xpos[self.site],
-                          self.body)
+            mujoco.mj_jac(
+                self.model, self.data, jacp, jacr, self.data.site_xpos[self.site], self.body
+            )
             jac = np.vstack([jacp[:, self.dadr], jacr[:, self.dadr]])
             jjt = jac @ jac.T
             dq = jac.T @ np.linalg.solve(jjt + damping**2 * eye6, err)
@@ -136,8 +146,13 @@ class CartesianToJoint(Policy):
     needs_images = False
     is_test_double = False
 
-    def __init__(self, inner: Policy, control_dt: float, max_speed_mps: float = 0.3,
-                 kinematics: PandaKinematics | None = None):
+    def __init__(
+        self,
+        inner: Policy,
+        control_dt: float,
+        max_speed_mps: float = 0.3,
+        kinematics: PandaKinematics | None = None,
+    ):
         self.inner = inner
         self.uri = inner.uri
         self.needs_images, self.is_test_double = inner.needs_images, inner.is_test_double
@@ -161,8 +176,9 @@ class CartesianToJoint(Policy):
     def act(self, observation: Observation) -> np.ndarray:
         q = np.asarray(observation.state, float)[:7]
         cstate = self.cartesian_state(observation.state)
-        inner_obs = Observation(observation.images, cstate, observation.instruction,
-                                observation.privileged)
+        inner_obs = Observation(
+            observation.images, cstate, observation.instruction, observation.privileged
+        )
         a = check_action(self.inner.act(inner_obs), CARTESIAN_DIM)
         self.needs_images = self.inner.needs_images  # whether the NEXT step renders
         if self._set is None:
@@ -175,9 +191,13 @@ class CartesianToJoint(Policy):
 
     def _advance(self, current: np.ndarray, a: np.ndarray) -> np.ndarray:
         """One control step of the set-point toward the (clipped) target, speed-limited."""
-        goal = np.array([np.clip(a[0], -TABLE_HALF[0], TABLE_HALF[0]),
-                         np.clip(a[1], -TABLE_HALF[1], TABLE_HALF[1]),
-                         np.clip(a[2], *TCP_Z_RANGE)])
+        goal = np.array(
+            [
+                np.clip(a[0], -TABLE_HALF[0], TABLE_HALF[0]),
+                np.clip(a[1], -TABLE_HALF[1], TABLE_HALF[1]),
+                np.clip(a[2], *TCP_Z_RANGE),
+            ]
+        )
         delta = goal - current[:3]
         dist, limit = float(np.linalg.norm(delta)), self.speed * self.dt
         if dist > limit:

@@ -25,9 +25,13 @@ class Registry(Generic[T]):
         """Class decorator. Re-registering the same class (a module imported twice) is a no-op."""
         name = self._name_of(cls)
         old = self._members.get(name)
-        if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
-            raise ValueError(f"{self.kind} {name!r} is already registered by "
-                             f"{old.__module__}.{old.__qualname__}")
+        if old is not None and (old.__module__, old.__qualname__) != (
+            cls.__module__,
+            cls.__qualname__,
+        ):
+            raise ValueError(
+                f"{self.kind} {name!r} is already registered by {old.__module__}.{old.__qualname__}"
+            )
         self._members[name] = cls
         return cls
 
@@ -54,8 +58,10 @@ class Registry(Generic[T]):
         from evo0_eval.suggest import did_you_mean
         from evo0_eval.textsafe import excerpt
 
-        return (f"unknown {self.kind} {excerpt(name)}{did_you_mean(str(name), self.names())}; "
-                f"known: {', '.join(self.names())}")
+        return (
+            f"unknown {self.kind} {excerpt(name)}{did_you_mean(str(name), self.names())}; "
+            f"known: {', '.join(self.names())}"
+        )
 
     def get(self, name: str) -> type[T]:
         if name not in self:

@@ -30,7 +30,8 @@ def open_renderer(model, height: int, width: int):
         raise UserError(
             f"cannot render headless with MUJOCO_GL={backend} ({first}); on Debian/Ubuntu: "
             f"apt-get install {GL_PACKAGES}; policies that need no images run without it",
-            location="sim rendering") from None
+            location="sim rendering",
+        ) from None
 
 
 class Cameras:
@@ -73,8 +74,7 @@ class VideoRecorder:
     """Streams base | wrist frames to a temporary MP4 while the trial runs (memory stays flat);
     `keep` moves it to its final name, `discard` deletes it."""
 
-    def __init__(self, cameras: Cameras, size: tuple[int, int], every: int, path: Path,
-                 fps: float):
+    def __init__(self, cameras: Cameras, size: tuple[int, int], every: int, path: Path, fps: float):
         self.cameras, self.size, self.every = cameras, size, max(1, every)
         self.path, self.fps = Path(path), fps
         self._tmp = self.path.with_suffix(".part.mp4")
@@ -88,8 +88,13 @@ class VideoRecorder:
             import imageio.v2 as imageio
 
             self._tmp.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = imageio.get_writer(self._tmp, fps=self.fps, codec="libx264",
-                                              macro_block_size=1, ffmpeg_log_level="error")
+            self._writer = imageio.get_writer(
+                self._tmp,
+                fps=self.fps,
+                codec="libx264",
+                macro_block_size=1,
+                ffmpeg_log_level="error",
+            )
         views = self.cameras.render(data, self.size)
         self._writer.append_data(np.concatenate([views[c] for c in CAMERAS], axis=1))
         self.frames += 1

@@ -46,14 +46,23 @@ class SimSummary:
     per_worker: dict[str, int] = field(default_factory=dict)  # --cluster: address -> trials
 
 
-def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, str],
-                     workers: int = 1, video: str = "none",
-                     video_dir: Path = Path("reports/videos"), console=None,
-                     policy_options: dict | None = None,
-                     probed: dict[str, bool] | None = None,
-                     start_method: str | None = None, lease=None,
-                     max_consecutive_invalid: int = MAX_CONSECUTIVE_INVALID,
-                     cluster: str | None = None) -> SimSummary:
+def run_sim_campaign(
+    store,
+    campaign_id: int,
+    protocol,
+    *,
+    bindings: dict[str, str],
+    workers: int = 1,
+    video: str = "none",
+    video_dir: Path = Path("reports/videos"),
+    console=None,
+    policy_options: dict | None = None,
+    probed: dict[str, bool] | None = None,
+    start_method: str | None = None,
+    lease=None,
+    max_consecutive_invalid: int = MAX_CONSECUTIVE_INVALID,
+    cluster: str | None = None,
+) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
     `policy_options` go to `torch:` policies (factory, device, replan_steps), named on the
@@ -74,10 +83,13 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
     where = cluster_spec(cluster, workers)
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
     with store.session() as s:
-        job, pinned, sim = _job(repo.get_campaign(s, campaign_id), protocol, bindings,
-                                policy_options, video, video_dir)
-        specs = [TrialSpec(t.id, t.seq, t.code, t.task, t.condition, t.level, t.initial_index,
-                           t.policy) for t in repo.pending_trials(s, campaign_id)]
+        job, pinned, sim = _job(
+            repo.get_campaign(s, campaign_id), protocol, bindings, policy_options, video, video_dir
+        )
+        specs = [
+            TrialSpec(t.id, t.seq, t.code, t.task, t.condition, t.level, t.initial_index, t.policy)
+            for t in repo.pending_trials(s, campaign_id)
+        ]
     summary = SimSummary(campaign_id, job.binding_map)
     if not isinstance(probed, ProbedPolicies):
         probed = probe(job.binding_map, job.policy_options) if probed is None else probed
@@ -95,14 +107,13 @@ def run_sim_campaign(store, campaign_id: int, protocol, *, bindings: dict[str, s
         watch = Watcher(store, campaign_id, pinned, OPERATOR, lease, report.say)
         todo = watch.wanted(specs)  # lazily drops trials a stopping decision skipped
         if where is None and (workers == 1 or len(specs) <= 1):
-            results = _serial(todo, SimWorker.from_job(job, protocol=pinned, sim=sim,
-                                                       policies=live), stop)
+            results = _serial(
+                todo, SimWorker.from_job(job, protocol=pinned, sim=sim, policies=live), stop
+            )
         else:
             close_all(live)  # a pool or each Dask worker builds its own, once per process
-            results = _parallel(todo, job, where, min(workers, len(specs)), stop, method,
-                                summary)
-        _store_all(results, store, specs, summary, lease, report, watch,
-                   max_consecutive_invalid)
+            results = _parallel(todo, job, where, min(workers, len(specs)), stop, method, summary)
+        _store_all(results, store, specs, summary, lease, report, watch, max_consecutive_invalid)
         summary.interrupted = stop.requested
         summary.stopping, summary.overshoot = watch.lines, watch.overshoot
     summary.wall_s = round(time.perf_counter() - t0, 2)
@@ -127,12 +138,21 @@ def _check_counts(workers: int, max_consecutive_invalid: int) -> None:
     if workers < 1:
         raise UserError("--workers must be at least 1", location="--workers")
     if max_consecutive_invalid < 1:
-        raise UserError("--max-consecutive-invalid must be at least 1",
-                        location="--max-consecutive-invalid")
+        raise UserError(
+            "--max-consecutive-invalid must be at least 1", location="--max-consecutive-invalid"
+        )
 
 
-def _store_all(results, store, specs: list[TrialSpec], summary: SimSummary, lease, report,
-               watch, max_consecutive_invalid: int) -> None:
+def _store_all(
+    results,
+    store,
+    specs: list[TrialSpec],
+    summary: SimSummary,
+    lease,
+    report,
+    watch,
+    max_consecutive_invalid: int,
+) -> None:
     """Store each result once, in the order it comes; a streak of like invalid trials ends
     the run (`summary.stopped_reason`), and closing the generator drops what is in flight."""
     by_id, stored = {t.trial_id: t for t in specs}, set()
@@ -178,8 +198,10 @@ class _InvalidStreak:
 
     def message(self) -> str:
         binding, reason, count = self.last
-        return (f"stopped after {count} consecutive invalid trials of {binding} ({reason}); "
-                "fix the policy or server, then run again to resume")
+        return (
+            f"stopped after {count} consecutive invalid trials of {binding} ({reason}); "
+            "fix the policy or server, then run again to resume"
+        )
 
 
 def _job(campaign, protocol, bindings, policy_options, video, video_dir):
@@ -188,12 +210,15 @@ def _job(campaign, protocol, bindings, policy_options, video, video_dir):
     from evo0_eval.protocol.loader import canonical_json, protocol_from_json
 
     if protocol is not None and canonical_json(protocol) != campaign.protocol_json:
-        raise UserError(f"campaign {campaign.id} was created from another version of this "
-                        "protocol; run it with the protocol it pinned (or start one with --new)")
+        raise UserError(
+            f"campaign {campaign.id} was created from another version of this "
+            "protocol; run it with the protocol it pinned (or start one with --new)"
+        )
     pinned = protocol_from_json(campaign.protocol_json)
     sim = resolve_sim(pinned)  # ProtocolErrors before anything runs
-    job = SimJob.for_campaign(campaign, resolve_bindings(pinned, bindings), policy_options,
-                              video, video_dir)
+    job = SimJob.for_campaign(
+        campaign, resolve_bindings(pinned, bindings), policy_options, video, video_dir
+    )
     return job, pinned, sim
 
 
@@ -203,8 +228,9 @@ def cluster_spec(cluster: str | None, workers: int):
     from evo0_eval.backends.sim.cluster import ClusterSpec
 
     if workers != 1:
-        raise UserError("give --cluster or --workers, not both (a cluster sizes itself)",
-                        location="--workers")
+        raise UserError(
+            "give --cluster or --workers, not both (a cluster sizes itself)", location="--workers"
+        )
     return ClusterSpec.parse(cluster)
 
 
@@ -213,8 +239,9 @@ def _start_method(name: str | None) -> str:
     if name is None:
         return "fork" if "fork" in available else "spawn"
     if name not in available:
-        raise UserError(f"start method {name!r} is not available here; available: "
-                        f"{', '.join(available)}")
+        raise UserError(
+            f"start method {name!r} is not available here; available: {', '.join(available)}"
+        )
     return name
 
 
@@ -247,8 +274,9 @@ def _pooled(specs, job: SimJob, workers: int, stop, method: str):
     seq and code depend on the order invalid trials are stored). At most two trials per
     worker are outstanding, so a stop request waits for little and a slow trial holds back
     only a few finished ones."""
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context(method),
-                             initializer=_init_worker, initargs=(job,)) as pool:
+    with ProcessPoolExecutor(
+        workers, mp_context=mp.get_context(method), initializer=_init_worker, initargs=(job,)
+    ) as pool:
         queue, inflight, ready = iter(specs), set(), {}
         order: deque[Any] = deque()
         while True:
@@ -278,15 +306,23 @@ def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
         if result.invalid is not None and overshoot:
             return  # a skipped trial gets no replacement: its cell is decided
         if result.invalid is not None:
-            repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR,
-                            lease=lease)
+            repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR, lease=lease)
             summary.invalid += 1
             summary.invalid_reasons.append((result.trial_id, result.invalid))
             return
         # a result that is not invalid carries its outcome
-        repo.record_outcome(s, trial, result.outcome, OPERATOR, result.started_at,  # type: ignore[arg-type]
-                            result.ended_at, binding=result.binding, artifact=result.artifact,
-                            lease=lease, overshoot=overshoot)
+        repo.record_outcome(
+            s,
+            trial,
+            result.outcome,  # type: ignore[arg-type]  # set when not invalid
+            OPERATOR,
+            result.started_at,
+            result.ended_at,
+            binding=result.binding,
+            artifact=result.artifact,
+            lease=lease,
+            overshoot=overshoot,
+        )
         summary.done += 1
         if result.artifact:
             summary.videos.append(result.artifact)

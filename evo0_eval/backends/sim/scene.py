@@ -122,35 +122,54 @@ def base_spec(view: str) -> mujoco.MjSpec:
     eye, at = BASE_VIEWS[view]
     spec.worldbody.add_camera(name="base", pos=eye, quat=look_at_quat(eye, at), fovy=50)
     hand = spec.body("hand")
-    hand.add_camera(name="wrist", pos=WRIST_EYE, quat=look_at_quat(WRIST_EYE, WRIST_AT,
-                                                                   up=(1.0, 0.0, 0.0)), fovy=75)
+    hand.add_camera(
+        name="wrist",
+        pos=WRIST_EYE,
+        quat=look_at_quat(WRIST_EYE, WRIST_AT, up=(1.0, 0.0, 0.0)),
+        fovy=75,
+    )
     return spec
 
 
-def add_free_body(spec: mujoco.MjSpec, name: str, shape: str, size, rgba, mass: float,
-                  pos=(0.0, 0.0, 0.0)) -> mujoco.MjsBody:
+def add_free_body(
+    spec: mujoco.MjSpec, name: str, shape: str, size, rgba, mass: float, pos=(0.0, 0.0, 0.0)
+) -> mujoco.MjsBody:
     """A free object (cylinder or box) with a single collision geom named like its body."""
     mujoco = load_mujoco()
     body = spec.worldbody.add_body(name=name, pos=pos)
     body.add_freejoint(name=f"{name}_free")
     geom_type = {"cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX}
-    body.add_geom(name=name, type=geom_type[shape], size=list(size) + [0] * (3 - len(size)),
-                  rgba=rgba, mass=mass)
+    body.add_geom(
+        name=name,
+        type=geom_type[shape],
+        size=list(size) + [0] * (3 - len(size)),
+        rgba=rgba,
+        mass=mass,
+    )
     return body
 
 
 def add_static_box(spec: mujoco.MjSpec, name: str, half, pos, rgba, body=None) -> None:
     mujoco = load_mujoco()
     parent = body if body is not None else spec.worldbody
-    parent.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), pos=list(pos),
-                    rgba=list(rgba))
+    parent.add_geom(
+        name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), pos=list(pos), rgba=list(rgba)
+    )
 
 
 def add_visual_disc(parent, name: str, radius: float, z: float, rgba) -> None:
     """A flat marker (target ring, shelf spot) that is seen but never collides."""
     mujoco = load_mujoco()
-    parent.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[radius, 0.0005, 0],
-                    pos=[0, 0, z], rgba=list(rgba), contype=0, conaffinity=0, group=2)
+    parent.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[radius, 0.0005, 0],
+        pos=[0, 0, z],
+        rgba=list(rgba),
+        contype=0,
+        conaffinity=0,
+        group=2,
+    )
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,9 @@ import numpy as np
 
 def seed_sequence(campaign_seed: int, purpose: str, *identity) -> np.random.SeedSequence:
     blob = json.dumps([int(campaign_seed), purpose, *identity], separators=(",", ":"))
-    return np.random.SeedSequence(int.from_bytes(hashlib.sha256(blob.encode()).digest()[:16], "little"))
+    return np.random.SeedSequence(
+        int.from_bytes(hashlib.sha256(blob.encode()).digest()[:16], "little")
+    )
 
 
 Stratum = tuple[str | None, str | None] | None
@@ -36,21 +38,28 @@ def _cell(cell: Stratum) -> tuple:
     return () if cell is None else (list(cell),)
 
 
-def initial_rng(campaign_seed: int, task: str, initial_index: int,
-                cell: Stratum = None) -> np.random.Generator:
+def initial_rng(
+    campaign_seed: int, task: str, initial_index: int, cell: Stratum = None
+) -> np.random.Generator:
     """Initial layout: the same for every policy at this cell and index (paired)."""
     return np.random.default_rng(
-        seed_sequence(campaign_seed, "initial", task, initial_index, *_cell(cell)))
+        seed_sequence(campaign_seed, "initial", task, initial_index, *_cell(cell))
+    )
 
 
-def variation_rng(campaign_seed: int, task: str, condition: str | None, level: str | None,
-                  initial_index: int) -> np.random.Generator:
+def variation_rng(
+    campaign_seed: int, task: str, condition: str | None, level: str | None, initial_index: int
+) -> np.random.Generator:
     return np.random.default_rng(
-        seed_sequence(campaign_seed, "variation", task, condition, level, initial_index))
+        seed_sequence(campaign_seed, "variation", task, condition, level, initial_index)
+    )
 
 
 def episode_seed(campaign_seed: int, task: str, initial_index: int, cell: Stratum = None) -> int:
     """Handed to policies (doubles seed their perception noise with it): common random numbers
     across policies at the same cell and initial index, independent across cells."""
-    return int(seed_sequence(campaign_seed, "episode", task, initial_index,
-                             *_cell(cell)).generate_state(1)[0])
+    return int(
+        seed_sequence(campaign_seed, "episode", task, initial_index, *_cell(cell)).generate_state(
+            1
+        )[0]
+    )

@@ -75,15 +75,22 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
     for i, task in enumerate(protocol.tasks):
         path = ("tasks", i, "sim")
         if not task.sim:
-            errors.append(f"{where(('tasks', i))}: task {task.id!r} has no sim block "
-                          f"(add sim: {{scene: ...}}; scenes: {', '.join(SCENES.names())})")
+            errors.append(
+                f"{where(('tasks', i))}: task {task.id!r} has no sim block "
+                f"(add sim: {{scene: ...}}; scenes: {', '.join(SCENES.names())})"
+            )
             continue
         scene = task.sim.get("scene")
         if scene not in SCENES:
             errors.append(f"{where(path + ('scene',))}: {SCENES.unknown(scene)}")
             continue
-        parsed = _parse(SCENES.get(scene).config_model,  # type: ignore[arg-type]  # known (above)
-                        task.sim, path, where, errors)
+        parsed = _parse(
+            SCENES.get(scene).config_model,  # type: ignore[arg-type]  # known (above)
+            task.sim,
+            path,
+            where,
+            errors,
+        )
         if parsed is not None:
             resolved.tasks[task.id] = parsed
     for ci, cond in enumerate(protocol.conditions):
@@ -101,8 +108,10 @@ def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
     kind = merged.get("disturbance")
     if kind is None:
         at = path if (own or cond.sim) else ("conditions", ci)
-        errors.append(f"{where(at)}: condition {cond.id!r} level {level.id!r} has no sim "
-                      f"disturbance (known: {', '.join(DISTURBANCES.names())})")
+        errors.append(
+            f"{where(at)}: condition {cond.id!r} level {level.id!r} has no sim "
+            f"disturbance (known: {', '.join(DISTURBANCES.names())})"
+        )
         return
     if kind not in DISTURBANCES:
         errors.append(f"{where(path + ('disturbance',))}: {DISTURBANCES.unknown(kind)}")
@@ -113,8 +122,10 @@ def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
     if parsed.amount and getattr(parsed, parsed.amount[0]) is None:
         name, unit = parsed.amount
         if level.magnitude is None or (level.unit or "").strip().lower() != unit:
-            errors.append(f"{where(path)}: {kind} needs {name} or a level magnitude in {unit} "
-                          f"(level {level.id!r} has {level.magnitude} {level.unit or ''})".rstrip())
+            errors.append(
+                f"{where(path)}: {kind} needs {name} or a level magnitude in {unit} "
+                f"(level {level.id!r} has {level.magnitude} {level.unit or ''})".rstrip()
+            )
             return
         parsed = parsed.with_amount(level.magnitude)
     resolved.disturbances[(cond.id, level.id)] = parsed
@@ -154,11 +165,15 @@ def _check_policies(protocol: Protocol, policies, where: Where, errors: list[str
             continue
         at = where(("sim", "policies", pid))
         if pid not in ids:
-            errors.append(f"{at}: unknown policy {pid!r}{did_you_mean(pid, ids)}; "
-                          f"protocol policies: {', '.join(ids)}")
+            errors.append(
+                f"{at}: unknown policy {pid!r}{did_you_mean(pid, ids)}; "
+                f"protocol policies: {', '.join(ids)}"
+            )
         scheme = uri.partition(":")[0].lower()
         if scheme not in schemes():
-            errors.append(f"{at}: unknown policy scheme {scheme!r}{did_you_mean(scheme, schemes())}")
+            errors.append(
+                f"{at}: unknown policy scheme {scheme!r}{did_you_mean(scheme, schemes())}"
+            )
         elif scheme == "scripted":
             try:
                 parse_uri(uri)
@@ -198,10 +213,15 @@ def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, error
         if problem and (cell.task.id, problem) not in seen:
             seen.add((cell.task.id, problem))
             errors.append(f"{at}: {problem}")
-        dist = resolved.disturbances.get((cell.key.condition, cell.key.level)) if cell.condition else None
+        dist = (
+            resolved.disturbances.get((cell.key.condition, cell.key.level))
+            if cell.condition
+            else None
+        )
         if dist is not None and dist.needs and dist.needs not in scene.features:
-            ci = next(i for i, c in enumerate(protocol.conditions)
-                      if c.id == cell.condition.id)  # type: ignore[union-attr]  # (dist: a condition)
-            errors.append(f"{where(('conditions', ci, 'sim'))}: disturbance {dist.disturbance!r} "
-                          f"does not apply to scene {sim.scene!r} (task {cell.task.id!r}: it has "
-                          f"no {dist.needs})")
+            ci = next(i for i, c in enumerate(protocol.conditions) if c.id == cell.condition.id)  # type: ignore[union-attr]  # (dist: a condition)
+            errors.append(
+                f"{where(('conditions', ci, 'sim'))}: disturbance {dist.disturbance!r} "
+                f"does not apply to scene {sim.scene!r} (task {cell.task.id!r}: it has "
+                f"no {dist.needs})"
+            )

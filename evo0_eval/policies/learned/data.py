@@ -56,6 +56,12 @@ def load_frames(directory: Path, stride: int = 5) -> dict[str, Any]:
             fovy.add(float(z["base_fovy_deg"]))
     if len(fovy) != 1:
         raise UserError(f"demos in {directory} mix camera fields of view {sorted(fovy)}")
-    return {"rgb": np.concatenate(rgb), "depth": np.concatenate(depth),
-            "labels": np.concatenate(labels), "episode": np.concatenate(episode),
-            "step": np.concatenate(step), "episodes": len(files), "fovy_deg": fovy.pop()}
+    return {
+        "rgb": np.concatenate(rgb),
+        "depth": np.concatenate(depth),
+        "labels": np.concatenate(labels),
+        "episode": np.concatenate(episode),
+        "step": np.concatenate(step),
+        "episodes": len(files),
+        "fovy_deg": fovy.pop(),
+    }

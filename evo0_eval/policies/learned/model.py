@@ -57,16 +57,20 @@ class PoseNet(nn.Module):
     label_mean: torch.Tensor  # buffers (register_buffer in __init__)
     label_std: torch.Tensor
 
-    def __init__(self, kind: str = "vision-2d", channels: int = 32, d: int = 32,
-                 fovy_deg: float = 50.0):
+    def __init__(
+        self, kind: str = "vision-2d", channels: int = 32, d: int = 32, fovy_deg: float = 50.0
+    ):
         super().__init__()
         if kind not in KINDS:
             raise ValueError(f"unknown model kind {kind!r}; known: {', '.join(KINDS)}")
         self.kind, self.fovy_deg, self.channels = kind, float(fovy_deg), channels
         self.backbone = nn.Sequential(
-            nn.Conv2d(5, 16, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
-            nn.Conv2d(32, channels, 3, stride=2, padding=1))
+            nn.Conv2d(5, 16, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(32, channels, 3, stride=2, padding=1),
+        )
         self.temperature = nn.Parameter(torch.ones(1))
         readout = 2 * channels
         if kind == "vision-fused":

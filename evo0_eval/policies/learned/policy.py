@@ -44,8 +44,10 @@ def parse_uri(uri: str) -> tuple[str, dict]:
     options = {}
     for key, value in parse_qsl(fragment, keep_blank_values=True):
         if key not in OPTIONS:
-            raise UserError(f"learned policies have no option {key!r} (options: "
-                            f"{', '.join(OPTIONS)})", location=uri)
+            raise UserError(
+                f"learned policies have no option {key!r} (options: {', '.join(OPTIONS)})",
+                location=uri,
+            )
         try:
             options[key] = int(value)
         except ValueError:
@@ -64,8 +66,11 @@ def checkpoint_path(uri: str) -> Path:
         return Path(name).expanduser()
     from evo0_eval.suggest import did_you_mean
 
-    raise UserError(f"unknown learned policy {name!r}{did_you_mean(name, names)}; builtin: "
-                    f"{', '.join(names)}, or learned:PATH.safetensors", location=uri)
+    raise UserError(
+        f"unknown learned policy {name!r}{did_you_mean(name, names)}; builtin: "
+        f"{', '.join(names)}, or learned:PATH.safetensors",
+        location=uri,
+    )
 
 
 def load_model(path: Path):
@@ -78,12 +83,14 @@ def load_model(path: Path):
 
     side = path.with_suffix(".json")
     if not path.is_file() or not side.is_file():
-        raise UserError(f"checkpoint {path} or its sidecar {side.name} is missing",
-                        location=str(path))
+        raise UserError(
+            f"checkpoint {path} or its sidecar {side.name} is missing", location=str(path)
+        )
     info = json.loads(side.read_text())
     if info.get("sha256") != sha256(path):
-        raise UserError(f"checkpoint {path.name} does not match the sha256 in {side.name}",
-                        location=str(path))
+        raise UserError(
+            f"checkpoint {path.name} does not match the sha256 in {side.name}", location=str(path)
+        )
     torch.set_num_threads(1)  # one small forward per look
     cfg = info["config"]
     model = PoseNet(cfg["kind"], cfg["channels"], cfg["d"], info["fovy_deg"])
@@ -136,8 +143,10 @@ class LearnedPolicy(Policy):
         from evo0_eval.policies.learned.model import to_tensors
 
         if "base" not in observation.images:
-            raise PolicyError("learned policies need the base camera image at each look "
-                              f"(every {self.replan_steps} steps)")
+            raise PolicyError(
+                "learned policies need the base camera image at each look "
+                f"(every {self.replan_steps} steps)"
+            )
         rgb = resize(np.asarray(observation.images["base"]), self.size)[None]
         depth = None
         if self.kind == "vision-fused":
@@ -156,12 +165,16 @@ class LearnedPolicy(Policy):
         between; `needs_images` tells the env whether the *next* step is a look."""
         if self._tick % self.replan_steps == 0:
             p = self.perceive(observation)
-            self._poses = {"episode_seed": 0, "camera": {"pos": [0.0, -1.0, 1.0]},
-                           "pick": {"pos": p[:3].tolist(), "grasp_z": float(p[3])},
-                           "place": {"pos": p[4:7].tolist()}}
+            self._poses = {
+                "episode_seed": 0,
+                "camera": {"pos": [0.0, -1.0, 1.0]},
+                "pick": {"pos": p[:3].tolist(), "grasp_z": float(p[3])},
+                "place": {"pos": p[4:7].tolist()},
+            }
             self._controller.replan(self._poses)
             self.looks += 1
         self._tick += 1
         self.needs_images = self._tick % self.replan_steps == 0
-        return self._controller.act(Observation({}, observation.state, observation.instruction,
-                                                privileged=self._poses))
+        return self._controller.act(
+            Observation({}, observation.state, observation.instruction, privileged=self._poses)
+        )

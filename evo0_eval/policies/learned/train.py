@@ -46,8 +46,10 @@ class TrainConfig:
     def __post_init__(self):
         bad = [s for s in self.save_at if not 0 < s < self.steps]
         if bad:
-            raise UserError(f"--save-at step {bad[0]} is not between 1 and --steps - 1 "
-                            f"({self.steps - 1})", location="--save-at")
+            raise UserError(
+                f"--save-at step {bad[0]} is not between 1 and --steps - 1 ({self.steps - 1})",
+                location="--save-at",
+            )
 
 
 def sha256(path: Path) -> str:
@@ -92,8 +94,17 @@ def train(demos: Path, out: Path, config: TrainConfig = TrainConfig()) -> dict:
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, config.steps)
     gen = torch.Generator().manual_seed(config.seed)
     fit_t, t0, out, info = torch.as_tensor(fit), time.perf_counter(), Path(out), {}
-    ctx = {"demos": demos, "data": data, "fit": fit, "held": held, "y": y, "rgb": rgb,
-           "depth": depth, "config": config, "t0": t0}
+    ctx = {
+        "demos": demos,
+        "data": data,
+        "fit": fit,
+        "held": held,
+        "y": y,
+        "rgb": rgb,
+        "depth": depth,
+        "config": config,
+        "t0": t0,
+    }
     for step in range(1, config.steps + 1):
         idx = fit_t[torch.randint(len(fit_t), (min(config.batch, len(fit_t)),), generator=gen)]
         pred = model(rgb[idx], None if depth is None else depth[idx])
@@ -114,36 +125,60 @@ def _write(model, path: Path, step: int, loss: float, ctx: dict) -> dict:
     config, data, y = ctx["config"], ctx["data"], ctx["y"]
     wall = time.perf_counter() - ctx["t0"]
     model.eval()
-    evaluation = _evaluate(model, ctx["rgb"], ctx["depth"], y, ctx["fit"], ctx["held"],
-                           data["step"])
+    evaluation = _evaluate(
+        model, ctx["rgb"], ctx["depth"], y, ctx["fit"], ctx["held"], data["step"]
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     _save(model, path, config)
     meta_file = Path(ctx["demos"]) / "meta.json"
     meta = json.loads(meta_file.read_text()) if meta_file.exists() else {}
-    info = {"name": path.stem, "kind": config.kind, "label": LABEL, "labels": list(LABELS),
-            "config": {**asdict(config), "save_at": list(config.save_at)},
-            "checkpoint": {"step": step, "of_steps": config.steps,
-                           "fraction": round(step / config.steps, 3)},
-            "fovy_deg": data["fovy_deg"], "image_size": list(data["rgb"].shape[1:3]),
-            "data": {"directory": str(ctx["demos"]), "episodes": int(data["episodes"]),
-                     "frames": len(y), "seed": meta.get("seed"),
-                     "protocol": meta.get("protocol"), "task": meta.get("task"),
-                     "condition": meta.get("condition"), "policy": meta.get("policy")},
-            "train": {"wall_s": round(wall, 2), "final_loss": round(loss, 5),
-                      "parameters": sum(p.numel() for p in model.parameters()), **evaluation},
-            "size_bytes": path.stat().st_size, "sha256": sha256(path),
-            "trained_with": command(ctx["demos"], path, config)}
+    info = {
+        "name": path.stem,
+        "kind": config.kind,
+        "label": LABEL,
+        "labels": list(LABELS),
+        "config": {**asdict(config), "save_at": list(config.save_at)},
+        "checkpoint": {
+            "step": step,
+            "of_steps": config.steps,
+            "fraction": round(step / config.steps, 3),
+        },
+        "fovy_deg": data["fovy_deg"],
+        "image_size": list(data["rgb"].shape[1:3]),
+        "data": {
+            "directory": str(ctx["demos"]),
+            "episodes": int(data["episodes"]),
+            "frames": len(y),
+            "seed": meta.get("seed"),
+            "protocol": meta.get("protocol"),
+            "task": meta.get("task"),
+            "condition": meta.get("condition"),
+            "policy": meta.get("policy"),
+        },
+        "train": {
+            "wall_s": round(wall, 2),
+            "final_loss": round(loss, 5),
+            "parameters": sum(p.numel() for p in model.parameters()),
+            **evaluation,
+        },
+        "size_bytes": path.stat().st_size,
+        "sha256": sha256(path),
+        "trained_with": command(ctx["demos"], path, config),
+    }
     path.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
     return info
 
 
 def command(demos, out: Path, config: TrainConfig) -> str:
     """The `evo0-eval sim train` line that reproduces this run (snapshots included)."""
-    final = Path(out).with_name(Path(out).name.split("@")[0].removesuffix(".safetensors")
-                                + ".safetensors")
+    final = Path(out).with_name(
+        Path(out).name.split("@")[0].removesuffix(".safetensors") + ".safetensors"
+    )
     save = f" --save-at {','.join(map(str, config.save_at))}" if config.save_at else ""
-    return (f"evo0-eval sim train {demos} --kind {config.kind} --steps {config.steps} "
-            f"--seed {config.seed} --frame-stride {config.frame_stride}{save} --out {final}")
+    return (
+        f"evo0-eval sim train {demos} --kind {config.kind} --steps {config.steps} "
+        f"--seed {config.seed} --frame-stride {config.frame_stride}{save} --out {final}"
+    )
 
 
 def _evaluate(model, rgb, depth, y, fit, held, steps) -> dict:
@@ -161,25 +196,42 @@ def _evaluate(model, rgb, depth, y, fit, held, steps) -> dict:
     def mm(t):
         return [round(float(e), 2) for e in t.mean(0)]
 
-    return {"eval_on": "holdout" if len(held) else "train", "eval_frames": len(rows),
-            "error_mm": mm(err), "mean_predictor_error_mm": mm(base),
-            "step0_error_mm": mm(err[first]), "step0_mean_predictor_error_mm": mm(base[first])}
+    return {
+        "eval_on": "holdout" if len(held) else "train",
+        "eval_frames": len(rows),
+        "error_mm": mm(err),
+        "mean_predictor_error_mm": mm(base),
+        "step0_error_mm": mm(err[first]),
+        "step0_mean_predictor_error_mm": mm(base[first]),
+    }
 
 
 def _save(model, out: Path, config: TrainConfig) -> None:
     from safetensors.torch import save_file
 
     tensors = {k: v.detach().contiguous() for k, v in model.state_dict().items()}
-    save_file(tensors, str(out), metadata=file_metadata(config.kind, config.channels, config.d,
-                                                        model.fovy_deg))
+    save_file(
+        tensors,
+        str(out),
+        metadata=file_metadata(config.kind, config.channels, config.d, model.fovy_deg),
+    )
 
 
 def file_metadata(kind: str, channels: int, d: int, fovy_deg: float) -> dict[str, str]:
     """One metadata key holding sorted JSON: safetensors writes several keys in hash-map
     order, which changes the file's bytes (and sha256) from run to run for equal weights."""
-    return {"evo0_eval": json.dumps({"kind": kind, "channels": channels, "d": d,
-                                     "fovy_deg": float(fovy_deg), "label": LABEL},
-                                    sort_keys=True)}
+    return {
+        "evo0_eval": json.dumps(
+            {
+                "kind": kind,
+                "channels": channels,
+                "d": d,
+                "fovy_deg": float(fovy_deg),
+                "label": LABEL,
+            },
+            sort_keys=True,
+        )
+    }
 
 
 def parse_steps(text: str | None) -> tuple[int, ...]:
@@ -189,13 +241,15 @@ def parse_steps(text: str | None) -> tuple[int, ...]:
     try:
         return tuple(sorted({int(s) for s in text.split(",") if s.strip()}))
     except ValueError:
-        raise UserError(f"--save-at takes optimiser steps like 600,800,920, not {text!r}",
-                        location="--save-at") from None
+        raise UserError(
+            f"--save-at takes optimiser steps like 600,800,920, not {text!r}", location="--save-at"
+        ) from None
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m evo0_eval.policies.learned.train",
-                                description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m evo0_eval.policies.learned.train", description=__doc__.splitlines()[0]
+    )
     p.add_argument("demos", type=Path)
     p.add_argument("--kind", default="vision-2d", choices=("vision-2d", "vision-fused"))
     p.add_argument("--out", type=Path, required=True)
@@ -205,9 +259,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--save-at", default="")
     a = p.parse_args(argv)
     try:
-        info = train(a.demos, a.out, TrainConfig(
-            kind=a.kind, steps=a.steps, seed=a.seed, frame_stride=a.frame_stride,
-            save_at=parse_steps(a.save_at)))
+        info = train(
+            a.demos,
+            a.out,
+            TrainConfig(
+                kind=a.kind,
+                steps=a.steps,
+                seed=a.seed,
+                frame_stride=a.frame_stride,
+                save_at=parse_steps(a.save_at),
+            ),
+        )
     except UserError as exc:
         print(f"error: {exc}")
         return 1

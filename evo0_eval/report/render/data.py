@@ -10,8 +10,22 @@ from pathlib import Path
 from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, TAG_KEYS, Report
 from evo0_eval.report.render.escape import csv_text, json_text
 
-CELL_COLUMNS = (*CELL_KEYS, "label", "k", "invalid", "pending", "percent_of_max", "max_score",
-                "note", "ref_source", "ref_value", "ref_k", "ref_n", "ref_p_value", "ref_test")
+CELL_COLUMNS = (
+    *CELL_KEYS,
+    "label",
+    "k",
+    "invalid",
+    "pending",
+    "percent_of_max",
+    "max_score",
+    "note",
+    "ref_source",
+    "ref_value",
+    "ref_k",
+    "ref_n",
+    "ref_p_value",
+    "ref_test",
+)
 COMPARISON_COLUMNS = (*COMPARISON_KEYS, "prob_better", "paired_p", "paired_n", "paired_test")
 POOLED_COLUMNS = (*POOLED_KEYS, "odds_ratio", "strata")
 AVERAGE_COLUMNS = ("table", "policy", "value", "tasks", "trials", "descriptive")
@@ -19,8 +33,10 @@ TAG_COLUMNS = (*TAG_KEYS, "label", "share")
 
 
 def render_json(report: Report) -> str:
-    return json_text(json.dumps(report.to_dict(), indent=1, ensure_ascii=False,
-                                allow_nan=False)) + "\n"
+    return (
+        json_text(json.dumps(report.to_dict(), indent=1, ensure_ascii=False, allow_nan=False))
+        + "\n"
+    )
 
 
 def csv_tables(report: Report) -> dict[str, tuple[tuple[str, ...], list[dict]]]:

@@ -42,8 +42,10 @@ def _cell(c: GridCell, num: bool) -> str:
 
 def grid_html(grid: Grid) -> str:
     width = len(grid.header)
-    out = [f'<table id="{esc(grid.name)}"><caption>{esc(grid.title)}</caption>',
-           "<tr>" + "".join(f"<th>{esc(h)}</th>" for h in grid.header) + "</tr>"]
+    out = [
+        f'<table id="{esc(grid.name)}"><caption>{esc(grid.title)}</caption>',
+        "<tr>" + "".join(f"<th>{esc(h)}</th>" for h in grid.header) + "</tr>",
+    ]
     for row in grid.rows:
         if row.heading:
             cls = ' class="heading rule"' if row.rule_above else ' class="heading"'
@@ -73,17 +75,21 @@ def _protocols(report: Report) -> str:
         tasks = "".join(
             f"<li><code>{esc(t['id'])}</code> {esc(t['title'])}: “{esc(t['instruction'])}”, "
             f"{esc(t['trials'])} trials per policy, {esc(t['score'])} score</li>"
-            for t in p["tasks"])
+            for t in p["tasks"]
+        )
         conds = "".join(
             f"<li><code>{esc(c['id'])}</code> {esc(c['title'])}"
-            + (f": {esc(', '.join(c['levels']))}" if c["levels"] else "") + "</li>"
-            for c in p["conditions"])
+            + (f": {esc(', '.join(c['levels']))}" if c["levels"] else "")
+            + "</li>"
+            for c in p["conditions"]
+        )
         out.append(
             f"<h3>{esc(p['name'])} v{esc(p['version'])}</h3><p>{esc(p['description'])}</p>"
             f"<p>Baseline <code>{esc(p['policies']['baseline'])}</code>, compared "
             f"{esc(', '.join(p['policies']['compare']))}; blinding "
             f"{'on' if p['blinding'] else 'off'}; sha256 <code>{esc(p['sha256'])}</code></p>"
-            f"<ul>{tasks}</ul>" + (f"<p>Conditions:</p><ul>{conds}</ul>" if conds else ""))
+            f"<ul>{tasks}</ul>" + (f"<p>Conditions:</p><ul>{conds}</ul>" if conds else "")
+        )
     return "\n".join(out)
 
 
@@ -104,26 +110,35 @@ def _artifacts(report: Report, out_dir: Path | None) -> str:
         href = safe_href(artifact_target(str(a.artifact), out_dir))
         link = f'<a href="{esc(href)}">{esc(a.artifact)}</a>' if href else esc(a.artifact)
         where = " / ".join(str(x) for x in (a.task, a.condition, a.level) if x)
-        rows.append(f"<tr><td>{esc(a.campaign)}</td><td>{esc(a.trial)}</td>"
-                    f"<td>{esc(where)}</td><td>{esc(a.policy)}</td>"
-                    f"<td>{esc(a.status)}</td><td>{link}</td></tr>")
-    return ("<h2>Trial videos</h2><table><tr><th>Campaign</th><th>Trial</th><th>Cell</th>"
-            "<th>Policy</th><th>Status</th><th>Video</th></tr>" + "".join(rows) + "</table>")
+        rows.append(
+            f"<tr><td>{esc(a.campaign)}</td><td>{esc(a.trial)}</td>"
+            f"<td>{esc(where)}</td><td>{esc(a.policy)}</td>"
+            f"<td>{esc(a.status)}</td><td>{link}</td></tr>"
+        )
+    return (
+        "<h2>Trial videos</h2><table><tr><th>Campaign</th><th>Trial</th><th>Cell</th>"
+        "<th>Policy</th><th>Status</th><th>Video</th></tr>" + "".join(rows) + "</table>"
+    )
 
 
-def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = None,
-                out_dir: Path | None = None) -> str:
+def render_html(
+    report: Report, figures: list[tuple[str, str, Any]] | None = None, out_dir: Path | None = None
+) -> str:
     """`figures`: (table, plot name, matplotlib figure), inlined as SVG data URIs; `out_dir`:
     the folder the file goes to (artifact links are made relative to it)."""
     from evo0_eval.report.render.plots import data_uri
 
     body = ["<h1>evo0-eval report</h1>"]
     if report.empty:
-        body.append('<p class="empty"><b>No scored trials</b>: this report has nothing to '
-                    "compare yet.</p>")
+        body.append(
+            '<p class="empty"><b>No scored trials</b>: this report has nothing to compare yet.</p>'
+        )
     if report.summary:
-        body.append('<section class="summary"><h2>Summary</h2><ul>' + "".join(
-            f"<li>{esc(line)}</li>" for line in summary_lines(report)) + "</ul></section>")
+        body.append(
+            '<section class="summary"><h2>Summary</h2><ul>'
+            + "".join(f"<li>{esc(line)}</li>" for line in summary_lines(report))
+            + "</ul></section>"
+        )
     body.extend(f'<p class="note">{esc(n)}</p>' for n in report.notes)
     for sec in sections(report):
         body.append(f"<section><h2>{esc(sec.info.name)}</h2>")
@@ -139,13 +154,17 @@ def render_html(report: Report, figures: list[tuple[str, str, Any]] | None = Non
             body.append("<h3>Failure tags</h3>" + grid_html(sec.tags))
         for table, name, fig in figures or []:
             if table == sec.info.name:
-                body.append(f'<img class="plot" alt="{esc(table)} {esc(name)}" '
-                            f'src="{data_uri(fig)}">')
+                body.append(
+                    f'<img class="plot" alt="{esc(table)} {esc(name)}" src="{data_uri(fig)}">'
+                )
         body.append("</section>")
     body.append("<h2>Protocols</h2>" + _protocols(report))
     body.append("<h2>Provenance</h2>" + grid_html(provenance_grid(report)))
     body.append(_artifacts(report, out_dir))
-    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
-            f"<title>evo0-eval report</title><style>{STYLE}</style></head><body>\n"
-            + "\n".join(body) + "\n</body></html>\n")
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
+        f"<title>evo0-eval report</title><style>{STYLE}</style></head><body>\n"
+        + "\n".join(body)
+        + "\n</body></html>\n"
+    )

@@ -34,14 +34,19 @@ def _cell(c: GridCell, details: bool = True) -> str:
 
 def _tabular(grid: Grid, align: str) -> list[str]:
     width = len(grid.header)
-    lines = [rf"\begin{{tabular}}{{{align}}}", r"\toprule",
-             " & ".join(rf"\textbf{{{latex(h)}}}" if h else "" for h in grid.header) + r" \\",
-             r"\midrule"]
+    lines = [
+        rf"\begin{{tabular}}{{{align}}}",
+        r"\toprule",
+        " & ".join(rf"\textbf{{{latex(h)}}}" if h else "" for h in grid.header) + r" \\",
+        r"\midrule",
+    ]
     for i, row in enumerate(grid.rows):
         if row.rule_above and i > 0:
             lines.append(r"\midrule")
         if row.heading:
-            lines.append(rf"\multicolumn{{{width}}}{{l}}{{\textbf{{{latex(row.cells[0].text)}}}}} \\")
+            lines.append(
+                rf"\multicolumn{{{width}}}{{l}}{{\textbf{{{latex(row.cells[0].text)}}}}} \\"
+            )
             continue
         cells = [_cell(c) for c in row.cells] + [""] * (width - len(row.cells))
         if grid.label_columns == 2 and row.cells[0].text and not row.cells[1].text:
@@ -56,10 +61,17 @@ def table_latex(grid: Grid, caption: str, label: str, align: str | None = None) 
     if align is None:
         align = "".join("l" if grid.is_text(i) else "r" for i in range(width))
     notes = " ".join(latex(n) for n in grid.notes)
-    body = [r"\begin{table}[ht]", r"\centering",
-            r"\resizebox{\linewidth}{!}{%", *_tabular(grid, align), "}",
-            rf"\caption{{\textbf{{{latex(caption)}}} {notes}}}",
-            rf"\label{{tab:{_label(label)}}}", r"\end{table}", ""]
+    body = [
+        r"\begin{table}[ht]",
+        r"\centering",
+        r"\resizebox{\linewidth}{!}{%",
+        *_tabular(grid, align),
+        "}",
+        rf"\caption{{\textbf{{{latex(caption)}}} {notes}}}",
+        rf"\label{{tab:{_label(label)}}}",
+        r"\end{table}",
+        "",
+    ]
     return "\n".join(body)
 
 
@@ -79,21 +91,24 @@ def render_latex(report: Report, standalone: bool = True) -> str:
     parts = ["\n".join(summary) + "\n"] if report.summary else []
     parts += [PREAMBLE] if standalone else []
     if report.empty:
-        parts.append(r"\noindent\textbf{No scored trials:} this report has nothing to compare yet."
-                     "\n\n")
+        parts.append(
+            r"\noindent\textbf{No scored trials:} this report has nothing to compare yet."
+            "\n\n"
+        )
     parts.extend(latex(n) + "\n\n" for n in report.notes)
     for sec in sections(report):
         info = sec.info
         align = "l" + "c" * len(info.columns) + "c" if info.kind == "tasks" else None
         parts.append(table_latex(sec.main, info.title, info.name, align))
-        parts.append(table_latex(sec.comparisons, sec.comparisons.title,
-                                 f"{info.name}-comparisons"))
+        parts.append(
+            table_latex(sec.comparisons, sec.comparisons.title, f"{info.name}-comparisons")
+        )
         if sec.reference is not None:
-            parts.append(table_latex(sec.reference, sec.reference.title,
-                                     f"{info.name}-reference"))
+            parts.append(table_latex(sec.reference, sec.reference.title, f"{info.name}-reference"))
         if sec.deviations is not None:
-            parts.append(table_latex(sec.deviations, sec.deviations.title,
-                                     f"{info.name}-deviations", "ll"))
+            parts.append(
+                table_latex(sec.deviations, sec.deviations.title, f"{info.name}-deviations", "ll")
+            )
         if sec.tags is not None:
             parts.append(table_latex(sec.tags, sec.tags.title, f"{info.name}-tags"))
     prov = provenance_grid(report)

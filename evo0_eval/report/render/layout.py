@@ -12,8 +12,10 @@ from dataclasses import dataclass, field
 
 from evo0_eval.report.model import CellRow, Column, Report, TableInfo
 
-AVERAGE_NOTE = ("* Average: unweighted mean of the per-task rates with ring scores as percent "
-                "of the maximum, as in the paper; descriptive only (mixes scales), never tested.")
+AVERAGE_NOTE = (
+    "* Average: unweighted mean of the per-task rates with ring scores as percent "
+    "of the maximum, as in the paper; descriptive only (mixes scales), never tested."
+)
 FEW_MARK = "†"
 
 
@@ -68,8 +70,11 @@ def cell_text(c: CellRow | None) -> GridCell:
         text = f"{num(c.value)}/{c.max_score} ({num(c.percent_of_max, 1)}%){few}"
         ci = f"[{num(c.ci_low)}, {num(c.ci_high)}]" if c.ci_low is not None else ""
         return GridCell(text, counts=f"n={c.n}{_invalid(c)}", ci=ci)
-    return GridCell(f"{pct(c.value)}{few}", counts=f"{c.k}/{c.n}{_invalid(c)}",
-                    ci=f"[{pct(c.ci_low)}, {pct(c.ci_high)}]")
+    return GridCell(
+        f"{pct(c.value)}{few}",
+        counts=f"{c.k}/{c.n}{_invalid(c)}",
+        ci=f"[{pct(c.ci_low)}, {pct(c.ci_high)}]",
+    )
 
 
 def _invalid(c: CellRow | None) -> str:
@@ -94,20 +99,30 @@ def _bold_best(cells: list[CellRow | None]) -> list[bool]:
     return [v == best for v in values]
 
 
-def _resolved(report: Report, info: TableInfo, key: tuple, metric: str,
-              bold: list[bool]) -> list[bool]:
+def _resolved(
+    report: Report, info: TableInfo, key: tuple, metric: str, bold: list[bool]
+) -> list[bool]:
     """Keep a bold "best" only where the comparison resolved: a compared policy whose
     Holm-adjusted p vs the baseline is below alpha with a positive difference, or the
     baseline when every compared policy is resolved worse than it."""
     alpha = float(info.analysis.get("alpha", 0.05))
-    comps = {c.policy: c for c in report.comparisons_of(info.name)
-             if (c.task, c.condition, c.level) == key and c.metric == metric
-             and c.baseline == info.baseline}
+    comps = {
+        c.policy: c
+        for c in report.comparisons_of(info.name)
+        if (c.task, c.condition, c.level) == key
+        and c.metric == metric
+        and c.baseline == info.baseline
+    }
 
     def ok(policy: str, sign: int) -> bool:
         c = comps.get(policy)
-        return (c is not None and c.p_adjusted is not None and c.p_adjusted < alpha
-                and c.diff is not None and c.diff * sign > 0)
+        return (
+            c is not None
+            and c.p_adjusted is not None
+            and c.p_adjusted < alpha
+            and c.diff is not None
+            and c.diff * sign > 0
+        )
 
     out = []
     for policy, b in zip(info.policies, bold):
@@ -126,12 +141,19 @@ def main_grid(report: Report, info: TableInfo) -> Grid:
 def task_grid(report: Report, info: TableInfo) -> Grid:
     idx = report.index()
     averages = {a.policy: a for a in report.averages if a.table == info.name}
-    header = ("Policy", *[f"{c.task} ({c.trials})" for c in info.columns],
-              f"Average ({sum(c.trials for c in info.columns)})*")
-    per_col = [[idx.get((info.name, col.key, p, col.primary_metric)) for p in info.policies]
-               for col in info.columns]
-    bold = [_resolved(report, info, col.key, col.primary_metric, _bold_best(cells))
-            for col, cells in zip(info.columns, per_col)]
+    header = (
+        "Policy",
+        *[f"{c.task} ({c.trials})" for c in info.columns],
+        f"Average ({sum(c.trials for c in info.columns)})*",
+    )
+    per_col = [
+        [idx.get((info.name, col.key, p, col.primary_metric)) for p in info.policies]
+        for col in info.columns
+    ]
+    bold = [
+        _resolved(report, info, col.key, col.primary_metric, _bold_best(cells))
+        for col, cells in zip(info.columns, per_col)
+    ]
     avg_vals = [averages[p].value if p in averages else None for p in info.policies]
     avg_bold = [False] * len(avg_vals)  # the Average is descriptive, never tested
     rows = []
@@ -145,8 +167,10 @@ def task_grid(report: Report, info: TableInfo) -> Grid:
     grid = Grid(info.name, info.title, header, rows)
     grid.notes.append(AVERAGE_NOTE)
     if any(c.per_stage for c in info.columns):
-        grid.notes.append("Staged tasks show overall success (the last stage); stages are in "
-                          "the JSON and CSV output.")
+        grid.notes.append(
+            "Staged tasks show overall success (the last stage); stages are in "
+            "the JSON and CSV output."
+        )
     grid.notes.extend(_common_notes(report, info))
     return grid
 
@@ -187,17 +211,22 @@ def _row_label(col: Column, metric: str) -> str:
 
 
 def _common_notes(report: Report, info: TableInfo) -> list[str]:
-    notes = ["Cells: rate (successes/valid trials) [Wilson 95% interval]; ring scores: mean/max "
-             "(percent of max) [bootstrap 95% interval]. Bold: best policy in the cell, only where "
-             "its comparison resolved (Holm-adjusted p below alpha)."]
+    notes = [
+        "Cells: rate (successes/valid trials) [Wilson 95% interval]; ring scores: mean/max "
+        "(percent of max) [bootstrap 95% interval]. Bold: best policy in the cell, only where "
+        "its comparison resolved (Holm-adjusted p below alpha)."
+    ]
     if any(c.note.startswith("too few") for c in report.cells_of(info.name)):
         notes.append(f"{FEW_MARK} too few trials for a test.")
     if info.invalid or info.pending:
-        notes.append(f"Excluded: {info.invalid} invalid trial(s) (counted apart, replaced), "
-                     f"{info.pending} pending trial(s).")
+        notes.append(
+            f"Excluded: {info.invalid} invalid trial(s) (counted apart, replaced), "
+            f"{info.pending} pending trial(s)."
+        )
     if any("← scripted:" in label for label in info.labels.values()):
-        notes.append("'policy ← scripted:…' rows were run by a scripted test double, "
-                     "not the real model.")
+        notes.append(
+            "'policy ← scripted:…' rows were run by a scripted test double, not the real model."
+        )
     return notes
 
 

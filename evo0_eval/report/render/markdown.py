@@ -16,8 +16,10 @@ def _cell(c: GridCell) -> str:
 
 def grid_md(grid: Grid) -> list[str]:
     width = len(grid.header)
-    lines = ["| " + " | ".join(md(h) for h in grid.header) + " |",
-             "|" + "|".join(":---" if grid.is_text(i) else "---:" for i in range(width)) + "|"]
+    lines = [
+        "| " + " | ".join(md(h) for h in grid.header) + " |",
+        "|" + "|".join(":---" if grid.is_text(i) else "---:" for i in range(width)) + "|",
+    ]
     for row in grid.rows:
         cells = [_cell(c) for c in row.cells]
         if row.heading:

@@ -47,8 +47,14 @@ def render_text(report: Report, fmt: str) -> str:
     raise ValueError(fmt)
 
 
-def write_report(report: Report, fmt: str, folder: Path | None, stdout: IO[str],
-                 stem: str = "report", plots: bool = True) -> list[Path]:
+def write_report(
+    report: Report,
+    fmt: str,
+    folder: Path | None,
+    stdout: IO[str],
+    stem: str = "report",
+    plots: bool = True,
+) -> list[Path]:
     """Render `report` as `fmt`; returns the files written (empty for stdout)."""
     if fmt == "table":
         return _table(report, folder, stdout, stem)
@@ -82,8 +88,9 @@ def _table(report: Report, folder: Path | None, stdout: IO[str], stem: str) -> l
     return [path]
 
 
-def _with_plots(report: Report, fmt: str, folder: Path | None, stdout: IO[str], stem: str,
-                plots: bool) -> list[Path]:
+def _with_plots(
+    report: Report, fmt: str, folder: Path | None, stdout: IO[str], stem: str, plots: bool
+) -> list[Path]:
     from evo0_eval.report.render import plots as plotting
 
     figs = plotting.figures(report) if plots else []

@@ -54,8 +54,9 @@ def success_plot(report: Report, info: TableInfo) -> Any | None:
             lo.append(100 * (c.value - (c.ci_low or 0)))
             hi.append(100 * ((c.ci_high or 0) - c.value))
         ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=info.labels.get(policy, policy))
-    ax.set_xticks(range(len(cols)),
-                  [cell_name(info, *c.key) for c in cols], rotation=30, ha="right")
+    ax.set_xticks(
+        range(len(cols)), [cell_name(info, *c.key) for c in cols], rotation=30, ha="right"
+    )
     ax.set_ylim(0, 105)
     ax.set_ylabel("success rate (%), Wilson 95% CI")
     ax.set_title(f"{info.name}: success per cell")
@@ -70,14 +71,21 @@ def degradation_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
     out = []
     families = dict.fromkeys(c.condition for c in info.columns if c.magnitude is not None)
     for family in families:
-        tasks = dict.fromkeys(c.task for c in info.columns
-                              if c.condition == family and c.magnitude is not None)
+        tasks = dict.fromkeys(
+            c.task for c in info.columns if c.condition == family and c.magnitude is not None
+        )
         for task in tasks:
-            cols = sorted((c for c in info.columns if c.condition == family
-                           and c.task == task and c.magnitude is not None),
-                          key=lambda c: float(c.magnitude or 0.0))
-            name = f"degradation-{family}" if len(tasks) == 1 else \
-                f"degradation-{family}-{slug(task)}"
+            cols = sorted(
+                (
+                    c
+                    for c in info.columns
+                    if c.condition == family and c.task == task and c.magnitude is not None
+                ),
+                key=lambda c: float(c.magnitude or 0.0),
+            )
+            name = (
+                f"degradation-{family}" if len(tasks) == 1 else f"degradation-{family}-{slug(task)}"
+            )
             out.append((name, _degradation_figure(report, info, cols)))
     return out
 
@@ -86,8 +94,10 @@ def _degradation_figure(report: Report, info: TableInfo, cols: list[Column]) -> 
     """One task's curve per policy over one family's magnitudes, with its interval band."""
     idx = report.index()
     first = cols[0]
-    base = next((c for c in info.columns if c.condition == info.base_condition
-                 and c.task == first.task), None)
+    base = next(
+        (c for c in info.columns if c.condition == info.base_condition and c.task == first.task),
+        None,
+    )
     scale = 1.0 if first.ordinal else 100.0
     fig = _figure(5.5, 3.6)
     ax = fig.add_subplot()
@@ -95,16 +105,25 @@ def _degradation_figure(report: Report, info: TableInfo, cols: list[Column]) -> 
         pts = [(0.0, base)] if base is not None else []
         pts += [(float(c.magnitude or 0.0), c) for c in cols]
         rows = [(x, idx.get((info.name, col.key, policy, col.primary_metric))) for x, col in pts]
-        shown = sorted(((x, r) for x, r in rows if r is not None and r.value is not None),
-                       key=lambda xr: xr[0])
+        shown = sorted(
+            ((x, r) for x, r in rows if r is not None and r.value is not None), key=lambda xr: xr[0]
+        )
         if not shown:
             continue
         xs = [x for x, _ in shown]
-        line = ax.plot(xs, [scale * (r.value or 0.0) for _, r in shown], marker="o",
-                       label=info.labels.get(policy, policy))[0]
-        ax.fill_between(xs, [scale * (r.ci_low or 0) for _, r in shown],
-                        [scale * (r.ci_high or 0) for _, r in shown],
-                        color=line.get_color(), alpha=0.15)
+        line = ax.plot(
+            xs,
+            [scale * (r.value or 0.0) for _, r in shown],
+            marker="o",
+            label=info.labels.get(policy, policy),
+        )[0]
+        ax.fill_between(
+            xs,
+            [scale * (r.ci_low or 0) for _, r in shown],
+            [scale * (r.ci_high or 0) for _, r in shown],
+            color=line.get_color(),
+            alpha=0.15,
+        )
     family = first.condition or ""
     ax.set_xlabel(f"{first.condition_title or family} magnitude ({first.unit or ''}); 0 = base")
     if first.ordinal:
@@ -134,13 +153,22 @@ def sweep_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
             if not pts:
                 continue
             label = f"{cell_name(info, r.task, r.condition, r.level)} (trend p " + (
-                f"{r.trend_p:.3g})" if r.trend_p is not None else "–)")
+                f"{r.trend_p:.3g})" if r.trend_p is not None else "–)"
+            )
             # pts keeps the points with a rate
-            line = ax.plot([x for x, _ in pts], [100 * p.rate for _, p in pts], marker="o",  # type: ignore[operator]
-                           label=label)[0]
-            ax.fill_between([x for x, _ in pts], [100 * (p.ci_low or 0) for _, p in pts],
-                            [100 * (p.ci_high or 0) for _, p in pts], color=line.get_color(),
-                            alpha=0.15)
+            line = ax.plot(
+                [x for x, _ in pts],
+                [100 * p.rate for _, p in pts],  # type: ignore[operator]  # pts keeps rated points
+                marker="o",
+                label=label,
+            )[0]
+            ax.fill_between(
+                [x for x, _ in pts],
+                [100 * (p.ci_low or 0) for _, p in pts],
+                [100 * (p.ci_high or 0) for _, p in pts],
+                color=line.get_color(),
+                alpha=0.15,
+            )
             ax.set_xticks(xs, [p.label for p in r.points])
         ax.set_xlabel(f"{key[0]}: {key[1]}")
         ax.set_ylabel("success rate (%), Wilson 95% band")
@@ -165,8 +193,12 @@ def ring_plot(report: Report, info: TableInfo) -> Any | None:
             total = sum(n for _, n in d.counts) or 1
             freq = dict(d.counts)
             xs = [s + (i - (len(mine) - 1) / 2) * width for s in range(d.max_score + 1)]
-            ax.bar(xs, [100 * freq.get(s, 0) / total for s in range(d.max_score + 1)], width,
-                   label=f"{info.labels.get(d.policy, d.policy)} (n={sum(freq.values())})")
+            ax.bar(
+                xs,
+                [100 * freq.get(s, 0) / total for s in range(d.max_score + 1)],
+                width,
+                label=f"{info.labels.get(d.policy, d.policy)} (n={sum(freq.values())})",
+            )
         ax.set_xticks(range(mine[0].max_score + 1))
         ax.set_xlabel("ring score")
         ax.set_ylabel("trials (%)")
@@ -193,8 +225,11 @@ def posterior_plot(report: Report, info: TableInfo) -> Any | None:
             c = idx.get((info.name, col.key, policy, col.primary_metric))
             if c is None or c.k is None:
                 continue
-            ax.plot(x, beta.pdf(x, 1 + c.k, 1 + c.n - c.k),
-                    label=f"{info.labels.get(policy, policy)} {c.k}/{c.n}")
+            ax.plot(
+                x,
+                beta.pdf(x, 1 + c.k, 1 + c.n - c.k),
+                label=f"{info.labels.get(policy, policy)} {c.k}/{c.n}",
+            )
         ax.set_title(cell_name(info, *col.key), fontsize="small")
         ax.set_yticks([])
         ax.legend(fontsize="x-small")
@@ -229,15 +264,20 @@ def _figures(report: Report) -> list[tuple[str, str, Any]]:
     for info in report.tables:
         if not any(c.n for c in report.cells_of(info.name)):
             continue
-        named = [("success", success_plot(report, info)), *degradation_plots(report, info),
-                 *sweep_plots(report, info),
-                 ("rings", ring_plot(report, info)), ("posterior", posterior_plot(report, info))]
+        named = [
+            ("success", success_plot(report, info)),
+            *degradation_plots(report, info),
+            *sweep_plots(report, info),
+            ("rings", ring_plot(report, info)),
+            ("posterior", posterior_plot(report, info)),
+        ]
         out.extend((info.name, name, fig) for name, fig in named if fig is not None)
     return out
 
 
-def save_figures(figs: list[tuple[str, str, Any]], out: Path,
-                 formats: tuple[str, ...] = FORMATS) -> dict[str, list[Path]]:
+def save_figures(
+    figs: list[tuple[str, str, Any]], out: Path, formats: tuple[str, ...] = FORMATS
+) -> dict[str, list[Path]]:
     """Write each figure as PNG and SVG; returns the paths per table name."""
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, list[Path]] = {}

@@ -46,8 +46,9 @@ def grid_table(grid: Grid) -> Any:
 
 def render_terminal(report: Report, console: Any) -> None:
     if report.empty:
-        console.print(text("No scored trials: this report has nothing to compare yet.",
-                           style="bold yellow"))
+        console.print(
+            text("No scored trials: this report has nothing to compare yet.", style="bold yellow")
+        )
     if report.summary:
         console.rule(text("Summary", style="bold"))
         for line in summary_lines(report):
@@ -57,8 +58,14 @@ def render_terminal(report: Report, console: Any) -> None:
         console.print(text(n, style="yellow"))
     for sec in sections(report):
         console.rule(text(sec.info.name, style="bold"))
-        for grid in (sec.main, sec.comparisons, sec.reference, *sec.extra, sec.deviations,
-                     sec.tags):
+        for grid in (
+            sec.main,
+            sec.comparisons,
+            sec.reference,
+            *sec.extra,
+            sec.deviations,
+            sec.tags,
+        ):
             if grid is None:
                 continue
             console.print(grid_table(grid))

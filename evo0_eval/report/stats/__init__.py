@@ -24,8 +24,23 @@ from evo0_eval.report.stats.common import MIN_N, Comparison, holm, insufficient
 from evo0_eval.report.stats.rings import compare_rings, one_sided_ring_drop, ring_mean_ci
 
 __all__ = [
-    "ASYMPTOTIC_TEST", "EXACT_MAX_N", "EXACT_TEST", "MIN_N", "Comparison", "PooledResult",
-    "compare_binary", "compare_rings", "consistency", "holm", "insufficient", "mcnemar_exact",
-    "newcombe_diff_ci", "one_sided_drop", "one_sided_ring_drop", "pooled_stratified", "posterior_prob_better",
-    "ring_mean_ci", "wilson",
+    "ASYMPTOTIC_TEST",
+    "EXACT_MAX_N",
+    "EXACT_TEST",
+    "MIN_N",
+    "Comparison",
+    "PooledResult",
+    "compare_binary",
+    "compare_rings",
+    "consistency",
+    "holm",
+    "insufficient",
+    "mcnemar_exact",
+    "newcombe_diff_ci",
+    "one_sided_drop",
+    "one_sided_ring_drop",
+    "pooled_stratified",
+    "posterior_prob_better",
+    "ring_mean_ci",
+    "wilson",
 ]

@@ -95,8 +95,9 @@ def _score_test(k1: int, n1: int, k0: int, n0: int, alternative: str) -> float:
     return float(res.pvalue)
 
 
-def _boschloo(k1: int, n1: int, k0: int, n0: int,
-              alternative: Literal["two-sided", "less", "greater"]) -> float:
+def _boschloo(
+    k1: int, n1: int, k0: int, n0: int, alternative: Literal["two-sided", "less", "greater"]
+) -> float:
     from scipy.stats import boschloo_exact
 
     if _no_variation(k1, n1, k0, n0):
@@ -140,8 +141,12 @@ def posterior_prob_better(k1: int, n1: int, k0: int, n0: int) -> float:
     a1, b1, a0, b0 = 1 + k1, 1 + n1 - k1, 1 + k0, 1 + n0 - k0
     if (a1, b1) == (a0, b0):
         return 0.5
-    sums = ((a1, (a1, b1, a0, b0), False), (b0, (b0, a0, b1, a1), False),
-            (a0, (a0, b0, a1, b1), True), (b1, (b1, a1, b0, a0), True))
+    sums = (
+        (a1, (a1, b1, a0, b0), False),
+        (b0, (b0, a0, b1, a1), False),
+        (a0, (a0, b0, a1, b1), True),
+        (b1, (b1, a1, b0, a0), True),
+    )
     _, args, complement = min(sums, key=lambda s: s[0])
     value = _beta_greater(*args)
     value = 1.0 - value if complement else value
@@ -154,8 +159,7 @@ def _beta_greater(a_b: int, b_b: int, a_a: int, b_a: int) -> float:
     from scipy.special import betaln
 
     i = np.arange(a_b, dtype=float)
-    terms = (betaln(a_a + i, b_a + b_b) - np.log(b_b + i) - betaln(1 + i, b_b)
-             - betaln(a_a, b_a))
+    terms = betaln(a_a + i, b_a + b_b) - np.log(b_b + i) - betaln(1 + i, b_b) - betaln(a_a, b_a)
     top = terms.max()
     return float(np.exp(top) * np.exp(terms - top).sum())
 
@@ -188,8 +192,10 @@ def pooled_stratified(strata: Sequence[tuple[int, int, int, int]]) -> PooledResu
         _check_counts(k1, n1)
         _check_counts(k0, n0)
     used = [s for s in strata if s[1] > 0 and s[3] > 0 and not _no_variation(*s)]
-    name = (f"cochran-mantel-haenszel (continuity-corrected; "
-            f"{len(used)} of {len(strata)} strata informative)")
+    name = (
+        f"cochran-mantel-haenszel (continuity-corrected; "
+        f"{len(used)} of {len(strata)} strata informative)"
+    )
     if not used:
         why = "no strata" if not strata else "no informative strata (empty arm or no variation)"
         return PooledResult(None, f"cochran-mantel-haenszel: {why}", None)
@@ -222,8 +228,10 @@ def one_sided_drop(k_base: int, n_base: int, k_cand: int, n_cand: int) -> tuple[
         return None, insufficient()
     if n_base + n_cand <= EXACT_MAX_N:
         return _boschloo(k_cand, n_cand, k_base, n_base, "less"), "boschloo-exact one-sided (lower)"
-    return (_score_test(k_cand, n_cand, k_base, n_base, "smaller"),
-            "score z-test one-sided (lower, asymptotic)")
+    return (
+        _score_test(k_cand, n_cand, k_base, n_base, "smaller"),
+        "score z-test one-sided (lower, asymptotic)",
+    )
 
 
 def consistency(k: int, n: int, k_ref: int, n_ref: int) -> tuple[float | None, str]:

@@ -27,6 +27,7 @@ def tost_p(k: int, n: int, k_ref: int, n_ref: int, margin: float = DEFAULT_MARGI
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        p = float(tost_proportions_2indep(k, n, k_ref, n_ref, -margin, margin,
-                                          method="score").pvalue)
+        p = float(
+            tost_proportions_2indep(k, n, k_ref, n_ref, -margin, margin, method="score").pvalue
+        )
     return min(max(p, 0.0), 1.0) if math.isfinite(p) else 1.0

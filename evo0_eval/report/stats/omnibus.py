@@ -31,5 +31,6 @@ def cochran_q(patterns: dict[tuple[int, ...], int]) -> OmnibusResult:
 
     x = np.repeat(np.array(list(patterns), dtype=float), list(patterns.values()), axis=0)
     res = cochrans_q(x)
-    return OmnibusResult(blocks, float(res.statistic), float(min(max(res.pvalue, 0.0), 1.0)),
-                         COCHRAN_TEST)
+    return OmnibusResult(
+        blocks, float(res.statistic), float(min(max(res.pvalue, 0.0), 1.0)), COCHRAN_TEST
+    )

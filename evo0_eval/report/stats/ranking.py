@@ -83,8 +83,9 @@ def btd_loglik(theta: Any, log_nu: float, wins: Any, ties: Any) -> float:
     w_ij, w_ji, t = wins[i, j], wins[j, i], ties[i, j]
     tie_term = log_nu + 0.5 * (theta[i] + theta[j])
     log_d = np.logaddexp(np.logaddexp(theta[i], theta[j]), tie_term)
-    return float(np.sum(w_ij * theta[i] + w_ji * theta[j] + t * tie_term
-                        - (w_ij + w_ji + t) * log_d))
+    return float(
+        np.sum(w_ij * theta[i] + w_ji * theta[j] + t * tie_term - (w_ij + w_ji + t) * log_d)
+    )
 
 
 @dataclass(frozen=True)
@@ -108,8 +109,13 @@ def btd_fit(wins: Any, ties: Any) -> BTDFit:
         return -btd_loglik(np.concatenate([[0.0], z[:-1]]), z[-1], wins, ties)
 
     bounds = [(-STRENGTH_BOUND, STRENGTH_BOUND)] * (k - 1) + [LOG_NU_BOUNDS]
-    res = minimize(negll, np.zeros(k), method="L-BFGS-B", bounds=bounds,
-                   options={"ftol": 1e-11, "gtol": 1e-7, "maxiter": 500})
+    res = minimize(
+        negll,
+        np.zeros(k),
+        method="L-BFGS-B",
+        bounds=bounds,
+        options={"ftol": 1e-11, "gtol": 1e-7, "maxiter": 500},
+    )
     theta = np.concatenate([[0.0], res.x[:-1]])
     # a policy that never wins or never loses has no finite MLE (it runs to the bound)
     at_bound = bool(np.any(wins.sum(1) == 0) or np.any(wins.sum(0) == 0))
@@ -117,8 +123,9 @@ def btd_fit(wins: Any, ties: Any) -> BTDFit:
     return BTDFit(tuple(float(t) for t in theta), float(math.exp(res.x[-1])), at_bound)
 
 
-def btd_bootstrap(blocks: Any, *, rng: Any, resamples: int = 400,
-                  level: float = 0.95) -> list[tuple[float, float]]:
+def btd_bootstrap(
+    blocks: Any, *, rng: Any, resamples: int = 400, level: float = 0.95
+) -> list[tuple[float, float]]:
     """Percentile interval of each log-strength over resampled blocks (initial conditions)."""
     import numpy as np
 
@@ -133,8 +140,9 @@ def btd_bootstrap(blocks: Any, *, rng: Any, resamples: int = 400,
     return [(float(a), float(b)) for a, b in zip(low, high)]
 
 
-def pairwise_mcnemar(blocks: Any, names: Sequence[str]) -> list[tuple[str, str, int, int, int,
-                                                                      float]]:
+def pairwise_mcnemar(
+    blocks: Any, names: Sequence[str]
+) -> list[tuple[str, str, int, int, int, float]]:
     """Every pair (a, b) in `names` order: (a, b, a-only wins, b-only wins, ties, exact p)."""
     from scipy.stats import binomtest
 
@@ -143,7 +151,14 @@ def pairwise_mcnemar(blocks: Any, names: Sequence[str]) -> list[tuple[str, str, 
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
             b, c = int(wins[i][j]), int(wins[j][i])
-            out.append((names[i], names[j], b, c, int(ties[i][j]),
-                        float(binomtest(b, b + c, 0.5).pvalue) if b + c else 1.0))
+            out.append(
+                (
+                    names[i],
+                    names[j],
+                    b,
+                    c,
+                    int(ties[i][j]),
+                    float(binomtest(b, b + c, 0.5).pvalue) if b + c else 1.0,
+                )
+            )
     return out
-

@@ -34,8 +34,13 @@ def _bootstrap_ci(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = bootstrap(
-                data, statistic, n_resamples=n_resamples, confidence_level=1 - alpha,
-                method=method, vectorized=True, rng=rng,
+                data,
+                statistic,
+                n_resamples=n_resamples,
+                confidence_level=1 - alpha,
+                method=method,
+                vectorized=True,
+                rng=rng,
             )
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
         if math.isfinite(low) and math.isfinite(high):
@@ -103,8 +108,13 @@ def _rank_permutation_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
         return ranks[..., :na].mean(axis=-1) - ranks[..., na:].mean(axis=-1)
 
     res = permutation_test(
-        (x, y), statistic, permutation_type="independent", vectorized=True,
-        n_resamples=PERMUTATION_RESAMPLES, alternative="two-sided", rng=rng,
+        (x, y),
+        statistic,
+        permutation_type="independent",
+        vectorized=True,
+        n_resamples=PERMUTATION_RESAMPLES,
+        alternative="two-sided",
+        rng=rng,
     )
     exact = math.comb(x.size + y.size, x.size) <= PERMUTATION_RESAMPLES
     how = "exact" if exact else f"monte carlo {PERMUTATION_RESAMPLES} resamples"
@@ -152,8 +162,9 @@ def compare_rings(
     return Comparison(diff, low, high, p, test)
 
 
-def one_sided_ring_drop(scores_base: Sequence[int], scores_cand: Sequence[int], *,
-                        rng: Any) -> tuple[float | None, str]:
+def one_sided_ring_drop(
+    scores_base: Sequence[int], scores_cand: Sequence[int], *, rng: Any
+) -> tuple[float | None, str]:
     """p for "the candidate's ring scores are stochastically LOWER than the baseline's":
     Brunner-Munzel with ``alternative="less"`` (candidate first); a one-sided permutation
     test on mean ranks when its variance estimate is zero."""
@@ -178,7 +189,15 @@ def one_sided_ring_drop(scores_base: Sequence[int], scores_cand: Sequence[int], 
         na = a.shape[axis]
         return ranks[..., :na].mean(axis=-1) - ranks[..., na:].mean(axis=-1)
 
-    res = permutation_test((x, y), statistic, permutation_type="independent", vectorized=True,
-                           n_resamples=PERMUTATION_RESAMPLES, alternative="less", rng=rng)
-    return float(min(res.pvalue, 1.0)), ("permutation test on mean ranks one-sided (lower; "
-                                         "brunner-munzel undefined)")
+    res = permutation_test(
+        (x, y),
+        statistic,
+        permutation_type="independent",
+        vectorized=True,
+        n_resamples=PERMUTATION_RESAMPLES,
+        alternative="less",
+        rng=rng,
+    )
+    return float(min(res.pvalue, 1.0)), (
+        "permutation test on mean ranks one-sided (lower; brunner-munzel undefined)"
+    )

@@ -34,8 +34,9 @@ def block_matrix(info: TableInfo, rows: list[tuple]) -> list[list[int]]:
     return out
 
 
-def all_pairs(info: TableInfo, rows: list[tuple], *, rng: Any
-              ) -> tuple[list[RankingRow], list[PairRow], list[str]]:
+def all_pairs(
+    info: TableInfo, rows: list[tuple], *, rng: Any
+) -> tuple[list[RankingRow], list[PairRow], list[str]]:
     """(ranking, pairwise rows, notes) for the table; empty with a note when too few blocks."""
     from evo0_eval.report.stats import holm
     from evo0_eval.report.stats import ranking as rk
@@ -43,25 +44,46 @@ def all_pairs(info: TableInfo, rows: list[tuple], *, rng: Any
     blocks = block_matrix(info, rows)
     names = list(info.policies)
     if len(blocks) < MIN_BLOCKS or len(names) < 2:
-        return [], [], [f"{info.name}: all-pairs comparisons need {MIN_BLOCKS} or more initial "
-                        f"conditions scored once for every policy (have {len(blocks)})"]
+        return (
+            [],
+            [],
+            [
+                f"{info.name}: all-pairs comparisons need {MIN_BLOCKS} or more initial "
+                f"conditions scored once for every policy (have {len(blocks)})"
+            ],
+        )
     raw = rk.pairwise_mcnemar(blocks, names)
     adjusted = holm([r[5] for r in raw])
     # every raw p is a float, so is every Holm-adjusted one (holm passes only None through)
-    pairs = [PairRow(info.name, a, b, wa, wb, t, p, pa)  # type: ignore[arg-type]
-             for (a, b, wa, wb, t, p), pa in zip(raw, adjusted)]
+    pairs = [
+        PairRow(info.name, a, b, wa, wb, t, p, pa)  # type: ignore[arg-type]  # raw p are floats
+        for (a, b, wa, wb, t, p), pa in zip(raw, adjusted)
+    ]
     fit = rk.btd_fit(*rk.pair_counts(blocks))
     ci = rk.btd_bootstrap(blocks, rng=rng, resamples=RESAMPLES)
     order = sorted(range(len(names)), key=lambda i: -fit.strengths[i])
     different = {frozenset((r.policy_a, r.policy_b)) for r in pairs if r.p_adjusted < ALPHA}
     letters = rk.compact_letters([names[i] for i in order], different)
-    ranking = [RankingRow(info.name, names[i], fit.strengths[i], ci[i][0], ci[i][1],
-                          letters[names[i]], info.labels.get(names[i], names[i]), rank + 1,
-                          len(blocks), fit.at_bound)
-               for rank, i in enumerate(order)]
+    ranking = [
+        RankingRow(
+            info.name,
+            names[i],
+            fit.strengths[i],
+            ci[i][0],
+            ci[i][1],
+            letters[names[i]],
+            info.labels.get(names[i], names[i]),
+            rank + 1,
+            len(blocks),
+            fit.at_bound,
+        )
+        for rank, i in enumerate(order)
+    ]
     notes = []  # the omnibus Cochran's Q is the report's per-cell one (tables.build._omnibus)
     if fit.at_bound:
-        notes.append(f"{info.name}: a policy never won or never lost a pair, so its "
-                     f"Bradley-Terry strength has no finite estimate (bounded at "
-                     f"±{rk.STRENGTH_BOUND:g} on the log scale)")
+        notes.append(
+            f"{info.name}: a policy never won or never lost a pair, so its "
+            f"Bradley-Terry strength has no finite estimate (bounded at "
+            f"±{rk.STRENGTH_BOUND:g} on the log scale)"
+        )
     return ranking, pairs, notes

@@ -68,8 +68,14 @@ def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) ->
     bound: dict[str, set[str]] = {p: set() for p in policies}
     for (_t, _c, _l, policy), cell in counts.items():
         bound.setdefault(policy, set()).update(b for b in cell.bindings if b)
-    return {p: (f"{p} ← {', '.join(sorted({_shown_binding(b) for b in bound[p]}))}"
-                if bound.get(p) else p) for p in policies}
+    return {
+        p: (
+            f"{p} ← {', '.join(sorted({_shown_binding(b) for b in bound[p]}))}"
+            if bound.get(p)
+            else p
+        )
+        for p in policies
+    }
 
 
 def build_report(parts: list[Part], *, rng: Any) -> Report:
@@ -89,10 +95,17 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
     for part, info, cells, comps in built:
         fam = tuple(family.comparison_id(c) for c in comps if c.in_family)
         tables = sum(1 for b in built if b[1].protocol == info.protocol)
-        totals = [sum(getattr(c, a) for c in part.counts.values())
-                  for a in ("n", "invalid", "pending")]
-        info = replace(info, holm_family=fam, family_why=family.family_why(info, comps, tables),
-                       done=totals[0], invalid=totals[1], pending=totals[2])
+        totals = [
+            sum(getattr(c, a) for c in part.counts.values()) for a in ("n", "invalid", "pending")
+        ]
+        info = replace(
+            info,
+            holm_family=fam,
+            family_why=family.family_why(info, comps, tables),
+            done=totals[0],
+            invalid=totals[1],
+            pending=totals[2],
+        )
         report.tables.append(info)
         report.cells.extend(cells)
         report.comparisons.extend(comps)
@@ -103,21 +116,23 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
         report.distributions.extend(_distributions(info, part.counts))
         _multi(report, info, part, cells, Streams(base, part.seed))
         if part.paired_skipped:
-            report.notes.append(f"{info.name}: paired McNemar tests skipped (campaign too large "
-                                "for the pairing join)")
+            report.notes.append(
+                f"{info.name}: paired McNemar tests skipped (campaign too large "
+                "for the pairing join)"
+            )
         if part.unpaired_reason:
             report.notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
         if info.campaign_id is not None:
-            report.deviations += table_deviations(report, info, part.facts,
-                                                  paired=bool(part.pairs))
+            report.deviations += table_deviations(report, info, part.facts, paired=bool(part.pairs))
     from evo0_eval.report.wording import summarize
 
     report.summary = summarize(report)
     return report
 
 
-def _multi(report: Report, info: TableInfo, part: Part, cells: list[CellRow],
-           streams: Streams) -> None:
+def _multi(
+    report: Report, info: TableInfo, part: Part, cells: list[CellRow], streams: Streams
+) -> None:
     """All-pairs comparisons and ranking, and sweep trends, when the protocol asks."""
     from evo0_eval.report.tables.allpairs import all_pairs
     from evo0_eval.report.tables.sweep import sweep_rows
@@ -135,8 +150,11 @@ def _adjust(built: list[list[Any]]) -> None:
     """Holm per family: the table, or every table of the same protocol (`family: protocol`)."""
     groups: dict[str, list[int]] = {}
     for i, (_part, info, _cells, _comps) in enumerate(built):
-        key = info.name if info.analysis.get("family", "table") == "table" else \
-            f"protocol:{info.protocol}"
+        key = (
+            info.name
+            if info.analysis.get("family", "table") == "table"
+            else f"protocol:{info.protocol}"
+        )
         groups.setdefault(key, []).append(i)
     for key, members in groups.items():
         joined = [c for i in members for c in built[i][3]]
@@ -148,8 +166,9 @@ def _adjust(built: list[list[Any]]) -> None:
 
 def bootstrap_seed(rng: Any) -> int:
     """The integer a `numpy.random.default_rng(seed)` was made from (0 if unknown)."""
-    entropy = getattr(getattr(getattr(rng, "bit_generator", None), "seed_seq", None),
-                      "entropy", None)
+    entropy = getattr(
+        getattr(getattr(rng, "bit_generator", None), "seed_seq", None), "entropy", None
+    )
     return int(entropy) if isinstance(entropy, int) else 0
 
 
@@ -179,27 +198,55 @@ def _cells(info: TableInfo, counts: dict[tuple, CellCounts], streams: Streams) -
     return rows
 
 
-def _cell_rows(info: TableInfo, col: Column, policy: str, cc: CellCounts,
-               streams: Streams) -> list[CellRow]:
+def _cell_rows(
+    info: TableInfo, col: Column, policy: str, cc: CellCounts, streams: Streams
+) -> list[CellRow]:
     base: dict[str, Any] = dict(
-        table=info.name, task=col.task, condition=col.condition, level=col.level,
-        policy=policy, label=info.labels.get(policy, policy), n=cc.n,
-        invalid=cc.invalid, pending=cc.pending)
+        table=info.name,
+        task=col.task,
+        condition=col.condition,
+        level=col.level,
+        policy=policy,
+        label=info.labels.get(policy, policy),
+        n=cc.n,
+        invalid=cc.invalid,
+        pending=cc.pending,
+    )
     note = "no scored trials" if cc.n == 0 else ""
     if note == "" and cc.n < stats.MIN_N:
         note = f"too few trials for a test (n<{stats.MIN_N})"
     if col.ordinal and cc.published_mean is not None and not cc.ring_hist:
-        return [CellRow(**base, metric="score", k=None, value=cc.published_mean, ci_low=None,
-                        ci_high=None, percent_of_max=100 * cc.published_mean / (col.max_score or 1),
-                        max_score=col.max_score, note=MEAN_ONLY)]
+        return [
+            CellRow(
+                **base,
+                metric="score",
+                k=None,
+                value=cc.published_mean,
+                ci_low=None,
+                ci_high=None,
+                percent_of_max=100 * cc.published_mean / (col.max_score or 1),
+                max_score=col.max_score,
+                note=MEAN_ONLY,
+            )
+        ]
     if col.ordinal:
         mean, low, high = _ring_mean(cc.ring_hist, streams.rng("mean", *col.key, policy))
         if len(cc.ring_hist) == 1 and cc.n > 1:
             note = (note + "; " if note else "") + f"all trials scored {next(iter(cc.ring_hist))}"
         pct = 100 * mean / col.max_score if col.max_score and math.isfinite(mean) else None
-        return [CellRow(**base, metric="score", k=None, value=_f(mean), ci_low=_f(low),
-                        ci_high=_f(high), percent_of_max=pct, max_score=col.max_score,
-                        note=note)]
+        return [
+            CellRow(
+                **base,
+                metric="score",
+                k=None,
+                value=_f(mean),
+                ci_low=_f(low),
+                ci_high=_f(high),
+                percent_of_max=pct,
+                max_score=col.max_score,
+                note=note,
+            )
+        ]
     if col.per_stage:
         passes = [cc.stage_passes.get(i, (name, 0))[1] for i, name in enumerate(col.metrics)]
         passes[-1] = cc.successes  # overall success is the last stage, by definition
@@ -209,8 +256,15 @@ def _cell_rows(info: TableInfo, col: Column, policy: str, cc: CellCounts,
 
 def _binary_row(base: dict, metric: str, k: int, n: int, note: str) -> CellRow:
     low, high = stats.wilson(k, n)
-    return CellRow(**base, metric=metric, k=k, value=k / n if n else None, ci_low=_f(low),
-                   ci_high=_f(high), note=note)
+    return CellRow(
+        **base,
+        metric=metric,
+        k=k,
+        value=k / n if n else None,
+        ci_low=_f(low),
+        ci_high=_f(high),
+        note=note,
+    )
 
 
 def _ring_mean(hist: Mapping[int, int], rng: Any) -> tuple[float, float, float]:
@@ -230,12 +284,13 @@ def policy_pairs(info: TableInfo) -> list[tuple[str, str]]:
     pairs = [(p, info.baseline) for p in info.policies[1:]]
     if info.analysis.get("comparisons") == "all-pairs":
         rest = info.policies[1:]
-        pairs += [(b, a) for i, a in enumerate(rest) for b in rest[i + 1:]]
+        pairs += [(b, a) for i, a in enumerate(rest) for b in rest[i + 1 :]]
     return pairs
 
 
-def _comparisons(info: TableInfo, part: Part, cells: list[CellRow],
-                 streams: Streams) -> list[ComparisonRow]:
+def _comparisons(
+    info: TableInfo, part: Part, cells: list[CellRow], streams: Streams
+) -> list[ComparisonRow]:
     """Every planned comparison: each stage of a staged cell (not only the last), ring
     cells by their score, binary cells by success."""
     index = {((c.task, c.condition, c.level), c.policy, c.metric): c for c in cells}
@@ -247,15 +302,27 @@ def _comparisons(info: TableInfo, part: Part, cells: list[CellRow],
                 out.append(_ring_comparison(info, col, policy, ref, part.counts, rng))
                 continue
             for metric in col.metrics:
-                pair = part.pairs.get((*col.key, policy, ref)) \
-                    if metric == col.primary_metric else None
-                out.append(_binary_comparison(info, col, metric, index[(col.key, policy, metric)],
-                                              index[(col.key, ref, metric)], pair))
+                pair = (
+                    part.pairs.get((*col.key, policy, ref))
+                    if metric == col.primary_metric
+                    else None
+                )
+                out.append(
+                    _binary_comparison(
+                        info,
+                        col,
+                        metric,
+                        index[(col.key, policy, metric)],
+                        index[(col.key, ref, metric)],
+                        pair,
+                    )
+                )
     return out
 
 
-def _binary_comparison(info: TableInfo, col: Column, metric: str, cell: CellRow,
-                       base: CellRow, pair: tuple | None) -> ComparisonRow:
+def _binary_comparison(
+    info: TableInfo, col: Column, metric: str, cell: CellRow, base: CellRow, pair: tuple | None
+) -> ComparisonRow:
     k1, n1, k0, n0 = cell.k or 0, cell.n, base.k or 0, base.n
     res = stats.compare_binary(k1, n1, k0, n0)
     # P(better) is unadjusted: shown only where the cell could be tested at all
@@ -263,35 +330,68 @@ def _binary_comparison(info: TableInfo, col: Column, metric: str, cell: CellRow,
     paired_p = paired_n = None
     if pair is not None:
         n11, n10, n01, n00 = pair
-        pairs = [(True, True)] * n11 + [(True, False)] * n10 + [(False, True)] * n01 + [
-            (False, False)] * n00
+        pairs = (
+            [(True, True)] * n11
+            + [(True, False)] * n10
+            + [(False, True)] * n01
+            + [(False, False)] * n00
+        )
         paired_p, paired_n = stats.mcnemar_exact(pairs), len(pairs)
     return ComparisonRow(
-        table=info.name, task=col.task, condition=col.condition, level=col.level,
-        metric=metric, policy=cell.policy, baseline=base.policy, diff=_f(res.diff),
-        diff_ci_low=_f(res.diff_ci_low), diff_ci_high=_f(res.diff_ci_high),
-        p_value=res.p_value, p_adjusted=None, test=res.test, prob_better=prob,
-        paired_p=paired_p, paired_n=paired_n if paired_p is not None else None,
-        k1=k1, n1=n1, k0=k0, n0=n0)
+        table=info.name,
+        task=col.task,
+        condition=col.condition,
+        level=col.level,
+        metric=metric,
+        policy=cell.policy,
+        baseline=base.policy,
+        diff=_f(res.diff),
+        diff_ci_low=_f(res.diff_ci_low),
+        diff_ci_high=_f(res.diff_ci_high),
+        p_value=res.p_value,
+        p_adjusted=None,
+        test=res.test,
+        prob_better=prob,
+        paired_p=paired_p,
+        paired_n=paired_n if paired_p is not None else None,
+        k1=k1,
+        n1=n1,
+        k0=k0,
+        n0=n0,
+    )
 
 
-def _ring_comparison(info: TableInfo, col: Column, policy: str, ref: str, counts: dict,
-                     rng: Any) -> ComparisonRow:
+def _ring_comparison(
+    info: TableInfo, col: Column, policy: str, ref: str, counts: dict, rng: Any
+) -> ComparisonRow:
     c1 = counts.get((*col.key, policy)) or CellCounts(0, *col.key, policy)
     c0 = counts.get((*col.key, ref)) or CellCounts(0, *col.key, ref)
     h1, h0 = c1.ring_hist, c0.ring_hist
     if not (h1 or h0) and c1.published_mean is not None and c0.published_mean is not None:
-        res = stats.Comparison(c1.published_mean - c0.published_mean, math.nan, math.nan,
-                                   None, "no test: " + MEAN_ONLY)
+        res = stats.Comparison(
+            c1.published_mean - c0.published_mean, math.nan, math.nan, None, "no test: " + MEAN_ONLY
+        )
     elif h1 and h0 and max(c1.n, c0.n) > rings_large.BOOTSTRAP_MAX_N:
         res = rings_large.compare(h1, h0)
     else:
         res = stats.compare_rings(_expand(h1), _expand(h0), rng=rng)
     return ComparisonRow(
-        table=info.name, task=col.task, condition=col.condition, level=col.level,
-        metric="score", policy=policy, baseline=ref, diff=_f(res.diff),
-        diff_ci_low=_f(res.diff_ci_low), diff_ci_high=_f(res.diff_ci_high),
-        p_value=res.p_value, p_adjusted=None, test=res.test, n1=c1.n, n0=c0.n)
+        table=info.name,
+        task=col.task,
+        condition=col.condition,
+        level=col.level,
+        metric="score",
+        policy=policy,
+        baseline=ref,
+        diff=_f(res.diff),
+        diff_ci_low=_f(res.diff_ci_low),
+        diff_ci_high=_f(res.diff_ci_high),
+        p_value=res.p_value,
+        p_adjusted=None,
+        test=res.test,
+        n1=c1.n,
+        n0=c0.n,
+    )
 
 
 def _pooled(info: TableInfo, cells: list[CellRow], part: Part) -> list[PooledRow]:
@@ -316,10 +416,19 @@ def _pooled(info: TableInfo, cells: list[CellRow], part: Part) -> list[PooledRow
             p, test = None, f"no pooled test: {part.correlated}"
         k1, n1 = sum(s[0] for s in strata), sum(s[1] for s in strata)
         k0, n0 = sum(s[2] for s in strata), sum(s[3] for s in strata)
-        out.append(PooledRow(table=info.name, policy=policy, baseline=info.baseline,
-                             p_value=p, test=test, odds_ratio=res.odds_ratio,
-                             strata=len(strata), diff=k1 / n1 - k0 / n0 if n1 and n0 else None,
-                             warning=_shared_strata(info, len(strata))))
+        out.append(
+            PooledRow(
+                table=info.name,
+                policy=policy,
+                baseline=info.baseline,
+                p_value=p,
+                test=test,
+                odds_ratio=res.odds_ratio,
+                strata=len(strata),
+                diff=k1 / n1 - k0 / n0 if n1 and n0 else None,
+                warning=_shared_strata(info, len(strata)),
+            )
+        )
     return out
 
 
@@ -336,9 +445,20 @@ def _omnibus(info: TableInfo, part: Part) -> list[dict]:
         if col.ordinal or not pats:
             continue
         res = cochran_q(pats)
-        out.append({"table": info.name, "task": col.task, "condition": col.condition,
-                    "level": col.level, "policies": list(info.policies), "blocks": res.blocks,
-                    "q": res.q, "p_value": res.p_value, "test": res.test, "role": "secondary"})
+        out.append(
+            {
+                "table": info.name,
+                "task": col.task,
+                "condition": col.condition,
+                "level": col.level,
+                "policies": list(info.policies),
+                "blocks": res.blocks,
+                "q": res.q,
+                "p_value": res.p_value,
+                "test": res.test,
+                "role": "secondary",
+            }
+        )
     return out
 
 
@@ -347,8 +467,10 @@ def _shared_strata(info: TableInfo, strata: int) -> str:
     and in sim the same layouts): the pooled test assumes the strata are independent."""
     tasks = [col.task for col in info.columns if not col.ordinal]
     if strata > 1 and len(set(tasks)) < len(tasks):
-        return ("strata of the same task share initial conditions; the pooled test treats "
-                "them as independent")
+        return (
+            "strata of the same task share initial conditions; the pooled test treats "
+            "them as independent"
+        )
     return ""
 
 
@@ -358,15 +480,23 @@ def _averages(info: TableInfo, cells: list[CellRow]) -> list[AverageRow]:
     for policy in info.policies:
         values, trials = [], 0
         for col in info.columns:
-            row = next(c for c in cells if CellKey.of(c) == col.key
-                       and c.policy == policy and c.metric == col.primary_metric)
+            row = next(
+                c
+                for c in cells
+                if CellKey.of(c) == col.key
+                and c.policy == policy
+                and c.metric == col.primary_metric
+            )
             trials += row.n
             if row.value is not None:
                 # an ordinal row with a value has its percent of the maximum
                 values.append(row.percent_of_max / 100 if col.ordinal else row.value)  # type: ignore[operator]
         value = sum(values) / len(values) if values and len(values) == len(info.columns) else None
-        out.append(AverageRow(table=info.name, policy=policy, value=value,
-                              tasks=len(info.columns), trials=trials))
+        out.append(
+            AverageRow(
+                table=info.name, policy=policy, value=value, tasks=len(info.columns), trials=trials
+            )
+        )
     return out
 
 
@@ -378,9 +508,17 @@ def _distributions(info: TableInfo, counts: dict[tuple, CellCounts]) -> list[Dis
         for policy in info.policies:
             cc = counts.get((*col.key, policy))
             hist = cc.ring_hist if cc else {}
-            out.append(Distribution(
-                table=info.name, task=col.task, condition=col.condition, level=col.level,
-                policy=policy, counts=tuple(sorted(hist.items())), max_score=col.max_score or 0))
+            out.append(
+                Distribution(
+                    table=info.name,
+                    task=col.task,
+                    condition=col.condition,
+                    level=col.level,
+                    policy=policy,
+                    counts=tuple(sorted(hist.items())),
+                    max_score=col.max_score or 0,
+                )
+            )
     return out
 
 

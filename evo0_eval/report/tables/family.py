@@ -36,18 +36,24 @@ def is_primary(info: TableInfo, c: ComparisonRow, primary_metric: str) -> bool:
     if primary == "cells":
         return True
     if isinstance(primary, list):
-        return any((p.get("task"), p.get("condition"), p.get("level"))
-                   == (c.task, c.condition, c.level) for p in primary)
+        return any(
+            (p.get("task"), p.get("condition"), p.get("level")) == (c.task, c.condition, c.level)
+            for p in primary
+        )
     return False
 
 
 def with_roles(info: TableInfo, comps: list[ComparisonRow]) -> list[ComparisonRow]:
     metrics: dict[tuple[str, str | None, str | None], str] = {
-        col.key: col.primary_metric for col in info.columns}
+        col.key: col.primary_metric for col in info.columns
+    }
     out = []
     for c in comps:
-        role = "primary" if is_primary(info, c, metrics[(c.task, c.condition, c.level)]) \
+        role = (
+            "primary"
+            if is_primary(info, c, metrics[(c.task, c.condition, c.level)])
             else "secondary"
+        )
         out.append(replace(c, role=role, in_family=planned(c)))
     return out
 
@@ -56,27 +62,32 @@ def adjust(groups: dict[str, list[ComparisonRow]]) -> dict[str, list[ComparisonR
     """Holm over each family; untestable planned comparisons enter with p = 1."""
     out = {}
     for key, comps in groups.items():
-        ps = [(c.p_value if c.p_value is not None else 1.0) if c.in_family else None
-              for c in comps]
+        ps = [(c.p_value if c.p_value is not None else 1.0) if c.in_family else None for c in comps]
         adjusted = stats.holm(ps)
         paired = stats.holm([c.paired_p for c in comps])  # pairwise exact McNemar, Holm
-        out[key] = [replace(c, p_adjusted=p if c.p_value is not None else None,
-                            paired_p_adjusted=q)
-                    if c.in_family else replace(c, p_adjusted=None, paired_p_adjusted=q)
-                    for c, p, q in zip(comps, adjusted, paired)]
+        out[key] = [
+            replace(c, p_adjusted=p if c.p_value is not None else None, paired_p_adjusted=q)
+            if c.in_family
+            else replace(c, p_adjusted=None, paired_p_adjusted=q)
+            for c, p, q in zip(comps, adjusted, paired)
+        ]
     return out
 
 
 def family_why(info: TableInfo, comps: list[ComparisonRow], tables: int) -> str:
     fam = [c for c in comps if c.in_family]
     untested = sum(1 for c in fam if c.p_value is None)
-    scope = ("every planned comparison of the table" if info.analysis.get("family", "table")
-             == "table" else f"every planned comparison of protocol {info.protocol} "
-             f"({tables} table(s))")
-    why = (f"Holm family from the protocol (analysis.family: "
-           f"{info.analysis.get('family', 'table')}): {scope}, {len(fam)} comparison(s): "
-           f"{len(info.policies) - 1} compared polic(ies) listed in the protocol × its cells"
-           + (" × stages" if any(col.per_stage for col in info.columns) else ""))
+    scope = (
+        "every planned comparison of the table"
+        if info.analysis.get("family", "table") == "table"
+        else f"every planned comparison of protocol {info.protocol} ({tables} table(s))"
+    )
+    why = (
+        f"Holm family from the protocol (analysis.family: "
+        f"{info.analysis.get('family', 'table')}): {scope}, {len(fam)} comparison(s): "
+        f"{len(info.policies) - 1} compared polic(ies) listed in the protocol × its cells"
+        + (" × stages" if any(col.per_stage for col in info.columns) else "")
+    )
     if untested:
         why += f"; {untested} without enough valid trials stay in it with p = 1"
     return why + "."
@@ -84,6 +95,5 @@ def family_why(info: TableInfo, comps: list[ComparisonRow], tables: int) -> str:
 
 def pooled_roles(info: TableInfo, rows: list[PooledRow]) -> list[PooledRow]:
     role = "primary" if info.analysis.get("primary", "pooled") == "pooled" else "secondary"
-    adjusted = stats.holm([r.p_value for r in rows]) if len(rows) > 1 else [
-        r.p_value for r in rows]
+    adjusted = stats.holm([r.p_value for r in rows]) if len(rows) > 1 else [r.p_value for r in rows]
     return [replace(r, role=role, p_adjusted=p) for r, p in zip(rows, adjusted)]

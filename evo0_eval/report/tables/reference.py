@@ -121,8 +121,11 @@ class Table(Model):
     source: Source
     entries: list[Entry] = Field(min_length=1)
     published_average: PublishedAverage | None = None
-    assumed_n: bool = Field(False, description="The trial counts are not published; n is an "
-                                               "assumption (reports print 'assumed n')")
+    assumed_n: bool = Field(
+        False,
+        description="The trial counts are not published; n is an "
+        "assumption (reports print 'assumed n')",
+    )
 
     @model_validator(mode="after")
     def _checks(self) -> Table:
@@ -162,8 +165,10 @@ class Reference(Model):
         for t in self.tables:
             if t.id == table_id:
                 return t
-        raise UserError(f"reference {self.name!r} has no table {table_id!r} "
-                        f"(tables: {', '.join(t.id for t in self.tables)})")
+        raise UserError(
+            f"reference {self.name!r} has no table {table_id!r} "
+            f"(tables: {', '.join(t.id for t in self.tables)})"
+        )
 
 
 @dataclass(frozen=True)
@@ -246,7 +251,16 @@ def _row(table: Table, e: Entry, policy: str, res: Result) -> ReferenceRow:
     else:
         k, value = None, res.mean
     return ReferenceRow(
-        table=table.id, task=e.task, condition=e.condition, level=e.level, metric=e.metric,
-        policy=policy, k=k, n=res.n, value=value, percent=res.percent,
-        score_max=e.score_max, source=table.source.locator,
+        table=table.id,
+        task=e.task,
+        condition=e.condition,
+        level=e.level,
+        metric=e.metric,
+        policy=policy,
+        k=k,
+        n=res.n,
+        value=value,
+        percent=res.percent,
+        score_max=e.score_max,
+        source=table.source.locator,
     )

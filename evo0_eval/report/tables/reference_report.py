@@ -25,10 +25,20 @@ def _columns(table: Table) -> list[Column]:
         metrics = tuple(e.metric for e in entries)
         kind = "rings" if metrics == ("score",) else "stages" if len(metrics) > 1 else "binary"
         n = max(r.n for e in entries for r in e.results.values())
-        cols.append(Column(task=task, condition=cond, level=level, kind=kind, metrics=metrics,
-                           trials=n, task_title=task, condition_title=cond or "",
-                           level_title=level if level and level != cond else "",
-                           max_score=entries[0].score_max))
+        cols.append(
+            Column(
+                task=task,
+                condition=cond,
+                level=level,
+                kind=kind,
+                metrics=metrics,
+                trials=n,
+                task_title=task,
+                condition_title=cond or "",
+                level_title=level if level and level != cond else "",
+                max_score=entries[0].score_max,
+            )
+        )
     return cols
 
 
@@ -52,8 +62,14 @@ def _counts(table: Table) -> dict[tuple, CellCounts]:
             # the last metric of a cell is its overall success
             successes = passes[max(passes)][1] if passes else 0
             out[(*col.key, policy)] = CellCounts(
-                0, *col.key, policy, n=n, successes=successes,
-                stage_passes=frozen_map(passes), published_mean=mean)
+                0,
+                *col.key,
+                policy,
+                n=n,
+                successes=successes,
+                stage_passes=frozen_map(passes),
+                published_mean=mean,
+            )
     return out
 
 
@@ -61,39 +77,54 @@ def reference_report(ref: Reference, *, rng: Any) -> Report:
     """The reference's tables with this tool's statistics (Wilson, Boschloo, Holm, CMH)."""
     parts = []
     for table in ref.tables:
-        policies = list(dict.fromkeys(
-            [table.baseline, *(p for e in table.entries for p in e.results)]))
+        policies = list(
+            dict.fromkeys([table.baseline, *(p for e in table.entries for p in e.results)])
+        )
         info = TableInfo(
-            name=table.id, kind="conditions" if any(e.condition for e in table.entries) else "tasks",
-            title=f"{table.title} ({table.source.locator})", protocol=table.protocol or table.id,
-            campaign_id=None, baseline=table.baseline, policies=tuple(policies),
-            labels={p: ref.policies.get(p, p) for p in policies}, columns=tuple(_columns(table)),
-            base_condition="base" if any(e.condition == "base" for e in table.entries) else None)
+            name=table.id,
+            kind="conditions" if any(e.condition for e in table.entries) else "tasks",
+            title=f"{table.title} ({table.source.locator})",
+            protocol=table.protocol or table.id,
+            campaign_id=None,
+            baseline=table.baseline,
+            policies=tuple(policies),
+            labels={p: ref.policies.get(p, p) for p in policies},
+            columns=tuple(_columns(table)),
+            base_condition="base" if any(e.condition == "base" for e in table.entries) else None,
+        )
         parts.append(Part(info=info, counts=_counts(table)))
     report = build_report(parts, rng=rng)
-    report.tables = [replace(t, labels={p: ref.policies.get(p, p) for p in t.policies})
-                     for t in report.tables]
-    report.provenance = {"reference": ref.name, "title": ref.title,
-                         "citation": ref.source.citation, "url": ref.source.url,
-                         "locator": ref.source.locator}
+    report.tables = [
+        replace(t, labels={p: ref.policies.get(p, p) for p in t.policies}) for t in report.tables
+    ]
+    report.provenance = {
+        "reference": ref.name,
+        "title": ref.title,
+        "citation": ref.source.citation,
+        "url": ref.source.url,
+        "locator": ref.source.locator,
+    }
     for table in ref.tables:
         if table.assumed_n:
             ns = sorted({r.n for e in table.entries for r in e.results.values()})
-            report.notes.append(f"{table.id}: trial counts are not published; assumed n = "
-                                f"{', '.join(map(str, ns))} per cell and policy")
+            report.notes.append(
+                f"{table.id}: trial counts are not published; assumed n = "
+                f"{', '.join(map(str, ns))} per cell and policy"
+            )
         if table.published_average:
-            pub = ", ".join(f"{ref.policies.get(p, p)} {v}%"
-                            for p, v in table.published_average.percent.items())
-            report.notes.append(f"{table.id}: published Average {pub} "
-                                f"({table.published_average.note.strip()})")
+            pub = ", ".join(
+                f"{ref.policies.get(p, p)} {v}%" for p, v in table.published_average.percent.items()
+            )
+            report.notes.append(
+                f"{table.id}: published Average {pub} ({table.published_average.note.strip()})"
+            )
     from evo0_eval.report.wording import summarize
 
     report.summary = summarize(report)
     return report
 
 
-def attach_reference(report: Report, ref: Reference,
-                     margin: float = DEFAULT_MARGIN) -> Report:
+def attach_reference(report: Report, ref: Reference, margin: float = DEFAULT_MARGIN) -> Report:
     """Each cell gets the published value for the same protocol, task, condition, level,
     metric and policy: the campaign-minus-paper difference with its Newcombe interval, an
     equivalence test (TOST) at +/- `margin`, Holm-adjusted across the table's checked cells,
@@ -105,8 +136,9 @@ def attach_reference(report: Report, ref: Reference,
     protocol tables, when exactly one table has it; the notes say so."""
     by_protocol = {t.protocol: t.id for t in ref.tables if t.protocol}
     assumed = {t.id: t.assumed_n for t in ref.tables}
-    rows = {(r.table, r.task, r.condition, r.level, r.metric, r.policy): r
-            for r in reference_rows(ref)}
+    rows = {
+        (r.table, r.task, r.condition, r.level, r.metric, r.policy): r for r in reference_rows(ref)
+    }
     by_cell: dict[tuple, list] = {}
     for row_key, row in rows.items():
         if row.table in by_protocol.values():
@@ -131,15 +163,17 @@ def attach_reference(report: Report, ref: Reference,
         mine = [(i, chk) for i, chk in checks if report.cells[i].table == table]
         adjusted = stats.holm([chk.tost_p for _, chk in mine])
         for (i, chk), p in zip(mine, adjusted):
-            cells[i] = replace(cells[i], reference=replace(chk, tost_p_adjusted=p,
-                                                           verdict=_verdict(chk, p)))
+            cells[i] = replace(
+                cells[i], reference=replace(chk, tost_p_adjusted=p, verdict=_verdict(chk, p))
+            )
     report.cells = cells
     missing = [t.protocol for t in report.tables if t.protocol not in by_protocol]
     for name in dict.fromkeys(missing):
         if name in matched:
             report.notes.append(
                 f"reference {ref.name!r}: protocol {name!r} matched cell by cell (same task, "
-                f"condition and level) to {', '.join(sorted(matched[name]))}")
+                f"condition and level) to {', '.join(sorted(matched[name]))}"
+            )
         else:
             report.notes.append(f"reference {ref.name!r} has no table for protocol {name!r}")
     return report
@@ -148,16 +182,33 @@ def attach_reference(report: Report, ref: Reference,
 def _check(ref: Reference, r, c, margin: float, assumed_n: bool) -> ReferenceCheck:
     source = f"{ref.name} {r.source}"
     if r.k is None or c.k is None:
-        return ReferenceCheck(source=source, value=r.value, k=r.k, n=r.n, p_value=None,
-                              test="no test: " + MEAN_ONLY + " (a ring mean without scores "
-                              "cannot be tested)", margin=margin, assumed_n=assumed_n,
-                              diff=(c.value - r.value) if c.value is not None else None)
+        return ReferenceCheck(
+            source=source,
+            value=r.value,
+            k=r.k,
+            n=r.n,
+            p_value=None,
+            test="no test: " + MEAN_ONLY + " (a ring mean without scores cannot be tested)",
+            margin=margin,
+            assumed_n=assumed_n,
+            diff=(c.value - r.value) if c.value is not None else None,
+        )
     p, test = stats.consistency(c.k, c.n, r.k, r.n)
     low, high = stats.newcombe_diff_ci(c.k, c.n, r.k, r.n)
-    return ReferenceCheck(source=source, value=r.value, k=r.k, n=r.n, p_value=p, test=test,
-                          diff=c.k / c.n - r.k / r.n if c.n else None,
-                          diff_ci_low=_finite(low), diff_ci_high=_finite(high), margin=margin,
-                          tost_p=tost_p(c.k, c.n, r.k, r.n, margin), assumed_n=assumed_n)
+    return ReferenceCheck(
+        source=source,
+        value=r.value,
+        k=r.k,
+        n=r.n,
+        p_value=p,
+        test=test,
+        diff=c.k / c.n - r.k / r.n if c.n else None,
+        diff_ci_low=_finite(low),
+        diff_ci_high=_finite(high),
+        margin=margin,
+        tost_p=tost_p(c.k, c.n, r.k, r.n, margin),
+        assumed_n=assumed_n,
+    )
 
 
 def _verdict(chk: ReferenceCheck, tost_adjusted: float | None, alpha: float = 0.05) -> str:

@@ -24,7 +24,8 @@ def apply_sequential(report, source: Any, campaigns: list, names: dict[int, str]
         return
     by_campaign = read([c.id for c in campaigns])
     withdrawn: dict[int, Any] = getattr(source, "withdrawals", lambda ids: {})(
-        [c.id for c in campaigns])
+        [c.id for c in campaigns]
+    )
     for camp in campaigns:
         for d in by_campaign.get(camp.id, []):
             _apply(report, names[camp.id], d)
@@ -36,51 +37,79 @@ def _withdrawn_note(table: str, w: dict) -> str:
     """A decision taken and later withdrawn (the outcomes it rested on were undone or
     amended): said, since trials were skipped and reopened, but it gives no inference."""
     old = w.get("withdrawn") or {}
-    return (f"{table} {w.get('unit')} ({w.get('policy')} vs {old.get('baseline')}): the "
-            f"sequential decision {old.get('decision')!s} after {old.get('pairs')} pairs was "
-            f"withdrawn{' at ' + w['at'][:19] + ' UTC' if w.get('at') else ''} when the outcomes "
-            "it rested on were undone or amended; its skipped trials were reopened, and only "
-            "the decisions above (if any) stand")
+    return (
+        f"{table} {w.get('unit')} ({w.get('policy')} vs {old.get('baseline')}): the "
+        f"sequential decision {old.get('decision')!s} after {old.get('pairs')} pairs was "
+        f"withdrawn{' at ' + w['at'][:19] + ' UTC' if w.get('at') else ''} when the outcomes "
+        "it rested on were undone or amended; its skipped trials were reopened, and only "
+        "the decisions above (if any) stand"
+    )
 
 
 def _apply(report, table: str, d: dict) -> None:
     cells = {tuple(c) for c in d.get("cells", [])}
     family = max(1, round(d.get("alpha_nominal", d["alpha"]) / d["alpha"])) if d["alpha"] else 1
     p = d.get("p_value")
-    test = (f"sequential {d['rule']} (mixture e-value, exact for n_max)" if d["rule"] == "anytime"
-            else f"sequential {d['rule']} (Lan-DeMets, stage-wise p)")
+    test = (
+        f"sequential {d['rule']} (mixture e-value, exact for n_max)"
+        if d["rule"] == "anytime"
+        else f"sequential {d['rule']} (Lan-DeMets, stage-wise p)"
+    )
     old: list[str] = []
     out = []
     for row in report.comparisons:
-        hit = (row.table == table and (row.task, row.condition, row.level) in cells
-               and row.policy == d["policy"] and row.baseline == d["baseline"]
-               and d.get("unit") != "primary")
+        hit = (
+            row.table == table
+            and (row.task, row.condition, row.level) in cells
+            and row.policy == d["policy"]
+            and row.baseline == d["baseline"]
+            and d.get("unit") != "primary"
+        )
         if hit:
             if row.p_value is not None:
                 old.append(f"{row.metric} {row.p_value:.3g}")
             ci = d.get("ci") or (None, None)
-            row = replace(row, p_value=p, p_adjusted=None if p is None else min(1.0, p * family),
-                          test=test, diff_ci_low=ci[0], diff_ci_high=ci[1])
+            row = replace(
+                row,
+                p_value=p,
+                p_adjusted=None if p is None else min(1.0, p * family),
+                test=test,
+                diff_ci_low=ci[0],
+                diff_ci_high=ci[1],
+            )
         out.append(row)
     report.comparisons[:] = out
     report.notes.append(_note(table, d, old, family))
 
 
 def _note(table: str, d: dict, old: list[str], family: int) -> str:
-    what = {"better": f"{d['policy']} better than {d['baseline']}",
-            "worse": f"{d['policy']} worse than {d['baseline']}",
-            "futile": "futile (could not be decided by n_max)",
-            # a payload's decision is text (the dict's keys), its value shown as is otherwise
-            "not_resolved": "not resolved at n_max"}.get(d.get("decision"), d.get("decision"))  # type: ignore[arg-type]
+    what = {
+        "better": f"{d['policy']} better than {d['baseline']}",
+        "worse": f"{d['policy']} worse than {d['baseline']}",
+        "futile": "futile (could not be decided by n_max)",
+        # a payload's decision is text (the dict's keys), its value shown as is otherwise
+        "not_resolved": "not resolved at n_max",
+    }.get(d.get("decision"), d.get("decision"))  # type: ignore[arg-type]  # decision is text
     p = d.get("p_value")
-    stat = (f"e-value {d['statistic']:.3g} vs threshold {d['boundary']:.3g}, Ville p "
-            f"{d.get('ville_p') or 1:.3g}" if d["rule"] == "anytime"
-            else f"z {d['statistic']:.3g} vs boundary {d['boundary']:.3g}")
+    stat = (
+        f"e-value {d['statistic']:.3g} vs threshold {d['boundary']:.3g}, Ville p "
+        f"{d.get('ville_p') or 1:.3g}"
+        if d["rule"] == "anytime"
+        else f"z {d['statistic']:.3g} vs boundary {d['boundary']:.3g}"
+    )
     ci = d.get("ci")
     interval = f", repeated CI {ci[0]:+.3f} to {ci[1]:+.3f}" if ci else ""
-    fixed = (f"; the fixed-n p ({', '.join(old)}) is not valid after sequential stopping and is "
-             "not the primary result") if old else ""
-    return (f"{table} {d['unit']} ({d['policy']} vs {d['baseline']}): {d.get('method', '')}: "
-            f"after {d['pairs']} of {d['n_max']} pairs, {what}; sequential p "
-            f"{'-' if p is None else f'{p:.3g}'} at alpha {d['alpha']:.3g} per comparison "
-            f"(Bonferroni over {family}){interval}; {stat}{fixed}")
+    fixed = (
+        (
+            f"; the fixed-n p ({', '.join(old)}) is not valid after sequential stopping and is "
+            "not the primary result"
+        )
+        if old
+        else ""
+    )
+    return (
+        f"{table} {d['unit']} ({d['policy']} vs {d['baseline']}): {d.get('method', '')}: "
+        f"after {d['pairs']} of {d['n_max']} pairs, {what}; sequential p "
+        f"{'-' if p is None else f'{p:.3g}'} at alpha {d['alpha']:.3g} per comparison "
+        f"(Bonferroni over {family}){interval}; {stat}{fixed}"
+    )

@@ -20,11 +20,17 @@ def column(cell: Cell) -> Column:
     kind, metrics, max_score = score.kind, score.metrics, score.max_score
     cond, lv = cell.condition, cell.level
     return Column(
-        task=cell.task.id, condition=cond.id if cond else None, level=lv.id if lv else None,
-        kind=kind, metrics=metrics, trials=cell.task.trials, task_title=cell.task.title,
+        task=cell.task.id,
+        condition=cond.id if cond else None,
+        level=lv.id if lv else None,
+        kind=kind,
+        metrics=metrics,
+        trials=cell.task.trials,
+        task_title=cell.task.title,
         condition_title=cond.title if cond else "",
         level_title=lv.title if lv and cond and cond.levels else "",
-        magnitude=lv.magnitude if lv else None, unit=lv.unit if lv else None,
+        magnitude=lv.magnitude if lv else None,
+        unit=lv.unit if lv else None,
         max_score=max_score,
     )
 
@@ -35,13 +41,17 @@ def choose_baseline(protocol: Protocol, baseline: str | None) -> tuple[str, tupl
     if baseline is None:
         return protocol.policies.baseline, tuple(policies)
     if baseline not in policies:
-        raise UserError(f"no policy {baseline!r} in protocol {protocol.name!r}; policies: "
-                        f"{', '.join(policies)}", location="--baseline")
+        raise UserError(
+            f"no policy {baseline!r} in protocol {protocol.name!r}; policies: "
+            f"{', '.join(policies)}",
+            location="--baseline",
+        )
     return baseline, (baseline, *[p for p in policies if p != baseline])
 
 
-def table_info(protocol: Protocol, name: str, campaign_id: int | None,
-               baseline: str | None = None) -> TableInfo:
+def table_info(
+    protocol: Protocol, name: str, campaign_id: int | None, baseline: str | None = None
+) -> TableInfo:
     base, policies = choose_baseline(protocol, baseline)
     cols = [column(c) for c in protocol.cells()]
     base_id = base_condition(protocol)
@@ -53,9 +63,16 @@ def table_info(protocol: Protocol, name: str, campaign_id: int | None,
     kind = "conditions" if protocol.conditions else "tasks"
     title = protocol.description.strip() or protocol.name
     return TableInfo(
-        name=name, kind=kind, title=title, protocol=protocol.name, campaign_id=campaign_id,
-        baseline=base, policies=policies, labels={p: p for p in policies},
-        columns=tuple(cols), base_condition=base_id,
+        name=name,
+        kind=kind,
+        title=title,
+        protocol=protocol.name,
+        campaign_id=campaign_id,
+        baseline=base,
+        policies=policies,
+        labels={p: p for p in policies},
+        columns=tuple(cols),
+        base_condition=base_id,
         analysis=protocol.analysis.model_dump(mode="json"),
     )
 
@@ -63,13 +80,24 @@ def table_info(protocol: Protocol, name: str, campaign_id: int | None,
 def protocol_summary(protocol: Protocol, sha256: str = "") -> dict:
     """What the HTML report prints about the protocol (all of it is user text)."""
     return {
-        "name": protocol.name, "version": protocol.version, "sha256": sha256,
+        "name": protocol.name,
+        "version": protocol.version,
+        "sha256": sha256,
         "description": protocol.description,
-        "policies": {"baseline": protocol.policies.baseline,
-                     "compare": protocol.policies.compared},
+        "policies": {"baseline": protocol.policies.baseline, "compare": protocol.policies.compared},
         "blinding": protocol.blinding,
-        "tasks": [{"id": t.id, "title": t.title, "instruction": t.instruction,
-                   "trials": t.trials, "score": t.score.kind} for t in protocol.tasks],
-        "conditions": [{"id": c.id, "title": c.title,
-                        "levels": [lv.title for lv in c.levels]} for c in protocol.conditions],
+        "tasks": [
+            {
+                "id": t.id,
+                "title": t.title,
+                "instruction": t.instruction,
+                "trials": t.trials,
+                "score": t.score.kind,
+            }
+            for t in protocol.tasks
+        ],
+        "conditions": [
+            {"id": c.id, "title": c.title, "levels": [lv.title for lv in c.levels]}
+            for c in protocol.conditions
+        ],
     }

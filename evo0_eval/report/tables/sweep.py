@@ -32,8 +32,11 @@ def sweep_rows(info: TableInfo, cells: list[CellRow], sweeps: list[Any]) -> list
             pts = []
             for vid in ids:
                 c = index[(col.key, vid, col.primary_metric)]
-                pts.append(SweepPoint(vid, values[vid], labels[vid], c.k or 0, c.n, c.value,
-                                      c.ci_low, c.ci_high))
+                pts.append(
+                    SweepPoint(
+                        vid, values[vid], labels[vid], c.k or 0, c.n, c.value, c.ci_low, c.ci_high
+                    )
+                )
             out.append(_row(info, col, sweep, tuple(pts)))
     return out
 
@@ -55,12 +58,14 @@ def trend(points: tuple[SweepPoint, ...]) -> tuple[float | None, float | None]:
     if np.any(table.sum(1) == 0) or np.any(table.sum(0) == 0) or len(set(scores(points))) < 2:
         return None, None
     res = Table(table, shift_zeros=False).test_ordinal_association(
-        row_scores=np.array(scores(points)), col_scores=np.array([1.0, 0.0]))
+        row_scores=np.array(scores(points)), col_scores=np.array([1.0, 0.0])
+    )
     return float(res.zscore), float(res.pvalue)
 
 
-def largest_drop(points: tuple[SweepPoint, ...]) -> tuple[str | None, float | None, str | None,
-                                                          float | None, str]:
+def largest_drop(
+    points: tuple[SweepPoint, ...],
+) -> tuple[str | None, float | None, str | None, float | None, str]:
     """(best label, largest drop, where, its Holm-adjusted one-sided p, test)."""
     from evo0_eval.report import stats
 
@@ -73,12 +78,32 @@ def largest_drop(points: tuple[SweepPoint, ...]) -> tuple[str | None, float | No
     tested = [stats.one_sided_drop(best.k, best.n, p.k, p.n) for p in others]
     adjusted = stats.holm([p for p, _ in tested])
     worst = max(range(len(others)), key=lambda i: best.rate - others[i].rate)  # type: ignore[operator]  # rated
-    return (best.label, best.rate - others[worst].rate, others[worst].label, adjusted[worst],  # type: ignore[operator]  # rated
-            f"{tested[worst][1]}, Holm over {len(others)} value(s)")
+    return (
+        best.label,
+        best.rate - others[worst].rate,  # type: ignore[operator]  # rated
+        others[worst].label,
+        adjusted[worst],
+        f"{tested[worst][1]}, Holm over {len(others)} value(s)",
+    )
 
 
 def _row(info: TableInfo, col: Any, sweep: Any, pts: tuple[SweepPoint, ...]) -> SweepRow:
     z, p = trend(pts)
     best, drop, at, drop_p, test = largest_drop(pts)
-    return SweepRow(info.name, col.task, col.condition, col.level, sweep.policy, sweep.axis,
-                    pts, z, p, TREND_TEST, best, drop, at, drop_p, test)
+    return SweepRow(
+        info.name,
+        col.task,
+        col.condition,
+        col.level,
+        sweep.policy,
+        sweep.axis,
+        pts,
+        z,
+        p,
+        TREND_TEST,
+        best,
+        drop,
+        at,
+        drop_p,
+        test,
+    )

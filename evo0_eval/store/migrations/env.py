@@ -11,7 +11,12 @@ from alembic import context
 from evo0_eval.store.models import Base
 
 connection = context.config.attributes["connection"]
-context.configure(connection=connection, target_metadata=Base.metadata, render_as_batch=True,
-                  transaction_per_migration=True, transactional_ddl=True)
+context.configure(
+    connection=connection,
+    target_metadata=Base.metadata,
+    render_as_batch=True,
+    transaction_per_migration=True,
+    transactional_ddl=True,
+)
 with context.begin_transaction():
     context.run_migrations()

@@ -50,9 +50,14 @@ def test_a_nul_in_a_notes_line_is_refused_and_asked_again(camp):
     typed = "\ny\nslid\x00 off\nslid off\n" + "\ny\n\n"  # Ctrl-@ in the first trial's notes
     stdin, out, err = io.StringIO(typed), io.StringIO(), io.StringIO()
     with store.session() as s:
-        sess = OperatorSession(s, repo.get_campaign(s, c.id),
-                               Terminal(stdin, out, err, interactive=False), "ann",
-                               protocol=c.protocol, sleep=lambda _: None)
+        sess = OperatorSession(
+            s,
+            repo.get_campaign(s, c.id),
+            Terminal(stdin, out, err, interactive=False),
+            "ann",
+            protocol=c.protocol,
+            sleep=lambda _: None,
+        )
         assert sess.run() == "finished"
     lines = [ln for ln in err.getvalue().splitlines() if "NUL" in ln]
     assert len(lines) == 1 and "type it again" in lines[0]
@@ -64,22 +69,29 @@ def test_a_nul_in_an_invalid_reason_is_refused_and_asked_again(camp):
     typed = "invalid gripper\x00 fault\ninvalid gripper fault\n" + "\ny\n\n" * 3
     stdin, out, err = io.StringIO(typed), io.StringIO(), io.StringIO()
     with store.session() as s:
-        sess = OperatorSession(s, repo.get_campaign(s, c.id),
-                               Terminal(stdin, out, err, interactive=False), "ann",
-                               protocol=c.protocol, sleep=lambda _: None)
+        sess = OperatorSession(
+            s,
+            repo.get_campaign(s, c.id),
+            Terminal(stdin, out, err, interactive=False),
+            "ann",
+            protocol=c.protocol,
+            sleep=lambda _: None,
+        )
         assert sess.run() == "finished"
     assert err.getvalue().count("NUL character") == 1
     with store.session() as s:
-        assert s.scalars(select(m.Trial.invalid_reason).where(
-            m.Trial.status == m.INVALID)).all() == ["gripper fault"]
+        assert s.scalars(
+            select(m.Trial.invalid_reason).where(m.Trial.status == m.INVALID)
+        ).all() == ["gripper fault"]
 
 
 def test_the_store_refuses_a_nul_on_every_database(camp):
     store, c = camp
     with store.session() as s:
         trial = repo.next_pending(s, c.id)
-        with pytest.raises(UserError, match=f"trial {trial.id}: the notes contains a NUL.*"
-                                            "nothing was written"):
+        with pytest.raises(
+            UserError, match=f"trial {trial.id}: the notes contains a NUL.*nothing was written"
+        ):
             repo.record_outcome(s, trial, Outcome(success=True, notes="a\x00b"), "ann")
         with pytest.raises(UserError, match="the reason contains a NUL"):
             repo.invalidate(s, trial, "fault\x00", "ann")

@@ -53,8 +53,15 @@ def _streams(data: bytes | str):
 def _session(store, camp, stdin, out, err, **kw):
     s = store.session().__enter__()
     term = Terminal(stdin, out, err, interactive=kw.pop("interactive", False))
-    return s, OperatorSession(s, repo.get_campaign(s, camp.id), term, "ann",
-                              protocol=camp.protocol, sleep=lambda _: None, **kw)
+    return s, OperatorSession(
+        s,
+        repo.get_campaign(s, camp.id),
+        term,
+        "ann",
+        protocol=camp.protocol,
+        sleep=lambda _: None,
+        **kw,
+    )
 
 
 def _outcomes(store) -> int:
@@ -133,7 +140,8 @@ def test_a_busy_database_is_retried_with_the_answers_kept(camp, monkeypatch):
     assert err.getvalue().count("warning: the database is locked") == 2
     with store.session() as s:
         assert s.execute(select(m.Outcome.success, m.Outcome.tags, m.Outcome.notes)).all() == [
-            (False, ["no_grasp"], "my note")]
+            (False, ["no_grasp"], "my note")
+        ]
 
 
 def test_a_database_locked_for_good_names_the_answers(camp, monkeypatch):
@@ -145,8 +153,10 @@ def test_a_database_locked_for_good_names_the_answers(camp, monkeypatch):
     monkeypatch.setattr(repo, "record_outcome", locked)
     stdin, out, err = _streams("\nn\nno_grasp\nslipped off\n")
     _, sess = _session(store, c, stdin, out, err)
-    with pytest.raises(UserError, match="could not save trial .*failure, no_grasp, notes "
-                                        "'slipped off'.*stayed locked"):
+    with pytest.raises(
+        UserError,
+        match="could not save trial .*failure, no_grasp, notes 'slipped off'.*stayed locked",
+    ):
         sess.run()
 
 
@@ -160,7 +170,9 @@ def test_an_executor_that_cannot_run_is_one_line_and_the_trial_can_be_invalid(ca
         s, sess = _session(store, c, stdin, out, err, executor=Executor(command=command))
         assert sess.run() == "quit"
         s.close()
-        assert err.getvalue().startswith("error: executor ") and len(err.getvalue().splitlines()) == 1
+        assert (
+            err.getvalue().startswith("error: executor ") and len(err.getvalue().splitlines()) == 1
+        )
     with store.session() as s:
         assert repo.count_status(s, c.id, m.INVALID) == 3
 

@@ -27,12 +27,15 @@ tasks:
 
 def task_yaml(scene: str, trials: int) -> str:
     score = "{kind: rings, max: 5}" if scene == "centering" else "{kind: binary}"
-    return (f"  - {{id: {scene}, title: {scene}, instruction: do {scene}, trials: {trials}, "
-            f"score: {score}, sim: {{scene: {scene}}}}}\n")
+    return (
+        f"  - {{id: {scene}, title: {scene}, instruction: do {scene}, trials: {trials}, "
+        f"score: {score}, sim: {{scene: {scene}}}}}\n"
+    )
 
 
-def write_protocol(tmp_path: Path, scenes=SCENES, trials: int = 1, extra: str = "",
-                   name: str = "p.yaml") -> Path:
+def write_protocol(
+    tmp_path: Path, scenes=SCENES, trials: int = 1, extra: str = "", name: str = "p.yaml"
+) -> Path:
     text = TASKS_YAML + "".join(task_yaml(s, trials) for s in scenes) + textwrap.dedent(extra)
     path = tmp_path / name
     path.write_text(text)
@@ -58,11 +61,22 @@ def outcomes(store, campaign_id: int) -> list[tuple]:
     from evo0_eval.store import models as m
 
     with store.session() as s:
-        rows = s.scalars(select(m.Trial).where(m.Trial.campaign_id == campaign_id,
-                                               m.Trial.status == m.DONE)).all()
-        return sorted((t.task, t.condition, t.level, t.initial_index, t.policy,
-                       t.outcome.success, t.outcome.score,
-                       tuple(st.passed for st in t.outcome.stages)) for t in rows)
+        rows = s.scalars(
+            select(m.Trial).where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
+        ).all()
+        return sorted(
+            (
+                t.task,
+                t.condition,
+                t.level,
+                t.initial_index,
+                t.policy,
+                t.outcome.success,
+                t.outcome.score,
+                tuple(st.passed for st in t.outcome.stages),
+            )
+            for t in rows
+        )
 
 
 @functools.cache
@@ -87,5 +101,4 @@ def rendering_available() -> bool:
     return rendering_problem() is None
 
 
-needs_gl = requires(rendering_available(), "headless OpenGL (EGL)",
-                    rendering_problem() or "")
+needs_gl = requires(rendering_available(), "headless OpenGL (EGL)", rendering_problem() or "")

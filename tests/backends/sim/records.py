@@ -20,21 +20,40 @@ def trial_records(store, campaign_id: int) -> list[dict]:
     from evo0_eval.store import models as m
 
     with store.session() as s:
-        trials = s.scalars(select(m.Trial).where(m.Trial.campaign_id == campaign_id)
-                           .order_by(m.Trial.seq)).all()
+        trials = s.scalars(
+            select(m.Trial).where(m.Trial.campaign_id == campaign_id).order_by(m.Trial.seq)
+        ).all()
         out = []
         for t in trials:
             o = t.outcome
-            out.append({
-                "seq": t.seq, "task": t.task, "condition": t.condition,
-                "level": t.level, "initial": t.initial, "initial_index": t.initial_index,
-                "policy": t.policy, "pair": t.pair, "status": t.status, "binding": t.binding,
-                "artifact": t.artifact, "invalid_reason": t.invalid_reason,
-                "replaces_seq": t.replaces_id and s.get(m.Trial, t.replaces_id).seq,
-                "outcome": None if o is None else {
-                    "version": o.version, "success": o.success, "score": o.score,
-                    "tags": list(o.tags), "notes": o.notes, "operator": o.operator,
-                    "reason": o.reason, "extra": _extra(o.extra),
-                    "stages": [(st.position, st.stage, st.passed) for st in o.stages]},
-            })
+            out.append(
+                {
+                    "seq": t.seq,
+                    "task": t.task,
+                    "condition": t.condition,
+                    "level": t.level,
+                    "initial": t.initial,
+                    "initial_index": t.initial_index,
+                    "policy": t.policy,
+                    "pair": t.pair,
+                    "status": t.status,
+                    "binding": t.binding,
+                    "artifact": t.artifact,
+                    "invalid_reason": t.invalid_reason,
+                    "replaces_seq": t.replaces_id and s.get(m.Trial, t.replaces_id).seq,
+                    "outcome": None
+                    if o is None
+                    else {
+                        "version": o.version,
+                        "success": o.success,
+                        "score": o.score,
+                        "tags": list(o.tags),
+                        "notes": o.notes,
+                        "operator": o.operator,
+                        "reason": o.reason,
+                        "extra": _extra(o.extra),
+                        "stages": [(st.position, st.stage, st.passed) for st in o.stages],
+                    },
+                }
+            )
         return out

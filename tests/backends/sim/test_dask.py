@@ -26,16 +26,25 @@ installed_or_need("distributed", "the dask extra is not installed (pip install -
 
 pytestmark = [pytest.mark.sim, pytest.mark.timeout(300)]
 ROOT = Path(__file__).resolve().parents[2]
-BINDINGS = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
-            "evo0": "scripted:faulty?mode=nan&after=1"}
+BINDINGS = {
+    "pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
+    "evo0": "scripted:faulty?mode=nan&after=1",
+}
 
 
 def run(tmp_path, path, db, **kw):
     kw.setdefault("max_consecutive_invalid", 10_000)  # invalid trials are part of the test
     store, cid, protocol = new_campaign(tmp_path, path, db=db)
     out = io.StringIO()
-    summary = run_sim_campaign(store, cid, protocol, bindings=BINDINGS,
-                               video_dir=tmp_path / "videos", console=Console(file=out), **kw)
+    summary = run_sim_campaign(
+        store,
+        cid,
+        protocol,
+        bindings=BINDINGS,
+        video_dir=tmp_path / "videos",
+        console=Console(file=out),
+        **kw,
+    )
     return store, cid, summary, out.getvalue()
 
 
@@ -94,15 +103,38 @@ def loopback_cluster():
 
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
-           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env = {
+        **os.environ,
+        "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+    }
     dask = [sys.executable, "-m", "dask"]
-    procs = [subprocess.Popen(dask + ["scheduler", "--host", "127.0.0.1", "--port", str(port),
-                                      "--no-dashboard"], env=env, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            dask + ["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            env=env,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
-        procs += [subprocess.Popen(dask + ["worker", address, "--nthreads", "1", "--no-dashboard",
-                                           "--no-nanny", "--host", "127.0.0.1"], env=env,
-                                   stderr=subprocess.DEVNULL) for _ in range(2)]
+        procs += [
+            subprocess.Popen(
+                dask
+                + [
+                    "worker",
+                    address,
+                    "--nthreads",
+                    "1",
+                    "--no-dashboard",
+                    "--no-nanny",
+                    "--host",
+                    "127.0.0.1",
+                ],
+                env=env,
+                stderr=subprocess.DEVNULL,
+            )
+            for _ in range(2)
+        ]
         with Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=120)
         yield address
@@ -123,8 +155,11 @@ def kill_a_busy_worker(address: str, killed: list, stop: threading.Event) -> Non
 
     with Client(address, timeout=30) as client:
         while not stop.is_set():
-            busy = {w: keys for w, keys in client.processing().items()
-                    if any(str(k).startswith("sim-trial-") for k in keys)}
+            busy = {
+                w: keys
+                for w, keys in client.processing().items()
+                if any(str(k).startswith("sim-trial-") for k in keys)
+            }
             if busy:
                 victim = sorted(busy)[0]
                 pid = client.run(os.getpid, workers=[victim])[victim]
@@ -163,8 +198,9 @@ def test_cli_cluster_run_and_a_bad_cluster_before_any_write(tmp_path):
     assert bad.returncode == 1 and "Traceback" not in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and "--cluster local:none" in bad.stderr
     assert not db.exists()
-    res = cli("run", str(path), "--backend", "sim", "--db", str(db), "--cluster", "local:2",
-              timeout=240)
+    res = cli(
+        "run", str(path), "--backend", "sim", "--db", str(db), "--cluster", "local:2", timeout=240
+    )
     assert res.returncode == 0, res.stderr
     assert "4 scored, 0 invalid, 0 pending" in res.stdout and "per worker: tcp://" in res.stdout
     assert sqlite3.connect(db).execute("select count(*) from outcomes").fetchone()[0] == 4
@@ -178,10 +214,27 @@ def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path)
     from tests.conftest import cli
 
     path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
-    cmd = [sys.executable, "-m", "evo0_eval", "run", str(path), "--backend", "sim",
-           "--db", str(tmp_path / "cut.db"), "--cluster", "local:2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"}, start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "evo0_eval",
+        "run",
+        str(path),
+        "--backend",
+        "sim",
+        "--db",
+        str(tmp_path / "cut.db"),
+        "--cluster",
+        "local:2",
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        start_new_session=True,
+    )
     try:
         seen = []
         for line in proc.stdout:
@@ -198,16 +251,19 @@ def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path)
         proc.stdout.close()
     out = "".join(seen)
     assert code == 130 and "interrupted; run again" in out, out
-    resumed = cli("run", str(path), "--backend", "sim", "--db", str(tmp_path / "cut.db"),
-                  timeout=300)
+    resumed = cli(
+        "run", str(path), "--backend", "sim", "--db", str(tmp_path / "cut.db"), timeout=300
+    )
     assert resumed.returncode == 0 and "Resuming campaign 1" in resumed.stdout, resumed.stderr
-    whole = cli("run", str(path), "--backend", "sim", "--db", str(tmp_path / "whole.db"),
-                timeout=300)
+    whole = cli(
+        "run", str(path), "--backend", "sim", "--db", str(tmp_path / "whole.db"), timeout=300
+    )
     assert whole.returncode == 0, whole.stderr
     from evo0_eval.store.db import open_store
 
-    assert (trial_records(open_store(str(tmp_path / "cut.db")), 1)
-            == trial_records(open_store(str(tmp_path / "whole.db")), 1))
+    assert trial_records(open_store(str(tmp_path / "cut.db")), 1) == trial_records(
+        open_store(str(tmp_path / "whole.db")), 1
+    )
 
 
 @pytest.mark.slow
@@ -219,8 +275,9 @@ def test_a_cluster_without_workers_stops_with_one_line(tmp_path, monkeypatch):
     monkeypatch.setattr(cluster, "NO_WORKERS_TIMEOUT_S", 1.0)
     monkeypatch.setattr(cluster, "POLL_S", 0.2)
     path = write_protocol(tmp_path, ("centering",), trials=1)
-    with LocalCluster(n_workers=0, processes=False, protocol="tcp://",
-                      host="127.0.0.1", dashboard_address=None) as empty:
+    with LocalCluster(
+        n_workers=0, processes=False, protocol="tcp://", host="127.0.0.1", dashboard_address=None
+    ) as empty:
         with pytest.raises(UserError, match="no Dask worker attached") as info:
             run(tmp_path, path, "x.db", cluster=empty.scheduler_address)
     assert "stay pending" in str(info.value)

@@ -36,8 +36,9 @@ def test_cells_draw_independently_by_default_but_policies_stay_paired():
         base = scene(w, "base", "base", 3)
         np.testing.assert_allclose(scene(w, "base", "base", 3, policy="evo0")["can"], base["can"])
         moved = scene(w, "position", "back_20mm", 3)
-        np.testing.assert_allclose(scene(w, "position", "back_20mm", 3, policy="evo0")["can"],
-                                   moved["can"])
+        np.testing.assert_allclose(
+            scene(w, "position", "back_20mm", 3, policy="evo0")["can"], moved["can"]
+        )
         assert not np.allclose(moved["can"], base["can"])
     finally:
         w.close()
@@ -46,10 +47,16 @@ def test_cells_draw_independently_by_default_but_policies_stay_paired():
 def scene(worker, condition, level, index=0, policy="pi0"):
     env, _ = worker.prepare(TrialSpec(0, 0, "X", "can_frontal", condition, level, index, policy))
     d, h = env.data, env.h
-    return {"can": env.body_pos("can").copy(), "target": env.body_pos("target").copy(),
-            "top": float(env.layout["target"][2]), "cam": d.cam_xmat[h.base_cam].copy(),
-            "wrist": d.cam_xmat[h.wrist_cam].copy(), "rgba": env.model.geom_rgba[h.cloth_geom].copy(),
-            "layout": dict(env.layout), "env": env}
+    return {
+        "can": env.body_pos("can").copy(),
+        "target": env.body_pos("target").copy(),
+        "top": float(env.layout["target"][2]),
+        "cam": d.cam_xmat[h.base_cam].copy(),
+        "wrist": d.cam_xmat[h.wrist_cam].copy(),
+        "rgba": env.model.geom_rgba[h.cloth_geom].copy(),
+        "layout": dict(env.layout),
+        "env": env,
+    }
 
 
 def test_initial_conditions_are_paired_across_policies_and_conditions(worker):
@@ -107,7 +114,12 @@ def test_every_disturbance_changes_the_base_pixels(worker):
 
     base = pixels("base", "base")
     assert np.array_equal(base, pixels("base", "base"))  # rendering itself is repeatable
-    for cond, level in (("distractor", "distractor"), ("background", "blue_cloth"),
-                        ("position", "back_10mm"), ("height", "up_5mm"),
-                        ("camera", "tilt_up_10deg"), ("camera", "tilt_down_10deg")):
+    for cond, level in (
+        ("distractor", "distractor"),
+        ("background", "blue_cloth"),
+        ("position", "back_10mm"),
+        ("height", "up_5mm"),
+        ("camera", "tilt_up_10deg"),
+        ("camera", "tilt_down_10deg"),
+    ):
         assert np.abs(pixels(cond, level) - base).sum() > 0, (cond, level)

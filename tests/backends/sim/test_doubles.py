@@ -43,7 +43,9 @@ def test_oracle_succeeds_on_every_task(tmp_path):
 def test_depth_error_hurts_more_than_lateral_only_error(tmp_path):
     """A 2D-only-like double (12 mm along the ray) does worse than a geometry-aware-like one."""
     scenes = ("centering", "peg_in_hole", "middle_bottle")
-    flat = success_rates(tmp_path, "scripted:noisy?lateral_mm=2&depth_mm=12&seed=3", scenes, 6, (1,))
+    flat = success_rates(
+        tmp_path, "scripted:noisy?lateral_mm=2&depth_mm=12&seed=3", scenes, 6, (1,)
+    )
     geo = success_rates(tmp_path, "scripted:noisy?lateral_mm=2&depth_mm=2&seed=3", scenes, 6, (1,))
     assert sum(geo.values()) > sum(flat.values()) + 0.5, (flat, geo)
 
@@ -67,13 +69,16 @@ def test_doubles_are_labelled_and_need_no_images():
         make_policy("scripted:oracle").act(Observation({}, np.zeros(5, np.float32), "x"))
 
 
-@pytest.mark.parametrize("uri,message", [
-    ("scripted:oracel", "did you mean 'oracle'"),
-    ("scripted:noisy?depth=3", "no parameter 'depth'"),
-    ("scripted:noisy?depth_mm=abc", "not a float"),
-    ("scripted:noisy?depth_mm=-1", ">= 0"),
-    ("scripted:faulty?mode=explode", "mode must be one of"),
-])
+@pytest.mark.parametrize(
+    "uri,message",
+    [
+        ("scripted:oracel", "did you mean 'oracle'"),
+        ("scripted:noisy?depth=3", "no parameter 'depth'"),
+        ("scripted:noisy?depth_mm=abc", "not a float"),
+        ("scripted:noisy?depth_mm=-1", ">= 0"),
+        ("scripted:faulty?mode=explode", "mode must be one of"),
+    ],
+)
 def test_bad_scripted_uris_say_why(uri, message):
     with pytest.raises(ValueError, match=message):
         parse_uri(uri)

@@ -19,14 +19,29 @@ pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 
 def sim_run(path, db, *extra) -> list[str]:
-    return [sys.executable, "-m", "evo0_eval", "run", str(path), "--backend", "sim",
-            "--db", str(db), *extra]
+    return [
+        sys.executable,
+        "-m",
+        "evo0_eval",
+        "run",
+        str(path),
+        "--backend",
+        "sim",
+        "--db",
+        str(db),
+        *extra,
+    ]
 
 
 def interrupt_after_first_trial(cmd) -> tuple[int, str]:
     """Start the CLI, wait for its first stored trial's line, press Ctrl-C once."""
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     seen = []
     try:
         for line in proc.stdout:

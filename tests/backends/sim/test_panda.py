@@ -41,8 +41,9 @@ def _reset(env, seed: int = 0):
 
 def test_missing_package_is_a_one_line_user_error(monkeypatch):
     real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name == A.PACKAGE else real(name, *a))
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == A.PACKAGE else real(name, *a)
+    )
     with pytest.raises(UserError) as err:
         A.asset_dir()
     assert "pip install --no-deps gym-hil==0.1.14" in str(err.value)
@@ -76,8 +77,9 @@ def test_ik_reaches_targets_within_a_millimetre(kin):
 
     rng = np.random.default_rng(7)
     for _ in range(25):
-        target = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.13, 0.13),
-                           rng.uniform(0.03, 0.35)])
+        target = np.array(
+            [rng.uniform(-0.15, 0.15), rng.uniform(-0.13, 0.13), rng.uniform(0.03, 0.35)]
+        )
         yaw = rng.uniform(-1.2, 1.2)
         res = kin.solve(target, yaw, kin.home, iters=100)
         pos, rot = kin.fk(res.q)  # checked by forward kinematics, not the solver's own report
@@ -254,8 +256,9 @@ def test_protocol_with_panda_embodiment_runs_through_the_worker(tmp_path):
     protocol = load_protocol(path).protocol
     worker = SimWorker(protocol, 5, {"pi0": "scripted:oracle", "evo0": "scripted:oracle"})
     try:
-        results = [worker.run(TrialSpec(i, i, "X", "can_frontal", None, None, i, "pi0"))
-                   for i in range(2)]
+        results = [
+            worker.run(TrialSpec(i, i, "X", "can_frontal", None, None, i, "pi0")) for i in range(2)
+        ]
         assert all(isinstance(env, PandaEnv) for env in worker._envs.values())
     finally:
         worker.close()

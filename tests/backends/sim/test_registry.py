@@ -17,10 +17,22 @@ from evo0_eval.backends.sim.scenes import SCENES, SceneTask
 
 
 def test_every_shipped_scene_and_disturbance_is_registered_from_its_own_file():
-    assert SCENES.names() == ["can_frontal", "can_shelf", "centering", "middle_bottle",
-                              "peg_in_hole", "transparent"]
-    assert DISTURBANCES.names() == ["camera_tilt", "cloth", "distractor", "none",
-                                    "target_raise", "target_shift"]
+    assert SCENES.names() == [
+        "can_frontal",
+        "can_shelf",
+        "centering",
+        "middle_bottle",
+        "peg_in_hole",
+        "transparent",
+    ]
+    assert DISTURBANCES.names() == [
+        "camera_tilt",
+        "cloth",
+        "distractor",
+        "none",
+        "target_raise",
+        "target_shift",
+    ]
     for name in SCENES.names():
         cls = SCENES.get(name)
         assert cls.__module__.endswith(f".scenes.{name}")
@@ -58,8 +70,11 @@ def test_a_scene_name_must_match_its_config_literal():
 
 
 def test_a_miss_suggests_the_nearest_name():
-    with pytest.raises(LookupError, match=r"unknown scene 'centring' \(did you mean 'centering'\?\); "
-                                          r"known: can_frontal, "):
+    with pytest.raises(
+        LookupError,
+        match=r"unknown scene 'centring' \(did you mean 'centering'\?\); "
+        r"known: can_frontal, ",
+    ):
         SCENES.get("centring")
     with pytest.raises(LookupError, match=r"did you mean 'target_shift'"):
         DISTURBANCES.get("target_shfit")
@@ -77,11 +92,19 @@ def test_a_disturbance_is_its_own_parameters_and_applies_them():
 
 
 def test_validating_sim_blocks_loads_no_mujoco_and_sets_no_environment():
-    code = ("import os, sys; from evo0_eval.protocol.loader import load_protocol; "
-            "from evo0_eval.backends.sim.validate import validate_sim; "
-            "assert validate_sim(load_protocol('protocols/sim/smoke.yaml')) == []; "
-            "print('mujoco' in sys.modules, os.environ.get('MUJOCO_GL'))")
+    code = (
+        "import os, sys; from evo0_eval.protocol.loader import load_protocol; "
+        "from evo0_eval.backends.sim.validate import validate_sim; "
+        "assert validate_sim(load_protocol('protocols/sim/smoke.yaml')) == []; "
+        "print('mujoco' in sys.modules, os.environ.get('MUJOCO_GL'))"
+    )
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                         cwd=Path(__file__).parents[3], check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=Path(__file__).parents[3],
+        check=True,
+    )
     assert out.stdout.split() == ["False", "None"]

@@ -15,8 +15,20 @@ DEGRADED = "scripted:noisy?lateral_mm=40&depth_mm=40&seed=3"  # a 'broken percep
 
 
 def _run(proto, db, evo0_uri):
-    r = cli("run", str(proto), "--db", db, "--backend", "sim", "--new", "--policy",
-            "pi0=scripted:oracle", "--policy", f"evo0={evo0_uri}", timeout=300)
+    r = cli(
+        "run",
+        str(proto),
+        "--db",
+        db,
+        "--backend",
+        "sim",
+        "--new",
+        "--policy",
+        "pi0=scripted:oracle",
+        "--policy",
+        f"evo0={evo0_uri}",
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
 
 
@@ -24,8 +36,8 @@ def _run(proto, db, evo0_uri):
 def test_regress_catches_a_degraded_double(tmp_path):
     proto = write_protocol(tmp_path, scenes=("can_shelf",), trials=8)
     db = str(tmp_path / "t.db")
-    _run(proto, db, GOOD)      # campaign 1: the known-good run
-    _run(proto, db, GOOD)      # campaign 2: unchanged
+    _run(proto, db, GOOD)  # campaign 1: the known-good run
+    _run(proto, db, GOOD)  # campaign 2: unchanged
     _run(proto, db, DEGRADED)  # campaign 3: evo0 degraded
     same = cli("regress", "--db", db, "--baseline", "1", "--candidate", "2")
     assert same.returncode == 0, same.stdout + same.stderr

@@ -29,8 +29,9 @@ class _Looker(Policy):
         self.uri = uri
 
     def act(self, observation):
-        type(self).seen.append((observation.privileged, {k: (v.shape, v.dtype)
-                                                         for k, v in observation.images.items()}))
+        type(self).seen.append(
+            (observation.privileged, {k: (v.shape, v.dtype) for k, v in observation.images.items()})
+        )
         return np.asarray(observation.state, float)
 
 
@@ -42,8 +43,15 @@ def _register():
 def _run(tmp_path, bindings, video="none", db="r.db", trials=1):
     path = write_protocol(tmp_path, ("can_frontal",), trials=trials)
     store, cid, protocol = new_campaign(tmp_path, path, db=db)
-    summary = run_sim_campaign(store, cid, protocol, bindings=bindings, video=video,
-                               video_dir=tmp_path / "videos", console=Console(file=io.StringIO()))
+    summary = run_sim_campaign(
+        store,
+        cid,
+        protocol,
+        bindings=bindings,
+        video=video,
+        video_dir=tmp_path / "videos",
+        console=Console(file=io.StringIO()),
+    )
     return store, summary
 
 
@@ -66,8 +74,12 @@ def test_failure_videos_are_written_and_stored_as_artifacts(tmp_path):
 
     from evo0_eval.store import models as m
 
-    store, summary = _run(tmp_path, {"pi0": "scripted:faulty?mode=raise&after=1000",
-                                     "evo0": "scripted:oracle"}, video="failures", trials=1)
+    store, summary = _run(
+        tmp_path,
+        {"pi0": "scripted:faulty?mode=raise&after=1000", "evo0": "scripted:oracle"},
+        video="failures",
+        trials=1,
+    )
     with store.session() as s:
         trials = {t.policy: t for t in s.scalars(select(m.Trial))}
     assert trials["evo0"].artifact is None  # full marks: no video under --video failures

@@ -29,8 +29,16 @@ def run(tmp_path, protocol_path, db, workers=1, bindings=None, **kw):
     kw.setdefault("max_consecutive_invalid", 10_000)  # these tests keep invalid trials coming
     store, cid, protocol = new_campaign(tmp_path, protocol_path, db=db)
     out = io.StringIO()
-    summary = run_sim_campaign(store, cid, protocol, bindings=bindings or {}, workers=workers,
-                               video_dir=tmp_path / "videos", console=Console(file=out), **kw)
+    summary = run_sim_campaign(
+        store,
+        cid,
+        protocol,
+        bindings=bindings or {},
+        workers=workers,
+        video_dir=tmp_path / "videos",
+        console=Console(file=out),
+        **kw,
+    )
     return store, cid, summary, out.getvalue()
 
 
@@ -58,19 +66,27 @@ def test_a_different_seed_gives_different_layouts(tmp_path):
 
     def distances(st, c):
         with st.session() as s:
-            return [t.outcome.extra["distance_mm"] for t in s.scalars(
-                select(m.Trial).where(m.Trial.campaign_id == c, m.Trial.policy == "pi0")
-                .order_by(m.Trial.initial_index))]
+            return [
+                t.outcome.extra["distance_mm"]
+                for t in s.scalars(
+                    select(m.Trial)
+                    .where(m.Trial.campaign_id == c, m.Trial.policy == "pi0")
+                    .order_by(m.Trial.initial_index)
+                )
+            ]
 
     assert distances(store, cid) != distances(store2, cid2)
 
 
-@pytest.mark.parametrize("mode,reason", [("raise", "policy raised RuntimeError"),
-                                         ("nan", "NaN"), ("shape", "shape (4,)")])
+@pytest.mark.parametrize(
+    "mode,reason",
+    [("raise", "policy raised RuntimeError"), ("nan", "NaN"), ("shape", "shape (4,)")],
+)
 def test_faulty_policy_makes_trials_invalid_and_the_campaign_goes_on(tmp_path, mode, reason):
     path = write_protocol(tmp_path, ("can_frontal",), trials=2)
-    store, _cid, summary, text = run(tmp_path, path, "f.db",
-                                    bindings={"pi0": f"scripted:faulty?mode={mode}&after=2"})
+    store, _cid, summary, text = run(
+        tmp_path, path, "f.db", bindings={"pi0": f"scripted:faulty?mode={mode}&after=2"}
+    )
     assert summary.invalid == 2 and summary.done == 2 and summary.remaining == 2
     with store.session() as s:
         bad = s.scalars(select(m.Trial).where(m.Trial.status == m.INVALID)).all()
@@ -110,8 +126,9 @@ def test_ctrl_c_stops_after_the_current_trial_and_stores_it_whole(tmp_path):
         registry.register_scheme("ctrlc", _CtrlC)
     _CtrlC.episodes = 0
     path = write_protocol(tmp_path, ("can_frontal",), trials=3)
-    store, _cid, summary, text = run(tmp_path, path, "c.db",
-                                    bindings={"pi0": "ctrlc:x", "evo0": "ctrlc:x"})
+    store, _cid, summary, text = run(
+        tmp_path, path, "c.db", bindings={"pi0": "ctrlc:x", "evo0": "ctrlc:x"}
+    )
     assert summary.interrupted and summary.done == 2 and summary.remaining == 4
     assert "Stopping after the current trial" in text
     with store.session() as s:
@@ -149,8 +166,10 @@ def test_ring_scores_use_the_full_scale(tmp_path):
     assert np.mean([s for s, o in zip(scores, outcomes(store, cid)) if o[4] == "pi0"]) < 5
 
 
-NOISY_AND_FAULTY = {"pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
-                    "evo0": "scripted:faulty?mode=nan&after=1"}
+NOISY_AND_FAULTY = {
+    "pi0": "scripted:noisy?lateral_mm=6&depth_mm=25&seed=3",
+    "evo0": "scripted:faulty?mode=nan&after=1",
+}
 
 
 @pytest.mark.parametrize("method", ["fork", "spawn"])
@@ -164,8 +183,14 @@ def test_two_workers_store_every_field_exactly_as_one(tmp_path, method):
         pytest.skip(f"no {method} start method on this platform")
     path = write_protocol(tmp_path, ("centering", "can_frontal"), trials=3)
     one = run(tmp_path, path, "one.db", bindings=NOISY_AND_FAULTY)
-    two = run(tmp_path, path, f"two_{method}.db", workers=2, bindings=NOISY_AND_FAULTY,
-              start_method=method)
+    two = run(
+        tmp_path,
+        path,
+        f"two_{method}.db",
+        workers=2,
+        bindings=NOISY_AND_FAULTY,
+        start_method=method,
+    )
     a, b = trial_records(one[0], one[1]), trial_records(two[0], two[1])
     assert a == b
     statuses = {r["status"] for r in a}
@@ -206,8 +231,9 @@ def test_each_policy_is_built_once_and_the_probe_instance_is_the_one_that_plays(
     binds = {"pi0": "counted:a", "evo0": "counted:b"}
     probed = probe_policies(binds, {})
     assert dict(probed) == {"pi0": True, "evo0": True} and built == ["counted:a", "counted:b"]
-    summary = run_sim_campaign(store, cid, protocol, bindings=binds, probed=probed,
-                               console=Console(file=io.StringIO()))
+    summary = run_sim_campaign(
+        store, cid, protocol, bindings=binds, probed=probed, console=Console(file=io.StringIO())
+    )
     assert summary.done == 4 and built == ["counted:a", "counted:b"]  # not rebuilt to play
 
 

@@ -37,8 +37,9 @@ def lifted(env, *names):
     return memo
 
 
-@pytest.mark.parametrize("radius_mm,ring", [(0, 5), (8, 5), (18, 4), (30, 3), (42, 2), (54, 1),
-                                            (70, 0)])
+@pytest.mark.parametrize(
+    "radius_mm,ring", [(0, 5), (8, 5), (18, 4), (30, 3), (42, 2), (54, 1), (70, 0)]
+)
 def test_cylinder_at_known_radius_gets_its_ring(radius_mm, ring):
     env = fresh(CenteringSim())
     memo = lifted(env, "cylinder")

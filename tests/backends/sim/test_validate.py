@@ -38,8 +38,11 @@ def test_unknown_scene_is_located_with_a_hint(tmp_path):
 
 
 def test_unknown_parameter_and_bad_range(tmp_path):
-    errs = errors_for(tmp_path, "tasks:\n  - id: centering\n    sim: {rings_m: [1, 2]}\n"
-                                "  - id: can_frontal\n    sim: {target_x_mm: [30, -30]}\n")
+    errs = errors_for(
+        tmp_path,
+        "tasks:\n  - id: centering\n    sim: {rings_m: [1, 2]}\n"
+        "  - id: can_frontal\n    sim: {target_x_mm: [30, -30]}\n",
+    )
     assert any("unknown parameter 'rings_m' (did you mean 'rings_mm'?)" in e for e in errs), errs
     assert any("target_x_mm: range [30.0, -30.0] has low > high" in e for e in errs), errs
     assert all(re.match(LOC, e) for e in errs)
@@ -47,11 +50,15 @@ def test_unknown_parameter_and_bad_range(tmp_path):
 
 def test_task_without_sim_block(tmp_path):
     path = tmp_path / "p.yaml"
-    path.write_text("name: p\nversion: '1'\npolicies: {baseline: a, compare: [b]}\n"
-                    "tasks:\n  - {id: t, title: T, instruction: go, trials: 1}\n")
+    path.write_text(
+        "name: p\nversion: '1'\npolicies: {baseline: a, compare: [b]}\n"
+        "tasks:\n  - {id: t, title: T, instruction: go, trials: 1}\n"
+    )
     errs = validate_sim(load_protocol(path))
-    assert errs == [f"{path}:5:5: task 't' has no sim block (add sim: {{scene: ...}}; scenes: "
-                    "can_frontal, can_shelf, centering, middle_bottle, peg_in_hole, transparent)"]
+    assert errs == [
+        f"{path}:5:5: task 't' has no sim block (add sim: {{scene: ...}}; scenes: "
+        "can_frontal, can_shelf, centering, middle_bottle, peg_in_hole, transparent)"
+    ]
 
 
 def test_ring_count_must_match_the_score(tmp_path):
@@ -60,7 +67,9 @@ def test_ring_count_must_match_the_score(tmp_path):
 
 
 def test_disturbances_need_a_kind_and_an_amount(tmp_path):
-    errs = errors_for(tmp_path, """\
+    errs = errors_for(
+        tmp_path,
+        """\
 conditions:
   - {id: base, title: Base, sim: {disturbance: none}}
   - id: shift
@@ -70,22 +79,28 @@ conditions:
     levels: [{id: far, title: Far, magnitude: 2, unit: cm}]
   - {id: odd, title: Odd, tasks: [can_frontal], sim: {disturbance: wobble}}
   - {id: none, title: Nothing, tasks: [can_frontal]}
-""")
+""",
+    )
     assert any("target_shift needs back_mm or a level magnitude in mm" in e for e in errs), errs
     assert any("unknown disturbance 'wobble'" in e for e in errs), errs
     assert any("condition 'none' level 'none' has no sim disturbance" in e for e in errs), errs
 
 
 def test_policy_bindings_are_checked(tmp_path):
-    errs = errors_for(tmp_path, "sim:\n  policies: {pio: 'scripted:oracle', evo0: 'scripte:oracle'}\n")
+    errs = errors_for(
+        tmp_path, "sim:\n  policies: {pio: 'scripted:oracle', evo0: 'scripte:oracle'}\n"
+    )
     assert any("unknown policy 'pio' (did you mean 'pi0'?)" in e for e in errs), errs
-    assert any("unknown policy scheme 'scripte' (did you mean 'scripted'?)" in e for e in errs), errs
+    assert any("unknown policy scheme 'scripte' (did you mean 'scripted'?)" in e for e in errs), (
+        errs
+    )
 
 
 def test_runtime_resolution_raises_every_error(tmp_path):
     path = write_protocol(tmp_path, ("centering",))
     protocol = load_protocol(path).protocol
-    broken = protocol.model_copy(update={"tasks": [protocol.tasks[0].model_copy(
-        update={"sim": {"scene": "nowhere"}})]})
+    broken = protocol.model_copy(
+        update={"tasks": [protocol.tasks[0].model_copy(update={"sim": {"scene": "nowhere"}})]}
+    )
     with pytest.raises(ProtocolErrors, match=r"tasks\[0\]\.sim\.scene: unknown scene"):
         resolve_sim(broken)

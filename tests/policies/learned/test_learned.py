@@ -66,8 +66,11 @@ def test_demo_format(tiny_demos):
 def test_tiny_retrain_beats_the_mean_predictor(tiny_demos, tmp_path, kind):
     from evo0_eval.policies.learned.train import TrainConfig, train
 
-    info = train(tiny_demos[0], tmp_path / "m.safetensors",
-                 TrainConfig(kind=kind, steps=250, batch=16, holdout=0.0, channels=16, d=16))
+    info = train(
+        tiny_demos[0],
+        tmp_path / "m.safetensors",
+        TrainConfig(kind=kind, steps=250, batch=16, holdout=0.0, channels=16, d=16),
+    )
     err, base = info["train"]["error_mm"], info["train"]["mean_predictor_error_mm"]
     varying = [0, 1, 4, 5]  # pick x, y and place x, y (heights are fixed in the base condition)
     assert sum(err[i] for i in varying) < 0.7 * sum(base[i] for i in varying), (err, base)
@@ -148,8 +151,9 @@ def test_save_at_snapshots_say_how_they_were_made(tiny_demos, tmp_path):
 def _obs(z, step: int, with_images: bool):
     from evo0_eval.policies.base import Observation
 
-    images = ({"base": z["base_rgb"][step], "base_depth": z["base_depth"][step]}
-              if with_images else {})
+    images = (
+        {"base": z["base_rgb"][step], "base_depth": z["base_depth"][step]} if with_images else {}
+    )
     return Observation(images, z["state"][step], "put the can on the coaster")
 
 
@@ -230,20 +234,29 @@ def test_labels_name_every_binding():
     def cell(policy, *bindings):
         return CellCounts(1, "t", None, None, policy, bindings=frozenset(bindings))
 
-    counts = {("t", None, None, "evo0"): cell("evo0", "learned:vision-fused"),
-              ("t", None, None, "pi0"): cell("pi0", "ws://h:8000#key=x"),
-              ("t", None, None, "x"): cell("x")}
+    counts = {
+        ("t", None, None, "evo0"): cell("evo0", "learned:vision-fused"),
+        ("t", None, None, "pi0"): cell("pi0", "ws://h:8000#key=x"),
+        ("t", None, None, "x"): cell("x"),
+    }
     labels = policy_labels(("evo0", "pi0", "x"), counts)
-    assert labels == {"evo0": "evo0 ← learned:vision-fused (sim-trained, not Evo-0 or pi0)",
-                      "pi0": "pi0 ← ws://h:8000", "x": "x"}
+    assert labels == {
+        "evo0": "evo0 ← learned:vision-fused (sim-trained, not Evo-0 or pi0)",
+        "pi0": "pi0 ← ws://h:8000",
+        "x": "x",
+    }
 
 
 def test_the_controller_replans_pick_before_the_grasp_and_nothing_after_the_release():
     from evo0_eval.policies.learned.controller import CLOSE, RELEASE, ReplanningController
 
     def priv(pick, place):
-        return {"episode_seed": 0, "camera": {"pos": [0.0, -1.0, 1.0]},
-                "pick": {"pos": pick, "grasp_z": pick[2] + 0.01}, "place": {"pos": place}}
+        return {
+            "episode_seed": 0,
+            "camera": {"pos": [0.0, -1.0, 1.0]},
+            "pick": {"pos": pick, "grasp_z": pick[2] + 0.01},
+            "place": {"pos": place},
+        }
 
     c = ReplanningController("learned:x")
     c.replan(priv([0.0, 0.0, 0.06], [0.0, 0.1, 0.06]))

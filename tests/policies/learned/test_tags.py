@@ -27,14 +27,21 @@ def _scene():
     return cls(cls.config_model())
 
 
-@pytest.mark.parametrize("memo, tilted, success, expected", [
-    ({"first_lifted": None, "lifted": set()}, False, False, ["not_grasped"]),
-    ({"first_lifted": "distractor", "lifted": {"distractor"}}, False, False,
-     ["wrong_object", "not_grasped"]),
-    ({"first_lifted": "can", "lifted": {"can"}}, True, False, ["dropped"]),
-    ({"first_lifted": "can", "lifted": {"can"}}, False, False, ["off_target"]),
-    ({"first_lifted": "can", "lifted": {"can"}}, False, True, []),
-])
+@pytest.mark.parametrize(
+    "memo, tilted, success, expected",
+    [
+        ({"first_lifted": None, "lifted": set()}, False, False, ["not_grasped"]),
+        (
+            {"first_lifted": "distractor", "lifted": {"distractor"}},
+            False,
+            False,
+            ["wrong_object", "not_grasped"],
+        ),
+        ({"first_lifted": "can", "lifted": {"can"}}, True, False, ["dropped"]),
+        ({"first_lifted": "can", "lifted": {"can"}}, False, False, ["off_target"]),
+        ({"first_lifted": "can", "lifted": {"can"}}, False, True, []),
+    ],
+)
 def test_scene_failure_tags(memo, tilted, success, expected):
     assert _scene().failure_tags(_Env(tilted), memo, {"success": success}) == expected
 
@@ -43,10 +50,22 @@ def test_protocol_words_win_and_sim_tags_need_no_declaration():
     from evo0_eval.backends.sim.episode import to_outcome
     from evo0_eval.protocol.schema import Protocol
 
-    protocol = Protocol.model_validate({
-        "name": "t", "version": "1", "policies": {"baseline": "a", "compare": ["b"]},
-        "tasks": [{"id": "t", "title": "t", "instruction": "i", "trials": 1,
-                   "score": {"kind": "binary"}}]})
+    protocol = Protocol.model_validate(
+        {
+            "name": "t",
+            "version": "1",
+            "policies": {"baseline": "a", "compare": ["b"]},
+            "tasks": [
+                {
+                    "id": "t",
+                    "title": "t",
+                    "instruction": "i",
+                    "trials": 1,
+                    "score": {"kind": "binary"},
+                }
+            ],
+        }
+    )
     cell = protocol.cells()[0]
     checks = {"success": False, "grasped": False}
     out = to_outcome(cell, checks, {"timed_out": True}, ["no_grasp"], ["not_grasped"])

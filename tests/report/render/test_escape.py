@@ -18,8 +18,10 @@ from evo0_eval.report.render.latex import render_latex
 from evo0_eval.report.render.markdown import render_markdown
 from tests.report.render.test_render import _have_latex, _pdflatex, fixed_report
 
-HOSTILE = ("\x1b]0;pwned\x07 \x1b[2J\x1b[31mred\x1b[0m \x9b31m \x9d8;;http://e.x\x9c "
-           "nul\x00 del\x7f bs\x08 cr\r [link=http://e.x]click[/link] [red on red]hid[/] [/]")
+HOSTILE = (
+    "\x1b]0;pwned\x07 \x1b[2J\x1b[31mred\x1b[0m \x9b31m \x9d8;;http://e.x\x9c "
+    "nul\x00 del\x7f bs\x08 cr\r [link=http://e.x]click[/link] [red on red]hid[/] [/]"
+)
 RAW = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f]")
 
 

@@ -17,10 +17,20 @@ from evo0_eval.report.render.plots import figures
 from tests.conftest import requires
 from tests.report.render.test_render import fixed_report
 
-CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
-                 if shutil.which(n)), None)
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars"]
+CHROMIUM = next(
+    (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
+    None,
+)
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--hide-scrollbars",
+]
 
 
 def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
@@ -38,9 +48,18 @@ def test_screenshot_shows_tables_and_plots(tmp_path):
     assert not re.search(r"""(src|href)=["']?(https?:|//)""", html.read_text())
     shot = tmp_path / "shot.png"
     res = subprocess.run(
-        [CHROMIUM, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}",
-         "--window-size=1400,6000", html.as_uri()],
-        capture_output=True, text=True, timeout=120)
+        [
+            CHROMIUM,
+            *FLAGS,
+            f"--user-data-dir={tmp_path / 'profile'}",
+            f"--screenshot={shot}",
+            "--window-size=1400,6000",
+            html.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert shot.is_file(), res.stderr[-2000:]
     img = (imread(shot) * 255).round().astype(np.uint8)
     assert img.shape[0] == 6000 and img.shape[1] == 1400

@@ -64,8 +64,9 @@ def test_one_degradation_plot_per_task_and_score_kind(mixed_db):
     try:
         with store.session() as s:
             q = ReportQueries(s)
-            report = collect_report(q, q.campaigns(None), baseline=None,
-                                    rng=np.random.default_rng(0))
+            report = collect_report(
+                q, q.campaigns(None), baseline=None, rng=np.random.default_rng(0)
+            )
     finally:
         store.close()
     figs = {name: fig for _, name, fig in figures(report)}
@@ -82,8 +83,7 @@ def test_table_two_groups_rows_by_task(mixed_db, tmp_path):
     res = invoke("report", "--db", mixed_db, "--format", "json", "--out", str(tmp_path))
     assert res.returncode == 0, res.stderr
     data = json.loads(next(tmp_path.glob("*.json")).read_text())
-    cells = [(c["task"], c["condition"], c["level"]) for c in data["cells"]
-             if c["policy"] == "pi0"]
+    cells = [(c["task"], c["condition"], c["level"]) for c in data["cells"] if c["policy"] == "pi0"]
     tasks = [t for t, _, _ in dict.fromkeys(cells)]
     # Each task's rows are one block: ring's three cells, then pick's three.
     assert tasks == ["ring"] * 3 + ["pick"] * 3

@@ -28,54 +28,113 @@ from evo0_eval.store.counts import Artifact, CellCounts
 from tests.conftest import requires
 
 GOLDEN = Path(__file__).with_name("golden")
-TASKS = Protocol.model_validate({
-    "name": "golden-tasks", "version": "1", "policies": {"baseline": "pi0", "compare": ["evo0"]},
-    "tasks": [{"id": "ring", "title": "Ring", "instruction": "centre", "trials": 10,
-               "score": {"kind": "rings", "max": 5}},
-              {"id": "pick", "title": "Pick", "instruction": "pick", "trials": 10},
-              {"id": "place", "title": "Place", "instruction": "place", "trials": 8}]})
-CONDS = Protocol.model_validate({
-    "name": "golden-conditions", "version": "1",
-    "policies": {"baseline": "pi0", "compare": ["evo0"]},
-    "tasks": [{"id": "can", "title": "Can", "instruction": "shelve it", "trials": 10}],
-    "conditions": [
-        {"id": "shift", "title": "Target shift", "levels": [
-            {"id": "s10", "title": "10 mm back", "magnitude": 10, "unit": "mm"},
-            {"id": "s20", "title": "20 mm back", "magnitude": 20, "unit": "mm"}]},
-        {"id": "base", "title": "Base"},
-        {"id": "distractor", "title": "Distractor",
-         "score": {"kind": "stages", "stages": ["picked", "placed"]}}]})
-PROVENANCE = {"app_version": "test", "campaign_ids": [1, 2], "time_span": {"start": None, "end": None},
-              "operators": ["alice"], "protocols": [
-                  {"campaign_id": i, "name": p.name, "version": "1", "sha256": "ab" * 32,
-                   "app_version": "test", "backend": "operator", "seed": 0,
-                   "first_trial_at": f"2025-01-0{i}T10:00:00",
-                   "last_trial_at": f"2025-01-0{i}T12:00:00", "operators": ["alice"],
-                   "bindings": {}, "trials": {"done": 20, "invalid": 1, "pending": 0}}
-                  for i, p in ((1, TASKS), (2, CONDS))]}
+TASKS = Protocol.model_validate(
+    {
+        "name": "golden-tasks",
+        "version": "1",
+        "policies": {"baseline": "pi0", "compare": ["evo0"]},
+        "tasks": [
+            {
+                "id": "ring",
+                "title": "Ring",
+                "instruction": "centre",
+                "trials": 10,
+                "score": {"kind": "rings", "max": 5},
+            },
+            {"id": "pick", "title": "Pick", "instruction": "pick", "trials": 10},
+            {"id": "place", "title": "Place", "instruction": "place", "trials": 8},
+        ],
+    }
+)
+CONDS = Protocol.model_validate(
+    {
+        "name": "golden-conditions",
+        "version": "1",
+        "policies": {"baseline": "pi0", "compare": ["evo0"]},
+        "tasks": [{"id": "can", "title": "Can", "instruction": "shelve it", "trials": 10}],
+        "conditions": [
+            {
+                "id": "shift",
+                "title": "Target shift",
+                "levels": [
+                    {"id": "s10", "title": "10 mm back", "magnitude": 10, "unit": "mm"},
+                    {"id": "s20", "title": "20 mm back", "magnitude": 20, "unit": "mm"},
+                ],
+            },
+            {"id": "base", "title": "Base"},
+            {
+                "id": "distractor",
+                "title": "Distractor",
+                "score": {"kind": "stages", "stages": ["picked", "placed"]},
+            },
+        ],
+    }
+)
+PROVENANCE = {
+    "app_version": "test",
+    "campaign_ids": [1, 2],
+    "time_span": {"start": None, "end": None},
+    "operators": ["alice"],
+    "protocols": [
+        {
+            "campaign_id": i,
+            "name": p.name,
+            "version": "1",
+            "sha256": "ab" * 32,
+            "app_version": "test",
+            "backend": "operator",
+            "seed": 0,
+            "first_trial_at": f"2025-01-0{i}T10:00:00",
+            "last_trial_at": f"2025-01-0{i}T12:00:00",
+            "operators": ["alice"],
+            "bindings": {},
+            "trials": {"done": 20, "invalid": 1, "pending": 0},
+        }
+        for i, p in ((1, TASKS), (2, CONDS))
+    ],
+}
 
 
 def _cc(key, policy, n, k=0, invalid=0, hist=None, stages=None):
-    return CellCounts(1, *key, policy, n=n, successes=k, invalid=invalid,
-                      ring_hist=dict(hist or {}), stage_passes=dict(stages or {}))
+    return CellCounts(
+        1,
+        *key,
+        policy,
+        n=n,
+        successes=k,
+        invalid=invalid,
+        ring_hist=dict(hist or {}),
+        stage_passes=dict(stages or {}),
+    )
 
 
 def fixed_report(bindings: dict[str, str] | None = None):
-    a = {("ring", None, None, "pi0"): _cc(("ring", None, None), "pi0", 10, hist={5: 2, 3: 4, 0: 4}),
-         ("ring", None, None, "evo0"): _cc(("ring", None, None), "evo0", 10, hist={5: 5, 4: 3, 1: 2}),
-         ("pick", None, None, "pi0"): _cc(("pick", None, None), "pi0", 10, 3, invalid=1),
-         ("pick", None, None, "evo0"): _cc(("pick", None, None), "evo0", 10, 9),
-         ("place", None, None, "pi0"): _cc(("place", None, None), "pi0", 8, 4),
-         ("place", None, None, "evo0"): _cc(("place", None, None), "evo0", 8, 4)}
+    a = {
+        ("ring", None, None, "pi0"): _cc(("ring", None, None), "pi0", 10, hist={5: 2, 3: 4, 0: 4}),
+        ("ring", None, None, "evo0"): _cc(
+            ("ring", None, None), "evo0", 10, hist={5: 5, 4: 3, 1: 2}
+        ),
+        ("pick", None, None, "pi0"): _cc(("pick", None, None), "pi0", 10, 3, invalid=1),
+        ("pick", None, None, "evo0"): _cc(("pick", None, None), "evo0", 10, 9),
+        ("place", None, None, "pi0"): _cc(("place", None, None), "pi0", 8, 4),
+        ("place", None, None, "evo0"): _cc(("place", None, None), "evo0", 8, 4),
+    }
     b = {}
-    for (cond, level), (k0, k1) in {("base", "base"): (7, 7), ("shift", "s10"): (5, 6),
-                                    ("shift", "s20"): (2, 4)}.items():
+    for (cond, level), (k0, k1) in {
+        ("base", "base"): (7, 7),
+        ("shift", "s10"): (5, 6),
+        ("shift", "s20"): (2, 4),
+    }.items():
         b[("can", cond, level, "pi0")] = _cc(("can", cond, level), "pi0", 10, k0)
         b[("can", cond, level, "evo0")] = _cc(("can", cond, level), "evo0", 10, k1)
     for policy, (pk, pl) in (("pi0", (6, 2)), ("evo0", (10, 7))):
         b[("can", "distractor", "distractor", policy)] = _cc(
-            ("can", "distractor", "distractor"), policy, 10, pl,
-            stages={0: ("picked", pk), 1: ("placed", pl)})
+            ("can", "distractor", "distractor"),
+            policy,
+            10,
+            pl,
+            stages={0: ("picked", pk), 1: ("placed", pl)},
+        )
     for policy, uri in (bindings or {}).items():
         for counts in (a, b):
             for key, c in counts.items():
@@ -141,8 +200,13 @@ def test_layouts_bold_best_and_show_counts():
 
 def _pdflatex(tex: str, tmp_path: Path) -> subprocess.CompletedProcess:
     (tmp_path / "r.tex").write_text(tex)
-    return subprocess.run(["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "r.tex"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "r.tex"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def _have_latex() -> bool:
@@ -152,8 +216,11 @@ def _have_latex() -> bool:
     return bool(found.stdout.strip())
 
 
-@requires(_have_latex(), "pdflatex with booktabs",
-          "apt-get install texlive-latex-base texlive-latex-recommended")
+@requires(
+    _have_latex(),
+    "pdflatex with booktabs",
+    "apt-get install texlive-latex-base texlive-latex-recommended",
+)
 def test_latex_compiles_with_hostile_text(tmp_path):
     report = fixed_report({"evo0": "scripted:noisy?x=<b>&$#_%{}~^\\|", "pi0": "scripted:π0 ← ü"})
     res = _pdflatex(render_latex(report), tmp_path)
@@ -168,10 +235,15 @@ def test_escapes():
     assert "<script>" not in md(HOSTILE) and "&lt;script&gt;" in md(HOSTILE)
     assert "\\|" in md(HOSTILE) and "\\[l\\]" in md(HOSTILE) and "\n" not in md("a\nb")
     tex = latex(HOSTILE)
-    assert not re.search(r"(?<!\\)[#$%_{}&]", tex.replace(r"\textbackslash{}", "")
-                         .replace(r"\textless{}", "").replace(r"\textgreater{}", "")
-                         .replace(r"\textasciitilde{}", "").replace(r"\textasciicircum{}", "")
-                         .replace(r"\textbar{}", ""))
+    assert not re.search(
+        r"(?<!\\)[#$%_{}&]",
+        tex.replace(r"\textbackslash{}", "")
+        .replace(r"\textless{}", "")
+        .replace(r"\textgreater{}", "")
+        .replace(r"\textasciitilde{}", "")
+        .replace(r"\textasciicircum{}", "")
+        .replace(r"\textbar{}", ""),
+    )
     assert r"\textbackslash{}" in tex and r"\textless{}script\textgreater{}" in tex
     for formula in ("=cmd", "+1+1", "-2+3", "@SUM(A1)", "\tx", "\rx"):
         assert csv_cell(formula) == "'" + formula and csv_uncell(csv_cell(formula)) == formula
@@ -183,12 +255,30 @@ def test_escapes():
 def test_hostile_text_in_every_format(tmp_path):
     report = fixed_report({"evo0": "scripted:" + HOSTILE})
     report.notes.append(HOSTILE)
-    report.protocols = [{"name": "p", "version": "1", "sha256": "x", "description": HOSTILE,
-                         "policies": {"baseline": "pi0", "compare": ["evo0"]}, "blinding": True,
-                         "tasks": [{"id": "t", "title": HOSTILE, "instruction": HOSTILE,
-                                    "trials": 1, "score": "binary"}], "conditions": []}]
-    report.artifacts = [Artifact(1, 2, "t", None, None, "evo0", "done", "javascript:alert(1)"),
-                        Artifact(1, 3, "t", None, None, "evo0", "done", "videos/<x>.mp4")]
+    report.protocols = [
+        {
+            "name": "p",
+            "version": "1",
+            "sha256": "x",
+            "description": HOSTILE,
+            "policies": {"baseline": "pi0", "compare": ["evo0"]},
+            "blinding": True,
+            "tasks": [
+                {
+                    "id": "t",
+                    "title": HOSTILE,
+                    "instruction": HOSTILE,
+                    "trials": 1,
+                    "score": "binary",
+                }
+            ],
+            "conditions": [],
+        }
+    ]
+    report.artifacts = [
+        Artifact(1, 2, "t", None, None, "evo0", "done", "javascript:alert(1)"),
+        Artifact(1, 3, "t", None, None, "evo0", "done", "videos/<x>.mp4"),
+    ]
     html = render_html(report)
     assert "<script" not in html.lower() and 'href="javascript' not in html
     assert "&lt;script&gt;" in html and 'href="videos/%3Cx%3E.mp4"' in html
@@ -196,8 +286,9 @@ def test_hostile_text_in_every_format(tmp_path):
     markdown = render_markdown(report)
     assert "<script>" not in markdown and "&lt;script&gt;" in markdown
     tables = [ln for ln in markdown.splitlines() if ln.startswith("| Policy")]
-    widths = {len(re.findall(r"(?<!\\)\|", ln)) for ln in markdown.splitlines()
-              if ln.startswith("| evo0")}
+    widths = {
+        len(re.findall(r"(?<!\\)\|", ln)) for ln in markdown.splitlines() if ln.startswith("| evo0")
+    }
     assert tables and widths == {len(re.findall(r"(?<!\\)\|", tables[0]))}
     data = json.loads(render_json(report))
     assert data["notes"][-1] == HOSTILE
@@ -222,9 +313,14 @@ def test_plots_png_and_svg(tmp_path):
 
     figs = figures(fixed_report())
     names = {(t, n) for t, n, _ in figs}
-    assert names == {("golden-tasks", "success"), ("golden-tasks", "rings"),
-                     ("golden-tasks", "posterior"), ("golden-conditions", "success"),
-                     ("golden-conditions", "degradation-shift"), ("golden-conditions", "posterior")}
+    assert names == {
+        ("golden-tasks", "success"),
+        ("golden-tasks", "rings"),
+        ("golden-tasks", "posterior"),
+        ("golden-conditions", "success"),
+        ("golden-conditions", "degradation-shift"),
+        ("golden-conditions", "posterior"),
+    }
     paths = save_figures(figs, tmp_path)
     files = [p for ps in paths.values() for p in ps]
     assert len(files) == 12
@@ -242,9 +338,13 @@ def test_plots_survive_all_or_nothing_cells(tmp_path, db_url):
     from tests.report.conftest import invoke, record_all
 
     db = db_url
-    record_all(db, PROTOCOLS / "realworld.yaml",  # 20/20 gives a Wilson upper bound 1 - 1e-16
-               lambda t: Outcome(score=5) if t.task == "centering"
-               else Outcome(success=t.policy == "evo0"))
+    record_all(
+        db,
+        PROTOCOLS / "realworld.yaml",  # 20/20 gives a Wilson upper bound 1 - 1e-16
+        lambda t: (
+            Outcome(score=5) if t.task == "centering" else Outcome(success=t.policy == "evo0")
+        ),
+    )
     r = invoke("report", "--db", db, "--format", "html", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert list(tmp_path.glob("*.html"))

@@ -35,8 +35,12 @@ PEG_P = 0.012673  # two-sided Boschloo, arms as independent binomials (scipy 1.1
 
 def _brute_boschloo(k1: int, n1: int, k0: int, n0: int) -> float:
     """Independent check: sup over the common rate of P(Fisher p <= observed), fine grid."""
-    fisher = np.array([[sps.fisher_exact([[a, n1 - a], [c, n0 - c]]).pvalue
-                        for c in range(n0 + 1)] for a in range(n1 + 1)])
+    fisher = np.array(
+        [
+            [sps.fisher_exact([[a, n1 - a], [c, n0 - c]]).pvalue for c in range(n0 + 1)]
+            for a in range(n1 + 1)
+        ]
+    )
     extreme = fisher <= fisher[k1, k0] * (1 + 1e-7)
     grid = np.linspace(1e-6, 1 - 1e-6, 4001)
     pa = sps.binom.pmf(np.arange(n1 + 1)[:, None], n1, grid)
@@ -146,16 +150,34 @@ def _quadrature_better(k1: int, n1: int, k0: int, n0: int) -> float:
     a1, b1, a0, b0 = 1 + k1, 1 + n1 - k1, 1 + k0, 1 + n0 - k0
     lo, hi = float(beta.ppf(1e-15, a1, b1)), float(beta.isf(1e-15, a1, b1))
     points = sorted({min(max(m, lo), hi) for m in (a1 / (a1 + b1), a0 / (a0 + b0))})
-    value, _ = integrate.quad(lambda x: float(beta.pdf(x, a1, b1) * beta.cdf(x, a0, b0)),
-                              lo, hi, points=points, epsabs=1e-12, epsrel=1e-10, limit=400)
+    value, _ = integrate.quad(
+        lambda x: float(beta.pdf(x, a1, b1) * beta.cdf(x, a0, b0)),
+        lo,
+        hi,
+        points=points,
+        epsabs=1e-12,
+        epsrel=1e-10,
+        limit=400,
+    )
     return value
 
 
-@pytest.mark.parametrize("counts", [(10, 15, 3, 15), (2, 15, 4, 15), (0, 5, 5, 5),
-                                    (500, 1000, 520, 1000), (33, 60, 13, 60),
-                                    (9990, 10000, 9975, 10000), (3, 10000, 9, 10000),
-                                    (5000, 10000, 4900, 10000), (14, 15, 0, 15),
-                                    (0, 15, 15, 15), (7, 8, 4000, 9000)])
+@pytest.mark.parametrize(
+    "counts",
+    [
+        (10, 15, 3, 15),
+        (2, 15, 4, 15),
+        (0, 5, 5, 5),
+        (500, 1000, 520, 1000),
+        (33, 60, 13, 60),
+        (9990, 10000, 9975, 10000),
+        (3, 10000, 9, 10000),
+        (5000, 10000, 4900, 10000),
+        (14, 15, 0, 15),
+        (0, 15, 15, 15),
+        (7, 8, 4000, 9000),
+    ],
+)
 def test_posterior_exact(counts):
     got = posterior_prob_better(*counts)
     assert got == pytest.approx(_quadrature_better(*counts), abs=1e-8)

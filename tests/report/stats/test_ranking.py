@@ -29,7 +29,10 @@ def test_letters_no_difference_is_one_letter():
 
 def test_letters_all_different():
     assert compact_letters(["x", "y", "z"], _diff("xy", "xz", "yz")) == {
-        "x": "a", "y": "b", "z": "c"}
+        "x": "a",
+        "y": "b",
+        "z": "c",
+    }
 
 
 def test_letters_chain_overlap():
@@ -59,15 +62,25 @@ def test_letters_are_a_valid_display(seed):
 def _brute_force(wins, ties):
     grid = np.linspace(-3, 3, 61)
     nus = np.linspace(-3, 2, 51)
-    best = max((btd_loglik([0, t1, t2], ln, wins, ties), t1, t2, ln)
-                for t1 in grid for t2 in grid for ln in nus)
+    best = max(
+        (btd_loglik([0, t1, t2], ln, wins, ties), t1, t2, ln)
+        for t1 in grid
+        for t2 in grid
+        for ln in nus
+    )
     return best
 
 
 @pytest.mark.slow
 def test_fit_matches_brute_force_likelihood():
-    blocks = np.array([[1, 0, 0]] * 5 + [[1, 1, 0]] * 4 + [[0, 1, 0]] * 2 + [[1, 1, 1]] * 3
-                      + [[0, 0, 1]] * 2 + [[0, 0, 0]] * 4)
+    blocks = np.array(
+        [[1, 0, 0]] * 5
+        + [[1, 1, 0]] * 4
+        + [[0, 1, 0]] * 2
+        + [[1, 1, 1]] * 3
+        + [[0, 0, 1]] * 2
+        + [[0, 0, 0]] * 4
+    )
     wins, ties = pair_counts(blocks)
     fit = btd_fit(wins, ties)
     ll_best, t1, t2, ln = _brute_force(wins, ties)
@@ -118,5 +131,8 @@ def test_pairwise_mcnemar():
     blocks = np.array([[1, 0, 1]] * 8 + [[0, 0, 1]] * 4 + [[1, 1, 1]] * 3)
     rows = pairwise_mcnemar(blocks, ["a", "b", "c"])
     assert [(r[0], r[1], r[2], r[3], r[4]) for r in rows] == [
-        ("a", "b", 8, 0, 7), ("a", "c", 0, 4, 11), ("b", "c", 0, 12, 3)]
-    assert rows[0][5] == pytest.approx(2 * 0.5 ** 8)
+        ("a", "b", 8, 0, 7),
+        ("a", "c", 0, 4, 11),
+        ("b", "c", 0, 12, 3),
+    ]
+    assert rows[0][5] == pytest.approx(2 * 0.5**8)

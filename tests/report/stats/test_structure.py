@@ -30,10 +30,15 @@ def _imports(path: Path) -> set[str]:
 def test_no_module_getattr_and_common_imports_no_sibling():
     for path in STATS.glob("*.py"):
         tree = ast.parse(path.read_text())
-        assert not any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__"
-                       for n in tree.body), path.name
-    siblings = {"evo0_eval.report.stats", "evo0_eval.report.stats.binary",
-                "evo0_eval.report.stats.rings", "evo0_eval.report.stats.rings_large"}
+        assert not any(
+            isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in tree.body
+        ), path.name
+    siblings = {
+        "evo0_eval.report.stats",
+        "evo0_eval.report.stats.binary",
+        "evo0_eval.report.stats.rings",
+        "evo0_eval.report.stats.rings_large",
+    }
     assert not _imports(STATS / "common.py") & siblings
     for name in ("binary.py", "rings.py", "rings_large.py"):
         assert "evo0_eval.report.stats" not in _imports(STATS / name), name

@@ -25,8 +25,12 @@ analysis: {comparisons: all-pairs}
 tasks:
   - {id: t, title: T, instruction: do, trials: 20}
 """
-RATES = {"pi0": 0.5, "evo0[replan_steps=5]": 0.95, "evo0[replan_steps=10]": 0.9,
-         "evo0[replan_steps=20]": 0.1}
+RATES = {
+    "pi0": 0.5,
+    "evo0[replan_steps=5]": 0.95,
+    "evo0[replan_steps=10]": 0.9,
+    "evo0[replan_steps=20]": 0.1,
+}
 
 
 def _report(tmp_path):
@@ -40,13 +44,19 @@ def _report(tmp_path):
         outcomes = [int(x) for x in rng.random(20) < rate]
         per_policy.append(outcomes)
         blocks += [("t", None, None, i, policy, 1, k) for i, k in enumerate(outcomes)]
-        counts[("t", None, None, policy)] = CellCounts(1, "t", None, None, policy, n=20,
-                                                       successes=sum(outcomes))
+        counts[("t", None, None, policy)] = CellCounts(
+            1, "t", None, None, policy, n=20, successes=sum(outcomes)
+        )
     patterns: dict[tuple[int, ...], int] = {}
     for pattern in zip(*per_policy):  # one block per initial condition, policies in order
         patterns[pattern] = patterns.get(pattern, 0) + 1
-    part = Part(info=info, counts=counts, blocks=blocks, sweeps=tuple(protocol.sweeps),
-                patterns={("t", None, None): patterns})
+    part = Part(
+        info=info,
+        counts=counts,
+        blocks=blocks,
+        sweeps=tuple(protocol.sweeps),
+        patterns={("t", None, None): patterns},
+    )
     return build_report([part], rng=np.random.default_rng(0))
 
 

@@ -27,9 +27,12 @@ def ref():
 
 
 def _row(rows, table, task, policy, metric="success", level=None):
-    return next(r for r in rows
-                if (r.table, r.task, r.policy, r.metric) == (table, task, policy, metric)
-                and (level is None or r.level == level))
+    return next(
+        r
+        for r in rows
+        if (r.table, r.task, r.policy, r.metric) == (table, task, policy, metric)
+        and (level is None or r.level == level)
+    )
 
 
 def test_loads_with_three_tables(ref):
@@ -54,8 +57,13 @@ def test_counts_reproduce_published_percentages(ref):
 def test_trial_numbers_match_the_paper(ref):
     rows = reference_rows(ref)
     n_by_task = {r.task: r.n for r in rows if r.table == "realworld"}
-    assert n_by_task == {"centering": 15, "peg_in_hole": 15, "middle_bottle": 15,
-                         "can_shelf": 10, "transparent": 20}
+    assert n_by_task == {
+        "centering": 15,
+        "peg_in_hole": 15,
+        "middle_bottle": 15,
+        "can_shelf": 10,
+        "transparent": 20,
+    }
     assert {r.n for r in rows if r.table == "robustness"} == {10}
     assert {r.n for r in rows if r.table == "rlbench"} == {20}
 

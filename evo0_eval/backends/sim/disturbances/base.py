@@ -42,5 +42,6 @@ def _disturbance_name(cls) -> str:
 
 
 DISTURBANCES: Registry[Disturbance] = Registry(
-    "disturbance", "evo0_eval.backends.sim.disturbances", _disturbance_name)
+    "disturbance", "evo0_eval.backends.sim.disturbances", _disturbance_name
+)
 register_disturbance = DISTURBANCES.register

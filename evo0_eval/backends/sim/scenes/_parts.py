@@ -17,9 +17,14 @@ def add_bottle(spec, name: str, rgba, radius=BOTTLE_R, half_height=BOTTLE_HH, ma
     """A bottle: a body cylinder with a neck; the body geom carries the object's name."""
     mujoco = load_mujoco()
     body = add_free_body(spec, name, "cylinder", (radius, half_height), rgba, mass)
-    body.add_geom(name=f"{name}_neck", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                  size=[radius * 0.4, 0.02, 0], pos=[0, 0, half_height + 0.02], rgba=rgba,
-                  mass=mass * 0.05)
+    body.add_geom(
+        name=f"{name}_neck",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[radius * 0.4, 0.02, 0],
+        pos=[0, 0, half_height + 0.02],
+        rgba=rgba,
+        mass=mass * 0.05,
+    )
     return body
 
 
@@ -27,8 +32,13 @@ def add_platform(spec, half_xy: float, rgba, spot_radius: float) -> None:
     """Static body `target` whose origin is the top surface; its box is resized per trial."""
     mujoco = load_mujoco()
     body = spec.worldbody.add_body(name="target", pos=[0.1, 0, 0.05])
-    body.add_geom(name="platform", type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=[half_xy, half_xy, 0.025], pos=[0, 0, -0.025], rgba=list(rgba))
+    body.add_geom(
+        name="platform",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[half_xy, half_xy, 0.025],
+        pos=[0, 0, -0.025],
+        rgba=list(rgba),
+    )
     add_visual_disc(body, "spot", spot_radius, 0.0006, SPOT_RGBA)
 
 

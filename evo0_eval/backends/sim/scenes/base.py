@@ -94,14 +94,22 @@ class SceneTask(ABC):
 
     def privileged(self, env) -> dict:
         pos = env.body_pos(self.pick)
-        return {"pick": {"name": self.pick, "pos": pos.tolist(), "grasp_z": self.grasp_z(env)},
-                "place": self.place(env),
-                "objects": {n: {"pos": env.body_pos(n).tolist(), "quat": env.body_quat(n).tolist()}
-                            for n in self.objects if n in env.layout}}
+        return {
+            "pick": {"name": self.pick, "pos": pos.tolist(), "grasp_z": self.grasp_z(env)},
+            "place": self.place(env),
+            "objects": {
+                n: {"pos": env.body_pos(n).tolist(), "quat": env.body_quat(n).tolist()}
+                for n in self.objects
+                if n in env.layout
+            },
+        }
 
     def start_tracking(self, env) -> dict:
-        return {"start": {n: env.body_pos(n).copy() for n in self.objects if n in env.layout},
-                "first_lifted": None, "lifted": set()}
+        return {
+            "start": {n: env.body_pos(n).copy() for n in self.objects if n in env.layout},
+            "first_lifted": None,
+            "lifted": set(),
+        }
 
     def track(self, env, memo: dict) -> None:
         """Called after every control step: remember which objects were ever lifted, first one first."""
@@ -132,7 +140,9 @@ class SceneTask(ABC):
     def upright(self, env, name: str, limit: float = UPRIGHT_DEG) -> bool:
         return tilt_deg(env.body_quat(name)) < limit
 
-    def resting_on(self, env, name: str, spot_xy, top_z: float, radius: float) -> tuple[bool, float]:
+    def resting_on(
+        self, env, name: str, spot_xy, top_z: float, radius: float
+    ) -> tuple[bool, float]:
         """Object centred within `radius` of `spot_xy`, standing on a surface at `top_z`, let go."""
         pos = env.body_pos(name)
         dist = float(np.linalg.norm(pos[:2] - np.asarray(spot_xy)))

@@ -53,14 +53,21 @@ class CanFrontal(CanShelf):
 
     def sample(self, rng) -> dict:
         p = self.params
-        return {"can": (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
-                "target": (uniform_m(rng, p.target_x_mm), uniform_m(rng, p.target_y_mm),
-                           COASTER_TOP)}
+        return {
+            "can": (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
+            "target": (uniform_m(rng, p.target_x_mm), uniform_m(rng, p.target_y_mm), COASTER_TOP),
+        }
 
     def checks(self, env, memo) -> tuple[dict, dict]:
         picked = memo["first_lifted"] == "can"
         ok, dist = self.placed(env)
         placed = picked and ok
-        return ({"grasped": "can" in memo["lifted"], "picked_correct": picked, "placed": placed,
-                 "success": placed},
-                {"distance_mm": round(dist * 1000, 2), "first_lifted": memo["first_lifted"]})
+        return (
+            {
+                "grasped": "can" in memo["lifted"],
+                "picked_correct": picked,
+                "placed": placed,
+                "success": placed,
+            },
+            {"distance_mm": round(dist * 1000, 2), "first_lifted": memo["first_lifted"]},
+        )

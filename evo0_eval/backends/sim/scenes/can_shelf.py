@@ -37,9 +37,14 @@ class CanShelf(SceneTask):
 
     def sample(self, rng) -> dict:
         p = self.params
-        return {self.pick: (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
-                "target": (uniform_m(rng, p.shelf_x_mm), uniform_m(rng, p.shelf_y_mm),
-                           uniform_m(rng, p.shelf_height_mm))}
+        return {
+            self.pick: (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
+            "target": (
+                uniform_m(rng, p.shelf_x_mm),
+                uniform_m(rng, p.shelf_y_mm),
+                uniform_m(rng, p.shelf_height_mm),
+            ),
+        }
 
     def apply(self, env, layout) -> None:
         super().apply(env, layout)
@@ -58,6 +63,10 @@ class CanShelf(SceneTask):
 
     def checks(self, env, memo) -> tuple[dict, dict]:
         ok, dist = self.placed(env)
-        return ({"grasped": self.pick in memo["lifted"], "success": ok},
-                {"distance_mm": round(dist * 1000, 2),
-                 "target_height_mm": round(env.layout["target"][2] * 1000, 1)})
+        return (
+            {"grasped": self.pick in memo["lifted"], "success": ok},
+            {
+                "distance_mm": round(dist * 1000, 2),
+                "target_height_mm": round(env.layout["target"][2] * 1000, 1),
+            },
+        )

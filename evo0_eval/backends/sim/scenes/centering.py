@@ -44,13 +44,16 @@ class Centering(SceneTask):
         target = spec.worldbody.add_body(name="target", pos=[0.1, 0, 0])
         radii = [r / 1000 for r in self.params.rings_mm]
         for i, r in enumerate(reversed(radii)):  # outermost lowest, so inner rings show on top
-            add_visual_disc(target, f"ring{len(radii) - i}", r, 0.0006 * (i + 1),
-                            RING_COLOURS[i % 2])
+            add_visual_disc(
+                target, f"ring{len(radii) - i}", r, 0.0006 * (i + 1), RING_COLOURS[i % 2]
+            )
 
     def sample(self, rng) -> dict:
         p = self.params
-        return {"cylinder": (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
-                "target": (uniform_m(rng, p.target_x_mm), uniform_m(rng, p.target_y_mm), 0.0)}
+        return {
+            "cylinder": (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
+            "target": (uniform_m(rng, p.target_x_mm), uniform_m(rng, p.target_y_mm), 0.0),
+        }
 
     def apply(self, env, layout) -> None:
         super().apply(env, layout)
@@ -76,5 +79,7 @@ class Centering(SceneTask):
         upright = self.upright(env, "cylinder")
         ring = self.ring(dist) if grasped and upright else 0
         n = len(self.params.rings_mm)
-        return ({"ring": ring, "grasped": grasped, "success": ring == n},
-                {"distance_mm": round(dist * 1000, 2), "upright": upright})
+        return (
+            {"ring": ring, "grasped": grasped, "success": ring == n},
+            {"distance_mm": round(dist * 1000, 2), "upright": upright},
+        )

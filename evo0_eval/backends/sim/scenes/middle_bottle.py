@@ -35,8 +35,9 @@ class MiddleBottle(SceneTask):
     _half_height = {n: BOTTLE_HH for n in objects}  # noqa: RUF012  read-only, per scene class
 
     def build(self, spec) -> None:
-        for name, rgba in zip(self.objects, ([0.2, 0.6, 0.3, 1], [0.9, 0.6, 0.1, 1],
-                                             [0.3, 0.4, 0.8, 1])):
+        for name, rgba in zip(
+            self.objects, ([0.2, 0.6, 0.3, 1], [0.9, 0.6, 0.1, 1], [0.3, 0.4, 0.8, 1])
+        ):
             add_bottle(spec, name, rgba)
 
     def sample(self, rng) -> dict:
@@ -57,10 +58,18 @@ class MiddleBottle(SceneTask):
         p = self.params
         rise = float(env.body_pos("bottle_middle")[2] - memo["start"]["bottle_middle"][2])
         lifted = rise >= p.lift_mm / 1000
-        moved = {n: float(np.linalg.norm(env.body_pos(n)[:2] - memo["start"][n][:2]))
-                 for n in ("bottle_near", "bottle_far")}
+        moved = {
+            n: float(np.linalg.norm(env.body_pos(n)[:2] - memo["start"][n][:2]))
+            for n in ("bottle_near", "bottle_far")
+        }
         calm = all(m <= p.moved_mm / 1000 for m in moved.values()) and all(
-            self.upright(env, n, p.upright_deg) for n in moved)
-        return ({"grasped": "bottle_middle" in memo["lifted"], "success": lifted and calm},
-                {"lift_mm": round(rise * 1000, 2), "neighbours_ok": calm,
-                 **{f"{n}_moved_mm": round(v * 1000, 2) for n, v in moved.items()}})
+            self.upright(env, n, p.upright_deg) for n in moved
+        )
+        return (
+            {"grasped": "bottle_middle" in memo["lifted"], "success": lifted and calm},
+            {
+                "lift_mm": round(rise * 1000, 2),
+                "neighbours_ok": calm,
+                **{f"{n}_moved_mm": round(v * 1000, 2) for n, v in moved.items()},
+            },
+        )

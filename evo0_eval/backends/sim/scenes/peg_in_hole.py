@@ -55,22 +55,42 @@ class PegInHole(SceneTask):
         xs = self.hole_offsets()
         for i, cx in enumerate(xs):
             for sign, tag in ((1, "far"), (-1, "near")):
-                add_static_box(spec, f"hole{i}_{tag}", (a + t, t / 2, hz),
-                               (cx, sign * (a + t / 2), hz), BLOCK_RGBA, body=block)
+                add_static_box(
+                    spec,
+                    f"hole{i}_{tag}",
+                    (a + t, t / 2, hz),
+                    (cx, sign * (a + t / 2), hz),
+                    BLOCK_RGBA,
+                    body=block,
+                )
             for sign, tag in ((-1, "l"), (1, "r")):
-                add_static_box(spec, f"hole{i}_{tag}", (t / 2, a, hz),
-                               (cx + sign * (a + t / 2), 0, hz), BLOCK_RGBA, body=block)
+                add_static_box(
+                    spec,
+                    f"hole{i}_{tag}",
+                    (t / 2, a, hz),
+                    (cx + sign * (a + t / 2), 0, hz),
+                    BLOCK_RGBA,
+                    body=block,
+                )
         for i in range(len(xs) - 1):
             inner, outer = xs[i] + a + t, xs[i + 1] - a - t
             if outer - inner > 1e-4:
-                add_static_box(spec, f"filler{i}", ((outer - inner) / 2, a + t, hz),
-                               ((inner + outer) / 2, 0, hz), BLOCK_RGBA, body=block)
+                add_static_box(
+                    spec,
+                    f"filler{i}",
+                    ((outer - inner) / 2, a + t, hz),
+                    ((inner + outer) / 2, 0, hz),
+                    BLOCK_RGBA,
+                    body=block,
+                )
 
     def sample(self, rng) -> dict:
         p = self.params
-        return {"peg": (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
-                "holes": (uniform_m(rng, p.holes_x_mm), uniform_m(rng, p.holes_y_mm), 0.0),
-                "hole": int(rng.integers(len(HOLES)))}
+        return {
+            "peg": (uniform_m(rng, p.object_x_mm), uniform_m(rng, p.object_y_mm)),
+            "holes": (uniform_m(rng, p.holes_x_mm), uniform_m(rng, p.holes_y_mm), 0.0),
+            "hole": int(rng.integers(len(HOLES))),
+        }
 
     def apply(self, env, layout) -> None:
         super().apply(env, layout)
@@ -97,7 +117,12 @@ class PegInHole(SceneTask):
         off = np.abs(pos[:2] - self.hole_xy(env.layout))
         inside = bool(np.all(off <= self.half_gap))
         ok = inside and depth >= self.params.depth_mm / 1000 and self.upright(env, "peg")
-        return ({"grasped": "peg" in memo["lifted"], "success": ok},
-                {"depth_mm": round(float(depth) * 1000, 2), "in_hole": inside,
-                 "offset_mm": round(float(np.linalg.norm(off)) * 1000, 2),
-                 "hole": HOLES[env.layout["hole"]]})
+        return (
+            {"grasped": "peg" in memo["lifted"], "success": ok},
+            {
+                "depth_mm": round(float(depth) * 1000, 2),
+                "in_hole": inside,
+                "offset_mm": round(float(np.linalg.norm(off)) * 1000, 2),
+                "hole": HOLES[env.layout["hole"]],
+            },
+        )

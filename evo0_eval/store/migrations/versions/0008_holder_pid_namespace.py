@@ -8,22 +8,23 @@ host and the same PID namespace (containers share hostnames). `pid_ns` names the
 namespace and boot (`store.holders.pid_namespace`); a row without it (written before 0008, or
 by a host that cannot tell) is judged by its lease time alone.
 """
+
 import sqlalchemy as sa
 from alembic import op
 
-revision = '0008'
-down_revision = '0007'
+revision = "0008"
+down_revision = "0007"
 branch_labels = None
 depends_on = None
 
 
 def upgrade() -> None:
-    for table in ('locks', 'cell_claims'):
+    for table in ("locks", "cell_claims"):
         with op.batch_alter_table(table, schema=None) as batch_op:
-            batch_op.add_column(sa.Column('pid_ns', sa.String(length=64), nullable=True))
+            batch_op.add_column(sa.Column("pid_ns", sa.String(length=64), nullable=True))
 
 
 def downgrade() -> None:
-    for table in ('cell_claims', 'locks'):
+    for table in ("cell_claims", "locks"):
         with op.batch_alter_table(table, schema=None) as batch_op:
-            batch_op.drop_column('pid_ns')
+            batch_op.drop_column("pid_ns")
