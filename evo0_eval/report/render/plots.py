@@ -132,7 +132,10 @@ def _degradation_figure(report: Report, info: TableInfo, cols: list[Column]) -> 
     else:
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(0, 105)
-    ax.set_title(f"{info.name}: degradation, {family}, {first.task_title or first.task}")
+    # the task on a line of its own: a long task title would run off a one-line title
+    ax.set_title(
+        f"{info.name}: degradation, {family}\n{first.task_title or first.task}", fontsize="medium"
+    )
     ax.legend(fontsize="small")
     return fig
 
@@ -217,24 +220,38 @@ def posterior_plot(report: Report, info: TableInfo) -> Any | None:
     idx = report.index()
     ncols = min(4, len(cols))
     nrows = -(-len(cols) // ncols)
-    fig = _figure(3.2 * ncols, 2.4 * nrows + 0.4)
+    fig = _figure(3.2 * ncols, 2.4 * nrows + 0.4 + 0.25 * len(info.policies))
     x = np.linspace(0, 1, 401)
     for j, col in enumerate(cols):
         ax = fig.add_subplot(nrows, ncols, j + 1)
-        for policy in info.policies:
+        for i, policy in enumerate(info.policies):
             c = idx.get((info.name, col.key, policy, col.primary_metric))
             if c is None or c.k is None:
                 continue
+            # short labels in the small panels; the full ones (a test double says so) once,
+            # below the grid, with the same colour per policy in every panel
             ax.plot(
-                x,
-                beta.pdf(x, 1 + c.k, 1 + c.n - c.k),
-                label=f"{info.labels.get(policy, policy)} {c.k}/{c.n}",
+                x, beta.pdf(x, 1 + c.k, 1 + c.n - c.k), color=f"C{i}", label=f"{policy} {c.k}/{c.n}"
             )
         ax.set_title(cell_name(info, *col.key), fontsize="small")
         ax.set_yticks([])
         ax.legend(fontsize="x-small")
+    _policy_legend(fig, info)
     fig.suptitle(f"{info.name}: Beta(1+k, 1+n-k) posterior of the success rate")
     return fig
+
+
+def _policy_legend(fig: Any, info: TableInfo) -> None:
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=f"C{i}") for i in range(len(info.policies))]
+    fig.legend(
+        handles,
+        [info.labels.get(p, p) for p in info.policies],
+        loc="outside lower center",
+        fontsize="small",
+        ncols=1,
+    )
 
 
 def figures(report: Report) -> list[tuple[str, str, Any]]:

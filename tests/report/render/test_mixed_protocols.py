@@ -88,3 +88,39 @@ def test_table_two_groups_rows_by_task(mixed_db, tmp_path):
     # Each task's rows are one block: ring's three cells, then pick's three.
     assert tasks == ["ring"] * 3 + ["pick"] * 3
     assert [lv for t, _, lv in dict.fromkeys(cells) if t == "pick"] == ["base", "dim", "dark"]
+
+
+def test_posterior_panels_name_the_policy_and_the_figure_gives_the_full_labels(tmp_path):
+    """A test double's long label ("pi0 ← scripted:noisy") once below the grid, not in every
+    small panel, where it collapsed the axes."""
+    import numpy as np
+
+    from evo0_eval.report.collect import collect_report
+    from evo0_eval.report.render.plots import figures
+    from evo0_eval.store.db import open_store
+    from evo0_eval.store.queries import ReportQueries
+
+    db = f"sqlite:///{tmp_path / 'labels.db'}"
+    record_all(
+        db,
+        write(tmp_path / "mixed.yaml", MIXED),
+        lambda t: Outcome(score=2) if t.task == "ring" else Outcome(success=True),
+        binding=lambda t: "scripted:noisy",
+    )
+    store = open_store(db)
+    try:
+        with store.session() as s:
+            q = ReportQueries(s)
+            report = collect_report(
+                q, q.campaigns(None), baseline=None, rng=np.random.default_rng(0)
+            )
+    finally:
+        store.close()
+    (fig,) = [f for _, name, f in figures(report) if name == "posterior"]
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [
+        "pi0 ← scripted:noisy",
+        "evo0 ← scripted:noisy",
+    ]
+    for ax in fig.axes:
+        assert all("←" not in t.get_text() for t in ax.get_legend().get_texts())
