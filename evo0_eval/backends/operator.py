@@ -18,7 +18,7 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
 from evo0_eval.backends.executor import ExecutorResult, run_executor
-from evo0_eval.backends.outcomes import describe_outcome, full_success, stored_outcome
+from evo0_eval.backends.outcomes import asks_tags, describe_outcome, stored_outcome
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.backends.verdicts import (
     AFTER_EXEC_PROMPT,
@@ -78,9 +78,15 @@ class OperatorSession:
         self.protocol: Protocol = protocol or repo.campaign_protocol(campaign)
         self.executor = executor or self.protocol.executor
         self.sleep = sleep
-        self.done = 0
+        self._scored: set[int] = set()  # trials whose current outcome this session stored
         self.invalid = 0
         self._previous: dict[int, Outcome] = {}  # undone trial id -> its answers, offered again
+
+    @property
+    def done(self) -> int:
+        """Trials this session scored that still hold that score: one scored, undone and
+        scored again counts once, one scored and undone not at all."""
+        return len(self._scored)
 
     def run(self) -> str:
         """Loop until done or quit; returns 'finished', 'quit'. EOF/Ctrl-C propagate."""
@@ -198,7 +204,7 @@ class OperatorSession:
             ),
         )
         self._previous.pop(trial.id, None)
-        self.done += 1
+        self._scored.add(trial.id)
         self.term.say(f"Saved. Trial {trial.id}: {describe_outcome(cell, outcome)}", style="green")
         self._stopping((CellKey.of(trial), trial.pair))
 
@@ -300,6 +306,7 @@ class OperatorSession:
         if undone is None:
             self.term.error("nothing to undo yet")
             return
+        self._scored.discard(undone.id)
         what = ""
         if before is not None and last.id == undone.id:  # type: ignore[union-attr]  # before: last
             self._previous[undone.id] = before
@@ -338,9 +345,7 @@ class OperatorSession:
         the protocol says `ask_tags: always`), then notes; `previous` answers are defaults."""
         fields = ask_score(self.term, cell.score, previous, ask=self.ask)
         tags: tuple[str, ...] = ()
-        if getattr(self.protocol, "ask_tags", "on_failure") == "always" or not full_success(
-            cell.score, fields
-        ):
+        if asks_tags(self.protocol, cell.score, fields):
             tags = self._ask_tags(previous)
         keep = (
             f" (Enter keeps {clip(previous.notes, 40)!r}; - = none)"

@@ -9,12 +9,21 @@ from evo0_eval.protocol.schema import Cell
 from evo0_eval.scoring import Outcome, ScoreSpec, describe_score
 from evo0_eval.store import models as m
 
-__all__ = ["describe_outcome", "full_success", "stored_outcome"]
+__all__ = ["asks_tags", "describe_outcome", "full_success", "stored_outcome"]
 
 
 def full_success(spec: ScoreSpec, outcome: Outcome) -> bool:
     """A top ring, a y, or every stage passed: no failure tags to ask for."""
     return spec.full_marks(outcome)
+
+
+def asks_tags(protocol, spec: ScoreSpec, outcome: Outcome) -> bool:
+    """Whether failure tags belong with this score: only after a trial that was not a full
+    success, unless the protocol says `ask_tags: always`. The terminal asks by it and the
+    console refuses tags by it, so both faces store the same kind of answer."""
+    return getattr(protocol, "ask_tags", "on_failure") == "always" or not full_success(
+        spec, outcome
+    )
 
 
 def stored_outcome(row: m.Outcome) -> Outcome:

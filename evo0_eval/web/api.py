@@ -105,7 +105,7 @@ def router(service: ConsoleService) -> APIRouter:
         )
         try:
             saved = service.record(trial, fields, body.key, duration).outcome
-        except KeyReused as exc:
+        except (KeyReused, ScoreError) as exc:
             return _err(422, str(exc))
         # The next trial rides along: a runtime's step is one round trip, not POST then GET.
         return {**saved, "next": service.next_view()}

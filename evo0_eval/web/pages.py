@@ -127,6 +127,9 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
         )
         try:
             service.record(trial, fields, str(form.get("key") or "") or None, duration)
+        except ScoreError as exc:  # tags with a full success: the answers are kept
+            values = {k: form.get(k) for k in form} | {"tags": form.getlist("tags")}
+            return trial_page(request, 422, error=str(exc), values=values)
         except Conflict as exc:
             return trial_page(request, 409, error=str(exc))
         return _home(saved=trial)

@@ -16,9 +16,10 @@ import json
 import threading
 from dataclasses import dataclass
 
+from evo0_eval.backends.outcomes import asks_tags
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import CellKey, Protocol
-from evo0_eval.scoring import Outcome
+from evo0_eval.scoring import Outcome, ScoreError
 from evo0_eval.store import console as cq
 from evo0_eval.store import models as m
 from evo0_eval.store import queries, repo, summary
@@ -147,13 +148,15 @@ class ConsoleService:
         self, trial_id: int, fields: Outcome, key: str | None, duration_s: float | None
     ) -> Saved:
         """Store the first outcome of a pending trial; the same `key` again returns what the
-        first submission stored (200, one outcome), a different one on a scored trial is 409."""
+        first submission stored (200, one outcome), a different one on a scored trial is 409;
+        tags with a full success are refused (ScoreError, 422)."""
         body = _body_digest(fields, duration_s)
         with self._write, self.store.session() as s:
             trial = self._trial(s, trial_id)
             if key and (prior := cq.outcome_with_key(s, trial.id, key)) is not None:
                 return self._replay(trial, prior, key, body)
             trial = self._own(s, trial_id)
+            self._refuse_tags(trial, fields)
             if trial.status != m.PENDING:
                 raise Conflict(
                     f"trial {trial.id} is {trial.status}, not pending; nothing was stored"
@@ -289,6 +292,18 @@ class ConsoleService:
         from evo0_eval.store import claims
 
         return None if self.station.claim is None else claims.next_in_cell(s, self.station.claim)
+
+    def _refuse_tags(self, trial: m.Trial, fields: Outcome) -> None:
+        """The terminal's rule (backends.outcomes.asks_tags): failure tags only with a score
+        that was not a full success, so a console answer is one the terminal could have
+        stored (422: ScoreError)."""
+        if fields.tags and not asks_tags(
+            self.protocol, model.cell_of(self.protocol, trial).score, fields
+        ):
+            raise ScoreError(
+                f"trial {trial.id}: failure tags ({', '.join(fields.tags)}) go only with a "
+                f"trial that was not a full success; nothing was stored"
+            )
 
     def _refuse_faulted(self, s, trial: m.Trial) -> None:
         """As the terminal session does: a trial whose policy server failed during it (as
