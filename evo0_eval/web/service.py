@@ -15,6 +15,7 @@ import hashlib
 import json
 import threading
 from dataclasses import dataclass
+from datetime import datetime
 
 from evo0_eval.backends.outcomes import asks_tags
 from evo0_eval.errors import UserError
@@ -56,6 +57,9 @@ class ConsoleService:
         self.station = lease if getattr(lease, "station", None) else None  # claims.StationLease
         self._write = threading.Lock()
         self._lines: dict[int, list[str]] = {}  # trial id -> its stopping lines (the flash)
+        # trial id -> when THIS console started its rollout: another face's start (the
+        # terminal showed it first) is not this rollout's, so it times nothing here.
+        self._started: dict[int, datetime] = {}
         with store.session() as s:
             camp = repo.get_campaign(s, campaign_id)
             self.protocol: Protocol = repo.campaign_protocol(camp)
@@ -96,7 +100,7 @@ class ConsoleService:
 
     def _page_extras(self, s, trial: m.Trial, running: bool) -> dict:
         total, cell = summary.progress(s, self.campaign_id, CellKey.of(trial))
-        started = cq.running_since(s, self.campaign_id, trial.id) if running else None
+        started = self._own_start(s, trial.id) if running else None
         prev = cq.latest_outcome(s, trial.id)
         spec = model.cell_of(self.protocol, trial).score
         return {
@@ -143,6 +147,7 @@ class ConsoleService:
             if trial.status == m.PENDING:  # else start_trial says what it is
                 self._current(s, trial, "started")
             self._call(lambda: repo.start_trial(s, trial, self.operator, lease=self.lease))
+            self._started[trial.id] = repo.utcnow()  # after the event: see _own_start
 
     def record(
         self, trial_id: int, fields: Outcome, key: str | None, duration_s: float | None
@@ -163,10 +168,12 @@ class ConsoleService:
                 )
             self._current(s, trial, "stored")
             self._refuse_faulted(s, trial)
-            started = cq.running_since(s, self.campaign_id, trial.id)
+            started = self._own_start(s, trial.id)
             ended = repo.utcnow()
             if duration_s is None and started is not None:
                 duration_s = round((ended - started).total_seconds(), 3)
+            if duration_s is None and started is None:
+                duration_s = _undone_duration(s, trial)
             extra = {
                 k: v
                 for k, v in (
@@ -293,6 +300,14 @@ class ConsoleService:
 
         return None if self.station.claim is None else claims.next_in_cell(s, self.station.claim)
 
+    def _own_start(self, s, trial_id: int) -> datetime | None:
+        """This console's start of the trial's rollout, while it is the trial's latest start
+        not followed by a score, undo or invalidation (a later start by another face is
+        newer than the stamp taken after our own event)."""
+        own = self._started.get(trial_id)
+        since = cq.running_since(s, self.campaign_id, trial_id)
+        return own if own is not None and since is not None and own >= since else None
+
     def _refuse_tags(self, trial: m.Trial, fields: Outcome) -> None:
         """The terminal's rule (backends.outcomes.asks_tags): failure tags only with a score
         that was not a full success, so a console answer is one the terminal could have
@@ -373,6 +388,13 @@ class ConsoleService:
             if isinstance(exc, Conflict | NotFound):
                 raise
             raise Conflict(str(exc)) from None
+
+
+def _undone_duration(s, trial: m.Trial) -> float | None:
+    """An undone trial scored again without a new start is the same rollout re-scored:
+    its duration is the undone outcome's, not dropped."""
+    prev = cq.latest_outcome(s, trial.id)
+    return (prev.extra or {}).get("duration_s") if prev is not None else None
 
 
 def _body_digest(fields: Outcome, duration_s: float | None) -> str:

@@ -61,3 +61,46 @@ def test_stopped_counts_a_trial_scored_undone_and_rescored_once(tmp_path):
     assert rows(db, "SELECT count(*) FROM trials WHERE status = 'done'") == [(1,)]
     line = [x for x in r.stdout.splitlines() if x.startswith("Stopped:")]
     assert len(line) == 1 and line[0].startswith("Stopped: 1 scored and 0 invalid"), line
+
+
+def _started_elsewhere(store, campaign_id: int, trial_id: int, seconds_ago: float) -> None:
+    """Another face (the terminal) showed and started the trial `seconds_ago`."""
+    from datetime import timedelta
+
+    from sqlalchemy import select
+
+    from evo0_eval.store import models as m
+    from evo0_eval.store import repo
+
+    with store.session() as s:
+        repo.start_trial(s, s.get(m.Trial, trial_id), "terminal")
+        ev = s.scalars(
+            select(m.Event).where(m.Event.kind == "start").order_by(m.Event.id.desc())
+        ).first()
+        ev.at = ev.at - timedelta(seconds=seconds_ago)
+        s.commit()
+
+
+def test_the_console_times_from_its_own_start_not_another_faces(client, console):
+    con, store = console
+    nxt = client.get("/api/v1/next").json()
+    _started_elsewhere(store, con.service.campaign_id, nxt["trial"], 71)
+    page = client.get("/")
+    assert 'id="clock"' not in page.text and 'id="start"' in page.text  # start it here
+    r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": valid_answer(nxt)})
+    assert r.status_code == 200 and r.json()["duration_s"] is None  # not 71 s
+    nxt = client.get("/api/v1/next").json()
+    _started_elsewhere(store, con.service.campaign_id, nxt["trial"], 71)
+    assert client.post(f"/api/v1/trials/{nxt['trial']}/start", json={}).status_code == 200
+    assert 'id="clock"' in client.get("/").text
+    r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": valid_answer(nxt)})
+    assert r.status_code == 200 and 0 <= r.json()["duration_s"] < 71
+
+
+def test_undo_then_rescore_keeps_the_rollouts_duration(client):
+    nxt = client.get("/api/v1/next").json()
+    url = f"/api/v1/trials/{nxt['trial']}/outcome"
+    assert client.post(url, json={"score": valid_answer(nxt), "duration_s": 35}).status_code == 200
+    assert client.post("/api/v1/undo", json={}).json()["previous"]["duration_s"] == 35
+    r = client.post(url, json={"score": valid_answer(nxt)})
+    assert r.status_code == 200 and r.json()["duration_s"] == 35
