@@ -205,9 +205,29 @@ def pooled_stratified(strata: Sequence[tuple[int, int, int, int]]) -> PooledResu
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         st = StratifiedTable([_as_array(t) for t in tables])
-        p = float(st.test_null_odds(correction=True).pvalue)
+        p = _corrected_cmh_p(tables)
         odds = float(st.oddsratio_pooled)
     return PooledResult(min(max(p, 0.0), 1.0), name, odds if math.isfinite(odds) else None)
+
+
+def _corrected_cmh_p(tables: list[list[list[int]]]) -> float:
+    """The continuity-corrected CMH p with the correction's guard: the statistic is
+    (max(0, |sum(a - E[a])| - 1/2))^2 / sum(var a) (Mantel & Haenszel 1959; Agresti,
+    Categorical Data Analysis, 3rd ed., sec. 6.4). statsmodels' `test_null_odds(correction=True)`
+    subtracts the 1/2 without the max, so |sum| < 1/2 squares a negative number into a spurious
+    "significant" statistic (25/26 vs 1/1: p 0.014 against 0.84 uncorrected); elsewhere the two
+    agree (tests/report/stats/test_cmh_guard.py checks both)."""
+    from scipy.stats import chi2
+
+    diff = var = 0.0
+    for (a, b), (c, d) in tables:
+        n = a + b + c + d
+        diff += a - (a + b) * (a + c) / n
+        var += (a + b) * (c + d) * (a + c) * (b + d) / (n * n * (n - 1))
+    if var <= 0.0:
+        return 1.0
+    shifted = max(0.0, abs(diff) - 0.5)
+    return float(chi2.sf(shifted * shifted / var, 1))
 
 
 def _as_array(table: list[list[int]]) -> Any:
