@@ -64,7 +64,7 @@ class SweepPoint:
 
 @dataclass(frozen=True)
 class SweepRow:
-    """Success against a swept parameter in one cell: a linear-by-linear (Cochran-Armitage)
+    """Success against a swept parameter in one cell: a linear-by-linear (Mantel's N-1 form of Cochran-Armitage)
     trend test and the largest drop from the best value (one-sided, Holm over the others)."""
 
     table: str

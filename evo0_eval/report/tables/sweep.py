@@ -1,7 +1,8 @@
 """Success against a swept parameter (protocol `sweeps:`), per binary cell of a table.
 
 Trend: the linear-by-linear association test (statsmodels `Table.test_ordinal_association`;
-with a 2-column outcome it is the Cochran-Armitage trend test) with the parameter's values as
+with a 2-column outcome it is Mantel's (N - 1) r^2 form of the Cochran-Armitage trend test,
+which uses N instead: the two differ by the factor (N - 1) / N) with the parameter's values as
 scores (positions for checkpoints or text values). Largest drop from the best value: the
 variant with the highest rate against each other variant, one-sided (lower) exact test,
 Holm over those m-1 tests; the biggest difference is reported with its adjusted p.
@@ -14,7 +15,7 @@ from typing import Any
 from evo0_eval.report.model import CellRow, TableInfo
 from evo0_eval.report.model_multi import SweepPoint, SweepRow
 
-TREND_TEST = "linear-by-linear association (Cochran-Armitage), two-sided"
+TREND_TEST = "linear-by-linear association (Mantel's N-1 form of Cochran-Armitage), two-sided"
 
 
 def sweep_rows(info: TableInfo, cells: list[CellRow], sweeps: list[Any]) -> list[SweepRow]:
