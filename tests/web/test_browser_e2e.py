@@ -203,3 +203,26 @@ def test_dashboard_updates_without_a_reload(page, server):
     expect(pg.locator("#overall")).to_contain_text("1/12 scored")  # htmx polled it in
     assert pg.evaluate("performance.getEntriesByType('navigation').length") == 1
     assert pg.seen["errors"] == []
+
+
+@pytest.mark.slow
+def test_a_reload_keeps_the_unsaved_answer(page, server):
+    """Issue 21 item 8: an answer tapped but not saved survives a reload of the page."""
+    base, _, _ = server
+    pg = page
+    pg.goto(base + "/")
+    code = pg.locator("#code").inner_text()
+    pg.locator("textarea[name=notes]").fill("wobbly gripper")
+    if pg.locator("#score-binary").count():
+        pg.locator("label.opt.no").click()
+        picked = "input[name=success][value=n]"
+    elif pg.locator("#score-rings").count():
+        pg.locator("#score-rings label", has_text="2").first.click()
+        picked = "input[name=score][value='2']"
+    else:
+        pg.locator("fieldset.stage").first.locator("label.opt.no").click()
+        picked = "fieldset.stage input[value=n]"
+    pg.reload()
+    assert pg.locator("#code").inner_text() == code
+    assert pg.locator("textarea[name=notes]").input_value() == "wobbly gripper"
+    assert pg.locator(picked).first.is_checked()

@@ -44,7 +44,44 @@
   applyStages();
 
   var score = document.getElementById("score-form");
+
+  // A reload keeps the unsaved answer: the form is kept in sessionStorage, keyed by the
+  // trial, restored on load and dropped once it is submitted (the server echoes a refused one).
+  var unsavedKey = score ? "evo0-unsaved-" + score.dataset.trial : null;
+  function answerFields() {
+    return Array.prototype.filter.call(score.elements, function (el) {
+      return el.name && el.type !== "hidden" && el.tagName !== "BUTTON";
+    });
+  }
+  function keepUnsaved() {
+    var kept = answerFields().map(function (el) {
+      var box = el.type === "radio" || el.type === "checkbox";
+      return [el.name, el.value, box ? el.checked : null];
+    });
+    try { sessionStorage.setItem(unsavedKey, JSON.stringify(kept)); } catch (e) { /* private mode */ }
+  }
+  function restoreUnsaved() {
+    var kept = null;
+    try { kept = JSON.parse(sessionStorage.getItem(unsavedKey) || "null"); } catch (e) { kept = null; }
+    if (!kept || document.getElementById("error")) return;  // a refused save shows its own
+    var fields = answerFields();
+    kept.forEach(function (k) {
+      fields.forEach(function (el) {
+        if (el.name !== k[0]) return;
+        if (k[2] === null) el.value = k[1];
+        else if (el.value === k[1]) el.checked = k[2];
+      });
+    });
+    applyStages();
+  }
+  if (score) {
+    restoreUnsaved();
+    score.addEventListener("change", keepUnsaved);
+    score.addEventListener("input", keepUnsaved);
+  }
+
   if (score) score.addEventListener("submit", function () {
+    try { sessionStorage.removeItem(unsavedKey); } catch (e) { /* private mode */ }
     if (timer !== null) stopTimer();
     var b = document.getElementById("save");
     setTimeout(function () { if (b) b.disabled = true; }, 0);  // a double tap posts once
