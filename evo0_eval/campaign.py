@@ -3,9 +3,9 @@
 This is what `evo0-eval run` does, as a library, so a Python user runs a campaign without
 copying the CLI:
 
-    store = open_store("trials.db")
-    camp = open_campaign(store, load_protocol("protocols/sim/realworld.yaml"))
-    result = run_campaign(store, camp, SimBackend(bindings={"evo0": "scripted:oracle"}))
+    with open_store("trials.db") as store:  # closed at the end: its engine's connections
+        camp = open_campaign(store, load_protocol("protocols/sim/realworld.yaml"))
+        result = run_campaign(store, camp, SimBackend(bindings={"evo0": "scripted:oracle"}))
 
 `run_campaign` holds the campaign's lease (store/locks.py) for the whole run, with its
 heartbeat thread, and hands it to the backend, which passes it to every write.

@@ -80,8 +80,7 @@ def _read_campaigns(db: str | None, ids: list[int]) -> dict[int, tuple[dict, str
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import ReportQueries
 
-    store = open_store(db, create=False)
-    with store.session() as s:
+    with open_store(db, create=False) as store, store.session() as s:
         source = ReportQueries(s)
         records = source.campaigns(ids)
         from evo0_eval.blinding import require_revealed

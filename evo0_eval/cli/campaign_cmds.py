@@ -38,8 +38,7 @@ def status(
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import trial_list
 
-    store = open_store(db, create=False)
-    with store.session() as s:
+    with open_store(db, create=False) as store, store.session() as s:
         data = blinding.status(s, campaign)
         shown = not data["blinded"]
         if trials:
@@ -161,8 +160,7 @@ def campaigns(
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import campaign_list
 
-    store = open_store(db, create=False)
-    with store.session() as s:
+    with open_store(db, create=False) as store, store.session() as s:
         rows = campaign_list(s)
     if format is Format.json:
         typer.echo(json.dumps(rows, indent=1))
@@ -230,8 +228,7 @@ def amend(
         raise UserError("a reason is required", location="--reason")
     if score is None and tags is None and notes is None:
         raise UserError("nothing to change: give --score, --tags and/or --notes", location="amend")
-    store = open_store(db, create=False)
-    with store.session() as s:
+    with open_store(db, create=False) as store, store.session() as s:
         t = repo.get_trial(s, trial)
         if t.status != "done" or t.outcome is None:
             raise UserError(
@@ -315,8 +312,7 @@ def unblind(
     from evo0_eval.store.db import open_store
 
     who = operator_name(operator, default=_login())  # checked before anything is read
-    store = open_store(db, create=False)
-    with store.session() as s:
+    with open_store(db, create=False) as store, store.session() as s:
         camp = repo.get_campaign(s, campaign)
         if is_revealed(s, camp):
             why = (

@@ -156,8 +156,7 @@ def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
     from evo0_eval.store.db import open_store
     from evo0_eval.store.summary import trial_list
 
-    store = open_store(db, create=False)
-    with store.session() as s:
+    with open_store(db, create=False) as store, store.session() as s:
         camp = repo.get_campaign(s, campaign)
         if reveal and not is_revealed(s, camp):
             raise UserError(hidden_message(camp.id), location="--reveal")

@@ -124,8 +124,7 @@ def report(
         )
     folder = prepare_out(out, format.value)
     ref = _reference(reference) if reference else None
-    store = open_store(db, create=False)
-    with store.session() as s, StatisticsPreload():
+    with open_store(db, create=False) as store, store.session() as s, StatisticsPreload():
         source = ReportQueries(s)
         shown, left = ([], []) if campaign else latest_revealed(s)
         if left and not shown:  # nothing else to report: the one-line refusal
@@ -194,8 +193,7 @@ def export(
     target = _open_target(out)
     write = exporter.write_csv if format is ExportFormat.csv else exporter.write_jsonl
     try:
-        store = open_store(db, create=False)
-        with store.session() as s:
+        with open_store(db, create=False) as store, store.session() as s:
             ids = [c.id for c in campaigns(s, campaign)]
             rows, hidden = blinded_rows(s, ids, exporter.trial_rows(s, ids))
             for cid in hidden:
@@ -303,9 +301,8 @@ def regress(
     from evo0_eval.store.db import open_store
     from evo0_eval.store.queries import ReportQueries
 
-    store = open_store(db, create=False)
     try:
-        with store.session() as s:
+        with open_store(db, create=False) as store, store.session() as s:
             result = run_regress(ReportQueries(s), baseline, candidate, alpha)
             from evo0_eval.blinding import require_revealed
 

@@ -61,49 +61,49 @@ def route(
     """Route a robot's openpi client to the server of the running trial's policy, blinded."""
     from evo0_eval.store.db import open_store
 
-    store = open_store(db, create=False)
-    if stats:
-        _print_stats(store, campaign)
-        return
-    from dataclasses import replace
+    with open_store(db, create=False) as store:
+        if stats:
+            _print_stats(store, campaign)
+            return
+        from dataclasses import replace
 
-    from evo0_eval.router.gate import LIMITS
-    from evo0_eval.router.server import Router
+        from evo0_eval.router.gate import LIMITS
+        from evo0_eval.router.server import Router
 
-    host, port = parse_listen(listen)
-    key, key_line = robot_key(host, api_key_env)
-    router = Router(
-        store,
-        campaign,
-        parse_bindings(policy or []),
-        max_frame_mb=max_frame_mb,
-        flush_every=flush_every,
-        log=lambda text: typer.echo(f"route: {text}"),
-        api_key=key,
-        limits=replace(LIMITS, max_connections=max_connections),
-    )
-    try:
-        bound = router.listen(host, port)
-    except OSError as exc:
-        raise UserError(
-            f"cannot listen on {host}:{port}: {exc.strerror or exc}", location="--listen"
-        ) from None
-    typer.echo(
-        f"Routing campaign {campaign} ({len(router.bindings)} policy servers, blinded) "
-        f"on ws://{host}:{bound}; Ctrl-C stops."
-    )
-    if key_line:
-        typer.echo(key_line)
-    try:
-        router.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        router.shutdown()
-    typer.echo(
-        "Router stopped; every trial's latency record is stored "
-        f"(`evo0-eval route --campaign {campaign} --stats`)."
-    )
+        host, port = parse_listen(listen)
+        key, key_line = robot_key(host, api_key_env)
+        router = Router(
+            store,
+            campaign,
+            parse_bindings(policy or []),
+            max_frame_mb=max_frame_mb,
+            flush_every=flush_every,
+            log=lambda text: typer.echo(f"route: {text}"),
+            api_key=key,
+            limits=replace(LIMITS, max_connections=max_connections),
+        )
+        try:
+            bound = router.listen(host, port)
+        except OSError as exc:
+            raise UserError(
+                f"cannot listen on {host}:{port}: {exc.strerror or exc}", location="--listen"
+            ) from None
+        typer.echo(
+            f"Routing campaign {campaign} ({len(router.bindings)} policy servers, blinded) "
+            f"on ws://{host}:{bound}; Ctrl-C stops."
+        )
+        if key_line:
+            typer.echo(key_line)
+        try:
+            router.serve_forever()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            router.shutdown()
+        typer.echo(
+            "Router stopped; every trial's latency record is stored "
+            f"(`evo0-eval route --campaign {campaign} --stats`)."
+        )
 
 
 def robot_key(host: str, env: str) -> tuple[str | None, str]:

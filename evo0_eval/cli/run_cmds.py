@@ -142,24 +142,24 @@ def run(
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
         runner = OperatorBackend(operator_name(operator), executor=exec_spec)
     record = _announce_executor(db, loaded, exec_spec, runner, new=new, seed=seed, yes=yes)
-    store = open_store(db)
-    camp = open_campaign(
-        store, loaded, seed=seed, new=new, backend_name=runner.name, operator=runner.operator
-    )
-    if record is not None:
-        record(store, camp.id)
-    if camp.created:
-        from evo0_eval.textsafe import one_line
-
-        typer.echo(
-            f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
-            f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, {camp.pending} trials."
+    with open_store(db) as store:
+        camp = open_campaign(
+            store, loaded, seed=seed, new=new, backend_name=runner.name, operator=runner.operator
         )
-    else:
-        typer.echo(f"Resuming campaign {camp.id} ({camp.pending} pending).")
-    result = run_campaign(store, camp, runner, station=station, tasks=only)
-    if result.interrupted:
-        raise typer.Exit(130)
+        if record is not None:
+            record(store, camp.id)
+        if camp.created:
+            from evo0_eval.textsafe import one_line
+
+            typer.echo(
+                f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
+                f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, {camp.pending} trials."
+            )
+        else:
+            typer.echo(f"Resuming campaign {camp.id} ({camp.pending} pending).")
+        result = run_campaign(store, camp, runner, station=station, tasks=only)
+        if result.interrupted:
+            raise typer.Exit(130)
 
 
 def _announce_executor(db, loaded, typed, runner, *, new: bool, seed: int | None, yes: bool):

@@ -67,41 +67,41 @@ def serve(
     from evo0_eval.web.serve import serve as run_server
 
     who = operator_name(operator)
-    store = open_store(db, create=protocol is not None)
-    if protocol is not None:
-        from pathlib import Path
+    with open_store(db, create=protocol is not None) as store:
+        if protocol is not None:
+            from pathlib import Path
 
-        from evo0_eval.campaign import open_campaign
-        from evo0_eval.cli.protocol_cmds import load_checked
+            from evo0_eval.campaign import open_campaign
+            from evo0_eval.cli.protocol_cmds import load_checked
 
-        loaded = load_checked(Path(protocol), allow_include_outside=allow_include_outside)
-        camp = open_campaign(store, loaded, backend_name="operator", operator=who)
-        if camp.created:
-            from evo0_eval.textsafe import one_line
+            loaded = load_checked(Path(protocol), allow_include_outside=allow_include_outside)
+            camp = open_campaign(store, loaded, backend_name="operator", operator=who)
+            if camp.created:
+                from evo0_eval.textsafe import one_line
 
-            typer.echo(
-                f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
-                f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, "
-                f"{camp.pending} trials."
-            )
-        campaign_id, spec = camp.id, camp.protocol
-    else:
-        from evo0_eval.store import repo
+                typer.echo(
+                    f"Campaign {camp.id} created: {one_line(loaded.protocol.name)} "
+                    f"v{one_line(camp.row.protocol_version)}, seed {camp.seed}, "
+                    f"{camp.pending} trials."
+                )
+            campaign_id, spec = camp.id, camp.protocol
+        else:
+            from evo0_eval.store import repo
 
-        with store.session() as s:
-            row = repo.get_campaign(s, campaign)  # type: ignore[arg-type]  # given: checked above
-            campaign_id, spec = row.id, repo.campaign_protocol(row)
-    run_server(
-        store,
-        campaign_id,
-        who,
-        host=listen_host(host, lan),
-        port=port,
-        lan=lan,
-        echo=typer.echo,
-        station=station,
-        tasks=station_tasks(station, tasks, spec),
-    )
+            with store.session() as s:
+                row = repo.get_campaign(s, campaign)  # type: ignore[arg-type]  # given: checked above
+                campaign_id, spec = row.id, repo.campaign_protocol(row)
+        run_server(
+            store,
+            campaign_id,
+            who,
+            host=listen_host(host, lan),
+            port=port,
+            lan=lan,
+            echo=typer.echo,
+            station=station,
+            tasks=station_tasks(station, tasks, spec),
+        )
 
 
 def register(app: typer.Typer) -> None:

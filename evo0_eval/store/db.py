@@ -56,6 +56,14 @@ class Store:
     def close(self) -> None:
         self.engine.dispose()
 
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        """A command's store is closed as it ends: an engine left to the garbage collector
+        closes its pooled connections from `__del__` (a ResourceWarning for psycopg's)."""
+        self.close()
+
 
 def resolve_url(db: str | None) -> tuple[str, str]:
     """(SQLAlchemy URL, label shown to users) from --db, $EVO0_EVAL_DB or the default."""

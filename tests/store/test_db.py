@@ -249,3 +249,14 @@ def test_unexpected_errors_keep_their_traceback():
 
     assert not is_db_failure(IntegrityError("INSERT", {}, Exception("UNIQUE constraint failed")))
     assert not is_db_failure(ValueError("x"))
+
+
+def test_a_store_closes_its_connections_when_its_block_ends(tmp_path):
+    """`with open_store(...)` (every CLI command) returns its pooled connections to no one:
+    an engine left to the garbage collector closes them from `__del__` instead, with a
+    ResourceWarning for psycopg's."""
+    with open_store(str(tmp_path / "t.db")) as store:
+        with store.session() as s:
+            s.execute(select(func.count()).select_from(m.Campaign))
+        assert store.engine.pool.checkedin() == 1  # the session's connection, pooled
+    assert store.engine.pool.checkedin() == 0  # disposed: nothing left open
