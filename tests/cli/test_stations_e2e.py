@@ -160,7 +160,14 @@ def _check_stratified_cmh(db_url: str) -> None:
     report = json.loads(cli("report", "--db", db_url, "--format", "json", "--out", "-").stdout)
     line = next(n for n in report["notes"] if "station-stratified CMH" in n)
     assert "evo0 vs pi0 (stations: north, south)" in line
-    expected = StratifiedTable(informative).test_null_odds(correction=True).pvalue
+    # statsmodels' corrected test without its missing guard: the uncorrected statistic is
+    # sum^2 / var, the corrected one (max(0, |sum| - 1/2))^2 / var (Mantel & Haenszel 1959)
+    from scipy.stats import chi2
+
+    st = StratifiedTable(informative)
+    total = sum(t[0, 0] - t[0].sum() * t[:, 0].sum() / t.sum() for t in informative)
+    var = total**2 / st.test_null_odds(correction=False).statistic if total else 1.0
+    expected = chi2.sf(max(0.0, abs(total) - 0.5) ** 2 / var, 1) if total else 1.0
     assert f"p = {expected:.4g}" in line
 
 
