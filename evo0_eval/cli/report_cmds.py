@@ -72,7 +72,6 @@ class StatisticsPreload:
         import scipy.integrate
         import scipy.stats  # noqa: F401
         import statsmodels.stats.contingency_tables
-        import statsmodels.stats.multitest
         import statsmodels.stats.proportion  # noqa: F401
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import io
 import re
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -68,31 +69,25 @@ def degradation_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
     """One figure per condition whose levels have magnitudes and per task in it, the base
     condition at x = 0: a curve never mixes tasks, and a ring task's curve is its mean score
     (a rate and a 0-5 mean on one axis would read as one quantity)."""
+    groups: dict[tuple[str | None, str], list[Column]] = {}
+    for c in info.columns:
+        if c.magnitude is not None:
+            groups.setdefault((c.condition, c.task), []).append(c)
+    per_family = Counter(family for family, _ in groups)
+    families = list(per_family)  # first appearance: figures by family, then task
+    idx = report.index()
     out = []
-    families = dict.fromkeys(c.condition for c in info.columns if c.magnitude is not None)
-    for family in families:
-        tasks = dict.fromkeys(
-            c.task for c in info.columns if c.condition == family and c.magnitude is not None
-        )
-        for task in tasks:
-            cols = sorted(
-                (
-                    c
-                    for c in info.columns
-                    if c.condition == family and c.task == task and c.magnitude is not None
-                ),
-                key=lambda c: float(c.magnitude or 0.0),
-            )
-            name = (
-                f"degradation-{family}" if len(tasks) == 1 else f"degradation-{family}-{slug(task)}"
-            )
-            out.append((name, _degradation_figure(report, info, cols)))
+    for (family, task), cols in sorted(groups.items(), key=lambda g: families.index(g[0][0])):
+        cols.sort(key=lambda c: float(c.magnitude or 0.0))
+        name = f"degradation-{family}"
+        if per_family[family] > 1:
+            name += f"-{slug(task)}"
+        out.append((name, _degradation_figure(idx, info, cols)))
     return out
 
 
-def _degradation_figure(report: Report, info: TableInfo, cols: list[Column]) -> Any:
+def _degradation_figure(idx: dict[tuple, Any], info: TableInfo, cols: list[Column]) -> Any:
     """One task's curve per policy over one family's magnitudes, with its interval band."""
-    idx = report.index()
     first = cols[0]
     base = next(
         (c for c in info.columns if c.condition == info.base_condition and c.task == first.task),
