@@ -13,8 +13,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from evo0_eval.agree.metrics import RankAgreement, rank_agreement
+
+if TYPE_CHECKING:
+    from evo0_eval.store.counts import CellCounts
 
 CellPolicy = tuple[str, str | None, str | None, str]  # task, condition, level, policy
 Counts = Mapping[CellPolicy, tuple[int, int]]  # -> (successes, trials)
@@ -173,7 +177,7 @@ def _rates(task: str | None, cells: list[CellDiff]) -> TaskAgreement:
 
 
 def campaign_counts(
-    cells: Mapping[CellPolicy, object], side: str
+    cells: Mapping[CellPolicy, CellCounts], side: str
 ) -> tuple[dict[CellPolicy, tuple[int, int]], list[str]]:
     """A campaign's `CellCounts` (from `Aggregates.of_campaign`) as (successes, scored
     trials), and notes on what was left out. A ring-scored cell stores no success (NULL, not
@@ -182,10 +186,10 @@ def campaign_counts(
     out: dict[CellPolicy, tuple[int, int]] = {}
     skipped: set[str] = set()
     for key, c in cells.items():
-        if c.ring_hist:  # type: ignore[attr-defined]  # a CellCounts (typed object here)
+        if c.ring_hist:
             skipped.add(key[0])
             continue
-        out[key] = (c.successes, c.n)  # type: ignore[attr-defined]  # (a CellCounts)
+        out[key] = (c.successes, c.n)
     notes = [
         f"{side}: {task} is ring-scored (a score, not a success count): left out"
         for task in sorted(skipped)
