@@ -22,9 +22,8 @@ from evo0_eval.report.tables.build import (
     build_report,
     policy_pairs,
 )
-from evo0_eval.report.tables.sequential import apply_sequential
+from evo0_eval.report.tables.sequential import stopping_results
 from evo0_eval.report.tables.spec import protocol_summary, table_info
-from evo0_eval.report.wording import summarize
 from evo0_eval.store.counts import (
     Aggregates,
     Artifact,
@@ -89,6 +88,7 @@ def collect_report(
     unpaired = {c.id: _unpaired_reason(c, facts.get(c.id)) for c in campaigns}
     paired = {cid: policy_pairs(i) for cid, i in infos.items() if not unpaired[cid]}
     agg = source.counts(ids, stages=has_stages, paired=paired)
+    decisions, withdrawals = stopping_results(source, ids)
     parts = [
         Part(
             info=infos[c.id],
@@ -102,14 +102,12 @@ def collect_report(
             correlated=_correlated(c),
             facts=facts.get(c.id),
             patterns=_patterns(source, c.id, infos[c.id], paired, agg),
+            decisions=tuple(decisions.get(c.id, ())),
+            withdrawals=tuple(withdrawals.get(c.id, ())),
         )
         for c in campaigns
     ]
     report = build_report(parts, rng=rng)
-    apply_sequential(report, source, campaigns, names)  # stopped cells: sequential inference
-    # The summary is words about the comparisons: written again from the rows as they are now,
-    # so a stopped cell's sentence cites the sequential p its row shows, never the fixed-n one.
-    report.summary = summarize(report)
     report.provenance = provenance(campaigns, agg)
     report.provenance["statistics"] = statistics_provenance(rng)
 

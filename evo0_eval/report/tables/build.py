@@ -28,6 +28,7 @@ from evo0_eval.report.model import (
 )
 from evo0_eval.report.stats import rings_large
 from evo0_eval.report.tables import family
+from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.store.counts import CellCounts, DeviationFacts
 
 DOUBLE_PREFIX = "scripted:"
@@ -50,6 +51,8 @@ class Part:
     facts: DeviationFacts | None = None  # invalid trials, audit events (None: from counts)
     # cell -> success pattern across all policies -> blocks (Cochran's Q, 3+ policies)
     patterns: dict[tuple, dict[tuple[int, ...], int]] = field(default_factory=dict)
+    decisions: tuple[dict, ...] = ()  # the stopping rule's standing decisions (stopping_rows)
+    withdrawals: tuple[dict, ...] = ()  # decisions withdrawn after an undo or amend
 
 
 LEARNED_PREFIX = "learned:"
@@ -124,8 +127,12 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
             report.notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
         if info.campaign_id is not None:
             report.deviations += table_deviations(report, info, part.facts, paired=bool(part.pairs))
+    for part, info, _, _ in built:  # stopped cells: their sequential inference
+        apply_sequential(report, info.name, part.decisions, part.withdrawals)
     from evo0_eval.report.wording import summarize
 
+    # written last, from the rows as they now are: a stopped cell's sentence cites the
+    # sequential p its row shows, never the fixed-n one
     report.summary = summarize(report)
     return report
 

@@ -16,21 +16,24 @@ from dataclasses import replace
 from typing import Any
 
 
-def apply_sequential(report, source: Any, campaigns: list, names: dict[int, str]) -> None:
-    """Replace stopped comparisons' inference in `report` and add one note per decision.
-    A source without `decisions` (an older or imported store view) leaves the report as is."""
+def stopping_results(source: Any, ids: list[int]) -> tuple[dict[int, list], dict[int, list]]:
+    """Per campaign: its standing decisions and its withdrawn ones. A source without
+    `decisions` (an older or imported store view) has neither."""
     read = getattr(source, "decisions", None)
-    if read is None or not campaigns:
-        return
-    by_campaign = read([c.id for c in campaigns])
-    withdrawn: dict[int, Any] = getattr(source, "withdrawals", lambda ids: {})(
-        [c.id for c in campaigns]
-    )
-    for camp in campaigns:
-        for d in by_campaign.get(camp.id, []):
-            _apply(report, names[camp.id], d)
-        for w in withdrawn.get(camp.id, []):
-            report.notes.append(_withdrawn_note(names[camp.id], w))
+    if read is None or not ids:
+        return {}, {}
+    withdrawn: dict[int, list] = getattr(source, "withdrawals", lambda ids: {})(ids)
+    return read(ids), withdrawn
+
+
+def apply_sequential(report: Any, table: str, decisions: Any, withdrawals: Any) -> None:
+    """Replace one table's stopped comparisons' inference in `report` and add one note per
+    decision and per withdrawal. Called by `build_report` before the summary is written, so
+    every sentence about a stopped cell comes from its sequential result."""
+    for d in decisions:
+        _apply(report, table, d)
+    for w in withdrawals:
+        report.notes.append(_withdrawn_note(table, w))
 
 
 def _withdrawn_note(table: str, w: dict) -> str:
