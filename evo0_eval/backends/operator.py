@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, TypeVar, cast
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session
 
+from evo0_eval.backends.cell_text import setup_text
 from evo0_eval.backends.executor import ExecutorResult, run_executor
 from evo0_eval.backends.outcomes import asks_tags, describe_outcome, stored_outcome
 from evo0_eval.backends.terminal import Terminal, clip
@@ -463,14 +464,3 @@ class _Prompter:
 
     def __init__(self, term: Terminal, ask):
         self.say, self.ask_until = term.say, ask
-
-
-def setup_text(cell: Cell, initial: str) -> str:
-    parts = [cell.task.setup]
-    if cell.condition is not None:
-        # a cell has a level exactly when it has a condition
-        parts.append(
-            cell.condition.setup if cell.level.id == cell.condition.id else cell.level.setup  # type: ignore[union-attr]  # a level exactly when a condition
-        )
-    text = " ".join(p for p in parts if p)
-    return text.replace("{initial}", initial) if text else f"initial condition {initial}"

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from evo0_eval.backends.operator import setup_text
+from evo0_eval.backends.cell_text import setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
 from evo0_eval.store import models as m
