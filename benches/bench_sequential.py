@@ -3,7 +3,7 @@ against the fixed-n Boschloo test at n_max, and the rule's evaluation time per p
 
 20,000 simulated cells per setting (independent outcomes within a pair); fixed-n power is
 the exact power of the report's two-sided Boschloo test with n_max trials per arm
-(evo0_eval.decide.power). Timing: `stopping.settle` after every stored outcome of a
+(evo0_eval.stats.power). Timing: `stopping.settle` after every stored outcome of a
 50-pair SQLite campaign (store read + replay + the decision write), and the pure replay.
 Goal: p99 per pair <= 5 ms.
 
@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evo0_eval.decide import sequential as sq
-from evo0_eval.decide.power import exact_power
-from evo0_eval.decide.sequential_sim import anytime_exact, simulate
+from evo0_eval.stats import sequential as sq
+from evo0_eval.stats.power import exact_power
+from evo0_eval.stats.sequential_sim import anytime_exact, simulate
 
 SETTINGS = [(0.3, 0.3), (0.3, 0.6), (0.3, 0.8), (0.6, 0.9)]
 PROTO = """\

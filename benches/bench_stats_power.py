@@ -49,7 +49,7 @@ def _run(args: list[str], cache: str) -> float:
 def _in_process(tmp: str) -> tuple[float, float]:
     os.environ["XDG_CACHE_HOME"] = tmp
     sys.path.insert(0, str(REPO))
-    from evo0_eval.decide import region
+    from evo0_eval.stats import region
 
     region.clear_memory()
     start = time.perf_counter()

@@ -6,7 +6,7 @@ A *unit* is what one decision covers: a cell (`scope: cell`) or every cell toget
 baseline; its pairs are the cell's pair blocks where both trials are scored (an invalid
 trial never counts; its replacement keeps the pair number, so the pair completes when the
 replacement is scored), ordered by when they completed. The decision is a pure function of
-those stored pairs — `decide.sequential` replays the rule over them — so a run killed
+those stored pairs — `stats.sequential` replays the rule over them — so a run killed
 between the deciding outcome and the skip writes reaches the same decision on resume.
 `settle` recomputes it after every write that changes an outcome and makes the stored
 decisions equal it (`store.stopping_rows.rewrite_decisions`): remaining trials of a decided
@@ -18,12 +18,19 @@ policies).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from sqlalchemy.orm import Session
 
-from evo0_eval.protocol.schema import Protocol, Stopping
+from evo0_eval.protocol.schema import Protocol
+from evo0_eval.stats.units import (
+    Key,
+    State,
+    Unit,
+    cell_name,
+    comparison_pairs,
+    replay,
+)
 
 DIRECTIONS = frozenset({"better", "worse"})
 
@@ -37,36 +44,6 @@ def shown_decision(decision, revealed: bool):
     if revealed or decision not in DIRECTIONS:
         return decision
     return "decided"
-
-
-if TYPE_CHECKING:  # imported in the functions at run time (decide is loaded lazily)
-    from evo0_eval.decide.sequential import Look
-
-Key = tuple[str, "str | None", "str | None"]
-LABELS = {"decided": None, "futile": "futile", "n_max": "not_resolved"}
-
-
-@dataclass(frozen=True)
-class Unit:
-    name: str
-    cells: tuple[Key, ...]
-    rule: Stopping
-    n_max: int
-    alpha: float  # per comparison, after the family adjustment
-    rings: frozenset  # cells scored by rings: the sign of the ring difference counts
-
-    @property
-    def active(self) -> bool:
-        return self.rule.rule != "none"
-
-    @property
-    def method(self) -> str:
-        from evo0_eval.decide import sequential as sq
-
-        if self.rule.rule == "anytime":
-            return sq.anytime_method(self.n_max)
-        looks = len(sq.look_pairs(self.rule.look_fractions(), self.n_max))
-        return sq.gs_method(self.rule.spending, looks)
 
 
 def units(protocol: Protocol) -> list[Unit]:
@@ -93,86 +70,6 @@ def units(protocol: Protocol) -> list[Unit]:
         )
         for c, r in rules
     ]
-
-
-def cell_name(key: Key) -> str:
-    return "/".join(k for k in key if k)
-
-
-@dataclass(frozen=True)
-class State:
-    """One comparison of one unit: the rule's look over its stored pairs."""
-
-    unit: Unit
-    policy: str
-    look: Look
-    pairs: tuple[Any, ...]  # ((cell, pair), sign, baseline 0/1, compared 0/1) in completion order
-
-    def payload(self, baseline: str) -> dict[str, Any]:
-        lk = self.look
-        label = LABELS[lk.state] or ("better" if lk.direction > 0 else "worse")
-        ville = None
-        if self.unit.rule.rule == "anytime":
-            ville = min(1.0, 1.0 / lk.statistic) if lk.statistic > 0 else 1.0
-        return {
-            "unit": self.unit.name,
-            "cells": [list(c) for c in self.unit.cells],
-            "policy": self.policy,
-            "baseline": baseline,
-            "rule": self.unit.rule.rule,
-            "method": self.unit.method,
-            "state": lk.state,
-            "decision": label,
-            "direction": lk.direction,
-            "pairs": lk.pairs,
-            "n_max": self.unit.n_max,
-            "alpha": self.unit.alpha,
-            "alpha_nominal": self.unit.rule.alpha,
-            "statistic": lk.statistic,
-            "boundary": lk.boundary,
-            "p_value": lk.p_value,
-            "ville_p": ville,
-            "ci": list(lk.ci) if lk.ci else None,
-            "wins": sum(1 for p in self.pairs[: lk.pairs] if p[1] > 0),
-            "losses": sum(1 for p in self.pairs[: lk.pairs] if p[1] < 0),
-        }
-
-
-def replay(unit: Unit, pairs: list[Any]) -> Look:
-    from evo0_eval.decide import sequential as sq
-
-    rule = unit.rule
-    if rule.rule == "anytime":
-        return sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha, rule.futility)
-    return sq.run_group_sequential(
-        [(p[2], p[3]) for p in pairs],
-        unit.n_max,
-        unit.alpha,
-        rule.look_fractions(),
-        rule.spending,
-        rule.futility,
-    )
-
-
-def comparison_pairs(rows, unit: Unit, baseline: str, policy: str) -> list:
-    """The unit's complete pairs for `policy` vs `baseline`, in completion order."""
-    cells = set(unit.cells)
-    by_pair: dict[tuple[Any, ...], dict[str, Any]] = {}
-    for r in rows:
-        if r.cell in cells and r.policy in (baseline, policy):
-            by_pair.setdefault((r.cell, r.pair), {})[r.policy] = r
-    out = []
-    for key, both in by_pair.items():
-        if len(both) < 2:
-            continue
-        b, c = both[baseline], both[policy]
-        if key[0] in unit.rings:
-            sb, sc = b.score or 0, c.score or 0
-        else:
-            sb, sc = int(bool(b.success)), int(bool(c.success))
-        out.append((max(b.order, c.order), key, (sc > sb) - (sc < sb), min(sb, 1), min(sc, 1)))
-    out.sort()
-    return [p[1:] for p in out]
 
 
 def states(

@@ -3,7 +3,7 @@
 - no import cycle between modules, nor between sibling packages at any level (a cycle hidden
   behind a function-level import is still a cycle: those imports count too);
 - no module imports another module's private (`_name`) names;
-- the statistics (`decide`, `report.stats`) import nothing else of the package;
+- the statistics (`stats`) import nothing else of the package;
 - the ground-floor `errors` module is imported at the top, never inside a function.
 
 The checkers are tested on a small made-up package first, so each test can fail.
@@ -23,12 +23,7 @@ ROOT = Path(evo0_eval.__file__).resolve().parent
 
 # Sibling-package cycles that are known and owned elsewhere, each with its reason. A fixed
 # one must leave this list (the test says so), so the list only ever shrinks.
-KNOWN_PACKAGE_CYCLES: dict[frozenset[str], str] = {
-    frozenset(
-        {"evo0_eval.decide", "evo0_eval.report"}
-    ): "decide.intervals uses report.stats and report.wording uses decide.power: the two "
-    "halves of the statistics, to be one stats package (issue 20, item 4)",
-}
+KNOWN_PACKAGE_CYCLES: dict[frozenset[str], str] = {}
 
 
 def _modules(root: Path, package: str) -> dict[str, tuple[Path, bool]]:
@@ -276,7 +271,7 @@ def test_no_private_name_imported_across_modules():
     )
 
 
-STATISTICS = ("evo0_eval.decide", "evo0_eval.report.stats")
+STATISTICS = ("evo0_eval.stats",)
 
 
 def test_statistics_import_nothing_else_of_the_package():

@@ -15,8 +15,7 @@ PURE = (
     "evo0_eval.protocol.*",
     "evo0_eval.scores.*",
     "evo0_eval.schedule.*",
-    "evo0_eval.decide.*",
-    "evo0_eval.report.stats.*",
+    "evo0_eval.stats.*",
 )
 # What --strict turns on that can be set per module (`strict` itself is global only).
 STRICT_FLAGS = (

@@ -132,7 +132,7 @@ def agree(
     sim: Counts, real: Counts, *, sim_label: str, real_label: str, alpha: float = 0.05
 ) -> Agreement:
     """Match the two sides cell by cell and measure how well sim ranks what real ranks."""
-    from evo0_eval.report.stats import newcombe_diff_ci
+    from evo0_eval.stats import newcombe_diff_ci
 
     result = Agreement(sim_label, real_label)
     sim = {k: v for k, v in sim.items() if v[1] > 0}

@@ -225,7 +225,7 @@ def _print_plan(
 
 def _print_power(protocol, baseline_rate: float, effect: float | None, format: PlanFormat) -> None:
     from evo0_eval import stopping
-    from evo0_eval.decide.planning import expected_savings, plan_power
+    from evo0_eval.stats.planning import expected_savings, plan_power
 
     try:
         rows = plan_power(protocol, baseline_rate, effect)

@@ -1,7 +1,7 @@
 """`stats ci|compare|paired|power|mde|stopping`: one-line answers to everyday statistical questions.
 
 Numbers are parsed here (as text, so a bad value is one `error: --flag: ...` line and exit 1
-rather than click's usage block); the statistics live in :mod:`evo0_eval.decide`, imported
+rather than click's usage block); the statistics live in :mod:`evo0_eval.stats`, imported
 inside each command so `evo0-eval --help` does not load scipy.
 """
 
@@ -102,7 +102,7 @@ def ci(
     """A success rate with its Wilson interval (the interval every report cell shows)."""
     a = _unit("--alpha", alpha, open_ends=True)
     k, n = _fraction("K/N", counts)
-    from evo0_eval.decide.intervals import rate_interval
+    from evo0_eval.stats.intervals import rate_interval
 
     r = rate_interval(k, n, a)
     level = f"{100 * (1 - a):g}%"
@@ -132,7 +132,7 @@ def compare(
     a = _unit("--alpha", alpha, open_ends=True)
     k1, n1 = _fraction("K1/N1", first)
     k2, n2 = _fraction("K2/N2", second)
-    from evo0_eval.decide.intervals import compare_binary
+    from evo0_eval.stats.intervals import compare_binary
 
     r = compare_binary(k1, n1, k2, n2, alpha=a)
     p = "no p-value" if r.p_value is None else f"p = {r.p_value:.4g}"
@@ -172,7 +172,7 @@ def paired(
     bb, cc, nn = _count("--b", b), _count("--c", c), _count("--n", n, minimum=1)
     if bb + cc > nn:
         _fail("--n", f"{nn} pairs cannot hold b + c = {bb + cc} discordant pairs")
-    from evo0_eval.decide.paired import compare_paired
+    from evo0_eval.stats.paired import compare_paired
 
     r = compare_paired(bb, cc, nn, a)
     p = "no p-value" if r.p_value is None else f"p = {r.p_value:.4g}"
@@ -225,7 +225,7 @@ def power(
     else:
         if discordant is not None:
             _fail("--discordant", "only with --paired")
-        from evo0_eval.decide.power import trials_needed
+        from evo0_eval.stats.power import trials_needed
 
         res = trials_needed(r1, r2, target, a)
         what = "trials per arm"
@@ -245,7 +245,7 @@ def _paired_power(r1: float, r2: float, discordant: str | None, target: float, a
     rate = _unit("--discordant", discordant)
     if rate == 0:
         _fail("--discordant", "must be above 0: without discordant pairs nothing is detected")
-    from evo0_eval.decide.paired import pairs_needed
+    from evo0_eval.stats.paired import pairs_needed
 
     try:
         return pairs_needed(r1, r2, rate, target, a)
@@ -265,7 +265,7 @@ def mde(
     target = _unit("--power", power, open_ends=True)
     r1 = _unit("--p1", p1)
     nn = _count("--n", n, minimum=1)
-    from evo0_eval.decide.power import mde as compute
+    from evo0_eval.stats.power import mde as compute
 
     r = compute(r1, nn, target, a)
     up = "no rise" if r.p2_up is None else f"a rise to {_pct(r.p2_up)}"
@@ -312,10 +312,10 @@ def stopping(
     r = _count("--reps", reps, minimum=1)
     if r * n > 50_000_000:
         _fail("--reps", f"{r} reps of {n} pairs is too many to simulate (limit 5e7 pairs)")
-    from evo0_eval.decide.sequential_sim import anytime_exact, simulate
+    from evo0_eval.stats.sequential_sim import anytime_exact, simulate
 
     res = simulate(r1, r2, n, rule=rule.value, alpha=a, reps=r, seed=_count("--seed", seed))
-    from evo0_eval.decide.sequential import ANYTIME_EXACT_MAX
+    from evo0_eval.stats.sequential import ANYTIME_EXACT_MAX
 
     exact = (
         anytime_exact(r1, r2, n, a)

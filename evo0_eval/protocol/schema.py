@@ -73,7 +73,7 @@ else:
 
 
 class Stopping(Model):
-    """Sequential stopping of a cell, declared before trial 1 (see decide/sequential.py):
+    """Sequential stopping of a cell, declared before trial 1 (see stats/sequential.py):
     `anytime` (calibrated mixture e-value) or `group-sequential` (Lan-DeMets spending)."""
 
     rule: Literal["anytime", "group-sequential", "none"] = "none"

@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from evo0_eval import stats
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report import stats
 from evo0_eval.report.model import Column
 from evo0_eval.report.tables.build import policy_labels
 from evo0_eval.report.tables.spec import column

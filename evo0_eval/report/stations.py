@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from evo0_eval.report.stats.binary import pooled_stratified
+from evo0_eval.stats.binary import pooled_stratified
 
 
 def station_strata(rows: list[tuple], baseline: str, policy: str) -> tuple[list[str], list]:

@@ -37,7 +37,7 @@ def mde_text(p0: float | None, n: int, alpha: float) -> str:
     """ "could detect only a rise to 80 % (from 30 %) at 80 % power", at n per arm."""
     if p0 is None or n < 5:
         return ""
-    from evo0_eval.decide.power import mde
+    from evo0_eval.stats.power import mde
 
     res = mde(p0, n, POWER, alpha)
     if res.p2_up is None and res.p2_down is None:

@@ -10,8 +10,8 @@ import pytest
 from evo0_eval.agree.match import agree, reference_counts
 from evo0_eval.agree.metrics import mmrv, rank_agreement
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.report.stats import newcombe_diff_ci
 from evo0_eval.report.tables.reference import load_reference, reference_rows
+from evo0_eval.stats import newcombe_diff_ci
 from evo0_eval.store.bulk import insert_campaign
 from evo0_eval.store.db import open_store
 from evo0_eval.transfer.importer import validate_file

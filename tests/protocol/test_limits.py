@@ -6,11 +6,11 @@ import itertools
 
 import pytest
 
-from evo0_eval.decide import sequential as sq
-from evo0_eval.decide import sequential_sim as sim
 from evo0_eval.errors import ProtocolErrors, UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.protocol.limits import CEILING, Limits, current
+from evo0_eval.stats import sequential as sq
+from evo0_eval.stats import sequential_sim as sim
 from tests.conftest import cli, write
 
 HEAD = """\

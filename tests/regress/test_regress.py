@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
+from evo0_eval import stats
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.regress.check import regress
-from evo0_eval.report import stats
 from evo0_eval.store.bulk import insert_campaign
 from evo0_eval.store.db import open_store
 from evo0_eval.store.queries import ReportQueries

@@ -333,7 +333,7 @@ def test_three_policies_get_cochran_q_and_holm_mcnemar(tmp_path):
         ("evo1", "pi0"),
         ("evo1", "evo0"),
     }
-    from evo0_eval.report import stats
+    from evo0_eval import stats
 
     assert [c.paired_p_adjusted for c in paired] == pytest.approx(
         stats.holm([c.paired_p for c in paired])

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from evo0_eval import stats
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.report import stats
 from evo0_eval.store import blinding_rows, repo
 from evo0_eval.store.db import open_store
 from tests.conftest import PROTOCOLS, cli

@@ -5,7 +5,7 @@ import pytest
 from statsmodels.stats.contingency_tables import StratifiedTable
 
 from evo0_eval.report.stations import station_notes, station_strata
-from evo0_eval.report.stats.binary import pooled_stratified
+from evo0_eval.stats.binary import pooled_stratified
 
 ROWS = [  # (station, policy, successes, scored)
     ("a", "evo0", 8, 10),

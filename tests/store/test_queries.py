@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from sqlalchemy import event, select
 
-from evo0_eval.report import stats
+from evo0_eval import stats
 from evo0_eval.report.collect import collect_report
 from evo0_eval.scoring import Outcome
 from evo0_eval.store import models as m
@@ -184,7 +184,7 @@ def test_labels_mark_test_doubles(messy_db):
 
 def test_large_ring_cells_use_the_histogram_path():
     """Above the bootstrap size the ring statistics come from the histogram (no O(n^2))."""
-    from evo0_eval.report.stats import rings_large as ring_large
+    from evo0_eval.stats import rings_large as ring_large
 
     hist1, hist0 = {5: 900, 3: 700, 0: 400}, {5: 600, 3: 800, 0: 600}
     mean, low, high = ring_large.mean_ci(hist1)

@@ -38,8 +38,8 @@ def all_pairs(
     info: TableInfo, rows: list[tuple], *, rng: Any
 ) -> tuple[list[RankingRow], list[PairRow], list[str]]:
     """(ranking, pairwise rows, notes) for the table; empty with a note when too few blocks."""
-    from evo0_eval.report.stats import holm
-    from evo0_eval.report.stats import ranking as rk
+    from evo0_eval.stats import holm
+    from evo0_eval.stats import ranking as rk
 
     blocks = block_matrix(info, rows)
     names = list(info.policies)

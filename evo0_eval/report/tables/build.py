@@ -13,8 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from evo0_eval import stats
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report import stats
 from evo0_eval.report.deviations import table_deviations
 from evo0_eval.report.model import (
     AverageRow,
@@ -26,9 +26,9 @@ from evo0_eval.report.model import (
     Report,
     TableInfo,
 )
-from evo0_eval.report.stats import rings_large
 from evo0_eval.report.tables import family
 from evo0_eval.report.tables.sequential import apply_sequential
+from evo0_eval.stats import rings_large
 from evo0_eval.store.counts import CellCounts, DeviationFacts
 
 DOUBLE_PREFIX = "scripted:"
@@ -442,7 +442,7 @@ def _pooled(info: TableInfo, cells: list[CellRow], part: Part) -> list[PooledRow
 def _omnibus(info: TableInfo, part: Part) -> list[dict]:
     """Cochran's Q per binary cell when 3+ policies ran the same initial conditions; the
     pairwise McNemar p-values are then Holm-adjusted (`paired_p_adjusted`)."""
-    from evo0_eval.report.stats.omnibus import cochran_q
+    from evo0_eval.stats.omnibus import cochran_q
 
     if len(info.policies) < 3:
         return []

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from evo0_eval.report import stats
+from evo0_eval import stats
 from evo0_eval.report.model import ComparisonRow, PooledRow, TableInfo
 
 UNPLANNED_PREFIX = "no test: published mean only"

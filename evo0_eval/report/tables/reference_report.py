@@ -7,12 +7,12 @@ import math
 from dataclasses import replace
 from typing import Any
 
+from evo0_eval import stats
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report import stats
 from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
-from evo0_eval.report.stats.equivalence import DEFAULT_MARGIN, tost_p
 from evo0_eval.report.tables.build import MEAN_ONLY, Part, build_report
 from evo0_eval.report.tables.reference import Reference, Table, reference_rows
+from evo0_eval.stats.equivalence import DEFAULT_MARGIN, tost_p
 from evo0_eval.store.counts import CellCounts, frozen_map
 
 

@@ -68,7 +68,7 @@ def largest_drop(
     points: tuple[SweepPoint, ...],
 ) -> tuple[str | None, float | None, str | None, float | None, str]:
     """(best label, largest drop, where, its Holm-adjusted one-sided p, test)."""
-    from evo0_eval.report import stats
+    from evo0_eval import stats
 
     scored = [p for p in points if p.n > 0 and p.rate is not None]
     if len(scored) < 2:

@@ -9,13 +9,13 @@ import yaml
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import Protocol, StagesScore
-from evo0_eval.report.stats import compare_binary, holm
 from evo0_eval.report.tables.reference import (
     ScoreResult,
     load_reference,
     reference_names,
     reference_rows,
 )
+from evo0_eval.stats import compare_binary, holm
 
 REPO = Path(__file__).resolve().parents[3]
 REF_FILE = REPO / "protocols" / "reference" / "evo0-paper.yaml"

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from evo0_eval.decide.intervals import MIN_N, insufficient
+from evo0_eval.stats.intervals import MIN_N, insufficient
 
 MCNEMAR_TEST = "mcnemar-exact two-sided (binomial test of b among b + c at 0.5)"
 TANGO = "tango score interval"

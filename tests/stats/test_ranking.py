@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 import pytest
 
-from evo0_eval.report.stats.ranking import (
+from evo0_eval.stats.ranking import (
     STRENGTH_BOUND,
     btd_bootstrap,
     btd_fit,

@@ -10,7 +10,7 @@ import random
 import pytest
 from statsmodels.stats.multitest import multipletests
 
-from evo0_eval.report.stats.common import holm
+from evo0_eval.stats.common import holm
 
 
 def _families(count: int, seed: int = 0):

@@ -4,8 +4,8 @@ import warnings
 import numpy as np
 import pytest
 
-from evo0_eval.decide import region
-from tests.decide.brute import one_sided, two_sided_reject
+from evo0_eval.stats import region
+from tests.stats.brute import one_sided, two_sided_reject
 
 SMALL_N = range(2, 13)
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from evo0_eval.report.stats.common import MIN_N
+from evo0_eval.stats.common import MIN_N
 
 COCHRAN_TEST = "cochran's q (chi-square approximation)"
 

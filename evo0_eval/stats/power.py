@@ -4,7 +4,7 @@ for the test the report runs on them.
 The report runs the two-sided Boschloo exact test while both arms together hold at most
 ``EXACT_MAX_N`` (120) trials, i.e. up to 60 per arm, and the asymptotic score z-test above.
 So power here is the exact power of Boschloo's test up to 60 per arm (both binomials
-enumerated against its rejection region, :mod:`evo0_eval.decide.region`) and the normal
+enumerated against its rejection region, :mod:`evo0_eval.stats.region`) and the normal
 approximation of the score test's power above; ``method`` says which. Below the report's
 minimum of 5 trials per arm no test runs: power 0.
 """
@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from evo0_eval.decide import region
-from evo0_eval.decide.intervals import EXACT_MAX_N, MIN_N
+from evo0_eval.stats import region
+from evo0_eval.stats.intervals import EXACT_MAX_N, MIN_N
 
 EXACT_PER_ARM = EXACT_MAX_N // 2
 EXACT_METHOD = "exact enumeration against the two-sided Boschloo rejection region"

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from evo0_eval.report import stats
-from evo0_eval.report.stats import common, rings_large
-from evo0_eval.report.stats.rings import compare_rings
+from evo0_eval import stats
+from evo0_eval.stats import common, rings_large
+from evo0_eval.stats.rings import compare_rings
 
 STATS = Path(stats.__file__).parent
 
@@ -34,19 +34,19 @@ def test_no_module_getattr_and_common_imports_no_sibling():
             isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in tree.body
         ), path.name
     siblings = {
-        "evo0_eval.report.stats",
-        "evo0_eval.report.stats.binary",
-        "evo0_eval.report.stats.rings",
-        "evo0_eval.report.stats.rings_large",
+        "evo0_eval.stats",
+        "evo0_eval.stats.binary",
+        "evo0_eval.stats.rings",
+        "evo0_eval.stats.rings_large",
     }
     assert not _imports(STATS / "common.py") & siblings
     for name in ("binary.py", "rings.py", "rings_large.py"):
-        assert "evo0_eval.report.stats" not in _imports(STATS / name), name
+        assert "evo0_eval.stats" not in _imports(STATS / name), name
 
 
 def test_each_module_imports_first_in_a_fresh_interpreter():
     for mod in ("rings", "rings_large", "binary", "common"):
-        code = f"import evo0_eval.report.stats.{mod}"
+        code = f"import evo0_eval.stats.{mod}"
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
         assert res.returncode == 0, res.stderr
 

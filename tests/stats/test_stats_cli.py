@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from evo0_eval.report.stats import compare_binary
+from evo0_eval.stats import compare_binary
 from tests.conftest import cli
 
 

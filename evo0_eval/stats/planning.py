@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 from typing import Any
 
-from evo0_eval.decide import power as pw
+from evo0_eval.stats import power as pw
 
 
 @dataclass(frozen=True)
@@ -156,7 +156,7 @@ def expected_savings(
     campaign layer): the mean pairs the rule takes if the compared policy is `effect` better
     than `baseline_rate`, simulated, so a lab sees what stopping early is worth before trial
     1. Ring-scored units have no binary model and are left out (a note says so)."""
-    from evo0_eval.decide.sequential_sim import expected_pairs
+    from evo0_eval.stats.sequential_sim import expected_pairs
 
     effect = DEFAULT_STOP_EFFECT if effect is None else effect
     p2 = round(min(max(baseline_rate + effect, 0.0), 1.0), 12)  # 0.3 + 0.6 is 0.9, shown

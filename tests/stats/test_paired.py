@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import binomtest, multinomial, norm
 
-from evo0_eval.decide import paired as pd
+from evo0_eval.stats import paired as pd
 
 Z = float(norm.isf(0.025))
 
@@ -61,7 +61,7 @@ def test_tango_equals_grid_inversion(b, c, n):
 def test_mcnemar_equals_statsmodels_and_the_report(b, c):
     from statsmodels.stats.contingency_tables import mcnemar
 
-    from evo0_eval.report.stats import mcnemar_exact
+    from evo0_eval.stats import mcnemar_exact
 
     ref = mcnemar([[4, b], [c, 4]], exact=True).pvalue
     assert pd.mcnemar_p(b, c) == pytest.approx(ref, abs=1e-12)

@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from evo0_eval.decide import sequential as sq
-from evo0_eval.decide.sequential_sim import _anytime, _group_sequential, anytime_exact, simulate
+from evo0_eval.stats import sequential as sq
+from evo0_eval.stats.sequential_sim import _anytime, _group_sequential, anytime_exact, simulate
 
 
 def test_e_value_formula():
@@ -121,7 +121,7 @@ def test_simulation_replays_the_campaign_rule(rule):
 
 
 def test_expected_pairs_for_plan_power():
-    from evo0_eval.decide.sequential_sim import expected_pairs
+    from evo0_eval.stats.sequential_sim import expected_pairs
 
     big = expected_pairs(0.3, 0.9, 20)
     none = expected_pairs(0.5, 0.5, 20, rule="group-sequential")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from statsmodels.stats.contingency_tables import StratifiedTable
 
-from evo0_eval.report.stats.binary import pooled_stratified
+from evo0_eval.stats.binary import pooled_stratified
 
 
 def _statsmodels(strata, correction: bool) -> tuple[float, float]:

@@ -13,8 +13,8 @@ import warnings
 from collections.abc import Mapping
 from typing import Any
 
-from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
-from evo0_eval.report.stats.rings import ALL_EQUAL_TEST, BM_TEST
+from evo0_eval.stats.common import MIN_N, Comparison, insufficient
+from evo0_eval.stats.rings import ALL_EQUAL_TEST, BM_TEST
 
 BOOTSTRAP_MAX_N = 1000
 """Per-arm trials up to which ring intervals are bootstrapped: the bootstrap's cost grows

@@ -7,7 +7,7 @@ one-sided p-values satisfies ``2 * p <= alpha``. Exact power needs that region f
 table, and one scipy call per table at n = 60 (3,721 tables) is far too slow.
 
 Two properties make it cheap (both verified against brute-force scipy calls on every table in
-``tests/decide/test_region.py``):
+``tests/stats/test_region.py``):
 
 * for fixed x1 the "less" region is an upper set in x2 (more successes in the second arm is
   more evidence), so it is one threshold ``t[x1]``; the threshold never decreases with x1,

@@ -13,7 +13,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
+from evo0_eval.stats.common import MIN_N, Comparison, insufficient
 
 BM_TEST = "brunner-munzel two-sided (t approximation)"
 PERMUTATION_RESAMPLES = 9999

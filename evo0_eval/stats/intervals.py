@@ -1,23 +1,20 @@
-"""Rate intervals and independent-arm comparisons: thin views over the report's statistics.
-
-Every decide module takes the report's functions from HERE, so the report's statistics can
-move without touching more than this one import.
+"""Rate intervals and independent-arm comparisons for planning: thin views over `binary`
+and `common`, so the planning modules (`paired`, `power`, `planning`) read the comparisons
+the report runs from one place.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from evo0_eval.report.stats import (  # the one import of the report's statistics
+from evo0_eval.stats.binary import (
     ASYMPTOTIC_TEST,
     EXACT_MAX_N,
     EXACT_TEST,
-    MIN_N,
-    Comparison,
     compare_binary,
-    insufficient,
     wilson,
 )
+from evo0_eval.stats.common import MIN_N, Comparison, insufficient
 
 __all__ = [
     "ASYMPTOTIC_TEST",

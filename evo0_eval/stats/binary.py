@@ -8,8 +8,8 @@ Boschloo's test treats the two arms as independent binomials with fixed trial nu
 2x2 table handed to scipy has one *column* per arm (scipy's convention); a row-per-arm table
 would condition on the success total instead and give a different (wrong) p-value.
 
-Ring-score statistics live in :mod:`evo0_eval.report.stats.rings`; what both share (the
-`Comparison` type, `MIN_N`, Holm) in :mod:`evo0_eval.report.stats.common`.
+Ring-score statistics live in :mod:`evo0_eval.stats.rings`; what both share (the
+`Comparison` type, `MIN_N`, Holm) in :mod:`evo0_eval.stats.common`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from evo0_eval.report.stats.common import MIN_N, Comparison, insufficient
-from evo0_eval.report.stats.common import check_counts as _check_counts
+from evo0_eval.stats.common import MIN_N, Comparison, insufficient
+from evo0_eval.stats.common import check_counts as _check_counts
 
 EXACT_MAX_N = 120
 """Largest ``n1 + n0`` for which Boschloo's exact test runs; above it the score test runs.

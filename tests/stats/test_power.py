@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.stats import binom
 
-from evo0_eval.decide import power as pw
-from evo0_eval.decide import region
-from tests.decide.brute import two_sided_reject
+from evo0_eval.stats import power as pw
+from evo0_eval.stats import region
+from tests.stats.brute import two_sided_reject
 
 
 @pytest.fixture(autouse=True)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from evo0_eval.report.stats.rings import compare_rings, ring_mean_ci
+from evo0_eval.stats.rings import compare_rings, ring_mean_ci
 
 RINGS_1 = [5, 4, 3, 5, 5, 4, 3, 2, 5, 4, 0, 1, 3, 3, 4]
 RINGS_0 = [3, 2, 3, 5, 4, 0, 0, 1, 3, 4, 4, 5, 2, 3, 0]

@@ -13,8 +13,8 @@ from statsmodels.stats.contingency_tables import StratifiedTable
 from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.proportion import proportion_confint
 
-from evo0_eval.report import stats
-from evo0_eval.report.stats import (
+from evo0_eval import stats
+from evo0_eval.stats import (
     ASYMPTOTIC_TEST,
     EXACT_MAX_N,
     EXACT_TEST,

@@ -4,7 +4,7 @@ a rule rejects and how many pairs it takes, for two policies with true success r
 
 Vectorised over repetitions (numpy): the anytime rule looks up E on the (W, L) grid at
 every pair; the group-sequential rule evaluates its z at the planned looks only. Both stop
-at the first decision or futility exactly as `decide.sequential` does in a campaign.
+at the first decision or futility exactly as `stats.sequential` does in a campaign.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 from typing import Any
 
-from evo0_eval.decide import sequential as sq
+from evo0_eval.stats import sequential as sq
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import warnings
 
-from evo0_eval.report.stats.common import MIN_N, check_counts
+from evo0_eval.stats.common import MIN_N, check_counts
 
 DEFAULT_MARGIN = 0.15
 TOST_TEST = "TOST equivalence, two one-sided score tests"

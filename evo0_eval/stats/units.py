@@ -1,0 +1,137 @@
+"""A stopping rule's decision units, as the statistics see them: what one decision covers
+(`Unit`), its comparison's pairs in completion order (`comparison_pairs`), the rule replayed
+over them (`replay`, by `stats.sequential`) and the stored payload of the result (`State`).
+
+Pure: rows and rules are read by attribute, so this module imports nothing else of the
+package; `evo0_eval.stopping` builds the units from a protocol and does the store I/O.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from evo0_eval.stats import sequential as sq
+from evo0_eval.stats.sequential import Look
+
+Key = tuple[str, "str | None", "str | None"]
+LABELS = {"decided": None, "futile": "futile", "n_max": "not_resolved"}
+
+
+class Rule(Protocol):
+    """What a unit needs of a protocol's `stopping:` block (`protocol.schema.Stopping`)."""
+
+    @property
+    def rule(self) -> str: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def futility(self) -> bool: ...
+    @property
+    def spending(self) -> str: ...
+
+    def look_fractions(self) -> tuple[float, ...]: ...
+
+
+@dataclass(frozen=True)
+class Unit:
+    name: str
+    cells: tuple[Key, ...]
+    rule: Rule
+    n_max: int
+    alpha: float  # per comparison, after the family adjustment
+    rings: frozenset[Key]  # cells scored by rings: the sign of the ring difference counts
+
+    @property
+    def active(self) -> bool:
+        return self.rule.rule != "none"
+
+    @property
+    def method(self) -> str:
+        if self.rule.rule == "anytime":
+            return sq.anytime_method(self.n_max)
+        looks = len(sq.look_pairs(self.rule.look_fractions(), self.n_max))
+        return sq.gs_method(self.rule.spending, looks)
+
+
+def cell_name(key: Key) -> str:
+    return "/".join(k for k in key if k)
+
+
+@dataclass(frozen=True)
+class State:
+    """One comparison of one unit: the rule's look over its stored pairs."""
+
+    unit: Unit
+    policy: str
+    look: Look
+    pairs: tuple[Any, ...]  # ((cell, pair), sign, baseline 0/1, compared 0/1) in completion order
+
+    def payload(self, baseline: str) -> dict[str, Any]:
+        lk = self.look
+        label = LABELS[lk.state] or ("better" if lk.direction > 0 else "worse")
+        ville = None
+        if self.unit.rule.rule == "anytime":
+            ville = min(1.0, 1.0 / lk.statistic) if lk.statistic > 0 else 1.0
+        return {
+            "unit": self.unit.name,
+            "cells": [list(c) for c in self.unit.cells],
+            "policy": self.policy,
+            "baseline": baseline,
+            "rule": self.unit.rule.rule,
+            "method": self.unit.method,
+            "state": lk.state,
+            "decision": label,
+            "direction": lk.direction,
+            "pairs": lk.pairs,
+            "n_max": self.unit.n_max,
+            "alpha": self.unit.alpha,
+            "alpha_nominal": self.unit.rule.alpha,
+            "statistic": lk.statistic,
+            "boundary": lk.boundary,
+            "p_value": lk.p_value,
+            "ville_p": ville,
+            "ci": list(lk.ci) if lk.ci else None,
+            "wins": sum(1 for p in self.pairs[: lk.pairs] if p[1] > 0),
+            "losses": sum(1 for p in self.pairs[: lk.pairs] if p[1] < 0),
+        }
+
+
+def replay(unit: Unit, pairs: list[Any]) -> Look:
+    rule = unit.rule
+    if rule.rule == "anytime":
+        return sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha, rule.futility)
+    return sq.run_group_sequential(
+        [(p[2], p[3]) for p in pairs],
+        unit.n_max,
+        unit.alpha,
+        rule.look_fractions(),
+        rule.spending,
+        rule.futility,
+    )
+
+
+def comparison_pairs(
+    rows: Iterable[Any], unit: Unit, baseline: str, policy: str
+) -> list[tuple[Any, ...]]:
+    """The unit's complete pairs for `policy` vs `baseline`, in completion order: each
+    ((cell, pair), sign, baseline 0/1, compared 0/1). `rows` are the stored scored trials
+    (`store.stopping_rows.scored_trials`), read by attribute."""
+    cells = set(unit.cells)
+    by_pair: dict[tuple[Any, ...], dict[str, Any]] = {}
+    for r in rows:
+        if r.cell in cells and r.policy in (baseline, policy):
+            by_pair.setdefault((r.cell, r.pair), {})[r.policy] = r
+    out: list[tuple[Any, ...]] = []
+    for key, both in by_pair.items():
+        if len(both) < 2:
+            continue
+        b, c = both[baseline], both[policy]
+        if key[0] in unit.rings:
+            sb, sc = b.score or 0, c.score or 0
+        else:
+            sb, sc = int(bool(b.success)), int(bool(c.success))
+        out.append((max(b.order, c.order), key, (sc > sb) - (sc < sb), min(sb, 1), min(sc, 1)))
+    out.sort()
+    return [p[1:] for p in out]
