@@ -12,6 +12,7 @@ from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.jsonable import clean
+from evo0_eval.report.model_degradation import DegradationRow, InteractionRow
 from evo0_eval.report.model_multi import PairRow, RankingRow, SweepRow
 from evo0_eval.scores import kind_class
 from evo0_eval.store.counts import Artifact
@@ -402,6 +403,8 @@ class Report:
             "latency": [r.to_dict() for r in self.latency],
             "tags": [r.to_dict() for r in self.tags],
             "deviations": [d.to_dict() for d in self.deviations],
+    degradation: list[DegradationRow] = field(default_factory=list)  # drops from base
+    interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
             "omnibus": clean(self.omnibus),
             "empty": self.empty,
             "notes": list(self.notes),
@@ -409,3 +412,5 @@ class Report:
             "pairwise": [r.to_dict() for r in self.pairwise],
             "sweeps": [r.to_dict() for r in self.sweeps],
         }
+            "degradation": [r.to_dict() for r in self.degradation],
+            "interaction": [r.to_dict() for r in self.interaction],

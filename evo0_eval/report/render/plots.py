@@ -272,6 +272,8 @@ def _plain_texts(fig: Any) -> None:
 
 
 def _figures(report: Report) -> list[tuple[str, str, Any]]:
+    from evo0_eval.report.render.degradation import drop_plots
+
     out: list[tuple[str, str, Any]] = []
     for info in report.tables:
         if not any(c.n for c in report.cells_of(info.name)):
@@ -279,6 +281,7 @@ def _figures(report: Report) -> list[tuple[str, str, Any]]:
         named = [
             ("success", success_plot(report, info)),
             *degradation_plots(report, info),
+            *drop_plots(report, info),
             *sweep_plots(report, info),
             ("rings", ring_plot(report, info)),
             ("posterior", posterior_plot(report, info)),

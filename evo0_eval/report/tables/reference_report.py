@@ -118,8 +118,10 @@ def reference_report(ref: Reference, *, rng: Any) -> Report:
             report.notes.append(
                 f"{table.id}: published Average {pub} ({table.published_average.note.strip()})"
             )
+    from evo0_eval.report.tables.degradation import attach_degradation
     from evo0_eval.report.wording import summarize
 
+    attach_degradation(report, {})  # worded again with the paper's names (no pairs published)
     report.summary = summarize(report)
     return report
 
