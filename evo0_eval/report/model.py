@@ -376,6 +376,8 @@ class Report:
     summary: list[SummaryLine] = field(default_factory=list)
     deviations: list[Deviation] = field(default_factory=list)
     omnibus: list[dict[str, Any]] = field(default_factory=list)  # Cochran's Q per cell
+    degradation: list[DegradationRow] = field(default_factory=list)  # drops from base
+    interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
 
     @property
     def empty(self) -> bool:
@@ -403,14 +405,12 @@ class Report:
             "latency": [r.to_dict() for r in self.latency],
             "tags": [r.to_dict() for r in self.tags],
             "deviations": [d.to_dict() for d in self.deviations],
-    degradation: list[DegradationRow] = field(default_factory=list)  # drops from base
-    interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
             "omnibus": clean(self.omnibus),
             "empty": self.empty,
             "notes": list(self.notes),
             "ranking": [r.to_dict() for r in self.ranking],
             "pairwise": [r.to_dict() for r in self.pairwise],
             "sweeps": [r.to_dict() for r in self.sweeps],
-        }
             "degradation": [r.to_dict() for r in self.degradation],
             "interaction": [r.to_dict() for r in self.interaction],
+        }

@@ -127,7 +127,8 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
             report.notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
         if info.campaign_id is not None:
             report.deviations += table_deviations(report, info, part.facts, paired=bool(part.pairs))
-            report.deviations += sequential.withdrawn_deviations(info.name, part.withdrawals)
+    for part, info, _, _ in built:  # stopped cells: their sequential inference
+        apply_sequential(report, info.name, part.decisions, part.withdrawals)
     from evo0_eval.report.tables.degradation import attach_degradation
 
     attach_degradation(report, {info.name: part.pairs for part, info, _, _ in built})
