@@ -65,7 +65,8 @@ class SweepPoint:
 @dataclass(frozen=True)
 class SweepRow:
     """Success against a swept parameter in one cell: a linear-by-linear (Mantel's N-1 form of Cochran-Armitage)
-    trend test and the largest drop from the best value (one-sided, Holm over the others)."""
+    trend test and the largest drop from the best value (exact max-type permutation p; the
+    field keeps its name `drop_p_holm`)."""
 
     table: str
     task: str

@@ -3,7 +3,8 @@ statsmodels); it imports nothing else of evo0_eval (an import contract says so).
 
 - comparisons a report prints: `common` (shared types, Holm), `binary` (success rates),
   `rings` (ordinal ring scores, bootstrap), `rings_large` (ring scores from a histogram when a
-  cell is too large to bootstrap), `equivalence`, `omnibus`, `ranking`;
+  cell is too large to bootstrap), `equivalence`, `maxdrop` (a sweep's largest drop),
+  `omnibus`, `ranking`;
 - decisions before and during a campaign: `intervals`, `paired`, `power`, `region`
   (Boschloo rejection regions, the only I/O: their on-disk cache), `planning`, `sequential`
   (the stopping rules) and `sequential_sim` (their operating characteristics).

@@ -91,7 +91,7 @@ def sweep_grid(report: Report, info: TableInfo) -> Grid | None:
             "Trend z",
             "Trend p",
             "Largest drop from best",
-            "p (Holm)",
+            "p (max drop)",
         ),
         label_columns=2,
         text_columns=(2, 5),
@@ -118,7 +118,7 @@ def sweep_grid(report: Report, info: TableInfo) -> Grid | None:
         )
     grid.notes.append(
         f"Trend: {rows[0].trend_test} with the values as scores (positions for "
-        "checkpoints). Drop: best value against each other one, one-sided exact "
-        "test, Holm within the sweep."
+        "checkpoints). Drop: best minus worst rate, exact permutation p of that maximum "
+        "given the total successes (the choice of the best is accounted for)."
     )
     return grid

@@ -4,8 +4,10 @@ Trend: the linear-by-linear association test (statsmodels `Table.test_ordinal_as
 with a 2-column outcome it is Mantel's (N - 1) r^2 form of the Cochran-Armitage trend test,
 which uses N instead: the two differ by the factor (N - 1) / N) with the parameter's values as
 scores (positions for checkpoints or text values). Largest drop from the best value: the
-variant with the highest rate against each other variant, one-sided (lower) exact test,
-Holm over those m-1 tests; the biggest difference is reported with its adjusted p.
+range of the rates (best minus worst), with the exact permutation p of that maximum given the
+total successes (`stats.max_drop`): the best is chosen after the data, so testing it against
+each other value (one-sided, Holm) gave 12.5 % false positives on flat sweeps. The JSON key
+stays `drop_p_holm` (the p that decides the drop; see CHANGELOG).
 """
 
 from __future__ import annotations
@@ -67,25 +69,17 @@ def trend(points: tuple[SweepPoint, ...]) -> tuple[float | None, float | None]:
 def largest_drop(
     points: tuple[SweepPoint, ...],
 ) -> tuple[str | None, float | None, str | None, float | None, str]:
-    """(best label, largest drop, where, its Holm-adjusted one-sided p, test)."""
-    from evo0_eval import stats
+    """(best label, largest drop, where, its max-type exact p, test)."""
+    from evo0_eval.stats.maxdrop import max_drop
 
     scored = [p for p in points if p.n > 0 and p.rate is not None]
     if len(scored) < 2:
         return None, None, None, None, "no test: fewer than two scored values"
     # every point in `scored` has a rate (the filter above)
     best = max(scored, key=lambda p: p.rate)  # type: ignore[arg-type, return-value]
-    others = [p for p in scored if p is not best]
-    tested = [stats.one_sided_drop(best.k, best.n, p.k, p.n) for p in others]
-    adjusted = stats.holm([p for p, _ in tested])
-    worst = max(range(len(others)), key=lambda i: best.rate - others[i].rate)  # type: ignore[operator]  # rated
-    return (
-        best.label,
-        best.rate - others[worst].rate,  # type: ignore[operator]  # rated
-        others[worst].label,
-        adjusted[worst],
-        f"{tested[worst][1]}, Holm over {len(others)} value(s)",
-    )
+    worst = min(scored, key=lambda p: p.rate)  # type: ignore[arg-type, return-value]
+    p, test = max_drop([p.k for p in scored], [p.n for p in scored])
+    return best.label, best.rate - worst.rate, worst.label, p, f"{test}, over {len(scored)} values"  # type: ignore[operator]  # rated
 
 
 def _row(info: TableInfo, col: Any, sweep: Any, pts: tuple[SweepPoint, ...]) -> SweepRow:
