@@ -22,8 +22,8 @@ sys.path.insert(0, str(REPO))
 from evo0_eval.backends.sim.progress import throughput  # noqa: E402
 from evo0_eval.backends.sim.runner import run_sim_campaign  # noqa: E402
 from evo0_eval.protocol.loader import load_protocol  # noqa: E402
-from evo0_eval.store import repo  # noqa: E402
-from evo0_eval.store.db import open_store  # noqa: E402
+from evo0_eval.store.schema.db import open_store  # noqa: E402
+from evo0_eval.store.writes import repo  # noqa: E402
 
 MODES = (
     ("workers 1", {"workers": 1}),

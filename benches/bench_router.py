@@ -33,8 +33,8 @@ WARMUP = 20
 def _campaign(tmp: Path):
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
-    from evo0_eval.store import repo
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
 
     (tmp / "routed.yaml").write_text(ROUTED)
     store = open_store(str(tmp / "bench.db"))
@@ -70,7 +70,7 @@ def main() -> None:
             pid: WebsocketClientPolicy(host="127.0.0.1", port=p.port) for pid, p in peers.items()
         }
         routed = WebsocketClientPolicy(host="127.0.0.1", port=port)
-        from evo0_eval.store import repo
+        from evo0_eval.store.writes import repo
 
         with store.session() as s:
             policy = repo.current_trial(s, cid).policy

@@ -63,8 +63,8 @@ def timing(rule: str) -> tuple[float, float, float]:
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
     from evo0_eval.scoring import Outcome
-    from evo0_eval.store import repo
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
 
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:

@@ -13,7 +13,7 @@ were written (mid-commit), the others between trials, and restarts it under the 
 Every trial a killed station printed as "Saved." must be stored exactly once (a trial stored
 whose "Saved." was never read is counted too), and the campaign completes after restarts.
 A dead station's claim is freed at once on its own host (dead pid); the bench also sets
-$EVO0_EVAL_CLAIM_LEASE_S=5 (a bench-only knob, see store/claims.py) so nothing waits 60 s.
+$EVO0_EVAL_CLAIM_LEASE_S=5 (a bench-only knob, see store/leases/claims.py) so nothing waits 60 s.
 
     python benches/bench_stations.py            # both backends, full size
     BENCH_BACKENDS=sqlite BENCH_TRIALS=400 BENCH_KILLS=10 python benches/bench_stations.py
@@ -206,7 +206,7 @@ def drive(proto: Path, db: str, kills: int, seed: int = 0) -> dict:
 def check(db: str, shown_saved: list[int], planned: int) -> dict:
     from sqlalchemy import create_engine, text
 
-    from evo0_eval.store.db import resolve_url
+    from evo0_eval.store.schema.db import resolve_url
 
     engine = create_engine(resolve_url(db)[0])
     with engine.connect() as c:

@@ -16,8 +16,9 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.stopping import shown_decision  # the views' rule; stopping's lines use it too
-from evo0_eval.store import blinding_rows, repo
-from evo0_eval.store import models as m
+from evo0_eval.store.reads import blinding_rows
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes import repo
 
 HIDDEN = "[blinded]"
 
@@ -156,8 +157,8 @@ def status(session: Session, campaign_id: int | None) -> dict:
     """`status --format json` and the console's `/api/v1/status`: the campaign's progress
     plus whether its policies are hidden (one function, so both faces say the same)."""
     from evo0_eval.stopping import cell_decisions
-    from evo0_eval.store.claims import station_rows
-    from evo0_eval.store.summary import campaign_status
+    from evo0_eval.store.leases.claims import station_rows
+    from evo0_eval.store.reads.summary import campaign_status
 
     data = campaign_status(session, campaign_id, cell_decisions)
     data["blinded"] = not is_revealed(session, repo.get_campaign(session, data["campaign"]))

@@ -7,7 +7,7 @@ copying the CLI:
         camp = open_campaign(store, load_protocol("protocols/sim/realworld.yaml"))
         result = run_campaign(store, camp, SimBackend(bindings={"evo0": "scripted:oracle"}))
 
-`run_campaign` holds the campaign's lease (store/locks.py) for the whole run, with its
+`run_campaign` holds the campaign's lease (store/leases/locks.py) for the whole run, with its
 heartbeat thread, and hands it to the backend, which passes it to every write.
 """
 
@@ -21,9 +21,9 @@ from evo0_eval.protocol.loader import LoadedProtocol
 
 if TYPE_CHECKING:
     from evo0_eval.protocol.schema import Protocol as ProtocolSpec
-    from evo0_eval.store import models as m
-    from evo0_eval.store.db import Store
-    from evo0_eval.store.locks import Lease
+    from evo0_eval.store.leases.locks import Lease
+    from evo0_eval.store.schema import models as m
+    from evo0_eval.store.schema.db import Store
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class RunResult:
 
 class Backend(Protocol):
     """Anything that plays a campaign's pending trials: the operator session, the sim
-    runner. `run` writes every outcome through store/repo.py with `lease=lease`."""
+    runner. `run` writes every outcome through store/writes/repo.py with `lease=lease`."""
 
     name: str
     operator: str
@@ -81,8 +81,8 @@ def open_campaign(
     """Resume the unfinished campaign of this protocol, or create one (exactly one, even
     when several runs start at once). Refuses a changed protocol under the same version,
     and a finished campaign unless `new` (it would silently repeat the same seed)."""
-    from evo0_eval.store import models as m
-    from evo0_eval.store import repo
+    from evo0_eval.store.schema import models as m
+    from evo0_eval.store.writes import repo
 
     with store.session() as s:
         row, created = repo.open_or_create_campaign(
@@ -104,9 +104,9 @@ def run_campaign(
 ) -> RunResult:
     """Take the lease (a UserError names the holder if another run has it), keep it alive
     while `backend` runs, and release it however the run ends. With `station`, the lease
-    is that station's claim on one cell at a time (store/claims.py; only cells of `tasks`
+    is that station's claim on one cell at a time (store/leases/claims.py; only cells of `tasks`
     when given), and stations run the campaign together."""
-    from evo0_eval.store import claims, locks
+    from evo0_eval.store.leases import claims, locks
 
     with store.session() as s:
         if station is None:

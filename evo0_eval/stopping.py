@@ -9,7 +9,7 @@ replacement is scored), ordered by when they completed. The decision is a pure f
 those stored pairs — `stats.sequential` replays the rule over them — so a run killed
 between the deciding outcome and the skip writes reaches the same decision on resume.
 `settle` recomputes it after every write that changes an outcome and makes the stored
-decisions equal it (`store.stopping_rows.rewrite_decisions`): remaining trials of a decided
+decisions equal it (`store.reads.interim.rewrite_decisions`): remaining trials of a decided
 unit become `skipped`, and a decision an undo or amend took away is withdrawn.
 Family-wise error: with `scope: cell` every comparison is tested at alpha / m (Bonferroni
 over the m comparisons under a stopping rule), with `scope: primary` at alpha / (compared
@@ -75,12 +75,12 @@ def units(protocol: Protocol) -> list[Unit]:
 def states(
     session: Session, campaign_id: int, protocol: Protocol, only: Unit | None = None
 ) -> list[State]:
-    from evo0_eval.store import stopping_rows
+    from evo0_eval.store.reads import interim
 
     wanted = [u for u in units(protocol) if u.active and (only is None or u.name == only.name)]
     if not wanted:
         return []
-    rows = stopping_rows.scored_trials(session, campaign_id)
+    rows = interim.scored_trials(session, campaign_id)
     base = protocol.policies.baseline
     out = []
     for unit in wanted:
@@ -108,16 +108,16 @@ def settle(
     are pending again in their planned order; one that still holds stays; a new one is taken.
     Returns the lines to show: one per comparison whose pair `touched` completed, plus one
     per decision newly written or withdrawn."""
-    from evo0_eval.store import stopping_rows
+    from evo0_eval.store.reads import interim
 
     focus = touched[0] if touched is not None else cell
     scope = [u for u in units(protocol) if u.active and (focus is None or focus in u.cells)]
     if not scope:
         return []
     standing = {
-        (d.get("unit"), d.get("policy")): d for d in stopping_rows.decisions(session, campaign_id)
+        (d.get("unit"), d.get("policy")): d for d in interim.decisions(session, campaign_id)
     }
-    rows = stopping_rows.scored_trials(session, campaign_id)
+    rows = interim.scored_trials(session, campaign_id)
     base = protocol.policies.baseline
     lines: list[str] = []
     withdraw: list[dict] = []
@@ -141,7 +141,7 @@ def settle(
                 lines.append(_line(st, protocol))
     skip, reopen = _skips(session, campaign_id, scope, protocol, stopped)
     if withdraw or decide or skip or reopen:
-        stopping_rows.rewrite_decisions(
+        interim.rewrite_decisions(
             session,
             campaign_id,
             withdraw=withdraw,
@@ -176,12 +176,11 @@ def _skips(
 ) -> tuple[dict[int, dict], dict[int, dict]]:
     """(pending trials to skip -> note, skipped trials to reopen -> note) in the units of
     `scope`, so the skipped trials are exactly those the standing decisions stop."""
-    from evo0_eval.store import stopping_rows
+    from evo0_eval.store.reads import interim
 
-    pending = stopping_rows.open_trials(session, campaign_id)
+    pending = interim.open_trials(session, campaign_id)
     held = [
-        (tid, cell, pol, None)
-        for tid, _, cell, pol in stopping_rows.skipped_trials(session, campaign_id)
+        (tid, cell, pol, None) for tid, _, cell, pol in interim.skipped_trials(session, campaign_id)
     ]
     skip: dict[int, dict] = {}
     reopen: dict[int, dict] = {}
@@ -252,10 +251,10 @@ def cell_decisions(
     session: Session, campaign_id: int, protocol: Protocol, pending: dict[Key, int]
 ) -> dict[Key, str]:
     """Per cell: continue|better|worse|futile|not_resolved|complete, for `status`."""
-    from evo0_eval.store import stopping_rows
+    from evo0_eval.store.reads import interim
 
     taken: dict[tuple[Any, Any], Any] = {}  # from the stored decision payloads (plain JSON)
-    for d in stopping_rows.decisions(session, campaign_id):
+    for d in interim.decisions(session, campaign_id):
         taken[(d.get("unit"), d.get("policy"))] = d.get("decision")
     out: dict[Key, str] = {}
     for unit in units(protocol):
@@ -274,7 +273,7 @@ class Watcher:
     the work not yet handed to a worker (trials already in flight are stored: overshoot)."""
 
     def __init__(self, store, campaign_id: int, protocol: Protocol, operator: str, lease, say):
-        from evo0_eval.store import stopping_rows
+        from evo0_eval.store.reads import interim
 
         self.store, self.campaign_id, self.protocol = store, campaign_id, protocol
         self.operator, self.lease, self.say = operator, lease, say
@@ -282,7 +281,7 @@ class Watcher:
         self.lines: list[str] = []
         self.overshoot = 0
         with store.session() as s:
-            rows = stopping_rows.open_trials(s, campaign_id)
+            rows = interim.open_trials(s, campaign_id)
         self.open = {r[0] for r in rows}
         self.pair_of = {r[0]: (r[1], r[3]) for r in rows}
         if self.active:
@@ -301,7 +300,7 @@ class Watcher:
             self._settle(self.pair_of.get(spec.trial_id))
 
     def _settle(self, touched) -> None:
-        from evo0_eval.store import stopping_rows
+        from evo0_eval.store.reads import interim
 
         with self.store.session() as s:
             lines = settle(
@@ -313,7 +312,7 @@ class Watcher:
                 touched=touched,
             )
             if any(not ln.split(": ", 1)[-1].startswith("continue") for ln in lines):
-                self.open = {r[0] for r in stopping_rows.open_trials(s, self.campaign_id)}
+                self.open = {r[0] for r in interim.open_trials(s, self.campaign_id)}
         for line in lines:
             self.say(line)
             if "continue (" not in line:

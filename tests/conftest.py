@@ -265,7 +265,7 @@ def db_connect(db):
     tests that check rows with SQL of their own."""
     from sqlalchemy import create_engine
 
-    from evo0_eval.store.db import resolve_url
+    from evo0_eval.store.schema.db import resolve_url
 
     engine = create_engine(resolve_url(str(db))[0])
     try:

@@ -135,7 +135,7 @@ class PgServer:
 
     def make_template(self) -> None:
         """Migrate the schema once; every test database is a copy of this one."""
-        from evo0_eval.store.db import open_store
+        from evo0_eval.store.schema.db import open_store
 
         self.admin(f"CREATE DATABASE {TEMPLATE} TEMPLATE template0")
         open_store(self.url(TEMPLATE)).close()

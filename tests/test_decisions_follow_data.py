@@ -16,9 +16,10 @@ from evo0_eval import stopping
 from evo0_eval.campaign import open_campaign
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo, stopping_rows
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import interim
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -71,8 +72,8 @@ def _state(store, camp):
     """(standing decisions, skipped trial ids, withdrawn payloads, pending pick trial ids
     in execution order)."""
     with store.session() as s:
-        decisions = stopping_rows.decisions(s, camp.id)
-        skipped = [r[0] for r in stopping_rows.skipped_trials(s, camp.id)]
+        decisions = interim.decisions(s, camp.id)
+        skipped = [r[0] for r in interim.skipped_trials(s, camp.id)]
         withdrawn = [
             e.payload
             for e in s.query(m.Event)
@@ -231,7 +232,7 @@ def test_the_report_after_a_withdrawal_quotes_no_sequential_result(tmp_path):
     import numpy as np
 
     from evo0_eval.report.collect import collect_report
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
 
     store, camp, _ = _campaign(tmp_path, str(tmp_path / "t.db"), blind="false")
     _score_until_stopped(store, camp)

@@ -14,9 +14,10 @@ from evo0_eval.campaign import open_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo, stopping_rows
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import interim
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -135,7 +136,7 @@ def _score_pairs(store, camp, pairs: int, settle: bool, wins=("evo0",)):
 
 def _decisions(store, camp):
     with store.session() as s:
-        return stopping_rows.decisions(s, camp.id), len(stopping_rows.skipped_trials(s, camp.id))
+        return interim.decisions(s, camp.id), len(interim.skipped_trials(s, camp.id))
 
 
 def test_a_crash_between_the_deciding_outcome_and_the_skips_resumes_to_the_same_decision(tmp_path):
@@ -173,7 +174,7 @@ def test_invalid_trials_never_count_and_the_replacement_keeps_the_pair(tmp_path)
 
 
 def test_a_lost_lease_writes_no_decision(tmp_path):
-    from evo0_eval.store import locks
+    from evo0_eval.store.leases import locks
 
     store, camp = _campaign(tmp_path)
     _score_pairs(store, camp, 6, settle=False)
@@ -239,7 +240,7 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
     import numpy as np
 
     from evo0_eval.report.collect import collect_report
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
 
     store, camp = _campaign(tmp_path)
     _score_pairs(store, camp, 6, settle=True)

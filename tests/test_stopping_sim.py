@@ -41,8 +41,8 @@ def test_oracle_against_a_missing_policy_stops_early(tmp_path, workers):
     assert "DECIDED after 6 pairs: the cell stops" in text and "continue (pair 5/12)" in text
     assert summary.stopping == ["DECIDED after 6 pairs: the cell stops"]
     assert summary.remaining == 0
-    from evo0_eval.store import models as m
-    from evo0_eval.store import repo
+    from evo0_eval.store.schema import models as m
+    from evo0_eval.store.writes import repo
 
     with store.session() as s:
         skipped = repo.count_status(s, cid, m.SKIPPED)

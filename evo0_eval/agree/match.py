@@ -1,7 +1,7 @@
 """Sim ↔ real agreement of two sets of success counts (`evo0-eval agree`).
 
 Each side is a mapping (task, condition, level, policy) -> (successes, trials): a campaign's
-counts as `store.queries` returns them, or a published reference table (`--real evo0-paper`).
+counts as `store.reads.queries` returns them, or a published reference table (`--real evo0-paper`).
 Cells are matched by task/condition/level and policy; whatever one side has and the other
 lacks is listed, never silently dropped. Per matched cell: sim − real with its Newcombe
 interval. Per task: each policy's success rate over the task's matched cells (Σk/Σn), and the
@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 from evo0_eval.agree.metrics import RankAgreement, rank_agreement
 
 if TYPE_CHECKING:
-    from evo0_eval.store.counts import CellCounts
+    from evo0_eval.store.reads.counts import CellCounts
 
 CellPolicy = tuple[str, str | None, str | None, str]  # task, condition, level, policy
 Counts = Mapping[CellPolicy, tuple[int, int]]  # -> (successes, trials)

@@ -8,7 +8,7 @@ import time
 from dataclasses import dataclass
 
 from evo0_eval.protocol.schema import Executor
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 
 TAIL_LINES = 20
 

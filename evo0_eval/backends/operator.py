@@ -35,14 +35,15 @@ from evo0_eval.backends.verdicts import (
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import Cell, CellKey, Executor, Protocol
 from evo0_eval.scoring import Outcome, ScoreSpec, describe_score, parse_tags
-from evo0_eval.store import models as m
-from evo0_eval.store import queries, repo, summary
+from evo0_eval.store.reads import queries, summary
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes import repo
 
 if TYPE_CHECKING:
     from evo0_eval.campaign import Campaign, RunResult
-    from evo0_eval.store.claims import StationLease
-    from evo0_eval.store.db import Store
-    from evo0_eval.store.locks import Lease
+    from evo0_eval.store.leases.claims import StationLease
+    from evo0_eval.store.leases.locks import Lease
+    from evo0_eval.store.schema.db import Store
 
 T = TypeVar("T")
 SAVE_TRIES = 5  # each one already waits out the DB's busy timeout
@@ -52,7 +53,7 @@ INTERRUPTED = "Interrupted; every saved trial is stored. Run again to resume."
 
 class OperatorSession:
     """One operator at one terminal on one campaign. Holds the parsed protocol for its
-    lifetime; every write goes through `lease` when one is given (see store/locks.py).
+    lifetime; every write goes through `lease` when one is given (see store/leases/locks.py).
     Trial numbers shown are trial ids (what `amend` and `status --trials` use)."""
 
     def __init__(
@@ -106,7 +107,7 @@ class OperatorSession:
 
     def _next_trial(self) -> m.Trial | None:
         """The next pending trial; a station's comes from the cell it holds or claims next
-        (store/claims.py), announced with one line when it claims a new cell."""
+        (store/leases/claims.py), announced with one line when it claims a new cell."""
         if self.station is None:
             return repo.next_pending(self.s, self.campaign.id)
         station = self.station
@@ -119,7 +120,7 @@ class OperatorSession:
     def _end(self) -> str:
         """Nothing left to this session: the campaign is complete, or (a station) every
         cell it may run is scored or held by another station."""
-        from evo0_eval.store import claims
+        from evo0_eval.store.leases import claims
 
         if self.station is None:
             self._save(

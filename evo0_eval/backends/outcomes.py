@@ -7,7 +7,7 @@ from __future__ import annotations
 from evo0_eval.backends.terminal import clip
 from evo0_eval.protocol.schema import Cell
 from evo0_eval.scoring import Outcome, ScoreSpec, describe_score
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 
 __all__ = ["asks_tags", "describe_outcome", "full_success", "stored_outcome"]
 

@@ -1,6 +1,6 @@
 """`agree --sim CAMPAIGN --real CAMPAIGN|REFERENCE`: how well a sim campaign ranks the
 policies as a real campaign (or a paper's published table) does. Reads go through
-`store.queries`; the computation is `evo0_eval.agree` (no SQL there)."""
+`store.reads.queries`; the computation is `evo0_eval.agree` (no SQL there)."""
 
 from __future__ import annotations
 
@@ -77,8 +77,8 @@ def _campaign_id(flag: str, text: str) -> int:
 
 def _read_campaigns(db: str | None, ids: list[int]) -> dict[int, tuple[dict, str]]:
     """Each campaign's cell counts and a label `#id name` (an unknown id is one line)."""
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
+    from evo0_eval.store.schema.db import open_store
 
     with open_store(db, create=False) as store, store.session() as s:
         source = ReportQueries(s)

@@ -35,8 +35,8 @@ def status(
 ) -> None:
     """Done, pending and invalid trials of a campaign, overall and per cell."""
     from evo0_eval import blinding
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.summary import trial_list
+    from evo0_eval.store.reads.summary import trial_list
+    from evo0_eval.store.schema.db import open_store
 
     with open_store(db, create=False) as store, store.session() as s:
         data = blinding.status(s, campaign)
@@ -157,8 +157,8 @@ def campaigns(
     format: Annotated[Format, typer.Option("--format", help="table or json.")] = Format.table,
 ) -> None:
     """List every campaign in the database."""
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.summary import campaign_list
+    from evo0_eval.store.reads.summary import campaign_list
+    from evo0_eval.store.schema.db import open_store
 
     with open_store(db, create=False) as store, store.session() as s:
         rows = campaign_list(s)
@@ -221,8 +221,8 @@ def amend(
     from evo0_eval import stopping
     from evo0_eval.backends.operator import describe_outcome, stored_outcome
     from evo0_eval.protocol.schema import CellKey
-    from evo0_eval.store import repo
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
 
     if not reason.strip():
         raise UserError("a reason is required", location="--reason")
@@ -308,8 +308,9 @@ def unblind(
     (who, when, why) and prints the campaign's secret; `plan --campaign --reveal`, `status`,
     `report` and `export` then show them."""
     from evo0_eval.blinding import is_revealed
-    from evo0_eval.store import blinding_rows, repo
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.reads import blinding_rows
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
 
     who = operator_name(operator, default=_login())  # checked before anything is read
     with open_store(db, create=False) as store, store.session() as s:

@@ -1,7 +1,7 @@
 """Announced executors. A protocol's `executor:` (perhaps from an included file) runs a command
 for every trial, so `validate` prints it in full with where it came from, and `run` prints it
 and asks once per campaign before the first trial may start it: the confirmation is an audit
-event (store/executor_rows.py), `--yes` gives it without a prompt, and input that is not a
+event (store/writes/confirmations.py), `--yes` gives it without a prompt, and input that is not a
 terminal without `--yes` is refused before anything is written or run. A command typed with
 `run --executor` is the operator's own: it is printed, not asked about."""
 
@@ -83,7 +83,7 @@ def gate(
         how = "prompt"
 
     def record(store, campaign_id: int) -> None:
-        from evo0_eval.store.executor_rows import record_confirmation
+        from evo0_eval.store.writes.confirmations import record_confirmation
 
         with store.session() as s:
             record_confirmation(s, campaign_id, operator, command, where, how)
@@ -101,9 +101,9 @@ def _earlier(
 ):
     """The confirmation event of the campaign `run` would resume, if any (no database yet,
     or a new campaign: none)."""
-    from evo0_eval.store import repo
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.executor_rows import confirmation
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes.confirmations import confirmation
 
     if new:
         return None

@@ -92,7 +92,7 @@ def _db_failure_line(exc: Exception) -> str | None:
     Store.session already convert theirs, with the database's name): one line, no SQL."""
     if "sqlalchemy" not in sys.modules:
         return None
-    from evo0_eval.store.db_errors import describe, is_db_failure
+    from evo0_eval.store.schema.db_errors import describe, is_db_failure
 
     return f"database: {describe(exc)}" if is_db_failure(exc) else None
 

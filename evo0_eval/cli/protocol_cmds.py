@@ -152,9 +152,9 @@ def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
     """A campaign's stored trials in order; policies only when reveal is asked for and the
     campaign is revealed (evo0_eval.blinding), else a one-line refusal."""
     from evo0_eval.blinding import hidden_message, is_revealed
-    from evo0_eval.store import repo
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.summary import trial_list
+    from evo0_eval.store.reads.summary import trial_list
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
 
     with open_store(db, create=False) as store, store.session() as s:
         camp = repo.get_campaign(s, campaign)

@@ -1,5 +1,5 @@
 """report, reference show, export, import, regress: thin commands over `evo0_eval.report`,
-`evo0_eval.regress` and the store's report queries (`store.queries`)."""
+`evo0_eval.regress` and the store's report queries (`store.reads.queries`)."""
 
 from __future__ import annotations
 
@@ -114,8 +114,8 @@ def report(
     )
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.output import prepare_out
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
+    from evo0_eval.store.schema.db import open_store
 
     if not 0 < margin < 1:
         raise UserError(
@@ -183,8 +183,8 @@ def export(
     by code only: its policy and binding columns are empty and policy names in free text are
     masked, until it finishes or is unblinded (`evo0-eval unblind`)."""
     from evo0_eval.blinding import blinded_rows
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import campaigns
+    from evo0_eval.store.reads.queries import campaigns
+    from evo0_eval.store.schema.db import open_store
     from evo0_eval.transfer import exporter
 
     if out is not None and str(out) == "-":
@@ -297,8 +297,8 @@ def regress(
     from evo0_eval.regress.check import RegressUsage
     from evo0_eval.regress.check import regress as run_regress
     from evo0_eval.regress.render import print_regress
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
+    from evo0_eval.store.schema.db import open_store
 
     try:
         with open_store(db, create=False) as store, store.session() as s:

@@ -59,7 +59,7 @@ def route(
     ] = False,
 ) -> None:
     """Route a robot's openpi client to the server of the running trial's policy, blinded."""
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
 
     with open_store(db, create=False) as store:
         if stats:

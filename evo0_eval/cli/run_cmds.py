@@ -107,7 +107,7 @@ def run(
 ) -> None:
     """Run every pending trial of PROTOCOL's campaign (created on first run, resumed after)."""
     from evo0_eval.campaign import open_campaign, run_campaign
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
 
     loaded = load_checked(
         protocol, for_sim=backend is Backend.sim, allow_include_outside=allow_include_outside

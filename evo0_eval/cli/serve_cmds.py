@@ -62,7 +62,7 @@ def serve(
             f"pip install 'evo0-eval[web]'"
         ) from None
     from evo0_eval.cli.options import operator_name
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
     from evo0_eval.web.serve import listen_host
     from evo0_eval.web.serve import serve as run_server
 
@@ -86,7 +86,7 @@ def serve(
                 )
             campaign_id, spec = camp.id, camp.protocol
         else:
-            from evo0_eval.store import repo
+            from evo0_eval.store.writes import repo
 
             with store.session() as s:
                 row = repo.get_campaign(s, campaign)  # type: ignore[arg-type]  # given: checked above

@@ -19,7 +19,7 @@ from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.model import Column
 from evo0_eval.report.tables.build import policy_labels
 from evo0_eval.report.tables.spec import column
-from evo0_eval.store.counts import Aggregates, CampaignRecord, CellCounts
+from evo0_eval.store.reads.counts import Aggregates, CampaignRecord, CellCounts
 
 
 class RegressUsage(UserError):
@@ -65,7 +65,7 @@ class RegressResult:
 
 
 class RegressSource(Protocol):
-    """The reads `regress` makes (see `store.queries.ReportQueries`)."""
+    """The reads `regress` makes (see `store.reads.queries.ReportQueries`)."""
 
     def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]: ...
 

@@ -1,7 +1,7 @@
 """From the store's counts to a `Report`: lay out each campaign's table, ask the store for
 the counts it needs, build the statistics.
 
-The store is reached only through a `ReportSource` (in practice `store.queries.ReportQueries`
+The store is reached only through a `ReportSource` (in practice `store.reads.queries.ReportQueries`
 bound to an open session), whose answers are frozen counts: nothing here holds a session,
 runs SQL or starts a thread.
 """
@@ -24,7 +24,7 @@ from evo0_eval.report.tables.build import (
 )
 from evo0_eval.report.tables.sequential import stopping_results
 from evo0_eval.report.tables.spec import protocol_summary, table_info
-from evo0_eval.store.counts import (
+from evo0_eval.store.reads.counts import (
     Aggregates,
     Artifact,
     CampaignRecord,
@@ -35,14 +35,14 @@ from evo0_eval.store.counts import (
 BOOTSTRAP_RESAMPLES = 2000
 
 UNCHANGED_MAX_TRIALS = (
-    100_000  # as store.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
+    100_000  # as store.reads.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
 )
 
 ARTIFACT_LINKS = 500
 
 
 class ReportSource(Protocol):
-    """The reads a report makes (see `store.queries.ReportQueries`)."""
+    """The reads a report makes (see `store.reads.queries.ReportQueries`)."""
 
     def counts(
         self,

@@ -8,7 +8,7 @@ by the renderers, never left out, so a clean campaign is visibly clean.
 from __future__ import annotations
 
 from evo0_eval.report.model import Deviation, Report, TableInfo
-from evo0_eval.store.counts import AuditEvent, DeviationFacts
+from evo0_eval.store.reads.counts import AuditEvent, DeviationFacts
 
 NONE_TEXT = "None: every planned trial was scored once, valid, under the pinned protocol."
 

@@ -15,7 +15,7 @@ from evo0_eval.report.jsonable import clean
 from evo0_eval.report.model_degradation import DegradationRow, InteractionRow
 from evo0_eval.report.model_multi import PairRow, RankingRow, SweepRow
 from evo0_eval.scores import kind_class
-from evo0_eval.store.counts import Artifact
+from evo0_eval.store.reads.counts import Artifact
 
 CELL_KEYS = (
     "table",

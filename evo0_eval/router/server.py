@@ -28,7 +28,8 @@ from evo0_eval.policies import wire
 from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
-from evo0_eval.store import queries, repo
+from evo0_eval.store.reads import queries
+from evo0_eval.store.writes import repo
 
 if TYPE_CHECKING:  # websockets is imported where the server is made
     from websockets.sync.server import Server

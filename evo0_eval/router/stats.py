@@ -19,7 +19,8 @@ import sys
 import threading
 from dataclasses import dataclass, field
 
-from evo0_eval.store import queries, repo
+from evo0_eval.store.reads import queries
+from evo0_eval.store.writes import repo
 
 
 @dataclass

@@ -117,7 +117,7 @@ def comparison_pairs(
 ) -> list[tuple[Any, ...]]:
     """The unit's complete pairs for `policy` vs `baseline`, in completion order: each
     ((cell, pair), sign, baseline 0/1, compared 0/1). `rows` are the stored scored trials
-    (`store.stopping_rows.scored_trials`), read by attribute."""
+    (`store.reads.interim.scored_trials`), read by attribute."""
     cells = set(unit.cells)
     by_pair: dict[tuple[Any, ...], dict[str, Any]] = {}
     for r in rows:

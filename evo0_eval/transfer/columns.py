@@ -25,8 +25,8 @@ from operator import add, mul
 from typing import Any, Literal, cast
 
 from evo0_eval.report.render.escape import CSV_TRIGGERS, csv_uncell
-from evo0_eval.store.imported import ImportBatch
-from evo0_eval.store.models import INVALID
+from evo0_eval.store.schema.models import INVALID
+from evo0_eval.store.writes.imported import ImportBatch
 from evo0_eval.transfer.records import MAX_ROWS, SHAPE_KEYS, RowError, Source
 
 _TRIGGERED = re.compile("'[" + re.escape("".join(CSV_TRIGGERS)) + "]")

@@ -1,4 +1,4 @@
-"""`export`: one row per trial (CSV or JSON Lines), formatted from `store.export_rows`.
+"""`export`: one row per trial (CSV or JSON Lines), formatted from `store.reads.trial_table`.
 
 The columns are exactly what `import` reads back, so export -> import reproduces a campaign.
 CSV cells that could run as spreadsheet formulas get a leading apostrophe (undone by import).
@@ -19,7 +19,7 @@ from datetime import datetime
 from typing import IO, Any
 
 from evo0_eval.report.render.escape import csv_cell, json_text
-from evo0_eval.store.export_rows import COLUMNS, trial_rows
+from evo0_eval.store.reads.trial_table import COLUMNS, trial_rows
 
 __all__ = ["COLUMNS", "csv_values", "is_terminal", "trial_rows", "write_csv", "write_jsonl"]
 

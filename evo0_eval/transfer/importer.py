@@ -3,7 +3,7 @@
 `records` reads the file (and rejects what it cannot read faithfully); every row is then
 checked against the protocol (cell, policy, initial condition, score via
 `scoring.validate_outcome`); any problem -> `FILE:LINE: message` for each bad row and nothing
-is written. Valid files go in through one bulk transaction (`store.bulk.insert_campaign`).
+is written. Valid files go in through one bulk transaction (`store.writes.bulk.insert_campaign`).
 Columns are those `export` writes; only `task`, `policy` and the score are required.
 """
 
@@ -18,8 +18,8 @@ from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.protocol.sim_tags import recordable_tags
 from evo0_eval.scores import RowScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
-from evo0_eval.store.imported import ImportBatch, TrialShape
-from evo0_eval.store.models import DONE, INVALID, PENDING, SKIPPED
+from evo0_eval.store.schema.models import DONE, INVALID, PENDING, SKIPPED
+from evo0_eval.store.writes.imported import ImportBatch, TrialShape
 from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
 
 __all__ = [

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Generic, TypeVar
 
 from evo0_eval.protocol.loader import LoadedProtocol
-from evo0_eval.store.models import Campaign
+from evo0_eval.store.schema.models import Campaign
 from evo0_eval.transfer.records import Source
 
 AHEAD = 2  # pieces checked ahead of the insert: bounded memory, the insert never waits long
@@ -38,8 +38,8 @@ def import_file(
 ) -> Imported:
     """Raises ImportErrors for a bad file, store failures as UserErrors; either way nothing
     is written, and a database that did not exist is not created."""
-    from evo0_eval.store.bulk import insert_campaign
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes.bulk import insert_campaign
     from evo0_eval.transfer.columns import Declined
     from evo0_eval.transfer.importer import check_rows
 
@@ -75,9 +75,9 @@ def _streamed(db: str | None, loaded: LoadedProtocol, source: Source, operator: 
     """The column path, stored piece by piece as the pieces are checked; the store is
     opened once the first piece has passed (a file declined at its header or first rows
     does not touch it)."""
-    from evo0_eval.store.bulk import insert_pieces
-    from evo0_eval.store.bulk_pieces import staged_pieces
-    from evo0_eval.store.db import store_kept_on_success
+    from evo0_eval.store.schema.db import store_kept_on_success
+    from evo0_eval.store.writes.bulk import insert_pieces
+    from evo0_eval.store.writes.bulk_pieces import staged_pieces
     from evo0_eval.transfer.columns import Declined
     from evo0_eval.transfer.importer import column_chunks
 

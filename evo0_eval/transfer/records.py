@@ -22,7 +22,7 @@ from typing import Any
 
 from evo0_eval.errors import UserError
 from evo0_eval.report.render.escape import csv_uncell
-from evo0_eval.store.export_rows import COLUMNS
+from evo0_eval.store.reads.trial_table import COLUMNS
 
 MAX_BYTES = 512 * 1024 * 1024  # a million exported trials are ~150 MB
 MAX_ROWS = 2_000_000  # each row is held as a trial until the one bulk write
@@ -50,7 +50,7 @@ SHAPE_KEYS = (
     "artifact",
     "invalid_reason",
 )
-"""The columns a trial's shape (`store.imported.TrialShape`) is made of; the others
+"""The columns a trial's shape (`store.writes.imported.TrialShape`) is made of; the others
 (initial, code, times) vary from trial to trial."""
 _NEWLINE = re.compile(r"\r\n|\r|\n")
 _ROW_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")

@@ -10,7 +10,7 @@ from typing import Any
 from evo0_eval.backends.cell_text import setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 from evo0_eval.textsafe import NUL_REFUSAL, has_nul
 
 NOTES_MAX = 4000

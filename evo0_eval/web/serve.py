@@ -13,12 +13,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from evo0_eval.store.db import Store
+from evo0_eval.store.schema.db import Store
 
 if TYPE_CHECKING:  # imported where used: fastapi and the service are heavy
     from fastapi import FastAPI
 
-    from evo0_eval.store.locks import Lease
+    from evo0_eval.store.leases.locks import Lease
     from evo0_eval.web.service import ConsoleService
 
 
@@ -46,8 +46,8 @@ def open_console(
 ) -> Console:
     """Take the lease (a UserError names the holder) and build the app; the caller enters
     `console.lease` (heartbeat) for as long as it serves. With `station`, the lease is that
-    station's claim on one cell at a time (store/claims.py), beside other stations."""
-    from evo0_eval.store import claims, locks
+    station's claim on one cell at a time (store/leases/claims.py), beside other stations."""
+    from evo0_eval.store.leases import claims, locks
     from evo0_eval.web.app import create_app
     from evo0_eval.web.service import ConsoleService
 

@@ -1,5 +1,5 @@
 """The console's backend: one campaign, one lease, one operator, shared by the pages and the
-REST API. Every write goes through store/repo.py with the lease, under a process-wide lock,
+REST API. Every write goes through store/writes/repo.py with the lease, under a process-wide lock,
 so a double tap or a replayed POST (same submission key) stores one outcome and returns it.
 
 It acts on the trial to run now only (the started one, else the first pending; a station's
@@ -21,10 +21,11 @@ from evo0_eval.backends.outcomes import asks_tags
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.scoring import Outcome, ScoreError
-from evo0_eval.store import console as cq
-from evo0_eval.store import models as m
-from evo0_eval.store import queries, repo, summary
-from evo0_eval.store.db import Store
+from evo0_eval.store.reads import queries, summary
+from evo0_eval.store.reads import trial_state as cq
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import Store
+from evo0_eval.store.writes import repo
 from evo0_eval.web import model
 
 
@@ -296,7 +297,7 @@ class ConsoleService:
             return running or repo.next_pending(s, self.campaign_id)
         if running is not None and self.station.holds(running):
             return running
-        from evo0_eval.store import claims
+        from evo0_eval.store.leases import claims
 
         return None if self.station.claim is None else claims.next_in_cell(s, self.station.claim)
 
@@ -357,7 +358,7 @@ class ConsoleService:
     def _finish(self, s) -> None:
         camp = repo.get_campaign(s, self.campaign_id)
         if self.station is not None:
-            from evo0_eval.store import claims
+            from evo0_eval.store.leases import claims
 
             self._call(lambda: claims.finish(s, camp, self.operator))
             return

@@ -12,8 +12,8 @@ from evo0_eval.agree.metrics import mmrv, rank_agreement
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report.tables.reference import load_reference, reference_rows
 from evo0_eval.stats import newcombe_diff_ci
-from evo0_eval.store.bulk import insert_campaign
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file
 from tests.conftest import write
 from tests.report.conftest import invoke

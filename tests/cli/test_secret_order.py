@@ -11,9 +11,10 @@ from evo0_eval.blinding import rebuilt_schedule, reproduction
 from evo0_eval.campaign import open_campaign
 from evo0_eval.protocol import load_protocol
 from evo0_eval.schedule.planner import ORDER_SECRET, ORDER_SEED, plan
-from evo0_eval.store import blinding_rows, repo
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import blinding_rows
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import cli, write
 
 PROTO = """\

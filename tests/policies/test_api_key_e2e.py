@@ -27,7 +27,7 @@ def db_bytes(path) -> bytes:
 
 def test_a_refused_key_stops_the_run_before_trial_1_and_is_never_stored(tmp_path):
     from evo0_eval.backends.sim.runner import run_sim_campaign
-    from evo0_eval.store import repo
+    from evo0_eval.store.writes import repo
     from tests.backends.sim.conftest import new_campaign
 
     proto = tmp_path / "p.yaml"

@@ -10,8 +10,8 @@ from wsserver import DIE, PolicyServer
 
 from evo0_eval.policies.base import Observation
 from evo0_eval.policies.scripted import make_scripted
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
 from tests.conftest import cli, import_or_need, needs
 
 import_or_need("mujoco")

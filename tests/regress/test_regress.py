@@ -8,9 +8,9 @@ import pytest
 from evo0_eval import stats
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.regress.check import regress
-from evo0_eval.store.bulk import insert_campaign
-from evo0_eval.store.db import open_store
-from evo0_eval.store.queries import ReportQueries
+from evo0_eval.store.reads.queries import ReportQueries
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file
 from tests.conftest import cli, write
 from tests.report.conftest import invoke

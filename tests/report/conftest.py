@@ -13,8 +13,9 @@ import pytest
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import blinding_rows, repo
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import blinding_rows
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import PROTOCOLS, write
 
 # The paper's Table I counts (successes per 15/15/10/20 trials) and ring scores whose means

@@ -12,11 +12,11 @@ import pytest
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.report.collect import collect_report
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.bulk import insert_campaign
-from evo0_eval.store.db import open_store
-from evo0_eval.store.queries import ReportQueries
+from evo0_eval.store.reads.queries import ReportQueries
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
+from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file
 from tests.conftest import PROTOCOLS, write
 from tests.report.conftest import invoke
@@ -199,7 +199,7 @@ def test_correlated_strata_are_not_pooled_and_shared_initials_warn():
     from evo0_eval.report.collect import _correlated
     from evo0_eval.report.tables.build import Part, build_report
     from evo0_eval.report.tables.spec import table_info
-    from evo0_eval.store.counts import CampaignRecord, CellCounts
+    from evo0_eval.store.reads.counts import CampaignRecord, CellCounts
 
     doc = {
         "name": "rob",

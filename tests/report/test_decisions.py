@@ -19,7 +19,7 @@ from evo0_eval.report.render.latex import render_latex
 from evo0_eval.report.render.markdown import render_markdown
 from evo0_eval.report.tables.build import Part, build_report
 from evo0_eval.report.tables.spec import table_info
-from evo0_eval.store.counts import CellCounts
+from evo0_eval.store.reads.counts import CellCounts
 
 
 def proto(analysis: dict | None = None, compare=("evo0",), trials=10, stages=False) -> Protocol:

@@ -1,6 +1,6 @@
 """report/ (and regress/) hold no SQL and no hidden concurrency: no module imports
 SQLAlchemy, the ORM models or a Session, none starts threads, and importing all of them leaves
-SQLAlchemy unloaded (the counts they read come from `store.queries` as plain frozen data)."""
+SQLAlchemy unloaded (the counts they read come from `store.reads.queries` as plain frozen data)."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ import evo0_eval
 PKG = Path(evo0_eval.__file__).parent
 FORBIDDEN = (
     "sqlalchemy",
-    "evo0_eval.store.models",
-    "evo0_eval.store.repo",
-    "evo0_eval.store.db",
-    "evo0_eval.store.queries",
+    "evo0_eval.store.schema.models",
+    "evo0_eval.store.writes.repo",
+    "evo0_eval.store.schema.db",
+    "evo0_eval.store.reads.queries",
     "threading",
     "concurrent",
 )

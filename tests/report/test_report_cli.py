@@ -11,8 +11,9 @@ import pytest
 
 from evo0_eval import stats
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.store import blinding_rows, repo
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import blinding_rows
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import PROTOCOLS, cli
 from tests.report.conftest import PAPER, invoke
 

@@ -12,9 +12,10 @@ from evo0_eval.campaign import open_campaign
 from evo0_eval.protocol import load_protocol
 from evo0_eval.report.collect import collect_report
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import repo, stopping_rows
-from evo0_eval.store.db import open_store
-from evo0_eval.store.queries import ReportQueries
+from evo0_eval.store.reads import interim
+from evo0_eval.store.reads.queries import ReportQueries
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import write
 
 PROTO = """\
@@ -45,7 +46,7 @@ def _report(tmp_path):
                 operator="ann",
                 touched=((t.task, t.condition, t.level), t.pair),
             )
-        (decision,) = stopping_rows.decisions(s, camp.id)
+        (decision,) = interim.decisions(s, camp.id)
         source = ReportQueries(s)
         rep = collect_report(
             source, source.campaigns(None), baseline=None, rng=np.random.default_rng(0)

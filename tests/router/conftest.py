@@ -38,7 +38,7 @@ VALUES = {"pi0": 1.0, "evo0": 2.0}
 def campaign(tmp_path):
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
 
     store = open_store(str(tmp_path / "t.db"))
     camp = open_campaign(

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import queries, repo
+from evo0_eval.store.reads import queries
+from evo0_eval.store.writes import repo
 from tests.conftest import cli as run_cli
 from tests.router.peers import OpenpiPeer, droid_observation
 

@@ -11,8 +11,9 @@ import pytest
 from evo0_eval.backends.operator import OperatorBackend
 from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import run_campaign
-from evo0_eval.store import models as m
-from evo0_eval.store import queries, repo
+from evo0_eval.store.reads import queries
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes import repo
 from tests.router.conftest import VALUES, RobotAtPrompts
 from tests.router.peers import droid_observation
 

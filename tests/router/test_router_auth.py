@@ -10,7 +10,8 @@ import socket
 import numpy as np
 import pytest
 
-from evo0_eval.store import queries, repo
+from evo0_eval.store.reads import queries
+from evo0_eval.store.writes import repo
 from tests.router.peers import droid_observation
 
 KEY = "router-key-for-tests"

@@ -9,7 +9,8 @@ import socket
 
 import numpy as np
 
-from evo0_eval.store import queries, repo
+from evo0_eval.store.reads import queries
+from evo0_eval.store.writes import repo
 from tests.router.peers import OpenpiPeer, droid_observation
 
 
@@ -132,7 +133,7 @@ def test_fault_reasons_carry_neither_options_nor_the_servers_words(campaign):
 
 def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign, tmp_path, capsys):
     from evo0_eval.cli.route_cmds import route
-    from evo0_eval.store.blinding_rows import record_unblind
+    from evo0_eval.store.reads.blinding_rows import record_unblind
 
     store, camp = campaign
     with store.session() as s:

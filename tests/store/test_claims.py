@@ -1,4 +1,4 @@
-"""Several stations on one campaign (store/claims.py), on SQLite and a real PostgreSQL:
+"""Several stations on one campaign (store/leases/claims.py), on SQLite and a real PostgreSQL:
 atomic cell claims under concurrent processes, task restriction, expiry back to the pool,
 takeover refusal and the exclusion between a plain run and station runs."""
 
@@ -14,9 +14,10 @@ from sqlalchemy import func, select, update
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import claims, locks, repo
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.leases import claims, locks
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import write
 
 CTX = mp.get_context("fork")

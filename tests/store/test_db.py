@@ -18,9 +18,10 @@ from sqlalchemy import event, func, select
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
-from evo0_eval.store import blinding_rows, repo
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import blinding_rows
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import REPO, SMALL, cli, write
 
 READERS = (("status",), ("campaigns",), ("report",), ("export",))
@@ -245,7 +246,7 @@ def test_unexpected_errors_keep_their_traceback():
     """A bug (IntegrityError) is not dressed up as a user's mistake."""
     from sqlalchemy.exc import IntegrityError
 
-    from evo0_eval.store.db_errors import is_db_failure
+    from evo0_eval.store.schema.db_errors import is_db_failure
 
     assert not is_db_failure(IntegrityError("INSERT", {}, Exception("UNIQUE constraint failed")))
     assert not is_db_failure(ValueError("x"))

@@ -18,15 +18,15 @@ from sqlalchemy import create_engine, inspect, text
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
-from evo0_eval.store import repo
-from evo0_eval.store.db import (
+from evo0_eval.store.schema.db import (
     KNOWN_REVISIONS,
     SCHEMA_HEAD,
     alembic_config,
     current_revision,
     open_store,
 )
-from evo0_eval.store.schema_state import matching_revision, read_state
+from evo0_eval.store.schema.state import matching_revision, read_state
+from evo0_eval.store.writes import repo
 from tests.conftest import REPO
 
 # The child opens the DB and stops after every statement run on that file, until the parent
@@ -42,7 +42,7 @@ def pause(conn, cursor, statement, params, context, executemany):
         sys.stdout.flush()
         sys.stdin.readline()
 event.listen(Engine, "after_cursor_execute", pause)
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema.db import open_store
 open_store(target).close()
 print("done", flush=True)
 """
@@ -185,7 +185,7 @@ def test_kill_during_a_later_migration_keeps_the_data(tmp_path, part):
 
 def test_simultaneous_first_opens_migrate_once(tmp_path):
     db = tmp_path / "race.db"
-    code = "import sys; from evo0_eval.store.db import open_store; open_store(sys.argv[1]).close()"
+    code = "import sys; from evo0_eval.store.schema.db import open_store; open_store(sys.argv[1]).close()"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     procs = [
         subprocess.Popen(
@@ -272,7 +272,7 @@ def test_known_revisions_are_alembics_chain_in_order():
     from alembic.config import Config
     from alembic.script import ScriptDirectory
 
-    from evo0_eval.store.schema_state import MIGRATIONS_DIR
+    from evo0_eval.store.schema.state import MIGRATIONS_DIR
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))

@@ -15,10 +15,11 @@ from sqlalchemy import func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import claims, holders, locks, repo
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
-from evo0_eval.store.txn import db_now
+from evo0_eval.store.leases import claims, holders, locks
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.schema.txn import db_now
+from evo0_eval.store.writes import repo
 from tests.conftest import write
 
 CELLS = """\

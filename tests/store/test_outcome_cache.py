@@ -12,10 +12,10 @@ from sqlalchemy import Text, cast, func, select, text
 
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.bulk import insert_campaign
-from evo0_eval.store.db import alembic_config, open_store
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import alembic_config, open_store
+from evo0_eval.store.writes import repo
+from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file
 from tests.conftest import PROTOCOLS, db_connect, write
 

@@ -17,15 +17,15 @@ from sqlalchemy import create_engine, func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.db import (
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import (
     KNOWN_REVISIONS,
     SCHEMA_HEAD,
     alembic_config,
     current_revision,
     open_store,
 )
+from evo0_eval.store.writes import repo
 from tests.conftest import PROTOCOLS, REPO, cli
 from tests.report.conftest import invoke, paper_outcome, record_all
 from tests.store.test_db import READERS, assert_one_line
@@ -71,7 +71,7 @@ def test_reading_commands_do_not_create_tables(empty_pg):
 def test_simultaneous_first_opens_migrate_once(empty_pg):
     """pg_advisory_xact_lock serialises the first migrations, as BEGIN IMMEDIATE does on
     SQLite: without it two creators collide on `relation already exists`."""
-    code = "import sys; from evo0_eval.store.db import open_store; open_store(sys.argv[1]).close()"
+    code = "import sys; from evo0_eval.store.schema.db import open_store; open_store(sys.argv[1]).close()"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     procs = [
         subprocess.Popen(
@@ -225,7 +225,7 @@ def _record_both(db: str) -> None:
 def test_report_json_is_the_same_on_sqlite_and_postgresql(pg_url, tmp_path, monkeypatch):
     # One campaign secret for both recordings: a blinded campaign's arm order is drawn from
     # it, so the same secret gives the same trials on both backends (the point of the test).
-    monkeypatch.setattr("evo0_eval.store.repo.new_secret", lambda: "5e" * 16)
+    monkeypatch.setattr("evo0_eval.store.writes.repo.new_secret", lambda: "5e" * 16)
     sqlite_db = str(tmp_path / "same.db")
     _record_both(sqlite_db)
     _record_both(pg_url)

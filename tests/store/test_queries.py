@@ -1,4 +1,4 @@
-"""The report's reads (`store.queries`): counts equal a recount of the ORM rows, only current
+"""The report's reads (`store.reads.queries`): counts equal a recount of the ORM rows, only current
 outcomes count, invalid and pending trials are apart, the work is a fixed number of GROUP BY
 queries on the caller's session (no second connection, no thread), and the answers are frozen."""
 
@@ -13,10 +13,10 @@ from sqlalchemy import event, select
 from evo0_eval import stats
 from evo0_eval.report.collect import collect_report
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.db import open_store
-from evo0_eval.store.queries import ReportQueries, aggregate
+from evo0_eval.store.reads.queries import ReportQueries, aggregate
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import PROTOCOLS
 from tests.report.conftest import PAPER, RINGS, paper_db, record_all  # noqa: F401
 

@@ -4,9 +4,10 @@ from sqlalchemy import func, select, text
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import holders, locks, repo
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.leases import holders, locks
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 
 
 @pytest.fixture
@@ -121,7 +122,7 @@ def test_schema_head_matches_alembic_scripts():
     from alembic.config import Config
     from alembic.script import ScriptDirectory
 
-    from evo0_eval.store.schema_state import MIGRATIONS_DIR, SCHEMA_HEAD
+    from evo0_eval.store.schema.state import MIGRATIONS_DIR, SCHEMA_HEAD
 
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
@@ -272,8 +273,8 @@ def test_old_database_is_migrated_on_open(tmp_path, small_protocol):
     from alembic.config import Config
     from sqlalchemy import create_engine, inspect
 
-    from evo0_eval.store.db import current_revision
-    from evo0_eval.store.schema_state import MIGRATIONS_DIR, SCHEMA_HEAD
+    from evo0_eval.store.schema.db import current_revision
+    from evo0_eval.store.schema.state import MIGRATIONS_DIR, SCHEMA_HEAD
 
     engine = create_engine(f"sqlite:///{tmp_path / 'old.db'}")
     cfg = Config()
@@ -295,7 +296,7 @@ def test_reading_commands_do_not_create_a_database(tmp_path):
 
 
 def test_db_location_from_flag_env_or_default(tmp_path, monkeypatch):
-    from evo0_eval.store.db import resolve_url
+    from evo0_eval.store.schema.db import resolve_url
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("EVO0_EVAL_DB", raising=False)

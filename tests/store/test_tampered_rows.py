@@ -19,8 +19,8 @@ from evo0_eval.cli.main import app
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import repo
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import SMALL, db_connect, write
 
 T0 = datetime(2025, 7, 1, 9, 0, 0)

@@ -9,8 +9,8 @@ import re
 import pytest
 from sqlalchemy import func, select
 
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
 from evo0_eval.transfer import records
 from tests.conftest import PROTOCOLS, cli_process
 from tests.report.conftest import invoke

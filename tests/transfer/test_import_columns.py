@@ -13,9 +13,9 @@ import pytest
 from sqlalchemy import select
 
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.store import bulk_pieces
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import bulk_pieces
 from evo0_eval.transfer import columns, importer
 from evo0_eval.transfer.importer import ImportErrors, check_file
 from evo0_eval.transfer.records import Source

@@ -12,9 +12,10 @@ from sqlalchemy import func, select
 
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import blinding_rows, bulk, repo
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store
+from evo0_eval.store.reads import blinding_rows
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import bulk, repo
 from evo0_eval.transfer.exporter import COLUMNS
 from evo0_eval.transfer.importer import ImportErrors, validate_file
 from tests.conftest import PROTOCOLS, cli, write

@@ -11,9 +11,9 @@ import pytest
 from sqlalchemy import func, select
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import bulk_pieces
-from evo0_eval.store import models as m
-from evo0_eval.store.db import open_store, store_kept_on_success
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store, store_kept_on_success
+from evo0_eval.store.writes import bulk_pieces
 from evo0_eval.transfer import columns
 from evo0_eval.transfer.loading import Prefetched
 from tests.conftest import PROTOCOLS

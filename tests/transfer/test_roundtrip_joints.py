@@ -15,9 +15,9 @@ from evo0_eval import stopping
 from evo0_eval.campaign import open_campaign
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import write
 from tests.report.conftest import invoke
 

@@ -14,7 +14,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema.db import open_store
 from tests.conftest import PROTOCOLS
 from tests.report.conftest import invoke
 
@@ -26,7 +26,7 @@ CSV = "task,policy,initial,success\n" + "".join(
 KILLED_IMPORT = textwrap.dedent("""
     import os, signal, sys
     from sqlalchemy import text
-    from evo0_eval.store.db import store_kept_on_success
+    from evo0_eval.store.schema.db import store_kept_on_success
     with store_kept_on_success(sys.argv[1]) as store, store.session() as s:
         s.execute(text("CREATE TABLE filler (x)"))
         s.execute(text("INSERT INTO filler SELECT zeroblob(4096) FROM "

@@ -7,7 +7,7 @@ import json
 import pytest
 from sqlalchemy import func, select
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 from tests.conftest import cli
 from tests.web.conftest import POLICIES, next_of_kind, valid_answer
 
@@ -194,7 +194,7 @@ def test_openapi_documents_every_route(client):
 
 
 def test_a_trial_whose_policy_server_failed_is_invalidated_not_scored(client, console):
-    from evo0_eval.store import repo
+    from evo0_eval.store.writes import repo
 
     _, store = console
     nxt = client.get("/api/v1/next").json()

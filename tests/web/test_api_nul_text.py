@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import func, select
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 from tests.conftest import write
 from tests.web.conftest import PROTOCOL, valid_answer
 
@@ -17,7 +17,7 @@ def api(tmp_path, db_url):
 
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
     from evo0_eval.web.serve import open_console
 
     store = open_store(db_url)

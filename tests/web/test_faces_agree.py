@@ -14,7 +14,7 @@ from tests.web.conftest import next_of_kind, valid_answer
 def _outcomes(store) -> int:
     from sqlalchemy import func, select
 
-    from evo0_eval.store import models as m
+    from evo0_eval.store.schema import models as m
 
     with store.session() as s:
         return s.scalar(select(func.count()).select_from(m.Outcome))
@@ -69,8 +69,8 @@ def _started_elsewhere(store, campaign_id: int, trial_id: int, seconds_ago: floa
 
     from sqlalchemy import select
 
-    from evo0_eval.store import models as m
-    from evo0_eval.store import repo
+    from evo0_eval.store.schema import models as m
+    from evo0_eval.store.writes import repo
 
     with store.session() as s:
         repo.start_trial(s, s.get(m.Trial, trial_id), "terminal")

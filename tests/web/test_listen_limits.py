@@ -20,7 +20,7 @@ from tests.web.conftest import PROTOCOL
 def lan_console(tmp_path):
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
     from evo0_eval.web.serve import open_console
 
     store = open_store(str(tmp_path / "t.db"))

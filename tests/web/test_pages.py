@@ -9,7 +9,7 @@ import pytest
 from sqlalchemy import func, select
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 from tests.conftest import cli
 from tests.web.conftest import POLICIES, next_of_kind, valid_answer
 

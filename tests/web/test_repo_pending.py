@@ -10,9 +10,9 @@ from evo0_eval.campaign import open_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.db import open_store
+from evo0_eval.store.writes import repo
 from tests.conftest import SMALL, write
 
 
@@ -39,7 +39,7 @@ def test_a_stale_session_cannot_score_a_trial_twice(tmp_path):
 
 
 def test_running_trial_agrees_with_repo_current_trial(tmp_path):
-    from evo0_eval.store import console as cq
+    from evo0_eval.store.reads import trial_state as cq
 
     store = open_store(str(tmp_path / "t.db"))
     camp = open_campaign(store, load_protocol(write(tmp_path / "s.yaml", SMALL)))

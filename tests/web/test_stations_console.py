@@ -15,7 +15,7 @@ def stations(tmp_path, db_url):
 
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
     from evo0_eval.web.serve import open_console
 
     store = open_store(db_url)
@@ -46,7 +46,7 @@ def test_two_console_stations_hold_different_cells(stations):
     with pytest.raises(UserError, match=r"being run by station\(s\) north, south"):
         open_console(store, cid, "plain")
     with store.session() as s:
-        from evo0_eval.store import models as m
+        from evo0_eval.store.schema import models as m
 
         row = s.get(m.Trial, a["trial"])
         assert row.outcome.station == "north"

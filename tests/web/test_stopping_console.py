@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 from tests.conftest import write
 from tests.web.conftest import POLICIES
 
@@ -31,7 +31,7 @@ def seq(request, tmp_path):
 
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
     from evo0_eval.web.serve import open_console
 
     store = open_store(str(tmp_path / "t.db"))

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from evo0_eval.campaign import Campaign, RunResult
-    from evo0_eval.store.db import Store
-    from evo0_eval.store.locks import Lease
+    from evo0_eval.store.leases.locks import Lease
+    from evo0_eval.store.schema.db import Store
 
 
 @dataclass

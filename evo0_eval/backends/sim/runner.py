@@ -76,7 +76,7 @@ def run_sim_campaign(
     (UserError, after storing them): a dead server or a broken policy does not burn the
     whole campaign into invalid trials and replacements."""
     from evo0_eval.backends.sim.gl import ensure_gl_backend
-    from evo0_eval.store import repo
+    from evo0_eval.store.writes import repo
 
     _check_counts(workers, max_consecutive_invalid)
     method = _start_method(start_method)
@@ -297,8 +297,8 @@ def _pooled(specs, job: SimJob, workers: int, stop, method: str):
 
 
 def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
-    from evo0_eval.store import models as m
-    from evo0_eval.store import repo
+    from evo0_eval.store.schema import models as m
+    from evo0_eval.store.writes import repo
 
     with store.session() as s:
         trial = repo.get_trial(s, result.trial_id)

@@ -29,7 +29,7 @@ from evo0_eval.report.model import (
 from evo0_eval.report.tables import family
 from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.stats import rings_large
-from evo0_eval.store.counts import CellCounts, DeviationFacts
+from evo0_eval.store.reads.counts import CellCounts, DeviationFacts
 
 DOUBLE_PREFIX = "scripted:"
 MEAN_ONLY = "published mean only (no per-trial scores)"

@@ -13,7 +13,7 @@ from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
 from evo0_eval.report.tables.build import MEAN_ONLY, Part, build_report
 from evo0_eval.report.tables.reference import Reference, Table, reference_rows
 from evo0_eval.stats.equivalence import DEFAULT_MARGIN, tost_p
-from evo0_eval.store.counts import CellCounts, frozen_map
+from evo0_eval.store.reads.counts import CellCounts, frozen_map
 
 
 def _columns(table: Table) -> list[Column]:

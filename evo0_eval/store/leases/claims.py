@@ -7,7 +7,7 @@ pending trials, then releases it and claims the next in the same transaction.
 
 Claiming is atomic: on PostgreSQL `SELECT ... FOR UPDATE SKIP LOCKED`, so stations never wait
 on each other and no two take one row; on SQLite the whole claim is one `BEGIN IMMEDIATE`
-transaction. A claim is a lease like the campaign lock's (store/locks.py): `StationLease`
+transaction. A claim is a lease like the campaign lock's (store/leases/locks.py): `StationLease`
 has the same `check`/`refresh` surface, so backends pass it as `lease=` unchanged, its
 heartbeat pushes `expires_at` forward, and every write proves first, in its own transaction,
 that the station still holds the cell (token match, not expired). A dead station's claim
@@ -36,9 +36,8 @@ from sqlalchemy.engine import Connection, Engine, Row
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import holders
-from evo0_eval.store import models as m
-from evo0_eval.store.holders import (
+from evo0_eval.store.leases import holders
+from evo0_eval.store.leases.holders import (
     HEARTBEAT_S,
     claim_length,
     dead_here,
@@ -46,8 +45,9 @@ from evo0_eval.store.holders import (
     live_plain_run,
     plain_run_line,
 )
-from evo0_eval.store.locks import Lease, LockLost
-from evo0_eval.store.txn import db_now, lock_writers, serialized_write
+from evo0_eval.store.leases.locks import Lease, LockLost
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.txn import db_now, lock_writers, serialized_write
 
 _CLAIMS = m.CellClaim.__table__
 live_claims = holders.live_claims  # status and tests read the live claims here
@@ -378,7 +378,7 @@ def join(
 def finish(session: Session, campaign: m.Campaign, operator: str) -> None:
     """Mark the campaign finished once nothing is pending, as one serialized write: the
     stations that drain last at the same moment write one `finished` event between them."""
-    from evo0_eval.store.repo import mark_finished
+    from evo0_eval.store.writes.repo import mark_finished
 
     with serialized_write(session):
         session.refresh(campaign)

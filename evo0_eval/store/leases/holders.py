@@ -1,5 +1,5 @@
-"""Who holds a campaign (the plain run's lock, store/locks.py) or a cell (a station's claim,
-store/claims.py), and whether that hold is live: the rules both kinds of lease share, so each
+"""Who holds a campaign (the plain run's lock, store/leases/locks.py) or a cell (a station's claim,
+store/leases/claims.py), and whether that hold is live: the rules both kinds of lease share, so each
 side can check the other at every write without the two modules importing each other.
 
 Live means not expired by the database's clock (the callers pass `txn.db_now`), or, where
@@ -20,8 +20,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import models as m
-from evo0_eval.store.txn import db_now
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.txn import db_now
 
 LEASE = timedelta(seconds=60)
 HEARTBEAT_S = 15.0

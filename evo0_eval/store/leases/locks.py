@@ -15,8 +15,8 @@ row with a heartbeat and not an advisory lock or a PID file. Every lease time is
 database's clock (`txn.db_now`), so hosts whose clocks disagree still agree on expiry.
 
 One writer per cell, at every write: a plain run's `check` also proves that no station holds
-a live claim on the campaign, and a station's (store/claims.py) that no plain run's lease is
-live, in the write's own transaction under the writers' lock (store/txn.py). A run that
+a live claim on the campaign, and a station's (store/leases/claims.py) that no plain run's lease is
+live, in the write's own transaction under the writers' lock (store/schema/txn.py). A run that
 slept past its lease (a suspended laptop) while a station joined therefore writes nothing.
 """
 
@@ -32,8 +32,7 @@ from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import models as m
-from evo0_eval.store.holders import (
+from evo0_eval.store.leases.holders import (
     HEARTBEAT_S,
     LEASE,
     holder_here,
@@ -41,7 +40,8 @@ from evo0_eval.store.holders import (
     refuse_if_stations,
     takeover_allowed,
 )
-from evo0_eval.store.txn import db_now, lock_writers
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.txn import db_now, lock_writers
 
 _LOCKS = m.Lock.__table__
 
@@ -154,10 +154,10 @@ class Lease:
 
 def acquire(session: Session, campaign_id: int, holder: str, *, length: timedelta = LEASE) -> Lease:
     """Take the campaign's lease in one atomic step, or raise a UserError naming who holds it
-    (another run, or the stations of a several-station run: store/claims.py). The step is a
+    (another run, or the stations of a several-station run: store/leases/claims.py). The step is a
     serialized write, so a station's claim (which takes the shared form of the same lock on
     PostgreSQL) and this lock can never both be taken."""
-    from evo0_eval.store.txn import serialized_write
+    from evo0_eval.store.schema.txn import serialized_write
 
     token = secrets.token_hex(16)
     try:

@@ -6,8 +6,8 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store import models as m
-from evo0_eval.store.repo import add_event, count_status
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes.repo import add_event, count_status
 
 
 def record_unblind(session: Session, campaign: m.Campaign, operator: str, reason: str) -> m.Event:

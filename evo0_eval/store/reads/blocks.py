@@ -10,7 +10,7 @@ from __future__ import annotations
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 
 BlockRow = tuple[str, str | None, str | None, int, str, int, int]
 # (task, condition, level, initial_index, policy, scored trials, successes)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 
 
 def binary_by_station(session: Session, campaign_id: int) -> list[tuple]:

@@ -68,7 +68,7 @@ class Aggregates:
     # (campaign, task, condition, level, policy, baseline) -> Pairs
     pairs: Mapping[tuple, Pairs] = field(default_factory=dict)
     paired_skipped: frozenset[int] = frozenset()
-    # (campaign, policy, tag, failed trials with the tag, failed, scored): store.tags
+    # (campaign, policy, tag, failed trials with the tag, failed, scored): store.reads.tags
     failure_tags: tuple[tuple[int, str, str, int, int, int], ...] = ()
 
     def of_campaign(self, campaign_id: int) -> dict[CellKeyPolicy, CellCounts]:

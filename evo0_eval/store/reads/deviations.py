@@ -7,15 +7,15 @@ from __future__ import annotations
 from sqlalchemy import Integer, and_, case, cast, func, select
 from sqlalchemy.orm import Session, aliased
 
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.counts import (
+from evo0_eval.store.reads.counts import (
     AuditEvent,
     DeviationFacts,
     InvalidTrial,
     SkippedTrial,
     frozen_map,
 )
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes import repo
 
 SKIPPED = m.SKIPPED
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session, aliased
 
-from evo0_eval.store import models as m
-from evo0_eval.store.repo import add_event
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes.repo import add_event
 
 WITHDRAWN = "withdrawn"  # the event that takes back a decision (event kinds are <= 16 chars)
 

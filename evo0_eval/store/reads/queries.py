@@ -1,4 +1,4 @@
-"""Every read the reports make, in SQL; the answers are plain frozen counts (`store.counts`).
+"""Every read the reports make, in SQL; the answers are plain frozen counts (`store.reads.counts`).
 
 One GROUP BY over trials alone (each caches its *current* outcome, migrations 0006 and 0007)
 gives, per campaign, cell and policy: scored trials, successes, invalid and pending trials,
@@ -20,9 +20,7 @@ from datetime import datetime
 from sqlalchemy import Integer, and_, case, cast, func, or_, select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
-from evo0_eval.store.counts import (
+from evo0_eval.store.reads.counts import (
     Aggregates,
     Artifact,
     CampaignRecord,
@@ -33,7 +31,9 @@ from evo0_eval.store.counts import (
     PolicyCalls,
     frozen_map,
 )
-from evo0_eval.store.tags import TagFold
+from evo0_eval.store.reads.tags import TagFold
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes import repo
 from evo0_eval.textsafe import visible
 
 PAIRED_MAX_TRIALS = 100_000
@@ -491,19 +491,19 @@ class ReportQueries:
 
     def block_outcomes(self, campaign_id: int) -> list[tuple]:
         """Per (cell, initial condition, policy): scored trials and successes (all-pairs)."""
-        from evo0_eval.store.blocks import block_outcomes
+        from evo0_eval.store.reads.blocks import block_outcomes
 
         return block_outcomes(self._session, campaign_id)
 
     def decisions(self, campaign_ids: list[int]) -> dict[int, list[dict]]:
-        """Sequential-stopping decisions per campaign (plain payloads; see store.stopping_rows)."""
-        from evo0_eval.store.stopping_rows import decisions_by_campaign
+        """Sequential-stopping decisions per campaign (plain payloads; see store.reads.interim)."""
+        from evo0_eval.store.reads.interim import decisions_by_campaign
 
         return decisions_by_campaign(self._session, campaign_ids)
 
     def withdrawals(self, campaign_ids: list[int]) -> dict[int, list[dict]]:
         """Decisions withdrawn per campaign (an undo or amend took their outcomes away)."""
-        from evo0_eval.store.stopping_rows import withdrawals_by_campaign
+        from evo0_eval.store.reads.interim import withdrawals_by_campaign
 
         return withdrawals_by_campaign(self._session, campaign_ids)
 
@@ -511,18 +511,18 @@ class ReportQueries:
         return unchanged_cells(self._session, campaign_id, base_condition)
 
     def deviations(self, campaign_ids: list[int]) -> dict[int, DeviationFacts]:
-        from evo0_eval.store.deviations import deviation_facts
+        from evo0_eval.store.reads.deviations import deviation_facts
 
         return deviation_facts(self._session, campaign_ids)
 
     def station_outcomes(self, campaign_id: int) -> list[tuple]:
-        from evo0_eval.store.station_counts import binary_by_station
+        from evo0_eval.store.reads.by_station import binary_by_station
 
         return binary_by_station(self._session, campaign_id)
 
     def patterns(
         self, campaign_id: int, policies: list[str]
     ) -> dict[tuple, dict[tuple[int, ...], int]]:
-        from evo0_eval.store.deviations import outcome_patterns
+        from evo0_eval.store.reads.deviations import outcome_patterns
 
         return outcome_patterns(self._session, campaign_id, policies)

@@ -7,8 +7,8 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.store import models as m
-from evo0_eval.store import repo
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes import repo
 
 STATUSES = (m.DONE, m.PENDING, m.INVALID, m.SKIPPED)
 

@@ -9,7 +9,7 @@ from datetime import datetime
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 
 
 def running_trial(session: Session, campaign_id: int) -> m.Trial | None:

@@ -12,7 +12,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 
 COLUMNS = (
     "campaign",

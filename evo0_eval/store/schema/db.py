@@ -18,11 +18,11 @@ from sqlalchemy.engine import Connection, Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from evo0_eval.errors import UserError
-from evo0_eval.store import schema_state as st
-from evo0_eval.store.db_errors import db_failure, engine_failure, is_db_failure
-from evo0_eval.store.schema_state import KNOWN_REVISIONS, SCHEMA_HEAD, alembic_config
-from evo0_eval.store.staging import remove_stale, staging_path
-from evo0_eval.store.tampered import changed_outside
+from evo0_eval.store.schema import state as st
+from evo0_eval.store.schema.db_errors import db_failure, engine_failure, is_db_failure
+from evo0_eval.store.schema.staging import remove_stale, staging_path
+from evo0_eval.store.schema.state import KNOWN_REVISIONS, SCHEMA_HEAD, alembic_config
+from evo0_eval.store.schema.tampered import changed_outside
 
 DEFAULT_DB = "trials.db"
 ENV_DB = "EVO0_EVAL_DB"
@@ -48,7 +48,7 @@ class Store:
         except Exception as exc:
             if is_db_failure(exc):
                 raise db_failure(exc, self.label) from None
-            tampered = changed_outside(exc, self.engine, self.label)  # store/tampered.py
+            tampered = changed_outside(exc, self.engine, self.label)  # store/schema/tampered.py
             if tampered is None:
                 raise
         raise tampered  # outside the handler: the reader's traceback is not kept with it
@@ -120,7 +120,7 @@ def store_kept_on_success(db: str | None = None) -> Iterator[Store]:
     back on failure. A new SQLite file is built under a temporary name beside it and linked
     into place only if the block succeeds, so a failed write leaves no file behind and a
     reader never sees a half-made one; a killed one leaves it, and the next open of the
-    store removes it (store/staging.py)."""
+    store removes it (store/schema/staging.py)."""
     url, label = resolve_url(db)
     path = _sqlite_file(url)
     if path is None or path.exists():

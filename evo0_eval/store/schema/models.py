@@ -111,7 +111,7 @@ class Trial(Base):
     invalid_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
     # A cache of the current outcome (the one `outcome_id` names; all NULL without one), so
     # that reports read trials alone. Whoever sets `outcome_id` sets these with it:
-    # `set_current` below, and store/bulk.py.
+    # `set_current` below, and store/writes/bulk.py.
     success: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
     score: Mapped[int | None] = mapped_column(Integer, nullable=True)
     operator: Mapped[str | None] = mapped_column(String(64), nullable=True)

@@ -122,7 +122,7 @@ def changed_outside(exc: Exception, engine: Engine, label: str) -> UserError | N
 def explain(engine: Engine, label: str) -> UserError | None:
     """The UserError naming the first stored value evo0-eval would not have written, or None
     when every checked column holds what it should (the failure was not tampering)."""
-    from evo0_eval.store.models import Base
+    from evo0_eval.store.schema.models import Base
 
     try:
         with engine.connect() as conn:

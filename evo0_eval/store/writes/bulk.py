@@ -2,10 +2,10 @@
 one audit event): all of it commits, or none of it. Beside `repo.py`, this is the store's only
 other writer of trials; `transfer.importer` checks the rows as `ImportBatch` pieces (the
 trials' few shapes, and per trial its shape, initial condition, code and times as columns),
-`store.bulk_pieces` turns each into JSON columns, and each piece is moved here as it comes
+`store.writes.bulk_pieces` turns each into JSON columns, and each piece is moved here as it comes
 (a streamed import checks the next piece meanwhile, `transfer.loading`).
 
-The rows go in without a per-trial Python object or bound parameter (`store.bulk_sql`):
+The rows go in without a per-trial Python object or bound parameter (`store.writes.bulk_sql`):
 the columns are staged in temporary tables and moved by INSERT ... SELECT, inside the
 session's transaction. Ids are assigned up front (the transaction holds SQLite's write lock,
 and on PostgreSQL an EXCLUSIVE lock on trials and outcomes, so no one else can take them; the
@@ -28,9 +28,9 @@ from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
 from evo0_eval.protocol.loader import LoadedProtocol
-from evo0_eval.store import models as m
-from evo0_eval.store.bulk_pieces import StagedPiece, sqlite_time, staged_pieces
-from evo0_eval.store.bulk_sql import (
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes.bulk_pieces import StagedPiece, sqlite_time, staged_pieces
+from evo0_eval.store.writes.bulk_sql import (
     LABEL_COLUMNS,
     LABEL_STRIDE,
     SHAPE_COLUMNS,
@@ -38,8 +38,8 @@ from evo0_eval.store.bulk_sql import (
     Transport,
     moves,
 )
-from evo0_eval.store.imported import ImportBatch
-from evo0_eval.store.repo import pinned_campaign, utcnow
+from evo0_eval.store.writes.imported import ImportBatch
+from evo0_eval.store.writes.repo import pinned_campaign, utcnow
 
 IMPORTED_TABLES = ("trials", "outcomes", "outcome_stages")
 
@@ -63,7 +63,7 @@ def insert_pieces(
     source: str,
     operator: str = "import",
 ) -> m.Campaign:
-    """One campaign from the staged pieces of one file (`store.bulk_pieces`), each moved
+    """One campaign from the staged pieces of one file (`store.writes.bulk_pieces`), each moved
     as it comes, so the caller may still be checking the next. `expected` (the file's
     rows) decides whether PostgreSQL rebuilds the indexes. An exception from `pieces`
     rolls everything back."""

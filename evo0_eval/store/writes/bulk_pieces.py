@@ -4,7 +4,7 @@ Everything here is Python work on the pieces (shape rows, the packed per-trial i
 codes, replacements, each per-trial column as one JSON text) and needs nothing from the
 database, so a streamed import runs it in the checking thread: the thread that talks to
 the database then spends its time in the database's C code, with the GIL released
-(`transfer.loading`). The statements that read these texts are in `store.bulk_sql`.
+(`transfer.loading`). The statements that read these texts are in `store.writes.bulk_sql`.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from typing import Any
 
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.schedule.planner import CodeDrawer
-from evo0_eval.store import models as m
-from evo0_eval.store.bulk_sql import INDEX_BITS, LABEL_STRIDE, PAIR_BITS, SHAPE_SHIFT
-from evo0_eval.store.imported import ImportBatch, TrialShape
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes.bulk_sql import INDEX_BITS, LABEL_STRIDE, PAIR_BITS, SHAPE_SHIFT
+from evo0_eval.store.writes.imported import ImportBatch, TrialShape
 
 DRAWN_CODES_MAX = 100_000  # blinding codes are 4 characters: enough for this many trials
 _EMPTY_LIST, _EMPTY_DICT = json.dumps([]), json.dumps({})  # as SQLAlchemy's JSON writes them
@@ -154,7 +154,7 @@ def _shape_row(i: int, task_no: int, sh: TrialShape) -> tuple:
 
 
 class _Packer:
-    """Per trial: shape, pair and initial index as one integer (see `store.bulk_sql`).
+    """Per trial: shape, pair and initial index as one integer (see `store.writes.bulk_sql`).
     Pairs number the (cell, initial condition) blocks in order of first appearance, over
     all the pieces of the file."""
 

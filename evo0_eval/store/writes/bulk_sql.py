@@ -4,7 +4,7 @@ Binding a 22-value row costs the Python driver several times what SQLite then ne
 store it (docs/performance.md); so nothing is bound per trial. Each per-trial column goes
 to a temporary table as ONE JSON array (`json_each` on SQLite, `json_array_elements_text`
 on PostgreSQL: parsed in C), and the database joins the columns with the
-few shapes (`store.imported.TrialShape`) and the initial-condition labels itself.
+few shapes (`store.writes.imported.TrialShape`) and the initial-condition labels itself.
 The three numbers every trial has travel as one integer, `shape << 36 | pair << 14 |
 initial index`: an initial index is < 16,384 (a task has at most 10,000 trials), a pair and
 a shape id < 2^22 (an import has at most 2,000,000 rows).
@@ -118,7 +118,7 @@ class Transport:
             )
 
     def column(self, table: str, text: str, seq0: int) -> None:
-        """A per-trial column of one piece, as one JSON array (`store.bulk_pieces`): item
+        """A per-trial column of one piece, as one JSON array (`store.writes.bulk_pieces`): item
         i is trial seq0 + i; nulls are left out (the LEFT JOIN reads them back as NULL)."""
         if self.pg:
             sql = (

@@ -4,7 +4,7 @@ A million-row file names a few dozen cells, a couple of policies and a handful o
 scores, so the rows share a few `TrialShape`s (cell, policy, status, outcome, operator...)
 and differ only in their initial condition, display code and times. `ImportBatch` keeps the
 shapes once and, per trial, which shape it has plus the values that really vary, as plain
-columns: the bulk insert (`store.bulk`) ships each column to the database in one piece
+columns: the bulk insert (`store.writes.bulk`) ships each column to the database in one piece
 instead of building, binding and inserting a 22-value tuple per trial.
 """
 

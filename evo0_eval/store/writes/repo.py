@@ -2,7 +2,7 @@
 
 Every function that changes state commits before it returns, in one transaction, so a
 crash leaves either the whole change or none of it. A write given `lease=` (a
-`store.locks.Lease`) proves, as the first statement of that same transaction, that its run
+`store.leases.locks.Lease`) proves, as the first statement of that same transaction, that its run
 still holds the campaign; otherwise it rolls back and raises, so two runs never both write.
 """
 
@@ -20,8 +20,8 @@ from evo0_eval.protocol.loader import LoadedProtocol, protocol_from_json
 from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.schedule.planner import arm_order, new_secret, plan, replacement_code
 from evo0_eval.scoring import Outcome
-from evo0_eval.store import models as m
-from evo0_eval.store.txn import lock_writers, serialized_write
+from evo0_eval.store.schema import models as m
+from evo0_eval.store.schema.txn import lock_writers, serialized_write
 from evo0_eval.textsafe import NUL_REFUSAL, has_nul
 
 

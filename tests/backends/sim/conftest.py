@@ -44,8 +44,8 @@ def write_protocol(
 
 def new_campaign(tmp_path: Path, protocol_path: Path, db: str = "t.db", seed: int | None = None):
     from evo0_eval.protocol.loader import load_protocol
-    from evo0_eval.store import repo
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
+    from evo0_eval.store.writes import repo
 
     loaded = load_protocol(protocol_path)
     store = open_store(str(tmp_path / db))
@@ -58,7 +58,7 @@ def outcomes(store, campaign_id: int) -> list[tuple]:
     """(task, condition, level, initial_index, policy, success, score, stages) per done trial."""
     from sqlalchemy import select
 
-    from evo0_eval.store import models as m
+    from evo0_eval.store.schema import models as m
 
     with store.session() as s:
         rows = s.scalars(

@@ -17,7 +17,7 @@ def trial_records(store, campaign_id: int) -> list[dict]:
     current outcome (success, score, stages, tags, notes, operator, extra minus timings)."""
     from sqlalchemy import select
 
-    from evo0_eval.store import models as m
+    from evo0_eval.store.schema import models as m
 
     with store.session() as s:
         trials = s.scalars(

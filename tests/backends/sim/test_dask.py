@@ -259,7 +259,7 @@ def test_ctrl_c_to_the_process_group_stops_a_local_cluster_run_cleanly(tmp_path)
         "run", str(path), "--backend", "sim", "--db", str(tmp_path / "whole.db"), timeout=300
     )
     assert whole.returncode == 0, whole.stderr
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
 
     assert trial_records(open_store(str(tmp_path / "cut.db")), 1) == trial_records(
         open_store(str(tmp_path / "whole.db")), 1
@@ -286,6 +286,6 @@ def test_a_cluster_without_workers_stops_with_one_line(tmp_path, monkeypatch):
 
 
 def open_store_of(path):
-    from evo0_eval.store.db import open_store
+    from evo0_eval.store.schema.db import open_store
 
     return open_store(str(path))

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from evo0_eval.store.db import open_store
+from evo0_eval.store.schema.db import open_store
 from tests.backends.sim.conftest import SCENES, write_protocol
 from tests.backends.sim.records import trial_records
 from tests.conftest import cli

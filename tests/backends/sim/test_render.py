@@ -72,7 +72,7 @@ def test_failure_videos_are_written_and_stored_as_artifacts(tmp_path):
     import imageio.v2 as imageio
     from sqlalchemy import select
 
-    from evo0_eval.store import models as m
+    from evo0_eval.store.schema import models as m
 
     store, summary = _run(
         tmp_path,

@@ -17,7 +17,7 @@ from evo0_eval.backends.sim.runner import run_sim_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.policies import registry
 from evo0_eval.policies.base import Policy
-from evo0_eval.store import models as m
+from evo0_eval.store.schema import models as m
 from tests.backends.sim.conftest import new_campaign, outcomes, write_protocol
 from tests.backends.sim.records import trial_records
 

@@ -229,7 +229,7 @@ def test_a_learned_sweep_binds_replan_steps_in_the_fragment():
 
 def test_labels_name_every_binding():
     from evo0_eval.report.tables.build import policy_labels
-    from evo0_eval.store.counts import CellCounts
+    from evo0_eval.store.reads.counts import CellCounts
 
     def cell(policy, *bindings):
         return CellCounts(1, "t", None, None, policy, bindings=frozenset(bindings))

@@ -57,8 +57,8 @@ def test_one_degradation_plot_per_task_and_score_kind(mixed_db):
 
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.plots import figures
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
+    from evo0_eval.store.schema.db import open_store
 
     store = open_store(mixed_db)
     try:
@@ -97,8 +97,8 @@ def test_posterior_panels_name_the_policy_and_the_figure_gives_the_full_labels(t
 
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.plots import figures
-    from evo0_eval.store.db import open_store
-    from evo0_eval.store.queries import ReportQueries
+    from evo0_eval.store.reads.queries import ReportQueries
+    from evo0_eval.store.schema.db import open_store
 
     db = f"sqlite:///{tmp_path / 'labels.db'}"
     record_all(

@@ -24,7 +24,7 @@ from evo0_eval.report.render.latex import render_latex
 from evo0_eval.report.render.markdown import render_markdown
 from evo0_eval.report.tables.build import Part, build_report
 from evo0_eval.report.tables.spec import table_info
-from evo0_eval.store.counts import Artifact, CellCounts
+from evo0_eval.store.reads.counts import Artifact, CellCounts
 from tests.conftest import requires
 
 GOLDEN = Path(__file__).with_name("golden")

@@ -14,7 +14,7 @@ from evo0_eval.report.render.html import render_html
 from evo0_eval.report.render.markdown import render_markdown
 from evo0_eval.report.tables.build import Part, build_report
 from evo0_eval.report.tables.spec import table_info
-from evo0_eval.store.counts import CellCounts
+from evo0_eval.store.reads.counts import CellCounts
 
 PROTOCOL = """\
 name: ap

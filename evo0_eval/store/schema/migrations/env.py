@@ -8,7 +8,7 @@ transactional, which Alembic's SQLite dialect does not assume by default."""
 
 from alembic import context
 
-from evo0_eval.store.models import Base
+from evo0_eval.store.schema.models import Base
 
 connection = context.config.attributes["connection"]
 context.configure(

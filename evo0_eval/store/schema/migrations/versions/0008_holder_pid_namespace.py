@@ -5,7 +5,7 @@ Revises: 0007
 
 A holder's PID says whether it is alive only where that PID means the same process: the same
 host and the same PID namespace (containers share hostnames). `pid_ns` names the holder's
-namespace and boot (`store.holders.pid_namespace`); a row without it (written before 0008, or
+namespace and boot (`store.leases.holders.pid_namespace`); a row without it (written before 0008, or
 by a host that cannot tell) is judged by its lease time alone.
 """
 
