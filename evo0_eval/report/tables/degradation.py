@@ -182,7 +182,7 @@ def sentence(
     if a is None or b is None or a.drop is None or b.drop is None:
         return f"{name_a} vs {name_b} under {where}: no drop to compare (a cell has no trials)."
     points = f"drop {_pts(a.drop)} vs {_pts(b.drop)} points"
-    detail = f"interaction p = {p} (Holm over {row.family}; {row.test})"
+    detail = f"interaction p = {p} (odds scale, Holm over {row.family}; {row.test})"
     significant = row.p_adjusted is not None and row.p_adjusted < alpha
     sign = 0 if row.diff_in_drop is None or abs(row.diff_in_drop) < 1e-12 else (
         1 if row.diff_in_drop > 0 else -1
