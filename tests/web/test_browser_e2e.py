@@ -133,7 +133,7 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
     first = score_current(pg)
     assert first == code and "Saved." in pg.locator("#flash").inner_text()
     with store.session() as s:
-        from evo0_eval.store.schema import models as m
+        from evo0_eval.store import models as m
 
         t = s.query(m.Trial).filter_by(code=code).one()
         assert t.outcome.extra["duration_s"] >= 0 and t.outcome.extra["key"]
@@ -208,7 +208,7 @@ def test_dashboard_updates_without_a_reload(page, server):
 @pytest.mark.slow
 def test_a_reload_keeps_the_unsaved_answer(page, server):
     """Issue 21 item 8: an answer tapped but not saved survives a reload of the page."""
-    base, _, _ = server
+    base, con, _ = server
     pg = page
     pg.goto(base + "/")
     code = pg.locator("#code").inner_text()
@@ -226,3 +226,72 @@ def test_a_reload_keeps_the_unsaved_answer(page, server):
     assert pg.locator("#code").inner_text() == code
     assert pg.locator("textarea[name=notes]").input_value() == "wobbly gripper"
     assert pg.locator(picked).first.is_checked()
+    # Kept by campaign and trial, answers only (no policy name); dropped once saved.
+    trial = pg.locator("#score-form").get_attribute("data-trial")
+    kept = [kv for kv in pg.evaluate("Object.entries(sessionStorage)") if kv[0].startswith("evo0")]
+    assert [k for k, _ in kept] == [f"evo0-unsaved-{con.service.campaign_id}-{trial}"], kept
+    assert not any(p in v for _, v in kept for p in POLICIES)
+    submit(pg, pg.locator("#save").click)
+    assert not any(k.startswith("evo0") for k in pg.evaluate("Object.keys(sessionStorage)"))
+
+
+def _thumb_layout(pg) -> dict:
+    """Where the page puts what a thumb needs, read before any scrolling."""
+    return pg.evaluate(
+        """() => {
+          const box = (el) => { const r = el.getBoundingClientRect();
+            return {top: r.top, bottom: r.bottom, left: r.left, right: r.right}; };
+          const shown = (el) => el.getClientRects().length > 0;
+          return {
+            scrollY: window.scrollY,
+            width: document.documentElement.scrollWidth,
+            save: box(document.getElementById('save')),
+            choices: [...document.querySelectorAll('#score-form label.opt')].filter(shown).map(box),
+            hints: [...document.querySelectorAll('kbd')].filter(shown).length,
+            kbds: document.querySelectorAll('kbd').length,
+          };
+        }"""
+    )
+
+
+@pytest.mark.slow
+def test_phone_layout_one_thumb(page, server):
+    """Issue 21 (phone layout), at 390x844 with touch, for each score kind: the score buttons
+    and Save are on screen before any scrolling (the thumb bar), keyboard hints are hidden,
+    nothing is wider than the screen, and the last card scrolls clear of the bar; the
+    dashboard's table scrolls in its own box, not the page."""
+    from evo0_eval.web.model import Outcome
+
+    base, con, _ = server
+    pg = page
+    answers = {"binary": Outcome(success=True), "rings": Outcome(score=5)}
+    seen: set[str] = set()
+    for _ in range(12):
+        nxt = con.service.next_view()
+        kind = nxt["score"]["kind"]
+        if kind not in seen:
+            seen.add(kind)
+            pg.goto(base + "/")
+            at = _thumb_layout(pg)
+            assert at["scrollY"] == 0 and at["width"] <= PHONE["width"], (kind, at)
+            assert at["choices"], kind
+            for b in [at["save"], *at["choices"]]:
+                assert b["top"] >= 0 and b["bottom"] <= PHONE["height"], (kind, b)
+                assert b["left"] >= 0 and b["right"] <= PHONE["width"], (kind, b)
+            assert at["kbds"] > 0 and at["hints"] == 0, kind  # touch: no key hints
+            pg.evaluate("window.scrollTo(0, document.documentElement.scrollHeight)")
+            undo = pg.locator("#undo").bounding_box()
+            bar = pg.locator("#thumb").bounding_box()
+            assert undo["y"] + undo["height"] <= bar["y"], (kind, undo, bar)
+        n = len(nxt["score"].get("stages") or ())
+        answer = answers.get(kind, Outcome(success=True, stages=(True,) * n))
+        con.service.record(nxt["trial"], answer, None, None)
+        if seen == {"binary", "rings", "stages"}:
+            break
+    assert seen == {"binary", "rings", "stages"}
+
+    pg.goto(base + "/dashboard")
+    assert pg.locator("table.cells tbody tr").count() == 3
+    wide = pg.evaluate("document.documentElement.scrollWidth")
+    assert wide <= PHONE["width"], wide
+    assert pg.seen["errors"] == []

@@ -45,9 +45,23 @@
 
   var score = document.getElementById("score-form");
 
-  // A reload keeps the unsaved answer: the form is kept in sessionStorage, keyed by the
-  // trial, restored on load and dropped once it is submitted (the server echoes a refused one).
-  var unsavedKey = score ? "evo0-unsaved-" + score.dataset.trial : null;
+  // The thumb bar is fixed over the page's bottom: the page keeps its height free below the
+  // last card, so nothing scrolls out of reach under it (console.css reads --thumb).
+  var thumb = document.getElementById("thumb");
+  function roomForThumb() {
+    document.documentElement.style.setProperty("--thumb", thumb.offsetHeight + "px");
+  }
+  if (thumb) {
+    roomForThumb();
+    if (window.ResizeObserver) new ResizeObserver(roomForThumb).observe(thumb);
+    else window.addEventListener("resize", roomForThumb);
+  }
+
+  // A reload keeps the unsaved answer: the form's answers (never the page's text, so no
+  // policy name) are kept in sessionStorage, keyed by campaign and trial, restored on load
+  // and dropped once submitted (the server echoes a refused one).
+  var unsavedKey = score
+    ? "evo0-unsaved-" + score.dataset.campaign + "-" + score.dataset.trial : null;
   function answerFields() {
     return Array.prototype.filter.call(score.elements, function (el) {
       return el.name && el.type !== "hidden" && el.tagName !== "BUTTON";
