@@ -133,7 +133,7 @@ def test_score_a_campaign_through_the_page(page, server, tmp_path):
     first = score_current(pg)
     assert first == code and "Saved." in pg.locator("#flash").inner_text()
     with store.session() as s:
-        from evo0_eval.store import models as m
+        from evo0_eval.store.schema import models as m
 
         t = s.query(m.Trial).filter_by(code=code).one()
         assert t.outcome.extra["duration_s"] >= 0 and t.outcome.extra["key"]
