@@ -66,7 +66,9 @@ class Interaction:
     test: str
 
 
-def drop(k_base: int, n_base: int, k_dist: int, n_dist: int, alpha: float = 0.05):
+def drop(
+    k_base: int, n_base: int, k_dist: int, n_dist: int, alpha: float = 0.05
+) -> tuple[float, float, float]:
     """(drop, low, high): base rate minus disturbed rate with its Newcombe interval; all
     nan when either cell has no trials."""
     if n_base == 0 or n_dist == 0:
@@ -87,7 +89,10 @@ def _cell_weights(k_a: int, n_a: int, k_b: int, n_b: int) -> dict[int, int]:
     """x -> C(n_a, x) C(n_b, s - x): the compared policy's successes in a cell given the
     cell's total s (the hypergeometric numerator, exact integers)."""
     s = k_a + k_b
-    return {x: math.comb(n_a, x) * math.comb(n_b, s - x) for x in range(max(0, s - n_b), min(n_a, s) + 1)}
+    return {
+        x: math.comb(n_a, x) * math.comb(n_b, s - x)
+        for x in range(max(0, s - n_b), min(n_a, s) + 1)
+    }
 
 
 def _convolve(a: dict[int, int], b: dict[int, int]) -> dict[int, int]:

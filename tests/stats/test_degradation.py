@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+
 import numpy as np
 import pytest
 from scipy.special import expit
@@ -72,7 +73,9 @@ def test_one_level_is_zelens_product_of_hypergeometrics():
     )
 
 
-@pytest.mark.parametrize("table", [(3, 1, 0, 4), (5, 0, 1, 6), (2, 2, 2, 2), (0, 3, 4, 0), (1, 0, 0, 0)])
+@pytest.mark.parametrize(
+    "table", [(3, 1, 0, 4), (5, 0, 1, 6), (2, 2, 2, 2), (0, 3, 4, 0), (1, 0, 0, 0)]
+)
 def test_paired_is_fishers_test_on_the_discordant_pairs(table):
     a, b, c, d = table
     got = interaction_paired((a, b), [(c, d)])
@@ -189,6 +192,6 @@ def test_paired_size_at_most_alpha_exactly(spread, beta):
 def test_drop_is_base_minus_disturbed_with_its_interval():
     value, low, high = drop(7, 10, 3, 10)
     assert value == pytest.approx(0.4)
-    assert low < value < high and -1 <= low and high <= 1
+    assert low < value < high and low >= -1 and high <= 1
     assert drop(10, 10, 0, 10)[0] == 1.0 and drop(10, 10, 0, 10)[2] <= 1.0
     assert all(math.isnan(x) for x in drop(0, 0, 3, 10))

@@ -73,8 +73,14 @@ def degradation_grid(report: Report, info: TableInfo) -> Grid | None:
         for p in info.policies:
             d = by_policy.get(p)
             text = _pts(d.drop) if d else "–"
-            ci = f"[{_pts(d.drop_ci_low)}, {_pts(d.drop_ci_high)}]" if d and d.drop is not None else ""
-            cells.append(GridCell(text, counts=f"{d.k_base}/{d.n_base} → {d.k}/{d.n}" if d else "", ci=ci))
+            ci = (
+                f"[{_pts(d.drop_ci_low)}, {_pts(d.drop_ci_high)}]"
+                if d and d.drop is not None
+                else ""
+            )
+            cells.append(
+                GridCell(text, counts=f"{d.k_base}/{d.n_base} → {d.k}/{d.n}" if d else "", ci=ci)
+            )
         for p in compared:
             t = tests.get((task, cond, level, p))
             adj = t.p_adjusted if t else None
@@ -111,7 +117,9 @@ def drop_plots(report: Report, info: TableInfo) -> list[tuple[str, Any]]:
                 xs.append(j + (i - (len(info.policies) - 1) / 2) * width)
                 ys.append(100 * d.drop)
                 lo.append(100 * (d.drop - (d.drop_ci_low if d.drop_ci_low is not None else d.drop)))
-                hi.append(100 * ((d.drop_ci_high if d.drop_ci_high is not None else d.drop) - d.drop))
+                hi.append(
+                    100 * ((d.drop_ci_high if d.drop_ci_high is not None else d.drop) - d.drop)
+                )
             ax.errorbar(
                 xs, ys, yerr=[lo, hi], fmt="o", capsize=3, label=info.labels.get(policy, policy)
             )

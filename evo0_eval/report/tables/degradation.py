@@ -14,7 +14,7 @@ out with a note: a mean ring score has no exact interaction test here.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 
 from evo0_eval import stats
@@ -23,6 +23,7 @@ from evo0_eval.report.model_degradation import DegradationRow, InteractionRow
 from evo0_eval.stats import degradation as deg
 
 Pairs = tuple[int, int, int, int]  # (both, only policy, only baseline, neither)
+CellOf = Callable[[Column, str], CellRow | None]  # a column's primary-metric row of a policy
 
 
 def attach_degradation(report: Report, pairs: Mapping[str, Mapping[tuple, Pairs]]) -> None:
@@ -36,9 +37,7 @@ def attach_degradation(report: Report, pairs: Mapping[str, Mapping[tuple, Pairs]
         drops, tests, notes = _table(report, info, pairs.get(info.name, {}))
         alpha = float(info.analysis.get("alpha", 0.05))
         adjusted = stats.holm([t.p for t in tests])
-        tests = [
-            replace(t, p_adjusted=p, family=len(tests)) for t, p in zip(tests, adjusted)
-        ]
+        tests = [replace(t, p_adjusted=p, family=len(tests)) for t, p in zip(tests, adjusted)]
         index = {(d.condition, d.level, d.policy, d.task): d for d in drops}
         tests = [replace(t, text=sentence(t, info, index, alpha)) for t in tests]
         report.degradation.extend(drops)
@@ -48,7 +47,7 @@ def attach_degradation(report: Report, pairs: Mapping[str, Mapping[tuple, Pairs]
 
 def families(info: TableInfo) -> list[tuple[Column, str, list[Column]]]:
     """(base column, condition, its disturbed columns) per task, in the table's order."""
-    out = []
+    out: list[tuple[Column, str, list[Column]]] = []
     for task in dict.fromkeys(c.task for c in info.columns):
         cols = [c for c in info.columns if c.task == task]
         base = next((c for c in cols if c.condition == info.base_condition), None)
@@ -69,6 +68,10 @@ def _table(
     drops: list[DegradationRow] = []
     tests: list[InteractionRow] = []
     ordinal: list[str] = []
+
+    def cell(col: Column, policy: str) -> CellRow | None:
+        return idx.get((info.name, col.key, policy, col.primary_metric))
+
     for base, cond, members in families(info):
         if base.ordinal or any(c.ordinal for c in members):
             ordinal.append(base.task)
@@ -77,10 +80,6 @@ def _table(
         if len(members) > 1:
             groups.append((None, members))
         for level, cols in groups:
-
-            def cell(col: Column, policy: str) -> CellRow | None:
-                return idx.get((info.name, col.key, policy, col.primary_metric))
-
             for policy in info.policies:
                 drops.append(_drop(info, base, cond, level, policy, cell, cols))
             for policy in info.policies[1:]:
@@ -97,10 +96,16 @@ def _kn(row: CellRow | None) -> tuple[int, int]:
     return (row.k or 0, row.n) if row is not None else (0, 0)
 
 
-def _drop(info, base, cond, level, policy, cell, cols) -> DegradationRow:
-    kb, nb = _kn(cell(base, policy))
-    k = sum(_kn(cell(c, policy))[0] for c in cols)
-    n = sum(_kn(cell(c, policy))[1] for c in cols)
+def _drop(
+    info: TableInfo,
+    base: Column,
+    cond: str,
+    level: str | None,
+    policy: str,
+    cell: CellOf,
+    cols: list[Column],
+) -> DegradationRow:
+    kb, nb, k, n = _sums(base, cols, policy, cell)
     value, low, high = deg.drop(kb, nb, k, n)
     return DegradationRow(
         table=info.name,
@@ -119,7 +124,16 @@ def _drop(info, base, cond, level, policy, cell, cols) -> DegradationRow:
     )
 
 
-def _test(info, base, cond, level, policy, cell, cols, pairs) -> InteractionRow:
+def _test(
+    info: TableInfo,
+    base: Column,
+    cond: str,
+    level: str | None,
+    policy: str,
+    cell: CellOf,
+    cols: list[Column],
+    pairs: Mapping[tuple, Pairs],
+) -> InteractionRow:
     ref = info.baseline
     keys = [(*c.key, policy, ref) for c in (base, *cols)]
     if all(k in pairs for k in keys):
@@ -147,10 +161,17 @@ def _test(info, base, cond, level, policy, cell, cols, pairs) -> InteractionRow:
     )
 
 
-def _pooled_drop(base: Column, cols: list[Column], policy: str, cell) -> float | None:
+def _sums(base: Column, cols: list[Column], policy: str, cell: CellOf) -> tuple[int, int, int, int]:
+    """(base successes, base trials, disturbed successes, disturbed trials) of a policy, the
+    disturbed cells (one level, or a family's levels) pooled."""
     kb, nb = _kn(cell(base, policy))
     k = sum(_kn(cell(c, policy))[0] for c in cols)
     n = sum(_kn(cell(c, policy))[1] for c in cols)
+    return kb, nb, k, n
+
+
+def _pooled_drop(base: Column, cols: list[Column], policy: str, cell: CellOf) -> float | None:
+    kb, nb, k, n = _sums(base, cols, policy, cell)
     return kb / nb - k / n if nb and n else None
 
 
@@ -184,8 +205,10 @@ def sentence(
     points = f"drop {_pts(a.drop)} vs {_pts(b.drop)} points"
     detail = f"interaction p = {p} (odds scale, Holm over {row.family}; {row.test})"
     significant = row.p_adjusted is not None and row.p_adjusted < alpha
-    sign = 0 if row.diff_in_drop is None or abs(row.diff_in_drop) < 1e-12 else (
-        1 if row.diff_in_drop > 0 else -1
+    sign = (
+        0
+        if row.diff_in_drop is None or abs(row.diff_in_drop) < 1e-12
+        else (1 if row.diff_in_drop > 0 else -1)
     )
     if significant and sign != 0 and sign == row.direction:
         verb = "less" if sign < 0 else "more"
