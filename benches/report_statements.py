@@ -42,7 +42,7 @@ def report_statements(db: str) -> tuple[float, list[tuple[str, object]]]:
     from sqlalchemy import event
     from sqlalchemy.engine import Engine
 
-    from evo0_eval.cli.report_cmds import ReportFormat, report
+    from evo0_eval.cli.report_cmds import report
 
     seen: list[tuple[str, object]] = []
 
@@ -50,11 +50,11 @@ def report_statements(db: str) -> tuple[float, list[tuple[str, object]]]:
         seen.append((statement, params))
 
     with tempfile.TemporaryDirectory() as out, contextlib.redirect_stdout(io.StringIO()):
-        report(db=db, campaign=[1], format=ReportFormat.json, out=out)
+        report(db=db, campaign=[1], format="json", out=out)
         event.listen(Engine, "before_cursor_execute", record)
         try:
             t = time.perf_counter()
-            report(db=db, campaign=[1], format=ReportFormat.json, out=out)
+            report(db=db, campaign=[1], format="json", out=out)
             wall = time.perf_counter() - t
         finally:
             event.remove(Engine, "before_cursor_execute", record)

@@ -16,6 +16,7 @@ import typer
 
 from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
 from evo0_eval.errors import UserError
+from evo0_eval.report.render.formats import format_names, report_format
 
 CampaignsOption = Annotated[
     list[int] | None,
@@ -35,21 +36,15 @@ OutDirOption = Annotated[
 SeedOption = Annotated[int, typer.Option("--seed", help="Seed of the bootstrap resampling.")]
 
 
-class ReportFormat(str, Enum):
-    table = "table"
-    md = "md"
-    latex = "latex"
-    html = "html"
-    csv = "csv"
-    json = "json"
-
-
 class ExportFormat(str, Enum):
     csv = "csv"
     jsonl = "jsonl"
 
 
-FormatOption = Annotated[ReportFormat, typer.Option("--format", help="Output format.")]
+FormatOption = Annotated[
+    str,
+    typer.Option("--format", help=f"Output format: {', '.join(format_names())}."),
+]
 
 
 class StatisticsPreload:
@@ -75,10 +70,10 @@ class StatisticsPreload:
         import statsmodels.stats.proportion  # noqa: F401
 
 
-def _emit(report, fmt: ReportFormat, folder: Path | None) -> None:
+def _emit(report, fmt: str, folder: Path | None) -> None:
     from evo0_eval.report.render.output import write_report
 
-    for path in write_report(report, fmt.value, folder, sys.stdout):
+    for path in write_report(report, fmt, folder, sys.stdout):
         if path.suffix not in (".png", ".svg"):
             typer.echo(f"wrote {path}", err=folder is None)
 
@@ -90,7 +85,7 @@ def report(
         str | None,
         typer.Option(help="Policy to compare against (default: the protocol's baseline)."),
     ] = None,
-    format: FormatOption = ReportFormat.table,
+    format: FormatOption = "table",
     out: OutDirOption = None,
     reference: Annotated[
         str | None, typer.Option(help="Published results to check against, e.g. evo0-paper.")
@@ -110,7 +105,6 @@ def report(
         hidden_message,
         latest_revealed,
         left_out_message,
-        require_revealed,
     )
     from evo0_eval.report.collect import collect_report
     from evo0_eval.report.render.output import prepare_out
@@ -121,7 +115,7 @@ def report(
         raise UserError(
             f"the margin is a rate difference between 0 and 1, not {margin}", location="--margin"
         )
-    folder = prepare_out(out, format.value)
+    folder = prepare_out(out, format)
     ref = _reference(reference) if reference else None
     with open_store(db, create=False) as store, store.session() as s, StatisticsPreload():
         source = ReportQueries(s)
@@ -130,14 +124,13 @@ def report(
             raise UserError(hidden_message(left[-1]), location="report")
         if left:  # by default the hidden campaigns are left out and named, never reported
             typer.echo(left_out_message(left), err=True)
-        chosen = source.campaigns(campaign or shown or None)
-        require_revealed(s, [c.id for c in chosen], location="report")  # evo0_eval.blinding
+        chosen = source.campaigns(campaign or shown or None)  # collect_report refuses hidden
         result = collect_report(
             source,
             chosen,
             baseline=baseline,
             rng=np.random.default_rng(seed),
-            with_artifacts=format is ReportFormat.html,
+            with_artifacts=report_format(format).artifacts,
         )
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
@@ -154,7 +147,7 @@ def _reference(name: str):
 
 def reference_show(
     name: Annotated[str, typer.Argument(help="Reference name (e.g. evo0-paper) or a .yaml file.")],
-    format: FormatOption = ReportFormat.table,
+    format: FormatOption = "table",
     out: OutDirOption = None,
     seed: SeedOption = 0,
 ) -> None:
@@ -164,7 +157,7 @@ def reference_show(
     from evo0_eval.report.render.output import prepare_out
     from evo0_eval.report.tables.reference_report import reference_report
 
-    folder = prepare_out(out, format.value)
+    folder = prepare_out(out, format)
     _emit(reference_report(_reference(name), rng=np.random.default_rng(seed)), format, folder)
 
 
