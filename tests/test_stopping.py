@@ -187,12 +187,19 @@ def test_a_lost_lease_writes_no_decision(tmp_path):
 
 
 def test_group_sequential_in_a_campaign_looks_at_the_planned_pairs(tmp_path):
-    store, camp = _campaign(tmp_path, rule="group-sequential")
+    # Pocock spends 0.031 by the look at 8 pairs: 8 of 8 discordant pairs won (exact
+    # two-sided 2/256) crosses. O'Brien-Fleming spends 0.0056 there, below 2/256, so its
+    # exact paired boundary cannot be crossed at 8 pairs (the unpaired z of old stopped).
+    store, camp = _campaign(tmp_path, rule="group-sequential, spending: pocock")
     lines = _score_pairs(store, camp, 16, settle=True)
     assert lines[:7] == [f"continue (pair {i}/16)" for i in range(1, 8)]
     assert lines[7] == "DECIDED after 8 pairs: the cell stops"
     (d,), skipped = _decisions(store, camp)
     assert d["ci"][0] > 0 and d["p_value"] <= 0.05 and skipped == 16
+    assert "paired sign" in d["method"] and d["statistic"] == pytest.approx(8**0.5)
+    store, camp = _campaign(tmp_path, rule="group-sequential", db="obf.db")
+    lines = _score_pairs(store, camp, 16, settle=True)
+    assert lines[7] == "continue (pair 8/16)" and lines[15] == "DECIDED after 16 pairs: the cell stops"
 
 
 @pytest.mark.parametrize(
@@ -254,7 +261,7 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
     assert row.p_value == d["p_value"] and row.test.startswith("sequential anytime")
     (note,) = [n for n in rep.notes if "pairs" in n and "sequential p" in n]
     assert "after 6 of 16 pairs" in note and "not the primary result" in note
-    assert "Ville p" in note
+    assert "Ville p" not in note  # 1/E = 0.11 > alpha beside a calibrated decision: not shown
 
 
 def test_units_scope_and_family(tmp_path):

@@ -15,22 +15,33 @@ time (mixture martingales; Ramdas, Grünwald, Vovk & Shafer 2023, "Game-theoreti
 and safe anytime-valid inference", Statistical Science 38(4); Robbins 1970). Because a cell
 has at most `n_max` pairs, the threshold is calibrated *exactly* instead: the smallest
 attainable value c with P_H0(E ≥ c after some pair ≤ n_max) ≤ α, found by dynamic
-programming over the pair process (W, L) in which a pair is discordant with probability d
-and a discordant pair is a fair coin. The crossing probability grows with d, and under H0
-with the two outcomes of a pair independent, d = 2p(1 − p) ≤ 1/2 (positive association,
-which a shared initial condition induces, only lowers it), so d = 1/2 is the worst case:
-c ≈ 5.7 for n_max = 20 and ≈ 9.3 for 50 at α = 0.05, well below Ville's 20. (If one policy
-could succeed exactly where the other fails, d could reach 1; the rule then stays valid at
-Ville's 1/α, which the report prints beside it as min(1, 1/E).) It is two-sided: E grows
-whichever policy is better.
-Ring-scored cells use the same rule on the sign of the paired ring difference.
+programming over the (W, L) grid.
+
+**Calibrated at the worst case the design allows, conditionally on discordance.** Under H0
+the two outcomes of a pair are exchangeable, so given which pairs were discordant the sign of
+each discordant pair is a fair coin, whatever the discordance rate d — independent outcomes
+give d = 2p(1 − p) ≤ 1/2, but outcomes negatively associated within a pair (the policies fail
+on different initial conditions) give d up to 1, and the sign of a ring-score difference is
+discordant whenever the rings differ (d = 1 − Σp_k², 5/6 for uniform rings). With D ≤ n_max
+discordant pairs the crossing probability is that of a D-step fair walk, which grows with D,
+so the threshold is calibrated at D = n_max (d = 1, `MAX_DISCORDANCE`): the size is at most α
+for every d, every within-pair dependence and every tie rate, binary, staged (overall
+success) and ring-scored cells alike. c ≈ 9.1 for n_max = 10, 9.3 for 20 and 10.3 for 50 at
+α = 0.05, still below Ville's 20. (Calibrated at d = 1/2, as before, the size was 0.102 at
+n_max 10 and 0.074 at 20 when d = 1.) It is two-sided: E grows whichever policy is better.
+The decision's p-value is the same calibrated null probability (of an E as large as the
+largest seen, by n_max), so p ≤ α exactly when the rule decided; Ville's min(1, 1/E) is
+quoted only where the rule decides at Ville's 1/α (above the exact range), never beside a
+calibrated decision it would contradict.
 
 **group-sequential** — Lan & DeMets (1983) alpha spending (O'Brien–Fleming-type
-2 − 2Φ(z_{α/2}/√t) or Pocock-type α·ln(1 + (e − 1)t)) over the planned looks; the
-two-sided boundaries are solved for the information fractions actually observed, with the
-joint law of the score statistics (corr √(t_j/t_k)) from scipy's multivariate normal. The
-statistic is the two-proportion score z (half-count continuity correction). At a stop the p-value uses the stage-wise ordering
-and the interval is the repeated confidence interval (Jennison & Turnbull 2000, ch. 9).
+2 − 2Φ(z_{α/2}/√t) or Pocock-type α·ln(1 + (e − 1)t)) over the planned looks, on the paired
+sign statistic S = W − L of the discordant pairs (McNemar's score z = S/√(W + L) is
+reported), with exact boundaries conditional on the discordant counts at the looks
+(`stats.sign_sequential`): size at most α for any within-pair dependence, no normal
+approximation, any number of looks. At a stop the p-value uses the stage-wise ordering and
+the interval is the repeated confidence interval (Jennison & Turnbull 2000, ch. 9), which
+takes the Lan–DeMets normal boundaries (`gs_boundaries`) of the same spending.
 
 Both rules stop for futility when even every remaining pair going one way cannot reach the
 boundary by `n_max` (this only removes non-rejecting paths, so α still holds).
@@ -38,11 +49,10 @@ boundary by `n_max` (this only removes non-rejecting paths, so α still holds).
 **Exact range.** The anytime calibration is a dynamic programme over the (W, L) grid, O(n_max²)
 memory and O(n_max³) time per candidate threshold, so it runs for n_max up to
 `ANYTIME_EXACT_MAX` (200) pairs; above, the threshold is Ville's 1/α and the p-value
-min(1, 1/E) — valid at every n, conservative, no grid. The group-sequential boundaries
-integrate the joint normal of the looks (scipy's quasi-Monte-Carlo, whose cost grows fast with
-the number of looks) for up to `GS_EXACT_LOOKS` (5) looks; with more, each look's boundary is
-the normal quantile of its own spending increment (Bonferroni over the looks: the rule's size
-stays at most α, a little conservative) and the stage-wise p-value is bounded the same way.
+min(1, 1/E) — valid at every n, conservative, no grid. The normal boundaries the repeated
+interval uses integrate the joint normal of the looks (scipy's quasi-Monte-Carlo) for up to
+`GS_EXACT_LOOKS` (5) looks; with more, each look's is the normal quantile of its own
+spending increment (Bonferroni over the looks, a little conservative).
 """
 
 from __future__ import annotations
@@ -54,21 +64,23 @@ from typing import Any
 
 ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
 ANYTIME_METHOD = (
-    "Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly "
-    "for n_max (mixture martingale, Ville's inequality; Ramdas et al. 2023)"
+    "Beta(1,1)-mixture e-value on discordant pairs, threshold calibrated exactly for n_max "
+    "at the worst-case discordance d = 1 (conditional sign rule: valid for any within-pair "
+    "dependence and tie rate; mixture martingale; Ramdas et al. 2023)"
 )
-GS_METHOD = "Lan-DeMets {spending} alpha spending, two-proportion score statistic"
+GS_METHOD = (
+    "Lan-DeMets {spending} alpha spending, paired sign (McNemar score) statistic on the "
+    "discordant pairs, exact boundaries conditional on the discordant counts"
+)
 LOG2 = math.log(2)
 EPS = 1e-9  # log-space ties: a state exactly at the threshold rejects
-CONTINUITY = 0.5  # counts subtracted from |x_comp - x_base| in the score z
-MAX_DISCORDANCE = 0.5  # P(discordant pair) under H0 when outcomes within a pair are independent
+MAX_DISCORDANCE = 1.0  # the calibration's P(discordant pair): the worst case any design allows
 ANYTIME_EXACT_MAX = 200  # pairs: beyond, Ville's threshold (see the module doc)
 GS_EXACT_LOOKS = 5  # looks: beyond, Bonferroni boundaries on the spending increments
 VILLE_METHOD = (
     "Beta(1,1)-mixture e-value on discordant pairs, threshold Ville's 1/alpha "
     f"(n_max above {ANYTIME_EXACT_MAX}: valid at any n, conservative)"
 )
-GS_BONFERRONI = "; more than {looks} looks: Bonferroni boundaries on the spending increments"
 
 
 def anytime_method(n_max: int) -> str:
@@ -77,10 +89,8 @@ def anytime_method(n_max: int) -> str:
 
 
 def gs_method(spending: str, looks: int) -> str:
-    """How the group-sequential boundaries of `looks` looks are computed."""
-    return GS_METHOD.format(spending=spending) + (
-        GS_BONFERRONI.format(looks=GS_EXACT_LOOKS) if looks > GS_EXACT_LOOKS else ""
-    )
+    """How the group-sequential boundaries are computed (exact for any number of `looks`)."""
+    return GS_METHOD.format(spending=spending)
 
 
 def log_e_value(w: Any, l: Any) -> Any:
@@ -97,7 +107,9 @@ def _log_e(w: int, l: int) -> float:
     return (w + l) * LOG2 + math.lgamma(w + 1) + math.lgamma(l + 1) - math.lgamma(w + l + 2)
 
 
-def _crossing_probability(log_c: float, n_max: int, discordance: float = 0.5) -> float:
+def _crossing_probability(
+    log_c: float, n_max: int, discordance: float = MAX_DISCORDANCE
+) -> float:
     """P_H0(log E ≥ log_c after some pair ≤ n_max): each pair is discordant with probability
     `discordance`, a discordant pair a fair coin. Mass that has not crossed is pushed one pair
     at a time over the (W, L) grid; crossed mass is absorbed."""
@@ -152,8 +164,8 @@ def anytime_threshold(n_max: int, alpha: float, discordance: float = MAX_DISCORD
 
 
 def anytime_p_value(e_max: float, n_max: int) -> float:
-    """The sequential p-value: P_H0(sup E over n_max pairs ≥ the largest E seen); it is ≤ α
-    exactly when the calibrated rule decided. min(1, 1/E) (Ville) is reported beside it."""
+    """The sequential p-value: P_H0(sup E over n_max pairs ≥ the largest E seen) at the
+    calibration's worst case d = 1; it is ≤ α exactly when the calibrated rule decided."""
     if e_max <= 1:
         return 1.0
     if n_max > ANYTIME_EXACT_MAX:
@@ -166,6 +178,15 @@ def _p_cached(log_e: float, n_max: int) -> float:
     """E takes few distinct values for a given n_max, and every replay of a stopped cell
     asks again: one dynamic programme per value."""
     return min(1.0, _crossing_probability(log_e, n_max, MAX_DISCORDANCE))
+
+
+def ville_p(e: float, n_max: int) -> float | None:
+    """Ville's min(1, 1/E), only where the rule decides at Ville's 1/α (n_max above the exact
+    range; it is then the decision's p). Beside a calibrated threshold c < 1/α it would say
+    p > α for a decided cell, so it is not given there: the calibrated p is the one shown."""
+    if n_max <= ANYTIME_EXACT_MAX:
+        return None
+    return min(1.0, 1.0 / e) if e > 0 else 1.0
 
 
 @dataclass(frozen=True)
@@ -303,45 +324,10 @@ def _bonferroni_boundaries(
     return tuple(out)
 
 
-def score_z(x_base: int, x_comp: int, n: int) -> float:
-    """Two-proportion score z (pooled variance) of compared − baseline at n per arm, with a
-    half-count continuity correction: without it the rule's size reaches 6-7 % at n_max
-    20-50 (measured, Pocock and O'Brien-Fleming alike); with it it stays below α."""
-    if n <= 0:
-        return 0.0
-    p = (x_base + x_comp) / (2 * n)
-    var = p * (1 - p) * 2 / n
-    diff = max(abs(x_comp - x_base) - CONTINUITY, 0.0) * ((x_comp > x_base) - (x_comp < x_base))
-    return 0.0 if var <= 0 else diff / n / math.sqrt(var)
-
-
 def look_pairs(looks: tuple[float, ...], n_max: int) -> tuple[int, ...]:
     """The pair counts at which the planned looks fall (the last one is n_max)."""
     out = sorted({max(1, min(n_max, math.ceil(f * n_max - 1e-9))) for f in looks} | {n_max})
     return tuple(out)
-
-
-def _gs_p_value(
-    z: float,
-    k: int,
-    fracs: tuple[float, ...],
-    bounds: tuple[float, ...],
-    alpha: float,
-    spending: str,
-) -> float:
-    """Stage-wise ordering p-value at look k (0-based) with observed |z| (beyond the exact
-    range the Bonferroni bound: alpha spent before, plus this look's two-sided tail)."""
-    before = spent(fracs[k - 1], alpha, spending) if k else 0.0
-    if len(fracs) > GS_EXACT_LOOKS:
-        from scipy.stats import norm
-
-        return min(1.0, max(0.0, before + 2 * float(norm.sf(abs(z)))))
-    if k == 0:
-        inside_prev = 1.0
-    else:
-        inside_prev = _inside(bounds[:k], fracs[:k])
-    tail = inside_prev - _inside((*bounds[:k], abs(z)), fracs[: k + 1])
-    return min(1.0, max(0.0, before + tail))
 
 
 def run_group_sequential(
@@ -351,49 +337,50 @@ def run_group_sequential(
     looks: tuple[float, ...],
     spending: str,
     futility: bool = True,
+    signs: list[int] | None = None,
 ) -> Look:
     """Replay the group-sequential rule over the pair sequence ((baseline, compared)
-    successes, 0/1 each): looks at `look_pairs`, stop at the first crossing or futility."""
+    successes, 0/1 each; `signs` overrides their sign, e.g. a ring difference's): looks at
+    `look_pairs`, stop at the first crossing of the exact conditional boundary on |W - L|
+    (`sign_sequential`) or futility. The statistic and boundary are on McNemar's z scale."""
+    from evo0_eval.stats import sign_sequential as ss
+
     at = look_pairs(looks, n_max)
-    fracs = tuple(n / n_max for n in at)
-    bounds = gs_boundaries(fracs, alpha, spending)
-    xb = xc = 0
-    look = Look("continue", 0, 0, 0.0, bounds[0])
-    for i, (b, c) in enumerate(pairs[:n_max], start=1):
-        xb, xc = xb + int(b), xc + int(c)
+    spend = tuple(spent(n / n_max, alpha, spending) for n in at)
+    sign = signs if signs is not None else [int(c > b) - int(c < b) for b, c in pairs]
+    xb = xc = w = l = 0
+    seen: list[int] = []
+    look = Look("continue", 0, 0, 0.0, math.inf)
+    for i, ((b, c), sg) in enumerate(zip(pairs[:n_max], sign), start=1):
+        xb, xc, w, l = xb + int(b), xc + int(c), w + (sg > 0), l + (sg < 0)
         if i not in at:
             continue
-        k = at.index(i)
-        z = score_z(xb, xc, i)
-        if abs(z) >= bounds[k]:
+        k = len(seen)
+        seen.append(w + l)
+        at_k = ss.node(tuple(seen), spend[: k + 1])
+        s, d = abs(w - l), w + l
+        bound = at_k.bounds[-1] / math.sqrt(d) if d and math.isfinite(at_k.bounds[-1]) else math.inf
+        if s >= at_k.bounds[-1]:
             state = "decided"
         elif i >= n_max:
             state = "n_max"
-        elif futility and _gs_futile(xb, xc, i, at[k + 1 :], bounds[k + 1 :]):
+        elif futility and ss.futile(s, d, i, at[k + 1 :], spend[k + 1 :]):
             state = "futile"
         else:
-            look = Look("continue", i, 0, z, bounds[k + 1])
+            look = Look("continue", i, 0, ss.z(w, l), bound)
             continue
-        direction = (1 if z > 0 else -1) if state == "decided" else 0
+        direction = ((w > l) - (w < l)) if state == "decided" else 0
+        ci_bound = gs_boundaries(tuple(n / n_max for n in at), alpha, spending)[k]
         return Look(
             state,
             i,
             direction,
-            z,
-            bounds[k],
-            _gs_p_value(z, k, fracs, bounds, alpha, spending),
-            _repeated_ci(xb, xc, i, bounds[k]),
+            ss.z(w, l),
+            bound,
+            ss.p_value(at_k, s),
+            _repeated_ci(xb, xc, i, ci_bound),
         )
     return replace(look, pairs=min(len(pairs), n_max))
-
-
-def _gs_futile(xb: int, xc: int, n: int, later: tuple[int, ...], bounds: tuple[float, ...]) -> bool:
-    """True when no later look can be crossed even if every remaining pair goes one way."""
-    for m, c in zip(later, bounds):
-        r = m - n
-        if abs(score_z(xb, xc + r, m)) >= c or abs(score_z(xb + r, xc, m)) >= c:
-            return False
-    return True
 
 
 def _repeated_ci(xb: int, xc: int, n: int, c: float) -> tuple[float, float]:

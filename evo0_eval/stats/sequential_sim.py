@@ -1,10 +1,13 @@
 """Monte Carlo of the stopping rules (`stats stopping`, the bench, `plan --power`): how often
-a rule rejects and how many pairs it takes, for two policies with true success rates p1
-(baseline) and p2 (compared) and independent outcomes within a pair.
+a rule rejects and how many pairs it takes, for pairs drawn from a joint law of the two
+policies' scores — binary outcomes with true success rates p1 (baseline) and p2 (compared)
+and a within-pair correlation rho, or any law over ring scores (`sequential_exact`).
 
 Vectorised over repetitions (numpy): the anytime rule looks up E on the (W, L) grid at
-every pair; the group-sequential rule evaluates its z at the planned looks only. Both stop
-at the first decision or futility exactly as `stats.sequential` does in a campaign.
+every pair; the group-sequential rule evaluates its statistic at the planned looks only,
+with the exact boundaries of each distinct sequence of discordant counts. Both stop at the
+first decision or futility exactly as `stats.sequential` does in a campaign. The exact
+values (no Monte Carlo noise) are in `sequential_exact`.
 """
 
 from __future__ import annotations
@@ -14,6 +17,10 @@ from functools import lru_cache
 from typing import Any
 
 from evo0_eval.stats import sequential as sq
+from evo0_eval.stats import sign_sequential as ss
+from evo0_eval.stats.sequential_exact import anytime_exact, binary_joint
+
+__all__ = ["StoppingSim", "anytime_exact", "expected_pairs", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +36,7 @@ class StoppingSim:
     mean_pairs: float
     median_pairs: float
     futility: bool
+    rho: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -46,21 +54,26 @@ def simulate(
     futility: bool = True,
     looks: tuple[float, ...] = (0.5, 1.0),
     spending: str = "obrien-fleming",
+    rho: float = 0.0,
+    joint: Any | None = None,
 ) -> StoppingSim:
-    """Reject rate, mean and median pairs of `rule` over `reps` simulated cells. The cells are
-    simulated CHUNK_PAIRS pairs at a time (reps × n_max arrays would not fit for a large
-    n_max); below that one chunk draws exactly what it always drew."""
+    """Reject rate, mean and median pairs of `rule` over `reps` simulated cells, each pair
+    drawn from `joint` (a law over (baseline score, compared score)) or, without it, binary
+    rates p1, p2 with within-pair correlation rho. The cells are simulated CHUNK_PAIRS pairs
+    at a time (reps × n_max arrays would not fit for a large n_max)."""
     import numpy as np
 
     if rule not in (sq.ANYTIME, sq.GROUP_SEQUENTIAL):
         raise ValueError(f"unknown rule {rule!r}; expected anytime or group-sequential")
+    law = np.asarray(binary_joint(p1, p2, rho) if joint is None else joint, float)
+    cum = np.cumsum(law.ravel()) / law.sum()
     rng = np.random.default_rng(seed)
     rejects, stops = [], []
     step = max(1, CHUNK_PAIRS // n_max)
     for start in range(0, reps, step):
         rows = min(step, reps - start)
-        base = rng.random((rows, n_max)) < p1
-        comp = rng.random((rows, n_max)) < p2
+        cell = np.minimum(np.searchsorted(cum, rng.random((rows, n_max)), side="right"), cum.size - 1)
+        base, comp = np.divmod(cell, law.shape[1])
         if rule == sq.ANYTIME:
             reject, stop = _anytime(base, comp, n_max, alpha, futility)
         else:
@@ -80,50 +93,11 @@ def simulate(
         float(stop.mean()),
         float(np.median(stop)),
         futility,
+        rho,
     )
 
 
 CHUNK_PAIRS = 1_000_000  # simulated pairs held at once (a few arrays of this many elements)
-
-
-def anytime_exact(
-    p1: float, p2: float, n_max: int, alpha: float = 0.05, futility: bool = True
-) -> tuple[float, float]:
-    """(reject rate, mean pairs) of the anytime rule computed exactly, by pushing the
-    probability of each (W, L) state one pair at a time (independent outcomes in a pair):
-    the Monte Carlo's answer without its noise. Within the exact range only (n_max up to
-    `sequential.ANYTIME_EXACT_MAX`): the programme is O(n_max³)."""
-    import numpy as np
-
-    if n_max > sq.ANYTIME_EXACT_MAX:
-        raise ValueError(f"exact only up to {sq.ANYTIME_EXACT_MAX} pairs; simulate above")
-
-    grid = sq.log_e_grid(n_max)
-    log_c = np.log(sq.anytime_threshold(n_max, alpha)) - sq.EPS
-    pw, pl = p2 * (1 - p1), p1 * (1 - p2)
-    w, l = np.meshgrid(np.arange(n_max + 1), np.arange(n_max + 1), indexing="ij")
-    decided = grid >= log_c
-    alive = np.zeros((n_max + 1, n_max + 1))
-    alive[0, 0] = 1.0
-    reject = pairs = 0.0
-    for n in range(1, n_max + 1):
-        nxt = alive * (1 - pw - pl)
-        nxt[1:, :] += alive[:-1, :] * pw
-        nxt[:, 1:] += alive[:, :-1] * pl
-        stop = decided & (nxt > 0)
-        reject += float(nxt[stop].sum())
-        if futility and n < n_max:
-            r = n_max - n
-            ok = w + l <= n
-            best = np.full(grid.shape, np.inf)
-            best[ok] = np.maximum(
-                grid[np.minimum(w + r, n_max), l], grid[w, np.minimum(l + r, n_max)]
-            )[ok]
-            stop |= ok & (best < log_c)
-        pairs += n * float(nxt[stop].sum())
-        nxt[stop] = 0.0
-        alive = nxt
-    return reject, pairs + n_max * float(alive.sum())
 
 
 def _first(mask: Any) -> tuple[Any, Any]:
@@ -151,8 +125,8 @@ def _anytime(base: Any, comp: Any, n_max: int, alpha: float, futility: bool) -> 
         def log_e(w: Any, l: Any) -> Any:
             return (w + l) * sq.LOG2 + lg[w] + lg[l] - lg[w + l + 1]
 
-    w = np.cumsum(comp & ~base, axis=1)
-    l = np.cumsum(base & ~comp, axis=1)
+    w = np.cumsum(comp > base, axis=1)
+    l = np.cumsum(base > comp, axis=1)
     decided = log_e(w, l) >= log_c
     stopped = decided.copy()
     if futility:
@@ -175,42 +149,55 @@ def _group_sequential(
     looks: tuple[float, ...],
     spending: str,
 ) -> tuple[Any, Any]:
+    """The rule of `sequential.run_group_sequential` over every row: at each look the
+    boundary of each distinct sequence of discordant counts so far (one exact step of its
+    parent's null state), then futility as the replay judges it."""
     import numpy as np
 
     at = sq.look_pairs(tuple(looks), n_max)
-    bounds = sq.gs_boundaries(tuple(n / n_max for n in at), alpha, spending)
-    xb, xc = np.cumsum(base, axis=1), np.cumsum(comp, axis=1)
+    spend = tuple(sq.spent(n / n_max, alpha, spending) for n in at)
+    w, l = np.cumsum(comp > base, axis=1), np.cumsum(base > comp, axis=1)
+    cols = np.asarray(at) - 1
+    disc, lead = (w + l)[:, cols], np.abs(w - l)[:, cols]
     reps = base.shape[0]
     stop = np.full(reps, n_max)
     reject = np.zeros(reps, bool)
     live = np.ones(reps, bool)
+    nodes: dict[tuple[int, ...], ss.Node] = {(): ss.node((), ())}
     for k, n in enumerate(at):
-        b, c = xb[:, n - 1], xc[:, n - 1]
-        z = _z(b, c, n)
-        cross = live & (np.abs(z) >= bounds[k])
-        reject |= cross
-        stop[cross] = n
-        live &= ~cross
+        rows = np.flatnonzero(live)
+        if not len(rows):
+            break
+        seqs, inv = np.unique(disc[rows, : k + 1], axis=0, return_inverse=True)
+        now = {}
+        for u in seqs.tolist():
+            now[tuple(u)] = ss.step(nodes[tuple(u[:-1])], u[-1], spend[k])
+        nodes = now
+        bounds = np.array([now[tuple(u)].bounds[-1] for u in seqs.tolist()])[inv.reshape(-1)]
+        cross = lead[rows, k] >= bounds
+        reject[rows[cross]] = True
+        stop[rows[cross]] = n
+        live[rows[cross]] = False
         if futility and k + 1 < len(at):
-            reachable = np.zeros(reps, bool)
-            for m, cm in zip(at[k + 1 :], bounds[k + 1 :]):
-                r = m - n
-                reachable |= (np.abs(_z(b, c + r, m)) >= cm) | (np.abs(_z(b + r, c, m)) >= cm)
-            fut = live & ~reachable
-            stop[fut] = n
-            live &= ~fut
+            rest = rows[~cross]
+            fut = _futile(lead[rest, k], disc[rest, k], n, at[k + 1 :], spend[k + 1 :])
+            stop[rest[fut]] = n
+            live[rest[fut]] = False
     return reject, stop
 
 
-def _z(b: Any, c: Any, n: int) -> Any:
+def _futile(lead: Any, disc: Any, n: int, later: tuple[int, ...], spend: tuple[float, ...]) -> Any:
+    """`sign_sequential.futile` per row: no later look reachable with every remaining pair
+    discordant in the leader's direction."""
     import numpy as np
 
-    p = (b + c) / (2 * n)
-    var = p * (1 - p) * 2 / n
-    diff = np.sign(c - b) * np.maximum(np.abs(c - b) - sq.CONTINUITY, 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = diff / n / np.sqrt(var)
-    return np.where(var > 0, z, 0.0)
+    reachable = np.zeros(len(lead), bool)
+    for m, a in zip(later, spend):
+        r = m - n
+        values, inv = np.unique(disc + r, return_inverse=True)
+        fb = np.array([ss.fixed_bound(int(v), a) for v in values])[inv.reshape(-1)]
+        reachable |= lead + r >= fb
+    return ~reachable
 
 
 def expected_pairs(

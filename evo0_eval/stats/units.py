@@ -8,6 +8,7 @@ package; `evo0_eval.stopping` builds the units from a protocol and does the stor
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -72,8 +73,8 @@ class State:
         lk = self.look
         label = LABELS[lk.state] or ("better" if lk.direction > 0 else "worse")
         ville = None
-        if self.unit.rule.rule == "anytime":
-            ville = min(1.0, 1.0 / lk.statistic) if lk.statistic > 0 else 1.0
+        if self.unit.rule.rule == "anytime":  # only where it is the decision's own p
+            ville = sq.ville_p(lk.statistic, self.unit.n_max)
         return {
             "unit": self.unit.name,
             "cells": [list(c) for c in self.unit.cells],
@@ -88,14 +89,19 @@ class State:
             "n_max": self.unit.n_max,
             "alpha": self.unit.alpha,
             "alpha_nominal": self.unit.rule.alpha,
-            "statistic": lk.statistic,
-            "boundary": lk.boundary,
+            "statistic": _finite(lk.statistic),
+            "boundary": _finite(lk.boundary),  # None: no attainable value crosses (JSON)
             "p_value": lk.p_value,
             "ville_p": ville,
             "ci": list(lk.ci) if lk.ci else None,
             "wins": sum(1 for p in self.pairs[: lk.pairs] if p[1] > 0),
             "losses": sum(1 for p in self.pairs[: lk.pairs] if p[1] < 0),
         }
+
+
+def _finite(x: float) -> float | None:
+    """A payload number JSON (and PostgreSQL's json type) can store: inf becomes None."""
+    return x if math.isfinite(x) else None
 
 
 def replay(unit: Unit, pairs: list[Any]) -> Look:
@@ -109,6 +115,7 @@ def replay(unit: Unit, pairs: list[Any]) -> Look:
         rule.look_fractions(),
         rule.spending,
         rule.futility,
+        signs=[p[1] for p in pairs],
     )
 
 

@@ -22,10 +22,12 @@ def test_e_value_formula():
     assert math.isclose(math.exp(sq.log_e_value(0, 0)), 1.0)
 
 
-@pytest.mark.parametrize("n_max, approx", [(20, 5.7), (50, 9.3)])
+@pytest.mark.parametrize("n_max, approx", [(10, 9.14), (20, 9.31), (50, 10.31)])
 def test_calibrated_threshold_reproduces_the_published_values(n_max, approx):
+    """Calibrated at the worst-case discordance d = 1 (it was 5.69 / 9.25 at d = 1/2, whose
+    size at d = 1 is 0.074 / 0.057: tests/stats/test_stopping_validity.py)."""
     c = sq.anytime_threshold(n_max, 0.05)
-    assert abs(c - approx) < 0.1
+    assert abs(c - approx) < 0.01
     assert sq._crossing_probability(math.log(c), n_max) <= 0.05
     # tight: the next attainable value below c would exceed alpha
     grid = sq.log_e_grid(n_max)
@@ -42,7 +44,7 @@ def test_crossing_probability_matches_brute_force():
         l = np.cumsum([s < 0 for s in seq])
         if (sq.log_e_value(w, l) >= log_c - 1e-9).any():
             total += prob
-    assert math.isclose(sq._crossing_probability(log_c, n), total, rel_tol=1e-9)
+    assert math.isclose(sq._crossing_probability(log_c, n, 0.5), total, rel_tol=1e-9)
 
 
 @pytest.mark.parametrize("rule", ["anytime", "group-sequential"])
@@ -72,9 +74,10 @@ def test_futility_when_the_threshold_is_out_of_reach():
     look = sq.anytime_look(5, 5, 18, 20, 0.05)
     assert look.state == "futile"
     assert sq.anytime_look(5, 0, 5, 20, 0.05).state == "continue"
-    done = sq.anytime_look(8, 1, 12, 20, 0.05)
+    done = sq.anytime_look(9, 1, 12, 20, 0.05)  # 8 vs 1 (E 5.69) decided at d = 1/2 only
     assert done.state == "decided" and done.direction == 1 and done.p_value <= 0.05
-    assert sq.anytime_look(1, 8, 12, 20, 0.05).direction == -1
+    assert sq.anytime_look(8, 1, 12, 20, 0.05).state == "continue"
+    assert sq.anytime_look(1, 9, 12, 20, 0.05).direction == -1
 
 
 def test_a_tied_sequence_never_decides():
@@ -111,12 +114,10 @@ def test_simulation_replays_the_campaign_rule(rule):
         c = (rng.random(n) < 0.7).astype(int)
         if rule == "anytime":
             look = sq.run_anytime(list(np.sign(c - b)), n, 0.05)
-            rej, stop = _anytime(b[None].astype(bool), c[None].astype(bool), n, 0.05, True)
+            rej, stop = _anytime(b[None], c[None], n, 0.05, True)
         else:
             look = sq.run_group_sequential(list(zip(b, c)), n, 0.05, (0.5, 1.0), "pocock")
-            rej, stop = _group_sequential(
-                b[None].astype(bool), c[None].astype(bool), n, 0.05, True, (0.5, 1.0), "pocock"
-            )
+            rej, stop = _group_sequential(b[None], c[None], n, 0.05, True, (0.5, 1.0), "pocock")
         assert (look.state == "decided") == bool(rej[0]) and look.pairs == stop[0]
 
 
