@@ -26,6 +26,8 @@ from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from evo0_eval.protocol.schemes import known_scheme
+
 ID_MAX = 64  # trials.policy is String(64)
 Value = int | float | str
 
@@ -153,11 +155,13 @@ def variant_uri(base_uri: str | None, sweep: Sweep, value: Value) -> str:
         raise ValueError(f"no binding for swept policy {sweep.policy!r}")
     parts = urlsplit(base_uri)
     scheme = parts.scheme.lower()
+    known = known_scheme(base_uri)
+    slot = known.sweep_slot if known is not None else None
     pair = (str(sweep.parameter), str(value))
-    if scheme == "scripted":
+    if slot == "query":
         query = [q for q in parse_qsl(parts.query, keep_blank_values=True) if q[0] != pair[0]]
         return urlunsplit(parts._replace(query=urlencode([*query, pair])))
-    if scheme in ("ws", "wss", "learned"):
+    if slot == "fragment":
         frag = [q for q in parse_qsl(parts.fragment, keep_blank_values=True) if q[0] != pair[0]]
         return urlunsplit(parts._replace(fragment=urlencode([*frag, pair])))
     raise ValueError(

@@ -14,6 +14,7 @@ from datetime import datetime
 from typing import Any, Protocol
 
 from evo0_eval import __version__
+from evo0_eval.protocol.schemes import is_test_double
 from evo0_eval.report.model import LatencyRow, Report, TagRow
 from evo0_eval.report.tables.build import (
     DOUBLE_PREFIX,
@@ -259,7 +260,7 @@ def _model_bound(agg: Aggregates) -> list[int]:
         {
             cid
             for (cid, *_rest), cell in agg.cells.items()
-            if any(not b.startswith(DOUBLE_PREFIX) for b in cell.bindings)
+            if any(not is_test_double(b) for b in cell.bindings)
         }
     )
 

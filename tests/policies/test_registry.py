@@ -9,12 +9,14 @@ import pytest
 from evo0_eval.errors import UserError
 from evo0_eval.policies import registry
 from evo0_eval.policies.scripted import PickPlaceDouble
+from evo0_eval.protocol import schemes
+from evo0_eval.protocol.sweeps import Sweep, variant_uri
 
 
 @pytest.fixture
 def scheme(monkeypatch):
     """A throwaway scheme name, removed again after the test."""
-    monkeypatch.setattr(registry, "_SCHEMES", dict(registry._SCHEMES))
+    monkeypatch.setattr(schemes, "_SCHEMES", dict(schemes._SCHEMES))
     return "fakepolicy"
 
 
@@ -73,3 +75,42 @@ tasks:
         with pytest.raises(UserError):
             probe_policies({"pi0": uri}, {})
     assert not marker.exists() and "planted_factory" not in sys.modules
+
+
+def test_a_registered_schemes_traits_are_what_every_reader_asks(scheme):
+    """Sweeps, the command-line options, the report's labels and the URI check read a new
+    scheme's traits from its registration, with no prefix compared anywhere else."""
+    registry.register_scheme(
+        scheme,
+        lambda uri, **kw: PickPlaceDouble(""),
+        sweep_slot="fragment",
+        options=("device",),
+        sim_trained=True,
+        test_double=True,
+        check=None,
+    )
+    sweep = Sweep(policy="evo0", parameter="replan_steps", values=[5])
+    assert variant_uri(f"{scheme}:m#seed=1", sweep, 5) == f"{scheme}:m#seed=1&replan_steps=5"
+    opts = {"device": "cpu", "factory": "x:y", "replan_steps": 3}
+    assert registry.options_for(f"{scheme}:m", opts) == {"device": "cpu"}
+    assert registry.options_for("torch:ckpt", opts) == opts
+    assert registry.options_for("scripted:oracle", opts) == {}
+    assert schemes.is_sim_trained(f"{scheme}:m") and schemes.is_test_double(f"{scheme.upper()}:m")
+    assert f"{scheme}:" in schemes.double_prefixes() and "scripted:" in schemes.double_prefixes()
+    assert not schemes.is_test_double("torch:ckpt") and not schemes.is_sim_trained("nouri")
+    registry.check_uri(f"{scheme}:anything")  # no check registered: accepted
+
+
+def test_a_scheme_without_a_sweep_slot_cannot_carry_a_swept_parameter(scheme):
+    registry.register_scheme(scheme, lambda uri, **kw: PickPlaceDouble(""))
+    sweep = Sweep(policy="evo0", parameter="seed", values=[1])
+    with pytest.raises(ValueError, match=f"cannot set seed= in a {scheme}: URI"):
+        variant_uri(f"{scheme}:m", sweep, 1)
+
+
+def test_the_schemes_own_check_refuses_a_malformed_uri():
+    with pytest.raises(ValueError, match="no parameter 'bogus'"):
+        registry.check_uri("scripted:noisy?bogus=1")
+    registry.check_uri("scripted:noisy?depth_mm=12")
+    with pytest.raises(UserError, match="did you mean 'torch'"):
+        registry.check_uri("trch:ckpt")

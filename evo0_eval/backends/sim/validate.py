@@ -153,8 +153,7 @@ def _parse(model: type[BaseModel], data: dict, path: Path, where: Where, errors:
 
 
 def _check_policies(protocol: Protocol, policies, where: Where, errors: list[str]):
-    from evo0_eval.policies.registry import schemes
-    from evo0_eval.policies.scripted import parse_uri
+    from evo0_eval.policies.registry import check_uri, schemes
 
     ids = [*protocol.policies.all, *(s.policy for s in protocol.sweeps)]
     if not isinstance(policies, dict):
@@ -174,16 +173,17 @@ def _check_policies(protocol: Protocol, policies, where: Where, errors: list[str
             errors.append(
                 f"{at}: unknown policy scheme {scheme!r}{did_you_mean(scheme, schemes())}"
             )
-        elif scheme == "scripted":
+        else:
             try:
-                parse_uri(uri)
+                check_uri(uri)
             except ValueError as exc:
                 errors.append(f"{at}: {exc}")
 
 
 def _check_sweep_bindings(protocol: Protocol, policies: dict, where: Where, errors: list[str]):
     """Each variant's URI must be derivable from its swept policy's binding (and valid)."""
-    from evo0_eval.policies.scripted import parse_uri
+    from evo0_eval.policies.registry import check_uri
+    from evo0_eval.protocol.schemes import known_scheme
     from evo0_eval.protocol.sweeps import variant_uri, variants
 
     for vid, (sweep, value) in variants(list(protocol.sweeps)).items():
@@ -193,8 +193,8 @@ def _check_sweep_bindings(protocol: Protocol, policies: dict, where: Where, erro
         i = list(protocol.sweeps).index(sweep)
         try:
             uri = variant_uri(base, sweep, value)
-            if uri.startswith("scripted:"):
-                parse_uri(uri)
+            if known_scheme(uri) is not None:
+                check_uri(uri)
         except ValueError as exc:
             errors.append(f"{where(('sweeps', i))}: {vid}: {exc}")
 

@@ -15,6 +15,7 @@ from typing import Any
 
 from evo0_eval import stats
 from evo0_eval.protocol.schema import CellKey
+from evo0_eval.protocol.schemes import double_prefixes, is_sim_trained
 from evo0_eval.report.deviations import table_deviations
 from evo0_eval.report.model import (
     AverageRow,
@@ -31,7 +32,7 @@ from evo0_eval.report.tables.sequential import apply_sequential
 from evo0_eval.stats import rings_large
 from evo0_eval.store.reads.counts import CellCounts, DeviationFacts
 
-DOUBLE_PREFIX = "scripted:"
+(DOUBLE_PREFIX,) = double_prefixes()  # the test-double scheme's (protocol.schemes)
 MEAN_ONLY = "published mean only (no per-trial scores)"
 
 
@@ -55,14 +56,11 @@ class Part:
     withdrawals: tuple[dict, ...] = ()  # decisions withdrawn after an undo or amend
 
 
-LEARNED_PREFIX = "learned:"
-
-
 def _shown_binding(uri: str) -> str:
     """A binding as a header shows it: no query or fragment (left to provenance); small
     sim-trained models say so, so none passes for Evo-0 or pi0."""
     shown = uri.split("?")[0].split("#")[0]
-    return f"{shown} (sim-trained, not Evo-0 or pi0)" if shown.startswith(LEARNED_PREFIX) else shown
+    return f"{shown} (sim-trained, not Evo-0 or pi0)" if is_sim_trained(shown) else shown
 
 
 def policy_labels(policies: tuple[str, ...], counts: dict[tuple, CellCounts]) -> dict[str, str]:
