@@ -22,6 +22,7 @@ from pydantic import (
 
 from evo0_eval.ids import ID_PATTERN, Ident
 from evo0_eval.ids import first_duplicate as _first_duplicate
+from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
 
@@ -72,11 +73,19 @@ else:
     Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]  # noqa: UP007  a tuple of classes: only Union[] takes it
 
 
-class Stopping(Model):
-    """Sequential stopping of a cell, declared before trial 1 (see stats/sequential.py):
-    `anytime` (calibrated mixture e-value) or `group-sequential` (Lan-DeMets spending)."""
+# The rule names come from the registry (protocol.stopping_rules): a new rule joins unedited.
+if TYPE_CHECKING:
+    RuleName = str
+else:
+    RuleName = Literal[rule_names()]
 
-    rule: Literal["anytime", "group-sequential", "none"] = "none"
+
+class Stopping(Model):
+    """Sequential stopping of a cell, declared before trial 1 (see stats/sequential.py): a
+    rule of `protocol.stopping_rules` (`anytime`: calibrated mixture e-value;
+    `group-sequential`: Lan-DeMets spending; `none`)."""
+
+    rule: RuleName = "none"
     alpha: float = Field(
         0.05,
         strict=False,
@@ -95,11 +104,25 @@ class Stopping(Model):
     spending: Literal["obrien-fleming", "pocock"] = "obrien-fleming"
     scope: Literal["cell", "primary"] = "cell"
 
+    @field_validator("rule", mode="before")
+    @classmethod
+    def _known_rule(cls, v: Any) -> Any:
+        """An unknown rule is one line with a did-you-mean (the registry's), not a list."""
+        if isinstance(v, str):
+            stopping_rule(v)
+        return v
+
+    @property
+    def active(self) -> bool:
+        """Whether the rule ever stops a cell (`none` does not)."""
+        return stopping_rule(self.rule).active
+
     @model_validator(mode="after")
     def _looks(self) -> Stopping:
         if self.looks is not None:
-            if self.rule != "group-sequential":
-                raise ValueError("looks are for rule: group-sequential only")
+            if not stopping_rule(self.rule).takes_looks:
+                takers = [r for r in rule_names() if stopping_rule(r).takes_looks]
+                raise ValueError(f"looks are for rule: {' or '.join(takers)} only")
             if list(self.looks) != sorted(set(self.looks)):
                 raise ValueError("looks must be increasing information fractions, e.g. [0.5, 1.0]")
         return self
@@ -425,16 +448,16 @@ def _check_stopping(p: Protocol) -> None:
         raise ValueError("with stopping scope: primary, tasks cannot declare their own stopping")
     for cell in p.cells():
         rule = p.stopping_for(cell.task)
-        if rule.rule == "none":
+        if not rule.active:
             continue
         if cell.task.stopping and rule.n_max is not None and rule.n_max > cell.task.trials:
             raise ValueError(
                 f"stopping n_max {rule.n_max} exceeds task {cell.task.id!r}'s "
                 f"{cell.task.trials} trials (pairs per cell)"
             )
-        if rule.rule == "group-sequential" and cell.score.ordinal:
+        if not stopping_rule(rule.rule).stops_rings and cell.score.ordinal:
+            others = " or ".join(f"rule: {r}" for r in rule_names() if stopping_rule(r).stops_rings)
             raise ValueError(
-                f"task {cell.task.id!r} is ring-scored: group-sequential stopping uses the "
-                "two-proportion score statistic and cannot stop it; use rule: anytime (a "
-                "paired sign rule on the ring difference) or rule: none"
+                f"task {cell.task.id!r} is ring-scored: {rule.rule} stopping cannot stop it "
+                f"({stopping_rule(rule.rule).summary}); use {others}"
             )
