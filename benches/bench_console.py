@@ -1,7 +1,8 @@
 """Web console: POST outcome -> next trial rendered, p50/p99 over N trials, against a real
 `evo0-eval serve` process on loopback, against the CLI's operator step (bench_operator.py's
 scripted session) in the same run, the two interleaved step by step so both see the same
-machine load. Goal: console p50 and p99 <= 2x the CLI's.
+machine load. Goal (issue 21): the API step's p50 <= 2x the CLI's, same run; the load
+average before and after is printed, since the 2-core VM is shared.
 
 Two console paths are timed per trial:
 - api:  POST /api/v1/trials/{id}/outcome, whose answer carries the next trial (`next`), as a
@@ -156,23 +157,26 @@ def line(label: str, v: list[float]) -> tuple[float, float]:
     return p50, p99
 
 
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def main() -> None:
+    before = load()
     with tempfile.TemporaryDirectory() as d:
         cli, api, page = run_interleaved(Path(d))
     print(
         f"trials: {N_TRIALS} per face (console: alternately via the API and the page), "
-        f"steps interleaved CLI/console"
+        f"steps interleaved CLI/console; load average {before} before, {load()} after"
     )
     c50, c99 = line("CLI: score entered -> next trial shown", cli)
-    for label, v in (
-        ("console API: POST outcome (answer carries next)", api),
-        ("console page: POST form -> next page HTML", page),
+    for label, v, goal in (
+        ("console API: POST outcome (answer carries next)", api, True),
+        ("console page: POST form -> next page HTML", page, False),
     ):
         p50, p99 = line(label, v)
-        print(
-            f"{'':<44} vs CLI: p50 {p50 / c50:.1f}x  p99 {p99 / c99:.1f}x  goal <= 2x: "
-            f"{'met' if p50 <= 2 * c50 and p99 <= 2 * c99 else 'NOT met'}"
-        )
+        verdict = f"  goal p50 <= 2x: {'met' if p50 <= 2 * c50 else 'NOT met'}" if goal else ""
+        print(f"{'':<44} vs CLI: p50 {p50 / c50:.2f}x  p99 {p99 / c99:.2f}x{verdict}")
 
 
 if __name__ == "__main__":
