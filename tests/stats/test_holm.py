@@ -1,4 +1,4 @@
-"""Holm's adjustment (written small in report.stats.common) against statsmodels'
+"""Holm's adjustment (written small in stats.common) against statsmodels'
 `multipletests(method="holm")` as the independent reference: random families of every size up
 to 12, ties, zeros, ones, and None/nan entries that must pass through untouched."""
 
