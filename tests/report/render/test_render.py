@@ -319,11 +319,12 @@ def test_plots_png_and_svg(tmp_path):
         ("golden-tasks", "posterior"),
         ("golden-conditions", "success"),
         ("golden-conditions", "degradation-shift"),
+        ("golden-conditions", "drop"),
         ("golden-conditions", "posterior"),
     }
     paths = save_figures(figs, tmp_path)
     files = [p for ps in paths.values() for p in ps]
-    assert len(files) == 12
+    assert len(files) == 14
     for p in files:
         head = p.read_bytes()[:8]
         assert head.startswith(b"\x89PNG") if p.suffix == ".png" else b"<?xml" in head
