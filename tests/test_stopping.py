@@ -199,7 +199,8 @@ def test_group_sequential_in_a_campaign_looks_at_the_planned_pairs(tmp_path):
     assert "paired sign" in d["method"] and d["statistic"] == pytest.approx(8**0.5)
     store, camp = _campaign(tmp_path, rule="group-sequential", db="obf.db")
     lines = _score_pairs(store, camp, 16, settle=True)
-    assert lines[7] == "continue (pair 8/16)" and lines[15] == "DECIDED after 16 pairs: the cell stops"
+    assert lines[7] == "continue (pair 8/16)"
+    assert lines[15] == "DECIDED after 16 pairs: the cell stops"
 
 
 @pytest.mark.parametrize(

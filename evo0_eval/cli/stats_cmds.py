@@ -1,97 +1,25 @@
 """`stats ci|compare|paired|power|mde|stopping`: one-line answers to everyday statistical questions.
 
-Numbers are parsed here (as text, so a bad value is one `error: --flag: ...` line and exit 1
-rather than click's usage block); the statistics live in :mod:`evo0_eval.stats`, imported
-inside each command so `evo0-eval --help` does not load scipy.
+Numbers are parsed as text (`stats_fields`: a bad value is one `error: --flag: ...` line and
+exit 1 rather than click's usage block); the statistics live in :mod:`evo0_eval.stats`,
+imported inside each command so `evo0-eval --help` does not load scipy. `stats stopping` is
+in `stats_stopping`.
 """
 
 from __future__ import annotations
 
-import json
-import math
-from enum import Enum
-from typing import Annotated, Any, NoReturn
+from typing import Annotated, Any
 
 import typer
 
-from evo0_eval.errors import UserError
-
-
-class StatsFormat(str, Enum):
-    table = "table"
-    json = "json"
-
-
-FormatOpt = Annotated[StatsFormat, typer.Option("--format", help="Output format.")]
-AlphaOpt = Annotated[
-    str, typer.Option("--alpha", metavar="A", help="Significance level (two-sided).")
-]
-PowerOpt = Annotated[str, typer.Option("--power", metavar="P", help="Target power.")]
-
-
-def _fail(location: str, message: str) -> NoReturn:
-    raise UserError(message, location)
-
-
-def _number(location: str, text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        _fail(location, f"not a number: {text!r}")
-    if not math.isfinite(value):
-        _fail(location, f"not a finite number: {text!r}")
-    return value
-
-
-def _unit(location: str, text: str, *, open_ends: bool = False) -> float:
-    """A probability; alpha and power must lie strictly inside (0, 1)."""
-    value = _number(location, text)
-    if open_ends and not 0 < value < 1:
-        _fail(location, "must be strictly between 0 and 1")
-    if not 0 <= value <= 1:
-        _fail(location, "must be between 0 and 1")
-    return value
-
-
-def _count(location: str, text: str, *, minimum: int = 0) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        _fail(location, f"not a whole number: {text!r}")
-    if value < minimum:
-        _fail(location, f"must be at least {minimum}")
-    return value
-
-
-def _fraction(location: str, text: str) -> tuple[int, int]:
-    """`K/N`: K successes out of N trials."""
-    parts = text.split("/")
-    if len(parts) != 2:
-        _fail(location, f"expected K/N such as 10/15, got {text!r}")
-    k = _count(location, parts[0].strip())
-    n = _count(location, parts[1].strip())
-    if n < 1:
-        _fail(location, f"{text}: N must be at least 1")
-    if k > n:
-        _fail(location, f"{text}: more successes than trials")
-    return k, n
-
-
-def _emit(fmt: StatsFormat, headline: str, fields: dict[str, Any]) -> None:
-    """JSON: the fields, nan as null. Table: a headline, then one aligned `key  value` line each."""
-    clean = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in fields.items()}
-    if fmt is StatsFormat.json:
-        typer.echo(json.dumps(clean, indent=2))
-        return
-    typer.echo(headline)
-    width = max(len(k) for k in clean)
-    for key, value in clean.items():
-        shown = "-" if value is None else (f"{value:.4g}" if isinstance(value, float) else value)
-        typer.echo(f"  {key:<{width}}  {shown}")
-
-
-def _pct(x: float | None) -> str:
-    return "none" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}%"
+from evo0_eval.cli.stats_fields import AlphaOpt, FormatOpt, PowerOpt, StatsFormat
+from evo0_eval.cli.stats_fields import count as _count
+from evo0_eval.cli.stats_fields import emit as _emit
+from evo0_eval.cli.stats_fields import fail as _fail
+from evo0_eval.cli.stats_fields import fraction as _fraction
+from evo0_eval.cli.stats_fields import pct as _pct
+from evo0_eval.cli.stats_fields import unit as _unit
+from evo0_eval.cli.stats_stopping import stopping
 
 
 def ci(
@@ -282,64 +210,6 @@ def mde(
             "p2_up": r.p2_up,
             "p2_down": r.p2_down,
             "method": r.method,
-        },
-    )
-
-
-class RuleChoice(str, Enum):
-    anytime = "anytime"
-    group_sequential = "group-sequential"
-
-
-def stopping(
-    p1: Annotated[str, typer.Option("--p1", metavar="P", help="Baseline success rate.")],
-    p2: Annotated[str, typer.Option("--p2", metavar="P", help="Compared policy's rate.")],
-    n_max: Annotated[str, typer.Option("--n-max", metavar="N", help="Pairs per cell.")],
-    rule: Annotated[
-        RuleChoice, typer.Option("--rule", help="The stopping rule.")
-    ] = RuleChoice.anytime,
-    reps: Annotated[str, typer.Option("--reps", metavar="R", help="Simulated cells.")] = "20000",
-    seed: Annotated[str, typer.Option("--seed", metavar="S", help="Random seed.")] = "1",
-    alpha: AlphaOpt = "0.05",
-    format: FormatOpt = StatsFormat.table,
-) -> None:
-    """Simulate a sequential stopping rule: how often it rejects, how many pairs it takes."""
-    a = _unit("--alpha", alpha, open_ends=True)
-    r1, r2 = _unit("--p1", p1), _unit("--p2", p2)
-    n = _count("--n-max", n_max, minimum=2)
-    if n > 2000:
-        _fail("--n-max", "at most 2000 pairs per cell")
-    r = _count("--reps", reps, minimum=1)
-    if r * n > 50_000_000:
-        _fail("--reps", f"{r} reps of {n} pairs is too many to simulate (limit 5e7 pairs)")
-    from evo0_eval.stats.sequential_sim import anytime_exact, simulate
-
-    res = simulate(r1, r2, n, rule=rule.value, alpha=a, reps=r, seed=_count("--seed", seed))
-    from evo0_eval.stats.sequential import ANYTIME_EXACT_MAX
-
-    exact = (
-        anytime_exact(r1, r2, n, a)
-        if rule is RuleChoice.anytime and n <= ANYTIME_EXACT_MAX
-        else (None, None)
-    )
-    _emit(
-        format,
-        f"{rule.value} rule, {_pct(r1)} vs {_pct(r2)}, n_max {n}: rejects "
-        f"{_pct(res.reject_rate)}, mean {res.mean_pairs:.1f} pairs, median "
-        f"{res.median_pairs:g} ({r} simulated cells)",
-        {
-            "rule": res.rule,
-            "n_max": n,
-            "alpha": a,
-            "p1": r1,
-            "p2": r2,
-            "reject_rate": res.reject_rate,
-            "mean_pairs": res.mean_pairs,
-            "median_pairs": res.median_pairs,
-            "reps": r,
-            "seed": res.seed,
-            "exact_reject_rate": exact[0],
-            "exact_mean_pairs": exact[1],
         },
     )
 

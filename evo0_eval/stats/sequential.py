@@ -107,9 +107,7 @@ def _log_e(w: int, l: int) -> float:
     return (w + l) * LOG2 + math.lgamma(w + 1) + math.lgamma(l + 1) - math.lgamma(w + l + 2)
 
 
-def _crossing_probability(
-    log_c: float, n_max: int, discordance: float = MAX_DISCORDANCE
-) -> float:
+def _crossing_probability(log_c: float, n_max: int, discordance: float = MAX_DISCORDANCE) -> float:
     """P_H0(log E ≥ log_c after some pair ≤ n_max): each pair is discordant with probability
     `discordance`, a discordant pair a fair coin. Mass that has not crossed is pushed one pair
     at a time over the (W, L) grid; crossed mass is absorbed."""

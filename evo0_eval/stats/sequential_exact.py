@@ -190,7 +190,7 @@ def gs_worst_case(
     steps = [b - a for a, b in zip((0, *at), at)]
     if math.prod(s + 1 for s in steps) > MAX_PATHS:
         return None
-    best = (0.0, ())
+    best: tuple[float, tuple[int, ...]] = (0.0, ())
 
     def walk(k: int, parent: ss.Node) -> None:
         nonlocal best

@@ -72,7 +72,9 @@ def simulate(
     step = max(1, CHUNK_PAIRS // n_max)
     for start in range(0, reps, step):
         rows = min(step, reps - start)
-        cell = np.minimum(np.searchsorted(cum, rng.random((rows, n_max)), side="right"), cum.size - 1)
+        cell = np.minimum(
+            np.searchsorted(cum, rng.random((rows, n_max)), side="right"), cum.size - 1
+        )
         base, comp = np.divmod(cell, law.shape[1])
         if rule == sq.ANYTIME:
             reject, stop = _anytime(base, comp, n_max, alpha, futility)
