@@ -4,7 +4,7 @@ A fixed-n p-value computed on a cell that stopped because the data looked decisi
 valid (optional stopping inflates its error rate), so for every stopped comparison the
 report's primary p-value becomes the rule's own: the anytime rule's sequential p (the
 null probability, exact for n_max, of an e-value as large as the one that stopped it; Ville's
-min(1, 1/E) is quoted beside it), or the group-sequential stage-wise p with its repeated
+min(1, 1/E) only where the rule decides at 1/alpha), or the group-sequential stage-wise p with its repeated
 confidence interval. `p_adjusted` multiplies by the Bonferroni family the rule was run
 under. The fixed-n p is kept only in a note, marked not primary. Skipped trials are listed
 in the deviations section from the store's trial statuses.
@@ -94,11 +94,12 @@ def _note(table: str, d: dict, old: list[str], family: int) -> str:
         "not_resolved": "not resolved at n_max",
     }.get(d.get("decision"), d.get("decision"))  # type: ignore[arg-type]  # decision is text
     p = d.get("p_value")
+    bound = "unreachable" if d.get("boundary") is None else f"{d['boundary']:.3g}"
+    ville = "" if d.get("ville_p") is None else f", Ville p {d['ville_p']:.3g}"
     stat = (
-        f"e-value {d['statistic']:.3g} vs threshold {d['boundary']:.3g}, Ville p "
-        f"{d.get('ville_p') or 1:.3g}"
+        f"e-value {d['statistic']:.3g} vs threshold {bound}{ville}"
         if d["rule"] == "anytime"
-        else f"z {d['statistic']:.3g} vs boundary {d['boundary']:.3g}"
+        else f"McNemar z {d['statistic']:.3g} vs boundary {bound}"
     )
     ci = d.get("ci")
     interval = f", repeated CI {ci[0]:+.3f} to {ci[1]:+.3f}" if ci else ""
