@@ -257,3 +257,76 @@ def test_rendered_in_markdown_and_html_with_the_plot():
     assert len(ax.containers) == 2  # one errorbar series per policy
     html = render_html(report, figs)
     assert 'alt="deg drop"' in html and "degradation from base" in html
+
+
+CAMPAIGN = """
+name: deg-campaign
+version: "1"
+policies: {baseline: pi0, compare: [evo0]}
+blinding: false
+tasks:
+  - {id: can, title: Can, instruction: shelve it, trials: 10}
+conditions:
+  - {id: base, title: Base}
+  - id: camera
+    title: Camera tilt
+    levels:
+      - {id: up, title: 10 degrees up, magnitude: 10, unit: deg}
+      - {id: down, title: 10 degrees down, magnitude: -10, unit: deg}
+"""
+# successes per cell: evo0 at its first k initial conditions, pi0 at k shifted by 3, so
+# some pairs are discordant
+K = {"base": (8, 8), "up": (7, 2), "down": (6, 3)}
+
+
+def _pairs_of(level: str) -> tuple[int, int]:
+    """(only evo0, only pi0) over the 10 shared initial conditions, counted here."""
+    ke, kp = K[level]
+    e = [i < ke for i in range(10)]
+    p = [(i + 3) % 10 < kp for i in range(10)]
+    return sum(a and not b for a, b in zip(e, p)), sum(b and not a for a, b in zip(e, p))
+
+
+def test_campaign_report_json_uses_the_recorded_pairs(tmp_path):
+    """Through the operator's store and `report --format json`: the rows, paired, with the
+    p of Fisher's test on the discordant pairs counted from the outcomes."""
+    import json
+
+    from evo0_eval.scoring import Outcome
+    from tests.conftest import write
+    from tests.report.conftest import invoke, record_all
+
+    def outcome(t):
+        ke, kp = K[t.level if t.condition == "camera" else "base"]
+        if t.policy == "evo0":
+            return Outcome(success=t.initial_index < ke)
+        return Outcome(success=(t.initial_index + 3) % 10 < kp)
+
+    db = str(tmp_path / "deg.db")
+    record_all(db, write(tmp_path / "deg.yaml", CAMPAIGN), outcome)
+    res = invoke("report", "--db", db, "--format", "json", "--out", "-")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    rows = {r["level"]: r for r in data["interaction"]}
+    assert set(rows) == {"up", "down", None} and all(r["paired"] for r in rows.values())
+    base = _pairs_of("base")
+    up, down = _pairs_of("up"), _pairs_of("down")
+    assert rows["up"]["p"] == pytest.approx(fisher_exact([base, up]).pvalue, abs=1e-12)
+    pooled = [up[0] + down[0], up[1] + down[1]]
+    assert rows[None]["p"] == pytest.approx(fisher_exact([base, pooled]).pvalue, abs=1e-12)
+    drops = {(r["policy"], r["level"]): r["drop"] for r in data["degradation"]}
+    assert drops[("pi0", "up")] == pytest.approx(0.6) and drops[("evo0", None)] == pytest.approx(
+        0.8 - 13 / 20
+    )
+
+
+def test_reference_show_json_has_the_rows():
+    import json
+
+    from tests.report.conftest import invoke
+
+    res = invoke("reference", "show", "evo0-paper", "--format", "json", "--out", "-")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)
+    assert len(data["interaction"]) == 13 and len(data["degradation"]) == 26
+    assert {r["table"] for r in data["interaction"]} == {"robustness"}
