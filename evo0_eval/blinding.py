@@ -3,8 +3,11 @@
 A campaign whose protocol says `blinding: true` is *hidden* while it is unfinished, unless
 someone recorded an `unblind` event (`evo0-eval unblind`). Hidden means: codes and arms
 only; no policy id, no policy URI, no per-policy results. A finished campaign, one run
-without blinding, or one imported from a file (its rows came with their policies) is revealed. Every command that can show policies (plan --campaign,
-status, report, export) asks `is_revealed` at its entry point, so the rule lives here once.
+without blinding, or one imported from a file (its rows came with their policies) is
+revealed. The rule itself is `protocol.disclosure.revealed`, a pure function of those four
+facts; `is_revealed` reads them from the database for every view that can show policies
+(plan --campaign, status, report, export, the operator service and every console response),
+and the report library reads them from its campaign records, so all decide alike.
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from collections.abc import Iterable
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.disclosure import hidden_message, revealed
+from evo0_eval.protocol.schema import Protocol
 from evo0_eval.stopping import shown_decision  # the views' rule; stopping's lines use it too
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
@@ -23,13 +28,19 @@ from evo0_eval.store.writes import repo
 HIDDEN = "[blinded]"
 
 
-def is_revealed(session: Session, campaign: m.Campaign) -> bool:
-    """True when the campaign's policies may be shown (see the module doc)."""
-    if campaign.finished_at is not None or campaign.backend == "import":
-        return True  # an imported campaign arrived with its policy column: nothing to hide
-    if not repo.campaign_protocol(campaign).blinding:
-        return True
-    return blinding_rows.unblind_event(session, campaign.id) is not None
+def is_revealed(session: Session, campaign: m.Campaign, protocol: Protocol | None = None) -> bool:
+    """True when the campaign's policies may be shown: protocol.disclosure.revealed over the
+    stored facts. The pinned protocol (`protocol`, when the caller holds it parsed) and the
+    unblind event are read only when they can decide."""
+    finished, imported = campaign.finished_at is not None, campaign.backend == "import"
+    open_ = not (finished or imported)
+    blinding = open_ and bool((protocol or repo.campaign_protocol(campaign)).blinding)
+    return revealed(
+        blinding=blinding,
+        finished=finished,
+        imported=imported,
+        unblinded=blinding and blinding_rows.unblind_event(session, campaign.id) is not None,
+    )
 
 
 def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:
@@ -55,13 +66,6 @@ def reproduction(session: Session, campaign: m.Campaign) -> tuple[int, int]:
     stored = blinding_rows.planned_rows(session, campaign.id)
     same = sum(a == b for a, b in zip(rebuilt, stored)) if len(rebuilt) == len(stored) else 0
     return same, len(stored)
-
-
-def hidden_message(campaign_id: int) -> str:
-    return (
-        f"campaign {campaign_id} is blinded and unfinished: per-policy results are hidden "
-        f"until it finishes or `evo0-eval unblind {campaign_id}`"
-    )
 
 
 def latest_revealed(session: Session) -> tuple[list[int], list[int]]:

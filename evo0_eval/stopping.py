@@ -27,9 +27,10 @@ from evo0_eval.stats.units import (
     Key,
     State,
     Unit,
-    cell_name,
     comparison_pairs,
+    decision_units,
     replay,
+    same_decision,
 )
 
 DIRECTIONS = frozenset({"better", "worse"})
@@ -48,28 +49,7 @@ def shown_decision(decision, revealed: bool):
 
 def units(protocol: Protocol) -> list[Unit]:
     """The protocol's decision units, each with its rule, n_max and adjusted alpha."""
-    cells = protocol.cells()
-    rings = frozenset(c.key for c in cells if c.score.ordinal)
-    compares = len(protocol.policies.compare)
-    top = protocol.stopping
-    if top is not None and top.scope == "primary" and top.rule != "none":
-        n_max = sum(min(top.n_max or c.task.trials, c.task.trials) for c in cells)
-        return [
-            Unit("primary", tuple(c.key for c in cells), top, n_max, top.alpha / compares, rings)
-        ]
-    rules = [(c, protocol.stopping_for(c.task)) for c in cells]
-    family = compares * sum(r.rule != "none" for _, r in rules) or 1
-    return [
-        Unit(
-            cell_name(c.key),
-            (c.key,),
-            r,
-            min(r.n_max or c.task.trials, c.task.trials),
-            r.alpha / family,
-            rings,
-        )
-        for c, r in rules
-    ]
+    return decision_units(protocol)
 
 
 def states(
@@ -154,17 +134,8 @@ def settle(
     return lines
 
 
-SAME = ("state", "decision", "direction", "pairs", "wins", "losses", "n_max", "rule")
-
-
 def _same_decision(old: dict, new: dict) -> bool:
-    """The stored decision is the recomputed one (its statistic to 9 digits: JSON floats)."""
-
-    def stat(d):
-        v = d.get("statistic")
-        return None if v is None else float(f"{v:.9g}")
-
-    return all(old.get(k) == new.get(k) for k in SAME) and stat(old) == stat(new)
+    return same_decision(old, new)
 
 
 def _skips(

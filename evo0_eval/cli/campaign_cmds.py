@@ -218,76 +218,25 @@ def amend(
 ) -> None:
     """Record a corrected outcome (score, tags and/or notes) for a scored trial; the old
     version stays in the audit. Prints the outcome before and after."""
-    from evo0_eval import stopping
-    from evo0_eval.backends.operator import describe_outcome, stored_outcome
-    from evo0_eval.protocol.schema import CellKey
+    from evo0_eval.service import coordinator
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
 
-    if not reason.strip():
+    if not reason.strip():  # before the database is opened
         raise UserError("a reason is required", location="--reason")
-    if score is None and tags is None and notes is None:
-        raise UserError("nothing to change: give --score, --tags and/or --notes", location="amend")
-    with open_store(db, create=False) as store, store.session() as s:
-        t = repo.get_trial(s, trial)
-        if t.status != "done" or t.outcome is None:
-            raise UserError(
-                f"trial {t.id} is {t.status}; only scored trials can be amended", location="TRIAL"
-            )
-        protocol = repo.campaign_protocol(t.campaign)
-        cell = protocol.cell(CellKey.of(t))
-        before = stored_outcome(t.outcome)
-        new = _amended(
-            before,
-            cell,
-            list(protocol.failure_tags),
-            score,
-            tags,
-            notes,
-            trial=f"trial {t.id} ({'/'.join(k for k in CellKey.of(t) if k)})",
+    with open_store(db, create=False) as store:
+        done = coordinator.amend(
+            store,
+            trial,
+            reason,
+            operator_name(operator),
+            score=score,
+            tags=tags,
+            notes=notes,
         )
-        row = repo.amend(s, t, new, reason.strip(), operator_name(operator))
-        after = stored_outcome(row)
-        typer.echo(
-            f"Trial {t.id}: {one_line(describe_outcome(cell, before))} -> "
-            f"{one_line(describe_outcome(cell, after))}"
-        )
-        typer.echo(f"outcome version {row.version} recorded ({one_line(reason.strip())}).")
-        # the cell's decision follows the amended outcomes: withdrawn if they no longer reach it
-        for line in stopping.settle(
-            s, t.campaign_id, protocol, operator=operator_name(operator), cell=CellKey.of(t)
-        ):
-            typer.echo(line)
-
-
-def _amended(before, cell, allowed: list[str], score, tags, notes, trial: str):
-    """The old outcome with each given option replaced, each parsed with its own error. A
-    score of the wrong kind is told in terms of the trial (`trial`: its id and cell), since
-    the user chose the trial, not the kind: `trial 17 (peg_in_hole) is scored binary: ...`."""
-    from dataclasses import replace
-
-    from evo0_eval.scoring import ScoreError, parse_score_text, parse_tags
-
-    new = replace(before, extra={})
-    if score is not None:
-        try:
-            f = parse_score_text(cell.score, score)
-        except ScoreError as exc:
-            kind, usage = _score_kind(cell.score)
-            raise UserError(
-                f"{trial} is scored {kind}: use {usage} ({exc})", location="--score"
-            ) from None
-        new = replace(new, success=f.success, score=f.score, stages=f.stages)
-    if tags is not None:
-        new = replace(
-            new,
-            tags=()
-            if tags.strip().lower() == "none"
-            else _parsed(lambda: parse_tags(allowed, tags), "--tags"),
-        )
-    if notes is not None:
-        new = replace(new, notes=notes)
-    return new
+    typer.echo(f"Trial {done.trial}: {one_line(done.before)} -> {one_line(done.after)}")
+    typer.echo(f"outcome version {done.version} recorded ({one_line(reason.strip())}).")
+    for line in done.lines:  # a decision the amended outcomes no longer reach is withdrawn
+        typer.echo(line)
 
 
 def unblind(
@@ -307,37 +256,26 @@ def unblind(
     """Reveal a blinded campaign's policies before it finishes: records an `unblind` event
     (who, when, why) and prints the campaign's secret; `plan --campaign --reveal`, `status`,
     `report` and `export` then show them."""
-    from evo0_eval.blinding import is_revealed
-    from evo0_eval.store.reads import blinding_rows
+    from evo0_eval.service import coordinator
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
 
     who = operator_name(operator, default=_login())  # checked before anything is read
-    with open_store(db, create=False) as store, store.session() as s:
-        camp = repo.get_campaign(s, campaign)
-        if is_revealed(s, camp):
-            why = (
-                "is finished"
-                if camp.finished_at is not None
-                else "was already unblinded"
-                if blinding_rows.unblind_event(s, camp.id)
-                else "is not blinded"
-            )
-            typer.echo(f"Campaign {camp.id} {why}: its policies are already shown.")
-            return
-        event = blinding_rows.record_unblind(s, camp, who, reason.strip())
-        pending = event.payload["pending"]
+    with open_store(db, create=False) as store:
+        done = coordinator.unblind(store, campaign, who, reason)
+    if done.already is not None:
+        typer.echo(f"Campaign {done.campaign} {done.already}: its policies are already shown.")
+        return
+    typer.echo(
+        f"Campaign {done.campaign} unblinded by {one_line(who)} at "
+        f"{done.at:%Y-%m-%d %H:%M:%S} UTC with {done.pending} trials pending"
+        + (f" ({one_line(reason.strip())})." if reason.strip() else ".")
+    )
+    if done.secret:
         typer.echo(
-            f"Campaign {camp.id} unblinded by {one_line(who)} at {event.at:%Y-%m-%d %H:%M:%S} UTC "
-            f"with {pending} trials pending"
-            + (f" ({one_line(reason.strip())})." if reason.strip() else ".")
+            f"Its secret (codes and policy order): {one_line(done.secret)}; "
+            f"`evo0-eval plan --campaign {done.campaign} --reveal` shows the order and "
+            f"checks that the secret rebuilds it."
         )
-        if camp.code_secret:
-            typer.echo(
-                f"Its secret (codes and policy order): {one_line(camp.code_secret)}; "
-                f"`evo0-eval plan --campaign {camp.id} --reveal` shows the order and "
-                f"checks that the secret rebuilds it."
-            )
 
 
 def _login() -> str:
@@ -347,31 +285,6 @@ def _login() -> str:
         return getpass.getuser()
     except Exception:  # noqa: BLE001 - no login name: a neutral one
         return "coordinator"
-
-
-def _score_kind(spec) -> tuple[str, str]:
-    """(the kind, how `amend --score` takes it): ("binary", "--score y or --score n"), ..."""
-    shape = spec.web_spec()
-    if "stages" in shape:
-        return (
-            f"in stages ({', '.join(shape['stages'])})",
-            "--score with y or n per stage, in order (e.g. --score y,n)",
-        )
-    if "max" in shape:
-        return f"{shape['kind']} 0..{shape['max']}", f"--score 0..{shape['max']}"
-    if shape["kind"] == "binary":
-        return "binary", "--score y or --score n"
-    return shape["kind"], "--score in its text form"
-
-
-def _parsed(parse, option: str):
-    """Run a scoring parser; its ScoreError becomes a one-line error naming the option."""
-    from evo0_eval.scoring import ScoreError
-
-    try:
-        return parse()
-    except ScoreError as exc:
-        raise UserError(str(exc), location=option) from None
 
 
 def register(app: typer.Typer) -> None:

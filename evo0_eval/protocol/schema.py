@@ -268,9 +268,11 @@ class Analysis(Model):
     family: Literal["table", "protocol"] = Field(
         "table", description="Holm family: every planned comparison of the table | of the protocol"
     )
-    paired: Literal["auto", "off"] = Field(
+    paired: Literal["auto", "yes", "no", "off"] = Field(
         "auto",
-        description="exact McNemar when both arms of a pair have recorded initial conditions",
+        description="the primary is a stratified paired test (exact McNemar over the pairs) "
+        "and cells get paired tests: auto = when the design records pairs (shared initial "
+        "conditions), yes = always (no pairs: no primary test), no (or off) = never",
     )
     comparisons: Literal["baseline", "all-pairs"] = "baseline"
     common_random_numbers: bool = Field(
@@ -281,6 +283,12 @@ class Analysis(Model):
     stratify: Literal["station"] | None = Field(
         None, description="station: also a station-stratified CMH per compared policy"
     )
+
+    @field_validator("paired", mode="before")
+    @classmethod
+    def _yaml_booleans(cls, v: Any) -> Any:
+        """YAML 1.1 reads a bare `yes`/`no` as a boolean: take it as the word it was."""
+        return {True: "yes", False: "no"}.get(v, v) if isinstance(v, bool) else v
 
     @model_serializer(mode="wrap")
     def _drop_unset_stratify(self, handler: SerializerFunctionWrapHandler) -> Any:

@@ -14,6 +14,7 @@ from datetime import datetime
 from typing import Any, Protocol
 
 from evo0_eval import __version__
+from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schemes import is_test_double
 from evo0_eval.report.model import LatencyRow, Report, TagRow
 from evo0_eval.report.tables.build import (
@@ -81,6 +82,10 @@ def collect_report(
     rng: Any,
     with_artifacts: bool = False,
 ) -> Report:
+    """The report of `campaigns`. A blinded, unfinished campaign is refused in one line, as
+    `evo0-eval report` refuses it (protocol.disclosure: the one rule), so the library never
+    shows per-policy results the CLI would hide."""
+    refuse_hidden(campaigns, location="report")
     names = table_names(campaigns)
     ids = [c.id for c in campaigns]
     infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}

@@ -136,8 +136,12 @@ class ComparisonRow:
     paired_p: float | None = None  # exact McNemar over pairs from the same initial condition
     paired_n: int | None = None
     paired_p_adjusted: float | None = None  # Holm over the family's McNemar p-values
-    role: str = "secondary"  # primary | secondary (from the protocol's analysis block)
+    role: str = "secondary"  # primary | secondary | descriptive | exploratory
     in_family: bool = False  # planned: in the Holm family (p = 1 when untestable)
+    p_source: str = "fixed-n"  # fixed-n | sequential (a stopping rule's own p) | descriptive
+    p_in_family: float | None = None  # the p this row entered its Holm family with
+    paired_ci_low: float | None = None  # Tango 95 % interval over the recorded pairs
+    paired_ci_high: float | None = None
     k1: int | None = None  # counts behind the comparison (binary), for wording and MDE
     n1: int = 0
     k0: int | None = None
@@ -154,6 +158,10 @@ class ComparisonRow:
             paired_test="mcnemar-exact" if self.paired_p is not None else None,
             role=self.role,
             in_family=self.in_family,
+            p_source=self.p_source,
+            p_in_family=self.p_in_family,
+            paired_ci_low=self.paired_ci_low,
+            paired_ci_high=self.paired_ci_high,
         )
         return clean(d)
 
@@ -171,6 +179,11 @@ class PooledRow:
     p_adjusted: float | None = None  # Holm across the table's pooled rows (several policies)
     diff: float | None = None  # pooled rate difference (descriptive: total k/n per arm)
     warning: str = ""  # why the pooled test may not be valid for the design
+    p_source: str = "fixed-n"  # fixed-n | sequential (scope: primary stopped the campaign)
+    paired: bool = False  # a stratified paired test over the recorded pairs
+    pairs: int | None = None  # pairs behind a paired test
+    diff_ci_low: float | None = None  # paired (Tango) or repeated (sequential) interval
+    diff_ci_high: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in POOLED_KEYS}
@@ -180,6 +193,12 @@ class PooledRow:
             role=self.role,
             p_adjusted=self.p_adjusted,
             warning=self.warning or None,
+            diff=self.diff,
+            diff_ci_low=self.diff_ci_low,
+            diff_ci_high=self.diff_ci_high,
+            p_source=self.p_source,
+            paired=self.paired,
+            pairs=self.pairs,
         )
         return clean(d)
 
@@ -277,6 +296,9 @@ class TableInfo:
     base_condition: str | None = None
     holm_family: tuple[str, ...] = ()
     family_why: str = ""
+    # (comparison id, the p it entered Holm with, that p's source) for every member
+    family_members: tuple[tuple[str, float | None, str], ...] = ()
+    exploratory_baseline: str | None = None  # `report --baseline`: an extra, labelled view
     analysis: dict[str, Any] = field(default_factory=dict)
     invalid: int = 0
     pending: int = 0
@@ -297,7 +319,12 @@ class TableInfo:
                 "method": "holm",
                 "family": list(self.holm_family),
                 "why": self.family_why,
+                "members": [
+                    {"comparison": c, "p": p, "p_source": src}
+                    for c, p, src in self.family_members
+                ],
             },
+            "exploratory_baseline": self.exploratory_baseline,
             "analysis": dict(self.analysis),
             "trials": {"done": self.done, "invalid": self.invalid, "pending": self.pending},
         }

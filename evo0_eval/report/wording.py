@@ -74,8 +74,8 @@ def comparison_sentence(info: TableInfo, c: ComparisonRow, alpha: float) -> tupl
     # sentence names that test, so it cites exactly what the comparisons table shows.
     which = (
         "Holm p"
-        if not c.test.startswith("sequential")
-        else f"{c.test.split(' (')[0]} p {c.p_value:.3g}, adjusted p"
+        if c.p_source != "sequential"
+        else f"{c.test.split(' (')[0]} p {c.p_value:.3g}, Holm p"
     )
     if v in (BETTER, WORSE):
         return v, (
@@ -93,8 +93,10 @@ def pooled_sentence(
     info: TableInfo, r: PooledRow, alpha: float, total_n0: int, p0: float | None
 ) -> tuple[str, str]:
     p = r.p_adjusted
-    # the stratified test's direction is its pooled odds ratio's
-    direction = r.odds_ratio - 1 if r.odds_ratio is not None else r.diff
+    # the CMH's direction is its pooled odds ratio's; a paired or sequential test's is the
+    # sign of its paired difference (discordant pairs won minus lost)
+    paired = r.paired or r.p_source == "sequential"
+    direction = r.odds_ratio - 1 if r.odds_ratio is not None and not paired else r.diff
     v = verdict(p, direction, alpha)
     who = _names(info, r.policy, r.baseline)
     if v == INSUFFICIENT:
@@ -102,7 +104,7 @@ def pooled_sentence(
     if v in (BETTER, WORSE):
         return v, (
             f"{who}, pooled over {r.strata} cell(s): {info.labels.get(r.policy, r.policy)}"
-            f" is {v} (p = {p:.3g} < {alpha}, {r.test})."
+            f" is {v} (p = {p:.3g} < {alpha}, {r.test}{_interval(r)})."
         )
     extra = mde_text(p0, total_n0, alpha)
     return v, (
@@ -112,10 +114,18 @@ def pooled_sentence(
     )
 
 
+def _interval(r: PooledRow) -> str:
+    if r.diff is None or r.diff_ci_low is None or r.diff_ci_high is None:
+        return ""
+    what = "repeated CI" if r.p_source == "sequential" else "paired difference"
+    return f"; {what} {r.diff:+.3f} [{r.diff_ci_low:+.3f}, {r.diff_ci_high:+.3f}]"
+
+
 def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
     alpha = float(info.analysis.get("alpha", 0.05))
     out = []
-    comps = [c for c in report.comparisons_of(info.name) if c.in_family]
+    every = report.comparisons_of(info.name)
+    comps = [c for c in every if c.in_family and c.role != "descriptive"]
     for r in (r for r in report.pooled if r.table == info.name):
         base = [
             c
@@ -154,6 +164,17 @@ def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
                 NOT_RESOLVED,
                 f"{quiet} secondary comparison(s) not resolved after Holm "
                 "(not evidence that the policies are equal).",
+            )
+        )
+    described = sum(1 for c in every if c.role == "descriptive")
+    if described:
+        out.append(
+            SummaryLine(
+                info.name,
+                "descriptive",
+                NOT_RESOLVED,
+                f"{described} comparison(s) on sequentially stopped data are descriptive "
+                "only (fixed-n p, not a test: the stopping rule decided those data).",
             )
         )
     if not any(s.scope.startswith("primary") for s in out):

@@ -187,3 +187,33 @@ def paired_power(p1: float, p2: float, discordant: float, n: int, alpha: float =
     q = pb / discordant
     given = binom.sf(crit - 1, m, q) + np.where(m - crit >= 0, binom.cdf(m - crit, m, q), 0.0)
     return float(binom.pmf(m, n, discordant) @ given)
+
+
+STRATIFIED_TEST = (
+    "stratified mcnemar exact two-sided (binomial test of the discordant pairs' directions "
+    "over every cell)"
+)
+
+
+def compare_paired_strata(
+    strata: list[tuple[int, int, int]], alpha: float = 0.05
+) -> PairedComparison:
+    """The pooled paired test over several cells: each stratum is (b, c, n) of one cell.
+
+    Each pair is its own stratum of the Mantel-Haenszel test for matched pairs (Breslow &
+    Day 1980, sec. 5.2), so stratifying further by cell changes nothing: the MH statistic is
+    McNemar's on the totals, ``(B - C)^2 / (B + C)``. Its exact conditional form is what this
+    computes: given the discordant pairs, under H0 each one's direction is a fair coin
+    whatever the cell, so B among B + C is Binomial(B + C, 1/2) and the two-sided binomial
+    test is exact at any size. The pooled difference is the MH risk difference with the pairs
+    as strata, ``(B - C) / N``, and its interval Tango's on the totals."""
+    strata = [s for s in strata if s[2] > 0]
+    for b, c, n in strata:
+        check_pairs(b, c, n)
+    b, c, n = (sum(s[i] for s in strata) for i in range(3))
+    if n == 0:
+        return PairedComparison(math.nan, math.nan, math.nan, None, insufficient())
+    res = compare_paired(b, c, n, alpha)
+    if res.p_value is None:
+        return res
+    return PairedComparison(res.diff, res.diff_ci_low, res.diff_ci_high, res.p_value, STRATIFIED_TEST)

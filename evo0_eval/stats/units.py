@@ -142,3 +142,44 @@ def comparison_pairs(
         out.append((max(b.order, c.order), key, (sc > sb) - (sc < sb), min(sb, 1), min(sc, 1)))
     out.sort()
     return [p[1:] for p in out]
+
+
+def decision_units(protocol: Any) -> list[Unit]:
+    """The protocol's decision units, each with its rule, n_max and adjusted alpha (read by
+    attribute: `stopping.units` and the report's recomputation both call this, so neither
+    needs the other, and the report no store session)."""
+    cells = protocol.cells()
+    rings = frozenset(c.key for c in cells if c.score.ordinal)
+    compares = len(protocol.policies.compare)
+    top = protocol.stopping
+    if top is not None and top.scope == "primary" and top.rule != "none":
+        n_max = sum(min(top.n_max or c.task.trials, c.task.trials) for c in cells)
+        return [
+            Unit("primary", tuple(c.key for c in cells), top, n_max, top.alpha / compares, rings)
+        ]
+    rules = [(c, protocol.stopping_for(c.task)) for c in cells]
+    family = compares * sum(r.rule != "none" for _, r in rules) or 1
+    return [
+        Unit(
+            cell_name(c.key),
+            (c.key,),
+            r,
+            min(r.n_max or c.task.trials, c.task.trials),
+            r.alpha / family,
+            rings,
+        )
+        for c, r in rules
+    ]
+
+
+SAME = ("state", "decision", "direction", "pairs", "wins", "losses", "n_max", "rule")
+
+
+def same_decision(old: dict, new: dict) -> bool:
+    """A stored decision is the recomputed one (its statistic to 9 digits: JSON floats)."""
+
+    def stat(d: dict) -> float | None:
+        v = d.get("statistic")
+        return None if v is None else float(f"{v:.9g}")
+
+    return all(old.get(k) == new.get(k) for k in SAME) and stat(old) == stat(new)

@@ -10,6 +10,7 @@ from typing import Any
 from evo0_eval.backends.cell_text import setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
+from evo0_eval.service.views import Stored, TrialView
 from evo0_eval.store.schema import models as m
 from evo0_eval.textsafe import NUL_REFUSAL, has_nul
 
@@ -17,7 +18,7 @@ NOTES_MAX = 4000
 KEY_MAX = 128
 
 
-def cell_of(protocol: Protocol, trial: m.Trial) -> Cell:
+def cell_of(protocol: Protocol, trial: m.Trial | TrialView) -> Cell:
     for cell in protocol.cells():
         if cell.key == (trial.task, trial.condition, trial.level):
             return cell
@@ -29,7 +30,7 @@ def score_spec(spec: ScoreSpec) -> dict:
     return spec.web_spec()
 
 
-def trial_view(protocol: Protocol, trial: m.Trial) -> dict:
+def trial_view(protocol: Protocol, trial: m.Trial | TrialView) -> dict:
     """The fields of GET /api/v1/next; the page adds progress and (unblinded) the policy."""
     cell = cell_of(protocol, trial)
     return {
@@ -77,24 +78,24 @@ def as_outcome(row: m.Outcome, spec: ScoreSpec | None = None) -> Outcome:
     )
 
 
-def outcome_json(protocol: Protocol, trial: m.Trial, row: m.Outcome) -> dict:
-    """A stored outcome as the API returns it (and the page's "saved" echo shows it)."""
-    spec = cell_of(protocol, trial).score
-    out = as_outcome(row, spec)
-    extra = out.extra
+def stored_json(protocol: Protocol, stored: Stored) -> dict:
+    """A stored outcome (service.Stored) as the API returns it (and the page's "saved" echo
+    shows it)."""
+    spec = cell_of(protocol, stored.trial).score
+    out = stored.outcome
     return {
-        "trial": trial.id,
-        "code": trial.code,
-        "version": row.version,
+        "trial": stored.trial.id,
+        "code": stored.trial.code,
+        "version": stored.version,
         "kind": spec.kind,
         "score": api_score(spec, out),
         "summary": describe_score(spec, out),
         "tags": list(out.tags),
         "notes": out.notes,
-        "duration_s": extra.get("duration_s"),
-        "key": extra.get("key"),
-        "operator": row.operator,
-        "recorded_at": row.recorded_at.isoformat() + "Z",
+        "duration_s": out.extra.get("duration_s"),
+        "key": out.extra.get("key"),
+        "operator": stored.operator,
+        "recorded_at": stored.recorded_at.isoformat() + "Z",
     }
 
 

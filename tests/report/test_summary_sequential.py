@@ -67,5 +67,6 @@ def test_the_summary_uses_the_stopped_cells_sequential_p(tmp_path):
 
     verdict, text = comparison_sentence(rep.tables[0], row, 0.05)
     assert verdict == "not_resolved"
-    assert f"sequential anytime p {row.p_value:.3g}, adjusted p = {row.p_adjusted:.3g}" in text
-    assert "Holm" not in text
+    # the stopped cell's sequential p is its member of the Holm family (issue 22 item 6)
+    assert f"sequential anytime p {row.p_value:.3g}, Holm p = {row.p_adjusted:.3g}" in text
+    assert row.p_source == "sequential" and row.p_in_family == row.p_value

@@ -102,9 +102,12 @@ def run_sim_campaign(
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
-        from evo0_eval.stopping import Watcher
+        from evo0_eval.service.batch import BatchService, Watcher
 
-        watch = Watcher(store, campaign_id, pinned, OPERATOR, lease, report.say)
+        service = BatchService(
+            store, campaign_id, OPERATOR, lease=lease, face="sim", protocol=pinned
+        )
+        watch = Watcher(service, report.say)
         todo = watch.wanted(specs)  # lazily drops trials a stopping decision skipped
         if where is None and (workers == 1 or len(specs) <= 1):
             results = _serial(
@@ -113,13 +116,12 @@ def run_sim_campaign(
         else:
             close_all(live)  # a pool or each Dask worker builds its own, once per process
             results = _parallel(todo, job, where, min(workers, len(specs)), stop, method, summary)
-        _store_all(results, store, specs, summary, lease, report, watch, max_consecutive_invalid)
+        _store_all(results, service, specs, summary, report, watch, max_consecutive_invalid)
         summary.interrupted = stop.requested
         summary.stopping, summary.overshoot = watch.lines, watch.overshoot
     summary.wall_s = round(time.perf_counter() - t0, 2)
-    with store.session() as s:
-        summary.remaining = repo.count_status(s, campaign_id, "pending")
-        repo.mark_finished(s, repo.get_campaign(s, campaign_id), OPERATOR, lease=lease)
+    summary.remaining = service.pending()
+    service.finish()
     report.finish(summary)
     if summary.stopped_reason:
         raise UserError(summary.stopped_reason, location=f"campaign {campaign_id}")
@@ -145,10 +147,9 @@ def _check_counts(workers: int, max_consecutive_invalid: int) -> None:
 
 def _store_all(
     results,
-    store,
+    service,
     specs: list[TrialSpec],
     summary: SimSummary,
-    lease,
     report,
     watch,
     max_consecutive_invalid: int,
@@ -162,7 +163,7 @@ def _store_all(
             if result.trial_id in stored:  # a retried task answers once; guard anyway
                 continue
             stored.add(result.trial_id)
-            _store(store, result, summary, lease)
+            _store(service, result, summary)
             report.trial(result, by_id)
             watch.stored(by_id[result.trial_id])
             if streak.add(result):
@@ -296,33 +297,22 @@ def _pooled(specs, job: SimJob, workers: int, stop, method: str):
                 yield ready.pop(order.popleft())
 
 
-def _store(store, result: TrialResult, summary: SimSummary, lease=None) -> None:
-    from evo0_eval.store.schema import models as m
-    from evo0_eval.store.writes import repo
-
-    with store.session() as s:
-        trial = repo.get_trial(s, result.trial_id)
-        overshoot = trial.status == m.SKIPPED  # in flight when its cell stopped
-        if result.invalid is not None and overshoot:
-            return  # a skipped trial gets no replacement: its cell is decided
-        if result.invalid is not None:
-            repo.invalidate(s, trial, f"{result.invalid} [{result.binding}]", OPERATOR, lease=lease)
-            summary.invalid += 1
-            summary.invalid_reasons.append((result.trial_id, result.invalid))
-            return
-        # a result that is not invalid carries its outcome
-        repo.record_outcome(
-            s,
-            trial,
-            result.outcome,  # type: ignore[arg-type]  # set when not invalid
-            OPERATOR,
-            result.started_at,
-            result.ended_at,
-            binding=result.binding,
-            artifact=result.artifact,
-            lease=lease,
-            overshoot=overshoot,
-        )
+def _store(service, result: TrialResult, summary: SimSummary) -> None:
+    """One worker's result through the service (service.batch.BatchService.store_result)."""
+    why = result.invalid
+    stored = service.store_result(
+        result.trial_id,
+        result.outcome,
+        invalid=None if why is None else f"{why} [{result.binding}]",
+        started=result.started_at,
+        ended=result.ended_at,
+        binding=result.binding,
+        artifact=result.artifact,
+    )
+    if stored == "invalid" and why is not None:
+        summary.invalid += 1
+        summary.invalid_reasons.append((result.trial_id, why))
+    elif stored == "done":
         summary.done += 1
         if result.artifact:
             summary.videos.append(result.artifact)

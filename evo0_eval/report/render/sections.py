@@ -132,6 +132,10 @@ def _diff_text(c: ComparisonRow) -> str:
     return f"{sign}{fmt(c.diff)} [{fmt(c.diff_ci_low)}, {fmt(c.diff_ci_high)}]"
 
 
+def _signed(x: float | None) -> str:
+    return "–" if x is None else f"{'+' if x > 0 else ''}{pct(x)}"
+
+
 def _p_is(p: float | None) -> str:
     text = pval(p)
     return text.replace("<", "< ") if text.startswith("<") else f"= {text}"
@@ -161,7 +165,15 @@ def comparison_grid(report: Report, info: TableInfo) -> Grid:
     comps = report.comparisons_of(info.name)
     for c in comps:
         vs = f"{info.labels.get(c.policy, c.policy)} vs {info.labels.get(c.baseline, c.baseline)}"
-        paired = pval(c.paired_p) + (f" (n={c.paired_n})" if c.paired_n else "")
+        paired = (
+            pval(c.paired_p)
+            + (f" (n={c.paired_n})" if c.paired_n else "")
+            + (
+                f" [{_signed(c.paired_ci_low)}, {_signed(c.paired_ci_high)}]"
+                if c.paired_ci_low is not None
+                else ""
+            )
+        )
         grid.rows.append(
             GridRow(
                 (
@@ -181,9 +193,10 @@ def comparison_grid(report: Report, info: TableInfo) -> Grid:
             )
         )
     fam = info.holm_family
+    members = [f"{c} (p {pval(p)}, {src})" for c, p, src in info.family_members]
     grid.notes.append(
         (info.family_why or f"Holm adjustment over {len(fam)} comparison(s).")
-        + (" Family: " + "; ".join(fam) + "." if fam else "")
+        + (" Family: " + "; ".join(members or fam) + "." if fam else "")
     )
     grid.notes.append(
         "Role: primary = the pre-registered endpoint (analysis.primary); every "
@@ -208,11 +221,24 @@ def comparison_grid(report: Report, info: TableInfo) -> Grid:
             if p.p_adjusted is not None and p.p_adjusted != p.p_value
             else ""
         )
+        interval = (
+            f", {'repeated CI' if p.p_source == 'sequential' else 'paired difference'} "
+            f"{_signed(p.diff)} [{_signed(p.diff_ci_low)}, {_signed(p.diff_ci_high)}]"
+            if p.diff_ci_low is not None and p.diff_ci_high is not None
+            else ""
+        )
+        over = f" ({p.pairs} pairs)" if p.pairs is not None else ""
         grid.notes.append(
             f"{mark}: pooled endpoint, {info.labels.get(p.policy, p.policy)} vs "
-            f"{info.labels.get(p.baseline, p.baseline)} over {p.strata} binary cell(s): "
-            f"p {_p_is(p.p_value)} ({p.test}){odds}{adj}."
+            f"{info.labels.get(p.baseline, p.baseline)} over {p.strata} binary cell(s){over}: "
+            f"p {_p_is(p.p_value)} ({p.test}){odds}{interval}{adj}."
             + (f" Warning: {p.warning}." if p.warning else "")
+        )
+    if info.exploratory_baseline:
+        grid.notes.append(
+            f"Exploratory (--baseline {info.exploratory_baseline}): rows with role "
+            f"exploratory compare against {info.exploratory_baseline}, unadjusted and outside "
+            f"the pre-registered analysis; the PRIMARY comparison is vs {info.baseline}."
         )
     return grid
 

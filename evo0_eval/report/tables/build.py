@@ -27,8 +27,7 @@ from evo0_eval.report.model import (
     Report,
     TableInfo,
 )
-from evo0_eval.report.tables import family
-from evo0_eval.report.tables.sequential import apply_sequential
+from evo0_eval.report.tables import family, sequential
 from evo0_eval.stats import rings_large
 from evo0_eval.store.reads.counts import CellCounts, DeviationFacts
 
@@ -86,13 +85,18 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
     report = Report()
     base = bootstrap_seed(rng)
     built: list[list[Any]] = []  # [part, info, cells, comparisons], adjusted in place
+    fixed: dict[str, dict] = {}  # table -> the fixed-n p-values sequential ones replaced
     for part in parts:
         info = replace(part.info, labels=policy_labels(part.info.policies, part.counts))
         streams = Streams(base, part.seed)
         cells = _cells(info, part.counts, streams)
-        comps = family.with_roles(info, _comparisons(info, part, cells, streams))
+        planned = policy_pairs(replace(info, exploratory_baseline=None))
+        explore = frozenset(exploratory_pairs(info, planned))
+        comps = family.with_roles(info, _comparisons(info, part, cells, streams), explore)
+        # the stopped cells' sequential results are in the rows before any family is formed
+        comps, fixed[info.name] = sequential.onto_rows(info, comps, part.decisions)
         built.append([part, info, cells, comps])
-    _adjust(built)
+    _adjust(built)  # the one analysis: every verdict, sentence and bold reads these rows
     for part, info, cells, comps in built:
         fam = tuple(family.comparison_id(c) for c in comps if c.in_family)
         tables = sum(1 for b in built if b[1].protocol == info.protocol)
@@ -103,6 +107,7 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
             info,
             holm_family=fam,
             family_why=family.family_why(info, comps, tables),
+            family_members=family.members(comps),
             done=totals[0],
             invalid=totals[1],
             pending=totals[2],
@@ -110,7 +115,8 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
         report.tables.append(info)
         report.cells.extend(cells)
         report.comparisons.extend(comps)
-        report.pooled.extend(family.pooled_roles(info, _pooled(info, cells, part)))
+        pooled = sequential.onto_pooled(info, _pooled(info, cells, part), part.decisions)
+        report.pooled.extend(family.pooled_roles(info, pooled))
         report.omnibus.extend(_omnibus(info, part))
         if info.kind == "tasks":
             report.averages.extend(_averages(info, cells))
@@ -123,10 +129,18 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
             )
         if part.unpaired_reason:
             report.notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
+        if info.exploratory_baseline:
+            report.notes.append(
+                f"{info.name}: --baseline {info.exploratory_baseline} adds an exploratory "
+                f"view (comparisons vs {info.exploratory_baseline}, unadjusted, role "
+                f"exploratory); the PRIMARY comparison stays the protocol's, vs {info.baseline}"
+            )
+        report.notes += sequential.notes(
+            info.name, part.decisions, part.withdrawals, fixed[info.name]
+        )
         if info.campaign_id is not None:
             report.deviations += table_deviations(report, info, part.facts, paired=bool(part.pairs))
-    for part, info, _, _ in built:  # stopped cells: their sequential inference
-        apply_sequential(report, info.name, part.decisions, part.withdrawals)
+            report.deviations += sequential.withdrawn_deviations(info.name, part.withdrawals)
     from evo0_eval.report.tables.degradation import attach_degradation
 
     attach_degradation(report, {info.name: part.pairs for part, info, _, _ in built})
@@ -293,7 +307,15 @@ def policy_pairs(info: TableInfo) -> list[tuple[str, str]]:
     if info.analysis.get("comparisons") == "all-pairs":
         rest = info.policies[1:]
         pairs += [(b, a) for i, a in enumerate(rest) for b in rest[i + 1 :]]
-    return pairs
+    return pairs + exploratory_pairs(info, pairs)
+
+
+def exploratory_pairs(info: TableInfo, planned: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """`report --baseline X`: every other policy vs X, where the plan has no such pair."""
+    x = info.exploratory_baseline
+    if x is None:
+        return []
+    return [(p, x) for p in info.policies if p != x and (p, x) not in planned]
 
 
 def _comparisons(
@@ -336,6 +358,7 @@ def _binary_comparison(
     # P(better) is unadjusted: shown only where the cell could be tested at all
     prob = stats.posterior_prob_better(k1, n1, k0, n0) if min(n1, n0) >= stats.MIN_N else None
     paired_p = paired_n = None
+    paired_ci: tuple[float | None, float | None] = (None, None)
     if pair is not None:
         n11, n10, n01, n00 = pair
         pairs = (
@@ -345,6 +368,10 @@ def _binary_comparison(
             + [(False, False)] * n00
         )
         paired_p, paired_n = stats.mcnemar_exact(pairs), len(pairs)
+        if paired_p is not None:
+            from evo0_eval.stats.paired import tango_interval
+
+            paired_ci = tango_interval(n10, n01, len(pairs))
     return ComparisonRow(
         table=info.name,
         task=col.task,
@@ -362,6 +389,8 @@ def _binary_comparison(
         prob_better=prob,
         paired_p=paired_p,
         paired_n=paired_n if paired_p is not None else None,
+        paired_ci_low=paired_ci[0],
+        paired_ci_high=paired_ci[1],
         k1=k1,
         n1=n1,
         k0=k0,
@@ -418,26 +447,75 @@ def _pooled(info: TableInfo, cells: list[CellRow], part: Part) -> list[PooledRow
             strata.append((a.k or 0, a.n, b.k or 0, b.n))
         if not strata:
             continue
-        res = stats.pooled_stratified(strata)
-        p, test = res.p_value, res.test
-        if part.correlated and len(strata) > 1:
-            p, test = None, f"no pooled test: {part.correlated}"
-        k1, n1 = sum(s[0] for s in strata), sum(s[1] for s in strata)
-        k0, n0 = sum(s[2] for s in strata), sum(s[3] for s in strata)
-        out.append(
-            PooledRow(
+        row = _paired_pooled(info, part, policy) if paired_design(info, part, policy) else None
+        if row is None:
+            res = stats.pooled_stratified(strata)
+            k1, n1 = sum(s[0] for s in strata), sum(s[1] for s in strata)
+            k0, n0 = sum(s[2] for s in strata), sum(s[3] for s in strata)
+            row = PooledRow(
                 table=info.name,
                 policy=policy,
                 baseline=info.baseline,
-                p_value=p,
-                test=test,
+                p_value=res.p_value,
+                test=res.test,
                 odds_ratio=res.odds_ratio,
                 strata=len(strata),
                 diff=k1 / n1 - k0 / n0 if n1 and n0 else None,
-                warning=_shared_strata(info, len(strata)),
             )
-        )
+        if part.correlated and len(strata) > 1:
+            row = replace(row, p_value=None, test=f"no pooled test: {part.correlated}")
+        out.append(replace(row, warning=_shared_strata(info, len(strata))))
     return out
+
+
+def paired_design(info: TableInfo, part: Part, policy: str) -> bool:
+    """Whether the primary is paired: `analysis.paired` decides, never the outcomes. `auto`
+    pairs when the design recorded pairs (shared initial conditions, each run once per
+    policy, not skipped for size) in every binary cell with trials in both arms; `yes`
+    always (without pairs the primary is then untestable, not silently unpaired)."""
+    mode = info.analysis.get("paired", "auto")
+    if mode == "yes":
+        return True
+    if mode != "auto" or part.unpaired_reason or part.paired_skipped:
+        return False
+    ran = [
+        col.key
+        for col in info.columns
+        if not col.ordinal
+        and all(
+            (c := part.counts.get((*col.key, who))) is not None and c.n > 0
+            for who in (policy, info.baseline)
+        )
+    ]
+    return bool(ran) and all((*key, policy, info.baseline) in part.pairs for key in ran)
+
+
+def _paired_pooled(info: TableInfo, part: Part, policy: str) -> PooledRow:
+    """The stratified paired test over the table's binary cells (stats.paired)."""
+    from evo0_eval.stats.paired import compare_paired_strata
+
+    cols = [col for col in info.columns if not col.ordinal]
+    strata = []
+    for col in cols:
+        n11, n10, n01, n00 = part.pairs.get((*col.key, policy, info.baseline)) or (0, 0, 0, 0)
+        strata.append((n10, n01, n11 + n10 + n01 + n00))
+    why = part.unpaired_reason or ("campaign too large for the pairing join" * part.paired_skipped)
+    res = compare_paired_strata(strata)
+    b, c, n = (sum(s[i] for s in strata) for i in range(3))
+    return PooledRow(
+        table=info.name,
+        policy=policy,
+        baseline=info.baseline,
+        p_value=None if why else res.p_value,
+        test=f"no paired test: {why} (analysis.paired: yes)" if why else res.test,
+        odds_ratio=b / c if c else None,  # the matched-pairs Mantel-Haenszel odds ratio
+        strata=len(cols),
+        diff=_f(res.diff),
+        diff_ci_low=_f(res.diff_ci_low),
+        diff_ci_high=_f(res.diff_ci_high),
+        paired=True,
+        pairs=n,
+    )
 
 
 def _omnibus(info: TableInfo, part: Part) -> list[dict]:

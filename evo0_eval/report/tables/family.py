@@ -43,12 +43,19 @@ def is_primary(info: TableInfo, c: ComparisonRow, primary_metric: str) -> bool:
     return False
 
 
-def with_roles(info: TableInfo, comps: list[ComparisonRow]) -> list[ComparisonRow]:
+def with_roles(
+    info: TableInfo, comps: list[ComparisonRow], exploratory: frozenset = frozenset()
+) -> list[ComparisonRow]:
+    """Roles from the protocol; the (policy, reference) pairs in `exploratory` (a report-time
+    `--baseline`) are exploratory: outside every family, never a verdict."""
     metrics: dict[tuple[str, str | None, str | None], str] = {
         col.key: col.primary_metric for col in info.columns
     }
     out = []
     for c in comps:
+        if (c.policy, c.baseline) in exploratory:
+            out.append(replace(c, role="exploratory", in_family=False))
+            continue
         role = (
             "primary"
             if is_primary(info, c, metrics[(c.task, c.condition, c.level)])
@@ -62,21 +69,50 @@ def adjust(groups: dict[str, list[ComparisonRow]]) -> dict[str, list[ComparisonR
     """Holm over each family; untestable planned comparisons enter with p = 1."""
     out = {}
     for key, comps in groups.items():
-        ps = [(c.p_value if c.p_value is not None else 1.0) if c.in_family else None for c in comps]
+        ps = [family_p(c) for c in comps]
         adjusted = stats.holm(ps)
         paired = stats.holm([c.paired_p for c in comps])  # pairwise exact McNemar, Holm
         out[key] = [
-            replace(c, p_adjusted=p if c.p_value is not None else None, paired_p_adjusted=q)
+            replace(c, p_adjusted=p if decides(c) else None, paired_p_adjusted=q, p_in_family=e)
             if c.in_family
             else replace(c, p_adjusted=None, paired_p_adjusted=q)
-            for c, p, q in zip(comps, adjusted, paired)
+            for c, p, q, e in zip(comps, adjusted, paired, ps)
         ]
     return out
 
 
+def family_p(c: ComparisonRow) -> float | None:
+    """What a member enters Holm with: its p (a stopped cell's sequential p), or 1 when it
+    has none or is descriptive (fixed-n on sequentially stopped data), so the family keeps
+    its declared size whatever the data did."""
+    if not c.in_family:
+        return None
+    return 1.0 if c.p_value is None or c.p_source == "descriptive" else c.p_value
+
+
+def decides(c: ComparisonRow) -> bool:
+    """A row whose adjusted p may decide a claim: planned, tested, not descriptive."""
+    return c.in_family and c.p_value is not None and c.p_source != "descriptive"
+
+
+def members(comps: list[ComparisonRow]) -> tuple[tuple[str, float | None, str], ...]:
+    """Each family member with the p it entered with and where that p comes from."""
+    return tuple(
+        (comparison_id(c), c.p_in_family, _source(c)) for c in comps if c.in_family
+    )
+
+
+def _source(c: ComparisonRow) -> str:
+    if c.p_source == "descriptive":
+        return "descriptive (fixed-n on stopped data), entered at 1"
+    if c.p_value is None:
+        return "untestable, entered at 1"
+    return c.p_source
+
+
 def family_why(info: TableInfo, comps: list[ComparisonRow], tables: int) -> str:
     fam = [c for c in comps if c.in_family]
-    untested = sum(1 for c in fam if c.p_value is None)
+    untested = sum(1 for c in fam if c.p_value is None and c.p_source != "descriptive")
     scope = (
         "every planned comparison of the table"
         if info.analysis.get("family", "table") == "table"
@@ -90,10 +126,24 @@ def family_why(info: TableInfo, comps: list[ComparisonRow], tables: int) -> str:
     )
     if untested:
         why += f"; {untested} without enough valid trials stay in it with p = 1"
+    sequential = sum(1 for c in fam if c.p_source == "sequential")
+    descriptive = sum(1 for c in fam if c.p_source == "descriptive")
+    if sequential:
+        why += f"; {sequential} stopped by the stopping rule enter with their sequential p"
+    if descriptive:
+        why += (
+            f"; {descriptive} on sequentially stopped data but not decided by the rule are "
+            "descriptive and stay in it with p = 1"
+        )
     return why + "."
 
 
 def pooled_roles(info: TableInfo, rows: list[PooledRow]) -> list[PooledRow]:
+    """The pooled rows' roles: primary under `primary: pooled`, and a `scope: primary`
+    stopping decision is the PRIMARY result whatever `primary` says (the rule decided it)."""
     role = "primary" if info.analysis.get("primary", "pooled") == "pooled" else "secondary"
     adjusted = stats.holm([r.p_value for r in rows]) if len(rows) > 1 else [r.p_value for r in rows]
-    return [replace(r, role=role, p_adjusted=p) for r, p in zip(rows, adjusted)]
+    return [
+        replace(r, role="primary" if r.p_source == "sequential" else role, p_adjusted=p)
+        for r, p in zip(rows, adjusted)
+    ]

@@ -81,7 +81,9 @@ class Aggregates:
 
 @dataclass(frozen=True)
 class CampaignRecord:
-    """A campaign as reports need it: its pinned protocol and provenance fields."""
+    """A campaign as reports need it: its pinned protocol and provenance fields, and whether
+    an `unblind` event was recorded (with the protocol, the finish and the backend, what
+    `protocol.disclosure` decides from: the report library refuses a hidden campaign)."""
 
     id: int
     protocol: Protocol
@@ -94,6 +96,7 @@ class CampaignRecord:
     seed: int
     created_at: datetime | None
     finished_at: datetime | None
+    unblinded: bool = False
 
 
 class Artifact(NamedTuple):

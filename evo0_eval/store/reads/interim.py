@@ -142,7 +142,8 @@ def rewrite_decisions(
     lease check: a `withdrawn` event per decision that no longer holds (its payload keeps the
     old decision), a `decision` event per new one, `skipped` + a `skip` event per trial a
     decision stops (`skip`: trial id -> note), and `pending` + an `unskip` event per trial a
-    withdrawn decision had stopped (`reopen`). Each write checks the state it changes inside
+    withdrawn decision had stopped (`reopen`), after which a finished campaign is unfinished
+    again (`_unfinish`). Each write checks the state it changes inside
     this transaction (a second writer that got there first makes it a no-op)."""
     if lease is not None:
         lease.check(session, "the stopping decision")
@@ -179,4 +180,20 @@ def rewrite_decisions(
         ):
             trial.status = after
             add_event(session, campaign_id, trial.id, kind, operator, notes[trial.id])
+    if reopen:
+        _unfinish(session, campaign_id, operator)
     session.commit()
+
+
+def _unfinish(session: Session, campaign_id: int, operator: str) -> None:
+    """A finished campaign whose withdrawn decision reopened skipped trials has pending
+    trials again: it is unfinished (an `unfinished` event says so) until they are scored."""
+    camp = session.get(m.Campaign, campaign_id)
+    left = session.scalar(
+        select(func.count())
+        .select_from(m.Trial)
+        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
+    )
+    if camp is not None and camp.finished_at is not None and left:
+        camp.finished_at = None
+        add_event(session, campaign_id, None, "unfinished", operator, {"pending": int(left)})

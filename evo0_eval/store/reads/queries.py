@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 from datetime import datetime
 
 from sqlalchemy import Integer, and_, case, cast, func, or_, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, object_session
 
+from evo0_eval.store.reads.blinding_rows import unblind_event
 from evo0_eval.store.reads.counts import (
     Aggregates,
     Artifact,
@@ -299,6 +300,8 @@ def _fold_pairs(
 
 
 def campaign_record(camp: m.Campaign) -> CampaignRecord:
+    session = object_session(camp)
+    unblinded = session is not None and unblind_event(session, camp.id) is not None
     return CampaignRecord(
         id=camp.id,
         protocol=repo.campaign_protocol(camp),
@@ -311,6 +314,7 @@ def campaign_record(camp: m.Campaign) -> CampaignRecord:
         seed=camp.seed,
         created_at=camp.created_at,
         finished_at=camp.finished_at,
+        unblinded=unblinded,
     )
 
 

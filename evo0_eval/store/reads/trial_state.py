@@ -46,6 +46,27 @@ def running_since(session: Session, campaign_id: int, trial_id: int) -> datetime
     return last.at if last is not None and last.kind == "start" else None
 
 
+def running_start(
+    session: Session, campaign_id: int, trial_id: int
+) -> tuple[datetime, str | None] | None:
+    """(when, which face) of the trial's running rollout: its last start, if not followed by
+    a score, an undo or an invalidation of it. The face is None for a start stored before
+    faces were recorded."""
+    last = session.execute(
+        select(m.Event.kind, m.Event.at, m.Event.payload)
+        .where(
+            m.Event.campaign_id == campaign_id,
+            m.Event.trial_id == trial_id,
+            m.Event.kind.in_(("start", "score", "undo", "invalidate")),
+        )
+        .order_by(m.Event.id.desc())
+        .limit(1)
+    ).first()
+    if last is None or last.kind != "start":
+        return None
+    return last.at, (last.payload or {}).get("face")
+
+
 def latest_outcome(session: Session, trial_id: int) -> m.Outcome | None:
     """The trial's newest outcome version, current or undone (the audit keeps it)."""
     return session.scalars(

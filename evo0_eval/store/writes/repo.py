@@ -461,15 +461,20 @@ def _shift_after(session: Session, campaign_id: int, seq: int) -> None:
     session.expire_all()  # loaded Trial objects must not keep their old seq
 
 
-def start_trial(session: Session, trial: m.Trial, operator: str, lease=None) -> None:
+def start_trial(
+    session: Session, trial: m.Trial, operator: str, lease=None, face: str | None = None
+) -> None:
     """Record that the rollout of `trial` has started (a `start` event). The policy router
     and the web console read the current trial from these events, so every face of the
-    operator backend calls this when the person at the robot starts a rollout."""
+    operator backend calls this when the person at the robot starts a rollout. `face`
+    (terminal, console) is stored with it: a face times an outcome only from its own start,
+    and a restarted console still finds it."""
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
     if trial.status != m.PENDING:
         raise UserError(f"trial {trial.id} is {trial.status}; only a pending trial can start")
-    add_event(session, trial.campaign_id, trial.id, "start", operator, {"seq": trial.seq})
+    payload: dict = {"seq": trial.seq} if face is None else {"seq": trial.seq, "face": face}
+    add_event(session, trial.campaign_id, trial.id, "start", operator, payload)
     session.commit()
 
 

@@ -50,9 +50,9 @@ def test_a_nul_in_a_notes_line_is_refused_and_asked_again(camp):
     typed = "\ny\nslid\x00 off\nslid off\n" + "\ny\n\n"  # Ctrl-@ in the first trial's notes
     stdin, out, err = io.StringIO(typed), io.StringIO(), io.StringIO()
     with store.session() as s:
-        sess = OperatorSession(
-            s,
-            repo.get_campaign(s, c.id),
+        sess = OperatorSession.open(
+            store,
+            c.id,
             Terminal(stdin, out, err, interactive=False),
             "ann",
             protocol=c.protocol,
@@ -69,9 +69,9 @@ def test_a_nul_in_an_invalid_reason_is_refused_and_asked_again(camp):
     typed = "invalid gripper\x00 fault\ninvalid gripper fault\n" + "\ny\n\n" * 3
     stdin, out, err = io.StringIO(typed), io.StringIO(), io.StringIO()
     with store.session() as s:
-        sess = OperatorSession(
-            s,
-            repo.get_campaign(s, c.id),
+        sess = OperatorSession.open(
+            store,
+            c.id,
             Terminal(stdin, out, err, interactive=False),
             "ann",
             protocol=c.protocol,

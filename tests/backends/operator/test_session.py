@@ -54,9 +54,9 @@ def _streams(data: bytes | str):
 def _session(store, camp, stdin, out, err, **kw):
     s = store.session().__enter__()
     term = Terminal(stdin, out, err, interactive=kw.pop("interactive", False))
-    return s, OperatorSession(
-        s,
-        repo.get_campaign(s, camp.id),
+    return s, OperatorSession.open(
+        store,
+        camp.id,
         term,
         "ann",
         protocol=camp.protocol,
