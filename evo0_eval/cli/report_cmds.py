@@ -48,7 +48,7 @@ FormatOption = Annotated[
 
 
 class StatisticsPreload:
-    """Imports scipy and statsmodels (a second or more) on a thread while SQLite scans the
+    """Imports scipy (a second or more) on a thread while SQLite scans the
     trials: the sqlite3 module releases the GIL during a query, so the two overlap. Owned by
     the command (the edge), started and joined here; the report code itself starts nothing."""
 
@@ -66,8 +66,6 @@ class StatisticsPreload:
     def _load() -> None:
         import scipy.integrate
         import scipy.stats  # noqa: F401
-        import statsmodels.stats.contingency_tables
-        import statsmodels.stats.proportion  # noqa: F401
 
 
 def _emit(report, fmt: str, folder: Path | None) -> None:

@@ -1,4 +1,5 @@
-"""Statistics for binary cells: pure functions over counts, every number from scipy/statsmodels.
+"""Statistics for binary cells: pure functions over counts, every number from scipy or
+statsmodels, or from a cited closed form the tests check against statsmodels.
 
 Conventions: policy "1" is the compared policy, "0" the baseline; ``diff = p1 - p0``.
 Exact tests run when both arms together hold at most ``EXACT_MAX_N`` trials; above that an
@@ -18,7 +19,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 from evo0_eval.stats.common import MIN_N, Comparison, insufficient
 from evo0_eval.stats.common import check_counts as _check_counts
@@ -48,9 +49,10 @@ def wilson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
     _check_counts(k, n)
     if n == 0:
         return (math.nan, math.nan)
-    from statsmodels.stats.proportion import proportion_confint
+    from scipy.stats import binomtest
 
-    low, high = proportion_confint(k, n, alpha=alpha, method="wilson")
+    ci = binomtest(k, n).proportion_ci(confidence_level=1 - alpha, method="wilson")
+    low, high = ci.low, ci.high
     # The interval always holds k/n; rounding can leave the bound 1e-16 short at k = 0 or n.
     rate = k / n
     return (float(min(max(low, 0.0), rate)), float(max(min(high, 1.0), rate)))
@@ -69,17 +71,30 @@ def _no_variation(k1: int, n1: int, k0: int, n0: int) -> bool:
 def newcombe_diff_ci(
     k1: int, n1: int, k0: int, n0: int, alpha: float = 0.05
 ) -> tuple[float, float]:
-    """Newcombe hybrid-score interval for p1 - p0 (nan when an arm is empty)."""
+    """Newcombe hybrid-score interval for p1 - p0 (nan when an arm is empty): Newcombe
+    (1998, Statistics in Medicine 17:873, method 10) from each arm's Wilson interval, as
+    statsmodels' `confint_proportions_2indep(method="newcomb")` computes it (the tests check
+    the two agree) without importing statsmodels and pandas for one formula."""
     if n1 == 0 or n0 == 0:
         return (math.nan, math.nan)
-    from statsmodels.stats.proportion import confint_proportions_2indep
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # statsmodels' unused odds ratio at k=n
-        low, high = confint_proportions_2indep(
-            k1, n1, k0, n0, method="newcomb", compare="diff", alpha=alpha
-        )
+    p1, p0 = k1 / n1, k0 / n0
+    l1, u1 = _wilson_raw(k1, n1, alpha)
+    l0, u0 = _wilson_raw(k0, n0, alpha)
+    diff = p1 - p0
+    low = diff - math.sqrt((p1 - l1) ** 2 + (u0 - p0) ** 2)
+    high = diff + math.sqrt((u1 - p1) ** 2 + (p0 - l0) ** 2)
     return (float(low), float(high))
+
+
+def _wilson_raw(k: int, n: int, alpha: float) -> tuple[float, float]:
+    """The Wilson bounds as the formula gives them (Newcombe's method uses them unclipped)."""
+    from scipy.stats import norm
+
+    z = float(norm.isf(alpha / 2))
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return centre - half, centre + half
 
 
 def _score_test(k1: int, n1: int, k0: int, n0: int, alternative: str) -> float:
@@ -171,13 +186,13 @@ def mcnemar_exact(pairs: Sequence[tuple[bool, bool]]) -> float | None:
     """
     if len(pairs) < MIN_N:
         return None
-    from statsmodels.stats.contingency_tables import mcnemar
+    from scipy.stats import binom
 
-    both = sum(1 for a, b in pairs if a and b)
     only1 = sum(1 for a, b in pairs if a and not b)
     only0 = sum(1 for a, b in pairs if b and not a)
-    neither = len(pairs) - both - only1 - only0
-    return float(mcnemar([[both, only1], [only0, neither]], exact=True).pvalue)
+    # The exact McNemar test is the two-sided binomial test of the discordant pairs at 1/2
+    # (McNemar 1947; statsmodels' `mcnemar(exact=True)` computes the same doubled tail).
+    return float(min(1.0, 2 * binom.cdf(min(only1, only0), only1 + only0, 0.5)))
 
 
 def pooled_stratified(strata: Sequence[tuple[int, int, int, int]]) -> PooledResult:
@@ -199,15 +214,24 @@ def pooled_stratified(strata: Sequence[tuple[int, int, int, int]]) -> PooledResu
     if not used:
         why = "no strata" if not strata else "no informative strata (empty arm or no variation)"
         return PooledResult(None, f"cochran-mantel-haenszel: {why}", None)
-    from statsmodels.stats.contingency_tables import StratifiedTable
-
     tables = [[[k1, n1 - k1], [k0, n0 - k0]] for k1, n1, k0, n0 in used]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        st = StratifiedTable([_as_array(t) for t in tables])
-        p = _corrected_cmh_p(tables)
-        odds = float(st.oddsratio_pooled)
-    return PooledResult(min(max(p, 0.0), 1.0), name, odds if math.isfinite(odds) else None)
+    p = _corrected_cmh_p(tables)
+    odds = _mantel_haenszel_odds(tables)
+    return PooledResult(min(max(p, 0.0), 1.0), name, odds)
+
+
+def _mantel_haenszel_odds(tables: list[list[list[int]]]) -> float | None:
+    """The Mantel-Haenszel pooled odds ratio, sum(a d / n) / sum(b c / n) (Mantel & Haenszel
+    1959; statsmodels' `StratifiedTable.oddsratio_pooled`, which the tests compare it with);
+    None when it is not finite."""
+    num = den = 0.0
+    for (a, b), (c, d) in tables:
+        n = a + b + c + d
+        num += a * d / n
+        den += b * c / n
+    if den == 0.0:
+        return None
+    return num / den
 
 
 def _corrected_cmh_p(tables: list[list[list[int]]]) -> float:
@@ -228,12 +252,6 @@ def _corrected_cmh_p(tables: list[list[list[int]]]) -> float:
         return 1.0
     shifted = max(0.0, abs(diff) - 0.5)
     return float(chi2.sf(shifted * shifted / var, 1))
-
-
-def _as_array(table: list[list[int]]) -> Any:
-    import numpy as np
-
-    return np.asarray(table, dtype=float)
 
 
 def one_sided_drop(k_base: int, n_base: int, k_cand: int, n_cand: int) -> tuple[float | None, str]:
