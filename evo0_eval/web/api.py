@@ -104,11 +104,13 @@ def router(service: ConsoleService) -> APIRouter:
             success=fields.success, score=fields.score, stages=fields.stages, tags=tags, notes=notes
         )
         try:
-            saved = service.record(trial, fields, body.key, duration).outcome
+            saved = service.record(trial, fields, body.key, duration, with_next=True)
         except (KeyReused, ScoreError) as exc:
             return _err(422, str(exc))
-        # The next trial rides along: a runtime's step is one round trip, not POST then GET.
-        return {**saved, "next": service.next_view()}
+        # The next trial rides along: a runtime's step is one round trip, not POST then GET
+        # (read in the save's session; a replay or a station reads it now).
+        nxt = saved.next if saved.next_read else service.next_view()
+        return {**saved.outcome, "next": nxt}
 
     @api.post(
         "/trials/{trial}/invalid",
