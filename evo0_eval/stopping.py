@@ -18,11 +18,11 @@ policies).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy.orm import Session
 
-from evo0_eval.protocol.schema import Protocol
+from evo0_eval.protocol.stored import StoredPlan
 from evo0_eval.stats.units import (
     Key,
     State,
@@ -32,6 +32,9 @@ from evo0_eval.stats.units import (
     replay,
     same_decision,
 )
+
+if TYPE_CHECKING:  # read by attribute; `status` imports this module without pydantic
+    from evo0_eval.protocol.schema import Protocol
 
 DIRECTIONS = frozenset({"better", "worse"})
 
@@ -219,18 +222,28 @@ def _line(st: State, protocol: Protocol) -> str:
 
 
 def cell_decisions(
-    session: Session, campaign_id: int, protocol: Protocol, pending: dict[Key, int]
+    session: Session,
+    campaign_id: int,
+    protocol: Protocol | StoredPlan,
+    pending: dict[Key, int],
 ) -> dict[Key, str]:
-    """Per cell: continue|better|worse|futile|not_resolved|complete, for `status`."""
+    """Per cell: continue|better|worse|futile|not_resolved|complete, for `status`. Given the
+    stored plan of a protocol without an active rule (`protocol.stored`), each cell is its
+    own unit, as `units` makes it, without parsing the protocol."""
     from evo0_eval.store.reads import interim
 
     taken: dict[tuple[Any, Any], Any] = {}  # from the stored decision payloads (plain JSON)
     for d in interim.decisions(session, campaign_id):
         taken[(d.get("unit"), d.get("policy"))] = d.get("decision")
+    if isinstance(protocol, StoredPlan):
+        groups, compare = protocol.decision_groups(), protocol.compare
+    else:
+        groups = [(u.name, u.cells) for u in units(protocol)]
+        compare = tuple(protocol.policies.compare)
     out: dict[Key, str] = {}
-    for unit in units(protocol):
-        for cell in unit.cells:
-            per: list[Any] = [taken.get((unit.name, p)) for p in protocol.policies.compare]
+    for name, cells in groups:
+        for cell in cells:
+            per: list[Any] = [taken.get((name, p)) for p in compare]
             if all(v is not None for v in per):
                 out[cell] = per[0] if len(set(per)) == 1 else "complete"
             else:

@@ -7,7 +7,7 @@ The model is the single source of truth for the YAML format and its JSON Schema.
 from __future__ import annotations
 
 from functools import cached_property
-from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, NamedTuple, Union
+from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, Union
 
 from pydantic import (
     BaseModel,
@@ -22,6 +22,7 @@ from pydantic import (
 
 from evo0_eval.ids import ID_PATTERN, Ident
 from evo0_eval.ids import first_duplicate as _first_duplicate
+from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
@@ -46,20 +47,6 @@ __all__ = [
 ]
 
 SCHEMA_VERSION: Final = 1
-
-
-class CellKey(NamedTuple):
-    """A cell's identity: (task, condition, level) ids; condition and level are None for a
-    protocol without conditions. A tuple, so it compares and hashes like the rows it keys."""
-
-    task: str
-    condition: str | None
-    level: str | None
-
-    @classmethod
-    def of(cls, obj: Any) -> CellKey:
-        """The key of anything with task, condition and level attributes (a trial, a row)."""
-        return cls(obj.task, obj.condition, obj.level)
 
 
 class Model(BaseModel):
