@@ -63,8 +63,7 @@ def ring_settings() -> list[tuple[str, float, object]]:
 
 
 def old_anytime(n_max: int, d: float) -> float:
-    c = sq.anytime_threshold(n_max, ALPHA, 0.5)
-    return sq._crossing_probability(math.log(c), n_max, min(d, 1.0))
+    return sq.crossing_size(sq.anytime_threshold(n_max, ALPHA, 0.5), n_max, min(d, 1.0))
 
 
 def row(name: str, rho: float, law, n_max: int, rule: str, spending, reps: int) -> tuple:
@@ -93,7 +92,7 @@ def worst_cases() -> list[float]:
     print("|---|---|---|---|")
     out = []
     for n_max in N_MAX:
-        w = sq._crossing_probability(math.log(sq.anytime_threshold(n_max, ALPHA)), n_max, 1.0)
+        w = sq.crossing_size(sq.anytime_threshold(n_max, ALPHA), n_max, 1.0)
         out.append(w)
         print(f"| anytime | every pair | {n_max} | {w:.6f} (d = 1) |")
     for looks in ((0.5, 1.0), (0.25, 0.5, 0.75, 1.0)):

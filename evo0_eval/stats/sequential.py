@@ -128,6 +128,12 @@ def _crossing_probability(log_c: float, n_max: int, discordance: float = MAX_DIS
     return hit
 
 
+def crossing_size(threshold: float, n_max: int, discordance: float = MAX_DISCORDANCE) -> float:
+    """P_H0(E ≥ threshold by n_max) when each pair is discordant with probability
+    `discordance` (no futility): the size of a threshold at that discordance."""
+    return _crossing_probability(math.log(threshold), n_max, discordance)
+
+
 @lru_cache(maxsize=64)
 def log_e_grid(n_max: int) -> Any:
     import numpy as np

@@ -62,16 +62,26 @@ def _root() -> Node:
 def spread(alive: Any, steps: int, theta: float = 0.5) -> Any:
     """Add `steps` discordant pairs, each a win with probability theta, to a W distribution."""
     import numpy as np
-    from scipy.stats import binom
 
     if steps == 0:
         return np.array(alive, float)
-    pmf = binom.pmf(np.arange(steps + 1), steps, theta)
+    pmf = _pmf(steps, theta)
     if len(alive) * len(pmf) > FFT_ABOVE:
         from scipy.signal import fftconvolve
 
         return np.clip(fftconvolve(alive, pmf), 0.0, None)
     return np.convolve(alive, pmf)
+
+
+@lru_cache(maxsize=4096)
+def _pmf(steps: int, theta: float) -> Any:
+    """Binomial(steps, theta) probabilities (read-only; the same few steps recur)."""
+    import numpy as np
+    from scipy.stats import binom
+
+    out = binom.pmf(np.arange(steps + 1), steps, theta)
+    out.flags.writeable = False
+    return out
 
 
 def abs_s(d: int) -> Any:
@@ -97,7 +107,6 @@ def boundary(before: Any, d: int, crossed: float, spend: float) -> float:
 
 def _mass(before: Any, d: int) -> Any:
     """P(|S| = v) for v = d, d-2, ... >= 1 without a loop over values."""
-    import numpy as np
 
     hi = before[::-1][: (d + 1) // 2]  # W = d, d-1, ...: |S| = d, d-2, ...
     lo = before[: (d + 1) // 2]  # W = 0, 1, ...: the same |S|
