@@ -10,13 +10,14 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping
+from dataclasses import replace
 from datetime import datetime
 from typing import Any, Protocol
 
 from evo0_eval import __version__
 from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schemes import is_test_double
-from evo0_eval.report.model import LatencyRow, Report, TagRow
+from evo0_eval.report.model import LatencyRow, Report, TableInfo, TagRow
 from evo0_eval.report.tables.build import (
     DOUBLE_PREFIX,
     Part,
@@ -25,7 +26,7 @@ from evo0_eval.report.tables.build import (
     policy_pairs,
 )
 from evo0_eval.report.tables.sequential import stopping_results
-from evo0_eval.report.tables.spec import protocol_summary, table_info
+from evo0_eval.report.tables.spec import choose_baseline, protocol_summary, table_info
 from evo0_eval.store.reads.counts import (
     Aggregates,
     Artifact,
@@ -88,13 +89,13 @@ def collect_report(
     refuse_hidden(campaigns, location="report")
     names = table_names(campaigns)
     ids = [c.id for c in campaigns]
-    infos = {c.id: table_info(c.protocol, names[c.id], c.id, baseline) for c in campaigns}
+    infos = {c.id: _info(c, names[c.id], baseline) for c in campaigns}
     has_stages = any(col.per_stage for i in infos.values() for col in i.columns)
     facts = source.deviations(ids) if ids else {}
     unpaired = {c.id: _unpaired_reason(c, facts.get(c.id)) for c in campaigns}
     paired = {cid: policy_pairs(i) for cid, i in infos.items() if not unpaired[cid]}
     agg = source.counts(ids, stages=has_stages, paired=paired)
-    decisions, withdrawals = stopping_results(source, ids)
+    decisions, withdrawals = stopping_results(source, campaigns)
     parts = [
         Part(
             info=infos[c.id],
@@ -145,6 +146,16 @@ def collect_report(
                 f"{info.name}: campaign {info.campaign_id} has no scored trials yet"
             )
     return report
+
+
+def _info(camp: CampaignRecord, name: str, baseline: str | None) -> TableInfo:
+    """The protocol's table: its own baseline, always. `--baseline X` adds an exploratory
+    view vs X (checked against the protocol's policies), never a new PRIMARY comparison."""
+    info = table_info(camp.protocol, name, camp.id)
+    if baseline is None:
+        return info
+    chosen, _ = choose_baseline(camp.protocol, baseline)
+    return replace(info, exploratory_baseline=chosen if chosen != info.baseline else None)
 
 
 def tag_rows(agg: Aggregates, ids: list[int], infos: dict) -> list[TagRow]:
@@ -216,8 +227,11 @@ def _patterns(source: Any, cid: int, info: Any, paired: dict, agg: Aggregates) -
 def _unpaired_reason(camp: CampaignRecord, facts: DeviationFacts | None) -> str:
     """Pairs exist only where initial conditions were recorded: an import whose rows named
     none had them filled in by row order, which would invent pairs."""
-    if camp.protocol.analysis.paired == "off":
-        return "the protocol turns paired tests off (analysis.paired: off)"
+    if camp.protocol.analysis.paired in ("off", "no"):
+        return (
+            f"the protocol turns paired tests off (analysis.paired: "
+            f"{camp.protocol.analysis.paired})"
+        )
     if facts is not None and facts.imported and not facts.initials_recorded:
         return (
             "the imported trials name no initial conditions (filled in by row order), so "
