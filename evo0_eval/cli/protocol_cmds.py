@@ -264,16 +264,29 @@ def _print_power(protocol, baseline_rate: float, effect: float | None, format: P
             f"{protocol.name}: minimum detectable effect from a {baseline_rate:.0%} baseline"
         ),
     )
-    for r in rows:
-        det = (
+
+    def detects(up: float | None, down: float | None) -> str:
+        return (
             "–"
-            if r.p2_up is None and r.p2_down is None
-            else (f"{rate(baseline_rate)} → {rate(r.p2_up)} / {rate(r.p2_down)}")
+            if up is None and down is None
+            else f"{rate(baseline_rate)} → {rate(up)} / {rate(down)}"
+        )
+
+    def power(x: float | None) -> str:
+        return f"{x:.2f}" if x is not None else "–"
+
+    for r in rows:
+        # unadjusted, then (where stricter) at the Holm family's level the cell is judged at
+        fam = r.alpha_family is not None
+        det = detects(r.p2_up, r.p2_down) + (
+            f"; Holm: {detects(r.p2_up_family, r.p2_down_family)}" if fam else ""
         )
         extra = (
             [
-                f"{r.power_at_effect:.2f}" if r.power_at_effect is not None else "–",
-                str(r.n_for_effect or "–"),
+                power(r.power_at_effect)
+                + (f"; Holm: {power(r.power_at_effect_family)}" if fam else ""),
+                str(r.n_for_effect or "–")
+                + (f"; Holm: {r.n_for_effect_family or '–'}" if fam else ""),
             ]
             if effect is not None
             else []
@@ -285,10 +298,10 @@ def _print_power(protocol, baseline_rate: float, effect: float | None, format: P
                     r.scope,
                     r.where,
                     str(r.n),
-                    f"{r.alpha:.3g}",
+                    f"{r.alpha:.3g}" + (f"; Holm {r.alpha_family:.3g}" if fam else ""),
                     det,
                     *extra,
-                    (r.note + "; " if r.note else "") + r.method,
+                    "; ".join(x for x in (r.note, r.family, r.method) if x),
                 ],
             )
         )

@@ -90,11 +90,13 @@ def report(
     ] = None,
     seed: SeedOption = 0,
     margin: Annotated[
-        float,
+        float | None,
         typer.Option(
-            help="Equivalence margin of the reproduction check (--reference), in rate points."
+            help="Exploratory: also say what the reproduction check (--reference) would find "
+            "at this equivalence margin, in rate points (a labelled note; the verdicts use the "
+            "protocol's analysis.equivalence_margin)."
         ),
-    ] = 0.15,
+    ] = None,
 ) -> None:
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
@@ -109,7 +111,7 @@ def report(
     from evo0_eval.store.reads.queries import ReportQueries
     from evo0_eval.store.schema.db import open_store
 
-    if not 0 < margin < 1:
+    if margin is not None and not 0 < margin < 1:
         raise UserError(
             f"the margin is a rate difference between 0 and 1, not {margin}", location="--margin"
         )
@@ -133,7 +135,7 @@ def report(
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
 
-        result = attach_reference(result, ref, margin=margin)
+        result = attach_reference(result, ref, exploratory_margin=margin)
     _emit(result, format, folder)
 
 

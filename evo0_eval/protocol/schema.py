@@ -270,6 +270,15 @@ class Analysis(Model):
     stratify: Literal["station"] | None = Field(
         None, description="station: also a station-stratified CMH per compared policy"
     )
+    equivalence_margin: float | None = Field(
+        None,
+        strict=False,
+        gt=0,
+        lt=1,
+        allow_inf_nan=False,
+        description="reproduction check (report --reference): equivalent = the rate within "
+        "+- this many rate points of the published one (unset: 0.15)",
+    )
 
     @field_validator("paired", mode="before")
     @classmethod
@@ -282,8 +291,9 @@ class Analysis(Model):
         """Left out while unset, so a protocol with an `analysis:` block written before
         `stratify` existed keeps its canonical JSON (and its campaigns' sha256)."""
         data = handler(self)
-        if isinstance(data, dict) and data.get("stratify", 0) is None:
-            data.pop("stratify")
+        for key in ("stratify", "equivalence_margin"):  # both added after the first release
+            if isinstance(data, dict) and key in data and data[key] is None:
+                data.pop(key)
         return data
 
 

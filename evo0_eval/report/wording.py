@@ -33,17 +33,20 @@ def deciding_p(c: ComparisonRow) -> float | None:
     return c.p_adjusted
 
 
-def mde_text(p0: float | None, n: int, alpha: float) -> str:
-    """ "could detect only a rise to 80 % (from 30 %) at 80 % power", at n per arm."""
+def mde_text(p0: float | None, n: int, alpha: float, family: int = 1) -> str:
+    """ "could detect only a rise to 80 % (from 30 %) at 80 % power", at n per arm, at the
+    level the comparison is judged at: Holm's first step alpha / `family` (the size of its
+    Holm family), the step a lone real effect among nulls must pass."""
     if p0 is None or n < 5:
         return ""
     from evo0_eval.stats.power import mde
 
-    res = mde(p0, n, POWER, alpha)
+    res = mde(p0, n, POWER, alpha / max(1, family))
+    level = f" (Holm's first step, alpha {alpha:g}/{family})" if family > 1 else ""
     if res.p2_up is None and res.p2_down is None:
         return (
             f"with {n} trials per arm no change from the baseline's {p0:.0%} is "
-            f"detectable at {POWER:.0%} power"
+            f"detectable at {POWER:.0%} power{level}"
         )
     found = [
         f"a {word} to {p:.0%}"
@@ -53,7 +56,7 @@ def mde_text(p0: float | None, n: int, alpha: float) -> str:
     none_up = " (no rise above it is detectable)" if res.p2_up is None else ""
     return (
         f"with {n} trials per arm it could detect only {' or '.join(found)} from the "
-        f"baseline's {p0:.0%}{none_up} at {POWER:.0%} power"
+        f"baseline's {p0:.0%}{none_up} at {POWER:.0%} power{level}"
     )
 
 
@@ -61,7 +64,9 @@ def _names(info: TableInfo, policy: str, ref: str) -> str:
     return f"{info.labels.get(policy, policy)} vs {info.labels.get(ref, ref)}"
 
 
-def comparison_sentence(info: TableInfo, c: ComparisonRow, alpha: float) -> tuple[str, str]:
+def comparison_sentence(
+    info: TableInfo, c: ComparisonRow, alpha: float, family: int = 1
+) -> tuple[str, str]:
     v = verdict(deciding_p(c), c.diff, alpha)
     where = "/".join(
         x for x in (c.task, c.condition, c.level if c.level != c.condition else None) if x
@@ -84,13 +89,13 @@ def comparison_sentence(info: TableInfo, c: ComparisonRow, alpha: float) -> tupl
         )
     text = f"{who}, {where} {c.metric}: not resolved ({which} = {p:.3g})"
     if c.k0 is not None and c.n0:
-        extra = mde_text(c.k0 / c.n0, min(c.n1, c.n0), alpha)
+        extra = mde_text(c.k0 / c.n0, min(c.n1, c.n0), alpha, family)
         text += f"; {extra}" if extra else ""
     return v, text + "."
 
 
 def pooled_sentence(
-    info: TableInfo, r: PooledRow, alpha: float, total_n0: int, p0: float | None
+    info: TableInfo, r: PooledRow, alpha: float, total_n0: int, p0: float | None, family: int = 1
 ) -> tuple[str, str]:
     p = r.p_adjusted
     # the CMH's direction is its pooled odds ratio's; a paired or sequential test's is the
@@ -106,7 +111,7 @@ def pooled_sentence(
             f"{who}, pooled over {r.strata} cell(s): {info.labels.get(r.policy, r.policy)}"
             f" is {v} (p = {p:.3g} < {alpha}, {r.test}{_interval(r)})."
         )
-    extra = mde_text(p0, total_n0, alpha)
+    extra = mde_text(p0, total_n0, alpha, family)
     return v, (
         f"{who}, pooled over {r.strata} cell(s): not resolved (p = {p:.3g})"
         + (f"; roughly, {extra}" if extra else "")
@@ -119,6 +124,17 @@ def _interval(r: PooledRow) -> str:
         return ""
     what = "repeated CI" if r.p_source == "sequential" else "paired difference"
     return f"; {what} {r.diff:+.3f} [{r.diff_ci_low:+.3f}, {r.diff_ci_high:+.3f}]"
+
+
+def family_size(report: Report, info: TableInfo) -> int:
+    """The members of the Holm family the table's comparisons are judged in (the table, or
+    every table of its protocol under `analysis.family: protocol`)."""
+    tables = (
+        [info]
+        if info.analysis.get("family", "table") == "table"
+        else [t for t in report.tables if t.protocol == info.protocol]
+    )
+    return max(1, sum(1 for t in tables for c in report.comparisons_of(t.name) if c.in_family))
 
 
 def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
@@ -137,10 +153,12 @@ def table_summary(report: Report, info: TableInfo) -> list[SummaryLine]:
         ]
         n0 = sum(c.n0 for c in base)
         p0 = sum(c.k0 or 0 for c in base) / n0 if n0 else None
-        v, text = pooled_sentence(info, r, alpha, n0, p0)
+        pooled_family = sum(1 for x in report.pooled if x.table == info.name)
+        v, text = pooled_sentence(info, r, alpha, n0, p0, pooled_family)
         out.append(SummaryLine(info.name, f"{r.role}: pooled {r.policy}", v, text))
+    family = family_size(report, info)
     for c in comps:
-        v, text = comparison_sentence(info, c, alpha)
+        v, text = comparison_sentence(info, c, alpha, family)
         if c.role == "primary" or v in (BETTER, WORSE):
             out.append(
                 SummaryLine(

@@ -2,15 +2,19 @@
 endpoint, the minimum detectable effect at the protocol's trial counts, and the trials a
 stated effect would need, for the tests the report will run (exact Boschloo up to 60 per arm).
 
-Multiplicity is planned too: with several primary cells the report Holm-adjusts them, so
-each is powered here at alpha / m (Holm's first step, the hardest one to pass). A pooled
+Multiplicity is planned too, at the level each comparison is judged at: the report calls a
+cell better only when its Holm-adjusted p, over the family the protocol declares (every
+planned comparison of the table: compared policies x cells x stages), is below alpha, so
+each cell is powered at alpha / m, Holm's first step (the hardest one to pass, and the one a
+lone real effect among nulls must pass), beside the unadjusted figure (`alpha_family`,
+`*_family` fields; absent where the family has one member). A pooled
 primary endpoint is powered as one comparison of all its binary cells' trials together
 (what the stratified test approaches when the cells share a rate): a rough, optimistic guide.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 from typing import Any
 
@@ -29,6 +33,12 @@ class CellPower:
     n_for_effect: int | None
     method: str
     note: str = ""
+    alpha_family: float | None = None  # the Holm family's first step, where it differs
+    p2_up_family: float | None = None
+    p2_down_family: float | None = None
+    power_at_effect_family: float | None = None
+    n_for_effect_family: int | None = None
+    family: str = ""  # which family, how large
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -52,9 +62,32 @@ def _row(
     alpha: float,
     target: float,
     note: str = "",
+    family: tuple[float, str] | None = None,
 ) -> CellPower:
+    """One row at `alpha`; `family` (its alpha, its description) adds the figures at the
+    level the comparison is judged at, when that is stricter."""
     up, down, at, need, method = _numbers(n, p1, effect, alpha, target)
-    return CellPower(scope, where, n, alpha, up, down, at, need, method, note)
+    row = CellPower(scope, where, n, alpha, up, down, at, need, method, note)
+    if family is None or family[0] >= alpha:
+        return row
+    f_up, f_down, f_at, f_need, _ = _numbers(n, p1, effect, family[0], target)
+    return replace(
+        row,
+        alpha_family=family[0],
+        p2_up_family=f_up,
+        p2_down_family=f_down,
+        power_at_effect_family=f_at,
+        n_for_effect_family=f_need,
+        family=family[1],
+    )
+
+
+def family_size(protocol: Any) -> int:
+    """The planned comparisons of the protocol's Holm family: compared policies (all pairs
+    when asked) x cells x each cell's metrics (stages are compared one by one)."""
+    a, comp = protocol.analysis, len(protocol.policies.compare)
+    pairs = comp * (comp + 1) // 2 if a.comparisons == "all-pairs" else comp
+    return pairs * sum(len(c.score.metrics) for c in protocol.cells())
 
 
 @lru_cache(maxsize=1024)
@@ -76,7 +109,8 @@ def _numbers(
 def plan_power(
     protocol: Any, baseline_rate: float = 0.3, effect: float | None = None, target: float = 0.8
 ) -> list[CellPower]:
-    """Rows per binary cell (at the protocol's alpha) and for the primary endpoint."""
+    """Rows per binary cell and for the primary endpoint, each at the protocol's alpha and,
+    where it is stricter, at the level its Holm family judges it (`alpha_family`)."""
     if not 0 < baseline_rate < 1:
         raise ValueError("--baseline-rate must be between 0 and 1")
     if effect is not None and not -1 < effect < 1:
@@ -85,6 +119,12 @@ def plan_power(
     cells = protocol.cells()
     compared = len(protocol.policies.compare) * (
         (len(protocol.policies.compare) + 1) / 2 if a.comparisons == "all-pairs" else 1
+    )
+    m = family_size(protocol)
+    fam = (
+        a.alpha / m,
+        f"Holm over the {m} planned comparisons (analysis.family: {a.family}): first step "
+        f"alpha/{m}",
     )
     rows = []
     for c in cells:
@@ -105,7 +145,16 @@ def plan_power(
             )
             continue
         rows.append(
-            _row("cell", _where(c.key), c.task.trials, baseline_rate, effect, a.alpha, target)
+            _row(
+                "cell",
+                _where(c.key),
+                c.task.trials,
+                baseline_rate,
+                effect,
+                a.alpha,
+                target,
+                family=fam if m > 1 else None,
+            )
         )
     if a.primary == "pooled":
         n = sum(c.task.trials for c in cells if _binary(c))
@@ -117,9 +166,13 @@ def plan_power(
                     n,
                     baseline_rate,
                     effect,
-                    a.alpha / max(1, int(compared)),
+                    a.alpha,
                     target,
                     "pooled cells treated as one pair of arms (optimistic)",
+                    family=(
+                        a.alpha / max(1, int(compared)),
+                        f"Holm over the pooled rows of {int(compared)} comparison(s)",
+                    ),
                 )
             )
         return rows
@@ -128,8 +181,7 @@ def plan_power(
         if a.primary == "cells"
         else [c for c in cells if any((p.task, p.condition, p.level) == c.key for p in a.primary)]
     )
-    m = max(1, len(chosen) * int(compared))
-    for c in chosen:
+    for c in chosen:  # judged in the same Holm family as the secondary comparisons
         rows.append(
             _row(
                 "primary",
@@ -137,9 +189,9 @@ def plan_power(
                 c.task.trials,
                 baseline_rate,
                 effect,
-                a.alpha / m,
+                a.alpha,
                 target,
-                f"Holm's first step: alpha/{m}",
+                family=fam if m > 1 else None,
             )
         )
     return rows

@@ -280,7 +280,9 @@ def test_reproduction_check_reports_difference_tost_and_assumed_n(paper_db):
         for c in json.loads(wide.stdout)["cells"]
         if c["task"] == "peg_in_hole" and c["policy"] == "evo0"
     )
-    assert peg2["ref_verdict"] == "equivalent"
+    # issue 22: the margin is the protocol's; the flag only adds a labelled exploratory note
+    assert peg2["ref_verdict"] == "not shown equivalent" and peg2["ref_margin"] == 0.15
+    assert any(n.startswith("exploratory") for n in json.loads(wide.stdout)["notes"])
     bad = invoke("report", "--db", paper_db, "--margin", "2")
     assert bad.returncode == 1 and "--margin" in bad.stderr
     shown = invoke("reference", "show", "evo0-paper")

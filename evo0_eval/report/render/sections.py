@@ -305,8 +305,9 @@ def reference_grid(report: Report, info: TableInfo) -> Grid | None:
     grid.notes.append(
         "Difference: this campaign minus the published rate, Newcombe 95% interval. "
         + (
-            f"Equivalent: TOST (two one-sided score tests) shows the difference within "
-            f"±{margin * 100:.0f} points, Holm-adjusted across this table's checked cells. "
+            f"Equivalent: TOST (two one-sided exact unconditional score tests) shows the "
+            f"difference within ±{margin * 100:.0f} points (the protocol's "
+            "analysis.equivalence_margin), Holm-adjusted across this table's checked cells. "
             if margin
             else ""
         )

@@ -126,11 +126,21 @@ def reference_report(ref: Reference, *, rng: Any) -> Report:
     return report
 
 
-def attach_reference(report: Report, ref: Reference, margin: float = DEFAULT_MARGIN) -> Report:
+def declared_margin(info: TableInfo) -> float:
+    """The equivalence margin the protocol declares (`analysis.equivalence_margin`), fixed
+    before trial 1; the default when it declares none. Never a report-time choice."""
+    return float(info.analysis.get("equivalence_margin") or DEFAULT_MARGIN)
+
+
+def attach_reference(
+    report: Report, ref: Reference, exploratory_margin: float | None = None
+) -> Report:
     """Each cell gets the published value for the same protocol, task, condition, level,
     metric and policy: the campaign-minus-paper difference with its Newcombe interval, an
-    equivalence test (TOST) at +/- `margin`, Holm-adjusted across the table's checked cells,
-    and the two-sided exact consistency test (`stats.consistency`).
+    equivalence test (exact TOST) at +/- the protocol's margin (`declared_margin`),
+    Holm-adjusted across the table's checked cells, and the two-sided exact consistency test
+    (`stats.consistency`). `exploratory_margin` (report --margin) only adds a note labelled
+    exploratory with what that margin would say; no verdict moves.
 
     A protocol the reference does not name (a sim twin such as `protocols/sim/*`, which
     includes the real protocols cell for cell) is matched cell by cell: each of its cells
@@ -150,6 +160,7 @@ def attach_reference(report: Report, ref: Reference, margin: float = DEFAULT_MAR
     cells = list(report.cells)
     for i, c in enumerate(cells):
         info = next(t for t in report.tables if t.name == c.table)
+        margin = declared_margin(info)
         table_id = by_protocol.get(info.protocol)
         key = (c.task, c.condition, c.level, c.metric, c.policy)
         if table_id is None:
@@ -169,6 +180,8 @@ def attach_reference(report: Report, ref: Reference, margin: float = DEFAULT_MAR
                 cells[i], reference=replace(chk, tost_p_adjusted=p, verdict=_verdict(chk, p))
             )
     report.cells = cells
+    if exploratory_margin is not None:
+        report.notes.extend(_exploratory(report, checks, ref, exploratory_margin))
     missing = [t.protocol for t in report.tables if t.protocol not in by_protocol]
     for name in dict.fromkeys(missing):
         if name in matched:
@@ -179,6 +192,30 @@ def attach_reference(report: Report, ref: Reference, margin: float = DEFAULT_MAR
         else:
             report.notes.append(f"reference {ref.name!r} has no table for protocol {name!r}")
     return report
+
+
+def _exploratory(
+    report: Report, checks: list[tuple[int, ReferenceCheck]], ref: Reference, margin: float
+) -> list[str]:
+    """What another margin would say, per table, as a labelled note (not a verdict)."""
+    out = []
+    for info in report.tables:
+        mine = [(i, chk) for i, chk in checks if report.cells[i].table == info.name]
+        if not mine:
+            continue
+        cells = [report.cells[i] for i, _ in mine]
+        ps = [
+            tost_p(c.k, c.n, chk.k, chk.n, margin) if None not in (c.k, chk.k, chk.n) else None
+            for c, (_, chk) in zip(cells, mine)
+        ]
+        shown = sum(1 for p in stats.holm(ps) if p is not None and p < 0.05)
+        out.append(
+            f"exploratory, not pre-registered (report --margin {margin:g}): at +-{margin * 100:.0f}"
+            f" points {shown} of {len(mine)} checked cell(s) of {info.name} would be equivalent "
+            f"to {ref.name} (exact TOST, Holm); the verdicts use the protocol's margin "
+            f"+-{declared_margin(info) * 100:.0f} points (analysis.equivalence_margin)"
+        )
+    return out
 
 
 def _check(ref: Reference, r, c, margin: float, assumed_n: bool) -> ReferenceCheck:
