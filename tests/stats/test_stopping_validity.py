@@ -227,3 +227,28 @@ def test_stats_stopping_bad_input_is_one_line(args, where):
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 1 and len(lines) == 1, r.stderr
     assert lines[0].startswith(f"evo0-eval: error: {where}: ") and "Traceback" not in r.stderr
+
+
+def test_ring_and_staged_pairs_carry_the_sign_the_rule_is_valid_for():
+    """A ring cell's pair sign is the sign of the ring difference (a tie is 0); a staged cell's
+    is its overall success's (stages do not count): the signs the exact sizes above are of."""
+    from types import SimpleNamespace
+
+    from evo0_eval.stats.units import comparison_pairs
+
+    ring, staged = ("ring", None, None), ("staged", None, None)
+    unit = Unit("u", (ring, staged), Stopping(rule="anytime"), 4, ALPHA, frozenset({ring}))
+
+    def row(cell, pair, policy, order, score=None, success=None):
+        return SimpleNamespace(
+            cell=cell, pair=pair, policy=policy, order=order, score=score, success=success
+        )
+
+    rows = [
+        row(ring, 1, "pi0", 1, score=3), row(ring, 1, "evo0", 2, score=5),
+        row(ring, 2, "pi0", 3, score=4), row(ring, 2, "evo0", 4, score=4),
+        row(ring, 3, "pi0", 5, score=2), row(ring, 3, "evo0", 6, score=0),
+        row(staged, 1, "pi0", 7, success=True), row(staged, 1, "evo0", 8, success=True),
+        row(staged, 2, "pi0", 9, success=False), row(staged, 2, "evo0", 10, success=True),
+    ]  # fmt: skip
+    assert [p[1] for p in comparison_pairs(rows, unit, "pi0", "evo0")] == [1, 0, -1, 0, 1]
