@@ -250,9 +250,12 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
     from evo0_eval.report.collect import collect_report
     from evo0_eval.store.reads.queries import ReportQueries
 
+    from evo0_eval.service import coordinator
+
     store, camp = _campaign(tmp_path)
     _score_pairs(store, camp, 6, settle=True)
     (d,), _ = _decisions(store, camp)
+    coordinator.unblind(store, camp.id, "ann", "interim review")  # the library hides it else
     with store.session() as s:
         source = ReportQueries(s)
         rep = collect_report(
