@@ -19,7 +19,7 @@ from typing import Any
 from evo0_eval.stats import sequential as sq
 from evo0_eval.stats import sign_sequential as ss
 
-MAX_PATHS = 200_000  # discordant-count sequences the group-sequential enumeration visits
+MAX_PATHS = 70_000  # discordant-count sequences the group-sequential enumeration visits
 
 
 def rho_range(p1: float, p2: float) -> tuple[float, float]:
