@@ -44,7 +44,9 @@ the interval is the repeated confidence interval (Jennison & Turnbull 2000, ch. 
 takes the Lan–DeMets normal boundaries (`gs_boundaries`) of the same spending.
 
 Both rules stop for futility when even every remaining pair going one way cannot reach the
-boundary by `n_max` (this only removes non-rejecting paths, so α still holds).
+boundary by `n_max` (this only removes non-rejecting paths, so α still holds); the
+group-sequential rule judges the later looks against the fixed-sample sign test at their
+cumulative α, a lower bound of its exact boundaries (`sign_sequential.fixed_bound`).
 
 **Exact range.** The anytime calibration is a dynamic programme over the (W, L) grid, O(n_max²)
 memory and O(n_max³) time per candidate threshold, so it runs for n_max up to
