@@ -14,16 +14,20 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.disclosure import hidden_message, revealed
-from evo0_eval.protocol.schema import Protocol
+from evo0_eval.protocol.stored import stored_plan
 from evo0_eval.stopping import shown_decision  # the views' rule; stopping's lines use it too
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes import repo
+
+if TYPE_CHECKING:  # `status` reads the pinned plan without pydantic (protocol.stored)
+    from evo0_eval.protocol.schema import Protocol
 
 HIDDEN = "[blinded]"
 
@@ -34,13 +38,23 @@ def is_revealed(session: Session, campaign: m.Campaign, protocol: Protocol | Non
     unblind event are read only when they can decide."""
     finished, imported = campaign.finished_at is not None, campaign.backend == "import"
     open_ = not (finished or imported)
-    blinding = open_ and bool((protocol or repo.campaign_protocol(campaign)).blinding)
+    blinding = open_ and _blinding(campaign, protocol)
     return revealed(
         blinding=blinding,
         finished=finished,
         imported=imported,
         unblinded=blinding and blinding_rows.unblind_event(session, campaign.id) is not None,
     )
+
+
+def _blinding(campaign: m.Campaign, protocol: Protocol | None) -> bool:
+    """The pinned protocol's `blinding:`, from the stored plan where that covers it."""
+    if protocol is None:
+        plan = stored_plan(campaign.protocol_json)
+        if plan is not None:
+            return plan.blinding
+        protocol = repo.campaign_protocol(campaign)
+    return bool(protocol.blinding)
 
 
 def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:

@@ -6,7 +6,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.schema import CellKey
+from evo0_eval.protocol.cellkey import CellKey
+from evo0_eval.protocol.stored import plan_of, stored_plan
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes import repo
 
@@ -43,7 +44,10 @@ def progress(
 def campaign_status(session: Session, campaign_id: int | None, decisions=None) -> dict:
     """Counts per cell and overall. `decisions(session, campaign_id, protocol, pending)`, when
     given, returns each cell's sequential-stopping state (`stopping.cell_decisions`): handed
-    in by the service layer, because the store does not import the stopping rules above it."""
+    in by the service layer, because the store does not import the stopping rules above it.
+    The plan is read from the pinned JSON (`protocol.stored`) where that covers it; an
+    active stopping rule or a sweep parses the protocol, and `decisions` then gets the
+    validated protocol instead of the plan."""
     if campaign_id is None:
         camps = repo.all_campaigns(session)
         if not camps:
@@ -51,17 +55,20 @@ def campaign_status(session: Session, campaign_id: int | None, decisions=None) -
         camp = camps[-1]
     else:
         camp = repo.get_campaign(session, campaign_id)
-    protocol = repo.campaign_protocol(camp)
-    npol = len(protocol.policies.all)
+    plan, protocol = stored_plan(camp.protocol_json), None
+    if plan is None or (plan.stopping and decisions is not None):
+        protocol = repo.campaign_protocol(camp)
+        plan = plan_of(protocol)
     cells = {
-        c.key: {**c.key._asdict(), **{st: 0 for st in STATUSES}, "planned": c.task.trials * npol}
-        for c in protocol.cells()
+        key: {**key._asdict(), **{st: 0 for st in STATUSES}, "planned": planned}
+        for key, planned in plan.cells
     }
     for _, task, cond, level, st, n in _status_counts(session, [camp.id]):
         cells[CellKey(task, cond, level)][st] += n
     if decisions is not None:
         pending = {key: c[m.PENDING] for key, c in cells.items()}
-        for key, decision in decisions(session, camp.id, protocol, pending).items():
+        given = protocol if protocol is not None else plan
+        for key, decision in decisions(session, camp.id, given, pending).items():
             cells[key]["decision"] = decision  # beside its `skipped` count
     for c in cells.values():  # a partial import has fewer rows than planned, none pending
         c["incomplete"] = c["done"] + c[m.SKIPPED] < c["planned"]

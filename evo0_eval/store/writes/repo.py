@@ -9,20 +9,23 @@ still holds the campaign; otherwise it rolls back and raises, so two runs never 
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from typing import TYPE_CHECKING
 
-from pydantic import ValidationError
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from evo0_eval import __version__
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.loader import LoadedProtocol, protocol_from_json
-from evo0_eval.protocol.schema import CellKey, Protocol
-from evo0_eval.schedule.planner import arm_order, new_secret, plan, replacement_code
-from evo0_eval.scoring import Outcome
+from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.txn import lock_writers, serialized_write
 from evo0_eval.textsafe import NUL_REFUSAL, has_nul
+
+if TYPE_CHECKING:  # the pydantic protocol and the planner load where a function needs them,
+    # so the readers that only look campaigns up (`status`) start without pydantic
+    from evo0_eval.protocol.loader import LoadedProtocol
+    from evo0_eval.protocol.schema import Protocol
+    from evo0_eval.scoring import Outcome
 
 
 def utcnow() -> datetime:
@@ -41,6 +44,8 @@ def create_campaign(
     """Pin the protocol and write the whole plan up front as pending trials. The `created`
     event records how the arms were ordered (`order`, see schedule/planner.py), so the stored
     secret, seed and protocol rebuild the schedule exactly (`blinding.rebuilt_schedule`)."""
+    from evo0_eval.schedule.planner import arm_order, plan
+
     protocol = loaded.protocol
     seed = protocol.seed if seed is None else seed
     camp = pinned_campaign(loaded, seed=seed, backend=backend, created_at=utcnow())
@@ -107,6 +112,8 @@ def pinned_campaign(
     loaded: LoadedProtocol, *, seed: int, backend: str, created_at: datetime
 ) -> m.Campaign:
     """A campaign row pinning the protocol (name, version, sha256, full text) and the app."""
+    from evo0_eval.schedule.planner import new_secret
+
     p = loaded.protocol
     return m.Campaign(
         protocol_name=p.name,
@@ -394,6 +401,8 @@ def invalidate(session: Session, trial: m.Trial, reason: str, operator: str, lea
     lock_writers(session)
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
+    from evo0_eval.schedule.planner import replacement_code
+
     camp = trial.campaign
     used = set(session.scalars(select(m.Trial.code).where(m.Trial.campaign_id == camp.id)))
     last = session.scalar(
@@ -547,9 +556,11 @@ def campaign_protocol(campaign: m.Campaign) -> Protocol:
     """Parse the pinned protocol. Not cached here: a caller that needs it per trial keeps
     the result (the operator session, the campaign handle). A pinned text that no longer
     parses (edited in the DB) is one line, not a traceback."""
+    from evo0_eval.protocol.loader import protocol_from_json
+
     try:
         return protocol_from_json(campaign.protocol_json)
-    except (ValueError, TypeError, ValidationError, UserError) as exc:
+    except (ValueError, TypeError, UserError) as exc:  # pydantic's ValidationError is a ValueError
         first = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
         raise UserError(
             f"campaign {campaign.id}: the protocol pinned in the database does not "
