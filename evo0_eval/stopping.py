@@ -235,8 +235,9 @@ def cell_decisions(
     taken: dict[tuple[Any, Any], Any] = {}  # from the stored decision payloads (plain JSON)
     for d in interim.decisions(session, campaign_id):
         taken[(d.get("unit"), d.get("policy"))] = d.get("decision")
+    groups: list[tuple[str, tuple[Key, ...]]]
     if isinstance(protocol, StoredPlan):
-        groups, compare = protocol.decision_groups(), protocol.compare
+        groups, compare = list(protocol.decision_groups()), protocol.compare
     else:
         groups = [(u.name, u.cells) for u in units(protocol)]
         compare = tuple(protocol.policies.compare)
