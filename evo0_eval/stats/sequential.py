@@ -41,7 +41,12 @@ reported), with exact boundaries conditional on the discordant counts at the loo
 (`stats.sign_sequential`): size at most α for any within-pair dependence, no normal
 approximation, any number of looks. At a stop the p-value uses the stage-wise ordering and
 the interval is the repeated confidence interval (Jennison & Turnbull 2000, ch. 9), which
-takes the Lan–DeMets normal boundaries (`gs_boundaries`) of the same spending.
+takes the Lan–DeMets normal boundaries (`gs_boundaries`) of the same spending
+(`stats.repeated_ci`: the paired score test inverted exactly at each look's level).
+The O'Brien–Fleming spending is applied to the two-sided α, 2 − 2Φ(z_{α/2}/√t) (boundaries
+2.772, 1.979 at looks 0.5, 1 for α = 0.05: 0.0056 spent at the first look), not the α/2 per
+side of gsDesign and rpact's symmetric designs (2.963, 1.969: 0.0015 a side, 0.0031 in
+all); both are valid, this one spends more early (`OBF_CONVENTION`, in the method text).
 
 Both rules stop for futility when even every remaining pair going one way cannot reach the
 boundary by `n_max` (this only removes non-rejecting paths, so α still holds); the
@@ -63,6 +68,8 @@ import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any
+
+from evo0_eval.stats.repeated_ci import look_ci
 
 ANYTIME, GROUP_SEQUENTIAL, NONE = "anytime", "group-sequential", "none"
 ANYTIME_METHOD = (
@@ -90,9 +97,19 @@ def anytime_method(n_max: int) -> str:
     return ANYTIME_METHOD if n_max <= ANYTIME_EXACT_MAX else VILLE_METHOD
 
 
+OBF_CONVENTION = (
+    "; O'Brien-Fleming spending of the two-sided alpha, 2 - 2 Phi(z_(alpha/2) / sqrt(t)) "
+    "(alpha 0.05, looks 0.5, 1: normal boundaries 2.772, 1.979, first look spends 0.0056), "
+    "not gsDesign/rpact's alpha/2 per side (2.963, 1.969; 0.0015 a side)"
+)
+
+
 def gs_method(spending: str, looks: int) -> str:
-    """How the group-sequential boundaries are computed (exact for any number of `looks`)."""
-    return GS_METHOD.format(spending=spending)
+    """How the group-sequential boundaries are computed (exact for any number of `looks`);
+    O'Brien-Fleming names its spending convention, which differs from gsDesign's."""
+    return GS_METHOD.format(spending=spending) + (
+        OBF_CONVENTION if spending == "obrien-fleming" else ""
+    )
 
 
 def log_e_value(w: Any, l: Any) -> Any:
@@ -384,15 +401,6 @@ def run_group_sequential(
             ss.z(w, l),
             bound,
             ss.p_value(at_k, s),
-            _repeated_ci(xb, xc, i, ci_bound),
+            look_ci(pairs[:i], ci_bound),
         )
     return replace(look, pairs=min(len(pairs), n_max))
-
-
-def _repeated_ci(xb: int, xc: int, n: int, c: float) -> tuple[float, float]:
-    """Repeated confidence interval for the rate difference: diff ± c_k · SE (unpooled)."""
-    pb, pc = xb / n, xc / n
-    se = math.sqrt(max(pb * (1 - pb) + pc * (1 - pc), 1e-12) / n)
-    half = c * se if math.isfinite(c) else 1.0
-    d = pc - pb
-    return (max(-1.0, d - half), min(1.0, d + half))

@@ -82,3 +82,15 @@ def test_could_detect_sentence_uses_the_holm_level() -> None:
     assert f"{mde(5 / 15, 15, 0.8, 0.05).p2_up:.0%}" != f"{at_holm:.0%}"
     pooled = next(s.text for s in r.summary if s.scope.startswith("primary"))
     assert "could detect" in pooled and "Holm's first step" not in pooled  # one pooled test
+
+
+def test_obrien_fleming_spending_convention_is_named() -> None:
+    """The method text (the report's stopping note) says the spending is of the two-sided
+    alpha, with the boundaries it gives, unlike gsDesign/rpact's alpha/2 per side."""
+    from evo0_eval.stats.sequential import gs_boundaries, gs_method
+
+    text = gs_method("obrien-fleming", 2)
+    assert "two-sided alpha" in text and "gsDesign/rpact's alpha/2 per side" in text
+    first, last = gs_boundaries((0.5, 1.0), 0.05, "obrien-fleming")
+    assert f"{first:.3f}, {last:.3f}" in text
+    assert "gsDesign" not in gs_method("pocock", 2)
