@@ -203,11 +203,13 @@ def _exploratory(
         mine = [(i, chk) for i, chk in checks if report.cells[i].table == info.name]
         if not mine:
             continue
-        cells = [report.cells[i] for i, _ in mine]
-        ps = [
-            tost_p(c.k, c.n, chk.k, chk.n, margin) if None not in (c.k, chk.k, chk.n) else None
-            for c, (_, chk) in zip(cells, mine)
-        ]
+        ps: list[float | None] = []
+        for i, chk in mine:
+            k, n, k_ref, n_ref = report.cells[i].k, report.cells[i].n, chk.k, chk.n
+            if k is None or k_ref is None or n_ref is None:
+                ps.append(None)
+            else:
+                ps.append(tost_p(k, n, k_ref, n_ref, margin))
         shown = sum(1 for p in stats.holm(ps) if p is not None and p < 0.05)
         out.append(
             f"exploratory, not pre-registered (report --margin {margin:g}): at +-{margin * 100:.0f}"
