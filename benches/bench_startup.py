@@ -5,6 +5,11 @@
   `python -c "import sqlalchemy.orm, numpy, scipy.stats"` (goal <= 1.2x);
 - `status` on the same database against `python -c "import sqlalchemy.orm"` (goal <= 1.2x).
 
+Two bounds are measured beside them, so a goal that cannot be met says by how much: a typer
+app running one command while importing what the command's floor imports (typer converts
+parameters through pydantic, so every typer command pays for importing it), against which
+`report` and `status` are shown as well (`bound` rows: informative, no goal).
+
 Each command is a fresh interpreter; runs alternate so that they share the machine's noise.
 `--runs N` sets the repetitions (median reported).
 """
@@ -30,6 +35,7 @@ def hello(name: str = "x") -> None:
     print(name)
 app()
 """
+BOUND = "import sqlalchemy.orm{extra}\n" + BARE
 
 
 def timed(cmd: list[str], cwd: Path) -> float:
@@ -54,9 +60,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         (folder / "bare.py").write_text(BARE)
+        (folder / "bound_status.py").write_text(BOUND.format(extra=""))
+        (folder / "bound_report.py").write_text(BOUND.format(extra=", numpy, scipy.stats"))
         db = folder / "trials.db"
         paper_campaign(db)
-        pairs = {
+        pairs: dict[str, tuple[list[str], list[str], float | None]] = {
             "--help": ([py, "bare.py", "--help"], [py, "-m", "evo0_eval", "--help"], 1.5),
             "report": (
                 [py, "-c", "import sqlalchemy.orm, numpy, scipy.stats"],
@@ -80,6 +88,9 @@ def main() -> None:
                 1.2,
             ),
         }
+        report_cmd, status_cmd = pairs["report"][1], pairs["status"][1]
+        pairs["report-bound"] = ([py, "bound_report.py", "--name", "y"], report_cmd, None)
+        pairs["status-bound"] = ([py, "bound_status.py", "--name", "y"], status_cmd, None)
         times: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in pairs}
         for _ in range(runs):
             for name, (floor, ours, _goal) in pairs.items():
@@ -89,10 +100,14 @@ def main() -> None:
     print(f"{runs} alternated runs each, load average {load:.1f} on {os.cpu_count()} cores")
     for name, (_floor, _ours, goal) in pairs.items():
         f, o = statistics.median(times[name][0]), statistics.median(times[name][1])
-        verdict = "met" if o / f <= goal else "NOT met"
+        verdict = (
+            "(bound: typer app + the floor's imports)"
+            if goal is None
+            else (f"goal <= {goal}x: {'met' if o / f <= goal else 'NOT met'}")
+        )
         print(
-            f"{name:8s} floor {f * 1000:6.0f} ms  ours {o * 1000:6.0f} ms  "
-            f"ratio {o / f:.2f}x  goal <= {goal}x: {verdict}"
+            f"{name:12s} floor {f * 1000:6.0f} ms  ours {o * 1000:6.0f} ms  "
+            f"ratio {o / f:.2f}x  {verdict}"
         )
 
 

@@ -19,9 +19,8 @@ from typing import TYPE_CHECKING
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
-from evo0_eval.protocol.disclosure import hidden_message, revealed
-from evo0_eval.protocol.stored import stored_plan
-from evo0_eval.stopping import shown_decision  # the views' rule; stopping's lines use it too
+from evo0_eval.protocol.disclosure import hidden_message, revealed, shown_decision
+from evo0_eval.protocol.stored import StoredPlan, stored_plan
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes import repo
@@ -171,14 +170,25 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
     return rows_out(), sorted(masks)
 
 
+def _cell_decisions(session: Session, campaign_id: int, protocol, pending: dict) -> dict:
+    """`stopping.cell_decisions`; for a stored plan (no active rule) without importing the
+    stopping rules and their statistics, which `status` would otherwise load for nothing."""
+    if isinstance(protocol, StoredPlan):
+        from evo0_eval.store.reads.interim import taken_decisions
+
+        return protocol.cell_states(taken_decisions(session, campaign_id), pending)
+    from evo0_eval.stopping import cell_decisions
+
+    return cell_decisions(session, campaign_id, protocol, pending)
+
+
 def status(session: Session, campaign_id: int | None) -> dict:
     """`status --format json` and the console's `/api/v1/status`: the campaign's progress
     plus whether its policies are hidden (one function, so both faces say the same)."""
-    from evo0_eval.stopping import cell_decisions
     from evo0_eval.store.leases.claims import station_rows
     from evo0_eval.store.reads.summary import campaign_status
 
-    data = campaign_status(session, campaign_id, cell_decisions)
+    data = campaign_status(session, campaign_id, _cell_decisions)
     data["blinded"] = not is_revealed(session, repo.get_campaign(session, data["campaign"]))
     for cell in data["cells"]:
         if "decision" in cell:

@@ -18,11 +18,12 @@ policies).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from sqlalchemy.orm import Session
 
-from evo0_eval.protocol.stored import StoredPlan
+from evo0_eval.protocol.disclosure import shown_decision
+from evo0_eval.protocol.stored import StoredPlan, cell_states
 from evo0_eval.stats.units import (
     Key,
     State,
@@ -35,19 +36,6 @@ from evo0_eval.stats.units import (
 
 if TYPE_CHECKING:  # read by attribute; `status` imports this module without pydantic
     from evo0_eval.protocol.schema import Protocol
-
-DIRECTIONS = frozenset({"better", "worse"})
-
-
-def shown_decision(decision, revealed: bool):
-    """A stopping decision as a view may show it: while the campaign is hidden its direction
-    (better/worse: which policy is winning) is `decided`, so every operator, dashboard and
-    export sees only decided / futile / continue / not_resolved until the campaign finishes
-    or is unblinded. Every view (status, API, dashboard, terminal line, events export) calls
-    this (`blinding` re-exports it), so the rule lives here once, below the views."""
-    if revealed or decision not in DIRECTIONS:
-        return decision
-    return "decided"
 
 
 def units(protocol: Protocol) -> list[Unit]:
@@ -232,24 +220,11 @@ def cell_decisions(
     own unit, as `units` makes it, without parsing the protocol."""
     from evo0_eval.store.reads import interim
 
-    taken: dict[tuple[Any, Any], Any] = {}  # from the stored decision payloads (plain JSON)
-    for d in interim.decisions(session, campaign_id):
-        taken[(d.get("unit"), d.get("policy"))] = d.get("decision")
-    groups: list[tuple[str, tuple[Key, ...]]]
+    taken = interim.taken_decisions(session, campaign_id)  # the stored payloads (plain JSON)
     if isinstance(protocol, StoredPlan):
-        groups, compare = list(protocol.decision_groups()), protocol.compare
-    else:
-        groups = [(u.name, u.cells) for u in units(protocol)]
-        compare = tuple(protocol.policies.compare)
-    out: dict[Key, str] = {}
-    for name, cells in groups:
-        for cell in cells:
-            per: list[Any] = [taken.get((name, p)) for p in compare]
-            if all(v is not None for v in per):
-                out[cell] = per[0] if len(set(per)) == 1 else "complete"
-            else:
-                out[cell] = "complete" if not pending.get(cell) else "continue"
-    return out
+        return protocol.cell_states(taken, pending)
+    groups = [(u.name, u.cells) for u in units(protocol)]
+    return cell_states(groups, tuple(protocol.policies.compare), taken, pending)
 
 
 class Watcher:

@@ -31,6 +31,21 @@ def hidden_message(campaign_id: int) -> str:
     )
 
 
+DIRECTIONS = frozenset({"better", "worse"})
+
+
+def shown_decision(decision: Any, revealed: bool) -> Any:
+    """A stopping decision as a view may show it: while the campaign is hidden its direction
+    (better/worse: which policy is winning) is `decided`, so every operator, dashboard and
+    export sees only decided / futile / continue / not_resolved until the campaign finishes
+    or is unblinded. Every view (status, API, dashboard, terminal line, events export) calls
+    this (`blinding` and `stopping` re-export it), so the rule lives here once, below the
+    views, beside `revealed`."""
+    if revealed or decision not in DIRECTIONS:
+        return decision
+    return "decided"
+
+
 def record_revealed(record: Any) -> bool:
     """`revealed` over a report's campaign record (its pinned protocol, finish time, backend
     and whether an `unblind` event was recorded)."""

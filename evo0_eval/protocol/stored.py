@@ -13,6 +13,7 @@ every shipped protocol)."""
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +36,31 @@ class StoredPlan:
     def decision_groups(self) -> list[tuple[str, tuple[CellKey, ...]]]:
         """The decision units of a protocol without an active rule: one per cell."""
         return [("/".join(k for k in key if k), (key,)) for key, _ in self.cells]
+
+    def cell_states(self, taken: Mapping[Any, Any], pending: Mapping[Any, int]) -> dict[Any, str]:
+        """`cell_states` over this plan's one-cell units (`stopping.cell_decisions`)."""
+        return cell_states(self.decision_groups(), self.compare, taken, pending)
+
+
+def cell_states(
+    groups: Sequence[tuple[str, Sequence[Any]]],
+    compare: Sequence[str],
+    taken: Mapping[Any, Any],
+    pending: Mapping[Any, int],
+) -> dict[Any, str]:
+    """Per cell, what `status` shows of its stopping: the decision stored for every compared
+    policy of its unit (`taken`, keyed by (unit name, policy)), `complete` when they differ
+    or nothing is pending, else `continue`. Pure, so `status` of a protocol without a rule
+    needs neither the protocol's model nor the statistics."""
+    out: dict[Any, Any] = {}
+    for name, cells in groups:
+        for cell in cells:
+            per = [taken.get((name, p)) for p in compare]
+            if all(v is not None for v in per):
+                out[cell] = per[0] if len(set(per)) == 1 else "complete"
+            else:
+                out[cell] = "complete" if not pending.get(cell) else "continue"
+    return out
 
 
 def stored_plan(text: str) -> StoredPlan | None:

@@ -82,6 +82,13 @@ def decisions(session: Session, campaign_id: int) -> list[dict]:
     return decisions_by_campaign(session, [campaign_id]).get(campaign_id, [])
 
 
+def taken_decisions(session: Session, campaign_id: int) -> dict[tuple, object]:
+    """(unit, policy) -> the standing decision's label, what `status` shows per cell."""
+    return {
+        (d.get("unit"), d.get("policy")): d.get("decision") for d in decisions(session, campaign_id)
+    }
+
+
 def decisions_by_campaign(session: Session, campaign_ids: list[int]) -> dict[int, list[dict]]:
     """campaign id -> its standing decision payloads (copies: the report holds plain data):
     every `decision` event not followed by a `withdrawn` event for its (unit, policy)."""
