@@ -91,9 +91,20 @@ def test_json_contract_on_the_paper_campaign(paper_db):
             ("transparent", 20),
         )
     ]
-    assert len(pooled) == 1 and pooled[0]["p_value"] == pytest.approx(
-        stats.pooled_stratified(strata).p_value
-    )
+    # the campaign records pairs (shared initial conditions), so the primary is the
+    # stratified exact McNemar over them (issue 22 item 9): successes sit at the first k
+    # initial conditions, so each cell's discordant pairs all go one way
+    from statsmodels.stats.contingency_tables import mcnemar
+
+    b = sum(max(k1 - k0, 0) for k1, _, k0, _ in strata)
+    c = sum(max(k0 - k1, 0) for k1, _, k0, _ in strata)
+    n = sum(n for _, n, _, _ in strata)
+    exact = mcnemar([[0, b], [c, n - b - c]], exact=True).pvalue
+    assert len(pooled) == 1 and pooled[0]["p_value"] == pytest.approx(exact, rel=1e-12)
+    assert pooled[0]["paired"] is True and pooled[0]["pairs"] == n
+    assert pooled[0]["diff"] == pytest.approx((b - c) / n)
+    assert pooled[0]["diff_ci_low"] < pooled[0]["diff"] < pooled[0]["diff_ci_high"]
+    assert stats.pooled_stratified(strata).p_value != pytest.approx(exact)  # not the CMH
     prov = data["provenance"]
     assert prov["campaign_ids"] == [1] and prov["operators"] == ["alice"]
     p = prov["protocols"][0]
