@@ -75,6 +75,7 @@ def router(service: ConsoleService) -> APIRouter:
 
     @api.post(
         "/trials/{trial}/outcome",
+        response_model=None,  # no response validation: a second hop to the thread pool
         summary="Score the trial to run now (idempotent by "
         "key); `next` is what GET /next now answers",
         responses={

@@ -53,9 +53,11 @@ def create_app(
 _ID_MAX = 2**63 - 1  # a database integer (SQLite and PostgreSQL BIGINT)
 
 
-def _ids_in_range(request: Request) -> None:
+async def _ids_in_range(request: Request) -> None:
     """A trial id (path or query) past the database's integer range is a client's mistake
-    (422), not an OverflowError from the driver (500): checked once for every route."""
+    (422), not an OverflowError from the driver (500): checked once for every route. Async
+    because it only reads the request: a sync dependency costs every request a hop to the
+    thread pool and back (benches/bench_console.py times the step it is part of)."""
     for where, params in (("path", request.path_params), ("query", request.query_params)):
         for name, value in params.items():
             digits = str(value).strip().lstrip("+-").lstrip("0")
