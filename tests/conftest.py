@@ -57,6 +57,31 @@ def installed_or_need(module: str, reason: str = "") -> None:
         needs(module, reason or f"{module} is not installed")
 
 
+@pytest.fixture(autouse=True)
+def _stores_closed():
+    """Every store a test opens is closed when the test ends, whoever opened it (the test, a
+    fixture, a helper, a service under test): an engine left to the garbage collector closes
+    its pooled connections from `__del__`, a ResourceWarning at whichever later test happens
+    to collect it. Disposing an engine only drops its pooled connections, so a store that a
+    wider-scoped fixture shares opens new ones on its next use."""
+    from evo0_eval.store.schema.db import Store
+
+    opened: list[Store] = []
+    original = Store.__init__
+
+    def tracked(self, engine, label):
+        original(self, engine, label)
+        opened.append(self)
+
+    Store.__init__ = tracked  # type: ignore[method-assign]  # restored below
+    try:
+        yield
+    finally:
+        Store.__init__ = original  # type: ignore[method-assign]  # the class as it was
+        for store in opened:
+            store.close()
+
+
 def pytest_configure(config) -> None:
     config.addinivalue_line(
         "markers", "needs_tool(available, tool, reason): see tests.conftest.needs"

@@ -64,8 +64,13 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
         )
 
     async def checked_form(request: Request):
+        """The posted form when its CSRF value is right, else None. The console's forms carry
+        text only, so a form with a file in it is refused too, and a refused form is closed
+        here: its uploads are spooled temporary files nobody else would close."""
         form = await request.form()
-        if not guard.csrf_ok(request.cookies.get("evo0_sid"), form.get("csrf")):
+        texts = all(isinstance(v, str) for v in form.values())
+        if not texts or not guard.csrf_ok(request.cookies.get("evo0_sid"), form.get("csrf")):
+            await form.close()
             return None
         return form
 
