@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from datetime import datetime
 
+from sqlalchemy.orm import Session
+
 from evo0_eval.scoring import Outcome
 from evo0_eval.service.operator import OperatorService
 from evo0_eval.store.schema import models as m
@@ -31,36 +33,31 @@ class BatchService(OperatorService):
     ) -> str:
         """Store one worker's result: 'done', 'invalid', or 'dropped' (a failed trial its
         cell's decision had already skipped). The stopping rule is settled by `Watcher`."""
-        with self._mutex, self._session() as s:
+
+        def act(s: Session) -> str:
             trial = self._row(s, trial_id)
             overshoot = trial.status == m.SKIPPED  # in flight when its cell stopped
             if invalid is not None:
                 if overshoot:
                     return "dropped"
-                self._write(
-                    s,
-                    f"trial {trial.id} (invalid)",
-                    lambda: repo.invalidate(s, trial, invalid, self.operator, lease=self.lease),
-                )
+                repo.invalidate(s, trial, invalid, self.operator, lease=self.lease)
                 return "invalid"
             assert outcome is not None  # a result that is not invalid carries its outcome
-            self._write(
+            repo.record_outcome(
                 s,
-                f"trial {trial.id}",
-                lambda: repo.record_outcome(
-                    s,
-                    trial,
-                    outcome,
-                    self.operator,
-                    started,
-                    ended,
-                    binding=binding,
-                    artifact=artifact,
-                    lease=self.lease,
-                    overshoot=overshoot,
-                ),
+                trial,
+                outcome,
+                self.operator,
+                started,
+                ended,
+                binding=binding,
+                artifact=artifact,
+                lease=self.lease,
+                overshoot=overshoot,
             )
             return "done"
+
+        return self._act(f"trial {trial_id}", act)
 
     def open_trials(self) -> list[tuple]:
         """(trial id, cell, policy, pair) of every trial still pending."""

@@ -13,6 +13,7 @@ from evo0_eval.protocol.sim_tags import recordable_tags
 from evo0_eval.scoring import Outcome, ScoreError, parse_score_text, parse_tags
 from evo0_eval.service.outcomes import describe_outcome, stored_outcome
 from evo0_eval.store.schema.db import Store
+from evo0_eval.store.schema.txn import one_transaction
 from evo0_eval.store.writes import repo
 
 
@@ -64,8 +65,11 @@ def amend(
         before = stored_outcome(t.outcome)
         where = f"trial {t.id} ({'/'.join(k for k in CellKey.of(t) if k)})"
         new = amended(before, cell, recordable_tags(protocol), score, tags, notes, trial=where)
-        row = repo.amend(s, t, new, reason.strip(), operator)
-        lines = stopping.settle(s, t.campaign_id, protocol, operator=operator, cell=CellKey.of(t))
+        with one_transaction(s):  # the new version and the decisions it changes, together
+            row = repo.amend(s, t, new, reason.strip(), operator)
+            lines = stopping.settle(
+                s, t.campaign_id, protocol, operator=operator, cell=CellKey.of(t)
+            )
         return Amended(
             t.id,
             describe_outcome(cell, before),

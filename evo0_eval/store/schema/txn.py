@@ -52,3 +52,22 @@ def serialized_write(session: Session, *, shared: bool = False) -> Iterator[None
     except BaseException:
         session.rollback()
         raise
+
+
+@contextmanager
+def one_transaction(session: Session) -> Iterator[None]:
+    """The store writes inside commit once, together, at the end: each write's own
+    `session.commit()` only flushes meanwhile, so an operator action (an outcome, the
+    stopping decisions it changes, the campaign's finish) is stored whole or not at all.
+    Any exception rolls the whole action back. Not around `serialized_write` (station
+    claims), which needs a transaction of its own."""
+    session.flush()
+    setattr(session, "commit", session.flush)  # noqa: B010 - the instance's, for this block
+    try:
+        yield
+    except BaseException:
+        del session.commit
+        session.rollback()
+        raise
+    del session.commit
+    session.commit()
