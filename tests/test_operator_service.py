@@ -238,3 +238,27 @@ def test_the_terminal_and_the_console_share_one_start_rule(tmp_path):
     term.start(t2.id)
     assert term.record(t2.id, Outcome(success=True)).stored.outcome.extra["duration_s"] >= 0
     store.close()
+
+
+def test_an_action_is_stored_whole_or_not_at_all(tmp_path, monkeypatch):
+    """record -> stopping rule -> finish is one transaction: a failure in the stopping rule
+    after the outcome's write leaves the outcome unstored and the trial pending."""
+    from evo0_eval import stopping
+    from evo0_eval.service import OperatorService
+
+    store, camp, _ = _campaign(tmp_path, str(tmp_path / "t.db"), blind="false")
+    svc = OperatorService(store, camp.id, "ann", face="terminal")
+    t = svc.current()
+
+    def broken(*a, **kw):
+        raise RuntimeError("the rule broke after the outcome was written")
+
+    monkeypatch.setattr(stopping, "settle", broken)
+    with pytest.raises(RuntimeError):
+        svc.record(t.id, Outcome(success=True))
+    with store.session() as s:
+        assert s.get(m.Trial, t.id).status == m.PENDING
+        assert s.query(m.Outcome).count() == 0
+    monkeypatch.undo()
+    assert svc.record(t.id, Outcome(success=True)).stored.trial.id == t.id
+    store.close()
