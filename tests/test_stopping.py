@@ -248,9 +248,8 @@ def test_the_report_uses_the_sequential_inference_for_a_stopped_cell(tmp_path):
     import numpy as np
 
     from evo0_eval.report.collect import collect_report
-    from evo0_eval.store.reads.queries import ReportQueries
-
     from evo0_eval.service import coordinator
+    from evo0_eval.store.reads.queries import ReportQueries
 
     store, camp = _campaign(tmp_path)
     _score_pairs(store, camp, 6, settle=True)

@@ -49,16 +49,15 @@ def test_a_nul_in_a_notes_line_is_refused_and_asked_again(camp):
     store, c = camp
     typed = "\ny\nslid\x00 off\nslid off\n" + "\ny\n\n"  # Ctrl-@ in the first trial's notes
     stdin, out, err = io.StringIO(typed), io.StringIO(), io.StringIO()
-    with store.session() as s:
-        sess = OperatorSession.open(
-            store,
-            c.id,
-            Terminal(stdin, out, err, interactive=False),
-            "ann",
-            protocol=c.protocol,
-            sleep=lambda _: None,
-        )
-        assert sess.run() == "finished"
+    sess = OperatorSession.open(
+        store,
+        c.id,
+        Terminal(stdin, out, err, interactive=False),
+        "ann",
+        protocol=c.protocol,
+        sleep=lambda _: None,
+    )
+    assert sess.run() == "finished"
     lines = [ln for ln in err.getvalue().splitlines() if "NUL" in ln]
     assert len(lines) == 1 and "type it again" in lines[0]
     assert _notes(store) == ["slid off", ""]
@@ -68,16 +67,15 @@ def test_a_nul_in_an_invalid_reason_is_refused_and_asked_again(camp):
     store, c = camp
     typed = "invalid gripper\x00 fault\ninvalid gripper fault\n" + "\ny\n\n" * 3
     stdin, out, err = io.StringIO(typed), io.StringIO(), io.StringIO()
-    with store.session() as s:
-        sess = OperatorSession.open(
-            store,
-            c.id,
-            Terminal(stdin, out, err, interactive=False),
-            "ann",
-            protocol=c.protocol,
-            sleep=lambda _: None,
-        )
-        assert sess.run() == "finished"
+    sess = OperatorSession.open(
+        store,
+        c.id,
+        Terminal(stdin, out, err, interactive=False),
+        "ann",
+        protocol=c.protocol,
+        sleep=lambda _: None,
+    )
+    assert sess.run() == "finished"
     assert err.getvalue().count("NUL character") == 1
     with store.session() as s:
         assert s.scalars(
