@@ -320,8 +320,7 @@ class TableInfo:
                 "family": list(self.holm_family),
                 "why": self.family_why,
                 "members": [
-                    {"comparison": c, "p": p, "p_source": src}
-                    for c, p, src in self.family_members
+                    {"comparison": c, "p": p, "p_source": src} for c, p, src in self.family_members
                 ],
             },
             "exploratory_baseline": self.exploratory_baseline,

@@ -216,4 +216,6 @@ def compare_paired_strata(
     res = compare_paired(b, c, n, alpha)
     if res.p_value is None:
         return res
-    return PairedComparison(res.diff, res.diff_ci_low, res.diff_ci_high, res.p_value, STRATIFIED_TEST)
+    return PairedComparison(
+        res.diff, res.diff_ci_low, res.diff_ci_high, res.p_value, STRATIFIED_TEST
+    )

@@ -175,10 +175,10 @@ def decision_units(protocol: Any) -> list[Unit]:
 SAME = ("state", "decision", "direction", "pairs", "wins", "losses", "n_max", "rule")
 
 
-def same_decision(old: dict, new: dict) -> bool:
+def same_decision(old: dict[str, Any], new: dict[str, Any]) -> bool:
     """A stored decision is the recomputed one (its statistic to 9 digits: JSON floats)."""
 
-    def stat(d: dict) -> float | None:
+    def stat(d: dict[str, Any]) -> float | None:
         v = d.get("statistic")
         return None if v is None else float(f"{v:.9g}")
 

@@ -38,9 +38,7 @@ def _reports(tmp_path):
             repo.record_outcome(s, t, Outcome(success=t.initial_index < RATE[t.policy]), "ann")
         source = ReportQueries(s)
         out = [
-            collect_report(
-                source, source.campaigns(None), baseline=b, rng=np.random.default_rng(0)
-            )
+            collect_report(source, source.campaigns(None), baseline=b, rng=np.random.default_rng(0))
             for b in (None, "evo0")
         ]
     store.close()

@@ -91,7 +91,7 @@ def test_paired_primary_is_the_stratified_exact_mcnemar(tmp_path):
     assert stats.pooled_stratified(strata).p_value != pytest.approx(pooled.p_value)
     # each cell: exact McNemar with Tango's interval
     for row in rep.comparisons:
-        both, only1, only0 = PATTERN[row.task]
+        _both, only1, only0 = PATTERN[row.task]
         assert row.paired_p == pytest.approx(binomtest(only1, only1 + only0, 0.5).pvalue)
         want = paired.tango_interval(only1, only0, 10)
         assert (row.paired_ci_low, row.paired_ci_high) == pytest.approx(want)

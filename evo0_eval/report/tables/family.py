@@ -97,9 +97,7 @@ def decides(c: ComparisonRow) -> bool:
 
 def members(comps: list[ComparisonRow]) -> tuple[tuple[str, float | None, str], ...]:
     """Each family member with the p it entered with and where that p comes from."""
-    return tuple(
-        (comparison_id(c), c.p_in_family, _source(c)) for c in comps if c.in_family
-    )
+    return tuple((comparison_id(c), c.p_in_family, _source(c)) for c in comps if c.in_family)
 
 
 def _source(c: ComparisonRow) -> str:

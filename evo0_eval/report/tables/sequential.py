@@ -24,15 +24,14 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Any
 
+from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.model import ComparisonRow, Deviation, PooledRow, TableInfo
 
 SEQUENTIAL, FIXED, DESCRIPTIVE = "sequential", "fixed-n", "descriptive"
 STALE = "the stored decision no longer follows from the stored outcomes"
 
 
-def stopping_results(
-    source: Any, campaigns: list[Any]
-) -> tuple[dict[int, list], dict[int, list]]:
+def stopping_results(source: Any, campaigns: list[Any]) -> tuple[dict[int, list], dict[int, list]]:
     """Per campaign: its decisions as the stored current outcomes give them, and the
     withdrawn ones (the store's `withdrawn` events, plus any stored decision the
     recomputation does not reproduce). A source without `decisions` (an older or imported
@@ -53,13 +52,21 @@ def stopping_results(
         now = recomputed(camp.protocol, scored(camp.id)) if _has_rule(camp.protocol) else []
         for old in stored.get(camp.id, []):
             same = next(
-                (d for d in now if (d["unit"], d["policy"]) == (old.get("unit"), old.get("policy"))),
+                (
+                    d
+                    for d in now
+                    if (d["unit"], d["policy"]) == (old.get("unit"), old.get("policy"))
+                ),
                 None,
             )
             if same is None or not same_decision(old, same):
                 withdrawn.setdefault(camp.id, []).append(
-                    {"unit": old.get("unit"), "policy": old.get("policy"), "withdrawn": old,
-                     "reason": STALE}
+                    {
+                        "unit": old.get("unit"),
+                        "policy": old.get("policy"),
+                        "withdrawn": old,
+                        "reason": STALE,
+                    }
                 )
         if now:
             current[camp.id] = now
@@ -105,7 +112,7 @@ def onto_rows(
     fixed: dict[tuple, list[str]] = {}
     out = []
     for row in comps:
-        key = (row.task, row.condition, row.level)
+        key = CellKey.of(row)
         for d in decisions:
             cells = {tuple(c) for c in d.get("cells", [])}
             if key not in cells or d["policy"] not in (row.policy, row.baseline):
@@ -194,8 +201,7 @@ def _withdrawn_note(table: str, w: dict) -> str:
     why = (
         f"{STALE} (recomputed for this report); the store withdraws it at its next write"
         if w.get("reason") == STALE
-        else "the outcomes it rested on were undone or amended; its skipped trials were "
-        "reopened"
+        else "the outcomes it rested on were undone or amended; its skipped trials were reopened"
     )
     return (
         f"{table} {w.get('unit')} ({w.get('policy')} vs {old.get('baseline')}): the "
@@ -211,7 +217,7 @@ def _note(table: str, d: dict, old: list[str]) -> str:
         "worse": f"{d['policy']} worse than {d['baseline']}",
         "futile": "futile (could not be decided by n_max)",
         "not_resolved": "not resolved at n_max",
-    }.get(d.get("decision"), str(d.get("decision")))
+    }.get(str(d.get("decision")), str(d.get("decision")))
     p = d.get("p_value")
     bound = "unreachable" if d.get("boundary") is None else f"{d['boundary']:.3g}"
     ville = "" if d.get("ville_p") is None else f", Ville p {d['ville_p']:.3g}"
