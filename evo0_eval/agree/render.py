@@ -6,6 +6,7 @@ Undefined metrics print as "undefined" (JSON: null plus the reason under `undefi
 from __future__ import annotations
 
 from evo0_eval.agree.match import Agreement, TaskAgreement
+from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.textsafe import visible
 
 
@@ -21,10 +22,10 @@ def _rank_line(name: str, t: TaskAgreement) -> str:
     )
 
 
-def _where(task: str, condition: str | None, level: str | None) -> str:
-    parts = [task] + ([condition] if condition else [])
-    if level and level != condition:
-        parts.append(level)
+def _where(cell: CellKey) -> str:
+    parts = [cell.task] + ([cell.condition] if cell.condition else [])
+    if cell.level and cell.level != cell.condition:
+        parts.append(cell.level)
     return visible("/".join(parts))
 
 
@@ -45,7 +46,7 @@ def render_table(a: Agreement) -> str:
         lines += ["", "cells (sim - real, 95% Newcombe interval)"]
     for c in a.cells:
         lines.append(
-            f"  {_where(c.task, c.condition, c.level):<32} {visible(c.policy):<14} "
+            f"  {_where(CellKey.of(c)):<32} {visible(c.policy):<14} "
             f"sim {c.sim_k}/{c.sim_n} ({c.sim:.0%})  real {c.real_k}/{c.real_n} "
             f"({c.real:.0%})  diff {c.sim - c.real:+.2f} "
             f"[{c.diff_ci[0]:+.2f}, {c.diff_ci[1]:+.2f}]"
@@ -67,9 +68,7 @@ def _unmatched_lines(a: Agreement) -> list[str]:
         if u.task not in compared:
             whole[(u.side, u.task)] = whole.get((u.side, u.task), 0) + 1
             continue
-        lines.append(
-            f"  {u.side:<5} {_where(u.task, u.condition, u.level):<32} {visible(u.policy)}"
-        )
+        lines.append(f"  {u.side:<5} {_where(CellKey.of(u)):<32} {visible(u.policy)}")
     lines += [
         f"  {side:<5} {visible(task):<32} the whole task ({n} cell-policy pairs)"
         for (side, task), n in whole.items()

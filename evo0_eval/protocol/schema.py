@@ -372,7 +372,7 @@ class Protocol(Model):
         if isinstance(self.analysis.primary, list):
             keys = {c.key for c in self.cells()}
             for pc in self.analysis.primary:
-                if (pc.task, pc.condition, pc.level) not in keys:
+                if CellKey.of(pc) not in keys:
                     raise ValueError(
                         f"analysis.primary names no cell of this protocol: "
                         f"{pc.task}/{pc.condition}/{pc.level}"

@@ -36,6 +36,7 @@ from sqlalchemy.engine import Connection, Engine, Row
 from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.store.leases import holders
 from evo0_eval.store.leases.holders import (
     HEARTBEAT_S,
@@ -344,18 +345,14 @@ class StationLease(Lease):
     def holds(self, trial: m.Trial) -> bool:
         """Whether `trial` is in the cell this station holds now."""
         cl = self.claim
-        return cl is not None and (trial.task, trial.condition, trial.level) == (
-            cl.task,
-            cl.condition,
-            cl.level,
-        )
+        return cl is not None and CellKey.of(trial) == CellKey.of(cl)
 
     def cell_filter(self) -> dict:
         """What `undo` may reopen: this station's own scores in the cell it holds."""
         cl = self.claim
         return {
             "station": self.station,
-            "cell": None if cl is None else (cl.task, cl.condition, cl.level),
+            "cell": None if cl is None else CellKey.of(cl),
         }
 
 

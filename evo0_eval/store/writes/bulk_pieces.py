@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
+from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.schedule.planner import CodeDrawer
 from evo0_eval.store.schema import models as m
@@ -159,15 +160,13 @@ class _Packer:
     all the pieces of the file."""
 
     def __init__(self) -> None:
-        self.cells: dict[tuple, int] = {}
+        self.cells: dict[CellKey, int] = {}
         self.cell_of: list[int] = []  # per shape
         self.pairs: dict[int, int] = {}
 
     def packed(self, batch: ImportBatch) -> list[int]:
         for sh in batch.shapes[len(self.cell_of) :]:
-            self.cell_of.append(
-                self.cells.setdefault((sh.task, sh.condition, sh.level), len(self.cells))
-            )
+            self.cell_of.append(self.cells.setdefault(CellKey.of(sh), len(self.cells)))
         if len(batch.shapes) >= 1 << PAIR_BITS or max(batch.initial_index) >= LABEL_STRIDE:
             raise ValueError("an import past the bulk insert's limits")  # the importer's are lower
         cell_of, pairs = self.cell_of, self.pairs
