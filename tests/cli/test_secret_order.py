@@ -10,6 +10,7 @@ from sqlalchemy import select
 from evo0_eval.blinding import rebuilt_schedule, reproduction
 from evo0_eval.campaign import open_campaign
 from evo0_eval.protocol import load_protocol
+from evo0_eval.schedule import planner
 from evo0_eval.schedule.planner import ORDER_SECRET, ORDER_SEED, plan
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
@@ -118,7 +119,7 @@ def test_unblinded_and_older_campaigns_keep_the_seed_order(tmp_path, monkeypatch
     seeded = [(t.task, t.initial, t.policy) for t in plan(camp.protocol)]
     assert [(t[0], t[3], t[4]) for t in stored(str(tmp_path / "t.db"))] == seeded
     blind = write(tmp_path / "old.yaml", PROTO.replace("name: secret", "name: old"))
-    monkeypatch.setattr(repo, "arm_order", lambda protocol, backend: ORDER_SEED)
+    monkeypatch.setattr(planner, "arm_order", lambda protocol, backend: ORDER_SEED)  # repo asks it
     old = open_campaign(store, load_protocol(blind))
     with store.session() as s:
         created = s.scalars(

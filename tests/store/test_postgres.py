@@ -225,7 +225,7 @@ def _record_both(db: str) -> None:
 def test_report_json_is_the_same_on_sqlite_and_postgresql(pg_url, tmp_path, monkeypatch):
     # One campaign secret for both recordings: a blinded campaign's arm order is drawn from
     # it, so the same secret gives the same trials on both backends (the point of the test).
-    monkeypatch.setattr("evo0_eval.store.writes.repo.new_secret", lambda: "5e" * 16)
+    monkeypatch.setattr("evo0_eval.schedule.planner.new_secret", lambda: "5e" * 16)
     sqlite_db = str(tmp_path / "same.db")
     _record_both(sqlite_db)
     _record_both(pg_url)

@@ -76,7 +76,10 @@ class Trial(Base):
             "tags",
             "stages",
         ),
-        # The campaign's span: min/max are one index seek each (0007).
+        # The campaign's span: min/max are one index seek each (0007). PostgreSQL's copy has
+        # the same predicate (migration 0007 creates both); it is not declared here because a
+        # `postgresql_*` option loads SQLAlchemy's PostgreSQL dialect at every import of the
+        # models, SQLite runs included, and autogenerate compares no index predicate.
         *(
             Index(
                 f"ix_trials_{name}",
@@ -84,7 +87,6 @@ class Trial(Base):
                 "status",
                 name,
                 sqlite_where=text(f"{name} IS NOT NULL"),
-                postgresql_where=text(f"{name} IS NOT NULL"),
             )
             for name in ("started_at", "ended_at")
         ),
