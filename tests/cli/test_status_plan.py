@@ -65,7 +65,8 @@ def test_status_starts_without_the_protocol_schema(tmp_path):
         "from evo0_eval.cli.main import main\n"
         f"sys.argv = ['evo0-eval', 'status', '--db', {db!r}, '--format', 'json']\n"
         "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
-        "heavy = ('evo0_eval.protocol.schema', 'evo0_eval.protocol.loader', 'yaml', 'scipy', 'evo0_eval.stats')\n"
+        "heavy = ('evo0_eval.protocol.schema', 'evo0_eval.protocol.loader', 'yaml', 'scipy',"
+        " 'evo0_eval.stats', 'sqlalchemy.dialects.postgresql')\n"
         "print(sorted(m for m in heavy if m in sys.modules), file=sys.stderr)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
