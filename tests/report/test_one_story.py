@@ -252,3 +252,26 @@ def test_a_stale_stored_decision_gives_no_statistic_and_is_said_withdrawn(tmp_pa
         "decision_withdrawn"
     ]
     assert not any(s.verdict == "better" for s in rep.summary)
+
+
+def test_a_decision_withdrawn_by_an_amend_is_a_deviation(tmp_path):
+    """The store withdrew the decision (amend, then settle, as the operator service does):
+    the report quotes no sequential result and lists the withdrawal among the deviations."""
+    store, camp = _campaign(tmp_path, DECIDE.format(rule="anytime"))
+    _score(store, camp, lambda t: Outcome(success=t.policy == "evo0"))
+    with store.session() as s:
+        (decided,) = interim.decisions(s, camp.id)
+        first = next(
+            t
+            for t in s.query(repo.m.Trial).filter_by(campaign_id=camp.id, policy="evo0")
+            if t.status == "done"
+        )
+        repo.amend(s, first, Outcome(success=False), "video review", "ann")
+        stopping.settle(s, camp.id, camp.protocol, operator="ann", cell=("pick", None, None))
+        assert interim.decisions(s, camp.id) == []
+    _, rep = _report(store)
+    store.close()
+    (row,) = rep.comparisons
+    assert not row.test.startswith("sequential") and row.p_value != decided["p_value"]
+    (dev,) = [d for d in rep.deviations if d.kind == "decision_withdrawn"]
+    assert "withdrawn" in dev.text and "undone or amended" in dev.text
