@@ -505,6 +505,13 @@ class ReportQueries:
 
         return decisions_by_campaign(self._session, campaign_ids)
 
+    def scored_trials(self, campaign_id: int) -> list:
+        """The stored current outcomes a stopping decision is replayed from (the report
+        recomputes the decisions from them rather than trust a stored payload)."""
+        from evo0_eval.store.reads.interim import scored_trials
+
+        return scored_trials(self._session, campaign_id)
+
     def withdrawals(self, campaign_ids: list[int]) -> dict[int, list[dict]]:
         """Decisions withdrawn per campaign (an undo or amend took their outcomes away)."""
         from evo0_eval.store.reads.interim import withdrawals_by_campaign
