@@ -70,7 +70,8 @@ else:
 class Stopping(Model):
     """Sequential stopping of a cell, declared before trial 1 (see stats/sequential.py): a
     rule of `protocol.stopping_rules` (`anytime`: calibrated mixture e-value;
-    `group-sequential`: Lan-DeMets spending; `none`)."""
+    `group-sequential`: Lan-DeMets spending; `curtail`: the fixed sign test, curtailed;
+    `none`)."""
 
     rule: RuleName = "none"
     alpha: float = Field(

@@ -71,4 +71,13 @@ GROUP_SEQUENTIAL = register(
     )
 )
 
+CURTAIL = register(
+    StoppingRule(
+        "curtail",
+        "the fixed paired design (exact sign test at n_max), stopped as soon as no completion "
+        "of the remaining pairs can change its verdict: the fixed design's size and power",
+        stops_rings=False,
+    )
+)
+
 NONE = register(StoppingRule("none", "no stopping: every planned trial runs", active=False))

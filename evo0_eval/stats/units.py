@@ -13,6 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from evo0_eval.stats import curtail as ct
 from evo0_eval.stats import sequential as sq
 from evo0_eval.stats.sequential import Look
 
@@ -52,6 +53,8 @@ class Unit:
     def method(self) -> str:
         if self.rule.rule == "anytime":
             return sq.anytime_method(self.n_max)
+        if self.rule.rule == "curtail":
+            return ct.CURTAIL_METHOD
         looks = len(sq.look_pairs(self.rule.look_fractions(), self.n_max))
         return sq.gs_method(self.rule.spending, looks)
 
@@ -108,6 +111,8 @@ def replay(unit: Unit, pairs: list[Any]) -> Look:
     rule = unit.rule
     if rule.rule == "anytime":
         return sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha, rule.futility)
+    if rule.rule == "curtail":
+        return curtail_look(pairs, unit)
     return sq.run_group_sequential(
         [(p[2], p[3]) for p in pairs],
         unit.n_max,
@@ -117,6 +122,17 @@ def replay(unit: Unit, pairs: list[Any]) -> Look:
         rule.futility,
         signs=[p[1] for p in pairs],
     )
+
+
+def curtail_look(pairs: list[Any], unit: Unit) -> Look:
+    """The curtailed fixed design over the stored pairs, as a `Look` (statistic: McNemar's z;
+    p: the sign test's on the pairs so far, which at a stop has the verdict of n_max)."""
+    signs = [p[1] for p in pairs]
+    c = ct.run_curtail(signs, unit.n_max, unit.alpha, unit.rule.futility)
+    w = sum(1 for s in signs[: c.pairs] if s > 0)
+    l = sum(1 for s in signs[: c.pairs] if s < 0)
+    z = 0.0 if w + l == 0 else (w - l) / math.sqrt(w + l)
+    return Look(c.state, c.pairs, c.direction, z, math.inf, c.p_value)
 
 
 def comparison_pairs(

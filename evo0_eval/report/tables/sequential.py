@@ -98,6 +98,8 @@ def recomputed(protocol: Any, rows: list[Any]) -> list[dict]:
 def test_name(d: dict) -> str:
     if d["rule"] == "anytime":
         return "sequential anytime (mixture e-value, exact for n_max)"
+    if d["rule"] == "curtail":
+        return "fixed sign test at n_max, curtailed (exact McNemar p)"
     return f"sequential {d['rule']} (Lan-DeMets, stage-wise p)"
 
 
@@ -224,6 +226,8 @@ def _note(table: str, d: dict, old: list[str]) -> str:
     stat = (
         f"e-value {d['statistic']:.3g} vs threshold {bound}{ville}"
         if d["rule"] == "anytime"
+        else f"McNemar z {d['statistic']:.3g}, verdict settled before n_max"
+        if d["rule"] == "curtail"
         else f"McNemar z {d['statistic']:.3g} vs boundary {bound}"
     )
     ci = d.get("ci")
