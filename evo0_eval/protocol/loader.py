@@ -19,6 +19,7 @@ from pydantic import ValidationError
 
 from evo0_eval.errors import ProtocolErrors
 from evo0_eval.protocol import limits
+from evo0_eval.protocol.pinned import protocol_from_json as protocol_from_json  # re-exported
 from evo0_eval.protocol.schema import Protocol
 from evo0_eval.protocol.validation import (
     duplicate_id_errors,
@@ -140,10 +141,6 @@ def _drop_unset(data: dict[str, Any], keys: tuple[str, ...]) -> None:
     for key in keys:
         if data.get(key, 0) is None:
             del data[key]
-
-
-def protocol_from_json(text: str) -> Protocol:
-    return Protocol.model_validate(json.loads(text))
 
 
 MAX_FILES = 64

@@ -64,14 +64,15 @@ def test_importing_every_report_module_leaves_sqlalchemy_unloaded():
 
 def test_a_binary_json_report_leaves_statsmodels_and_pandas_unloaded(paper_db, tmp_path):
     """The real-world campaign's JSON report (binary and ring cells, a pooled CMH) needs
-    scipy only: statsmodels would bring pandas, the largest import of a report's start."""
+    scipy only: statsmodels would bring pandas, the largest import of a report's start; and
+    the pinned protocol parses without the YAML loader (protocol.pinned)."""
     code = (
         "import sys\n"
         "from evo0_eval.cli.main import main\n"
         f"sys.argv = ['evo0-eval', 'report', '--db', {paper_db!r}, '--campaign', '1',"
         " '--format', 'json', '--out', '-']\n"
         "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
-        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('statsmodels', 'pandas')),"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('statsmodels', 'pandas', 'yaml')),"
         " file=sys.stderr)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

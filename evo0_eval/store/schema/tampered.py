@@ -74,7 +74,7 @@ def _protocol(text: str) -> str | None:
     problem = _json(dict)(text)
     if problem:
         return problem
-    from evo0_eval.protocol.loader import protocol_from_json
+    from evo0_eval.protocol.pinned import protocol_from_json
 
     try:
         protocol_from_json(text)
