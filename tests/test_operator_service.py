@@ -262,3 +262,35 @@ def test_an_action_is_stored_whole_or_not_at_all(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert svc.record(t.id, Outcome(success=True)).stored.trial.id == t.id
     store.close()
+
+
+TWO = """\
+name: two
+version: 1
+seed: 1
+blinding: true
+policies: {baseline: pi0, compare: [evo0]}
+tasks:
+  - {id: pick, title: Pick, instruction: pick it, trials: 1}
+"""
+
+
+def test_an_undo_after_the_finish_makes_the_campaign_unfinished_and_hidden_again(tmp_path):
+    """The console's done page offers undo: the reopened trial is pending, so the campaign is
+    no longer finished, and a blinded one hides its policies again."""
+    from evo0_eval.service import OperatorService
+    from tests.conftest import write
+
+    store = open_store(str(tmp_path / "t.db"))
+    camp = open_campaign(store, load_protocol(write(tmp_path / "two.yaml", TWO)))
+    svc = OperatorService(store, camp.id, "ann", face="console")
+    while (t := svc.current()) is not None:
+        saved = svc.record(t.id, Outcome(success=True))
+    last = saved.stored.trial.id
+    assert saved.finished and svc.revealed() and svc.trial(last).policy is not None
+    undone = svc.undo()
+    with store.session() as s:
+        assert repo.get_campaign(s, camp.id).finished_at is None
+    assert not svc.revealed() and svc.current().policy is None
+    assert svc.record(undone.trial.id, Outcome(success=False)).finished  # finished again
+    store.close()

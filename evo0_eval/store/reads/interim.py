@@ -14,7 +14,7 @@ from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event
+from evo0_eval.store.writes.repo import add_event, unfinish_if_pending
 
 WITHDRAWN = "withdrawn"  # the event that takes back a decision (event kinds are <= 16 chars)
 
@@ -150,7 +150,7 @@ def rewrite_decisions(
     old decision), a `decision` event per new one, `skipped` + a `skip` event per trial a
     decision stops (`skip`: trial id -> note), and `pending` + an `unskip` event per trial a
     withdrawn decision had stopped (`reopen`), after which a finished campaign is unfinished
-    again (`_unfinish`). Each write checks the state it changes inside
+    again (`repo.unfinish_if_pending`). Each write checks the state it changes inside
     this transaction (a second writer that got there first makes it a no-op)."""
     if lease is not None:
         lease.check(session, "the stopping decision")
@@ -188,19 +188,5 @@ def rewrite_decisions(
             trial.status = after
             add_event(session, campaign_id, trial.id, kind, operator, notes[trial.id])
     if reopen:
-        _unfinish(session, campaign_id, operator)
+        unfinish_if_pending(session, campaign_id, operator)
     session.commit()
-
-
-def _unfinish(session: Session, campaign_id: int, operator: str) -> None:
-    """A finished campaign whose withdrawn decision reopened skipped trials has pending
-    trials again: it is unfinished (an `unfinished` event says so) until they are scored."""
-    camp = session.get(m.Campaign, campaign_id)
-    left = session.scalar(
-        select(func.count())
-        .select_from(m.Trial)
-        .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.PENDING)
-    )
-    if camp is not None and camp.finished_at is not None and left:
-        camp.finished_at = None
-        add_event(session, campaign_id, None, "unfinished", operator, {"pending": int(left)})

@@ -361,6 +361,7 @@ def undo_last(
     add_event(session, campaign_id, last.id, "undo", operator, {"outcome_id": last.outcome_id})
     last.status = m.PENDING
     last.set_current(None)
+    unfinish_if_pending(session, campaign_id, operator)
     session.commit()
     return last
 
@@ -566,6 +567,20 @@ def campaign_protocol(campaign: m.Campaign) -> Protocol:
             f"campaign {campaign.id}: the protocol pinned in the database does not "
             f"parse (was protocol_json edited?): {first}"
         ) from None
+
+
+def unfinish_if_pending(session: Session, campaign_id: int, operator: str) -> None:
+    """A finished campaign that has pending trials again (an undo on the console's done page,
+    a withdrawn decision's reopened trials) is unfinished, with an `unfinished` event, until
+    they are scored: a finished blinded campaign shows its policies, a running one must not.
+    Part of the caller's transaction (no commit here)."""
+    camp = session.get(m.Campaign, campaign_id)
+    if camp is None or camp.finished_at is None:
+        return
+    left = count_status(session, campaign_id, m.PENDING)
+    if left:
+        camp.finished_at = None
+        add_event(session, campaign_id, None, "unfinished", operator, {"pending": left})
 
 
 def mark_finished(session: Session, campaign: m.Campaign, operator: str, lease=None) -> None:
