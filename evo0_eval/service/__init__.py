@@ -15,15 +15,17 @@ itself (tests/test_architecture.py checks the second).
     svc.undo()                    # -> Undone(trial, previous answers, withdrawal lines)
     svc.settle(); svc.finish()    # the stopping rule; finish when nothing is pending
     svc.status()                  # blinding.status: what `status --format json` shows
+    svc.progress(t), svc.last_saved(), svc.latest_outcome(t.id), svc.pending()  # reads
 
     coordinator.amend(store, 17, "misread", "coordinator", score="n")  # -> Amended
     coordinator.unblind(store, 3, "ann", "safety review")              # -> Unblinded
 
-Each action runs in one store session under the face's lease or station claim: the write,
-then the stopping rule recomputed from the stored outcomes (`stopping.settle`: a decision
-that no longer holds is withdrawn and its skipped trials are pending again), then the
-campaign's finish. A write that meets a busy database is retried (`retry.py`, `warn` says
-so); any refusal is one line: `Conflict` (not the trial to run now, not pending, the lease
+Each action is one store transaction under the face's lease or station claim
+(`store.schema.txn.one_transaction`): the write, then the stopping rule recomputed from the
+stored outcomes (`stopping.settle`: a decision that no longer holds is withdrawn and its
+skipped trials are pending again; a finished campaign with pending trials again is
+unfinished), then the campaign's finish, stored whole or not at all. An action that meets a
+busy database is retried whole (`retry.py`, `warn` says so); any refusal is one line: `Conflict` (not the trial to run now, not pending, the lease
 lost, nothing to undo), `NotFound`, `KeyReused`, or a `ScoreError` for an answer no face may
 store (failure tags on a full success). A rollout is timed from this face's own stored
 start, so a start another face showed never times it and a restarted face keeps it.
