@@ -120,6 +120,21 @@ def plan(
     effect: Annotated[
         float | None, typer.Option(help="A rate difference to power for (with --power), e.g. 0.3.")
     ] = None,
+    design: Annotated[
+        bool, typer.Option("--design", help="Search the cheapest valid stopping design per cell.")
+    ] = False,
+    target_power: Annotated[
+        float, typer.Option(help="Power the designs must reach (with --design).")
+    ] = 0.8,
+    objective: Annotated[
+        str, typer.Option(help="h1, average or minimax expected pairs (with --design).")
+    ] = "h1",
+    write: Annotated[
+        bool, typer.Option("--write", help="Write the recommended design as a new version.")
+    ] = False,
+    out: Annotated[
+        Path | None, typer.Option(help="Where --write writes (default: NAME.vN.yaml beside it).")
+    ] = None,
 ) -> None:
     """Print the seeded, counterbalanced, blinded schedule in execution order. From a
     protocol it is a preview: each campaign draws its display codes, and a blinded one its
@@ -138,6 +153,10 @@ def plan(
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
+    if design or write:
+        _design(loaded.protocol, protocol, baseline_rate, effect, target_power, objective,
+                format, write, out)
+        return
     if power:
         _print_power(loaded.protocol, baseline_rate, effect, format)
         return
@@ -308,6 +327,30 @@ def _print_power(protocol, baseline_rate: float, effect: float | None, format: P
     console().print(table)
     for e in saved:
         typer.echo(safe_cell(_saving_line(e)))
+
+
+def _design(protocol, source: Path, p1, effect, target, objective, format, write, out) -> None:
+    from evo0_eval.cli.plan_design import design_rows, print_design, write_design
+    from evo0_eval.stats.designs import OBJECTIVES
+    from evo0_eval.stats.planning import DEFAULT_STOP_EFFECT
+
+    if objective not in OBJECTIVES:
+        raise UserError(f"--objective must be one of {', '.join(OBJECTIVES)}", location="plan")
+    if not 0 < target < 1 or not 0 <= p1 <= 1:
+        raise UserError("--target-power must be in (0, 1), --baseline-rate in [0, 1]", "plan")
+    eff = DEFAULT_STOP_EFFECT if effect is None else effect
+    if not 0 < p1 + eff <= 1:
+        raise UserError(f"--baseline-rate {p1:g} + --effect {eff:g} is not a rate", "plan")
+    rows = design_rows(protocol, p1, eff, target, objective)
+    if write:
+        path = write_design(source, rows, out)
+        if format is PlanFormat.json:
+            print_design(rows, as_json=True)
+        else:
+            typer.echo(f"wrote {path}: a new protocol version with the recommended stopping "
+                       "blocks (and trials raised to each design's n_max)")
+        return
+    print_design(rows, as_json=format is PlanFormat.json)
 
 
 def _saving_line(e: dict) -> str:

@@ -1,0 +1,158 @@
+"""`plan PROTOCOL --design`: per binary cell, the fixed paired design at the target power and
+the cheapest valid stopping design (`stats.designs.search`), side by side; `--write` puts the
+recommended `stopping:` blocks into a new protocol version file, so the design is
+pre-registered before trial 1."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import typer
+
+from evo0_eval.errors import UserError
+
+FIELDS = ("rule", "n_max", "size", "power", "ess_h0", "ess_h1", "stopping")
+
+
+def design_rows(
+    protocol: Any, baseline_rate: float, effect: float, target: float, objective: str
+) -> list[dict[str, Any]]:
+    """One entry per binary cell (ring cells: a note, no design). Each cell is tested at
+    the protocol's stopping alpha over the family the written design will make (compared
+    policies x binary cells, Bonferroni, as `stopping.units` adjusts a running campaign)."""
+    from evo0_eval.stats.designs import search
+
+    cells = protocol.cells()
+    binary = [c for c in cells if not c.score.ordinal]
+    family = len(protocol.policies.compare) * max(len(binary), 1)
+    nominal = protocol.stopping.alpha if protocol.stopping else 0.05
+    alpha = nominal / family
+    p2 = round(min(max(baseline_rate + effect, 0.0), 1.0), 12)
+    memo: dict[tuple[float, float], dict[str, Any]] = {}
+    out = []
+    for c in cells:
+        key = c.key
+        row: dict[str, Any] = {
+            "task": key[0],
+            "condition": key[1],
+            "level": key[2],
+            "p1": baseline_rate,
+            "p2": p2,
+            "alpha": alpha,
+            "objective": objective,
+        }
+        if c.score.ordinal:
+            out.append({**row, "fixed": None, "recommended": None,
+                        "note": "ring score: no power model (binary cells only)"})
+            continue
+        if (alpha, p2) not in memo:
+            memo[(alpha, p2)] = search(baseline_rate, p2, target=target, alpha=alpha,
+                                       objective=objective)
+        found = memo[(alpha, p2)]
+        if found["fixed"] is None:
+            out.append({**row, "fixed": None, "recommended": None,
+                        "note": f"no fixed design reaches power {target:g} by 400 pairs"})
+            continue
+        fx, rec = found["fixed"], found["recommended"]
+        out.append({
+            **row,
+            "fixed": _part(fx, nominal),
+            "recommended": {**_part(rec, nominal), **_extras(rec)},
+            "saving_h1": 1 - rec.ess_h1 / fx.ess_h1,
+            "saving_average": 1 - (rec.ess_h0 + rec.ess_h1) / (fx.ess_h0 + fx.ess_h1),
+            "wald_bound_h1": found["bound"],
+            "note": "",
+        })
+    return out
+
+
+def _part(d: Any, nominal: float) -> dict[str, Any]:
+    """The design's figures and its block; the block states the nominal alpha (the run
+    divides it over the family itself, as these figures did)."""
+    out = {k: getattr(d, k) for k in FIELDS}
+    if "alpha" in out["stopping"]:
+        out["stopping"] = {**out["stopping"], "alpha": nominal}
+    return out
+
+
+def _extras(d: Any) -> dict[str, Any]:
+    return {"looks": list(d.looks) if d.looks else None, "spending": d.spending,
+            "futility": d.futility}
+
+
+def print_design(rows: list[dict[str, Any]], as_json: bool) -> None:
+    if as_json:
+        typer.echo(json.dumps(rows, indent=1))
+        return
+    for r in rows:
+        where = "/".join(x for x in (r["task"], r["condition"], r["level"]) if x)
+        if r["recommended"] is None:
+            typer.echo(f"{where}: {r['note']}")
+            continue
+        typer.echo(f"{where}: {r['p1']:g} -> {r['p2']:g}, alpha {r['alpha']:.3g} per cell, "
+                   f"objective {r['objective']}")
+        for label in ("fixed", "recommended"):
+            d = r[label]
+            extra = ""
+            if label == "recommended" and d.get("looks"):
+                extra = f" looks {len(d['looks'])} {d['spending']} futility {d['futility']}"
+            typer.echo(
+                f"  {label:<11} {d['rule']:<16} n_max {d['n_max']:>3}  size {d['size']:.4f}  "
+                f"power {d['power']:.3f}  E[pairs] H0 {d['ess_h0']:.1f}  H1 {d['ess_h1']:.1f}"
+                f"{extra}"
+            )
+        bound = r["wald_bound_h1"]
+        typer.echo(
+            f"  saving {100 * r['saving_h1']:.0f}% under H1, {100 * r['saving_average']:.0f}% "
+            f"averaged over H0 and H1"
+            + (f" (no valid test needs fewer than {bound:.1f} pairs under H1)" if bound else "")
+        )
+
+
+def bump(version: str) -> str:
+    """The next revision: the trailing number raised ("1" -> "2", "v1.3" -> "v1.4"), else
+    "-2" appended."""
+    import re
+
+    m = re.search(r"(\d+)$", version)
+    return version[: m.start()] + str(int(m.group(1)) + 1) if m else f"{version}-2"
+
+
+def write_design(source: Path, rows: list[dict[str, Any]], out: Path | None) -> Path:
+    """A new protocol version: the source's YAML with `version` bumped and each binary task's
+    `stopping:` (and `trials`, raised to the design's n_max) set; never over an existing
+    file, and only once the written protocol loads."""
+    import yaml
+
+    from evo0_eval.protocol import load_protocol
+
+    try:
+        doc = yaml.safe_load(source.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise UserError(f"cannot read {source}: {exc}", location="--write") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("tasks"), list):
+        raise UserError("--write needs the protocol's tasks written in the file itself "
+                        "(not included)", location="--write")
+    version = bump(str(doc.get("version", "1")))
+    target = out or source.with_name(f"{source.stem}.v{version}{source.suffix or '.yaml'}")
+    if target.exists():
+        raise UserError(f"{target} exists; give --out for a new file", location="--write")
+    by_task = {r["task"]: r["recommended"] for r in rows if r["recommended"]}
+    doc["version"] = int(version) if version.isdigit() else version
+    for task in doc["tasks"]:
+        rec = by_task.get(task.get("id")) if isinstance(task, dict) else None
+        if rec is None:
+            continue
+        task["stopping"] = dict(rec["stopping"])
+        task["trials"] = max(int(task.get("trials", 0)), rec["n_max"])
+    tmp = target.with_name(f".{target.stem}.tmp{target.suffix}")
+    tmp.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    try:
+        load_protocol(tmp)
+    except Exception as exc:  # the written design must load, or nothing is written
+        tmp.unlink()
+        raise UserError(f"the designed protocol does not load: {exc}", location="--write") from None
+    tmp.replace(target)
+    return target
