@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Self
 from urllib.parse import parse_qsl, urlsplit
 
@@ -30,191 +28,30 @@ from evo0_eval.policies.base import (
     check_action,
     latency_summary,
 )
+from evo0_eval.policies.remote_frames import (
+    encode_observation,
+    error_line,
+    failure_reason,
+    fit_image,
+    frame_too_big,
+)
+from evo0_eval.policies.remote_options import DROID_IMAGE_KEYS, RemoteOptions
 
 if TYPE_CHECKING:  # websockets is imported where a connection is made
     from websockets.sync.client import ClientConnection
 
 
 _pause = time.sleep  # the retry backoff (tests count the pauses instead of timing them)
-DROID_IMAGE_KEYS = {
-    "base": "observation/exterior_image_1_left",
-    "wrist": "observation/wrist_image_left",
-}
-
-
-@dataclass(frozen=True)
-class RemoteOptions:
-    """How to talk to one server. Defaults follow openpi's DROID example client."""
-
-    replan_steps: int | None = 5  # rows executed open-loop per chunk (None: the whole chunk)
-    action_dim: int | None = None  # the env's action width; replies must match it
-    timeout_s: float = 30.0  # per reply (metadata frame included)
-    connect_timeout_s: float = 10.0  # per handshake
-    # Largest frame accepted: a reply carries an action chunk (kB) and a request two 224x224x3
-    # images (~300 kB), so 16 MB is ample; websockets refuses a bigger frame from its header,
-    # before buffering it, which is what keeps a hostile server from exhausting memory.
-    max_frame_mb: float = 16.0
-    recv_timeout_s: float = 600.0  # total time one trial may spend waiting for replies
-    retries: int = 3  # connection attempts before the trial is given up as invalid
-    backoff_s: float = 0.5  # pause before the 2nd attempt, doubled for each later one
-    api_key_env: str = "EVO0_EVAL_API_KEY"  # env var holding the key; the key is never stored
-    image_keys: Mapping[str, str] = field(default_factory=lambda: dict(DROID_IMAGE_KEYS))
-    joint_key: str = "observation/joint_position"  # state[:-1]; "" leaves it out
-    gripper_key: str = "observation/gripper_position"  # state[-1:]; "" leaves it out
-    prompt_key: str = "prompt"
-    image_size: int | None = 224  # square side images are resized (with padding) to
-    joint_dim: int | None = None  # if set, the state's arm part must have this length
-    test_double: bool = False  # the server is a scripted double: send true poses + episode no.
-
-    @classmethod
-    def parse(cls, options: Mapping, where: str) -> RemoteOptions:
-        """Options from Python or the command line (strings are converted); unknown → UserError."""
-        from evo0_eval.suggest import did_you_mean
-
-        known = {f.name: f for f in fields(cls)}
-        values = {}
-        for name, value in options.items():
-            if name not in known:
-                raise UserError(
-                    f"unknown option {name!r} for a remote policy{did_you_mean(name, known)}; "
-                    f"known: {', '.join(known)}",
-                    where,
-                )
-            values[name] = _convert(name, value, cls.__dataclass_fields__[name].default, where)
-        opts = cls(**values)
-        opts._validate(where)
-        return opts
-
-    def _validate(self, where: str) -> None:
-        for name in sorted(_NULLABLE):
-            value = getattr(self, name)
-            if value is not None and value < 1:
-                raise UserError(f"option {name} must be >= 1, got {value}", where)
-        if self.retries < 1:
-            raise UserError(f"option retries must be >= 1, got {self.retries}", where)
-        if (
-            min(self.timeout_s, self.connect_timeout_s, self.recv_timeout_s) <= 0
-            or self.backoff_s < 0
-        ):
-            raise UserError("timeouts must be > 0 and backoff_s >= 0", where)
-        if not 0.001 <= self.max_frame_mb <= 4096:
-            raise UserError(
-                f"option max_frame_mb must be between 0.001 and 4096, got {self.max_frame_mb:g}",
-                where,
-            )
-
-    @property
-    def max_frame_bytes(self) -> int:
-        return int(self.max_frame_mb * 2**20)
-
-
-_BOOLS = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False}
-_NULLABLE = {"replan_steps", "action_dim", "image_size", "joint_dim"}
-
-
-def _convert(name: str, value, default, where: str):
-    """Command-line strings to the option's type; `image_keys` also takes "base=KEY,wrist=KEY"."""
-    if name == "image_keys":
-        if isinstance(value, str):
-            pairs = [p.partition("=") for p in value.split(",") if p.strip()]
-            if any(not sep or not cam.strip() or not key.strip() for cam, sep, key in pairs):
-                raise UserError(
-                    f"image_keys must look like base=KEY,wrist=KEY, got {value!r}", where
-                )
-            return {cam.strip(): key.strip() for cam, _, key in pairs}
-        return dict(value)
-    if not isinstance(value, str) or isinstance(default, str):
-        return value
-    if isinstance(default, bool):
-        if value.strip().lower() not in _BOOLS:
-            raise UserError(f"option {name} must be true or false, got {value!r}", where)
-        return _BOOLS[value.strip().lower()]
-    if value.lower() in ("none", "") and name in _NULLABLE:
-        return None
-    kind = float if isinstance(default, float) else int
-    try:
-        return kind(value)
-    except ValueError:
-        raise UserError(
-            f"option {name} must be {'a number' if kind is float else 'an integer'}, got {value!r}",
-            where,
-        ) from None
-
-
-def fit_image(image: np.ndarray, size: int | None) -> np.ndarray:
-    """Resize to size×size keeping the aspect ratio, padding with black (openpi's resize_with_pad)."""
-    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise ValueError(f"camera image must be HxWx3 uint8, got {image.shape} {image.dtype}")
-    h, w = image.shape[:2]
-    if size is None or (h, w) == (size, size):
-        return np.ascontiguousarray(image)
-    from PIL import Image
-
-    scale = min(size / h, size / w)
-    nh, nw = max(1, round(h * scale)), max(1, round(w * scale))
-    # Image.BILINEAR: the name every Pillow has (the stubs know only Resampling.BILINEAR)
-    resized = np.asarray(Image.fromarray(image).resize((nw, nh), Image.BILINEAR))  # type: ignore[attr-defined]
-    out = np.zeros((size, size, 3), np.uint8)
-    top, left = (size - nh) // 2, (size - nw) // 2
-    out[top : top + nh, left : left + nw] = resized
-    return out
-
-
-def encode_observation(obs: Observation, opts: RemoteOptions, where: str) -> dict:
-    """The request dict: images under their keys, the state split as arm part + gripper, the prompt."""
-    request: dict = {}
-    for camera, key in opts.image_keys.items():
-        if camera not in obs.images:
-            raise UserError(
-                f"the remote policy needs camera {camera!r} but the observation has "
-                f"{sorted(obs.images) or 'no images'}; set image_keys",
-                where,
-            )
-        request[key] = fit_image(obs.images[camera], opts.image_size)
-    state = np.asarray(obs.state, dtype=np.float32).reshape(-1)
-    if state.size < 1:
-        raise UserError("the observation has an empty state", where)
-    if opts.joint_dim is not None and state.size - 1 != opts.joint_dim:
-        raise UserError(
-            f"state has {state.size - 1} arm values + gripper, the server expects "
-            f"joint_dim={opts.joint_dim}",
-            where,
-        )
-    if opts.joint_key:
-        request[opts.joint_key] = state[:-1]
-    if opts.gripper_key:
-        request[opts.gripper_key] = state[-1:]
-    request[opts.prompt_key] = obs.instruction
-    if opts.test_double:
-        request["privileged"] = obs.privileged
-    return request
-
-
-def failure_reason(exc: BaseException) -> str:
-    """One short line for a connection failure."""
-    import socket
-
-    if isinstance(exc, ConnectionRefusedError):
-        return "connection refused"
-    if isinstance(exc, TimeoutError):
-        return "timed out"
-    if isinstance(exc, socket.gaierror):
-        return "unknown host"
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-
-
-def frame_too_big(exc: BaseException) -> bool:
-    """Did we close the connection because a frame exceeded `max_frame_mb` (close code 1009)?"""
-    sent = getattr(exc, "sent", None)
-    return getattr(sent, "code", None) == 1009
-
-
-def error_line(text: str, limit: int = 200) -> str:
-    """A server's error text (often a traceback) cut to its most telling line."""
-    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
-    line = lines[-1] if lines else "(empty error)"
-    return line if len(line) <= limit else line[: limit - 3] + "..."
+__all__ = [
+    "DROID_IMAGE_KEYS",
+    "RemoteOptions",
+    "RemotePolicy",
+    "encode_observation",
+    "error_line",
+    "failure_reason",
+    "fit_image",
+    "frame_too_big",
+]
 
 
 class RemotePolicy(Policy):
