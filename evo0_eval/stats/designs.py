@@ -81,8 +81,8 @@ def sign_power(pw: float, pl: float, n: int, alpha: float) -> float:
             continue
         w = np.arange(dd + 1)
         rej = np.array([ct.fixed_verdict(int(x), dd - int(x), alpha) != 0 for x in w])
-        total += q * float(binom.pmf(w[rej], dd, theta).sum())
-    return total
+        total += float(q) * float(binom.pmf(w[rej], dd, theta).sum())
+    return float(total)
 
 
 def fixed_n(pw: float, pl: float, target: float, alpha: float) -> int | None:

@@ -236,6 +236,15 @@ def expected_savings(
                 }
             )
             continue
+        if unit.rule.rule == "curtail":  # exact: the curtailed fixed design
+            from evo0_eval.stats.curtail import curtail_exact
+            from evo0_eval.stats.designs import win_loss
+
+            rej, mean = curtail_exact(*win_loss(baseline_rate, p2), unit.n_max, unit.alpha)
+            out.append({**row, "rule": "curtail", "n_max": unit.n_max, "mean_pairs": mean,
+                        "pairs_saved": unit.n_max - mean, "power": rej, "alpha": unit.alpha,
+                        "note": ""})
+            continue
         options = {"futility": unit.rule.futility}
         if unit.rule.rule != "anytime":
             options.update(looks=tuple(unit.rule.look_fractions()), spending=unit.rule.spending)
