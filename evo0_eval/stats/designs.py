@@ -80,7 +80,9 @@ def sign_power(pw: float, pl: float, n: int, alpha: float) -> float:
         if q < 1e-15 or dd == 0:
             continue
         w = np.arange(dd + 1)
-        rej = np.array([ct.fixed_verdict(int(x), dd - int(x), alpha) != 0 for x in w])
+        k = np.maximum(w, dd - w)
+        p = np.minimum(1.0, 2.0 * binom.sf(k - 1, dd, 0.5))
+        rej = (p <= alpha) & (2 * w != dd)  # the same verdict as `curtail.fixed_verdict`
         total += float(q) * float(binom.pmf(w[rej], dd, theta).sum())
     return float(total)
 
@@ -103,10 +105,17 @@ def _gs(pw: float, pl: float, n: int, alpha: float, k: int, sp: str, fut: bool):
 
 def _smallest(n0: int, hi: int, power_at) -> tuple[int, Any] | None:
     """The smallest n in [n0, hi] whose design reaches the target (power_at returns the
-    exact figures or None below target)."""
-    for n in range(n0, hi + 1):
+    exact figures or None below target): a scan in steps of about n0/16, then one by one
+    back over the last step (a design's power rises with n_max but not strictly, so this
+    is the smallest n the scan finds, not a bisection's guess)."""
+    step = max(1, n0 // 16)
+    for n in range(n0, hi + 1, step):
         got = power_at(n)
         if got is not None:
+            for m in range(max(n0, n - step + 1), n):
+                earlier = power_at(m)
+                if earlier is not None:
+                    return m, earlier
             return n, got
     return None
 
