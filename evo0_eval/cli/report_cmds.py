@@ -97,6 +97,15 @@ def report(
             "protocol's analysis.equivalence_margin)."
         ),
     ] = None,
+    sim_twin: Annotated[
+        int | None,
+        typer.Option(
+            "--sim-twin",
+            help="Campaign id of the sim twin (same cells and initial conditions): also report "
+            "sim-assisted (PPI++) intervals and effective real trials, labelled exploratory.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
     import numpy as np
@@ -132,6 +141,10 @@ def report(
             rng=np.random.default_rng(seed),
             with_artifacts=report_format(format).artifacts,
         )
+        if sim_twin is not None:
+            from evo0_eval.report.sim_twin import attach_sim_twin
+
+            result = attach_sim_twin(result, s, chosen, sim_twin)
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
 

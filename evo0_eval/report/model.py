@@ -404,6 +404,7 @@ class Report:
     omnibus: list[dict[str, Any]] = field(default_factory=list)  # Cochran's Q per cell
     degradation: list[DegradationRow] = field(default_factory=list)  # drops from base
     interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
+    sim_assisted: list[Any] = field(default_factory=list)  # report --sim-twin (PPI++)
 
     @property
     def empty(self) -> bool:
@@ -439,4 +440,5 @@ class Report:
             "sweeps": [r.to_dict() for r in self.sweeps],
             "degradation": [r.to_dict() for r in self.degradation],
             "interaction": [r.to_dict() for r in self.interaction],
+            "sim_assisted": [r.to_dict() for r in self.sim_assisted],
         }

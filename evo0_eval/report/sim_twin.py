@@ -1,0 +1,59 @@
+"""`report --sim-twin CAMPAIGN`: check the twin matches, read both campaigns' trials through
+the store, and attach the sim-assisted rows (report/tables/sim_assisted.py) to a report."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from evo0_eval.errors import UserError
+from evo0_eval.protocol.schema import CellKey
+from evo0_eval.report.tables.sim_assisted import LABEL, note_lines, sim_assisted_rows
+
+LOCATION = "--sim-twin"
+
+
+def _cells(protocol: Any) -> set[CellKey]:
+    return {c.key for c in protocol.cells()}
+
+
+def check_twin(real: Any, twin: Any) -> None:
+    """The twin must run the real protocol's cells and policies (it is a twin of that
+    protocol); anything else is one line naming both."""
+    if twin.id == real.id:
+        raise UserError(f"campaign {twin.id} cannot be its own sim twin", LOCATION)
+    missing = _cells(real.protocol) - _cells(twin.protocol)
+    policies = set(real.protocol.policies.all) - set(twin.protocol.policies.all)
+    if missing or policies:
+        what = (
+            f"cell {'/'.join(x for x in sorted(missing, key=str)[0] if x)}"
+            if missing
+            else f"policy {sorted(policies)[0]}"
+        )
+        raise UserError(
+            f"campaign {twin.id} ({twin.protocol_name}) is not a twin of campaign {real.id} "
+            f"({real.protocol_name}): it has no {what}",
+            LOCATION,
+        )
+
+
+def attach_sim_twin(report: Any, session: Any, real: list[Any], twin_id: int) -> Any:
+    """Add `sim_assisted` rows and their labelled lines to `report` (exploratory: the
+    pre-registered primary is untouched)."""
+    from evo0_eval.store.reads.queries import campaigns
+    from evo0_eval.store.reads.twin import scored_trials
+
+    twin = campaigns(session, [twin_id])[0]
+    twin_trials = scored_trials(session, twin.id)
+    for camp in real:
+        check_twin(camp, twin)
+        rows, notes = sim_assisted_rows(
+            scored_trials(session, camp.id),
+            twin_trials,
+            twin_campaign=twin.id,
+            baseline=camp.protocol.policies.baseline,
+        )
+        report.sim_assisted.extend(rows)
+        report.notes.extend(note_lines(rows) + notes)
+    if not report.sim_assisted:
+        report.notes.append(f"{LABEL}: no cell of campaign {twin.id} pairs with the real trials")
+    return report
