@@ -243,9 +243,8 @@ class Campaign(RuleBasedStateMachine):
     def kill_station(self, which: str, r: int) -> None:
         """A station dies holding its cell; its claim expires; the dead console writes
         nothing more; the station restarts (a new claim) and the cells are taken over."""
-        con, client = self.stations.pop(which)
+        _dead, client = self.stations.pop(which)
         cell = self.held.pop(which, None)
-        self.lab.sql("SELECT 1")
         self.lab.expire_claims(which)
         tid = self.model.next_trial(cell) if cell else None
         if tid is not None:
@@ -290,8 +289,16 @@ class Campaign(RuleBasedStateMachine):
             "stages": lambda: ",".join("y" if s else "n" for s in o["stages"]),
         }[kind]()
         res = self.lab.cli(
-            "amend", str(tid), "--score", score, "--tags", ",".join(o["tags"]) or "none",
-            "--notes", o["notes"], "--reason", f"video review {r}",
+            "amend",
+            str(tid),
+            "--score",
+            score,
+            "--tags",
+            ",".join(o["tags"]) or "none",
+            "--notes",
+            o["notes"],
+            "--reason",
+            f"video review {r}",
         )
         assert res.returncode == 0, res.stderr
         self.model.amend(tid, o)
@@ -335,8 +342,9 @@ class Campaign(RuleBasedStateMachine):
     @rule()
     def export_import(self) -> None:
         folder = Path(tempfile.mkdtemp(prefix="io", dir=self.tmp))
-        copy = views.check_round_trip(self.lab, folder)
+        copy = views.import_copy(self.lab, folder)
         views.check_agree(self.lab, self.model, copy)
+        views.check_same_report(self.lab, copy)
 
     def _done(self) -> list[int]:
         st_ = self.model.statuses()
@@ -366,3 +374,84 @@ def test_model_based_slow() -> None:
     from hypothesis.stateful import run_state_machine_as_test
 
     run_state_machine_as_test(Campaign, settings=settings.get_profile("slow"))
+
+
+FACES = Spec(
+    tasks=(TaskSpec("t0", "rings", 2, 3), TaskSpec("t1", "stages", 2), TaskSpec("t2", "binary", 2)),
+    condition_tasks=("t0", "t1"),
+    magnitudes=True,
+    blinding=True,
+    rule="anytime",
+    n_max=2,  # futile at the first complete pair whichever arm wins: the same in both runs
+    stations=1,
+    lean="even",
+)
+SCRIPT = [("record", r) for r in range(5)] + [("invalid", 5), ("undo", 6)]
+SCRIPT += [("record", r) for r in range(7, 40)]
+
+
+def _drive(tmp: Path, face: str) -> list[tuple]:
+    """Run SCRIPT (answers chosen by position, never by policy) through one face, to the
+    campaign's end; the stored rows by execution order, policy and codes left out (a
+    campaign draws its arms' order from its own secret)."""
+    lab = Lab(tmp, FACES.yaml())
+    r = lab.cli("run", str(lab.proto), "--operator", OPERATOR, input="quit\n")
+    assert r.returncode == 0, r.stderr
+    model = Model.from_rows(FACES, lab.plan_rows())
+    store = open_store(lab.db)
+    try:
+        for what, r in SCRIPT:
+            tid = model.next_trial()
+            if tid is None:
+                break
+            if face == "terminal":
+                session = TerminalSession(lab, model)
+                if what == "record":
+                    session.record(tid, answer(model, tid, False, r * 37))
+                elif what == "invalid":
+                    session.invalidate(tid, f"e-stop {r}")
+                else:
+                    session.undo()
+                session.run()
+                continue
+            con, client = open_console(lab, store, OPERATOR)
+            try:
+                if what == "record":
+                    o = answer(model, tid, False, r * 37)
+                    body = {
+                        "score": api_score(model, tid, o),
+                        "tags": o["tags"],
+                        "notes": o["notes"],
+                    }
+                    assert (
+                        client.post(f"/api/v1/trials/{tid}/outcome", json=body).status_code == 200
+                    )
+                    model.record(tid, o)
+                elif what == "invalid":
+                    res = client.post(
+                        f"/api/v1/trials/{tid}/invalid", json={"reason": f"e-stop {r}"}
+                    )
+                    model.invalidate(tid, f"e-stop {r}", res.json()["replacement"])
+                else:
+                    last = model.last_written()
+                    assert client.post("/api/v1/undo", json={}).json()["trial"] == last
+                    model.undo(last)
+            finally:
+                close_console(con, client)
+        views.check_outcomes(lab, model)
+        rows = views.stored_rows(lab)
+    finally:
+        store.close()
+        lab.close()
+    keep = ("seq", "task", "condition", "level", "initial", "status", "success", "score")
+    keep += ("stages", "tags", "notes", "invalid_reason")
+    return [tuple(str(row.get(k)) for k in keep) for row in sorted(rows, key=lambda x: x["seq"])]
+
+
+def test_terminal_and_web_store_the_same_outcomes(tmp_path: Path) -> None:
+    (tmp_path / "terminal").mkdir()
+    (tmp_path / "web").mkdir()
+    terminal = _drive(tmp_path / "terminal", "terminal")
+    web = _drive(tmp_path / "web", "web")
+    assert {"done", "invalid", "skipped"} <= {row[5] for row in terminal}  # the joints
+    assert terminal == web

@@ -58,9 +58,12 @@ class Lab:
         )
 
     def order(self) -> list[int]:
-        return [r[0] for r in self.sql(
-            "SELECT id FROM trials WHERE campaign_id = :c ORDER BY seq", c=self.cid
-        )]
+        return [
+            r[0]
+            for r in self.sql(
+                "SELECT id FROM trials WHERE campaign_id = :c ORDER BY seq", c=self.cid
+            )
+        ]
 
     def max_trial(self) -> int:
         return self.sql("SELECT max(id) FROM trials")[0][0]
@@ -72,7 +75,13 @@ class Lab:
 
     def export(self, fmt: str = "jsonl", db: str | None = None, campaign: int | None = None):
         return self.cli(
-            "export", "--campaign", str(campaign or self.cid), "--format", fmt, "--out", "-",
+            "export",
+            "--campaign",
+            str(campaign or self.cid),
+            "--format",
+            fmt,
+            "--out",
+            "-",
             db=db,
         )
 

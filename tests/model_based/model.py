@@ -6,11 +6,19 @@ skip it forgot to undo, shows as a difference."""
 
 from __future__ import annotations
 
+import importlib
 import inspect
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from evo0_eval.stats import sequential as sq
+import evo0_eval
 from tests.model_based.protocols import BASELINE, COMPARED, STAGES, TAGS, Spec
+
+# The rule functions of the tree under test: evo0_eval/stats, or evo0_eval/decide before the
+# one stats package (the mutation checks run this test on old trees, where an editable
+# install of the newer tree would otherwise answer `evo0_eval.stats`).
+_STATS = (Path(evo0_eval.__file__).parent / "stats" / "sequential.py").exists()
+sq = importlib.import_module(f"evo0_eval.{'stats' if _STATS else 'decide'}.sequential")
 
 Cell = tuple[str, "str | None", "str | None"]
 LABEL = {"futile": "futile", "n_max": "not_resolved"}

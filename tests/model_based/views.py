@@ -116,9 +116,25 @@ def check_reports(lab: Lab, tmp: str, formats=REPORT_FORMATS) -> None:
 
 
 VOLATILE = {
-    "campaign", "campaign_id", "campaigns", "id", "ids", "code", "codes", "created_at",
-    "finished_at", "generated_at", "at", "started_at", "ended_at", "recorded_at", "source",
-    "backend", "trial", "db", "seq",
+    "campaign",
+    "campaign_id",
+    "campaigns",
+    "id",
+    "ids",
+    "code",
+    "codes",
+    "created_at",
+    "finished_at",
+    "generated_at",
+    "at",
+    "started_at",
+    "ended_at",
+    "recorded_at",
+    "source",
+    "backend",
+    "trial",
+    "db",
+    "seq",
 }
 
 
@@ -155,7 +171,9 @@ def differences(a, b, path: str = "") -> list[str]:
             return [d for i, (x, y) in pairs for d in differences(x, y, f"{path}[{i}]")][:6]
         only_a = [x for x in a if x not in b]
         only_b = [y for y in b if y not in a]
-        return [f"{path}: only before {json.dumps(only_a)[:400]}; only after {json.dumps(only_b)[:400]}"]
+        return [
+            f"{path}: only before {json.dumps(only_a)[:400]}; only after {json.dumps(only_b)[:400]}"
+        ]
     return [] if a == b else [f"{path}: {json.dumps(a)[:300]} != {json.dumps(b)[:300]}"]
 
 
@@ -185,16 +203,15 @@ def portable(report):
 
 
 def report_json(lab: Lab, db: str, campaign: int) -> dict:
-    r = lab.cli(
-        "report", "--campaign", str(campaign), "--format", "json", "--out", "-", db=db
-    )
+    r = lab.cli("report", "--campaign", str(campaign), "--format", "json", "--out", "-", db=db)
     assert r.returncode == 0, r.stderr[-3000:]
     return portable(scrub(json.loads(r.stdout)))
 
 
-def check_round_trip(lab: Lab, folder) -> str:
+def import_copy(lab: Lab, folder) -> str:
     """export -> import gives an equal campaign (trials, outcomes, statuses, stations,
-    invalid reasons, replacements) and an equal report; returns the imported database."""
+    invalid reasons, replacements); the file imported twice into a fresh database (campaigns
+    1 and 2, for `agree`), which is returned."""
     path = folder / "export.jsonl"
     r = lab.cli("export", "--campaign", str(lab.cid), "--format", "jsonl", "--out", str(path))
     assert r.returncode == 0, r.stderr
@@ -204,11 +221,15 @@ def check_round_trip(lab: Lab, folder) -> str:
     before = trial_rows(stored_rows(lab))
     after = trial_rows(stored_rows(lab, db=fresh, campaign=1))
     assert after == before, "export -> import changed the trials"
-    mine, theirs = report_json(lab, lab.db, lab.cid), report_json(lab, fresh, 1)
-    assert theirs == mine, f"export -> import -> report differs: {differences(mine, theirs)}"
     r = lab.cli("import", str(path), "--protocol", str(lab.proto), db=fresh)
     assert r.returncode == 0, r.stderr
     return fresh
+
+
+def check_same_report(lab: Lab, fresh: str) -> None:
+    """export -> import -> report equals the report (what an export can carry)."""
+    mine, theirs = report_json(lab, lab.db, lab.cid), report_json(lab, fresh, 1)
+    assert theirs == mine, f"export -> import -> report differs: {differences(mine, theirs)}"
 
 
 def check_agree(lab: Lab, model: Model, db: str) -> None:
@@ -226,7 +247,8 @@ def check_agree(lab: Lab, model: Model, db: str) -> None:
             f"agree counts the ring cell {key} as successes: {c}"
         )
         done = [
-            t for t in model.trials.values()
+            t
+            for t in model.trials.values()
             if t.cell == key and t.policy == c["policy"] and t.status == "done"
         ]
         k = sum(bool(t.outcome["success"]) for t in done)
