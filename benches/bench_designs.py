@@ -48,7 +48,9 @@ def main() -> None:
         sa = 1 - (rec.ess_h0 + rec.ess_h1) / (fx.ess_h0 + fx.ess_h1)
         what = rec.rule
         if rec.looks:
-            what += f" {len(rec.looks)} looks {rec.spending[:5]} fut={'on' if rec.futility else 'off'}"
+            what += (
+                f" {len(rec.looks)} looks {rec.spending[:5]} fut={'on' if rec.futility else 'off'}"
+            )
         elif rec.futility is not None:
             what += f" fut={'on' if rec.futility else 'off'}"
         best = 1 - bound / fx.ess_h1 if bound else float("nan")

@@ -11,7 +11,7 @@ from typing import Any
 
 import typer
 
-from evo0_eval.errors import UserError
+from evo0_eval.errors import ProtocolErrors, UserError
 
 FIELDS = ("rule", "n_max", "size", "power", "ess_h0", "ess_h1", "stopping")
 
@@ -44,27 +44,42 @@ def design_rows(
             "objective": objective,
         }
         if c.score.ordinal:
-            out.append({**row, "fixed": None, "recommended": None,
-                        "note": "ring score: no power model (binary cells only)"})
+            out.append(
+                {
+                    **row,
+                    "fixed": None,
+                    "recommended": None,
+                    "note": "ring score: no power model (binary cells only)",
+                }
+            )
             continue
         if (alpha, p2) not in memo:
-            memo[(alpha, p2)] = search(baseline_rate, p2, target=target, alpha=alpha,
-                                       objective=objective)
+            memo[(alpha, p2)] = search(
+                baseline_rate, p2, target=target, alpha=alpha, objective=objective
+            )
         found = memo[(alpha, p2)]
         if found["fixed"] is None:
-            out.append({**row, "fixed": None, "recommended": None,
-                        "note": f"no fixed design reaches power {target:g} by 400 pairs"})
+            out.append(
+                {
+                    **row,
+                    "fixed": None,
+                    "recommended": None,
+                    "note": f"no fixed design reaches power {target:g} by 400 pairs",
+                }
+            )
             continue
         fx, rec = found["fixed"], found["recommended"]
-        out.append({
-            **row,
-            "fixed": _part(fx, nominal),
-            "recommended": {**_part(rec, nominal), **_extras(rec)},
-            "saving_h1": 1 - rec.ess_h1 / fx.ess_h1,
-            "saving_average": 1 - (rec.ess_h0 + rec.ess_h1) / (fx.ess_h0 + fx.ess_h1),
-            "wald_bound_h1": found["bound"],
-            "note": "",
-        })
+        out.append(
+            {
+                **row,
+                "fixed": _part(fx, nominal),
+                "recommended": {**_part(rec, nominal), **_extras(rec)},
+                "saving_h1": 1 - rec.ess_h1 / fx.ess_h1,
+                "saving_average": 1 - (rec.ess_h0 + rec.ess_h1) / (fx.ess_h0 + fx.ess_h1),
+                "wald_bound_h1": found["bound"],
+                "note": "",
+            }
+        )
     return out
 
 
@@ -78,8 +93,11 @@ def _part(d: Any, nominal: float) -> dict[str, Any]:
 
 
 def _extras(d: Any) -> dict[str, Any]:
-    return {"looks": list(d.looks) if d.looks else None, "spending": d.spending,
-            "futility": d.futility}
+    return {
+        "looks": list(d.looks) if d.looks else None,
+        "spending": d.spending,
+        "futility": d.futility,
+    }
 
 
 def print_design(rows: list[dict[str, Any]], as_json: bool) -> None:
@@ -91,8 +109,10 @@ def print_design(rows: list[dict[str, Any]], as_json: bool) -> None:
         if r["recommended"] is None:
             typer.echo(f"{where}: {r['note']}")
             continue
-        typer.echo(f"{where}: {r['p1']:g} -> {r['p2']:g}, alpha {r['alpha']:.3g} per cell, "
-                   f"objective {r['objective']}")
+        typer.echo(
+            f"{where}: {r['p1']:g} -> {r['p2']:g}, alpha {r['alpha']:.3g} per cell, "
+            f"objective {r['objective']}"
+        )
         for label in ("fixed", "recommended"):
             d = r[label]
             extra = ""
@@ -133,8 +153,10 @@ def write_design(source: Path, rows: list[dict[str, Any]], out: Path | None) -> 
     except (OSError, yaml.YAMLError) as exc:
         raise UserError(f"cannot read {source}: {exc}", location="--write") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("tasks"), list):
-        raise UserError("--write needs the protocol's tasks written in the file itself "
-                        "(not included)", location="--write")
+        raise UserError(
+            "--write needs the protocol's tasks written in the file itself (not included)",
+            location="--write",
+        )
     version = bump(str(doc.get("version", "1")))
     target = out or source.with_name(f"{source.stem}.v{version}{source.suffix or '.yaml'}")
     if target.exists():
@@ -151,7 +173,7 @@ def write_design(source: Path, rows: list[dict[str, Any]], out: Path | None) -> 
     tmp.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
     try:
         load_protocol(tmp)
-    except Exception as exc:  # the written design must load, or nothing is written
+    except (ProtocolErrors, UserError, ValueError) as exc:  # it must load, or nothing is kept
         tmp.unlink()
         raise UserError(f"the designed protocol does not load: {exc}", location="--write") from None
     tmp.replace(target)

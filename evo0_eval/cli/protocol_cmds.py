@@ -154,8 +154,8 @@ def plan(
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
     if design or write:
-        _design(loaded.protocol, protocol, baseline_rate, effect, target_power, objective,
-                format, write, out)
+        options = (baseline_rate, effect, target_power, objective)
+        _design(loaded.protocol, protocol, *options, format, write, out)
         return
     if power:
         _print_power(loaded.protocol, baseline_rate, effect, format)
@@ -347,8 +347,10 @@ def _design(protocol, source: Path, p1, effect, target, objective, format, write
         if format is PlanFormat.json:
             print_design(rows, as_json=True)
         else:
-            typer.echo(f"wrote {path}: a new protocol version with the recommended stopping "
-                       "blocks (and trials raised to each design's n_max)")
+            typer.echo(
+                f"wrote {path}: a new protocol version with the recommended stopping "
+                "blocks (and trials raised to each design's n_max)"
+            )
         return
     print_design(rows, as_json=format is PlanFormat.json)
 

@@ -25,6 +25,7 @@ Pure: imports only the statistics package.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -95,7 +96,12 @@ def fixed_n(pw: float, pl: float, target: float, alpha: float) -> int | None:
     return None
 
 
-def _gs(pw: float, pl: float, n: int, alpha: float, k: int, sp: str, fut: bool):
+Figures = tuple[float, float]  # (reject rate, mean pairs)
+
+
+def _gs(
+    pw: float, pl: float, n: int, alpha: float, k: int, sp: str, fut: bool
+) -> tuple[tuple[float, ...], Figures] | None:
     looks = tuple(round((i + 1) / k, 6) for i in range(k))
     if len(sq.look_pairs(looks, n)) < k:
         return None
@@ -103,7 +109,7 @@ def _gs(pw: float, pl: float, n: int, alpha: float, k: int, sp: str, fut: bool):
     return None if out is None else (looks, out)
 
 
-def _smallest(n0: int, hi: int, power_at) -> tuple[int, Any] | None:
+def _smallest(n0: int, hi: int, power_at: Callable[[int], Any]) -> tuple[int, Any] | None:
     """The smallest n in [n0, hi] whose design reaches the target (power_at returns the
     exact figures or None below target): a scan in steps of about n0/16, then one by one
     back over the last step (a design's power rises with n_max but not strictly, so this
@@ -141,40 +147,84 @@ def search(
         return {"fixed": None, "recommended": None, "designs": [], "bound": None}
     hi = max(n0 + 2, math.ceil(spread * n0))
     fixed = Design(
-        "fixed", n0, sign_power(qw, ql, n0, alpha), sign_power(pw, pl, n0, alpha),
-        float(n0), float(n0), alpha=alpha, stopping={"rule": "none"},
+        "fixed",
+        n0,
+        sign_power(qw, ql, n0, alpha),
+        sign_power(pw, pl, n0, alpha),
+        float(n0),
+        float(n0),
+        alpha=alpha,
+        stopping={"rule": "none"},
     )
     designs = [fixed]
     r1, e1 = ct.curtail_exact(pw, pl, n0, alpha)
     r0, e0 = ct.curtail_exact(qw, ql, n0, alpha)
     designs.append(
-        Design("curtail", n0, r0, r1, e0, e1, futility=True, alpha=alpha,
-               stopping={"rule": "curtail", "n_max": n0, "alpha": alpha})
+        Design(
+            "curtail",
+            n0,
+            r0,
+            r1,
+            e0,
+            e1,
+            futility=True,
+            alpha=alpha,
+            stopping={"rule": "curtail", "n_max": n0, "alpha": alpha},
+        )
     )
     for fut in (True, False):
-        got = _smallest(n0, min(hi, sq.ANYTIME_EXACT_MAX), lambda n, f=fut: _ok(
-            se.anytime_exact(p1, p2, n, alpha, f, rho=rho), target))
+
+        def anytime_at(n: int, f: bool = fut) -> Figures | None:
+            return _ok(se.anytime_exact(p1, p2, n, alpha, f, rho=rho), target)
+
+        got = _smallest(n0, min(hi, sq.ANYTIME_EXACT_MAX), anytime_at)
         if got:
             n, (rw, ew) = got
             s0, h0 = se.anytime_exact(p1, p1, n, alpha, fut, rho=rho)
-            designs.append(Design("anytime", n, s0, rw, h0, ew, futility=fut, alpha=alpha,
-                                  stopping={"rule": "anytime", "n_max": n, "alpha": alpha,
-                                            "futility": fut}))
+            designs.append(
+                Design(
+                    "anytime",
+                    n,
+                    s0,
+                    rw,
+                    h0,
+                    ew,
+                    futility=fut,
+                    alpha=alpha,
+                    stopping={"rule": "anytime", "n_max": n, "alpha": alpha, "futility": fut},
+                )
+            )
     for k in range(2, 6):
         for sp in SPENDINGS:
             for fut in (True, False):
                 designs.extend(_gs_design(pw, pl, qw, ql, n0, hi, alpha, target, k, sp, fut))
     best = min(designs, key=lambda d: (round(d.score(objective), 9), d.n_max))
-    return {"fixed": fixed, "recommended": best, "designs": designs,
-            "bound": wald_bound(pw, pl, alpha, target)}
+    return {
+        "fixed": fixed,
+        "recommended": best,
+        "designs": designs,
+        "bound": wald_bound(pw, pl, alpha, target),
+    }
 
 
-def _ok(figures: tuple[float, float] | None, target: float):
+def _ok(figures: Figures | None, target: float) -> Figures | None:
     return figures if figures is not None and figures[0] >= target else None
 
 
-def _gs_design(pw, pl, qw, ql, n0, hi, alpha, target, k, sp, fut) -> list[Design]:
-    def at(n: int):
+def _gs_design(
+    pw: float,
+    pl: float,
+    qw: float,
+    ql: float,
+    n0: int,
+    hi: int,
+    alpha: float,
+    target: float,
+    k: int,
+    sp: str,
+    fut: bool,
+) -> list[Design]:
+    def at(n: int) -> tuple[tuple[float, ...], Figures] | None:
         g = _gs(pw, pl, n, alpha, k, sp, fut)
         return g if g is not None and g[1][0] >= target else None
 
@@ -185,8 +235,14 @@ def _gs_design(pw, pl, qw, ql, n0, hi, alpha, target, k, sp, fut) -> list[Design
     h0 = se.gs_exact(qw, ql, n, alpha=alpha, looks=looks, spending=sp, futility=fut)
     if h0 is None:
         return []
-    block = {"rule": "group-sequential", "n_max": n, "alpha": alpha, "looks": list(looks),
-             "spending": sp, "futility": fut}
+    block = {
+        "rule": "group-sequential",
+        "n_max": n,
+        "alpha": alpha,
+        "looks": list(looks),
+        "spending": sp,
+        "futility": fut,
+    }
     return [Design("group-sequential", n, h0[0], r1, h0[1], e1, looks, sp, fut, alpha, block)]
 
 

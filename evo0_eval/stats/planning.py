@@ -241,9 +241,11 @@ def expected_savings(
             from evo0_eval.stats.designs import win_loss
 
             rej, mean = curtail_exact(*win_loss(baseline_rate, p2), unit.n_max, unit.alpha)
-            out.append({**row, "rule": "curtail", "n_max": unit.n_max, "mean_pairs": mean,
-                        "pairs_saved": unit.n_max - mean, "power": rej, "alpha": unit.alpha,
-                        "note": ""})
+            exact = {"mean_pairs": mean, "pairs_saved": unit.n_max - mean, "power": rej}
+            out.append(
+                {**row, "rule": "curtail", "n_max": unit.n_max, **exact, "alpha": unit.alpha}
+                | {"note": ""}
+            )
             continue
         options = {"futility": unit.rule.futility}
         if unit.rule.rule != "anytime":

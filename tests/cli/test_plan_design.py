@@ -30,11 +30,21 @@ def _brute_power(p1: float, p2: float, n: int, alpha: float) -> float:
     pw, pl = p2 * (1 - p1), p1 * (1 - p2)
     out = 0.0
     for w in range(n + 1):
-        for l in range(n + 1 - w):
-            d, k = w + l, max(w, l)
-            p = 1.0 if d == 0 else min(1.0, 2 * sum(math.comb(d, i) for i in range(k, d + 1)) / 2**d)
-            if w != l and p <= alpha:
-                out += math.comb(n, w) * math.comb(n - w, l) * pw**w * pl**l * (1 - pw - pl) ** (n - w - l)
+        for lo in range(n + 1 - w):
+            d, k = w + lo, max(w, lo)
+            p = (
+                1.0
+                if d == 0
+                else min(1.0, 2 * sum(math.comb(d, i) for i in range(k, d + 1)) / 2**d)
+            )
+            if w != lo and p <= alpha:
+                out += (
+                    math.comb(n, w)
+                    * math.comb(n - w, lo)
+                    * pw**w
+                    * pl**lo
+                    * (1 - pw - pl) ** (n - w - lo)
+                )
     return out
 
 
@@ -59,11 +69,16 @@ def test_json_has_the_issues_keys_and_exact_figures(rows):
     n = fx["n_max"]
     assert _brute_power(0.2, 0.8, n, alpha) == pytest.approx(fx["power"], abs=1e-12)
     assert fx["power"] >= 0.8 > _brute_power(0.2, 0.8, n - 1, alpha)
-    assert fx["size"] == pytest.approx(_brute_power(0.2, 0.2, n, alpha), abs=1e-12) and fx["size"] <= alpha
+    assert (
+        fx["size"] == pytest.approx(_brute_power(0.2, 0.2, n, alpha), abs=1e-12)
+        and fx["size"] <= alpha
+    )
     assert fx["ess_h0"] == fx["ess_h1"] == n and fx["stopping"] == {"rule": "none"}
     # the recommended design is valid, as powerful, and cheaper under H1
     assert rec["power"] >= 0.8 and rec["size"] <= alpha
-    assert rec["ess_h1"] < fx["ess_h1"] and pick["saving_h1"] == pytest.approx(1 - rec["ess_h1"] / n)
+    assert rec["ess_h1"] < fx["ess_h1"] and pick["saving_h1"] == pytest.approx(
+        1 - rec["ess_h1"] / n
+    )
     assert pick["wald_bound_h1"] < rec["ess_h1"]
 
 
@@ -75,7 +90,9 @@ def test_every_family_is_searched_and_the_recommendation_is_the_objectives_minim
     assert all(d.power >= 0.8 and d.size <= 0.05 for d in found["designs"])
     best = min(d.score("average") for d in found["designs"])
     assert found["recommended"].score("average") == best
-    assert found["designs"][1].power == pytest.approx(found["fixed"].power, abs=1e-12)  # curtailment costs no power
+    assert found["designs"][1].power == pytest.approx(
+        found["fixed"].power, abs=1e-12
+    )  # curtailment costs no power
 
 
 def test_write_makes_a_new_version_that_loads_and_never_overwrites(tmp_path):
@@ -113,7 +130,9 @@ def test_bad_options_are_one_line_and_write_nothing(tmp_path, extra, msg):
 
 
 def test_plan_power_gives_a_curtailed_cell_its_exact_expected_pairs(tmp_path):
-    path = write(tmp_path / "c.yaml", PROTO.replace("trials: 10}", "trials: 10, stopping: {rule: curtail}}"))
+    path = write(
+        tmp_path / "c.yaml", PROTO.replace("trials: 10}", "trials: 10, stopping: {rule: curtail}}")
+    )
     r = cli("plan", str(path), "--power", "--format", "json")
     assert r.returncode == 0, r.stderr
     e = json.loads(r.stdout)[0]["expected_pairs"]

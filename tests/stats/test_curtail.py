@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from functools import lru_cache
+from functools import cache
 
 import pytest
 
@@ -30,7 +30,7 @@ def _verdict(w: int, l: int, alpha: float) -> int:
 def _reachable(w: int, l: int, r: int, alpha: float) -> frozenset[int]:
     """Every fixed verdict some completion of r remaining pairs reaches (all 3^r of them)."""
 
-    @lru_cache(maxsize=None)
+    @cache
     def go(w: int, l: int, r: int) -> frozenset[int]:
         if r == 0:
             return frozenset({_verdict(w, l, alpha)})
@@ -79,7 +79,10 @@ def test_exact_figures_match_an_enumeration_of_sequences(pw, pl, futility):
     assert r == pytest.approx(reject, abs=1e-12) and e == pytest.approx(pairs, abs=1e-12)
     # the reject rate is the fixed design's: curtailment costs no power
     fixed = sum(
-        math.comb(n_max, a) * math.comb(n_max - a, b) * pw**a * pl**b
+        math.comb(n_max, a)
+        * math.comb(n_max - a, b)
+        * pw**a
+        * pl**b
         * (1 - pw - pl) ** (n_max - a - b)
         for a in range(n_max + 1)
         for b in range(n_max + 1 - a)
