@@ -18,8 +18,17 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evo0_eval.stats.binary import wilson  # noqa: E402
 from evo0_eval.stats.ppi import ppi_difference, ppi_mean  # noqa: E402
+
+
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson's score interval in closed form (the report's classic interval; Wilson 1927),
+    here so the bench does not pay scipy's per-call cost."""
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return c - h, c + h
 
 
 def draw_pairs(rng, n, big_n, p, q, r, binary=True):

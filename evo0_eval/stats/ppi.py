@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -57,6 +58,20 @@ class PPIEstimate:
     ci_centre: float
     ci_se: float
     df: float
+
+
+@lru_cache(maxsize=256)
+def _t_quantile(p: float, df: float) -> float:
+    from scipy import stats
+
+    return float(stats.t.ppf(p, df))
+
+
+@lru_cache(maxsize=16)
+def _z_quantile(p: float) -> float:
+    from scipy import stats
+
+    return float(stats.norm.ppf(p))
 
 
 def _arrays(y: Sequence[float], f: Sequence[float], f_unlabelled: Sequence[float]):
@@ -109,8 +124,6 @@ def ppi_mean(
     initial condition; `f_unlabelled` are the twin's other trials of the cell.  `bounds` is
     the outcome's range (None: unbounded, no pseudo-trials).
     """
-    from scipy import stats
-
     ya, fa, fu = _arrays(y, f, f_unlabelled)
     n = ya.size
     lam = tuned_lambda(ya, fa, fu)
@@ -122,7 +135,7 @@ def ppi_mean(
         centre, var_ci = _pseudo_adjusted(ya, fa, fu, lam, bounds, alpha)
     else:
         var_ci = _variance(ya, fa, fu, lam, ddof=2)
-    q = float(stats.t.ppf(1 - alpha / 2, n - 2 if n > 2 else 1))
+    q = _t_quantile(1 - alpha / 2, max(n - 2, 1))
     half = q * math.sqrt(max(var_ci, 0.0))
     lo, hi = centre - half, centre + half
     if bounds is not None:
@@ -136,9 +149,7 @@ def ppi_mean(
 def _pseudo_adjusted(ya, fa, fu, lam, bounds, alpha):
     """Agresti–Coull on the rectifier: z²/2 pseudo-trials at each bound, paired with the
     mean prediction; returns the adjusted centre and variance."""
-    from scipy import stats
-
-    z2 = float(stats.norm.ppf(1 - alpha / 2)) ** 2
+    z2 = _z_quantile(1 - alpha / 2) ** 2
     k = z2 / 2.0
     fbar = float(np.mean(np.concatenate([fa, fu])))
     w = np.concatenate([np.ones(ya.size), [k, k]])
@@ -159,11 +170,9 @@ def ppi_difference(a: PPIEstimate, b: PPIEstimate, alpha: float = 0.05) -> PPIEs
     Each arm's adjusted centre and standard error (which carry the small-n correction) are
     combined, so the difference inherits each arm's adjustment.
     """
-    from scipy import stats
-
     va, vb = a.ci_se**2, b.ci_se**2
     df = _welch_df(va, a.n, vb, b.n)
-    q = float(stats.t.ppf(1 - alpha / 2, df))
+    q = _t_quantile(1 - alpha / 2, df)
     est = a.estimate - b.estimate
     centre = a.ci_centre - b.ci_centre
     half = q * math.sqrt(va + vb)
