@@ -146,6 +146,26 @@ def search(
     if n0 is None:
         return {"fixed": None, "recommended": None, "designs": [], "bound": None}
     hi = max(n0 + 2, math.ceil(spread * n0))
+    designs = _fixed_and_curtail(pw, pl, qw, ql, n0, alpha)
+    fixed = designs[0]
+    designs += _anytime_designs(p1, p2, rho, n0, hi, alpha, target)
+    for k in range(2, 6):
+        for sp in SPENDINGS:
+            for fut in (True, False):
+                designs.extend(_gs_design(pw, pl, qw, ql, n0, hi, alpha, target, k, sp, fut))
+    best = min(designs, key=lambda d: (round(d.score(objective), 9), d.n_max))
+    return {
+        "fixed": fixed,
+        "recommended": best,
+        "designs": designs,
+        "bound": wald_bound(pw, pl, alpha, target),
+    }
+
+
+def _fixed_and_curtail(
+    pw: float, pl: float, qw: float, ql: float, n0: int, alpha: float
+) -> list[Design]:
+    """The fixed sign test at n0 and the same test curtailed (same size and power)."""
     fixed = Design(
         "fixed",
         n0,
@@ -156,22 +176,27 @@ def search(
         alpha=alpha,
         stopping={"rule": "none"},
     )
-    designs = [fixed]
     r1, e1 = ct.curtail_exact(pw, pl, n0, alpha)
     r0, e0 = ct.curtail_exact(qw, ql, n0, alpha)
-    designs.append(
-        Design(
-            "curtail",
-            n0,
-            r0,
-            r1,
-            e0,
-            e1,
-            futility=True,
-            alpha=alpha,
-            stopping={"rule": "curtail", "n_max": n0, "alpha": alpha},
-        )
+    curtailed = Design(
+        "curtail",
+        n0,
+        r0,
+        r1,
+        e0,
+        e1,
+        futility=True,
+        alpha=alpha,
+        stopping={"rule": "curtail", "n_max": n0, "alpha": alpha},
     )
+    return [fixed, curtailed]
+
+
+def _anytime_designs(
+    p1: float, p2: float, rho: float, n0: int, hi: int, alpha: float, target: float
+) -> list[Design]:
+    """The anytime rule, futility on and off, each at its smallest n_max reaching target."""
+    designs: list[Design] = []
     for fut in (True, False):
 
         def anytime_at(n: int, f: bool = fut) -> Figures | None:
@@ -194,17 +219,7 @@ def search(
                     stopping={"rule": "anytime", "n_max": n, "alpha": alpha, "futility": fut},
                 )
             )
-    for k in range(2, 6):
-        for sp in SPENDINGS:
-            for fut in (True, False):
-                designs.extend(_gs_design(pw, pl, qw, ql, n0, hi, alpha, target, k, sp, fut))
-    best = min(designs, key=lambda d: (round(d.score(objective), 9), d.n_max))
-    return {
-        "fixed": fixed,
-        "recommended": best,
-        "designs": designs,
-        "bound": wald_bound(pw, pl, alpha, target),
-    }
+    return designs
 
 
 def _ok(figures: Figures | None, target: float) -> Figures | None:
