@@ -366,6 +366,10 @@ class Campaign(RuleBasedStateMachine):
 
 TestModelBased = Campaign.TestCase
 TestModelBased.settings = settings.get_profile(PROFILE)
+if os.environ.get("MODEL_EXAMPLES"):  # a mutation check's budget: more examples, shrinking on
+    TestModelBased.settings = settings(
+        settings.get_profile("slow"), max_examples=int(os.environ["MODEL_EXAMPLES"])
+    )
 
 
 @pytest.mark.slow
@@ -455,3 +459,73 @@ def test_terminal_and_web_store_the_same_outcomes(tmp_path: Path) -> None:
     web = _drive(tmp_path / "web", "web")
     assert {"done", "invalid", "skipped"} <= {row[5] for row in terminal}  # the joints
     assert terminal == web
+
+
+def _run_steps(spec: Spec, steps: list[tuple[str, dict]]) -> None:
+    """One explicit example of the machine: `create`, then each rule with the invariants
+    checked after every step, as hypothesis runs it."""
+    state = Campaign()
+    try:
+        state.create(spec=spec)
+        state.stored_equals_model()
+        for name, kwargs in steps:
+            getattr(state, name)(**kwargs)
+            state.stored_equals_model()
+    finally:
+        state.teardown()
+
+
+def _one_task(kind: str, trials: int, *more: TaskSpec, **kw) -> Spec:
+    base = {
+        "condition_tasks": (),
+        "magnitudes": False,
+        "blinding": False,
+        "rule": "anytime",
+        "n_max": trials,
+        "stations": 1,
+        "lean": "even",
+    }
+    return Spec(tasks=(TaskSpec("t0", kind, trials), *more), **{**base, **kw})
+
+
+TIE = {"favour": True, "r": 1}  # `even` lean, odd r: a full success whichever policy runs
+
+
+# The mutation checks of issue 21 as explicit examples (they fail on the commit before each
+# fix: the closing note names the invariant that fails there).
+REGRESSIONS = {
+    "item1-undo-withdraws": (
+        _one_task("rings", 6),
+        [
+            ("terminal", {"actions": [("record", True, 1), ("record", True, 1)]}),  # futile
+            ("web", {"what": "undo", **TIE}),
+            ("web", {"what": "record", "favour": True, "r": 0}),  # the pair now differs
+        ],
+    ),
+    "item2-blinded-no-direction": (
+        _one_task(
+            "binary",
+            8,
+            TaskSpec("t1", "binary", 3, stopping_none=True),
+            blinding=True,
+            lean="compared",
+        ),
+        [("terminal", {"actions": [("record", True, 0)] * 4})] * 3 + [("blinded_views", {})],
+    ),
+    "item4-skipped-rows-round-trip": (
+        _one_task("binary", 6),
+        [
+            ("terminal", {"actions": [("record", True, 1), ("record", True, 1)]}),  # futile
+            ("export_import", {}),
+        ],
+    ),
+    "item5-agree-rings": (
+        _one_task("rings", 2, TaskSpec("t1", "binary", 2), rule="none", lean="compared"),
+        [("terminal", {"actions": [("record", True, 0)] * 4}), ("export_import", {})],
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(REGRESSIONS))
+def test_issue_21_regressions(name: str) -> None:
+    _run_steps(*REGRESSIONS[name])
