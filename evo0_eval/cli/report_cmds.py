@@ -141,9 +141,9 @@ def report(
             rng=np.random.default_rng(seed),
             with_artifacts=report_format(format).artifacts,
         )
-        if sim_twin is not None:
-            from evo0_eval.report.sim_twin import attach_sim_twin
+        from evo0_eval.report.sim_twin import attach_sim_twin, wanted
 
+        if wanted(chosen, sim_twin):
             result = attach_sim_twin(result, s, chosen, sim_twin)
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference

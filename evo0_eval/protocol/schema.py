@@ -280,6 +280,13 @@ class Analysis(Model):
         description="reproduction check (report --reference): equivalent = the rate within "
         "+- this many rate points of the published one (unset: 0.15)",
     )
+    sim_twin: int | None = Field(
+        None,
+        strict=True,
+        ge=1,
+        description="campaign id of the sim twin: the report adds sim-assisted (PPI++) "
+        "intervals, labelled exploratory (as `report --sim-twin`)",
+    )
 
     @field_validator("paired", mode="before")
     @classmethod
@@ -292,7 +299,7 @@ class Analysis(Model):
         """Left out while unset, so a protocol with an `analysis:` block written before
         `stratify` existed keeps its canonical JSON (and its campaigns' sha256)."""
         data = handler(self)
-        for key in ("stratify", "equivalence_margin"):  # both added after the first release
+        for key in ("stratify", "equivalence_margin", "sim_twin"):  # added after the first release
             if isinstance(data, dict) and key in data and data[key] is None:
                 data.pop(key)
         return data

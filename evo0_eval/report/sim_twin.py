@@ -36,24 +36,33 @@ def check_twin(real: Any, twin: Any) -> None:
         )
 
 
-def attach_sim_twin(report: Any, session: Any, real: list[Any], twin_id: int) -> Any:
+def wanted(real: list[Any], twin_id: int | None) -> bool:
+    """Whether the report gets sim-assisted rows: `--sim-twin`, or a protocol's
+    `analysis: {sim_twin: ...}`."""
+    return twin_id is not None or any(c.protocol.analysis.sim_twin for c in real)
+
+
+def attach_sim_twin(report: Any, session: Any, real: list[Any], twin_id: int | None) -> Any:
     """Add `sim_assisted` rows and their labelled lines to `report` (exploratory: the
-    pre-registered primary is untouched)."""
+    pre-registered primary is untouched). `twin_id` (the flag) overrides the protocols'
+    `analysis.sim_twin`."""
     from evo0_eval.store.reads.queries import campaigns
     from evo0_eval.store.reads.twin import scored_trials
 
-    twin = campaigns(session, [twin_id])[0]
-    twin_trials = scored_trials(session, twin.id)
     for camp in real:
+        tid = twin_id if twin_id is not None else camp.protocol.analysis.sim_twin
+        if tid is None:
+            continue
+        twin = campaigns(session, [tid])[0]
         check_twin(camp, twin)
         rows, notes = sim_assisted_rows(
             scored_trials(session, camp.id),
-            twin_trials,
+            scored_trials(session, twin.id),
             twin_campaign=twin.id,
             baseline=camp.protocol.policies.baseline,
         )
         report.sim_assisted.extend(rows)
         report.notes.extend(note_lines(rows) + notes)
     if not report.sim_assisted:
-        report.notes.append(f"{LABEL}: no cell of campaign {twin.id} pairs with the real trials")
+        report.notes.append(f"{LABEL}: no cell of the twin pairs with the real trials")
     return report

@@ -117,3 +117,24 @@ def test_sim_twin_of_another_protocol_is_one_line(dbs):
     assert "Traceback" not in res.stderr
     res = invoke("report", "--db", db, "--campaign", str(rid), "--sim-twin", "999")
     assert res.returncode == 1 and "Traceback" not in res.stderr
+
+
+def test_analysis_sim_twin_in_the_protocol(tmp_path):
+    """`analysis: {sim_twin: ID}` declares the twin before the data; the report uses it
+    without the flag, and the protocol without it keeps its canonical form."""
+    from evo0_eval.protocol.loader import load_protocol
+
+    db = f"sqlite:///{tmp_path / 'a.db'}"
+    tid = record_all(db, write(tmp_path / "sim.yaml", PROTO.format(name="sim", n=60)), twin)
+    text = PROTO.format(name="real", n=12) + f"analysis: {{sim_twin: {tid}}}\n"
+    rid = record_all(db, write(tmp_path / "real.yaml", text), real)
+    res = invoke("report", "--db", db, "--campaign", str(rid), "--format", "json", "--out", "-")
+    assert res.returncode == 0, res.stderr
+    rows = json.loads(res.stdout)["sim_assisted"]
+    assert {r["policy"] for r in rows} == {"pi0", "evo0", "evo0 - pi0"}
+    assert all(r["twin_campaign"] == tid for r in rows)
+    text = PROTO.format(name="real", n=12) + "analysis: {alpha: 0.05}\n"
+    plain = load_protocol(write(tmp_path / "p.yaml", text))
+    assert "sim_twin" not in plain.canonical_json
+    declared = load_protocol(tmp_path / "real.yaml")
+    assert f'"sim_twin":{tid}' in declared.canonical_json.replace(" ", "")
