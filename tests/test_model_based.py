@@ -170,6 +170,8 @@ class Campaign(RuleBasedStateMachine):
     def _console_step(self, client, station: str | None, what: str, favour: bool, r: int):
         if not self.model.revealed:
             assert views.check_blinded_web(client) == []
+        if what == "undo" and station is None:  # reopens the last scored trial, whichever
+            return self._act(client, None, 0, what, favour, r)
         res = client.get("/api/v1/next")
         if station is not None:
             return self._station_step(client, station, res, what, favour, r)
@@ -495,7 +497,7 @@ TIE = {"favour": True, "r": 1}  # `even` lean, odd r: a full success whichever p
 # fix: the closing note names the invariant that fails there).
 REGRESSIONS = {
     "item1-undo-withdraws": (
-        _one_task("rings", 6),
+        _one_task("rings", 4, TaskSpec("t1", "binary", 2, stopping_none=True)),
         [
             ("terminal", {"actions": [("record", True, 1), ("record", True, 1)]}),  # futile
             ("web", {"what": "undo", **TIE}),
@@ -513,7 +515,7 @@ REGRESSIONS = {
         [("terminal", {"actions": [("record", True, 0)] * 4})] * 3 + [("blinded_views", {})],
     ),
     "item4-skipped-rows-round-trip": (
-        _one_task("binary", 6),
+        _one_task("binary", 4),
         [
             ("terminal", {"actions": [("record", True, 1), ("record", True, 1)]}),  # futile
             ("export_import", {}),
