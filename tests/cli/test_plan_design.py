@@ -88,6 +88,7 @@ def test_every_family_is_searched_and_the_recommendation_is_the_objectives_minim
     assert {r[0] for r in rules} == {"fixed", "curtail", "anytime", "group-sequential"}
     assert {r[1] for r in rules if r[0] == "group-sequential"} == {2, 3, 4, 5}
     assert all(d.power >= 0.8 and d.size <= 0.05 for d in found["designs"])
+    assert all(d.ess_h1 >= found["bound"] for d in found["designs"])  # no design beats Wald
     best = min(d.score("average") for d in found["designs"])
     assert found["recommended"].score("average") == best
     assert found["designs"][1].power == pytest.approx(
@@ -138,3 +139,15 @@ def test_plan_power_gives_a_curtailed_cell_its_exact_expected_pairs(tmp_path):
     e = json.loads(r.stdout)[0]["expected_pairs"]
     assert e["rule"] == "curtail" and 0 < e["mean_pairs"] < 10
     assert e["power"] == pytest.approx(_brute_power(0.3, 0.6, 10, 0.05), abs=1e-12)
+
+
+def test_the_table_shows_fixed_and_recommended_side_by_side(tmp_path):
+    path = write(tmp_path / "seq.yaml", PROTO)
+    r = cli("plan", str(path), *ARGS)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert lines[0] == "pick: 0.2 -> 0.8, alpha 0.05 per cell, objective h1"
+    assert lines[1].split()[:4] == ["fixed", "fixed", "n_max", "14"]
+    assert lines[2].startswith("  recommended ") and "power 0." in lines[2]
+    assert lines[3].startswith("  saving ") and "no valid test needs fewer than" in lines[3]
+    assert not (tmp_path / "seq.v2.yaml").exists()  # without --write nothing is written
