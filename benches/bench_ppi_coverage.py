@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evo0_eval.stats.ppi import ppi_difference, ppi_mean  # noqa: E402
+from evo0_eval.stats.ppi import ppi_difference, ppi_mean
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -31,22 +32,29 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     return c - h, c + h
 
 
+@lru_cache(maxsize=64)
+def _ppf(p: float) -> float:
+    from scipy import stats
+
+    return float(stats.norm.ppf(p))
+
+
 def draw_pairs(rng, n, big_n, p, q, r, binary=True):
     """n real/twin pairs and big_n unlabelled twin outcomes."""
-    from scipy import stats
+    from scipy import special
 
     z = rng.standard_normal((n, 2))
     z[:, 1] = r * z[:, 0] + np.sqrt(1 - r * r) * z[:, 1]
     zu = rng.standard_normal(big_n)
     if binary:
-        y = (z[:, 0] < stats.norm.ppf(p)).astype(float)
-        f = (z[:, 1] < stats.norm.ppf(q)).astype(float)
-        fu = (zu < stats.norm.ppf(q)).astype(float)
+        y = (z[:, 0] < _ppf(p)).astype(float)
+        f = (z[:, 1] < _ppf(q)).astype(float)
+        fu = (zu < _ppf(q)).astype(float)
         return y, f, fu
     # a bounded score in [0, 1] (ring score / 5): the normal cdf of a shifted latent
-    y = stats.norm.cdf(z[:, 0] + stats.norm.ppf(p))
-    f = stats.norm.cdf(z[:, 1] + stats.norm.ppf(q))
-    fu = stats.norm.cdf(zu + stats.norm.ppf(q))
+    y = special.ndtr(z[:, 0] + _ppf(p))
+    f = special.ndtr(z[:, 1] + _ppf(q))
+    fu = special.ndtr(zu + _ppf(q))
     return y, f, fu
 
 
@@ -91,14 +99,18 @@ def main(argv=None) -> None:
     ap.add_argument("--reps", type=int, default=20000)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="a reduced grid")
+    ap.add_argument("--binary-only", action="store_true", help="success rates only")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     ns = [10, 20] if args.quick else [10, 15, 20, 50]
     rs = [0.0, 0.5, 0.9] if args.quick else [0.0, 0.3, 0.6, 0.9]
     ps = [0.2, 0.5] if args.quick else [0.2, 0.5, 0.67]
-    print("| outcome | n | N | p | twin q | r | PPI++ cover | Wilson cover | PPI width | Wilson width | eff. trials |")
+    kinds = (True,) if args.binary_only else (True, False)
+    print(
+        "| outcome | n | N | p | twin q | r | PPI++ cover | Wilson cover | PPI width | Wilson width | eff. trials |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for binary in (True, False):
+    for binary in kinds:
         for n in ns:
             for p in ps:
                 for bias in (0.0, 0.2):
@@ -108,7 +120,10 @@ def main(argv=None) -> None:
                         kind = "binary" if binary else "score"
                         cw = f"{cc:.4f}" if binary else "–"
                         ww = f"{wc:.3f}" if binary else "–"
-                        print(f"| {kind} | {n} | 100 | {p} | {q:.2f} | {r} | {c:.4f} | {cw} | {w:.3f} | {ww} | {e:.1f} |", flush=True)
+                        print(
+                            f"| {kind} | {n} | 100 | {p} | {q:.2f} | {r} | {c:.4f} | {cw} | {w:.3f} | {ww} | {e:.1f} |",
+                            flush=True,
+                        )
     print()
     print("| difference | n per arm | pa | pb | bias | r | PPI++ cover |")
     print("|---|---|---|---|---|---|---|")

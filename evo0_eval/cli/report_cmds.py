@@ -144,7 +144,7 @@ def report(
         from evo0_eval.report.sim_twin import attach_sim_twin, wanted
 
         if wanted(chosen, sim_twin):
-            result = attach_sim_twin(result, s, chosen, sim_twin)
+            result = attach_sim_twin(result, source, chosen, sim_twin)
     if ref is not None:
         from evo0_eval.report.tables.reference_report import attach_reference
 

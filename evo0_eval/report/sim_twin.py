@@ -1,5 +1,5 @@
 """`report --sim-twin CAMPAIGN`: check the twin matches, read both campaigns' trials through
-the store, and attach the sim-assisted rows (report/tables/sim_assisted.py) to a report."""
+the report's source (store.reads.queries.ReportQueries), and attach the sim-assisted rows (report/tables/sim_assisted.py) to a report."""
 
 from __future__ import annotations
 
@@ -42,22 +42,19 @@ def wanted(real: list[Any], twin_id: int | None) -> bool:
     return twin_id is not None or any(c.protocol.analysis.sim_twin for c in real)
 
 
-def attach_sim_twin(report: Any, session: Any, real: list[Any], twin_id: int | None) -> Any:
+def attach_sim_twin(report: Any, source: Any, real: list[Any], twin_id: int | None) -> Any:
     """Add `sim_assisted` rows and their labelled lines to `report` (exploratory: the
     pre-registered primary is untouched). `twin_id` (the flag) overrides the protocols'
     `analysis.sim_twin`."""
-    from evo0_eval.store.reads.queries import campaigns
-    from evo0_eval.store.reads.twin import scored_trials
-
     for camp in real:
         tid = twin_id if twin_id is not None else camp.protocol.analysis.sim_twin
         if tid is None:
             continue
-        twin = campaigns(session, [tid])[0]
+        twin = source.campaigns([tid])[0]
         check_twin(camp, twin)
         rows, notes = sim_assisted_rows(
-            scored_trials(session, camp.id),
-            scored_trials(session, twin.id),
+            source.cell_trials(camp.id),
+            source.cell_trials(twin.id),
             twin_campaign=twin.id,
             baseline=camp.protocol.policies.baseline,
         )

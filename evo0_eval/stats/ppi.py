@@ -31,13 +31,15 @@ would need for the PPI variance.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
 
 import numpy as np
 
-METHOD = "PPI++ (power-tuned prediction-powered inference), t interval with Agresti–Coull pseudo-trials"
+METHOD = (
+    "PPI++ (power-tuned prediction-powered inference), t interval with Agresti–Coull pseudo-trials"
+)
 MIN_PPI_N = 3
 
 
@@ -74,12 +76,16 @@ def _z_quantile(p: float) -> float:
     return float(stats.norm.ppf(p))
 
 
-def _arrays(y: Sequence[float], f: Sequence[float], f_unlabelled: Sequence[float]):
+def _arrays(
+    y: Sequence[float], f: Sequence[float], f_unlabelled: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ya = np.asarray(y, dtype=float)
     fa = np.asarray(f, dtype=float)
     fu = np.asarray(f_unlabelled, dtype=float)
     if ya.shape != fa.shape or ya.ndim != 1:
-        raise ValueError("real outcomes and their paired predictions must be 1-d and of equal length")
+        raise ValueError(
+            "real outcomes and their paired predictions must be 1-d and of equal length"
+        )
     if ya.size < MIN_PPI_N:
         raise ValueError(f"PPI needs at least {MIN_PPI_N} paired real trials, got {ya.size}")
     if fu.ndim != 1 or fu.size < 1:
@@ -108,7 +114,9 @@ def _variance(y: np.ndarray, f: np.ndarray, fu: np.ndarray, lam: float, ddof: in
     n, big_n = y.size, fu.size
     rect = y - lam * f
     var_u = float(np.var(fu, ddof=1)) if big_n > 1 else 0.0
-    return float(np.sum((rect - rect.mean()) ** 2) / max(n - ddof, 1)) / n + lam * lam * var_u / big_n
+    return (
+        float(np.sum((rect - rect.mean()) ** 2) / max(n - ddof, 1)) / n + lam * lam * var_u / big_n
+    )
 
 
 def ppi_mean(
@@ -141,12 +149,31 @@ def ppi_mean(
     if bounds is not None:
         lo, hi = max(lo, bounds[0]), min(hi, bounds[1])
     eff = n * classic_var / var if var > 0 else float(n)
-    return PPIEstimate(est, lo, hi, lam, math.sqrt(var), float(np.mean(ya)),
-                       math.sqrt(classic_var), n, fu.size, float(eff),
-                       centre, math.sqrt(max(var_ci, 0.0)), float(max(n - 2, 1)))
+    return PPIEstimate(
+        est,
+        lo,
+        hi,
+        lam,
+        math.sqrt(var),
+        float(np.mean(ya)),
+        math.sqrt(classic_var),
+        n,
+        fu.size,
+        float(eff),
+        centre,
+        math.sqrt(max(var_ci, 0.0)),
+        float(max(n - 2, 1)),
+    )
 
 
-def _pseudo_adjusted(ya, fa, fu, lam, bounds, alpha):
+def _pseudo_adjusted(
+    ya: np.ndarray,
+    fa: np.ndarray,
+    fu: np.ndarray,
+    lam: float,
+    bounds: tuple[float, float],
+    alpha: float,
+) -> tuple[float, float]:
     """Agresti–Coull on the rectifier: z²/2 pseudo-trials at each bound, paired with the
     mean prediction; returns the adjusted centre and variance."""
     z2 = _z_quantile(1 - alpha / 2) ** 2
@@ -179,10 +206,21 @@ def ppi_difference(a: PPIEstimate, b: PPIEstimate, alpha: float = 0.05) -> PPIEs
     var = a.se**2 + b.se**2
     classic_var = a.classic_se**2 + b.classic_se**2
     eff = (a.n + b.n) * classic_var / var if var > 0 else float(a.n + b.n)
-    return PPIEstimate(est, centre - half, centre + half, float("nan"), math.sqrt(var),
-                       a.classic_estimate - b.classic_estimate, math.sqrt(classic_var),
-                       a.n + b.n, a.n_unlabelled + b.n_unlabelled, float(eff),
-                       centre, math.sqrt(va + vb), df)
+    return PPIEstimate(
+        est,
+        centre - half,
+        centre + half,
+        float("nan"),
+        math.sqrt(var),
+        a.classic_estimate - b.classic_estimate,
+        math.sqrt(classic_var),
+        a.n + b.n,
+        a.n_unlabelled + b.n_unlabelled,
+        float(eff),
+        centre,
+        math.sqrt(va + vb),
+        df,
+    )
 
 
 def _welch_df(va: float, na: int, vb: float, nb: int) -> float:

@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
+from evo0_eval.scoring import Outcome
 from evo0_eval.stats.binary import wilson
 from evo0_eval.stats.ppi import ppi_difference, ppi_mean
-from evo0_eval.scoring import Outcome
 from tests.conftest import write
 from tests.report.conftest import invoke, record_all
 
@@ -61,8 +61,8 @@ def dbs(tmp_path):
 
 
 def _expected(policy: str):
-    y = [float(real(_T(i, policy)).success) for i in range(12)]
-    f_all = [float(twin(_T(i, policy)).success) for i in range(60)]
+    y = [float(bool(real(_T(i, policy)).success)) for i in range(12)]
+    f_all = [float(bool(twin(_T(i, policy)).success)) for i in range(60)]
     return ppi_mean(y, f_all[:12], f_all[12:]), y
 
 
@@ -73,8 +73,19 @@ class _T:
 
 def test_report_sim_twin_json(dbs):
     db, rid, tid, _ = dbs
-    res = invoke("report", "--db", db, "--campaign", str(rid), "--sim-twin", str(tid),
-                 "--format", "json", "--out", "-")
+    res = invoke(
+        "report",
+        "--db",
+        db,
+        "--campaign",
+        str(rid),
+        "--sim-twin",
+        str(tid),
+        "--format",
+        "json",
+        "--out",
+        "-",
+    )
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)
     rows = {r["policy"]: r for r in data["sim_assisted"]}
@@ -82,7 +93,12 @@ def test_report_sim_twin_json(dbs):
     for policy in ("pi0", "evo0"):
         e, y = _expected(policy)
         r = rows[policy]
-        assert (r["task"], r["condition"], r["level"], r["twin_campaign"]) == ("peg", None, None, tid)
+        assert (r["task"], r["condition"], r["level"], r["twin_campaign"]) == (
+            "peg",
+            None,
+            None,
+            tid,
+        )
         assert r["estimate"] == pytest.approx(e.estimate)
         assert (r["ci_low"], r["ci_high"]) == pytest.approx((e.ci_low, e.ci_high))
         assert (r["classic_ci_low"], r["classic_ci_high"]) == pytest.approx(wilson(int(sum(y)), 12))
@@ -93,16 +109,30 @@ def test_report_sim_twin_json(dbs):
     assert rows["evo0 - pi0"]["estimate"] == pytest.approx(d.estimate)
     assert rows["evo0 - pi0"]["ci_low"] == pytest.approx(d.ci_low)
     # the pre-registered primary is untouched by the twin
-    plain = json.loads(invoke("report", "--db", db, "--campaign", str(rid), "--format", "json",
-                              "--out", "-").stdout)
+    plain = json.loads(
+        invoke(
+            "report", "--db", db, "--campaign", str(rid), "--format", "json", "--out", "-"
+        ).stdout
+    )
     assert plain["pooled"] == data["pooled"] and plain["comparisons"] == data["comparisons"]
     assert plain["sim_assisted"] == []
 
 
 def test_report_sim_twin_text_is_labelled(dbs):
     db, rid, tid, _ = dbs
-    res = invoke("report", "--db", db, "--campaign", str(rid), "--sim-twin", str(tid),
-                 "--format", "md", "--out", "-")
+    res = invoke(
+        "report",
+        "--db",
+        db,
+        "--campaign",
+        str(rid),
+        "--sim-twin",
+        str(tid),
+        "--format",
+        "md",
+        "--out",
+        "-",
+    )
     assert res.returncode == 0, res.stderr
     assert "sim-assisted (PPI++), exploratory" in res.stdout
     assert "worth" in res.stdout

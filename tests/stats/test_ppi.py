@@ -108,7 +108,9 @@ def _draw(rng, n, big_n, p, q, r):
     return y, f, fu
 
 
-@pytest.mark.parametrize(("n", "p", "q", "r"), [(10, 0.2, 0.4, 0.9), (15, 0.5, 0.5, 0.0), (20, 0.67, 0.67, 0.6)])
+@pytest.mark.parametrize(
+    ("n", "p", "q", "r"), [(10, 0.2, 0.4, 0.9), (15, 0.5, 0.5, 0.0), (20, 0.67, 0.67, 0.6)]
+)
 def test_coverage_small_n_fixed_seed(n, p, q, r):
     """Coverage of the 95 % interval at the small n the project meets, one of them with a
     biased twin: within 3 Monte-Carlo standard errors of 0.95 or above."""

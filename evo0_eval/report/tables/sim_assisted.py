@@ -15,8 +15,9 @@ needs a prediction for every labelled trial.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
-from typing import Any, Iterable
+from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
 from evo0_eval.stats.ppi import MIN_PPI_N, PPIEstimate, ppi_difference, ppi_mean
@@ -94,8 +95,10 @@ def sim_assisted_rows(
         where = "/".join(x for x in cell if x) + f" {policy}"
         data = _pairs(trials, twin_by.get((cell, policy), []))
         if data is None or len(data[0]) < MIN_PPI_N or not data[2]:
-            notes.append(f"{LABEL}: {where}: no twin trial for every real trial's initial "
-                         f"condition (or too few trials); no sim-assisted estimate")
+            notes.append(
+                f"{LABEL}: {where}: no twin trial for every real trial's initial "
+                f"condition (or too few trials); no sim-assisted estimate"
+            )
             continue
         e = ppi_mean(*data)
         ci = wilson(int(sum(data[0])), len(data[0]))
@@ -112,8 +115,20 @@ def sim_assisted_rows(
 
 
 def _row(cell: CellKey, policy: str, e: PPIEstimate, ci: tuple[float, float], twin: int):
-    return SimAssistedRow(cell.task, cell.condition, cell.level, policy, e.estimate,
-                          e.ci_low, e.ci_high, ci[0], ci[1], e.effective_trials, twin, e.n)
+    return SimAssistedRow(
+        cell.task,
+        cell.condition,
+        cell.level,
+        policy,
+        e.estimate,
+        e.ci_low,
+        e.ci_high,
+        ci[0],
+        ci[1],
+        e.effective_trials,
+        twin,
+        e.n,
+    )
 
 
 def note_lines(rows: list[SimAssistedRow]) -> list[str]:

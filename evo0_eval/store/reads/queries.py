@@ -33,6 +33,7 @@ from evo0_eval.store.reads.counts import (
     frozen_map,
 )
 from evo0_eval.store.reads.tags import TagFold
+from evo0_eval.store.reads.twin import CellTrial
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes import repo
 from evo0_eval.textsafe import visible
@@ -477,6 +478,12 @@ class ReportQueries:
 
     def campaigns(self, ids: list[int] | None) -> list[CampaignRecord]:
         return campaigns(self._session, ids)
+
+    def cell_trials(self, campaign_id: int) -> list[CellTrial]:
+        """Per-trial outcomes with their cell and initial condition (report --sim-twin)."""
+        from evo0_eval.store.reads.twin import cell_trials
+
+        return cell_trials(self._session, campaign_id)
 
     def counts(
         self,

@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 from evo0_eval.store.schema import models as m
 
 
-class ScoredTrial(NamedTuple):
+class CellTrial(NamedTuple):
     task: str
     condition: str | None
     level: str | None
@@ -23,7 +23,7 @@ class ScoredTrial(NamedTuple):
     score: int | None
 
 
-def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
+def cell_trials(session: Session, campaign_id: int) -> list[CellTrial]:
     """The campaign's done trials with a current outcome, in execution order."""
     t = m.Trial
     q = (
@@ -31,4 +31,4 @@ def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
         .where(t.campaign_id == campaign_id, t.status == m.DONE, t.outcome_id.is_not(None))
         .order_by(t.seq)
     )
-    return [ScoredTrial(*row) for row in session.execute(q)]
+    return [CellTrial(*row) for row in session.execute(q)]
