@@ -21,6 +21,7 @@ from evo0_eval.cli.stats_fields import unit as _unit
 class RuleChoice(str, Enum):
     anytime = "anytime"
     group_sequential = "group-sequential"
+    curtail = "curtail"
 
 
 class ScoreChoice(str, Enum):
@@ -125,11 +126,11 @@ def stopping(
     corr = _number("--rho", rho)
     if not -1 <= corr <= 1:
         _fail("--rho", "must be between -1 and 1")
-    if score is ScoreChoice.rings and rule is RuleChoice.group_sequential:
+    if score is ScoreChoice.rings and rule is not RuleChoice.anytime:
         _fail(
             "--rule",
-            "group-sequential is for binary cells (validate refuses it on ring "
-            "cells: its repeated interval is a success-rate difference); use anytime",
+            f"{rule.value} is for binary cells (validate refuses it on ring "
+            "cells: its test is of a success rate); use anytime",
         )
     law, r1, r2, base, comp = _pair_law(score, p1, p2, corr, (ring_probs, ring_probs_compare))
     res, exact = _stopping_figures(law, n, rule.value, a, r, _count("--seed", seed))
@@ -174,7 +175,11 @@ def _stopping_figures(law: Any, n: int, rule: str, alpha: float, reps: int, seed
 
     res = simulate(0.0, 0.0, n, rule=rule, alpha=alpha, reps=reps, seed=seed, joint=law)
     exact: tuple[float | None, float | None] = (None, None)
-    if rule == "anytime" and n <= ANYTIME_EXACT_MAX:
+    if rule == "curtail":
+        from evo0_eval.stats.curtail import curtail_exact
+
+        exact = curtail_exact(*win_loss(law), n, alpha)
+    elif rule == "anytime" and n <= ANYTIME_EXACT_MAX:
         exact = anytime_exact(0.0, 0.0, n, alpha, joint=law)
     elif rule != "anytime":
         exact = gs_exact(*win_loss(law), n, alpha=alpha) or (None, None)

@@ -63,8 +63,8 @@ def simulate(
     at a time (reps × n_max arrays would not fit for a large n_max)."""
     import numpy as np
 
-    if rule not in (sq.ANYTIME, sq.GROUP_SEQUENTIAL):
-        raise ValueError(f"unknown rule {rule!r}; expected anytime or group-sequential")
+    if rule not in (sq.ANYTIME, sq.GROUP_SEQUENTIAL, CURTAIL):
+        raise ValueError(f"unknown rule {rule!r}; expected anytime, group-sequential or curtail")
     law = np.asarray(binary_joint(p1, p2, rho) if joint is None else joint, float)
     cum = np.cumsum(law.ravel()) / law.sum()
     rng = np.random.default_rng(seed)
@@ -78,6 +78,8 @@ def simulate(
         base, comp = np.divmod(cell, law.shape[1])
         if rule == sq.ANYTIME:
             reject, stop = _anytime(base, comp, n_max, alpha, futility)
+        elif rule == CURTAIL:
+            reject, stop = _curtail(base, comp, n_max, alpha, futility)
         else:
             reject, stop = _group_sequential(base, comp, n_max, alpha, futility, looks, spending)
         rejects.append(reject)
@@ -108,6 +110,31 @@ def _first(mask: Any) -> tuple[Any, Any]:
 
     hit = mask.any(axis=1)
     return np.where(hit, mask.argmax(axis=1), mask.shape[1]), hit
+
+
+CURTAIL = "curtail"
+
+
+def _curtail(base: Any, comp: Any, n_max: int, alpha: float, futility: bool) -> tuple[Any, Any]:
+    """The curtailed fixed sign test (`stats.curtail`), vectorised: at pair n with r pairs
+    left, decided when even r losses (wins) leave the fixed test rejecting for (against)."""
+    import numpy as np
+
+    from evo0_eval.stats.curtail import fixed_verdict
+
+    rej = np.zeros((n_max + 1, n_max + 1), dtype=np.int8)  # fixed verdict at (W, L)
+    for a in range(n_max + 1):
+        for b in range(n_max + 1 - a):
+            rej[a, b] = fixed_verdict(a, b, alpha)
+    w = np.cumsum(comp > base, axis=1)
+    l = np.cumsum(base > comp, axis=1)
+    r = n_max - np.arange(1, n_max + 1)[None, :]
+    decided = (rej[w, l + r] == 1) | (rej[w + r, l] == -1)
+    stopped = decided | ((rej[w + r, l] != 1) & (rej[w, l + r] != -1)) if futility else decided
+    idx, _ = _first(stopped)
+    rows = np.arange(len(idx))
+    at = np.minimum(idx, n_max - 1)
+    return (idx < n_max) & decided[rows, at], np.minimum(idx + 1, n_max)
 
 
 def _anytime(base: Any, comp: Any, n_max: int, alpha: float, futility: bool) -> tuple[Any, Any]:

@@ -89,3 +89,35 @@ def test_exact_figures_match_an_enumeration_of_sequences(pw, pl, futility):
         if _verdict(a, b, alpha)
     )
     assert r == pytest.approx(fixed, abs=1e-12)
+
+
+def test_stats_stopping_simulates_curtail_and_its_exact_figures_agree(tmp_path):
+    import json
+
+    from tests.conftest import cli
+
+    args = ("stats", "stopping", "--p1", "0.2", "--p2", "0.7", "--n-max", "12")
+    r = cli(*args, "--rule", "curtail", "--reps", "20000", "--format", "json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    pw, pl = 0.7 * 0.8, 0.2 * 0.3
+    assert (d["exact_reject_rate"], d["exact_mean_pairs"]) == pytest.approx(
+        ct.curtail_exact(pw, pl, 12, 0.05), abs=1e-12
+    )
+    # the vectorised simulation agrees with the exact figures (4 binomial standard errors)
+    se = math.sqrt(d["exact_reject_rate"] * (1 - d["exact_reject_rate"]) / 20000)
+    assert abs(d["reject_rate"] - d["exact_reject_rate"]) < 4 * se
+    assert abs(d["mean_pairs"] - d["exact_mean_pairs"]) < 0.1
+    rings = cli(
+        "stats",
+        "stopping",
+        "--score",
+        "rings",
+        "--ring-probs",
+        "0.5,0.5",
+        "--n-max",
+        "10",
+        "--rule",
+        "curtail",
+    )
+    assert rings.returncode == 1 and "curtail is for binary cells" in rings.stderr
