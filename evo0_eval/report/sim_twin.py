@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from evo0_eval.errors import UserError
+from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.tables.sim_assisted import LABEL, note_lines, sim_assisted_rows
 
@@ -51,6 +52,7 @@ def attach_sim_twin(report: Any, source: Any, real: list[Any], twin_id: int | No
         if tid is None:
             continue
         twin = source.campaigns([tid])[0]
+        refuse_hidden([twin], location=LOCATION)  # its outcomes move every estimate
         check_twin(camp, twin)
         rows, notes = sim_assisted_rows(
             source.cell_trials(camp.id),
