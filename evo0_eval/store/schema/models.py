@@ -196,6 +196,10 @@ class Event(Base):
     """Append-only audit: created, score, undo, amend, invalidate, replace."""
 
     __tablename__ = "events"
+    __table_args__ = (  # the operator step's reads are lookups (migration 0009)
+        Index("ix_events_campaign_kind", "campaign_id", "kind"),
+        Index("ix_events_campaign_trial", "campaign_id", "trial_id", "kind"),
+    )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"), index=True)
