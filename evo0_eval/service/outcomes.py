@@ -30,9 +30,11 @@ def asks_tags(protocol, spec: ScoreSpec, outcome: Outcome) -> bool:
     )
 
 
-def stored_outcome(row: m.Outcome) -> Outcome:
-    """A stored outcome version as the scoring value it was recorded from."""
-    stages = tuple(st.passed for st in row.stages) if row.stages else None
+def stored_outcome(row: m.Outcome, spec: ScoreSpec | None = None) -> Outcome:
+    """A stored outcome version as the scoring value it was recorded from; its stage rows are
+    read only when the kind has stages (or, with no spec, whenever there are any)."""
+    wanted = spec is None or spec.needs_stage_rows
+    stages = tuple(st.passed for st in row.stages) if wanted and row.stages else None
     return Outcome(
         success=row.success,
         score=row.score,

@@ -10,6 +10,7 @@ from typing import Any
 from evo0_eval.backends.cell_text import setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
+from evo0_eval.service.outcomes import stored_outcome
 from evo0_eval.service.views import Stored, TrialView
 from evo0_eval.store.schema import models as m
 from evo0_eval.textsafe import NUL_REFUSAL, has_nul
@@ -59,23 +60,8 @@ def trial_view(protocol: Protocol, trial: m.Trial | TrialView) -> dict:
 def api_score(spec: ScoreSpec, outcome: Outcome | m.Outcome) -> Any:
     """The API's form of a score, as the kind defines it (a bool, an int, a list of bools)."""
     if isinstance(outcome, m.Outcome):
-        outcome = as_outcome(outcome, spec)
+        outcome = stored_outcome(outcome, spec)
     return spec.api_value(outcome)
-
-
-def as_outcome(row: m.Outcome, spec: ScoreSpec | None = None) -> Outcome:
-    """The stored row as an Outcome; its stage rows are read only when the kind has stages
-    (or, with no spec, whenever there are any)."""
-    wanted = spec is None or spec.needs_stage_rows
-    stages = tuple(s.passed for s in row.stages) if wanted and row.stages else None
-    return Outcome(
-        success=row.success,
-        score=row.score,
-        stages=stages,
-        tags=tuple(row.tags or ()),
-        notes=row.notes or "",
-        extra=dict(row.extra or {}),
-    )
 
 
 def stored_json(protocol: Protocol, stored: Stored) -> dict:
