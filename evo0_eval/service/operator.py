@@ -7,6 +7,7 @@ whole or not at all, and retried whole while the database is busy. The reads are
 from __future__ import annotations
 
 from collections.abc import Callable
+from datetime import datetime
 from typing import Any, TypeVar
 
 from sqlalchemy.orm import Session
@@ -16,7 +17,7 @@ from evo0_eval.scoring import Outcome, ScoreError
 from evo0_eval.service.errors import Conflict
 from evo0_eval.service.keys import body_digest, replayed
 from evo0_eval.service.outcomes import asks_tags
-from evo0_eval.service.reads import CampaignReads
+from evo0_eval.service.reads import REVEALED, CampaignReads
 from evo0_eval.service.views import Invalidated, Saved, TrialView, Undone
 from evo0_eval.store.reads import queries, trial_state
 from evo0_eval.store.schema import models as m
@@ -83,12 +84,13 @@ class OperatorService(CampaignReads):
             fault = queries.route_fault(s, self.campaign_id, trial.id)
             if fault:  # not a policy failure: invalidated, not scored
                 return self._invalidate(s, trial, FAULT.format(fault)[:500])
+            started = self._own_start(s, trial.id)
             row = repo.record_outcome(
                 s,
                 trial,
-                self._timed(s, trial, outcome, body if key else None, key, duration_s),
+                self._timed(s, trial, started, outcome, body if key else None, key, duration_s),
                 self.operator,
-                self._own_start(s, trial.id),
+                started,
                 repo.utcnow(),
                 artifact=artifact,
                 lease=self.lease,
@@ -196,6 +198,8 @@ class OperatorService(CampaignReads):
         camp = repo.get_campaign(s, self.campaign_id)
         if self.station is None:
             repo.mark_finished(s, camp, self.operator, lease=self.lease)
+        if camp.finished_at is not None:
+            s.info.pop(REVEALED, None)  # a finished campaign's policies are shown
         return camp.finished_at is not None
 
     def _next_view(self, s: Session) -> TrialView | None:
@@ -206,14 +210,14 @@ class OperatorService(CampaignReads):
         self,
         s: Session,
         trial: m.Trial,
+        started: datetime | None,
         outcome: Outcome,
         body: str | None,
         key: str | None,
         duration_s: float | None,
     ) -> Outcome:
-        """The outcome with its key, body digest and duration: from this face's own start,
-        else an undone trial's re-scored rollout keeps the duration it had."""
-        started = self._own_start(s, trial.id)
+        """The outcome with its key, body digest and duration: from this face's own start
+        (`started`), else an undone trial's re-scored rollout keeps the duration it had."""
         if duration_s is None and started is not None:
             duration_s = round((repo.utcnow() - started).total_seconds(), 3)
         if duration_s is None and started is None:

@@ -30,6 +30,8 @@ if TYPE_CHECKING:
     from evo0_eval.store.schema.db import Store
 
 T = TypeVar("T")
+REVEALED = "evo0_eval.service.revealed"  # Session.info key: this session's _revealed
+CAMPAIGN = "evo0_eval.service.campaign"
 
 
 class CampaignReads:
@@ -208,9 +210,15 @@ class CampaignReads:
         return trial
 
     def _revealed(self, s: Session) -> bool:
+        """Read once per session (each action is one): a trial shown and its outcome stored
+        in one action are shown alike. A finish inside the action forgets it (_mark_finished)."""
         from evo0_eval.blinding import is_revealed
 
-        return is_revealed(s, repo.get_campaign(s, self.campaign_id), self.protocol)
+        if REVEALED not in s.info:
+            camp = repo.get_campaign(s, self.campaign_id)
+            s.info[REVEALED] = is_revealed(s, camp, self.protocol)
+            s.info[CAMPAIGN] = camp  # held: the session's identity map keeps it only weakly
+        return s.info[REVEALED]
 
     def _view(self, s: Session, trial: m.Trial) -> TrialView:
         return TrialView.of(trial, self._revealed(s))

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import datetime
 
-from sqlalchemy import text
+from sqlalchemy import event, text
 from sqlalchemy.orm import Session
 
 
@@ -71,3 +71,28 @@ def one_transaction(session: Session) -> Iterator[None]:
         raise
     del session.commit
     session.commit()
+
+
+def unsynced(session: Session) -> None:
+    """This write transaction's commit need not wait for the disk: it is atomic and visible
+    to every reader at once, and a crash of the process keeps it, but a power loss may lose
+    it until the next synced commit, whose flush of the log (WAL order) makes it durable too.
+    For a mark that may be lost without losing a result (a rollout's `start`: the trial
+    stays pending and is started again); the score after it is synced as every write is.
+    SQLite sets the level before its transaction begins (else nothing is relaxed),
+    PostgreSQL for this transaction only."""
+    conn = session.connection()
+    if conn.dialect.name == "postgresql":
+        conn.exec_driver_sql("SET LOCAL synchronous_commit TO OFF")
+        return
+    raw = conn.connection.dbapi_connection
+    if conn.dialect.name != "sqlite" or raw is None or raw.in_transaction:
+        return
+    raw.execute("PRAGMA synchronous=NORMAL")
+
+    def synced(*_) -> None:
+        if not raw.in_transaction:  # the connection's every later commit is synced again
+            raw.execute("PRAGMA synchronous=FULL")
+
+    event.listen(session, "after_commit", synced, once=True)
+    event.listen(session, "after_rollback", synced, once=True)

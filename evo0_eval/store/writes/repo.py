@@ -18,7 +18,7 @@ from evo0_eval import __version__
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.schema.txn import lock_writers, serialized_write
+from evo0_eval.store.schema.txn import lock_writers, serialized_write, unsynced
 from evo0_eval.textsafe import NUL_REFUSAL, has_nul
 
 if TYPE_CHECKING:  # the pydantic protocol and the planner load where a function needs them,
@@ -250,11 +250,10 @@ def record_outcome(
         reason=reason,
         extra=dict(outcome.extra),
         station=getattr(lease, "station", None) or station,
+        stages=[],  # set while new: set_current reads the stages it caches without a query
     )
     session.add(row)
     session.flush()
-    # through the relationship, so set_current reads the stages it caches without a query
-    row.stages = []
     if outcome.stages is not None:
         spec = protocol or campaign_protocol(trial.campaign)
         names = _stage_names(spec, trial)
@@ -478,7 +477,9 @@ def start_trial(
     and the web console read the current trial from these events, so every face of the
     operator backend calls this when the person at the robot starts a rollout. `face`
     (terminal, console) is stored with it: a face times an outcome only from its own start,
-    and a restarted console still finds it."""
+    and a restarted console still finds it. Its commit is not synced (txn.unsynced): the
+    score that follows is, and carries it to the disk."""
+    unsynced(session)
     if lease is not None:
         lease.check(session, f"trial {trial.id}")
     if trial.status != m.PENDING:
