@@ -66,3 +66,31 @@ def test_operator_step_costs_the_same_at_trial_5_and_150(tmp_path):
     assert late == early  # the same statements, none repeated more as the campaign runs
     # 145 trials later (290 more events): an O(n) read would add thousands of instructions
     assert late_steps <= early_steps * 1.2 + 5, (early_steps, late_steps)
+
+
+def test_a_start_commits_unsynced_and_the_score_after_it_synced(tmp_path):
+    """The start mark needs no flush to disk of its own (txn.unsynced): the score's synced
+    commit carries it; every other commit, the score's first, stays synchronous=FULL."""
+    store = open_store(str(tmp_path / "t.db"))
+    camp = open_campaign(store, load_protocol(write(tmp_path / "p.yaml", PROTO)))
+    svc = OperatorService(store, camp.id, "ann", protocol=camp.protocol)
+    levels: list[tuple[str, int]] = []
+
+    def level(conn, what: str) -> None:
+        raw = conn.connection.dbapi_connection
+        levels.append((what, raw.execute("PRAGMA synchronous").fetchone()[0]))
+
+    try:
+        for _ in range(2):
+            trial = svc.current()
+            assert trial is not None
+            event.listen(store.engine, "commit", lambda c: level(c, "start"), once=True)
+            svc.start(trial.id)
+            event.listen(store.engine, "commit", lambda c: level(c, "score"), once=True)
+            svc.record(trial.id, Outcome(success=True))
+        with store.engine.connect() as conn:
+            after = conn.exec_driver_sql("PRAGMA synchronous").scalar()
+    finally:
+        store.close()
+    assert levels == [("start", 1), ("score", 2)] * 2  # 1 NORMAL, 2 FULL
+    assert after == 2
