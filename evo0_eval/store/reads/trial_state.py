@@ -6,32 +6,29 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import func, select, union_all
+from sqlalchemy import select, text
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.schema import models as m
 
 RUN_KINDS = ("start", "score", "undo", "invalidate")  # the events that end or begin a rollout
+_LAST_RUN_EVENT = text(
+    "SELECT kind, trial_id FROM events WHERE id = (SELECT max(id) FROM ("
+    + " UNION ALL ".join(
+        f"SELECT max(id) AS id FROM events WHERE campaign_id = :c AND kind = '{kind}'"
+        for kind in RUN_KINDS
+    )
+    + ") AS newest)"
+)
 
 
 def running_trial(session: Session, campaign_id: int) -> m.Trial | None:
     """repo.current_trial in one read: the trial of the campaign's latest start, score, undo
     or invalidate event when that event is a start and the trial is still pending."""
     # the newest of each kind's newest (an index lookup each, ix_events_campaign_kind): one
-    # `kind IN (...) ORDER BY id DESC` would visit every event of the campaign
-    newest = union_all(
-        *(
-            select(func.max(m.Event.id).label("id")).where(
-                m.Event.campaign_id == campaign_id, m.Event.kind == kind
-            )
-            for kind in RUN_KINDS
-        )
-    ).subquery()
-    last = session.execute(
-        select(m.Event.kind, m.Event.trial_id).where(
-            m.Event.id == select(func.max(newest.c.id)).scalar_subquery()
-        )
-    ).first()
+    # `kind IN (...) ORDER BY id DESC` visits every event of the campaign. Plain SQL, built
+    # once: composing the union per call cost more than running it.
+    last = session.execute(_LAST_RUN_EVENT, {"c": campaign_id}).first()
     if last is None or last.kind != "start" or last.trial_id is None:
         return None
     trial = session.get(m.Trial, last.trial_id)
