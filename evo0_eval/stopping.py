@@ -1,5 +1,6 @@
-"""Sequential stopping in a running campaign: the one place both backends call after each
-stored outcome (and once when a run starts, to settle a decision a crash left unwritten).
+"""Sequential stopping in a running campaign: what the operator service (`evo0_eval.service`)
+settles after each write that changes an outcome, for every face (and once when a run
+starts, to settle a decision a crash left unwritten).
 
 A *unit* is what one decision covers: a cell (`scope: cell`) or every cell together
 (`scope: primary`). Within a unit each compared policy is one comparison against the
@@ -225,55 +226,3 @@ def cell_decisions(
         return protocol.cell_states(taken, pending)
     groups = [(u.name, u.cells) for u in units(protocol)]
     return cell_states(groups, tuple(protocol.policies.compare), taken, pending)
-
-
-class Watcher:
-    """The after-outcome hook of a batch backend (the sim runner): settles decisions after
-    each stored outcome, shows their lines, and filters trials a decision has skipped out of
-    the work not yet handed to a worker (trials already in flight are stored: overshoot)."""
-
-    def __init__(self, store, campaign_id: int, protocol: Protocol, operator: str, lease, say):
-        from evo0_eval.store.reads import interim
-
-        self.store, self.campaign_id, self.protocol = store, campaign_id, protocol
-        self.operator, self.lease, self.say = operator, lease, say
-        self.active = any(u.active for u in units(protocol))
-        self.lines: list[str] = []
-        self.overshoot = 0
-        with store.session() as s:
-            rows = interim.open_trials(s, campaign_id)
-        self.open = {r[0] for r in rows}
-        self.pair_of = {r[0]: (r[1], r[3]) for r in rows}
-        if self.active:
-            self._settle(None)
-
-    def wanted(self, specs):
-        """The specs still pending when each is about to be handed out (lazy)."""
-        return (spec for spec in specs if spec.trial_id in self.open)
-
-    def stored(self, spec) -> None:
-        """Call after `spec`'s outcome is stored (valid or not)."""
-        if spec.trial_id not in self.open:
-            self.overshoot += 1
-        self.open.discard(spec.trial_id)
-        if self.active:
-            self._settle(self.pair_of.get(spec.trial_id))
-
-    def _settle(self, touched) -> None:
-        from evo0_eval.store.reads import interim
-
-        with self.store.session() as s:
-            lines = settle(
-                s,
-                self.campaign_id,
-                self.protocol,
-                operator=self.operator,
-                lease=self.lease,
-                touched=touched,
-            )
-            if any(not ln.split(": ", 1)[-1].startswith("continue") for ln in lines):
-                self.open = {r[0] for r in interim.open_trials(s, self.campaign_id)}
-        for line in lines:
-            self.say(line)
-            if "continue (" not in line:
-                self.lines.append(line)
