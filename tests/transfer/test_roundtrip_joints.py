@@ -71,7 +71,7 @@ def _operator_campaign(tmp_path, db: str) -> int:
     invalidated: set[str] = set()
     with store.session() as s:
         while (t := repo.next_pending(s, camp.id)) is not None:
-            if t.task not in invalidated and t.initial_index == 1:
+            if t.task not in invalidated:  # each task's first trial: before any stop
                 invalidated.add(t.task)
                 repo.invalidate(s, t, f"e-stop on {t.task}", "ann")
                 continue
