@@ -374,12 +374,26 @@ if os.environ.get("MODEL_EXAMPLES"):  # a mutation check's budget: more examples
     )
 
 
+# The slow lane's budget in CI (which runs every test, slow ones included): longer runs than
+# the fast lane's, seeded, a few minutes at most. HYPOTHESIS_PROFILE=slow asks for the whole
+# `slow` profile (150 runs of 30 steps, shrinking on): a session of its own, not CI's.
+CI_SLOW = settings(
+    settings.get_profile("slow"),
+    max_examples=12,
+    stateful_step_count=20,
+    derandomize=True,
+    phases=(Phase.explicit, Phase.reuse, Phase.generate),
+)
+
+
 @pytest.mark.slow
 def test_model_based_slow() -> None:
-    """The same machine under the `slow` profile's many examples and longer runs."""
+    """The same machine with more and longer runs: CI's bounded slow budget, or the whole
+    `slow` profile under HYPOTHESIS_PROFILE=slow."""
     from hypothesis.stateful import run_state_machine_as_test
 
-    run_state_machine_as_test(Campaign, settings=settings.get_profile("slow"))
+    budget = settings.get_profile("slow") if PROFILE == "slow" else CI_SLOW
+    run_state_machine_as_test(Campaign, settings=budget)
 
 
 FACES = Spec(
