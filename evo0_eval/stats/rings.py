@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal
 
 from evo0_eval.stats.common import MIN_N, Comparison, insufficient
 
@@ -93,8 +93,10 @@ def _diff_ci(x: Any, y: Any, rng: Any, n_resamples: int, alpha: float) -> tuple[
     return _bootstrap_ci((x, y), _mean_diff, rng, n_resamples, alpha)
 
 
-def _rank_permutation_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
-    """Two-sided permutation p on the difference of mean ranks.
+def _rank_permutation_p(
+    x: Any, y: Any, rng: Any, alternative: Literal["two-sided", "less"] = "two-sided"
+) -> tuple[float, str]:
+    """Permutation p on the difference of mean ranks (two-sided unless `alternative`).
 
     Exact when the partitions number at most PERMUTATION_RESAMPLES (scipy enumerates them),
     else Monte Carlo, whose p is never below 1/(resamples+1): conservative, never zero.
@@ -113,7 +115,7 @@ def _rank_permutation_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
         permutation_type="independent",
         vectorized=True,
         n_resamples=PERMUTATION_RESAMPLES,
-        alternative="two-sided",
+        alternative=alternative,
         rng=rng,
     )
     exact = math.comb(x.size + y.size, x.size) <= PERMUTATION_RESAMPLES
@@ -169,7 +171,7 @@ def one_sided_ring_drop(
     Brunner-Munzel with ``alternative="less"`` (candidate first); a one-sided permutation
     test on mean ranks when its variance estimate is zero."""
     import numpy as np
-    from scipy.stats import brunnermunzel, permutation_test, rankdata
+    from scipy.stats import brunnermunzel
 
     x = np.asarray(scores_cand, dtype=float)
     y = np.asarray(scores_base, dtype=float)
@@ -183,21 +185,5 @@ def one_sided_ring_drop(
         p = brunnermunzel(x, y, alternative="less", distribution="t").pvalue
     if math.isfinite(p):
         return float(p), "brunner-munzel one-sided (lower, t approximation)"
-
-    def statistic(a: Any, b: Any, axis: int = -1) -> Any:
-        ranks = rankdata(np.concatenate([a, b], axis=axis), axis=axis)
-        na = a.shape[axis]
-        return ranks[..., :na].mean(axis=-1) - ranks[..., na:].mean(axis=-1)
-
-    res = permutation_test(
-        (x, y),
-        statistic,
-        permutation_type="independent",
-        vectorized=True,
-        n_resamples=PERMUTATION_RESAMPLES,
-        alternative="less",
-        rng=rng,
-    )
-    return float(min(res.pvalue, 1.0)), (
-        "permutation test on mean ranks one-sided (lower; brunner-munzel undefined)"
-    )
+    p_perm, _ = _rank_permutation_p(x, y, rng, alternative="less")
+    return p_perm, "permutation test on mean ranks one-sided (lower; brunner-munzel undefined)"
