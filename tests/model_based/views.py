@@ -9,6 +9,7 @@ import re
 from tests.model_based.faces import Lab
 from tests.model_based.model import Model
 from tests.model_based.protocols import POLICIES
+from tests.report.conftest import IMPORT_VOLATILE, scrub_import
 
 KEYS = ("task", "condition", "level", "status", "success", "score", "stages", "tags", "notes")
 KEYS_MORE = ("invalid_reason", "replaces", "station")
@@ -115,38 +116,9 @@ def check_reports(lab: Lab, tmp: str, formats=REPORT_FORMATS) -> None:
         assert r.returncode == 0 and "Traceback" not in r.stderr, (fmt, r.stderr[-3000:])
 
 
-VOLATILE = {
-    "campaign",
-    "campaign_id",
-    "campaigns",
-    "id",
-    "ids",
-    "code",
-    "codes",
-    "created_at",
-    "finished_at",
-    "generated_at",
-    "at",
-    "started_at",
-    "ended_at",
-    "recorded_at",
-    "source",
-    "backend",
-    "trial",
-    "db",
-    "seq",
-}
-
-
 def scrub(value):
-    """A report without what an import may change: ids, codes and times."""
-    if isinstance(value, dict):
-        return {k: scrub(v) for k, v in value.items() if k not in VOLATILE}
-    if isinstance(value, list):
-        return [scrub(v) for v in value]
-    if isinstance(value, str):
-        return re.sub(r"\btrials? \d+", "trial #", value)
-    return value
+    """A report without what an import may change: ids, codes, times and seq numbers."""
+    return scrub_import(value, IMPORT_VOLATILE | {"seq"})
 
 
 def trial_rows(rows: list[dict]) -> list[tuple]:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 from collections.abc import Callable
 from contextlib import chdir
@@ -120,3 +121,36 @@ def paper_db(db_url: str) -> str:
 @pytest.fixture
 def hostile_protocol(tmp_path: Path) -> Path:
     return write(tmp_path / "hostile.yaml", HOSTILE)
+
+
+IMPORT_VOLATILE = {
+    "campaign",
+    "campaign_id",
+    "campaigns",
+    "id",
+    "ids",
+    "code",
+    "codes",
+    "created_at",
+    "finished_at",
+    "generated_at",
+    "at",
+    "started_at",
+    "ended_at",
+    "recorded_at",
+    "source",
+    "backend",
+    "trial",
+    "db",
+}
+
+
+def scrub_import(value, volatile: frozenset[str] | set[str] = IMPORT_VOLATILE):
+    """The report without what an import may change: ids, codes and times."""
+    if isinstance(value, dict):
+        return {k: scrub_import(v, volatile) for k, v in value.items() if k not in volatile}
+    if isinstance(value, list):
+        return [scrub_import(v, volatile) for v in value]
+    if isinstance(value, str):  # "trial 45 (staged, pi0) invalid": trial ids are ids
+        return re.sub(r"\btrials? \d+", "trial #", value)
+    return value

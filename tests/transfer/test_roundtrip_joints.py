@@ -7,7 +7,6 @@ its JSON report equals the original's, codes, ids and times aside."""
 from __future__ import annotations
 
 import json
-import re
 
 import pytest
 
@@ -19,7 +18,7 @@ from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
 from evo0_eval.store.writes import repo
 from tests.conftest import write
-from tests.report.conftest import invoke
+from tests.report.conftest import invoke, scrub_import
 
 PROTO = """\
 name: joints
@@ -119,45 +118,12 @@ def _trials(db: str, campaign: int) -> list[tuple]:
     return [tuple(json.dumps(r[k]) for k in TRIAL_KEYS) + (seq.get(r["replaces"]),) for r in rows]
 
 
-VOLATILE = {
-    "campaign",
-    "campaign_id",
-    "campaigns",
-    "id",
-    "ids",
-    "code",
-    "codes",
-    "created_at",
-    "finished_at",
-    "generated_at",
-    "at",
-    "started_at",
-    "ended_at",
-    "recorded_at",
-    "source",
-    "backend",
-    "trial",
-    "db",
-}
-
-
-def _scrub(value):
-    """The report without what an import may change: ids, codes and times."""
-    if isinstance(value, dict):
-        return {k: _scrub(v) for k, v in value.items() if k not in VOLATILE}
-    if isinstance(value, list):
-        return [_scrub(v) for v in value]
-    if isinstance(value, str):  # "trial 45 (staged, pi0) invalid": trial ids are ids
-        return re.sub(r"\btrials? \d+", "trial #", value)
-    return value
-
-
 def _report(db: str, campaign: int) -> dict:
     res = invoke(
         "report", "--db", db, "--campaign", str(campaign), "--format", "json", "--out", "-"
     )
     assert res.returncode == 0, res.stderr
-    return _scrub(json.loads(res.stdout))
+    return scrub_import(json.loads(res.stdout))
 
 
 def _round_trip(tmp_path, db: str, campaign: int, protocol: str, fmt: str) -> tuple[str, int]:
