@@ -23,6 +23,7 @@ from pydantic import (
 from evo0_eval.ids import ID_PATTERN, Ident
 from evo0_eval.ids import first_duplicate as _first_duplicate
 from evo0_eval.protocol.cellkey import CellKey
+from evo0_eval.protocol.safety import Safety
 from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
@@ -326,6 +327,9 @@ class Protocol(Model):
     stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
     analysis: Analysis = Field(default_factory=Analysis)
+    safety: Safety | None = Field(
+        None, description="Limits the policy router holds every action chunk to (docs/safety.md)"
+    )
 
     @model_serializer(mode="wrap")
     def _drop_new_defaults(self, handler: SerializerFunctionWrapHandler) -> Any:
@@ -337,6 +341,8 @@ class Protocol(Model):
                 data.pop("sweeps", None)
             if self.analysis == Analysis():
                 data.pop("analysis", None)
+            if self.safety is None:
+                data.pop("safety", None)
         return data
 
     @field_validator("schema_version", mode="before")

@@ -9,6 +9,7 @@ from pydantic_core import ErrorDetails
 
 from evo0_eval import scores
 from evo0_eval.protocol import schema
+from evo0_eval.protocol.safety import EndEffector, Safety, SafetyDim
 from evo0_eval.protocol.sweeps import Sweep, sweep_errors
 from evo0_eval.protocol.templates import template_problem
 from evo0_eval.protocol.yamlnodes import Located, Path_
@@ -23,10 +24,13 @@ _LIST_ITEM_MODELS: dict[str, type[BaseModel]] = {
     "conditions": schema.Condition,
     "levels": schema.Level,
     "sweeps": Sweep,
+    "dims": SafetyDim,
 }
 _DICT_MODELS: dict[str, type[BaseModel]] = {
     "policies": schema.Policies,
     "analysis": schema.Analysis,
+    "safety": Safety,
+    "end_effector": EndEffector,
 }
 
 
