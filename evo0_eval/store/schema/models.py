@@ -252,3 +252,28 @@ class CellClaim(Base):
     pid_ns: Mapped[str | None] = mapped_column(
         String(64), nullable=True, doc="the station's PID namespace and boot (0008)"
     )
+
+
+class Review(Base):
+    """A second rater's score of a completed trial (`evo0-eval review`, migration 0010): its
+    own row beside the outcomes, never one of them, so no review can change what the
+    operator stored. One per rater and trial; `outcome_id` is the outcome that was current
+    when it was typed (an amend after it is then visible), `code` the fresh code shown."""
+
+    __tablename__ = "reviews"
+    __table_args__ = (
+        Index("ix_reviews_rater_trial", "campaign_id", "rater", "trial_id", unique=True),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id"))
+    outcome_id: Mapped[int | None] = mapped_column(ForeignKey("outcomes.id"), nullable=True)
+    rater: Mapped[str] = mapped_column(String(64))
+    code: Mapped[str] = mapped_column(String(16))
+    success: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    score: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    stages: Mapped[str | None] = mapped_column(Text, nullable=True, doc="see `stages_text`")
+    notes: Mapped[str] = mapped_column(Text, default="")
+    face: Mapped[str] = mapped_column(String(16), default="terminal")
+    recorded_at: Mapped[datetime] = mapped_column(DateTime)
