@@ -80,4 +80,14 @@ CURTAIL = register(
     )
 )
 
+BETTING = register(
+    StoppingRule(
+        "betting",
+        "betting e-process on the paired score differences scaled to [-1, 1] (partial "
+        "credit of rings and stages; Waudby-Smith & Ramdas 2024), Ville's 1/alpha: valid "
+        "for any tie rate and within-pair dependence",
+        anytime_valid=True,
+    )
+)
+
 NONE = register(StoppingRule("none", "no stopping: every planned trial runs", active=False))

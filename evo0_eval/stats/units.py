@@ -13,6 +13,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from evo0_eval.stats import betting as bt
 from evo0_eval.stats import curtail as ct
 from evo0_eval.stats import sequential as sq
 from evo0_eval.stats.sequential import Look
@@ -44,10 +45,20 @@ class Unit:
     n_max: int
     alpha: float  # per comparison, after the family adjustment
     rings: frozenset[Key]  # cells scored by rings: the sign of the ring difference counts
+    # each partial-credit cell's top score (rings: max; stages: the number of stages), the
+    # scale of the betting rule's differences; a cell not named here scores 0/1
+    tops: tuple[tuple[Key, int], ...] = ()
+    staged: frozenset[Key] = frozenset()  # cells scored by stages (stages passed count)
 
     @property
     def active(self) -> bool:
         return self.rule.rule != "none"
+
+    @property
+    def needs_stages(self) -> bool:
+        """Whether the rule reads how many stages each staged outcome passed (the betting
+        rule's partial credit); the sign rules read the overall success only."""
+        return self.rule.rule == bt.BETTING and bool(self.staged & set(self.cells))
 
     @property
     def method(self) -> str:
@@ -55,6 +66,8 @@ class Unit:
             return sq.anytime_method(self.n_max)
         if self.rule.rule == "curtail":
             return ct.CURTAIL_METHOD
+        if self.rule.rule == bt.BETTING:
+            return bt.BETTING_METHOD
         looks = len(sq.look_pairs(self.rule.look_fractions(), self.n_max))
         return sq.gs_method(self.rule.spending, looks)
 
@@ -70,7 +83,7 @@ class State:
     unit: Unit
     policy: str
     look: Look
-    pairs: tuple[Any, ...]  # ((cell, pair), sign, baseline 0/1, compared 0/1) in completion order
+    pairs: tuple[Any, ...]  # ((cell, pair), sign, baseline 0/1, compared 0/1, X) by completion
 
     def payload(self, baseline: str) -> dict[str, Any]:
         lk = self.look
@@ -78,6 +91,8 @@ class State:
         ville = None
         if self.unit.rule.rule == "anytime":  # only where it is the decision's own p
             ville = sq.ville_p(lk.statistic, self.unit.n_max)
+        elif self.unit.rule.rule == bt.BETTING:  # its p is Ville's min(1, 1/max K)
+            ville = lk.p_value
         return {
             "unit": self.unit.name,
             "cells": [list(c) for c in self.unit.cells],
@@ -113,6 +128,8 @@ def replay(unit: Unit, pairs: list[Any]) -> Look:
         return sq.run_anytime([p[1] for p in pairs], unit.n_max, unit.alpha, rule.futility)
     if rule.rule == "curtail":
         return curtail_look(pairs, unit)
+    if rule.rule == bt.BETTING:
+        return bt.run_betting([p[4] for p in pairs], unit.n_max, unit.alpha, rule.futility)
     return sq.run_group_sequential(
         [(p[2], p[3]) for p in pairs],
         unit.n_max,
@@ -139,9 +156,12 @@ def comparison_pairs(
     rows: Iterable[Any], unit: Unit, baseline: str, policy: str
 ) -> list[tuple[Any, ...]]:
     """The unit's complete pairs for `policy` vs `baseline`, in completion order: each
-    ((cell, pair), sign, baseline 0/1, compared 0/1). `rows` are the stored scored trials
-    (`store.reads.interim.scored_trials`), read by attribute."""
+    ((cell, pair), sign, baseline 0/1, compared 0/1, X), X the score difference over the
+    cell's top score (`scaled`). `rows` are the stored scored trials
+    (`store.reads.interim.scored_trials`, with stages passed where `unit.needs_stages`), read
+    by attribute."""
     cells = set(unit.cells)
+    tops = dict(unit.tops)
     by_pair: dict[tuple[Any, ...], dict[str, Any]] = {}
     for r in rows:
         if r.cell in cells and r.policy in (baseline, policy):
@@ -155,9 +175,27 @@ def comparison_pairs(
             sb, sc = b.score or 0, c.score or 0
         else:
             sb, sc = int(bool(b.success)), int(bool(c.success))
-        out.append((max(b.order, c.order), key, (sc > sb) - (sc < sb), min(sb, 1), min(sc, 1)))
+        x = scaled(b, c, key[0], unit, tops) if unit.rule.rule == bt.BETTING else 0.0
+        sign = (sc > sb) - (sc < sb)
+        out.append((max(b.order, c.order), key, sign, min(sb, 1), min(sc, 1), x))
     out.sort()
     return [p[1:] for p in out]
+
+
+def scaled(b: Any, c: Any, cell: Key, unit: Unit, tops: dict[Key, int]) -> float:
+    """The pair's partial-credit difference on [-1, 1]: rings (compared - baseline ring) /
+    max, stages (stages passed) / stages, binary the success difference."""
+    top = tops.get(cell, 1)
+    if cell in unit.rings:
+        return bt.scaled_difference(b.score or 0, c.score or 0, top)
+    if cell in unit.staged:
+
+        def passed(r: Any) -> int:
+            n = getattr(r, "stages_passed", None)
+            return (top if r.success else 0) if n is None else int(n)
+
+        return bt.scaled_difference(passed(b), passed(c), top)
+    return float(bool(c.success)) - float(bool(b.success))
 
 
 def decision_units(protocol: Any) -> list[Unit]:
@@ -166,12 +204,27 @@ def decision_units(protocol: Any) -> list[Unit]:
     needs the other, and the report no store session)."""
     cells = protocol.cells()
     rings = frozenset(c.key for c in cells if c.score.ordinal)
+    staged = frozenset(c.key for c in cells if c.score.per_stage)
+    tops = tuple(
+        (c.key, int(c.score.max_score if c.key in rings else len(c.score.stage_names())))
+        for c in cells
+        if c.key in rings or c.key in staged
+    )
     compares = len(protocol.policies.compare)
     top = protocol.stopping
     if top is not None and top.scope == "primary" and top.rule != "none":
         n_max = sum(min(top.n_max or c.task.trials, c.task.trials) for c in cells)
         return [
-            Unit("primary", tuple(c.key for c in cells), top, n_max, top.alpha / compares, rings)
+            Unit(
+                "primary",
+                tuple(c.key for c in cells),
+                top,
+                n_max,
+                top.alpha / compares,
+                rings,
+                tops,
+                staged,
+            )
         ]
     rules = [(c, protocol.stopping_for(c.task)) for c in cells]
     family = compares * sum(r.rule != "none" for _, r in rules) or 1
@@ -183,6 +236,8 @@ def decision_units(protocol: Any) -> list[Unit]:
             min(r.n_max or c.task.trials, c.task.trials),
             r.alpha / family,
             rings,
+            tops,
+            staged,
         )
         for c, r in rules
     ]

@@ -32,13 +32,19 @@ def test_an_unknown_rule_is_one_located_line_with_a_hint(tmp_path):
 
 def test_the_schema_offers_exactly_the_registered_rules():
     enum = Stopping.model_json_schema()["properties"]["rule"]["enum"]
-    assert enum == list(sr.rule_names()) == ["anytime", "group-sequential", "curtail", "none"]
+    assert enum == list(sr.rule_names()) == [
+        "anytime",
+        "group-sequential",
+        "curtail",
+        "betting",
+        "none",
+    ]
     for name in sr.rule_names():
         assert Stopping(rule=name).active is sr.stopping_rule(name).active
     assert not Stopping().active
 
 
-@pytest.mark.parametrize("name", ["anytime", "group-sequential", "none"])
+@pytest.mark.parametrize("name", ["anytime", "group-sequential", "betting", "none"])
 def test_looks_follow_the_rules_trait(name):
     if sr.stopping_rule(name).takes_looks:
         assert Stopping(rule=name, looks=[0.5, 1.0]).look_fractions() == (0.5, 1.0)
@@ -47,7 +53,7 @@ def test_looks_follow_the_rules_trait(name):
             Stopping(rule=name, looks=[0.5, 1.0])
 
 
-@pytest.mark.parametrize("name", ["anytime", "group-sequential"])
+@pytest.mark.parametrize("name", ["anytime", "group-sequential", "betting"])
 def test_ring_scored_cells_follow_the_rules_trait(tmp_path, name):
     text = SMALL.split("conditions:")[0] + f"stopping: {{rule: {name}, n_max: 2}}\n"
     if sr.stopping_rule(name).stops_rings:
@@ -55,7 +61,7 @@ def test_ring_scored_cells_follow_the_rules_trait(tmp_path, name):
     else:
         (line,) = _errors(tmp_path, text)
         assert "task 'ring' is ring-scored: group-sequential stopping cannot stop it" in line
-        assert "use rule: anytime or rule: none" in line
+        assert "use rule: anytime or rule: betting or rule: none" in line
 
 
 def test_a_taken_rule_name_is_refused():

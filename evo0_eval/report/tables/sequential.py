@@ -100,6 +100,8 @@ def test_name(d: dict) -> str:
         return "sequential anytime (mixture e-value, exact for n_max)"
     if d["rule"] == "curtail":
         return "fixed sign test at n_max, curtailed (exact McNemar p)"
+    if d["rule"] == "betting":
+        return "sequential betting (score-difference e-process, Ville's p)"
     return f"sequential {d['rule']} (Lan-DeMets, stage-wise p)"
 
 
@@ -225,7 +227,7 @@ def _note(table: str, d: dict, old: list[str]) -> str:
     ville = "" if d.get("ville_p") is None else f", Ville p {d['ville_p']:.3g}"
     stat = (
         f"e-value {d['statistic']:.3g} vs threshold {bound}{ville}"
-        if d["rule"] == "anytime"
+        if d["rule"] in ("anytime", "betting")
         else f"McNemar z {d['statistic']:.3g}, verdict settled before n_max"
         if d["rule"] == "curtail"
         else f"McNemar z {d['statistic']:.3g} vs boundary {bound}"

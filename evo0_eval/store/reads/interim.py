@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sqlalchemy import case, func, select
+from sqlalchemy import case, func, literal, select
 from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store.schema import models as m
@@ -27,13 +27,18 @@ class ScoredTrial:
     success: bool | None
     score: int | None
     order: int  # the current outcome's id: later writes have larger ids
+    stages_passed: int | None = None  # read only when asked (`scored_trials(stages=True)`)
 
 
-def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
+def scored_trials(
+    session: Session, campaign_id: int, *, stages: bool = False
+) -> list[ScoredTrial]:
     """Every done trial with its current outcome (invalid trials never count). Its `order`
     is the id of the trial's latest *scoring* (an outcome without an amend reason): an amend
     corrects a pair in place, it does not make the pair complete later, while an undo and a
-    new score do (the decision is replayed in completion order)."""
+    new score do (the decision is replayed in completion order). With `stages`, each
+    outcome's count of passed stages too (the betting rule's partial credit of a staged
+    score; the other rules never pay for the count)."""
     scored = aliased(m.Outcome)
     scored_at = (
         select(func.max(scored.id))
@@ -55,14 +60,25 @@ def scored_trials(session: Session, campaign_id: int) -> list[ScoredTrial]:
                 (m.Outcome.reason.is_(None), m.Outcome.id),
                 else_=func.coalesce(scored_at, m.Outcome.id),
             ),
+            _passed_stages() if stages else literal(None),
         )
         .join(m.Outcome, m.Trial.outcome_id == m.Outcome.id)
         .where(m.Trial.campaign_id == campaign_id, m.Trial.status == m.DONE)
     ).all()
     return [
-        ScoredTrial((t, c, lv), pair, pol, succ, score, oid)
-        for t, c, lv, pair, pol, succ, score, oid in rows
+        ScoredTrial((t, c, lv), pair, pol, succ, score, oid, passed)
+        for t, c, lv, pair, pol, succ, score, oid, passed in rows
     ]
+
+
+def _passed_stages():
+    """The current outcome's passed stages, counted (a correlated scalar subquery)."""
+    return (
+        select(func.count(m.OutcomeStage.id))
+        .where(m.OutcomeStage.outcome_id == m.Outcome.id, m.OutcomeStage.passed.is_(True))
+        .correlate(m.Outcome)
+        .scalar_subquery()
+    )
 
 
 def open_trials(session: Session, campaign_id: int) -> list[tuple[int, tuple, str, int]]:
