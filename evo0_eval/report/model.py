@@ -405,8 +405,6 @@ class Report:
     degradation: list[DegradationRow] = field(default_factory=list)  # drops from base
     interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
     sim_assisted: list[Any] = field(default_factory=list)  # report --sim-twin (PPI++)
-    agreement: list[Any] = field(default_factory=list)  # rater agreement (report.agreement)
-    disagreements: list[Any] = field(default_factory=list)  # by trial (report.agreement)
 
     @property
     def empty(self) -> bool:
@@ -443,6 +441,4 @@ class Report:
             "degradation": [r.to_dict() for r in self.degradation],
             "interaction": [r.to_dict() for r in self.interaction],
             "sim_assisted": [r.to_dict() for r in self.sim_assisted],
-            "agreement": [r.to_dict() for r in self.agreement],
-            "disagreements": [r.to_dict() for r in self.disagreements],
         }

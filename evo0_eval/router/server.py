@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
+from evo0_eval.router.prompt import Prompts, with_prompt
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
 from evo0_eval.store.reads import queries
@@ -43,15 +44,17 @@ class Running:
 
     id: int
     policy: str
+    prompt: str | None = None  # the cell's instruction, when the protocol changes any
 
 
 class TrialWatch:
     """The campaign's running trial for one connection, re-read only when the campaign got a
     new event (one indexed lookup per call otherwise)."""
 
-    def __init__(self, session, campaign_id: int):
+    def __init__(self, session, campaign_id: int, prompts: Prompts | None = None):
         self.s = session
         self.campaign_id = campaign_id
+        self.prompts = prompts
         self._top = -1
         self._running: Running | None = None
 
@@ -60,10 +63,17 @@ class TrialWatch:
         if top != self._top:
             self.s.rollback()  # drop cached rows: a trial's status may have changed
             trial = repo.current_trial(self.s, self.campaign_id)
-            self._running = Running(trial.id, trial.policy) if trial is not None else None
+            self._running = (
+                Running(trial.id, trial.policy, self._prompt(trial)) if trial is not None else None
+            )
             self._top = top
             self.s.rollback()  # release the read; the lookup above reuses one connection
         return self._running
+
+    def _prompt(self, trial) -> str | None:
+        if self.prompts is None:
+            return None
+        return self.prompts.of(trial.task, trial.condition, trial.level)
 
 
 def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str, str]:
@@ -110,8 +120,9 @@ class Router:
         self.store = store
         self.campaign_id = campaign_id
         with store.session() as s:
-            policies = repo.campaign_protocol(repo.get_campaign(s, campaign_id)).policies.all
-        self.bindings = check_bindings(policies, bindings)
+            protocol = repo.campaign_protocol(repo.get_campaign(s, campaign_id))
+        self.bindings = check_bindings(protocol.policies.all, bindings)
+        self.prompts = Prompts(protocol)  # a level's `instruction:` goes out as the prompt
         self.max_frame_bytes = int(max_frame_mb * 2**20)
         self.say = log or (lambda text: None)
         self.routes = RouteLog(store, campaign_id, every=flush_every)
@@ -177,7 +188,7 @@ class _Connection:
     def __init__(self, router: Router):
         self.r = router
         self._session_cm = router.store.session()
-        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id)
+        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id, router.prompts)
         self.upstreams: dict[str, Upstream] = {}
         self.last: int | None = None
         self.due: int | None = None  # trial whose record is stored after this reply
@@ -223,6 +234,8 @@ class _Connection:
                 "marks it invalid, then start the next trial"
             )
         start = time.perf_counter()
+        if running.prompt is not None:
+            frame = with_prompt(frame, running.prompt)
         try:
             reply = self._upstream(running.policy).forward(frame)
         except RouteFault as fault:
