@@ -26,10 +26,11 @@ from typing import TYPE_CHECKING
 from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
-from evo0_eval.router.prompt import Prompts, with_prompt
+from evo0_eval.router.guard import Guard, SafetyLog, read_actions
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
 from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.writes import repo
 
 if TYPE_CHECKING:  # websockets is imported where the server is made
@@ -44,36 +45,29 @@ class Running:
 
     id: int
     policy: str
-    prompt: str | None = None  # the cell's instruction, when the protocol changes any
 
 
 class TrialWatch:
     """The campaign's running trial for one connection, re-read only when the campaign got a
     new event (one indexed lookup per call otherwise)."""
 
-    def __init__(self, session, campaign_id: int, prompts: Prompts | None = None):
+    def __init__(self, session, campaign_id: int):
         self.s = session
         self.campaign_id = campaign_id
-        self.prompts = prompts
         self._top = -1
         self._running: Running | None = None
+        self.stop: safety_reads.Stop | None = None  # the robot's stop in force (an estop)
 
     def current(self) -> Running | None:
         top = queries.last_event_id(self.s, self.campaign_id)
         if top != self._top:
             self.s.rollback()  # drop cached rows: a trial's status may have changed
             trial = repo.current_trial(self.s, self.campaign_id)
-            self._running = (
-                Running(trial.id, trial.policy, self._prompt(trial)) if trial is not None else None
-            )
+            self._running = Running(trial.id, trial.policy) if trial is not None else None
+            self.stop = safety_reads.stop_in_force(self.s, self.campaign_id)
             self._top = top
             self.s.rollback()  # release the read; the lookup above reuses one connection
         return self._running
-
-    def _prompt(self, trial) -> str | None:
-        if self.prompts is None:
-            return None
-        return self.prompts.of(trial.task, trial.condition, trial.level)
 
 
 def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str, str]:
@@ -122,10 +116,11 @@ class Router:
         with store.session() as s:
             protocol = repo.campaign_protocol(repo.get_campaign(s, campaign_id))
         self.bindings = check_bindings(protocol.policies.all, bindings)
-        self.prompts = Prompts(protocol)  # a level's `instruction:` goes out as the prompt
         self.max_frame_bytes = int(max_frame_mb * 2**20)
         self.say = log or (lambda text: None)
         self.routes = RouteLog(store, campaign_id, every=flush_every)
+        self.safety = protocol.safety  # the protocol's limits (router/guard.py), None: none
+        self.safety_log = SafetyLog(store, campaign_id, every=flush_every)
         self.metadata = {"server": METADATA_NAME, "campaign": campaign_id}
         self.limits = limits
         self.gate = Gate(api_key, limits.max_connections)
@@ -164,6 +159,7 @@ class Router:
         if self._server is not None:
             self._server.shutdown()
         self.routes.flush_all()
+        self.safety_log.flush_all()
 
     # -- one robot connection -------------------------------------------------------
 
@@ -188,10 +184,11 @@ class _Connection:
     def __init__(self, router: Router):
         self.r = router
         self._session_cm = router.store.session()
-        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id, router.prompts)
+        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id)
         self.upstreams: dict[str, Upstream] = {}
         self.last: int | None = None
         self.due: int | None = None  # trial whose record is stored after this reply
+        self.guard = Guard(router.safety, router.safety_log, self._stop, router.say)
 
     def route(self, frame: bytes | str) -> bytes | str:
         """The reply frame for one request frame: the server's reply or an error text."""
@@ -211,6 +208,9 @@ class _Connection:
             return (
                 f"the router cannot read campaign {self.r.campaign_id}'s database now: {line[:200]}"
             )
+        held = self.guard.stopped(self.watch.stop)
+        if held is not None:  # stopped: nothing is forwarded until the operator resumes
+            return held
         if running is None:
             return (
                 f"no trial is running in campaign {self.r.campaign_id}: start the next "
@@ -223,6 +223,8 @@ class _Connection:
             )
         if running.id != self.last:
             self.r.routes.flush(self.last)
+            self.r.safety_log.flush(self.last)
+            self.guard.new_trial()
             if self.last is not None:
                 self.r.owners.release(self, self.last)
             self.last = running.id
@@ -234,10 +236,12 @@ class _Connection:
                 "marks it invalid, then start the next trial"
             )
         start = time.perf_counter()
-        if running.prompt is not None:
-            frame = with_prompt(frame, running.prompt)
+        upstream = self._upstream(running.policy)
         try:
-            reply = self._upstream(running.policy).forward(frame)
+            if self.guard.active:  # the limits judge NaN and shapes: a hold, not a fault
+                chunk = upstream.exchange(frame, read_actions)
+            else:
+                reply = upstream.forward(frame)
         except RouteFault as fault:
             self.r.routes.fault(running.id, fault.reason, fault.detail)
             self.r.say(f"trial {running.id}: {fault.reason}")
@@ -247,6 +251,8 @@ class _Connection:
             )
         if self.r.routes.call(running.id, (time.perf_counter() - start) * 1000.0):
             self.due = running.id
+        if self.guard.active:
+            return self.guard.reply(running.id, chunk)
         return reply
 
     def settle(self) -> None:
@@ -254,6 +260,13 @@ class _Connection:
         if self.due is not None:
             self.due, trial_id = None, self.due
             self.r.routes.flush(trial_id)
+        self.guard.settle()
+
+    def _stop(self, reason: str, detail: str) -> None:
+        """A safety stop this connection found, stored through the service."""
+        from evo0_eval.service import safety
+
+        safety.estop(self.r.store, self.r.campaign_id, reason, "router", "router", detail)
 
     def _upstream(self, policy: str) -> Upstream:
         if policy not in self.upstreams:
@@ -263,6 +276,7 @@ class _Connection:
     def close(self) -> None:
         self.r.owners.release(self)
         self.r.routes.flush(self.last)
+        self.r.safety_log.flush(self.last)
         for up in self.upstreams.values():
             up.close()
         self._session_cm.__exit__(None, None, None)

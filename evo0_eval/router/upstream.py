@@ -15,6 +15,8 @@ trial); the full text is the fault's `detail`, shown only after unblinding.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from evo0_eval.errors import UserError
@@ -49,6 +51,16 @@ class Upstream(RemotePolicy):
         """Send one request frame; return the robot's reply frame (`{"actions": float32}`)
         once the server's reply decoded to a valid action chunk. Anything else raises
         RouteFault (a neutral reason, the full text as detail) and drops the connection."""
+        actions = self.exchange(frame, self._actions).astype(np.float32)
+        if not np.all(np.isfinite(actions)):
+            self._drop()
+            raise RouteFault(BAD_REPLY, detail="reply 'actions' overflow float32")
+        return wire.packb({"actions": actions})
+
+    def exchange(self, frame: bytes, read: Callable[[object], np.ndarray]) -> np.ndarray:
+        """One round trip: the request frame out, the reply decoded and read by `read` (the
+        strict `_actions`, or the safety limits' own reader, which leaves NaN and shapes to
+        the limits); every failure is a RouteFault."""
         from websockets.exceptions import ConnectionClosed
 
         try:
@@ -72,14 +84,9 @@ class Upstream(RemotePolicy):
             self._drop()
             raise RouteFault(REPORTED, detail=reply.strip()[-DETAIL_MAX:])
         try:
-            actions = self._actions(self._decode(reply, "a reply"))
+            return read(self._decode(reply, "a reply"))
         except PolicyError as exc:
             self._drop()
             raise RouteFault(BAD_REPLY, detail=str(exc)) from None
         finally:
             self.server_timings.clear()  # kept per trial by RemotePolicy; unused here
-        actions = actions.astype(np.float32)
-        if not np.all(np.isfinite(actions)):
-            self._drop()
-            raise RouteFault(BAD_REPLY, detail="reply 'actions' overflow float32")
-        return wire.packb({"actions": actions})

@@ -18,8 +18,10 @@ from evo0_eval.service.errors import Conflict
 from evo0_eval.service.keys import body_digest, replayed
 from evo0_eval.service.outcomes import asks_tags
 from evo0_eval.service.reads import REVEALED, CampaignReads
+from evo0_eval.service.safety import STOPPED, Resumed, Stopped, resume_hint
 from evo0_eval.service.views import Invalidated, Saved, TrialView, Undone
 from evo0_eval.store.reads import queries, trial_state
+from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.txn import one_transaction
 from evo0_eval.store.writes import repo
@@ -44,6 +46,12 @@ class OperatorService(CampaignReads):
             trial = self._own(s, trial_id)
             if trial.status == m.PENDING:  # else start_trial says what it is
                 self._refuse_other(s, trial, "started")
+            held = safety_reads.stop_in_force(s, self.campaign_id)
+            if held is not None:  # the next trial needs an explicit resume
+                raise Conflict(
+                    f"the robot is stopped ({held.reason}); "
+                    f"{resume_hint(self.campaign_id)}; trial {trial_id} was not started"
+                )
             repo.start_trial(s, trial, self.operator, lease=self.lease, face=self.face)
             return self._view(s, trial)
 
@@ -84,6 +92,9 @@ class OperatorService(CampaignReads):
             fault = queries.route_fault(s, self.campaign_id, trial.id)
             if fault:  # not a policy failure: invalidated, not scored
                 return self._invalidate(s, trial, FAULT.format(fault)[:500])
+            stop = safety_reads.stopped_during(s, self.campaign_id, trial.id)
+            if stop:  # the robot was stopped mid-rollout: invalid, whatever it did
+                return self._invalidate(s, trial, STOPPED.format(stop)[:500])
             started = self._own_start(s, trial.id)
             row = repo.record_outcome(
                 s,
@@ -134,6 +145,39 @@ class OperatorService(CampaignReads):
             return self._invalidate(s, trial, reason)
 
         return self._act(f"trial {trial_id} (invalid: {reason})", act)
+
+    def estop(self, reason: str, source: str | None = None) -> Stopped:
+        """Stop the robot now (service.safety: the router forwards nothing more) and mark
+        the running trial invalid with the reason. The stop is stored first, in its own
+        commit, so it holds even when this face may not write the trial (another face's
+        lease): that face then marks the trial invalid at its next action."""
+        from evo0_eval.service import safety
+
+        stopped = self._act(
+            "the stop",
+            lambda s: safety.record_stop(
+                s, self.campaign_id, reason, self.operator, source or self.face
+            ),
+        )
+        if stopped.trial is None or stopped.already:
+            return stopped
+
+        def act(s: Session) -> None:
+            trial = self._own(s, stopped.trial)  # type: ignore[arg-type]  # checked above
+            if trial.status == m.PENDING:
+                self._invalidate(s, trial, STOPPED.format(stopped.reason)[:500])
+
+        try:
+            self._act(f"trial {stopped.trial} (stopped)", act)
+        except Conflict:  # not this face's to write: the lease holder does it next
+            pass
+        return stopped
+
+    def resume_robot(self) -> Resumed:
+        """The operator's explicit resume after a stop: the next trial may start."""
+        from evo0_eval.service import safety
+
+        return self._act("the resume", lambda s: safety.resume_in(s, self.campaign_id, self.operator))
 
     def undo(self) -> Undone:
         """Send the last scored trial (a station: its own, in its cell) back to pending; its

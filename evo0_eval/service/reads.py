@@ -131,6 +131,20 @@ class CampaignReads:
         with self._session() as s:
             return queries.route_fault(s, self.campaign_id, trial_id)
 
+    def stopped(self):
+        """The robot's stop in force (store.reads.safety.Stop), else None."""
+        from evo0_eval.store.reads import safety
+
+        with self._session() as s:
+            return safety.stop_in_force(s, self.campaign_id)
+
+    def stop_reason(self, trial_id: int) -> str | None:
+        """Why the robot was stopped during the trial (it is then invalid), else None."""
+        from evo0_eval.store.reads import safety
+
+        with self._session() as s:
+            return safety.stopped_during(s, self.campaign_id, trial_id)
+
     def current_outcome(self, trial_id: int) -> Stored | None:
         with self._session() as s:
             row = self._row(s, trial_id)
