@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TypeVar
 
-from evo0_eval.backends.cell_text import setup_text
+from evo0_eval.backends.cell_text import instruction_text, setup_text
 from evo0_eval.backends.operator import ask_score
 from evo0_eval.backends.terminal import Terminal
 from evo0_eval.backends.verdicts import Verdict, command_of
@@ -82,7 +82,7 @@ class ReviewSession:
         if cell.condition is not None:
             level = "" if cell.level.id == cell.condition.id else f" / {cell.level.title}"  # type: ignore[union-attr]  # a level exactly when a condition
             self.term.say(f"Condition: {cell.condition.title}{level}")
-        self.term.say(f"Instruction: {cell.task.instruction}")
+        self.term.say(f"Instruction: {instruction_text(cell)}")
         self.term.say(f"Setup: {setup_text(cell, item.initial)}")
         if item.video:
             self.term.say(f"Video: {item.video}")

@@ -12,7 +12,7 @@ from fastapi.staticfiles import StaticFiles
 
 from evo0_eval import __version__
 from evo0_eval.errors import UserError
-from evo0_eval.web import api, limits, pages, security
+from evo0_eval.web import api, limits, pages, review, security
 from evo0_eval.web.service import ConsoleService, NotFound
 
 STATIC = Path(__file__).with_name("static")
@@ -40,6 +40,7 @@ def create_app(
     app.mount("/static", StaticFiles(directory=str(STATIC)), name="static")
     app.include_router(api.router(service))
     app.include_router(pages.router(service, guard))
+    app.include_router(review.router(service.service.store, service.campaign_id, guard))
     _handlers(app)
     app.add_middleware(limits.RequestLimits)  # inside the guard: no body is read before the token
     security.install(app, guard)

@@ -1,0 +1,81 @@
+"""The console's blind review (/review, /api/v1/review): thin over service.review, so the
+same order, codes and rows as `evo0-eval review`; no policy, trial id or first score in
+anything it sends."""
+
+from __future__ import annotations
+
+import re
+
+from sqlalchemy import text
+
+from tests.conftest import db_connect
+from tests.web.conftest import POLICIES, valid_answer
+
+
+def _score_all(client) -> int:
+    n = 0
+    while (r := client.get("/api/v1/next")).status_code == 200:
+        nxt = r.json()
+        answer = valid_answer(nxt)
+        if nxt["score"]["kind"] == "binary":
+            answer = n % 2 == 0  # some failures: first scores that would show if leaked
+        got = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": answer})
+        assert got.status_code == 200, got.text
+        n += 1
+    return n
+
+
+def test_review_through_the_api_and_the_page_stores_rows_and_shows_no_policy(console, client):
+    con, store = console
+    assert client.get("/api/v1/review/next", params={"rater": "tester"}).status_code == 409
+    total = _score_all(client)
+    first = client.get("/api/v1/review/next", params={"rater": "bea"}).json()
+    assert first["done"] is False and first["total"] == total and first["position"] == 1
+    assert re.fullmatch(r"R-[A-Z]{4}", first["code"])
+    assert "trial" not in first and "policy" not in first
+    seen = [first]
+    for _ in range(total):
+        nxt = client.get("/api/v1/review/next", params={"rater": "bea"}).json()
+        if nxt["done"]:
+            break
+        seen.append(nxt)
+        page = client.get("/review", params={"rater": "bea"})
+        assert page.status_code == 200 and nxt["code"] in page.text
+        for name in POLICIES:
+            assert name not in page.text and name not in str(nxt)
+        body = {"rater": "bea", "score": valid_answer(nxt), "notes": "looked fine"}
+        r = client.post(f"/api/v1/review/{nxt['code']}", json=body)
+        assert r.status_code == 200, r.text
+    assert client.get("/api/v1/review/next", params={"rater": "bea"}).json()["done"] is True
+    again = client.post(f"/api/v1/review/{first['code']}", json={"rater": "bea", "score": 3})
+    assert again.status_code in (409, 422)
+    with db_connect(store.label) as c:
+        rows = c.execute(text("SELECT rater, face, code FROM reviews")).all()
+        outcomes = c.execute(text("SELECT count(*) FROM outcomes")).scalar()
+    assert len(rows) == total and {r[0] for r in rows} == {"bea"} and {r[1] for r in rows} == {"console"}
+    assert outcomes == total  # a review is no outcome
+
+
+def test_the_review_form_page_scores_and_refuses_a_bad_answer(console, client):
+    _score_all(client)
+    page = client.get("/review")
+    assert page.status_code == 200 and 'name="rater"' in page.text
+    nxt = client.get("/api/v1/review/next", params={"rater": "cy"}).json()
+    csrf = re.search(r'name="csrf" value="([^"]+)"', client.get("/review", params={"rater": "cy"}).text)
+    assert csrf is not None
+    bad = client.post(f"/review/{nxt['code']}", data={"csrf": csrf.group(1), "rater": "cy"})
+    assert bad.status_code == 422 and nxt["code"] in bad.text
+    form = {"csrf": csrf.group(1), "rater": "cy", **_form_answer(nxt)}
+    ok = client.post(f"/review/{nxt['code']}", data=form, follow_redirects=False)
+    assert ok.status_code == 303, ok.text
+    after = client.get("/api/v1/review/next", params={"rater": "cy"}).json()
+    assert after.get("code") != nxt["code"] and after["reviewed"] == 1
+
+
+def _form_answer(nxt) -> dict:
+    kind = nxt["score"]["kind"]
+    if kind == "binary":
+        return {"success": "y"}
+    if kind == "rings":
+        return {"score": "3"}
+    return {f"stage_{s}": "y" for s in nxt["score"]["stages"]}
