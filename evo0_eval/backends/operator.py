@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, TypeVar
 
-from evo0_eval.backends.cell_text import setup_text
+from evo0_eval.backends.cell_text import instruction_text, setup_text
 from evo0_eval.backends.executor import ExecutorResult, run_executor
 from evo0_eval.backends.terminal import Terminal, clip
 from evo0_eval.backends.verdicts import (
@@ -258,7 +258,7 @@ class OperatorSession:
             # a cell has a level exactly when it has a condition
             level = "" if cell.level.id == cell.condition.id else f" / {cell.level.title}"  # type: ignore[union-attr]
             self.term.say(f"Condition: {cell.condition.title}{level}")
-        self.term.say(f"Instruction: {cell.task.instruction}")
+        self.term.say(f"Instruction: {instruction_text(cell)}")
         self.term.say(f"Setup: {setup_text(cell, trial.initial)}")
         if self.protocol.blinding or trial.policy is None:
             self.term.say(f"Policy code: {trial.code}", style="bold magenta")

@@ -120,7 +120,12 @@ def include_root(file: Path) -> Path:
 # Keys added to the schema after campaigns were first pinned: omitted from the canonical JSON
 # while unset, so a protocol that does not use them hashes exactly as before they existed
 # (a changed sha256 would refuse to resume every campaign recorded earlier).
-LATER_KEYS = {"protocol": ("stopping",), "task": ("stopping",)}
+LATER_KEYS = {
+    "protocol": ("stopping",),
+    "task": ("stopping", "reference_photo"),
+    "condition": ("instruction",),
+    "level": ("instruction",),
+}
 # Keys added after the canonical form froze: left out at their default, so an unchanged
 # protocol keeps its sha256 (and an unfinished campaign keeps resuming) across upgrades.
 _LATER_DEFAULTS = {"ask_tags": "on_failure"}
@@ -131,6 +136,10 @@ def canonical_json(protocol: Protocol) -> str:
     _drop_unset(data, LATER_KEYS["protocol"])
     for task in data.get("tasks", []):
         _drop_unset(task, LATER_KEYS["task"])
+    for condition in data.get("conditions", []):
+        _drop_unset(condition, LATER_KEYS["condition"])
+        for level in condition.get("levels", []):
+            _drop_unset(level, LATER_KEYS["level"])
     for key, default in _LATER_DEFAULTS.items():
         if data.get(key) == default:
             del data[key]

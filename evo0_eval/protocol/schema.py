@@ -27,6 +27,7 @@ from evo0_eval.protocol.safety import Safety
 from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
 from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
+from evo0_eval.textsafe import has_nul
 
 __all__ = [
     "ID_PATTERN",
@@ -134,6 +135,13 @@ class Task(Model):
         None, description="Labels of the initial conditions (e.g. sticker numbers); one per trial"
     )
     stopping: Stopping | None = Field(None, description="Overrides the protocol's stopping")
+    reference_photo: str | None = Field(
+        None,
+        min_length=1,
+        max_length=4096,
+        description="The rig as it should look (an image, relative to the file that declares "
+        "it): `check --rig` compares the camera's current frame with it",
+    )
     sim: dict[str, Any] | None = None
 
     @model_validator(mode="after")
@@ -157,13 +165,45 @@ class Task(Model):
         )
 
 
+INSTRUCTION_FIELD = "instruction"  # the placeholder a level's instruction may use
+MAX_INSTRUCTION = 2000
+
+
+def _instruction_field() -> Any:
+    return Field(
+        None,
+        min_length=1,
+        max_length=MAX_INSTRUCTION,
+        description="The instruction under this level (a paraphrase, distractor words, "
+        "another language), in place of the task's; {instruction} stands for the task's own",
+    )
+
+
+def _check_instruction(v: str | None) -> str | None:
+    """Checked here, not only by the loader: `Cell.instruction` formats it, so a stray
+    placeholder must never reach a trial (a pinned protocol is rebuilt without the loader)."""
+    from evo0_eval.protocol.templates import template_problem
+
+    if v is None:
+        return v
+    if not v.strip() or has_nul(v):
+        raise ValueError("instruction must be visible text (not blank, no NUL character)")
+    problem = template_problem(v, (INSTRUCTION_FIELD,))
+    if problem:
+        raise ValueError(f"instruction: {problem}")
+    return v
+
+
 class Level(Model):
     id: Ident
     title: str
     setup: str = ""
     magnitude: float | None = Field(None, strict=True, allow_inf_nan=False)
     unit: str | None = None
+    instruction: str | None = _instruction_field()
     sim: dict[str, Any] | None = None
+
+    _visible_instruction = field_validator("instruction")(_check_instruction)
 
 
 class Condition(Model):
@@ -175,7 +215,10 @@ class Condition(Model):
         None, description="Tasks run under this condition (default all)"
     )
     levels: list[Level] = Field(default_factory=list)
+    instruction: str | None = _instruction_field()
     sim: dict[str, Any] | None = None
+
+    _visible_instruction = field_validator("instruction")(_check_instruction)
 
     @field_validator("levels")
     @classmethod
@@ -449,6 +492,19 @@ class Cell(BaseModel):
             self.condition.id if self.condition else None,
             self.level.id if self.level else None,
         )
+
+    @property
+    def instruction(self) -> str:
+        """What the policy is told in this cell: the level's (or its condition's) instruction,
+        with {instruction} replaced by the task's, else the task's own. Instruction levels are
+        disturbances like any other, so the base condition's cells keep the task's words."""
+        text = self.level.instruction if self.level is not None else None
+        if text is None and self.condition is not None:
+            text = self.condition.instruction
+        if text is None:
+            return self.task.instruction
+        # the text passed template_problem with only {instruction} allowed (_check_instruction)
+        return text.format_map({INSTRUCTION_FIELD: self.task.instruction})
 
     @property
     def score(self) -> ScoreSpec:

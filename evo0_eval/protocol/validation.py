@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import string
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
@@ -183,4 +184,34 @@ def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
         problem = template_problem(text, SETUP_FIELDS)
         if problem:
             lines.append(f"{_where(path, located)}: {_dotted(path)}: {problem}")
+    return lines + instruction_problems(protocol, located)
+
+
+def _uses_task_instruction(text: str) -> bool:
+    fields = string.Formatter().parse(text)  # it passed template_problem, so it parses
+    return any(name == schema.INSTRUCTION_FIELD for _, name, _, _ in fields)
+
+
+def instruction_problems(protocol: schema.Protocol, located: Located) -> list[str]:
+    """A level's instruction written out in full (no {instruction}) replaces the words of
+    every task its condition runs: right for one task, a mistake for two (one task would be
+    told the other's instruction)."""
+    lines = []
+    for i, cond in enumerate(protocol.conditions):
+        tasks = cond.tasks if cond.tasks is not None else [t.id for t in protocol.tasks]
+        if len(tasks) < 2:
+            continue
+        texts = [(("conditions", i, "instruction"), cond.instruction)]
+        texts += [
+            (("conditions", i, "levels", j, "instruction"), lv.instruction)
+            for j, lv in enumerate(cond.levels)
+        ]
+        for path, text in texts:
+            if text is not None and not _uses_task_instruction(text):
+                lines.append(
+                    f"{_where(path, located)}: {_dotted(path)}: a whole instruction (no "
+                    f"{{instruction}}) under condition {cond.id!r}, which runs "
+                    f"{len(tasks)} tasks ({', '.join(tasks)}): name one with `tasks:`, or "
+                    "write it around {instruction}"
+                )
     return lines

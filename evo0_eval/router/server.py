@@ -27,6 +27,7 @@ from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
 from evo0_eval.router.guard import Guard, SafetyLog, read_actions
+from evo0_eval.router.prompt import Prompts, with_prompt
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
 from evo0_eval.store.reads import queries
@@ -45,15 +46,17 @@ class Running:
 
     id: int
     policy: str
+    prompt: str | None = None  # the cell's instruction, when the protocol changes any
 
 
 class TrialWatch:
     """The campaign's running trial for one connection, re-read only when the campaign got a
     new event (one indexed lookup per call otherwise)."""
 
-    def __init__(self, session, campaign_id: int):
+    def __init__(self, session, campaign_id: int, prompts: Prompts | None = None):
         self.s = session
         self.campaign_id = campaign_id
+        self.prompts = prompts
         self._top = -1
         self._running: Running | None = None
         self.stop: safety_reads.Stop | None = None  # the robot's stop in force (an estop)
@@ -63,11 +66,18 @@ class TrialWatch:
         if top != self._top:
             self.s.rollback()  # drop cached rows: a trial's status may have changed
             trial = repo.current_trial(self.s, self.campaign_id)
-            self._running = Running(trial.id, trial.policy) if trial is not None else None
+            self._running = (
+                Running(trial.id, trial.policy, self._prompt(trial)) if trial is not None else None
+            )
             self.stop = safety_reads.stop_in_force(self.s, self.campaign_id)
             self._top = top
             self.s.rollback()  # release the read; the lookup above reuses one connection
         return self._running
+
+    def _prompt(self, trial) -> str | None:
+        if self.prompts is None:
+            return None
+        return self.prompts.of(trial.task, trial.condition, trial.level)
 
 
 def check_bindings(policies: list[str], bindings: Mapping[str, str]) -> dict[str, str]:
@@ -116,6 +126,7 @@ class Router:
         with store.session() as s:
             protocol = repo.campaign_protocol(repo.get_campaign(s, campaign_id))
         self.bindings = check_bindings(protocol.policies.all, bindings)
+        self.prompts = Prompts(protocol)  # a level's `instruction:` goes out as the prompt
         self.max_frame_bytes = int(max_frame_mb * 2**20)
         self.say = log or (lambda text: None)
         self.routes = RouteLog(store, campaign_id, every=flush_every)
@@ -184,7 +195,7 @@ class _Connection:
     def __init__(self, router: Router):
         self.r = router
         self._session_cm = router.store.session()
-        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id)
+        self.watch = TrialWatch(self._session_cm.__enter__(), router.campaign_id, router.prompts)
         self.upstreams: dict[str, Upstream] = {}
         self.last: int | None = None
         self.due: int | None = None  # trial whose record is stored after this reply
@@ -236,6 +247,8 @@ class _Connection:
                 "marks it invalid, then start the next trial"
             )
         start = time.perf_counter()
+        if running.prompt is not None:
+            frame = with_prompt(frame, running.prompt)
         upstream = self._upstream(running.policy)
         try:
             if self.guard.active:  # the limits judge NaN and shapes: a hold, not a fault

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from evo0_eval.backends.cell_text import setup_text
+from evo0_eval.backends.cell_text import instruction_note, setup_text
 from evo0_eval.protocol.schema import Cell, Protocol
 from evo0_eval.scoring import Outcome, ScoreError, ScoreSpec, describe_score, parse_tags
 from evo0_eval.service.outcomes import stored_outcome
@@ -50,7 +50,8 @@ def trial_view(protocol: Protocol, trial: m.Trial | TrialView) -> dict:
             if cell.condition is not None and cell.level.id != cell.condition.id  # type: ignore[union-attr]  # same
             else None
         ),
-        "instruction": cell.task.instruction,
+        "instruction": cell.instruction,
+        "instruction_note": instruction_note(cell),
         "setup": setup_text(cell, trial.initial),
         "score": score_spec(cell.score),
         "failure_tags": list(protocol.failure_tags),

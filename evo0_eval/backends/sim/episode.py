@@ -139,7 +139,7 @@ class SimWorker:
             seeding.variation_rng(self.seed, t.task, t.condition, t.level, t.initial_index),
             env.task.view,
         )
-        env.reset(layout, [disturbance], cell.task.instruction)
+        env.reset(layout, [disturbance], cell.instruction)
         return env, cell
 
     def run(self, t: TrialSpec) -> TrialResult:

@@ -97,7 +97,17 @@ def protocol_summary(protocol: Protocol, sha256: str = "") -> dict:
             for t in protocol.tasks
         ],
         "conditions": [
-            {"id": c.id, "title": c.title, "levels": [lv.title for lv in c.levels]}
+            {
+                "id": c.id,
+                "title": _worded(c.title, c.instruction),
+                "levels": [_worded(lv.title, lv.instruction) for lv in c.levels],
+            }
             for c in protocol.conditions
         ],
     }
+
+
+def _worded(title: str, instruction: str | None) -> str:
+    """A level that changes the instruction is named with its words, as written (with
+    {instruction} for the task's): the reader of a language-robustness table sees them."""
+    return title if instruction is None else f"{title}: “{instruction}”"

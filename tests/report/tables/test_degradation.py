@@ -330,3 +330,44 @@ def test_reference_show_json_has_the_rows():
     data = json.loads(res.stdout)
     assert len(data["interaction"]) == 13 and len(data["degradation"]) == 26
     assert {r["table"] for r in data["interaction"]} == {"robustness"}
+
+
+def test_an_instruction_level_is_a_disturbance_measured_from_the_base():
+    """A paraphrase (`instruction:` on a level) gets drops and interaction tests against the
+    base condition's cells, which keep the task's own words; the summary quotes the words."""
+    from evo0_eval.report.tables.spec import protocol_summary
+
+    protocol = Protocol.model_validate(
+        {
+            "name": "worded",
+            "version": "1",
+            "policies": {"baseline": "pi0", "compare": ["evo0"]},
+            "tasks": [{"id": "can", "title": "Can", "instruction": "shelve it", "trials": 20}],
+            "conditions": [
+                {"id": "base", "title": "Base"},
+                {
+                    "id": "language",
+                    "title": "Instruction",
+                    "levels": [
+                        {"id": "para", "title": "Paraphrase", "instruction": "put it up there"},
+                        {"id": "zh", "title": "Chinese", "instruction": "把罐子放到架子上"},
+                    ],
+                },
+            ],
+        }
+    )
+    assert [c.instruction for c in protocol.cells()] == [
+        "shelve it",
+        "put it up there",
+        "把罐子放到架子上",
+    ]
+    counts = {("base", "base"): (18, 18), ("language", "para"): (17, 9), ("language", "zh"): (12, 2)}
+    report = _report(counts, protocol)
+    drops = {(r.policy, r.level): r.drop for r in report.degradation}
+    assert drops[("pi0", "para")] == pytest.approx((18 - 9) / 20)
+    assert drops[("evo0", "zh")] == pytest.approx((18 - 12) / 20)
+    assert drops[("pi0", None)] == pytest.approx((18 - (9 + 2) / 2) / 20)
+    rows = [r for r in report.interaction if r.condition == "language"]
+    assert {r.level for r in rows} == {"para", "zh", None}
+    levels = protocol_summary(protocol)["conditions"][1]["levels"]
+    assert levels == ["Paraphrase: “put it up there”", "Chinese: “把罐子放到架子上”"]
