@@ -136,6 +136,11 @@ class Redactor:
 
 
 def redactor_for(session: Session, campaign: m.Campaign) -> Redactor:
+    """Masks `arm_names` of `campaign` in free text, whole words only."""
+    return Redactor(arm_names(session, campaign))
+
+
+def arm_names(session: Session, campaign: m.Campaign) -> set[str]:
     """Every name that could identify an arm of `campaign`: its policy ids and the URIs bound
     to them (sim bindings are stored per trial)."""
     protocol = repo.campaign_protocol(campaign)
@@ -143,7 +148,17 @@ def redactor_for(session: Session, campaign: m.Campaign) -> Redactor:
     policies = (protocol.sim or {}).get("policies") or {}
     if isinstance(policies, dict):
         names.update(str(uri) for uri in policies.values())
-    return Redactor(names)
+    return {n for n in names if n}
+
+
+def mask_anywhere(text: str | None, names: Iterable[str]) -> str | None:
+    """`text` with every occurrence of each name masked, inside words too (`videos/pi0_3.mp4`
+    -> `videos/[blinded]_3.mp4`), case-insensitively: for what a blind rater is shown, where
+    masking too much costs nothing and a path naming an arm would unblind the review."""
+    words = sorted({n for n in names if n}, key=len, reverse=True)
+    if not text or not words:
+        return text
+    return re.sub("|".join(map(re.escape, words)), HIDDEN, text, flags=re.IGNORECASE)
 
 
 def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]):

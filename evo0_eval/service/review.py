@@ -188,12 +188,11 @@ class ReviewService:
 
     def _item(self, s: Session, slot, position: int, total: int, done: int) -> ReviewItem | None:
         """The slot as shown, or None while its trial is not completed (undone since)."""
-        from evo0_eval.blinding import redactor_for
+        from evo0_eval.blinding import arm_names, mask_anywhere
 
         trial = repo.get_trial(s, slot.trial_id)
         if trial.status != m.DONE:
             return None
-        mask = redactor_for(s, trial.campaign)
         return ReviewItem(
             slot.code,
             position,
@@ -201,7 +200,7 @@ class ReviewService:
             done,
             self.protocol.cell(CellKey.of(trial)),
             trial.initial,
-            mask(trial.artifact),
+            mask_anywhere(trial.artifact, arm_names(s, trial.campaign)),
         )
 
 
