@@ -34,6 +34,7 @@ from evo0_eval.protocol.schema import Cell, Executor
 from evo0_eval.scoring import Outcome, ScoreSpec, describe_score, parse_tags
 from evo0_eval.service import OperatorService, TrialView
 from evo0_eval.service.outcomes import asks_tags, describe_outcome
+from evo0_eval.service.safety import STOPPED
 
 if TYPE_CHECKING:
     from evo0_eval.campaign import Campaign, RunResult
@@ -143,6 +144,7 @@ class OperatorSession:
     def _trial(self, trial: TrialView) -> None:
         """Show, run and score one trial; a command at any prompt raises Command."""
         self.show(trial)
+        self._await_resume()
         self.service.start(trial.id)  # this face's start: the rollout's duration, the router
         self.ask(START_PROMPT if self.executor else ROLLOUT_PROMPT, parse_verdict)
         executed = None
@@ -153,6 +155,11 @@ class OperatorSession:
         if fault:  # recorded by `evo0-eval route`: asked before any score is typed
             verdict = Verdict("invalid", f"the policy server failed during this trial: {fault}")
             self.term.say(verdict.reason)
+            raise Command(verdict)
+        stop = self.service.stop_reason(trial.id)
+        if stop:  # the robot was stopped mid-rollout (a safety limit, a Stop robot button)
+            verdict = Verdict("invalid", STOPPED.format(stop))
+            self.term.say(verdict.reason, style="bold red")
             raise Command(verdict)
         cell = self.service.cell(trial)
         outcome = self.ask_outcome(cell, self._previous.get(trial.id))
@@ -169,6 +176,18 @@ class OperatorSession:
         shown = describe_outcome(cell, saved.stored.outcome)
         self.term.say(f"Saved. Trial {trial.id}: {shown}", style="green")
         self._say_lines(saved.lines)
+
+    def _await_resume(self) -> None:
+        """While the robot is stopped no trial starts: the operator types `resume` once it
+        is safe (any command works here too: quit, invalid REASON)."""
+        held = self.service.stopped()
+        while held is not None:
+            self.term.say(f"The robot is stopped: {held.reason} ({held.source}).", style="bold red")
+            answer = self.ask("type resume once the robot is safe to go on >", str)
+            if answer.strip().lower() == "resume":
+                self.service.resume_robot()
+                self.term.say("Resumed; the router forwards actions again.")
+            held = self.service.stopped()
 
     def ask(self, prompt: str, parse: Callable[[str], T]) -> T:
         """One answer; `help` prints the commands and asks again, any other command

@@ -46,6 +46,9 @@ def _register_commands() -> None:
     from evo0_eval.cli import review_cmds
 
     review_cmds.register(app)
+    from evo0_eval.cli import estop_cmds
+
+    estop_cmds.register(app)
     # Other command groups register here, one line each.
 
 

@@ -34,6 +34,10 @@ class InvalidIn(BaseModel):
     reason: str = Field(min_length=1, max_length=500)
 
 
+class StopIn(BaseModel):
+    reason: str = Field("", max_length=500, description="why (default: the console's words)")
+
+
 def _err(status: int, message: str) -> JSONResponse:
     return JSONResponse({"detail": message}, status_code=status)
 
@@ -124,6 +128,30 @@ def router(service: ConsoleService) -> APIRouter:
             return service.invalidate(trial, body.reason)
         except ScoreError as exc:  # no reason, or one that cannot be stored
             return _err(422, str(exc))
+
+    @api.post(
+        "/estop",
+        summary="Stop the robot now: the router forwards no action, the running trial is "
+        "marked invalid; the next trial needs POST /estop/resume",
+    )
+    def estop(body: StopIn, request: Request) -> Any:
+        if (bad := _json_only(request)) is not None:
+            return bad
+        try:
+            return service.estop(body.reason, source="api")
+        except ScoreError as exc:
+            return _err(422, str(exc))
+
+    @api.post("/estop/resume", summary="Lift the robot's stop: the next trial may start")
+    def estop_resume(request: Request) -> Any:
+        if (bad := _json_only(request)) is not None:
+            return bad
+        return service.resume_robot()
+
+    @api.get("/estop", summary="The robot's stop in force ({stopped: false} when none)")
+    def estop_status() -> Any:
+        held = service.stopped()
+        return {"stopped": False} if held is None else {"stopped": True, **held}
 
     @api.post("/undo", summary="Send the last scored trial back to pending")
     def undo(request: Request) -> Any:

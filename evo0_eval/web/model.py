@@ -116,6 +116,14 @@ def parse_reason(reason: str) -> str:
     return reason[:500]
 
 
+def parse_stop_reason(reason: str) -> str:
+    """Why the robot was stopped: the button's own words when none is typed."""
+    reason = reason.strip() or "Stop robot pressed in the console"
+    if has_nul(reason):
+        raise ScoreError(f"reason: the text {NUL_REFUSAL}")
+    return reason[:500]
+
+
 def parse_duration(value: Any) -> float | None:
     if value is None or value == "":
         return None

@@ -36,6 +36,7 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
             campaign=service.campaign_id,
             name=service.name,
             blinded=service.blinded,
+            stopped=service.stopped(),  # the banner and Resume robot (base.html)
         )
         return TEMPLATES.TemplateResponse(request, name, ctx, status_code=status)
 
@@ -150,6 +151,26 @@ def router(service: ConsoleService, guard: Guard) -> APIRouter:
             error = str(exc)  # the lambda runs in a thread, after `except` has unbound exc
             return await run_in_threadpool(lambda: trial_page(request, 422, error=error))
         return _home(invalid=trial)
+
+    @pages.post("/estop")
+    async def estop(request: Request):
+        """The Stop robot button (every page): the router holds from its next call."""
+        form = await checked_form(request)
+        if form is None:
+            return forbidden(request)
+        try:
+            await run_in_threadpool(service.estop, str(form.get("reason") or ""))
+        except ScoreError as exc:
+            error = str(exc)
+            return await run_in_threadpool(lambda: trial_page(request, 422, error=error))
+        return _home()
+
+    @pages.post("/estop/resume")
+    async def estop_resume(request: Request):
+        if await checked_form(request) is None:
+            return forbidden(request)
+        await run_in_threadpool(service.resume_robot)
+        return _home()
 
     @pages.post("/undo")
     async def undo(request: Request):

@@ -156,5 +156,34 @@ class ConsoleService:
             "stopping": undone.lines,
         }
 
+    # -- the robot's stop (service.safety) ------------------------------------------------
+    def estop(self, reason: str, source: str = "console") -> dict:
+        """Stop the robot now; the running trial is marked invalid with the reason."""
+        got = self.service.estop(model.parse_stop_reason(reason), source)
+        return {
+            "stopped": True,
+            "already": got.already,
+            "reason": got.reason,
+            "trial": got.trial,
+            "at": got.at.isoformat() + "Z",
+        }
+
+    def resume_robot(self) -> dict:
+        done = self.service.resume_robot()
+        return {"resumed": done.reason is not None, "stop": done.reason}
+
+    def stopped(self) -> dict | None:
+        """The stop in force as JSON (who, why, from where, when), else None."""
+        held = self.service.stopped()
+        if held is None:
+            return None
+        return {
+            "reason": held.reason,
+            "source": held.source,
+            "who": held.who,
+            "trial": held.trial_id,
+            "at": held.at.isoformat() + "Z",
+        }
+
     def _json(self, stored: Stored) -> dict:
         return model.stored_json(self.protocol, stored)
