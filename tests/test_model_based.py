@@ -535,6 +535,12 @@ REGRESSIONS = {
             ("export_import", {}),
         ],
     ),
+    # issue 23 section 2: the betting rule decides a staged cell from its stages passed
+    # (compared passes both stages, baseline none: X = 1, K crosses 20 at pair 8 of 9)
+    "betting-staged-decides": (
+        _one_task("stages", 9, rule="betting", lean="compared"),
+        [("terminal", {"actions": [("record", True, 0)] * 16})],
+    ),
     "item5-agree-rings": (
         _one_task("rings", 2, TaskSpec("t1", "binary", 2), rule="none", lean="compared"),
         [("terminal", {"actions": [("record", True, 0)] * 4}), ("export_import", {})],

@@ -22,6 +22,7 @@ class RuleChoice(str, Enum):
     anytime = "anytime"
     group_sequential = "group-sequential"
     curtail = "curtail"
+    betting = "betting"
 
 
 class ScoreChoice(str, Enum):
@@ -126,11 +127,11 @@ def stopping(
     corr = _number("--rho", rho)
     if not -1 <= corr <= 1:
         _fail("--rho", "must be between -1 and 1")
-    if score is ScoreChoice.rings and rule is not RuleChoice.anytime:
+    if score is ScoreChoice.rings and rule not in (RuleChoice.anytime, RuleChoice.betting):
         _fail(
             "--rule",
             f"{rule.value} is for binary cells (validate refuses it on ring "
-            "cells: its test is of a success rate); use anytime",
+            "cells: its test is of a success rate); use anytime or betting",
         )
     law, r1, r2, base, comp = _pair_law(score, p1, p2, corr, (ring_probs, ring_probs_compare))
     res, exact = _stopping_figures(law, n, rule.value, a, r, _count("--seed", seed))
@@ -179,6 +180,13 @@ def _stopping_figures(law: Any, n: int, rule: str, alpha: float, reps: int, seed
         from evo0_eval.stats.curtail import curtail_exact
 
         exact = curtail_exact(*win_loss(law), n, alpha)
+    elif rule == "betting":
+        from evo0_eval.stats import betting as bt
+
+        values, probs = bt.difference_law(law)
+        if bt.exact_feasible(len(values), n):
+            rej, _, mean = bt.exact_operating(values, probs, n, alpha)
+            exact = (rej, mean)
     elif rule == "anytime" and n <= ANYTIME_EXACT_MAX:
         exact = anytime_exact(0.0, 0.0, n, alpha, joint=law)
     elif rule != "anytime":

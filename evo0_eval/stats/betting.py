@@ -205,3 +205,31 @@ def _logs(counts: tuple[int, ...], steps: Any) -> tuple[list[float], list[float]
             up = [u + c * s for u, s in zip(up, su)]
             down = [d + c * s for d, s in zip(down, sd)]
     return up, down
+
+
+EXACT_STATES = 60_000  # count vectors summed over the pairs: beyond, simulate
+
+
+def difference_law(joint: Any) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The law of X = (compared − baseline) / top of a pair law indexed [baseline,
+    compared] over scores 0..top (a 2×2 binary law: top 1)."""
+    import numpy as np
+
+    j = np.asarray(joint, float)
+    b, c = np.indices(j.shape)
+    top = max(1, j.shape[1] - 1)
+    diff = c - b
+    ks = sorted({int(k) for k in np.unique(diff[j > 0])})
+    probs = tuple(float(j[diff == k].sum() / j.sum()) for k in ks)
+    return tuple(k / top for k in ks), probs
+
+
+def exact_feasible(values: int, n_max: int) -> bool:
+    """Whether `exact_operating` over `values` distinct differences stays within
+    EXACT_STATES count vectors summed over the pairs (math.comb(n + v - 1, v - 1) each)."""
+    total = 0
+    for n in range(1, n_max + 1):
+        total += math.comb(n + values - 1, values - 1)
+        if total > EXACT_STATES:
+            return False
+    return True

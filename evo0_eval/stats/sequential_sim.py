@@ -18,6 +18,7 @@ from typing import Any
 
 from evo0_eval.stats import sequential as sq
 from evo0_eval.stats import sign_sequential as ss
+from evo0_eval.stats.betting import BETTING, simulate_betting
 from evo0_eval.stats.sequential_exact import anytime_exact, binary_joint
 
 __all__ = ["StoppingSim", "anytime_exact", "expected_pairs", "simulate"]
@@ -63,8 +64,10 @@ def simulate(
     at a time (reps × n_max arrays would not fit for a large n_max)."""
     import numpy as np
 
-    if rule not in (sq.ANYTIME, sq.GROUP_SEQUENTIAL, CURTAIL):
-        raise ValueError(f"unknown rule {rule!r}; expected anytime, group-sequential or curtail")
+    if rule not in (sq.ANYTIME, sq.GROUP_SEQUENTIAL, CURTAIL, BETTING):
+        raise ValueError(
+            f"unknown rule {rule!r}; expected anytime, group-sequential, curtail or betting"
+        )
     law = np.asarray(binary_joint(p1, p2, rho) if joint is None else joint, float)
     cum = np.cumsum(law.ravel()) / law.sum()
     rng = np.random.default_rng(seed)
@@ -80,6 +83,9 @@ def simulate(
             reject, stop = _anytime(base, comp, n_max, alpha, futility)
         elif rule == CURTAIL:
             reject, stop = _curtail(base, comp, n_max, alpha, futility)
+        elif rule == BETTING:  # the score difference over the top score (rings: max)
+            x = (comp - base) / max(1, law.shape[1] - 1)
+            reject, stop, _ = simulate_betting(x, alpha, futility)
         else:
             reject, stop = _group_sequential(base, comp, n_max, alpha, futility, looks, spending)
         rejects.append(reject)

@@ -24,6 +24,16 @@ Cell = tuple[str, "str | None", "str | None"]
 LABEL = {"futile": "futile", "n_max": "not_resolved"}
 
 
+def partial_credit(task, b: dict, c: dict) -> float:
+    """The betting rule's pair difference on [-1, 1], from the model's own outcomes: rings
+    over the ring max, stages as stages passed over the stages, binary the success."""
+    if task.kind == "rings":
+        return (c["score"] - b["score"]) / task.rings_max
+    if task.kind == "stages":
+        return (sum(c["stages"]) - sum(b["stages"])) / len(STAGES)
+    return float(c["success"]) - float(b["success"])
+
+
 @dataclass
 class Trial:
     id: int
@@ -100,9 +110,14 @@ class Model:
                 else:
                     vb, vc = int(b["success"]), int(c["success"])
                 done_at = max(both[BASELINE].scored_at, both[COMPARED].scored_at)
-                pairs.append((done_at, (vc > vb) - (vc < vb), min(vb, 1), min(vc, 1)))
+                x = partial_credit(task, b, c)
+                pairs.append((done_at, (vc > vb) - (vc < vb), min(vb, 1), min(vc, 1), x))
             pairs.sort()
-            if self.spec.rule == "anytime":
+            if self.spec.rule == "betting":  # the tree's own replay of the e-process
+                from evo0_eval.stats.betting import run_betting
+
+                look = run_betting([p[4] for p in pairs], n_max, alpha, True)
+            elif self.spec.rule == "anytime":
                 look = sq.run_anytime([p[1] for p in pairs], n_max, alpha, True)
             else:
                 args = ([(p[2], p[3]) for p in pairs], n_max, alpha, (0.5, 1.0), "obrien-fleming")

@@ -1,6 +1,6 @@
 """Protocols drawn across the feature matrix: binary, ring and staged tasks, one or two tasks
 per condition, levels with and without magnitudes, blinding on and off, stopping anytime,
-group-sequential or none (a task may opt out), one or two stations. Small plans, so an
+group-sequential, betting or none (a task may opt out), one or two stations. Small plans, so an
 example can finish its campaign within a bounded number of steps."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ class Spec:
     condition_tasks: tuple[str, ...]  # tasks the disturbance applies to (empty: no condition)
     magnitudes: bool
     blinding: bool
-    rule: str  # none | anytime | group-sequential
+    rule: str  # none | anytime | group-sequential | betting
     n_max: int
     stations: int  # 1: plain runs (terminal and web console); 2: two station consoles
     lean: str  # which policy the favoured answers favour: compared | baseline | even
@@ -45,8 +45,8 @@ class Spec:
             f"policies: {{baseline: {BASELINE}, compare: [{COMPARED}]}}",
             f"failure_tags: [{', '.join(TAGS)}]",
         ]
-        if self.rule == "anytime":
-            lines.append(f"stopping: {{rule: anytime, n_max: {self.n_max}}}")
+        if self.rule in ("anytime", "betting"):
+            lines.append(f"stopping: {{rule: {self.rule}, n_max: {self.n_max}}}")
         elif self.rule == "group-sequential":
             lines.append(
                 f"stopping: {{rule: group-sequential, n_max: {self.n_max}, looks: [0.5, 1.0]}}"
@@ -81,7 +81,7 @@ class Spec:
 @st.composite
 def specs(draw) -> Spec:
     n = draw(st.integers(1, 2))
-    rule = draw(st.sampled_from(("none", "anytime", "anytime", "group-sequential")))
+    rule = draw(st.sampled_from(("none", "anytime", "anytime", "group-sequential", "betting")))
     tasks = []
     for i in range(n):
         kind = draw(st.sampled_from(KINDS))
