@@ -33,6 +33,23 @@ OutDirOption = Annotated[
         "md, latex, html or json to stdout.",
     ),
 ]
+DatasetOption = Annotated[
+    str | None,
+    typer.Option(
+        "--dataset",
+        help="Write the recorded episodes as a dataset instead: lerobot (LeRobot v3.0) into DIR.",
+    ),
+]
+EpisodesDirOption = Annotated[
+    Path, typer.Option("--episodes-dir", help="With --dataset: where run --record kept episodes.")
+]
+AllowBlindedOption = Annotated[
+    bool,
+    typer.Option(
+        "--allow-blinded",
+        help="With --dataset: export a blinded, unfinished campaign by code only (no policy column).",
+    ),
+]
 SeedOption = Annotated[int, typer.Option("--seed", help="Seed of the bootstrap resampling.")]
 
 
@@ -175,6 +192,10 @@ def reference_show(
 
 
 def export(
+    directory: Annotated[
+        Path | None,
+        typer.Argument(help="With --dataset: the dataset folder to write.", show_default=False),
+    ] = None,
     db: DbOption = None,
     campaign: CampaignsOption = None,
     format: Annotated[
@@ -183,6 +204,9 @@ def export(
     out: Annotated[
         Path | None, typer.Option("--out", help="File to write (default or '-': stdout).")
     ] = None,
+    dataset: DatasetOption = None,
+    episodes_dir: EpisodesDirOption = Path("reports/episodes"),
+    allow_blinded: AllowBlindedOption = False,
 ) -> None:
     """One row per trial: cell, initial condition, policy, code, status, score, tags, notes,
     operator and times (what `import` reads back). A blinded, unfinished campaign is exported
@@ -193,6 +217,11 @@ def export(
     from evo0_eval.store.schema.db import open_store
     from evo0_eval.transfer import exporter
 
+    if dataset is not None or directory is not None:
+        from evo0_eval.cli.dataset_cmds import export_dataset
+
+        export_dataset(db, campaign, dataset, directory, episodes_dir, allow_blinded)
+        return
     if out is not None and str(out) == "-":
         out = None
     target = _open_target(out)

@@ -63,6 +63,16 @@ def run(
     ] = None,
     video: Annotated[Video, typer.Option(help="Sim videos: none, failures or all.")] = Video.none,
     video_dir: Annotated[Path, typer.Option(help="Where sim videos go.")] = Path("reports/videos"),
+    record: Annotated[
+        bool,
+        typer.Option(
+            "--record",
+            help="Keep every trial's episode (frames, state, actions; docs/episodes.md), as a protocol's record: block does.",
+        ),
+    ] = False,
+    record_dir: Annotated[
+        Path, typer.Option(help="Where recorded episodes go (export --dataset reads them).")
+    ] = Path("reports/episodes"),
     factory: Annotated[
         str | None, typer.Option(help="Sim: module factory 'pkg.mod:make' for torch: policies.")
     ] = None,
@@ -134,6 +144,8 @@ def run(
             policy_options=opts,
             probed=probed,
             max_consecutive_invalid=max_consecutive_invalid,
+            record=record,
+            record_dir=record_dir,
         )
     else:
         from evo0_eval.backends.operator import OperatorBackend

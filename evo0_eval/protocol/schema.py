@@ -23,6 +23,7 @@ from pydantic import (
 from evo0_eval.ids import ID_PATTERN, Ident
 from evo0_eval.ids import first_duplicate as _first_duplicate
 from evo0_eval.protocol.cellkey import CellKey
+from evo0_eval.protocol.record import Record
 from evo0_eval.protocol.safety import Safety
 from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
@@ -41,6 +42,7 @@ __all__ = [
     "Level",
     "Policies",
     "Protocol",
+    "Record",
     "RingsScore",
     "Score",
     "ScoreSpec",
@@ -370,6 +372,7 @@ class Protocol(Model):
     stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
     analysis: Analysis = Field(default_factory=Analysis)
+    record: Record | None = Field(None, description="Keep each trial's episode (docs/episodes.md)")
     safety: Safety | None = Field(
         None, description="Limits the policy router holds every action chunk to (docs/safety.md)"
     )
@@ -384,6 +387,8 @@ class Protocol(Model):
                 data.pop("sweeps", None)
             if self.analysis == Analysis():
                 data.pop("analysis", None)
+            if self.record is None:
+                data.pop("record", None)
             if self.safety is None:
                 data.pop("safety", None)
         return data

@@ -28,6 +28,8 @@ class SimBackend:
     policy_options: dict | None = None
     probed: dict[str, bool] | None = None
     max_consecutive_invalid: int = 3
+    record: bool = False  # `run --record`: keep every trial's episode (also protocol record:)
+    record_dir: Path = Path("reports/episodes")
     name: str = field(default="sim", init=False)
     operator: str = field(default="sim", init=False)
 
@@ -49,6 +51,8 @@ class SimBackend:
             lease=lease,
             max_consecutive_invalid=self.max_consecutive_invalid,
             cluster=self.cluster,
+            record=self.record,
+            record_dir=self.record_dir,
         )
         status = (
             "interrupted"

@@ -20,6 +20,7 @@ import numpy as np
 from evo0_eval.backends.sim import seeding
 from evo0_eval.backends.sim.gl import ensure_gl_backend
 from evo0_eval.backends.sim.job import PolicyOptions, SimJob
+from evo0_eval.backends.sim.recording import Recorders
 from evo0_eval.backends.sim.validate import resolve_sim
 from evo0_eval.errors import UserError
 from evo0_eval.policies.base import Policy, PolicyError
@@ -79,11 +80,13 @@ class SimWorker:
         *,
         sim=None,
         policies: dict[str, Policy] | None = None,
+        record=None,  # episodes.RecordSettings, or None: no episodes kept
     ):
         ensure_gl_backend()  # before env/render first import mujoco in this process
         self.protocol, self.seed, self.bindings = protocol, campaign_seed, dict(bindings)
         self.sim = sim if sim is not None else resolve_sim(protocol)
         self.video, self.video_dir, self.campaign_id = video, Path(video_dir), campaign_id
+        self.record = record
         self._envs: dict = {}
         self._policies: dict[str, Policy] = dict(policies or {})
         self.policy_options = PolicyOptions.of(policy_options)
@@ -103,6 +106,7 @@ class SimWorker:
             job.policy_options,
             sim=sim,
             policies=policies,
+            record=job.record,
         )
 
     def env(self, task_id: str, flags: frozenset[str]):
@@ -151,7 +155,7 @@ class SimWorker:
             from evo0_eval.backends.sim.panda import embodied_policy
 
             policy = embodied_policy(policy, env)  # Cartesian doubles go through the IK
-        recorder = self._recorder(env, t)
+        recorder = Recorders(self._recorder(env, t), self._episode(env, t, cell))
         try:
             policy.reset(t.task, env.instruction)
             info = play(
@@ -164,11 +168,13 @@ class SimWorker:
                     seeding.stratum(self.protocol, t.condition, t.level),
                 ),
                 env.task.params.time_limit_s,
-                recorder,
+                recorder or None,
             )
         except (PolicyError, PolicyCrash) as exc:  # the trial is void; the campaign goes on
             reason = str(exc) if isinstance(exc, PolicyCrash) else f"policy error: {exc}"
-            self._finish_video(recorder, None, cell)
+            self._finish_video(recorder.video, None, cell)
+            if recorder.episode is not None:
+                recorder.episode.discard()  # a void trial is run again; its episode is not one
             return TrialResult(t.trial_id, t.seq, binding, None, reason, started, _now())
         memo = info.pop("memo")
         checks, metrics = env.task.checks(env, memo)
@@ -186,7 +192,11 @@ class SimWorker:
             self.protocol.failure_tags,
             env.task.failure_tags(env, memo, checks),
         )
-        artifact = self._finish_video(recorder, outcome, cell)
+        artifact = self._finish_video(recorder.video, outcome, cell)
+        if recorder.episode is not None:
+            kept = recorder.episode.keep()
+            if artifact is None and kept is not None:  # the report links the episode's video
+                artifact = str(kept / f"{recorder.episode.writer.cameras[0]}.mp4")
         return TrialResult(
             t.trial_id,
             t.seq,
@@ -237,6 +247,27 @@ class SimWorker:
             s.video_fps,
         )
 
+    def _episode(self, env, t: TrialSpec, cell):
+        if self.record is None:
+            return None
+        from evo0_eval.backends.sim.recording import SimEpisodeRecorder
+        from evo0_eval.episodes import EpisodeMeta
+
+        meta = EpisodeMeta(
+            campaign=self.campaign_id,
+            trial=t.trial_id,
+            seq=t.seq,
+            code=t.code,
+            task=t.task,
+            condition=t.condition,
+            level=t.level,
+            initial=t.initial_index,
+            instruction=env.instruction,
+            source="sim",
+            policy=None if self.protocol.blinding else t.policy,  # revealed from the start
+        )
+        return SimEpisodeRecorder(env, self.record, self.sim.protocol.control_hz, meta)
+
     def _finish_video(self, recorder, outcome: Outcome | None, cell) -> str | None:
         if recorder is None:
             return None
@@ -263,10 +294,12 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
     memo = env.task.start_tracking(env)
     prev, idle, step, t0 = None, 0, 0, time.perf_counter()
     for step in range(max_steps):
+        if recorder is not None:
+            recorder.before(step, env.data)  # the episode's row: what the policy is shown
         action = act_once(env, policy, episode_seed, size)
         env.task.track(env, memo)
         if recorder is not None:
-            recorder.maybe_add(step, env.data)
+            recorder.maybe_add(step, env.data, action)
         idle = idle + 1 if prev is not None and np.array_equal(action, prev) and env.still() else 0
         if idle >= idle_needed:
             break

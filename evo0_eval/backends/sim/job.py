@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from evo0_eval.episodes import RecordSettings
 from evo0_eval.errors import UserError
 
 VIDEO_MODES = ("none", "failures", "all")
@@ -62,6 +63,7 @@ class SimJob:
     bindings: tuple[tuple[str, str], ...]  # (policy id, URI), in the protocol's policy order
     policy_options: PolicyOptions = field(default_factory=PolicyOptions)
     video: VideoSettings = field(default_factory=VideoSettings)
+    record: RecordSettings | None = None  # episodes kept (evo0_eval.episodes), or none
 
     @property
     def binding_map(self) -> dict[str, str]:
@@ -75,6 +77,7 @@ class SimJob:
         policy_options=None,
         video: str = "none",
         video_dir: Path | str = "reports/videos",
+        record: RecordSettings | None = None,
     ) -> SimJob:
         """The job of a stored campaign; `bindings` already resolved (see `resolve_bindings`)."""
         return cls(
@@ -84,6 +87,7 @@ class SimJob:
             bindings=tuple(bindings.items()),
             policy_options=PolicyOptions.of(policy_options),
             video=VideoSettings(video, str(video_dir)),
+            record=record,
         )
 
     def protocol(self):

@@ -62,6 +62,8 @@ def run_sim_campaign(
     lease=None,
     max_consecutive_invalid: int = MAX_CONSECUTIVE_INVALID,
     cluster: str | None = None,
+    record: bool = False,
+    record_dir: Path = Path("reports/episodes"),
 ) -> SimSummary:
     """Play every pending trial of `campaign_id`; bindings from the command line win over the
     protocol's `sim: policies:`. Returns counts; a first Ctrl-C stops after the current trial.
@@ -84,7 +86,13 @@ def run_sim_campaign(
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
     with store.session() as s:
         job, pinned, sim = _job(
-            repo.get_campaign(s, campaign_id), protocol, bindings, policy_options, video, video_dir
+            repo.get_campaign(s, campaign_id),
+            protocol,
+            bindings,
+            policy_options,
+            video,
+            video_dir,
+            (record, record_dir),
         )
         specs = [
             TrialSpec(t.id, t.seq, t.code, t.task, t.condition, t.level, t.initial_index, t.policy)
@@ -205,7 +213,7 @@ class _InvalidStreak:
         )
 
 
-def _job(campaign, protocol, bindings, policy_options, video, video_dir):
+def _job(campaign, protocol, bindings, policy_options, video, video_dir, record=(False, None)):
     """(job, pinned protocol, resolved sim): the one place the sim path resolves anything."""
     from evo0_eval.backends.sim.validate import resolve_sim
     from evo0_eval.protocol.loader import canonical_json, protocol_from_json
@@ -218,9 +226,23 @@ def _job(campaign, protocol, bindings, policy_options, video, video_dir):
     pinned = protocol_from_json(campaign.protocol_json)
     sim = resolve_sim(pinned)  # ProtocolErrors before anything runs
     job = SimJob.for_campaign(
-        campaign, resolve_bindings(pinned, bindings), policy_options, video, video_dir
+        campaign,
+        resolve_bindings(pinned, bindings),
+        policy_options,
+        video,
+        video_dir,
+        _record(pinned, *record),
     )
     return job, pinned, sim
+
+
+def _record(pinned, flag: bool, directory):
+    """The episodes this run keeps: the pinned protocol's `record:` block, or `--record`."""
+    from evo0_eval.backends.sim.render import CAMERAS
+    from evo0_eval.episodes import record_settings
+    from evo0_eval.episodes.settings import DEFAULT_DIRECTORY
+
+    return record_settings(pinned, flag, CAMERAS, str(directory or DEFAULT_DIRECTORY))
 
 
 def cluster_spec(cluster: str | None, workers: int):

@@ -97,6 +97,7 @@ def _resolve(protocol: Protocol, where: Where) -> tuple[ResolvedSim, list[str]]:
         for li, level in enumerate(cond.effective_levels()):
             _resolve_level(protocol, ci, li, level, resolved, where, errors)
     _check_scores(protocol, resolved, where, errors)
+    _check_record(protocol, top, where, errors)
     return resolved, list(dict.fromkeys(errors))  # one line per problem, even if shared
 
 
@@ -225,3 +226,31 @@ def _check_scores(protocol: Protocol, resolved: ResolvedSim, where: Where, error
                 f"does not apply to scene {sim.scene!r} (task {cell.task.id!r}: it has "
                 f"no {dist.needs})"
             )
+
+
+def _check_record(protocol: Protocol, top: C.ProtocolSim, where: Where, errors: list[str]):
+    """A sim run records the scene's own cameras, at a rate the control loop hits exactly
+    (a LeRobot frame's timestamp is its index over the fps, so frames must be evenly spaced)."""
+    from evo0_eval.backends.sim.render import CAMERAS
+
+    rec = protocol.record
+    if rec is None or not rec.episodes:
+        return
+    for i, cam in enumerate(rec.cameras):
+        if cam not in CAMERAS:
+            errors.append(
+                f"{where(('record', 'cameras', i))}: the sim has no camera {cam!r}"
+                f"{did_you_mean(cam, CAMERAS)}; sim cameras: {', '.join(CAMERAS)}"
+            )
+    every = top.control_hz / rec.fps
+    if every < 1 or abs(every - round(every)) > 1e-9:
+        errors.append(
+            f"{where(('record', 'fps'))}: fps {rec.fps} does not divide the sim's control rate "
+            f"({top.control_hz:g} Hz); use a divisor of it, e.g. "
+            f"{', '.join(str(d) for d in _divisors(top.control_hz))}"
+        )
+
+
+def _divisors(hz: float) -> list[int]:
+    whole = int(hz)
+    return [d for d in range(1, min(whole, 60) + 1) if whole % d == 0 and hz == whole] or [1]

@@ -138,7 +138,10 @@ def test_oracle_lifts_and_places_the_can_with_the_panda(shelf_env, seed):
     peak = [start_z]
 
     class Watch:  # the runner's recorder hook, used here to follow the can every step
-        def maybe_add(self, step, data):
+        def before(self, step, data):
+            pass
+
+        def maybe_add(self, step, data, action=None):
             peak.append(float(env.body_pos("can")[2]))
 
     info = play(env, policy, 11 + seed, env.task.params.time_limit_s, Watch())
