@@ -18,6 +18,7 @@ from evo0_eval import __version__
 from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schemes import is_test_double
 from evo0_eval.report.model import LatencyRow, Report, TableInfo, TagRow
+from evo0_eval.report.safety import safety_notes, safety_rows
 from evo0_eval.report.tables.build import (
     DOUBLE_PREFIX,
     Part,
@@ -131,6 +132,8 @@ def collect_report(
         for r in report.latency
     ]
     report.tags = tag_rows(agg, ids, infos)
+    report.safety = safety_rows(source, campaigns, names, infos)  # clamps, holds, stops
+    report.notes += safety_notes(report.safety, campaigns, names)
     if hasattr(source, "station_outcomes"):
         from evo0_eval.report.stations import station_notes
 

@@ -405,6 +405,7 @@ class Report:
     degradation: list[DegradationRow] = field(default_factory=list)  # drops from base
     interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
     sim_assisted: list[Any] = field(default_factory=list)  # report --sim-twin (PPI++)
+    safety: list[Any] = field(default_factory=list)  # report.safety.SafetyRow
 
     @property
     def empty(self) -> bool:
@@ -441,4 +442,5 @@ class Report:
             "degradation": [r.to_dict() for r in self.degradation],
             "interaction": [r.to_dict() for r in self.interaction],
             "sim_assisted": [r.to_dict() for r in self.sim_assisted],
+            "safety": [r.to_dict() for r in self.safety],
         }

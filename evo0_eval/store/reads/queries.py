@@ -500,6 +500,12 @@ class ReportQueries:
     def latency_calls(self, campaign_ids: list[int], double_prefix: str) -> list[PolicyCalls]:
         return latency_calls(self._session, campaign_ids, double_prefix)
 
+    def safety_cells(self, campaign_ids: list[int]) -> list:
+        """Per cell and policy, the safety limits' counts (store.reads.safety)."""
+        from evo0_eval.store.reads.safety import cell_counts
+
+        return cell_counts(self._session, campaign_ids)
+
     def block_outcomes(self, campaign_id: int) -> list[tuple]:
         """Per (cell, initial condition, policy): scored trials and successes (all-pairs)."""
         from evo0_eval.store.reads.blocks import block_outcomes

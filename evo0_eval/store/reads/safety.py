@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.schema import models as m
@@ -74,13 +74,26 @@ def stopped_during(session: Session, campaign_id: int, trial_id: int) -> str | N
 
 
 def trial_counts(session: Session, campaign_ids: list[int]) -> dict[int, dict]:
-    """The latest `safety` record per trial (cumulative, so the latest is the whole)."""
+    """Per trial: the latest `safety` record (cumulative, so the latest is the whole) and
+    `stopped`, the stops recorded while it ran (`estop` events, from any face)."""
     rows = session.execute(
         select(m.Event.trial_id, m.Event.payload)
         .where(m.Event.campaign_id.in_(campaign_ids), m.Event.kind == COUNTS)
         .order_by(m.Event.id)
     ).all()
-    return {tid: dict(p or {}) for tid, p in rows if tid is not None}
+    out = {tid: dict(p or {}) for tid, p in rows if tid is not None}
+    stops = session.execute(
+        select(m.Event.trial_id, func.count())
+        .where(
+            m.Event.campaign_id.in_(campaign_ids),
+            m.Event.kind == STOP,
+            m.Event.trial_id.is_not(None),
+        )
+        .group_by(m.Event.trial_id)
+    ).all()
+    for tid, n in stops:
+        out.setdefault(tid, {"trial": tid})["stopped"] = int(n)
+    return out
 
 
 @dataclass(frozen=True)
