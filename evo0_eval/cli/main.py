@@ -43,6 +43,9 @@ def _register_commands() -> None:
     from evo0_eval.cli import agree_cmds
 
     agree_cmds.register(app)
+    from evo0_eval.cli import check_cmds
+
+    check_cmds.register(app)
     from evo0_eval.cli import review_cmds
 
     review_cmds.register(app)

@@ -28,6 +28,7 @@ from evo0_eval.policies import wire
 from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
 from evo0_eval.router.guard import Guard, SafetyLog, read_actions
 from evo0_eval.router.prompt import Prompts, with_prompt
+from evo0_eval.router.rig import NO_FRAME, is_rig_request
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import RouteFault, Upstream
 from evo0_eval.store.reads import queries
@@ -127,6 +128,7 @@ class Router:
             protocol = repo.campaign_protocol(repo.get_campaign(s, campaign_id))
         self.bindings = check_bindings(protocol.policies.all, bindings)
         self.prompts = Prompts(protocol)  # a level's `instruction:` goes out as the prompt
+        self.last_frame: bytes | None = None  # the robot's newest readable one (check --rig)
         self.max_frame_bytes = int(max_frame_mb * 2**20)
         self.say = log or (lambda text: None)
         self.routes = RouteLog(store, campaign_id, every=flush_every)
@@ -177,6 +179,9 @@ class Router:
     def _handle(self, ws) -> None:
         from websockets.exceptions import ConnectionClosed
 
+        if is_rig_request(ws):  # `check --rig ws://...`: the newest frame, then close
+            ws.send(self.last_frame or NO_FRAME)
+            return
         conn = _Connection(self)
         try:
             ws.send(self._metadata_frame)
@@ -211,6 +216,7 @@ class _Connection:
                 f"the router cannot read this request frame ({unreadable}); it was not "
                 "forwarded, and the running trial goes on"
             )
+        self.r.last_frame = frame  # as the robot sent it (no prompt set): `check --rig`
         try:
             running = self.watch.current()
         except Exception as exc:  # noqa: BLE001 - e.g. the DB busy past its timeout: say so, keep serving

@@ -107,6 +107,8 @@ def run_sim_campaign(
         # The preflight rendered (EGL) and may have run torch here: neither survives a fork
         # (children hang on their first render or parallel op), so start workers fresh.
         method = "spawn"
+    serial = where is None and (workers == 1 or len(specs) <= 1)
+    worker = _sane_worker(job, pinned, sim, live, specs, serial)
     t0 = time.perf_counter()
     with _StopOnInterrupt() as stop, progress_reporter(console, len(specs), summary) as report:
         stop.on_request = report.stopping
@@ -117,10 +119,8 @@ def run_sim_campaign(
         )
         watch = Watcher(service, report.say)
         todo = watch.wanted(specs)  # lazily drops trials a stopping decision skipped
-        if where is None and (workers == 1 or len(specs) <= 1):
-            results = _serial(
-                todo, SimWorker.from_job(job, protocol=pinned, sim=sim, policies=live), stop
-            )
+        if serial:
+            results = _serial(todo, worker, stop)
         else:
             close_all(live)  # a pool or each Dask worker builds its own, once per process
             results = _parallel(todo, job, where, min(workers, len(specs)), stop, method, summary)
@@ -134,6 +134,27 @@ def run_sim_campaign(
     if summary.stopped_reason:
         raise UserError(summary.stopped_reason, location=f"campaign {campaign_id}")
     return summary
+
+
+def _sane_worker(
+    job: SimJob, pinned, sim, live: dict, specs: list[TrialSpec], serial: bool
+) -> SimWorker:
+    """The serial run's worker, after the scoring sanity check of every scene it will play
+    (`sanity.check_scenes`: a UserError before anything is stored). A pooled or clustered
+    run checks here too, on envs it then releases (each worker builds its own)."""
+    from evo0_eval.backends.sim.sanity import check_scenes
+
+    worker = SimWorker.from_job(job, protocol=pinned, sim=sim, policies=live if serial else {})
+    try:
+        check_scenes(worker, specs)
+    except BaseException:
+        worker.close()  # and, serial, the policies it was lent
+        if not serial:
+            close_all(live)
+        raise
+    if not serial:
+        worker.release_envs()
+    return worker
 
 
 def _parallel(todo, job: SimJob, where, workers: int, stop, method: str, summary: SimSummary):

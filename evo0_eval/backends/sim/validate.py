@@ -106,6 +106,8 @@ def _resolve_level(protocol, ci, li, level, resolved, where, errors) -> None:
     own = cond.levels and level.sim
     path = ("conditions", ci, "levels", li, "sim") if own else ("conditions", ci, "sim")
     merged = {**(cond.sim or {}), **(level.sim or {})}
+    if not merged and (level.instruction or cond.instruction) is not None:
+        merged = {"disturbance": "none"}  # only the words change: the scene stays the base's
     kind = merged.get("disturbance")
     if kind is None:
         at = path if (own or cond.sim) else ("conditions", ci)
