@@ -171,6 +171,8 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
             masks[cid] = redactor_for(session, camp)
 
     def rows_out():
+        from evo0_eval.store.reads.execution import METRIC_COLUMNS
+
         for row in rows:
             mask = masks.get(row["campaign"])
             if mask is not None:
@@ -179,6 +181,7 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
                     "policy": "",
                     "binding": None,
                     **{k: mask(row[k]) for k in ("notes", "artifact", "invalid_reason")},
+                    **dict.fromkeys(METRIC_COLUMNS),  # latency and duration split the arms
                 }
             yield row
 

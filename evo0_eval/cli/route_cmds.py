@@ -82,6 +82,8 @@ def route(
             api_key=key,
             limits=replace(LIMITS, max_connections=max_connections),
         )
+        for line in router.identity.preflight():  # fingerprints before trial 1
+            typer.echo(f"route: {line}", err=True)
         try:
             bound = router.listen(host, port)
         except OSError as exc:
@@ -100,6 +102,8 @@ def route(
             pass
         finally:
             router.shutdown()
+        if router.identity.stopped:  # a policy server changed mid-campaign (router.identity)
+            raise UserError(router.identity.stopped)
         typer.echo(
             "Router stopped; every trial's latency record is stored "
             f"(`evo0-eval route --campaign {campaign} --stats`)."

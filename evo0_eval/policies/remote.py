@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Self
 from urllib.parse import parse_qsl, urlsplit
 
@@ -28,6 +29,7 @@ from evo0_eval.policies.base import (
     check_action,
     latency_summary,
 )
+from evo0_eval.policies.identity import ServerIdentity, identify
 from evo0_eval.policies.remote_frames import (
     encode_observation,
     error_line,
@@ -74,6 +76,11 @@ class RemotePolicy(Policy):
         self._chunks = ActionChunks(self.options.replan_steps)
         self._dim = self.options.action_dim
         self._ws: ClientConnection | None = None
+        # The server's metadata fingerprint (policies.identity): `identity` the open
+        # connection's, `seen` one per connect since reset(), `on_identity` may refuse one.
+        self.identity: ServerIdentity | None = None
+        self.seen: list[ServerIdentity] = []
+        self.on_identity: Callable[[ServerIdentity], None] | None = None
 
     @classmethod
     def from_uri(cls, uri: str, **options: Any) -> Self:
@@ -174,6 +181,7 @@ class RemotePolicy(Policy):
                 _pause(opts.backoff_s * 2 ** (attempt - 1))
             try:
                 self._ws, self.metadata = self._connect_once()
+                self._identified()
                 return
             except InvalidStatus as exc:
                 status = exc.response.status_code
@@ -186,6 +194,17 @@ class RemotePolicy(Policy):
                 last = failure_reason(exc)
         tries = f"{opts.retries} tr{'y' if opts.retries == 1 else 'ies'}"
         raise PolicyError(f"cannot reach {self.endpoint}: {last} ({tries})")
+
+    def _identified(self) -> None:
+        """Fingerprint the metadata just read; a refused identity drops the connection."""
+        self.identity = identify(self.metadata)
+        self.seen.append(self.identity)
+        if self.on_identity is not None:
+            try:
+                self.on_identity(self.identity)
+            except BaseException:
+                self._drop()
+                raise
 
     def _oversize(self, what: str) -> PolicyError:
         return PolicyError(
@@ -294,6 +313,7 @@ class RemotePolicy(Policy):
         self.server_timings = []
         self.episodes += 1
         self._recv_left_s = self.options.recv_timeout_s
+        self.seen = []
 
     def act(self, observation: Observation) -> np.ndarray:
         """Next row of the current chunk; a new query when the open-loop steps are used up."""

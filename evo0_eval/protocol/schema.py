@@ -23,6 +23,7 @@ from pydantic import (
 from evo0_eval.ids import ID_PATTERN, Ident
 from evo0_eval.ids import first_duplicate as _first_duplicate
 from evo0_eval.protocol.cellkey import CellKey
+from evo0_eval.protocol.identity import Identity
 from evo0_eval.protocol.record import Record
 from evo0_eval.protocol.safety import Safety
 from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
@@ -372,6 +373,9 @@ class Protocol(Model):
     stopping: Stopping | None = None
     sim: dict[str, Any] | None = None
     analysis: Analysis = Field(default_factory=Analysis)
+    identity: Identity | None = Field(
+        None, description="Whether a policy server may change identity mid-campaign"
+    )
     record: Record | None = Field(None, description="Keep each trial's episode (docs/episodes.md)")
     safety: Safety | None = Field(
         None, description="Limits the policy router holds every action chunk to (docs/safety.md)"
@@ -387,6 +391,8 @@ class Protocol(Model):
                 data.pop("sweeps", None)
             if self.analysis == Analysis():
                 data.pop("analysis", None)
+            if self.identity is None:
+                data.pop("identity", None)
             if self.record is None:
                 data.pop("record", None)
             if self.safety is None:

@@ -10,6 +10,7 @@ from pydantic_core import ErrorDetails
 
 from evo0_eval import scores
 from evo0_eval.protocol import schema
+from evo0_eval.protocol.identity import Identity, unknown_policies
 from evo0_eval.protocol.safety import EndEffector, Safety, SafetyDim
 from evo0_eval.protocol.sweeps import Sweep, sweep_errors
 from evo0_eval.protocol.templates import template_problem
@@ -30,6 +31,7 @@ _LIST_ITEM_MODELS: dict[str, type[BaseModel]] = {
 _DICT_MODELS: dict[str, type[BaseModel]] = {
     "policies": schema.Policies,
     "analysis": schema.Analysis,
+    "identity": Identity,
     "safety": Safety,
     "end_effector": EndEffector,
 }
@@ -184,7 +186,7 @@ def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
         problem = template_problem(text, SETUP_FIELDS)
         if problem:
             lines.append(f"{_where(path, located)}: {_dotted(path)}: {problem}")
-    return lines + instruction_problems(protocol, located)
+    return lines + instruction_problems(protocol, located) + identity_problems(protocol, located)
 
 
 def _uses_task_instruction(text: str) -> bool:
@@ -215,3 +217,11 @@ def instruction_problems(protocol: schema.Protocol, located: Located) -> list[st
                     "write it around {instruction}"
                 )
     return lines
+
+
+def identity_problems(protocol: schema.Protocol, located: Located) -> list[str]:
+    """`identity.allow_change` may name only the protocol's policies (sweep variants too)."""
+    names = list(dict.fromkeys([*protocol.policies.all, *protocol.policies.compare]))
+    problem = unknown_policies(protocol.identity, names)
+    path: Path_ = ("identity", "allow_change")
+    return [f"{_where(path, located)}: {problem}"] if problem else []

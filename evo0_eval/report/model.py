@@ -394,6 +394,7 @@ class Report:
     protocols: list[dict[str, Any]] = field(default_factory=list)  # summaries for HTML
     artifacts: list[Artifact] = field(default_factory=list)  # trial videos
     latency: list[LatencyRow] = field(default_factory=list)
+    durations: list[Any] = field(default_factory=list)  # report.durations.DurationRow
     tags: list[TagRow] = field(default_factory=list)  # failure-tag breakdown
     notes: list[str] = field(default_factory=list)
     ranking: list[RankingRow] = field(default_factory=list)  # all-pairs protocols only
@@ -431,6 +432,7 @@ class Report:
             "descriptive": [a.to_dict() for a in self.averages],
             "tables": [t.to_dict() for t in self.tables],
             "latency": [r.to_dict() for r in self.latency],
+            "durations": [r.to_dict() for r in self.durations],
             "tags": [r.to_dict() for r in self.tags],
             "deviations": [d.to_dict() for d in self.deviations],
             "omnibus": clean(self.omnibus),

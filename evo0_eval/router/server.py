@@ -27,10 +27,11 @@ from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.router.gate import LIMITS, Gate, RouterLimits, TrialOwners, serve_options
 from evo0_eval.router.guard import Guard, SafetyLog, read_actions
+from evo0_eval.router.identity import STOPPED, RouterIdentity
 from evo0_eval.router.prompt import Prompts, with_prompt
 from evo0_eval.router.rig import NO_FRAME, is_rig_request
 from evo0_eval.router.stats import RouteLog
-from evo0_eval.router.upstream import RouteFault, Upstream
+from evo0_eval.router.upstream import CHANGED, RouteFault, Upstream
 from evo0_eval.store.reads import queries
 from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.writes import repo
@@ -131,6 +132,7 @@ class Router:
         self.last_frame: bytes | None = None  # the robot's newest readable one (check --rig)
         self.max_frame_bytes = int(max_frame_mb * 2**20)
         self.say = log or (lambda text: None)
+        self.identity = RouterIdentity(store, campaign_id, self.bindings)  # router.identity
         self.routes = RouteLog(store, campaign_id, every=flush_every)
         self.safety = protocol.safety  # the protocol's limits (router/guard.py), None: none
         self.safety_log = SafetyLog(store, campaign_id, every=flush_every)
@@ -208,6 +210,8 @@ class _Connection:
 
     def route(self, frame: bytes | str) -> bytes | str:
         """The reply frame for one request frame: the server's reply or an error text."""
+        if self.r.identity.stopped:
+            return STOPPED
         if isinstance(frame, str):
             return "the router expects binary msgpack request frames (openpi's client sends them)"
         unreadable = _unreadable(frame)
@@ -264,6 +268,8 @@ class _Connection:
         except RouteFault as fault:
             self.r.routes.fault(running.id, fault.reason, fault.detail)
             self.r.say(f"trial {running.id}: {fault.reason}")
+            if fault.reason == CHANGED:
+                self.r.identity.stop(fault.detail, self.r.say)
             return (
                 f"the policy server failed during trial {running.id}: {fault.reason}; "
                 "the operator session marks it invalid"
@@ -279,6 +285,8 @@ class _Connection:
         if self.due is not None:
             self.due, trial_id = None, self.due
             self.r.routes.flush(trial_id)
+        if self.r.identity.stopped:  # the robot has its error reply: now shut down
+            self.r.identity.shut(self.r.shutdown)
         self.guard.settle()
 
     def _stop(self, reason: str, detail: str) -> None:
@@ -289,7 +297,8 @@ class _Connection:
 
     def _upstream(self, policy: str) -> Upstream:
         if policy not in self.upstreams:
-            self.upstreams[policy] = Upstream.from_uri(self.r.bindings[policy])
+            up = Upstream.from_uri(self.r.bindings[policy])
+            self.upstreams[policy] = self.r.identity.attach(up, policy)
         return self.upstreams[policy]
 
     def close(self) -> None:

@@ -2,7 +2,9 @@
 
 The router holds no campaign lease, so it never touches a trial: it appends a `route` event
 (`repo.record_route`) with the trial's cumulative record — calls, p50/p95 of the upstream
-round trip in ms, the fault count and the first fault's reason — when a server fault
+round trip in ms, the rollout's duration as the router sees it (`duration_s`: from the
+first call's request to the latest reply), the fault count and the first fault's reason —
+when a server fault
 happens (at once: the operator session acts on it at its next prompt), every `every` calls,
 when a connection moves on to another trial, and when a connection or the router closes.
 The latest record of a trial is its whole record (`queries.route_stats`).
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 
 from evo0_eval.store.reads import queries
@@ -30,6 +33,8 @@ class _Trial:
     fault: str = ""
     detail: str = ""
     flushed: tuple[int, int] = (0, 0)  # (calls, faults) in the last stored record
+    first_s: float = 0.0  # perf_counter when the trial's first call was sent
+    last_s: float = 0.0  # ... and when its latest reply came back
 
     def payload(self, trial_id: int) -> dict:
         import numpy as np
@@ -41,6 +46,7 @@ class _Trial:
                 p50_ms=round(float(p50), 3),
                 p95_ms=round(float(p95), 3),
                 mean_ms=round(float(np.mean(self.latencies_ms)), 3),
+                duration_s=round(self.last_s - self.first_s, 3),
             )
         if self.fault:
             out["fault"] = self.fault
@@ -64,8 +70,12 @@ class RouteLog:
     def call(self, trial_id: int, latency_ms: float) -> bool:
         """Count one call; True when the trial's record is due to be stored. The caller
         flushes after relaying the reply, so the robot never waits on a DB commit."""
+        now = time.perf_counter()
         with self._lock:
             rec = self.trials.setdefault(trial_id, _Trial())
+            if not rec.latencies_ms:  # the rollout, as the router sees it, starts here
+                rec.first_s = now - latency_ms / 1000.0
+            rec.last_s = now
             rec.latencies_ms.append(latency_ms)
             return len(rec.latencies_ms) - rec.flushed[0] >= self.every
 

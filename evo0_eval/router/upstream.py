@@ -23,6 +23,7 @@ from evo0_eval.errors import UserError
 from evo0_eval.policies import wire
 from evo0_eval.policies.base import PolicyError
 from evo0_eval.policies.remote import RemotePolicy, failure_reason, frame_too_big
+from evo0_eval.service.identity import IdentityChanged
 
 SERVER = "the policy server"
 # The only fault reasons a blinded reader sees (the same words whichever policy failed).
@@ -31,6 +32,7 @@ NO_ANSWER = f"{SERVER} did not answer in time"
 DROPPED = f"{SERVER} dropped the connection mid-trial"
 REPORTED = f"{SERVER} reported an error"
 BAD_REPLY = f"{SERVER} sent an invalid reply"
+CHANGED = f"{SERVER} is not the one this campaign started with"  # service.identity
 DETAIL_MAX = 4000  # characters of a server's own error text kept in the fault's detail
 
 
@@ -65,6 +67,8 @@ class Upstream(RemotePolicy):
 
         try:
             self._ensure_connected()
+        except IdentityChanged as exc:  # the line names the binding: detail only
+            raise RouteFault(CHANGED, detail=str(exc)) from None
         except (PolicyError, UserError) as exc:
             raise RouteFault(UNREACHABLE, detail=str(exc)) from None
         assert self._ws is not None  # _ensure_connected connects or raises

@@ -19,9 +19,27 @@ from datetime import datetime
 from typing import IO, Any
 
 from evo0_eval.report.render.escape import csv_cell, json_text
-from evo0_eval.store.reads.trial_table import COLUMNS, trial_rows
+from evo0_eval.store.reads.execution import METRIC_COLUMNS, with_metrics
+from evo0_eval.store.reads.trial_table import COLUMNS
+from evo0_eval.store.reads.trial_table import trial_rows as table_rows
 
-__all__ = ["COLUMNS", "csv_values", "is_terminal", "trial_rows", "write_csv", "write_jsonl"]
+__all__ = [
+    "COLUMNS",
+    "EXPORT_COLUMNS",
+    "csv_values",
+    "is_terminal",
+    "trial_rows",
+    "write_csv",
+    "write_jsonl",
+]
+# What `import` reads back, then each trial's execution metrics (store.reads.execution):
+# measurements of the run, which `import` accepts and leaves out (an import records scores).
+EXPORT_COLUMNS = (*COLUMNS, *METRIC_COLUMNS)
+
+
+def trial_rows(session, campaign_ids: list[int]) -> Iterator[dict]:
+    """The rows to export: the trial table's, each with its execution metrics."""
+    return with_metrics(session, table_rows(session, campaign_ids))
 
 
 def is_terminal(out: IO[str]) -> bool:
@@ -51,8 +69,8 @@ def write_jsonl(rows: Iterator[dict], out: IO[str]) -> int:
 def csv_values(d: dict) -> list[Any]:
     """Spreadsheet-friendly: y/n for booleans, stage=y|n lists, comma-separated tags."""
     out = []
-    for key in COLUMNS:
-        v = d[key]
+    for key in EXPORT_COLUMNS:
+        v = d.get(key)
         if key == "success":
             v = "" if v is None else ("y" if v else "n")
         elif key == "stages":
@@ -70,7 +88,7 @@ def write_csv(rows: Iterator[dict], out: IO[str]) -> int:
     if shown:
         from evo0_eval.textsafe import visible
     w = csv.writer(out)
-    w.writerow(COLUMNS)
+    w.writerow(EXPORT_COLUMNS)
     count = 0
     for d in rows:
         values = csv_values(d)

@@ -22,6 +22,7 @@ from typing import Any
 
 from evo0_eval.errors import UserError
 from evo0_eval.report.render.escape import csv_uncell
+from evo0_eval.store.reads.execution import METRIC_COLUMNS
 from evo0_eval.store.reads.trial_table import COLUMNS
 
 MAX_BYTES = 512 * 1024 * 1024  # a million exported trials are ~150 MB
@@ -186,7 +187,7 @@ class Source:
             if name and name in seen:
                 raise _fatal(self.path, line, f"column {name[:40]!r} appears twice in the header")
             seen.add(name)
-        unknown = [n for n in names if n and n not in COLUMNS]
+        unknown = [n for n in names if n and n not in COLUMNS and n not in METRIC_COLUMNS]
         if unknown:
             raise _fatal(
                 self.path,
@@ -338,7 +339,7 @@ _SCALAR = (str, int, float, bool, type(None))
 def _check_json_value(key: str, value: Any) -> None:
     """Only the shapes export writes: scalars, a list of tags, stages as {name: bool} or a
     list; so nothing nested reaches validation and no value passes the CSV field limit."""
-    if key not in COLUMNS:
+    if key not in COLUMNS and key not in METRIC_COLUMNS:  # metrics: read, left out
         raise RowError(f"unknown column {key[:40]!r} (columns: {', '.join(COLUMNS)})")
     if isinstance(value, str) and len(value) > FIELD_LIMIT:
         raise RowError(f"the {key} value is longer than {FIELD_LIMIT} characters")

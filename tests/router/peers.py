@@ -34,6 +34,7 @@ class OpenpiPeer:
         from websockets.sync.server import serve
 
         self.name, self.value, self.reply = name, value, reply
+        self.metadata = {"policy_name": name, "model": f"{name}-droid"}  # a test may change it
         self.calls = 0
         self._pack = msgpack_numpy.packb
         self._unpack = msgpack_numpy.unpackb
@@ -45,7 +46,7 @@ class OpenpiPeer:
     def _handle(self, ws) -> None:
         from websockets.exceptions import ConnectionClosed
 
-        ws.send(self._pack({"policy_name": self.name, "model": f"{self.name}-droid"}))
+        ws.send(self._pack(self.metadata))
         try:
             for frame in ws:
                 obs = self._unpack(frame)

@@ -16,7 +16,7 @@ from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
 from evo0_eval.store.writes import bulk, repo
-from evo0_eval.transfer.exporter import COLUMNS
+from evo0_eval.transfer.exporter import COLUMNS, EXPORT_COLUMNS
 from evo0_eval.transfer.importer import ImportErrors, validate_file
 from tests.conftest import PROTOCOLS, cli, write
 from tests.report.conftest import invoke
@@ -124,7 +124,7 @@ def test_export_to_stdout_is_one_row_per_trial(tmp_path, db_url):
     _robustness_campaign(db)
     res = invoke("export", "--db", db, "--format", "jsonl")
     rows = [json.loads(line) for line in res.stdout.splitlines()]
-    assert len(rows) == 222 and list(rows[0]) == list(COLUMNS)
+    assert len(rows) == 222 and list(rows[0]) == list(EXPORT_COLUMNS)
     staged = next(r for r in rows if r["stages"])
     assert list(staged["stages"]) == ["picked_correct", "placed"]
 

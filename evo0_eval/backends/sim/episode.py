@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from evo0_eval.backends.sim import seeding
+from evo0_eval.backends.sim.execution import execution_extra
 from evo0_eval.backends.sim.gl import ensure_gl_backend
 from evo0_eval.backends.sim.job import PolicyOptions, SimJob
 from evo0_eval.backends.sim.recording import Recorders
@@ -53,6 +54,7 @@ class TrialResult:
     ended_at: datetime
     artifact: str | None = None
     label: str = ""  # what the progress line shows, e.g. "centering/-/- pi0: 4/5"
+    identities: tuple = ()  # the policy server's fingerprints at connects during the trial
 
 
 class PolicyCrash(Exception):
@@ -147,6 +149,12 @@ class SimWorker:
         return env, cell
 
     def run(self, t: TrialSpec) -> TrialResult:
+        """Play `t`; the result carries the server fingerprints read during it (sim.identity)."""
+        result = self._play(t)
+        result.identities = tuple(getattr(self._policies.get(t.policy), "seen", ()))
+        return result
+
+    def _play(self, t: TrialSpec) -> TrialResult:
         started = _now()
         binding = self.bindings[t.policy]
         env, cell = self.prepare(t)
@@ -178,7 +186,7 @@ class SimWorker:
             return TrialResult(t.trial_id, t.seq, binding, None, reason, started, _now())
         memo = info.pop("memo")
         checks, metrics = env.task.checks(env, memo)
-        latency = policy.latency_summary() if hasattr(policy, "latency_summary") else {}
+        latency = execution_extra(info, policy)  # duration, calls, latency (sim.execution)
         outcome = to_outcome(
             cell,
             checks,
@@ -293,10 +301,11 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
     size = tuple(settings.image_size)
     memo = env.task.start_tracking(env)
     prev, idle, step, t0 = None, 0, 0, time.perf_counter()
+    act_ms: list[float] = []  # each act() call's time: the loop's policy calls
     for step in range(max_steps):
         if recorder is not None:
             recorder.before(step, env.data)  # the episode's row: what the policy is shown
-        action = act_once(env, policy, episode_seed, size)
+        action = act_once(env, policy, episode_seed, size, act_ms)
         env.task.track(env, memo)
         if recorder is not None:
             recorder.maybe_add(step, env.data, action)
@@ -306,6 +315,7 @@ def play(env, policy: Policy, episode_seed: int, time_limit: float, recorder) ->
         prev = action
     return {
         "memo": memo,
+        "act_ms": act_ms,
         "steps": step + 1,
         "sim_time_s": round(env.data.time, 3),
         "timed_out": idle < idle_needed,
@@ -323,15 +333,21 @@ def observe(env, policy: Policy, episode_seed: int, size: tuple[int, int]):
     return env.observation(images, episode_seed, privileged=policy.is_test_double)
 
 
-def act_once(env, policy: Policy, episode_seed: int, size: tuple[int, int]) -> np.ndarray:
-    """One observe → act → step; the checked action (PolicyError / PolicyCrash otherwise)."""
+def act_once(
+    env, policy: Policy, episode_seed: int, size: tuple[int, int], act_ms: list | None = None
+) -> np.ndarray:
+    """One observe → act → step; the checked action (PolicyError / PolicyCrash otherwise).
+    `act_ms` gets the time `act()` took (the sim's per-call latency)."""
     obs = observe(env, policy, episode_seed, size)
+    start = time.perf_counter()
     try:
         raw = policy.act(obs)
     except (PolicyError, UserError):
         raise  # UserError: a set-up mistake (e.g. a missing camera) stops the campaign
     except Exception as exc:
         raise PolicyCrash(f"policy raised {type(exc).__name__}: {exc}") from exc
+    if act_ms is not None:
+        act_ms.append((time.perf_counter() - start) * 1000.0)
     return env.step(raw)  # checks the action: PolicyError if malformed
 
 

@@ -19,9 +19,11 @@ from typing import Any
 
 from evo0_eval.backends.sim.bindings import ProbedPolicies, close_all, probe, resolve_bindings
 from evo0_eval.backends.sim.episode import SimWorker, TrialResult, TrialSpec
+from evo0_eval.backends.sim.identity import screened
 from evo0_eval.backends.sim.job import VIDEO_MODES, PolicyOptions, SimJob  # noqa: F401 (re-export)
 from evo0_eval.backends.sim.progress import progress_reporter
 from evo0_eval.errors import UserError
+from evo0_eval.service.identity import IdentityLedger
 
 OPERATOR = "sim"
 START_METHODS = ("fork", "spawn", "forkserver")
@@ -124,6 +126,8 @@ def run_sim_campaign(
         else:
             close_all(live)  # a pool or each Dask worker builds its own, once per process
             results = _parallel(todo, job, where, min(workers, len(specs)), stop, method, summary)
+        ledger = IdentityLedger(store, campaign_id, pinned, face=OPERATOR)
+        results = screened(results, ledger, live, job.binding_map, specs, summary)
         _store_all(results, service, specs, summary, report, watch, max_consecutive_invalid)
         summary.interrupted = stop.requested
         summary.stopping, summary.overshoot = watch.lines, watch.overshoot

@@ -9,6 +9,7 @@ from typing import cast
 
 from evo0_eval.report.deviations import NONE_TEXT
 from evo0_eval.report.model import ComparisonRow, ReferenceCheck, Report, TableInfo
+from evo0_eval.report.render.durations import duration_grids
 from evo0_eval.report.render.layout import (
     Grid,
     GridCell,
@@ -52,6 +53,7 @@ def sections(report: Report) -> list[Section]:
                 tags=tags_grid(report, info),
             )
         )
+        out[-1].extra[:0] = duration_grids(report, info)  # beside success (render.durations)
     return out
 
 

@@ -506,6 +506,12 @@ class ReportQueries:
 
         return cell_counts(self._session, campaign_ids)
 
+    def cell_metrics(self, campaign_ids: list[int]) -> list:
+        """Per cell and policy, its done trials' execution metrics (the duration table)."""
+        from evo0_eval.store.reads.execution import cell_metrics
+
+        return cell_metrics(self._session, campaign_ids)
+
     def block_outcomes(self, campaign_id: int) -> list[tuple]:
         """Per (cell, initial condition, policy): scored trials and successes (all-pairs)."""
         from evo0_eval.store.reads.blocks import block_outcomes

@@ -1,0 +1,79 @@
+"""The report's "duration" table: per cell and policy, how its scored trials ran — rollout
+duration, policy calls, latency p50/p95 and safety clamps (store.reads.execution gathers
+each trial's record; stats.execution summarises a cell's). Only reports show it, and a
+report of a blinded, unfinished campaign is refused (`collect_report`): per-trial latency
+and duration are an arm's fingerprint."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from evo0_eval.report.jsonable import clean
+from evo0_eval.stats.execution import summarize
+
+DURATION_KEYS = ("table", "task", "condition", "level", "policy")
+
+
+@dataclass(frozen=True)
+class DurationRow:
+    """One cell and policy: `trials` scored trials; None where no trial measured it."""
+
+    table: str
+    task: str
+    condition: str | None
+    level: str | None
+    policy: str
+    label: str
+    trials: int
+    duration_median_s: float | None
+    duration_q1_s: float | None
+    duration_q3_s: float | None
+    calls_median: float | None
+    calls_total: int | None
+    p50_median_ms: float | None
+    p95_median_ms: float | None
+    clamps_total: int | None
+    clamped_trials: int | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return clean(asdict(self))
+
+
+def duration_rows(source, campaigns, names: dict[int, str], infos) -> list[DurationRow]:
+    """Rows in each protocol's cell order, then its policy order; none without records."""
+    if not campaigns or not hasattr(source, "cell_metrics"):
+        return []
+    by_id = {c.id: c for c in campaigns}
+    rows = []
+    for cell in source.cell_metrics(sorted(by_id)):
+        protocol = by_id[cell.campaign_id].protocol
+        labels = infos[cell.campaign_id].labels
+        s = summarize(cell.trials)
+        rows.append(
+            (
+                _order(protocol, cell),
+                DurationRow(
+                    names[cell.campaign_id],
+                    cell.task,
+                    cell.condition,
+                    cell.level,
+                    cell.policy,
+                    labels.get(cell.policy, cell.policy),
+                    **asdict(s),
+                ),
+            )
+        )
+    return [row for _, row in sorted(rows, key=lambda kv: kv[0])]
+
+
+def _order(protocol, cell) -> tuple:
+    keys = [c.key for c in protocol.cells()]
+    key = (cell.task, cell.condition, cell.level)
+    policies = protocol.policies.all
+    return (
+        cell.campaign_id,
+        keys.index(key) if key in keys else len(keys),
+        policies.index(cell.policy) if cell.policy in policies else len(policies),
+        cell.policy,
+    )

@@ -1,0 +1,106 @@
+"""Execution metrics of routed trials: each trial's rollout duration, policy calls and latency
+p50/p95 are stored by the router, shown per cell in the report's "duration" table and
+exported as columns once the campaign is revealed, and never while it is blinded (nor the
+servers' fingerprints)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+
+from evo0_eval.backends.operator import OperatorBackend
+from evo0_eval.backends.terminal import Terminal
+from evo0_eval.campaign import run_campaign
+from evo0_eval.store.reads.identities import identities
+from evo0_eval.store.reads.queries import route_stats
+from tests.conftest import cli
+from tests.router.conftest import RobotAtPrompts
+from tests.router.peers import droid_observation
+
+CALLS = 3
+METRICS = ("duration_s", "policy_calls", "latency_p50_ms", "latency_p95_ms", "clamps")
+
+
+def _export(db: str) -> list[dict]:
+    res = cli("export", "--db", db, "--format", "csv")
+    assert res.returncode == 0, res.stderr
+    return list(csv.DictReader(io.StringIO(res.stdout)))
+
+
+def _blinded_views(db: str, campaign_id: int, fingerprints: list[str]) -> None:
+    """What anyone may read mid-campaign: no metric per trial, no fingerprint anywhere."""
+    rows = _export(db)
+    assert rows and all(row[k] == "" for row in rows for k in METRICS)
+    shown = [
+        cli("export", "--db", db, "--format", "jsonl").stdout,
+        cli("status", "--db", db, "--format", "json").stdout,
+        cli("route", "--campaign", str(campaign_id), "--db", db, "--stats").stdout,
+        cli("report", "--db", db, "--format", "json", "--out", "-").stdout,
+    ]
+    assert "blinded" in shown[2] and "p50" not in shown[2]
+    for text in shown:
+        for fp in fingerprints:
+            assert fp not in text and fp[:12] not in text
+
+
+def test_routed_trials_metrics_are_stored_reported_and_exported(tmp_path, campaign, router):
+    from openpi_client.websocket_client_policy import WebsocketClientPolicy
+
+    store, camp = campaign
+    db = str(tmp_path / "t.db")
+    router.identity.preflight()
+    with store.session() as s:
+        fingerprints = [x.fingerprint for x in identities(s, camp.id)]
+    assert len(fingerprints) == 2
+    robot = WebsocketClientPolicy(host="127.0.0.1", port=router.port)
+    rollouts = []
+
+    def rollout():
+        rollouts.append(None)
+        if len(rollouts) == 2:  # trial 1 is scored, the campaign still blinded
+            _blinded_views(db, camp.id, fingerprints)
+        for i in range(CALLS):
+            robot.infer(droid_observation(i))
+
+    out = io.StringIO()
+    term = Terminal(RobotAtPrompts(out, rollout), out, io.StringIO(), interactive=False)
+    assert run_campaign(store, camp, OperatorBackend("ann", term=term)).status == "finished"
+    robot._ws.close()
+    router.shutdown()
+    with store.session() as s:
+        records = route_stats(s, camp.id)
+    assert len(records) == 6
+    for rec in records.values():
+        assert rec["calls"] == CALLS and rec["duration_s"] > 0
+        assert rec["duration_s"] * 1000 >= CALLS * rec["p50_ms"] * 0.5  # spans the calls
+
+    rows = _export(db)  # finished: revealed
+    assert len(rows) == 6
+    for row in rows:
+        rec = records[int(row["trial"])]
+        assert int(row["policy_calls"]) == CALLS and row["clamps"] == ""
+        assert float(row["duration_s"]) == rec["duration_s"]
+        assert float(row["latency_p50_ms"]) == rec["p50_ms"]
+        assert float(row["latency_p95_ms"]) == rec["p95_ms"]
+
+    report = json.loads(cli("report", "--db", db, "--format", "json", "--out", "-").stdout)
+    durations = report["durations"]
+    assert {(r["task"], r["policy"]) for r in durations} == {
+        (task, policy) for task in ("pick", "place") for policy in ("pi0", "evo0")
+    }
+    for r in durations:
+        mine = [rec for rec in records.values() if _cell(rows, rec) == (r["task"], r["policy"])]
+        assert r["trials"] == len(mine) and r["calls_median"] == CALLS
+        assert r["calls_total"] == CALLS * len(mine)
+        assert 0 < r["duration_q1_s"] <= r["duration_median_s"] <= r["duration_q3_s"]
+        assert 0 < r["p50_median_ms"] <= r["p95_median_ms"]
+    md = cli("report", "--db", db, "--format", "md", "--out", "-").stdout
+    assert "### routed: duration" in md and "Calls per trial" in md
+    text = cli("report", "--db", db, "--format", "table", "--out", "-").stdout
+    assert "routed: duration" in text
+
+
+def _cell(rows: list[dict], rec: dict) -> tuple[str, str]:
+    row = next(r for r in rows if int(r["trial"]) == rec["trial"])
+    return row["task"], row["policy"]
