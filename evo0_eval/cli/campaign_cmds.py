@@ -235,6 +235,8 @@ def amend(
         )
     typer.echo(f"Trial {done.trial}: {one_line(done.before)} -> {one_line(done.after)}")
     typer.echo(f"outcome version {done.version} recorded ({one_line(reason.strip())}).")
+    if done.video:
+        typer.echo(f"Video: {one_line(done.video)}")
     for line in done.lines:  # a decision the amended outcomes no longer reach is withdrawn
         typer.echo(line)
 

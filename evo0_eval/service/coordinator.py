@@ -24,6 +24,7 @@ class Amended:
     after: str
     version: int
     lines: list[str]  # the stopping rule's: a decision the amended outcomes no longer reach
+    video: str | None = None  # the trial's recorded video or episode (policy masked if hidden)
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,20 @@ def amend(
             describe_outcome(cell, stored_outcome(row)),
             row.version,
             lines,
+            _shown_artifact(s, t),
         )
+
+
+def _shown_artifact(session, trial) -> str | None:
+    """What the trial kept (sim video, episode video, executor file), as the person amending
+    may see it: a hidden campaign's policy names are masked in the path."""
+    if not trial.artifact:
+        return None
+    from evo0_eval.blinding import is_revealed, redactor_for
+
+    if is_revealed(session, trial.campaign):
+        return str(trial.artifact)
+    return redactor_for(session, trial.campaign)(trial.artifact)
 
 
 def amended(before: Outcome, cell, allowed: list[str], score, tags, notes, trial: str) -> Outcome:

@@ -17,7 +17,7 @@ pq = import_or_need(
 )
 import_or_need("av", "PyAV is the dataset extra's (pip install -e '.[dataset]')")
 
-pytestmark = pytest.mark.sim
+pytestmark = [pytest.mark.sim, pytest.mark.slow]  # a sim campaign each: the slow lane
 
 
 def _run(tmp_path, *extra, protocol=None):
@@ -67,9 +67,19 @@ def test_recorded_sim_campaign_exports_as_a_lerobot_v3_dataset(tmp_path):
             ).is_file()
     again = _export(tmp_path, out)
     assert again.returncode == 1 and "already exists" in again.stderr
+    amended = cli(
+        "amend", str(trials[0][0]), "--reason", "r", "--notes", "n", "--db", str(tmp_path / "t.db")
+    )
+    assert amended.returncode == 0, amended.stderr
+    assert f"Video: {trials[0][4]}" in amended.stdout  # amend shows the episode's video
+    rep = cli(
+        "report", "--format", "html", "--out", str(tmp_path / "rep"), "--db", str(tmp_path / "t.db")
+    )
+    assert rep.returncode == 0, rep.stderr
+    html = next((tmp_path / "rep").glob("*.html")).read_text()
+    assert all(t[4] in html for t in trials)  # each trial links its episode's video
 
 
-@pytest.mark.slow
 def test_blinded_unfinished_campaign_is_refused_unless_allowed_and_then_has_no_policy(tmp_path):
     path = write(tmp_path, "record: {cameras: [wrist], fps: 5}\n")
     con = _run(tmp_path, protocol=path)
@@ -90,7 +100,6 @@ def test_blinded_unfinished_campaign_is_refused_unless_allowed_and_then_has_no_p
     assert b"pi0" not in text and b"evo0" not in text and b"scripted" not in text
 
 
-@pytest.mark.slow
 def test_no_recorded_episodes_is_one_line_and_writes_nothing(tmp_path):
     _run(tmp_path)
     out = tmp_path / "ds"
