@@ -67,7 +67,7 @@ PY="$VENV/bin/python"
 stamp="$VENV/.evo0-eval-installed"
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! "$PY" -m pip show -q evo0-eval >/dev/null 2>&1; then
-  "$PY" -m pip install -q -e ".[sim,remote,torch,postgres,dask,web,dev]"
+  "$PY" -m pip install -q -e ".[sim,remote,torch,postgres,dask,web,dataset,dev]"
   echo "$want" >"$stamp"
 fi
 # The Panda embodiment's assets (MuJoCo Menagerie's Panda + Robotiq 2F-85, Apache-2.0/BSD-2).
@@ -81,3 +81,24 @@ fi
 # dm-tree is needed only by its action_chunk_broker, which nothing here imports.
 "$PY" -c "import importlib.util, sys; sys.exit(importlib.util.find_spec('openpi_client') is None)" \
   || "$PY" -m pip install -q --no-deps openpi-client==0.1.2
+# The LeRobot readers, for tests/episodes/test_lerobot_readers.py (an exported dataset is
+# checked by the real libraries): lerobot-dataset (module ledataset) and lerobot-doctor, in
+# an environment of their own, .venv-dataset/, since their pins (av<16, datasets<4.2) are not
+# ours. ledataset imports torchvision, and PyPI's torchvision is a CUDA build that loads only
+# beside PyPI's CUDA torch, not beside the CPU wheel on this machine's disk, so this env takes
+# torch 2.13.0 from the index with that wheel excluded (a few GB; once, then the stamp).
+DVENV=.venv-dataset
+dataset_reqs="torch==2.13.0,!=2.13.0+cpu torchvision==0.28.0 lerobot-dataset==0.4.4 lerobot-doctor==0.2.0"
+if [ "$(cat "$DVENV/.evo0-dataset-installed" 2>/dev/null)" != "$dataset_reqs" ]; then
+  echo "install: creating $DVENV (the LeRobot readers: $dataset_reqs)"
+  rm -rf "$DVENV"
+  "$BASE_PY" -m venv "$DVENV"
+  # shellcheck disable=SC2086  # the requirements are words on purpose
+  if "$DVENV/bin/python" -m pip install -q $dataset_reqs >/tmp/evo0-eval-dataset-env.log 2>&1; then
+    echo "$dataset_reqs" >"$DVENV/.evo0-dataset-installed"
+  else
+    echo "install: $DVENV failed (see /tmp/evo0-eval-dataset-env.log)" >&2
+    [ "${CI:-}" = "true" ] && exit 1
+    echo "install: continuing; the LeRobot reader tests will skip" >&2
+  fi
+fi

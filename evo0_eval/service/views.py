@@ -28,6 +28,8 @@ class TrialView:
     status: str
     invalid_reason: str | None
     policy: str | None
+    artifact: str | None = None  # the kept video or episode; only once revealed (a path
+    # may carry whatever an executor's template put in it)
 
     @property
     def key(self) -> CellKey:
@@ -48,6 +50,7 @@ class TrialView:
             status=row.status,
             invalid_reason=row.invalid_reason,
             policy=row.policy if revealed else None,
+            artifact=row.artifact if revealed else None,
         )
 
 

@@ -55,6 +55,7 @@ def trial_view(protocol: Protocol, trial: m.Trial | TrialView) -> dict:
         "setup": setup_text(cell, trial.initial),
         "score": score_spec(cell.score),
         "failure_tags": list(protocol.failure_tags),
+        "video": trial.artifact if isinstance(trial, TrialView) else None,
     }
 
 
