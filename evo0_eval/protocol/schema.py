@@ -334,6 +334,15 @@ class Analysis(Model):
         description="campaign id of the sim twin: the report adds sim-assisted (PPI++) "
         "intervals, labelled exploratory (as `report --sim-twin`)",
     )
+    primary_rater: str = Field(
+        "operator",
+        min_length=1,
+        max_length=64,
+        pattern=r"^\S(.*\S)?$",
+        description="whose scores the analysis uses: operator (the scores typed during the "
+        "run) or a second rater's name (`evo0-eval review --rater NAME`); trials that rater "
+        "has not reviewed are left out of the analysis, and the report says how many",
+    )
 
     @field_validator("paired", mode="before")
     @classmethod
@@ -349,6 +358,8 @@ class Analysis(Model):
         for key in ("stratify", "equivalence_margin", "sim_twin"):  # added after the first release
             if isinstance(data, dict) and key in data and data[key] is None:
                 data.pop(key)
+        if isinstance(data, dict) and data.get("primary_rater") == "operator":
+            data.pop("primary_rater")  # the default: canonical JSON (and sha256) as before
         return data
 
 

@@ -19,6 +19,7 @@ from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schemes import is_test_double
 from evo0_eval.report.durations import duration_rows
 from evo0_eval.report.model import LatencyRow, Report, TableInfo, TagRow
+from evo0_eval.report.raters import agreement, coverage_notes, primary_counts, rated_campaigns
 from evo0_eval.report.safety import safety_notes, safety_rows
 from evo0_eval.report.tables.build import (
     DOUBLE_PREFIX,
@@ -97,6 +98,8 @@ def collect_report(
     unpaired = {c.id: _unpaired_reason(c, facts.get(c.id)) for c in campaigns}
     paired = {cid: policy_pairs(i) for cid, i in infos.items() if not unpaired[cid]}
     agg = source.counts(ids, stages=has_stages, paired=paired)
+    rated = rated_campaigns(campaigns)  # analysis.primary_rater: a rater's scores, not the run's
+    agg, coverage = primary_counts(source, rated, agg, stages=has_stages, paired=paired)
     decisions, withdrawals = stopping_results(source, campaigns)
     parts = [
         Part(
@@ -105,12 +108,12 @@ def collect_report(
             pairs=agg.pairs_of(c.id),
             paired_skipped=c.id in agg.paired_skipped,
             seed=c.seed,
-            blocks=_blocks(source, c, agg, unpaired[c.id]),
+            blocks=None if c.id in rated else _blocks(source, c, agg, unpaired[c.id]),
             sweeps=tuple(c.protocol.sweeps),
             unpaired_reason=unpaired[c.id],
             correlated=_correlated(c),
             facts=facts.get(c.id),
-            patterns=_patterns(source, c.id, infos[c.id], paired, agg),
+            patterns={} if c.id in rated else _patterns(source, c.id, infos[c.id], paired, agg),
             decisions=tuple(decisions.get(c.id, ())),
             withdrawals=tuple(withdrawals.get(c.id, ())),
         )
@@ -139,10 +142,17 @@ def collect_report(
     if hasattr(source, "station_outcomes"):
         from evo0_eval.report.stations import station_notes
 
-        report.notes += station_notes(source, campaigns, infos)
+        report.notes += station_notes(source, [c for c in campaigns if c.id not in rated], infos)
     report.notes += unchanged_notes(
-        source, [i for cid, i in infos.items() if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS]
+        source,
+        [
+            i
+            for cid, i in infos.items()
+            if agg.spans[cid].done <= UNCHANGED_MAX_TRIALS and cid not in rated
+        ],
     )
+    report.notes += coverage_notes(coverage, names)
+    report.agreement, report.disagreements = agreement(source, campaigns, names)
     if not campaigns:
         report.notes.append("no campaigns in this database")
     for info in report.tables:

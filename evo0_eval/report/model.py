@@ -407,6 +407,8 @@ class Report:
     interaction: list[InteractionRow] = field(default_factory=list)  # degrades less?
     sim_assisted: list[Any] = field(default_factory=list)  # report --sim-twin (PPI++)
     safety: list[Any] = field(default_factory=list)  # report.safety.SafetyRow
+    agreement: list[Any] = field(default_factory=list)  # rater agreement (report.agreement)
+    disagreements: list[Any] = field(default_factory=list)  # by trial (report.agreement)
 
     @property
     def empty(self) -> bool:
@@ -445,4 +447,6 @@ class Report:
             "interaction": [r.to_dict() for r in self.interaction],
             "sim_assisted": [r.to_dict() for r in self.sim_assisted],
             "safety": [r.to_dict() for r in self.safety],
+            "agreement": [r.to_dict() for r in self.agreement],
+            "disagreements": [r.to_dict() for r in self.disagreements],
         }

@@ -39,6 +39,7 @@ def sections(report: Report) -> list[Section]:
     out = []
     for info in report.tables:
         ref = reference_grid(report, info)
+        from evo0_eval.report.render.agreement import agreement_grids
         from evo0_eval.report.render.degradation import degradation_grids
         from evo0_eval.report.render.multi import multi_grids
 
@@ -48,7 +49,9 @@ def sections(report: Report) -> list[Section]:
                 main_grid(report, info),
                 comparison_grid(report, info),
                 ref,
-                multi_grids(report, info) + degradation_grids(report, info),
+                multi_grids(report, info)
+                + degradation_grids(report, info)
+                + agreement_grids(report, info),
                 deviations=deviations_grid(report, info),
                 tags=tags_grid(report, info),
             )

@@ -32,6 +32,7 @@ from evo0_eval.store.reads.counts import (
     PolicyCalls,
     frozen_map,
 )
+from evo0_eval.store.reads.review_rows import Coverage, ReviewPair
 from evo0_eval.store.reads.tags import TagFold
 from evo0_eval.store.reads.twin import CellTrial
 from evo0_eval.store.schema import models as m
@@ -556,3 +557,28 @@ class ReportQueries:
         from evo0_eval.store.reads.deviations import outcome_patterns
 
         return outcome_patterns(self._session, campaign_id, policies)
+
+    def review_pairs(self, campaign_ids: list[int]) -> list[ReviewPair]:
+        """Every second rater's review beside the operator's current score."""
+        from evo0_eval.store.reads.reviews import review_pairs
+
+        return review_pairs(self._session, campaign_ids)
+
+    def rated_counts(
+        self,
+        agg: Aggregates,
+        campaign_id: int,
+        rater: str,
+        *,
+        stages: bool = True,
+        paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
+    ) -> tuple[Aggregates, Coverage]:
+        """`agg` with the campaign's counts from `rater`'s reviews instead of the operator's
+        scores, and how much the rater covered (store.reads.rated)."""
+        from evo0_eval.store.reads.rated import rated_aggregate
+        from evo0_eval.store.reads.review_rows import with_campaign
+
+        rated, coverage = rated_aggregate(
+            self._session, campaign_id, rater, stages=stages, paired=paired
+        )
+        return with_campaign(agg, campaign_id, rated), coverage

@@ -18,20 +18,10 @@ from sqlalchemy import and_, select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.reads.counts import Aggregates, CampaignSpan, CellCounts, frozen_map
+from evo0_eval.store.reads.review_rows import Coverage
 from evo0_eval.store.schema import models as m
 
 LISTED = 20  # unreviewed trial ids named in the report's note
-
-
-@dataclass(frozen=True)
-class Coverage:
-    """How much of the campaign the primary rater reviewed."""
-
-    campaign_id: int
-    rater: str
-    done: int  # done trials
-    reviewed: int  # of them, reviewed by the rater
-    unreviewed: tuple[int, ...] = ()  # trial ids, the first LISTED
 
 
 @dataclass

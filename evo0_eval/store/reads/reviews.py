@@ -1,7 +1,7 @@
 """A second rater's reads: the order the rater is shown, which trials the rater may review
 (completed, valid, scored by someone else), what the rater has reviewed, and the
 operator-versus-rater pairs the report's agreement section compares. Plain values out:
-`ReviewSlot` and `ReviewPair` hold no ORM row."""
+`ReviewSlot` and `review_rows.ReviewPair` hold no ORM row."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from typing import NamedTuple
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from evo0_eval.store.reads.review_rows import ReviewPair
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes.reviews import ORDER_KIND
 
@@ -20,22 +21,6 @@ class ReviewSlot(NamedTuple):
 
     trial_id: int
     code: str
-
-
-class ReviewPair(NamedTuple):
-    """One reviewed trial: the operator's current score beside the rater's. `stale` is true
-    when the operator's outcome was amended after the review was typed."""
-
-    campaign_id: int
-    trial_id: int
-    task: str
-    condition: str | None
-    level: str | None
-    rater: str
-    operator: str | None
-    first: tuple[bool | None, int | None, tuple[bool, ...] | None]  # success, score, stages
-    second: tuple[bool | None, int | None, tuple[bool, ...] | None]
-    stale: bool
 
 
 def order(session: Session, campaign_id: int, rater: str) -> list[ReviewSlot]:

@@ -1,0 +1,106 @@
+"""Memory of recording one episode: 2 cameras at 224×224, 10 fps, 60 s (600 frames each),
+through `evo0_eval.episodes.EpisodeWriter` (PyAV, frames encoded as they arrive), against a
+baseline in the same run that holds the same frames in memory (what buffering whole would
+cost). Each variant runs in a fresh interpreter and reports its peak RSS over the RSS it
+had just before recording (numpy, av and the writer imported, one frame made).
+
+Target (issue 24): recording adds < 200 MB RSS. Usage: python benches/bench_episodes.py
+[SECONDS]. Prints each variant's added RSS, wall time and the ratios.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+SECONDS = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
+FPS, SIZE, CAMERAS = 10, 224, ("base", "wrist")
+
+CHILD = r"""
+import json, resource, sys, tempfile, time
+import numpy as np
+import av  # imported before the baseline: the codec libraries are not the recording's
+from evo0_eval.episodes import EpisodeMeta, EpisodeWriter
+
+mode, frames, size, fps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+cams = ("base", "wrist")
+yy, xx = np.mgrid[0:size, 0:size]
+
+
+def frame(i, cam):  # a moving scene-like picture: gradients and a drifting block
+    img = np.empty((size, size, 3), np.uint8)
+    img[..., 0] = (xx + i) % 256
+    img[..., 1] = (yy * 2 + (7 if cam == "wrist" else 0)) % 256
+    img[..., 2] = 128
+    x0 = (i * 3) % (size - 40)
+    img[60:100, x0:x0 + 40] = (200, 30, 30)
+    return img
+
+
+def rss_mb():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+
+
+frame(0, "base")
+before = rss_mb()
+t0 = time.perf_counter()
+out = tempfile.mkdtemp()
+if mode == "record":
+    meta = EpisodeMeta(1, 1, 0, "CODE", "task", None, None, 0, "do it", "bench")
+    w = EpisodeWriter(out + "/ep", cams, fps, meta)
+    for i in range(frames):
+        w.add(i / fps, {c: frame(i, c) for c in cams}, np.zeros(8), np.zeros(7))
+    w.keep()
+else:  # buffered: every frame kept until the end
+    kept = [{c: frame(i, c) for c in cams} for i in range(frames)]
+wall = time.perf_counter() - t0
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps({"mode": mode, "before_mb": before, "peak_mb": peak, "added_mb": peak - before,
+                  "wall_s": wall}))
+"""
+
+
+def run(mode: str, frames: int) -> dict:
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False) as f:
+        f.write(CHILD)
+    try:
+        out = subprocess.run(
+            [sys.executable, f.name, mode, str(frames), str(SIZE), str(FPS)],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    finally:
+        os.unlink(f.name)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    frames = int(SECONDS * FPS)
+    print(f"load average: {os.getloadavg()[0]:.2f} (1 min), {os.cpu_count()} CPUs")
+    print(
+        f"{len(CAMERAS)} cameras × {SIZE}×{SIZE}, {FPS} fps, {SECONDS:g} s = {frames} frames each"
+    )
+    rec = run("record", frames)
+    buf = run("buffer", frames)
+    for r in (rec, buf):
+        print(
+            f"  {r['mode']:<8} RSS before {r['before_mb']:7.1f} MB, peak {r['peak_mb']:7.1f} MB, "
+            f"added {r['added_mb']:7.1f} MB, {r['wall_s']:6.2f} s "
+            f"({r['wall_s'] / SECONDS:.2f} s per second of episode)"
+        )
+    ratio = rec["added_mb"] / buf["added_mb"] if buf["added_mb"] > 0 else float("nan")
+    print(f"recording adds {rec['added_mb']:.1f} MB RSS (target < 200 MB): "
+          f"{'met' if rec['added_mb'] < 200 else 'NOT met'}")  # fmt: skip
+    print(f"ratio recording / buffering whole: {ratio:.3f}")
+    print(f"encoding speed: {rec['wall_s'] / SECONDS:.2f}× real time (< 1: keeps up with 10 fps)")
+
+
+if __name__ == "__main__":
+    main()
