@@ -29,7 +29,7 @@ StationOption = Annotated[
     str | None,
     typer.Option(
         "--station",
-        help="Run as station NAME beside other stations: claim one cell at a time (README: Several stations).",
+        help="Run as station NAME beside other stations: claim one cell at a time (docs/operator.md: Several stations).",
     ),
 ]
 TasksOption = Annotated[

@@ -8,7 +8,7 @@
   `max_connections` sockets at once, a new one is answered 503 and closed at accept; a
   handshake must finish within `LIMITS.open_timeout_s`, an open connection answer pings
   within `LIMITS.ping_timeout_s`, and at most `LIMITS.max_queue` frames wait unread per
-  connection. The values are in README.md ("Router limits").
+  connection. The values are in docs/operator.md ("Router limits").
 - One robot connection drives a trial (`TrialOwners`): a second connection calling during the
   same trial gets an error frame, and the trial goes on for the first one.
 """

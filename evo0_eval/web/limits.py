@@ -2,7 +2,7 @@
 
 The console serves a phone and a script or two; anything beyond these bounds is a client
 misbehaving (or attacking on the LAN), so it is refused with a 4xx/503 or disconnected,
-never buffered without bound and never a 500. The values are documented in README.md
+never buffered without bound and never a 500. The values are documented in docs/operator.md
 ("Console limits"); `uvicorn_options` is what `serve` hands to uvicorn.
 """
 

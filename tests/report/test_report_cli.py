@@ -17,15 +17,15 @@ from evo0_eval.store.writes import repo
 from tests.conftest import PROTOCOLS, cli
 from tests.report.conftest import PAPER, invoke
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+REPORTS_PAGE = Path(__file__).resolve().parents[2] / "docs" / "reports.md"
 ROW_KINDS = {"ring": ("metric", "score")}  # "... on ring rows": the rows whose metric is score
 
 
 def documented_contract() -> dict[str, tuple[set[str], dict[str, tuple[str, str]]]]:
-    """The JSON contract as the README states it (not as the serialisers define it): per
+    """The JSON contract as docs/reports.md states it (not as the serialisers define it): per
     top-level key, the keys every row has and the keys only some rows have (`x` on ring rows).
     Asides between em dashes list values, not keys, and are dropped."""
-    text = README.read_text(encoding="utf-8")
+    text = REPORTS_PAGE.read_text(encoding="utf-8")
     start = text.index("The JSON contract (`--format json`)")
     para = " ".join(text[start : text.index("\n\n", start)].split())
     out = {}
