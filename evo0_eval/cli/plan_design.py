@@ -17,16 +17,23 @@ FIELDS = ("rule", "n_max", "size", "power", "ess_h0", "ess_h1", "stopping")
 
 
 def design_rows(
-    protocol: Any, baseline_rate: float, effect: float, target: float, objective: str
+    protocol: Any,
+    baseline_rate: float,
+    effect: float,
+    target: float,
+    objective: str,
+    rings: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
 ) -> list[dict[str, Any]]:
-    """One entry per binary cell (ring cells: a note, no design). Each cell is tested at
-    the protocol's stopping alpha over the family the written design will make (compared
-    policies x binary cells, Bonferroni, as `stopping.units` adjusts a running campaign)."""
+    """One entry per cell (ring cells: a simulated search from the stated ring laws
+    `rings`, else a note). Each cell is tested at the protocol's stopping alpha over the
+    family the written design will make (compared policies x designed cells, Bonferroni, as
+    `stopping.units` adjusts a running campaign)."""
     from evo0_eval.stats.designs import search
 
     cells = protocol.cells()
     binary = [c for c in cells if not c.score.ordinal]
-    family = len(protocol.policies.compare) * max(len(binary), 1)
+    designed = len(cells) if rings is not None else len(binary)
+    family = len(protocol.policies.compare) * max(designed, 1)
     nominal = protocol.stopping.alpha if protocol.stopping else 0.05
     alpha = nominal / family
     p2 = round(min(max(baseline_rate + effect, 0.0), 1.0), 12)
@@ -44,14 +51,7 @@ def design_rows(
             "objective": objective,
         }
         if c.score.ordinal:
-            out.append(
-                {
-                    **row,
-                    "fixed": None,
-                    "recommended": None,
-                    "note": "ring score: no power model (binary cells only)",
-                }
-            )
+            out.append(ring_design_row(c, row, rings, target, objective, nominal))
             continue
         if (alpha, p2) not in memo:
             memo[(alpha, p2)] = search(
@@ -83,6 +83,37 @@ def design_rows(
     return out
 
 
+def ring_design_row(
+    cell: Any, row: dict[str, Any], rings: Any, target: float, objective: str, nominal: float
+) -> dict[str, Any]:
+    """A ring cell's entry: the fixed Brunner-Munzel design and the best sequential rule
+    (betting or anytime) at the target power, simulated from the stated ring laws."""
+    from evo0_eval.stats.planning import RING_HINT, ring_laws_fit
+    from evo0_eval.stats.ring_power import ring_mean, ring_search
+
+    if rings is None:
+        return {**row, "fixed": None, "recommended": None, "note": RING_HINT}
+    try:
+        ring_laws_fit(cell, rings)
+    except ValueError as exc:
+        raise UserError(str(exc), location="--ring-probs") from None
+    row = {**row, "score": "rings", "p1": ring_mean(rings[0]), "p2": ring_mean(rings[1])}
+    found = ring_search(rings[0], rings[1], target, row["alpha"], objective)
+    fx, rec = found["fixed"], found["recommended"]
+    if fx is None or rec is None:
+        note = f"no design reaches power {target:g} by 400 pairs (simulated)"
+        return {**row, "fixed": None, "recommended": None, "note": note}
+    return {
+        **row,
+        "fixed": _part(fx, nominal),
+        "recommended": {**_part(rec, nominal), **_extras(rec)},
+        "saving_h1": 1 - rec.ess_h1 / fx.ess_h1,
+        "saving_average": 1 - (rec.ess_h0 + rec.ess_h1) / (fx.ess_h0 + fx.ess_h1),
+        "wald_bound_h1": None,
+        "note": "ring laws as stated; figures simulated (stats.ring_power)",
+    }
+
+
 def _part(d: Any, nominal: float) -> dict[str, Any]:
     """The design's figures and its block; the block states the nominal alpha (the run
     divides it over the family itself, as these figures did)."""
@@ -109,8 +140,9 @@ def print_design(rows: list[dict[str, Any]], as_json: bool) -> None:
         if r["recommended"] is None:
             typer.echo(f"{where}: {r['note']}")
             continue
+        means = "ring mean " if r.get("score") == "rings" else ""
         typer.echo(
-            f"{where}: {r['p1']:g} -> {r['p2']:g}, alpha {r['alpha']:.3g} per cell, "
+            f"{where}: {means}{r['p1']:g} -> {r['p2']:g}, alpha {r['alpha']:.3g} per cell, "
             f"objective {r['objective']}"
         )
         for label in ("fixed", "recommended"):

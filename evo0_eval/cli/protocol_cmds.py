@@ -135,6 +135,28 @@ def plan(
     out: Annotated[
         Path | None, typer.Option(help="Where --write writes (default: NAME.vN.yaml beside it).")
     ] = None,
+    ring_probs: Annotated[
+        str | None,
+        typer.Option(
+            "--ring-probs",
+            metavar="P0,...,Pmax",
+            help="Ring cells' baseline ring distribution (with --power or --design).",
+        ),
+    ] = None,
+    ring_probs_compare: Annotated[
+        str | None,
+        typer.Option(
+            "--ring-probs-compare",
+            metavar="P0,...,Pmax",
+            help="The compared policy's ring distribution (or --ring-shift).",
+        ),
+    ] = None,
+    ring_shift: Annotated[
+        float | None,
+        typer.Option(
+            "--ring-shift", metavar="S", help="The compared policy's rings: the baseline's + S."
+        ),
+    ] = None,
 ) -> None:
     """Print the seeded, counterbalanced, blinded schedule in execution order. From a
     protocol it is a preview: each campaign draws its display codes, and a blinded one its
@@ -153,12 +175,13 @@ def plan(
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
+    rings = _ring_laws(ring_probs, ring_probs_compare, ring_shift)
     if design or write:
         options = (baseline_rate, effect, target_power, objective)
-        _design(loaded.protocol, protocol, *options, format, write, out)
+        _design(loaded.protocol, protocol, *options, format, write, out, rings)
         return
     if power:
-        _print_power(loaded.protocol, baseline_rate, effect, format)
+        _print_power(loaded.protocol, baseline_rate, effect, format, rings)
         return
     trials = [t.as_dict(reveal=True) for t in make_plan(loaded.protocol, seed)]
     for t in trials:
@@ -242,15 +265,42 @@ def _print_plan(
     console().print(table)
 
 
-def _print_power(protocol, baseline_rate: float, effect: float | None, format: PlanFormat) -> None:
+def _ring_laws(base: str | None, comp: str | None, shift: float | None):
+    """The stated ring laws (baseline, compared) of `--ring-probs` with `--ring-probs-compare`
+    or `--ring-shift`, or None when none is given."""
+    from evo0_eval.cli.stats_stopping import ring_probs
+    from evo0_eval.stats.ring_power import shifted
+
+    if base is None:
+        for flag, given in (("--ring-probs-compare", comp), ("--ring-shift", shift)):
+            if given is not None:
+                raise UserError("needs --ring-probs (the baseline's ring distribution)", flag)
+        return None
+    if (comp is None) == (shift is None):
+        raise UserError("give --ring-probs-compare or --ring-shift (one of them)", "--ring-probs")
+    b = tuple(ring_probs("--ring-probs", base))
+    if comp is not None:
+        c = tuple(ring_probs("--ring-probs-compare", comp))
+        if len(c) != len(b):
+            raise UserError(f"has {len(c)} rings, --ring-probs {len(b)}", "--ring-probs-compare")
+        return b, c
+    if not abs(shift) < len(b):
+        raise UserError(f"must be within ±{len(b) - 1} rings", "--ring-shift")
+    return b, shifted(b, shift)
+
+
+def _print_power(
+    protocol, baseline_rate: float, effect: float | None, format: PlanFormat, rings=None
+) -> None:
     from evo0_eval import stopping
     from evo0_eval.stats.planning import expected_savings, plan_power
 
     try:
-        rows = plan_power(protocol, baseline_rate, effect)
-        saved = expected_savings(stopping.units(protocol), baseline_rate, effect)
+        rows = plan_power(protocol, baseline_rate, effect, rings=rings)
+        saved = expected_savings(stopping.units(protocol), baseline_rate, effect, rings)
     except ValueError as exc:
-        raise UserError(str(exc), location="--power") from None
+        where = "--ring-probs" if rings is not None and "scores rings" in str(exc) else "--power"
+        raise UserError(str(exc), location=where) from None
     if format is PlanFormat.json:
         by_cell = {w: e for e in saved for w in e["cells"]}
         typer.echo(
@@ -329,7 +379,9 @@ def _print_power(protocol, baseline_rate: float, effect: float | None, format: P
         typer.echo(safe_cell(_saving_line(e)))
 
 
-def _design(protocol, source: Path, p1, effect, target, objective, format, write, out) -> None:
+def _design(
+    protocol, source: Path, p1, effect, target, objective, format, write, out, rings=None
+) -> None:
     from evo0_eval.cli.plan_design import design_rows, print_design, write_design
     from evo0_eval.stats.designs import OBJECTIVES
     from evo0_eval.stats.planning import DEFAULT_STOP_EFFECT
@@ -341,7 +393,7 @@ def _design(protocol, source: Path, p1, effect, target, objective, format, write
     eff = DEFAULT_STOP_EFFECT if effect is None else effect
     if not 0 < p1 + eff <= 1:
         raise UserError(f"--baseline-rate {p1:g} + --effect {eff:g} is not a rate", "plan")
-    rows = design_rows(protocol, p1, eff, target, objective)
+    rows = design_rows(protocol, p1, eff, target, objective, rings)
     if write:
         path = write_design(source, rows, out)
         if format is PlanFormat.json:
@@ -357,10 +409,12 @@ def _design(protocol, source: Path, p1, effect, target, objective, format, write
 
 def _saving_line(e: dict) -> str:
     """One line per stopping unit: what the rule is expected to save under the effect."""
-    head = (
-        f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} "
-        f"({e['p1']:.0%} -> {e['p2']:.0%})"
+    arms = (
+        f"ring mean {e['p1']:.2f} -> {e['p2']:.2f}"
+        if e.get("score") == "rings"
+        else f"{e['p1']:.0%} -> {e['p2']:.0%}"
     )
+    head = f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} ({arms})"
     if e["mean_pairs"] is None:
         return f"{head}: {e['note']}"
     return (

@@ -30,7 +30,7 @@ class ScoreChoice(str, Enum):
     rings = "rings"
 
 
-def _ring_probs(location: str, text: str) -> list[float]:
+def ring_probs(location: str, text: str) -> list[float]:
     """`P0,P1,...,Pmax`: a ring distribution (0 = failed up to the innermost ring)."""
     probs = [_unit(location, part.strip()) for part in text.split(",")]
     if not 2 <= len(probs) <= 11:
@@ -70,8 +70,8 @@ def _pair_law(
             _fail(flag, "is for --score binary (ring cells take --ring-probs)")
     if rings[0] is None:
         _fail("--ring-probs", "required with --score rings")
-    base = _ring_probs("--ring-probs", rings[0])
-    comp = base if rings[1] is None else _ring_probs("--ring-probs-compare", rings[1])
+    base = ring_probs("--ring-probs", rings[0])
+    comp = base if rings[1] is None else ring_probs("--ring-probs-compare", rings[1])
     if len(comp) != len(base):
         _fail("--ring-probs-compare", f"has {len(comp)} rings, --ring-probs {len(base)}")
     return ring_joint(base, comp, rho), None, None, base, None if rings[1] is None else comp

@@ -107,10 +107,16 @@ def _numbers(
 
 
 def plan_power(
-    protocol: Any, baseline_rate: float = 0.3, effect: float | None = None, target: float = 0.8
+    protocol: Any,
+    baseline_rate: float = 0.3,
+    effect: float | None = None,
+    target: float = 0.8,
+    rings: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
 ) -> list[CellPower]:
     """Rows per binary cell and for the primary endpoint, each at the protocol's alpha and,
-    where it is stricter, at the level its Holm family judges it (`alpha_family`)."""
+    where it is stricter, at the level its Holm family judges it (`alpha_family`). Ring
+    cells get the simulated power model of `stats.ring_power` from `rings` (each arm's ring
+    law), or a note saying what to give."""
     if not 0 < baseline_rate < 1:
         raise ValueError("--baseline-rate must be between 0 and 1")
     if effect is not None and not -1 < effect < 1:
@@ -129,20 +135,7 @@ def plan_power(
     rows = []
     for c in cells:
         if not _binary(c):
-            rows.append(
-                CellPower(
-                    "cell",
-                    _where(c.key),
-                    c.task.trials,
-                    a.alpha,
-                    None,
-                    None,
-                    None,
-                    None,
-                    "none",
-                    "ring score: no power model",
-                )
-            )
+            rows.append(ring_row(c, rings, a.alpha, target, fam if m > 1 else None))
             continue
         rows.append(
             _row(
@@ -197,17 +190,71 @@ def plan_power(
     return rows
 
 
+RING_HINT = (
+    "ring score: give --ring-probs (and --ring-probs-compare or --ring-shift) for a power model"
+)
+
+
+def ring_laws_fit(cell: Any, rings: Any) -> None:
+    """A ValueError unless each stated ring law has the cell's max + 1 entries."""
+    top = cell.score.max_score
+    for law in rings:
+        if len(law) != top + 1:
+            raise ValueError(
+                f"task {cell.task.id!r} scores rings 0..{top}: give {top + 1} probabilities, "
+                f"not {len(law)}"
+            )
+
+
+def ring_row(
+    cell: Any, rings: Any, alpha: float, target: float, family: tuple[float, str] | None
+) -> CellPower:
+    """One ring cell's row: the fixed Brunner-Munzel test's simulated power at the cell's
+    trials and the trials it needs for `target`, from the stated ring laws."""
+    from evo0_eval.stats.ring_power import ring_row_figures
+
+    n = cell.task.trials
+    if rings is None:
+        return CellPower(
+            "cell", _where(cell.key), n, alpha, None, None, None, None, "none", RING_HINT
+        )
+    ring_laws_fit(cell, rings)
+    f = ring_row_figures(rings[0], rings[1], n, alpha, target)
+    note = (
+        f"rings: mean {f['mean_baseline']:.2f} -> {f['mean_compared']:.2f}, power "
+        f"{f['power']:.2f} at {n}/arm, {f['n_for_target'] or '> 400'}/arm for {target:.0%}"
+    )
+    row = CellPower(
+        "cell", _where(cell.key), n, alpha, None, None, f["power"], f["n_for_target"],
+        f["method"], note,
+    )  # fmt: skip
+    if family is None or family[0] >= alpha:
+        return row
+    g = ring_row_figures(rings[0], rings[1], n, family[0], target)
+    return replace(
+        row,
+        alpha_family=family[0],
+        power_at_effect_family=g["power"],
+        n_for_effect_family=g["n_for_target"],
+        family=family[1],
+    )
+
+
 DEFAULT_STOP_EFFECT = 0.3  # the effect `plan --power` states for stopping when none is given
 
 
 def expected_savings(
-    units: Any, baseline_rate: float = 0.3, effect: float | None = None
+    units: Any,
+    baseline_rate: float = 0.3,
+    effect: float | None = None,
+    rings: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
 ) -> list[dict[str, Any]]:
     """Per decision unit under a `stopping:` rule (the caller's `evo0_eval.stopping.units`,
     with the run's adjusted alpha; passed in, so the statistics import nothing of the
     campaign layer): the mean pairs the rule takes if the compared policy is `effect` better
     than `baseline_rate`, simulated, so a lab sees what stopping early is worth before trial
-    1. Ring-scored units have no binary model and are left out (a note says so)."""
+    1. Ring-scored units take the stated ring laws (`rings`) under a rule that can stop them
+    (simulated, `stats.ring_power`); without them a note says what to give."""
     from evo0_eval.stats.sequential_sim import expected_pairs
 
     effect = DEFAULT_STOP_EFFECT if effect is None else effect
@@ -223,6 +270,9 @@ def expected_savings(
             "p2": p2,
             "effect": effect,
         }
+        if unit.rings & set(unit.cells) and rings is not None:
+            out.append(_ring_saving(unit, rings, row))
+            continue
         if unit.rings & set(unit.cells):
             out.append(
                 {
@@ -232,7 +282,7 @@ def expected_savings(
                     "mean_pairs": None,
                     "pairs_saved": None,
                     "power": None,
-                    "note": "ring score: no binary model for the expected pairs",
+                    "note": "ring score: give --ring-probs for the expected pairs",
                 }
             )
             continue
@@ -255,3 +305,25 @@ def expected_savings(
         )
         out.append({**row, **sim, "alpha": unit.alpha, "note": ""})
     return out
+
+
+def _ring_saving(unit: Any, rings: Any, row: dict[str, Any]) -> dict[str, Any]:
+    """A ring unit's expected pairs under the stated ring laws (pairs drawn independently
+    from them), simulated through the unit's own rule."""
+    from evo0_eval.stats.ring_power import ring_mean, rule_figures
+
+    f = rule_figures(tuple(rings[0]), tuple(rings[1]), unit.n_max, unit.rule.rule, unit.alpha)
+    return {
+        **row,
+        "score": "rings",
+        "p1": ring_mean(rings[0]),
+        "p2": ring_mean(rings[1]),
+        "effect": ring_mean(rings[1]) - ring_mean(rings[0]),
+        "rule": unit.rule.rule,
+        "n_max": unit.n_max,
+        "mean_pairs": f.ess_h1,
+        "pairs_saved": unit.n_max - f.ess_h1,
+        "power": f.power,
+        "alpha": unit.alpha,
+        "note": f"ring laws as stated, {f.method}",
+    }

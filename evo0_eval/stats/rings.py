@@ -138,6 +138,15 @@ def _ring_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
     return _rank_permutation_p(x, y, rng)
 
 
+def ring_p(x: Any, y: Any, rng: Any) -> tuple[float, str]:
+    """The report's two-sided p of compared scores `x` against baseline scores `y` (Brunner-
+    Munzel, or the permutation test where it is undefined), for the ring power model to
+    simulate the very test the report runs."""
+    import numpy as np
+
+    return _ring_p(np.asarray(x, float), np.asarray(y, float), rng)
+
+
 def compare_rings(
     scores1: Sequence[int],
     scores0: Sequence[int],
