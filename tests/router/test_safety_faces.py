@@ -96,8 +96,14 @@ def test_a_stop_without_a_storable_reason_is_one_line_and_writes_nothing(tmp_pat
     router.shutdown()
     for p in peers.values():
         p.kill()
-    r = cli(*["estop", "--campaign", str(camp.id), "--reason", reason, "--db", str(tmp_path / "t.db")])
-    assert r.returncode != 0 and "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = cli(
+        *["estop", "--campaign", str(camp.id), "--reason", reason, "--db", str(tmp_path / "t.db")]
+    )
+    assert (
+        r.returncode != 0
+        and "Traceback" not in r.stderr
+        and len(r.stderr.strip().splitlines()) == 1
+    )
     with store.session() as s:
         assert safety_reads.stop_in_force(s, camp.id) is None
     store.close()

@@ -168,7 +168,10 @@ def test_stop_holds_forwards_nothing_invalidates_the_trial_and_needs_a_resume(ri
     with store.session() as s:
         stop = safety_reads.stop_in_force(s, camp.id)
     assert stop.source == "router" and stop.trial_id == trial.id
-    assert stop.reason == "safety stop: a jump between steps (dimension 0, row 0 (from the last chunk))"
+    assert (
+        stop.reason
+        == "safety stop: a jump between steps (dimension 0, row 0 (from the last chunk))"
+    )
     # the operator's next action: the trial is invalid with the stop's reason, not scored
     from evo0_eval.scoring import Outcome
 

@@ -16,9 +16,7 @@ def _start_next(client) -> int:
     return nxt["trial"]
 
 
-def test_api_estop_invalidates_the_running_trial_and_the_next_start_needs_a_resume(
-    client, console
-):
+def test_api_estop_invalidates_the_running_trial_and_the_next_start_needs_a_resume(client, console):
     con, store = console
     trial = _start_next(client)
     assert client.get("/api/v1/estop").json() == {"stopped": False}
@@ -29,7 +27,9 @@ def test_api_estop_invalidates_the_running_trial_and_the_next_start_needs_a_resu
     with store.session() as s:
         row = s.get(m.Trial, trial)
         assert row.status == m.INVALID
-        assert row.invalid_reason == "the robot was stopped during this trial: arm near the operator"
+        assert (
+            row.invalid_reason == "the robot was stopped during this trial: arm near the operator"
+        )
         stop = safety_reads.stop_in_force(s, con.service.campaign_id)
     assert stop.source == "api" and stop.trial_id == trial
     status = client.get("/api/v1/estop").json()

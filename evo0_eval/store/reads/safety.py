@@ -92,7 +92,8 @@ def trial_counts(session: Session, campaign_ids: list[int]) -> dict[int, dict]:
         .group_by(m.Event.trial_id)
     ).all()
     for tid, n in stops:
-        out.setdefault(tid, {"trial": tid})["stopped"] = int(n)
+        if tid is not None:  # the query's filter; for the type checker
+            out.setdefault(tid, {"trial": tid})["stopped"] = int(n)
     return out
 
 
@@ -140,11 +141,18 @@ def cell_counts(session: Session, campaign_ids: list[int]) -> list[SafetyCell]:
             acc["kinds"][kind] = acc["kinds"].get(kind, 0) + int(n)
     return [
         SafetyCell(
-            *key,
-            acc["trials"],
-            acc["touched"],
-            *(acc.get(k, 0) for k in COUNTED),
-            tuple(sorted(acc["kinds"].items(), key=lambda kv: (-kv[1], kv[0]))),
+            campaign_id=key[0],
+            task=key[1],
+            condition=key[2],
+            level=key[3],
+            policy=key[4],
+            trials=acc["trials"],
+            touched=acc["touched"],
+            chunks=acc.get("chunks", 0),
+            clamped=acc.get("clamped", 0),
+            held=acc.get("held", 0),
+            stopped=acc.get("stopped", 0),
+            violations=tuple(sorted(acc["kinds"].items(), key=lambda kv: (-kv[1], kv[0]))),
         )
         for key, acc in sorted(sums.items(), key=lambda kv: tuple(str(x) for x in kv[0]))
     ]
