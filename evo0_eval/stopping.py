@@ -52,9 +52,7 @@ def states(
     wanted = [u for u in units(protocol) if u.active and (only is None or u.name == only.name)]
     if not wanted:
         return []
-    rows = interim.scored_trials(
-        session, campaign_id, stages=any(u.needs_stages for u in wanted)
-    )
+    rows = interim.scored_trials(session, campaign_id, stages=any(u.needs_stages for u in wanted))
     base = protocol.policies.baseline
     out = []
     for unit in wanted:
@@ -91,9 +89,7 @@ def settle(
     standing = {
         (d.get("unit"), d.get("policy")): d for d in interim.decisions(session, campaign_id)
     }
-    rows = interim.scored_trials(
-        session, campaign_id, stages=any(u.needs_stages for u in scope)
-    )
+    rows = interim.scored_trials(session, campaign_id, stages=any(u.needs_stages for u in scope))
     base = protocol.policies.baseline
     lines: list[str] = []
     withdraw: list[dict] = []

@@ -284,7 +284,7 @@ def _ring_laws(base: str | None, comp: str | None, shift: float | None):
         if len(c) != len(b):
             raise UserError(f"has {len(c)} rings, --ring-probs {len(b)}", "--ring-probs-compare")
         return b, c
-    if not abs(shift) < len(b):
+    if shift is None or not abs(shift) < len(b):
         raise UserError(f"must be within ±{len(b) - 1} rings", "--ring-shift")
     return b, shifted(b, shift)
 

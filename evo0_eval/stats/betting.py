@@ -67,9 +67,10 @@ def _reach(logs_up: Sequence[float], logs_down: Sequence[float], r: int) -> floa
     """An upper bound on K after r more pairs: each half at its best completion."""
     g = 2 * len(LAMBDAS)
     lift = [r * math.log1p(lam) for lam in LAMBDAS]
-    return sum(math.exp(v + d) for v, d in zip(logs_up, lift)) / g + sum(
-        math.exp(v + d) for v, d in zip(logs_down, lift)
-    ) / g
+    return (
+        sum(math.exp(v + d) for v, d in zip(logs_up, lift)) / g
+        + sum(math.exp(v + d) for v, d in zip(logs_down, lift)) / g
+    )
 
 
 def run_betting(xs: Sequence[float], n_max: int, alpha: float, futility: bool = True) -> Look:
@@ -217,8 +218,8 @@ def difference_law(joint: Any) -> tuple[tuple[float, ...], tuple[float, ...]]:
 
     j = np.asarray(joint, float)
     b, c = np.indices(j.shape)
-    top = max(1, j.shape[1] - 1)
-    diff = c - b
+    top = max(1, int(j.shape[1]) - 1)
+    diff = np.asarray(c - b)
     ks = sorted({int(k) for k in np.unique(diff[j > 0])})
     probs = tuple(float(j[diff == k].sum() / j.sum()) for k in ks)
     return tuple(k / top for k in ks), probs

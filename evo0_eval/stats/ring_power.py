@@ -38,7 +38,9 @@ def binomial_rings(mean: float, top: int) -> tuple[float, ...]:
 
     if not 0 <= mean <= top:
         raise ValueError(f"a ring mean must be within 0..{top}, not {mean:g}")
-    return tuple(float(p) for p in binom.pmf(range(top + 1), top, mean / top))
+    import numpy as np
+
+    return tuple(float(p) for p in np.atleast_1d(binom.pmf(range(top + 1), top, mean / top)))
 
 
 def ring_mean(probs: Any) -> float:
@@ -68,7 +70,7 @@ def fixed_power(
     y = np.sort(rng.choice(len(comp), size=(reps, n), p=np.asarray(comp) / sum(comp)), axis=1)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
-        p = brunnermunzel(y, x, axis=1).pvalue
+        p = np.array(brunnermunzel(y, x, axis=1).pvalue, float)
     seen: dict[bytes, float] = {}
     for i in np.flatnonzero(~np.isfinite(p)):
         key = y[i].tobytes() + x[i].tobytes()

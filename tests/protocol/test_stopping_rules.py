@@ -32,13 +32,8 @@ def test_an_unknown_rule_is_one_located_line_with_a_hint(tmp_path):
 
 def test_the_schema_offers_exactly_the_registered_rules():
     enum = Stopping.model_json_schema()["properties"]["rule"]["enum"]
-    assert enum == list(sr.rule_names()) == [
-        "anytime",
-        "group-sequential",
-        "curtail",
-        "betting",
-        "none",
-    ]
+    rules = ["anytime", "group-sequential", "curtail", "betting", "none"]
+    assert enum == list(sr.rule_names()) == rules
     for name in sr.rule_names():
         assert Stopping(rule=name).active is sr.stopping_rule(name).active
     assert not Stopping().active

@@ -30,9 +30,7 @@ class ScoredTrial:
     stages_passed: int | None = None  # read only when asked (`scored_trials(stages=True)`)
 
 
-def scored_trials(
-    session: Session, campaign_id: int, *, stages: bool = False
-) -> list[ScoredTrial]:
+def scored_trials(session: Session, campaign_id: int, *, stages: bool = False) -> list[ScoredTrial]:
     """Every done trial with its current outcome (invalid trials never count). Its `order`
     is the id of the trial's latest *scoring* (an outcome without an amend reason): an amend
     corrects a pair in place, it does not make the pair complete later, while an undo and a
