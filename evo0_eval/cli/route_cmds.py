@@ -50,6 +50,16 @@ def route(
             help="Robot connections (handshakes included) at once; more are answered 503.",
         ),
     ] = 8,
+    record: Annotated[
+        bool,
+        typer.Option(
+            "--record",
+            help="Keep each trial's episode (the protocol's record: cameras and fps; docs/episodes.md); on by itself when the protocol has record: {episodes: true}.",
+        ),
+    ] = False,
+    record_dir: Annotated[
+        str, typer.Option(help="Where recorded episodes go (export --dataset reads them).")
+    ] = "reports/episodes",
     stats: Annotated[
         bool,
         typer.Option(
@@ -81,6 +91,7 @@ def route(
             log=lambda text: typer.echo(f"route: {text}"),
             api_key=key,
             limits=replace(LIMITS, max_connections=max_connections),
+            record=_record(store, campaign, record, record_dir),
         )
         for line in router.identity.preflight():  # fingerprints before trial 1
             typer.echo(f"route: {line}", err=True)
@@ -127,6 +138,24 @@ def robot_key(host: str, env: str) -> tuple[str | None, str]:
         f'  (openpi: WebsocketClientPolicy(host=..., port=..., api_key="{key}"); '
         f"set ${env} to keep one key across restarts)"
     )
+
+
+def _record(store, campaign: int, flag: bool, directory: str):
+    """The router records what the protocol's `record:` block names (a robot's camera keys
+    are the protocol's to say); `--record` alone, without the block, is one line."""
+    from evo0_eval.episodes import record_settings
+    from evo0_eval.store.writes import repo
+
+    with store.session() as s:
+        protocol = repo.campaign_protocol(repo.get_campaign(s, campaign))
+    if flag and protocol.record is None:
+        raise UserError(
+            "the router records the cameras the protocol names: add record: "
+            "{cameras: [IMAGE_KEY, ...], fps: N} to it (image keys as the robot's openpi "
+            "client sends them, e.g. exterior_image_1_left)",
+            location="--record",
+        )
+    return record_settings(protocol, flag, (), directory)
 
 
 def parse_listen(text: str) -> tuple[str, int]:

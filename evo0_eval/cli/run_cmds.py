@@ -152,6 +152,13 @@ def run(
 
         if cluster is not None:
             raise UserError("--cluster runs sim trials; add --backend sim", location="--cluster")
+        if record:
+            raise UserError(
+                "an operator run's episodes are recorded by the router, between the robot "
+                "and the policy server: `evo0-eval route --campaign N --record` (the "
+                "protocol's record: block names the cameras)",
+                location="--record",
+            )
         runner = OperatorBackend(operator_name(operator), executor=exec_spec)
     record = _announce_executor(db, loaded, exec_spec, runner, new=new, seed=seed, yes=yes)
     with open_store(db) as store:

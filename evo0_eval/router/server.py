@@ -122,6 +122,7 @@ class Router:
         log: Callable[[str], None] | None = None,
         api_key: str | None = None,
         limits: RouterLimits = LIMITS,
+        record=None,  # episodes.RecordSettings: keep each trial's episode (router.recording)
     ):
         self.store = store
         self.campaign_id = campaign_id
@@ -142,6 +143,11 @@ class Router:
         self.owners = TrialOwners()
         self._server: Server | None = None
         self._metadata_frame = wire.packb(self.metadata)
+        self.recorder = None
+        if record is not None:
+            from evo0_eval.router.recording import RouterRecorder, trial_identity
+
+            self.recorder = RouterRecorder(record, trial_identity(store, campaign_id), self.say)
 
     # -- lifecycle ------------------------------------------------------------------
 
@@ -173,6 +179,8 @@ class Router:
     def shutdown(self) -> None:
         if self._server is not None:
             self._server.shutdown()
+        if self.recorder is not None:
+            self.recorder.close()  # the last trial's episode is kept
         self.routes.flush_all()
         self.safety_log.flush_all()
 
@@ -276,9 +284,10 @@ class _Connection:
             )
         if self.r.routes.call(running.id, (time.perf_counter() - start) * 1000.0):
             self.due = running.id
-        if self.guard.active:
-            return self.guard.reply(running.id, chunk)
-        return reply
+        out = self.guard.reply(running.id, chunk) if self.guard.active else reply
+        if self.r.recorder is not None:  # queued as sent: the worker decodes and encodes
+            self.r.recorder.observe(running.id, frame, out)
+        return out
 
     def settle(self) -> None:
         """After a reply went out: store the trial's record if it is due."""
