@@ -30,6 +30,13 @@ class Identity(BaseModel):
         "(true: every policy); default false: a change stops the run",
     )
 
+    @field_validator("allow_change", mode="before")
+    @classmethod
+    def _shape(cls, v: object) -> object:
+        if not isinstance(v, bool | list):  # one line, not one per member of the union
+            raise ValueError("must be true, false or a list of policy ids")
+        return v
+
     @field_validator("allow_change")
     @classmethod
     def _unique(cls, v: bool | list[str]) -> bool | list[str]:
