@@ -103,7 +103,7 @@ def _commands(body: list[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
 
 def cli_args(command: str) -> list[str] | None:
     """The arguments of an `evo0-eval` command line, None for any other command."""
-    words = shlex.split(command)
+    words = shlex.split(command, comments=True)
     return words[1:] if words and words[0] in ENTRY else None
 
 
@@ -132,31 +132,39 @@ def test_the_run_pages_have_runnable_blocks_and_known_markers():
                 assert not others, (block.id, others)
 
 
+EAGER = {"--help", "--version", "--install-completion", "--show-completion"}
+
+
 @pytest.mark.parametrize(
     ("where", "command"), ALL_LINES, ids=[f"{w} {c[:40]}" for w, c in ALL_LINES]
 )
 def test_every_documented_command_line_parses(where, command):
-    """Each line's command exists and takes its flags and values (click parses them as the
-    real entry point would, without running the command)."""
-    import click
+    """Each line's command exists and has every `--flag` the line names; a concrete line (no
+    synopsis brackets or alternatives) is also parsed whole, values included, as the real
+    entry point would parse it, without running the command."""
     import typer
 
     from evo0_eval.cli.main import app
 
     args = cli_args(command)
     assert args is not None
-    cmd: click.Command = typer.main.get_command(app)
+    cmd = typer.main.get_command(app)  # typer's own (vendored) click: duck-typed here
     path = ["evo0-eval"]
-    while isinstance(cmd, click.Group) and args and not args[0].startswith("-"):
-        sub = cmd.commands.get(args[0])
+    while getattr(cmd, "commands", None) and args and not args[0].startswith("-"):
+        sub = cmd.commands.get(args[0])  # type: ignore[attr-defined]
         assert sub is not None, f"{where}: no command {' '.join([*path, args[0]])!r}"
         cmd, path, args = sub, [*path, args[0]], args[1:]
-    if {"--help", "--version", "--install-completion", "--show-completion"} & set(args):
-        return  # eager flags act while parsing; that they exist is enough
+    known = {o for p in cmd.params for o in (*p.opts, *p.secondary_opts)} | EAGER
+    unknown = set(re.findall(r"--[a-z][a-z0-9-]*", " ".join(args))) - known
+    assert not unknown, f"{where}: `{' '.join(path)}` has no {sorted(unknown)}"
+    if EAGER & set(args) or re.search(r"[\[\]|]|\.\.\.", " ".join(args)):
+        return  # eager flags act while parsing; a synopsis has placeholders, not values
+    assert not getattr(cmd, "commands", None), f"{where}: `{command}` names no command"
     try:
         cmd.make_context(" ".join(path), list(args))
-    except click.ClickException as exc:
-        pytest.fail(f"{where}: `{command}`: {exc.format_message()}", pytrace=False)
+    except typer.TyperException as exc:  # click's UsageError, BadParameter, NoSuchOption
+        message = exc.format_message()  # type: ignore[attr-defined]
+        pytest.fail(f"{where}: `{command}`: {message}", pytrace=False)
 
 
 @pytest.fixture(scope="module")
