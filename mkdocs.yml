@@ -35,7 +35,9 @@ validation:
 nav:
   - Home: index.md
   - Quickstart: quickstart.md
-  - Operator guide: operator.md
+  - Operator guide:
+      - Operator guide: operator.md
+      - Safety limits: safety.md
   - Protocols:
       - Protocols: protocols.md
       - Protocol schema: protocol-schema.md
