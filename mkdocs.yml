@@ -37,6 +37,7 @@ nav:
   - Quickstart: quickstart.md
   - Operator guide:
       - Operator guide: operator.md
+  - Checks before a session: checks.md
       - Safety limits: safety.md
   - Protocols:
       - Protocols: protocols.md

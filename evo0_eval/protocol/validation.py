@@ -203,7 +203,9 @@ def instruction_problems(protocol: schema.Protocol, located: Located) -> list[st
         tasks = cond.tasks if cond.tasks is not None else [t.id for t in protocol.tasks]
         if len(tasks) < 2:
             continue
-        texts = [(("conditions", i, "instruction"), cond.instruction)]
+        texts: list[tuple[Path_, str | None]] = [
+            (("conditions", i, "instruction"), cond.instruction)
+        ]
         texts += [
             (("conditions", i, "levels", j, "instruction"), lv.instruction)
             for j, lv in enumerate(cond.levels)

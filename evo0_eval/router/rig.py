@@ -97,8 +97,7 @@ def read_image(path: Path, what: str) -> Any:
                 w, h = img.size
                 if w * h > MAX_PIXELS or w < 1 or h < 1:
                     raise UserError(
-                        f"{what} {shown} claims {w}x{h} pixels; more than "
-                        f"{MAX_PIXELS:,} is refused"
+                        f"{what} {shown} claims {w}x{h} pixels; more than {MAX_PIXELS:,} is refused"
                     )
                 img.load()
                 return img.convert("L")

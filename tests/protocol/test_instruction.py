@@ -64,7 +64,10 @@ conditions:
     ],
 )
 def test_a_bad_instruction_is_one_line_at_its_place(tmp_path, level, needle):
-    text = HEAD + f"conditions:\n  - id: c\n    title: C\n    levels:\n      - {{id: l, title: L, {level}}}\n"
+    text = (
+        HEAD
+        + f"conditions:\n  - id: c\n    title: C\n    levels:\n      - {{id: l, title: L, {level}}}\n"
+    )
     errors = _errors(tmp_path, text)
     assert len(errors) == 1, errors
     assert errors[0].startswith(f"{tmp_path / 'p.yaml'}:10:") and needle in errors[0], errors
@@ -107,3 +110,16 @@ def test_a_pinned_protocol_keeps_its_instructions(tmp_path):
     )
     again = protocol_from_json(loaded.canonical_json)
     assert [c.instruction for c in again.cells()] == ["pick up the can slowly"]
+
+
+def test_the_shipped_language_example_loads_with_its_words():
+    from tests.conftest import REPO
+
+    p = load_protocol(REPO / "examples" / "language-robustness.yaml").protocol
+    assert {c.key.level: c.instruction for c in p.cells()} == {
+        "base": "put the can on the shelf",
+        "paraphrase": "place the tin on the shelf",
+        "distractor_words": "put the can on the shelf, and ignore the red bottle next to it",
+        "chinese": "把罐子放到架子上",
+    }
+    assert p.tasks[0].reference_photo == "rig/can_frontal.png"

@@ -94,7 +94,12 @@ def _png_claiming(path, w: int, h: int) -> None:
         return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
 
     ihdr = struct.pack(">IIBBBBB", w, h, 8, 0, 0, 0, 0)
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0")) + chunk(b"IEND", b""))
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", ihdr)
+        + chunk(b"IDAT", zlib.compress(b"\0"))
+        + chunk(b"IEND", b"")
+    )
 
 
 def _bad(kind: str, tmp_path):
@@ -134,7 +139,9 @@ def test_a_bad_frame_file_is_one_line(rig, tmp_path, kind):
     out = cli("check", str(rig), "--rig", str(path), "--save-frame", str(tmp_path / "s.png"))
     assert out.returncode == 1 and out.stdout == ""
     assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr, out.stderr
-    assert out.stderr.startswith("evo0-eval: error: ") and needle in out.stderr and more in out.stderr
+    assert (
+        out.stderr.startswith("evo0-eval: error: ") and needle in out.stderr and more in out.stderr
+    )
     assert "\x1b" not in out.stderr
     assert not (tmp_path / "s.png").exists()
 
@@ -201,7 +208,11 @@ def test_a_router_with_a_key_refuses_a_check_without_it(campaign, peers, tmp_pat
         assert out.returncode == 1 and "cannot reach the router" in out.stderr
         assert "401" in out.stderr and out.stderr.count("\n") == 1
         keyed = cli(
-            "check", str(rig), "--rig", f"ws://127.0.0.1:{port}", env={"EVO0_EVAL_ROUTER_KEY": "s3cret"}
+            "check",
+            str(rig),
+            "--rig",
+            f"ws://127.0.0.1:{port}",
+            env={"EVO0_EVAL_ROUTER_KEY": "s3cret"},
         )
         assert "no observation from the robot yet" in keyed.stderr
     finally:

@@ -68,7 +68,7 @@ def check_scenes(worker: SimWorker, specs: Iterable[TrialSpec]) -> None:
 
 def scene_problem(worker: SimWorker, spec: TrialSpec) -> str:
     """'' when the scene is sane for `spec`'s cell; else what went wrong, in words."""
-    env, cell = worker.prepare(spec)
+    env, _cell = worker.prepare(spec)
     checks, _ = env.task.checks(env, env.task.start_tracking(env))
     if checks.get("success"):
         return "success is already true at reset, before the robot moved"

@@ -66,8 +66,7 @@ def _protocol(tmp_path, scene: str, extra: str = "") -> object:
         "name: sane\nversion: '1'\nseed: 3\npolicies: {baseline: a, compare: [b]}\n"
         "sim:\n  policies: {a: 'scripted:oracle', b: 'scripted:oracle'}\n"
         "tasks:\n  - {id: t, title: T, instruction: do it, trials: 1,\n"
-        f"     score: {{kind: rings, max: 5}}, sim: {{scene: {scene}}}}}\n"
-        + extra
+        f"     score: {{kind: rings, max: 5}}, sim: {{scene: {scene}}}}}\n" + extra
     )
     return path
 
@@ -135,7 +134,7 @@ class Listener(Policy):
     """Records the instruction it is reset with and observes; then stands still."""
 
     needs_images = False
-    heard: list[str] = []  # noqa: RUF012  one list for the test, on purpose
+    heard: list[str] = []  # one list for the test, on purpose
 
     def reset(self, task: str, instruction: str) -> None:
         self.heard.append(instruction)

@@ -361,7 +361,11 @@ def test_an_instruction_level_is_a_disturbance_measured_from_the_base():
         "put it up there",
         "把罐子放到架子上",
     ]
-    counts = {("base", "base"): (18, 18), ("language", "para"): (17, 9), ("language", "zh"): (12, 2)}
+    counts = {
+        ("base", "base"): (18, 18),
+        ("language", "para"): (17, 9),
+        ("language", "zh"): (12, 2),
+    }
     report = _report(counts, protocol)
     drops = {(r.policy, r.level): r.drop for r in report.degradation}
     assert drops[("pi0", "para")] == pytest.approx((18 - 9) / 20)
