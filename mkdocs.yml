@@ -37,7 +37,7 @@ nav:
   - Quickstart: quickstart.md
   - Operator guide:
       - Operator guide: operator.md
-  - Checks before a session: checks.md
+      - Checks before a session: checks.md
       - Safety limits: safety.md
   - Protocols:
       - Protocols: protocols.md
@@ -54,6 +54,7 @@ nav:
       - Stopping validity: stopping-validity.md
       - Repeated intervals: repeated-ci.md
       - Choosing a design: designs.md
+      - Sequential tests for ring scores: ordinal-sequential.md
       - Robustness as degradation: degradation.md
       - Degradation test size: degradation-validity.md
       - Three or more policies: multi-policy.md
