@@ -83,6 +83,16 @@ class Limiter:
             if ee is not None and ee.max_rate is not None and spec.control_hz
             else None
         )
+        # the checks' thresholds, tolerance included, built once (a chunk per call)
+        self.bounds = [
+            (kind, lo, hi, lo - _tol(lo), hi + _tol(hi))
+            for kind, lo, hi in (
+                ("range", self.lo, self.hi),
+                ("workspace", self.box_lo, self.box_hi),
+            )
+            if np.isfinite(lo).any() or np.isfinite(hi).any()
+        ]
+        self.step_limit = self.step + _tol(self.step) if np.isfinite(self.step).any() else None
         self.ref: np.ndarray | None = None
         self.rows: int | None = None  # rows of the last chunk sent
 
@@ -123,24 +133,16 @@ class Limiter:
                     "length", f"{len(x)} rows", f"{len(x)} rows > max_chunk {self.spec.max_chunk}"
                 )
             )
-        for kind, lo, hi in (("range", self.lo, self.hi), ("workspace", self.box_lo, self.box_hi)):
-            bad = (x < lo - _tol(lo)) | (x > hi + _tol(hi))
+        for kind, lo, hi, lo_t, hi_t in self.bounds:
+            bad = (x < lo_t) | (x > hi_t)
             if bad.any():
                 r, c = np.argwhere(bad)[0]
                 out.append(
                     Violation(kind, self._at(c, r), f"{x[r, c]:g} outside [{lo[c]:g}, {hi[c]:g}]")
                 )
         prev = x if self.ref is None else np.vstack([self.ref, x])
-        diff = np.abs(np.diff(prev, axis=0))
-        bad = diff > self.step + _tol(self.step)
-        if bad.any():
-            r, c = np.argwhere(bad)[0]
-            moved = r + 1 if self.ref is None else r  # the row that moved
-            across = " (from the last chunk)" if self.ref is not None and r == 0 else ""
-            where = self._at(c, moved) + across
-            out.append(
-                Violation("step", where, f"change {diff[r, c]:g} > max_step {self.step[c]:g}")
-            )
+        if self.step_limit is not None:
+            out.extend(self._steps(prev, np.abs(np.diff(prev, axis=0)) > self.step_limit))
         if self.max_move is not None:
             speed = np.linalg.norm(np.diff(prev[:, self.pos], axis=0), axis=1)
             over = np.flatnonzero(speed > self.max_move * (1 + RELATIVE_TOLERANCE))
@@ -155,6 +157,17 @@ class Limiter:
                     )
                 )
         return tuple(out)
+
+    def _steps(self, prev: np.ndarray, bad: np.ndarray) -> list[Violation]:
+        """The first step over max_step (`prev`: the reference, if any, then the chunk)."""
+        if not bad.any():
+            return []
+        r, c = np.argwhere(bad)[0]
+        moved = r + 1 if self.ref is None else r  # the row that moved
+        across = " (from the last chunk)" if self.ref is not None and r == 0 else ""
+        change = abs(prev[r + 1, c] - prev[r, c])
+        detail = f"change {change:g} > max_step {self.step[c]:g}"
+        return [Violation("step", self._at(c, moved) + across, detail)]
 
     def clamp(self, a: np.ndarray) -> np.ndarray:
         """The chunk held inside every repairable limit (see the module docstring)."""
