@@ -103,6 +103,9 @@ class Limiter:
     # -- one chunk ----------------------------------------------------------------------
     def check(self, actions: np.ndarray) -> Checked:
         a = np.asarray(actions)
+        if _numeric(a):  # what the robot would get: a float64 past float32's range is inf
+            with np.errstate(over="ignore"):
+                a = a.astype(np.float32)
         found = self.violations(a)
         if not found:
             return self._sent("pass", a.astype(np.float32))

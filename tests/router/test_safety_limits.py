@@ -151,3 +151,9 @@ def test_every_clamped_chunk_meets_the_limits_it_was_clamped_to():
         assert got.action in ("pass", "clamp")
         lim.ref = ref
         assert lim.violations(got.actions) == ()
+
+
+def test_a_float64_value_past_float32s_range_is_nonfinite_not_sent_as_inf():
+    lim = Limiter(spec(dims=[{}, {}, {}, {}]))  # no range to catch it
+    got = lim.check(np.array([[1e300, 0, 0, 0]], np.float64))
+    assert got.action == "hold" and got.violations[0].kind == "nonfinite"

@@ -216,3 +216,17 @@ def test_an_estop_from_another_process_stops_the_router_at_its_next_call(rig, tm
     assert svc_safety.estop(store, camp.id, "again", "bob", "cli").already
     with store.session() as s:
         assert s.query(m.Event).filter_by(kind="estop").count() == 1
+
+
+def test_an_estop_without_a_safety_block_still_forwards_nothing(campaign, peers, router):
+    """No limits, so no last step to hold: the robot gets openpi's error frame instead."""
+    store, camp = campaign
+    service = OperatorService(store, camp.id, "ann", face="console")
+    service.start(service.current().id)
+    client = robot(router.port)
+    client.infer(droid_observation())
+    calls = sum(p.calls for p in peers.values())
+    svc_safety.estop(store, camp.id, "cable caught", "ann", "cli")
+    with pytest.raises(RuntimeError, match=r"the robot is stopped \(cable caught\)"):
+        client.infer(droid_observation())
+    assert sum(p.calls for p in peers.values()) == calls
