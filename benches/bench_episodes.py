@@ -6,6 +6,11 @@ had just before recording (numpy, av and the writer imported, one frame made).
 
 Target (issue 24): recording adds < 200 MB RSS. Usage: python benches/bench_episodes.py
 [SECONDS]. Prints each variant's added RSS, wall time and the ratios.
+
+Then the router: a real openpi client calls two routers in the same process, one recording
+(router/recording.py) and one not, both in front of the same openpi peer, interleaved call
+by call (DROID-layout observations, two 224×224×3 images); prints p50/p95 per path and the
+added milliseconds (target: ≤ 1 ms added at p50). BENCH_CALLS sets the count (default 300).
 """
 
 from __future__ import annotations
@@ -102,5 +107,58 @@ def main() -> None:
     print(f"encoding speed: {rec['wall_s'] / SECONDS:.2f}× real time (< 1: keeps up with 10 fps)")
 
 
+def router_latency(calls: int = int(os.environ.get("BENCH_CALLS", "300"))) -> None:
+    import statistics
+    import time
+    import warnings
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root))
+    from openpi_client.websocket_client_policy import WebsocketClientPolicy
+
+    from benches.bench_router import _campaign
+    from evo0_eval.episodes import RecordSettings
+    from evo0_eval.router.server import Router
+    from tests.router.peers import OpenpiPeer, droid_observation
+
+    warnings.filterwarnings("ignore", category=DeprecationWarning)  # openpi-client's connect()
+    peers = {"pi0": OpenpiPeer("pi0", 1.0), "evo0": OpenpiPeer("evo0", 2.0)}
+    bindings = {pid: p.uri for pid, p in peers.items()}
+    cams = ("exterior_image_1_left", "wrist_image_left")
+    with tempfile.TemporaryDirectory() as tmp:
+        store, cid = _campaign(Path(tmp))
+        plain = Router(store, cid, bindings)
+        rec = Router(store, cid, bindings, record=RecordSettings(cams, 10, tmp + "/eps"))
+        clients = {
+            "off": WebsocketClientPolicy(host="127.0.0.1", port=plain.start()),
+            "on": WebsocketClientPolicy(host="127.0.0.1", port=rec.start()),
+        }
+        obs = droid_observation()
+        times: dict[str, list[float]] = {"off": [], "on": []}
+        for i in range(20 + calls):
+            for name, client in clients.items():
+                t0 = time.perf_counter()
+                client.infer(obs)
+                if i >= 20:
+                    times[name].append((time.perf_counter() - t0) * 1000.0)
+        plain.shutdown()
+        rec.shutdown()
+        dropped, kept = rec.recorder.dropped, rec.recorder.kept  # type: ignore[union-attr]
+        for p in peers.values():
+            p.kill()
+    print(f"router: {calls} calls per path, two 224x224x3 images per call, loopback")
+    for name, values in times.items():
+        p95 = statistics.quantiles(values, n=100)[94]
+        print(f"  recording {name:3s} p50 {statistics.median(values):7.3f} ms   p95 {p95:7.3f} ms")
+    added = statistics.median(times["on"]) - statistics.median(times["off"])
+    print(
+        f"  added p50 {added:.3f} ms (target <= 1 ms: {'met' if added <= 1.0 else 'NOT met'}); "
+        f"ratio on/off p50 {statistics.median(times['on']) / statistics.median(times['off']):.3f}; "
+        f"rows dropped {dropped}, episodes kept {len(kept)}"
+    )
+
+
 if __name__ == "__main__":
     main()
+    router_latency()

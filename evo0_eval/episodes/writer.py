@@ -71,7 +71,7 @@ class _Video:
             self.stream = self.container.add_stream(CODEC, rate=self.fps)
             self.stream.width, self.stream.height, self.stream.pix_fmt = w, h, "yuv420p"
             # a keyframe every other frame: readers seek to any timestamp cheaply
-            self.stream.options = {"g": "2", "crf": "23", "preset": "veryfast"}
+            self.stream.options = {"g": "2", "crf": "23", "preset": "ultrafast"}
         elif image.shape != self.shape:
             raise UserError(
                 f"camera image changed size mid-episode ({self.shape} -> {image.shape})",

@@ -3,9 +3,11 @@ request frame) and the actions the robot got back are kept as the running trial'
 (`evo0_eval.episodes.EpisodeWriter`).
 
 The robot's loop must not wait for it: `observe()` only queues the two frames as they are
-(bytes, nothing decoded), and one worker thread decodes, encodes the camera images and
-writes; a trial's episode is kept when the router moves on to another trial or shuts down.
-A full queue drops the call's row (counted, said once) rather than slow the robot down.
+(bytes, nothing decoded), and an encoder process decodes, encodes the camera images and
+writes (a thread would hold the interpreter lock the routing threads need while they
+answer the robot); a trial's episode is kept when the router moves on to another trial or
+shuts down. A full queue drops the call's row (counted, said once) rather than slow the
+robot down.
 
 An openpi observation names its images by key (`observation/exterior_image_1_left`): a
 recorded camera is matched by the key or its last `/` part. The state is every other
@@ -54,8 +56,9 @@ def first_action(reply: Any) -> np.ndarray | None:
 
 
 class RouterRecorder:
-    """One per router. `identify(trial_id)` gives the trial's `EpisodeMeta` (read from the
-    store in the worker's own session, so the routing sessions never wait on it)."""
+    """One per router. `identify(trial_id)` gives the trial's `EpisodeMeta` (one store read
+    when the router moves to a new trial). The decoding and encoding run in a child process
+    of their own, so they never hold the routing threads' interpreter lock."""
 
     def __init__(
         self,
@@ -63,62 +66,88 @@ class RouterRecorder:
         identify: Callable[[int], EpisodeMeta],
         say: Callable[[str], None] = lambda text: None,
     ):
+        import multiprocessing as mp
+
         self.settings, self.identify, self.say = settings, identify, say
         self.dropped = 0
         self.kept: list[str] = []
-        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_CALLS)
-        self._writer: EpisodeWriter | None = None
+        ctx = mp.get_context("spawn")  # the router has threads: never fork it
+        self._queue = ctx.Queue(maxsize=QUEUE_CALLS)
+        self._done = ctx.Queue()
+        self._proc = ctx.Process(
+            target=encode_episodes, args=(self._queue, self._done, settings), daemon=True
+        )
+        self._proc.start()
         self._trial: int | None = None
-        self._thread = threading.Thread(target=self._run, daemon=True, name="evo0-recorder")
-        self._thread.start()
+        self._lock = threading.Lock()
+        self._closed = False
 
     def observe(self, trial_id: int, frame: bytes, reply: bytes | str) -> None:
-        """On the routing thread: queue the call, never block it."""
+        """On the routing thread: queue the call as sent, never wait for the encoder."""
         if not isinstance(reply, bytes):
             return  # an error text: no action reached the robot
-        try:
-            self._queue.put_nowait((trial_id, frame, reply))
-        except queue.Full:
-            self.dropped += 1
-            if self.dropped == 1:
-                self.say("recording falls behind: calls are dropped from the episode")
+        with self._lock:
+            if trial_id != self._trial:
+                self._queue.put(("trial", self.identify(trial_id)))
+                self._trial = trial_id
+            try:
+                self._queue.put_nowait(("row", frame, reply))
+            except queue.Full:
+                self.dropped += 1
+                if self.dropped == 1:
+                    self.say("recording falls behind: calls are dropped from the episode")
 
     def close(self) -> None:
         """Finish the queued calls and keep the last trial's episode."""
-        self._queue.put(None)
-        self._thread.join()
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                self._finish()
+        with self._lock:
+            if self._closed:
                 return
-            try:
-                self._add(*item)
-            except Exception as exc:  # noqa: BLE001 - a bad frame must not kill the worker
-                self.say(f"recording trial {item[0]}: {type(exc).__name__}: {exc}"[:300])
+            self._closed = True
+        self._queue.put(None)
+        kept, lines = self._done.get(timeout=600)
+        self._proc.join(timeout=60)
+        self.kept.extend(kept)
+        for line in lines:
+            self.say(line)
 
-    def _add(self, trial_id: int, frame: bytes, reply: bytes) -> None:
-        if trial_id != self._trial:
-            self._finish()
-            meta = self.identify(trial_id)
-            folder = episode_dir(self.settings.directory, meta.campaign, meta.seq, meta.code)
-            self._writer = EpisodeWriter(folder, self.settings.cameras, self.settings.fps, meta)
-            self._trial = trial_id
-        action = first_action(wire.unpackb(reply))
-        if action is None or self._writer is None:
-            return
-        images, state = split_observation(wire.unpackb(frame), self.settings.cameras)
-        self._writer.add(self._writer.frames / self._writer.fps, images, state, action)
 
-    def _finish(self) -> None:
-        if self._writer is not None:
-            kept = self._writer.keep()
-            if kept is not None:
-                self.kept.append(str(kept))
-                self.say(f"trial {self._trial}: episode kept in {kept}")
-        self._writer, self._trial = None, None
+def encode_episodes(calls, done, settings: RecordSettings) -> None:
+    """The encoder process: ("trial", meta) starts a trial's episode (keeping the one
+    before), ("row", frame, reply) adds a call, None keeps the last and reports back."""
+    import os
+
+    try:
+        os.nice(5)  # the robot's calls come first on a busy machine
+    except OSError:
+        pass
+    writer: EpisodeWriter | None = None
+    kept: list[str] = []
+    lines: list[str] = []
+
+    def finish() -> None:
+        if writer is not None:
+            folder = writer.keep()
+            if folder is not None:
+                kept.append(str(folder))
+                lines.append(f"trial {writer.meta.trial}: episode kept in {folder}")
+
+    while (item := calls.get()) is not None:
+        try:
+            if item[0] == "trial":
+                finish()
+                meta = item[1]
+                folder = episode_dir(settings.directory, meta.campaign, meta.seq, meta.code)
+                writer = EpisodeWriter(folder, settings.cameras, settings.fps, meta)
+                continue
+            action = first_action(wire.unpackb(item[2]))
+            if action is None or writer is None:
+                continue
+            images, state = split_observation(wire.unpackb(item[1]), settings.cameras)
+            writer.add(writer.frames / writer.fps, images, state, action)
+        except Exception as exc:  # noqa: BLE001 - a bad frame must not end the recording
+            lines.append(f"recording: {type(exc).__name__}: {exc}"[:300])
+    finish()
+    done.put((kept, lines))
 
 
 def trial_identity(store, campaign_id: int) -> Callable[[int], EpisodeMeta]:
