@@ -16,6 +16,30 @@ from evo0_eval.errors import ProtocolErrors, UserError
 FIELDS = ("rule", "n_max", "size", "power", "ess_h0", "ess_h1", "stopping")
 
 
+def ring_laws(base: str | None, comp: str | None, shift: float | None):
+    """The stated ring laws (baseline, compared) of `--ring-probs` with `--ring-probs-compare`
+    or `--ring-shift`, or None when none is given."""
+    from evo0_eval.cli.stats_stopping import ring_probs
+    from evo0_eval.stats.ring_power import shifted
+
+    if base is None:
+        for flag, given in (("--ring-probs-compare", comp), ("--ring-shift", shift)):
+            if given is not None:
+                raise UserError("needs --ring-probs (the baseline's ring distribution)", flag)
+        return None
+    if (comp is None) == (shift is None):
+        raise UserError("give --ring-probs-compare or --ring-shift (one of them)", "--ring-probs")
+    b = tuple(ring_probs("--ring-probs", base))
+    if comp is not None:
+        c = tuple(ring_probs("--ring-probs-compare", comp))
+        if len(c) != len(b):
+            raise UserError(f"has {len(c)} rings, --ring-probs {len(b)}", "--ring-probs-compare")
+        return b, c
+    if shift is None or not abs(shift) < len(b):
+        raise UserError(f"must be within ±{len(b) - 1} rings", "--ring-shift")
+    return b, shifted(b, shift)
+
+
 def design_rows(
     protocol: Any,
     baseline_rate: float,

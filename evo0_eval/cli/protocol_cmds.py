@@ -175,7 +175,9 @@ def plan(
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
-    rings = _ring_laws(ring_probs, ring_probs_compare, ring_shift)
+    from evo0_eval.cli.plan_design import ring_laws
+
+    rings = ring_laws(ring_probs, ring_probs_compare, ring_shift)
     if design or write:
         options = (baseline_rate, effect, target_power, objective)
         _design(loaded.protocol, protocol, *options, format, write, out, rings)
@@ -263,30 +265,6 @@ def _print_plan(
         ]
         table.add_row(*map(safe_cell, row))
     console().print(table)
-
-
-def _ring_laws(base: str | None, comp: str | None, shift: float | None):
-    """The stated ring laws (baseline, compared) of `--ring-probs` with `--ring-probs-compare`
-    or `--ring-shift`, or None when none is given."""
-    from evo0_eval.cli.stats_stopping import ring_probs
-    from evo0_eval.stats.ring_power import shifted
-
-    if base is None:
-        for flag, given in (("--ring-probs-compare", comp), ("--ring-shift", shift)):
-            if given is not None:
-                raise UserError("needs --ring-probs (the baseline's ring distribution)", flag)
-        return None
-    if (comp is None) == (shift is None):
-        raise UserError("give --ring-probs-compare or --ring-shift (one of them)", "--ring-probs")
-    b = tuple(ring_probs("--ring-probs", base))
-    if comp is not None:
-        c = tuple(ring_probs("--ring-probs-compare", comp))
-        if len(c) != len(b):
-            raise UserError(f"has {len(c)} rings, --ring-probs {len(b)}", "--ring-probs-compare")
-        return b, c
-    if shift is None or not abs(shift) < len(b):
-        raise UserError(f"must be within ±{len(b) - 1} rings", "--ring-shift")
-    return b, shifted(b, shift)
 
 
 def _print_power(
