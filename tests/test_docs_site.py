@@ -75,3 +75,22 @@ def test_the_nav_names_every_page_and_only_pages_that_exist():
     assert not set(pages) - set(nav), "a page of docs/ missing from mkdocs.yml's nav"
     assert config["theme"]["font"] is False  # offline: no web fonts
     assert [p for p in config.get("plugins", []) if p not in ("search",)] == []
+
+
+def test_every_relative_link_of_a_page_stays_inside_the_site():
+    """A link from a page to a file outside docs/ (`../examples/x.yaml`) is a 404 on the built
+    site, and mkdocs --strict fails on it; this says which page and link, in the fast lane."""
+    import re
+
+    docs = REPO / "docs"
+    bad = []
+    for page in sorted(docs.glob("*.md")):
+        text = re.sub(r"```.*?```", "", page.read_text(encoding="utf-8"), flags=re.DOTALL)
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            path = target.split("#", 1)[0]
+            if "://" in target or target.startswith(("#", "mailto:")) or not path:
+                continue
+            resolved = (docs / path).resolve()
+            if docs.resolve() not in resolved.parents or not resolved.is_file():
+                bad.append(f"{page.name}: {target}")
+    assert not bad, bad
