@@ -147,7 +147,12 @@ class EpisodeWriter:
         rows = {
             k: np.stack(v) if k != "timestamp" else np.asarray(v) for k, v in self._rows.items()
         }
-        np.savez(self.tmp / DATA_FILE, **rows)
+        np.savez(
+            self.tmp / DATA_FILE,
+            timestamp=rows["timestamp"],
+            state=rows["state"],
+            action=rows["action"],
+        )
         meta = {
             "format": FORMAT,
             **asdict(self.meta),

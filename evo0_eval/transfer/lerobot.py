@@ -43,7 +43,7 @@ def _layout(first: EpisodeFiles, robot_type: str) -> F.Layout:
     return F.Layout(
         fps=int(m["fps"]),
         cameras=tuple(m["cameras"]),
-        shapes={c: tuple(v["shape"]) for c, v in m["cameras"].items()},  # type: ignore[misc]  # (h, w, 3)
+        shapes={c: tuple(v["shape"]) for c, v in m["cameras"].items()},  # (h, w, 3)
         state_dim=int(m["state_dim"]),
         action_dim=int(m["action_dim"]),
         robot_type=robot_type,
