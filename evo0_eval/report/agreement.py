@@ -18,6 +18,7 @@ from typing import Any
 from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.jsonable import clean
 from evo0_eval.scores.base import Outcome
+from evo0_eval.stats.agreement import Weights
 from evo0_eval.store.reads.review_rows import ReviewPair
 
 AGREEMENT_KEYS = ("table", "rater", "scale", "metric", "n", "agreement", "kappa", "ci_low")
@@ -61,7 +62,7 @@ class DisagreementRow:
         return clean(asdict(self))
 
 
-def _scale(spec) -> tuple[str, list[tuple[str, Any, str]]]:
+def _scale(spec) -> tuple[str, list[tuple[str, Any, Weights]]]:
     """(scale name, [(metric, categories, weights)]) of a score kind."""
     stages = spec.stage_names()
     if stages:

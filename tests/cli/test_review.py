@@ -39,7 +39,9 @@ def scored(tmp_path):
     r = cli("run", str(proto), "--db", db, "--operator", "ann", input=FAIL * 5 + "quit\n")
     assert r.returncode == 0, r.stderr
     with db_connect(db) as c:
-        c.execute(text("UPDATE trials SET artifact = 'videos/' || policy || '_t.mp4' WHERE seq = 1"))
+        c.execute(
+            text("UPDATE trials SET artifact = 'videos/' || policy || '_t.mp4' WHERE seq = 1")
+        )
         c.commit()
     return db
 
@@ -54,12 +56,17 @@ def test_reviews_are_rows_of_their_own_and_no_outcome_changes(scored):
     r = review(scored)
     assert r.returncode == 0, r.stderr
     assert "Review complete" in r.stdout
-    got = rows(scored, "SELECT trial_id, outcome_id, rater, code, success, face, recorded_at FROM reviews")
+    got = rows(
+        scored, "SELECT trial_id, outcome_id, rater, code, success, face, recorded_at FROM reviews"
+    )
     done = rows(scored, "SELECT id, outcome_id FROM trials WHERE status = 'done'")
     assert sorted((g[0], g[1]) for g in got) == sorted(done) and len(got) == 5
     assert {g[2] for g in got} == {"bea"} and {g[5] for g in got} == {"terminal"}
     assert all(g[4] for g in got) and all(g[6] is not None for g in got)
-    assert rows(scored, "SELECT id, outcome_id, success, score, operator FROM trials ORDER BY id") == before
+    assert (
+        rows(scored, "SELECT id, outcome_id, success, score, operator FROM trials ORDER BY id")
+        == before
+    )
     assert rows(scored, "SELECT count(*) FROM outcomes")[0][0] == n_outcomes
 
 
@@ -93,7 +100,9 @@ def test_the_order_is_a_seeded_shuffle_stored_once(tmp_path, scored):
     import random
 
     payload = json.loads(events[0][0])
-    seq_order = [t for (t,) in rows(scored, "SELECT id FROM trials WHERE status='done' ORDER BY seq")]
+    seq_order = [
+        t for (t,) in rows(scored, "SELECT id FROM trials WHERE status='done' ORDER BY seq")
+    ]
     expected = list(seq_order)
     random.Random(3).shuffle(expected)
     assert payload["trials"] == expected and payload["seed"] == 3 and payload["rater"] == "cy"

@@ -18,7 +18,7 @@ def _score_all(client) -> int:
         nxt = r.json()
         answer = valid_answer(nxt)
         if nxt["score"]["kind"] == "binary":
-            answer = n % 2 == 0  # some failures: first scores that would show if leaked
+            answer = n % 3 != 1  # some failures: first scores that would show if leaked
         got = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": answer})
         assert got.status_code == 200, got.text
         n += 1
@@ -26,7 +26,7 @@ def _score_all(client) -> int:
 
 
 def test_review_through_the_api_and_the_page_stores_rows_and_shows_no_policy(console, client):
-    con, store = console
+    _, store = console
     assert client.get("/api/v1/review/next", params={"rater": "tester"}).status_code == 409
     total = _score_all(client)
     first = client.get("/api/v1/review/next", params={"rater": "bea"}).json()
@@ -52,7 +52,11 @@ def test_review_through_the_api_and_the_page_stores_rows_and_shows_no_policy(con
     with db_connect(store.label) as c:
         rows = c.execute(text("SELECT rater, face, code FROM reviews")).all()
         outcomes = c.execute(text("SELECT count(*) FROM outcomes")).scalar()
-    assert len(rows) == total and {r[0] for r in rows} == {"bea"} and {r[1] for r in rows} == {"console"}
+    assert (
+        len(rows) == total
+        and {r[0] for r in rows} == {"bea"}
+        and {r[1] for r in rows} == {"console"}
+    )
     assert outcomes == total  # a review is no outcome
 
 
@@ -61,7 +65,9 @@ def test_the_review_form_page_scores_and_refuses_a_bad_answer(console, client):
     page = client.get("/review")
     assert page.status_code == 200 and 'name="rater"' in page.text
     nxt = client.get("/api/v1/review/next", params={"rater": "cy"}).json()
-    csrf = re.search(r'name="csrf" value="([^"]+)"', client.get("/review", params={"rater": "cy"}).text)
+    csrf = re.search(
+        r'name="csrf" value="([^"]+)"', client.get("/review", params={"rater": "cy"}).text
+    )
     assert csrf is not None
     bad = client.post(f"/review/{nxt['code']}", data={"csrf": csrf.group(1), "rater": "cy"})
     assert bad.status_code == 422 and nxt["code"] in bad.text
@@ -79,3 +85,33 @@ def _form_answer(nxt) -> dict:
     if kind == "rings":
         return {"score": "3"}
     return {f"stage_{s}": "y" for s in nxt["score"]["stages"]}
+
+
+def test_a_rater_who_agrees_everywhere_gives_the_operators_counts(console, client):
+    """store.reads.rated folds the rater's scores as queries.aggregate folds the operator's:
+    on every kind (rings, stages, binary) and for the McNemar pairs."""
+    from evo0_eval.service.outcomes import stored_outcome
+    from evo0_eval.service.review import ReviewService
+    from evo0_eval.store.reads import queries
+    from evo0_eval.store.reads import reviews as review_reads
+    from evo0_eval.store.reads.rated import rated_aggregate
+    from evo0_eval.store.schema import models as m
+
+    con, store = console
+    _score_all(client)
+    svc = ReviewService(store, con.service.campaign_id, "bea", seed=2)
+    svc.open()
+    with store.session() as s:
+        slots = review_reads.order(s, con.service.campaign_id, "bea")
+        first = {t.id: stored_outcome(t.outcome) for t in s.query(m.Trial) if t.outcome}
+    for slot in slots:
+        o = first[slot.trial_id]
+        svc.record(slot.code, type(o)(success=o.success, score=o.score, stages=o.stages))
+    paired = {con.service.campaign_id: ("ctrl_policy", ["new_policy"])}
+    with store.session() as s:
+        ops = queries.aggregate(s, [con.service.campaign_id], paired=paired)
+        rated, coverage = rated_aggregate(s, con.service.campaign_id, "bea", paired=paired)
+    assert dict(rated.cells) == dict(ops.cells)
+    assert dict(rated.pairs) == dict(ops.pairs) and ops.pairs
+    assert (coverage.done, coverage.reviewed, coverage.unreviewed) == (len(first), len(first), ())
+    assert rated.spans[con.service.campaign_id].operators == {"bea"}

@@ -13,11 +13,19 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from datetime import datetime
 
 from sqlalchemy import and_, select
 from sqlalchemy.orm import Session
 
-from evo0_eval.store.reads.counts import Aggregates, CampaignSpan, CellCounts, frozen_map
+from evo0_eval.store.reads.counts import (
+    Aggregates,
+    CampaignSpan,
+    CellCounts,
+    Key,
+    Pairs,
+    frozen_map,
+)
 from evo0_eval.store.reads.review_rows import Coverage
 from evo0_eval.store.schema import models as m
 
@@ -60,6 +68,20 @@ def _rows(session: Session, campaign_id: int, rater: str):
     ).all()
 
 
+@dataclass
+class _Span:
+    done: int = 0
+    invalid: int = 0
+    pending: int = 0
+    first: datetime | None = None
+    last: datetime | None = None
+
+    def saw(self, start: datetime | None, end: datetime | None) -> None:
+        self.done += 1
+        self.first = min((t for t in (self.first, start) if t is not None), default=None)
+        self.last = max((t for t in (self.last, end) if t is not None), default=None)
+
+
 def rated_aggregate(
     session: Session,
     campaign_id: int,
@@ -69,20 +91,20 @@ def rated_aggregate(
     paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
 ) -> tuple[Aggregates, Coverage]:
     """`queries.aggregate` for one campaign over the rater's scores (see the module)."""
-    cells: dict[tuple, _Tally] = {}
-    span = {"done": 0, "invalid": 0, "pending": 0, "first": None, "last": None}
+    cells: dict[Key, _Tally] = {}
+    span = _Span()
     scored: list[tuple] = []  # (cell, initial, policy, success) of reviewed trials
     unreviewed: list[int] = []
     done = 0
     for row in _rows(session, campaign_id, rater):
         tid, task, cond, level, policy, status, ic, binding, start, end, rid, ok, score, st = row
-        key = (campaign_id, task, cond, level, policy)
+        key: Key = (campaign_id, task, cond, level, policy)
         cell = cells.setdefault(key, _Tally())
         if binding:
             cell.bindings.add(binding)
         if status in (m.PENDING, m.INVALID):
             setattr(cell, status, getattr(cell, status) + 1)
-            span[status] += 1
+            setattr(span, status, getattr(span, status) + 1)
             continue
         if status != m.DONE:
             continue
@@ -91,30 +113,20 @@ def rated_aggregate(
             unreviewed.append(tid)
             continue
         _count(cell, ok, score, st if stages else None)
-        span["done"] += 1
-        span["first"] = min(filter(None, (span["first"], start)), default=None)
-        span["last"] = max(filter(None, (span["last"], end)), default=None)
+        span.saw(start, end)
         if ok is not None:
             scored.append(((task, cond, level), ic, policy, bool(ok)))
+    who = frozenset({rater}) if span.done else frozenset()
+    spans = {
+        campaign_id: CampaignSpan(who, span.first, span.last, span.done, span.invalid, span.pending)
+    }
     agg = Aggregates(
         frozen_map({k: _frozen(k, c) for k, c in cells.items()}),
-        frozen_map(
-            {
-                campaign_id: CampaignSpan(
-                    frozenset({rater}) if span["done"] else frozenset(),
-                    span["first"],
-                    span["last"],
-                    span["done"],
-                    span["invalid"],
-                    span["pending"],
-                )
-            }
-        ),
+        frozen_map(spans),
         frozen_map(_pairs(campaign_id, scored, (paired or {}).get(campaign_id))),
     )
-    return agg, Coverage(
-        campaign_id, rater, done, done - len(unreviewed), tuple(unreviewed[:LISTED])
-    )
+    covered = Coverage(campaign_id, rater, done, done - len(unreviewed), tuple(unreviewed[:LISTED]))
+    return agg, covered
 
 
 def _count(cell: _Tally, ok: bool | None, score: int | None, staged: str | None) -> None:
@@ -128,9 +140,14 @@ def _count(cell: _Tally, ok: bool | None, score: int | None, staged: str | None)
         cell.stage_passes[position] = (stage, count + (1 if passed else 0))
 
 
-def _frozen(key: tuple, c: _Tally) -> CellCounts:
+def _frozen(key: Key, c: _Tally) -> CellCounts:
+    cid, task, condition, level, policy = key
     return CellCounts(
-        *key,
+        cid,
+        task,
+        condition,
+        level,
+        policy,
         n=c.n,
         successes=c.successes,
         invalid=c.invalid,
@@ -141,7 +158,7 @@ def _frozen(key: tuple, c: _Tally) -> CellCounts:
     )
 
 
-def _pairs(campaign_id: int, scored: list[tuple], spec) -> dict[tuple, tuple[int, int, int, int]]:
+def _pairs(campaign_id: int, scored: list[tuple], spec) -> dict[tuple, Pairs]:
     """The McNemar counts of `queries.pairs_query` over the rater's successes: per cell,
     initial conditions both policies ran once; a cell with a repeated one is not paired."""
     if not spec:
@@ -163,5 +180,11 @@ def _pairs(campaign_id: int, scored: list[tuple], spec) -> dict[tuple, tuple[int
                 tally[(0 if b[0] else 1) + (0 if p[0] else 2)] += 1
         for cell, tally in per_cell.items():
             if not tally[4]:  # (both, only policy, only baseline, neither)
-                out[(campaign_id, *cell, policy, baseline)] = tuple(tally[:4])
+                both, only_policy, only_baseline, neither = tally[:4]
+                out[(campaign_id, *cell, policy, baseline)] = (
+                    both,
+                    only_policy,
+                    only_baseline,
+                    neither,
+                )
     return out
