@@ -62,6 +62,7 @@ nav:
       - Sim-assisted estimates: ppi.md
   - Sim: sim.md
   - Data: data.md
+  - Episodes and datasets: episodes.md
   - Deployment:
       - Deployment: deployment.md
       - Threat model: threat-model.md

@@ -35,6 +35,10 @@ command -v chromium >/dev/null 2>&1 || apt_missing+=(chromium)
 command -v chromedriver >/dev/null 2>&1 || apt_missing+=(chromium-driver)
 # LaTeX for the report's compile test (booktabs is in texlive-latex-recommended).
 kpsewhich booktabs.sty >/dev/null 2>&1 || apt_missing+=(texlive-latex-base texlive-latex-recommended)
+# FFmpeg's shared libraries for torchcodec, the video decoder of the LeRobot readers'
+# environment (.venv-dataset, below); Debian 12's FFmpeg 5.1.
+grep -q 'libavcodec.so.59' <<<"$libs" || apt_missing+=(libavcodec59 libavformat59 libavutil57 \
+  libswscale6 libswresample4 libavdevice59 libavfilter8)
 # PostgreSQL server binaries for the store's tests against a real server.
 ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || apt_missing+=(postgresql)
 # tests/pg.py starts that server as the postgres user when run as root (initdb refuses root).
@@ -87,8 +91,10 @@ fi
 # ours. ledataset imports torchvision, and PyPI's torchvision is a CUDA build that loads only
 # beside PyPI's CUDA torch, not beside the CPU wheel on this machine's disk, so this env takes
 # torch 2.13.0 from the index with that wheel excluded (a few GB; once, then the stamp).
+# torchvision 0.28 has no video reader, so ledataset decodes with torchcodec (its default
+# when installed), which loads the system's FFmpeg libraries (apt, above).
 DVENV=.venv-dataset
-dataset_reqs="torch==2.13.0,!=2.13.0+cpu torchvision==0.28.0 lerobot-dataset==0.4.4 lerobot-doctor==0.2.0"
+dataset_reqs="torch==2.13.0,!=2.13.0+cpu torchvision==0.28.0 torchcodec==1.0.0 lerobot-dataset==0.4.4 lerobot-doctor==0.2.0"
 if [ "$(cat "$DVENV/.evo0-dataset-installed" 2>/dev/null)" != "$dataset_reqs" ]; then
   echo "install: creating $DVENV (the LeRobot readers: $dataset_reqs)"
   rm -rf "$DVENV"

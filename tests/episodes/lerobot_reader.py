@@ -12,7 +12,7 @@ def main(root: str) -> None:
     import numpy as np
     from ledataset.datasets.lerobot_dataset import LeRobotDataset
 
-    ds = LeRobotDataset("evo0-eval/export", root=root, video_backend="pyav")
+    ds = LeRobotDataset("evo0-eval/export", root=root)  # its default decoder (torchcodec)
     episodes = []
     for e in range(ds.meta.total_episodes):
         ep = ds.meta.episodes[e]
