@@ -40,6 +40,23 @@ def ring_laws(base: str | None, comp: str | None, shift: float | None):
     return b, shifted(b, shift)
 
 
+def stage_laws(base: str | None, comp: str | None):
+    """The stated laws of stages passed (baseline, compared) of `--stage-probs` and
+    `--stage-probs-compare`, or None when neither is given."""
+    from evo0_eval.cli.stats_stopping import ring_probs
+
+    if base is None and comp is None:
+        return None
+    if base is None or comp is None:
+        flag = "--stage-probs" if base is None else "--stage-probs-compare"
+        raise UserError("give both --stage-probs and --stage-probs-compare", flag)
+    b = tuple(ring_probs("--stage-probs", base))
+    c = tuple(ring_probs("--stage-probs-compare", comp))
+    if len(c) != len(b):
+        raise UserError(f"has {len(c)} entries, --stage-probs {len(b)}", "--stage-probs-compare")
+    return b, c
+
+
 def design_rows(
     protocol: Any,
     baseline_rate: float,

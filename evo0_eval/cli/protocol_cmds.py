@@ -157,6 +157,18 @@ def plan(
             "--ring-shift", metavar="S", help="The compared policy's rings: the baseline's + S."
         ),
     ] = None,
+    stage_probs: Annotated[
+        str | None,
+        typer.Option(
+            "--stage-probs",
+            metavar="P0,...,PK",
+            help="Staged cells' baseline law of stages passed (with --power, betting rule).",
+        ),
+    ] = None,
+    stage_probs_compare: Annotated[
+        str | None,
+        typer.Option("--stage-probs-compare", metavar="P0,...,PK", help="The compared one's."),
+    ] = None,
 ) -> None:
     """Print the seeded, counterbalanced, blinded schedule in execution order. From a
     protocol it is a preview: each campaign draws its display codes, and a blinded one its
@@ -175,15 +187,16 @@ def plan(
     from evo0_eval.schedule.planner import plan as make_plan
 
     loaded = load_checked(protocol, allow_include_outside=allow_include_outside)
-    from evo0_eval.cli.plan_design import ring_laws
+    from evo0_eval.cli.plan_design import ring_laws, stage_laws
 
     rings = ring_laws(ring_probs, ring_probs_compare, ring_shift)
+    stages = stage_laws(stage_probs, stage_probs_compare)
     if design or write:
         options = (baseline_rate, effect, target_power, objective)
         _design(loaded.protocol, protocol, *options, format, write, out, rings)
         return
     if power:
-        _print_power(loaded.protocol, baseline_rate, effect, format, rings)
+        _print_power(loaded.protocol, baseline_rate, effect, format, rings, stages)
         return
     trials = [t.as_dict(reveal=True) for t in make_plan(loaded.protocol, seed)]
     for t in trials:
@@ -268,16 +281,23 @@ def _print_plan(
 
 
 def _print_power(
-    protocol, baseline_rate: float, effect: float | None, format: PlanFormat, rings=None
+    protocol, baseline_rate: float, effect: float | None, format: PlanFormat, rings, stages
 ) -> None:
     from evo0_eval import stopping
     from evo0_eval.stats.planning import expected_savings, plan_power
 
     try:
         rows = plan_power(protocol, baseline_rate, effect, rings=rings)
-        saved = expected_savings(stopping.units(protocol), baseline_rate, effect, rings)
+        saved = expected_savings(stopping.units(protocol), baseline_rate, effect, rings, stages)
     except ValueError as exc:
-        where = "--ring-probs" if rings is not None and "scores rings" in str(exc) else "--power"
+        text = str(exc)
+        where = (
+            "--ring-probs"
+            if "scores rings" in text
+            else "--stage-probs"
+            if "stages:" in text
+            else "--power"
+        )
         raise UserError(str(exc), location=where) from None
     if format is PlanFormat.json:
         by_cell = {w: e for e in saved for w in e["cells"]}
@@ -388,8 +408,9 @@ def _design(
 def _saving_line(e: dict) -> str:
     """One line per stopping unit: what the rule is expected to save under the effect."""
     arms = (
-        f"ring mean {e['p1']:.2f} -> {e['p2']:.2f}"
-        if e.get("score") == "rings"
+        f"{'ring' if e['score'] == 'rings' else 'stages-passed'} mean {e['p1']:.2f} -> "
+        f"{e['p2']:.2f}"
+        if e.get("score") in ("rings", "stages")
         else f"{e['p1']:.0%} -> {e['p2']:.0%}"
     )
     head = f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} ({arms})"

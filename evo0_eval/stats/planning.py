@@ -248,13 +248,16 @@ def expected_savings(
     baseline_rate: float = 0.3,
     effect: float | None = None,
     rings: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
+    stages: tuple[tuple[float, ...], tuple[float, ...]] | None = None,
 ) -> list[dict[str, Any]]:
     """Per decision unit under a `stopping:` rule (the caller's `evo0_eval.stopping.units`,
     with the run's adjusted alpha; passed in, so the statistics import nothing of the
     campaign layer): the mean pairs the rule takes if the compared policy is `effect` better
     than `baseline_rate`, simulated, so a lab sees what stopping early is worth before trial
     1. Ring-scored units take the stated ring laws (`rings`) under a rule that can stop them
-    (simulated, `stats.ring_power`); without them a note says what to give."""
+    (simulated, `stats.ring_power`); without them a note says what to give. A staged unit
+    under the betting rule takes the stated laws of the number of stages passed (`stages`)
+    the same way, so its partial credit counts; without them, its overall success."""
     from evo0_eval.stats.sequential_sim import expected_pairs
 
     effect = DEFAULT_STOP_EFFECT if effect is None else effect
@@ -272,6 +275,10 @@ def expected_savings(
         }
         if unit.rings & set(unit.cells) and rings is not None:
             out.append(_ring_saving(unit, rings, row))
+            continue
+        if unit.needs_stages and stages is not None and not unit.rings & set(unit.cells):
+            _stage_laws_fit(unit, stages)
+            out.append(_ring_saving(unit, stages, row, "stages"))
             continue
         if unit.rings & set(unit.cells):
             out.append(
@@ -307,15 +314,25 @@ def expected_savings(
     return out
 
 
-def _ring_saving(unit: Any, rings: Any, row: dict[str, Any]) -> dict[str, Any]:
-    """A ring unit's expected pairs under the stated ring laws (pairs drawn independently
-    from them), simulated through the unit's own rule."""
+def _stage_laws_fit(unit: Any, stages: Any) -> None:
+    """A ValueError unless each stated law of stages passed fits every staged cell."""
+    for cell, top in unit.tops:
+        if cell in unit.staged and cell in unit.cells and any(len(s) != top + 1 for s in stages):
+            raise ValueError(
+                f"task {cell[0]!r} has {top} stages: give {top + 1} probabilities "
+                "(0 to all stages passed) in --stage-probs and --stage-probs-compare"
+            )
+
+
+def _ring_saving(unit: Any, rings: Any, row: dict[str, Any], kind: str = "rings") -> dict[str, Any]:
+    """A ring (or staged) unit's expected pairs under the stated laws of its scores (pairs
+    drawn independently from them), simulated through the unit's own rule."""
     from evo0_eval.stats.ring_power import ring_mean, rule_figures
 
     f = rule_figures(tuple(rings[0]), tuple(rings[1]), unit.n_max, unit.rule.rule, unit.alpha)
     return {
         **row,
-        "score": "rings",
+        "score": kind,
         "p1": ring_mean(rings[0]),
         "p2": ring_mean(rings[1]),
         "effect": ring_mean(rings[1]) - ring_mean(rings[0]),
@@ -325,5 +342,5 @@ def _ring_saving(unit: Any, rings: Any, row: dict[str, Any]) -> dict[str, Any]:
         "pairs_saved": unit.n_max - f.ess_h1,
         "power": f.power,
         "alpha": unit.alpha,
-        "note": f"ring laws as stated, {f.method}",
+        "note": f"{'ring' if kind == 'rings' else 'stages-passed'} laws as stated, {f.method}",
     }

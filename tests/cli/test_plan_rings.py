@@ -106,3 +106,31 @@ def test_the_fixed_power_follows_the_reports_test_where_brunner_munzel_is_undefi
     assert p == pytest.approx(2 / 252)
     assert fixed_power(low, high, 5, 0.01) == 1.0
     assert fixed_power(low, high, 5, 0.005) == 0.0
+
+
+STAGED = """\
+name: staged
+version: 1
+seed: 5
+policies: {baseline: pi0, compare: [evo0]}
+stopping: {rule: betting, n_max: 12}
+tasks:
+  - {id: s, title: S, instruction: s, trials: 12, score: {kind: stages, stages: [picked, placed]}}
+"""
+
+
+def test_power_gives_a_staged_betting_cell_the_partial_credit_of_its_stages(tmp_path):
+    path = write(tmp_path / "s.yaml", STAGED)
+    args = ("--power", "--stage-probs", "0.4,0.5,0.1", "--stage-probs-compare", "0,0.3,0.7")
+    (row,) = [r for r in _plan(path, *args) if r["scope"] == "cell"]
+    saved = row["expected_pairs"]
+    law = ring_joint([0.4, 0.5, 0.1], [0, 0.3, 0.7])
+    rej, _, mean = bt.exact_operating(*bt.difference_law(law), 12, 0.05)
+    assert saved["score"] == "stages" and saved["p1"] == pytest.approx(0.7)
+    assert saved["power"] == pytest.approx(rej, abs=0.02)
+    assert saved["mean_pairs"] == pytest.approx(mean, abs=0.2)
+    r = cli("plan", str(path), "--power", "--stage-probs", "0.5,0.5", "--stage-probs-compare",
+            "0.5,0.5")  # fmt: skip
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and len(lines) == 1, r.stderr
+    assert lines[0].startswith("evo0-eval: error: --stage-probs: task 's' has 2 stages")
