@@ -190,6 +190,8 @@ def test_openapi_documents_every_route(client):
         "/api/v1/trials/{trial}/start",
         "/api/v1/trials/{trial}/outcome",
         "/api/v1/trials/{trial}/invalid",
+        "/api/v1/estop",
+        "/api/v1/estop/resume",
     }
 
 
