@@ -9,7 +9,7 @@ Target (issue 24): recording adds < 200 MB RSS. Usage: python benches/bench_epis
 
 Then the router: a real openpi client calls two routers in the same process, one recording
 (router/recording.py) and one not, both in front of the same openpi peer, interleaved call
-by call (DROID-layout observations, two 224×224×3 images); prints p50/p95 per path and the
+by call, alternating which goes first (DROID-layout observations, two 224×224×3 images); prints p50/p95 per path and the
 added milliseconds (target: ≤ 1 ms added at p50). BENCH_CALLS sets the count (default 300).
 """
 
@@ -130,6 +130,14 @@ def router_latency(calls: int = int(os.environ.get("BENCH_CALLS", "300"))) -> No
         store, cid = _campaign(Path(tmp))
         plain = Router(store, cid, bindings)
         rec = Router(store, cid, bindings, record=RecordSettings(cams, 10, tmp + "/eps"))
+        observe, spent = rec.recorder.observe, []  # type: ignore[union-attr]
+
+        def timed_observe(*args):  # the routing thread's own share of recording
+            t0 = time.perf_counter()
+            observe(*args)
+            spent.append((time.perf_counter() - t0) * 1000.0)
+
+        rec.recorder.observe = timed_observe  # type: ignore[union-attr, method-assign]
         clients = {
             "off": WebsocketClientPolicy(host="127.0.0.1", port=plain.start()),
             "on": WebsocketClientPolicy(host="127.0.0.1", port=rec.start()),
@@ -137,7 +145,8 @@ def router_latency(calls: int = int(os.environ.get("BENCH_CALLS", "300"))) -> No
         obs = droid_observation()
         times: dict[str, list[float]] = {"off": [], "on": []}
         for i in range(20 + calls):
-            for name, client in clients.items():
+            order = list(clients.items())  # alternate which goes first: the second of a
+            for name, client in order if i % 2 else order[::-1]:  # pair reads slower
                 t0 = time.perf_counter()
                 client.infer(obs)
                 if i >= 20:
@@ -152,6 +161,13 @@ def router_latency(calls: int = int(os.environ.get("BENCH_CALLS", "300"))) -> No
         p95 = statistics.quantiles(values, n=100)[94]
         print(f"  recording {name:3s} p50 {statistics.median(values):7.3f} ms   p95 {p95:7.3f} ms")
     added = statistics.median(times["on"]) - statistics.median(times["off"])
+    paired = statistics.median(a - b for a, b in zip(times["on"], times["off"], strict=True))
+    print(f"  median of per-call differences (on - off): {paired:.3f} ms")
+    print(
+        f"  time in observe() on the routing thread: p50 {statistics.median(spent):.3f} ms, "
+        f"p95 {statistics.quantiles(spent, n=100)[94]:.3f} ms (the rest is CPU shared with "
+        f"the encoder process; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)"
+    )
     print(
         f"  added p50 {added:.3f} ms (target <= 1 ms: {'met' if added <= 1.0 else 'NOT met'}); "
         f"ratio on/off p50 {statistics.median(times['on']) / statistics.median(times['off']):.3f}; "
