@@ -21,7 +21,7 @@ from tests.router.test_safety_router import BAD, good, robot, setup
 
 
 def test_a_safety_stop_mid_rollout_is_invalid_at_the_next_prompt_and_waits_for_resume(tmp_path):
-    store, camp, router, port, peers, _svc, script = setup(
+    store, camp, router, port, peers, _svc, _script = setup(
         tmp_path, "stop", [good(), BAD["range"](), good()]
     )
     client = robot(port)

@@ -21,7 +21,7 @@ def _score_rest(service) -> None:
 
 
 def test_the_report_counts_clamps_and_stops_per_cell_and_policy(tmp_path):
-    store, camp, router, port, peers, service, script = setup(
+    store, camp, router, port, peers, service, _script = setup(
         tmp_path, "clamp", [good(), BAD["range"](), BAD["nan"]()]
     )
     try:
@@ -62,7 +62,7 @@ def test_the_report_counts_clamps_and_stops_per_cell_and_policy(tmp_path):
 
 
 def test_a_campaign_whose_limits_never_acted_says_so(tmp_path):
-    store, camp, router, port, peers, service, _ = setup(tmp_path, "clamp", [good()])
+    store, _camp, router, port, peers, service, _ = setup(tmp_path, "clamp", [good()])
     try:
         trial = service.current()
         service.start(trial.id)

@@ -13,13 +13,12 @@ from evo0_eval.service import Conflict, OperatorService
 from evo0_eval.service import safety as svc_safety
 from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
 from tests.conftest import write
 from tests.router.conftest import ROUTED
 from tests.router.peers import OpenpiPeer, droid_observation
 
 DIM = 8
-LIMITS = "".join(f"    - {{min: -1.0, max: 1.0, max_step: 0.2}}\n" for _ in range(DIM))
+LIMITS = "".join("    - {min: -1.0, max: 1.0, max_step: 0.2}\n" for _ in range(DIM))
 
 
 def good(start: float = 0.0, rows: int = 4) -> np.ndarray:
@@ -139,7 +138,7 @@ def test_hold_keeps_the_robot_still_through_a_chunk_broker_loop(rig):
 
 
 def test_a_nan_first_chunk_with_nothing_to_hold_sends_no_action(rig):
-    store, camp, router, port, _peers, service, _ = rig("hold", [BAD["nan"](), good()])
+    _store, _camp, _router, port, _peers, service, _ = rig("hold", [BAD["nan"](), good()])
     service.start(service.current().id)
     client = robot(port)
     with pytest.raises(RuntimeError, match="no action was sent"):
@@ -148,7 +147,7 @@ def test_a_nan_first_chunk_with_nothing_to_hold_sends_no_action(rig):
 
 
 def test_zeros_hold_answers_even_the_first_chunk(rig):
-    store, camp, router, port, _peers, service, _ = rig("hold", [BAD["nan"]()], hold="zeros")
+    _store, _camp, _router, port, _peers, service, _ = rig("hold", [BAD["nan"]()], hold="zeros")
     service.start(service.current().id)
     assert np.array_equal(robot(port).infer(droid_observation())["actions"], np.zeros((4, DIM)))
 
@@ -196,7 +195,7 @@ def test_stop_holds_forwards_nothing_invalidates_the_trial_and_needs_a_resume(ri
 def test_an_estop_from_another_process_stops_the_router_at_its_next_call(rig, tmp_path):
     """The CLI, the console and the API record the stop in the store; the router (which
     only watches the store) holds from its next call on, without the policy server."""
-    store, camp, router, port, _peers, service, script = rig("clamp", [good()])
+    store, camp, _router, port, _peers, service, script = rig("clamp", [good()])
     trial = service.current()
     service.start(trial.id)
     client = robot(port)
