@@ -12,7 +12,9 @@ so the robot loop can try again once the operator has started the next trial. Th
 holds for a frame the router cannot read (not msgpack, not a map): it is answered with an
 error frame and never forwarded, so a robot's garbage cannot fail the running trial.
 `gate.py` decides who may connect (the API key), how many at once, and which connection
-drives a trial.
+drives a trial. With a protocol `safety:` block, every action chunk goes through the limits
+before the robot sees it, and while the robot is stopped (an `estop` event, from any
+process) nothing is forwarded (`guard.py`, docs/safety.md).
 """
 
 from __future__ import annotations
