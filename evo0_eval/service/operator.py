@@ -177,7 +177,9 @@ class OperatorService(CampaignReads):
         """The operator's explicit resume after a stop: the next trial may start."""
         from evo0_eval.service import safety
 
-        return self._act("the resume", lambda s: safety.resume_in(s, self.campaign_id, self.operator))
+        return self._act(
+            "the resume", lambda s: safety.resume_in(s, self.campaign_id, self.operator)
+        )
 
     def undo(self) -> Undone:
         """Send the last scored trial (a station: its own, in its cell) back to pending; its
