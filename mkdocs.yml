@@ -39,6 +39,7 @@ nav:
       - Operator guide: operator.md
       - Checks before a session: checks.md
       - Safety limits: safety.md
+      - Server identity and metrics: identity-and-metrics.md
       - Blind review: review.md
   - Protocols:
       - Protocols: protocols.md

@@ -70,7 +70,7 @@ def csv_values(d: dict) -> list[Any]:
     """Spreadsheet-friendly: y/n for booleans, stage=y|n lists, comma-separated tags."""
     out = []
     for key in EXPORT_COLUMNS:
-        v = d.get(key)
+        v: Any = d.get(key)  # the metrics are absent from a bare trial-table row
         if key == "success":
             v = "" if v is None else ("y" if v else "n")
         elif key == "stages":

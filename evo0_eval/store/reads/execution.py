@@ -65,7 +65,7 @@ def _latest(session: Session, kind: str, ids: list[int]) -> dict[int, dict]:
         .where(m.Event.trial_id.in_(ids), m.Event.kind == kind)
         .order_by(m.Event.id)
     ).all()
-    return {tid: dict(p or {}) for tid, p in rows}
+    return {tid: dict(p or {}) for tid, p in rows if tid is not None}
 
 
 def trial_metrics(session: Session, trial_ids: list[int]) -> dict[int, TrialExecution]:
@@ -118,11 +118,11 @@ def cell_metrics(session: Session, campaign_ids: list[int]) -> list[CellMetrics]
         .order_by(t.campaign_id, t.seq)
     ).all()
     metrics = trial_metrics(session, [r[0] for r in rows])
-    cells: dict[tuple, list[TrialExecution]] = {}
-    for tid, *key in rows:
-        cells.setdefault(tuple(key), []).append(metrics[tid])
+    cells: dict[tuple[int, str, str | None, str | None, str], list[TrialExecution]] = {}
+    for tid, cid, task, condition, level, policy in rows:
+        cells.setdefault((cid, task, condition, level, policy), []).append(metrics[tid])
     return [
-        CellMetrics(*key, tuple(recs))  # type: ignore[misc]  # key: the five cell fields
-        for key, recs in cells.items()
+        CellMetrics(cid, task, condition, level, policy, tuple(recs))
+        for (cid, task, condition, level, policy), recs in cells.items()
         if any(r != TrialExecution() for r in recs)
     ]
