@@ -172,13 +172,13 @@ INSTRUCTION_FIELD = "instruction"  # the placeholder a level's instruction may u
 MAX_INSTRUCTION = 2000
 
 
-def _instruction_field() -> Any:
+def _instruction_field(under: str) -> Any:
     return Field(
         None,
         min_length=1,
         max_length=MAX_INSTRUCTION,
-        description="The instruction under this level (a paraphrase, distractor words, "
-        "another language), in place of the task's; {instruction} stands for the task's own",
+        description=f"The instruction {under} (a paraphrase, distractor words, another "
+        "language), in place of the task's; {instruction} stands for the task's own",
     )
 
 
@@ -203,7 +203,7 @@ class Level(Model):
     setup: str = ""
     magnitude: float | None = Field(None, strict=True, allow_inf_nan=False)
     unit: str | None = None
-    instruction: str | None = _instruction_field()
+    instruction: str | None = _instruction_field("under this level")
     sim: dict[str, Any] | None = None
 
     _visible_instruction = field_validator("instruction")(_check_instruction)
@@ -218,7 +218,9 @@ class Condition(Model):
         None, description="Tasks run under this condition (default all)"
     )
     levels: list[Level] = Field(default_factory=list)
-    instruction: str | None = _instruction_field()
+    instruction: str | None = _instruction_field(
+        "under this condition (its levels' default; a level's own wins)"
+    )
     sim: dict[str, Any] | None = None
 
     _visible_instruction = field_validator("instruction")(_check_instruction)

@@ -123,3 +123,20 @@ def test_the_shipped_language_example_loads_with_its_words():
         "chinese": "把罐子放到架子上",
     }
     assert p.tasks[0].reference_photo == "rig/can_frontal.png"
+
+
+def test_a_conditions_instruction_is_its_levels_default(tmp_path):
+    p = _load(
+        tmp_path,
+        HEAD
+        + """\
+conditions:
+  - id: lang
+    title: Lang
+    instruction: "{instruction} now"
+    levels:
+      - {id: plain, title: Plain}
+      - {id: own, title: Own, instruction: grab it}
+""",
+    ).protocol
+    assert [c.instruction for c in p.cells()] == ["pick up the can now", "grab it"]
