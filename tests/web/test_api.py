@@ -192,6 +192,8 @@ def test_openapi_documents_every_route(client):
         "/api/v1/trials/{trial}/invalid",
         "/api/v1/estop",
         "/api/v1/estop/resume",
+        "/api/v1/review/next",
+        "/api/v1/review/{code}",
     }
 
 
