@@ -266,6 +266,11 @@ class _Connection:
                 f"trial {running.id} already failed ({failed}); the operator session "
                 "marks it invalid, then start the next trial"
             )
+        return self._forward(running, frame)
+
+    def _forward(self, running: Running, frame: bytes) -> bytes | str:
+        """One call to the running trial's policy server: its reply through the safety
+        limits (guard.py) when the protocol has them, its fault as a neutral error text."""
         start = time.perf_counter()
         if running.prompt is not None:
             frame = with_prompt(frame, running.prompt)
