@@ -76,7 +76,10 @@ def router(store, campaign_id: int, guard: Guard) -> APIRouter:
         return next_json(rater)
 
     @pages.post("/api/v1/review/{code}", tags=["review"], summary="Store the rater's score")
-    def api_review(code: str, body: ReviewIn) -> Any:
+    def api_review(code: str, body: ReviewIn, request: Request) -> Any:
+        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if ctype != "application/json":  # as every API POST: no cross-site simple request
+            return JSONResponse({"detail": "send the body as application/json"}, status_code=415)
         svc = ReviewService(store, campaign_id, body.rater, face="console")
         item = svc.item(code)
         try:

@@ -49,6 +49,12 @@ def test_review_through_the_api_and_the_page_stores_rows_and_shows_no_policy(con
     assert client.get("/api/v1/review/next", params={"rater": "bea"}).json()["done"] is True
     again = client.post(f"/api/v1/review/{first['code']}", json={"rater": "bea", "score": 3})
     assert again.status_code in (409, 422)
+    plain = client.post(
+        f"/api/v1/review/{first['code']}",
+        content='{"rater": "bea", "score": true}',
+        headers={"content-type": "text/plain"},
+    )
+    assert plain.status_code in (415, 422)
     with db_connect(store.label) as c:
         rows = c.execute(text("SELECT rater, face, code FROM reviews")).all()
         outcomes = c.execute(text("SELECT count(*) FROM outcomes")).scalar()
