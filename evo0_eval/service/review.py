@@ -154,6 +154,19 @@ class ReviewService:
                     return item
         raise NotFound(f"no trial {code} in {self.rater}'s review of campaign {self.campaign_id}")
 
+    def video_file(self, code: str) -> str | None:
+        """The stored artifact of the trial shown under `code`, unmasked: for a face that
+        serves the file under the fresh code (the console), never to show as text."""
+        with self.store.session() as s:
+            slot = next(
+                (x for x in reads.order(s, self.campaign_id, self.rater) if x.code == code), None
+            )
+            if slot is None:
+                raise NotFound(
+                    f"no trial {code} in {self.rater}'s review of campaign {self.campaign_id}"
+                )
+            return repo.get_trial(s, slot.trial_id).artifact
+
     def record(self, code: str, outcome: Outcome, notes: str = "") -> ReviewSaved:
         """Store the rater's score of the trial shown under `code`: checked against its
         score kind first (a ScoreError, nothing stored), refused if already reviewed."""

@@ -90,6 +90,17 @@ def router(store, campaign_id: int, guard: Guard) -> APIRouter:
         saved = svc.record(code, outcome, notes)
         return {"code": saved.code, "reviewed": saved.reviewed, "total": saved.total}
 
+    @pages.get("/review/{code}/video", include_in_schema=False)
+    def video(code: str, rater: str = ""):
+        """The trial's stored video under its fresh code: the rater watches it without
+        seeing its path (which may name the policy or the run's display code)."""
+        from fastapi.responses import FileResponse
+
+        path = ReviewService(store, campaign_id, rater, face="console").video_file(code)
+        if not path or not Path(path).is_file():
+            return HTMLResponse("<!doctype html><p>No video stored for this trial.</p>", 404)
+        return FileResponse(path, filename=f"{code}{Path(path).suffix}")
+
     def render(request: Request, status: int = 200, **ctx) -> HTMLResponse:
         ctx.update(request=request, csrf=request.state.csrf, campaign=campaign_id)
         ctx.setdefault("name", f"campaign {campaign_id}")

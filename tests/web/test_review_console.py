@@ -121,3 +121,23 @@ def test_a_rater_who_agrees_everywhere_gives_the_operators_counts(console, clien
     assert dict(rated.pairs) == dict(ops.pairs) and ops.pairs
     assert (coverage.done, coverage.reviewed, coverage.unreviewed) == (len(first), len(first), ())
     assert rated.spans[con.service.campaign_id].operators == {"bea"}
+
+
+def test_the_page_serves_a_stored_video_under_the_fresh_code_not_its_path(
+    console, client, tmp_path
+):
+    _, store = console
+    _score_all(client)
+    video = tmp_path / "new_policy_trial.mp4"
+    video.write_bytes(b"not really an mp4")
+    with db_connect(store.label) as c:
+        c.execute(text("UPDATE trials SET artifact = :p"), {"p": str(video)})
+        c.commit()
+    nxt = client.get("/api/v1/review/next", params={"rater": "bea"}).json()
+    assert nxt["video"] and "new_policy" not in nxt["video"]
+    page = client.get("/review", params={"rater": "bea"}).text
+    assert f"/review/{nxt['code']}/video" in page and str(tmp_path) not in page
+    got = client.get(f"/review/{nxt['code']}/video", params={"rater": "bea"})
+    assert got.status_code == 200 and got.content == b"not really an mp4"
+    assert "new_policy" not in got.headers.get("content-disposition", "")
+    assert client.get("/review/R-XXXX/video", params={"rater": "bea"}).status_code == 404
