@@ -1,3 +1,3 @@
-from evo0_eval.cli.main import main
+from evo0_eval.cli.entry import main
 
 main()

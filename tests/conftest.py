@@ -162,7 +162,8 @@ def cli(
     timeout: float = 60,
 ) -> subprocess.CompletedProcess:
     """Run the CLI in this process, the way `python -m evo0_eval` runs it: through
-    `evo0_eval.cli.main.main` (so a UserError is its one line and exit 1), with `input` as a
+    `evo0_eval.cli.entry.main` (so a UserError is its one line and exit 1, and a plain
+    `status` or `report` line takes the typer-free path, `cli.fast`), with `input` as a
     non-TTY stdin, `env` laid over os.environ and `cwd` as the working folder. A subprocess
     costs a fresh interpreter and its imports per call; this costs the command. Everything
     the call may change in the process (environment, cwd, argv, the standard streams,
@@ -182,7 +183,7 @@ def _in_process(args, *, input, cwd, env) -> subprocess.CompletedProcess:
 
     from typer.testing import CliRunner
 
-    from evo0_eval.cli import main as entry
+    from evo0_eval.cli import entry
 
     saved_env, saved_cwd, saved_argv = dict(os.environ), os.getcwd(), sys.argv
     saved_signals = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -210,6 +211,7 @@ def _in_process(args, *, input, cwd, env) -> subprocess.CompletedProcess:
         finally:
             sys.stdout.flush()
             sys.stderr.flush()
+            gc.unfreeze()  # what the entry froze (cli.entry) is collectable again
             with warnings.catch_warnings():  # what a real process's exit would close quietly
                 warnings.simplefilter("ignore", ResourceWarning)
                 gc.collect()

@@ -1,12 +1,10 @@
-"""The `evo0-eval` entry point: registers command groups and turns UserError into one line."""
+"""The typer app: registers the command groups (the process starts at `cli.entry`)."""
 
 from __future__ import annotations
 
-import sys
-
 import typer
 
-from evo0_eval.errors import UserError
+from evo0_eval.cli.boundary import guarded
 
 app = typer.Typer(
     name="evo0-eval",
@@ -77,33 +75,11 @@ def _root(
 
 
 def main() -> None:
-    try:
-        app()
-    except UserError as exc:
-        from evo0_eval.textsafe import visible
-
-        # Messages quote protocol and database text: never raw control sequences.
-        sys.stderr.write(f"evo0-eval: error: {visible(exc)}\n")
-        sys.exit(1)
-    except KeyboardInterrupt:
-        sys.stderr.write("evo0-eval: interrupted; nothing partial was saved\n")
-        sys.exit(130)
-    except Exception as exc:
-        line = _db_failure_line(exc)
-        if line is None:
-            raise
-        sys.stderr.write(f"evo0-eval: error: {line}\n")
-        sys.exit(1)
-
-
-def _db_failure_line(exc: Exception) -> str | None:
-    """Last resort for a DB failure raised outside a store session (open_store and
-    Store.session already convert theirs, with the database's name): one line, no SQL."""
-    if "sqlalchemy" not in sys.modules:
-        return None
-    from evo0_eval.store.schema.db_errors import describe, is_db_failure
-
-    return f"database: {describe(exc)}" if is_db_failure(exc) else None
+    """The typer app behind the commands' boundary (`cli.boundary`: a UserError is one
+    line); `evo0-eval` itself starts at `cli.entry.main`, which runs plain `status` and
+    `report` lines without importing this module. `app` is looked up when called, so a
+    test may replace it."""
+    guarded(lambda: app())  # `app` looked up at the call (a test may replace it)
 
 
 if __name__ == "__main__":

@@ -88,22 +88,3 @@ def station_tasks(station: str | None, tasks: str | None, protocol) -> tuple[str
     if not names:
         raise UserError("name at least one task", location="--tasks")
     return names
-
-
-def console():
-    """A rich console; when piped, wide enough that tables are not truncated to 80 columns."""
-    import sys
-
-    from rich.console import Console
-
-    return Console() if sys.stdout.isatty() else Console(width=200)
-
-
-def safe_cell(text: object):
-    """Protocol or database text as a Rich cell: never parsed as markup (`[/]`, `[link=...]`),
-    control characters shown as escapes instead of reaching the terminal."""
-    from rich.text import Text
-
-    from evo0_eval.textsafe import visible
-
-    return Text(visible("" if text is None else text))

@@ -10,7 +10,8 @@ from typing import Annotated
 
 import typer
 
-from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption, console, safe_cell
+from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
+from evo0_eval.cli.plain import console, safe_cell
 from evo0_eval.errors import ProtocolErrors, UserError
 
 ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]

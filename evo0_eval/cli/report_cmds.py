@@ -16,7 +16,7 @@ import typer
 
 from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
 from evo0_eval.errors import UserError
-from evo0_eval.report.render.formats import format_names, report_format
+from evo0_eval.report.render.formats import format_names
 
 CampaignsOption = Annotated[
     list[int] | None,
@@ -64,35 +64,6 @@ FormatOption = Annotated[
 ]
 
 
-class StatisticsPreload:
-    """Imports scipy (a second or more) on a thread while SQLite scans the
-    trials: the sqlite3 module releases the GIL during a query, so the two overlap. Owned by
-    the command (the edge), started and joined here; the report code itself starts nothing."""
-
-    def __enter__(self) -> StatisticsPreload:
-        import threading
-
-        self._thread = threading.Thread(target=self._load, name="preload-statistics", daemon=True)
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._thread.join()
-
-    @staticmethod
-    def _load() -> None:
-        import scipy.integrate
-        import scipy.stats  # noqa: F401
-
-
-def _emit(report, fmt: str, folder: Path | None) -> None:
-    from evo0_eval.report.render.output import write_report
-
-    for path in write_report(report, fmt, folder, sys.stdout):
-        if path.suffix not in (".png", ".svg"):
-            typer.echo(f"wrote {path}", err=folder is None)
-
-
 def report(
     db: DbOption = None,
     campaign: CampaignsOption = None,
@@ -125,54 +96,9 @@ def report(
     ] = None,
 ) -> None:
     """Tables, statistics and plots of recorded campaigns (terminal, md, latex, html, csv, json)."""
-    import numpy as np
+    from evo0_eval.cli.report_view import run_report
 
-    from evo0_eval.blinding import (
-        hidden_message,
-        latest_revealed,
-        left_out_message,
-    )
-    from evo0_eval.report.collect import collect_report
-    from evo0_eval.report.render.output import prepare_out
-    from evo0_eval.store.reads.queries import ReportQueries
-    from evo0_eval.store.schema.db import open_store
-
-    if margin is not None and not 0 < margin < 1:
-        raise UserError(
-            f"the margin is a rate difference between 0 and 1, not {margin}", location="--margin"
-        )
-    folder = prepare_out(out, format)
-    ref = _reference(reference) if reference else None
-    with open_store(db, create=False) as store, store.session() as s, StatisticsPreload():
-        source = ReportQueries(s)
-        shown, left = ([], []) if campaign else latest_revealed(s)
-        if left and not shown:  # nothing else to report: the one-line refusal
-            raise UserError(hidden_message(left[-1]), location="report")
-        if left:  # by default the hidden campaigns are left out and named, never reported
-            typer.echo(left_out_message(left), err=True)
-        chosen = source.campaigns(campaign or shown or None)  # collect_report refuses hidden
-        result = collect_report(
-            source,
-            chosen,
-            baseline=baseline,
-            rng=np.random.default_rng(seed),
-            with_artifacts=report_format(format).artifacts,
-        )
-        from evo0_eval.report.sim_twin import attach_sim_twin, wanted
-
-        if wanted(chosen, sim_twin):
-            result = attach_sim_twin(result, source, chosen, sim_twin)
-    if ref is not None:
-        from evo0_eval.report.tables.reference_report import attach_reference
-
-        result = attach_reference(result, ref, exploratory_margin=margin)
-    _emit(result, format, folder)
-
-
-def _reference(name: str):
-    from evo0_eval.report.tables.reference import load_reference
-
-    return load_reference(name)
+    run_report(db, campaign, baseline, format, out, reference, seed, margin, sim_twin)
 
 
 def reference_show(
@@ -184,11 +110,12 @@ def reference_show(
     """Published results with this tool's statistics (Wilson, Boschloo, Holm, pooled CMH)."""
     import numpy as np
 
+    from evo0_eval.cli.report_view import emit, load_reference
     from evo0_eval.report.render.output import prepare_out
     from evo0_eval.report.tables.reference_report import reference_report
 
     folder = prepare_out(out, format)
-    _emit(reference_report(_reference(name), rng=np.random.default_rng(seed)), format, folder)
+    emit(reference_report(load_reference(name), rng=np.random.default_rng(seed)), format, folder)
 
 
 def export(
