@@ -104,3 +104,41 @@ def test_routed_trials_metrics_are_stored_reported_and_exported(tmp_path, campai
 def _cell(rows: list[dict], rec: dict) -> tuple[str, str]:
     row = next(r for r in rows if int(r["trial"]) == rec["trial"])
     return row["task"], row["policy"]
+
+
+def test_clamps_counted_by_the_safety_limits_join_the_duration_table_and_export(tmp_path):
+    from evo0_eval.scoring import Outcome
+    from evo0_eval.store.reads.safety import trial_counts
+    from tests.router.test_safety_router import BAD, good, robot, setup
+
+    store, camp, router, port, peers, service, _ = setup(
+        tmp_path, "clamp", [good(), BAD["range"](), good()]
+    )
+    db = str(tmp_path / "t.db")
+    try:
+        first = service.current()
+        service.start(first.id)
+        client = robot(port)
+        for _ in range(3):
+            client.infer(droid_observation())
+        client._ws.close()
+        router.shutdown()
+        service.record(first.id, Outcome(success=True))
+        while (trial := service.current()) is not None:  # the rest: no routed calls
+            service.start(trial.id)
+            service.record(trial.id, Outcome(success=True))
+        rows = {int(r["trial"]): r for r in _export(db)}
+        report = json.loads(cli("report", "--db", db, "--format", "json", "--out", "-").stdout)
+        with store.session() as s:  # the safety limits' own per-trial counter
+            clamped = trial_counts(s, [camp.id])[first.id]["clamped"]
+    finally:
+        for p in peers.values():
+            p.kill()
+        store.close()
+    assert clamped >= 1 and rows[first.id]["clamps"] == str(clamped)
+    assert rows[first.id]["policy_calls"] == "3"
+    assert all(r["clamps"] == "" for tid, r in rows.items() if tid != first.id)
+    (cell,) = [
+        r for r in report["durations"] if (r["task"], r["policy"]) == (first.task, first.policy)
+    ]
+    assert (cell["clamps_total"], cell["clamped_trials"]) == (clamped, 1)

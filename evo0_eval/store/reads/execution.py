@@ -23,9 +23,10 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.stats.execution import TrialExecution
 from evo0_eval.store.schema import models as m
+from evo0_eval.store.writes.safety_events import COUNTS as SAFETY
 
 METRIC_COLUMNS = ("duration_s", "policy_calls", "latency_p50_ms", "latency_p95_ms", "clamps")
-ROUTE, SAFETY = "route", "safety"  # the router's and the safety limits' event kinds
+ROUTE = "route"  # the router's event kind (repo.record_route)
 CHUNK = 5_000  # trial ids per IN list
 
 
