@@ -19,7 +19,7 @@ from tests.conftest import cli, import_or_need, needs
 from tests.episodes.conftest import write
 
 ROOT = Path(__file__).resolve().parents[2]
-ENV = ROOT / ".venv-dataset" / "bin"
+ENV = Path(os.environ.get("EVO0_EVAL_DATASET_ENV", ROOT / ".venv-dataset")) / "bin"  # or another
 if not (ENV / "python").exists() or not (ENV / "lerobot-doctor").exists():
     needs("the LeRobot readers", f"{ENV.parent} is missing (bash scripts/install.sh makes it)")
 import_or_need("mujoco", "the sim extra is not installed (pip install -e '.[sim]')")
