@@ -6,13 +6,11 @@ and duration are an arm's fingerprint."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from evo0_eval.report.jsonable import clean
 from evo0_eval.stats.execution import summarize
-
-DURATION_KEYS = ("table", "task", "condition", "level", "policy")
 
 
 @dataclass(frozen=True)
@@ -77,3 +75,6 @@ def _order(protocol, cell) -> tuple:
         policies.index(cell.policy) if cell.policy in policies else len(policies),
         cell.policy,
     )
+
+
+DURATION_COLUMNS = tuple(f.name for f in fields(DurationRow))  # the report's durations CSV

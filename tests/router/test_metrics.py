@@ -99,6 +99,13 @@ def test_routed_trials_metrics_are_stored_reported_and_exported(tmp_path, campai
     assert "### routed: duration" in md and "Calls per trial" in md
     text = cli("report", "--db", db, "--format", "table", "--out", "-").stdout
     assert "routed: duration" in text
+    assert (
+        cli("report", "--db", db, "--format", "csv", "--out", str(tmp_path / "csv")).returncode == 0
+    )
+    table = list(csv.DictReader((tmp_path / "csv" / "report-durations.csv").open()))
+    assert [(r["task"], r["policy"], r["calls_total"]) for r in table] == [
+        (r["task"], r["policy"], str(r["calls_total"])) for r in durations
+    ]
 
 
 def _cell(rows: list[dict], rec: dict) -> tuple[str, str]:

@@ -7,6 +7,7 @@ import csv
 import json
 from pathlib import Path
 
+from evo0_eval.report.durations import DURATION_COLUMNS
 from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, TAG_KEYS, Report
 from evo0_eval.report.render.escape import csv_text, json_text
 
@@ -47,6 +48,7 @@ def csv_tables(report: Report) -> dict[str, tuple[tuple[str, ...], list[dict]]]:
         "pooled": (POOLED_COLUMNS, d["pooled"]),
         "descriptive": (AVERAGE_COLUMNS, d["descriptive"]),
         "tags": (TAG_COLUMNS, d["tags"]),
+        "durations": (DURATION_COLUMNS, d["durations"]),
     }
 
 
@@ -68,7 +70,7 @@ def _value(v: object) -> object:
 
 def write_csv(report: Report, out: Path, stem: str = "report") -> list[Path]:
     """`STEM-cells.csv`, `STEM-comparisons.csv`, `STEM-pooled.csv`, `STEM-descriptive.csv`,
-    `STEM-tags.csv`."""
+    `STEM-tags.csv`, `STEM-durations.csv`."""
     paths = []
     for name, (columns, rows) in csv_tables(report).items():
         path = out / f"{stem}-{name}.csv"
