@@ -17,7 +17,7 @@ from typing import Any, Protocol
 from evo0_eval import __version__
 from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schemes import is_test_double
-from evo0_eval.report.durations import duration_rows
+from evo0_eval.report.durations import add_servers, duration_rows
 from evo0_eval.report.model import LatencyRow, Report, TableInfo, TagRow
 from evo0_eval.report.raters import agreement, coverage_notes, primary_counts, rated_campaigns
 from evo0_eval.report.safety import safety_notes, safety_rows
@@ -131,6 +131,7 @@ def collect_report(
     calls = source.latency_calls(_model_bound(agg), DOUBLE_PREFIX) if ids else []
     report.latency = latency_rows(calls, names, {cid: i.labels for cid, i in infos.items()})
     report.durations = duration_rows(source, campaigns, names, infos)  # report.durations
+    add_servers(report.provenance, source)  # the servers' fingerprints, once revealed
     report.notes += [
         f"{r.table}: {r.label} latency over {r.calls} calls: "
         f"p50 {r.p50_ms:.1f} ms, p95 {r.p95_ms:.1f} ms"

@@ -78,3 +78,30 @@ def _order(protocol, cell) -> tuple:
 
 
 DURATION_COLUMNS = tuple(f.name for f in fields(DurationRow))  # the report's durations CSV
+
+
+def add_servers(provenance: dict, source) -> None:
+    """Each campaign's provenance row gets `servers`: every distinct metadata fingerprint
+    its policies' servers showed (policy, fingerprint, checkpoint, whether it was a change
+    and allowed), from the `identity` events. Reports exist only once a campaign is
+    revealed, so this is the first place a fingerprint is shown."""
+    rows = provenance.get("protocols", [])
+    if not rows or not hasattr(source, "identities"):
+        return
+    seen = source.identities([row["campaign_id"] for row in rows])
+    for row in rows:
+        servers: dict[tuple[str, str], dict[str, Any]] = {}
+        for x in seen.get(row["campaign_id"], []):
+            servers.setdefault(
+                (x.policy, x.fingerprint),
+                {
+                    "policy": x.policy,
+                    "fingerprint": x.fingerprint,
+                    "checkpoint": x.checkpoint,
+                    "changed": x.changed,
+                    "allowed": x.allowed,
+                    "first_seen": x.at.isoformat(timespec="seconds"),
+                },
+            )
+        if servers:
+            row["servers"] = list(servers.values())

@@ -95,6 +95,8 @@ def test_routed_trials_metrics_are_stored_reported_and_exported(tmp_path, campai
         assert r["calls_total"] == CALLS * len(mine)
         assert 0 < r["duration_q1_s"] <= r["duration_median_s"] <= r["duration_q3_s"]
         assert 0 < r["p50_median_ms"] <= r["p95_median_ms"]
+    (prov,) = report["provenance"]["protocols"]
+    assert sorted(x["fingerprint"] for x in prov["servers"]) == sorted(fingerprints)
     md = cli("report", "--db", db, "--format", "md", "--out", "-").stdout
     assert "### routed: duration" in md and "Calls per trial" in md
     text = cli("report", "--db", db, "--format", "table", "--out", "-").stdout

@@ -513,6 +513,12 @@ class ReportQueries:
 
         return cell_metrics(self._session, campaign_ids)
 
+    def identities(self, campaign_ids: list[int]) -> dict[int, list]:
+        """Per campaign, its policy servers' recorded fingerprints (store.reads.identities)."""
+        from evo0_eval.store.reads.identities import identities
+
+        return {cid: identities(self._session, cid) for cid in campaign_ids}
+
     def block_outcomes(self, campaign_id: int) -> list[tuple]:
         """Per (cell, initial condition, policy): scored trials and successes (all-pairs)."""
         from evo0_eval.store.reads.blocks import block_outcomes
