@@ -201,13 +201,15 @@ def _print_stats(store, campaign_id: int) -> None:
         typer.echo(f"{tot['trials']:>7} {tot['calls']:>6} {mean:>8} {tot['faults']:>6}")
         return
     typer.echo(
-        f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'faults':>6}  policy  fault"
+        f"{'trial':>7} {'calls':>6} {'p50 ms':>8} {'p95 ms':>8} {'dur s':>8} {'faults':>6}"
+        "  policy  fault"
     )
     for rec in view["trials"]:
-        p50, p95 = rec.get("p50_ms"), rec.get("p95_ms")
+        p50, p95, dur = rec.get("p50_ms"), rec.get("p95_ms"), rec.get("duration_s")
         typer.echo(
             f"{rec['trial']:>7} {rec.get('calls', 0):>6} "
             f"{'-' if p50 is None else f'{p50:.2f}':>8} {'-' if p95 is None else f'{p95:.2f}':>8} "
+            f"{'-' if dur is None else f'{dur:.2f}':>8} "
             f"{rec.get('faults', 0):>6}  {visible(rec['policy'])}  {rec.get('fault', '')}"
         )
         for line in str(rec.get("detail") or "").splitlines():

@@ -9,6 +9,8 @@ import csv
 import io
 import json
 
+import pytest
+
 from evo0_eval.backends.operator import OperatorBackend
 from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import run_campaign
@@ -75,6 +77,11 @@ def test_routed_trials_metrics_are_stored_reported_and_exported(tmp_path, campai
         assert rec["calls"] == CALLS and rec["duration_s"] > 0
         assert rec["duration_s"] * 1000 >= CALLS * rec["p50_ms"] * 0.5  # spans the calls
 
+    stats = cli("route", "--campaign", str(camp.id), "--db", db, "--stats").stdout.splitlines()
+    assert "dur s" in stats[0] and len(stats) == 7  # per trial, once revealed
+    for line in stats[1:]:
+        trial, _calls, _p50, _p95, dur = line.split()[:5]
+        assert float(dur) == pytest.approx(records[int(trial)]["duration_s"], abs=0.01)
     rows = _export(db)  # finished: revealed
     assert len(rows) == 6
     for row in rows:
