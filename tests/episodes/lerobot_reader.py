@@ -31,6 +31,8 @@ def main(root: str) -> None:
                 "last_image_mean": {k: float(last[k].mean()) for k in ds.meta.camera_keys},
                 "first_action": first["action"].tolist(),
                 "last_action": last["action"].tolist(),
+                "actions": [ds[i]["action"].tolist() for i in range(start, stop)],
+                "frame_index": [int(ds[i]["frame_index"]) for i in range(start, stop)],
                 "last_timestamp": float(last["timestamp"]),
                 "episode_of_rows": sorted({int(ds[i]["episode_index"]) for i in (start, stop - 1)}),
             }

@@ -91,6 +91,8 @@ def test_ledataset_loads_frames_fps_shapes_actions_and_the_trial_mapping(exporte
         assert all(0.0 < m < 1.0 for m in ep["last_image_mean"].values())  # decoded pixels
         assert ep["first_action"] == pytest.approx(rec.action[0].tolist(), abs=1e-6)
         assert ep["last_action"] == pytest.approx(rec.action[-1].tolist(), abs=1e-6)
+        assert np.allclose(ep["actions"], rec.action, atol=1e-6)  # every row, in order
+        assert ep["frame_index"] == list(range(len(rec.timestamp)))
         assert ep["last_timestamp"] == pytest.approx((len(rec.timestamp) - 1) / 10)
         assert ep["episode_of_rows"] == [ep["episode_index"]]
 
