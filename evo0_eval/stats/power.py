@@ -12,6 +12,7 @@ minimum of 5 trials per arm no test runs: power 0.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from evo0_eval.stats import region
@@ -42,14 +43,21 @@ class MdeResult:
 
 def exact_power(p1: float, p2: float, n: int, alpha: float = 0.05) -> float:
     """P(the two-sided Boschloo test rejects) when the arms' true rates are p1 and p2."""
+    return _exact_curve(p1, n, alpha)(p2)
+
+
+def _exact_curve(p1: float, n: int, alpha: float) -> Callable[[float], float]:
+    """p2 -> the exact power at (p1, p2, n): ``pmf(p1) @ R @ pmf(p2)``. The bisections of
+    :func:`mde` hold p1 and n while p2 moves, so the left half of that product is taken once
+    per curve; the product is still evaluated left to right, so every value is the same."""
     import numpy as np
     from scipy.stats import binom
 
     if n < MIN_N:
-        return 0.0
-    rej = region.region_matrix(region.thresholds(n, alpha))
+        return lambda p2: 0.0
     x = np.arange(n + 1)
-    return float(binom.pmf(x, n, p1) @ rej @ binom.pmf(x, n, p2))
+    left = binom.pmf(x, n, p1) @ region.region_matrix(region.thresholds(n, alpha))
+    return lambda p2: float(left @ binom.pmf(x, n, p2))
 
 
 def normal_power(p1: float, p2: float, n: int, alpha: float = 0.05) -> float:
@@ -153,12 +161,18 @@ def mde(p1: float, n: int, target: float = 0.8, alpha: float = 0.05) -> MdeResul
 
 
 def _bisect(p1: float, end: float, n: int, target: float, alpha: float) -> float | None:
-    if p1 == end or power(p1, end, n, alpha).power_achieved < target:
+    """The crossing of :func:`power` with the target between p1 and end (its values, one
+    curve for p1 and n)."""
+    if n <= EXACT_PER_ARM:
+        curve = _exact_curve(p1, n, alpha)
+    else:
+        curve = lambda p2: normal_power(p1, p2, n, alpha)  # noqa: E731 - one line each way
+    if p1 == end or curve(end) < target:
         return None
     near, far = p1, end  # power(near) < target <= power(far)
     for _ in range(40):
         mid = (near + far) / 2
-        if power(p1, mid, n, alpha).power_achieved >= target:
+        if curve(mid) >= target:
             far = mid
         else:
             near = mid

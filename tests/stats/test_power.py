@@ -100,3 +100,35 @@ def test_mde_above_60_uses_the_approximation():
     res = pw.mde(0.3, 100, 0.8)
     assert res.method == pw.NORMAL_METHOD
     assert pw.normal_power(0.3, res.p2_up, 100) == pytest.approx(0.8, abs=1e-4)
+
+
+def _mde_by_power_calls(p1: float, n: int, end: float) -> float | None:
+    """The bisection as a reference: pw.power at every step (the old way, one region
+    product per step), so the faster bisection must give exactly these values."""
+    if p1 == end or pw.power(p1, end, n).power_achieved < 0.8:
+        return None
+    near, far = p1, end
+    for _ in range(40):
+        mid = (near + far) / 2
+        if pw.power(p1, mid, n).power_achieved >= 0.8:
+            far = mid
+        else:
+            near = mid
+    return far
+
+
+def test_mde_takes_p1s_half_of_the_product_once_per_bisection(monkeypatch):
+    """Work counted, never timed: the report's minimum-detectable-effect bisections move
+    p2 only, so the binomial pmf of p1 is computed once per bisection, not per step, and
+    the values are exactly those of power() at every step."""
+    n = 15
+    want = (_mde_by_power_calls(0.3, n, 1.0), _mde_by_power_calls(0.3, n, 0.0))
+    calls: list[float] = []
+    real = binom.pmf
+    monkeypatch.setattr(binom, "pmf", lambda x, n, p: calls.append(p) or real(x, n, p))
+    res = pw.mde(0.3, n, 0.8)
+    assert (res.p2_up, res.p2_down) == want
+    assert calls.count(0.3) == 2  # one per bisection (up and down)
+    # then one pmf of p2 per step: each end, and the 40 halvings of the one that crosses
+    # (15 per arm at 30 % cannot detect a fall to 0 %: that bisection stops at its end)
+    assert want[1] is None and len(calls) == 2 + 2 + 40
