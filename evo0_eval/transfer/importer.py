@@ -9,6 +9,8 @@ Columns are those `export` writes; only `task`, `policy` and the score are requi
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -18,6 +20,7 @@ from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.protocol.sim_tags import recordable_tags
 from evo0_eval.scores import RowScore
 from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
+from evo0_eval.store.reads.execution import METRIC_COLUMNS
 from evo0_eval.store.schema.models import DONE, INVALID, PENDING, SKIPPED
 from evo0_eval.store.writes.imported import ImportBatch, TrialShape
 from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
@@ -119,7 +122,11 @@ class _CellIndex:
         """The row's outcome (None: no score), memoised on the cell and the raw score, tag and
         note values, which repeat from row to row; Outcome is frozen, so rows share one."""
         key = (cell_key, *_typed(row, ("success", "score", "stages", "tags", "notes")))
-        return _memo(self._outcomes, key, lambda r: _outcome(r, cell, self.tags), row)
+        outcome = _memo(self._outcomes, key, lambda r: _outcome(r, cell, self.tags), row)
+        metrics = _metrics(row) if outcome is not None else None
+        if metrics:  # per trial, so kept out of the shared memo
+            outcome = dataclasses.replace(outcome, extra={**outcome.extra, **metrics})
+        return outcome
 
     def _find_cell(self, row: dict):
         task, cond, level = (
@@ -204,6 +211,29 @@ def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
     except ScoreError as exc:
         raise RowError(str(exc)) from None
     return outcome
+
+
+_COUNTS = frozenset({"policy_calls", "clamps"})
+
+
+def _metrics(row: dict) -> dict[str, float | int]:
+    """The export's execution metrics (store.reads.execution) as the outcome's `extra`, where
+    store.reads.execution reads them back, so export → import keeps the duration table."""
+    out: dict[str, float | int] = {}
+    for key in METRIC_COLUMNS:
+        value = row.get(key)
+        if value is None or (isinstance(value, str) and not value.strip()):
+            continue
+        try:
+            number = float(value) if not isinstance(value, bool) else math.nan
+        except ValueError:
+            raise RowError(f"{key} must be a number, not {_q(value)}") from None
+        if not math.isfinite(number) or number < 0:
+            raise RowError(f"{key} must be a number ≥ 0, not {_q(value)}")
+        if key in _COUNTS and number != int(number):
+            raise RowError(f"{key} must be a whole number, not {_q(value)}")
+        out[key] = int(number) if key in _COUNTS else number
+    return out
 
 
 def _stages(value: Any, names: list[str]) -> tuple[bool, ...]:

@@ -50,9 +50,11 @@ SHAPE_KEYS = (
     "binding",
     "artifact",
     "invalid_reason",
+    *METRIC_COLUMNS,
 )
 """The columns a trial's shape (`store.writes.imported.TrialShape`) is made of; the others
-(initial, code, times) vary from trial to trial."""
+(initial, code, times) vary from trial to trial. The execution metrics go into the outcome's
+`extra` (a trial with metrics, like one with an artifact, is a shape of its own)."""
 _NEWLINE = re.compile(r"\r\n|\r|\n")
 _ROW_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 

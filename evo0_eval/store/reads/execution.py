@@ -50,7 +50,10 @@ def merged(route: dict | None, extra: dict | None, safety: dict | None) -> Trial
         extra = extra or {}
         duration, calls = extra.get("duration_s"), extra.get("policy_calls")
         p50, p95 = extra.get("latency_p50_ms"), extra.get("latency_p95_ms")
-    clamps = _count((safety or {}).get("clamped")) if safety else None
+    if safety:
+        clamps = _count(safety.get("clamped"))
+    else:  # an imported trial carries the export's count in its outcome
+        clamps = _count((extra or {}).get("clamps"))
     return TrialExecution(_number(duration), _count(calls), _number(p50), _number(p95), clamps)
 
 
