@@ -341,7 +341,7 @@ _SCALAR = (str, int, float, bool, type(None))
 def _check_json_value(key: str, value: Any) -> None:
     """Only the shapes export writes: scalars, a list of tags, stages as {name: bool} or a
     list; so nothing nested reaches validation and no value passes the CSV field limit."""
-    if key not in COLUMNS and key not in METRIC_COLUMNS:  # metrics: read, left out
+    if key not in COLUMNS and key not in METRIC_COLUMNS:  # metrics: into the outcome's extra
         raise RowError(f"unknown column {key[:40]!r} (columns: {', '.join(COLUMNS)})")
     if isinstance(value, str) and len(value) > FIELD_LIMIT:
         raise RowError(f"the {key} value is longer than {FIELD_LIMIT} characters")
