@@ -9,6 +9,10 @@ bash scripts/install.sh
 # tests/pg.py also looks there itself.
 export VIRTUAL_ENV="$PWD/.venv" PATH="$PWD/.venv/bin:$PATH:/usr/sbin:/sbin"
 export MUJOCO_GL=${MUJOCO_GL:-egl} HF_HUB_OFFLINE=1 TRANSFORMERS_OFFLINE=1
+# One BLAS/OpenMP thread per test worker: the workers already fill the cores, and threaded
+# BLAS inside each of them (small scipy fits, torch) only oversubscribes them.
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}
+export MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
 # --fast: the fast lane, every test not marked slow (unit and in-process tests). Either way
 # the tests run on every core (pytest-xdist); EVO0_TEST_JOBS=N sets how many workers.
 lane=()

@@ -105,13 +105,29 @@ def btd_fit(wins: Any, ties: Any) -> BTDFit:
     if k < 2:
         raise ValueError("a ranking needs at least two policies")
 
-    def negll(z: Any) -> float:
-        return -btd_loglik(np.concatenate([[0.0], z[:-1]]), z[-1], wins, ties)
+    i, j = np.triu_indices(k, 1)
+    w_ij, w_ji, t = wins[i, j], wins[j, i], ties[i, j]
+    n_ij = w_ij + w_ji + t
+
+    def negll(z: Any) -> tuple[float, Any]:
+        """−log-likelihood and its gradient (analytic: the optimiser then needs one
+        evaluation per step instead of k + 1 for finite differences)."""
+        theta, log_nu = np.concatenate([[0.0], z[:-1]]), z[-1]
+        tie_term = log_nu + 0.5 * (theta[i] + theta[j])
+        log_d = np.logaddexp(np.logaddexp(theta[i], theta[j]), tie_term)
+        ll = np.sum(w_ij * theta[i] + w_ji * theta[j] + t * tie_term - n_ij * log_d)
+        p_i, p_j, p_t = (np.exp(v - log_d) for v in (theta[i], theta[j], tie_term))
+        g_theta = np.zeros(k)  # d ll / d theta: observed minus expected, per side
+        np.add.at(g_theta, i, w_ij + 0.5 * t - n_ij * (p_i + 0.5 * p_t))
+        np.add.at(g_theta, j, w_ji + 0.5 * t - n_ij * (p_j + 0.5 * p_t))
+        g_nu = np.sum(t - n_ij * p_t)
+        return -float(ll), -np.concatenate([g_theta[1:], [g_nu]])
 
     bounds = [(-STRENGTH_BOUND, STRENGTH_BOUND)] * (k - 1) + [LOG_NU_BOUNDS]
     res = minimize(
         negll,
         np.zeros(k),
+        jac=True,
         method="L-BFGS-B",
         bounds=bounds,
         options={"ftol": 1e-11, "gtol": 1e-7, "maxiter": 500},
