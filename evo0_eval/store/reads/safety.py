@@ -31,6 +31,19 @@ class Stop:
 def stop_in_force(session: Session, campaign_id: int) -> Stop | None:
     """The campaign's newest stop when no resume came after it, else None (two indexed
     lookups: the router asks whenever the campaign got a new event)."""
+    def newest(kind: str) -> int | None:  # max(id) on (campaign_id, kind): one index probe
+        return session.scalar(
+            select(func.max(m.Event.id)).where(
+                m.Event.campaign_id == campaign_id, m.Event.kind == kind
+            )
+        )
+
+    stop_id = newest(STOP)
+    if stop_id is None:
+        return None
+    resume_id = newest(RESUME)
+    if resume_id is not None and resume_id > stop_id:
+        return None
     last = session.execute(
         select(
             m.Event.id,
@@ -39,13 +52,8 @@ def stop_in_force(session: Session, campaign_id: int) -> Stop | None:
             m.Event.payload,
             m.Event.operator,
             m.Event.at,
-        )
-        .where(m.Event.campaign_id == campaign_id, m.Event.kind.in_((STOP, RESUME)))
-        .order_by(m.Event.id.desc())
-        .limit(1)
-    ).first()
-    if last is None or last.kind != STOP:
-        return None
+        ).where(m.Event.id == stop_id)
+    ).one()
     payload = last.payload or {}
     return Stop(
         last.id,
