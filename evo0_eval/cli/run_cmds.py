@@ -160,13 +160,13 @@ def run(
                 location="--record",
             )
         runner = OperatorBackend(operator_name(operator), executor=exec_spec)
-    record = _announce_executor(db, loaded, exec_spec, runner, new=new, seed=seed, yes=yes)
+    announced = _announce_executor(db, loaded, exec_spec, runner, new=new, seed=seed, yes=yes)
     with open_store(db) as store:
         camp = open_campaign(
             store, loaded, seed=seed, new=new, backend_name=runner.name, operator=runner.operator
         )
-        if record is not None:
-            record(store, camp.id)
+        if announced is not None:
+            announced(store, camp.id)
         if camp.created:
             from evo0_eval.textsafe import one_line
 

@@ -31,6 +31,7 @@ class Stop:
 def stop_in_force(session: Session, campaign_id: int) -> Stop | None:
     """The campaign's newest stop when no resume came after it, else None (two indexed
     lookups: the router asks whenever the campaign got a new event)."""
+
     def newest(kind: str) -> int | None:  # max(id) on (campaign_id, kind): one index probe
         return session.scalar(
             select(func.max(m.Event.id)).where(
