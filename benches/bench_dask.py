@@ -23,7 +23,7 @@ from evo0_eval.backends.sim.progress import throughput  # noqa: E402
 from evo0_eval.backends.sim.runner import run_sim_campaign  # noqa: E402
 from evo0_eval.protocol.loader import load_protocol  # noqa: E402
 from evo0_eval.store.schema.db import open_store  # noqa: E402
-from evo0_eval.store.writes import repo  # noqa: E402
+from evo0_eval.store.writes import lifecycle  # noqa: E402
 
 MODES = (
     ("workers 1", {"workers": 1}),
@@ -36,7 +36,7 @@ def campaign(path: Path, tmp: Path, **mode):
     loaded = load_protocol(path)
     store = open_store(str(tmp / f"bench-{time.monotonic_ns()}.db"))
     with store.session() as s:
-        cid = repo.create_campaign(s, loaded, backend="sim", operator="sim").id
+        cid = lifecycle.create_campaign(s, loaded, backend="sim", operator="sim").id
     t = time.perf_counter()
     summary = run_sim_campaign(
         store,

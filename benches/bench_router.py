@@ -34,14 +34,14 @@ def _campaign(tmp: Path):
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups, rollouts
 
     (tmp / "routed.yaml").write_text(ROUTED)
     store = open_store(str(tmp / "bench.db"))
     camp = open_campaign(store, load_protocol(tmp / "routed.yaml"), operator="bench")
     with store.session() as s:
-        trial = repo.next_pending(s, camp.id)
-        repo.start_trial(s, trial, "bench")
+        trial = lookups.next_pending(s, camp.id)
+        rollouts.start_trial(s, trial, "bench")
     return store, camp.id
 
 
@@ -70,10 +70,10 @@ def main() -> None:
             pid: WebsocketClientPolicy(host="127.0.0.1", port=p.port) for pid, p in peers.items()
         }
         routed = WebsocketClientPolicy(host="127.0.0.1", port=port)
-        from evo0_eval.store.writes import repo
+        from evo0_eval.store.writes import rollouts
 
         with store.session() as s:
-            policy = repo.current_trial(s, cid).policy
+            policy = rollouts.current_trial(s, cid).policy
         obs = droid_observation()
         times: dict[str, list[float]] = {"direct": [], "routed": []}
         for i in range(WARMUP + N_CALLS):

@@ -38,13 +38,13 @@ def _campaign(tmp: Path, name: str, text: str):
     from evo0_eval.campaign import open_campaign
     from evo0_eval.protocol import load_protocol
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups, rollouts
 
     (tmp / f"{name}.yaml").write_text(text)
     store = open_store(str(tmp / f"{name}.db"))
     camp = open_campaign(store, load_protocol(tmp / f"{name}.yaml"), operator="bench")
     with store.session() as s:
-        repo.start_trial(s, repo.next_pending(s, camp.id), "bench")
+        rollouts.start_trial(s, lookups.next_pending(s, camp.id), "bench")
     return store, camp.id
 
 

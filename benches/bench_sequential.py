@@ -64,7 +64,7 @@ def timing(rule: str) -> tuple[float, float, float]:
     from evo0_eval.protocol import load_protocol
     from evo0_eval.scoring import Outcome
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups, outcome_versions
 
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -74,10 +74,12 @@ def timing(rule: str) -> tuple[float, float, float]:
         camp = open_campaign(store, load_protocol(path))
         times, stop_ms = [], (float("nan"), float("nan"))
         with store.session() as s:
-            for t in repo.pending_trials(s, camp.id):
+            for t in lookups.pending_trials(s, camp.id):
                 if t.status != "pending":
                     continue
-                repo.record_outcome(s, t, Outcome(success=bool(rng.random() < 0.5)), "bench")
+                outcome_versions.record_outcome(
+                    s, t, Outcome(success=bool(rng.random() < 0.5)), "bench"
+                )
                 t0, c0 = time.perf_counter(), time.process_time()
                 lines = stopping.settle(
                     s,

@@ -21,7 +21,7 @@ sys.path.insert(0, str(REPO))
 from evo0_eval.backends.sim.runner import run_sim_campaign  # noqa: E402
 from evo0_eval.protocol.loader import load_protocol  # noqa: E402
 from evo0_eval.store.schema.db import open_store  # noqa: E402
-from evo0_eval.store.writes import repo  # noqa: E402
+from evo0_eval.store.writes import lifecycle  # noqa: E402
 
 WORKERS = int(os.environ.get("BENCH_WORKERS", "2"))
 
@@ -30,7 +30,7 @@ def campaign(path: Path, workers: int, tmp: Path) -> tuple[int, float]:
     loaded = load_protocol(path)
     store = open_store(str(tmp / f"{path.stem}-{workers}-{time.monotonic_ns()}.db"))
     with store.session() as s:
-        cid = repo.create_campaign(s, loaded, backend="sim", operator="sim").id
+        cid = lifecycle.create_campaign(s, loaded, backend="sim", operator="sim").id
     t = time.perf_counter()
     summary = run_sim_campaign(
         store,

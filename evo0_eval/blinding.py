@@ -23,7 +23,7 @@ from evo0_eval.protocol.disclosure import hidden_message, revealed, shown_decisi
 from evo0_eval.protocol.stored import StoredPlan, stored_plan
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 
 if TYPE_CHECKING:  # `status` reads the pinned plan without pydantic (protocol.stored)
     from evo0_eval.protocol.schema import Protocol
@@ -52,7 +52,7 @@ def _blinding(campaign: m.Campaign, protocol: Protocol | None) -> bool:
         plan = stored_plan(campaign.protocol_json)
         if plan is not None:
             return plan.blinding
-        protocol = repo.campaign_protocol(campaign)
+        protocol = lookups.campaign_protocol(campaign)
     return bool(protocol.blinding)
 
 
@@ -63,7 +63,7 @@ def rebuilt_schedule(session: Session, campaign: m.Campaign) -> list:
     from evo0_eval.schedule.planner import plan
 
     return plan(
-        repo.campaign_protocol(campaign),
+        lookups.campaign_protocol(campaign),
         campaign.seed,
         campaign.code_secret,
         order=blinding_rows.arm_order(session, campaign.id),
@@ -88,7 +88,7 @@ def latest_revealed(session: Session) -> tuple[list[int], list[int]]:
     reported, nor be reported; the caller names the left-out ones (`left_out_message`)."""
     chosen: dict[str, int] = {}
     left: list[int] = []
-    for camp in reversed(repo.all_campaigns(session)):
+    for camp in reversed(lookups.all_campaigns(session)):
         if camp.protocol_name in chosen:
             continue
         if is_revealed(session, camp):
@@ -113,7 +113,7 @@ def require_revealed(
 ) -> None:
     """Refuse, in one line, to show per-policy results of any hidden campaign."""
     for cid in campaign_ids:
-        if not is_revealed(session, repo.get_campaign(session, cid)):
+        if not is_revealed(session, lookups.get_campaign(session, cid)):
             raise UserError(hidden_message(cid), location=location)
 
 
@@ -143,7 +143,7 @@ def redactor_for(session: Session, campaign: m.Campaign) -> Redactor:
 def arm_names(session: Session, campaign: m.Campaign) -> set[str]:
     """Every name that could identify an arm of `campaign`: its policy ids and the URIs bound
     to them (sim bindings are stored per trial)."""
-    protocol = repo.campaign_protocol(campaign)
+    protocol = lookups.campaign_protocol(campaign)
     names = set(protocol.policies.all) | blinding_rows.campaign_bindings(session, campaign.id)
     policies = (protocol.sim or {}).get("policies") or {}
     if isinstance(policies, dict):
@@ -166,7 +166,7 @@ def blinded_rows(session: Session, campaign_ids: list[int], rows: Iterable[dict]
     emptied and policy names masked in its free text; revealed campaigns pass unchanged."""
     masks = {}
     for cid in campaign_ids:
-        camp = repo.get_campaign(session, cid)
+        camp = lookups.get_campaign(session, cid)
         if not is_revealed(session, camp):
             masks[cid] = redactor_for(session, camp)
 
@@ -207,7 +207,7 @@ def status(session: Session, campaign_id: int | None) -> dict:
     from evo0_eval.store.reads.summary import campaign_status
 
     data = campaign_status(session, campaign_id, _cell_decisions)
-    data["blinded"] = not is_revealed(session, repo.get_campaign(session, data["campaign"]))
+    data["blinded"] = not is_revealed(session, lookups.get_campaign(session, data["campaign"]))
     for cell in data["cells"]:
         if "decision" in cell:
             cell["decision"] = shown_decision(cell["decision"], not data["blinded"])

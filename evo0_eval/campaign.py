@@ -61,7 +61,7 @@ class RunResult:
 
 class Backend(Protocol):
     """Anything that plays a campaign's pending trials: the operator session, the sim
-    runner. `run` writes every outcome through store/writes/repo.py with `lease=lease`."""
+    runner. `run` writes every outcome through store/writes/outcome_versions.py with `lease=lease`."""
 
     name: str
     operator: str
@@ -82,14 +82,14 @@ def open_campaign(
     when several runs start at once). Refuses a changed protocol under the same version,
     and a finished campaign unless `new` (it would silently repeat the same seed)."""
     from evo0_eval.store.schema import models as m
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lifecycle, lookups
 
     with store.session() as s:
-        row, created = repo.open_or_create_campaign(
+        row, created = lifecycle.open_or_create_campaign(
             s, loaded, seed=seed, new=new, backend=backend_name, operator=operator
         )
-        pending = repo.count_status(s, row.id, m.PENDING)
-        protocol = repo.campaign_protocol(row)
+        pending = lookups.count_status(s, row.id, m.PENDING)
+        protocol = lookups.campaign_protocol(row)
     return Campaign(row.id, row, protocol, created, pending)
 
 

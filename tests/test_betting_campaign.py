@@ -12,7 +12,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.stats.betting import run_betting
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -34,7 +34,7 @@ def _answers(path, answer: dict[str, str], db: str) -> str:
     store = open_store(db)
     camp = open_campaign(store, load_protocol(path))
     with store.session() as s:
-        order = repo.pending_trials(s, camp.id)
+        order = lookups.pending_trials(s, camp.id)
     return "".join(f"\n{answer[t.policy]}\n\n\n" for t in order)
 
 

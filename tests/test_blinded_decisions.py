@@ -17,7 +17,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import cli, import_or_need, write
 
 PROTO = """\
@@ -41,10 +41,10 @@ def decided(tmp_path):
     store = open_store(db)
     camp = open_campaign(store, load_protocol(write(tmp_path / "hidden.yaml", PROTO)))
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
+        for t in lookups.pending_trials(s, camp.id):
             if t.task != "pick" or t.status != m.PENDING:
                 continue
-            repo.record_outcome(s, t, Outcome(success=t.policy == "new_policy"), "ann")
+            outcome_versions.record_outcome(s, t, Outcome(success=t.policy == "new_policy"), "ann")
             stopping.settle(
                 s, camp.id, camp.protocol, operator="ann", touched=(("pick", None, None), t.pair)
             )

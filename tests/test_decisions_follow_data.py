@@ -19,7 +19,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import interim
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -56,10 +56,10 @@ def _score_until_stopped(
 ) -> tuple[int, list[str]]:
     """Score the pick cell in plan order until the rule stops it; (deciding trial, lines)."""
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
+        for t in lookups.pending_trials(s, camp.id):
             if t.task != "pick" or t.status != m.PENDING:
                 continue
-            repo.record_outcome(s, t, _answer(t, score, tie, lose_pair), "ann")
+            outcome_versions.record_outcome(s, t, _answer(t, score, tie, lose_pair), "ann")
             lines = stopping.settle(
                 s, camp.id, camp.protocol, operator="ann", touched=(CELL, t.pair)
             )
@@ -80,7 +80,7 @@ def _state(store, camp):
             .filter_by(campaign_id=camp.id, kind="withdrawn")
             .order_by(m.Event.id)
         ]
-        pending = [t.id for t in repo.pending_trials(s, camp.id) if t.task == "pick"]
+        pending = [t.id for t in lookups.pending_trials(s, camp.id) if t.task == "pick"]
     return decisions, skipped, withdrawn, pending
 
 
@@ -105,7 +105,7 @@ def test_undo_of_the_deciding_trial_withdraws_and_rescoring_redecides(tmp_path, 
     (decision,), skipped, _, _ = _state(store, camp)
     assert decision["decision"] == word and skipped
     with store.session() as s:
-        undone = repo.undo_last(s, camp.id, "ann")
+        undone = outcome_versions.undo_last(s, camp.id, "ann")
         assert undone.id == decider
         lines = stopping.settle(s, camp.id, camp.protocol, operator="ann", cell=CELL)
     assert lines and "decision withdrawn" in lines[0] and "better" not in lines[0]  # blinded
@@ -115,7 +115,7 @@ def test_undo_of_the_deciding_trial_withdraws_and_rescoring_redecides(tmp_path, 
     with store.session() as s:  # ... in their planned order: the undone one first
         seqs = [s.get(m.Trial, tid).seq for tid in pending]
         assert seqs == sorted(seqs) and pending[0] == decider
-        repo.record_outcome(
+        outcome_versions.record_outcome(
             s, s.get(m.Trial, decider), _answer(s.get(m.Trial, decider), score, tie), "ann"
         )
         trial = s.get(m.Trial, decider)
@@ -159,7 +159,7 @@ def test_an_amend_that_keeps_the_outcomes_keeps_the_decision(tmp_path):
     db = str(tmp_path / "t.db")
     store, camp, _ = _campaign(tmp_path, db)
     with store.session() as s:
-        first = next(t for t in repo.pending_trials(s, camp.id) if t.task == "pick").pair
+        first = next(t for t in lookups.pending_trials(s, camp.id) if t.task == "pick").pair
     _score_until_stopped(store, camp, lose_pair=first)
     (decision,), skipped, _, _ = _state(store, camp)
     with store.session() as s:
@@ -209,7 +209,7 @@ def test_the_terminal_undo_withdraws_the_decision(tmp_path):
     db = str(tmp_path / "t.db")
     store, camp, path = _campaign(tmp_path, db)
     with store.session() as s:
-        order = repo.pending_trials(s, camp.id)
+        order = lookups.pending_trials(s, camp.id)
     picks = [t for t in order if t.task == "pick"]
     assert order[0].task == "pick"
     seen: dict[int, int] = {}  # pair -> trials scored; all evo0 wins decide at 6 pairs
@@ -237,7 +237,7 @@ def test_the_report_after_a_withdrawal_quotes_no_sequential_result(tmp_path):
     store, camp, _ = _campaign(tmp_path, str(tmp_path / "t.db"), blind="false")
     _score_until_stopped(store, camp)
     with store.session() as s:
-        repo.undo_last(s, camp.id, "ann")
+        outcome_versions.undo_last(s, camp.id, "ann")
         stopping.settle(s, camp.id, camp.protocol, operator="ann", cell=CELL)
         source = ReportQueries(s)
         rep = collect_report(
@@ -254,7 +254,7 @@ def test_on_every_database(tmp_path, db_url):
     try:
         _score_until_stopped(store, camp)
         with store.session() as s:
-            repo.undo_last(s, camp.id, "ann")
+            outcome_versions.undo_last(s, camp.id, "ann")
             stopping.settle(s, camp.id, camp.protocol, operator="ann", cell=CELL)
         decisions, skipped, (withdrawn,), _ = _state(store, camp)
         assert decisions == [] and skipped == [] and withdrawn["withdrawn"]["pairs"] == 6

@@ -19,7 +19,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle, lookups, outcome_versions
 from tests.conftest import cli
 from tests.test_decisions_follow_data import _campaign, _score_until_stopped
 
@@ -64,7 +64,10 @@ def _store_writes(path: Path) -> list[str]:
             owner = node.func.value
             name = owner.id if isinstance(owner, ast.Name) else ""
             if node.func.attr in WRITES and name in (
-                "repo",
+                "outcome_versions",
+                "invalidation",
+                "rollouts",
+                "lifecycle",
                 "claims",
                 "stopping",
                 "interim",
@@ -83,10 +86,10 @@ def test_the_face_scan_finds_a_direct_write(tmp_path):
     """The scan itself can fail: a face that calls the store's writer is caught."""
     bad = tmp_path / "face.py"
     bad.write_text(
-        "from evo0_eval.store.writes import repo\n"
-        "def save(s, t, o):\n    repo.record_outcome(s, t, o, 'ann')\n"
+        "from evo0_eval.store.writes import outcome_versions\n"
+        "def save(s, t, o):\n    outcome_versions.record_outcome(s, t, o, 'ann')\n"
     )
-    assert _store_writes(bad) == ["repo.record_outcome:3"]
+    assert _store_writes(bad) == ["outcome_versions.record_outcome:3"]
 
 
 # -- the report library applies blinding ----------------------------------------------------
@@ -128,10 +131,10 @@ def _finish_after_stopping(store, camp) -> int:
     Returns the deciding trial."""
     decider, _ = _score_until_stopped(store, camp)
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
-            repo.record_outcome(s, t, Outcome(success=True), "ann")
-        repo.mark_finished(s, repo.get_campaign(s, camp.id), "ann")
-        assert repo.get_campaign(s, camp.id).finished_at is not None
+        for t in lookups.pending_trials(s, camp.id):
+            outcome_versions.record_outcome(s, t, Outcome(success=True), "ann")
+        lifecycle.mark_finished(s, lookups.get_campaign(s, camp.id), "ann")
+        assert lookups.get_campaign(s, camp.id).finished_at is not None
     return decider
 
 
@@ -140,14 +143,14 @@ def test_a_withdrawn_decision_makes_a_finished_campaign_unfinished(tmp_path):
     store, camp, _ = _campaign(tmp_path, db, blind="false")
     decider = _finish_after_stopping(store, camp)
     with store.session() as s:
-        skipped = repo.count_status(s, camp.id, m.SKIPPED)
+        skipped = lookups.count_status(s, camp.id, m.SKIPPED)
         flipped = "n" if s.get(m.Trial, decider).outcome.success else "y"
     assert skipped
     r = cli("amend", str(decider), "--score", flipped, "--reason", "misread", "--db", db)
     assert r.returncode == 0 and "decision withdrawn" in r.stdout, r.stdout + r.stderr
     with store.session() as s:
-        camp_row = repo.get_campaign(s, camp.id)
-        assert repo.count_status(s, camp.id, m.PENDING) == skipped
+        camp_row = lookups.get_campaign(s, camp.id)
+        assert lookups.count_status(s, camp.id, m.PENDING) == skipped
         assert camp_row.finished_at is None  # pending trials again: not finished
         kinds = [e.kind for e in s.query(m.Event).filter_by(campaign_id=camp.id)]
     assert kinds.index("unfinished") > kinds.index("finished")
@@ -184,8 +187,8 @@ def test_amend_takes_a_sim_campaigns_own_failure_tags(tmp_path):
     store = open_store(db)
     camp = open_campaign(store, load_protocol(SIM), backend_name="sim")
     with store.session() as s:
-        trial = next(t for t in repo.pending_trials(s, camp.id) if t.task == "transparent")
-        repo.record_outcome(s, trial, Outcome(success=False, tags=("dropped",)), "sim")
+        trial = next(t for t in lookups.pending_trials(s, camp.id) if t.task == "transparent")
+        outcome_versions.record_outcome(s, trial, Outcome(success=False, tags=("dropped",)), "sim")
         tid = trial.id
     r = cli("amend", str(tid), "--tags", "off_target", "--reason", "video", "--db", db)
     assert r.returncode == 0, r.stderr
@@ -290,7 +293,7 @@ def test_an_undo_after_the_finish_makes_the_campaign_unfinished_and_hidden_again
     assert saved.finished and svc.revealed() and svc.trial(last).policy is not None
     undone = svc.undo()
     with store.session() as s:
-        assert repo.get_campaign(s, camp.id).finished_at is None
+        assert lookups.get_campaign(s, camp.id).finished_at is None
     assert not svc.revealed() and svc.current().policy is None
     assert svc.record(undone.trial.id, Outcome(success=False)).finished  # finished again
     store.close()

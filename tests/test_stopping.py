@@ -17,7 +17,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import interim
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lookups, outcome_versions
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -43,7 +43,7 @@ def _answers(path, wins: dict[str, bool], db: str) -> str:
     store = open_store(db)
     camp = open_campaign(store, load_protocol(path))
     with store.session() as s:
-        order = repo.pending_trials(s, camp.id)
+        order = lookups.pending_trials(s, camp.id)
     return "".join(f"\n{'y' if wins[t.policy] else 'n'}\n\n\n" for t in order)
 
 
@@ -113,7 +113,7 @@ def _score_pairs(store, camp, pairs: int, settle: bool, wins=("evo0",)):
     """Score the first `pairs` pairs in plan order (evo0 wins), optionally settling."""
     lines = []
     with store.session() as s:
-        trials = repo.pending_trials(s, camp.id)
+        trials = lookups.pending_trials(s, camp.id)
         seen = []
         for t in trials:
             if t.pair not in seen:
@@ -122,7 +122,7 @@ def _score_pairs(store, camp, pairs: int, settle: bool, wins=("evo0",)):
                 break
             if t.status != m.PENDING:
                 continue  # skipped by a decision
-            repo.record_outcome(s, t, Outcome(success=t.policy in wins), "ann")
+            outcome_versions.record_outcome(s, t, Outcome(success=t.policy in wins), "ann")
             if settle:
                 lines += stopping.settle(
                     s,
@@ -157,15 +157,19 @@ def test_a_crash_between_the_deciding_outcome_and_the_skips_resumes_to_the_same_
 def test_invalid_trials_never_count_and_the_replacement_keeps_the_pair(tmp_path):
     store, camp = _campaign(tmp_path)
     with store.session() as s:
-        first = repo.pending_trials(s, camp.id)[0]
-        repl = repo.invalidate(s, first, "gripper fault", "ann")
+        first = lookups.pending_trials(s, camp.id)[0]
+        repl = invalidation.invalidate(s, first, "gripper fault", "ann")
         partner = next(
-            t for t in repo.pending_trials(s, camp.id) if t.pair == first.pair and t.id != repl.id
+            t
+            for t in lookups.pending_trials(s, camp.id)
+            if t.pair == first.pair and t.id != repl.id
         )
-        repo.record_outcome(s, partner, Outcome(success=partner.policy == "evo0"), "ann")
+        outcome_versions.record_outcome(
+            s, partner, Outcome(success=partner.policy == "evo0"), "ann"
+        )
         key = ((first.task, first.condition, first.level), first.pair)
         assert stopping.settle(s, camp.id, camp.protocol, operator="ann", touched=key) == []
-        repo.record_outcome(s, repl, Outcome(success=repl.policy == "evo0"), "ann")
+        outcome_versions.record_outcome(s, repl, Outcome(success=repl.policy == "evo0"), "ann")
         assert stopping.settle(s, camp.id, camp.protocol, operator="ann", touched=key) == [
             "continue (pair 1/16)"
         ]
@@ -238,8 +242,10 @@ def test_ring_cells_use_the_sign_rule_and_refuse_group_sequential(tmp_path):
     store = open_store(str(tmp_path / "r.db"))
     camp = open_campaign(store, load_protocol(write(tmp_path / "q.yaml", ok)))
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id)[:12]:
-            repo.record_outcome(s, t, Outcome(score=4 if t.policy == "evo0" else 2), "ann")
+        for t in lookups.pending_trials(s, camp.id)[:12]:
+            outcome_versions.record_outcome(
+                s, t, Outcome(score=4 if t.policy == "evo0" else 2), "ann"
+            )
         (st,) = stopping.states(s, camp.id, camp.protocol)
         assert st.look.state == "decided" and st.look.direction == 1
 

@@ -42,10 +42,10 @@ def test_oracle_against_a_missing_policy_stops_early(tmp_path, workers):
     assert summary.stopping == ["DECIDED after 6 pairs: the cell stops"]
     assert summary.remaining == 0
     from evo0_eval.store.schema import models as m
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
     with store.session() as s:
-        skipped = repo.count_status(s, cid, m.SKIPPED)
-        done = repo.count_status(s, cid, m.DONE)
+        skipped = lookups.count_status(s, cid, m.SKIPPED)
+        done = lookups.count_status(s, cid, m.DONE)
     assert done == 12 + summary.overshoot and skipped == 24 - done
     assert summary.overshoot <= 2 * 2 * workers  # at most the trials in flight

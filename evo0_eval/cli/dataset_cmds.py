@@ -75,11 +75,11 @@ def _check_writers() -> None:
 
 def _robot_type(session, campaign_ids: list[int]) -> str:
     """The sim embodiment of the campaigns (`sim-gripper`, `sim-panda`), or `robot`."""
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
     kinds = set()
     for cid in campaign_ids:
-        camp = repo.get_campaign(session, cid)
-        sim = repo.campaign_protocol(camp).sim
+        camp = lookups.get_campaign(session, cid)
+        sim = lookups.campaign_protocol(camp).sim
         kinds.add(f"sim-{(sim or {}).get('embodiment', 'gripper')}" if sim else "robot")
     return kinds.pop() if len(kinds) == 1 else "mixed"

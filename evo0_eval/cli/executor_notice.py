@@ -102,7 +102,7 @@ def _earlier(
     """The confirmation event of the campaign `run` would resume, if any (no database yet,
     or a new campaign: none)."""
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lifecycle
     from evo0_eval.store.writes.confirmations import confirmation
 
     if new:
@@ -113,7 +113,7 @@ def _earlier(
         return None  # no database yet (any other problem is reported when run opens it)
     try:
         with store.session() as s:
-            camp, _ = repo.campaign_for_run(s, loaded, seed=seed, new=False)
+            camp, _ = lifecycle.campaign_for_run(s, loaded, seed=seed, new=False)
             return None if camp is None else confirmation(s, camp.id, command)
     finally:
         store.close()

@@ -212,10 +212,10 @@ def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
     from evo0_eval.blinding import hidden_message, is_revealed
     from evo0_eval.store.reads.summary import trial_list
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
     with open_store(db, create=False) as store, store.session() as s:
-        camp = repo.get_campaign(s, campaign)
+        camp = lookups.get_campaign(s, campaign)
         if reveal and not is_revealed(s, camp):
             raise UserError(hidden_message(camp.id), location="--reveal")
         trials = trial_list(s, camp.id, with_policy=reveal)

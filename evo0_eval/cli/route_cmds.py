@@ -144,10 +144,10 @@ def _record(store, campaign: int, flag: bool, directory: str):
     """The router records what the protocol's `record:` block names (a robot's camera keys
     are the protocol's to say); `--record` alone, without the block, is one line."""
     from evo0_eval.episodes import record_settings
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
     with store.session() as s:
-        protocol = repo.campaign_protocol(repo.get_campaign(s, campaign))
+        protocol = lookups.campaign_protocol(lookups.get_campaign(s, campaign))
     if flag and protocol.record is None:
         raise UserError(
             "the router records the cameras the protocol names: add record: "

@@ -86,11 +86,11 @@ def serve(
                 )
             campaign_id, spec = camp.id, camp.protocol
         else:
-            from evo0_eval.store.writes import repo
+            from evo0_eval.store.writes import lookups
 
             with store.session() as s:
-                row = repo.get_campaign(s, campaign)  # type: ignore[arg-type]  # given: checked above
-                campaign_id, spec = row.id, repo.campaign_protocol(row)
+                row = lookups.get_campaign(s, campaign)  # type: ignore[arg-type]  # given: checked above
+                campaign_id, spec = row.id, lookups.campaign_protocol(row)
         run_server(
             store,
             campaign_id,

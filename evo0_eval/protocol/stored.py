@@ -7,7 +7,7 @@ so reading its plan needs no second validation, and no pydantic: `status` starts
 Anything this reader does not cover (sweeps, which expand the policies; an active stopping
 rule, whose units the validated model gives; another format version; a text that does not
 have the dumped shape) returns None, and the caller parses the protocol as before
-(`repo.campaign_protocol`), so the answer is the same either way (tests compare the two on
+(`lookups.campaign_protocol`), so the answer is the same either way (tests compare the two on
 every shipped protocol)."""
 
 from __future__ import annotations

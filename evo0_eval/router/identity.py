@@ -21,7 +21,7 @@ from collections.abc import Callable, Mapping
 from evo0_eval.policies.base import PolicyError
 from evo0_eval.router.upstream import Upstream
 from evo0_eval.service.identity import IdentityLedger
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 
 STOPPED = (
     "the router stopped: a policy server is not the one this campaign started with; "
@@ -34,7 +34,7 @@ class RouterIdentity:
 
     def __init__(self, store, campaign_id: int, bindings: Mapping[str, str]):
         with store.session() as s:
-            protocol = repo.campaign_protocol(repo.get_campaign(s, campaign_id))
+            protocol = lookups.campaign_protocol(lookups.get_campaign(s, campaign_id))
         self.ledger = IdentityLedger(store, campaign_id, protocol, face="router")
         self.bindings = dict(bindings)
         self.stopped = ""

@@ -157,12 +157,12 @@ def trial_identity(store, campaign_id: int) -> Callable[[int], EpisodeMeta]:
     def identify(trial_id: int) -> EpisodeMeta:
         from evo0_eval.blinding import is_revealed
         from evo0_eval.protocol.schema import CellKey
-        from evo0_eval.store.writes import repo
+        from evo0_eval.store.writes import lookups
 
         with store.session() as s:
-            t = repo.get_trial(s, trial_id)
-            camp = repo.get_campaign(s, campaign_id)
-            protocol = repo.campaign_protocol(camp)
+            t = lookups.get_trial(s, trial_id)
+            camp = lookups.get_campaign(s, campaign_id)
+            protocol = lookups.campaign_protocol(camp)
             cell = protocol.cell(CellKey.of(t))
             revealed = is_revealed(s, camp, protocol)
             return EpisodeMeta(

@@ -3,7 +3,7 @@ policy behind it.
 
 A robot connection gets the router's own metadata frame (never a server's, which may name
 its model), then each binary request frame is forwarded to the server of the policy the
-campaign's running trial is scheduled for (`repo.current_trial`, from the `start` events
+campaign's running trial is scheduled for (`rollouts.current_trial`, from the `start` events
 the operator session or console writes); the robot gets back only the reply's `actions`
 (`upstream.py`: no server's keys or timings, faults in neutral words). With no
 running trial, or for a trial whose server already failed, the robot gets a text frame —
@@ -36,7 +36,7 @@ from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import CHANGED, RouteFault, Upstream
 from evo0_eval.store.reads import queries
 from evo0_eval.store.reads import safety as safety_reads
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, rollouts
 
 if TYPE_CHECKING:  # websockets is imported where the server is made
     from websockets.sync.server import Server
@@ -69,7 +69,7 @@ class TrialWatch:
         top = queries.last_event_id(self.s, self.campaign_id)
         if top != self._top:
             self.s.rollback()  # drop cached rows: a trial's status may have changed
-            trial = repo.current_trial(self.s, self.campaign_id)
+            trial = rollouts.current_trial(self.s, self.campaign_id)
             self._running = (
                 Running(trial.id, trial.policy, self._prompt(trial)) if trial is not None else None
             )
@@ -129,7 +129,7 @@ class Router:
         self.store = store
         self.campaign_id = campaign_id
         with store.session() as s:
-            protocol = repo.campaign_protocol(repo.get_campaign(s, campaign_id))
+            protocol = lookups.campaign_protocol(lookups.get_campaign(s, campaign_id))
         self.bindings = check_bindings(protocol.policies.all, bindings)
         self.prompts = Prompts(protocol)  # a level's `instruction:` goes out as the prompt
         self.last_frame: bytes | None = None  # the robot's newest readable one (check --rig)

@@ -1,7 +1,7 @@
 """Per-trial call latency and faults, stored as append-only `route` events.
 
 The router holds no campaign lease, so it never touches a trial: it appends a `route` event
-(`repo.record_route`) with the trial's cumulative record — calls, p50/p95 of the upstream
+(`rollouts.record_route`) with the trial's cumulative record — calls, p50/p95 of the upstream
 round trip in ms, the rollout's duration as the router sees it (`duration_s`: from the
 first call's request to the latest reply), the fault count and the first fault's reason —
 when a server fault
@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 
 from evo0_eval.store.reads import queries
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, rollouts
 
 
 @dataclass
@@ -107,7 +107,7 @@ class RouteLog:
             payload, state = rec.payload(trial_id), (len(rec.latencies_ms), rec.faults)
             try:
                 with self.store.session() as s:
-                    repo.record_route(s, self.campaign_id, trial_id, payload)
+                    rollouts.record_route(s, self.campaign_id, trial_id, payload)
             except Exception as exc:  # noqa: BLE001 - a DB hiccup must not stop the robot
                 self._warn(
                     f"could not store trial {trial_id}'s latency record yet: "
@@ -143,13 +143,13 @@ def route_view(session, campaign_id: int) -> dict:
     trial's policy) is empty while the campaign is hidden."""
     from evo0_eval import blinding
 
-    camp = repo.get_campaign(session, campaign_id)
+    camp = lookups.get_campaign(session, campaign_id)
     records = queries.route_stats(session, campaign_id)
     revealed = blinding.is_revealed(session, camp)
     rows = []
     if revealed:
         for trial_id, rec in sorted(records.items()):
             rows.append(
-                {**rec, "trial": trial_id, "policy": repo.get_trial(session, trial_id).policy}
+                {**rec, "trial": trial_id, "policy": lookups.get_trial(session, trial_id).policy}
             )
     return {"revealed": revealed, "totals": totals(records), "trials": rows}

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from evo0_eval.scoring import Outcome
 from evo0_eval.service.operator import OperatorService
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, outcome_versions
 
 
 class BatchService(OperatorService):
@@ -40,10 +40,10 @@ class BatchService(OperatorService):
             if invalid is not None:
                 if overshoot:
                     return "dropped"
-                repo.invalidate(s, trial, invalid, self.operator, lease=self.lease)
+                invalidation.invalidate(s, trial, invalid, self.operator, lease=self.lease)
                 return "invalid"
             assert outcome is not None  # a result that is not invalid carries its outcome
-            repo.record_outcome(
+            outcome_versions.record_outcome(
                 s,
                 trial,
                 outcome,

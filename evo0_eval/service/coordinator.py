@@ -14,7 +14,7 @@ from evo0_eval.scoring import Outcome, ScoreError, parse_score_text, parse_tags
 from evo0_eval.service.outcomes import describe_outcome, stored_outcome
 from evo0_eval.store.schema.db import Store
 from evo0_eval.store.schema.txn import one_transaction
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 
 
 @dataclass(frozen=True)
@@ -56,18 +56,18 @@ def amend(
     from evo0_eval import stopping
 
     with store.session() as s:
-        t = repo.get_trial(s, trial_id)
+        t = lookups.get_trial(s, trial_id)
         if t.status != "done" or t.outcome is None:
             raise UserError(
                 f"trial {t.id} is {t.status}; only scored trials can be amended", location="TRIAL"
             )
-        protocol = repo.campaign_protocol(t.campaign)
+        protocol = lookups.campaign_protocol(t.campaign)
         cell = protocol.cell(CellKey.of(t))
         before = stored_outcome(t.outcome)
         where = f"trial {t.id} ({'/'.join(k for k in CellKey.of(t) if k)})"
         new = amended(before, cell, recordable_tags(protocol), score, tags, notes, trial=where)
         with one_transaction(s):  # the new version and the decisions it changes, together
-            row = repo.amend(s, t, new, reason.strip(), operator)
+            row = outcome_versions.amend(s, t, new, reason.strip(), operator)
             lines = stopping.settle(
                 s, t.campaign_id, protocol, operator=operator, cell=CellKey.of(t)
             )
@@ -142,7 +142,7 @@ def unblind(store: Store, campaign_id: int, who: str, reason: str) -> Unblinded:
     from evo0_eval.store.reads import blinding_rows
 
     with store.session() as s:
-        camp = repo.get_campaign(s, campaign_id)
+        camp = lookups.get_campaign(s, campaign_id)
         if is_revealed(s, camp):
             why = (
                 "is finished"

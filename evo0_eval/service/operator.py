@@ -24,7 +24,14 @@ from evo0_eval.store.reads import queries, trial_state
 from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.txn import one_transaction
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import (
+    invalidation,
+    journal,
+    lifecycle,
+    lookups,
+    outcome_versions,
+    rollouts,
+)
 
 T = TypeVar("T")
 FAULT = "the policy server failed during this trial: {}"
@@ -52,7 +59,7 @@ class OperatorService(CampaignReads):
                     f"the robot is stopped ({held.reason}); "
                     f"{resume_hint(self.campaign_id)}; trial {trial_id} was not started"
                 )
-            repo.start_trial(s, trial, self.operator, lease=self.lease, face=self.face)
+            rollouts.start_trial(s, trial, self.operator, lease=self.lease, face=self.face)
             return self._view(s, trial)
 
         return self._act(f"trial {trial_id}'s start", act)
@@ -96,13 +103,13 @@ class OperatorService(CampaignReads):
             if stop:  # the robot was stopped mid-rollout: invalid, whatever it did
                 return self._invalidate(s, trial, STOPPED.format(stop)[:500])
             started = self._own_start(s, trial.id)
-            row = repo.record_outcome(
+            row = outcome_versions.record_outcome(
                 s,
                 trial,
                 self._timed(s, trial, started, outcome, body if key else None, key, duration_s),
                 self.operator,
                 started,
-                repo.utcnow(),
+                journal.utcnow(),
                 artifact=artifact,
                 lease=self.lease,
                 protocol=self.protocol,
@@ -187,7 +194,9 @@ class OperatorService(CampaignReads):
         own = self.station.cell_filter() if self.station is not None else {}
 
         def act(s: Session) -> Undone:
-            trial = repo.undo_last(s, self.campaign_id, self.operator, lease=self.lease, **own)
+            trial = outcome_versions.undo_last(
+                s, self.campaign_id, self.operator, lease=self.lease, **own
+            )
             if trial is None:
                 raise Conflict("nothing to undo yet")
             lines = self._settle(s, None, cell=CellKey.of(trial))
@@ -210,7 +219,7 @@ class OperatorService(CampaignReads):
         from evo0_eval.store.leases import claims
 
         with self._mutex, self._session() as s:
-            camp = repo.get_campaign(s, self.campaign_id)
+            camp = lookups.get_campaign(s, self.campaign_id)
             self._write(s, "the campaign's finish", lambda: claims.finish(s, camp, self.operator))
             return camp.finished_at is not None
 
@@ -241,9 +250,9 @@ class OperatorService(CampaignReads):
 
     def _mark_finished(self, s: Session) -> bool:
         """A plain run's finish, inside the action (a station's is `finish`)."""
-        camp = repo.get_campaign(s, self.campaign_id)
+        camp = lookups.get_campaign(s, self.campaign_id)
         if self.station is None:
-            repo.mark_finished(s, camp, self.operator, lease=self.lease)
+            lifecycle.mark_finished(s, camp, self.operator, lease=self.lease)
         if camp.finished_at is not None:
             s.info.pop(REVEALED, None)  # a finished campaign's policies are shown
         return camp.finished_at is not None
@@ -265,7 +274,7 @@ class OperatorService(CampaignReads):
         """The outcome with its key, body digest and duration: from this face's own start
         (`started`), else an undone trial's re-scored rollout keeps the duration it had."""
         if duration_s is None and started is not None:
-            duration_s = round((repo.utcnow() - started).total_seconds(), 3)
+            duration_s = round((journal.utcnow() - started).total_seconds(), 3)
         if duration_s is None and started is None:
             prev = trial_state.latest_outcome(s, trial.id)
             duration_s = (prev.extra or {}).get("duration_s") if prev is not None else None
@@ -285,7 +294,7 @@ class OperatorService(CampaignReads):
         )
 
     def _invalidate(self, s: Session, trial: m.Trial, reason: str) -> Invalidated:
-        repl = repo.invalidate(s, trial, reason, self.operator, lease=self.lease)
+        repl = invalidation.invalidate(s, trial, reason, self.operator, lease=self.lease)
         lines = self._settle(s, None, cell=CellKey.of(trial))
         s.refresh(trial)
         return Invalidated(self._view(s, trial), reason, repl.id, lines)

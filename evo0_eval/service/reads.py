@@ -22,7 +22,7 @@ from evo0_eval.service.retry import retried
 from evo0_eval.service.views import Progress, Stored, TrialView
 from evo0_eval.store.reads import queries, summary, trial_state
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 
 if TYPE_CHECKING:
     from evo0_eval.store.leases.claims import StationLease
@@ -61,8 +61,8 @@ class CampaignReads:
         )
         self._mutex = threading.RLock()  # a double tap on the console stores one outcome
         with store.session() as s:
-            camp = repo.get_campaign(s, campaign_id)
-            self.protocol: Protocol = protocol or repo.campaign_protocol(camp)
+            camp = lookups.get_campaign(s, campaign_id)
+            self.protocol: Protocol = protocol or lookups.campaign_protocol(camp)
             self.name = f"{camp.protocol_name} v{camp.protocol_version}"
             self.protocol_path = camp.protocol_path
 
@@ -161,12 +161,12 @@ class CampaignReads:
         """The last outcome this face's scope stored (a station: its own), for `last saved:`."""
         with self._session() as s:
             st = self.station.station if self.station is not None else None
-            row = repo.last_scored(s, self.campaign_id, station=st)
+            row = lookups.last_scored(s, self.campaign_id, station=st)
             return None if row is None or row.outcome is None else self._stored(s, row, row.outcome)
 
     def pending(self) -> int:
         with self._session() as s:
-            return repo.count_status(s, self.campaign_id, m.PENDING)
+            return lookups.count_status(s, self.campaign_id, m.PENDING)
 
     # -- inside one session ----------------------------------------------------------------
     @contextmanager
@@ -195,7 +195,7 @@ class CampaignReads:
         if running is not None:
             return running
         if self.station is None:
-            return repo.next_pending(s, self.campaign_id)
+            return lookups.next_pending(s, self.campaign_id)
         if claim:
             station = self.station
             return self._write(s, "the next cell's claim", lambda: station.next_trial(s))
@@ -229,7 +229,7 @@ class CampaignReads:
         from evo0_eval.blinding import is_revealed
 
         if REVEALED not in s.info:
-            camp = repo.get_campaign(s, self.campaign_id)
+            camp = lookups.get_campaign(s, self.campaign_id)
             s.info[REVEALED] = is_revealed(s, camp, self.protocol)
             s.info[CAMPAIGN] = camp  # held: the session's identity map keeps it only weakly
         return s.info[REVEALED]

@@ -34,7 +34,7 @@ from evo0_eval.store.reads import reviews as reads
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import Store
 from evo0_eval.store.schema.txn import one_transaction
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 from evo0_eval.store.writes import reviews as writes
 
 CODE_ALPHABET = "ACDEFHJKMNPRTUVWXY"  # no look-alikes (B/8, O/0, I/1, S/5, G/6, L, Q, Z/2)
@@ -94,8 +94,8 @@ class ReviewService:
         self.rater = rater_name(rater)
         self.store, self.campaign_id, self.face, self._seed = store, campaign_id, face, seed
         with store.session() as s:
-            camp = repo.get_campaign(s, campaign_id)
-            self.protocol: Protocol = repo.campaign_protocol(camp)
+            camp = lookups.get_campaign(s, campaign_id)
+            self.protocol: Protocol = lookups.campaign_protocol(camp)
             self.name = f"{camp.protocol_name} v{camp.protocol_version}"
 
     def open(self) -> int:
@@ -165,7 +165,7 @@ class ReviewService:
                 raise NotFound(
                     f"no trial {code} in {self.rater}'s review of campaign {self.campaign_id}"
                 )
-            return repo.get_trial(s, slot.trial_id).artifact
+            return lookups.get_trial(s, slot.trial_id).artifact
 
     def record(self, code: str, outcome: Outcome, notes: str = "") -> ReviewSaved:
         """Store the rater's score of the trial shown under `code`: checked against its
@@ -177,7 +177,7 @@ class ReviewService:
                 raise NotFound(
                     f"no trial {code} in {self.rater}'s review of campaign {self.campaign_id}"
                 )
-            trial = repo.get_trial(s, slot.trial_id)
+            trial = lookups.get_trial(s, slot.trial_id)
             if trial.status != m.DONE:
                 raise ScoreError(f"trial {code} is {trial.status} now; nothing was stored")
             spec = self.protocol.cell(CellKey.of(trial)).score
@@ -203,7 +203,7 @@ class ReviewService:
         """The slot as shown, or None while its trial is not completed (undone since)."""
         from evo0_eval.blinding import arm_names, mask_anywhere
 
-        trial = repo.get_trial(s, slot.trial_id)
+        trial = lookups.get_trial(s, slot.trial_id)
         if trial.status != m.DONE:
             return None
         return ReviewItem(

@@ -90,6 +90,6 @@ def stop_in_force(store, campaign_id: int) -> reads.Stop | None:
 
 
 def _campaign(session, campaign_id: int) -> None:
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
-    repo.get_campaign(session, campaign_id)  # an unknown campaign is one line
+    lookups.get_campaign(session, campaign_id)  # an unknown campaign is one line

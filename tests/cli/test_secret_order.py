@@ -15,7 +15,7 @@ from evo0_eval.schedule.planner import ORDER_SECRET, ORDER_SEED, plan
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lookups
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -70,7 +70,7 @@ def test_the_stored_secret_rebuilds_the_campaign_exactly(tmp_path):
     store = open_store(str(tmp_path / "t.db"))
     camp = open_campaign(store, load_protocol(proto))
     with store.session() as s:
-        row = repo.get_campaign(s, camp.id)
+        row = lookups.get_campaign(s, camp.id)
         assert blinding_rows.arm_order(s, camp.id) == ORDER_SECRET
         rebuilt = [
             (t.task, t.condition, t.level, t.initial, t.initial_index, t.policy, t.code, t.pair)
@@ -82,7 +82,7 @@ def test_the_stored_secret_rebuilds_the_campaign_exactly(tmp_path):
             for t in plan(camp.protocol, row.seed, row.code_secret, order=ORDER_SECRET)
         ]
         # A replacement moves later trials down; the planned trials still rebuild exactly.
-        repo.invalidate(s, repo.next_pending(s, camp.id), "gripper fault", "ann")
+        invalidation.invalidate(s, lookups.next_pending(s, camp.id), "gripper fault", "ann")
         assert reproduction(s, row) == (120, 120)
         # Another secret, same seed: other arms.
         other = plan(camp.protocol, row.seed, "ab" * 32, order=ORDER_SECRET)
@@ -100,7 +100,7 @@ def test_unblind_reveals_the_secret_and_plan_campaign_checks_it(tmp_path):
     r = cli("unblind", "1", "--reason", "review", "--operator", "dana", "--db", db)
     store = open_store(db, create=False)
     with store.session() as s:
-        secret = repo.get_campaign(s, 1).code_secret
+        secret = lookups.get_campaign(s, 1).code_secret
     assert r.returncode == 0 and secret in r.stdout, r.stdout
     shown = cli("plan", "--campaign", "1", "--reveal", "--db", db, "--format", "json")
     assert shown.returncode == 0, shown.stderr
@@ -128,7 +128,7 @@ def test_unblinded_and_older_campaigns_keep_the_seed_order(tmp_path, monkeypatch
         created.payload = {k: v for k, v in created.payload.items() if k != "order"}
         s.commit()
         assert blinding_rows.arm_order(s, old.id) == ORDER_SEED
-        assert reproduction(s, repo.get_campaign(s, old.id)) == (120, 120)
+        assert reproduction(s, lookups.get_campaign(s, old.id)) == (120, 120)
 
 
 def test_campaigns_from_before_secrets_rebuild_with_their_seed_codes():

@@ -50,8 +50,8 @@ def test_a_stopping_rule_still_takes_the_validated_protocol(tmp_path, monkeypatc
     db = f"sqlite:///{tmp_path / 'trials.db'}"
     record_all(db, write(tmp_path / "p.yaml", STOPPING), lambda t: None)
     calls = []
-    real = summary.repo.campaign_protocol
-    monkeypatch.setattr(summary.repo, "campaign_protocol", lambda c: calls.append(c) or real(c))
+    real = summary.lookups.campaign_protocol
+    monkeypatch.setattr(summary.lookups, "campaign_protocol", lambda c: calls.append(c) or real(c))
     with open_store(db, create=False) as store, store.session() as s:
         data = blinding.status(s, None)
     assert calls and {c["decision"] for c in data["cells"]} == {"continue"}

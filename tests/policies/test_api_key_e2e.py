@@ -27,7 +27,7 @@ def db_bytes(path) -> bytes:
 
 def test_a_refused_key_stops_the_run_before_trial_1_and_is_never_stored(tmp_path):
     from evo0_eval.backends.sim.runner import run_sim_campaign
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
     from tests.backends.sim.conftest import new_campaign
 
     proto = tmp_path / "p.yaml"
@@ -47,7 +47,7 @@ def test_a_refused_key_stops_the_run_before_trial_1_and_is_never_stored(tmp_path
         assert server.requests == []  # not one observation was sent
         assert server.auth_headers == [f"Api-Key {KEY}"]  # the key did go to the server
     with store.session() as s:
-        assert repo.count_status(s, cid, "pending") == 4  # trial 1 never started
+        assert lookups.count_status(s, cid, "pending") == 4  # trial 1 never started
     store.close()  # flush SQLite journals into the file before reading its bytes
     assert KEY.encode() not in db_bytes(tmp_path / "refused.db")
 

@@ -16,7 +16,7 @@ from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lifecycle, lookups, outcome_versions
 from tests.conftest import PROTOCOLS, write
 
 # The paper's Table I counts (successes per 15/15/10/20 trials) and ring scores whose means
@@ -86,16 +86,16 @@ def record_all(
     a trial pending or "invalid" to invalidate it (its replacement is scored next round)."""
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(protocol))
         for _round in range(3):
-            for t in repo.pending_trials(s, camp.id):
+            for t in lookups.pending_trials(s, camp.id):
                 o = outcome(t)
                 if o is None:
                     continue
                 if o == "invalid":
-                    repo.invalidate(s, t, "hardware fault", operator)
+                    invalidation.invalidate(s, t, "hardware fault", operator)
                     continue
-                repo.record_outcome(
+                outcome_versions.record_outcome(
                     s,
                     t,
                     o,

@@ -15,7 +15,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads.queries import ReportQueries
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lifecycle, lookups, outcome_versions
 from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file
 from tests.conftest import PROTOCOLS, write
@@ -61,15 +61,17 @@ def test_deviations_list_invalid_amend_undo_unblind_skipped(tmp_path):
     db = str(tmp_path / "d.db")
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(proto))
-        trials = repo.pending_trials(s, camp.id)
-        repo.invalidate(s, trials[0], "gripper cable", "alice")
-        for t in repo.pending_trials(s, camp.id)[:-2]:
-            repo.record_outcome(s, t, Outcome(success=t.initial_index % 2 == 0), "alice")
-        done = [t for t in repo.pending_trials(s, camp.id)]
+        camp = lifecycle.create_campaign(s, load_protocol(proto))
+        trials = lookups.pending_trials(s, camp.id)
+        invalidation.invalidate(s, trials[0], "gripper cable", "alice")
+        for t in lookups.pending_trials(s, camp.id)[:-2]:
+            outcome_versions.record_outcome(
+                s, t, Outcome(success=t.initial_index % 2 == 0), "alice"
+            )
+        done = [t for t in lookups.pending_trials(s, camp.id)]
         scored = s.query(m.Trial).filter_by(campaign_id=camp.id, status=m.DONE).all()
-        repo.amend(s, scored[0], Outcome(success=True), "misread the sticker", "alice")
-        repo.undo_last(s, camp.id, "alice")
+        outcome_versions.amend(s, scored[0], Outcome(success=True), "misread the sticker", "alice")
+        outcome_versions.undo_last(s, camp.id, "alice")
         first = min(o.recorded_at for o in s.query(m.Outcome).all())
         s.add(
             m.Event(

@@ -14,7 +14,7 @@ from evo0_eval.report.render.sections import comparison_grid
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads.queries import ReportQueries
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import write
 
 PROTO = """\
@@ -34,8 +34,10 @@ def _reports(tmp_path):
     store = open_store(str(tmp_path / "v.db"))
     camp = open_campaign(store, load_protocol(write(tmp_path / "v.yaml", PROTO)))
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
-            repo.record_outcome(s, t, Outcome(success=t.initial_index < RATE[t.policy]), "ann")
+        for t in lookups.pending_trials(s, camp.id):
+            outcome_versions.record_outcome(
+                s, t, Outcome(success=t.initial_index < RATE[t.policy]), "ann"
+            )
         source = ReportQueries(s)
         out = [
             collect_report(source, source.campaigns(None), baseline=b, rng=np.random.default_rng(0))

@@ -15,7 +15,7 @@ PKG = Path(evo0_eval.__file__).parent
 FORBIDDEN = (
     "sqlalchemy",
     "evo0_eval.store.schema.models",
-    "evo0_eval.store.writes.repo",
+    "evo0_eval.store.writes",
     "evo0_eval.store.schema.db",
     "evo0_eval.store.reads.queries",
     "threading",

@@ -27,8 +27,9 @@ from evo0_eval.report.render.sections import comparison_grid, summary_lines
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import interim
 from evo0_eval.store.reads.queries import ReportQueries
+from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import write
 
 HEAD = """\
@@ -50,11 +51,11 @@ def _score(store, camp, answer) -> None:
     """Score every pending trial in plan order with `answer(trial)`, settling after each
     (a trial a decision skipped is not pending any more)."""
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
+        for t in lookups.pending_trials(s, camp.id):
             s.refresh(t)
             if t.status != "pending":
                 continue
-            repo.record_outcome(s, t, answer(t), "ann")
+            outcome_versions.record_outcome(s, t, answer(t), "ann")
             stopping.settle(
                 s,
                 camp.id,
@@ -222,9 +223,9 @@ def test_a_stale_stored_decision_gives_no_statistic_and_is_said_withdrawn(tmp_pa
     _score(store, camp, lambda t: Outcome(success=t.policy == "evo0"))
     with store.session() as s:
         (stale,) = interim.decisions(s, camp.id)
-        for t in list(repo.pending_trials(s, camp.id)):
+        for t in list(lookups.pending_trials(s, camp.id)):
             s.refresh(t)
-        trials = s.query(repo.m.Trial).filter_by(campaign_id=camp.id).all()
+        trials = s.query(m.Trial).filter_by(campaign_id=camp.id).all()
         for t in trials:
             if t.status == "skipped":  # score the trials the decision skipped, too
                 t.status = "pending"
@@ -232,9 +233,9 @@ def test_a_stale_stored_decision_gives_no_statistic_and_is_said_withdrawn(tmp_pa
         for t in trials:
             win = t.policy == "pi0" and t.pair < 3
             if t.status == "pending":
-                repo.record_outcome(s, t, Outcome(success=win), "ann")
+                outcome_versions.record_outcome(s, t, Outcome(success=win), "ann")
             else:
-                repo.amend(s, t, Outcome(success=win), "audit", "ann")
+                outcome_versions.amend(s, t, Outcome(success=win), "audit", "ann")
     _, rep = _report(store)
     store.close()
     assert stale["decision"] == "better"
@@ -263,10 +264,10 @@ def test_a_decision_withdrawn_by_an_amend_is_a_deviation(tmp_path):
         (decided,) = interim.decisions(s, camp.id)
         first = next(
             t
-            for t in s.query(repo.m.Trial).filter_by(campaign_id=camp.id, policy="evo0")
+            for t in s.query(m.Trial).filter_by(campaign_id=camp.id, policy="evo0")
             if t.status == "done"
         )
-        repo.amend(s, first, Outcome(success=False), "video review", "ann")
+        outcome_versions.amend(s, first, Outcome(success=False), "video review", "ann")
         stopping.settle(s, camp.id, camp.protocol, operator="ann", cell=("pick", None, None))
         assert interim.decisions(s, camp.id) == []
     _, rep = _report(store)

@@ -20,7 +20,7 @@ from evo0_eval.stats import paired
 from evo0_eval.store.reads.counts import CellCounts
 from evo0_eval.store.reads.queries import ReportQueries
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import cli, write
 
 PROTO = """\
@@ -57,8 +57,8 @@ def _report(tmp_path, analysis: str = ""):
         store, load_protocol(write(tmp_path / "p.yaml", PROTO.format(analysis=analysis)))
     )
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
-            repo.record_outcome(s, t, _outcome(t), "ann")
+        for t in lookups.pending_trials(s, camp.id):
+            outcome_versions.record_outcome(s, t, _outcome(t), "ann")
         source = ReportQueries(s)
         rep = collect_report(
             source, source.campaigns(None), baseline=None, rng=np.random.default_rng(0)

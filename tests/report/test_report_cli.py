@@ -13,7 +13,7 @@ from evo0_eval import stats
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle
 from tests.conftest import PROTOCOLS, cli
 from tests.report.conftest import PAPER, invoke
 
@@ -191,7 +191,7 @@ def test_empty_campaign_says_so(tmp_path, db_url):
     db = db_url
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
+        camp = lifecycle.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
         blinding_rows.record_unblind(
             s, camp, "coordinator", "report test"
         )  # blinded: see blinding.py

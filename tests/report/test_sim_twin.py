@@ -174,14 +174,14 @@ def test_hidden_twin_is_refused(tmp_path):
     """A blinded, unfinished twin is refused in one line, like any hidden campaign."""
     from evo0_eval.protocol.loader import load_protocol
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lifecycle
 
     db = f"sqlite:///{tmp_path / 'h.db'}"
     rid = record_all(db, write(tmp_path / "real.yaml", PROTO.format(name="real", n=12)), real)
     blinded = PROTO.format(name="sim", n=60).replace("blinding: false\n", "")
     store = open_store(db)
     with store.session() as s:
-        tid = repo.create_campaign(s, load_protocol(write(tmp_path / "sim.yaml", blinded))).id
+        tid = lifecycle.create_campaign(s, load_protocol(write(tmp_path / "sim.yaml", blinded))).id
     store.close()
     res = invoke("report", "--db", db, "--campaign", str(rid), "--sim-twin", str(tid))
     assert res.returncode == 1 and "Traceback" not in res.stderr

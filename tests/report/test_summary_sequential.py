@@ -15,7 +15,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import interim
 from evo0_eval.store.reads.queries import ReportQueries
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import write
 
 PROTO = """\
@@ -34,11 +34,11 @@ def _report(tmp_path):
     store = open_store(str(tmp_path / "s.db"))
     camp = open_campaign(store, load_protocol(write(tmp_path / "seq.yaml", PROTO)))
     with store.session() as s:
-        for t in repo.pending_trials(s, camp.id):
+        for t in lookups.pending_trials(s, camp.id):
             if t.status != "pending":
                 continue
             win = t.policy == "evo0" and t.initial_index < 5  # 5/20 vs 0/20
-            repo.record_outcome(s, t, Outcome(success=win), "ann")
+            outcome_versions.record_outcome(s, t, Outcome(success=win), "ann")
             stopping.settle(
                 s,
                 camp.id,

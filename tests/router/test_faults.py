@@ -8,7 +8,7 @@ import pytest
 
 from evo0_eval.errors import UserError
 from evo0_eval.store.reads import queries
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, rollouts
 from tests.conftest import cli as run_cli
 from tests.router.peers import OpenpiPeer, droid_observation
 
@@ -47,8 +47,8 @@ def test_a_faulty_reply_is_a_blinded_fault_of_that_trial(campaign, mode):
     port = router.start()
     try:
         with store.session() as s:
-            trial = next(t for t in repo.pending_trials(s, camp.id) if t.policy == "evo0")
-            repo.start_trial(s, trial, "ann")
+            trial = next(t for t in lookups.pending_trials(s, camp.id) if t.policy == "evo0")
+            rollouts.start_trial(s, trial, "ann")
         robot = WebsocketClientPolicy(host="127.0.0.1", port=port)
         with pytest.raises(RuntimeError, match=f"failed during trial {trial.id}"):
             robot.infer(droid_observation())
@@ -96,8 +96,8 @@ def test_route_cli_mistakes_are_one_line_and_stats_print(campaign, tmp_path):
     res = run_cli("route", "--campaign", str(camp.id), "--db", db, "--listen", "nowhere")
     assert res.returncode == 1 and "--listen: 'nowhere' must look like HOST:PORT" in res.stderr
     with store.session() as s:
-        trial = repo.next_pending(s, camp.id)
-        repo.record_route(
+        trial = lookups.next_pending(s, camp.id)
+        rollouts.record_route(
             s,
             camp.id,
             trial.id,
@@ -146,8 +146,8 @@ def test_the_route_command_serves_until_ctrl_c(campaign, peers, tmp_path):
         robot = WebsocketClientPolicy(host="127.0.0.1", port=port)
         assert robot.get_server_metadata()["server"] == "evo0-eval-router"
         with store.session() as s:
-            trial = repo.next_pending(s, camp.id)
-            repo.start_trial(s, trial, "ann")
+            trial = lookups.next_pending(s, camp.id)
+            rollouts.start_trial(s, trial, "ann")
         actions = robot.infer(droid_observation())["actions"]
         assert float(np.unique(actions).item()) == {"pi0": 1.0, "evo0": 2.0}[trial.policy]
         robot._ws.close()

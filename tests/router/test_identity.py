@@ -11,7 +11,7 @@ from evo0_eval.policies.identity import identify
 from evo0_eval.router.upstream import CHANGED
 from evo0_eval.store.reads import queries
 from evo0_eval.store.reads.identities import identities
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, rollouts
 from tests.conftest import cli, write
 from tests.router.conftest import ROUTED
 from tests.router.peers import droid_observation
@@ -28,8 +28,8 @@ def _router(store, camp, peers, lines=None):
 
 def _start(store, camp, policy: str) -> int:
     with store.session() as s:
-        trial = next(t for t in repo.pending_trials(s, camp.id) if t.policy == policy)
-        repo.start_trial(s, trial, "ann")
+        trial = next(t for t in lookups.pending_trials(s, camp.id) if t.policy == policy)
+        rollouts.start_trial(s, trial, "ann")
         return trial.id
 
 

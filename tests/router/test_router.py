@@ -13,7 +13,7 @@ from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import run_campaign
 from evo0_eval.store.reads import queries
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, rollouts
 from tests.router.conftest import VALUES, RobotAtPrompts
 from tests.router.peers import droid_observation
 
@@ -28,7 +28,7 @@ def _client(router):
 
 def _running(store, campaign_id):
     with store.session() as s:
-        trial = repo.current_trial(s, campaign_id)
+        trial = rollouts.current_trial(s, campaign_id)
         return (trial.id, trial.policy) if trial else None
 
 
@@ -64,7 +64,7 @@ def test_every_trial_gets_its_scheduled_policy_and_the_robot_never_learns_which(
     assert "pi0" not in text and "evo0" not in text and "127.0.0.1" not in text
     with store.session() as s:
         stats = queries.route_stats(s, camp.id)
-        trials = repo.pending_trials(s, camp.id)
+        trials = lookups.pending_trials(s, camp.id)
     assert not trials
     assert sorted(stats) == sorted({t for t, _, _ in seen})
     for rec in stats.values():
@@ -93,7 +93,7 @@ def test_a_killed_server_marks_the_trial_invalid_at_the_next_prompt(campaign, pe
     out = io.StringIO()
     term = Terminal(RobotAtPrompts(out, rollout), out, io.StringIO(), interactive=False)
     with store.session() as s:
-        first = repo.next_pending(s, camp.id)
+        first = lookups.next_pending(s, camp.id)
     run_campaign(store, camp, OperatorBackend("ann", term=term))
     assert "the policy server failed during trial" in errors[0]
     assert "already failed" in errors[1]
@@ -102,7 +102,7 @@ def test_a_killed_server_marks_the_trial_invalid_at_the_next_prompt(campaign, pe
         fault = queries.route_fault(s, camp.id, first.id)
         assert trial.status == m.INVALID and trial.outcome is None
         assert trial.invalid_reason == f"the policy server failed during this trial: {fault}"
-        assert repo.count_status(s, camp.id, m.INVALID) == 1
+        assert lookups.count_status(s, camp.id, m.INVALID) == 1
     assert "dropped the connection" in fault or "cannot reach" in fault
     for text in (fault, out.getvalue().replace("evo0-eval", ""), *errors):
         assert "127.0.0.1" not in text and "pi0" not in text and "evo0" not in text

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from evo0_eval.store.reads import queries
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lookups, rollouts
 from tests.router.peers import droid_observation
 
 KEY = "router-key-for-tests"
@@ -36,8 +36,8 @@ def _robot(port: int, api_key: str | None = KEY):
 
 def _start_next(store, camp):
     with store.session() as s:
-        trial = repo.next_pending(s, camp.id)
-        repo.start_trial(s, trial, "ann")
+        trial = lookups.next_pending(s, camp.id)
+        rollouts.start_trial(s, trial, "ann")
         return trial
 
 
@@ -81,7 +81,7 @@ def test_one_robot_connection_drives_a_running_trial(campaign, keyed):
         second.infer(droid_observation())
     first.infer(droid_observation())  # the first one goes on undisturbed
     with store.session() as s:
-        repo.invalidate(s, repo.get_trial(s, trial.id), "test: next", "ann")
+        invalidation.invalidate(s, lookups.get_trial(s, trial.id), "test: next", "ann")
     later = _start_next(store, camp)
     second.infer(droid_observation())  # a new trial: whoever calls first drives it
     with pytest.raises(RuntimeError, match=f"trial {later.id} is driven by another robot"):
@@ -117,7 +117,7 @@ def test_a_garbage_frame_is_answered_and_the_running_trial_goes_on(campaign, key
     keyed.shutdown()
     with store.session() as s:
         assert queries.route_fault(s, camp.id, trial.id) is None
-        assert repo.get_trial(s, trial.id).status == "pending"
+        assert lookups.get_trial(s, trial.id).status == "pending"
 
 
 def _wait_for(predicate) -> bool:

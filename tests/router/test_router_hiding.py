@@ -10,7 +10,7 @@ import socket
 import numpy as np
 
 from evo0_eval.store.reads import queries
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lookups, rollouts
 from tests.router.peers import OpenpiPeer, droid_observation
 
 
@@ -48,8 +48,8 @@ def _route_one(store, camp, bindings: dict[str, str], policy: str):
     port = router.start()
     try:
         with store.session() as s:
-            trial = next(t for t in repo.pending_trials(s, camp.id) if t.policy == policy)
-            repo.start_trial(s, trial, "ann")
+            trial = next(t for t in lookups.pending_trials(s, camp.id) if t.policy == policy)
+            rollouts.start_trial(s, trial, "ann")
         robot = WebsocketClientPolicy(host="127.0.0.1", port=port)
         try:
             got = robot.infer(droid_observation())
@@ -59,7 +59,7 @@ def _route_one(store, camp, bindings: dict[str, str], policy: str):
     finally:
         router.shutdown()
     with store.session() as s:
-        repo.invalidate(s, repo.get_trial(s, trial.id), "test: next trial", "ann")
+        invalidation.invalidate(s, lookups.get_trial(s, trial.id), "test: next trial", "ann")
     return trial, got
 
 
@@ -137,10 +137,10 @@ def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign,
 
     store, camp = campaign
     with store.session() as s:
-        by_policy = {t.policy: t for t in repo.pending_trials(s, camp.id)}
+        by_policy = {t.policy: t for t in lookups.pending_trials(s, camp.id)}
         for policy, (p50, mean) in {"pi0": (9.5, 10.0), "evo0": (48.5, 50.0)}.items():
             trial = by_policy[policy]
-            repo.record_route(
+            rollouts.record_route(
                 s,
                 camp.id,
                 trial.id,
@@ -153,7 +153,7 @@ def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign,
                     "mean_ms": mean,
                 },
             )
-        repo.record_route(
+        rollouts.record_route(
             s,
             camp.id,
             by_policy["pi0"].id,
@@ -176,7 +176,7 @@ def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign,
     for hidden in ("9.50", "48.50", "pi0", "evo0", "secret", "reported"):
         assert hidden not in shown, hidden
     with store.session() as s:
-        record_unblind(s, repo.get_campaign(s, camp.id), "ann", "test")
+        record_unblind(s, lookups.get_campaign(s, camp.id), "ann", "test")
     route(campaign=camp.id, db=str(tmp_path / "t.db"), stats=True)
     out = capsys.readouterr().out
     rows = {ln.split()[0]: ln.split() for ln in out.splitlines()[1:] if ln.split()[0].isdigit()}

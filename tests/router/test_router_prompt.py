@@ -12,7 +12,7 @@ import pytest
 from evo0_eval.backends.operator import OperatorBackend
 from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import run_campaign
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, rollouts
 from tests.conftest import write
 from tests.router.conftest import RobotAtPrompts
 from tests.router.peers import DIM, HORIZON, OpenpiPeer, droid_observation
@@ -83,7 +83,7 @@ def test_each_trial_gets_its_cells_instruction_as_the_prompt(worded):
 
     def rollout():
         with store.session() as s:
-            trial = repo.current_trial(s, camp.id)
+            trial = rollouts.current_trial(s, camp.id)
             cell, policy = (trial.condition, trial.level), trial.policy
         before = len(peers[policy].prompts)
         robot.infer(droid_observation(len(sent)))  # the robot says "pick up the can"
@@ -108,7 +108,7 @@ def test_a_protocol_without_instruction_levels_forwards_frames_unchanged(campaig
     store, camp = campaign
     assert router.prompts.active is False
     with store.session() as s:
-        protocol = repo.campaign_protocol(repo.get_campaign(s, camp.id))
+        protocol = lookups.campaign_protocol(lookups.get_campaign(s, camp.id))
     assert Prompts(protocol).of("pick", None, None) is None
 
 

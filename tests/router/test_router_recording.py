@@ -46,15 +46,15 @@ def test_router_keeps_each_trials_episode_blinded(recording_router, campaign, tm
     from openpi_client.websocket_client_policy import WebsocketClientPolicy
 
     from evo0_eval.episodes import episode_dir, read_episode
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups, rollouts
 
     store, camp = campaign
     warnings.filterwarnings("ignore", category=DeprecationWarning)
     trials = []
     with store.session() as s:
         for _ in range(2):
-            t = repo.next_pending(s, camp.id)
-            repo.start_trial(s, t, "ann")
+            t = lookups.next_pending(s, camp.id)
+            rollouts.start_trial(s, t, "ann")
             trials.append((t.id, t.seq, t.code, t.policy))
             client = WebsocketClientPolicy(host="127.0.0.1", port=recording_router.port)
             for i in range(4):

@@ -17,7 +17,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.leases import claims, locks
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, journal, lifecycle, lookups, outcome_versions
 from tests.conftest import write
 
 CTX = mp.get_context("fork")
@@ -44,7 +44,7 @@ def cells_protocol(tmp_path, tasks: int = 8, trials: int = 2):
 def campaign(db_url, tmp_path):
     store = open_store(db_url)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(cells_protocol(tmp_path)))
+        camp = lifecycle.create_campaign(s, load_protocol(cells_protocol(tmp_path)))
         cid = camp.id
     store.close()
     return db_url, cid
@@ -55,7 +55,9 @@ def _score_all(store, lease, who: str) -> list[tuple[str, int]]:
     done = []
     with store.session() as s:
         while (trial := lease.next_trial(s)) is not None:
-            repo.record_outcome(s, trial, Outcome(success=trial.seq % 2 == 0), who, lease=lease)
+            outcome_versions.record_outcome(
+                s, trial, Outcome(success=trial.seq % 2 == 0), who, lease=lease
+            )
             done.append((trial.task, trial.id))
     lease.release()
     return done
@@ -107,7 +109,7 @@ def test_concurrent_stations_claim_each_cell_once_and_score_each_trial_once(camp
         assert len(per_trial) == 32 and all(n == 1 for _, n, _ in per_trial)
         owner = {tid: name for _, name, done in results for _, tid in done}
         assert all(owner[tid] == st for tid, _, st in per_trial)  # outcomes.station
-        assert repo.count_status(s, cid, m.PENDING) == 0
+        assert lookups.count_status(s, cid, m.PENDING) == 0
         assert claims.live_claims(s, cid) == []
         assert s.scalar(select(func.count()).select_from(m.CellClaim)) == 8
     store.close()
@@ -133,7 +135,7 @@ def test_a_station_restricted_to_tasks_claims_only_those(campaign):
     done = _score_all(store, lease, "north")
     assert {task for task, _ in done} == {"t3", "t5"} and len(done) == 8
     with store.session() as s:
-        assert repo.count_status(s, cid, m.PENDING) == 24
+        assert lookups.count_status(s, cid, m.PENDING) == 24
     store.close()
 
 
@@ -142,7 +144,7 @@ def _expire(store, cid: int) -> None:
         s.execute(
             update(m.CellClaim)
             .where(m.CellClaim.campaign_id == cid)
-            .values(expires_at=repo.utcnow() - timedelta(seconds=1))
+            .values(expires_at=journal.utcnow() - timedelta(seconds=1))
         )
         s.commit()
 
@@ -153,7 +155,7 @@ def test_an_expired_claim_returns_its_unscored_trials_to_the_pool(campaign):
     with store.session() as s:
         a = claims.join(s, cid, "a")
         first = a.next_trial(s)
-        repo.record_outcome(s, first, Outcome(success=True), "a", lease=a)
+        outcome_versions.record_outcome(s, first, Outcome(success=True), "a", lease=a)
         held = (a.claim.task, a.claim.condition, a.claim.level)
         _expire(store, cid)  # station a stopped renewing: as if 60 s passed
         b = claims.join(s, cid, "b")
@@ -161,10 +163,12 @@ def test_an_expired_claim_returns_its_unscored_trials_to_the_pool(campaign):
         assert (taken.task, taken.condition, taken.level) == held and taken.id != first.id
         assert claims.station_rows(s, cid)[0]["station"] == "b"
         with pytest.raises(locks.LockLost, match=rf"station a lost cell {held[0]} to station b"):
-            repo.record_outcome(
-                s, repo.get_trial(s, taken.id), Outcome(success=False), "a", lease=a
+            outcome_versions.record_outcome(
+                s, lookups.get_trial(s, taken.id), Outcome(success=False), "a", lease=a
             )
-        repo.record_outcome(s, repo.get_trial(s, taken.id), Outcome(success=False), "b", lease=b)
+        outcome_versions.record_outcome(
+            s, lookups.get_trial(s, taken.id), Outcome(success=False), "b", lease=b
+        )
         rows = s.execute(select(m.Outcome.trial_id, m.Outcome.station).order_by(m.Outcome.id)).all()
         assert rows == [(first.id, "a"), (taken.id, "b")]  # a wrote nothing after takeover
     store.close()
@@ -178,7 +182,7 @@ def test_an_expired_claim_nobody_took_refuses_the_write(campaign):
         trial = a.next_trial(s)
         _expire(store, cid)
         with pytest.raises(locks.LockLost, match=f"let its claim on cell {trial.task} expire"):
-            repo.record_outcome(s, trial, Outcome(success=True), "a", lease=a)
+            outcome_versions.record_outcome(s, trial, Outcome(success=True), "a", lease=a)
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
     store.close()
 
@@ -226,11 +230,11 @@ def test_undo_reopens_only_the_station_s_own_trial(campaign):
     with store.session() as s:
         a, b = claims.join(s, cid, "a"), claims.join(s, cid, "b")
         ta = a.next_trial(s)
-        repo.record_outcome(s, ta, Outcome(success=True), "a", lease=a)
+        outcome_versions.record_outcome(s, ta, Outcome(success=True), "a", lease=a)
         tb = b.next_trial(s)
-        repo.record_outcome(s, tb, Outcome(success=True), "b", lease=b)
-        undone = repo.undo_last(s, cid, "a", lease=a, **a.cell_filter())
-        assert undone.id == ta.id and repo.get_trial(s, tb.id).status == m.DONE
+        outcome_versions.record_outcome(s, tb, Outcome(success=True), "b", lease=b)
+        undone = outcome_versions.undo_last(s, cid, "a", lease=a, **a.cell_filter())
+        assert undone.id == ta.id and lookups.get_trial(s, tb.id).status == m.DONE
     store.close()
 
 
@@ -242,7 +246,7 @@ def _invalidating_station(db: str, cid: int, name: str, barrier, out) -> None:
             trial = lease.next_trial(s)
             barrier.wait(timeout=60)
             for _ in range(3):  # each invalidation shifts every later cell's seqs
-                repo.invalidate(s, trial, "gripper fault", name, lease=lease)
+                invalidation.invalidate(s, trial, "gripper fault", name, lease=lease)
                 trial = lease.next_trial(s)
         lease.release()
         out.put(("ok", name, ""))
@@ -260,7 +264,7 @@ def test_stations_invalidating_at_once_keep_cells_contiguous(campaign):
         order = [task for _, task in rows]
         runs = [t for i, t in enumerate(order) if i == 0 or order[i - 1] != t]
         assert len(runs) == len(set(runs)) == 8  # every cell still one contiguous run
-        assert repo.count_status(s, cid, m.INVALID) == 12
+        assert lookups.count_status(s, cid, m.INVALID) == 12
     store.close()
 
 
@@ -271,7 +275,7 @@ def test_the_heartbeat_renews_the_held_claim_and_is_idle_between_cells(campaign)
         a = claims.join(s, cid, "a", length=timedelta(seconds=600))
         a.refresh()  # no cell yet: nothing to renew, nothing raised
         a.next_trial(s)
-        soon = repo.utcnow() + timedelta(seconds=5)
+        soon = journal.utcnow() + timedelta(seconds=5)
         s.execute(update(m.CellClaim).where(m.CellClaim.id == a.claim.id).values(expires_at=soon))
         s.commit()
         a.refresh()

@@ -21,7 +21,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle
 from tests.conftest import REPO, SMALL, cli, write
 
 READERS = (("status",), ("campaigns",), ("report",), ("export",))
@@ -43,7 +43,7 @@ def populated(tmp_path, small_protocol):
     db = tmp_path / "t.db"
     store = open_store(str(db))
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         blinding_rows.record_unblind(s, camp, "coordinator", "reports read it")  # report shows it
     store.close()
     return db
@@ -199,7 +199,7 @@ def test_full_disk_in_a_session_rolls_back(tmp_path, big_protocol):
     )
     with pytest.raises(UserError, match="t.db: the disk is full"):
         with store.session() as s:
-            repo.create_campaign(s, load_protocol(big_protocol))
+            lifecycle.create_campaign(s, load_protocol(big_protocol))
     store.close()
     store = open_store(str(tmp_path / "t.db"))
     with store.session() as s:

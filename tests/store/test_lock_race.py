@@ -16,7 +16,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.leases import locks
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import journal, lifecycle, lookups, outcome_versions
 
 RACERS = 12
 CTX = mp.get_context("fork")
@@ -32,7 +32,9 @@ def _take_and_score(db: str, campaign_id: int, trial_id: int, me: str, barrier, 
             except UserError as exc:
                 out.put(("lost", me, str(exc)))
                 return
-            repo.record_outcome(s, repo.get_trial(s, trial_id), Outcome(score=1), me, lease=lease)
+            outcome_versions.record_outcome(
+                s, lookups.get_trial(s, trial_id), Outcome(score=1), me, lease=lease
+            )
             out.put(("won", me, ""))  # the lease is kept: this process dies holding it
     except Exception:  # noqa: BLE001  any failure goes to the parent as data
         out.put(("crash", me, traceback.format_exc()))
@@ -70,10 +72,10 @@ def campaign_db(db_url, small_protocol):
     db = db_url
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        trials = [t.id for t in repo.pending_trials(s, camp.id)]
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        trials = [t.id for t in lookups.pending_trials(s, camp.id)]
         # A lock left by a holder on another host that stopped renewing it: free to take.
-        now = repo.utcnow()
+        now = journal.utcnow()
         s.add(
             m.Lock(
                 campaign_id=camp.id,

@@ -26,7 +26,7 @@ from evo0_eval.store.schema.db import (
     open_store,
 )
 from evo0_eval.store.schema.state import matching_revision, read_state
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle, lookups
 from tests.conftest import REPO
 
 # The child opens the DB and stops after every statement run on that file, until the parent
@@ -130,7 +130,7 @@ def test_kill_during_first_migration_never_bricks(tmp_path, small_protocol, part
         store = open_store(str(db))  # every later command works
         assert current_revision(store.engine) == SCHEMA_HEAD
         with store.session() as s:
-            repo.create_campaign(s, load_protocol(small_protocol))
+            lifecycle.create_campaign(s, load_protocol(small_protocol))
         store.close()
 
 
@@ -179,7 +179,7 @@ def test_kill_during_a_later_migration_keeps_the_data(tmp_path, part):
         store = open_store(str(db), create=False)
         assert current_revision(store.engine) == SCHEMA_HEAD
         with store.session() as s:
-            assert repo.count_status(s, 1, "pending") == trials
+            assert lookups.count_status(s, 1, "pending") == trials
         store.close()
 
 

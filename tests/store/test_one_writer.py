@@ -19,7 +19,14 @@ from evo0_eval.store.leases import claims, holders, locks
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
 from evo0_eval.store.schema.txn import db_now
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import (
+    invalidation,
+    journal,
+    lifecycle,
+    lookups,
+    outcome_versions,
+    rollouts,
+)
 from tests.conftest import write
 
 CELLS = """\
@@ -38,7 +45,7 @@ DEAD_PID = 2**22 + 12345  # above any pid_max default: no such process
 def store(db_url, tmp_path):
     st = open_store(db_url)
     with st.session() as s:
-        repo.create_campaign(s, load_protocol(write(tmp_path / "cells.yaml", CELLS)))
+        lifecycle.create_campaign(s, load_protocol(write(tmp_path / "cells.yaml", CELLS)))
     yield st
     st.close()
 
@@ -57,13 +64,13 @@ def _lapse_the_lock(s) -> None:
 def fast_clock(monkeypatch):
     """Call it to set this host's clock 120 s ahead of the database's (and of every other
     host's) from then on."""
-    real = repo.utcnow
+    real = journal.utcnow
 
     def fast():
         return real() + timedelta(seconds=120)
 
     def start() -> None:
-        for mod in (repo, claims, locks):
+        for mod in (journal, lifecycle, outcome_versions, claims, locks):
             monkeypatch.setattr(mod, "utcnow", fast, raising=False)
 
     return start
@@ -80,15 +87,15 @@ def test_a_plain_run_that_slept_past_its_lease_writes_nothing_into_a_station_cel
             match=r"station\(s\) north hold cells of campaign 1"
             rf".*nothing was written for trial {trial.id}; this run stops",
         ):
-            repo.record_outcome(s, trial, Outcome(success=True), "ann", lease=plain)
+            outcome_versions.record_outcome(s, trial, Outcome(success=True), "ann", lease=plain)
         with pytest.raises(locks.LockLost):
-            repo.start_trial(s, repo.get_trial(s, trial.id), "ann", lease=plain)
+            rollouts.start_trial(s, lookups.get_trial(s, trial.id), "ann", lease=plain)
         with pytest.raises(locks.LockLost):
             plain.refresh()  # the heartbeat does not revive the lapsed lease either
         assert _outcomes(s) == 0
         assert locks.holder(s, 1).expires_at < db_now(s)  # still lapsed: north keeps going
-        repo.record_outcome(
-            s, repo.get_trial(s, trial.id), Outcome(success=False), "north", lease=station
+        outcome_versions.record_outcome(
+            s, lookups.get_trial(s, trial.id), Outcome(success=False), "north", lease=station
         )
         assert s.scalar(select(m.Outcome.station)) == "north"
 
@@ -116,11 +123,13 @@ def test_a_station_writes_nothing_while_a_plain_lease_is_live(store):
             rf"ann \(pid 1 on laptop\); nothing was written for trial {trial.id}; "
             "this station stops",
         ):
-            repo.record_outcome(s, trial, Outcome(success=True), "north", lease=station)
+            outcome_versions.record_outcome(s, trial, Outcome(success=True), "north", lease=station)
         with pytest.raises(locks.LockLost):
-            repo.invalidate(s, repo.get_trial(s, trial.id), "fault", "north", lease=station)
+            invalidation.invalidate(
+                s, lookups.get_trial(s, trial.id), "fault", "north", lease=station
+            )
         assert _outcomes(s) == 0
-        assert repo.get_trial(s, trial.id).status == m.PENDING
+        assert lookups.get_trial(s, trial.id).status == m.PENDING
 
 
 def test_a_station_with_a_fast_clock_cannot_join_a_live_plain_run(store, fast_clock):
@@ -130,7 +139,7 @@ def test_a_station_with_a_fast_clock_cannot_join_a_live_plain_run(store, fast_cl
     with store.session() as s, pytest.raises(UserError, match="being run without --station"):
         lease = claims.join(s, 1, "fast")
         trial = lease.next_trial(s)
-        repo.record_outcome(s, trial, Outcome(success=True), "fast", lease=lease)
+        outcome_versions.record_outcome(s, trial, Outcome(success=True), "fast", lease=lease)
     with store.session() as s:
         assert _outcomes(s) == 0
         assert claims.live_claims(s, 1) == []
@@ -146,7 +155,7 @@ def test_a_plain_run_with_a_fast_clock_cannot_start_beside_a_station(store, fast
 
 
 def test_leases_are_stamped_with_the_database_clock(store, fast_clock):
-    right = repo.utcnow()
+    right = journal.utcnow()
     fast_clock()
     with store.session() as s:
         locks.acquire(s, 1, "ann")

@@ -14,7 +14,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import alembic_config, open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lifecycle, lookups, outcome_versions
 from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file
 from tests.conftest import PROTOCOLS, db_connect, write
@@ -65,24 +65,34 @@ def _mismatches(store) -> tuple[int, list]:
 def _write_everything(store, small_protocol, tmp_path) -> None:
     at = datetime(2026, 1, 2, 3, 4, 5, 678)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        a, b, c, d = repo.pending_trials(s, camp.id)[:4]
-        repo.record_outcome(s, a, Outcome(score=3, tags=("no_grasp",)), "ann", at, at)
-        repo.amend(s, a, Outcome(score=1), "misread ring", "bob")  # the amend drops the tag
-        repo.record_outcome(s, b, Outcome(score=2, tags=("dropped", "no_grasp")), "ann")
-        repo.record_outcome(s, c, Outcome(score=5, tags=("dropped",)), "carl", started_at=at)
-        assert repo.undo_last(s, camp.id, "carl").id == c.id
-        repo.invalidate(s, b, "gripper fault", "ann")
-        repo.record_outcome(s, d, Outcome(score=0, tags=("no_grasp",)), "dora", ended_at=at)
-        e = repo.pending_trials(s, camp.id)[4]
-        repo.record_outcome(s, e, Outcome(score=0), "dora")
-        repo.amend(s, e, Outcome(score=0, tags=("dropped",)), "forgot the tag", "dora")
-        f, g = [x for x in repo.pending_trials(s, camp.id) if x.condition == "distractor"]
-        repo.record_outcome(s, f, Outcome(success=True, stages=(True, True)), "gus")
-        assert repo.undo_last(s, camp.id, "gus").id == f.id  # its stages leave the cache
-        repo.record_outcome(s, f, Outcome(success=False, stages=(True, False)), "gus")
-        repo.record_outcome(s, g, Outcome(success=True, stages=(True, True)), "gus")
-        repo.amend(s, g, Outcome(success=False, stages=(False, False)), "dropped it", "gus")
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        a, b, c, d = lookups.pending_trials(s, camp.id)[:4]
+        outcome_versions.record_outcome(s, a, Outcome(score=3, tags=("no_grasp",)), "ann", at, at)
+        outcome_versions.amend(
+            s, a, Outcome(score=1), "misread ring", "bob"
+        )  # the amend drops the tag
+        outcome_versions.record_outcome(s, b, Outcome(score=2, tags=("dropped", "no_grasp")), "ann")
+        outcome_versions.record_outcome(
+            s, c, Outcome(score=5, tags=("dropped",)), "carl", started_at=at
+        )
+        assert outcome_versions.undo_last(s, camp.id, "carl").id == c.id
+        invalidation.invalidate(s, b, "gripper fault", "ann")
+        outcome_versions.record_outcome(
+            s, d, Outcome(score=0, tags=("no_grasp",)), "dora", ended_at=at
+        )
+        e = lookups.pending_trials(s, camp.id)[4]
+        outcome_versions.record_outcome(s, e, Outcome(score=0), "dora")
+        outcome_versions.amend(s, e, Outcome(score=0, tags=("dropped",)), "forgot the tag", "dora")
+        f, g = [x for x in lookups.pending_trials(s, camp.id) if x.condition == "distractor"]
+        outcome_versions.record_outcome(s, f, Outcome(success=True, stages=(True, True)), "gus")
+        assert (
+            outcome_versions.undo_last(s, camp.id, "gus").id == f.id
+        )  # its stages leave the cache
+        outcome_versions.record_outcome(s, f, Outcome(success=False, stages=(True, False)), "gus")
+        outcome_versions.record_outcome(s, g, Outcome(success=True, stages=(True, True)), "gus")
+        outcome_versions.amend(
+            s, g, Outcome(success=False, stages=(False, False)), "dropped it", "gus"
+        )
     f = write(
         tmp_path / "in.csv",
         "task,policy,success,operator,started_at,ended_at,status,tags\n"

@@ -25,7 +25,7 @@ from evo0_eval.store.schema.db import (
     current_revision,
     open_store,
 )
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lifecycle, outcome_versions
 from tests.conftest import PROTOCOLS, REPO, cli
 from tests.report.conftest import invoke, paper_outcome, record_all
 from tests.store.test_db import READERS, assert_one_line
@@ -108,7 +108,7 @@ def test_old_revision_is_migrated_with_its_data(empty_pg, small_protocol):
     assert current_revision(store.engine) == SCHEMA_HEAD
     with store.session() as s:
         assert s.scalar(select(func.count()).select_from(m.Campaign)) == 1
-        camp = repo.create_campaign(s, load_protocol(small_protocol))  # the sequence goes on
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))  # the sequence goes on
         assert camp.id == 2
     store.close()
 
@@ -182,9 +182,9 @@ def test_ordinary_writes_after_a_bulk_import(pg_url, tmp_path):
     store = open_store(pg_url)
     with store.session() as s:
         trial = s.scalars(select(m.Trial).where(m.Trial.status == m.DONE)).first()
-        repl = repo.invalidate(s, trial, "camera unplugged", "ann")
+        repl = invalidation.invalidate(s, trial, "camera unplugged", "ann")
         assert repl.id == s.scalar(select(func.max(m.Trial.id)))
-        repo.record_outcome(s, repl, Outcome(success=True), "ann")
+        outcome_versions.record_outcome(s, repl, Outcome(success=True), "ann")
     store.close()
 
 

@@ -16,7 +16,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads.queries import ReportQueries, aggregate
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import outcome_versions
 from tests.conftest import PROTOCOLS
 from tests.report.conftest import PAPER, RINGS, paper_db, record_all  # noqa: F401
 
@@ -53,7 +53,9 @@ def messy_db(make_db_url):
             .where(m.Trial.condition == "base", m.Trial.policy == "pi0", m.Trial.status == m.DONE)
             .order_by(m.Trial.seq)
         ).first()
-        repo.amend(s, t, Outcome(success=not t.outcome.success), "rescored from video", "carol")
+        outcome_versions.amend(
+            s, t, Outcome(success=not t.outcome.success), "rescored from video", "carol"
+        )
     store.close()
     return db
 

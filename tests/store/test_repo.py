@@ -7,7 +7,14 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.leases import holders, locks
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import (
+    invalidation,
+    journal,
+    lifecycle,
+    lookups,
+    outcome_versions,
+    rollouts,
+)
 
 
 @pytest.fixture
@@ -30,19 +37,19 @@ def test_sqlite_is_durable(tmp_path):
 def test_campaign_pins_protocol_and_writes_plan(store, small_protocol):
     loaded = load_protocol(small_protocol)
     with store.session() as s:
-        camp = repo.create_campaign(s, loaded)
+        camp = lifecycle.create_campaign(s, loaded)
         assert camp.protocol_sha256 == loaded.sha256 and camp.seed == 7
         assert "Ring task" in camp.protocol_json and camp.protocol_source.startswith("name: small")
-        assert repo.count_status(s, camp.id, m.PENDING) == 12
-        assert repo.campaign_protocol(camp) == loaded.protocol
+        assert lookups.count_status(s, camp.id, m.PENDING) == 12
+        assert lookups.campaign_protocol(camp) == loaded.protocol
 
 
 def test_outcomes_are_versioned_never_overwritten(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        trial = repo.next_pending(s, camp.id)
-        repo.record_outcome(s, trial, Outcome(score=3), "ann")
-        repo.amend(s, trial, Outcome(score=4), "misread ring", "bob")
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        trial = lookups.next_pending(s, camp.id)
+        outcome_versions.record_outcome(s, trial, Outcome(score=3), "ann")
+        outcome_versions.amend(s, trial, Outcome(score=4), "misread ring", "bob")
         versions = s.execute(
             select(m.Outcome.version, m.Outcome.score, m.Outcome.reason).where(
                 m.Outcome.trial_id == trial.id
@@ -56,12 +63,12 @@ def test_outcomes_are_versioned_never_overwritten(store, small_protocol):
 
 def test_undo_and_invalidate_keep_the_audit(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        first = repo.next_pending(s, camp.id)
-        repo.record_outcome(s, first, Outcome(score=2), "ann")
-        assert repo.undo_last(s, camp.id, "ann").id == first.id
-        assert repo.next_pending(s, camp.id).id == first.id
-        repl = repo.invalidate(s, first, "gripper fault", "ann")
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        first = lookups.next_pending(s, camp.id)
+        outcome_versions.record_outcome(s, first, Outcome(score=2), "ann")
+        assert outcome_versions.undo_last(s, camp.id, "ann").id == first.id
+        assert lookups.next_pending(s, camp.id).id == first.id
+        repl = invalidation.invalidate(s, first, "gripper fault", "ann")
         assert (repl.task, repl.initial, repl.policy, repl.replaces_id) == (
             first.task,
             first.initial,
@@ -76,7 +83,7 @@ def test_undo_and_invalidate_keep_the_audit(store, small_protocol):
             )
         )
         assert seqs == list(range(13))
-        cells = [(t.task, t.condition, t.level) for t in repo.pending_trials(s, camp.id)]
+        cells = [(t.task, t.condition, t.level) for t in lookups.pending_trials(s, camp.id)]
         assert len([c for i, c in enumerate(cells) if i == 0 or cells[i - 1] != c]) == len(
             set(cells)
         )
@@ -86,9 +93,11 @@ def test_undo_and_invalidate_keep_the_audit(store, small_protocol):
 
 def test_stage_outcomes_are_tidy_rows(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        t = next(t for t in repo.pending_trials(s, camp.id) if t.condition == "distractor")
-        row = repo.record_outcome(s, t, Outcome(success=False, stages=(True, False)), "ann")
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        t = next(t for t in lookups.pending_trials(s, camp.id) if t.condition == "distractor")
+        row = outcome_versions.record_outcome(
+            s, t, Outcome(success=False, stages=(True, False)), "ann"
+        )
         assert [(st.stage, st.passed) for st in row.stages] == [
             ("picked_correct", True),
             ("placed", False),
@@ -97,11 +106,13 @@ def test_stage_outcomes_are_tidy_rows(store, small_protocol):
 
 def test_changed_protocol_under_recorded_trials_is_refused(store, small_protocol, tmp_path):
     with store.session() as s:
-        repo.create_campaign(s, load_protocol(small_protocol))
+        lifecycle.create_campaign(s, load_protocol(small_protocol))
         small_protocol.write_text(small_protocol.read_text().replace("center it", "centre it"))
         with pytest.raises(UserError, match="bump 'version'.*--new"):
-            repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=False)
-        assert repo.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=True) == (
+            lifecycle.campaign_for_run(s, load_protocol(small_protocol), seed=None, new=False)
+        assert lifecycle.campaign_for_run(
+            s, load_protocol(small_protocol), seed=None, new=True
+        ) == (
             None,
             True,
         )
@@ -140,7 +151,7 @@ def test_migrated_schema_matches_models(store):
 def _foreign_lock(s, camp_id, *, pid=1, host=None, expires_in=60):
     from datetime import timedelta
 
-    now = repo.utcnow()
+    now = journal.utcnow()
     s.add(
         m.Lock(
             campaign_id=camp_id,
@@ -158,7 +169,7 @@ def _foreign_lock(s, camp_id, *, pid=1, host=None, expires_in=60):
 
 def test_lock_names_holder_and_stale_lock_is_taken_over(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         _foreign_lock(s, camp.id)  # pid 1 is alive: held
         with pytest.raises(UserError, match="being run by ann"):
             locks.acquire(s, camp.id, "bob")
@@ -171,7 +182,7 @@ def test_lock_names_holder_and_stale_lock_is_taken_over(store, small_protocol):
 
 def test_live_holder_elsewhere_is_not_taken_over_until_its_lease_expires(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         _foreign_lock(s, camp.id, pid=2**22 + 12345, host="other-host")  # pid means nothing here
         with pytest.raises(UserError, match="being run by ann .*other-host"):
             locks.acquire(s, camp.id, "bob")
@@ -183,25 +194,27 @@ def test_live_holder_elsewhere_is_not_taken_over_until_its_lease_expires(store, 
 
 def test_a_holder_that_lost_its_lease_writes_nothing(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         first = locks.acquire(s, camp.id, "ann")
         s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))  # ann stalled
         s.commit()
         second = locks.acquire(s, camp.id, "bob")
-        trial = repo.next_pending(s, camp.id)
+        trial = lookups.next_pending(s, camp.id)
         with pytest.raises(
             UserError,
             match=f"lost the lock on campaign {camp.id} to bob.*"
             f"nothing was written for trial {trial.id}",
         ):
-            repo.record_outcome(s, trial, Outcome(score=3), "ann", lease=first)
+            outcome_versions.record_outcome(s, trial, Outcome(score=3), "ann", lease=first)
         with pytest.raises(locks.LockLost):
-            repo.invalidate(s, trial, "fault", "ann", lease=first)
+            invalidation.invalidate(s, trial, "fault", "ann", lease=first)
         with pytest.raises(locks.LockLost):
             first.refresh()
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
-        assert repo.next_pending(s, camp.id).status == m.PENDING
-        repo.record_outcome(s, repo.next_pending(s, camp.id), Outcome(score=3), "bob", lease=second)
+        assert lookups.next_pending(s, camp.id).status == m.PENDING
+        outcome_versions.record_outcome(
+            s, lookups.next_pending(s, camp.id), Outcome(score=3), "bob", lease=second
+        )
         first.release()  # releasing a lost lease leaves the new holder's lock alone
         assert locks.holder(s, camp.id).holder == "bob"
         second.release()
@@ -210,16 +223,18 @@ def test_a_holder_that_lost_its_lease_writes_nothing(store, small_protocol):
 
 def test_writes_and_heartbeat_extend_the_lease(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         lease = locks.acquire(s, camp.id, "ann")
         s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))
         s.commit()
-        repo.record_outcome(s, repo.next_pending(s, camp.id), Outcome(score=3), "ann", lease=lease)
-        assert locks.holder(s, camp.id).expires_at > repo.utcnow()
+        outcome_versions.record_outcome(
+            s, lookups.next_pending(s, camp.id), Outcome(score=3), "ann", lease=lease
+        )
+        assert locks.holder(s, camp.id).expires_at > journal.utcnow()
         s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))
         s.commit()
         lease.refresh()
-        assert locks.holder(s, camp.id).expires_at > repo.utcnow()
+        assert locks.holder(s, camp.id).expires_at > journal.utcnow()
         with lease:  # the heartbeat thread starts and stops explicitly; exit releases
             assert lease._thread is not None and lease._thread.is_alive()
         assert lease._thread is None and locks.holder(s, camp.id) is None
@@ -228,12 +243,12 @@ def test_writes_and_heartbeat_extend_the_lease(store, small_protocol):
 def test_finished_campaign_is_not_silently_repeated(store, small_protocol):
     loaded = load_protocol(small_protocol)
     with store.session() as s:
-        camp, created = repo.open_or_create_campaign(
+        camp, created = lifecycle.open_or_create_campaign(
             s, loaded, seed=None, new=False, backend="operator", operator="ann"
         )
         assert created
-        for t in repo.pending_trials(s, camp.id):
-            repo.record_outcome(
+        for t in lookups.pending_trials(s, camp.id):
+            outcome_versions.record_outcome(
                 s,
                 t,
                 Outcome(
@@ -243,15 +258,15 @@ def test_finished_campaign_is_not_silently_repeated(store, small_protocol):
                 ),
                 "ann",
             )
-        assert repo.open_or_create_campaign(
+        assert lifecycle.open_or_create_campaign(
             s, loaded, seed=None, new=False, backend="operator", operator="ann"
         ) == (camp, False)  # not yet marked
-        repo.mark_finished(s, camp, "ann")
+        lifecycle.mark_finished(s, camp, "ann")
         with pytest.raises(UserError, match=f"campaign {camp.id} .* is finished.*--new"):
-            repo.open_or_create_campaign(
+            lifecycle.open_or_create_campaign(
                 s, loaded, seed=None, new=False, backend="operator", operator="ann"
             )
-        again, created = repo.open_or_create_campaign(
+        again, created = lifecycle.open_or_create_campaign(
             s, loaded, seed=None, new=True, backend="operator", operator="ann"
         )
         assert created and again.id != camp.id
@@ -259,11 +274,11 @@ def test_finished_campaign_is_not_silently_repeated(store, small_protocol):
 
 def test_tampered_protocol_json_is_one_line(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         for bad in ("{not json", '{"name": 3}', "[]"):
             camp.protocol_json = bad
             with pytest.raises(UserError, match="pinned in the database does not parse") as e:
-                repo.campaign_protocol(camp)
+                lookups.campaign_protocol(camp)
             assert "\n" not in str(e.value)
 
 
@@ -311,7 +326,7 @@ def test_the_heartbeat_thread_renews_the_lease(store, small_protocol):
     import time
 
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
         lease = locks.acquire(s, camp.id, "ann")
         lease.heartbeat_s = 0.01
         s.execute(text("UPDATE locks SET expires_at = '2000-01-01 00:00:00'"))
@@ -319,10 +334,11 @@ def test_the_heartbeat_thread_renews_the_lease(store, small_protocol):
         with lease:
             deadline = time.monotonic() + 30  # a bound on waiting, not a timing assertion
             while (
-                locks.holder(s, camp.id).expires_at < repo.utcnow() and time.monotonic() < deadline
+                locks.holder(s, camp.id).expires_at < journal.utcnow()
+                and time.monotonic() < deadline
             ):
                 time.sleep(0.01)
-            assert locks.holder(s, camp.id).expires_at > repo.utcnow()
+            assert locks.holder(s, camp.id).expires_at > journal.utcnow()
             s.execute(text("UPDATE locks SET token = 'stolen'"))
             s.commit()
             while lease.lost is None and time.monotonic() < deadline:
@@ -333,19 +349,19 @@ def test_the_heartbeat_thread_renews_the_lease(store, small_protocol):
 def test_current_trial_follows_start_events(store, small_protocol):
     """The router and the console read the running trial from `start` events."""
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        first, second = repo.pending_trials(s, camp.id)[:2]
-        assert repo.current_trial(s, camp.id) is None
-        repo.start_trial(s, first, "ann")
-        assert repo.current_trial(s, camp.id).id == first.id
-        repo.record_outcome(s, first, Outcome(score=2), "ann")
-        assert repo.current_trial(s, camp.id) is None  # scored: nothing runs now
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        first, second = lookups.pending_trials(s, camp.id)[:2]
+        assert rollouts.current_trial(s, camp.id) is None
+        rollouts.start_trial(s, first, "ann")
+        assert rollouts.current_trial(s, camp.id).id == first.id
+        outcome_versions.record_outcome(s, first, Outcome(score=2), "ann")
+        assert rollouts.current_trial(s, camp.id) is None  # scored: nothing runs now
         with pytest.raises(UserError, match="only a pending trial"):
-            repo.start_trial(s, first, "ann")
-        repo.start_trial(s, second, "ann")
-        assert repo.current_trial(s, camp.id).id == second.id
-        repo.invalidate(s, second, "gripper fault", "ann")
-        assert repo.current_trial(s, camp.id) is None
+            rollouts.start_trial(s, first, "ann")
+        rollouts.start_trial(s, second, "ann")
+        assert rollouts.current_trial(s, camp.id).id == second.id
+        invalidation.invalidate(s, second, "gripper fault", "ann")
+        assert rollouts.current_trial(s, camp.id) is None
 
 
 def test_concurrent_amends_number_their_versions_in_turn(store, small_protocol):
@@ -354,19 +370,23 @@ def test_concurrent_amends_number_their_versions_in_turn(store, small_protocol):
     import threading
 
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        trial = repo.next_pending(s, camp.id)
-        repo.record_outcome(s, trial, Outcome(score=3), "ann")
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        trial = lookups.next_pending(s, camp.id)
+        outcome_versions.record_outcome(s, trial, Outcome(score=3), "ann")
         tid = trial.id
     done = threading.Event()
 
     def second_amend():
         with store.session() as s2:
-            repo.amend(s2, repo.get_trial(s2, tid), Outcome(score=5), "second", "bob")
+            outcome_versions.amend(
+                s2, lookups.get_trial(s2, tid), Outcome(score=5), "second", "bob"
+            )
         done.set()
 
     with store.session() as first:
-        repo._hold_scored(first, first.get(m.Trial, tid))  # the first amend, mid-transaction
+        outcome_versions._hold_scored(
+            first, first.get(m.Trial, tid)
+        )  # the first amend, mid-transaction
         worker = threading.Thread(target=second_amend)
         worker.start()
         assert not done.wait(0.5)  # blocked behind the first
@@ -379,7 +399,7 @@ def test_concurrent_amends_number_their_versions_in_turn(store, small_protocol):
                 tags=[],
                 notes="",
                 operator="ann",
-                recorded_at=repo.utcnow(),
+                recorded_at=journal.utcnow(),
                 extra={},
             )
         )
@@ -397,16 +417,16 @@ def test_concurrent_amends_number_their_versions_in_turn(store, small_protocol):
 
 def test_an_amend_of_a_trial_undone_meanwhile_writes_nothing(store, small_protocol):
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(small_protocol))
-        trial = repo.next_pending(s, camp.id)
-        repo.record_outcome(s, trial, Outcome(score=3), "ann")
+        camp = lifecycle.create_campaign(s, load_protocol(small_protocol))
+        trial = lookups.next_pending(s, camp.id)
+        outcome_versions.record_outcome(s, trial, Outcome(score=3), "ann")
         tid, cid = trial.id, camp.id
     with store.session() as stale, store.session() as other:
-        seen = repo.get_trial(stale, tid)
+        seen = lookups.get_trial(stale, tid)
         assert seen.status == m.DONE  # what an amend from another face last read
-        repo.undo_last(other, cid, "ann")
+        outcome_versions.undo_last(other, cid, "ann")
         with pytest.raises(UserError, match="not scored: it was undone"):
-            repo.amend(stale, seen, Outcome(score=4), "late", "bob")
+            outcome_versions.amend(stale, seen, Outcome(score=4), "late", "bob")
     with store.session() as s:
         assert (
             s.scalar(select(func.count()).select_from(m.Outcome).where(m.Outcome.trial_id == tid))

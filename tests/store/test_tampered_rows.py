@@ -20,7 +20,7 @@ from evo0_eval.errors import UserError
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle, lookups, outcome_versions
 from tests.conftest import SMALL, db_connect, write
 
 T0 = datetime(2025, 7, 1, 9, 0, 0)
@@ -38,8 +38,8 @@ def _scored(tmp_path, db: str):
     store = open_store(db)
     staged = tagged = None
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(proto))
-        trials = repo.pending_trials(s, camp.id)
+        camp = lifecycle.create_campaign(s, load_protocol(proto))
+        trials = lookups.pending_trials(s, camp.id)
         for i, t in enumerate(trials[:-2]):  # two left pending: the campaign runs on
             if t.condition == "distractor":
                 o, staged = Outcome(success=False, stages=(True, False), tags=("dropped",)), t.id
@@ -47,7 +47,7 @@ def _scored(tmp_path, db: str):
                 o = Outcome(score=i % 6, tags=("no_grasp",) if i % 6 < 5 else ())
             else:
                 o, tagged = Outcome(success=False, tags=("no_grasp",)), t.id
-            repo.record_outcome(
+            outcome_versions.record_outcome(
                 s, t, o, "ann", T0 + timedelta(minutes=i), T0 + timedelta(minutes=i, seconds=30)
             )
     store.close()

@@ -15,7 +15,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import bulk, repo
+from evo0_eval.store.writes import bulk, invalidation, lifecycle, lookups, outcome_versions
 from evo0_eval.transfer.exporter import COLUMNS, EXPORT_COLUMNS
 from evo0_eval.transfer.importer import ImportErrors, validate_file
 from tests.conftest import PROTOCOLS, cli, write
@@ -29,12 +29,12 @@ def _robustness_campaign(db: str) -> None:
     """Staged, binary, invalid and pending trials with tags, hostile notes and times."""
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
-        for i, t in enumerate(repo.pending_trials(s, camp.id)):
+        camp = lifecycle.create_campaign(s, load_protocol(PROTOCOLS / "robustness.yaml"))
+        for i, t in enumerate(lookups.pending_trials(s, camp.id)):
             if t.level == "up_15mm":
                 continue
             if t.level == "tilt_up_10deg" and t.initial_index == 0:
-                repo.invalidate(s, t, "e-stop: " + NOTE, "@op")
+                invalidation.invalidate(s, t, "e-stop: " + NOTE, "@op")
                 continue
             if t.condition == "distractor":
                 picked = t.initial_index % 2 == 0
@@ -49,7 +49,7 @@ def _robustness_campaign(db: str) -> None:
                     success=t.initial_index % 3 == 0,
                     tags=("no_grasp", "collision") if t.initial_index % 3 else (),
                 )
-            repo.record_outcome(
+            outcome_versions.record_outcome(
                 s,
                 t,
                 o,

@@ -13,7 +13,7 @@ from evo0_eval.scoring import Outcome
 from evo0_eval.store.reads import blinding_rows
 from evo0_eval.store.reads.execution import METRIC_COLUMNS
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle, lookups, outcome_versions
 from tests.conftest import PROTOCOLS
 from tests.report.conftest import invoke
 
@@ -24,8 +24,8 @@ PROTOCOL = PROTOCOLS / "robustness.yaml"
 def _campaign(db: str) -> None:
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(PROTOCOL))
-        for i, t in enumerate(repo.pending_trials(s, camp.id)[:6]):
+        camp = lifecycle.create_campaign(s, load_protocol(PROTOCOL))
+        for i, t in enumerate(lookups.pending_trials(s, camp.id)[:6]):
             extra = {
                 "duration_s": 12.5 + i,
                 "policy_calls": 40 + i,
@@ -38,7 +38,7 @@ def _campaign(db: str) -> None:
             stages = (True, i % 3 == 0) if staged else None
             o = Outcome(success=i % 3 == 0, stages=stages, extra=extra)
             start = T0 + timedelta(minutes=i)
-            repo.record_outcome(s, t, o, "alice", start, start + timedelta(seconds=40))
+            outcome_versions.record_outcome(s, t, o, "alice", start, start + timedelta(seconds=40))
         blinding_rows.record_unblind(s, camp, "coordinator", "exported for analysis")
     store.close()
 

@@ -22,7 +22,7 @@ from evo0_eval.errors import UserError
 from evo0_eval.protocol.loader import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lifecycle, lookups, outcome_versions
 from tests.conftest import SMALL, db_connect, write
 
 PROTOCOL = SMALL.replace("seed: 7", "seed: 7\nblinding: false")
@@ -48,8 +48,8 @@ def proto(tmp_path):
 def _campaign(db: str, proto, operator: str = "ann", **extra) -> None:
     store = open_store(db)
     with store.session() as s:
-        camp = repo.create_campaign(s, load_protocol(proto))
-        for i, t in enumerate(repo.pending_trials(s, camp.id)):
+        camp = lifecycle.create_campaign(s, load_protocol(proto))
+        for i, t in enumerate(lookups.pending_trials(s, camp.id)):
             o = (
                 Outcome(score=i % 6)
                 if t.task == "ring"
@@ -57,7 +57,7 @@ def _campaign(db: str, proto, operator: str = "ann", **extra) -> None:
                 if t.condition == "distractor"
                 else Outcome(success=bool(i % 2))
             )
-            repo.record_outcome(
+            outcome_versions.record_outcome(
                 s,
                 t,
                 o,

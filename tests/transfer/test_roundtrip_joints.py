@@ -16,7 +16,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lifecycle, lookups, outcome_versions
 from tests.conftest import write
 from tests.report.conftest import invoke, scrub_import
 
@@ -69,12 +69,12 @@ def _operator_campaign(tmp_path, db: str) -> int:
     camp = open_campaign(store, loaded, operator="ann")
     invalidated: set[str] = set()
     with store.session() as s:
-        while (t := repo.next_pending(s, camp.id)) is not None:
+        while (t := lookups.next_pending(s, camp.id)) is not None:
             if t.task not in invalidated:  # each task's first trial: before any stop
                 invalidated.add(t.task)
-                repo.invalidate(s, t, f"e-stop on {t.task}", "ann")
+                invalidation.invalidate(s, t, f"e-stop on {t.task}", "ann")
                 continue
-            repo.record_outcome(
+            outcome_versions.record_outcome(
                 s, t, _outcome(t), "ann", station="bench-a" if t.seq % 2 else "bench-b"
             )
             stopping.settle(
@@ -84,7 +84,7 @@ def _operator_campaign(tmp_path, db: str) -> int:
                 operator="ann",
                 touched=((t.task, t.condition, t.level), t.pair),
             )
-        repo.mark_finished(s, repo.get_campaign(s, camp.id), "ann")
+        lifecycle.mark_finished(s, lookups.get_campaign(s, camp.id), "ann")
     store.close()
     return camp.id
 

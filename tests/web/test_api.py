@@ -198,13 +198,13 @@ def test_openapi_documents_every_route(client):
 
 
 def test_a_trial_whose_policy_server_failed_is_invalidated_not_scored(client, console):
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import rollouts
 
     _, store = console
     nxt = client.get("/api/v1/next").json()
     client.post(f"/api/v1/trials/{nxt['trial']}/start", json={})
     with store.session() as s:
-        repo.record_route(s, 1, nxt["trial"], {"calls": 3, "fault": "connection refused"})
+        rollouts.record_route(s, 1, nxt["trial"], {"calls": 3, "fault": "connection refused"})
     assert "connection refused" in client.get("/").text
     r = client.post(f"/api/v1/trials/{nxt['trial']}/outcome", json={"score": valid_answer(nxt)})
     assert r.status_code == 409 and "marked invalid" in r.json()["detail"]

@@ -70,10 +70,10 @@ def _started_elsewhere(store, campaign_id: int, trial_id: int, seconds_ago: floa
     from sqlalchemy import select
 
     from evo0_eval.store.schema import models as m
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import rollouts
 
     with store.session() as s:
-        repo.start_trial(s, s.get(m.Trial, trial_id), "terminal")
+        rollouts.start_trial(s, s.get(m.Trial, trial_id), "terminal")
         ev = s.scalars(
             select(m.Event).where(m.Event.kind == "start").order_by(m.Event.id.desc())
         ).first()

@@ -80,7 +80,7 @@ def run_sim_campaign(
     (UserError, after storing them): a dead server or a broken policy does not burn the
     whole campaign into invalid trials and replacements."""
     from evo0_eval.backends.sim.gl import ensure_gl_backend
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
     _check_counts(workers, max_consecutive_invalid)
     method = _start_method(start_method)
@@ -88,7 +88,7 @@ def run_sim_campaign(
     ensure_gl_backend()  # workers inherit it; before any mujoco import in this process
     with store.session() as s:
         job, pinned, sim = _job(
-            repo.get_campaign(s, campaign_id),
+            lookups.get_campaign(s, campaign_id),
             protocol,
             bindings,
             policy_options,
@@ -98,7 +98,7 @@ def run_sim_campaign(
         )
         specs = [
             TrialSpec(t.id, t.seq, t.code, t.task, t.condition, t.level, t.initial_index, t.policy)
-            for t in repo.pending_trials(s, campaign_id)
+            for t in lookups.pending_trials(s, campaign_id)
         ]
     summary = SimSummary(campaign_id, job.binding_map)
     if not isinstance(probed, ProbedPolicies):

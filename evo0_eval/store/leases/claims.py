@@ -375,7 +375,7 @@ def join(
 def finish(session: Session, campaign: m.Campaign, operator: str) -> None:
     """Mark the campaign finished once nothing is pending, as one serialized write: the
     stations that drain last at the same moment write one `finished` event between them."""
-    from evo0_eval.store.writes.repo import mark_finished
+    from evo0_eval.store.writes.lifecycle import mark_finished
 
     with serialized_write(session):
         session.refresh(campaign)

@@ -7,7 +7,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event, count_status
+from evo0_eval.store.writes.journal import add_event
+from evo0_eval.store.writes.lookups import count_status
 
 
 def record_unblind(session: Session, campaign: m.Campaign, operator: str, reason: str) -> m.Event:

@@ -15,7 +15,7 @@ from evo0_eval.store.reads.counts import (
     frozen_map,
 )
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 
 SKIPPED = m.SKIPPED
 
@@ -51,7 +51,7 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         InvalidTrial(*r[:6], bool(r[6]))
         for r in session.execute(invalid_q.limit(DEVIATION_LIST_MAX))
     ]
-    invalid_total = repo.count_status(session, cid, m.INVALID)
+    invalid_total = lookups.count_status(session, cid, m.INVALID)
     skipped_q = (
         select(t.id, t.task, t.condition, t.level, t.policy)
         .where(t.campaign_id == cid, t.status == SKIPPED)
@@ -104,8 +104,8 @@ def _facts(session: Session, cid: int) -> DeviationFacts:
         event_counts=frozen_map(counts),
         last_scored=last,
         skipped=tuple(skipped),
-        skipped_total=repo.count_status(session, cid, SKIPPED),
-        pending_total=repo.count_status(session, cid, m.PENDING) if counts.get("unblind") else 0,
+        skipped_total=lookups.count_status(session, cid, SKIPPED),
+        pending_total=lookups.count_status(session, cid, m.PENDING) if counts.get("unblind") else 0,
         protocol_changes=tuple(changes),
         initials_recorded=initials,
         imported=imported,

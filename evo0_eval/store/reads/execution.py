@@ -26,7 +26,7 @@ from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes.safety_events import COUNTS as SAFETY
 
 METRIC_COLUMNS = ("duration_s", "policy_calls", "latency_p50_ms", "latency_p95_ms", "clamps")
-ROUTE = "route"  # the router's event kind (repo.record_route)
+ROUTE = "route"  # the router's event kind (rollouts.record_route)
 CHUNK = 5_000  # trial ids per IN list
 
 

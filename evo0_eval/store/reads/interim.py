@@ -3,7 +3,7 @@ pairs completed, the pending trials, and the decisions already taken (`decision`
 
 Kept apart from `queries.py` (the report's reads) because the rule is evaluated after every
 stored outcome: one indexed scan of the campaign's trials, no per-trial round trips.
-The write (`rewrite_decisions`) goes through repo's event helper like every other audited change.
+The write (`rewrite_decisions`) goes through the journal's event helper like every other audited change.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from sqlalchemy import case, func, literal, select
 from sqlalchemy.orm import Session, aliased
 
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event, unfinish_if_pending
+from evo0_eval.store.writes.journal import add_event
+from evo0_eval.store.writes.lifecycle import unfinish_if_pending
 
 WITHDRAWN = "withdrawn"  # the event that takes back a decision (event kinds are <= 16 chars)
 
@@ -164,7 +165,7 @@ def rewrite_decisions(
     old decision), a `decision` event per new one, `skipped` + a `skip` event per trial a
     decision stops (`skip`: trial id -> note), and `pending` + an `unskip` event per trial a
     withdrawn decision had stopped (`reopen`), after which a finished campaign is unfinished
-    again (`repo.unfinish_if_pending`). Each write checks the state it changes inside
+    again (`lifecycle.unfinish_if_pending`). Each write checks the state it changes inside
     this transaction (a second writer that got there first makes it a no-op)."""
     if lease is not None:
         lease.check(session, "the stopping decision")

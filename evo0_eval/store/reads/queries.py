@@ -36,7 +36,7 @@ from evo0_eval.store.reads.review_rows import Coverage, ReviewPair
 from evo0_eval.store.reads.tags import TagFold
 from evo0_eval.store.reads.twin import CellTrial
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 from evo0_eval.textsafe import visible
 
 PAIRED_MAX_TRIALS = 100_000
@@ -306,7 +306,7 @@ def campaign_record(camp: m.Campaign) -> CampaignRecord:
     unblinded = session is not None and unblind_event(session, camp.id) is not None
     return CampaignRecord(
         id=camp.id,
-        protocol=repo.campaign_protocol(camp),
+        protocol=lookups.campaign_protocol(camp),
         protocol_name=camp.protocol_name,
         protocol_version=camp.protocol_version,
         protocol_sha256=camp.protocol_sha256,
@@ -323,8 +323,8 @@ def campaign_record(camp: m.Campaign) -> CampaignRecord:
 def campaigns(session: Session, ids: list[int] | None) -> list[CampaignRecord]:
     """The named campaigns (an unknown id is a UserError), or the latest of each protocol."""
     if ids:
-        return [campaign_record(repo.get_campaign(session, i)) for i in dict.fromkeys(ids)]
-    return [campaign_record(c) for c in repo.latest_campaigns(session)]
+        return [campaign_record(lookups.get_campaign(session, i)) for i in dict.fromkeys(ids)]
+    return [campaign_record(c) for c in lookups.latest_campaigns(session)]
 
 
 def artifacts(session: Session, campaign_ids: list[int], limit: int = 500) -> list[Artifact]:

@@ -9,7 +9,7 @@ from evo0_eval.errors import UserError
 from evo0_eval.protocol.cellkey import CellKey
 from evo0_eval.protocol.stored import plan_of, stored_plan
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups
 
 STATUSES = (m.DONE, m.PENDING, m.INVALID, m.SKIPPED)
 
@@ -49,15 +49,15 @@ def campaign_status(session: Session, campaign_id: int | None, decisions=None) -
     active stopping rule or a sweep parses the protocol, and `decisions` then gets the
     validated protocol instead of the plan."""
     if campaign_id is None:
-        camps = repo.all_campaigns(session)
+        camps = lookups.all_campaigns(session)
         if not camps:
             raise UserError("no campaigns in this database yet; start one with `evo0-eval run`")
         camp = camps[-1]
     else:
-        camp = repo.get_campaign(session, campaign_id)
+        camp = lookups.get_campaign(session, campaign_id)
     plan, protocol = stored_plan(camp.protocol_json), None
     if plan is None or (plan.stopping and decisions is not None):
-        protocol = repo.campaign_protocol(camp)
+        protocol = lookups.campaign_protocol(camp)
         plan = plan_of(protocol)
     cells = {
         key: {**key._asdict(), **{st: 0 for st in STATUSES}, "planned": planned}
@@ -100,7 +100,7 @@ def campaign_list(session: Session) -> list[dict]:
             "sha256": c.protocol_sha256,
             **counts.get(c.id, {s: 0 for s in STATUSES}),
         }
-        for c in repo.all_campaigns(session)
+        for c in lookups.all_campaigns(session)
     ]
 
 

@@ -23,7 +23,7 @@ _LAST_RUN_EVENT = text(
 
 
 def running_trial(session: Session, campaign_id: int) -> m.Trial | None:
-    """repo.current_trial in one read: the trial of the campaign's latest start, score, undo
+    """rollouts.current_trial in one read: the trial of the campaign's latest start, score, undo
     or invalidate event when that event is a start and the trial is still pending."""
     # the newest of each kind's newest (an index lookup each, ix_events_campaign_kind): one
     # `kind IN (...) ORDER BY id DESC` visits every event of the campaign. Plain SQL, built

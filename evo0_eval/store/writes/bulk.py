@@ -1,5 +1,5 @@
 """One-transaction bulk insert of an imported campaign (campaign, trials, outcomes, stages,
-one audit event): all of it commits, or none of it. Beside `repo.py`, this is the store's only
+one audit event): all of it commits, or none of it. Beside `lifecycle` and `invalidation`, this is the store's only
 other writer of trials; `transfer.importer` checks the rows as `ImportBatch` pieces (the
 trials' few shapes, and per trial its shape, initial condition, code and times as columns),
 `store.writes.bulk_pieces` turns each into JSON columns, and each piece is moved here as it comes
@@ -39,7 +39,8 @@ from evo0_eval.store.writes.bulk_sql import (
     moves,
 )
 from evo0_eval.store.writes.imported import ImportBatch
-from evo0_eval.store.writes.repo import pinned_campaign, utcnow
+from evo0_eval.store.writes.journal import utcnow
+from evo0_eval.store.writes.lifecycle import pinned_campaign
 
 IMPORTED_TABLES = ("trials", "outcomes", "outcome_stages")
 

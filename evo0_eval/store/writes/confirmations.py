@@ -7,7 +7,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event
+from evo0_eval.store.writes.journal import add_event
 
 KIND = "executor_ok"  # events.kind is String(16)
 

@@ -4,7 +4,7 @@ One event per metadata frame the router or a remote client read (before trial 1 
 reconnect), with the policy, its binding, the frame's fingerprint and the server-given
 checkpoint hash (`policies.identity`). It belongs to no trial (`trial_id` NULL): a reconnect
 lands during some trial, and tying the fingerprint to that trial would name its policy to
-anyone who can read the trial's events. No lease, as for `repo.record_route`: the router
+anyone who can read the trial's events. No lease, as for `rollouts.record_route`: the router
 runs beside the process that holds the campaign, and the event changes no trial or outcome.
 """
 
@@ -13,7 +13,7 @@ from __future__ import annotations
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event
+from evo0_eval.store.writes.journal import add_event
 
 IDENTITY = "identity"  # events.kind is String(16)
 

@@ -8,7 +8,7 @@ from sqlalchemy.orm import Session
 
 from evo0_eval.errors import UserError
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event, storable, utcnow
+from evo0_eval.store.writes.journal import add_event, storable, utcnow
 
 ORDER_KIND = "review_order"
 

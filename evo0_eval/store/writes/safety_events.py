@@ -1,5 +1,5 @@
 """The store side of the router's safety limits: append-only events, never a trial or an
-outcome (so none needs the campaign lease, as `repo.record_route` explains).
+outcome (so none needs the campaign lease, as `rollouts.record_route` explains).
 
 - `estop`: the robot was stopped (a safety limit with `on_violation: stop`, the console's
   Stop robot button, `POST /api/v1/estop`, `evo0-eval estop`): who, why, from where, and
@@ -14,7 +14,7 @@ from __future__ import annotations
 from sqlalchemy.orm import Session
 
 from evo0_eval.store.schema import models as m
-from evo0_eval.store.writes.repo import add_event, storable
+from evo0_eval.store.writes.journal import add_event, storable
 
 STOP, RESUME, COUNTS = "estop", "estop_resume", "safety"  # events.kind is String(16)
 REASON_MAX = 500

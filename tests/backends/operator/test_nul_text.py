@@ -18,7 +18,7 @@ from evo0_eval.protocol import load_protocol
 from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import invalidation, lookups, outcome_versions
 from tests.conftest import write
 
 TINY = """\
@@ -86,14 +86,14 @@ def test_a_nul_in_an_invalid_reason_is_refused_and_asked_again(camp):
 def test_the_store_refuses_a_nul_on_every_database(camp):
     store, c = camp
     with store.session() as s:
-        trial = repo.next_pending(s, c.id)
+        trial = lookups.next_pending(s, c.id)
         with pytest.raises(
             UserError, match=f"trial {trial.id}: the notes contains a NUL.*nothing was written"
         ):
-            repo.record_outcome(s, trial, Outcome(success=True, notes="a\x00b"), "ann")
+            outcome_versions.record_outcome(s, trial, Outcome(success=True, notes="a\x00b"), "ann")
         with pytest.raises(UserError, match="the reason contains a NUL"):
-            repo.invalidate(s, trial, "fault\x00", "ann")
+            invalidation.invalidate(s, trial, "fault\x00", "ann")
         with pytest.raises(UserError, match="the operator contains a NUL"):
-            repo.record_outcome(s, trial, Outcome(success=True), "a\x00nn")
+            outcome_versions.record_outcome(s, trial, Outcome(success=True), "a\x00nn")
         assert s.scalar(select(func.count()).select_from(m.Outcome)) == 0
-        assert repo.get_trial(s, trial.id).status == m.PENDING
+        assert lookups.get_trial(s, trial.id).status == m.PENDING

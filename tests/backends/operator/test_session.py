@@ -20,7 +20,7 @@ from evo0_eval.protocol.schema import Executor
 from evo0_eval.store.leases import locks
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
-from evo0_eval.store.writes import repo
+from evo0_eval.store.writes import lookups, outcome_versions
 from tests.conftest import write
 
 TINY = """\
@@ -125,7 +125,7 @@ def test_ctrl_c_stores_nothing_partial_and_says_how_to_resume(camp):
 
 def test_a_busy_database_is_retried_with_the_answers_kept(camp, monkeypatch):
     store, c = camp
-    real, calls = repo.record_outcome, []
+    real, calls = outcome_versions.record_outcome, []
 
     def flaky(*a, **kw):
         calls.append(1)
@@ -133,7 +133,7 @@ def test_a_busy_database_is_retried_with_the_answers_kept(camp, monkeypatch):
             raise OperationalError("INSERT", {}, Exception("database is locked"))
         return real(*a, **kw)
 
-    monkeypatch.setattr(repo, "record_outcome", flaky)
+    monkeypatch.setattr(outcome_versions, "record_outcome", flaky)
     stdin, out, err = _streams("\nn\nno_grasp\nmy note\n")
     _, sess = _session(store, c, stdin, out, err)
     with pytest.raises(EOFError):
@@ -151,7 +151,7 @@ def test_a_database_locked_for_good_names_the_answers(camp, monkeypatch):
     def locked(*a, **kw):
         raise OperationalError("INSERT", {}, Exception("database is locked"))
 
-    monkeypatch.setattr(repo, "record_outcome", locked)
+    monkeypatch.setattr(outcome_versions, "record_outcome", locked)
     stdin, out, err = _streams("\nn\nno_grasp\nslipped off\n")
     _, sess = _session(store, c, stdin, out, err)
     with pytest.raises(
@@ -175,7 +175,7 @@ def test_an_executor_that_cannot_run_is_one_line_and_the_trial_can_be_invalid(ca
             err.getvalue().startswith("error: executor ") and len(err.getvalue().splitlines()) == 1
         )
     with store.session() as s:
-        assert repo.count_status(s, c.id, m.INVALID) == 3
+        assert lookups.count_status(s, c.id, m.INVALID) == 3
 
 
 def test_progress_comes_from_the_store_summary(camp):

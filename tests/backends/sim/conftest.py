@@ -45,12 +45,12 @@ def write_protocol(
 def new_campaign(tmp_path: Path, protocol_path: Path, db: str = "t.db", seed: int | None = None):
     from evo0_eval.protocol.loader import load_protocol
     from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lifecycle
 
     loaded = load_protocol(protocol_path)
     store = open_store(str(tmp_path / db))
     with store.session() as s:
-        camp = repo.create_campaign(s, loaded, seed=seed, backend="sim", operator="sim")
+        camp = lifecycle.create_campaign(s, loaded, seed=seed, backend="sim", operator="sim")
     return store, camp.id, loaded.protocol
 
 

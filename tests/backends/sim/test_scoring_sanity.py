@@ -124,10 +124,10 @@ def test_a_sane_scene_is_checked_once_per_process_and_the_run_goes_on(tmp_path, 
 
 
 def _pinned(store):
-    from evo0_eval.store.writes import repo
+    from evo0_eval.store.writes import lookups
 
     with store.session() as s:
-        return repo.campaign_protocol(repo.get_campaign(s, 1))
+        return lookups.campaign_protocol(lookups.get_campaign(s, 1))
 
 
 class Listener(Policy):

@@ -6,8 +6,9 @@ Revises: 0005
 The report's per-cell counts and campaign span are one GROUP BY over `trials` alone: at a
 million trials, joining every trial to its outcome cost as much again as the scan itself.
 The cached columns mirror the outcome `trials.outcome_id` points at (NULL when there is
-none); every writer of `outcome_id` sets them in the same statement or flush (store/writes/repo.py,
-store/writes/bulk.py). Existing rows are filled in by one UPDATE here. `ix_trials_cell` is rebuilt
+none); every writer of `outcome_id` sets them in the same statement or flush
+(store/writes/outcome_versions.py, store/writes/bulk.py). Existing rows are filled in by one
+UPDATE here. `ix_trials_cell` is rebuilt
 so that the report's one GROUP BY is answered from the index alone: the grouped columns in
 index order (SQLite aggregates during the scan, no sort), then the span's times (a covering
 scan: no lookup of the table row per trial, where the cell counts plus a second,
