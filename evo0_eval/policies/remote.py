@@ -79,7 +79,7 @@ class RemotePolicy(Policy):
         # The server's metadata fingerprint (policies.identity): `identity` the open
         # connection's, `seen` one per connect since reset(), `on_identity` may refuse one.
         self.identity: ServerIdentity | None = None
-        self.seen: list[ServerIdentity] = []
+        self.server_identities: list[ServerIdentity] = []
         self.on_identity: Callable[[ServerIdentity], None] | None = None
 
     @classmethod
@@ -198,7 +198,7 @@ class RemotePolicy(Policy):
     def _identified(self) -> None:
         """Fingerprint the metadata just read; a refused identity drops the connection."""
         self.identity = identify(self.metadata)
-        self.seen.append(self.identity)
+        self.server_identities.append(self.identity)
         if self.on_identity is not None:
             try:
                 self.on_identity(self.identity)
@@ -313,7 +313,7 @@ class RemotePolicy(Policy):
         self.server_timings = []
         self.episodes += 1
         self._recv_left_s = self.options.recv_timeout_s
-        self.seen = []
+        self.server_identities = []
 
     def act(self, observation: Observation) -> np.ndarray:
         """Next row of the current chunk; a new query when the open-loop steps are used up."""

@@ -180,13 +180,14 @@ def test_a_blinded_stats_shows_totals_and_per_trial_only_once_revealed(campaign,
     route(campaign=camp.id, db=str(tmp_path / "t.db"), stats=True)
     out = capsys.readouterr().out
     rows = {ln.split()[0]: ln.split() for ln in out.splitlines()[1:] if ln.split()[0].isdigit()}
-    assert rows[str(by_policy["pi0"].id)][:6] == [
+    assert rows[str(by_policy["pi0"].id)][:7] == [
         str(by_policy["pi0"].id),
         "10",
         "9.50",
         "10.50",
+        "-",  # the record has no duration_s (the router's since issue 24 §4)
         "1",
         "pi0",
     ]
-    assert rows[str(by_policy["evo0"].id)][5] == "evo0"
+    assert rows[str(by_policy["evo0"].id)][6] == "evo0"
     assert "| RuntimeError: pi0-secret is loading ..." in out

@@ -151,7 +151,7 @@ class SimWorker:
     def run(self, t: TrialSpec) -> TrialResult:
         """Play `t`; the result carries the server fingerprints read during it (sim.identity)."""
         result = self._play(t)
-        result.identities = tuple(getattr(self._policies.get(t.policy), "seen", ()))
+        result.identities = tuple(getattr(self._policies.get(t.policy), "server_identities", ()))
         return result
 
     def _play(self, t: TrialSpec) -> TrialResult:

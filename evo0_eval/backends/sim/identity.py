@@ -1,7 +1,7 @@
 """The sim run's side of policy-server identity (service.identity decides).
 
-A remote policy fingerprints the server's metadata at each connect (`RemotePolicy.seen`,
-cleared by each trial's reset). The probe before trial 1 connected the parent's instances,
+A remote policy fingerprints the server's metadata at each connect
+(`RemotePolicy.server_identities`, cleared by each trial's reset). The probe before trial 1 connected the parent's instances,
 so their fingerprints are recorded first; pool and cluster workers build their own, and
 each trial's result carries the connects made during it (`TrialResult.identities`). The
 parent records them before it stores the trial: a refused change stops the run with the
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+from evo0_eval.policies.identity import ServerIdentity
 from evo0_eval.service.identity import IdentityChanged, IdentityLedger
 
 
@@ -26,11 +27,12 @@ def screened(
         try:
             for pid, policy in live.items():
                 seen = getattr(policy, "identity", None)
-                if seen is not None:
+                if isinstance(seen, ServerIdentity):  # a policy's own `identity` is not one
                     ledger.observe(pid, bindings[pid], seen)
             for result in results:
                 for seen in result.identities:
-                    ledger.observe(policy_of[result.trial_id], result.binding, seen)
+                    if isinstance(seen, ServerIdentity):
+                        ledger.observe(policy_of[result.trial_id], result.binding, seen)
                 yield result
         except IdentityChanged as exc:
             summary.stopped_reason = exc.message
