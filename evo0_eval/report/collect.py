@@ -21,15 +21,11 @@ from evo0_eval.report.durations import add_servers, duration_rows
 from evo0_eval.report.model import LatencyRow, Report, TableInfo, TagRow
 from evo0_eval.report.raters import agreement, coverage_notes, primary_counts, rated_campaigns
 from evo0_eval.report.safety import safety_notes, safety_rows
-from evo0_eval.report.tables.build import (
-    DOUBLE_PREFIX,
-    Part,
-    bootstrap_seed,
-    build_report,
-    policy_pairs,
-)
+from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report
+from evo0_eval.report.tables.comparisons import policy_pairs
 from evo0_eval.report.tables.sequential import stopping_results
 from evo0_eval.report.tables.spec import choose_baseline, protocol_summary, table_info
+from evo0_eval.report.tables.streams import bootstrap_seed
 from evo0_eval.store.reads.counts import (
     Aggregates,
     Artifact,

@@ -79,7 +79,7 @@ def all_pairs(
         )
         for rank, i in enumerate(order)
     ]
-    notes = []  # the omnibus Cochran's Q is the report's per-cell one (tables.build._omnibus)
+    notes = []  # the omnibus Cochran's Q is the report's per-cell one (tables.comparisons.omnibus_rows)
     if fit.at_bound:
         notes.append(
             f"{info.name}: a policy never won or never lost a pair, so its "

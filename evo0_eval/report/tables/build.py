@@ -8,31 +8,25 @@ table is every comparison in it that has a p-value (binary, staged and ring cell
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from evo0_eval import stats
-from evo0_eval.protocol.schema import CellKey
 from evo0_eval.protocol.schemes import double_prefixes, is_sim_trained
 from evo0_eval.report.deviations import table_deviations
-from evo0_eval.report.model import (
-    AverageRow,
-    CellRow,
-    Column,
-    ComparisonRow,
-    Distribution,
-    Report,
-    TableInfo,
-)
+from evo0_eval.report.model import CellRow, Report, TableInfo
 from evo0_eval.report.tables import family, sequential
+from evo0_eval.report.tables.cells import average_rows, cell_rows, distribution_rows
+from evo0_eval.report.tables.comparisons import (
+    comparison_rows,
+    exploratory_pairs,
+    omnibus_rows,
+    policy_pairs,
+)
 from evo0_eval.report.tables.pooled import pooled_rows
-from evo0_eval.stats import rings_large
+from evo0_eval.report.tables.streams import Streams, bootstrap_seed
 from evo0_eval.store.reads.counts import CellCounts, DeviationFacts
 
 (DOUBLE_PREFIX,) = double_prefixes()  # the test-double scheme's (protocol.schemes)
-MEAN_ONLY = "published mean only (no per-trial scores)"
 
 
 @dataclass
@@ -89,10 +83,12 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
     for part in parts:
         info = replace(part.info, labels=policy_labels(part.info.policies, part.counts))
         streams = Streams(base, part.seed)
-        cells = _cells(info, part.counts, streams)
+        cells = cell_rows(info, part.counts, streams)
         planned = policy_pairs(replace(info, exploratory_baseline=None))
         explore = frozenset(exploratory_pairs(info, planned))
-        comps = family.with_roles(info, _comparisons(info, part, cells, streams), explore)
+        comps = family.with_roles(
+            info, comparison_rows(info, part.counts, part.pairs, cells, streams), explore
+        )
         # the stopped cells' sequential results are in the rows before any family is formed
         comps, fixed[info.name] = sequential.onto_rows(info, comps, part.decisions)
         built.append([part, info, cells, comps])
@@ -118,27 +114,12 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
         rows = pooled_rows(info, cells, part)
         pooled = sequential.onto_pooled(info, rows, part.decisions)
         report.pooled.extend(family.pooled_roles(info, pooled))
-        report.omnibus.extend(_omnibus(info, part))
+        report.omnibus.extend(omnibus_rows(info, part.patterns))
         if info.kind == "tasks":
-            report.averages.extend(_averages(info, cells))
-        report.distributions.extend(_distributions(info, part.counts))
+            report.averages.extend(average_rows(info, cells))
+        report.distributions.extend(distribution_rows(info, part.counts))
         _multi(report, info, part, cells, Streams(base, part.seed))
-        if part.paired_skipped:
-            report.notes.append(
-                f"{info.name}: paired McNemar tests skipped (campaign too large "
-                "for the pairing join)"
-            )
-        if part.unpaired_reason:
-            report.notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
-        if info.exploratory_baseline:
-            report.notes.append(
-                f"{info.name}: --baseline {info.exploratory_baseline} adds an exploratory "
-                f"view (comparisons vs {info.exploratory_baseline}, unadjusted, role "
-                f"exploratory); the PRIMARY comparison stays the protocol's, vs {info.baseline}"
-            )
-        report.notes += sequential.notes(
-            info.name, part.decisions, part.withdrawals, fixed[info.name]
-        )
+        report.notes += _table_notes(info, part, fixed[info.name])
         if info.campaign_id is not None:
             report.deviations += table_deviations(report, info, part.facts, paired=bool(part.pairs))
             report.deviations += sequential.withdrawn_deviations(info.name, part.withdrawals)
@@ -151,6 +132,25 @@ def build_report(parts: list[Part], *, rng: Any) -> Report:
     # sequential p its row shows, never the fixed-n one
     report.summary = summarize(report)
     return report
+
+
+def _table_notes(info: TableInfo, part: Part, fixed: dict) -> list[str]:
+    """The table's notes: paired tests skipped or impossible, the exploratory baseline's
+    view, and the stopping rule's (`fixed`: the fixed-n p-values sequential ones replaced)."""
+    notes = []
+    if part.paired_skipped:
+        notes.append(
+            f"{info.name}: paired McNemar tests skipped (campaign too large for the pairing join)"
+        )
+    if part.unpaired_reason:
+        notes.append(f"{info.name}: no paired test: {part.unpaired_reason}")
+    if info.exploratory_baseline:
+        notes.append(
+            f"{info.name}: --baseline {info.exploratory_baseline} adds an exploratory "
+            f"view (comparisons vs {info.exploratory_baseline}, unadjusted, role "
+            f"exploratory); the PRIMARY comparison stays the protocol's, vs {info.baseline}"
+        )
+    return notes + sequential.notes(info.name, part.decisions, part.withdrawals, fixed)
 
 
 def _multi(
@@ -185,330 +185,3 @@ def _adjust(built: list[list[Any]]) -> None:
         for i in members:
             n = len(built[i][3])
             built[i][3], adjusted = adjusted[:n], adjusted[n:]
-
-
-def bootstrap_seed(rng: Any) -> int:
-    """The integer a `numpy.random.default_rng(seed)` was made from (0 if unknown)."""
-    entropy = getattr(
-        getattr(getattr(rng, "bit_generator", None), "seed_seq", None), "entropy", None
-    )
-    return int(entropy) if isinstance(entropy, int) else 0
-
-
-class Streams:
-    """Independent bootstrap streams per (report seed, campaign seed, cell, policy, use)."""
-
-    def __init__(self, base: int, campaign_seed: int) -> None:
-        self.base, self.campaign_seed = base, campaign_seed
-
-    def rng(self, *identity: Any) -> Any:
-        import hashlib
-        import json
-
-        import numpy as np
-
-        blob = json.dumps([self.base, self.campaign_seed, *identity], separators=(",", ":"))
-        digest = hashlib.sha256(blob.encode()).digest()[:16]
-        return np.random.default_rng(np.random.SeedSequence(int.from_bytes(digest, "little")))
-
-
-def _cells(info: TableInfo, counts: dict[tuple, CellCounts], streams: Streams) -> list[CellRow]:
-    rows = []
-    for col in info.columns:
-        for policy in info.policies:
-            cc = counts.get((*col.key, policy)) or CellCounts(0, *col.key, policy)
-            rows.extend(_cell_rows(info, col, policy, cc, streams))
-    return rows
-
-
-def _cell_rows(
-    info: TableInfo, col: Column, policy: str, cc: CellCounts, streams: Streams
-) -> list[CellRow]:
-    base: dict[str, Any] = dict(
-        table=info.name,
-        task=col.task,
-        condition=col.condition,
-        level=col.level,
-        policy=policy,
-        label=info.labels.get(policy, policy),
-        n=cc.n,
-        invalid=cc.invalid,
-        pending=cc.pending,
-    )
-    note = "no scored trials" if cc.n == 0 else ""
-    if note == "" and cc.n < stats.MIN_N:
-        note = f"too few trials for a test (n<{stats.MIN_N})"
-    if col.ordinal and cc.published_mean is not None and not cc.ring_hist:
-        return [
-            CellRow(
-                **base,
-                metric="score",
-                k=None,
-                value=cc.published_mean,
-                ci_low=None,
-                ci_high=None,
-                percent_of_max=100 * cc.published_mean / (col.max_score or 1),
-                max_score=col.max_score,
-                note=MEAN_ONLY,
-            )
-        ]
-    if col.ordinal:
-        mean, low, high = _ring_mean(cc.ring_hist, streams.rng("mean", *col.key, policy))
-        if len(cc.ring_hist) == 1 and cc.n > 1:
-            note = (note + "; " if note else "") + f"all trials scored {next(iter(cc.ring_hist))}"
-        pct = 100 * mean / col.max_score if col.max_score and math.isfinite(mean) else None
-        return [
-            CellRow(
-                **base,
-                metric="score",
-                k=None,
-                value=_f(mean),
-                ci_low=_f(low),
-                ci_high=_f(high),
-                percent_of_max=pct,
-                max_score=col.max_score,
-                note=note,
-            )
-        ]
-    if col.per_stage:
-        passes = [cc.stage_passes.get(i, (name, 0))[1] for i, name in enumerate(col.metrics)]
-        passes[-1] = cc.successes  # overall success is the last stage, by definition
-        return [_binary_row(base, name, k, cc.n, note) for name, k in zip(col.metrics, passes)]
-    return [_binary_row(base, "success", cc.successes, cc.n, note)]
-
-
-def _binary_row(base: dict, metric: str, k: int, n: int, note: str) -> CellRow:
-    low, high = stats.wilson(k, n)
-    return CellRow(
-        **base,
-        metric=metric,
-        k=k,
-        value=k / n if n else None,
-        ci_low=_f(low),
-        ci_high=_f(high),
-        note=note,
-    )
-
-
-def _ring_mean(hist: Mapping[int, int], rng: Any) -> tuple[float, float, float]:
-    n = sum(hist.values())
-    if n > rings_large.BOOTSTRAP_MAX_N:
-        return rings_large.mean_ci(hist)
-    return stats.ring_mean_ci(_expand(hist), rng=rng)
-
-
-def _expand(hist: Mapping[int, int]) -> list[int]:
-    return [s for s in sorted(hist) for _ in range(hist[s])]
-
-
-def policy_pairs(info: TableInfo) -> list[tuple[str, str]]:
-    """(compared, reference) pairs: each compared policy vs the baseline, and with
-    `comparisons: all-pairs` every pair of compared policies too (earlier listed as reference)."""
-    pairs = [(p, info.baseline) for p in info.policies[1:]]
-    if info.analysis.get("comparisons") == "all-pairs":
-        rest = info.policies[1:]
-        pairs += [(b, a) for i, a in enumerate(rest) for b in rest[i + 1 :]]
-    return pairs + exploratory_pairs(info, pairs)
-
-
-def exploratory_pairs(info: TableInfo, planned: list[tuple[str, str]]) -> list[tuple[str, str]]:
-    """`report --baseline X`: every other policy vs X, where the plan has no such pair."""
-    x = info.exploratory_baseline
-    if x is None:
-        return []
-    return [(p, x) for p in info.policies if p != x and (p, x) not in planned]
-
-
-def _comparisons(
-    info: TableInfo, part: Part, cells: list[CellRow], streams: Streams
-) -> list[ComparisonRow]:
-    """Every planned comparison: each stage of a staged cell (not only the last), ring
-    cells by their score, binary cells by success."""
-    index = {((c.task, c.condition, c.level), c.policy, c.metric): c for c in cells}
-    out = []
-    for col in info.columns:
-        for policy, ref in policy_pairs(info):
-            if col.ordinal:
-                rng = streams.rng("compare", *col.key, policy, ref)
-                out.append(_ring_comparison(info, col, policy, ref, part.counts, rng))
-                continue
-            for metric in col.metrics:
-                pair = (
-                    part.pairs.get((*col.key, policy, ref))
-                    if metric == col.primary_metric
-                    else None
-                )
-                out.append(
-                    _binary_comparison(
-                        info,
-                        col,
-                        metric,
-                        index[(col.key, policy, metric)],
-                        index[(col.key, ref, metric)],
-                        pair,
-                    )
-                )
-    return out
-
-
-def _binary_comparison(
-    info: TableInfo, col: Column, metric: str, cell: CellRow, base: CellRow, pair: tuple | None
-) -> ComparisonRow:
-    k1, n1, k0, n0 = cell.k or 0, cell.n, base.k or 0, base.n
-    res = stats.compare_binary(k1, n1, k0, n0)
-    # P(better) is unadjusted: shown only where the cell could be tested at all
-    prob = stats.posterior_prob_better(k1, n1, k0, n0) if min(n1, n0) >= stats.MIN_N else None
-    paired_p = paired_n = None
-    paired_ci: tuple[float | None, float | None] = (None, None)
-    if pair is not None:
-        n11, n10, n01, n00 = pair
-        pairs = (
-            [(True, True)] * n11
-            + [(True, False)] * n10
-            + [(False, True)] * n01
-            + [(False, False)] * n00
-        )
-        paired_p, paired_n = stats.mcnemar_exact(pairs), len(pairs)
-        if paired_p is not None:
-            from evo0_eval.stats.paired import tango_interval
-
-            paired_ci = tango_interval(n10, n01, len(pairs))
-    return ComparisonRow(
-        table=info.name,
-        task=col.task,
-        condition=col.condition,
-        level=col.level,
-        metric=metric,
-        policy=cell.policy,
-        baseline=base.policy,
-        diff=_f(res.diff),
-        diff_ci_low=_f(res.diff_ci_low),
-        diff_ci_high=_f(res.diff_ci_high),
-        p_value=res.p_value,
-        p_adjusted=None,
-        test=res.test,
-        prob_better=prob,
-        paired_p=paired_p,
-        paired_n=paired_n if paired_p is not None else None,
-        paired_ci_low=paired_ci[0],
-        paired_ci_high=paired_ci[1],
-        k1=k1,
-        n1=n1,
-        k0=k0,
-        n0=n0,
-    )
-
-
-def _ring_comparison(
-    info: TableInfo, col: Column, policy: str, ref: str, counts: dict, rng: Any
-) -> ComparisonRow:
-    c1 = counts.get((*col.key, policy)) or CellCounts(0, *col.key, policy)
-    c0 = counts.get((*col.key, ref)) or CellCounts(0, *col.key, ref)
-    h1, h0 = c1.ring_hist, c0.ring_hist
-    if not (h1 or h0) and c1.published_mean is not None and c0.published_mean is not None:
-        res = stats.Comparison(
-            c1.published_mean - c0.published_mean, math.nan, math.nan, None, "no test: " + MEAN_ONLY
-        )
-    elif h1 and h0 and max(c1.n, c0.n) > rings_large.BOOTSTRAP_MAX_N:
-        res = rings_large.compare(h1, h0)
-    else:
-        res = stats.compare_rings(_expand(h1), _expand(h0), rng=rng)
-    return ComparisonRow(
-        table=info.name,
-        task=col.task,
-        condition=col.condition,
-        level=col.level,
-        metric="score",
-        policy=policy,
-        baseline=ref,
-        diff=_f(res.diff),
-        diff_ci_low=_f(res.diff_ci_low),
-        diff_ci_high=_f(res.diff_ci_high),
-        p_value=res.p_value,
-        p_adjusted=None,
-        test=res.test,
-        n1=c1.n,
-        n0=c0.n,
-    )
-
-
-def _omnibus(info: TableInfo, part: Part) -> list[dict]:
-    """Cochran's Q per binary cell when 3+ policies ran the same initial conditions; the
-    pairwise McNemar p-values are then Holm-adjusted (`paired_p_adjusted`)."""
-    from evo0_eval.stats.omnibus import cochran_q
-
-    if len(info.policies) < 3:
-        return []
-    out = []
-    for col in info.columns:
-        pats = part.patterns.get(col.key)
-        if col.ordinal or not pats:
-            continue
-        res = cochran_q(pats)
-        out.append(
-            {
-                "table": info.name,
-                "task": col.task,
-                "condition": col.condition,
-                "level": col.level,
-                "policies": list(info.policies),
-                "blocks": res.blocks,
-                "q": res.q,
-                "p_value": res.p_value,
-                "test": res.test,
-                "role": "secondary",
-            }
-        )
-    return out
-
-
-def _averages(info: TableInfo, cells: list[CellRow]) -> list[AverageRow]:
-    """Paper-style Average: mean over tasks of the rate (rings as fraction of max)."""
-    out = []
-    for policy in info.policies:
-        values, trials = [], 0
-        for col in info.columns:
-            row = next(
-                c
-                for c in cells
-                if CellKey.of(c) == col.key
-                and c.policy == policy
-                and c.metric == col.primary_metric
-            )
-            trials += row.n
-            if row.value is not None:
-                # an ordinal row with a value has its percent of the maximum
-                values.append(row.percent_of_max / 100 if col.ordinal else row.value)  # type: ignore[operator]
-        value = sum(values) / len(values) if values and len(values) == len(info.columns) else None
-        out.append(
-            AverageRow(
-                table=info.name, policy=policy, value=value, tasks=len(info.columns), trials=trials
-            )
-        )
-    return out
-
-
-def _distributions(info: TableInfo, counts: dict[tuple, CellCounts]) -> list[Distribution]:
-    out = []
-    for col in info.columns:
-        if not col.ordinal:
-            continue
-        for policy in info.policies:
-            cc = counts.get((*col.key, policy))
-            hist = cc.ring_hist if cc else {}
-            out.append(
-                Distribution(
-                    table=info.name,
-                    task=col.task,
-                    condition=col.condition,
-                    level=col.level,
-                    policy=policy,
-                    counts=tuple(sorted(hist.items())),
-                    max_score=col.max_score or 0,
-                )
-            )
-    return out
-
-
-def _f(x: float | None) -> float | None:
-    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)

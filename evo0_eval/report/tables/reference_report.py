@@ -10,7 +10,8 @@ from typing import Any
 from evo0_eval import stats
 from evo0_eval.protocol.schema import CellKey
 from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
-from evo0_eval.report.tables.build import MEAN_ONLY, Part, build_report
+from evo0_eval.report.tables.build import Part, build_report
+from evo0_eval.report.tables.cells import MEAN_ONLY
 from evo0_eval.report.tables.reference import Reference, Table, reference_rows
 from evo0_eval.stats.equivalence import DEFAULT_MARGIN, tost_p
 from evo0_eval.store.reads.counts import CellCounts, frozen_map
