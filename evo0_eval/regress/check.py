@@ -16,7 +16,7 @@ from typing import Any, Protocol
 from evo0_eval import stats
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report.model import Column
+from evo0_eval.report.model_layout import Column
 from evo0_eval.report.tables.build import policy_labels
 from evo0_eval.report.tables.spec import column
 from evo0_eval.store.reads.counts import Aggregates, CampaignRecord, CellCounts

@@ -18,7 +18,9 @@ from evo0_eval import __version__
 from evo0_eval.protocol.disclosure import refuse_hidden
 from evo0_eval.protocol.schemes import is_test_double
 from evo0_eval.report.durations import add_servers, duration_rows
-from evo0_eval.report.model import LatencyRow, Report, TableInfo, TagRow
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_descriptive import LatencyRow, TagRow
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.raters import agreement, coverage_notes, primary_counts, rated_campaigns
 from evo0_eval.report.safety import safety_notes, safety_rows
 from evo0_eval.report.tables.build import DOUBLE_PREFIX, Part, build_report

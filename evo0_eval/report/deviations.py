@@ -7,7 +7,8 @@ by the renderers, never left out, so a clean campaign is visibly clean.
 
 from __future__ import annotations
 
-from evo0_eval.report.model import Deviation, Report, TableInfo
+from evo0_eval.report.model import Deviation, Report
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.store.reads.counts import AuditEvent, DeviationFacts
 
 NONE_TEXT = "None: every planned trial was scored once, valid, under the pinned protocol."

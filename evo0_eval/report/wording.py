@@ -10,7 +10,9 @@ detectable effect at the observed baseline rate, at 80 % power), never "no diffe
 
 from __future__ import annotations
 
-from evo0_eval.report.model import ComparisonRow, PooledRow, Report, SummaryLine, TableInfo
+from evo0_eval.report.model import Report, SummaryLine
+from evo0_eval.report.model_layout import TableInfo
+from evo0_eval.report.model_rows import ComparisonRow, PooledRow
 
 BETTER, WORSE, NOT_RESOLVED, INSUFFICIENT = "better", "worse", "not_resolved", "insufficient"
 VERDICTS = (BETTER, WORSE, NOT_RESOLVED, INSUFFICIENT)

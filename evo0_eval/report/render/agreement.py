@@ -4,7 +4,8 @@ draws them through `sections.Section.extra`."""
 
 from __future__ import annotations
 
-from evo0_eval.report.model import Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.render.layout import Grid, GridCell, GridRow, num, pct
 
 

@@ -8,7 +8,9 @@ import json
 from pathlib import Path
 
 from evo0_eval.report.durations import DURATION_COLUMNS
-from evo0_eval.report.model import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS, TAG_KEYS, Report
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_descriptive import TAG_KEYS
+from evo0_eval.report.model_rows import CELL_KEYS, COMPARISON_KEYS, POOLED_KEYS
 from evo0_eval.report.render.escape import csv_text, json_text
 
 CELL_COLUMNS = (

@@ -7,8 +7,9 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from evo0_eval.report.model import Report, TableInfo
+from evo0_eval.report.model import Report
 from evo0_eval.report.model_degradation import DegradationRow
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.render.layout import Grid, GridCell, GridRow, pval
 
 METHOD_NOTE = (

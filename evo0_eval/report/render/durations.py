@@ -3,7 +3,8 @@ the section's extra grids): report.durations' rows for that table."""
 
 from __future__ import annotations
 
-from evo0_eval.report.model import Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.render.layout import Grid, GridCell, GridRow, cell_name, num
 
 HEADER = (

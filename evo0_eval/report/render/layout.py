@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from evo0_eval.report.model import CellRow, Column, Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import Column, TableInfo
+from evo0_eval.report.model_rows import CellRow
 
 AVERAGE_NOTE = (
     "* Average: unweighted mean of the per-task rates with ring scores as percent "

@@ -3,7 +3,8 @@ pairwise comparison, and success against each swept parameter (trend and largest
 
 from __future__ import annotations
 
-from evo0_eval.report.model import Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.render.layout import Grid, GridCell, GridRow, cell_name, num, pct, pval
 
 LETTERS_NOTE = (

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report.model import Column, Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import Column, TableInfo
 from evo0_eval.report.render.escape import controls
 from evo0_eval.report.render.layout import cell_name
 

@@ -8,7 +8,9 @@ from dataclasses import dataclass, field
 from typing import cast
 
 from evo0_eval.report.deviations import NONE_TEXT
-from evo0_eval.report.model import ComparisonRow, ReferenceCheck, Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import TableInfo
+from evo0_eval.report.model_rows import ComparisonRow, ReferenceCheck
 from evo0_eval.report.render.durations import duration_grids
 from evo0_eval.report.render.layout import (
     Grid,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from evo0_eval.report.model import TableInfo
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.model_multi import PairRow, RankingRow
 
 ALPHA = 0.05

@@ -13,7 +13,9 @@ from typing import Any
 
 from evo0_eval.protocol.schemes import double_prefixes, is_sim_trained
 from evo0_eval.report.deviations import table_deviations
-from evo0_eval.report.model import CellRow, Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import TableInfo
+from evo0_eval.report.model_rows import CellRow
 from evo0_eval.report.tables import family, sequential
 from evo0_eval.report.tables.cells import average_rows, cell_rows, distribution_rows
 from evo0_eval.report.tables.comparisons import (

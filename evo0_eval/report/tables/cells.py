@@ -13,7 +13,9 @@ from typing import Any
 
 from evo0_eval import stats
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report.model import AverageRow, CellRow, Column, Distribution, TableInfo
+from evo0_eval.report.model_descriptive import AverageRow, Distribution
+from evo0_eval.report.model_layout import Column, TableInfo
+from evo0_eval.report.model_rows import CellRow
 from evo0_eval.report.tables.streams import Streams
 from evo0_eval.stats import rings_large
 from evo0_eval.store.reads.counts import CellCounts

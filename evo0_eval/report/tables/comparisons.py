@@ -11,7 +11,8 @@ import math
 from typing import Any
 
 from evo0_eval import stats
-from evo0_eval.report.model import CellRow, Column, ComparisonRow, TableInfo
+from evo0_eval.report.model_layout import Column, TableInfo
+from evo0_eval.report.model_rows import CellRow, ComparisonRow
 from evo0_eval.report.tables.cells import MEAN_ONLY, expand_hist, finite
 from evo0_eval.report.tables.streams import Streams
 from evo0_eval.stats import rings_large

@@ -18,8 +18,10 @@ from collections.abc import Callable, Mapping
 from dataclasses import replace
 
 from evo0_eval import stats
-from evo0_eval.report.model import CellRow, Column, Report, TableInfo
+from evo0_eval.report.model import Report
 from evo0_eval.report.model_degradation import DegradationRow, InteractionRow
+from evo0_eval.report.model_layout import Column, TableInfo
+from evo0_eval.report.model_rows import CellRow
 from evo0_eval.stats import degradation as deg
 
 Pairs = tuple[int, int, int, int]  # (both, only policy, only baseline, neither)

@@ -12,7 +12,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 from evo0_eval import stats
-from evo0_eval.report.model import ComparisonRow, PooledRow, TableInfo
+from evo0_eval.report.model_layout import TableInfo
+from evo0_eval.report.model_rows import ComparisonRow, PooledRow
 
 UNPLANNED_PREFIX = "no test: published mean only"
 

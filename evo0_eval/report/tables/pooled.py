@@ -15,7 +15,8 @@ from dataclasses import replace
 from typing import Any
 
 from evo0_eval import stats
-from evo0_eval.report.model import CellRow, PooledRow, TableInfo
+from evo0_eval.report.model_layout import TableInfo
+from evo0_eval.report.model_rows import CellRow, PooledRow
 
 
 def pooled_rows(info: TableInfo, cells: list[CellRow], part: Any) -> list[PooledRow]:

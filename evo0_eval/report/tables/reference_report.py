@@ -9,7 +9,9 @@ from typing import Any
 
 from evo0_eval import stats
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report.model import Column, ReferenceCheck, Report, TableInfo
+from evo0_eval.report.model import Report
+from evo0_eval.report.model_layout import Column, TableInfo
+from evo0_eval.report.model_rows import ReferenceCheck
 from evo0_eval.report.tables.build import Part, build_report
 from evo0_eval.report.tables.cells import MEAN_ONLY
 from evo0_eval.report.tables.reference import Reference, Table, reference_rows

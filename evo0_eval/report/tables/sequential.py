@@ -25,7 +25,9 @@ from dataclasses import replace
 from typing import Any
 
 from evo0_eval.protocol.schema import CellKey
-from evo0_eval.report.model import ComparisonRow, Deviation, PooledRow, TableInfo
+from evo0_eval.report.model import Deviation
+from evo0_eval.report.model_layout import TableInfo
+from evo0_eval.report.model_rows import ComparisonRow, PooledRow
 
 SEQUENTIAL, FIXED, DESCRIPTIVE = "sequential", "fixed-n", "descriptive"
 STALE = "the stored decision no longer follows from the stored outcomes"

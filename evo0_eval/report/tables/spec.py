@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from evo0_eval.errors import UserError
 from evo0_eval.protocol.schema import Cell, Protocol
-from evo0_eval.report.model import Column, TableInfo
+from evo0_eval.report.model_layout import Column, TableInfo
 
 BASE_CONDITION = "base"
 

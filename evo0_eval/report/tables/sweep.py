@@ -14,8 +14,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from evo0_eval.report.model import CellRow, TableInfo
+from evo0_eval.report.model_layout import TableInfo
 from evo0_eval.report.model_multi import SweepPoint, SweepRow
+from evo0_eval.report.model_rows import CellRow
 
 TREND_TEST = "linear-by-linear association (Mantel's N-1 form of Cochran-Armitage), two-sided"
 
