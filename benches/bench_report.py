@@ -5,7 +5,7 @@ Builds a 1,000,000-row CSV (5 tasks, one ring-scored, x 10 condition levels, one
   * `evo0-eval import` of it into a fresh database (goal <= 15 s end to end);
   * a raw `GROUP BY` over the trial table ALONE (task, condition, level, policy, status
     counts), best of 3, in the same run: sqlite3, or psycopg for PostgreSQL;
-  * the report's store side in-process (`store.reads.queries.aggregate`), best of 3;
+  * the report's store side in-process (`store.reads.report_counts.aggregate`), best of 3;
   * every SQL statement one in-process `report --format json` issues, replayed one by one
     (benches/report_statements.py), largest first, and their sum as a ratio to the raw
     GROUP BY: the data-dependent part of the report, goal <= 2x;
@@ -139,8 +139,8 @@ def raw_seconds(db: str) -> float:
 
 def counts_seconds(db: str) -> float:
     """The report's store side alone, in this process: what `report` asks the database for
-    (store.reads.queries.aggregate: the cell GROUP BY and the stage passes)."""
-    from evo0_eval.store.reads.queries import aggregate
+    (store.reads.report_counts.aggregate: the cell GROUP BY and the stage passes)."""
+    from evo0_eval.store.reads.report_counts import aggregate
     from evo0_eval.store.schema.db import open_store
 
     store = open_store(db, create=False)
@@ -214,7 +214,7 @@ def measure(tmp: Path, db: str) -> None:
     print(f"raw GROUP BY over trials alone: best {raw:.3f} s of 3")
     counts = min(counts_seconds(db) for _ in range(3))
     print(
-        f"report counts (store.reads.queries.aggregate, in-process): best {counts:.3f} s = "
+        f"report counts (store.reads.report_counts.aggregate, in-process): best {counts:.3f} s = "
         f"{counts / raw:.1f}x the raw GROUP BY"
     )
     breakdown(db, raw)

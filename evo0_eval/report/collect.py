@@ -39,7 +39,7 @@ from evo0_eval.store.reads.counts import (
 BOOTSTRAP_RESAMPLES = 2000
 
 UNCHANGED_MAX_TRIALS = (
-    100_000  # as store.reads.queries.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
+    100_000  # as store.reads.report_counts.PAIRED_MAX_TRIALS: above it, no trial-for-trial check
 )
 
 ARTIFACT_LINKS = 500

@@ -34,7 +34,7 @@ from evo0_eval.router.prompt import Prompts, with_prompt
 from evo0_eval.router.rig import NO_FRAME, is_rig_request
 from evo0_eval.router.stats import RouteLog
 from evo0_eval.router.upstream import CHANGED, RouteFault, Upstream
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.writes import lookups, rollouts
 
@@ -66,7 +66,7 @@ class TrialWatch:
         self.stop: safety_reads.Stop | None = None  # the robot's stop in force (an estop)
 
     def current(self) -> Running | None:
-        top = queries.last_event_id(self.s, self.campaign_id)
+        top = route_events.last_event_id(self.s, self.campaign_id)
         if top != self._top:
             self.s.rollback()  # drop cached rows: a trial's status may have changed
             trial = rollouts.current_trial(self.s, self.campaign_id)

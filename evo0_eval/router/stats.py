@@ -7,7 +7,7 @@ first call's request to the latest reply), the fault count and the first fault's
 when a server fault
 happens (at once: the operator session acts on it at its next prompt), every `every` calls,
 when a connection moves on to another trial, and when a connection or the router closes.
-The latest record of a trial is its whole record (`queries.route_stats`).
+The latest record of a trial is its whole record (`route_events.route_stats`).
 
 Per-trial latency is an arm's fingerprint (two servers' p50s split the trials cleanly by
 policy), so `route_view` shows a blinded, unfinished campaign's records only as totals over
@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.writes import lookups, rollouts
 
 
@@ -144,7 +144,7 @@ def route_view(session, campaign_id: int) -> dict:
     from evo0_eval import blinding
 
     camp = lookups.get_campaign(session, campaign_id)
-    records = queries.route_stats(session, campaign_id)
+    records = route_events.route_stats(session, campaign_id)
     revealed = blinding.is_revealed(session, camp)
     rows = []
     if revealed:

@@ -20,7 +20,7 @@ from evo0_eval.service.outcomes import asks_tags
 from evo0_eval.service.reads import REVEALED, CampaignReads
 from evo0_eval.service.safety import STOPPED, Resumed, Stopped, resume_hint
 from evo0_eval.service.views import Invalidated, Saved, TrialView, Undone
-from evo0_eval.store.reads import queries, trial_state
+from evo0_eval.store.reads import route_events, trial_state
 from evo0_eval.store.reads import safety as safety_reads
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.txn import one_transaction
@@ -96,7 +96,7 @@ class OperatorService(CampaignReads):
                     f"trial {trial.id} is {trial.status}, not pending; nothing was stored"
                 )
             self._refuse_other(s, trial, "stored")
-            fault = queries.route_fault(s, self.campaign_id, trial.id)
+            fault = route_events.route_fault(s, self.campaign_id, trial.id)
             if fault:  # not a policy failure: invalidated, not scored
                 return self._invalidate(s, trial, FAULT.format(fault)[:500])
             stop = safety_reads.stopped_during(s, self.campaign_id, trial.id)

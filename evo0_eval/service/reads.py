@@ -20,7 +20,7 @@ from evo0_eval.service.errors import Conflict, NotFound
 from evo0_eval.service.outcomes import stored_outcome
 from evo0_eval.service.retry import retried
 from evo0_eval.service.views import Progress, Stored, TrialView
-from evo0_eval.store.reads import queries, summary, trial_state
+from evo0_eval.store.reads import route_events, summary, trial_state
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes import lookups
 
@@ -129,7 +129,7 @@ class CampaignReads:
     def fault(self, trial_id: int) -> str | None:
         """The policy server's failure during the trial, as `evo0-eval route` recorded it."""
         with self._session() as s:
-            return queries.route_fault(s, self.campaign_id, trial_id)
+            return route_events.route_fault(s, self.campaign_id, trial_id)
 
     def stopped(self):
         """The robot's stop in force (store.reads.safety.Stop), else None."""

@@ -18,6 +18,8 @@ FORBIDDEN = (
     "evo0_eval.store.writes",
     "evo0_eval.store.schema.db",
     "evo0_eval.store.reads.queries",
+    "evo0_eval.store.reads.report_counts",
+    "evo0_eval.store.reads.unchanged",
     "threading",
     "concurrent",
 )

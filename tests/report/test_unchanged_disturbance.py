@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from evo0_eval.protocol.loader import load_protocol
-from evo0_eval.store.reads.queries import unchanged_cells
+from evo0_eval.store.reads.unchanged import unchanged_cells
 from evo0_eval.store.schema.db import open_store
 from evo0_eval.store.writes.bulk import insert_campaign
 from evo0_eval.transfer.importer import validate_file

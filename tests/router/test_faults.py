@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from evo0_eval.errors import UserError
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.writes import lookups, rollouts
 from tests.conftest import cli as run_cli
 from tests.router.peers import OpenpiPeer, droid_observation
@@ -58,8 +58,8 @@ def test_a_faulty_reply_is_a_blinded_fault_of_that_trial(campaign, mode):
         bad.kill()
         good.kill()
     with store.session() as s:
-        fault = queries.route_fault(s, camp.id, trial.id)
-        rec = queries.route_stats(s, camp.id)[trial.id]
+        fault = route_events.route_fault(s, camp.id, trial.id)
+        rec = route_events.route_stats(s, camp.id)[trial.id]
     assert fault == (
         "the policy server reported an error"
         if mode == "error"
@@ -160,4 +160,4 @@ def test_the_route_command_serves_until_ctrl_c(campaign, peers, tmp_path):
     assert proc.returncode == 0, err
     assert "Router stopped" in out
     with store.session() as s:
-        assert queries.route_stats(s, camp.id)[trial.id]["calls"] == 1
+        assert route_events.route_stats(s, camp.id)[trial.id]["calls"] == 1

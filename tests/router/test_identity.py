@@ -9,7 +9,7 @@ import pytest
 
 from evo0_eval.policies.identity import identify
 from evo0_eval.router.upstream import CHANGED
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.reads.identities import identities
 from evo0_eval.store.writes import lookups, rollouts
 from tests.conftest import cli, write
@@ -86,7 +86,7 @@ def test_a_changed_server_mid_campaign_stops_the_router_with_one_line(campaign, 
     assert "evo0" in stop[0] and peers["evo0"].uri in stop[0] and "\n" not in stop[0]
     assert "timeout_s" not in stop[0]  # the binding's endpoint, not its client options
     with store.session() as s:
-        fault = queries.route_fault(s, camp.id, trial)
+        fault = route_events.route_fault(s, camp.id, trial)
     assert fault == CHANGED and "evo0" not in fault and "127.0.0.1" not in fault
     changed = [x for x in _seen(store, camp) if x.changed]
     assert [(x.policy, x.allowed, x.checkpoint) for x in changed] == [("evo0", False, "c0ffee" * 4)]

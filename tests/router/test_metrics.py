@@ -15,7 +15,7 @@ from evo0_eval.backends.operator import OperatorBackend
 from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import run_campaign
 from evo0_eval.store.reads.identities import identities
-from evo0_eval.store.reads.queries import route_stats
+from evo0_eval.store.reads.route_events import route_stats
 from tests.conftest import cli
 from tests.router.conftest import RobotAtPrompts
 from tests.router.peers import droid_observation

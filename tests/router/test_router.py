@@ -11,7 +11,7 @@ import pytest
 from evo0_eval.backends.operator import OperatorBackend
 from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import run_campaign
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.writes import lookups, rollouts
 from tests.router.conftest import VALUES, RobotAtPrompts
@@ -63,7 +63,7 @@ def test_every_trial_gets_its_scheduled_policy_and_the_robot_never_learns_which(
     text = out.getvalue()
     assert "pi0" not in text and "evo0" not in text and "127.0.0.1" not in text
     with store.session() as s:
-        stats = queries.route_stats(s, camp.id)
+        stats = route_events.route_stats(s, camp.id)
         trials = lookups.pending_trials(s, camp.id)
     assert not trials
     assert sorted(stats) == sorted({t for t, _, _ in seen})
@@ -99,7 +99,7 @@ def test_a_killed_server_marks_the_trial_invalid_at_the_next_prompt(campaign, pe
     assert "already failed" in errors[1]
     with store.session() as s:
         trial = s.get(m.Trial, first.id)
-        fault = queries.route_fault(s, camp.id, first.id)
+        fault = route_events.route_fault(s, camp.id, first.id)
         assert trial.status == m.INVALID and trial.outcome is None
         assert trial.invalid_reason == f"the policy server failed during this trial: {fault}"
         assert lookups.count_status(s, camp.id, m.INVALID) == 1

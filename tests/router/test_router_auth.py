@@ -10,7 +10,7 @@ import socket
 import numpy as np
 import pytest
 
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.writes import invalidation, lookups, rollouts
 from tests.router.peers import droid_observation
 
@@ -69,7 +69,9 @@ def test_only_a_robot_presenting_the_key_is_served(campaign, keyed):
     assert robot.infer(droid_observation())["actions"].shape == (10, 8)
     robot._ws.close()
     with store.session() as s:
-        assert queries.route_stats(s, camp.id) == {} or trial.id in queries.route_stats(s, camp.id)
+        assert route_events.route_stats(s, camp.id) == {} or trial.id in route_events.route_stats(
+            s, camp.id
+        )
 
 
 def test_one_robot_connection_drives_a_running_trial(campaign, keyed):
@@ -89,8 +91,8 @@ def test_one_robot_connection_drives_a_running_trial(campaign, keyed):
     first._ws.close()
     second._ws.close()
     with store.session() as s:
-        assert queries.route_fault(s, camp.id, trial.id) is None
-        assert queries.route_fault(s, camp.id, later.id) is None
+        assert route_events.route_fault(s, camp.id, trial.id) is None
+        assert route_events.route_fault(s, camp.id, later.id) is None
 
 
 def test_a_garbage_frame_is_answered_and_the_running_trial_goes_on(campaign, keyed, peers):
@@ -116,7 +118,7 @@ def test_a_garbage_frame_is_answered_and_the_running_trial_goes_on(campaign, key
     robot._ws.close()
     keyed.shutdown()
     with store.session() as s:
-        assert queries.route_fault(s, camp.id, trial.id) is None
+        assert route_events.route_fault(s, camp.id, trial.id) is None
         assert lookups.get_trial(s, trial.id).status == "pending"
 
 

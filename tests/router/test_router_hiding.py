@@ -9,7 +9,7 @@ import socket
 
 import numpy as np
 
-from evo0_eval.store.reads import queries
+from evo0_eval.store.reads import route_events
 from evo0_eval.store.writes import invalidation, lookups, rollouts
 from tests.router.peers import OpenpiPeer, droid_observation
 
@@ -117,8 +117,8 @@ def test_fault_reasons_carry_neither_options_nor_the_servers_words(campaign):
         for p in (*big.values(), loading):
             p.kill()
     with store.session() as s:
-        reason = {k: queries.route_fault(s, camp.id, t.id) for k, (t, _) in faults.items()}
-        said_rec = queries.route_stats(s, camp.id)[said[0].id]
+        reason = {k: route_events.route_fault(s, camp.id, t.id) for k, (t, _) in faults.items()}
+        said_rec = route_events.route_stats(s, camp.id)[said[0].id]
     assert reason["pi0"] == reason["evo0"] == "the policy server sent an invalid reply"
     assert reason["pi0-gone"] == reason["evo0-gone"] == "cannot reach the policy server"
     for k, (trial, robot_error) in faults.items():  # the robot reads the same words

@@ -13,7 +13,8 @@ from sqlalchemy import event, select
 from evo0_eval import stats
 from evo0_eval.report.collect import collect_report
 from evo0_eval.scoring import Outcome
-from evo0_eval.store.reads.queries import ReportQueries, aggregate
+from evo0_eval.store.reads.queries import ReportQueries
+from evo0_eval.store.reads.report_counts import aggregate
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
 from evo0_eval.store.writes import outcome_versions

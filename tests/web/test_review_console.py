@@ -94,11 +94,11 @@ def _form_answer(nxt) -> dict:
 
 
 def test_a_rater_who_agrees_everywhere_gives_the_operators_counts(console, client):
-    """store.reads.rated folds the rater's scores as queries.aggregate folds the operator's:
+    """store.reads.rated folds the rater's scores as report_counts.aggregate folds the operator's:
     on every kind (rings, stages, binary) and for the McNemar pairs."""
     from evo0_eval.service.outcomes import stored_outcome
     from evo0_eval.service.review import ReviewService
-    from evo0_eval.store.reads import queries
+    from evo0_eval.store.reads import report_counts
     from evo0_eval.store.reads import reviews as review_reads
     from evo0_eval.store.reads.rated import rated_aggregate
     from evo0_eval.store.schema import models as m
@@ -115,7 +115,7 @@ def test_a_rater_who_agrees_everywhere_gives_the_operators_counts(console, clien
         svc.record(slot.code, type(o)(success=o.success, score=o.score, stages=o.stages))
     paired = {con.service.campaign_id: ("ctrl_policy", ["new_policy"])}
     with store.session() as s:
-        ops = queries.aggregate(s, [con.service.campaign_id], paired=paired)
+        ops = report_counts.aggregate(s, [con.service.campaign_id], paired=paired)
         rated, coverage = rated_aggregate(s, con.service.campaign_id, "bea", paired=paired)
     assert dict(rated.cells) == dict(ops.cells)
     assert dict(rated.pairs) == dict(ops.pairs) and ops.pairs

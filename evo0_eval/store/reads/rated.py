@@ -90,7 +90,7 @@ def rated_aggregate(
     stages: bool = True,
     paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
 ) -> tuple[Aggregates, Coverage]:
-    """`queries.aggregate` for one campaign over the rater's scores (see the module)."""
+    """`report_counts.aggregate` for one campaign over the rater's scores (see the module)."""
     cells: dict[Key, _Tally] = {}
     span = _Span()
     scored: list[tuple] = []  # (cell, initial, policy, success) of reviewed trials
@@ -159,7 +159,7 @@ def _frozen(key: Key, c: _Tally) -> CellCounts:
 
 
 def _pairs(campaign_id: int, scored: list[tuple], spec) -> dict[tuple, Pairs]:
-    """The McNemar counts of `queries.pairs_query` over the rater's successes: per cell,
+    """The McNemar counts of `report_counts.pairs_query` over the rater's successes: per cell,
     initial conditions both policies ran once; a cell with a repeated one is not paired."""
     if not spec:
         return {}

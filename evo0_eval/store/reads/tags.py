@@ -1,6 +1,6 @@
 """The report's failure-tag breakdown: how many failed trials carry each tag, per policy.
 
-No SQL of its own: `queries.main_query` groups trials by their cached current tags too
+No SQL of its own: `report_counts.main_query` groups trials by their cached current tags too
 (migration 0007), and its grouped rows are fed here one by one, so the tag counts cost no
 second scan of trials and no join to outcomes."""
 
