@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 
 from evo0_eval.protocol import load_protocol
-from evo0_eval.protocol.schema import Stopping
+from evo0_eval.protocol.analysis_plan import Stopping
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store
 from tests.conftest import cli, write

@@ -7,7 +7,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 
-from evo0_eval.protocol.schema import Executor
+from evo0_eval.protocol.arms import Executor
 from evo0_eval.store.schema import models as m
 
 TAIL_LINES = 20

@@ -30,7 +30,8 @@ from evo0_eval.backends.verdicts import (
     parse_after_exec,
     parse_verdict,
 )
-from evo0_eval.protocol.schema import Cell, Executor
+from evo0_eval.protocol.arms import Executor
+from evo0_eval.protocol.schema import Cell
 from evo0_eval.scoring import Outcome, ScoreSpec, describe_score, parse_tags
 from evo0_eval.service import OperatorService, TrialView
 from evo0_eval.service.outcomes import asks_tags, describe_outcome

@@ -211,7 +211,7 @@ def _executor(template: str | None, artifact: str | None):
 
     from pydantic import ValidationError
 
-    from evo0_eval.protocol.schema import Executor
+    from evo0_eval.protocol.arms import Executor
 
     try:
         return Executor(command=shlex.split(template), artifact=artifact)

@@ -1,19 +1,23 @@
 """Typed protocol model: every key is declared, unknown keys are errors.
 
 The model is the single source of truth for the YAML format and its JSON Schema.
-`sim:` blocks are carried as opaque mappings here; the sim backend validates them.
+`sim:` blocks are carried as opaque mappings here; the sim backend validates them. This
+module holds the whole `Protocol`, its cross-checks and the `Cell` it expands into; its
+parts live by meaning: the base model and registry-built field types in `protocol.fields`,
+tasks, conditions and levels in `protocol.tasks`, policies and the executor in
+`protocol.arms`, the stopping rule and the pre-registered analysis in
+`protocol.analysis_plan`.
 """
 
 from __future__ import annotations
 
 from functools import cached_property
-from typing import TYPE_CHECKING, Annotated, Any, Final, Literal, Union
+from typing import Any, Final, Literal
 
 from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    PrivateAttr,
     SerializerFunctionWrapHandler,
     field_validator,
     model_serializer,
@@ -22,14 +26,17 @@ from pydantic import (
 
 from evo0_eval.ids import ID_PATTERN, Ident
 from evo0_eval.ids import first_duplicate as _first_duplicate
+from evo0_eval.protocol.analysis_plan import Analysis, Stopping
+from evo0_eval.protocol.arms import Executor, Policies
 from evo0_eval.protocol.cellkey import CellKey
+from evo0_eval.protocol.fields import Model
 from evo0_eval.protocol.identity import Identity
 from evo0_eval.protocol.record import Record
 from evo0_eval.protocol.safety import Safety
 from evo0_eval.protocol.stopping_rules import rule_names, stopping_rule
 from evo0_eval.protocol.sweeps import Sweep, expand, sweep_errors
-from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore, spec_classes
-from evo0_eval.textsafe import has_nul
+from evo0_eval.protocol.tasks import INSTRUCTION_FIELD, Condition, Level, Task
+from evo0_eval.scores import BinaryScore, RingsScore, ScoreSpec, StagesScore
 
 __all__ = [
     "ID_PATTERN",
@@ -37,332 +44,15 @@ __all__ = [
     "BinaryScore",
     "Cell",
     "CellKey",
-    "Condition",
-    "Executor",
     "Ident",
-    "Level",
-    "Policies",
     "Protocol",
     "Record",
     "RingsScore",
-    "Score",
     "ScoreSpec",
     "StagesScore",
-    "Task",
 ]
 
 SCHEMA_VERSION: Final = 1
-
-
-class Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-# The union is built from the registry: a new kind in evo0_eval/scores/ joins it unedited.
-if TYPE_CHECKING:  # a union built at run time is no static type; every kind is a ScoreSpec
-    Score = ScoreSpec
-else:
-    Score = Annotated[Union[spec_classes()], Field(discriminator="kind")]  # noqa: UP007  a tuple of classes: only Union[] takes it
-
-
-# The rule names come from the registry (protocol.stopping_rules): a new rule joins unedited.
-if TYPE_CHECKING:
-    RuleName = str
-else:
-    RuleName = Literal[rule_names()]
-
-
-class Stopping(Model):
-    """Sequential stopping of a cell, declared before trial 1 (see stats/sequential.py): a
-    rule of `protocol.stopping_rules` (`anytime`: calibrated mixture e-value;
-    `group-sequential`: Lan-DeMets spending; `curtail`: the fixed sign test, curtailed;
-    `betting`: betting e-process on the partial-credit score differences; `none`)."""
-
-    rule: RuleName = "none"
-    alpha: float = Field(
-        0.05,
-        strict=False,
-        gt=0,
-        lt=0.5,
-        allow_inf_nan=False,
-        description="Two-sided, per cell (Bonferroni over the family)",
-    )
-    n_max: int | None = Field(
-        None, strict=True, ge=2, le=10_000, description="Pairs per cell (at most the task's trials)"
-    )
-    futility: bool = Field(True, strict=True)
-    looks: list[Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)]] | None = Field(
-        None, description="group-sequential only: information fractions of the looks"
-    )
-    spending: Literal["obrien-fleming", "pocock"] = "obrien-fleming"
-    scope: Literal["cell", "primary"] = "cell"
-
-    @field_validator("rule", mode="before")
-    @classmethod
-    def _known_rule(cls, v: Any) -> Any:
-        """An unknown rule is one line with a did-you-mean (the registry's), not a list."""
-        if isinstance(v, str):
-            stopping_rule(v)
-        return v
-
-    @property
-    def active(self) -> bool:
-        """Whether the rule ever stops a cell (`none` does not)."""
-        return stopping_rule(self.rule).active
-
-    @model_validator(mode="after")
-    def _looks(self) -> Stopping:
-        if self.looks is not None:
-            if not stopping_rule(self.rule).takes_looks:
-                takers = [r for r in rule_names() if stopping_rule(r).takes_looks]
-                raise ValueError(f"looks are for rule: {' or '.join(takers)} only")
-            if list(self.looks) != sorted(set(self.looks)):
-                raise ValueError("looks must be increasing information fractions, e.g. [0.5, 1.0]")
-        return self
-
-    def look_fractions(self) -> tuple[float, ...]:
-        fr = tuple(self.looks) if self.looks else (0.5, 1.0)
-        return fr if fr[-1] == 1.0 else (*fr, 1.0)
-
-
-class Task(Model):
-    id: Ident
-    title: str
-    instruction: str
-    trials: int = Field(
-        strict=True, ge=1, le=10_000, description="Trials per policy in every cell of this task"
-    )
-    score: Score = Field(default_factory=BinaryScore)
-    setup: str = ""
-    initial_conditions: list[str] | None = Field(
-        None, description="Labels of the initial conditions (e.g. sticker numbers); one per trial"
-    )
-    stopping: Stopping | None = Field(None, description="Overrides the protocol's stopping")
-    reference_photo: str | None = Field(
-        None,
-        min_length=1,
-        max_length=4096,
-        description="The rig as it should look (an image, relative to the file that declares "
-        "it): `check --rig` compares the camera's current frame with it",
-    )
-    sim: dict[str, Any] | None = None
-
-    @model_validator(mode="after")
-    def _initials_match_trials(self) -> Task:
-        ic = self.initial_conditions
-        if ic is not None:
-            if len(ic) != self.trials:
-                raise ValueError(
-                    f"initial_conditions has {len(ic)} labels but trials is {self.trials}"
-                )
-            dup = _first_duplicate(ic)
-            if dup:
-                raise ValueError(f"duplicate initial condition {dup!r}")
-        return self
-
-    def initial_labels(self) -> list[str]:
-        return (
-            list(self.initial_conditions)
-            if self.initial_conditions
-            else [str(i + 1) for i in range(self.trials)]
-        )
-
-
-INSTRUCTION_FIELD = "instruction"  # the placeholder a level's instruction may use
-MAX_INSTRUCTION = 2000
-
-
-def _instruction_field(under: str) -> Any:
-    return Field(
-        None,
-        min_length=1,
-        max_length=MAX_INSTRUCTION,
-        description=f"The instruction {under} (a paraphrase, distractor words, another "
-        "language), in place of the task's; {instruction} stands for the task's own",
-    )
-
-
-def _check_instruction(v: str | None) -> str | None:
-    """Checked here, not only by the loader: `Cell.instruction` formats it, so a stray
-    placeholder must never reach a trial (a pinned protocol is rebuilt without the loader)."""
-    from evo0_eval.protocol.templates import template_problem
-
-    if v is None:
-        return v
-    if not v.strip() or has_nul(v):
-        raise ValueError("instruction must be visible text (not blank, no NUL character)")
-    problem = template_problem(v, (INSTRUCTION_FIELD,))
-    if problem:
-        raise ValueError(f"instruction: {problem}")
-    return v
-
-
-class Level(Model):
-    id: Ident
-    title: str
-    setup: str = ""
-    magnitude: float | None = Field(None, strict=True, allow_inf_nan=False)
-    unit: str | None = None
-    instruction: str | None = _instruction_field("under this level")
-    sim: dict[str, Any] | None = None
-
-    _visible_instruction = field_validator("instruction")(_check_instruction)
-
-
-class Condition(Model):
-    id: Ident
-    title: str
-    score: Score | None = Field(None, description="Overrides the task's score under this condition")
-    setup: str = ""
-    tasks: list[Ident] | None = Field(
-        None, description="Tasks run under this condition (default all)"
-    )
-    levels: list[Level] = Field(default_factory=list)
-    instruction: str | None = _instruction_field(
-        "under this condition (its levels' default; a level's own wins)"
-    )
-    sim: dict[str, Any] | None = None
-
-    _visible_instruction = field_validator("instruction")(_check_instruction)
-
-    @field_validator("levels")
-    @classmethod
-    def _unique_levels(cls, v: list[Level]) -> list[Level]:
-        dup = _first_duplicate([lv.id for lv in v])
-        if dup:
-            raise ValueError(f"duplicate level id {dup!r}")
-        return v
-
-    def effective_levels(self) -> list[Level]:
-        """A condition without levels has one implicit level named after it."""
-        if self.levels:
-            return list(self.levels)
-        return [Level(id=self.id, title=self.title, setup=self.setup, sim=self.sim)]
-
-
-class Policies(Model):
-    baseline: Ident
-    compare: list[Ident] = Field(min_length=1)
-    # compare with `sweeps:` expanded (set by Protocol; the fields stay as written)
-    _expanded: tuple[str, ...] | None = PrivateAttr(default=None)
-
-    @model_validator(mode="after")
-    def _distinct(self) -> Policies:
-        dup = _first_duplicate([self.baseline, *self.compare])
-        if dup:
-            raise ValueError(f"policy {dup!r} is listed twice (baseline and compare must differ)")
-        return self
-
-    @property
-    def compared(self) -> list[str]:
-        """The compared policies, sweep variants in place of their swept policy."""
-        return list(self._expanded) if self._expanded is not None else list(self.compare)
-
-    @property
-    def all(self) -> list[str]:
-        return [self.baseline, *self.compared]
-
-
-EXECUTOR_FIELDS = ("policy", "task", "condition", "level", "initial", "trial")
-
-
-class Executor(Model):
-    """A command run for each operator trial (e.g. the robot-side policy launcher).
-    Arguments are a list, never a shell line; `{policy}`, `{task}`, `{condition}`, `{level}`,
-    `{initial}` and `{trial}` are substituted in each argument and in `artifact`."""
-
-    command: list[str] = Field(min_length=1)
-    artifact: str | None = Field(None, description="Path template of a file the command writes")
-    timeout_s: float = Field(900, strict=True, gt=0, allow_inf_nan=False)
-
-    @model_validator(mode="after")
-    def _known_placeholders(self) -> Executor:
-        from evo0_eval.protocol.templates import template_problem
-
-        for text in [*self.command, self.artifact or ""]:
-            problem = template_problem(text, EXECUTOR_FIELDS)
-            if problem:
-                raise ValueError(f"{problem} (in executor)")
-        return self
-
-
-class PrimaryCell(Model):
-    """One cell named as a primary endpoint (condition and level left out on a task table)."""
-
-    task: Ident
-    condition: Ident | None = None
-    level: Ident | None = None
-
-
-class Analysis(Model):
-    """The pre-registered analysis: what the report tests and how it adjusts, fixed before
-    trial 1 so no choice depends on the data. Absent, the defaults give today's report."""
-
-    alpha: float = Field(0.05, strict=False, gt=0, lt=1, allow_inf_nan=False)
-    primary: Literal["pooled", "cells"] | list[PrimaryCell] = Field(
-        "pooled", description="pooled (stratified test over binary cells) | cells | a list of cells"
-    )
-    family: Literal["table", "protocol"] = Field(
-        "table", description="Holm family: every planned comparison of the table | of the protocol"
-    )
-    paired: Literal["auto", "yes", "no", "off"] = Field(
-        "auto",
-        description="the primary is a stratified paired test (exact McNemar over the pairs) "
-        "and cells get paired tests: auto = when the design records pairs (shared initial "
-        "conditions), yes = always (no pairs: no primary test), no (or off) = never",
-    )
-    comparisons: Literal["baseline", "all-pairs"] = "baseline"
-    common_random_numbers: bool = Field(
-        False,
-        strict=True,
-        description="sim: cells share episode noise (then strata are not independent)",
-    )
-    stratify: Literal["station"] | None = Field(
-        None, description="station: also a station-stratified CMH per compared policy"
-    )
-    equivalence_margin: float | None = Field(
-        None,
-        strict=False,
-        gt=0,
-        lt=1,
-        allow_inf_nan=False,
-        description="reproduction check (report --reference): equivalent = the rate within "
-        "+- this many rate points of the published one (unset: 0.15)",
-    )
-    sim_twin: int | None = Field(
-        None,
-        strict=True,
-        ge=1,
-        description="campaign id of the sim twin: the report adds sim-assisted (PPI++) "
-        "intervals, labelled exploratory (as `report --sim-twin`)",
-    )
-    primary_rater: str = Field(
-        "operator",
-        min_length=1,
-        max_length=64,
-        pattern=r"^\S(.*\S)?$",
-        description="whose scores the analysis uses: operator (the scores typed during the "
-        "run) or a second rater's name (`evo0-eval review --rater NAME`); trials that rater "
-        "has not reviewed are left out of the analysis, and the report says how many",
-    )
-
-    @field_validator("paired", mode="before")
-    @classmethod
-    def _yaml_booleans(cls, v: Any) -> Any:
-        """YAML 1.1 reads a bare `yes`/`no` as a boolean: take it as the word it was."""
-        return {True: "yes", False: "no"}.get(v, v) if isinstance(v, bool) else v
-
-    @model_serializer(mode="wrap")
-    def _drop_unset_stratify(self, handler: SerializerFunctionWrapHandler) -> Any:
-        """Left out while unset, so a protocol with an `analysis:` block written before
-        `stratify` existed keeps its canonical JSON (and its campaigns' sha256)."""
-        data = handler(self)
-        for key in ("stratify", "equivalence_margin", "sim_twin"):  # added after the first release
-            if isinstance(data, dict) and key in data and data[key] is None:
-                data.pop(key)
-        if isinstance(data, dict) and data.get("primary_rater") == "operator":
-            data.pop("primary_rater")  # the default: canonical JSON (and sha256) as before
-        return data
 
 
 class Protocol(Model):

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
 from evo0_eval import scores
-from evo0_eval.protocol import schema
+from evo0_eval.protocol import analysis_plan, arms, schema, tasks
 from evo0_eval.protocol.identity import Identity, unknown_policies
 from evo0_eval.protocol.safety import EndEffector, Safety, SafetyDim
 from evo0_eval.protocol.sweeps import Sweep, sweep_errors
@@ -22,15 +22,15 @@ SETUP_FIELDS = ("initial",)
 
 _SCORE_MODELS = {name: scores.kind_class(name) for name in scores.kinds()}
 _LIST_ITEM_MODELS: dict[str, type[BaseModel]] = {
-    "tasks": schema.Task,
-    "conditions": schema.Condition,
-    "levels": schema.Level,
+    "tasks": tasks.Task,
+    "conditions": tasks.Condition,
+    "levels": tasks.Level,
     "sweeps": Sweep,
     "dims": SafetyDim,
 }
 _DICT_MODELS: dict[str, type[BaseModel]] = {
-    "policies": schema.Policies,
-    "analysis": schema.Analysis,
+    "policies": arms.Policies,
+    "analysis": analysis_plan.Analysis,
     "identity": Identity,
     "safety": Safety,
     "end_effector": EndEffector,
@@ -191,7 +191,7 @@ def extra_checks(protocol: schema.Protocol, located: Located) -> list[str]:
 
 def _uses_task_instruction(text: str) -> bool:
     fields = string.Formatter().parse(text)  # it passed template_problem, so it parses
-    return any(name == schema.INSTRUCTION_FIELD for _, name, _, _ in fields)
+    return any(name == tasks.INSTRUCTION_FIELD for _, name, _, _ in fields)
 
 
 def instruction_problems(protocol: schema.Protocol, located: Located) -> list[str]:

@@ -23,7 +23,7 @@ LABELS = {"decided": None, "futile": "futile", "n_max": "not_resolved"}
 
 
 class Rule(Protocol):
-    """What a unit needs of a protocol's `stopping:` block (`protocol.schema.Stopping`)."""
+    """What a unit needs of a protocol's `stopping:` block (`protocol.analysis_plan.Stopping`)."""
 
     @property
     def rule(self) -> str: ...

@@ -9,7 +9,7 @@ import pytest
 from evo0_eval.errors import ProtocolErrors
 from evo0_eval.protocol import load_protocol
 from evo0_eval.protocol import stopping_rules as sr
-from evo0_eval.protocol.schema import Stopping
+from evo0_eval.protocol.analysis_plan import Stopping
 from tests.conftest import SMALL, write
 
 PICK_ONLY = SMALL.split("conditions:")[0].replace(

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import pytest
 
 from evo0_eval import scores
-from evo0_eval.protocol.schema import Task
+from evo0_eval.protocol.tasks import Task
 from evo0_eval.scores import BinaryScore, Outcome, RingsScore, RowScore, ScoreError, StagesScore
 
 RINGS = RingsScore(kind="rings", max=3, labels={0: "dropped", 3: "bullseye"})

@@ -15,7 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from evo0_eval.protocol.schema import Stopping
+from evo0_eval.protocol.analysis_plan import Stopping
 from evo0_eval.stats import betting as bt
 from evo0_eval.stats.sequential_exact import binary_joint, ring_joint
 from evo0_eval.stats.sequential_sim import simulate

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from evo0_eval.protocol.schema import Stopping
+from evo0_eval.protocol.analysis_plan import Stopping
 from evo0_eval.stats import sequential as sq
 from evo0_eval.stats.sequential_exact import (
     anytime_exact,

@@ -16,7 +16,7 @@ from evo0_eval.backends.terminal import Terminal
 from evo0_eval.campaign import open_campaign, run_campaign
 from evo0_eval.errors import UserError
 from evo0_eval.protocol import load_protocol
-from evo0_eval.protocol.schema import Executor
+from evo0_eval.protocol.arms import Executor
 from evo0_eval.store.leases import locks
 from evo0_eval.store.schema import models as m
 from evo0_eval.store.schema.db import open_store

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from evo0_eval.protocol.schema import Analysis
+from evo0_eval.protocol.analysis_plan import Analysis
 from evo0_eval.report.tables.reference import load_reference
 from evo0_eval.report.tables.reference_report import attach_reference, reference_report
 
