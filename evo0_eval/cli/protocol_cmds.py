@@ -1,4 +1,6 @@
-"""validate, schema, plan: commands that read a protocol and write nothing."""
+"""validate, schema, plan: commands that read a protocol and write nothing. `plan` prints
+through `cli.plan_schedule` (the schedule), `cli.plan_power` (`--power`) and `cli.plan_design`
+(`--design`)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,6 @@ from typing import Annotated
 import typer
 
 from evo0_eval.cli.options import AllowIncludeOutsideOption, DbOption
-from evo0_eval.cli.plain import console, safe_cell
 from evo0_eval.errors import ProtocolErrors, UserError
 
 ProtocolArg = Annotated[Path, typer.Argument(help="Protocol YAML file.", show_default=False)]
@@ -179,7 +180,9 @@ def plan(
     if campaign is not None:
         if protocol is not None or seed is not None:
             raise UserError("give a PROTOCOL (and --seed) or --campaign, not both", location="plan")
-        return _campaign_plan(campaign, db, format, reveal)
+        from evo0_eval.cli.plan_schedule import print_campaign_plan
+
+        return print_campaign_plan(campaign, db, format is PlanFormat.json, reveal)
     if protocol is None:
         raise UserError(
             "give a protocol file, or --campaign ID for a campaign's schedule", location="plan"
@@ -197,185 +200,19 @@ def plan(
         _design(loaded.protocol, protocol, *options, format, write, out, rings)
         return
     if power:
-        _print_power(loaded.protocol, baseline_rate, effect, format, rings, stages)
+        from evo0_eval.cli.plan_power import print_power
+
+        as_json = format is PlanFormat.json
+        print_power(loaded.protocol, baseline_rate, effect, as_json, rings, stages)
         return
     trials = [t.as_dict(reveal=True) for t in make_plan(loaded.protocol, seed)]
     for t in trials:
         t["seq"] += 1
     note = BLINDED_PREVIEW_NOTE if loaded.protocol.blinding else PREVIEW_NOTE
-    _print_plan(trials, format, reveal, f"{loaded.protocol.name} plan (preview)", note)
+    from evo0_eval.cli.plan_schedule import print_plan
 
-
-def _campaign_plan(campaign: int, db, format: PlanFormat, reveal: bool) -> None:
-    """A campaign's stored trials in order; policies only when reveal is asked for and the
-    campaign is revealed (evo0_eval.blinding), else a one-line refusal."""
-    from evo0_eval.blinding import hidden_message, is_revealed
-    from evo0_eval.store.reads.summary import trial_list
-    from evo0_eval.store.schema.db import open_store
-    from evo0_eval.store.writes import lookups
-
-    with open_store(db, create=False) as store, store.session() as s:
-        camp = lookups.get_campaign(s, campaign)
-        if reveal and not is_revealed(s, camp):
-            raise UserError(hidden_message(camp.id), location="--reveal")
-        trials = trial_list(s, camp.id, with_policy=reveal)
-        title = f"campaign {camp.id} plan ({camp.protocol_name} v{camp.protocol_version})"
-        note = _secret_note(s, camp) if reveal else None
-    for t in trials:
-        t["seq"] += 1
-    _print_plan(trials, format, reveal, title, note)
-
-
-def _secret_note(session, camp) -> str:
-    """A revealed campaign's secret, and whether it (with the stored protocol and seed)
-    rebuilds the stored schedule: what a reviewer needs to reproduce the campaign."""
-    from evo0_eval.blinding import reproduction
-
-    if camp.backend == "import":
-        return "imported: its order and codes came with the file"
-    same, total = reproduction(session, camp)
-    key = f"secret {camp.code_secret}" if camp.code_secret else "no secret (an older campaign)"
-    return (
-        f"seed {camp.seed}, {key}: rebuilt from them, {same} of {total} planned trials "
-        f"match the stored ones"
-    )
-
-
-def _print_plan(
-    trials: list[dict], format: PlanFormat, reveal: bool, title: str, note: str | None
-) -> None:
-    if format is PlanFormat.json:
-        keys = ["task", "condition", "level", "initial", "code"] + (["policy"] if reveal else [])
-        keys += [k for k in ("trial", "status") if trials and k in trials[0]]
-        typer.echo(json.dumps([{k: t[k] for k in keys} for t in trials], indent=1))
-        if note:
-            typer.echo(f"note: {note}", err=True)
-        return
-    from rich.table import Table
-
-    has_trial = bool(trials) and "trial" in trials[0]
-    table = Table(
-        "#",
-        *(["trial"] if has_trial else []),
-        "task",
-        "condition",
-        "level",
-        "initial",
-        "code",
-        *(["policy"] if reveal else []),
-        title=safe_cell(title),
-        caption=safe_cell(note) if note else None,
-    )
-    for t in trials:
-        row = [
-            t["seq"],
-            *([t["trial"]] if has_trial else []),
-            t["task"],
-            t["condition"],
-            t["level"],
-            t["initial"],
-            t["code"],
-            *([t["policy"]] if reveal else []),
-        ]
-        table.add_row(*map(safe_cell, row))
-    console().print(table)
-
-
-def _print_power(
-    protocol, baseline_rate: float, effect: float | None, format: PlanFormat, rings, stages
-) -> None:
-    from evo0_eval import stopping
-    from evo0_eval.stats.planning import expected_savings, plan_power
-
-    try:
-        rows = plan_power(protocol, baseline_rate, effect, rings=rings)
-        saved = expected_savings(stopping.units(protocol), baseline_rate, effect, rings, stages)
-    except ValueError as exc:
-        text = str(exc)
-        where = (
-            "--ring-probs"
-            if "scores rings" in text
-            else "--stage-probs"
-            if "stages:" in text
-            else "--power"
-        )
-        raise UserError(str(exc), location=where) from None
-    if format is PlanFormat.json:
-        by_cell = {w: e for e in saved for w in e["cells"]}
-        typer.echo(
-            json.dumps(
-                [
-                    {
-                        **r.to_dict(),
-                        "expected_pairs": by_cell.get(r.where) if r.scope == "cell" else None,
-                    }
-                    for r in rows
-                ],
-                indent=1,
-            )
-        )
-        return
-    from rich.table import Table
-
-    def rate(x: float | None) -> str:
-        return "–" if x is None else f"{x:.0%}"
-
-    table = Table(
-        "scope",
-        "cell",
-        "n/arm",
-        "alpha",
-        "detects (80% power)",
-        *(["power at effect", "n/arm for effect"] if effect is not None else []),
-        "method",
-        title=safe_cell(
-            f"{protocol.name}: minimum detectable effect from a {baseline_rate:.0%} baseline"
-        ),
-    )
-
-    def detects(up: float | None, down: float | None) -> str:
-        return (
-            "–"
-            if up is None and down is None
-            else f"{rate(baseline_rate)} → {rate(up)} / {rate(down)}"
-        )
-
-    def power(x: float | None) -> str:
-        return f"{x:.2f}" if x is not None else "–"
-
-    for r in rows:
-        # unadjusted, then (where stricter) at the Holm family's level the cell is judged at
-        fam = r.alpha_family is not None
-        det = detects(r.p2_up, r.p2_down) + (
-            f"; Holm: {detects(r.p2_up_family, r.p2_down_family)}" if fam else ""
-        )
-        extra = (
-            [
-                power(r.power_at_effect)
-                + (f"; Holm: {power(r.power_at_effect_family)}" if fam else ""),
-                str(r.n_for_effect or "–")
-                + (f"; Holm: {r.n_for_effect_family or '–'}" if fam else ""),
-            ]
-            if effect is not None
-            else []
-        )
-        table.add_row(
-            *map(
-                safe_cell,
-                [
-                    r.scope,
-                    r.where,
-                    str(r.n),
-                    f"{r.alpha:.3g}" + (f"; Holm {r.alpha_family:.3g}" if fam else ""),
-                    det,
-                    *extra,
-                    "; ".join(x for x in (r.note, r.family, r.method) if x),
-                ],
-            )
-        )
-    console().print(table)
-    for e in saved:
-        typer.echo(safe_cell(_saving_line(e)))
+    as_json = format is PlanFormat.json
+    print_plan(trials, as_json, reveal, f"{loaded.protocol.name} plan (preview)", note)
 
 
 def _design(
@@ -404,23 +241,6 @@ def _design(
             )
         return
     print_design(rows, as_json=format is PlanFormat.json)
-
-
-def _saving_line(e: dict) -> str:
-    """One line per stopping unit: what the rule is expected to save under the effect."""
-    arms = (
-        f"{'ring' if e['score'] == 'rings' else 'stages-passed'} mean {e['p1']:.2f} -> "
-        f"{e['p2']:.2f}"
-        if e.get("score") in ("rings", "stages")
-        else f"{e['p1']:.0%} -> {e['p2']:.0%}"
-    )
-    head = f"stopping ({e['rule']}) {e['unit']}: under {e['effect']:+.2f} ({arms})"
-    if e["mean_pairs"] is None:
-        return f"{head}: {e['note']}"
-    return (
-        f"{head} expect {e['mean_pairs']:.1f} of {e['n_max']} pairs, saving "
-        f"{e['pairs_saved']:.1f} (power {e['power']:.2f} at alpha {e['alpha']:.3g})"
-    )
 
 
 def register(app: typer.Typer) -> None:
