@@ -4,26 +4,26 @@
 checked against the protocol (cell, policy, initial condition, score via
 `scoring.validate_outcome`); any problem -> `FILE:LINE: message` for each bad row and nothing
 is written. Valid files go in through one bulk transaction (`store.writes.bulk.insert_campaign`).
-Columns are those `export` writes; only `task`, `policy` and the score are required.
+Columns are those `export` writes; only `task`, `policy` and the score are required. A row's
+plain values are read by `transfer.row_values`, its outcome by `transfer.row_outcomes`; this
+module finds its cell, shape and initial condition and gathers the batch.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Iterator
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from evo0_eval.protocol.schema import CellKey, Protocol
 from evo0_eval.protocol.sim_tags import recordable_tags
-from evo0_eval.scores import RowScore
-from evo0_eval.scoring import NO, YES, Outcome, ScoreError, validate_outcome
-from evo0_eval.store.reads.execution import METRIC_COLUMNS
+from evo0_eval.scoring import Outcome
 from evo0_eval.store.schema.models import DONE, INVALID, PENDING, SKIPPED
 from evo0_eval.store.writes.imported import ImportBatch, TrialShape
 from evo0_eval.transfer.records import MAX_SHOWN, SHAPE_KEYS, ImportErrors, RowError, Source
+from evo0_eval.transfer.row_outcomes import row_metrics, row_outcome
+from evo0_eval.transfer.row_values import BLANK, field_text, iso_time, optional, quoted
 
 __all__ = [
     "ImportBatch",
@@ -33,54 +33,6 @@ __all__ = [
     "column_chunks",
     "validate_file",
 ]
-
-
-SHOWN_CHARS = 40  # of a bad value echoed in an error: a 30 MB cell is not printed back
-
-
-def _q(value: Any) -> str:
-    """A bad value as an error message quotes it: repr, at most SHOWN_CHARS characters."""
-    text = repr(value)
-    return text if len(text) <= SHOWN_CHARS else text[: SHOWN_CHARS - 1] + "…"
-
-
-def _text(row: dict, key: str) -> str:
-    v = row.get(key)
-    if v.__class__ is str:  # every CSV value: no str() call
-        return v.strip()
-    return "" if v is None else str(v).strip()
-
-
-_BLANK = (None, "")  # `in` compares by ==: JSON's 0 and false are not blank
-
-
-def _optional(row: dict, key: str) -> str | None:
-    """A column that may be absent or blank (most files leave these out): None then."""
-    return None if row.get(key) in _BLANK else (_text(row, key) or None)
-
-
-def _bool(v: Any, what: str) -> bool:
-    if isinstance(v, bool):
-        return v
-    t = str(v).strip().lower()
-    if t in YES:
-        return True
-    if t in NO:
-        return False
-    raise RowError(f"{what} must be y or n, not {_q(v)}")
-
-
-def _time(row: dict, key: str) -> datetime | None:
-    t = _text(row, key)
-    if not t:
-        return None
-    try:
-        value = datetime.fromisoformat(t)
-        return value.astimezone(UTC).replace(tzinfo=None) if value.tzinfo else value
-    except ValueError:
-        raise RowError(f"{key} is not an ISO date-time: {_q(t)}") from None
-    except OverflowError:  # a time zone that moves year 1 or 9999 out of range
-        raise RowError(f"{key} is out of range in UTC: {_q(t)}") from None
 
 
 class _CellIndex:
@@ -122,17 +74,17 @@ class _CellIndex:
         """The row's outcome (None: no score), memoised on the cell and the raw score, tag and
         note values, which repeat from row to row; Outcome is frozen, so rows share one."""
         key = (cell_key, *_typed(row, ("success", "score", "stages", "tags", "notes")))
-        outcome = _memo(self._outcomes, key, lambda r: _outcome(r, cell, self.tags), row)
-        metrics = _metrics(row) if outcome is not None else None
+        outcome = _memo(self._outcomes, key, lambda r: row_outcome(r, cell, self.tags), row)
+        metrics = row_metrics(row) if outcome is not None else None
         if metrics:  # per trial, so kept out of the shared memo
             outcome = dataclasses.replace(outcome, extra={**outcome.extra, **metrics})
         return outcome
 
     def _find_cell(self, row: dict):
         task, cond, level = (
-            _text(row, "task"),
-            _text(row, "condition") or None,
-            _text(row, "level") or None,
+            field_text(row, "task"),
+            field_text(row, "condition") or None,
+            field_text(row, "level") or None,
         )
         if not task:
             raise RowError("task is missing")
@@ -140,7 +92,7 @@ class _CellIndex:
             raise RowError(f"condition is missing (conditions: {', '.join(self.levels)})")
         if cond is not None and cond not in self.levels:
             raise RowError(
-                f"unknown condition {_q(cond)} (conditions: {', '.join(self.levels) or 'none'})"
+                f"unknown condition {quoted(cond)} (conditions: {', '.join(self.levels) or 'none'})"
             )
         if cond is not None and level is None and self.levels[cond] == [cond]:
             level = cond
@@ -150,8 +102,8 @@ class _CellIndex:
         except KeyError:
             known = sorted({c.task.id for c in self.protocol.cells()})
             if task not in known:
-                raise RowError(f"unknown task {_q(task)} (tasks: {', '.join(known)})") from None
-            shown = _q(level)[1:-1] if level else level
+                raise RowError(f"unknown task {quoted(task)} (tasks: {', '.join(known)})") from None
+            shown = quoted(level)[1:-1] if level else level
             # .get(None) finds no levels (the condition left out)
             raise RowError(
                 f"no cell {task}/{cond}/{shown} in the protocol (levels of {cond}: "
@@ -186,102 +138,30 @@ def _memo(memo: dict, key: tuple, compute, row: dict):
     return hit
 
 
-def _outcome(row: dict, cell, tags_allowed: list[str]) -> Outcome | None:
-    spec = cell.score
-    success, score, stages = _text(row, "success"), _text(row, "score"), row.get("stages")
-    if not success and not score and stages in (None, "", {}):
-        return None
-    tags = row.get("tags") or []
-    tags = (
-        tuple(tags)
-        if isinstance(tags, list)
-        else tuple(t.strip() for t in str(tags).split(",") if t.strip())
-    )
-    try:
-        fields = spec.from_row(RowScore(success, score, stages, _bool, _stages))
-    except ScoreError as exc:
-        raise RowError(str(exc)) from None
-    kw: dict[str, Any] = dict(tags=tags, notes=_text(row, "notes"), **fields)
-    unknown = [t for t in tags if t not in tags_allowed]
-    if unknown:
-        raise RowError(f"unknown failure tag {_q(unknown[0])}")
-    outcome = Outcome(**kw)
-    try:
-        validate_outcome(spec, outcome, tags_allowed)
-    except ScoreError as exc:
-        raise RowError(str(exc)) from None
-    return outcome
-
-
-_COUNTS = frozenset({"policy_calls", "clamps"})
-
-
-def _metrics(row: dict) -> dict[str, float | int]:
-    """The export's execution metrics (store.reads.execution) as the outcome's `extra`, where
-    store.reads.execution reads them back, so export → import keeps the duration table."""
-    out: dict[str, float | int] = {}
-    for key in METRIC_COLUMNS:
-        value = row.get(key)
-        if value is None or (isinstance(value, str) and not value.strip()):
-            continue
-        try:
-            number = float(value) if not isinstance(value, bool) else math.nan
-        except ValueError:
-            raise RowError(f"{key} must be a number, not {_q(value)}") from None
-        if not math.isfinite(number) or number < 0:
-            raise RowError(f"{key} must be a number ≥ 0, not {_q(value)}")
-        if key in _COUNTS and number != int(number):
-            raise RowError(f"{key} must be a whole number, not {_q(value)}")
-        out[key] = int(number) if key in _COUNTS else number
-    return out
-
-
-def _stages(value: Any, names: list[str]) -> tuple[bool, ...]:
-    """{name: bool}, [bool, ...] or 'name=y,name=n' text, in the protocol's stage order."""
-    if isinstance(value, dict):
-        items = list(value.items())
-    elif isinstance(value, list):
-        items = [(None, v) for v in value]
-    else:
-        items = [
-            (p.partition("=")[0].strip() if "=" in p else None, p.rpartition("=")[2])
-            for p in str(value or "").replace(";", ",").split(",")
-            if p.strip()
-        ]
-    if len(items) != len(names):
-        raise RowError(f"expected {len(names)} stage results ({', '.join(names)})")
-    for (name, _), want in zip(items, names):
-        if name is not None and name != want:
-            raise RowError(
-                f"stage {_q(name)} where {want!r} was expected (stages: {', '.join(names)})"
-            )
-    return tuple(_bool(v, f"stage {n}") for (_, v), n in zip(items, names))
-
-
 def _shape(row: dict, index: _CellIndex) -> tuple[TrialShape, Any]:
     """The row's shape and cell: everything about it but its initial condition, code and
     times. Pure in the SHAPE_KEYS values, so `_CellIndex.shape` memoises it."""
     cell, cell_key = index.cell(row)
-    policy = _text(row, "policy")
+    policy = field_text(row, "policy")
     if policy not in index.policies:
         raise RowError(
-            f"unknown policy {_q(policy)} (policies: {', '.join(index.protocol.policies.all)})"
+            f"unknown policy {quoted(policy)} (policies: {', '.join(index.protocol.policies.all)})"
         )
-    status = _text(row, "status").lower() or DONE
+    status = field_text(row, "status").lower() or DONE
     if status not in (DONE, PENDING, INVALID, SKIPPED):
-        raise RowError(f"status must be done, pending, invalid or skipped, not {_q(status)}")
+        raise RowError(f"status must be done, pending, invalid or skipped, not {quoted(status)}")
     outcome = index.outcome(row, cell, cell_key)
     if status == DONE and outcome is None:
         raise RowError("no score (success, score or stages) for a done trial")
     if status in (PENDING, SKIPPED) and outcome is not None:
         raise RowError(f"a {status} trial has no score")
-    operator = _text(row, "operator") or "import"
+    operator = field_text(row, "operator") or "import"
     if len(operator) > 64:
         raise RowError("operator is longer than 64 characters")
-    station = _optional(row, "station") if outcome is not None else None
+    station = optional(row, "station") if outcome is not None else None
     if station and len(station) > 64:
         raise RowError("station is longer than 64 characters")
-    reason = _optional(row, "invalid_reason") or (
+    reason = optional(row, "invalid_reason") or (
         "imported as invalid" if status == INVALID else None
     )
     shape = TrialShape(
@@ -293,8 +173,8 @@ def _shape(row: dict, index: _CellIndex) -> tuple[TrialShape, Any]:
         outcome,
         operator,
         station,
-        _optional(row, "binding"),
-        _optional(row, "artifact"),
+        optional(row, "binding"),
+        optional(row, "artifact"),
         reason if status == INVALID else None,
         tuple(cell.score.stage_names()),
     )
@@ -312,13 +192,13 @@ class _Columns:
 
     def add(self, line: int, row: dict, index: _CellIndex, used: dict) -> None:
         shape_id, shape, cell, used_key = index.shape(row)
-        given = _text(row, "initial")
+        given = field_text(row, "initial")
         i, _ = _initial(given, cell, used_key, shape.status, index, used, line)
-        code = _optional(row, "code")
+        code = optional(row, "code")
         if code and len(code) > 16:
             raise RowError("code is longer than 16 characters")
-        started = _time(row, "started_at") if row.get("started_at") not in _BLANK else None
-        ended = _time(row, "ended_at") if row.get("ended_at") not in _BLANK else None
+        started = iso_time(row, "started_at") if row.get("started_at") not in BLANK else None
+        ended = iso_time(row, "ended_at") if row.get("ended_at") not in BLANK else None
         self.shape.append(shape_id)
         self.initial_index.append(i)
         self.code.append(code)
@@ -347,7 +227,7 @@ def _initial(
     policy, labels = key[1], index.initials[cell.task.id]
     if given:
         if given not in labels:
-            raise RowError(f"unknown initial condition {_q(given)} for task {cell.task.id!r}")
+            raise RowError(f"unknown initial condition {quoted(given)} for task {cell.task.id!r}")
         i, initial = labels[given], given
     else:
         i = len(used.get(key, ()))
@@ -357,7 +237,9 @@ def _initial(
     if status != INVALID:
         seen = used.setdefault(key, {})
         if i in seen:
-            raise RowError(f"initial condition {_q(initial)} of {policy} already on line {seen[i]}")
+            raise RowError(
+                f"initial condition {quoted(initial)} of {policy} already on line {seen[i]}"
+            )
         seen[i] = line
     return i, initial
 
