@@ -10,12 +10,13 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from evo0_eval.report.jsonable import clean
-from evo0_eval.stats.execution import summarize
+from evo0_eval.stats.execution import ExecutionSummary, summarize
 
 
 @dataclass(frozen=True)
 class DurationRow:
-    """One cell and policy: `trials` scored trials; None where no trial measured it."""
+    """One cell and policy and its trials' summary (stats.execution: `trials` scored
+    trials; None where no trial measured a figure)."""
 
     table: str
     task: str
@@ -23,19 +24,12 @@ class DurationRow:
     level: str | None
     policy: str
     label: str
-    trials: int
-    duration_median_s: float | None
-    duration_q1_s: float | None
-    duration_q3_s: float | None
-    calls_median: float | None
-    calls_total: int | None
-    p50_median_ms: float | None
-    p95_median_ms: float | None
-    clamps_total: int | None
-    clamped_trials: int | None
+    summary: ExecutionSummary
 
     def to_dict(self) -> dict[str, Any]:
-        return clean(asdict(self))
+        """Flat: the identity, then the summary's figures (the JSON and CSV columns)."""
+        head = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "summary"}
+        return clean({**head, **asdict(self.summary)})
 
 
 def duration_rows(source, campaigns, names: dict[int, str], infos) -> list[DurationRow]:
@@ -47,7 +41,6 @@ def duration_rows(source, campaigns, names: dict[int, str], infos) -> list[Durat
     for cell in source.cell_metrics(sorted(by_id)):
         protocol = by_id[cell.campaign_id].protocol
         labels = infos[cell.campaign_id].labels
-        s = summarize(cell.trials)
         rows.append(
             (
                 _order(protocol, cell),
@@ -58,7 +51,7 @@ def duration_rows(source, campaigns, names: dict[int, str], infos) -> list[Durat
                     cell.level,
                     cell.policy,
                     labels.get(cell.policy, cell.policy),
-                    **asdict(s),
+                    summarize(cell.trials),
                 ),
             )
         )
@@ -77,7 +70,10 @@ def _order(protocol, cell) -> tuple:
     )
 
 
-DURATION_COLUMNS = tuple(f.name for f in fields(DurationRow))  # the report's durations CSV
+DURATION_COLUMNS = (  # the report's durations CSV: DurationRow.to_dict's keys
+    *(f.name for f in fields(DurationRow) if f.name != "summary"),
+    *(f.name for f in fields(ExecutionSummary)),
+)
 
 
 def add_servers(provenance: dict, source) -> None:

@@ -27,23 +27,24 @@ def duration_grids(report: Report, info: TableInfo) -> list[Grid]:
         return []
     grid = Grid(f"{info.name}-duration", f"{info.name}: duration", HEADER, label_columns=2)
     for r in rows:
+        s = r.summary
         iqr = (
             "–"
-            if r.duration_q1_s is None
-            else f"{num(r.duration_q1_s, 2)}–{num(r.duration_q3_s, 2)}"
+            if s.duration_q1_s is None
+            else f"{num(s.duration_q1_s, 2)}–{num(s.duration_q3_s, 2)}"
         )
-        clamps = "–" if r.clamps_total is None else f"{r.clamps_total} ({r.clamped_trials})"
+        clamps = "–" if s.clamps_total is None else f"{s.clamps_total} ({s.clamped_trials})"
         grid.rows.append(
             GridRow(
                 (
                     GridCell(cell_name(info, r.task, r.condition, r.level)),
                     GridCell(r.label),
-                    GridCell(str(r.trials)),
-                    GridCell(num(r.duration_median_s, 2)),
+                    GridCell(str(s.trials)),
+                    GridCell(num(s.duration_median_s, 2)),
                     GridCell(iqr),
-                    GridCell(num(r.calls_median, 0)),
-                    GridCell(num(r.p50_median_ms, 2)),
-                    GridCell(num(r.p95_median_ms, 2)),
+                    GridCell(num(s.calls_median, 0)),
+                    GridCell(num(s.p50_median_ms, 2)),
+                    GridCell(num(s.p95_median_ms, 2)),
                     GridCell(clamps),
                 )
             )
