@@ -172,3 +172,29 @@ class DeviationFacts:
     initials_recorded: bool = True
     imported: bool = False
     import_complete: bool = False  # an import whose file held every planned trial
+
+
+@dataclass
+class CellTally:
+    """A cell's counts while rows are folded (the report's GROUP BY, or a rater's scores in
+    store.reads.rated); `frozen` makes the `CellCounts` the report reads."""
+
+    n: int = 0
+    successes: int = 0
+    invalid: int = 0
+    pending: int = 0
+    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)
+    ring_hist: dict[int, int] = field(default_factory=dict)
+    bindings: set[str] = field(default_factory=set)
+
+    def frozen(self, key: Key) -> CellCounts:
+        return CellCounts(
+            *key,
+            n=self.n,
+            successes=self.successes,
+            invalid=self.invalid,
+            pending=self.pending,
+            stage_passes=frozen_map(self.stage_passes),
+            ring_hist=frozen_map(self.ring_hist),
+            bindings=frozenset(self.bindings),
+        )

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime
 
 from sqlalchemy import and_, select
@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 from evo0_eval.store.reads.counts import (
     Aggregates,
     CampaignSpan,
-    CellCounts,
+    CellTally,
     Key,
     Pairs,
     frozen_map,
@@ -30,17 +30,6 @@ from evo0_eval.store.reads.review_rows import Coverage
 from evo0_eval.store.schema import models as m
 
 LISTED = 20  # unreviewed trial ids named in the report's note
-
-
-@dataclass
-class _Tally:
-    n: int = 0
-    successes: int = 0
-    invalid: int = 0
-    pending: int = 0
-    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)
-    ring_hist: dict[int, int] = field(default_factory=dict)
-    bindings: set[str] = field(default_factory=set)
 
 
 def _rows(session: Session, campaign_id: int, rater: str):
@@ -91,7 +80,7 @@ def rated_aggregate(
     paired: Mapping[int, tuple[str, list[str]] | list[tuple[str, str]]] | None = None,
 ) -> tuple[Aggregates, Coverage]:
     """`report_counts.aggregate` for one campaign over the rater's scores (see the module)."""
-    cells: dict[Key, _Tally] = {}
+    cells: dict[Key, CellTally] = {}
     span = _Span()
     scored: list[tuple] = []  # (cell, initial, policy, success) of reviewed trials
     unreviewed: list[int] = []
@@ -99,7 +88,7 @@ def rated_aggregate(
     for row in _rows(session, campaign_id, rater):
         tid, task, cond, level, policy, status, ic, binding, start, end, rid, ok, score, st = row
         key: Key = (campaign_id, task, cond, level, policy)
-        cell = cells.setdefault(key, _Tally())
+        cell = cells.setdefault(key, CellTally())
         if binding:
             cell.bindings.add(binding)
         if status in (m.PENDING, m.INVALID):
@@ -121,7 +110,7 @@ def rated_aggregate(
         campaign_id: CampaignSpan(who, span.first, span.last, span.done, span.invalid, span.pending)
     }
     agg = Aggregates(
-        frozen_map({k: _frozen(k, c) for k, c in cells.items()}),
+        frozen_map({k: c.frozen(k) for k, c in cells.items()}),
         frozen_map(spans),
         frozen_map(_pairs(campaign_id, scored, (paired or {}).get(campaign_id))),
     )
@@ -129,7 +118,7 @@ def rated_aggregate(
     return agg, covered
 
 
-def _count(cell: _Tally, ok: bool | None, score: int | None, staged: str | None) -> None:
+def _count(cell: CellTally, ok: bool | None, score: int | None, staged: str | None) -> None:
     cell.n += 1
     if ok:
         cell.successes += 1
@@ -138,24 +127,6 @@ def _count(cell: _Tally, ok: bool | None, score: int | None, staged: str | None)
     for position, (stage, passed) in enumerate(json.loads(staged) if staged else ()):
         _, count = cell.stage_passes.get(position, (stage, 0))
         cell.stage_passes[position] = (stage, count + (1 if passed else 0))
-
-
-def _frozen(key: Key, c: _Tally) -> CellCounts:
-    cid, task, condition, level, policy = key
-    return CellCounts(
-        cid,
-        task,
-        condition,
-        level,
-        policy,
-        n=c.n,
-        successes=c.successes,
-        invalid=c.invalid,
-        pending=c.pending,
-        stage_passes=frozen_map(c.stage_passes),
-        ring_hist=frozen_map(c.ring_hist),
-        bindings=frozenset(c.bindings),
-    )
 
 
 def _pairs(campaign_id: int, scored: list[tuple], spec) -> dict[tuple, Pairs]:

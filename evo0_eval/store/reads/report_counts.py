@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 from evo0_eval.store.reads.counts import (
     Aggregates,
     CampaignSpan,
-    CellCounts,
+    CellTally,
     Key,
     frozen_map,
 )
@@ -31,19 +31,6 @@ from evo0_eval.store.schema import models as m
 PAIRED_MAX_TRIALS = 100_000
 """Paired (McNemar) counts cost one more GROUP BY per compared policy; above this many trials
 in a campaign they are skipped (the report says so), keeping big reports near one scan."""
-
-
-@dataclass
-class _Cell:
-    """Mutable while the grouped rows are folded; frozen into `CellCounts` at the end."""
-
-    n: int = 0
-    successes: int = 0
-    invalid: int = 0
-    pending: int = 0
-    stage_passes: dict[int, tuple[str, int]] = field(default_factory=dict)
-    ring_hist: dict[int, int] = field(default_factory=dict)
-    bindings: set[str] = field(default_factory=set)
 
 
 @dataclass
@@ -58,31 +45,19 @@ class _Span:
 
 @dataclass
 class _Fold:
-    cells: dict[Key, _Cell] = field(default_factory=dict)
+    cells: dict[Key, CellTally] = field(default_factory=dict)
     spans: dict[int, _Span] = field(default_factory=dict)
     pairs: dict[tuple, tuple[int, int, int, int]] = field(default_factory=dict)
     paired_skipped: set[int] = field(default_factory=set)
     tags: TagFold = field(default_factory=TagFold)
 
-    def cell(self, key: Key) -> _Cell:
+    def cell(self, key: Key) -> CellTally:
         if key not in self.cells:
-            self.cells[key] = _Cell()
+            self.cells[key] = CellTally()
         return self.cells[key]
 
     def freeze(self) -> Aggregates:
-        cells = {
-            k: CellCounts(
-                *k,
-                n=c.n,
-                successes=c.successes,
-                invalid=c.invalid,
-                pending=c.pending,
-                stage_passes=frozen_map(c.stage_passes),
-                ring_hist=frozen_map(c.ring_hist),
-                bindings=frozenset(c.bindings),
-            )
-            for k, c in self.cells.items()
-        }
+        cells = {k: c.frozen(k) for k, c in self.cells.items()}
         spans = {
             cid: CampaignSpan(frozenset(s.operators), s.first, s.last, s.done, s.invalid, s.pending)
             for cid, s in self.spans.items()
@@ -195,7 +170,7 @@ def _fold_main(session: Session, campaign_ids: list[int], agg: _Fold, stages: bo
             _add_stages(cell, parsed[staged], count)
 
 
-def _add_stages(cell: _Cell, results: list, count: int) -> None:
+def _add_stages(cell: CellTally, results: list, count: int) -> None:
     """`count` done trials whose current outcome had these [stage, passed] results."""
     for position, (stage, passed) in enumerate(results):
         _, passes = cell.stage_passes.get(position, (stage, 0))
